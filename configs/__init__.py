@@ -1,0 +1,1 @@
+"""Rig configurations shipped with motiond (``motiond --config luxo`` finds ``luxo.yaml``)."""
