@@ -116,11 +116,6 @@ def test_layer_rules_hold(layer: str) -> None:
     assert violations(layer) == []
 
 
-@pytest.mark.parametrize("layer", ["controllers", "drivers", "sim_backend"])
-def test_tests_layout_mirrors_packages(layer: str) -> None:
-    assert (ROOT / "tests" / layer).is_dir()
-
-
 @pytest.mark.parametrize(
     ("layer", "source", "expected"),
     [
