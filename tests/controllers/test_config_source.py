@@ -27,7 +27,7 @@ def test_positions_of_nested_keys() -> None:
     assert doc.where(("joints", "elbow", "limits", 1)).line == 4
     assert doc.where(("joints", "head", "servo")).line == 6
     # An unknown child falls back to its nearest known ancestor.
-    assert doc.where(("joints", "head", "nothing")).line == 6
+    assert doc.where(("joints", "head", "nothing")).line == 5
 
 
 def test_error_names_file_line_and_key() -> None:
