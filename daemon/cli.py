@@ -1,15 +1,22 @@
-"""The ``motiond`` command: the daemon and its offline tools."""
+"""The ``motiond`` command: the daemon and its offline tools.
+
+Sub-commands live in :mod:`motiond.daemon.commands`, one module each, discovered at start-up.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import pkgutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib import metadata
 
-from motiond.daemon.rigs import ConfigNotFound, bundled_configs, resolve_config
+from motiond.daemon import commands
 
 __all__ = ["build_parser", "main"]
+
+Handler = Callable[[argparse.Namespace], int]
 
 
 def _version() -> str:
@@ -20,16 +27,16 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``motiond`` (sub-commands register here)."""
+    """The argument parser of ``motiond``, with every sub-command of :mod:`commands`."""
     parser = argparse.ArgumentParser(
         prog="motiond",
         description="Real-time motion control for Dynamixel and Feetech servo rigs.",
     )
     parser.add_argument("--version", action="version", version=f"motiond {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    sub.add_parser("rigs", help="list the bundled rig configs")
-    where = sub.add_parser("where", help="print the file a config name or path resolves to")
-    where.add_argument("config", help="path to a rig YAML, or the name of a bundled rig")
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{commands.__name__}.{info.name}")
+        module.register(sub)
     return parser
 
 
@@ -37,19 +44,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``motiond`` with ``argv`` (default: the process arguments); return the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command == "rigs":
-        for name, path in bundled_configs().items():
-            print(f"{name}\t{path}")
-        return 0
-    if args.command == "where":
-        try:
-            print(resolve_config(args.config))
-        except ConfigNotFound as exc:
-            print(f"motiond: {exc}", file=sys.stderr)
-            return 2
-        return 0
-    parser.print_help()
-    return 2
+    handler: Handler | None = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help()
+        return 2
+    return handler(args)
 
 
 if __name__ == "__main__":  # pragma: no cover
