@@ -1,0 +1,325 @@
+"""The seam between the control loop and its clients (the API server, ``motionctl``, tests).
+
+The control loop owns the rig. Clients never touch it directly: they read immutable snapshots the
+loop publishes after each tick, and they *submit* commands, which the loop takes at the "events"
+stage of its next tick and answers through a future. So the loop never waits on a client, and a
+client learns whether its command was accepted and why not.
+
+Requests are validated twice: first, synchronously, against the rig's static description
+(:class:`RigInfo`: joint names, limits, clips, frames, events) by :func:`validate` — a malformed or
+unsafe request is rejected at once and changes nothing; then by the loop against the live state
+(e.g. an ESM event not accepted in the current states, a goto while e-stopped).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+__all__ = [
+    "ClipPlay",
+    "Command",
+    "CommandOutcome",
+    "EStop",
+    "EventLogEntry",
+    "Goto",
+    "JointInfo",
+    "Pose",
+    "RequestRejected",
+    "Reset",
+    "RigInfo",
+    "RigService",
+    "SendEvent",
+    "Stop",
+    "Torque",
+    "validate",
+]
+
+
+# --- the rig's static description -------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """A commandable joint as clients see it.
+
+    Attributes:
+        name: joint name from the config.
+        lower: lowest commandable position [rad or m] (soft limit, margins applied).
+        upper: highest commandable position [rad or m].
+        max_velocity: velocity limit [rad/s or m/s].
+        kind: ``"revolute"`` or ``"prismatic"``.
+    """
+
+    name: str
+    lower: float
+    upper: float
+    max_velocity: float
+    kind: Literal["revolute", "prismatic"] = "revolute"
+
+
+@dataclass(frozen=True)
+class RigInfo:
+    """What a client may ask of this rig (fixed while the daemon runs).
+
+    Attributes:
+        name: rig name.
+        rate_hz: control loop rate [Hz].
+        joints: the commandable joints, in order.
+        frames: named frames that accept Cartesian targets (IK).
+        clips: names of the keyframe clips that can be played.
+        events: client event labels the behaviour network accepts in some state.
+    """
+
+    name: str
+    rate_hz: float
+    joints: tuple[JointInfo, ...]
+    frames: tuple[str, ...] = ()
+    clips: tuple[str, ...] = ()
+    events: tuple[str, ...] = ()
+
+    def joint(self, name: str) -> JointInfo:
+        """The joint called ``name``.
+
+        Raises:
+            RequestRejected: naming the valid joints.
+        """
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise RequestRejected(
+            f"unknown joint {name!r}; joints are: {', '.join(j.name for j in self.joints)}",
+            field="joints",
+        )
+
+
+# --- commands ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SendEvent:
+    """Send a client event into the behaviour network (accepted or rejected with the reason)."""
+
+    label: str
+    value: float | int | bool | str | None = None
+
+
+@dataclass(frozen=True)
+class Goto:
+    """Move joints to positions [rad or m] with a smooth profile.
+
+    ``duration`` [s] None lets the loop choose the shortest duration the limits allow.
+    """
+
+    positions: Mapping[str, float]
+    duration: float | None = None
+    profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk"
+
+
+@dataclass(frozen=True)
+class Pose:
+    """Move a named frame to a Cartesian target through IK, tracked smoothly.
+
+    Attributes:
+        frame: a frame name from :attr:`RigInfo.frames`.
+        position: target origin in the world frame [m].
+        orientation: optional target orientation as a unit quaternion (w, x, y, z).
+        duration: time to reach it [s]; None: as fast as the tracking limits allow.
+    """
+
+    frame: str
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float] | None = None
+    duration: float | None = None
+
+
+@dataclass(frozen=True)
+class ClipPlay:
+    """Play a keyframe clip by name (``speed`` scales time; 1.0 = as authored)."""
+
+    clip: str
+    speed: float = 1.0
+    loop: bool = False
+
+
+@dataclass(frozen=True)
+class Torque:
+    """Enable or disable torque on some joints (all when ``joints`` is empty)."""
+
+    enable: bool
+    joints: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Stop every motion and hold the present pose (decelerating within limits)."""
+
+
+@dataclass(frozen=True)
+class EStop:
+    """Emergency stop: torque off (or hold, per config) at once; only :class:`Reset` clears it."""
+
+
+@dataclass(frozen=True)
+class Reset:
+    """Clear an e-stop and latched faults; the rig re-arms at its present pose."""
+
+
+Command = SendEvent | Goto | Pose | ClipPlay | Torque | Stop | EStop | Reset
+
+
+@dataclass(frozen=True)
+class CommandOutcome:
+    """How the loop answered a command.
+
+    Attributes:
+        accepted: whether the command took effect.
+        reason: why not (or a short note when accepted).
+        tick: the tick at which the loop decided.
+        data: command-specific details (e.g. the planned duration [s] of a goto).
+    """
+
+    accepted: bool
+    reason: str = ""
+    tick: int = 0
+    data: Mapping[str, Any] = field(default_factory=dict)
+
+
+class RequestRejected(ValueError):
+    """A request is malformed or unsafe; nothing was changed.
+
+    Attributes:
+        reason: what is wrong and what to do.
+        field: the request field at fault (``"positions.elbow"``), or ``""``.
+    """
+
+    def __init__(self, reason: str, field: str = "") -> None:
+        self.reason = reason
+        self.field = field
+        super().__init__(f"{field}: {reason}" if field else reason)
+
+
+@dataclass(frozen=True)
+class EventLogEntry:
+    """One entry of the loop's event log (ESM transitions, faults, motion events).
+
+    Attributes:
+        seq: increasing sequence number (clients resume from the last one they saw).
+        tick: control tick.
+        time: loop clock time of the tick [s].
+        kind: ``"transition"``, ``"fault"``, ``"fault_cleared"``, ``"motion"``, ``"rejected"``, …
+        data: details (machine, source, destination, joint, servo id, fault kind, message, …).
+    """
+
+    seq: int
+    tick: int
+    time: float
+    kind: str
+    data: Mapping[str, Any]
+
+
+class RigService(Protocol):
+    """What the control loop offers its clients. All methods are safe to call from any thread
+    and never block the loop."""
+
+    def info(self) -> RigInfo:
+        """The rig's static description."""
+        ...
+
+    def snapshot(self) -> Mapping[str, Any]:
+        """The latest state the loop published: JSON-ready (tick, time, joints with position,
+        velocity, effort, goal, temperature, voltage, age of the data and faults; ESM states and
+        variables; motion; loop timing statistics; torque/e-stop status)."""
+        ...
+
+    def submit(self, command: Command) -> Future[CommandOutcome]:
+        """Queue ``command`` for the next tick; the future resolves when the loop decided."""
+        ...
+
+    def events_since(self, seq: int) -> tuple[int, Sequence[EventLogEntry]]:
+        """Log entries with sequence number > ``seq`` still retained, and the newest seq."""
+        ...
+
+    def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:
+        """The behaviour network drawn as text."""
+        ...
+
+
+# --- validation against the static description ---------------------------------------------------
+
+
+def _names(names: Sequence[str]) -> str:
+    return ", ".join(names) or "(none)"
+
+
+def _finite(value: object, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RequestRejected(f"must be a number (got {value!r})", field=name)
+    x = float(value)
+    if not math.isfinite(x):
+        raise RequestRejected(f"must be finite (got {value!r})", field=name)
+    return x
+
+
+def validate(command: Command, info: RigInfo) -> None:
+    """Check ``command`` against the rig's static description.
+
+    Raises:
+        RequestRejected: naming the field and what to do; the rig is untouched.
+    """
+    if isinstance(command, Goto):
+        if not command.positions:
+            raise RequestRejected("give at least one joint position", field="positions")
+        for name, value in command.positions.items():
+            joint = info.joint(name)
+            x = _finite(value, f"positions.{name}")
+            if not joint.lower <= x <= joint.upper:
+                raise RequestRejected(
+                    f"{x:.4g} is outside the joint's limits [{joint.lower:.4g}, {joint.upper:.4g}]",
+                    field=f"positions.{name}",
+                )
+        if command.duration is not None and _finite(command.duration, "duration") <= 0:
+            raise RequestRejected("must be > 0 s (or omitted)", field="duration")
+    elif isinstance(command, Pose):
+        if command.frame not in info.frames:
+            raise RequestRejected(
+                f"unknown frame {command.frame!r}; frames are: {_names(info.frames)}",
+                field="frame",
+            )
+        if len(command.position) != 3:
+            raise RequestRejected("must be [x, y, z] in metres", field="position")
+        for i, v in enumerate(command.position):
+            _finite(v, f"position[{i}]")
+        if command.orientation is not None:
+            if len(command.orientation) != 4:
+                raise RequestRejected("must be a quaternion [w, x, y, z]", field="orientation")
+            norm = math.sqrt(
+                sum(_finite(v, f"orientation[{i}]") ** 2 for i, v in enumerate(command.orientation))
+            )
+            if abs(norm - 1.0) > 1e-3:
+                raise RequestRejected(f"must be a unit quaternion (norm {norm:.4g})", "orientation")
+        if command.duration is not None and _finite(command.duration, "duration") <= 0:
+            raise RequestRejected("must be > 0 s (or omitted)", field="duration")
+    elif isinstance(command, ClipPlay):
+        if command.clip not in info.clips:
+            raise RequestRejected(
+                f"unknown clip {command.clip!r}; clips are: {_names(info.clips)}",
+                field="clip",
+            )
+        speed = _finite(command.speed, "speed")
+        if not 0.05 <= speed <= 4.0:
+            raise RequestRejected(f"must be within [0.05, 4] (got {speed:g})", field="speed")
+    elif isinstance(command, Torque):
+        for name in command.joints:
+            info.joint(name)
+    elif isinstance(command, SendEvent):
+        if command.label not in info.events:
+            raise RequestRejected(
+                f"unknown event {command.label!r}; events are: {_names(info.events)}",
+                field="label",
+            )
+        if isinstance(command.value, float) and not math.isfinite(command.value):
+            raise RequestRejected("must be finite", field="value")
