@@ -1,0 +1,113 @@
+"""Velocity- and acceleration-bounded tracking of a reference stream (per joint, per tick).
+
+The limiter is a second-order system ``ẍ = u`` with ``|u| ≤ a_max`` and ``|ẋ| ≤ v_max`` that
+follows the reference ``r`` (and, when given, its velocity ``ṙ``).  ``u`` is Han's discrete
+time-optimal control ``fhan`` (J. Han, "From PID to active disturbance rejection control",
+IEEE Trans. Ind. Electron. 56(3), 2009, eq. 22): it brings the error to zero in the fewest
+steps without chattering or overshooting a constant reference.  Both bounds then hold
+*exactly* per step: ``|x_{k+1} − x_k| ≤ h·v_max`` and ``|ẋ_{k+1} − ẋ_k| ≤ h·a_max``.
+
+It tracks a moving reference with no steady error as long as the reference itself moves
+within the bounds; a faster reference is followed as fast as the bounds allow.  No array is
+allocated per call beyond numpy's temporaries; ``update`` writes into preallocated buffers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from .base import MotionError, Vector, as_vector
+
+__all__ = ["ReferenceRateLimiter", "fhan"]
+
+
+def fhan(x1: Vector, x2: Vector, r: Vector, h: float) -> Vector:
+    """Han's time-optimal control of a discrete double integrator toward the origin.
+
+    Args:
+        x1: position error [rad] (state − reference).
+        x2: velocity error [rad/s].
+        r: acceleration bound [rad/s²] (> 0).
+        h: step [s] (> 0).
+
+    Returns:
+        The acceleration [rad/s²], within ``[−r, r]``.
+    """
+    d = r * h
+    d0 = h * d
+    y = x1 + h * x2
+    a0 = np.sqrt(d * d + 8.0 * r * np.abs(y))
+    a = np.where(np.abs(y) > d0, x2 + 0.5 * (a0 - d) * np.sign(y), x2 + y / h)
+    return np.where(np.abs(a) <= d, -r * a / d, -r * np.sign(a))
+
+
+class ReferenceRateLimiter:
+    """Shape a per-joint reference so its speed and acceleration stay within bounds.
+
+    Args:
+        velocity_limit: per-joint speed bound [rad/s] (> 0).
+        acceleration_limit: per-joint acceleration bound [rad/s²] (> 0).
+        position: initial output positions [rad] (the present pose: no jump).
+        velocity: initial output velocities [rad/s] (default 0; clipped on the first steps
+            at the acceleration bound if above the speed bound).
+    """
+
+    def __init__(
+        self,
+        velocity_limit: npt.ArrayLike,
+        acceleration_limit: npt.ArrayLike,
+        position: npt.ArrayLike,
+        velocity: npt.ArrayLike = 0.0,
+    ) -> None:
+        x = np.asarray(position, dtype=np.float64)
+        n = x.size
+        self.velocity_limit = as_vector(velocity_limit, n, "velocity limits")
+        self.acceleration_limit = as_vector(acceleration_limit, n, "acceleration limits")
+        if np.any(self.velocity_limit <= 0) or np.any(self.acceleration_limit <= 0):
+            raise MotionError("rate limiter bounds must be > 0")
+        self.position = as_vector(x, n, "initial positions")
+        self.velocity = as_vector(velocity, n, "initial velocities")
+        self.acceleration = np.zeros(n)
+        self._zero = np.zeros(n)
+        self._v_prev = np.zeros(n)
+
+    def reset(self, position: npt.ArrayLike, velocity: npt.ArrayLike = 0.0) -> None:
+        """Restart from ``position`` [rad] / ``velocity`` [rad/s] (e.g. after a hold)."""
+        n = self.position.size
+        self.position[:] = as_vector(position, n, "positions")
+        self.velocity[:] = as_vector(velocity, n, "velocities")
+        self.acceleration[:] = 0.0
+
+    def update(
+        self,
+        reference: Vector,
+        dt: float,
+        reference_velocity: Vector | None = None,
+    ) -> tuple[Vector, Vector, Vector]:
+        """Advance one tick of ``dt`` [s] toward ``reference`` [rad].
+
+        Args:
+            reference: the wanted positions [rad].
+            dt: the tick [s] (> 0).
+            reference_velocity: the reference's velocity [rad/s] if known (a motion's q̇);
+                None: treated as a set-point (velocity 0).
+
+        Returns:
+            The shaped position [rad], velocity [rad/s], acceleration [rad/s²] — the
+            limiter's own buffers, overwritten by the next call (copy to keep them).
+        """
+        if not dt > 0.0:
+            raise MotionError(f"rate limiter step must be > 0 s (got {dt!r})")
+        rv = self._zero if reference_velocity is None else reference_velocity
+        vmax, amax = self.velocity_limit, self.acceleration_limit
+        x, v = self.position, self.velocity
+        u = fhan(x - reference, v - rv, amax, dt)
+        np.copyto(self._v_prev, v)
+        x += dt * v  # Han's discretisation: position moves with the previous velocity
+        np.clip(v + dt * u, -vmax, vmax, out=v)
+        # A start above the speed bound slows down at the acceleration bound, never faster.
+        np.clip(v - self._v_prev, -dt * amax, dt * amax, out=self.acceleration)
+        np.add(self._v_prev, self.acceleration, out=v)
+        self.acceleration /= dt
+        return x, v, self.acceleration
