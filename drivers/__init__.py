@@ -1,5 +1,61 @@
 """Servo buses through the official SDKs, in SI units, with every servo's health.
 
 This layer imports no other motiond layer; every unit conversion (ticks to radians, raw
-current to amperes, …) happens here and nowhere else.
+current to amperes, …) happens here and nowhere else.  The daemon uses :class:`Bus`
+(implemented by :class:`ServoBus`) and the value types below; see ``docs/drivers.md``.
 """
+
+from .bus import Bus, BusConfig, BusState, BusStats, ServoConfig, ServoIdentity, StartupReport
+from .errors import (
+    BusTimeout,
+    ChecksumError,
+    ConfigurationError,
+    CorruptPacket,
+    DriverError,
+    ModelMismatch,
+    PortLost,
+    ServoHardwareError,
+    ServoRejected,
+    UnknownRegister,
+    UnsupportedOperation,
+)
+from .faults import Fault
+from .models import Capabilities, CommandMode, ModelSpec, Protocol, model_by_name, model_by_number
+from .ports import Clock, SerialLike
+from .servo_bus import ServoBus
+from .units import JointCalibration, UnitConverter
+from .wire import PingReply
+
+__all__ = [
+    "Bus",
+    "BusConfig",
+    "BusState",
+    "BusStats",
+    "BusTimeout",
+    "Capabilities",
+    "ChecksumError",
+    "Clock",
+    "CommandMode",
+    "ConfigurationError",
+    "CorruptPacket",
+    "DriverError",
+    "Fault",
+    "JointCalibration",
+    "ModelMismatch",
+    "ModelSpec",
+    "PingReply",
+    "PortLost",
+    "Protocol",
+    "SerialLike",
+    "ServoBus",
+    "ServoConfig",
+    "ServoHardwareError",
+    "ServoIdentity",
+    "ServoRejected",
+    "StartupReport",
+    "UnitConverter",
+    "UnknownRegister",
+    "UnsupportedOperation",
+    "model_by_name",
+    "model_by_number",
+]

@@ -1,0 +1,309 @@
+"""The seam between the daemon and any servo bus: the :class:`Bus` protocol and its values.
+
+Everything here is SI (rad, rad/s, A, N·m, V, °C, s).  Arrays are in the order of
+``BusConfig.servos``.  Errors are :class:`~motiond.drivers.errors.DriverError` subclasses; a
+servo that fails to answer within a tick is *not* an exception — it is reported stale in
+:class:`BusState` (``fresh[i]`` False, ``age[i]`` growing, ``faults[i]`` with ``NO_REPLY``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from .errors import ConfigurationError
+from .faults import Fault
+from .models import Capabilities, CommandMode, ModelSpec
+from .models import Protocol as WireProtocol
+from .units import JointCalibration
+from .wire import PingReply
+
+__all__ = [
+    "Bus",
+    "BusConfig",
+    "BusState",
+    "BusStats",
+    "ServoConfig",
+    "ServoIdentity",
+    "StartupReport",
+]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """One servo on a bus, as configured.
+
+    Attributes:
+        servo_id: Bus ID.
+        model: Model name (``"XL330-M288"``, ``"STS3215"``, ``"AX-12A"``).
+        joint: The joint it drives (for messages).
+        calibration: Shaft ↔ joint mapping; ``None`` → the model's centre is 0 rad.
+        mode: Command mode to configure.
+        min_position: Lower joint limit [rad] written to the servo's limits (EEPROM), or None.
+        max_position: Upper joint limit [rad], or None.
+        profile_velocity: Dynamixel Profile Velocity [rad/s] (0 = unlimited), or None.
+        profile_acceleration: Profile Acceleration [rad/s²], or None.
+        current_limit: Current Limit [A] (current-capable models), or None.
+        torque_constant: Override of the model's torque constant [N·m/A].
+        gains: Raw gain registers by name (``{"Position P Gain": 640}``).
+        shutdown: Shutdown mask (which hardware errors cut torque), or None for the default.
+        min_firmware: Refuse servos with older firmware, or None.
+    """
+
+    servo_id: int
+    model: str
+    joint: str = ""
+    calibration: JointCalibration | None = None
+    mode: CommandMode = CommandMode.POSITION
+    min_position: float | None = None
+    max_position: float | None = None
+    profile_velocity: float | None = None
+    profile_acceleration: float | None = None
+    current_limit: float | None = None
+    torque_constant: float | None = None
+    gains: Mapping[str, int] = field(default_factory=dict)
+    shutdown: int | None = None
+    min_firmware: int | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.servo_id <= 252:
+            raise ConfigurationError(f"servo ID must be 0..252 (got {self.servo_id})")
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """One bus (one adapter, one protocol, one baud rate).
+
+    Attributes:
+        port: Device path (``/dev/ttyUSB0``) or a name for an injected port.
+        protocol: Wire protocol of every servo on it.
+        servos: The servos, in the order of every array the bus returns.
+        baud: Bus rate [bit/s].
+        name: Name used in messages (default: the port).
+        return_delay: Return Delay Time to configure [s] (0 recommended).
+        latency_margin: Allowance for adapter latency + host jitter per transaction [s].
+        health_period: How often to read temperature/voltage/hardware error [s].
+        probe_period: How often to ping a servo that stopped answering [s].
+        watchdog_period: Bus Watchdog period to arm (Dynamixel X) [s], or None to leave it off.
+        fast_sync_read: Use Fast Sync Read where every servo supports it.
+        reboot_attempts: Reboots tried by :meth:`Bus.recover` before giving up.
+        sysfs_root: Where to look for the FTDI ``latency_timer`` (tests inject a tree).
+    """
+
+    port: str
+    protocol: WireProtocol
+    servos: tuple[ServoConfig, ...]
+    baud: int = 1_000_000
+    name: str = ""
+    return_delay: float = 0.0
+    latency_margin: float = 0.002
+    health_period: float = 0.1
+    probe_period: float = 0.25
+    watchdog_period: float | None = 0.1
+    fast_sync_read: bool = True
+    reboot_attempts: int = 3
+    sysfs_root: str = "/sys"
+
+    def __post_init__(self) -> None:
+        ids = [s.servo_id for s in self.servos]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise ConfigurationError(f"duplicate servo IDs {dup}", bus=self.label)
+        if not self.servos:
+            raise ConfigurationError("a bus needs at least one servo", bus=self.label)
+        if self.watchdog_period is not None and not 0.02 <= self.watchdog_period <= 2.54:
+            raise ConfigurationError(
+                f"watchdog_period must be 0.02..2.54 s (got {self.watchdog_period})", bus=self.label
+            )
+
+    @property
+    def label(self) -> str:
+        """The name used in messages."""
+        return self.name or self.port
+
+
+@dataclass(frozen=True)
+class ServoIdentity:
+    """What start-up found at a configured ID.
+
+    Attributes:
+        servo_id: Bus ID.
+        model: Model name found.
+        model_number: Model number read.
+        firmware: Firmware version read.
+    """
+
+    servo_id: int
+    model: str
+    model_number: int
+    firmware: int
+
+
+@dataclass(frozen=True)
+class StartupReport:
+    """Result of :meth:`Bus.configure`.
+
+    Attributes:
+        servos: Identity of every configured servo, in configuration order.
+        fast_sync_read: Whether the state read uses Fast Sync Read.
+        watchdog_armed: Whether the Bus Watchdog was armed.
+        warnings: Things that work but should be fixed (each says how).
+    """
+
+    servos: tuple[ServoIdentity, ...]
+    fast_sync_read: bool
+    watchdog_armed: bool
+    warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class BusState:
+    """One tick's reading of a bus.
+
+    Attributes:
+        ids: Servo IDs (the order of every array).
+        time: When the read completed (bus clock) [s].
+        position: Joint angle [rad] (last good value if stale).
+        velocity: Joint velocity [rad/s].
+        current: Motor current [A] (NaN: no current sensor).
+        torque: Joint torque estimate [N·m] from current × torque constant (NaN if unknown).
+        load: Load as a fraction of maximum torque (NaN where not reported).
+        stamp: Time of each servo's last good state reading [s] (−inf before any).
+        age: ``time − stamp`` [s].
+        fresh: This tick's read got a valid reply from the servo.
+        error_byte: Each servo's last status-packet error byte, as sent.
+        faults: Each servo's current faults.
+        temperature: [°C] from the last health read (NaN before any).
+        voltage: Input voltage [V] from the last health read.
+        hardware_error: Raw hardware-error bits from the last health read.
+        health_stamp: Time of each servo's last good health read [s].
+    """
+
+    ids: tuple[int, ...]
+    time: float
+    position: FloatArray
+    velocity: FloatArray
+    current: FloatArray
+    torque: FloatArray
+    load: FloatArray
+    stamp: FloatArray
+    age: FloatArray
+    fresh: BoolArray
+    error_byte: IntArray
+    faults: tuple[Fault, ...]
+    temperature: FloatArray
+    voltage: FloatArray
+    hardware_error: IntArray
+    health_stamp: FloatArray
+
+
+@dataclass
+class BusStats:
+    """Counters since open (mutable; read them, do not write)."""
+
+    ticks: int = 0
+    state_reads: int = 0
+    health_reads: int = 0
+    writes: int = 0
+    timeouts: int = 0
+    corrupt: int = 0
+    stray: int = 0
+    fast_fallbacks: int = 0
+    probes: int = 0
+    recoveries: int = 0
+
+
+class Bus(Protocol):
+    """A servo bus as the daemon drives it.  One thread per bus; no method blocks longer than
+    its transaction budget (wire time + return delay + latency margin)."""
+
+    @property
+    def name(self) -> str:
+        """Name for messages."""
+        ...
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Configured IDs, in array order."""
+        ...
+
+    @property
+    def stats(self) -> BusStats:
+        """Counters."""
+        ...
+
+    def open(self) -> None:
+        """Open the port at the configured baud. Raises ``PortLost``."""
+        ...
+
+    def close(self) -> None:
+        """Disable torque where possible and close the port (never raises)."""
+        ...
+
+    def reopen(self) -> bool:
+        """Try to reopen a lost port and re-verify the servos; True when the bus is back."""
+        ...
+
+    def ping(self, servo_id: int) -> PingReply:
+        """Ping one ID. Raises ``BusTimeout`` / ``CorruptPacket``."""
+        ...
+
+    def scan(self, ids: Sequence[int] = ...) -> list[PingReply]:
+        """Ping each ID once at the current baud; the ones that answered."""
+        ...
+
+    def configure(self) -> StartupReport:
+        """Ping and verify every servo, write the configuration (torque stays off).
+        Raises ``ModelMismatch``, ``BusTimeout``, ``ServoRejected``, ``ConfigurationError``."""
+        ...
+
+    def model(self, servo_id: int) -> ModelSpec:
+        """The model found at an ID (after :meth:`configure`)."""
+        ...
+
+    def capabilities(self, servo_id: int) -> Capabilities:
+        """What the servo at an ID can do."""
+        ...
+
+    def read_state(self) -> BusState:
+        """One group read of position, velocity and current/load (plus the health read when
+        due).  Never raises for one servo's silence; raises ``PortLost`` if the port is gone."""
+        ...
+
+    def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
+        """One Sync Write of goal positions [rad] (and goal currents [A] where the servos'
+        mode takes them; NaN entries keep position-only).  Feeds the Bus Watchdog."""
+        ...
+
+    def enable_torque(self, ids: Sequence[int] | None = None) -> None:
+        """Goal := present position, then torque on (no joint moves)."""
+        ...
+
+    def disable_torque(self, ids: Sequence[int] | None = None) -> None:
+        """Torque off (servos go limp)."""
+        ...
+
+    def reboot(self, servo_id: int) -> None:
+        """Reboot one servo (clears a hardware-error shutdown; torque comes back off)."""
+        ...
+
+    def recover(self, servo_id: int) -> bool:
+        """Reboot a shut-down servo and re-arm it at its present position, within the
+        configured number of attempts; True when it is back with torque on."""
+        ...
+
+    def read_register(self, servo_id: int, name: str) -> int:
+        """Read a named register (decoded integer: sign and byte order applied)."""
+        ...
+
+    def write_register(self, servo_id: int, name: str, value: int) -> None:
+        """Write a named register (EEPROM rules apply: torque off, Feetech Lock)."""
+        ...

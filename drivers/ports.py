@@ -1,0 +1,233 @@
+"""PortHandler subclasses for both SDKs: injected serial object, injected clock, our timeouts.
+
+On hardware the serial object is a real ``serial.Serial`` (opened here) and the clock
+``time.monotonic``; in tests both come from the simulator.  The subclasses replace the SDKs'
+wall-clock ``getCurrentTime()`` and their fixed ≈34 ms packet timeout by the bus's
+:class:`~motiond.drivers.timing.TimeoutBudget`, accept 4.5 Mbps (not in dynamixel-sdk's
+whitelist), flush RX before every transmission (scservo-sdk never does), and count packets.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import dynamixel_sdk
+import scservo_sdk
+
+from .errors import PortLost
+from .timing import TimeoutBudget
+
+__all__ = ["Clock", "DynamixelPort", "FeetechPort", "PortStats", "SerialLike", "open_serial"]
+
+Clock = Callable[[], float]
+"""A monotonic clock: ``() -> seconds``."""
+
+
+@runtime_checkable
+class SerialLike(Protocol):
+    """The part of ``serial.Serial`` the SDKs and the drivers use."""
+
+    is_open: bool
+    baudrate: int
+
+    @property
+    def in_waiting(self) -> int: ...
+
+    def write(self, data: bytes, /) -> int | None: ...
+
+    def read(self, size: int = 1, /) -> bytes: ...
+
+    def reset_input_buffer(self) -> None: ...
+
+    def flush(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+SerialFactory = Callable[[str, int], SerialLike]
+
+# Rates pyserial can set on Linux (custom rates via BOTHER) that the servos use.
+DXL_BAUDS = frozenset(
+    {9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1_000_000,
+     1_152_000, 2_000_000, 2_500_000, 3_000_000, 3_500_000, 4_000_000, 4_500_000, 6_000_000,
+     10_500_000}
+)  # fmt: skip
+FEETECH_BAUDS = frozenset(
+    {4800, 9600, 14400, 19200, 38400, 57600, 76800, 115200, 128000, 250000, 500000, 1_000_000}
+)
+
+
+def open_serial(port_name: str, baud: int) -> SerialLike:
+    """Open a real serial port in the SDKs' way (8N1, non-blocking reads).
+
+    Raises:
+        PortLost: The device does not exist, is busy, or we lack permission.
+    """
+    import serial  # pyserial; imported here so tests with injected ports never need a device
+
+    try:
+        ser: SerialLike = serial.Serial(
+            port=port_name, baudrate=baud, bytesize=serial.EIGHTBITS, timeout=0
+        )
+    except (serial.SerialException, OSError, ValueError) as exc:
+        hint = ""
+        if "ermission" in str(exc):
+            hint = " (add yourself to the 'dialout' group, then log in again)"
+        raise PortLost(
+            f"cannot open {port_name} at {baud} bit/s: {exc}{hint}", bus=port_name
+        ) from exc
+    return ser
+
+
+@dataclass
+class PortStats:
+    """Counters, mutated by the port: the conformance tests count transactions with them."""
+
+    tx_packets: int = 0
+    tx_bytes: int = 0
+    rx_bytes: int = 0
+    timeouts_set: int = 0
+
+
+class _PortMixin:
+    """Behaviour shared by both SDKs' PortHandler subclasses (their APIs are identical)."""
+
+    baudrate: int
+    is_open: bool
+    is_using: bool
+    ser: Any
+    port_name: str
+    packet_start_time: float
+    packet_timeout: float
+    tx_time_per_byte: float
+    _allowed_bauds: frozenset[int] = frozenset()
+
+    def _init_mixin(
+        self,
+        serial: SerialLike | None,
+        serial_factory: SerialFactory | None,
+        clock: Clock,
+        budget: TimeoutBudget,
+    ) -> None:
+        self._injected = serial
+        self._factory = serial_factory or open_serial
+        self._clock = clock
+        self.budget = budget
+        self.baudrate = budget.baud
+        self.stats = PortStats()
+        self.expected_replies = 1
+        self._last_tx = 0
+
+    # -- time ------------------------------------------------------------------------------
+    def getCurrentTime(self) -> float:
+        """The injected clock, in the SDKs' unit [ms]."""
+        return self._clock() * 1000.0
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        """Start the reply window: wire time of the last TX and of ``packet_length`` reply
+        bytes, plus one return delay per expected status packet, plus the latency margin."""
+        self.packet_start_time = self.getCurrentTime()
+        b = self.budget
+        self.packet_timeout = 1000.0 * b.reply_timeout(
+            self._last_tx, packet_length, max(1, self.expected_replies)
+        )
+        self.stats.timeouts_set += 1
+
+    # -- serial ----------------------------------------------------------------------------
+    def getCFlagBaud(self, baudrate: int) -> int:
+        """Accept every rate the servos use that pyserial can set (incl. 4.5 Mbps)."""
+        return baudrate if baudrate in self._allowed_bauds else -1
+
+    def setupPort(self, cflag_baud: int) -> bool:
+        """(Re)open the serial object at ``self.baudrate``."""
+        if self.is_open:
+            self.closePort()
+        if self._injected is not None:
+            ser = self._injected
+            ser.baudrate = self.baudrate
+            if not getattr(ser, "is_open", True):
+                raise PortLost(f"{self.port_name} is closed or unplugged", bus=self.port_name)
+        else:
+            ser = self._factory(self.port_name, self.baudrate)
+        self.ser = ser
+        self.is_open = True
+        self.is_using = False
+        ser.reset_input_buffer()
+        self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
+        self.budget = TimeoutBudget(
+            self.baudrate, self.budget.return_delay, self.budget.latency_margin
+        )
+        return True
+
+    def closePort(self) -> None:
+        """Close the serial object (errors on a vanished device are ignored: it is gone)."""
+        try:
+            if self.ser is not None:
+                self.ser.close()
+        except OSError:
+            pass
+        self.is_open = False
+
+    def writePort(self, packet: Sequence[int]) -> int:
+        """Send one packet; count it."""
+        data = bytes(packet)
+        n = self.ser.write(data)
+        self._last_tx = len(data)
+        self.stats.tx_packets += 1
+        self.stats.tx_bytes += len(data)
+        return len(data) if n is None else int(n)
+
+    def readPort(self, length: int) -> bytes:
+        """Non-blocking read of up to ``length`` bytes."""
+        data: bytes = self.ser.read(length)
+        self.stats.rx_bytes += len(data)
+        return data
+
+    def discard_input(self) -> None:
+        """Drop every byte waiting in RX (late or stray status packets)."""
+        self.ser.reset_input_buffer()
+
+
+class DynamixelPort(_PortMixin, dynamixel_sdk.PortHandler):  # type: ignore[misc]
+    """dynamixel-sdk ``PortHandler`` with injection, a bounded timeout and 4.5 Mbps."""
+
+    _allowed_bauds = DXL_BAUDS
+
+    def __init__(
+        self,
+        port_name: str,
+        budget: TimeoutBudget,
+        *,
+        serial: SerialLike | None = None,
+        serial_factory: SerialFactory | None = None,
+        clock: Clock = time.monotonic,
+    ) -> None:
+        dynamixel_sdk.PortHandler.__init__(self, port_name)
+        self._init_mixin(serial, serial_factory, clock, budget)
+
+
+class FeetechPort(_PortMixin, scservo_sdk.PortHandler):  # type: ignore[misc]
+    """scservo-sdk ``PortHandler`` that also discards RX before every transmission."""
+
+    _allowed_bauds = FEETECH_BAUDS
+
+    def __init__(
+        self,
+        port_name: str,
+        budget: TimeoutBudget,
+        *,
+        serial: SerialLike | None = None,
+        serial_factory: SerialFactory | None = None,
+        clock: Clock = time.monotonic,
+    ) -> None:
+        scservo_sdk.PortHandler.__init__(self, port_name)
+        self._init_mixin(serial, serial_factory, clock, budget)
+
+    def clearPort(self) -> None:
+        """scservo-sdk only drains TX here (``flush``); a late reply would then shift every
+        later answer by one (PROTOCOL.md §7.4).  Discard RX as well."""
+        self.ser.flush()
+        self.ser.reset_input_buffer()

@@ -1,0 +1,476 @@
+"""Typed transactions over the SDKs' packet handlers, validated and bounded.
+
+The SDKs build and parse packets (framing, CRC/checksum, byte stuffing); this module owns what
+they get wrong (PROTOCOL.md §7.4, §8): it keeps each servo's status error byte (their group reads
+drop it), reads every status packet of a group read itself and sorts them by ID (a silent servo
+no longer makes the SDK discard the others' packets), checks every reply's ID and length (short
+or stray packets raise ``IndexError`` inside the SDKs or are silently accepted), never leaves the
+port "busy", discards RX before every transmission, and never calls an SDK helper that reads
+scservo-sdk's process-global endianness flag (data bytes are encoded by the caller).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import dynamixel_sdk
+import scservo_sdk
+
+from .errors import BusTimeout, ChecksumError, CorruptPacket, PortLost, UnsupportedOperation
+from .models import Protocol
+from .ports import DynamixelPort, FeetechPort
+
+__all__ = ["GroupReadResult", "PingReply", "StatusReply", "Wire", "make_wire"]
+
+SUCCESS = 0
+_TIMEOUT = -3001  # dynamixel_sdk COMM_RX_TIMEOUT
+_CORRUPT = -3002
+_FT_TIMEOUT = -6
+_FT_CORRUPT = -7
+BROADCAST = 0xFE
+
+
+@dataclass(frozen=True)
+class StatusReply:
+    """One servo's status packet.
+
+    Attributes:
+        servo_id: Who answered.
+        error: The status packet's error byte, as sent.
+        data: The parameters (exactly the requested length).
+    """
+
+    servo_id: int
+    error: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class PingReply:
+    """Answer to a ping.
+
+    Attributes:
+        servo_id: The ID that answered.
+        model_number: Its model number.
+        firmware: Its firmware version (Feetech: major·10 + minor … as read; 0 if unknown).
+        error: The status error byte.
+    """
+
+    servo_id: int
+    model_number: int
+    firmware: int
+    error: int
+    model_bytes: bytes = b""
+
+
+@dataclass
+class GroupReadResult:
+    """Outcome of one group (sync) read.
+
+    Attributes:
+        replies: Valid status packets by ID.
+        missing: IDs that did not answer validly within the budget.
+        corrupt: Packets rejected for checksum, length or framing.
+        stray: Well-formed packets from IDs that were not asked (discarded).
+        silent: True when the window ended with no partial bytes (clean silence).
+    """
+
+    replies: dict[int, StatusReply] = field(default_factory=dict)
+    missing: list[int] = field(default_factory=list)
+    corrupt: int = 0
+    stray: int = 0
+    silent: bool = True
+
+
+class Wire:
+    """Transactions on one port, for one protocol.  Not thread-safe (one bus, one thread)."""
+
+    protocol: Protocol
+
+    def __init__(self, port: DynamixelPort | FeetechPort, name: str) -> None:
+        self.port = port
+        self.name = name
+        self.ph: Any = None
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _begin(self, replies: int = 1) -> None:
+        p = self.port
+        if not p.is_open:
+            raise PortLost("port is not open", bus=self.name)
+        p.is_using = False  # a previous lone txPacket must never leave the port busy
+        p.expected_replies = replies
+        try:
+            p.discard_input()
+        except OSError as exc:
+            raise PortLost(f"serial error: {exc}", bus=self.name) from exc
+
+    def _fail(self, result: int, servo_id: int | None, what: str, got: int = 0) -> None:
+        p = self.port
+        p.is_using = False
+        timeout_s = p.packet_timeout / 1000.0
+        if result in (_TIMEOUT, _FT_TIMEOUT):
+            raise BusTimeout(
+                f"no status packet for {what} within {timeout_s * 1e3:.2f} ms",
+                bus=self.name, servo_id=servo_id, timeout=timeout_s,
+            )  # fmt: skip
+        if result in (_CORRUPT, _FT_CORRUPT):
+            raise ChecksumError(
+                f"corrupt status packet for {what}", bus=self.name, servo_id=servo_id
+            )
+        if result in (-1000, -1):
+            raise PortLost(f"port busy during {what}", bus=self.name)
+        if result in (-1001, -2, -1002, -4):
+            raise PortLost(f"could not transmit {what} (result {result})", bus=self.name)
+        raise CorruptPacket(
+            f"{what} failed (SDK result {result})", bus=self.name, servo_id=servo_id
+        )
+
+    def _guard(self, exc: BaseException, what: str, servo_id: int | None) -> None:
+        """Translate exceptions raised inside the SDK."""
+        self.port.is_using = False
+        if isinstance(exc, OSError):
+            raise PortLost(f"serial error during {what}: {exc}", bus=self.name) from exc
+        raise CorruptPacket(
+            f"malformed status packet during {what} ({type(exc).__name__}: {exc})",
+            bus=self.name, servo_id=servo_id,
+        ) from exc  # fmt: skip
+
+    # -- the operations every family implements ---------------------------------------------
+    def ping(self, servo_id: int) -> PingReply:
+        raise NotImplementedError
+
+    def read(self, servo_id: int, address: int, length: int) -> StatusReply:
+        """Read ``length`` bytes at ``address`` from one servo."""
+        what = f"read {length} B @ {address}"
+        self._begin()
+        try:
+            data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, what, servo_id)
+            raise  # unreachable: _guard raises
+        if result != SUCCESS:
+            self._fail(result, servo_id, what)
+        if len(data) != length:
+            raise CorruptPacket(
+                f"{what}: status packet carries {len(data)} bytes", bus=self.name, servo_id=servo_id
+            )
+        return StatusReply(servo_id, int(error), bytes(data))
+
+    def write(self, servo_id: int, address: int, data: bytes) -> int:
+        """Write bytes at ``address`` and wait for the status packet; returns its error byte."""
+        what = f"write {len(data)} B @ {address}"
+        self._begin()
+        try:
+            result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, what, servo_id)
+            raise
+        if result != SUCCESS:
+            self._fail(result, servo_id, what)
+        return int(error)
+
+    def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> None:
+        """One Sync Write (no reply)."""
+        param: list[int] = []
+        for sid, chunk in data.items():
+            if len(chunk) != length:
+                raise ValueError(f"sync write: servo {sid} data is {len(chunk)} B, not {length}")
+            param.append(sid)
+            param.extend(chunk)
+        self._begin()
+        try:
+            result = self.ph.syncWriteTxOnly(self.port, address, length, param, len(param))
+        except OSError as exc:
+            self._guard(exc, "sync write", None)
+            raise
+        self.port.is_using = False
+        if result != SUCCESS:
+            self._fail(result, None, "sync write")
+
+    def sync_read(
+        self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
+    ) -> GroupReadResult:
+        raise NotImplementedError
+
+    def reboot(self, servo_id: int) -> None:
+        raise UnsupportedOperation(f"{self.protocol.value} has no reboot", bus=self.name)
+
+    # -- shared receive loop ----------------------------------------------------------------
+    def _collect(self, ids: Sequence[int], length: int, rx: Any, param_of: Any) -> GroupReadResult:
+        """Read status packets until every ID answered or the window closed."""
+        out = GroupReadResult()
+        wanted = set(ids)
+        for _ in range(4 * len(ids) + 8):
+            if not wanted:
+                break
+            try:
+                packet, result = rx()
+            except (IndexError, ValueError, TypeError) as exc:
+                self.port.is_using = False
+                out.corrupt += 1
+                out.silent = False
+                del exc
+                continue
+            except OSError as exc:
+                self._guard(exc, "sync read", None)
+                raise
+            if result in (_TIMEOUT, _FT_TIMEOUT):
+                break
+            if result != SUCCESS:
+                out.corrupt += 1
+                out.silent = False
+                if self.port.packet_timeout == 0:  # the window closed on a partial packet
+                    break
+                continue
+            sid, err, data = param_of(packet)
+            if sid not in wanted or len(data) != length:
+                out.stray += 1
+                continue
+            wanted.discard(sid)
+            out.replies[sid] = StatusReply(sid, err, bytes(data))
+        self.port.is_using = False
+        out.missing = [i for i in ids if i in wanted]
+        return out
+
+
+class Dxl2Wire(Wire):
+    """Dynamixel Protocol 2.0 through ``dynamixel_sdk.Protocol2PacketHandler``."""
+
+    protocol = Protocol.DYNAMIXEL_2
+
+    def __init__(self, port: DynamixelPort, name: str) -> None:
+        super().__init__(port, name)
+        self.ph = dynamixel_sdk.Protocol2PacketHandler()
+
+    def ping(self, servo_id: int) -> PingReply:
+        """Ping; the reply carries model number and firmware (the SDK's ``ping`` drops it)."""
+        tx = [0] * 10
+        tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, dynamixel_sdk.INST_PING
+        self._begin()
+        try:
+            rx, result, error = self.ph.txRxPacket(self.port, tx)
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, "ping", servo_id)
+            raise
+        if result != SUCCESS:
+            self._fail(result, servo_id, "ping")
+        n = (rx[5] | rx[6] << 8) - 4
+        if n != 3 or rx[4] != servo_id:
+            raise CorruptPacket(f"ping reply has {n} parameters", bus=self.name, servo_id=servo_id)
+        return PingReply(servo_id, rx[9] | rx[10] << 8, rx[11], int(error))
+
+    def reboot(self, servo_id: int) -> None:
+        """Reboot (instruction 0x08): clears a hardware-error shutdown."""
+        self._begin()
+        try:
+            result, _error = self.ph.reboot(self.port, servo_id)
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, "reboot", servo_id)
+            raise
+        if result != SUCCESS:
+            self._fail(result, servo_id, "reboot")
+
+    @staticmethod
+    def _param(packet: list[int]) -> tuple[int, int, list[int]]:
+        n = (packet[5] | packet[6] << 8) - 4
+        return packet[4], packet[8], packet[9 : 9 + n]
+
+    def sync_read(
+        self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
+    ) -> GroupReadResult:
+        """Sync Read (one status packet per servo) or Fast Sync Read (one packet for all)."""
+        self._begin(replies=1 if fast else len(ids))
+        try:
+            result = self.ph.syncReadTx(self.port, address, length, list(ids), len(ids), fast)
+        except OSError as exc:
+            self._guard(exc, "sync read", None)
+            raise
+        if result != SUCCESS:
+            self._fail(result, None, "sync read")
+        if not fast:
+            return self._collect(
+                ids, length, lambda: self.ph.rxPacket(self.port, False), self._param
+            )
+        return self._fast_rx(ids, length)
+
+    def _fast_rx(self, ids: Sequence[int], length: int) -> GroupReadResult:
+        out = GroupReadResult()
+        wanted = set(ids)
+        for _ in range(len(ids) + 4):
+            try:
+                packet, result = self.ph.rxPacket(self.port, True)
+            except (IndexError, ValueError, TypeError):
+                out.corrupt += 1
+                out.silent = False
+                continue
+            except OSError as exc:
+                self._guard(exc, "fast sync read", None)
+                raise
+            if result in (_TIMEOUT, _FT_TIMEOUT):
+                break
+            if result != SUCCESS:
+                out.corrupt += 1
+                out.silent = False
+                out.replies.update(self._salvage(packet, wanted, length))
+                break
+            if packet[4] != BROADCAST:  # a stray unicast status packet: skip it
+                out.stray += 1
+                continue
+            out.replies.update(self._fast_chunks(packet, wanted, length, out))
+            break
+        self.port.is_using = False
+        out.missing = [i for i in ids if i not in out.replies]
+        return out
+
+    @staticmethod
+    def _fast_chunks(
+        packet: list[int], wanted: set[int], length: int, out: GroupReadResult
+    ) -> dict[int, StatusReply]:
+        total = packet[5] | packet[6] << 8  # INST + n·(ERR+ID+data+CRC)
+        body = packet[8 : 7 + total]  # from the first ERR to the final CRC
+        step = length + 4
+        replies: dict[int, StatusReply] = {}
+        if (total - 1) % step:
+            out.corrupt += 1
+            return replies
+        for k in range(0, total - 1, step):
+            err, sid, data = body[k], body[k + 1], body[k + 2 : k + 2 + length]
+            if sid not in wanted or sid in replies:
+                out.stray += 1
+                return {}
+            replies[sid] = StatusReply(sid, err, bytes(data))
+        return replies
+
+    def _salvage(self, packet: list[int], wanted: set[int], length: int) -> dict[int, StatusReply]:
+        """From a truncated Fast Sync Read reply, keep the leading chunks whose cumulative CRC
+        checks (each chunk's CRC covers the stream from the header)."""
+        step = length + 4
+        replies: dict[int, StatusReply] = {}
+        if len(packet) < 8 or packet[:3] != [0xFF, 0xFF, 0xFD] or packet[4] != BROADCAST:
+            return replies
+        k = 8
+        while k + step <= len(packet):
+            end = k + step
+            crc = packet[end - 2] | packet[end - 1] << 8
+            if self.ph.updateCRC(0, packet, end - 2) != crc:
+                break
+            sid = packet[k + 1]
+            if sid not in wanted or sid in replies:
+                break
+            replies[sid] = StatusReply(sid, packet[k], bytes(packet[k + 2 : k + 2 + length]))
+            k = end
+        return replies
+
+
+class _OneByteFamilyWire(Wire):
+    """Dynamixel 1.0 and Feetech: ``FF FF ID LEN ERR P… CHK`` status packets."""
+
+    @staticmethod
+    def _param(packet: list[int]) -> tuple[int, int, list[int]]:
+        n = packet[3] - 2
+        return packet[2], packet[4], packet[5 : 5 + n]
+
+    def ping(self, servo_id: int) -> PingReply:
+        """PING, then READ the model number (and firmware) — decoding the bytes ourselves,
+        not through scservo-sdk's endianness global."""
+        tx = [0] * 6
+        tx[2], tx[3], tx[4] = servo_id, 2, 1
+        self._begin()
+        try:
+            _rx, result, error = self.ph.txRxPacket(self.port, tx)
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, "ping", servo_id)
+            raise
+        if result != SUCCESS:
+            self._fail(result, servo_id, "ping")
+        model, firmware, raw = self._identify(servo_id)
+        return PingReply(servo_id, model, firmware, int(error), raw)
+
+    def _identify(self, servo_id: int) -> tuple[int, int, bytes]:
+        raise NotImplementedError
+
+
+class Dxl1Wire(_OneByteFamilyWire):
+    """Dynamixel Protocol 1.0 (AX, MX in 1.0) through ``Protocol1PacketHandler``.
+    There is no Sync Read in 1.0: a group read is one READ per servo."""
+
+    protocol = Protocol.DYNAMIXEL_1
+
+    def __init__(self, port: DynamixelPort, name: str) -> None:
+        super().__init__(port, name)
+        self.ph = dynamixel_sdk.Protocol1PacketHandler()
+
+    def _identify(self, servo_id: int) -> tuple[int, int, bytes]:
+        r = self.read(servo_id, 0, 3)  # Model Number (2, LE) + Firmware Version
+        return r.data[0] | r.data[1] << 8, r.data[2], r.data[0:2]
+
+    def sync_read(
+        self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
+    ) -> GroupReadResult:
+        out = GroupReadResult()
+        for sid in ids:
+            try:
+                out.replies[sid] = self.read(sid, address, length)
+            except BusTimeout:
+                out.missing.append(sid)
+            except CorruptPacket:
+                out.missing.append(sid)
+                out.corrupt += 1
+                out.silent = False
+        return out
+
+    def reboot(self, servo_id: int) -> None:
+        """Reboot (0x08; MX ≥ V40/41 only — AX-12A has no reboot)."""
+        self._begin()
+        try:
+            result, _error = self.ph.reboot(self.port, servo_id)
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, "reboot", servo_id)
+            raise
+        if result != SUCCESS:
+            self._fail(result, servo_id, "reboot")
+
+
+class FeetechWire(_OneByteFamilyWire):
+    """Feetech SCS/STS through ``scservo_sdk``'s packet handler.  The handler is constructed
+    directly (``scservo_sdk.PacketHandler(end)`` would set the module-global endianness)."""
+
+    protocol = Protocol.FEETECH
+
+    def __init__(self, port: FeetechPort, name: str) -> None:
+        super().__init__(port, name)
+        self.ph = scservo_sdk.protocol_packet_handler()
+
+    def _identify(self, servo_id: int) -> tuple[int, int, bytes]:
+        """Model number as little-endian (STS); SCS stores it big-endian, so the raw bytes go
+        along and the bus decodes them with the configured model's byte order."""
+        r = self.read(servo_id, 0, 5)  # FW major, FW minor, (2), Model Number (2)
+        return r.data[3] | r.data[4] << 8, r.data[0] * 100 + r.data[1], r.data[3:5]
+
+    def sync_read(
+        self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
+    ) -> GroupReadResult:
+        """Feetech Sync Read (0x82): one status packet per servo, in ID order."""
+        self._begin(replies=len(ids))
+        try:
+            result = self.ph.syncReadTx(self.port, address, length, list(ids), len(ids))
+        except OSError as exc:
+            self._guard(exc, "sync read", None)
+            raise
+        if result != SUCCESS:
+            self._fail(result, None, "sync read")
+        return self._collect(ids, length, lambda: self.ph.rxPacket(self.port), self._param)
+
+
+def make_wire(protocol: Protocol, port: DynamixelPort | FeetechPort, name: str) -> Wire:
+    """The wire for a protocol on a port of the matching SDK."""
+    if protocol is Protocol.DYNAMIXEL_2 and isinstance(port, DynamixelPort):
+        return Dxl2Wire(port, name)
+    if protocol is Protocol.DYNAMIXEL_1 and isinstance(port, DynamixelPort):
+        return Dxl1Wire(port, name)
+    if protocol is Protocol.FEETECH and isinstance(port, FeetechPort):
+        return FeetechWire(port, name)
+    vendor = "Feetech" if protocol is Protocol.FEETECH else "Dynamixel"
+    raise UnsupportedOperation(f"{protocol.value} needs a {vendor} port", bus=name)
