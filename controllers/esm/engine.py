@@ -1,0 +1,426 @@
+"""The engine: one call per control tick (ESM.md "One tick").
+
+``Engine(network).step(inputs)``:
+
+1. **latch** the inputs that arrived since the last tick: client events into a bounded FIFO
+   inbox, motion finished/failed events and driver faults into a bounded list of facts,
+   sensor samples into their variables;
+2. **timers**: each timed transition counts the ticks its source state and guard have held
+   (saturating at its bound; reset when it fires or is disabled);
+3. **round**: repeatedly fire the first enabled step in the network's fixed order until none is
+   enabled, each step at most once per tick;
+4. **reject** the client events still unconsumed, with a reason; facts stay queued;
+5. **publish** the outputs and a snapshot.
+
+The engine has no clock: time advances by ticks.  It is deterministic — the same inputs at the
+same ticks give the same trace — and :meth:`Engine.idle_ticks` / :meth:`Engine.skip` let an
+event-driven caller jump over ticks in which nothing can happen, with the identical trace.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+
+from .commands import Command
+from .expr import did_you_mean
+from .model import Network, Step
+from .semantics import StepError, apply_step
+from .types import FloatType, Value, describe_type, fits
+
+__all__ = [
+    "ClientEvent",
+    "DriverFault",
+    "Engine",
+    "Input",
+    "MotionFailed",
+    "MotionFinished",
+    "Rejection",
+    "SensorSample",
+    "Snapshot",
+    "TickResult",
+]
+
+
+@dataclass(frozen=True)
+class ClientEvent:
+    """A client's event: a label declared under ``inputs.client``, with a value if it has a type."""
+
+    label: str
+    value: Value | None = None
+
+
+@dataclass(frozen=True)
+class MotionFinished:
+    """A local controller finished ``motion`` (raises ``finished(motion)``)."""
+
+    motion: str
+
+
+@dataclass(frozen=True)
+class MotionFailed:
+    """A local controller gave up on ``motion`` (raises ``failed(motion)``)."""
+
+    motion: str
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class DriverFault:
+    """A driver fault on ``joint`` (raises ``fault``, ``fault(joint)``, ``fault(joint,kind)``)."""
+
+    joint: str
+    kind: str = ""
+
+
+@dataclass(frozen=True)
+class SensorSample:
+    """A new value of a sensor declared under ``inputs.sensors``."""
+
+    name: str
+    value: Value
+
+
+Input = ClientEvent | MotionFinished | MotionFailed | DriverFault | SensorSample
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """An input the network did not take, and why (the client is told)."""
+
+    input: Input
+    reason: str
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The network after a tick.
+
+    Attributes:
+        tick: the tick number (the first :meth:`Engine.step` is tick 1; tick 0 is the start).
+        memory: every slot's value (``network.slot_names`` names them).
+        fired: the ids of the steps fired this tick, in order (``network.steps[i]``).
+    """
+
+    tick: int
+    memory: tuple[Value, ...]
+    fired: tuple[int, ...]
+    network: Network = field(repr=False, compare=False)
+
+    @property
+    def states(self) -> dict[str, str]:
+        """Machine name → current state."""
+        return {m.name: str(self.memory[m.index]) for m in self.network.machines}
+
+    @property
+    def variables(self) -> dict[str, Value]:
+        """``machine.var`` (and sensor names) → value."""
+        return {v.qualified: self.memory[v.slot] for v in self.network.variables}
+
+    @property
+    def fired_steps(self) -> tuple[str, ...]:
+        """The fired steps as text (``machine: line (file:line)`` per member)."""
+        return tuple(self.network.steps[i].describe() for i in self.fired)
+
+
+@dataclass(frozen=True)
+class TickResult:
+    """What one tick did.
+
+    Attributes:
+        tick: the tick number.
+        outputs: commands for the environment, in firing order.
+        rejected: inputs not taken, with reasons.
+        errors: steps that could not fire (an int leaving its range, a division by zero).
+        snapshot: the state after the tick.
+    """
+
+    tick: int
+    outputs: tuple[Command, ...]
+    rejected: tuple[Rejection, ...]
+    errors: tuple[str, ...]
+    snapshot: Snapshot
+
+    @property
+    def fired(self) -> tuple[int, ...]:
+        """The ids of the fired steps."""
+        return self.snapshot.fired
+
+    @property
+    def quiet(self) -> bool:
+        """Nothing fired, nothing came out, nothing was rejected."""
+        return not (self.snapshot.fired or self.outputs or self.rejected or self.errors)
+
+
+OnFire = Callable[[Step, list[Value]], None]
+
+
+class Engine:
+    """Runs a :class:`~.model.Network` one tick at a time.
+
+    Args:
+        network: the loaded network.
+        inbox_size: bound of the client inbox and of the fact list (inputs beyond it are
+            rejected as "inbox full").
+    """
+
+    def __init__(self, network: Network, inbox_size: int = 32) -> None:
+        self.network = network
+        self.inbox_size = inbox_size
+        self._n = len(network.machines)
+        self._mem: list[Value] = list(network.initial_memory)
+        self._counters: list[int] = [0] * len(network.timed)
+        self._inbox: deque[ClientEvent] = deque()
+        self._facts: list[tuple[frozenset[str], Input]] = []
+        self._fired = bytearray(len(network.steps))
+        self._tick = 0
+        self._cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
+        self._sensors = {s.name: s for s in network.sensors}
+        self._accepts = _acceptance(network)
+
+    @property
+    def tick(self) -> int:
+        """The last tick run (0 before the first)."""
+        return self._tick
+
+    def snapshot(self, fired: tuple[int, ...] = ()) -> Snapshot:
+        """The current state."""
+        return Snapshot(self._tick, tuple(self._mem), fired, self.network)
+
+    # ------------------------------------------------------------------ public tick
+    def step(self, inputs: Iterable[Input] = ()) -> TickResult:
+        """Run one control tick with the inputs that arrived since the last one."""
+        rejected: list[Rejection] = []
+        outputs: list[Command] = []
+        errors: list[str] = []
+        fired = self._advance(inputs, outputs, rejected, errors, None)
+        return TickResult(
+            self._tick,
+            tuple(outputs),
+            tuple(rejected),
+            tuple(errors),
+            Snapshot(self._tick, tuple(self._mem), tuple(fired), self.network),
+        )
+
+    def idle_ticks(self) -> int | None:
+        """How many coming ticks will do nothing if no input arrives (None: all of them).
+
+        An event-driven caller may :meth:`skip` that many ticks and get exactly the trace of
+        calling :meth:`step` with no inputs for each of them.
+        """
+        if self._inbox:
+            return 0
+        for s in self._candidates():
+            if self._enabled(s):
+                return 0
+        best: int | None = None
+        mem, counters = self._mem, self._counters
+        for idx, (_, slot, source, guard, n) in enumerate(self.network.timed):
+            if mem[slot] == source and (guard is None or guard(mem)) and counters[idx] < n:
+                wait = n - counters[idx] - 1
+                best = wait if best is None else min(best, wait)
+        return best
+
+    def skip(self, ticks: int) -> None:
+        """Advance ``ticks`` idle ticks at once (at most :meth:`idle_ticks`)."""
+        idle = self.idle_ticks()
+        if ticks < 0 or (idle is not None and ticks > idle):
+            raise ValueError(f"cannot skip {ticks} ticks: only {idle} are idle")
+        mem, counters = self._mem, self._counters
+        for idx, (_, slot, source, guard, n) in enumerate(self.network.timed):
+            if mem[slot] == source and (guard is None or guard(mem)):
+                counters[idx] = min(n, counters[idx] + ticks)
+            elif ticks:
+                counters[idx] = 0
+        self._tick += ticks
+
+    # ------------------------------------------------------------------ internals
+    def _save(self) -> tuple[tuple[Value, ...], tuple[int, ...], tuple[Input, ...]]:
+        return tuple(self._mem), tuple(self._counters), tuple(i for _, i in self._facts)
+
+    def _restore(
+        self, mem: Iterable[Value], counters: Iterable[int], facts: Iterable[Input] = ()
+    ) -> None:
+        self._mem[:] = mem
+        self._counters[:] = counters
+        self._facts = [(k, i) for i in facts if (k := self._fact_keys(i))]
+        self._inbox.clear()
+
+    def _candidates(self) -> tuple[Step, ...]:
+        key = tuple(self._mem[: self._n])
+        cands = self._cache.get(key)
+        if cands is None:
+            cands = self._cache[key] = self.network.steps_from(key)
+        return cands
+
+    def _fact_keys(self, event: Input) -> frozenset[str]:
+        if isinstance(event, MotionFinished):
+            keys = {f"finished({event.motion})"}
+        elif isinstance(event, MotionFailed):
+            keys = {f"failed({event.motion})"}
+        elif isinstance(event, DriverFault):
+            keys = {"fault", f"fault({event.joint})", f"fault({event.joint},{event.kind})"}
+        else:
+            return frozenset()
+        return frozenset(keys & self.network.fact_keys)
+
+    def _latch(self, inputs: Iterable[Input], rejected: list[Rejection]) -> None:
+        net = self.network
+        for event in inputs:
+            if isinstance(event, ClientEvent):
+                if event.label not in net.client_events:
+                    hint = did_you_mean(event.label, list(net.client_events))
+                    rejected.append(Rejection(event, f"unknown client event {event.label!r}{hint}"))
+                    continue
+                ctype = net.client_events[event.label]
+                if ctype is None and event.value is not None:
+                    rejected.append(Rejection(event, f"{event.label!r} carries no value"))
+                    continue
+                if ctype is not None and (event.value is None or not fits(ctype, event.value)):
+                    rejected.append(
+                        Rejection(
+                            event,
+                            f"{event.label!r} needs a value of type "
+                            f"{describe_type(ctype)} (got {event.value!r})",
+                        )
+                    )
+                    continue
+                if len(self._inbox) >= self.inbox_size:
+                    rejected.append(Rejection(event, "client inbox full"))
+                    continue
+                self._inbox.append(event)
+            elif isinstance(event, SensorSample):
+                sensor = self._sensors.get(event.name)
+                if sensor is None:
+                    hint = did_you_mean(event.name, list(self._sensors))
+                    rejected.append(Rejection(event, f"unknown sensor {event.name!r}{hint}"))
+                elif not fits(sensor.type, event.value):
+                    rejected.append(
+                        Rejection(
+                            event,
+                            f"sensor {event.name!r} is "
+                            f"{describe_type(sensor.type)} (got "
+                            f"{event.value!r})",
+                        )
+                    )
+                else:
+                    v = event.value
+                    self._mem[sensor.slot] = float(v) if isinstance(sensor.type, FloatType) else v
+            else:
+                keys = self._fact_keys(event)
+                if not keys:
+                    rejected.append(Rejection(event, "no transition waits for this event"))
+                elif len(self._facts) >= self.inbox_size:
+                    rejected.append(Rejection(event, "fact queue full"))
+                else:
+                    self._facts.append((keys, event))
+
+    def _enabled(self, s: Step) -> bool:
+        if s.timers:
+            counters = self._counters
+            for idx, n in s.timers:
+                if counters[idx] < n:
+                    return False
+        mem = self._mem
+        for g in s.guards:
+            if not g(mem):
+                return False
+        inp = s.input
+        if inp is None:
+            return True
+        kind = inp.kind
+        if kind == "fact":
+            key = inp.key
+            return any(key in keys for keys, _ in self._facts)
+        if not self._inbox:
+            return False
+        head = self._inbox[0]
+        if head.label != inp.key:
+            return False
+        if kind == "client_value" and inp.const is not None:
+            return head.value == inp.const and type(head.value) is type(inp.const)
+        return True
+
+    def _fire(self, s: Step, outputs: list[Command]) -> None:
+        inp = s.input
+        value: Value | None = None
+        if inp is not None and inp.kind != "fact":
+            value = self._inbox[0].value
+        outputs += apply_step(s, self._mem, value)
+        if inp is not None:
+            if inp.kind == "fact":
+                key = inp.key
+                for i, (keys, _) in enumerate(self._facts):
+                    if key in keys:
+                        del self._facts[i]
+                        break
+            else:
+                self._inbox.popleft()
+        counters = self._counters
+        for idx in s.reset_timers:
+            counters[idx] = 0
+
+    def _advance(
+        self,
+        inputs: Iterable[Input],
+        outputs: list[Command],
+        rejected: list[Rejection],
+        errors: list[str],
+        on_fire: OnFire | None,
+    ) -> list[int]:
+        self._tick += 1
+        self._latch(inputs, rejected)
+        mem, counters = self._mem, self._counters
+        for idx, (_, slot, source, guard, n) in enumerate(self.network.timed):
+            if mem[slot] == source and (guard is None or guard(mem)):
+                if counters[idx] < n:
+                    counters[idx] += 1
+            else:
+                counters[idx] = 0
+        flags = self._fired
+        fired: list[int] = []
+        tried: list[int] = []
+        while True:
+            for s in self._candidates():
+                if flags[s.id] or not self._enabled(s):
+                    continue
+                flags[s.id] = 1
+                tried.append(s.id)
+                try:
+                    self._fire(s, outputs)
+                except StepError as exc:
+                    errors.append(str(exc))
+                    break
+                fired.append(s.id)
+                if on_fire is not None:
+                    on_fire(s, mem)
+                break
+            else:
+                break
+        for i in tried:
+            flags[i] = 0
+        while self._inbox:
+            event = self._inbox.popleft()
+            rejected.append(Rejection(event, self._reason(event)))
+        return fired
+
+    def _reason(self, event: ClientEvent) -> str:
+        where = self._accepts.get(event.label, {})
+        now = ", ".join(
+            f"{m.name} is {self._mem[m.index]}" for m in self.network.machines if m.name in where
+        )
+        if not where:
+            return f"no transition takes {event.label!r}"
+        accepted = "; ".join(f"{m} in {', '.join(sorted(s))}" for m, s in where.items())
+        return f"not accepted now ({now}); {event.label!r} is taken by {accepted}"
+
+
+def _acceptance(network: Network) -> Mapping[str, dict[str, set[str]]]:
+    out: dict[str, dict[str, set[str]]] = {}
+    for s in network.steps:
+        if s.input is not None and s.input.kind in ("client", "client_value"):
+            for t in s.members:
+                if t.event == s.input.key or any(r[0] == s.input.key for r in t.receives):
+                    out.setdefault(s.input.key, {}).setdefault(t.machine_name, set()).add(t.source)
+    return out

@@ -1,0 +1,312 @@
+"""Type-checking ESM expressions and compiling them to closures over the network's memory.
+
+A network keeps every machine's state, data variable and sensor sample in one flat list (its
+*memory*); a compiled expression is a plain Python closure ``mem -> value`` built from the syntax
+tree, so a guard costs a few attribute-free calls per tick and nothing is ever ``eval``-ed.
+
+Names resolve through a :class:`Scope`: a machine's own variables, ``state`` (its own state),
+the sensors, or — in invariants — ``machine`` (its state) and ``machine.var``.  A bare name that
+resolves to nothing is a *symbol* (an enumeration value such as ``S`` or a command label such as
+``lift``); a symbol is only accepted where the other side of a comparison, the assigned variable
+or the channel's message type says which enumeration it belongs to.
+"""
+
+from __future__ import annotations
+
+import difflib
+import operator
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from .syntax import Binary, Expr, InSet, Lit, Name, Unary
+from .types import BOOL, FLOAT, INT, BoolType, EnumType, FloatType, IntType, Type, Value
+from .types import describe_type as _describe
+
+__all__ = [
+    "Compiled",
+    "ExprProblem",
+    "Ref",
+    "Scope",
+    "SymbolType",
+    "Typed",
+    "check_expression",
+    "did_you_mean",
+    "require_type",
+]
+
+Compiled = Callable[[Sequence[Value]], Value]
+"""A compiled expression: the network's memory → the value."""
+
+
+class ExprProblem(ValueError):
+    """An expression is ill-typed or names something unknown; ``column`` is 1-based."""
+
+    def __init__(self, message: str, column: int, name: str = "") -> None:
+        super().__init__(message)
+        self.message = message
+        self.column = column
+        self.name = name
+
+
+def did_you_mean(name: str, candidates: Sequence[str]) -> str:
+    """``"; did you mean 'x'?"`` when a candidate is close to ``name``, else ``""``."""
+    close = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+@dataclass(frozen=True)
+class Ref:
+    """A resolved name: its memory slot and type (``kind``: state, var or sensor)."""
+
+    slot: int
+    type: Type
+    kind: str
+    label: str
+
+
+class Scope(Protocol):
+    """Where names in an expression resolve."""
+
+    def resolve(self, name: Name) -> Ref | None:
+        """The slot a name refers to, or None when it is no variable (maybe a symbol)."""
+        ...
+
+    def known_names(self) -> Sequence[str]:
+        """Names that can be read here (for "did you mean")."""
+        ...
+
+    def known_symbols(self) -> Sequence[str]:
+        """Enumeration values that exist anywhere (for "did you mean")."""
+        ...
+
+
+@dataclass(frozen=True)
+class SymbolType:
+    """The type of a bare symbol whose enumeration is decided by its context."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class Typed:
+    """A checked expression: its type, its closure, the slots it reads, and its constant value.
+
+    Attributes:
+        type: the expression's type (a :class:`SymbolType` for a bare symbol).
+        fn: the compiled closure ``mem -> value``.
+        reads: the memory slots it reads.
+        reads_float: whether it reads a float variable or sensor.
+        const: the value when the expression is a constant (literal or symbol), else None.
+    """
+
+    type: Type | SymbolType
+    fn: Compiled
+    reads: frozenset[int] = field(default_factory=frozenset)
+    reads_float: bool = False
+    const: Value | None = None
+
+
+def _describe_t(t: Type | SymbolType) -> str:
+    return f"the symbol {t.name}" if isinstance(t, SymbolType) else _describe(t)
+
+
+def _is_number(t: Type | SymbolType) -> bool:
+    return isinstance(t, (IntType, FloatType))
+
+
+def _const(value: Value) -> Compiled:
+    return lambda mem: value
+
+
+def _slot(i: int) -> Compiled:
+    return lambda mem: mem[i]
+
+
+def _unknown(name: Name, scope: Scope) -> ExprProblem:
+    hint = did_you_mean(name.text, [*scope.known_names(), *scope.known_symbols()])
+    return ExprProblem(f"unknown name {name.text!r}{hint}", name.col, name.text)
+
+
+def require_type(typed: Typed, expected: Type, what: str, col: int, scope: Scope) -> Typed:
+    """``typed`` fixed to ``expected`` (a symbol becomes an enum value) or an ExprProblem."""
+    t = typed.type
+    if isinstance(t, SymbolType):
+        if isinstance(expected, EnumType) and t.name in expected.values:
+            return Typed(expected, typed.fn, typed.reads, False, t.name)
+        if isinstance(expected, EnumType):
+            hint = did_you_mean(t.name, expected.values)
+            raise ExprProblem(
+                f"{t.name!r} is not a value of {what} {_describe(expected)}{hint}", col, t.name
+            )
+        raise ExprProblem(
+            f"unknown name {t.name!r}"
+            + did_you_mean(t.name, [*scope.known_names(), *scope.known_symbols()]),
+            col,
+            t.name,
+        )
+    ok = (
+        (isinstance(expected, BoolType) and isinstance(t, BoolType))
+        or (isinstance(expected, IntType) and isinstance(t, IntType))
+        or (isinstance(expected, FloatType) and _is_number(t))
+        or (
+            isinstance(expected, EnumType)
+            and isinstance(t, EnumType)
+            and set(t.values) <= set(expected.values)
+        )
+    )
+    if not ok:
+        raise ExprProblem(f"{what} is {_describe(expected)} but the value is {_describe_t(t)}", col)
+    return typed
+
+
+_ARITH: dict[str, Callable[[Value, Value], Value]] = {
+    "+": operator.add,
+    "-": operator.sub,
+    "*": operator.mul,
+    "/": operator.truediv,
+}
+_ORDER: dict[str, Callable[[Value, Value], bool]] = {
+    "<": operator.lt,
+    "<=": operator.le,
+    ">": operator.gt,
+    ">=": operator.ge,
+}
+
+
+def _compare_eq(node: Binary, left: Typed, right: Typed, scope: Scope) -> Typed:
+    lt, rt = left.type, right.type
+    if isinstance(lt, SymbolType) and isinstance(rt, SymbolType):
+        hint = did_you_mean(lt.name, [*scope.known_names()])
+        raise ExprProblem(
+            f"unknown name {lt.name!r}: {lt.name!r} {node.op} {rt.name!r} compares two "
+            f"constants{hint}",
+            node.col,
+            lt.name,
+        )
+    if isinstance(rt, SymbolType):
+        if not isinstance(lt, EnumType):
+            raise _bad_symbol(rt, lt, node, scope)
+        right = require_type(right, lt, _side_name(node.left), node.col, scope)
+    elif isinstance(lt, SymbolType):
+        if not isinstance(rt, EnumType):
+            raise _bad_symbol(lt, rt, node, scope)
+        left = require_type(left, rt, _side_name(node.right), node.col, scope)
+    else:
+        comparable = (
+            (_is_number(lt) and _is_number(rt))
+            or (isinstance(lt, BoolType) and isinstance(rt, BoolType))
+            or (
+                isinstance(lt, EnumType)
+                and isinstance(rt, EnumType)
+                and bool(set(lt.values) & set(rt.values))
+            )
+        )
+        if not comparable:
+            raise ExprProblem(
+                f"cannot compare {_describe_t(lt)} with {_describe_t(rt)} (they are never equal)",
+                node.col,
+            )
+    lf, rf = left.fn, right.fn
+    if right.const is not None and not left.const:
+        c = right.const
+        fn: Compiled = (lambda m: lf(m) == c) if node.op == "==" else (lambda m: lf(m) != c)
+    else:
+        fn = (lambda m: lf(m) == rf(m)) if node.op == "==" else (lambda m: lf(m) != rf(m))
+    return Typed(BOOL, fn, left.reads | right.reads, left.reads_float or right.reads_float)
+
+
+def _side_name(node: Expr) -> str:
+    return f"{node.text!r}" if isinstance(node, Name) else "the other side"
+
+
+def _bad_symbol(
+    sym: SymbolType, other: Type | SymbolType, node: Binary, scope: Scope
+) -> ExprProblem:
+    hint = did_you_mean(sym.name, [*scope.known_names(), *scope.known_symbols()])
+    return ExprProblem(
+        f"unknown name {sym.name!r} (compared with {_describe_t(other)}){hint}",
+        node.col,
+        sym.name,
+    )
+
+
+def check_expression(node: Expr, scope: Scope) -> Typed:
+    """Type-check ``node`` in ``scope`` and compile it.
+
+    Raises:
+        ExprProblem: naming the offending name and its column.
+    """
+    if isinstance(node, Lit):
+        t: Type = (
+            BOOL
+            if isinstance(node.value, bool)
+            else (INT if isinstance(node.value, int) else FLOAT)
+        )
+        return Typed(t, _const(node.value), const=node.value)
+    if isinstance(node, Name):
+        ref = scope.resolve(node)
+        if ref is None:
+            if len(node.parts) > 1:
+                raise _unknown(node, scope)
+            return Typed(SymbolType(node.text), _const(node.text), const=node.text)
+        is_float = isinstance(ref.type, FloatType)
+        return Typed(ref.type, _slot(ref.slot), frozenset({ref.slot}), is_float)
+    if isinstance(node, Unary):
+        inner = check_expression(node.operand, scope)
+        f = inner.fn
+        if node.op == "not":
+            inner = require_type(inner, BOOL, "the operand of 'not'", node.col, scope)
+            return Typed(BOOL, lambda m: not f(m), inner.reads, inner.reads_float)
+        if isinstance(inner.type, SymbolType):
+            raise _unknown(Name((inner.type.name,), node.col), scope)
+        if not _is_number(inner.type):
+            raise ExprProblem(f"'-' needs a number, not {_describe_t(inner.type)}", node.col)
+        return Typed(inner.type, lambda m: -f(m), inner.reads, inner.reads_float)  # type: ignore[operator]
+    if isinstance(node, InSet):
+        return _check_in(node, scope)
+    left = check_expression(node.left, scope)
+    right = check_expression(node.right, scope)
+    reads = left.reads | right.reads
+    rfloat = left.reads_float or right.reads_float
+    lf, rf = left.fn, right.fn
+    if node.op in ("and", "or"):
+        left = require_type(left, BOOL, f"the left side of '{node.op}'", node.col, scope)
+        right = require_type(right, BOOL, f"the right side of '{node.op}'", node.col, scope)
+        fn: Compiled = (
+            (lambda m: lf(m) and rf(m)) if node.op == "and" else (lambda m: lf(m) or rf(m))
+        )
+        return Typed(BOOL, fn, reads, rfloat)
+    if node.op in ("==", "!="):
+        return _compare_eq(node, left, right, scope)
+    for side in (left, right):
+        if isinstance(side.type, SymbolType):
+            raise _unknown(Name((side.type.name,), node.col), scope)
+        if not _is_number(side.type):
+            raise ExprProblem(f"'{node.op}' needs numbers, not {_describe_t(side.type)}", node.col)
+    if node.op in _ORDER:
+        cmp = _ORDER[node.op]
+        return Typed(BOOL, lambda m: cmp(lf(m), rf(m)), reads, rfloat)
+    arith = _ARITH[node.op]
+    both_int = isinstance(left.type, IntType) and isinstance(right.type, IntType)
+    result: Type = INT if both_int and node.op != "/" else FLOAT
+    return Typed(result, lambda m: arith(lf(m), rf(m)), reads, rfloat)
+
+
+def _check_in(node: InSet, scope: Scope) -> Typed:
+    operand = check_expression(node.operand, scope)
+    if isinstance(operand.type, SymbolType):
+        raise _unknown(Name((operand.type.name,), node.col), scope)
+    values: list[Value] = []
+    reads = operand.reads
+    for item in node.items:
+        typed = check_expression(item, scope)
+        if typed.const is None:
+            raise ExprProblem("the items of a set must be constants", node.col)
+        typed = require_type(typed, operand.type, "the left side of 'in'", node.col, scope)
+        assert typed.const is not None
+        values.append(typed.const)
+    members = frozenset(values)
+    f = operand.fn
+    fn: Compiled = (lambda m: f(m) not in members) if node.negated else (lambda m: f(m) in members)
+    return Typed(BOOL, fn, reads, operand.reads_float)

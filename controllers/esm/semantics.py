@@ -1,0 +1,70 @@
+"""The one step function shared by the engine and the checker: fire a composed step.
+
+``apply_step`` reads every assigned value in the pre-state (simultaneous assignment and
+distributed assignment ``r := m``), checks each bounded int against its range, then writes the
+values and the members' target states, and evaluates the step's commands (which therefore see
+the values the step assigned).  Nothing is written when a value is out of range or an
+expression fails (division by zero): the step does not happen and :class:`StepError` says why.
+"""
+
+from __future__ import annotations
+
+from collections.abc import MutableSequence
+
+from .commands import Command
+from .model import Step
+from .types import FloatType, IntType, Value
+
+__all__ = ["StepError", "apply_step"]
+
+
+class StepError(ValueError):
+    """A step could not fire: an assigned value left its range, or an expression failed."""
+
+    def __init__(self, step: Step, message: str) -> None:
+        super().__init__(f"{message} in {step.describe()}")
+        self.step = step
+        self.message = message
+
+
+def apply_step(
+    step: Step, mem: MutableSequence[Value], value: Value | None = None
+) -> list[Command]:
+    """Fire ``step`` on ``mem`` in place and return its commands.
+
+    Args:
+        step: an enabled step (the caller checked guards, timers and inputs).
+        mem: the network's memory, updated in place.
+        value: the consumed client value, for a ``client_value`` input.
+
+    Raises:
+        StepError: nothing was written.
+    """
+    writes = step.writes
+    try:
+        new = [w.fn(mem) for w in writes]
+    except ZeroDivisionError:
+        raise StepError(step, "division by zero") from None
+    for w, v in zip(writes, new, strict=True):
+        t = w.type
+        if (
+            isinstance(t, IntType)
+            and t.lo is not None
+            and t.hi is not None
+            and not (t.lo <= v <= t.hi)  # type: ignore[operator]
+        ):
+            raise StepError(step, f"{w.target} := {v} leaves its range {t.lo}..{t.hi}")
+    inp = step.input
+    if inp is not None and inp.kind == "client_value" and inp.slot is not None:
+        assert value is not None
+        mem[inp.slot] = float(value) if isinstance(inp.type, FloatType) else value
+    for w, v in zip(writes, new, strict=True):
+        mem[w.slot] = float(v) if isinstance(w.type, FloatType) else v
+    for slot, target in step.targets:
+        mem[slot] = target
+    if not step.commands:
+        return []
+    return [
+        Command(op.name, tuple(f(mem) for f in op.args), machine, step.id)
+        for machine, op in step.commands
+    ]

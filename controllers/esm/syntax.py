@@ -1,0 +1,502 @@
+"""The ESM text syntax: a tokenizer and recursive-descent parser (never ``eval``).
+
+Two things are written as text in a behaviour config:
+
+- **expressions** (guards, assigned values, messages, invariants)::
+
+      y_left == S and not busy        n + 1        mode in {walk, trot}
+
+- **transition lines**, the one-line form of a transition::
+
+      SOURCE -> TARGET [on TRIGGER] [when GUARD] [after DURATION] [priority N] [: OPS]
+      L2 -> L3 when y_left == S : c_right!lift
+      S -> T : c_left?lift, motion.play(step_left)
+      T -> S on finished(step_left)
+
+  where each of OPS (comma-separated) is ``c!expr`` (send), ``c?var`` / ``c?CONST`` (receive),
+  ``var := expr`` (assignment; all assignments of a transition are simultaneous) or
+  ``ns.verb(args)`` (a command to the environment, e.g. ``torque.off()``).
+
+The parser builds a small syntax tree; :mod:`motiond.controllers.esm.expr` type-checks it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = [
+    "Assign",
+    "Binary",
+    "Call",
+    "Expr",
+    "FactTrigger",
+    "InSet",
+    "LabelTrigger",
+    "Lit",
+    "Name",
+    "Op",
+    "Receive",
+    "Send",
+    "SyntaxProblem",
+    "Token",
+    "TransitionSyntax",
+    "Trigger",
+    "Unary",
+    "parse_expression",
+    "parse_ops",
+    "parse_transition_line",
+    "parse_trigger",
+    "tokenize",
+]
+
+KEYWORDS = frozenset({"and", "or", "not", "in", "true", "false", "on", "when", "after", "priority"})
+FACT_KINDS = ("finished", "failed", "fault")
+
+
+class SyntaxProblem(ValueError):
+    """A text does not parse; ``column`` is 1-based within the text."""
+
+    def __init__(self, message: str, column: int) -> None:
+        super().__init__(message)
+        self.message = message
+        self.column = column
+
+
+@dataclass(frozen=True)
+class Token:
+    """One token: ``kind`` is NAME, NUM, OP or END; ``col`` is 1-based."""
+
+    kind: str
+    text: str
+    col: int
+
+
+_OPERATORS = ("->", ":=", "==", "!=", "<=", ">=", "<", ">", "+", "-", "*", "/", "(", ")")
+_OPERATORS += (",", "{", "}", "!", "?", ":", ".", ";")
+_UNICODE = {"→": "->", "≠": "!=", "≤": "<=", "≥": ">=", "×": "*", "÷": "/", "¬": "not"}
+_UNICODE |= {"∧": "and", "∨": "or", "∈": "in"}
+
+
+def tokenize(text: str) -> list[Token]:
+    """Split ``text`` into tokens; raise :class:`SyntaxProblem` on a stray character."""
+    tokens: list[Token] = []
+    i, n = 0, len(text)
+    while i < n:
+        ch = text[i]
+        if ch.isspace():
+            i += 1
+            continue
+        col = i + 1
+        if ch in _UNICODE:
+            word = _UNICODE[ch]
+            tokens.append(Token("NAME" if word.isalpha() else "OP", word, col))
+            i += 1
+            continue
+        if ch.isalpha() or ch == "_":
+            j = i + 1
+            while j < n and (text[j].isalnum() or text[j] == "_"):
+                j += 1
+            tokens.append(Token("NAME", text[i:j], col))
+            i = j
+            continue
+        if ch.isdigit() or (ch == "." and i + 1 < n and text[i + 1].isdigit()):
+            j = i
+            while j < n and text[j].isdigit():
+                j += 1
+            if j < n and text[j] == "." and j + 1 < n and text[j + 1].isdigit():
+                j += 1
+                while j < n and text[j].isdigit():
+                    j += 1
+            if (
+                j < n
+                and text[j] in "eE"
+                and j + 1 < n
+                and (text[j + 1].isdigit() or text[j + 1] in "+-")
+            ):
+                k = j + 1 + (text[j + 1] in "+-")
+                if k < n and text[k].isdigit():
+                    j = k
+                    while j < n and text[j].isdigit():
+                        j += 1
+            tokens.append(Token("NUM", text[i:j], col))
+            i = j
+            continue
+        for op in _OPERATORS:
+            if text.startswith(op, i):
+                tokens.append(Token("OP", op, col))
+                i += len(op)
+                break
+        else:
+            raise SyntaxProblem(f"unexpected character {ch!r}", col)
+    tokens.append(Token("END", "", n + 1))
+    return tokens
+
+
+# ---------------------------------------------------------------- syntax tree
+
+
+@dataclass(frozen=True)
+class Lit:
+    """A literal: a number or ``true``/``false``."""
+
+    value: bool | int | float
+    col: int
+
+
+@dataclass(frozen=True)
+class Name:
+    """A name (``y_left``, ``S``) or a dotted name (``controller.y_left``)."""
+
+    parts: tuple[str, ...]
+    col: int
+
+    @property
+    def text(self) -> str:
+        """The name as written."""
+        return ".".join(self.parts)
+
+
+@dataclass(frozen=True)
+class Unary:
+    """``not e`` or ``-e``."""
+
+    op: str
+    operand: Expr
+    col: int
+
+
+@dataclass(frozen=True)
+class Binary:
+    """``l op r`` for and/or, comparisons and arithmetic."""
+
+    op: str
+    left: Expr
+    right: Expr
+    col: int
+
+
+@dataclass(frozen=True)
+class InSet:
+    """``e in {a, b}`` (or ``not in``)."""
+
+    operand: Expr
+    items: tuple[Expr, ...]
+    negated: bool
+    col: int
+
+
+Expr = Lit | Name | Unary | Binary | InSet
+
+
+@dataclass(frozen=True)
+class Send:
+    """``channel!message``."""
+
+    channel: str
+    message: Expr
+    col: int
+
+
+@dataclass(frozen=True)
+class Receive:
+    """``channel?target``: a variable (distributed assignment) or a constant (match)."""
+
+    channel: str
+    target: Expr
+    col: int
+
+
+@dataclass(frozen=True)
+class Assign:
+    """``var := expr``."""
+
+    var: str
+    value: Expr
+    col: int
+
+
+@dataclass(frozen=True)
+class Call:
+    """``ns.verb(args)``: a command to the environment."""
+
+    name: str
+    args: tuple[Expr, ...]
+    col: int
+
+
+Op = Send | Receive | Assign | Call
+
+
+@dataclass(frozen=True)
+class LabelTrigger:
+    """``on label``: a local event, an event shared between machines, or a client event."""
+
+    label: str
+    col: int
+
+
+@dataclass(frozen=True)
+class FactTrigger:
+    """``on finished(m)``, ``on failed(m)``, ``on fault``, ``on fault(joint[, kind])``."""
+
+    kind: str
+    args: tuple[str, ...]
+    col: int
+
+
+Trigger = LabelTrigger | FactTrigger
+
+
+@dataclass(frozen=True)
+class TransitionSyntax:
+    """One transition as written (the one-line and the long form parse to this)."""
+
+    source: str
+    target: str
+    trigger: Trigger | None
+    guard: Expr | None
+    after: str | None
+    priority: int
+    ops: tuple[Op, ...]
+
+
+# ---------------------------------------------------------------- parser
+
+
+class _Parser:
+    def __init__(self, text: str) -> None:
+        self.tokens = tokenize(text)
+        self.pos = 0
+
+    @property
+    def tok(self) -> Token:
+        return self.tokens[self.pos]
+
+    def advance(self) -> Token:
+        tok = self.tokens[self.pos]
+        self.pos += 1
+        return tok
+
+    def at(self, kind: str, text: str | None = None) -> bool:
+        tok = self.tok
+        return tok.kind == kind and (text is None or tok.text == text)
+
+    def accept(self, kind: str, text: str | None = None) -> Token | None:
+        if self.at(kind, text):
+            return self.advance()
+        return None
+
+    def expect(self, kind: str, text: str | None, what: str) -> Token:
+        tok = self.accept(kind, text)
+        if tok is None:
+            raise SyntaxProblem(f"expected {what}, found {self.found()}", self.tok.col)
+        return tok
+
+    def found(self) -> str:
+        tok = self.tok
+        return "the end of the text" if tok.kind == "END" else repr(tok.text)
+
+    def name(self, what: str) -> Token:
+        tok = self.tok
+        if tok.kind != "NAME" or tok.text in KEYWORDS:
+            raise SyntaxProblem(f"expected {what}, found {self.found()}", tok.col)
+        return self.advance()
+
+    def end(self) -> None:
+        if not self.at("END"):
+            raise SyntaxProblem(f"unexpected {self.found()}", self.tok.col)
+
+    # expressions
+    def expr(self) -> Expr:
+        left = self.conj()
+        while (tok := self.accept("NAME", "or")) is not None:
+            left = Binary("or", left, self.conj(), tok.col)
+        return left
+
+    def conj(self) -> Expr:
+        left = self.neg()
+        while (tok := self.accept("NAME", "and")) is not None:
+            left = Binary("and", left, self.neg(), tok.col)
+        return left
+
+    def neg(self) -> Expr:
+        tok = self.accept("NAME", "not")
+        if tok is not None:
+            return Unary("not", self.neg(), tok.col)
+        return self.comparison()
+
+    def comparison(self) -> Expr:
+        left = self.sum()
+        tok = self.tok
+        if tok.kind == "OP" and tok.text in ("==", "!=", "<", "<=", ">", ">="):
+            self.advance()
+            return Binary(tok.text, left, self.sum(), tok.col)
+        negated = False
+        if self.at("NAME", "not") and self.tokens[self.pos + 1].text == "in":
+            self.advance()
+            negated = True
+        tok = self.tok
+        if self.accept("NAME", "in"):
+            self.expect("OP", "{", "'{' to start a set, e.g. mode in {walk, trot}")
+            items = [self.sum()]
+            while self.accept("OP", ","):
+                items.append(self.sum())
+            self.expect("OP", "}", "'}' to close the set")
+            return InSet(left, tuple(items), negated, tok.col)
+        return left
+
+    def sum(self) -> Expr:
+        left = self.term()
+        while self.tok.kind == "OP" and self.tok.text in ("+", "-"):
+            tok = self.advance()
+            left = Binary(tok.text, left, self.term(), tok.col)
+        return left
+
+    def term(self) -> Expr:
+        left = self.unary()
+        while self.tok.kind == "OP" and self.tok.text in ("*", "/"):
+            tok = self.advance()
+            left = Binary(tok.text, left, self.unary(), tok.col)
+        return left
+
+    def unary(self) -> Expr:
+        tok = self.accept("OP", "-")
+        if tok is not None:
+            return Unary("-", self.unary(), tok.col)
+        return self.atom()
+
+    def atom(self) -> Expr:
+        tok = self.tok
+        if tok.kind == "NUM":
+            self.advance()
+            text = tok.text
+            value: int | float = float(text) if any(c in text for c in ".eE") else int(text)
+            return Lit(value, tok.col)
+        if tok.kind == "NAME" and tok.text in ("true", "false"):
+            self.advance()
+            return Lit(tok.text == "true", tok.col)
+        if self.accept("OP", "("):
+            inner = self.expr()
+            self.expect("OP", ")", "')'")
+            return inner
+        if tok.kind == "NAME" and tok.text not in KEYWORDS:
+            self.advance()
+            parts = [tok.text]
+            while self.at("OP", ".") and self.tokens[self.pos + 1].kind == "NAME":
+                self.advance()
+                parts.append(self.advance().text)
+            return Name(tuple(parts), tok.col)
+        raise SyntaxProblem(f"expected a value or a name, found {self.found()}", tok.col)
+
+    # triggers and operations
+    def trigger(self) -> Trigger:
+        tok = self.name("an event after 'on'")
+        if tok.text in FACT_KINDS:
+            args: list[str] = []
+            if self.accept("OP", "("):
+                args.append(self.name(f"a name inside {tok.text}(...)").text)
+                while self.accept("OP", ","):
+                    args.append(self.name(f"a name inside {tok.text}(...)").text)
+                self.expect("OP", ")", "')'")
+            if tok.text != "fault" and len(args) != 1:
+                raise SyntaxProblem(
+                    f"{tok.text}(...) takes the motion's name, e.g. {tok.text}(hop)", tok.col
+                )
+            if tok.text == "fault" and len(args) > 2:
+                raise SyntaxProblem("fault(...) takes a joint and optionally a kind", tok.col)
+            return FactTrigger(tok.text, tuple(args), tok.col)
+        return LabelTrigger(tok.text, tok.col)
+
+    def op(self) -> Op:
+        first = self.name("an operation (c!m, c?r, var := expr, or ns.verb(...))")
+        if self.accept("OP", "!"):
+            return Send(first.text, self.expr(), first.col)
+        if self.accept("OP", "?"):
+            return Receive(first.text, self.unary(), first.col)
+        if self.accept("OP", ":="):
+            return Assign(first.text, self.expr(), first.col)
+        if self.at("OP", "."):
+            parts = [first.text]
+            while self.accept("OP", "."):
+                parts.append(self.name("a command name after '.'").text)
+            self.expect("OP", "(", "'(' after the command name")
+            args: list[Expr] = []
+            if not self.at("OP", ")"):
+                args.append(self.expr())
+                while self.accept("OP", ","):
+                    args.append(self.expr())
+            self.expect("OP", ")", "')' to close the command")
+            return Call(".".join(parts), tuple(args), first.col)
+        raise SyntaxProblem(
+            f"expected '!', '?', ':=' or '.verb(...)' after {first.text!r}, found {self.found()}",
+            self.tok.col,
+        )
+
+    def ops(self) -> list[Op]:
+        out = [self.op()]
+        while self.accept("OP", ",") or self.accept("OP", ";"):
+            out.append(self.op())
+        return out
+
+    def transition(self) -> TransitionSyntax:
+        source = self.name("the source state").text
+        self.expect("OP", "->", "'->' between the source and the target state")
+        target = self.name("the target state").text
+        trigger: Trigger | None = None
+        guard: Expr | None = None
+        after: str | None = None
+        priority = 0
+        seen: set[str] = set()
+        while self.tok.kind == "NAME" and self.tok.text in ("on", "when", "after", "priority"):
+            word = self.advance()
+            if word.text in seen:
+                raise SyntaxProblem(f"{word.text!r} is given twice", word.col)
+            seen.add(word.text)
+            if word.text == "on":
+                trigger = self.trigger()
+            elif word.text == "when":
+                guard = self.expr()
+            elif word.text == "after":
+                num = self.expect("NUM", None, "a duration after 'after', e.g. 0.5s")
+                unit = self.accept("NAME")
+                after = num.text + (unit.text if unit else "")
+            else:
+                neg = self.accept("OP", "-")
+                num = self.expect("NUM", None, "an integer after 'priority'")
+                if not num.text.isdigit():
+                    raise SyntaxProblem("a priority is an integer", num.col)
+                priority = -int(num.text) if neg else int(num.text)
+        ops: list[Op] = []
+        if self.accept("OP", ":"):
+            ops = self.ops()
+        self.end()
+        return TransitionSyntax(source, target, trigger, guard, after, priority, tuple(ops))
+
+
+def parse_expression(text: str) -> Expr:
+    """Parse a whole expression."""
+    parser = _Parser(text)
+    expr = parser.expr()
+    parser.end()
+    return expr
+
+
+def parse_ops(text: str) -> list[Op]:
+    """Parse a comma-separated list of operations."""
+    parser = _Parser(text)
+    ops = parser.ops()
+    parser.end()
+    return ops
+
+
+def parse_trigger(text: str) -> Trigger:
+    """Parse what follows ``on``."""
+    parser = _Parser(text)
+    trig = parser.trigger()
+    parser.end()
+    return trig
+
+
+def parse_transition_line(text: str) -> TransitionSyntax:
+    """Parse the one-line form ``SOURCE -> TARGET [on …] [when …] [after …] [: ops]``."""
+    return _Parser(text).transition()
