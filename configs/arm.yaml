@@ -1,0 +1,65 @@
+# The Motoman L-3 geometry of the thesis (§10.3): five revolute joints (waist, shoulder, elbow,
+# wrist pitch, wrist roll) plus a gripper, on Feetech STS3215 servos like an SO-101 arm.
+# No hardware: motiond --config arm --sim
+name: arm
+description: 5-DOF Motoman L-3 geometry + gripper on 6 STS3215 (SO-101 style)
+loop:
+  rate: 200 Hz
+  status_rate: 5 Hz
+  telemetry_rate: 50 Hz
+buses:
+  main:
+    backend: feetech
+    port: /dev/ttyACM0
+    baud: 1000000
+    latency: 1 ms
+    timeout: 4 ms
+servos:
+  waist: {id: 1, model: STS3215}
+  shoulder: {id: 2, model: STS3215}
+  elbow: {id: 3, model: STS3215}
+  wrist_pitch: {id: 4, model: STS3215}
+  wrist_roll: {id: 5, model: STS3215}
+  gripper: {id: 6, model: STS3215}
+joints:
+  waist:
+    servo: waist
+    limits: {min: -160 deg, max: 160 deg, velocity: 180 deg/s, acceleration: 720 deg/s^2, torque: 2.0 Nm}
+    margin: 5 deg
+  shoulder:
+    servo: shoulder
+    limits: {min: -100 deg, max: 100 deg, velocity: 150 deg/s, acceleration: 600 deg/s^2, torque: 2.5 Nm}
+    margin: 5 deg
+  elbow:
+    servo: elbow
+    direction: -1
+    limits: {min: -100 deg, max: 100 deg, velocity: 150 deg/s, acceleration: 600 deg/s^2, torque: 2.5 Nm}
+    margin: 5 deg
+  wrist_pitch:
+    servo: wrist_pitch
+    limits: {min: -100 deg, max: 100 deg, velocity: 240 deg/s, acceleration: 1200 deg/s^2, torque: 1.5 Nm}
+    margin: 5 deg
+  wrist_roll:
+    servo: wrist_roll
+    limits: {min: -170 deg, max: 170 deg, velocity: 300 deg/s, acceleration: 1500 deg/s^2, torque: 1.0 Nm}
+    margin: 5 deg
+  gripper:
+    servo: gripper
+    limits: {min: -10 deg, max: 100 deg, velocity: 200 deg/s, acceleration: 1000 deg/s^2, torque: 0.8 Nm}
+    margin: 2 deg
+safety:
+  temperature: {derate: 60 C, shutdown: 70 C}
+  voltage: {derate_below: 6.5 V, shutdown_below: 5.5 V, shutdown_above: 8.6 V}
+  derate_floor: 0.3
+  stale_after: 25 ms
+  reboot: {attempts: 2, window: 10 s, settle: 100 ms}
+shutdown:
+  park: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}
+  park_duration: 2.5 s
+  then: torque_off
+  timeout: 5 s
+watchdog:
+  bus_watchdog: 0 ms   # STS3215 has no bus watchdog: a killed daemon leaves the last goal held
+  port_retry: 500 ms
+api:
+  socket: /run/motiond/arm.sock

@@ -1,0 +1,135 @@
+# The five-fingered hand of the thesis (§10.6): four revolute joints per finger (ab/adduction,
+# then three flexions; the thumb's base placement is rotated in the kinematic model), driven by
+# 20 Dynamixel XC330-M288 servos on one bus.  No hardware: motiond --config hand --sim
+name: hand
+description: 5 fingers x 4 joints on 20 XC330-M288
+loop:
+  rate: 100 Hz
+  status_rate: 2 Hz
+  telemetry_rate: 25 Hz
+buses:
+  main:
+    backend: dynamixel
+    port: /dev/ttyUSB0
+    baud: 1000000
+    protocol: 2.0
+    latency: 1 ms
+    timeout: 6 ms
+servos:
+  thumb_abduction: {id: 1, model: XC330-M288}
+  thumb_proximal: {id: 2, model: XC330-M288}
+  thumb_middle: {id: 3, model: XC330-M288}
+  thumb_distal: {id: 4, model: XC330-M288}
+  index_abduction: {id: 5, model: XC330-M288}
+  index_proximal: {id: 6, model: XC330-M288}
+  index_middle: {id: 7, model: XC330-M288}
+  index_distal: {id: 8, model: XC330-M288}
+  middle_abduction: {id: 9, model: XC330-M288}
+  middle_proximal: {id: 10, model: XC330-M288}
+  middle_middle: {id: 11, model: XC330-M288}
+  middle_distal: {id: 12, model: XC330-M288}
+  ring_abduction: {id: 13, model: XC330-M288}
+  ring_proximal: {id: 14, model: XC330-M288}
+  ring_middle: {id: 15, model: XC330-M288}
+  ring_distal: {id: 16, model: XC330-M288}
+  little_abduction: {id: 17, model: XC330-M288}
+  little_proximal: {id: 18, model: XC330-M288}
+  little_middle: {id: 19, model: XC330-M288}
+  little_distal: {id: 20, model: XC330-M288}
+joints:
+  thumb_abduction:
+    servo: thumb_abduction
+    limits: {min: -10 deg, max: 90 deg, velocity: 300 deg/s, acceleration: 3000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  thumb_proximal:
+    servo: thumb_proximal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  thumb_middle:
+    servo: thumb_middle
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  thumb_distal:
+    servo: thumb_distal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  index_abduction:
+    servo: index_abduction
+    limits: {min: -25 deg, max: 25 deg, velocity: 300 deg/s, acceleration: 3000 deg/s^2, torque: 0.5 Nm}
+    margin: 2 deg
+  index_proximal:
+    servo: index_proximal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  index_middle:
+    servo: index_middle
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  index_distal:
+    servo: index_distal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  middle_abduction:
+    servo: middle_abduction
+    limits: {min: -25 deg, max: 25 deg, velocity: 300 deg/s, acceleration: 3000 deg/s^2, torque: 0.5 Nm}
+    margin: 2 deg
+  middle_proximal:
+    servo: middle_proximal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  middle_middle:
+    servo: middle_middle
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  middle_distal:
+    servo: middle_distal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  ring_abduction:
+    servo: ring_abduction
+    limits: {min: -25 deg, max: 25 deg, velocity: 300 deg/s, acceleration: 3000 deg/s^2, torque: 0.5 Nm}
+    margin: 2 deg
+  ring_proximal:
+    servo: ring_proximal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  ring_middle:
+    servo: ring_middle
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  ring_distal:
+    servo: ring_distal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  little_abduction:
+    servo: little_abduction
+    limits: {min: -25 deg, max: 25 deg, velocity: 300 deg/s, acceleration: 3000 deg/s^2, torque: 0.5 Nm}
+    margin: 2 deg
+  little_proximal:
+    servo: little_proximal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  little_middle:
+    servo: little_middle
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+  little_distal:
+    servo: little_distal
+    limits: {min: -5 deg, max: 95 deg, velocity: 400 deg/s, acceleration: 4000 deg/s^2, torque: 0.6 Nm}
+    margin: 2 deg
+safety:
+  temperature: {derate: 60 C, shutdown: 70 C}
+  voltage: {derate_below: 4.5 V, shutdown_below: 3.5 V, shutdown_above: 6.2 V}
+  derate_floor: 0.3
+  stale_after: 50 ms
+  reboot: {attempts: 2, window: 10 s, settle: 100 ms}
+shutdown:
+  park: {thumb_abduction: 0 deg, thumb_proximal: 10 deg, thumb_middle: 10 deg, thumb_distal: 10 deg, index_abduction: 0 deg, index_proximal: 10 deg, index_middle: 10 deg, index_distal: 10 deg, middle_abduction: 0 deg, middle_proximal: 10 deg, middle_middle: 10 deg, middle_distal: 10 deg, ring_abduction: 0 deg, ring_proximal: 10 deg, ring_middle: 10 deg, ring_distal: 10 deg, little_abduction: 0 deg, little_proximal: 10 deg, little_middle: 10 deg, little_distal: 10 deg}
+  park_duration: 1.5 s
+  then: torque_off
+  timeout: 4 s
+watchdog:
+  bus_watchdog: 100 ms
+  port_retry: 500 ms
+api:
+  socket: /run/motiond/hand.sock

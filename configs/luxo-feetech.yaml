@@ -1,0 +1,66 @@
+# Luxo, the thesis' desk lamp (§10.4), on Feetech STS3215 servos (one serial adapter, e.g. the
+# Waveshare/Feetech URT-1): base yaw, shoulder, elbow and head, plus the three virtual base
+# translations (no servo).  No hardware: motiond --config luxo-feetech --sim
+name: luxo-feetech
+description: Luxo desk lamp — 4 STS3215 + 3 virtual base translations
+loop:
+  rate: 200 Hz
+  status_rate: 5 Hz
+  telemetry_rate: 50 Hz
+buses:
+  main:
+    backend: feetech
+    port: /dev/ttyUSB0        # better: /dev/motiond-luxo from the udev rules in docs/
+    baud: 1000000
+    latency: 1 ms
+    timeout: 4 ms
+servos:
+  base_yaw: {id: 1, model: STS3215}
+  shoulder: {id: 2, model: STS3215}
+  elbow: {id: 3, model: STS3215}
+  head: {id: 4, model: STS3215}
+joints:
+  base_yaw:
+    servo: base_yaw
+    offset: 0 deg
+    direction: 1
+    limits: {min: -150 deg, max: 150 deg, velocity: 360 deg/s, acceleration: 2000 deg/s^2, torque: 1.2 Nm}
+    margin: 5 deg
+  shoulder:
+    servo: shoulder
+    limits: {min: -90 deg, max: 90 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 1.4 Nm}
+    margin: 5 deg
+  elbow:
+    servo: elbow
+    direction: -1
+    limits: {min: -120 deg, max: 120 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 1.4 Nm}
+    margin: 5 deg
+  head:
+    servo: head
+    limits: {min: -100 deg, max: 100 deg, velocity: 400 deg/s, acceleration: 3000 deg/s^2, torque: 0.9 Nm}
+    margin: 5 deg
+  base_x:
+    kind: prismatic
+    limits: {min: -1 m, max: 1 m, velocity: 1 m/s, acceleration: 20, force: 50}
+  base_y:
+    kind: prismatic
+    limits: {min: -1 m, max: 1 m, velocity: 1 m/s, acceleration: 20, force: 50}
+  base_z:
+    kind: prismatic
+    limits: {min: 0 m, max: 0.3 m, velocity: 2 m/s, acceleration: 20, force: 50}
+safety:
+  temperature: {derate: 60 C, shutdown: 70 C}
+  voltage: {derate_below: 6.5 V, shutdown_below: 5.5 V, shutdown_above: 8.6 V}
+  derate_floor: 0.3
+  stale_after: 25 ms
+  reboot: {attempts: 2, window: 10 s, settle: 100 ms}
+shutdown:
+  park: {base_yaw: 0 deg, shoulder: -30 deg, elbow: 60 deg, head: -30 deg}
+  park_duration: 1.5 s
+  then: torque_off
+  timeout: 4 s
+watchdog:
+  bus_watchdog: 0 ms        # STS3215 has no bus watchdog: SIGKILL leaves the last goal held
+  port_retry: 500 ms
+api:
+  socket: /run/motiond/luxo.sock

@@ -1,0 +1,658 @@
+"""One control tick: read → events → behaviour → motions → feedforward → safety → write → publish.
+
+:class:`ControlLoop` owns the rig while the daemon runs.  It is driven from outside, one
+:meth:`ControlLoop.tick` per release of the :class:`~motiond.daemon.scheduler.TickScheduler`,
+so tests step it in virtual time and the runner drives it in real time with the same code.
+
+Per-joint states (``JointStatus``) and their reactions:
+
+* ``ok`` — follows its reference.
+* ``stale`` — its data is older than ``safety.stale_after``: its motion is cancelled and it
+  holds its last command; it returns to ``ok`` by itself when fresh data arrives.
+* ``rebooting`` — its servo reported a hardware error: rebooted, then re-armed at its present
+  pose after ``safety.reboot_settle``; more than ``safety.reboot_attempts`` reboots within
+  ``safety.reboot_window`` → ``disabled``.
+* ``disabled`` — torque off, excluded from commands, a ``fault`` event; only ``Reset`` re-arms.
+* ``lost`` — its bus's port is gone: the loop retries every ``watchdog.port_retry`` and re-arms
+  the joints at their present pose when the bus is back (meanwhile the servos' Bus Watchdog
+  stops them).
+* ``off`` — torque off on request (``Torque(False)``, e-stop with ``then: torque_off``).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from motiond.controllers.motion.base import JointLimits as MotionLimits
+from motiond.controllers.motion.base import Motion, MotionError
+from motiond.controllers.motion.goto import minimum_jerk_goto, quintic_goto
+from motiond.daemon.bus_io import BusGroup
+from motiond.daemon.hardware import BusLost
+from motiond.daemon.rig_config import JointConfig, RigConfig
+from motiond.daemon.safety import JointArrays, derating, shape_commands
+from motiond.daemon.scheduler import Release
+from motiond.daemon.service import (
+    ClipPlay,
+    Command,
+    CommandOutcome,
+    EStop,
+    Goto,
+    Pose,
+    Reset,
+    SendEvent,
+    Stop,
+    Torque,
+)
+from motiond.daemon.timing import TimingStats
+
+__all__ = ["ControlLoop", "JointStatus", "LoopEvent", "LoopState"]
+
+log = logging.getLogger("motiond.loop")
+FloatArray = npt.NDArray[np.float64]
+
+
+class JointStatus(enum.IntEnum):
+    """A joint's health as the loop tracks it (see the module docstring)."""
+
+    OK = 0
+    STALE = 1
+    REBOOTING = 2
+    DISABLED = 3
+    LOST = 4
+    OFF = 5
+
+
+class LoopState(str, enum.Enum):
+    """The loop's phase."""
+
+    RUNNING = "running"
+    ESTOP = "estop"
+    PARKING = "parking"
+    STOPPED = "stopped"
+
+
+@dataclass(frozen=True)
+class LoopEvent:
+    """An event the loop raises for the behaviour network and the event log.
+
+    Attributes:
+        kind: ``motion`` (finished/failed/cancelled), ``fault``, ``fault_cleared``, ``state``.
+        data: details (joint, servo id, fault kind, message, …).
+    """
+
+    kind: str
+    data: Mapping[str, Any]
+
+
+@dataclass
+class _Active:
+    motion: Motion
+    idx: npt.NDArray[np.intp]
+    start: float
+    label: str
+
+
+@dataclass
+class _Health:
+    reboots: list[float] = field(default_factory=list)
+    rearm_at: float = math.inf
+
+
+class ControlLoop:
+    """The control loop of one rig.
+
+    Args:
+        rig: the validated config.
+        buses: the rig's buses, opened, verified, configured and armed (see
+            :mod:`motiond.daemon.startup`).
+        now: the monotonic clock [s] (stage timings).
+        log_event: appends to the event log (``tick, time, kind, data``); default: drop.
+    """
+
+    def __init__(
+        self,
+        rig: RigConfig,
+        buses: BusGroup,
+        now: Callable[[], float],
+        log_event: Callable[[int, float, str, Mapping[str, Any]], int] | None = None,
+    ) -> None:
+        self.rig = rig
+        self.buses = buses
+        self._now = now
+        self._log_event = log_event or (lambda tick, t, kind, data: 0)
+        self.joints: tuple[JointConfig, ...] = rig.actuated()
+        self.names = tuple(j.name for j in self.joints)
+        self._index = {n: i for i, n in enumerate(self.names)}
+        n = len(self.joints)
+        self.limits = JointArrays(self.joints)
+        self._motion_limits = MotionLimits.build(
+            self.names,
+            self.limits.lower,
+            self.limits.upper,
+            self.limits.velocity,
+            self.limits.acceleration,
+        )
+        self.dt = rig.loop.period
+        self.q = np.zeros(n)
+        self.qd = np.zeros(n)
+        self.effort = np.zeros(n)
+        self.age = np.zeros(n)
+        self.temperature = np.full(n, np.nan)
+        self.voltage = np.full(n, np.nan)
+        self.hardware_error = np.zeros(n, dtype=np.int64)
+        self.hold = np.zeros(n)
+        self.ref = np.zeros(n)
+        self.ref_v = np.zeros(n)
+        self.ref_a = np.zeros(n)
+        self.feedforward = np.zeros(n)
+        self.command = np.zeros(n)
+        self.command_prev = np.zeros(n)
+        self.command_effort = np.zeros(n)
+        self.derate = np.ones(n)
+        self.status = np.zeros(n, dtype=np.int64)
+        self._health = [_Health() for _ in range(n)]
+        self._active: list[_Active] = []
+        self.state = LoopState.RUNNING
+        self.stop_reason = ""
+        self._shutdown_deadline = math.inf
+        self.tick_count = 0
+        self.time = 0.0
+        self.timing = TimingStats(self.dt)
+        self._timing_dict: dict[str, Any] = self.timing.summary().as_dict()
+        self._status_every = max(1, round(rig.loop.rate / rig.loop.status_rate))
+        self._publish_every = max(1, round(rig.loop.rate / rig.loop.telemetry_rate))
+        self._timing_every = max(1, round(rig.loop.rate / 2.0))
+        self._retry_at = math.inf
+        self._force_slow = True
+        self.events: list[LoopEvent] = []
+        self.publish: Callable[[dict[str, Any]], None] = lambda snap: None
+        self.take_commands: Callable[[], Sequence[tuple[Command, Future[CommandOutcome]]]] = tuple
+        self.feedforward_model: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], None]
+        self.feedforward_model = lambda q, qd, qdd, out: None
+
+    # --- start -----------------------------------------------------------------------------------
+
+    def arm_from_present(self, t: float) -> None:
+        """Take the present pose as hold, reference and last command (goal := present)."""
+        self.buses.read(t, slow=True)
+        self._update_state(t)
+        np.copyto(self.hold, self.q)
+        np.copyto(self.ref, self.q)
+        np.copyto(self.command_prev, self.q)
+        np.copyto(self.command, self.q)
+        self.time = t
+
+    # --- one tick --------------------------------------------------------------------------------
+
+    def tick(self, release: Release) -> None:
+        """Run one tick released at ``release`` (see the module docstring)."""
+        t = release.actual
+        self.time = t
+        t0 = self._now()
+        slow = self._force_slow or self.tick_count % self._status_every == 0
+        self._force_slow = False
+        lost = self.buses.read(t, slow)
+        t1 = self._now()
+        for b in lost:
+            self._bus_lost(b, t)
+        self._update_state(t)
+        self._faults(t)
+        self._commands(t)
+        self._motions(t)
+        self.feedforward_model(self.ref, self.ref_v, self.ref_a, self.feedforward)
+        self._safety(t)
+        t2 = self._now()
+        for b in self.buses.write(self.command, self.command_effort, self.status):
+            self._bus_lost(b, t)
+        t3 = self._now()
+        self._retry_lost(t)
+        self._shutdown_progress(t)
+        if self.tick_count % self._timing_every == 0:
+            self._timing_dict = self.timing.summary().as_dict()
+        if self.tick_count % self._publish_every == 0 or self.state is LoopState.STOPPED:
+            self.publish(self.snapshot())
+        self.events.clear()
+        t4 = self._now()
+        self.timing.record(
+            release.scheduled, release.lateness, t1 - t0, t2 - t1, t3 - t2, t4 - t0, release.missed
+        )
+        self.tick_count += 1
+
+    # --- stages ----------------------------------------------------------------------------------
+
+    def _update_state(self, t: float) -> None:
+        self.buses.gather(self.q, self.qd, self.effort, self.age, t)
+        self.buses.gather_status(self.temperature, self.voltage, self.hardware_error)
+        # servo → joint: q = dir·(θ − offset)/gear; velocity and effort likewise.
+        lim = self.limits
+        self.q -= lim.offset
+        self.q *= lim.direction
+        self.q /= lim.gear
+        self.qd *= lim.direction
+        self.qd /= lim.gear
+        self.effort *= lim.direction
+        self.effort *= lim.gear
+
+    def _faults(self, t: float) -> None:
+        safety = self.rig.safety
+        for i in range(len(self.joints)):
+            s = self.status[i]
+            if s == JointStatus.LOST or s == JointStatus.DISABLED:
+                continue
+            if s == JointStatus.REBOOTING:
+                if t >= self._health[i].rearm_at:
+                    self._after_reboot(i, t)
+                continue
+            if self.hardware_error[i] != 0:
+                self._hardware_error(i, t)
+                continue
+            if self.temperature[i] >= safety.temperature_shutdown:
+                self._disable(i, t, "overheating", f"{self.temperature[i]:.0f} °C")
+                continue
+            stale = self.age[i] > safety.stale_after
+            if s == JointStatus.OK and stale:
+                self.status[i] = JointStatus.STALE
+                self._cancel_on(np.array([i]), t, f"stale data on {self.names[i]}")
+                self.hold[i] = self.command_prev[i]
+                self._fault(t, self.names[i], "stale", f"no fresh data for {self.age[i]:.3f} s")
+            elif s == JointStatus.STALE and not stale:
+                self.status[i] = JointStatus.OK
+                self.hold[i] = self.command_prev[i]
+                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
+        v = self.voltage
+        out_of_range = np.any(v <= safety.voltage_low_shutdown) or np.any(
+            v >= safety.voltage_high_shutdown
+        )
+        if out_of_range and self.state in (LoopState.RUNNING, LoopState.PARKING):
+            low = bool(np.any(v <= safety.voltage_low_shutdown))
+            worst = float(np.nanmin(v)) if low else float(np.nanmax(v))
+            self._fault(t, "", "voltage", f"input voltage {worst:.2f} V out of range")
+            self._estop(t, "voltage")
+
+    def _hardware_error(self, i: int, t: float) -> None:
+        safety = self.rig.safety
+        h = self._health[i]
+        h.reboots = [r for r in h.reboots if t - r < safety.reboot_window]
+        bits = int(self.hardware_error[i])
+        self._cancel_on(np.array([i]), t, f"hardware error on {self.names[i]}")
+        if len(h.reboots) >= safety.reboot_attempts:
+            self._disable(
+                i, t, "hardware_error", f"error bits 0x{bits:02x} after {len(h.reboots)} reboot(s)"
+            )
+            return
+        h.reboots.append(t)
+        self._fault(t, self.names[i], "hardware_error", f"error bits 0x{bits:02x}; rebooting")
+        self.status[i] = JointStatus.REBOOTING
+        h.rearm_at = t + safety.reboot_settle
+        self.buses.reboot(i)
+        self._force_slow = True
+
+    def _after_reboot(self, i: int, t: float) -> None:
+        if self.hardware_error[i] != 0 or self.age[i] > self.rig.safety.stale_after:
+            self.status[i] = JointStatus.OK  # re-enter the budget check next tick
+            self.hardware_error[i] = max(int(self.hardware_error[i]), 1)
+            self._hardware_error(i, t)
+            return
+        self._arm(i)
+        self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
+
+    def _arm(self, i: int) -> None:
+        """Goal := present pose, then torque on: no jolt."""
+        self.hold[i] = self.ref[i] = self.command_prev[i] = self.command[i] = self.q[i]
+        self.status[i] = JointStatus.OK
+        self.buses.hold_at_present(i)
+        self.buses.torque(i, True)
+
+    def _disable(self, i: int, t: float, kind: str, message: str) -> None:
+        self.status[i] = JointStatus.DISABLED
+        self._cancel_on(np.array([i]), t, f"{kind} on {self.names[i]}")
+        self.buses.torque(i, False)
+        self._fault(t, self.names[i], kind, f"{message}; joint disabled (reset to re-arm)")
+
+    def _bus_lost(self, bus: str, t: float) -> None:
+        idx = self.buses.joint_indices(bus)
+        if np.all(self.status[idx] == JointStatus.LOST):
+            return
+        self._cancel_on(idx, t, f"bus {bus} lost")
+        self.status[idx] = JointStatus.LOST
+        self._fault(t, "", "port_lost", f"bus {bus}: port lost; retrying")
+        self._retry_at = min(self._retry_at, t + self.rig.watchdog.port_retry)
+
+    def _retry_lost(self, t: float) -> None:
+        if t < self._retry_at:
+            return
+        self._retry_at = math.inf
+        for bus in self.buses.names:
+            idx = self.buses.joint_indices(bus)
+            if not np.all(self.status[idx] == JointStatus.LOST):
+                continue
+            try:
+                self.buses.reopen(bus, t, self.rig.watchdog.bus_watchdog)
+            except (BusLost, RuntimeError) as exc:
+                log.debug("bus %s still lost: %s", bus, exc)
+                self._retry_at = min(self._retry_at, t + self.rig.watchdog.port_retry)
+                continue
+            self._update_state(t)
+            for i in idx:
+                if self.state is LoopState.ESTOP and self.rig.shutdown.then == "torque_off":
+                    self.status[i] = JointStatus.OFF
+                else:
+                    self._arm(int(i))
+            self._event(t, "fault_cleared", {"bus": bus, "fault": "port_lost"})
+
+    def _commands(self, t: float) -> None:
+        for command, future in self.take_commands():
+            try:
+                outcome = self._apply(command, t)
+            except MotionError as exc:
+                outcome = CommandOutcome(False, str(exc), self.tick_count)
+            if not outcome.accepted:
+                self._event(
+                    t, "rejected", {"command": type(command).__name__, "reason": outcome.reason}
+                )
+            if not future.done():
+                future.set_result(outcome)
+
+    def _apply(self, c: Command, t: float) -> CommandOutcome:
+        k = self.tick_count
+        if isinstance(c, Reset):
+            return self._reset(t)
+        if isinstance(c, EStop):
+            self._estop(t, "estop command")
+            return CommandOutcome(True, "e-stopped", k)
+        if self.state is LoopState.ESTOP:
+            return CommandOutcome(False, "e-stopped: send reset first", k)
+        if self.state is not LoopState.RUNNING:
+            return CommandOutcome(False, f"the daemon is {self.state.value}", k)
+        if isinstance(c, Stop):
+            self._stop_motions(t)
+            return CommandOutcome(True, "holding", k)
+        if isinstance(c, Torque):
+            return self._torque(c, t)
+        if isinstance(c, Goto):
+            names = tuple(c.positions)
+            idx = np.array([self._index[n] for n in names], dtype=np.intp)
+            bad = [self.names[i] for i in idx if self.status[i] != JointStatus.OK]
+            if bad:
+                states = ", ".join(
+                    f"{n} is {JointStatus(self.status[self._index[n]]).name.lower()}" for n in bad
+                )
+                return CommandOutcome(False, f"cannot move: {states}", k)
+            goal = np.array([c.positions[n] for n in names])
+            limits = self._motion_limits.subset(names)
+            start = self.ref[idx]
+            if np.any(np.abs(self.ref_v[idx]) > 1e-9):
+                motion: Motion = quintic_goto(
+                    start,
+                    goal,
+                    limits,
+                    c.duration,
+                    start_velocity=self.ref_v[idx],
+                )
+            elif c.profile == "quintic":
+                motion = quintic_goto(start, goal, limits, c.duration)
+            else:
+                motion = minimum_jerk_goto(start, goal, limits, c.duration)
+            self._start(motion, idx, t, "goto")
+            return CommandOutcome(True, "moving", k, {"duration": motion.duration})
+        assert isinstance(c, (SendEvent, Pose, ClipPlay))
+        return CommandOutcome(
+            False,
+            f"{type(c).__name__} needs the behaviour/IK/clip layers, which this rig has not loaded",
+            k,
+        )
+
+    def _torque(self, c: Torque, t: float) -> CommandOutcome:
+        names = c.joints or self.names
+        idx = [self._index[n] for n in names]
+        if c.enable:
+            skipped = [
+                self.names[i]
+                for i in idx
+                if self.status[i] not in (JointStatus.OK, JointStatus.OFF)
+            ]
+            if skipped:
+                return CommandOutcome(
+                    False,
+                    f"cannot enable: {', '.join(skipped)} faulted; reset first",
+                    self.tick_count,
+                )
+            for i in idx:
+                if self.status[i] == JointStatus.OFF:
+                    self._arm(i)
+            return CommandOutcome(True, "torque on", self.tick_count)
+        self._cancel_on(np.array(idx, dtype=np.intp), t, "torque off")
+        for i in idx:
+            if self.status[i] == JointStatus.OK:
+                self.status[i] = JointStatus.OFF
+                self.buses.torque(i, False)
+        return CommandOutcome(True, "torque off", self.tick_count)
+
+    def _reset(self, t: float) -> CommandOutcome:
+        if self.state in (LoopState.PARKING, LoopState.STOPPED):
+            return CommandOutcome(False, f"the daemon is {self.state.value}", self.tick_count)
+        was = self.state
+        self.state = LoopState.RUNNING
+        for i in range(len(self.joints)):
+            self._health[i].reboots.clear()
+            s = self.status[i]
+            if s == JointStatus.LOST:
+                continue
+            if self.hardware_error[i] != 0:
+                self.status[i] = JointStatus.OK
+                self._hardware_error(i, t)
+            elif (
+                s in (JointStatus.DISABLED, JointStatus.OFF, JointStatus.STALE)
+                or was is LoopState.ESTOP
+            ) and self.age[i] <= self.rig.safety.stale_after:
+                self._arm(i)
+        self._event(t, "state", {"state": self.state.value, "reason": "reset"})
+        return CommandOutcome(True, "re-armed at the present pose", self.tick_count)
+
+    def _estop(self, t: float, reason: str) -> None:
+        self._cancel_on(np.arange(len(self.joints), dtype=np.intp), t, reason)
+        self.state = LoopState.ESTOP
+        if self.rig.shutdown.then == "hold":
+            np.copyto(self.hold, self.q)
+            np.copyto(self.command_prev, self.q)
+        else:
+            for i in range(len(self.joints)):
+                if self.status[i] in (JointStatus.OK, JointStatus.STALE):
+                    self.status[i] = JointStatus.OFF
+                    self.buses.torque(i, False)
+        self._event(t, "state", {"state": "estop", "reason": reason})
+
+    def _start(self, motion: Motion, idx: npt.NDArray[np.intp], t: float, label: str) -> None:
+        self._cancel_on(idx, t, f"replaced by {label}")
+        self._active.append(_Active(motion, idx, t, label))
+        self._event(
+            t,
+            "motion",
+            {
+                "motion": label,
+                "status": "started",
+                "joints": [self.names[i] for i in idx],
+                "duration": motion.duration,
+            },
+        )
+
+    def _cancel_on(self, idx: npt.NDArray[np.intp], t: float, why: str) -> None:
+        keep: list[_Active] = []
+        for a in self._active:
+            if np.intersect1d(a.idx, idx).size:
+                self.hold[a.idx] = self.ref[a.idx]
+                self.ref_v[a.idx] = 0.0
+                self.ref_a[a.idx] = 0.0
+                self._event(t, "motion", {"motion": a.label, "status": "cancelled", "reason": why})
+            else:
+                keep.append(a)
+        self._active = keep
+
+    def _stop_motions(self, t: float) -> None:
+        moving = list(self._active)
+        self._cancel_on(np.arange(len(self.joints), dtype=np.intp), t, "stop")
+        del moving
+
+    def _motions(self, t: float) -> None:
+        np.copyto(self.ref, self.hold)
+        self.ref_v.fill(0.0)
+        self.ref_a.fill(0.0)
+        finished: list[_Active] = []
+        for a in self._active:
+            local = t - a.start
+            q, qd, qdd = a.motion.sample(local)
+            self.ref[a.idx] = q
+            self.ref_v[a.idx] = qd
+            self.ref_a[a.idx] = qdd
+            if a.motion.done(local):
+                finished.append(a)
+        for a in finished:
+            self._active.remove(a)
+            self.hold[a.idx] = self.ref[a.idx]
+            self._event(t, "motion", {"motion": a.label, "status": "finished"})
+
+    def _safety(self, t: float) -> None:
+        derating(self.temperature, self.voltage, self.rig.safety, self.limits, self.derate)
+        # Joints that cannot follow hold their last command.
+        frozen = self.status != JointStatus.OK
+        np.copyto(self.ref, self.command_prev, where=frozen)
+        shape_commands(
+            self.ref,
+            self.command_prev,
+            self.feedforward,
+            self.limits,
+            self.derate,
+            self.dt,
+            self.command,
+            self.command_effort,
+        )
+        np.copyto(self.command, self.command_prev, where=frozen)
+        self.command_effort[frozen] = 0.0
+        np.copyto(self.command_prev, self.command)
+
+    # --- shutdown --------------------------------------------------------------------------------
+
+    def request_shutdown(self, reason: str) -> None:
+        """Start the exit sequence: park, then torque off or hold, within ``shutdown.timeout``."""
+        if self.state in (LoopState.PARKING, LoopState.STOPPED):
+            return
+        t = self.time
+        self.stop_reason = reason
+        sd = self.rig.shutdown
+        was_estop = self.state is LoopState.ESTOP
+        self._cancel_on(np.arange(len(self.joints), dtype=np.intp), t, "shutdown")
+        self.state = LoopState.PARKING
+        self._shutdown_deadline = t + sd.timeout
+        self._event(t, "state", {"state": "parking", "reason": reason})
+        park = (
+            [n for n in sd.park if self.status[self._index[n]] == JointStatus.OK]
+            if not was_estop
+            else []
+        )
+        if park:
+            idx = np.array([self._index[n] for n in park], dtype=np.intp)
+            goal = np.array([sd.park[n] for n in park])
+            limits = self._motion_limits.subset(park)
+            motion = minimum_jerk_goto(self.ref[idx], goal, limits, sd.park_duration)
+            self._active.append(_Active(motion, idx, t, "park"))
+
+    def _shutdown_progress(self, t: float) -> None:
+        if self.state is not LoopState.PARKING:
+            return
+        timed_out = t >= self._shutdown_deadline
+        if self._active and not timed_out:
+            return
+        sd = self.rig.shutdown
+        if sd.then == "hold" and not timed_out:
+            self.buses.keep_holding()
+            outcome = "holding"
+        else:
+            self.buses.torque(None, False)
+            outcome = "torque off" + (" (shutdown timed out)" if timed_out else "")
+        for i in range(len(self.joints)):
+            if outcome != "holding" and self.status[i] == JointStatus.OK:
+                self.status[i] = JointStatus.OFF
+        self.state = LoopState.STOPPED
+        self._event(
+            t, "state", {"state": "stopped", "reason": self.stop_reason, "outcome": outcome}
+        )
+
+    def emergency_stop_now(self, reason: str) -> None:
+        """Torque off every servo at once, ignoring bus errors (last resort of the runner)."""
+        self.stop_reason = reason
+        self.buses.torque(None, False, ignore_errors=True)
+        self.status[self.status == JointStatus.OK] = JointStatus.OFF
+        self.state = LoopState.STOPPED
+        self._event(
+            self.time, "state", {"state": "stopped", "reason": reason, "outcome": "torque off"}
+        )
+
+    # --- events and snapshot ---------------------------------------------------------------------
+
+    def _event(self, t: float, kind: str, data: Mapping[str, Any]) -> None:
+        self.events.append(LoopEvent(kind, data))
+        self._log_event(self.tick_count, t, kind, data)
+        if kind in ("fault", "state"):
+            log.warning("%s: %s", kind, dict(data))
+
+    def _fault(self, t: float, joint: str, kind: str, message: str) -> None:
+        data: dict[str, Any] = {"fault": kind, "message": message}
+        if joint:
+            data["joint"] = joint
+            j = self.joints[self._index[joint]]
+            if j.servo is not None:
+                s = self.rig.servos[j.servo]
+                data["servo_id"] = s.id
+                data["bus"] = s.bus
+        self._event(t, "fault", data)
+
+    def snapshot(self) -> dict[str, Any]:
+        """The state as JSON-ready data (allocates: called at the telemetry rate)."""
+        joints = {}
+        for i, name in enumerate(self.names):
+            joints[name] = {
+                "position": float(self.q[i]),
+                "velocity": float(self.qd[i]),
+                "effort": float(self.effort[i]),
+                "goal": float(self.command[i]),
+                "reference": float(self.ref[i]),
+                "feedforward": float(self.command_effort[i]),
+                "temperature": _num(self.temperature[i]),
+                "voltage": _num(self.voltage[i]),
+                "age": _num(self.age[i]),
+                "status": JointStatus(self.status[i]).name.lower(),
+                "derate": float(self.derate[i]),
+            }
+        return {
+            "rig": self.rig.name,
+            "tick": self.tick_count,
+            "time": self.time,
+            "state": self.state.value,
+            "estop": self.state is LoopState.ESTOP,
+            "torque": bool(np.any(self.status == JointStatus.OK)),
+            "joints": joints,
+            "motions": [
+                {
+                    "motion": a.label,
+                    "joints": [self.names[i] for i in a.idx],
+                    "elapsed": self.time - a.start,
+                    "duration": a.motion.duration,
+                }
+                for a in self._active
+            ],
+            "timing": self._timing_dict,
+            "buses": self.buses.counters(),
+        }
+
+
+def _num(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None

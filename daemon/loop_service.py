@@ -1,0 +1,134 @@
+"""The loop's side of :class:`~motiond.daemon.service.RigService`: inbox, snapshot, event log.
+
+Clients (API threads) call :meth:`LoopService.submit`, :meth:`snapshot` and
+:meth:`events_since` from any thread; the control loop calls :meth:`take_commands`,
+:meth:`publish` and :meth:`log` from its own.  The loop never waits on a client: each call holds
+a lock only for a few pointer operations, the snapshot is replaced whole (clients keep the old
+one as long as they like), and a full inbox rejects the newest command instead of blocking.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import Future
+from types import MappingProxyType
+from typing import Any, Literal
+
+from motiond.daemon.service import (
+    Command,
+    CommandOutcome,
+    EventLogEntry,
+    RigInfo,
+    validate,
+)
+
+__all__ = ["LoopService", "PendingCommand"]
+
+PendingCommand = tuple[Command, "Future[CommandOutcome]"]
+
+
+class LoopService:
+    """Thread-safe mailbox between the loop and its clients; satisfies ``RigService``.
+
+    Args:
+        info: the rig's static description.
+        diagram: draws the behaviour network (``fmt`` → text).
+        inbox_size: commands that may wait for the next tick; more are rejected at once.
+        log_size: event log entries retained.
+    """
+
+    def __init__(
+        self,
+        info: RigInfo,
+        diagram: Callable[[Literal["mermaid", "dot"]], str],
+        *,
+        inbox_size: int = 64,
+        log_size: int = 2048,
+    ) -> None:
+        self._info = info
+        self._diagram = diagram
+        self._lock = threading.Lock()
+        self._inbox: deque[PendingCommand] = deque()
+        self._inbox_size = inbox_size
+        self._log: deque[EventLogEntry] = deque(maxlen=log_size)
+        self._seq = itertools.count(1)
+        self._last_seq = 0
+        self._snapshot: Mapping[str, Any] = MappingProxyType({"tick": -1, "state": "starting"})
+        self._closed = ""
+
+    # --- clients -------------------------------------------------------------------------------
+
+    def info(self) -> RigInfo:
+        """The rig's static description."""
+        return self._info
+
+    def snapshot(self) -> Mapping[str, Any]:
+        """The latest published state (read-only; replaced whole after each publish)."""
+        return self._snapshot
+
+    def submit(self, command: Command) -> Future[CommandOutcome]:
+        """Queue ``command`` for the next tick.
+
+        Raises:
+            RequestRejected: the command is malformed or unsafe for this rig (nothing queued).
+        """
+        validate(command, self._info)
+        future: Future[CommandOutcome] = Future()
+        with self._lock:
+            if self._closed:
+                reason = self._closed
+            elif len(self._inbox) >= self._inbox_size:
+                reason = f"busy: {self._inbox_size} commands already wait for the loop; retry"
+            else:
+                self._inbox.append((command, future))
+                return future
+        future.set_result(CommandOutcome(False, reason))
+        return future
+
+    def events_since(self, seq: int) -> tuple[int, Sequence[EventLogEntry]]:
+        """Retained entries with sequence number > ``seq``, and the newest sequence number."""
+        with self._lock:
+            newest = self._last_seq
+            if seq >= newest:
+                return newest, ()
+            return newest, tuple(e for e in self._log if e.seq > seq)
+
+    def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:
+        """The behaviour network drawn as text."""
+        return self._diagram(fmt)
+
+    # --- the loop ------------------------------------------------------------------------------
+
+    def take_commands(self) -> list[PendingCommand]:
+        """All queued commands, oldest first (the loop answers each future)."""
+        with self._lock:
+            if not self._inbox:
+                return []
+            taken = list(self._inbox)
+            self._inbox.clear()
+        return taken
+
+    def publish(self, snapshot: dict[str, Any]) -> None:
+        """Replace the snapshot (the loop must not touch ``snapshot`` afterwards)."""
+        self._snapshot = MappingProxyType(snapshot)
+
+    def log(self, tick: int, time: float, kind: str, data: Mapping[str, Any]) -> int:
+        """Append an event log entry; returns its sequence number."""
+        with self._lock:
+            seq = next(self._seq)
+            self._log.append(EventLogEntry(seq, tick, time, kind, MappingProxyType(dict(data))))
+            self._last_seq = seq
+        return seq
+
+    def close(self, reason: str) -> None:
+        """Refuse further commands with ``reason`` and reject those still queued."""
+        with self._lock:
+            self._closed = reason
+            pending = list(self._inbox)
+            self._inbox.clear()
+        for _, future in pending:
+            if not future.done():
+                future.set_result(CommandOutcome(False, reason))

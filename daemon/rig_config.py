@@ -1,0 +1,317 @@
+"""A rig's configuration as typed values: buses, servos, joints, safety, shutdown, watchdog, API.
+
+The loader in :mod:`motiond.daemon.rig_loader` builds these from YAML; the ``kinematics:``,
+``behaviour:`` and ``clips:`` sections are kept as :class:`ConfigDocument` sub-documents and
+handed to their own loaders (local control, global control, motion), so their errors still name
+the file and line.
+
+Joint ↔ servo mapping (all SI): with ``θ`` the servo's shaft angle as the driver reports it,
+``q = direction · (θ − offset) / gear_ratio`` and, for effort, ``τ_servo = direction · τ_joint /
+gear_ratio`` (power is conserved through the gear).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+from motiond.controllers.config_source import ConfigDocument
+
+__all__ = [
+    "ApiConfig",
+    "Backend",
+    "BusConfig",
+    "JointConfig",
+    "JointLimits",
+    "LoopConfig",
+    "RigConfig",
+    "SafetyConfig",
+    "ServoConfig",
+    "ShutdownConfig",
+    "WatchdogConfig",
+]
+
+Backend = Literal["dynamixel", "feetech", "sim"]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Control loop timing.
+
+    Attributes:
+        rate: control rate [Hz].
+        status_rate: rate of the slow read (temperature, voltage, hardware error) [Hz].
+        telemetry_rate: rate at which snapshots are published to clients [Hz] (≤ ``rate``).
+    """
+
+    rate: float
+    status_rate: float = 5.0
+    telemetry_rate: float = 50.0
+
+    @property
+    def period(self) -> float:
+        """The tick period [s]."""
+        return 1.0 / self.rate
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """One serial bus (one USB adapter).
+
+    Attributes:
+        name: the bus's key in ``buses:``.
+        backend: ``dynamixel``, ``feetech`` or ``sim`` (the simulator; ``--sim`` forces it).
+        port: the serial device (``/dev/ttyUSB0``); ignored by the simulator.
+        baud: baud rate [bit/s].
+        protocol: Dynamixel protocol version (1.0 or 2.0), or 0 for Feetech SCS/STS.
+        latency: the adapter's USB latency timer [s] (FTDI default 16 ms; set 1 ms).
+        timeout: per-transaction reply timeout budget [s].
+        family: servo family simulated by a ``sim`` bus (``dynamixel`` or ``feetech``).
+    """
+
+    name: str
+    backend: Backend
+    port: str
+    baud: int
+    protocol: float
+    latency: float = 0.001
+    timeout: float = 0.004
+    family: Literal["dynamixel", "feetech"] = "dynamixel"
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """One servo on a bus.
+
+    Attributes:
+        name: the servo's key in ``servos:``.
+        bus: the bus it is wired to.
+        id: its bus ID (0–252 Dynamixel, 0–253 Feetech).
+        model: the model name as the drivers know it (``XL330-M288``, ``STS3215``).
+    """
+
+    name: str
+    bus: str
+    id: int
+    model: str
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Hard limits of a joint (in joint space).
+
+    Attributes:
+        lower: lowest position [rad or m].
+        upper: highest position [rad or m].
+        velocity: largest speed [rad/s or m/s].
+        acceleration: largest acceleration [rad/s² or m/s²].
+        torque: largest effort the loop may command [N·m or N].
+    """
+
+    lower: float
+    upper: float
+    velocity: float
+    acceleration: float
+    torque: float
+
+
+@dataclass(frozen=True)
+class JointConfig:
+    """A joint driven by a servo (or a virtual one, ``servo`` None).
+
+    Attributes:
+        name: the joint's key in ``joints:`` (and in ``kinematics:``).
+        servo: the servo driving it, or None for a virtual joint (no actuator).
+        offset: servo angle at joint zero [rad].
+        direction: +1 or −1.
+        gear_ratio: servo turns per joint turn (> 0).
+        limits: hard limits.
+        margin: soft-limit margin inside the hard limits [rad or m].
+        kind: ``revolute`` or ``prismatic``.
+        home: the joint's rest position [rad or m] (inside the soft limits).
+    """
+
+    name: str
+    servo: str | None
+    offset: float
+    direction: int
+    gear_ratio: float
+    limits: JointLimits
+    margin: float
+    kind: Literal["revolute", "prismatic"] = "revolute"
+    home: float = 0.0
+
+    @property
+    def soft_lower(self) -> float:
+        """The lowest commandable position [rad or m]."""
+        return self.limits.lower + self.margin
+
+    @property
+    def soft_upper(self) -> float:
+        """The highest commandable position [rad or m]."""
+        return self.limits.upper - self.margin
+
+    def joint_from_servo(self, theta: float) -> float:
+        """Joint position [rad or m] for servo angle ``theta`` [rad]."""
+        return self.direction * (theta - self.offset) / self.gear_ratio
+
+    def servo_from_joint(self, q: float) -> float:
+        """Servo angle [rad] for joint position ``q`` [rad or m]."""
+        return self.direction * q * self.gear_ratio + self.offset
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Derating and shutdown thresholds, fault budgets.
+
+    Attributes:
+        temperature_derate: above this the joint's torque limit shrinks linearly [°C].
+        temperature_shutdown: at or above this the joint is disabled (torque off) [°C].
+        voltage_low_derate: below this torque limits shrink linearly [V].
+        voltage_low_shutdown: at or below this the rig stops (park is skipped) [V].
+        voltage_high_shutdown: at or above this the rig stops [V].
+        derate_floor: the smallest derating factor before shutdown (0–1).
+        stale_after: data older than this holds the joint at its last goal [s].
+        reboot_attempts: reboots tried per joint within ``reboot_window`` before disabling it.
+        reboot_window: the window of the reboot budget [s].
+        reboot_settle: time a rebooted servo gets before it is checked and re-armed [s].
+    """
+
+    temperature_derate: float = 60.0
+    temperature_shutdown: float = 70.0
+    voltage_low_derate: float = 4.5
+    voltage_low_shutdown: float = 4.0
+    voltage_high_shutdown: float = 6.0
+    derate_floor: float = 0.3
+    stale_after: float = 0.05
+    reboot_attempts: int = 2
+    reboot_window: float = 10.0
+    reboot_settle: float = 0.1
+
+
+@dataclass(frozen=True)
+class ShutdownConfig:
+    """What every exit path does.
+
+    Attributes:
+        park: the park pose per joint [rad or m] (joints not named stay where they are).
+        park_duration: time to reach the park pose [s].
+        then: ``torque_off`` (relax) or ``hold`` (stay stiff at the park pose).
+        timeout: the bound on the whole shutdown [s]; past it torque goes off regardless.
+    """
+
+    park: Mapping[str, float] = field(default_factory=dict)
+    park_duration: float = 2.0
+    then: Literal["torque_off", "hold"] = "torque_off"
+    timeout: float = 5.0
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """Watchdogs outside the process.
+
+    Attributes:
+        bus_watchdog: the servos' own Bus Watchdog [s] (Dynamixel X, 20 ms units; 0 = off):
+            if the daemon dies (SIGKILL) the servos stop after this long without a packet.
+        port_retry: interval between attempts to reopen a lost port [s].
+    """
+
+    bus_watchdog: float = 0.1
+    port_retry: float = 0.5
+
+
+@dataclass(frozen=True)
+class ApiConfig:
+    """Where the API listens (the API server reads it).
+
+    Attributes:
+        socket: Unix socket path (mode 0660).
+        host: optional TCP host (``127.0.0.1``; any other address needs a token).
+        port: TCP port, with ``host``.
+        token_env: environment variable holding the bearer token for non-loopback binds.
+    """
+
+    socket: str = "/run/motiond/motiond.sock"
+    host: str | None = None
+    port: int | None = None
+    token_env: str = "MOTIOND_TOKEN"
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """A whole rig config, validated.
+
+    Attributes:
+        file: where it came from.
+        name: the rig's name.
+        loop: loop timing.
+        buses: buses by name (order of the file).
+        servos: servos by name.
+        joints: joints by name (actuated and virtual), in file order.
+        safety: thresholds and budgets.
+        shutdown: exit behaviour.
+        watchdog: watchdogs.
+        api: where the API listens.
+        document: the whole parsed file (positions for later messages).
+        kinematics: the ``kinematics:`` section for the local-control loader (None if absent).
+        behaviour: the ``behaviour:`` section for the global-control loader (None if absent).
+        clips: the ``clips:`` section for the motion loader (None if absent).
+    """
+
+    file: str
+    name: str
+    loop: LoopConfig
+    buses: Mapping[str, BusConfig]
+    servos: Mapping[str, ServoConfig]
+    joints: Mapping[str, JointConfig]
+    safety: SafetyConfig
+    shutdown: ShutdownConfig
+    watchdog: WatchdogConfig
+    api: ApiConfig
+    document: ConfigDocument = field(repr=False, compare=False)
+    kinematics: ConfigDocument | None = field(default=None, repr=False, compare=False)
+    behaviour: ConfigDocument | None = field(default=None, repr=False, compare=False)
+    clips: ConfigDocument | None = field(default=None, repr=False, compare=False)
+
+    def actuated(self) -> tuple[JointConfig, ...]:
+        """The joints driven by a servo, in file order."""
+        return tuple(j for j in self.joints.values() if j.servo is not None)
+
+    def joints_on(self, bus: str) -> tuple[JointConfig, ...]:
+        """The actuated joints whose servo is on ``bus``."""
+        return tuple(
+            j for j in self.actuated() if j.servo is not None and self.servos[j.servo].bus == bus
+        )
+
+    def with_sim(self) -> RigConfig:
+        """This rig with every bus switched to the simulator (``--sim``), keeping its family."""
+        buses = {
+            name: BusConfig(
+                b.name,
+                "sim",
+                b.port,
+                b.baud,
+                b.protocol,
+                b.latency,
+                b.timeout,
+                b.family,
+            )
+            for name, b in self.buses.items()
+        }
+        return RigConfig(
+            self.file,
+            self.name,
+            self.loop,
+            buses,
+            self.servos,
+            self.joints,
+            self.safety,
+            self.shutdown,
+            self.watchdog,
+            self.api,
+            self.document,
+            self.kinematics,
+            self.behaviour,
+            self.clips,
+        )

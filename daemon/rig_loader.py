@@ -1,0 +1,489 @@
+"""Loading and validating a rig config: YAML text → :class:`RigConfig`, or a :class:`ConfigError`.
+
+Every message names ``file:line: key.path: what is wrong — what to do``; the first error stops
+the load (nothing is half-applied: the daemon starts only from a fully valid config).
+Numbers without a unit are SI; strings may carry one (``"90 deg"``, ``"5 ms"``, ``"1 Mbps"`` is
+not accepted — baud is a plain integer).  Cross-references are checked (a joint's servo exists,
+a servo's bus exists, no two servos share an ID on one bus, park poses inside the soft limits).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, cast
+
+from motiond.controllers.config_source import (
+    ConfigDocument,
+    ConfigError,
+    KeyPath,
+    load_yaml_text,
+    parse_quantity,
+)
+from motiond.daemon.rig_config import (
+    ApiConfig,
+    Backend,
+    BusConfig,
+    JointConfig,
+    JointLimits,
+    LoopConfig,
+    RigConfig,
+    SafetyConfig,
+    ServoConfig,
+    ShutdownConfig,
+    WatchdogConfig,
+)
+
+__all__ = ["TOP_LEVEL_KEYS", "load_rig", "load_rig_file"]
+
+TOP_LEVEL_KEYS = (
+    "name",
+    "description",
+    "loop",
+    "buses",
+    "servos",
+    "joints",
+    "safety",
+    "shutdown",
+    "watchdog",
+    "api",
+    "kinematics",
+    "behaviour",
+    "clips",
+)
+_BACKENDS: tuple[Backend, ...] = ("dynamixel", "feetech", "sim")
+_DXL_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
+_FEETECH_BAUDS = (38400, 57600, 115200, 128000, 250000, 500000, 1_000_000)
+
+
+class _Reader:
+    """Typed access to one mapping of the document, with unknown-key detection."""
+
+    def __init__(self, doc: ConfigDocument, path: KeyPath, allowed: tuple[str, ...]) -> None:
+        self.doc = doc
+        self.path = path
+        value = doc.get(path) if path else doc.data
+        if not isinstance(value, dict):
+            raise doc.error(path, f"must be a mapping (got {_kind(value)})")
+        self.data: dict[Any, Any] = value
+        for key in value:
+            if key not in allowed:
+                hint = difflib.get_close_matches(str(key), allowed, n=1)
+                what = f"did you mean {hint[0]!r}?" if hint else f"known keys: {', '.join(allowed)}"
+                raise doc.error((*path, key), f"unknown key; {what}")
+
+    def err(self, key: str | None, problem: str) -> ConfigError:
+        return self.doc.error(self.path if key is None else (*self.path, key), problem)
+
+    def has(self, key: str) -> bool:
+        return key in self.data and self.data[key] is not None
+
+    def raw(self, key: str) -> Any:
+        if key not in self.data:
+            raise self.err(None, f"missing {key!r}")
+        return self.data[key]
+
+    def quantity(
+        self,
+        key: str,
+        kind: str,
+        default: float | None = None,
+        *,
+        unit: str | None = None,
+        positive: bool = False,
+        minimum: float | None = None,
+    ) -> float:
+        if not self.has(key):
+            if default is None:
+                raise self.err(None, f"missing {key!r} ({kind})")
+            return default
+        try:
+            value = parse_quantity(self.data[key], kind, where="value", default_unit=unit)
+        except ValueError as exc:
+            raise self.err(key, str(exc)) from None
+        if positive and not value > 0.0:
+            raise self.err(key, f"must be > 0 (got {self.data[key]!r})")
+        if minimum is not None and value < minimum:
+            raise self.err(key, f"must be >= {minimum:g} (got {self.data[key]!r})")
+        return value
+
+    def number(self, key: str, default: float, *, lo: float, hi: float) -> float:
+        """A plain dimensionless number within [lo, hi]."""
+        if not self.has(key):
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.err(key, f"must be a plain number (got {value!r})")
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise self.err(key, f"must be within [{lo:g}, {hi:g}] (got {value!r})")
+        return float(value)
+
+    def integer(self, key: str, default: int | None = None, *, lo: int, hi: int) -> int:
+        if not self.has(key):
+            if default is None:
+                raise self.err(None, f"missing {key!r} (an integer)")
+            return default
+        value = self.data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.err(key, f"must be an integer (got {value!r})")
+        if not lo <= value <= hi:
+            raise self.err(key, f"must be within [{lo}, {hi}] (got {value})")
+        return value
+
+    def text(self, key: str, default: str | None = None) -> str:
+        if not self.has(key):
+            if default is None:
+                raise self.err(None, f"missing {key!r} (a string)")
+            return default
+        value = self.data[key]
+        if not isinstance(value, str) or not value:
+            raise self.err(key, f"must be a non-empty string (got {value!r})")
+        return value
+
+    def choice(self, key: str, choices: tuple[str, ...], default: str | None = None) -> str:
+        value = self.text(key, default)
+        if value not in choices:
+            raise self.err(key, f"must be one of {', '.join(choices)} (got {value!r})")
+        return value
+
+    def mapping_names(self, key: str) -> list[str]:
+        value = self.raw(key)
+        if not isinstance(value, dict) or not value:
+            raise self.err(key, f"must be a non-empty mapping of names (got {_kind(value)})")
+        for name in value:
+            if not isinstance(name, str) or not name.isidentifier():
+                raise self.doc.error(
+                    (*self.path, key, name),
+                    "names must be identifiers (letters, digits, _; not starting with a digit)",
+                )
+        return [str(n) for n in value]
+
+
+def _kind(value: object) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return f"{value!r}"
+
+
+def _fmt(value: float, kind: str) -> str:
+    return f"{math.degrees(value):.4g}°" if kind == "revolute" else f"{value * 1000:.4g} mm"
+
+
+def _loop(doc: ConfigDocument) -> LoopConfig:
+    r = _Reader(doc, ("loop",), ("rate", "status_rate", "telemetry_rate"))
+    rate = r.quantity("rate", "frequency", positive=True)
+    if rate > 2000.0:
+        raise r.err("rate", f"{rate:g} Hz is beyond any servo bus (max 2000 Hz)")
+    status = r.quantity("status_rate", "frequency", 5.0, positive=True)
+    telemetry = r.quantity("telemetry_rate", "frequency", min(50.0, rate), positive=True)
+    if status > rate:
+        raise r.err("status_rate", f"{status:g} Hz exceeds the loop rate {rate:g} Hz")
+    if telemetry > rate:
+        raise r.err("telemetry_rate", f"{telemetry:g} Hz exceeds the loop rate {rate:g} Hz")
+    return LoopConfig(rate, status, telemetry)
+
+
+def _bus(doc: ConfigDocument, name: str) -> BusConfig:
+    r = _Reader(
+        doc,
+        ("buses", name),
+        ("backend", "port", "baud", "protocol", "latency", "timeout", "family"),
+    )
+    backend = cast(Backend, r.choice("backend", _BACKENDS))
+    family_default = "feetech" if backend == "feetech" else "dynamixel"
+    family = r.choice("family", ("dynamixel", "feetech"), family_default)
+    if backend != "sim" and family != backend:
+        raise r.err("family", f"a {backend} bus carries {backend} servos (got {family!r})")
+    port = r.text("port", "sim://" + name if backend == "sim" else None)
+    baud = r.integer("baud", 1_000_000, lo=9600, hi=4_500_000)
+    allowed = _FEETECH_BAUDS if family == "feetech" else _DXL_BAUDS
+    if baud not in allowed:
+        raise r.err("baud", f"{family} servos take one of {allowed} (got {baud})")
+    if family == "feetech":
+        protocol = 0.0
+        if r.has("protocol") and r.raw("protocol") not in (0, 0.0):
+            raise r.err("protocol", "Feetech SCS/STS buses have protocol 0 (or omit it)")
+    else:
+        value = r.raw("protocol") if r.has("protocol") else 2.0
+        if value not in (1, 1.0, 2, 2.0):
+            raise r.err("protocol", f"Dynamixel protocol must be 1.0 or 2.0 (got {value!r})")
+        protocol = float(value)
+    latency = r.quantity("latency", "time", 0.001, minimum=0.0)
+    timeout = r.quantity("timeout", "time", 0.004, positive=True)
+    return BusConfig(name, backend, port, baud, protocol, latency, timeout, family)  # type: ignore[arg-type]
+
+
+def _servo(doc: ConfigDocument, name: str, buses: Mapping[str, BusConfig]) -> ServoConfig:
+    r = _Reader(doc, ("servos", name), ("bus", "id", "model"))
+    if r.has("bus"):
+        bus = r.text("bus")
+    elif len(buses) == 1:
+        bus = next(iter(buses))
+    else:
+        raise r.err(None, f"missing 'bus' (one of {', '.join(buses)})")
+    if bus not in buses:
+        raise r.err("bus", f"no bus {bus!r}; buses are: {', '.join(buses)}")
+    hi = 253 if buses[bus].family == "feetech" else 252
+    return ServoConfig(name, bus, r.integer("id", lo=0, hi=hi), r.text("model"))
+
+
+def _limits(doc: ConfigDocument, path: KeyPath, kind: str) -> JointLimits:
+    r = _Reader(doc, path, ("min", "max", "velocity", "acceleration", "torque", "force"))
+    qk = "angle" if kind == "revolute" else "length"
+    vk = "angular_velocity" if kind == "revolute" else "velocity"
+    lo = r.quantity("min", qk)
+    hi = r.quantity("max", qk)
+    if not lo < hi:
+        raise r.err(None, f"min {_fmt(lo, kind)} > max {_fmt(hi, kind)}; swap them")
+    if kind == "revolute" and hi - lo > 4.0 * math.pi:
+        raise r.err(None, "a revolute joint's range must be at most 720°")
+    vel = r.quantity("velocity", vk, positive=True)
+    if kind == "revolute":
+        acc = r.quantity("acceleration", "angular_acceleration", positive=True)
+        effort = r.quantity("torque", "torque", positive=True)
+        if r.has("force"):
+            raise r.err("force", "a revolute joint takes 'torque' [N·m], not 'force'")
+    else:  # linear acceleration [m/s²] and force [N] as plain SI numbers
+        acc = r.number("acceleration", math.nan, lo=1e-9, hi=1e6)
+        effort = r.number("force", math.nan, lo=1e-9, hi=1e6)
+        if r.has("torque"):
+            raise r.err("torque", "a prismatic joint takes 'force' [N], not 'torque'")
+        for key, value in (("acceleration", acc), ("force", effort)):
+            if math.isnan(value):
+                raise r.err(None, f"missing {key!r} (a plain number in SI units)")
+    return JointLimits(lo, hi, vel, acc, effort)
+
+
+def _joint(doc: ConfigDocument, name: str, servos: Mapping[str, ServoConfig]) -> JointConfig:
+    path: KeyPath = ("joints", name)
+    r = _Reader(
+        doc,
+        path,
+        ("servo", "kind", "offset", "direction", "gear_ratio", "limits", "margin", "home"),
+    )
+    kind = r.choice("kind", ("revolute", "prismatic"), "revolute")
+    servo: str | None = None
+    if r.has("servo"):
+        servo = r.text("servo")
+        if servo not in servos:
+            raise r.err("servo", f"no servo {servo!r}; servos are: {', '.join(servos)}")
+    direction = r.integer("direction", 1, lo=-1, hi=1)
+    if direction == 0:
+        raise r.err("direction", "must be +1 or -1 (got 0)")
+    gear = r.number("gear_ratio", 1.0, lo=1e-3, hi=1e4)
+    if not r.has("limits"):
+        raise r.err(None, "missing 'limits' (min, max, velocity, acceleration, torque)")
+    limits = _limits(doc, (*path, "limits"), kind)
+    qk = "angle" if kind == "revolute" else "length"
+    margin = r.quantity("margin", qk, 0.0, minimum=0.0)
+    if 2.0 * margin >= limits.upper - limits.lower:
+        raise r.err("margin", f"{_fmt(margin, kind)} on each side leaves no range")
+    home = r.quantity("home", qk, min(max(0.0, limits.lower + margin), limits.upper - margin))
+    if not limits.lower + margin <= home <= limits.upper - margin:
+        raise r.err(
+            "home",
+            f"{_fmt(home, kind)} is outside the soft limits "
+            f"[{_fmt(limits.lower + margin, kind)}, {_fmt(limits.upper - margin, kind)}]",
+        )
+    offset = r.quantity("offset", "angle", 0.0)
+    if servo is None and (r.has("offset") or r.has("gear_ratio") or r.has("direction")):
+        raise r.err(None, "a virtual joint (no servo) takes no offset, direction or gear_ratio")
+    return JointConfig(name, servo, offset, direction, gear, limits, margin, kind, home)  # type: ignore[arg-type]
+
+
+def _safety(doc: ConfigDocument) -> SafetyConfig:
+    if "safety" not in doc.data:
+        return SafetyConfig()
+    r = _Reader(
+        doc,
+        ("safety",),
+        (
+            "temperature",
+            "voltage",
+            "derate_floor",
+            "stale_after",
+            "reboot",
+        ),
+    )
+    d = SafetyConfig()
+    t_derate, t_shut = d.temperature_derate, d.temperature_shutdown
+    if r.has("temperature"):
+        t = _Reader(doc, ("safety", "temperature"), ("derate", "shutdown"))
+        t_derate = t.quantity("derate", "temperature", d.temperature_derate)
+        t_shut = t.quantity("shutdown", "temperature", d.temperature_shutdown)
+        if not t_derate < t_shut:
+            raise t.err(None, f"derate {t_derate:g} °C must be below shutdown {t_shut:g} °C")
+    v_derate, v_low, v_high = d.voltage_low_derate, d.voltage_low_shutdown, d.voltage_high_shutdown
+    if r.has("voltage"):
+        v = _Reader(
+            doc, ("safety", "voltage"), ("derate_below", "shutdown_below", "shutdown_above")
+        )
+        v_derate = v.quantity("derate_below", "voltage", d.voltage_low_derate, positive=True)
+        v_low = v.quantity("shutdown_below", "voltage", d.voltage_low_shutdown, positive=True)
+        v_high = v.quantity("shutdown_above", "voltage", d.voltage_high_shutdown, positive=True)
+        if not v_low < v_derate < v_high:
+            raise v.err(
+                None,
+                f"need shutdown_below {v_low:g} V < derate_below {v_derate:g} V "
+                f"< shutdown_above {v_high:g} V",
+            )
+    floor = r.number("derate_floor", d.derate_floor, lo=0.0, hi=1.0)
+    stale = r.quantity("stale_after", "time", d.stale_after, positive=True)
+    attempts, window = d.reboot_attempts, d.reboot_window
+    if r.has("reboot"):
+        b = _Reader(doc, ("safety", "reboot"), ("attempts", "window", "settle"))
+        attempts = b.integer("attempts", d.reboot_attempts, lo=0, hi=10)
+        window = b.quantity("window", "time", d.reboot_window, positive=True)
+        settle = b.quantity("settle", "time", d.reboot_settle, positive=True)
+    else:
+        settle = d.reboot_settle
+    return SafetyConfig(
+        t_derate, t_shut, v_derate, v_low, v_high, floor, stale, attempts, window, settle
+    )
+
+
+def _shutdown(doc: ConfigDocument, joints: Mapping[str, JointConfig]) -> ShutdownConfig:
+    if "shutdown" not in doc.data:
+        return ShutdownConfig()
+    r = _Reader(doc, ("shutdown",), ("park", "park_duration", "then", "timeout"))
+    park: dict[str, float] = {}
+    if r.has("park"):
+        p = _Reader(doc, ("shutdown", "park"), tuple(joints))
+        for name, joint in joints.items():
+            if not p.has(name):
+                continue
+            qk = "angle" if joint.kind == "revolute" else "length"
+            q = p.quantity(name, qk)
+            if not joint.soft_lower <= q <= joint.soft_upper:
+                raise p.err(
+                    name,
+                    f"{_fmt(q, joint.kind)} is outside the joint's soft limits "
+                    f"[{_fmt(joint.soft_lower, joint.kind)}, {_fmt(joint.soft_upper, joint.kind)}]",
+                )
+            park[name] = q
+    duration = r.quantity("park_duration", "time", 2.0, positive=True)
+    then = r.choice("then", ("torque_off", "hold"), "torque_off")
+    timeout = r.quantity("timeout", "time", max(5.0, duration + 1.0), positive=True)
+    if timeout <= duration:
+        raise r.err("timeout", f"{timeout:g} s must exceed park_duration {duration:g} s")
+    return ShutdownConfig(park, duration, then, timeout)  # type: ignore[arg-type]
+
+
+def _watchdog(doc: ConfigDocument) -> WatchdogConfig:
+    if "watchdog" not in doc.data:
+        return WatchdogConfig()
+    r = _Reader(doc, ("watchdog",), ("bus_watchdog", "port_retry"))
+    bwd = r.quantity("bus_watchdog", "time", 0.1, minimum=0.0)
+    if bwd > 2.54:
+        raise r.err("bus_watchdog", f"{bwd:g} s exceeds the servos' maximum 2.54 s")
+    if 0.0 < bwd < 0.02:
+        raise r.err("bus_watchdog", f"{bwd * 1000:g} ms is below one 20 ms unit; use 0 or ≥ 20 ms")
+    return WatchdogConfig(bwd, r.quantity("port_retry", "time", 0.5, positive=True))
+
+
+def _api(doc: ConfigDocument, rig: str) -> ApiConfig:
+    default = ApiConfig(socket=f"/run/motiond/{rig}.sock")
+    if "api" not in doc.data:
+        return default
+    r = _Reader(doc, ("api",), ("socket", "host", "port", "token_env"))
+    host = r.text("host") if r.has("host") else None
+    port = r.integer("port", lo=1, hi=65535) if r.has("port") else None
+    if (host is None) != (port is None):
+        raise r.err(None, "give both 'host' and 'port' for TCP, or neither")
+    return ApiConfig(
+        r.text("socket", default.socket), host, port, r.text("token_env", "MOTIOND_TOKEN")
+    )
+
+
+def load_rig(
+    text: str,
+    file: str = "<config>",
+    *,
+    check_sections: Callable[[RigConfig], None] | None = None,
+) -> RigConfig:
+    """Parse and validate a rig config.
+
+    Args:
+        text: the YAML source.
+        file: the name errors are reported under.
+        check_sections: validates the delegated sections (kinematics, behaviour, clips) against
+            the rest, raising :class:`ConfigError`; the daemon passes the other layers' loaders.
+
+    Raises:
+        ConfigError: the first problem found, naming file, line and key.
+    """
+    doc = load_yaml_text(text, file)
+    if doc.data is None:
+        raise ConfigError(file, 0, "(top level)", "the file is empty; start from configs/luxo.yaml")
+    top = _Reader(doc, (), TOP_LEVEL_KEYS)
+    name = top.text("name")
+    if not name.replace("-", "_").isidentifier():
+        raise top.err("name", f"must be letters, digits, - or _ (got {name!r})")
+    loop = _loop(doc) if "loop" in doc.data else top.err(None, "missing 'loop' (rate)")
+    if isinstance(loop, ConfigError):
+        raise loop
+    buses = {n: _bus(doc, n) for n in top.mapping_names("buses")}
+    servos = {n: _servo(doc, n, buses) for n in top.mapping_names("servos")}
+    seen: dict[tuple[str, int], str] = {}
+    for s in servos.values():
+        other = seen.setdefault((s.bus, s.id), s.name)
+        if other != s.name:
+            raise doc.error(
+                ("servos", s.name, "id"),
+                f"ID {s.id} is already used by servo {other!r} on bus {s.bus!r}; IDs on a bus "
+                "must be unique",
+            )
+    joints = {n: _joint(doc, n, servos) for n in top.mapping_names("joints")}
+    users: dict[str, str] = {}
+    for j in joints.values():
+        if j.servo is None:
+            continue
+        other = users.setdefault(j.servo, j.name)
+        if other != j.name:
+            raise doc.error(
+                ("joints", j.name, "servo"), f"servo {j.servo!r} already drives joint {other!r}"
+            )
+    for s in servos.values():
+        if s.name not in users:
+            raise doc.error(("servos", s.name), "drives no joint; map it in joints: or remove it")
+    rig = RigConfig(
+        file=file,
+        name=name,
+        loop=loop,
+        buses=buses,
+        servos=servos,
+        joints=joints,
+        safety=_safety(doc),
+        shutdown=_shutdown(doc, joints),
+        watchdog=_watchdog(doc),
+        api=_api(doc, name),
+        document=doc,
+        kinematics=doc.sub(("kinematics",)) if "kinematics" in doc.data else None,
+        behaviour=doc.sub(("behaviour",)) if "behaviour" in doc.data else None,
+        clips=doc.sub(("clips",)) if "clips" in doc.data else None,
+    )
+    if check_sections is not None:
+        check_sections(rig)
+    return rig
+
+
+def load_rig_file(
+    path: str | Path, *, check_sections: Callable[[RigConfig], None] | None = None
+) -> RigConfig:
+    """Read and validate the rig config at ``path`` (see :func:`load_rig`).
+
+    Raises:
+        ConfigError: also when the file cannot be read.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(str(p), 0, "(file)", f"cannot read it: {exc.strerror}") from None
+    return load_rig(text, str(p), check_sections=check_sections)

@@ -1,0 +1,175 @@
+"""The daemon's main loop and its exit paths.
+
+:func:`run` brings the rig up, publishes it through a :class:`LoopService`, runs the control
+loop on a :class:`TickScheduler` until it is stopped, and stops the rig safely on every path:
+
+* a stop request (SIGINT, SIGTERM, :meth:`StopFlag.request`) → the park motion, then torque off
+  or hold (``shutdown.then``), within ``shutdown.timeout``; a second request skips the park;
+* an exception in a tick → the same sequence; an exception during it → torque off at once;
+* a lost port → handled inside the loop (hold what can be held, retry, report);
+* SIGKILL → nothing here can run: the servos' Bus Watchdog stops them
+  (``watchdog.bus_watchdog``), armed at start-up and fed by every tick's write.
+
+systemd: READY once the loop runs, WATCHDOG from the loop itself every half watchdog period,
+STOPPING on exit (:mod:`motiond.daemon.sdnotify`).
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from types import FrameType
+from typing import Literal
+
+from motiond.daemon import sdnotify
+from motiond.daemon.control_loop import ControlLoop, LoopState
+from motiond.daemon.hardware import ServoBus
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.scheduler import TickScheduler
+from motiond.daemon.service import JointInfo, RigInfo
+from motiond.daemon.startup import bring_up, readiness_table
+
+__all__ = ["RunResult", "StopFlag", "handle_signals", "rig_info", "run"]
+
+log = logging.getLogger("motiond")
+
+
+class StopFlag:
+    """A thread- and signal-safe stop request with its reason; counts repeated requests."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.reason = ""
+        self.count = 0
+
+    def request(self, reason: str) -> None:
+        """Ask the daemon to stop (safe from a signal handler or any thread)."""
+        with self._lock:
+            if not self.reason:
+                self.reason = reason
+            self.count += 1
+
+
+@contextmanager
+def handle_signals(flag: StopFlag) -> Iterator[None]:
+    """Route SIGINT and SIGTERM to ``flag`` while inside (main thread only); restores after."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        flag.request(signal.Signals(signum).name)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def rig_info(rig: RigConfig) -> RigInfo:
+    """What clients may command on ``rig``."""
+    return RigInfo(
+        rig.name,
+        rig.loop.rate,
+        tuple(
+            JointInfo(j.name, j.soft_lower, j.soft_upper, j.limits.velocity, j.kind)
+            for j in rig.actuated()
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """How a run ended.
+
+    Attributes:
+        code: process exit code (0 stopped on request, 1 after an exception).
+        reason: what stopped it.
+        ticks: ticks run.
+    """
+
+    code: int
+    reason: str
+    ticks: int
+
+
+def _no_diagram(fmt: Literal["mermaid", "dot"]) -> str:
+    return "stateDiagram-v2\n" if fmt == "mermaid" else "digraph behaviour {}\n"
+
+
+def run(
+    rig: RigConfig,
+    make_bus: Callable[[str], ServoBus],
+    now: Callable[[], float],
+    sleep_until: Callable[[float], None],
+    stop: StopFlag,
+    *,
+    on_ready: Callable[[LoopService, ControlLoop], None] | None = None,
+    on_tick: Callable[[ControlLoop], None] | None = None,
+    announce: Callable[[str], None] = print,
+) -> RunResult:
+    """Run the daemon on ``rig`` until it stops (see the module docstring).
+
+    Args:
+        rig: the validated config.
+        make_bus: builds each bus by name (hardware or simulator).
+        now: the monotonic clock [s].
+        sleep_until: waits until ``now() >= t`` (a virtual clock advances).
+        stop: the stop request (signals, tests).
+        on_ready: called once the rig is armed (starts the API server; tests grab the service).
+        on_tick: called after every tick on the loop thread (tests drive faults from it).
+        announce: where the readiness table goes.
+
+    Raises:
+        StartupError: the rig could not be brought up (nothing left with torque on).
+    """
+    loop, found = bring_up(rig, make_bus, now)
+    service = LoopService(rig_info(rig), _no_diagram)
+    loop.publish = service.publish
+    loop.take_commands = service.take_commands
+    loop._log_event = service.log
+    _, table = readiness_table(loop, found)
+    announce(table)
+    scheduler = TickScheduler(rig.loop.period, now, sleep_until)
+    wd = sdnotify.watchdog_period()
+    wd_every = max(1, int(wd / 2 / rig.loop.period)) if wd else 0
+    code = 0
+    try:
+        if on_ready is not None:
+            on_ready(service, loop)
+        sdnotify.ready()
+        sdnotify.status(f"{rig.name}: running at {rig.loop.rate:g} Hz")
+        while loop.state is not LoopState.STOPPED:
+            if stop.reason:
+                if loop.state is not LoopState.PARKING:
+                    loop.request_shutdown(stop.reason)
+                elif stop.count > 1:
+                    loop.emergency_stop_now(f"{stop.reason} (repeated: park skipped)")
+                    break
+            release = scheduler.wait()
+            try:
+                loop.tick(release)
+            except Exception as exc:
+                log.exception("tick %d failed", loop.tick_count)
+                code = 1
+                if loop.state is LoopState.PARKING:
+                    loop.emergency_stop_now(f"exception during shutdown: {exc!r}")
+                    break
+                loop.request_shutdown(f"exception: {exc!r}")
+            if wd_every and loop.tick_count % wd_every == 0:
+                sdnotify.watchdog()
+            if on_tick is not None:
+                on_tick(loop)
+    except BaseException as exc:  # e.g. an on_tick/on_ready failure: never leave torque on
+        loop.emergency_stop_now(f"aborted: {exc!r}")
+        raise
+    finally:
+        sdnotify.stopping()
+        service.close(f"the daemon stopped: {loop.stop_reason}")
+        loop.publish(loop.snapshot())
+        loop.buses.close()
+    return RunResult(code, loop.stop_reason, loop.tick_count)

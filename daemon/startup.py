@@ -1,0 +1,131 @@
+"""Bringing a rig up without a jolt, and the readiness table.
+
+Order, per bus: open the port, ping and verify every servo (ID, model, firmware), configure it
+(Bus Watchdog included), read the present state, write goal := present, then enable torque.
+A servo whose goal register still holds an old value would otherwise leap to it at torque-on.
+Any failure closes what was opened and raises :class:`StartupError` naming the bus and servo;
+no servo is left with torque on.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from motiond.daemon.bus_io import BusGroup
+from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.hardware import BusLost, ServoBus, ServoIdentity
+from motiond.daemon.rig_config import RigConfig
+
+__all__ = ["ReadinessRow", "StartupError", "bring_up", "readiness_table"]
+
+
+class StartupError(RuntimeError):
+    """The rig could not be brought up; says which bus/servo and what to check."""
+
+
+@dataclass(frozen=True)
+class ReadinessRow:
+    """One line of the readiness table."""
+
+    joint: str
+    bus: str
+    servo_id: int
+    model: str
+    firmware: int
+    position: float
+    temperature: float | None
+    voltage: float | None
+
+
+def bring_up(
+    rig: RigConfig,
+    make_bus: Callable[[str], ServoBus],
+    now: Callable[[], float],
+) -> tuple[ControlLoop, dict[str, tuple[ServoIdentity, ...]]]:
+    """Open, verify, configure and arm every bus; return the loop holding the present pose.
+
+    Args:
+        rig: the validated config.
+        make_bus: builds the (unopened) bus for a bus name.
+        now: the monotonic clock [s].
+
+    Raises:
+        StartupError: naming the bus (and servo) that failed; everything opened is closed.
+    """
+    buses: dict[str, ServoBus] = {}
+    found: dict[str, tuple[ServoIdentity, ...]] = {}
+    try:
+        for name in rig.buses:
+            bus = make_bus(name)
+            buses[name] = bus
+            try:
+                bus.open()
+            except BusLost as exc:
+                raise StartupError(
+                    f"bus {name}: cannot open {rig.buses[name].port}: {exc}; check the cable, "
+                    "the device name and that you are in the dialout group (or use --sim)"
+                ) from exc
+            found[name] = bus.verify()
+            bus.torque(None, False)
+            bus.configure(rig.watchdog.bus_watchdog)
+        group = BusGroup(rig, buses)
+        loop = ControlLoop(rig, group, now)
+        loop.arm_from_present(now())
+        for i in range(len(loop.joints)):
+            loop._arm(i)  # goal := present, torque on
+    except StartupError:
+        _close(buses)
+        raise
+    except (BusLost, RuntimeError, ValueError) as exc:
+        _close(buses)
+        raise StartupError(f"bring-up failed: {exc}") from exc
+    return loop, found
+
+
+def _close(buses: Mapping[str, ServoBus]) -> None:
+    for bus in buses.values():
+        with contextlib.suppress(BusLost, RuntimeError):
+            bus.torque(None, False)
+        bus.close()
+
+
+def readiness_table(
+    loop: ControlLoop, found: Mapping[str, tuple[ServoIdentity, ...]]
+) -> tuple[list[ReadinessRow], str]:
+    """The readiness rows and their text rendering (joints, servos, temperatures, voltages,
+    loop rate)."""
+    rig = loop.rig
+    ident = {(bus, s.id): s for bus, ids in found.items() for s in ids}
+    rows: list[ReadinessRow] = []
+    for i, j in enumerate(loop.joints):
+        assert j.servo is not None
+        servo = rig.servos[j.servo]
+        s = ident.get((servo.bus, servo.id), ServoIdentity(servo.id, servo.model))
+        t = float(loop.temperature[i])
+        v = float(loop.voltage[i])
+        rows.append(
+            ReadinessRow(
+                j.name,
+                servo.bus,
+                servo.id,
+                s.model,
+                s.firmware,
+                float(loop.q[i]),
+                t if t == t else None,
+                v if v == v else None,
+            )
+        )
+    lines = [
+        f"{rig.name}: {len(rows)} joints on {len(rig.buses)} bus(es), loop {rig.loop.rate:g} Hz",
+        f"{'joint':<14}{'bus':<8}{'id':>4}  {'model':<14}{'fw':>4}{'pos °':>9}{'°C':>6}{'V':>6}",
+    ]
+    for r in rows:
+        temp = f"{r.temperature:.0f}" if r.temperature is not None else "-"
+        volt = f"{r.voltage:.1f}" if r.voltage is not None else "-"
+        lines.append(
+            f"{r.joint:<14}{r.bus:<8}{r.servo_id:>4}  {r.model:<14}{r.firmware:>4}"
+            f"{r.position * 57.29577951308232:>9.1f}{temp:>6}{volt:>6}"
+        )
+    return rows, "\n".join(lines)
