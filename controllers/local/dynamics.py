@@ -1,0 +1,355 @@
+"""Rigid-body dynamics of a kinematic tree (thesis ch. 5–6).
+
+Equation of motion (joint space)::
+
+    M(q) q̈ + h(q, q̇) = τ + τ_passive(q, q̇) + Σ J_kᵀ w_k
+
+``h = C(q, q̇) q̇ + g(q)`` (Coriolis/centrifugal and gravity), ``τ_passive`` the spring, damping,
+limit and friction torques of §6.2, ``w_k`` external wrenches.
+
+:func:`inverse_dynamics` is the recursive Newton–Euler algorithm (§5.5) written over the whole
+tree at once: the outward recursion for ω, ω̇ and the accelerations of the joint origins is a
+sum over each body's supporting joints (a product with the model's constant support matrix),
+and the inward recursion sums each body's Newton–Euler force and moment over its subtree
+(children summed at the parent, ch. 6) — so there is no Python loop over joints, and every
+function broadcasts over leading batch dimensions (``q`` of shape ``(..., n)``).  Gravity enters
+as the base acceleration ``v̇₀ = −g`` (5.5.1).  All quantities are in world axes inside.
+
+Units: q [rad | m], q̇ [rad/s | m/s], q̈ [rad/s² | m/s²], τ [N·m | N], energy [J].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from motiond.controllers.local.frames import Array
+from motiond.controllers.local.kinematics import (
+    Kinematics,
+    cross,
+    forward_kinematics,
+    frame_jacobian,
+    frame_pose,
+)
+from motiond.controllers.local.model import KinematicModel
+
+__all__ = [
+    "Wrench",
+    "bias_torques",
+    "coriolis_torques",
+    "forward_dynamics",
+    "gravity_torques",
+    "inverse_dynamics",
+    "kinetic_energy",
+    "mass_matrix",
+    "passive_torques",
+    "potential_energy",
+    "total_energy",
+]
+
+
+@dataclass(frozen=True)
+class Wrench:
+    """An external force/moment applied to the link carrying a named frame, at its origin.
+
+    A payload of mass m hanging at a frame is ``Wrench(frame, force=m·g)``; a reaction a
+    body exerts *on* the rig is the rig's external wrench.
+
+    Attributes:
+        frame: the named frame (its origin is the point of application).
+        force: [N], world axes (or the frame's axes when ``local``), shape ``(..., 3)``.
+        moment: [N·m], same axes.
+        local: the vectors are in the frame's own axes.
+    """
+
+    frame: str
+    force: Array = field(default_factory=lambda: np.zeros(3))
+    moment: Array = field(default_factory=lambda: np.zeros(3))
+    local: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "force", np.asarray(self.force, dtype=np.float64))
+        object.__setattr__(self, "moment", np.asarray(self.moment, dtype=np.float64))
+
+
+def _as(model: KinematicModel, x: ArrayLike, what: str) -> Array:
+    a = np.asarray(x, dtype=np.float64)
+    if a.shape[-1:] != (model.n,):
+        raise ValueError(f"{what} must have {model.n} values (got shape {a.shape})")
+    return a
+
+
+def _world_inertia(model: KinematicModel, kin: Kinematics) -> tuple[Array, Array]:
+    """World COM positions ``(..., n, 3)`` and COM tensors in world axes ``(..., n, 3, 3)``."""
+    R = kin.body[..., :-1, :3, :3]
+    c = (R @ model.com[:, :, None])[..., 0] + kin.origins
+    Iw = R @ model.inertia_com @ np.swapaxes(R, -1, -2)
+    return c, Iw
+
+
+def passive_torques(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array:
+    """Spring, damping, limit-restoring and friction torques acting on the joints (§6.2).
+
+    ``τ_p = −k(q − q_rest) − c q̇ − τ_limit − (F_c tanh(q̇/v_s) + b q̇)`` [N·m | N].
+    """
+    qa, qda = _as(model, q, "q"), _as(model, qd, "qd")
+    tau = -model.stiffness * (qa - model.rest) - (model.damping + model.viscous) * qda
+    below = np.minimum(qa - model.lower, 0.0)
+    above = np.maximum(qa - model.upper, 0.0)
+    outside = (below < 0.0) | (above > 0.0)
+    tau = tau - model.limit_stiffness * (below + above) - model.limit_damping * qda * outside
+    out: Array = tau - model.coulomb * np.tanh(qda / model.velocity_scale)
+    return out
+
+
+def _external(
+    model: KinematicModel, kin: Kinematics, wrenches: Sequence[Wrench], F: Array, L: Array
+) -> None:
+    """Subtract external wrenches from the per-body force and moment-about-origin."""
+    for w in wrenches:
+        k = model.frame_index(w.frame)
+        body = int(model.frame_body[k])
+        if body < 0:
+            continue  # applied to the fixed base: no joint feels it
+        T = frame_pose(model, kin, k)
+        f, m = w.force, w.moment
+        if w.local:
+            R = T[..., :3, :3]
+            f = (R @ f[..., None])[..., 0]
+            m = (R @ m[..., None])[..., 0]
+        F[..., body, :] -= f
+        L[..., body, :] -= m + cross(T[..., :3, 3], f)
+
+
+def inverse_dynamics(
+    model: KinematicModel,
+    q: ArrayLike,
+    qd: ArrayLike,
+    qdd: ArrayLike,
+    *,
+    external: Sequence[Wrench] = (),
+    gravity: ArrayLike | None = None,
+    passive: bool = True,
+    kinematics: Kinematics | None = None,
+) -> Array:
+    """Joint torques that produce ``q̈`` at ``(q, q̇)`` — the recursive Newton–Euler algorithm.
+
+    Args:
+        model: the tree.
+        q, qd, qdd: joint positions, velocities, accelerations, ``(..., n)``.
+        external: wrenches applied to the rig (a payload's weight, a contact).
+        gravity: override the model's gravity [m/s²] (``(0, 0, 0)`` to drop it).
+        passive: also overcome the joint characteristics and friction (the torque the
+            actuators must give); False gives the rigid-body torque ``M q̈ + h − Σ Jᵀw`` only.
+        kinematics: reuse a :func:`forward_kinematics` result at ``q``.
+
+    Returns:
+        τ, ``(..., n)`` [N·m | N].
+    """
+    qa = _as(model, q, "q")
+    qda = _as(model, qd, "qd")
+    qdda = _as(model, qdd, "qdd")
+    kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
+    g = model.gravity if gravity is None else np.asarray(gravity, dtype=np.float64)
+    z, o = kin.axes, kin.origins
+    S = model.support
+    rev, pri = model.revolute[:, None], model.prismatic[:, None]
+    batch = qa.shape[:-1]
+    n = model.n
+    qd_ = qda[..., None]
+    qdd_ = qdda[..., None]
+
+    # Outward: angular velocity and acceleration of each body (sums over supporting joints).
+    wz = z * (qd_ * rev)
+    omega = S @ wz
+    pad = np.zeros((*batch, n + 1, 3))
+    pad[..., :n, :] = omega
+    omega_p = pad[..., model.parent, :]
+    omegadot = S @ (rev * (z * qdd_ + cross(omega_p, z) * qd_))
+    pad[..., :n, :] = omegadot
+    omegadot_p = pad[..., model.parent, :]
+    # Acceleration of joint origins: a_i = a_λ + ω̇_λ×r + ω_λ×(ω_λ×r) + prismatic terms.
+    opad = np.zeros((*batch, n + 1, 3))
+    opad[..., :n, :] = o
+    r = o - opad[..., model.parent, :]
+    rdd = cross(omegadot_p, r) + cross(omega_p, cross(omega_p, r))
+    rdd += pri * (2.0 * cross(omega_p, z) * qd_ + z * qdd_)
+    a = S @ rdd - g
+    # Newton–Euler per body, then sums over subtrees.
+    c, Iw = _world_inertia(model, kin)
+    rc = c - o
+    ac = a + cross(omegadot, rc) + cross(omega, cross(omega, rc))
+    F = model.mass[:, None] * ac
+    Iwo = (Iw @ omega[..., None])[..., 0]
+    N = (Iw @ omegadot[..., None])[..., 0] + cross(omega, Iwo)
+    L = N + cross(c, F)  # moment about the world origin
+    if external:
+        _external(model, kin, external, F, L)
+    D = S.T
+    f = D @ F
+    nm = D @ L - cross(o, f)
+    tau: Array = np.einsum("...ix,...ix->...i", z, rev * nm + pri * f)
+    if passive and model.has_passive:
+        tau = tau - passive_torques(model, qa, qda)
+    return tau
+
+
+def gravity_torques(
+    model: KinematicModel, q: ArrayLike, *, kinematics: Kinematics | None = None
+) -> Array:
+    """``g(q)``: torques that hold the rig still against gravity [N·m | N]."""
+    qa = _as(model, q, "q")
+    zero = np.zeros_like(qa)
+    return inverse_dynamics(model, qa, zero, zero, passive=False, kinematics=kinematics)
+
+
+def coriolis_torques(
+    model: KinematicModel, q: ArrayLike, qd: ArrayLike, *, kinematics: Kinematics | None = None
+) -> Array:
+    """``C(q, q̇) q̇``: Coriolis and centrifugal torques (no gravity) [N·m | N]."""
+    qa = _as(model, q, "q")
+    return inverse_dynamics(
+        model,
+        qa,
+        qd,
+        np.zeros_like(qa),
+        gravity=np.zeros(3),
+        passive=False,
+        kinematics=kinematics,
+    )
+
+
+def bias_torques(
+    model: KinematicModel,
+    q: ArrayLike,
+    qd: ArrayLike,
+    *,
+    external: Sequence[Wrench] = (),
+    passive: bool = True,
+    kinematics: Kinematics | None = None,
+) -> Array:
+    """``h(q, q̇) − τ_passive − ΣJᵀw``: the torque needed for zero acceleration [N·m | N]."""
+    qa = _as(model, q, "q")
+    return inverse_dynamics(
+        model,
+        qa,
+        qd,
+        np.zeros_like(qa),
+        external=external,
+        passive=passive,
+        kinematics=kinematics,
+    )
+
+
+def mass_matrix(
+    model: KinematicModel, q: ArrayLike, *, kinematics: Kinematics | None = None
+) -> Array:
+    """The joint-space inertia matrix ``M(q)``, ``(..., n, n)``, symmetric positive definite.
+
+    ``M = Σ_k m_k J_ckᵀ J_ck + J_ωkᵀ I_k J_ωk`` with J_ck, J_ωk the Jacobians of body k's
+    centre of mass and angular velocity, evaluated for all bodies at once.
+    """
+    qa = _as(model, q, "q")
+    kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
+    z, o = kin.axes, kin.origins
+    c, Iw = _world_inertia(model, kin)
+    S = model.support[..., None]  # (k, j, 1)
+    # Jv[k, j] = S[k, j] (rev_j z_j × (c_k − o_j) + pri_j z_j): shape (..., k, j, 3)
+    d = c[..., :, None, :] - o[..., None, :, :]
+    zj = z[..., None, :, :]
+    Jv = S * (model.revolute[:, None] * cross(zj, d) + model.prismatic[:, None] * zj)
+    Jw = S * (model.revolute[:, None] * zj)  # (..., k, j, 3)
+    sm = np.sqrt(model.mass)[:, None, None]
+    Jvm = Jv * sm
+    M: Array = np.einsum("...kix,...kjx->...ij", Jvm, Jvm)
+    IJw = Jw @ Iw  # (..., k, j, 3): rows J_ω,jᵀ I_k (I symmetric)
+    M += np.einsum("...kix,...kjx->...ij", IJw, Jw)
+    return M
+
+
+def forward_dynamics(
+    model: KinematicModel,
+    q: ArrayLike,
+    qd: ArrayLike,
+    tau: ArrayLike,
+    *,
+    external: Sequence[Wrench] = (),
+    passive: bool = True,
+) -> Array:
+    """Joint accelerations ``q̈ = M⁻¹(τ + τ_passive + ΣJᵀw − h)`` [rad/s² | m/s²], ``(..., n)``.
+
+    Args:
+        model: the tree.
+        q, qd: the state, ``(..., n)``.
+        tau: joint (actuator) torques ``(..., n)``; virtual joints take their generalised force.
+        external: wrenches on the rig.
+        passive: include the joint characteristics and friction.
+    """
+    qa = _as(model, q, "q")
+    kin = forward_kinematics(model, qa)
+    M = mass_matrix(model, qa, kinematics=kin)
+    h = bias_torques(model, qa, qd, external=external, passive=passive, kinematics=kin)
+    rhs = _as(model, tau, "tau") - h
+    qdd: Array = np.asarray(np.linalg.solve(M, rhs[..., None])[..., 0], dtype=np.float64)
+    return qdd
+
+
+def kinetic_energy(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array:
+    """``½ q̇ᵀ M(q) q̇`` [J], shape ``(...)``."""
+    qda = _as(model, qd, "qd")
+    M = mass_matrix(model, q)
+    K: Array = 0.5 * np.einsum("...i,...ij,...j->...", qda, M, qda)
+    return K
+
+
+def potential_energy(model: KinematicModel, q: ArrayLike, *, springs: bool = True) -> Array:
+    """Gravitational potential ``−Σ m_k g·c_k`` [J], plus joint and limit springs' energy.
+
+    Args:
+        model: the tree.
+        q: positions ``(..., n)``.
+        springs: add ``½k(q − q_rest)²`` and the limit springs' ``½k_l(q − bound)²``.
+    """
+    qa = _as(model, q, "q")
+    kin = forward_kinematics(model, qa)
+    c, _ = _world_inertia(model, kin)
+    U: Array = -np.einsum("k,...kx,x->...", model.mass, c, model.gravity)
+    if springs:
+        below = np.minimum(qa - model.lower, 0.0)
+        above = np.maximum(qa - model.upper, 0.0)
+        U = U + 0.5 * np.sum(
+            model.stiffness * (qa - model.rest) ** 2
+            + model.limit_stiffness * (below * below + above * above),
+            axis=-1,
+        )
+    return U
+
+
+def total_energy(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array:
+    """Kinetic + potential energy (springs included) [J]."""
+    return kinetic_energy(model, q, qd) + potential_energy(model, q)
+
+
+def external_joint_torques(
+    model: KinematicModel, kin: Kinematics, wrenches: Sequence[Wrench]
+) -> Array:
+    """``Σ J_kᵀ w_k`` for wrenches at frame origins (world axes unless ``local``) [N·m | N]."""
+    out = np.zeros((*kin.q.shape[:-1], model.n))
+    for w in wrenches:
+        k = model.frame_index(w.frame)
+        J = frame_jacobian(model, kin, k, local=w.local)
+        wv = np.concatenate(
+            [
+                np.broadcast_to(w.force, (*kin.q.shape[:-1], 3)),
+                np.broadcast_to(w.moment, (*kin.q.shape[:-1], 3)),
+            ],
+            axis=-1,
+        )
+        out += np.einsum("...ri,...r->...i", J, wv)
+    return out
+
+
+__all__ += ["external_joint_torques"]

@@ -1,0 +1,438 @@
+"""The kinematic tree: joints, links' inertia, joint characteristics and named frames.
+
+A :class:`KinematicModel` is built from :class:`Joint` and :class:`Frame` values (from Python or
+the ``kinematics:`` YAML section, see :mod:`motiond.controllers.local.loader`) and *compiled*
+once into per-model constant arrays used by every computation:
+
+- movable joints (revolute, prismatic — virtual ones included) become *bodies* ``0..n−1`` in
+  topological order (a parent before its children); their order is the order of ``q``;
+- fixed joints are welded into their nearest movable ancestor (their inertia merged, their
+  link frame kept as a named frame); joints hanging from the base have parent index −1;
+- every joint's link frame and every extra frame is a named frame ``(body, body_T_frame)``.
+
+The base frame is the world frame (``"base"``); gravity is given in it [m/s²].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from motiond.controllers.local.frames import Array
+from motiond.controllers.local.inertia import Inertia
+from motiond.controllers.local.placement import Placement
+
+__all__ = [
+    "BASE",
+    "Frame",
+    "Friction",
+    "Joint",
+    "JointCharacteristics",
+    "JointKind",
+    "JointLimits",
+    "KinematicModel",
+    "ModelError",
+]
+
+BASE = "base"
+"""The name of the fixed base (world) frame."""
+
+
+class ModelError(ValueError):
+    """A kinematic model is inconsistent (names the joint or frame and what to do)."""
+
+
+class JointKind(str, Enum):
+    """How a joint moves: about z (revolute), along z (prismatic), or not at all (fixed)."""
+
+    REVOLUTE = "revolute"
+    PRISMATIC = "prismatic"
+    FIXED = "fixed"
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits in joint units ([rad] or [m], per second, …); ±inf when absent.
+
+    Attributes:
+        lower, upper: position range.
+        velocity: max |q̇| [rad/s or m/s].
+        acceleration: max |q̈| [rad/s² or m/s²].
+        effort: max |τ| [N·m or N].
+    """
+
+    lower: float = -math.inf
+    upper: float = math.inf
+    velocity: float = math.inf
+    acceleration: float = math.inf
+    effort: float = math.inf
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.lower) or math.isnan(self.upper) or self.lower > self.upper:
+            raise ModelError(f"limits: lower {self.lower} must be ≤ upper {self.upper}")
+        for name in ("velocity", "acceleration", "effort"):
+            value = getattr(self, name)
+            if not value > 0.0:
+                raise ModelError(f"limits.{name} must be > 0 (got {value})")
+
+
+@dataclass(frozen=True)
+class JointCharacteristics:
+    """Passive joint torques of thesis §6.2 (all ≥ 0; SI units of the joint).
+
+    ``τ_passive = −k(q − q_rest) − c·q̇ − τ_limit`` where, outside ``[lower, upper]``,
+    ``τ_limit = k_l·(q − bound) + c_l·q̇`` (a restoring spring-damper, Armstrong 1985).
+
+    Attributes:
+        stiffness: spring k [N·m/rad or N/m] (6.8).
+        rest: spring rest position q_rest [rad or m].
+        damping: c [N·m·s/rad or N·s/m] (6.9).
+        limit_stiffness: k_l outside the position limits.
+        limit_damping: c_l outside the position limits.
+    """
+
+    stiffness: float = 0.0
+    rest: float = 0.0
+    damping: float = 0.0
+    limit_stiffness: float = 0.0
+    limit_damping: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness", "damping", "limit_stiffness", "limit_damping"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ModelError(f"{name} must be finite and ≥ 0 (got {value})")
+
+
+@dataclass(frozen=True)
+class Friction:
+    """Coulomb + viscous friction ``τ_f = −(F_c·tanh(q̇/v_s) + b·q̇)``.
+
+    The Coulomb term is smoothed over ``velocity_scale`` v_s so that dynamics stay a smooth ODE;
+    a small v_s is stiff (its slope ``F_c/v_s`` acts like damping).
+
+    Attributes:
+        coulomb: F_c [N·m or N].
+        viscous: b [N·m·s/rad or N·s/m].
+        velocity_scale: v_s [rad/s or m/s] (> 0).
+    """
+
+    coulomb: float = 0.0
+    viscous: float = 0.0
+    velocity_scale: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("coulomb", "viscous"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ModelError(f"friction.{name} must be finite and ≥ 0 (got {value})")
+        if not (math.isfinite(self.velocity_scale) and self.velocity_scale > 0.0):
+            raise ModelError(f"friction.velocity_scale must be > 0 (got {self.velocity_scale})")
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One joint and the link it carries.
+
+    Attributes:
+        name: unique among joints and frames.
+        kind: revolute, prismatic or fixed.
+        placement: where the joint sits in the parent's link frame.
+        parent: the parent joint's name, or None for the base.
+        offset: added to q before the motion [rad or m] (the servo zero vs the model's zero).
+        limits: position/velocity/acceleration/effort limits (in q, i.e. before the offset).
+        inertia: the carried link's inertia, in this joint's link frame.
+        characteristics: spring, damping and limit torques (§6.2).
+        friction: Coulomb + viscous friction.
+        virtual: a degree of freedom of the model that drives no servo (Luxo's base hops).
+    """
+
+    name: str
+    kind: JointKind = JointKind.REVOLUTE
+    placement: Placement = field(default_factory=Placement)
+    parent: str | None = None
+    offset: float = 0.0
+    limits: JointLimits = field(default_factory=JointLimits)
+    inertia: Inertia = field(default_factory=Inertia)
+    characteristics: JointCharacteristics = field(default_factory=JointCharacteristics)
+    friction: Friction = field(default_factory=Friction)
+    virtual: bool = False
+
+
+@dataclass(frozen=True)
+class Frame:
+    """An extra named frame fixed to a link (a tip, a tool, a lamp's head).
+
+    Attributes:
+        name: unique among joints and frames.
+        parent: the joint whose link carries it, or None for the base.
+        transform: parent link ← frame (4×4).
+    """
+
+    name: str
+    parent: str | None
+    transform: Array = field(default_factory=lambda: np.eye(4))
+
+    def __post_init__(self) -> None:
+        T = np.asarray(self.transform, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise ModelError(f"frame {self.name!r}: transform must be 4×4 (got {T.shape})")
+        object.__setattr__(self, "transform", Placement.from_transform(T).before)
+
+
+IntArray = NDArray[np.intp]
+
+
+class KinematicModel:
+    """A compiled kinematic tree (immutable by convention; build a new one to change it).
+
+    Attributes:
+        name: the model's name.
+        joints: the joints as given (fixed ones included).
+        dof_names: the movable joints in ``q`` order; ``n = len(dof_names)``.
+        n: number of degrees of freedom.
+        parent: parent body of each body (−1 = base), shape (n,).
+        T_before: parent body frame ← joint frame at zero motion, (n, 4, 4).
+        revolute: 1.0 for revolute bodies, 0.0 for prismatic, (n,).
+        offset: joint offsets, (n,).
+        mass, com, inertia_com: per-body inertia in body (joint) frames, (n,), (n,3), (n,3,3).
+        support: ``support[i, j] = 1`` when joint j moves body i (j is i or an ancestor), (n, n).
+        frame_names: every named frame ("base", the joints' link frames, extra frames).
+        frame_body: carrying body of each frame (−1 = base), (m,).
+        frame_offset: body frame ← named frame, (m, 4, 4).
+        levels: bodies grouped by depth, ``(bodies, parents)`` per level, for FK.
+        lower, upper, velocity_limit, effort_limit: per-dof limits, (n,).
+        actuated: True for dofs that drive a servo (not virtual), (n,).
+        gravity: gravity in the base frame [m/s²], (3,).
+    """
+
+    def __init__(
+        self,
+        joints: Iterable[Joint],
+        frames: Iterable[Frame] = (),
+        *,
+        gravity: ArrayLike = (0.0, 0.0, -9.81),
+        name: str = "model",
+    ) -> None:
+        self.name = name
+        self.joints: tuple[Joint, ...] = tuple(joints)
+        self.extra_frames: tuple[Frame, ...] = tuple(frames)
+        g = np.asarray(gravity, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(g)):
+            raise ModelError(f"model {name!r}: gravity must be finite (got {g.tolist()})")
+        self.gravity: Array = g
+        self._compile()
+
+    # ------------------------------------------------------------------ compile
+    def _compile(self) -> None:
+        by_name: dict[str, Joint] = {}
+        for joint in self.joints:
+            if joint.name in by_name or joint.name == BASE:
+                raise ModelError(f"joint name {joint.name!r} is used twice (or is 'base')")
+            by_name[joint.name] = joint
+        for joint in self.joints:
+            if joint.parent is not None and joint.parent not in by_name:
+                raise ModelError(
+                    f"joint {joint.name!r}: parent {joint.parent!r} is not a joint; "
+                    f"use one of {sorted(by_name)} or omit it for the base"
+                )
+        order = _topological(self.joints, by_name)
+
+        # For each joint: (body it belongs to, body_T_jointframe-before-motion) and for fixed
+        # joints the body_T_link transform; movable joints get body indices in order.
+        body_of: dict[str, int] = {}
+        body_T_link: dict[str, Array] = {}
+        dof: list[Joint] = []
+        parents: list[int] = []
+        T_before: list[Array] = []
+        for joint in order:
+            if joint.parent is None:
+                pbody, pT = -1, np.eye(4)
+            else:
+                pbody, pT = body_of[joint.parent], body_T_link[joint.parent]
+            before = pT @ joint.placement.before
+            if joint.kind is JointKind.FIXED:
+                body_of[joint.name] = pbody
+                body_T_link[joint.name] = before @ joint.placement.after
+            else:
+                body_of[joint.name] = len(dof)
+                body_T_link[joint.name] = joint.placement.after
+                dof.append(joint)
+                parents.append(pbody)
+                T_before.append(before)
+        n = len(dof)
+        self.n = n
+        self.dof_names: tuple[str, ...] = tuple(j.name for j in dof)
+        self.parent: IntArray = np.array(parents, dtype=np.intp)
+        self.T_before: Array = np.array(T_before).reshape(n, 4, 4)
+        self.revolute: Array = np.array([1.0 if j.kind is JointKind.REVOLUTE else 0.0 for j in dof])
+        self.prismatic: Array = 1.0 - self.revolute
+        self.offset: Array = np.array([j.offset for j in dof], dtype=np.float64)
+        self.actuated = np.array([not j.virtual for j in dof], dtype=bool)
+
+        # Inertia per body, in the body (joint) frame; welded fixed joints merged in.
+        parts: list[list[Inertia]] = [[] for _ in range(n)]
+        for joint in order:
+            b = body_of[joint.name]
+            if b >= 0 and joint.inertia.mass > 0.0:
+                parts[b].append(joint.inertia.transformed(body_T_link[joint.name]))
+        merged = [Inertia.combined(p) for p in parts]
+        self.mass: Array = np.array([m.mass for m in merged], dtype=np.float64)
+        self.com: Array = np.array([m.com for m in merged]).reshape(n, 3)
+        self.inertia_com: Array = np.array([m.tensor for m in merged]).reshape(n, 3, 3)
+
+        # Support (ancestor) matrix and FK levels.
+        support = np.zeros((n, n))
+        depth = np.zeros(n, dtype=np.intp)
+        for i in range(n):
+            support[i, i] = 1.0
+            p = parents[i]
+            if p >= 0:
+                support[i] += support[p]
+                depth[i] = depth[p] + 1
+        self.support: Array = support
+        self.levels: list[tuple[IntArray, IntArray]] = []
+        for d in range(int(depth.max()) + 1 if n else 0):
+            idx = np.flatnonzero(depth == d).astype(np.intp)
+            self.levels.append((idx, self.parent[idx]))
+
+        # Named frames: base, every joint's link frame, the extra frames.
+        names: list[str] = [BASE]
+        bodies: list[int] = [-1]
+        offsets: list[Array] = [np.eye(4)]
+        for joint in self.joints:
+            names.append(joint.name)
+            bodies.append(body_of[joint.name])
+            offsets.append(body_T_link[joint.name])
+        for frame in self.extra_frames:
+            if frame.name in by_name or frame.name in names:
+                raise ModelError(f"frame name {frame.name!r} is already a joint or frame name")
+            if frame.parent is None:
+                pb, pT = -1, np.eye(4)
+            elif frame.parent in by_name:
+                pb, pT = body_of[frame.parent], body_T_link[frame.parent]
+            else:
+                raise ModelError(
+                    f"frame {frame.name!r}: parent {frame.parent!r} is not a joint; "
+                    f"use one of {sorted(by_name)} or omit it for the base"
+                )
+            names.append(frame.name)
+            bodies.append(pb)
+            offsets.append(pT @ frame.transform)
+        self.frame_names: tuple[str, ...] = tuple(names)
+        self._frame_index = {name: i for i, name in enumerate(names)}
+        self._dof_index = {name: i for i, name in enumerate(self.dof_names)}
+        self.frame_body: IntArray = np.array(bodies, dtype=np.intp)
+        self.frame_offset: Array = np.array(offsets)
+        # frame_support[k, j] = 1 when joint j moves frame k.
+        fs = np.zeros((len(names), n))
+        for k, b in enumerate(bodies):
+            if b >= 0:
+                fs[k] = support[b]
+        self.frame_support: Array = fs
+
+        self.lower: Array = np.array([j.limits.lower for j in dof], dtype=np.float64)
+        self.upper: Array = np.array([j.limits.upper for j in dof], dtype=np.float64)
+        self.velocity_limit: Array = np.array([j.limits.velocity for j in dof], dtype=np.float64)
+        self.acceleration_limit: Array = np.array(
+            [j.limits.acceleration for j in dof], dtype=np.float64
+        )
+        self.effort_limit: Array = np.array([j.limits.effort for j in dof], dtype=np.float64)
+        ch = [j.characteristics for j in dof]
+        fr = [j.friction for j in dof]
+        self.stiffness: Array = np.array([c.stiffness for c in ch], dtype=np.float64)
+        self.rest: Array = np.array([c.rest for c in ch], dtype=np.float64)
+        self.damping: Array = np.array([c.damping for c in ch], dtype=np.float64)
+        self.limit_stiffness: Array = np.array([c.limit_stiffness for c in ch], dtype=np.float64)
+        self.limit_damping: Array = np.array([c.limit_damping for c in ch], dtype=np.float64)
+        self.coulomb: Array = np.array([f.coulomb for f in fr], dtype=np.float64)
+        self.viscous: Array = np.array([f.viscous for f in fr], dtype=np.float64)
+        self.velocity_scale: Array = np.array([f.velocity_scale for f in fr], dtype=np.float64)
+        self.has_passive = bool(
+            np.any(self.stiffness)
+            or np.any(self.damping)
+            or np.any(self.limit_stiffness)
+            or np.any(self.limit_damping)
+            or np.any(self.coulomb)
+            or np.any(self.viscous)
+        )
+
+    # ------------------------------------------------------------------ lookup
+    def frame_index(self, name: str) -> int:
+        """Index of a named frame; raises :class:`ModelError` listing the frames."""
+        try:
+            return self._frame_index[name]
+        except KeyError:
+            raise ModelError(
+                f"model {self.name!r} has no frame {name!r}; frames: {', '.join(self.frame_names)}"
+            ) from None
+
+    def dof_index(self, name: str) -> int:
+        """Index in q of a movable joint; raises :class:`ModelError` listing them."""
+        try:
+            return self._dof_index[name]
+        except KeyError:
+            raise ModelError(
+                f"model {self.name!r} has no movable joint {name!r}; "
+                f"joints: {', '.join(self.dof_names)}"
+            ) from None
+
+    def q_from(self, values: Mapping[str, float]) -> Array:
+        """A q vector from joint names (missing joints at 0) [rad or m]."""
+        q = np.zeros(self.n)
+        for key, value in values.items():
+            q[self.dof_index(key)] = value
+        return q
+
+    def within_limits(self, q: ArrayLike, tolerance: float = 1e-9) -> bool:
+        """True when every q is within its [lower, upper] (± tolerance)."""
+        qa = np.asarray(q, dtype=np.float64)
+        return bool(np.all(qa >= self.lower - tolerance) and np.all(qa <= self.upper + tolerance))
+
+    def with_payload(self, frame: str, payload: Inertia) -> KinematicModel:
+        """A new model with ``payload`` (in ``frame``'s axes) rigidly added to that frame's link."""
+        k = self.frame_index(frame)
+        body = int(self.frame_body[k])
+        if body < 0:
+            raise ModelError(f"frame {frame!r} is on the base; a payload there has no effect")
+        carrier = self.dof_names[body]
+        joint_frame_T_link = self.frame_offset[self._frame_index[carrier]]
+        link_T_frame = np.linalg.solve(joint_frame_T_link, self.frame_offset[k])
+        joints = []
+        for j in self.joints:
+            if j.name == carrier:
+                merged = Inertia.combined([j.inertia, payload.transformed(link_T_frame)])
+                j = replace(j, inertia=merged)
+            joints.append(j)
+        return KinematicModel(joints, self.extra_frames, gravity=self.gravity, name=self.name)
+
+    def __repr__(self) -> str:
+        return f"KinematicModel({self.name!r}, dof={list(self.dof_names)})"
+
+
+def _topological(joints: Sequence[Joint], by_name: Mapping[str, Joint]) -> list[Joint]:
+    """Joints ordered parent-first (keeping the given order among siblings); rejects cycles."""
+    order: list[Joint] = []
+    state: dict[str, int] = {}
+
+    def visit(joint: Joint, path: tuple[str, ...]) -> None:
+        mark = state.get(joint.name, 0)
+        if mark == 2:
+            return
+        if mark == 1:
+            cycle = " → ".join((*path, joint.name))
+            raise ModelError(f"joints form a cycle: {cycle}; every chain must end at the base")
+        state[joint.name] = 1
+        if joint.parent is not None:
+            visit(by_name[joint.parent], (*path, joint.name))
+        state[joint.name] = 2
+        order.append(joint)
+
+    for joint in joints:
+        visit(joint, ())
+    return order
