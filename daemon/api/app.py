@@ -1,0 +1,295 @@
+"""The FastAPI application: every endpoint of the API over one :class:`RigService`.
+
+The endpoints only call the service's non-blocking methods: ``info()``, ``snapshot()``,
+``submit()`` (whose future is awaited without blocking, bounded by a timeout), ``events_since()``
+and ``diagram()``. A command is first checked by :func:`~motiond.daemon.service.validate` against
+the rig's description, so a malformed or unsafe request never reaches the loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Mapping, Sequence
+from typing import Annotated, Any, Literal
+
+from fastapi import FastAPI, Query
+from fastapi.responses import JSONResponse, PlainTextResponse
+
+from motiond.daemon.api.errors import ApiError, install_error_handlers
+from motiond.daemon.api.models import (
+    EmptyRequest,
+    ErrorResponse,
+    EventRequest,
+    GotoRequest,
+    JointStateResponse,
+    LogEntryModel,
+    LogResponse,
+    OutcomeResponse,
+    PlayRequest,
+    PoseRequest,
+    RigInfoResponse,
+    TorqueRequest,
+    json_ready,
+)
+from motiond.daemon.api.streams import add_stream_routes
+from motiond.daemon.service import (
+    Command,
+    CommandOutcome,
+    EStop,
+    EventLogEntry,
+    RequestRejected,
+    Reset,
+    RigService,
+    Stop,
+    validate,
+)
+
+__all__ = ["FAULT_KINDS", "create_app", "joint_states", "read_log"]
+
+FAULT_KINDS = frozenset({"fault", "fault_cleared"})
+"""Event-log kinds that are faults."""
+
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    code: {"model": ErrorResponse, "description": text}
+    for code, text in {
+        409: "the control loop refused the command in its present state (reason given)",
+        422: "invalid or unsafe request (field and reason given); nothing changed",
+        503: "the control loop is not taking commands",
+        504: "the loop did not decide in time; the command may still take effect",
+    }.items()
+}
+
+
+def joint_states(snapshot: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """The per-joint entries of a snapshot, by joint name.
+
+    The loop may publish ``joints`` as a mapping name → state or as a list of states with a
+    ``name``; both are accepted.
+    """
+    joints = snapshot.get("joints", {})
+    if isinstance(joints, Mapping):
+        return {str(k): v for k, v in joints.items() if isinstance(v, Mapping)}
+    if isinstance(joints, Sequence):
+        return {str(j["name"]): j for j in joints if isinstance(j, Mapping) and "name" in j}
+    return {}
+
+
+def read_log(
+    service: RigService, since: int | None, kinds: frozenset[str] | None = None
+) -> tuple[int, int, list[EventLogEntry]]:
+    """Log entries after ``since`` (None: every retained entry) of the given kinds.
+
+    Returns:
+        (newest seq, how many entries after ``since`` are no longer retained, entries).
+    """
+    newest, entries = service.events_since(-1 if since is None else since)
+    missed = 0
+    if since is not None and since < newest:
+        first = entries[0].seq if entries else newest + 1
+        missed = max(0, first - since - 1)
+    selected = [e for e in entries if kinds is None or e.kind in kinds]
+    return newest, missed, selected
+
+
+async def _decide(service: RigService, command: Command, timeout: float) -> OutcomeResponse:
+    """Validate ``command``, hand it to the loop and wait (without blocking) for its outcome."""
+    info = service.info()
+    try:
+        validate(command, info)
+    except RequestRejected as exc:
+        raise ApiError(422, "invalid_request", exc.reason, exc.field) from exc
+    try:
+        future = service.submit(command)
+    except RequestRejected as exc:
+        raise ApiError(422, "invalid_request", exc.reason, exc.field) from exc
+    except Exception as exc:
+        raise ApiError(
+            503, "unavailable", f"the control loop is not taking commands: {exc}"
+        ) from exc
+    try:
+        # shield: a timeout or a vanished client must not cancel the loop's future under it.
+        outcome: CommandOutcome = await asyncio.wait_for(
+            asyncio.shield(asyncio.wrap_future(future)), timeout
+        )
+    except asyncio.TimeoutError as exc:
+        raise ApiError(
+            504,
+            "timeout",
+            f"the control loop did not decide within {timeout:g} s (it runs at "
+            f"{info.rate_hz:g} Hz): it may be overloaded or stuck; the command is still queued "
+            "and may yet take effect, so check GET /v1/status before retrying",
+        ) from exc
+    except Exception as exc:
+        raise ApiError(
+            503, "unavailable", f"the control loop failed on this command: {exc}"
+        ) from exc
+    if not outcome.accepted:
+        raise ApiError(
+            409,
+            "rejected",
+            outcome.reason or "the control loop refused the command",
+            tick=outcome.tick,
+        )
+    return OutcomeResponse.of(outcome)
+
+
+def create_app(
+    service: RigService,
+    *,
+    command_timeout: float = 2.0,
+    max_streams: int = 32,
+) -> FastAPI:
+    """The API application for ``service``.
+
+    Args:
+        service: the control loop (or any implementation of the seam).
+        command_timeout: how long a command waits for the loop's decision [s] before 504.
+        max_streams: most WebSocket streams open at once (each costs the loop's CPU share).
+
+    Returns:
+        The FastAPI app; OpenAPI schema at ``/openapi.json``, interactive docs at ``/docs``.
+    """
+    if not command_timeout > 0:
+        raise ValueError(f"command_timeout must be > 0 s (got {command_timeout!r})")
+    info = service.info()
+    app = FastAPI(
+        title=f"motiond API — {info.name}",
+        version="1",
+        description=(
+            "Control a servo rig driven by motiond. Positions are SI (rad, m), durations in s. "
+            "Every error is `{error, field, reason}`; nothing changes on an error except "
+            "possibly after a 504 timeout. Streams are WebSockets under `/v1/stream/`."
+        ),
+    )
+
+    async def decide(command: Command) -> OutcomeResponse:
+        return await _decide(service, command, command_timeout)
+
+    @app.get("/v1/info", response_model=RigInfoResponse, tags=["rig"])
+    async def get_info() -> RigInfoResponse:
+        """The rig: joints with limits, frames, clips and client events it accepts."""
+        return RigInfoResponse.of(service.info())
+
+    @app.get("/v1/status", tags=["rig"])
+    async def get_status() -> JSONResponse:
+        """The loop's latest snapshot: tick, joints, ESM states, motion, timing, torque/e-stop."""
+        snapshot = json_ready(service.snapshot())
+        return JSONResponse({"rig": service.info().name, **snapshot})
+
+    @app.get("/v1/joints", response_model=JointStateResponse, tags=["rig"])
+    async def get_joints() -> JointStateResponse:
+        """Every joint's limits with its latest state."""
+        snapshot = service.snapshot()
+        states = joint_states(snapshot)
+        joints: dict[str, dict[str, Any]] = {}
+        for j in service.info().joints:
+            joints[j.name] = {
+                "kind": j.kind,
+                "lower": j.lower,
+                "upper": j.upper,
+                "max_velocity": j.max_velocity,
+                **json_ready(states.get(j.name, {})),
+            }
+        tick, time = snapshot.get("tick"), snapshot.get("time")
+        return JointStateResponse(
+            tick=tick if isinstance(tick, int) else None,
+            time=json_ready(time) if isinstance(time, float) else None,
+            joints=joints,
+        )
+
+    @app.post("/v1/event", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_event(request: EventRequest) -> OutcomeResponse:
+        """Send a client event into the behaviour network (409 with the reason if the network
+        does not accept it in its present states)."""
+        return await decide(request.command())
+
+    @app.post("/v1/goto", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_goto(request: GotoRequest) -> OutcomeResponse:
+        """Move joints to positions [rad or m] within their limits."""
+        return await decide(request.command())
+
+    @app.post("/v1/pose", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_pose(request: PoseRequest) -> OutcomeResponse:
+        """Move a frame to a Cartesian target [m] (optional orientation quaternion) through IK."""
+        return await decide(request.command())
+
+    @app.post("/v1/play", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_play(request: PlayRequest) -> OutcomeResponse:
+        """Play a keyframe clip."""
+        return await decide(request.command())
+
+    @app.post("/v1/torque", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_torque(request: TorqueRequest) -> OutcomeResponse:
+        """Enable or disable torque on some joints (all if ``joints`` is empty)."""
+        return await decide(request.command())
+
+    @app.post("/v1/stop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_stop(request: EmptyRequest | None = None) -> OutcomeResponse:
+        """Stop every motion and hold the present pose."""
+        return await decide(Stop())
+
+    @app.post("/v1/estop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_estop(request: EmptyRequest | None = None) -> OutcomeResponse:
+        """Emergency stop: torque off (or hold, per config) at once, until reset."""
+        return await decide(EStop())
+
+    @app.post("/v1/reset", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_reset(request: EmptyRequest | None = None) -> OutcomeResponse:
+        """Clear an e-stop and latched faults; the rig re-arms at its present pose."""
+        return await decide(Reset())
+
+    @app.get("/v1/faults", tags=["faults"])
+    async def get_faults(limit: Annotated[int, Query(ge=1, le=10_000)] = 100) -> JSONResponse:
+        """Active faults (from the snapshot) and the most recent fault log entries."""
+        newest, _, entries = read_log(service, None, FAULT_KINDS)
+        snapshot = service.snapshot()
+        return JSONResponse(
+            {
+                "active": json_ready(snapshot.get("faults", [])),
+                "recent": [LogEntryModel.of(e).model_dump() for e in entries[-limit:]],
+                "seq": newest,
+            }
+        )
+
+    @app.get("/v1/log", response_model=LogResponse, tags=["faults"])
+    async def get_log(
+        since: Annotated[int | None, Query(ge=0, description="last seq seen; omitted: all")] = None,
+        kind: Annotated[
+            list[str] | None, Query(description="only these kinds (repeatable)")
+        ] = None,
+    ) -> LogResponse:
+        """The loop's event log (ESM transitions, faults, motion events, rejections)."""
+        newest, missed, entries = read_log(service, since, frozenset(kind) if kind else None)
+        return LogResponse(
+            seq=newest, missed=missed, entries=[LogEntryModel.of(e) for e in entries]
+        )
+
+    @app.get("/v1/esm", tags=["esm"])
+    async def get_esm() -> JSONResponse:
+        """The behaviour network's present states and variables, and the events it accepts."""
+        snapshot = service.snapshot()
+        return JSONResponse(
+            {
+                "tick": json_ready(snapshot.get("tick")),
+                "esm": json_ready(snapshot.get("esm", {})),
+                "events": list(service.info().events),
+            }
+        )
+
+    @app.get("/v1/esm/diagram", response_class=PlainTextResponse, tags=["esm"])
+    async def get_diagram(
+        format: Literal["mermaid", "dot"] = "mermaid",
+    ) -> PlainTextResponse:
+        """The behaviour network drawn as Mermaid or Graphviz dot text."""
+        return PlainTextResponse(service.diagram(format))
+
+    body_fields = {
+        "/v1/event": list(EventRequest.model_fields),
+        "/v1/goto": list(GotoRequest.model_fields),
+        "/v1/pose": list(PoseRequest.model_fields),
+        "/v1/play": list(PlayRequest.model_fields),
+        "/v1/torque": list(TorqueRequest.model_fields),
+    }
+    install_error_handlers(app, body_fields)
+    add_stream_routes(app, service, max_streams=max_streams)
+    return app

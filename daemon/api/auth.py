@@ -1,0 +1,76 @@
+"""Bearer-token check for TCP listeners, as a plain ASGI middleware (HTTP and WebSocket).
+
+The Unix socket is protected by its file mode (0660: the daemon's user and group); a TCP port is
+open to every local user, or to the network, so there every request must carry
+``Authorization: Bearer <token>``. The comparison takes the same time whatever the token, so it
+cannot be guessed byte by byte from response times.
+"""
+
+from __future__ import annotations
+
+import hmac
+import json
+
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+__all__ = ["MIN_TOKEN_LENGTH", "BearerTokenMiddleware", "token_matches"]
+
+MIN_TOKEN_LENGTH = 16
+"""Shortest token accepted [characters]; e.g. ``python -c 'import secrets;
+print(secrets.token_urlsafe(32))'`` makes a good one."""
+
+
+def token_matches(header: bytes | None, token: bytes) -> bool:
+    """Whether the ``Authorization`` header value carries ``token`` (constant-time compare)."""
+    if header is None:
+        return False
+    scheme, _, given = header.partition(b" ")
+    if scheme.lower() != b"bearer":
+        return False
+    return hmac.compare_digest(given.strip(), token)
+
+
+class BearerTokenMiddleware:
+    """Refuse every HTTP request and WebSocket without the right bearer token.
+
+    Args:
+        app: the application to protect.
+        token: the shared secret (≥ :data:`MIN_TOKEN_LENGTH` characters).
+    """
+
+    def __init__(self, app: ASGIApp, token: str) -> None:
+        if len(token) < MIN_TOKEN_LENGTH:
+            raise ValueError(f"the API token must have at least {MIN_TOKEN_LENGTH} characters")
+        self.app = app
+        self._token = token.encode()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] not in ("http", "websocket"):
+            await self.app(scope, receive, send)
+            return
+        header = dict(scope.get("headers", ())).get(b"authorization")
+        if token_matches(header, self._token):
+            await self.app(scope, receive, send)
+            return
+        reason = (
+            "missing bearer token: send 'Authorization: Bearer <token>'"
+            if header is None
+            else "wrong bearer token"
+        )
+        if scope["type"] == "websocket":
+            # Closing before accepting makes the server answer the handshake with HTTP 403.
+            await send({"type": "websocket.close", "code": 1008, "reason": reason})
+            return
+        body = json.dumps({"error": "unauthorized", "field": "", "reason": reason}).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 401,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(body)).encode()),
+                    (b"www-authenticate", b"Bearer"),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})

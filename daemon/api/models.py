@@ -1,0 +1,277 @@
+"""The API's wire models (pydantic): requests are strict, closed and finite.
+
+Every request model forbids unknown fields, refuses NaN and ±inf, and does not coerce types
+(``"0.4"`` is not a number, ``1`` is not ``true``), so a typo or a confused client gets an error
+instead of a surprise. Positions and durations are SI: [rad] for revolute joints, [m] for
+prismatic ones, [s] for time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
+
+from motiond.daemon.service import (
+    ClipPlay,
+    CommandOutcome,
+    EventLogEntry,
+    Goto,
+    JointInfo,
+    Pose,
+    RigInfo,
+    SendEvent,
+    Torque,
+)
+
+__all__ = [
+    "EmptyRequest",
+    "ErrorResponse",
+    "EventRequest",
+    "GotoRequest",
+    "JointStateResponse",
+    "LogEntryModel",
+    "LogResponse",
+    "OutcomeResponse",
+    "PlayRequest",
+    "PoseRequest",
+    "RigInfoResponse",
+    "TorqueRequest",
+    "json_ready",
+]
+
+_REQUEST = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
+
+
+class EmptyRequest(BaseModel):
+    """No parameters (``stop``, ``estop``, ``reset``); the body may be omitted or ``{}``."""
+
+    model_config = _REQUEST
+
+
+class EventRequest(BaseModel):
+    """Send a client event into the behaviour network."""
+
+    model_config = _REQUEST
+
+    label: StrictStr = Field(description="an event label from `GET /v1/info` → `events`")
+    value: StrictBool | StrictInt | StrictFloat | StrictStr | None = Field(
+        default=None, description="optional value carried by the event"
+    )
+
+    def command(self) -> SendEvent:
+        """The loop command."""
+        return SendEvent(label=self.label, value=self.value)
+
+
+class GotoRequest(BaseModel):
+    """Move joints to positions with a smooth profile."""
+
+    model_config = _REQUEST
+
+    positions: dict[StrictStr, StrictFloat] = Field(
+        description="target per joint [rad, or m for prismatic joints]",
+        examples=[{"shoulder": 0.4, "elbow": -0.2}],
+    )
+    duration: StrictFloat | None = Field(
+        default=None, description="time to reach the target [s]; omitted: fastest within limits"
+    )
+    profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk"
+
+    def command(self) -> Goto:
+        """The loop command."""
+        return Goto(positions=dict(self.positions), duration=self.duration, profile=self.profile)
+
+
+class PoseRequest(BaseModel):
+    """Move a named frame to a Cartesian target through IK."""
+
+    model_config = _REQUEST
+
+    frame: StrictStr = Field(description="a frame from `GET /v1/info` → `frames`")
+    position: list[StrictFloat] = Field(
+        min_length=3, max_length=3, description="target origin [x, y, z] in the world frame [m]"
+    )
+    orientation: list[StrictFloat] | None = Field(
+        default=None,
+        min_length=4,
+        max_length=4,
+        description="optional unit quaternion [w, x, y, z]",
+    )
+    duration: StrictFloat | None = Field(default=None, description="time to reach it [s]")
+
+    def command(self) -> Pose:
+        """The loop command."""
+        return Pose(
+            frame=self.frame,
+            position=(self.position[0], self.position[1], self.position[2]),
+            orientation=None if self.orientation is None else _quaternion(self.orientation),
+            duration=self.duration,
+        )
+
+
+class PlayRequest(BaseModel):
+    """Play a keyframe clip."""
+
+    model_config = _REQUEST
+
+    clip: StrictStr = Field(description="a clip from `GET /v1/info` → `clips`")
+    speed: StrictFloat = Field(default=1.0, description="time scale, 0.05–4 (1 = as authored)")
+    loop: StrictBool = False
+
+    def command(self) -> ClipPlay:
+        """The loop command."""
+        return ClipPlay(clip=self.clip, speed=self.speed, loop=self.loop)
+
+
+class TorqueRequest(BaseModel):
+    """Enable or disable torque."""
+
+    model_config = _REQUEST
+
+    enable: StrictBool
+    joints: list[StrictStr] = Field(default_factory=list, description="empty: every joint")
+
+    def command(self) -> Torque:
+        """The loop command."""
+        return Torque(enable=self.enable, joints=tuple(self.joints))
+
+
+def _quaternion(q: list[float]) -> tuple[float, float, float, float]:
+    return (q[0], q[1], q[2], q[3])
+
+
+# --- responses --------------------------------------------------------------------------------
+
+
+class ErrorResponse(BaseModel):
+    """Every error: nothing was changed unless ``error`` is ``"timeout"`` (see its reason)."""
+
+    error: str = Field(description="invalid_request, bad_json, rejected, timeout, unauthorized, …")
+    field: str = Field(default="", description="the request field at fault, e.g. positions.elbow")
+    reason: str = Field(description="what is wrong and what to do")
+    tick: int | None = Field(default=None, description="the loop tick that decided (rejected)")
+
+
+class OutcomeResponse(BaseModel):
+    """A command the loop accepted."""
+
+    accepted: bool
+    reason: str = ""
+    tick: int
+    data: dict[str, Any] = Field(default_factory=dict)
+
+    @classmethod
+    def of(cls, outcome: CommandOutcome) -> OutcomeResponse:
+        """The response for ``outcome``."""
+        return cls(
+            accepted=outcome.accepted,
+            reason=outcome.reason,
+            tick=outcome.tick,
+            data=json_ready(outcome.data),
+        )
+
+
+class JointModel(BaseModel):
+    """A commandable joint and its limits."""
+
+    name: str
+    kind: Literal["revolute", "prismatic"]
+    lower: float = Field(description="lowest commandable position [rad or m]")
+    upper: float = Field(description="highest commandable position [rad or m]")
+    max_velocity: float = Field(description="[rad/s or m/s]")
+
+    @classmethod
+    def of(cls, joint: JointInfo) -> JointModel:
+        """The model of ``joint``."""
+        return cls(
+            name=joint.name,
+            kind=joint.kind,
+            lower=joint.lower,
+            upper=joint.upper,
+            max_velocity=joint.max_velocity,
+        )
+
+
+class RigInfoResponse(BaseModel):
+    """What this rig accepts."""
+
+    name: str
+    rate_hz: float
+    joints: list[JointModel]
+    frames: list[str]
+    clips: list[str]
+    events: list[str]
+
+    @classmethod
+    def of(cls, info: RigInfo) -> RigInfoResponse:
+        """The model of ``info``."""
+        return cls(
+            name=info.name,
+            rate_hz=info.rate_hz,
+            joints=[JointModel.of(j) for j in info.joints],
+            frames=list(info.frames),
+            clips=list(info.clips),
+            events=list(info.events),
+        )
+
+
+class JointStateResponse(BaseModel):
+    """Each joint's limits with its latest state from the loop (position, velocity, effort,
+    goal, temperature, voltage, data age, torque, faults — as the loop publishes them)."""
+
+    tick: int | None
+    time: float | None
+    joints: dict[str, dict[str, Any]]
+
+
+class LogEntryModel(BaseModel):
+    """One entry of the loop's event log."""
+
+    seq: int
+    tick: int
+    time: float
+    kind: str
+    data: dict[str, Any]
+
+    @classmethod
+    def of(cls, entry: EventLogEntry) -> LogEntryModel:
+        """The model of ``entry``."""
+        return cls(
+            seq=entry.seq,
+            tick=entry.tick,
+            time=entry.time,
+            kind=entry.kind,
+            data=json_ready(entry.data),
+        )
+
+
+class LogResponse(BaseModel):
+    """Log entries after ``since``; ``missed`` counts entries no longer retained."""
+
+    seq: int = Field(description="the newest sequence number; pass it as `since` next time")
+    missed: int = 0
+    entries: list[LogEntryModel]
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` as plain JSON data: mappings → dicts, sequences → lists, NaN/±inf → None.
+
+    The loop's snapshots may carry non-finite numbers (a temperature not read yet); JSON has no
+    NaN, so they become ``null``. Objects with ``tolist`` (numpy) are converted; anything else
+    unknown becomes its ``str``.
+    """
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (Sequence, set, frozenset)) and not isinstance(value, (bytes, bytearray)):
+        return [json_ready(v) for v in value]
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return json_ready(tolist())
+    return str(value)

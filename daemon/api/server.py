@@ -1,0 +1,324 @@
+"""Serving the API: uvicorn in a thread of its own, on a Unix socket and optionally on TCP.
+
+The server thread runs its own asyncio event loop, so nothing a client does (a slow reader, a
+burst of requests) can delay the control loop beyond sharing the interpreter. The Unix socket is
+created with mode 0660 before it listens (no window with a wider mode), a stale socket left by a
+crashed daemon is replaced, and a live one is never stolen. TCP on a loopback address may carry a
+token; any other address must (refused otherwise).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import ipaddress
+import os
+import re
+import socket
+import stat
+import threading
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import uvicorn
+from starlette.types import ASGIApp
+
+from motiond.daemon.api.app import create_app
+from motiond.daemon.api.auth import MIN_TOKEN_LENGTH, BearerTokenMiddleware
+from motiond.daemon.service import RigService
+
+__all__ = ["ApiConfigError", "ApiServer", "ApiSettings", "default_socket_path", "is_loopback"]
+
+_MAX_UDS_PATH = 107  # bytes: sun_path is 108 with the terminating NUL
+
+
+class ApiConfigError(ValueError):
+    """The API cannot listen as configured (the message says why and what to do)."""
+
+
+def default_socket_path(rig: str, env: Mapping[str, str] | None = None) -> Path:
+    """Where the API of rig ``rig`` listens by default.
+
+    ``$XDG_RUNTIME_DIR/motiond/<rig>.sock`` when the variable is set (a user session), else
+    ``/run/motiond/<rig>.sock`` (a system service with ``RuntimeDirectory=motiond``).
+    """
+    environ = os.environ if env is None else env
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", rig) or "motiond"
+    runtime = environ.get("XDG_RUNTIME_DIR", "")
+    base = Path(runtime) if runtime.startswith("/") else Path("/run")
+    return base / "motiond" / f"{name}.sock"
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (``127.0.0.0/8``, ``::1``, ``localhost``)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+@dataclass(frozen=True)
+class ApiSettings:
+    """Where and how the API listens.
+
+    Attributes:
+        socket: Unix socket path, or None for no Unix socket.
+        host: TCP address, or None for no TCP listener.
+        port: TCP port with ``host`` (0: any free port, see :attr:`ApiServer.tcp_address`).
+        token: bearer token for the TCP listener; required unless ``host`` is loopback.
+        socket_mode: file mode of the Unix socket.
+        command_timeout: how long a command waits for the loop's decision [s].
+        max_streams: most WebSocket streams open at once, per listener.
+    """
+
+    socket: Path | None
+    host: str | None = None
+    port: int | None = None
+    token: str | None = None
+    socket_mode: int = 0o660
+    command_timeout: float = 2.0
+    max_streams: int = 32
+
+    def check(self) -> None:
+        """Refuse unsafe or impossible settings.
+
+        Raises:
+            ApiConfigError: naming the setting and what to do.
+        """
+        if self.socket is None and self.host is None:
+            raise ApiConfigError("the API has nowhere to listen: give a socket path or a host")
+        if self.socket is not None and len(os.fsencode(self.socket)) > _MAX_UDS_PATH:
+            raise ApiConfigError(
+                f"socket path {self.socket} is longer than {_MAX_UDS_PATH} bytes, "
+                "the limit of a Unix socket address; choose a shorter path"
+            )
+        if self.host is None:
+            if self.port is not None:
+                raise ApiConfigError("a port was given without a host; set host: 127.0.0.1")
+            return
+        if self.port is None or not 0 <= self.port <= 65535:
+            raise ApiConfigError(f"port must be within 0–65535 (got {self.port!r})")
+        if self.token is not None and len(self.token) < MIN_TOKEN_LENGTH:
+            raise ApiConfigError(
+                f"the API token must have at least {MIN_TOKEN_LENGTH} characters; make one with "
+                "python -c 'import secrets; print(secrets.token_urlsafe(32))'"
+            )
+        if self.token is None and not is_loopback(self.host):
+            raise ApiConfigError(
+                f"refusing to listen on {self.host}:{self.port} without a token: anyone who can "
+                "reach that address could move the rig. Set a token (e.g. in $MOTIOND_TOKEN) or "
+                "listen on 127.0.0.1 only"
+            )
+
+
+def _bind_unix(path: Path, mode: int) -> socket.socket:
+    """A bound (not yet listening) Unix stream socket at ``path`` with file mode ``mode``."""
+    path.parent.mkdir(mode=0o750, parents=True, exist_ok=True)
+    if path.exists() or path.is_symlink():
+        if not stat.S_ISSOCK(path.lstat().st_mode):
+            raise ApiConfigError(f"{path} exists and is not a socket; remove it or choose another")
+        probe = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            probe.connect(str(path))
+        except OSError:
+            path.unlink()  # stale: left by a daemon that did not exit cleanly
+        else:
+            raise ApiConfigError(
+                f"another process is serving on {path} (is motiond already running for this "
+                "rig?); stop it or choose another socket"
+            )
+        finally:
+            probe.close()
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    try:
+        sock.bind(str(path))
+        # Before listen(): nobody can connect while the mode is still the umask's.
+        os.chmod(path, mode)
+    except OSError as exc:
+        sock.close()
+        raise ApiConfigError(f"cannot create the API socket {path}: {exc.strerror}") from exc
+    return sock
+
+
+def _bind_tcp(host: str, port: int) -> socket.socket:
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(
+            host.strip("[]"), port, type=socket.SOCK_STREAM
+        )[0]
+        sock = socket.socket(family, kind, proto)
+    except OSError as exc:
+        raise ApiConfigError(f"cannot listen on {host}:{port}: {exc}") from exc
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        raise ApiConfigError(f"cannot listen on {host}:{port}: {exc.strerror}") from exc
+    return sock
+
+
+class _Server(uvicorn.Server):
+    """A uvicorn server that says when it is listening."""
+
+    def __init__(self, config: uvicorn.Config) -> None:
+        super().__init__(config)
+        self.listening = threading.Event()
+
+    async def startup(self, sockets: list[socket.socket] | None = None) -> None:
+        await super().startup(sockets)
+        self.listening.set()
+
+
+def _config(app: ASGIApp) -> uvicorn.Config:
+    return uvicorn.Config(
+        app,
+        lifespan="off",
+        http="h11",
+        ws="websockets-sansio",
+        log_config=None,  # leave the daemon's logging alone
+        log_level="warning",
+        access_log=False,
+        timeout_graceful_shutdown=2,
+    )
+
+
+class ApiServer:
+    """The API served in a background thread.
+
+    Example::
+
+        with ApiServer(loop, ApiSettings(socket=default_socket_path("luxo"))) as api:
+            ...  # the daemon runs; clients connect to api.socket_path
+
+    Args:
+        service: the control loop.
+        settings: where to listen (checked by :meth:`ApiSettings.check` at :meth:`start`).
+    """
+
+    def __init__(self, service: RigService, settings: ApiSettings) -> None:
+        self.service = service
+        self.settings = settings
+        self._servers: list[tuple[_Server, socket.socket]] = []
+        self._thread: threading.Thread | None = None
+        self._failure: BaseException | None = None
+        self._socket_inode: tuple[int, int] | None = None
+        self.tcp_address: tuple[str, int] | None = None
+        """The TCP (host, port) actually bound, once started."""
+
+    @property
+    def socket_path(self) -> Path | None:
+        """The Unix socket path, or None."""
+        return self.settings.socket
+
+    def start(self, timeout: float = 10.0) -> None:
+        """Bind, start the server thread and return once every listener accepts connections.
+
+        Args:
+            timeout: longest wait for the server to come up [s].
+
+        Raises:
+            ApiConfigError: the settings are unsafe, or a socket cannot be bound.
+            RuntimeError: the server did not come up in time, or failed.
+        """
+        if self._thread is not None:
+            raise RuntimeError("the API server is already running")
+        settings = self.settings
+        settings.check()
+        app = create_app(
+            self.service,
+            command_timeout=settings.command_timeout,
+            max_streams=settings.max_streams,
+        )
+        sockets: list[tuple[ASGIApp, socket.socket]] = []
+        try:
+            if settings.socket is not None:
+                sock = _bind_unix(settings.socket, settings.socket_mode)
+                st = settings.socket.stat()
+                self._socket_inode = (st.st_dev, st.st_ino)
+                sockets.append((app, sock))
+            if settings.host is not None and settings.port is not None:
+                tcp = _bind_tcp(settings.host, settings.port)
+                host, port = tcp.getsockname()[:2]
+                self.tcp_address = (str(host), int(port))
+                tcp_app: ASGIApp = app
+                if settings.token is not None:
+                    tcp_app = BearerTokenMiddleware(app, settings.token)
+                sockets.append((tcp_app, tcp))
+        except BaseException:
+            for _, s in sockets:
+                s.close()
+            self._unlink_socket()
+            raise
+        self._servers = [(_Server(_config(a)), s) for a, s in sockets]
+        self._thread = threading.Thread(target=self._run, name="motiond-api", daemon=True)
+        self._thread.start()
+        for server, _ in self._servers:
+            # Set by startup, or by _run when the thread ends (a failed start-up).
+            server.listening.wait(timeout)
+            if not server.started or self._failure is not None:
+                failure = self._failure
+                self.stop()
+                raise RuntimeError(
+                    f"the API server did not start within {timeout:g} s"
+                    if failure is None
+                    else f"the API server failed to start: {failure!r}"
+                )
+
+    def _run(self) -> None:
+        async def serve_all() -> None:
+            await asyncio.gather(*(server.serve(sockets=[s]) for server, s in self._servers))
+
+        try:
+            asyncio.run(serve_all())
+        except BaseException as exc:  # reported by start(); the thread must not die loud
+            self._failure = exc
+        finally:
+            for server, _ in self._servers:
+                server.listening.set()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Close every connection and listener and remove the Unix socket.
+
+        Args:
+            timeout: longest wait for open connections to finish [s].
+        """
+        for server, _ in self._servers:
+            server.should_exit = True
+        if self._thread is not None:
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                for server, _ in self._servers:
+                    server.force_exit = True
+                self._thread.join(timeout)
+        for _, s in self._servers:
+            s.close()
+        self._servers = []
+        self._thread = None
+        self._unlink_socket()
+
+    def _unlink_socket(self) -> None:
+        """Remove our socket file — only if it is still ours (not a successor's)."""
+        path = self.settings.socket
+        if path is None or self._socket_inode is None:
+            return
+        with contextlib.suppress(OSError):
+            st = path.lstat()
+            if (st.st_dev, st.st_ino) == self._socket_inode:
+                path.unlink()
+        self._socket_inode = None
+
+    def __enter__(self) -> ApiServer:
+        self.start()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()

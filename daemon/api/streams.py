@@ -1,0 +1,205 @@
+"""WebSocket streams: telemetry at a client-chosen rate, and the event log (ESM transitions,
+faults, or any kinds) as it grows.
+
+Every message is a JSON object with a ``type``:
+
+- ``{"type": "telemetry", "data": <snapshot>}`` — at most ``rate`` per second, and only when the
+  loop has published a new tick;
+- ``{"type": "event", "seq", "tick", "time", "kind", "data"}`` — one log entry;
+- ``{"type": "gap", "since", "missed"}`` — entries after ``since`` that the loop no longer
+  retains (the client fell behind or resumed too late);
+- ``{"type": "error", "error", "field", "reason"}`` — a bad query parameter or too many streams;
+  the server closes the socket right after (code 1008, or 1013 when full).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+from fastapi import FastAPI, WebSocket
+from starlette.websockets import WebSocketDisconnect
+
+from motiond.daemon.api.models import LogEntryModel, json_ready
+from motiond.daemon.service import RigService
+
+__all__ = ["MAX_RATE_HZ", "MIN_RATE_HZ", "POLL_PERIOD", "add_stream_routes"]
+
+MIN_RATE_HZ = 1.0
+"""Slowest telemetry rate a client may ask for [Hz]."""
+MAX_RATE_HZ = 200.0
+"""Fastest telemetry rate a client may ask for [Hz]."""
+POLL_PERIOD = 0.02
+"""How often an event stream looks for new log entries [s]."""
+
+_EVENT_STREAMS: dict[str, frozenset[str] | None] = {
+    "transitions": frozenset({"transition"}),
+    "faults": frozenset({"fault", "fault_cleared"}),
+}
+
+
+class _BadQuery(ValueError):
+    def __init__(self, field: str, reason: str) -> None:
+        super().__init__(reason)
+        self.field = field
+        self.reason = reason
+
+
+def _dumps(message: dict[str, Any]) -> str:
+    return json.dumps(message, allow_nan=False, separators=(",", ":"))
+
+
+def _rate(ws: WebSocket) -> float:
+    raw = ws.query_params.get("rate", "10")
+    try:
+        rate = float(raw)
+    except ValueError:
+        raise _BadQuery("rate", f"must be a number of Hz (got {raw!r})") from None
+    if not (math.isfinite(rate) and MIN_RATE_HZ <= rate <= MAX_RATE_HZ):
+        raise _BadQuery("rate", f"must be within [{MIN_RATE_HZ:g}, {MAX_RATE_HZ:g}] Hz (got {raw})")
+    return rate
+
+
+def _since(ws: WebSocket) -> int | None:
+    raw = ws.query_params.get("since")
+    if raw is None:
+        return None
+    if not raw.isdigit():
+        raise _BadQuery("since", f"must be a sequence number ≥ 0 (got {raw!r})")
+    return int(raw)
+
+
+async def _until_closed(ws: WebSocket) -> None:
+    """Return when the client closes (messages from the client are ignored)."""
+    while True:
+        message = await ws.receive()
+        if message["type"] == "websocket.disconnect":
+            return
+
+
+async def _run(ws: WebSocket, sender: Callable[[], Awaitable[None]]) -> None:
+    """Run ``sender`` until it ends or the client goes away, whichever is first."""
+    send_task = asyncio.ensure_future(sender())
+    close_task = asyncio.ensure_future(_until_closed(ws))
+    try:
+        done, _ = await asyncio.wait({send_task, close_task}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for task in (send_task, close_task):
+            task.cancel()
+        for task in (send_task, close_task):
+            with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, OSError):
+                await task
+    if send_task in done and not send_task.cancelled():
+        exc = send_task.exception()
+        if exc is not None and not isinstance(exc, (WebSocketDisconnect, OSError)):
+            raise exc
+
+
+def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) -> None:
+    """Add ``/v1/stream/telemetry``, ``/v1/stream/events``, ``/v1/stream/transitions`` and
+    ``/v1/stream/faults`` to ``app``."""
+    open_streams = 0
+
+    async def refuse(ws: WebSocket, field: str, reason: str, code: int) -> None:
+        error = "too_many_streams" if code == 1013 else "invalid_request"
+        await ws.send_text(
+            _dumps({"type": "error", "error": error, "field": field, "reason": reason})
+        )
+        await ws.close(code=code, reason=reason[:120])
+
+    async def serve(ws: WebSocket, make: Callable[[], Callable[[], Awaitable[None]]]) -> None:
+        nonlocal open_streams
+        await ws.accept()
+        if open_streams >= max_streams:
+            await refuse(ws, "", f"{max_streams} streams are open already; close one", 1013)
+            return
+        try:
+            sender = make()
+        except _BadQuery as exc:
+            await refuse(ws, exc.field, exc.reason, 1008)
+            return
+        open_streams += 1
+        try:
+            await _run(ws, sender)
+        finally:
+            open_streams -= 1
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect, OSError):
+            await ws.close()
+
+    @app.websocket("/v1/stream/telemetry")
+    async def telemetry(ws: WebSocket) -> None:
+        """Snapshots at ``?rate=`` Hz (1–200, default 10), only when the loop has a new tick."""
+
+        def make() -> Callable[[], Awaitable[None]]:
+            period = 1.0 / _rate(ws)
+
+            async def send() -> None:
+                loop = asyncio.get_running_loop()
+                deadline = loop.time()
+                last_tick: object = object()
+                while True:
+                    snapshot = service.snapshot()
+                    tick = snapshot.get("tick")
+                    if tick is None or tick != last_tick:
+                        last_tick = tick
+                        message = {"type": "telemetry", "data": json_ready(snapshot)}
+                        await ws.send_text(_dumps(message))
+                    deadline += period
+                    now = loop.time()
+                    if deadline < now:  # fell behind (slow client): skip, never burst
+                        deadline = now
+                    await asyncio.sleep(deadline - now)
+
+            return send
+
+        await serve(ws, make)
+
+    async def events(ws: WebSocket, kinds: frozenset[str] | None) -> None:
+        def make() -> Callable[[], Awaitable[None]]:
+            since = _since(ws)
+            if kinds is None and "kind" in ws.query_params:
+                wanted: frozenset[str] | None = frozenset(ws.query_params.getlist("kind"))
+            else:
+                wanted = kinds
+
+            async def send() -> None:
+                seq = since
+                if seq is None:
+                    seq, _ = service.events_since(2**62)
+                while True:
+                    newest, entries = service.events_since(seq)
+                    if newest < seq:  # the daemon's log restarted: follow it from now
+                        seq = newest
+                    first = entries[0].seq if entries else newest + 1
+                    if first > seq + 1 and newest > seq:
+                        gap = {"type": "gap", "since": seq, "missed": first - seq - 1}
+                        await ws.send_text(_dumps(gap))
+                    for entry in entries:
+                        if wanted is None or entry.kind in wanted:
+                            body = LogEntryModel.of(entry).model_dump()
+                            await ws.send_text(_dumps({"type": "event", **body}))
+                    seq = max(seq, newest)
+                    await asyncio.sleep(POLL_PERIOD)
+
+            return send
+
+        await serve(ws, make)
+
+    @app.websocket("/v1/stream/events")
+    async def all_events(ws: WebSocket) -> None:
+        """Every log entry (``?kind=`` repeatable to filter, ``?since=`` to resume)."""
+        await events(ws, None)
+
+    @app.websocket("/v1/stream/transitions")
+    async def transitions(ws: WebSocket) -> None:
+        """ESM transitions as they happen (``?since=`` to resume)."""
+        await events(ws, _EVENT_STREAMS["transitions"])
+
+    @app.websocket("/v1/stream/faults")
+    async def faults(ws: WebSocket) -> None:
+        """Faults raised and cleared as they happen (``?since=`` to resume)."""
+        await events(ws, _EVENT_STREAMS["faults"])
