@@ -1,0 +1,86 @@
+"""The model catalogue against independent oracles: the SDK's own control-table parser and the
+e-Manual numbers in PROTOCOL.md §3."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from dynamixel_easy_sdk.control_table import ControlTable as SdkControlTable  # type: ignore[import-untyped]
+
+from motiond.drivers import CommandMode, ConfigurationError, Protocol, model_by_name
+from motiond.drivers.control_table import Encoding, dynamixel_model_files
+from motiond.drivers.models import all_models, model_by_number
+
+
+@pytest.mark.parametrize("number", sorted(dynamixel_model_files()))
+def test_every_dynamixel_table_matches_the_sdk_parser(number: int) -> None:
+    sdk = SdkControlTable.getControlTable(number)
+    ours = model_by_number(number, Protocol.DYNAMIXEL_2)
+    assert ours is not None
+    aliases = {"BUS Watchdog": "Bus Watchdog"}
+    for name, item in sdk.items():
+        if name.startswith("Indirect"):  # the files list Write/Read aliases; checked below
+            continue
+        reg = ours.table[aliases.get(name, name)]
+        assert (reg.address, reg.size) == (item.address, item.size), name
+
+
+def test_x_series_facts_from_the_emanual() -> None:
+    for name, number in [("XL330-M288", 1200), ("XC330-M288", 1240), ("XL430-W250", 1060),
+                         ("XM430-W350", 1020)]:  # fmt: skip
+        m = model_by_name(name)
+        assert m.number == number
+        assert m.table.span("Present Current" if m.capabilities.current_sensing else "Present Load",
+                            "Present Position") == (126, 10)  # fmt: skip
+        assert m.table["Bus Watchdog"].address == 98
+        assert m.ticks_per_rev == 4096.0
+        # the SDK's file says 0.0239691227 rad/s (0.22889 rev/min); the e-Manual rounds to 0.229
+        assert m.velocity_unit == pytest.approx(0.229 * 2 * math.pi / 60, rel=1e-3)
+    xl430 = model_by_name("xl430_w250")
+    assert xl430.capabilities.modes == {CommandMode.VELOCITY, CommandMode.POSITION,
+                                        CommandMode.EXTENDED_POSITION, CommandMode.PWM}  # fmt: skip
+    assert not xl430.capabilities.current_sensing
+    assert xl430.current_unit is None
+    xm = model_by_name("XM430-W350")
+    assert xm.current_unit == pytest.approx(2.69e-3)
+    assert CommandMode.CURRENT_BASED_POSITION in xm.capabilities.modes
+    assert xm.capabilities.max_baud == 4_500_000
+    assert model_by_name("XL330-M288").capabilities.max_baud == 4_000_000
+
+
+def test_fast_sync_read_firmware_thresholds() -> None:
+    assert not model_by_name("XL330-M288").capabilities.fast_sync_read(45)
+    assert model_by_name("XL330-M288").capabilities.fast_sync_read(46)
+    assert model_by_name("XM430-W350").capabilities.fast_sync_read(45)
+    assert not model_by_name("2XL430-W250").capabilities.fast_sync_read(99)
+    assert not model_by_name("STS3215").capabilities.fast_sync_read(99)
+
+
+def test_fw52_table_moves_indirect_data() -> None:
+    assert model_by_name("XL330-M288", firmware=51).table["Indirect Data 1"].address == 224
+    assert model_by_name("XL330-M288", firmware=52).table["Indirect Data 1"].address == 208
+
+
+def test_feetech_and_ax_tables() -> None:
+    sts = model_by_name("sts3215")
+    assert sts.number == 777
+    assert sts.table.order.value == "little"
+    assert sts.table.span("Present Position", "Present Current") == (56, 15)
+    assert sts.table["Present Load"].encoding is Encoding.SIGN_MAGNITUDE
+    assert sts.table["Present Load"].sign_bit == 10
+    scs = model_by_name("SCS0009")
+    assert scs.number == 1284
+    assert scs.table.order.value == "big"
+    assert not scs.capabilities.current_sensing
+    ax = model_by_name("AX-12A")
+    assert ax.protocol is Protocol.DYNAMIXEL_1
+    assert ax.table["Present Position"].address == 36
+    assert not ax.capabilities.sync_read
+
+
+def test_unknown_model_suggests_close_names() -> None:
+    with pytest.raises(ConfigurationError, match=r"XL330-M288"):
+        model_by_name("XL330-M28")
+    assert "STS3215" in all_models()
+    assert "XM430-W350" in all_models()
