@@ -3,4 +3,36 @@ physics behind them.
 
 It implements the servo side of the wire protocols on its own: it shares no packet code with
 ``motiond.drivers`` or the vendor SDKs, which are the independent check on it.
+
+Public surface (see docs/simulator.md)::
+
+    clock = VirtualClock()                      # or RealTimeClock()
+    bus = SimulatedBus([ServoSpec(1, "xl330_m288"), ServoSpec(2, "sts3215")],
+                       baudrate=1_000_000, clock=clock, adapter_latency=0.0)
+    port = bus.port                             # pyserial-compatible: write/read/in_waiting/...
 """
+
+from .bus import SimSerial, SimulatedBus
+from .clock import Clock, RealTimeClock, VirtualClock
+from .faults import Fault, FaultInjector, FaultKind, PortUnplugged
+from .firmware import HardwareError
+from .models import SUPPORTED_MODELS, UnknownModel, model_info
+from .servo import ServoSpec, SimServo
+
+__all__ = [
+    "SUPPORTED_MODELS",
+    "Clock",
+    "Fault",
+    "FaultInjector",
+    "FaultKind",
+    "HardwareError",
+    "PortUnplugged",
+    "RealTimeClock",
+    "ServoSpec",
+    "SimSerial",
+    "SimServo",
+    "SimulatedBus",
+    "UnknownModel",
+    "VirtualClock",
+    "model_info",
+]

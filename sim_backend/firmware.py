@@ -1,0 +1,462 @@
+"""What runs inside a servo: the control loop of each operating mode, profiles, limits,
+protections (overload, overheat, voltage), the Bus Watchdog, and the motor's physics.
+
+Time advances in fixed control cycles of :data:`CONTROL_PERIOD` (1 ms, i.e. 1 kHz); the state
+reported on the bus is the state at the last whole cycle. Gains are the control table's, in
+the firmware's raw units (e-Manual controller diagrams: KPP = P/128, KPI = I/65536, KPD = D/16,
+KVP = P/128, KVI = I/65536; output in PWM units of 885 = 100 % duty).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from .control_table import ItemSpec, WriteRefusal
+
+if TYPE_CHECKING:
+    from .servo import SimServo
+
+__all__ = ["CONTROL_PERIOD", "Firmware", "HardwareError"]
+
+CONTROL_PERIOD = 1e-3  # [s]
+TWO_PI = 2.0 * math.pi
+RPM_0229 = 0.229 * TWO_PI / 60.0  # Dynamixel X velocity unit [rad/s]
+PROFILE_ACC_UNIT = 214.577 * TWO_PI / 3600.0  # Dynamixel X Profile Acceleration [rad/s²]
+PWM_FULL = 885.0
+WATCHDOG_UNIT = 0.020  # [s]
+GOAL_ITEMS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
+DXL_CURRENT_UNIT = {"xm430_w350": 2.69e-3, "xm430_w210": 2.69e-3}  # [A]; others 1 mA
+
+
+class HardwareError:
+    """Dynamixel X Hardware Error Status (70) bits (e-Manual, PROTOCOL.md §3.3)."""
+
+    INPUT_VOLTAGE = 0x01
+    OVERHEATING = 0x04
+    ENCODER = 0x08
+    ELECTRICAL_SHOCK = 0x10
+    OVERLOAD = 0x20
+
+
+class Firmware:
+    """The firmware and motor of one servo.
+
+    Args:
+        servo: The servo it runs in.
+        position: Initial output-shaft angle [rad] relative to the encoder's mid value.
+    """
+
+    def __init__(self, servo: SimServo, position: float) -> None:
+        self.servo = servo
+        self.t = 0.0
+        self.supply = servo.motor.voltage  # [V]
+        self.external_torque = 0.0  # [N·m] applied by a load or the rig
+        self.load_inertia = 0.0  # [kg·m²] added at the output shaft
+        self.coupled = False  # True when the rig integrates the shaft's motion
+        self.restart(position)
+        self.temperature = servo.motor.ambient
+
+    # -- state -----------------------------------------------------------------------------
+    def restart(self, position: float) -> None:
+        """Power-up state at shaft angle ``position`` [rad]: torque off, integrators clear."""
+        self.position = position
+        self.velocity = 0.0
+        self.current = 0.0
+        self.duty = 0.0
+        self.hardware_error = 0
+        self.overload = 0.0
+        self.integral = 0.0
+        self.last_error = 0.0
+        self.traj_position = position
+        self.traj_velocity = 0.0
+        self.traj_acceleration = 0.0
+        self.watchdog_tripped = False
+        self.last_packet = self.t
+        self.forced_error = 0
+        if hasattr(self, "temperature"):
+            self._publish()
+        else:
+            self.temperature = self.servo.motor.ambient
+            self._publish()
+
+    @property
+    def resolution(self) -> int:
+        """Encoder steps per revolution."""
+        return self.servo.info.resolution
+
+    def _ticks(self, angle: float) -> float:
+        return angle * self.resolution / TWO_PI + self.resolution / 2
+
+    def _angle(self, ticks: float) -> float:
+        return (ticks - self.resolution / 2) * TWO_PI / self.resolution
+
+    # -- the host's writes -----------------------------------------------------------------
+    def note_packet(self, t: float) -> None:
+        """An instruction packet arrived at ``t`` [s] (feeds the Bus Watchdog)."""
+        self.last_packet = t
+
+    def check_item(self, item: ItemSpec, value: int) -> WriteRefusal | None:
+        """The firmware's own write rules, beyond the table's ranges."""
+        s = self.servo
+        if s.family != "dxl2":
+            return None
+        if self.watchdog_tripped and item.name in GOAL_ITEMS:
+            return WriteRefusal.RANGE
+        if item.name == "Goal Position":
+            mode = s.table.get("Operating Mode")
+            if mode == 3:
+                low, high = s.table.get("Min Position Limit"), s.table.get("Max Position Limit")
+                if not low <= value <= high:
+                    return WriteRefusal.LIMIT
+            elif not -1_048_575 <= value <= 1_048_575:
+                return WriteRefusal.RANGE
+        if item.name == "Bus Watchdog" and value != 0 and self.watchdog_tripped:
+            return WriteRefusal.RANGE  # must be cleared with 0 first
+        return None
+
+    def on_write(self, item: ItemSpec, old: int, new: int, t: float) -> None:
+        """Side effects of an applied write."""
+        s = self.servo
+        table = s.table
+        if item.name == s.names.torque_enable:
+            if new and self.hardware_error & self._shutdown_mask():
+                table.set(item.name, 0)  # a latched shutdown error keeps torque off
+            elif new and not old:
+                self.traj_position = self.position
+                self.traj_velocity = 0.0
+                self.integral = 0.0
+                self.last_error = 0.0
+            if s.family == "feetech" and new == 128:
+                # Calibrate: the present position becomes 2048 (offset absorbs the difference).
+                table.set(item.name, 0)
+        elif s.family == "dxl2" and item.name == "Operating Mode" and new != old:
+            table.set("Profile Velocity", 0)
+            table.set("Profile Acceleration", 0)
+            table.set("Goal PWM", table.get("PWM Limit"))
+            if table.spec.has("Goal Current"):
+                table.set("Goal Current", table.get("Current Limit"))
+        elif s.family == "dxl2" and item.name == "Bus Watchdog":
+            if new == 0:
+                self.watchdog_tripped = False
+            self.last_packet = t
+        self._publish()
+
+    def _shutdown_mask(self) -> int:
+        s = self.servo
+        if s.names.shutdown is None:
+            return 0xFF
+        return s.table.get(s.names.shutdown)
+
+    def raise_error(self, bits: int) -> None:
+        """Latch hardware error ``bits``; a bit in the Shutdown mask turns torque off."""
+        self.hardware_error |= bits
+        if bits & self._shutdown_mask() and self.servo.torque_on:
+            self.servo.table.set(self.servo.names.torque_enable, 0)
+        self._publish()
+
+    # -- time ------------------------------------------------------------------------------
+    def update(self, t: float) -> None:
+        """Run whole control cycles up to time ``t`` [s]."""
+        while self.t + CONTROL_PERIOD <= t + 1e-12:
+            self.t += CONTROL_PERIOD
+            self.step(CONTROL_PERIOD)
+        self._publish()
+
+    def step(self, dt: float) -> None:
+        """One control cycle of ``dt`` [s]: control law, motor, shaft, heat, protections."""
+        s = self.servo
+        if not s.powered:
+            self.duty = 0.0
+            self.current = 0.0
+        else:
+            self._watchdog()
+            self.duty = self._control(dt) if s.torque_on else 0.0
+        m = s.motor
+        voltage = self.duty * self.supply
+        current = m.current(voltage, self.velocity) if s.torque_on and s.powered else 0.0
+        limit = self._current_limit()
+        if limit is not None and abs(current) > limit:
+            current = math.copysign(limit, current)
+            self.duty = (current * m.resistance + m.ke * self.velocity) / max(self.supply, 1e-9)
+        self.current = current
+        if not self.coupled:
+            self._integrate_shaft(m.kt * current + self.external_torque, dt)
+        self._heat(dt)
+        self._protect(dt)
+
+    def motor_torque(self) -> float:
+        """The motor's torque at the output shaft in the last cycle [N·m]."""
+        return self.servo.motor.kt * self.current
+
+    def _integrate_shaft(self, drive: float, dt: float) -> None:
+        m = self.servo.motor
+        inertia = m.inertia + self.load_inertia
+        friction = m.friction(self.velocity, drive)
+        velocity = self.velocity + (drive + friction) * dt / inertia
+        if self.velocity != 0.0 and velocity * self.velocity < 0.0 and abs(drive) <= m.coulomb:
+            velocity = 0.0  # friction stops the shaft; it does not reverse it
+        self.velocity = velocity
+        self.position += velocity * dt
+
+    def _heat(self, dt: float) -> None:
+        m = self.servo.motor
+        power = self.current * self.current * m.resistance
+        cooling = (self.temperature - m.ambient) / m.thermal_resistance
+        self.temperature += (power - cooling) * dt / m.thermal_capacity
+
+    def _protect(self, dt: float) -> None:
+        s = self.servo
+        m = s.motor
+        if abs(self.current) > m.overload_current:
+            self.overload += (
+                ((self.current / m.overload_current) ** 2 - 1.0) * dt / (3.0 * m.overload_time)
+            )
+        else:
+            self.overload = max(0.0, self.overload - dt / m.overload_time)
+        bits = self.forced_error
+        if self.overload >= 1.0:
+            bits |= HardwareError.OVERLOAD
+        if self.temperature > s.table.get(s.names.temperature_limit):
+            bits |= HardwareError.OVERHEATING
+        volts = self.supply * 10.0
+        if not s.table.get(s.names.min_voltage) <= volts <= s.table.get(s.names.max_voltage):
+            bits |= HardwareError.INPUT_VOLTAGE
+        if bits & ~self.hardware_error:
+            self.raise_error(bits)
+
+    def _watchdog(self) -> None:
+        s = self.servo
+        if s.family != "dxl2" or self.watchdog_tripped or not s.torque_on:
+            return
+        units = s.table.get("Bus Watchdog")
+        if units > 0 and self.t - self.last_packet > units * WATCHDOG_UNIT:
+            self.force_watchdog_trip()
+
+    def clear_turns(self) -> None:
+        """Protocol 2.0 Clear: fold the multi-turn position back into one revolution."""
+        turns = math.floor(self.position / TWO_PI + 0.5)
+        self.position -= turns * TWO_PI
+        self.traj_position -= turns * TWO_PI
+        self._publish()
+
+    def force_watchdog_trip(self) -> None:
+        """Trip the Bus Watchdog now, as if the host had gone silent."""
+        s = self.servo
+        if s.family != "dxl2":
+            return
+        self.watchdog_tripped = True
+        s.table.set("Bus Watchdog", -1)
+        self.traj_position = self.position
+        self.traj_velocity = 0.0
+        s.table.set("Goal Velocity", 0)
+
+    # -- control laws ----------------------------------------------------------------------
+    def _current_limit(self) -> float | None:
+        s = self.servo
+        if s.family != "dxl2" or not s.table.spec.has("Current Limit"):
+            return None
+        unit = DXL_CURRENT_UNIT.get(s.info.name, 1e-3)
+        limit = s.table.get("Current Limit") * unit
+        if s.table.get("Operating Mode") in (0, 5):
+            limit = min(limit, abs(s.table.get("Goal Current")) * unit)
+        return limit
+
+    def _control(self, dt: float) -> float:
+        family = self.servo.family
+        if family == "dxl2":
+            return self._control_dxl2(dt)
+        if family == "dxl1":
+            return self._control_ax(dt)
+        return self._control_feetech(dt)
+
+    def _profile(self, goal: float, v_max: float, a_max: float, dt: float) -> None:
+        """Move the trajectory toward ``goal`` [rad] with speed/acceleration caps (∞ = none)."""
+        distance = goal - self.traj_position
+        if math.isinf(v_max) and math.isinf(a_max):
+            self.traj_acceleration = 0.0
+            self.traj_velocity = 0.0
+            self.traj_position = goal
+            return
+        stop = math.sqrt(2.0 * a_max * abs(distance)) if not math.isinf(a_max) else math.inf
+        target = math.copysign(min(v_max, stop), distance)
+        change = target - self.traj_velocity
+        if not math.isinf(a_max):
+            change = max(-a_max * dt, min(a_max * dt, change))
+        self.traj_velocity += change
+        self.traj_acceleration = change / dt
+        step = self.traj_velocity * dt
+        if abs(step) >= abs(distance) and (
+            abs(self.traj_velocity) <= a_max * dt * 2 or stop < v_max
+        ):
+            self.traj_position = goal
+            self.traj_velocity = 0.0
+        else:
+            self.traj_position += step
+
+    def _control_dxl2(self, dt: float) -> float:
+        t = self.servo.table
+        mode = t.get("Operating Mode")
+        pwm_cap = min(t.get("PWM Limit"), abs(t.get("Goal PWM"))) / PWM_FULL
+        m = self.servo.motor
+        if mode == 16:
+            return max(-pwm_cap, min(pwm_cap, t.get("Goal PWM") / PWM_FULL))
+        if mode == 0:
+            unit = DXL_CURRENT_UNIT.get(self.servo.info.name, 1e-3)
+            target = t.get("Goal Current") * unit
+            volts = target * m.resistance + m.ke * self.velocity
+            return max(-pwm_cap, min(pwm_cap, volts / max(self.supply, 1e-9)))
+        p_vel = t.get("Profile Velocity") * RPM_0229 or math.inf
+        p_acc = t.get("Profile Acceleration") * PROFILE_ACC_UNIT or math.inf
+        if mode == 1:
+            goal_v = t.get("Goal Velocity") * RPM_0229
+            change = goal_v - self.traj_velocity
+            if not math.isinf(p_acc):
+                change = max(-p_acc * dt, min(p_acc * dt, change))
+            self.traj_velocity += change
+            error = (self.traj_velocity - self.velocity) / RPM_0229
+            self.integral += error
+            out = t.get("Velocity P Gain") / 128.0 * error + t.get("Velocity I Gain") / 65536.0 * (
+                self.integral
+            )
+            return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
+        goal = self._angle(t.get("Goal Position") - t.get("Homing Offset"))
+        if self.watchdog_tripped:
+            goal = self.traj_position
+        self._profile(goal, p_vel, p_acc, dt)
+        ticks_per_rad = self.resolution / TWO_PI
+        error = (self.traj_position - self.position) * ticks_per_rad
+        self.integral += error
+        derivative = error - self.last_error
+        self.last_error = error
+        out = (
+            t.get("Position P Gain") / 128.0 * error
+            + t.get("Position I Gain") / 65536.0 * self.integral
+            + t.get("Position D Gain") / 16.0 * derivative
+            + t.get("Feedforward 1st Gain") / 4.0 * self.traj_velocity * ticks_per_rad * dt
+            + t.get("Feedforward 2nd Gain") / 4.0 * self.traj_acceleration * ticks_per_rad * dt * dt
+        )
+        if mode == 5:
+            # Current-based position: the PID output is a current [raw], capped by Goal Current.
+            unit = DXL_CURRENT_UNIT.get(self.servo.info.name, 1e-3)
+            cap = abs(t.get("Goal Current"))
+            target = max(-cap, min(cap, out * 4.0)) * unit
+            volts = target * m.resistance + m.ke * self.velocity
+            return max(-pwm_cap, min(pwm_cap, volts / max(self.supply, 1e-9)))
+        return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
+
+    def _control_feetech(self, dt: float) -> float:
+        t = self.servo.table
+        cap = min(t.get("Torque_Limit"), t.get("Max_Torque_Limit")) / 1000.0
+        mode = t.get("Operating_Mode")
+        step = TWO_PI / self.resolution
+        if mode == 2:
+            raw = t.get("Goal_Time")
+            duty = -(raw & 0x3FF) if raw & 0x400 else raw
+            return max(-cap, min(cap, duty / 1000.0))
+        speed = abs(t.get("Goal_Velocity")) * step or math.inf
+        acc = t.get("Acceleration") * 100.0 * step or math.inf
+        if mode == 1:
+            goal_v = t.get("Goal_Velocity") * step
+            change = goal_v - self.traj_velocity
+            if not math.isinf(acc):
+                change = max(-acc * dt, min(acc * dt, change))
+            self.traj_velocity += change
+            error = (self.traj_velocity - self.velocity) / step
+            self.integral += error
+            out = 0.1 * error + 0.001 * self.integral
+            return max(-cap, min(cap, out / 1000.0 * 10.0))
+        goal = self._angle(t.get("Goal_Position"))
+        self._profile(goal, speed, acc, dt)
+        error = (self.traj_position - self.position) / step
+        derivative = error - self.last_error
+        self.last_error = error
+        self.integral += error
+        out = (
+            t.get("P_Coefficient") / 8.0 * error
+            + t.get("D_Coefficient") / 8.0 * derivative
+            + t.get("I_Coefficient") / 1024.0 * self.integral
+        )
+        return max(-cap, min(cap, out / 1000.0))
+
+    def _control_ax(self, dt: float) -> float:
+        t = self.servo.table
+        cap = t.get("Torque Limit") / 1023.0
+        step = TWO_PI / self.resolution
+        goal = self._angle(t.get("Goal Position"))
+        speed = t.get("Moving Speed") * 0.111 * TWO_PI / 60.0 or math.inf
+        self._profile(goal, speed, math.inf, dt)
+        error = (self.traj_position - self.position) / step
+        margin = t.get("CW Compliance Margin") if error < 0 else t.get("CCW Compliance Margin")
+        slope = max(1, t.get("CW Compliance Slope") if error < 0 else t.get("CCW Compliance Slope"))
+        if abs(error) <= margin:
+            return 0.0
+        out = (error - math.copysign(margin, error)) / slope
+        return max(-cap, min(cap, out))
+
+    # -- what the host reads ---------------------------------------------------------------
+    def _publish(self) -> None:
+        s = self.servo
+        t = s.table
+        ticks = self._ticks(self.position)
+        volts = round(self.supply * 10.0)
+        temp = round(self.temperature)
+        if s.family == "dxl2":
+            mode = t.get("Operating Mode")
+            present = ticks + t.get("Homing Offset")
+            if mode == 3:
+                present %= 4096
+            velocity_raw = round(self.velocity / RPM_0229)
+            t.set("Present Position", round(present))
+            t.set("Present Velocity", velocity_raw)
+            t.set("Present PWM", round(self.duty * PWM_FULL))
+            if t.spec.has("Present Current"):
+                unit = DXL_CURRENT_UNIT.get(s.info.name, 1e-3)
+                t.set("Present Current", round(self.current / unit))
+            else:
+                load = self.current / s.motor.stall_current * 1000.0
+                t.set("Present Load", round(max(-1000.0, min(1000.0, load))))
+            t.set("Present Input Voltage", volts)
+            t.set("Present Temperature", temp)
+            t.set("Hardware Error Status", self.hardware_error)
+            moving = abs(velocity_raw) > t.get("Moving Threshold")
+            t.set("Moving", int(moving))
+            t.set("Velocity Trajectory", round(self.traj_velocity / RPM_0229))
+            t.set(
+                "Position Trajectory",
+                round(self._ticks(self.traj_position) + t.get("Homing Offset")),
+            )
+            t.set("Realtime Tick", round(self.t * 1000.0) % 32768)
+        elif s.family == "feetech":
+            step_rate = self.velocity * self.resolution / TWO_PI
+            t.set("Present_Position", round(ticks - t.get("Homing_Offset")) % self.resolution)
+            t.set("Present_Velocity", round(step_rate))
+            t.set("Present_Load", round(max(-1000.0, min(1000.0, self.duty * 1000.0))))
+            t.set("Present_Voltage", volts)
+            t.set("Present_Temperature", temp)
+            if t.spec.has("Present_Current"):
+                t.set("Present_Current", round(abs(self.current) / 6.5e-3))
+            t.set("Status", self._feetech_status())
+            t.set("Moving", int(abs(step_rate) > 4))
+        else:
+            t.set("Present Position", max(0, min(1023, round(ticks))))
+            speed = round(self.velocity / (0.111 * TWO_PI / 60.0))
+            t.set("Present Speed", max(-1023, min(1023, speed)))
+            t.set("Present Load", round(max(-1023.0, min(1023.0, self.duty * 1023.0))))
+            t.set("Present Voltage", volts)
+            t.set("Present Temperature", temp)
+            t.set("Moving", int(abs(speed) > 2))
+
+    def _feetech_status(self) -> int:
+        bits = 0
+        if self.hardware_error & HardwareError.INPUT_VOLTAGE:
+            bits |= 0x01
+        if self.hardware_error & HardwareError.ENCODER:
+            bits |= 0x02
+        if self.hardware_error & HardwareError.OVERHEATING:
+            bits |= 0x04
+        if self.hardware_error & HardwareError.ELECTRICAL_SHOCK:
+            bits |= 0x08
+        if self.hardware_error & HardwareError.OVERLOAD:
+            bits |= 0x20
+        return bits

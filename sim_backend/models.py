@@ -1,0 +1,193 @@
+"""Servo models: control tables loaded from data, and the motor parameters of each model.
+
+Dynamixel tables come from the ``.model`` files that the dynamixel-sdk package ships
+(``dynamixel_easy_sdk/control_table/<model>.model``: address, size and name of every item),
+located with :mod:`importlib` without importing the SDK, plus ``tables/dynamixel_x.json`` for
+what those files do not say (access, factory default, range). Feetech STS3215 / SCS0009 and the
+Protocol 1.0 AX-12A are kept whole as data in ``tables/``.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import json
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from .control_table import Access, ControlTableSpec, Encoding, ItemSpec
+
+__all__ = [
+    "SUPPORTED_MODELS",
+    "ModelInfo",
+    "UnknownModel",
+    "dynamixel_model_dir",
+    "model_info",
+    "parse_model_file",
+]
+
+DXL_MODELS = ("xl330_m288", "xc330_m288", "xl430_w250", "xm430_w350", "xm430_w210")
+DATA_MODELS = ("sts3215", "scs0009", "ax12a")
+SUPPORTED_MODELS = DXL_MODELS + DATA_MODELS
+
+
+class UnknownModel(ValueError):
+    """A servo model the simulator has no table for."""
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """One servo model as the simulator knows it.
+
+    Attributes:
+        name: Simulator name, e.g. ``"xl330_m288"``.
+        family: ``"dxl2"`` (Dynamixel X, Protocol 2.0 by default), ``"dxl1"`` (AX-12A), or
+            ``"feetech"`` (STS/SCS).
+        table: The control table.
+        firmware: Firmware version reported by Ping (Dynamixel) / major,minor (Feetech).
+        resolution: Encoder steps per revolution [1/rev].
+    """
+
+    name: str
+    family: str
+    table: ControlTableSpec
+    firmware: int
+    resolution: int
+
+
+def dynamixel_model_dir() -> Path:
+    """The folder of the ``.model`` files shipped with dynamixel-sdk (found, not imported)."""
+    spec = importlib.util.find_spec("dynamixel_easy_sdk")
+    if spec is None or not spec.submodule_search_locations:
+        raise UnknownModel(
+            "the dynamixel-sdk package (dynamixel_easy_sdk) is not installed, so its control "
+            "tables are missing; install dynamixel-sdk >= 4.1"
+        )
+    return Path(next(iter(spec.submodule_search_locations))) / "control_table"
+
+
+def parse_model_file(path: Path) -> list[tuple[int, int, str]]:
+    """The ``[control table]`` rows (address, size, name) of one ``.model`` file."""
+    rows: list[tuple[int, int, str]] = []
+    section = ""
+    for lineno, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        text = line.strip()
+        if not text:
+            continue
+        if text.startswith("["):
+            section = text
+            continue
+        if section != "[control table]" or text.startswith("Address"):
+            continue
+        parts = text.split("\t")
+        try:
+            rows.append((int(parts[0]), int(parts[1]), parts[2].strip()))
+        except (IndexError, ValueError):
+            raise UnknownModel(
+                f"{path}:{lineno}: expected 'address<TAB>size<TAB>name' (got {text!r})"
+            ) from None
+    return rows
+
+
+def _json(name: str) -> dict[str, Any]:
+    text = resources.files(f"{__package__}.tables").joinpath(name).read_text(encoding="utf-8")
+    data: dict[str, Any] = json.loads(text)
+    return data
+
+
+def _item(address: int, size: int, name: str, eeprom: bool, props: dict[str, Any]) -> ItemSpec:
+    choices = props.get("choices")
+    return ItemSpec(
+        address=address,
+        size=size,
+        name=name,
+        access=Access(props.get("access", "RW")),
+        eeprom=eeprom,
+        default=int(props.get("default", 0)),
+        minimum=props.get("min"),
+        maximum=props.get("max"),
+        encoding=Encoding(props.get("encoding", "unsigned")),
+        sign_bit=int(props.get("sign_bit", 15)),
+        limit_low=props.get("limit_low"),
+        limit_high=props.get("limit_high"),
+        choices=tuple(choices) if choices is not None else None,
+    )
+
+
+def _dynamixel(name: str) -> ModelInfo:
+    overlay = _json("dynamixel_x.json")
+    model = overlay["models"][name]
+    rows = parse_model_file(dynamixel_model_dir() / f"{name}.model")
+    items: dict[str, ItemSpec] = {}
+    for address, size, item_name in rows:
+        if item_name.startswith("Indirect"):
+            continue  # laid out below from the model's indirect ranges
+        props = dict(overlay["common"].get(item_name, {}))
+        props.update(model["items"].get(item_name, {}))
+        if item_name == "Model Number":
+            props["default"] = model["model_number"]
+        if item_name == "Firmware Version":
+            props["default"] = model["firmware"]
+        if item_name == "Present Load":
+            props["min"] = props["max"] = None
+        items[item_name] = _item(address, size, item_name, address < 64, props)
+    for first_address, first_data, count in model["indirect"]:
+        base = len([n for n in items if n.startswith("Indirect Address")])
+        for k in range(count):
+            n = base + k + 1
+            items[f"Indirect Address {n}"] = _item(
+                first_address + 2 * k,
+                2,
+                f"Indirect Address {n}",
+                False,
+                {"default": first_data + k, "min": 64, "max": 661},
+            )
+            items[f"Indirect Data {n}"] = _item(first_data + k, 1, f"Indirect Data {n}", False, {})
+    size = max(i.end for i in items.values())
+    table = ControlTableSpec(
+        model=name,
+        model_number=model["model_number"],
+        items=items,
+        size=size,
+        big_endian=False,
+        eeprom_end=64,
+    )
+    return ModelInfo(name, "dxl2", table, model["firmware"], 4096)
+
+
+def _from_data(name: str) -> ModelInfo:
+    data = _json(f"{name}.json")
+    items: dict[str, ItemSpec] = {}
+    for row in data["items"]:
+        address, size, item_name, access, default, low, high = row[:7]
+        props: dict[str, Any] = {"access": access, "default": default, "min": low, "max": high}
+        if len(row) > 7:
+            props["encoding"] = row[7]
+            props["sign_bit"] = row[8]
+        items[item_name] = _item(address, size, item_name, address < data["eeprom_end"], props)
+    table = ControlTableSpec(
+        model=name,
+        model_number=data["model_number"],
+        items=items,
+        size=data["size"],
+        big_endian=data["big_endian"],
+        eeprom_end=data["eeprom_end"],
+    )
+    major, minor = data["firmware"]
+    resolution = 1024 if name in ("scs0009", "ax12a") else 4096
+    return ModelInfo(name, data["protocol"], table, major * 256 + minor, resolution)
+
+
+@functools.cache
+def model_info(name: str) -> ModelInfo:
+    """The model called ``name`` (one of :data:`SUPPORTED_MODELS`)."""
+    key = name.lower().replace("-", "_")
+    if key in DXL_MODELS:
+        return _dynamixel(key)
+    if key in DATA_MODELS:
+        return _from_data(key)
+    raise UnknownModel(
+        f"unknown servo model {name!r}; the simulator has: " + ", ".join(SUPPORTED_MODELS)
+    )
