@@ -12,7 +12,8 @@ From the machines' basic actions this builds the network's actions:
 
 Channels are one-way and one-to-one; a channel left open must be bound to the environment
 (``inputs.client`` or ``outputs``) or it is a load error.  Steps come out in the engine's fixed
-firing order: higher priority, then steps that consume an input, then declaration order.
+firing order: higher priority, then steps that consume an input, then declaration order of the
+members' transitions, compared from the last-declared member backwards.
 """
 
 from __future__ import annotations
@@ -265,7 +266,10 @@ def compose(
             order = (
                 -step["priority"],
                 0 if step["input"] is not None else 1,
-                tuple(sorted(u.id for u in members)),
+                # declaration order compared from the last-declared member backwards: a
+                # controller declared after the parts it coordinates chooses in the order
+                # its own transitions are written
+                tuple(sorted((u.id for u in members), reverse=True)),
             )
             built.append((order, step))
     built.sort(key=lambda x: x[0])
@@ -298,7 +302,7 @@ def _check_constants(
                             f"{describe_type(stype)} (line {sp.transition.span.line}) but "
                             f"{vname} is {describe_type(vt)}",
                         )
-            elif not any(_may_equal(s[2], s[3], rconst) for _, s in sends):
+            elif rconst is not None and not any(_may_equal(s[2], s[3], rconst) for _, s in sends):
                 hint = did_you_mean(str(rconst), sent_consts)
                 raise err(
                     p,

@@ -243,6 +243,6 @@ class Network:
                 return m
         raise KeyError(name)
 
-    def steps_from(self, states: Sequence[str]) -> tuple[Step, ...]:
+    def steps_from(self, states: Sequence[Value]) -> tuple[Step, ...]:
         """The steps whose every member's source state is current (in firing order)."""
         return tuple(s for s in self.steps if all(states[i] == src for i, src in s.sources))
