@@ -311,6 +311,7 @@ class SimSerial:
         self.timeout = 0.0
         self.tx_bytes = 0
         self.rx_bytes = 0
+        self.written: deque[bytes] = deque(maxlen=64)  # the last writes, for inspection
 
     @property
     def baudrate(self) -> float:
@@ -338,6 +339,7 @@ class SimSerial:
         """Send ``data``; returns its full length."""
         self._check()
         raw = bytes(data)
+        self.written.append(raw)
         self.bus.host_write(raw)
         self.tx_bytes += len(raw)
         return len(raw)

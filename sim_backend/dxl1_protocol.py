@@ -30,10 +30,11 @@ def _err(s: SimServo, extra: int = 0) -> int:
         bits |= DxlError1.OVERHEATING
     if hw & HardwareError.OVERLOAD:
         bits |= DxlError1.OVERLOAD
-    goal = s.table.get("Goal Position")
-    cw, ccw = s.table.get("CW Angle Limit"), s.table.get("CCW Angle Limit")
-    if (cw or ccw) and not cw <= goal <= ccw:
-        bits |= DxlError1.ANGLE_LIMIT
+    if s.table.spec.has("CW Angle Limit"):
+        goal = s.table.get("Goal Position")
+        cw, ccw = s.table.get("CW Angle Limit"), s.table.get("CCW Angle Limit")
+        if (cw or ccw) and not cw <= goal <= ccw:
+            bits |= DxlError1.ANGLE_LIMIT
     return bits
 
 

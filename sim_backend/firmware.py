@@ -347,8 +347,9 @@ class Firmware:
 
     def _control_feetech(self, dt: float) -> float:
         t = self.servo.table
-        cap = min(t.get("Torque_Limit"), t.get("Max_Torque_Limit")) / 1000.0
-        mode = t.get("Operating_Mode")
+        limit = t.get("Torque_Limit") if t.spec.has("Torque_Limit") else 1000
+        cap = min(limit, t.get("Max_Torque_Limit")) / 1000.0
+        mode = t.get("Operating_Mode") if t.spec.has("Operating_Mode") else 0
         step = TWO_PI / self.resolution
         if mode == 2:
             raw = t.get("Goal_Time")
@@ -429,7 +430,8 @@ class Firmware:
             t.set("Realtime Tick", round(self.t * 1000.0) % 32768)
         elif s.family == "feetech":
             step_rate = self.velocity * self.resolution / TWO_PI
-            t.set("Present_Position", round(ticks - t.get("Homing_Offset")) % self.resolution)
+            offset = t.get("Homing_Offset") if t.spec.has("Homing_Offset") else 0
+            t.set("Present_Position", round(ticks - offset) % self.resolution)
             t.set("Present_Velocity", round(step_rate))
             t.set("Present_Load", round(max(-1000.0, min(1000.0, self.duty * 1000.0))))
             t.set("Present_Voltage", volts)
