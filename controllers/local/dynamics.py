@@ -21,7 +21,7 @@ Units: q [rad | m], q̇ [rad/s | m/s], q̈ [rad/s² | m/s²], τ [N·m | N], ene
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False, eq=False)
 class Wrench:
     """An external force/moment applied to the link carrying a named frame, at its origin.
 
@@ -66,13 +66,25 @@ class Wrench:
     """
 
     frame: str
-    force: Array = field(default_factory=lambda: np.zeros(3))
-    moment: Array = field(default_factory=lambda: np.zeros(3))
-    local: bool = False
+    force: Array
+    moment: Array
+    local: bool
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "force", np.asarray(self.force, dtype=np.float64))
-        object.__setattr__(self, "moment", np.asarray(self.moment, dtype=np.float64))
+    def __init__(
+        self,
+        frame: str,
+        force: ArrayLike = (0.0, 0.0, 0.0),
+        moment: ArrayLike = (0.0, 0.0, 0.0),
+        local: bool = False,
+    ) -> None:
+        f = np.asarray(force, dtype=np.float64)
+        m = np.asarray(moment, dtype=np.float64)
+        if f.shape[-1:] != (3,) or m.shape[-1:] != (3,):
+            raise ValueError(f"wrench at {frame!r}: force and moment need 3 components")
+        object.__setattr__(self, "frame", frame)
+        object.__setattr__(self, "force", f)
+        object.__setattr__(self, "moment", m)
+        object.__setattr__(self, "local", local)
 
 
 def _as(model: KinematicModel, x: ArrayLike, what: str) -> Array:

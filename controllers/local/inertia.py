@@ -9,7 +9,7 @@ bodies (used when a fixed joint welds a link to its parent).
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -52,38 +52,44 @@ def _symmetric(tensor: ArrayLike) -> Array:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False, eq=False)
 class Inertia:
     """Inertial parameters of one link, in the link's frame.
 
     Attributes:
         mass: [kg] (≥ 0).
-        com: centre of mass in link coordinates [m].
-        tensor: inertia tensor about the COM, link axes [kg·m²].
+        com: centre of mass in link coordinates [m], (3,).
+        tensor: inertia tensor about the COM, link axes [kg·m²], (3, 3) (zero: a point mass).
     """
 
-    mass: float = 0.0
-    com: Array = field(default_factory=lambda: np.zeros(3))
-    tensor: Array = field(default_factory=lambda: np.zeros((3, 3)))
+    mass: float
+    com: Array
+    tensor: Array
 
-    def __post_init__(self) -> None:
-        com = np.asarray(self.com, dtype=np.float64).reshape(3)
-        tensor = _symmetric(self.tensor)
-        object.__setattr__(self, "com", com)
-        object.__setattr__(self, "tensor", tensor)
-        if not np.isfinite(self.mass) or self.mass < 0.0:
-            raise ValueError(f"mass must be finite and ≥ 0 kg (got {self.mass})")
-        eig = np.linalg.eigvalsh(tensor)
+    def __init__(
+        self, mass: float = 0.0, com: ArrayLike = (0.0, 0.0, 0.0), tensor: ArrayLike | None = None
+    ) -> None:
+        c = np.asarray(com, dtype=np.float64).reshape(3)
+        Ic = _symmetric(np.zeros((3, 3)) if tensor is None else tensor)
+        m = float(mass)
+        if not np.isfinite(m) or m < 0.0:
+            raise ValueError(f"mass must be finite and ≥ 0 kg (got {mass})")
+        if not (np.all(np.isfinite(c)) and np.all(np.isfinite(Ic))):
+            raise ValueError("com and inertia tensor must be finite")
+        eig = np.linalg.eigvalsh(Ic)
         scale = max(1e-12, float(np.max(np.abs(eig))))
         if eig[0] < -1e-9 * scale:
             raise ValueError(
                 f"an inertia tensor must be positive semi-definite (eigenvalues {eig})"
             )
-        a, b, c = eig
-        if a + b < c - 1e-9 * scale:
+        a, b, top = eig
+        if a + b < top - 1e-9 * scale:
             raise ValueError(
                 f"an inertia tensor must satisfy the triangle inequality (eigenvalues {eig})"
             )
+        object.__setattr__(self, "mass", m)
+        object.__setattr__(self, "com", c)
+        object.__setattr__(self, "tensor", Ic)
 
     @classmethod
     def box(cls, mass: float, size: ArrayLike, com: ArrayLike = (0.0, 0.0, 0.0)) -> Inertia:
