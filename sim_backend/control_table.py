@@ -164,11 +164,13 @@ class ControlTable:
     def __init__(self, spec: ControlTableSpec) -> None:
         self.spec = spec
         self.memory = bytearray(spec.size)
+        self._cache: dict[str, int] = {}  # decoded values; the firmware reads them every cycle
         self.reset(keep=())
 
     def reset(self, keep: Iterable[str] = ()) -> None:
         """Restore every item's factory default except the ``keep`` items."""
         kept = {n: self.get(n) for n in keep}
+        self._cache.clear()
         for item in self.spec.items.values():
             self._store(item, item.default)
         for name, value in kept.items():
@@ -180,14 +182,24 @@ class ControlTable:
 
     def get(self, name: str) -> int:
         """The raw value of item ``name`` (signed items decoded)."""
-        item = self.spec.item(name)
-        return item.decode(
-            bytes(self.memory[item.address : item.end]), big_endian=self.spec.big_endian
-        )
+        value = self._cache.get(name)
+        if value is None:
+            item = self.spec.item(name)
+            value = item.decode(
+                bytes(self.memory[item.address : item.end]), big_endian=self.spec.big_endian
+            )
+            self._cache[name] = value
+        return value
 
     def set(self, name: str, value: int) -> None:
         """Store ``value`` into ``name`` (firmware side: no access or range checks)."""
-        self._store(self.spec.item(name), int(value))
+        item = self.spec.item(name)
+        self._store(item, int(value))
+        self._cache.pop(name, None)
+
+    def invalidate(self) -> None:
+        """Forget decoded values after :attr:`memory` was changed directly."""
+        self._cache.clear()
 
     def read(self, address: int, length: int) -> bytes | None:
         """The bytes ``address..address+length-1``, or ``None`` when past the table."""
@@ -269,3 +281,4 @@ class ControlTable:
     def write(self, address: int, data: bytes) -> None:
         """Store ``data`` at ``address`` (after :meth:`check_write` said yes)."""
         self.memory[address : address + len(data)] = data
+        self._cache.clear()

@@ -209,6 +209,7 @@ class SimServo:
         position = self.firmware.position
         self.table.reset()
         self.table.memory[:eeprom_end] = self._persisted
+        self.table.invalidate()
         self.registered = None
         self.boot_until = t + self.motor.boot_time
         self.firmware.restart(position)
