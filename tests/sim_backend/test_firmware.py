@@ -153,10 +153,15 @@ def test_overheat_shutdown() -> None:
     servo.firmware.coupled = True
     servo.firmware.temperature = 66.0  # a servo that has worked hard already
     _set(bus, Operating_Mode=0, Torque_Enable=1, Goal_Current=1100)  # below overload
-    bus.step(60.0)
+    for _ in range(600):
+        bus.step(0.1)
+        if not servo.torque_on:
+            break
     assert servo.firmware.hardware_error & HardwareError.OVERHEATING
     assert not servo.torque_on
-    assert servo.firmware.temperature == pytest.approx(70, abs=1.0)  # cut at the limit
+    assert servo.firmware.temperature == pytest.approx(70, abs=0.1)  # cut at the limit
+    bus.step(10.0)
+    assert servo.firmware.temperature < 70  # cooling with no current
 
 
 def test_bus_watchdog_trips_when_the_host_goes_silent(dxl_port: PortFactory) -> None:
