@@ -98,6 +98,10 @@ def _check_keys(
 
 
 def _name(doc: ConfigDocument, path: KeyPath, value: Any, what: str) -> str:
+    if isinstance(value, bool):
+        raise doc.error(path, f"{what} must be a plain name, got {value!r}: YAML reads On, Off, "
+                        "yes, no, true and false as booleans; quote the name (\"On\") or pick "
+                        "another")
     if not isinstance(value, str) or not _NAME.match(value):
         raise doc.error(path, f"{what} must be a plain name (letters, digits, _), got {value!r}")
     if value in _RESERVED:
@@ -468,6 +472,8 @@ class _Loader:
                 raise self.err(
                     path, f"{where}: in {item!r}: {exc.message} (column {exc.column})"
                 ) from None
+        if isinstance(item, dict) and True in item:  # YAML 1.1 reads a bare `on:` as true
+            item = {("on" if k is True else k): v for k, v in item.items()}
         body = _check_keys(self.doc, path, item, _LONG_KEYS, "a transition")
         for key in ("from", "to"):
             if key not in body:

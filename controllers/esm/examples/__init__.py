@@ -1,0 +1,1 @@
+"""The thesis' behaviours as shipped YAML files (read them with importlib.resources)."""
