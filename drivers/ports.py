@@ -31,7 +31,12 @@ class SerialLike(Protocol):
     """The part of ``serial.Serial`` the SDKs and the drivers use."""
 
     is_open: bool
-    baudrate: int
+
+    @property
+    def baudrate(self) -> float: ...
+
+    @baudrate.setter
+    def baudrate(self, value: float) -> None: ...
 
     @property
     def in_waiting(self) -> int: ...
@@ -45,6 +50,8 @@ class SerialLike(Protocol):
     def flush(self) -> None: ...
 
     def close(self) -> None: ...
+
+    def open(self) -> None: ...
 
 
 SerialFactory = Callable[[str, int], SerialLike]
@@ -120,6 +127,7 @@ class _PortMixin:
         self.stats = PortStats()
         self.expected_replies = 1
         self._last_tx = 0
+        self.last_tx_time = -float("inf")
 
     # -- time ------------------------------------------------------------------------------
     def getCurrentTime(self) -> float:
@@ -147,9 +155,12 @@ class _PortMixin:
             self.closePort()
         if self._injected is not None:
             ser = self._injected
-            ser.baudrate = self.baudrate
             if not getattr(ser, "is_open", True):
-                raise PortLost(f"{self.port_name} is closed or unplugged", bus=self.port_name)
+                try:
+                    ser.open()  # pyserial: reopen the same device
+                except (OSError, AttributeError) as exc:
+                    raise PortLost(f"cannot reopen {self.port_name}: {exc}") from exc
+            ser.baudrate = self.baudrate
         else:
             ser = self._factory(self.port_name, self.baudrate)
         self.ser = ser
@@ -174,6 +185,7 @@ class _PortMixin:
     def writePort(self, packet: Sequence[int]) -> int:
         """Send one packet; count it."""
         data = bytes(packet)
+        self.last_tx_time = self._clock()
         n = self.ser.write(data)
         self._last_tx = len(data)
         self.stats.tx_packets += 1
@@ -185,6 +197,12 @@ class _PortMixin:
         data: bytes = self.ser.read(length)
         self.stats.rx_bytes += len(data)
         return data
+
+    def earliest_reply(self, reply_bytes: int) -> float:
+        """The earliest time [s] ``reply_bytes`` of status can have fully arrived after the last
+        transmission: a complete packet seen earlier was already in flight — a late answer to
+        an earlier request — and must not be taken for this one's."""
+        return self.last_tx_time + self.budget.wire_time(self._last_tx + reply_bytes) - 1e-6
 
     def discard_input(self) -> None:
         """Drop every byte waiting in RX (late or stray status packets)."""

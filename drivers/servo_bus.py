@@ -549,11 +549,13 @@ class ServoBus:
         t = self._clock()
         for sid, reply in res.replies.items():
             self._take_state(self._index[sid], reply, block, t)
-        for sid in res.missing:
+        for k, sid in enumerate(res.missing):
             i = self._index[sid]
             self._faults[i] |= Fault.NO_REPLY if res.silent else Fault.CORRUPT_REPLY
-            if res.silent:
-                self._active[i] = False  # out of the group: probed at probe_period
+            if res.silent and k == 0:
+                # Servos answer a Sync Read in turn, so the ones after a silent servo may only
+                # be waiting for it: take out the first one; the rest stay in the group.
+                self._active[i] = False  # probed every probe_period until it answers
                 self._next_probe[i] = t + self.config.probe_period
 
     def _group_read(self, block: _Block, ids: list[int], *, fast: bool) -> GroupReadResult:

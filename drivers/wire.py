@@ -88,6 +88,7 @@ class Wire:
     """Transactions on one port, for one protocol.  Not thread-safe (one bus, one thread)."""
 
     protocol: Protocol
+    _overhead = 6  # status packet bytes besides the parameters (1.0 / Feetech)
 
     def __init__(self, port: DynamixelPort | FeetechPort, name: str) -> None:
         self.port = port
@@ -156,6 +157,12 @@ class Wire:
             raise CorruptPacket(
                 f"{what}: status packet carries {len(data)} bytes", bus=self.name, servo_id=servo_id
             )
+        if self.port.getCurrentTime() / 1000.0 < self.port.earliest_reply(length + self._overhead):
+            raise CorruptPacket(
+                f"{what}: a status packet arrived before the request could be answered "
+                "(a late reply to an earlier request); discarded",
+                bus=self.name, servo_id=servo_id,
+            )  # fmt: skip
         return StatusReply(servo_id, int(error), bytes(data))
 
     def write(self, servo_id: int, address: int, data: bytes) -> int:
@@ -199,9 +206,15 @@ class Wire:
 
     # -- shared receive loop ----------------------------------------------------------------
     def _collect(self, ids: Sequence[int], length: int, rx: Any, param_of: Any) -> GroupReadResult:
-        """Read status packets until every ID answered or the window closed."""
+        """Read status packets until every ID answered or the window closed.
+
+        Servos answer in the order of ``ids``; a packet from the k-th servo that is complete
+        before k+1 packets could have crossed the wire is a late answer to an earlier request.
+        """
         out = GroupReadResult()
         wanted = set(ids)
+        position = {sid: k for k, sid in enumerate(ids)}
+        per_packet = length + self._overhead
         for _ in range(4 * len(ids) + 8):
             if not wanted:
                 break
@@ -225,9 +238,21 @@ class Wire:
                     break
                 continue
             sid, err, data = param_of(packet)
-            if sid not in wanted or len(data) != length:
+            if sid not in position or len(data) != length:
                 out.stray += 1
                 continue
+            now = self.port.getCurrentTime() / 1000.0
+            p = position[sid]
+            if now < self.port.earliest_reply(per_packet * (p + 1)):
+                out.stray += 1
+                continue
+            # A servo answers only after the ones before it in the list: packets taken so far
+            # from servos *after* this one came out of turn, so they were late answers to an
+            # earlier request.  Drop them and wait for their real answers.
+            for other in [o for o in out.replies if position[o] > p]:
+                del out.replies[other]
+                wanted.add(other)
+                out.stray += 1
             wanted.discard(sid)
             out.replies[sid] = StatusReply(sid, err, bytes(data))
         self.port.is_using = False
@@ -239,6 +264,7 @@ class Dxl2Wire(Wire):
     """Dynamixel Protocol 2.0 through ``dynamixel_sdk.Protocol2PacketHandler``."""
 
     protocol = Protocol.DYNAMIXEL_2
+    _overhead = 11
 
     def __init__(self, port: DynamixelPort, name: str) -> None:
         super().__init__(port, name)
@@ -317,6 +343,10 @@ class Dxl2Wire(Wire):
                 break
             if packet[4] != BROADCAST:  # a stray unicast status packet: skip it
                 out.stray += 1
+                continue
+            whole = 8 + len(ids) * (length + 4)
+            if self.port.getCurrentTime() / 1000.0 < self.port.earliest_reply(whole):
+                out.stray += 1  # a late Fast Sync Read reply to an earlier request
                 continue
             out.replies.update(self._fast_chunks(packet, wanted, length, out))
             break

@@ -1,0 +1,205 @@
+"""Faults against the simulated bus: a silent servo costs one budget and only its own joint;
+late, corrupt, truncated and stray packets never yield a wrong value; every hardware error bit
+becomes the right fault within one tick; reboot and re-arm; unplug and reopen."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from motiond.drivers import Fault, PortLost
+from motiond.drivers.timing import TimeoutBudget
+from motiond.sim_backend import Fault as SimFault
+from motiond.sim_backend import FaultKind
+
+from .conftest import Rig, RigFactory
+
+FOUR_K = 2 * math.pi / 4096
+
+
+def tick(rig: Rig) -> float:
+    """One read + write at the present pose; returns its duration on the bus clock [s]."""
+    t0 = rig.clock.now()
+    state = rig.bus.read_state()
+    rig.bus.write_commands(np.where(np.isfinite(state.position), state.position, 0.0))
+    return rig.clock.now() - t0
+
+
+def assert_truthful(rig: Rig, tolerance: float = FOUR_K) -> None:
+    """Every value the bus calls fresh matches the simulated shaft."""
+    state = rig.bus.read_state()
+    for i, sid in enumerate(state.ids):
+        if state.fresh[i]:
+            assert state.position[i] == pytest.approx(rig.truth(sid), abs=tolerance)
+
+
+@pytest.mark.parametrize(("model", "fast"), [("XL330-M288", True), ("XL330-M288", False),
+                                             ("STS3215", False)])  # fmt: skip
+def test_silent_servo_costs_one_budget_and_only_its_joint(
+    rig_factory: RigFactory, model: str, fast: bool
+) -> None:
+    rig = rig_factory(model, 4, fast_sync_read=fast, health_period=10.0, probe_period=0.05)
+    rig.bus.enable_torque()
+    healthy = max(tick(rig) for _ in range(5))
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=3, at=rig.clock.now()))
+    budget = TimeoutBudget(1_000_000, 0.0, rig.bus.config.latency_margin)
+    # the tick that meets the silence: at most one plain Sync Read budget more than normal
+    plain_read = budget.reply_timeout(14 + 4, 4 * 21, replies=4)
+    fast_read = budget.reply_timeout(14 + 4, 8 + 4 * 14)
+    first = tick(rig)
+    assert first <= healthy + plain_read + (fast_read if fast else 0.0)
+    state = rig.bus.read_state()
+    assert not state.fresh[2]
+    assert state.faults[2] & Fault.NO_REPLY
+    assert all(state.fresh[[0, 1, 3]])
+    # after that, the silent servo is out of the group: ticks cost what healthy ones do
+    costs = [tick(rig) for _ in range(20)]
+    probes = rig.bus.stats.probes
+    assert np.median(costs) <= healthy * 1.05
+    state = rig.bus.read_state()
+    assert state.age[2] > 0.02
+    assert state.age[[0, 1, 3]] == pytest.approx(0.0, abs=2e-3)
+    assert_truthful(rig)
+    # it comes back: the next probe finds it and it rejoins the group
+    rig.sim.faults = type(rig.sim.faults)()
+    for _ in range(100):
+        tick(rig)
+    assert rig.bus.stats.probes > probes
+    state = rig.bus.read_state()
+    assert all(state.fresh)
+    assert state.faults[2] == Fault.NONE
+
+
+@pytest.mark.parametrize("model", ["XL330-M288", "STS3215"])
+@pytest.mark.parametrize("kind", [FaultKind.CORRUPT, FaultKind.TRUNCATE, FaultKind.LATE])
+def test_bad_replies_never_yield_a_wrong_value(
+    rig_factory: RigFactory, model: str, kind: FaultKind
+) -> None:
+    rig = rig_factory(model, 4, fast_sync_read=False, health_period=10.0, probe_period=0.01)
+    rig.bus.enable_torque()
+    goals = np.array([0.2, -0.3, 0.4, -0.5])
+    k = 0
+    while rig.clock.now() < 1.0:
+        k += 1
+        if k == 20:
+            rig.sim.faults.add(SimFault(kind, servo_id=2, at=rig.clock.now(), packets=40,
+                                        delay=0.004, count=3))  # fmt: skip
+        state = rig.bus.read_state()
+        for i, sid in enumerate(state.ids):
+            if state.fresh[i]:
+                assert state.position[i] == pytest.approx(rig.truth(sid), abs=0.02)
+        rig.bus.write_commands(goals)
+    state = rig.bus.read_state()
+    assert all(state.fresh)
+    assert state.position == pytest.approx(goals, abs=0.05)
+
+
+@pytest.mark.parametrize("model", ["XL330-M288", "STS3215"])
+def test_stray_status_packets_are_discarded(rig_factory: RigFactory, model: str) -> None:
+    rig = rig_factory(model, 4, health_period=10.0)
+    rig.bus.enable_torque()
+    for k in range(60):
+        if k % 10 == 5:
+            rig.sim.faults.add(SimFault(FaultKind.STRAY_STATUS, servo_id=1 + k % 4,
+                                        at=rig.clock.now(), count=2))  # fmt: skip
+        state = rig.bus.read_state()
+        for i, sid in enumerate(state.ids):
+            if state.fresh[i]:
+                assert state.position[i] == pytest.approx(rig.truth(sid), abs=2 * FOUR_K)
+        rig.bus.write_commands(state.position)
+    assert rig.bus.stats.stray + rig.bus.stats.corrupt > 0
+
+
+@pytest.mark.parametrize(
+    ("bits", "fault"),
+    [(0x01, Fault.INPUT_VOLTAGE), (0x04, Fault.OVERHEATING), (0x08, Fault.ENCODER),
+     (0x10, Fault.ELECTRICAL_SHOCK), (0x20, Fault.OVERLOAD)],
+)  # fmt: skip
+def test_each_dynamixel_hardware_bit_is_the_right_fault_within_one_tick(
+    rig_factory: RigFactory, bits: int, fault: Fault
+) -> None:
+    rig = rig_factory("XM430-W350", 3, health_period=10.0)
+    rig.bus.enable_torque()
+    tick(rig)
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=bits,
+                                at=rig.clock.now()))  # fmt: skip
+    state = rig.bus.read_state()
+    assert state.faults[1] & fault
+    assert state.faults[1] & Fault.HARDWARE_ALERT
+    assert state.hardware_error[1] == bits
+    assert state.faults[0] == Fault.NONE
+    assert state.faults[2] == Fault.NONE
+
+
+@pytest.mark.parametrize(
+    ("bits", "fault"),
+    [(0x01, Fault.INPUT_VOLTAGE), (0x04, Fault.OVERHEATING), (0x08, Fault.ENCODER),
+     (0x10, Fault.OVERCURRENT), (0x20, Fault.OVERLOAD)],
+)  # fmt: skip
+def test_each_feetech_status_bit_is_the_right_fault_within_one_tick(
+    rig_factory: RigFactory, bits: int, fault: Fault
+) -> None:
+    # the simulator injects X-style bits and reports them as Feetech status bits
+    rig = rig_factory("STS3215", 3, health_period=10.0)
+    rig.bus.enable_torque()
+    tick(rig)
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=3, bits=bits,
+                                at=rig.clock.now()))  # fmt: skip
+    state = rig.bus.read_state()
+    assert state.faults[2] & fault
+    assert state.faults[0] == Fault.NONE
+
+
+def test_reboot_and_rearm_after_an_overload_shutdown(rig_factory: RigFactory) -> None:
+    rig = rig_factory("XL330-M288", 3, health_period=10.0)
+    rig.bus.enable_torque()
+    tick(rig)
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=1, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    state = rig.bus.read_state()
+    assert state.faults[0] & Fault.OVERLOAD
+    assert rig.bus.read_register(1, "Torque Enable") == 0  # the servo shut itself down
+    before = rig.truth(1)
+    assert rig.bus.recover(1)
+    assert rig.bus.read_register(1, "Torque Enable") == 1
+    assert rig.bus.read_register(1, "Hardware Error Status") == 0
+    assert rig.bus.read_register(1, "Bus Watchdog") == 5
+    for _ in range(100):
+        tick(rig)
+    assert rig.truth(1) == pytest.approx(before, abs=0.01)  # re-armed where it was
+    state = rig.bus.read_state()
+    assert state.faults[0] == Fault.NONE
+    assert all(state.fresh)
+
+
+def test_unplugged_port_raises_port_lost_and_reopens(rig_factory: RigFactory) -> None:
+    rig = rig_factory("XL330-M288", 2, health_period=10.0)
+    tick(rig)
+    now = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.UNPLUG, at=now, until=now + 0.01))
+    with pytest.raises(PortLost):
+        tick(rig)
+    assert not rig.bus.reopen()  # still unplugged
+    rig.sim.step(0.02)
+    assert rig.bus.reopen()
+    state = rig.bus.read_state()
+    assert all(state.fresh)
+
+
+def test_brownout_comes_back_with_torque_lost(rig_factory: RigFactory) -> None:
+    rig = rig_factory("XL330-M288", 3, health_period=10.0, probe_period=0.01)
+    rig.bus.enable_torque()
+    tick(rig)
+    now = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.BROWNOUT, servo_id=2, at=now, until=now + 0.05,
+                                voltage=1.0))  # fmt: skip
+    while rig.clock.now() < now + 1.0:  # the simulated servo takes ~0.5 s to boot
+        tick(rig)
+    state = rig.bus.read_state()
+    assert state.faults[1] & Fault.TORQUE_LOST
+    assert rig.bus.recover(2)
+    state = rig.bus.read_state()
+    assert state.faults[1] == Fault.NONE
+    assert rig.bus.read_register(2, "Torque Enable") == 1
