@@ -183,7 +183,8 @@ class FaultInjector:
                     self._supply(bus, a, t)
                 elif a.applied and not live and not a.done:
                     a.done = True
-                    self._restore_supply(bus, a, t)
+                    end = f.until if f.until is not None and f.packets is None else t
+                    self._restore_supply(bus, a, min(t, end))
 
     def _targets(self, bus: SimulatedBus, f: Fault) -> list[object]:
         return [s for s in bus.servos if self._matches(f, s.id)]
