@@ -84,6 +84,7 @@ class _Explorer:
         self.deadlocks: list[int] = []
         self.seen: set[tuple[int, Value]] = set()
         self.mid_goal: list[set[int]] = [set() for _ in network.reach]
+        self.by_text: dict[str, Input] = {}
         self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
 
     def candidates(self, mem: Sequence[Value]) -> tuple[Step, ...]:
@@ -291,6 +292,8 @@ class _EngineExplorer(_Explorer):
                     e.skip(idle)
                     skipped = idle
             event = "" if choice is None else _describe_input(choice)
+            if choice is not None:
+                self.by_text[event] = choice
             fired_so_far: list[int] = []
 
             def on_fire(
@@ -386,8 +389,8 @@ def _explore(
 
 
 class _Render:
-    def __init__(self, net: Network, g: _Graph, timed: bool) -> None:
-        self.net, self.g, self.timed = net, g, timed
+    def __init__(self, net: Network, g: _Graph, timed: bool, by_text: dict[str, Input]) -> None:
+        self.net, self.g, self.timed, self.by_text = net, g, timed, by_text
 
     def states(self, mem: Sequence[Value]) -> str:
         parts = [f"{m.name}={mem[m.index]}" for m in self.net.machines]
@@ -399,7 +402,8 @@ class _Render:
             tuple((t.machine_name, t.text, str(t.span)) for t in self.net.steps[s].members)
             for s in fired
         )
-        return TraceLine(tick if self.timed else None, event, steps, self.states(mem))
+        inputs = (self.by_text[event],) if self.timed and event in self.by_text else ()
+        return TraceLine(tick if self.timed else None, event, steps, self.states(mem), inputs)
 
     def path(
         self, state: int, last: Edge | None = None, last_mem: Sequence[Value] | None = None
@@ -459,7 +463,7 @@ def _run(
 ) -> tuple[list[Finding], _Graph, _Explorer]:
     ex: _Explorer = _AnyExplorer(net) if mode == "any" else _EngineExplorer(net)
     g = _explore(ex, budget, clock, max_seconds)
-    r = _Render(net, g, mode == "engine")
+    r = _Render(net, g, mode == "engine", ex.by_text)
     findings: list[Finding] = []
     for t in ex.troubles.values():
         findings.append(
@@ -571,6 +575,7 @@ def _run(
                 f"[{first.label}] (add guards or a priority to say which you mean)",
                 str(first.members[0].span),
                 r.path(state),
+                f"{first.label} | {second.label}",
             )
         )
     return findings, g, ex

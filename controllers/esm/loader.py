@@ -99,9 +99,12 @@ def _check_keys(
 
 def _name(doc: ConfigDocument, path: KeyPath, value: Any, what: str) -> str:
     if isinstance(value, bool):
-        raise doc.error(path, f"{what} must be a plain name, got {value!r}: YAML reads On, Off, "
-                        "yes, no, true and false as booleans; quote the name (\"On\") or pick "
-                        "another")
+        raise doc.error(
+            path,
+            f"{what} must be a plain name, got {value!r}: YAML reads On, Off, "
+            'yes, no, true and false as booleans; quote the name ("On") or pick '
+            "another",
+        )
     if not isinstance(value, str) or not _NAME.match(value):
         raise doc.error(path, f"{what} must be a plain name (letters, digits, _), got {value!r}")
     if value in _RESERVED:

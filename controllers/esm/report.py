@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from .engine import Input
+
 __all__ = ["CheckReport", "Finding", "TraceLine"]
 
 
@@ -16,12 +18,14 @@ class TraceLine:
         event: what the environment did (``client walk``, ``finished(step_left)``) or "".
         steps: per fired step, its members as ``(machine, transition text, file:line)``.
         states: the machines' states after it, as ``machine=state`` text.
+        inputs: in engine mode, the input delivered at that tick (to replay the trace).
     """
 
     tick: int | None
     event: str
     steps: tuple[tuple[tuple[str, str, str], ...], ...]
     states: str
+    inputs: tuple[Input, ...] = ()
 
 
 @dataclass(frozen=True)
