@@ -20,6 +20,14 @@ from motiond.controllers.local.dynamics import (
     total_energy,
 )
 from motiond.controllers.local.finite_differences import sampled_acceleration, sampled_velocity
+from motiond.controllers.local.ik import (
+    FrameTask,
+    IKOptions,
+    IKResult,
+    IKStatus,
+    solve_ik,
+    thesis_residual,
+)
 from motiond.controllers.local.inertia import Inertia, box_inertia, parallel_axis
 from motiond.controllers.local.integrators import TorqueInput, rk4_step, semi_implicit_euler_step
 from motiond.controllers.local.kinematics import (
@@ -28,6 +36,7 @@ from motiond.controllers.local.kinematics import (
     frame_jacobian,
     frame_pose,
     frame_poses,
+    frames_jacobian,
 )
 from motiond.controllers.local.loader import load_kinematics
 from motiond.controllers.local.model import (
@@ -46,6 +55,10 @@ from motiond.controllers.local.placement import Placement
 __all__ = [
     "BASE",
     "Frame",
+    "FrameTask",
+    "IKOptions",
+    "IKResult",
+    "IKStatus",
     "Friction",
     "Inertia",
     "Joint",
@@ -67,6 +80,7 @@ __all__ = [
     "frame_jacobian",
     "frame_pose",
     "frame_poses",
+    "frames_jacobian",
     "gravity_torques",
     "inverse_dynamics",
     "kinetic_energy",
@@ -79,5 +93,7 @@ __all__ = [
     "sampled_acceleration",
     "sampled_velocity",
     "semi_implicit_euler_step",
+    "solve_ik",
+    "thesis_residual",
     "total_energy",
 ]

@@ -10,6 +10,7 @@ Jacobian layout: ``J`` is ``(6, n)`` (batched ``(..., 6, n)``), rows ``[linear; 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +26,7 @@ __all__ = [
     "frame_jacobian",
     "frame_pose",
     "frame_poses",
+    "frames_jacobian",
     "link_transforms",
 ]
 
@@ -131,3 +133,27 @@ def frame_jacobian(
         J[..., :3, :] = Rt @ J[..., :3, :]
         J[..., 3:, :] = Rt @ J[..., 3:, :]
     return J
+
+
+def frames_jacobian(
+    model: KinematicModel, kin: Kinematics, frames: Sequence[str | int]
+) -> tuple[Array, Array]:
+    """Poses and world Jacobians of several frames at once (one vectorised evaluation).
+
+    Returns:
+        ``(T, J)``: poses ``(..., k, 4, 4)`` and Jacobians ``(..., k, 6, n)``, ``[linear;
+        angular]`` in world axes, in the order of ``frames``.
+    """
+    ks = np.array(
+        [f if isinstance(f, int) else model.frame_index(f) for f in frames], dtype=np.intp
+    )
+    T = kin.body[..., model.frame_body[ks], :, :] @ model.frame_offset[ks]
+    z = kin.axes[..., None, :, :]  # (..., 1, n, 3)
+    d = T[..., :, None, :3, 3] - kin.origins[..., None, :, :]  # (..., k, n, 3)
+    mask = model.frame_support[ks]  # (k, n)
+    rev = (model.revolute * mask)[..., None]
+    pri = (model.prismatic * mask)[..., None]
+    J = np.empty((*kin.q.shape[:-1], len(ks), 6, model.n))
+    J[..., :3, :] = np.swapaxes(cross(z, d) * rev + z * pri, -1, -2)
+    J[..., 3:, :] = np.swapaxes(np.broadcast_to(z, d.shape) * rev, -1, -2)
+    return T, J

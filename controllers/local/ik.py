@@ -1,0 +1,444 @@
+"""Inverse kinematics: tasks on named frames, the thesis' Newton–Raphson and damped least squares.
+
+Two methods (``IKOptions.method``):
+
+- ``"newton"`` — the thesis' method (4.4–4.15, after Goldenberg 1985): the 6-vector residual
+  (4.7) in the current tip frame (:func:`thesis_residual`), the Newton step ``r + J δ = 0``
+  solved with the pseudo-inverse (4.12) (``J = ∂r/∂θ ≈ −J_tip`` in tip axes, exact at the
+  solution), and a step ``q ← q + λδ`` with λ halved until ``G(q) = Σ r_j²`` decreases
+  (4.13–4.15).  (4.7)'s orientation rows are ``sin(angle)·axis``: zero also at a half-turn
+  error, so the success test uses the true angle, never G alone.
+- ``"lm"`` (default) — damped least squares (Levenberg–Marquardt) on the world-axes error
+  ``[p* − p; log(R* Rᵀ)]``, robust at singularities (every chain here is singular at q = 0).
+
+Both clamp q into the joint limits after each step (a solution outside the limits is not a
+success), start from ``q0`` (warm start: the previous solution), and on failure restart from
+random configurations within the limits (seeded) until the budget is spent.  Several tasks are
+solved at once (five fingertips of a hand).  Non-convergence is a returned :class:`IKResult`,
+never an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from motiond.controllers.local.frames import Array
+from motiond.controllers.local.kinematics import forward_kinematics, frames_jacobian
+from motiond.controllers.local.model import KinematicModel
+
+__all__ = [
+    "FrameTask",
+    "IKOptions",
+    "IKResult",
+    "IKStatus",
+    "solve_ik",
+    "thesis_residual",
+]
+
+
+@dataclass(frozen=True, init=False, eq=False)
+class FrameTask:
+    """Bring a named frame to a target pose, position or orientation.
+
+    Attributes:
+        frame: the frame's name.
+        target: world ← frame target (4×4); for position-only tasks only its translation
+            counts, for orientation-only only its rotation.
+        position_weight: weight of the position error [1/m] (0: orientation only).
+        orientation_weight: weight of the orientation error [1/rad] (0: position only).
+    """
+
+    frame: str
+    target: Array
+    position_weight: float
+    orientation_weight: float
+
+    def __init__(
+        self,
+        frame: str,
+        target: ArrayLike,
+        position_weight: float = 1.0,
+        orientation_weight: float = 1.0,
+    ) -> None:
+        T = np.asarray(target, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"IK task {frame!r}: target must be a finite 4×4 transform")
+        if (
+            position_weight < 0
+            or orientation_weight < 0
+            or (position_weight == 0 and orientation_weight == 0)
+        ):
+            raise ValueError(f"IK task {frame!r}: weights must be ≥ 0 and not both 0")
+        object.__setattr__(self, "frame", frame)
+        object.__setattr__(self, "target", T)
+        object.__setattr__(self, "position_weight", float(position_weight))
+        object.__setattr__(self, "orientation_weight", float(orientation_weight))
+
+    @classmethod
+    def pose(cls, frame: str, target: ArrayLike, orientation_weight: float = 1.0) -> FrameTask:
+        """Full pose; ``orientation_weight`` [1/rad] trades rotation against position [1/m]."""
+        return cls(frame, target, 1.0, orientation_weight)
+
+    @classmethod
+    def position(cls, frame: str, point: ArrayLike) -> FrameTask:
+        """The frame's origin at ``point`` [m], any orientation."""
+        T = np.eye(4)
+        T[:3, 3] = np.asarray(point, dtype=np.float64).reshape(3)
+        return cls(frame, T, 1.0, 0.0)
+
+    @classmethod
+    def orientation(cls, frame: str, rotation: ArrayLike) -> FrameTask:
+        """The frame's orientation ``rotation`` (world ← frame), any position."""
+        T = np.eye(4)
+        T[:3, :3] = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
+        return cls(frame, T, 0.0, 1.0)
+
+
+class IKStatus(str, Enum):
+    """Why the solver stopped."""
+
+    CONVERGED = "converged"
+    MAX_ITERATIONS = "max_iterations"
+    STALLED = "stalled"
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    """Solver settings.
+
+    Attributes:
+        method: ``"lm"`` (damped least squares) or ``"newton"`` (the thesis' method).
+        max_iterations: per attempt.
+        position_tolerance: success when every task's position error ≤ this [m].
+        orientation_tolerance: … and every orientation error ≤ this [rad].
+        damping: initial LM damping μ (relative to the weighted error scale).
+        max_step: largest joint change per iteration [rad or m] (steps are scaled down).
+        restarts: random restarts allowed after the first attempt fails.
+        seed: seed of the restarts' random configurations.
+        respect_limits: clamp q into the joint limits (and require it for success).
+        locked: joints held at their ``q0`` value (e.g. Luxo's virtual base translations on
+            the real lamp, which no servo can move).
+    """
+
+    method: str = "lm"
+    max_iterations: int = 60
+    position_tolerance: float = 1e-5
+    orientation_tolerance: float = 1e-4
+    damping: float = 1e-4
+    max_step: float = 0.5
+    restarts: int = 0
+    seed: int = 0
+    respect_limits: bool = True
+    locked: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.method not in ("lm", "newton"):
+            raise ValueError(f"IK method must be 'lm' or 'newton' (got {self.method!r})")
+        if self.max_iterations < 1 or self.restarts < 0:
+            raise ValueError("max_iterations must be ≥ 1 and restarts ≥ 0")
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """The outcome of an IK solve (returned, never raised).
+
+    Attributes:
+        q: the best configuration found (within limits when they are respected).
+        success: every task within tolerance and q within limits.
+        status: why it stopped.
+        iterations: total iterations over all attempts.
+        attempts: 1 + restarts used.
+        position_error: the largest task position error [m].
+        orientation_error: the largest task orientation error [rad].
+    """
+
+    q: Array
+    success: bool
+    status: IKStatus
+    iterations: int
+    attempts: int
+    position_error: float
+    orientation_error: float
+
+
+def thesis_residual(current: ArrayLike, target: ArrayLike) -> Array:
+    """The residual (4.7) between the current tip pose (n,o,a,p)ᵏ and the target (n,o,a,p)ᶠ.
+
+    ``r1..3 = (n, o, a)ᵏ · (pᶠ − pᵏ)``, ``r4 = (aᵏ·oᶠ − aᶠ·oᵏ)/2``, ``r5 = (nᵏ·aᶠ − nᶠ·aᵏ)/2``,
+    ``r6 = (oᵏ·nᶠ − oᶠ·nᵏ)/2`` — the position error and (for small errors) the rotation
+    vector from current to target, both in the current tip frame's axes.
+    """
+    Tk = np.asarray(current, dtype=np.float64)
+    Tf = np.asarray(target, dtype=np.float64)
+    n, o, a, p = Tk[:3, 0], Tk[:3, 1], Tk[:3, 2], Tk[:3, 3]
+    nf, of, af, pf = Tf[:3, 0], Tf[:3, 1], Tf[:3, 2], Tf[:3, 3]
+    d = pf - p
+    return np.array(
+        [
+            n @ d,
+            o @ d,
+            a @ d,
+            0.5 * (a @ of - af @ o),
+            0.5 * (n @ af - nf @ a),
+            0.5 * (o @ nf - of @ n),
+        ]
+    )
+
+
+def _rotation_vectors(R: Array) -> Array:
+    """log of a stack of rotations ``(k, 3, 3)`` → rotation vectors ``(k, 3)`` [rad]."""
+    tr = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    theta = np.arccos(tr)
+    v = 0.5 * np.stack(
+        (R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]), axis=-1
+    )
+    s = np.sin(theta)
+    out = np.empty_like(v)
+    small = theta < 1e-6
+    big = theta > math.pi - 1e-4
+    mid = ~(small | big)
+    out[small] = v[small]
+    out[mid] = v[mid] * (theta[mid] / s[mid])[:, None]
+    for i in np.flatnonzero(big):  # near a half turn: axis from the symmetric part
+        B = 0.5 * (R[i] + np.eye(3))
+        j = int(np.argmax(np.diag(B)))
+        axis = B[:, j] / math.sqrt(max(float(B[j, j]), 1e-300))
+        if float(axis @ v[i]) < 0.0:
+            axis = -axis
+        out[i] = axis * theta[i]
+    return out
+
+
+class _Problem:
+    """The stacked tasks of one solve, with their constant weights."""
+
+    def __init__(
+        self, model: KinematicModel, tasks: Sequence[FrameTask], locked: Sequence[str]
+    ) -> None:
+        if not tasks:
+            raise ValueError("IK needs at least one task")
+        self.model = model
+        self.active = np.ones(model.n)
+        for name in locked:
+            self.active[model.dof_index(name)] = 0.0
+        self.frames = [model.frame_index(t.frame) for t in tasks]
+        self.targets = np.array([t.target for t in tasks])
+        self.wp = np.array([t.position_weight for t in tasks])
+        self.wo = np.array([t.orientation_weight for t in tasks])
+        self.weights = np.concatenate([np.repeat(self.wp, 3), np.repeat(self.wo, 3)])
+        k = len(tasks)
+        rows = np.concatenate([np.arange(3 * k), 3 * k + np.arange(3 * k)])
+        self.rows = rows[self.weights > 0]
+        self.w = self.weights[self.weights > 0]
+
+    def evaluate(self, q: Array, jacobian: bool = True) -> tuple[Array, Array, Array, Array]:
+        """(weighted error e, weighted J or empty, position errors, orientation errors)."""
+        kin = forward_kinematics(self.model, q)
+        T, J = frames_jacobian(self.model, kin, self.frames)
+        dp = self.targets[:, :3, 3] - T[:, :3, 3]
+        dR = self.targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)
+        dw = _rotation_vectors(dR)
+        e_full = np.concatenate([dp.reshape(-1), dw.reshape(-1)])
+        e = e_full[self.rows] * self.w
+        pe = np.linalg.norm(dp, axis=1) * (self.wp > 0)
+        oe = np.linalg.norm(dw, axis=1) * (self.wo > 0)
+        if not jacobian:
+            return e, np.empty((0, self.model.n)), pe, oe
+        Jfull = np.concatenate(
+            [J[:, :3, :].reshape(-1, self.model.n), J[:, 3:, :].reshape(-1, self.model.n)]
+        )
+        return e, Jfull[self.rows] * self.w[:, None] * self.active, pe, oe
+
+    def thesis(self, q: Array) -> tuple[Array, Array, Array, Array]:
+        """Residual (4.7) per task in tip axes, its Jacobian ``−J_tip``, and true errors."""
+        kin = forward_kinematics(self.model, q)
+        T, J = frames_jacobian(self.model, kin, self.frames)
+        rs, Js = [], []
+        for i in range(len(self.frames)):
+            r = thesis_residual(T[i], self.targets[i])
+            Rt = T[i, :3, :3].T
+            Jl = np.concatenate([Rt @ J[i, :3, :], Rt @ J[i, 3:, :]])
+            rs.append(r)
+            Js.append(Jl)
+        r_full = np.concatenate(
+            [np.concatenate([r[:3] for r in rs]), np.concatenate([r[3:] for r in rs])]
+        )
+        J_full = np.concatenate(
+            [np.concatenate([j[:3] for j in Js]), np.concatenate([j[3:] for j in Js])]
+        )
+        dp = self.targets[:, :3, 3] - T[:, :3, 3]
+        dR = self.targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)
+        pe = np.linalg.norm(dp, axis=1) * (self.wp > 0)
+        oe = np.linalg.norm(_rotation_vectors(dR), axis=1) * (self.wo > 0)
+        J_out = J_full[self.rows] * self.w[:, None] * self.active
+        return r_full[self.rows] * self.w, J_out, pe, oe
+
+
+def _clamp(model: KinematicModel, q: Array, options: IKOptions) -> Array:
+    if options.respect_limits:
+        return np.clip(q, model.lower, model.upper)
+    return q
+
+
+def _done(pe: Array, oe: Array, options: IKOptions) -> bool:
+    return bool(
+        np.all(pe <= options.position_tolerance) and np.all(oe <= options.orientation_tolerance)
+    )
+
+
+def _lm_step(
+    model: KinematicModel, J: Array, e: Array, q: Array, mu: float, options: IKOptions
+) -> Array:
+    """A damped least-squares step; joints at a limit that the step would push further out
+    are frozen (their columns removed) and the step solved again — an active set."""
+    free = np.ones(model.n, dtype=bool)
+    step = np.zeros(model.n)
+    for _ in range(model.n):
+        Jf = J[:, free]
+        JtJ = Jf.T @ Jf
+        scale = float(np.trace(JtJ)) / max(1, int(free.sum())) + 1e-12
+        A = JtJ + (mu * scale) * np.eye(Jf.shape[1])
+        step = np.zeros(model.n)
+        step[free] = np.linalg.solve(A, Jf.T @ e)
+        if not options.respect_limits:
+            break
+        out = ((q <= model.lower) & (step < 0.0)) | ((q >= model.upper) & (step > 0.0))
+        out &= free
+        if not out.any():
+            break
+        free &= ~out
+        if not free.any():
+            return np.zeros(model.n)
+    biggest = float(np.max(np.abs(step)))
+    if biggest > options.max_step:
+        step *= options.max_step / biggest
+    return step
+
+
+def _attempt_lm(
+    problem: _Problem, q: Array, options: IKOptions
+) -> tuple[Array, IKStatus, int, Array, Array]:
+    model = problem.model
+    e, J, pe, oe = problem.evaluate(q)
+    cost = float(e @ e)
+    mu = options.damping
+    for it in range(1, options.max_iterations + 1):
+        if _done(pe, oe, options):
+            return q, IKStatus.CONVERGED, it - 1, pe, oe
+        accepted = False
+        for _ in range(10):
+            step = _lm_step(model, J, e, q, mu, options)
+            q_new = _clamp(model, q + step, options)
+            e_new, J_new, pe_new, oe_new = problem.evaluate(q_new)
+            cost_new = float(e_new @ e_new)
+            if cost_new < cost:
+                q, e, J, pe, oe, cost = q_new, e_new, J_new, pe_new, oe_new, cost_new
+                mu = max(mu * 0.1, 1e-9)
+                accepted = True
+                break
+            mu = max(mu * 10.0, 1e-6)
+        if not accepted:
+            status = IKStatus.CONVERGED if _done(pe, oe, options) else IKStatus.STALLED
+            return q, status, it, pe, oe
+    status = IKStatus.CONVERGED if _done(pe, oe, options) else IKStatus.MAX_ITERATIONS
+    return q, status, options.max_iterations, pe, oe
+
+
+def _attempt_newton(
+    problem: _Problem, q: Array, options: IKOptions
+) -> tuple[Array, IKStatus, int, Array, Array]:
+    model = problem.model
+    r, J, pe, oe = problem.thesis(q)
+    G = float(r @ r)
+    for it in range(1, options.max_iterations + 1):
+        if _done(pe, oe, options):
+            return q, IKStatus.CONVERGED, it - 1, pe, oe
+        # r + (∂r/∂θ) δ = 0 with ∂r/∂θ ≈ −J_tip  →  δ = J_tip⁺ r   (4.12)
+        delta = np.linalg.pinv(J, rcond=1e-6) @ r
+        biggest = float(np.max(np.abs(delta))) if delta.size else 0.0
+        if biggest > options.max_step:
+            delta *= options.max_step / biggest
+        lam = 1.0
+        improved = False
+        while lam > 1e-4:  # (4.13–4.15): halve λ until G decreases
+            q_new = _clamp(model, q + lam * delta, options)
+            r_new, J_new, pe_new, oe_new = problem.thesis(q_new)
+            G_new = float(r_new @ r_new)
+            if G_new < G:
+                q, r, J, pe, oe, G = q_new, r_new, J_new, pe_new, oe_new, G_new
+                improved = True
+                break
+            lam *= 0.5
+        if not improved:
+            status = IKStatus.CONVERGED if _done(pe, oe, options) else IKStatus.STALLED
+            return q, status, it, pe, oe
+    status = IKStatus.CONVERGED if _done(pe, oe, options) else IKStatus.MAX_ITERATIONS
+    return q, status, options.max_iterations, pe, oe
+
+
+def _random_q(model: KinematicModel, rng: np.random.Generator) -> Array:
+    lo = np.where(np.isfinite(model.lower), model.lower, -math.pi)
+    hi = np.where(np.isfinite(model.upper), model.upper, math.pi)
+    return rng.uniform(lo, hi)
+
+
+def solve_ik(
+    model: KinematicModel,
+    tasks: FrameTask | Sequence[FrameTask],
+    q0: ArrayLike | None = None,
+    options: IKOptions | None = None,
+) -> IKResult:
+    """Joint positions that bring the tasks' frames to their targets.
+
+    Args:
+        model: the tree.
+        tasks: one task or several (solved together, e.g. five fingertips).
+        q0: the start (warm start: the previous solution); zeros when None. Clamped into the
+            limits first when they are respected.
+        options: solver settings (:class:`IKOptions`).
+
+    Returns:
+        An :class:`IKResult`; ``success`` is False (with the best q found and the reason) when
+        no attempt converged within the limits.
+    """
+    opts = options if options is not None else IKOptions()
+    task_list = [tasks] if isinstance(tasks, FrameTask) else list(tasks)
+    problem = _Problem(model, task_list, opts.locked)
+    q = np.zeros(model.n) if q0 is None else np.asarray(q0, dtype=np.float64).copy()
+    if q.shape != (model.n,):
+        raise ValueError(f"q0 must have {model.n} values (got shape {q.shape})")
+    q = _clamp(model, q, opts)
+    start = q.copy()
+    attempt = _attempt_lm if opts.method == "lm" else _attempt_newton
+    rng: np.random.Generator | None = None
+    best: tuple[float, Array, IKStatus, Array, Array] | None = None
+    iterations = 0
+    for k in range(opts.restarts + 1):
+        if k > 0:
+            rng = rng if rng is not None else np.random.default_rng(opts.seed)
+            q = np.where(problem.active > 0, _random_q(model, rng), start)
+        q_out, status, its, pe, oe = attempt(problem, q, opts)
+        iterations += its
+        ok = status is IKStatus.CONVERGED and (
+            not opts.respect_limits or model.within_limits(q_out)
+        )
+        score = float(
+            np.max(pe) / opts.position_tolerance + np.max(oe) / opts.orientation_tolerance
+        )
+        if ok:
+            return IKResult(
+                q_out, True, status, iterations, k + 1, float(np.max(pe)), float(np.max(oe))
+            )
+        if best is None or score < best[0]:
+            best = (score, q_out, status, pe, oe)
+    assert best is not None
+    _, q_best, status, pe, oe = best
+    return IKResult(
+        q_best, False, status, iterations, opts.restarts + 1, float(np.max(pe)), float(np.max(oe))
+    )
