@@ -30,7 +30,8 @@ Clock = Callable[[], float]
 class SerialLike(Protocol):
     """The part of ``serial.Serial`` the SDKs and the drivers use."""
 
-    is_open: bool
+    @property
+    def is_open(self) -> bool: ...
 
     @property
     def baudrate(self) -> float: ...
