@@ -16,7 +16,9 @@ Pure computation: no I/O, no clock (time advances by ticks).
 
 from __future__ import annotations
 
+from .checker import DEFAULT_BUDGET, check
 from .commands import COMMANDS, Command
+from .diagrams import to_dot, to_mermaid, trace_to_mermaid
 from .engine import (
     ClientEvent,
     DriverFault,
@@ -31,13 +33,17 @@ from .engine import (
 )
 from .loader import load_network, load_network_text
 from .model import Machine, Network, Step, Transition
+from .report import CheckReport, Finding, TraceLine
 
 __all__ = [
     "COMMANDS",
+    "DEFAULT_BUDGET",
+    "CheckReport",
     "ClientEvent",
     "Command",
     "DriverFault",
     "Engine",
+    "Finding",
     "Input",
     "Machine",
     "MotionFailed",
@@ -48,7 +54,12 @@ __all__ = [
     "Snapshot",
     "Step",
     "TickResult",
+    "TraceLine",
     "Transition",
+    "check",
     "load_network",
     "load_network_text",
+    "to_dot",
+    "to_mermaid",
+    "trace_to_mermaid",
 ]

@@ -403,7 +403,9 @@ class _Render:
             for s in fired
         )
         inputs = (self.by_text[event],) if self.timed and event in self.by_text else ()
-        return TraceLine(tick if self.timed else None, event, steps, self.states(mem), inputs)
+        return TraceLine(
+            tick if self.timed else None, event, steps, self.states(mem), inputs, fired
+        )
 
     def path(
         self, state: int, last: Edge | None = None, last_mem: Sequence[Value] | None = None

@@ -19,6 +19,7 @@ class TraceLine:
         steps: per fired step, its members as ``(machine, transition text, file:line)``.
         states: the machines' states after it, as ``machine=state`` text.
         inputs: in engine mode, the input delivered at that tick (to replay the trace).
+        fired: the ids of the fired steps (``network.steps[i]``).
     """
 
     tick: int | None
@@ -26,6 +27,7 @@ class TraceLine:
     steps: tuple[tuple[tuple[str, str, str], ...], ...]
     states: str
     inputs: tuple[Input, ...] = ()
+    fired: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,227 @@
+"""``motiond check``, ``motiond diagram`` and ``motiond trace``: behaviours (ESM networks) offline.
+
+FILE is a behaviour file, a rig config with a ``behaviour:`` section, or the name of a shipped
+example (``biped_case2``, ``crossing``, …).  These handlers do the file I/O and the clock; the
+work is done by :mod:`motiond.controllers.esm`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from motiond.controllers.config_source import ConfigDocument, ConfigError, load_yaml_text
+from motiond.controllers.esm import (
+    ClientEvent,
+    DriverFault,
+    Engine,
+    Input,
+    MotionFailed,
+    MotionFinished,
+    Network,
+    SensorSample,
+    TickResult,
+    check,
+    load_network,
+    to_dot,
+    to_mermaid,
+    trace_to_mermaid,
+)
+
+__all__ = ["examples", "register"]
+
+
+def examples() -> dict[str, Path]:
+    """The shipped example behaviours: name → path."""
+    folder = resources.files("motiond.controllers.esm") / "examples"
+    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".yaml")}
+
+
+def _read(name: str) -> tuple[str, str]:
+    path = Path(name)
+    if path.is_file():
+        return path.read_text(encoding="utf-8"), str(path)
+    shipped = examples()
+    if name in shipped:  # reported under a short name; `motiond where`-style paths are long
+        return shipped[name].read_text(encoding="utf-8"), f"examples/{name}.yaml"
+    raise FileNotFoundError(
+        f"no file {name!r} (and no shipped example of that name: {', '.join(sorted(shipped))})"
+    )
+
+
+def _load(args: argparse.Namespace) -> Network | None:
+    try:
+        text, file = _read(args.file)
+        return load_network(load_yaml_text(text, file), rate_hz=args.rate)
+    except (OSError, ConfigError) as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return None
+
+
+def _check(args: argparse.Namespace) -> int:
+    network = _load(args)
+    if network is None:
+        return 2
+    report = check(
+        network, args.mode, args.max_states, clock=time.monotonic, max_seconds=args.max_seconds
+    )
+    print(report.render())
+    if not report.ok:
+        return 1
+    if args.strict and any(f.kind == "timing_only" for f in report.findings):
+        print(
+            "motiond: --strict: a property holds only because of priorities/timing", file=sys.stderr
+        )
+        return 1
+    return 0
+
+
+def _diagram(args: argparse.Namespace) -> int:
+    network = _load(args)
+    if network is None:
+        return 2
+    if args.format == "dot":
+        print(to_dot(network), end="")
+    else:
+        print(to_mermaid(network, composition=args.composition), end="")
+    return 0
+
+
+def _input(doc: ConfigDocument, i: int, item: Any) -> tuple[int, Input]:
+    path = ("inputs", i)
+    if not isinstance(item, dict) or "tick" not in item:
+        raise doc.error(
+            path,
+            "each input is a mapping with tick: and one of client:, "
+            "finished:, failed:, fault:, sensor:",
+        )
+    tick = item["tick"]
+    if isinstance(tick, bool) or not isinstance(tick, int) or tick < 1:
+        raise doc.error((*path, "tick"), f"tick must be a positive integer (got {tick!r})")
+    if "client" in item:
+        return tick, ClientEvent(str(item["client"]), item.get("value"))
+    if "finished" in item:
+        return tick, MotionFinished(str(item["finished"]))
+    if "failed" in item:
+        return tick, MotionFailed(str(item["failed"]), str(item.get("reason", "")))
+    if "fault" in item:
+        return tick, DriverFault(str(item["fault"]), str(item.get("kind", "")))
+    if "sensor" in item:
+        if "value" not in item:
+            raise doc.error(path, "a sensor sample needs value:")
+        return tick, SensorSample(str(item["sensor"]), item["value"])
+    raise doc.error(path, "an input needs one of client:, finished:, failed:, fault:, sensor:")
+
+
+def _trace(args: argparse.Namespace) -> int:
+    network = _load(args)
+    if network is None:
+        return 2
+    try:
+        doc = load_yaml_text(Path(args.inputs).read_text(encoding="utf-8"), args.inputs)
+        data = doc.data or {}
+        if not isinstance(data, dict):
+            raise doc.error((), "the inputs file is a mapping: ticks:, auto_finish:, inputs:")
+        timed: dict[int, list[Input]] = {}
+        for i, item in enumerate(data.get("inputs", []) or []):
+            tick, event = _input(doc, i, item)
+            timed.setdefault(tick, []).append(event)
+        ticks = int(args.ticks or data.get("ticks") or max(timed, default=0) + 10)
+        auto = data.get("auto_finish")
+    except (OSError, ConfigError) as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return 2
+    engine = Engine(network)
+    results: list[TickResult] = []
+    for tick in range(1, ticks + 1):
+        result = engine.step(timed.pop(tick, []))
+        if isinstance(auto, int) and not isinstance(auto, bool):
+            # a stand-in local controller: every motion finishes `auto_finish` ticks later
+            for cmd in result.outputs:
+                if cmd.name == "motion.play":
+                    timed.setdefault(tick + auto, []).append(MotionFinished(str(cmd.args[0])))
+        results.append(result)
+    if args.format == "mermaid":
+        print(trace_to_mermaid(network, results), end="")
+        return 0
+    for r in results:
+        if r.quiet:
+            continue
+        if args.format == "json":
+            print(
+                json.dumps(
+                    {
+                        "tick": r.tick,
+                        "states": r.snapshot.states,
+                        "variables": r.snapshot.variables,
+                        "fired": list(r.snapshot.fired_steps),
+                        "outputs": [
+                            {"command": c.name, "args": list(c.args), "machine": c.machine}
+                            for c in r.outputs
+                        ],
+                        "rejected": [
+                            {"input": repr(x.input), "reason": x.reason} for x in r.rejected
+                        ],
+                        "errors": list(r.errors),
+                    }
+                )
+            )
+            continue
+        print(f"tick {r.tick}: " + " ".join(f"{k}={v}" for k, v in r.snapshot.states.items()))
+        for s in r.snapshot.fired_steps:
+            print(f"  fired  {s}")
+        for c in r.outputs:
+            print(f"  output {c}   [{c.machine}]")
+        for x in r.rejected:
+            print(f"  reject {x.input}: {x.reason}")
+        for e in r.errors:
+            print(f"  error  {e}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``check``, ``diagram`` and ``trace`` to the ``motiond`` command line."""
+    file_help = "a behaviour YAML, a rig YAML with a behaviour: section, or a shipped example"
+    p = sub.add_parser("check", help="validate and verify a behaviour (exit 1 if it fails)")
+    p.add_argument("file", help=file_help)
+    p.add_argument(
+        "--mode",
+        choices=("any", "engine", "both"),
+        default="both",
+        help="any: every interleaving; engine: exact ticks; both (default)",
+    )
+    p.add_argument("--rate", type=float, default=None, help="control rate [Hz] for after:")
+    p.add_argument("--max-states", type=int, default=None, help="state budget")
+    p.add_argument("--max-seconds", type=float, default=None, help="time budget [s]")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="fail when a property holds only because of priorities/timing",
+    )
+    p.set_defaults(handler=_check)
+    d = sub.add_parser("diagram", help="draw a behaviour as Mermaid or Graphviz DOT")
+    d.add_argument("file", help=file_help)
+    d.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
+    d.add_argument(
+        "--composition",
+        action="store_true",
+        help="Mermaid: the machines and their channels instead of the states",
+    )
+    d.add_argument("--rate", type=float, default=None, help=argparse.SUPPRESS)
+    d.set_defaults(handler=_diagram)
+    t = sub.add_parser("trace", help="run a behaviour on timed inputs and print the trace")
+    t.add_argument("file", help=file_help)
+    t.add_argument(
+        "--inputs",
+        required=True,
+        help="YAML: ticks: N, auto_finish: K, inputs: [{tick: 3, client: walk}, …]",
+    )
+    t.add_argument("--ticks", type=int, default=None, help="how many ticks to run")
+    t.add_argument("--rate", type=float, default=None, help="control rate [Hz] for after:")
+    t.add_argument("--format", choices=("text", "json", "mermaid"), default="text")
+    t.set_defaults(handler=_trace)
