@@ -1,0 +1,218 @@
+"""Find servos on a port: baud rates × protocols × IDs, and a ``doctor`` that checks a bus's
+timing settings (adapter latency timer, return delay, baud, firmware, voltage).
+
+Each ping waits only its wire time plus the latency margin (≈2 ms), so a 253-ID sweep costs
+≈0.6 s per baud and protocol instead of the SDK's ≈8.6 s (34 ms per missing ID).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+from .adapter import read_latency_timer
+from .errors import BusTimeout, CorruptPacket, DriverError
+from .models import ModelSpec, Protocol, model_by_number
+from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
+from .startup import RETURN_DELAY_UNIT
+from .timing import TimeoutBudget
+from .wire import Wire, make_wire
+
+__all__ = ["DEFAULT_BAUDS", "Finding", "FoundServo", "doctor", "scan_port"]
+
+DEFAULT_BAUDS: dict[Protocol, tuple[int, ...]] = {
+    Protocol.DYNAMIXEL_2: (57_600, 1_000_000, 115_200, 2_000_000, 3_000_000, 4_000_000, 9_600),
+    Protocol.DYNAMIXEL_1: (1_000_000, 57_600, 115_200),
+    Protocol.FEETECH: (1_000_000, 500_000, 250_000, 128_000, 115_200, 57_600, 38_400),
+}
+
+
+@dataclass(frozen=True)
+class FoundServo:
+    """A servo that answered.
+
+    Attributes:
+        servo_id: Its ID.
+        protocol: The protocol it answered.
+        baud: The baud rate it answered at [bit/s].
+        model_number: Its model number.
+        model: Model name, or ``""`` if the catalogue does not know the number.
+        firmware: Firmware version.
+    """
+
+    servo_id: int
+    protocol: Protocol
+    baud: int
+    model_number: int
+    model: str
+    firmware: int
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One doctor result.
+
+    Attributes:
+        level: ``"ok"``, ``"warning"`` or ``"error"``.
+        message: What was found and, unless ``ok``, how to fix it.
+    """
+
+    level: str
+    message: str
+
+
+def _open(
+    port: str,
+    protocol: Protocol,
+    baud: int,
+    serial: SerialLike | None,
+    serial_factory: SerialFactory | None,
+    clock: Clock,
+    margin: float,
+) -> Wire:
+    budget = TimeoutBudget(baud, 0.0, margin)
+    cls = FeetechPort if protocol is Protocol.FEETECH else DynamixelPort
+    handler = cls(port, budget, serial=serial, serial_factory=serial_factory, clock=clock)
+    if not handler.openPort():
+        raise DriverError(f"baud {baud} cannot be set", bus=port)
+    return make_wire(protocol, handler, port)
+
+
+def _model(protocol: Protocol, number: int, raw: bytes, firmware: int) -> ModelSpec | None:
+    m = model_by_number(number, protocol, firmware)
+    if m is None and protocol is Protocol.FEETECH and len(raw) == 2:
+        m = model_by_number(int.from_bytes(raw, "big"), protocol)  # SCS: big-endian
+    return m
+
+
+def scan_port(
+    port: str,
+    *,
+    protocols: Iterable[Protocol] = (Protocol.DYNAMIXEL_2, Protocol.FEETECH),
+    bauds: Sequence[int] | None = None,
+    ids: Iterable[int] = range(253),
+    serial: SerialLike | None = None,
+    serial_factory: SerialFactory | None = None,
+    clock: Clock = time.monotonic,
+    latency_margin: float = 0.002,
+) -> list[FoundServo]:
+    """Ping every ID at every baud rate of every protocol; the servos that answered.
+
+    Args:
+        port: Device path (or a name, with ``serial`` injected).
+        protocols: Protocols to try.
+        bauds: Baud rates to try (default: the family's common rates, factory default first).
+        ids: IDs to ping.
+        serial: An injected pyserial-compatible object (tests, the simulator).
+        serial_factory: How to open ``port`` when ``serial`` is None.
+        clock: Monotonic clock [s].
+        latency_margin: Extra wait per ping for adapter latency and jitter [s].
+
+    Raises:
+        PortLost: The port cannot be opened.
+    """
+    ids = list(ids)
+    found: list[FoundServo] = []
+    for protocol in protocols:
+        for baud in bauds or DEFAULT_BAUDS[protocol]:
+            wire = _open(port, protocol, baud, serial, serial_factory, clock, latency_margin)
+            try:
+                for sid in ids:
+                    try:
+                        r = wire.ping(sid)
+                    except (BusTimeout, CorruptPacket):
+                        continue
+                    m = _model(protocol, r.model_number, r.model_bytes, r.firmware)
+                    number = m.number if m is not None else r.model_number
+                    found.append(
+                        FoundServo(sid, protocol, baud, number, m.name if m else "", r.firmware)
+                    )
+            finally:
+                if serial is None:
+                    wire.port.closePort()
+    return found
+
+
+def doctor(
+    port: str,
+    protocol: Protocol,
+    baud: int,
+    *,
+    ids: Iterable[int] = range(253),
+    serial: SerialLike | None = None,
+    serial_factory: SerialFactory | None = None,
+    clock: Clock = time.monotonic,
+    sysfs_root: str = "/sys",
+) -> list[Finding]:
+    """Check what limits a bus's loop rate and health, and say how to fix each problem."""
+    out: list[Finding] = []
+    lt = read_latency_timer(port, sysfs_root)
+    if lt is None:
+        out.append(Finding("ok", f"{port}: not an FTDI adapter (no latency_timer to check)"))
+    elif lt.latency > 0.001:
+        out.append(Finding("warning", (
+            f"{port}: FTDI latency timer {lt.latency * 1e3:.0f} ms caps the loop near "
+            f"{1 / (lt.latency + 0.001):.0f} Hz; fix: echo 1 | sudo tee {lt.path} "
+            "(persist with the udev rule in docs/drivers.md)")))  # fmt: skip
+    else:
+        out.append(Finding("ok", f"{port}: FTDI latency timer 1 ms"))
+    if protocol is Protocol.DYNAMIXEL_2 and baud < 1_000_000:
+        out.append(Finding("warning", (
+            f"{baud} bit/s is slow (factory default 57600); set the servos' Baud Rate to "
+            "1 Mbps or more (EEPROM, torque off) for a fast loop")))  # fmt: skip
+    wire = _open(port, protocol, baud, serial, serial_factory, clock, 0.002)
+    try:
+        servos = []
+        for sid in ids:
+            try:
+                r = wire.ping(sid)
+            except (BusTimeout, CorruptPacket):
+                continue
+            servos.append((sid, r, _model(protocol, r.model_number, r.model_bytes, r.firmware)))
+        if not servos:
+            out.append(Finding("error", (
+                f"no servo answered on {port} at {baud} bit/s ({protocol.value}); check power, "
+                "cable and baud (`motiond scan`)")))  # fmt: skip
+        for sid, r, m in servos:
+            out.extend(_check_servo(wire, sid, r.firmware, m))
+    finally:
+        if serial is None:
+            wire.port.closePort()
+    return out
+
+
+def _check_servo(wire: Wire, sid: int, firmware: int, m: ModelSpec | None) -> list[Finding]:
+    if m is None:
+        return [Finding("warning", f"ID {sid}: model not in the catalogue (firmware {firmware})")]
+    out = [Finding("ok", f"ID {sid}: {m.name}, firmware {firmware}")]
+    t = m.table
+    try:
+        rdt = t["Return Delay Time"]
+        raw = rdt.decode(wire.read(sid, rdt.address, rdt.size).data, t.order)
+        if raw:
+            out.append(Finding("warning", (
+                f"ID {sid}: return delay {raw * RETURN_DELAY_UNIT * 1e6:.0f} µs is paid per "
+                "status packet; motiond's configure() sets it to 0 "
+                "(BusConfig.return_delay)")))  # fmt: skip
+        v = t.get("Present Input Voltage")
+        if v is not None:
+            volts = v.decode(wire.read(sid, v.address, v.size).data, t.order) * m.voltage_unit
+            out.append(Finding("ok", f"ID {sid}: supply {volts:.1f} V"))
+            lo = t.get("Min Voltage Limit")
+            if lo is not None:
+                low = lo.decode(wire.read(sid, lo.address, lo.size).data, t.order) * m.voltage_unit
+                if volts < low:
+                    out.append(Finding("error", (
+                        f"ID {sid}: supply {volts:.1f} V is below its limit {low:.1f} V; "
+                        "check the power supply")))  # fmt: skip
+    except (BusTimeout, CorruptPacket) as exc:
+        out.append(Finding("warning", f"ID {sid}: answered ping but not a read ({exc})"))
+    if m.capabilities.fast_sync_read_firmware is not None and not m.capabilities.fast_sync_read(
+        firmware
+    ):
+        out.append(Finding("warning", (
+            f"ID {sid}: firmware {firmware} has no Fast Sync Read (needs ≥ "
+            f"{m.capabilities.fast_sync_read_firmware}); update it with "
+            "Dynamixel Wizard")))  # fmt: skip
+    return out
