@@ -62,4 +62,6 @@ watchdog:
   bus_watchdog: 0 ms   # STS3215 has no bus watchdog: a killed daemon leaves the last goal held
   port_retry: 500 ms
 api:
-  socket: /run/motiond/arm.sock
+  # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
+  host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
+  port: null

@@ -132,4 +132,6 @@ watchdog:
   bus_watchdog: 100 ms
   port_retry: 500 ms
 api:
-  socket: /run/motiond/hand.sock
+  # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
+  host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
+  port: null

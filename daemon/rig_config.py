@@ -226,13 +226,14 @@ class ApiConfig:
     """Where the API listens (the API server reads it).
 
     Attributes:
-        socket: Unix socket path (mode 0660).
+        socket: Unix socket path (mode 0660); None: ``$XDG_RUNTIME_DIR/motiond/<rig>.sock``, else
+            ``/run/motiond/<rig>.sock``.
         host: optional TCP host (``127.0.0.1``; any other address needs a token).
         port: TCP port, with ``host``.
         token_env: environment variable holding the bearer token for non-loopback binds.
     """
 
-    socket: str = "/run/motiond/motiond.sock"
+    socket: str | None = None
     host: str | None = None
     port: int | None = None
     token_env: str = "MOTIOND_TOKEN"

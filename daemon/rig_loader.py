@@ -387,18 +387,16 @@ def _watchdog(doc: ConfigDocument) -> WatchdogConfig:
     return WatchdogConfig(bwd, r.quantity("port_retry", "time", 0.5, positive=True))
 
 
-def _api(doc: ConfigDocument, rig: str) -> ApiConfig:
-    default = ApiConfig(socket=f"/run/motiond/{rig}.sock")
+def _api(doc: ConfigDocument) -> ApiConfig:
     if "api" not in doc.data:
-        return default
+        return ApiConfig()
     r = _Reader(doc, ("api",), ("socket", "host", "port", "token_env"))
     host = r.text("host") if r.has("host") else None
-    port = r.integer("port", lo=1, hi=65535) if r.has("port") else None
+    port = r.integer("port", lo=0, hi=65535) if r.has("port") else None
     if (host is None) != (port is None):
         raise r.err(None, "give both 'host' and 'port' for TCP, or neither")
-    return ApiConfig(
-        r.text("socket", default.socket), host, port, r.text("token_env", "MOTIOND_TOKEN")
-    )
+    socket = r.text("socket") if r.has("socket") else None
+    return ApiConfig(socket, host, port, r.text("token_env", "MOTIOND_TOKEN"))
 
 
 def load_rig(
@@ -462,7 +460,7 @@ def load_rig(
         safety=_safety(doc),
         shutdown=_shutdown(doc, joints),
         watchdog=_watchdog(doc),
-        api=_api(doc, name),
+        api=_api(doc),
         document=doc,
         kinematics=doc.sub(("kinematics",)) if "kinematics" in doc.data else None,
         behaviour=doc.sub(("behaviour",)) if "behaviour" in doc.data else None,

@@ -216,7 +216,7 @@ def test_low_voltage_estops_and_reset_rearms_at_the_present_pose() -> None:
     run.run_for(0.5)
     assert inbox.send(run, Reset()).accepted
     assert bus.torque_on.all()
-    assert run.loop.state is LoopState.RUNNING
+    assert run.loop.snapshot()["state"] == "running"
 
 
 def test_estop_stops_a_motion_and_reset_clears_it() -> None:

@@ -1,0 +1,139 @@
+"""``motiond run --config FILE [--sim]`` (also the default without a sub-command) and
+``motiond check-config FILE``."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+from motiond.controllers.config_source import ConfigError
+from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
+from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
+from motiond.daemon.hardware import ServoBus
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.rig_loader import load_rig_file
+from motiond.daemon.rigs import ConfigNotFound, resolve_config
+from motiond.daemon.runner import StopFlag, handle_signals, run
+from motiond.daemon.startup import StartupError
+
+__all__ = ["add_run_arguments", "check_config", "register", "run_daemon"]
+
+
+def _load(name: str) -> RigConfig:
+    return load_rig_file(resolve_config(name))
+
+
+def check_config(args: argparse.Namespace) -> int:
+    """Validate a rig config; print a one-line summary or the first error (exit 0 / 2)."""
+    try:
+        rig = _load(args.file)
+    except (ConfigError, ConfigNotFound) as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return 2
+    virtual = len(rig.joints) - len(rig.actuated())
+    print(
+        f"{rig.file}: ok — rig {rig.name!r}, {len(rig.actuated())} servo joints"
+        f"{f' + {virtual} virtual' if virtual else ''} on {len(rig.buses)} bus(es), "
+        f"{rig.loop.rate:g} Hz"
+    )
+    return 0
+
+
+def _sleep_until(t: float) -> None:
+    dt = t - time.monotonic()
+    if dt > 0.0:
+        time.sleep(dt)
+
+
+class _PacedClock:
+    """The simulator's clock for ``--sim``: virtual time (the wire model advances it while the
+    SDKs wait for replies), paced to the wall clock between ticks."""
+
+    def __init__(self) -> None:
+        from motiond.sim_backend.clock import VirtualClock
+
+        self.clock = VirtualClock(0.0)
+        self._origin = time.monotonic()
+
+    def sleep_until(self, t: float) -> None:
+        _sleep_until(self._origin + t)
+        self.clock.advance_to(max(t, time.monotonic() - self._origin))
+
+
+def run_daemon(args: argparse.Namespace) -> int:
+    """Run the daemon on ``args.config`` until SIGINT/SIGTERM; the exit code says how it ended."""
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if args.config is None:
+        print("motiond: give --config FILE (a rig YAML or a bundled rig name)", file=sys.stderr)
+        return 2
+    try:
+        rig = _load(args.config)
+    except (ConfigError, ConfigNotFound) as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return 2
+    if args.sim or any(b.backend == "sim" for b in rig.buses.values()):
+        rig = rig.with_sim()
+    from motiond import drivers
+
+    paced = _PacedClock()
+    sim = all(b.backend == "sim" for b in rig.buses.values())
+
+    def make_bus(name: str) -> ServoBus:
+        cfg = driver_bus_config(rig, name)
+        if rig.buses[name].backend == "sim":
+            line = simulated_port(rig, name, paced.clock)
+            bus = drivers.ServoBus(cfg, serial=line.port, clock=paced.clock.now)
+        else:
+            bus = drivers.ServoBus(cfg)
+        return DriverBus(bus)
+
+    api: list[ApiServer] = []
+
+    def on_ready(service: LoopService, loop: ControlLoop) -> None:
+        a = rig.api
+        socket = Path(a.socket) if a.socket else default_socket_path(rig.name)
+        settings = ApiSettings(socket, a.host, a.port, os.environ.get(a.token_env) or None)
+        server = ApiServer(service, settings)
+        server.start()
+        api.append(server)
+        print(f"motiond: API on {socket}" + (f" and {a.host}:{a.port}" if a.host else ""))
+
+    now = paced.clock.now if sim else time.monotonic
+    sleep_until = paced.sleep_until if sim else _sleep_until
+    stop = StopFlag()
+    try:
+        with handle_signals(stop):
+            result = run(rig, make_bus, now, sleep_until, stop, on_ready=on_ready)
+    except StartupError as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return 3
+    except ApiConfigError as exc:
+        print(f"motiond: api: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        for server in api:
+            server.stop()
+    print(f"motiond: stopped ({result.reason}) after {result.ticks} ticks", file=sys.stderr)
+    return result.code
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--config`` and ``--sim`` (on the ``run`` sub-command and, via cli.py, the top level)."""
+    parser.add_argument("--config", help="rig YAML path or bundled rig name (luxo, arm, hand)")
+    parser.add_argument("--sim", action="store_true", help="run on the simulated bus")
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``run`` and ``check-config``."""
+    p = sub.add_parser("run", help="run the daemon on a rig (the default command)")
+    add_run_arguments(p)
+    p.set_defaults(handler=run_daemon)
+    c = sub.add_parser("check-config", help="validate a rig config and report the first error")
+    c.add_argument("file", help="rig YAML path or bundled rig name")
+    c.set_defaults(handler=check_config)

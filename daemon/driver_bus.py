@@ -1,0 +1,185 @@
+"""The loop's :class:`~motiond.daemon.hardware.ServoBus` over :mod:`motiond.drivers`, on hardware
+or on the simulator's port (``--sim``).
+
+The drivers report shaft angles with the model's centre at 0 rad (no calibration); the loop
+applies each joint's offset, direction and gear.  Servos run in position mode here, so the
+torque feedforward goes out as a stiffness-compensated position offset; ``stiffness`` is the
+position loop's nominal stiffness (see docs/operations.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from motiond import drivers
+from motiond.daemon.hardware import BusLost, BusReading, ServoIdentity
+from motiond.daemon.rig_config import RigConfig
+from motiond.sim_backend.bus import SimulatedBus
+from motiond.sim_backend.clock import Clock
+from motiond.sim_backend.servo import ServoSpec
+
+__all__ = ["DriverBus", "driver_bus_config", "simulated_port"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def driver_bus_config(rig: RigConfig, bus: str) -> drivers.BusConfig:
+    """The drivers' view of config bus ``bus`` (servos in the loop's joint order)."""
+    b = rig.buses[bus]
+    if b.family == "feetech":
+        protocol = drivers.Protocol.FEETECH
+    elif b.protocol == 1.0:
+        protocol = drivers.Protocol.DYNAMIXEL_1
+    else:
+        protocol = drivers.Protocol.DYNAMIXEL_2
+    servos = []
+    for j in rig.joints_on(bus):
+        assert j.servo is not None
+        s = rig.servos[j.servo]
+        servos.append(drivers.ServoConfig(s.id, s.model, joint=j.name))
+    wd = rig.watchdog.bus_watchdog
+    return drivers.BusConfig(
+        port=b.port,
+        protocol=protocol,
+        servos=tuple(servos),
+        baud=b.baud,
+        name=bus,
+        latency_margin=max(b.latency, 0.001),
+        health_period=1.0 / rig.loop.status_rate,
+        watchdog_period=wd if wd > 0 else None,
+    )
+
+
+def simulated_port(
+    rig: RigConfig, bus: str, clock: Clock, initial: dict[int, float] | None = None
+) -> SimulatedBus:
+    """A simulated line with the bus's servos (shaft angles ``initial`` [rad] by ID)."""
+    specs = []
+    for j in rig.joints_on(bus):
+        assert j.servo is not None
+        s = rig.servos[j.servo]
+        name = s.model.lower().replace("-", "_")
+        specs.append(ServoSpec(s.id, name, position=(initial or {}).get(s.id, 0.0)))
+    return SimulatedBus(specs, baudrate=rig.buses[bus].baud, clock=clock)
+
+
+class DriverBus:
+    """A :mod:`motiond.drivers` bus behind the loop's seam.
+
+    Args:
+        bus: the driver bus (not yet opened).
+        stiffness: nominal position-loop stiffness per servo [N·m/rad].
+    """
+
+    def __init__(self, bus: drivers.ServoBus, stiffness: float = 5.0) -> None:
+        self._bus = bus
+        self._ids = bus.ids
+        self._stiffness = (stiffness,) * len(self._ids)
+
+    @property
+    def name(self) -> str:
+        """Bus name."""
+        return self._bus.name
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Servo IDs in array order."""
+        return self._ids
+
+    @property
+    def current_control(self) -> tuple[bool, ...]:
+        """Position mode: no goal current on this path."""
+        return (False,) * len(self._ids)
+
+    @property
+    def stiffness(self) -> tuple[float, ...]:
+        """Nominal stiffness [N·m/rad]."""
+        return self._stiffness
+
+    @property
+    def torque_constant(self) -> tuple[float, ...]:
+        """Unused in position mode."""
+        return (0.0,) * len(self._ids)
+
+    def _guard(self, action: Callable[[], object], what: str) -> object:
+        try:
+            return action()
+        except drivers.PortLost as exc:
+            raise BusLost(f"bus {self.name}: {what}: {exc}") from exc
+
+    def open(self) -> None:
+        """Open the port."""
+        self._guard(self._bus.open, "open")
+
+    def verify(self) -> tuple[ServoIdentity, ...]:
+        """Ping, verify and configure every servo (the drivers do both in ``configure``)."""
+        try:
+            report = self._bus.configure()
+        except drivers.PortLost as exc:
+            raise BusLost(f"bus {self.name}: {exc}") from exc
+        except drivers.DriverError as exc:
+            raise RuntimeError(str(exc)) from exc
+        return tuple(ServoIdentity(s.servo_id, s.model, s.firmware) for s in report.servos)
+
+    def configure(self, bus_watchdog: float) -> None:
+        """Settings were written by :meth:`verify`; the Bus Watchdog follows the config."""
+
+    def read(self, reading: BusReading, now: float, slow: bool) -> None:
+        """One group read into ``reading`` (stamps translated to the loop clock)."""
+        try:
+            st = self._bus.read_state()
+        except drivers.PortLost as exc:
+            raise BusLost(f"bus {self.name}: {exc}") from exc
+        fresh = st.fresh
+        reading.ok[:] = fresh
+        np.copyto(reading.position, st.position, where=fresh)
+        np.copyto(reading.velocity, st.velocity, where=fresh)
+        torque = np.nan_to_num(st.torque, nan=0.0)
+        np.copyto(reading.effort, torque, where=fresh)
+        # The drivers stamp on their clock; ages translate to the loop's.
+        reading.stamp[:] = now - st.age
+        reading.errors[~fresh] += 1
+        reading.errors[fresh] = 0
+        reading.bus_errors[~fresh] += 1
+        reading.temperature[:] = st.temperature
+        reading.voltage[:] = st.voltage
+        reading.hardware_error[:] = st.hardware_error
+
+    def write(
+        self, goal: FloatArray, current: FloatArray | None, active: npt.NDArray[np.bool_]
+    ) -> None:
+        """Sync-write goals; inactive servos get their present position (NaN is not allowed)."""
+        if not np.any(active):
+            return
+        try:
+            self._bus.write_commands(goal)
+        except drivers.PortLost as exc:
+            raise BusLost(f"bus {self.name}: {exc}") from exc
+
+    def torque(self, index: int | None, enable: bool) -> None:
+        """Torque on (goal := present first, in the driver) or off."""
+        ids = None if index is None else [self._ids[index]]
+        try:
+            if enable:
+                self._bus.enable_torque(ids)
+            else:
+                self._bus.disable_torque(ids)
+        except drivers.PortLost as exc:
+            raise BusLost(f"bus {self.name}: {exc}") from exc
+        except drivers.DriverError as exc:
+            raise RuntimeError(str(exc)) from exc
+
+    def reboot(self, index: int) -> None:
+        """Reboot one servo."""
+        try:
+            self._bus.reboot(self._ids[index])
+        except drivers.DriverError as exc:
+            raise RuntimeError(str(exc)) from exc
+
+    def close(self) -> None:
+        """Close the port (the driver turns torque off first, best effort)."""
+        if self._bus.port.is_open:
+            self._bus.port.closePort()
