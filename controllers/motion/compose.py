@@ -24,27 +24,32 @@ from .polynomial import (
 __all__ = ["BlendIn", "Looped", "blend_time_for"]
 
 
+_RETURN_PEAK_ACCELERATION = 3.9402339529697
+"""Peak |ë|·T/|ė₀| of the quintic that starts at 0 with velocity ė₀ and returns to rest at 0
+(``ë = ė₀/T·(−36s + 96s² − 60s³)``, extremum at s = (192 − √10944)/360 ≈ 0.2427)."""
+
+
 def blend_time_for(
     offset: Vector, velocity_offset: Vector, limits: JointLimits, headroom: float = 0.5
 ) -> float:
-    """A blend duration [s] for an offset that keeps its own peaks within ``headroom`` × limits.
+    """A blend duration [s] that keeps the offset's own speed and acceleration in bounds.
 
-    The offset's decay is a minimum-jerk move of ``|offset|`` (speed 1.875·|Δ|/T, acceleration
-    5.7735·|Δ|/T²) plus stopping an initial velocity difference (peak 1.5·|Δv|/T).  The rest of
-    each limit is left to the motion being blended into; the safety stage still bounds the sum.
+    The offset is a linear combination of a minimum-jerk move of ``Δ = |offset|`` (peaks
+    1.875·Δ/T and 5.7735·Δ/T²) and a quintic that starts at velocity ``δ = |velocity_offset|``
+    and returns to rest (peaks δ and 3.9402·δ/T), so its peaks are at most the sums.  The
+    result is the shortest T with ``1.875·Δ/T ≤ h·v_max`` and
+    ``5.7735·Δ/T² + 3.9402·δ/T ≤ h·a_max`` per joint (``h`` = ``headroom``): the offset's
+    speed stays below ``δ + h·v_max`` and its acceleration below ``h·a_max``, leaving the rest
+    of each limit to the motion blended into (the safety stage still bounds the sum).
     """
     d = np.abs(offset)
     dv = np.abs(velocity_offset)
     vel = headroom * limits.velocity
     acc = headroom * limits.acceleration
-    need = np.maximum.reduce(
-        [
-            MIN_JERK_PEAK_VELOCITY * d / vel,
-            np.sqrt(MIN_JERK_PEAK_ACCELERATION * d / acc),
-            1.5 * dv / acc,
-        ]
-    )
-    return float(max(np.max(need) if need.size else 0.0, 0.0))
+    b = _RETURN_PEAK_ACCELERATION * dv
+    t_acc = (b + np.sqrt(b * b + 4.0 * acc * MIN_JERK_PEAK_ACCELERATION * d)) / (2.0 * acc)
+    need = np.maximum(MIN_JERK_PEAK_VELOCITY * d / vel, t_acc)
+    return float(np.max(need)) if need.size else 0.0
 
 
 class BlendIn:

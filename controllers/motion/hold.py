@@ -41,7 +41,10 @@ class HoldMotion:
         acc = as_vector(acceleration_limit, n, "acceleration limits")
         if np.any(acc <= 0.0):
             raise ValueError("acceleration limits must be > 0")
-        self.stop_times = 1.5 * np.abs(self._v0) / acc
+        stop = 1.5 * np.abs(self._v0) / acc
+        # A stop shorter than a nanosecond travels < 1 nrad·(v/a): treat it as at rest.
+        self.stop_times = np.where(stop < 1e-9, 0.0, stop)
+        self._v0 = np.where(self.stop_times > 0.0, self._v0, 0.0)
         self._T = np.where(self.stop_times > 0.0, self.stop_times, 1.0)  # no 0/0
         self.hold_position = self._q0 + 0.5 * self._v0 * self.stop_times
         for arr in (self._q0, self._v0, self.stop_times, self._T, self.hold_position):

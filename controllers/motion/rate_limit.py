@@ -8,8 +8,17 @@ steps without chattering or overshooting a constant reference.  Both bounds then
 *exactly* per step: ``|x_{k+1} − x_k| ≤ h·v_max`` and ``|ẋ_{k+1} − ẋ_k| ≤ h·a_max``.
 
 It tracks a moving reference with no steady error as long as the reference itself moves
-within the bounds; a faster reference is followed as fast as the bounds allow.  No array is
-allocated per call beyond numpy's temporaries; ``update`` writes into preallocated buffers.
+within the bounds; a faster reference is followed as fast as the bounds allow.  A constant
+reference is reached with an overshoot below ``a_max·h²`` (a discretisation effect,
+≈ 1e-5 rad at 200 Hz).
+
+With position bounds, the limiter also never leaves ``[lower, upper]``, whatever the input
+(even a reference velocity that contradicts the reference position): the velocity is kept
+within the *braking envelope* ``v ≤ −a·h/2 + √((a·h/2)² + 2·a·(d − a·h²/8))`` (``d`` the
+distance left), from which the discrete system stops within ``d`` at the acceleration bound,
+and the envelope is enforced without ever braking harder than ``a_max``.  Starting inside
+and at rest, the position bound then holds exactly.  No array is allocated per call beyond
+numpy's temporaries; ``update`` writes into preallocated buffers.
 """
 
 from __future__ import annotations
@@ -51,6 +60,8 @@ class ReferenceRateLimiter:
         position: initial output positions [rad] (the present pose: no jump).
         velocity: initial output velocities [rad/s] (default 0; clipped on the first steps
             at the acceleration bound if above the speed bound).
+        lower, upper: optional position bounds [rad] the output never leaves (e.g. the soft
+            limits); None: unbounded.
     """
 
     def __init__(
@@ -59,6 +70,9 @@ class ReferenceRateLimiter:
         acceleration_limit: npt.ArrayLike,
         position: npt.ArrayLike,
         velocity: npt.ArrayLike = 0.0,
+        *,
+        lower: npt.ArrayLike | None = None,
+        upper: npt.ArrayLike | None = None,
     ) -> None:
         x = np.asarray(position, dtype=np.float64)
         n = x.size
@@ -69,8 +83,11 @@ class ReferenceRateLimiter:
         self.position = as_vector(x, n, "initial positions")
         self.velocity = as_vector(velocity, n, "initial velocities")
         self.acceleration = np.zeros(n)
+        self.lower = None if lower is None else as_vector(lower, n, "lower bounds")
+        self.upper = None if upper is None else as_vector(upper, n, "upper bounds")
         self._zero = np.zeros(n)
         self._v_prev = np.zeros(n)
+        self._env = np.zeros(n)
 
     def reset(self, position: npt.ArrayLike, velocity: npt.ArrayLike = 0.0) -> None:
         """Restart from ``position`` [rad] / ``velocity`` [rad/s] (e.g. after a hold)."""
@@ -94,8 +111,9 @@ class ReferenceRateLimiter:
                 None: treated as a set-point (velocity 0).
 
         Returns:
-            The shaped position [rad], velocity [rad/s], acceleration [rad/s²] — the
-            limiter's own buffers, overwritten by the next call (copy to keep them).
+            The shaped position [rad], velocity [rad/s], acceleration [rad/s²] at the *end*
+            of the tick (a feasible reference sampled at ``t`` comes out as its value at
+            ``t + dt``) — the limiter's own buffers, overwritten by the next call.
         """
         if not dt > 0.0:
             raise MotionError(f"rate limiter step must be > 0 s (got {dt!r})")
@@ -107,7 +125,21 @@ class ReferenceRateLimiter:
         x += dt * v  # Han's discretisation: position moves with the previous velocity
         np.clip(v + dt * u, -vmax, vmax, out=v)
         # A start above the speed bound slows down at the acceleration bound, never faster.
+        if self.upper is not None:
+            self._envelope(self.upper - x, dt)  # the speed from which it stops in time
+            np.minimum(v, np.maximum(self._env, self._v_prev - dt * amax), out=v)
+        if self.lower is not None:
+            self._envelope(x - self.lower, dt)
+            np.maximum(v, np.minimum(-self._env, self._v_prev + dt * amax), out=v)
         np.clip(v - self._v_prev, -dt * amax, dt * amax, out=self.acceleration)
         np.add(self._v_prev, self.acceleration, out=v)
         self.acceleration /= dt
         return x, v, self.acceleration
+
+    def _envelope(self, distance: Vector, h: float) -> None:
+        """Largest speed toward a bound ``distance`` away that can stop in time (→ _env)."""
+        a = self.acceleration_limit
+        half = 0.5 * a * h
+        room = np.maximum(distance - 0.125 * a * h * h, 0.0)
+        np.sqrt(half * half + 2.0 * a * room, out=self._env)
+        self._env -= half
