@@ -249,7 +249,10 @@ class SimulatedBus:
 
     def host_read(self, n: int) -> bytes:
         """Take up to ``n`` visible bytes."""
-        now = self.clock.now()
+        return self.host_read_until(self.clock.now(), n)
+
+    def host_read_until(self, now: float, n: int) -> bytes:
+        """Take up to ``n`` bytes that have reached the host by time ``now`` [s]."""
         out = bytearray()
         while self._rx and len(out) < n:
             chunk = self._rx[0]

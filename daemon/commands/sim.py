@@ -1,0 +1,229 @@
+"""``motiond sim CONFIG``: serve a rig's simulated buses on pseudo-terminals.
+
+Each bus gets a pty whose path is printed (``bus NAME: /dev/pts/N``); the daemon, the SDK
+examples or any serial tool open it like ``/dev/ttyUSB0``. Faults are injected while it runs by
+typing lines on standard input (``silent 2 for=1.5``; ``help`` lists the kinds), or up front with
+``--fault``. See docs/simulator.md.
+
+CONFIG is a rig config (``configs/luxo.yaml``, or a bundled rig's name), or a bare bus list::
+
+    buses:
+      - {port: /tmp/ttySIM0, baud: 1000000, protocol: 2.0,
+         servos: [{id: 1, model: xl330_m288}, {id: 2, model: xl330_m288}]}
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from motiond.controllers.config_source import ConfigError, load_yaml_text
+from motiond.daemon.rigs import ConfigNotFound, resolve_config
+from motiond.sim_backend import (
+    SUPPORTED_MODELS,
+    RealTimeClock,
+    ServoSpec,
+    SimulatedBus,
+    UnknownModel,
+    model_info,
+)
+from motiond.sim_backend.fault_spec import FaultSpecError, parse_fault
+from motiond.sim_backend.pty_server import PtyServer
+
+__all__ = ["SimBus", "read_sim_config", "register"]
+
+
+@dataclass(frozen=True)
+class SimBus:
+    """One bus to simulate."""
+
+    name: str
+    link: str | None
+    baud: int
+    protocol: float
+    latency: float
+    servos: tuple[ServoSpec, ...]
+
+
+def read_sim_config(path: Path) -> list[SimBus]:
+    """The buses of the config at ``path`` (a rig config, or a bare ``buses:`` list)."""
+    text = path.read_text(encoding="utf-8")
+    doc = load_yaml_text(text, str(path))
+    buses = doc.get(("buses",)) if isinstance(doc.data, dict) else None
+    if isinstance(buses, list):
+        return _bare(doc, buses)
+    from motiond.daemon.rig_loader import load_rig  # the daemon's own validation
+
+    rig = load_rig(text, str(path))
+    out = []
+    for name, bus in rig.buses.items():
+        specs = []
+        for servo in rig.servos.values():
+            if servo.bus != name:
+                continue
+            try:
+                model = model_info(servo.model).name
+            except UnknownModel:
+                raise doc.error(
+                    ("servos", servo.name, "model"),
+                    f"the simulator has no model {servo.model!r}; it has "
+                    + ", ".join(SUPPORTED_MODELS),
+                ) from None
+            specs.append(ServoSpec(servo.id, model, return_delay_us=0.0))
+        out.append(SimBus(name, None, bus.baud, bus.protocol, bus.latency, tuple(specs)))
+    return out
+
+
+def _bare(doc: object, buses: list[object]) -> list[SimBus]:
+    from motiond.controllers.config_source import ConfigDocument
+
+    assert isinstance(doc, ConfigDocument)
+    out = []
+    for i, raw in enumerate(buses):
+        if not isinstance(raw, dict):
+            raise doc.error(("buses", i), "must be a mapping with port, baud, protocol, servos")
+        baud = raw.get("baud", 1_000_000)
+        if not isinstance(baud, int) or baud <= 0:
+            raise doc.error(
+                ("buses", i, "baud"), f"must be a positive integer [bit/s] (got {baud!r})"
+            )
+        servos = raw.get("servos")
+        if not isinstance(servos, list) or not servos:
+            raise doc.error(("buses", i, "servos"), "must be a non-empty list of {id, model}")
+        specs = []
+        for k, s in enumerate(servos):
+            path = ("buses", i, "servos", k)
+            if not isinstance(s, dict) or not isinstance(s.get("id"), int):
+                raise doc.error(path, "must be {id: INT, model: NAME}")
+            model = s.get("model")
+            if not isinstance(model, str):
+                raise doc.error(path, "needs a model name, e.g. xl330_m288 or sts3215")
+            try:
+                name = model_info(model).name
+            except UnknownModel as exc:
+                raise doc.error((*path, "model"), str(exc)) from None
+            rdt = s.get("return_delay_us", 0.0)
+            specs.append(ServoSpec(s["id"], name, return_delay_us=float(rdt)))
+        link = raw.get("port")
+        out.append(
+            SimBus(
+                name=str(raw.get("name", f"bus{i}")),
+                link=str(link) if link is not None else None,
+                baud=baud,
+                protocol=float(raw.get("protocol", 2.0)),
+                latency=float(raw.get("latency", 0.0)),
+                servos=tuple(specs),
+            )
+        )
+    return out
+
+
+HELP = (
+    "commands: KIND [ID] [key=value ...] to inject a fault (kinds: silent, late, corrupt, "
+    "truncate, stray_status, hardware_error, watchdog_trip, duplicate_id, wrong_model, unplug, "
+    "voltage, brownout; keys: at, for, delay, count, bits, source, model_number, firmware, "
+    "voltage, at_packet, packets); 'status'; 'quit'"
+)
+
+
+def _status(name: str, bus: SimulatedBus) -> str:
+    lines = []
+    for s in bus.servos:
+        fw = s.firmware
+        lines.append(
+            f"{name} id {s.id} {s.info.name}: torque {'on' if s.torque_on else 'off'}, "
+            f"position {fw.position:+.4f} rad, current {fw.current:+.3f} A, "
+            f"{fw.temperature:.1f} °C, {fw.supply:.1f} V, hardware error 0x{fw.hardware_error:02x}"
+        )
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    try:
+        path = resolve_config(args.config)
+        buses = read_sim_config(Path(path))
+    except (ConfigNotFound, ConfigError, OSError) as exc:
+        print(f"motiond sim: {exc}", file=sys.stderr)
+        return 2
+    clock = RealTimeClock()
+    servers: list[tuple[str, SimulatedBus, PtyServer]] = []
+    for b in buses:
+        bus = SimulatedBus(b.servos, baudrate=b.baud, clock=clock, adapter_latency=b.latency)
+        link = b.link
+        if args.link_dir is not None:
+            link = str(Path(args.link_dir) / b.name)
+        server = PtyServer(bus, link=link)
+        servers.append((b.name, bus, server))
+    try:
+        for spec in args.fault or ():
+            for _, bus, _ in servers:
+                bus.faults.add(parse_fault(spec, clock.now(), bus.packets))
+    except FaultSpecError as exc:
+        print(f"motiond sim: --fault: {exc}", file=sys.stderr)
+        return 2
+    for name, _, server in servers:
+        pty = server.start()
+        extra = f" (link {server.link})" if server.link is not None else ""
+        print(f"bus {name}: {pty}{extra}", flush=True)
+    done = threading.Event()
+    if args.duration is not None:
+        timer = threading.Timer(args.duration, done.set)
+        timer.daemon = True
+        timer.start()
+    try:
+        _command_loop(servers, clock, done)
+    finally:
+        for _, _, server in servers:
+            server.stop()
+    return 0
+
+
+def _command_loop(
+    servers: list[tuple[str, SimulatedBus, PtyServer]], clock: RealTimeClock, done: threading.Event
+) -> None:
+    def read_commands() -> None:
+        for line in sys.stdin:
+            text = line.strip()
+            if not text:
+                continue
+            if text in ("quit", "exit"):
+                break
+            if text == "help":
+                print(HELP, flush=True)
+            elif text == "status":
+                for name, bus, server in servers:
+                    with server.lock:
+                        print(_status(name, bus), flush=True)
+            else:
+                try:
+                    for _, bus, server in servers:
+                        with server.lock:
+                            bus.faults.add(parse_fault(text, clock.now(), bus.packets))
+                    print(f"fault: {text}", flush=True)
+                except FaultSpecError as exc:
+                    print(f"error: {exc}", flush=True)
+        done.set()
+
+    threading.Thread(target=read_commands, name="motiond-sim-stdin", daemon=True).start()
+    with contextlib.suppress(KeyboardInterrupt):
+        done.wait()
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``sim`` to the ``motiond`` command line."""
+    p = sub.add_parser(
+        "sim",
+        help="serve a rig's simulated buses on pseudo-terminals",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    p.add_argument("config", help="rig config path or bundled rig name, or a bare buses: list")
+    p.add_argument("--link-dir", help="also make a symlink DIR/<bus name> to each pty")
+    p.add_argument(
+        "--fault", action="append", help="inject a fault from the start, e.g. 'silent 2 for=1'"
+    )
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.set_defaults(handler=_run)

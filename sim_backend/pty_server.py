@@ -1,0 +1,151 @@
+"""Serve a simulated bus on a pseudo-terminal, so the unmodified SDKs (or any serial tool)
+open it by path like ``/dev/ttyUSB0`` (PROTOCOL.md §7.1).
+
+The server keeps its own slave descriptor open (otherwise the master reads EIO whenever the
+client closes and re-opens the device, as ``PortHandler.setBaudRate`` does), runs the bus on a
+:class:`RealTimeClock`, feeds the host's bytes to the line when they arrive, and writes the
+servos' bytes to the master when the wire model says they have arrived. The baud rate the
+client sets with termios is applied to the line.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import select
+import termios
+import threading
+import tty
+from pathlib import Path
+
+from .bus import SimulatedBus
+from .faults import FaultKind
+
+__all__ = ["PtyServer"]
+
+_SPEEDS = {
+    getattr(termios, f"B{rate}"): rate
+    for rate in (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+                 1000000, 1152000, 1500000, 2000000, 2500000, 3000000, 3500000, 4000000)
+    if hasattr(termios, f"B{rate}")
+}  # fmt: skip
+POLL = 0.5e-3  # [s] the longest the loop sleeps while nothing happens
+
+
+class PtyServer:
+    """A pty in front of one simulated bus.
+
+    Args:
+        bus: The bus; its clock should be a :class:`~motiond.sim_backend.clock.RealTimeClock`.
+        link: Optional path of a symlink to the slave (e.g. ``/tmp/ttySIM0``), kept pointing
+            at the current slave across simulated unplugs.
+    """
+
+    def __init__(self, bus: SimulatedBus, link: str | Path | None = None) -> None:
+        self.bus = bus
+        self.link = Path(link) if link is not None else None
+        self.master = -1
+        self.slave = -1
+        self.path = ""
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.lock = threading.Lock()  # hold it to change the bus (faults) while serving
+
+    def open(self) -> str:
+        """Create the pty; return the slave's path."""
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.path = os.ttyname(self.slave)
+        if self.link is not None:
+            tmp = self.link.with_name(self.link.name + ".tmp")
+            tmp.unlink(missing_ok=True)
+            tmp.symlink_to(self.path)
+            tmp.replace(self.link)
+        return self.path
+
+    def close(self) -> None:
+        """Close both ends (a client sees the device vanish)."""
+        for fd in (self.master, self.slave):
+            if fd >= 0:
+                os.close(fd)
+        self.master = self.slave = -1
+
+    def start(self) -> str:
+        """Open the pty and serve it from a background thread; return the slave's path."""
+        path = self.open()
+        self._thread = threading.Thread(target=self.serve, name="motiond-sim-pty", daemon=True)
+        self._thread.start()
+        return path
+
+    def stop(self) -> None:
+        """Stop serving and close the pty."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self.close()
+        if self.link is not None and self.link.is_symlink():
+            self.link.unlink()
+
+    def _unplugged(self) -> bool:
+        now = self.bus.clock.now()
+        return any(
+            a.fault.kind is FaultKind.UNPLUG and self.bus.faults._live(a, self.bus, now)
+            for a in self.bus.faults._active
+        )
+
+    def _apply_termios_speed(self) -> None:
+        try:
+            speed = termios.tcgetattr(self.slave)[5]
+        except termios.error:
+            return
+        rate = _SPEEDS.get(speed)
+        if rate is not None and rate != self.bus.baudrate:
+            self.bus.baudrate = float(rate)
+
+    def serve(self) -> None:
+        """Serve until :meth:`stop` (runs in the caller's thread)."""
+        bus = self.bus
+        while not self._stop.is_set():
+            with self.lock:
+                if self._unplugged():
+                    if self.master >= 0:
+                        self.close()
+                    wait = POLL
+                else:
+                    if self.master < 0:
+                        self.open()  # re-plugged: a new device node, the link follows
+                    self._pump()
+                    nxt = bus.next_arrival()
+                    now = bus.clock.now()
+                    wait = POLL if nxt is None else max(0.0, min(POLL, nxt - now))
+            if self.master >= 0:
+                select.select([self.master], [], [], wait)
+            else:
+                self._stop.wait(wait)
+
+    def _pump(self) -> None:
+        bus = self.bus
+        self._apply_termios_speed()
+        try:
+            data = os.read(self.master, 4096)
+        except BlockingIOError:
+            data = b""
+        except OSError as exc:  # pragma: no cover - the slave is ours, so no EIO expected
+            if exc.errno != errno.EIO:
+                raise
+            data = b""
+        if data:
+            bus.host_write(data)
+        now = bus.clock.now()
+        bus.run_until(now)
+        # Hand over what arrives within the next poll period now: one wake-up per reply,
+        # not one per byte, at the cost of ≤ POLL early delivery.
+        out = bus.host_read_until(now + POLL, 1 << 16)
+        while out:
+            try:
+                written = os.write(self.master, out)
+            except BlockingIOError:
+                select.select([], [self.master], [], POLL)
+                continue
+            out = out[written:]

@@ -1,0 +1,141 @@
+"""``motiond sim`` on pseudo-terminals, opened by path by the unmodified SDKs (real time).
+
+The simulator runs in its own process, as it does for the daemon or a third-party tool, so the
+SDKs' busy polling does not starve it of the interpreter lock.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import dynamixel_sdk as dxl
+import pytest
+import scservo_sdk as scs
+
+
+class PatientDxlPort(dxl.PortHandler):  # type: ignore[misc]
+    """dynamixel_sdk's port with a 0.5 s reply timeout instead of ~34 ms: this CI host is
+    shared and can stall a process for longer than that (PROTOCOL.md §7.1, pitfall 10)."""
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + 500.0
+
+
+class PatientScsPort(scs.PortHandler):  # type: ignore[misc]
+    """The same for scservo_sdk."""
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + 500.0
+
+
+class Sim:
+    """A running ``motiond sim`` process."""
+
+    def __init__(self, proc: subprocess.Popen[str], link: Path) -> None:
+        self.proc = proc
+        self.link = link
+
+    def command(self, text: str) -> str:
+        assert self.proc.stdin is not None
+        assert self.proc.stdout is not None
+        self.proc.stdin.write(text + "\n")
+        self.proc.stdin.flush()
+        return self.proc.stdout.readline().strip()
+
+
+@pytest.fixture
+def sim(tmp_path: Path) -> Iterator[Callable[[str], Sim]]:
+    running: list[subprocess.Popen[str]] = []
+
+    def start(servos: str) -> Sim:
+        config = tmp_path / "bus.yaml"
+        link = tmp_path / "ttySIM0"
+        config.write_text(
+            f"buses:\n  - {{name: main, port: {link}, baud: 1000000, servos: [{servos}]}}\n"
+        )
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "motiond.daemon.cli", "sim", str(config), "--duration", "120"],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        running.append(proc)
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("bus main: /dev/pts/"), line
+        assert link.resolve() == Path(line.split()[2])
+        return Sim(proc, link)
+
+    yield start
+    for proc in running:
+        if proc.poll() is None:
+            assert proc.stdin is not None
+            proc.stdin.write("quit\n")
+            proc.stdin.flush()
+            proc.wait(timeout=30)
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                stream.close()
+        assert proc.returncode == 0
+
+
+XL = "{id: 1, model: xl330_m288}, {id: 2, model: xl330_m288}"
+
+
+def test_dynamixel_sdk_opens_the_pty_by_path(sim: Callable[[str], Sim]) -> None:
+    s = sim(XL)
+    port = PatientDxlPort(str(s.link))
+    assert port.openPort()
+    assert port.setBaudRate(1_000_000)  # closes and re-opens the device: no EIO
+    ph = dxl.PacketHandler(2.0)
+    assert ph.ping(port, 1) == (1200, dxl.COMM_SUCCESS, 0)
+    assert ph.write4ByteTxRx(port, 2, 116, 2500) == (0, 0)
+    group = dxl.GroupSyncRead(port, ph, 132, 4)
+    group.addParam(1)
+    group.addParam(2)
+    assert group.txRxPacket() == dxl.COMM_SUCCESS
+    assert group.getData(1, 132, 4) == 2048
+    port.closePort()
+
+
+def test_scservo_sdk_opens_the_pty_by_path(sim: Callable[[str], Sim]) -> None:
+    s = sim("{id: 1, model: sts3215}, {id: 2, model: sts3215}")
+    port = PatientScsPort(str(s.link))
+    assert port.openPort()
+    ph = scs.PacketHandler(0)
+    assert ph.ping(port, 2) == (777, scs.COMM_SUCCESS, 0)
+    assert ph.read2ByteTxRx(port, 1, 56) == (2048, 0, 0)
+    port.closePort()
+
+
+def test_the_baud_rate_set_by_termios_reaches_the_line(sim: Callable[[str], Sim]) -> None:
+    s = sim(XL)
+    port = PatientDxlPort(str(s.link))
+    port.baudrate = 57600
+    assert port.openPort()
+    # The servos run at 1 Mbps (the config's rate): at 57600 they hear nothing.
+    assert dxl.PacketHandler(2.0).ping(port, 1)[1] == dxl.COMM_RX_TIMEOUT
+    assert port.setBaudRate(1_000_000)
+    assert dxl.PacketHandler(2.0).ping(port, 1)[1] == dxl.COMM_SUCCESS
+    port.closePort()
+
+
+def test_faults_typed_on_stdin(sim: Callable[[str], Sim]) -> None:
+    s = sim(XL)
+    port = PatientDxlPort(str(s.link))
+    assert port.openPort()
+    ph = dxl.PacketHandler(2.0)
+    assert ph.ping(port, 2)[1] == dxl.COMM_SUCCESS
+    assert s.command("silent 2") == "fault: silent 2"
+    assert ph.ping(port, 2)[1] == dxl.COMM_RX_TIMEOUT
+    assert ph.ping(port, 1)[1] == dxl.COMM_SUCCESS
+    assert s.command("bogus 1").startswith("error: unknown fault kind 'bogus'")
+    assert s.command("status").startswith("main id 1 xl330_m288: torque off")
+    port.closePort()
