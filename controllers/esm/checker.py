@@ -466,7 +466,10 @@ def _run(
     ex: _Explorer = _AnyExplorer(net) if mode == "any" else _EngineExplorer(net)
     g = _explore(ex, budget, clock, max_seconds)
     r = _Render(net, g, mode == "engine", ex.by_text)
-    findings: list[Finding] = []
+    findings: list[Finding] = [
+        Finding("warning", "load", w.split(": ", 1)[1], w.split(": ", 1)[0], subject=w)
+        for w in net.warnings
+    ]
     for t in ex.troubles.values():
         findings.append(
             Finding("error", t.kind, t.message, t.where, r.path(t.state, t.edge, t.mem), t.name)

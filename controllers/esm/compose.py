@@ -215,6 +215,24 @@ def compose(
         if t.event is not None:
             alphabet.setdefault(t.event, set()).add(t.machine)
     shared = {k for k, ms in alphabet.items() if len(ms) > 1}
+    warnings: list[str] = []
+    for k, ms in alphabet.items():
+        if len(ms) > 1 or k in client or k in fact_keys:
+            continue
+        user = next(p for p in parsed if p.transition.event == k)
+        hint = did_you_mean(k, sorted(client))
+        if hint:
+            raise err(
+                user,
+                f"'on {k}': {k!r} is no client event{hint} (a label that only one "
+                "machine uses is a local event, which fires by itself: rename it if that "
+                "is what you mean)",
+            )
+        warnings.append(
+            f"{user.transition.span}: 'on {k}' is a local event of "
+            f"{user.transition.machine_name} (it fires by itself; declare it under "
+            "inputs.client if a client sends it)"
+        )
     by_machine: list[list[Transition]] = [[] for _ in machines]
     for t in transitions:
         by_machine[t.machine].append(t)
@@ -255,7 +273,6 @@ def compose(
 
     for t in transitions:
         search({t.machine: t})
-    warnings: list[str] = []
     built: list[tuple[tuple[int, int, tuple[int, ...]], dict[str, Any]]] = []
     for chosen in combos.values():
         members = tuple(sorted(chosen.values(), key=lambda u: u.machine))
@@ -364,7 +381,8 @@ def _build(
                 inputs.append(InputSpec("client_value", c, slot, rconst, ctype))
     if len(inputs) > 1:
         warnings.append(
-            "these transitions would fire together but each needs its own input ("
+            f"{members[0].span}: these transitions would fire together but each needs its own "
+            "input ("
             + ", ".join(i.key for i in inputs)
             + "), and one step consumes at most one: "
             + " + ".join(t.describe() for t in members)

@@ -71,6 +71,11 @@ def _check(args: argparse.Namespace) -> int:
         network, args.mode, args.max_states, clock=time.monotonic, max_seconds=args.max_seconds
     )
     print(report.render())
+    if args.mermaid:
+        for finding in report.findings:
+            if finding.counterexample:
+                print(f"\n%% {finding.where}: {finding.message}")
+                print(trace_to_mermaid(network, finding.counterexample), end="")
     if not report.ok:
         return 1
     if args.strict and any(f.kind == "timing_only" for f in report.findings):
@@ -198,6 +203,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--rate", type=float, default=None, help="control rate [Hz] for after:")
     p.add_argument("--max-states", type=int, default=None, help="state budget")
     p.add_argument("--max-seconds", type=float, default=None, help="time budget [s]")
+    p.add_argument(
+        "--mermaid",
+        action="store_true",
+        help="also print each counterexample as a Mermaid sequence diagram",
+    )
     p.add_argument(
         "--strict",
         action="store_true",

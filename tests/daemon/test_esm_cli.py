@@ -54,6 +54,14 @@ def test_check_rejects_the_mutants_with_a_counterexample(
     assert f"examples/{name}.yaml:" in out
 
 
+def test_counterexamples_as_mermaid_sequence_diagrams(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(["check", "crossing_mutant_skip_wait", "--mermaid"], capsys)
+    assert code == 1
+    diagram = out[out.index("sequenceDiagram") :]
+    assert "Note over environment: tick 20" in diagram
+    assert "controller->>light1: n1!rg" in diagram
+
+
 def test_strict_fails_a_property_that_holds_only_because_of_timing(
     capsys: pytest.CaptureFixture[str],
 ) -> None:

@@ -221,3 +221,19 @@ def test_an_int_leaving_its_range_is_an_error_with_its_path() -> None:
     (err,) = errors(report, "step_error")
     assert "leaves its range 0..2" in err.message
     assert len(err.counterexample) == 3  # two ups succeed, the third one overflows
+
+
+def test_load_warnings_and_the_configs_budget_reach_the_report() -> None:
+    network = net("""
+        machines:
+          m:
+            states: [A, B]
+            transitions: ["A -> B on tick_tock", "B -> A"]
+        check: {max_states: 1}
+        """)
+    report = check(network)
+    assert report.budget == 1
+    assert not report.exhaustive
+    (load,) = [f for f in report.findings if f.kind == "load"]
+    assert load.where == "t.yaml:5"
+    assert "local event of m" in load.message

@@ -270,6 +270,17 @@ def test_after_is_converted_to_ticks_with_ceil() -> None:
             5,
             ["torque.of", "did you mean 'torque.off'"],
         ),
+        (  # a typo of a client event would be a local event that fires by itself
+            """
+            inputs: {client: [hop]}
+            machines:
+              a:
+                states: [A, B]
+                transitions: ["A -> B on hpo: motion.play(jump)", "B -> A on finished(jump)"]
+            """,
+            6,
+            ["'hpo' is no client event", "did you mean 'hop'", "fires by itself"],
+        ),
         (  # unknown key
             """
             machines:
