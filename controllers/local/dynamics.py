@@ -35,6 +35,7 @@ from motiond.controllers.local.kinematics import (
     frame_pose,
 )
 from motiond.controllers.local.model import KinematicModel
+from motiond.controllers.local.rnea_scalar import ScalarModel, rnea_single
 
 __all__ = [
     "Wrench",
@@ -85,6 +86,14 @@ class Wrench:
         object.__setattr__(self, "force", f)
         object.__setattr__(self, "moment", m)
         object.__setattr__(self, "local", local)
+
+
+def _scalar(model: KinematicModel) -> ScalarModel:
+    sm = model.cache.get("scalar_rnea")
+    if not isinstance(sm, ScalarModel):
+        sm = ScalarModel(model)
+        model.cache["scalar_rnea"] = sm
+    return sm
 
 
 def _as(model: KinematicModel, x: ArrayLike, what: str) -> Array:
@@ -164,8 +173,15 @@ def inverse_dynamics(
     qa = _as(model, q, "q")
     qda = _as(model, qd, "qd")
     qdda = _as(model, qdd, "qdd")
-    kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
     g = model.gravity if gravity is None else np.asarray(gravity, dtype=np.float64)
+    if qa.ndim == 1 and qda.ndim == 1 and qdda.ndim == 1 and not external:
+        tau: Array = np.array(
+            rnea_single(_scalar(model), qa.tolist(), qda.tolist(), qdda.tolist(), g.tolist())
+        )
+        if passive and model.has_passive:
+            tau -= passive_torques(model, qa, qda)
+        return tau
+    kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
     z, o = kin.axes, kin.origins
     S = model.support
     rev, pri = model.revolute[:, None], model.prismatic[:, None]
@@ -180,7 +196,8 @@ def inverse_dynamics(
     pad = np.zeros((*batch, n + 1, 3))
     pad[..., :n, :] = omega
     omega_p = pad[..., model.parent, :]
-    omegadot = S @ (rev * (z * qdd_ + cross(omega_p, z) * qd_))
+    wxz = cross(omega_p, z)
+    omegadot = S @ (rev * (z * qdd_ + wxz * qd_))
     pad[..., :n, :] = omegadot
     omegadot_p = pad[..., model.parent, :]
     # Acceleration of joint origins: a_i = a_λ + ω̇_λ×r + ω_λ×(ω_λ×r) + prismatic terms.
@@ -188,7 +205,8 @@ def inverse_dynamics(
     opad[..., :n, :] = o
     r = o - opad[..., model.parent, :]
     rdd = cross(omegadot_p, r) + cross(omega_p, cross(omega_p, r))
-    rdd += pri * (2.0 * cross(omega_p, z) * qd_ + z * qdd_)
+    if model.has_prismatic:
+        rdd += pri * (2.0 * wxz * qd_ + z * qdd_)
     a = S @ rdd - g
     # Newton–Euler per body, then sums over subtrees.
     c, Iw = _world_inertia(model, kin)
@@ -203,7 +221,7 @@ def inverse_dynamics(
     D = S.T
     f = D @ F
     nm = D @ L - cross(o, f)
-    tau: Array = np.einsum("...ix,...ix->...i", z, rev * nm + pri * f)
+    tau = np.einsum("...ix,...ix->...i", z, rev * nm + pri * f)
     if passive and model.has_passive:
         tau = tau - passive_torques(model, qa, qda)
     return tau
@@ -275,10 +293,14 @@ def mass_matrix(
     Jv = S * (model.revolute[:, None] * cross(zj, d) + model.prismatic[:, None] * zj)
     Jw = S * (model.revolute[:, None] * zj)  # (..., k, j, 3)
     sm = np.sqrt(model.mass)[:, None, None]
-    Jvm = Jv * sm
-    M: Array = np.einsum("...kix,...kjx->...ij", Jvm, Jvm)
+    batch = qa.shape[:-1]
+    n = model.n
+    # Σ_k over (k, x) as one matrix product: (…, j, k·3) @ (…, k·3, i)
+    A = np.swapaxes(Jv * sm, -3, -2).reshape(*batch, n, 3 * n)
     IJw = Jw @ Iw  # (..., k, j, 3): rows J_ω,jᵀ I_k (I symmetric)
-    M += np.einsum("...kix,...kjx->...ij", IJw, Jw)
+    B1 = np.swapaxes(IJw, -3, -2).reshape(*batch, n, 3 * n)
+    B2 = np.swapaxes(Jw, -3, -2).reshape(*batch, n, 3 * n)
+    M: Array = A @ np.swapaxes(A, -1, -2) + B1 @ np.swapaxes(B2, -1, -2)
     return M
 
 

@@ -192,26 +192,30 @@ def thesis_residual(current: ArrayLike, target: ArrayLike) -> Array:
 
 
 def _rotation_vectors(R: Array) -> Array:
-    """log of a stack of rotations ``(k, 3, 3)`` → rotation vectors ``(k, 3)`` [rad]."""
-    tr = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
-    theta = np.arccos(tr)
-    v = 0.5 * np.stack(
-        (R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]), axis=-1
-    )
-    s = np.sin(theta)
-    out = np.empty_like(v)
-    small = theta < 1e-6
-    big = theta > math.pi - 1e-4
-    mid = ~(small | big)
-    out[small] = v[small]
-    out[mid] = v[mid] * (theta[mid] / s[mid])[:, None]
-    for i in np.flatnonzero(big):  # near a half turn: axis from the symmetric part
-        B = 0.5 * (R[i] + np.eye(3))
-        j = int(np.argmax(np.diag(B)))
-        axis = B[:, j] / math.sqrt(max(float(B[j, j]), 1e-300))
-        if float(axis @ v[i]) < 0.0:
-            axis = -axis
-        out[i] = axis * theta[i]
+    """log of a stack of rotations ``(k, 3, 3)`` → rotation vectors ``(k, 3)`` [rad].
+
+    Plain-float arithmetic per rotation: k is small (one per task) and this runs every
+    iteration, where numpy's per-call overhead would dominate.
+    """
+    out = np.empty((len(R), 3))
+    for i, M in enumerate(R.tolist()):
+        vx = 0.5 * (M[2][1] - M[1][2])
+        vy = 0.5 * (M[0][2] - M[2][0])
+        vz = 0.5 * (M[1][0] - M[0][1])
+        c = max(-1.0, min(1.0, 0.5 * (M[0][0] + M[1][1] + M[2][2] - 1.0)))
+        theta = math.acos(c)
+        if theta < 1e-6:
+            out[i] = (vx, vy, vz)
+        elif theta < math.pi - 1e-4:
+            f = theta / math.sin(theta)
+            out[i] = (vx * f, vy * f, vz * f)
+        else:  # near a half turn: the axis from the symmetric part
+            B = 0.5 * (np.asarray(M) + np.eye(3))
+            j = int(np.argmax(np.diag(B)))
+            axis = B[:, j] / math.sqrt(max(float(B[j, j]), 1e-300))
+            if axis[0] * vx + axis[1] * vy + axis[2] * vz < 0.0:
+                axis = -axis
+            out[i] = axis * theta
     return out
 
 

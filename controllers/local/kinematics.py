@@ -35,10 +35,14 @@ def cross(a: Array, b: Array) -> Array:
     """``a × b`` over the last axis (faster than ``np.cross`` for small stacks)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
+    x = a1 * b2
+    x -= a2 * b1
+    out = np.empty((*x.shape, 3))
+    out[..., 0] = x
+    np.multiply(a2, b0, out=out[..., 1])
+    out[..., 1] -= a0 * b2
+    np.multiply(a0, b1, out=out[..., 2])
+    out[..., 2] -= a1 * b0
     return out
 
 

@@ -226,6 +226,8 @@ class KinematicModel:
         if not np.all(np.isfinite(g)):
             raise ModelError(f"model {name!r}: gravity must be finite (got {g.tolist()})")
         self.gravity: Array = g
+        self.cache: dict[str, object] = {}
+        """Derived per-model data computed on first use (e.g. the scalar RNEA's constants)."""
         self._compile()
 
     # ------------------------------------------------------------------ compile
@@ -272,6 +274,7 @@ class KinematicModel:
         self.T_before: Array = np.array(T_before).reshape(n, 4, 4)
         self.revolute: Array = np.array([1.0 if j.kind is JointKind.REVOLUTE else 0.0 for j in dof])
         self.prismatic: Array = 1.0 - self.revolute
+        self.has_prismatic = bool(np.any(self.prismatic))
         self.offset: Array = np.array([j.offset for j in dof], dtype=np.float64)
         self.actuated = np.array([not j.virtual for j in dof], dtype=bool)
 
@@ -296,10 +299,15 @@ class KinematicModel:
                 support[i] += support[p]
                 depth[i] = depth[p] + 1
         self.support: Array = support
-        self.levels: list[tuple[IntArray, IntArray]] = []
+        # One level per depth; a level of one body uses plain ints (numpy basic indexing is
+        # much cheaper than fancy indexing for the single-state calls of a control tick).
+        self.levels: list[tuple[int | IntArray, int | IntArray]] = []
         for d in range(int(depth.max()) + 1 if n else 0):
             idx = np.flatnonzero(depth == d).astype(np.intp)
-            self.levels.append((idx, self.parent[idx]))
+            if len(idx) == 1:
+                self.levels.append((int(idx[0]), int(self.parent[idx[0]])))
+            else:
+                self.levels.append((idx, self.parent[idx]))
 
         # Named frames: base, every joint's link frame, the extra frames.
         names: list[str] = [BASE]

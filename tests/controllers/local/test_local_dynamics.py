@@ -369,3 +369,20 @@ def test_batch_forms_equal_one_by_one(name: str) -> None:
     q2, v2 = rk4_step(model, Q[2], QD[2], tau[2], 1e-3)
     assert np.allclose(q1[2], q2)
     assert np.allclose(v1[2], v2)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_scalar_and_vectorised_rnea_agree(name: str) -> None:
+    # a single state runs the plain-float recursion, a batch of one the vectorised one
+    model = MODELS[name]
+    for seed in range(3):
+        q, qd, qdd = _state(model, seed)
+        single = inverse_dynamics(model, q, qd, qdd)
+        batch = inverse_dynamics(model, q[None], qd[None], qdd[None])[0]
+        assert np.allclose(single, batch, atol=1e-13)
+        g = np.array([0.3, -1.0, 2.0])
+        assert np.allclose(
+            inverse_dynamics(model, q, qd, qdd, gravity=g),
+            inverse_dynamics(model, q[None], qd[None], qdd[None], gravity=g)[0],
+            atol=1e-13,
+        )
