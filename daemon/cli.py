@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from importlib import metadata
 
 from motiond.daemon import commands
+from motiond.daemon.commands.run import add_run_arguments, run_daemon
 
 __all__ = ["build_parser", "main"]
 
@@ -33,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Real-time motion control for Dynamixel and Feetech servo rigs.",
     )
     parser.add_argument("--version", action="version", version=f"motiond {_version()}")
+    # ``motiond --config luxo.yaml [--sim]`` with no sub-command runs the daemon (``motiond run``).
+    add_run_arguments(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
         module = importlib.import_module(f"{commands.__name__}.{info.name}")
@@ -45,6 +48,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler | None = getattr(args, "handler", None)
+    if handler is None and getattr(args, "config", None) is not None:
+        handler = run_daemon
     if handler is None:
         parser.print_help()
         return 2
