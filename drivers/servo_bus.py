@@ -12,7 +12,8 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -47,6 +48,8 @@ __all__ = ["ServoBus"]
 _STATE_ITEMS = ("Present Position", "Present Velocity", "Present Current", "Present Load")
 _HEALTH_ITEMS = ("Hardware Error Status", "Bus Watchdog", "Present Input Voltage",
                  "Present Temperature", "Moving")  # fmt: skip
+_REGISTER_TRIES = 3
+_T = TypeVar("_T")
 _REBOOT_WAIT = 2.0  # [s] a servo gets to come back after a reboot (Feetech: ≈1.8 s)
 
 
@@ -134,6 +137,8 @@ class ServoBus:
         self._error_byte = np.zeros(n, dtype=np.int64)
         self._faults = [Fault.NONE] * n
         self._hw_faults = [Fault.NONE] * n
+        self._comm = [Fault.NONE] * n  # NO_REPLY / CORRUPT_REPLY of the latest state read
+        self._fresh = np.zeros(n, dtype=np.bool_)
         self._temperature = np.full(n, np.nan)
         self._voltage = np.full(n, np.nan)
         self._hw = np.zeros(n, dtype=np.int64)
@@ -265,8 +270,20 @@ class ServoBus:
         """Read a named register (sign and byte order applied)."""
         m = self.model(servo_id)
         reg = m.table[name]
-        r = self._checked(self._wire.read(servo_id, reg.address, reg.size), f"read {name}")
+        r = self._retry(lambda: self._wire.read(servo_id, reg.address, reg.size))
+        self._checked(r, f"read {name}")
         return reg.decode(r.data, m.table.order)
+
+    def _retry(self, op: Callable[[], _T]) -> _T:
+        """Register access outside the tick: retried on a lost or corrupt reply (the
+        operations are idempotent), at most ``_REGISTER_TRIES`` times."""
+        for attempt in range(_REGISTER_TRIES):
+            try:
+                return op()
+            except (BusTimeout, CorruptPacket):
+                if attempt == _REGISTER_TRIES - 1:
+                    raise
+        raise AssertionError("unreachable")
 
     def write_register(self, servo_id: int, name: str, value: int) -> None:
         """Write a named register and check the servo accepted it.
@@ -280,7 +297,7 @@ class ServoBus:
             data = reg.encode(value, m.table.order)
         except ValueError as exc:
             raise ConfigurationError(str(exc), bus=self.name, servo_id=servo_id) from None
-        err = self._wire.write(servo_id, reg.address, data)
+        err = self._retry(lambda: self._wire.write(servo_id, reg.address, data))
         self._check_error(servo_id, err, f"write {name} = {value}")
 
     def _checked(self, reply: StatusReply, what: str) -> StatusReply:
@@ -534,24 +551,31 @@ class ServoBus:
         block = self._state_block
         assert block is not None
         group = [sid for i, sid in enumerate(self._ids) if self._active[i]]
+        self._fresh[:] = False
         if not group:
             return
         self._stats.state_reads += 1
+        # A reading is stamped with the time of its request (when the servo sampled it,
+        # within the request's wire time), not with the end of the transaction.
+        t_request = self._clock()
         res = self._group_read(block, group, fast=self._fast)
+        stamps = dict.fromkeys(res.replies, t_request)
         if self._fast and res.missing:
             # Fast Sync Read loses every servo after a silent one: ask the rest the slow way,
             # which also tells which one is silent.
             self._stats.fast_fallbacks += 1
+            t_retry = self._clock()
             rest = self._group_read(block, res.missing, fast=False)
             res.replies.update(rest.replies)
+            stamps.update(dict.fromkeys(rest.replies, t_retry))
             res.missing, res.silent = rest.missing, rest.silent
             res.corrupt += rest.corrupt
         t = self._clock()
         for sid, reply in res.replies.items():
-            self._take_state(self._index[sid], reply, block, t)
+            self._take_state(self._index[sid], reply, block, stamps[sid])
         for k, sid in enumerate(res.missing):
             i = self._index[sid]
-            self._faults[i] |= Fault.NO_REPLY if res.silent else Fault.CORRUPT_REPLY
+            self._comm[i] = Fault.NO_REPLY if res.silent else Fault.CORRUPT_REPLY
             if res.silent and k == 0:
                 # Servos answer a Sync Read in turn, so the ones after a silent servo may only
                 # be waiting for it: take out the first one; the rest stay in the group.
@@ -593,9 +617,10 @@ class ServoBus:
             hw = block.get(data, "Hardware Error Status")
             self._hw[i] = hw if hw is not None else reply.error
             self._health_stamp[i] = t
+        self._fresh[i] = True
+        self._comm[i] = Fault.NONE
         if self._faults[i] & Fault.HARDWARE_ALERT:
             self._resolve_alert(i)
-        self._faults[i] |= self._hw_faults[i]
 
     def _resolve_alert(self, i: int) -> None:
         """Dynamixel 2.0 alert bit: read Hardware Error Status now, so the fault is exact
@@ -639,7 +664,6 @@ class ServoBus:
                     self._hw_faults[i] |= Fault.HARDWARE_ALERT
             if wd is not None and wd == 0xFF:
                 self._hw_faults[i] |= Fault.WATCHDOG_TRIPPED
-            self._faults[i] |= self._hw_faults[i]
             self._health_stamp[i] = t
 
     def _probe_silent(self, now: float) -> None:
@@ -667,15 +691,11 @@ class ServoBus:
     def _snapshot(self, now: float) -> BusState:
         faults = []
         for i in range(len(self._ids)):
-            f = self._faults[i]
+            f = self._faults[i] | self._hw_faults[i] | self._comm[i]
             if not self._active[i]:
                 f |= Fault.NO_REPLY
             faults.append(f)
-        fresh = self._stamp >= now - 1e-12
-        fresh = np.array(
-            [self._active[i] and not (faults[i] & (Fault.NO_REPLY | Fault.CORRUPT_REPLY))
-             for i in range(len(self._ids))], dtype=np.bool_,
-        ) & np.isfinite(self._stamp)  # fmt: skip
+        fresh = self._fresh.copy()
         return BusState(
             ids=self._ids,
             time=now,
@@ -846,6 +866,7 @@ class ServoBus:
                 continue
             self._active[i] = True
             self._faults[i] = Fault.NONE
+            self._comm[i] = Fault.NONE
             self._hw[i] = 0
             return True
         return False

@@ -337,9 +337,11 @@ class Dxl2Wire(Wire):
             if result in (_TIMEOUT, _FT_TIMEOUT):
                 break
             if result != SUCCESS:
+                # A truncated or corrupt combined reply is dropped whole.  (Its leading chunks
+                # may pass their cumulative CRC, but it may be a late reply to an earlier
+                # request: nothing in it says which, so nothing in it is trusted.)
                 out.corrupt += 1
                 out.silent = False
-                out.replies.update(self._salvage(packet, wanted, length))
                 break
             if packet[4] != BROADCAST:  # a stray unicast status packet: skip it
                 out.stray += 1
@@ -371,26 +373,6 @@ class Dxl2Wire(Wire):
                 out.stray += 1
                 return {}
             replies[sid] = StatusReply(sid, err, bytes(data))
-        return replies
-
-    def _salvage(self, packet: list[int], wanted: set[int], length: int) -> dict[int, StatusReply]:
-        """From a truncated Fast Sync Read reply, keep the leading chunks whose cumulative CRC
-        checks (each chunk's CRC covers the stream from the header)."""
-        step = length + 4
-        replies: dict[int, StatusReply] = {}
-        if len(packet) < 8 or packet[:3] != [0xFF, 0xFF, 0xFD] or packet[4] != BROADCAST:
-            return replies
-        k = 8
-        while k + step <= len(packet):
-            end = k + step
-            crc = packet[end - 2] | packet[end - 1] << 8
-            if self.ph.updateCRC(0, packet, end - 2) != crc:
-                break
-            sid = packet[k + 1]
-            if sid not in wanted or sid in replies:
-                break
-            replies[sid] = StatusReply(sid, packet[k], bytes(packet[k + 2 : k + 2 + length]))
-            k = end
         return replies
 
 

@@ -72,12 +72,13 @@ def test_silent_servo_costs_one_budget_and_only_its_joint(
     assert state.faults[2] == Fault.NONE
 
 
-@pytest.mark.parametrize("model", ["XL330-M288", "STS3215"])
+@pytest.mark.parametrize(("model", "fast"), [("XL330-M288", False), ("XL330-M288", True),
+                                             ("STS3215", False)])  # fmt: skip
 @pytest.mark.parametrize("kind", [FaultKind.CORRUPT, FaultKind.TRUNCATE, FaultKind.LATE])
 def test_bad_replies_never_yield_a_wrong_value(
-    rig_factory: RigFactory, model: str, kind: FaultKind
+    rig_factory: RigFactory, model: str, fast: bool, kind: FaultKind
 ) -> None:
-    rig = rig_factory(model, 4, fast_sync_read=False, health_period=10.0, probe_period=0.01)
+    rig = rig_factory(model, 4, fast_sync_read=fast, health_period=10.0, probe_period=0.01)
     rig.bus.enable_torque()
     goals = np.array([0.2, -0.3, 0.4, -0.5])
     k = 0
@@ -96,9 +97,12 @@ def test_bad_replies_never_yield_a_wrong_value(
     assert state.position == pytest.approx(goals, abs=0.05)
 
 
-@pytest.mark.parametrize("model", ["XL330-M288", "STS3215"])
-def test_stray_status_packets_are_discarded(rig_factory: RigFactory, model: str) -> None:
-    rig = rig_factory(model, 4, health_period=10.0)
+@pytest.mark.parametrize(("model", "fast"), [("XL330-M288", False), ("XL330-M288", True),
+                                             ("STS3215", False)])  # fmt: skip
+def test_stray_status_packets_are_discarded(
+    rig_factory: RigFactory, model: str, fast: bool
+) -> None:
+    rig = rig_factory(model, 4, health_period=10.0, fast_sync_read=fast)
     rig.bus.enable_torque()
     for k in range(60):
         if k % 10 == 5:
@@ -203,3 +207,24 @@ def test_brownout_comes_back_with_torque_lost(rig_factory: RigFactory) -> None:
     state = rig.bus.read_state()
     assert state.faults[1] == Fault.NONE
     assert rig.bus.read_register(2, "Torque Enable") == 1
+
+
+def test_random_faults_never_yield_a_wrong_value(rig_factory: RigFactory) -> None:
+    """Seeded random corruption, truncation, late and stray packets on every servo at once."""
+    rig = rig_factory("XM430-W350", 6, health_period=0.02, probe_period=0.01)
+    for kind in (FaultKind.CORRUPT, FaultKind.TRUNCATE, FaultKind.LATE, FaultKind.STRAY_STATUS):
+        rig.sim.faults.add_random(kind, 0.03, template=SimFault(kind, delay=0.003, count=4))
+    rig.bus.enable_torque()
+    goals = np.linspace(-1.0, 1.0, 6)
+    fresh = 0
+    while rig.clock.now() < 1.0:
+        state = rig.bus.read_state()
+        for i, sid in enumerate(state.ids):
+            if state.fresh[i]:
+                fresh += 1
+                # a reading is as old as its stamp says: the shaft (≤ 6 rad/s) moved since
+                moved = 6.0 * (state.age[i] + 1e-3)
+                assert state.position[i] == pytest.approx(rig.truth(sid), abs=2 * FOUR_K + moved)
+        rig.bus.write_commands(goals)
+    assert fresh > 0.8 * 6 * rig.bus.stats.ticks  # most readings still get through
+    assert rig.bus.stats.corrupt + rig.bus.stats.stray > 0
