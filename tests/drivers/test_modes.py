@@ -1,0 +1,117 @@
+"""Command modes, EEPROM rules and the other protocol paths against the simulated bus."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from motiond.drivers import CommandMode, Fault, ServoBus
+from motiond.sim_backend import Fault as SimFault
+from motiond.sim_backend import FaultKind
+
+from .conftest import Rig, build_rig
+
+FOUR_K = 2 * math.pi / 4096
+
+
+def test_current_based_position_writes_goal_current_and_position() -> None:
+    rig = build_rig("XM430-W350", 2, servo_kwargs={"mode": CommandMode.CURRENT_BASED_POSITION,
+                                                    "current_limit": 2.0})  # fmt: skip
+    assert rig.bus.read_register(1, "Operating Mode") == 5
+    assert rig.bus.read_register(1, "Current Limit") == round(2.0 / 2.69e-3)
+    rig.bus.enable_torque()
+    rig.bus.read_state()
+    rig.bus.write_commands([0.5, -0.5], current=[0.8, math.nan])
+    table = rig.sim.servo(1).table
+    assert table.get("Goal Current") == round(0.8 / 2.69e-3)
+    assert table.get("Goal Position") == 2048 + round(0.5 / FOUR_K)
+    # NaN current → the configured current limit
+    assert rig.sim.servo(2).table.get("Goal Current") == round(2.0 / 2.69e-3)
+
+
+def test_current_mode_takes_only_current() -> None:
+    rig = build_rig("XL330-M288", 1, servo_kwargs={"mode": CommandMode.CURRENT})
+    rig.bus.enable_torque()
+    rig.bus.write_commands([0.0], current=[0.1])
+    assert rig.sim.servo(1).table.get("Goal Current") == 100  # 1 mA units
+
+
+def test_feetech_limits_go_through_the_lock() -> None:
+    rig = build_rig("STS3215", 2, configure=False,
+                    servo_kwargs={"min_position": -1.0, "max_position": 1.5})  # fmt: skip
+    rig.bus.configure()
+    for sid in (1, 2):
+        assert rig.bus.read_register(sid, "Min Position Limit") == 2048 - round(1.0 / FOUR_K)
+        assert rig.bus.read_register(sid, "Max Position Limit") == 2048 + round(1.5 / FOUR_K)
+        assert rig.bus.read_register(sid, "Lock") == 1  # closed again after the EEPROM writes
+
+
+def test_goals_are_clamped_to_the_configured_joint_limits() -> None:
+    rig = build_rig("XL330-M288", 1, servo_kwargs={"min_position": -0.5, "max_position": 0.5})
+    rig.bus.enable_torque()
+    rig.bus.write_commands([2.0])
+    assert rig.sim.servo(1).table.get("Goal Position") == 2048 + round(0.5 / FOUR_K)
+
+
+def test_protocol_1_ax12a_reads_and_writes() -> None:
+    rig = build_rig("AX-12A", 3)
+    rig.bus.enable_torque()
+    state = rig.bus.read_state()
+    assert all(state.fresh)
+    rig.bus.write_commands(state.position + 0.1)
+    step = math.radians(300) / 1024
+    for i, sid in enumerate(rig.bus.ids):
+        goal = int(rig.sim.servo(sid).table.get("Goal Position"))
+        assert goal == 512 + round((state.position[i] + 0.1) / step)
+
+
+def test_feetech_recovery_after_an_overload() -> None:
+    rig = build_rig("STS3215", 2, health_period=10.0)
+    rig.bus.enable_torque()
+    rig.bus.read_state()
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    state = rig.bus.read_state()
+    assert state.faults[1] & Fault.OVERLOAD
+    assert rig.bus.recover(2)
+    state = rig.bus.read_state()
+    assert state.faults[1] == Fault.NONE
+    assert rig.bus.read_register(2, "Torque Enable") == 1
+
+
+def _run(rig: Rig, goals: np.ndarray, errors: list[BaseException]) -> None:
+    try:
+        rig.bus.enable_torque()
+        while rig.clock.now() < 0.6:
+            rig.bus.read_state()
+            rig.bus.write_commands(goals)
+    except BaseException as exc:  # reported by the main thread
+        errors.append(exc)
+
+
+def test_two_families_on_two_buses_in_two_threads() -> None:
+    rigs = [build_rig("STS3215", 3), build_rig("XL330-M288", 3)]
+    goals = np.array([0.4, -0.2, 0.1])
+    errors: list[BaseException] = []
+    threads = [threading.Thread(target=_run, args=(r, goals, errors)) for r in rigs]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    for rig in rigs:
+        state = rig.bus.read_state()
+        assert all(state.fresh)
+        assert state.position == pytest.approx(goals, abs=0.05)
+        for i, sid in enumerate(rig.bus.ids):
+            assert state.position[i] == pytest.approx(rig.truth(sid), abs=2 * FOUR_K)
+
+
+def test_bus_rejects_a_model_of_another_protocol() -> None:
+    from motiond.drivers import BusConfig, ConfigurationError, Protocol, ServoConfig
+
+    with pytest.raises(ConfigurationError, match="speaks feetech"):
+        ServoBus(BusConfig("p", Protocol.DYNAMIXEL_2, (ServoConfig(1, "STS3215"),)))
