@@ -22,7 +22,7 @@ from motiond.controllers.esm import (
     TickResult,
     load_network_text,
 )
-from motiond.controllers.esm.checker import _AnyExplorer, _explore
+from motiond.controllers.esm.explore import AnyExplorer, explore
 
 EXAMPLES = Path(str(resources.files("motiond.controllers.esm") / "examples"))
 
@@ -81,7 +81,7 @@ def test_a_recorded_input_log_replays_to_the_identical_trace() -> None:
 
 def test_every_engine_state_is_a_state_of_the_interleaving_model() -> None:
     network = example("biped_case2")
-    graph = _explore(_AnyExplorer(network), 100_000, None, None)
+    graph = explore(AnyExplorer(network), 100_000, None, None)
     reachable = set(graph.mems)
     for seed in range(5):
         for r in run_with_motions(network, 150, seed):

@@ -1,0 +1,369 @@
+"""Breadth-first exploration of a network's composed state space (for :mod:`.checker`).
+
+Two explorers share one search: :class:`AnyExplorer` fires one enabled step at a time with
+:func:`~.semantics.apply_step` (untimed, inputs whenever acceptable) and :class:`EngineExplorer`
+runs the engine's own tick with at most one environment input per tick.  The search records,
+for every state, its parent and the edge that reached it first, so paths are shortest.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass, field
+from typing import cast
+
+from .commands import Command
+from .engine import (
+    ClientEvent,
+    DriverFault,
+    Engine,
+    Input,
+    MotionFailed,
+    MotionFinished,
+    Rejection,
+    SensorSample,
+)
+from .model import Network, Step
+from .semantics import StepError, apply_step
+from .types import Value, domain, is_finite
+
+__all__ = ["AnyExplorer", "Edge", "EngineExplorer", "Explorer", "Graph", "Trouble", "explore"]
+
+Edge = tuple[int, str, tuple[int, ...]]  # ticks elapsed (0 in any mode), event, fired steps
+AnyState = tuple[tuple[Value, ...], frozenset[str]]  # memory, running motions
+EngineState = tuple[tuple[Value, ...], tuple[int, ...], tuple[Input, ...], frozenset[str]]
+
+
+@dataclass
+class Trouble:
+    kind: str
+    name: str
+    state: int
+    edge: Edge | None
+    mem: tuple[Value, ...] | None
+    message: str = ""
+    where: str = ""
+
+
+@dataclass
+class Graph:
+    keys: list[Hashable] = field(default_factory=list)
+    mems: list[tuple[Value, ...]] = field(default_factory=list)
+    parent: list[int] = field(default_factory=list)
+    via: list[Edge | None] = field(default_factory=list)
+    succ: list[list[tuple[int, Edge]]] = field(default_factory=list)
+    exhaustive: bool = True
+    edges: int = 0
+
+
+class Explorer:
+    def __init__(self, network: Network) -> None:
+        self.net = network
+        self.n = len(network.machines)
+        self.troubles: dict[tuple[str, str], Trouble] = {}
+        self.choices: dict[tuple[int, int], tuple[int, Step, Step]] = {}
+        self.deadlocks: list[int] = []
+        self.seen: set[tuple[int, Value]] = set()
+        self.mid_goal: list[set[int]] = [set() for _ in network.reach]
+        self.by_text: dict[str, Input] = {}
+        self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
+
+    def candidates(self, mem: Sequence[Value]) -> tuple[Step, ...]:
+        key = tuple(mem[: self.n])
+        c = self.cache.get(key)
+        if c is None:
+            c = self.cache[key] = self.net.steps_from(key)
+        return c
+
+    def invariants(self, mem: Sequence[Value], state: int, edge: Edge | None) -> None:
+        for p in self.net.invariants:
+            if p.fn(mem) and ("invariant", p.text) not in self.troubles:
+                self.troubles[("invariant", p.text)] = Trouble(
+                    "invariant",
+                    p.text,
+                    state,
+                    edge,
+                    tuple(mem),
+                    f"invariant violated: never {p.text!r}",
+                    str(p.span),
+                )
+
+    def step_error(self, exc: StepError, state: int, edge: Edge) -> None:
+        key = ("step_error", exc.step.label)
+        if key not in self.troubles:
+            t = exc.step.members[0]
+            self.troubles[key] = Trouble(
+                "step_error",
+                exc.step.label,
+                state,
+                edge,
+                None,
+                f"a step cannot fire: {exc.message}",
+                str(t.span),
+            )
+
+    def final(self, mem: Sequence[Value]) -> bool:
+        return any(mem[m.index] in m.final for m in self.net.machines)
+
+    def initial(self) -> Hashable:
+        raise NotImplementedError
+
+    def memory(self, key: Hashable) -> tuple[Value, ...]:
+        raise NotImplementedError
+
+    def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
+        raise NotImplementedError
+
+
+def _running_after(running: frozenset[str], outs: Sequence[Command]) -> frozenset[str]:
+    for c in outs:
+        if c.name == "motion.play":
+            running = running | {str(c.args[0])}
+        elif c.name == "motion.stop":
+            running = running - {str(c.args[0])} if c.args else frozenset()
+    return running
+
+
+def _motion_of(key: str) -> str | None:
+    if key.startswith(("finished(", "failed(")):
+        return key[key.index("(") + 1 : -1]
+    return None
+
+
+class AnyExplorer(Explorer):
+    """Untimed interleavings: one enabled step at a time, inputs whenever acceptable."""
+
+    def initial(self) -> Hashable:
+        return (self.net.initial_memory, frozenset())
+
+    def memory(self, key: Hashable) -> tuple[Value, ...]:
+        return cast(AnyState, key)[0]
+
+    def _enabled(self, mem: Sequence[Value], running: frozenset[str]) -> list[Step]:
+        out = []
+        for s in self.candidates(mem):
+            if all(g(mem) for g in s.guards):
+                inp = s.input
+                if inp is not None and inp.kind == "fact":
+                    motion = _motion_of(inp.key)
+                    if motion is not None and motion not in running:
+                        continue
+                out.append(s)
+        return out
+
+    def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
+        mem, running = cast(AnyState, key)
+        out: list[tuple[Edge, Hashable]] = []
+        enabled = self._enabled(mem, running)
+        self._record_choices(enabled, state)
+        for s in enabled:
+            inp = s.input
+            values: Sequence[Value | None] = (None,)
+            event = ""
+            r0 = running
+            if inp is not None:
+                if inp.kind == "client_value":
+                    assert inp.type is not None
+                    values = (inp.const,) if inp.const is not None else domain(inp.type)
+                elif inp.kind == "client":
+                    event = f"client event {inp.key}"
+                else:
+                    event = inp.key
+                    motion = _motion_of(inp.key)
+                    if motion is not None:
+                        r0 = running - {motion}
+            for v in values:
+                ev = f"client event {inp.key} = {v}" if v is not None and inp else event
+                edge: Edge = (0, ev, (s.id,))
+                m2 = list(mem)
+                try:
+                    outs = apply_step(s, m2, v)
+                except StepError as exc:
+                    self.step_error(exc, state, edge)
+                    continue
+                self.invariants(m2, state, edge)
+                out.append((edge, (tuple(m2), _running_after(r0, outs))))
+        stepped = bool(out)
+        for sensor in self.net.sensors:
+            if not is_finite(sensor.type):
+                continue
+            for v in domain(sensor.type):
+                if v == mem[sensor.slot]:
+                    continue
+                m2 = list(mem)
+                m2[sensor.slot] = v
+                if not stepped and self._enabled(m2, running):
+                    stepped = True
+                self.invariants(m2, state, (0, f"sensor {sensor.name} = {v}", ()))
+                out.append(((0, f"sensor {sensor.name} = {v}", ()), (tuple(m2), running)))
+        if not stepped and not self.final(mem):
+            self.deadlocks.append(state)
+        return out
+
+    def _record_choices(self, enabled: list[Step], state: int) -> None:
+        plain = [s for s in enabled if s.input is None]
+        for i, a in enumerate(plain):
+            for b in plain[i + 1 :]:
+                for ta in a.members:
+                    tb = next((t for t in b.members if t.machine == ta.machine), None)
+                    if tb is not None and tb.id != ta.id:
+                        pair = (min(ta.id, tb.id), max(ta.id, tb.id))
+                        if pair not in self.choices:
+                            self.choices[pair] = (state, a, b)
+
+
+class EngineExplorer(Explorer):
+    """Exact ticks: the engine's own step, one environment input (or none) per tick."""
+
+    def __init__(self, network: Network) -> None:
+        super().__init__(network)
+        self.engine = Engine(network)
+        self.client_choices: list[Input] = []
+        for label, ctype in network.client_events.items():
+            if ctype is None:
+                self.client_choices.append(ClientEvent(label))
+            else:
+                self.client_choices += [ClientEvent(label, v) for v in domain(ctype)]
+        self.fault_choices: list[DriverFault] = []
+        for key in sorted(network.fact_keys):
+            if key == "fault":
+                self.fault_choices.append(DriverFault("<any joint>", ""))
+            elif key.startswith("fault("):
+                args = key[6:-1].split(",")
+                self.fault_choices.append(DriverFault(args[0], args[1] if len(args) > 1 else ""))
+
+    def initial(self) -> Hashable:
+        e = self.engine
+        return (self.net.initial_memory, tuple(e._counters), (), frozenset())
+
+    def memory(self, key: Hashable) -> tuple[Value, ...]:
+        return cast(AnyState, key)[0]
+
+    def _inputs(
+        self, mem: Sequence[Value], facts: tuple[Input, ...], running: frozenset[str]
+    ) -> list[Input | None]:
+        out: list[Input | None] = [None, *self.client_choices]
+        for m in sorted(running):
+            if f"finished({m})" in self.net.fact_keys:
+                out.append(MotionFinished(m))
+            if f"failed({m})" in self.net.fact_keys:
+                out.append(MotionFailed(m))
+        out += [f for f in self.fault_choices if f not in facts]
+        for sensor in self.net.sensors:
+            if is_finite(sensor.type):
+                out += [
+                    SensorSample(sensor.name, v)
+                    for v in domain(sensor.type)
+                    if v != mem[sensor.slot]
+                ]
+        return out
+
+    def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
+        mem, counters, facts, running = cast(EngineState, key)
+        e = self.engine
+        out: list[tuple[Edge, Hashable]] = []
+        alive = False
+        choices = self._inputs(mem, facts, running)
+        for choice in choices:
+            e._restore(mem, counters, facts)
+            skipped = 0
+            if len(choices) == 1:
+                idle = e.idle_ticks()
+                if idle:
+                    e.skip(idle)
+                    skipped = idle
+            event = "" if choice is None else _describe_input(choice)
+            if choice is not None:
+                self.by_text[event] = choice
+            fired_so_far: list[int] = []
+
+            def on_fire(
+                s: Step,
+                m: list[Value],
+                _f: list[int] = fired_so_far,
+                _ev: str = event,
+                _sk: int = skipped,
+            ) -> None:
+                _f.append(s.id)
+                self.seen.update(s.targets)
+                self.invariants(m, state, (_sk + 1, _ev, tuple(_f)))
+                for k, p in enumerate(self.net.reach):
+                    if p.fn(m):
+                        self.mid_goal[k].add(state)
+
+            outs: list[Command] = []
+            rejected: list[Rejection] = []
+            errors: list[str] = []
+            fired = e._advance(() if choice is None else (choice,), outs, rejected, errors, on_fire)
+            edge: Edge = (skipped + 1, event, tuple(fired))
+            if errors:
+                self.troubles.setdefault(
+                    ("step_error", errors[0]),
+                    Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
+                )
+            r2 = running
+            if isinstance(choice, (MotionFinished, MotionFailed)):
+                r2 = r2 - {choice.motion}
+            r2 = _running_after(r2, outs)
+            new = (tuple(e._mem), tuple(e._counters), tuple(i for _, i in e._facts), r2)
+            self.invariants(new[0], state, edge)
+            if new == key and not fired:
+                continue
+            alive = True
+            out.append((edge, new))
+        if not alive and not self.final(mem):
+            self.deadlocks.append(state)
+        return out
+
+
+def _describe_input(i: Input) -> str:
+    if isinstance(i, ClientEvent):
+        return f"client event {i.label}" + ("" if i.value is None else f" = {i.value}")
+    if isinstance(i, MotionFinished):
+        return f"finished({i.motion})"
+    if isinstance(i, MotionFailed):
+        return f"failed({i.motion})"
+    if isinstance(i, DriverFault):
+        return f"fault({i.joint}{',' + i.kind if i.kind else ''})"
+    return f"sensor {i.name} = {i.value}"
+
+
+def explore(
+    ex: Explorer, budget: int, clock: Callable[[], float] | None, max_seconds: float | None
+) -> Graph:
+    g = Graph()
+    root = ex.initial()
+    index: dict[Hashable, int] = {root: 0}
+    g.keys.append(root)
+    g.mems.append(ex.memory(root))
+    g.parent.append(-1)
+    g.via.append(None)
+    ex.invariants(g.mems[0], 0, None)
+    deadline = None if clock is None or max_seconds is None else clock() + max_seconds
+    i = 0
+    while i < len(g.keys):
+        if deadline is not None and clock is not None and i % 256 == 0 and clock() > deadline:
+            g.exhaustive = False
+            break
+        lst: list[tuple[int, Edge]] = []
+        for edge, key in ex.successors(g.keys[i], i):
+            j = index.get(key)
+            if j is None:
+                if len(g.keys) >= budget:
+                    g.exhaustive = False
+                    continue
+                j = len(g.keys)
+                index[key] = j
+                g.keys.append(key)
+                g.mems.append(ex.memory(key))
+                g.parent.append(i)
+                g.via.append(edge)
+            lst.append((j, edge))
+        g.edges += len(lst)
+        g.succ.append(lst)
+        i += 1
+        if not g.exhaustive and deadline is None:
+            continue
+    while len(g.succ) < len(g.keys):
+        g.succ.append([])
+    return g

@@ -1,0 +1,350 @@
+"""Reading one machine's transitions: the one-line and long forms, typed and compiled.
+
+Used by :mod:`.loader`; every error is a ConfigError naming the transition's line, the text as
+written and the offending name.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..config_source import ConfigDocument, ConfigError, KeyPath, parse_quantity
+from .commands import COMMANDS
+from .compose import ParsedTransition
+from .expr import ExprProblem, SymbolType, Typed, check_expression, did_you_mean, require_type
+from .model import CommandOp, Machine, Transition, Write
+from .scopes import MachineScope
+from .syntax import (
+    Call,
+    FactTrigger,
+    LabelTrigger,
+    Lit,
+    Name,
+    Receive,
+    Send,
+    SyntaxProblem,
+    TransitionSyntax,
+    parse_expression,
+    parse_ops,
+    parse_transition_line,
+    parse_trigger,
+)
+from .types import BOOL, EnumType, Type, Value
+
+__all__ = ["MachineSpec", "TransitionReader", "check_keys"]
+
+_LONG_KEYS = ("from", "to", "on", "when", "after", "priority", "do")
+
+
+def check_keys(
+    doc: ConfigDocument, path: KeyPath, data: Any, allowed: tuple[str, ...], what: str
+) -> dict[str, Any]:
+    if not isinstance(data, dict):
+        raise doc.error(path, f"{what} must be a mapping (got {type(data).__name__})")
+    for key in data:
+        if key not in allowed:
+            hint = did_you_mean(str(key), allowed)
+            raise doc.error(
+                (*path, key), f"unknown key {key!r} in {what}{hint} (allowed: {', '.join(allowed)})"
+            )
+    return data
+
+
+@dataclass
+class MachineSpec:
+    """A machine as declared (a copy made with ``like:`` carries its template's body)."""
+
+    name: str
+    path: KeyPath  # where the machine is declared
+    body_path: KeyPath  # where its states/vars/transitions were written (a template's)
+    data: dict[str, Any]
+    template: str | None
+    rename: dict[str, str] = field(default_factory=dict)
+
+    def where(self, key: str) -> KeyPath:
+        return (
+            self.path
+            if (self.template and key not in ("initial", "final")) or (key in ("like", "rename"))
+            else self.body_path
+        )
+
+    def note(self) -> str:
+        return f" (in {self.name}, copied from {self.template})" if self.template else ""
+
+
+class TransitionReader:
+    """Turns a machine's ``transitions:`` into :class:`~.compose.ParsedTransition` values.
+
+    The loader provides the attributes below.
+    """
+
+    doc: ConfigDocument
+    rate: float | None
+    client: dict[str, Type | None]
+    symbols: set[str]
+    motions_played: set[str]
+
+    def err(self, path: KeyPath, problem: str) -> ConfigError:
+        """A ConfigError at ``path``."""
+        return self.doc.error(path, problem)
+
+    def _transitions(
+        self, spec: MachineSpec, machine: Machine, scope: MachineScope, first_id: int
+    ) -> list[ParsedTransition]:
+        raw = spec.data.get("transitions", []) or []
+        path = (*spec.body_path, "transitions")
+        if not isinstance(raw, list):
+            raise self.err(path, f"{spec.name}: transitions must be a list")
+        out: list[ParsedTransition] = []
+        for i, item in enumerate(raw):
+            tpath = (*path, i)
+            syntax, text = self._syntax(spec, tpath, item)
+            out.append(
+                self._transition(spec, machine, scope, tpath, syntax, text, first_id + len(out))
+            )
+        return out
+
+    def _syntax(self, spec: MachineSpec, path: KeyPath, item: Any) -> tuple[TransitionSyntax, str]:
+        where = f"{spec.name}{spec.note()}"
+        if isinstance(item, str):
+            try:
+                return parse_transition_line(item), item
+            except SyntaxProblem as exc:
+                raise self.err(
+                    path, f"{where}: in {item!r}: {exc.message} (column {exc.column})"
+                ) from None
+        if isinstance(item, dict) and True in item:  # YAML 1.1 reads a bare `on:` as true
+            item = {("on" if k is True else k): v for k, v in item.items()}
+        body = check_keys(self.doc, path, item, _LONG_KEYS, "a transition")
+        for key in ("from", "to"):
+            if key not in body:
+                raise self.err(
+                    path,
+                    f"{where}: a transition needs {key}: (or write it as one line, 'S -> T: ...')",
+                )
+        field_text = ""
+        try:
+            field_text = "on"
+            trigger = parse_trigger(str(body["on"])) if "on" in body else None
+            field_text = "when"
+            guard = parse_expression(str(body["when"])) if "when" in body else None
+            field_text = "do"
+            do = body.get("do", [])
+            do_items = [do] if isinstance(do, str) else list(do or [])
+            ops = [op for d in do_items for op in parse_ops(str(d))]
+        except SyntaxProblem as exc:
+            raise self.err(
+                (*path, field_text), f"{where}: {exc.message} (column {exc.column})"
+            ) from None
+        after = body.get("after")
+        priority = body.get("priority", 0)
+        if isinstance(priority, bool) or not isinstance(priority, int):
+            raise self.err((*path, "priority"), f"{where}: priority must be an integer")
+        text = f"{body['from']} -> {body['to']}"
+        for key in ("on", "when", "after", "priority"):
+            if key in body:
+                text += f" {key} {body[key]}"
+        if do_items:
+            text += ": " + ", ".join(str(d) for d in do_items)
+        syntax = TransitionSyntax(
+            str(body["from"]),
+            str(body["to"]),
+            trigger,
+            guard,
+            None if after is None else str(after),
+            priority,
+            tuple(ops),
+        )
+        return syntax, text
+
+    def _transition(
+        self,
+        spec: MachineSpec,
+        machine: Machine,
+        scope: MachineScope,
+        path: KeyPath,
+        syn: TransitionSyntax,
+        text: str,
+        tid: int,
+    ) -> ParsedTransition:
+        where = f"{spec.name}{spec.note()}: in {text!r}"
+
+        def problem(msg: str) -> ConfigError:
+            return self.err(path, f"{where}: {msg}")
+
+        for state in (syn.source, syn.target):
+            if state not in machine.states:
+                raise problem(
+                    f"unknown state {state!r}{did_you_mean(state, machine.states)} "
+                    f"({spec.name}'s states: {', '.join(machine.states)})"
+                )
+        event: str | None = None
+        fact: str | None = None
+        motion_refs: list[str] = []
+        if isinstance(syn.trigger, LabelTrigger):
+            label = syn.trigger.label
+            if label in self.client and self.client[label] is not None:
+                raise problem(
+                    f"client event {label!r} carries a value: receive it with "
+                    f"'{label}?var' among the operations"
+                )
+            event = label
+        elif isinstance(syn.trigger, FactTrigger):
+            kind, args = syn.trigger.kind, syn.trigger.args
+            event = fact = f"{kind}({','.join(args)})" if args else kind
+            if kind in ("finished", "failed"):
+                motion_refs.append(args[0])
+        guard: Typed | None = None
+        try:
+            if syn.guard is not None:
+                guard = require_type(check_expression(syn.guard, scope), BOOL, "a guard", 1, scope)
+                if guard.reads_float:
+                    raise ExprProblem(
+                        "a guard reads a float, an unbounded type the checker "
+                        "cannot explore; use a bool, an enumeration or a bounded "
+                        "int (e.g. a sensor 'battery_low: bool')",
+                        syn.guard.col,
+                    )
+            writes: list[Write] = []
+            sends: list[tuple[str, Any, Type, Value | None]] = []
+            receives: list[tuple[str, int | None, Value | None]] = []
+            commands: list[CommandOp] = []
+            for op in syn.ops:
+                if isinstance(op, Send):
+                    typed = check_expression(op.message, scope)
+                    if isinstance(typed.type, SymbolType):
+                        name = typed.type.name
+                        mtype: Type = EnumType((name,))
+                        self.symbols.add(name)
+                    else:
+                        mtype = typed.type
+                    sends.append((op.channel, typed.fn, mtype, typed.const))
+                elif isinstance(op, Receive):
+                    receives.append(self._receive(op, scope, problem))
+                elif isinstance(op, Call):
+                    commands.append(self._command(op, scope, problem, motion_refs))
+                else:
+                    var = scope.vars.get(op.var)
+                    if var is None:
+                        raise ExprProblem(
+                            f"unknown variable {op.var!r}{did_you_mean(op.var, list(scope.vars))}",
+                            op.col,
+                            op.var,
+                        )
+                    if any(w.slot == var.slot for w in writes):
+                        raise ExprProblem(f"{op.var!r} is assigned twice", op.col, op.var)
+                    typed = require_type(
+                        check_expression(op.value, scope),
+                        var.type,
+                        f"{var.qualified}",
+                        op.col,
+                        scope,
+                    )
+                    writes.append(Write(var.slot, typed.fn, var.type, var.qualified))
+        except ExprProblem as exc:
+            raise problem(f"{exc.message} (column {exc.column})") from None
+        ticks = 0
+        after_s: float | None = None
+        if syn.after is not None:
+            try:
+                after_s = parse_quantity(syn.after, "time", where="after")
+            except ValueError as exc:
+                raise problem(str(exc)) from None
+            if after_s <= 0:
+                raise problem("after: must be a positive duration")
+            if self.rate is None:
+                raise problem(
+                    "after: needs the control rate to count ticks; set 'rate: 100 Hz' "
+                    "in the behaviour (or load it with rate_hz)"
+                )
+            ticks = max(1, math.ceil(after_s * self.rate - 1e-9))
+        transition = Transition(
+            id=tid,
+            machine=machine.index,
+            machine_name=machine.name,
+            source=syn.source,
+            target=syn.target,
+            text=text,
+            span=self.doc.where(path),
+            event=event,
+            guard=None if guard is None else guard.fn,
+            guard_text="" if syn.guard is None else _guard_text(text),
+            timer_ticks=ticks,
+            after=after_s,
+            priority=syn.priority,
+            writes=tuple(writes),
+            sends=tuple(sends),
+            receives=tuple(receives),
+            commands=tuple(commands),
+        )
+        return ParsedTransition(transition, path, fact, tuple(motion_refs), where)
+
+    def _receive(
+        self, op: Receive, scope: MachineScope, problem: Any
+    ) -> tuple[str, int | None, Value | None]:
+        target = op.target
+        if isinstance(target, Name) and len(target.parts) == 1:
+            word = target.parts[0]
+            var = scope.vars.get(word)
+            if var is not None:
+                return op.channel, var.slot, None
+            if word == "state" or word in scope.sensors:
+                raise ExprProblem(
+                    f"cannot receive into {word!r}: receive into a variable of "
+                    "this machine, or match a constant",
+                    op.col,
+                    word,
+                )
+            self.symbols.add(word)
+            return op.channel, None, word
+        if isinstance(target, Lit):
+            return op.channel, None, target.value
+        raise ExprProblem(
+            "a receive takes a variable of this machine or a constant (c?y, c?S, c?3)", op.col
+        )
+
+    def _command(
+        self, op: Call, scope: MachineScope, problem: Any, motion_refs: list[str]
+    ) -> CommandOp:
+        sig = COMMANDS.get(op.name)
+        if sig is None:
+            raise ExprProblem(
+                f"unknown command {op.name!r}{did_you_mean(op.name, list(COMMANDS))}"
+                f" (commands: {', '.join(COMMANDS)})",
+                op.col,
+                op.name,
+            )
+        n = len(op.args)
+        if n < sig.min_args or (sig.max_args is not None and n > sig.max_args):
+            want = (
+                f"{sig.min_args}"
+                if sig.max_args == sig.min_args
+                else f"{sig.min_args} to {sig.max_args}"
+                if sig.max_args is not None
+                else f"at least {sig.min_args}"
+            )
+            raise ExprProblem(f"{op.name} takes {want} argument(s), got {n}", op.col, op.name)
+        fns = []
+        for arg in op.args:
+            typed = check_expression(arg, scope)
+            if op.name == "motion.play":
+                if typed.const is not None:
+                    self.motions_played.add(str(typed.const))
+                elif isinstance(typed.type, EnumType):
+                    self.motions_played.update(typed.type.values)
+                else:
+                    raise ExprProblem(
+                        "motion.play takes a motion's name (or an enumeration variable of names)",
+                        op.col,
+                        op.name,
+                    )
+            fns.append(typed.fn)
+        return CommandOp(op.name, tuple(fns))
+
+
+def _guard_text(text: str) -> str:
+    match = re.search(r"\bwhen\s+(.*?)(?:\s+(?:after|priority|on)\b|:|$)", text)
+    return match.group(1).strip() if match else ""
