@@ -134,3 +134,25 @@ def test_bus_config_rejects_duplicates_and_bad_watchdog() -> None:
         _bus(s, s)
     with pytest.raises(ConfigurationError, match="watchdog_period"):
         _bus(s, watchdog_period=5.0)
+
+
+def test_motiond_scan_command_on_a_simulated_bus(capsys: pytest.CaptureFixture[str]) -> None:
+    from motiond.daemon.cli import main
+
+    code = main(["scan", "--port", "sim", "--sim", "xl330_m288:1,2", "--sim", "sts3215:7",
+                 "--baud", "1000000", "--ids", "0-9"])  # fmt: skip
+    out = capsys.readouterr().out.splitlines()
+    assert code == 0
+    assert out[0].split("\t") == ["id", "protocol", "baud", "model", "model_number", "firmware"]
+    rows = {tuple(line.split("\t")[:4]) for line in out[1:]}
+    assert rows == {("1", "dynamixel2", "1000000", "XL330-M288"),
+                    ("2", "dynamixel2", "1000000", "XL330-M288"),
+                    ("7", "feetech", "1000000", "STS3215")}  # fmt: skip
+
+
+def test_motiond_doctor_command_exit_code(capsys: pytest.CaptureFixture[str]) -> None:
+    from motiond.daemon.cli import main
+
+    assert main(["doctor", "--port", "sim", "--sim", "xl330_m288:1", "--ids", "0-3"]) == 0
+    assert "ID 1: XL330-M288" in capsys.readouterr().out
+    assert main(["doctor", "--port", "sim", "--sim", "xl330_m288:1", "--ids", "2-3"]) == 1
