@@ -306,6 +306,13 @@ class _Loader(TransitionReader):
             isinstance(k, str) and isinstance(v, str) for k, v in rename.items()
         ):
             raise self.err((*path, "rename"), "rename: maps old names to new names")
+        words = set(re.findall(r"[A-Za-z_][A-Za-z0-9_]*", repr(source)))
+        for old in rename:
+            if old not in words:
+                hint = did_you_mean(old, sorted(words))
+                raise self.err(
+                    (*path, "rename", old), f"rename: {old!r} appears nowhere in {template!r}{hint}"
+                )
         data = _rename_data(dict(source), rename)
         for key in ("initial", "final"):
             if key in body:

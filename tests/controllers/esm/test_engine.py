@@ -276,3 +276,37 @@ def test_biped_case2_keeps_a_leg_on_the_ground_for_any_input_sequence(events: li
             inputs.append(MotionFinished(f"step_{e}"))
         s = engine.step(inputs).snapshot.states
         assert not (s["leg_left"] == "T" and s["leg_right"] == "T")
+
+
+def test_biped_case2_stops_when_the_trunk_stops_and_resumes_after() -> None:
+    network = example("biped_case2")
+    engine = Engine(network)
+    running: dict[str, int] = {}  # motion -> tick it finishes (a stand-in local controller)
+    lifts: list[int] = []
+
+    def tick(inputs: list[Input]) -> None:
+        now = engine.tick + 1
+        done = [m for m, t in running.items() if t == now]
+        for m in done:
+            del running[m]
+        result = engine.step(inputs + [MotionFinished(m) for m in done])
+        for cmd in result.outputs:
+            running[str(cmd.args[0])] = now + 3
+            lifts.append(now)
+
+    tick([ClientEvent("walk")])
+    for _ in range(30):
+        tick([])
+    assert len(lifts) >= 8  # walking: a lift every few ticks
+    tick([ClientEvent("stop")])
+    stopped_at = engine.tick
+    for _ in range(40):
+        tick([])
+    # at most the step in flight finishes; no new lift after the stop was seen
+    assert all(t <= stopped_at for t in lifts)
+    states = engine.snapshot().states
+    assert (states["leg_left"], states["leg_right"]) == ("S", "S")  # no leg left in the air
+    tick([ClientEvent("walk")])
+    for _ in range(10):
+        tick([])
+    assert any(t > stopped_at + 40 for t in lifts)  # and it resumes

@@ -281,6 +281,22 @@ def test_after_is_converted_to_ticks_with_ceil() -> None:
             6,
             ["'hpo' is no client event", "did you mean 'hop'", "fires by itself"],
         ),
+        (  # a rename of a name the template does not have
+            """
+            machines:
+              left:
+                states: [S, T]
+                transitions: ["S -> T: c_left?lift"]
+              right:
+                like: left
+                rename: {c_lfet: c_right}
+              ctrl:
+                states: [A]
+                transitions: ["A -> A: c_left!lift"]
+            """,
+            9,
+            ["'c_lfet' appears nowhere in 'left'", "did you mean 'c_left'"],
+        ),
         (  # unknown key
             """
             machines:
