@@ -294,7 +294,7 @@ def test_after_is_converted_to_ticks_with_ceil() -> None:
                 states: [A]
                 transitions: ["A -> A: c_left!lift"]
             """,
-            9,
+            8,
             ["'c_lfet' appears nowhere in 'left'", "did you mean 'c_left'"],
         ),
         (  # unknown key
