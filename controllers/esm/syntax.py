@@ -17,12 +17,30 @@ Two things are written as text in a behaviour config:
   ``var := expr`` (assignment; all assignments of a transition are simultaneous) or
   ``ns.verb(args)`` (a command to the environment, e.g. ``torque.off()``).
 
-The parser builds a small syntax tree; :mod:`motiond.controllers.esm.expr` type-checks it.
+The parser builds the syntax tree of :mod:`.tree`; :mod:`.expr` type-checks it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from .tree import (
+    Assign,
+    Binary,
+    Call,
+    Expr,
+    FactTrigger,
+    InSet,
+    LabelTrigger,
+    Lit,
+    Name,
+    Op,
+    Receive,
+    Send,
+    TransitionSyntax,
+    Trigger,
+    Unary,
+)
 
 __all__ = [
     "Assign",
@@ -130,134 +148,6 @@ def tokenize(text: str) -> list[Token]:
             raise SyntaxProblem(f"unexpected character {ch!r}", col)
     tokens.append(Token("END", "", n + 1))
     return tokens
-
-
-# ---------------------------------------------------------------- syntax tree
-
-
-@dataclass(frozen=True)
-class Lit:
-    """A literal: a number or ``true``/``false``."""
-
-    value: bool | int | float
-    col: int
-
-
-@dataclass(frozen=True)
-class Name:
-    """A name (``y_left``, ``S``) or a dotted name (``controller.y_left``)."""
-
-    parts: tuple[str, ...]
-    col: int
-
-    @property
-    def text(self) -> str:
-        """The name as written."""
-        return ".".join(self.parts)
-
-
-@dataclass(frozen=True)
-class Unary:
-    """``not e`` or ``-e``."""
-
-    op: str
-    operand: Expr
-    col: int
-
-
-@dataclass(frozen=True)
-class Binary:
-    """``l op r`` for and/or, comparisons and arithmetic."""
-
-    op: str
-    left: Expr
-    right: Expr
-    col: int
-
-
-@dataclass(frozen=True)
-class InSet:
-    """``e in {a, b}`` (or ``not in``)."""
-
-    operand: Expr
-    items: tuple[Expr, ...]
-    negated: bool
-    col: int
-
-
-Expr = Lit | Name | Unary | Binary | InSet
-
-
-@dataclass(frozen=True)
-class Send:
-    """``channel!message``."""
-
-    channel: str
-    message: Expr
-    col: int
-
-
-@dataclass(frozen=True)
-class Receive:
-    """``channel?target``: a variable (distributed assignment) or a constant (match)."""
-
-    channel: str
-    target: Expr
-    col: int
-
-
-@dataclass(frozen=True)
-class Assign:
-    """``var := expr``."""
-
-    var: str
-    value: Expr
-    col: int
-
-
-@dataclass(frozen=True)
-class Call:
-    """``ns.verb(args)``: a command to the environment."""
-
-    name: str
-    args: tuple[Expr, ...]
-    col: int
-
-
-Op = Send | Receive | Assign | Call
-
-
-@dataclass(frozen=True)
-class LabelTrigger:
-    """``on label``: a local event, an event shared between machines, or a client event."""
-
-    label: str
-    col: int
-
-
-@dataclass(frozen=True)
-class FactTrigger:
-    """``on finished(m)``, ``on failed(m)``, ``on fault``, ``on fault(joint[, kind])``."""
-
-    kind: str
-    args: tuple[str, ...]
-    col: int
-
-
-Trigger = LabelTrigger | FactTrigger
-
-
-@dataclass(frozen=True)
-class TransitionSyntax:
-    """One transition as written (the one-line and the long form parse to this)."""
-
-    source: str
-    target: str
-    trigger: Trigger | None
-    guard: Expr | None
-    after: str | None
-    priority: int
-    ops: tuple[Op, ...]
 
 
 # ---------------------------------------------------------------- parser
