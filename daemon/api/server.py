@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ipaddress
 import os
-import re
 import socket
 import stat
 import threading
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -27,6 +24,7 @@ from starlette.types import ASGIApp
 
 from motiond.daemon.api.app import create_app
 from motiond.daemon.api.auth import MIN_TOKEN_LENGTH, BearerTokenMiddleware
+from motiond.daemon.api.paths import default_socket_path, is_loopback
 from motiond.daemon.service import RigService
 
 __all__ = ["ApiConfigError", "ApiServer", "ApiSettings", "default_socket_path", "is_loopback"]
@@ -36,29 +34,6 @@ _MAX_UDS_PATH = 107  # bytes: sun_path is 108 with the terminating NUL
 
 class ApiConfigError(ValueError):
     """The API cannot listen as configured (the message says why and what to do)."""
-
-
-def default_socket_path(rig: str, env: Mapping[str, str] | None = None) -> Path:
-    """Where the API of rig ``rig`` listens by default.
-
-    ``$XDG_RUNTIME_DIR/motiond/<rig>.sock`` when the variable is set (a user session), else
-    ``/run/motiond/<rig>.sock`` (a system service with ``RuntimeDirectory=motiond``).
-    """
-    environ = os.environ if env is None else env
-    name = re.sub(r"[^A-Za-z0-9._-]", "_", rig) or "motiond"
-    runtime = environ.get("XDG_RUNTIME_DIR", "")
-    base = Path(runtime) if runtime.startswith("/") else Path("/run")
-    return base / "motiond" / f"{name}.sock"
-
-
-def is_loopback(host: str) -> bool:
-    """Whether ``host`` is a loopback address (``127.0.0.0/8``, ``::1``, ``localhost``)."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,584 @@
+"""A small Python client for a running motiond (HTTP over its Unix socket, WebSocket streams).
+
+Example::
+
+    from motiond.daemon.client import Client, CommandRejected
+
+    with Client() as rig:                       # the one daemon running on this machine
+        rig.goto({"shoulder": 0.4}, duration=1.0)
+        try:
+            rig.event("nod")
+        except CommandRejected as exc:
+            print("not now:", exc.reason)
+        with rig.telemetry(rate=20) as stream:
+            for snapshot in stream:
+                print(snapshot["tick"], snapshot["joints"]["shoulder"]["position"])
+
+Every error the daemon answers becomes a typed exception carrying its ``reason`` (and the request
+``field`` at fault); a daemon that is not there raises :class:`DaemonNotRunning`, naming the
+socket or URL that was tried and how to start one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Generic, Literal, TypeVar
+from urllib.parse import urlencode, urlsplit
+
+import httpcore
+import httpx
+from httpcore._backends.sync import SyncStream
+from websockets.exceptions import ConnectionClosed, InvalidStatus, WebSocketException
+from websockets.sync.client import ClientConnection, connect, unix_connect
+
+from motiond.daemon.api.paths import default_socket_path, runtime_dirs
+from motiond.daemon.service import CommandOutcome, EventLogEntry
+
+__all__ = [
+    "ApiError",
+    "Client",
+    "ClientError",
+    "CommandRejected",
+    "DaemonNotRunning",
+    "InvalidRequest",
+    "LoopTimeout",
+    "NoAnswer",
+    "NotFound",
+    "Stream",
+    "StreamClosed",
+    "Unauthorized",
+    "Unavailable",
+    "find_socket",
+]
+
+T = TypeVar("T")
+
+START_HINT = (
+    "start it with `motiond --config <rig>.yaml` (add --sim to run on the simulated bus), or "
+    "point at a running one with --socket PATH, --url URL or $MOTIOND_SOCKET"
+)
+
+
+# --- errors -----------------------------------------------------------------------------------
+
+
+class ClientError(Exception):
+    """Base of every error this client raises."""
+
+
+class DaemonNotRunning(ClientError):
+    """No motiond answers where the client looked.
+
+    Attributes:
+        target: the socket path or URL that was tried (or the folders searched).
+        cause: what the operating system said.
+    """
+
+    def __init__(self, target: str, cause: str) -> None:
+        self.target = target
+        self.cause = cause
+        super().__init__(f"no motiond is answering on {target} ({cause}); {START_HINT}")
+
+
+class NoAnswer(ClientError):
+    """The daemon accepted the connection but did not answer in time."""
+
+
+class ApiError(ClientError):
+    """The daemon answered with an error.
+
+    Attributes:
+        status: HTTP status code.
+        error: the daemon's error code (``invalid_request``, ``rejected``, …).
+        field: the request field at fault, or ``""``.
+        reason: what is wrong and what to do, as the daemon said it.
+        tick: the loop tick that decided (for rejections), or None.
+    """
+
+    def __init__(
+        self, status: int, error: str, reason: str, field: str = "", tick: int | None = None
+    ) -> None:
+        self.status = status
+        self.error = error
+        self.field = field
+        self.reason = reason
+        self.tick = tick
+        super().__init__(f"{field}: {reason}" if field else reason)
+
+
+class InvalidRequest(ApiError):
+    """The request was malformed or unsafe (400/422); nothing changed."""
+
+
+class CommandRejected(ApiError):
+    """The control loop refused the command in its present state (409); nothing changed."""
+
+
+class LoopTimeout(ApiError):
+    """The loop did not decide in time (504); the command may still take effect."""
+
+
+class Unauthorized(ApiError):
+    """The bearer token is missing or wrong (401)."""
+
+
+class NotFound(ApiError):
+    """No such endpoint or method (404/405): a client newer than the daemon?"""
+
+
+class Unavailable(ApiError):
+    """The control loop is not taking commands (503)."""
+
+
+class StreamClosed(ClientError):
+    """The daemon closed a stream (code 1012: it is stopping).
+
+    Attributes:
+        code: WebSocket close code, or None if the connection just dropped.
+        reason: the close reason.
+    """
+
+    def __init__(self, code: int | None, reason: str) -> None:
+        self.code = code
+        self.reason = reason
+        super().__init__(f"the daemon closed the stream ({code}{': ' + reason if reason else ''})")
+
+
+_BY_STATUS: dict[int, type[ApiError]] = {
+    400: InvalidRequest,
+    401: Unauthorized,
+    404: NotFound,
+    405: NotFound,
+    409: CommandRejected,
+    422: InvalidRequest,
+    503: Unavailable,
+    504: LoopTimeout,
+}
+
+
+def _error(status: int, body: Any) -> ApiError:
+    if not isinstance(body, Mapping):
+        body = {"error": "http_error", "reason": str(body)[:500] or f"HTTP {status}"}
+    cls = _BY_STATUS.get(status, ApiError)
+    tick = body.get("tick")
+    return cls(
+        status,
+        str(body.get("error", "http_error")),
+        str(body.get("reason", f"HTTP {status}")),
+        str(body.get("field", "")),
+        tick if isinstance(tick, int) else None,
+    )
+
+
+class _ClosingBackend(httpcore.SyncBackend):
+    """httpcore 1.0's Unix-socket connect leaks the socket when the connect fails (no daemon):
+    this one closes it."""
+
+    def connect_unix_socket(
+        self,
+        path: str,
+        timeout: float | None = None,
+        socket_options: Iterable[Any] | None = None,
+    ) -> httpcore.NetworkStream:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            for option in socket_options or ():
+                sock.setsockopt(*option)
+            sock.settimeout(timeout)
+            sock.connect(path)
+        except TimeoutError as exc:
+            sock.close()
+            raise httpcore.ConnectTimeout(exc) from exc
+        except OSError as exc:
+            sock.close()
+            raise httpcore.ConnectError(exc) from exc
+        return SyncStream(sock)
+
+
+# --- finding the daemon -----------------------------------------------------------------------
+
+
+def find_socket(rig: str | None = None, env: Mapping[str, str] | None = None) -> Path:
+    """The socket of the daemon to talk to.
+
+    ``$MOTIOND_SOCKET`` if set; else the default socket of ``rig``; else the only ``*.sock`` in
+    the runtime folders (``$XDG_RUNTIME_DIR/motiond``, ``/run/motiond``).
+
+    Raises:
+        DaemonNotRunning: no socket was found (naming the folders searched).
+        ClientError: several daemons run and none was chosen.
+    """
+    environ = os.environ if env is None else env
+    if environ.get("MOTIOND_SOCKET"):
+        return Path(environ["MOTIOND_SOCKET"])
+    if rig is not None:
+        return default_socket_path(rig, environ)
+    dirs = runtime_dirs(environ)
+    found = sorted({p for d in dirs if d.is_dir() for p in d.glob("*.sock")})
+    if len(found) == 1:
+        return found[0]
+    if not found:
+        where = " or ".join(f"{d}/*.sock" for d in dirs)
+        raise DaemonNotRunning(where, "no socket there")
+    names = ", ".join(str(p) for p in found)
+    raise ClientError(f"several motiond sockets were found ({names}); choose one with --socket")
+
+
+# --- streams ----------------------------------------------------------------------------------
+
+
+class Stream(Generic[T]):
+    """Messages of one WebSocket stream; iterate, or :meth:`receive` with a timeout.
+
+    Iteration ends when the daemon closes the stream. Use as a context manager (or call
+    :meth:`close`) to release the connection.
+
+    Attributes:
+        missed: event-log entries the daemon no longer had when this stream asked for them.
+    """
+
+    def __init__(self, conn: ClientConnection, parse: Callable[[dict[str, Any]], T]) -> None:
+        self._conn = conn
+        self._parse = parse
+        self.missed = 0
+
+    def receive(self, timeout: float | None = None) -> T:
+        """The next message.
+
+        Args:
+            timeout: longest wait [s]; None waits for ever.
+
+        Raises:
+            TimeoutError: nothing arrived within ``timeout``.
+            StreamClosed: the daemon closed the stream.
+            InvalidRequest: the daemon refused the stream's parameters.
+        """
+        while True:
+            try:
+                raw = self._conn.recv(timeout=timeout)
+            except ConnectionClosed as exc:
+                rcvd = exc.rcvd
+                raise StreamClosed(
+                    None if rcvd is None else rcvd.code, "" if rcvd is None else rcvd.reason
+                ) from exc
+            message = json.loads(raw)
+            kind = message.get("type")
+            if kind == "gap":
+                self.missed += int(message.get("missed", 0))
+                continue
+            if kind == "error":
+                status = 503 if message.get("error") == "too_many_streams" else 422
+                raise _error(status, message)
+            return self._parse(message)
+
+    def __iter__(self) -> Iterator[T]:
+        return self
+
+    def __next__(self) -> T:
+        try:
+            return self.receive()
+        except StreamClosed:
+            raise StopIteration from None
+
+    def close(self) -> None:
+        """Close the connection."""
+        self._conn.close()
+
+    def __enter__(self) -> Stream[T]:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def _snapshot(message: dict[str, Any]) -> dict[str, Any]:
+    data = message.get("data", {})
+    return data if isinstance(data, dict) else {}
+
+
+def _entry(message: dict[str, Any]) -> EventLogEntry:
+    return EventLogEntry(
+        seq=int(message["seq"]),
+        tick=int(message["tick"]),
+        time=float(message["time"]),
+        kind=str(message["kind"]),
+        data=message.get("data", {}),
+    )
+
+
+# --- the client -------------------------------------------------------------------------------
+
+
+class Client:
+    """A connection to one motiond.
+
+    Args:
+        socket: the daemon's Unix socket (default: :func:`find_socket`).
+        url: ``http://host:port`` of a TCP listener instead of the socket.
+        token: bearer token for a TCP listener (default: ``$MOTIOND_TOKEN``).
+        rig: rig name, to find its default socket.
+        timeout: longest wait for an answer [s] (commands wait for the loop's decision too).
+    """
+
+    def __init__(
+        self,
+        socket: str | os.PathLike[str] | None = None,
+        *,
+        url: str | None = None,
+        token: str | None = None,
+        rig: str | None = None,
+        timeout: float = 10.0,
+    ) -> None:
+        headers = {}
+        if token is None and url is not None:
+            token = os.environ.get("MOTIOND_TOKEN") or None
+        if token is not None:
+            headers["Authorization"] = f"Bearer {token}"
+        self._headers = headers
+        self._timeout = timeout
+        self.socket: Path | None = None
+        self.url: str | None = None
+        if url is not None:
+            parts = urlsplit(url)
+            if parts.scheme not in ("http", "https") or not parts.netloc:
+                raise ClientError(f"url must look like http://127.0.0.1:8765 (got {url!r})")
+            self.url = url.rstrip("/")
+            self.target = self.url
+            self._http = httpx.Client(base_url=self.url, headers=headers, timeout=timeout)
+        else:
+            self.socket = Path(socket) if socket is not None else find_socket(rig)
+            self.target = str(self.socket)
+            transport = httpx.HTTPTransport(uds=str(self.socket))
+            pool = getattr(transport, "_pool", None)
+            if pool is not None and hasattr(pool, "_network_backend"):
+                pool._network_backend = _ClosingBackend()
+            self._http = httpx.Client(
+                transport=transport, base_url="http://motiond", headers=headers, timeout=timeout
+            )
+
+    # --- plumbing ------------------------------------------------------------------------------
+
+    def _request(
+        self,
+        method: str,
+        path: str,
+        body: Mapping[str, Any] | None = None,
+        params: Mapping[str, Any] | None = None,
+    ) -> httpx.Response:
+        # Encoded here, not by httpx: a NaN goes out as JSON's NaN literal so that the daemon
+        # refuses it naming the field, rather than failing in the client without one.
+        content = None if body is None else json.dumps(body).encode()
+        headers = None if body is None else {"content-type": "application/json"}
+        try:
+            response = self._http.request(
+                method, path, content=content, params=params, headers=headers
+            )
+        except httpx.TimeoutException as exc:
+            raise NoAnswer(
+                f"motiond on {self.target} did not answer within {self._timeout:g} s"
+            ) from exc
+        except httpx.TransportError as exc:
+            raise self._unreachable(exc) from exc
+        if response.status_code >= 400:
+            try:
+                payload: Any = response.json()
+            except ValueError:
+                payload = response.text
+            raise _error(response.status_code, payload)
+        return response
+
+    def _unreachable(self, exc: BaseException) -> ClientError:
+        cause = re.sub(r"^\[Errno \d+\]\s*", "", str(exc)) or type(exc).__name__
+        if "ermission denied" in cause:
+            return ClientError(
+                f"permission denied on {self.target}: the socket is mode 0660, so join the "
+                "daemon's group (e.g. `sudo usermod -aG motiond $USER`, then log in again)"
+            )
+        return DaemonNotRunning(self.target, cause)
+
+    def _get(self, path: str, **params: Any) -> Any:
+        clean = {k: v for k, v in params.items() if v is not None}
+        return self._request("GET", path, params=clean).json()
+
+    def _command(self, path: str, body: Mapping[str, Any] | None = None) -> CommandOutcome:
+        answer = self._request("POST", path, body=body).json()
+        return CommandOutcome(
+            accepted=bool(answer["accepted"]),
+            reason=str(answer.get("reason", "")),
+            tick=int(answer.get("tick", 0)),
+            data=answer.get("data", {}),
+        )
+
+    def _stream(
+        self, path: str, params: Mapping[str, Any], parse: Callable[[dict[str, Any]], T]
+    ) -> Stream[T]:
+        query = urlencode([(k, x) for k, v in params.items() if v is not None for x in _many(v)])
+        suffix = f"{path}?{query}" if query else path
+        headers = self._headers or None
+        try:
+            if self.url is not None:
+                base = "ws" + self.url[len("http") :]
+                conn = connect(
+                    base + suffix, additional_headers=headers, open_timeout=self._timeout
+                )
+            else:
+                conn = unix_connect(
+                    str(self.socket),
+                    uri="ws://motiond" + suffix,
+                    additional_headers=headers,
+                    open_timeout=self._timeout,
+                )
+        except InvalidStatus as exc:
+            status = exc.response.status_code
+            if status == 403 and self.url is not None:
+                raise Unauthorized(401, "unauthorized", "missing or wrong bearer token") from exc
+            raise _error(status, exc.response.body.decode(errors="replace")) from exc
+        except TimeoutError as exc:
+            raise NoAnswer(f"motiond on {self.target} did not open the stream in time") from exc
+        except (OSError, WebSocketException) as exc:
+            raise self._unreachable(exc) from exc
+        conn.__enter__()  # websockets ≥ 17.1 wants the context protocol; Stream closes it
+        return Stream(conn, parse)
+
+    # --- reading -------------------------------------------------------------------------------
+
+    def info(self) -> dict[str, Any]:
+        """The rig: name, rate [Hz], joints with limits, frames, clips, events."""
+        result: dict[str, Any] = self._get("/v1/info")
+        return result
+
+    def status(self) -> dict[str, Any]:
+        """The loop's latest snapshot (tick, joints, ESM states, timing, torque, e-stop)."""
+        result: dict[str, Any] = self._get("/v1/status")
+        return result
+
+    def joints(self) -> dict[str, dict[str, Any]]:
+        """Each joint's limits and latest state, by name."""
+        result: dict[str, dict[str, Any]] = self._get("/v1/joints")["joints"]
+        return result
+
+    def faults(self) -> dict[str, Any]:
+        """``{"active": [...], "recent": [...], "seq": n}``."""
+        result: dict[str, Any] = self._get("/v1/faults")
+        return result
+
+    def log(self, since: int | None = None, kinds: Sequence[str] = ()) -> dict[str, Any]:
+        """Event-log entries after ``since`` (``{"seq", "missed", "entries"}``)."""
+        result: dict[str, Any] = self._get("/v1/log", since=since, kind=list(kinds) or None)
+        return result
+
+    def esm(self) -> dict[str, Any]:
+        """The behaviour network's states and variables, and the events it accepts."""
+        result: dict[str, Any] = self._get("/v1/esm")
+        return result
+
+    def diagram(self, fmt: Literal["mermaid", "dot"] = "mermaid") -> str:
+        """The behaviour network drawn as Mermaid or Graphviz dot text."""
+        return self._request("GET", "/v1/esm/diagram", params={"format": fmt}).text
+
+    # --- commands ------------------------------------------------------------------------------
+
+    def event(self, label: str, value: float | bool | str | None = None) -> CommandOutcome:
+        """Send a client event into the behaviour network.
+
+        Raises:
+            CommandRejected: the network does not accept it in its present states.
+        """
+        return self._command("/v1/event", {"label": label, "value": value})
+
+    def goto(
+        self,
+        positions: Mapping[str, float],
+        duration: float | None = None,
+        profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk",
+    ) -> CommandOutcome:
+        """Move joints to ``positions`` [rad, or m for prismatic joints] in ``duration`` [s]."""
+        body = {"positions": dict(positions), "duration": duration, "profile": profile}
+        return self._command("/v1/goto", body)
+
+    def pose(
+        self,
+        frame: str,
+        position: Sequence[float],
+        orientation: Sequence[float] | None = None,
+        duration: float | None = None,
+    ) -> CommandOutcome:
+        """Move ``frame`` to ``position`` [m] (and unit quaternion ``orientation`` w, x, y, z)."""
+        body = {
+            "frame": frame,
+            "position": list(position),
+            "orientation": None if orientation is None else list(orientation),
+            "duration": duration,
+        }
+        return self._command("/v1/pose", body)
+
+    def play(self, clip: str, speed: float = 1.0, loop: bool = False) -> CommandOutcome:
+        """Play a keyframe clip (``speed`` scales time)."""
+        return self._command("/v1/play", {"clip": clip, "speed": speed, "loop": loop})
+
+    def torque(self, enable: bool, joints: Sequence[str] = ()) -> CommandOutcome:
+        """Enable or disable torque on ``joints`` (all when empty)."""
+        return self._command("/v1/torque", {"enable": enable, "joints": list(joints)})
+
+    def stop(self) -> CommandOutcome:
+        """Stop every motion and hold the present pose."""
+        return self._command("/v1/stop")
+
+    def estop(self) -> CommandOutcome:
+        """Emergency stop (torque off, or hold per config) until :meth:`reset`."""
+        return self._command("/v1/estop")
+
+    def reset(self) -> CommandOutcome:
+        """Clear an e-stop and latched faults."""
+        return self._command("/v1/reset")
+
+    # --- streams -------------------------------------------------------------------------------
+
+    def telemetry(self, rate: float = 10.0) -> Stream[dict[str, Any]]:
+        """Snapshots at up to ``rate`` [Hz] (1–200), each new tick once."""
+        return self._stream("/v1/stream/telemetry", {"rate": rate}, _snapshot)
+
+    def events(self, kinds: Sequence[str] = (), since: int | None = None) -> Stream[EventLogEntry]:
+        """Event-log entries as they come (of ``kinds``, all when empty), after ``since``
+        (None: from now on)."""
+        return self._stream("/v1/stream/events", {"since": since, "kind": list(kinds)}, _entry)
+
+    def transitions(self, since: int | None = None) -> Stream[EventLogEntry]:
+        """ESM transitions as they happen."""
+        return self._stream("/v1/stream/transitions", {"since": since}, _entry)
+
+    def fault_events(self, since: int | None = None) -> Stream[EventLogEntry]:
+        """Faults raised and cleared as they happen."""
+        return self._stream("/v1/stream/faults", {"since": since}, _entry)
+
+    # --- lifetime ------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Close the HTTP connection (open streams stay open until closed)."""
+        self._http.close()
+
+    def __enter__(self) -> Client:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def _many(value: Any) -> list[Any]:
+    return list(value) if isinstance(value, (list, tuple)) else [value]

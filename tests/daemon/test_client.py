@@ -1,0 +1,243 @@
+"""The Python client against the real API server on a Unix socket (and TCP), on an in-memory rig."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from concurrent.futures import Future
+from pathlib import Path
+
+import pytest
+
+from motiond.daemon.api import ApiServer
+from motiond.daemon.client import (
+    Client,
+    ClientError,
+    CommandRejected,
+    DaemonNotRunning,
+    InvalidRequest,
+    LoopTimeout,
+    NotFound,
+    StreamClosed,
+    Unauthorized,
+    Unavailable,
+    find_socket,
+)
+from motiond.daemon.service import Command, CommandOutcome, Goto, Stop, Torque
+from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
+
+
+@pytest.fixture
+def rig() -> FakeRig:
+    return FakeRig()
+
+
+@pytest.fixture
+def server(rig: FakeRig) -> Iterator[ApiServer]:
+    with serving(rig, command_timeout=1.0) as srv:
+        yield srv
+
+
+@pytest.fixture
+def client(server: ApiServer) -> Iterator[Client]:
+    assert server.socket_path is not None
+    with Client(server.socket_path) as c:
+        yield c
+
+
+def test_goto_as_in_the_issue(server: ApiServer, rig: FakeRig) -> None:
+    with Client(server.socket_path) as rig_client:
+        outcome = rig_client.goto({"shoulder": 0.4}, duration=1.0)
+    assert outcome.accepted
+    assert outcome.data == {"duration": 1.0}
+    assert outcome.tick == rig.tick_count
+    assert rig.positions["shoulder"] == 0.4
+    assert rig.commands == [Goto({"shoulder": 0.4}, 1.0)]
+
+
+def test_reading(client: Client, rig: FakeRig) -> None:
+    assert client.info()["name"] == "testrig"
+    rig.positions["elbow"] = 0.5
+    assert client.status()["joints"]["elbow"]["position"] == 0.5
+    assert client.joints()["elbow"]["upper"] == 2.0
+    assert client.esm()["esm"]["states"] == {"lamp": "idle"}
+    assert client.diagram().startswith("stateDiagram-v2")
+    assert client.diagram("dot").startswith("digraph")
+    rig.raise_fault("elbow", "overheat", "72 °C")
+    assert client.faults()["active"][0]["kind"] == "overheat"
+    log = client.log(kinds=["fault"])
+    assert [e["data"]["message"] for e in log["entries"]] == ["72 °C"]
+    assert client.log(since=log["seq"])["entries"] == []
+
+
+def test_commands(client: Client, rig: FakeRig) -> None:
+    assert client.event("nod").accepted
+    assert rig.state == "nodding"
+    assert client.event("look", value=0.25).accepted
+    assert client.pose("head", (0.1, 0.0, 0.3), orientation=(1, 0, 0, 0), duration=2).accepted
+    assert client.play("hop", speed=2.0).data == {"duration": 0.6}
+    assert client.torque(False, ["slide"]).accepted
+    assert not rig.torque["slide"]
+    assert client.stop().reason == "holding"
+    assert client.estop().reason == "torque off"
+    assert client.status()["estop"] is True
+    assert client.reset().accepted
+    assert client.status()["estop"] is False
+    assert Stop() in rig.commands
+    assert Torque(False, ("slide",)) in rig.commands
+
+
+def test_rejection_carries_the_loops_reason(client: Client, rig: FakeRig) -> None:
+    client.event("nod")
+    with pytest.raises(CommandRejected) as rejected:
+        client.event("nod")
+    assert rejected.value.reason == "not accepted in states: lamp=nodding"
+    assert rejected.value.status == 409
+    assert rejected.value.tick == rig.tick_count
+    assert str(rejected.value) == "not accepted in states: lamp=nodding"
+
+
+@pytest.mark.parametrize(
+    ("positions", "field", "word"),
+    [
+        ({"shoulder": math.nan}, "positions.shoulder", "finite"),
+        ({"shoulder": math.inf}, "positions.shoulder", "finite"),
+        ({"shoulder": 3.0}, "positions.shoulder", "limits"),
+        ({"wrist": 0.0}, "joints", "shoulder, elbow, slide"),
+    ],
+)
+def test_invalid_requests_name_the_field(
+    client: Client, rig: FakeRig, positions: dict[str, float], field: str, word: str
+) -> None:
+    with pytest.raises(InvalidRequest) as invalid:
+        client.goto(positions)
+    assert invalid.value.field == field
+    assert word in invalid.value.reason
+    assert invalid.value.error == "invalid_request"
+    assert rig.commands == []
+
+
+def test_timeout_and_unavailable(rig: FakeRig) -> None:
+    rig.hold = True
+    with (
+        serving(rig, command_timeout=0.1) as srv,
+        Client(srv.socket_path) as c,
+        pytest.raises(LoopTimeout, match="may yet take effect"),
+    ):
+        c.stop()
+
+    class Stopped(FakeRig):
+        def submit(self, command: Command) -> Future[CommandOutcome]:
+            raise RuntimeError("shutting down")
+
+    with serving(Stopped()) as srv, Client(srv.socket_path) as c, pytest.raises(Unavailable):
+        c.stop()
+
+
+def test_a_daemon_that_is_not_running_is_named() -> None:
+    with short_tmp() as tmp:
+        path = tmp / "luxo.sock"
+        with Client(path) as c, pytest.raises(DaemonNotRunning) as missing:
+            c.status()
+        message = str(missing.value)
+        assert str(path) in message
+        assert "No such file or directory" in message
+        assert "motiond --config" in message
+        assert missing.value.target == str(path)
+        with pytest.raises(DaemonNotRunning, match=r"luxo\.sock"):
+            Client(path).telemetry()
+
+
+def test_find_socket(tmp_path: Path) -> None:
+    env = {"XDG_RUNTIME_DIR": str(tmp_path)}
+    assert find_socket("arm", env) == tmp_path / "motiond" / "arm.sock"
+    assert find_socket(None, {**env, "MOTIOND_SOCKET": "/x/y.sock"}) == Path("/x/y.sock")
+    folder = tmp_path / "motiond"
+    folder.mkdir()
+    if not Path("/run/motiond").is_dir():  # only then is the outcome known here
+        with pytest.raises(DaemonNotRunning, match=r"motiond/\*\.sock"):
+            find_socket(None, env)
+        (folder / "luxo.sock").touch()
+        assert find_socket(None, env) == folder / "luxo.sock"
+        (folder / "hand.sock").touch()
+        with pytest.raises(ClientError, match="several motiond sockets"):
+            find_socket(None, env)
+
+
+def test_streams(client: Client, rig: FakeRig) -> None:
+    with client.telemetry(rate=100) as telemetry, client.transitions() as transitions:
+        assert telemetry.receive(timeout=10)["tick"] == rig.tick_count
+        client.event("nod")
+        snapshot = telemetry.receive(timeout=10)
+        assert snapshot["esm"]["states"] == {"lamp": "nodding"}
+        transition = transitions.receive(timeout=10)
+        assert transition.kind == "transition"
+        assert transition.data["destination"] == "nodding"
+        assert transition.tick == rig.tick_count
+    with client.fault_events() as faults, client.events(kinds=["estop"]) as estops:
+        seq = rig.raise_fault("elbow", "voltage", "4.1 V")
+        assert faults.receive(timeout=10).seq == seq
+        client.estop()
+        assert estops.receive(timeout=10).kind == "estop"
+        with pytest.raises(TimeoutError):
+            faults.receive(timeout=0.05)
+
+
+def test_stream_gaps_are_counted() -> None:
+    small = FakeRig(log_size=2)
+    with serving(small) as srv, Client(srv.socket_path) as c:
+        for i in range(4):
+            small.raise_fault("elbow", "overload", f"#{i}")
+        with c.fault_events(since=0) as stream:
+            assert [stream.receive(timeout=10).seq for _ in range(2)] == [3, 4]
+            assert stream.missed == 2
+
+
+def test_bad_stream_parameters_raise(client: Client) -> None:
+    with client.telemetry(rate=1000) as stream, pytest.raises(InvalidRequest) as invalid:
+        stream.receive(timeout=10)
+    assert invalid.value.field == "rate"
+
+
+def test_iteration_ends_when_the_daemon_stops(rig: FakeRig) -> None:
+    with serving(rig) as srv, Client(srv.socket_path) as c:
+        stream = c.telemetry(rate=50)
+        first = next(stream)
+        assert first["rig"] == "testrig"
+        srv.stop()
+        rest = list(stream)  # a few may still have been in flight; then the stream ends
+        assert all(s["rig"] == "testrig" for s in rest)
+        with pytest.raises(StreamClosed):
+            stream.receive(timeout=10)
+        stream.close()
+
+
+def test_tcp_with_token(rig: FakeRig) -> None:
+    with serving(rig, host="127.0.0.1", port=0, token=TOKEN) as srv:
+        assert srv.tcp_address is not None
+        url = "http://{}:{}".format(*srv.tcp_address)
+        with Client(url=url, token=TOKEN) as c:
+            assert c.goto({"elbow": -0.5}).accepted
+            with c.telemetry(rate=20) as stream:
+                assert stream.receive(timeout=10)["joints"]["elbow"]["position"] == -0.5
+        with Client(url=url, token="w" * 32) as wrong:
+            with pytest.raises(Unauthorized, match="wrong bearer token"):
+                wrong.status()
+            with pytest.raises(Unauthorized):
+                wrong.telemetry()
+        assert rig.commands == [Goto({"elbow": -0.5})]
+
+
+def test_token_from_the_environment(rig: FakeRig, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("MOTIOND_TOKEN", TOKEN)
+    with serving(rig, host="127.0.0.1", port=0, token=TOKEN) as srv:
+        url = "http://{}:{}".format(*(srv.tcp_address or ("", 0)))
+        with Client(url=url) as c:
+            assert c.info()["name"] == "testrig"
+
+
+def test_bad_url_and_unknown_endpoint(server: ApiServer) -> None:
+    with pytest.raises(ClientError, match="url must look like"):
+        Client(url="127.0.0.1:8765")
+    with Client(server.socket_path) as c, pytest.raises(NotFound, match="/docs"):
+        c._get("/v2/status")
