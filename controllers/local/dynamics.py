@@ -103,12 +103,26 @@ def _as(model: KinematicModel, x: ArrayLike, what: str) -> Array:
     return a
 
 
-def _world_inertia(model: KinematicModel, kin: Kinematics) -> tuple[Array, Array]:
-    """World COM positions ``(..., n, 3)`` and COM tensors in world axes ``(..., n, 3, 3)``."""
-    R = kin.body[..., :-1, :3, :3]
-    c = (R @ model.com[:, :, None])[..., 0] + kin.origins
-    Iw = R @ model.inertia_com @ np.swapaxes(R, -1, -2)
-    return c, Iw
+def _rotations(kin: Kinematics) -> Array:
+    """World ← body rotations as a contiguous ``(..., n, 3, 3)`` array (einsum is ~15× slower
+    on the strided view into the 4×4 poses)."""
+    return np.ascontiguousarray(kin.body[..., :-1, :3, :3])
+
+
+def _world_com(model: KinematicModel, kin: Kinematics, R: Array) -> Array:
+    """World COM positions ``(..., n, 3)`` [m], given ``R = _rotations(kin)``."""
+    com = model.com
+    c: Array = R[..., 0] * com[:, 0:1] + R[..., 1] * com[:, 1:2] + R[..., 2] * com[:, 2:3]
+    return c + kin.origins
+
+
+def _const_matvec(A: Array, v: Array) -> Array:
+    """``A_k v_k`` for per-body constant matrices ``A (n, 3, 3)`` and ``v (..., n, 3)``.
+
+    Column sums: einsum broadcasting a constant operand over the batch is ~9× slower.
+    """
+    out: Array = A[:, :, 0] * v[..., 0:1] + A[:, :, 1] * v[..., 1:2] + A[:, :, 2] * v[..., 2:3]
+    return out
 
 
 def passive_torques(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array:
@@ -209,19 +223,25 @@ def inverse_dynamics(
         rdd += pri * (2.0 * wxz * qd_ + z * qdd_)
     a = S @ rdd - g
     # Newton–Euler per body, then sums over subtrees.
-    c, Iw = _world_inertia(model, kin)
+    R = _rotations(kin)
+    c = _world_com(model, kin, R)
     rc = c - o
     ac = a + cross(omegadot, rc) + cross(omega, cross(omega, rc))
     F = model.mass[:, None] * ac
-    Iwo = (Iw @ omega[..., None])[..., 0]
-    N = (Iw @ omegadot[..., None])[..., 0] + cross(omega, Iwo)
+    # Euler (5.13) in body axes with the constant tensor, then back to world axes
+    wb = np.einsum("...ji,...j->...i", R, omega)
+    wdb = np.einsum("...ji,...j->...i", R, omegadot)
+    Ic = model.inertia_com
+    Nb = _const_matvec(Ic, wdb) + cross(wb, _const_matvec(Ic, wb))
+    N = np.einsum("...ij,...j->...i", R, Nb)
     L = N + cross(c, F)  # moment about the world origin
     if external:
         _external(model, kin, external, F, L)
     D = S.T
     f = D @ F
     nm = D @ L - cross(o, f)
-    tau = np.einsum("...ix,...ix->...i", z, rev * nm + pri * f)
+    moment = rev * nm + pri * f
+    tau = z[..., 0] * moment[..., 0] + z[..., 1] * moment[..., 1] + z[..., 2] * moment[..., 2]
     if passive and model.has_passive:
         tau = tau - passive_torques(model, qa, qda)
     return tau
@@ -285,7 +305,8 @@ def mass_matrix(
     qa = _as(model, q, "q")
     kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
     z, o = kin.axes, kin.origins
-    c, Iw = _world_inertia(model, kin)
+    R = _rotations(kin)
+    c = _world_com(model, kin, R)
     S = model.support[..., None]  # (k, j, 1)
     # Jv[k, j] = S[k, j] (rev_j z_j × (c_k − o_j) + pri_j z_j): shape (..., k, j, 3)
     d = c[..., :, None, :] - o[..., None, :, :]
@@ -297,9 +318,12 @@ def mass_matrix(
     n = model.n
     # Σ_k over (k, x) as one matrix product: (…, j, k·3) @ (…, k·3, i)
     A = np.swapaxes(Jv * sm, -3, -2).reshape(*batch, n, 3 * n)
-    IJw = Jw @ Iw  # (..., k, j, 3): rows J_ω,jᵀ I_k (I symmetric)
-    B1 = np.swapaxes(IJw, -3, -2).reshape(*batch, n, 3 * n)
-    B2 = np.swapaxes(Jw, -3, -2).reshape(*batch, n, 3 * n)
+    # rotational part Σ_k J_ωkᵀ R_k I_k R_kᵀ J_ωk, with J_ωk in body-k axes (u = R_kᵀ z_j)
+    u = np.einsum("...kxi,...kjx->...kji", R, Jw)
+    Ic = model.inertia_com[:, None, :, :]  # (k, 1, 3, 3)
+    Iu = Ic[..., 0] * u[..., 0:1] + Ic[..., 1] * u[..., 1:2] + Ic[..., 2] * u[..., 2:3]
+    B1 = np.swapaxes(Iu, -3, -2).reshape(*batch, n, 3 * n)
+    B2 = np.swapaxes(u, -3, -2).reshape(*batch, n, 3 * n)
     M: Array = A @ np.swapaxes(A, -1, -2) + B1 @ np.swapaxes(B2, -1, -2)
     return M
 
@@ -349,7 +373,7 @@ def potential_energy(model: KinematicModel, q: ArrayLike, *, springs: bool = Tru
     """
     qa = _as(model, q, "q")
     kin = forward_kinematics(model, qa)
-    c, _ = _world_inertia(model, kin)
+    c = _world_com(model, kin, _rotations(kin))
     U: Array = -np.einsum("k,...kx,x->...", model.mass, c, model.gravity)
     if springs:
         below = np.minimum(qa - model.lower, 0.0)
