@@ -126,7 +126,6 @@ class PtyServer:
 
     def _pump(self) -> None:
         bus = self.bus
-        self._apply_termios_speed()
         try:
             data = os.read(self.master, 4096)
         except BlockingIOError:
@@ -135,6 +134,9 @@ class PtyServer:
             if exc.errno != errno.EIO:
                 raise
             data = b""
+        # After the read: a client sets the rate before it writes, so the rate read now is the
+        # one its bytes were sent at.
+        self._apply_termios_speed()
         if data:
             bus.host_write(data)
         now = bus.clock.now()

@@ -34,7 +34,7 @@ from motiond.sim_backend import (
 from motiond.sim_backend.fault_spec import FaultSpecError, parse_fault
 from motiond.sim_backend.pty_server import PtyServer
 
-__all__ = ["SimBus", "read_sim_config", "register"]
+__all__ = ["SimBus", "main", "read_sim_config", "register"]
 
 
 @dataclass(frozen=True)
@@ -227,3 +227,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.set_defaults(handler=_run)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m motiond.daemon.commands.sim CONFIG``: the same as ``motiond sim CONFIG``."""
+    parser = argparse.ArgumentParser(prog="motiond")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["sim", *(sys.argv[1:] if argv is None else argv)])
+    handler = args.handler
+    result: int = handler(args)
+    return result
+
+
+if __name__ == "__main__":  # pragma: no cover - exercised through a subprocess in the tests
+    sys.exit(main())

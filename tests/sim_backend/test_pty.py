@@ -60,9 +60,12 @@ def sim(tmp_path: Path) -> Iterator[Callable[[str], Sim]]:
             f"buses:\n  - {{name: main, port: {link}, baud: 1000000, servos: [{servos}]}}\n"
         )
         proc = subprocess.Popen(
-            [sys.executable, "-m", "motiond.daemon.cli", "sim", str(config), "--duration", "120"],
+            # The sub-command's own entry point: the same code as ``motiond sim``, without
+            # importing every other sub-command.
+            [sys.executable, "-m", "motiond.daemon.commands.sim", str(config), "--duration", "120"],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
@@ -80,10 +83,11 @@ def sim(tmp_path: Path) -> Iterator[Callable[[str], Sim]]:
             proc.stdin.write("quit\n")
             proc.stdin.flush()
             proc.wait(timeout=30)
-        for stream in (proc.stdin, proc.stdout):
+        errors = proc.stderr.read() if proc.stderr is not None else ""
+        for stream in (proc.stdin, proc.stdout, proc.stderr):
             if stream is not None:
                 stream.close()
-        assert proc.returncode == 0
+        assert proc.returncode == 0, errors
 
 
 XL = "{id: 1, model: xl330_m288}, {id: 2, model: xl330_m288}"
