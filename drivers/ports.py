@@ -9,6 +9,7 @@ whitelist), flush RX before every transmission (scservo-sdk never does), and cou
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -129,6 +130,9 @@ class _PortMixin:
         self.expected_replies = 1
         self._last_tx = 0
         self.last_tx_time = -float("inf")
+        self.last_timeout = 0.0
+        # Physical wires obey the baud rate; a pseudo-terminal does not (bytes arrive at once).
+        self.check_wire_timing = not os.path.realpath(self.port_name).startswith("/dev/pts/")
 
     # -- time ------------------------------------------------------------------------------
     def getCurrentTime(self) -> float:
@@ -143,6 +147,7 @@ class _PortMixin:
         self.packet_timeout = 1000.0 * b.reply_timeout(
             self._last_tx, packet_length, max(1, self.expected_replies)
         )
+        self.last_timeout = self.packet_timeout  # [ms] kept for messages (the SDK zeroes it)
         self.stats.timeouts_set += 1
 
     # -- serial ----------------------------------------------------------------------------
@@ -203,6 +208,8 @@ class _PortMixin:
         """The earliest time [s] ``reply_bytes`` of status can have fully arrived after the last
         transmission: a complete packet seen earlier was already in flight — a late answer to
         an earlier request — and must not be taken for this one's."""
+        if not self.check_wire_timing:
+            return -float("inf")
         return self.last_tx_time + self.budget.wire_time(self._last_tx + reply_bytes) - 1e-6
 
     def discard_input(self) -> None:

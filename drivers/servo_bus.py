@@ -100,6 +100,8 @@ class ServoBus:
         self.port = cls(
             config.port, budget, serial=serial, serial_factory=serial_factory, clock=clock
         )
+        if config.check_wire_timing is not None:
+            self.port.check_wire_timing = config.check_wire_timing
         self._wire = make_wire(config.protocol, self.port, config.label)
         self._ids = tuple(s.servo_id for s in config.servos)
         self._index = {sid: i for i, sid in enumerate(self._ids)}

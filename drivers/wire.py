@@ -110,7 +110,7 @@ class Wire:
     def _fail(self, result: int, servo_id: int | None, what: str, got: int = 0) -> None:
         p = self.port
         p.is_using = False
-        timeout_s = p.packet_timeout / 1000.0
+        timeout_s = p.last_timeout / 1000.0
         if result in (_TIMEOUT, _FT_TIMEOUT):
             raise BusTimeout(
                 f"no status packet for {what} within {timeout_s * 1e3:.2f} ms",
