@@ -6,6 +6,7 @@ the arithmetic.  This is the textbook recursion in body frames (Craig; the thesi
 outward ω, ω̇, v̇ and the COM acceleration, Newton (5.12) and Euler (5.13, with ω̇) per link,
 inward f, n with children summed at the parent (ch. 6), ``τ = n·ẑ`` or ``f·ẑ`` (5.16).
 It is used automatically for single states without external wrenches; both are tested equal.
+:func:`mass_matrix_single` is the composite-rigid-body algorithm in the same style.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import math
 
 from motiond.controllers.local.model import KinematicModel
 
-__all__ = ["ScalarModel", "rnea_single"]
+__all__ = ["ScalarModel", "mass_matrix_single", "rnea_single"]
 
 Vec = list[float]
 
@@ -117,3 +118,90 @@ def rnea_single(
         fo[i], no[i] = fi, ni
         tau[i] = ni[2] if sm.revolute[i] else fi[2]
     return tau
+
+
+def _local(sm: ScalarModel, i: int, qi: float) -> tuple[list[Vec], Vec]:
+    """Parent ← body rotation and origin of body ``i`` at joint value ``qi`` (offset added)."""
+    Rb, pb = sm.R[i], sm.p[i]
+    qk = qi + sm.offset[i]
+    if sm.revolute[i]:
+        c, s = math.cos(qk), math.sin(qk)
+        return [[r[0] * c + r[1] * s, r[1] * c - r[0] * s, r[2]] for r in Rb], pb
+    return Rb, [pb[0] + Rb[0][2] * qk, pb[1] + Rb[1][2] * qk, pb[2] + Rb[2][2] * qk]
+
+
+def mass_matrix_single(sm: ScalarModel, q: list[float]) -> list[list[float]]:
+    """``M(q)`` for one state by the composite-rigid-body algorithm (body frames).
+
+    Each subtree's composite (mass, COM, tensor about its COM) is summed into its parent by
+    the parallel-axis theorem; a unit motion of joint i gives the composite's momentum
+    ``f = m ẑ×c, n = I_o ẑ`` (revolute) or ``f = m ẑ, n = m c×ẑ`` (prismatic) at body i's
+    origin, carried to each ancestor j: ``M_ij = ẑ·n`` (revolute j) or ``ẑ·f`` (prismatic j).
+    """
+    n = sm.n
+    loc = [_local(sm, i, q[i]) for i in range(n)]
+    m = list(sm.mass)
+    c = [list(v) for v in sm.com]
+    Ic = [[list(r) for r in M] for M in sm.I]
+    for i in range(n - 1, -1, -1):  # children after parents: fold each into its parent
+        par = sm.parent[i]
+        if par < 0 or m[i] == 0.0:
+            continue
+        R, p = loc[i]
+        ci = c[i]
+        cw = [R[k][0] * ci[0] + R[k][1] * ci[1] + R[k][2] * ci[2] + p[k] for k in range(3)]
+        Ii = Ic[i]
+        RI = [
+            [R[a][0] * Ii[0][b] + R[a][1] * Ii[1][b] + R[a][2] * Ii[2][b] for b in range(3)]
+            for a in range(3)
+        ]
+        IR = [
+            [RI[a][0] * R[b][0] + RI[a][1] * R[b][1] + RI[a][2] * R[b][2] for b in range(3)]
+            for a in range(3)
+        ]  # R I Rᵀ
+        mp, cp, mi = m[par], c[par], m[i]
+        mt = mp + mi
+        cn = [(mp * cp[k] + mi * cw[k]) / mt for k in range(3)]
+        dp = [cp[k] - cn[k] for k in range(3)]
+        di = [cw[k] - cn[k] for k in range(3)]
+        Ip = Ic[par]
+        dp2 = dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]
+        di2 = di[0] * di[0] + di[1] * di[1] + di[2] * di[2]
+        Ic[par] = [
+            [
+                Ip[a][b]
+                + IR[a][b]
+                + mp * ((dp2 if a == b else 0.0) - dp[a] * dp[b])
+                + mi * ((di2 if a == b else 0.0) - di[a] * di[b])
+                for b in range(3)
+            ]
+            for a in range(3)
+        ]
+        m[par], c[par] = mt, cn
+    M = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        mi, ci, Ii = m[i], c[i], Ic[i]
+        if sm.revolute[i]:
+            # f = m ẑ×c ; n = I_o ẑ with I_o = I_c + m(|c|²E − c cᵀ)
+            f = [-mi * ci[1], mi * ci[0], 0.0]
+            c2 = ci[0] * ci[0] + ci[1] * ci[1] + ci[2] * ci[2]
+            nv = [
+                Ii[0][2] - mi * ci[0] * ci[2],
+                Ii[1][2] - mi * ci[1] * ci[2],
+                Ii[2][2] + mi * (c2 - ci[2] * ci[2]),
+            ]
+            M[i][i] = nv[2]
+        else:
+            f = [0.0, 0.0, mi]
+            nv = [mi * ci[1], -mi * ci[0], 0.0]
+            M[i][i] = f[2]
+        j = i
+        while sm.parent[j] >= 0:
+            R, p = loc[j]
+            fr = [R[k][0] * f[0] + R[k][1] * f[1] + R[k][2] * f[2] for k in range(3)]
+            nr = [R[k][0] * nv[0] + R[k][1] * nv[1] + R[k][2] * nv[2] for k in range(3)]
+            pf = _cross(p, fr)
+            f, nv = fr, [nr[0] + pf[0], nr[1] + pf[1], nr[2] + pf[2]]
+            j = sm.parent[j]
+            M[i][j] = M[j][i] = nv[2] if sm.revolute[j] else f[2]
+    return M

@@ -33,6 +33,7 @@ from motiond.controllers.local import (
     total_energy,
 )
 from motiond.controllers.local.examples import hand, luxo, motoman_l3, seven_dof_arm
+from motiond.controllers.local.rnea_scalar import ScalarModel, mass_matrix_single
 
 MODELS = {"luxo": luxo(), "l3": motoman_l3(), "hand": hand(), "arm7": seven_dof_arm()}
 NAMES = sorted(MODELS)
@@ -385,4 +386,16 @@ def test_scalar_and_vectorised_rnea_agree(name: str) -> None:
             inverse_dynamics(model, q, qd, qdd, gravity=g),
             inverse_dynamics(model, q[None], qd[None], qdd[None], gravity=g)[0],
             atol=1e-13,
+        )
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_composite_rigid_body_mass_matrix_agrees(name: str) -> None:
+    # two independent constructions of M: COM Jacobians (vectorised) and CRBA (body frames)
+    model = MODELS[name]
+    sm = ScalarModel(model)
+    for seed in range(3):
+        q, _, _ = _state(model, seed)
+        assert np.allclose(
+            np.array(mass_matrix_single(sm, q.tolist())), mass_matrix(model, q), atol=1e-14
         )
