@@ -115,3 +115,29 @@ def test_bus_rejects_a_model_of_another_protocol() -> None:
 
     with pytest.raises(ConfigurationError, match="speaks feetech"):
         ServoBus(BusConfig("p", Protocol.DYNAMIXEL_2, (ServoConfig(1, "STS3215"),)))
+
+
+def test_sts_and_scs_buses_in_one_process_keep_their_byte_orders() -> None:
+    """STS (little-endian) and SCS (big-endian) side by side; scservo_sdk's process-global
+    endianness flag is never consulted."""
+    import scservo_sdk
+
+    sts = build_rig("STS3215", 2)
+    scs = build_rig("SCS0009", 2)
+    scservo_sdk.PacketHandler(1)  # what another library would do for its SCS bus
+    for rig in (sts, scs):
+        rig.bus.enable_torque()
+    step_scs = math.radians(300) / 1024
+    for _ in range(20):
+        for rig in (sts, scs):
+            state = rig.bus.read_state()
+            rig.bus.write_commands(state.position)
+    s_state, c_state = sts.bus.read_state(), scs.bus.read_state()
+    for i, sid in enumerate(sts.bus.ids):
+        assert s_state.position[i] == pytest.approx(sts.truth(sid), abs=2 * FOUR_K)
+    for i, sid in enumerate(scs.bus.ids):
+        ticks = int(scs.sim.servo(sid).table.get("Present_Position"))
+        assert c_state.position[i] == pytest.approx((ticks - 512) * step_scs)
+    assert sts.bus.read_register(1, "Model Number") == 777
+    assert scs.bus.read_register(1, "Model Number") == 1284
+    scservo_sdk.PacketHandler(0)
