@@ -17,7 +17,7 @@ import difflib
 import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 from .syntax import Binary, Expr, InSet, Lit, Name, Unary
 from .types import BOOL, FLOAT, INT, BoolType, EnumType, FloatType, IntType, Type, Value
@@ -105,6 +105,7 @@ class Typed:
     reads: frozenset[int] = field(default_factory=frozenset)
     reads_float: bool = False
     const: Value | None = None
+    slot: int | None = None
 
 
 def _describe_t(t: Type | SymbolType) -> str:
@@ -207,13 +208,23 @@ def _compare_eq(node: Binary, left: Typed, right: Typed, scope: Scope) -> Typed:
                 f"cannot compare {_describe_t(lt)} with {_describe_t(rt)} (they are never equal)",
                 node.col,
             )
-    lf, rf = left.fn, right.fn
-    if right.const is not None and not left.const:
-        c = right.const
-        fn: Compiled = (lambda m: lf(m) == c) if node.op == "==" else (lambda m: lf(m) != c)
-    else:
-        fn = (lambda m: lf(m) == rf(m)) if node.op == "==" else (lambda m: lf(m) != rf(m))
+    fn = _binop(operator.eq if node.op == "==" else operator.ne, left, right)
     return Typed(BOOL, fn, left.reads | right.reads, left.reads_float or right.reads_float)
+
+
+def _binop(op: Callable[[Any, Any], Any], left: Typed, right: Typed) -> Compiled:
+    """``op(left, right)`` as a closure, reading slots and constants directly when it can
+    (the common guards ``y == S`` and ``n + 1`` then cost one call)."""
+    lf, rf = left.fn, right.fn
+    i, j = left.slot, right.slot
+    a, b = left.const, right.const
+    if i is not None and b is not None:
+        return lambda m: op(m[i], b)
+    if i is not None and j is not None:
+        return lambda m: op(m[i], m[j])
+    if a is not None and j is not None:
+        return lambda m: op(a, m[j])
+    return lambda m: op(lf(m), rf(m))
 
 
 def _side_name(node: Expr) -> str:
@@ -251,7 +262,7 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
                 raise _unknown(node, scope)
             return Typed(SymbolType(node.text), _const(node.text), const=node.text)
         is_float = isinstance(ref.type, FloatType)
-        return Typed(ref.type, _slot(ref.slot), frozenset({ref.slot}), is_float)
+        return Typed(ref.type, _slot(ref.slot), frozenset({ref.slot}), is_float, slot=ref.slot)
     if isinstance(node, Unary):
         inner = check_expression(node.operand, scope)
         f = inner.fn
@@ -285,12 +296,10 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
         if not _is_number(side.type):
             raise ExprProblem(f"'{node.op}' needs numbers, not {_describe_t(side.type)}", node.col)
     if node.op in _ORDER:
-        cmp = _ORDER[node.op]
-        return Typed(BOOL, lambda m: cmp(lf(m), rf(m)), reads, rfloat)
-    arith = _ARITH[node.op]
+        return Typed(BOOL, _binop(_ORDER[node.op], left, right), reads, rfloat)
     both_int = isinstance(left.type, IntType) and isinstance(right.type, IntType)
     result: Type = INT if both_int and node.op != "/" else FLOAT
-    return Typed(result, lambda m: arith(lf(m), rf(m)), reads, rfloat)
+    return Typed(result, _binop(_ARITH[node.op], left, right), reads, rfloat)
 
 
 def _check_in(node: InSet, scope: Scope) -> Typed:

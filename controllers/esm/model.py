@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 from ..config_source import SourceSpan
 from .expr import Compiled
-from .types import Type, Value
+from .types import FloatType, IntType, Type, Value
 
 __all__ = [
     "CommandOp",
@@ -76,6 +76,16 @@ class Write:
     fn: Compiled
     type: Type
     target: str
+    lo: int | None = field(init=False, default=None)
+    hi: int | None = field(init=False, default=None)
+    to_float: bool = field(init=False, default=False)
+
+    def __post_init__(self) -> None:
+        # precomputed so that firing a step does no isinstance checks
+        if isinstance(self.type, IntType) and self.type.lo is not None:
+            object.__setattr__(self, "lo", self.type.lo)
+            object.__setattr__(self, "hi", self.type.hi)
+        object.__setattr__(self, "to_float", isinstance(self.type, FloatType))
 
 
 @dataclass(frozen=True)

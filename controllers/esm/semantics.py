@@ -13,7 +13,7 @@ from collections.abc import MutableSequence
 
 from .commands import Command
 from .model import Step
-from .types import FloatType, IntType, Value
+from .types import FloatType, Value
 
 __all__ = ["StepError", "apply_step"]
 
@@ -46,20 +46,15 @@ def apply_step(
     except ZeroDivisionError:
         raise StepError(step, "division by zero") from None
     for w, v in zip(writes, new, strict=True):
-        t = w.type
-        if (
-            isinstance(t, IntType)
-            and t.lo is not None
-            and t.hi is not None
-            and not (t.lo <= v <= t.hi)  # type: ignore[operator]
-        ):
-            raise StepError(step, f"{w.target} := {v} leaves its range {t.lo}..{t.hi}")
+        lo = w.lo
+        if lo is not None and not (lo <= v <= w.hi):  # type: ignore[operator]
+            raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}")
     inp = step.input
     if inp is not None and inp.kind == "client_value" and inp.slot is not None:
         assert value is not None
         mem[inp.slot] = float(value) if isinstance(inp.type, FloatType) else value
     for w, v in zip(writes, new, strict=True):
-        mem[w.slot] = float(v) if isinstance(w.type, FloatType) else v
+        mem[w.slot] = float(v) if w.to_float else v
     for slot, target in step.targets:
         mem[slot] = target
     if not step.commands:
