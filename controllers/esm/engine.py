@@ -400,9 +400,18 @@ class Engine:
                 break
         for i in tried:
             flags[i] = 0
-        while self._inbox:
-            event = self._inbox.popleft()
-            rejected.append(Rejection(event, self._reason(event)))
+        if self._inbox:
+            head = self._inbox.popleft()
+            rejected.append(Rejection(head, self._reason(head)))
+            while self._inbox:  # the inbox is FIFO: nothing behind a refused head is taken
+                event = self._inbox.popleft()
+                rejected.append(
+                    Rejection(
+                        event,
+                        f"queued behind {head.label!r}, which was not "
+                        f"accepted ({self._reason(event)})",
+                    )
+                )
         return fired
 
     def _reason(self, event: ClientEvent) -> str:

@@ -310,3 +310,37 @@ def test_biped_case2_stops_when_the_trunk_stops_and_resumes_after() -> None:
     for _ in range(10):
         tick([])
     assert any(t > stopped_at + 40 for t in lifts)  # and it resumes
+
+
+def test_shared_labels_fire_in_every_machine_together_and_a_refused_head_blocks_the_inbox() -> None:
+    network = net("""
+        inputs: {client: [go, halt]}
+        machines:
+          a:
+            states: [A0, A1]
+            transitions: ["A0 -> A1 on go", "A1 -> A0 on sync"]
+          b:
+            states: [B0, B1, B2]
+            transitions: ["B0 -> B1 on go", "B1 -> B2 on sync", "B2 -> B0 on halt"]
+        """)
+    labels = {s.label for s in network.steps}
+    assert labels == {"a A0->A1 + b B0->B1", "a A1->A0 + b B1->B2", "b B2->B0"}
+    engine = Engine(network)
+    r = engine.step([ClientEvent("halt"), ClientEvent("go")])
+    assert r.snapshot.states == {"a": "A0", "b": "B0"}
+    assert r.rejected[0].reason.startswith("not accepted now (b is B0)")
+    assert r.rejected[1].reason.startswith("queued behind 'halt', which was not accepted")
+    r = engine.step([ClientEvent("go"), ClientEvent("halt")])
+    # go (both machines), then the shared sync (both), then halt (b alone)
+    assert r.snapshot.states == {"a": "A0", "b": "B0"}
+    assert len(r.fired) == 3
+    assert not r.rejected
+
+
+def test_the_daemons_rate_overrides_the_files_rate() -> None:
+    at_file_rate = example("crossing")
+    assert at_file_rate.rate_hz == 20
+    assert [t.timer_ticks for t in at_file_rate.transitions[:4]] == [20, 60, 20, 60]
+    path = EXAMPLES / "crossing.yaml"
+    at_50 = load_network_text(path.read_text(encoding="utf-8"), str(path), rate_hz=50)
+    assert [t.timer_ticks for t in at_50.transitions[:4]] == [50, 150, 50, 150]
