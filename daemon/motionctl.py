@@ -1,33 +1,487 @@
-"""The ``motionctl`` command: the client of a running motiond."""
+"""The ``motionctl`` command: talk to a running motiond.
+
+Examples::
+
+    motionctl status
+    motionctl goto shoulder=0.4 elbow=20deg --duration 1
+    motionctl event nod
+    motionctl watch                   # a live table, refreshed in place
+    motionctl --json faults           # JSON for scripts
+
+Human-readable output shows revolute joints in degrees and prismatic ones in millimetres; values
+given on the command line are SI (rad, m) unless they carry a unit (``20deg``, ``15 mm``).
+
+Exit codes: 0 done, 1 the daemon refused or failed the request, 2 bad command line, 3 no daemon.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from importlib import metadata
+from typing import Any, TextIO
 
-__all__ = ["build_parser", "main"]
+from motiond.controllers.config_source import parse_quantity
+from motiond.daemon.client import (
+    ApiError,
+    Client,
+    ClientError,
+    DaemonNotRunning,
+    StreamClosed,
+)
+from motiond.daemon.service import CommandOutcome
+
+__all__ = ["build_parser", "main", "render_status"]
+
+EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
+
+Handler = Callable[[Client, argparse.Namespace, TextIO], int]
+
+
+class UsageError(ValueError):
+    """A command-line value that cannot be understood (exit code 2)."""
+
+
+# --- formatting -----------------------------------------------------------------------------
+
+
+def _num(value: Any, scale: float = 1.0, digits: int = 1, unit: str = "") -> str:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return "-"
+    if not math.isfinite(value):
+        return "-"
+    return f"{value * scale:.{digits}f}{unit}"
+
+
+def _kinds(info: Mapping[str, Any]) -> dict[str, str]:
+    return {str(j["name"]): str(j.get("kind", "revolute")) for j in info.get("joints", [])}
+
+
+def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[str]:
+    """The status snapshot as lines of a plain-text table.
+
+    Args:
+        status: the snapshot (``GET /v1/status`` or a telemetry message).
+        info: the rig description (``GET /v1/info``), for joint kinds and order.
+    """
+    kinds = _kinds(info)
+    rig = status.get("rig", info.get("name", "?"))
+    estop = "E-STOP" if status.get("estop") else "no"
+    torque = "on" if status.get("torque") else "off"
+    head = (
+        f"rig {rig}   tick {status.get('tick', '-')} (t = {_num(status.get('time'), 1, 2)} s)"
+        f"   state {status.get('state', '-')}   torque {torque}   e-stop {estop}"
+    )
+    lines = [head]
+    esm = status.get("esm")
+    if isinstance(esm, Mapping):
+        states = esm.get("states", {})
+        if isinstance(states, Mapping) and states:
+            lines.append("ESM: " + "  ".join(f"{m}={s}" for m, s in states.items()))
+    timing = status.get("timing")
+    if isinstance(timing, Mapping) and timing:
+        parts = [f"{k}={_num(v, 1, 4) if isinstance(v, float) else v}" for k, v in timing.items()]
+        lines.append("loop: " + "  ".join(parts[:8]))
+    faults = status.get("faults")
+    if isinstance(faults, Sequence) and not isinstance(faults, str) and faults:
+        lines.append(f"faults: {len(faults)} active (motionctl faults)")
+    columns = ("joint", "position", "velocity", "effort", "goal", "temp", "volt", "age", "status")
+    rows = [columns]
+    joints = status.get("joints", {})
+    if not isinstance(joints, Mapping):
+        joints = {}
+    order = [n for n in kinds if n in joints] + [n for n in joints if n not in kinds]
+    for name in order:
+        j = joints[name]
+        if not isinstance(j, Mapping):
+            continue
+        if kinds.get(name) == "prismatic":
+            scale, unit, vunit = 1000.0, " mm", " mm/s"
+        else:
+            scale, unit, vunit = 180.0 / math.pi, "°", "°/s"
+        rows.append(
+            (
+                name,
+                _num(j.get("position"), scale, 1, unit),
+                _num(j.get("velocity"), scale, 1, vunit),
+                _num(j.get("effort"), 1, 3),
+                _num(j.get("goal"), scale, 1, unit),
+                _num(j.get("temperature"), 1, 1, " °C"),
+                _num(j.get("voltage"), 1, 2, " V"),
+                _num(j.get("age"), 1000, 0, " ms"),
+                str(j.get("status", "-")),
+            )
+        )
+    widths = [max(len(r[i]) for r in rows) for i in range(len(columns))]
+    for row in rows:
+        cells = [row[0].ljust(widths[0])] + [
+            c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True)
+        ]
+        lines.append("  ".join(cells).rstrip())
+    return lines
+
+
+def _outcome_line(what: str, outcome: CommandOutcome) -> str:
+    details = [f"tick {outcome.tick}"]
+    duration = outcome.data.get("duration")
+    if isinstance(duration, (int, float)):
+        details.append(f"{duration:.2f} s")
+    text = f"{what}: accepted ({', '.join(details)})"
+    return f"{text} — {outcome.reason}" if outcome.reason else text
+
+
+def _print_json(out: TextIO, value: Any) -> None:
+    print(json.dumps(value, indent=2, sort_keys=False), file=out)
+
+
+def _outcome_json(outcome: CommandOutcome) -> dict[str, Any]:
+    return {
+        "accepted": outcome.accepted,
+        "reason": outcome.reason,
+        "tick": outcome.tick,
+        "data": dict(outcome.data),
+    }
+
+
+# --- parsing command-line values ------------------------------------------------------------
+
+
+def _event_value(text: str | None) -> float | bool | str | None:
+    if text is None:
+        return None
+    try:
+        value = json.loads(text)
+    except ValueError:
+        return text
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    raise UsageError(f"event value must be a number, true/false or a string (got {text!r})")
+
+
+def _targets(pairs: Sequence[str], kinds: Mapping[str, str]) -> dict[str, float]:
+    targets: dict[str, float] = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        if not sep or not name or not text:
+            raise UsageError(f"goto targets look like shoulder=0.4 or elbow=20deg (got {pair!r})")
+        kind = "length" if kinds.get(name) == "prismatic" else "angle"
+        try:
+            targets[name] = parse_quantity(text, kind, where=name)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    return targets
+
+
+def _lengths(values: Sequence[str], what: str) -> list[float]:
+    try:
+        return [parse_quantity(v, "length", where=what) for v in values]
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _seconds(text: str | None) -> float | None:
+    if text is None:
+        return None
+    try:
+        return parse_quantity(text, "time", where="--duration")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+# --- sub-commands ---------------------------------------------------------------------------
+
+
+def _status(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    status = rig.status()
+    if args.json:
+        _print_json(out, status)
+    else:
+        print("\n".join(render_status(status, rig.info())), file=out)
+    return EXIT_OK
+
+
+def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    info = rig.info()
+    in_place = not args.json and out.isatty()
+    shown = 0
+    previous = 0
+    try:
+        with rig.telemetry(rate=args.rate) as stream:
+            for snapshot in stream:
+                if args.json:
+                    print(json.dumps(snapshot), file=out, flush=True)
+                else:
+                    lines = render_status(snapshot, info)
+                    if in_place and previous:
+                        # Back to the first line of the last table, then clear below it.
+                        out.write(f"\x1b[{previous}F\x1b[J")
+                    elif shown:
+                        out.write("\n")
+                    out.write("\n".join(lines) + "\n")
+                    out.flush()
+                    previous = len(lines)
+                shown += 1
+                if args.count and shown >= args.count:
+                    break
+            else:
+                print("motionctl: the daemon closed the stream (stopping?)", file=sys.stderr)
+                return EXIT_NO_DAEMON
+    except KeyboardInterrupt:
+        return EXIT_OK
+    return EXIT_OK
+
+
+def _command(what: str, call: Callable[[Client, argparse.Namespace], CommandOutcome]) -> Handler:
+    def run(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+        outcome = call(rig, args)
+        if args.json:
+            _print_json(out, _outcome_json(outcome))
+        else:
+            print(_outcome_line(what, outcome), file=out)
+        return EXIT_OK
+
+    return run
+
+
+def _goto(rig: Client, args: argparse.Namespace) -> CommandOutcome:
+    targets = _targets(args.targets, _kinds(rig.info()))
+    return rig.goto(targets, duration=_seconds(args.duration), profile=args.profile)
+
+
+def _pose(rig: Client, args: argparse.Namespace) -> CommandOutcome:
+    position = _lengths(args.position, "position")
+    orientation = None
+    if args.quat is not None:
+        try:
+            orientation = [float(q) for q in args.quat]
+        except ValueError:
+            raise UsageError(f"--quat takes four numbers w x y z (got {args.quat})") from None
+    return rig.pose(args.frame, position, orientation, duration=_seconds(args.duration))
+
+
+def _torque(rig: Client, args: argparse.Namespace) -> CommandOutcome:
+    return rig.torque(args.state == "on", args.joints)
+
+
+def _faults(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    faults = rig.faults()
+    if args.json:
+        _print_json(out, faults)
+        return EXIT_OK
+    active = faults.get("active", [])
+    if not active:
+        print("no active faults", file=out)
+    for fault in active:
+        print("ACTIVE  " + "  ".join(f"{k}={v}" for k, v in dict(fault).items()), file=out)
+    recent = faults.get("recent", [])
+    if recent:
+        print(f"recent ({len(recent)}):", file=out)
+    for entry in recent:
+        data = "  ".join(f"{k}={v}" for k, v in dict(entry.get("data", {})).items())
+        print(f"  #{entry['seq']} tick {entry['tick']}  {entry['kind']}  {data}", file=out)
+    return EXIT_OK
+
+
+def _joints(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    joints = rig.joints()
+    if args.json:
+        _print_json(out, joints)
+        return EXIT_OK
+    for name, j in joints.items():
+        if j.get("kind") == "prismatic":
+            scale, unit = 1000.0, " mm"
+        else:
+            scale, unit = 180.0 / math.pi, "°"
+        limits = f"[{_num(j.get('lower'), scale, 1)}, {_num(j.get('upper'), scale, 1)}]{unit}"
+        position = _num(j.get("position"), scale, 1, unit)
+        print(f"{name:12s} {position:>10s}   limits {limits}", file=out)
+    return EXIT_OK
+
+
+def _info(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    info = rig.info()
+    if args.json:
+        _print_json(out, info)
+        return EXIT_OK
+    print(f"rig {info['name']} at {info['rate_hz']:g} Hz", file=out)
+    print("joints: " + ", ".join(j["name"] for j in info["joints"]), file=out)
+    for key in ("frames", "clips", "events"):
+        print(f"{key}: {', '.join(info[key]) or '(none)'}", file=out)
+    return EXIT_OK
+
+
+def _esm(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    esm = rig.esm()
+    if args.json:
+        _print_json(out, esm)
+        return EXIT_OK
+    states = dict(esm.get("esm", {}).get("states", {}))
+    print("states: " + ("  ".join(f"{m}={s}" for m, s in states.items()) or "-"), file=out)
+    print("events: " + (", ".join(esm.get("events", [])) or "(none)"), file=out)
+    return EXIT_OK
+
+
+def _diagram(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    out.write(rig.diagram(args.format))
+    return EXIT_OK
+
+
+def _log(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    log = rig.log(since=args.since, kinds=args.kind or ())
+    if args.json:
+        _print_json(out, log)
+        return EXIT_OK
+    if log.get("missed"):
+        print(f"({log['missed']} older entries are no longer kept)", file=out)
+    for e in log.get("entries", []):
+        data = "  ".join(f"{k}={v}" for k, v in dict(e.get("data", {})).items())
+        print(f"#{e['seq']} tick {e['tick']} t={e['time']:.3f}  {e['kind']}  {data}", file=out)
+    return EXIT_OK
+
+
+# --- the parser -----------------------------------------------------------------------------
+
+
+def _connection_options(parser: argparse.ArgumentParser, suppress: bool) -> None:
+    """Options accepted before and after the sub-command (``motionctl --json status`` and
+    ``motionctl status --json``)."""
+
+    def default(value: Any) -> Any:
+        return argparse.SUPPRESS if suppress else value
+
+    group = parser.add_argument_group("connection and output")
+    group.add_argument(
+        "--socket", metavar="PATH", default=default(None), help="the daemon's Unix socket"
+    )
+    group.add_argument("--url", default=default(None), help="http://HOST:PORT of a TCP listener")
+    group.add_argument(
+        "--token",
+        default=default(None),
+        help="bearer token for --url (default: $MOTIOND_TOKEN)",
+    )
+    group.add_argument("--rig", default=default(None), help="rig name, to find its default socket")
+    group.add_argument(
+        "--timeout", type=float, default=default(10.0), help="longest wait for an answer [s]"
+    )
+    group.add_argument(
+        "--json", action="store_true", default=default(False), help="machine-readable output"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``motionctl`` (sub-commands register here)."""
+    """The argument parser of ``motionctl``."""
     try:
         version = metadata.version("motiond")
     except metadata.PackageNotFoundError:  # pragma: no cover
         version = "unknown"
-    parser = argparse.ArgumentParser(prog="motionctl", description="Talk to a running motiond.")
+    parser = argparse.ArgumentParser(
+        prog="motionctl",
+        description="Talk to a running motiond (see docs/api.md).",
+        epilog="Values are SI (rad, m, s) unless they carry a unit: elbow=20deg, 15mm, 500ms.",
+    )
     parser.add_argument("--version", action="version", version=f"motionctl {version}")
-    parser.add_subparsers(dest="command", metavar="COMMAND")
+    _connection_options(parser, suppress=False)
+    common = argparse.ArgumentParser(add_help=False)
+    _connection_options(common, suppress=True)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    def add(name: str, handler: Handler, help: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=help, parents=[common])
+        p.set_defaults(handler=handler)
+        return p
+
+    add("status", _status, "the rig's state: joints, ESM states, loop timing, torque, e-stop")
+    watch = add("watch", _watch, "a live status table, refreshed in place (Ctrl-C to quit)")
+    watch.add_argument("--rate", type=float, default=5.0, help="refresh rate [Hz], 1–200")
+    watch.add_argument("--count", type=int, default=0, help="stop after N tables (0: never)")
+    event = add(
+        "event",
+        _command("event", lambda r, a: r.event(a.label, _event_value(a.value))),
+        "send a client event to the behaviour network",
+    )
+    event.add_argument("label", help="event label (see motionctl info)")
+    event.add_argument("value", nargs="?", help="optional value: a number, true/false or text")
+    goto = add("goto", _command("goto", _goto), "move joints: goto shoulder=0.4 elbow=20deg")
+    goto.add_argument("targets", nargs="+", metavar="JOINT=VALUE", help="rad/m, or with a unit")
+    goto.add_argument("--duration", help="time to get there (e.g. 1, 1.5s, 800ms)")
+    goto.add_argument("--profile", choices=("minimum_jerk", "quintic"), default="minimum_jerk")
+    pose = add("pose", _command("pose", _pose), "move a frame to a point: pose head 0.1 0 0.3")
+    pose.add_argument("frame", help="frame name (see motionctl info)")
+    pose.add_argument("position", nargs=3, metavar="XYZ", help="x y z [m], or with a unit")
+    pose.add_argument("--quat", nargs=4, metavar="Q", help="orientation quaternion w x y z")
+    pose.add_argument("--duration", help="time to get there")
+    play = add(
+        "play",
+        _command("play", lambda r, a: r.play(a.clip, speed=a.speed, loop=a.loop)),
+        "play a keyframe clip",
+    )
+    play.add_argument("clip", help="clip name (see motionctl info)")
+    play.add_argument("--speed", type=float, default=1.0, help="time scale (1 = as authored)")
+    play.add_argument("--loop", action="store_true", help="repeat until stopped")
+    torque = add("torque", _command("torque", _torque), "torque on|off [JOINT ...] (all if none)")
+    torque.add_argument("state", choices=("on", "off"))
+    torque.add_argument("joints", nargs="*", metavar="JOINT")
+    add("stop", _command("stop", lambda r, a: r.stop()), "stop every motion and hold")
+    add("estop", _command("estop", lambda r, a: r.estop()), "emergency stop until reset")
+    add("reset", _command("reset", lambda r, a: r.reset()), "clear an e-stop and latched faults")
+    add("faults", _faults, "active faults and the recent fault log")
+    add("joints", _joints, "joint positions and limits")
+    add("info", _info, "the rig: joints, frames, clips, events")
+    add("esm", _esm, "the behaviour network's present states and accepted events")
+    diagram = add("diagram", _diagram, "the behaviour network as Mermaid or Graphviz text")
+    diagram.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
+    log = add("log", _log, "the event log (transitions, faults, motions, rejections)")
+    log.add_argument("--since", type=int, help="only entries after this sequence number")
+    log.add_argument("--kind", action="append", help="only this kind (repeatable)")
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``motionctl`` with ``argv``; return the exit code."""
+def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
+    """Run ``motionctl`` with ``argv``; return the exit code.
+
+    Args:
+        argv: the arguments (default: the process's).
+        out: where results go (default: standard output); errors go to standard error.
+    """
+    out = sys.stdout if out is None else out
     parser = build_parser()
-    parser.parse_args(argv)
-    parser.print_help()
-    return 2
+    args = parser.parse_args(argv)
+    handler: Handler | None = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help(out)
+        return EXIT_USAGE
+    if args.socket is not None and args.url is not None:
+        parser.error("give --socket or --url, not both")
+    token = args.token if args.token is not None else os.environ.get("MOTIOND_TOKEN") or None
+    try:
+        with Client(
+            args.socket, url=args.url, token=token, rig=args.rig, timeout=args.timeout
+        ) as rig:
+            return handler(rig, args, out)
+    except UsageError as exc:
+        print(f"motionctl {args.command}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except DaemonNotRunning as exc:
+        print(f"motionctl: {exc}", file=sys.stderr)
+        return EXIT_NO_DAEMON
+    except ApiError as exc:
+        if args.json:
+            body = {"error": exc.error, "field": exc.field, "reason": exc.reason}
+            print(json.dumps({**body, "status": exc.status}), file=sys.stderr)
+        else:
+            where = f" ({exc.field})" if exc.field else ""
+            print(f"motionctl {args.command}: {exc.error}{where}: {exc.reason}", file=sys.stderr)
+        return EXIT_REFUSED
+    except StreamClosed as exc:
+        print(f"motionctl {args.command}: {exc}", file=sys.stderr)
+        return EXIT_NO_DAEMON
+    except ClientError as exc:
+        print(f"motionctl: {exc}", file=sys.stderr)
+        return EXIT_NO_DAEMON
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,239 @@
+"""``motionctl`` against the real API server on a Unix socket, on an in-memory rig."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Iterator
+
+import pytest
+
+from motiond.daemon import motionctl
+from motiond.daemon.api import ApiServer
+from motiond.daemon.service import ClipPlay, Command, Goto, Pose, SendEvent, Torque
+from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
+
+
+@pytest.fixture
+def rig() -> FakeRig:
+    return FakeRig()
+
+
+@pytest.fixture
+def server(rig: FakeRig) -> Iterator[ApiServer]:
+    with serving(rig, command_timeout=1.0) as srv:
+        yield srv
+
+
+def run(server: ApiServer, *argv: str) -> tuple[int, str]:
+    out = io.StringIO()
+    code = motionctl.main(["--socket", str(server.socket_path), *argv], out=out)
+    return code, out.getvalue()
+
+
+def last(rig: FakeRig) -> Command:
+    return rig.commands[-1]
+
+
+def test_goto_with_units_as_in_the_issue(server: ApiServer, rig: FakeRig) -> None:
+    code, out = run(server, "goto", "shoulder=0.4", "elbow=20deg", "slide=15mm", "--duration", "1")
+    assert code == 0
+    assert out == f"goto: accepted (tick {rig.tick_count}, 1.00 s)\n"
+    assert rig.commands == [
+        Goto({"shoulder": 0.4, "elbow": math.radians(20), "slide": 0.015}, duration=1.0)
+    ]
+
+
+def test_status_table(server: ApiServer, rig: FakeRig) -> None:
+    rig.positions["elbow"] = math.radians(-45)
+    rig.positions["slide"] = 0.02
+    code, out = run(server, "status")
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].startswith(f"rig testrig   tick {rig.tick_count}")
+    assert "e-stop no" in lines[0]
+    assert lines[1] == "ESM: lamp=idle"
+    table = {line.split()[0]: line.split() for line in lines if line.split()[0] in rig.positions}
+    assert table["elbow"][1] == "-45.0°"
+    assert table["slide"][1:3] == ["20.0", "mm"]  # prismatic: millimetres
+    assert "-" in table["slide"]  # the slide's temperature is unknown (null)
+    assert table["shoulder"][-1] == "ok"
+
+
+def test_json_output_is_the_api_answer(server: ApiServer, rig: FakeRig) -> None:
+    code, out = run(server, "--json", "status")
+    assert code == 0
+    assert json.loads(out)["joints"]["slide"]["temperature"] is None
+    code, out = run(server, "play", "hop", "--speed", "2", "--json")  # --json after, too
+    assert code == 0
+    assert json.loads(out) == {
+        "accepted": True,
+        "reason": "",
+        "tick": rig.tick_count,
+        "data": {"duration": 0.6},
+    }
+    assert rig.commands == [ClipPlay("hop", 2.0)]
+
+
+def test_event_values(server: ApiServer, rig: FakeRig) -> None:
+    assert run(server, "event", "nod")[0] == 0
+    assert run(server, "event", "look", "0.5")[0] == 0
+    assert run(server, "event", "look", "true")[0] == 0
+    assert run(server, "event", "look", "left")[0] == 0
+    assert rig.commands == [
+        SendEvent("nod"),
+        SendEvent("look", 0.5),
+        SendEvent("look", True),
+        SendEvent("look", "left"),
+    ]
+
+
+def test_rejection_goes_to_stderr_with_exit_1(
+    server: ApiServer, rig: FakeRig, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run(server, "event", "nod")
+    code, out = run(server, "event", "nod")
+    assert (code, out) == (1, "")
+    assert (
+        capsys.readouterr().err
+        == "motionctl event: rejected: not accepted in states: lamp=nodding\n"
+    )
+
+
+def test_unsafe_goto_names_the_field(
+    server: ApiServer, rig: FakeRig, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _ = run(server, "goto", "shoulder=100deg")
+    assert code == 1
+    err = capsys.readouterr().err
+    assert err.startswith("motionctl goto: invalid_request (positions.shoulder): 1.745 is outside")
+    code, _ = run(server, "--json", "goto", "wrist=1")
+    assert code == 1
+    body = json.loads(capsys.readouterr().err)
+    assert (body["status"], body["field"]) == (422, "joints")
+    assert rig.commands == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "word"),
+    [
+        (["goto", "shoulder"], "shoulder=0.4"),
+        (["goto", "shoulder=fast"], "shoulder must be a number"),
+        (["goto", "slide=3deg"], "m, cm, mm"),
+        (["goto", "elbow=0.1", "--duration", "soon"], "--duration"),
+        (["pose", "head", "0", "0", "x"], "position"),
+        (["pose", "head", "0", "0", "0", "--quat", "1", "0", "0", "z"], "--quat"),
+        (["event", "look", "[1, 2]"], "event value"),
+    ],
+)
+def test_bad_command_line_values_exit_2(
+    server: ApiServer, rig: FakeRig, capsys: pytest.CaptureFixture[str], argv: list[str], word: str
+) -> None:
+    code, _ = run(server, *argv)
+    assert code == 2
+    assert word in capsys.readouterr().err
+    assert rig.commands == []
+
+
+def test_pose_torque_stop_estop_reset(server: ApiServer, rig: FakeRig) -> None:
+    assert run(server, "pose", "head", "10cm", "0", "-0.3", "--quat", "1", "0", "0", "0")[0] == 0
+    assert last(rig) == Pose("head", (0.1, 0.0, -0.3), (1.0, 0.0, 0.0, 0.0))
+    assert run(server, "torque", "off", "elbow", "slide")[0] == 0
+    assert last(rig) == Torque(False, ("elbow", "slide"))
+    assert rig.torque == {"shoulder": True, "elbow": False, "slide": False}
+    assert run(server, "torque", "on")[0] == 0
+    assert all(rig.torque.values())
+    assert run(server, "stop")[1] == f"stop: accepted (tick {rig.tick_count}) — holding\n"
+    assert run(server, "estop")[0] == 0
+    assert rig.estop
+    assert run(server, "goto", "elbow=0.1")[0] == 1
+    assert run(server, "reset")[0] == 0
+    assert run(server, "torque", "on")[0] == 0
+    assert run(server, "goto", "elbow=0.1")[0] == 0
+    assert rig.positions["elbow"] == 0.1
+
+
+def test_faults_info_esm_diagram_log_joints(server: ApiServer, rig: FakeRig) -> None:
+    assert run(server, "faults")[1] == "no active faults\n"
+    seq = rig.raise_fault("elbow", "overload", "servo 3")
+    out = run(server, "faults")[1].splitlines()
+    assert out[0] == "ACTIVE  joint=elbow  kind=overload  message=servo 3"
+    assert out[2].startswith(f"  #{seq} tick ")
+    info = run(server, "info")[1]
+    assert "events: nod, done, look" in info
+    assert run(server, "esm")[1].startswith("states: lamp=idle")
+    assert run(server, "diagram", "--format", "dot")[1].startswith("digraph")
+    log = run(server, "log", "--kind", "fault")[1]
+    assert log.startswith(f"#{seq} tick")
+    assert "kind=overload" in log
+    joints = run(server, "joints")[1].splitlines()
+    assert joints[1].split()[:2] == ["elbow", "0.0°"]
+    assert "limits [-114.6, 114.6]°" in joints[1]
+
+
+def test_watch_prints_tables(server: ApiServer, rig: FakeRig) -> None:
+    code, out = run(server, "watch", "--count", "1", "--rate", "50")
+    assert code == 0
+    assert out.startswith("rig testrig   tick")
+    code, out = run(server, "watch", "--count", "1", "--json")
+    assert json.loads(out)["rig"] == "testrig"
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_watch_refreshes_in_place_on_a_terminal(server: ApiServer, rig: FakeRig) -> None:
+    out = _Terminal()
+    rig.hold = False
+    # Two frames need two ticks: the second comes from a command sent once the first is shown.
+    original = out.write
+    sent: list[bool] = []
+
+    def write(text: str) -> int:
+        n = original(text)
+        if not sent and text.endswith("\n") and "slide" in text:
+            sent.append(True)
+            rig.submit(Goto({"shoulder": 0.5}))
+        return n
+
+    out.write = write  # type: ignore[method-assign]
+    code = motionctl.main(["--socket", str(server.socket_path), "watch", "--count", "2"], out=out)
+    assert code == 0
+    text = out.getvalue()
+    first, second = text.split("\x1b[")[0], text.split("\x1b[J")[1]
+    n = len(first.splitlines())
+    assert f"\x1b[{n}F\x1b[J" in text  # back to the first line of the last table and clear
+    assert "28.6°" in second  # 0.5 rad
+    assert "28.6°" not in first
+
+
+def test_no_daemon_says_which_socket_and_how_to_start(capsys: pytest.CaptureFixture[str]) -> None:
+    with short_tmp() as tmp:
+        path = tmp / "luxo.sock"
+        assert motionctl.main(["--socket", str(path), "status"]) == 3
+    err = capsys.readouterr().err
+    assert f"no motiond is answering on {path}" in err
+    assert "motiond --config" in err
+    assert "--sim" in err
+
+
+def test_tcp_with_token(rig: FakeRig, capsys: pytest.CaptureFixture[str]) -> None:
+    with serving(rig, host="127.0.0.1", port=0, token=TOKEN) as srv:
+        url = "http://{}:{}".format(*(srv.tcp_address or ("", 0)))
+        assert motionctl.main(["--url", url, "status"], out=io.StringIO()) == 1
+        assert "unauthorized" in capsys.readouterr().err
+        assert motionctl.main(["--url", url, "--token", TOKEN, "stop"], out=io.StringIO()) == 0
+
+
+def test_usage() -> None:
+    assert motionctl.main([], out=io.StringIO()) == 2
+    with pytest.raises(SystemExit) as both:
+        motionctl.main(["--socket", "/x", "--url", "http://y:1", "status"])
+    assert both.value.code == 2
+    parser = motionctl.build_parser()
+    commands = {"status", "watch", "event", "goto", "pose", "play", "torque", "stop", "estop"}
+    help_text = parser.format_help()
+    assert all(c in help_text for c in commands | {"reset", "faults"})
