@@ -86,6 +86,7 @@ def step_times(network: Network, ticks: int, seed: int) -> dict[str, float]:
         "machines": len(network.machines),
         "steps_fired_per_tick": 0.0,
         "median_us": round(statistics.median(samples) * 1e6, 2),
+        "p95_us": round(samples[int(0.95 * len(samples))] * 1e6, 2),
         "p99_us": round(samples[int(0.99 * len(samples))] * 1e6, 2),
     }
 
@@ -136,6 +137,11 @@ def main() -> None:
                 "engine_step": engine,
                 "checker": checker,
                 "targets": {"step_us": 50, "thesis_check_ms": 100, "fingers_check_ms": 1000},
+                "notes": [
+                    "crossing/any is not ok by design: 'a car never moves on red' holds only "
+                    "with the engine's round, not under an arbitrary scheduler",
+                    "p99 includes pre-emption by other processes on a shared machine",
+                ],
             },
             indent=2,
         )
