@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from importlib import metadata
@@ -35,7 +36,7 @@ from motiond.daemon.client import (
 )
 from motiond.daemon.service import CommandOutcome
 
-__all__ = ["build_parser", "main", "render_status"]
+__all__ = ["build_parser", "main", "render_status", "render_timing"]
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_DAEMON = 0, 1, 2, 3
 
@@ -54,7 +55,44 @@ def _num(value: Any, scale: float = 1.0, digits: int = 1, unit: str = "") -> str
         return "-"
     if not math.isfinite(value):
         return "-"
-    return f"{value * scale:.{digits}f}{unit}"
+    text = f"{value * scale:.{digits}f}"
+    if text.startswith("-") and not text.strip("-0."):
+        text = text[1:]  # no "-0.0°" for a joint at rest
+    return text + unit
+
+
+def _scalar(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    return str(value)
+
+
+def render_timing(timing: Mapping[str, Any]) -> str:
+    """The loop's timing statistics on one line: rate, misses, jitter, tick duration.
+
+    The keys the control loop publishes (``achieved_rate_hz``, ``period_ms``,
+    ``deadline_misses``, ``jitter_ms``, ``stages_ms``) are summarised; any other scalar is shown
+    as ``key=value``.
+    """
+    parts: list[str] = []
+    rate, period = timing.get("achieved_rate_hz"), timing.get("period_ms")
+    if isinstance(rate, (int, float)):
+        target = f"/{1000.0 / period:.4g}" if isinstance(period, (int, float)) and period else ""
+        parts.append(f"rate {rate:.4g}{target} Hz")
+    if "deadline_misses" in timing:
+        parts.append(f"misses {timing['deadline_misses']}")
+    jitter = timing.get("jitter_ms")
+    if isinstance(jitter, Mapping):
+        parts.append("jitter " + " ".join(f"{k} {_scalar(v)}" for k, v in jitter.items()) + " ms")
+    stages = timing.get("stages_ms")
+    if isinstance(stages, Mapping) and isinstance(stages.get("tick"), Mapping):
+        tick = stages["tick"]
+        parts.append("tick " + " ".join(f"{k} {_scalar(v)}" for k, v in tick.items()) + " ms")
+    known = {"achieved_rate_hz", "period_ms", "deadline_misses", "jitter_ms", "stages_ms"}
+    for key, value in timing.items():
+        if key not in known and not isinstance(value, (Mapping, list)):
+            parts.append(f"{key}={_scalar(value)}")
+    return "   ".join(parts)
 
 
 def _kinds(info: Mapping[str, Any]) -> dict[str, str]:
@@ -84,8 +122,7 @@ def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[st
             lines.append("ESM: " + "  ".join(f"{m}={s}" for m, s in states.items()))
     timing = status.get("timing")
     if isinstance(timing, Mapping) and timing:
-        parts = [f"{k}={_num(v, 1, 4) if isinstance(v, float) else v}" for k, v in timing.items()]
-        lines.append("loop: " + "  ".join(parts[:8]))
+        lines.append("loop: " + render_timing(timing))
     faults = status.get("faults")
     if isinstance(faults, Sequence) and not isinstance(faults, str) and faults:
         lines.append(f"faults: {len(faults)} active (motionctl faults)")
@@ -216,6 +253,10 @@ def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
                     print(json.dumps(snapshot), file=out, flush=True)
                 else:
                     lines = render_status(snapshot, info)
+                    if in_place:
+                        # A wrapped line would break the count of lines to go back over.
+                        width = shutil.get_terminal_size().columns
+                        lines = [line[: max(width - 1, 20)] for line in lines]
                     if in_place and previous:
                         # Back to the first line of the last table, then clear below it.
                         out.write(f"\x1b[{previous}F\x1b[J")
