@@ -237,3 +237,13 @@ def test_load_warnings_and_the_configs_budget_reach_the_report() -> None:
     (load,) = [f for f in report.findings if f.kind == "load"]
     assert load.where == "t.yaml:5"
     assert "local event of m" in load.message
+
+
+def test_the_docs_biped_is_the_shipped_biped_case1() -> None:
+    page = Path(__file__).resolve().parents[3] / "docs" / "global-control.md"
+    blocks = page.read_text(encoding="utf-8").split("```yaml\n")[1:3]
+    text = "".join(b.split("```")[0] for b in blocks)  # §1 (a leg) + §2 (the rest)
+    from_docs = load_network_text(text, str(page))
+    shipped = example("biped_case1")
+    assert [s.label for s in from_docs.steps] == [s.label for s in shipped.steps]
+    assert check(from_docs, "both").ok
