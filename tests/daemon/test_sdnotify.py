@@ -123,3 +123,30 @@ def test_no_watchdog_for_us(env: dict[str, str]) -> None:
     if env.get("WATCHDOG_PID") == "1":
         assert os.getpid() != 1
     assert sdnotify.watchdog_period(env) is None
+
+
+def test_the_documented_unit_uses_this_protocol() -> None:
+    """docs/motiond.service asks systemd for what this module speaks (and what the issue asks)."""
+    unit = Path(__file__).resolve().parents[2] / "docs" / "motiond.service"
+    settings: dict[str, list[str]] = {}
+    section = ""
+    for raw in unit.read_text().splitlines():
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        if line.startswith("["):
+            section = line.strip("[]")
+            continue
+        key, _, value = line.partition("=")
+        settings.setdefault(f"{section}.{key}", []).append(value)
+    assert settings["Service.Type"] == ["notify"]
+    assert settings["Service.KillSignal"] == ["SIGTERM"]
+    assert settings["Service.Restart"] == ["on-failure"]
+    assert settings["Service.RuntimeDirectory"] == ["motiond"]
+    assert "dialout" in settings["Service.SupplementaryGroups"][0].split()
+    watchdog = settings["Service.WatchdogSec"][0]
+    stop = settings["Service.TimeoutStopSec"][0]
+    assert watchdog.endswith("s")
+    assert stop.endswith("s")
+    assert 0 < float(watchdog[:-1]) <= 10
+    assert 0 < float(stop[:-1]) <= 60  # bounded: the park motion must fit, SIGKILL after
