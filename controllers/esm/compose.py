@@ -372,7 +372,19 @@ def _build(
                 if slot is not None:
                     vt, vname = var_types[slot]
                     assert ctype is not None
-                    if not _accepts(vt, ctype):
+                    narrower = (
+                        isinstance(vt, IntType)
+                        and isinstance(ctype, IntType)
+                        and vt.lo is not None
+                        and (
+                            ctype.lo is None
+                            or ctype.hi is None
+                            or vt.hi is None
+                            or ctype.lo < vt.lo
+                            or ctype.hi > vt.hi
+                        )
+                    )
+                    if not _accepts(vt, ctype) or narrower:
                         raise err(
                             by_path[t.id],
                             f"client input {c!r} carries "

@@ -297,6 +297,18 @@ def test_after_is_converted_to_ticks_with_ceil() -> None:
             8,
             ["'c_lfet' appears nowhere in 'left'", "did you mean 'c_left'"],
         ),
+        (  # a client value wider than the variable that receives it
+            """
+            inputs: {client: [{speed: "int 0..10"}]}
+            machines:
+              a:
+                states: [A]
+                vars: {v: "int 0..3"}
+                transitions: ["A -> A: speed?v"]
+            """,
+            7,
+            ["carries int 0..10 but a.v is int 0..3"],
+        ),
         (  # unknown key
             """
             machines:
