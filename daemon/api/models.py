@@ -261,14 +261,22 @@ def json_ready(value: Any) -> Any:
 
     The loop's snapshots may carry non-finite numbers (a temperature not read yet); JSON has no
     NaN, so they become ``null``. Objects with ``tolist`` (numpy) are converted; anything else
-    unknown becomes its ``str``.
+    unknown becomes its ``str``. (Exact-type checks first: this runs on every telemetry
+    snapshot, and the abstract-class checks are slow.)
     """
-    if value is None or isinstance(value, (bool, int, str)):
-        return value
-    if isinstance(value, float):
+    kind = type(value)
+    if kind is float:
         return value if math.isfinite(value) else None
-    if isinstance(value, Mapping):
-        return {str(k): json_ready(v) for k, v in value.items()}
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is dict or isinstance(value, Mapping):
+        return {k if type(k) is str else str(k): json_ready(v) for k, v in value.items()}
+    if kind is list or kind is tuple:
+        return [json_ready(v) for v in value]
+    if isinstance(value, float):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, (bool, int, str)):
+        return value
     if isinstance(value, (Sequence, set, frozenset)) and not isinstance(value, (bytes, bytearray)):
         return [json_ready(v) for v in value]
     tolist = getattr(value, "tolist", None)

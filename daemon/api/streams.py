@@ -18,7 +18,7 @@ import asyncio
 import contextlib
 import json
 import math
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Mapping
 from typing import Any
 
 from fastapi import FastAPI, WebSocket
@@ -103,6 +103,15 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
     """Add ``/v1/stream/telemetry``, ``/v1/stream/events``, ``/v1/stream/transitions`` and
     ``/v1/stream/faults`` to ``app``."""
     open_streams = 0
+    last: list[Any] = [None, None, ""]  # the last snapshot encoded, its tick, its text
+
+    def encode(snapshot: Mapping[str, Any]) -> str:
+        """The telemetry message of ``snapshot``, encoded once however many streams send it
+        (the loop publishes a new snapshot object each tick it publishes)."""
+        tick = snapshot.get("tick")
+        if last[0] is not snapshot or last[1] != tick or tick is None:
+            last[:] = [snapshot, tick, _dumps({"type": "telemetry", "data": json_ready(snapshot)})]
+        return str(last[2])
 
     async def refuse(ws: WebSocket, field: str, reason: str, code: int) -> None:
         error = "too_many_streams" if code == 1013 else "invalid_request"
@@ -146,8 +155,7 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
                     tick = snapshot.get("tick")
                     if tick is None or tick != last_tick:
                         last_tick = tick
-                        message = {"type": "telemetry", "data": json_ready(snapshot)}
-                        await ws.send_text(_dumps(message))
+                        await ws.send_text(encode(snapshot))
                     deadline += period
                     now = loop.time()
                     if deadline < now:  # fell behind (slow client): skip, never burst
