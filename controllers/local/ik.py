@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from motiond.controllers.local.frames import Array
-from motiond.controllers.local.kinematics import forward_kinematics, frames_jacobian
+from motiond.controllers.local.kinematics import Kinematics, forward_kinematics, frames_jacobian
 from motiond.controllers.local.model import KinematicModel
 
 __all__ = [
@@ -232,32 +232,52 @@ class _Problem:
         for name in locked:
             self.active[model.dof_index(name)] = 0.0
         self.frames = [model.frame_index(t.frame) for t in tasks]
+        self.frame_array = np.array(self.frames, dtype=np.intp)
         self.targets = np.array([t.target for t in tasks])
         self.wp = np.array([t.position_weight for t in tasks])
         self.wo = np.array([t.orientation_weight for t in tasks])
-        self.weights = np.concatenate([np.repeat(self.wp, 3), np.repeat(self.wo, 3)])
-        k = len(tasks)
-        rows = np.concatenate([np.arange(3 * k), 3 * k + np.arange(3 * k)])
-        self.rows = rows[self.weights > 0]
-        self.w = self.weights[self.weights > 0]
+        # task-major rows: [position (3); orientation (3)] per task, as frames_jacobian's J
+        self.weights = np.concatenate(
+            [
+                np.concatenate([np.full(3, wp), np.full(3, wo)])
+                for wp, wo in zip(self.wp, self.wo, strict=True)
+            ]
+        )
+        self.rows = np.flatnonzero(self.weights > 0)
+        self.all_rows = len(self.rows) == len(self.weights)
+        self.w = self.weights[self.rows]
+        self.J_scale = self.w[:, None] * self.active[None, :]
+        self.has_position = [bool(w > 0) for w in self.wp]
+        self.has_orientation = [bool(w > 0) for w in self.wo]
 
-    def evaluate(self, q: Array, jacobian: bool = True) -> tuple[Array, Array, Array, Array]:
-        """(weighted error e, weighted J or empty, position errors, orientation errors)."""
-        kin = forward_kinematics(self.model, q)
-        T, J = frames_jacobian(self.model, kin, self.frames)
+    def error(self, q: Array) -> tuple[Array, Array, Array, Kinematics]:
+        """(weighted error e, position errors [m], orientation errors [rad], kinematics)."""
+        model = self.model
+        kin = forward_kinematics(model, q)
+        ks = self.frame_array
+        T = kin.body[model.frame_body[ks]] @ model.frame_offset[ks]
         dp = self.targets[:, :3, 3] - T[:, :3, 3]
         dR = self.targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)
         dw = _rotation_vectors(dR)
-        e_full = np.concatenate([dp.reshape(-1), dw.reshape(-1)])
-        e = e_full[self.rows] * self.w
-        pe = np.linalg.norm(dp, axis=1) * (self.wp > 0)
-        oe = np.linalg.norm(dw, axis=1) * (self.wo > 0)
-        if not jacobian:
-            return e, np.empty((0, self.model.n)), pe, oe
-        Jfull = np.concatenate(
-            [J[:, :3, :].reshape(-1, self.model.n), J[:, 3:, :].reshape(-1, self.model.n)]
-        )
-        return e, Jfull[self.rows] * self.w[:, None] * self.active, pe, oe
+        e_full = np.concatenate((dp, dw), axis=1).reshape(-1)
+        if not self.all_rows:
+            e_full = e_full[self.rows]
+        pe, oe = [], []
+        for i, (p, w) in enumerate(zip(dp.tolist(), dw.tolist(), strict=True)):
+            pe.append(math.sqrt(p[0] ** 2 + p[1] ** 2 + p[2] ** 2) if self.has_position[i] else 0.0)
+            oe.append(
+                math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2) if self.has_orientation[i] else 0.0
+            )
+        return e_full * self.w, np.array(pe), np.array(oe), kin
+
+    def jacobian(self, kin: Kinematics) -> Array:
+        """The weighted task Jacobian (rows as :meth:`error`'s e) at ``kin``."""
+        _, J = frames_jacobian(self.model, kin, self.frames)
+        J_full = J.reshape(-1, self.model.n)
+        if not self.all_rows:
+            J_full = J_full[self.rows]
+        out: Array = J_full * self.J_scale
+        return out
 
     def thesis(self, q: Array) -> tuple[Array, Array, Array, Array]:
         """Residual (4.7) per task in tip axes, its Jacobian ``−J_tip``, and true errors."""
@@ -270,18 +290,15 @@ class _Problem:
             Jl = np.concatenate([Rt @ J[i, :3, :], Rt @ J[i, 3:, :]])
             rs.append(r)
             Js.append(Jl)
-        r_full = np.concatenate(
-            [np.concatenate([r[:3] for r in rs]), np.concatenate([r[3:] for r in rs])]
-        )
-        J_full = np.concatenate(
-            [np.concatenate([j[:3] for j in Js]), np.concatenate([j[3:] for j in Js])]
-        )
+        r_full = np.concatenate(rs)
+        J_full = np.concatenate(Js)
+        if not self.all_rows:
+            r_full, J_full = r_full[self.rows], J_full[self.rows]
         dp = self.targets[:, :3, 3] - T[:, :3, 3]
         dR = self.targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)
         pe = np.linalg.norm(dp, axis=1) * (self.wp > 0)
         oe = np.linalg.norm(_rotation_vectors(dR), axis=1) * (self.wo > 0)
-        J_out = J_full[self.rows] * self.w[:, None] * self.active
-        return r_full[self.rows] * self.w, J_out, pe, oe
+        return r_full * self.w, J_full * self.J_scale, pe, oe
 
 
 def _clamp(model: KinematicModel, q: Array, options: IKOptions) -> Array:
@@ -301,24 +318,29 @@ def _lm_step(
 ) -> Array:
     """A damped least-squares step; joints at a limit that the step would push further out
     are frozen (their columns removed) and the step solved again — an active set."""
-    free = np.ones(model.n, dtype=bool)
-    step = np.zeros(model.n)
-    for _ in range(model.n):
-        Jf = J[:, free]
-        JtJ = Jf.T @ Jf
-        scale = float(np.trace(JtJ)) / max(1, int(free.sum())) + 1e-12
-        A = JtJ + (mu * scale) * np.eye(Jf.shape[1])
-        step = np.zeros(model.n)
-        step[free] = np.linalg.solve(A, Jf.T @ e)
-        if not options.respect_limits:
-            break
-        out = ((q <= model.lower) & (step < 0.0)) | ((q >= model.upper) & (step > 0.0))
-        out &= free
-        if not out.any():
-            break
-        free &= ~out
-        if not free.any():
-            return np.zeros(model.n)
+    JtJ = J.T @ J
+    g = J.T @ e
+    n = model.n
+    blocked = (q <= model.lower) | (q >= model.upper) if options.respect_limits else None
+    if blocked is None or not blocked.any():
+        A = JtJ.copy()
+        A.flat[:: n + 1] += mu * (float(np.trace(JtJ)) / n + 1e-12)
+        step: Array = np.linalg.solve(A, g)
+    else:
+        free = np.ones(n, dtype=bool)
+        for _ in range(n):
+            idx = np.flatnonzero(free)
+            A = JtJ[np.ix_(idx, idx)]
+            A.flat[:: len(idx) + 1] += mu * (float(np.trace(A)) / len(idx) + 1e-12)
+            step = np.zeros(n)
+            step[idx] = np.linalg.solve(A, g[idx])
+            out = ((q <= model.lower) & (step < 0.0)) | ((q >= model.upper) & (step > 0.0))
+            out &= free
+            if not out.any():
+                break
+            free &= ~out
+            if not free.any():
+                return np.zeros(n)
     biggest = float(np.max(np.abs(step)))
     if biggest > options.max_step:
         step *= options.max_step / biggest
@@ -329,7 +351,8 @@ def _attempt_lm(
     problem: _Problem, q: Array, options: IKOptions
 ) -> tuple[Array, IKStatus, int, Array, Array]:
     model = problem.model
-    e, J, pe, oe = problem.evaluate(q)
+    e, pe, oe, kin = problem.error(q)
+    J = problem.jacobian(kin)
     cost = float(e @ e)
     mu = options.damping
     for it in range(1, options.max_iterations + 1):
@@ -339,10 +362,11 @@ def _attempt_lm(
         for _ in range(10):
             step = _lm_step(model, J, e, q, mu, options)
             q_new = _clamp(model, q + step, options)
-            e_new, J_new, pe_new, oe_new = problem.evaluate(q_new)
+            e_new, pe_new, oe_new, kin = problem.error(q_new)
             cost_new = float(e_new @ e_new)
             if cost_new < cost:
-                q, e, J, pe, oe, cost = q_new, e_new, J_new, pe_new, oe_new, cost_new
+                q, e, pe, oe, cost = q_new, e_new, pe_new, oe_new, cost_new
+                J = problem.jacobian(kin)  # only for accepted steps
                 mu = max(mu * 0.1, 1e-9)
                 accepted = True
                 break

@@ -320,8 +320,8 @@ def load_kinematics(doc: ConfigDocument, *, name: str = "model") -> KinematicMod
     Raises:
         ConfigError: naming file:line and key path for any invalid or inconsistent entry.
     """
-    if isinstance(doc.data, dict) and "kinematics" in doc.data and "joints" not in doc.data:
-        doc = doc.sub(("kinematics",))
+    if isinstance(doc.data, dict) and "kinematics" in doc.data:
+        doc = doc.sub(("kinematics",))  # the whole rig document (the section has no such key)
     r = _Reader(doc)
     top = r.mapping((), doc.data, {"angle_unit", "gravity", "joints", "frames"})
     unit = top.get("angle_unit", "rad")

@@ -160,3 +160,21 @@ def test_errors_name_file_line_and_key(body: str, line: int, key: str, message: 
     assert err.key == "kinematics." + key
     assert err.line == line + 1
     assert message in err.problem
+
+
+def test_whole_rig_document_with_other_sections() -> None:
+    # a rig file also has servo "joints:" at the top level; the loader uses "kinematics:"
+    text = """\
+name: lamp
+joints:
+  elbow: {servo: 3}
+kinematics:
+  angle_unit: deg
+  joints:
+    elbow: {modified_dh: {alpha: -90}, limits: {lower: -10, upper: 150}}
+"""
+    model = load_kinematics(load_yaml_text(text, "lamp.yaml"))
+    assert model.dof_names == ("elbow",)
+    assert np.isclose(model.upper[0], 150 * math.pi / 180)
+    with pytest.raises(ConfigError, match=r"lamp.yaml:7: kinematics.joints.elbow.limits"):
+        load_kinematics(load_yaml_text(text.replace("upper: 150", "upper: -20"), "lamp.yaml"))
