@@ -399,3 +399,34 @@ def test_composite_rigid_body_mass_matrix_agrees(name: str) -> None:
         assert np.allclose(
             np.array(mass_matrix_single(sm, q.tolist())), mass_matrix(model, q), atol=1e-14
         )
+
+
+def test_hand_dynamics_equal_separate_finger_chains() -> None:
+    # the palm is fixed: each finger's block of M and its torques are those of the finger alone
+    tree = hand()
+    rng = np.random.default_rng(12)
+    q, qd, qdd = (rng.uniform(-1, 1, tree.n) for _ in range(3))
+    palm = tree.frame_offset[tree.frame_index("palm")]
+    M = mass_matrix(tree, q)
+    tau = inverse_dynamics(tree, q, qd, qdd)
+    for f, finger in enumerate(("little", "ring", "middle", "index", "thumb")):
+        joints = [j for j in tree.joints if j.name.startswith(finger)]
+        first = joints[0]
+        alone = KinematicModel(
+            [
+                Joint(
+                    first.name,
+                    first.kind,
+                    Placement.from_transform(palm @ first.placement.before),
+                    limits=first.limits,
+                    inertia=first.inertia,
+                    characteristics=first.characteristics,
+                    friction=first.friction,
+                ),
+                *joints[1:],
+            ]
+        )
+        s = slice(4 * f, 4 * f + 4)
+        assert np.allclose(M[s, s], mass_matrix(alone, q[s]), atol=1e-15)
+        assert np.allclose(np.delete(M[s], np.s_[4 * f : 4 * f + 4], axis=1), 0.0)
+        assert np.allclose(tau[s], inverse_dynamics(alone, q[s], qd[s], qdd[s]), atol=1e-14)
