@@ -113,7 +113,7 @@ class ApiError(ClientError):
 
 
 class InvalidRequest(ApiError):
-    """The request was malformed or unsafe (400/422); nothing changed."""
+    """The request was malformed, too large or unsafe (400/413/422); nothing changed."""
 
 
 class CommandRejected(ApiError):
@@ -156,6 +156,7 @@ _BY_STATUS: dict[int, type[ApiError]] = {
     404: NotFound,
     405: NotFound,
     409: CommandRejected,
+    413: InvalidRequest,
     422: InvalidRequest,
     503: Unavailable,
     504: LoopTimeout,

@@ -8,6 +8,7 @@ code   ``error``            meaning
 404    ``not_found``        no such endpoint
 405    ``method_not_allowed`` wrong HTTP method for the endpoint
 409    ``rejected``         the control loop refused the command in its present state
+413    ``too_large``        the body is larger than 64 KiB
 422    ``invalid_request``  wrong field, type, unknown field, NaN, out of limits, unknown name
 503    ``unavailable``      the control loop is not taking commands (stopped, failing)
 504    ``timeout``          the loop did not decide in time; the command may still take effect

@@ -23,7 +23,7 @@ import uvicorn
 from starlette.types import ASGIApp
 
 from motiond.daemon.api.app import create_app
-from motiond.daemon.api.auth import MIN_TOKEN_LENGTH, BearerTokenMiddleware
+from motiond.daemon.api.auth import MIN_TOKEN_LENGTH, BearerTokenMiddleware, BodyLimitMiddleware
 from motiond.daemon.api.paths import default_socket_path, is_loopback
 from motiond.daemon.service import RigService
 
@@ -203,10 +203,12 @@ class ApiServer:
             raise RuntimeError("the API server is already running")
         settings = self.settings
         settings.check()
-        app = create_app(
-            self.service,
-            command_timeout=settings.command_timeout,
-            max_streams=settings.max_streams,
+        app: ASGIApp = BodyLimitMiddleware(
+            create_app(
+                self.service,
+                command_timeout=settings.command_timeout,
+                max_streams=settings.max_streams,
+            )
         )
         sockets: list[tuple[ASGIApp, socket.socket]] = []
         try:

@@ -240,6 +240,13 @@ def test_bad_goto_is_refused_and_changes_nothing(
     assert (rig.positions, rig.tick_count) == before
 
 
+def test_huge_body_is_refused_unread(http: httpx.Client, rig: FakeRig) -> None:
+    body = json.dumps({"positions": {"shoulder": 0.1}, "pad": "x" * 100_000})
+    r = http.post("/v1/goto", content=body, headers={"content-type": "application/json"})
+    assert "at most 65536 bytes" in assert_error(r, 413, "too_large", "")
+    assert rig.commands == []
+
+
 def test_unknown_field_lists_the_fields(http: httpx.Client) -> None:
     r = http.post("/v1/play", json={"clip": "hop", "sped": 2})
     reason = assert_error(r, 422, "invalid_request", "sped")
