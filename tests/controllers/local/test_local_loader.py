@@ -14,6 +14,7 @@ from motiond.controllers.config_source import ConfigError, load_yaml_text
 from motiond.controllers.local import (
     KinematicModel,
     forward_kinematics,
+    frame_pose,
     frame_poses,
     load_kinematics,
     mass_matrix,
@@ -178,3 +179,33 @@ kinematics:
     assert np.isclose(model.upper[0], 150 * math.pi / 180)
     with pytest.raises(ConfigError, match=r"lamp.yaml:7: kinematics.joints.elbow.limits"):
         load_kinematics(load_yaml_text(text.replace("upper: 150", "upper: -20"), "lamp.yaml"))
+
+
+def test_quick_start_in_the_docs_runs() -> None:
+    text = DOC.read_text(encoding="utf-8")
+    section = text.split("## Quick start", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S)
+    assert code is not None
+    model = luxo()
+    q = model.q_from({"shoulder": -0.5, "elbow": 1.0})
+    goal = frame_pose(
+        model,
+        forward_kinematics(model, model.q_from({"base_yaw": 0.3, "shoulder": -0.6, "elbow": 1.2})),
+        "head",
+    )[:3, 3]
+    namespace: dict[str, object] = {
+        "text": _doc_examples()["luxo"],
+        "q": q,
+        "q_prev": q,
+        "goal": goal,
+        "q_ref": q,
+        "qd_ref": np.zeros(model.n),
+        "qdd_ref": np.zeros(model.n),
+        "qd": np.zeros(model.n),
+        "tau_servo": np.zeros(model.n),
+        "servo_torque": lambda q, qd: -0.1 * qd,
+    }
+    exec(compile(code.group(1), "local-control.md", "exec"), namespace)
+    res = namespace["res"]
+    assert getattr(res, "success", False)
+    assert np.asarray(namespace["tau_ff"]).shape == (model.n,)
