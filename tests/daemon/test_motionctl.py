@@ -237,3 +237,19 @@ def test_usage() -> None:
     commands = {"status", "watch", "event", "goto", "pose", "play", "torque", "stop", "estop"}
     help_text = parser.format_help()
     assert all(c in help_text for c in commands | {"reset", "faults"})
+
+
+def test_timing_line_from_the_loops_statistics() -> None:
+    timing = {
+        "ticks": 600,
+        "deadline_misses": 3,
+        "period_ms": 5.0,
+        "achieved_rate_hz": 199.2,
+        "jitter_ms": {"p50": 0.0123, "p99": 0.25},
+        "stages_ms": {"read": {"p50": 0.8}, "tick": {"p50": 0.9, "p99": 1.5}},
+    }
+    assert motionctl.render_timing(timing) == (
+        "rate 199.2/200 Hz   misses 3   jitter p50 0.0123 p99 0.25 ms   tick p50 0.9 p99 1.5 ms"
+        "   ticks=600"
+    )
+    assert motionctl.render_timing({"rate": 100.0, "misses": 0}) == "rate=100   misses=0"
