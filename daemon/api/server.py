@@ -18,8 +18,10 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
+from typing import Literal
 
 import uvicorn
+import uvicorn.config
 from starlette.types import ASGIApp
 
 from motiond.daemon.api.app import create_app
@@ -148,12 +150,18 @@ class _Server(uvicorn.Server):
         self.listening.set()
 
 
+# uvicorn ≥ 0.35 drives websockets' Sans-I/O core; older ones only have its deprecated API.
+_WS: Literal["websockets-sansio", "websockets"] = (
+    "websockets-sansio" if "websockets-sansio" in uvicorn.config.WS_PROTOCOLS else "websockets"
+)
+
+
 def _config(app: ASGIApp) -> uvicorn.Config:
     return uvicorn.Config(
         app,
         lifespan="off",
         http="h11",
-        ws="websockets-sansio",
+        ws=_WS,
         log_config=None,  # leave the daemon's logging alone
         log_level="warning",
         access_log=False,
