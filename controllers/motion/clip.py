@@ -33,7 +33,12 @@ import numpy.typing as npt
 from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 
 from .base import JointLimits, MotionError, Vector
-from .polynomial import abs_max_on_unit_interval, evaluate_quintic, range_on_unit_interval
+from .polynomial import (
+    abs_max_on_unit_interval,
+    evaluate_quintic,
+    range_on_unit_interval,
+    sample_quintic,
+)
 
 __all__ = ["Interpolation", "KeyframeClip"]
 
@@ -124,6 +129,7 @@ class KeyframeClip:
         self.limits = limits.subset(self._names) if limits is not None else None
         self._h = np.diff(t)
         self._breaks = t.tolist()
+        self._hs = self._h.tolist()
         self._coef = _segment_coefficients(t, Q, kinds)  # (segments, 6, joints)
         for arr in (self.times, self.positions, self._h, self._coef):
             arr.flags.writeable = False
@@ -147,9 +153,8 @@ class KeyframeClip:
     def sample(self, t: float) -> tuple[Vector, Vector, Vector]:
         """q [rad], q̇ [rad/s], q̈ [rad/s²] at ``t`` [s] (clamped to the clip)."""
         k = min(max(bisect.bisect_right(self._breaks, t) - 1, 0), len(self._breaks) - 2)
-        h = float(self._h[k])
-        s = np.float64(min(max((t - self._breaks[k]) / h, 0.0), 1.0))
-        return evaluate_quintic(self._coef[k], s, h)
+        h = self._hs[k]
+        return sample_quintic(self._coef[k], min(max((t - self._breaks[k]) / h, 0.0), 1.0), h)
 
     def sample_grid(self, t: npt.ArrayLike) -> tuple[Vector, Vector, Vector]:
         """Vectorised :meth:`sample`: ``t`` of shape (M,) gives three (M, N) arrays."""

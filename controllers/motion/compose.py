@@ -17,8 +17,8 @@ from .base import JointLimits, Motion, MotionError, Vector, as_vector
 from .polynomial import (
     MIN_JERK_PEAK_ACCELERATION,
     MIN_JERK_PEAK_VELOCITY,
-    evaluate_quintic,
     quintic_coefficients,
+    sample_quintic,
 )
 
 __all__ = ["BlendIn", "Looped", "blend_time_for"]
@@ -114,8 +114,7 @@ class BlendIn:
         q, qd, qdd = self.motion.sample(t)
         if t >= self.blend_time:
             return q, qd, qdd
-        s = np.float64(max(t, 0.0) / self.blend_time)
-        e, ed, edd = evaluate_quintic(self._c, s, self.blend_time)
+        e, ed, edd = sample_quintic(self._c, max(t, 0.0) / self.blend_time, self.blend_time)
         return q + e, qd + ed, qdd + edd
 
 

@@ -27,6 +27,7 @@ from .polynomial import (
     evaluate_quintic,
     quintic_coefficients,
     range_on_unit_interval,
+    sample_quintic,
 )
 
 __all__ = ["JointGoto", "minimum_jerk_goto", "quintic_goto"]
@@ -73,8 +74,7 @@ class JointGoto:
 
     def sample(self, t: float) -> tuple[Vector, Vector, Vector]:
         """q [rad], q̇ [rad/s], q̈ [rad/s²] at local time ``t`` [s] (clamped to [0, T])."""
-        s = np.float64(min(max(t / self._T, 0.0), 1.0))
-        return evaluate_quintic(self.coefficients, s, self._T)
+        return sample_quintic(self.coefficients, min(max(t / self._T, 0.0), 1.0), self._T)
 
     def sample_grid(self, t: npt.ArrayLike) -> tuple[Vector, Vector, Vector]:
         """Vectorised :meth:`sample`: ``t`` of shape (M,) gives three (M, N) arrays."""

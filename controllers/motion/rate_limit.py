@@ -88,6 +88,10 @@ class ReferenceRateLimiter:
         self._zero = np.zeros(n)
         self._v_prev = np.zeros(n)
         self._env = np.zeros(n)
+        self._y = np.zeros(n)
+        self._a = np.zeros(n)
+        self._tmp = np.zeros(n)
+        self._dt = -1.0  # no step size seen yet
 
     def reset(self, position: npt.ArrayLike, velocity: npt.ArrayLike = 0.0) -> None:
         """Restart from ``position`` [rad] / ``velocity`` [rad/s] (e.g. after a hold)."""
@@ -115,31 +119,69 @@ class ReferenceRateLimiter:
             of the tick (a feasible reference sampled at ``t`` comes out as its value at
             ``t + dt``) — the limiter's own buffers, overwritten by the next call.
         """
+        if dt != self._dt:
+            self._set_step(dt)
+        rv = self._zero if reference_velocity is None else reference_velocity
+        amax, x, v, v0 = self.acceleration_limit, self.position, self.velocity, self._v_prev
+        y, a, tmp = self._y, self._a, self._tmp
+        # Han's fhan(x − r, v − ṙ, a_max, dt), in place (see fhan() for the plain form).
+        np.subtract(v, rv, out=a)  # x2
+        np.subtract(x, reference, out=y)
+        y += dt * a  # y = x1 + h·x2
+        np.abs(y, out=tmp)
+        far = tmp > self._d0
+        np.multiply(tmp, self._8r, out=tmp)
+        tmp += self._d2
+        np.sqrt(tmp, out=tmp)
+        tmp -= self._d
+        tmp *= 0.5
+        np.copysign(tmp, y, out=tmp)  # ½(a0 − d)·sign(y)
+        y *= self._inv_h
+        np.copyto(y, tmp, where=far)
+        a += y  # a = x2 + (far ? ½(a0 − d)·sign(y) : y/h)
+        a *= self._inv_d
+        np.clip(a, -1.0, 1.0, out=a)
+        a *= amax  # fhan = −r·sat(a/d); the sign is applied below
+        np.copyto(v0, v)
+        x += dt * v  # Han's discretisation: position moves with the previous velocity
+        np.subtract(v, dt * a, out=v)
+        np.clip(v, -self.velocity_limit, self.velocity_limit, out=v)
+        if self.upper is not None:
+            self._envelope(self.upper - x)  # the speed from which it stops in time
+            np.minimum(v, np.maximum(self._env, v0 - self._dv_max), out=v)
+        if self.lower is not None:
+            self._envelope(x - self.lower)
+            np.maximum(v, np.minimum(-self._env, v0 + self._dv_max), out=v)
+        # A start above the speed bound slows down at the acceleration bound, never faster.
+        acc = self.acceleration
+        np.subtract(v, v0, out=acc)
+        np.clip(acc, -self._dv_max, self._dv_max, out=acc)
+        np.add(v0, acc, out=v)
+        acc *= self._inv_h
+        return x, v, acc
+
+    def _set_step(self, dt: float) -> None:
         if not dt > 0.0:
             raise MotionError(f"rate limiter step must be > 0 s (got {dt!r})")
-        rv = self._zero if reference_velocity is None else reference_velocity
-        vmax, amax = self.velocity_limit, self.acceleration_limit
-        x, v = self.position, self.velocity
-        u = fhan(x - reference, v - rv, amax, dt)
-        np.copyto(self._v_prev, v)
-        x += dt * v  # Han's discretisation: position moves with the previous velocity
-        np.clip(v + dt * u, -vmax, vmax, out=v)
-        # A start above the speed bound slows down at the acceleration bound, never faster.
-        if self.upper is not None:
-            self._envelope(self.upper - x, dt)  # the speed from which it stops in time
-            np.minimum(v, np.maximum(self._env, self._v_prev - dt * amax), out=v)
-        if self.lower is not None:
-            self._envelope(x - self.lower, dt)
-            np.maximum(v, np.minimum(-self._env, self._v_prev + dt * amax), out=v)
-        np.clip(v - self._v_prev, -dt * amax, dt * amax, out=self.acceleration)
-        np.add(self._v_prev, self.acceleration, out=v)
-        self.acceleration /= dt
-        return x, v, self.acceleration
+        r = self.acceleration_limit
+        self._dt = dt
+        self._d = r * dt
+        self._d0 = dt * self._d
+        self._d2 = self._d * self._d
+        self._8r = 8.0 * r
+        self._inv_h = 1.0 / dt
+        self._inv_d = 1.0 / self._d
+        self._dv_max = self._d
+        half = 0.5 * self._d
+        self._env_half, self._env_half2 = half, half * half
+        self._env_margin = 0.125 * self._d * dt
 
-    def _envelope(self, distance: Vector, h: float) -> None:
+    def _envelope(self, distance: Vector) -> None:
         """Largest speed toward a bound ``distance`` away that can stop in time (→ _env)."""
-        a = self.acceleration_limit
-        half = 0.5 * a * h
-        room = np.maximum(distance - 0.125 * a * h * h, 0.0)
-        np.sqrt(half * half + 2.0 * a * room, out=self._env)
-        self._env -= half
+        env = self._env
+        np.subtract(distance, self._env_margin, out=env)
+        np.maximum(env, 0.0, out=env)
+        env *= 2.0 * self.acceleration_limit
+        env += self._env_half2
+        np.sqrt(env, out=env)
+        env -= self._env_half
