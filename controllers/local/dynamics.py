@@ -304,6 +304,13 @@ def mass_matrix(
     """
     qa = _as(model, q, "q")
     kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
+    if model.sparse_mass_matrix:
+        return _mass_matrix_sparse(model, qa, kin)
+    return _mass_matrix_dense(model, qa, kin)
+
+
+def _mass_matrix_dense(model: KinematicModel, qa: Array, kin: Kinematics) -> Array:
+    """All (body, joint) pairs at once, masked by the support matrix (best for chains)."""
     z, o = kin.axes, kin.origins
     R = _rotations(kin)
     c = _world_com(model, kin, R)
@@ -325,6 +332,32 @@ def mass_matrix(
     B1 = np.swapaxes(Iu, -3, -2).reshape(*batch, n, 3 * n)
     B2 = np.swapaxes(u, -3, -2).reshape(*batch, n, 3 * n)
     M: Array = A @ np.swapaxes(A, -1, -2) + B1 @ np.swapaxes(B2, -1, -2)
+    return M
+
+
+def _mass_matrix_sparse(model: KinematicModel, qa: Array, kin: Kinematics) -> Array:
+    """Only the (body, supporting joint) couples (best for wide trees such as a hand)."""
+    z, o = kin.axes, kin.origins
+    R = _rotations(kin)
+    c = _world_com(model, kin, R)
+    pk, pj = model.pair_body, model.pair_joint
+    zj = z[..., pj, :]
+    rev = model.revolute[pj][:, None]
+    pri = model.prismatic[pj][:, None]
+    # per (body k, supporting joint j): COM Jacobian column and ω column in body-k axes
+    Jv = rev * cross(zj, c[..., pk, :] - o[..., pj, :]) + pri * zj
+    wz = rev * zj
+    Rk = R[..., pk, :, :]
+    u = Rk[..., 0, :] * wz[..., 0:1] + Rk[..., 1, :] * wz[..., 1:2] + Rk[..., 2, :] * wz[..., 2:3]
+    Ik = model.inertia_com[pk]
+    Iu = Ik[:, :, 0] * u[..., 0:1] + Ik[:, :, 1] * u[..., 1:2] + Ik[:, :, 2] * u[..., 2:3]
+    a, b = model.couple_first, model.couple_second
+    Ja, Jb, ua, Iub = Jv[..., a, :], Jv[..., b, :], u[..., a, :], Iu[..., b, :]
+    contrib = model.mass[pk[a]] * (
+        Ja[..., 0] * Jb[..., 0] + Ja[..., 1] * Jb[..., 1] + Ja[..., 2] * Jb[..., 2]
+    ) + (ua[..., 0] * Iub[..., 0] + ua[..., 1] * Iub[..., 1] + ua[..., 2] * Iub[..., 2])
+    n = model.n
+    M: Array = (contrib @ model.couple_scatter).reshape(*qa.shape[:-1], n, n)
     return M
 
 

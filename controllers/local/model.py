@@ -299,6 +299,27 @@ class KinematicModel:
                 support[i] += support[p]
                 depth[i] = depth[p] + 1
         self.support: Array = support
+        # Sparse structure of M = Σ_k (m_k J_ckᵀJ_ck + J_ωkᵀ I_k J_ωk): the (body k, joint j)
+        # pairs with j supporting k, and the pairs of pairs sharing a body; M's entries are
+        # sums of one product per such couple (a tree's M is mostly zeros across branches).
+        pk, pj = np.nonzero(support)
+        self.pair_body: IntArray = pk.astype(np.intp)
+        self.pair_joint: IntArray = pj.astype(np.intp)
+        first: list[int] = []
+        second: list[int] = []
+        for a in range(len(pk)):
+            for b in range(len(pk)):
+                if pk[a] == pk[b]:
+                    first.append(a)
+                    second.append(b)
+        self.couple_first: IntArray = np.array(first, dtype=np.intp)
+        self.couple_second: IntArray = np.array(second, dtype=np.intp)
+        scatter = np.zeros((len(first), n * n))
+        for t, (a, b) in enumerate(zip(first, second, strict=True)):
+            scatter[t, pj[a] * n + pj[b]] = 1.0
+        self.couple_scatter: Array = scatter
+        # the sparse form pays gathers per couple; it wins when couples are few vs n³
+        self.sparse_mass_matrix = 8 * len(first) < n**3
         # One level per depth; a level of one body uses plain ints (numpy basic indexing is
         # much cheaper than fancy indexing for the single-state calls of a control tick).
         self.levels: list[tuple[int | IntArray, int | IntArray]] = []

@@ -430,3 +430,19 @@ def test_hand_dynamics_equal_separate_finger_chains() -> None:
         assert np.allclose(M[s, s], mass_matrix(alone, q[s]), atol=1e-15)
         assert np.allclose(np.delete(M[s], np.s_[4 * f : 4 * f + 4], axis=1), 0.0)
         assert np.allclose(tau[s], inverse_dynamics(alone, q[s], qd[s], qdd[s]), atol=1e-14)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_dense_and_sparse_mass_matrix_forms_agree(name: str) -> None:
+    # the model picks one form by its sparsity; both must give the same M (single and batch)
+    from motiond.controllers.local.dynamics import _mass_matrix_dense, _mass_matrix_sparse
+
+    model = MODELS[name]
+    Q = np.random.default_rng(21).uniform(-1, 1, (3, model.n))
+    for q in (Q, Q[0]):
+        kin = forward_kinematics(model, q)
+        assert np.allclose(
+            _mass_matrix_dense(model, q, kin), _mass_matrix_sparse(model, q, kin), atol=1e-14
+        )
+    assert MODELS["hand"].sparse_mass_matrix
+    assert not MODELS["l3"].sparse_mass_matrix
