@@ -369,6 +369,7 @@ def forward_dynamics(
     *,
     external: Sequence[Wrench] = (),
     passive: bool = True,
+    locked: Sequence[str] = (),
 ) -> Array:
     """Joint accelerations ``q̈ = M⁻¹(τ + τ_passive + ΣJᵀw − h)`` [rad/s² | m/s²], ``(..., n)``.
 
@@ -378,12 +379,24 @@ def forward_dynamics(
         tau: joint (actuator) torques ``(..., n)``; virtual joints take their generalised force.
         external: wrenches on the rig.
         passive: include the joint characteristics and friction.
+        locked: joints held still (q̈ = 0; e.g. Luxo's virtual base translations when the lamp
+            stands on a desk): the others move under the reduced system ``M_ff q̈_f = rhs_f``.
+            Their velocity should be 0.
     """
     qa = _as(model, q, "q")
     kin = forward_kinematics(model, qa)
     M = mass_matrix(model, qa, kinematics=kin)
     h = bias_torques(model, qa, qd, external=external, passive=passive, kinematics=kin)
     rhs = _as(model, tau, "tau") - h
+    if locked:
+        free = np.ones(model.n, dtype=bool)
+        for name in locked:
+            free[model.dof_index(name)] = False
+        idx = np.flatnonzero(free)
+        qdd_locked = np.zeros(rhs.shape)
+        Mf = M[..., idx[:, None], idx]
+        qdd_locked[..., idx] = np.linalg.solve(Mf, rhs[..., idx, None])[..., 0]
+        return qdd_locked
     qdd: Array = np.asarray(np.linalg.solve(M, rhs[..., None])[..., 0], dtype=np.float64)
     return qdd
 

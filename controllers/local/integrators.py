@@ -35,6 +35,7 @@ def semi_implicit_euler_step(
     *,
     external: Sequence[Wrench] = (),
     passive: bool = True,
+    locked: Sequence[str] = (),
 ) -> tuple[Array, Array]:
     """One symplectic (semi-implicit) Euler step: ``q̇⁺ = q̇ + dt·q̈``, ``q⁺ = q + dt·q̇⁺``.
 
@@ -45,6 +46,7 @@ def semi_implicit_euler_step(
         dt: step [s].
         external: wrenches on the rig (held over the step).
         passive: include joint characteristics and friction.
+        locked: joints held still (see :func:`forward_dynamics`).
 
     Returns:
         ``(q⁺, q̇⁺)``.
@@ -52,7 +54,7 @@ def semi_implicit_euler_step(
     qa = np.asarray(q, dtype=np.float64)
     qda = np.asarray(qd, dtype=np.float64)
     qdd = forward_dynamics(
-        model, qa, qda, _torque(tau, qa, qda), external=external, passive=passive
+        model, qa, qda, _torque(tau, qa, qda), external=external, passive=passive, locked=locked
     )
     qd_next = qda + dt * qdd
     return qa + dt * qd_next, qd_next
@@ -67,6 +69,7 @@ def rk4_step(
     *,
     external: Sequence[Wrench] = (),
     passive: bool = True,
+    locked: Sequence[str] = (),
 ) -> tuple[Array, Array]:
     """One classical 4th-order Runge–Kutta step of ``(q, q̇)`` (4 forward-dynamics calls).
 
@@ -77,7 +80,7 @@ def rk4_step(
 
     def accel(qs: Array, vs: Array) -> Array:
         return forward_dynamics(
-            model, qs, vs, _torque(tau, qs, vs), external=external, passive=passive
+            model, qs, vs, _torque(tau, qs, vs), external=external, passive=passive, locked=locked
         )
 
     a1 = accel(q0, v0)

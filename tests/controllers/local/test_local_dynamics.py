@@ -446,3 +446,41 @@ def test_dense_and_sparse_mass_matrix_forms_agree(name: str) -> None:
         )
     assert MODELS["hand"].sparse_mass_matrix
     assert not MODELS["l3"].sparse_mass_matrix
+
+
+def test_locked_joints_stay_still_and_the_rest_moves_as_the_reduced_model() -> None:
+    # Luxo on a desk: the virtual base translations held; the arm falls as the 4R arm alone
+    model = luxo()
+    q = model.q_from({"base_x": 0.1, "base_z": 0.02, "shoulder": -0.5, "elbow": 1.0})
+    qd = model.q_from({"shoulder": 0.3, "head_tilt": -0.2})
+    locked = ("base_x", "base_y", "base_z")
+    qdd = forward_dynamics(model, q, qd, np.zeros(model.n), locked=locked)
+    assert np.all(qdd[:3] == 0.0)
+    arm = KinematicModel(
+        [
+            Joint(
+                j.name,
+                j.kind,
+                j.placement
+                if j.name != "base_yaw"
+                else Placement.from_transform(
+                    np.array([[1, 0, 0, 0.1], [0, 1, 0, 0.0], [0, 0, 1, 0.02], [0, 0, 0, 1.0]])
+                    @ j.placement.before
+                ),
+                None if j.name == "base_yaw" else j.parent,
+                j.offset,
+                j.limits,
+                j.inertia,
+                j.characteristics,
+                j.friction,
+            )
+            for j in model.joints[3:]
+        ],
+        model.extra_frames,
+    )
+    expected = forward_dynamics(arm, q[3:], qd[3:], np.zeros(4))
+    assert np.allclose(qdd[3:], expected)
+    q1, qd1 = semi_implicit_euler_step(model, q, qd, np.zeros(model.n), 1e-3, locked=locked)
+    assert np.array_equal(q1[:3], q[:3])
+    assert not np.allclose(q1[3:], q[3:])
+    assert np.all(qd1[:3] == 0.0)
