@@ -37,7 +37,7 @@ from httpcore._backends.sync import SyncStream
 from websockets.exceptions import ConnectionClosed, InvalidStatus, WebSocketException
 from websockets.sync.client import ClientConnection, connect, unix_connect
 
-from motiond.daemon.api.paths import default_socket_path, runtime_dirs
+from motiond.daemon.api.paths import runtime_dirs, socket_name
 from motiond.daemon.service import CommandOutcome, EventLogEntry
 
 __all__ = [
@@ -208,8 +208,8 @@ class _ClosingBackend(httpcore.SyncBackend):
 def find_socket(rig: str | None = None, env: Mapping[str, str] | None = None) -> Path:
     """The socket of the daemon to talk to.
 
-    ``$MOTIOND_SOCKET`` if set; else the default socket of ``rig``; else the only ``*.sock`` in
-    the runtime folders (``$XDG_RUNTIME_DIR/motiond``, ``/run/motiond``).
+    ``$MOTIOND_SOCKET`` if set; else ``<rig>.sock`` in the first runtime folder that has it
+    (``$XDG_RUNTIME_DIR/motiond``, ``/run/motiond``); else the only ``*.sock`` in them.
 
     Raises:
         DaemonNotRunning: no socket was found (naming the folders searched).
@@ -218,9 +218,11 @@ def find_socket(rig: str | None = None, env: Mapping[str, str] | None = None) ->
     environ = os.environ if env is None else env
     if environ.get("MOTIOND_SOCKET"):
         return Path(environ["MOTIOND_SOCKET"])
-    if rig is not None:
-        return default_socket_path(rig, environ)
     dirs = runtime_dirs(environ)
+    if rig is not None:
+        # A user session may talk to a system service: take the folder where it exists.
+        candidates = [d / socket_name(rig) for d in dirs]
+        return next((c for c in candidates if c.exists()), candidates[0])
     found = sorted({p for d in dirs if d.is_dir() for p in d.glob("*.sock")})
     if len(found) == 1:
         return found[0]

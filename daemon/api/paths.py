@@ -8,7 +8,7 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["default_socket_path", "is_loopback", "runtime_dirs"]
+__all__ = ["default_socket_path", "is_loopback", "runtime_dirs", "socket_name"]
 
 
 def runtime_dirs(env: Mapping[str, str] | None = None) -> list[Path]:
@@ -27,8 +27,12 @@ def default_socket_path(rig: str, env: Mapping[str, str] | None = None) -> Path:
     ``/run/motiond/<rig>.sock`` (a system service with ``RuntimeDirectory=motiond``). Characters
     other than letters, digits, ``.``, ``_`` and ``-`` in the name become ``_``.
     """
-    name = re.sub(r"[^A-Za-z0-9._-]", "_", rig) or "motiond"
-    return runtime_dirs(env)[0] / f"{name}.sock"
+    return runtime_dirs(env)[0] / socket_name(rig)
+
+
+def socket_name(rig: str) -> str:
+    """The socket file name of rig ``rig`` (``luxo.sock``)."""
+    return (re.sub(r"[^A-Za-z0-9._-]", "_", rig) or "motiond") + ".sock"
 
 
 def is_loopback(host: str) -> bool:

@@ -150,11 +150,16 @@ def test_a_daemon_that_is_not_running_is_named() -> None:
 
 def test_find_socket(tmp_path: Path) -> None:
     env = {"XDG_RUNTIME_DIR": str(tmp_path)}
-    assert find_socket("arm", env) == tmp_path / "motiond" / "arm.sock"
+    # No such socket anywhere yet: the first runtime folder's (the one a new daemon would use).
+    assert find_socket("t-e-s-t", env) == tmp_path / "motiond" / "t-e-s-t.sock"
     assert find_socket(None, {**env, "MOTIOND_SOCKET": "/x/y.sock"}) == Path("/x/y.sock")
     folder = tmp_path / "motiond"
     folder.mkdir()
-    if not Path("/run/motiond").is_dir():  # only then is the outcome known here
+    (folder / "t-e-s-t.sock").touch()
+    assert find_socket("t-e-s-t", env) == folder / "t-e-s-t.sock"
+    (folder / "t-e-s-t.sock").unlink()
+    # Discovery also looks in /run/motiond: only with no daemon there is the outcome known.
+    if not any(Path("/run/motiond").glob("*.sock")):
         with pytest.raises(DaemonNotRunning, match=r"motiond/\*\.sock"):
             find_socket(None, env)
         (folder / "luxo.sock").touch()
