@@ -17,6 +17,7 @@ Exit codes: 0 done, 1 the daemon refused or failed the request, 2 bad command li
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -503,6 +504,14 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
             args.socket, url=args.url, token=token, rig=args.rig, timeout=args.timeout
         ) as rig:
             return handler(rig, args, out)
+    except BrokenPipeError:
+        # The reader went away (motionctl watch --json | head): not an error of ours. Point
+        # stdout at /dev/null so that the interpreter's final flush does not complain again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(devnull, out.fileno())
+        os.close(devnull)
+        return EXIT_OK
     except UsageError as exc:
         print(f"motionctl {args.command}: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -253,3 +253,13 @@ def test_timing_line_from_the_loops_statistics() -> None:
         "   ticks=600"
     )
     assert motionctl.render_timing({"rate": 100.0, "misses": 0}) == "rate=100   misses=0"
+
+
+class _ClosedPipe(io.StringIO):
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_a_reader_that_goes_away_is_not_an_error(server: ApiServer) -> None:
+    argv = ["--socket", str(server.socket_path), "watch", "--json"]
+    assert motionctl.main(argv, out=_ClosedPipe()) == 0  # motionctl watch --json | head -1
