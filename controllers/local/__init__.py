@@ -13,23 +13,30 @@ from motiond.controllers.local.dynamics import (
     forward_dynamics,
     gravity_torques,
     inverse_dynamics,
-    kinetic_energy,
-    mass_matrix,
     passive_torques,
-    potential_energy,
-    total_energy,
 )
+from motiond.controllers.local.energy import kinetic_energy, potential_energy, total_energy
 from motiond.controllers.local.finite_differences import sampled_acceleration, sampled_velocity
-from motiond.controllers.local.ik import (
+from motiond.controllers.local.ik import solve_ik
+from motiond.controllers.local.ik_tasks import (
     FrameTask,
     IKOptions,
     IKResult,
     IKStatus,
-    solve_ik,
     thesis_residual,
 )
 from motiond.controllers.local.inertia import Inertia, box_inertia, parallel_axis
 from motiond.controllers.local.integrators import TorqueInput, rk4_step, semi_implicit_euler_step
+from motiond.controllers.local.joint import (
+    BASE,
+    Frame,
+    Friction,
+    Joint,
+    JointCharacteristics,
+    JointKind,
+    JointLimits,
+    ModelError,
+)
 from motiond.controllers.local.kinematics import (
     Kinematics,
     forward_kinematics,
@@ -39,17 +46,8 @@ from motiond.controllers.local.kinematics import (
     frames_jacobian,
 )
 from motiond.controllers.local.loader import load_kinematics
-from motiond.controllers.local.model import (
-    BASE,
-    Frame,
-    Friction,
-    Joint,
-    JointCharacteristics,
-    JointKind,
-    JointLimits,
-    KinematicModel,
-    ModelError,
-)
+from motiond.controllers.local.mass_matrix import mass_matrix
+from motiond.controllers.local.model import KinematicModel
 from motiond.controllers.local.placement import Placement
 
 __all__ = [

@@ -14,8 +14,12 @@ and the inward recursion sums each body's Newton–Euler force and moment over i
 (children summed at the parent, ch. 6) — so there is no Python loop over joints, and every
 function broadcasts over leading batch dimensions (``q`` of shape ``(..., n)``).  Gravity enters
 as the base acceleration ``v̇₀ = −g`` (5.5.1).  All quantities are in world axes inside.
+A single state without external wrenches uses the plain-float recursion of
+:mod:`~motiond.controllers.local.rnea_scalar` instead (numpy's per-call overhead dominates there).
+M(q) is in :mod:`~motiond.controllers.local.mass_matrix`, the energies in
+:mod:`~motiond.controllers.local.energy`.
 
-Units: q [rad | m], q̇ [rad/s | m/s], q̈ [rad/s² | m/s²], τ [N·m | N], energy [J].
+Units: q [rad | m], q̇ [rad/s | m/s], q̈ [rad/s² | m/s²], τ [N·m | N].
 """
 
 from __future__ import annotations
@@ -34,21 +38,19 @@ from motiond.controllers.local.kinematics import (
     frame_jacobian,
     frame_pose,
 )
-from motiond.controllers.local.model import KinematicModel
+from motiond.controllers.local.mass_matrix import mass_matrix, world_com, world_rotations
+from motiond.controllers.local.model import KinematicModel, as_joint_vector
 from motiond.controllers.local.rnea_scalar import ScalarModel, rnea_single
 
 __all__ = [
     "Wrench",
     "bias_torques",
     "coriolis_torques",
+    "external_joint_torques",
     "forward_dynamics",
     "gravity_torques",
     "inverse_dynamics",
-    "kinetic_energy",
-    "mass_matrix",
     "passive_torques",
-    "potential_energy",
-    "total_energy",
 ]
 
 
@@ -96,26 +98,6 @@ def _scalar(model: KinematicModel) -> ScalarModel:
     return sm
 
 
-def _as(model: KinematicModel, x: ArrayLike, what: str) -> Array:
-    a = np.asarray(x, dtype=np.float64)
-    if a.shape[-1:] != (model.n,):
-        raise ValueError(f"{what} must have {model.n} values (got shape {a.shape})")
-    return a
-
-
-def _rotations(kin: Kinematics) -> Array:
-    """World ← body rotations as a contiguous ``(..., n, 3, 3)`` array (einsum is ~15× slower
-    on the strided view into the 4×4 poses)."""
-    return np.ascontiguousarray(kin.body[..., :-1, :3, :3])
-
-
-def _world_com(model: KinematicModel, kin: Kinematics, R: Array) -> Array:
-    """World COM positions ``(..., n, 3)`` [m], given ``R = _rotations(kin)``."""
-    com = model.com
-    c: Array = R[..., 0] * com[:, 0:1] + R[..., 1] * com[:, 1:2] + R[..., 2] * com[:, 2:3]
-    return c + kin.origins
-
-
 def _const_matvec(A: Array, v: Array) -> Array:
     """``A_k v_k`` for per-body constant matrices ``A (n, 3, 3)`` and ``v (..., n, 3)``.
 
@@ -130,7 +112,7 @@ def passive_torques(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array
 
     ``τ_p = −k(q − q_rest) − c q̇ − τ_limit − (F_c tanh(q̇/v_s) + b q̇)`` [N·m | N].
     """
-    qa, qda = _as(model, q, "q"), _as(model, qd, "qd")
+    qa, qda = as_joint_vector(model, q, "q"), as_joint_vector(model, qd, "qd")
     tau = -model.stiffness * (qa - model.rest) - (model.damping + model.viscous) * qda
     below = np.minimum(qa - model.lower, 0.0)
     above = np.maximum(qa - model.upper, 0.0)
@@ -184,9 +166,9 @@ def inverse_dynamics(
     Returns:
         τ, ``(..., n)`` [N·m | N].
     """
-    qa = _as(model, q, "q")
-    qda = _as(model, qd, "qd")
-    qdda = _as(model, qdd, "qdd")
+    qa = as_joint_vector(model, q, "q")
+    qda = as_joint_vector(model, qd, "qd")
+    qdda = as_joint_vector(model, qdd, "qdd")
     g = model.gravity if gravity is None else np.asarray(gravity, dtype=np.float64)
     if qa.ndim == 1 and qda.ndim == 1 and qdda.ndim == 1 and not external:
         tau: Array = np.array(
@@ -223,8 +205,8 @@ def inverse_dynamics(
         rdd += pri * (2.0 * wxz * qd_ + z * qdd_)
     a = S @ rdd - g
     # Newton–Euler per body, then sums over subtrees.
-    R = _rotations(kin)
-    c = _world_com(model, kin, R)
+    R = world_rotations(kin)
+    c = world_com(model, kin, R)
     rc = c - o
     ac = a + cross(omegadot, rc) + cross(omega, cross(omega, rc))
     F = model.mass[:, None] * ac
@@ -251,7 +233,7 @@ def gravity_torques(
     model: KinematicModel, q: ArrayLike, *, kinematics: Kinematics | None = None
 ) -> Array:
     """``g(q)``: torques that hold the rig still against gravity [N·m | N]."""
-    qa = _as(model, q, "q")
+    qa = as_joint_vector(model, q, "q")
     zero = np.zeros_like(qa)
     return inverse_dynamics(model, qa, zero, zero, passive=False, kinematics=kinematics)
 
@@ -260,7 +242,7 @@ def coriolis_torques(
     model: KinematicModel, q: ArrayLike, qd: ArrayLike, *, kinematics: Kinematics | None = None
 ) -> Array:
     """``C(q, q̇) q̇``: Coriolis and centrifugal torques (no gravity) [N·m | N]."""
-    qa = _as(model, q, "q")
+    qa = as_joint_vector(model, q, "q")
     return inverse_dynamics(
         model,
         qa,
@@ -282,7 +264,7 @@ def bias_torques(
     kinematics: Kinematics | None = None,
 ) -> Array:
     """``h(q, q̇) − τ_passive − ΣJᵀw``: the torque needed for zero acceleration [N·m | N]."""
-    qa = _as(model, q, "q")
+    qa = as_joint_vector(model, q, "q")
     return inverse_dynamics(
         model,
         qa,
@@ -292,73 +274,6 @@ def bias_torques(
         passive=passive,
         kinematics=kinematics,
     )
-
-
-def mass_matrix(
-    model: KinematicModel, q: ArrayLike, *, kinematics: Kinematics | None = None
-) -> Array:
-    """The joint-space inertia matrix ``M(q)``, ``(..., n, n)``, symmetric positive definite.
-
-    ``M = Σ_k m_k J_ckᵀ J_ck + J_ωkᵀ I_k J_ωk`` with J_ck, J_ωk the Jacobians of body k's
-    centre of mass and angular velocity, evaluated for all bodies at once.
-    """
-    qa = _as(model, q, "q")
-    kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
-    if model.sparse_mass_matrix:
-        return _mass_matrix_sparse(model, qa, kin)
-    return _mass_matrix_dense(model, qa, kin)
-
-
-def _mass_matrix_dense(model: KinematicModel, qa: Array, kin: Kinematics) -> Array:
-    """All (body, joint) pairs at once, masked by the support matrix (best for chains)."""
-    z, o = kin.axes, kin.origins
-    R = _rotations(kin)
-    c = _world_com(model, kin, R)
-    S = model.support[..., None]  # (k, j, 1)
-    # Jv[k, j] = S[k, j] (rev_j z_j × (c_k − o_j) + pri_j z_j): shape (..., k, j, 3)
-    d = c[..., :, None, :] - o[..., None, :, :]
-    zj = z[..., None, :, :]
-    Jv = S * (model.revolute[:, None] * cross(zj, d) + model.prismatic[:, None] * zj)
-    Jw = S * (model.revolute[:, None] * zj)  # (..., k, j, 3)
-    sm = np.sqrt(model.mass)[:, None, None]
-    batch = qa.shape[:-1]
-    n = model.n
-    # Σ_k over (k, x) as one matrix product: (…, j, k·3) @ (…, k·3, i)
-    A = np.swapaxes(Jv * sm, -3, -2).reshape(*batch, n, 3 * n)
-    # rotational part Σ_k J_ωkᵀ R_k I_k R_kᵀ J_ωk, with J_ωk in body-k axes (u = R_kᵀ z_j)
-    u = np.einsum("...kxi,...kjx->...kji", R, Jw)
-    Ic = model.inertia_com[:, None, :, :]  # (k, 1, 3, 3)
-    Iu = Ic[..., 0] * u[..., 0:1] + Ic[..., 1] * u[..., 1:2] + Ic[..., 2] * u[..., 2:3]
-    B1 = np.swapaxes(Iu, -3, -2).reshape(*batch, n, 3 * n)
-    B2 = np.swapaxes(u, -3, -2).reshape(*batch, n, 3 * n)
-    M: Array = A @ np.swapaxes(A, -1, -2) + B1 @ np.swapaxes(B2, -1, -2)
-    return M
-
-
-def _mass_matrix_sparse(model: KinematicModel, qa: Array, kin: Kinematics) -> Array:
-    """Only the (body, supporting joint) couples (best for wide trees such as a hand)."""
-    z, o = kin.axes, kin.origins
-    R = _rotations(kin)
-    c = _world_com(model, kin, R)
-    pk, pj = model.pair_body, model.pair_joint
-    zj = z[..., pj, :]
-    rev = model.revolute[pj][:, None]
-    pri = model.prismatic[pj][:, None]
-    # per (body k, supporting joint j): COM Jacobian column and ω column in body-k axes
-    Jv = rev * cross(zj, c[..., pk, :] - o[..., pj, :]) + pri * zj
-    wz = rev * zj
-    Rk = R[..., pk, :, :]
-    u = Rk[..., 0, :] * wz[..., 0:1] + Rk[..., 1, :] * wz[..., 1:2] + Rk[..., 2, :] * wz[..., 2:3]
-    Ik = model.inertia_com[pk]
-    Iu = Ik[:, :, 0] * u[..., 0:1] + Ik[:, :, 1] * u[..., 1:2] + Ik[:, :, 2] * u[..., 2:3]
-    a, b = model.couple_first, model.couple_second
-    Ja, Jb, ua, Iub = Jv[..., a, :], Jv[..., b, :], u[..., a, :], Iu[..., b, :]
-    contrib = model.mass[pk[a]] * (
-        Ja[..., 0] * Jb[..., 0] + Ja[..., 1] * Jb[..., 1] + Ja[..., 2] * Jb[..., 2]
-    ) + (ua[..., 0] * Iub[..., 0] + ua[..., 1] * Iub[..., 1] + ua[..., 2] * Iub[..., 2])
-    n = model.n
-    M: Array = (contrib @ model.couple_scatter).reshape(*qa.shape[:-1], n, n)
-    return M
 
 
 def forward_dynamics(
@@ -383,11 +298,11 @@ def forward_dynamics(
             stands on a desk): the others move under the reduced system ``M_ff q̈_f = rhs_f``.
             Their velocity should be 0.
     """
-    qa = _as(model, q, "q")
+    qa = as_joint_vector(model, q, "q")
     kin = forward_kinematics(model, qa)
     M = mass_matrix(model, qa, kinematics=kin)
     h = bias_torques(model, qa, qd, external=external, passive=passive, kinematics=kin)
-    rhs = _as(model, tau, "tau") - h
+    rhs = as_joint_vector(model, tau, "tau") - h
     if locked:
         free = np.ones(model.n, dtype=bool)
         for name in locked:
@@ -399,42 +314,6 @@ def forward_dynamics(
         return qdd_locked
     qdd: Array = np.asarray(np.linalg.solve(M, rhs[..., None])[..., 0], dtype=np.float64)
     return qdd
-
-
-def kinetic_energy(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array:
-    """``½ q̇ᵀ M(q) q̇`` [J], shape ``(...)``."""
-    qda = _as(model, qd, "qd")
-    M = mass_matrix(model, q)
-    K: Array = 0.5 * np.einsum("...i,...ij,...j->...", qda, M, qda)
-    return K
-
-
-def potential_energy(model: KinematicModel, q: ArrayLike, *, springs: bool = True) -> Array:
-    """Gravitational potential ``−Σ m_k g·c_k`` [J], plus joint and limit springs' energy.
-
-    Args:
-        model: the tree.
-        q: positions ``(..., n)``.
-        springs: add ``½k(q − q_rest)²`` and the limit springs' ``½k_l(q − bound)²``.
-    """
-    qa = _as(model, q, "q")
-    kin = forward_kinematics(model, qa)
-    c = _world_com(model, kin, _rotations(kin))
-    U: Array = -np.einsum("k,...kx,x->...", model.mass, c, model.gravity)
-    if springs:
-        below = np.minimum(qa - model.lower, 0.0)
-        above = np.maximum(qa - model.upper, 0.0)
-        U = U + 0.5 * np.sum(
-            model.stiffness * (qa - model.rest) ** 2
-            + model.limit_stiffness * (below * below + above * above),
-            axis=-1,
-        )
-    return U
-
-
-def total_energy(model: KinematicModel, q: ArrayLike, qd: ArrayLike) -> Array:
-    """Kinetic + potential energy (springs included) [J]."""
-    return kinetic_energy(model, q, qd) + potential_energy(model, q)
 
 
 def external_joint_torques(
@@ -454,6 +333,3 @@ def external_joint_torques(
         )
         out += np.einsum("...ri,...r->...i", J, wv)
     return out
-
-
-__all__ += ["external_joint_torques"]

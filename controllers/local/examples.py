@@ -12,15 +12,15 @@ import numpy as np
 
 from motiond.controllers.local.frames import transform, translation
 from motiond.controllers.local.inertia import Inertia
-from motiond.controllers.local.model import (
+from motiond.controllers.local.joint import (
     Frame,
     Friction,
     Joint,
     JointCharacteristics,
     JointKind,
     JointLimits,
-    KinematicModel,
 )
+from motiond.controllers.local.model import KinematicModel
 from motiond.controllers.local.placement import Placement
 
 __all__ = ["HAND_FINGERS", "hand", "luxo", "motoman_l3", "seven_dof_arm"]

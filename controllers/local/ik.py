@@ -22,173 +22,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
-from enum import Enum
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from motiond.controllers.local.frames import Array
+from motiond.controllers.local.ik_tasks import (
+    FrameTask,
+    IKOptions,
+    IKResult,
+    IKStatus,
+    thesis_residual,
+)
 from motiond.controllers.local.kinematics import Kinematics, forward_kinematics, frames_jacobian
 from motiond.controllers.local.model import KinematicModel
 
-__all__ = [
-    "FrameTask",
-    "IKOptions",
-    "IKResult",
-    "IKStatus",
-    "solve_ik",
-    "thesis_residual",
-]
-
-
-@dataclass(frozen=True, init=False, eq=False)
-class FrameTask:
-    """Bring a named frame to a target pose, position or orientation.
-
-    Attributes:
-        frame: the frame's name.
-        target: world ← frame target (4×4); for position-only tasks only its translation
-            counts, for orientation-only only its rotation.
-        position_weight: weight of the position error [1/m] (0: orientation only).
-        orientation_weight: weight of the orientation error [1/rad] (0: position only).
-    """
-
-    frame: str
-    target: Array
-    position_weight: float
-    orientation_weight: float
-
-    def __init__(
-        self,
-        frame: str,
-        target: ArrayLike,
-        position_weight: float = 1.0,
-        orientation_weight: float = 1.0,
-    ) -> None:
-        T = np.asarray(target, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ValueError(f"IK task {frame!r}: target must be a finite 4×4 transform")
-        if (
-            position_weight < 0
-            or orientation_weight < 0
-            or (position_weight == 0 and orientation_weight == 0)
-        ):
-            raise ValueError(f"IK task {frame!r}: weights must be ≥ 0 and not both 0")
-        object.__setattr__(self, "frame", frame)
-        object.__setattr__(self, "target", T)
-        object.__setattr__(self, "position_weight", float(position_weight))
-        object.__setattr__(self, "orientation_weight", float(orientation_weight))
-
-    @classmethod
-    def pose(cls, frame: str, target: ArrayLike, orientation_weight: float = 1.0) -> FrameTask:
-        """Full pose; ``orientation_weight`` [1/rad] trades rotation against position [1/m]."""
-        return cls(frame, target, 1.0, orientation_weight)
-
-    @classmethod
-    def position(cls, frame: str, point: ArrayLike) -> FrameTask:
-        """The frame's origin at ``point`` [m], any orientation."""
-        T = np.eye(4)
-        T[:3, 3] = np.asarray(point, dtype=np.float64).reshape(3)
-        return cls(frame, T, 1.0, 0.0)
-
-    @classmethod
-    def orientation(cls, frame: str, rotation: ArrayLike) -> FrameTask:
-        """The frame's orientation ``rotation`` (world ← frame), any position."""
-        T = np.eye(4)
-        T[:3, :3] = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
-        return cls(frame, T, 0.0, 1.0)
-
-
-class IKStatus(str, Enum):
-    """Why the solver stopped."""
-
-    CONVERGED = "converged"
-    MAX_ITERATIONS = "max_iterations"
-    STALLED = "stalled"
-
-
-@dataclass(frozen=True)
-class IKOptions:
-    """Solver settings.
-
-    Attributes:
-        method: ``"lm"`` (damped least squares) or ``"newton"`` (the thesis' method).
-        max_iterations: per attempt.
-        position_tolerance: success when every task's position error ≤ this [m].
-        orientation_tolerance: … and every orientation error ≤ this [rad].
-        damping: initial LM damping μ (relative to the weighted error scale).
-        max_step: largest joint change per iteration [rad or m] (steps are scaled down).
-        restarts: random restarts allowed after the first attempt fails.
-        seed: seed of the restarts' random configurations.
-        respect_limits: clamp q into the joint limits (and require it for success).
-        locked: joints held at their ``q0`` value (e.g. Luxo's virtual base translations on
-            the real lamp, which no servo can move).
-    """
-
-    method: str = "lm"
-    max_iterations: int = 60
-    position_tolerance: float = 1e-5
-    orientation_tolerance: float = 1e-4
-    damping: float = 1e-4
-    max_step: float = 0.5
-    restarts: int = 0
-    seed: int = 0
-    respect_limits: bool = True
-    locked: tuple[str, ...] = ()
-
-    def __post_init__(self) -> None:
-        if self.method not in ("lm", "newton"):
-            raise ValueError(f"IK method must be 'lm' or 'newton' (got {self.method!r})")
-        if self.max_iterations < 1 or self.restarts < 0:
-            raise ValueError("max_iterations must be ≥ 1 and restarts ≥ 0")
-
-
-@dataclass(frozen=True)
-class IKResult:
-    """The outcome of an IK solve (returned, never raised).
-
-    Attributes:
-        q: the best configuration found (within limits when they are respected).
-        success: every task within tolerance and q within limits.
-        status: why it stopped.
-        iterations: total iterations over all attempts.
-        attempts: 1 + restarts used.
-        position_error: the largest task position error [m].
-        orientation_error: the largest task orientation error [rad].
-    """
-
-    q: Array
-    success: bool
-    status: IKStatus
-    iterations: int
-    attempts: int
-    position_error: float
-    orientation_error: float
-
-
-def thesis_residual(current: ArrayLike, target: ArrayLike) -> Array:
-    """The residual (4.7) between the current tip pose (n,o,a,p)ᵏ and the target (n,o,a,p)ᶠ.
-
-    ``r1..3 = (n, o, a)ᵏ · (pᶠ − pᵏ)``, ``r4 = (aᵏ·oᶠ − aᶠ·oᵏ)/2``, ``r5 = (nᵏ·aᶠ − nᶠ·aᵏ)/2``,
-    ``r6 = (oᵏ·nᶠ − oᶠ·nᵏ)/2`` — the position error and (for small errors) the rotation
-    vector from current to target, both in the current tip frame's axes.
-    """
-    Tk = np.asarray(current, dtype=np.float64)
-    Tf = np.asarray(target, dtype=np.float64)
-    n, o, a, p = Tk[:3, 0], Tk[:3, 1], Tk[:3, 2], Tk[:3, 3]
-    nf, of, af, pf = Tf[:3, 0], Tf[:3, 1], Tf[:3, 2], Tf[:3, 3]
-    d = pf - p
-    return np.array(
-        [
-            n @ d,
-            o @ d,
-            a @ d,
-            0.5 * (a @ of - af @ o),
-            0.5 * (n @ af - nf @ a),
-            0.5 * (o @ nf - of @ n),
-        ]
-    )
+__all__ = ["solve_ik"]
 
 
 def _rotation_vectors(R: Array) -> Array:

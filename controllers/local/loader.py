@@ -21,16 +21,16 @@ from motiond.controllers.local.frames import (
     transform,
 )
 from motiond.controllers.local.inertia import Inertia
-from motiond.controllers.local.model import (
+from motiond.controllers.local.joint import (
     Frame,
     Friction,
     Joint,
     JointCharacteristics,
     JointKind,
     JointLimits,
-    KinematicModel,
     ModelError,
 )
+from motiond.controllers.local.model import KinematicModel
 from motiond.controllers.local.placement import Placement
 
 __all__ = ["load_kinematics"]

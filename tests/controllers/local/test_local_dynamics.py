@@ -435,7 +435,7 @@ def test_hand_dynamics_equal_separate_finger_chains() -> None:
 @pytest.mark.parametrize("name", NAMES)
 def test_dense_and_sparse_mass_matrix_forms_agree(name: str) -> None:
     # the model picks one form by its sparsity; both must give the same M (single and batch)
-    from motiond.controllers.local.dynamics import _mass_matrix_dense, _mass_matrix_sparse
+    from motiond.controllers.local.mass_matrix import _mass_matrix_dense, _mass_matrix_sparse
 
     model = MODELS[name]
     Q = np.random.default_rng(21).uniform(-1, 1, (3, model.n))

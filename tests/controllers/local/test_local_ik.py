@@ -10,15 +10,19 @@ import pytest
 
 from motiond.controllers.local import (
     Frame,
+    FrameTask,
+    IKOptions,
+    IKStatus,
     Joint,
     JointLimits,
     KinematicModel,
     forward_kinematics,
     frame_pose,
+    solve_ik,
+    thesis_residual,
 )
 from motiond.controllers.local.examples import HAND_FINGERS, hand, luxo, motoman_l3, seven_dof_arm
 from motiond.controllers.local.frames import exp_so3, log_so3, transform
-from motiond.controllers.local.ik import FrameTask, IKOptions, IKStatus, solve_ik, thesis_residual
 
 
 def _random_q(model: KinematicModel, rng: np.random.Generator) -> np.ndarray:
