@@ -515,10 +515,10 @@ def test_telemetry_rate_is_bounded(server: ApiServer, query: str, word: str) -> 
 
 def test_transition_and_fault_streams(server: ApiServer, http: httpx.Client, rig: FakeRig) -> None:
     with (
-        ws(server, "/v1/stream/transitions") as transitions,
-        ws(server, "/v1/stream/faults") as faults,
+        ws(server, "/v1/stream/transitions?since=0") as transitions,
+        ws(server, "/v1/stream/faults?since=0") as faults,
     ):
-        # Both streams start from "now"; make sure they have read the log's head first.
+        # since=0: from the log's start (a fresh rig's log is empty), whenever the stream begins.
         http.post("/v1/event", json={"label": "nod"})
         event = recv(transitions)
         assert event["type"] == "event"
@@ -534,6 +534,18 @@ def test_transition_and_fault_streams(server: ApiServer, http: httpx.Client, rig
         assert (fault["kind"], fault["seq"], fault["data"]["joint"]) == ("fault", seq, "shoulder")
         http.post("/v1/event", json={"label": "done"})
         assert recv(transitions)["data"]["destination"] == "idle"  # the fault was not in it
+
+
+def test_a_stream_without_since_starts_from_now(
+    server: ApiServer, http: httpx.Client, rig: FakeRig
+) -> None:
+    old = rig.raise_fault("elbow", "overload", "before the client came")
+    with ws(server, "/v1/stream/events") as conn:
+        # The stream read the log's head before this request could be read (same event loop).
+        http.post("/v1/event", json={"label": "nod"})
+        first = recv(conn)
+    assert first["seq"] == old + 1
+    assert first["kind"] == "transition"
 
 
 def test_event_stream_resumes_and_reports_gaps(rig: FakeRig) -> None:

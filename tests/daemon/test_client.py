@@ -170,7 +170,7 @@ def test_find_socket(tmp_path: Path) -> None:
 
 
 def test_streams(client: Client, rig: FakeRig) -> None:
-    with client.telemetry(rate=100) as telemetry, client.transitions() as transitions:
+    with client.telemetry(rate=100) as telemetry, client.transitions(since=0) as transitions:
         assert telemetry.receive(timeout=10)["tick"] == rig.tick_count
         client.event("nod")
         snapshot = telemetry.receive(timeout=10)
@@ -179,7 +179,8 @@ def test_streams(client: Client, rig: FakeRig) -> None:
         assert transition.kind == "transition"
         assert transition.data["destination"] == "nodding"
         assert transition.tick == rig.tick_count
-    with client.fault_events() as faults, client.events(kinds=["estop"]) as estops:
+    # Resuming from seq 1 (the transition above): no race with a stream's start.
+    with client.fault_events(since=1) as faults, client.events(["estop"], since=1) as estops:
         seq = rig.raise_fault("elbow", "voltage", "4.1 V")
         assert faults.receive(timeout=10).seq == seq
         client.estop()
