@@ -34,9 +34,9 @@ from scipy.interpolate import CubicHermiteSpline, CubicSpline, PchipInterpolator
 
 from .base import JointLimits, MotionError, Vector
 from .polynomial import (
-    abs_max_on_unit_interval,
+    abs_max_on_unit_interval_batch,
     evaluate_quintic,
-    range_on_unit_interval,
+    range_on_unit_interval_batch,
     sample_quintic,
 )
 
@@ -191,27 +191,31 @@ class KeyframeClip:
             h = float(self._h[k])
             dc = (c * k_order)[1:]
             ddc = (dc * k_order[:-1])[1:]
+            q_lo, q_hi = range_on_unit_interval_batch(c)
+            v_peak = abs_max_on_unit_interval_batch(dc) / h
+            a_peak = abs_max_on_unit_interval_batch(ddc) / (h * h)
+            where = (
+                f"clip {self.name}: segment key {k} → key {k + 1} "
+                f"({kind.value}, {self.times[k]:.6g}–{self.times[k + 1]:.6g} s)"
+            )
             for j, joint in enumerate(self._names):
-                where = (
-                    f"clip {self.name}: segment key {k} → key {k + 1} "
-                    f"({kind.value}, {self.times[k]:.6g}–{self.times[k + 1]:.6g} s)"
-                )
-                lo, hi = range_on_unit_interval(c[:, j])
+                lo, hi = float(q_lo[j]), float(q_hi[j])
                 if lo < lim.lower[j] - _TOL or hi > lim.upper[j] + _TOL:
                     bad = hi if hi > lim.upper[j] + _TOL else lo
+                    hint = (
+                        "; use pchip, which never overshoots its keys"
+                        if kind is Interpolation.CUBIC
+                        else ""
+                    )
                     raise MotionError(
                         f"{where}: joint {joint} reaches {bad:.6g} rad "
                         f"({math.degrees(bad):.1f}°), outside its limits "
                         f"[{math.degrees(lim.lower[j]):.1f}°, {math.degrees(lim.upper[j]):.1f}°]"
-                        + (
-                            "; use pchip, which never overshoots its keys"
-                            if kind is Interpolation.CUBIC
-                            else ""
-                        ),
+                        + hint,
                         joint=joint,
                         key=k + 1,
                     )
-                v = abs_max_on_unit_interval(dc[:, j]) / h
+                v = float(v_peak[j])
                 if v > lim.velocity[j] * (1 + _TOL):
                     raise MotionError(
                         f"{where}: joint {joint} reaches {v:.4g} rad/s, above its velocity "
@@ -221,7 +225,7 @@ class KeyframeClip:
                     )
                 if kind is Interpolation.LINEAR:
                     continue
-                a = abs_max_on_unit_interval(ddc[:, j]) / (h * h)
+                a = float(a_peak[j])
                 if a > lim.acceleration[j] * (1 + _TOL):
                     raise MotionError(
                         f"{where}: joint {joint} reaches {a:.4g} rad/s², above its acceleration "

@@ -23,10 +23,10 @@ from .base import JointLimits, MotionError, Vector, as_vector
 from .polynomial import (
     MIN_JERK_PEAK_ACCELERATION,
     MIN_JERK_PEAK_VELOCITY,
-    abs_max_on_unit_interval,
+    abs_max_on_unit_interval_batch,
     evaluate_quintic,
     quintic_coefficients,
-    range_on_unit_interval,
+    range_on_unit_interval_batch,
     sample_quintic,
 )
 
@@ -91,12 +91,11 @@ class JointGoto:
 
 
 def _peaks(c: npt.NDArray[np.float64], T: float) -> tuple[Vector, Vector]:
-    n = c.shape[1]
     k = np.arange(6, dtype=np.float64)[:, None]
     dc = (c * k)[1:]  # d/ds, ascending
     ddc = (dc * k[:-1])[1:]
-    v = np.array([abs_max_on_unit_interval(dc[:, j]) for j in range(n)]) / T
-    a = np.array([abs_max_on_unit_interval(ddc[:, j]) for j in range(n)]) / (T * T)
+    v = abs_max_on_unit_interval_batch(dc) / T
+    a = abs_max_on_unit_interval_batch(ddc) / (T * T)
     return v, a
 
 
@@ -223,7 +222,7 @@ def quintic_goto(
                     "are too large for the distance); lower them or move in two steps",
                     joint=limits.names[j],
                 )
-        for _ in range(40):
+        for _ in range(30):  # to 0.25·2⁻³⁰ ≈ 2e-10 of T
             mid = 0.5 * (lo + hi)
             if violation(mid) < 0:
                 hi = mid
@@ -231,8 +230,9 @@ def quintic_goto(
                 lo = mid
         T = hi
     c = quintic_coefficients(q0, v0, a0, q1, v1, a1, T)
+    lo_all, hi_all = range_on_unit_interval_batch(c)
     for j in range(n):
-        lo_q, hi_q = range_on_unit_interval(c[:, j])
+        lo_q, hi_q = float(lo_all[j]), float(hi_all[j])
         # Start may be a little outside (the present pose); the path must not go further out.
         if lo_q < min(limits.lower[j], q0[j]) - 1e-9 or hi_q > max(limits.upper[j], q0[j]) + 1e-9:
             raise MotionError(

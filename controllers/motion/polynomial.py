@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 from numpy.polynomial import polynomial as npoly
+from numpy.polynomial import polyutils
 
 from .base import Vector
 
@@ -17,9 +18,11 @@ __all__ = [
     "MIN_JERK_PEAK_ACCELERATION",
     "MIN_JERK_PEAK_VELOCITY",
     "abs_max_on_unit_interval",
+    "abs_max_on_unit_interval_batch",
     "evaluate_quintic",
     "quintic_coefficients",
     "range_on_unit_interval",
+    "range_on_unit_interval_batch",
     "sample_quintic",
 ]
 
@@ -100,11 +103,67 @@ def range_on_unit_interval(coef: npt.ArrayLike) -> tuple[float, float]:
     candidates = [0.0, 1.0]
     dc = npoly.polyder(c)
     if dc.size and np.any(dc != 0.0):
+        # Drop leading coefficients below 1e-6 of the largest: they would throw the companion
+        # matrix out of scale (huge spurious roots, inaccurate small ones).  Only the
+        # *location* of an extremum moves (by ~1e-6); its value is taken from the full
+        # polynomial, so it is off by ~1e-12 (second order at a smooth extremum).
+        dc = polyutils.trimcoef(dc, 1e-6 * float(np.max(np.abs(dc))))
         for r in npoly.polyroots(dc):
             if abs(r.imag) < 1e-9 and 0.0 < r.real < 1.0:
                 candidates.append(float(r.real))
     values = npoly.polyval(np.asarray(candidates), c)
     return float(np.min(values)), float(np.max(values))
+
+
+def _eval_columns(c: npt.NDArray[np.float64], s: npt.NDArray[np.float64]) -> Vector:
+    """Evaluate column polynomials ``c`` (deg+1, N) at points ``s`` (K, N) → (K, N)."""
+    out = np.zeros_like(s)
+    for row in c[::-1]:
+        out = out * s + row
+    return out
+
+
+def range_on_unit_interval_batch(coef: npt.ArrayLike) -> tuple[Vector, Vector]:
+    """Exact per-column (min, max) over s ∈ [0, 1] of polynomials ``coef`` (deg+1, N).
+
+    The derivative's roots come from the eigenvalues of a batch of companion matrices (one
+    LAPACK call for every column); a column whose derivative's leading coefficient is below
+    1e-6 of its largest falls back to :func:`range_on_unit_interval`, which trims it.
+    """
+    c = np.asarray(coef, dtype=np.float64)
+    deg, n = c.shape[0] - 1, c.shape[1]
+    ends = np.stack([c[0], c.sum(axis=0)])  # p(0), p(1)
+    lo, hi = ends.min(axis=0), ends.max(axis=0)
+    if deg < 2 or n == 0:
+        return lo, hi
+    dc = c[1:] * np.arange(1, deg + 1, dtype=np.float64)[:, None]  # derivative, ascending
+    m = deg - 1  # derivative degree
+    lead = dc[m]
+    scale = np.max(np.abs(dc), axis=0)
+    ok = np.abs(lead) > 1e-6 * np.where(scale > 0, scale, 1.0)
+    if np.any(ok):
+        b = dc[:m, ok] / lead[ok]  # monic: s^m + b[m-1] s^(m-1) + … + b[0]
+        comp = np.zeros((int(ok.sum()), m, m))
+        if m > 1:
+            comp[:, np.arange(1, m), np.arange(m - 1)] = 1.0
+        comp[:, :, m - 1] = -b.T
+        roots = np.linalg.eigvals(comp)  # (k, m)
+        real = np.abs(roots.imag) < 1e-9
+        r = roots.real
+        inside = real & (r > 0.0) & (r < 1.0)
+        pts = np.where(inside, r, 0.0).T  # (m, k); outside → s = 0, already an end
+        vals = _eval_columns(c[:, ok], pts)
+        lo[ok] = np.minimum(lo[ok], vals.min(axis=0))
+        hi[ok] = np.maximum(hi[ok], vals.max(axis=0))
+    for j in np.flatnonzero(~ok):
+        lo[j], hi[j] = range_on_unit_interval(c[:, j])
+    return lo, hi
+
+
+def abs_max_on_unit_interval_batch(coef: npt.ArrayLike) -> Vector:
+    """Exact per-column max |p(s)| over s ∈ [0, 1] (see :func:`range_on_unit_interval_batch`)."""
+    lo, hi = range_on_unit_interval_batch(coef)
+    return np.maximum(-lo, hi)
 
 
 def abs_max_on_unit_interval(coef: npt.ArrayLike) -> float:

@@ -198,3 +198,13 @@ def test_zero_move_is_well_defined() -> None:
     assert qd[0] == 0.0
     assert qdd[0] == 0.0
     assert m.done(0.0 + m.duration)
+
+
+def test_scalar_and_grid_samplers_agree() -> None:
+    lim = JointLimits.build(["a", "b", "c"], -4.0, 4.0, 3.0, 30.0)
+    m = quintic_goto([0.0, 1.0, -1.0], [1.0, 0.0, 0.5], lim, start_velocity=[0.5, -0.2, 0.0])
+    t = np.linspace(-0.1, m.duration + 0.1, 57)
+    grid = m.sample_grid(t)
+    for i, ti in enumerate(t):
+        for scalar, g in zip(m.sample(float(ti)), grid, strict=True):
+            np.testing.assert_allclose(scalar, g[i], rtol=1e-12, atol=1e-12)
