@@ -100,6 +100,18 @@ def _kinds(info: Mapping[str, Any]) -> dict[str, str]:
     return {str(j["name"]): str(j.get("kind", "revolute")) for j in info.get("joints", [])}
 
 
+def _motion(motion: Mapping[str, Any]) -> str:
+    """``goto [shoulder, elbow] 0.12/0.50 s`` from a snapshot's ``motions`` entry."""
+    joints = motion.get("joints")
+    names = f" [{', '.join(map(str, joints))}]" if isinstance(joints, Sequence) and joints else ""
+    elapsed, duration = motion.get("elapsed"), motion.get("duration")
+    progress = ""
+    if isinstance(elapsed, (int, float)):
+        progress = f" {_num(elapsed, 1, 2)}"
+        progress += f"/{_num(duration, 1, 2)} s" if isinstance(duration, (int, float)) else " s"
+    return f"{motion.get('motion', '?')}{names}{progress}"
+
+
 def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[str]:
     """The status snapshot as lines of a plain-text table.
 
@@ -124,6 +136,9 @@ def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[st
     timing = status.get("timing")
     if isinstance(timing, Mapping) and timing:
         lines.append("loop: " + render_timing(timing))
+    motions = status.get("motions")
+    if isinstance(motions, Sequence) and not isinstance(motions, str) and motions:
+        lines.append("motion: " + "   ".join(_motion(m) for m in motions if isinstance(m, Mapping)))
     faults = status.get("faults")
     if isinstance(faults, Sequence) and not isinstance(faults, str) and faults:
         lines.append(f"faults: {len(faults)} active (motionctl faults)")

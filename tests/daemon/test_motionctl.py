@@ -263,3 +263,17 @@ class _ClosedPipe(io.StringIO):
 def test_a_reader_that_goes_away_is_not_an_error(server: ApiServer) -> None:
     argv = ["--socket", str(server.socket_path), "watch", "--json"]
     assert motionctl.main(argv, out=_ClosedPipe()) == 0  # motionctl watch --json | head -1
+
+
+def test_status_shows_running_motions() -> None:
+    status = {
+        "rig": "luxo",
+        "tick": 7,
+        "motions": [
+            {"motion": "goto", "joints": ["shoulder", "elbow"], "elapsed": 0.125, "duration": 0.5},
+            {"motion": "clip:hop", "joints": [], "elapsed": 1.0, "duration": None},
+        ],
+        "joints": {},
+    }
+    lines = motionctl.render_status(status, {"joints": []})
+    assert lines[1] == "motion: goto [shoulder, elbow] 0.12/0.50 s   clip:hop 1.00 s"
