@@ -131,6 +131,9 @@ def range_on_unit_interval_batch(coef: npt.ArrayLike) -> tuple[Vector, Vector]:
     1e-6 of its largest falls back to :func:`range_on_unit_interval`, which trims it.
     """
     c = np.asarray(coef, dtype=np.float64)
+    col_scale = np.max(np.abs(c), axis=0) if c.size else np.zeros(0)
+    while c.shape[0] > 1 and np.all(np.abs(c[-1]) <= 1e-6 * col_scale):
+        c = c[:-1]  # a degree no column uses (a cubic stored as a quintic)
     deg, n = c.shape[0] - 1, c.shape[1]
     ends = np.stack([c[0], c.sum(axis=0)])  # p(0), p(1)
     lo, hi = ends.min(axis=0), ends.max(axis=0)

@@ -140,12 +140,14 @@ class ReferenceRateLimiter:
         np.copyto(y, tmp, where=far)
         a += y  # a = x2 + (far ? ½(a0 − d)·sign(y) : y/h)
         a *= self._inv_d
-        np.clip(a, -1.0, 1.0, out=a)
+        np.minimum(a, 1.0, out=a)
+        np.maximum(a, -1.0, out=a)
         a *= amax  # fhan = −r·sat(a/d); the sign is applied below
         np.copyto(v0, v)
         x += dt * v  # Han's discretisation: position moves with the previous velocity
         np.subtract(v, dt * a, out=v)
-        np.clip(v, -self.velocity_limit, self.velocity_limit, out=v)
+        np.minimum(v, self.velocity_limit, out=v)
+        np.maximum(v, self._neg_vmax, out=v)
         if self.upper is not None:
             self._envelope(self.upper - x)  # the speed from which it stops in time
             np.minimum(v, np.maximum(self._env, v0 - self._dv_max), out=v)
@@ -155,7 +157,8 @@ class ReferenceRateLimiter:
         # A start above the speed bound slows down at the acceleration bound, never faster.
         acc = self.acceleration
         np.subtract(v, v0, out=acc)
-        np.clip(acc, -self._dv_max, self._dv_max, out=acc)
+        np.minimum(acc, self._dv_max, out=acc)
+        np.maximum(acc, self._neg_dv_max, out=acc)
         np.add(v0, acc, out=v)
         acc *= self._inv_h
         return x, v, acc
@@ -172,6 +175,8 @@ class ReferenceRateLimiter:
         self._inv_h = 1.0 / dt
         self._inv_d = 1.0 / self._d
         self._dv_max = self._d
+        self._neg_dv_max = -self._d
+        self._neg_vmax = -self.velocity_limit
         half = 0.5 * self._d
         self._env_half, self._env_half2 = half, half * half
         self._env_margin = 0.125 * self._d * dt

@@ -57,7 +57,8 @@ class SoftJointLimits:
         joints were changed.
         """
         q, qd = self.position, self.velocity
-        np.clip(q_ref, self.lower, self.upper, out=q)
+        np.minimum(q_ref, self.upper, out=q)
+        np.maximum(q, self.lower, out=q)
         up, down = self._tmp, self._tmp2
         np.subtract(self.upper, q, out=up)
         np.sqrt(self._two_a * up, out=up)
@@ -66,6 +67,7 @@ class SoftJointLimits:
         np.sqrt(self._two_a * down, out=down)
         np.minimum(down, self.limits.velocity, out=down)
         np.negative(down, out=down)
-        np.clip(qd_ref, down, up, out=qd)
+        np.minimum(qd_ref, up, out=qd)
+        np.maximum(qd, down, out=qd)
         self.clamped[:] = (q != q_ref) | (qd != qd_ref)
         return q, qd

@@ -132,10 +132,14 @@ def main() -> None:
     pose = PoseSmoother([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], 0.5, 2.0, 3.0, 20.0)
     goal_p = np.array([0.2, 0.1, 0.3])
     goal_q = np.array([np.cos(0.5), np.sin(0.5), 0.0, 0.0])
+    scratch = np.zeros(3)
     result = {
         "python": platform.python_version(),
         "machine": platform.machine(),
         "unit": "microseconds per call (median of 5 batches)",
+        # One numpy ufunc call on 4 floats: the machine's per-call overhead right now (the
+        # per-tick costs below are mostly a count of such calls).
+        "calibration_numpy_add_us": per_call_us(lambda: np.add(goal_p, goal_p, out=scratch)),
         "tick_budget_us": {"luxo_200Hz_10pct": 500.0, "hand_100Hz_20pct": 2000.0},
         "N=4": bench_joints(4),
         "N=20": bench_joints(20),
