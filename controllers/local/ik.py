@@ -34,7 +34,12 @@ from motiond.controllers.local.ik_tasks import (
     IKStatus,
     thesis_residual,
 )
-from motiond.controllers.local.kinematics import Kinematics, forward_kinematics, frames_jacobian
+from motiond.controllers.local.kinematics import (
+    Kinematics,
+    forward_kinematics,
+    frame_jacobian,
+    frames_jacobian,
+)
 from motiond.controllers.local.model import KinematicModel
 
 __all__ = ["solve_ik"]
@@ -121,8 +126,10 @@ class _Problem:
 
     def jacobian(self, kin: Kinematics) -> Array:
         """The weighted task Jacobian (rows as :meth:`error`'s e) at ``kin``."""
-        _, J = frames_jacobian(self.model, kin, self.frames)
-        J_full = J.reshape(-1, self.model.n)
+        if len(self.frames) == 1:  # the common case; the one-frame form is cheaper
+            J_full = frame_jacobian(self.model, kin, self.frames[0])
+        else:
+            J_full = frames_jacobian(self.model, kin, self.frames)[1].reshape(-1, self.model.n)
         if not self.all_rows:
             J_full = J_full[self.rows]
         out: Array = J_full * self.J_scale
