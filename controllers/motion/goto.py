@@ -8,7 +8,7 @@ acceleration are within its limits:
   ``a_max = 5.7735·|Δ|/T²``, so ``T = max_j max(1.875·|Δ_j|/v_j, √(5.7735·|Δ_j|/a_j))``;
 * quintic with boundary velocities/accelerations: the peaks are found exactly (roots of the
   derivative polynomials) and the shortest feasible ``T`` is bracketed on a geometric grid
-  and refined by bisection.  Long moves are not always easier — a non-zero boundary
+  and refined by bisection (to 2.4e-7 of T).  Long moves are not always easier — a non-zero boundary
   acceleration makes speed grow with ``T`` — so a move with no feasible ``T`` is an error.
 """
 
@@ -222,7 +222,7 @@ def quintic_goto(
                     "are too large for the distance); lower them or move in two steps",
                     joint=limits.names[j],
                 )
-        for _ in range(30):  # to 0.25·2⁻³⁰ ≈ 2e-10 of T
+        for _ in range(20):  # to 0.25·2⁻²⁰ ≈ 2.4e-7 of T
             mid = 0.5 * (lo + hi)
             if violation(mid) < 0:
                 hi = mid
