@@ -5,7 +5,8 @@ Two methods (``IKOptions.method``):
 - ``"newton"`` — the thesis' method (4.4–4.15, after Goldenberg 1985): the 6-vector residual
   (4.7) in the current tip frame (:func:`thesis_residual`), the Newton step ``r + J δ = 0``
   solved with the pseudo-inverse (4.12) (``J = ∂r/∂θ ≈ −J_tip`` in tip axes, exact at the
-  solution), and a step ``q ← q + λδ`` with λ halved until ``G(q) = Σ r_j²`` decreases
+  solution; the exact derivative of (4.7) was tried and does worse — 75 % vs 83 % success on
+  the L-3 — because it follows G into (4.7)'s spurious zeros at half-turn errors), and a step ``q ← q + λδ`` with λ halved until ``G(q) = Σ r_j²`` decreases
   (4.13–4.15).  (4.7)'s orientation rows are ``sin(angle)·axis``: zero also at a half-turn
   error, so the success test uses the true angle, never G alone.
 - ``"lm"`` (default) — damped least squares (Levenberg–Marquardt) on the world-axes error
