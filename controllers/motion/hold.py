@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from .base import Vector, as_vector
+from .base import MotionError, Vector, as_vector
 
 __all__ = ["HoldMotion"]
 
@@ -40,7 +40,7 @@ class HoldMotion:
         self._v0 = as_vector(qd, n, "present velocities")
         acc = as_vector(acceleration_limit, n, "acceleration limits")
         if np.any(acc <= 0.0):
-            raise ValueError("acceleration limits must be > 0")
+            raise MotionError("acceleration limits must be > 0 rad/s²")
         stop = 1.5 * np.abs(self._v0) / acc
         # A stop shorter than a nanosecond travels < 1 nrad·(v/a): treat it as at rest.
         self.stop_times = np.where(stop < 1e-9, 0.0, stop)
