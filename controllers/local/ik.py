@@ -4,11 +4,11 @@ Two methods (``IKOptions.method``):
 
 - ``"newton"`` — the thesis' method (4.4–4.15, after Goldenberg 1985): the 6-vector residual
   (4.7) in the current tip frame (:func:`thesis_residual`), the Newton step ``r + J δ = 0``
-  solved with the pseudo-inverse (4.12) (``J = ∂r/∂θ ≈ −J_tip`` in tip axes, exact at the
-  solution; the exact derivative of (4.7) was tried and does worse — 75 % vs 83 % success on
-  the L-3 — because it follows G into (4.7)'s spurious zeros at half-turn errors), and a step ``q ← q + λδ`` with λ halved until ``G(q) = Σ r_j²`` decreases
-  (4.13–4.15).  (4.7)'s orientation rows are ``sin(angle)·axis``: zero also at a half-turn
-  error, so the success test uses the true angle, never G alone.
+  solved with the pseudo-inverse (4.12), and a step ``q ← q + λδ`` with λ halved until
+  ``G(q) = Σ r_j²`` decreases (4.13–4.15).  ``J = ∂r/∂θ ≈ −J_tip`` (tip axes; exact at the
+  solution): the exact derivative of (4.7) was tried and does worse (75 % vs 83 % success on
+  the L-3), following G into (4.7)'s spurious zeros at half-turn errors — (4.7)'s orientation
+  rows are ``sin(angle)·axis``, so the success test uses the true angle, never G alone.
 - ``"lm"`` (default) — damped least squares (Levenberg–Marquardt) on the world-axes error
   ``[p* − p; log(R* Rᵀ)]``, robust at singularities (every chain here is singular at q = 0).
 
@@ -304,7 +304,11 @@ def solve_ik(
     rng: np.random.Generator | None = None
     best: tuple[float, Array, IKStatus, Array, Array] | None = None
     iterations = 0
+    attempts = 0
     for k in range(opts.restarts + 1):
+        if k > 0 and opts.iteration_budget is not None and iterations >= opts.iteration_budget:
+            break
+        attempts = k + 1
         if k > 0:
             rng = rng if rng is not None else np.random.default_rng(opts.seed)
             q = np.where(problem.active > 0, _random_q(model, rng), start)
@@ -325,5 +329,5 @@ def solve_ik(
     assert best is not None
     _, q_best, status, pe, oe = best
     return IKResult(
-        q_best, False, status, iterations, opts.restarts + 1, float(np.max(pe)), float(np.max(oe))
+        q_best, False, status, iterations, attempts, float(np.max(pe)), float(np.max(oe))
     )

@@ -96,6 +96,8 @@ class IKOptions:
         respect_limits: clamp q into the joint limits (and require it for success).
         locked: joints held at their ``q0`` value (e.g. Luxo's virtual base translations on
             the real lamp, which no servo can move).
+        iteration_budget: stop restarting once this many iterations were spent in total
+            (None: only ``restarts`` bounds the work) — a per-tick budget for the daemon.
     """
 
     method: str = "lm"
@@ -108,15 +110,18 @@ class IKOptions:
     seed: int = 0
     respect_limits: bool = True
     locked: tuple[str, ...] = ()
+    iteration_budget: int | None = None
 
     def __post_init__(self) -> None:
         if self.method not in ("lm", "newton"):
             raise ValueError(f"IK method must be 'lm' or 'newton' (got {self.method!r})")
         if self.max_iterations < 1 or self.restarts < 0:
             raise ValueError("max_iterations must be ≥ 1 and restarts ≥ 0")
+        if self.iteration_budget is not None and self.iteration_budget < 1:
+            raise ValueError(f"iteration_budget must be ≥ 1 (got {self.iteration_budget})")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class IKResult:
     """The outcome of an IK solve (returned, never raised).
 

@@ -125,7 +125,7 @@ class Friction:
             raise ModelError(f"friction.velocity_scale must be > 0 (got {self.velocity_scale})")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Joint:
     """One joint and the link it carries.
 
@@ -154,7 +154,7 @@ class Joint:
     virtual: bool = False
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Frame:
     """An extra named frame fixed to a link (a tip, a tool, a lamp's head).
 

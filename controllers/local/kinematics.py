@@ -62,7 +62,7 @@ def link_transforms(model: KinematicModel, q: Array) -> Array:
     return T
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Kinematics:
     """Poses of all bodies at one (or a batch of) configuration(s).
 

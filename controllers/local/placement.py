@@ -76,7 +76,7 @@ def _rigid(T: ArrayLike, what: str) -> Array:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Placement:
     """Where a joint sits in its parent's link frame (see the module docstring).
 

@@ -233,3 +233,20 @@ def test_bad_requests_raise_clear_errors() -> None:
         FrameTask("tool", np.eye(4), 0.0, 0.0)
     with pytest.raises(ValueError, match="no movable joint"):
         solve_ik(model, FrameTask.position("tool", np.zeros(3)), None, IKOptions(locked=("x",)))
+
+
+def test_iteration_budget_bounds_the_restarts() -> None:
+    model = motoman_l3()
+    far = np.eye(4)
+    far[:3, 3] = [1.0, 0.0, 0.0]  # unreachable: every attempt fails
+    free = solve_ik(model, FrameTask.position("tool", far[:3, 3]), None, IKOptions(restarts=8))
+    assert free.attempts == 9
+    capped = solve_ik(
+        model,
+        FrameTask.position("tool", far[:3, 3]),
+        None,
+        IKOptions(restarts=8, iteration_budget=1),
+    )
+    assert capped.attempts == 1
+    assert not capped.success
+    assert capped.iterations < free.iterations
