@@ -182,6 +182,7 @@ def test_looped_clip_repeats_and_refuses_a_jump() -> None:
         ["a"], [0.0, 0.5, 1.0], [[0.0], [1.0], [0.0]], ["pchip", "pchip"], loop=True
     )
     forever = Looped(clip)
+    assert isinstance(forever, Motion)
     assert forever.duration == np.inf
     assert not forever.done(1e6)
     for t in (0.1, 0.37, 0.8):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -204,3 +205,12 @@ def test_shipped_clips_load_for_the_luxo_lamp(luxo_limits: JointLimits) -> None:
     np.testing.assert_allclose(played.sample(0.0)[0], start, atol=1e-12)
     with pytest.raises(KeyError, match="built-in clips: hop, nod"):
         builtin_clip_text("moonwalk")
+
+
+def test_the_format_example_in_the_docs_loads(luxo_limits: JointLimits) -> None:
+    page = (Path(__file__).resolve().parents[3] / "docs" / "motion.md").read_text("utf-8")
+    example = page.split("```yaml\n", 1)[1].split("```", 1)[0]
+    clip = load_clip_text(example, "docs/motion.md", luxo_limits)
+    assert clip.name == "hop"
+    np.testing.assert_allclose(clip.times, [0.0, 0.5, 1.2])
+    assert clip.positions[1, 3] == pytest.approx(math.radians(-50.0))
