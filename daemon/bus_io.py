@@ -157,14 +157,20 @@ class BusGroup:
             age[b.idx] = b.tmp
 
     def gather_status(
-        self, temperature: FloatArray, voltage: FloatArray, hw: npt.NDArray[np.int64]
+        self,
+        temperature: FloatArray,
+        voltage: FloatArray,
+        hw: npt.NDArray[np.int64],
+        stamp: FloatArray,
     ) -> None:
-        """Temperature [°C], voltage [V] and hardware-error bits into loop-order arrays."""
+        """Temperature [°C], voltage [V], hardware-error bits and the time of the health read
+        [s] into loop-order arrays."""
         for b in self._buses.values():
             r = b.reading
             temperature[b.idx] = r.temperature
             voltage[b.idx] = r.voltage
             hw[b.idx] = r.hardware_error
+            stamp[b.idx] = r.status_stamp
 
     def write(
         self, command: FloatArray, effort: FloatArray, status: npt.NDArray[np.int64]
@@ -206,15 +212,22 @@ class BusGroup:
                 continue
             try:
                 b.bus.torque(k, enable)
-            except (BusLost, RuntimeError):
+            except BusLost:
+                b.lost = True
                 if not ignore_errors:
                     raise
-                b.lost = True
+            except RuntimeError:
+                if not ignore_errors:
+                    raise
 
     def reboot(self, index: int) -> None:
         """Reboot the servo of loop joint ``index``."""
         b, k = self._owner[index]
-        b.bus.reboot(k)
+        try:
+            b.bus.reboot(k)
+        except BusLost:
+            b.lost = True
+            raise
 
     def hold_at_present(self, index: int) -> None:
         """Write the goal of joint ``index``'s servo := its present angle (before torque on)."""
@@ -223,7 +236,11 @@ class BusGroup:
         b.current.fill(0.0)
         b.active.fill(False)
         b.active[k] = True
-        b.bus.write(b.goal, b.current if b.use_current else None, b.active)
+        try:
+            b.bus.write(b.goal, b.current if b.use_current else None, b.active)
+        except BusLost:
+            b.lost = True
+            raise
 
     def keep_holding(self) -> None:
         """Leave torque on after exit: disarm the Bus Watchdog so the servos keep their goal."""

@@ -58,6 +58,8 @@ __all__ = ["ControlLoop", "JointStatus", "LoopEvent", "LoopState"]
 
 log = logging.getLogger("motiond.loop")
 FloatArray = npt.NDArray[np.float64]
+REBOOT_TIMEOUT = 1.0
+"""How long past ``safety.reboot_settle`` a rebooted servo may stay silent [s]."""
 
 
 class JointStatus(enum.IntEnum):
@@ -149,6 +151,7 @@ class ControlLoop:
         self.temperature = np.full(n, np.nan)
         self.voltage = np.full(n, np.nan)
         self.hardware_error = np.zeros(n, dtype=np.int64)
+        self.status_stamp = np.full(n, -np.inf)
         self.hold = np.zeros(n)
         self.ref = np.zeros(n)
         self.ref_v = np.zeros(n)
@@ -231,7 +234,9 @@ class ControlLoop:
 
     def _update_state(self, t: float) -> None:
         self.buses.gather(self.q, self.qd, self.effort, self.age, t)
-        self.buses.gather_status(self.temperature, self.voltage, self.hardware_error)
+        self.buses.gather_status(
+            self.temperature, self.voltage, self.hardware_error, self.status_stamp
+        )
         # servo → joint: q = dir·(θ − offset)/gear; velocity and effort likewise.
         lim = self.limits
         self.q -= lim.offset
@@ -268,15 +273,18 @@ class ControlLoop:
                 self.status[i] = JointStatus.OK
                 self.hold[i] = self.command_prev[i]
                 self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
-        v = self.voltage
-        out_of_range = np.any(v <= safety.voltage_low_shutdown) or np.any(
-            v >= safety.voltage_high_shutdown
-        )
-        if out_of_range and self.state in (LoopState.RUNNING, LoopState.PARKING):
-            low = bool(np.any(v <= safety.voltage_low_shutdown))
-            worst = float(np.nanmin(v)) if low else float(np.nanmax(v))
-            self._fault(t, "", "voltage", f"input voltage {worst:.2f} V out of range")
-            self._estop(t, "voltage")
+        # The supply: the median of the healthy joints' readings, so that one servo's odd
+        # reading (a rebooting servo may read 0 V) does not stop the rig; a brown-out does.
+        v = self.voltage[(self.status == JointStatus.OK) & np.isfinite(self.voltage)]
+        supply = float(np.median(v)) if v.size else math.nan
+        low = supply <= safety.voltage_low_shutdown
+        high = supply >= safety.voltage_high_shutdown
+        if (low or high) and self.state in (LoopState.RUNNING, LoopState.PARKING):
+            self._fault(t, "", "voltage", f"supply voltage {supply:.2f} V out of range")
+            if self.state is LoopState.PARKING:
+                self.emergency_stop_now("supply voltage out of range during shutdown")
+            else:
+                self._estop(t, "voltage")
 
     def _hardware_error(self, i: int, t: float) -> None:
         safety = self.rig.safety
@@ -293,29 +301,61 @@ class ControlLoop:
         self._fault(t, self.names[i], "hardware_error", f"error bits 0x{bits:02x}; rebooting")
         self.status[i] = JointStatus.REBOOTING
         h.rearm_at = t + safety.reboot_settle
-        self.buses.reboot(i)
         self._force_slow = True
+        if not self._servo_op(i, t, "reboot", lambda: self.buses.reboot(i)):
+            h.rearm_at = t  # counts as a failed attempt at the next check
 
     def _after_reboot(self, i: int, t: float) -> None:
-        if self.hardware_error[i] != 0 or self.age[i] > self.rig.safety.stale_after:
-            self.status[i] = JointStatus.OK  # re-enter the budget check next tick
-            self.hardware_error[i] = max(int(self.hardware_error[i]), 1)
-            self._hardware_error(i, t)
+        """Re-arm once the servo answers again with a health reading taken after its reboot;
+        a servo still silent ``REBOOT_TIMEOUT`` after the settle time counts as a failed try."""
+        rebooted = self._health[i].reboots[-1] if self._health[i].reboots else -math.inf
+        settled = rebooted + self.rig.safety.reboot_settle  # readings during boot are not trusted
+        data_after = t - self.age[i] > settled
+        health_after = self.status_stamp[i] > settled
+        if not (data_after and health_after):
+            if t < self._health[i].rearm_at + REBOOT_TIMEOUT:
+                return
+        elif self.hardware_error[i] == 0:
+            if self._arm(i, t):
+                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
             return
-        self._arm(i)
-        self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
+        self.hardware_error[i] = max(int(self.hardware_error[i]), 1)
+        self._hardware_error(i, t)  # another reboot within the budget, or disabled
 
-    def _arm(self, i: int) -> None:
-        """Goal := present pose, then torque on: no jolt."""
+    def _servo_op(self, i: int, t: float, what: str, op: Callable[[], None]) -> bool:
+        """Run one servo operation; a failure is that joint's fault, never the loop's."""
+        try:
+            op()
+        except BusLost:
+            servo = self.joints[i].servo
+            assert servo is not None
+            self._bus_lost(self.rig.servos[servo].bus, t)
+            return False
+        except RuntimeError as exc:
+            self._fault(t, self.names[i], "servo_error", f"{what} failed: {exc}")
+            return False
+        return True
+
+    def _arm(self, i: int, t: float | None = None) -> bool:
+        """Goal := present pose, then torque on: no jolt. False (joint disabled) on failure."""
         self.hold[i] = self.ref[i] = self.command_prev[i] = self.command[i] = self.q[i]
-        self.status[i] = JointStatus.OK
-        self.buses.hold_at_present(i)
-        self.buses.torque(i, True)
+        t = self.time if t is None else t
+
+        def arm() -> None:
+            self.buses.hold_at_present(i)
+            self.buses.torque(i, True)
+
+        if self._servo_op(i, t, "torque on", arm):
+            self.status[i] = JointStatus.OK
+            return True
+        if self.status[i] != JointStatus.LOST:
+            self.status[i] = JointStatus.DISABLED
+        return False
 
     def _disable(self, i: int, t: float, kind: str, message: str) -> None:
         self.status[i] = JointStatus.DISABLED
         self._cancel_on(np.array([i]), t, f"{kind} on {self.names[i]}")
-        self.buses.torque(i, False)
+        self._servo_op(i, t, "torque off", lambda: self.buses.torque(i, False))
         self._fault(t, self.names[i], kind, f"{message}; joint disabled (reset to re-arm)")
 
     def _bus_lost(self, bus: str, t: float) -> None:
@@ -434,7 +474,7 @@ class ControlLoop:
         for i in idx:
             if self.status[i] == JointStatus.OK:
                 self.status[i] = JointStatus.OFF
-                self.buses.torque(i, False)
+                self._servo_op(i, t, "torque off", lambda i=i: self.buses.torque(i, False))  # type: ignore[misc]
         return CommandOutcome(True, "torque off", self.tick_count)
 
     def _reset(self, t: float) -> CommandOutcome:
@@ -468,7 +508,7 @@ class ControlLoop:
             for i in range(len(self.joints)):
                 if self.status[i] in (JointStatus.OK, JointStatus.STALE):
                     self.status[i] = JointStatus.OFF
-                    self.buses.torque(i, False)
+                    self._servo_op(i, t, "torque off", lambda i=i: self.buses.torque(i, False))  # type: ignore[misc]
         self._event(t, "state", {"state": "estop", "reason": reason})
 
     def _start(self, motion: Motion, idx: npt.NDArray[np.intp], t: float, label: str) -> None:
@@ -576,7 +616,7 @@ class ControlLoop:
             self.buses.keep_holding()
             outcome = "holding"
         else:
-            self.buses.torque(None, False)
+            self.buses.torque(None, False, ignore_errors=True)
             outcome = "torque off" + (" (shutdown timed out)" if timed_out else "")
         for i in range(len(self.joints)):
             if outcome != "holding" and self.status[i] == JointStatus.OK:

@@ -147,6 +147,7 @@ class DriverBus:
         reading.temperature[:] = st.temperature
         reading.voltage[:] = st.voltage
         reading.hardware_error[:] = st.hardware_error
+        reading.status_stamp[:] = now - (st.time - st.health_stamp)
 
     def write(
         self, goal: FloatArray, current: FloatArray | None, active: npt.NDArray[np.bool_]

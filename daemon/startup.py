@@ -73,8 +73,9 @@ def bring_up(
         group = BusGroup(rig, buses)
         loop = ControlLoop(rig, group, now)
         loop.arm_from_present(now())
-        for i in range(len(loop.joints)):
-            loop._arm(i)  # goal := present, torque on
+        for i, joint in enumerate(loop.joints):
+            if not loop._arm(i):  # goal := present, torque on
+                raise StartupError(f"joint {joint.name}: cannot enable torque; see the fault log")
     except StartupError:
         _close(buses)
         raise

@@ -1,0 +1,72 @@
+"""A rig on the real drivers over the simulator's serial line, in virtual time."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from motiond import drivers
+from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
+from motiond.daemon.hardware import ServoBus
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.runner import RunResult, StopFlag, run
+from motiond.daemon.scheduler import TickScheduler
+from motiond.daemon.startup import bring_up
+from motiond.sim_backend.bus import SimulatedBus
+from motiond.sim_backend.clock import VirtualClock
+
+
+class SimRig:
+    """The daemon's runner on simulated buses; ``lines`` gives each bus's simulated line."""
+
+    def __init__(self, rig: RigConfig, initial: dict[int, float] | None = None) -> None:
+        self.rig = rig.with_sim()
+        self.clock = VirtualClock()
+        self.lines: dict[str, SimulatedBus] = {}
+        self.initial = initial or {}
+        self.service: LoopService | None = None
+        self.loop: ControlLoop | None = None
+
+    def make_bus(self, name: str) -> ServoBus:
+        line = simulated_port(self.rig, name, self.clock, self.initial)
+        self.lines[name] = line
+        cfg = driver_bus_config(self.rig, name)
+        return DriverBus(drivers.ServoBus(cfg, serial=line.port, clock=self.clock.now))
+
+    def shaft(self, joint: str) -> float:
+        """The simulated servo's shaft angle mapped to the joint [rad]."""
+        j = self.rig.joints[joint]
+        assert j.servo is not None
+        s = self.rig.servos[j.servo]
+        return j.joint_from_servo(self.lines[s.bus].servo(s.id).firmware.position)
+
+    def run(
+        self, on_tick: Callable[[ControlLoop, LoopService], None], stop: StopFlag | None = None
+    ) -> RunResult:
+        """Run until stopped; ``on_tick`` sees the loop and its service after every tick."""
+        flag = stop or StopFlag()
+
+        def ready(service: LoopService, loop: ControlLoop) -> None:
+            self.service, self.loop = service, loop
+
+        def tick(loop: ControlLoop) -> None:
+            assert self.service is not None
+            on_tick(loop, self.service)
+
+        return run(
+            self.rig,
+            self.make_bus,
+            self.clock.now,
+            self.clock.advance_to,
+            flag,
+            on_ready=ready,
+            on_tick=tick,
+            announce=lambda text: None,
+        )
+
+    def bring_up(self) -> tuple[ControlLoop, TickScheduler]:
+        """The loop alone (no runner, no exit path): for modelling a killed process."""
+        loop, _ = bring_up(self.rig, self.make_bus, self.clock.now)
+        self.loop = loop
+        return loop, TickScheduler(self.rig.loop.period, self.clock.now, self.clock.advance_to)

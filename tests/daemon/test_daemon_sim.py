@@ -1,0 +1,141 @@
+"""The daemon end to end on the real drivers and the simulated servos, in virtual time."""
+
+from __future__ import annotations
+
+from concurrent.futures import Future
+
+import pytest
+
+from motiond.daemon.control_loop import ControlLoop, JointStatus
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.runner import StopFlag
+from motiond.daemon.service import CommandOutcome, Goto
+from motiond.sim_backend.faults import Fault, FaultKind
+from tests.daemon.rig_support import load
+from tests.daemon.sim_support import SimRig
+
+START = {1: 0.2, 2: -0.3, 3: 0.4, 4: 0.1}  # shaft angles at power-up [rad]
+
+
+def test_luxo_comes_up_without_a_jolt_and_does_a_goto() -> None:
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    first: dict[str, float] = {}
+    answers: list[Future[CommandOutcome]] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        if loop.tick_count == 1:
+            first.update({n: sim.shaft(n) for n in loop.names})
+        if loop.tick_count == 100:
+            for n in loop.names:  # 0.5 s with torque on, nothing asked: nothing moved
+                assert sim.shaft(n) == pytest.approx(first[n], abs=2e-3), n
+            answers.append(service.submit(Goto({"shoulder": 0.6}, duration=1.0)))
+        if loop.tick_count == 400:
+            stop.request("test done")
+
+    sim.run(on_tick, stop)
+    elbow = load("luxo").joints["elbow"]
+    assert first["elbow"] == pytest.approx(elbow.joint_from_servo(0.4), abs=2e-3)
+    assert answers[0].result(timeout=0).accepted
+    assert sim.loop is not None
+    assert sim.loop.q[sim.loop.names.index("shoulder")] != pytest.approx(-0.3, abs=0.1)
+
+
+def test_sigkill_leaves_the_servos_to_their_bus_watchdog() -> None:
+    # A killed daemon sends nothing more (no exit path runs): the XL330s' Bus Watchdog
+    # (100 ms, armed at start-up) must stop the motion in progress.
+    sim = SimRig(load("luxo"), START)
+    loop, scheduler = sim.bring_up()
+    future: Future[CommandOutcome] = Future()
+    loop.take_commands = lambda: [(Goto({"base_yaw": 2.0}, duration=1.0), future)]
+    loop.tick(scheduler.wait())
+    loop.take_commands = list
+    assert future.result(timeout=0).accepted
+    for _ in range(60):  # 0.3 s into the 1 s move: the servo is moving fast
+        loop.tick(scheduler.wait())
+    line = sim.lines["main"]
+    servo = line.servo(1).firmware
+    assert abs(servo.velocity) > 1.0
+    tripped_before: bool = servo.watchdog_tripped
+    assert not tripped_before
+    killed_at = sim.clock.now()
+    sim.clock.advance_to(killed_at + 0.5)
+    line.run_until(sim.clock.now())
+    tripped_after: bool = servo.watchdog_tripped
+    assert tripped_after
+    assert abs(servo.velocity) < 0.05
+    stopped_at = servo.position
+    sim.clock.advance_to(killed_at + 1.5)
+    line.run_until(sim.clock.now())
+    assert servo.position == pytest.approx(stopped_at, abs=1e-3)  # it stays stopped
+    assert load("luxo").joints["base_yaw"].joint_from_servo(servo.position) < 1.5  # short of 2
+
+
+def test_a_silent_servo_is_held_others_keep_working() -> None:
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    seen: list[int] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        t = loop.time
+        if loop.tick_count == 10:
+            sim.lines["main"].faults.add(Fault(FaultKind.SILENT, servo_id=4, at=t, until=t + 0.5))
+        if loop.tick_count == 40:
+            seen.append(int(loop.status[loop.names.index("head")]))
+            service.submit(Goto({"shoulder": 0.5}, duration=0.5))
+        if loop.tick_count == 300:
+            seen.append(int(loop.status[loop.names.index("head")]))
+            shoulder.append(sim.shaft("shoulder"))
+            stop.request("done")
+
+    shoulder: list[float] = []
+    result = sim.run(on_tick, stop)
+    assert seen == [JointStatus.STALE, JointStatus.OK]
+    assert shoulder[0] == pytest.approx(0.5, abs=0.02)  # moved while the head was silent
+    assert result.code == 0
+    # and the exit path parked it (luxo.yaml: shoulder -30°) before torque off
+    assert sim.shaft("shoulder") == pytest.approx(-0.5236, abs=0.03)
+    assert not sim.lines["main"].servo(2).torque_on
+
+
+def test_a_hardware_error_is_rebooted_and_rearmed_on_the_simulator() -> None:
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    status: list[int] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        t = loop.time
+        if loop.tick_count == 10:
+            sim.lines["main"].faults.add(Fault(FaultKind.HARDWARE_ERROR, servo_id=3, at=t))
+        if loop.tick_count == 400:
+            status.append(int(loop.status[loop.names.index("elbow")]))
+            status.append(int(sim.lines["main"].servo(3).torque_on))
+            stop.request("done")
+
+    sim.run(on_tick, stop)
+    assert status == [JointStatus.OK, 1]
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    kinds = [(e.kind, e.data.get("fault")) for e in log]
+    assert ("fault", "hardware_error") in kinds
+    assert ("fault_cleared", "hardware_error") in kinds
+
+
+def test_an_unplugged_port_is_retried_and_the_rig_rearmed() -> None:
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    status: list[list[int]] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        t = loop.time
+        if loop.tick_count == 10:
+            sim.lines["main"].faults.add(Fault(FaultKind.UNPLUG, at=t, until=t + 1.0))
+        if loop.tick_count in (100, 500):
+            status.append([int(s) for s in loop.status])
+        if loop.tick_count == 500:
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert status[0] == [JointStatus.LOST] * 4
+    assert status[1] == [JointStatus.OK] * 4
+    assert result.code == 0
