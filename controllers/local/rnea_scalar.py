@@ -46,77 +46,122 @@ def _cross(a: Vec, b: Vec) -> Vec:
 def rnea_single(
     sm: ScalarModel, q: list[float], qd: list[float], qdd: list[float], gravity: Vec
 ) -> list[float]:
-    """Rigid-body joint torques ``M q̈ + C q̇ + g`` for one state [N·m | N]."""
+    """Rigid-body joint torques ``M q̈ + C q̇ + g`` for one state [N·m | N].
+
+    Written out in scalars (no list comprehensions, no helper calls in the loop): at this size
+    Python's per-operation cost is the whole cost.
+    """
     n = sm.n
-    Rl: list[list[Vec]] = [[]] * n  # parent ← body rotation
-    pl: list[Vec] = [[]] * n  # body origin in the parent frame
-    w: list[Vec] = [[]] * n
-    wd: list[Vec] = [[]] * n
-    vd: list[Vec] = [[]] * n
-    F: list[Vec] = [[]] * n
-    N: list[Vec] = [[]] * n
-    base_vd = [-gravity[0], -gravity[1], -gravity[2]]
-    zero = [0.0, 0.0, 0.0]
+    rot: list[tuple[float, ...]] = [()] * n  # parent ← body rotation, row-major 9 floats
+    org: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n  # body origin in parent
+    W: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    WD: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    VD: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    F: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    N: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    g0 = (-gravity[0], -gravity[1], -gravity[2])
+    z0 = (0.0, 0.0, 0.0)
     for i in range(n):
-        Rb, pb = sm.R[i], sm.p[i]
+        (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = sm.R[i]
+        px, py, pz = sm.p[i]
         qi = q[i] + sm.offset[i]
-        if sm.revolute[i]:
+        if sm.revolute[i]:  # R_before · Rz(q)
             c, s = math.cos(qi), math.sin(qi)
-            R = [[r[0] * c + r[1] * s, r[1] * c - r[0] * s, r[2]] for r in Rb]  # R_before · Rz(q)
-            p = pb
+            r00, r01, r02 = b00 * c + b01 * s, b01 * c - b00 * s, b02
+            r10, r11, r12 = b10 * c + b11 * s, b11 * c - b10 * s, b12
+            r20, r21, r22 = b20 * c + b21 * s, b21 * c - b20 * s, b22
         else:
-            R = Rb
-            p = [pb[0] + Rb[0][2] * qi, pb[1] + Rb[1][2] * qi, pb[2] + Rb[2][2] * qi]
-        Rl[i], pl[i] = R, p
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+                b00,
+                b01,
+                b02,
+                b10,
+                b11,
+                b12,
+                b20,
+                b21,
+                b22,
+            )
+            px, py, pz = px + b02 * qi, py + b12 * qi, pz + b22 * qi
+        rot[i] = (r00, r01, r02, r10, r11, r12, r20, r21, r22)
+        org[i] = (px, py, pz)
         par = sm.parent[i]
         if par >= 0:
-            wp, wdp, vdp = w[par], wd[par], vd[par]
+            (wx, wy, wz), (ax, ay, az), (vx, vy, vz) = W[par], WD[par], VD[par]
         else:
-            wp, wdp, vdp = zero, zero, base_vd
-        # v̇ of the origin in the parent frame, then everything in body axes: x_b = Rᵀ x_p
-        t = _cross(wp, p)
-        a = _cross(wdp, p)
-        b = _cross(wp, t)
-        ap = [a[0] + b[0] + vdp[0], a[1] + b[1] + vdp[1], a[2] + b[2] + vdp[2]]
-        wb = [R[0][k] * wp[0] + R[1][k] * wp[1] + R[2][k] * wp[2] for k in range(3)]
-        wdb = [R[0][k] * wdp[0] + R[1][k] * wdp[1] + R[2][k] * wdp[2] for k in range(3)]
-        vdb = [R[0][k] * ap[0] + R[1][k] * ap[1] + R[2][k] * ap[2] for k in range(3)]
+            (wx, wy, wz), (ax, ay, az), (vx, vy, vz) = z0, z0, g0
+        # acceleration of the origin in parent axes: ω̇×p + ω×(ω×p) + v̇_p
+        tx, ty, tz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
+        ux = ay * pz - az * py + wy * tz - wz * ty + vx
+        uy = az * px - ax * pz + wz * tx - wx * tz + vy
+        uz = ax * py - ay * px + wx * ty - wy * tx + vz
+        # into body axes: x_b = Rᵀ x_p
+        bwx = r00 * wx + r10 * wy + r20 * wz
+        bwy = r01 * wx + r11 * wy + r21 * wz
+        bwz = r02 * wx + r12 * wy + r22 * wz
+        bax = r00 * ax + r10 * ay + r20 * az
+        bay = r01 * ax + r11 * ay + r21 * az
+        baz = r02 * ax + r12 * ay + r22 * az
+        bvx = r00 * ux + r10 * uy + r20 * uz
+        bvy = r01 * ux + r11 * uy + r21 * uz
+        bvz = r02 * ux + r12 * uy + r22 * uz
         if sm.revolute[i]:
-            qdi, qddi = qd[i], qdd[i]
+            qdi = qd[i]
             # ω̇ = Rᵀω̇_p + (Rᵀω_p) × q̇ẑ + q̈ẑ  (5.4)
-            wdb = [wdb[0] + wb[1] * qdi, wdb[1] - wb[0] * qdi, wdb[2] + qddi]
-            wb = [wb[0], wb[1], wb[2] + qdi]
+            bax, bay, baz = bax + bwy * qdi, bay - bwx * qdi, baz + qdd[i]
+            bwz += qdi
         else:
-            di, ddi = qd[i], qdd[i]
+            di = qd[i]
             # v̇ += 2 ω × ḋẑ + d̈ẑ  (5.6.b)
-            vdb = [vdb[0] + 2.0 * wb[1] * di, vdb[1] - 2.0 * wb[0] * di, vdb[2] + ddi]
-        w[i], wd[i], vd[i] = wb, wdb, vdb
-        com, m, Ic = sm.com[i], sm.mass[i], sm.I[i]
-        e = _cross(wdb, com)
-        f = _cross(wb, _cross(wb, com))
-        F[i] = [m * (e[0] + f[0] + vdb[0]), m * (e[1] + f[1] + vdb[1]), m * (e[2] + f[2] + vdb[2])]
-        Iw = [Ic[k][0] * wb[0] + Ic[k][1] * wb[1] + Ic[k][2] * wb[2] for k in range(3)]
-        Iwd = [Ic[k][0] * wdb[0] + Ic[k][1] * wdb[1] + Ic[k][2] * wdb[2] for k in range(3)]
-        g = _cross(wb, Iw)
-        N[i] = [Iwd[0] + g[0], Iwd[1] + g[1], Iwd[2] + g[2]]
-    # inward: f_i = F_i + Σ R_c f_c ; n_i = N_i + c × F_i + Σ (R_c n_c + p_c × R_c f_c)
-    fo: list[Vec] = [list(v) for v in F]
-    no: list[Vec] = [[0.0, 0.0, 0.0]] * n
+            bvx, bvy, bvz = bvx + 2.0 * bwy * di, bvy - 2.0 * bwx * di, bvz + qdd[i]
+        W[i], WD[i], VD[i] = (bwx, bwy, bwz), (bax, bay, baz), (bvx, bvy, bvz)
+        cx, cy, cz = sm.com[i]
+        m = sm.mass[i]
+        # COM acceleration ω̇×c + ω×(ω×c) + v̇ (5.7), Newton (5.12)
+        kx, ky, kz = bwy * cz - bwz * cy, bwz * cx - bwx * cz, bwx * cy - bwy * cx
+        F[i] = (
+            m * (bay * cz - baz * cy + bwy * kz - bwz * ky + bvx),
+            m * (baz * cx - bax * cz + bwz * kx - bwx * kz + bvy),
+            m * (bax * cy - bay * cx + bwx * ky - bwy * kx + bvz),
+        )
+        # Euler (5.13): I ω̇ + ω × I ω
+        (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = sm.I[i]
+        jx = i00 * bwx + i01 * bwy + i02 * bwz
+        jy = i10 * bwx + i11 * bwy + i12 * bwz
+        jz = i20 * bwx + i21 * bwy + i22 * bwz
+        N[i] = (
+            i00 * bax + i01 * bay + i02 * baz + bwy * jz - bwz * jy,
+            i10 * bax + i11 * bay + i12 * baz + bwz * jx - bwx * jz,
+            i20 * bax + i21 * bay + i22 * baz + bwx * jy - bwy * jx,
+        )
+    # inward (5.15): f_i = F_i + Σ R_c f_c ; n_i = N_i + c × F_i + Σ (R_c n_c + p_c × R_c f_c)
+    fo = list(F)
+    no = list(N)
+    for i in range(n):  # add c × F to each body's own moment
+        cx, cy, cz = sm.com[i]
+        fx, fy, fz = F[i]
+        nx, ny, nz = N[i]
+        no[i] = (nx + cy * fz - cz * fy, ny + cz * fx - cx * fz, nz + cx * fy - cy * fx)
     tau = [0.0] * n
     for i in range(n - 1, -1, -1):
-        fi = fo[i]
-        cF = _cross(sm.com[i], F[i])
-        ni = [N[i][0] + cF[0], N[i][1] + cF[1], N[i][2] + cF[2]]
-        for ch in sm.children[i]:
-            R, p = Rl[ch], pl[ch]
-            fc, nc = fo[ch], no[ch]
-            Rf = [R[k][0] * fc[0] + R[k][1] * fc[1] + R[k][2] * fc[2] for k in range(3)]
-            Rn = [R[k][0] * nc[0] + R[k][1] * nc[1] + R[k][2] * nc[2] for k in range(3)]
-            pf = _cross(p, Rf)
-            fi = [fi[0] + Rf[0], fi[1] + Rf[1], fi[2] + Rf[2]]
-            ni = [ni[0] + Rn[0] + pf[0], ni[1] + Rn[1] + pf[1], ni[2] + Rn[2] + pf[2]]
-        fo[i], no[i] = fi, ni
-        tau[i] = ni[2] if sm.revolute[i] else fi[2]
+        fx, fy, fz = fo[i]
+        nx, ny, nz = no[i]
+        tau[i] = nz if sm.revolute[i] else fz
+        par = sm.parent[i]
+        if par < 0:
+            continue
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot[i]
+        px, py, pz = org[i]
+        gx = r00 * fx + r01 * fy + r02 * fz
+        gy = r10 * fx + r11 * fy + r12 * fz
+        gz = r20 * fx + r21 * fy + r22 * fz
+        hx = r00 * nx + r01 * ny + r02 * nz + py * gz - pz * gy
+        hy = r10 * nx + r11 * ny + r12 * nz + pz * gx - px * gz
+        hz = r20 * nx + r21 * ny + r22 * nz + px * gy - py * gx
+        fpx, fpy, fpz = fo[par]
+        npx, npy, npz = no[par]
+        fo[par] = (fpx + gx, fpy + gy, fpz + gz)
+        no[par] = (npx + hx, npy + hy, npz + hz)
     return tau
 
 
