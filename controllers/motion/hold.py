@@ -45,9 +45,13 @@ class HoldMotion:
         # A stop shorter than a nanosecond travels < 1 nrad·(v/a): treat it as at rest.
         self.stop_times = np.where(stop < 1e-9, 0.0, stop)
         self._v0 = np.where(self.stop_times > 0.0, self._v0, 0.0)
-        self._T = np.where(self.stop_times > 0.0, self.stop_times, 1.0)  # no 0/0
         self.hold_position = self._q0 + 0.5 * self._v0 * self.stop_times
-        for arr in (self._q0, self._v0, self.stop_times, self._T, self.hold_position):
+        # Joints at rest get 1/T = 0: s stays 0, and with v₀ = 0 they simply hold q₀.
+        safe_T = np.where(self.stop_times > 0.0, self.stop_times, 1.0)
+        self._inv_T = np.where(self.stop_times > 0.0, 1.0 / safe_T, 0.0)
+        self._v0T = self._v0 * self.stop_times
+        self._v0_6_inv_T = 6.0 * self._v0 * self._inv_T
+        for arr in (self._q0, self._v0, self.stop_times, self.hold_position, self._inv_T):
             arr.flags.writeable = False
 
     @property
@@ -66,10 +70,9 @@ class HoldMotion:
 
     def sample(self, t: float) -> tuple[Vector, Vector, Vector]:
         """q [rad], q̇ [rad/s], q̈ [rad/s²] at ``t`` [s]."""
-        s = np.clip(max(t, 0.0) / self._T, 0.0, 1.0)
-        s = np.where(self.stop_times > 0.0, s, 1.0)
-        T, v0 = self._T, self._v0
-        q = self._q0 + v0 * T * s * (1.0 - s * s * (1.0 - 0.5 * s))
-        qd = v0 * (1.0 - s * s * (3.0 - 2.0 * s))
-        qdd = v0 * 6.0 * s * (s - 1.0) / T
+        s = np.minimum(max(t, 0.0) * self._inv_T, 1.0)
+        s2 = s * s
+        q = self._q0 + self._v0T * (s - s2 * s + 0.5 * s2 * s2)
+        qd = self._v0 * (1.0 - s2 * (3.0 - 2.0 * s))
+        qdd = self._v0_6_inv_T * (s2 - s)
         return q, qd, qdd
