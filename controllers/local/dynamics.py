@@ -40,7 +40,7 @@ from motiond.controllers.local.kinematics import (
 )
 from motiond.controllers.local.mass_matrix import mass_matrix, world_com, world_rotations
 from motiond.controllers.local.model import KinematicModel, as_joint_vector
-from motiond.controllers.local.rnea_scalar import ScalarModel, rnea_single
+from motiond.controllers.local.rnea_scalar import rnea_single, scalar_model
 
 __all__ = [
     "Wrench",
@@ -88,14 +88,6 @@ class Wrench:
         object.__setattr__(self, "force", f)
         object.__setattr__(self, "moment", m)
         object.__setattr__(self, "local", local)
-
-
-def _scalar(model: KinematicModel) -> ScalarModel:
-    sm = model.cache.get("scalar_rnea")
-    if not isinstance(sm, ScalarModel):
-        sm = ScalarModel(model)
-        model.cache["scalar_rnea"] = sm
-    return sm
 
 
 def _const_matvec(A: Array, v: Array) -> Array:
@@ -172,7 +164,7 @@ def inverse_dynamics(
     g = model.gravity if gravity is None else np.asarray(gravity, dtype=np.float64)
     if qa.ndim == 1 and qda.ndim == 1 and qdda.ndim == 1 and not external:
         tau: Array = np.array(
-            rnea_single(_scalar(model), qa.tolist(), qda.tolist(), qdda.tolist(), g.tolist())
+            rnea_single(scalar_model(model), qa.tolist(), qda.tolist(), qdda.tolist(), g.tolist())
         )
         if passive and model.has_passive:
             tau -= passive_torques(model, qa, qda)
@@ -299,7 +291,8 @@ def forward_dynamics(
             Their velocity should be 0.
     """
     qa = as_joint_vector(model, q, "q")
-    kin = forward_kinematics(model, qa)
+    # a single state without wrenches needs no FK: M and the bias take the scalar recursions
+    kin = forward_kinematics(model, qa) if (qa.ndim > 1 or external) else None
     M = mass_matrix(model, qa, kinematics=kin)
     h = bias_torques(model, qa, qd, external=external, passive=passive, kinematics=kin)
     rhs = as_joint_vector(model, tau, "tau") - h

@@ -4,6 +4,8 @@
 and angular velocity), evaluated for all bodies at once in one of two forms chosen per model:
 dense over all (body, joint) pairs masked by the support matrix (chains), or sparse over the
 (body, supporting joint) couples only (wide trees such as the hand, whose M is block diagonal).
+A single state uses the plain-float composite-rigid-body algorithm of
+:mod:`~motiond.controllers.local.rnea_scalar` instead; the tests check all three agree.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from numpy.typing import ArrayLike
 from motiond.controllers.local.frames import Array
 from motiond.controllers.local.kinematics import Kinematics, cross, forward_kinematics
 from motiond.controllers.local.model import KinematicModel, as_joint_vector
+from motiond.controllers.local.rnea_scalar import mass_matrix_single, scalar_model
 
 __all__ = ["mass_matrix", "world_com", "world_rotations"]
 
@@ -40,6 +43,8 @@ def mass_matrix(
     centre of mass and angular velocity, evaluated for all bodies at once.
     """
     qa = as_joint_vector(model, q, "q")
+    if qa.ndim == 1:  # one state: the plain-float composite-rigid-body algorithm is cheaper
+        return np.array(mass_matrix_single(scalar_model(model), qa.tolist()))
     kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
     if model.sparse_mass_matrix:
         return _mass_matrix_sparse(model, qa, kin)

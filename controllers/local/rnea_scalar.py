@@ -15,7 +15,7 @@ import math
 
 from motiond.controllers.local.model import KinematicModel
 
-__all__ = ["ScalarModel", "mass_matrix_single", "rnea_single"]
+__all__ = ["ScalarModel", "mass_matrix_single", "rnea_single", "scalar_model"]
 
 Vec = list[float]
 
@@ -37,6 +37,15 @@ class ScalarModel:
         for i, par in enumerate(self.parent):
             if par >= 0:
                 self.children[par].append(i)
+
+
+def scalar_model(model: KinematicModel) -> ScalarModel:
+    """The model's :class:`ScalarModel`, built on first use and kept in ``model.cache``."""
+    sm = model.cache.get("scalar_model")
+    if not isinstance(sm, ScalarModel):
+        sm = ScalarModel(model)
+        model.cache["scalar_model"] = sm
+    return sm
 
 
 def _cross(a: Vec, b: Vec) -> Vec:
@@ -165,16 +174,6 @@ def rnea_single(
     return tau
 
 
-def _local(sm: ScalarModel, i: int, qi: float) -> tuple[list[Vec], Vec]:
-    """Parent ← body rotation and origin of body ``i`` at joint value ``qi`` (offset added)."""
-    Rb, pb = sm.R[i], sm.p[i]
-    qk = qi + sm.offset[i]
-    if sm.revolute[i]:
-        c, s = math.cos(qk), math.sin(qk)
-        return [[r[0] * c + r[1] * s, r[1] * c - r[0] * s, r[2]] for r in Rb], pb
-    return Rb, [pb[0] + Rb[0][2] * qk, pb[1] + Rb[1][2] * qk, pb[2] + Rb[2][2] * qk]
-
-
 def mass_matrix_single(sm: ScalarModel, q: list[float]) -> list[list[float]]:
     """``M(q)`` for one state by the composite-rigid-body algorithm (body frames).
 
@@ -184,69 +183,99 @@ def mass_matrix_single(sm: ScalarModel, q: list[float]) -> list[list[float]]:
     origin, carried to each ancestor j: ``M_ij = ẑ·n`` (revolute j) or ``ẑ·f`` (prismatic j).
     """
     n = sm.n
-    loc = [_local(sm, i, q[i]) for i in range(n)]
-    m = list(sm.mass)
-    c = [list(v) for v in sm.com]
-    Ic = [[list(r) for r in M] for M in sm.I]
-    for i in range(n - 1, -1, -1):  # children after parents: fold each into its parent
+    rot: list[tuple[float, ...]] = [()] * n
+    org: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    for i in range(n):
+        (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = sm.R[i]
+        px, py, pz = sm.p[i]
+        qi = q[i] + sm.offset[i]
+        if sm.revolute[i]:
+            c, s = math.cos(qi), math.sin(qi)
+            rot[i] = (
+                b00 * c + b01 * s, b01 * c - b00 * s, b02,
+                b10 * c + b11 * s, b11 * c - b10 * s, b12,
+                b20 * c + b21 * s, b21 * c - b20 * s, b22,
+            )  # fmt: skip
+            org[i] = (px, py, pz)
+        else:
+            rot[i] = (b00, b01, b02, b10, b11, b12, b20, b21, b22)
+            org[i] = (px + b02 * qi, py + b12 * qi, pz + b22 * qi)
+    mass = list(sm.mass)
+    com = [tuple(c) for c in sm.com]
+    ten = [tuple(v for row in tensor for v in row) for tensor in sm.I]  # row-major 9 floats
+    for i in range(n - 1, -1, -1):  # children come after parents: fold each into its parent
         par = sm.parent[i]
-        if par < 0 or m[i] == 0.0:
+        mi = mass[i]
+        if par < 0 or mi == 0.0:
             continue
-        R, p = loc[i]
-        ci = c[i]
-        cw = [R[k][0] * ci[0] + R[k][1] * ci[1] + R[k][2] * ci[2] + p[k] for k in range(3)]
-        Ii = Ic[i]
-        RI = [
-            [R[a][0] * Ii[0][b] + R[a][1] * Ii[1][b] + R[a][2] * Ii[2][b] for b in range(3)]
-            for a in range(3)
-        ]
-        IR = [
-            [RI[a][0] * R[b][0] + RI[a][1] * R[b][1] + RI[a][2] * R[b][2] for b in range(3)]
-            for a in range(3)
-        ]  # R I Rᵀ
-        mp, cp, mi = m[par], c[par], m[i]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot[i]
+        px, py, pz = org[i]
+        cx, cy, cz = com[i]
+        wx = r00 * cx + r01 * cy + r02 * cz + px  # the child's COM in parent axes
+        wy = r10 * cx + r11 * cy + r12 * cz + py
+        wz = r20 * cx + r21 * cy + r22 * cz + pz
+        i00, i01, i02, i10, i11, i12, i20, i21, i22 = ten[i]
+        # A = R I (rows), then R I Rᵀ (symmetric: six entries)
+        a00 = r00 * i00 + r01 * i10 + r02 * i20
+        a01 = r00 * i01 + r01 * i11 + r02 * i21
+        a02 = r00 * i02 + r01 * i12 + r02 * i22
+        a10 = r10 * i00 + r11 * i10 + r12 * i20
+        a11 = r10 * i01 + r11 * i11 + r12 * i21
+        a12 = r10 * i02 + r11 * i12 + r12 * i22
+        a20 = r20 * i00 + r21 * i10 + r22 * i20
+        a21 = r20 * i01 + r21 * i11 + r22 * i21
+        a22 = r20 * i02 + r21 * i12 + r22 * i22
+        k00 = a00 * r00 + a01 * r01 + a02 * r02
+        k01 = a00 * r10 + a01 * r11 + a02 * r12
+        k02 = a00 * r20 + a01 * r21 + a02 * r22
+        k11 = a10 * r10 + a11 * r11 + a12 * r12
+        k12 = a10 * r20 + a11 * r21 + a12 * r22
+        k22 = a20 * r20 + a21 * r21 + a22 * r22
+        mp = mass[par]
+        qx, qy, qz = com[par]
         mt = mp + mi
-        cn = [(mp * cp[k] + mi * cw[k]) / mt for k in range(3)]
-        dp = [cp[k] - cn[k] for k in range(3)]
-        di = [cw[k] - cn[k] for k in range(3)]
-        Ip = Ic[par]
-        dp2 = dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]
-        di2 = di[0] * di[0] + di[1] * di[1] + di[2] * di[2]
-        Ic[par] = [
-            [
-                Ip[a][b]
-                + IR[a][b]
-                + mp * ((dp2 if a == b else 0.0) - dp[a] * dp[b])
-                + mi * ((di2 if a == b else 0.0) - di[a] * di[b])
-                for b in range(3)
-            ]
-            for a in range(3)
-        ]
-        m[par], c[par] = mt, cn
+        nx, ny, nz = (mp * qx + mi * wx) / mt, (mp * qy + mi * wy) / mt, (mp * qz + mi * wz) / mt
+        dx, dy, dz = qx - nx, qy - ny, qz - nz  # parent's old COM from the new one
+        ex, ey, ez = wx - nx, wy - ny, wz - nz  # child's COM from the new one
+        dd, ee = dx * dx + dy * dy + dz * dz, ex * ex + ey * ey + ez * ez
+        p00, p01, p02, _, p11, p12, _, _, p22 = ten[par]
+        s00 = p00 + k00 + mp * (dd - dx * dx) + mi * (ee - ex * ex)
+        s11 = p11 + k11 + mp * (dd - dy * dy) + mi * (ee - ey * ey)
+        s22 = p22 + k22 + mp * (dd - dz * dz) + mi * (ee - ez * ez)
+        s01 = p01 + k01 - mp * dx * dy - mi * ex * ey
+        s02 = p02 + k02 - mp * dx * dz - mi * ex * ez
+        s12 = p12 + k12 - mp * dy * dz - mi * ey * ez
+        ten[par] = (s00, s01, s02, s01, s11, s12, s02, s12, s22)
+        mass[par], com[par] = mt, (nx, ny, nz)
     M = [[0.0] * n for _ in range(n)]
     for i in range(n):
-        mi, ci, Ii = m[i], c[i], Ic[i]
+        mi = mass[i]
+        cx, cy, cz = com[i]
+        _, _, t02, _, _, t12, _, _, t22 = ten[i]
         if sm.revolute[i]:
             # f = m ẑ×c ; n = I_o ẑ with I_o = I_c + m(|c|²E − c cᵀ)
-            f = [-mi * ci[1], mi * ci[0], 0.0]
-            c2 = ci[0] * ci[0] + ci[1] * ci[1] + ci[2] * ci[2]
-            nv = [
-                Ii[0][2] - mi * ci[0] * ci[2],
-                Ii[1][2] - mi * ci[1] * ci[2],
-                Ii[2][2] + mi * (c2 - ci[2] * ci[2]),
-            ]
-            M[i][i] = nv[2]
+            fx, fy, fz = -mi * cy, mi * cx, 0.0
+            nx = t02 - mi * cx * cz
+            ny = t12 - mi * cy * cz
+            nz = t22 + mi * (cx * cx + cy * cy)
+            M[i][i] = nz
         else:
-            f = [0.0, 0.0, mi]
-            nv = [mi * ci[1], -mi * ci[0], 0.0]
-            M[i][i] = f[2]
+            fx, fy, fz = 0.0, 0.0, mi
+            nx, ny, nz = mi * cy, -mi * cx, 0.0
+            M[i][i] = fz
         j = i
-        while sm.parent[j] >= 0:
-            R, p = loc[j]
-            fr = [R[k][0] * f[0] + R[k][1] * f[1] + R[k][2] * f[2] for k in range(3)]
-            nr = [R[k][0] * nv[0] + R[k][1] * nv[1] + R[k][2] * nv[2] for k in range(3)]
-            pf = _cross(p, fr)
-            f, nv = fr, [nr[0] + pf[0], nr[1] + pf[1], nr[2] + pf[2]]
-            j = sm.parent[j]
-            M[i][j] = M[j][i] = nv[2] if sm.revolute[j] else f[2]
+        par = sm.parent[j]
+        while par >= 0:
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = rot[j]
+            px, py, pz = org[j]
+            gx = r00 * fx + r01 * fy + r02 * fz
+            gy = r10 * fx + r11 * fy + r12 * fz
+            gz = r20 * fx + r21 * fy + r22 * fz
+            hx = r00 * nx + r01 * ny + r02 * nz + py * gz - pz * gy
+            hy = r10 * nx + r11 * ny + r12 * nz + pz * gx - px * gz
+            hz = r20 * nx + r21 * ny + r22 * nz + px * gy - py * gx
+            fx, fy, fz, nx, ny, nz = gx, gy, gz, hx, hy, hz
+            M[i][par] = M[par][i] = nz if sm.revolute[par] else fz
+            j = par
+            par = sm.parent[j]
     return M

@@ -397,7 +397,9 @@ def test_composite_rigid_body_mass_matrix_agrees(name: str) -> None:
     for seed in range(3):
         q, _, _ = _state(model, seed)
         assert np.allclose(
-            np.array(mass_matrix_single(sm, q.tolist())), mass_matrix(model, q), atol=1e-14
+            np.array(mass_matrix_single(sm, q.tolist())),
+            mass_matrix(model, q[None])[0],
+            atol=1e-14,
         )
 
 
