@@ -197,7 +197,14 @@ class ControlLoop:
     # --- one tick --------------------------------------------------------------------------------
 
     def tick(self, release: Release) -> None:
-        """Run one tick released at ``release`` (see the module docstring)."""
+        """Run one tick released at ``release`` (see the module docstring); a tick that raises
+        still counts."""
+        try:
+            self._tick(release)
+        finally:
+            self.tick_count += 1
+
+    def _tick(self, release: Release) -> None:
         t = release.actual
         self.time = t
         t0 = self._now()
@@ -228,7 +235,6 @@ class ControlLoop:
         self.timing.record(
             release.scheduled, release.lateness, t1 - t0, t2 - t1, t3 - t2, t4 - t0, release.missed
         )
-        self.tick_count += 1
 
     # --- stages ----------------------------------------------------------------------------------
 

@@ -1,0 +1,174 @@
+"""Rig configs: every bundled one loads; each kind of mistake is rejected with file:line:key."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from motiond.controllers.config_source import ConfigError
+from motiond.daemon.cli import main
+from motiond.daemon.rig_loader import load_rig
+from tests.daemon.rig_support import CONFIGS, RIGS, load
+
+LUXO = (CONFIGS / "luxo.yaml").read_text()
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_every_bundled_rig_loads(rig: str) -> None:
+    r = load(rig)
+    assert r.name == rig
+    assert r.actuated()
+    for j in r.actuated():
+        assert j.soft_lower < j.home <= j.soft_upper or j.soft_lower <= j.home < j.soft_upper
+        assert r.servos[j.servo or ""].bus in r.buses
+    for name, q in r.shutdown.park.items():
+        assert r.joints[name].soft_lower <= q <= r.joints[name].soft_upper
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_every_bundled_rig_matches_the_json_schema(rig: str) -> None:
+    schema = json.loads((CONFIGS / "rig.schema.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    jsonschema.validate(yaml.safe_load((CONFIGS / f"{rig}.yaml").read_text()), schema)
+
+
+def test_units_are_converted_once_to_si() -> None:
+    r = load("luxo")
+    elbow = r.joints["elbow"]
+    assert elbow.limits.lower == pytest.approx(math.radians(-120))
+    assert elbow.margin == pytest.approx(math.radians(5))
+    assert elbow.limits.velocity == pytest.approx(math.radians(300))
+    assert r.loop.rate == 200.0
+    assert r.buses["main"].latency == pytest.approx(0.001)
+    assert r.safety.stale_after == pytest.approx(0.025)
+    assert r.joints["base_z"].servo is None
+    assert r.joints["base_z"].kind == "prismatic"
+
+
+def test_joint_servo_mapping_round_trips() -> None:
+    j = load("luxo").joints["elbow"]
+    for q in (-1.0, 0.0, 0.7):
+        assert j.joint_from_servo(j.servo_from_joint(q)) == pytest.approx(q)
+    assert j.servo_from_joint(0.1) == pytest.approx(-0.1)  # direction -1
+
+
+def _line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
+
+
+BAD = [
+    # (replace this, with this, message fragment, key, line marker)
+    (
+        "{min: -120 deg, max: 120 deg, velocity: 300 deg/s",
+        "{min: 120 deg, max: 90 deg, velocity: 300 deg/s",
+        "min 120° > max 90°",
+        "joints.elbow.limits",
+        "min: 120 deg, max: 90 deg",
+    ),
+    ("servo: elbow", "servo: elbw", "no servo 'elbw'", "joints.elbow.servo", "servo: elbw"),
+    ("head: {id: 4,", "head: {id: 3,", "ID 3 is already used", "servos.head.id", "head: {id: 3"),
+    ("rate: 200 Hz", "rate: 200 parsecs", "unknown frequency unit", "loop.rate", "200 parsecs"),
+    ("rate: 200 Hz", "rate: 5000 Hz", "beyond any servo bus", "loop.rate", "5000 Hz"),
+    ("backend: dynamixel", "backend: canbus", "must be one of", "buses.main.backend", "canbus"),
+    ("baud: 1000000", "baud: 1234567", "take one of", "buses.main.baud", "1234567"),
+    ("protocol: 2.0", "protocol: 3", "1.0 or 2.0", "buses.main.protocol", "protocol: 3"),
+    ("direction: -1", "direction: 0", "+1 or -1", "joints.elbow.direction", "direction: 0"),
+    (
+        "margin: 5 deg\n  head",
+        "margin: 200 deg\n  head",
+        "leaves no range",
+        "joints.elbow.margin",
+        "200 deg",
+    ),
+    (
+        "shoulder: -30 deg,",
+        "shoulder: -89 deg,",
+        "outside the joint's soft limits",
+        "shutdown.park.shoulder",
+        "park:",
+    ),
+    ("then: torque_off", "then: relax", "must be one of", "shutdown.then", "then: relax"),
+    (
+        "timeout: 4 s",
+        "timeout: 1 s",
+        "must exceed park_duration",
+        "shutdown.timeout",
+        "timeout: 1 s",
+    ),
+    (
+        "derate: 60 C, shutdown: 70 C",
+        "derate: 80 C, shutdown: 70 C",
+        "must be below shutdown",
+        "safety.temperature",
+        "derate: 80 C",
+    ),
+    (
+        "bus_watchdog: 100 ms",
+        "bus_watchdog: 10 s",
+        "exceeds the servos' maximum",
+        "watchdog.bus_watchdog",
+        "bus_watchdog: 10 s",
+    ),
+    (
+        "stale_after: 25 ms",
+        "stale_afer: 25 ms",
+        "did you mean 'stale_after'",
+        "safety.stale_afer",
+        "stale_afer",
+    ),
+    ("  host: null", "  host: 127.0.0.1", "give both 'host' and 'port'", "api", "api:"),
+    (
+        "force: 50}\n  base_y",
+        "torque: 50}\n  base_y",
+        "takes 'force'",
+        "joints.base_x.limits.torque",
+        "torque: 50}",
+    ),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "message", "key", "marker"), BAD)
+def test_a_bad_config_is_rejected_with_file_line_and_key(
+    old: str, new: str, message: str, key: str, marker: str
+) -> None:
+    assert old in LUXO, old
+    text = LUXO.replace(old, new, 1)
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "luxo.yaml")
+    e = err.value
+    assert e.file == "luxo.yaml"
+    assert e.key == key
+    assert message in e.problem
+    assert e.line == _line_of(text, marker)
+    assert str(e).startswith(f"luxo.yaml:{e.line}: {key}: ")
+
+
+def test_a_servo_that_drives_no_joint_is_an_error() -> None:
+    text = LUXO.replace(
+        "  head: {id: 4, model: XL330-M288}\n",
+        "  head: {id: 4, model: XL330-M288}\n  spare: {id: 9, model: XL330-M288}\n",
+    )
+    with pytest.raises(ConfigError, match=r"servos.spare: drives no joint"):
+        load_rig(text, "luxo.yaml")
+
+
+def test_an_empty_file_and_a_syntax_error_are_reported() -> None:
+    with pytest.raises(ConfigError, match="empty"):
+        load_rig("", "x.yaml")
+    with pytest.raises(ConfigError, match=r"x.yaml:3: \(syntax\)"):
+        load_rig("name: a\nloop: [\n", "x.yaml")
+
+
+def test_check_config_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check-config", str(CONFIGS / "hand.yaml")]) == 0
+    assert "20 servo joints" in capsys.readouterr().out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(LUXO.replace("servo: elbow", "servo: elbw"))
+    assert main(["check-config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:{_line_of(bad.read_text(), 'servo: elbw')}: joints.elbow.servo: no servo" in err
