@@ -40,7 +40,7 @@ class _Chunk:
     def visible(self, now: float) -> int:
         if now < self.first:
             return 0
-        return min(len(self.data), int((now - self.first) / self.byte_time + 1e-9) + 1)
+        return min(len(self.data), int((now - self.first) / self.byte_time + 1e-6) + 1)
 
 
 class SimulatedBus:
@@ -118,7 +118,13 @@ class SimulatedBus:
         return 10.0 / self.baudrate
 
     def run_until(self, t: float) -> None:
-        """Advance every servo's firmware (and fault schedule) to time ``t`` [s]."""
+        """Advance every servo's firmware (and fault schedule) to time ``t`` [s]; the control
+        tables then show the present values."""
+        self._advance(t)
+        for s in self.servos:
+            s.firmware.publish()
+
+    def _advance(self, t: float) -> None:
         self.faults.apply_scheduled(self, t)
         for s in self.servos:
             s.firmware.update(t)
@@ -202,7 +208,7 @@ class SimulatedBus:
 
     def _dispatch(self, packet: bytes, protocol: int, t: float) -> None:
         self.packets += 1
-        self.run_until(t)
+        self._advance(t)  # the present values are published lazily, when a servo is read
         servos = self._listeners(protocol, t)
         if protocol == 2:
             replies = handle_packet2(packet, servos, t)
@@ -240,12 +246,19 @@ class SimulatedBus:
                 break
         return total
 
-    def next_arrival(self) -> float | None:
-        """When the next not-yet-visible byte reaches the host [s], or ``None``."""
+    def next_arrival(self, count: int = 1) -> float | None:
+        """When ``count`` more bytes than taken so far have reached the host [s] (or the last
+        byte on its way, if fewer are coming), or ``None`` when nothing is on its way."""
+        last = None
         for chunk in self._rx:
-            if chunk.taken < len(chunk.data):
-                return chunk.first + chunk.taken * chunk.byte_time
-        return None
+            left = len(chunk.data) - chunk.taken
+            if left <= 0:
+                continue
+            if count <= left:
+                return chunk.first + (chunk.taken + count - 1) * chunk.byte_time
+            count -= left
+            last = chunk.first + (len(chunk.data) - 1) * chunk.byte_time
+        return last
 
     def host_read(self, n: int) -> bytes:
         """Take up to ``n`` visible bytes."""
@@ -353,9 +366,10 @@ class SimSerial:
         bus = self.bus
         data = bus.host_read(size)
         if not data and bus.clock.stepped:
+            # Wait, at most one poll quantum, for as many of the wanted bytes as will arrive.
             now = bus.clock.now()
-            nxt = bus.next_arrival()
-            step = bus.poll_quantum if nxt is None else min(bus.poll_quantum, max(0.0, nxt - now))
+            nxt = bus.next_arrival(size)
+            step = bus.poll_quantum if nxt is None else min(bus.poll_quantum, max(1e-9, nxt - now))
             bus.clock.advance(step)
             data = bus.host_read(size)
         self.rx_bytes += len(data)

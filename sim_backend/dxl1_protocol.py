@@ -21,6 +21,7 @@ __all__ = ["handle_packet1"]
 
 def _err(s: SimServo, extra: int = 0) -> int:
     if s.family == "feetech":
+        s.firmware.publish(force=True)
         return s.table.get("Status")
     hw = s.firmware.hardware_error
     bits = extra

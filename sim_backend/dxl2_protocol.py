@@ -137,6 +137,7 @@ def _single(s: SimServo, inst: int, params: bytes, broadcast: bool, t: float) ->
     if inst == Instruction2.CLEAR:
         if bytes(params) != CLEAR_KEY:
             return _status(s, DATA_RANGE) if level == 2 else None
+        s.firmware.publish(force=True)
         if s.table.get("Moving"):
             return _status(s, RESULT_FAIL) if level == 2 else None
         s.firmware.clear_turns()

@@ -54,6 +54,7 @@ class Firmware:
         self.external_torque = 0.0  # [N·m] applied by a load or the rig
         self.load_inertia = 0.0  # [kg·m²] added at the output shaft
         self.coupled = False  # True when the rig integrates the shaft's motion
+        self.dirty = True  # present values not yet written to the table
         self.restart(position)
         self.temperature = servo.motor.ambient
 
@@ -158,10 +159,19 @@ class Firmware:
     # -- time ------------------------------------------------------------------------------
     def update(self, t: float) -> None:
         """Run whole control cycles up to time ``t`` [s]."""
+        stepped = False
         while self.t + CONTROL_PERIOD <= t + 1e-12:
             self.t += CONTROL_PERIOD
             self.step(CONTROL_PERIOD)
-        self._publish()
+            stepped = True
+        if stepped:
+            self.dirty = True
+
+    def publish(self, force: bool = False) -> None:
+        """Write the present values into the control table (if they changed, unless ``force``:
+        a test or fault may have changed the state directly)."""
+        if self.dirty or force:
+            self._publish()
 
     def step(self, dt: float) -> None:
         """One control cycle of ``dt`` [s]: control law, motor, shaft, heat, protections."""
@@ -397,6 +407,7 @@ class Firmware:
 
     # -- what the host reads ---------------------------------------------------------------
     def _publish(self) -> None:
+        self.dirty = False
         s = self.servo
         t = s.table
         ticks = self._ticks(self.position)

@@ -110,6 +110,7 @@ class SimServo:
     # -- memory access ---------------------------------------------------------------------
     def read(self, address: int, length: int) -> bytes | None:
         """The bytes at ``address`` (indirect data resolved), or ``None`` past the table."""
+        self.firmware.publish(force=True)
         data = self.table.read(address, length)
         if data is None or self.family != "dxl2":
             return data
