@@ -261,7 +261,10 @@ def _segment_coefficients(
         if kind is Interpolation.CUBIC:
             pp: CubicSpline | CubicHermiteSpline = CubicSpline(x, y, axis=0, bc_type="clamped")
         else:
-            slopes = PchipInterpolator(x, y, axis=0).derivative()(x)
+            # Keys a subnormal step apart overflow scipy's harmonic mean of the secant slopes;
+            # the overflow gives a zero slope there, which is what PCHIP wants.
+            with np.errstate(over="ignore"):
+                slopes = PchipInterpolator(x, y, axis=0).derivative()(x)
             slopes[0] = 0.0  # at rest at the run's ends; zero slopes keep PCHIP monotone
             slopes[-1] = 0.0
             pp = CubicHermiteSpline(x, y, slopes, axis=0)
