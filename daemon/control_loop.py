@@ -130,6 +130,9 @@ class ControlLoop:
         self.rig = rig
         self.buses = buses
         self._now = now
+        self.stage_clock: Callable[[], float] = now
+        """The clock of the per-stage durations [s] (a benchmark in virtual time sets a CPU
+        clock here)."""
         self._log_event = log_event or (lambda tick, t, kind, data: 0)
         self.joints: tuple[JointConfig, ...] = rig.actuated()
         self.names = tuple(j.name for j in self.joints)
@@ -152,6 +155,9 @@ class ControlLoop:
         self.voltage = np.full(n, np.nan)
         self.hardware_error = np.zeros(n, dtype=np.int64)
         self.status_stamp = np.full(n, -np.inf)
+        self._flag = np.zeros(n, dtype=np.bool_)
+        self._slow_now = True
+        self._frozen = np.zeros(n, dtype=np.bool_)
         self.hold = np.zeros(n)
         self.ref = np.zeros(n)
         self.ref_v = np.zeros(n)
@@ -207,11 +213,12 @@ class ControlLoop:
     def _tick(self, release: Release) -> None:
         t = release.actual
         self.time = t
-        t0 = self._now()
+        t0 = self.stage_clock()
         slow = self._force_slow or self.tick_count % self._status_every == 0
         self._force_slow = False
+        self._slow_now = slow
         lost = self.buses.read(t, slow)
-        t1 = self._now()
+        t1 = self.stage_clock()
         for b in lost:
             self._bus_lost(b, t)
         self._update_state(t)
@@ -220,10 +227,10 @@ class ControlLoop:
         self._motions(t)
         self.feedforward_model(self.ref, self.ref_v, self.ref_a, self.feedforward)
         self._safety(t)
-        t2 = self._now()
+        t2 = self.stage_clock()
         for b in self.buses.write(self.command, self.command_effort, self.status):
             self._bus_lost(b, t)
-        t3 = self._now()
+        t3 = self.stage_clock()
         self._retry_lost(t)
         self._shutdown_progress(t)
         if self.tick_count % self._timing_every == 0:
@@ -231,7 +238,7 @@ class ControlLoop:
         if self.tick_count % self._publish_every == 0 or self.state is LoopState.STOPPED:
             self.publish(self.snapshot())
         self.events.clear()
-        t4 = self._now()
+        t4 = self.stage_clock()
         self.timing.record(
             release.scheduled, release.lateness, t1 - t0, t2 - t1, t3 - t2, t4 - t0, release.missed
         )
@@ -253,7 +260,25 @@ class ControlLoop:
         self.effort *= lim.direction
         self.effort *= lim.gear
 
+    def _needs_attention(self) -> bool:
+        """Vectorised check: any joint not ok, with an error bit, overheating or stale data."""
+        safety = self.rig.safety
+        f = self._flag
+        if self.status.any() or self.hardware_error.any():
+            return True
+        np.greater_equal(self.temperature, safety.temperature_shutdown, out=f)
+        if f.any():
+            return True
+        np.greater(self.age, safety.stale_after, out=f)
+        return bool(f.any())
+
     def _faults(self, t: float) -> None:
+        if self._needs_attention():
+            self._joint_faults(t)
+        if self._slow_now:  # voltages change with the slow read only
+            self._supply(t)
+
+    def _joint_faults(self, t: float) -> None:
         safety = self.rig.safety
         for i in range(len(self.joints)):
             s = self.status[i]
@@ -279,6 +304,9 @@ class ControlLoop:
                 self.status[i] = JointStatus.OK
                 self.hold[i] = self.command_prev[i]
                 self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
+
+    def _supply(self, t: float) -> None:
+        safety = self.rig.safety
         # The supply: the median of the healthy joints' readings, so that one servo's odd
         # reading (a rebooting servo may read 0 V) does not stop the rig; a brown-out does.
         v = self.voltage[(self.status == JointStatus.OK) & np.isfinite(self.voltage)]
@@ -569,7 +597,8 @@ class ControlLoop:
     def _safety(self, t: float) -> None:
         derating(self.temperature, self.voltage, self.rig.safety, self.limits, self.derate)
         # Joints that cannot follow hold their last command.
-        frozen = self.status != JointStatus.OK
+        frozen = self._frozen
+        np.not_equal(self.status, JointStatus.OK, out=frozen)
         np.copyto(self.ref, self.command_prev, where=frozen)
         shape_commands(
             self.ref,
@@ -582,7 +611,7 @@ class ControlLoop:
             self.command_effort,
         )
         np.copyto(self.command, self.command_prev, where=frozen)
-        self.command_effort[frozen] = 0.0
+        np.copyto(self.command_effort, 0.0, where=frozen)
         np.copyto(self.command_prev, self.command)
 
     # --- shutdown --------------------------------------------------------------------------------
