@@ -96,6 +96,8 @@ class BusConfig:
         fast_sync_read: Use Fast Sync Read where every servo supports it.
         reboot_attempts: Reboots tried by :meth:`Bus.recover` before giving up.
         sysfs_root: Where to look for the FTDI ``latency_timer`` (tests inject a tree).
+        request_low_latency: At start-up, set the FTDI latency timer to 1 ms where the sysfs
+            file is writable (else only warn).
         check_wire_timing: Reject status packets that complete sooner than the wire could
             carry them after the request (late answers to an earlier request). ``None``: on,
             except for pseudo-terminals (``/dev/pts/*``), which deliver bytes at once.
@@ -115,6 +117,7 @@ class BusConfig:
     reboot_attempts: int = 3
     sysfs_root: str = "/sys"
     check_wire_timing: bool | None = None
+    request_low_latency: bool = True
 
     def __post_init__(self) -> None:
         ids = [s.servo_id for s in self.servos]

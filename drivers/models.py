@@ -75,7 +75,8 @@ class Capabilities:
         bulk_read: It answers Bulk Read.
         bus_watchdog: It has the X-series Bus Watchdog (register 98, 20 ms units).
         indirect_addressing: It has Indirect Address/Data registers.
-        max_baud: Highest baud rate the servo supports [bit/s].
+        max_baud: Highest baud rate the servo supports [bit/s]; ``None`` where the
+            catalogue has no figure for the model (look it up before going above 1 Mbps).
     """
 
     modes: frozenset[CommandMode]
@@ -86,7 +87,7 @@ class Capabilities:
     bulk_read: bool
     bus_watchdog: bool
     indirect_addressing: bool
-    max_baud: int
+    max_baud: int | None
 
     def fast_sync_read(self, firmware: int) -> bool:
         """Whether Fast Sync Read works at this firmware version."""
@@ -218,7 +219,7 @@ def _dxl_capabilities(table: ControlTable, physical: _DxlPhysical | None) -> Cap
         bulk_read=True,
         bus_watchdog=wd is not None and wd.address == 98 and wd.size == 1,
         indirect_addressing="Indirect Address 1" in table,
-        max_baud=physical.max_baud if physical else 1_000_000,
+        max_baud=physical.max_baud if physical else None,
     )
 
 

@@ -9,6 +9,7 @@ whitelist), flush RX before every transmission (scservo-sdk never does), and cou
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -88,6 +89,9 @@ def open_serial(port_name: str, baud: int) -> SerialLike:
         raise PortLost(
             f"cannot open {port_name} at {baud} bit/s: {exc}{hint}", bus=port_name
         ) from exc
+    # ASYNC_LOW_LATENCY where the driver allows it (Linux); harmless where it does not.
+    with contextlib.suppress(AttributeError, NotImplementedError, ValueError, OSError):
+        ser.set_low_latency_mode(True)  # type: ignore[attr-defined]
     return ser
 
 

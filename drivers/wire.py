@@ -178,6 +178,18 @@ class Wire:
             self._fail(result, servo_id, what)
         return int(error)
 
+    def write_no_reply(self, servo_id: int, address: int, data: bytes) -> None:
+        """Write without waiting for a status packet (for Status Return Level itself)."""
+        self._begin()
+        try:
+            result = self.ph.writeTxOnly(self.port, servo_id, address, len(data), list(data))
+        except OSError as exc:
+            self._guard(exc, "write", servo_id)
+            raise
+        self.port.is_using = False
+        if result != SUCCESS:
+            self._fail(result, servo_id, f"write {len(data)} B @ {address}")
+
     def sync_write(self, address: int, length: int, data: Mapping[int, bytes]) -> None:
         """One Sync Write (no reply)."""
         param: list[int] = []

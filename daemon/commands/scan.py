@@ -1,4 +1,4 @@
-"""``motiond scan`` and ``motiond doctor``: find servos on a port, and check what limits a bus.
+"""``motiond scan``, ``doctor``, ``models``: find servos, check what limits a bus, list models.
 
 ``scan`` pings IDs over baud rates × protocols and lists model, firmware, ID and baud;
 ``doctor`` checks the FTDI latency timer, return delay, baud, firmware and supply voltage and
@@ -117,8 +117,31 @@ def _doctor(args: argparse.Namespace) -> int:
     return 1 if worst == 2 else 0
 
 
+def _models(args: argparse.Namespace) -> int:
+    from motiond.drivers import ConfigurationError, model_by_name
+    from motiond.drivers.models import all_models
+
+    print("model\tnumber\tprotocol\tmodes\tcurrent\tfast_sync_read_fw\twatchdog\tmax_baud")
+    for name in all_models():
+        try:
+            m = model_by_name(name)
+        except ConfigurationError:
+            continue
+        c = m.capabilities
+        modes = ",".join(sorted(x.value for x in c.modes))
+        fast = "-" if c.fast_sync_read_firmware is None else str(c.fast_sync_read_firmware)
+        print(
+            f"{m.name}\t{m.number}\t{m.protocol.value}\t{modes}\t"
+            f"{'yes' if c.current_sensing else 'no'}\t{fast}\t"
+            f"{'yes' if c.bus_watchdog else 'no'}\t{c.max_baud or '?'}"
+        )
+    return 0
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``scan`` and ``doctor`` to the ``motiond`` command line."""
+    """Add ``scan``, ``doctor`` and ``models`` to the ``motiond`` command line."""
+    sub.add_parser("models", help="list the servo models the drivers know, with capabilities"
+                   ).set_defaults(handler=_models)  # fmt: skip
     scan = sub.add_parser("scan", help="find servos: baud rates × protocols × IDs")
     scan.add_argument("--port", default="/dev/ttyUSB0", help="serial device (default %(default)s)")
     scan.add_argument("--protocol", type=_protocols, default=_protocols("dxl2,feetech"),

@@ -141,3 +141,43 @@ def test_sts_and_scs_buses_in_one_process_keep_their_byte_orders() -> None:
     assert sts.bus.read_register(1, "Model Number") == 777
     assert scs.bus.read_register(1, "Model Number") == 1284
     scservo_sdk.PacketHandler(0)
+
+
+def test_status_return_level_is_restored_so_writes_can_be_checked() -> None:
+    rig = build_rig("XL330-M288", 2, configure=False)
+    rig.sim.servo(2).table.set("Status Return Level", 1)  # reads answered, writes silent
+    rig.bus.configure()
+    assert rig.bus.read_register(2, "Status Return Level") == 2
+    rig.bus.enable_torque()  # acknowledged writes work again
+    assert rig.bus.read_register(2, "Torque Enable") == 1
+
+
+def test_4_5_mbps_works_although_the_sdk_whitelist_lacks_it() -> None:
+    rig = build_rig("XM430-W350", 2, baud=4_500_000, sim_kwargs={"baudrate": 4_500_000})
+    state = rig.bus.read_state()
+    assert all(state.fresh)
+    assert rig.sim.port.baudrate == 4_500_000
+
+
+def test_a_port_left_busy_by_a_lone_sdk_txpacket_does_not_block_the_bus() -> None:
+    import dynamixel_sdk
+
+    rig = build_rig("XL330-M288", 2)
+    group = dynamixel_sdk.GroupSyncRead(rig.bus.port, dynamixel_sdk.PacketHandler(2.0), 126, 10)
+    group.addParam(1)
+    group.txPacket()  # leaves port.is_using = True (PROTOCOL.md §7.4)
+    assert rig.bus.port.is_using
+    state = rig.bus.read_state()
+    assert all(state.fresh)
+
+
+def test_a_dead_id_costs_its_wire_time_plus_the_margin_not_34_ms() -> None:
+    from motiond.drivers import BusTimeout
+
+    rig = build_rig("XL330-M288", 2, latency_margin=0.001)
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    t0 = rig.clock.now()
+    # 10 B out + the 11 B the SDK expects back, at 10 µs each, + 1 ms margin
+    with pytest.raises(BusTimeout, match=r"within 1\.21 ms"):
+        rig.bus.ping(2)
+    assert rig.clock.now() - t0 < 1.5e-3

@@ -156,3 +156,13 @@ def test_motiond_doctor_command_exit_code(capsys: pytest.CaptureFixture[str]) ->
     assert main(["doctor", "--port", "sim", "--sim", "xl330_m288:1", "--ids", "0-3"]) == 0
     assert "ID 1: XL330-M288" in capsys.readouterr().out
     assert main(["doctor", "--port", "sim", "--sim", "xl330_m288:1", "--ids", "2-3"]) == 1
+
+
+def test_motiond_models_lists_capabilities(capsys: pytest.CaptureFixture[str]) -> None:
+    from motiond.daemon.cli import main
+
+    assert main(["models"]) == 0
+    rows = {line.split("\t")[0]: line.split("\t") for line in capsys.readouterr().out.splitlines()}
+    assert rows["XL430-W250"][4] == "no"  # no current sensing
+    assert rows["XL330-M288"][5] == "46"  # Fast Sync Read from firmware 46
+    assert rows["STS3215"][2] == "feetech"

@@ -1,0 +1,247 @@
+"""Start-up: ping and verify every servo, write its configuration (EEPROM rules, Feetech Lock,
+Status Return Level), lay out the read/write blocks (indirect addressing for health), arm the
+Bus Watchdog, and check the adapter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from .bus import ServoIdentity, StartupReport
+from .bus_core import _HEALTH_ITEMS, _STATE_ITEMS, ReadBlock
+from .bus_tick import Tick
+from .errors import (
+    BusTimeout,
+    ConfigurationError,
+    CorruptPacket,
+    DriverError,
+    ModelMismatch,
+    ServoRejected,
+)
+from .models import CommandMode, ModelSpec, Protocol
+from .startup import WATCHDOG_UNIT, converter_for, is_eeprom, plan_configuration
+from .wire import PingReply
+
+__all__ = ["BringUp"]
+
+
+class BringUp(Tick):
+    """BringUp part of :class:`~.servo_bus.ServoBus`."""
+
+    def configure(self) -> StartupReport:
+        """Ping and verify every servo, write its configuration, arm the Bus Watchdog.
+
+        Torque stays off.  EEPROM items are written only if they differ from the wanted value;
+        if a servo's torque is on and its EEPROM must change, this refuses (turning torque off
+        would drop the joint) and says what to do.
+        """
+        problems: list[DriverError] = []
+        replies: list[PingReply | None] = []
+        for i, cfg in enumerate(self.config.servos):
+            try:
+                reply = self._wire.ping(cfg.servo_id)
+                self._models[i] = self._identify(i, reply)
+                replies.append(reply)
+            except (BusTimeout, CorruptPacket) as exc:
+                problems.append(
+                    BusTimeout(
+                        f"{self._label(i)} did not answer ping at {self.config.baud} bit/s "
+                        f"({exc}); check power, cable, ID and baud (`motiond scan`)",
+                        bus=self.name,
+                        servo_id=cfg.servo_id,
+                    )
+                )
+                replies.append(None)
+            except ModelMismatch as exc:
+                problems.append(exc)
+                replies.append(None)
+        if problems:
+            first = problems[0]
+            if len(problems) > 1:
+                lines = "\n  ".join(str(p) for p in problems)
+                raise type(first)(f"{len(problems)} servos failed start-up:\n  {lines}",
+                                  bus=self.name, servo_id=first.servo_id)  # fmt: skip
+            raise first
+        self._conv = [
+            converter_for(s, m) for s, m in zip(self.config.servos, self._models, strict=True)
+        ]
+        warnings: list[str] = []
+        modes = {s.mode for s in self.config.servos}
+        if len(modes) > 1:
+            raise ConfigurationError(
+                f"all servos on one bus must share a command mode for one Sync Write "
+                f"(found {sorted(m.value for m in modes)}); split them over two buses",
+                bus=self.name,
+            )
+        for i in range(len(self.config.servos)):
+            self._apply_plan(i, warnings)
+        self._setup_layouts()
+        armed = self._arm_watchdogs()
+        self._fast = self._fast_supported(replies)
+        self._configured = True
+        self._refresh_torque_flags()
+        self._read_once()
+        warnings.extend(self.adapter_warnings())
+        ids = tuple(
+            ServoIdentity(s.servo_id, m.name, r.model_number if r else 0, r.firmware if r else 0)
+            for s, m, r in zip(self.config.servos, self._models, replies, strict=True)
+        )
+        return StartupReport(ids, self._fast, armed, tuple(warnings))
+
+    def _status_return_all(self, i: int) -> None:
+        """Every instruction must be answered (writes are checked): Status Return Level
+        2 (Dynamixel) / 1 (Feetech).  Written without waiting for a reply — at a lower level
+        the servo would not send one — and read back (reads are answered at level ≥ 1)."""
+        m, sid = self._models[i], self._ids[i]
+        reg = m.table.get("Status Return Level")
+        if reg is None:
+            return
+        want = 1 if m.protocol is Protocol.FEETECH else 2
+        if self.read_register(sid, "Status Return Level") == want:
+            return
+        self._wire.write_no_reply(sid, reg.address, reg.encode(want, m.table.order))
+        if self.read_register(sid, "Status Return Level") != want:
+            raise ServoRejected(
+                f"Status Return Level did not become {want}; the servo's writes cannot be "
+                "checked", bus=self.name, servo_id=sid,
+            )  # fmt: skip
+
+    def _apply_plan(self, i: int, warnings: list[str]) -> None:
+        cfg, m = self.config.servos[i], self._models[i]
+        sid = cfg.servo_id
+        self._status_return_all(i)
+        plan = plan_configuration(cfg, m, self.config)
+        pending = [w for w in plan if self.read_register(sid, w.name) != w.value]
+        eeprom = [w for w in pending if is_eeprom(m, w.name)]
+        if eeprom and self.read_register(sid, "Torque Enable") != 0:
+            items = ", ".join(f"{w.name} → {w.value}" for w in eeprom)
+            raise ConfigurationError(
+                f"{self._label(i)} has torque on but its EEPROM must change ({items}); "
+                "support the joint, turn torque off (`motiond torque off`), and start again",
+                bus=self.name, servo_id=sid,
+            )  # fmt: skip
+        unlock = m.protocol is Protocol.FEETECH and eeprom and "Lock" in m.table
+        if unlock:
+            self.write_register(sid, "Lock", 0)
+        try:
+            for w in pending:
+                self.write_register(sid, w.name, w.value)
+                got = self.read_register(sid, w.name)
+                if got != w.value:
+                    raise ServoRejected(
+                        f"{w.why}: wrote {w.name} = {w.value} but it reads {got}",
+                        bus=self.name, servo_id=sid,
+                    )  # fmt: skip
+        finally:
+            if unlock:
+                self.write_register(sid, "Lock", 1)
+        for w in plan:
+            if w.name in ("Profile Velocity", "Profile Acceleration", "Goal Velocity"):
+                self._profile_raw[i][w.name] = w.value
+
+    def _setup_layouts(self) -> None:
+        m0 = self._models[0]
+        for m in self._models[1:]:
+            for n in (*_STATE_ITEMS, "Goal Position"):
+                a, b = m.table.get(n), m0.table.get(n)
+                if (a is None) != (b is None) or (a and b and a.address != b.address):
+                    raise ConfigurationError(
+                        f"{m.name} and {m0.name} place {n!r} differently; one Sync Read cannot "
+                        "serve both: put them on separate buses", bus=self.name,
+                    )  # fmt: skip
+        names = list(_STATE_ITEMS)
+        if self.config.protocol is not Protocol.DYNAMIXEL_2:
+            names += ["Present Input Voltage", "Present Temperature", "Hardware Error Status"]
+        self._state_block = ReadBlock(m0, names)
+        self._health_block = None
+        self._health_indirect = False
+        if self.config.protocol is Protocol.DYNAMIXEL_2:
+            if all(m.capabilities.indirect_addressing for m in self._models):
+                self._setup_indirect_health()
+            else:
+                self._health_block = ReadBlock(m0, ["Present Input Voltage", "Present Temperature"])
+        mode = self.config.servos[0].mode
+        t = m0.table
+        if mode is CommandMode.CURRENT_BASED_POSITION:
+            names_w: tuple[str, ...] = ("Goal Current", "Goal Velocity", "Profile Acceleration",
+                                        "Profile Velocity", "Goal Position")  # fmt: skip
+        elif mode is CommandMode.CURRENT:
+            names_w = ("Goal Current",)
+        elif mode in (CommandMode.POSITION, CommandMode.EXTENDED_POSITION):
+            names_w = ("Goal Position",)
+        else:
+            names_w = ()
+        self._write_names = names_w
+        if names_w:
+            self._write_address, self._write_length = t.span(names_w[0], names_w[-1])
+
+    def _setup_indirect_health(self) -> None:
+        """Map Hardware Error Status, Bus Watchdog, voltage, temperature and Moving into the
+        Indirect Data block so the health read is one small Sync Read."""
+        addrs: list[int] = []
+        layout: list[tuple[str, int, int]] = []
+        m0 = self._models[0]
+        for n in _HEALTH_ITEMS:
+            reg = m0.table.get(n)
+            if reg is None:
+                continue
+            layout.append((n, len(addrs), reg.size))
+            addrs.extend(range(reg.address, reg.address + reg.size))
+        for i, cfg in enumerate(self.config.servos):
+            t = self._models[i].table
+            base = t["Indirect Address 1"].address
+            for k, a in enumerate(addrs):
+                cur = self._wire.read(cfg.servo_id, base + 2 * k, 2)
+                if cur.data != a.to_bytes(2, "little"):
+                    err = self._wire.write(cfg.servo_id, base + 2 * k, a.to_bytes(2, "little"))
+                    self._check_error(cfg.servo_id, err, f"Indirect Address {k + 1} = {a}")
+        from .control_table import ControlTable, Register
+
+        data0 = m0.table["Indirect Data 1"].address
+        src = {r.name: r for r in m0.table.registers()}
+        regs = [Register(n, data0 + off, size, src[n].encoding) for n, off, size in layout]
+        self._health_block = ReadBlock(ModelSpec(
+            name=m0.name, number=m0.number, protocol=m0.protocol,
+            table=ControlTable(m0.name, regs, m0.table.order), ticks_per_rev=m0.ticks_per_rev,
+            zero_ticks=m0.zero_ticks, position_min_ticks=m0.position_min_ticks,
+            position_max_ticks=m0.position_max_ticks, velocity_unit=m0.velocity_unit,
+            current_unit=m0.current_unit, load_unit=m0.load_unit, voltage_unit=m0.voltage_unit,
+            torque_constant=m0.torque_constant, default_shutdown=m0.default_shutdown,
+            capabilities=m0.capabilities,
+        ), [n for n, _, _ in layout])  # fmt: skip
+        self._health_indirect = True
+
+    def _arm_watchdogs(self) -> bool:
+        period = self.config.watchdog_period
+        caps = [m.capabilities.bus_watchdog for m in self._models]
+        if period is None or not all(caps):
+            return False
+        raw = max(1, min(127, round(period / WATCHDOG_UNIT)))
+        for sid in self._ids:
+            self.write_register(sid, "Bus Watchdog", 0)  # clears a previous trip
+            self.write_register(sid, "Bus Watchdog", raw)
+        return True
+
+    def _fast_supported(self, replies: Sequence[PingReply | None]) -> bool:
+        if not self.config.fast_sync_read or self.config.protocol is not Protocol.DYNAMIXEL_2:
+            return False
+        return all(
+            r is not None and m.capabilities.fast_sync_read(r.firmware)
+            for m, r in zip(self._models, replies, strict=True)
+        )
+
+    def _refresh_torque_flags(self) -> None:
+        for i, sid in enumerate(self._ids):
+            try:
+                self._torque_on[i] = self.read_register(sid, "Torque Enable") != 0
+            except (BusTimeout, CorruptPacket):
+                self._torque_on[i] = False
+
+    def adapter_warnings(self) -> list[str]:
+        """Warnings about the USB adapter (FTDI latency timer), each with the fix."""
+        from .adapter import latency_warning, request_low_latency
+
+        if self.config.request_low_latency:
+            request_low_latency(self.config.port, self.config.sysfs_root)
+        w = latency_warning(self.config.port, self.config.sysfs_root)
+        return [w] if w else []

@@ -1,0 +1,355 @@
+"""The state and the register access every bus shares; the tick, start-up and recovery build
+on it (:mod:`.bus_tick`, :mod:`.bus_bring_up`, :mod:`.bus_recovery`, :mod:`.servo_bus`).
+
+A bus: one group read and one group write per tick, every servo's health, bounded time.  Ticks
+and raw units stay inside; the daemon sees SI arrays.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Sequence
+from typing import TypeVar
+
+import numpy as np
+
+from .bus import BusConfig, BusStats
+from .errors import (
+    BusTimeout,
+    ConfigurationError,
+    CorruptPacket,
+    DriverError,
+    ModelMismatch,
+    PortLost,
+    ServoRejected,
+    UnsupportedOperation,
+)
+from .faults import (
+    Fault,
+    decode_dxl1_error,
+    decode_dxl2_error,
+    decode_feetech_status,
+)
+from .models import Capabilities, ModelSpec, Protocol, model_by_name, model_by_number
+from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
+from .startup import converter_for
+from .timing import TimeoutBudget
+from .units import UnitConverter
+from .wire import PingReply, StatusReply, make_wire
+
+__all__ = ["BusCore", "ReadBlock"]
+
+_STATE_ITEMS = ("Present Position", "Present Velocity", "Present Current", "Present Load")
+_HEALTH_ITEMS = ("Hardware Error Status", "Bus Watchdog", "Present Input Voltage",
+                 "Present Temperature", "Moving")  # fmt: skip
+_REGISTER_TRIES = 3
+_T = TypeVar("_T")
+_REBOOT_WAIT = 2.0  # [s] a servo gets to come back after a reboot (Feetech: ≈1.8 s)
+
+
+class ReadBlock:
+    """A contiguous read block and where each item sits in it."""
+
+    def __init__(self, model: ModelSpec, names: Sequence[str], max_span: int = 32) -> None:
+        t = model.table
+        regs = [t[n] for n in names if n in t]
+        self.address = min(r.address for r in regs)
+        self.length = max(r.address + r.size for r in regs) - self.address
+        if self.length > max_span:
+            raise ConfigurationError(f"{model.name}: state items span {self.length} bytes")
+        self.items = {r.name: (r, r.address - self.address) for r in regs}
+        self.order = t.order
+
+    def get(self, data: bytes, name: str) -> int | None:
+        entry = self.items.get(name)
+        if entry is None:
+            return None
+        reg, off = entry
+        return reg.decode(data[off : off + reg.size], self.order)
+
+
+class BusCore:
+    """Shared state of a servo bus (the public class is :class:`~.servo_bus.ServoBus`).
+
+    Args:
+        config: The bus and its servos.
+        serial: An already-open pyserial-compatible object (the simulator's port, or a
+            ``serial.Serial``); if None the port is opened by path.
+        serial_factory: ``(path, baud) -> serial object`` used when ``serial`` is None.
+        clock: Monotonic clock [s] (``time.monotonic`` on hardware, the simulator's otherwise).
+    """
+
+    def __init__(
+        self,
+        config: BusConfig,
+        *,
+        serial: SerialLike | None = None,
+        serial_factory: SerialFactory | None = None,
+        clock: Clock = time.monotonic,
+    ) -> None:
+        self.config = config
+        self._clock = clock
+        budget = TimeoutBudget(config.baud, config.return_delay, config.latency_margin)
+        cls = FeetechPort if config.protocol is Protocol.FEETECH else DynamixelPort
+        self.port = cls(
+            config.port, budget, serial=serial, serial_factory=serial_factory, clock=clock
+        )
+        if config.check_wire_timing is not None:
+            self.port.check_wire_timing = config.check_wire_timing
+        self._wire = make_wire(config.protocol, self.port, config.label)
+        self._ids = tuple(s.servo_id for s in config.servos)
+        self._index = {sid: i for i, sid in enumerate(self._ids)}
+        n = len(self._ids)
+        self._models: list[ModelSpec] = []
+        for s in config.servos:
+            m = model_by_name(s.model)
+            if m.protocol is not config.protocol:
+                raise ConfigurationError(
+                    f"{m.name} speaks {m.protocol.value}, but the bus is {config.protocol.value}",
+                    bus=config.label, servo_id=s.servo_id,
+                )  # fmt: skip
+            self._models.append(m)
+        self._conv: list[UnitConverter] = [
+            converter_for(s, m) for s, m in zip(config.servos, self._models, strict=True)
+        ]
+        self._stats = BusStats()
+        self._state_block: ReadBlock | None = None
+        self._health_block: ReadBlock | None = None
+        self._health_indirect = False
+        self._fast = False
+        self._configured = False
+        self._write_names: tuple[str, ...] = ("Goal Position",)
+        self._write_address = 0
+        self._write_length = 0
+        self._profile_raw: list[dict[str, int]] = [{} for _ in range(n)]
+        # per-servo state
+        self._raw_pos = np.zeros(n, dtype=np.int64)
+        self._position = np.full(n, np.nan)
+        self._velocity = np.full(n, np.nan)
+        self._current = np.full(n, np.nan)
+        self._torque = np.full(n, np.nan)
+        self._load = np.full(n, np.nan)
+        self._stamp = np.full(n, -np.inf)
+        self._error_byte = np.zeros(n, dtype=np.int64)
+        self._faults = [Fault.NONE] * n
+        self._hw_faults = [Fault.NONE] * n
+        self._comm = [Fault.NONE] * n  # NO_REPLY / CORRUPT_REPLY of the latest state read
+        self._fresh = np.zeros(n, dtype=np.bool_)
+        self._temperature = np.full(n, np.nan)
+        self._voltage = np.full(n, np.nan)
+        self._hw = np.zeros(n, dtype=np.int64)
+        self._health_stamp = np.full(n, -np.inf)
+        self._active = [True] * n
+        self._next_probe = [0.0] * n
+        self._torque_on = [False] * n
+        self._next_health = 0.0
+
+    # -- identity ------------------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        """Name for messages."""
+        return self.config.label
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Configured IDs, in array order."""
+        return self._ids
+
+    @property
+    def stats(self) -> BusStats:
+        """Counters."""
+        return self._stats
+
+    @property
+    def fast_sync_read(self) -> bool:
+        """Whether the state read currently uses Fast Sync Read."""
+        return self._fast
+
+    def model(self, servo_id: int) -> ModelSpec:
+        """The model at an ID (refined by firmware after :meth:`configure`)."""
+        return self._models[self._i(servo_id)]
+
+    def capabilities(self, servo_id: int) -> Capabilities:
+        """What the servo at an ID can do."""
+        return self.model(servo_id).capabilities
+
+    def converter(self, servo_id: int) -> UnitConverter:
+        """Raw ↔ SI converter of a servo."""
+        return self._conv[self._i(servo_id)]
+
+    def _i(self, servo_id: int) -> int:
+        try:
+            return self._index[servo_id]
+        except KeyError:
+            raise ConfigurationError(
+                f"servo ID {servo_id} is not on this bus (it has {list(self._ids)})", bus=self.name
+            ) from None
+
+    def _label(self, i: int) -> str:
+        s = self.config.servos[i]
+        return f"{s.model}{f' ({s.joint})' if s.joint else ''}"
+
+    # -- port ----------------------------------------------------------------------------------
+    def open(self) -> None:
+        """Open the port at the configured baud. Raises ``PortLost``/``UnsupportedOperation``."""
+        try:
+            ok = self.port.openPort()
+        except OSError as exc:
+            raise PortLost(f"cannot open port: {exc}", bus=self.name) from exc
+        if not ok:
+            raise UnsupportedOperation(f"baud {self.config.baud} is not supported", bus=self.name)
+
+    def close(self) -> None:
+        """Torque off (best effort) and close the port. Never raises."""
+        if self.port.is_open:
+            with contextlib.suppress(DriverError):
+                self.disable_torque()
+            self.port.closePort()
+
+    # -- discovery -----------------------------------------------------------------------------
+    def ping(self, servo_id: int) -> PingReply:
+        """Ping one ID (Feetech/1.0: ping + read of the model number)."""
+        return self._wire.ping(servo_id)
+
+    def scan(self, ids: Sequence[int] = range(253)) -> list[PingReply]:
+        """Ping each ID once; the ones that answered (corrupt answers are skipped)."""
+        found = []
+        for sid in ids:
+            try:
+                found.append(self._wire.ping(sid))
+            except (BusTimeout, CorruptPacket):
+                continue
+        return found
+
+    def _identify(self, i: int, reply: PingReply) -> ModelSpec:
+        cfg = self.config.servos[i]
+        expected = self._models[i]
+        number = reply.model_number
+        if self.config.protocol is Protocol.FEETECH and len(reply.model_bytes) == 2:
+            number = int.from_bytes(reply.model_bytes, expected.table.order.value)
+        found = model_by_number(number, self.config.protocol, reply.firmware)
+        if number != expected.number:
+            other = found
+            if other is None and self.config.protocol is Protocol.FEETECH:
+                for order in ("little", "big"):
+                    other = other or model_by_number(
+                        int.from_bytes(reply.model_bytes, "big" if order == "big" else "little"),
+                        Protocol.FEETECH,
+                    )
+            shown = other.name if other is not None else f"model number {number}"
+            raise ModelMismatch(
+                f"expected {expected.name} (model number {expected.number}) for "
+                f"{cfg.joint or 'this joint'}, found {shown}; fix the config or the servo's ID",
+                bus=self.name, servo_id=cfg.servo_id, expected=expected.name, found=shown,
+            )  # fmt: skip
+        if cfg.min_firmware is not None and reply.firmware < cfg.min_firmware:
+            raise ModelMismatch(
+                f"{expected.name} firmware {reply.firmware} is older than the required "
+                f"{cfg.min_firmware}; update it (Dynamixel Wizard / Feetech FD)",
+                bus=self.name, servo_id=cfg.servo_id, expected=expected.name,
+                found=f"{expected.name} fw {reply.firmware}",
+            )  # fmt: skip
+        return found or expected
+
+    # -- registers -----------------------------------------------------------------------------
+    def read_register(self, servo_id: int, name: str) -> int:
+        """Read a named register (sign and byte order applied)."""
+        m = self.model(servo_id)
+        reg = m.table[name]
+        r = self._retry(lambda: self._wire.read(servo_id, reg.address, reg.size))
+        self._checked(r, f"read {name}")
+        return reg.decode(r.data, m.table.order)
+
+    def _retry(self, op: Callable[[], _T]) -> _T:
+        """Register access outside the tick: retried on a lost or corrupt reply (the
+        operations are idempotent), at most ``_REGISTER_TRIES`` times."""
+        for attempt in range(_REGISTER_TRIES):
+            try:
+                return op()
+            except (BusTimeout, CorruptPacket):
+                if attempt == _REGISTER_TRIES - 1:
+                    raise
+        raise AssertionError("unreachable")
+
+    def write_register(self, servo_id: int, name: str, value: int) -> None:
+        """Write a named register and check the servo accepted it.
+
+        Raises:
+            ServoRejected: The servo refused (e.g. EEPROM with torque on: Access Error).
+        """
+        m = self.model(servo_id)
+        reg = m.table[name]
+        try:
+            data = reg.encode(value, m.table.order)
+        except ValueError as exc:
+            raise ConfigurationError(str(exc), bus=self.name, servo_id=servo_id) from None
+        err = self._retry(lambda: self._wire.write(servo_id, reg.address, data))
+        self._check_error(servo_id, err, f"write {name} = {value}")
+
+    def _checked(self, reply: StatusReply, what: str) -> StatusReply:
+        self._check_error(reply.servo_id, reply.error, what)
+        return reply
+
+    def _check_error(self, servo_id: int, err: int, what: str) -> None:
+        proto = self.config.protocol
+        if proto is Protocol.DYNAMIXEL_2:
+            code = err & 0x7F
+            if code:
+                names = {1: "result fail", 2: "instruction error", 3: "CRC error",
+                         4: "data range error", 5: "data length error", 6: "data limit error",
+                         7: "access error (EEPROM needs torque off, or read-only)"}  # fmt: skip
+                raise ServoRejected(
+                    f"{what}: servo answered {names.get(code, f'error {code}')}",
+                    bus=self.name, servo_id=servo_id, code=code,
+                )  # fmt: skip
+        elif proto is Protocol.DYNAMIXEL_1:
+            bad = err & 0x58  # instruction, checksum, range
+            if bad:
+                raise ServoRejected(
+                    f"{what}: servo answered {', '.join(decode_dxl1_error(bad).names())}",
+                    bus=self.name, servo_id=servo_id, code=bad,
+                )  # fmt: skip
+        if servo_id in self._index:
+            self._note_error_byte(self._index[servo_id], err)
+
+    def _note_error_byte(self, i: int, err: int) -> None:
+        self._error_byte[i] = err
+        proto = self.config.protocol
+        if proto is Protocol.DYNAMIXEL_2:
+            f = decode_dxl2_error(err)
+        elif proto is Protocol.DYNAMIXEL_1:
+            f = decode_dxl1_error(err)
+        else:
+            f = decode_feetech_status(err)
+        self._faults[i] = f
+
+    # -- torque --------------------------------------------------------------------------------
+    def enable_torque(self, ids: Sequence[int] | None = None) -> None:
+        """Goal := present position (raw, read now), then Torque Enable = 1: nothing moves."""
+        for sid in self._ids if ids is None else ids:
+            i = self._i(sid)
+            m = self._models[i]
+            present = self.read_register(sid, "Present Position")
+            if "Goal Position" in m.table:
+                goal = present
+                if not self._conv[i].calibration.multi_turn and m.protocol is not Protocol.FEETECH:
+                    goal = min(max(present, m.position_min_ticks), m.position_max_ticks)
+                self.write_register(sid, "Goal Position", goal)
+            self.write_register(sid, "Torque Enable", 1)
+            self._torque_on[i] = True
+            self._hw_faults[i] &= ~Fault.TORQUE_LOST
+
+    def disable_torque(self, ids: Sequence[int] | None = None) -> None:
+        """Torque Enable = 0 for each servo that answers; raises the first failure after
+        trying them all."""
+        first: DriverError | None = None
+        for sid in self._ids if ids is None else ids:
+            i = self._i(sid)
+            try:
+                self.write_register(sid, "Torque Enable", 0)
+                self._torque_on[i] = False
+            except DriverError as exc:
+                first = first or exc
+        if first is not None:
+            raise first

@@ -1,0 +1,102 @@
+"""Recovery: reboot a servo in shutdown (Dynamixel 0x08, Feetech restart) and re-arm it at its
+present position within a retry budget.
+"""
+
+from __future__ import annotations
+
+from .bus_bring_up import BringUp
+from .bus_core import _REBOOT_WAIT
+from .errors import (
+    BusTimeout,
+    CorruptPacket,
+    DriverError,
+    PortLost,
+    ServoRejected,
+)
+from .faults import (
+    Fault,
+    decode_dxl_hardware_error,
+)
+from .models import Protocol
+from .startup import WATCHDOG_UNIT
+
+__all__ = ["Recovery"]
+
+
+class Recovery(BringUp):
+    """Recovery part of :class:`~.servo_bus.ServoBus`."""
+
+    def reopen(self) -> bool:
+        """Reopen a port that disappeared and came back, then configure again."""
+        self.port.closePort()
+        try:
+            self.open()
+            self.configure()
+        except DriverError:
+            return False
+        return True
+
+    def reboot(self, servo_id: int) -> None:
+        """Reboot one servo (Dynamixel 0x08; Feetech restart 0x08, no status packet)."""
+        self._i(servo_id)
+        if self.config.protocol is Protocol.FEETECH:
+            self._feetech_restart(servo_id)
+        else:
+            self._wire.reboot(servo_id)
+
+    def _feetech_restart(self, servo_id: int) -> None:
+        tx = [0xFF, 0xFF, servo_id, 2, 0x08, 0]
+        tx[5] = ~(servo_id + 2 + 0x08) & 0xFF
+        self.port.is_using = False
+        self.port.discard_input()
+        if self.port.writePort(tx) != len(tx):
+            raise PortLost("could not send restart", bus=self.name)
+        self.port.is_using = False
+
+    def recover(self, servo_id: int) -> bool:
+        """Reboot a servo in hardware-error shutdown (or that lost torque / tripped its
+        watchdog), re-apply its RAM settings and re-arm it at its present position."""
+        i = self._i(servo_id)
+        self._stats.recoveries += 1
+        for _ in range(max(1, self.config.reboot_attempts)):
+            try:
+                self.reboot(servo_id)
+            except (BusTimeout, CorruptPacket):
+                continue
+            if not self._wait_alive(servo_id, _REBOOT_WAIT):
+                continue
+            try:
+                self._hw_faults[i] = Fault.NONE
+                self._apply_plan(i, [])
+                if (
+                    self.config.watchdog_period is not None
+                    and self._models[i].capabilities.bus_watchdog
+                ):
+                    raw = max(1, min(127, round(self.config.watchdog_period / WATCHDOG_UNIT)))
+                    self.write_register(servo_id, "Bus Watchdog", 0)
+                    self.write_register(servo_id, "Bus Watchdog", raw)
+                if "Hardware Error Status" in self._models[i].table:
+                    hw = self.read_register(servo_id, "Hardware Error Status")
+                    if hw and self.config.protocol is Protocol.DYNAMIXEL_2:
+                        self._hw[i] = hw
+                        self._hw_faults[i] = decode_dxl_hardware_error(hw) | Fault.HARDWARE_ALERT
+                        continue
+                self.enable_torque([servo_id])
+            except (BusTimeout, CorruptPacket, ServoRejected):
+                continue
+            self._active[i] = True
+            self._faults[i] = Fault.NONE
+            self._comm[i] = Fault.NONE
+            self._hw[i] = 0
+            return True
+        return False
+
+    def _wait_alive(self, servo_id: int, budget: float) -> bool:
+        deadline = self._clock() + budget
+        while self._clock() < deadline:
+            try:
+                self._wire.ping(servo_id)
+                return True
+            except (BusTimeout, CorruptPacket):
+                continue
+        return False

@@ -1,0 +1,291 @@
+"""The tick: one group read of the state (Fast Sync Read with fallback), the slower health read,
+probing of silent servos, the snapshot in SI units, and one group write of the commands.
+
+A servo that stops answering is taken out of the group read after its first silent tick (so it
+costs at most one read budget) and pinged every ``probe_period`` until it answers again; the
+others' data is never lost with it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from .bus import BusState
+from .bus_core import BusCore, ReadBlock
+from .errors import (
+    BusTimeout,
+    ConfigurationError,
+    CorruptPacket,
+    ModelMismatch,
+    ServoRejected,
+    UnsupportedOperation,
+)
+from .faults import (
+    Fault,
+    decode_dxl_hardware_error,
+)
+from .wire import GroupReadResult, StatusReply
+
+__all__ = ["Tick"]
+
+
+class Tick(BusCore):
+    """Tick part of :class:`~.servo_bus.ServoBus`."""
+
+    def _read_once(self) -> None:
+        now = self._clock()
+        self._read_state_group(now)
+        self._read_health(self._clock())
+
+    def read_state(self) -> BusState:
+        """One group read of the state; the health read too when it is due."""
+        if not self._configured:
+            raise ConfigurationError("call configure() before read_state()", bus=self.name)
+        self._stats.ticks += 1
+        now = self._clock()
+        self._probe_silent(now)
+        self._read_state_group(now)
+        t = self._clock()
+        if t >= self._next_health:
+            self._read_health(t)
+        return self._snapshot(self._clock())
+
+    def _read_state_group(self, now: float) -> None:
+        block = self._state_block
+        assert block is not None
+        group = [sid for i, sid in enumerate(self._ids) if self._active[i]]
+        self._fresh[:] = False
+        if not group:
+            return
+        self._stats.state_reads += 1
+        # A reading is stamped with the time of its request (when the servo sampled it,
+        # within the request's wire time), not with the end of the transaction.
+        t_request = self._clock()
+        res = self._group_read(block, group, fast=self._fast)
+        stamps = dict.fromkeys(res.replies, t_request)
+        if self._fast and res.missing:
+            # Fast Sync Read loses every servo after a silent one: ask the rest the slow way,
+            # which also tells which one is silent.
+            self._stats.fast_fallbacks += 1
+            t_retry = self._clock()
+            rest = self._group_read(block, res.missing, fast=False)
+            res.replies.update(rest.replies)
+            stamps.update(dict.fromkeys(rest.replies, t_retry))
+            res.missing, res.silent = rest.missing, rest.silent
+            res.corrupt += rest.corrupt
+        t = self._clock()
+        for sid, reply in res.replies.items():
+            self._take_state(self._index[sid], reply, block, stamps[sid])
+        for k, sid in enumerate(res.missing):
+            i = self._index[sid]
+            self._comm[i] = Fault.NO_REPLY if res.silent else Fault.CORRUPT_REPLY
+            if res.silent and k == 0:
+                # Servos answer a Sync Read in turn, so the ones after a silent servo may only
+                # be waiting for it: take out the first one; the rest stay in the group.
+                self._active[i] = False  # probed every probe_period until it answers
+                self._next_probe[i] = t + self.config.probe_period
+
+    def _group_read(self, block: ReadBlock, ids: list[int], *, fast: bool) -> GroupReadResult:
+        res = self._wire.sync_read(block.address, block.length, ids, fast=fast)
+        self._stats.corrupt += res.corrupt
+        self._stats.stray += res.stray
+        if res.missing:
+            self._stats.timeouts += 1
+        return res
+
+    def _take_state(self, i: int, reply: StatusReply, block: ReadBlock, t: float) -> None:
+        conv = self._conv[i]
+        data = reply.data
+        self._note_error_byte(i, reply.error)
+        pos = block.get(data, "Present Position")
+        vel = block.get(data, "Present Velocity")
+        cur = block.get(data, "Present Current")
+        load = block.get(data, "Present Load")
+        if pos is None or vel is None:
+            return
+        self._raw_pos[i] = pos
+        self._position[i] = conv.position(pos)
+        self._velocity[i] = conv.velocity(vel)
+        if cur is not None and conv.current_unit is not None:
+            self._current[i] = conv.current(cur)
+            self._torque[i] = conv.torque(cur)
+        if load is not None:
+            self._load[i] = conv.load(load)
+        self._stamp[i] = t
+        volt = block.get(data, "Present Input Voltage")
+        if volt is not None:  # Feetech / 1.0: health rides in the state block
+            self._voltage[i] = conv.voltage(volt)
+            temp = block.get(data, "Present Temperature")
+            self._temperature[i] = float(temp) if temp is not None else math.nan
+            hw = block.get(data, "Hardware Error Status")
+            self._hw[i] = hw if hw is not None else reply.error
+            self._health_stamp[i] = t
+        self._fresh[i] = True
+        self._comm[i] = Fault.NONE
+        if self._faults[i] & Fault.HARDWARE_ALERT:
+            self._resolve_alert(i)
+
+    def _resolve_alert(self, i: int) -> None:
+        """Dynamixel 2.0 alert bit: read Hardware Error Status now, so the fault is exact
+        within this tick."""
+        sid = self._ids[i]
+        try:
+            bits = self.read_register(sid, "Hardware Error Status")
+        except (BusTimeout, CorruptPacket, ServoRejected):
+            return
+        self._hw[i] = bits
+        self._hw_faults[i] = decode_dxl_hardware_error(bits) | Fault.HARDWARE_ALERT
+
+    def _read_health(self, now: float) -> None:
+        self._next_health = now + self.config.health_period
+        block = self._health_block
+        if block is None:
+            return
+        group = [sid for i, sid in enumerate(self._ids) if self._active[i]]
+        if not group:
+            return
+        self._stats.health_reads += 1
+        res = self._group_read(block, group, fast=self._fast)
+        if self._fast and res.missing:
+            rest = self._group_read(block, res.missing, fast=False)
+            res.replies.update(rest.replies)
+        t = self._clock()
+        for sid, reply in res.replies.items():
+            i = self._index[sid]
+            conv = self._conv[i]
+            self._note_error_byte(i, reply.error)
+            volt = block.get(reply.data, "Present Input Voltage")
+            temp = block.get(reply.data, "Present Temperature")
+            hw = block.get(reply.data, "Hardware Error Status")
+            wd = block.get(reply.data, "Bus Watchdog")
+            self._voltage[i] = conv.voltage(volt) if volt is not None else math.nan
+            self._temperature[i] = float(temp) if temp is not None else math.nan
+            if hw is not None:
+                self._hw[i] = hw
+                self._hw_faults[i] = decode_dxl_hardware_error(hw)
+                if hw or reply.error & 0x80:
+                    self._hw_faults[i] |= Fault.HARDWARE_ALERT
+            if wd is not None and wd == 0xFF:
+                self._hw_faults[i] |= Fault.WATCHDOG_TRIPPED
+            self._health_stamp[i] = t
+
+    def _probe_silent(self, now: float) -> None:
+        for i, sid in enumerate(self._ids):
+            if self._active[i] or now < self._next_probe[i]:
+                continue
+            self._stats.probes += 1
+            try:
+                reply = self._wire.ping(sid)
+                self._identify(i, reply)
+            except (BusTimeout, CorruptPacket, ModelMismatch):
+                self._next_probe[i] = self._clock() + self.config.probe_period
+                continue
+            self._active[i] = True
+            self._note_error_byte(i, reply.error)
+            if self._torque_on[i]:
+                # It answered again; if it lost power its torque is off: recover() re-arms it.
+                try:
+                    if self.read_register(sid, "Torque Enable") == 0:
+                        self._torque_on[i] = False
+                        self._hw_faults[i] |= Fault.TORQUE_LOST
+                except (BusTimeout, CorruptPacket):
+                    self._active[i] = False
+
+    def _snapshot(self, now: float) -> BusState:
+        faults = []
+        for i in range(len(self._ids)):
+            f = self._faults[i] | self._hw_faults[i] | self._comm[i]
+            if not self._active[i]:
+                f |= Fault.NO_REPLY
+            faults.append(f)
+        fresh = self._fresh.copy()
+        return BusState(
+            ids=self._ids,
+            time=now,
+            position=self._position.copy(),
+            velocity=self._velocity.copy(),
+            current=self._current.copy(),
+            torque=self._torque.copy(),
+            load=self._load.copy(),
+            stamp=self._stamp.copy(),
+            age=now - self._stamp,
+            fresh=fresh,
+            error_byte=self._error_byte.copy(),
+            faults=tuple(faults),
+            temperature=self._temperature.copy(),
+            voltage=self._voltage.copy(),
+            hardware_error=self._hw.copy(),
+            health_stamp=self._health_stamp.copy(),
+        )
+
+    def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
+        """One Sync Write of goal positions [rad] (and currents [A] in current-based modes).
+
+        Raises:
+            ValueError: Wrong length or a non-finite goal (naming the joint); nothing is sent.
+            UnsupportedOperation: Currents for servos whose mode takes none.
+        """
+        q = np.asarray(position, dtype=np.float64)
+        n = len(self._ids)
+        if q.shape != (n,):
+            raise ValueError(f"bus {self.name}: position must have {n} entries (got {q.shape})")
+        cur = None if current is None else np.asarray(current, dtype=np.float64)
+        if cur is not None and cur.shape != (n,):
+            raise ValueError(f"bus {self.name}: current must have {n} entries (got {cur.shape})")
+        if not self._write_names:
+            raise UnsupportedOperation(
+                f"{self.config.servos[0].mode.value} mode takes no position/current goal",
+                bus=self.name,
+            )
+        takes_current = "Goal Current" in self._write_names
+        if cur is not None and not takes_current and not np.all(np.isnan(cur)):
+            raise UnsupportedOperation(
+                f"{self.config.servos[0].mode.value} mode takes no goal current; apply "
+                "torque feed-forward as a position offset τ/K instead",
+                bus=self.name,
+            )
+        data: dict[int, bytes] = {}
+        for i, sid in enumerate(self._ids):
+            cfg, m, conv = self.config.servos[i], self._models[i], self._conv[i]
+            if not math.isfinite(q[i]) and "Goal Position" in self._write_names:
+                raise ValueError(
+                    f"bus {self.name}, servo ID {sid} ({cfg.joint or m.name}): goal position "
+                    f"must be finite (got {q[i]})"
+                )
+            lo = cfg.min_position if cfg.min_position is not None else -math.inf
+            hi = cfg.max_position if cfg.max_position is not None else math.inf
+            values = {
+                "Goal Position": conv.position_ticks(float(min(max(q[i], lo), hi)))
+                if math.isfinite(q[i]) else 0,
+                "Goal Velocity": self._profile_raw[i].get("Goal Velocity", 0),
+                "Profile Acceleration": self._profile_raw[i].get("Profile Acceleration", 0),
+                "Profile Velocity": self._profile_raw[i].get("Profile Velocity", 0),
+            }  # fmt: skip
+            if takes_current:
+                c = cur[i] if cur is not None else math.nan
+                if not math.isfinite(c):
+                    limit = self._current_limit_raw(i)
+                    values["Goal Current"] = limit
+                else:
+                    values["Goal Current"] = conv.current_raw(float(c))
+            chunk = bytearray(self._write_length)
+            for name in self._write_names:
+                reg = m.table[name]
+                off = reg.address - self._write_address
+                try:
+                    chunk[off : off + reg.size] = reg.encode(values[name], m.table.order)
+                except ValueError as exc:
+                    raise ValueError(f"bus {self.name}, servo ID {sid}: {exc}") from None
+            data[sid] = bytes(chunk)
+        self._wire.sync_write(self._write_address, self._write_length, data)
+        self._stats.writes += 1
+
+    def _current_limit_raw(self, i: int) -> int:
+        cfg, m = self.config.servos[i], self._models[i]
+        if cfg.current_limit is not None and m.current_unit:
+            return round(cfg.current_limit / m.current_unit)
+        reg = m.table.get("Current Limit")
+        return 0 if reg is None else self.read_register(self._ids[i], "Current Limit")
