@@ -18,7 +18,7 @@ from importlib import resources
 
 from .control_table import ControlTable, dynamixel_model_files, load_dynamixel_model
 from .errors import ConfigurationError
-from .tables import ax12a_table, scs_table, sts_table
+from .tables import ax12a_table, mx28_p1_table, scs_table, sts_table
 
 __all__ = [
     "Capabilities",
@@ -352,6 +352,33 @@ def _fixed_models() -> list[ModelSpec]:
                 bus_watchdog=False,
                 indirect_addressing=False,
                 max_baud=1_000_000,
+            ),
+        ),
+        ModelSpec(
+            name="MX-28-P1",
+            number=29,
+            protocol=Protocol.DYNAMIXEL_1,
+            table=mx28_p1_table(),
+            ticks_per_rev=4096.0,
+            zero_ticks=2048,
+            position_min_ticks=0,
+            position_max_ticks=4095,
+            velocity_unit=0.114 * 2.0 * math.pi / 60.0,  # 0.114 rev/min
+            current_unit=None,
+            load_unit=0.001,
+            voltage_unit=0.1,
+            torque_constant=None,
+            default_shutdown=0x24,
+            capabilities=Capabilities(
+                modes=frozenset({CommandMode.POSITION, CommandMode.VELOCITY}),
+                current_sensing=False,
+                current_command=False,
+                fast_sync_read_firmware=None,
+                sync_read=False,
+                bulk_read=True,
+                bus_watchdog=False,
+                indirect_addressing=False,
+                max_baud=4_500_000,
             ),
         ),
     ]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from .control_table import ByteOrder, ControlTable, Encoding, Register
 
-__all__ = ["ax12a_table", "scs_table", "sts_table"]
+__all__ = ["ax12a_table", "mx28_p1_table", "scs_table", "sts_table"]
 
 _U = Encoding.UNSIGNED
 _SM = Encoding.SIGN_MAGNITUDE
@@ -149,6 +149,24 @@ _AX12A = [
     _r("Lock", 47, 1),
     _r("Punch", 48, 2),
 ]
+
+
+# Dynamixel MX-28 in Protocol 1.0 (e-Manual "MX-28 (Protocol 1.0)"): the AX layout plus PID
+# gains (26–28), multi-turn offset and resolution divider, and a 12-bit position (4096/rev).
+_MX28_P1 = [
+    *(r for r in _AX12A if r.address not in (26, 27, 28, 29)),
+    _r("Multi Turn Offset", 20, 2),
+    _r("Resolution Divider", 22, 1),
+    _r("Position D Gain", 26, 1),
+    _r("Position I Gain", 27, 1),
+    _r("Position P Gain", 28, 1),
+    _r("Goal Acceleration", 73, 1),
+]
+
+
+def mx28_p1_table(model: str = "MX-28-P1") -> ControlTable:
+    """The MX-28 Protocol 1.0 control table."""
+    return ControlTable(model, _MX28_P1, ByteOrder.LITTLE)
 
 
 def sts_table(model: str = "STS3215") -> ControlTable:

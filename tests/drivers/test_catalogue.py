@@ -84,3 +84,15 @@ def test_unknown_model_suggests_close_names() -> None:
         model_by_name("XL330-M28")
     assert "STS3215" in all_models()
     assert "XM430-W350" in all_models()
+
+
+def test_mx28_in_protocol_1() -> None:
+    mx = model_by_name("mx-28-p1")
+    assert mx.protocol is Protocol.DYNAMIXEL_1
+    assert mx.number == 29
+    assert mx.table["Position P Gain"].address == 28
+    assert mx.table["Present Position"].address == 36
+    assert mx.ticks_per_rev == 4096.0
+    # the Protocol 2.0 MX-28 (model 30) still comes from the SDK's file
+    assert model_by_name("MX-28").protocol is Protocol.DYNAMIXEL_2
+    assert model_by_number(29, Protocol.DYNAMIXEL_1) is mx
