@@ -15,6 +15,7 @@ import math
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from .baud import baud_index, baud_of
 from .clock import Clock, VirtualClock
@@ -23,6 +24,9 @@ from .dxl2_protocol import handle_packet2
 from .faults import FaultInjector, PortUnplugged
 from .reply import Reply
 from .servo import ServoSpec, SimServo
+
+if TYPE_CHECKING:
+    from .rig import SimulatedRig
 
 __all__ = ["BYTE_GAP_P1", "BYTE_GAP_P2", "SimSerial", "SimulatedBus"]
 
@@ -83,6 +87,7 @@ class SimulatedBus:
         self._last_byte = -math.inf
         self.wire_free = 0.0
         self.packets = 0  # instruction packets received (the "tick" of scheduled faults)
+        self.rig: SimulatedRig | None = None  # set by SimulatedRig: the physics behind the servos
         self.port = SimSerial(self)
 
     # -- servos ----------------------------------------------------------------------------
@@ -126,6 +131,8 @@ class SimulatedBus:
 
     def _advance(self, t: float) -> None:
         self.faults.apply_scheduled(self, t)
+        if self.rig is not None:
+            self.rig.update(t)
         for s in self.servos:
             s.firmware.update(t)
 

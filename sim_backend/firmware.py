@@ -53,7 +53,8 @@ class Firmware:
         self.supply = servo.motor.voltage  # [V]
         self.external_torque = 0.0  # [N·m] applied by a load or the rig
         self.load_inertia = 0.0  # [kg·m²] added at the output shaft
-        self.coupled = False  # True when the rig integrates the shaft's motion
+        self.coupled = False  # True when something else moves the shaft (a rig, a test)
+        self.driven_by_rig = False  # True when a SimulatedRig runs the control cycles
         self.dirty = True  # present values not yet written to the table
         self.restart(position)
         self.temperature = servo.motor.ambient
@@ -75,11 +76,13 @@ class Firmware:
         self.watchdog_tripped = False
         self.last_packet = self.t
         self.forced_error = 0
-        if hasattr(self, "temperature"):
-            self._publish()
-        else:
+        if not hasattr(self, "temperature"):
             self.temperature = self.servo.motor.ambient
-            self._publish()
+        self._publish()
+        # At power-up the goal is the present position: enabling torque holds the shaft still.
+        names = self.servo.names
+        present = self.servo.table.get(names.present_position)
+        self.servo.table.set(names.goal_position, present)
 
     @property
     def resolution(self) -> int:
@@ -158,7 +161,9 @@ class Firmware:
 
     # -- time ------------------------------------------------------------------------------
     def update(self, t: float) -> None:
-        """Run whole control cycles up to time ``t`` [s]."""
+        """Run whole control cycles up to time ``t`` [s] (a rig runs its servos itself)."""
+        if self.driven_by_rig:
+            return
         stepped = False
         while self.t + CONTROL_PERIOD <= t + 1e-12:
             self.t += CONTROL_PERIOD

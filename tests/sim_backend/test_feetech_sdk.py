@@ -107,7 +107,7 @@ def test_reg_write_and_action(scs_port: PortFactory) -> None:
     port = scs_port(bus)
     ph = scs.PacketHandler(0)
     assert ph.regWriteTxRx(port, 1, ADDR_GOAL_POSITION, 2, [0x10, 0x04]) == (0, 0)
-    assert bus.servo(1).table.get("Goal_Position") == 0
+    assert bus.servo(1).table.get("Goal_Position") == _ticks(0.1)  # the power-up goal: present
     assert ph.action(port, scs.BROADCAST_ID) == 0
     assert bus.servo(1).table.get("Goal_Position") == 0x0410
 
