@@ -88,6 +88,10 @@ class _Problem:
             self.active[model.dof_index(name)] = 0.0
         self.frames = [model.frame_index(t.frame) for t in tasks]
         self.frame_array = np.array(self.frames, dtype=np.intp)
+        self.single: tuple[int, Array] | None = None
+        if len(self.frames) == 1:
+            k = self.frames[0]
+            self.single = (int(model.frame_body[k]), model.frame_offset[k])
         self.targets = np.array([t.target for t in tasks])
         self.wp = np.array([t.position_weight for t in tasks])
         self.wo = np.array([t.orientation_weight for t in tasks])
@@ -109,6 +113,8 @@ class _Problem:
         """(weighted error e, position errors [m], orientation errors [rad], kinematics)."""
         model = self.model
         kin = forward_kinematics(model, q)
+        if self.single is not None:  # one task: basic indexing and scalar maths only
+            return self._error_one(kin, *self.single)
         ks = self.frame_array
         T = kin.body[model.frame_body[ks]] @ model.frame_offset[ks]
         dp = self.targets[:, :3, 3] - T[:, :3, 3]
@@ -124,6 +130,20 @@ class _Problem:
                 math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2) if self.has_orientation[i] else 0.0
             )
         return e_full * self.w, np.array(pe), np.array(oe), kin
+
+    def _error_one(
+        self, kin: Kinematics, body: int, offset: Array
+    ) -> tuple[Array, Array, Array, Kinematics]:
+        T = kin.body[body] @ offset
+        target = self.targets[0]
+        dp = (target[:3, 3] - T[:3, 3]).tolist()
+        dw = _rotation_vectors((target[:3, :3] @ T[:3, :3].T)[None])[0].tolist()
+        e = np.array([*dp, *dw])
+        if not self.all_rows:
+            e = e[self.rows]
+        pe = math.sqrt(dp[0] ** 2 + dp[1] ** 2 + dp[2] ** 2) if self.has_position[0] else 0.0
+        oe = math.sqrt(dw[0] ** 2 + dw[1] ** 2 + dw[2] ** 2) if self.has_orientation[0] else 0.0
+        return e * self.w, np.array([pe]), np.array([oe]), kin
 
     def jacobian(self, kin: Kinematics) -> Array:
         """The weighted task Jacobian (rows as :meth:`error`'s e) at ``kin``."""
