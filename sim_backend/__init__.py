@@ -17,6 +17,7 @@ from .clock import Clock, RealTimeClock, VirtualClock
 from .faults import Fault, FaultInjector, FaultKind, PortUnplugged
 from .firmware import HardwareError
 from .models import SUPPORTED_MODELS, UnknownModel, model_info
+from .rig import RigJoint, SimulatedRig
 from .servo import ServoSpec, SimServo
 
 __all__ = [
@@ -28,10 +29,12 @@ __all__ = [
     "HardwareError",
     "PortUnplugged",
     "RealTimeClock",
+    "RigJoint",
     "ServoSpec",
     "SimSerial",
     "SimServo",
     "SimulatedBus",
+    "SimulatedRig",
     "UnknownModel",
     "VirtualClock",
     "model_info",

@@ -19,7 +19,7 @@ from typing import Any
 import dynamixel_sdk as dxl
 import scservo_sdk as scs
 
-from motiond.sim_backend import ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend import RigJoint, ServoSpec, SimulatedBus, SimulatedRig, VirtualClock
 
 WALL = 1.0  # [s] of real time per throughput measurement
 
@@ -170,6 +170,29 @@ def physics_real_time_factor(n: int) -> float:
     return 2.0 / (time.perf_counter() - t0)
 
 
+def rig_real_time_factor(name: str) -> dict[str, float]:
+    """Simulated seconds per real second of a thesis rig (``luxo`` or ``hand``) on XL330s,
+    holding its pose under gravity with torque on (1 kHz coupled physics)."""
+    from motiond.controllers.local import examples
+
+    model = examples.luxo() if name == "luxo" else examples.hand()
+    actuated = [j.name for j in model.joints if not j.virtual and j.name in model.dof_names]
+    bus = SimulatedBus(
+        [ServoSpec(i + 1, "xl330_m288") for i in range(len(actuated))], clock=VirtualClock()
+    )
+    rig = SimulatedRig(model, [bus], [RigJoint(n, i + 1) for i, n in enumerate(actuated)])
+    for s in bus.servos:
+        s.table.set("Torque Enable", 1)
+    t0 = time.perf_counter()
+    bus.step(1.0)
+    wall = time.perf_counter() - t0
+    return {
+        "dof": len(actuated),
+        "real_time_factor": round(1.0 / wall, 2),
+        "q_finite": bool(all(abs(x) < 10 for x in rig.q)),
+    }
+
+
 def main() -> None:
     ticks: dict[str, Any] = {}
     for n in (4, 6, 16, 20):
@@ -189,6 +212,7 @@ def main() -> None:
             "n4": round(physics_real_time_factor(4), 1),
             "n20": round(physics_real_time_factor(20), 1),
         },
+        "rig_physics": {"luxo": rig_real_time_factor("luxo"), "hand": rig_real_time_factor("hand")},
     }
     print(json.dumps(report, indent=2))
 
