@@ -96,6 +96,9 @@ class BusConfig:
         fast_sync_read: Use Fast Sync Read where every servo supports it.
         reboot_attempts: Reboots tried by :meth:`Bus.recover` before giving up.
         sysfs_root: Where to look for the FTDI ``latency_timer`` (tests inject a tree).
+        tick_budget: Time a state read may take [s]; when set, servos whose answer was
+            corrupt are asked again (one READ each) while the retry still fits. ``None``: no
+            retry within the tick — the next tick is the retry.
         request_low_latency: At start-up, set the FTDI latency timer to 1 ms where the sysfs
             file is writable (else only warn).
         check_wire_timing: Reject status packets that complete sooner than the wire could
@@ -118,6 +121,7 @@ class BusConfig:
     sysfs_root: str = "/sys"
     check_wire_timing: bool | None = None
     request_low_latency: bool = True
+    tick_budget: float | None = None
 
     def __post_init__(self) -> None:
         ids = [s.servo_id for s in self.servos]
@@ -224,6 +228,7 @@ class BusStats:
     corrupt: int = 0
     stray: int = 0
     fast_fallbacks: int = 0
+    retries: int = 0
     probes: int = 0
     recoveries: int = 0
 

@@ -76,6 +76,8 @@ class Tick(BusCore):
             stamps.update(dict.fromkeys(rest.replies, t_retry))
             res.missing, res.silent = rest.missing, rest.silent
             res.corrupt += rest.corrupt
+        if res.missing and not res.silent and self.config.tick_budget is not None:
+            self._retry_corrupt(block, res, stamps, t_request + self.config.tick_budget)
         t = self._clock()
         for sid, reply in res.replies.items():
             self._take_state(self._index[sid], reply, block, stamps[sid])
@@ -87,6 +89,26 @@ class Tick(BusCore):
                 # be waiting for it: take out the first one; the rest stay in the group.
                 self._active[i] = False  # probed every probe_period until it answers
                 self._next_probe[i] = t + self.config.probe_period
+
+    def _retry_corrupt(
+        self, block: ReadBlock, res: GroupReadResult, stamps: dict[int, float], deadline: float
+    ) -> None:
+        """Ask again, one READ each, the servos whose answer was corrupt — only while the
+        retry's own budget still fits before ``deadline`` (the tick budget)."""
+        budget = self.port.budget
+        cost = budget.reply_timeout(14, block.length + 11)
+        for sid in list(res.missing):
+            now = self._clock()
+            if now + cost > deadline:
+                break
+            try:
+                reply = self._wire.read(sid, block.address, block.length)
+            except (BusTimeout, CorruptPacket):
+                continue
+            self._stats.retries += 1
+            res.replies[sid] = reply
+            stamps[sid] = now
+            res.missing.remove(sid)
 
     def _group_read(self, block: ReadBlock, ids: list[int], *, fast: bool) -> GroupReadResult:
         res = self._wire.sync_read(block.address, block.length, ids, fast=fast)

@@ -228,3 +228,27 @@ def test_random_faults_never_yield_a_wrong_value(rig_factory: RigFactory) -> Non
         rig.bus.write_commands(goals)
     assert fresh > 0.8 * 6 * rig.bus.stats.ticks  # most readings still get through
     assert rig.bus.stats.corrupt + rig.bus.stats.stray > 0
+
+
+@pytest.mark.parametrize("budget", [None, 0.008])
+def test_corrupt_replies_are_retried_within_the_tick_budget(
+    rig_factory: RigFactory, budget: float | None
+) -> None:
+    rig = rig_factory("XL330-M288", 4, fast_sync_read=False, health_period=10.0,
+                      tick_budget=budget)  # fmt: skip
+    rig.bus.enable_torque()
+    tick(rig)
+    rig.sim.faults.add(SimFault(FaultKind.CORRUPT, servo_id=2, at_packet=rig.packets(),
+                                packets=1))  # fmt: skip
+    t0 = rig.clock.now()
+    state = rig.bus.read_state()
+    elapsed = rig.clock.now() - t0
+    if budget is None:
+        assert not state.fresh[1]
+        assert state.faults[1] & Fault.CORRUPT_REPLY
+    else:
+        assert state.fresh[1]
+        assert rig.bus.stats.retries == 1
+        assert elapsed <= budget
+        assert state.position[1] == pytest.approx(rig.truth(2), abs=2 * FOUR_K)
+    assert all(state.fresh[[0, 2, 3]])
