@@ -39,9 +39,15 @@ class PtyServer:
         bus: The bus; its clock should be a :class:`~motiond.sim_backend.clock.RealTimeClock`.
         link: Optional path of a symlink to the slave (e.g. ``/tmp/ttySIM0``), kept pointing
             at the current slave across simulated unplugs.
+        lock: The lock serialising access to the bus (default: a new one).
     """
 
-    def __init__(self, bus: SimulatedBus, link: str | Path | None = None) -> None:
+    def __init__(
+        self,
+        bus: SimulatedBus,
+        link: str | Path | None = None,
+        lock: threading.Lock | None = None,
+    ) -> None:
         self.bus = bus
         self.link = Path(link) if link is not None else None
         self.master = -1
@@ -49,7 +55,9 @@ class PtyServer:
         self.path = ""
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self.lock = threading.Lock()  # hold it to change the bus (faults) while serving
+        # Hold it to change the bus (faults) while serving; share one between servers whose
+        # buses drive one rig.
+        self.lock = lock if lock is not None else threading.Lock()
 
     def open(self) -> str:
         """Create the pty; return the slave's path."""

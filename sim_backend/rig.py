@@ -3,7 +3,7 @@ integrated at 1 kHz with the local-control layer's dynamics (mass matrix, bias t
 gravity, joint characteristics and external wrenches) by semi-implicit Euler.
 
 Per step (``dt`` = the firmware's control period): each coupled servo sees its shaft state
-``θ = gear·direction·(q − offset)``, runs one control cycle, and applies
+``θ = offset + gear·direction·q`` (the rig config's convention), runs one control cycle, and applies
 ``τ_joint = gear·direction·(kt·i + τ_gearbox friction)``. The reflected rotor inertia
 ``J_rotor·gear²`` is added to the mass matrix diagonal. Joints outside their position limits
 meet a hard stop (perfectly inelastic: the position is clamped and the outward velocity
@@ -44,7 +44,7 @@ class RigJoint:
         servo_id: The servo's bus ID.
         bus: Index of its bus in :class:`SimulatedRig`'s ``buses``.
         direction: +1 or −1.
-        offset: Joint position at the servo's mid position (θ = 0) [rad or m].
+        offset: Servo shaft angle at joint zero [rad] (θ = 0 is the encoder's mid value).
         gear: Joint-to-servo ratio (servo turns per joint turn).
     """
 
@@ -113,7 +113,7 @@ class SimulatedRig:
     def _sync_servos(self) -> None:
         for index, j, servo in self._servos:
             fw = servo.firmware
-            fw.position = j.gear * j.direction * (self.q[index] - j.offset)
+            fw.position = j.offset + j.gear * j.direction * self.q[index]
             fw.velocity = j.gear * j.direction * self.qd[index]
 
     def servo_torques(self) -> FloatArray:

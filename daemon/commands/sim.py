@@ -22,19 +22,22 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from motiond.controllers.config_source import ConfigError, load_yaml_text
+from motiond.controllers.local import KinematicModel, load_kinematics
 from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.sim_backend import (
     SUPPORTED_MODELS,
     RealTimeClock,
+    RigJoint,
     ServoSpec,
     SimulatedBus,
+    SimulatedRig,
     UnknownModel,
     model_info,
 )
 from motiond.sim_backend.fault_spec import FaultSpecError, parse_fault
 from motiond.sim_backend.pty_server import PtyServer
 
-__all__ = ["SimBus", "main", "read_sim_config", "register"]
+__all__ = ["SimBus", "SimConfig", "SimPhysics", "main", "read_sim_config", "register"]
 
 
 @dataclass(frozen=True)
@@ -49,13 +52,30 @@ class SimBus:
     servos: tuple[ServoSpec, ...]
 
 
-def read_sim_config(path: Path) -> list[SimBus]:
-    """The buses of the config at ``path`` (a rig config, or a bare ``buses:`` list)."""
+@dataclass(frozen=True)
+class SimPhysics:
+    """The rig behind the buses: its tree and which servo drives which joint."""
+
+    model: KinematicModel
+    joints: tuple[tuple[str, RigJoint], ...]  # (bus name, coupling)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """What ``motiond sim`` serves."""
+
+    buses: tuple[SimBus, ...]
+    physics: SimPhysics | None = None
+
+
+def read_sim_config(path: Path) -> SimConfig:
+    """The buses (and, with a ``kinematics:`` section, the physics) of the config at ``path``
+    (a rig config, or a bare ``buses:`` list)."""
     text = path.read_text(encoding="utf-8")
     doc = load_yaml_text(text, str(path))
     buses = doc.get(("buses",)) if isinstance(doc.data, dict) else None
     if isinstance(buses, list):
-        return _bare(doc, buses)
+        return SimConfig(tuple(_bare(doc, buses)))
     from motiond.daemon.rig_loader import load_rig  # the daemon's own validation
 
     rig = load_rig(text, str(path))
@@ -75,7 +95,30 @@ def read_sim_config(path: Path) -> list[SimBus]:
                 ) from None
             specs.append(ServoSpec(servo.id, model, return_delay_us=0.0))
         out.append(SimBus(name, None, bus.baud, bus.protocol, bus.latency, tuple(specs)))
-    return out
+    physics = None
+    if isinstance(doc.data, dict) and "kinematics" in doc.data:
+        tree = load_kinematics(doc, name=rig.name)
+        couplings = []
+        for joint in rig.joints.values():
+            if joint.servo is None:
+                continue
+            servo = rig.servos[joint.servo]
+            bus_index = list(rig.buses).index(servo.bus)
+            couplings.append(
+                (
+                    servo.bus,
+                    RigJoint(
+                        joint.name,
+                        servo.id,
+                        bus=bus_index,
+                        direction=joint.direction,
+                        offset=joint.offset,
+                        gear=joint.gear_ratio,
+                    ),
+                )
+            )
+        physics = SimPhysics(tree, tuple(couplings))
+    return SimConfig(tuple(out), physics)
 
 
 def _bare(doc: object, buses: list[object]) -> list[SimBus]:
@@ -145,19 +188,27 @@ def _status(name: str, bus: SimulatedBus) -> str:
 def _run(args: argparse.Namespace) -> int:
     try:
         path = resolve_config(args.config)
-        buses = read_sim_config(Path(path))
+        config = read_sim_config(Path(path))
     except (ConfigNotFound, ConfigError, OSError) as exc:
         print(f"motiond sim: {exc}", file=sys.stderr)
         return 2
     clock = RealTimeClock()
+    lock = threading.Lock()  # one for all buses: they may share one rig
     servers: list[tuple[str, SimulatedBus, PtyServer]] = []
-    for b in buses:
+    for b in config.buses:
         bus = SimulatedBus(b.servos, baudrate=b.baud, clock=clock, adapter_latency=b.latency)
         link = b.link
         if args.link_dir is not None:
             link = str(Path(args.link_dir) / b.name)
-        server = PtyServer(bus, link=link)
+        server = PtyServer(bus, link=link, lock=lock)
         servers.append((b.name, bus, server))
+
+    if config.physics is not None:
+        SimulatedRig(
+            config.physics.model,
+            [bus for _, bus, _ in servers],
+            [coupling for _, coupling in config.physics.joints],
+        )
     try:
         for spec in args.fault or ():
             for _, bus, _ in servers:
@@ -169,6 +220,8 @@ def _run(args: argparse.Namespace) -> int:
         pty = server.start()
         extra = f" (link {server.link})" if server.link is not None else ""
         print(f"bus {name}: {pty}{extra}", flush=True)
+    if config.physics is not None:
+        print(f"physics: {config.physics.model.n} joints under gravity", flush=True)
     done = threading.Event()
     if args.duration is not None:
         timer = threading.Timer(args.duration, done.set)

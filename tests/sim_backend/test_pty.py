@@ -50,19 +50,23 @@ class Sim:
 
 
 @pytest.fixture
-def sim(tmp_path: Path) -> Iterator[Callable[[str], Sim]]:
+def sim(tmp_path: Path) -> Iterator[Callable[..., Sim]]:
     running: list[subprocess.Popen[str]] = []
 
-    def start(servos: str) -> Sim:
+    def start(servos: str, rig: str | None = None) -> Sim:
         config = tmp_path / "bus.yaml"
         link = tmp_path / "ttySIM0"
-        config.write_text(
-            f"buses:\n  - {{name: main, port: {link}, baud: 1000000, servos: [{servos}]}}\n"
-        )
+        if rig is None:
+            config.write_text(
+                f"buses:\n  - {{name: main, port: {link}, baud: 1000000, servos: [{servos}]}}\n"
+            )
+        else:
+            config.write_text(rig)
         proc = subprocess.Popen(
             # The sub-command's own entry point: the same code as ``motiond sim``, without
             # importing every other sub-command.
-            [sys.executable, "-m", "motiond.daemon.commands.sim", str(config), "--duration", "120"],
+            [sys.executable, "-m", "motiond.daemon.commands.sim", str(config), "--duration", "120"]
+            + ([] if rig is None else ["--link-dir", str(tmp_path)]),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
@@ -73,6 +77,9 @@ def sim(tmp_path: Path) -> Iterator[Callable[[str], Sim]]:
         assert proc.stdout is not None
         line = proc.stdout.readline()
         assert line.startswith("bus main: /dev/pts/"), line
+        if rig is not None:
+            link = tmp_path / "main"
+            assert proc.stdout.readline().startswith("physics: 1 joints")
         assert link.resolve() == Path(line.split()[2])
         return Sim(proc, link)
 
@@ -93,7 +100,7 @@ def sim(tmp_path: Path) -> Iterator[Callable[[str], Sim]]:
 XL = "{id: 1, model: xl330_m288}, {id: 2, model: xl330_m288}"
 
 
-def test_dynamixel_sdk_opens_the_pty_by_path(sim: Callable[[str], Sim]) -> None:
+def test_dynamixel_sdk_opens_the_pty_by_path(sim: Callable[..., Sim]) -> None:
     s = sim(XL)
     port = PatientDxlPort(str(s.link))
     assert port.openPort()
@@ -109,7 +116,7 @@ def test_dynamixel_sdk_opens_the_pty_by_path(sim: Callable[[str], Sim]) -> None:
     port.closePort()
 
 
-def test_scservo_sdk_opens_the_pty_by_path(sim: Callable[[str], Sim]) -> None:
+def test_scservo_sdk_opens_the_pty_by_path(sim: Callable[..., Sim]) -> None:
     s = sim("{id: 1, model: sts3215}, {id: 2, model: sts3215}")
     port = PatientScsPort(str(s.link))
     assert port.openPort()
@@ -119,7 +126,7 @@ def test_scservo_sdk_opens_the_pty_by_path(sim: Callable[[str], Sim]) -> None:
     port.closePort()
 
 
-def test_the_baud_rate_set_by_termios_reaches_the_line(sim: Callable[[str], Sim]) -> None:
+def test_the_baud_rate_set_by_termios_reaches_the_line(sim: Callable[..., Sim]) -> None:
     s = sim(XL)
     port = PatientDxlPort(str(s.link))
     port.baudrate = 57600
@@ -131,7 +138,7 @@ def test_the_baud_rate_set_by_termios_reaches_the_line(sim: Callable[[str], Sim]
     port.closePort()
 
 
-def test_faults_typed_on_stdin(sim: Callable[[str], Sim]) -> None:
+def test_faults_typed_on_stdin(sim: Callable[..., Sim]) -> None:
     s = sim(XL)
     port = PatientDxlPort(str(s.link))
     assert port.openPort()
@@ -142,4 +149,41 @@ def test_faults_typed_on_stdin(sim: Callable[[str], Sim]) -> None:
     assert ph.ping(port, 1)[1] == dxl.COMM_SUCCESS
     assert s.command("bogus 1").startswith("error: unknown fault kind 'bogus'")
     assert s.command("status").startswith("main id 1 xl330_m288: torque off")
+    port.closePort()
+
+
+PENDULUM = """\
+name: pendulum
+loop: {rate: 100 Hz, status_rate: 5 Hz, telemetry_rate: 10 Hz}
+buses:
+  main: {backend: dynamixel, port: /dev/ttyUSB0, baud: 1000000, protocol: 2.0}
+servos:
+  swing: {id: 1, model: XL330-M288}
+joints:
+  swing:
+    servo: swing
+    limits: {min: -170 deg, max: 170 deg, velocity: 360 deg/s, acceleration: 2000 deg/s^2,
+             torque: 0.4 Nm}
+kinematics:
+  joints:
+    swing:
+      origin: {xyz: [0, 0, 0], axis: y}
+      limits: {lower: -3, upper: 3}
+      inertia: {mass: 100 g, com: [0.1, 0, 0], box: [0.01, 0.01, 0.01]}
+"""
+
+
+def test_a_rig_config_with_kinematics_gets_physics(sim: Callable[..., Sim]) -> None:
+    """A horizontal link on a servo with torque off falls; with torque on it holds."""
+    s = sim("", PENDULUM)
+    port = PatientDxlPort(str(s.link))
+    assert port.openPort()
+    ph = dxl.PacketHandler(2.0)
+    first = ph.read4ByteTxRx(port, 1, 132)
+    assert first[1] == dxl.COMM_SUCCESS
+    for _ in range(200):  # until it has swung well down (no sleeping: the SDK's own polling)
+        position, result, _ = ph.read4ByteTxRx(port, 1, 132)
+        if result == 0 and position > first[0] + 400:
+            break
+    assert position > first[0] + 400  # falling toward +q (gravity), 35° and more
     port.closePort()
