@@ -65,3 +65,31 @@ api:
   # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
   host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
   port: null
+poses:
+  home: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}
+  ready: {waist: 0 deg, shoulder: -20 deg, elbow: 60 deg, wrist_pitch: -30 deg, wrist_roll: 0 deg}
+behaviour:
+  description: home, ready, go to a Cartesian pose (IK of the tool), back home
+  inputs:
+    client: [home, ready, reach, stop]
+  machines:
+    arm:
+      states: [Home, ToReady, Ready, Reaching, ToHome]
+      final: [Home, Ready]
+      vars:
+        tracking: bool                    # IK is steering the tool
+      transitions:
+        - "Home -> ToReady on ready: motion.play(ready)"
+        - "ToReady -> Ready on finished(ready)"
+        - "ToReady -> Home on failed(ready)"
+        - "ToReady -> Ready on stop: motion.stop()"
+        - "Ready -> Reaching on reach: tracking := true, ik.track(tool, target)"
+        - "Reaching -> Ready on stop: tracking := false, ik.stop(tool)"
+        - "Reaching -> Ready on fault: tracking := false, ik.stop(tool)"
+        - "Ready -> ToHome on home: motion.play(home)"
+        - "ToHome -> Home on finished(home)"
+        - "ToHome -> Ready on failed(home)"
+        - "ToHome -> Ready on stop: motion.stop()"
+  never:
+    - "arm.tracking and arm != Reaching"   # IK never keeps steering once the arm left Reaching
+  always_can_reach: "arm == Home"

@@ -135,3 +135,32 @@ api:
   # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
   host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
   port: null
+poses:
+  open: {thumb_abduction: 0 deg, thumb_proximal: 0 deg, thumb_middle: 0 deg, thumb_distal: 0 deg, index_abduction: 0 deg, index_proximal: 0 deg, index_middle: 0 deg, index_distal: 0 deg, middle_abduction: 0 deg, middle_proximal: 0 deg, middle_middle: 0 deg, middle_distal: 0 deg, ring_abduction: 0 deg, ring_proximal: 0 deg, ring_middle: 0 deg, ring_distal: 0 deg, little_abduction: 0 deg, little_proximal: 0 deg, little_middle: 0 deg, little_distal: 0 deg}
+  close: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 80 deg, index_middle: 80 deg, index_distal: 80 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
+  point: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 0 deg, index_middle: 0 deg, index_distal: 0 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
+behaviour:
+  description: open, close (a grasp), point with the index finger
+  inputs:
+    client: [open, close, point]
+  machines:
+    hand:
+      states: [Open, Closing, Closed, ToPoint, Pointing, Opening]
+      final: [Open, Closed, Pointing]
+      vars:
+        grip: bool                        # the fingers hold a grasp
+      transitions:
+        - "Open -> Closing on close: motion.play(close)"
+        - "Closing -> Closed on finished(close): grip := true"
+        - "Closing -> Opening on failed(close): motion.play(open)"
+        - "Closing -> Opening on fault: motion.play(open)"
+        - "Closed -> Opening on open: grip := false, motion.play(open)"
+        - "Open -> ToPoint on point: motion.play(point)"
+        - "ToPoint -> Pointing on finished(point)"
+        - "ToPoint -> Opening on failed(point): motion.play(open)"
+        - "Pointing -> Opening on open: motion.play(open)"
+        - "Opening -> Open on finished(open)"
+        - "Opening -> Open on failed(open)"
+  never:
+    - "hand.grip and hand != Closed"      # a grasp is released before the hand moves on
+  always_can_reach: "hand == Open"

@@ -67,3 +67,37 @@ api:
   # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
   host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
   port: null
+clips:
+  hop: builtin                # Luxo's JUMP (thesis §10.4), controllers/motion/clips/hop.yaml
+  nod: builtin
+poses:
+  rest: {base_yaw: 0 deg, shoulder: 20 deg, elbow: 50 deg, head: -30 deg}
+behaviour:
+  description: idle, nod, hop (the JUMP clip), look at the desk (IK of the head), rest
+  inputs:
+    client: [nod, hop, look, rest, stop]
+  machines:
+    lamp:
+      states: [Idle, Nodding, Hopping, Looking]
+      final: [Idle]
+      vars:
+        busy: bool                        # a motion of the lamp's own is running
+      transitions:
+        - "Idle -> Nodding on nod: busy := true, motion.play(nod)"
+        - "Nodding -> Idle on finished(nod): busy := false"
+        - "Nodding -> Idle on failed(nod): busy := false"
+        - "Idle -> Hopping on hop: busy := true, motion.play(hop)"
+        - "Hopping -> Idle on finished(hop): busy := false"
+        - "Hopping -> Idle on failed(hop): busy := false"
+        - "Idle -> Looking on look: ik.track(head, desk)"
+        - "Looking -> Idle on rest: ik.stop(head), pose.goto(rest)"
+        - "Nodding -> Idle on stop: busy := false, motion.stop()"
+        - "Hopping -> Idle on stop: busy := false, motion.stop()"
+        - "Looking -> Idle on stop: ik.stop(head)"
+        - "Nodding -> Idle on fault: busy := false, motion.stop()"
+        - "Hopping -> Idle on fault: busy := false, motion.stop()"
+        - "Looking -> Idle on fault: ik.stop(head)"
+  never:
+    - "lamp == Idle and lamp.busy"        # back at rest, no motion of ours is left running
+    - "lamp == Looking and lamp.busy"     # never hop or nod while tracking with IK
+  always_can_reach: "lamp == Idle"

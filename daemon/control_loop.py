@@ -32,9 +32,20 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from motiond.controllers.esm import (
+    ClientEvent,
+    DriverFault,
+    Engine,
+    Input,
+    MotionFailed,
+    MotionFinished,
+    TickResult,
+)
 from motiond.controllers.motion.base import JointLimits as MotionLimits
 from motiond.controllers.motion.base import Motion, MotionError
+from motiond.controllers.motion.compose import BlendIn, Looped
 from motiond.controllers.motion.goto import minimum_jerk_goto, quintic_goto
+from motiond.daemon.behaviour import RigBehaviour
 from motiond.daemon.bus_io import BusGroup
 from motiond.daemon.hardware import BusLost
 from motiond.daemon.rig_config import JointConfig, RigConfig
@@ -101,6 +112,7 @@ class _Active:
     idx: npt.NDArray[np.intp]
     start: float
     label: str
+    origin: str = "client"  # "behaviour" motions report finished/failed into the network
 
 
 @dataclass
@@ -187,6 +199,16 @@ class ControlLoop:
         self.take_commands: Callable[[], Sequence[tuple[Command, Future[CommandOutcome]]]] = tuple
         self.feedforward_model: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], None]
         self.feedforward_model = lambda q, qd, qdd, out: None
+        self.behaviour = RigBehaviour()
+        self.engine: Engine | None = None
+        self._esm_inputs: list[Input] = []
+        self._client_waiting: list[tuple[ClientEvent, Future[CommandOutcome]]] = []
+        self._esm_result: TickResult | None = None
+
+    def attach_behaviour(self, behaviour: RigBehaviour) -> None:
+        """Use ``behaviour``'s clips and poses, and run its network (if any) every tick."""
+        self.behaviour = behaviour
+        self.engine = Engine(behaviour.network) if behaviour.network is not None else None
 
     # --- start -----------------------------------------------------------------------------------
 
@@ -224,6 +246,7 @@ class ControlLoop:
         self._update_state(t)
         self._faults(t)
         self._commands(t)
+        self._behaviour_step(t)
         self._motions(t)
         self.feedforward_model(self.ref, self.ref_v, self.ref_a, self.feedforward)
         self._safety(t)
@@ -425,6 +448,15 @@ class ControlLoop:
 
     def _commands(self, t: float) -> None:
         for command, future in self.take_commands():
+            if (
+                isinstance(command, SendEvent)
+                and self.engine is not None
+                and self.state is LoopState.RUNNING
+            ):  # decided by the network's step in this tick
+                event = ClientEvent(command.label, command.value)
+                self._esm_inputs.append(event)
+                self._client_waiting.append((event, future))
+                continue
             try:
                 outcome = self._apply(command, t)
             except MotionError as exc:
@@ -453,37 +485,138 @@ class ControlLoop:
         if isinstance(c, Torque):
             return self._torque(c, t)
         if isinstance(c, Goto):
-            names = tuple(c.positions)
-            idx = np.array([self._index[n] for n in names], dtype=np.intp)
-            bad = [self.names[i] for i in idx if self.status[i] != JointStatus.OK]
-            if bad:
-                states = ", ".join(
-                    f"{n} is {JointStatus(self.status[self._index[n]]).name.lower()}" for n in bad
-                )
-                return CommandOutcome(False, f"cannot move: {states}", k)
-            goal = np.array([c.positions[n] for n in names])
-            limits = self._motion_limits.subset(names)
-            start = self.ref[idx]
-            if np.any(np.abs(self.ref_v[idx]) > 1e-9):
-                motion: Motion = quintic_goto(
-                    start,
-                    goal,
-                    limits,
-                    c.duration,
-                    start_velocity=self.ref_v[idx],
-                )
-            elif c.profile == "quintic":
-                motion = quintic_goto(start, goal, limits, c.duration)
-            else:
-                motion = minimum_jerk_goto(start, goal, limits, c.duration)
-            self._start(motion, idx, t, "goto")
-            return CommandOutcome(True, "moving", k, {"duration": motion.duration})
-        assert isinstance(c, (SendEvent, Pose, ClipPlay))
+            return self._goto(c.positions, c.duration, c.profile, t, "goto", "client")
+        if isinstance(c, ClipPlay):
+            clip = self.behaviour.clips.get(c.clip)
+            if clip is None:
+                return CommandOutcome(False, f"no clip {c.clip!r} in this rig", k)
+            motion: Motion = clip.time_scaled(1.0 / c.speed) if c.speed != 1.0 else clip
+            if c.loop:
+                motion = Looped(motion)
+            return self._play(motion, c.clip, t, "client")
+        assert isinstance(c, (SendEvent, Pose))
         return CommandOutcome(
             False,
-            f"{type(c).__name__} needs the behaviour/IK/clip layers, which this rig has not loaded",
+            f"{type(c).__name__} needs "
+            + ("the behaviour network" if isinstance(c, SendEvent) else "inverse kinematics")
+            + ", which this rig has not loaded",
             k,
         )
+
+    def _behaviour_step(self, t: float) -> None:
+        """Step the network with this tick's client events, motion and fault facts."""
+        engine = self.engine
+        if engine is None:
+            return
+        inputs, self._esm_inputs = self._esm_inputs, []
+        result = engine.step(inputs)
+        self._esm_result = result
+        rejected = {id(r.input): r.reason for r in result.rejected}
+        for event, future in self._client_waiting:
+            reason = rejected.get(id(event))
+            if not future.done():
+                future.set_result(
+                    CommandOutcome(reason is None, reason or "accepted", self.tick_count)
+                )
+            if reason is not None:
+                self._event(
+                    t, "rejected", {"command": "SendEvent", "label": event.label, "reason": reason}
+                )
+        self._client_waiting.clear()
+        if result.fired:
+            self._event(t, "transition", {"states": dict(result.snapshot.states)})
+        for cmd in result.outputs:
+            self._dispatch(cmd.name, cmd.args, t)
+
+    def _dispatch(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """Execute one network output (never raises: a failure becomes ``failed(m)``)."""
+        label = str(args[0]) if args else ""
+        if name in ("motion.play", "pose.goto"):
+            clip = self.behaviour.clips.get(label)
+            pose = self.behaviour.poses.get(label)
+            try:
+                if clip is not None:
+                    outcome = self._play(clip, label, t, "behaviour")
+                elif pose is not None:
+                    outcome = self._goto(pose, None, "minimum_jerk", t, label, "behaviour")
+                else:
+                    outcome = CommandOutcome(False, f"no clip or pose {label!r}")
+            except MotionError as exc:
+                outcome = CommandOutcome(False, str(exc))
+            if not outcome.accepted:
+                self._esm_inputs.append(MotionFailed(label, outcome.reason))
+                self._event(
+                    t, "motion", {"motion": label, "status": "failed", "reason": outcome.reason}
+                )
+        elif name == "motion.stop":
+            keep = []
+            for a in list(self._active):
+                if not label or a.label == label:
+                    a.origin = "stopped"  # the network stopped it: no failed() fact
+                    self._cancel_on(a.idx, t, "motion.stop")
+                else:
+                    keep.append(a)
+        elif name in ("torque.on", "torque.off"):
+            self._torque(Torque(name == "torque.on"), t)
+        elif name in ("client.notify", "send"):
+            self._event(t, "notify", {"command": name, "args": [str(a) for a in args]})
+        else:  # ik.track / ik.stop: no inverse kinematics is wired into the loop yet
+            self._event(
+                t,
+                "unsupported",
+                {
+                    "command": name,
+                    "args": [str(a) for a in args],
+                    "reason": "inverse kinematics is not loaded",
+                },
+            )
+
+    def _goto(
+        self,
+        positions: Mapping[str, float],
+        duration: float | None,
+        profile: str,
+        t: float,
+        label: str,
+        origin: str,
+    ) -> CommandOutcome:
+        """A synchronised goto from the present reference (keeping its velocity if moving)."""
+        k = self.tick_count
+        names = tuple(positions)
+        idx = np.array([self._index[n] for n in names], dtype=np.intp)
+        bad = [self.names[i] for i in idx if self.status[i] != JointStatus.OK]
+        if bad:
+            states = ", ".join(
+                f"{n} is {JointStatus(self.status[self._index[n]]).name.lower()}" for n in bad
+            )
+            return CommandOutcome(False, f"cannot move: {states}", k)
+        goal = np.array([positions[n] for n in names])
+        limits = self._motion_limits.subset(names)
+        start = self.ref[idx]
+        if np.any(np.abs(self.ref_v[idx]) > 1e-9):
+            motion: Motion = quintic_goto(
+                start, goal, limits, duration, start_velocity=self.ref_v[idx]
+            )
+        elif profile == "quintic":
+            motion = quintic_goto(start, goal, limits, duration)
+        else:
+            motion = minimum_jerk_goto(start, goal, limits, duration)
+        self._start(motion, idx, t, label, origin)
+        return CommandOutcome(True, "moving", k, {"duration": motion.duration})
+
+    def _play(self, motion: Motion, label: str, t: float, origin: str) -> CommandOutcome:
+        """Start a clip (or any motion) blended in from the present reference."""
+        names = motion.joint_names
+        missing = [n for n in names if n not in self._index]
+        if missing:
+            return CommandOutcome(False, f"the clip drives unknown joints: {', '.join(missing)}")
+        idx = np.array([self._index[n] for n in names], dtype=np.intp)
+        bad = [self.names[i] for i in idx if self.status[i] != JointStatus.OK]
+        if bad:
+            return CommandOutcome(False, f"cannot move: {', '.join(bad)} not ok", self.tick_count)
+        blended = BlendIn(motion, self.ref[idx], self.ref_v[idx], limits=self._motion_limits)
+        self._start(blended, idx, t, label, origin)
+        return CommandOutcome(True, "playing", self.tick_count, {"duration": blended.duration})
 
     def _torque(self, c: Torque, t: float) -> CommandOutcome:
         names = c.joints or self.names
@@ -545,9 +678,16 @@ class ControlLoop:
                     self._servo_op(i, t, "torque off", lambda i=i: self.buses.torque(i, False))  # type: ignore[misc]
         self._event(t, "state", {"state": "estop", "reason": reason})
 
-    def _start(self, motion: Motion, idx: npt.NDArray[np.intp], t: float, label: str) -> None:
+    def _start(
+        self,
+        motion: Motion,
+        idx: npt.NDArray[np.intp],
+        t: float,
+        label: str,
+        origin: str = "client",
+    ) -> None:
         self._cancel_on(idx, t, f"replaced by {label}")
-        self._active.append(_Active(motion, idx, t, label))
+        self._active.append(_Active(motion, idx, t, label, origin))
         self._event(
             t,
             "motion",
@@ -567,6 +707,8 @@ class ControlLoop:
                 self.ref_v[a.idx] = 0.0
                 self.ref_a[a.idx] = 0.0
                 self._event(t, "motion", {"motion": a.label, "status": "cancelled", "reason": why})
+                if a.origin == "behaviour":
+                    self._esm_inputs.append(MotionFailed(a.label, why))
             else:
                 keep.append(a)
         self._active = keep
@@ -593,6 +735,8 @@ class ControlLoop:
             self._active.remove(a)
             self.hold[a.idx] = self.ref[a.idx]
             self._event(t, "motion", {"motion": a.label, "status": "finished"})
+            if a.origin == "behaviour":
+                self._esm_inputs.append(MotionFinished(a.label))
 
     def _safety(self, t: float) -> None:
         derating(self.temperature, self.voltage, self.rig.safety, self.limits, self.derate)
@@ -682,6 +826,8 @@ class ControlLoop:
     def _fault(self, t: float, joint: str, kind: str, message: str) -> None:
         data: dict[str, Any] = {"fault": kind, "message": message}
         if joint:
+            if self.engine is not None:
+                self._esm_inputs.append(DriverFault(joint, kind))
             data["joint"] = joint
             j = self.joints[self._index[joint]]
             if j.servo is not None:
@@ -725,8 +871,23 @@ class ControlLoop:
                 for a in self._active
             ],
             "timing": self._timing_dict,
+            "behaviour": (
+                {
+                    "tick": self._esm_result.snapshot.tick,
+                    "states": dict(self._esm_result.snapshot.states),
+                    "variables": {
+                        k: _jsonable(v) for k, v in self._esm_result.snapshot.variables.items()
+                    },
+                }
+                if self._esm_result is not None
+                else None
+            ),
             "buses": self.buses.counters(),
         }
+
+
+def _jsonable(v: object) -> object:
+    return v if isinstance(v, (bool, int, float, str)) or v is None else str(v)
 
 
 def _num(x: float) -> float | None:

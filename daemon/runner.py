@@ -25,7 +25,9 @@ from dataclasses import dataclass
 from types import FrameType
 from typing import Literal
 
+from motiond.controllers.esm import to_dot, to_mermaid
 from motiond.daemon import sdnotify
+from motiond.daemon.behaviour import RigBehaviour, load_behaviour
 from motiond.daemon.control_loop import ControlLoop, LoopState
 from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
@@ -70,8 +72,10 @@ def handle_signals(flag: StopFlag) -> Iterator[None]:
             signal.signal(s, h)
 
 
-def rig_info(rig: RigConfig) -> RigInfo:
+def rig_info(rig: RigConfig, behaviour: RigBehaviour | None = None) -> RigInfo:
     """What clients may command on ``rig``."""
+    b = behaviour or RigBehaviour()
+    events = tuple(b.network.client_events) if b.network is not None else ()
     return RigInfo(
         rig.name,
         rig.loop.rate,
@@ -79,7 +83,20 @@ def rig_info(rig: RigConfig) -> RigInfo:
             JointInfo(j.name, j.soft_lower, j.soft_upper, j.limits.velocity, j.kind)
             for j in rig.actuated()
         ),
+        clips=tuple(b.clips),
+        events=events,
     )
+
+
+def _diagram(behaviour: RigBehaviour) -> Callable[[Literal["mermaid", "dot"]], str]:
+    network = behaviour.network
+
+    def draw(fmt: Literal["mermaid", "dot"]) -> str:
+        if network is None:
+            return _no_diagram(fmt)
+        return to_mermaid(network) if fmt == "mermaid" else to_dot(network)
+
+    return draw
 
 
 @dataclass(frozen=True)
@@ -127,8 +144,10 @@ def run(
     Raises:
         StartupError: the rig could not be brought up (nothing left with torque on).
     """
+    behaviour = load_behaviour(rig)  # config errors before any servo is touched
     loop, found = bring_up(rig, make_bus, now)
-    service = LoopService(rig_info(rig), _no_diagram)
+    loop.attach_behaviour(behaviour)
+    service = LoopService(rig_info(rig, behaviour), _diagram(behaviour))
     loop.publish = service.publish
     loop.take_commands = service.take_commands
     loop._log_event = service.log

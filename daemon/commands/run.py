@@ -12,6 +12,7 @@ from pathlib import Path
 
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
+from motiond.daemon.behaviour import validate_sections
 from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
 from motiond.daemon.hardware import ServoBus
@@ -26,7 +27,7 @@ __all__ = ["add_run_arguments", "check_config", "register", "run_daemon"]
 
 
 def _load(name: str) -> RigConfig:
-    return load_rig_file(resolve_config(name))
+    return load_rig_file(resolve_config(name), check_sections=validate_sections)
 
 
 def check_config(args: argparse.Namespace) -> int:
@@ -37,10 +38,11 @@ def check_config(args: argparse.Namespace) -> int:
         print(f"motiond: {exc}", file=sys.stderr)
         return 2
     virtual = len(rig.joints) - len(rig.actuated())
+    extra = "" if rig.behaviour is None else ", behaviour network checked"
     print(
         f"{rig.file}: ok — rig {rig.name!r}, {len(rig.actuated())} servo joints"
         f"{f' + {virtual} virtual' if virtual else ''} on {len(rig.buses)} bus(es), "
-        f"{rig.loop.rate:g} Hz"
+        f"{rig.loop.rate:g} Hz{extra}"
     )
     return 0
 

@@ -1,0 +1,150 @@
+"""A rig's delegated sections, loaded by their own layers: the behaviour network, clips, poses.
+
+* ``behaviour:`` → :func:`motiond.controllers.esm.load_network`, then
+  :func:`~motiond.controllers.esm.check` in mode ``both``; a network that fails (or could not be
+  verified exhaustively) is a config error showing the checker's report.
+* ``clips:`` → keyframe clips by name: ``builtin`` (shipped with the motion layer), ``{file:
+  path}`` (relative to the rig file), or the clip document inline; each checked against the
+  joints' soft limits.
+* ``poses:`` → named joint poses (``motion.play(name)`` of a pose is a goto there).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from motiond.controllers.config_source import ConfigError, parse_quantity
+from motiond.controllers.esm import Network, check, load_network
+from motiond.controllers.motion.base import JointLimits
+from motiond.controllers.motion.clip import KeyframeClip
+from motiond.controllers.motion.clip_format import (
+    builtin_clip_text,
+    load_clip_text,
+    parse_clip,
+)
+from motiond.daemon.rig_config import RigConfig
+
+__all__ = ["RigBehaviour", "load_behaviour", "validate_sections"]
+
+
+@dataclass(frozen=True)
+class RigBehaviour:
+    """The loaded delegated sections.
+
+    Attributes:
+        network: the behaviour network, checked (None without ``behaviour:``).
+        clips: keyframe clips by name.
+        poses: named poses, joint → position [rad or m].
+    """
+
+    network: Network | None = None
+    clips: Mapping[str, KeyframeClip] = field(default_factory=dict)
+    poses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+
+
+def _limits(rig: RigConfig) -> JointLimits:
+    joints = rig.actuated()
+    return JointLimits.build(
+        [j.name for j in joints],
+        [j.soft_lower for j in joints],
+        [j.soft_upper for j in joints],
+        [j.limits.velocity for j in joints],
+        [j.limits.acceleration for j in joints],
+    )
+
+
+def _clips(rig: RigConfig, limits: JointLimits) -> dict[str, KeyframeClip]:
+    doc = rig.clips
+    if doc is None:
+        return {}
+    if not isinstance(doc.data, dict):
+        raise doc.error((), "must be a mapping of clip names")
+    out: dict[str, KeyframeClip] = {}
+    for name, spec in doc.data.items():
+        if spec == "builtin":
+            try:
+                text, file = builtin_clip_text(str(name))
+            except KeyError as exc:
+                raise doc.error((name,), str(exc.args[0])) from None
+            clip = load_clip_text(text, file, limits)
+        elif isinstance(spec, dict) and set(spec) == {"file"}:
+            path = Path(rig.file).parent / str(spec["file"])
+            try:
+                text = path.read_text(encoding="utf-8")
+            except OSError as exc:
+                raise doc.error((name, "file"), f"cannot read {path}: {exc.strerror}") from None
+            clip = load_clip_text(text, str(path), limits)
+        elif isinstance(spec, dict):
+            clip = parse_clip(doc.sub((name,)), limits)
+        else:
+            raise doc.error((name,), "must be 'builtin', {file: PATH} or a clip mapping")
+        out[str(name)] = clip
+    return out
+
+
+def _poses(rig: RigConfig) -> dict[str, dict[str, float]]:
+    data = rig.document.data.get("poses")
+    if data is None:
+        return {}
+    doc = rig.document
+    if not isinstance(data, dict):
+        raise doc.error(("poses",), "must be a mapping: pose name → {joint: position}")
+    out: dict[str, dict[str, float]] = {}
+    for name, pose in data.items():
+        if not isinstance(pose, dict) or not pose:
+            raise doc.error(("poses", name), "must map joint names to positions")
+        q: dict[str, float] = {}
+        for joint, value in pose.items():
+            j = rig.joints.get(joint)
+            if j is None or j.servo is None:
+                raise doc.error(
+                    ("poses", name, joint),
+                    f"no actuated joint {joint!r}; joints are: "
+                    + ", ".join(x.name for x in rig.actuated()),
+                )
+            kind = "angle" if j.kind == "revolute" else "length"
+            try:
+                x = parse_quantity(value, kind, where="value")
+            except ValueError as exc:
+                raise doc.error(("poses", name, joint), str(exc)) from None
+            if not j.soft_lower <= x <= j.soft_upper:
+                raise doc.error(("poses", name, joint), "is outside the joint's soft limits")
+            q[str(joint)] = x
+        out[str(name)] = q
+    return out
+
+
+def load_behaviour(rig: RigConfig) -> RigBehaviour:
+    """Load and check the behaviour network, clips and poses of ``rig``.
+
+    Raises:
+        ConfigError: naming file, line and key; for a network that fails its check, the
+            checker's report.
+    """
+    limits = _limits(rig)
+    clips = _clips(rig, limits)
+    poses = _poses(rig)
+    network = None
+    if rig.behaviour is not None:
+        network = load_network(rig.behaviour, rate_hz=rig.loop.rate)
+        report = check(network, "both")
+        if not report.ok:
+            span = rig.behaviour.where(())
+            raise ConfigError(
+                rig.file, span.line, "behaviour", "the network fails its check:\n" + report.render()
+            )
+        missing = sorted(m for m in network.motions if m not in clips and m not in poses)
+        if missing:
+            raise rig.behaviour.error(
+                (),
+                f"motion.play of {', '.join(missing)}: no clip or pose of that name "
+                f"(clips: {', '.join(clips) or '-'}; poses: {', '.join(poses) or '-'})",
+            )
+    return RigBehaviour(network, clips, poses)
+
+
+def validate_sections(rig: RigConfig) -> None:
+    """``check_sections`` hook of the rig loader: the delegated sections load and check."""
+    load_behaviour(rig)

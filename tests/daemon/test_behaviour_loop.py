@@ -1,0 +1,118 @@
+"""The behaviour network in the loop: client events, clips and poses, finished/failed facts."""
+
+from __future__ import annotations
+
+from concurrent.futures import Future
+
+import numpy as np
+import pytest
+
+from motiond.controllers.config_source import ConfigError
+from motiond.controllers.esm import check
+from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.rig_loader import load_rig
+from motiond.daemon.service import ClipPlay, Command, CommandOutcome, SendEvent
+from tests.daemon.rig_support import CONFIGS, RIGS, Running, load, start
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_every_rig_network_passes_its_check_with_its_invariants(rig: str) -> None:
+    b = load_behaviour(load(rig))
+    assert b.network is not None
+    report = check(b.network, "both")
+    assert report.ok
+    assert report.exhaustive
+    assert b.network.client_events
+
+
+def _running(name: str) -> tuple[Running, list[tuple[Command, Future[CommandOutcome]]]]:
+    run = start(name)
+    run.loop.attach_behaviour(load_behaviour(run.rig))
+    pending: list[tuple[Command, Future[CommandOutcome]]] = []
+
+    def take() -> list[tuple[Command, Future[CommandOutcome]]]:
+        out = list(pending)
+        pending.clear()
+        return out
+
+    run.loop.take_commands = take
+    return run, pending
+
+
+def _send(
+    run: Running, pending: list[tuple[Command, Future[CommandOutcome]]], c: Command
+) -> CommandOutcome:
+    f: Future[CommandOutcome] = Future()
+    pending.append((c, f))
+    run.step()
+    return f.result(timeout=0)
+
+
+def _states(loop: ControlLoop) -> dict[str, str]:
+    snap = loop.snapshot()["behaviour"]
+    assert snap is not None
+    return dict(snap["states"])
+
+
+def test_luxo_hops_when_asked_and_returns_to_idle() -> None:
+    run, pending = _running("luxo")
+    out = _send(run, pending, SendEvent("hop"))
+    assert out.accepted
+    assert _states(run.loop) == {"lamp": "Hopping"}
+    hop = run.loop.behaviour.clips["hop"]
+    run.run_for(hop.duration + 2.0)  # blend-in + the clip
+    assert _states(run.loop) == {"lamp": "Idle"}
+    # the clip's last key is its rest pose: the lamp ends there
+    q_end, _, _ = hop.sample(hop.duration)
+    for name, q in zip(hop.joint_names, q_end, strict=True):
+        assert run.joint_position(name) == pytest.approx(q, abs=2e-3), name
+
+
+def test_an_event_the_network_does_not_take_now_is_rejected_with_its_reason() -> None:
+    run, pending = _running("luxo")
+    out = _send(run, pending, SendEvent("rest"))  # only taken while Looking
+    assert not out.accepted
+    assert "not accepted now" in out.reason
+
+
+def test_a_fault_during_a_clip_is_fed_into_the_network() -> None:
+    run, pending = _running("luxo")
+    assert _send(run, pending, SendEvent("nod")).accepted
+    run.run_for(0.2)
+    run.buses["main"].silent.add(run.rig.servos["head"].id)
+    run.run_for(0.2)
+    assert _states(run.loop) == {"lamp": "Idle"}
+    snap = run.loop.snapshot()["behaviour"]
+    assert snap is not None
+    assert snap["variables"]["lamp.busy"] is False
+
+
+def test_the_hand_closes_to_its_pose_and_opens_again() -> None:
+    run, pending = _running("hand")
+    assert _send(run, pending, SendEvent("close")).accepted
+    run.run_for(3.0)
+    assert _states(run.loop) == {"hand": "Closed"}
+    close = run.loop.behaviour.poses["close"]
+    got = np.array([run.joint_position(n) for n in close])
+    np.testing.assert_allclose(got, list(close.values()), atol=2e-3)
+    assert _send(run, pending, SendEvent("open")).accepted
+    run.run_for(3.0)
+    assert _states(run.loop) == {"hand": "Open"}
+
+
+def test_a_clip_played_by_a_client_blends_in_without_a_jump() -> None:
+    run, pending = _running("luxo")
+    before = run.loop.command.copy()
+    out = _send(run, pending, ClipPlay("nod"))
+    assert out.accepted
+    step = np.abs(run.loop.command - before)
+    assert np.all(step <= run.loop.limits.velocity * run.loop.dt + 1e-12)
+    assert np.max(step) < 1e-3  # the blend starts at the present reference
+
+
+def test_a_network_that_plays_an_unknown_motion_is_a_config_error() -> None:
+    text = (CONFIGS / "luxo.yaml").read_text().replace("motion.play(nod)", "motion.play(wave)")
+    text = text.replace("finished(nod)", "finished(wave)").replace("failed(nod)", "failed(wave)")
+    with pytest.raises(ConfigError, match="no clip or pose of that name"):
+        load_behaviour(load_rig(text, "luxo.yaml"))
