@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from dynamixel_easy_sdk.control_table import ControlTable as SdkControlTable  # type: ignore[import-untyped]
+from dynamixel_easy_sdk.control_table import ControlTable as SdkControlTable
 
 from motiond.drivers import CommandMode, ConfigurationError, Protocol, model_by_name
 from motiond.drivers.control_table import Encoding, dynamixel_model_files
