@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from motiond import drivers
+from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
 from motiond.daemon.hardware import BusReading, ServoBus
 from motiond.daemon.rig_loader import load_rig_file
@@ -66,6 +67,7 @@ def bench(name: str, seconds: float) -> dict[str, Any]:
         return _TimedBus(DriverBus(driver), clock, bus_time)
 
     loop, _ = bring_up(rig, make, clock.now)
+    loop.attach_behaviour(load_behaviour(rig))  # the network steps every tick
     loop.stage_clock = time.perf_counter
     sched = TickScheduler(rig.loop.period, clock.now, clock.advance_to)
     joints = [j for j in loop.joints if j.name != "gripper"]
