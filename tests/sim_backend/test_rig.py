@@ -116,3 +116,35 @@ def test_a_payload_needs_more_current(dxl_port: PortFactory) -> None:
     m = motor_params("xl330_m288")
     extra = 0.05 * G * 2 * LENGTH  # 50 g at the tip, 20 cm out
     assert (abs(loaded) - abs(bare)) * 1e-3 * m.kt == pytest.approx(extra, abs=2 * m.coulomb)
+
+
+def test_gravity_feedforward_lowers_the_tracking_error(dxl_port: PortFactory) -> None:
+    """Track a slow sine with and without a gravity feedforward sent as the stiffness-
+    compensated goal offset τ_ff / K (ARCHITECTURE.md, position-only servos)."""
+    from motiond.controllers.local import gravity_torques
+
+    m = motor_params("xl330_m288")
+    stiffness = 400 / 128 / 885 * m.voltage / m.resistance * m.kt * 4096 / (2 * math.pi)
+    errors = []
+    for feedforward in (False, True):
+        model = _pendulum()
+        bus, rig = _rig(model)
+        port = dxl_port(bus)
+        ph = dxl.PacketHandler(2.0)
+        assert ph.write1ByteTxRx(port, 1, 64, 1) == (0, 0)
+        worst = 0.0
+        for k in range(400):  # 2 s at 200 Hz
+            t = k * 0.005
+            q_ref = 0.3 * math.sin(math.pi * t)
+            offset = 0.0
+            if feedforward:
+                # g(q) of M q̈ + h = τ: the torque that holds the link against gravity.
+                offset = float(gravity_torques(model, [q_ref])[0]) / stiffness
+            goal = round((q_ref + offset) * 4096 / (2 * math.pi)) + 2048
+            assert ph.write4ByteTxRx(port, 1, 116, goal) == (0, 0)
+            bus.run_until(t + 0.005)
+            if t > 0.5:
+                worst = max(worst, abs(rig.q[0] - 0.3 * math.sin(math.pi * (t + 0.005))))
+        errors.append(worst)
+    without, with_ff = errors
+    assert with_ff < 0.5 * without
