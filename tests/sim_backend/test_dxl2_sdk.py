@@ -327,3 +327,16 @@ def test_sync_cycle_time_matches_the_bus_budget(dxl_port: PortFactory) -> None:
     assert read.txRxPacket() == 0
     # From the end of one read: 11 sync writes (charged to the next read) and 11 reads.
     assert (bus.clock.now() - t0) / 11 == pytest.approx(1.360e-3, rel=1e-6)
+
+
+@pytest.mark.parametrize("latency", [1e-3, 16e-3])
+def test_adapter_latency_delays_every_reply(dxl_port: PortFactory, latency: float) -> None:
+    bus = SimulatedBus(
+        [ServoSpec(1, "xl330_m288", return_delay_us=0)],
+        clock=VirtualClock(),
+        adapter_latency=latency,
+    )
+    port = dxl_port(bus)
+    t0 = bus.clock.now()
+    assert dxl.PacketHandler(2.0).ping(port, 1)[1] == dxl.COMM_SUCCESS
+    assert bus.clock.now() - t0 == pytest.approx(0.24e-3 + latency, abs=1e-9)
