@@ -96,6 +96,9 @@ class SimulatedBus:
         s = servo if isinstance(servo, SimServo) else SimServo(servo)
         if self._match_baud:
             index = baud_index(s.family, self.baudrate)
+            highest = s.info.table.item(s.names.baud).maximum
+            if index is not None and highest is not None and index > highest:
+                index = None
             if index is None:
                 raise ValueError(
                     f"servo {s.id} ({s.info.name}) cannot run at {self.baudrate:.0f} bit/s"

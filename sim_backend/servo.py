@@ -54,6 +54,12 @@ class SimServo:
         self.names: ItemNames = names_of(self.family)
         self.motor: MotorParams = motor_params(self.info.name)
         self.table = ControlTable(self.info.table)
+        highest = 252 if self.family == "dxl2" else 253
+        if not 0 <= spec.id <= highest:
+            raise ValueError(
+                f"servo ID {spec.id} ({self.info.name}): must be 0..{highest} "
+                "(0xFE is the broadcast ID)"
+            )
         self.table.set(self.names.id, spec.id)
         if spec.firmware is not None:
             self.table.set(self.names.firmware, spec.firmware)

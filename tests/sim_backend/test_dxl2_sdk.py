@@ -340,3 +340,12 @@ def test_adapter_latency_delays_every_reply(dxl_port: PortFactory, latency: floa
     t0 = bus.clock.now()
     assert dxl.PacketHandler(2.0).ping(port, 1)[1] == dxl.COMM_SUCCESS
     assert bus.clock.now() - t0 == pytest.approx(0.24e-3 + latency, abs=1e-9)
+
+
+def test_bad_servo_specs_are_refused_with_the_reason() -> None:
+    with pytest.raises(ValueError, match=r"servo ID 254 \(xl330_m288\): must be 0\.\.252"):
+        SimulatedBus([ServoSpec(254, "xl330_m288")])
+    with pytest.raises(ValueError, match=r"unknown servo model 'xl999'.*xl330_m288"):
+        SimulatedBus([ServoSpec(1, "xl999")])
+    with pytest.raises(ValueError, match="cannot run at 4500000"):
+        SimulatedBus([ServoSpec(1, "xl330_m288")], baudrate=4_500_000)
