@@ -66,6 +66,40 @@ api:
   # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
   host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
   port: null
+kinematics:                   # the lamp's geometry (docs/local-control.md, thesis §10.4)
+  angle_unit: deg
+  joints:
+    base_x: {type: prismatic, virtual: true, origin: {axis: x}, limits: {lower: -1, upper: 1}}
+    base_y: {type: prismatic, virtual: true, parent: base_x, origin: {axis: y},
+             limits: {lower: -1, upper: 1}}
+    base_z: {type: prismatic, virtual: true, parent: base_y, origin: {axis: z},
+             limits: {lower: 0, upper: 0.3}}
+    base_yaw:
+      parent: base_z
+      modified_dh: {d: 0.03}
+      limits: {lower: -150, upper: 150, velocity: 360 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 300 g, com: [0, 0, -0.015], box: [0.10, 0.10, 0.03]}
+    shoulder:
+      parent: base_yaw
+      modified_dh: {alpha: -90}
+      limits: {lower: -90, upper: 90, velocity: 300 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 80 g, com: [0.075, 0, 0], box: [0.15, 0.02, 0.02]}
+      spring: {stiffness: 0.05, rest: 0}
+      damping: 0.01
+    elbow:
+      parent: shoulder
+      modified_dh: {a: 0.15}
+      limits: {lower: -120, upper: 120, velocity: 300 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 60 g, com: [0.075, 0, 0], box: [0.15, 0.02, 0.02]}
+      spring: {stiffness: 0.05, rest: 0}
+      damping: 0.01
+    head:
+      parent: elbow
+      modified_dh: {a: 0.15}
+      limits: {lower: -100, upper: 100, velocity: 400 deg/s, effort: 0.3 Nm}
+      inertia: {mass: 100 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
+  frames:
+    shade: {parent: head, xyz: [0.06, 0, 0]}   # the lamp's shade (payloads attach here)
 clips:
   hop: builtin                # Luxo's JUMP (thesis §10.4), controllers/motion/clips/hop.yaml
   nod: builtin

@@ -7,6 +7,8 @@
   path}`` (relative to the rig file), or the clip document inline; each checked against the
   joints' soft limits.
 * ``poses:`` → named joint poses (``motion.play(name)`` of a pose is a goto there).
+* ``kinematics:`` → :func:`motiond.controllers.local.load_kinematics` (IK for Cartesian
+  targets, inverse dynamics for the feedforward).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from pathlib import Path
 
 from motiond.controllers.config_source import ConfigError, parse_quantity
 from motiond.controllers.esm import Network, check, load_network
+from motiond.controllers.local import KinematicModel, load_kinematics
 from motiond.controllers.motion.base import JointLimits
 from motiond.controllers.motion.clip import KeyframeClip
 from motiond.controllers.motion.clip_format import (
@@ -37,11 +40,14 @@ class RigBehaviour:
         network: the behaviour network, checked (None without ``behaviour:``).
         clips: keyframe clips by name.
         poses: named poses, joint → position [rad or m].
+        model: the kinematic model (None without ``kinematics:``); every joint of
+            ``joints:`` is one of its degrees of freedom.
     """
 
     network: Network | None = None
     clips: Mapping[str, KeyframeClip] = field(default_factory=dict)
     poses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    model: KinematicModel | None = None
 
 
 def _limits(rig: RigConfig) -> JointLimits:
@@ -124,6 +130,15 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
             checker's report.
     """
     limits = _limits(rig)
+    model = None
+    if rig.kinematics is not None:
+        model = load_kinematics(rig.kinematics, name=rig.name)
+        for name in rig.joints:
+            if name not in model.dof_names:
+                raise rig.document.error(
+                    ("joints", name),
+                    f"is not a movable joint of kinematics: ({', '.join(model.dof_names)})",
+                )
     clips = _clips(rig, limits)
     poses = _poses(rig)
     network = None
@@ -142,7 +157,7 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                 f"motion.play of {', '.join(missing)}: no clip or pose of that name "
                 f"(clips: {', '.join(clips) or '-'}; poses: {', '.join(poses) or '-'})",
             )
-    return RigBehaviour(network, clips, poses)
+    return RigBehaviour(network, clips, poses, model)
 
 
 def validate_sections(rig: RigConfig) -> None:

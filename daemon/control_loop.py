@@ -41,6 +41,7 @@ from motiond.controllers.esm import (
     MotionFinished,
     TickResult,
 )
+from motiond.controllers.local import FrameTask, IKOptions, inverse_dynamics, solve_ik
 from motiond.controllers.motion.base import JointLimits as MotionLimits
 from motiond.controllers.motion.base import Motion, MotionError
 from motiond.controllers.motion.compose import BlendIn, Looped
@@ -209,6 +210,60 @@ class ControlLoop:
         """Use ``behaviour``'s clips and poses, and run its network (if any) every tick."""
         self.behaviour = behaviour
         self.engine = Engine(behaviour.network) if behaviour.network is not None else None
+        model = behaviour.model
+        if model is not None:
+            self._dof = np.array([model.dof_index(n) for n in self.names], dtype=np.intp)
+            self._virtual = tuple(n for n in model.dof_names if n not in self._index)
+            self._qm = np.zeros(model.n)
+            self._qdm = np.zeros(model.n)
+            self._qddm = np.zeros(model.n)
+            for name in self._virtual:  # virtual joints rest at their home position
+                j = self.rig.joints.get(name)
+                self._qm[model.dof_index(name)] = j.home if j is not None else 0.0
+            self.feedforward_model = self._inverse_dynamics
+
+    def _inverse_dynamics(
+        self, q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray
+    ) -> None:
+        """τ_ff of the actuated joints: RNEA with gravity and passive torques at the reference."""
+        model = self.behaviour.model
+        assert model is not None
+        self._qm[self._dof] = q
+        self._qdm[self._dof] = qd
+        self._qddm[self._dof] = qdd
+        tau = inverse_dynamics(model, self._qm, self._qdm, self._qddm)
+        out[:] = tau[self._dof]
+
+    def _pose(self, c: Pose, t: float) -> CommandOutcome:
+        """A Cartesian target through IK (warm-started at the reference), reached by a goto."""
+        k = self.tick_count
+        model = self.behaviour.model
+        if model is None:
+            return CommandOutcome(False, "this rig has no kinematics: section (no IK)", k)
+        self._qm[self._dof] = self.ref
+        if c.orientation is None:
+            task = FrameTask.position(c.frame, c.position)
+        else:
+            target = np.eye(4)
+            target[:3, :3] = _rotation(c.orientation)
+            target[:3, 3] = c.position
+            task = FrameTask.pose(c.frame, target)
+        res = solve_ik(model, task, q0=self._qm, options=IKOptions(locked=self._virtual))
+        if not res.success:
+            return CommandOutcome(
+                False,
+                f"no IK solution for {c.frame} at {list(c.position)}: {res.status} "
+                f"(error {res.position_error * 1000:.1f} mm)",
+                k,
+            )
+        goal = {n: float(res.q[self._dof[i]]) for i, n in enumerate(self.names)}
+        for i, n in enumerate(self.names):
+            if not self.limits.lower[i] <= goal[n] <= self.limits.upper[i]:
+                return CommandOutcome(False, f"the IK solution puts {n} outside its soft limits", k)
+        out = self._goto(goal, c.duration, "minimum_jerk", t, f"pose:{c.frame}", "client")
+        if out.accepted:
+            return CommandOutcome(True, "moving", k, {**out.data, "joints": goal})
+        return out
 
     # --- start -----------------------------------------------------------------------------------
 
@@ -494,14 +549,10 @@ class ControlLoop:
             if c.loop:
                 motion = Looped(motion)
             return self._play(motion, c.clip, t, "client")
-        assert isinstance(c, (SendEvent, Pose))
-        return CommandOutcome(
-            False,
-            f"{type(c).__name__} needs "
-            + ("the behaviour network" if isinstance(c, SendEvent) else "inverse kinematics")
-            + ", which this rig has not loaded",
-            k,
-        )
+        if isinstance(c, Pose):
+            return self._pose(c, t)
+        assert isinstance(c, SendEvent)
+        return CommandOutcome(False, "this rig has no behaviour network", k)
 
     def _behaviour_step(self, t: float) -> None:
         """Step the network with this tick's client events, motion and fault facts."""
@@ -884,6 +935,18 @@ class ControlLoop:
             ),
             "buses": self.buses.counters(),
         }
+
+
+def _rotation(quaternion: tuple[float, float, float, float]) -> FloatArray:
+    """Rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = quaternion
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _jsonable(v: object) -> object:

@@ -3,12 +3,14 @@ or on the simulator's port (``--sim``).
 
 The drivers report shaft angles with the model's centre at 0 rad (no calibration); the loop
 applies each joint's offset, direction and gear.  Servos run in position mode here, so the
-torque feedforward goes out as a stiffness-compensated position offset; ``stiffness`` is the
-position loop's nominal stiffness (see docs/operations.md).
+torque feedforward would go out as a stiffness-compensated position offset τ/K; until K is
+calibrated per model the stiffness is infinite here, so the offset is zero (the loop still
+computes, limits and reports τ_ff; see docs/operations.md).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -71,10 +73,10 @@ class DriverBus:
 
     Args:
         bus: the driver bus (not yet opened).
-        stiffness: nominal position-loop stiffness per servo [N·m/rad].
+        stiffness: position-loop stiffness per servo [N·m/rad] (inf: no feedforward offset).
     """
 
-    def __init__(self, bus: drivers.ServoBus, stiffness: float = 5.0) -> None:
+    def __init__(self, bus: drivers.ServoBus, stiffness: float = math.inf) -> None:
         self._bus = bus
         self._ids = bus.ids
         self._stiffness = (stiffness,) * len(self._ids)

@@ -83,6 +83,7 @@ def rig_info(rig: RigConfig, behaviour: RigBehaviour | None = None) -> RigInfo:
             JointInfo(j.name, j.soft_lower, j.soft_upper, j.limits.velocity, j.kind)
             for j in rig.actuated()
         ),
+        frames=tuple(f for f in b.model.frame_names if f != "base") if b.model else (),
         clips=tuple(b.clips),
         events=events,
     )

@@ -116,3 +116,48 @@ def test_a_network_that_plays_an_unknown_motion_is_a_config_error() -> None:
     text = text.replace("finished(nod)", "finished(wave)").replace("failed(nod)", "failed(wave)")
     with pytest.raises(ConfigError, match="no clip or pose of that name"):
         load_behaviour(load_rig(text, "luxo.yaml"))
+
+
+def test_a_cartesian_pose_is_reached_through_ik() -> None:
+    from motiond.controllers.local import forward_kinematics, frame_pose
+    from motiond.daemon.service import Pose
+
+    run, pending = _running("luxo")
+    model = run.loop.behaviour.model
+    assert model is not None
+    # the target: where the shade is at a pose inside the soft limits (an FK oracle)
+    q_goal = {"base_yaw": 0.3, "shoulder": 0.4, "elbow": 0.6, "head": -0.2}
+    target = frame_pose(model, forward_kinematics(model, model.q_from(q_goal)), "shade")[:3, 3]
+    out = _send(
+        run,
+        pending,
+        Pose("shade", (float(target[0]), float(target[1]), float(target[2])), duration=1.0),
+    )
+    assert out.accepted, out.reason
+    run.run_for(1.5)
+    q_now = {n: run.joint_position(n) for n in q_goal}
+    reached = frame_pose(model, forward_kinematics(model, model.q_from(q_now)), "shade")[:3, 3]
+    np.testing.assert_allclose(reached, target, atol=1e-3)
+    unreachable = _send(run, pending, Pose("shade", (2.0, 0.0, 0.0)))
+    assert not unreachable.accepted
+    assert "no IK solution" in unreachable.reason
+
+
+def test_the_feedforward_is_the_gravity_torque_at_rest() -> None:
+    from motiond.controllers.local import gravity_torques
+
+    run, _ = _running("luxo")
+    run.run_for(0.2)
+    model = run.loop.behaviour.model
+    assert model is not None
+    q = model.q_from({n: float(run.loop.ref[i]) for i, n in enumerate(run.loop.names)})
+    tau_g = gravity_torques(model, q)
+    expected = np.array([tau_g[model.dof_index(n)] for n in run.loop.names])
+    # at rest the inverse dynamics is gravity plus the passive spring torques
+    from motiond.controllers.local import inverse_dynamics
+
+    full = inverse_dynamics(model, q, np.zeros(model.n), np.zeros(model.n))
+    np.testing.assert_allclose(
+        run.loop.feedforward, [full[model.dof_index(n)] for n in run.loop.names], atol=1e-12
+    )
+    assert np.any(np.abs(expected) > 1e-3)  # gravity matters on this lamp
