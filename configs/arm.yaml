@@ -65,6 +65,46 @@ api:
   # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
   host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
   port: null
+kinematics:                   # Motoman L-3 geometry, modified DH (thesis §10.3, docs/local-control.md)
+  angle_unit: deg
+  gravity: [0, 0, -9.81]
+  joints:
+    waist:
+      modified_dh: {a: 0, alpha: 0, d: 0.05, theta: 0}
+      limits: {lower: -160, upper: 160, velocity: 180 deg/s, effort: 2 Nm}
+      inertia: {mass: 200 g, box: [0.04, 0.04, 0.04]}
+      friction: {coulomb: 0.01, viscous: 0.005}
+    shoulder:
+      parent: waist
+      modified_dh: {a: 0, alpha: -90, d: 0, theta: 0}
+      limits: {lower: -100, upper: 100, velocity: 150 deg/s, effort: 2.5 Nm}
+      inertia: {mass: 150 g, com: [0.06, 0, 0], box: [0.12, 0.03, 0.03]}
+      friction: {coulomb: 0.01, viscous: 0.005}
+    elbow:
+      parent: shoulder
+      modified_dh: {a: 0.12, alpha: 0, d: 0, theta: 0}
+      limits: {lower: -100, upper: 100, velocity: 150 deg/s, effort: 2.5 Nm}
+      inertia: {mass: 100 g, com: [0.05, 0, 0], box: [0.10, 0.025, 0.025]}
+      friction: {coulomb: 0.01, viscous: 0.005}
+    wrist_pitch:
+      parent: elbow
+      modified_dh: {a: 0.10, alpha: 0, d: 0, theta: 0}
+      limits: {lower: -100, upper: 100, velocity: 240 deg/s, effort: 1.5 Nm}
+      inertia: {mass: 50 g, com: [0.01, 0, 0], box: [0.03, 0.03, 0.03]}
+      friction: {coulomb: 0.01, viscous: 0.005}
+    wrist_roll:
+      parent: wrist_pitch
+      modified_dh: {a: 0, alpha: 90, d: 0, theta: 0}
+      limits: {lower: -170, upper: 170, velocity: 300 deg/s, effort: 1 Nm}
+      inertia: {mass: 40 g, com: [0, 0, 0.01], box: [0.02, 0.02, 0.03]}
+      friction: {coulomb: 0.01, viscous: 0.005}
+    gripper:
+      parent: wrist_roll
+      origin: {xyz: [0, 0, 0.03]}
+      limits: {lower: -10, upper: 100, velocity: 200 deg/s, effort: 0.8 Nm}
+      inertia: {mass: 30 g, box: [0.02, 0.04, 0.02]}
+  frames:
+    tool: {parent: wrist_roll, xyz: [0, 0, 0.06]}   # between the gripper's fingers
 poses:
   home: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}
   ready: {waist: 0 deg, shoulder: -20 deg, elbow: 60 deg, wrist_pitch: -30 deg, wrist_roll: 0 deg}

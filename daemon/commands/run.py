@@ -23,7 +23,7 @@ from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.daemon.runner import StopFlag, handle_signals, run
 from motiond.daemon.startup import StartupError
 
-__all__ = ["add_run_arguments", "check_config", "register", "run_daemon"]
+__all__ = ["PacedClock", "add_run_arguments", "check_config", "register", "run_daemon"]
 
 
 def _load(name: str) -> RigConfig:
@@ -53,7 +53,7 @@ def _sleep_until(t: float) -> None:
         time.sleep(dt)
 
 
-class _PacedClock:
+class PacedClock:
     """The simulator's clock for ``--sim``: virtual time (the wire model advances it while the
     SDKs wait for replies), paced to the wall clock between ticks."""
 
@@ -83,7 +83,7 @@ def run_daemon(args: argparse.Namespace) -> int:
         rig = rig.with_sim()
     from motiond import drivers
 
-    paced = _PacedClock()
+    paced = PacedClock()
     sim = all(b.backend == "sim" for b in rig.buses.values())
 
     def make_bus(name: str) -> ServoBus:

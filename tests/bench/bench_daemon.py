@@ -6,9 +6,11 @@ bus; compute time (events → behaviour → motions → feedforward → safety) 
 CPU time (``time.perf_counter``) on this machine.  A client reads and JSON-encodes a snapshot
 at 50 Hz (virtual) throughout, like a telemetry stream.  The rig plays a goto back and forth.
 
-Run: ``python tests/bench/bench_daemon.py [seconds]`` (default 10 s of virtual time per rig);
-prints JSON.  Targets (issue 7): p99 jitter ≤ 5 % of the period, no misses, compute ≤ 10 % of
-the period (≤ 20 % for the hand).
+Run: ``python tests/bench/bench_daemon.py [seconds] [--realtime]`` (default 10 s per rig);
+prints JSON.  With ``--realtime`` the loop sleeps on the wall clock (the simulator's wire model
+still runs in virtual time, advanced to the wall clock between ticks, as ``motiond --sim``
+does), so the release jitter is the real one of this machine.  Targets (issue 7): p99
+jitter ≤ 5 % of the period, no misses, compute ≤ 10 % of the period (≤ 20 % for the hand).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 
 from motiond import drivers
 from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.commands.run import PacedClock
 from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
 from motiond.daemon.hardware import BusReading, ServoBus
 from motiond.daemon.rig_loader import load_rig_file
@@ -56,9 +59,10 @@ class _TimedBus:
         self._out[-1] += self._clock.now() - t
 
 
-def bench(name: str, seconds: float) -> dict[str, Any]:
+def bench(name: str, seconds: float, realtime: bool = False) -> dict[str, Any]:
     rig = load_rig_file(bundled_configs()[name]).with_sim()
-    clock = VirtualClock()
+    paced = PacedClock()
+    clock = paced.clock
     bus_time: list[float] = []
 
     def make(bus: str) -> ServoBus:
@@ -69,7 +73,8 @@ def bench(name: str, seconds: float) -> dict[str, Any]:
     loop, _ = bring_up(rig, make, clock.now)
     loop.attach_behaviour(load_behaviour(rig))  # the network steps every tick
     loop.stage_clock = time.perf_counter
-    sched = TickScheduler(rig.loop.period, clock.now, clock.advance_to)
+    sleep_until = paced.sleep_until if realtime else clock.advance_to
+    sched = TickScheduler(rig.loop.period, clock.now, sleep_until)
     joints = [j for j in loop.joints if j.name != "gripper"]
     targets = [
         {j.name: 0.5 * j.soft_upper for j in joints},
@@ -99,6 +104,7 @@ def bench(name: str, seconds: float) -> dict[str, Any]:
     comp_p99 = float(np.percentile(compute, 99))
     return {
         "rig": name,
+        "clock": "real time (paced)" if realtime else "stepped",
         "servos": len(loop.joints),
         "rate_hz": rig.loop.rate,
         "virtual_seconds": seconds,
@@ -124,12 +130,18 @@ def bench(name: str, seconds: float) -> dict[str, Any]:
 
 
 def main() -> None:
-    seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
-    results = [bench(name, seconds) for name in ("luxo", "arm", "hand")]
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    realtime = "--realtime" in sys.argv
+    seconds = float(args[0]) if args else 10.0
+    results = [bench(name, seconds, realtime) for name in ("luxo", "arm", "hand")]
     print(
         json.dumps(
             {
-                "clock": "stepped (virtual) time; compute in real CPU time (perf_counter)",
+                "clock": (
+                    "real time: the wire model in virtual time paced to the wall clock"
+                    if realtime
+                    else "stepped (virtual) time; compute in real CPU time (perf_counter)"
+                ),
                 "load_average_1min": round(os.getloadavg()[0], 2),
                 "cpus": os.cpu_count(),
                 "rigs": results,

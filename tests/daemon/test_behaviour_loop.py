@@ -118,27 +118,38 @@ def test_a_network_that_plays_an_unknown_motion_is_a_config_error() -> None:
         load_behaviour(load_rig(text, "luxo.yaml"))
 
 
-def test_a_cartesian_pose_is_reached_through_ik() -> None:
+@pytest.mark.parametrize(
+    ("rig", "frame", "q_goal"),
+    [
+        ("luxo", "shade", {"base_yaw": 0.3, "shoulder": 0.4, "elbow": 0.6, "head": -0.2}),
+        ("arm", "tool", {"waist": -0.4, "shoulder": -0.3, "elbow": 0.9, "wrist_pitch": -0.5}),
+    ],
+)
+def test_a_cartesian_pose_is_reached_through_ik(
+    rig: str, frame: str, q_goal: dict[str, float]
+) -> None:
     from motiond.controllers.local import forward_kinematics, frame_pose
     from motiond.daemon.service import Pose
 
-    run, pending = _running("luxo")
+    run, pending = _running(rig)
     model = run.loop.behaviour.model
     assert model is not None
-    # the target: where the shade is at a pose inside the soft limits (an FK oracle)
-    q_goal = {"base_yaw": 0.3, "shoulder": 0.4, "elbow": 0.6, "head": -0.2}
-    target = frame_pose(model, forward_kinematics(model, model.q_from(q_goal)), "shade")[:3, 3]
-    out = _send(
-        run,
-        pending,
-        Pose("shade", (float(target[0]), float(target[1]), float(target[2])), duration=1.0),
-    )
+    # the target: where the frame is at a pose inside the soft limits (an FK oracle)
+    target = frame_pose(model, forward_kinematics(model, model.q_from(q_goal)), frame)[:3, 3]
+    point = (float(target[0]), float(target[1]), float(target[2]))
+    out = _send(run, pending, Pose(frame, point, duration=1.0))
     assert out.accepted, out.reason
-    run.run_for(1.5)
-    q_now = {n: run.joint_position(n) for n in q_goal}
-    reached = frame_pose(model, forward_kinematics(model, model.q_from(q_now)), "shade")[:3, 3]
-    np.testing.assert_allclose(reached, target, atol=1e-3)
-    unreachable = _send(run, pending, Pose("shade", (2.0, 0.0, 0.0)))
+    run.run_for(float(out.data["duration"]) + 0.5)
+    # The position command (on the arm's position-only servos the servo goal adds the
+    # gravity offset τ/K, which the ideal servos, having no gravity, follow literally).
+    q_cmd = {n: float(run.loop.command[i]) for i, n in enumerate(run.loop.names)}
+    reached = frame_pose(model, forward_kinematics(model, model.q_from(q_cmd)), frame)[:3, 3]
+    np.testing.assert_allclose(reached, target, atol=1e-4)
+    if rig == "luxo":  # current-capable servos: the feedforward is a current, not an offset
+        q_now = {n: run.joint_position(n) for n in run.loop.names}
+        at = frame_pose(model, forward_kinematics(model, model.q_from(q_now)), frame)[:3, 3]
+        np.testing.assert_allclose(at, target, atol=1e-3)
+    unreachable = _send(run, pending, Pose(frame, (2.0, 0.0, 0.0)))
     assert not unreachable.accepted
     assert "no IK solution" in unreachable.reason
 
