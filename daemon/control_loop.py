@@ -887,6 +887,25 @@ class ControlLoop:
                 data["bus"] = s.bus
         self._event(t, "fault", data)
 
+    def _active_faults(self) -> list[dict[str, Any]]:
+        """The faults in force now: every joint not ok (or off on request), and an e-stop."""
+        out: list[dict[str, Any]] = []
+        for i, name in enumerate(self.names):
+            status = JointStatus(self.status[i])
+            if status in (JointStatus.OK, JointStatus.OFF):
+                continue
+            servo = self.joints[i].servo
+            assert servo is not None
+            s = self.rig.servos[servo]
+            entry: dict[str, Any] = {"joint": name, "status": status.name.lower()}
+            entry.update(servo_id=s.id, bus=s.bus)
+            if self.hardware_error[i]:
+                entry["hardware_error"] = int(self.hardware_error[i])
+            out.append(entry)
+        if self.state is LoopState.ESTOP:
+            out.append({"fault": "estop"})
+        return out
+
     def snapshot(self) -> dict[str, Any]:
         """The state as JSON-ready data (allocates: called at the telemetry rate)."""
         joints = {}
@@ -922,7 +941,8 @@ class ControlLoop:
                 for a in self._active
             ],
             "timing": self._timing_dict,
-            "behaviour": (
+            "faults": self._active_faults(),
+            "esm": (
                 {
                     "tick": self._esm_result.snapshot.tick,
                     "states": dict(self._esm_result.snapshot.states),

@@ -50,7 +50,7 @@ def _send(
 
 
 def _states(loop: ControlLoop) -> dict[str, str]:
-    snap = loop.snapshot()["behaviour"]
+    snap = loop.snapshot()["esm"]
     assert snap is not None
     return dict(snap["states"])
 
@@ -83,7 +83,7 @@ def test_a_fault_during_a_clip_is_fed_into_the_network() -> None:
     run.buses["main"].silent.add(run.rig.servos["head"].id)
     run.run_for(0.2)
     assert _states(run.loop) == {"lamp": "Idle"}
-    snap = run.loop.snapshot()["behaviour"]
+    snap = run.loop.snapshot()["esm"]
     assert snap is not None
     assert snap["variables"]["lamp.busy"] is False
 

@@ -1,0 +1,77 @@
+"""The daemon's loop behind the real API server, driven over its Unix socket (end to end)."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from motiond.daemon.api import ApiServer, ApiSettings
+from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.hardware import ServoBus
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.runner import StopFlag, run
+from motiond.sim_backend.clock import VirtualClock
+from tests.daemon.rig_support import ideal_buses, load
+
+
+def test_luxo_through_the_http_api() -> None:
+    rig = load("luxo")
+    clock = VirtualClock()
+    buses = ideal_buses(rig, clock)
+    stop = StopFlag()
+    tmp = Path(tempfile.mkdtemp(prefix="md", dir="/tmp"))
+    servers: list[ApiServer] = []
+    replies: dict[str, Any] = {}
+    errors: list[BaseException] = []
+
+    def client(socket: Path) -> None:
+        try:
+            transport = httpx.HTTPTransport(uds=str(socket))
+            with httpx.Client(transport=transport, base_url="http://motiond", timeout=10) as c:
+                replies["info"] = c.get("/v1/info").json()
+                replies["hop"] = c.post("/v1/event", json={"label": "hop"})
+                replies["again"] = c.post("/v1/event", json={"label": "rest"})
+                replies["nan"] = c.post("/v1/goto", json={"positions": {"elbow": "NaN"}})
+                replies["far"] = c.post("/v1/goto", json={"positions": {"elbow": 9.0}})
+                replies["status"] = c.get("/v1/status").json()
+        except BaseException as exc:
+            errors.append(exc)
+        finally:
+            stop.request("test done")
+
+    def ready(service: LoopService, loop: ControlLoop) -> None:
+        server = ApiServer(service, ApiSettings(socket=tmp / "luxo.sock", command_timeout=10.0))
+        server.start()
+        servers.append(server)
+        threading.Thread(target=client, args=(tmp / "luxo.sock",), daemon=True).start()
+
+    def make(name: str) -> ServoBus:
+        return buses[name]
+
+    try:
+        result = run(
+            rig, make, clock.now, clock.advance_to, stop, on_ready=ready, announce=lambda t: None
+        )
+    finally:
+        for s in servers:
+            s.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+    assert not errors, errors
+    assert result.code == 0
+    info = replies["info"]
+    assert info["name"] == "luxo" and set(info["events"]) == {"nod", "hop", "look", "rest", "stop"}
+    assert "shade" in info["frames"] and "hop" in info["clips"]
+    assert replies["hop"].status_code == 200, replies["hop"].text
+    assert replies["again"].status_code == 409  # not taken while hopping
+    assert "not accepted now" in replies["again"].text
+    assert replies["nan"].status_code == 422
+    assert replies["far"].status_code == 422 and "outside the joint's limits" in replies["far"].text
+    # the loop runs on in virtual time while the client talks: hopping, or already done
+    assert replies["status"]["esm"]["states"]["lamp"] in ("Hopping", "Idle")
+    assert replies["status"]["rig"] == "luxo"
+    assert not buses["main"].torque_on.any()  # and the exit path ran
