@@ -64,13 +64,16 @@ def test_luxo_through_the_http_api() -> None:
     assert not errors, errors
     assert result.code == 0
     info = replies["info"]
-    assert info["name"] == "luxo" and set(info["events"]) == {"nod", "hop", "look", "rest", "stop"}
-    assert "shade" in info["frames"] and "hop" in info["clips"]
+    assert info["name"] == "luxo"
+    assert set(info["events"]) == {"nod", "hop", "look", "rest", "stop"}
+    assert "shade" in info["frames"]
+    assert "hop" in info["clips"]
     assert replies["hop"].status_code == 200, replies["hop"].text
     assert replies["again"].status_code == 409  # not taken while hopping
     assert "not accepted now" in replies["again"].text
     assert replies["nan"].status_code == 422
-    assert replies["far"].status_code == 422 and "outside the joint's limits" in replies["far"].text
+    assert replies["far"].status_code == 422
+    assert "outside the joint's limits" in replies["far"].text
     # the loop runs on in virtual time while the client talks: hopping, or already done
     assert replies["status"]["esm"]["states"]["lamp"] in ("Hopping", "Idle")
     assert replies["status"]["rig"] == "luxo"
