@@ -78,3 +78,69 @@ def test_luxo_through_the_http_api() -> None:
     assert replies["status"]["esm"]["states"]["lamp"] in ("Hopping", "Idle")
     assert replies["status"]["rig"] == "luxo"
     assert not buses["main"].torque_on.any()  # and the exit path ran
+
+
+def test_motionctl_drives_the_daemon() -> None:
+    import contextlib
+    import io
+    import json
+
+    from motiond.daemon import motionctl
+
+    rig = load("luxo")
+    clock = VirtualClock()
+    buses = ideal_buses(rig, clock)
+    stop = StopFlag()
+    tmp = Path(tempfile.mkdtemp(prefix="md", dir="/tmp"))
+    sock = str(tmp / "luxo.sock")
+    servers: list[ApiServer] = []
+    runs: list[tuple[int, str]] = []
+    errors: list[BaseException] = []
+
+    def ctl(*args: str) -> None:
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+            code = motionctl.main(["--socket", sock, "--timeout", "10", *args])
+        runs.append((code, out.getvalue()))
+
+    def client() -> None:
+        try:
+            ctl("goto", "shoulder=0.3", "--duration", "0.5")
+            ctl("goto", "shoulder=5")  # outside the limits: refused, nothing moves
+            ctl("event", "nod")
+            ctl("--json", "status")
+        except BaseException as exc:
+            errors.append(exc)
+        finally:
+            stop.request("test done")
+
+    def ready(service: LoopService, loop: ControlLoop) -> None:
+        server = ApiServer(service, ApiSettings(socket=Path(sock), command_timeout=10.0))
+        server.start()
+        servers.append(server)
+        threading.Thread(target=client, daemon=True).start()
+
+    try:
+        result = run(
+            rig,
+            lambda name: buses[name],
+            clock.now,
+            clock.advance_to,
+            stop,
+            on_ready=ready,
+            announce=lambda t: None,
+        )
+    finally:
+        for s in servers:
+            s.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+    assert not errors, errors
+    assert result.code == 0
+    (goto, _), (refused, why), (nod, _), (status, text) = runs
+    assert goto == 0
+    assert nod == 0
+    assert refused != 0
+    assert "shoulder" in why
+    snap = json.loads(text)
+    assert status == 0
+    assert snap["rig"] == "luxo"
