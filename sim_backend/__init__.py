@@ -12,12 +12,13 @@ Public surface (see docs/simulator.md)::
     port = bus.port                             # pyserial-compatible: write/read/in_waiting/...
 """
 
+from typing import TYPE_CHECKING
+
 from .bus import SimSerial, SimulatedBus
 from .clock import Clock, RealTimeClock, VirtualClock
 from .faults import Fault, FaultInjector, FaultKind, PortUnplugged
 from .firmware import HardwareError
 from .models import SUPPORTED_MODELS, UnknownModel, model_info
-from .rig import RigJoint, SimulatedRig
 from .servo import ServoSpec, SimServo
 
 __all__ = [
@@ -39,3 +40,15 @@ __all__ = [
     "VirtualClock",
     "model_info",
 ]
+
+if TYPE_CHECKING:
+    from .rig import RigJoint, SimulatedRig
+
+
+def __getattr__(name: str) -> object:
+    # The rig needs motiond.controllers.local (numpy dynamics); the bus alone does not.
+    if name in ("RigJoint", "SimulatedRig"):
+        from . import rig
+
+        return getattr(rig, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

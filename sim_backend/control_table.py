@@ -8,6 +8,7 @@ item, a value out of range) before anything is applied, so a refused packet chan
 
 from __future__ import annotations
 
+import bisect
 import enum
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -124,6 +125,8 @@ class ControlTableSpec:
     big_endian: bool = False
     eeprom_end: int = 64
     _by_address: dict[int, ItemSpec] = field(default_factory=dict, compare=False, repr=False)
+    _sorted: list[ItemSpec] = field(default_factory=list, compare=False, repr=False)
+    _starts: list[int] = field(default_factory=list, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for item in self.items.values():
@@ -134,6 +137,8 @@ class ControlTableSpec:
                     f"{self.model}: item {item.name!r} at {item.address}+{item.size} lies past "
                     f"the table's end {self.size}"
                 )
+        self._sorted.extend(i for _, i in sorted(self._by_address.items()))
+        self._starts.extend(i.address for i in self._sorted)
 
     def item(self, name: str) -> ItemSpec:
         """The item called ``name``; ``KeyError`` lists the valid names."""
@@ -151,7 +156,13 @@ class ControlTableSpec:
 
     def items_in(self, start: int, end: int) -> list[ItemSpec]:
         """The items that overlap bytes ``start..end-1``, in address order."""
-        return [i for a, i in sorted(self._by_address.items()) if i.address < end and i.end > start]
+        k = bisect.bisect_left(self._starts, start - 4)  # items are at most 4 bytes long
+        out = []
+        while k < len(self._sorted) and self._sorted[k].address < end:
+            if self._sorted[k].end > start:
+                out.append(self._sorted[k])
+            k += 1
+        return out
 
 
 class ControlTable:

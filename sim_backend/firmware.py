@@ -181,15 +181,30 @@ class Firmware:
     def step(self, dt: float) -> None:
         """One control cycle of ``dt`` [s]: control law, motor, shaft, heat, protections."""
         s = self.servo
+        torque_on = s.torque_on
+        if (
+            not torque_on
+            and self.velocity == 0.0
+            and self.external_torque == 0.0
+            and not self.coupled
+            and self.temperature == s.motor.ambient
+        ):
+            # At rest with torque off, nothing moves and nothing heats: only the protections
+            # (supply, limits) can change anything.
+            self.duty = 0.0
+            self.current = 0.0
+            self._protect(dt)
+            return
         if not s.powered:
             self.duty = 0.0
             self.current = 0.0
         else:
             self._watchdog()
-            self.duty = self._control(dt) if s.torque_on else 0.0
+            self.duty = self._control(dt) if torque_on else 0.0
+            torque_on = s.torque_on  # the watchdog or the control law may have cut it
         m = s.motor
         voltage = self.duty * self.supply
-        current = m.current(voltage, self.velocity) if s.torque_on and s.powered else 0.0
+        current = m.current(voltage, self.velocity) if torque_on and s.powered else 0.0
         limit = self._current_limit()
         if limit is not None and abs(current) > limit:
             current = math.copysign(limit, current)
