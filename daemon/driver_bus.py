@@ -17,13 +17,15 @@ import numpy as np
 import numpy.typing as npt
 
 from motiond import drivers
+from motiond.controllers.local import KinematicModel
 from motiond.daemon.hardware import BusLost, BusReading, ServoIdentity
 from motiond.daemon.rig_config import RigConfig
 from motiond.sim_backend.bus import SimulatedBus
 from motiond.sim_backend.clock import Clock
+from motiond.sim_backend.rig import RigJoint, SimulatedRig
 from motiond.sim_backend.servo import ServoSpec
 
-__all__ = ["DriverBus", "driver_bus_config", "simulated_port"]
+__all__ = ["DriverBus", "driver_bus_config", "simulated_lines", "simulated_port"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -66,6 +68,28 @@ def simulated_port(
         name = s.model.lower().replace("-", "_")
         specs.append(ServoSpec(s.id, name, position=(initial or {}).get(s.id, 0.0)))
     return SimulatedBus(specs, baudrate=rig.buses[bus].baud, clock=clock)
+
+
+def simulated_lines(
+    rig: RigConfig, clock: Clock, model: KinematicModel | None = None
+) -> dict[str, SimulatedBus]:
+    """Every bus of ``rig`` as a simulated line; with ``model`` (the rig's ``kinematics:``)
+    the servos drive a :class:`SimulatedRig` under gravity, starting at the joints' homes."""
+    lines = {name: simulated_port(rig, name, clock) for name in rig.buses}
+    if model is not None:
+        order = list(lines)
+        couplings = []
+        for j in rig.actuated():
+            assert j.servo is not None
+            s = rig.servos[j.servo]
+            couplings.append(
+                RigJoint(j.name, s.id, order.index(s.bus), j.direction, j.offset, j.gear_ratio)
+            )
+        q0 = np.zeros(model.n)
+        for name, joint in rig.joints.items():
+            q0[model.dof_index(name)] = joint.home
+        SimulatedRig(model, [lines[n] for n in order], couplings, q0=q0)
+    return lines
 
 
 class DriverBus:

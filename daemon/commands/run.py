@@ -12,9 +12,14 @@ from pathlib import Path
 
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
-from motiond.daemon.behaviour import validate_sections
+from motiond.daemon.behaviour import load_behaviour, validate_sections
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
+from motiond.daemon.driver_bus import (
+    DriverBus,
+    driver_bus_config,
+    simulated_lines,
+    simulated_port,
+)
 from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.rig_config import RigConfig
@@ -85,11 +90,14 @@ def run_daemon(args: argparse.Namespace) -> int:
 
     paced = PacedClock()
     sim = all(b.backend == "sim" for b in rig.buses.values())
+    lines = {}
+    if sim:  # with kinematics: the simulated servos move the rig under gravity
+        lines = simulated_lines(rig, paced.clock, load_behaviour(rig).model)
 
     def make_bus(name: str) -> ServoBus:
         cfg = driver_bus_config(rig, name)
         if rig.buses[name].backend == "sim":
-            line = simulated_port(rig, name, paced.clock)
+            line = lines.get(name) or simulated_port(rig, name, paced.clock)
             bus = drivers.ServoBus(cfg, serial=line.port, clock=paced.clock.now)
         else:
             bus = drivers.ServoBus(cfg)

@@ -5,8 +5,14 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from motiond import drivers
+from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_port
+from motiond.daemon.driver_bus import (
+    DriverBus,
+    driver_bus_config,
+    simulated_lines,
+    simulated_port,
+)
 from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.rig_config import RigConfig
@@ -20,16 +26,22 @@ from motiond.sim_backend.clock import VirtualClock
 class SimRig:
     """The daemon's runner on simulated buses; ``lines`` gives each bus's simulated line."""
 
-    def __init__(self, rig: RigConfig, initial: dict[int, float] | None = None) -> None:
+    def __init__(
+        self, rig: RigConfig, initial: dict[int, float] | None = None, *, physics: bool = False
+    ) -> None:
         self.rig = rig.with_sim()
         self.clock = VirtualClock()
         self.lines: dict[str, SimulatedBus] = {}
+        if physics:  # the servos drive the rig's kinematic tree under gravity
+            model = load_behaviour(self.rig).model
+            assert model is not None
+            self.lines = simulated_lines(self.rig, self.clock, model)
         self.initial = initial or {}
         self.service: LoopService | None = None
         self.loop: ControlLoop | None = None
 
     def make_bus(self, name: str) -> ServoBus:
-        line = simulated_port(self.rig, name, self.clock, self.initial)
+        line = self.lines.get(name) or simulated_port(self.rig, name, self.clock, self.initial)
         self.lines[name] = line
         cfg = driver_bus_config(self.rig, name)
         return DriverBus(drivers.ServoBus(cfg, serial=line.port, clock=self.clock.now))

@@ -139,3 +139,31 @@ def test_an_unplugged_port_is_retried_and_the_rig_rearmed() -> None:
     assert status[0] == [JointStatus.LOST] * 4
     assert status[1] == [JointStatus.OK] * 4
     assert result.code == 0
+
+
+def test_luxo_under_gravity_arms_at_its_present_pose_and_falls_when_torque_goes_off() -> None:
+    sim = SimRig(load("luxo"), physics=True)
+    stop = StopFlag()
+    at_torque_on: list[tuple[int, int]] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        if loop.tick_count == 1:
+            for sid in (1, 2, 3, 4):
+                table = sim.lines["main"].servo(sid).table
+                at_torque_on.append((table.get("Goal Position"), table.get("Present Position")))
+        if loop.tick_count == 100:
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0
+    # the goal written before torque-on is the present pose (within the lamp's motion in the
+    # few ms between that write and the read here: a handful of encoder ticks, not a leap)
+    for goal, present in at_torque_on:
+        assert abs(goal - present) < 40, (goal, present)  # 40 ticks = 3.5°
+    # after the exit path the servos are limp: the simulated lamp falls under gravity
+    line = sim.lines["main"]
+    before = sim.shaft("shoulder")
+    sim.clock.advance(1.0)
+    line.run_until(sim.clock.now())
+    assert not line.servo(2).torque_on
+    assert abs(sim.shaft("shoulder") - before) > 0.05
