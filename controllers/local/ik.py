@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import cached_property
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from motiond.controllers.local.frames import Array
+from motiond.controllers.local.ik_scalar import rotation_vector, scalar_tasks
 from motiond.controllers.local.ik_tasks import (
     FrameTask,
     IKOptions,
@@ -36,42 +38,12 @@ from motiond.controllers.local.ik_tasks import (
     thesis_residual,
 )
 from motiond.controllers.local.kinematics import (
-    Kinematics,
     forward_kinematics,
-    frame_jacobian,
     frames_jacobian,
 )
 from motiond.controllers.local.model import KinematicModel
 
 __all__ = ["solve_ik"]
-
-
-def _rotation_vectors(R: Array) -> Array:
-    """log of a stack of rotations ``(k, 3, 3)`` → rotation vectors ``(k, 3)`` [rad].
-
-    Plain-float arithmetic per rotation: k is small (one per task) and this runs every
-    iteration, where numpy's per-call overhead would dominate.
-    """
-    out = np.empty((len(R), 3))
-    for i, M in enumerate(R.tolist()):
-        vx = 0.5 * (M[2][1] - M[1][2])
-        vy = 0.5 * (M[0][2] - M[2][0])
-        vz = 0.5 * (M[1][0] - M[0][1])
-        c = max(-1.0, min(1.0, 0.5 * (M[0][0] + M[1][1] + M[2][2] - 1.0)))
-        theta = math.acos(c)
-        if theta < 1e-6:
-            out[i] = (vx, vy, vz)
-        elif theta < math.pi - 1e-4:
-            f = theta / math.sin(theta)
-            out[i] = (vx * f, vy * f, vz * f)
-        else:  # near a half turn: the axis from the symmetric part
-            B = 0.5 * (np.asarray(M) + np.eye(3))
-            j = int(np.argmax(np.diag(B)))
-            axis = B[:, j] / math.sqrt(max(float(B[j, j]), 1e-300))
-            if axis[0] * vx + axis[1] * vy + axis[2] * vz < 0.0:
-                axis = -axis
-            out[i] = axis * theta
-    return out
 
 
 class _Problem:
@@ -87,77 +59,25 @@ class _Problem:
         for name in locked:
             self.active[model.dof_index(name)] = 0.0
         self.frames = [model.frame_index(t.frame) for t in tasks]
-        self.frame_array = np.array(self.frames, dtype=np.intp)
-        self.single: tuple[int, Array] | None = None
-        if len(self.frames) == 1:
-            k = self.frames[0]
-            self.single = (int(model.frame_body[k]), model.frame_offset[k])
         self.targets = np.array([t.target for t in tasks])
-        self.wp = np.array([t.position_weight for t in tasks])
-        self.wo = np.array([t.orientation_weight for t in tasks])
-        # task-major rows: [position (3); orientation (3)] per task, as frames_jacobian's J
-        self.weights = np.concatenate(
-            [
-                np.concatenate([np.full(3, wp), np.full(3, wo)])
-                for wp, wo in zip(self.wp, self.wo, strict=True)
-            ]
-        )
-        self.rows = np.flatnonzero(self.weights > 0)
-        self.all_rows = len(self.rows) == len(self.weights)
-        self.w = self.weights[self.rows]
-        self.J_scale = self.w[:, None] * self.active[None, :]
-        self.has_position = [bool(w > 0) for w in self.wp]
-        self.has_orientation = [bool(w > 0) for w in self.wo]
+        self.wp = [t.position_weight for t in tasks]
+        self.wo = [t.orientation_weight for t in tasks]
+        # the LM iteration's plain-float form (structure cached per model, targets per solve)
+        self.scalar = scalar_tasks(model, self.frames, self.wp, self.wo, self.active)
+        self.scalar_targets = self.scalar.targets(self.targets)
 
-    def error(self, q: Array) -> tuple[Array, Array, Array, Kinematics]:
-        """(weighted error e, position errors [m], orientation errors [rad], kinematics)."""
-        model = self.model
-        kin = forward_kinematics(model, q)
-        if self.single is not None:  # one task: basic indexing and scalar maths only
-            return self._error_one(kin, *self.single)
-        ks = self.frame_array
-        T = kin.body[model.frame_body[ks]] @ model.frame_offset[ks]
-        dp = self.targets[:, :3, 3] - T[:, :3, 3]
-        dR = self.targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)
-        dw = _rotation_vectors(dR)
-        e_full = np.concatenate((dp, dw), axis=1).reshape(-1)
-        if not self.all_rows:
-            e_full = e_full[self.rows]
-        pe, oe = [], []
-        for i, (p, w) in enumerate(zip(dp.tolist(), dw.tolist(), strict=True)):
-            pe.append(math.sqrt(p[0] ** 2 + p[1] ** 2 + p[2] ** 2) if self.has_position[i] else 0.0)
-            oe.append(
-                math.sqrt(w[0] ** 2 + w[1] ** 2 + w[2] ** 2) if self.has_orientation[i] else 0.0
-            )
-        return e_full * self.w, np.array(pe), np.array(oe), kin
-
-    def _error_one(
-        self, kin: Kinematics, body: int, offset: Array
-    ) -> tuple[Array, Array, Array, Kinematics]:
-        T = kin.body[body] @ offset
-        target = self.targets[0]
-        dp = (target[:3, 3] - T[:3, 3]).tolist()
-        dw = _rotation_vectors((target[:3, :3] @ T[:3, :3].T)[None])[0].tolist()
-        e = np.array([*dp, *dw])
-        if not self.all_rows:
-            e = e[self.rows]
-        pe = math.sqrt(dp[0] ** 2 + dp[1] ** 2 + dp[2] ** 2) if self.has_position[0] else 0.0
-        oe = math.sqrt(dw[0] ** 2 + dw[1] ** 2 + dw[2] ** 2) if self.has_orientation[0] else 0.0
-        return e * self.w, np.array([pe]), np.array([oe]), kin
-
-    def jacobian(self, kin: Kinematics) -> Array:
-        """The weighted task Jacobian (rows as :meth:`error`'s e) at ``kin``."""
-        if len(self.frames) == 1:  # the common case; the one-frame form is cheaper
-            J_full = frame_jacobian(self.model, kin, self.frames[0])
-        else:
-            J_full = frames_jacobian(self.model, kin, self.frames)[1].reshape(-1, self.model.n)
-        if not self.all_rows:
-            J_full = J_full[self.rows]
-        out: Array = J_full * self.J_scale
-        return out
+    @cached_property
+    def _thesis_weights(self) -> tuple[NDArray[np.intp], Array, Array]:
+        """(selected rows, their weights, the Jacobian's scale): task-major rows
+        ``[position (3); orientation (3)]`` per task, weight-0 rows left out."""
+        weights = np.repeat(np.column_stack([self.wp, self.wo]).reshape(-1), 3)
+        rows = np.flatnonzero(weights > 0)
+        w = weights[rows]
+        return rows, w, w[:, None] * self.active[None, :]
 
     def thesis(self, q: Array) -> tuple[Array, Array, Array, Array]:
         """Residual (4.7) per task in tip axes, its Jacobian ``−J_tip``, and true errors."""
+        rows, w, J_scale = self._thesis_weights
         kin = forward_kinematics(self.model, q)
         T, J = frames_jacobian(self.model, kin, self.frames)
         rs, Js = [], []
@@ -167,15 +87,14 @@ class _Problem:
             Jl = np.concatenate([Rt @ J[i, :3, :], Rt @ J[i, 3:, :]])
             rs.append(r)
             Js.append(Jl)
-        r_full = np.concatenate(rs)
-        J_full = np.concatenate(Js)
-        if not self.all_rows:
-            r_full, J_full = r_full[self.rows], J_full[self.rows]
+        r_full = np.concatenate(rs)[rows]
+        J_full = np.concatenate(Js)[rows]
         dp = self.targets[:, :3, 3] - T[:, :3, 3]
         dR = self.targets[:, :3, :3] @ np.swapaxes(T[:, :3, :3], -1, -2)
-        pe = np.linalg.norm(dp, axis=1) * (self.wp > 0)
-        oe = np.linalg.norm(_rotation_vectors(dR), axis=1) * (self.wo > 0)
-        return r_full * self.w, J_full * self.J_scale, pe, oe
+        pe = np.linalg.norm(dp, axis=1) * (np.array(self.wp) > 0)
+        dw = np.array([rotation_vector(D.reshape(-1).tolist()) for D in dR])
+        oe = np.linalg.norm(dw, axis=1) * (np.array(self.wo) > 0)
+        return r_full * w, J_full * J_scale, pe, oe
 
 
 def _clamp(model: KinematicModel, q: Array, options: IKOptions) -> Array:
@@ -227,32 +146,57 @@ def _lm_step(
 def _attempt_lm(
     problem: _Problem, q: Array, options: IKOptions
 ) -> tuple[Array, IKStatus, int, Array, Array]:
-    model = problem.model
-    e, pe, oe, kin = problem.error(q)
-    J = problem.jacobian(kin)
-    cost = float(e @ e)
+    """One LM attempt from ``q``, in plain floats (:mod:`~motiond.controllers.local.ik_scalar`).
+
+    μ is divided by 10 after an accepted step and multiplied by 10 after a rejected one (up to
+    10 tries per iteration); the Jacobian is re-evaluated only at accepted points.
+    """
+    st, targets = problem.scalar, problem.scalar_targets
+    lower, upper = st.lower, st.upper
+    clamp = options.respect_limits
+    tol_p, tol_o = options.position_tolerance, options.orientation_tolerance
+    max_step = options.max_step
+    qv: list[float] = q.tolist()
+    e, pe, oe, pose = st.evaluate(qv, targets)
+    cols = st.jacobian(pose)
+    cost = sum(v * v for v in e)
     mu = options.damping
+
+    def result(status: IKStatus, it: int) -> tuple[Array, IKStatus, int, Array, Array]:
+        return np.array(qv), status, it, np.array(pe), np.array(oe)
+
+    def done() -> bool:
+        return max(pe) <= tol_p and max(oe) <= tol_o
+
     for it in range(1, options.max_iterations + 1):
-        if _done(pe, oe, options):
-            return q, IKStatus.CONVERGED, it - 1, pe, oe
+        if done():
+            return result(IKStatus.CONVERGED, it - 1)
         accepted = False
         for _ in range(10):
-            step = _lm_step(model, J, e, q, mu, options)
-            q_new = _clamp(model, q + step, options)
-            e_new, pe_new, oe_new, kin = problem.error(q_new)
-            cost_new = float(e_new @ e_new)
+            step = st.lm_step(cols, e, qv, mu, clamp, max_step)
+            if step is None:  # not numerically positive definite: numpy's LU decides
+                J = np.array(cols).T.reshape(st.m, st.n)
+                step = _lm_step(problem.model, J, np.array(e), np.array(qv), mu, options).tolist()
+            if clamp:
+                q_new = [
+                    min(max(a + b, lo), hi)
+                    for a, b, lo, hi in zip(qv, step, lower, upper, strict=True)
+                ]
+            else:
+                q_new = [a + b for a, b in zip(qv, step, strict=True)]
+            e_new, pe_new, oe_new, pose = st.evaluate(q_new, targets)
+            cost_new = sum(v * v for v in e_new)
             if cost_new < cost:
-                q, e, pe, oe, cost = q_new, e_new, pe_new, oe_new, cost_new
-                J = problem.jacobian(kin)  # only for accepted steps
+                qv, e, pe, oe, cost = q_new, e_new, pe_new, oe_new, cost_new
+                cols = st.jacobian(pose)  # only for accepted steps
                 mu = max(mu * 0.1, 1e-9)
                 accepted = True
                 break
             mu = max(mu * 10.0, 1e-6)
         if not accepted:
-            status = IKStatus.CONVERGED if _done(pe, oe, options) else IKStatus.STALLED
-            return q, status, it, pe, oe
-    status = IKStatus.CONVERGED if _done(pe, oe, options) else IKStatus.MAX_ITERATIONS
-    return q, status, options.max_iterations, pe, oe
+            return result(IKStatus.CONVERGED if done() else IKStatus.STALLED, it)
+    status = IKStatus.CONVERGED if done() else IKStatus.MAX_ITERATIONS
+    return result(status, options.max_iterations)
 
 
 def _attempt_newton(
