@@ -8,7 +8,9 @@ import logging
 import os
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
@@ -28,7 +30,14 @@ from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.daemon.runner import StopFlag, handle_signals, run
 from motiond.daemon.startup import StartupError
 
-__all__ = ["PacedClock", "add_run_arguments", "check_config", "register", "run_daemon"]
+__all__ = [
+    "PacedClock",
+    "add_run_arguments",
+    "check_config",
+    "live_status",
+    "register",
+    "run_daemon",
+]
 
 
 def _load(name: str) -> RigConfig:
@@ -50,6 +59,21 @@ def check_config(args: argparse.Namespace) -> int:
         f"{rig.loop.rate:g} Hz{extra}"
     )
     return 0
+
+
+def live_status(snap: Mapping[str, Any], socket: str = "") -> str:
+    """The one-line status ``motiond`` shows on a terminal."""
+    timing = snap.get("timing", {})
+    jitter = timing.get("jitter_ms", {}).get("p99", 0.0)
+    faults = len(snap.get("faults", []))
+    esm = snap.get("esm") or {}
+    states = " ".join(f"{m}={s}" for m, s in esm.get("states", {}).items())
+    return (
+        f"{snap.get('rig')}: {snap.get('state')} {states} | "
+        f"{timing.get('achieved_rate_hz', 0.0):.1f} Hz, jitter p99 {jitter:.2f} ms, "
+        f"{timing.get('deadline_misses', 0)} missed | {faults} fault(s)"
+        + (f" | motionctl --socket {socket} event hop" if socket else "")
+    )
 
 
 def _sleep_until(t: float) -> None:
@@ -114,12 +138,24 @@ def run_daemon(args: argparse.Namespace) -> int:
         api.append(server)
         print(f"motiond: API on {socket}" + (f" and {a.host}:{a.port}" if a.host else ""))
 
+    every = max(1, round(rig.loop.rate))
+    live = sys.stdout.isatty()
+
+    def status_line(loop: ControlLoop) -> None:
+        """Once a second on a terminal: one line of state, rate, jitter, misses, faults."""
+        if not live or loop.tick_count % every:
+            return
+        where = str(api[0].socket_path) if api and api[0].socket_path else ""
+        print("\r" + live_status(loop.snapshot(), where) + "\x1b[K", end="", flush=True)
+
     now = paced.clock.now if sim else time.monotonic
     sleep_until = paced.sleep_until if sim else _sleep_until
     stop = StopFlag()
     try:
         with handle_signals(stop):
-            result = run(rig, make_bus, now, sleep_until, stop, on_ready=on_ready)
+            result = run(
+                rig, make_bus, now, sleep_until, stop, on_ready=on_ready, on_tick=status_line
+            )
     except StartupError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
         return 3
@@ -129,6 +165,8 @@ def run_daemon(args: argparse.Namespace) -> int:
     finally:
         for server in api:
             server.stop()
+    if live:
+        print()
     print(f"motiond: stopped ({result.reason}) after {result.ticks} ticks", file=sys.stderr)
     return result.code
 
