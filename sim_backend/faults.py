@@ -242,6 +242,10 @@ class FaultInjector:
             for a in self._active
         )
 
+    def unplugged(self, bus: SimulatedBus, t: float) -> bool:
+        """True while an UNPLUG fault is active at ``t`` [s]."""
+        return any(a.fault.kind is FaultKind.UNPLUG and self._live(a, bus, t) for a in self._active)
+
     def check_port(self, bus: SimulatedBus, t: float) -> None:
         """Raise :class:`PortUnplugged` while an UNPLUG fault is active."""
         for a in self._active:

@@ -16,10 +16,10 @@ import select
 import termios
 import threading
 import tty
+from collections.abc import Callable
 from pathlib import Path
 
 from .bus import SimulatedBus
-from .faults import FaultKind
 
 __all__ = ["PtyServer"]
 
@@ -40,6 +40,7 @@ class PtyServer:
         link: Optional path of a symlink to the slave (e.g. ``/tmp/ttySIM0``), kept pointing
             at the current slave across simulated unplugs.
         lock: The lock serialising access to the bus (default: a new one).
+        on_replug: Called with the new slave path when an unplugged port comes back.
     """
 
     def __init__(
@@ -47,6 +48,7 @@ class PtyServer:
         bus: SimulatedBus,
         link: str | Path | None = None,
         lock: threading.Lock | None = None,
+        on_replug: Callable[[str], None] | None = None,
     ) -> None:
         self.bus = bus
         self.link = Path(link) if link is not None else None
@@ -58,6 +60,7 @@ class PtyServer:
         # Hold it to change the bus (faults) while serving; share one between servers whose
         # buses drive one rig.
         self.lock = lock if lock is not None else threading.Lock()
+        self.on_replug = on_replug
 
     def open(self) -> str:
         """Create the pty; return the slave's path."""
@@ -96,11 +99,7 @@ class PtyServer:
             self.link.unlink()
 
     def _unplugged(self) -> bool:
-        now = self.bus.clock.now()
-        return any(
-            a.fault.kind is FaultKind.UNPLUG and self.bus.faults._live(a, self.bus, now)
-            for a in self.bus.faults._active
-        )
+        return self.bus.faults.unplugged(self.bus, self.bus.clock.now())
 
     def _apply_termios_speed(self) -> None:
         try:
@@ -122,7 +121,9 @@ class PtyServer:
                     wait = POLL
                 else:
                     if self.master < 0:
-                        self.open()  # re-plugged: a new device node, the link follows
+                        path = self.open()  # re-plugged: a new device node, the link follows
+                        if self.on_replug is not None:
+                            self.on_replug(path)
                     self._pump()
                     nxt = bus.next_arrival()
                     now = bus.clock.now()

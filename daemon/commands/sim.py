@@ -18,6 +18,7 @@ import argparse
 import contextlib
 import sys
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -185,6 +186,13 @@ def _status(name: str, bus: SimulatedBus) -> str:
     return "\n".join(lines)
 
 
+def _announce(name: str, what: str) -> Callable[[str], None]:
+    def say(path: str) -> None:
+        print(f"bus {name}: {what} {path}", flush=True)
+
+    return say
+
+
 def _run(args: argparse.Namespace) -> int:
     try:
         path = resolve_config(args.config)
@@ -200,7 +208,7 @@ def _run(args: argparse.Namespace) -> int:
         link = b.link
         if args.link_dir is not None:
             link = str(Path(args.link_dir) / b.name)
-        server = PtyServer(bus, link=link, lock=lock)
+        server = PtyServer(bus, link=link, lock=lock, on_replug=_announce(b.name, "replugged"))
         servers.append((b.name, bus, server))
 
     if config.physics is not None:

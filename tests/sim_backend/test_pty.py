@@ -9,12 +9,14 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import termios
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import dynamixel_sdk as dxl
 import pytest
 import scservo_sdk as scs
+import serial
 
 
 class PatientDxlPort(dxl.PortHandler):  # type: ignore[misc]
@@ -186,4 +188,25 @@ def test_a_rig_config_with_kinematics_gets_physics(sim: Callable[..., Sim]) -> N
         if result == 0 and position > first[0] + 400:
             break
     assert position > first[0] + 400  # falling toward +q (gravity), 35° and more
+    port.closePort()
+
+
+def test_unplug_makes_the_device_vanish_and_come_back(sim: Callable[..., Sim]) -> None:
+    s = sim(XL)
+    port = PatientDxlPort(str(s.link))
+    assert port.openPort()
+    ph = dxl.PacketHandler(2.0)
+    assert ph.ping(port, 1)[1] == dxl.COMM_SUCCESS
+    assert s.command("unplug for=0.5") == "fault: unplug for=0.5"
+    assert s.proc.stdout is not None
+    replug = s.proc.stdout.readline()  # the server says when the new device node is there
+    assert replug.startswith("bus main: replugged /dev/pts/"), replug
+    # The old descriptor is dead, as when a USB adapter is pulled: pyserial's tcflush fails.
+    with pytest.raises((serial.SerialException, termios.error)):
+        ph.ping(port, 1)
+    port.is_using = False
+    port.ser.close()
+    port = PatientDxlPort(str(s.link))  # the link follows the new node
+    assert port.openPort()
+    assert ph.ping(port, 1)[1] == dxl.COMM_SUCCESS
     port.closePort()
