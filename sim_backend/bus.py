@@ -21,14 +21,15 @@ from .baud import baud_index, baud_of
 from .clock import Clock, VirtualClock
 from .dxl1_protocol import handle_packet1
 from .dxl2_protocol import handle_packet2
-from .faults import FaultInjector, PortUnplugged
+from .faults import FaultInjector
+from .port import SimSerial
 from .reply import Reply
 from .servo import ServoSpec, SimServo
 
 if TYPE_CHECKING:
     from .rig import SimulatedRig
 
-__all__ = ["BYTE_GAP_P1", "BYTE_GAP_P2", "SimSerial", "SimulatedBus"]
+__all__ = ["BYTE_GAP_P1", "BYTE_GAP_P2", "SimSerial", "SimulatedBus"]  # SimSerial: from .port
 
 BYTE_GAP_P2 = 1.5e-3  # [s] a longer gap inside an instruction packet drops it (e-Manual)
 BYTE_GAP_P1 = 100e-3  # [s] the same for Protocol 1.0 / Feetech
@@ -321,87 +322,3 @@ def _collide(replies: list[Reply]) -> list[Reply]:
         seen[r.servo_id] = len(out)
         out.append(r)
     return out
-
-
-class SimSerial:
-    """The host's end of a :class:`SimulatedBus`, with the subset of ``serial.Serial`` that
-    dynamixel_sdk and scservo_sdk use (PROTOCOL.md §7.3).
-
-    ``read`` never blocks. With a stepped clock, a read that finds nothing new advances the
-    clock by at most the bus's ``poll_quantum``.
-    """
-
-    def __init__(self, bus: SimulatedBus) -> None:
-        self.bus = bus
-        self.is_open = True
-        self.timeout = 0.0
-        self.tx_bytes = 0
-        self.rx_bytes = 0
-        self.written: deque[bytes] = deque(maxlen=64)  # the last writes, for inspection
-
-    @property
-    def baudrate(self) -> float:
-        """The line rate [bit/s] (setting it changes the bus's rate, as a real port would)."""
-        return self.bus.baudrate
-
-    @baudrate.setter
-    def baudrate(self, value: float) -> None:
-        self.bus.baudrate = float(value)
-
-    def _check(self) -> None:
-        if not self.is_open:
-            raise PortUnplugged("the simulated port is closed")
-        self.bus.faults.check_port(self.bus, self.bus.clock.now())
-
-    def open(self) -> None:
-        """Re-open after :meth:`close`."""
-        self.is_open = True
-
-    def close(self) -> None:
-        """Close the port (the bus and its servos keep running)."""
-        self.is_open = False
-
-    def write(self, data: bytes | bytearray | Sequence[int]) -> int:
-        """Send ``data``; returns its full length."""
-        self._check()
-        raw = bytes(data)
-        self.written.append(raw)
-        self.bus.host_write(raw)
-        self.tx_bytes += len(raw)
-        return len(raw)
-
-    def read(self, size: int = 1) -> bytes:
-        """Up to ``size`` bytes that have arrived (possibly none)."""
-        self._check()
-        bus = self.bus
-        data = bus.host_read(size)
-        if not data and bus.clock.stepped:
-            # Wait, at most one poll quantum, for as many of the wanted bytes as will arrive.
-            now = bus.clock.now()
-            nxt = bus.next_arrival(size)
-            step = bus.poll_quantum if nxt is None else min(bus.poll_quantum, max(1e-9, nxt - now))
-            bus.clock.advance(step)
-            data = bus.host_read(size)
-        self.rx_bytes += len(data)
-        return data
-
-    @property
-    def in_waiting(self) -> int:
-        """Bytes ready to read."""
-        self._check()
-        return self.bus.visible()
-
-    def reset_input_buffer(self) -> None:
-        """Discard what has arrived (bytes still on the line arrive later, as on hardware)."""
-        self._check()
-        self.bus.discard_input()
-
-    def flush(self) -> None:
-        """Wait until the bytes written have left (a stepped clock jumps there)."""
-        self._check()
-        bus = self.bus
-        if bus.clock.stepped and bus.wire_free > bus.clock.now():
-            bus.clock.advance(bus.wire_free - bus.clock.now())
-
-    def reset_output_buffer(self) -> None:
-        """Nothing is buffered on the way out."""
