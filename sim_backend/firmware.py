@@ -1,5 +1,6 @@
-"""What runs inside a servo: the control loop of each operating mode, profiles, limits,
-protections (overload, overheat, voltage), the Bus Watchdog, and the motor's physics.
+"""What runs inside a servo: the control cycle (the law of each mode is in
+:mod:`.control_laws`), limits, protections (overload, overheat, voltage), the Bus Watchdog,
+the motor's physics, and the present values it publishes.
 
 Time advances in fixed control cycles of :data:`CONTROL_PERIOD` (1 ms, i.e. 1 kHz); the state
 reported on the bus is the state at the last whole cycle. Gains are the control table's, in
@@ -12,6 +13,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from . import control_laws
+from .control_laws import DXL_CURRENT_UNIT, PWM_FULL, RPM_0229, TWO_PI
 from .control_table import ItemSpec, WriteRefusal
 
 if TYPE_CHECKING:
@@ -20,13 +23,8 @@ if TYPE_CHECKING:
 __all__ = ["CONTROL_PERIOD", "Firmware", "HardwareError"]
 
 CONTROL_PERIOD = 1e-3  # [s]
-TWO_PI = 2.0 * math.pi
-RPM_0229 = 0.229 * TWO_PI / 60.0  # Dynamixel X velocity unit [rad/s]
-PROFILE_ACC_UNIT = 214.577 * TWO_PI / 3600.0  # Dynamixel X Profile Acceleration [rad/s²]
-PWM_FULL = 885.0
 WATCHDOG_UNIT = 0.020  # [s]
 GOAL_ITEMS = ("Goal PWM", "Goal Current", "Goal Velocity", "Goal Position")
-DXL_CURRENT_UNIT = {"xm430_w350": 2.69e-3, "xm430_w210": 2.69e-3}  # [A]; others 1 mA
 
 
 class HardwareError:
@@ -92,7 +90,8 @@ class Firmware:
     def _ticks(self, angle: float) -> float:
         return angle * self.resolution / TWO_PI + self.resolution / 2
 
-    def _angle(self, ticks: float) -> float:
+    def angle(self, ticks: float) -> float:
+        """Shaft angle [rad] of encoder position ``ticks`` (mid value = 0 rad)."""
         return (ticks - self.resolution / 2) * TWO_PI / self.resolution
 
     # -- the host's writes -----------------------------------------------------------------
@@ -200,7 +199,7 @@ class Firmware:
             self.current = 0.0
         else:
             self._watchdog()
-            self.duty = self._control(dt) if torque_on else 0.0
+            self.duty = control_laws.control(self, dt) if torque_on else 0.0
             torque_on = s.torque_on  # the watchdog or the control law may have cut it
         m = s.motor
         voltage = self.duty * self.supply
@@ -291,139 +290,6 @@ class Firmware:
         if s.table.get("Operating Mode") in (0, 5):
             limit = min(limit, abs(s.table.get("Goal Current")) * unit)
         return limit
-
-    def _control(self, dt: float) -> float:
-        family = self.servo.family
-        if family == "dxl2":
-            return self._control_dxl2(dt)
-        if family == "dxl1":
-            return self._control_ax(dt)
-        return self._control_feetech(dt)
-
-    def _profile(self, goal: float, v_max: float, a_max: float, dt: float) -> None:
-        """Move the trajectory toward ``goal`` [rad] with speed/acceleration caps (∞ = none)."""
-        distance = goal - self.traj_position
-        if math.isinf(v_max) and math.isinf(a_max):
-            self.traj_acceleration = 0.0
-            self.traj_velocity = 0.0
-            self.traj_position = goal
-            return
-        stop = math.sqrt(2.0 * a_max * abs(distance)) if not math.isinf(a_max) else math.inf
-        target = math.copysign(min(v_max, stop), distance)
-        change = target - self.traj_velocity
-        if not math.isinf(a_max):
-            change = max(-a_max * dt, min(a_max * dt, change))
-        self.traj_velocity += change
-        self.traj_acceleration = change / dt
-        step = self.traj_velocity * dt
-        if abs(step) >= abs(distance) and (
-            abs(self.traj_velocity) <= a_max * dt * 2 or stop < v_max
-        ):
-            self.traj_position = goal
-            self.traj_velocity = 0.0
-        else:
-            self.traj_position += step
-
-    def _control_dxl2(self, dt: float) -> float:
-        t = self.servo.table
-        mode = t.get("Operating Mode")
-        pwm_cap = min(t.get("PWM Limit"), abs(t.get("Goal PWM"))) / PWM_FULL
-        m = self.servo.motor
-        if mode == 16:
-            return max(-pwm_cap, min(pwm_cap, t.get("Goal PWM") / PWM_FULL))
-        if mode == 0:
-            unit = DXL_CURRENT_UNIT.get(self.servo.info.name, 1e-3)
-            target = t.get("Goal Current") * unit
-            volts = target * m.resistance + m.ke * self.velocity
-            return max(-pwm_cap, min(pwm_cap, volts / max(self.supply, 1e-9)))
-        p_vel = t.get("Profile Velocity") * RPM_0229 or math.inf
-        p_acc = t.get("Profile Acceleration") * PROFILE_ACC_UNIT or math.inf
-        if mode == 1:
-            goal_v = t.get("Goal Velocity") * RPM_0229
-            change = goal_v - self.traj_velocity
-            if not math.isinf(p_acc):
-                change = max(-p_acc * dt, min(p_acc * dt, change))
-            self.traj_velocity += change
-            error = (self.traj_velocity - self.velocity) / RPM_0229
-            self.integral += error
-            out = t.get("Velocity P Gain") / 128.0 * error + t.get("Velocity I Gain") / 65536.0 * (
-                self.integral
-            )
-            return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
-        goal = self._angle(t.get("Goal Position") - t.get("Homing Offset"))
-        if self.watchdog_tripped:
-            goal = self.traj_position
-        self._profile(goal, p_vel, p_acc, dt)
-        ticks_per_rad = self.resolution / TWO_PI
-        error = (self.traj_position - self.position) * ticks_per_rad
-        self.integral += error
-        derivative = error - self.last_error
-        self.last_error = error
-        out = (
-            t.get("Position P Gain") / 128.0 * error
-            + t.get("Position I Gain") / 65536.0 * self.integral
-            + t.get("Position D Gain") / 16.0 * derivative
-            + t.get("Feedforward 1st Gain") / 4.0 * self.traj_velocity * ticks_per_rad * dt
-            + t.get("Feedforward 2nd Gain") / 4.0 * self.traj_acceleration * ticks_per_rad * dt * dt
-        )
-        if mode == 5:
-            # Current-based position: the PID output is a current [raw], capped by Goal Current.
-            unit = DXL_CURRENT_UNIT.get(self.servo.info.name, 1e-3)
-            cap = abs(t.get("Goal Current"))
-            target = max(-cap, min(cap, out * 4.0)) * unit
-            volts = target * m.resistance + m.ke * self.velocity
-            return max(-pwm_cap, min(pwm_cap, volts / max(self.supply, 1e-9)))
-        return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
-
-    def _control_feetech(self, dt: float) -> float:
-        t = self.servo.table
-        limit = t.get("Torque_Limit") if t.spec.has("Torque_Limit") else 1000
-        cap = min(limit, t.get("Max_Torque_Limit")) / 1000.0
-        mode = t.get("Operating_Mode") if t.spec.has("Operating_Mode") else 0
-        step = TWO_PI / self.resolution
-        if mode == 2:
-            raw = t.get("Goal_Time")
-            duty = -(raw & 0x3FF) if raw & 0x400 else raw
-            return max(-cap, min(cap, duty / 1000.0))
-        speed = abs(t.get("Goal_Velocity")) * step or math.inf
-        acc = t.get("Acceleration") * 100.0 * step or math.inf
-        if mode == 1:
-            goal_v = t.get("Goal_Velocity") * step
-            change = goal_v - self.traj_velocity
-            if not math.isinf(acc):
-                change = max(-acc * dt, min(acc * dt, change))
-            self.traj_velocity += change
-            error = (self.traj_velocity - self.velocity) / step
-            self.integral += error
-            out = 0.1 * error + 0.001 * self.integral
-            return max(-cap, min(cap, out / 1000.0 * 10.0))
-        goal = self._angle(t.get("Goal_Position"))
-        self._profile(goal, speed, acc, dt)
-        error = (self.traj_position - self.position) / step
-        derivative = error - self.last_error
-        self.last_error = error
-        self.integral += error
-        out = (
-            t.get("P_Coefficient") / 8.0 * error
-            + t.get("D_Coefficient") / 8.0 * derivative
-            + t.get("I_Coefficient") / 1024.0 * self.integral
-        )
-        return max(-cap, min(cap, out / 1000.0))
-
-    def _control_ax(self, dt: float) -> float:
-        t = self.servo.table
-        cap = t.get("Torque Limit") / 1023.0
-        step = TWO_PI / self.resolution
-        goal = self._angle(t.get("Goal Position"))
-        speed = t.get("Moving Speed") * 0.111 * TWO_PI / 60.0 or math.inf
-        self._profile(goal, speed, math.inf, dt)
-        error = (self.traj_position - self.position) / step
-        margin = t.get("CW Compliance Margin") if error < 0 else t.get("CCW Compliance Margin")
-        slope = max(1, t.get("CW Compliance Slope") if error < 0 else t.get("CCW Compliance Slope"))
-        if abs(error) <= margin:
-            return 0.0
-        out = (error - math.copysign(margin, error)) / slope
-        return max(-cap, min(cap, out))
 
     # -- what the host reads ---------------------------------------------------------------
     def _publish(self) -> None:

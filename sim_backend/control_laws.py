@@ -1,0 +1,163 @@
+"""The control law of each servo family, one control cycle at a time.
+
+Dynamixel X (e-Manual controller diagrams): PWM mode passes Goal PWM; current mode drives the
+current to Goal Current; velocity mode is a PI loop on a Profile-Acceleration-limited velocity
+trajectory (KVP = P/128, KVI = I/65536); the position modes run a PID on a trapezoidal
+trajectory (KPP = P/128, KPI = I/65536, KPD = D/16, feedforward gains /4), output in PWM units
+(885 = 100 % duty); current-based position turns the PID output into a current capped by Goal
+Current. Feetech STS/SCS: a PD(+I) position loop with Goal Speed / Acceleration profiles,
+a constant-speed mode and open-loop PWM, capped by Torque Limit (the PID scaling is the
+simulator's assumption). AX-12A: compliance margin and slope, Moving Speed cap.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .firmware import Firmware
+
+__all__ = ["control", "profile"]
+
+TWO_PI = 2.0 * math.pi
+RPM_0229 = 0.229 * TWO_PI / 60.0  # Dynamixel X velocity unit [rad/s]
+PROFILE_ACC_UNIT = 214.577 * TWO_PI / 3600.0  # Dynamixel X Profile Acceleration [rad/s²]
+PWM_FULL = 885.0
+DXL_CURRENT_UNIT = {"xm430_w350": 2.69e-3, "xm430_w210": 2.69e-3}  # [A]; others 1 mA
+
+
+def control(fw: Firmware, dt: float) -> float:
+    family = fw.servo.family
+    if family == "dxl2":
+        return _dxl2(fw, dt)
+    if family == "dxl1":
+        return _ax12(fw, dt)
+    return _feetech(fw, dt)
+
+
+def profile(fw: Firmware, goal: float, v_max: float, a_max: float, dt: float) -> None:
+    """Move the trajectory toward ``goal`` [rad] with speed/acceleration caps (∞ = none)."""
+    distance = goal - fw.traj_position
+    if math.isinf(v_max) and math.isinf(a_max):
+        fw.traj_acceleration = 0.0
+        fw.traj_velocity = 0.0
+        fw.traj_position = goal
+        return
+    stop = math.sqrt(2.0 * a_max * abs(distance)) if not math.isinf(a_max) else math.inf
+    target = math.copysign(min(v_max, stop), distance)
+    change = target - fw.traj_velocity
+    if not math.isinf(a_max):
+        change = max(-a_max * dt, min(a_max * dt, change))
+    fw.traj_velocity += change
+    fw.traj_acceleration = change / dt
+    step = fw.traj_velocity * dt
+    if abs(step) >= abs(distance) and (abs(fw.traj_velocity) <= a_max * dt * 2 or stop < v_max):
+        fw.traj_position = goal
+        fw.traj_velocity = 0.0
+    else:
+        fw.traj_position += step
+
+
+def _dxl2(fw: Firmware, dt: float) -> float:
+    t = fw.servo.table
+    mode = t.get("Operating Mode")
+    pwm_cap = min(t.get("PWM Limit"), abs(t.get("Goal PWM"))) / PWM_FULL
+    m = fw.servo.motor
+    if mode == 16:
+        return max(-pwm_cap, min(pwm_cap, t.get("Goal PWM") / PWM_FULL))
+    if mode == 0:
+        unit = DXL_CURRENT_UNIT.get(fw.servo.info.name, 1e-3)
+        target = t.get("Goal Current") * unit
+        volts = target * m.resistance + m.ke * fw.velocity
+        return max(-pwm_cap, min(pwm_cap, volts / max(fw.supply, 1e-9)))
+    p_vel = t.get("Profile Velocity") * RPM_0229 or math.inf
+    p_acc = t.get("Profile Acceleration") * PROFILE_ACC_UNIT or math.inf
+    if mode == 1:
+        goal_v = t.get("Goal Velocity") * RPM_0229
+        change = goal_v - fw.traj_velocity
+        if not math.isinf(p_acc):
+            change = max(-p_acc * dt, min(p_acc * dt, change))
+        fw.traj_velocity += change
+        error = (fw.traj_velocity - fw.velocity) / RPM_0229
+        fw.integral += error
+        out = t.get("Velocity P Gain") / 128.0 * error + t.get("Velocity I Gain") / 65536.0 * (
+            fw.integral
+        )
+        return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
+    goal = fw.angle(t.get("Goal Position") - t.get("Homing Offset"))
+    if fw.watchdog_tripped:
+        goal = fw.traj_position
+    profile(fw, goal, p_vel, p_acc, dt)
+    ticks_per_rad = fw.resolution / TWO_PI
+    error = (fw.traj_position - fw.position) * ticks_per_rad
+    fw.integral += error
+    derivative = error - fw.last_error
+    fw.last_error = error
+    out = (
+        t.get("Position P Gain") / 128.0 * error
+        + t.get("Position I Gain") / 65536.0 * fw.integral
+        + t.get("Position D Gain") / 16.0 * derivative
+        + t.get("Feedforward 1st Gain") / 4.0 * fw.traj_velocity * ticks_per_rad * dt
+        + t.get("Feedforward 2nd Gain") / 4.0 * fw.traj_acceleration * ticks_per_rad * dt * dt
+    )
+    if mode == 5:
+        # Current-based position: the PID output is a current [raw], capped by Goal Current.
+        unit = DXL_CURRENT_UNIT.get(fw.servo.info.name, 1e-3)
+        cap = abs(t.get("Goal Current"))
+        target = max(-cap, min(cap, out * 4.0)) * unit
+        volts = target * m.resistance + m.ke * fw.velocity
+        return max(-pwm_cap, min(pwm_cap, volts / max(fw.supply, 1e-9)))
+    return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
+
+
+def _feetech(fw: Firmware, dt: float) -> float:
+    t = fw.servo.table
+    limit = t.get("Torque_Limit") if t.spec.has("Torque_Limit") else 1000
+    cap = min(limit, t.get("Max_Torque_Limit")) / 1000.0
+    mode = t.get("Operating_Mode") if t.spec.has("Operating_Mode") else 0
+    step = TWO_PI / fw.resolution
+    if mode == 2:
+        raw = t.get("Goal_Time")
+        duty = -(raw & 0x3FF) if raw & 0x400 else raw
+        return max(-cap, min(cap, duty / 1000.0))
+    speed = abs(t.get("Goal_Velocity")) * step or math.inf
+    acc = t.get("Acceleration") * 100.0 * step or math.inf
+    if mode == 1:
+        goal_v = t.get("Goal_Velocity") * step
+        change = goal_v - fw.traj_velocity
+        if not math.isinf(acc):
+            change = max(-acc * dt, min(acc * dt, change))
+        fw.traj_velocity += change
+        error = (fw.traj_velocity - fw.velocity) / step
+        fw.integral += error
+        out = 0.1 * error + 0.001 * fw.integral
+        return max(-cap, min(cap, out / 1000.0 * 10.0))
+    goal = fw.angle(t.get("Goal_Position"))
+    profile(fw, goal, speed, acc, dt)
+    error = (fw.traj_position - fw.position) / step
+    derivative = error - fw.last_error
+    fw.last_error = error
+    fw.integral += error
+    out = (
+        t.get("P_Coefficient") / 8.0 * error
+        + t.get("D_Coefficient") / 8.0 * derivative
+        + t.get("I_Coefficient") / 1024.0 * fw.integral
+    )
+    return max(-cap, min(cap, out / 1000.0))
+
+
+def _ax12(fw: Firmware, dt: float) -> float:
+    t = fw.servo.table
+    cap = t.get("Torque Limit") / 1023.0
+    step = TWO_PI / fw.resolution
+    goal = fw.angle(t.get("Goal Position"))
+    speed = t.get("Moving Speed") * 0.111 * TWO_PI / 60.0 or math.inf
+    profile(fw, goal, speed, math.inf, dt)
+    error = (fw.traj_position - fw.position) / step
+    margin = t.get("CW Compliance Margin") if error < 0 else t.get("CCW Compliance Margin")
+    slope = max(1, t.get("CW Compliance Slope") if error < 0 else t.get("CCW Compliance Slope"))
+    if abs(error) <= margin:
+        return 0.0
+    out = (error - math.copysign(margin, error)) / slope
+    return max(-cap, min(cap, out))
