@@ -1,4 +1,5 @@
-"""Damped least-squares steps of small dense blocks, as generated straight-line Python.
+"""Small dense solves as generated straight-line Python: damped least-squares steps and SPD
+systems (a mass matrix).
 
 An IK step solves ``(CᵀC + dI) x = Cᵀe`` for a block of ``k`` Jacobian columns ``C`` of
 ``r`` rows each (5×6 for a 5-DOF arm's full pose, 4×3 for a finger's position).  In plain
@@ -21,15 +22,19 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-__all__ = ["MAX_GENERATED", "DampedSolver", "damped_solver"]
+__all__ = ["MAX_GENERATED", "DampedSolver", "SpdSolver", "damped_solver", "spd_solver"]
 
 DampedSolver = Callable[[Sequence[Sequence[float]], Sequence[float], float], "list[float] | None"]
 """``solver(C, e, d)``: C the k columns (each r floats), e the r errors, d the damping."""
+
+SpdSolver = Callable[[Sequence[Sequence[float]], Sequence[float]], "list[float] | None"]
+"""``solver(A, b)``: ``A⁻¹b`` for a symmetric positive-definite A (its lower triangle is read)."""
 
 MAX_GENERATED = 12
 """Largest system (min(k, r)) written out; bigger blocks use the loop form."""
 
 _CACHE: dict[tuple[int, int], DampedSolver] = {}
+_SPD_CACHE: dict[int, SpdSolver] = {}
 
 
 def _sum(terms: list[str]) -> str:
@@ -89,19 +94,22 @@ def _source(k: int, r: int) -> str:
     return "\n".join(lines + ["    " + line for line in body]) + "\n"
 
 
-def _loop_solver(C: Sequence[Sequence[float]], e: Sequence[float], d: float) -> list[float] | None:
-    """The same solve with loops (any size): Cholesky of the smaller normal matrix."""
-    k, r = len(C), len(e)
-    if k <= r:
-        A = [[sum(x * y for x, y in zip(ci, cj, strict=True)) for cj in C] for ci in C]
-        rhs = [sum(x * y for x, y in zip(c, e, strict=True)) for c in C]
-    else:
-        rows = list(zip(*C, strict=True))
-        A = [[sum(x * y for x, y in zip(ra, rb, strict=True)) for rb in rows] for ra in rows]
-        rhs = list(e)
+def _spd_source(k: int) -> str:
+    body = [", ".join(f"r{i}" for i in range(k)) + (", = A" if k == 1 else " = A")]
+    for i in range(k):
+        body.append(
+            ", ".join(f"a{i}_{j}" for j in range(i + 1))
+            + f"{',' if i == 0 else ''} = r{i}[: {i + 1}]"
+        )
+    body.append(", ".join(f"b{i}" for i in range(k)) + (", = b" if k == 1 else " = b"))
+    body += _cholesky_lines(k, lambda i, j: f"a{i}_{j}", [f"b{i}" for i in range(k)])
+    body.append("return [" + ", ".join(f"s{j}" for j in range(k)) + "]")
+    return "\n".join([f"def spd_solve_{k}(A, b):"] + ["    " + line for line in body]) + "\n"
+
+
+def _cholesky_loop(A: Sequence[Sequence[float]], rhs: Sequence[float]) -> list[float] | None:
+    """``A⁻¹ rhs`` by a loop Cholesky (any size; lower triangle read); None if not PD."""
     size = len(rhs)
-    for i in range(size):
-        A[i][i] += d
     L = [[0.0] * size for _ in range(size)]
     for i in range(size):
         for j in range(i + 1):
@@ -118,6 +126,24 @@ def _loop_solver(C: Sequence[Sequence[float]], e: Sequence[float], d: float) -> 
     x = [0.0] * size
     for i in range(size - 1, -1, -1):
         x[i] = (y[i] - sum(L[t][i] * x[t] for t in range(i + 1, size))) / L[i][i]
+    return x
+
+
+def _loop_solver(C: Sequence[Sequence[float]], e: Sequence[float], d: float) -> list[float] | None:
+    """The same solve with loops (any size): Cholesky of the smaller normal matrix."""
+    k, r = len(C), len(e)
+    if k <= r:
+        A = [[sum(x * y for x, y in zip(ci, cj, strict=True)) for cj in C] for ci in C]
+        rhs = [sum(x * y for x, y in zip(c, e, strict=True)) for c in C]
+    else:
+        rows = list(zip(*C, strict=True))
+        A = [[sum(x * y for x, y in zip(ra, rb, strict=True)) for rb in rows] for ra in rows]
+        rhs = list(e)
+    for i in range(len(rhs)):
+        A[i][i] += d
+    x = _cholesky_loop(A, rhs)
+    if x is None:
+        return None
     if k <= r:
         return x
     return [sum(c[i] * x[i] for i in range(r)) for c in C]
@@ -137,4 +163,22 @@ def damped_solver(k: int, r: int) -> DampedSolver:
         assert callable(generated)
         fn = generated
         _CACHE[(k, r)] = fn
+    return fn
+
+
+def spd_solver(k: int) -> SpdSolver:
+    """The solver of ``A x = b`` for a k×k symmetric positive-definite A (e.g. a mass matrix)
+    by a written-out Cholesky (generated on first use; loops beyond ``MAX_GENERATED``)."""
+    if k < 1:
+        raise ValueError(f"an SPD solve needs k ≥ 1 (got {k})")
+    if k > MAX_GENERATED:
+        return _cholesky_loop
+    fn = _SPD_CACHE.get(k)
+    if fn is None:
+        namespace: dict[str, object] = {"sqrt": math.sqrt}
+        exec(compile(_spd_source(k), f"<spd_solve {k}>", "exec"), namespace)
+        generated = namespace[f"spd_solve_{k}"]
+        assert callable(generated)
+        fn = generated
+        _SPD_CACHE[k] = fn
     return fn

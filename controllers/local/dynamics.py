@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from motiond.controllers.local.damped_solve import spd_solver
 from motiond.controllers.local.frames import Array
 from motiond.controllers.local.kinematics import (
     Kinematics,
@@ -40,7 +41,12 @@ from motiond.controllers.local.kinematics import (
 )
 from motiond.controllers.local.mass_matrix import mass_matrix, world_com, world_rotations
 from motiond.controllers.local.model import KinematicModel, as_joint_vector
-from motiond.controllers.local.rnea_scalar import rnea_single, scalar_model
+from motiond.controllers.local.rnea_scalar import (
+    mass_matrix_single,
+    passive_single,
+    rnea_single,
+    scalar_model,
+)
 
 __all__ = [
     "Wrench",
@@ -163,12 +169,12 @@ def inverse_dynamics(
     qdda = as_joint_vector(model, qdd, "qdd")
     g = model.gravity if gravity is None else np.asarray(gravity, dtype=np.float64)
     if qa.ndim == 1 and qda.ndim == 1 and qdda.ndim == 1 and not external:
-        tau: Array = np.array(
-            rnea_single(scalar_model(model), qa.tolist(), qda.tolist(), qdda.tolist(), g.tolist())
-        )
-        if passive and model.has_passive:
-            tau -= passive_torques(model, qa, qda)
-        return tau
+        sm = scalar_model(model)
+        ql, qdl = qa.tolist(), qda.tolist()
+        t = rnea_single(sm, ql, qdl, qdda.tolist(), g.tolist())
+        if passive and sm.has_passive:
+            t = [a - b for a, b in zip(t, passive_single(sm, ql, qdl), strict=True)]
+        return np.array(t)
     kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
     z, o = kin.axes, kin.origins
     S = model.support
@@ -215,7 +221,9 @@ def inverse_dynamics(
     f = D @ F
     nm = D @ L - cross(o, f)
     moment = rev * nm + pri * f
-    tau = z[..., 0] * moment[..., 0] + z[..., 1] * moment[..., 1] + z[..., 2] * moment[..., 2]
+    tau: Array = (
+        z[..., 0] * moment[..., 0] + z[..., 1] * moment[..., 1] + z[..., 2] * moment[..., 2]
+    )
     if passive and model.has_passive:
         tau = tau - passive_torques(model, qa, qda)
     return tau
@@ -291,6 +299,10 @@ def forward_dynamics(
             Their velocity should be 0.
     """
     qa = as_joint_vector(model, q, "q")
+    if qa.ndim == 1 and not external and not locked:
+        fast = _forward_dynamics_single(model, qa, qd, tau, passive)
+        if fast is not None:
+            return fast
     # a single state without wrenches needs no FK: M and the bias take the scalar recursions
     kin = forward_kinematics(model, qa) if (qa.ndim > 1 or external) else None
     M = mass_matrix(model, qa, kinematics=kin)
@@ -307,6 +319,27 @@ def forward_dynamics(
         return qdd_locked
     qdd: Array = np.asarray(np.linalg.solve(M, rhs[..., None])[..., 0], dtype=np.float64)
     return qdd
+
+
+def _forward_dynamics_single(
+    model: KinematicModel, qa: Array, qd: ArrayLike, tau: ArrayLike, passive: bool
+) -> Array | None:
+    """One state, no wrenches, nothing locked: the scalar CRBA and RNEA, and a written-out
+    Cholesky solve of M (no numpy call on the way); None when M is not numerically positive
+    definite (the caller's LU path then decides)."""
+    qda = as_joint_vector(model, qd, "qd")
+    taua = as_joint_vector(model, tau, "tau")
+    if qda.ndim != 1 or taua.ndim != 1:
+        return None
+    sm = scalar_model(model)
+    ql, qdl = qa.tolist(), qda.tolist()
+    M = mass_matrix_single(sm, ql)
+    h = rnea_single(sm, ql, qdl, [0.0] * model.n, model.gravity.tolist())
+    rhs = [t - b for t, b in zip(taua.tolist(), h, strict=True)]
+    if passive and sm.has_passive:
+        rhs = [r + p for r, p in zip(rhs, passive_single(sm, ql, qdl), strict=True)]
+    x = spd_solver(model.n)(M, rhs)
+    return None if x is None else np.array(x)
 
 
 def external_joint_torques(

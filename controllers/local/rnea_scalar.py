@@ -15,7 +15,7 @@ import math
 
 from motiond.controllers.local.model import KinematicModel
 
-__all__ = ["ScalarModel", "mass_matrix_single", "rnea_single", "scalar_model"]
+__all__ = ["ScalarModel", "mass_matrix_single", "passive_single", "rnea_single", "scalar_model"]
 
 Vec = list[float]
 
@@ -33,6 +33,22 @@ class ScalarModel:
         self.mass = [float(m) for m in model.mass]
         self.com = [list(map(float, c)) for c in model.com]
         self.I = [[list(map(float, row)) for row in Ic] for Ic in model.inertia_com]
+        self.has_passive = model.has_passive
+        self.passive = [  # per joint: k, rest, c + b, lower, upper, k_limit, c_limit, F_c, v_s
+            tuple(float(v) for v in row)
+            for row in zip(
+                model.stiffness,
+                model.rest,
+                model.damping + model.viscous,
+                model.lower,
+                model.upper,
+                model.limit_stiffness,
+                model.limit_damping,
+                model.coulomb,
+                model.velocity_scale,
+                strict=True,
+            )
+        ]
         self.children: list[list[int]] = [[] for _ in range(model.n)]
         for i, par in enumerate(self.parent):
             if par >= 0:
@@ -46,6 +62,21 @@ def scalar_model(model: KinematicModel) -> ScalarModel:
         sm = ScalarModel(model)
         model.cache["scalar_model"] = sm
     return sm
+
+
+def passive_single(sm: ScalarModel, q: Vec, qd: Vec) -> Vec:
+    """:func:`~motiond.controllers.local.dynamics.passive_torques` for one state [N·m | N]:
+    ``−k(q − q_rest) − (c + b) q̇ − k_lim·(excess) − c_lim·q̇·[outside] − F_c tanh(q̇/v_s)``."""
+    out = [0.0] * sm.n
+    for i, (k, rest, cb, lo, hi, kl, cl, fc, vs) in enumerate(sm.passive):
+        qi, vi = q[i], qd[i]
+        t = -k * (qi - rest) - cb * vi
+        below, above = min(qi - lo, 0.0), max(qi - hi, 0.0)
+        t -= kl * (below + above)
+        if below < 0.0 or above > 0.0:
+            t -= cl * vi
+        out[i] = t - fc * math.tanh(vi / vs)
+    return out
 
 
 def _cross(a: Vec, b: Vec) -> Vec:

@@ -1,6 +1,7 @@
-"""The plain-float IK kernel against numpy oracles: the generated damped solvers against
-``np.linalg.solve`` of the normal equations, the fused FK/error/Jacobian pass against
-:func:`frames_jacobian` and ``log_so3``, and the active-set step against the numpy step."""
+"""The plain-float fast paths against numpy oracles: the generated damped and SPD solvers
+against ``np.linalg.solve``, the fused IK pass (FK, error, Jacobian) against
+:func:`frames_jacobian` and ``log_so3``, the active-set step against the numpy step, and the
+single-state RNEA, passive torques and forward dynamics against the vectorised batch forms."""
 
 from __future__ import annotations
 
@@ -11,10 +12,19 @@ import pytest
 
 from motiond.controllers.local import (
     FrameTask,
+    Friction,
     IKOptions,
+    Inertia,
+    Joint,
+    JointCharacteristics,
+    JointLimits,
     KinematicModel,
+    Placement,
+    forward_dynamics,
     forward_kinematics,
     frames_jacobian,
+    inverse_dynamics,
+    passive_torques,
 )
 from motiond.controllers.local.damped_solve import MAX_GENERATED, damped_solver
 from motiond.controllers.local.examples import HAND_FINGERS, hand, luxo, motoman_l3, seven_dof_arm
@@ -152,3 +162,43 @@ def test_active_set_step_matches_the_numpy_step(make: object) -> None:
             J = np.array(cols).T
             ref = _lm_step(model, J, np.array(e), q, mu, options)
             assert np.allclose(got, ref, rtol=1e-6, atol=1e-10)
+
+
+def _passive_model() -> KinematicModel:
+    """Two links with every joint characteristic and friction, limits ±0.5 rad."""
+    ch = JointCharacteristics(
+        stiffness=0.3, rest=0.1, damping=0.02, limit_stiffness=5.0, limit_damping=0.4
+    )
+    fr = Friction(coulomb=0.05, viscous=0.01, velocity_scale=0.02)
+    link = Inertia(0.2, (0.05, 0.0, 0.0), np.diag([1e-4, 2e-4, 2e-4]))
+    lim = JointLimits(-0.5, 0.5)
+    return KinematicModel(
+        [
+            Joint("a", characteristics=ch, friction=fr, inertia=link, limits=lim),
+            Joint(
+                "b",
+                parent="a",
+                placement=Placement.modified_dh(0.1, math.pi / 2, 0.0, 0.0),
+                characteristics=ch,
+                friction=fr,
+                inertia=link,
+                limits=lim,
+            ),
+        ]
+    )
+
+
+def test_single_state_dynamics_match_the_batch_forms_with_passive_torques() -> None:
+    rng = np.random.default_rng(21)
+    for model in (_passive_model(), motoman_l3(), hand()):
+        Q = rng.uniform(-1.0, 1.0, (6, model.n))  # beyond ±0.5: the limit terms act
+        QD, QDD = rng.normal(size=(6, model.n)), rng.normal(size=(6, model.n))
+        tau_batch = inverse_dynamics(model, Q, QD, QDD)  # the vectorised RNEA
+        qdd_batch = forward_dynamics(model, Q, QD, tau_batch)  # numpy M and LU solve
+        for k in range(6):
+            tau = inverse_dynamics(model, Q[k], QD[k], QDD[k])  # scalar RNEA + passive
+            assert np.allclose(tau, tau_batch[k], atol=1e-10)
+            qdd = forward_dynamics(model, Q[k], QD[k], tau)  # scalar CRBA + Cholesky
+            assert np.allclose(qdd, qdd_batch[k], rtol=1e-8, atol=1e-8)
+            assert np.allclose(qdd, QDD[k], rtol=1e-7, atol=1e-7)
+        assert np.any(passive_torques(model, Q, QD))
