@@ -131,7 +131,10 @@ class Firmware:
                 self.integral = 0.0
                 self.last_error = 0.0
             if s.family == "feetech" and new == 128:
-                # Calibrate: the present position becomes 2048 (offset absorbs the difference).
+                # Calibrate: the present position becomes 2048 (Homing_Offset takes the rest).
+                if table.spec.has("Homing_Offset"):
+                    raw = round(self._ticks(self.position)) % self.resolution
+                    table.set("Homing_Offset", max(-2047, min(2047, raw - 2048)))
                 table.set(item.name, 0)
         elif s.family == "dxl2" and item.name == "Operating Mode" and new != old:
             table.set("Profile Velocity", 0)

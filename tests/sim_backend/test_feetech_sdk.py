@@ -176,3 +176,15 @@ def test_overheat_shows_in_the_status_byte(scs_port: PortFactory) -> None:
     value, result, error = ph.read1ByteTxRx(port, 1, 63)
     assert (value, result) == (75, 0)
     assert error & scs.ERRBIT_OVERHEAT
+
+
+def test_torque_enable_128_calibrates_the_present_position_to_2048(scs_port: PortFactory) -> None:
+    bus = _sts(1)
+    port = scs_port(bus)
+    ph = scs.PacketHandler(0)
+    assert ph.read2ByteTxRx(port, 1, ADDR_PRESENT_POSITION)[0] == _ticks(0.1)
+    assert ph.write1ByteTxRx(port, 1, ADDR_TORQUE, 128) == (0, 0)
+    assert ph.read2ByteTxRx(port, 1, ADDR_PRESENT_POSITION) == (2048, 0, 0)
+    raw = ph.read2ByteTxRx(port, 1, 31)[0]  # Homing_Offset, sign bit 11
+    assert scs.SCS_TOHOST(raw, 11) == _ticks(0.1) - 2048
+    assert ph.read1ByteTxRx(port, 1, ADDR_TORQUE) == (0, 0, 0)
