@@ -790,7 +790,8 @@ class ControlLoop:
                 self._esm_inputs.append(MotionFinished(a.label))
 
     def _safety(self, t: float) -> None:
-        derating(self.temperature, self.voltage, self.rig.safety, self.limits, self.derate)
+        if self._slow_now:  # temperatures and voltages change with the slow read only
+            derating(self.temperature, self.voltage, self.rig.safety, self.limits, self.derate)
         # Joints that cannot follow hold their last command.
         frozen = self._frozen
         np.not_equal(self.status, JointStatus.OK, out=frozen)
