@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from motiond.controllers.local.damped_solve import spd_solver
+from motiond.controllers.local.damped_solve import MAX_GENERATED, spd_solver
 from motiond.controllers.local.frames import Array
 from motiond.controllers.local.kinematics import (
     Kinematics,
@@ -324,9 +324,9 @@ def forward_dynamics(
 def _forward_dynamics_single(
     model: KinematicModel, qa: Array, qd: ArrayLike, tau: ArrayLike, passive: bool
 ) -> Array | None:
-    """One state, no wrenches, nothing locked: the scalar CRBA and RNEA, and a written-out
-    Cholesky solve of M (no numpy call on the way); None when M is not numerically positive
-    definite (the caller's LU path then decides)."""
+    """One state, no wrenches, nothing locked, n ≤ ``MAX_GENERATED``: the scalar CRBA and
+    RNEA, and a written-out Cholesky solve of M (no numpy call on the way); None otherwise or
+    when M is not numerically positive definite (the caller's LU path then decides)."""
     qda = as_joint_vector(model, qd, "qd")
     taua = as_joint_vector(model, tau, "tau")
     if qda.ndim != 1 or taua.ndim != 1:
@@ -338,6 +338,8 @@ def _forward_dynamics_single(
     rhs = [t - b for t, b in zip(taua.tolist(), h, strict=True)]
     if passive and sm.has_passive:
         rhs = [r + p for r, p in zip(rhs, passive_single(sm, ql, qdl), strict=True)]
+    if model.n > MAX_GENERATED:  # LAPACK wins over a loop Cholesky at this size
+        return None
     x = spd_solver(model.n)(M, rhs)
     return None if x is None else np.array(x)
 

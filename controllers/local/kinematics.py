@@ -17,7 +17,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from motiond.controllers.local.frames import Array
+from motiond.controllers.local.kinematics_scalar import body_poses_single
 from motiond.controllers.local.model import KinematicModel
+from motiond.controllers.local.rnea_scalar import scalar_model
 
 __all__ = [
     "Kinematics",
@@ -92,6 +94,9 @@ def forward_kinematics(model: KinematicModel, q: ArrayLike) -> Kinematics:
         raise ValueError(
             f"q must have {model.n} values ({', '.join(model.dof_names)}); got shape {qa.shape}"
         )
+    if qa.ndim == 1:  # one state: plain floats, one array at the end
+        flat = body_poses_single(scalar_model(model), qa.tolist())
+        return Kinematics(qa, np.array(flat).reshape(model.n + 1, 4, 4))
     local = link_transforms(model, qa)
     body = np.empty((*qa.shape[:-1], model.n + 1, 4, 4))
     body[..., -1, :, :] = np.eye(4)

@@ -202,3 +202,16 @@ def test_single_state_dynamics_match_the_batch_forms_with_passive_torques() -> N
             assert np.allclose(qdd, qdd_batch[k], rtol=1e-8, atol=1e-8)
             assert np.allclose(qdd, QDD[k], rtol=1e-7, atol=1e-7)
         assert np.any(passive_torques(model, Q, QD))
+
+
+@pytest.mark.parametrize("make", [motoman_l3, seven_dof_arm, hand, luxo])
+def test_single_state_forward_kinematics_matches_the_batch_form(make: object) -> None:
+    assert callable(make)
+    model: KinematicModel = make()
+    rng = np.random.default_rng(31)
+    Q = np.array([_random_q(model, rng) for _ in range(4)])  # luxo: prismatic base joints too
+    batch = forward_kinematics(model, Q).body  # the per-level 4×4 products
+    for k in range(4):
+        single = forward_kinematics(model, Q[k]).body
+        assert single.shape == (model.n + 1, 4, 4)
+        assert np.allclose(single, batch[k], atol=1e-14)
