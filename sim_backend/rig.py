@@ -106,6 +106,8 @@ class SimulatedRig:
         limits = [by_name[name].limits for name in model.dof_names]
         self._lower = np.array([lim.lower for lim in limits], dtype=np.float64)
         self._upper = np.array([lim.upper for lim in limits], dtype=np.float64)
+        self._free_block = np.ix_(self._free, self._free)
+        self._armature_free = np.diag(self._armature[self._free])
         self._sync_servos()
         for bus in self.buses:
             bus.rig = self
@@ -144,17 +146,17 @@ class SimulatedRig:
             fw.step(dt)
             fw.dirty = True
         tau = self.servo_torques()
-        M = mass_matrix(self.model, self.q) + np.diag(self._armature)
+        M = mass_matrix(self.model, self.q)
         h = bias_torques(self.model, self.q, self.qd, external=self.payload)
         free = self._free
-        qdd = np.zeros(self.model.n)
-        rhs = (tau - h)[free]
-        qdd[free] = np.linalg.solve(M[np.ix_(free, free)], rhs)
-        qd = self.qd + dt * qdd
+        Mf = M[self._free_block] + self._armature_free
+        qd = self.qd.copy()
+        qd[free] += dt * np.linalg.solve(Mf, (tau - h)[free])
         q = self.q + dt * qd
-        low, high = q < self._lower, q > self._upper
-        q = np.where(low, self._lower, np.where(high, self._upper, q))
-        qd = np.where((low & (qd < 0)) | (high & (qd > 0)), 0.0, qd)
+        if (q < self._lower).any() or (q > self._upper).any():
+            low, high = q < self._lower, q > self._upper
+            q = np.where(low, self._lower, np.where(high, self._upper, q))
+            qd = np.where((low & (qd < 0)) | (high & (qd > 0)), 0.0, qd)
         self.q, self.qd = q, qd
         self._sync_servos()
 
