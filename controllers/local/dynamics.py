@@ -24,6 +24,7 @@ Units: q [rad | m], q̇ [rad/s | m/s], q̈ [rad/s² | m/s²], τ [N·m | N].
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -44,6 +45,7 @@ from motiond.controllers.local.model import KinematicModel, as_joint_vector
 from motiond.controllers.local.rnea_scalar import (
     mass_matrix_single,
     passive_single,
+    rnea_columns,
     rnea_single,
     scalar_model,
 )
@@ -175,6 +177,11 @@ def inverse_dynamics(
         if passive and sm.has_passive:
             t = [a - b for a, b in zip(t, passive_single(sm, ql, qdl), strict=True)]
         return np.array(t)
+    if not external:
+        shape = np.broadcast_shapes(qa.shape, qda.shape, qdda.shape)
+        states = math.prod(shape[:-1])
+        if states >= COLUMNS_MIN_STATES:
+            return _inverse_dynamics_columns(model, qa, qda, qdda, g, shape, passive)
     kin = kinematics if kinematics is not None else forward_kinematics(model, qa)
     z, o = kin.axes, kin.origins
     S = model.support
@@ -226,6 +233,33 @@ def inverse_dynamics(
     )
     if passive and model.has_passive:
         tau = tau - passive_torques(model, qa, qda)
+    return tau
+
+
+COLUMNS_MIN_STATES = 128
+"""From this many states on, the batch RNEA runs the scalar recursion on per-joint columns."""
+
+
+def _inverse_dynamics_columns(
+    model: KinematicModel,
+    qa: Array,
+    qda: Array,
+    qdda: Array,
+    g: Array,
+    shape: tuple[int, ...],
+    passive: bool,
+) -> Array:
+    """The batch RNEA as :func:`~motiond.controllers.local.rnea_scalar.rnea_columns`: each
+    joint's values over all states contiguous, one numpy operation per scalar operation."""
+    n = model.n
+
+    def columns(x: Array) -> list[Array]:
+        return list(np.ascontiguousarray(np.broadcast_to(x, shape).reshape(-1, n).T))
+
+    t = rnea_columns(scalar_model(model), columns(qa), columns(qda), columns(qdda), g.tolist())
+    tau: Array = np.stack(t, axis=-1).reshape(shape)
+    if passive and model.has_passive:
+        tau -= passive_torques(model, qa, qda)
     return tau
 
 

@@ -12,10 +12,22 @@ It is used automatically for single states without external wrenches; both are t
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any
 
+import numpy as np
+
+from motiond.controllers.local.frames import Array
 from motiond.controllers.local.model import KinematicModel
 
-__all__ = ["ScalarModel", "mass_matrix_single", "passive_single", "rnea_single", "scalar_model"]
+__all__ = [
+    "ScalarModel",
+    "mass_matrix_single",
+    "passive_single",
+    "rnea_columns",
+    "rnea_single",
+    "scalar_model",
+]
 
 Vec = list[float]
 
@@ -91,14 +103,42 @@ def rnea_single(
     Written out in scalars (no list comprehensions, no helper calls in the loop): at this size
     Python's per-operation cost is the whole cost.
     """
+    out: list[float] = _rnea(sm, q, qd, qdd, gravity, math.cos, math.sin)
+    return out
+
+
+def rnea_columns(
+    sm: ScalarModel, q: Sequence[Array], qd: Sequence[Array], qdd: Sequence[Array], gravity: Vec
+) -> list[Array]:
+    """The same recursion over a batch: ``q[i]`` is joint i's positions in every state, an
+    array ``(N,)`` (and the result likewise, per joint) [N·m | N].
+
+    Each scalar operation becomes one numpy operation on N states, contiguous per joint:
+    about a thousand such calls for a 5-DOF arm, whatever N — for large N several times
+    cheaper than the stacked ``(N, n, 3)`` form with its strided 3-vectors.
+    """
+    out: list[Array] = _rnea(sm, q, qd, qdd, gravity, np.cos, np.sin)
+    return out
+
+
+def _rnea(
+    sm: ScalarModel,
+    q: Sequence[Any],
+    qd: Sequence[Any],
+    qdd: Sequence[Any],
+    gravity: Vec,
+    cos: Callable[[Any], Any],
+    sin: Callable[[Any], Any],
+) -> Any:
+    """The recursion on floats or on arrays of states (``cos``/``sin`` of the matching kind)."""
     n = sm.n
-    rot: list[tuple[float, ...]] = [()] * n  # parent ← body rotation, row-major 9 floats
-    org: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n  # body origin in parent
-    W: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
-    WD: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
-    VD: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
-    F: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
-    N: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
+    rot: list[Any] = [()] * n  # parent ← body rotation, row-major 9 values
+    org: list[Any] = [(0.0, 0.0, 0.0)] * n  # body origin in parent
+    W: list[Any] = [(0.0, 0.0, 0.0)] * n
+    WD: list[Any] = [(0.0, 0.0, 0.0)] * n
+    VD: list[Any] = [(0.0, 0.0, 0.0)] * n
+    F: list[Any] = [(0.0, 0.0, 0.0)] * n
+    N: list[Any] = [(0.0, 0.0, 0.0)] * n
     g0 = (-gravity[0], -gravity[1], -gravity[2])
     z0 = (0.0, 0.0, 0.0)
     for i in range(n):
@@ -106,7 +146,7 @@ def rnea_single(
         px, py, pz = sm.p[i]
         qi = q[i] + sm.offset[i]
         if sm.revolute[i]:  # R_before · Rz(q)
-            c, s = math.cos(qi), math.sin(qi)
+            c, s = cos(qi), sin(qi)
             r00, r01, r02 = b00 * c + b01 * s, b01 * c - b00 * s, b02
             r10, r11, r12 = b10 * c + b11 * s, b11 * c - b10 * s, b12
             r20, r21, r22 = b20 * c + b21 * s, b21 * c - b20 * s, b22
@@ -182,7 +222,7 @@ def rnea_single(
         fx, fy, fz = F[i]
         nx, ny, nz = N[i]
         no[i] = (nx + cy * fz - cz * fy, ny + cz * fx - cx * fz, nz + cx * fy - cy * fx)
-    tau = [0.0] * n
+    tau: list[Any] = [0.0] * n
     for i in range(n - 1, -1, -1):
         fx, fy, fz = fo[i]
         nx, ny, nz = no[i]

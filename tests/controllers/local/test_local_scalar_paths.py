@@ -215,3 +215,29 @@ def test_single_state_forward_kinematics_matches_the_batch_form(make: object) ->
         single = forward_kinematics(model, Q[k]).body
         assert single.shape == (model.n + 1, 4, 4)
         assert np.allclose(single, batch[k], atol=1e-14)
+
+
+@pytest.mark.parametrize("make", [motoman_l3, hand, luxo])
+def test_batch_rnea_on_joint_columns_matches_the_stacked_form(make: object) -> None:
+    from motiond.controllers.local.dynamics import COLUMNS_MIN_STATES
+
+    assert callable(make)
+    model: KinematicModel = make()
+    rng = np.random.default_rng(41)
+    N = 7 * (COLUMNS_MIN_STATES // 7 + 1)  # the column form; its halves: the stacked form
+    Q = np.array([_random_q(model, rng) for _ in range(N)]).reshape(N // 7, 7, model.n)
+    QD, QDD = rng.normal(size=Q.shape), rng.normal(size=Q.shape)
+    tau = inverse_dynamics(model, Q, QD, QDD)
+    assert tau.shape == Q.shape
+    flat = tau.reshape(-1, model.n)
+    Qf, QDf, QDDf = (x.reshape(-1, model.n) for x in (Q, QD, QDD))
+    for part in (slice(0, N // 2), slice(N // 2, N)):
+        ref = inverse_dynamics(model, Qf[part], QDf[part], QDDf[part])
+        assert np.allclose(flat[part], ref, atol=1e-10)
+    # broadcasting (one velocity for every state) and a gravity override, without passive
+    g = np.array([0.5, -1.0, -3.0])
+    one = inverse_dynamics(model, Qf, QDf[0], QDDf, gravity=g, passive=False)
+    ref = inverse_dynamics(
+        model, Qf[:10], np.broadcast_to(QDf[0], (10, model.n)), QDDf[:10], gravity=g, passive=False
+    )
+    assert np.allclose(one[:10], ref, atol=1e-10)
