@@ -89,7 +89,7 @@ def _dxl2(fw: Firmware, dt: float) -> float:
     if fw.watchdog_tripped:
         goal = fw.traj_position
     profile(fw, goal, p_vel, p_acc, dt)
-    ticks_per_rad = fw.resolution / TWO_PI
+    ticks_per_rad = fw.ticks_per_rad
     error = (fw.traj_position - fw.position) * ticks_per_rad
     fw.integral += error
     derivative = error - fw.last_error
@@ -116,7 +116,7 @@ def _feetech(fw: Firmware, dt: float) -> float:
     limit = t.get("Torque_Limit") if t.spec.has("Torque_Limit") else 1000
     cap = min(limit, t.get("Max_Torque_Limit")) / 1000.0
     mode = t.get("Operating_Mode") if t.spec.has("Operating_Mode") else 0
-    step = TWO_PI / fw.resolution
+    step = 1.0 / fw.ticks_per_rad
     if mode == 2:
         raw = t.get("Goal_Time")
         duty = -(raw & 0x3FF) if raw & 0x400 else raw
@@ -150,7 +150,7 @@ def _feetech(fw: Firmware, dt: float) -> float:
 def _ax12(fw: Firmware, dt: float) -> float:
     t = fw.servo.table
     cap = t.get("Torque Limit") / 1023.0
-    step = TWO_PI / fw.resolution
+    step = 1.0 / fw.ticks_per_rad
     goal = fw.angle(t.get("Goal Position"))
     speed = t.get("Moving Speed") * 0.111 * TWO_PI / 60.0 or math.inf
     profile(fw, goal, speed, math.inf, dt)

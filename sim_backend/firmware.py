@@ -84,15 +84,20 @@ class Firmware:
 
     @property
     def resolution(self) -> int:
-        """Encoder steps per revolution."""
+        """Number of encoder positions (4096 per turn; 1024 over 300° for AX-12A/SCS0009)."""
         return self.servo.info.resolution
 
+    @property
+    def ticks_per_rad(self) -> float:
+        """Encoder positions per radian of shaft angle [1/rad]."""
+        return self.servo.info.ticks_per_rad
+
     def _ticks(self, angle: float) -> float:
-        return angle * self.resolution / TWO_PI + self.resolution / 2
+        return angle * self.ticks_per_rad + self.resolution / 2
 
     def angle(self, ticks: float) -> float:
         """Shaft angle [rad] of encoder position ``ticks`` (mid value = 0 rad)."""
-        return (ticks - self.resolution / 2) * TWO_PI / self.resolution
+        return (ticks - self.resolution / 2) / self.ticks_per_rad
 
     # -- the host's writes -----------------------------------------------------------------
     def note_packet(self, t: float) -> None:
@@ -329,7 +334,7 @@ class Firmware:
             )
             t.set("Realtime Tick", round(self.t * 1000.0) % 32768)
         elif s.family == "feetech":
-            step_rate = self.velocity * self.resolution / TWO_PI
+            step_rate = self.velocity * self.ticks_per_rad
             offset = t.get("Homing_Offset") if t.spec.has("Homing_Offset") else 0
             t.set("Present_Position", round(ticks - offset) % self.resolution)
             t.set("Present_Velocity", round(step_rate))

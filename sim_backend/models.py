@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import json
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -47,7 +48,10 @@ class ModelInfo:
             ``"feetech"`` (STS/SCS).
         table: The control table.
         firmware: Firmware version reported by Ping (Dynamixel) / major,minor (Feetech).
-        resolution: Encoder steps per revolution [1/rev].
+        resolution: Number of encoder positions (4096, or 1024 for the 300° servos).
+        span: Angle the ``resolution`` positions cover [rad]: a full turn for the 4096-step
+            encoders; 300° for the AX-12A and SCS0009 potentiometers (e-Manual: 0–1023 over
+            300°, 0.29°/unit, centre 512).
     """
 
     name: str
@@ -55,6 +59,12 @@ class ModelInfo:
     table: ControlTableSpec
     firmware: int
     resolution: int
+    span: float = 2.0 * math.pi
+
+    @property
+    def ticks_per_rad(self) -> float:
+        """Encoder positions per radian of shaft angle [1/rad]."""
+        return self.resolution / self.span
 
 
 def dynamixel_model_dir() -> Path:
@@ -176,8 +186,12 @@ def _from_data(name: str) -> ModelInfo:
         eeprom_end=data["eeprom_end"],
     )
     major, minor = data["firmware"]
-    resolution = 1024 if name in ("scs0009", "ax12a") else 4096
-    return ModelInfo(name, data["protocol"], table, major * 256 + minor, resolution)
+    if name in ("scs0009", "ax12a"):
+        # 0..1023 over 300° (e-Manual: 0.29°/unit; centre 512 = 150°).
+        resolution, span = 1024, math.radians(300.0)
+    else:
+        resolution, span = 4096, 2.0 * math.pi
+    return ModelInfo(name, data["protocol"], table, major * 256 + minor, resolution, span)
 
 
 @functools.cache

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import dynamixel_sdk as dxl
 
 from motiond.sim_backend import ServoSpec, SimulatedBus, VirtualClock
@@ -76,3 +78,23 @@ def test_an_x_servo_in_protocol_1(dxl_port: PortFactory) -> None:
     assert dxl.PacketHandler(1.0).ping(port, 1) == (1200, 0, 0)
     assert dxl.PacketHandler(2.0).ping(port, 1)[1] == dxl.COMM_RX_TIMEOUT
     assert dxl.PacketHandler(1.0).read4ByteTxRx(port, 1, 132) == (2048, 0, 0)
+
+
+def test_ax12a_position_unit_is_the_e_manuals_0_29_degrees(dxl_port: PortFactory) -> None:
+    """e-Manual AX-12A: Goal/Present Position 0..1023 over 300°, 0.29°/unit, centre 512.
+
+    A goal 300 units above the centre turns the shaft 300 × 0.29° = 87°, within the rounding of
+    the manual's two-digit unit (0.293° exactly: 1 %) and the compliance margin (±4 units)."""
+    unit = math.radians(0.29)
+    bus = _ax(1)
+    port = dxl_port(bus)
+    ph = dxl.PacketHandler(1.0)
+    assert ph.write1ByteTxRx(port, 1, 24, 1) == (0, 0)
+    assert ph.write2ByteTxRx(port, 1, 30, 812) == (0, 0)
+    bus.step(2.0)
+    shaft = bus.servo(1).firmware.position
+    assert abs(shaft - 300 * unit) <= 0.012 * 300 * unit + 4 * unit
+    # And the other way: a shaft at -90° reads 512 - 90/0.29 ≈ 202.
+    low = SimulatedBus([ServoSpec(1, "ax12a", position=-math.pi / 2)], clock=VirtualClock())
+    raw = ph.read2ByteTxRx(dxl_port(low), 1, 36)[0]
+    assert abs((512 - raw) - 90.0 / 0.29) <= 0.012 * 90.0 / 0.29

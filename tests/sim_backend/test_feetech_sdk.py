@@ -26,8 +26,16 @@ def _sts(n: int = 4) -> SimulatedBus:
     return SimulatedBus(specs, clock=VirtualClock())
 
 
+SCS_UNIT = math.radians(0.29)  # SCS0009: 0..1023 over 300°, 0.29°/unit (like the AX-12A)
+
+
 def _ticks(angle: float, resolution: int = 4096) -> int:
     return round(angle * resolution / (2 * math.pi)) + resolution // 2
+
+
+def _scs_ticks(angle: float) -> int:
+    """SCS0009 position of shaft ``angle`` [rad]: 1024 positions over exactly 300°."""
+    return round(angle * 1024 / math.radians(300.0)) + 512
 
 
 def test_sdk_packets_are_the_feetech_examples(scs_port: PortFactory) -> None:
@@ -58,11 +66,22 @@ def test_scs_is_big_endian_and_the_sdk_flag_is_global(scs_port: PortFactory) -> 
     port = scs_port(bus)
     big = scs.PacketHandler(1)
     assert big.ping(port, 1) == (1284, 0, 0)
-    assert big.read2ByteTxRx(port, 1, ADDR_PRESENT_POSITION)[0] == _ticks(0.5, 1024)
+    assert big.read2ByteTxRx(port, 1, ADDR_PRESENT_POSITION)[0] == _scs_ticks(0.5)
     little = scs.PacketHandler(0)  # flips the SDK's process-wide byte order
     value = big.read2ByteTxRx(port, 1, ADDR_PRESENT_POSITION)[0]
-    assert value == int.from_bytes(_ticks(0.5, 1024).to_bytes(2, "big"), "little")
+    assert value == int.from_bytes(_scs_ticks(0.5).to_bytes(2, "big"), "little")
     assert little is not big
+
+
+def test_scs0009_position_unit_is_the_manuals_0_29_degrees(scs_port: PortFactory) -> None:
+    """300° servo: 90° from the centre is 90 / 0.29 ≈ 310 units from 512 (not 256 = 90/360·1024),
+    within the rounding of the manual's two-digit 0.29 (0.293 exactly, 1 %)."""
+    angle = math.radians(90.0)
+    bus = SimulatedBus([ServoSpec(1, "scs0009", position=angle)], clock=VirtualClock())
+    port = scs_port(bus)
+    raw = scs.PacketHandler(1).read2ByteTxRx(port, 1, ADDR_PRESENT_POSITION)[0]
+    assert abs((raw - 512) - angle / SCS_UNIT) <= 0.012 * angle / SCS_UNIT
+    assert raw > 512 + 300
 
 
 def test_write_goal_and_move_with_sign_magnitude_speed(scs_port: PortFactory) -> None:
