@@ -48,7 +48,7 @@ from motiond.controllers.motion.compose import BlendIn, Looped
 from motiond.controllers.motion.goto import minimum_jerk_goto, quintic_goto
 from motiond.daemon.behaviour import RigBehaviour
 from motiond.daemon.bus_io import BusGroup
-from motiond.daemon.hardware import BusLost
+from motiond.daemon.hardware import WATCHDOG_TRIPPED, BusLost
 from motiond.daemon.rig_config import JointConfig, RigConfig
 from motiond.daemon.safety import JointArrays, derating, shape_commands
 from motiond.daemon.scheduler import Release
@@ -403,14 +403,13 @@ class ControlLoop:
         h = self._health[i]
         h.reboots = [r for r in h.reboots if t - r < safety.reboot_window]
         bits = int(self.hardware_error[i])
+        what = "Bus Watchdog tripped" if bits & WATCHDOG_TRIPPED else f"error bits 0x{bits:02x}"
         self._cancel_on(np.array([i]), t, f"hardware error on {self.names[i]}")
         if len(h.reboots) >= safety.reboot_attempts:
-            self._disable(
-                i, t, "hardware_error", f"error bits 0x{bits:02x} after {len(h.reboots)} reboot(s)"
-            )
+            self._disable(i, t, "hardware_error", f"{what} after {len(h.reboots)} reboot(s)")
             return
         h.reboots.append(t)
-        self._fault(t, self.names[i], "hardware_error", f"error bits 0x{bits:02x}; rebooting")
+        self._fault(t, self.names[i], "hardware_error", f"{what}; rebooting")
         self.status[i] = JointStatus.REBOOTING
         h.rearm_at = t + safety.reboot_settle
         self._force_slow = True
@@ -428,7 +427,10 @@ class ControlLoop:
             if t < self._health[i].rearm_at + REBOOT_TIMEOUT:
                 return
         elif self.hardware_error[i] == 0:
-            if self._arm(i, t):
+            if self.state is LoopState.ESTOP and self.rig.shutdown.then == "torque_off":
+                self.status[i] = JointStatus.OFF  # healthy again, but e-stopped: stays limp
+                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
+            elif self._arm(i, t):
                 self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
             return
         self.hardware_error[i] = max(int(self.hardware_error[i]), 1)

@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from motiond import drivers
 from motiond.controllers.local import KinematicModel
-from motiond.daemon.hardware import BusLost, BusReading, ServoIdentity
+from motiond.daemon.hardware import WATCHDOG_TRIPPED, BusLost, BusReading, ServoIdentity
 from motiond.daemon.rig_config import RigConfig
 from motiond.sim_backend.bus import SimulatedBus
 from motiond.sim_backend.clock import Clock
@@ -173,6 +173,9 @@ class DriverBus:
         reading.temperature[:] = st.temperature
         reading.voltage[:] = st.voltage
         reading.hardware_error[:] = st.hardware_error
+        for k, faults in enumerate(st.faults):
+            if faults & drivers.Fault.WATCHDOG_TRIPPED:
+                reading.hardware_error[k] |= WATCHDOG_TRIPPED
         reading.status_stamp[:] = now - (st.time - st.health_stamp)
 
     def write(

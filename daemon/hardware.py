@@ -19,7 +19,12 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["BusLost", "BusReading", "ServoBus", "ServoIdentity"]
+__all__ = ["WATCHDOG_TRIPPED", "BusLost", "BusReading", "ServoBus", "ServoIdentity"]
+
+WATCHDOG_TRIPPED = 0x100
+"""Set in :attr:`BusReading.hardware_error` (above the servos' own 8 bits) when a servo's Bus
+Watchdog has tripped: it ignores goals until cleared, so the loop treats it as a hardware error
+(reboot and re-arm at the present pose)."""
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -53,7 +58,8 @@ class BusReading:
         stamp: loop-clock time of each servo's last good fast read [s] (−inf before any).
         ok: whether the latest fast read of each servo succeeded.
         errors: consecutive failed reads per servo.
-        hardware_error: the servo's hardware-error bits (0 = healthy).
+        hardware_error: the servo's hardware-error bits (0 = healthy), plus
+            :data:`WATCHDOG_TRIPPED`.
         temperature: [°C] (slow read).
         voltage: input voltage [V] (slow read).
         status_stamp: time of the last good slow read [s].

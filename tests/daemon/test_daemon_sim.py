@@ -167,3 +167,82 @@ def test_luxo_under_gravity_arms_at_its_present_pose_and_falls_when_torque_goes_
     line.run_until(sim.clock.now())
     assert not line.servo(2).torque_on
     assert abs(sim.shaft("shoulder") - before) > 0.05
+
+
+@pytest.mark.parametrize(
+    ("kind", "reaction"),
+    [
+        (FaultKind.SILENT, {"stale"}),
+        (FaultKind.LATE, {"stale"}),  # a late reply spoils the group read: every joint stale
+        (FaultKind.CORRUPT, {"stale"}),
+        (FaultKind.TRUNCATE, {"stale"}),
+        (FaultKind.STRAY_STATUS, set()),  # the drivers drop it: nothing to react to
+        (FaultKind.HARDWARE_ERROR, {"hardware_error"}),  # rebooted and re-armed
+        (FaultKind.WATCHDOG_TRIP, {"hardware_error"}),  # likewise
+    ],
+)
+def test_fault_matrix_on_the_head_during_a_motion(kind: FaultKind, reaction: set[str]) -> None:
+    """Each fault kind on one servo during a motion: the daemon stays up, the other joints
+    take and reach a new goal once the fault is over (a late or corrupted reply can spoil the
+    whole group read, which holds every joint for those ticks), the faulted joint ends
+    healthy or reported."""
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    seen: dict[str, object] = {}
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        t = loop.time
+        if loop.tick_count == 10:
+            service.submit(Goto({"shoulder": 0.5, "elbow": -0.5}, duration=1.0))
+        if loop.tick_count == 40:
+            until = None if kind in (FaultKind.HARDWARE_ERROR, FaultKind.WATCHDOG_TRIP) else t + 0.3
+            sim.lines["main"].faults.add(Fault(kind, servo_id=4, at=t, until=until))
+        if loop.tick_count == 200:  # after the fault window: the other joints work
+            seen["second"] = service.submit(Goto({"shoulder": 0.5, "elbow": -0.5}, duration=1.0))
+        if loop.tick_count == 500:
+            seen["shoulder"] = sim.shaft("shoulder")
+            seen["elbow"] = sim.shaft("elbow")
+            seen["head"] = JointStatus(int(loop.status[loop.names.index("head")])).name
+            seen["state"] = loop.state.value
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert seen["state"] == "running"
+    second = seen["second"]
+    assert isinstance(second, Future)
+    assert second.result(timeout=0).accepted
+    assert seen["shoulder"] == pytest.approx(0.5, abs=0.03)
+    assert seen["elbow"] == pytest.approx(-0.5, abs=0.03)
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    raised = {e.data["fault"] for e in log if e.kind == "fault" and e.data.get("joint") == "head"}
+    cleared = {
+        e.data["fault"] for e in log if e.kind == "fault_cleared" and e.data.get("joint") == "head"
+    }
+    # At least the documented reaction; a silent servo that the drivers took out of the group
+    # may also trip its Bus Watchdog meanwhile, which is then found and cleared by a reboot.
+    assert reaction <= raised <= reaction | {"hardware_error"}
+    assert cleared == raised  # every reaction ends with the joint healthy again
+    assert seen["head"] == "OK"
+
+
+@pytest.mark.parametrize("kind", [FaultKind.VOLTAGE, FaultKind.BROWNOUT])
+def test_a_supply_failure_estops_the_rig(kind: FaultKind) -> None:
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    seen: dict[str, object] = {}
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        t = loop.time
+        if loop.tick_count == 40:
+            sim.lines["main"].faults.add(Fault(kind, at=t, until=t + 0.3, voltage=3.0))
+        if loop.tick_count == 300:
+            seen["state"] = loop.state.value
+            seen["torque"] = [sim.lines["main"].servo(i).torque_on for i in (1, 2, 3, 4)]
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0
+    assert seen["state"] == "estop"
+    assert seen["torque"] == [False] * 4  # luxo: then: torque_off
