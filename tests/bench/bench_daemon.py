@@ -125,7 +125,7 @@ def bench(name: str, seconds: float, realtime: bool = False) -> dict[str, Any]:
         "max_rate_bus_plus_compute_hz": round(1.0 / (bus_p99 + comp_p99), 1),
         "telemetry_bytes": encoded,
         "wall_seconds": round(wall, 2),
-        "cpu_per_tick_total_ms": round(wall / ticks * 1e3, 3),
+        "wall_ms_per_tick": round(wall / ticks * 1e3, 3),  # all work incl. the simulator
     }
 
 
