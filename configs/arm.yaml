@@ -108,6 +108,8 @@ kinematics:                   # Motoman L-3 geometry, modified DH (thesis §10.3
 poses:
   home: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}
   ready: {waist: 0 deg, shoulder: -20 deg, elbow: 60 deg, wrist_pitch: -30 deg, wrist_roll: 0 deg}
+targets:
+  target: [0.203, 0.063, 0.076]  # [m] the Cartesian pose of 'reach' (ik.track(tool, target))
 behaviour:
   description: home, ready, go to a Cartesian pose (IK of the tool), back home
   inputs:

@@ -105,6 +105,8 @@ clips:
   nod: builtin
 poses:
   rest: {base_yaw: 0 deg, shoulder: 20 deg, elbow: 50 deg, head: -30 deg}
+targets:
+  desk: [0.154, 0.031, -0.190]   # [m] where the lamp looks (ik.track(head, desk))
 behaviour:
   description: idle, nod, hop (the JUMP clip), look at the desk (IK of the head), rest
   inputs:

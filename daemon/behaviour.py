@@ -7,6 +7,7 @@
   path}`` (relative to the rig file), or the clip document inline; each checked against the
   joints' soft limits.
 * ``poses:`` → named joint poses (``motion.play(name)`` of a pose is a goto there).
+* ``targets:`` → named world points [m] for ``ik.track(frame, target)``.
 * ``kinematics:`` → :func:`motiond.controllers.local.load_kinematics` (IK for Cartesian
   targets, inverse dynamics for the feedforward).
 """
@@ -42,12 +43,14 @@ class RigBehaviour:
         poses: named poses, joint → position [rad or m].
         model: the kinematic model (None without ``kinematics:``); every joint of
             ``joints:`` is one of its degrees of freedom.
+        targets: named points in the world frame [m] for ``ik.track(frame, target)``.
     """
 
     network: Network | None = None
     clips: Mapping[str, KeyframeClip] = field(default_factory=dict)
     poses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     model: KinematicModel | None = None
+    targets: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
 
 
 def _limits(rig: RigConfig) -> JointLimits:
@@ -122,6 +125,27 @@ def _poses(rig: RigConfig) -> dict[str, dict[str, float]]:
     return out
 
 
+def _targets(rig: RigConfig) -> dict[str, tuple[float, float, float]]:
+    data = rig.document.data.get("targets")
+    if data is None:
+        return {}
+    doc = rig.document
+    if not isinstance(data, dict):
+        raise doc.error(("targets",), "must be a mapping: target name → [x, y, z]")
+    out: dict[str, tuple[float, float, float]] = {}
+    for name, point in data.items():
+        if not isinstance(point, list) or len(point) != 3:
+            raise doc.error(("targets", name), "must be [x, y, z] in the world frame")
+        xyz = []
+        for k, v in enumerate(point):
+            try:
+                xyz.append(parse_quantity(v, "length", where="value"))
+            except ValueError as exc:
+                raise doc.error(("targets", name, k), str(exc)) from None
+        out[str(name)] = (xyz[0], xyz[1], xyz[2])
+    return out
+
+
 def load_behaviour(rig: RigConfig) -> RigBehaviour:
     """Load and check the behaviour network, clips and poses of ``rig``.
 
@@ -157,7 +181,7 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                 f"motion.play of {', '.join(missing)}: no clip or pose of that name "
                 f"(clips: {', '.join(clips) or '-'}; poses: {', '.join(poses) or '-'})",
             )
-    return RigBehaviour(network, clips, poses, model)
+    return RigBehaviour(network, clips, poses, model, _targets(rig))
 
 
 def validate_sections(rig: RigConfig) -> None:

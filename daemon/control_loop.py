@@ -234,7 +234,7 @@ class ControlLoop:
         tau = inverse_dynamics(model, self._qm, self._qdm, self._qddm)
         out[:] = tau[self._dof]
 
-    def _pose(self, c: Pose, t: float) -> CommandOutcome:
+    def _pose(self, c: Pose, t: float, origin: str = "client") -> CommandOutcome:
         """A Cartesian target through IK (warm-started at the reference), reached by a goto."""
         k = self.tick_count
         model = self.behaviour.model
@@ -260,7 +260,7 @@ class ControlLoop:
         for i, n in enumerate(self.names):
             if not self.limits.lower[i] <= goal[n] <= self.limits.upper[i]:
                 return CommandOutcome(False, f"the IK solution puts {n} outside its soft limits", k)
-        out = self._goto(goal, c.duration, "minimum_jerk", t, f"pose:{c.frame}", "client")
+        out = self._goto(goal, c.duration, "minimum_jerk", t, f"pose:{c.frame}", origin)
         if out.accepted:
             return CommandOutcome(True, "moving", k, {**out.data, "joints": goal})
         return out
@@ -613,15 +613,34 @@ class ControlLoop:
             self._torque(Torque(name == "torque.on"), t)
         elif name in ("client.notify", "send"):
             self._event(t, "notify", {"command": name, "args": [str(a) for a in args]})
-        else:  # ik.track / ik.stop: no inverse kinematics is wired into the loop yet
+        elif name == "ik.track" and len(args) == 2:
+            frame, target = str(args[0]), str(args[1])
+            point = self.behaviour.targets.get(target)
+            if point is None:
+                outcome = CommandOutcome(False, f"no target {target!r} in targets:")
+            else:
+                outcome = self._pose(Pose(frame, point), t, origin="ik")
+            if not outcome.accepted:
+                self._event(
+                    t,
+                    "ik",
+                    {
+                        "frame": frame,
+                        "target": target,
+                        "status": "failed",
+                        "reason": outcome.reason,
+                    },
+                )
+        elif name == "ik.stop":
+            frame = label
+            for a in list(self._active):
+                if a.label == f"pose:{frame}" or (not frame and a.label.startswith("pose:")):
+                    self._cancel_on(a.idx, t, "ik.stop")
+        else:
             self._event(
                 t,
                 "unsupported",
-                {
-                    "command": name,
-                    "args": [str(a) for a in args],
-                    "reason": "inverse kinematics is not loaded",
-                },
+                {"command": name, "args": [str(a) for a in args]},
             )
 
     def _goto(

@@ -172,3 +172,27 @@ def test_the_feedforward_is_the_gravity_torque_at_rest() -> None:
         run.loop.feedforward, [full[model.dof_index(n)] for n in run.loop.names], atol=1e-12
     )
     assert np.any(np.abs(expected) > 1e-3)  # gravity matters on this lamp
+
+
+@pytest.mark.parametrize(
+    ("rig", "steps", "frame", "target"),
+    [
+        ("luxo", ["look"], "head", "desk"),
+        ("arm", ["ready", "reach"], "tool", "target"),
+    ],
+)
+def test_the_network_points_a_frame_at_a_named_target_through_ik(
+    rig: str, steps: list[str], frame: str, target: str
+) -> None:
+    from motiond.controllers.local import forward_kinematics, frame_pose
+
+    run, pending = _running(rig)
+    for label in steps:
+        out = _send(run, pending, SendEvent(label))
+        assert out.accepted, out.reason
+        run.run_for(4.0)
+    model = run.loop.behaviour.model
+    assert model is not None
+    q_cmd = {n: float(run.loop.command[i]) for i, n in enumerate(run.loop.names)}
+    at = frame_pose(model, forward_kinematics(model, model.q_from(q_cmd)), frame)[:3, 3]
+    np.testing.assert_allclose(at, run.loop.behaviour.targets[target], atol=1e-3)
