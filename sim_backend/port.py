@@ -19,7 +19,9 @@ class SimSerial:
     dynamixel_sdk and scservo_sdk use (PROTOCOL.md §7.3).
 
     ``read`` never blocks. With a stepped clock, a read that finds nothing new advances the
-    clock by at most the bus's ``poll_quantum``.
+    clock by at most the bus's ``poll_quantum``, and a ``write`` first waits (the clock jumps)
+    until the line has finished sending the host's previous bytes: the port holds one packet
+    in flight, so a loop that only writes runs at the wire's rate, not in zero time.
     """
 
     def __init__(self, bus: SimulatedBus) -> None:
@@ -56,8 +58,15 @@ class SimSerial:
         """Send ``data``; returns its full length."""
         self._check()
         raw = bytes(data)
+        bus = self.bus
+        if bus.clock.stepped:
+            now = bus.clock.now()
+            if bus.wire_free > now:
+                # The previous TX still occupies the line: this write waits for it (its own
+                # bytes then go out at once and are paid for by the next write or read).
+                bus.clock.advance(bus.wire_free - now)
         self.written.append(raw)
-        self.bus.host_write(raw)
+        bus.host_write(raw)
         self.tx_bytes += len(raw)
         return len(raw)
 

@@ -349,3 +349,39 @@ def test_bad_servo_specs_are_refused_with_the_reason() -> None:
         SimulatedBus([ServoSpec(1, "xl999")])
     with pytest.raises(ValueError, match="cannot run at 4500000"):
         SimulatedBus([ServoSpec(1, "xl330_m288")], baudrate=4_500_000)
+
+
+def test_a_loop_that_only_writes_advances_the_clock_by_the_wire_time(
+    dxl_port: PortFactory,
+) -> None:
+    """Each sync write occupies the line for its 10 bit-times per byte: 20 writes of
+    14 + 5·4 = 34 bytes (PROTOCOL.md §6 Sync Write) at 1 Mbps take 20 × 340 µs, the 20th's
+    bytes being on the line when the loop ends (the port holds one packet in flight)."""
+    bus = _bus(4)
+    port = dxl_port(bus)
+    ph = dxl.PacketHandler(2.0)
+    write = dxl.GroupSyncWrite(port, ph, ADDR_GOAL_POSITION, 4)
+    for i in (1, 2, 3, 4):
+        write.addParam(i, list((2048 + i).to_bytes(4, "little")))
+    t0 = bus.clock.now()
+    for _ in range(20):
+        assert write.txPacket() == 0
+    assert bus.clock.now() - t0 == pytest.approx(19 * 34 * 10e-6, abs=1e-9)
+    assert bus.wire_free - t0 == pytest.approx(20 * 34 * 10e-6, abs=1e-9)
+    # The servos took each write when its last byte arrived: the goals are set.
+    assert [s.table.get("Goal Position") for s in bus.servos] == [2049, 2050, 2051, 2052]
+
+
+def test_the_reply_to_a_request_waits_for_the_previous_tx(dxl_port: PortFactory) -> None:
+    """A ping sent right after a sync write: its status (14 B at RDT 0) ends after both TX
+    packets (34 B + 10 B) and its own reply, i.e. (34 + 10 + 14) byte-times after the write."""
+    bus = _bus(4)
+    port = dxl_port(bus)
+    ph = dxl.PacketHandler(2.0)
+    write = dxl.GroupSyncWrite(port, ph, ADDR_GOAL_POSITION, 4)
+    for i in (1, 2, 3, 4):
+        write.addParam(i, list((2048).to_bytes(4, "little")))
+    t0 = bus.clock.now()
+    assert write.txPacket() == 0
+    assert ph.ping(port, 3)[1] == dxl.COMM_SUCCESS
+    assert bus.clock.now() - t0 == pytest.approx((34 + 10 + 14) * 10e-6, abs=1e-9)
