@@ -14,14 +14,15 @@ Two methods (``IKOptions.method``):
 
 Both clamp q into the joint limits after each step (a solution outside the limits is not a
 success), start from ``q0`` (warm start: the previous solution), and on failure restart from
-random configurations within the limits (seeded) until the budget is spent.  Several tasks are
-solved at once (five fingertips of a hand).  Non-convergence is a returned :class:`IKResult`,
-never an exception.
+seeded random configurations within the limits — those of a per-model table whose task poses
+are nearest the target first (:mod:`~motiond.controllers.local.ik_seeds`) — until the budget
+is spent.  Several tasks are solved at once (five fingertips of a hand).  Non-convergence is
+a returned :class:`IKResult`, never an exception.  The LM iteration runs in plain floats
+(:mod:`~motiond.controllers.local.ik_scalar`); the thesis' method in numpy.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from functools import cached_property
 
@@ -30,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from motiond.controllers.local.frames import Array
 from motiond.controllers.local.ik_scalar import rotation_vector, scalar_tasks
+from motiond.controllers.local.ik_seeds import seed_table, uniform_within_limits
 from motiond.controllers.local.ik_tasks import (
     FrameTask,
     IKOptions,
@@ -231,10 +233,33 @@ def _attempt_newton(
     return q, status, options.max_iterations, pe, oe
 
 
-def _random_q(model: KinematicModel, rng: np.random.Generator) -> Array:
-    lo = np.where(np.isfinite(model.lower), model.lower, -math.pi)
-    hi = np.where(np.isfinite(model.upper), model.upper, math.pi)
-    return rng.uniform(lo, hi)
+class _Restarts:
+    """Restart configurations: the entries of the model's seed table
+    (:mod:`~motiond.controllers.local.ik_seeds`) nearest the targets in task space, nearest
+    first, then (table spent) uniform random draws within the limits; both seeded.  With
+    locked joints (held at their start value) the table's poses do not hold: random draws
+    only."""
+
+    def __init__(self, problem: _Problem, start: Array, options: IKOptions) -> None:
+        self.problem, self.start, self.options = problem, start, options
+        self.rng: np.random.Generator | None = None
+        self.order: NDArray[np.intp] | None = None
+        self.table_used = 0
+
+    def next(self) -> Array:
+        """The next restart's configuration."""
+        p = self.problem
+        if bool(np.all(p.active > 0)):
+            table = seed_table(p.model, p.frames, self.options.seed)
+            if self.order is None:
+                self.order = table.nearest(p.targets, p.wp, p.wo)
+            if self.table_used < len(self.order):
+                q: Array = table.q[self.order[self.table_used]].copy()
+                self.table_used += 1
+                return q
+        self.rng = self.rng if self.rng is not None else np.random.default_rng(self.options.seed)
+        out: Array = np.where(p.active > 0, uniform_within_limits(p.model, self.rng), self.start)
+        return out
 
 
 def solve_ik(
@@ -265,7 +290,7 @@ def solve_ik(
     q = _clamp(model, q, opts)
     start = q.copy()
     attempt = _attempt_lm if opts.method == "lm" else _attempt_newton
-    rng: np.random.Generator | None = None
+    restarts = _Restarts(problem, start, opts)
     best: tuple[float, Array, IKStatus, Array, Array] | None = None
     iterations = 0
     attempts = 0
@@ -274,8 +299,7 @@ def solve_ik(
             break
         attempts = k + 1
         if k > 0:
-            rng = rng if rng is not None else np.random.default_rng(opts.seed)
-            q = np.where(problem.active > 0, _random_q(model, rng), start)
+            q = restarts.next()
         q_out, status, its, pe, oe = attempt(problem, q, opts)
         iterations += its
         ok = status is IKStatus.CONVERGED and (
