@@ -187,14 +187,9 @@ class BringUp(Tick):
                 continue
             layout.append((n, len(addrs), reg.size))
             addrs.extend(range(reg.address, reg.address + reg.size))
-        for i, cfg in enumerate(self.config.servos):
-            t = self._models[i].table
-            base = t["Indirect Address 1"].address
-            for k, a in enumerate(addrs):
-                cur = self._wire.read(cfg.servo_id, base + 2 * k, 2)
-                if cur.data != a.to_bytes(2, "little"):
-                    err = self._wire.write(cfg.servo_id, base + 2 * k, a.to_bytes(2, "little"))
-                    self._check_error(cfg.servo_id, err, f"Indirect Address {k + 1} = {a}")
+        self._indirect_addresses = tuple(addrs)
+        for i in range(len(self.config.servos)):
+            self._map_indirect_health(i)
         from .control_table import ControlTable, Register
 
         data0 = m0.table["Indirect Data 1"].address
@@ -210,6 +205,17 @@ class BringUp(Tick):
             capabilities=m0.capabilities,
         ), [n for n, _, _ in layout])  # fmt: skip
         self._health_indirect = True
+
+    def _map_indirect_health(self, i: int) -> None:
+        """Write servo ``i``'s Indirect Address items for the health block.  They live in RAM,
+        so a reboot resets them: recovery calls this again before the next health read."""
+        sid = self.config.servos[i].servo_id
+        base = self._models[i].table["Indirect Address 1"].address
+        for k, a in enumerate(self._indirect_addresses):
+            cur = self._wire.read(sid, base + 2 * k, 2)
+            if cur.data != a.to_bytes(2, "little"):
+                err = self._wire.write(sid, base + 2 * k, a.to_bytes(2, "little"))
+                self._check_error(sid, err, f"Indirect Address {k + 1} = {a}")
 
     def _arm_watchdogs(self) -> bool:
         period = self.config.watchdog_period

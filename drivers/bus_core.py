@@ -117,6 +117,7 @@ class BusCore:
         self._state_block: ReadBlock | None = None
         self._health_block: ReadBlock | None = None
         self._health_indirect = False
+        self._indirect_addresses: tuple[int, ...] = ()
         self._fast = False
         self._configured = False
         self._write_names: tuple[str, ...] = ("Goal Position",)

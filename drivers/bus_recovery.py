@@ -68,6 +68,8 @@ class Recovery(BringUp):
             try:
                 self._hw_faults[i] = Fault.NONE
                 self._apply_plan(i, [])
+                if self._health_indirect:  # RAM items: the reboot reset the health map
+                    self._map_indirect_health(i)
                 if (
                     self.config.watchdog_period is not None
                     and self._models[i].capabilities.bus_watchdog

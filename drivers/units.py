@@ -101,7 +101,8 @@ class UnitConverter:
         ticks = c.zero_ticks + d
         if not c.multi_turn:
             rev = self.ticks_per_rev
-            ticks = ticks % rev  # a single-turn goal lives in [0, rev)
+            wrapped = round(ticks % rev)  # a single-turn goal lives in [0, rev) ...
+            return 0 if wrapped >= rev else wrapped  # ... also after rounding (4095.6 → 0)
         return round(ticks)
 
     def velocity(self, raw: int) -> float:

@@ -178,6 +178,25 @@ def test_reboot_and_rearm_after_an_overload_shutdown(rig_factory: RigFactory) ->
     assert all(state.fresh)
 
 
+def test_health_after_a_reboot_is_read_from_the_right_registers(rig_factory: RigFactory) -> None:
+    """Indirect Address items are RAM: a reboot resets them, so recovery must map them again or
+    the health read returns the Indirect Data defaults (0 V, 0 °C) as if they were readings."""
+    rig = rig_factory("XL330-M288", 2, health_period=0.005)
+    rig.bus.enable_torque()
+    tick(rig)
+    supply = rig.sim.servo(1).firmware.supply  # the simulated supply [V]: the oracle
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=1, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    rig.bus.read_state()
+    assert rig.bus.recover(1)
+    for _ in range(20):  # several health periods
+        tick(rig)
+    state = rig.bus.read_state()
+    assert state.voltage[0] == pytest.approx(supply, abs=0.1)
+    assert state.voltage[0] == pytest.approx(state.voltage[1], abs=0.1)
+    assert state.temperature[0] > 5.0  # a room-temperature reading, not the 0 of a default
+
+
 def test_unplugged_port_raises_port_lost_and_reopens(rig_factory: RigFactory) -> None:
     rig = rig_factory("XL330-M288", 2, health_period=10.0)
     tick(rig)

@@ -38,6 +38,14 @@ def test_position_round_trip_within_half_a_tick(cal: JointCalibration, frac: flo
     assert abs(c.position(ticks) - q) <= 0.5 * tick + 1e-12
 
 
+def test_a_goal_just_below_the_seam_wraps_to_zero_not_to_4096() -> None:
+    # Found by the property test above: round(4095.97) is 4096, out of the register's range.
+    c = conv(JointCalibration(zero_ticks=0, direction=-1))
+    tick = TAU / 4096
+    assert c.position_ticks(0.01 * tick) == 0
+    assert c.position_ticks(0.6 * tick) == 4095
+
+
 @given(cals, st.integers(0, 4095))
 def test_ticks_round_trip_exactly(cal: JointCalibration, ticks: int) -> None:
     c = conv(cal)
