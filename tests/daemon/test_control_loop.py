@@ -266,3 +266,26 @@ def test_the_snapshot_reports_timing_and_every_joint() -> None:
     assert snap["timing"]["deadline_misses"] == 0
     assert snap["timing"]["achieved_rate_hz"] == pytest.approx(200.0, rel=1e-6)
     assert snap["joints"]["head"]["age"] < run.rig.safety.stale_after
+
+
+def test_the_tick_does_not_grow_memory() -> None:
+    import tracemalloc
+
+    from motiond.daemon.behaviour import load_behaviour
+
+    run = start("luxo")
+    run.loop.attach_behaviour(load_behaviour(run.rig))
+    run.run_for(2.0)  # warm up: caches, the timing ring, the first snapshots
+    tracemalloc.start()
+    try:
+        run.run_for(1.0)
+        before = tracemalloc.take_snapshot()
+        run.run_for(4.0)  # 800 ticks, a snapshot published every 4th
+        after = tracemalloc.take_snapshot()
+    finally:
+        tracemalloc.stop()
+    # the ideal bus keeps a log of every goal it was sent: that is the test's, not the loop's
+    diffs = [d for d in after.compare_to(before, "filename") if "ideal_bus" not in str(d)]
+    growth = sum(d.size_diff for d in diffs)
+    worst = sorted(diffs, key=lambda d: -d.size_diff)[:3]
+    assert growth < 32 * 1024, f"{growth} bytes retained over 800 ticks: {worst}"
