@@ -59,33 +59,72 @@ def profile(fw: Firmware, goal: float, v_max: float, a_max: float, dt: float) ->
         fw.traj_position += step
 
 
-def _dxl2(fw: Firmware, dt: float) -> float:
+def _dxl2_items(fw: Firmware) -> tuple[float, ...]:
+    """The table items one Dynamixel X cycle reads, decoded once per table change."""
     t = fw.servo.table
-    mode = t.get("Operating Mode")
-    pwm_cap = min(t.get("PWM Limit"), abs(t.get("Goal PWM"))) / PWM_FULL
+    get = t.get
+    has_current = t.spec.has("Goal Current")
+    return (
+        float(get("Operating Mode")),
+        min(get("PWM Limit"), abs(get("Goal PWM"))) / PWM_FULL,
+        float(get("Goal PWM")),
+        float(get("Goal Current")) if has_current else 0.0,
+        float(get("Profile Velocity")),
+        float(get("Profile Acceleration")),
+        float(get("Goal Velocity")),
+        float(get("Velocity P Gain")),
+        float(get("Velocity I Gain")),
+        fw.angle(get("Goal Position") - get("Homing Offset")),
+        get("Position P Gain") / 128.0,
+        get("Position I Gain") / 65536.0,
+        get("Position D Gain") / 16.0,
+        get("Feedforward 1st Gain") / 4.0,
+        get("Feedforward 2nd Gain") / 4.0,
+    )
+
+
+def _dxl2(fw: Firmware, dt: float) -> float:
+    version = fw.servo.table.version
+    if fw.law_version != version:
+        fw.law_items = _dxl2_items(fw)
+        fw.law_version = version
+    (
+        mode,
+        pwm_cap,
+        goal_pwm,
+        goal_current,
+        profile_velocity,
+        profile_acceleration,
+        goal_velocity,
+        vel_p,
+        vel_i,
+        goal,
+        kpp,
+        kpi,
+        kpd,
+        ff1,
+        ff2,
+    ) = fw.law_items
     m = fw.servo.motor
     if mode == 16:
-        return max(-pwm_cap, min(pwm_cap, t.get("Goal PWM") / PWM_FULL))
+        return max(-pwm_cap, min(pwm_cap, goal_pwm / PWM_FULL))
     if mode == 0:
         unit = DXL_CURRENT_UNIT.get(fw.servo.info.name, 1e-3)
-        target = t.get("Goal Current") * unit
+        target = goal_current * unit
         volts = target * m.resistance + m.ke * fw.velocity
         return max(-pwm_cap, min(pwm_cap, volts / max(fw.supply, 1e-9)))
-    p_vel = t.get("Profile Velocity") * RPM_0229 or math.inf
-    p_acc = t.get("Profile Acceleration") * PROFILE_ACC_UNIT or math.inf
+    p_vel = profile_velocity * RPM_0229 or math.inf
+    p_acc = profile_acceleration * PROFILE_ACC_UNIT or math.inf
     if mode == 1:
-        goal_v = t.get("Goal Velocity") * RPM_0229
+        goal_v = goal_velocity * RPM_0229
         change = goal_v - fw.traj_velocity
         if not math.isinf(p_acc):
             change = max(-p_acc * dt, min(p_acc * dt, change))
         fw.traj_velocity += change
         error = (fw.traj_velocity - fw.velocity) / RPM_0229
         fw.integral += error
-        out = t.get("Velocity P Gain") / 128.0 * error + t.get("Velocity I Gain") / 65536.0 * (
-            fw.integral
-        )
+        out = vel_p / 128.0 * error + vel_i / 65536.0 * (fw.integral)
         return max(-pwm_cap, min(pwm_cap, out / PWM_FULL))
-    goal = fw.angle(t.get("Goal Position") - t.get("Homing Offset"))
     if fw.watchdog_tripped:
         goal = fw.traj_position
     profile(fw, goal, p_vel, p_acc, dt)
@@ -95,16 +134,16 @@ def _dxl2(fw: Firmware, dt: float) -> float:
     derivative = error - fw.last_error
     fw.last_error = error
     out = (
-        t.get("Position P Gain") / 128.0 * error
-        + t.get("Position I Gain") / 65536.0 * fw.integral
-        + t.get("Position D Gain") / 16.0 * derivative
-        + t.get("Feedforward 1st Gain") / 4.0 * fw.traj_velocity * ticks_per_rad * dt
-        + t.get("Feedforward 2nd Gain") / 4.0 * fw.traj_acceleration * ticks_per_rad * dt * dt
+        kpp * error
+        + kpi * fw.integral
+        + kpd * derivative
+        + ff1 * fw.traj_velocity * ticks_per_rad * dt
+        + ff2 * fw.traj_acceleration * ticks_per_rad * dt * dt
     )
     if mode == 5:
         # Current-based position: the PID output is a current [raw], capped by Goal Current.
         unit = DXL_CURRENT_UNIT.get(fw.servo.info.name, 1e-3)
-        cap = abs(t.get("Goal Current"))
+        cap = abs(goal_current)
         target = max(-cap, min(cap, out * 4.0)) * unit
         volts = target * m.resistance + m.ke * fw.velocity
         return max(-pwm_cap, min(pwm_cap, volts / max(fw.supply, 1e-9)))

@@ -176,12 +176,14 @@ class ControlTable:
         self.spec = spec
         self.memory = bytearray(spec.size)
         self._cache: dict[str, int] = {}  # decoded values; the firmware reads them every cycle
+        self.version = 0  # bumped on every change: lets the firmware cache what it derives
         self.reset(keep=())
 
     def reset(self, keep: Iterable[str] = ()) -> None:
         """Restore every item's factory default except the ``keep`` items."""
         kept = {n: self.get(n) for n in keep}
         self._cache.clear()
+        self.version += 1
         for item in self.spec.items.values():
             self._store(item, item.default)
         for name, value in kept.items():
@@ -207,10 +209,12 @@ class ControlTable:
         item = self.spec.item(name)
         self._store(item, int(value))
         self._cache.pop(name, None)
+        self.version += 1
 
     def invalidate(self) -> None:
         """Forget decoded values after :attr:`memory` was changed directly."""
         self._cache.clear()
+        self.version += 1
 
     def read(self, address: int, length: int) -> bytes | None:
         """The bytes ``address..address+length-1``, or ``None`` when past the table."""
@@ -293,3 +297,4 @@ class ControlTable:
         """Store ``data`` at ``address`` (after :meth:`check_write` said yes)."""
         self.memory[address : address + len(data)] = data
         self._cache.clear()
+        self.version += 1

@@ -54,6 +54,10 @@ class Firmware:
         self.coupled = False  # True when something else moves the shaft (a rig, a test)
         self.driven_by_rig = False  # True when a SimulatedRig runs the control cycles
         self.dirty = True  # present values not yet written to the table
+        self.law_version = -1  # table version the cached control-law items were read at
+        self.law_items: tuple[float, ...] = ()
+        self._limits_version = -1
+        self._limits: tuple[float | None, float, float, float] = (None, 0.0, 0.0, 0.0)
         self.restart(position)
         self.temperature = servo.motor.ambient
 
@@ -254,10 +258,11 @@ class Firmware:
         bits = self.forced_error
         if self.overload >= 1.0:
             bits |= HardwareError.OVERLOAD
-        if self.temperature > s.table.get(s.names.temperature_limit):
+        _, temperature_limit, min_voltage, max_voltage = self._table_limits()
+        if self.temperature > temperature_limit:
             bits |= HardwareError.OVERHEATING
         volts = self.supply * 10.0
-        if not s.table.get(s.names.min_voltage) <= volts <= s.table.get(s.names.max_voltage):
+        if not min_voltage <= volts <= max_voltage:
             bits |= HardwareError.INPUT_VOLTAGE
         if bits & ~self.hardware_error:
             self.raise_error(bits)
@@ -289,7 +294,25 @@ class Firmware:
         s.table.set("Goal Velocity", 0)
 
     # -- control laws ----------------------------------------------------------------------
+    def _table_limits(self) -> tuple[float | None, float, float, float]:
+        """(current limit [A] or None, Temperature Limit [°C], Min/Max Voltage Limit [0.1 V]),
+        decoded once per table change."""
+        table = self.servo.table
+        if self._limits_version != table.version:
+            s = self.servo
+            self._limits = (
+                self._read_current_limit(),
+                float(table.get(s.names.temperature_limit)),
+                float(table.get(s.names.min_voltage)),
+                float(table.get(s.names.max_voltage)),
+            )
+            self._limits_version = table.version
+        return self._limits
+
     def _current_limit(self) -> float | None:
+        return self._table_limits()[0]
+
+    def _read_current_limit(self) -> float | None:
         s = self.servo
         if s.family != "dxl2" or not s.table.spec.has("Current Limit"):
             return None

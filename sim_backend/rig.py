@@ -21,7 +21,14 @@ import numpy as np
 import numpy.typing as npt
 
 from motiond.controllers.local import KinematicModel, Wrench, bias_torques, mass_matrix
+from motiond.controllers.local.damped_solve import MAX_GENERATED, spd_solver
 from motiond.controllers.local.energy import kinetic_energy, potential_energy
+from motiond.controllers.local.rnea_scalar import (
+    mass_matrix_single,
+    passive_single,
+    rnea_single,
+    scalar_model,
+)
 
 from .firmware import CONTROL_PERIOD
 from .servo import SimServo
@@ -108,6 +115,12 @@ class SimulatedRig:
         self._upper = np.array([lim.upper for lim in limits], dtype=np.float64)
         self._free_block = np.ix_(self._free, self._free)
         self._armature_free = np.diag(self._armature[self._free])
+        # Plain-float path (one state, no payload wrench): the local-control layer's scalar
+        # CRBA and RNEA, and a written-out Cholesky solve of the free block.
+        self._free_list = [int(i) for i in self._free]
+        self._armature_list = [float(a) for a in self._armature]
+        self._gravity = [float(g) for g in model.gravity]
+        self._solve = spd_solver(len(self._free_list))
         self._sync_servos()
         for bus in self.buses:
             bus.rig = self
@@ -146,12 +159,15 @@ class SimulatedRig:
             fw.step(dt)
             fw.dirty = True
         tau = self.servo_torques()
-        M = mass_matrix(self.model, self.q)
-        h = bias_torques(self.model, self.q, self.qd, external=self.payload)
-        free = self._free
-        Mf = M[self._free_block] + self._armature_free
         qd = self.qd.copy()
-        qd[free] += dt * np.linalg.solve(Mf, (tau - h)[free])
+        qdd = self._free_accelerations(tau) if not self.payload else None
+        if qdd is None:
+            M = mass_matrix(self.model, self.q)
+            h = bias_torques(self.model, self.q, self.qd, external=self.payload)
+            Mf = M[self._free_block] + self._armature_free
+            qd[self._free] += dt * np.linalg.solve(Mf, (tau - h)[self._free])
+        else:
+            qd[self._free] += dt * np.array(qdd)
         q = self.q + dt * qd
         if (q < self._lower).any() or (q > self._upper).any():
             low, high = q < self._lower, q > self._upper
@@ -159,6 +175,24 @@ class SimulatedRig:
             qd = np.where((low & (qd < 0)) | (high & (qd > 0)), 0.0, qd)
         self.q, self.qd = q, qd
         self._sync_servos()
+
+    def _free_accelerations(self, tau: FloatArray) -> list[float] | None:
+        """``q̈`` of the free joints in plain floats (None if the free block of M is not
+        numerically positive definite: the caller's LU path then decides)."""
+        sm = scalar_model(self.model)
+        ql, qdl = self.q.tolist(), self.qd.tolist()
+        M = mass_matrix_single(sm, ql)
+        h = rnea_single(sm, ql, qdl, [0.0] * sm.n, self._gravity)
+        rhs = [t - b for t, b in zip(tau.tolist(), h, strict=True)]
+        if sm.has_passive:
+            rhs = [r + p for r, p in zip(rhs, passive_single(sm, ql, qdl), strict=True)]
+        free, arm = self._free_list, self._armature_list
+        Mf = [[M[i][j] + (arm[i] if i == j else 0.0) for j in free] for i in free]
+        b = [rhs[i] for i in free]
+        if len(free) > MAX_GENERATED:  # LAPACK beats a Python-loop Cholesky at this size
+            x: list[float] = np.linalg.solve(np.array(Mf), np.array(b)).tolist()
+            return x
+        return self._solve(Mf, b)
 
     def energy(self) -> float:
         """Kinetic (links + rotors) plus gravitational potential energy [J]."""
