@@ -151,7 +151,20 @@ class DriverBus:
         return tuple(ServoIdentity(s.servo_id, s.model, s.firmware) for s in report.servos)
 
     def configure(self, bus_watchdog: float) -> None:
-        """Settings were written by :meth:`verify`; the Bus Watchdog follows the config."""
+        """(Re-)arm the Bus Watchdog at ``bus_watchdog`` [s], or disarm it with 0 (the other
+        settings were written by :meth:`verify`). Servos without one are skipped."""
+        raw = 0 if bus_watchdog <= 0.0 else max(1, min(127, round(bus_watchdog / 0.02)))
+        try:
+            for sid in self._ids:
+                if not self._bus.capabilities(sid).bus_watchdog:
+                    continue
+                self._bus.write_register(sid, "Bus Watchdog", 0)  # also clears a trip
+                if raw:
+                    self._bus.write_register(sid, "Bus Watchdog", raw)
+        except drivers.PortLost as exc:
+            raise BusLost(f"bus {self.name}: {exc}") from exc
+        except drivers.DriverError as exc:
+            raise RuntimeError(str(exc)) from exc
 
     def read(self, reading: BusReading, now: float, slow: bool) -> None:
         """One group read into ``reading`` (stamps translated to the loop clock)."""

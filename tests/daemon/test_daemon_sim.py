@@ -246,3 +246,28 @@ def test_a_supply_failure_estops_the_rig(kind: FaultKind) -> None:
     assert result.code == 0
     assert seen["state"] == "estop"
     assert seen["torque"] == [False] * 4  # luxo: then: torque_off
+
+
+def test_shutdown_then_hold_leaves_the_servos_holding_with_the_watchdog_disarmed() -> None:
+    import dataclasses
+
+    rig = load("luxo")
+    rig = dataclasses.replace(rig, shutdown=dataclasses.replace(rig.shutdown, then="hold"))
+    sim = SimRig(rig, START)
+    stop = StopFlag()
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        if loop.tick_count == 20:
+            stop.request("SIGTERM")
+
+    assert sim.run(on_tick, stop).code == 0
+    line = sim.lines["main"]
+    sim.clock.advance(1.0)  # the daemon is gone; a second later …
+    line.run_until(sim.clock.now())
+    for sid in (1, 2, 3, 4):
+        servo = line.servo(sid)
+        assert servo.torque_on
+        assert servo.table.get("Bus Watchdog") == 0
+        assert not servo.firmware.watchdog_tripped
+    for name, q in rig.shutdown.park.items():  # … still holding the park pose
+        assert sim.shaft(name) == pytest.approx(q, abs=0.02), name
