@@ -24,6 +24,7 @@ from motiond.controllers.local import KinematicModel, Wrench, bias_torques, mass
 from motiond.controllers.local.damped_solve import MAX_GENERATED, spd_solver
 from motiond.controllers.local.energy import kinetic_energy, potential_energy
 from motiond.controllers.local.rnea_scalar import (
+    ScalarModel,
     mass_matrix_single,
     passive_single,
     rnea_single,
@@ -31,6 +32,7 @@ from motiond.controllers.local.rnea_scalar import (
 )
 
 from .firmware import CONTROL_PERIOD
+from .reduced_tree import reduce_locked_root
 from .servo import SimServo
 
 if TYPE_CHECKING:
@@ -121,6 +123,9 @@ class SimulatedRig:
         self._armature_list = [float(a) for a in self._armature]
         self._gravity = [float(g) for g in model.gravity]
         self._solve = spd_solver(len(self._free_list))
+        self._locked_list = [i for i in range(model.n) if i not in set(self._free_list)]
+        self._reduced: ScalarModel | None = None
+        self._reduced_at: list[float] = []
         self._sync_servos()
         for bus in self.buses:
             bus.rig = self
@@ -176,17 +181,34 @@ class SimulatedRig:
         self.q, self.qd = q, qd
         self._sync_servos()
 
+    def _reduced_model(self, q: list[float]) -> ScalarModel | None:
+        """The tree with the locked joints (at their present positions) folded into the first
+        free bodies, or None (nothing locked, or a locked joint under a free one)."""
+        if not self._locked_list:
+            return None
+        at = [q[i] for i in self._locked_list]
+        if at != self._reduced_at:  # built once; again only if someone moved a locked joint
+            self._reduced = reduce_locked_root(scalar_model(self.model), self._free_list, q)
+            self._reduced_at = at
+        return self._reduced
+
     def _free_accelerations(self, tau: FloatArray) -> list[float] | None:
         """``q̈`` of the free joints in plain floats (None if the free block of M is not
         numerically positive definite: the caller's LU path then decides)."""
-        sm = scalar_model(self.model)
-        ql, qdl = self.q.tolist(), self.qd.tolist()
+        free, arm = self._free_list, self._armature_list
+        ql, qdl, taul = self.q.tolist(), self.qd.tolist(), tau.tolist()
+        sm = self._reduced_model(ql)
+        if sm is not None:  # the locked joints folded away: compute the free ones only
+            ql, qdl, taul = [ql[i] for i in free], [qdl[i] for i in free], [taul[i] for i in free]
+            arm = [arm[i] for i in free]
+            free = list(range(len(free)))
+        else:
+            sm = scalar_model(self.model)
         M = mass_matrix_single(sm, ql)
         h = rnea_single(sm, ql, qdl, [0.0] * sm.n, self._gravity)
-        rhs = [t - b for t, b in zip(tau.tolist(), h, strict=True)]
+        rhs = [t - b for t, b in zip(taul, h, strict=True)]
         if sm.has_passive:
             rhs = [r + p for r, p in zip(rhs, passive_single(sm, ql, qdl), strict=True)]
-        free, arm = self._free_list, self._armature_list
         Mf = [[M[i][j] + (arm[i] if i == j else 0.0) for j in free] for i in free]
         b = [rhs[i] for i in free]
         if len(free) > MAX_GENERATED:  # LAPACK beats a Python-loop Cholesky at this size
