@@ -358,9 +358,9 @@ def forward_dynamics(
 def _forward_dynamics_single(
     model: KinematicModel, qa: Array, qd: ArrayLike, tau: ArrayLike, passive: bool
 ) -> Array | None:
-    """One state, no wrenches, nothing locked, n ≤ ``MAX_GENERATED``: the scalar CRBA and
-    RNEA, and a written-out Cholesky solve of M (no numpy call on the way); None otherwise or
-    when M is not numerically positive definite (the caller's LU path then decides)."""
+    """One state, no wrenches, nothing locked: the scalar CRBA and RNEA, and a written-out
+    Cholesky solve of M up to ``MAX_GENERATED`` DOF (LAPACK's LU above); None when the inputs
+    are batches or M is not numerically positive definite (the caller's path then decides)."""
     qda = as_joint_vector(model, qd, "qd")
     taua = as_joint_vector(model, tau, "tau")
     if qda.ndim != 1 or taua.ndim != 1:
@@ -373,7 +373,8 @@ def _forward_dynamics_single(
     if passive and sm.has_passive:
         rhs = [r + p for r, p in zip(rhs, passive_single(sm, ql, qdl), strict=True)]
     if model.n > MAX_GENERATED:  # LAPACK wins over a loop Cholesky at this size
-        return None
+        qdd: Array = np.linalg.solve(np.array(M), np.array(rhs))
+        return qdd
     x = spd_solver(model.n)(M, rhs)
     return None if x is None else np.array(x)
 

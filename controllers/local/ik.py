@@ -234,22 +234,24 @@ def _attempt_newton(
 
 
 class _Restarts:
-    """Restart configurations: the entries of the model's seed table
-    (:mod:`~motiond.controllers.local.ik_seeds`) nearest the targets in task space, nearest
-    first, then (table spent) uniform random draws within the limits; both seeded.  With
-    locked joints (held at their start value) the table's poses do not hold: random draws
-    only."""
+    """Restart configurations, alternately: the next entry of the model's seed table
+    (:mod:`~motiond.controllers.local.ik_seeds`), nearest the targets in task space first,
+    and a uniform random draw within the limits (the table's neighbourhood of a target can
+    be one bad basin; uniform draws keep the restarts diverse); both seeded.  With locked
+    joints (held at their start value) the table's poses do not hold: uniform draws only."""
 
     def __init__(self, problem: _Problem, start: Array, options: IKOptions) -> None:
         self.problem, self.start, self.options = problem, start, options
         self.rng: np.random.Generator | None = None
         self.order: NDArray[np.intp] | None = None
         self.table_used = 0
+        self.count = 0
 
     def next(self) -> Array:
         """The next restart's configuration."""
         p = self.problem
-        if bool(np.all(p.active > 0)):
+        self.count += 1
+        if self.count % 2 == 1 and bool(np.all(p.active > 0)):
             table = seed_table(p.model, p.frames, self.options.seed)
             if self.order is None:
                 self.order = table.nearest(p.targets, p.wp, p.wo)

@@ -1,6 +1,8 @@
 """Benchmark of local control's core: per-call µs, batch µs/state, IK success and ms.
 
 Run: ``python tests/bench/bench_local.py [--ik-targets N] [--quick]``; prints JSON.
+IK figures: wall-clock and this thread's CPU time (the machine is shared: CPU time is the
+steadier figure); ``calibration`` gives the machine's per-call costs at the time of the run.
 Targets (issue 3, this machine kind, 5-DOF unless named): FK ≤ 20 µs, Jacobian ≤ 20 µs,
 RNEA ≤ 40 µs, mass matrix ≤ 80 µs, forward dynamics ≤ 100 µs; batch RNEA ≤ 3 µs/state;
 IK 5-DOF full pose 100 % ≤ 0.3 ms; 7-DOF with limits ≥ 99.5 % ≤ 2 ms; hand (five tips)
@@ -119,21 +121,44 @@ def ik(
     from_random: bool,
 ) -> dict[str, float]:
     rng = np.random.default_rng(2)
-    ok, times, iters = 0, [], []
+    ok, times, cpu, iters = 0, [], [], []
     for _ in range(targets):
         kin = forward_kinematics(model, random_q(model, rng))
         tasks = tasks_for(kin)
         q0 = random_q(model, rng) if from_random else np.zeros(model.n)
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         result = solve_ik(model, tasks, q0, options)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
         ok += result.success
         iters.append(result.iterations)
     return {
         "success_percent": 100.0 * ok / targets,
         "median_ms": statistics.median(times) * 1e3,
+        "median_cpu_ms": statistics.median(cpu) * 1e3,
         "p95_ms": float(np.percentile(times, 95)) * 1e3,
         "median_iterations": float(statistics.median(iters)),
+    }
+
+
+def calibration(repeat: int) -> dict[str, float]:
+    """This machine's per-call costs now (a shared machine's figures move with its load):
+    one numpy ufunc on 3-vectors, one 4×4 product, a 5×5 LAPACK solve, a Python float op."""
+    a, M = np.ones(3), np.eye(4)
+    A, b = np.eye(5) * 2.0, np.ones(5)
+    x = 1.5
+
+    def float_ops() -> float:
+        y = x
+        for _ in range(100):
+            y = y * 0.5 + x
+        return y
+
+    return {
+        "numpy_add_3_ns": median_us(lambda: np.add(a, a), repeat) * 1e3,
+        "numpy_matmul_4x4_ns": median_us(lambda: M @ M, repeat) * 1e3,
+        "numpy_solve_5x5_us": median_us(lambda: np.linalg.solve(A, b), repeat),
+        "python_float_multiply_add_ns": median_us(float_ops, repeat) * 1e3 / 100,
     }
 
 
@@ -153,6 +178,7 @@ def main() -> None:
         "seven_dof_arm": (seven_dof_arm(), "tool"),
     }
     out: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]}}
+    out["calibration"] = calibration(repeat)
     out["per_call"] = {name: per_call(m, f, repeat) for name, (m, f) in models.items()}
     out["batch_n1000"] = {
         name: batch(m, 1000, 5 if args.quick else 20) for name, (m, f) in models.items()
