@@ -123,6 +123,8 @@ class SimulatedRig:
         self._armature_list = [float(a) for a in self._armature]
         self._gravity = [float(g) for g in model.gravity]
         self._solve = spd_solver(len(self._free_list))
+        self._lower_list = [float(x) for x in self._lower]
+        self._upper_list = [float(x) for x in self._upper]
         self._locked_list = [i for i in range(model.n) if i not in set(self._free_list)]
         self._reduced: ScalarModel | None = None
         self._reduced_at: list[float] = []
@@ -164,15 +166,17 @@ class SimulatedRig:
             fw.step(dt)
             fw.dirty = True
         tau = self.servo_torques()
-        qd = self.qd.copy()
         qdd = self._free_accelerations(tau) if not self.payload else None
-        if qdd is None:
-            M = mass_matrix(self.model, self.q)
-            h = bias_torques(self.model, self.q, self.qd, external=self.payload)
-            Mf = M[self._free_block] + self._armature_free
-            qd[self._free] += dt * np.linalg.solve(Mf, (tau - h)[self._free])
-        else:
-            qd[self._free] += dt * np.array(qdd)
+        if qdd is not None:
+            self._integrate_floats(qdd, dt)
+            self._sync_servos()
+            return
+        # With payload wrenches (or a non-SPD free block): the array forms and LAPACK.
+        qd = self.qd.copy()
+        M = mass_matrix(self.model, self.q)
+        h = bias_torques(self.model, self.q, self.qd, external=self.payload)
+        Mf = M[self._free_block] + self._armature_free
+        qd[self._free] += dt * np.linalg.solve(Mf, (tau - h)[self._free])
         q = self.q + dt * qd
         if (q < self._lower).any() or (q > self._upper).any():
             low, high = q < self._lower, q > self._upper
@@ -180,6 +184,22 @@ class SimulatedRig:
             qd = np.where((low & (qd < 0)) | (high & (qd > 0)), 0.0, qd)
         self.q, self.qd = q, qd
         self._sync_servos()
+
+    def _integrate_floats(self, qdd: list[float], dt: float) -> None:
+        """Semi-implicit Euler of the free joints and the hard stops, in plain floats."""
+        q, qd = self.q.tolist(), self.qd.tolist()
+        lower, upper = self._lower_list, self._upper_list
+        for k, i in enumerate(self._free_list):
+            v = qd[i] + dt * qdd[k]
+            x = q[i] + dt * v
+            if x < lower[i]:  # an inelastic stop: clamped, the outward velocity dropped
+                x = lower[i]
+                v = 0.0 if v < 0.0 else v
+            elif x > upper[i]:
+                x = upper[i]
+                v = 0.0 if v > 0.0 else v
+            q[i], qd[i] = x, v
+        self.q, self.qd = np.array(q), np.array(qd)
 
     def _reduced_model(self, q: list[float]) -> ScalarModel | None:
         """The tree with the locked joints (at their present positions) folded into the first
