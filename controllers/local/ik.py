@@ -160,7 +160,7 @@ def _attempt_lm(
     max_step = options.max_step
     qv: list[float] = q.tolist()
     e, pe, oe, pose = st.evaluate(qv, targets)
-    cols = st.jacobian(pose)
+    blocks = st.jacobian(pose)
     cost = sum(v * v for v in e)
     mu = options.damping
 
@@ -175,9 +175,9 @@ def _attempt_lm(
             return result(IKStatus.CONVERGED, it - 1)
         accepted = False
         for _ in range(10):
-            step = st.lm_step(cols, e, qv, mu, clamp, max_step)
+            step = st.lm_step(blocks, e, qv, mu, clamp, max_step)
             if step is None:  # not numerically positive definite: numpy's LU decides
-                J = np.array(cols).T.reshape(st.m, st.n)
+                J = st.full_jacobian(blocks)
                 step = _lm_step(problem.model, J, np.array(e), np.array(qv), mu, options).tolist()
             if clamp:
                 q_new = [
@@ -190,7 +190,7 @@ def _attempt_lm(
             cost_new = sum(v * v for v in e_new)
             if cost_new < cost:
                 qv, e, pe, oe, cost = q_new, e_new, pe_new, oe_new, cost_new
-                cols = st.jacobian(pose)  # only for accepted steps
+                blocks = st.jacobian(pose)  # only for accepted steps
                 mu = max(mu * 0.1, 1e-9)
                 accepted = True
                 break

@@ -122,9 +122,22 @@ class ScalarTasks:
             tasks = sorted([t, *(x for g in merged for x in g[1])])
             groups = [*rest, (js, tasks)]
         self.groups: list[tuple[list[int], list[int]]] = []  # (joints, rows)
-        for js, ts in groups:
-            rows = [r for t in ts for r in range(self.task_rows[t][0], sum(self.task_rows[t]))]
-            self.groups.append((sorted(js), rows))
+        # per task: (its group, its first row within the group, its joints' group columns)
+        self.task_place: list[tuple[int, int, list[int]]] = [(0, 0, [])] * len(self.tasks)
+        for gi, (js, ts) in enumerate(groups):
+            joints = sorted(js)
+            rows: list[int] = []
+            for t in ts:
+                first, count = self.task_rows[t]
+                column = [joints.index(j) for j in self.task_joints[t]]
+                self.task_place[t] = (gi, len(rows), column)
+                rows += range(first, first + count)
+            self.groups.append((joints, rows))
+        # a group's errors: a slice of e when its rows are contiguous, else picked out
+        self.group_rows: list[slice | list[int]] = [
+            slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
+            for _, rows in self.groups
+        ]
 
     @staticmethod
     def targets(targets: Array) -> list[tuple[float, ...]]:
@@ -245,19 +258,21 @@ class ScalarTasks:
                 oe.append(0.0)
         return e, pe, oe, (WR, WO, tips)
 
-    def jacobian(self, pose: Pose) -> list[list[float]]:
-        """The weighted task Jacobian's columns at ``pose`` (``cols[j]`` has one entry per
-        error row; zero where a task ignores joint j, and for locked joints)."""
+    def jacobian(self, pose: Pose) -> list[list[list[float]]]:
+        """The weighted task Jacobian at ``pose`` by groups: ``blocks[g][c]`` is the column of
+        group g's c-th joint (``groups[g][0][c]``) over that group's rows (``groups[g][1]``);
+        every other entry of J is zero (joints a task ignores, locked joints)."""
         WR, WO, tips = pose
         revolute = self.revolute
-        cols = [[0.0] * self.m for _ in range(self.n)]
+        blocks = [[[0.0] * len(rows) for _ in js] for js, rows in self.groups]
         for t, (_, _, wp, wo) in enumerate(self.tasks):
-            row = self.task_rows[t][0]
+            g, row, column = self.task_place[t]
+            block = blocks[g]
             tx, ty, tz = tips[3 * t], tips[3 * t + 1], tips[3 * t + 2]
-            for j in self.task_joints[t]:
+            for j, c in zip(self.task_joints[t], column, strict=True):
                 Wj = WR[j]
                 zx, zy, zz = Wj[2], Wj[5], Wj[8]
-                col = cols[j]
+                col = block[c]
                 r = row
                 if revolute[j]:
                     ojx, ojy, ojz = WO[j]
@@ -271,11 +286,19 @@ class ScalarTasks:
                         col[r], col[r + 1], col[r + 2] = zx * wo, zy * wo, zz * wo
                 elif wp > 0.0:
                     col[r], col[r + 1], col[r + 2] = zx * wp, zy * wp, zz * wp
-        return cols
+        return blocks
+
+    def full_jacobian(self, blocks: list[list[list[float]]]) -> Array:
+        """The whole weighted task Jacobian ``(m, n)`` from :meth:`jacobian`'s blocks."""
+        J = np.zeros((self.m, self.n))
+        for (js, rows), block in zip(self.groups, blocks, strict=True):
+            for j, col in zip(js, block, strict=True):
+                J[rows, j] = col
+        return J
 
     def lm_step(
         self,
-        cols: list[list[float]],
+        blocks: list[list[list[float]]],
         e: list[float],
         q: Sequence[float],
         mu: float,
@@ -291,16 +314,12 @@ class ScalarTasks:
         n = self.n
         lower, upper = self.lower, self.upper
         norms = [0.0] * n
-        blocks: list[tuple[list[int], list[list[float]], list[float]]] = []
-        for js, rows in self.groups:  # each group's columns and errors restricted to its rows
-            if len(rows) == self.m:
-                sub, ev = [cols[j] for j in js], e
-            else:
-                sub = [[cols[j][r] for r in rows] for j in js]
-                ev = [e[r] for r in rows]
-            for j, c in zip(js, sub, strict=True):
+        work: list[tuple[list[int], list[list[float]], list[float]]] = []
+        for (js, _), block, pick in zip(self.groups, blocks, self.group_rows, strict=True):
+            ev = e[pick] if isinstance(pick, slice) else [e[r] for r in pick]
+            for j, c in zip(js, block, strict=True):
                 norms[j] = sum(map(mul, c, c))
-            blocks.append((js, sub, ev))
+            work.append((js, block, ev))
         total = sum(norms)
         blocked = (
             [j for j in range(n) if q[j] <= lower[j] or q[j] >= upper[j]] if respect_limits else []
@@ -312,7 +331,7 @@ class ScalarTasks:
             trace = total - sum(norms[j] for j in frozen)
             damping = mu * (trace / n_free + 1e-12)
             step = [0.0] * n
-            for js, sub, ev in blocks:
+            for js, sub, ev in work:
                 if frozen:
                     pairs = [(j, c) for j, c in zip(js, sub, strict=True) if j not in frozen]
                     free, C = [j for j, _ in pairs], [c for _, c in pairs]

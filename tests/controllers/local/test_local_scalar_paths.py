@@ -115,7 +115,7 @@ def test_fused_pass_matches_numpy_kinematics(make: object) -> None:
     for _ in range(5):
         q = _random_q(model, rng)
         e, pe, oe, pose = st.evaluate(q.tolist(), problem.scalar_targets)
-        cols = np.array(st.jacobian(pose)).T  # (rows, n)
+        cols = st.full_jacobian(st.jacobian(pose))  # (rows, n)
         kin = forward_kinematics(model, q)
         T, J = frames_jacobian(model, kin, [t.frame for t in tasks])
         e_ref: list[float] = []
@@ -155,11 +155,11 @@ def test_active_set_step_matches_the_numpy_step(make: object) -> None:
             at = rng.random(model.n) < 0.4
             q = np.where(at, np.where(rng.random(model.n) < 0.5, model.lower, model.upper), q)
         e, _, _, pose = st.evaluate(q.tolist(), problem.scalar_targets)
-        cols = st.jacobian(pose)
+        blocks = st.jacobian(pose)
         for mu in (1e-6, 1e-2, 10.0):
-            got = st.lm_step(cols, e, q.tolist(), mu, True, options.max_step)
+            got = st.lm_step(blocks, e, q.tolist(), mu, True, options.max_step)
             assert got is not None
-            J = np.array(cols).T
+            J = st.full_jacobian(blocks)
             ref = _lm_step(model, J, np.array(e), q, mu, options)
             assert np.allclose(got, ref, rtol=1e-6, atol=1e-10)
 
