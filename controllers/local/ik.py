@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from functools import cached_property
+from operator import mul
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -161,7 +162,7 @@ def _attempt_lm(
     qv: list[float] = q.tolist()
     e, pe, oe, pose = st.evaluate(qv, targets)
     blocks = st.jacobian(pose)
-    cost = sum(v * v for v in e)
+    cost = sum(map(mul, e, e))
     mu = options.damping
 
     def result(status: IKStatus, it: int) -> tuple[Array, IKStatus, int, Array, Array]:
@@ -187,7 +188,7 @@ def _attempt_lm(
             else:
                 q_new = [a + b for a, b in zip(qv, step, strict=True)]
             e_new, pe_new, oe_new, pose = st.evaluate(q_new, targets)
-            cost_new = sum(v * v for v in e_new)
+            cost_new = sum(map(mul, e_new, e_new))
             if cost_new < cost:
                 qv, e, pe, oe, cost = q_new, e_new, pe_new, oe_new, cost_new
                 blocks = st.jacobian(pose)  # only for accepted steps
