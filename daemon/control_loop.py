@@ -70,6 +70,8 @@ __all__ = ["ControlLoop", "JointStatus", "LoopEvent", "LoopState"]
 
 log = logging.getLogger("motiond.loop")
 FloatArray = npt.NDArray[np.float64]
+MIN_PLAUSIBLE_VOLTAGE = 1.0
+"""Voltage readings below this [V] are discarded (no servo answers on such a supply)."""
 REBOOT_TIMEOUT = 1.0
 """How long past ``safety.reboot_settle`` a rebooted servo may stay silent [s]."""
 
@@ -328,6 +330,10 @@ class ControlLoop:
         self.buses.gather_status(
             self.temperature, self.voltage, self.hardware_error, self.status_stamp
         )
+        # A servo that answers runs on its supply: a reading below 1 V is not a measurement
+        # (seen right after reboots); it counts as unknown, for derating and the supply check.
+        np.less(self.voltage, MIN_PLAUSIBLE_VOLTAGE, out=self._flag)
+        np.copyto(self.voltage, np.nan, where=self._flag)
         # servo → joint: q = dir·(θ − offset)/gear; velocity and effort likewise.
         lim = self.limits
         self.q -= lim.offset

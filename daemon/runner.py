@@ -126,6 +126,7 @@ def run(
     sleep_until: Callable[[float], None],
     stop: StopFlag,
     *,
+    on_service: Callable[[LoopService], None] | None = None,
     on_ready: Callable[[LoopService, ControlLoop], None] | None = None,
     on_tick: Callable[[ControlLoop], None] | None = None,
     announce: Callable[[str], None] = print,
@@ -138,7 +139,10 @@ def run(
         now: the monotonic clock [s].
         sleep_until: waits until ``now() >= t`` (a virtual clock advances).
         stop: the stop request (signals, tests).
-        on_ready: called once the rig is armed (starts the API server; tests grab the service).
+        on_service: called with the service before the servos are touched (starts the API
+            server: commands queue until the first tick).
+        on_ready: called once the rig is armed, just before the first tick (keep it short:
+            the servos' Bus Watchdog is running).
         on_tick: called after every tick on the loop thread (tests drive faults from it).
         announce: where the readiness table goes.
 
@@ -146,9 +150,17 @@ def run(
         StartupError: the rig could not be brought up (nothing left with torque on).
     """
     behaviour = load_behaviour(rig)  # config errors before any servo is touched
-    loop, found = bring_up(rig, make_bus, now)
-    loop.attach_behaviour(behaviour)
     service = LoopService(rig_info(rig, behaviour), _diagram(behaviour))
+    if on_service is not None:
+        # Before torque-on: starting a server takes long enough to trip the Bus Watchdog if
+        # it ran between arming the servos and the first tick.
+        on_service(service)
+    try:
+        loop, found = bring_up(rig, make_bus, now)
+    except BaseException as exc:
+        service.close(f"the rig could not be brought up: {exc}")
+        raise
+    loop.attach_behaviour(behaviour)
     loop.publish = service.publish
     loop.take_commands = service.take_commands
     loop._log_event = service.log

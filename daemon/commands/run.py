@@ -129,7 +129,7 @@ def run_daemon(args: argparse.Namespace) -> int:
 
     api: list[ApiServer] = []
 
-    def on_ready(service: LoopService, loop: ControlLoop) -> None:
+    def on_service(service: LoopService) -> None:
         a = rig.api
         socket = Path(a.socket) if a.socket else default_socket_path(rig.name)
         settings = ApiSettings(socket, a.host, a.port, os.environ.get(a.token_env) or None)
@@ -154,7 +154,7 @@ def run_daemon(args: argparse.Namespace) -> int:
     try:
         with handle_signals(stop):
             result = run(
-                rig, make_bus, now, sleep_until, stop, on_ready=on_ready, on_tick=status_line
+                rig, make_bus, now, sleep_until, stop, on_service=on_service, on_tick=status_line
             )
     except StartupError as exc:
         print(f"motiond: {exc}", file=sys.stderr)

@@ -271,3 +271,72 @@ def test_shutdown_then_hold_leaves_the_servos_holding_with_the_watchdog_disarmed
         assert not servo.firmware.watchdog_tripped
     for name, q in rig.shutdown.park.items():  # … still holding the park pose
         assert sim.shaft(name) == pytest.approx(q, abs=0.02), name
+
+
+def test_a_slow_api_start_does_not_trip_the_bus_watchdog() -> None:
+    # Starting the API server takes real time; it happens before torque-on, so the servos'
+    # 100 ms Bus Watchdog never sees a gap between arming and the first tick.
+    from motiond.daemon.runner import run
+
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    logs: list[LoopService] = []
+
+    def slow_start(service: LoopService) -> None:
+        logs.append(service)
+        sim.clock.advance(1.5)  # a second and a half to bring the server up
+
+    def on_tick(loop: ControlLoop) -> None:
+        if loop.tick_count == 100:
+            stop.request("done")
+
+    result = run(
+        sim.rig,
+        sim.make_bus,
+        sim.clock.now,
+        sim.clock.advance_to,
+        stop,
+        on_service=slow_start,
+        on_tick=on_tick,
+        announce=lambda text: None,
+    )
+    assert result.code == 0
+    _, log = logs[0].events_since(0)
+    assert not [e for e in log if e.kind == "fault"], [e.data for e in log if e.kind == "fault"]
+
+
+def test_the_same_delay_after_torque_on_would_trip_it() -> None:
+    # The contrast that makes the test above meaningful: 1.5 s of silence after arming.
+    from motiond.daemon.runner import run
+
+    sim = SimRig(load("luxo"), START)
+    stop = StopFlag()
+    logs: list[LoopService] = []
+
+    def slow_ready(service: LoopService, loop: ControlLoop) -> None:
+        logs.append(service)
+        sim.clock.advance(1.5)
+
+    def on_tick(loop: ControlLoop) -> None:
+        if loop.tick_count == 400:  # servos boot in ~0.5 s, then re-armed
+            stop.request("done")
+
+    run(
+        sim.rig,
+        sim.make_bus,
+        sim.clock.now,
+        sim.clock.advance_to,
+        stop,
+        on_ready=slow_ready,
+        on_tick=on_tick,
+        announce=lambda text: None,
+    )
+    _, log = logs[0].events_since(0)
+    tripped = [e for e in log if e.kind == "fault" and "Bus Watchdog" in e.data["message"]]
+    assert len(tripped) == 4  # every servo stopped itself; the loop rebooted and re-armed them
+    assert {e.data["joint"] for e in log if e.kind == "fault_cleared"} == {
+        "base_yaw",
+        "shoulder",
+        "elbow",
+        "head",
+    }
