@@ -57,7 +57,9 @@ class Firmware:
         self.law_version = -1  # table version the cached control-law items were read at
         self.law_items: tuple[float, ...] = ()
         self._limits_version = -1
-        self._limits: tuple[float | None, float, float, float] = (None, 0.0, 0.0, 0.0)
+        self._limits: tuple[float | None, float, float, float, bool, float] = (
+            None, 0.0, 0.0, 0.0, False, 0.0
+        )  # fmt: skip
         self.restart(position)
         self.temperature = servo.motor.ambient
 
@@ -192,7 +194,7 @@ class Firmware:
     def step(self, dt: float) -> None:
         """One control cycle of ``dt`` [s]: control law, motor, shaft, heat, protections."""
         s = self.servo
-        torque_on = s.torque_on
+        torque_on = self._table_limits()[4]
         if (
             not torque_on
             and self.velocity == 0.0
@@ -212,7 +214,7 @@ class Firmware:
         else:
             self._watchdog()
             self.duty = control_laws.control(self, dt) if torque_on else 0.0
-            torque_on = s.torque_on  # the watchdog or the control law may have cut it
+            torque_on = self._table_limits()[4]  # the watchdog or the law may have cut it
         m = s.motor
         voltage = self.duty * self.supply
         current = m.current(voltage, self.velocity) if torque_on and s.powered else 0.0
@@ -258,7 +260,7 @@ class Firmware:
         bits = self.forced_error
         if self.overload >= 1.0:
             bits |= HardwareError.OVERLOAD
-        _, temperature_limit, min_voltage, max_voltage = self._table_limits()
+        _, temperature_limit, min_voltage, max_voltage, _, _ = self._table_limits()
         if self.temperature > temperature_limit:
             bits |= HardwareError.OVERHEATING
         volts = self.supply * 10.0
@@ -268,11 +270,10 @@ class Firmware:
             self.raise_error(bits)
 
     def _watchdog(self) -> None:
-        s = self.servo
-        if s.family != "dxl2" or self.watchdog_tripped or not s.torque_on:
+        if self.watchdog_tripped:
             return
-        units = s.table.get("Bus Watchdog")
-        if units > 0 and self.t - self.last_packet > units * WATCHDOG_UNIT:
+        _, _, _, _, torque_on, timeout = self._table_limits()
+        if torque_on and timeout > 0.0 and self.t - self.last_packet > timeout:
             self.force_watchdog_trip()
 
     def clear_turns(self) -> None:
@@ -294,17 +295,20 @@ class Firmware:
         s.table.set("Goal Velocity", 0)
 
     # -- control laws ----------------------------------------------------------------------
-    def _table_limits(self) -> tuple[float | None, float, float, float]:
-        """(current limit [A] or None, Temperature Limit [°C], Min/Max Voltage Limit [0.1 V]),
-        decoded once per table change."""
+    def _table_limits(self) -> tuple[float | None, float, float, float, bool, float]:
+        """(current limit [A] or None, Temperature Limit [°C], Min/Max Voltage Limit [0.1 V],
+        torque on, Bus Watchdog [s] or 0), decoded once per table change."""
         table = self.servo.table
         if self._limits_version != table.version:
             s = self.servo
+            watchdog = table.get("Bus Watchdog") if s.family == "dxl2" else 0
             self._limits = (
                 self._read_current_limit(),
                 float(table.get(s.names.temperature_limit)),
                 float(table.get(s.names.min_voltage)),
                 float(table.get(s.names.max_voltage)),
+                table.get(s.names.torque_enable) != 0,
+                watchdog * WATCHDOG_UNIT if watchdog > 0 else 0.0,
             )
             self._limits_version = table.version
         return self._limits

@@ -229,8 +229,13 @@ class SimulatedRig:
         rhs = [t - b for t, b in zip(taul, h, strict=True)]
         if sm.has_passive:
             rhs = [r + p for r, p in zip(rhs, passive_single(sm, ql, qdl), strict=True)]
-        Mf = [[M[i][j] + (arm[i] if i == j else 0.0) for j in free] for i in free]
-        b = [rhs[i] for i in free]
+        if len(free) == sm.n:  # nothing locked, or the locked joints folded away
+            for i in free:
+                M[i][i] += arm[i]
+            Mf, b = M, rhs
+        else:
+            Mf = [[M[i][j] + (arm[i] if i == j else 0.0) for j in free] for i in free]
+            b = [rhs[i] for i in free]
         if len(free) > MAX_GENERATED:  # LAPACK beats a Python-loop Cholesky at this size
             x: list[float] = np.linalg.solve(np.array(Mf), np.array(b)).tolist()
             return x
