@@ -159,6 +159,24 @@ def simulated_tick(n: int, rdt_us: float, fast: bool, feetech: bool = False) -> 
     }
 
 
+def write_only_loop(n: int) -> dict[str, float]:
+    """Sync writes (116, 4 B) alone, back to back: each costs its wire time, 10 bit-times per
+    byte of its ``14 + 5·n`` bytes (PROTOCOL.md §6), so the simulated rate is the wire's."""
+    bus = SimulatedBus([ServoSpec(i, "xl330_m288") for i in range(1, n + 1)], clock=VirtualClock())
+    port = _port(dxl.PortHandler, bus)
+    write = dxl.GroupSyncWrite(port, dxl.PacketHandler(2.0), 116, 4)
+    for i in range(1, n + 1):
+        write.addParam(i, [0x00, 0x08, 0x00, 0x00])
+    write.txPacket()
+    t_sim = bus.clock.now()
+    writes = 200
+    for _ in range(writes):
+        write.txPacket()
+    per_write = (bus.clock.now() - t_sim) / writes
+    wire = 10.0 * (14 + 5 * n) * 1e-6
+    return {"sim_hz": round(1.0 / per_write, 2), "wire_hz": round(1.0 / wire, 2)}
+
+
 def physics_real_time_factor(n: int) -> float:
     """Simulated seconds per real second of ``n`` servos holding a moving goal (1 kHz)."""
     bus = SimulatedBus([ServoSpec(i, "xl330_m288") for i in range(1, n + 1)], clock=VirtualClock())
@@ -207,6 +225,7 @@ def main() -> None:
         "pty_real_time_1Mbps": pty_transactions(),
         "tick_rate_vs_bus_budget_1Mbps": ticks,
         "worst_relative_deviation_from_budget": worst,
+        "sync_write_only_loop_1Mbps": {f"N{n}": write_only_loop(n) for n in (4, 20)},
         "servo_physics_real_time_factor": {
             "n1": round(physics_real_time_factor(1), 1),
             "n4": round(physics_real_time_factor(4), 1),
