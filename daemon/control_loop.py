@@ -70,6 +70,8 @@ __all__ = ["ControlLoop", "JointStatus", "LoopEvent", "LoopState"]
 
 log = logging.getLogger("motiond.loop")
 FloatArray = npt.NDArray[np.float64]
+INPUT_VOLTAGE_ERROR = 0x01
+"""The input-voltage bit of the hardware-error status (Dynamixel and Feetech alike)."""
 MIN_PLAUSIBLE_VOLTAGE = 1.0
 """Voltage readings below this [V] are discarded (no servo answers on such a supply)."""
 REBOOT_TIMEOUT = 1.0
@@ -364,6 +366,12 @@ class ControlLoop:
 
     def _joint_faults(self, t: float) -> None:
         safety = self.rig.safety
+        # Half the servos (at least two) in input-voltage shutdown at once: the supply failed
+        # (a brown-out), not the servos — e-stop rather than reboot them into it.
+        n_volt = int(np.count_nonzero(self.hardware_error & INPUT_VOLTAGE_ERROR))
+        if n_volt >= max(2, len(self.joints) // 2) and self.state is LoopState.RUNNING:
+            self._fault(t, "", "voltage", f"{n_volt} servos report an input-voltage error")
+            self._estop(t, "supply voltage")
         for i in range(len(self.joints)):
             s = self.status[i]
             if s == JointStatus.LOST or s == JointStatus.DISABLED:
@@ -391,9 +399,10 @@ class ControlLoop:
 
     def _supply(self, t: float) -> None:
         safety = self.rig.safety
-        # The supply: the median of the healthy joints' readings, so that one servo's odd
-        # reading (a rebooting servo may read 0 V) does not stop the rig; a brown-out does.
-        v = self.voltage[(self.status == JointStatus.OK) & np.isfinite(self.voltage)]
+        # The supply: the median of every reachable servo's plausible reading (implausible ones
+        # are NaN already), so one servo's odd reading does not stop the rig; a brown-out —
+        # which also shuts the servos down with an input-voltage error — does.
+        v = self.voltage[(self.status != JointStatus.LOST) & np.isfinite(self.voltage)]
         supply = float(np.median(v)) if v.size else math.nan
         low = supply <= safety.voltage_low_shutdown
         high = supply >= safety.voltage_high_shutdown
