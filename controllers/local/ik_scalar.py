@@ -133,6 +133,9 @@ class ScalarTasks:
                 self.task_place[t] = (gi, len(rows), column)
                 rows += range(first, first + count)
             self.groups.append((joints, rows))
+        self.group_solvers = [
+            damped_solver(len(js), len(rows)) if js and rows else None for js, rows in self.groups
+        ]
         # a group's errors: a slice of e when its rows are contiguous, else picked out
         self.group_rows: list[slice | list[int]] = [
             slice(rows[0], rows[-1] + 1) if rows == list(range(rows[0], rows[-1] + 1)) else rows
@@ -324,9 +327,20 @@ class ScalarTasks:
         blocked = (
             [j for j in range(n) if q[j] <= lower[j] or q[j] >= upper[j]] if respect_limits else []
         )
-        frozen: set[int] = set()
         step = [0.0] * n
-        for _ in range(n if blocked else 1):
+        if not blocked:  # the common case: every group's full system once
+            damping = mu * (total / n + 1e-12)
+            for (js, block, ev), solve in zip(work, self.group_solvers, strict=True):
+                if solve is None:
+                    continue
+                x = solve(block, ev, damping)
+                if x is None:
+                    return None
+                for j, v in zip(js, x, strict=True):
+                    step[j] = v
+            return _bounded(step, max_step)
+        frozen: set[int] = set()
+        for _ in range(n):
             n_free = n - len(frozen)
             trace = total - sum(norms[j] for j in frozen)
             damping = mu * (trace / n_free + 1e-12)
@@ -355,11 +369,16 @@ class ScalarTasks:
             frozen.update(out)
             if len(frozen) == n:
                 return [0.0] * n
-        biggest = max(abs(v) for v in step) if step else 0.0
-        if biggest > max_step:
-            scale = max_step / biggest
-            step = [v * scale for v in step]
-        return step
+        return _bounded(step, max_step)
+
+
+def _bounded(step: list[float], max_step: float) -> list[float]:
+    """``step`` scaled down so that no joint moves more than ``max_step``."""
+    biggest = max(map(abs, step)) if step else 0.0
+    if biggest > max_step:
+        scale = max_step / biggest
+        return [v * scale for v in step]
+    return step
 
 
 def scalar_tasks(
