@@ -133,20 +133,24 @@ class SimulatedRig:
             bus.rig = self
 
     def _sync_servos(self) -> None:
+        q, qd = self.q.tolist(), self.qd.tolist()  # plain floats: the firmware's math is scalar
         for index, j, servo in self._servos:
             fw = servo.firmware
-            fw.position = j.offset + j.gear * j.direction * self.q[index]
-            fw.velocity = j.gear * j.direction * self.qd[index]
+            fw.position = j.offset + j.gear * j.direction * q[index]
+            fw.velocity = j.gear * j.direction * qd[index]
 
     def servo_torques(self) -> FloatArray:
         """The joint torques the servos apply now [N·m or N]."""
-        tau = np.zeros(self.model.n)
+        return np.array(self._servo_torques())
+
+    def _servo_torques(self) -> list[float]:
+        tau = [0.0] * self.model.n
+        tanh = math.tanh
         for index, j, servo in self._servos:
             m = servo.motor
             fw = servo.firmware
-            friction = (
-                -m.coulomb * math.tanh(fw.velocity / STICTION_SPEED) - m.viscous * fw.velocity
-            )
+            velocity = fw.velocity
+            friction = -m.coulomb * tanh(velocity / STICTION_SPEED) - m.viscous * velocity
             tau[index] += j.gear * j.direction * (m.kt * fw.current + friction)
         return tau
 
@@ -165,12 +169,13 @@ class SimulatedRig:
             fw.t += dt
             fw.step(dt)
             fw.dirty = True
-        tau = self.servo_torques()
-        qdd = self._free_accelerations(tau) if not self.payload else None
+        taul = self._servo_torques()
+        qdd = self._free_accelerations(taul) if not self.payload else None
         if qdd is not None:
             self._integrate_floats(qdd, dt)
             self._sync_servos()
             return
+        tau = np.array(taul)
         # With payload wrenches (or a non-SPD free block): the array forms and LAPACK.
         qd = self.qd.copy()
         M = mass_matrix(self.model, self.q)
@@ -212,11 +217,11 @@ class SimulatedRig:
             self._reduced_at = at
         return self._reduced
 
-    def _free_accelerations(self, tau: FloatArray) -> list[float] | None:
+    def _free_accelerations(self, taul: list[float]) -> list[float] | None:
         """``q̈`` of the free joints in plain floats (None if the free block of M is not
         numerically positive definite: the caller's LU path then decides)."""
         free, arm = self._free_list, self._armature_list
-        ql, qdl, taul = self.q.tolist(), self.qd.tolist(), tau.tolist()
+        ql, qdl = self.q.tolist(), self.qd.tolist()
         sm = self._reduced_model(ql)
         if sm is not None:  # the locked joints folded away: compute the free ones only
             ql, qdl, taul = [ql[i] for i in free], [qdl[i] for i in free], [taul[i] for i in free]
