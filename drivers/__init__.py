@@ -23,10 +23,12 @@ from .faults import Fault
 from .models import Capabilities, CommandMode, ModelSpec, Protocol, model_by_name, model_by_number
 from .ports import Clock, SerialLike
 from .servo_bus import ServoBus
+from .stiffness import STALL_TORQUE, position_stiffness
 from .units import JointCalibration, UnitConverter
 from .wire import PingReply
 
 __all__ = [
+    "STALL_TORQUE",
     "Bus",
     "BusConfig",
     "BusState",
@@ -58,4 +60,5 @@ __all__ = [
     "UnsupportedOperation",
     "model_by_name",
     "model_by_number",
+    "position_stiffness",
 ]

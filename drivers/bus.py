@@ -8,6 +8,7 @@ servo that fails to answer within a tick is *not* an exception — it is reporte
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -53,6 +54,9 @@ class ServoConfig:
         profile_acceleration: Profile Acceleration [rad/s²], or None.
         current_limit: Current Limit [A] (current-capable models), or None.
         torque_constant: Override of the model's torque constant [N·m/A].
+        stiffness: Override of the position-loop stiffness at the shaft [N·m/rad] (a
+            calibration); None → derived from the model and its P gain
+            (:func:`~motiond.drivers.stiffness.position_stiffness`).
         gains: Raw gain registers by name (``{"Position P Gain": 640}``).
         shutdown: Shutdown mask (which hardware errors cut torque), or None for the default.
         min_firmware: Refuse servos with older firmware, or None.
@@ -69,6 +73,7 @@ class ServoConfig:
     profile_acceleration: float | None = None
     current_limit: float | None = None
     torque_constant: float | None = None
+    stiffness: float | None = None
     gains: Mapping[str, int] = field(default_factory=dict)
     shutdown: int | None = None
     min_firmware: int | None = None
@@ -76,6 +81,13 @@ class ServoConfig:
     def __post_init__(self) -> None:
         if not 0 <= self.servo_id <= 252:
             raise ConfigurationError(f"servo ID must be 0..252 (got {self.servo_id})")
+        if self.stiffness is not None and not (
+            self.stiffness > 0 and math.isfinite(self.stiffness)
+        ):
+            raise ConfigurationError(
+                f"servo {self.servo_id}: stiffness must be a positive finite N·m/rad "
+                f"(got {self.stiffness})"
+            )
 
 
 @dataclass(frozen=True)
@@ -318,4 +330,10 @@ class Bus(Protocol):
 
     def write_register(self, servo_id: int, name: str, value: int) -> None:
         """Write a named register (EEPROM rules apply: torque off, Feetech Lock)."""
+        ...
+
+    def position_stiffness(self, servo_id: int) -> float:
+        """Position-loop stiffness at the shaft [N·m/rad]: the configured override, else derived
+        from the model and the P gain read from the servo; ``inf`` when unknown or the servo is
+        not in a position mode (no offset can stand in for torque then)."""
         ...

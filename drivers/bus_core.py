@@ -8,6 +8,7 @@ and raw units stay inside; the daemon sees SI arrays.
 from __future__ import annotations
 
 import contextlib
+import math
 import time
 from collections.abc import Callable, Sequence
 from typing import TypeVar
@@ -31,9 +32,17 @@ from .faults import (
     decode_dxl2_error,
     decode_feetech_status,
 )
-from .models import Capabilities, ModelSpec, Protocol, model_by_name, model_by_number
+from .models import (
+    Capabilities,
+    CommandMode,
+    ModelSpec,
+    Protocol,
+    model_by_name,
+    model_by_number,
+)
 from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
 from .startup import converter_for
+from .stiffness import position_stiffness
 from .timing import TimeoutBudget
 from .units import UnitConverter
 from .wire import PingReply, StatusReply, make_wire
@@ -261,6 +270,21 @@ class BusCore:
         r = self._retry(lambda: self._wire.read(servo_id, reg.address, reg.size))
         self._checked(r, f"read {name}")
         return reg.decode(r.data, m.table.order)
+
+    def position_stiffness(self, servo_id: int) -> float:
+        """Position-loop stiffness at the shaft [N·m/rad]: the configured override, else
+        derived from the model and the P gain read from the servo (one register read);
+        ``inf`` when unknown or not in a position mode."""
+        cfg = self.config.servos[self._i(servo_id)]
+        if cfg.mode not in (CommandMode.POSITION, CommandMode.EXTENDED_POSITION):
+            return math.inf
+        if cfg.stiffness is not None:
+            return cfg.stiffness
+        m = self.model(servo_id)
+        if "Position P Gain" not in m.table:
+            return math.inf
+        k = position_stiffness(m, self.read_register(servo_id, "Position P Gain"))
+        return math.inf if k is None or k <= 0.0 else k
 
     def _retry(self, op: Callable[[], _T]) -> _T:
         """Register access outside the tick: retried on a lost or corrupt reply (the
