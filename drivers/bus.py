@@ -319,6 +319,12 @@ class Bus(Protocol):
         """Reboot one servo (clears a hardware-error shutdown; torque comes back off)."""
         ...
 
+    def restore(self, servo_id: int) -> None:
+        """Re-apply a rebooted servo's RAM settings (gains, profiles, health map, Bus
+        Watchdog), torque left off; call it before re-arming a servo rebooted with
+        :meth:`reboot`."""
+        ...
+
     def recover(self, servo_id: int) -> bool:
         """Reboot a shut-down servo and re-arm it at its present position, within the
         configured number of attempts; True when it is back with torque on."""

@@ -67,16 +67,7 @@ class Recovery(BringUp):
                 continue
             try:
                 self._hw_faults[i] = Fault.NONE
-                self._apply_plan(i, [])
-                if self._health_indirect:  # RAM items: the reboot reset the health map
-                    self._map_indirect_health(i)
-                if (
-                    self.config.watchdog_period is not None
-                    and self._models[i].capabilities.bus_watchdog
-                ):
-                    raw = max(1, min(127, round(self.config.watchdog_period / WATCHDOG_UNIT)))
-                    self.write_register(servo_id, "Bus Watchdog", 0)
-                    self.write_register(servo_id, "Bus Watchdog", raw)
+                self.restore(servo_id)
                 if "Hardware Error Status" in self._models[i].table:
                     hw = self.read_register(servo_id, "Hardware Error Status")
                     if hw and self.config.protocol is Protocol.DYNAMIXEL_2:
@@ -92,6 +83,23 @@ class Recovery(BringUp):
             self._hw[i] = 0
             return True
         return False
+
+    def restore(self, servo_id: int) -> None:
+        """Re-apply a rebooted servo's RAM settings, torque left off: a reboot resets RAM to
+        its defaults — gains, profiles, limits held in RAM, the Indirect Address map of the
+        health read (without it the health read returns 0 V and 0 °C) and the Bus Watchdog.
+
+        Raises:
+            BusTimeout, CorruptPacket, ServoRejected: the servo did not take a setting.
+        """
+        i = self._i(servo_id)
+        self._apply_plan(i, [])
+        if self._health_indirect:
+            self._map_indirect_health(i)
+        if self.config.watchdog_period is not None and self._models[i].capabilities.bus_watchdog:
+            raw = max(1, min(127, round(self.config.watchdog_period / WATCHDOG_UNIT)))
+            self.write_register(servo_id, "Bus Watchdog", 0)
+            self.write_register(servo_id, "Bus Watchdog", raw)
 
     def _wait_alive(self, servo_id: int, budget: float) -> bool:
         deadline = self._clock() + budget

@@ -197,6 +197,28 @@ def test_health_after_a_reboot_is_read_from_the_right_registers(rig_factory: Rig
     assert state.temperature[0] > 5.0  # a room-temperature reading, not the 0 of a default
 
 
+def test_restore_after_a_plain_reboot_brings_back_the_ram_settings(
+    rig_factory: RigFactory,
+) -> None:
+    """The daemon reboots a servo and re-arms it ticks later: ``restore`` must put back what
+    the reboot reset in RAM (watchdog, health map), or the servo runs unguarded and blind."""
+    rig = rig_factory("XL330-M288", 2, health_period=0.005)
+    rig.bus.enable_torque()
+    tick(rig)
+    supply = rig.sim.servo(1).firmware.supply
+    rig.bus.reboot(1)
+    rig.sim.step(1.0)  # the simulated servo boots
+    assert rig.bus.read_register(1, "Bus Watchdog") == 0  # RAM back at its default
+    rig.bus.restore(1)
+    assert rig.bus.read_register(1, "Bus Watchdog") == 5
+    assert rig.bus.read_register(1, "Torque Enable") == 0  # restore never turns torque on
+    for _ in range(20):
+        tick(rig)
+    state = rig.bus.read_state()
+    assert state.voltage[0] == pytest.approx(supply, abs=0.1)
+    assert state.temperature[0] > 5.0
+
+
 def test_unplugged_port_raises_port_lost_and_reopens(rig_factory: RigFactory) -> None:
     rig = rig_factory("XL330-M288", 2, health_period=10.0)
     tick(rig)
