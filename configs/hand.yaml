@@ -135,6 +135,159 @@ api:
   # socket: default $XDG_RUNTIME_DIR/motiond/<name>.sock, else /run/motiond/<name>.sock
   host: null     # 127.0.0.1 to also listen on TCP (another address needs a token)
   port: null
+kinematics:                   # the hand of §10.6 (docs/local-control.md); the thumb's base rotated
+  angle_unit: deg
+  joints:
+    palm:
+      type: fixed
+      origin: {xyz: [0, 0, 0.02]}
+      inertia: {mass: 150 g, box: [0.09, 0.08, 0.02]}
+    little_abduction:
+      parent: palm
+      origin: {xyz: [-0.03, 0.04, 0]}
+      limits: {lower: -25, upper: 25, velocity: 300 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 2 g, com: [0.0, 0, 0], box: [0.01, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    little_proximal:
+      parent: little_abduction
+      origin: {rotation: [[0, 0, 1], [1, 0, 0], [0, 1, 0]]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 12 g, com: [0.018, 0, 0], box: [0.036, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    little_middle:
+      parent: little_proximal
+      origin: {xyz: [0.036, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 8 g, com: [0.012, 0, 0], box: [0.024, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    little_distal:
+      parent: little_middle
+      origin: {xyz: [0.024, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 5 g, com: [0.0088, 0, 0], box: [0.0176, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    ring_abduction:
+      parent: palm
+      origin: {xyz: [-0.01, 0.045, 0]}
+      limits: {lower: -25, upper: 25, velocity: 300 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 2 g, com: [0.0, 0, 0], box: [0.01, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    ring_proximal:
+      parent: ring_abduction
+      origin: {rotation: [[0, 0, 1], [1, 0, 0], [0, 1, 0]]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 12 g, com: [0.0225, 0, 0], box: [0.045, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    ring_middle:
+      parent: ring_proximal
+      origin: {xyz: [0.045, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 8 g, com: [0.015, 0, 0], box: [0.03, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    ring_distal:
+      parent: ring_middle
+      origin: {xyz: [0.03, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 5 g, com: [0.011, 0, 0], box: [0.022, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    middle_abduction:
+      parent: palm
+      origin: {xyz: [0.01, 0.047, 0]}
+      limits: {lower: -25, upper: 25, velocity: 300 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 2 g, com: [0.0, 0, 0], box: [0.01, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    middle_proximal:
+      parent: middle_abduction
+      origin: {rotation: [[0, 0, 1], [1, 0, 0], [0, 1, 0]]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 12 g, com: [0.0225, 0, 0], box: [0.045, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    middle_middle:
+      parent: middle_proximal
+      origin: {xyz: [0.045, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 8 g, com: [0.015, 0, 0], box: [0.03, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    middle_distal:
+      parent: middle_middle
+      origin: {xyz: [0.03, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 5 g, com: [0.011, 0, 0], box: [0.022, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    index_abduction:
+      parent: palm
+      origin: {xyz: [0.03, 0.045, 0]}
+      limits: {lower: -25, upper: 25, velocity: 300 deg/s, effort: 0.5 Nm}
+      inertia: {mass: 2 g, com: [0.0, 0, 0], box: [0.01, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    index_proximal:
+      parent: index_abduction
+      origin: {rotation: [[0, 0, 1], [1, 0, 0], [0, 1, 0]]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 12 g, com: [0.0225, 0, 0], box: [0.045, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    index_middle:
+      parent: index_proximal
+      origin: {xyz: [0.045, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 8 g, com: [0.015, 0, 0], box: [0.03, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    index_distal:
+      parent: index_middle
+      origin: {xyz: [0.03, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 5 g, com: [0.011, 0, 0], box: [0.022, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    thumb_abduction:
+      parent: palm
+      origin: {xyz: [0.045, -0.01, 0], rotation: [[0, 0, -1], [0, 1, 0], [1, 0, 0]]}
+      limits: {lower: -10, upper: 90, velocity: 300 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 2 g, com: [0.0, 0, 0], box: [0.01, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    thumb_proximal:
+      parent: thumb_abduction
+      origin: {rotation: [[0, 0, 1], [1, 0, 0], [0, 1, 0]]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 12 g, com: [0.018, 0, 0], box: [0.036, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    thumb_middle:
+      parent: thumb_proximal
+      origin: {xyz: [0.036, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 8 g, com: [0.012, 0, 0], box: [0.024, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+    thumb_distal:
+      parent: thumb_middle
+      origin: {xyz: [0.024, 0, 0]}
+      limits: {lower: -5, upper: 95, velocity: 400 deg/s, effort: 0.6 Nm}
+      inertia: {mass: 5 g, com: [0.0088, 0, 0], box: [0.0176, 0.016, 0.014]}
+      damping: 0.001
+      friction: {coulomb: 0.001, viscous: 0.0001}
+  frames:
+    little_tip: {parent: little_distal, xyz: [0.0176, 0, 0]}
+    ring_tip: {parent: ring_distal, xyz: [0.022, 0, 0]}
+    middle_tip: {parent: middle_distal, xyz: [0.022, 0, 0]}
+    index_tip: {parent: index_distal, xyz: [0.022, 0, 0]}
+    thumb_tip: {parent: thumb_distal, xyz: [0.0176, 0, 0]}
 poses:
   open: {thumb_abduction: 0 deg, thumb_proximal: 0 deg, thumb_middle: 0 deg, thumb_distal: 0 deg, index_abduction: 0 deg, index_proximal: 0 deg, index_middle: 0 deg, index_distal: 0 deg, middle_abduction: 0 deg, middle_proximal: 0 deg, middle_middle: 0 deg, middle_distal: 0 deg, ring_abduction: 0 deg, ring_proximal: 0 deg, ring_middle: 0 deg, ring_distal: 0 deg, little_abduction: 0 deg, little_proximal: 0 deg, little_middle: 0 deg, little_distal: 0 deg}
   close: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 80 deg, index_middle: 80 deg, index_distal: 80 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
