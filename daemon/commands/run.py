@@ -92,6 +92,13 @@ class PacedClock:
         self.clock = VirtualClock(0.0)
         self._origin = time.monotonic()
 
+    def resync(self) -> None:
+        """Tie the wall clock to the present virtual time.  Called just before the first tick:
+        start-up (imports, the API server, bring-up in virtual time) takes wall time that never
+        happened on the simulated wire; without this the first tick would jump the virtual clock
+        by it and trip every servo's Bus Watchdog."""
+        self._origin = time.monotonic() - self.clock.now()
+
     def sleep_until(self, t: float) -> None:
         _sleep_until(self._origin + t)
         self.clock.advance_to(max(t, time.monotonic() - self._origin))
@@ -154,7 +161,14 @@ def run_daemon(args: argparse.Namespace) -> int:
     try:
         with handle_signals(stop):
             result = run(
-                rig, make_bus, now, sleep_until, stop, on_service=on_service, on_tick=status_line
+                rig,
+                make_bus,
+                now,
+                sleep_until,
+                stop,
+                on_service=on_service,
+                on_ready=(lambda service, loop: paced.resync()) if sim else None,
+                on_tick=status_line,
             )
     except StartupError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
