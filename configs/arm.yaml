@@ -53,6 +53,10 @@ safety:
   derate_floor: 0.3
   stale_after: 25 ms
   reboot: {attempts: 2, window: 10 s, settle: 100 ms}
+# Inverse-dynamics feedforward (gravity, inertia, payload from kinematics:) as goal offsets
+# τ/K on the position-mode STS3215s; K per joint is derived from the servo's P coefficient
+# (or set joints.<name>.stiffness [N·m/rad] after calibrating; docs/configuration.md).
+feedforward: {enabled: true, max_offset: 10 deg, ramp: 500 ms}
 shutdown:
   park: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}
   park_duration: 2.5 s

@@ -61,6 +61,7 @@ from motiond.daemon.service import (
     Pose,
     Reset,
     SendEvent,
+    Shutdown,
     Stop,
     Torque,
 )
@@ -183,6 +184,17 @@ class ControlLoop:
         self.command = np.zeros(n)
         self.command_prev = np.zeros(n)
         self.command_effort = np.zeros(n)
+        self.feedforward_enabled = rig.feedforward.enabled
+        """Send τ_ff (``feedforward.enabled``); it is computed (:attr:`feedforward`) either way."""
+        self.feedforward_limit = _offset_limits(buses, n, rig.feedforward.max_offset)
+        """Per joint: the effort bound that keeps the goal offset τ_servo/K within
+        ``feedforward.max_offset`` [N·m or N] (inf for current control or unknown K)."""
+        self._neg_limit = np.zeros(n)
+        self.feedforward_ramp = np.zeros(n)
+        """Per joint: the fade-in factor of its feedforward (0 → 1 over ``feedforward.ramp``
+        once the joint is ok; back to 0 whenever it is not)."""
+        ramp = rig.feedforward.ramp
+        self._ramp_step = self.dt / ramp if ramp > 0.0 else 1.0
         self.derate = np.ones(n)
         self.status = np.zeros(n, dtype=np.int64)
         self._health = [_Health() for _ in range(n)]
@@ -544,6 +556,10 @@ class ControlLoop:
         k = self.tick_count
         if isinstance(c, Reset):
             return self._reset(t)
+        if isinstance(c, Shutdown):  # the exit path of SIGTERM, asked for by a client
+            self.request_shutdown("shutdown command")
+            then = self.rig.shutdown.then.replace("_", " ")
+            return CommandOutcome(True, f"parking, then {then}; the daemon stops", k)
         if isinstance(c, EStop):
             self._estop(t, "estop command")
             return CommandOutcome(True, "e-stopped", k)
@@ -842,6 +858,17 @@ class ControlLoop:
             self.command,
             self.command_effort,
         )
+        lim = self.feedforward_limit
+        np.minimum(self.command_effort, lim, out=self.command_effort)
+        np.negative(lim, out=self._neg_limit)
+        np.maximum(self.command_effort, self._neg_limit, out=self.command_effort)
+        fade = self.feedforward_ramp
+        fade += self._ramp_step
+        np.minimum(fade, 1.0, out=fade)
+        np.copyto(fade, 0.0, where=frozen)
+        self.command_effort *= fade
+        if not self.feedforward_enabled:
+            self.command_effort.fill(0.0)
         np.copyto(self.command, self.command_prev, where=frozen)
         np.copyto(self.command_effort, 0.0, where=frozen)
         np.copyto(self.command_prev, self.command)
@@ -992,6 +1019,18 @@ class ControlLoop:
             ),
             "buses": self.buses.counters(),
         }
+
+
+def _offset_limits(buses: BusGroup, n: int, max_offset: float) -> FloatArray:
+    """Per loop joint: the largest effort [N·m or N] whose goal offset τ_servo/K stays within
+    ``max_offset`` [rad at the shaft]: ``K·gear·max_offset`` (τ_servo = τ/gear); inf where the
+    servo takes a goal current or its K is unknown (inf: no offset at all)."""
+    out = np.full(n, np.inf)
+    for b in buses._buses.values():  # the bus group's per-bus arrays (loop joint order)
+        bound = b.stiffness * b.gear * max_offset
+        bound[b.has_current | ~np.isfinite(b.stiffness)] = np.inf
+        out[b.idx] = bound
+    return out
 
 
 def _rotation(quaternion: tuple[float, float, float, float]) -> FloatArray:

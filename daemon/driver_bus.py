@@ -3,9 +3,11 @@ or on the simulator's port (``--sim``).
 
 The drivers report shaft angles with the model's centre at 0 rad (no calibration); the loop
 applies each joint's offset, direction and gear.  Servos run in position mode here, so the
-torque feedforward would go out as a stiffness-compensated position offset τ/K; until K is
-calibrated per model the stiffness is infinite here, so the offset is zero (the loop still
-computes, limits and reports τ_ff; see docs/operations.md).
+torque feedforward goes out as a stiffness-compensated position offset τ_servo/K: K is each
+servo's position-loop stiffness at its shaft, read after configuration from the drivers
+(:meth:`motiond.drivers.ServoBus.position_stiffness`: the joint's calibrated ``stiffness:``
+divided by gear_ratio², else derived from the model and its P gain; ``inf`` — no offset — for
+a model without the figures).  See docs/operations.md.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ def driver_bus_config(rig: RigConfig, bus: str) -> drivers.BusConfig:
     for j in rig.joints_on(bus):
         assert j.servo is not None
         s = rig.servos[j.servo]
-        servos.append(drivers.ServoConfig(s.id, s.model, joint=j.name))
+        stiffness = None if j.stiffness is None else j.stiffness / (j.gear_ratio * j.gear_ratio)
+        servos.append(drivers.ServoConfig(s.id, s.model, joint=j.name, stiffness=stiffness))
     wd = rig.watchdog.bus_watchdog
     return drivers.BusConfig(
         port=b.port,
@@ -97,13 +100,13 @@ class DriverBus:
 
     Args:
         bus: the driver bus (not yet opened).
-        stiffness: position-loop stiffness per servo [N·m/rad] (inf: no feedforward offset).
     """
 
-    def __init__(self, bus: drivers.ServoBus, stiffness: float = math.inf) -> None:
+    def __init__(self, bus: drivers.ServoBus) -> None:
         self._bus = bus
         self._ids = bus.ids
-        self._stiffness = (stiffness,) * len(self._ids)
+        self._rebooted: set[int] = set()  # indices rebooted, RAM settings not yet restored
+        self._stiffness: tuple[float, ...] = (math.inf,) * len(self._ids)
 
     @property
     def name(self) -> str:
@@ -122,7 +125,8 @@ class DriverBus:
 
     @property
     def stiffness(self) -> tuple[float, ...]:
-        """Nominal stiffness [N·m/rad]."""
+        """Position-loop stiffness per servo at its shaft [N·m/rad] (``inf`` before
+        :meth:`verify` or where unknown: no offset)."""
         return self._stiffness
 
     @property
@@ -141,9 +145,11 @@ class DriverBus:
         self._guard(self._bus.open, "open")
 
     def verify(self) -> tuple[ServoIdentity, ...]:
-        """Ping, verify and configure every servo (the drivers do both in ``configure``)."""
+        """Ping, verify and configure every servo (the drivers do both in ``configure``), then
+        read each one's position-loop stiffness."""
         try:
             report = self._bus.configure()
+            self._stiffness = tuple(self._bus.position_stiffness(i) for i in self._ids)
         except drivers.PortLost as exc:
             raise BusLost(f"bus {self.name}: {exc}") from exc
         except drivers.DriverError as exc:
@@ -173,6 +179,8 @@ class DriverBus:
         except drivers.PortLost as exc:
             raise BusLost(f"bus {self.name}: {exc}") from exc
         fresh = st.fresh
+        if self._rebooted:
+            self._restore_rebooted(fresh)
         reading.ok[:] = fresh
         np.copyto(reading.position, st.position, where=fresh)
         np.copyto(reading.velocity, st.velocity, where=fresh)
@@ -216,11 +224,27 @@ class DriverBus:
             raise RuntimeError(str(exc)) from exc
 
     def reboot(self, index: int) -> None:
-        """Reboot one servo."""
+        """Reboot one servo; its RAM settings are restored once it answers again."""
         try:
             self._bus.reboot(self._ids[index])
         except drivers.DriverError as exc:
             raise RuntimeError(str(exc)) from exc
+        self._rebooted.add(index)
+
+    def _restore_rebooted(self, fresh: npt.NDArray[np.bool_]) -> None:
+        """A reboot resets a servo's RAM (gains, profiles, the health read's Indirect Address
+        map, the Bus Watchdog): put them back as soon as it answers, before it is re-armed.
+        A servo that does not take them yet is tried again on the next read."""
+        for index in sorted(self._rebooted):
+            if not fresh[index]:
+                continue
+            try:
+                self._bus.restore(self._ids[index])
+            except drivers.PortLost as exc:
+                raise BusLost(f"bus {self.name}: {exc}") from exc
+            except drivers.DriverError:
+                continue
+            self._rebooted.discard(index)
 
     def close(self) -> None:
         """Close the port (the driver turns torque off first, best effort)."""

@@ -7,11 +7,13 @@ the file and line.
 
 Joint ↔ servo mapping (all SI): with ``θ`` the servo's shaft angle as the driver reports it,
 ``q = direction · (θ − offset) / gear_ratio`` and, for effort, ``τ_servo = direction · τ_joint /
-gear_ratio`` (power is conserved through the gear).
+gear_ratio`` (power is conserved through the gear); a joint's position-loop stiffness is its
+servo's times ``gear_ratio²``.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
@@ -22,6 +24,7 @@ __all__ = [
     "ApiConfig",
     "Backend",
     "BusConfig",
+    "FeedforwardConfig",
     "JointConfig",
     "JointLimits",
     "LoopConfig",
@@ -130,6 +133,9 @@ class JointConfig:
         margin: soft-limit margin inside the hard limits [rad or m].
         kind: ``revolute`` or ``prismatic``.
         home: the joint's rest position [rad or m] (inside the soft limits).
+        stiffness: calibrated position-loop stiffness at the joint [N·m/rad or N/m] (the
+            torque that deflects the joint by one radian under the servo's position loop), or
+            None → derived by the drivers from the servo model and its P gain.
     """
 
     name: str
@@ -141,6 +147,7 @@ class JointConfig:
     margin: float
     kind: Literal["revolute", "prismatic"] = "revolute"
     home: float = 0.0
+    stiffness: float | None = None
 
     @property
     def soft_lower(self) -> float:
@@ -222,6 +229,29 @@ class WatchdogConfig:
 
 
 @dataclass(frozen=True)
+class FeedforwardConfig:
+    """How the inverse-dynamics feedforward reaches the servos.
+
+    Off unless the config enables it: on position-mode servos τ_ff goes out as goal offsets
+    τ/K, and a rig should only get them once its K (derived or ``stiffness:``) is trusted.
+
+    Attributes:
+        enabled: send τ_ff to the servos (False: it is still computed, but the servos'
+            position loops carry every load).
+        max_offset: the largest goal offset τ_servo/K a servo without current control gets,
+            at its shaft [rad]; the joint's effort is clipped to ``±K·gear_ratio·max_offset``
+            before it is sent (and reported), so a wrong model or a wrong K cannot push a goal
+            far from the reference.
+        ramp: a joint's feedforward fades in over this long after it is armed (torque-on,
+            re-arm after a reboot or a lost port), so the goal never leaps [s].
+    """
+
+    enabled: bool = False
+    max_offset: float = math.radians(10.0)
+    ramp: float = 0.5
+
+
+@dataclass(frozen=True)
 class ApiConfig:
     """Where the API listens (the API server reads it).
 
@@ -258,6 +288,7 @@ class RigConfig:
         kinematics: the ``kinematics:`` section for the local-control loader (None if absent).
         behaviour: the ``behaviour:`` section for the global-control loader (None if absent).
         clips: the ``clips:`` section for the motion loader (None if absent).
+        feedforward: how τ_ff is applied.
     """
 
     file: str
@@ -274,6 +305,7 @@ class RigConfig:
     kinematics: ConfigDocument | None = field(default=None, repr=False, compare=False)
     behaviour: ConfigDocument | None = field(default=None, repr=False, compare=False)
     clips: ConfigDocument | None = field(default=None, repr=False, compare=False)
+    feedforward: FeedforwardConfig = field(default_factory=FeedforwardConfig)
 
     def actuated(self) -> tuple[JointConfig, ...]:
         """The joints driven by a servo, in file order."""
@@ -315,4 +347,5 @@ class RigConfig:
             self.kinematics,
             self.behaviour,
             self.clips,
+            self.feedforward,
         )

@@ -26,6 +26,7 @@ from motiond.daemon.rig_config import (
     ApiConfig,
     Backend,
     BusConfig,
+    FeedforwardConfig,
     JointConfig,
     JointLimits,
     LoopConfig,
@@ -52,6 +53,7 @@ TOP_LEVEL_KEYS = (
     "kinematics",
     "behaviour",
     "clips",
+    "feedforward",
     "poses",
     "targets",
 )
@@ -267,7 +269,17 @@ def _joint(doc: ConfigDocument, name: str, servos: Mapping[str, ServoConfig]) ->
     r = _Reader(
         doc,
         path,
-        ("servo", "kind", "offset", "direction", "gear_ratio", "limits", "margin", "home"),
+        (
+            "servo",
+            "kind",
+            "offset",
+            "direction",
+            "gear_ratio",
+            "limits",
+            "margin",
+            "home",
+            "stiffness",
+        ),
     )
     kind = r.choice("kind", ("revolute", "prismatic"), "revolute")
     servo: str | None = None
@@ -294,9 +306,33 @@ def _joint(doc: ConfigDocument, name: str, servos: Mapping[str, ServoConfig]) ->
             f"[{_fmt(limits.lower + margin, kind)}, {_fmt(limits.upper - margin, kind)}]",
         )
     offset = r.quantity("offset", "angle", 0.0)
-    if servo is None and (r.has("offset") or r.has("gear_ratio") or r.has("direction")):
-        raise r.err(None, "a virtual joint (no servo) takes no offset, direction or gear_ratio")
-    return JointConfig(name, servo, offset, direction, gear, limits, margin, kind, home)  # type: ignore[arg-type]
+    if servo is None and any(r.has(k) for k in ("offset", "gear_ratio", "direction", "stiffness")):
+        raise r.err(
+            None, "a virtual joint (no servo) takes no offset, direction, gear_ratio or stiffness"
+        )
+    stiffness = None
+    if r.has("stiffness"):
+        unit = "N·m/rad" if kind == "revolute" else "N/m"
+        stiffness = r.number("stiffness", 0.0, lo=-math.inf, hi=1e6)
+        if stiffness <= 0.0:
+            raise r.err("stiffness", f"must be > 0 {unit} (got {r.data['stiffness']!r})")
+    return JointConfig(name, servo, offset, direction, gear, limits, margin, kind, home, stiffness)  # type: ignore[arg-type]
+
+
+def _feedforward(doc: ConfigDocument) -> FeedforwardConfig:
+    if "feedforward" not in doc.data:
+        return FeedforwardConfig()
+    r = _Reader(doc, ("feedforward",), ("enabled", "max_offset", "ramp"))
+    default = FeedforwardConfig()
+    enabled = default.enabled
+    if r.has("enabled"):
+        value = r.data["enabled"]
+        if not isinstance(value, bool):
+            raise r.err("enabled", f"must be true or false (got {value!r})")
+        enabled = value
+    max_offset = r.quantity("max_offset", "angle", default.max_offset, positive=True)
+    ramp = r.quantity("ramp", "time", default.ramp, minimum=0.0)
+    return FeedforwardConfig(enabled, max_offset, ramp)
 
 
 def _safety(doc: ConfigDocument) -> SafetyConfig:
@@ -467,6 +503,7 @@ def load_rig(
         kinematics=doc.sub(("kinematics",)) if "kinematics" in doc.data else None,
         behaviour=doc.sub(("behaviour",)) if "behaviour" in doc.data else None,
         clips=doc.sub(("clips",)) if "clips" in doc.data else None,
+        feedforward=_feedforward(doc),
     )
     if check_sections is not None:
         check_sections(rig)

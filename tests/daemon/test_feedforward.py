@@ -1,0 +1,209 @@
+"""Feedforward on the drivers path: the arm on the real drivers and the simulated STS3215s
+driving the rig's kinematic tree under gravity (stepped time).  The oracle is the simulator's
+shaft angles against the loop's reference, with feedforward on and off."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from concurrent.futures import Future
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from motiond import drivers
+from motiond.controllers.config_source import ConfigError
+from motiond.controllers.local import Inertia, KinematicModel
+from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_lines
+from motiond.daemon.hardware import ServoBus
+from motiond.daemon.rig_config import FeedforwardConfig, RigConfig
+from motiond.daemon.rig_loader import load_rig
+from motiond.daemon.scheduler import TickScheduler
+from motiond.daemon.service import CommandOutcome, Goto
+from motiond.daemon.startup import bring_up
+from motiond.sim_backend.bus import SimulatedBus
+from motiond.sim_backend.clock import VirtualClock
+from tests.daemon.rig_support import CONFIGS, load
+
+PAYLOAD = 0.3  # [kg] a point mass at the tool frame
+GOAL = {"shoulder": -0.2, "elbow": 1.2, "wrist_pitch": -0.6}  # [rad] from the arm's home (0)
+FloatArray = npt.NDArray[np.float64]
+
+
+class ArmRun:
+    """The arm brought up on simulated lines whose physics include ``payload`` [kg]."""
+
+    def __init__(self, feedforward: bool, payload: float, rig: RigConfig | None = None) -> None:
+        base = (rig or load("arm")).with_sim()
+        self.rig = dataclasses.replace(
+            base, feedforward=dataclasses.replace(base.feedforward, enabled=feedforward)
+        )
+        behaviour = load_behaviour(self.rig)
+        assert behaviour.model is not None
+        model: KinematicModel = behaviour.model
+        if payload:
+            model = model.with_payload("tool", Inertia(payload))
+        self.clock = VirtualClock()
+        self.lines: dict[str, SimulatedBus] = simulated_lines(self.rig, self.clock, model)
+        self.loop: ControlLoop
+        self.loop, _ = bring_up(self.rig, self._bus, self.clock.now)
+        # The loop's model carries the same payload (as a calibrated rig model would).
+        self.loop.attach_behaviour(dataclasses.replace(behaviour, model=model))
+        self.scheduler = TickScheduler(self.rig.loop.period, self.clock.now, self.clock.advance_to)
+
+    def _bus(self, name: str) -> ServoBus:
+        cfg = driver_bus_config(self.rig, name)
+        return DriverBus(drivers.ServoBus(cfg, serial=self.lines[name].port, clock=self.clock.now))
+
+    def shaft(self, joint: str) -> float:
+        """The simulated shaft angle mapped to the joint [rad]."""
+        j = self.rig.joints[joint]
+        assert j.servo is not None
+        s = self.rig.servos[j.servo]
+        return j.joint_from_servo(self.lines[s.bus].servo(s.id).firmware.position)
+
+    def goal_register(self, joint: str) -> float:
+        """The Goal Position the servo holds, as a shaft angle [rad]."""
+        j = self.rig.joints[joint]
+        assert j.servo is not None
+        s = self.rig.servos[j.servo]
+        fw = self.lines[s.bus].servo(s.id).firmware
+        return float(fw.angle(fw.servo.table.get("Goal_Position")))
+
+    def ticks(self, n: int) -> None:
+        for _ in range(n):
+            self.loop.tick(self.scheduler.wait())
+
+    def goto(self, goal: dict[str, float], duration: float) -> None:
+        answer: Future[CommandOutcome] = Future()
+        self.loop.take_commands = lambda: [(Goto(goal, duration=duration), answer)]
+        self.ticks(1)
+        self.loop.take_commands = list
+        assert answer.result(timeout=0).accepted, answer.result(timeout=0).reason
+
+    def tracking_errors(self, joints: list[str], n: int) -> FloatArray:
+        """``n`` ticks of shaft − reference per joint [rad], shape (n, len(joints))."""
+        out = np.zeros((n, len(joints)))
+        idx = [self.loop.names.index(j) for j in joints]
+        for k in range(n):
+            self.ticks(1)
+            out[k] = [self.shaft(j) - self.loop.ref[i] for j, i in zip(joints, idx, strict=True)]
+        return out
+
+
+def _goto_errors(feedforward: bool, payload: float) -> tuple[float, float, ArmRun]:
+    run = ArmRun(feedforward, payload)
+    run.ticks(100)  # 0.5 s settling at home under the load
+    run.goto(GOAL, 1.5)
+    e = run.tracking_errors(list(GOAL), 400)  # the 1.5 s move and 0.5 s after it
+    rms = float(np.sqrt(np.mean(np.sum(e**2, axis=1))))  # RMS of the joint-error vector
+    peak = float(np.max(np.abs(e)))
+    return rms, peak, run
+
+
+def test_feedforward_lowers_tracking_error_with_a_payload() -> None:
+    rms_off, peak_off, _ = _goto_errors(False, PAYLOAD)
+    rms_on, peak_on, run = _goto_errors(True, PAYLOAD)
+    print(  # the figures docs/operations.md quotes (pytest -s)
+        f"\narm goto, {PAYLOAD} kg at the tool: RMS {math.degrees(rms_off):.2f}° off → "
+        f"{math.degrees(rms_on):.2f}° on; peak {math.degrees(peak_off):.2f}° → "
+        f"{math.degrees(peak_on):.2f}°"
+    )
+    assert rms_on < 0.5 * rms_off
+    assert peak_on < 0.6 * peak_off
+    # What went out: goal = the command's shaft angle + τ_servo/K, the offset within the bound.
+    loop = run.loop
+    k = loop.names.index("shoulder")
+    shoulder = run.rig.joints["shoulder"]
+    bound = loop.feedforward_limit[k]
+    stiffness = drivers.position_stiffness(drivers.model_by_name("STS3215"), 32)
+    assert stiffness is not None
+    max_offset = run.rig.feedforward.max_offset
+    assert bound == pytest.approx(stiffness * shoulder.gear_ratio * max_offset)
+    for name in ("shoulder", "elbow"):
+        i = loop.names.index(name)
+        j = run.rig.joints[name]
+        tau_servo = j.direction * loop.command_effort[i] / j.gear_ratio
+        assert abs(loop.command_effort[i]) <= loop.feedforward_limit[i] + 1e-12
+        assert abs(tau_servo) > 0.05  # gravity is being fed forward on both
+        expected = j.servo_from_joint(loop.command[i]) + tau_servo / stiffness
+        assert run.goal_register(name) == pytest.approx(expected, abs=1.5 * 2 * math.pi / 4096)
+
+
+def test_feedforward_lowers_the_static_hold_error_without_a_payload() -> None:
+    def hold_error(feedforward: bool) -> float:
+        run = ArmRun(feedforward, 0.0)
+        run.ticks(100)
+        run.goto(GOAL, 1.0)
+        run.ticks(300)  # reached and settled
+        return float(np.mean(np.abs(run.tracking_errors(list(GOAL), 40))))
+
+    off, on = hold_error(False), hold_error(True)
+    print(
+        f"\narm static hold, no payload: mean |error| {math.degrees(off):.2f}° off → "
+        f"{math.degrees(on):.2f}° on"
+    )
+    assert on < 0.3 * off
+
+
+def _arm_text() -> str:
+    return (CONFIGS / "arm.yaml").read_text(encoding="utf-8")
+
+
+def _without_feedforward() -> str:
+    """arm.yaml without its ``feedforward:`` section (a one-line flow mapping)."""
+    lines = _arm_text().splitlines(keepends=True)
+    kept = [ln for ln in lines if not ln.startswith("feedforward:")]
+    assert len(kept) == len(lines) - 1
+    return "".join(kept)
+
+
+def test_a_calibrated_stiffness_reaches_the_drivers_through_the_gear() -> None:
+    text = _arm_text().replace(
+        "  shoulder:\n    servo: shoulder\n",
+        "  shoulder:\n    servo: shoulder\n    gear_ratio: 2\n    stiffness: 12.0\n",
+    )
+    rig = load_rig(text, "arm.yaml")
+    assert rig.joints["shoulder"].stiffness == 12.0
+    cfg = driver_bus_config(rig, "main")
+    by_joint = {s.joint: s for s in cfg.servos}
+    assert by_joint["shoulder"].stiffness == pytest.approx(12.0 / 4.0)  # K_servo = K/gear²
+    assert by_joint["elbow"].stiffness is None  # derived by the drivers
+    run = ArmRun(True, 0.0, rig)
+    k = run.loop.names.index("shoulder")
+    assert run.loop.feedforward_limit[k] == pytest.approx(3.0 * 2.0 * rig.feedforward.max_offset)
+
+
+@pytest.mark.parametrize(
+    ("insert", "message"),
+    [
+        ("    stiffness: -3\n", "joints.shoulder.stiffness: must be > 0 N·m/rad"),
+        ("    stiffness: fast\n", "joints.shoulder.stiffness: must be a plain number"),
+    ],
+)
+def test_bad_stiffness_is_rejected_with_its_place(insert: str, message: str) -> None:
+    text = _arm_text().replace(
+        "  shoulder:\n    servo: shoulder\n", "  shoulder:\n    servo: shoulder\n" + insert
+    )
+    with pytest.raises(ConfigError) as caught:
+        load_rig(text, "arm.yaml")
+    assert message in str(caught.value)
+    assert "arm.yaml:" in str(caught.value)
+
+
+def test_the_feedforward_section() -> None:
+    rig = load_rig(_without_feedforward(), "arm.yaml")
+    assert rig.feedforward == FeedforwardConfig()  # off unless a config enables it
+    assert not rig.feedforward.enabled
+    assert load("arm").feedforward == FeedforwardConfig(True, math.radians(10.0), 0.5)
+    for bad, message in (
+        ("{enabled: 1}", "feedforward.enabled: must be true or false"),
+        ("{enabled: true, max_offset: 0 deg}", "feedforward.max_offset: must be > 0"),
+        ("{max_ofset: 4 deg}", "did you mean 'max_offset'?"),
+        ("{ramp: -1 s}", "feedforward.ramp: must be >= 0"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            load_rig(_without_feedforward() + f"feedforward: {bad}\n", "arm.yaml")
