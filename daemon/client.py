@@ -538,6 +538,10 @@ class Client:
         """Stop every motion and hold the present pose."""
         return self._command("/v1/stop")
 
+    def shutdown(self) -> CommandOutcome:
+        """Park, then torque off (or hold, per config), and stop the daemon."""
+        return self._command("/v1/shutdown")
+
     def estop(self) -> CommandOutcome:
         """Emergency stop (torque off, or hold per config) until :meth:`reset`."""
         return self._command("/v1/estop")

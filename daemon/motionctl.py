@@ -483,6 +483,11 @@ def build_parser() -> argparse.ArgumentParser:
     torque.add_argument("state", choices=("on", "off"))
     torque.add_argument("joints", nargs="*", metavar="JOINT")
     add("stop", _command("stop", lambda r, a: r.stop()), "stop every motion and hold")
+    add(
+        "shutdown",
+        _command("shutdown", lambda r, a: r.shutdown()),
+        "park, turn torque off (or hold, per config) and stop the daemon",
+    )
     add("estop", _command("estop", lambda r, a: r.estop()), "emergency stop until reset")
     add("reset", _command("reset", lambda r, a: r.reset()), "clear an e-stop and latched faults")
     add("faults", _faults, "active faults and the recent fault log")

@@ -33,6 +33,7 @@ __all__ = [
     "RigInfo",
     "RigService",
     "SendEvent",
+    "Shutdown",
     "Stop",
     "Torque",
     "validate",
@@ -159,6 +160,12 @@ class Stop:
 
 
 @dataclass(frozen=True)
+class Shutdown:
+    """Stop the rig and the daemon: the configured park motion, then torque off (or hold, per
+    ``shutdown.then``), within ``shutdown.timeout`` — the same exit as SIGINT/SIGTERM."""
+
+
+@dataclass(frozen=True)
 class EStop:
     """Emergency stop: torque off (or hold, per config) at once; only :class:`Reset` clears it."""
 
@@ -168,7 +175,7 @@ class Reset:
     """Clear an e-stop and latched faults; the rig re-arms at its present pose."""
 
 
-Command = SendEvent | Goto | Pose | ClipPlay | Torque | Stop | EStop | Reset
+Command = SendEvent | Goto | Pose | ClipPlay | Torque | Stop | Shutdown | EStop | Reset
 
 
 @dataclass(frozen=True)

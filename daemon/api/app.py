@@ -40,6 +40,7 @@ from motiond.daemon.service import (
     RequestRejected,
     Reset,
     RigService,
+    Shutdown,
     Stop,
     validate,
 )
@@ -227,6 +228,11 @@ def create_app(
     async def post_stop(request: EmptyRequest | None = None) -> OutcomeResponse:
         """Stop every motion and hold the present pose."""
         return await decide(Stop())
+
+    @app.post("/v1/shutdown", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_shutdown(request: EmptyRequest | None = None) -> OutcomeResponse:
+        """Park, then torque off (or hold, per config), and stop the daemon — like SIGTERM."""
+        return await decide(Shutdown())
 
     @app.post("/v1/estop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
     async def post_estop(request: EmptyRequest | None = None) -> OutcomeResponse:

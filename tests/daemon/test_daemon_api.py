@@ -144,3 +144,60 @@ def test_motionctl_drives_the_daemon() -> None:
     snap = json.loads(text)
     assert status == 0
     assert snap["rig"] == "luxo"
+
+
+def test_a_client_shutdown_parks_then_turns_torque_off_and_ends_the_run() -> None:
+    rig = load("luxo")
+    clock = VirtualClock()
+    buses = ideal_buses(rig, clock)
+    stop = StopFlag()
+    tmp = Path(tempfile.mkdtemp(prefix="md", dir="/tmp"))
+    servers: list[ApiServer] = []
+    replies: dict[str, Any] = {}
+    errors: list[BaseException] = []
+    states: list[str] = []
+
+    def client(socket: Path) -> None:
+        try:
+            transport = httpx.HTTPTransport(uds=str(socket))
+            with httpx.Client(transport=transport, base_url="http://motiond", timeout=10) as c:
+                replies["shutdown"] = c.post("/v1/shutdown")
+        except BaseException as exc:
+            errors.append(exc)
+            stop.request("client failed")
+
+    def ready(service: LoopService, loop: ControlLoop) -> None:
+        server = ApiServer(service, ApiSettings(socket=tmp / "luxo.sock", command_timeout=10.0))
+        server.start()
+        servers.append(server)
+        threading.Thread(target=client, args=(tmp / "luxo.sock",), daemon=True).start()
+
+    def on_tick(loop: ControlLoop) -> None:
+        if not states or states[-1] != loop.state.value:
+            states.append(loop.state.value)
+        if loop.tick_count > 200_000:  # 1000 s of virtual time: the shutdown never ended
+            stop.request("guard")
+
+    try:
+        result = run(
+            rig,
+            lambda name: buses[name],
+            clock.now,
+            clock.advance_to,
+            stop,
+            on_ready=ready,
+            on_tick=on_tick,
+            announce=lambda t: None,
+        )
+    finally:
+        for s in servers:
+            s.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+    assert not errors, errors
+    assert replies["shutdown"].status_code == 200, replies["shutdown"].text
+    assert "parking" in replies["shutdown"].json()["reason"]
+    assert result.code == 0
+    assert result.reason == "shutdown command"
+    assert "parking" in states
+    assert states[-1] == "stopped"
+    assert not buses["main"].torque_on.any()  # config: then torque_off

@@ -110,10 +110,20 @@ def test_a_hardware_error_is_rebooted_and_rearmed_on_the_simulator() -> None:
         if loop.tick_count == 400:
             status.append(int(loop.status[loop.names.index("elbow")]))
             status.append(int(sim.lines["main"].servo(3).torque_on))
+            # What the reboot reset in RAM is back: the Bus Watchdog (20 ms units) and the
+            # health read's Indirect Address map (else it reads 0 V, 0 °C as if measured).
+            servo = sim.lines["main"].servo(3)
+            watchdog.append(int(servo.table.get("Bus Watchdog")))
+            health.append((float(loop.voltage[2]), float(loop.temperature[2])))
             stop.request("done")
 
+    watchdog: list[int] = []
+    health: list[tuple[float, float]] = []
     sim.run(on_tick, stop)
     assert status == [JointStatus.OK, 1]
+    assert watchdog == [round(sim.rig.watchdog.bus_watchdog / 0.02)]
+    assert health[0][0] == pytest.approx(sim.lines["main"].servo(3).firmware.supply, abs=0.1)
+    assert health[0][1] > 5.0
     assert sim.service is not None
     _, log = sim.service.events_since(0)
     kinds = [(e.kind, e.data.get("fault")) for e in log]
