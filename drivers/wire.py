@@ -216,6 +216,17 @@ class Wire:
     def reboot(self, servo_id: int) -> None:
         raise UnsupportedOperation(f"{self.protocol.value} has no reboot", bus=self.name)
 
+    def _sdk_reboot(self, servo_id: int) -> None:
+        """The SDK's reboot instruction, with its errors translated (Dynamixel 1.0 and 2.0)."""
+        self._begin()
+        try:
+            result, _error = self.ph.reboot(self.port, servo_id)
+        except (IndexError, ValueError, TypeError, OSError) as exc:
+            self._guard(exc, "reboot", servo_id)
+            raise
+        if result != SUCCESS:
+            self._fail(result, servo_id, "reboot")
+
     # -- shared receive loop ----------------------------------------------------------------
     def _collect(self, ids: Sequence[int], length: int, rx: Any, param_of: Any) -> GroupReadResult:
         """Read status packets until every ID answered or the window closed.
@@ -301,14 +312,7 @@ class Dxl2Wire(Wire):
 
     def reboot(self, servo_id: int) -> None:
         """Reboot (instruction 0x08): clears a hardware-error shutdown."""
-        self._begin()
-        try:
-            result, _error = self.ph.reboot(self.port, servo_id)
-        except (IndexError, ValueError, TypeError, OSError) as exc:
-            self._guard(exc, "reboot", servo_id)
-            raise
-        if result != SUCCESS:
-            self._fail(result, servo_id, "reboot")
+        self._sdk_reboot(servo_id)
 
     @staticmethod
     def _param(packet: list[int]) -> tuple[int, int, list[int]]:
@@ -447,14 +451,7 @@ class Dxl1Wire(_OneByteFamilyWire):
 
     def reboot(self, servo_id: int) -> None:
         """Reboot (0x08; MX ≥ V40/41 only — AX-12A has no reboot)."""
-        self._begin()
-        try:
-            result, _error = self.ph.reboot(self.port, servo_id)
-        except (IndexError, ValueError, TypeError, OSError) as exc:
-            self._guard(exc, "reboot", servo_id)
-            raise
-        if result != SUCCESS:
-            self._fail(result, servo_id, "reboot")
+        self._sdk_reboot(servo_id)
 
 
 class FeetechWire(_OneByteFamilyWire):

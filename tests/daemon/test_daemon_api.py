@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -12,20 +13,53 @@ import httpx
 
 from motiond.daemon.api import ApiServer, ApiSettings
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
-from motiond.daemon.runner import StopFlag, run
+from motiond.daemon.runner import RunResult, StopFlag, run
 from motiond.sim_backend.clock import VirtualClock
+from tests.daemon.ideal_bus import IdealServoBus
 from tests.daemon.rig_support import ideal_buses, load
 
 
-def test_luxo_through_the_http_api() -> None:
+def _luxo_behind_the_api(
+    client: Callable[[Path], None],
+    stop: StopFlag,
+    on_tick: Callable[[ControlLoop], None] | None = None,
+) -> tuple[RunResult, dict[str, IdealServoBus]]:
+    """Run the Luxo on ideal buses in virtual time behind the real API server on a Unix socket;
+    ``client(socket)`` runs in a thread once the rig is armed."""
     rig = load("luxo")
     clock = VirtualClock()
     buses = ideal_buses(rig, clock)
-    stop = StopFlag()
     tmp = Path(tempfile.mkdtemp(prefix="md", dir="/tmp"))
+    socket = tmp / "luxo.sock"
     servers: list[ApiServer] = []
+
+    def ready(service: LoopService, loop: ControlLoop) -> None:
+        server = ApiServer(service, ApiSettings(socket=socket, command_timeout=10.0))
+        server.start()
+        servers.append(server)
+        threading.Thread(target=client, args=(socket,), daemon=True).start()
+
+    try:
+        result = run(
+            rig,
+            lambda name: buses[name],
+            clock.now,
+            clock.advance_to,
+            stop,
+            on_ready=ready,
+            on_tick=on_tick,
+            announce=lambda t: None,
+        )
+    finally:
+        for server in servers:
+            server.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+    return result, buses
+
+
+def test_luxo_through_the_http_api() -> None:
+    stop = StopFlag()
     replies: dict[str, Any] = {}
     errors: list[BaseException] = []
 
@@ -44,23 +78,7 @@ def test_luxo_through_the_http_api() -> None:
         finally:
             stop.request("test done")
 
-    def ready(service: LoopService, loop: ControlLoop) -> None:
-        server = ApiServer(service, ApiSettings(socket=tmp / "luxo.sock", command_timeout=10.0))
-        server.start()
-        servers.append(server)
-        threading.Thread(target=client, args=(tmp / "luxo.sock",), daemon=True).start()
-
-    def make(name: str) -> ServoBus:
-        return buses[name]
-
-    try:
-        result = run(
-            rig, make, clock.now, clock.advance_to, stop, on_ready=ready, announce=lambda t: None
-        )
-    finally:
-        for s in servers:
-            s.stop()
-        shutil.rmtree(tmp, ignore_errors=True)
+    result, buses = _luxo_behind_the_api(client, stop)
     assert not errors, errors
     assert result.code == 0
     info = replies["info"]
@@ -87,53 +105,28 @@ def test_motionctl_drives_the_daemon() -> None:
 
     from motiond.daemon import motionctl
 
-    rig = load("luxo")
-    clock = VirtualClock()
-    buses = ideal_buses(rig, clock)
     stop = StopFlag()
-    tmp = Path(tempfile.mkdtemp(prefix="md", dir="/tmp"))
-    sock = str(tmp / "luxo.sock")
-    servers: list[ApiServer] = []
     runs: list[tuple[int, str]] = []
     errors: list[BaseException] = []
 
-    def ctl(*args: str) -> None:
+    def ctl(socket: Path, *args: str) -> None:
         out = io.StringIO()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-            code = motionctl.main(["--socket", sock, "--timeout", "10", *args])
+            code = motionctl.main(["--socket", str(socket), "--timeout", "10", *args])
         runs.append((code, out.getvalue()))
 
-    def client() -> None:
+    def client(socket: Path) -> None:
         try:
-            ctl("goto", "shoulder=0.3", "--duration", "0.5")
-            ctl("goto", "shoulder=5")  # outside the limits: refused, nothing moves
-            ctl("event", "nod")
-            ctl("--json", "status")
+            ctl(socket, "goto", "shoulder=0.3", "--duration", "0.5")
+            ctl(socket, "goto", "shoulder=5")  # outside the limits: refused, nothing moves
+            ctl(socket, "event", "nod")
+            ctl(socket, "--json", "status")
         except BaseException as exc:
             errors.append(exc)
         finally:
             stop.request("test done")
 
-    def ready(service: LoopService, loop: ControlLoop) -> None:
-        server = ApiServer(service, ApiSettings(socket=Path(sock), command_timeout=10.0))
-        server.start()
-        servers.append(server)
-        threading.Thread(target=client, daemon=True).start()
-
-    try:
-        result = run(
-            rig,
-            lambda name: buses[name],
-            clock.now,
-            clock.advance_to,
-            stop,
-            on_ready=ready,
-            announce=lambda t: None,
-        )
-    finally:
-        for s in servers:
-            s.stop()
-        shutil.rmtree(tmp, ignore_errors=True)
+    result, _ = _luxo_behind_the_api(client, stop)
     assert not errors, errors
     assert result.code == 0
     (goto, _), (refused, why), (nod, _), (status, text) = runs
@@ -147,12 +140,7 @@ def test_motionctl_drives_the_daemon() -> None:
 
 
 def test_a_client_shutdown_parks_then_turns_torque_off_and_ends_the_run() -> None:
-    rig = load("luxo")
-    clock = VirtualClock()
-    buses = ideal_buses(rig, clock)
     stop = StopFlag()
-    tmp = Path(tempfile.mkdtemp(prefix="md", dir="/tmp"))
-    servers: list[ApiServer] = []
     replies: dict[str, Any] = {}
     errors: list[BaseException] = []
     states: list[str] = []
@@ -166,33 +154,13 @@ def test_a_client_shutdown_parks_then_turns_torque_off_and_ends_the_run() -> Non
             errors.append(exc)
             stop.request("client failed")
 
-    def ready(service: LoopService, loop: ControlLoop) -> None:
-        server = ApiServer(service, ApiSettings(socket=tmp / "luxo.sock", command_timeout=10.0))
-        server.start()
-        servers.append(server)
-        threading.Thread(target=client, args=(tmp / "luxo.sock",), daemon=True).start()
-
     def on_tick(loop: ControlLoop) -> None:
         if not states or states[-1] != loop.state.value:
             states.append(loop.state.value)
         if loop.tick_count > 200_000:  # 1000 s of virtual time: the shutdown never ended
             stop.request("guard")
 
-    try:
-        result = run(
-            rig,
-            lambda name: buses[name],
-            clock.now,
-            clock.advance_to,
-            stop,
-            on_ready=ready,
-            on_tick=on_tick,
-            announce=lambda t: None,
-        )
-    finally:
-        for s in servers:
-            s.stop()
-        shutil.rmtree(tmp, ignore_errors=True)
+    result, buses = _luxo_behind_the_api(client, stop, on_tick)
     assert not errors, errors
     assert replies["shutdown"].status_code == 200, replies["shutdown"].text
     assert "parking" in replies["shutdown"].json()["reason"]
