@@ -9,7 +9,12 @@
    (saturating at its bound; reset when it fires or is disabled);
 3. **round**: repeatedly fire the first enabled step in the network's fixed order until none is
    enabled, each step at most once per tick;
-4. **reject** the client events still unconsumed, with a reason; facts stay queued;
+4. **reject** the client events still unconsumed, with a reason, and **drop** the facts no
+   step took (:attr:`TickResult.dropped`): a fact is an edge — something that happened at this
+   tick — so it is taken in the tick it arrives or not at all.  A fault that arrives while no
+   state waits for it (or after another fact of the same tick already led away) must not
+   cancel work started later, and a ``failed(m)`` of a motion already given up must not end
+   the next run of ``m``;
 5. **publish** the outputs and a snapshot.
 
 The engine has no clock: time advances by ticks.  It is deterministic — the same inputs at the
@@ -132,6 +137,8 @@ class TickResult:
         tick: the tick number.
         outputs: commands for the environment, in firing order.
         rejected: inputs not taken, with reasons.
+        dropped: facts (motion finished/failed, driver faults) that no step took in this tick,
+            with the states that did not take them; they are gone (a fact is an edge).
         errors: steps that could not fire (an int leaving its range, a division by zero).
         snapshot: the state after the tick.
     """
@@ -141,6 +148,7 @@ class TickResult:
     rejected: tuple[Rejection, ...]
     errors: tuple[str, ...]
     snapshot: Snapshot
+    dropped: tuple[Rejection, ...] = ()
 
     @property
     def fired(self) -> tuple[int, ...]:
@@ -149,8 +157,10 @@ class TickResult:
 
     @property
     def quiet(self) -> bool:
-        """Nothing fired, nothing came out, nothing was rejected."""
-        return not (self.snapshot.fired or self.outputs or self.rejected or self.errors)
+        """Nothing fired, nothing came out, nothing was rejected or dropped."""
+        return not (
+            self.snapshot.fired or self.outputs or self.rejected or self.errors or self.dropped
+        )
 
 
 OnFire = Callable[[Step, list[Value]], None]
@@ -194,13 +204,15 @@ class Engine:
         rejected: list[Rejection] = []
         outputs: list[Command] = []
         errors: list[str] = []
-        fired = self._advance(inputs, outputs, rejected, errors, None)
+        dropped: list[Rejection] = []
+        fired = self._advance(inputs, outputs, rejected, errors, None, dropped)
         return TickResult(
             self._tick,
             tuple(outputs),
             tuple(rejected),
             tuple(errors),
             Snapshot(self._tick, tuple(self._mem), tuple(fired), self.network),
+            tuple(dropped),
         )
 
     def idle_ticks(self) -> int | None:
@@ -368,6 +380,7 @@ class Engine:
         rejected: list[Rejection],
         errors: list[str],
         on_fire: OnFire | None,
+        dropped: list[Rejection] | None = None,
     ) -> list[int]:
         self._tick += 1
         self._latch(inputs, rejected)
@@ -412,6 +425,13 @@ class Engine:
                         f"accepted ({self._reason(event)})",
                     )
                 )
+        if self._facts:  # a fact is an edge: taken in the tick it arrived, or gone
+            if dropped is not None:
+                now = ", ".join(f"{m.name} is {self._mem[m.index]}" for m in self.network.machines)
+                for keys, event in self._facts:
+                    key = ", ".join(sorted(keys))
+                    dropped.append(Rejection(event, f"{key} not taken now ({now}); not kept"))
+            self._facts.clear()
         return fired
 
     def _reason(self, event: ClientEvent) -> str:

@@ -249,15 +249,21 @@ def test_value_events_sensors_priorities_and_facts() -> None:
     assert r.snapshot.states == {"m": "Idle"}
     assert r.snapshot.variables["m.v"] == 1
     assert [str(c) for c in r.outputs] == ["motion.stop()"]
-    # a fact that nobody waits for now stays queued until someone does
+    # a fact is an edge: one that nobody waits for now is dropped (and said so), not kept
+    # for a state that waits for it later
     r = engine.step([DriverFault("knee", "overload")])
     assert not r.rejected
+    assert [d.reason for d in r.dropped] == ["fault(knee) not taken now (m is Idle); not kept"]
     assert r.snapshot.states == {"m": "Idle"}
     engine.step([ClientEvent("speed", 3)])
     r = engine.step([SensorSample("bumper", True)])
-    assert r.snapshot.states == {"m": "Idle"}  # Blocked, then the queued knee fault
+    assert r.snapshot.states == {"m": "Blocked"}  # the earlier knee fault is gone
     assert [str(c) for c in r.outputs] == ["torque.off()"]
-    assert len(r.fired) == 2
+    assert len(r.fired) == 1
+    assert not r.dropped
+    r = engine.step([DriverFault("knee", "overload")])  # taken in the tick it arrives
+    assert r.snapshot.states == {"m": "Idle"}
+    assert not r.dropped
     r = engine.step([SensorSample("bumper", 3), MotionFinished("hop")])
     assert [x.reason for x in r.rejected] == [
         "sensor 'bumper' is bool (got 3)",
