@@ -428,9 +428,9 @@ class Engine:
         if self._facts:  # a fact is an edge: taken in the tick it arrived, or gone
             if dropped is not None:
                 now = ", ".join(f"{m.name} is {self._mem[m.index]}" for m in self.network.machines)
-                for keys, event in self._facts:
+                for keys, fact in self._facts:
                     key = ", ".join(sorted(keys))
-                    dropped.append(Rejection(event, f"{key} not taken now ({now}); not kept"))
+                    dropped.append(Rejection(fact, f"{key} not taken now ({now}); not kept"))
             self._facts.clear()
         return fired
 
