@@ -534,13 +534,19 @@ class Client:
         """Enable or disable torque on ``joints`` (all when empty)."""
         return self._command("/v1/torque", {"enable": enable, "joints": list(joints)})
 
+    def hold(self) -> CommandOutcome:
+        """Stop every motion and hold the present pose; the daemon keeps running."""
+        return self._command("/v1/hold")
+
     def stop(self) -> CommandOutcome:
-        """Stop every motion and hold the present pose."""
+        """Stop the rig and the daemon, like Ctrl+C: the configured park motion, then torque
+        off (or hold, per ``shutdown.then``); the daemon exits.  To stop motions only:
+        :meth:`hold`."""
         return self._command("/v1/stop")
 
     def shutdown(self) -> CommandOutcome:
-        """Park, then torque off (or hold, per config), and stop the daemon."""
-        return self._command("/v1/shutdown")
+        """An alias of :meth:`stop` (park, torque off or hold, the daemon exits)."""
+        return self.stop()
 
     def estop(self) -> CommandOutcome:
         """Emergency stop (torque off, or hold per config) until :meth:`reset`."""

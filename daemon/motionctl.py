@@ -179,12 +179,13 @@ def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[st
 
 
 def _outcome_line(what: str, outcome: CommandOutcome) -> str:
+    """``event hop: accepted (tick 8932)``, ``goto: moving (tick 12, 1.00 s)``: the daemon's
+    answer said once, with the tick that decided."""
     details = [f"tick {outcome.tick}"]
     duration = outcome.data.get("duration")
     if isinstance(duration, (int, float)):
         details.append(f"{duration:.2f} s")
-    text = f"{what}: accepted ({', '.join(details)})"
-    return f"{text} — {outcome.reason}" if outcome.reason else text
+    return f"{what}: {outcome.reason or 'accepted'} ({', '.join(details)})"
 
 
 def _print_json(out: TextIO, value: Any) -> None:
@@ -298,7 +299,8 @@ def _command(what: str, call: Callable[[Client, argparse.Namespace], CommandOutc
         if args.json:
             _print_json(out, _outcome_json(outcome))
         else:
-            print(_outcome_line(what, outcome), file=out)
+            label = f"{what} {args.label}" if what == "event" else what
+            print(_outcome_line(label, outcome), file=out)
         return EXIT_OK
 
     return run
@@ -446,8 +448,10 @@ def build_parser() -> argparse.ArgumentParser:
     _connection_options(common, suppress=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    def add(name: str, handler: Handler, help: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help, description=help, parents=[common])
+    def add(
+        name: str, handler: Handler, help: str, description: str = ""
+    ) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help, description=description or help, parents=[common])
         p.set_defaults(handler=handler)
         return p
 
@@ -459,6 +463,9 @@ def build_parser() -> argparse.ArgumentParser:
         "event",
         _command("event", lambda r, a: r.event(a.label, _event_value(a.value))),
         "send a client event to the behaviour network",
+        "Send a client event to the behaviour network (the events of motionctl info). An "
+        "event may be called stop: motionctl event stop goes to the network, which does what "
+        "its transitions say; motionctl stop stops the daemon.",
     )
     event.add_argument("label", help="event label (see motionctl info)")
     event.add_argument("value", nargs="?", help="optional value: a number, true/false or text")
@@ -482,15 +489,12 @@ def build_parser() -> argparse.ArgumentParser:
     torque = add("torque", _command("torque", _torque), "torque on|off [JOINT ...] (all if none)")
     torque.add_argument("state", choices=("on", "off"))
     torque.add_argument("joints", nargs="*", metavar="JOINT")
-    # ``stop`` is the daemon's exit path, like SIGTERM; ``hold`` stops the motions only.
-    exit_help = "park, turn torque off (or hold, per config) and stop the daemon"
-    add("stop", _command("stop", lambda r, a: r.shutdown()), exit_help)
-    add(
-        "shutdown",
-        _command("shutdown", lambda r, a: r.shutdown()),
-        f"the same as stop: {exit_help}",
-    )
-    add("hold", _command("hold", lambda r, a: r.stop()), "stop every motion and hold the pose")
+    # One word, one meaning (CLI, API and Client alike): ``hold`` stops motions and holds;
+    # ``stop`` is the daemon's exit path, like Ctrl+C; ``shutdown`` is an alias of ``stop``.
+    exit_help = "park, turn torque off (or hold, per shutdown.then) and stop the daemon"
+    add("stop", _command("stop", lambda r, a: r.stop()), exit_help)
+    add("shutdown", _command("shutdown", lambda r, a: r.stop()), f"alias of stop: {exit_help}")
+    add("hold", _command("hold", lambda r, a: r.hold()), "stop every motion and hold the pose")
     add("estop", _command("estop", lambda r, a: r.estop()), "emergency stop until reset")
     add("reset", _command("reset", lambda r, a: r.reset()), "clear an e-stop and latched faults")
     add("faults", _faults, "active faults and the recent fault log")

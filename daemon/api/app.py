@@ -232,14 +232,26 @@ def create_app(
         """Enable or disable torque on some joints (all if ``joints`` is empty)."""
         return await decide(request.command())
 
-    @app.post("/v1/stop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_stop(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """Stop every motion and hold the present pose."""
+    @app.post("/v1/hold", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_hold(request: EmptyRequest | None = None) -> OutcomeResponse:
+        """Hold: stop every motion and hold the present pose; the daemon keeps running."""
         return await decide(Stop())
 
-    @app.post("/v1/shutdown", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    @app.post("/v1/stop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
+    async def post_stop(request: EmptyRequest | None = None) -> OutcomeResponse:
+        """Stop the rig and the daemon, like Ctrl+C or SIGTERM: the configured park motion,
+        then torque off (or hold, per ``shutdown.then``); the daemon exits."""
+        return await decide(Shutdown())
+
+    @app.post(
+        "/v1/shutdown",
+        response_model=OutcomeResponse,
+        responses=_ERRORS,
+        tags=["commands"],
+        deprecated=True,
+    )
     async def post_shutdown(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """Park, then torque off (or hold, per config), and stop the daemon — like SIGTERM."""
+        """An alias of ``POST /v1/stop`` (park, torque off or hold, the daemon exits)."""
         return await decide(Shutdown())
 
     @app.post("/v1/estop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])

@@ -16,7 +16,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import ClientConnection, connect, unix_connect
 
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
-from motiond.daemon.service import Command, CommandOutcome, EStop, Goto
+from motiond.daemon.service import Command, CommandOutcome, EStop, Goto, Shutdown, Stop
 from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
 
 
@@ -348,11 +348,22 @@ def test_estop_reset_and_stop(http: httpx.Client, rig: FakeRig) -> None:
     assert not any(rig.torque.values())
     r = http.post("/v1/goto", json={"positions": {"shoulder": 0.1}})
     assert assert_error(r, 409, "rejected", "") == "e-stopped: send reset first"
-    assert http.post("/v1/stop", json={}).json()["reason"] == "holding"
+    assert http.post("/v1/hold", json={}).json()["reason"] == "holding"
     assert_error(http.post("/v1/reset", json={"force": True}), 422, "invalid_request", "force")
     assert rig.estop
     assert http.post("/v1/reset").status_code == 200
     assert not rig.estop
+
+
+def test_hold_holds_and_stop_is_the_exit_path(http: httpx.Client, rig: FakeRig) -> None:
+    """One word, one meaning: hold → the loop's Stop (motions stop, the pose is held);
+    stop → Shutdown (park, torque off, the daemon exits), like SIGTERM; shutdown is an alias."""
+    assert http.post("/v1/hold").json()["reason"] == "holding"
+    assert rig.commands[-1] == Stop()
+    assert http.post("/v1/stop").json()["reason"] == "parking, then torque off"
+    assert rig.commands[-1] == Shutdown()
+    assert http.post("/v1/shutdown", json={}).json()["reason"] == "parking, then torque off"
+    assert rig.commands[-2:] == [Shutdown(), Shutdown()]
 
 
 def test_loop_that_does_not_decide_in_time_is_a_504(rig: FakeRig) -> None:

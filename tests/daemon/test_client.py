@@ -23,7 +23,7 @@ from motiond.daemon.client import (
     Unavailable,
     find_socket,
 )
-from motiond.daemon.service import Command, CommandOutcome, Goto, Stop, Torque
+from motiond.daemon.service import Command, CommandOutcome, Goto, Shutdown, Stop, Torque
 from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
 
 
@@ -78,7 +78,11 @@ def test_commands(client: Client, rig: FakeRig) -> None:
     assert client.play("hop", speed=2.0).data == {"duration": 0.6}
     assert client.torque(False, ["slide"]).accepted
     assert not rig.torque["slide"]
-    assert client.stop().reason == "holding"
+    assert client.hold().reason == "holding"
+    assert rig.commands[-1] == Stop()  # the service's Stop is the hold command
+    assert client.stop().reason == "parking, then torque off"
+    assert rig.commands[-1] == Shutdown()
+    assert client.shutdown().reason == "parking, then torque off"  # an alias of stop
     assert client.estop().reason == "torque off"
     assert client.status()["estop"] is True
     assert client.reset().accepted

@@ -14,6 +14,7 @@ from motiond.daemon.api import ApiServer
 from motiond.daemon.service import (
     ClipPlay,
     Command,
+    CommandOutcome,
     Goto,
     Pose,
     SendEvent,
@@ -153,7 +154,7 @@ def test_pose_torque_stop_estop_reset(server: ApiServer, rig: FakeRig) -> None:
     assert rig.torque == {"shoulder": True, "elbow": False, "slide": False}
     assert run(server, "torque", "on")[0] == 0
     assert all(rig.torque.values())
-    assert run(server, "hold")[1] == f"hold: accepted (tick {rig.tick_count}) — holding\n"
+    assert run(server, "hold")[1] == f"hold: holding (tick {rig.tick_count})\n"
     assert last(rig) == Stop()
     assert run(server, "estop")[0] == 0
     assert rig.estop
@@ -167,8 +168,18 @@ def test_pose_torque_stop_estop_reset(server: ApiServer, rig: FakeRig) -> None:
 def test_stop_and_shutdown_are_the_exit_path(server: ApiServer, rig: FakeRig) -> None:
     for word in ("stop", "shutdown"):
         out = run(server, word)
-        assert out == (0, f"{word}: accepted (tick {rig.tick_count}) — parking, then torque off\n")
+        assert out == (0, f"{word}: parking, then torque off (tick {rig.tick_count})\n")
         assert last(rig) == Shutdown()
+
+
+def test_an_outcome_is_said_once(server: ApiServer, rig: FakeRig) -> None:
+    """The daemon's answer once (the loop answers an event with "accepted"), not
+    "accepted (tick N) — accepted"; the event's label is named."""
+    outcome = CommandOutcome(True, "accepted", 8932)
+    assert motionctl._outcome_line("event hop", outcome) == "event hop: accepted (tick 8932)"
+    assert run(server, "event", "nod") == (0, f"event nod: accepted (tick {rig.tick_count})\n")
+    with_duration = CommandOutcome(True, "moving", 7, {"duration": 1.5})
+    assert motionctl._outcome_line("goto", with_duration) == "goto: moving (tick 7, 1.50 s)"
 
 
 def test_faults_info_esm_diagram_log_joints(server: ApiServer, rig: FakeRig) -> None:
