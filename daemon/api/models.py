@@ -46,7 +46,8 @@ _REQUEST = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
 
 class EmptyRequest(BaseModel):
-    """No parameters (``hold``, ``stop``, ``estop``, ``reset``); the body may be omitted or ``{}``."""
+    """No parameters (``hold``, ``stop``, ``estop``, ``reset``); the body may be omitted or
+    ``{}``."""
 
     model_config = _REQUEST
 
