@@ -131,7 +131,7 @@ class BringUp(Tick):
             items = ", ".join(f"{w.name} → {w.value}" for w in eeprom)
             raise ConfigurationError(
                 f"{self._label(i)} has torque on but its EEPROM must change ({items}); "
-                "support the joint, turn torque off (`motiond torque off`), and start again",
+                "support the joint, turn torque off (`motiond torque-off CONFIG`), and start again",
                 bus=self.name, servo_id=sid,
             )  # fmt: skip
         unlock = m.protocol is Protocol.FEETECH and eeprom and "Lock" in m.table

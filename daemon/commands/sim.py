@@ -168,6 +168,14 @@ def _bare(doc: object, buses: list[object]) -> list[SimBus]:
     return out
 
 
+DESCRIPTION = (
+    "Each bus gets a pseudo-terminal whose path is printed (bus NAME: /dev/pts/N); the daemon, "
+    "the SDK examples or any serial tool open it like /dev/ttyUSB0. Faults are injected while "
+    "it runs by typing lines on standard input (silent 2 for=1.5; help lists the kinds), or up "
+    "front with --fault. See docs/simulator.md."
+)
+"""The ``--help`` description: the module docstring's second paragraph as plain text."""
+
 HELP = (
     "commands: KIND [ID] [key=value ...] to inject a fault (kinds: silent, late, corrupt, "
     "truncate, stray_status, hardware_error, watchdog_trip, duplicate_id, wrong_model, unplug, "
@@ -282,7 +290,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "sim",
         help="serve a rig's simulated buses on pseudo-terminals",
-        description=__doc__.split("\n\n")[1] if __doc__ else None,
+        description=DESCRIPTION,
     )
     p.add_argument("config", help="rig config path or bundled rig name, or a bare buses: list")
     p.add_argument("--link-dir", help="also make a symlink DIR/<bus name> to each pty")
