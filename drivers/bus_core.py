@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TypeVar
 
 import numpy as np
@@ -364,6 +364,26 @@ class BusCore:
             self.write_register(sid, "Torque Enable", 1)
             self._torque_on[i] = True
             self._hw_faults[i] &= ~Fault.TORQUE_LOST
+
+    def sync_write_register(self, name: str, values: Mapping[int, int]) -> None:
+        """One Sync Write of a named register to several servos at once (no status replies:
+        read the register back to know who took it); one packet per register layout when
+        the models differ.  Sent even to servos that stopped answering: they may still listen.
+
+        Raises:
+            ConfigurationError: An ID not on this bus, or a value the register cannot hold.
+        """
+        groups: dict[tuple[int, int], dict[int, bytes]] = {}
+        for sid, value in values.items():
+            m = self.model(sid)
+            reg = m.table[name]
+            try:
+                data = reg.encode(value, m.table.order)
+            except ValueError as exc:
+                raise ConfigurationError(str(exc), bus=self.name, servo_id=sid) from None
+            groups.setdefault((reg.address, reg.size), {})[sid] = data
+        for (address, size), chunks in groups.items():
+            self._wire.sync_write(address, size, chunks)
 
     def disable_torque(self, ids: Sequence[int] | None = None) -> None:
         """Torque Enable = 0 for each servo that answers; raises the first failure after

@@ -29,6 +29,7 @@ from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.daemon.runner import StopFlag, handle_signals, run
+from motiond.daemon.serial_lock import open_locked
 from motiond.daemon.startup import StartupError
 
 __all__ = [
@@ -131,8 +132,8 @@ def run_daemon(args: argparse.Namespace) -> int:
         if rig.buses[name].backend == "sim":
             line = lines.get(name) or simulated_port(rig, name, paced.clock)
             bus = drivers.ServoBus(cfg, serial=line.port, clock=paced.clock.now)
-        else:
-            bus = drivers.ServoBus(cfg)
+        else:  # locked: a second motiond or motiond torque-off is refused, never fights it
+            bus = drivers.ServoBus(cfg, serial_factory=open_locked)
         return DriverBus(bus)
 
     api: list[ApiServer] = []

@@ -1,0 +1,225 @@
+"""``motiond torque-off``: every configured servo's torque off, checked from the servos' side.
+
+In process: the command's core on the real drivers over the simulator's serial line (virtual
+time), with the simulator's own register state as the oracle — all servos on, a silent one, one
+answering as another model. Through the command line: the refusals (simulated bus, a daemon
+answering on the API socket, a port locked by another process) and ``--if-failed``. The
+real-process journey (SIGKILL of a daemon on a Feetech pty, then ``motiond torque-off``) is in
+``test_torque_off_process.py``.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import socket
+import tty
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+
+from motiond import drivers
+from motiond.daemon.commands import torque_off as command
+from motiond.daemon.driver_bus import driver_bus_config
+from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.rig_loader import load_rig_file
+from motiond.daemon.rigs import bundled_configs
+from motiond.daemon.serial_lock import PortInUse, open_locked
+from motiond.sim_backend.bus import SimulatedBus
+from motiond.sim_backend.clock import VirtualClock
+from motiond.sim_backend.fault_spec import parse_fault
+from motiond.sim_backend.servo import ServoSpec, SimServo
+from tests.daemon.test_api_support import short_tmp
+
+FEETECH = bundled_configs()["luxo-feetech"]
+
+
+def _rig() -> RigConfig:
+    return load_rig_file(FEETECH)
+
+
+def _set_torque(servo: SimServo, value: int, t: float = 0.0) -> None:
+    """Torque Enable written through the simulated firmware's own write path."""
+    item = servo.info.table.item(servo.names.torque_enable)
+    assert servo.write(item.address, bytes([value]), t) is None
+
+
+class Line:
+    """The luxo-feetech bus simulated (IDs 1–4), every servo holding with torque on."""
+
+    def __init__(self, rig: RigConfig, models: dict[int, str] | None = None) -> None:
+        self.rig = rig
+        self.clock = VirtualClock()
+        specs = [
+            ServoSpec(rig.servos[j.servo].id, (models or {}).get(rig.servos[j.servo].id, "sts3215"))
+            for j in rig.joints_on("main")
+            if j.servo is not None
+        ]
+        self.sim = SimulatedBus(specs, baudrate=rig.buses["main"].baud, clock=self.clock)
+        for servo in self.sim.servos:
+            _set_torque(servo, 1)
+
+    def make_bus(self, name: str) -> drivers.ServoBus:
+        cfg = driver_bus_config(self.rig, name)
+        return drivers.ServoBus(cfg, serial=self.sim.port, clock=self.clock.now)
+
+    def torque(self) -> dict[int, bool]:
+        return {s.id: s.torque_on for s in self.sim.servos}
+
+
+def test_every_servo_is_turned_off_and_read_back() -> None:
+    line = Line(_rig())
+    assert line.torque() == {1: True, 2: True, 3: True, 4: True}
+    results = command.torque_off(line.rig, line.make_bus)
+    assert line.torque() == {1: False, 2: False, 3: False, 4: False}
+    assert [(r.bus, r.servo_id, r.joint, r.off) for r in results] == [
+        ("main", 1, "base_yaw", True),
+        ("main", 2, "shoulder", True),
+        ("main", 3, "elbow", True),
+        ("main", 4, "head", True),
+    ]
+    # The Sync Write did it: each read back found 0 and no unicast write was needed.
+    assert {r.detail for r in results} == {"read back 0"}
+    assert results[1].line() == "main  id 2  shoulder  STS3215  torque off (read back 0)"
+
+
+def test_a_servo_that_missed_the_sync_write_gets_a_write_of_its_own() -> None:
+    # How many instruction packets the pings take (Feetech: a ping and a read of Model each).
+    probe = Line(_rig())
+    bus = probe.make_bus("main")
+    bus.open()
+    for sid in bus.ids:
+        bus.ping(sid)
+    pings = probe.sim.packets
+    # Servo 3 deaf for exactly the next packet, the Sync Write (the simulator counts a packet
+    # before it acts on it: packet number pings + 1).
+    line = Line(_rig())
+    fault = parse_fault(f"silent 3 at_packet={pings + 1} packets=1", 0.0, line.sim.packets)
+    line.sim.faults.add(fault)
+    results = command.torque_off(line.rig, line.make_bus)
+    assert line.torque() == {1: False, 2: False, 3: False, 4: False}
+    assert results[2].off
+    assert results[2].detail == "read 1, wrote 0, read back 0"
+
+
+def test_a_silent_servo_is_named_and_said_to_hold_torque() -> None:
+    line = Line(_rig())
+    line.sim.faults.add(parse_fault("silent 3", 0.0, line.sim.packets))
+    results = command.torque_off(line.rig, line.make_bus)
+    assert line.torque() == {1: False, 2: False, 3: True, 4: False}  # the simulator's view
+    assert [r.off for r in results] == [True, True, False, True]
+    bad = results[2]
+    assert (bad.servo_id, bad.joint) == (3, "elbow")
+    assert "answered no ping" in bad.detail
+    assert "may still hold torque" in bad.detail
+
+
+def test_a_servo_of_another_model_is_not_touched() -> None:
+    line = Line(_rig(), models={4: "scs0009"})
+    results = command.torque_off(line.rig, line.make_bus)
+    assert line.torque() == {1: False, 2: False, 3: False, 4: True}
+    assert not results[3].off
+    assert results[3].detail.startswith("answers as SCS0009, the config says STS3215: not touched")
+
+
+# --- the command line ------------------------------------------------------------------------
+
+
+def _config(tmp: Path, **edits: object) -> Path:
+    data = yaml.safe_load(FEETECH.read_text(encoding="utf-8"))
+    data["name"] = "luxo-torque-off"
+    data["buses"]["main"].update(edits.pop("bus", {}))
+    data["api"] = {"socket": str(tmp / "api.sock")}
+    path = tmp / "rig.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+@pytest.fixture
+def pty_path() -> Iterator[str]:
+    """A pseudo-terminal nobody answers on (its master end kept open here)."""
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    try:
+        yield os.ttyname(slave)
+    finally:
+        os.close(slave)
+        os.close(master)
+
+
+def test_a_simulated_bus_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = _config(tmp_path, bus={"backend": "sim"})
+    assert command.main([str(config)]) == command.EXIT_BAD_CONFIG
+    assert "bus main is simulated (backend: sim)" in capsys.readouterr().err
+
+
+def test_a_running_daemon_is_not_fought(capsys: pytest.CaptureFixture[str]) -> None:
+    with short_tmp() as tmp:
+        config = _config(tmp, bus={"port": "/dev/null-no-such-port"})
+        listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        listener.bind(str(tmp / "api.sock"))
+        listener.listen(1)
+        try:
+            assert command.main([str(config)]) == command.EXIT_CANNOT_RUN
+        finally:
+            listener.close()
+        err = capsys.readouterr().err
+        assert f"a motiond answers on {tmp / 'api.sock'}" in err
+        assert f"motionctl --socket {tmp / 'api.sock'} stop" in err
+        # A socket file left by a killed daemon refuses connections: the command goes on
+        # (here to a port that does not exist, and says so).
+        assert command.main([str(config)]) == command.EXIT_NOT_CONFIRMED
+        assert "not reached: " in capsys.readouterr().out
+
+
+def test_a_locked_port_is_refused_without_a_byte_sent(
+    tmp_path: Path, pty_path: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _config(tmp_path, bus={"port": pty_path})
+    holder = open_locked(pty_path, 1_000_000)  # what a running daemon holds
+    try:
+        with pytest.raises(PortInUse, match="in use by another process"):
+            open_locked(pty_path, 1_000_000)
+        assert command.main([str(config)]) == command.EXIT_CANNOT_RUN
+    finally:
+        holder.close()
+    captured = capsys.readouterr()
+    assert "in use by another process" in captured.out
+    assert "another process holds the port; nothing was sent there" in captured.err
+    # Unlocked now: the command runs, and with nobody answering on the pty, names every servo.
+    assert command.main([str(config)]) == command.EXIT_NOT_CONFIRMED
+    err = capsys.readouterr().err
+    assert "0 of 4 servos confirmed off" in err
+    assert "main id 3 (elbow)" in err
+    assert "they may still hold torque" in err
+
+
+def test_the_lock_is_the_one_pyserial_takes(pty_path: str) -> None:
+    """flock on the device: what pyserial's exclusive=True takes, so tools using it agree."""
+    import serial
+
+    with serial.Serial(pty_path, 1_000_000, exclusive=True), pytest.raises(PortInUse):
+        open_locked(pty_path, 1_000_000)
+    fd = os.open(pty_path, os.O_RDWR | os.O_NOCTTY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free again once pyserial closed it
+    finally:
+        os.close(fd)
+
+
+def test_if_failed_does_nothing_after_a_clean_stop(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = _config(tmp_path, bus={"port": "/dev/null-no-such-port"})
+    monkeypatch.setenv("SERVICE_RESULT", "success")
+    assert command.main(["--if-failed", str(config)]) == command.EXIT_ALL_OFF
+    assert "nothing to do" in capsys.readouterr().out
+    monkeypatch.setenv("SERVICE_RESULT", "signal")  # SIGKILL: run
+    assert command.main(["--if-failed", str(config)]) == command.EXIT_NOT_CONFIRMED
+
+
+def test_a_bad_config_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert command.main([str(tmp_path / "missing.yaml")]) == command.EXIT_BAD_CONFIG
+    assert capsys.readouterr().err.startswith("motiond torque-off: ")
