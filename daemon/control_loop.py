@@ -252,6 +252,7 @@ class ControlLoop(
 
     def _motion_entry(self, a: ActiveMotion) -> dict[str, Any]:
         entry: dict[str, Any] = {
+            "id": a.id,
             "motion": a.label,
             "joints": [self.names[i] for i in a.idx],
             "elapsed": self.time - a.start,

@@ -6,11 +6,24 @@ inputs — client events, ``finished``/``failed`` facts of the motions it starte
 pose), ``motion.stop``, ``ik.track``/``ik.stop`` (a Cartesian target), ``torque.on``/``off``,
 ``client.notify``/``send``.  An output that cannot run becomes a ``failed(m)`` fact, never an
 exception.
+
+A fact is an edge (the engine drops what no step took in its tick, logged as ``dropped``): a
+fault cancels what runs at the tick it happens and nothing started later.  A client event is
+answered after its tick's outputs ran, with the motion ids they started
+(``data.motions``); an event the network took but whose motion could not start (a joint
+rebooting, stale, disabled) is answered *not accepted* with that reason — never "accepted"
+for work that will not run.
 """
 
 from __future__ import annotations
 
-from motiond.controllers.esm import MotionFailed
+from motiond.controllers.esm import (
+    DriverFault,
+    Input,
+    MotionFailed,
+    MotionFinished,
+    TickResult,
+)
 from motiond.controllers.motion.base import MotionError
 from motiond.daemon.loop_commands import LoopCommands
 from motiond.daemon.service import CommandOutcome, Pose, Torque
@@ -21,30 +34,71 @@ __all__ = ["LoopBehaviour"]
 class LoopBehaviour(LoopCommands):
     """The behaviour network of the loop: step and dispatch."""
 
+    _tick_faults: tuple[DriverFault, ...] = ()
+    """The driver faults fed into this tick's step (named in a ``motion.stop``'s reason)."""
+
     def _behaviour_step(self, t: float) -> None:
-        """Step the network with this tick's client events, motion and fault facts."""
+        """Step the network with this tick's client events, motion and fault facts, run its
+        outputs, then answer the client events taken in this tick."""
         engine = self.engine
         if engine is None:
             return
         inputs, self._esm_inputs = self._esm_inputs, []
+        self._tick_faults = tuple(i for i in inputs if isinstance(i, DriverFault))
         result = engine.step(inputs)
         self._esm_result = result
+        if result.fired:
+            self._event(t, "transition", {"states": dict(result.snapshot.states)})
+        for d in result.dropped:
+            self._event(t, "dropped", {"input": _describe(d.input), "reason": d.reason})
+        self._dispatched.clear()
+        for cmd in result.outputs:
+            self._dispatch(cmd.name, cmd.args, t)
+        self._answer_events(result, t)
+
+    def _answer_events(self, result: TickResult, t: float) -> None:
+        """Resolve the futures of this tick's client events: not accepted with the network's
+        reason; not accepted because a motion it started could not start; or accepted with the
+        ids of the motions it started (``data.motions``) and the states after the tick."""
         rejected = {id(r.input): r.reason for r in result.rejected}
+        work = [dict(d) for d in self._dispatched]
+        failed = [d for d in work if d["status"] == "failed"]
+        states = dict(result.snapshot.states)
+        data = {"motions": work, "states": states}
         for event, future in self._client_waiting:
             reason = rejected.get(id(event))
+            if reason is None and failed:
+                reason = f"{event.label!r} was taken by the network, but " + "; ".join(
+                    f"{d['motion']} (motion {d['id']}) could not start: {d['reason']}"
+                    for d in failed
+                )
+                reason += (
+                    " — the network hears failed("
+                    + ", ".join(sorted({str(d["fact"]) for d in failed}))
+                    + ")"
+                )
             if not future.done():
+                accepted = reason is None
                 future.set_result(
-                    CommandOutcome(reason is None, reason or "accepted", self.tick_count)
+                    CommandOutcome(
+                        accepted, reason or "accepted", self.tick_count, data if accepted else {}
+                    )
                 )
             if reason is not None:
                 self._event(
                     t, "rejected", {"command": "SendEvent", "label": event.label, "reason": reason}
                 )
         self._client_waiting.clear()
-        if result.fired:
-            self._event(t, "transition", {"states": dict(result.snapshot.states)})
-        for cmd in result.outputs:
-            self._dispatch(cmd.name, cmd.args, t)
+
+    def _stopped_why(self, what: str) -> str:
+        """The reason of a ``motion.stop``/``ik.stop``: the network, and the fault of this tick
+        that it reacted to, if any."""
+        why = f"{what} by the behaviour network"
+        if self._tick_faults:
+            why += " on fault " + ", ".join(
+                f"{f.joint} {f.kind}".strip() for f in self._tick_faults
+            )
+        return why
 
     def _dispatch(self, name: str, args: tuple[object, ...], t: float) -> None:
         """Execute one network output (never raises: a failure becomes ``failed(m)``)."""
@@ -63,17 +117,26 @@ class LoopBehaviour(LoopCommands):
                 outcome = CommandOutcome(False, str(exc))
             if not outcome.accepted:
                 self._esm_inputs.append(MotionFailed(label, outcome.reason))
-                self._event(
-                    t, "motion", {"motion": label, "status": "failed", "reason": outcome.reason}
+                motion_id = self._refused(label, "behaviour", outcome.reason, t)
+                self._dispatched.append(
+                    {
+                        "id": motion_id,
+                        "motion": label,
+                        "status": "failed",
+                        "reason": outcome.reason,
+                        "fact": label,
+                    }
+                )
+            else:
+                self._dispatched.append(
+                    {"id": outcome.data["motion_id"], "motion": label, "status": "started"}
                 )
         elif name == "motion.stop":
-            keep = []
+            why = self._stopped_why("motion.stop")
             for a in list(self._active):
                 if not label or a.label == label:
                     a.origin = "stopped"  # the network stopped it: no failed() fact
-                    self._cancel_on(a.idx, t, "motion.stop")
-                else:
-                    keep.append(a)
+                    self._cancel_on(a.idx, t, why)
         elif name in ("torque.on", "torque.off"):
             self._torque(Torque(name == "torque.on"), t)
         elif name in ("client.notify", "send"):
@@ -85,8 +148,26 @@ class LoopBehaviour(LoopCommands):
                 outcome = CommandOutcome(False, f"no target {target!r} in targets:")
             else:
                 outcome = self._pose(Pose(frame, point), t, origin="ik")
-            if not outcome.accepted:
+            if outcome.accepted:
+                self._dispatched.append(
+                    {
+                        "id": outcome.data["motion_id"],
+                        "motion": f"pose:{frame}",
+                        "status": "retargeted" if outcome.data.get("retarget") else "started",
+                    }
+                )
+            else:
                 self._esm_inputs.append(MotionFailed(frame, outcome.reason))
+                motion_id = self._refused(f"pose:{frame}", "ik", outcome.reason, t)
+                self._dispatched.append(
+                    {
+                        "id": motion_id,
+                        "motion": f"pose:{frame}",
+                        "status": "failed",
+                        "reason": outcome.reason,
+                        "fact": frame,
+                    }
+                )
                 self._event(
                     t,
                     "ik",
@@ -102,10 +183,21 @@ class LoopBehaviour(LoopCommands):
             for a in list(self._active):
                 if a.label == f"pose:{frame}" or (not frame and a.label.startswith("pose:")):
                     a.origin = "stopped"  # the network stopped it: no failed() fact
-                    self._cancel_on(a.idx, t, "ik.stop")
+                    self._cancel_on(a.idx, t, self._stopped_why("ik.stop"))
         else:
             self._event(
                 t,
                 "unsupported",
                 {"command": name, "args": [str(a) for a in args]},
             )
+
+
+def _describe(i: Input) -> str:
+    """A fact as the network names it: ``fault(shoulder,hardware_error)``, ``failed(hop)``."""
+    if isinstance(i, DriverFault):
+        return f"fault({i.joint},{i.kind})" if i.kind else f"fault({i.joint})"
+    if isinstance(i, MotionFinished):
+        return f"finished({i.motion})"
+    if isinstance(i, MotionFailed):
+        return f"failed({i.motion})"
+    return repr(i)

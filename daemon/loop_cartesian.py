@@ -110,7 +110,10 @@ class LoopCartesian(LoopMotions):
             active.goal_q = res.q
             active.origin, active.fact = origin, c.frame
             return CommandOutcome(
-                True, f"tracking: {c.frame} retargeted (no restart)", k, {**data, "retarget": True}
+                True,
+                f"tracking: {c.frame} retargeted (no restart)",
+                k,
+                {**data, "retarget": True, "motion_id": active.id},
             )
         limits = self._motion_limits.subset(names)
         tracker = CartesianTracker(
@@ -123,7 +126,7 @@ class LoopCartesian(LoopMotions):
             lim,
             velocity=self.ref_v[idx],
         )
-        self._start(tracker, idx, t, f"pose:{c.frame}", origin)
+        motion_id = self._start(tracker, idx, t, f"pose:{c.frame}", origin)
         a = self._active[-1]
         a.tracker, a.fact, a.goal_q = tracker, c.frame, res.q
         return CommandOutcome(
@@ -131,7 +134,7 @@ class LoopCartesian(LoopMotions):
             f"tracking: {c.frame} moves toward the target at up to {lim.max_speed:g} m/s and "
             "holds it (new poses retarget it; stop ends it)",
             k,
-            {**data, "retarget": False},
+            {**data, "retarget": False, "motion_id": motion_id},
         )
 
 

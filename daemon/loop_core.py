@@ -104,6 +104,8 @@ class ActiveMotion:
     Attributes:
         motion: what it samples (for a tracker: the tracker itself).
         idx: the indices of the joints it drives.
+        id: its motion id, unique while the daemon runs (every ``motion`` event names it;
+            ``GET /v1/motions/{id}``).
         start: when it started [s] (loop time).
         label: its name in events and the snapshot (a clip, ``goto``, ``pose:<frame>``, …).
         origin: who started it: ``client``, ``behaviour`` or ``ik`` (those two report
@@ -119,6 +121,7 @@ class ActiveMotion:
     start: float
     label: str
     origin: str = "client"
+    id: int = 0
     tracker: CartesianTracker | None = None
     fact: str = ""
     reported: TrackingStatus = TrackingStatus.TRACKING
@@ -231,6 +234,10 @@ class LoopCore:
         self._esm_inputs: list[Input] = []
         self._client_waiting: list[tuple[ClientEvent, Future[CommandOutcome]]] = []
         self._esm_result: TickResult | None = None
+        self._last_motion_id = 0
+        self._dispatched: list[dict[str, Any]] = []
+        """What this tick's network outputs started or failed to start (motion id, name,
+        status, reason): the answer of the client events taken in this tick."""
         tr = rig.tracking
         self.tracking_limits = TrackingLimits(
             tr.max_speed,
@@ -270,6 +277,11 @@ class LoopCore:
         self._log_event(self.tick_count, t, kind, data)
         if kind in ("fault", "state"):
             log.warning("%s: %s", kind, dict(data))
+
+    def _new_motion_id(self) -> int:
+        """The next motion id (1, 2, …; never reused while the daemon runs)."""
+        self._last_motion_id += 1
+        return self._last_motion_id
 
     def _fault(self, t: float, joint: str, kind: str, message: str) -> None:
         """Raise a ``fault`` event (``joint`` empty: the rig's, e.g. the supply); a joint's

@@ -121,7 +121,11 @@ class LoopFaults(LoopShutdown):
         h.reboots = [r for r in h.reboots if t - r < safety.reboot_window]
         bits = int(self.hardware_error[i])
         what = "Bus Watchdog tripped" if bits & WATCHDOG_TRIPPED else f"error bits 0x{bits:02x}"
-        self._cancel_on(np.array([i]), t, f"hardware error on {self.names[i]}")
+        servo = self.joints[i].servo
+        sid = self.rig.servos[servo].id if servo is not None else "?"
+        self._cancel_on(
+            np.array([i]), t, f"hardware error on {self.names[i]} (servo {sid}: {what})"
+        )
         if len(h.reboots) >= safety.reboot_attempts:
             self._disable(i, t, "hardware_error", f"{what} after {len(h.reboots)} reboot(s)")
             return

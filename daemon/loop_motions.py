@@ -46,20 +46,44 @@ class LoopMotions(LoopCore):
         t: float,
         label: str,
         origin: str = "client",
-    ) -> None:
-        """Run ``motion`` on the joints ``idx`` from ``t`` [s], replacing what drove them."""
+    ) -> int:
+        """Run ``motion`` on the joints ``idx`` from ``t`` [s], replacing what drove them;
+        returns its motion id."""
         self._cancel_on(idx, t, f"replaced by {label}")
-        self._active.append(ActiveMotion(motion, idx, t, label, origin))
+        motion_id = self._new_motion_id()
+        self._active.append(ActiveMotion(motion, idx, t, label, origin, motion_id))
         self._event(
             t,
             "motion",
             {
+                "id": motion_id,
                 "motion": label,
                 "status": "started",
+                "final": False,
+                "origin": origin,
                 "joints": [self.names[i] for i in idx],
                 "duration": finite_or_none(motion.duration),  # None: no end of its own
             },
         )
+        return motion_id
+
+    def _refused(self, label: str, origin: str, reason: str, t: float) -> int:
+        """A motion that could not start (a joint not ok, no IK solution, …): a ``failed``
+        event under a motion id of its own, so its sender can look it up; returns the id."""
+        motion_id = self._new_motion_id()
+        self._event(
+            t,
+            "motion",
+            {
+                "id": motion_id,
+                "motion": label,
+                "status": "failed",
+                "final": True,
+                "origin": origin,
+                "reason": reason,
+            },
+        )
+        return motion_id
 
     def _cancel_on(self, idx: npt.NDArray[np.intp], t: float, why: str) -> None:
         """Cancel every motion on any of the joints ``idx``: they hold their reference, at
@@ -70,7 +94,17 @@ class LoopMotions(LoopCore):
                 self.hold[a.idx] = self.ref[a.idx]
                 self.ref_v[a.idx] = 0.0
                 self.ref_a[a.idx] = 0.0
-                self._event(t, "motion", {"motion": a.label, "status": "cancelled", "reason": why})
+                self._event(
+                    t,
+                    "motion",
+                    {
+                        "id": a.id,
+                        "motion": a.label,
+                        "status": "cancelled",
+                        "final": True,
+                        "reason": why,
+                    },
+                )
                 if a.origin in ("behaviour", "ik"):
                     self._esm_inputs.append(MotionFailed(a.fact or a.label, why))
             else:
@@ -103,7 +137,9 @@ class LoopMotions(LoopCore):
         for a in finished:
             self._active.remove(a)
             self.hold[a.idx] = self.ref[a.idx]
-            self._event(t, "motion", {"motion": a.label, "status": "finished"})
+            self._event(
+                t, "motion", {"id": a.id, "motion": a.label, "status": "finished", "final": True}
+            )
             if a.origin == "behaviour":
                 self._esm_inputs.append(MotionFinished(a.label))
 
@@ -126,8 +162,10 @@ class LoopMotions(LoopCore):
                 t,
                 "motion",
                 {
+                    "id": a.id,
                     "motion": a.label,
                     "status": "reached",
+                    "final": False,  # it holds the goal and follows new ones
                     "error_mm": round(report.position_error * 1000.0, 3),
                 },
             )
@@ -135,7 +173,15 @@ class LoopMotions(LoopCore):
                 self._esm_inputs.append(MotionFinished(a.fact))
         elif report.status is TrackingStatus.UNREACHABLE:
             self._event(
-                t, "motion", {"motion": a.label, "status": "failed", "reason": report.reason}
+                t,
+                "motion",
+                {
+                    "id": a.id,
+                    "motion": a.label,
+                    "status": "failed",
+                    "final": False,  # it holds the last reachable pose; a new target resumes
+                    "reason": report.reason,
+                },
             )
             if a.origin in ("behaviour", "ik"):
                 self._esm_inputs.append(MotionFailed(a.fact, report.reason))
@@ -167,8 +213,10 @@ class LoopMotions(LoopCore):
             motion = quintic_goto(start, goal, limits, duration)
         else:
             motion = minimum_jerk_goto(start, goal, limits, duration)
-        self._start(motion, idx, t, label, origin)
-        return CommandOutcome(True, "moving", k, {"duration": motion.duration})
+        motion_id = self._start(motion, idx, t, label, origin)
+        return CommandOutcome(
+            True, "moving", k, {"duration": motion.duration, "motion_id": motion_id}
+        )
 
     def _play(self, motion: Motion, label: str, t: float, origin: str) -> CommandOutcome:
         """Start a clip (or any motion) blended in from the present reference."""
@@ -181,5 +229,10 @@ class LoopMotions(LoopCore):
         if states:
             return CommandOutcome(False, f"cannot move: {states}", self.tick_count)
         blended = BlendIn(motion, self.ref[idx], self.ref_v[idx], limits=self._motion_limits)
-        self._start(blended, idx, t, label, origin)
-        return CommandOutcome(True, "playing", self.tick_count, {"duration": blended.duration})
+        motion_id = self._start(blended, idx, t, label, origin)
+        return CommandOutcome(
+            True,
+            "playing",
+            self.tick_count,
+            {"duration": blended.duration, "motion_id": motion_id},
+        )

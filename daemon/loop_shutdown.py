@@ -13,7 +13,7 @@ import numpy as np
 
 from motiond.controllers.motion.goto import minimum_jerk_goto
 from motiond.daemon.loop_cartesian import LoopCartesian
-from motiond.daemon.loop_core import ActiveMotion, JointStatus, LoopState
+from motiond.daemon.loop_core import JointStatus, LoopState
 
 __all__ = ["LoopShutdown"]
 
@@ -43,7 +43,7 @@ class LoopShutdown(LoopCartesian):
             goal = np.array([sd.park[n] for n in park])
             limits = self._motion_limits.subset(park)
             motion = minimum_jerk_goto(self.ref[idx], goal, limits, sd.park_duration)
-            self._active.append(ActiveMotion(motion, idx, t, "park"))
+            self._start(motion, idx, t, "park", "shutdown")
 
     def _shutdown_progress(self, t: float) -> None:
         """End the exit sequence once the park is done or ``shutdown.timeout`` has passed:

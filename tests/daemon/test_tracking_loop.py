@@ -215,15 +215,18 @@ def test_a_path_through_the_unreachable_core_fails_and_holds() -> None:
 
 
 def test_the_network_hears_failed_when_its_target_cannot_be_tracked() -> None:
-    """``ik.track`` to a target out of reach: refused, and ``failed(head)`` queued for the
-    network's next step (the network loader accepts ``finished/failed`` only of motions
-    played with ``motion.play``, so Luxo's network does not wait for it)."""
+    """``ik.track`` to a target out of reach: refused, ``failed(head)`` queued for the
+    network's next step, and the client's ``look`` answered not accepted with the IK's reason
+    (the network took it, but what it started cannot run)."""
     from motiond.controllers.esm import MotionFailed
 
     text = (CONFIGS / "luxo.yaml").read_text()
     text = text.replace("desk: [0.154, 0.031, -0.190]", "desk: [0.9, 0.0, 0.0]")
     rig = _Rig(text)
-    assert rig.send(SendEvent("look")).accepted
+    out = rig.send(SendEvent("look"))
+    assert not out.accepted
+    assert "'look' was taken by the network, but pose:head" in out.reason
+    assert "no IK solution for head" in out.reason
     queued = [i for i in rig.loop._esm_inputs if isinstance(i, MotionFailed)]
     assert [i.motion for i in queued] == ["head"]
     assert "no IK solution for head" in queued[0].reason
