@@ -215,7 +215,10 @@ class LoopMotions(LoopCore):
             motion = minimum_jerk_goto(start, goal, limits, duration)
         motion_id = self._start(motion, idx, t, label, origin)
         return CommandOutcome(
-            True, "moving", k, {"duration": motion.duration, "motion_id": motion_id}
+            True,
+            "moving",
+            k,
+            {"duration": motion.duration, "motion_id": motion_id, "motion": label},
         )
 
     def _play(self, motion: Motion, label: str, t: float, origin: str) -> CommandOutcome:
@@ -234,5 +237,5 @@ class LoopMotions(LoopCore):
             True,
             "playing",
             self.tick_count,
-            {"duration": blended.duration, "motion_id": motion_id},
+            {"duration": blended.duration, "motion_id": motion_id, "motion": label},
         )

@@ -5,13 +5,18 @@ Clients (API threads) call :meth:`LoopService.submit`, :meth:`snapshot` and
 :meth:`publish` and :meth:`log` from its own.  The loop never waits on a client: each call holds
 a lock only for a few pointer operations, the snapshot is replaced whole (clients keep the old
 one as long as they like), and a full inbox rejects the newest command instead of blocking.
+
+The service also keeps the latest record of each recent motion (:meth:`LoopService.motion`,
+``GET /v1/motions/{id}``), built from the loop's ``motion`` log entries: what it is, who
+started it, its status (``started``, ``reached``, ``finished``, ``cancelled``, ``failed``),
+whether that is final, and the reason.
 """
 
 from __future__ import annotations
 
 import itertools
 import threading
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
 from types import MappingProxyType
@@ -25,7 +30,10 @@ from motiond.daemon.service import (
     validate,
 )
 
-__all__ = ["LoopService", "PendingCommand"]
+__all__ = ["MOTIONS_RETAINED", "LoopService", "PendingCommand"]
+
+MOTIONS_RETAINED = 1024
+"""How many of the most recent motions :meth:`LoopService.motion` can still describe."""
 
 PendingCommand = tuple[Command, "Future[CommandOutcome]"]
 
@@ -59,6 +67,7 @@ class LoopService:
         self._snapshot: Mapping[str, Any] = MappingProxyType({"tick": -1, "state": "starting"})
         self._closed = ""
         self._listeners: tuple[Callable[[], None], ...] = ()
+        self._motions: OrderedDict[int, dict[str, Any]] = OrderedDict()
 
     # --- clients -------------------------------------------------------------------------------
 
@@ -96,6 +105,15 @@ class LoopService:
             if seq >= newest:
                 return newest, ()
             return newest, tuple(e for e in self._log if e.seq > seq)
+
+    def motion(self, motion_id: int) -> Mapping[str, Any] | None:
+        """The latest record of motion ``motion_id`` (None: no such motion, or no longer
+        retained): ``id``, ``motion``, ``status``, ``final``, ``reason``, ``origin``,
+        ``joints``, ``duration`` [s], ``created``/``updated`` (``tick``, ``time`` [s],
+        ``seq``)."""
+        with self._lock:
+            record = self._motions.get(motion_id)
+            return None if record is None else MappingProxyType(dict(record))
 
     def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:
         """The behaviour network drawn as text."""
@@ -143,7 +161,27 @@ class LoopService:
             seq = next(self._seq)
             self._log.append(EventLogEntry(seq, tick, time, kind, MappingProxyType(dict(data))))
             self._last_seq = seq
+            if kind == "motion" and isinstance(data.get("id"), int):
+                self._record_motion(seq, tick, time, data)
         return seq
+
+    def _record_motion(self, seq: int, tick: int, time: float, data: Mapping[str, Any]) -> None:
+        """Update motion ``data["id"]``'s record from its log entry (under the lock)."""
+        motion_id = int(data["id"])
+        stamp = {"tick": tick, "time": time, "seq": seq}
+        record = self._motions.get(motion_id)
+        if record is None:
+            record = {"id": motion_id, "motion": str(data.get("motion", "")), "created": stamp}
+            self._motions[motion_id] = record
+            while len(self._motions) > MOTIONS_RETAINED:
+                self._motions.popitem(last=False)
+        for key in ("origin", "joints", "duration"):
+            if key in data:
+                record[key] = data[key]
+        record["status"] = str(data.get("status", ""))
+        record["final"] = bool(data.get("final", False))
+        record["reason"] = str(data.get("reason", ""))
+        record["updated"] = stamp
 
     def close(self, reason: str) -> None:
         """Refuse further commands with ``reason`` and reject those still queued."""

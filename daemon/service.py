@@ -186,7 +186,9 @@ class CommandOutcome:
         accepted: whether the command took effect.
         reason: why not (or a short note when accepted).
         tick: the tick at which the loop decided.
-        data: command-specific details (e.g. the planned duration [s] of a goto).
+        data: command-specific details: the planned duration [s] of a goto, the ``motion_id``
+            of what a goto, play or pose started; for a client event the ``motions`` its tick's
+            transitions started (``id``, ``motion``, ``status``) and the network's ``states``.
     """
 
     accepted: bool
@@ -230,7 +232,12 @@ class EventLogEntry:
 
 class RigService(Protocol):
     """What the control loop offers its clients. All methods are safe to call from any thread
-    and never block the loop."""
+    and never block the loop.
+
+    The loop's own service (:class:`~motiond.daemon.loop_service.LoopService`) also offers
+    ``motion(motion_id)`` — the latest record of a motion a command started (status, final,
+    reason), as ``GET /v1/motions/{id}`` serves it — and ``add_publish_listener``; the API
+    uses them when present."""
 
     def info(self) -> RigInfo:
         """The rig's static description."""

@@ -25,6 +25,7 @@ from motiond.daemon.api.models import (
     JointStateResponse,
     LogEntryModel,
     LogResponse,
+    MotionResponse,
     OutcomeResponse,
     PlayRequest,
     PoseRequest,
@@ -33,6 +34,7 @@ from motiond.daemon.api.models import (
     json_ready,
 )
 from motiond.daemon.api.streams import add_stream_routes
+from motiond.daemon.loop_service import MOTIONS_RETAINED
 from motiond.daemon.service import (
     Command,
     CommandOutcome,
@@ -208,9 +210,35 @@ def create_app(
 
     @app.post("/v1/event", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
     async def post_event(request: EventRequest) -> OutcomeResponse:
-        """Send a client event into the behaviour network (409 with the reason if the network
-        does not accept it in its present states)."""
+        """Send a client event into the behaviour network. Answered after the tick's
+        transitions ran: `motions` lists what they started (follow each with
+        `GET /v1/motions/{id}` or `/v1/stream/motions`); 409 with the reason if the network
+        does not accept it in its present states, or took it but a motion it started cannot
+        run (a joint rebooting, stale or disabled; no IK solution)."""
         return await decide(request.command())
+
+    motion_record = getattr(service, "motion", None)
+
+    @app.get(
+        "/v1/motions/{motion_id}",
+        response_model=MotionResponse,
+        responses={404: {"model": ErrorResponse, "description": "no such motion retained"}},
+        tags=["commands"],
+    )
+    async def get_motion(motion_id: int) -> MotionResponse:
+        """One motion by the id a command's answer gave: its status (started, reached,
+        finished, cancelled, failed), whether that is final, and the reason."""
+        record = motion_record(motion_id) if callable(motion_record) else None
+        if record is None:
+            raise ApiError(
+                404,
+                "not_found",
+                f"no motion {motion_id}: ids come from a command's answer (motion_id, motions); "
+                f"the daemon keeps the most recent {MOTIONS_RETAINED} and forgets them when it "
+                "restarts",
+                "motion_id",
+            )
+        return MotionResponse.of(record)
 
     @app.post("/v1/goto", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
     async def post_goto(request: GotoRequest) -> OutcomeResponse:

@@ -34,6 +34,8 @@ __all__ = [
     "JointStateResponse",
     "LogEntryModel",
     "LogResponse",
+    "MotionResponse",
+    "MotionStart",
     "OutcomeResponse",
     "PlayRequest",
     "PoseRequest",
@@ -156,6 +158,16 @@ class ErrorResponse(BaseModel):
     tick: int | None = Field(default=None, description="the loop tick that decided (rejected)")
 
 
+class MotionStart(BaseModel):
+    """A motion a command started (or tried to): follow it with `GET /v1/motions/{id}` or
+    `/v1/stream/motions`."""
+
+    id: int = Field(description="the motion id, unique while the daemon runs")
+    motion: str = Field(description="clip, pose, `goto`, `pose:<frame>`, …")
+    status: Literal["started", "retargeted", "failed"]
+    reason: str = Field(default="", description="why it could not start (status failed)")
+
+
 class OutcomeResponse(BaseModel):
     """A command the loop accepted."""
 
@@ -163,16 +175,64 @@ class OutcomeResponse(BaseModel):
     reason: str = ""
     tick: int
     data: dict[str, Any] = Field(default_factory=dict)
+    motion_id: int | None = Field(
+        default=None,
+        description="the id of the motion the command started, when it started exactly one "
+        "(goto, play, pose; an event whose transition plays one)",
+    )
+    motions: list[MotionStart] = Field(
+        default_factory=list, description="every motion the command started"
+    )
 
     @classmethod
     def of(cls, outcome: CommandOutcome) -> OutcomeResponse:
         """The response for ``outcome``."""
+        data = outcome.data
+        motions: list[MotionStart] = []
+        if isinstance(data.get("motions"), Sequence):  # a client event: what its tick started
+            motions = [MotionStart.model_validate(m) for m in data["motions"]]
+        elif isinstance(data.get("motion_id"), int):  # goto, play, pose
+            label = str(data.get("motion") or f"pose:{data.get('frame', '')}")
+            start = MotionStart(id=data["motion_id"], motion=label, status="started")
+            if data.get("retarget"):
+                start.status = "retargeted"
+            motions = [start]
         return cls(
             accepted=outcome.accepted,
             reason=outcome.reason,
             tick=outcome.tick,
-            data=json_ready(outcome.data),
+            data=json_ready(data),
+            motion_id=motions[0].id if len(motions) == 1 else None,
+            motions=motions,
         )
+
+
+class MotionStamp(BaseModel):
+    """When something happened: the loop tick, its time [s] and the log entry's seq."""
+
+    tick: int
+    time: float
+    seq: int
+
+
+class MotionResponse(BaseModel):
+    """One motion as the loop last reported it (`GET /v1/motions/{id}`)."""
+
+    id: int
+    motion: str = Field(description="clip, pose, `goto`, `pose:<frame>`, `park`, …")
+    status: Literal["started", "reached", "finished", "cancelled", "failed"]
+    final: bool = Field(description="true once it ended (finished, cancelled, failed to start)")
+    reason: str = Field(default="", description="why it was cancelled or failed")
+    origin: str = Field(default="", description="client, behaviour, ik or shutdown")
+    joints: list[str] = Field(default_factory=list)
+    duration: float | None = Field(default=None, description="[s]; null: no end of its own")
+    created: MotionStamp
+    updated: MotionStamp
+
+    @classmethod
+    def of(cls, record: Mapping[str, Any]) -> MotionResponse:
+        """The model of a record from ``LoopService.motion``."""
+        return cls.model_validate(json_ready(record))
 
 
 class JointModel(BaseModel):

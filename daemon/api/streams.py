@@ -1,11 +1,14 @@
 """WebSocket streams: telemetry at a client-chosen rate, and the event log (ESM transitions,
-faults, or any kinds) as it grows.
+faults, motions, or any kinds) as it grows.
 
 Every message is a JSON object with a ``type``:
 
 - ``{"type": "telemetry", "data": <snapshot>}`` — at most ``rate`` per second, and only when the
   loop has published a new tick;
-- ``{"type": "event", "seq", "tick", "time", "kind", "data"}`` — one log entry;
+- ``{"type": "event", "seq", "tick", "time", "kind", "data"}`` — one log entry; on
+  ``/v1/stream/motions`` only ``motion`` entries (``data``: ``id``, ``motion``, ``status`` —
+  started, reached, finished, cancelled, failed —, ``final``, ``reason``), ``?id=`` repeatable
+  to follow given motion ids;
 - ``{"type": "gap", "since", "missed"}`` — entries after ``since`` that the loop no longer
   retains (the client fell behind or resumed too late);
 - ``{"type": "error", "error", "field", "reason"}`` — a bad query parameter or too many streams;
@@ -39,6 +42,7 @@ POLL_PERIOD = 0.02
 _EVENT_STREAMS: dict[str, frozenset[str] | None] = {
     "transitions": frozenset({"transition"}),
     "faults": frozenset({"fault", "fault_cleared"}),
+    "motions": frozenset({"motion"}),
 }
 
 
@@ -71,6 +75,16 @@ def _since(ws: WebSocket) -> int | None:
     if not raw.isdigit():
         raise _BadQuery("since", f"must be a sequence number ≥ 0 (got {raw!r})")
     return int(raw)
+
+
+def _ids(ws: WebSocket) -> frozenset[int] | None:
+    raw = ws.query_params.getlist("id")
+    if not raw:
+        return None
+    bad = [r for r in raw if not r.isdigit()]
+    if bad:
+        raise _BadQuery("id", f"must be motion ids ≥ 0 (got {bad[0]!r})")
+    return frozenset(int(r) for r in raw)
 
 
 async def _until_closed(ws: WebSocket) -> None:
@@ -137,8 +151,8 @@ async def _send_on_publish(
 
 
 def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) -> None:
-    """Add ``/v1/stream/telemetry``, ``/v1/stream/events``, ``/v1/stream/transitions`` and
-    ``/v1/stream/faults`` to ``app``."""
+    """Add ``/v1/stream/telemetry``, ``/v1/stream/events``, ``/v1/stream/transitions``,
+    ``/v1/stream/motions`` and ``/v1/stream/faults`` to ``app``."""
     open_streams = 0
     last: list[Any] = [None, None, ""]  # the last snapshot encoded, its tick, its text
 
@@ -207,9 +221,10 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
 
         await serve(ws, make)
 
-    async def events(ws: WebSocket, kinds: frozenset[str] | None) -> None:
+    async def events(ws: WebSocket, kinds: frozenset[str] | None, by_id: bool = False) -> None:
         def make() -> Callable[[], Awaitable[None]]:
             since = _since(ws)
+            ids = _ids(ws) if by_id else None
             if kinds is None and "kind" in ws.query_params:
                 wanted: frozenset[str] | None = frozenset(ws.query_params.getlist("kind"))
             else:
@@ -228,6 +243,8 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
                         gap = {"type": "gap", "since": seq, "missed": first - seq - 1}
                         await ws.send_text(_dumps(gap))
                     for entry in entries:
+                        if ids is not None and entry.data.get("id") not in ids:
+                            continue
                         if wanted is None or entry.kind in wanted:
                             body = LogEntryModel.of(entry).model_dump()
                             await ws.send_text(_dumps({"type": "event", **body}))
@@ -247,6 +264,12 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
     async def transitions(ws: WebSocket) -> None:
         """ESM transitions as they happen (``?since=`` to resume)."""
         await events(ws, _EVENT_STREAMS["transitions"])
+
+    @app.websocket("/v1/stream/motions")
+    async def motions(ws: WebSocket) -> None:
+        """Motions started, reached, finished, cancelled or failed, with the reason
+        (``?id=`` repeatable: only those motion ids; ``?since=`` to resume)."""
+        await events(ws, _EVENT_STREAMS["motions"], by_id=True)
 
     @app.websocket("/v1/stream/faults")
     async def faults(ws: WebSocket) -> None:
