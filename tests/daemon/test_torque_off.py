@@ -3,16 +3,21 @@
 In process: the command's core on the real drivers over the simulator's serial line (virtual
 time), with the simulator's own register state as the oracle — all servos on, a silent one, one
 answering as another model. Through the command line: the refusals (simulated bus, a daemon
-answering on the API socket, a port locked by another process) and ``--if-failed``. The
-real-process journey (SIGKILL of a daemon on a Feetech pty, then ``motiond torque-off``) is in
-``test_torque_off_process.py``.
+answering on the API socket, a port locked by another process) and ``--if-failed``. And as a
+user meets it, in real processes and real time: ``motiond sim luxo-feetech`` on a pty, the real
+daemon on it, SIGKILL — the STS3215s keep torque on (no Bus Watchdog) — then
+``motiond torque-off`` and every servo is off, as the simulator reports on its stdin.
 """
 
 from __future__ import annotations
 
 import fcntl
 import os
+import signal
 import socket
+import subprocess
+import sys
+import time
 import tty
 from collections.abc import Iterator
 from pathlib import Path
@@ -223,3 +228,135 @@ def test_if_failed_does_nothing_after_a_clean_stop(
 def test_a_bad_config_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert command.main([str(tmp_path / "missing.yaml")]) == command.EXIT_BAD_CONFIG
     assert capsys.readouterr().err.startswith("motiond torque-off: ")
+
+
+# --- real processes: SIGKILL of the daemon on a Feetech pty, then torque-off ---------------------
+
+READY_TIMEOUT = 60.0  # [s] start-up on a shared host (imports, bring-up)
+
+
+class SimProcess:
+    """``motiond sim luxo-feetech``: the servos, on a pty, with a command line on stdin."""
+
+    def __init__(self) -> None:
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "motiond.daemon.commands.sim",
+                "luxo-feetech",
+                "--duration",
+                "120",
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        assert line.startswith("bus main: /dev/pts/"), line
+        assert self.proc.stdout.readline().startswith("physics:")
+        self.port = line.split()[2]
+
+    def torque(self) -> list[bool]:
+        """Each servo's torque, from the simulator's ``status`` (one line per servo)."""
+        assert self.proc.stdin is not None
+        assert self.proc.stdout is not None
+        self.proc.stdin.write("status\n")
+        self.proc.stdin.flush()
+        lines = [self.proc.stdout.readline().strip() for _ in range(4)]
+        assert all(line.startswith(f"main id {i + 1} sts3215: ") for i, line in enumerate(lines))
+        return ["torque on" in line for line in lines]
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write("quit\n")
+        self.proc.stdin.flush()
+        self.proc.wait(timeout=30)
+        for stream in (self.proc.stdin, self.proc.stdout, self.proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
+def _daemon(config: Path, tmp: Path) -> subprocess.Popen[str]:
+    """The real ``motiond --config``; returns once it told our $NOTIFY_SOCKET READY=1."""
+    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    notify.bind(str(tmp / "notify"))
+    notify.settimeout(0.5)  # and see whether the daemon gave up meanwhile
+    daemon = subprocess.Popen(
+        [sys.executable, "-m", "motiond.daemon.cli", "--config", str(config)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "NOTIFY_SOCKET": str(tmp / "notify"), "PYTHONUNBUFFERED": "1"},
+    )
+    deadline = time.monotonic() + READY_TIMEOUT
+    try:
+        while True:
+            try:
+                message = notify.recv(4096).decode()
+            except TimeoutError:
+                if daemon.poll() is None and time.monotonic() < deadline:
+                    continue
+                daemon.kill()
+                out = daemon.communicate()[0]
+                pytest.fail(f"motiond did not send READY=1 (exit code {daemon.returncode}):\n{out}")
+            if "READY=1" in message.split("\n"):
+                return daemon
+    finally:
+        notify.close()
+
+
+def test_a_killed_daemon_leaves_torque_on_and_torque_off_turns_it_off() -> None:
+    sim = SimProcess()
+    daemon: subprocess.Popen[str] | None = None
+    try:
+        with short_tmp() as tmp:
+            data = yaml.safe_load(FEETECH.read_text(encoding="utf-8"))
+            data["name"] = "luxo-feetech-kill"
+            data["buses"]["main"]["port"] = sim.port
+            # A second Python process on a shared host behind the "adapter": generous budgets.
+            data["buses"]["main"]["latency"] = "20 ms"
+            data["buses"]["main"]["timeout"] = "40 ms"
+            data["api"] = {"socket": str(tmp / "api.sock")}
+            data["loop"]["priority"] = 0  # ordinary scheduling: never starve the simulator
+            config = tmp / "rig.yaml"
+            config.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+            daemon = _daemon(config, tmp)
+            assert sim.torque() == [True] * 4  # armed and holding
+            # While the daemon runs, torque-off refuses: it never fights the daemon.
+            busy = subprocess.run(
+                [sys.executable, "-m", "motiond.daemon.commands.torque_off", str(config)],
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )
+            assert busy.returncode == command.EXIT_CANNOT_RUN, busy.stderr
+            assert "a motiond answers on" in busy.stderr
+            daemon.kill()  # nothing in the daemon runs: no park, no torque off
+            daemon.communicate(timeout=30)
+            assert daemon.returncode == -signal.SIGKILL
+            assert sim.torque() == [True] * 4  # no Bus Watchdog: they hold their last goal
+            done = subprocess.run(
+                [sys.executable, "-m", "motiond.daemon.commands.torque_off", str(config)],
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )
+            assert done.returncode == command.EXIT_ALL_OFF, done.stdout + done.stderr
+            lines = done.stdout.splitlines()
+            assert lines[:4] == [
+                f"main  id {i}  {joint}  STS3215  torque off (read back 0)"
+                for i, joint in enumerate(("base_yaw", "shoulder", "elbow", "head"), start=1)
+            ]
+            assert (
+                lines[4] == "motiond torque-off: all 4 servos of luxo-feetech-kill read torque off"
+            )
+            assert sim.torque() == [False] * 4
+    finally:
+        if daemon is not None and daemon.poll() is None:
+            daemon.kill()
+            daemon.communicate(timeout=30)
+        sim.close()
