@@ -91,7 +91,9 @@ def _suggestions() -> list[tuple[str, str]]:
                 offset = block.start(1)
                 for line in block.group(1).splitlines(keepends=True):
                     command = line.strip().removeprefix("$ ")
-                    if re.match(r"(motiond|motionctl)( |$)", command):
+                    if re.match(r"(motiond|motionctl)( |$)", command) and not MESSAGE.match(
+                        command
+                    ):
                         found.append((where(offset), command))
                     offset += len(line)
     return found

@@ -26,6 +26,7 @@ import pytest
 import yaml
 
 from motiond import drivers
+from motiond.daemon import cli
 from motiond.daemon.commands import torque_off as command
 from motiond.daemon.driver_bus import driver_bus_config
 from motiond.daemon.rig_config import RigConfig
@@ -223,6 +224,19 @@ def test_if_failed_does_nothing_after_a_clean_stop(
     assert "nothing to do" in capsys.readouterr().out
     monkeypatch.setenv("SERVICE_RESULT", "signal")  # SIGKILL: run
     assert command.main(["--if-failed", str(config)]) == command.EXIT_NOT_CONFIRMED
+
+
+def test_the_systemd_unit_runs_it_after_a_stop_that_was_not_clean() -> None:
+    unit = (Path(__file__).resolve().parents[2] / "docs" / "motiond.service").read_text()
+    lines = [x for x in unit.splitlines() if x.startswith("ExecStopPost=")]
+    assert len(lines) == 1
+    program, *argv = lines[0].removeprefix("ExecStopPost=").split()
+    assert program == "/usr/local/bin/motiond"
+    args = cli.build_parser().parse_args(argv)
+    assert args.handler is command._run
+    assert args.if_failed
+    assert args.config == "/etc/motiond/rig.yaml"  # the ExecStart= line's config
+    assert f"--config {args.config}" in unit
 
 
 def test_a_bad_config_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
