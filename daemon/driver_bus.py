@@ -33,7 +33,15 @@ FloatArray = npt.NDArray[np.float64]
 
 
 def driver_bus_config(rig: RigConfig, bus: str) -> drivers.BusConfig:
-    """The drivers' view of config bus ``bus`` (servos in the loop's joint order)."""
+    """The drivers' view of config bus ``bus`` (servos in the loop's joint order).
+
+    The bus's ``timeout`` and ``latency`` go to the drivers as they are: every transaction waits
+    its wire time, the servos' return delays and ``timeout`` (start-up also allows each status
+    packet the longest Return Delay Time, the servos may be at factory settings).
+
+    Raises:
+        motiond.drivers.ConfigurationError: ``timeout`` does not exceed ``latency``.
+    """
     b = rig.buses[bus]
     if b.family == "feetech":
         protocol = drivers.Protocol.FEETECH
@@ -54,7 +62,8 @@ def driver_bus_config(rig: RigConfig, bus: str) -> drivers.BusConfig:
         servos=tuple(servos),
         baud=b.baud,
         name=bus,
-        latency_margin=max(b.latency, 0.001),
+        timeout=b.timeout,
+        latency=b.latency,
         health_period=1.0 / rig.loop.status_rate,
         watchdog_period=wd if wd > 0 else None,
     )
@@ -140,6 +149,13 @@ class DriverBus:
         """Unused in position mode."""
         return (0.0,) * len(self._ids)
 
+    def _hint(self, exc: drivers.DriverError) -> str:
+        """The drivers' message, with the config key to raise when a reply came too late."""
+        text = str(exc)
+        if isinstance(exc, drivers.BusTimeout) and "`timeout`" in text:
+            text += f" (config key buses.{self.name}.timeout)"
+        return text
+
     def _guard(self, action: Callable[[], object], what: str) -> object:
         try:
             return action()
@@ -159,7 +175,7 @@ class DriverBus:
         except drivers.PortLost as exc:
             raise BusLost(f"bus {self.name}: {exc}") from exc
         except drivers.DriverError as exc:
-            raise RuntimeError(str(exc)) from exc
+            raise RuntimeError(self._hint(exc)) from exc
         return tuple(ServoIdentity(s.servo_id, s.model, s.firmware) for s in report.servos)
 
     def configure(self, bus_watchdog: float) -> None:
@@ -176,7 +192,7 @@ class DriverBus:
         except drivers.PortLost as exc:
             raise BusLost(f"bus {self.name}: {exc}") from exc
         except drivers.DriverError as exc:
-            raise RuntimeError(str(exc)) from exc
+            raise RuntimeError(self._hint(exc)) from exc
 
     def read(self, reading: BusReading, now: float, slow: bool) -> None:
         """One group read into ``reading`` (stamps translated to the loop clock)."""
@@ -227,7 +243,7 @@ class DriverBus:
         except drivers.PortLost as exc:
             raise BusLost(f"bus {self.name}: {exc}") from exc
         except drivers.DriverError as exc:
-            raise RuntimeError(str(exc)) from exc
+            raise RuntimeError(self._hint(exc)) from exc
 
     def reboot(self, index: int) -> None:
         """Reboot one servo; its RAM settings are restored once it answers again."""

@@ -17,6 +17,7 @@ from motiond.daemon.bus_io import BusGroup
 from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.hardware import BusLost, ServoBus, ServoIdentity
 from motiond.daemon.rig_config import RigConfig
+from motiond.drivers import DriverError
 
 __all__ = ["ReadinessRow", "StartupError", "bring_up", "readiness_table"]
 
@@ -79,7 +80,7 @@ def bring_up(
     except StartupError:
         _close(buses)
         raise
-    except (BusLost, RuntimeError, ValueError) as exc:
+    except (BusLost, RuntimeError, ValueError, DriverError) as exc:
         _close(buses)
         raise StartupError(f"bring-up failed: {exc}") from exc
     return loop, found

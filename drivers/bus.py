@@ -101,7 +101,13 @@ class BusConfig:
         baud: Bus rate [bit/s].
         name: Name used in messages (default: the port).
         return_delay: Return Delay Time to configure [s] (0 recommended).
-        latency_margin: Allowance for adapter latency + host jitter per transaction [s].
+        timeout: How long a transaction waits for its status packet(s) beyond the wire time
+            and the servos' return delays [s] (the config's ``timeout``): it covers the USB
+            adapter's latency timer and the host's scheduling jitter, so it must exceed
+            ``latency``.  During :meth:`Bus.configure` each status packet is also allowed the
+            longest Return Delay Time (508 µs: the servos may still be at factory settings).
+        latency: The USB adapter's latency timer [s] (the config's ``latency``; 1 ms when set
+            right, 16 ms on an un-tuned FTDI): every reply reaches the host up to this late.
         health_period: How often to read temperature/voltage/hardware error [s].
         probe_period: How often to ping a servo that stopped answering [s].
         watchdog_period: Bus Watchdog period to arm (Dynamixel X) [s], or None to leave it off.
@@ -124,7 +130,8 @@ class BusConfig:
     baud: int = 1_000_000
     name: str = ""
     return_delay: float = 0.0
-    latency_margin: float = 0.002
+    timeout: float = 0.004
+    latency: float = 0.001
     health_period: float = 0.1
     probe_period: float = 0.25
     watchdog_period: float | None = 0.1
@@ -142,6 +149,21 @@ class BusConfig:
             raise ConfigurationError(f"duplicate servo IDs {dup}", bus=self.label)
         if not self.servos:
             raise ConfigurationError("a bus needs at least one servo", bus=self.label)
+        if not (self.timeout > 0 and math.isfinite(self.timeout)):
+            raise ConfigurationError(
+                f"timeout must be a positive number of seconds (got {self.timeout})",
+                bus=self.label,
+            )
+        if not (self.latency >= 0 and math.isfinite(self.latency)):
+            raise ConfigurationError(f"latency must be ≥ 0 s (got {self.latency})", bus=self.label)
+        if self.timeout <= self.latency:
+            raise ConfigurationError(
+                f"timeout {self.timeout * 1e3:g} ms does not exceed the adapter's latency "
+                f"{self.latency * 1e3:g} ms: every reply would arrive after it; raise the bus's "
+                f"`timeout` to at least {(self.latency + 0.002) * 1e3:g} ms, or set the "
+                "adapter's latency timer to 1 ms (docs/drivers.md) and `latency` with it",
+                bus=self.label,
+            )
         if self.watchdog_period is not None and not 0.02 <= self.watchdog_period <= 2.54:
             raise ConfigurationError(
                 f"watchdog_period must be 0.02..2.54 s (got {self.watchdog_period})", bus=self.label
@@ -241,6 +263,7 @@ class BusStats:
     stray: int = 0
     fast_fallbacks: int = 0
     retries: int = 0
+    register_retries: int = 0
     probes: int = 0
     recoveries: int = 0
 

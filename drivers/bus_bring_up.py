@@ -1,14 +1,20 @@
 """Start-up: ping and verify every servo, write its configuration (EEPROM rules, Feetech Lock,
 Status Return Level), lay out the read/write blocks (indirect addressing for health), arm the
 Bus Watchdog, and check the adapter.
+
+Until the configuration has written each servo's Return Delay Time its value is unknown (factory
+default 500 µs), so start-up waits for every status packet with the longest one on top of the
+wire time and the bus's ``timeout`` (:meth:`~.timing.TimeoutBudget.at_startup`); every ping,
+read and write is matched to its request (:mod:`.wire`) and retried.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 
 from .bus import ServoIdentity, StartupReport
-from .bus_core import _HEALTH_ITEMS, _STATE_ITEMS, ReadBlock
+from .bus_core import _HEALTH_ITEMS, _REGISTER_TRIES, _STATE_ITEMS, ReadBlock
 from .bus_tick import Tick
 from .errors import (
     BusTimeout,
@@ -19,7 +25,6 @@ from .errors import (
     ServoRejected,
 )
 from .models import CommandMode, ModelSpec, Protocol
-from .retry import RetryingWire
 from .startup import WATCHDOG_UNIT, converter_for, is_eeprom, plan_configuration
 from .wire import PingReply
 
@@ -30,8 +35,9 @@ class BringUp(Tick):
     """BringUp part of :class:`~.servo_bus.ServoBus`."""
 
     STARTUP_ATTEMPTS = 3
-    """Tries per ping, register read and register write while configuring
-    (:class:`~.retry.RetryingWire`): one lost or late status packet must not fail the rig."""
+    """Tries per ping, register read and register write while configuring: one lost, late or
+    unmatched status packet must not fail the rig (a failed try's late reply is waited out
+    and dropped before the next one, :meth:`~.wire.Wire.suspect`)."""
 
     def configure(self) -> StartupReport:
         """Ping and verify every servo, write its configuration, arm the Bus Watchdog.
@@ -39,30 +45,54 @@ class BringUp(Tick):
         Torque stays off.  EEPROM items are written only if they differ from the wanted value;
         if a servo's torque is on and its EEPROM must change, this refuses (turning torque off
         would drop the joint) and says what to do.  Each ping, read and write is tried up to
-        :attr:`STARTUP_ATTEMPTS` times.
+        :attr:`STARTUP_ATTEMPTS` times, each waiting for its reply with the start-up budget
+        (wire time + the longest Return Delay Time + the bus's ``timeout``).
         """
-        wire = self._wire
-        self._wire = RetryingWire(wire, self.STARTUP_ATTEMPTS)  # type: ignore[assignment]
+        budget = self.port.budget
+        self.port.budget = budget.at_startup()
+        self._attempts = self.STARTUP_ATTEMPTS
         try:
             return self._configure()
         finally:
-            self._wire = wire
+            self.port.budget = budget
+            self._attempts = _REGISTER_TRIES
+
+    def _check_adapter(self) -> None:
+        """Refuse a bus whose ``timeout`` cannot cover its adapter's actual latency timer
+        (every reply would be late): say how to fix either."""
+        from .adapter import read_latency_timer, request_low_latency
+
+        if self.config.request_low_latency:
+            request_low_latency(self.config.port, self.config.sysfs_root)
+        lt = read_latency_timer(self.config.port, self.config.sysfs_root)
+        if lt is None or lt.latency < self.config.timeout:
+            return
+        raise ConfigurationError(
+            f"the adapter's latency timer is {lt.latency * 1e3:g} ms, not less than the bus's "
+            f"`timeout` {self.config.timeout * 1e3:g} ms: every reply would arrive late. Set "
+            f"the timer to 1 ms (`echo 1 | sudo tee {lt.path}`; persist with the udev rule in "
+            f"docs/drivers.md) or raise `timeout` above {(lt.latency + 0.002) * 1e3:g} ms",
+            bus=self.name,
+        )
 
     def _configure(self) -> StartupReport:
+        self._check_adapter()
         problems: list[DriverError] = []
         replies: list[PingReply | None] = []
         for i, cfg in enumerate(self.config.servos):
+            sid = cfg.servo_id
             try:
-                reply = self._wire.ping(cfg.servo_id)
+                reply = self._retry(partial(self._wire.ping, sid))
                 self._models[i] = self._identify(i, reply)
                 replies.append(reply)
             except (BusTimeout, CorruptPacket) as exc:
                 problems.append(
                     BusTimeout(
                         f"{self._label(i)} did not answer ping at {self.config.baud} bit/s "
-                        f"({exc}); check power, cable, ID and baud (`motiond scan`)",
+                        f"in {self._attempts} tries ({_reason(exc)}); check power, cable, ID "
+                        "and baud (`motiond scan`)",
                         bus=self.name,
-                        servo_id=cfg.servo_id,
+                        servo_id=sid,
                     )
                 )
                 replies.append(None)
@@ -226,9 +256,10 @@ class BringUp(Tick):
         sid = self.config.servos[i].servo_id
         base = self._models[i].table["Indirect Address 1"].address
         for k, a in enumerate(self._indirect_addresses):
-            cur = self._wire.read(sid, base + 2 * k, 2)
+            address = base + 2 * k
+            cur = self._retry(partial(self._wire.read, sid, address, 2))
             if cur.data != a.to_bytes(2, "little"):
-                err = self._wire.write(sid, base + 2 * k, a.to_bytes(2, "little"))
+                err = self._retry(partial(self._wire.write, sid, address, a.to_bytes(2, "little")))
                 self._check_error(sid, err, f"Indirect Address {k + 1} = {a}")
 
     def _arm_watchdogs(self) -> bool:
@@ -265,3 +296,13 @@ class BringUp(Tick):
             request_low_latency(self.config.port, self.config.sysfs_root)
         w = latency_warning(self.config.port, self.config.sysfs_root)
         return [w] if w else []
+
+
+def _reason(exc: DriverError) -> str:
+    """An error's message without the ``bus …, servo ID …:`` prefix the caller adds again."""
+    text = str(exc)
+    where = ", ".join(
+        w for w in (f"bus {exc.bus}" if exc.bus else "",
+                    f"servo ID {exc.servo_id}" if exc.servo_id is not None else "") if w
+    )  # fmt: skip
+    return text[len(where) + 2 :] if where and text.startswith(where + ": ") else text

@@ -99,7 +99,7 @@ class BusCore:
     ) -> None:
         self.config = config
         self._clock = clock
-        budget = TimeoutBudget(config.baud, config.return_delay, config.latency_margin)
+        budget = TimeoutBudget(config.baud, config.return_delay, config.timeout)
         cls = FeetechPort if config.protocol is Protocol.FEETECH else DynamixelPort
         self.port = cls(
             config.port, budget, serial=serial, serial_factory=serial_factory, clock=clock
@@ -154,6 +154,7 @@ class BusCore:
         self._next_probe = [0.0] * n
         self._torque_on = [False] * n
         self._next_health = 0.0
+        self._attempts = _REGISTER_TRIES
 
     # -- identity ------------------------------------------------------------------------------
     @property
@@ -287,14 +288,24 @@ class BusCore:
         return math.inf if k is None or k <= 0.0 else k
 
     def _retry(self, op: Callable[[], _T]) -> _T:
-        """Register access outside the tick: retried on a lost or corrupt reply (the
-        operations are idempotent), at most ``_REGISTER_TRIES`` times."""
-        for attempt in range(_REGISTER_TRIES):
+        """A one-off transaction outside the tick (ping, register read or write): retried on a
+        lost, late or unmatched reply — the operations are idempotent — up to
+        ``self._attempts`` times (:attr:`_REGISTER_TRIES`; ``STARTUP_ATTEMPTS`` while
+        configuring).  A failed attempt leaves the wire suspect, so the next attempt first
+        drops that attempt's late reply; after a success that needed a retry the line stays
+        suspect too (the failed attempt's answer may still come) for the next transaction."""
+        attempts = self._attempts
+        for attempt in range(attempts):
             try:
-                return op()
+                result = op()
             except (BusTimeout, CorruptPacket):
-                if attempt == _REGISTER_TRIES - 1:
+                if attempt == attempts - 1:
                     raise
+                self._stats.register_retries += 1
+                continue
+            if attempt:
+                self._wire.suspect()
+            return result
         raise AssertionError("unreachable")
 
     def write_register(self, servo_id: int, name: str, value: int) -> None:

@@ -3,7 +3,11 @@ probing of silent servos, the snapshot in SI units, and one group write of the c
 
 A servo that stops answering is taken out of the group read after its first silent tick (so it
 costs at most one read budget) and pinged every ``probe_period`` until it answers again; the
-others' data is never lost with it.
+others' data is never lost with it.  "Silent" means individually silent: other servos of the
+group answered in the same read.  When none did — a whole-tick timeout, what a host stall
+looks like — nobody is taken out (every servo is stale for that tick only); only when the whole
+group stays silent for :attr:`Tick.GROUP_SILENT_TICKS` reads in a row is the first missing
+servo taken out (a dead servo whose followers wait for it, or a bus that lost power).
 """
 
 from __future__ import annotations
@@ -34,6 +38,12 @@ __all__ = ["Tick"]
 
 class Tick(BusCore):
     """Tick part of :class:`~.servo_bus.ServoBus`."""
+
+    GROUP_SILENT_TICKS = 3
+    """Consecutive state reads in which no servo of the group answered before the first
+    missing one is taken out of the group (one such read is a host stall, not a servo)."""
+
+    _group_silent = 0  # consecutive state reads in which no servo answered
 
     def _read_once(self) -> None:
         now = self._clock()
@@ -81,14 +91,20 @@ class Tick(BusCore):
         t = self._clock()
         for sid, reply in res.replies.items():
             self._take_state(self._index[sid], reply, block, stamps[sid])
+        whole_group = res.silent and bool(res.missing) and not res.replies
+        self._group_silent = self._group_silent + 1 if whole_group else 0
+        # Only a servo that is silent on its own is taken out: when nobody answered, the host
+        # (or the adapter) stalled, unless it goes on for GROUP_SILENT_TICKS reads.
+        take_out = res.silent and (not whole_group or self._group_silent >= self.GROUP_SILENT_TICKS)
         for k, sid in enumerate(res.missing):
             i = self._index[sid]
             self._comm[i] = Fault.NO_REPLY if res.silent else Fault.CORRUPT_REPLY
-            if res.silent and k == 0:
+            if take_out and k == 0:
                 # Servos answer a Sync Read in turn, so the ones after a silent servo may only
                 # be waiting for it: take out the first one; the rest stay in the group.
                 self._active[i] = False  # probed every probe_period until it answers
                 self._next_probe[i] = t + self.config.probe_period
+                self._group_silent = 0
 
     def _retry_corrupt(
         self, block: ReadBlock, res: GroupReadResult, stamps: dict[int, float], deadline: float
@@ -102,7 +118,7 @@ class Tick(BusCore):
             if now + cost > deadline:
                 break
             try:
-                reply = self._wire.read(sid, block.address, block.length)
+                reply = self._wire.read(sid, block.address, block.length, drain=False)
             except (BusTimeout, CorruptPacket):
                 continue
             self._stats.retries += 1

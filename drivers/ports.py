@@ -104,6 +104,8 @@ class PortStats:
     tx_bytes: int = 0
     rx_bytes: int = 0
     timeouts_set: int = 0
+    drained_bytes: int = 0
+    """Bytes dropped while waiting out a late reply (:meth:`_PortMixin.drain_until`)."""
 
 
 READ_WAIT = 0.002
@@ -194,9 +196,7 @@ class _PortMixin:
         ser.reset_input_buffer()
         self._fd = _fileno(ser)
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
-        self.budget = TimeoutBudget(
-            self.baudrate, self.budget.return_delay, self.budget.latency_margin
-        )
+        self.budget = TimeoutBudget(self.baudrate, self.budget.return_delay, self.budget.timeout)
         return True
 
     def closePort(self) -> None:
@@ -250,6 +250,39 @@ class _PortMixin:
     def discard_input(self) -> None:
         """Drop every byte waiting in RX (late or stray status packets)."""
         self.ser.reset_input_buffer()
+
+    def now(self) -> float:
+        """The injected clock [s]."""
+        return self._clock()
+
+    def pending_input(self) -> int:
+        """Bytes that have arrived and not been read (0 where the serial object cannot say)."""
+        try:
+            return int(self.ser.in_waiting)
+        except (AttributeError, OSError, ValueError, TypeError):
+            return 0
+
+    def drain_until(self, t: float) -> int:
+        """Read and drop whatever arrives until time ``t`` [s] on the port's clock: a reply
+        to a request that already failed (it was late) must arrive now, not during the next
+        request.  Waits in ``select`` on a device; on the simulator's line each empty read
+        lets the stepped clock move.  Returns the bytes dropped."""
+        dropped = 0
+        while True:
+            now = self._clock()
+            if now >= t:
+                break
+            data: bytes = self.ser.read(4096)
+            dropped += len(data)
+            if data:
+                continue
+            if self._fd is not None:
+                with contextlib.suppress(OSError, ValueError):
+                    select.select([self._fd], [], [], min(t - now, READ_WAIT))
+            elif self._clock() <= now:
+                break  # a line whose clock does not move while we wait: nothing to wait for
+        self.stats.drained_bytes += dropped
+        return dropped
 
 
 class DynamixelPort(_PortMixin, dynamixel_sdk.PortHandler):  # type: ignore[misc]

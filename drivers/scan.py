@@ -1,8 +1,9 @@
 """Find servos on a port: baud rates × protocols × IDs, and a ``doctor`` that checks a bus's
 timing settings (adapter latency timer, return delay, baud, firmware, voltage).
 
-Each ping waits only its wire time plus the latency margin (≈2 ms), so a 253-ID sweep costs
-≈0.6 s per baud and protocol instead of the SDK's ≈8.6 s (34 ms per missing ID).
+Each ping waits only its wire time, the longest Return Delay Time (servos found by a scan are
+often at factory settings: 500 µs) and ``timeout`` (≈2 ms), so a 253-ID sweep costs ≈0.7 s per
+baud and protocol instead of the SDK's ≈8.6 s (34 ms per missing ID).
 """
 
 from __future__ import annotations
@@ -69,9 +70,10 @@ def _open(
     serial: SerialLike | None,
     serial_factory: SerialFactory | None,
     clock: Clock,
-    margin: float,
+    timeout: float,
 ) -> Wire:
-    budget = TimeoutBudget(baud, 0.0, margin)
+    # The servos' Return Delay Time is unknown (factory default 500 µs): wait for the longest.
+    budget = TimeoutBudget(baud, 0.0, timeout).at_startup()
     cls = FeetechPort if protocol is Protocol.FEETECH else DynamixelPort
     handler = cls(port, budget, serial=serial, serial_factory=serial_factory, clock=clock)
     if not handler.openPort():
@@ -95,7 +97,7 @@ def scan_port(
     serial: SerialLike | None = None,
     serial_factory: SerialFactory | None = None,
     clock: Clock = time.monotonic,
-    latency_margin: float = 0.002,
+    timeout: float = 0.002,
 ) -> list[FoundServo]:
     """Ping every ID at every baud rate of every protocol; the servos that answered.
 
@@ -107,7 +109,8 @@ def scan_port(
         serial: An injected pyserial-compatible object (tests, the simulator).
         serial_factory: How to open ``port`` when ``serial`` is None.
         clock: Monotonic clock [s].
-        latency_margin: Extra wait per ping for adapter latency and jitter [s].
+        timeout: Wait per ping beyond its wire time and the longest return delay, for the
+            adapter's latency timer and host jitter [s].
 
     Raises:
         PortLost: The port cannot be opened.
@@ -116,7 +119,7 @@ def scan_port(
     found: list[FoundServo] = []
     for protocol in protocols:
         for baud in bauds or DEFAULT_BAUDS[protocol]:
-            wire = _open(port, protocol, baud, serial, serial_factory, clock, latency_margin)
+            wire = _open(port, protocol, baud, serial, serial_factory, clock, timeout)
             try:
                 for sid in ids:
                     try:

@@ -7,6 +7,16 @@ no longer makes the SDK discard the others' packets), checks every reply's ID an
 or stray packets raise ``IndexError`` inside the SDKs or are silently accepted), never leaves the
 port "busy", discards RX before every transmission, and never calls an SDK helper that reads
 scservo-sdk's process-global endianness flag (data bytes are encoded by the caller).
+
+One-off transactions (ping, register read, register write) match each reply to its request:
+the status packet must come from the ID asked, carry exactly the parameters the instruction
+returns (a read's length, none for a write, the model and firmware for a Dynamixel 2.0 ping),
+not be the request itself echoed by the adapter, not be complete before the wire could have
+carried it (``check_wire_timing``), and not be followed by more bytes (then it may be a late
+answer to an earlier request, the real one behind it).  Anything else is dropped, never read as
+a value.  The SDKs' ``txRxPacket`` only skips packets of another ID, so after a failed one-off
+transaction — whose reply may still be on its way — the wire is *suspect*: the next read or
+write first lets that late reply arrive and drops it (:meth:`Wire.suspect`).
 """
 
 from __future__ import annotations
@@ -25,6 +35,9 @@ from .ports import DynamixelPort, FeetechPort
 __all__ = ["GroupReadResult", "PingReply", "StatusReply", "Wire", "make_wire"]
 
 SUCCESS = 0
+LATE_REPLY_SETTLE = 0.005
+"""After a failed one-off transaction, the next read or write first waits at least this long
+[s] (and at least one reply window) from the failure for a late reply, and drops it."""
 _TIMEOUT = -3001  # dynamixel_sdk COMM_RX_TIMEOUT
 _CORRUPT = -3002
 _FT_TIMEOUT = -6
@@ -94,32 +107,59 @@ class Wire:
         self.port = port
         self.name = name
         self.ph: Any = None
+        self._suspect_until = -float("inf")
 
     # -- helpers -----------------------------------------------------------------------------
-    def _begin(self, replies: int = 1) -> None:
+    def suspect(self) -> None:
+        """A reply to the transaction that just ended may still be on its way (it failed, or
+        it was retried and the failed attempt's answer has not been seen): the next read or
+        write first waits for it and drops it."""
+        p = self.port
+        window = max(p.last_timeout / 1000.0, LATE_REPLY_SETTLE)
+        self._suspect_until = max(self._suspect_until, p.now() + window)
+
+    def _begin(self, replies: int = 1, *, drain: bool = False) -> None:
         p = self.port
         if not p.is_open:
             raise PortLost("port is not open", bus=self.name)
         p.is_using = False  # a previous lone txPacket must never leave the port busy
         p.expected_replies = replies
         try:
+            if drain and p.now() < self._suspect_until:
+                p.drain_until(self._suspect_until)
             p.discard_input()
         except OSError as exc:
             raise PortLost(f"serial error: {exc}", bus=self.name) from exc
+
+    def _timeout_hint(self) -> str:
+        return (
+            "if it answers late (the USB adapter's latency timer, the servo's Return Delay "
+            f"Time), raise the bus's `timeout` (now {self.port.budget.timeout * 1e3:g} ms)"
+        )
 
     def _fail(self, result: int, servo_id: int | None, what: str, got: int = 0) -> None:
         p = self.port
         p.is_using = False
         timeout_s = p.last_timeout / 1000.0
+        self.suspect()
         if result in (_TIMEOUT, _FT_TIMEOUT):
             raise BusTimeout(
-                f"no status packet for {what} within {timeout_s * 1e3:.2f} ms",
+                f"no status packet for {what} within {timeout_s * 1e3:.2f} ms; "
+                + self._timeout_hint(),
+                bus=self.name, servo_id=servo_id, timeout=timeout_s,
+            )  # fmt: skip
+        if result in (_CORRUPT, _FT_CORRUPT) and p.packet_timeout == 0:
+            # The SDK zeroes the window when it expires: part of a packet had arrived.
+            raise BusTimeout(
+                f"the status packet for {what} was incomplete when its {timeout_s * 1e3:.2f} ms "
+                "window closed (a late or cut-off reply); " + self._timeout_hint(),
                 bus=self.name, servo_id=servo_id, timeout=timeout_s,
             )  # fmt: skip
         if result in (_CORRUPT, _FT_CORRUPT):
             raise ChecksumError(
-                f"corrupt status packet for {what}", bus=self.name, servo_id=servo_id
-            )
+                f"corrupt status packet for {what} (CRC/checksum mismatch)",
+                bus=self.name, servo_id=servo_id,
+            )  # fmt: skip
         if result in (-1000, -1):
             raise PortLost(f"port busy during {what}", bus=self.name)
         if result in (-1001, -2, -1002, -4):
@@ -131,6 +171,7 @@ class Wire:
     def _guard(self, exc: BaseException, what: str, servo_id: int | None) -> None:
         """Translate exceptions raised inside the SDK."""
         self.port.is_using = False
+        self.suspect()
         if isinstance(exc, OSError):
             raise PortLost(f"serial error during {what}: {exc}", bus=self.name) from exc
         raise CorruptPacket(
@@ -138,45 +179,95 @@ class Wire:
             bus=self.name, servo_id=servo_id,
         ) from exc  # fmt: skip
 
-    # -- the operations every family implements ---------------------------------------------
-    def ping(self, servo_id: int) -> PingReply:
+    # -- one-off transactions: a reply matched to its request --------------------------------
+    @staticmethod
+    def _param(packet: list[int]) -> tuple[int, int, list[int]]:
+        """(ID, error byte, parameters) of a status packet."""
         raise NotImplementedError
 
-    def read(self, servo_id: int, address: int, length: int) -> StatusReply:
-        """Read ``length`` bytes at ``address`` from one servo."""
-        what = f"read {length} B @ {address}"
-        self._begin()
+    def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
+        raise NotImplementedError
+
+    def _write_packet(self, servo_id: int, address: int, data: bytes) -> list[int]:
+        raise NotImplementedError
+
+    def _reject(self, what: str, servo_id: int, why: str) -> CorruptPacket:
+        self.suspect()
+        return CorruptPacket(f"{what}: {why}; discarded", bus=self.name, servo_id=servo_id)
+
+    def _exchange(
+        self, tx: list[int], servo_id: int, what: str, n_params: int, *, drain: bool = True
+    ) -> tuple[int, list[int]]:
+        """Send one instruction packet and take its status packet, checked against the request
+        (see the module docstring); returns (error byte, parameters).
+
+        Args:
+            drain: after a failed one-off transaction, first wait for its late reply and drop
+                it (off only inside the control tick, which has no time for it).
+        """
+        self._begin(drain=drain)
         try:
-            data, result, error = self.ph.readTxRx(self.port, servo_id, address, length)
+            rx, result, _error = self.ph.txRxPacket(self.port, tx)
         except (IndexError, ValueError, TypeError, OSError) as exc:
             self._guard(exc, what, servo_id)
             raise  # unreachable: _guard raises
         if result != SUCCESS:
             self._fail(result, servo_id, what)
-        if len(data) != length:
-            raise CorruptPacket(
-                f"{what}: status packet carries {len(data)} bytes", bus=self.name, servo_id=servo_id
-            )
-        if self.port.getCurrentTime() / 1000.0 < self.port.earliest_reply(length + self._overhead):
-            raise CorruptPacket(
-                f"{what}: a status packet arrived before the request could be answered "
-                "(a late reply to an earlier request); discarded",
-                bus=self.name, servo_id=servo_id,
+        if list(rx) == list(tx):
+            raise self._reject(
+                what, servo_id,
+                "the adapter echoed the request back (a half-duplex board without echo "
+                "suppression): it was taken for the servo's status packet",
             )  # fmt: skip
-        return StatusReply(servo_id, int(error), bytes(data))
+        try:
+            sid, error, params = self._param(rx)
+        except IndexError as exc:
+            raise self._reject(what, servo_id, f"malformed status packet ({exc})") from None
+        if sid != servo_id:
+            raise self._reject(what, servo_id, f"the status packet came from ID {sid}")
+        if len(params) != n_params:
+            raise self._reject(
+                what, servo_id,
+                f"the status packet carries {len(params)} parameter bytes, not {n_params} "
+                "(the answer to another request)",
+            )  # fmt: skip
+        p = self.port
+        if p.now() < p.earliest_reply(n_params + self._overhead):
+            raise self._reject(
+                what, servo_id,
+                "a status packet arrived before the request could be answered (a late reply "
+                "to an earlier request)",
+            )  # fmt: skip
+        try:
+            trailing = p.pending_input()
+        except OSError as exc:
+            raise PortLost(f"serial error during {what}: {exc}", bus=self.name) from exc
+        if trailing:
+            raise self._reject(
+                what, servo_id,
+                f"{trailing} more bytes followed the status packet (the one taken may be a late "
+                "reply to an earlier request, the real one behind it)",
+            )  # fmt: skip
+        return int(error), params
+
+    def ping(self, servo_id: int) -> PingReply:
+        raise NotImplementedError
+
+    def read(self, servo_id: int, address: int, length: int, *, drain: bool = True) -> StatusReply:
+        """Read ``length`` bytes at ``address`` from one servo; the reply is matched to the
+        request (ID, length, timing, nothing after it) or raises :class:`CorruptPacket`."""
+        what = f"read {length} B @ {address}"
+        tx = self._read_packet(servo_id, address, length)
+        error, data = self._exchange(tx, servo_id, what, length, drain=drain)
+        return StatusReply(servo_id, error, bytes(data))
 
     def write(self, servo_id: int, address: int, data: bytes) -> int:
-        """Write bytes at ``address`` and wait for the status packet; returns its error byte."""
+        """Write bytes at ``address`` and wait for the status packet (which must carry no
+        parameters); returns its error byte."""
         what = f"write {len(data)} B @ {address}"
-        self._begin()
-        try:
-            result, error = self.ph.writeTxRx(self.port, servo_id, address, len(data), list(data))
-        except (IndexError, ValueError, TypeError, OSError) as exc:
-            self._guard(exc, what, servo_id)
-            raise
-        if result != SUCCESS:
-            self._fail(result, servo_id, what)
-        return int(error)
+        tx = self._write_packet(servo_id, address, data)
+        error, _ = self._exchange(tx, servo_id, what, 0)
+        return error
 
     def write_no_reply(self, servo_id: int, address: int, data: bytes) -> None:
         """Write without waiting for a status packet (for Status Return Level itself)."""
@@ -187,6 +278,9 @@ class Wire:
             self._guard(exc, "write", servo_id)
             raise
         self.port.is_using = False
+        # A servo that does answer writes (its Status Return Level was higher than thought)
+        # sends a status packet nobody waits for: let it arrive before the next read.
+        self.suspect()
         if result != SUCCESS:
             self._fail(result, servo_id, f"write {len(data)} B @ {address}")
 
@@ -294,21 +388,13 @@ class Dxl2Wire(Wire):
         self.ph = dynamixel_sdk.Protocol2PacketHandler()
 
     def ping(self, servo_id: int) -> PingReply:
-        """Ping; the reply carries model number and firmware (the SDK's ``ping`` drops it)."""
+        """Ping; the reply carries model number and firmware (the SDK's ``ping`` drops it).
+        A ping is matched by ID and its three parameters; it does not wait out a suspect
+        line first (a late reply of the same servo only proves it is there)."""
         tx = [0] * 10
         tx[4], tx[5], tx[6], tx[7] = servo_id, 3, 0, dynamixel_sdk.INST_PING
-        self._begin()
-        try:
-            rx, result, error = self.ph.txRxPacket(self.port, tx)
-        except (IndexError, ValueError, TypeError, OSError) as exc:
-            self._guard(exc, "ping", servo_id)
-            raise
-        if result != SUCCESS:
-            self._fail(result, servo_id, "ping")
-        n = (rx[5] | rx[6] << 8) - 4
-        if n != 3 or rx[4] != servo_id:
-            raise CorruptPacket(f"ping reply has {n} parameters", bus=self.name, servo_id=servo_id)
-        return PingReply(servo_id, rx[9] | rx[10] << 8, rx[11], int(error))
+        error, p = self._exchange(tx, servo_id, "ping", 3, drain=False)
+        return PingReply(servo_id, p[0] | p[1] << 8, p[2], error)
 
     def reboot(self, servo_id: int) -> None:
         """Reboot (instruction 0x08): clears a hardware-error shutdown."""
@@ -318,6 +404,21 @@ class Dxl2Wire(Wire):
     def _param(packet: list[int]) -> tuple[int, int, list[int]]:
         n = (packet[5] | packet[6] << 8) - 4
         return packet[4], packet[8], packet[9 : 9 + n]
+
+    def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
+        tx = [0] * 14
+        tx[4], tx[5], tx[6], tx[7] = servo_id, 7, 0, dynamixel_sdk.INST_READ
+        tx[8], tx[9], tx[10], tx[11] = address & 0xFF, address >> 8, length & 0xFF, length >> 8
+        return tx
+
+    def _write_packet(self, servo_id: int, address: int, data: bytes) -> list[int]:
+        n = len(data)
+        tx = [0] * (n + 12)
+        tx[4], tx[5], tx[6] = servo_id, (n + 5) & 0xFF, (n + 5) >> 8
+        tx[7] = dynamixel_sdk.INST_WRITE
+        tx[8], tx[9] = address & 0xFF, address >> 8
+        tx[10 : 10 + n] = data
+        return tx
 
     def sync_read(
         self, address: int, length: int, ids: Sequence[int], *, fast: bool = False
@@ -405,16 +506,30 @@ class _OneByteFamilyWire(Wire):
         not through scservo-sdk's endianness global."""
         tx = [0] * 6
         tx[2], tx[3], tx[4] = servo_id, 2, 1
-        self._begin()
-        try:
-            _rx, result, error = self.ph.txRxPacket(self.port, tx)
-        except (IndexError, ValueError, TypeError, OSError) as exc:
-            self._guard(exc, "ping", servo_id)
-            raise
-        if result != SUCCESS:
-            self._fail(result, servo_id, "ping")
+        error, _ = self._exchange(tx, servo_id, "ping", 0, drain=False)
         model, firmware, raw = self._identify(servo_id)
-        return PingReply(servo_id, model, firmware, int(error), raw)
+        return PingReply(servo_id, model, firmware, error, raw)
+
+    def _check_address(self, servo_id: int, address: int, n: int) -> None:
+        if not (0 <= address <= 0xFF and 0 <= n <= 0xFF - 3):
+            raise UnsupportedOperation(
+                f"{self.protocol.value} addresses 0..255 (got {address}, {n} B)",
+                bus=self.name, servo_id=servo_id,
+            )  # fmt: skip
+
+    def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
+        self._check_address(servo_id, address, length)
+        tx = [0] * 8
+        tx[2], tx[3], tx[4], tx[5], tx[6] = servo_id, 4, 2, address, length  # INST_READ
+        return tx
+
+    def _write_packet(self, servo_id: int, address: int, data: bytes) -> list[int]:
+        n = len(data)
+        self._check_address(servo_id, address, n)
+        tx = [0] * (n + 7)
+        tx[2], tx[3], tx[4], tx[5] = servo_id, n + 3, 3, address  # INST_WRITE
+        tx[6 : 6 + n] = data
+        return tx
 
     def _identify(self, servo_id: int) -> tuple[int, int, bytes]:
         raise NotImplementedError
@@ -440,7 +555,7 @@ class Dxl1Wire(_OneByteFamilyWire):
         out = GroupReadResult()
         for sid in ids:
             try:
-                out.replies[sid] = self.read(sid, address, length)
+                out.replies[sid] = self.read(sid, address, length, drain=False)
             except BusTimeout:
                 out.missing.append(sid)
             except CorruptPacket:

@@ -44,7 +44,7 @@ def test_silent_servo_costs_one_budget_and_only_its_joint(
     rig.bus.enable_torque()
     healthy = max(tick(rig) for _ in range(5))
     rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=3, at=rig.clock.now()))
-    budget = TimeoutBudget(1_000_000, 0.0, rig.bus.config.latency_margin)
+    budget = TimeoutBudget(1_000_000, 0.0, rig.bus.config.timeout)
     # the tick that meets the silence: at most one plain Sync Read budget more than normal
     plain_read = budget.reply_timeout(14 + 4, 4 * 21, replies=4)
     fast_read = budget.reply_timeout(14 + 4, 8 + 4 * 14)
@@ -275,8 +275,9 @@ def test_random_faults_never_yield_a_wrong_value(rig_factory: RigFactory) -> Non
 def test_corrupt_replies_are_retried_within_the_tick_budget(
     rig_factory: RigFactory, budget: float | None
 ) -> None:
+    # timeout 2 ms: the retry (one READ: its wire time + 2 ms) fits in the 8 ms tick budget
     rig = rig_factory("XL330-M288", 4, fast_sync_read=False, health_period=10.0,
-                      tick_budget=budget)  # fmt: skip
+                      tick_budget=budget, timeout=0.002)  # fmt: skip
     rig.bus.enable_torque()
     tick(rig)
     rig.sim.faults.add(SimFault(FaultKind.CORRUPT, servo_id=2, at_packet=rig.packets(),

@@ -76,8 +76,8 @@ def test_feetech_tick_time() -> None:
     assert feetech_tick_time(4, 1_000_000) == pytest.approx(1160e-6)
 
 
-def test_timeout_budget_is_wire_plus_delay_plus_margin() -> None:
-    b = TimeoutBudget(1_000_000, return_delay=500e-6, latency_margin=1e-3)
+def test_timeout_budget_is_wire_plus_delay_plus_timeout() -> None:
+    b = TimeoutBudget(1_000_000, return_delay=500e-6, timeout=1e-3)
     # ping: 10 B out, 14 B back, one status packet
     assert b.reply_timeout(10, 14) == pytest.approx(240e-6 + 500e-6 + 1e-3)
     assert b.reply_timeout(18, 4 * 21, replies=4) == pytest.approx(1020e-6 + 2e-3 + 1e-3)

@@ -2,10 +2,10 @@
 
 Environment: ``MOTIOND_HW_PORT`` (e.g. ``/dev/ttyUSB0``), ``MOTIOND_HW_SERVOS``
 (``1:XL330-M288,2:XL330-M288``), optional ``MOTIOND_HW_PROTOCOL`` (dxl2, dxl1, feetech;
-default dxl2), ``MOTIOND_HW_BAUD`` (default 1000000) and ``MOTIOND_HW_MARGIN`` (latency
-margin [s], default 0.003; a pseudo-terminal served by ``motiond sim`` on a loaded host
-needs more).  The joints must be free to hold
-their pose: torque is switched on at the present position and off at the end.
+default dxl2), ``MOTIOND_HW_BAUD`` (default 1000000), ``MOTIOND_HW_TIMEOUT`` (the bus's
+``timeout`` [s], default 0.004) and ``MOTIOND_HW_LATENCY`` (the adapter's latency timer [s],
+default 0.001; an un-tuned FTDI is 0.016 and needs a timeout above it).  The joints must be
+free to hold their pose: torque is switched on at the present position and off at the end.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ def _config() -> BusConfig:
         protocol=_PROTOCOLS[os.environ.get("MOTIOND_HW_PROTOCOL", "dxl2")],
         baud=int(os.environ.get("MOTIOND_HW_BAUD", "1000000")),
         servos=tuple(ServoConfig(int(i), m) for i, m in entries),
-        latency_margin=float(os.environ.get("MOTIOND_HW_MARGIN", "0.003")),
+        timeout=float(os.environ.get("MOTIOND_HW_TIMEOUT", "0.004")),
+        latency=float(os.environ.get("MOTIOND_HW_LATENCY", "0.001")),
     )
 
 

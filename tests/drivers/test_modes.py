@@ -174,10 +174,10 @@ def test_a_port_left_busy_by_a_lone_sdk_txpacket_does_not_block_the_bus() -> Non
 def test_a_dead_id_costs_its_wire_time_plus_the_margin_not_34_ms() -> None:
     from motiond.drivers import BusTimeout
 
-    rig = build_rig("XL330-M288", 2, latency_margin=0.001)
+    rig = build_rig("XL330-M288", 2, timeout=0.001, latency=0.0)
     rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
     t0 = rig.clock.now()
-    # 10 B out + the 11 B the SDK expects back, at 10 µs each, + 1 ms margin
+    # 10 B out + the 11 B the SDK expects back, at 10 µs each, + 1 ms timeout
     with pytest.raises(BusTimeout, match=r"within 1\.21 ms"):
         rig.bus.ping(2)
     assert rig.clock.now() - t0 < 1.5e-3

@@ -41,9 +41,11 @@ def test_scan_costs_wire_time_not_34_ms_per_missing_id() -> None:
     sim = SimulatedBus([ServoSpec(1, "xl330_m288")], baudrate=1_000_000)
     t0 = sim.clock.now()
     scan_port("sim", serial=sim.port, clock=sim.clock.now, protocols=[Protocol.DYNAMIXEL_2],
-              bauds=[1_000_000], ids=range(100), latency_margin=0.002)  # fmt: skip
+              bauds=[1_000_000], ids=range(100), timeout=0.002)  # fmt: skip
     per_id = (sim.clock.now() - t0) / 100
-    assert per_id < 0.0025  # ping wire time (≈0.24 ms) + 2 ms margin; the SDK waits ≈34 ms
+    # ping wire time (≈0.24 ms) + the longest Return Delay Time (0.508 ms: a scan meets servos
+    # at factory settings) + 2 ms timeout ≈ 2.75 ms; the SDK waits ≈34 ms
+    assert per_id < 0.0028
 
 
 def test_scan_of_scs0009_decodes_its_big_endian_model_number() -> None:

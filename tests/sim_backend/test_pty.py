@@ -224,7 +224,7 @@ def test_motiond_drivers_run_a_tick_loop_on_the_pty(sim: Callable[..., Sim]) -> 
         str(s.link),
         Protocol.DYNAMIXEL_2,
         (ServoConfig(1, "XL330-M288"), ServoConfig(2, "XL330-M288")),
-        latency_margin=0.5,  # this shared host can stall a process (see PatientDxlPort)
+        timeout=0.5,  # this shared host can stall a process (see PatientDxlPort)
         watchdog_period=None,
         request_low_latency=False,
     )
