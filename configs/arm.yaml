@@ -24,16 +24,16 @@ servos:
 joints:
   waist:
     servo: waist
-    limits: {min: -160 deg, max: 160 deg, velocity: 180 deg/s, acceleration: 720 deg/s^2, torque: 2.0 Nm}
+    limits: {min: -160 deg, max: 160 deg, velocity: 180 deg/s, acceleration: 720 deg/s^2, torque: 1.5 Nm}
     margin: 5 deg
   shoulder:
     servo: shoulder
-    limits: {min: -100 deg, max: 100 deg, velocity: 150 deg/s, acceleration: 600 deg/s^2, torque: 2.5 Nm}
+    limits: {min: -100 deg, max: 100 deg, velocity: 150 deg/s, acceleration: 600 deg/s^2, torque: 1.5 Nm}
     margin: 5 deg
   elbow:
     servo: elbow
     direction: -1
-    limits: {min: -100 deg, max: 100 deg, velocity: 150 deg/s, acceleration: 600 deg/s^2, torque: 2.5 Nm}
+    limits: {min: -100 deg, max: 100 deg, velocity: 150 deg/s, acceleration: 600 deg/s^2, torque: 1.5 Nm}
     margin: 5 deg
   wrist_pitch:
     servo: wrist_pitch
@@ -41,7 +41,7 @@ joints:
     margin: 5 deg
   wrist_roll:
     servo: wrist_roll
-    limits: {min: -170 deg, max: 170 deg, velocity: 300 deg/s, acceleration: 1500 deg/s^2, torque: 1.0 Nm}
+    limits: {min: -170 deg, max: 170 deg, velocity: 260 deg/s, acceleration: 1500 deg/s^2, torque: 1.0 Nm}
     margin: 5 deg
   gripper:
     servo: gripper
@@ -75,19 +75,19 @@ kinematics:                   # Motoman L-3 geometry, modified DH (thesis §10.3
   joints:
     waist:
       modified_dh: {a: 0, alpha: 0, d: 0.05, theta: 0}
-      limits: {lower: -160, upper: 160, velocity: 180 deg/s, effort: 2 Nm}
+      limits: {lower: -160, upper: 160, velocity: 180 deg/s, effort: 1.5 Nm}
       inertia: {mass: 200 g, box: [0.04, 0.04, 0.04]}
       friction: {coulomb: 0.01, viscous: 0.005}
     shoulder:
       parent: waist
       modified_dh: {a: 0, alpha: -90, d: 0, theta: 0}
-      limits: {lower: -100, upper: 100, velocity: 150 deg/s, effort: 2.5 Nm}
+      limits: {lower: -100, upper: 100, velocity: 150 deg/s, effort: 1.5 Nm}
       inertia: {mass: 150 g, com: [0.06, 0, 0], box: [0.12, 0.03, 0.03]}
       friction: {coulomb: 0.01, viscous: 0.005}
     elbow:
       parent: shoulder
       modified_dh: {a: 0.12, alpha: 0, d: 0, theta: 0}
-      limits: {lower: -100, upper: 100, velocity: 150 deg/s, effort: 2.5 Nm}
+      limits: {lower: -100, upper: 100, velocity: 150 deg/s, effort: 1.5 Nm}
       inertia: {mass: 100 g, com: [0.05, 0, 0], box: [0.10, 0.025, 0.025]}
       friction: {coulomb: 0.01, viscous: 0.005}
     wrist_pitch:
@@ -99,7 +99,7 @@ kinematics:                   # Motoman L-3 geometry, modified DH (thesis §10.3
     wrist_roll:
       parent: wrist_pitch
       modified_dh: {a: 0, alpha: 90, d: 0, theta: 0}
-      limits: {lower: -170, upper: 170, velocity: 300 deg/s, effort: 1 Nm}
+      limits: {lower: -170, upper: 170, velocity: 260 deg/s, effort: 1 Nm}
       inertia: {mass: 40 g, com: [0, 0, 0.01], box: [0.02, 0.02, 0.03]}
       friction: {coulomb: 0.01, viscous: 0.005}
     gripper:

@@ -24,20 +24,20 @@ joints:
     servo: base_yaw
     offset: 0 deg
     direction: 1
-    limits: {min: -150 deg, max: 150 deg, velocity: 360 deg/s, acceleration: 2000 deg/s^2, torque: 1.2 Nm}
+    limits: {min: -150 deg, max: 150 deg, velocity: 260 deg/s, acceleration: 2000 deg/s^2, torque: 1.2 Nm}
     margin: 5 deg
   shoulder:
     servo: shoulder
-    limits: {min: -90 deg, max: 90 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 1.4 Nm}
+    limits: {min: -90 deg, max: 90 deg, velocity: 260 deg/s, acceleration: 2000 deg/s^2, torque: 1.4 Nm}
     margin: 5 deg
   elbow:
     servo: elbow
     direction: -1
-    limits: {min: -120 deg, max: 120 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 1.4 Nm}
+    limits: {min: -120 deg, max: 120 deg, velocity: 260 deg/s, acceleration: 2000 deg/s^2, torque: 1.4 Nm}
     margin: 5 deg
   head:
     servo: head
-    limits: {min: -100 deg, max: 100 deg, velocity: 400 deg/s, acceleration: 3000 deg/s^2, torque: 0.9 Nm}
+    limits: {min: -100 deg, max: 100 deg, velocity: 260 deg/s, acceleration: 3000 deg/s^2, torque: 0.9 Nm}
     margin: 5 deg
   base_x:
     kind: prismatic
@@ -81,27 +81,39 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
     base_yaw:
       parent: base_z
       modified_dh: {d: 0.03}
-      limits: {lower: -150, upper: 150, velocity: 360 deg/s, effort: 0.5 Nm}
+      limits: {lower: -150, upper: 150, velocity: 260 deg/s, effort: 1.2 Nm}
       inertia: {mass: 300 g, com: [0, 0, -0.015], box: [0.10, 0.10, 0.03]}
+    # Link masses are what an STS3215 lamp weighs: each arm link is two 150 mm bars with their
+    # brackets (~22 g) plus the 55 g STS3215 at its far end (the elbow servo on the upper arm,
+    # the head servo on the forearm), so its centre of mass sits at ~130 mm; the head is a
+    # 3D-printed shade, an LED board and a horn bracket (35 g).
     shoulder:
       parent: base_yaw
       modified_dh: {alpha: -90}
-      limits: {lower: -90, upper: 90, velocity: 300 deg/s, effort: 0.5 Nm}
-      inertia: {mass: 80 g, com: [0.075, 0, 0], box: [0.15, 0.02, 0.02]}
-      spring: {stiffness: 0.05, rest: 0}
+      limits: {lower: -90, upper: 90, velocity: 260 deg/s, effort: 1.4 Nm}
+      inertia: {mass: 77 g, com: [0.129, 0, 0], box: [0.15, 0.02, 0.02]}
+      # The lamp's counterbalance spring: an extension spring of 75 N/m on a 20 mm crank at the
+      # shoulder, stretched 160 mm (12 N) with the arm horizontal: 0.24 N·m of lift there,
+      # k·r² = 0.03 N·m/rad more per radian the arm drops.  As a joint spring τ = −k·(q − rest)
+      # that is k = 0.03 N·m/rad, rest = −0.24/0.03 rad = −458° (where it would go slack; the
+      # crank's sine is within 13 % of linear over ±30°).  It leaves the shoulder 0.18 N·m at
+      # q = 0 and 0.05 N·m at rest, instead of 0.42 and 0.30 N·m.
+      spring: {stiffness: 0.03, rest: -458}
       damping: 0.01
     elbow:
       parent: shoulder
       modified_dh: {a: 0.15}
-      limits: {lower: -120, upper: 120, velocity: 300 deg/s, effort: 0.5 Nm}
-      inertia: {mass: 60 g, com: [0.075, 0, 0], box: [0.15, 0.02, 0.02]}
+      limits: {lower: -120, upper: 120, velocity: 260 deg/s, effort: 1.4 Nm}
+      inertia: {mass: 75 g, com: [0.13, 0, 0], box: [0.15, 0.02, 0.02]}
+      # A torsion spring at the elbow, relaxed with the arm straight (0.05 N·m/rad, ~0.9 mN·m
+      # per degree): it carries the forearm and head when they fold down.
       spring: {stiffness: 0.05, rest: 0}
       damping: 0.01
     head:
       parent: elbow
       modified_dh: {a: 0.15}
-      limits: {lower: -100, upper: 100, velocity: 400 deg/s, effort: 0.3 Nm}
-      inertia: {mass: 100 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
+      limits: {lower: -100, upper: 100, velocity: 260 deg/s, effort: 0.9 Nm}
+      inertia: {mass: 35 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
   frames:
     shade: {parent: head, xyz: [0.06, 0, 0]}   # the lamp's shade (payloads attach here)
 clips:

@@ -29,12 +29,12 @@ joints:
     margin: 5 deg
   shoulder:
     servo: shoulder
-    limits: {min: -90 deg, max: 90 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 0.45 Nm}
+    limits: {min: -90 deg, max: 90 deg, velocity: 300 deg/s, acceleration: 1450 deg/s^2, torque: 0.4 Nm}
     margin: 5 deg
   elbow:
     servo: elbow
     direction: -1
-    limits: {min: -120 deg, max: 120 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 0.45 Nm}
+    limits: {min: -120 deg, max: 120 deg, velocity: 300 deg/s, acceleration: 2000 deg/s^2, torque: 0.4 Nm}
     margin: 5 deg
   head:
     servo: head
@@ -56,9 +56,9 @@ safety:
   stale_after: 25 ms
   reboot: {attempts: 2, window: 10 s, settle: 100 ms}
 # Inverse-dynamics feedforward (gravity, springs, inertia, payload from kinematics:) as goal
-# offsets τ/K on the position-mode XL330s (K ≈ 1.2 N·m/rad at the default P gain: the bare
-# shoulder sags up to 25° under its own weight).  20° covers 0.42 N·m, 93 % of the shoulder's
-# torque limit; 1 s fades it in without a lurch at torque-on.
+# offsets τ/K on the position-mode XL330s (K ≈ 1.2 N·m/rad at the default P gain: with its
+# springs the shoulder carries at most ~0.2 N·m in its range, 10° of sag uncorrected).  20°
+# covers 0.42 N·m, the whole 0.4 N·m torque limit; 1 s fades it in without a lurch at torque-on.
 feedforward: {enabled: true, max_offset: 20 deg, ramp: 1 s}
 shutdown:
   park: {base_yaw: 0 deg, shoulder: -30 deg, elbow: 60 deg, head: -30 deg}
@@ -85,25 +85,37 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
       modified_dh: {d: 0.03}
       limits: {lower: -150, upper: 150, velocity: 360 deg/s, effort: 0.5 Nm}
       inertia: {mass: 300 g, com: [0, 0, -0.015], box: [0.10, 0.10, 0.03]}
+    # Link masses are what an XL330 lamp weighs: each arm link is two 150 mm bars with their
+    # brackets (~20 g) plus the 18 g XL330 at its far end (the elbow servo on the upper arm,
+    # the head servo on the forearm), so its centre of mass sits at ~105 mm; the head is a
+    # 3D-printed shade, an LED board and a horn bracket (35 g).
     shoulder:
       parent: base_yaw
       modified_dh: {alpha: -90}
-      limits: {lower: -90, upper: 90, velocity: 300 deg/s, effort: 0.5 Nm}
-      inertia: {mass: 80 g, com: [0.075, 0, 0], box: [0.15, 0.02, 0.02]}
-      spring: {stiffness: 0.05, rest: 0}
+      limits: {lower: -90, upper: 90, velocity: 300 deg/s, effort: 0.4 Nm}
+      inertia: {mass: 40 g, com: [0.105, 0, 0], box: [0.15, 0.02, 0.02]}
+      # The counterbalance spring every Luxo lamp has: an extension spring of 50 N/m on a
+      # 20 mm crank at the shoulder, stretched 160 mm (8 N) with the arm horizontal: 0.16 N·m
+      # of lift there, k·r² = 0.02 N·m/rad more per radian the arm drops.  As a joint spring
+      # τ = −k·(q − rest) that is k = 0.02 N·m/rad and rest = −0.16/0.02 rad = −458° (where
+      # the spring would go slack; the crank's sine is within 13 % of linear over ±30°).
+      # It leaves the shoulder 0.09 N·m at q = 0 and 0.01 N·m at rest, instead of 0.25.
+      spring: {stiffness: 0.02, rest: -458}
       damping: 0.01
     elbow:
       parent: shoulder
       modified_dh: {a: 0.15}
-      limits: {lower: -120, upper: 120, velocity: 300 deg/s, effort: 0.5 Nm}
-      inertia: {mass: 60 g, com: [0.075, 0, 0], box: [0.15, 0.02, 0.02]}
+      limits: {lower: -120, upper: 120, velocity: 300 deg/s, effort: 0.4 Nm}
+      inertia: {mass: 38 g, com: [0.105, 0, 0], box: [0.15, 0.02, 0.02]}
+      # A torsion spring at the elbow, relaxed with the arm straight (0.05 N·m/rad, ~0.9 mN·m
+      # per degree): it carries the forearm and head when they fold down (0.04 N·m at rest).
       spring: {stiffness: 0.05, rest: 0}
       damping: 0.01
     head:
       parent: elbow
       modified_dh: {a: 0.15}
       limits: {lower: -100, upper: 100, velocity: 400 deg/s, effort: 0.3 Nm}
-      inertia: {mass: 100 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
+      inertia: {mass: 35 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
   frames:
     shade: {parent: head, xyz: [0.06, 0, 0]}   # the lamp's shade (payloads attach here)
 clips:

@@ -3,7 +3,9 @@
 A DC motor behind a gearbox, seen at the output shaft: armature current
 ``i = (u - ke·ω) / R`` (electrical time constant neglected), torque ``kt·i``, Coulomb and viscous
 gearbox friction, reflected rotor inertia, and a first-order thermal model (I²R heating,
-cooling to ambient). Parameters come from ``tables/motors.json``.
+cooling to ambient). Parameters come from ``tables/motors.json``, which also holds each model's
+ratings (stall, peak and continuous torque, no-load speed): the one table the daemon's load-time
+feasibility check reads, so a config the check passes is one the simulated motors can hold.
 """
 
 from __future__ import annotations
@@ -39,6 +41,9 @@ class MotorParams:
         overload_time: Seconds at 2× overload current before Overload Error [s].
         boot_time: Time from reboot/power-up until the servo answers [s].
         brownout_voltage: Below this supply the servo's logic resets [V].
+        continuous_torque: What the servo may hold indefinitely [N·m] (the maker's rated
+            torque, or an assumption: see ``continuous_source``).
+        continuous_source: Where ``continuous_torque`` comes from.
     """
 
     voltage: float
@@ -58,6 +63,23 @@ class MotorParams:
     overload_time: float
     boot_time: float
     brownout_voltage: float
+    continuous_torque: float = 0.0
+    continuous_source: str = ""
+
+    @property
+    def peak_torque(self) -> float:
+        """The torque at the overload current [N·m]: above it the overload integrator runs."""
+        return self.kt * self.overload_current
+
+    def holding_current(self, torque: float) -> float:
+        """Armature current [A] that gives ``torque`` [N·m] at the output at rest."""
+        return abs(torque) / self.kt
+
+    def steady_temperature(self, torque: float) -> float:
+        """Winding temperature [°C] reached holding ``torque`` [N·m] indefinitely (I²R heating
+        against the thermal resistance to ambient: the firmware's thermal model at rest)."""
+        current = self.holding_current(torque)
+        return self.ambient + self.thermal_resistance * current * current * self.resistance
 
     def current(self, voltage: float, velocity: float) -> float:
         """Armature current [A] at applied ``voltage`` [V] and output ``velocity`` [rad/s]."""
@@ -106,4 +128,8 @@ def motor_params(model: str) -> MotorParams:
         overload_time=float(p["overload_time"]),
         boot_time=float(p["boot_time"]),
         brownout_voltage=float(p["brownout_fraction"]) * voltage,
+        continuous_torque=float(
+            p.get("continuous_torque", float(p["continuous_fraction"]) * stall_torque)
+        ),
+        continuous_source=str(p["continuous_source"]),
     )
