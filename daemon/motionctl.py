@@ -36,6 +36,7 @@ from motiond.daemon.client import (
     StreamClosed,
 )
 from motiond.daemon.service import CommandOutcome
+from motiond.daemon.text_table import format_table
 
 __all__ = ["build_parser", "main", "render_status", "render_timing"]
 
@@ -169,12 +170,7 @@ def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[st
                 str(j.get("status", "-")),
             )
         )
-    widths = [max(len(r[i]) for r in rows) for i in range(len(columns))]
-    for row in rows:
-        cells = [row[0].ljust(widths[0])] + [
-            c.rjust(w) for c, w in zip(row[1:], widths[1:], strict=True)
-        ]
-        lines.append("  ".join(cells).rstrip())
+    lines += format_table(rows, (False,) + (True,) * (len(columns) - 1))
     return lines
 
 
@@ -350,14 +346,16 @@ def _joints(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     if args.json:
         _print_json(out, joints)
         return EXIT_OK
+    rows = [("joint", "position", "limits")]
     for name, j in joints.items():
         if j.get("kind") == "prismatic":
             scale, unit = 1000.0, " mm"
         else:
             scale, unit = 180.0 / math.pi, "°"
         limits = f"[{_num(j.get('lower'), scale, 1)}, {_num(j.get('upper'), scale, 1)}]{unit}"
-        position = _num(j.get("position"), scale, 1, unit)
-        print(f"{name:12s} {position:>10s}   limits {limits}", file=out)
+        rows.append((name, _num(j.get("position"), scale, 1, unit), limits))
+    for line in format_table(rows, (False, True, False)):
+        print(line, file=out)
     return EXIT_OK
 
 

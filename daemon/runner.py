@@ -17,9 +17,10 @@ STOPPING on exit (:mod:`motiond.daemon.sdnotify`).
 from __future__ import annotations
 
 import logging
+import math
 import signal
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from types import FrameType
@@ -34,9 +35,10 @@ from motiond.daemon.loop_service import LoopService
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import JointInfo, RigInfo
-from motiond.daemon.startup import bring_up, readiness_table
+from motiond.daemon.startup import ReadinessRow, bring_up, readiness_table
+from motiond.daemon.text_table import format_table
 
-__all__ = ["RunResult", "StopFlag", "handle_signals", "rig_info", "run"]
+__all__ = ["RunResult", "StopFlag", "handle_signals", "readiness_text", "rig_info", "run"]
 
 log = logging.getLogger("motiond")
 
@@ -87,6 +89,29 @@ def rig_info(rig: RigConfig, behaviour: RigBehaviour | None = None) -> RigInfo:
         clips=tuple(b.clips),
         events=events,
     )
+
+
+def readiness_text(rig: RigConfig, rows: Sequence[ReadinessRow]) -> str:
+    """The readiness table printed once the rig is armed: a title, then per joint its bus,
+    servo ID, model, firmware, position [°], temperature [°C] and voltage [V], in columns as
+    wide as their widest cell."""
+    table = [("joint", "bus", "id", "model", "fw", "pos °", "°C", "V")]
+    for r in rows:
+        table.append(
+            (
+                r.joint,
+                r.bus,
+                str(r.servo_id),
+                r.model,
+                str(r.firmware),
+                f"{math.degrees(r.position):.1f}",
+                f"{r.temperature:.0f}" if r.temperature is not None else "-",
+                f"{r.voltage:.1f}" if r.voltage is not None else "-",
+            )
+        )
+    title = f"{rig.name}: {len(rows)} joints on {len(rig.buses)} bus(es), loop {rig.loop.rate:g} Hz"
+    right = (False, False, True, False, True, True, True, True)
+    return "\n".join([title, *format_table(table, right)])
 
 
 def _diagram(behaviour: RigBehaviour) -> Callable[[Literal["mermaid", "dot"]], str]:
@@ -164,8 +189,8 @@ def run(
     loop.publish = service.publish
     loop.take_commands = service.take_commands
     loop._log_event = service.log
-    _, table = readiness_table(loop, found)
-    announce(table)
+    rows, _ = readiness_table(loop, found)
+    announce(readiness_text(rig, rows))
     scheduler = TickScheduler(rig.loop.period, now, sleep_until)
     wd = sdnotify.watchdog_period()
     wd_every = max(1, int(wd / 2 / rig.loop.period)) if wd else 0

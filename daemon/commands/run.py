@@ -4,17 +4,16 @@
 from __future__ import annotations
 
 import argparse
+import io
 import logging
 import os
 import sys
 import time
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
-from motiond.daemon.behaviour import load_behaviour, validate_sections
+from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import (
     DriverBus,
@@ -22,6 +21,7 @@ from motiond.daemon.driver_bus import (
     simulated_lines,
     simulated_port,
 )
+from motiond.daemon.feasibility import validate_rig
 from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.realtime import RealtimeReport, precise_sleep_until, prepare, restore
@@ -31,6 +31,7 @@ from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.daemon.runner import StopFlag, handle_signals, run
 from motiond.daemon.serial_lock import open_locked
 from motiond.daemon.startup import StartupError
+from motiond.daemon.status_line import LOG_PERIOD, TERMINAL_PERIOD, StatusLine, status_text
 
 __all__ = [
     "PacedClock",
@@ -42,8 +43,11 @@ __all__ = [
 ]
 
 
+LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"
+
+
 def _load(name: str) -> RigConfig:
-    return load_rig_file(resolve_config(name), check_sections=validate_sections)
+    return load_rig_file(resolve_config(name), check_sections=validate_rig)
 
 
 def check_config(args: argparse.Namespace) -> int:
@@ -63,19 +67,8 @@ def check_config(args: argparse.Namespace) -> int:
     return 0
 
 
-def live_status(snap: Mapping[str, Any], socket: str = "") -> str:
-    """The one-line status ``motiond`` shows on a terminal."""
-    timing = snap.get("timing", {})
-    jitter = timing.get("jitter_ms", {}).get("p99", 0.0)
-    faults = len(snap.get("faults", []))
-    esm = snap.get("esm") or {}
-    states = " ".join(f"{m}={s}" for m, s in esm.get("states", {}).items())
-    return (
-        f"{snap.get('rig')}: {snap.get('state')} {states} | "
-        f"{timing.get('achieved_rate_hz', 0.0):.1f} Hz, jitter p99 {jitter:.2f} ms, "
-        f"{timing.get('deadline_misses', 0)} missed | {faults} fault(s)"
-        + (f" | motionctl --socket {socket} event hop" if socket else "")
-    )
+live_status = status_text
+"""The one-line status (:func:`motiond.daemon.status_line.status_text`)."""
 
 
 class PacedClock:
@@ -108,7 +101,20 @@ class PacedClock:
 
 def run_daemon(args: argparse.Namespace) -> int:
     """Run the daemon on ``args.config`` until SIGINT/SIGTERM; the exit code says how it ended."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    live = sys.stdout.isatty()
+    if isinstance(sys.stdout, io.TextIOWrapper):
+        # A pipe or a file is block-buffered: the readiness table and the status lines would
+        # reach a service's log only at exit.
+        sys.stdout.reconfigure(line_buffering=True)
+    period = getattr(args, "status_every", None)
+    if period is None:
+        period = TERMINAL_PERIOD if live else LOG_PERIOD
+    try:
+        status = StatusLine(sys.stdout, live, period)
+    except ValueError as exc:
+        print(f"motiond: --status-every: {exc}", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.INFO, handlers=[status.handler(sys.stderr, LOG_FORMAT)])
     if args.config is None:
         print("motiond: give --config FILE (a rig YAML or a bundled rig name)", file=sys.stderr)
         return 2
@@ -158,15 +164,15 @@ def run_daemon(args: argparse.Namespace) -> int:
         if report.priority:
             print(f"motiond: loop: SCHED_FIFO priority {report.priority}")
 
-    every = max(1, round(rig.loop.rate))
-    live = sys.stdout.isatty()
+    every = status.every(rig.loop.rate)
 
     def status_line(loop: ControlLoop) -> None:
-        """Once a second on a terminal: one line of state, rate, jitter, misses, faults."""
-        if not live or loop.tick_count % every:
+        """Every ``--status-every`` seconds: one line of state, rate, jitter, misses, faults
+        (redrawn in place on a terminal, with the command to send an event)."""
+        if not every or loop.tick_count % every:
             return
-        where = str(api[0].socket_path) if api and api[0].socket_path else ""
-        print("\r" + live_status(loop.snapshot(), where) + "\x1b[K", end="", flush=True)
+        where = str(api[0].socket_path) if live and api and api[0].socket_path else ""
+        status.show(status_text(loop.snapshot(), where))
 
     now = paced.clock.now if sim else time.monotonic
 
@@ -198,8 +204,7 @@ def run_daemon(args: argparse.Namespace) -> int:
             server.stop()
         for report in realtime:  # this process may go on (tests run the daemon in-process)
             restore(report)
-    if live:
-        print()
+    status.end()
     print(f"motiond: stopped ({result.reason}) after {result.ticks} ticks", file=sys.stderr)
     return result.code
 
@@ -208,6 +213,13 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """``--config`` and ``--sim`` (on the ``run`` sub-command and, via cli.py, the top level)."""
     parser.add_argument("--config", help="rig YAML path or bundled rig name (luxo, arm, hand)")
     parser.add_argument("--sim", action="store_true", help="run on the simulated bus")
+    parser.add_argument(
+        "--status-every",
+        type=float,
+        metavar="SECONDS",
+        help=f"seconds between two status lines (default: {TERMINAL_PERIOD:g} on a terminal, "
+        f"redrawn in place; {LOG_PERIOD:g} otherwise, one plain line each; 0: none)",
+    )
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

@@ -196,8 +196,12 @@ def test_faults_info_esm_diagram_log_joints(server: ApiServer, rig: FakeRig) -> 
     assert log.startswith(f"#{seq} tick")
     assert "kind=overload" in log
     joints = run(server, "joints")[1].splitlines()
-    assert joints[1].split()[:2] == ["elbow", "0.0°"]
-    assert "limits [-114.6, 114.6]°" in joints[1]
+    assert joints[0].split() == ["joint", "position", "limits"]
+    assert joints[2].split()[:2] == ["elbow", "0.0°"]
+    assert joints[2].endswith("[-114.6, 114.6]°")
+    # Columns from the data: every limits cell starts where the header's does.
+    start = joints[0].index("limits")
+    assert all(line[start - 2 : start] == "  " and line[start] != " " for line in joints)
 
 
 def test_watch_prints_tables(server: ApiServer, rig: FakeRig) -> None:

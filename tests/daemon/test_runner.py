@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import io
+import logging
+import os
+import re
 import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,9 +22,12 @@ from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.runner import RunResult, StopFlag, handle_signals, run
 from motiond.daemon.service import Goto, RequestRejected
 from motiond.daemon.startup import StartupError
+from motiond.daemon.status_line import LOG_PERIOD, StatusLine
+from motiond.daemon.text_table import format_table
 from motiond.sim_backend.clock import VirtualClock
 from tests.daemon.ideal_bus import IdealServoBus
 from tests.daemon.rig_support import ideal_buses, load
+from tests.daemon.test_api_support import short_tmp
 
 
 class Harness:
@@ -28,6 +38,7 @@ class Harness:
         self.stop = StopFlag()
         self.service: LoopService | None = None
         self.stop_requested_at = float("nan")
+        self.announced: list[str] = []
 
     def make(self, name: str) -> ServoBus:
         return self.buses[name]
@@ -44,7 +55,7 @@ class Harness:
             self.stop,
             on_ready=ready,
             on_tick=on_tick,  # type: ignore[arg-type]
-            announce=lambda text: None,
+            announce=self.announced.append,
         )
 
     def joint(self, name: str) -> float:
@@ -195,3 +206,138 @@ def test_clients_are_answered_and_refused_after_exit() -> None:
     with pytest.raises(TypeError):
         snap["state"] = "running"  # type: ignore[index]
     assert np.isfinite(snap["joints"]["head"]["position"])
+
+
+# --- what a user sees: the readiness table, the status line, log records ------------------------
+
+
+def _cells(line: str) -> list[str]:
+    """A table line split where two or more spaces separate cells."""
+    return re.split(r" {2,}", line.strip())
+
+
+@pytest.mark.parametrize("name", ["luxo", "luxo-feetech", "arm", "hand"])
+def test_the_readiness_table_is_aligned_on_every_rig(name: str) -> None:
+    h = Harness(name)
+    h.run(lambda loop: h.stop.request("test") if loop.tick_count == 1 else None)
+    title, header, *rows = h.announced[0].splitlines()
+    assert title.startswith(f"{h.rig.name}: {len(rows)} joints on ")
+    assert _cells(header) == ["joint", "bus", "id", "model", "fw", "pos °", "°C", "V"]
+    servos = {j.name: h.rig.servos[j.servo] for j in h.rig.actuated() if j.servo is not None}
+    assert len(rows) == len(servos)
+    width = len(header)
+    for row in rows:
+        cells = _cells(row)
+        assert len(cells) == 8, row  # no two cells run together (the hand's thumb_abduction)
+        joint, bus, sid = cells[:3]
+        assert (bus, int(sid)) == (servos[joint].bus, servos[joint].id)
+        assert len(row) == width  # right-aligned numbers end in the header's last column
+    starts = [header.index(word) for word in ("bus", "model")]
+    for row in rows:  # left-aligned columns start under their header
+        assert all(row[i] != " " and row[i - 1] == " " for i in starts), row
+
+
+def test_format_table_widths_come_from_the_data() -> None:
+    lines = format_table([("joint", "id"), ("thumb_abduction", "12"), ("head", "4")], (False, True))
+    assert lines == ["joint            id", "thumb_abduction  12", "head              4"]
+    with pytest.raises(ValueError, match="row 1 has 1 cells, the header 2"):
+        format_table([("a", "b"), ("c",)])
+
+
+def _screen(text: str) -> list[str]:
+    """What a terminal shows for ``text``: carriage return, erase to end of line (ESC[K) and
+    newline interpreted, every other character written over the cursor."""
+    lines: list[str] = []
+    line: list[str] = []
+    col = i = 0
+    while i < len(text):
+        if text.startswith("\x1b[K", i):
+            del line[col:]
+            i += 3
+            continue
+        ch = text[i]
+        if ch == "\r":
+            col = 0
+        elif ch == "\n":
+            lines.append("".join(line))
+            line, col = [], 0
+        else:
+            line[col : col + 1] = [ch]
+            col += 1
+        i += 1
+    return [*lines, "".join(line)]
+
+
+def test_a_log_record_is_never_glued_to_the_live_line() -> None:
+    terminal = io.StringIO()  # stdout and stderr on one terminal
+    status = StatusLine(terminal, live=True, period=1.0)
+    logger = logging.getLogger("motiond.test.status")
+    logger.propagate = False
+    logger.addHandler(status.handler(terminal, "%(levelname)s %(message)s"))
+    try:
+        status.show("luxo: running lamp=Idle | 200.0 Hz")
+        logger.warning("servo 2 (shoulder) reports overload")
+        status.show("luxo: running lamp=Hop | 199.9 Hz")
+        logger.warning("elbow is stale")
+        status.end()
+    finally:
+        logger.handlers.clear()
+    assert _screen(terminal.getvalue()) == [
+        "WARNING servo 2 (shoulder) reports overload",
+        "WARNING elbow is stale",
+        "luxo: running lamp=Hop | 199.9 Hz",
+        "",
+    ]
+
+
+def test_without_a_terminal_the_status_is_a_plain_line_every_ten_seconds() -> None:
+    out = io.StringIO()
+    status = StatusLine(out, live=False, period=LOG_PERIOD, clock=lambda: 0.0)
+    assert LOG_PERIOD == 10.0
+    assert status.every(200.0) == 2000  # ticks at 200 Hz
+    assert StatusLine(out, live=False, period=0.0).every(200.0) == 0  # --status-every 0: none
+    status.show("luxo: running lamp=Idle")
+    status.end()
+    line = out.getvalue()
+    assert "\r" not in line
+    assert "\x1b" not in line
+    assert re.fullmatch(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d luxo: running lamp=Idle\n", line)
+    with pytest.raises(ValueError, match=">= 0 s"):
+        StatusLine(out, live=False, period=-1.0)
+
+
+def test_a_daemon_writing_to_a_pipe_shows_its_status() -> None:
+    """The issue's service case: stdout a pipe (not a terminal). The readiness table and then
+    plain status lines arrive while the daemon runs, not at exit."""
+    with short_tmp() as tmp:
+        _watch_status_on_a_pipe(tmp)
+
+
+DAEMON = (sys.executable, "-m", "motiond.daemon.cli")
+
+
+def _watch_status_on_a_pipe(tmp: Path) -> None:
+    daemon = subprocess.Popen(
+        [*DAEMON, "--config", "luxo", "--sim", "--status-every", "0.5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,  # log records too: the status lines are matched among them
+        text=True,
+        env={**os.environ, "XDG_RUNTIME_DIR": str(tmp)},  # its API socket goes there
+    )
+    assert daemon.stdout is not None
+    seen: list[str] = []
+    try:
+        status = re.compile(r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d luxo: running .* Hz, jitter p99 ")
+        while sum(bool(status.match(line)) for line in seen) < 2:
+            line = daemon.stdout.readline()  # the daemon is killed below if this test hangs
+            assert line, f"the daemon's stdout closed:\n{''.join(seen)}"
+            seen.append(line)
+        assert any(line.startswith("joint ") for line in seen)  # the readiness table came first
+        assert not any("\r" in line or "\x1b" in line for line in seen)
+        daemon.send_signal(signal.SIGINT)
+        rest = daemon.communicate(timeout=60)[0]
+        assert daemon.returncode == 0, rest
+    finally:
+        if daemon.poll() is None:
+            daemon.kill()
+            daemon.communicate(timeout=30)
