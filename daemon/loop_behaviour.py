@@ -49,8 +49,16 @@ class LoopBehaviour(LoopCommands):
         self._esm_result = result
         if result.fired:
             self._event(t, "transition", {"states": dict(result.snapshot.states)})
-        for d in result.dropped:
-            self._event(t, "dropped", {"input": _describe(d.input), "reason": d.reason})
+        if result.dropped:  # one entry per tick, however many facts
+            self._event(
+                t,
+                "dropped",
+                {
+                    "inputs": [_describe(d.input) for d in result.dropped],
+                    "states": dict(result.snapshot.states),
+                    "reason": "no transition takes them now; a fact is not kept for later",
+                },
+            )
         self._dispatched.clear()
         for cmd in result.outputs:
             self._dispatch(cmd.name, cmd.args, t)

@@ -144,7 +144,8 @@ def test_a_fault_during_a_hop_cancels_it_at_the_faults_tick_with_the_reason() ->
     assert record["updated"]["tick"] == expected
     # the fault's other fact (failed(hop) led the lamp to Idle first) is dropped, and says so
     dropped = [e for e in lamp.log("dropped") if e.tick == expected]
-    assert [e.data["input"] for e in dropped] == ["fault(shoulder,hardware_error)"]
+    assert [e.data["inputs"] for e in dropped] == [["fault(shoulder,hardware_error)"]]
+    assert dropped[0].data["states"] == {"lamp": "Idle"}
 
 
 @pytest.mark.parametrize("when", ["idle", "during a hop"])
