@@ -4,7 +4,8 @@ Every message names ``file:line: key.path: what is wrong — what to do``; the f
 the load (nothing is half-applied: the daemon starts only from a fully valid config).
 Numbers without a unit are SI; strings may carry one (``"90 deg"``, ``"5 ms"``, ``"1 Mbps"`` is
 not accepted — baud is a plain integer).  Cross-references are checked (a joint's servo exists,
-a servo's bus exists, no two servos share an ID on one bus, park poses inside the soft limits).
+a servo's bus exists, no two servos share an ID on one bus, park poses inside the soft limits,
+a servo's model is one the drivers know and of its bus's family).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, cast
 
+from motiond import drivers
 from motiond.controllers.config_source import (
     ConfigDocument,
     ConfigError,
@@ -39,6 +41,7 @@ from motiond.daemon.rig_config import (
     TrackingConfig,
     WatchdogConfig,
 )
+from motiond.drivers.models import all_models
 
 __all__ = ["TOP_LEVEL_KEYS", "load_rig", "load_rig_file"]
 
@@ -262,7 +265,25 @@ def _servo(doc: ConfigDocument, name: str, buses: Mapping[str, BusConfig]) -> Se
     if bus not in buses:
         raise r.err("bus", f"no bus {bus!r}; buses are: {', '.join(buses)}")
     hi = 253 if buses[bus].family == "feetech" else 252
-    return ServoConfig(name, bus, r.integer("id", lo=0, hi=hi), r.text("model"))
+    servo_id = r.integer("id", lo=0, hi=hi)
+    model = r.text("model")
+    try:
+        spec = drivers.model_by_name(model)
+    except drivers.ConfigurationError:
+        known = all_models()
+        hint = difflib.get_close_matches(model.upper(), known, n=1, cutoff=0.6)
+        what = f"did you mean {hint[0]!r}?" if hint else "`motiond models` lists the known ones"
+        raise r.err("model", f"unknown servo model {model!r}; {what}") from None
+    feetech = spec.protocol is drivers.Protocol.FEETECH
+    if feetech != (buses[bus].family == "feetech"):
+        family = buses[bus].family
+        raise r.err(
+            "model",
+            f"{spec.name} is a {'Feetech' if feetech else 'Dynamixel'} servo but bus {bus!r} "
+            f"carries {family} servos; put it on a "
+            f"{'feetech' if feetech else 'dynamixel'} bus",
+        )
+    return ServoConfig(name, bus, servo_id, model)
 
 
 def _limits(doc: ConfigDocument, path: KeyPath, kind: str) -> JointLimits:

@@ -1,0 +1,143 @@
+"""The load-time feasibility check of a rig config: its servos can hold every pose, play every
+clip and honour every goto limit it names (:mod:`motiond.controllers.motion.feasibility`).
+
+The ratings come from the one motor table the simulator's motor model reads
+(``sim_backend/tables/motors.json`` through :func:`motiond.sim_backend.motor.motor_params`), so a
+config this check passes is one the simulated servos hold without overload or overheating.  A
+servo model without a rating there cannot be checked: that is a config error too (and the
+simulator could not run it either).  The first finding becomes a :class:`ConfigError` with the
+file and line of the key it is about; the others are listed after it.
+"""
+
+from __future__ import annotations
+
+import difflib
+
+import numpy as np
+
+from motiond.controllers.config_source import ConfigError, format_key_path
+from motiond.controllers.motion.feasibility import (
+    Finding,
+    JointDrive,
+    ServoRating,
+    check_rig,
+)
+from motiond.daemon.behaviour import RigBehaviour, load_behaviour, validate_sections
+from motiond.daemon.rig_config import RigConfig
+from motiond.sim_backend.models import SUPPORTED_MODELS, UnknownModel, model_info
+from motiond.sim_backend.motor import motor_params
+
+__all__ = ["check_feasibility", "servo_rating", "validate_rig"]
+
+_RATED = ", ".join(n.upper().replace("_", "-") for n in SUPPORTED_MODELS)
+
+
+def servo_rating(model: str) -> ServoRating:
+    """The ratings of servo ``model`` (as the config spells it) from the motor table.
+
+    Raises:
+        KeyError: no rating for it (the message names the rated models).
+    """
+    try:
+        name = model_info(model).name
+    except UnknownModel:
+        raise KeyError(model) from None
+    m = motor_params(name)
+    return ServoRating(
+        model=model,
+        stall_torque=m.stall_torque,
+        peak_torque=m.peak_torque,
+        continuous_torque=m.continuous_torque,
+        no_load_speed=m.no_load_speed,
+        torque_constant=m.kt,
+        resistance=m.resistance,
+        thermal_resistance=m.thermal_resistance,
+        ambient=m.ambient,
+        rotor_inertia=m.inertia,
+        source=m.continuous_source,
+    )
+
+
+def _drives(rig: RigConfig) -> list[JointDrive]:
+    drives = []
+    for j in rig.actuated():
+        assert j.servo is not None
+        model = rig.servos[j.servo].model
+        try:
+            rating = servo_rating(model)
+        except KeyError:
+            close = difflib.get_close_matches(model.upper(), _RATED.split(", "), n=1)
+            hint = f"did you mean {close[0]}? " if close else ""
+            raise rig.document.error(
+                ("servos", j.servo, "model"),
+                f"no ratings for {model!r} in the motor table (sim_backend/tables/motors.json: "
+                f"{_RATED}), so the load check cannot tell whether it holds the rig and the "
+                f"simulator cannot run it — {hint}use a rated model or add its stall torque, "
+                "stall current, no-load speed and continuous torque to the table",
+            ) from None
+        drives.append(
+            JointDrive(
+                j.name,
+                rating,
+                j.gear_ratio,
+                j.limits.torque,
+                j.limits.velocity,
+                j.limits.acceleration,
+                j.soft_lower,
+                j.soft_upper,
+            )
+        )
+    return drives
+
+
+def findings(rig: RigConfig, behaviour: RigBehaviour | None = None) -> list[Finding]:
+    """Everything ``rig``'s servos cannot do (empty: feasible); no kinematics → nothing to check."""
+    loaded = behaviour if behaviour is not None else load_behaviour(rig)
+    model = loaded.model
+    drives = _drives(rig)
+    if model is None:
+        return []
+    start = np.zeros(model.n)
+    for name, joint in rig.joints.items():
+        start[model.dof_index(name)] = joint.home
+    return check_rig(
+        model,
+        drives,
+        start=start,
+        poses=loaded.poses,
+        clips=loaded.clips,
+        derate_temperature=rig.safety.temperature_derate,
+        park=rig.shutdown.park,
+        park_held=rig.shutdown.then == "hold",
+    )
+
+
+def check_feasibility(rig: RigConfig, behaviour: RigBehaviour | None = None) -> None:
+    """Raise a :class:`ConfigError` (file:line of the first finding, the others listed) when
+    ``rig``'s servos cannot do what the config asks."""
+    found = findings(rig, behaviour)
+    if not found:
+        return
+    first = found[0]
+    problem = first.problem
+    if len(found) > 1:
+        problem += f"\n  and {len(found) - 1} more:\n" + "\n".join(
+            f"  {_where(rig, f)}: {format_key_path(f.path)}: {f.problem}" for f in found[1:]
+        )
+    raise _error(rig, first, problem)
+
+
+def _where(rig: RigConfig, f: Finding) -> str:
+    span = rig.document.where(f.path)
+    return f"{rig.file}:{span.line}" if span.line else rig.file
+
+
+def _error(rig: RigConfig, f: Finding, problem: str) -> ConfigError:
+    return rig.document.error(f.path, problem)
+
+
+def validate_rig(rig: RigConfig) -> None:
+    """``check_sections`` hook of the rig loader for the daemon and ``check-config``: the
+    delegated sections load and check, and the servos can do what they ask."""
+    validate_sections(rig)
+    check_feasibility(rig)
