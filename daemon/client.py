@@ -25,6 +25,7 @@ import json
 import os
 import re
 import socket
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -574,6 +575,49 @@ class Client:
     def fault_events(self, since: int | None = None) -> Stream[EventLogEntry]:
         """Faults raised and cleared as they happen."""
         return self._stream("/v1/stream/faults", {"since": since}, _entry)
+
+    def motion_events(
+        self, ids: Sequence[int] = (), since: int | None = None
+    ) -> Stream[EventLogEntry]:
+        """Motions started, reached, finished, cancelled or failed (only ``ids`` when given),
+        after ``since`` (None: from now on)."""
+        return self._stream(
+            "/v1/stream/motions", {"since": since, "id": [str(i) for i in ids]}, _entry
+        )
+
+    # --- motions -------------------------------------------------------------------------------
+
+    def motion(self, motion_id: int) -> dict[str, Any]:
+        """A motion's latest record (``GET /v1/motions/{id}``): ``status``, ``final``,
+        ``reason``, ``motion``, ``origin``, ``joints``, ``duration`` [s], ``created``,
+        ``updated``.
+
+        Raises:
+            NotFound: no such motion (never given, or no longer retained).
+        """
+        return dict(self._get(f"/v1/motions/{motion_id}"))
+
+    def wait_motion(self, motion_id: int, timeout: float | None = None) -> dict[str, Any]:
+        """Wait until motion ``motion_id`` has ended (finished, cancelled, failed) — or, for
+        Cartesian tracking, which never ends by itself, reached its target — and return its
+        record.
+
+        Raises:
+            TimeoutError: it had not ended within ``timeout`` [s].
+            NotFound: no such motion.
+            StreamClosed: the daemon stopped meanwhile.
+        """
+        record = self.motion(motion_id)
+        if record["final"] or record["status"] == "reached":
+            return record
+        since = int(record["updated"]["seq"])
+        deadline = None if timeout is None else time.monotonic() + timeout
+        with self.motion_events([motion_id], since=since) as stream:
+            while True:
+                left = None if deadline is None else max(0.0, deadline - time.monotonic())
+                entry = stream.receive(left)
+                if entry.data.get("final") or entry.data.get("status") == "reached":
+                    return self.motion(motion_id)
 
     # --- lifetime ------------------------------------------------------------------------------
 

@@ -302,6 +302,49 @@ def _command(what: str, call: Callable[[Client, argparse.Namespace], CommandOutc
     return run
 
 
+def _event(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``event LABEL [VALUE] [--wait]``: the answer; with ``--wait``, then each motion the
+    event started, until it finished (exit 0) or was cancelled or failed (exit 1, reason)."""
+    wait: float | None = None
+    if args.wait is not None:  # checked before the event is sent
+        try:
+            wait = parse_quantity(args.wait, "time", where="--wait")
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+    outcome = rig.event(args.label, _event_value(args.value))
+    if wait is None:
+        if args.json:
+            _print_json(out, _outcome_json(outcome))
+        else:
+            print(_outcome_line(f"event {args.label}", outcome), file=out)
+        return EXIT_OK
+    if not args.json:
+        print(_outcome_line(f"event {args.label}", outcome), file=out, flush=True)
+    records = []
+    for started in outcome.data.get("motions", ()):
+        try:
+            record = rig.wait_motion(int(started["id"]), wait)
+        except TimeoutError:
+            print(
+                f"motionctl event: motion {started['id']} ({started['motion']}) had not ended "
+                f"after --wait {args.wait}; it still runs (motionctl log follows it)",
+                file=sys.stderr,
+            )
+            return EXIT_REFUSED
+        records.append(record)
+        if not args.json:
+            reason = f" — {record['reason']}" if record.get("reason") else ""
+            print(
+                f"motion {record['id']} {record['motion']}: {record['status']}{reason} "
+                f"(tick {record['updated']['tick']})",
+                file=out,
+            )
+    if args.json:
+        _print_json(out, {**_outcome_json(outcome), "ended": records})
+    ok = all(r["status"] in ("finished", "reached") for r in records)
+    return EXIT_OK if ok else EXIT_REFUSED
+
+
 def _goto(rig: Client, args: argparse.Namespace) -> CommandOutcome:
     targets = _targets(args.targets, _kinds(rig.info()))
     return rig.goto(targets, duration=_seconds(args.duration), profile=args.profile)
@@ -459,7 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
     watch.add_argument("--count", type=int, default=0, help="stop after N tables (0: never)")
     event = add(
         "event",
-        _command("event", lambda r, a: r.event(a.label, _event_value(a.value))),
+        _event,
         "send a client event to the behaviour network",
         "Send a client event to the behaviour network (the events of motionctl info). An "
         "event may be called stop: motionctl event stop goes to the network, which does what "
@@ -467,6 +510,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     event.add_argument("label", help="event label (see motionctl info)")
     event.add_argument("value", nargs="?", help="optional value: a number, true/false or text")
+    event.add_argument(
+        "--wait",
+        nargs="?",
+        const="60 min",
+        metavar="DURATION",
+        help="then wait until each motion the event started ends (at most DURATION, default "
+        "60 min, e.g. "
+        "--wait 30s); exit 1 if one was cancelled or failed",
+    )
     goto = add("goto", _command("goto", _goto), "move joints: goto shoulder=0.4 elbow=20deg")
     goto.add_argument("targets", nargs="+", metavar="JOINT=VALUE", help="rad/m, or with a unit")
     goto.add_argument("--duration", help="time to get there (e.g. 1, 1.5s, 800ms)")
