@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -21,6 +22,7 @@ from websockets.sync.client import unix_connect
 from motiond.daemon.api import ApiServer, ApiSettings
 from motiond.daemon.api.app import create_app
 from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.client import Client
 from motiond.daemon.control_loop import ControlLoop, JointStatus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import rig_info
@@ -280,3 +282,34 @@ def test_the_api_answer_and_the_motion_stream_carry_the_outcome() -> None:
     ]
     assert all(m["type"] == "event" and m["kind"] == "motion" for m in seen)
     assert seen[1]["tick"] == got["fault_tick"]
+
+
+def test_the_client_waits_for_a_motion_to_end_and_learns_why_it_was_cancelled() -> None:
+    """``Client.wait_motion`` (``motionctl event hop --wait``) over the real server: it
+    follows the motion's stream until the fault cancels it, and returns the reason."""
+    lamp = Lamp()
+    hop = _started(lamp.send(SendEvent("hop")))
+    ended: list[dict[str, Any]] = []
+    errors: list[BaseException] = []
+    with short_tmp() as tmp, ApiServer(lamp.service, ApiSettings(socket=tmp / "m.sock")) as api:
+        assert api.socket_path is not None
+        path = api.socket_path
+
+        def wait() -> None:
+            try:
+                with Client(path) as client:
+                    ended.append(client.wait_motion(hop, timeout=60.0))
+            except BaseException as exc:  # the test thread reports it below
+                errors.append(exc)
+
+        waiter = threading.Thread(target=wait, daemon=True)
+        waiter.start()
+        lamp.step(20)
+        expected = lamp.fault_in(FaultKind.HARDWARE_ERROR, 10)
+        lamp.until(lambda: lamp.ended(hop), 50)
+        waiter.join(60.0)
+    assert not errors, errors
+    [record] = ended
+    assert (record["status"], record["final"]) == ("cancelled", True)
+    assert record["reason"] == "hardware error on shoulder (servo 2: error bits 0x20)"
+    assert record["updated"]["tick"] == expected
