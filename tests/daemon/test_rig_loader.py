@@ -12,6 +12,7 @@ import yaml
 
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.cli import main
+from motiond.daemon.feasibility import findings, validate_rig
 from motiond.daemon.rig_loader import load_rig
 from tests.daemon.rig_support import CONFIGS, RIGS, load
 
@@ -190,3 +191,124 @@ def test_check_config_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert main(["check-config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert f"{bad}:{_line_of(bad.read_text(), 'servo: elbw')}: joints.elbow.servo: no servo" in err
+
+
+# --- servo models and the load-time feasibility check --------------------------------------
+
+
+def test_an_unknown_servo_model_is_a_config_error_with_a_suggestion(tmp_path: Path) -> None:
+    bad = tmp_path / "typo.yaml"
+    bad.write_text(
+        LUXO.replace(
+            "shoulder: {id: 2, model: XL330-M288}", "shoulder: {id: 2, model: XL330-M2888}"
+        )
+    )
+    with pytest.raises(ConfigError) as err:
+        load_rig(bad.read_text(), str(bad))
+    line = _line_of(bad.read_text(), "XL330-M2888")
+    assert str(err.value) == (
+        f"{bad}:{line}: servos.shoulder.model: unknown servo model 'XL330-M2888'; "
+        "did you mean 'XL330-M288'?"
+    )
+
+
+def test_a_servo_on_a_bus_of_the_other_family_is_a_config_error() -> None:
+    text = LUXO.replace("head: {id: 4, model: XL330-M288}", "head: {id: 4, model: STS3215}")
+    with pytest.raises(ConfigError, match=r"servos.head.model: STS3215 is a Feetech servo"):
+        load_rig(text, "luxo.yaml")
+
+
+def test_a_model_without_ratings_is_refused_by_the_check() -> None:
+    text = LUXO.replace("head: {id: 4, model: XL330-M288}", "head: {id: 4, model: XL330-M077}")
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "luxo.yaml", check_sections=validate_rig)
+    line = _line_of(text, "XL330-M077")
+    assert str(err.value).startswith(
+        f"luxo.yaml:{line}: servos.head.model: no ratings for 'XL330-M077' in the motor table"
+    )
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_every_bundled_rig_passes_the_feasibility_check(rig: str) -> None:
+    r = load(rig)
+    assert findings(r) == []
+    validate_rig(r)  # what check-config and the daemon run
+
+
+def test_a_pose_the_servos_cannot_hold_is_refused_with_the_torques() -> None:
+    # A 150 g head instead of the LED shade: the rest pose is beyond the shoulder's XL330.
+    text = LUXO.replace(
+        "inertia: {mass: 35 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}",
+        "inertia: {mass: 150 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}",
+    )
+    rig = load_rig(text, "heavy.yaml")
+    found = {(f.path, f.joint): f for f in findings(rig)}
+    f = found[(("poses", "rest"), "shoulder")]
+    # The independent figure: RNEA of the same model is what the check uses, so compare with
+    # the hand sum of m·g·x over the links (x: horizontal distance from the shoulder axis)
+    # plus the spring, at rest (shoulder 20°, elbow 50°, head −30°).
+    s, e, h = math.radians(20), math.radians(50), math.radians(-30)
+    g = 9.81
+    x_upper = 0.105 * math.cos(s)
+    x_fore = 0.15 * math.cos(s) + 0.105 * math.cos(s + e)
+    x_head = 0.15 * math.cos(s) + 0.15 * math.cos(s + e) + 0.03 * math.cos(s + e + h)
+    gravity = g * (0.040 * x_upper + 0.038 * x_fore + 0.150 * x_head)
+    spring = 0.02 * (s - math.radians(-458))
+    need = abs(-gravity + spring)
+    assert f"shoulder needs {need:.2f} N·m to hold, XL330-M288 gives 0.17 N·m continuous" in (
+        f.problem
+    )
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "heavy.yaml", check_sections=validate_rig)
+    assert str(err.value).startswith("heavy.yaml:")
+    assert f"heavy.yaml:{_line_of(text, '  rest: {base_yaw')}: poses.rest: shoulder needs" in (
+        str(err.value)
+    )
+    assert "add a spring, lighten the load or lower the pose" in str(err.value)
+
+
+WHIP = """  whip:
+    clip: whip
+    joints: [shoulder]
+    angle_unit: deg
+    interpolation: min_jerk
+    keys:
+      - pose: {shoulder: 20}
+      - after: 0.2 s
+        pose: {shoulder: -20}
+      - after: 0.5 s
+        pose: {shoulder: 20}
+"""
+
+
+def test_a_clip_beyond_the_servos_is_refused_naming_joint_time_and_figures() -> None:
+    # A 40° lift of the whole lamp in 0.2 s (6.5 rad/s, 100 rad/s²), with joint limits loose
+    # enough for the clip loader to take it: the check finds what the XL330 cannot give.
+    text = LUXO.replace("  nod: builtin\n", "  nod: builtin\n" + WHIP).replace(
+        "velocity: 300 deg/s, acceleration: 1450 deg/s^2, torque: 0.4 Nm",
+        "velocity: 600 deg/s, acceleration: 8000 deg/s^2, torque: 0.4 Nm",
+    )
+    rig = load_rig(text, "whip.yaml")
+    clip = [f for f in findings(rig) if f.path == ("clips", "whip")]
+    assert clip, findings(rig)
+    f = clip[0]
+    assert f.joint == "shoulder"
+    assert f.time is not None
+    assert 0.0 < f.time < 0.2
+    assert f"at t = {f.time:.2f} s shoulder needs " in f.problem
+    assert "XL330-M288 gives" in f.problem
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "whip.yaml", check_sections=validate_rig)
+    assert f"whip.yaml:{_line_of(text, '  whip:')}: clips.whip: at t = " in str(err.value)
+
+
+def test_check_config_refuses_an_infeasible_rig(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "heavy.yaml"
+    bad.write_text(LUXO.replace("mass: 35 g, com: [0.03, 0, 0]", "mass: 150 g, com: [0.03, 0, 0]"))
+    assert main(["check-config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:" in err
+    assert "shoulder needs" in err
+    assert "XL330-M288 gives" in err
