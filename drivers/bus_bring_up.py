@@ -89,7 +89,7 @@ class BringUp(Tick):
                 problems.append(
                     BusTimeout(
                         f"{self._label(i)} did not answer ping at {self.config.baud} bit/s "
-                        f"in {self._attempts} tries ({_reason(exc)}); check power, cable, ID "
+                        f"in {exc.attempts} tries ({_reason(exc)}); check power, cable, ID "
                         "and baud (`motiond scan`)",
                         bus=self.name,
                         servo_id=sid,

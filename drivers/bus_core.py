@@ -53,6 +53,11 @@ _STATE_ITEMS = ("Present Position", "Present Velocity", "Present Current", "Pres
 _HEALTH_ITEMS = ("Hardware Error Status", "Bus Watchdog", "Present Input Voltage",
                  "Present Temperature", "Moving")  # fmt: skip
 _REGISTER_TRIES = 3
+STARTUP_PATIENCE = 0.25
+"""[s] Before the control loop's first Sync Write (bring-up), a one-off transaction is retried
+for at least this long, not just ``_REGISTER_TRIES`` times: a loaded host can stall the line
+for tens of milliseconds, and that must not fail a start."""
+_STARTUP_MAX_TRIES = 40  # bounds the patience (a clock that does not move)
 _T = TypeVar("_T")
 _REBOOT_WAIT = 2.0  # [s] a servo gets to come back after a reboot (Feetech: ≈1.8 s)
 
@@ -155,6 +160,7 @@ class BusCore:
         self._torque_on = [False] * n
         self._next_health = 0.0
         self._attempts = _REGISTER_TRIES
+        self._starting = True  # until the first write_commands(): retried with patience
 
     # -- identity ------------------------------------------------------------------------------
     @property
@@ -204,6 +210,7 @@ class BusCore:
     # -- port ----------------------------------------------------------------------------------
     def open(self) -> None:
         """Open the port at the configured baud. Raises ``PortLost``/``UnsupportedOperation``."""
+        self._starting = True
         try:
             ok = self.port.openPort()
         except OSError as exc:
@@ -290,23 +297,27 @@ class BusCore:
     def _retry(self, op: Callable[[], _T]) -> _T:
         """A one-off transaction outside the tick (ping, register read or write): retried on a
         lost, late or unmatched reply — the operations are idempotent — up to
-        ``self._attempts`` times (:attr:`_REGISTER_TRIES`; ``STARTUP_ATTEMPTS`` while
-        configuring).  A failed attempt leaves the wire suspect, so the next attempt first
-        drops that attempt's late reply; after a success that needed a retry the line stays
-        suspect too (the failed attempt's answer may still come) for the next transaction."""
-        attempts = self._attempts
-        for attempt in range(attempts):
+        ``self._attempts`` times (:data:`_REGISTER_TRIES`; ``STARTUP_ATTEMPTS`` while
+        configuring), and during bring-up (before the first :meth:`write_commands`) for at
+        least :data:`STARTUP_PATIENCE`.  A failed attempt leaves the wire suspect, so the next
+        attempt first drops that attempt's late reply; after a success that needed a retry the
+        line stays suspect too (the failed attempt's answer may still come)."""
+        first = self._clock()
+        attempt = 0
+        while True:
             try:
                 result = op()
-            except (BusTimeout, CorruptPacket):
-                if attempt == attempts - 1:
+            except (BusTimeout, CorruptPacket) as exc:
+                attempt += 1
+                patient = self._starting and self._clock() - first < STARTUP_PATIENCE
+                if attempt >= _STARTUP_MAX_TRIES or (attempt >= self._attempts and not patient):
+                    exc.attempts = attempt
                     raise
                 self._stats.register_retries += 1
                 continue
             if attempt:
                 self._wire.suspect()
             return result
-        raise AssertionError("unreachable")
 
     def write_register(self, servo_id: int, name: str, value: int) -> None:
         """Write a named register and check the servo accepted it.

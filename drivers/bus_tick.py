@@ -320,6 +320,7 @@ class Tick(BusCore):
             data[sid] = bytes(chunk)
         self._wire.sync_write(self._write_address, self._write_length, data)
         self._stats.writes += 1
+        self._starting = False  # the loop runs: one-off transactions get their tries, no more
 
     def _current_limit_raw(self, i: int) -> int:
         cfg, m = self.config.servos[i], self._models[i]

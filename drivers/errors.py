@@ -27,6 +27,7 @@ class DriverError(Exception):
     Attributes:
         bus: Name of the bus (its port path, or a configured name), or ``""``.
         servo_id: The servo concerned, or ``None`` for the whole bus.
+        attempts: How many times the failed transaction was tried (retries included).
     """
 
     def __init__(self, message: str, *, bus: str = "", servo_id: int | None = None) -> None:
@@ -39,6 +40,7 @@ class DriverError(Exception):
         super().__init__(prefix + message)
         self.bus = bus
         self.servo_id = servo_id
+        self.attempts = 1
 
 
 class BusTimeout(DriverError):

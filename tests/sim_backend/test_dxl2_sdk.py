@@ -342,6 +342,25 @@ def test_adapter_latency_delays_every_reply(dxl_port: PortFactory, latency: floa
     assert bus.clock.now() - t0 == pytest.approx(0.24e-3 + latency, abs=1e-9)
 
 
+@pytest.mark.parametrize("model", ["xl330_m288", "xc330_m288", "xl430_w250", "xm430_w350"])
+def test_factory_return_delay_is_500_us_and_follows_the_register(
+    dxl_port: PortFactory, model: str
+) -> None:
+    # e-Manual (Return Delay Time, addr 9): default 250, unit 2 µs → 500 µs; behind a 1 ms
+    # adapter a factory servo's ping answers 0.24 ms (wire) + 0.5 ms + 1 ms after the request.
+    bus = SimulatedBus([ServoSpec(1, model)], clock=VirtualClock(), adapter_latency=1e-3)
+    port = dxl_port(bus)
+    ph = dxl.PacketHandler(2.0)
+    assert ph.read1ByteTxRx(port, 1, ADDR_RDT)[0] == 250
+    t0 = bus.clock.now()
+    assert ph.ping(port, 1)[1] == dxl.COMM_SUCCESS
+    assert bus.clock.now() - t0 == pytest.approx(0.24e-3 + 500e-6 + 1e-3, abs=1e-9)
+    assert ph.write1ByteTxRx(port, 1, ADDR_RDT, 100)[0] == dxl.COMM_SUCCESS  # → 200 µs
+    t0 = bus.clock.now()
+    assert ph.ping(port, 1)[1] == dxl.COMM_SUCCESS
+    assert bus.clock.now() - t0 == pytest.approx(0.24e-3 + 200e-6 + 1e-3, abs=1e-9)
+
+
 def test_bad_servo_specs_are_refused_with_the_reason() -> None:
     with pytest.raises(ValueError, match=r"servo ID 254 \(xl330_m288\): must be 0\.\.252"):
         SimulatedBus([ServoSpec(254, "xl330_m288")])
