@@ -275,7 +275,11 @@ class BusCore:
         """Read a named register (sign and byte order applied)."""
         m = self.model(servo_id)
         reg = m.table[name]
-        r = self._retry(lambda: self._wire.read(servo_id, reg.address, reg.size))
+        try:
+            r = self._retry(lambda: self._wire.read(servo_id, reg.address, reg.size))
+        except (BusTimeout, CorruptPacket) as exc:
+            exc.args = (f"{exc} (reading {name})",)
+            raise
         self._checked(r, f"read {name}")
         return reg.decode(r.data, m.table.order)
 
@@ -331,7 +335,11 @@ class BusCore:
             data = reg.encode(value, m.table.order)
         except ValueError as exc:
             raise ConfigurationError(str(exc), bus=self.name, servo_id=servo_id) from None
-        err = self._retry(lambda: self._wire.write(servo_id, reg.address, data))
+        try:
+            err = self._retry(lambda: self._wire.write(servo_id, reg.address, data))
+        except (BusTimeout, CorruptPacket) as exc:
+            exc.args = (f"{exc} (writing {name} = {value})",)
+            raise
         self._check_error(servo_id, err, f"write {name} = {value}")
 
     def _checked(self, reply: StatusReply, what: str) -> StatusReply:
