@@ -103,8 +103,9 @@ def _as_typed(command: str) -> list[str]:
     """The command as a reader would type it: comments dropped, ``[optional]`` parts left
     out, ``a|b`` → ``a``, ``<placeholder>`` and upper-case metavars given a value."""
     command = command.split(" #")[0].strip()
-    command = re.split(r" [|/] ", command)[0]  # `motionctl estop | reset`: the first one
-    command = re.sub(r"\[[^\[\]]*\]", "", command)
+    command = re.split(r" [|/>] ", command)[0]  # `motionctl estop | reset`: the first one
+    while re.search(r"\[[^\[\]]*\]", command):  # `[--wait [DURATION]]`: inside out
+        command = re.sub(r"\[[^\[\]]*\]", "", command)
     command = re.sub(r"(\S+?)\|\S+", r"\1", command)
     command = re.sub(r"<[^<>]*>", "x", command)
     command = re.sub(r"(?<= )(…|\.\.\.)(?= |$)", "x", command)  # `--port …`: some value

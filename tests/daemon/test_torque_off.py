@@ -156,7 +156,7 @@ def pty_path() -> Iterator[str]:
 
 
 def test_a_simulated_bus_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    config = _config(tmp_path, bus={"backend": "sim"})
+    config = _config(tmp_path, bus={"backend": "sim", "family": "feetech"})
     assert command.main([str(config)]) == command.EXIT_BAD_CONFIG
     assert "bus main is simulated (backend: sim)" in capsys.readouterr().err
 
