@@ -61,9 +61,10 @@ def test_feedforward_lowers_luxo_feetech_tracking_and_hold_error() -> None:
     on = round_trip_errors(rig, FEETECH_START, FEETECH_GOAL, 1.5)
     _figures("luxo-feetech (STS3215) round trip", off, on)
     # The stiffer servos lag by their motor's back-EMF while moving (no feedforward term for
-    # that): the gain is smaller in motion, large at rest.
-    assert rms(on) < 0.9 * rms(off)  # measured 9.4° → 8.1°
-    assert np.max(np.abs(on)) < 0.8 * np.max(np.abs(off))
+    # that): the gain is smaller in motion, large at rest — and smaller still since the
+    # counterbalance springs carry most of the arm's weight.
+    assert rms(on) < 0.95 * rms(off)  # measured 8.5° → 7.9° (9.4° → 8.1° without springs)
+    assert np.max(np.abs(on)) < 0.9 * np.max(np.abs(off))  # 11.5° → 9.9°
     rest = round(0.3 * rig.loop.rate)  # the last 0.3 s, settled at the start pose
     hold_off, hold_on = (float(np.mean(np.abs(e[-rest:]))) for e in (off, on))
     print(f"  at rest: mean |error| {math.degrees(hold_off):.2f}° → {math.degrees(hold_on):.2f}°")

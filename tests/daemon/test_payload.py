@@ -251,7 +251,9 @@ def test_the_json_schema_knows_the_payload_key() -> None:
 def test_check_config_reports_a_payload_on_an_unknown_frame(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    lamp = (CONFIGS / "luxo.yaml").read_text(encoding="utf-8")
+    # The STS3215 lamp carries a 40 g shade payload; the XL330 one cannot hold it (the load-time
+    # feasibility check refuses that, tests/daemon/test_rig_loader.py).
+    lamp = (CONFIGS / "luxo-feetech.yaml").read_text(encoding="utf-8")
     good = tmp_path / "luxo.yaml"
     good.write_text(lamp + "payload: {frame: shade, mass: 40 g, com: [10 mm, 0, 0]}\n")
     assert main(["check-config", str(good)]) == 0

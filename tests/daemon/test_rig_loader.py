@@ -312,3 +312,10 @@ def test_check_config_refuses_an_infeasible_rig(
     assert f"{bad}:" in err
     assert "shoulder needs" in err
     assert "XL330-M288 gives" in err
+
+
+def test_a_payload_the_xl330_lamp_cannot_carry_is_refused() -> None:
+    text = LUXO + "payload: {frame: shade, mass: 40 g, com: [10 mm, 0, 0]}\n"
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "luxo.yaml", check_sections=validate_rig)
+    assert "the start-up pose (every joint at its home:): shoulder needs" in str(err.value)
