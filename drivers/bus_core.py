@@ -54,9 +54,10 @@ _HEALTH_ITEMS = ("Hardware Error Status", "Bus Watchdog", "Present Input Voltage
                  "Present Temperature", "Moving")  # fmt: skip
 _REGISTER_TRIES = 3
 STARTUP_PATIENCE = 0.25
-"""[s] Before the control loop's first Sync Write (bring-up), a one-off transaction is retried
-for at least this long, not just ``_REGISTER_TRIES`` times: a loaded host can stall the line
-for tens of milliseconds, and that must not fail a start."""
+"""[s] During bring-up — from :meth:`BusCore.open` to the control loop's first tick (the first
+state read after a Sync Write of goals) — a one-off transaction is retried for at least this
+long, not just ``_REGISTER_TRIES`` times: a loaded host can stall the line for tens of
+milliseconds, and that must not fail a start."""
 _STARTUP_MAX_TRIES = 40  # bounds the patience (a clock that does not move)
 _T = TypeVar("_T")
 _REBOOT_WAIT = 2.0  # [s] a servo gets to come back after a reboot (Feetech: ≈1.8 s)
@@ -160,7 +161,7 @@ class BusCore:
         self._torque_on = [False] * n
         self._next_health = 0.0
         self._attempts = _REGISTER_TRIES
-        self._starting = True  # until the first write_commands(): retried with patience
+        self._starting = True  # until the loop's first tick: retried with patience
 
     # -- identity ------------------------------------------------------------------------------
     @property
@@ -302,8 +303,8 @@ class BusCore:
         """A one-off transaction outside the tick (ping, register read or write): retried on a
         lost, late or unmatched reply — the operations are idempotent — up to
         ``self._attempts`` times (:data:`_REGISTER_TRIES`; ``STARTUP_ATTEMPTS`` while
-        configuring), and during bring-up (before the first :meth:`write_commands`) for at
-        least :data:`STARTUP_PATIENCE`.  A failed attempt leaves the wire suspect, so the next
+        configuring), and during bring-up (until the loop's first tick) for at least
+        :data:`STARTUP_PATIENCE`.  A failed attempt leaves the wire suspect, so the next
         attempt first drops that attempt's late reply; after a success that needed a retry the
         line stays suspect too (the failed attempt's answer may still come)."""
         first = self._clock()

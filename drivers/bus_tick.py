@@ -55,6 +55,10 @@ class Tick(BusCore):
         if not self._configured:
             raise ConfigurationError("call configure() before read_state()", bus=self.name)
         self._stats.ticks += 1
+        if self._stats.writes:
+            # A read after a write is the control loop's tick: bring-up is over, and one-off
+            # transactions get their tries, no more (a tick cannot wait STARTUP_PATIENCE).
+            self._starting = False
         now = self._clock()
         self._probe_silent(now)
         self._read_state_group(now)
@@ -320,7 +324,6 @@ class Tick(BusCore):
             data[sid] = bytes(chunk)
         self._wire.sync_write(self._write_address, self._write_length, data)
         self._stats.writes += 1
-        self._starting = False  # the loop runs: one-off transactions get their tries, no more
 
     def _current_limit_raw(self, i: int) -> int:
         cfg, m = self.config.servos[i], self._models[i]

@@ -12,7 +12,8 @@ sends SIGINT and waits for exit code 0 (park, torque off).  A start fails when t
 before it is ready, is not ready within ``--ready-timeout``, or does not exit 0 after SIGINT.
 
 Run: ``python tests/bench/bench_bringup.py [--starts N] [--rigs luxo,arm,...]
-[--ready-timeout S]`` (default 100 starts on each bundled rig); prints JSON: per rig the starts,
+[--ready-timeout S] [--priority N]`` (default 100 starts on each bundled rig; ``--priority``
+overrides ``loop.priority`` — a diagnostic, 0 = normal scheduling); prints JSON: per rig the starts,
 successes, failures (with each one's first error line) and time-to-ready p50/p99 [s] (from
 process start to READY=1: imports, the API server, bring-up).  Done when (issue 11): 100/100
 on luxo.
@@ -84,11 +85,16 @@ def _has_kinematics(rig: str) -> bool:
     return "kinematics" in _document(rig)
 
 
-def daemon_config(rig: str, ports: dict[str, str], api_socket: Path, out: Path) -> Path:
-    """The bundled config with only each bus's ``port:`` and the API socket changed."""
+def daemon_config(
+    rig: str, ports: dict[str, str], api_socket: Path, out: Path, priority: int | None = None
+) -> Path:
+    """The bundled config with only each bus's ``port:`` and the API socket changed (and
+    ``loop.priority`` when ``priority`` is given)."""
     data = _document(rig)
     for name, bus in data["buses"].items():
         bus["port"] = ports[name]
+    if priority is not None:
+        data.setdefault("loop", {})["priority"] = priority
     data["api"] = {**(data.get("api") or {}), "socket": str(api_socket)}
     out.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return out
@@ -97,9 +103,9 @@ def daemon_config(rig: str, ports: dict[str, str], api_socket: Path, out: Path) 
 def first_error_line(output: str) -> str:
     """The first line of the daemon's output that reads like an error (else its last line)."""
     lines = [line.strip() for line in output.splitlines() if line.strip()]
-    for line in lines:
+    for k, line in enumerate(lines):
         if any(w in line.lower() for w in _ERROR_WORDS):
-            return line
+            return line + (" " + lines[k + 1] if line.endswith(":") and k + 1 < len(lines) else "")
     return lines[-1] if lines else "(no output)"
 
 
@@ -161,13 +167,15 @@ def start_once(config: Path, tmp: Path, ready_timeout: float) -> tuple[float | N
     return ready, ""
 
 
-def bench_rig(rig: str, starts: int, ready_timeout: float) -> dict[str, Any]:
+def bench_rig(
+    rig: str, starts: int, ready_timeout: float, priority: int | None = None
+) -> dict[str, Any]:
     """``starts`` consecutive starts of the daemon on one ``motiond sim`` of ``rig``."""
     with tempfile.TemporaryDirectory(prefix=f"bench-bringup-{rig}-") as d:
         tmp = Path(d)
         sim, ports = start_sim(rig)
         try:
-            config = daemon_config(rig, ports, tmp / "api.sock", tmp / f"{rig}.yaml")
+            config = daemon_config(rig, ports, tmp / "api.sock", tmp / f"{rig}.yaml", priority)
             ready: list[float] = []
             failures: list[dict[str, Any]] = []
             for k in range(starts):
@@ -208,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--starts", type=int, default=100, help="daemon starts per rig (100)")
     p.add_argument("--rigs", default=",".join(RIGS), help="comma-separated bundled rigs")
     p.add_argument("--ready-timeout", type=float, default=60.0, help="[s] per start (60)")
+    p.add_argument("--priority", type=int, help="override loop.priority (diagnostic)")
     args = p.parse_args(argv)
     rigs = [r.strip() for r in args.rigs.split(",") if r.strip()]
     unknown = [r for r in rigs if r not in bundled_configs()]
@@ -216,10 +225,11 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, Any] = {
         "benchmark": "bringup",
         "host": {"cpus": os.cpu_count(), "root": os.geteuid() == 0},
+        "priority": "bundled (auto)" if args.priority is None else args.priority,
         "rigs": {},
     }
     for rig in rigs:
-        result["rigs"][rig] = bench_rig(rig, args.starts, args.ready_timeout)
+        result["rigs"][rig] = bench_rig(rig, args.starts, args.ready_timeout, args.priority)
         print(json.dumps({rig: result["rigs"][rig]}), file=sys.stderr, flush=True)
     print(json.dumps(result, indent=2))
     return 0
