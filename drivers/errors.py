@@ -48,13 +48,22 @@ class BusTimeout(DriverError):
 
     Attributes:
         timeout: The budget that expired [s].
+        incomplete: Part of a status packet had arrived when it expired (a late or cut-off
+            reply, not silence).
     """
 
     def __init__(
-        self, message: str, *, bus: str = "", servo_id: int | None = None, timeout: float = 0.0
+        self,
+        message: str,
+        *,
+        bus: str = "",
+        servo_id: int | None = None,
+        timeout: float = 0.0,
+        incomplete: bool = False,
     ) -> None:
         super().__init__(message, bus=bus, servo_id=servo_id)
         self.timeout = timeout
+        self.incomplete = incomplete
 
 
 class CorruptPacket(DriverError):

@@ -153,7 +153,7 @@ class Wire:
             raise BusTimeout(
                 f"the status packet for {what} was incomplete when its {timeout_s * 1e3:.2f} ms "
                 "window closed (a late or cut-off reply); " + self._timeout_hint(),
-                bus=self.name, servo_id=servo_id, timeout=timeout_s,
+                bus=self.name, servo_id=servo_id, timeout=timeout_s, incomplete=True,
             )  # fmt: skip
         if result in (_CORRUPT, _FT_CORRUPT):
             raise ChecksumError(
@@ -556,8 +556,11 @@ class Dxl1Wire(_OneByteFamilyWire):
         for sid in ids:
             try:
                 out.replies[sid] = self.read(sid, address, length, drain=False)
-            except BusTimeout:
+            except BusTimeout as exc:
                 out.missing.append(sid)
+                if exc.incomplete:  # it answered, too late or cut off: not a silent servo
+                    out.corrupt += 1
+                    out.silent = False
             except CorruptPacket:
                 out.missing.append(sid)
                 out.corrupt += 1
