@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -48,6 +49,7 @@ READY_TIMEOUT = 90.0  # [s]
 EVENT_TIMEOUT = 30.0  # [s] the longest a motion may take before the next event is sent
 SETTLE = 1.0  # [s] held still between two events
 SAMPLE_EVERY = 1.0  # [s]
+TRANSITION = re.compile(r"^\s*(?P<source>\w+)\s*->\s*\w+\s+on\s+(?P<label>\w+)\s*(:|$)")
 
 
 def _rss_kib(pid: int) -> int | None:
@@ -206,6 +208,19 @@ class Soak:
                 return True
         return False
 
+    def taken_now(self) -> set[str]:
+        """The client events some machine takes in its present state (from the config's
+        transitions ``Src -> Dst on label…`` and the status's ESM states)."""
+        states = self.client.status().get("esm", {}).get("states", {})
+        machines = self.config_data["behaviour"]["machines"]
+        taken = set()
+        for machine, spec in machines.items():
+            for transition in spec["transitions"]:
+                m = TRANSITION.match(transition)
+                if m is not None and m["source"] == states.get(machine):
+                    taken.add(m["label"])
+        return taken
+
     def cycle(self, seconds: float) -> None:
         """Send the rig's client events in turn for ``seconds``."""
         events = [e for e in self.config_data["behaviour"]["inputs"]["client"] if e != "stop"]
@@ -213,7 +228,7 @@ class Soak:
         end = time.monotonic() + seconds
         k = 0
         while time.monotonic() < end:
-            taken = set(self.client.esm().get("events", []))
+            taken = self.taken_now()
             order = events[k:] + events[:k]
             label = next((e for e in order if e in taken), None)
             if label is None:

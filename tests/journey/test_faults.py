@@ -147,7 +147,8 @@ def test_a_late_reply_makes_every_joint_stale_for_those_ticks(luxo: RigPair) -> 
     cancelled = wait_for("the goto cancelled", lambda: motion(luxo, since, "cancelled"))
     assert cancelled[0]["reason"].startswith("stale data on "), cancelled
     recovered(luxo, since)
-    assert faults(luxo, since) <= {(n, k) for n in JOINTS for k in ("stale", "hardware_error")}
+    # docs/operations.md: "late → every joint stale for those ticks" — and nothing else
+    assert faults(luxo, since) == {(n, "stale") for n in JOINTS}
 
 
 def test_a_stray_status_packet_changes_nothing(luxo: RigPair) -> None:
