@@ -3,9 +3,9 @@
 What a user does with ``motiond --config RIG --sim`` (``--mode sim``, one process) or with the
 real daemon on a ``motiond sim RIG`` pty (``--mode pty``, two processes, as on hardware): start
 it, optionally leave it alone (``--idle-minutes``), then send each of the rig's client events
-(``behaviour.inputs.client``, in order, skipping ``stop``; each when the network takes it, and
-the next once the motion it started finished or its tracker reached its goal), for
-``--minutes``.  Meanwhile once a second it reads the status and the event log; at the end it
+(``behaviour.inputs.client`` except ``stop``: each time the least often sent of those the
+network takes in its present state, the next once the motion it started finished or its tracker
+reached its goal; ``stop`` only where nothing else leads on), for ``--minutes``.  Meanwhile once a second it reads the status and the event log; at the end it
 stops the daemon with SIGTERM (its park sequence) and reports per rig:
 
 - faults (the log's ``fault`` entries by kind; 0 unless injected) and reboots (hardware-error
@@ -226,19 +226,18 @@ class Soak:
         events = [e for e in self.config_data["behaviour"]["inputs"]["client"] if e != "stop"]
         has_stop = "stop" in self.config_data["behaviour"]["inputs"]["client"]
         end = time.monotonic() + seconds
-        k = 0
         while time.monotonic() < end:
             taken = self.taken_now()
-            order = events[k:] + events[:k]
-            label = next((e for e in order if e in taken), None)
+            # The least often sent of the events taken now (then the config's order): every
+            # event gets its turn, whatever state the previous one left the network in.
+            ready = [e for e in events if e in taken]
+            label = min(ready, key=lambda e: (self.sent[e], events.index(e)), default=None)
             if label is None:
                 # Only the network's own ``stop`` leads on (the arm tracking its target): send it.
                 label = "stop" if has_stop and "stop" in taken else None
             if label is None:
                 self.idle(SETTLE)
                 continue
-            if label in events:
-                k = (events.index(label) + 1) % len(events)
             self.sent[label] += 1
             tick = 0
             try:
