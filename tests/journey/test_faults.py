@@ -127,7 +127,7 @@ def test_a_servo_that_stops_answering_is_stale_its_motion_cancelled(
     luxo.sim.inject(fault)
     wait_for("head stale", lambda: ("head", "stale") in faults(luxo, since))
     cancelled = wait_for("the goto cancelled", lambda: motion(luxo, since, "cancelled"))
-    assert cancelled[0]["reason"] == "stale data on head", cancelled  # the motion as a whole
+    assert cancelled[0]["reason"].startswith("stale data on head"), cancelled  # as a whole
     assert motion(luxo, since, "finished") == []
     recovered(luxo, since)
     # the documented reaction; a silent servo taken out of the group read may also trip its
@@ -175,7 +175,10 @@ def test_error_bits_cancel_the_motion_reboot_and_rearm_the_servo(luxo: RigPair, 
     luxo.sim.inject(fault)
     wait_for("head hardware_error", lambda: ("head", "hardware_error") in faults(luxo, since))
     cancelled = wait_for("the goto cancelled", lambda: motion(luxo, since, "cancelled"))
-    assert cancelled[0]["reason"] == "hardware error on head", cancelled
+    reason = cancelled[0]["reason"]
+    assert reason.startswith("hardware error on head (servo 4: "), cancelled
+    bits = fault.partition("bits=")[2]
+    assert (f"error bits {bits}" if bits else "Bus Watchdog tripped") in reason, reason
     status = recovered(luxo, since)  # rebooted (the error bits are gone), re-armed: torque on
     assert faults(luxo, since) == {("head", "hardware_error")}
     assert status["joints"]["head"]["status"] == "ok"
@@ -234,7 +237,7 @@ def test_an_unplugged_port_loses_its_joints_then_rearms_them(luxo: RigPair) -> N
         lambda: all(j["status"] == "lost" for j in luxo.status()["joints"].values()),
     )
     cancelled = wait_for("the goto cancelled", lambda: motion(luxo, since, "cancelled"))
-    assert cancelled[0]["reason"] == "bus main lost", cancelled
+    assert cancelled[0]["reason"].startswith("bus main lost"), cancelled
     lost = [e["data"] for e in luxo.log(since) if e["data"].get("fault") == "port_lost"]
     assert "bus main" in lost[0]["message"], lost
     recovered(luxo, since)  # reopened, re-verified, re-armed: fault_cleared port_lost
