@@ -13,19 +13,26 @@ Quantities: a plain number is in SI units (m, rad, s, kg, …); a string may car
 
 from __future__ import annotations
 
+import copy
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import yaml
 
 __all__ = [
+    "MAX_ALIAS_NODES",
+    "MAX_CONFIG_BYTES",
+    "MAX_NESTING",
+    "MAX_NODES",
+    "MAX_SCALAR_NUMBER_CHARS",
     "ConfigDocument",
     "ConfigError",
     "KeyPath",
     "SourceSpan",
+    "decode_config_bytes",
     "format_key_path",
     "load_yaml_text",
     "parse_quantity",
@@ -130,73 +137,408 @@ class ConfigDocument:
         return ConfigDocument(self.file, self.get(path), self.positions, self.root + tuple(path))
 
 
-def _span(file: str, node: yaml.Node) -> SourceSpan:
-    mark = node.start_mark
-    return SourceSpan(file, mark.line + 1, mark.column + 1)
+MAX_CONFIG_BYTES = 1 << 20
+"""The largest config or behaviour file read [bytes] (1 MiB; the bundled rigs are < 20 kB)."""
+
+MAX_NESTING = 64
+"""The deepest nesting of mappings and lists, aliases expanded (the bundled rigs use < 10)."""
+
+MAX_NODES = 200_000
+"""The most values (mappings, lists and scalars) in one document, aliases expanded."""
+
+MAX_ALIAS_NODES = 10_000
+"""The most values that aliases (``*name``) may add to a document by expanding their anchors."""
+
+MAX_SCALAR_NUMBER_CHARS = 100
+"""The longest number a YAML value may spell (a 5000-digit integer is no measurement)."""
 
 
-def _convert(
-    node: yaml.Node, path: KeyPath, file: str, positions: dict[KeyPath, SourceSpan]
-) -> Any:
-    if isinstance(node, yaml.MappingNode):
-        out: dict[Any, Any] = {}
-        for key_node, value_node in node.value:
-            key = _convert(key_node, (*path, "<key>"), file, {})
-            if isinstance(key, (dict, list)):
-                raise ConfigError(
-                    file,
-                    key_node.start_mark.line + 1,
-                    format_key_path(path),
-                    "a mapping key must be a plain value (got a mapping or list)",
+def decode_config_bytes(raw: bytes, file: str = "<config>", size: int | None = None) -> str:
+    """The text of a config file's bytes: at most :data:`MAX_CONFIG_BYTES`, UTF-8.
+
+    Args:
+        raw: the file's bytes (callers read at most ``MAX_CONFIG_BYTES + 1`` of them).
+        file: the name errors are reported under.
+        size: the file's size [bytes] when known (a reader stops at the limit).
+
+    Raises:
+        ConfigError: for a file over the size limit (naming its size and the limit) or bytes
+            that are not UTF-8 (naming the byte offset, line and column of the first one).
+    """
+    if len(raw) > MAX_CONFIG_BYTES:
+        total = (
+            f"{size} bytes"
+            if size is not None and size > MAX_CONFIG_BYTES
+            else (f"{len(raw)} bytes" if len(raw) > MAX_CONFIG_BYTES + 1 else "over the limit")
+        )
+        raise ConfigError(
+            file,
+            0,
+            "(file)",
+            f"the file is {total} (see `ls -l {file}`); a config or behaviour "
+            f"file may be at most {MAX_CONFIG_BYTES} bytes (1 MiB): keep clips and large data "
+            "in their own files",
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line_start = raw.rfind(b"\n", 0, exc.start) + 1
+        line = raw.count(b"\n", 0, exc.start) + 1
+        column = len(raw[line_start : exc.start].decode("utf-8", errors="replace")) + 1
+        raise ConfigError(
+            file,
+            line,
+            "(file)",
+            f"is not UTF-8 text: byte 0x{raw[exc.start]:02x} at byte offset {exc.start} "
+            f"(line {line}, column {column}) cannot be decoded ({exc.reason}); save the file "
+            "as UTF-8 (e.g. `iconv -f latin1 -t utf-8`)",
+        ) from None
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+class _SpanMap(Mapping[KeyPath, SourceSpan]):
+    """Key path → :class:`SourceSpan`, stored as (line, column) pairs (a 1 MB file has a
+    quarter of a million values; a span object each would double the load's memory)."""
+
+    def __init__(self, file: str, raw: dict[KeyPath, tuple[int, int]]) -> None:
+        self._file = file
+        self._raw = raw
+
+    def __getitem__(self, path: KeyPath) -> SourceSpan:
+        line, column = self._raw[path]
+        return SourceSpan(self._file, line, column)
+
+    def __iter__(self) -> Iterator[KeyPath]:
+        return iter(self._raw)
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+
+_Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_SCALARS: Any = yaml.SafeLoader("")  # resolves plain scalars' tags and constructs their values
+_NUMBER_TAGS = frozenset({"tag:yaml.org,2002:int", "tag:yaml.org,2002:float"})
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+_STR_TAG = "tag:yaml.org,2002:str"
+
+
+@dataclass
+class _Anchor:
+    value: Any
+    size: int  # values in it, aliases expanded
+    depth: int  # nesting of mappings/lists in it (0 for a scalar)
+    positions: list[tuple[KeyPath, tuple[int, int]]]  # relative to the anchored value
+
+
+@dataclass
+class _Open:
+    """A mapping or list being built."""
+
+    container: Any
+    path: KeyPath
+    anchor: str | None
+    first_position: int  # index into _Builder.order where its children's positions start
+    is_list: bool
+    size: int = 1
+    depth: int = 1
+    key: Any = None
+    has_key: bool = False
+
+
+class _Builder:
+    """Plain data and positions from a stream of YAML events, iteratively and within limits.
+
+    Nothing is expanded beyond the limits: an alias adds its anchor's size (known when the
+    anchor closed) before its value is copied, so a "billion laughs" stops at the alias that
+    crosses :data:`MAX_ALIAS_NODES` having built a few thousand values.
+    """
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+        self.positions: dict[KeyPath, tuple[int, int]] = {}
+        self.order: list[KeyPath] = []  # positions' paths in order, while an anchor is open
+        self.anchoring = 0
+        self.anchors: dict[str, _Anchor] = {}
+        self.stack: list[_Open] = []
+        self.nodes = 0
+        self.alias_nodes = 0
+        self.root: Any = None
+        self.plain: dict[str, Any] = {}  # plain scalar text → value (resolving is slow)
+
+    def fail(self, mark: Any, path: KeyPath, problem: str) -> ConfigError:
+        line = mark.line + 1 if mark is not None else 0
+        return ConfigError(self.file, line, format_key_path(path), problem)
+
+    def place(self, path: KeyPath, mark: Any) -> None:
+        self.positions[path] = (mark.line + 1, mark.column + 1)
+        if self.anchoring:
+            self.order.append(path)
+
+    def child_path(self, mark: Any) -> KeyPath | None:
+        """The key path of the value starting at ``mark`` (None when it is a mapping key)."""
+        if not self.stack:
+            self.place((), mark)
+            return ()
+        top = self.stack[-1]
+        if top.is_list:
+            path: KeyPath = (*top.path, len(top.container))
+            self.place(path, mark)
+            return path
+        if not top.has_key:
+            return None
+        return (*top.path, top.key)
+
+    def count(self, mark: Any, path: KeyPath, size: int) -> None:
+        self.nodes += size
+        if self.nodes > MAX_NODES:
+            raise self.fail(
+                mark,
+                path,
+                f"the document has more than {MAX_NODES} values (mappings, lists and scalars, "
+                "aliases expanded); split it, or keep large data out of the config",
+            )
+
+    def add(self, value: Any, mark: Any, size: int, depth: int) -> None:
+        """Put a finished value into the open mapping or list (or make it the document)."""
+        if not self.stack:
+            self.root = value
+            return
+        top = self.stack[-1]
+        top.size += size
+        if depth >= top.depth:
+            top.depth = depth + 1
+        if top.is_list:
+            top.container.append(value)
+        elif top.has_key:
+            top.container[top.key] = value
+            top.has_key = False
+        else:
+            self.add_key(top, value, mark)
+
+    def add_key(self, top: _Open, key: Any, mark: Any) -> None:
+        if isinstance(key, (dict, list)):
+            raise self.fail(
+                mark, top.path, "a mapping key must be a plain value (got a mapping or list)"
+            )
+        child: KeyPath = (*top.path, key)
+        if key in top.container:
+            raise self.fail(
+                mark,
+                (*top.path, str(key)),
+                f"duplicate key (first given at line {self.positions[child][0]}); "
+                "remove one of them",
+            )
+        self.place(child, mark)  # a key's line reads best
+        top.key, top.has_key = key, True
+
+    def scalar(self, event: Any) -> None:
+        mark = event.start_mark
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            self.count(mark, self.where(mark), 0)
+        if self.stack:
+            top = self.stack[-1]
+            if top.is_list:
+                self.place((*top.path, len(top.container)), mark)
+        else:
+            self.place((), mark)
+        tag = event.tag
+        text = event.value
+        if (tag is None or tag == "!") and not event.implicit[0]:
+            value: Any = text  # quoted or block text: a string
+        elif tag is None and text in self.plain:
+            value = self.plain[text]
+        else:
+            value = self.construct(event)
+            if tag is None:
+                self.plain[text] = value
+        if event.anchor is not None:
+            self.anchor(event.anchor, mark, _Anchor(value, 1, 0, []))
+        self.add(value, mark, 1, 0)
+
+    def where(self, mark: Any) -> KeyPath:
+        """The key path of the value at ``mark`` for an error (its parent's for a key)."""
+        if not self.stack:
+            return ()
+        top = self.stack[-1]
+        if top.is_list:
+            return (*top.path, len(top.container))
+        return (*top.path, top.key) if top.has_key else top.path
+
+    def construct(self, event: Any) -> Any:
+        """A scalar's value through PyYAML's safe resolver and constructors."""
+        mark = event.start_mark
+        tag = event.tag
+        if tag is None or tag == "!":
+            tag = _SCALARS.resolve(yaml.ScalarNode, event.value, event.implicit)
+        if tag == _MERGE_TAG:
+            raise self.fail(
+                mark,
+                self.where(mark),
+                "merge keys (<<: *anchor) are not supported; write the keys out, or use an "
+                "alias for the whole value",
+            )
+        if tag in _NUMBER_TAGS and len(event.value) > MAX_SCALAR_NUMBER_CHARS:
+            raise self.fail(
+                mark,
+                self.where(mark),
+                f"a number of {len(event.value)} characters; numbers may have at most "
+                f"{MAX_SCALAR_NUMBER_CHARS}",
+            )
+        node = yaml.ScalarNode(tag, event.value, mark, event.end_mark, event.style)
+        construct = _SCALARS.yaml_constructors.get(tag, _SCALARS.yaml_constructors[None])
+        try:
+            return construct(_SCALARS, node)
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, "problem", None) or str(exc)
+            raise self.fail(mark, self.where(mark), f"invalid value: {problem}") from None
+        except (ValueError, OverflowError, TypeError) as exc:
+            raise self.fail(mark, self.where(mark), f"invalid {tag} value: {exc}") from None
+
+    def anchor(self, name: str, mark: Any, anchor: _Anchor) -> None:
+        if name in self.anchors or any(o.anchor == name for o in self.stack):
+            raise self.fail(mark, self.where(mark), f"the anchor &{name} is defined twice")
+        self.anchors[name] = anchor
+
+    def start(self, event: Any, container: dict[Any, Any] | list[Any]) -> None:
+        mark = event.start_mark
+        path = self.child_path(mark)
+        if path is None:
+            raise self.fail(
+                mark,
+                self.stack[-1].path,
+                "a mapping key must be a plain value (got a mapping or list)",
+            )
+        if len(self.stack) >= MAX_NESTING:
+            raise self.fail(mark, path, _too_deep(""))
+        self.count(mark, path, 1)
+        name = event.anchor
+        if name is not None:
+            if name in self.anchors or any(o.anchor == name for o in self.stack):
+                raise self.fail(mark, path, f"the anchor &{name} is defined twice; rename one")
+            self.anchoring += 1
+        is_list = isinstance(container, list)
+        self.stack.append(_Open(container, path, name, len(self.order), is_list))
+
+    def end(self, event: Any) -> None:
+        top = self.stack.pop()
+        if top.anchor is not None:
+            n = len(top.path)
+            rel = [(p[n:], self.positions[p]) for p in self.order[top.first_position :]]
+            self.anchors[top.anchor] = _Anchor(top.container, top.size, top.depth, rel)
+            self.anchoring -= 1
+            if not self.anchoring:
+                self.order.clear()
+        self.add(top.container, event.start_mark, top.size, top.depth)
+
+    def alias(self, event: Any) -> None:
+        mark = event.start_mark
+        name = event.anchor
+        where = self.where(mark)
+        anchor = self.anchors.get(name)
+        if anchor is None:
+            if any(o.anchor == name for o in self.stack):
+                raise self.fail(
+                    mark,
+                    where,
+                    f"the alias *{name} refers to itself (it is inside &{name}): a recursive "
+                    "structure has no end; remove the alias",
                 )
-            child: KeyPath = (*path, key)
-            if key in out:
-                raise ConfigError(
-                    file,
-                    key_node.start_mark.line + 1,
-                    format_key_path((*path, str(key))),
-                    f"duplicate key (first given at line {positions[child].line}); "
-                    "remove one of them",
+            raise self.fail(mark, where, f"the alias *{name} has no anchor &{name} before it")
+        self.alias_nodes += anchor.size
+        if self.alias_nodes > MAX_ALIAS_NODES:
+            raise self.fail(
+                mark,
+                where,
+                f"aliases expand to more than {MAX_ALIAS_NODES} values (at *{name}, which "
+                f"holds {anchor.size}); nested aliases multiply (a 'billion laughs'): write "
+                "the data out or use fewer aliases",
+            )
+        if len(self.stack) + anchor.depth > MAX_NESTING:
+            raise self.fail(
+                mark,
+                where,
+                f"with *{name} expanded, mappings and lists are nested more than {MAX_NESTING} "
+                "deep; flatten the structure",
+            )
+        self.count(mark, where, anchor.size)
+        path = self.child_path(mark)
+        value = copy.deepcopy(anchor.value)
+        if path is not None:
+            for rel, span in anchor.positions:
+                full = path + rel
+                self.positions[full] = span
+                if self.anchoring:
+                    self.order.append(full)
+        self.add(value, mark, anchor.size, anchor.depth)
+
+
+def _too_deep(detail: str) -> str:
+    return (
+        f"mappings and lists are nested more than {MAX_NESTING} deep"
+        + (f" ({detail})" if detail else "")
+        + "; flatten the structure"
+    )
+
+
+def _build(text: str, file: str) -> tuple[Any, dict[KeyPath, tuple[int, int]]]:
+    builder = _Builder(file)
+    documents = 0
+    scalar, start, end, alias = builder.scalar, builder.start, builder.end, builder.alias
+    for event in yaml.parse(text, Loader=_Loader):
+        kind = type(event)
+        if kind is yaml.ScalarEvent:
+            scalar(event)
+        elif kind is yaml.MappingStartEvent:
+            start(event, {})
+        elif kind is yaml.SequenceStartEvent:
+            start(event, [])
+        elif kind is yaml.MappingEndEvent or kind is yaml.SequenceEndEvent:
+            end(event)
+        elif kind is yaml.AliasEvent:
+            alias(event)
+        elif kind is yaml.DocumentStartEvent:
+            documents += 1
+            if documents > 1:
+                raise builder.fail(
+                    event.start_mark,
+                    (),
+                    "a second YAML document (---): a config is one document; remove the "
+                    "second or put it in a file of its own",
                 )
-            positions[child] = _span(file, key_node)  # a key's line reads best
-            out[key] = _convert(value_node, child, file, positions)
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        items = []
-        for i, item in enumerate(node.value):
-            index: KeyPath = (*path, i)
-            positions[index] = _span(file, item)
-            items.append(_convert(item, index, file, positions))
-        return items
-    assert isinstance(node, yaml.ScalarNode)
-    return yaml.safe_load(yaml.serialize(node))
+    return builder.root, builder.positions
 
 
 def load_yaml_text(text: str, file: str = "<config>") -> ConfigDocument:
     """Parse one YAML document, keeping the position of every key path.
+
+    The parse is iterative and bounded: at most :data:`MAX_NESTING` levels,
+    :data:`MAX_NODES` values, :data:`MAX_ALIAS_NODES` values added by aliases, numbers of
+    at most :data:`MAX_SCALAR_NUMBER_CHARS` characters.  (The text's size is bounded by
+    :func:`decode_config_bytes`, which the file readers use.)
 
     Args:
         text: the YAML source.
         file: the name to report errors under (usually the file's path).
 
     Raises:
-        ConfigError: on a YAML syntax error (with its line), a duplicate key, or an alias
-            cycle; an empty document gives ``data = None``.
+        ConfigError: on a YAML syntax error (with its line), a duplicate key, a recursive or
+            undefined alias, a value of an unknown tag, or any limit above (naming it); an
+            empty document gives ``data = None``.
     """
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        data, positions = _build(text, file)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else 0
-        raise ConfigError(file, line, "(syntax)", f"invalid YAML: {exc.problem}") from exc
+        if "maximum nesting depth" in str(exc.problem):  # libyaml's own guard, at 1000
+            raise ConfigError(file, line, "(syntax)", _too_deep(f"{exc.problem}")) from None
+        raise ConfigError(file, line, "(syntax)", f"invalid YAML: {exc.problem}") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(file, 0, "(syntax)", f"invalid YAML: {exc}") from exc
-    positions: dict[KeyPath, SourceSpan] = {}
-    if node is None:
-        return ConfigDocument(file, None, positions)
-    positions[()] = _span(file, node)
-    data = _convert(node, (), file, positions)
-    return ConfigDocument(file, data, positions)
+        raise ConfigError(file, 0, "(syntax)", f"invalid YAML: {exc}") from None
+    if data is None and not positions:
+        return ConfigDocument(file, None, {})
+    return ConfigDocument(file, data, _SpanMap(file, positions))
 
 
 _UNITS: dict[str, dict[str, float]] = {

@@ -276,30 +276,85 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
         return Typed(inner.type, lambda m: -f(m), inner.reads, inner.reads_float)  # type: ignore[operator]
     if isinstance(node, InSet):
         return _check_in(node, scope)
+    if node.op in _CHAIN:
+        return _check_chain(node, scope)
     left = check_expression(node.left, scope)
     right = check_expression(node.right, scope)
-    reads = left.reads | right.reads
-    rfloat = left.reads_float or right.reads_float
-    lf, rf = left.fn, right.fn
-    if node.op in ("and", "or"):
-        left = require_type(left, BOOL, f"the left side of '{node.op}'", node.col, scope)
-        right = require_type(right, BOOL, f"the right side of '{node.op}'", node.col, scope)
-        fn: Compiled = (
-            (lambda m: lf(m) and rf(m)) if node.op == "and" else (lambda m: lf(m) or rf(m))
-        )
-        return Typed(BOOL, fn, reads, rfloat)
     if node.op in ("==", "!="):
         return _compare_eq(node, left, right, scope)
+    reads = left.reads | right.reads
+    rfloat = left.reads_float or right.reads_float
     for side in (left, right):
-        if isinstance(side.type, SymbolType):
-            raise _unknown(Name((side.type.name,), node.col), scope)
-        if not _is_number(side.type):
-            raise ExprProblem(f"'{node.op}' needs numbers, not {_describe_t(side.type)}", node.col)
-    if node.op in _ORDER:
-        return Typed(BOOL, _binop(_ORDER[node.op], left, right), reads, rfloat)
-    both_int = isinstance(left.type, IntType) and isinstance(right.type, IntType)
-    result: Type = INT if both_int and node.op != "/" else FLOAT
-    return Typed(result, _binop(_ARITH[node.op], left, right), reads, rfloat)
+        _require_number(side, node, scope)
+    return Typed(BOOL, _binop(_ORDER[node.op], left, right), reads, rfloat)
+
+
+_CHAIN = {"and": "and", "or": "or", "+": "arith", "-": "arith", "*": "arith", "/": "arith"}
+"""Left-associative operators whose chains (``a and b and …``, ``1 + 2 - 3 …``) are checked
+and compiled as one n-ary node: a 30 000-term chain costs a loop, not 30 000 nested frames."""
+
+
+def _spine(node: Binary) -> tuple[Expr, list[Binary]]:
+    """The chain of same-kind operators down ``node``'s left side: its first operand and the
+    operators from the innermost (leftmost) to ``node`` itself."""
+    kind = _CHAIN[node.op]
+    spine: list[Binary] = []
+    cur: Expr = node
+    while isinstance(cur, Binary) and _CHAIN.get(cur.op) == kind:
+        spine.append(cur)
+        cur = cur.left
+    spine.reverse()
+    return cur, spine
+
+
+def _require_number(side: Typed, node: Binary, scope: Scope) -> None:
+    if isinstance(side.type, SymbolType):
+        raise _unknown(Name((side.type.name,), node.col), scope)
+    if not _is_number(side.type):
+        raise ExprProblem(f"'{node.op}' needs numbers, not {_describe_t(side.type)}", node.col)
+
+
+def _check_chain(node: Binary, scope: Scope) -> Typed:
+    first, spine = _spine(node)
+    head = check_expression(first, scope)
+    rights = [check_expression(b.right, scope) for b in spine]
+    reads = head.reads.union(*(r.reads for r in rights))
+    rfloat = head.reads_float or any(r.reads_float for r in rights)
+    if node.op in ("and", "or"):
+        op = node.op
+        parts = [require_type(head, BOOL, f"the left side of '{op}'", spine[0].col, scope)]
+        parts += [
+            require_type(r, BOOL, f"the right side of '{op}'", b.col, scope)
+            for b, r in zip(spine, rights, strict=True)
+        ]
+        fns = tuple(p.fn for p in parts)
+        fn: Compiled
+        if len(fns) == 2:
+            lf, rf = fns
+            fn = (lambda m: lf(m) and rf(m)) if op == "and" else (lambda m: lf(m) or rf(m))
+        elif op == "and":
+            fn = lambda m: all(f(m) for f in fns)  # noqa: E731
+        else:
+            fn = lambda m: any(f(m) for f in fns)  # noqa: E731
+        return Typed(BOOL, fn, reads, rfloat)
+    _require_number(head, spine[0], scope)
+    result: Type = head.type  # type: ignore[assignment]
+    for b, r in zip(spine, rights, strict=True):
+        _require_number(r, b, scope)
+        both_int = isinstance(result, IntType) and isinstance(r.type, IntType)
+        result = INT if both_int and b.op != "/" else FLOAT
+    if len(spine) == 1:
+        return Typed(result, _binop(_ARITH[node.op], head, rights[0]), reads, rfloat)
+    start = head.fn
+    steps = tuple((_ARITH[b.op], r.fn) for b, r in zip(spine, rights, strict=True))
+
+    def fold(m: Sequence[Value]) -> Value:
+        value = start(m)
+        for apply, f in steps:
+            value = apply(value, f(m))
+        return value
+
+    return Typed(result, fold, reads, rfloat)
 
 
 def _check_in(node: InSet, scope: Scope) -> Typed:

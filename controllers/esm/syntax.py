@@ -22,6 +22,7 @@ The parser builds the syntax tree of :mod:`.tree`; :mod:`.expr` type-checks it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .tree import (
@@ -43,6 +44,8 @@ from .tree import (
 )
 
 __all__ = [
+    "MAX_EXPR_NESTING",
+    "MAX_NUMBER_DIGITS",
     "Assign",
     "Binary",
     "Call",
@@ -67,6 +70,13 @@ __all__ = [
     "tokenize",
 ]
 
+MAX_EXPR_NESTING = 50
+"""The deepest nesting of parentheses, ``not`` and unary ``-`` in one expression (the parser
+recurses per level; a guard nests a handful)."""
+
+MAX_NUMBER_DIGITS = 40
+"""The most characters in a number literal (an int below 10^40, or a float's digits)."""
+
 KEYWORDS = frozenset({"and", "or", "not", "in", "true", "false", "on", "when", "after", "priority"})
 FACT_KINDS = ("finished", "failed", "fault")
 
@@ -80,7 +90,7 @@ class SyntaxProblem(ValueError):
         self.column = column
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Token:
     """One token: ``kind`` is NAME, NUM, OP or END; ``col`` is 1-based."""
 
@@ -136,6 +146,12 @@ def tokenize(text: str) -> list[Token]:
                     j = k
                     while j < n and text[j].isdigit():
                         j += 1
+            if j - i > MAX_NUMBER_DIGITS:
+                raise SyntaxProblem(
+                    f"a number of {j - i} characters; number literals may have at most "
+                    f"{MAX_NUMBER_DIGITS}",
+                    col,
+                )
             tokens.append(Token("NUM", text[i:j], col))
             i = j
             continue
@@ -157,6 +173,17 @@ class _Parser:
     def __init__(self, text: str) -> None:
         self.tokens = tokenize(text)
         self.pos = 0
+        self.depth = 0  # open parentheses, ``not`` and unary ``-`` around the current token
+
+    def nest(self, tok: Token) -> None:
+        """Enter one level of nesting at ``tok``; refuse beyond :data:`MAX_EXPR_NESTING`."""
+        self.depth += 1
+        if self.depth > MAX_EXPR_NESTING:
+            raise SyntaxProblem(
+                f"nested more than {MAX_EXPR_NESTING} deep (parentheses, 'not' and '-' "
+                "together); simplify the expression or split it into variables",
+                tok.col,
+            )
 
     @property
     def tok(self) -> Token:
@@ -212,7 +239,10 @@ class _Parser:
     def neg(self) -> Expr:
         tok = self.accept("NAME", "not")
         if tok is not None:
-            return Unary("not", self.neg(), tok.col)
+            self.nest(tok)
+            inner = Unary("not", self.neg(), tok.col)
+            self.depth -= 1
+            return inner
         return self.comparison()
 
     def comparison(self) -> Expr:
@@ -252,7 +282,10 @@ class _Parser:
     def unary(self) -> Expr:
         tok = self.accept("OP", "-")
         if tok is not None:
-            return Unary("-", self.unary(), tok.col)
+            self.nest(tok)
+            inner = Unary("-", self.unary(), tok.col)
+            self.depth -= 1
+            return inner
         return self.atom()
 
     def atom(self) -> Expr:
@@ -261,13 +294,17 @@ class _Parser:
             self.advance()
             text = tok.text
             value: int | float = float(text) if any(c in text for c in ".eE") else int(text)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise SyntaxProblem(f"{text} is not a finite number", tok.col)
             return Lit(value, tok.col)
         if tok.kind == "NAME" and tok.text in ("true", "false"):
             self.advance()
             return Lit(tok.text == "true", tok.col)
         if self.accept("OP", "("):
+            self.nest(tok)
             inner = self.expr()
             self.expect("OP", ")", "')'")
+            self.depth -= 1
             return inner
         if tok.kind == "NAME" and tok.text not in KEYWORDS:
             self.advance()

@@ -27,7 +27,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Lit:
     """A literal: a number or ``true``/``false``."""
 
@@ -35,7 +35,7 @@ class Lit:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Name:
     """A name (``y_left``, ``S``) or a dotted name (``controller.y_left``)."""
 
@@ -48,7 +48,7 @@ class Name:
         return ".".join(self.parts)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Unary:
     """``not e`` or ``-e``."""
 
@@ -57,7 +57,7 @@ class Unary:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Binary:
     """``l op r`` for and/or, comparisons and arithmetic."""
 
@@ -67,7 +67,7 @@ class Binary:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class InSet:
     """``e in {a, b}`` (or ``not in``)."""
 
@@ -80,7 +80,7 @@ class InSet:
 Expr = Lit | Name | Unary | Binary | InSet
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Send:
     """``channel!message``."""
 
@@ -89,7 +89,7 @@ class Send:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Receive:
     """``channel?target``: a variable (distributed assignment) or a constant (match)."""
 
@@ -98,7 +98,7 @@ class Receive:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Assign:
     """``var := expr``."""
 
@@ -107,7 +107,7 @@ class Assign:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Call:
     """``ns.verb(args)``: a command to the environment."""
 
@@ -119,7 +119,7 @@ class Call:
 Op = Send | Receive | Assign | Call
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class LabelTrigger:
     """``on label``: a local event, an event shared between machines, or a client event."""
 
@@ -127,7 +127,7 @@ class LabelTrigger:
     col: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class FactTrigger:
     """``on finished(m)``, ``on failed(m)``, ``on fault``, ``on fault(joint[, kind])``."""
 
@@ -139,7 +139,7 @@ class FactTrigger:
 Trigger = LabelTrigger | FactTrigger
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class TransitionSyntax:
     """One transition as written (the one-line and the long form parse to this)."""
 

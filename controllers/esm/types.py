@@ -9,12 +9,14 @@ may be assigned and sent, but never read by a guard.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 __all__ = [
     "BOOL",
     "FLOAT",
     "INT",
+    "MAX_BOUND_DIGITS",
     "BoolType",
     "EnumType",
     "FloatType",
@@ -64,6 +66,9 @@ BOOL = BoolType()
 INT = IntType()
 FLOAT = FloatType()
 
+MAX_BOUND_DIGITS = 40
+"""The most digits in a bound of ``int LO..HI`` (the range itself is never built)."""
+
 _INT_RANGE = re.compile(r"^int\s+(-?\d+)\s*\.\.\s*(-?\d+)$")
 _ENUM_TEXT = re.compile(r"^\[(.*)\]$")
 _SYMBOL = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -103,6 +108,12 @@ def parse_type(spec: object) -> Type:
             raise ValueError(f"an int needs a range, e.g. 'int 0..10' (got {spec!r})")
         match = _INT_RANGE.match(text)
         if match:
+            for bound in match.groups():
+                if len(bound.lstrip("-")) > MAX_BOUND_DIGITS:
+                    raise ValueError(
+                        f"an int bound of {len(bound.lstrip('-'))} digits; bounds may have at "
+                        f"most {MAX_BOUND_DIGITS}"
+                    )
             lo, hi = int(match.group(1)), int(match.group(2))
             if lo > hi:
                 raise ValueError(f"empty int range {lo}..{hi}: write the lower bound first")
@@ -134,14 +145,15 @@ def is_finite(t: Type) -> bool:
     return not isinstance(t, FloatType)
 
 
-def domain(t: Type) -> tuple[Value, ...]:
-    """Every value of a finite type; a float has one representative (guards never read it)."""
+def domain(t: Type) -> Sequence[Value]:
+    """Every value of a finite type, lazily (an int range is a :class:`range`, never a list);
+    a float has one representative (guards never read it)."""
     if isinstance(t, BoolType):
         return (False, True)
     if isinstance(t, IntType):
         assert t.lo is not None
         assert t.hi is not None
-        return tuple(range(t.lo, t.hi + 1))
+        return range(t.lo, t.hi + 1)
     if isinstance(t, FloatType):
         return (0.0,)
     return t.values
@@ -149,7 +161,13 @@ def domain(t: Type) -> tuple[Value, ...]:
 
 def default_value(t: Type) -> Value:
     """The initial value when a config gives none: false, the lower bound, 0.0, the first symbol."""
-    return domain(t)[0]
+    if isinstance(t, BoolType):
+        return False
+    if isinstance(t, IntType):
+        return 0 if t.lo is None else t.lo
+    if isinstance(t, FloatType):
+        return 0.0
+    return t.values[0]
 
 
 def fits(t: Type, value: object) -> bool:
