@@ -1,6 +1,11 @@
 """The load-time feasibility check of a rig config: its servos can hold every pose, play every
 clip and honour every goto limit it names (:mod:`motiond.controllers.motion.feasibility`).
 
+The points the behaviour tracks frames to (``ik.track(frame, target)`` in ``behaviour:``) are
+checked too: a target name that ``targets:`` lacks is refused at the transition's line, and
+each used target must be reachable by the daemon's IK and holdable, refused at its line in
+``targets:``.
+
 The ratings come from the one motor table the simulator's motor model reads
 (``sim_backend/tables/motors.json`` through :func:`motiond.sim_backend.motor.motor_params`), so a
 config this check passes is one the simulated servos hold without overload or overheating.  A
@@ -12,6 +17,7 @@ file and line of the key it is about; the others are listed after it.
 from __future__ import annotations
 
 import difflib
+import re
 
 import numpy as np
 
@@ -20,6 +26,7 @@ from motiond.controllers.motion.feasibility import (
     Finding,
     JointDrive,
     ServoRating,
+    TrackedTarget,
     check_rig,
 )
 from motiond.daemon.behaviour import RigBehaviour, load_behaviour, validate_sections
@@ -27,7 +34,14 @@ from motiond.daemon.rig_config import RigConfig
 from motiond.sim_backend.models import SUPPORTED_MODELS, UnknownModel, model_info
 from motiond.sim_backend.motor import motor_params
 
-__all__ = ["check_feasibility", "servo_rating", "validate_rig"]
+__all__ = [
+    "check_feasibility",
+    "findings",
+    "joint_drives",
+    "servo_rating",
+    "tracked_targets",
+    "validate_rig",
+]
 
 _RATED = ", ".join(n.upper().replace("_", "-") for n in SUPPORTED_MODELS)
 
@@ -58,7 +72,12 @@ def servo_rating(model: str) -> ServoRating:
     )
 
 
-def _drives(rig: RigConfig) -> list[JointDrive]:
+def joint_drives(rig: RigConfig) -> list[JointDrive]:
+    """Each actuated joint with its servo's ratings and the joint's limits.
+
+    Raises:
+        ConfigError: at the servo's model, for a model the motor table has no ratings for.
+    """
     drives = []
     for j in rig.actuated():
         assert j.servo is not None
@@ -90,11 +109,58 @@ def _drives(rig: RigConfig) -> list[JointDrive]:
     return drives
 
 
+_TRACK = re.compile(r"\bik\.track\(\s*([\w.]+)\s*,\s*([\w.]+)\s*\)")
+
+
+def tracked_targets(rig: RigConfig, behaviour: RigBehaviour) -> list[TrackedTarget]:
+    """The (frame, target) pairs of the behaviour's ``ik.track`` commands, in declaration order.
+
+    An argument written as a name is that frame or target; one held in a variable (an
+    enumeration) could be any: then every frame the network may track is paired with every
+    ``targets:`` entry.
+
+    Raises:
+        ConfigError: at the transition's line, for a target name ``targets:`` lacks.
+    """
+    network = behaviour.network
+    if network is None or behaviour.model is None:
+        return []
+    pairs: dict[tuple[str, str], str] = {}
+    for t in network.transitions:
+        for c in t.commands:
+            if c.name != "ik.track" or len(c.args) != 2:
+                continue
+            frame, name = (str(a(network.initial_memory)) for a in c.args)
+            where = f"{rig.file}:{t.span.line}"
+            written = _TRACK.search(t.text)
+            if written is None or written.groups() != (frame, name):
+                for f in sorted(network.frames_tracked):
+                    for n in behaviour.targets:
+                        pairs.setdefault((f, n), f"ik.track({f}, {n}) ({where})")
+                continue
+            if name not in behaviour.targets:
+                close = difflib.get_close_matches(name, list(behaviour.targets), n=1)
+                hint = f"did you mean {close[0]}? " if close else ""
+                raise ConfigError(
+                    rig.file,
+                    t.span.line,
+                    "behaviour",
+                    f"{t.text}: no target {name!r} in targets: "
+                    f"({', '.join(behaviour.targets) or 'none'}) — {hint}add it to targets: "
+                    "as [x, y, z] in the world frame",
+                )
+            pairs.setdefault((frame, name), f"ik.track({frame}, {name}) ({where})")
+    return [
+        TrackedTarget(frame, name, behaviour.targets[name], ("targets", name), use)
+        for (frame, name), use in pairs.items()
+    ]
+
+
 def findings(rig: RigConfig, behaviour: RigBehaviour | None = None) -> list[Finding]:
     """Everything ``rig``'s servos cannot do (empty: feasible); no kinematics → nothing to check."""
     loaded = behaviour if behaviour is not None else load_behaviour(rig)
     model = loaded.model
-    drives = _drives(rig)
+    drives = joint_drives(rig)
     if model is None:
         return []
     start = np.zeros(model.n)
@@ -109,6 +175,7 @@ def findings(rig: RigConfig, behaviour: RigBehaviour | None = None) -> list[Find
         derate_temperature=rig.safety.temperature_derate,
         park=rig.shutdown.park,
         park_held=rig.shutdown.then == "hold",
+        targets=tracked_targets(rig, loaded),
     )
 
 

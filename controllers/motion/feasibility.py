@@ -19,6 +19,12 @@ springs and the payloads of the model — :func:`~motiond.controllers.local.inve
   deterministic sample of the soft-limit box (plus the named poses), within the peak torque:
   ``|τ_static(q)| + (M_ii(q) + J_rotor·gear²)·a_max`` ≤ ``τ_peak·gear``.
 
+* **a tracked target** (each ``ik.track(frame, target)`` of the behaviour): the daemon's own
+  IK for tracking — one damped-least-squares attempt within the soft limits, the DOFs without a
+  servo locked — brings the frame to the point from the start-up pose or from a named pose
+  (else, with :data:`REACH_RESTARTS` restarts, whether it is reachable at all, and how far out
+  of reach it is), and every pose it finds is one the servos hold (the pose rule above).
+
 Each problem is a :class:`Finding` naming the config key path, the joint, the figures needed and
 available, the time into a clip, and what to do; the daemon turns it into a config error with
 file and line.  Units: SI (N·m, rad/s, °C).
@@ -33,18 +39,31 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from motiond.controllers.local import KinematicModel, inverse_dynamics, mass_matrix
+from motiond.controllers.local import (
+    FrameTask,
+    IKOptions,
+    IKResult,
+    KinematicModel,
+    inverse_dynamics,
+    mass_matrix,
+    solve_ik,
+)
 
+from .base import JointLimits
 from .clip import KeyframeClip
+from .tracking import with_joint_bounds
 
 __all__ = [
     "Finding",
     "JointDrive",
     "ServoRating",
+    "TrackedTarget",
     "check_clip",
     "check_goto_limits",
     "check_hold",
     "check_rig",
+    "check_target",
+    "solve_target",
 ]
 
 KeyPath = tuple[str | int, ...]
@@ -53,6 +72,7 @@ Array = npt.NDArray[np.float64]
 DEFAULT_STEP = 0.005  # [s] clip sampling (one 200 Hz tick)
 DEFAULT_MARGIN = 10.0  # [K] below the derate point for anything held
 GRAVITY_SAMPLES = 512  # poses sampled for the worst gravity pose of a goto
+REACH_RESTARTS = 60  # IK restarts telling an unreachable target from one the daemon misses
 
 
 @dataclass(frozen=True)
@@ -137,6 +157,25 @@ class Finding:
     joint: str
     problem: str
     time: float | None = None
+
+
+@dataclass(frozen=True)
+class TrackedTarget:
+    """A named point that the behaviour sends a frame to (``ik.track(frame, target)``).
+
+    Attributes:
+        frame: the tracked frame of the model.
+        name: the target's name.
+        point: where, in the world frame [m].
+        path: the config key path the finding is about (``("targets", "desk")``).
+        use: how the config uses it, for the messages (``"ik.track(head, desk) (luxo.yaml:145)"``).
+    """
+
+    frame: str
+    name: str
+    point: tuple[float, float, float]
+    path: KeyPath
+    use: str = ""
 
 
 def _nm(x: float) -> str:
@@ -366,6 +405,103 @@ def check_goto_limits(
     return found
 
 
+def _soft_limited(model: KinematicModel, drives: Sequence[JointDrive]) -> KinematicModel:
+    """``model`` with its servo joints narrowed to their soft limits, as the daemon's IK has it."""
+    limits = JointLimits.build(
+        [d.joint for d in drives],
+        [d.lower for d in drives],
+        [d.upper for d in drives],
+        [max(d.velocity_limit, 1e-9) for d in drives],
+        [max(d.acceleration_limit, 1e-9) for d in drives],
+    )
+    return with_joint_bounds(model, limits)
+
+
+def _locked(model: KinematicModel, drives: Sequence[JointDrive]) -> tuple[str, ...]:
+    driven = {d.joint for d in drives}
+    return tuple(n for n in model.dof_names if n not in driven)
+
+
+def solve_target(
+    model: KinematicModel,
+    drives: Sequence[JointDrive],
+    target: TrackedTarget,
+    starts: Mapping[str, Array],
+    *,
+    restarts: int = 0,
+) -> dict[str, IKResult]:
+    """The daemon's IK for ``ik.track`` — a position task on ``target.frame``, one attempt
+    (plus ``restarts``), within the soft limits of ``drives``, every DOF without a servo locked
+    — from each of ``starts`` (name → full DOF vector [rad | m])."""
+    ik_model = _soft_limited(model, drives)
+    task = FrameTask.position(target.frame, target.point)
+    options = IKOptions(locked=_locked(model, drives), restarts=restarts)
+    return {name: solve_ik(ik_model, task, q0=q, options=options) for name, q in starts.items()}
+
+
+def _where(point: tuple[float, float, float]) -> str:
+    return "[" + ", ".join(f"{x:.3f}" for x in point) + "] m"
+
+
+def check_target(
+    model: KinematicModel,
+    drives: Sequence[JointDrive],
+    target: TrackedTarget,
+    starts: Mapping[str, Array],
+    derate_temperature: float,
+    margin: float = DEFAULT_MARGIN,
+) -> list[Finding]:
+    """Tracking ``target``: reachable by the daemon's IK from one of ``starts`` (name → full
+    DOF vector), and every pose the IK finds from them held as a named pose is."""
+    use = f"{target.use}: " if target.use else ""
+    frame, name = target.frame, target.name
+    results = solve_target(model, drives, target, starts)
+    reached = {s: r for s, r in results.items() if r.success}
+    if not reached:
+        first = next(iter(starts.values()))
+        (wide,) = solve_target(model, drives, target, {"": first}, restarts=REACH_RESTARTS).values()
+        tried = " or ".join(starts)
+        if wide.success:
+            pose = ", ".join(
+                f"{d.joint} {math.degrees(wide.q[model.dof_index(d.joint)]):.0f}°" for d in drives
+            )
+            problem = (
+                f"{use}the daemon's IK (one attempt from where the rig is, within the soft "
+                f"limits) does not bring {frame} to {name} {_where(target.point)} from {tried} "
+                f"(nearest {min(r.position_error for r in results.values()) * 1000:.1f} mm), "
+                f"though it is reachable ({pose}) — add a pose near that to poses: and go there "
+                "before tracking, or move the target"
+            )
+        else:
+            problem = (
+                f"{use}{frame} cannot reach {name} {_where(target.point)} within the joints' "
+                f"soft limits: out of reach by {wide.position_error * 1000:.1f} mm (the nearest "
+                f"{frame} gets, best of {wide.attempts} IK attempts) — move the target nearer "
+                "or widen the joint limits"
+            )
+        return [Finding(target.path, frame, problem)]
+    found: list[Finding] = []
+    held: list[Array] = []
+    for start, r in reached.items():
+        if any(np.allclose(r.q, q, atol=1e-6) for q in held):
+            continue
+        held.append(r.q)
+        pose = ", ".join(
+            f"{d.joint} {math.degrees(r.q[model.dof_index(d.joint)]):.0f}°" for d in drives
+        )
+        found += check_hold(
+            model,
+            drives,
+            r.q,
+            target.path,
+            f"{use}tracking {frame} to {name} from {start} ({pose}): ",
+            derate_temperature,
+            margin,
+            "move the target, add a spring or lighten the load",
+        )
+    return found
+
+
 def check_rig(
     model: KinematicModel,
     drives: Sequence[JointDrive],
@@ -376,11 +512,12 @@ def check_rig(
     derate_temperature: float,
     park: Mapping[str, float] | None = None,
     park_held: bool = False,
+    targets: Sequence[TrackedTarget] = (),
     margin: float = DEFAULT_MARGIN,
     step: float = DEFAULT_STEP,
 ) -> list[Finding]:
-    """Everything of one rig: the start-up pose, each named pose, each clip, the park pose and
-    the goto limits.
+    """Everything of one rig: the start-up pose, each named pose, each clip, the park pose,
+    each tracked target (from the start-up pose and from each named pose) and the goto limits.
 
     Args:
         start: the full DOF vector the rig starts at and holds when left alone [rad | m]; the
@@ -389,6 +526,7 @@ def check_rig(
         clips: clips by name.
         park: the shutdown park pose; held indefinitely when ``park_held`` (``then: hold``),
             else only on the way to torque-off (peak torque).
+        targets: the points the behaviour tracks frames to.
     """
 
     def full(pose: Mapping[str, float]) -> Array:
@@ -438,6 +576,9 @@ def check_rig(
                             "choose a park pose nearer the rig's rest on its stops",
                         )
                     )
+    starts = {"the start-up pose": start, **{f"poses.{n}": full(p) for n, p in poses.items()}}
+    for target in targets:
+        found += check_target(model, drives, target, starts, derate_temperature, margin)
     extra = [full(p) for p in poses.values()]
     found += check_goto_limits(model, drives, start, extra)
     return found

@@ -4,15 +4,24 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
 import yaml
 
 from motiond.controllers.config_source import ConfigError
+from motiond.controllers.motion.feasibility import solve_target
+from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.cli import main
-from motiond.daemon.feasibility import findings, validate_rig
+from motiond.daemon.feasibility import (
+    findings,
+    joint_drives,
+    tracked_targets,
+    validate_rig,
+)
 from motiond.daemon.rig_loader import load_rig
 from tests.daemon.rig_support import CONFIGS, RIGS, load
 
@@ -319,3 +328,100 @@ def test_a_payload_the_xl330_lamp_cannot_carry_is_refused() -> None:
     with pytest.raises(ConfigError) as err:
         load_rig(text, "luxo.yaml", check_sections=validate_rig)
     assert "the start-up pose (every joint at its home:): shoulder needs" in str(err.value)
+
+
+DESK = "desk: [0.154, 0.031, -0.190]"
+SHOULDER = (0.0, 0.0, 0.03)  # [m] Luxo's shoulder axis above the base (base_yaw's d)
+LINK = 0.15  # [m] upper arm and forearm: the head frame is at the forearm's end
+
+
+def _head(yaw: float, s: float, e: float) -> tuple[float, float, float]:
+    """Luxo's head frame by hand: the arm turns in the vertical plane at ``yaw``, +q lowers."""
+    r = LINK * math.cos(s) + LINK * math.cos(s + e)
+    return (
+        r * math.cos(yaw),
+        r * math.sin(yaw),
+        SHOULDER[2] - LINK * (math.sin(s) + math.sin(s + e)),
+    )
+
+
+def test_luxo_tracks_the_desk_to_a_pose_whose_forward_kinematics_is_the_desk() -> None:
+    rig = load("luxo")
+    behaviour = load_behaviour(rig)
+    (desk,) = tracked_targets(rig, behaviour)
+    assert (desk.frame, desk.name, desk.path) == ("head", "desk", ("targets", "desk"))
+    assert desk.use.startswith("ik.track(head, desk) (")
+    assert desk.use.endswith(f":{_line_of(LUXO, 'Idle -> Looking on look')})")
+    model = behaviour.model
+    assert model is not None
+    start = np.array([rig.joints[n].home if n in rig.joints else 0.0 for n in model.dof_names])
+    (r,) = solve_target(model, joint_drives(rig), desk, {"start": start}).values()
+    assert r.success
+    q = {n: float(r.q[model.dof_index(n)]) for n in model.dof_names}
+    for n in ("base_x", "base_y", "base_z"):  # the virtual base stays where it is
+        assert q[n] == 0.0
+    for n in ("base_yaw", "shoulder", "elbow", "head"):
+        assert rig.joints[n].soft_lower <= q[n] <= rig.joints[n].soft_upper
+    assert _head(q["base_yaw"], q["shoulder"], q["elbow"]) == pytest.approx(
+        (0.154, 0.031, -0.190), abs=2e-5
+    )
+
+
+def _out_of_reach(text: str) -> float:
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "luxo.yaml", check_sections=validate_rig)
+    message = str(err.value)
+    assert message.startswith(
+        f"luxo.yaml:{_line_of(text, '  desk: [')}: targets.desk: ik.track(head, desk) "
+        f"(luxo.yaml:{_line_of(text, 'Idle -> Looking on look')}): head cannot reach desk ["
+    )
+    assert "move the target nearer or widen the joint limits" in message
+    found = re.search(r"out of reach by ([0-9.]+) mm", message)
+    assert found, message
+    return float(found.group(1)) / 1000.0
+
+
+def test_a_target_beyond_luxos_arm_is_refused_by_its_closed_form_distance(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Level with the shoulder, 0.5 m out: the stretched arm's head is 0.3 m from the shoulder.
+    text = LUXO.replace(DESK, "desk: [0.5, 0, 0.03]")
+    assert _out_of_reach(text) == pytest.approx(0.5 - 2 * LINK, abs=1e-4)
+    bad = tmp_path / "far.yaml"
+    bad.write_text(text)
+    assert main(["check-config", str(bad)]) == 2
+    assert "targets.desk: ik.track(head, desk)" in capsys.readouterr().err
+
+
+def test_a_target_inside_luxos_folded_arm_is_refused_by_the_elbows_soft_limit() -> None:
+    # The elbow folds 115° at most (120° less its 5° margin): the head stays at least
+    # 2·0.15·cos(57.5°) from the shoulder; the point is 3.4 mm nearer than that.
+    point = (0.1, 0.1, 0.1)
+    inner = 2 * LINK * math.cos(math.radians(115) / 2)
+    distance = math.dist(point, SHOULDER)
+    assert _out_of_reach(LUXO.replace(DESK, "desk: [0.1, 0.1, 0.1]")) == pytest.approx(
+        inner - distance, abs=1e-4
+    )
+
+
+def test_an_ik_track_of_a_target_that_targets_lacks_is_refused_at_its_transition() -> None:
+    text = LUXO.replace("ik.track(head, desk)", "ik.track(head, dsk)")
+    with pytest.raises(ConfigError) as err:
+        load_rig(text, "luxo.yaml", check_sections=validate_rig)
+    assert str(err.value) == (
+        f"luxo.yaml:{_line_of(text, 'Idle -> Looking on look')}: behaviour: Idle -> Looking on "
+        "look: ik.track(head, dsk): no target 'dsk' in targets: (desk) — did you mean desk? add "
+        "it to targets: as [x, y, z] in the world frame"
+    )
+
+
+def test_a_frame_held_in_a_variable_is_checked_with_every_frame_it_may_take() -> None:
+    text = LUXO.replace(
+        "        busy: bool                        # a motion of the lamp's own is running\n",
+        "        busy: bool                        # a motion of the lamp's own is running\n"
+        "        part: [head, shade]\n",
+    ).replace("ik.track(head, desk)", "ik.track(part, desk)")
+    rig = load_rig(text, "luxo.yaml")
+    pairs = {(t.frame, t.name) for t in tracked_targets(rig, load_behaviour(rig))}
+    assert pairs == {("head", "desk"), ("shade", "desk")}
+    assert findings(rig) == []

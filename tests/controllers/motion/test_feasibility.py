@@ -1,6 +1,7 @@
 """The load-time feasibility check against closed forms: a planar chain's gravity torque
 ``m·g·l·cos q`` summed by hand, a joint spring's ``k·(q − q_rest)``, a pendulum's ``m·l²·q̈``,
-the DC motor's torque–speed line and the I²R thermal balance."""
+the DC motor's torque–speed line, the I²R thermal balance, and for tracked targets the planar
+chain's forward kinematics and the distance from a point to its reachable annulus."""
 
 from __future__ import annotations
 
@@ -17,9 +18,12 @@ from motiond.controllers.motion.feasibility import (
     DEFAULT_STEP,
     JointDrive,
     ServoRating,
+    TrackedTarget,
     check_clip,
     check_goto_limits,
     check_hold,
+    check_target,
+    solve_target,
 )
 
 G = 9.81
@@ -229,3 +233,121 @@ def test_goto_limits_against_peak_torque_speed_and_the_worst_gravity_pose() -> N
     assert f"needs {need:.2f} N·m" in found["acceleration"].problem
     assert "lower it to at most" in found["torque"].problem
     assert f"{math.degrees(30.0):.0f}°/s" in found["velocity"].problem
+
+
+L2 = 0.12  # [m] the chain's tip beyond its second joint
+TIP_CHAIN = (
+    CHAIN
+    + f"""  frames:
+    tip: {{parent: j2, xyz: [{L2}, 0, 0]}}
+"""
+)
+SOFT = 1.5  # [rad] the test drives' soft limits (both joints)
+
+
+def tip_chain() -> KinematicModel:
+    """The planar chain with a tip frame ``L2`` beyond its second joint."""
+    return load_kinematics(load_yaml_text(TIP_CHAIN, "chain.yaml"), name="chain")
+
+
+def tip(q1: float, q2: float) -> tuple[float, float, float]:
+    """The tip's world position [m], by hand: the chain turns in the x–z plane, +q lowering."""
+    return (
+        L1 * math.cos(q1) + L2 * math.cos(q1 + q2),
+        0.0,
+        -(L1 * math.sin(q1) + L2 * math.sin(q1 + q2)),
+    )
+
+
+def target(point: tuple[float, float, float]) -> TrackedTarget:
+    return TrackedTarget("tip", "t", point, ("targets", "t"), "ik.track(tip, t) (rig.yaml:9)")
+
+
+def strong() -> list[JointDrive]:
+    return [drive("j1", rating(10.0)), drive("j2", rating(10.0))]
+
+
+STARTS = {"the start-up pose": np.zeros(2), "poses.up": np.array([-1.0, 0.5])}
+
+
+@pytest.mark.parametrize("q", [(0.4, -0.7), (-0.9, 1.2), (1.2, 0.3)])
+def test_a_reachable_target_is_solved_and_the_forward_kinematics_of_the_pose_is_the_target(
+    q: tuple[float, float],
+) -> None:
+    model = tip_chain()
+    point = tip(*q)
+    results = solve_target(model, strong(), target(point), STARTS)
+    assert any(r.success for r in results.values()), results
+    for r in results.values():
+        if r.success:
+            assert np.all(np.abs(r.q) <= SOFT)
+            assert tip(*r.q) == pytest.approx(point, abs=2e-5)  # the IK's 10 µm tolerance
+    assert check_target(model, strong(), target(point), STARTS, 1000.0, 0.0) == []
+
+
+def _reach(model: KinematicModel, point: tuple[float, float, float]) -> str:
+    (f,) = check_target(model, strong(), target(point), STARTS, 1000.0, 0.0)
+    assert f.path == ("targets", "t")
+    assert f.joint == "tip"
+    assert f.problem.startswith("ik.track(tip, t) (rig.yaml:9): tip cannot reach t [")
+    assert "move the target nearer or widen the joint limits" in f.problem
+    return f.problem
+
+
+@pytest.mark.parametrize("beyond", [0.005, 0.05])
+def test_a_target_beyond_the_chain_is_refused_by_its_closed_form_distance(beyond: float) -> None:
+    # Straight out along a direction the soft limits allow: L1 + L2 + beyond from the base.
+    a = 0.3
+    r = L1 + L2 + beyond
+    problem = _reach(tip_chain(), (r * math.cos(a), 0.0, -r * math.sin(a)))
+    assert f"out of reach by {beyond * 1000:.1f} mm" in problem
+
+
+def test_a_target_off_the_chains_plane_is_out_of_reach_by_its_distance_to_the_plane() -> None:
+    x, _, z = tip(0.4, -0.7)
+    problem = _reach(tip_chain(), (x, 0.02, z))
+    assert "out of reach by 20.0 mm" in problem
+
+
+def test_a_target_inside_the_folded_chain_is_out_of_reach_by_the_soft_limit() -> None:
+    # The elbow folds at most SOFT: the tip stays at least |L1 + L2·e^(i·SOFT)| from the base.
+    inner = math.sqrt(L1**2 + L2**2 + 2 * L1 * L2 * math.cos(SOFT))
+    r = inner - 0.01
+    problem = _reach(tip_chain(), (r * math.cos(0.2), 0.0, -r * math.sin(0.2)))
+    assert "out of reach by 10.0 mm" in problem
+
+
+def test_a_target_the_daemons_ik_misses_from_every_start_is_refused_as_such() -> None:
+    # Reachable (at q = (−1.1, −0.3)), but one damped least-squares attempt from the chain
+    # folded against both soft limits stalls there: the daemon's ik.track would fail.
+    model = tip_chain()
+    point = tip(-1.1, -0.3)
+    folded = {"poses.folded": np.array([SOFT, SOFT])}
+    (f,) = check_target(model, strong(), target(point), folded, 1000.0, 0.0)
+    assert "the daemon's IK (one attempt from where the rig is" in f.problem
+    assert "from poses.folded" in f.problem
+    assert "though it is reachable" in f.problem
+    assert check_target(model, strong(), target(point), {**folded, **STARTS}, 1e3, 0.0) == []
+
+
+def test_a_reached_target_the_servos_cannot_hold_is_refused_with_the_hand_torque() -> None:
+    model = tip_chain()
+    point = tip(0.2, 0.4)
+    start = {"the start-up pose": np.zeros(2)}
+    (r,) = solve_target(model, strong(), target(point), start).values()
+    assert r.success
+    # The chain's point masses sit at C1 and L1 + C2 (the tip frame carries none): the
+    # holding torque of the pose the IK found, by hand.
+    tau1, _ = hand_torques(float(r.q[0]), float(r.q[1]))
+    for scale, refused in ((1.001, False), (0.999, True)):
+        drives = [drive("j1", rating(abs(tau1) * scale)), drive("j2", rating(10.0))]
+        found = check_target(model, drives, target(point), start, 1000.0, 0.0)
+        assert bool(found) is refused, (scale, found)
+        if refused:
+            (f,) = found
+            assert f.joint == "j1"
+            assert f.problem.startswith(
+                "ik.track(tip, t) (rig.yaml:9): tracking tip to t from the start-up pose ("
+            )
+            assert f"j1 needs {abs(tau1):.2f} N·m to hold, TEST-1 gives" in f.problem
+            assert f.problem.endswith("move the target, add a spring or lighten the load")
