@@ -84,8 +84,8 @@ def test_sigkill_leaves_the_servos_to_their_bus_watchdog() -> None:
 
 def test_a_silent_servo_is_held_others_keep_working() -> None:
     # Servos only, feedforward off: this checks the exit path's park pose to 0.03 rad, and
-    # under gravity Luxo's XL330 shoulder cannot hold that pose exactly (it needs 0.48 N·m,
-    # above the joint's 0.45 N·m torque limit and the 20° offset bound).
+    # under gravity without feedforward Luxo's position-mode XL330 shoulder sags ~0.06 rad
+    # there (0.07 N·m to hold even with its spring, against a stiffness K ≈ 1.2 N·m/rad).
     sim = SimRig(servos_only(), START)
     stop = StopFlag()
     seen: list[int] = []
@@ -278,8 +278,8 @@ def test_shutdown_then_hold_leaves_the_servos_holding_with_the_watchdog_disarmed
 
     rig = load("luxo")
     rig = dataclasses.replace(rig, shutdown=dataclasses.replace(rig.shutdown, then="hold"))
-    # Servos only, feedforward off: the park pose is checked to 0.02 rad, which Luxo's XL330
-    # shoulder cannot hold under gravity (0.48 N·m needed, 0.45 N·m torque limit).
+    # Servos only, feedforward off: the park pose is checked to 0.02 rad; under gravity without
+    # feedforward Luxo's XL330 shoulder sags ~0.06 rad there (0.07 N·m at K ≈ 1.2 N·m/rad).
     sim = SimRig(without_feedforward(rig), START)
     stop = StopFlag()
 
