@@ -452,7 +452,13 @@ def check_target(
     margin: float = DEFAULT_MARGIN,
 ) -> list[Finding]:
     """Tracking ``target``: reachable by the daemon's IK from one of ``starts`` (name → full
-    DOF vector), and every pose the IK finds from them held as a named pose is."""
+    DOF vector), and every pose the IK finds from them held as a named pose is.
+
+    Raises:
+        ValueError: no start.
+    """
+    if not starts:
+        raise ValueError(f"check_target({target.name}): no start pose to solve the IK from")
     use = f"{target.use}: " if target.use else ""
     frame, name = target.frame, target.name
     results = solve_target(model, drives, target, starts)
