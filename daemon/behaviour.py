@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -171,12 +172,16 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
     network = None
     if rig.behaviour is not None:
         network = load_network(rig.behaviour, rate_hz=rig.loop.rate)
-        report = check(network, "both")
+        # within the behaviour's check: budget (states, seconds, memory) or the safe defaults
+        report = check(network, "both", clock=time.monotonic)
         if not report.ok:
             span = rig.behaviour.where(())
-            raise ConfigError(
-                rig.file, span.line, "behaviour", "the network fails its check:\n" + report.render()
+            verdict = (
+                "the network fails its check"
+                if report.exhaustive
+                else f"the network is {report.not_verified()}"
             )
+            raise ConfigError(rig.file, span.line, "behaviour", verdict + ":\n" + report.render())
         missing = sorted(m for m in network.motions if m not in clips and m not in poses)
         if missing:
             raise rig.behaviour.error(

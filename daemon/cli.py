@@ -12,12 +12,16 @@ import sys
 from collections.abc import Callable, Sequence
 from importlib import metadata
 
-from motiond.daemon import commands
+from motiond.daemon import commands, exit_codes
 from motiond.daemon.commands.run import add_run_arguments, run_daemon
 
 __all__ = ["build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
+
+OFFLINE_TOOLS = frozenset({"check", "check-config", "diagram", "trace"})
+"""Commands whose exit codes are those of :mod:`motiond.daemon.exit_codes`: an exception in
+them is an internal error (exit 70, one line, the traceback in a file), never a traceback."""
 
 
 def _version() -> str:
@@ -53,7 +57,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help()
         return 2
-    return handler(args)
+    command = getattr(args, "command", None)
+    if command not in OFFLINE_TOOLS:
+        return handler(args)
+    try:
+        return handler(args)
+    except BrokenPipeError:  # `motiond check … | head`: the reader has all it wanted
+        exit_codes.quiet_stdout()
+        return exit_codes.BROKEN_PIPE
+    except Exception as exc:
+        return exit_codes.report_internal_error(exc, str(command))
+    except RecursionError as exc:  # pragma: no cover - a RecursionError is an Exception
+        return exit_codes.report_internal_error(exc, str(command))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -28,15 +28,41 @@ from collections.abc import Callable, Sequence
 from .engine import (
     Input,
 )
-from .explore import AnyExplorer, Edge, EngineExplorer, Explorer, Graph, explore
+from .explore import (
+    AnyExplorer,
+    Edge,
+    EngineExplorer,
+    Explorer,
+    Graph,
+    SearchBudget,
+    explore,
+)
 from .model import Network
 from .report import CheckReport, Finding, TraceLine
 from .types import Value
 
-__all__ = ["DEFAULT_BUDGET", "check"]
+__all__ = ["DEFAULT_BUDGET", "DEFAULT_MEMORY", "DEFAULT_SECONDS", "check"]
 
 DEFAULT_BUDGET = 200_000
-"""States explored before a check gives up with "not exhaustively verified"."""
+"""States explored (per mode) before a check gives up with "not exhaustively verified"."""
+
+DEFAULT_SECONDS = 20.0
+"""The time budget of a whole check [s] when a clock is given and no budget is configured."""
+
+DEFAULT_MEMORY = 500e6
+"""The memory budget of a check's graphs [bytes] (estimated) when none is configured."""
+
+_PASS_STRIDE = 1024
+"""Items a pass after the search handles between two looks at the clock."""
+
+
+class _OutOfBudget(Exception):
+    """A pass after the search ran out of time."""
+
+
+def _tick(budget: SearchBudget, n: int) -> None:
+    if n % _PASS_STRIDE == 0 and budget.out_of_time():
+        raise _OutOfBudget
 
 
 class _Render:
@@ -91,14 +117,22 @@ class _Render:
         return tuple(out)
 
 
-def _can_reach(g: Graph, goal: Sequence[bool]) -> list[bool]:
+def _reverse(g: Graph, budget: SearchBudget) -> list[list[int]]:
     reverse: list[list[int]] = [[] for _ in g.keys]
     for i, lst in enumerate(g.succ):
+        _tick(budget, i)
         for j, _ in lst:
             reverse[j].append(i)
+    return reverse
+
+
+def _can_reach(reverse: list[list[int]], goal: Sequence[bool], budget: SearchBudget) -> list[bool]:
     ok = list(goal)
     queue = deque(i for i, v in enumerate(ok) if v)
+    n = 0
     while queue:
+        n += 1
+        _tick(budget, n)
         j = queue.popleft()
         for i in reverse[j]:
             if not ok[i]:
@@ -107,15 +141,9 @@ def _can_reach(g: Graph, goal: Sequence[bool]) -> list[bool]:
     return ok
 
 
-def _run(
-    net: Network,
-    mode: str,
-    budget: int,
-    clock: Callable[[], float] | None,
-    max_seconds: float | None,
-) -> tuple[list[Finding], Graph, Explorer]:
+def _run(net: Network, mode: str, budget: SearchBudget) -> tuple[list[Finding], Graph, Explorer]:
     ex: Explorer = AnyExplorer(net) if mode == "any" else EngineExplorer(net)
-    g = explore(ex, budget, clock, max_seconds)
+    g = explore(ex, budget)
     r = _Render(net, g, mode == "engine", ex.by_text)
     findings: list[Finding] = [
         Finding("warning", "load", w.split(": ", 1)[1], w.split(": ", 1)[0], subject=w)
@@ -140,21 +168,34 @@ def _run(
         )
     if not g.exhaustive:
         return findings, g, ex
+    try:
+        findings += _passes(net, g, ex, r, budget)
+    except _OutOfBudget:
+        g.exhaustive = False
+    return findings, g, ex
+
+
+def _passes(
+    net: Network, g: Graph, ex: Explorer, r: _Render, budget: SearchBudget
+) -> list[Finding]:
+    """What needs the whole graph: stuck machines, goals, unreachable states, dead
+    transitions, order choices (each looks at the clock every :data:`_PASS_STRIDE` items)."""
+    findings: list[Finding] = []
+    reverse = _reverse(g, budget)
+    movers = [frozenset(t.machine for t in step.members) for step in net.steps]
+    deadlocks = set(ex.deadlocks)
     # machines that can never move again
     for m in net.machines:
-        moves = [
-            any(
-                any(m.index in {t.machine for t in net.steps[s].members} for s in e[2])
-                for _, e in lst
-            )
-            for lst in g.succ
-        ]
-        ok = _can_reach(g, moves)
+        moves = []
+        for n, lst in enumerate(g.succ):
+            _tick(budget, n)
+            moves.append(any(any(m.index in movers[s] for s in e[2]) for _, e in lst))
+        ok = _can_reach(reverse, moves, budget)
         bad = next(
             (
                 i
                 for i, v in enumerate(ok)
-                if not v and g.mems[i][m.index] not in m.final and i not in ex.deadlocks
+                if not v and g.mems[i][m.index] not in m.final and i not in deadlocks
             ),
             None,
         )
@@ -172,8 +213,11 @@ def _run(
                 )
             )
     for k, p in enumerate(net.reach):
-        goal = [bool(p.fn(mem)) or i in ex.mid_goal[k] for i, mem in enumerate(g.mems)]
-        ok = _can_reach(g, goal)
+        goal = []
+        for i, mem in enumerate(g.mems):
+            _tick(budget, i)
+            goal.append(bool(p.fn(mem)) or i in ex.mid_goal[k])
+        ok = _can_reach(reverse, goal, budget)
         bad = next((i for i, v in enumerate(ok) if not v), None)
         if bad is not None:
             findings.append(
@@ -190,7 +234,8 @@ def _run(
     seen_states: list[set[Value]] = [set() for _ in net.machines]
     for slot, st in ex.seen:
         seen_states[slot].add(st)
-    for mem in g.mems:
+    for i, mem in enumerate(g.mems):
+        _tick(budget, i)
         for m in net.machines:
             seen_states[m.index].add(mem[m.index])
     for m in net.machines:
@@ -205,7 +250,8 @@ def _run(
                     )
                 )
     fired_t: set[int] = set()
-    for lst in g.succ:
+    for i, lst in enumerate(g.succ):
+        _tick(budget, i)
         for _, e in lst:
             for sid in e[2]:
                 fired_t.update(tr.id for tr in net.steps[sid].members)
@@ -234,7 +280,7 @@ def _run(
                 f"{first.label} | {second.label}",
             )
         )
-    return findings, g, ex
+    return findings
 
 
 def _order(findings: list[Finding]) -> tuple[Finding, ...]:
@@ -249,26 +295,37 @@ def check(
     *,
     clock: Callable[[], float] | None = None,
     max_seconds: float | None = None,
+    max_memory: float | None = None,
 ) -> CheckReport:
-    """Verify ``network``.
+    """Verify ``network`` within a budget of states, time and memory.
 
     Args:
         network: a loaded network.
         mode: ``"any"`` (every interleaving, untimed), ``"engine"`` (exact ticks and timers)
             or ``"both"``.
-        budget: the most states to explore (default: the config's ``check.max_states`` or
+        budget: the most states per mode (default: the config's ``check.max_states`` or
             :data:`DEFAULT_BUDGET`).
-        clock: a monotonic clock [s] for ``max_seconds`` (the controllers have no clock).
-        max_seconds: a time budget [s] (needs ``clock``).
+        clock: a monotonic clock [s] for the time budget (the controllers have no clock);
+            without one there is no time budget.
+        max_seconds: the time budget of the whole check [s] (default: the config's
+            ``check.max_seconds`` or :data:`DEFAULT_SECONDS`); looked at before every
+            expansion and throughout every pass after the search.
+        max_memory: the memory budget [MB] for the search's graphs, estimated from the
+            states and edges held (default: the config's ``check.max_memory`` or
+            :data:`DEFAULT_MEMORY`).
 
     Returns:
-        The report; ``report.ok`` is True only for an exhaustive search with no error.
+        The report; ``report.ok`` is True only for an exhaustive search with no error, and
+        ``report.stopped`` says which budget stopped a search that was not exhaustive.
     """
     if mode not in ("any", "engine", "both"):
         raise ValueError(f"mode must be 'any', 'engine' or 'both' (got {mode!r})")
     limit = budget or network.budget_states or DEFAULT_BUDGET
+    seconds = max_seconds or network.budget_seconds or DEFAULT_SECONDS
+    memory = max_memory * 1e6 if max_memory else (network.budget_memory or DEFAULT_MEMORY)
+    spend = SearchBudget(limit, seconds if clock is not None else None, memory, clock)
     if mode != "both":
-        findings, g, _ = _run(network, mode, limit, clock, max_seconds)
+        findings, g, _ = _run(network, mode, spend)
         return CheckReport(
             network.file,
             mode,
@@ -278,9 +335,16 @@ def check(
             _order(findings),
             limit,
             {mode: len(g.keys)},
+            _stopped(spend, g.exhaustive),
         )
-    any_f, g_any, _ = _run(network, "any", limit, clock, max_seconds)
-    eng_f, g_eng, _ = _run(network, "engine", limit, clock, max_seconds)
+    any_f, g_any, _ = _run(network, "any", spend)
+    spend.held_bytes = g_any.bytes
+    if spend.stopped:  # the engine mode would only spend more of what is already gone
+        eng_f: list[Finding] = []
+        g_eng = Graph(exhaustive=False)
+        g_eng.keys.append(None)
+    else:
+        eng_f, g_eng, _ = _run(network, "engine", spend)
     engine_keys = {(f.kind, f.subject) for f in eng_f if f.severity == "error"}
     merged: list[Finding] = list(eng_f)
     for f in any_f:
@@ -308,4 +372,11 @@ def check(
         _order(merged),
         limit,
         {"any": len(g_any.keys), "engine": len(g_eng.keys)},
+        _stopped(spend, exhaustive),
     )
+
+
+def _stopped(spend: SearchBudget, exhaustive: bool) -> str:
+    if exhaustive:
+        return ""
+    return spend.stopped or f"its budget of {spend.states} states"

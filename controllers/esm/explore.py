@@ -8,6 +8,7 @@ for every state, its parent and the edge that reached it first, so paths are sho
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import cast
@@ -25,9 +26,89 @@ from .engine import (
 )
 from .model import Network, Step
 from .semantics import StepError, apply_step
-from .types import Value, domain, is_finite
+from .types import IntType, Type, Value, describe_type, domain, is_finite
 
-__all__ = ["AnyExplorer", "Edge", "EngineExplorer", "Explorer", "Graph", "Trouble", "explore"]
+__all__ = [
+    "MAX_ENUMERATED_VALUES",
+    "AnyExplorer",
+    "Edge",
+    "EngineExplorer",
+    "Explorer",
+    "Graph",
+    "SearchBudget",
+    "Trouble",
+    "explore",
+]
+
+MAX_ENUMERATED_VALUES = 4096
+"""The most values of one sensor or client value the checker enumerates when it cannot
+abstract them (a slot read otherwise than by comparisons with constants)."""
+
+STATE_BYTES = 400
+"""Estimated bytes per explored state besides its key (index entry, parent, edge lists)."""
+
+EDGE_BYTES = 150
+"""Estimated bytes per explored edge (the successor entry and its edge tuple)."""
+
+
+class SearchBudget:
+    """States, time and memory a check may spend, shared by its passes and modes.
+
+    Args:
+        states: the most states per mode.
+        seconds: the time budget [s] for the whole check (needs ``clock``), or None.
+        memory: the memory budget [bytes] for the search's graphs (estimated from the sizes
+            of the states and edges held), or None.
+        clock: a monotonic clock [s] (controllers have none; the daemon and CLI pass theirs).
+    """
+
+    def __init__(
+        self,
+        states: int,
+        seconds: float | None = None,
+        memory: float | None = None,
+        clock: Callable[[], float] | None = None,
+    ) -> None:
+        self.states = states
+        self.seconds = seconds
+        self.memory = memory
+        self.clock = clock
+        self.deadline: float | None = None
+        if clock is not None and seconds is not None:
+            self.deadline = clock() + seconds
+        self.held_bytes = 0.0  # graphs of earlier modes still held
+        self.stopped = ""  # what stopped the search, for the report
+
+    def stop(self, why: str) -> None:
+        """Record the first reason the search stopped short."""
+        if not self.stopped:
+            self.stopped = why
+
+    def out_of_time(self) -> bool:
+        """Whether the time budget is spent (recorded as the reason)."""
+        if self.deadline is not None and self.clock is not None and self.clock() > self.deadline:
+            self.stop(f"its time budget of {self.seconds:g} s")
+            return True
+        return False
+
+    def out_of_memory(self, estimate: float) -> bool:
+        """Whether ``estimate`` [bytes] plus earlier graphs exceeds the memory budget."""
+        if self.memory is not None and self.held_bytes + estimate > self.memory:
+            self.stop(f"its memory budget of {self.memory / 1e6:g} MB (estimated)")
+            return True
+        return False
+
+
+def _size(obj: object) -> int:
+    """Bytes of a state key: its tuples and frozensets, two levels down (shared atoms once)."""
+    total = sys.getsizeof(obj)
+    if isinstance(obj, (tuple, frozenset)):
+        for item in obj:
+            total += sys.getsizeof(item)
+            if isinstance(item, (tuple, frozenset)):
+                total += sum(sys.getsizeof(x) for x in item) // 4
+    return total
+
 
 Edge = tuple[int, str, tuple[int, ...]]  # ticks elapsed (0 in any mode), event, fired steps
 AnyState = tuple[tuple[Value, ...], frozenset[str]]  # memory, running motions
@@ -54,6 +135,7 @@ class Graph:
     succ: list[list[tuple[int, Edge]]] = field(default_factory=list)
     exhaustive: bool = True
     edges: int = 0
+    bytes: float = 0.0  # the estimated memory it holds
 
 
 class Explorer:
@@ -67,6 +149,35 @@ class Explorer:
         self.mid_goal: list[set[int]] = [set() for _ in network.reach]
         self.by_text: dict[str, Input] = {}
         self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
+        self.incomplete = ""  # why some inputs' values could not all be explored
+        self._values: dict[int, Sequence[Value]] = {}
+
+    def values(self, slot: int | None, t: Type, what: str) -> Sequence[Value]:
+        """The values the search tries for an input of type ``t`` written to ``slot``: the
+        network's abstraction when it has one, else the whole finite range (at most
+        :data:`MAX_ENUMERATED_VALUES`; beyond that the search is incomplete)."""
+        if slot is not None and slot in self.net.abstract_values:
+            return self.net.abstract_values[slot]
+        key = -1 if slot is None else slot
+        cached = self._values.get(key) if slot is not None else None
+        if cached is not None:
+            return cached
+        full = domain(t)
+        count = (
+            t.hi - t.lo + 1
+            if isinstance(t, IntType) and t.lo is not None and t.hi is not None
+            else len(full)
+        )
+        if count > MAX_ENUMERATED_VALUES:
+            self.incomplete = self.incomplete or (
+                f"{what} ({describe_type(t)}) has {count} values and is read otherwise "
+                "than by comparisons with constants, so each would be explored; only the "
+                f"first {MAX_ENUMERATED_VALUES} were: narrow its range"
+            )
+            full = full[:MAX_ENUMERATED_VALUES]
+        if slot is not None:
+            self._values[key] = full
+        return full
 
     def candidates(self, mem: Sequence[Value]) -> tuple[Step, ...]:
         key = tuple(mem[: self.n])
@@ -184,7 +295,11 @@ class AnyExplorer(Explorer):
             if inp is not None:
                 if inp.kind == "client_value":
                     assert inp.type is not None
-                    values = (inp.const,) if inp.const is not None else domain(inp.type)
+                    values = (
+                        (inp.const,)
+                        if inp.const is not None
+                        else self.values(inp.slot, inp.type, f"client value {inp.key}")
+                    )
                 elif inp.kind == "client":
                     event = f"client event {inp.key}"
                 else:
@@ -207,7 +322,7 @@ class AnyExplorer(Explorer):
         for sensor in self.net.sensors:
             if not is_finite(sensor.type):
                 continue
-            for v in domain(sensor.type):
+            for v in self.values(sensor.slot, sensor.type, f"sensor {sensor.name}"):
                 if v == mem[sensor.slot]:
                     continue
                 m2 = list(mem)
@@ -243,7 +358,9 @@ class EngineExplorer(Explorer):
             if ctype is None:
                 self.client_choices.append(ClientEvent(label))
             else:
-                self.client_choices += [ClientEvent(label, v) for v in domain(ctype)]
+                self.client_choices += [
+                    ClientEvent(label, v) for v in self._client_values(label, ctype)
+                ]
         self.fault_choices: list[DriverFault] = []
         for key in sorted(network.fact_keys):
             if key == "fault":
@@ -251,6 +368,22 @@ class EngineExplorer(Explorer):
             elif key.startswith("fault("):
                 args = key[6:-1].split(",")
                 self.fault_choices.append(DriverFault(args[0], args[1] if len(args) > 1 else ""))
+
+    def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
+        """A client value's values: the union of what each variable it is received into
+        distinguishes (any receiver without an abstraction: the whole range)."""
+        slots = {
+            s.input.slot
+            for s in self.net.steps
+            if s.input is not None and s.input.kind == "client_value" and s.input.key == label
+        }
+        what = f"client value {label}"
+        if not slots or any(x is None or x not in self.net.abstract_values for x in slots):
+            return self.values(None, ctype, what)
+        merged: set[Value] = set()
+        for x in slots:
+            merged.update(self.values(x, ctype, what))
+        return sorted(merged, key=lambda v: (str(type(v)), v))
 
     def initial(self) -> Hashable:
         e = self.engine
@@ -273,7 +406,7 @@ class EngineExplorer(Explorer):
             if is_finite(sensor.type):
                 out += [
                     SensorSample(sensor.name, v)
-                    for v in domain(sensor.type)
+                    for v in self.values(sensor.slot, sensor.type, f"sensor {sensor.name}")
                     if v != mem[sensor.slot]
                 ]
         return out
@@ -349,8 +482,18 @@ def _describe_input(i: Input) -> str:
 
 
 def explore(
-    ex: Explorer, budget: int, clock: Callable[[], float] | None, max_seconds: float | None
+    ex: Explorer,
+    budget: int | SearchBudget,
+    clock: Callable[[], float] | None = None,
+    max_seconds: float | None = None,
 ) -> Graph:
+    """Breadth-first search from the initial state within ``budget``.
+
+    States, time and memory are looked at before every expansion; a search stopped short is
+    ``exhaustive=False`` and ``budget.stopped`` says why.
+    """
+    if not isinstance(budget, SearchBudget):
+        budget = SearchBudget(budget, max_seconds, None, clock)
     g = Graph()
     root = ex.initial()
     index: dict[Hashable, int] = {root: 0}
@@ -359,18 +502,21 @@ def explore(
     g.parent.append(-1)
     g.via.append(None)
     ex.invariants(g.mems[0], 0, None)
-    deadline = None if clock is None or max_seconds is None else clock() + max_seconds
+    state_bytes = _size(root) + STATE_BYTES
     i = 0
     while i < len(g.keys):
-        if deadline is not None and clock is not None and i % 256 == 0 and clock() > deadline:
+        if budget.out_of_time() or budget.out_of_memory(
+            len(g.keys) * state_bytes + g.edges * EDGE_BYTES
+        ):
             g.exhaustive = False
             break
         lst: list[tuple[int, Edge]] = []
         for edge, key in ex.successors(g.keys[i], i):
             j = index.get(key)
             if j is None:
-                if len(g.keys) >= budget:
+                if len(g.keys) >= budget.states:
                     g.exhaustive = False
+                    budget.stop(f"its budget of {budget.states} states")
                     continue
                 j = len(g.keys)
                 index[key] = j
@@ -382,8 +528,11 @@ def explore(
         g.edges += len(lst)
         g.succ.append(lst)
         i += 1
-        if not g.exhaustive and deadline is None:
-            continue
+        if ex.incomplete:  # some input's values cannot all be tried: no proof is possible
+            g.exhaustive = False
+            budget.stop(ex.incomplete)
+            break
     while len(g.succ) < len(g.keys):
         g.succ.append([])
+    g.bytes = len(g.keys) * state_bytes + g.edges * EDGE_BYTES
     return g

@@ -28,6 +28,7 @@ __all__ = [
     "ExprProblem",
     "Ref",
     "Scope",
+    "SlotUses",
     "SymbolType",
     "Typed",
     "check_expression",
@@ -79,6 +80,62 @@ class Scope(Protocol):
     def known_symbols(self) -> Sequence[str]:
         """Enumeration values that exist anywhere (for "did you mean")."""
         ...
+
+
+@dataclass
+class SlotUses:
+    """How compiled expressions read each memory slot (for the checker's abstraction).
+
+    A slot every read of which compares it with a constant (``d < 20``, ``n == 3``,
+    ``n in {1, 2}``) only matters through which side of those constants it is on: the checker
+    then explores one value per interval instead of the whole range.
+
+    Attributes:
+        reads: slot → how many times an expression reads it.
+        compared: slot → how many of those reads are comparisons with a number constant.
+        constants: slot → the constants it is compared with.
+    """
+
+    reads: dict[int, int] = field(default_factory=dict)
+    compared: dict[int, int] = field(default_factory=dict)
+    constants: dict[int, set[int | float]] = field(default_factory=dict)
+
+    def read(self, slot: int) -> None:
+        """One read of ``slot``."""
+        self.reads[slot] = self.reads.get(slot, 0) + 1
+
+    def compare(self, slot: int, values: Sequence[Value]) -> None:
+        """One read of ``slot`` that compares it with the number constants ``values``."""
+        self.compared[slot] = self.compared.get(slot, 0) + 1
+        out = self.constants.setdefault(slot, set())
+        for v in values:
+            if not isinstance(v, bool) and isinstance(v, (int, float)):
+                out.add(v)
+
+    def only_compared(self, slot: int) -> bool:
+        """Whether every read of ``slot`` compares it with constants (or it is never read)."""
+        return self.reads.get(slot, 0) == self.compared.get(slot, 0)
+
+
+def _uses(scope: Scope) -> SlotUses | None:
+    uses = getattr(scope, "uses", None)
+    return uses if isinstance(uses, SlotUses) else None
+
+
+def _note_comparison(scope: Scope, left: Typed, right: Typed) -> None:
+    """Record ``slot OP constant`` (either way round) when the constant is a number."""
+    uses = _uses(scope)
+    if uses is None:
+        return
+    for a, b in ((left, right), (right, left)):
+        if (
+            a.slot is not None
+            and b.const is not None
+            and not isinstance(b.const, (bool, str))
+            and isinstance(a.type, IntType)
+        ):
+            uses.compare(a.slot, (b.const,))
+            return
 
 
 @dataclass(frozen=True)
@@ -208,6 +265,7 @@ def _compare_eq(node: Binary, left: Typed, right: Typed, scope: Scope) -> Typed:
                 f"cannot compare {_describe_t(lt)} with {_describe_t(rt)} (they are never equal)",
                 node.col,
             )
+    _note_comparison(scope, left, right)
     fn = _binop(operator.eq if node.op == "==" else operator.ne, left, right)
     return Typed(BOOL, fn, left.reads | right.reads, left.reads_float or right.reads_float)
 
@@ -262,6 +320,9 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
                 raise _unknown(node, scope)
             return Typed(SymbolType(node.text), _const(node.text), const=node.text)
         is_float = isinstance(ref.type, FloatType)
+        uses = _uses(scope)
+        if uses is not None:
+            uses.read(ref.slot)
         return Typed(ref.type, _slot(ref.slot), frozenset({ref.slot}), is_float, slot=ref.slot)
     if isinstance(node, Unary):
         inner = check_expression(node.operand, scope)
@@ -286,6 +347,7 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
     rfloat = left.reads_float or right.reads_float
     for side in (left, right):
         _require_number(side, node, scope)
+    _note_comparison(scope, left, right)
     return Typed(BOOL, _binop(_ORDER[node.op], left, right), reads, rfloat)
 
 
@@ -371,6 +433,9 @@ def _check_in(node: InSet, scope: Scope) -> Typed:
         assert typed.const is not None
         values.append(typed.const)
     members = frozenset(values)
+    uses = _uses(scope)
+    if uses is not None and operand.slot is not None and isinstance(operand.type, IntType):
+        uses.compare(operand.slot, values)
     f = operand.fn
     fn: Compiled = (lambda m: f(m) not in members) if node.negated else (lambda m: f(m) in members)
     return Typed(BOOL, fn, reads, operand.reads_float)

@@ -14,7 +14,7 @@ from typing import Any
 
 from ..config_source import ConfigDocument, ConfigError, KeyPath, load_yaml_text, parse_quantity
 from .compose import ParsedTransition, compose
-from .expr import ExprProblem, check_expression, did_you_mean, require_type
+from .expr import ExprProblem, SlotUses, check_expression, did_you_mean, require_type
 from .model import Machine, Network, Property, Variable
 from .scopes import MachineScope, NetworkScope
 from .syntax import (
@@ -23,7 +23,17 @@ from .syntax import (
     parse_expression,
 )
 from .transitions import MachineSpec, TransitionReader, check_keys
-from .types import BOOL, EnumType, FloatType, Type, Value, default_value, fits, parse_type
+from .types import (
+    BOOL,
+    EnumType,
+    FloatType,
+    IntType,
+    Type,
+    Value,
+    default_value,
+    fits,
+    parse_type,
+)
 
 __all__ = ["load_network", "load_network_text"]
 
@@ -85,6 +95,33 @@ def _name(doc: ConfigDocument, path: KeyPath, value: Any, what: str) -> str:
     return value
 
 
+def _abstract_values(
+    variables: tuple[Variable, ...], uses: SlotUses
+) -> dict[int, tuple[Value, ...]]:
+    """The values the checker explores for each int slot only ever compared with constants.
+
+    For constants ``c`` the truth of every ``x OP c`` is constant on each interval between
+    them, so one value per interval decides every guard alike: the bounds, the initial value,
+    and ``⌊c⌋ − 1, ⌊c⌋, ⌈c⌉, ⌈c⌉ + 1`` clipped to the range (every interval's left end is one
+    of them).  ``int 0..100000`` read as ``d < 20`` is explored as {0, 19, 20, 21, 100000}.
+    """
+    out: dict[int, tuple[Value, ...]] = {}
+    for v in variables:
+        t = v.type
+        if not isinstance(t, IntType) or t.lo is None or t.hi is None:
+            continue
+        if not uses.only_compared(v.slot):
+            continue
+        points: set[int] = {t.lo, t.hi}
+        if isinstance(v.initial, int):
+            points.add(v.initial)
+        for c in uses.constants.get(v.slot, ()):
+            low, high = math.floor(c), math.ceil(c)
+            points.update((low - 1, low, high, high + 1))
+        out[v.slot] = tuple(sorted(p for p in points if t.lo <= p <= t.hi))
+    return out
+
+
 def _rename(text: str, mapping: Mapping[str, str]) -> str:
     if not mapping:
         return text
@@ -130,27 +167,29 @@ class _Loader(TransitionReader):
         sensors = self._sensors(len(self.slot_names))
         sensor_map = {s.name: s for s in sensors}
         names = [m.name for m in machines]
+        self.uses = SlotUses()
         for m in machines:
             self.symbols.update(m.states)
         parsed: list[ParsedTransition] = []
         for spec, machine in zip(specs, machines, strict=True):
-            scope = MachineScope(machine, sensor_map, names, sorted(self.symbols))
+            scope = MachineScope(machine, sensor_map, names, sorted(self.symbols), self.uses)
             parsed += self._transitions(spec, machine, scope, len(parsed))
-        network_scope = NetworkScope(machines, sensor_map, sorted(self.symbols))
+        network_scope = NetworkScope(machines, sensor_map, sorted(self.symbols), self.uses)
         invariants = self._properties(top, "never", network_scope)
         reach = self._properties(top, "always_can_reach", network_scope)
-        budget = self._budget(top)
+        budget, seconds, memory = self._budget(top)
         initial: list[Value] = [m.initial for m in machines]
         for m in machines:
             initial += [v.initial for v in m.variables]
         initial += [s.initial for s in sensors]
+        variables = tuple(v for m in machines for v in m.variables) + tuple(sensors)
         started = self.motions_played | self.frames_tracked  # each raises finished/failed
         result = compose(doc, parsed, machines, self.client, self.outputs, started)
         return Network(
             file=doc.file,
             rate_hz=self.rate,
             machines=tuple(machines),
-            variables=tuple(v for m in machines for v in m.variables) + tuple(sensors),
+            variables=variables,
             sensors=tuple(sensors),
             transitions=result.transitions,
             steps=result.steps,
@@ -163,6 +202,9 @@ class _Loader(TransitionReader):
             initial_memory=tuple(initial),
             timed=result.timed,
             budget_states=budget,
+            budget_seconds=seconds,
+            budget_memory=memory,
+            abstract_values=_abstract_values(variables, self.uses),
             warnings=result.warnings,
             frames_tracked=frozenset(self.frames_tracked),
             slot_names=tuple(self.slot_names),
@@ -183,16 +225,58 @@ class _Loader(TransitionReader):
             raise self.err(("rate",), f"the control rate must be positive (got {top['rate']!r})")
         return rate
 
-    def _budget(self, top: dict[str, Any]) -> int | None:
+    def _budget(self, top: dict[str, Any]) -> tuple[int | None, float | None, float | None]:
+        """``check: {max_states, max_seconds, max_memory}``: states, seconds [s], bytes."""
         if "check" not in top:
-            return None
-        check = check_keys(self.doc, ("check",), top["check"], ("max_states",), "check")
-        value = check.get("max_states")
-        if value is None:
-            return None
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise self.err(("check", "max_states"), f"must be a positive integer (got {value!r})")
-        return value
+            return None, None, None
+        keys = ("max_states", "max_seconds", "max_memory")
+        check = check_keys(self.doc, ("check",), top["check"], keys, "check")
+        states = check.get("max_states")
+        if states is not None and (
+            isinstance(states, bool) or not isinstance(states, int) or not 1 <= states <= 10**9
+        ):
+            raise self.err(
+                ("check", "max_states"), f"must be an integer in 1..10^9 (got {states!r})"
+            )
+        seconds: float | None = None
+        if check.get("max_seconds") is not None:
+            try:
+                seconds = parse_quantity(check["max_seconds"], "time", where="max_seconds")
+            except ValueError as exc:
+                raise self.err(("check", "max_seconds"), str(exc)) from None
+            if not 0 < seconds <= 3600:
+                raise self.err(
+                    ("check", "max_seconds"), f"must be in (0, 3600] s (got {seconds:g} s)"
+                )
+        memory = None
+        if check.get("max_memory") is not None:
+            memory = self._memory(check["max_memory"])
+        return states, seconds, memory
+
+    def _memory(self, value: Any) -> float:
+        """``max_memory``: a number [MB] or ``"<n> MB"`` / ``"<n> GB"`` → bytes."""
+        path = ("check", "max_memory")
+        scale = {"B": 1.0, "kB": 1e3, "MB": 1e6, "GB": 1e9}
+        number: Any = value
+        unit = "MB"
+        if isinstance(value, str):
+            text, _, unit = value.strip().partition(" ")
+            unit = unit.strip() or "MB"
+            try:
+                number = float(text)
+            except ValueError:
+                number = None
+        if (
+            isinstance(number, bool)
+            or not isinstance(number, (int, float))
+            or unit not in scale
+            or not math.isfinite(number)
+        ):
+            raise self.err(path, f"must be a size in MB, e.g. 500 or '2 GB' (got {value!r})")
+        size = float(number) * scale[unit]
+        if not 1e6 <= size <= 1e12:
+            raise self.err(path, f"must be between 1 MB and 1000 GB (got {value!r})")
+        return size
 
     def _inputs(
         self, top: dict[str, Any]

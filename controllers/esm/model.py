@@ -8,7 +8,7 @@ closures over that list (:mod:`.expr`), so the engine and the checker share one 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from ..config_source import SourceSpan
@@ -225,6 +225,11 @@ class Network:
         initial_memory: the memory at tick 0.
         timed: ``(transition id, machine slot, source, guard, ticks)`` per timer index.
         budget_states: the config's checker budget (``check: {max_states: …}``), or None.
+        budget_seconds: the config's time budget [s] (``check: {max_seconds: …}``), or None.
+        budget_memory: the config's memory budget [bytes] (``check: {max_memory: …}``), or None.
+        abstract_values: per int slot (sensor or variable) that every expression only compares
+            with constants, the values the checker explores (one per interval between those
+            constants, and the bounds); other slots are explored over their whole range.
         frames_tracked: frames that ``ik.track`` may track (each raises ``finished(frame)``
             once its target is reached, ``failed(frame)`` if it goes out of reach).
     """
@@ -246,6 +251,9 @@ class Network:
     timed: tuple[tuple[int, int, str, Compiled | None, int], ...]
     budget_states: int | None
     warnings: tuple[str, ...] = ()
+    budget_seconds: float | None = None
+    budget_memory: float | None = None
+    abstract_values: Mapping[int, tuple[Value, ...]] = field(default_factory=dict)
     slot_names: tuple[str, ...] = ()
     frames_tracked: frozenset[str] = frozenset()
 

@@ -64,6 +64,9 @@ class CheckReport:
         exhaustive: False when the budget stopped the search ("not exhaustively verified").
         findings: errors first, then warnings and notes.
         budget: the state budget that applied.
+        detail: states per mode.
+        stopped: for a search that was not exhaustive, the budget that stopped it
+            (``its time budget of 20 s``) or the input it could not enumerate.
     """
 
     file: str
@@ -74,6 +77,17 @@ class CheckReport:
     findings: tuple[Finding, ...]
     budget: int
     detail: dict[str, int] = field(default_factory=dict)
+    stopped: str = ""
+
+    def not_verified(self) -> str:
+        """The "not exhaustively verified within …" sentence and how to raise the budget."""
+        why = self.stopped or f"its budget of {self.budget} states"
+        return (
+            f"not exhaustively verified within {why}: nothing is proved for the unexplored "
+            "part; raise check: {max_states, max_seconds, max_memory} in the behaviour "
+            "(or --max-states/--max-seconds/--max-memory of motiond check), or simplify "
+            "the network"
+        )
 
     @property
     def errors(self) -> tuple[Finding, ...]:
@@ -99,11 +113,7 @@ class CheckReport:
         )
         lines.append(f"{self.file}: {verdict} (mode {self.mode}; {counts}, {self.edges} steps)")
         if not self.exhaustive:
-            lines.append(
-                f"  the search stopped at its budget ({self.budget} states) before covering "
-                "every state: nothing below is proved for the unexplored part; raise "
-                "check.max_states or simplify the network"
-            )
+            lines.append("  " + self.not_verified())
         for f in self.findings:
             lines.append(f"{f.where}: {f.severity}: {f.message}")
             if f.counterexample:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from .expr import ExprProblem, Ref
+from .expr import ExprProblem, Ref, SlotUses
 from .model import Machine, Variable
 from .syntax import Name
 from .types import EnumType
@@ -25,7 +25,9 @@ class MachineScope:
         sensors: Mapping[str, Variable],
         machine_names: Sequence[str],
         symbols: Sequence[str],
+        uses: SlotUses | None = None,
     ) -> None:
+        self.uses = uses  # how expressions read each slot (for the checker's abstraction)
         self.machine = machine
         self.vars = {v.name: v for v in machine.variables}
         self.sensors = sensors
@@ -81,7 +83,9 @@ class NetworkScope:
         machines: Sequence[Machine],
         sensors: Mapping[str, Variable],
         symbols: Sequence[str],
+        uses: SlotUses | None = None,
     ) -> None:
+        self.uses = uses  # how expressions read each slot (for the checker's abstraction)
         self.machines = {m.name: m for m in machines}
         self.sensors = sensors
         self.symbols = symbols

@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Iterable, Iterator
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,9 @@ from motiond.controllers.esm import (
     to_mermaid,
     trace_to_mermaid,
 )
+from motiond.daemon import exit_codes
+from motiond.daemon.exit_codes import quiet_stdout
+from motiond.daemon.rig_loader import read_config_file
 
 __all__ = ["examples", "register"]
 
@@ -42,15 +46,22 @@ def examples() -> dict[str, Path]:
     return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".yaml")}
 
 
+MAX_TRACE_TICKS = 100_000
+"""The most ticks ``motiond trace`` runs (1000 s at 100 Hz)."""
+
+
 def _read(name: str) -> tuple[str, str]:
     path = Path(name)
-    if path.is_file():
-        return path.read_text(encoding="utf-8"), str(path)
+    if path.exists():
+        return read_config_file(path), str(path)
     shipped = examples()
     if name in shipped:  # reported under a short name; `motiond where`-style paths are long
-        return shipped[name].read_text(encoding="utf-8"), f"examples/{name}.yaml"
-    raise FileNotFoundError(
-        f"no file {name!r} (and no shipped example of that name: {', '.join(sorted(shipped))})"
+        return read_config_file(shipped[name], f"examples/{name}.yaml"), f"examples/{name}.yaml"
+    raise ConfigError(
+        name,
+        0,
+        "(file)",
+        f"no such file (and no shipped example of that name: {', '.join(sorted(shipped))})",
     )
 
 
@@ -58,43 +69,61 @@ def _load(args: argparse.Namespace) -> Network | None:
     try:
         text, file = _read(args.file)
         return load_network(load_yaml_text(text, file), rate_hz=args.rate)
-    except (OSError, ConfigError) as exc:
+    except ConfigError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
         return None
+
+
+def _emit(lines: Iterable[str], code: int) -> int:
+    """Print ``lines``; a reader that went away (``| head``) keeps the verdict's ``code``."""
+    try:
+        for line in lines:
+            print(line, end="")
+        sys.stdout.flush()
+    except BrokenPipeError:
+        quiet_stdout()
+    return code
 
 
 def _check(args: argparse.Namespace) -> int:
     network = _load(args)
     if network is None:
-        return 2
+        return exit_codes.REFUSED
     report = check(
-        network, args.mode, args.max_states, clock=time.monotonic, max_seconds=args.max_seconds
+        network,
+        args.mode,
+        args.max_states,
+        clock=time.monotonic,
+        max_seconds=args.max_seconds,
+        max_memory=args.max_memory,
     )
-    print(report.render())
+    lines = [report.render() + "\n"]
     if args.mermaid:
         for finding in report.findings:
             if finding.counterexample:
-                print(f"\n%% {finding.where}: {finding.message}")
-                print(trace_to_mermaid(network, finding.counterexample), end="")
-    if not report.ok:
-        return 1
-    if args.strict and any(f.kind == "timing_only" for f in report.findings):
+                lines.append(f"\n%% {finding.where}: {finding.message}\n")
+                lines.append(trace_to_mermaid(network, finding.counterexample))
+    code = exit_codes.OK if report.ok else exit_codes.FAILED
+    strict = args.strict and any(f.kind == "timing_only" for f in report.findings)
+    if report.ok and strict:
+        code = exit_codes.FAILED
+    code = _emit(lines, code)
+    if report.ok and strict:
         print(
             "motiond: --strict: a property holds only because of priorities/timing", file=sys.stderr
         )
-        return 1
-    return 0
+    return code
 
 
 def _diagram(args: argparse.Namespace) -> int:
     network = _load(args)
     if network is None:
-        return 2
+        return exit_codes.REFUSED
     if args.format == "dot":
-        print(to_dot(network), end="")
+        text = to_dot(network)
     else:
-        print(to_mermaid(network, composition=args.composition), end="")
-    return 0
+        text = to_mermaid(network, composition=args.composition)
+    return _emit([text], exit_codes.OK)
 
 
 def _input(doc: ConfigDocument, i: int, item: Any) -> tuple[int, Input]:
@@ -106,8 +135,10 @@ def _input(doc: ConfigDocument, i: int, item: Any) -> tuple[int, Input]:
             "finished:, failed:, fault:, sensor:",
         )
     tick = item["tick"]
-    if isinstance(tick, bool) or not isinstance(tick, int) or tick < 1:
-        raise doc.error((*path, "tick"), f"tick must be a positive integer (got {tick!r})")
+    if isinstance(tick, bool) or not isinstance(tick, int) or not 1 <= tick <= MAX_TRACE_TICKS:
+        raise doc.error(
+            (*path, "tick"), f"tick must be an integer in 1..{MAX_TRACE_TICKS} (got {tick!r})"
+        )
     if "client" in item:
         return tick, ClientEvent(str(item["client"]), item.get("value"))
     if "finished" in item:
@@ -123,24 +154,45 @@ def _input(doc: ConfigDocument, i: int, item: Any) -> tuple[int, Input]:
     raise doc.error(path, "an input needs one of client:, finished:, failed:, fault:, sensor:")
 
 
+def _ticks(doc: ConfigDocument, value: Any, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TRACE_TICKS:
+        raise doc.error(
+            (key,) if key else (),
+            f"{key or 'the last tick'} must be an integer in 1..{MAX_TRACE_TICKS} (got {value!r})",
+        )
+    return value
+
+
 def _trace(args: argparse.Namespace) -> int:
     network = _load(args)
     if network is None:
-        return 2
+        return exit_codes.REFUSED
     try:
-        doc = load_yaml_text(Path(args.inputs).read_text(encoding="utf-8"), args.inputs)
+        doc = load_yaml_text(read_config_file(args.inputs), args.inputs)
         data = doc.data or {}
         if not isinstance(data, dict):
             raise doc.error((), "the inputs file is a mapping: ticks:, auto_finish:, inputs:")
+        raw_inputs = data.get("inputs", []) or []
+        if not isinstance(raw_inputs, list):
+            raise doc.error(("inputs",), "inputs: is a list of {tick: N, client: …} items")
         timed: dict[int, list[Input]] = {}
-        for i, item in enumerate(data.get("inputs", []) or []):
+        for i, item in enumerate(raw_inputs):
             tick, event = _input(doc, i, item)
             timed.setdefault(tick, []).append(event)
-        ticks = int(args.ticks or data.get("ticks") or max(timed, default=0) + 10)
+        if args.ticks is not None:
+            if not 1 <= args.ticks <= MAX_TRACE_TICKS:
+                raise ConfigError(
+                    "--ticks", 0, "--ticks", f"must be in 1..{MAX_TRACE_TICKS} (got {args.ticks})"
+                )
+            ticks = int(args.ticks)
+        elif data.get("ticks") is not None:
+            ticks = _ticks(doc, data["ticks"], "ticks")
+        else:
+            ticks = _ticks(doc, max(timed, default=0) + 10, "")
         auto = data.get("auto_finish")
-    except (OSError, ConfigError) as exc:
+    except ConfigError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
-        return 2
+        return exit_codes.REFUSED
     engine = Engine(network)
     results: list[TickResult] = []
     for tick in range(1, ticks + 1):
@@ -152,47 +204,48 @@ def _trace(args: argparse.Namespace) -> int:
                     timed.setdefault(tick + auto, []).append(MotionFinished(str(cmd.args[0])))
         results.append(result)
     if args.format == "mermaid":
-        print(trace_to_mermaid(network, results), end="")
-        return 0
+        return _emit([trace_to_mermaid(network, results)], exit_codes.OK)
+    return _emit(_trace_lines(results, args.format), exit_codes.OK)
+
+
+def _trace_lines(results: list[TickResult], fmt: str) -> Iterator[str]:
     for r in results:
         if r.quiet:
             continue
-        if args.format == "json":
-            print(
-                json.dumps(
-                    {
-                        "tick": r.tick,
-                        "states": r.snapshot.states,
-                        "variables": r.snapshot.variables,
-                        "fired": list(r.snapshot.fired_steps),
-                        "outputs": [
-                            {"command": c.name, "args": list(c.args), "machine": c.machine}
-                            for c in r.outputs
-                        ],
-                        "rejected": [
-                            {"input": repr(x.input), "reason": x.reason} for x in r.rejected
-                        ],
-                        "errors": list(r.errors),
-                    }
-                )
-            )
+        if fmt == "json":
+            record = {
+                "tick": r.tick,
+                "states": r.snapshot.states,
+                "variables": r.snapshot.variables,
+                "fired": list(r.snapshot.fired_steps),
+                "outputs": [
+                    {"command": c.name, "args": list(c.args), "machine": c.machine}
+                    for c in r.outputs
+                ],
+                "rejected": [{"input": repr(x.input), "reason": x.reason} for x in r.rejected],
+                "errors": list(r.errors),
+            }
+            yield json.dumps(record) + "\n"
             continue
-        print(f"tick {r.tick}: " + " ".join(f"{k}={v}" for k, v in r.snapshot.states.items()))
+        yield f"tick {r.tick}: " + " ".join(f"{k}={v}" for k, v in r.snapshot.states.items()) + "\n"
         for s in r.snapshot.fired_steps:
-            print(f"  fired  {s}")
+            yield f"  fired  {s}\n"
         for c in r.outputs:
-            print(f"  output {c}   [{c.machine}]")
+            yield f"  output {c}   [{c.machine}]\n"
         for x in r.rejected:
-            print(f"  reject {x.input}: {x.reason}")
+            yield f"  reject {x.input}: {x.reason}\n"
         for e in r.errors:
-            print(f"  error  {e}")
-    return 0
+            yield f"  error  {e}\n"
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``check``, ``diagram`` and ``trace`` to the ``motiond`` command line."""
     file_help = "a behaviour YAML, a rig YAML with a behaviour: section, or a shipped example"
-    p = sub.add_parser("check", help="validate and verify a behaviour (exit 1 if it fails)")
+    p = sub.add_parser(
+        "check",
+        help="validate and verify a behaviour (exit 0 verified, 1 failed, 2 refused input, "
+        "70 internal error)",
+    )
     p.add_argument("file", help=file_help)
     p.add_argument(
         "--mode",
@@ -202,7 +255,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--rate", type=float, default=None, help="control rate [Hz] for after:")
     p.add_argument("--max-states", type=int, default=None, help="state budget")
-    p.add_argument("--max-seconds", type=float, default=None, help="time budget [s]")
+    p.add_argument(
+        "--max-seconds",
+        type=float,
+        default=None,
+        help="time budget [s] (default: the behaviour's verify: max_seconds, else 60)",
+    )
+    p.add_argument(
+        "--max-memory",
+        type=float,
+        default=None,
+        help="memory budget [MB] (default: the behaviour's verify: max_memory, else 1000)",
+    )
     p.add_argument(
         "--mermaid",
         action="store_true",

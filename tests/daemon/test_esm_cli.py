@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -151,3 +154,147 @@ def test_a_bad_inputs_file_names_its_line(
     code, _, err = run(["trace", "biped_case2", "--inputs", str(inputs)], capsys)
     assert code == 2
     assert f"{inputs}:2:" in err
+
+
+# ------------------------------------------------------------------ hostile files, exit codes
+
+LAUGHS = "\n".join(
+    ['a0: &a0 "lol"'] + [f"a{k}: &a{k} [{', '.join([f'*a{k - 1}'] * 9)}]" for k in range(1, 10)]
+)
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        (b"machines:\n  m:\n    states: [A, \xff]\n", "byte offset 31 (line 3, column 17)"),
+        (LAUGHS.encode(), "aliases expand to more than 10000 values"),
+        (b"a: &x [*x]\n", "refers to itself"),
+        (b"# pad\n" * 200_000, "a config or behaviour file may be at most 1048576 bytes"),
+        (b"[" * 5000 + b"]" * 5000, "nested more than 64 deep"),
+    ],
+    ids=["latin1", "billion-laughs", "recursive-alias", "1.2MB", "deep"],
+)
+@pytest.mark.parametrize("command", ["check", "diagram"])
+def test_a_hostile_file_is_refused_with_exit_2_and_one_line(
+    command: str,
+    content: bytes,
+    expected: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(content)
+    code, out, err = run([command, str(bad)], capsys)
+    assert code == 2
+    assert out == ""
+    assert err.startswith(f"motiond: {bad}")
+    assert expected in err
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1
+
+
+def test_check_config_refuses_a_non_utf8_config_with_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "rig.yaml"
+    bad.write_bytes(b"name: lamp\n# caf\xe9\n")
+    code, _out, err = run(["check-config", str(bad)], capsys)
+    assert code == 2
+    assert f"{bad}:2: (file): is not UTF-8 text: byte 0xe9 at byte offset 16" in err
+
+
+def test_a_hostile_inputs_file_for_trace_is_refused_with_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    inputs = tmp_path / "inputs.yaml"
+    for text, expected in (
+        ("ticks: 99999999999\n", "ticks must be an integer in 1..100000"),
+        ("inputs:\n  - {tick: 10000000000, client: walk}\n", "tick must be an integer in 1.."),
+        ("ticks: many\n", "ticks must be an integer"),
+        ("inputs: 5\n", "inputs: is a list"),
+    ):
+        inputs.write_text(text, encoding="utf-8")
+        code, _, err = run(["trace", "biped_case2", "--inputs", str(inputs)], capsys)
+        assert code == 2, err
+        assert expected in err
+        assert "Traceback" not in err
+
+
+def test_an_internal_error_exits_70_with_one_line_and_the_traceback_in_a_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from motiond.daemon.commands import esm as esm_command
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("the checker broke")
+
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    monkeypatch.setattr(esm_command, "check", broken)
+    code, _out, err = run(["check", "biped_case2"], capsys)
+    assert code == 70
+    assert len(err.splitlines()) == 1
+    assert "internal error (RuntimeError: the checker broke)" in err
+    assert "Traceback" not in err
+    (crash,) = (tmp_path / "state" / "motiond").glob("crash-check-*.txt")
+    assert str(crash) in err
+    details = crash.read_text(encoding="utf-8")
+    assert "Traceback (most recent call last)" in details
+    assert "RuntimeError: the checker broke" in details
+
+
+@pytest.mark.parametrize(
+    ("argv", "code"),
+    [
+        (["check", "biped_case2"], 0),
+        (["check", "biped_case2_mutant_deadlock", "--mermaid"], 1),
+        (["diagram", "crossing"], 0),
+    ],
+)
+def test_a_closed_stdout_keeps_the_verdict_and_prints_no_traceback(
+    argv: list[str], code: int
+) -> None:
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first byte, as with `| head -0`
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "motiond.daemon.cli", *argv],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            timeout=120,
+            check=False,
+        )
+    finally:
+        os.close(write_end)
+    assert proc.stderr.decode() == ""
+    assert proc.returncode == code
+
+
+def test_the_daemon_refuses_a_network_it_cannot_verify_within_its_budget(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Start-up (check-config runs the daemon's loaders): ten free fingers (4^10 states) with
+    a half-second budget are refused, saying so and how to raise it."""
+    import yaml
+
+    from motiond.configs import __file__ as configs_init
+
+    rig = yaml.safe_load((Path(configs_init).parent / "luxo.yaml").read_text(encoding="utf-8"))
+    fingers = {
+        f"f{i}": {
+            "states": ["Open", "Closing", "Closed", "Opening"],
+            "transitions": [
+                "Open -> Closing", "Closing -> Closed", "Closed -> Opening", "Opening -> Open"
+            ],
+        }
+        for i in range(10)
+    }  # fmt: skip
+    rig["behaviour"] = {"machines": fingers, "check": {"max_seconds": 0.5}}
+    path = tmp_path / "hand.yaml"
+    path.write_text(yaml.safe_dump(rig), encoding="utf-8")
+    code, _, err = run(["check-config", str(path)], capsys)
+    assert code == 2
+    assert (
+        "behaviour: the network is not exhaustively verified within its time budget of 0.5 s" in err
+    )
+    assert "raise check: {max_states, max_seconds, max_memory}" in err
+    assert "Traceback" not in err
