@@ -71,10 +71,8 @@ def _start_daemon(servos: Servos, tmp: Path) -> subprocess.Popen[str]:
     """``motiond --config`` on the simulator's pty; returns once it sent READY=1."""
     data = yaml.safe_load(bundled_configs()["luxo"].read_text(encoding="utf-8"))
     data["name"] = "luxo-exit"
-    data["buses"]["main"]["port"] = servos.port
-    data["buses"]["main"]["latency"] = "20 ms"  # a second Python process, a shared host
+    data["buses"]["main"]["port"] = servos.port  # bundled timing and loop.priority (auto)
     data["api"] = {"socket": str(tmp / "api.sock")}
-    data["loop"]["priority"] = 0  # ordinary scheduling: never starve the simulator's process
     config = tmp / "luxo-exit.yaml"
     config.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
