@@ -10,8 +10,10 @@ whitelist), flush RX before every transmission (scservo-sdk never does), and cou
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import select
+import termios
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -108,6 +110,23 @@ class PortStats:
     """Bytes dropped while waiting out a late reply (:meth:`_PortMixin.drain_until`)."""
 
 
+def _termios_call(action: Callable[[], object]) -> None:
+    """Run a pyserial call that ends in ``termios`` (``tcdrain``, ``tcflush``): retried when a
+    signal interrupts it — ``termios.error`` is not an ``OSError``, so Python does not retry
+    EINTR itself (PEP 475), and SIGINT arriving during a Feetech TX's ``tcdrain`` must not fail
+    the tick — and any other termios failure raised as the ``OSError`` it is (a vanished
+    device: EIO), which the wire turns into ``PortLost``."""
+    while True:
+        try:
+            action()
+            return
+        except termios.error as exc:
+            code = exc.args[0] if exc.args and isinstance(exc.args[0], int) else errno.EIO
+            if code == errno.EINTR:
+                continue
+            raise OSError(code, f"termios: {exc}") from exc
+
+
 READ_WAIT = 0.002
 """The longest one empty :meth:`_PortMixin.readPort` waits for bytes on a device [s]."""
 
@@ -193,7 +212,7 @@ class _PortMixin:
         self.ser = ser
         self.is_open = True
         self.is_using = False
-        ser.reset_input_buffer()
+        _termios_call(ser.reset_input_buffer)
         self._fd = _fileno(ser)
         self.tx_time_per_byte = (1000.0 / self.baudrate) * 10.0
         self.budget = TimeoutBudget(self.baudrate, self.budget.return_delay, self.budget.timeout)
@@ -249,7 +268,11 @@ class _PortMixin:
 
     def discard_input(self) -> None:
         """Drop every byte waiting in RX (late or stray status packets)."""
-        self.ser.reset_input_buffer()
+        _termios_call(self.ser.reset_input_buffer)
+
+    def clearPort(self) -> None:
+        """The SDKs' call before every TX: discard RX (retried if a signal interrupts it)."""
+        _termios_call(self.ser.reset_input_buffer)
 
     def now(self) -> float:
         """The injected clock [s]."""
@@ -322,6 +345,7 @@ class FeetechPort(_PortMixin, scservo_sdk.PortHandler):  # type: ignore[misc]
 
     def clearPort(self) -> None:
         """scservo-sdk only drains TX here (``flush``); a late reply would then shift every
-        later answer by one (PROTOCOL.md §7.4).  Discard RX as well."""
-        self.ser.flush()
-        self.ser.reset_input_buffer()
+        later answer by one (PROTOCOL.md §7.4).  Discard RX as well.  Both are retried when a
+        signal interrupts them (``tcdrain`` → EINTR on SIGINT)."""
+        _termios_call(self.ser.flush)
+        _termios_call(self.ser.reset_input_buffer)

@@ -101,11 +101,23 @@ def daemon_config(
 
 
 def first_error_line(output: str) -> str:
-    """The first line of the daemon's output that reads like an error (else its last line)."""
+    """The first line of the daemon's output that reads like an error (else its last line); for
+    a traceback, also the exception it ends with."""
     lines = [line.strip() for line in output.splitlines() if line.strip()]
     for k, line in enumerate(lines):
-        if any(w in line.lower() for w in _ERROR_WORDS):
-            return line + (" " + lines[k + 1] if line.endswith(":") and k + 1 < len(lines) else "")
+        if not any(w in line.lower() for w in _ERROR_WORDS):
+            continue
+        rest = lines[k + 1 :]
+        trace = next((j for j, r in enumerate(rest[:3]) if r.startswith("Traceback")), None)
+        if line.startswith("Traceback") or trace is not None:
+            start = 0 if trace is None or line.startswith("Traceback") else trace + 1
+            end = next((j for j, r in enumerate(rest[start:]) if ":" in r and not
+                        r.startswith(("File ", "Traceback", "^", "~"))), None)  # fmt: skip
+            if end is not None:
+                return f"{line} … {rest[start + end]}"
+        if line.endswith(":") and rest:
+            return f"{line} {rest[0]}"
+        return line
     return lines[-1] if lines else "(no output)"
 
 

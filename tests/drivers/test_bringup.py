@@ -10,6 +10,9 @@ times the simulator's wire model computes independently of the drivers.
 
 from __future__ import annotations
 
+import errno
+import termios
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +23,7 @@ from motiond.drivers import (
     BusTimeout,
     ConfigurationError,
     Fault,
+    PortLost,
     Protocol,
     ServoBus,
     ServoConfig,
@@ -28,6 +32,7 @@ from motiond.drivers.timing import MAX_RETURN_DELAY
 from motiond.drivers.wire import Wire
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultKind, ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend.port import SimSerial
 
 from .conftest import Rig, build_rig
 
@@ -284,3 +289,45 @@ def test_a_group_silent_for_several_reads_takes_the_first_servo_out() -> None:
         assert asked(rig) == [1, 2, 3]  # a silent tick (or two) is not a dead servo
     rig.bus.read_state()
     assert asked(rig) == [2, 3]  # after GROUP_SILENT_TICKS, servo 1 is taken out
+
+
+# -- a signal during a transmission ---------------------------------------------------------------
+
+
+class _InterruptedLine(SimSerial):
+    """The simulator's line, whose ``flush()`` (pyserial: ``termios.tcdrain``) is interrupted by
+    a signal ``interrupts`` times, then fails with ``errno`` ``then`` (0: works)."""
+
+    def __init__(self, bus: SimulatedBus, interrupts: int, then: int = 0) -> None:
+        super().__init__(bus)
+        self.interrupts, self.then = interrupts, then
+
+    def flush(self) -> None:
+        if self.interrupts:
+            self.interrupts -= 1
+            raise termios.error(errno.EINTR, "Interrupted system call")
+        if self.then:
+            raise termios.error(self.then, "Input/output error")
+        super().flush()
+
+
+def _feetech_on(line_factory: Callable[[SimulatedBus], SimSerial]) -> ServoBus:
+    sim = SimulatedBus([ServoSpec(1, "sts3215")], clock=VirtualClock())
+    cfg = BusConfig("p", Protocol.FEETECH, (ServoConfig(1, "STS3215"),), watchdog_period=None)
+    bus = ServoBus(cfg, serial=line_factory(sim), clock=sim.clock.now)
+    bus.open()
+    return bus
+
+
+def test_a_signal_during_a_feetech_transmission_does_not_fail_it() -> None:
+    # SIGINT (the daemon's stop) arriving in tcdrain: termios.error EINTR, which Python does not
+    # retry itself (it is not an OSError). Seen as "tick 1 failed" → exit 1 on the arm rig.
+    bus = _feetech_on(lambda sim: _InterruptedLine(sim, interrupts=3))
+    bus.configure()
+    assert bus.read_state().fresh.all()
+
+
+def test_a_device_that_fails_in_termios_is_a_lost_port() -> None:
+    bus = _feetech_on(lambda sim: _InterruptedLine(sim, interrupts=0, then=errno.EIO))
+    with pytest.raises(PortLost, match="termios"):
+        bus.ping(1)
