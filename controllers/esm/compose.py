@@ -83,6 +83,17 @@ def _env_send(channel: str, fn: Compiled) -> CommandOp:
     return CommandOp("send", ((lambda mem: channel), fn))
 
 
+MAX_COMPOSE_SEARCH = 20_000
+"""The most partial combinations tried while composing synchronised steps."""
+
+MAX_STEPS = 10_000
+"""The most composed steps in one network."""
+
+
+class _TooManyCombinations(Exception):
+    """The composition search ran past :data:`MAX_COMPOSE_SEARCH`."""
+
+
 def compose(
     doc: ConfigDocument,
     parsed: Sequence[ParsedTransition],
@@ -257,8 +268,12 @@ def compose(
         return u.event == key
 
     combos: dict[frozenset[int], dict[int, Transition]] = {}
+    calls = [0]
 
     def search(chosen: dict[int, Transition]) -> None:
+        calls[0] += 1
+        if calls[0] > MAX_COMPOSE_SEARCH:
+            raise _TooManyCombinations
         for t in list(chosen.values()):
             for m, kind, key in needs(t):
                 if m in chosen:
@@ -270,9 +285,21 @@ def compose(
                         search({**chosen, m: u})
                 return
         combos.setdefault(frozenset(u.id for u in chosen.values()), chosen)
+        if len(combos) > MAX_STEPS:
+            raise _TooManyCombinations
 
-    for t in transitions:
-        search({t.machine: t})
+    for p, t in zip(parsed, transitions, strict=True):
+        try:
+            search({t.machine: t})
+        except _TooManyCombinations:
+            raise err(
+                p,
+                f"composing the steps that synchronise with this transition takes more than "
+                f"{MAX_COMPOSE_SEARCH} combinations or {MAX_STEPS} steps (shared events and "
+                "channels multiply the transitions of every machine that takes part): give "
+                "the machines fewer alternatives on one event, or use channels between two "
+                "machines",
+            ) from None
     built: list[tuple[tuple[int, int, tuple[int, ...]], dict[str, Any]]] = []
     for chosen in combos.values():
         members = tuple(sorted(chosen.values(), key=lambda u: u.machine))

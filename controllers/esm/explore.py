@@ -99,6 +99,10 @@ class SearchBudget:
         return False
 
 
+class OutOfBudget(Exception):
+    """An expansion stopped because its budget is spent (``SearchBudget.stopped`` says which)."""
+
+
 def _size(obj: object) -> int:
     """Bytes of a state key: its tuples and frozensets, two levels down (shared atoms once)."""
     total = sys.getsizeof(obj)
@@ -151,6 +155,18 @@ class Explorer:
         self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
         self.incomplete = ""  # why some inputs' values could not all be explored
         self._values: dict[int, Sequence[Value]] = {}
+        self.budget: SearchBudget | None = None
+        self.held = 0.0  # the graph's estimated bytes before this expansion
+        self.state_bytes = 0
+
+    def produced(self, n: int) -> None:
+        """Called as an expansion produces its ``n``-th successor: one state can have
+        thousands, so time and memory are looked at within it too (every 64)."""
+        budget = self.budget
+        if n & 63 or budget is None:
+            return
+        if budget.out_of_time() or budget.out_of_memory(self.held + n * self.state_bytes):
+            raise OutOfBudget
 
     def values(self, slot: int | None, t: Type, what: str) -> Sequence[Value]:
         """The values the search tries for an input of type ``t`` written to ``slot``: the
@@ -318,6 +334,7 @@ class AnyExplorer(Explorer):
                     continue
                 self.invariants(m2, state, edge)
                 out.append((edge, (tuple(m2), _running_after(r0, outs))))
+                self.produced(len(out))
         stepped = bool(out)
         for sensor in self.net.sensors:
             if not is_finite(sensor.type):
@@ -331,18 +348,24 @@ class AnyExplorer(Explorer):
                     stepped = True
                 self.invariants(m2, state, (0, f"sensor {sensor.name} = {v}", ()))
                 out.append(((0, f"sensor {sensor.name} = {v}", ()), (tuple(m2), running)))
+                self.produced(len(out))
         if not stepped and not self.final(mem):
             self.deadlocks.append(state)
         return out
 
     def _record_choices(self, enabled: list[Step], state: int) -> None:
-        plain = [s for s in enabled if s.input is None]
-        for i, a in enumerate(plain):
-            for b in plain[i + 1 :]:
-                for ta in a.members:
-                    tb = next((t for t in b.members if t.machine == ta.machine), None)
-                    if tb is not None and tb.id != ta.id:
-                        pair = (min(ta.id, tb.id), max(ta.id, tb.id))
+        """Pairs of enabled input-free steps with different transitions of one machine
+        (grouped by machine: independent machines cost nothing)."""
+        by_machine: dict[int, list[tuple[Step, int]]] = {}
+        for s in enabled:
+            if s.input is None:
+                for t in s.members:
+                    by_machine.setdefault(t.machine, []).append((s, t.id))
+        for members in by_machine.values():
+            for i, (a, ta) in enumerate(members):
+                for b, tb in members[i + 1 :]:
+                    if tb != ta:
+                        pair = (min(ta, tb), max(ta, tb))
                         if pair not in self.choices:
                             self.choices[pair] = (state, a, b)
 
@@ -464,6 +487,7 @@ class EngineExplorer(Explorer):
                 continue
             alive = True
             out.append((edge, new))
+            self.produced(len(out))
         if not alive and not self.final(mem):
             self.deadlocks.append(state)
         return out
@@ -503,15 +527,20 @@ def explore(
     g.via.append(None)
     ex.invariants(g.mems[0], 0, None)
     state_bytes = _size(root) + STATE_BYTES
+    ex.budget, ex.state_bytes = budget, state_bytes
     i = 0
     while i < len(g.keys):
-        if budget.out_of_time() or budget.out_of_memory(
-            len(g.keys) * state_bytes + g.edges * EDGE_BYTES
-        ):
+        ex.held = len(g.keys) * state_bytes + g.edges * EDGE_BYTES
+        if budget.out_of_time() or budget.out_of_memory(ex.held):
+            g.exhaustive = False
+            break
+        try:
+            successors = ex.successors(g.keys[i], i)
+        except OutOfBudget:
             g.exhaustive = False
             break
         lst: list[tuple[int, Edge]] = []
-        for edge, key in ex.successors(g.keys[i], i):
+        for edge, key in successors:
             j = index.get(key)
             if j is None:
                 if len(g.keys) >= budget.states:

@@ -20,6 +20,7 @@ from .scopes import MachineScope, NetworkScope
 from .syntax import (
     KEYWORDS,
     SyntaxProblem,
+    excerpt,
     parse_expression,
 )
 from .transitions import MachineSpec, TransitionReader, check_keys
@@ -35,13 +36,22 @@ from .types import (
     parse_type,
 )
 
-__all__ = ["load_network", "load_network_text"]
+__all__ = ["MAX_MACHINES", "MAX_SLOTS", "MAX_STATES", "load_network", "load_network_text"]
 
 _TOP_KEYS = ("rate", "inputs", "outputs", "machines", "never", "always_can_reach", "check",
              "description")  # fmt: skip
 _MACHINE_KEYS = ("states", "initial", "final", "vars", "transitions", "like", "rename",
                  "description")  # fmt: skip
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+MAX_MACHINES = 256
+"""The most machines in one behaviour (a ten-finger hand has a dozen)."""
+
+MAX_STATES = 1000
+"""The most states of one machine."""
+
+MAX_SLOTS = 2000
+"""The most data variables and sensors in one behaviour, all machines together."""
 _RESERVED = KEYWORDS | {"state", "finished", "failed", "fault"}
 
 
@@ -311,6 +321,8 @@ class _Loader(TransitionReader):
         raw_sensors = inputs.get("sensors", {}) or {}
         if not isinstance(raw_sensors, dict):
             raise self.err(("inputs", "sensors"), "must be a mapping name: type")
+        if len(raw_sensors) > MAX_SLOTS // 2:
+            raise self.err(("inputs", "sensors"), f"more than {MAX_SLOTS // 2} sensors")
         for key, value in raw_sensors.items():
             path = ("inputs", "sensors", key)
             name = _name(self.doc, path, key, "a sensor")
@@ -356,6 +368,12 @@ class _Loader(TransitionReader):
         raw = top["machines"]
         if not isinstance(raw, dict) or not raw:
             raise self.err(("machines",), "must map each machine's name to its description")
+        if len(raw) > MAX_MACHINES:
+            raise self.err(
+                ("machines",),
+                f"{len(raw)} machines; a behaviour may have at most {MAX_MACHINES} (and "
+                "independent machines multiply the states to verify): merge or split them",
+            )
         specs: list[MachineSpec] = []
         for name, body in raw.items():
             path: KeyPath = ("machines", name)
@@ -374,7 +392,7 @@ class _Loader(TransitionReader):
     def _copy(
         self, name: str, path: KeyPath, body: dict[str, Any], raw: dict[str, Any]
     ) -> MachineSpec:
-        template = body["like"]
+        template = _name(self.doc, (*path, "like"), body["like"], "the machine to copy (like:)")
         if template not in raw:
             hint = did_you_mean(str(template), [str(k) for k in raw])
             raise self.err((*path, "like"), f"no machine {template!r} to copy{hint}")
@@ -441,11 +459,17 @@ class _Loader(TransitionReader):
         path = (*spec.body_path, "states")
         if not isinstance(raw, list) or not raw:
             raise self.err(path, f"{spec.name}: states must be a non-empty list of names")
+        if len(raw) > MAX_STATES:
+            raise self.err(
+                path, f"{spec.name}: {len(raw)} states; a machine may have at most {MAX_STATES}"
+            )
         states: list[str] = []
+        seen: set[str] = set()
         for i, s in enumerate(raw):
             name = _name(self.doc, (*path, i), s, "a state")
-            if name in states:
+            if name in seen:
                 raise self.err((*path, i), f"{spec.name}: state {name!r} is listed twice")
+            seen.add(name)
             states.append(name)
         initial = data.get("initial", states[0])
         if initial not in states:
@@ -483,6 +507,10 @@ class _Loader(TransitionReader):
                 raise self.err(vpath, f"{spec.name}: {name!r} is already a sensor's name")
             t, initial, _ = self._typed_initial(vpath, value, f"{spec.name}.{name}")
             slot = len(self.slot_names)
+            if slot >= MAX_SLOTS:
+                raise self.err(
+                    vpath, f"more than {MAX_SLOTS} variables and states in the behaviour"
+                )
             self.slot_names.append(f"{spec.name}.{name}")
             out.append(Variable(name, spec.name, t, initial, slot, self.doc.where(vpath)))
         return out
@@ -520,6 +548,6 @@ class _Loader(TransitionReader):
             except (SyntaxProblem, ExprProblem) as exc:
                 col = exc.column
                 msg = exc.message
-                raise self.err(path, f"{key}: in {text!r}: {msg} (column {col})") from None
+                raise self.err(path, f"{key}: in {excerpt(text)!r}: {msg} (column {col})") from None
             out.append(Property(key, text, self.doc.where(path), typed.fn))
         return tuple(out)

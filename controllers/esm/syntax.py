@@ -63,6 +63,7 @@ __all__ = [
     "TransitionSyntax",
     "Trigger",
     "Unary",
+    "excerpt",
     "parse_expression",
     "parse_ops",
     "parse_transition_line",
@@ -398,6 +399,12 @@ class _Parser:
             ops = self.ops()
         self.end()
         return TransitionSyntax(source, target, trigger, guard, after, priority, tuple(ops))
+
+
+def excerpt(text: str, limit: int = 100) -> str:
+    """``text`` as an error message quotes it: at most ``limit`` characters (the message's
+    column says where the problem is)."""
+    return text if len(text) <= limit else text[:limit] + f"… ({len(text)} characters)"
 
 
 def parse_expression(text: str) -> Expr:

@@ -27,6 +27,7 @@ from .syntax import (
     Send,
     SyntaxProblem,
     TransitionSyntax,
+    excerpt,
     parse_expression,
     parse_ops,
     parse_transition_line,
@@ -34,9 +35,12 @@ from .syntax import (
 )
 from .types import BOOL, EnumType, Type, Value
 
-__all__ = ["MachineSpec", "TransitionReader", "check_keys"]
+__all__ = ["MAX_TRANSITIONS", "MachineSpec", "TransitionReader", "check_keys"]
 
 _LONG_KEYS = ("from", "to", "on", "when", "after", "priority", "do")
+
+MAX_TRANSITIONS = 4000
+"""The most transitions in one behaviour (before composition)."""
 
 
 def check_keys(
@@ -99,6 +103,13 @@ class TransitionReader:
         path = (*spec.body_path, "transitions")
         if not isinstance(raw, list):
             raise self.err(path, f"{spec.name}: transitions must be a list")
+        if first_id + len(raw) > MAX_TRANSITIONS:
+            raise self.err(
+                path,
+                f"{spec.name}: the behaviour has more than {MAX_TRANSITIONS} transitions; "
+                "no rig's behaviour needs that many (and no checker could verify it): split "
+                "it or generate fewer",
+            )
         out: list[ParsedTransition] = []
         for i, item in enumerate(raw):
             tpath = (*path, i)
@@ -115,7 +126,7 @@ class TransitionReader:
                 return parse_transition_line(item), item
             except SyntaxProblem as exc:
                 raise self.err(
-                    path, f"{where}: in {item!r}: {exc.message} (column {exc.column})"
+                    path, f"{where}: in {excerpt(item)!r}: {exc.message} (column {exc.column})"
                 ) from None
         if isinstance(item, dict) and True in item:  # YAML 1.1 reads a bare `on:` as true
             item = {("on" if k is True else k): v for k, v in item.items()}
@@ -171,7 +182,7 @@ class TransitionReader:
         text: str,
         tid: int,
     ) -> ParsedTransition:
-        where = f"{spec.name}{spec.note()}: in {text!r}"
+        where = f"{spec.name}{spec.note()}: in {excerpt(text)!r}"
 
         def problem(msg: str) -> ConfigError:
             return self.err(path, f"{where}: {msg}")

@@ -17,6 +17,7 @@ __all__ = [
     "FLOAT",
     "INT",
     "MAX_BOUND_DIGITS",
+    "MAX_ENUM_VALUES",
     "BoolType",
     "EnumType",
     "FloatType",
@@ -68,6 +69,9 @@ FLOAT = FloatType()
 
 MAX_BOUND_DIGITS = 40
 """The most digits in a bound of ``int LO..HI`` (the range itself is never built)."""
+
+MAX_ENUM_VALUES = 1000
+"""The most symbols in one enumeration."""
 
 _INT_RANGE = re.compile(r"^int\s+(-?\d+)\s*\.\.\s*(-?\d+)$")
 _ENUM_TEXT = re.compile(r"^\[(.*)\]$")
@@ -124,12 +128,19 @@ def parse_type(spec: object) -> Type:
         symbols = [s.strip() for s in enum.group(1).split(",") if s.strip()]
     else:
         raise ValueError(f"unknown type {spec!r}: {accepted}")
+    if len(symbols) > MAX_ENUM_VALUES:
+        raise ValueError(
+            f"an enumeration of {len(symbols)} values; at most {MAX_ENUM_VALUES} (a sensor or "
+            "variable with that many cases is an int range)"
+        )
     names: list[str] = []
+    seen: set[str] = set()
     for s in symbols:
         if not isinstance(s, str) or not _SYMBOL.match(s):
             raise ValueError(f"enumeration values must be plain names (got {s!r})")
-        if s in names:
+        if s in seen:
             raise ValueError(f"enumeration value {s!r} is listed twice")
+        seen.add(s)
         if s in ("true", "false", "and", "or", "not", "in", "state"):
             raise ValueError(f"{s!r} is a reserved word and cannot be an enumeration value")
         names.append(s)

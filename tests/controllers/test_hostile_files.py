@@ -25,7 +25,10 @@ from motiond.controllers.config_source import (
     load_yaml_text,
 )
 from motiond.controllers.esm import Engine, load_network_text
+from motiond.controllers.esm.loader import MAX_MACHINES, MAX_STATES
 from motiond.controllers.esm.syntax import MAX_EXPR_NESTING, MAX_NUMBER_DIGITS
+from motiond.controllers.esm.transitions import MAX_TRANSITIONS
+from motiond.controllers.esm.types import MAX_ENUM_VALUES
 
 MEMORY_BOUND = 100 * 2**20  # bytes: the issue's bound for any file up to 1 MB
 
@@ -238,3 +241,51 @@ def test_an_int_range_bound_over_the_digit_limit_is_refused() -> None:
     with pytest.raises(ConfigError) as info:
         load_network_text(behaviour("x > 5", "int 0.." + "9" * 5001), "r.yaml")
     assert info.value.line == 5
+
+
+# ------------------------------------------------------------------------------- ESM size
+
+
+def machines(n: int, transitions: int = 2, event: str = "") -> str:
+    on = f" on {event}" if event else ""
+    body = "".join(
+        f"  m{i}:\n    states: [A, B]\n    transitions:\n"
+        + "".join(f"      - A -> B{on}\n" for _ in range(transitions - 1))
+        + "      - B -> A\n"
+        for i in range(n)
+    )
+    return "machines:\n" + body
+
+
+def test_more_machines_than_the_limit_are_refused() -> None:
+    with pytest.raises(ConfigError) as info:
+        load_network_text(machines(MAX_MACHINES + 1), "many.yaml")
+    assert info.value.line == 1
+    assert f"at most {MAX_MACHINES}" in info.value.problem
+    load_network_text(machines(MAX_MACHINES), "ok.yaml")
+
+
+def test_more_transitions_than_the_limit_are_refused() -> None:
+    with pytest.raises(ConfigError) as info:
+        load_network_text(machines(1, MAX_TRANSITIONS + 1), "long.yaml")
+    assert f"more than {MAX_TRANSITIONS} transitions" in info.value.problem
+    assert info.value.line == 4
+
+
+def test_a_huge_enumeration_and_a_huge_state_list_are_refused() -> None:
+    symbols = ", ".join(f"S{i}" for i in range(MAX_ENUM_VALUES + 1))
+    with pytest.raises(ConfigError, match=f"at most {MAX_ENUM_VALUES}"):
+        load_network_text(behaviour("x == S1", f"[{symbols}]"), "enum.yaml")
+    states = ", ".join(f"S{i}" for i in range(MAX_STATES + 1))
+    with pytest.raises(ConfigError, match=f"at most {MAX_STATES}"):
+        load_network_text(f"machines:\n  m:\n    states: [{states}]\n", "states.yaml")
+
+
+def test_a_shared_event_with_exponentially_many_combinations_is_refused() -> None:
+    """Twenty machines with two alternatives each on one shared event: 2^20 combinations."""
+    text = machines(20, 3, event="go")
+    result, peak = peak_bytes(lambda: load_network_text(text, "sync.yaml"))
+    assert isinstance(result, ConfigError), result
+    assert "combinations" in result.problem or "steps" in result.problem
+    assert result.line > 0
+    assert peak < MEMORY_BOUND

@@ -210,3 +210,16 @@ def test_budgets_come_from_the_behaviour_and_are_checked() -> None:
 def test_the_default_time_budget_applies_when_a_clock_is_given() -> None:
     report = check(net(FINGERS), "any", clock=CountingClock(1.0))
     assert report.stopped == f"its time budget of {DEFAULT_SECONDS:g} s"
+
+
+def test_the_budget_holds_within_one_expansion_of_thousands_of_successors() -> None:
+    """200 independent machines: the initial state alone has 200 successors, each a copy of
+    the memory; time is looked at every 64 of them, not only between expansions."""
+    text = "machines:\n" + "".join(
+        f"  m{i}:\n    states: [A, B]\n    transitions: [A -> B, B -> A]\n" for i in range(200)
+    )
+    clock = CountingClock(1.0)
+    report = check(net(text), "any", clock=clock, max_seconds=2.5)
+    assert report.stopped == "its time budget of 2.5 s"
+    assert report.states <= 3 * 64 + 1
+    assert clock.calls <= 5
