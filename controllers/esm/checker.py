@@ -16,8 +16,10 @@ Modes: ``any`` — untimed, every interleaving, any input at any time (sound for
 delivers at most one input per tick (motion events only for motions that are running, and a
 fault only when the same fault is not already queued); ``both`` runs the two and reports a
 property that fails in ``any`` but holds in ``engine`` as "holds only because of
-priorities/timing".  A states budget (and optionally a time budget with an injected clock)
-bounds the search; when it is hit the report says "not exhaustively verified".
+priorities/timing".  A budget of states, time (with an injected clock) and estimated memory
+bounds the search and every pass after it; when it is hit the report says "not exhaustively
+verified within …" and how to raise it.  Int sensors and client values that are only compared
+with constants are explored as one value per interval (``Network.abstract_values``).
 """
 
 from __future__ import annotations
