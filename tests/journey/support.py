@@ -124,6 +124,25 @@ class ServoReading:
         )
 
 
+SIM_PRIORITY = 49  # SCHED_FIFO, one below the daemon's loop (loop.priority: auto → 50)
+
+
+def _as_hardware(pid: int) -> None:
+    """Give every thread of the simulator's process real-time priority where permitted.
+
+    The servos it stands for are hardware with their own processors: they answer on time
+    whatever else this host runs.  At normal priority a loaded CI host delays the simulator's
+    replies past the bus ``timeout`` and the daemon — correctly — reports stale joints, which
+    would make the journey a measurement of the host instead of the product.  Without the
+    permission (no CAP_SYS_NICE) the simulator runs at normal priority, as before.
+    """
+    try:
+        for task in os.listdir(f"/proc/{pid}/task"):
+            os.sched_setscheduler(int(task), os.SCHED_FIFO, os.sched_param(SIM_PRIORITY))
+    except (PermissionError, FileNotFoundError, ProcessLookupError):
+        pass
+
+
 class Simulator:
     """A ``motiond sim CONFIG`` process: its buses' ptys (behind symlinks in ``tmp``, like a
     udev rule's ``/dev/motiond-luxo``, so a simulated unplug and replug keeps the path) and its
@@ -159,6 +178,7 @@ class Simulator:
                 self.ports[name] = m.group(1)
             elif line.startswith("physics:"):
                 break
+        _as_hardware(self.proc.pid)
 
     def _read(self) -> None:
         assert self.proc.stdout is not None
@@ -181,18 +201,24 @@ class Simulator:
         self.proc.stdin.write(text + "\n")
         self.proc.stdin.flush()
 
-    def status(self) -> dict[int, ServoReading]:
-        """Every servo's registers and shaft now, by ID (``status`` on stdin)."""
+    def readings(self) -> list[ServoReading]:
+        """Every simulated servo's registers and shaft now, one per servo in the simulator's
+        order (``status`` on stdin); two servos answering to one ID (``duplicate_id``) are two
+        readings with that ID."""
         self._send("status")
-        readings: dict[int, ServoReading] = {}
+        readings: list[ServoReading] = []
         while len(readings) < self.servos:
             line = self._next()
             reading = ServoReading.parse(line)
             if reading is None:
                 self.other.append(line)
             else:
-                readings[reading.id] = reading
+                readings.append(reading)
         return readings
+
+    def status(self) -> dict[int, ServoReading]:
+        """Every servo's registers and shaft now, by ID (``status`` on stdin)."""
+        return {reading.id: reading for reading in self.readings()}
 
     def inject(self, fault: str) -> None:
         """Type ``fault`` (``silent 4 for=0.5``) on the simulator's command line; returns once

@@ -54,8 +54,9 @@ def test_a_servo_that_is_not_the_configured_one_fails_bring_up_safely(
         assert "bus main" in failure, failure
         assert re.search(rf"servo ID [{servo}4]\b", failure), failure
         assert not any(n.startswith("READY=1") for n in daemon.notifications)
-        readings = sim.status()
-        assert not any(r.torque for r in readings.values()), readings
+        readings = sim.readings()  # every simulated servo, the duplicate's twin included
+        assert len(readings) == len(IDS), readings
+        assert not any(r.torque for r in readings), readings
     finally:
         sim.close()
 
