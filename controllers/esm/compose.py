@@ -83,7 +83,7 @@ def _env_send(channel: str, fn: Compiled) -> CommandOp:
     return CommandOp("send", ((lambda mem: channel), fn))
 
 
-MAX_COMPOSE_SEARCH = 20_000
+MAX_COMPOSE_SEARCH = 10_000
 """The most partial combinations tried while composing synchronised steps."""
 
 MAX_STEPS = 10_000

@@ -36,7 +36,14 @@ from .types import (
     parse_type,
 )
 
-__all__ = ["MAX_MACHINES", "MAX_SLOTS", "MAX_STATES", "load_network", "load_network_text"]
+__all__ = [
+    "MAX_MACHINES",
+    "MAX_SLOTS",
+    "MAX_STATES",
+    "MAX_TEXT",
+    "load_network",
+    "load_network_text",
+]
 
 _TOP_KEYS = ("rate", "inputs", "outputs", "machines", "never", "always_can_reach", "check",
              "description")  # fmt: skip
@@ -52,6 +59,10 @@ MAX_STATES = 1000
 
 MAX_SLOTS = 2000
 """The most data variables and sensors in one behaviour, all machines together."""
+
+MAX_TEXT = 200_000
+"""The most characters of text (transitions, guards, properties, names) in one behaviour:
+parsing and type-checking cost about 6 µs a character, so this bounds a load to about 1 s."""
 _RESERVED = KEYWORDS | {"state", "finished", "failed", "fault"}
 
 
@@ -103,6 +114,22 @@ def _name(doc: ConfigDocument, path: KeyPath, value: Any, what: str) -> str:
     if value in _RESERVED:
         raise doc.error(path, f"{value!r} is a reserved word and cannot be {what}")
     return value
+
+
+def _text_size(data: Any) -> int:
+    """Characters in every string (keys included) of ``data``, walked without recursion."""
+    total = 0
+    stack = [data]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, str):
+            total += len(item)
+        elif isinstance(item, dict):
+            stack.extend(item.keys())
+            stack.extend(item.values())
+        elif isinstance(item, list):
+            stack.extend(item)
+    return total
 
 
 def _abstract_values(
@@ -170,6 +197,13 @@ class _Loader(TransitionReader):
     def load(self) -> Network:
         doc = self.doc
         top = check_keys(doc, (), doc.data, _TOP_KEYS, "a behaviour")
+        size = _text_size(top)
+        if size > MAX_TEXT:
+            raise self.err(
+                (),
+                f"the behaviour holds {size} characters of text; at most {MAX_TEXT} (no rig's "
+                "behaviour needs that much, and it could not be verified): split it",
+            )
         self.rate = self._rate(top)
         self.client, self.sensor_specs, self.outputs = self._inputs(top)
         specs = self._machine_specs(top)

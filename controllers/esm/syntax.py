@@ -23,6 +23,7 @@ The parser builds the syntax tree of :mod:`.tree`; :mod:`.expr` type-checks it.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from .tree import (
@@ -106,63 +107,43 @@ _UNICODE = {"→": "->", "≠": "!=", "≤": "<=", "≥": ">=", "×": "*", "÷":
 _UNICODE |= {"∧": "and", "∨": "or", "∈": "in"}
 
 
+_TOKEN = re.compile(
+    r"(?P<space>\s+)"
+    r"|(?P<name>[^\W\d]\w*)"
+    r"|(?P<num>(?:[0-9]+(?:\.[0-9]+)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?)"
+    r"|(?P<op>" + "|".join(re.escape(op) for op in _OPERATORS) + ")"
+    r"|(?P<uni>[" + "".join(_UNICODE) + "])"
+)
+
+
 def tokenize(text: str) -> list[Token]:
     """Split ``text`` into tokens; raise :class:`SyntaxProblem` on a stray character."""
     tokens: list[Token] = []
+    append = tokens.append
+    match = _TOKEN.match
     i, n = 0, len(text)
     while i < n:
-        ch = text[i]
-        if ch.isspace():
-            i += 1
-            continue
-        col = i + 1
-        if ch in _UNICODE:
-            word = _UNICODE[ch]
-            tokens.append(Token("NAME" if word.isalpha() else "OP", word, col))
-            i += 1
-            continue
-        if ch.isalpha() or ch == "_":
-            j = i + 1
-            while j < n and (text[j].isalnum() or text[j] == "_"):
-                j += 1
-            tokens.append(Token("NAME", text[i:j], col))
-            i = j
-            continue
-        if ch.isdigit() or (ch == "." and i + 1 < n and text[i + 1].isdigit()):
-            j = i
-            while j < n and text[j].isdigit():
-                j += 1
-            if j < n and text[j] == "." and j + 1 < n and text[j + 1].isdigit():
-                j += 1
-                while j < n and text[j].isdigit():
-                    j += 1
-            if (
-                j < n
-                and text[j] in "eE"
-                and j + 1 < n
-                and (text[j + 1].isdigit() or text[j + 1] in "+-")
-            ):
-                k = j + 1 + (text[j + 1] in "+-")
-                if k < n and text[k].isdigit():
-                    j = k
-                    while j < n and text[j].isdigit():
-                        j += 1
+        m = match(text, i)
+        if m is None:
+            raise SyntaxProblem(f"unexpected character {text[i]!r}", i + 1)
+        kind = m.lastgroup
+        j = m.end()
+        if kind == "name":
+            append(Token("NAME", m.group(), i + 1))
+        elif kind == "num":
             if j - i > MAX_NUMBER_DIGITS:
                 raise SyntaxProblem(
                     f"a number of {j - i} characters; number literals may have at most "
                     f"{MAX_NUMBER_DIGITS}",
-                    col,
+                    i + 1,
                 )
-            tokens.append(Token("NUM", text[i:j], col))
-            i = j
-            continue
-        for op in _OPERATORS:
-            if text.startswith(op, i):
-                tokens.append(Token("OP", op, col))
-                i += len(op)
-                break
-        else:
-            raise SyntaxProblem(f"unexpected character {ch!r}", col)
+            append(Token("NUM", m.group(), i + 1))
+        elif kind == "op":
+            append(Token("OP", m.group(), i + 1))
+        elif kind == "uni":
+            word = _UNICODE[m.group()]
+            append(Token("NAME" if word.isalpha() else "OP", word, i + 1))
+        i = j
     tokens.append(Token("END", "", n + 1))
     return tokens
 

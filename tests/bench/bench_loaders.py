@@ -61,12 +61,12 @@ def behaviour(guard: str, var: str = "bool") -> bytes:
     ).encode()
 
 
-def big_behaviour(limit: int) -> bytes:
-    """Many machines of a few transitions each, up to ``limit`` bytes."""
+def big_behaviour(limit: int, machines: int = 10**9) -> bytes:
+    """Many machines of a few transitions each, up to ``limit`` bytes or ``machines``."""
     head = "machines:\n"
     body: list[str] = []
     size, i = len(head), 0
-    while True:
+    while i < machines:
         part = (
             f"  m{i}:\n    states: [A, B, C]\n    vars: {{n: 'int 0..9'}}\n    transitions:\n"
             "      - 'A -> B when n < 5 and not (n == 3)'\n      - 'B -> C: n := 4'\n"
@@ -77,6 +77,21 @@ def big_behaviour(limit: int) -> bytes:
         body.append(part)
         size += len(part)
         i += 1
+    return (head + "".join(body)).encode()
+
+
+def long_guards(limit: int) -> bytes:
+    """Four machines, 1000 transitions each, guards as long as it takes to reach ``limit``."""
+    per = limit // 4000
+    terms = max(1, (per - 40) // 20)
+    guard = " and ".join(["(n < 5 or n > 7)"] * terms)
+    parts = ["machines:\n"]
+    for i in range(4):
+        parts.append(f"  m{i}:\n    states: [A, B]\n    vars: {{n: 'int 0..9'}}\n")
+        parts.append("    transitions:\n")
+        parts += [f"      - 'A -> B when {guard}'\n"] * 999
+        parts.append("      - 'B -> A'\n")
+    return "".join(parts).encode()
 
 
 def sensor(range_text: str) -> bytes:
@@ -138,7 +153,25 @@ def main() -> None:
     runs = parser.parse_args().runs
     results = [
         measure("largest accepted: ~0.8 MB of mappings", load_config, rows(800_000), runs),
-        measure("largest accepted: 1 MB behaviour", load_and_check, big_behaviour(2**20), 1),
+        measure(
+            "largest accepted: 256 machines (the limit)",
+            load_and_check,
+            big_behaviour(2**20, 256),
+            1,
+        ),
+        measure(
+            "largest accepted: 4000 transitions (the limit), 150 000 characters",
+            load_and_check,
+            long_guards(200_000),
+            1,
+        ),
+        measure(
+            "1 MB behaviour: 4000 transitions with long guards",
+            load_and_check,
+            long_guards(2**20 - 4096),
+            runs,
+        ),
+        measure("1 MB behaviour of 6500 machines", load_and_check, big_behaviour(2**20), runs),
         measure(
             "bundled hand.yaml (whole daemon loader)",
             load_rig_raw,

@@ -25,7 +25,8 @@ from motiond.controllers.config_source import (
     load_yaml_text,
 )
 from motiond.controllers.esm import Engine, load_network_text
-from motiond.controllers.esm.loader import MAX_MACHINES, MAX_STATES
+from motiond.controllers.esm.compose import MAX_COMPOSE_SEARCH
+from motiond.controllers.esm.loader import MAX_MACHINES, MAX_STATES, MAX_TEXT
 from motiond.controllers.esm.syntax import MAX_EXPR_NESTING, MAX_NUMBER_DIGITS
 from motiond.controllers.esm.transitions import MAX_TRANSITIONS
 from motiond.controllers.esm.types import MAX_ENUM_VALUES
@@ -193,12 +194,16 @@ def test_expression_nesting_at_the_limit_is_accepted() -> None:
     assert Engine(network).step().snapshot.states == {"m": "B"}
 
 
-@pytest.mark.parametrize("op", ["and", "or"])
-def test_a_30000_term_chain_loads_and_evaluates_without_deep_recursion(op: str) -> None:
-    # x is false: "x or … or not x" is true, "not x and … and x" is false
-    terms = ["not x"] + ["x"] * 29_998 + ["not x"] if op == "or" else ["not x"] * 29_999 + ["x"]
-    network = load_network_text(behaviour(f" {op} ".join(terms)), "chain.yaml")
-    expected = any(t == "not x" for t in terms) if op == "or" else all(t == "not x" for t in terms)
+@pytest.mark.parametrize(("op", "last"), [("and", "y"), ("and", "x"), ("or", "x"), ("or", "y")])
+def test_a_30000_term_chain_loads_and_evaluates_without_deep_recursion(op: str, last: str) -> None:
+    # x is false and y true: 29 999 terms of the neutral element, then ``last`` decides
+    neutral = "y" if op == "and" else "x"
+    guard = f" {op} ".join([neutral] * 29_999 + [last])
+    text = behaviour(guard).replace(
+        "x: {type: bool}", "x: {type: bool}\n      y: {type: bool, initial: true}"
+    )
+    network = load_network_text(text, "chain.yaml")
+    expected = last == "y"
     assert Engine(network).step().snapshot.states == {"m": "B" if expected else "A"}
 
 
@@ -283,9 +288,20 @@ def test_a_huge_enumeration_and_a_huge_state_list_are_refused() -> None:
 
 def test_a_shared_event_with_exponentially_many_combinations_is_refused() -> None:
     """Twenty machines with two alternatives each on one shared event: 2^20 combinations."""
-    text = machines(20, 3, event="go")
-    result, peak = peak_bytes(lambda: load_network_text(text, "sync.yaml"))
+    with pytest.raises(ConfigError) as info:
+        load_network_text(machines(20, 3, event="go"), "sync.yaml")
+    assert f"more than {MAX_COMPOSE_SEARCH} combinations" in info.value.problem
+    assert info.value.line == 5  # the first transition on the event
+
+
+def test_a_behaviour_of_more_text_than_the_limit_is_refused_before_parsing() -> None:
+    guard = " and ".join(["(n < 5 or n > 7)"] * 60)
+    text = (
+        "machines:\n  m:\n    states: [A, B]\n    vars: {n: 'int 0..9'}\n    transitions:\n"
+        + f"      - 'A -> B when {guard}'\n" * (MAX_TEXT // len(guard) + 1)
+    )
+    result, peak = peak_bytes(lambda: load_network_text(text, "long.yaml"))
     assert isinstance(result, ConfigError), result
-    assert "combinations" in result.problem or "steps" in result.problem
-    assert result.line > 0
+    assert f"at most {MAX_TEXT}" in result.problem
+    assert result.line == 1
     assert peak < MEMORY_BOUND
