@@ -32,6 +32,7 @@ from motiond.controllers.motion.clip_format import (
 )
 from motiond.daemon.payload import with_payloads
 from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.rig_loader import read_config_file
 
 __all__ = ["RigBehaviour", "load_behaviour", "validate_sections"]
 
@@ -83,10 +84,7 @@ def _clips(rig: RigConfig, limits: JointLimits) -> dict[str, KeyframeClip]:
             clip = load_clip_text(text, file, limits)
         elif isinstance(spec, dict) and set(spec) == {"file"}:
             path = Path(rig.file).parent / str(spec["file"])
-            try:
-                text = path.read_text(encoding="utf-8")
-            except OSError as exc:
-                raise doc.error((name, "file"), f"cannot read {path}: {exc.strerror}") from None
+            text = read_config_file(path)  # bounded, UTF-8; a ConfigError naming the file
             clip = load_clip_text(text, str(path), limits)
         elif isinstance(spec, dict):
             clip = parse_clip(doc.sub((name,)), limits)
