@@ -203,6 +203,8 @@ class ControlLoop(
             entry.update(servo_id=s.id, bus=s.bus)
             if self.hardware_error[i]:
                 entry["hardware_error"] = int(self.hardware_error[i])
+            if status is JointStatus.REBOOTING and self._health[i].waiting_for_supply:
+                entry["waiting_for"] = "supply"  # its reboot waits for the supply to be back
             out.append(entry)
         if self.state is LoopState.ESTOP:
             out.append({"fault": "estop"})

@@ -9,6 +9,7 @@ the same tick (:mod:`motiond.daemon.loop_behaviour`).
 
 from __future__ import annotations
 
+import math
 from functools import partial
 
 import numpy as np
@@ -128,23 +129,68 @@ class LoopCommands(LoopFaults):
     def _reset(self, t: float) -> CommandOutcome:
         """Leave an e-stop and clear the reboot budgets; re-arm at the present pose the
         disabled, off and stale joints (every joint after an e-stop) whose data is fresh; a
-        joint still reporting an error is rebooted; lost joints wait for their bus."""
+        joint still reporting an error is rebooted (an input-voltage error alone: once its
+        supply is back); a joint rebooting or waiting for its supply re-arms by itself when its
+        servo answers; lost joints wait for their bus.  Refused, and nothing changed, while
+        the supply reads out of range: the servos would latch their input-voltage error again
+        and the next tick would e-stop the rig once more."""
+        k = self.tick_count
         if self.state in (LoopState.PARKING, LoopState.STOPPED):
-            return CommandOutcome(False, f"the daemon is {self.state.value}", self.tick_count)
+            return CommandOutcome(False, f"the daemon is {self.state.value}", k)
+        # The supply as read since it was last out of range: a reading from before the dip
+        # says nothing about now.
+        since = self._supply_fault_at
+        supply = self.measured_supply(since)
+        safety = self.rig.safety
+        band = f"{safety.voltage_low_shutdown:g}–{safety.voltage_high_shutdown:g} V"
+        if math.isfinite(supply) and not self.supply_in_range(supply):
+            return CommandOutcome(
+                False,
+                f"the supply reads {supply:.2f} V, outside {band} (safety.voltage): restore "
+                "the servos' power supply, then reset",
+                k,
+            )
+        if math.isnan(supply) and math.isfinite(since) and self.state is LoopState.ESTOP:
+            return CommandOutcome(
+                False,
+                f"no servo has reported its supply since it left {band} at t = {since:.3f} s "
+                "(health is read at loop.status_rate): check the servos' power, then reset "
+                "again",
+                k,
+            )
         was = self.state
         self.state = LoopState.RUNNING
+        rebooting: list[str] = []
+        waiting: list[str] = []
+        silent: list[str] = []
+        lost: list[str] = []
         for i in range(len(self.joints)):
             self._health[i].reboots.clear()
             s = self.status[i]
+            name = self.names[i]
             if s == JointStatus.LOST:
-                continue
-            if self.hardware_error[i] != 0:
+                lost.append(name)
+            elif s == JointStatus.REBOOTING:  # already on its way back
+                (waiting if self._health[i].waiting_for_supply else rebooting).append(name)
+            elif self.hardware_error[i] != 0:
                 self.status[i] = JointStatus.OK
                 self._hardware_error(i, t)
-            elif (
-                s in (JointStatus.DISABLED, JointStatus.OFF, JointStatus.STALE)
-                or was is LoopState.ESTOP
-            ) and self.age[i] <= self.rig.safety.stale_after:
-                self._arm(i)
+                (waiting if self._health[i].waiting_for_supply else rebooting).append(name)
+            elif s in (JointStatus.DISABLED, JointStatus.OFF, JointStatus.STALE) or (
+                was is LoopState.ESTOP
+            ):
+                if self.age[i] <= self.rig.safety.stale_after:
+                    self._arm(i)
+                elif s != JointStatus.STALE:  # a stale joint rejoins by itself
+                    silent.append(name)
         self._event(t, "state", {"state": self.state.value, "reason": "reset"})
-        return CommandOutcome(True, "re-armed at the present pose", self.tick_count)
+        reason = "re-armed at the present pose"
+        if rebooting:
+            reason += f"; rebooting {', '.join(rebooting)} (re-armed once they answer)"
+        if waiting:
+            reason += f"; {', '.join(waiting)} wait for their supply before their reboot"
+        if silent:
+            reason += f"; not re-armed, no fresh data: {', '.join(silent)} (reset once they answer)"
+        if lost:
+            reason += f"; lost: {', '.join(lost)} (re-armed when their bus is back)"
+        return CommandOutcome(True, reason, k)

@@ -13,7 +13,9 @@ Per-joint states (``JointStatus``) and their reactions (:mod:`motiond.daemon.loo
   holds its last command; it returns to ``ok`` by itself when fresh data arrives.
 * ``rebooting`` — its servo reported a hardware error: rebooted, then re-armed at its present
   pose after ``safety.reboot_settle``; more than ``safety.reboot_attempts`` reboots within
-  ``safety.reboot_window`` → ``disabled``.
+  ``safety.reboot_window`` → ``disabled``.  A servo whose only error is the latched
+  input-voltage bit is rebooted only once it answers with its supply back in range (until
+  then it waits, ``waiting_for: supply`` in the active faults, no reboot spent).
 * ``disabled`` — torque off, excluded from commands, a ``fault`` event; only ``Reset`` re-arms.
 * ``lost`` — its bus's port is gone: the loop retries every ``watchdog.port_retry`` and re-arms
   the joints at their present pose when the bus is back (meanwhile the servos' Bus Watchdog
@@ -130,10 +132,20 @@ class ActiveMotion:
 
 @dataclass
 class JointHealth:
-    """A joint's reboot history: the times of its recent reboots [s] and when to re-arm [s]."""
+    """A joint's reboot history: the times of its recent reboots [s] (the budget), when to
+    re-arm [s], and since when its servo waits for its supply before it is rebooted [s]
+    (NaN: not waiting; see :mod:`motiond.daemon.loop_faults`)."""
 
     reboots: list[float] = field(default_factory=list)
     rearm_at: float = math.inf
+    supply_wait: float = math.nan
+    rebooted_at: float = -math.inf
+    """When its servo was last rebooted [s] (kept when ``Reset`` clears :attr:`reboots`)."""
+
+    @property
+    def waiting_for_supply(self) -> bool:
+        """True while the servo's input-voltage error waits for the supply to come back."""
+        return not math.isnan(self.supply_wait)
 
 
 class LoopCore:
@@ -223,6 +235,8 @@ class LoopCore:
         self._publish_every = max(1, round(rig.loop.rate / rig.loop.telemetry_rate))
         self._timing_every = max(1, round(rig.loop.rate / 2.0))
         self._retry_at = math.inf
+        self._supply_fault_at = -math.inf
+        """When the supply was last found out of range [s] (readings before it are stale)."""
         self._force_slow = True
         self.events: list[LoopEvent] = []
         self.publish: Callable[[dict[str, Any]], None] = lambda snap: None
@@ -283,10 +297,13 @@ class LoopCore:
         self._last_motion_id += 1
         return self._last_motion_id
 
-    def _fault(self, t: float, joint: str, kind: str, message: str) -> None:
-        """Raise a ``fault`` event (``joint`` empty: the rig's, e.g. the supply); a joint's
-        fault names its servo and bus, and is a ``DriverFault`` input of the network."""
+    def _fault(self, t: float, joint: str, kind: str, message: str, bus: str = "") -> None:
+        """Raise a ``fault`` event (``joint`` empty: the rig's, e.g. the supply, or a bus's
+        when ``bus`` names it); a joint's fault names its servo and bus, and is a
+        ``DriverFault`` input of the network."""
         data: dict[str, Any] = {"fault": kind, "message": message}
+        if bus:
+            data["bus"] = bus
         if joint:
             if self.engine is not None:
                 self._esm_inputs.append(DriverFault(joint, kind))

@@ -9,9 +9,17 @@ error bits, temperature and data age, and reacts (see
   health reading taken after the reboot; more than ``safety.reboot_attempts`` reboots within
   ``safety.reboot_window`` (or a servo still silent :data:`REBOOT_TIMEOUT` after the settle
   time) → the joint is disabled (torque off, a ``fault`` event, re-armed only by ``Reset``);
+* an input-voltage error alone (the bit stays latched in the servo until a reboot, PROTOCOL.md
+  3.3) → the reboot waits until the servo answers with a health reading taken since, its own
+  supply reading back inside the voltage shutdown band: rebooting it into a low supply only
+  latches the bit again, and a servo still booting after a brown-out cannot answer a reboot.
+  No reboot is spent while it waits; a servo that comes back without the bit (power-cycled by
+  the dip) rejoins without one;
 * overheating → disabled;
-* the supply out of range (median of the plausible voltage readings), or half the servos in
-  input-voltage shutdown at once (a brown-out) → e-stop (during shutdown: torque off at once);
+* the supply out of range (median of the plausible voltage readings of the servos that
+  answer), or half the servos in input-voltage shutdown at once (a brown-out; servos already
+  rebooting, waiting, disabled or lost do not count again) → e-stop (during shutdown: torque
+  off at once);
 * a lost port → its joints are ``lost``; the loop reopens the bus every
   ``watchdog.port_retry`` and re-arms them at their present pose.
 
@@ -34,6 +42,8 @@ from motiond.daemon.loop_shutdown import LoopShutdown
 __all__ = ["INPUT_VOLTAGE_ERROR", "REBOOT_TIMEOUT", "LoopFaults"]
 
 log = logging.getLogger("motiond.loop")
+_HANDLED = np.array([JointStatus.REBOOTING, JointStatus.DISABLED, JointStatus.LOST])
+"""Joint states whose servo's error is being handled (not counted again as a new fault)."""
 INPUT_VOLTAGE_ERROR = 0x01
 """The input-voltage bit of the hardware-error status (Dynamixel and Feetech alike)."""
 REBOOT_TIMEOUT = 1.0
@@ -68,8 +78,13 @@ class LoopFaults(LoopShutdown):
         safety = self.rig.safety
         # Half the servos (at least two) in input-voltage shutdown at once: the supply failed
         # (a brown-out), not the servos — e-stop rather than reboot them into it.
-        n_volt = int(np.count_nonzero(self.hardware_error & INPUT_VOLTAGE_ERROR))
+        # A fault is an edge: servos whose error is being handled already (rebooting, waiting
+        # for the supply, disabled, lost) are not counted again — after a Reset their latched
+        # bits must not e-stop the rig once more.
+        handled = np.isin(self.status, _HANDLED)
+        n_volt = int(np.count_nonzero((self.hardware_error & INPUT_VOLTAGE_ERROR) & ~handled))
         if n_volt >= max(2, len(self.joints) // 2) and self.state is LoopState.RUNNING:
+            self._supply_fault_at = t
             self._fault(t, "", "voltage", f"{n_volt} servos report an input-voltage error")
             self._estop(t, "supply voltage")
         for i in range(len(self.joints)):
@@ -77,7 +92,9 @@ class LoopFaults(LoopShutdown):
             if s == JointStatus.LOST or s == JointStatus.DISABLED:
                 continue
             if s == JointStatus.REBOOTING:
-                if t >= self._health[i].rearm_at:
+                if self._health[i].waiting_for_supply:
+                    self._await_supply(i, t)
+                elif t >= self._health[i].rearm_at:
                     self._after_reboot(i, t)
                 continue
             if self.hardware_error[i] != 0:
@@ -97,39 +114,64 @@ class LoopFaults(LoopShutdown):
                 self.hold[i] = self.command_prev[i]
                 self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
 
+    def measured_supply(self, since: float = -math.inf) -> float:
+        """The supply [V]: the median of the plausible voltage readings (implausible ones are
+        NaN already) of the servos that answer now (not lost, data not stale — a silent servo's
+        last reading may be from before a dip), taken after ``since`` [s] if given, so one
+        servo's odd reading does not stop the rig; NaN when there is no such reading."""
+        fresh = (self.status != JointStatus.LOST) & (self.age <= self.rig.safety.stale_after)
+        fresh &= self.status_stamp > since
+        v = self.voltage[fresh & np.isfinite(self.voltage)]
+        return float(np.median(v)) if v.size else math.nan
+
+    def supply_in_range(self, volts: float) -> bool:
+        """True when ``volts`` [V] lies strictly inside the voltage shutdown band (NaN: no)."""
+        safety = self.rig.safety
+        return safety.voltage_low_shutdown < volts < safety.voltage_high_shutdown
+
     def _supply(self, t: float) -> None:
         """E-stop (during shutdown: torque off now) when the supply is out of range."""
         safety = self.rig.safety
-        # The supply: the median of every reachable servo's plausible reading (implausible ones
-        # are NaN already), so one servo's odd reading does not stop the rig; a brown-out —
-        # which also shuts the servos down with an input-voltage error — does.
-        v = self.voltage[(self.status != JointStatus.LOST) & np.isfinite(self.voltage)]
-        supply = float(np.median(v)) if v.size else math.nan
+        # A brown-out — which also shuts the servos down with an input-voltage error — stops
+        # the rig; so does a supply that reads out of range on most servos.
+        supply = self.measured_supply()
         low = supply <= safety.voltage_low_shutdown
         high = supply >= safety.voltage_high_shutdown
         if (low or high) and self.state in (LoopState.RUNNING, LoopState.PARKING):
+            self._supply_fault_at = t
             self._fault(t, "", "voltage", f"supply voltage {supply:.2f} V out of range")
             if self.state is LoopState.PARKING:
                 self.emergency_stop_now("supply voltage out of range during shutdown")
             else:
                 self._estop(t, "voltage")
 
+    def _servo_label(self, i: int) -> str:
+        """``servo 4`` for joint ``i`` (its bus ID)."""
+        servo = self.joints[i].servo
+        return f"servo {self.rig.servos[servo].id if servo is not None else '?'}"
+
     def _hardware_error(self, i: int, t: float) -> None:
-        """Joint ``i``'s servo reports an error: reboot it within the budget, else disable."""
+        """Joint ``i``'s servo reports an error: reboot it within the budget, else disable;
+        an input-voltage error alone waits for the supply first (:meth:`_await_supply`)."""
         safety = self.rig.safety
         h = self._health[i]
         h.reboots = [r for r in h.reboots if t - r < safety.reboot_window]
         bits = int(self.hardware_error[i])
         what = "Bus Watchdog tripped" if bits & WATCHDOG_TRIPPED else f"error bits 0x{bits:02x}"
-        servo = self.joints[i].servo
-        sid = self.rig.servos[servo].id if servo is not None else "?"
         self._cancel_on(
-            np.array([i]), t, f"hardware error on {self.names[i]} (servo {sid}: {what})"
+            np.array([i]), t, f"hardware error on {self.names[i]} ({self._servo_label(i)}: {what})"
         )
+        if bits == INPUT_VOLTAGE_ERROR and not self._supply_back(i):
+            self._wait_for_supply(i, t)
+            return
+        h.supply_wait = math.nan
         if len(h.reboots) >= safety.reboot_attempts:
             self._disable(i, t, "hardware_error", f"{what} after {len(h.reboots)} reboot(s)")
             return
         h.reboots.append(t)
+        h.rebooted_at = t
+        if bits == INPUT_VOLTAGE_ERROR:
+            what += f" (its supply back at {float(self.voltage[i]):.2f} V)"
         self._fault(t, self.names[i], "hardware_error", f"{what}; rebooting")
         self.status[i] = JointStatus.REBOOTING
         h.rearm_at = t + safety.reboot_settle
@@ -137,25 +179,78 @@ class LoopFaults(LoopShutdown):
         if not self._servo_op(i, t, "reboot", lambda: self.buses.reboot(i)):
             h.rearm_at = t  # counts as a failed attempt at the next check
 
+    def _supply_back(self, i: int) -> bool:
+        """True when joint ``i``'s servo, waiting for its supply, answers (fresh data) with a
+        health reading taken since it began waiting whose voltage lies inside the shutdown
+        band: a reboot now clears its input-voltage error for good.  (The error bits may come
+        with a fast read, the voltage only with the health read: the reading that counts is
+        one taken after the error was seen.)"""
+        h = self._health[i]
+        if not h.waiting_for_supply or self.age[i] > self.rig.safety.stale_after:
+            return False  # not waiting yet; or silent: unplugged, browned out, still booting
+        if not self.status_stamp[i] > h.supply_wait:
+            return False  # no health reading since it began waiting
+        return self.supply_in_range(float(self.voltage[i]))
+
+    def _wait_for_supply(self, i: int, t: float) -> None:
+        """Joint ``i``'s servo has latched an input-voltage error: it waits, ``rebooting``,
+        with no reboot spent, until a health reading taken since shows its supply back in
+        range (the next slow read is asked for now)."""
+        h = self._health[i]
+        if h.waiting_for_supply:
+            return
+        safety = self.rig.safety
+        h.supply_wait = t
+        h.rearm_at = math.inf
+        self.status[i] = JointStatus.REBOOTING
+        self._force_slow = True
+        self._fault(
+            t,
+            self.names[i],
+            "hardware_error",
+            "error bits 0x01 (input voltage, latched in the servo until a reboot); rebooted "
+            f"once it answers with its supply inside {safety.voltage_low_shutdown:g}–"
+            f"{safety.voltage_high_shutdown:g} V",
+        )
+
+    def _await_supply(self, i: int, t: float) -> None:
+        """A servo waiting for its supply: once it answers with a health reading taken since
+        it began waiting — rejoin if the error is gone (power-cycled by the dip), reboot if
+        the supply is back in range (or other error bits came up), else wait on."""
+        h = self._health[i]
+        fresh = self.age[i] <= self.rig.safety.stale_after
+        if not (fresh and self.status_stamp[i] > h.supply_wait):
+            return  # silent (booting after a brown-out) or no health reading since
+        bits = int(self.hardware_error[i])
+        if bits == 0:
+            h.supply_wait = math.nan
+            self._rejoin(i, t)
+        elif bits != INPUT_VOLTAGE_ERROR or self._supply_back(i):
+            self._hardware_error(i, t)  # the reboot it waited for (within the budget)
+
     def _after_reboot(self, i: int, t: float) -> None:
         """Re-arm once the servo answers again with a health reading taken after its reboot;
         a servo still silent ``REBOOT_TIMEOUT`` after the settle time counts as a failed try."""
-        rebooted = self._health[i].reboots[-1] if self._health[i].reboots else -math.inf
-        settled = rebooted + self.rig.safety.reboot_settle  # readings during boot are not trusted
-        data_after = t - self.age[i] > settled
+        settled = self._health[i].rebooted_at + self.rig.safety.reboot_settle
+        data_after = t - self.age[i] > settled  # readings during boot are not trusted
         health_after = self.status_stamp[i] > settled
         if not (data_after and health_after):
             if t < self._health[i].rearm_at + REBOOT_TIMEOUT:
                 return
         elif self.hardware_error[i] == 0:
-            if self.state is LoopState.ESTOP and self.rig.shutdown.then == "torque_off":
-                self.status[i] = JointStatus.OFF  # healthy again, but e-stopped: stays limp
-                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
-            elif self._arm(i, t):
-                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
+            self._rejoin(i, t)
             return
         self.hardware_error[i] = max(int(self.hardware_error[i]), 1)
         self._hardware_error(i, t)  # another reboot within the budget, or disabled
+
+    def _rejoin(self, i: int, t: float) -> None:
+        """Joint ``i``'s servo is healthy again: re-armed at its present pose (``fault_cleared``)
+        — or limp, while e-stopped with ``then: torque_off``."""
+        if self.state is LoopState.ESTOP and self.rig.shutdown.then == "torque_off":
+            self.status[i] = JointStatus.OFF  # healthy again, but e-stopped: stays limp
+            self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
+        elif self._arm(i, t):
+            self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
 
     def _servo_op(self, i: int, t: float, what: str, op: Callable[[], None]) -> bool:
         """Run one servo operation; a failure is that joint's fault, never the loop's."""
@@ -201,7 +296,7 @@ class LoopFaults(LoopShutdown):
             return
         self._cancel_on(idx, t, f"bus {bus} lost")
         self.status[idx] = JointStatus.LOST
-        self._fault(t, "", "port_lost", f"bus {bus}: port lost; retrying")
+        self._fault(t, "", "port_lost", f"bus {bus}: port lost; retrying", bus=bus)
         self._retry_at = min(self._retry_at, t + self.rig.watchdog.port_retry)
 
     def _retry_lost(self, t: float) -> None:

@@ -1,0 +1,150 @@
+"""A supply dip, on the real drivers and the simulated servos, in virtual time: e-stop, the
+servos' latched input-voltage error, and the way back with ``Reset`` (docs/operations.md
+"Faults").
+
+The oracle is the simulator's side: each servo's supply, its latched Hardware Error Status,
+its Torque Enable, and the Reboot instructions it received (counted at the servo, not from the
+daemon's log).  The servos are XL330s: Shutdown (63) = 53 includes the input-voltage bit, and
+the bit stays latched until a reboot (PROTOCOL.md 3.3).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import Future
+from typing import Any
+
+import numpy as np
+import pytest
+
+from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopState
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.runner import StopFlag
+from motiond.daemon.service import CommandOutcome, Goto, Reset
+from motiond.sim_backend.faults import Fault, FaultKind
+from motiond.sim_backend.servo import SimServo
+from tests.daemon.rig_support import load
+from tests.daemon.sim_support import SimRig, without_feedforward
+
+START = {1: 0.2, 2: -0.3, 3: 0.4, 4: 0.1}  # shaft angles at power-up [rad]
+IDS = (1, 2, 3, 4)
+DIP_AT = 40  # the tick the supply drops
+LOW = 3.0  # [V] below luxo.yaml's voltage.shutdown_below (3.5 V), above the XL330's brown-out
+
+
+def count_reboots(servo: SimServo, into: list[float]) -> None:
+    """Record the simulated time of every reboot ``servo`` performs (its own method wrapped:
+    the servo is the oracle of what reached it)."""
+    reboot = servo.reboot
+
+    def counted(t: float) -> None:
+        into.append(t)
+        reboot(t)
+
+    servo.reboot = counted  # type: ignore[method-assign]
+
+
+@pytest.mark.parametrize(
+    ("kind", "dip"),
+    [(FaultKind.VOLTAGE, 2.0), (FaultKind.BROWNOUT, 0.05)],
+    ids=["voltage-2s", "brownout-50ms"],
+)
+def test_a_supply_dip_estops_and_reset_brings_the_rig_back_once_the_supply_is(
+    kind: FaultKind, dip: float
+) -> None:
+    sim = SimRig(without_feedforward(load("luxo")), START)
+    stop = StopFlag()
+    seen: dict[str, Any] = {"during": None, "after": None}
+    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    estops_after_reset: list[int] = []
+    refusals: list[str] = []
+    back: dict[str, float] = {}
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        line = sim.lines["main"]
+        t = loop.time
+        if loop.tick_count == 1:
+            for i in IDS:
+                count_reboots(line.servo(i), reboots[i])
+        if loop.tick_count == DIP_AT:
+            line.faults.add(Fault(kind, at=t, until=t + dip, voltage=LOW))
+        supply_low = line.servo(1).firmware.supply < 4.0
+        if supply_low:
+            back.pop("at", None)
+        elif loop.tick_count > DIP_AT and "at" not in back:
+            back["at"] = t  # the simulated supply is back (end of the dip)
+        if kind is FaultKind.VOLTAGE and loop.tick_count == DIP_AT + 100:
+            assert supply_low
+            seen["during"] = service.submit(Reset())  # the supply still low: refused
+        # Reset as an impatient user does: every tick from the moment the supply is back
+        # until one is accepted — while the servos still hold their latched input-voltage bit
+        # and before the daemon has read the supply again.
+        pending = seen["after"]
+        if isinstance(pending, Future) and pending.done() and "reset_tick" not in seen:
+            outcome: CommandOutcome = pending.result()
+            if outcome.accepted:
+                seen["reset_tick"] = outcome.tick
+            else:
+                refusals.append(outcome.reason)
+                pending = seen["after"] = None
+        if "at" in back and pending is None and len(refusals) < 200:
+            seen["after"] = service.submit(Reset())
+        reset = "reset_tick" in seen
+        if reset and loop.tick_count > seen["reset_tick"] and loop.state is LoopState.ESTOP:
+            estops_after_reset.append(loop.tick_count)
+        all_ok = loop.state is LoopState.RUNNING and bool(np.all(loop.status == JointStatus.OK))
+        if reset and seen.get("ok_at") is None and all_ok:
+            seen["ok_at"] = t
+            seen["goto"] = service.submit(Goto({"shoulder": 0.3, "elbow": 0.5}, duration=1.0))
+        if seen.get("ok_at") is not None and t > seen["ok_at"] + 1.5 and "end" not in seen:
+            seen["end"] = {
+                "state": loop.state.value,
+                "status": [JointStatus(int(s)).name for s in loop.status],
+                "torque": [line.servo(i).torque_on for i in IDS],
+                "errors": [line.servo(i).firmware.hardware_error for i in IDS],
+                "shoulder": sim.shaft("shoulder"),
+                "elbow": sim.shaft("elbow"),
+            }
+            stop.request("done")
+        if t > 20.0 and not stop.reason:
+            stop.request("timed out")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    assert result.reason == "done", [(e.tick, e.kind, dict(e.data)) for e in log]
+
+    # the dip e-stopped the rig (voltage fault) and cut every servo's torque
+    assert any(e.kind == "fault" and e.data["fault"] == "voltage" for e in log)
+    assert any(e.kind == "state" and e.data["state"] == "estop" for e in log)
+    if kind is FaultKind.VOLTAGE:
+        during = seen["during"]
+        assert isinstance(during, Future)
+        refused: CommandOutcome = during.result(timeout=0)
+        assert not refused.accepted
+        assert "3.00 V" in refused.reason, refused.reason
+        assert "restore" in refused.reason, refused.reason
+    after = seen["after"]
+    assert isinstance(after, Future)
+    assert after.result(timeout=0).accepted
+    # refused only until the daemon has read the supply since the dip, saying so
+    assert len(refusals) < 100, refusals  # within 0.5 s: the health read runs at 5 Hz
+    assert all(r.startswith("no servo has reported its supply since") for r in refusals), refusals
+
+    # no servo was rebooted into the low supply: one reboot each, after the supply was back
+    assert "at" in back
+    for i in IDS:
+        assert len(reboots[i]) == 1, (i, reboots[i])
+        assert reboots[i][0] >= back["at"], (i, reboots[i], back["at"])
+    # a reset never e-stops the rig again from the servos' latched bits
+    assert estops_after_reset == []
+    end = seen["end"]
+    assert end["state"] == "running"
+    assert end["status"] == ["OK"] * 4
+    assert end["torque"] == [True] * 4  # the simulator's Torque Enable
+    assert end["errors"] == [0] * 4  # and its Hardware Error Status
+    goto = seen["goto"]
+    assert isinstance(goto, Future)
+    assert goto.result(timeout=0).accepted
+    assert end["shoulder"] == pytest.approx(0.3, abs=0.03)
+    assert end["elbow"] == pytest.approx(0.5, abs=0.03)
