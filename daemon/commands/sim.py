@@ -211,6 +211,13 @@ def _run(args: argparse.Namespace) -> int:
     except (ConfigNotFound, ConfigError, OSError) as exc:
         print(f"motiond sim: {exc}", file=sys.stderr)
         return 2
+    if args.link_dir is not None:
+        try:  # a udev-like directory of links: made if missing, as `mkdir -p` would
+            Path(args.link_dir).mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            reason = exc.strerror or exc
+            print(f"motiond sim: --link-dir {args.link_dir}: {reason}", file=sys.stderr)
+            return 2
     clock = RealTimeClock()
     lock = threading.Lock()  # one for all buses: they may share one rig
     servers: list[tuple[str, SimulatedBus, PtyServer]] = []
@@ -293,7 +300,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description=DESCRIPTION,
     )
     p.add_argument("config", help="rig config path or bundled rig name, or a bare buses: list")
-    p.add_argument("--link-dir", help="also make a symlink DIR/<bus name> to each pty")
+    p.add_argument(
+        "--link-dir",
+        help="also make a symlink DIR/<bus name> to each pty (DIR is created if missing)",
+    )
     p.add_argument(
         "--fault", action="append", help="inject a fault from the start, e.g. 'silent 2 for=1'"
     )
