@@ -65,8 +65,9 @@ def bring_up(
                 bus.open()
             except BusLost as exc:
                 raise StartupError(
-                    f"bus {name}: cannot open {rig.buses[name].port}: {exc}; check the cable, "
-                    "the device name and that you are in the dialout group (or use --sim)"
+                    f"bus {name}: cannot open {rig.buses[name].port}: {_os_reason(exc)}; check "
+                    "the cable, the device name and that you are in the dialout group (or use "
+                    "--sim)"
                 ) from exc
             found[name] = bus.verify()
             bus.torque(None, False)
@@ -84,6 +85,22 @@ def bring_up(
         _close(buses)
         raise StartupError(f"bring-up failed: {exc}") from exc
     return loop, found
+
+
+def _os_reason(exc: BaseException) -> str:
+    """The operating system's reason under ``exc`` (``No such file or directory``,
+    ``Permission denied``, …): the innermost error of its chain that carries one, so a
+    message names the port once, not once per layer it passed through; ``exc`` itself when
+    no layer has one."""
+    reason = str(exc)
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        seen.add(id(cause))
+        if isinstance(cause, OSError) and cause.strerror and cause.errno is not None:
+            reason = cause.strerror
+        cause = cause.__cause__ or cause.__context__
+    return reason
 
 
 def _close(buses: Mapping[str, ServoBus]) -> None:
