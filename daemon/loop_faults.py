@@ -106,7 +106,8 @@ class LoopFaults(LoopShutdown):
             stale = self.age[i] > safety.stale_after
             if s == JointStatus.OK and stale:
                 self.status[i] = JointStatus.STALE
-                self._cancel_on(np.array([i]), t, f"stale data on {self.names[i]}")
+                if self.state is not LoopState.PARKING:  # the park holds through a stale tick
+                    self._cancel_on(np.array([i]), t, f"stale data on {self.names[i]}")
                 self.hold[i] = self.command_prev[i]
                 self._fault(t, self.names[i], "stale", f"no fresh data for {self.age[i]:.3f} s")
             elif s == JointStatus.STALE and not stale:

@@ -2,7 +2,8 @@
 
 :meth:`LoopShutdown.request_shutdown` (SIGINT/SIGTERM, the ``Shutdown`` command, an unhandled
 exception in the runner) cancels every motion and starts the configured park motion on the
-joints that are ok; each tick :meth:`LoopShutdown._shutdown_progress` ends the sequence once
+joints the loop still drives (ok, or stale for a few ticks: a stale tick during the park does
+not cancel it either); each tick :meth:`LoopShutdown._shutdown_progress` ends the sequence once
 the park is done or ``shutdown.timeout`` has passed.  :meth:`LoopShutdown.emergency_stop_now`
 is the runner's last resort: torque off at once.
 """
@@ -33,10 +34,13 @@ class LoopShutdown(LoopCartesian):
         self.state = LoopState.PARKING
         self._shutdown_deadline = t + sd.timeout
         self._event(t, "state", {"state": "parking", "reason": reason})
+        # Park what the loop still drives: ok joints, and stale ones (a host stall makes every
+        # joint stale for a tick; it holds its last command and rejoins by itself — the park
+        # tolerates what the loop tolerates).  Joints truly gone (rebooting, disabled, lost,
+        # off) are skipped.
+        driven = (JointStatus.OK, JointStatus.STALE)
         park = (
-            [n for n in sd.park if self.status[self._index[n]] == JointStatus.OK]
-            if not was_estop
-            else []
+            [n for n in sd.park if self.status[self._index[n]] in driven] if not was_estop else []
         )
         if park:
             idx = np.array([self._index[n] for n in park], dtype=np.intp)
