@@ -35,6 +35,7 @@ __all__ = [
     "READY_TIMEOUT",
     "Daemon",
     "Motionctl",
+    "Result",
     "ServoReading",
     "Simulator",
     "journey_config",

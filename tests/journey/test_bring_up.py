@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -91,3 +93,37 @@ def test_motionctl_stop_parks_then_turns_torque_off_and_the_daemon_exits(tmp_pat
             assert shaft == pytest.approx(q, abs=math.radians(3)), (name, math.degrees(shaft))
         after = luxo.sim.status()
         assert not any(r.watchdog_tripped for r in after.values()), after  # an orderly stop
+
+
+def test_a_port_that_does_not_exist_is_named_once_with_the_reason(tmp_path: Path) -> None:
+    # the bundled luxo as a user edits it, with a port that is not there (a cable not plugged)
+    port = str(tmp_path / "ttyUSB-not-there")
+    daemon = Daemon(journey_config("luxo", {"main": port}, tmp_path), tmp_path)
+    try:
+        code = daemon.wait_exit(timeout=READY_TIMEOUT)
+    finally:
+        daemon.close()
+    assert code == 3, daemon.text  # docs/operations.md: 3 the rig could not be brought up
+    failure = next(line for line in daemon.output if "cannot open" in line)
+    assert failure == (
+        f"motiond: bus main: cannot open {port}: No such file or directory; check the cable, "
+        "the device name and that you are in the dialout group (or use --sim)"
+    ), failure  # the port named once; its own line (the reader splits on newlines)
+    assert "Traceback" not in daemon.text, daemon.text
+
+
+def test_sim_link_dir_is_created_when_missing(tmp_path: Path) -> None:
+    links = tmp_path / "not" / "yet"
+    sim = subprocess.run(
+        [sys.executable, "-m", "motiond.daemon.cli", "sim", "luxo", "--link-dir", str(links),
+         "--duration", "0.5"],
+        stdin=subprocess.DEVNULL,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )  # fmt: skip
+    assert sim.returncode == 0, sim.stderr
+    assert "Traceback" not in sim.stderr, sim.stderr
+    assert f"(link {links / 'main'})" in sim.stdout, sim.stdout
+    assert links.is_dir()

@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from motiond.daemon.rigs import bundled_configs
-from tests.journey.support import RigPair, wait_for
+from tests.journey.support import Result, RigPair, wait_for
 
 pytestmark = pytest.mark.journey
 
@@ -171,6 +171,11 @@ def test_a_stray_status_packet_changes_nothing(luxo: RigPair) -> None:
     ],
 )
 def test_error_bits_cancel_the_motion_reboot_and_rearm_the_servo(luxo: RigPair, fault: str) -> None:
+    # The six cases reboot the head within one reboot window (luxo.yaml: 2 reboots in 10 s,
+    # then the joint is disabled — by design); `motionctl reset` is the documented way to give
+    # it a fresh budget (docs/operations.md "Commands": Reset … with a fresh budget).
+    done = luxo.ctl("reset")
+    assert done.code == 0, done.err
     since = start_motion(luxo)
     luxo.sim.inject(fault)
     wait_for("head hardware_error", lambda: ("head", "hardware_error") in faults(luxo, since))
@@ -198,12 +203,23 @@ def test_a_supply_failure_estops_torque_off_until_reset(luxo: RigPair, fault: st
     wait_for("the supply back", lambda: all(s.voltage > 4.5 for s in luxo.sim.status().values()))
     assert luxo.status()["estop"]
     assert not any(s.torque for s in luxo.sim.status().values())
-    done = luxo.ctl("reset")
-    assert done.code == 0, done.err
+    # docs/operations.md: Reset is refused until a servo has reported its supply since the
+    # dip (a reading from before it says nothing about now) — a user tries again.
+    done = wait_for("reset accepted", lambda: reset_once_the_supply_is_read(luxo), RECOVERY_S)
     assert re.fullmatch(r"reset: .*\(tick \d+\)\n", done.out), done.out
     raised = faults(luxo, since)
     assert ("", "voltage") in raised, raised
     recovered(luxo, since, latched=frozenset({("", "voltage")}))
+
+
+def reset_once_the_supply_is_read(pair: RigPair) -> Result | None:
+    """``motionctl reset``: its result once accepted; None while refused because no servo has
+    reported its supply since the dip (try again); any other refusal fails the test."""
+    result = pair.ctl("reset")
+    if result.code == 0:
+        return result
+    assert "no servo has reported its supply since" in result.err, (result.code, result.err)
+    return None
 
 
 def test_a_low_supply_derates_every_joint(luxo: RigPair) -> None:
@@ -240,6 +256,7 @@ def test_an_unplugged_port_loses_its_joints_then_rearms_them(luxo: RigPair) -> N
     assert cancelled[0]["reason"].startswith("bus main lost"), cancelled
     lost = [e["data"] for e in luxo.log(since) if e["data"].get("fault") == "port_lost"]
     assert "bus main" in lost[0]["message"], lost
+    assert lost[0]["bus"] == "main", lost  # "every fault carries … bus where they apply"
     recovered(luxo, since)  # reopened, re-verified, re-armed: fault_cleared port_lost
     assert luxo.daemon.proc.poll() is None  # not an exit
 
