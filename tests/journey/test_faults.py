@@ -77,6 +77,37 @@ def faults(pair: RigPair, since: int, kind: str = "fault") -> set[tuple[str, str
     }
 
 
+HOST_STALL_S = 0.1  # [s] a whole-rig stale blip cleared within this is the host, not the fault
+
+
+def host_stall_stale(pair: RigPair, since: int) -> set[tuple[str, str]]:
+    """The ``(joint, "stale")`` faults after ``since`` that a stall of this host explains:
+    every joint went stale in the same tick (the drivers' whole-tick timeout, "what a host
+    stall looks like", drivers/bus_tick.py) and each was cleared within HOST_STALL_S.  On a
+    shared CI host the daemon's loop is sometimes late by more than ``safety.stale_after``;
+    that is reported, correctly, and is no part of the reaction to the fault under test."""
+    entries = pair.log(since)
+    raised: dict[int, dict[str, float]] = {}
+    cleared: dict[str, list[float]] = {}
+    for e in entries:
+        joint = str(e["data"].get("joint") or "")
+        if e["data"].get("fault") != "stale" or not joint:
+            continue
+        if e["kind"] == "fault":
+            raised.setdefault(int(e["tick"]), {})[joint] = float(e["time"])
+        elif e["kind"] == "fault_cleared":
+            cleared.setdefault(joint, []).append(float(e["time"]))
+    out: set[tuple[str, str]] = set()
+    for joints in raised.values():
+        if set(joints) != set(JOINTS):
+            continue
+        if all(
+            any(0.0 <= c - t <= HOST_STALL_S for c in cleared.get(j, [])) for j, t in joints.items()
+        ):
+            out |= {(j, "stale") for j in joints}
+    return out
+
+
 def recovered(
     pair: RigPair, since: int, latched: frozenset[tuple[str, str]] = frozenset()
 ) -> dict[str, Any]:
@@ -132,7 +163,7 @@ def test_a_servo_that_stops_answering_is_stale_its_motion_cancelled(
     recovered(luxo, since)
     # the documented reaction; a silent servo taken out of the group read may also trip its
     # Bus Watchdog meanwhile (docs/operations.md) — then rebooted, and cleared like the rest
-    raised = faults(luxo, since)
+    raised = faults(luxo, since) - (host_stall_stale(luxo, since) - {("head", "stale")})
     assert {("head", "stale")} <= raised <= {("head", "stale"), ("head", "hardware_error")}
 
 
@@ -156,7 +187,7 @@ def test_a_stray_status_packet_changes_nothing(luxo: RigPair) -> None:
     luxo.sim.inject("stray_status 4")
     wait_for("the goto finished", lambda: motion(luxo, since, "finished"), timeout=MOVE_S + 10)
     assert motion(luxo, since, "cancelled") == []
-    assert faults(luxo, since) == set()
+    assert faults(luxo, since) - host_stall_stale(luxo, since) == set()
 
 
 @pytest.mark.parametrize(
@@ -185,7 +216,7 @@ def test_error_bits_cancel_the_motion_reboot_and_rearm_the_servo(luxo: RigPair, 
     bits = fault.partition("bits=")[2]
     assert (f"error bits {bits}" if bits else "Bus Watchdog tripped") in reason, reason
     status = recovered(luxo, since)  # rebooted (the error bits are gone), re-armed: torque on
-    assert faults(luxo, since) == {("head", "hardware_error")}
+    assert faults(luxo, since) - host_stall_stale(luxo, since) == {("head", "hardware_error")}
     assert status["joints"]["head"]["status"] == "ok"
 
 
@@ -241,7 +272,7 @@ def test_a_low_supply_derates_every_joint(luxo: RigPair) -> None:
     assert not derated["estop"]
     wait_for("derating lifted", lambda: luxo.status()["joints"]["head"]["derate"] == 1.0)
     assert motion(luxo, since, "cancelled") == []  # a derate slows, it does not cancel
-    assert faults(luxo, since) == set()
+    assert faults(luxo, since) - host_stall_stale(luxo, since) == set()
     wait_for("the goto finished", lambda: motion(luxo, since, "finished"), timeout=MOVE_S + 10)
 
 
