@@ -30,6 +30,7 @@ from .types import IntType, Type, Value, describe_type, domain, is_finite
 
 __all__ = [
     "MAX_ENUMERATED_VALUES",
+    "MAX_ORDER_CHOICES",
     "AnyExplorer",
     "Edge",
     "EngineExplorer",
@@ -43,6 +44,10 @@ __all__ = [
 MAX_ENUMERATED_VALUES = 4096
 """The most values of one sensor or client value the checker enumerates when it cannot
 abstract them (a slot read otherwise than by comparisons with constants)."""
+
+MAX_ORDER_CHOICES = 100
+"""The most "choice resolved only by firing order" pairs recorded (each is one warning; a
+machine with 1000 alternatives from one state has half a million pairs)."""
 
 STATE_BYTES = 400
 """Estimated bytes per explored state besides its key (index entry, parent, edge lists)."""
@@ -356,6 +361,8 @@ class AnyExplorer(Explorer):
     def _record_choices(self, enabled: list[Step], state: int) -> None:
         """Pairs of enabled input-free steps with different transitions of one machine
         (grouped by machine: independent machines cost nothing)."""
+        if len(self.choices) >= MAX_ORDER_CHOICES:
+            return
         by_machine: dict[int, list[tuple[Step, int]]] = {}
         for s in enabled:
             if s.input is None:
@@ -368,6 +375,8 @@ class AnyExplorer(Explorer):
                         pair = (min(ta, tb), max(ta, tb))
                         if pair not in self.choices:
                             self.choices[pair] = (state, a, b)
+                            if len(self.choices) >= MAX_ORDER_CHOICES:
+                                return
 
 
 class EngineExplorer(Explorer):

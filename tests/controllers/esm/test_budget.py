@@ -17,7 +17,7 @@ import pytest
 from motiond.controllers.config_source import ConfigError
 from motiond.controllers.esm import Network, load_network_text
 from motiond.controllers.esm.checker import DEFAULT_SECONDS, check
-from motiond.controllers.esm.explore import MAX_ENUMERATED_VALUES
+from motiond.controllers.esm.explore import MAX_ENUMERATED_VALUES, MAX_ORDER_CHOICES
 from motiond.controllers.esm.report import CheckReport
 
 
@@ -223,3 +223,16 @@ def test_the_budget_holds_within_one_expansion_of_thousands_of_successors() -> N
     assert report.stopped == "its time budget of 2.5 s"
     assert report.states <= 3 * 64 + 1
     assert clock.calls <= 5
+
+
+def test_order_choices_are_recorded_up_to_their_cap() -> None:
+    """300 alternatives from one state are 44 850 pairs; at most MAX_ORDER_CHOICES are kept."""
+    text = (
+        "machines:\n  m:\n    states: [A, B]\n    transitions:\n"
+        + "".join(f"      - A -> B when {i} > 0\n" for i in range(1, 301))
+        + "      - B -> A\n"
+    )
+    report = check(net(text), "any")
+    assert report.ok
+    choices = [f for f in report.findings if f.kind == "order_choice"]
+    assert len(choices) == MAX_ORDER_CHOICES
