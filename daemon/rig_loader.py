@@ -254,6 +254,14 @@ def _bus(doc: ConfigDocument, name: str) -> BusConfig:
         protocol = float(value)
     latency = r.quantity("latency", "time", 0.001, minimum=0.0)
     timeout = r.quantity("timeout", "time", 0.004, positive=True)
+    if backend != "sim" and timeout <= latency:  # the drivers refuse it at bring-up: say so here
+        raise r.err(
+            "timeout",
+            f"{timeout * 1e3:g} ms does not exceed the adapter's latency {latency * 1e3:g} ms: "
+            f"every reply would arrive after it; raise `timeout` to at least "
+            f"{(latency + 0.002) * 1e3:g} ms, or set the adapter's latency timer to 1 ms "
+            "(docs/drivers.md) and `latency` with it",
+        )
     return BusConfig(name, backend, port, baud, protocol, latency, timeout, family)  # type: ignore[arg-type]
 
 

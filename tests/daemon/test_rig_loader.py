@@ -96,6 +96,13 @@ BAD = [
     ("backend: dynamixel", "backend: canbus", "must be one of", "buses.main.backend", "canbus"),
     ("baud: 1000000", "baud: 1234567", "take one of", "buses.main.baud", "1234567"),
     ("protocol: 2.0", "protocol: 3", "1.0 or 2.0", "buses.main.protocol", "protocol: 3"),
+    (
+        "latency: 1 ms",
+        "latency: 16 ms",  # an un-tuned FTDI latency timer behind the bundled 4 ms timeout
+        "does not exceed the adapter's latency 16 ms",
+        "buses.main.timeout",
+        "timeout: 4 ms",
+    ),
     ("direction: -1", "direction: 0", "+1 or -1", "joints.elbow.direction", "direction: 0"),
     (
         "margin: 5 deg\n  head",
