@@ -141,6 +141,9 @@ class JointHealth:
     supply_wait: float = math.nan
     rebooted_at: float = -math.inf
     """When its servo was last rebooted [s] (kept when ``Reset`` clears :attr:`reboots`)."""
+    stale_open: bool = False
+    """A ``stale`` fault was raised and not yet cleared (a stale joint may be rebooted —
+    its silence tripped the Bus Watchdog — before its data is fresh again)."""
 
     @property
     def waiting_for_supply(self) -> bool:

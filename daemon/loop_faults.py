@@ -110,10 +110,11 @@ class LoopFaults(LoopShutdown):
                     self._cancel_on(np.array([i]), t, f"stale data on {self.names[i]}")
                 self.hold[i] = self.command_prev[i]
                 self._fault(t, self.names[i], "stale", f"no fresh data for {self.age[i]:.3f} s")
+                self._health[i].stale_open = True
             elif s == JointStatus.STALE and not stale:
                 self.status[i] = JointStatus.OK
                 self.hold[i] = self.command_prev[i]
-                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
+                self._clear_stale(i, t)
 
     def measured_supply(self, since: float = -math.inf) -> float:
         """The supply [V]: the median of the plausible voltage readings (implausible ones are
@@ -244,9 +245,17 @@ class LoopFaults(LoopShutdown):
         self.hardware_error[i] = max(int(self.hardware_error[i]), 1)
         self._hardware_error(i, t)  # another reboot within the budget, or disabled
 
+    def _clear_stale(self, i: int, t: float) -> None:
+        """Joint ``i``'s data is fresh again: its open ``stale`` fault is cleared."""
+        if self._health[i].stale_open:
+            self._health[i].stale_open = False
+            self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
+
     def _rejoin(self, i: int, t: float) -> None:
         """Joint ``i``'s servo is healthy again: re-armed at its present pose (``fault_cleared``)
-        — or limp, while e-stopped with ``then: torque_off``."""
+        — or limp, while e-stopped with ``then: torque_off``; a stale fault raised before its
+        reboot is cleared too (its data is fresh: it answered after the reboot)."""
+        self._clear_stale(i, t)
         if self.state is LoopState.ESTOP and self.rig.shutdown.then == "torque_off":
             self.status[i] = JointStatus.OFF  # healthy again, but e-stopped: stays limp
             self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "hardware_error"})
