@@ -416,7 +416,9 @@ class Client:
         return self._request("GET", path, params=clean).json()
 
     def _command(self, path: str, body: Mapping[str, Any] | None = None) -> CommandOutcome:
-        answer = self._request("POST", path, body=body).json()
+        # Always a JSON body ({} without parameters): the daemon refuses a POST that is not
+        # application/json (415), which keeps browsers' cross-site "simple" requests out.
+        answer = self._request("POST", path, body={} if body is None else body).json()
         return CommandOutcome(
             accepted=bool(answer["accepted"]),
             reason=str(answer.get("reason", "")),

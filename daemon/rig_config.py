@@ -317,12 +317,15 @@ class ApiConfig:
         host: optional TCP host (``127.0.0.1``; any other address needs a token).
         port: TCP port, with ``host``.
         token_env: environment variable holding the bearer token for non-loopback binds.
+        allow_origins: web origins (``http://dash.local:3000``) whose pages may command the rig
+            and open streams, beyond the daemon's own pages.
     """
 
     socket: str | None = None
     host: str | None = None
     port: int | None = None
     token_env: str = "MOTIOND_TOKEN"
+    allow_origins: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

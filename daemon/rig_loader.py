@@ -13,6 +13,7 @@ from __future__ import annotations
 import difflib
 import math
 import os
+import urllib.parse
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, cast
@@ -556,13 +557,44 @@ def _watchdog(doc: ConfigDocument) -> WatchdogConfig:
 def _api(doc: ConfigDocument) -> ApiConfig:
     if "api" not in doc.data:
         return ApiConfig()
-    r = _Reader(doc, ("api",), ("socket", "host", "port", "token_env"))
+    r = _Reader(doc, ("api",), ("socket", "host", "port", "token_env", "allow_origins"))
     host = r.text("host") if r.has("host") else None
     port = r.integer("port", lo=0, hi=65535) if r.has("port") else None
     if (host is None) != (port is None):
         raise r.err(None, "give both 'host' and 'port' for TCP, or neither")
     socket = r.text("socket") if r.has("socket") else None
-    return ApiConfig(socket, host, port, r.text("token_env", "MOTIOND_TOKEN"))
+    origins = _origins(r) if r.has("allow_origins") else ()
+    return ApiConfig(socket, host, port, r.text("token_env", "MOTIOND_TOKEN"), origins)
+
+
+def _origins(r: _Reader) -> tuple[str, ...]:
+    """``api.allow_origins``: web origins ``scheme://host[:port]`` trusted to command the rig."""
+    items = r.raw("allow_origins")
+    if not isinstance(items, list):
+        raise r.err("allow_origins", f"must be a list of origins (got {items!r})")
+    origins = []
+    for i, item in enumerate(items):
+        try:
+            url = urllib.parse.urlsplit(item) if isinstance(item, str) else None
+            _ = None if url is None else url.port  # a port out of 0–65535 raises
+        except ValueError:
+            url = None
+        if (
+            url is None
+            or url.scheme not in ("http", "https")
+            or not url.hostname
+            or url.path not in ("", "/")
+            or url.query
+            or url.fragment
+            or url.username is not None
+        ):
+            raise r.err(
+                "allow_origins",
+                f"item {i} must be an origin like http://dash.local:3000 (scheme, host, optional "
+                f"port; no path), got {item!r}",
+            )
+        origins.append(item.rstrip("/"))
+    return tuple(origins)
 
 
 def load_rig(

@@ -1,4 +1,4 @@
-"""Bearer-token check for TCP listeners and a request-size limit, as plain ASGI middlewares.
+"""Bearer-token check for TCP listeners, request-size and -time limits: plain ASGI middlewares.
 
 The Unix socket is protected by its file mode (0660: the daemon's user and group); a TCP port is
 open to every local user, or to the network, so there every request must carry
@@ -8,12 +8,23 @@ cannot be guessed byte by byte from response times.
 
 from __future__ import annotations
 
+import asyncio
 import hmac
-import json
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-__all__ = ["MIN_TOKEN_LENGTH", "BearerTokenMiddleware", "BodyLimitMiddleware", "token_matches"]
+from motiond.daemon.api.errors import send_error
+
+__all__ = [
+    "BODY_LIMIT",
+    "MIN_TOKEN_LENGTH",
+    "BearerTokenMiddleware",
+    "BodyLimitMiddleware",
+    "token_matches",
+]
+
+BODY_LIMIT = 64 * 1024
+"""Largest request body [bytes]."""
 
 MIN_TOKEN_LENGTH = 16
 """Shortest token accepted [characters]; e.g. ``python -c 'import secrets;
@@ -61,31 +72,28 @@ class BearerTokenMiddleware:
             # Closing before accepting makes the server answer the handshake with HTTP 403.
             await send({"type": "websocket.close", "code": 1008, "reason": reason})
             return
-        body = json.dumps({"error": "unauthorized", "field": "", "reason": reason}).encode()
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 401,
-                "headers": [
-                    (b"content-type", b"application/json"),
-                    (b"content-length", str(len(body)).encode()),
-                    (b"www-authenticate", b"Bearer"),
-                ],
-            }
-        )
-        await send({"type": "http.response.body", "body": body})
+        await send_error(send, 401, "unauthorized", reason)
 
 
 class BodyLimitMiddleware:
-    """Refuse request bodies larger than ``limit`` bytes (413) before anything reads them.
+    """Refuse request bodies larger than ``limit`` bytes (413) or slower than ``timeout`` (408).
 
     Every request of this API is a few hundred bytes; a client sending megabytes is broken, and
-    buffering it would cost the process (and so the loop) memory and time.
+    buffering it would cost the process (and so the loop) memory and time. A declared
+    ``Content-Length`` over the limit is refused unread; a chunked body is read up to the limit
+    and refused as soon as it passes it. The whole body must arrive within ``timeout`` of the
+    request's headers, so a client trickling it cannot hold a connection.
+
+    Args:
+        app: the application.
+        limit: largest body [bytes].
+        timeout: longest time for the whole body to arrive [s].
     """
 
-    def __init__(self, app: ASGIApp, limit: int = 64 * 1024) -> None:
+    def __init__(self, app: ASGIApp, limit: int = BODY_LIMIT, timeout: float = 10.0) -> None:
         self.app = app
         self.limit = limit
+        self.timeout = timeout
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -94,28 +102,46 @@ class BodyLimitMiddleware:
         length = dict(scope.get("headers", ())).get(b"content-length")
         if length is not None and (not length.isdigit() or int(length) > self.limit):
             reason = f"the request body must be at most {self.limit} bytes (got {length.decode()})"
-            body = json.dumps({"error": "too_large", "field": "", "reason": reason}).encode()
-            await send(
-                {
-                    "type": "http.response.start",
-                    "status": 413,
-                    "headers": [
-                        (b"content-type", b"application/json"),
-                        (b"content-length", str(len(body)).encode()),
-                    ],
-                }
-            )
-            await send({"type": "http.response.body", "body": body})
+            await send_error(send, 413, "too_large", reason)
             return
+        chunks: list[bytes] = []
         received = 0
 
-        async def limited() -> Message:
+        async def read_body() -> Message | None:
+            """The body read whole (None), or the message that ended it early."""
             nonlocal received
-            message = await receive()
-            if message["type"] == "http.request":
-                received += len(message.get("body", b""))
-                if received > self.limit:  # chunked and too long: give up on the request
-                    return {"type": "http.disconnect"}
-            return message
+            while True:
+                message = await receive()
+                if message["type"] != "http.request":
+                    return message
+                chunk = message.get("body", b"")
+                received += len(chunk)
+                if received > self.limit:
+                    return message
+                chunks.append(chunk)
+                if not message.get("more_body", False):
+                    return None
 
-        await self.app(scope, limited, send)
+        try:
+            early = await asyncio.wait_for(read_body(), self.timeout)
+        except asyncio.TimeoutError:
+            reason = (
+                f"the request body did not arrive within {self.timeout:g} s "
+                f"({received} bytes received)"
+            )
+            await send_error(send, 408, "body_timeout", reason)
+            return
+        if received > self.limit:
+            reason = f"the request body must be at most {self.limit} bytes (got more, chunked)"
+            await send_error(send, 413, "too_large", reason)
+            return
+        replay: list[Message] = (
+            [early]
+            if early is not None
+            else [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
+        )
+
+        async def replayed() -> Message:
+            return replay.pop(0) if replay else await receive()
+
+        await self.app(scope, replayed, send)

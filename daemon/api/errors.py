@@ -1,24 +1,14 @@
 """Errors as the API answers them: ``{"error", "field", "reason"}`` with a fitting status code.
 
-=====  ===================  =======================================================================
-code   ``error``            meaning
-=====  ===================  =======================================================================
-400    ``bad_json``         the body is not JSON
-401    ``unauthorized``     bearer token missing or wrong (TCP listeners with a token)
-404    ``not_found``        no such endpoint
-405    ``method_not_allowed`` wrong HTTP method for the endpoint
-409    ``rejected``         the control loop refused the command in its present state
-413    ``too_large``        the body is larger than 64 KiB
-422    ``invalid_request``  wrong field, type, unknown field, NaN, out of limits, unknown name
-503    ``unavailable``      the control loop is not taking commands (stopped, failing)
-504    ``timeout``          the loop did not decide in time; the command may still take effect
-=====  ===================  =======================================================================
+The codes, their statuses and meanings are :data:`ERRORS` (docs/api.md's table is checked
+against it); :class:`ApiError` refuses a code that is not there.
 
 Every error except ``timeout`` changed nothing.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -26,8 +16,39 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
+from starlette.types import Send
 
-__all__ = ["ApiError", "error_response", "install_error_handlers"]
+__all__ = ["ERRORS", "ApiError", "error_response", "install_error_handlers", "send_error"]
+
+ERRORS: dict[str, tuple[int, str]] = {
+    "bad_json": (400, "the body is not JSON"),
+    "unauthorized": (401, "bearer token missing or wrong (TCP listeners with a token)"),
+    "forbidden_origin": (403, "a page of another origin tried to act or open a stream"),
+    "not_found": (404, "no such endpoint, motion or asset"),
+    "method_not_allowed": (405, "wrong HTTP method for the endpoint"),
+    "body_timeout": (408, "the body did not arrive in time"),
+    "rejected": (409, "the control loop refused the command in its present state"),
+    "too_large": (413, "the body is larger than the limit (64 KiB)"),
+    "unsupported_media_type": (415, "a request that acts was not sent as application/json"),
+    "wrong_host": (421, "the Host header is not a name the daemon listens on"),
+    "invalid_request": (422, "wrong field, type, unknown field, NaN, out of bounds or limits"),
+    "unavailable": (503, "the control loop is not taking commands, or the docs assets are missing"),
+    "timeout": (504, "the loop did not decide in time; the command may still take effect"),
+}
+"""Every ``error`` code the API answers with → (HTTP status, meaning)."""
+
+
+async def send_error(send: Send, status: int, error: str, reason: str) -> None:
+    """Answer an HTTP request with the error body, from a plain ASGI middleware."""
+    body = json.dumps(ApiError(status, error, reason).body()).encode()
+    headers = [
+        (b"content-type", b"application/json"),
+        (b"content-length", str(len(body)).encode()),
+    ]
+    if status == 401:
+        headers.append((b"www-authenticate", b"Bearer"))
+    await send({"type": "http.response.start", "status": status, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
 
 
 class ApiError(Exception):
@@ -44,6 +65,8 @@ class ApiError(Exception):
     def __init__(
         self, status: int, error: str, reason: str, field: str = "", tick: int | None = None
     ) -> None:
+        if ERRORS.get(error, (None,))[0] != status:
+            raise ValueError(f"undocumented API error {status} {error!r}: add it to ERRORS")
         super().__init__(f"{error}: {field + ': ' if field else ''}{reason}")
         self.status = status
         self.error = error
@@ -66,6 +89,15 @@ def error_response(error: ApiError) -> JSONResponse:
 
 
 _TYPE_NAMES = {"bool": "a boolean", "int": "an integer", "float": "a number", "str": "a string"}
+_TYPE_NAMES |= {f"constrained-{k}": v for k, v in _TYPE_NAMES.items()}
+
+
+_BOUNDS = {
+    "greater_than": ("gt", ">"),
+    "greater_than_equal": ("ge", "≥"),
+    "less_than": ("lt", "<"),
+    "less_than_equal": ("le", "≤"),
+}
 
 
 def _field(loc: Sequence[int | str]) -> str:
@@ -89,6 +121,12 @@ def _reason(err: dict[str, Any], allowed: Sequence[str]) -> str:
         return "required field is missing"
     if kind == "finite_number":
         return f"must be a finite number (got {given!r})"
+    ctx = err.get("ctx") or {}
+    if kind in _BOUNDS and _BOUNDS[kind][0] in ctx:
+        key, word = _BOUNDS[kind]
+        return f"must be {word} {ctx[key]:g} (got {given!r})"
+    if kind == "too_long" and "max_length" in ctx:
+        return f"must have at most {ctx['max_length']} items or characters"
     msg = str(err.get("msg", "invalid value"))
     return f"{msg[:1].lower()}{msg[1:]} (got {given!r})" if "input" in err else msg
 
@@ -155,8 +193,10 @@ def install_error_handlers(app: FastAPI, body_fields: Mapping[str, Sequence[str]
                 "method_not_allowed",
                 f"{request.method} is not allowed on {request.url.path}; see /docs",
             )
-        else:
-            err = ApiError(exc.status_code, "http_error", str(exc.detail))
+        elif exc.status_code == 400:  # starlette: a body it could not parse
+            err = ApiError(400, "bad_json", f"the request could not be read ({exc.detail})")
+        else:  # nothing in this app raises another; answered honestly, not as an unknown code
+            err = ApiError(503, "unavailable", f"the API failed on this request: {exc.detail}")
         return error_response(err)
 
     app.add_exception_handler(ApiError, on_api_error)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
 
@@ -46,6 +46,36 @@ __all__ = [
 
 _REQUEST = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
+MAX_DURATION = 600.0
+"""Longest duration a request may ask for [s]: ten minutes; no motion of a servo rig is longer."""
+
+MAX_POSITION = 1000.0
+"""Largest magnitude of a joint position [rad or m] a request may carry (joint limits, checked
+next, are far tighter; this bounds what reaches them)."""
+
+MAX_REACH = 100.0
+"""Largest magnitude of a Cartesian target coordinate [m]."""
+
+MAX_NAME = 200
+"""Longest joint, frame, clip or event name [characters]."""
+
+MAX_ITEMS = 256
+"""Most joints a request may name."""
+
+MAX_EVENT_NUMBER = 2.0**53
+"""Largest magnitude of an event's numeric value (exact as a float and a JSON number)."""
+
+MAX_EVENT_TEXT = 1024
+"""Longest string value of an event [characters]."""
+
+Name = Annotated[StrictStr, Field(min_length=1, max_length=MAX_NAME)]
+Position = Annotated[StrictFloat, Field(ge=-MAX_POSITION, le=MAX_POSITION)]
+Coordinate = Annotated[StrictFloat, Field(ge=-MAX_REACH, le=MAX_REACH)]
+Duration = Annotated[StrictFloat, Field(gt=0.0, le=MAX_DURATION)]
+EventNumber = Annotated[StrictFloat, Field(ge=-MAX_EVENT_NUMBER, le=MAX_EVENT_NUMBER)]
+EventInt = Annotated[StrictInt, Field(ge=-(2**53), le=2**53)]
+EventText = Annotated[StrictStr, Field(max_length=MAX_EVENT_TEXT)]
+
 
 class EmptyRequest(BaseModel):
     """No parameters (``hold``, ``stop``, ``estop``, ``reset``); the body may be omitted or
@@ -59,8 +89,8 @@ class EventRequest(BaseModel):
 
     model_config = _REQUEST
 
-    label: StrictStr = Field(description="an event label from `GET /v1/info` → `events`")
-    value: StrictBool | StrictInt | StrictFloat | StrictStr | None = Field(
+    label: Name = Field(description="an event label from `GET /v1/info` → `events`")
+    value: StrictBool | EventInt | EventNumber | EventText | None = Field(
         default=None, description="optional value carried by the event"
     )
 
@@ -74,12 +104,14 @@ class GotoRequest(BaseModel):
 
     model_config = _REQUEST
 
-    positions: dict[StrictStr, StrictFloat] = Field(
+    positions: dict[Name, Position] = Field(
+        max_length=MAX_ITEMS,
         description="target per joint [rad, or m for prismatic joints]",
         examples=[{"shoulder": 0.4, "elbow": -0.2}],
     )
-    duration: StrictFloat | None = Field(
-        default=None, description="time to reach the target [s]; omitted: fastest within limits"
+    duration: Duration | None = Field(
+        default=None,
+        description="time to reach the target [s], at most 600; omitted: fastest within limits",
     )
     profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk"
 
@@ -93,17 +125,17 @@ class PoseRequest(BaseModel):
 
     model_config = _REQUEST
 
-    frame: StrictStr = Field(description="a frame from `GET /v1/info` → `frames`")
-    position: list[StrictFloat] = Field(
+    frame: Name = Field(description="a frame from `GET /v1/info` → `frames`")
+    position: list[Coordinate] = Field(
         min_length=3, max_length=3, description="target origin [x, y, z] in the world frame [m]"
     )
-    orientation: list[StrictFloat] | None = Field(
+    orientation: list[Annotated[StrictFloat, Field(ge=-1.0, le=1.0)]] | None = Field(
         default=None,
         min_length=4,
         max_length=4,
         description="optional unit quaternion [w, x, y, z]",
     )
-    duration: StrictFloat | None = Field(default=None, description="time to reach it [s]")
+    duration: Duration | None = Field(default=None, description="time to reach it [s], ≤ 600")
 
     def command(self) -> Pose:
         """The loop command."""
@@ -120,7 +152,7 @@ class PlayRequest(BaseModel):
 
     model_config = _REQUEST
 
-    clip: StrictStr = Field(description="a clip from `GET /v1/info` → `clips`")
+    clip: Name = Field(description="a clip from `GET /v1/info` → `clips`")
     speed: StrictFloat = Field(default=1.0, description="time scale, 0.05–4 (1 = as authored)")
     loop: StrictBool = False
 
@@ -135,7 +167,9 @@ class TorqueRequest(BaseModel):
     model_config = _REQUEST
 
     enable: StrictBool
-    joints: list[StrictStr] = Field(default_factory=list, description="empty: every joint")
+    joints: list[Name] = Field(
+        default_factory=list, max_length=MAX_ITEMS, description="empty: every joint"
+    )
 
     def command(self) -> Torque:
         """The loop command."""

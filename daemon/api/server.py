@@ -18,14 +18,16 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Literal
+from typing import Any, Literal
 
 import uvicorn
 import uvicorn.config
 from starlette.types import ASGIApp
+from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from motiond.daemon.api.app import create_app
 from motiond.daemon.api.auth import MIN_TOKEN_LENGTH, BearerTokenMiddleware, BodyLimitMiddleware
+from motiond.daemon.api.guard import BrowserGuardMiddleware
 from motiond.daemon.api.paths import default_socket_path, is_loopback
 from motiond.daemon.service import RigService
 
@@ -50,6 +52,13 @@ class ApiSettings:
         socket_mode: file mode of the Unix socket.
         command_timeout: how long a command waits for the loop's decision [s].
         max_streams: most WebSocket streams open at once, per listener.
+        allow_origins: origins whose pages may act and open streams, beyond the daemon's own
+            (``api.allow_origins``; see :mod:`motiond.daemon.api.guard`).
+        header_timeout: longest time for a request's headers to arrive [s], from the connection
+            or the end of the previous answer; then the connection is closed (slowloris).
+        body_timeout: longest time for a request's body to arrive after its headers [s] (408).
+        max_connections: most connections open at once, per listener; one more is closed at
+            once.
     """
 
     socket: Path | None
@@ -59,6 +68,10 @@ class ApiSettings:
     socket_mode: int = 0o660
     command_timeout: float = 2.0
     max_streams: int = 32
+    allow_origins: tuple[str, ...] = ()
+    header_timeout: float = 10.0
+    body_timeout: float = 10.0
+    max_connections: int = 64
 
     def check(self) -> None:
         """Refuse unsafe or impossible settings.
@@ -66,6 +79,15 @@ class ApiSettings:
         Raises:
             ApiConfigError: naming the setting and what to do.
         """
+        for name in ("header_timeout", "body_timeout"):
+            value = getattr(self, name)
+            if not 0 < value <= 3600:
+                raise ApiConfigError(f"{name} must be within (0, 3600] s (got {value!r})")
+        if self.max_connections < self.max_streams + 1:
+            raise ApiConfigError(
+                f"max_connections ({self.max_connections}) must exceed max_streams "
+                f"({self.max_streams}): streams are connections too"
+            )
         if self.socket is None and self.host is None:
             raise ApiConfigError("the API has nowhere to listen: give a socket path or a host")
         if self.socket is not None and len(os.fsencode(self.socket)) > _MAX_UDS_PATH:
@@ -156,11 +178,73 @@ _WS: Literal["websockets-sansio", "websockets"] = (
 )
 
 
-def _config(app: ASGIApp) -> uvicorn.Config:
+class _GuardedH11(H11Protocol):
+    """uvicorn's HTTP/1.1 protocol with a header deadline and a connection limit.
+
+    uvicorn has no header timeout: a client that sends half a request line keeps its connection
+    forever (its keep-alive timer is cancelled by the first byte). Here every connection must
+    complete a request's headers within ``header_timeout`` of connecting or of the end of the
+    previous answer, or it is closed; a connection beyond ``max_connections`` is closed at once.
+    """
+
+    header_timeout = 10.0
+    max_connections = 64
+    _deadline: asyncio.TimerHandle | None = None
+    _armed_cycle: object = None
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        super().connection_made(transport)
+        if len(self.connections) > self.max_connections:
+            transport.close()
+            return
+        self._arm()
+
+    def _arm(self) -> None:
+        self._disarm()
+        self._armed_cycle = self.cycle
+        self._deadline = self.loop.call_later(self.header_timeout, self._on_deadline)
+
+    def _disarm(self) -> None:
+        if self._deadline is not None:
+            self._deadline.cancel()
+            self._deadline = None
+
+    def _on_deadline(self) -> None:
+        self._deadline = None
+        # A new request cycle since arming: its headers arrived in time.
+        if self.cycle is self._armed_cycle and not self.transport.is_closing():
+            self.transport.close()
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        if not self.transport.is_closing():
+            self._arm()
+
+    def handle_websocket_upgrade(self, event: Any) -> None:
+        self._disarm()  # the WebSocket protocol takes the connection over
+        super().handle_websocket_upgrade(event)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm()
+        super().connection_lost(exc)
+
+
+def _protocol(settings: ApiSettings) -> type[H11Protocol]:
+    return type(
+        "GuardedH11",
+        (_GuardedH11,),
+        {"header_timeout": settings.header_timeout, "max_connections": settings.max_connections},
+    )
+
+
+def _config(app: ASGIApp, settings: ApiSettings) -> uvicorn.Config:
     return uvicorn.Config(
         app,
         lifespan="off",
-        http="h11",
+        http=_protocol(settings),
+        limit_concurrency=settings.max_connections,
+        timeout_keep_alive=5,
+        h11_max_incomplete_event_size=16 * 1024,
         ws=_WS,
         log_config=None,  # leave the daemon's logging alone
         log_level="warning",
@@ -211,12 +295,16 @@ class ApiServer:
             raise RuntimeError("the API server is already running")
         settings = self.settings
         settings.check()
-        app: ASGIApp = BodyLimitMiddleware(
+        inner: ASGIApp = BodyLimitMiddleware(
             create_app(
                 self.service,
                 command_timeout=settings.command_timeout,
                 max_streams=settings.max_streams,
-            )
+            ),
+            timeout=settings.body_timeout,
+        )
+        app: ASGIApp = BrowserGuardMiddleware(
+            inner, allow_origins=settings.allow_origins, single_label=True
         )
         sockets: list[tuple[ASGIApp, socket.socket]] = []
         try:
@@ -229,7 +317,9 @@ class ApiServer:
                 tcp = _bind_tcp(settings.host, settings.port)
                 host, port = tcp.getsockname()[:2]
                 self.tcp_address = (str(host), int(port))
-                tcp_app: ASGIApp = app
+                tcp_app: ASGIApp = BrowserGuardMiddleware(
+                    inner, hosts=[settings.host], allow_origins=settings.allow_origins
+                )
                 if settings.token is not None:
                     tcp_app = BearerTokenMiddleware(app, settings.token)
                 sockets.append((tcp_app, tcp))
@@ -238,7 +328,7 @@ class ApiServer:
                 s.close()
             self._unlink_socket()
             raise
-        self._servers = [(_Server(_config(a)), s) for a, s in sockets]
+        self._servers = [(_Server(_config(a, settings)), s) for a, s in sockets]
         self._thread = threading.Thread(target=self._run, name="motiond-api", daemon=True)
         self._thread.start()
         for server, _ in self._servers:

@@ -148,7 +148,8 @@ def run_daemon(args: argparse.Namespace) -> int:
     def on_service(service: LoopService) -> None:
         a = rig.api
         socket = Path(a.socket) if a.socket else default_socket_path(rig.name)
-        settings = ApiSettings(socket, a.host, a.port, os.environ.get(a.token_env) or None)
+        token = os.environ.get(a.token_env) or None
+        settings = ApiSettings(socket, a.host, a.port, token, allow_origins=a.allow_origins)
         server = ApiServer(service, settings)
         server.start()
         api.append(server)

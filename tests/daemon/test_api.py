@@ -254,7 +254,8 @@ def test_unknown_field_lists_the_fields(http: httpx.Client) -> None:
 
 
 def test_missing_body_is_explained(http: httpx.Client, rig: FakeRig) -> None:
-    reason = assert_error(http.post("/v1/goto"), 422, "invalid_request", "")
+    no_body = http.post("/v1/goto", headers={"content-type": "application/json"})
+    reason = assert_error(no_body, 422, "invalid_request", "")
     assert "JSON object" in reason
     assert rig.commands == []
 
@@ -343,7 +344,7 @@ def test_torque_off_then_goto_is_rejected_by_the_loop(http: httpx.Client, rig: F
 
 
 def test_estop_reset_and_stop(http: httpx.Client, rig: FakeRig) -> None:
-    assert http.post("/v1/estop").json()["reason"] == "torque off"
+    assert http.post("/v1/estop", json={}).json()["reason"] == "torque off"
     assert rig.estop
     assert not any(rig.torque.values())
     r = http.post("/v1/goto", json={"positions": {"shoulder": 0.1}})
@@ -351,16 +352,16 @@ def test_estop_reset_and_stop(http: httpx.Client, rig: FakeRig) -> None:
     assert http.post("/v1/hold", json={}).json()["reason"] == "holding"
     assert_error(http.post("/v1/reset", json={"force": True}), 422, "invalid_request", "force")
     assert rig.estop
-    assert http.post("/v1/reset").status_code == 200
+    assert http.post("/v1/reset", json={}).status_code == 200
     assert not rig.estop
 
 
 def test_hold_holds_and_stop_is_the_exit_path(http: httpx.Client, rig: FakeRig) -> None:
     """One word, one meaning: hold → the loop's Stop (motions stop, the pose is held);
     stop → Shutdown (park, torque off, the daemon exits), like SIGTERM; shutdown is an alias."""
-    assert http.post("/v1/hold").json()["reason"] == "holding"
+    assert http.post("/v1/hold", json={}).json()["reason"] == "holding"
     assert rig.commands[-1] == Stop()
-    assert http.post("/v1/stop").json()["reason"] == "parking, then torque off"
+    assert http.post("/v1/stop", json={}).json()["reason"] == "parking, then torque off"
     assert rig.commands[-1] == Shutdown()
     assert http.post("/v1/shutdown", json={}).json()["reason"] == "parking, then torque off"
     assert rig.commands[-2:] == [Shutdown(), Shutdown()]
@@ -429,7 +430,7 @@ def test_a_loop_that_cannot_take_commands_is_a_503(cls: type[FakeRig], word: str
             transport=httpx.HTTPTransport(uds=str(srv.socket_path)), base_url="http://m"
         ) as client,
     ):
-        r = client.post("/v1/stop")
+        r = client.post("/v1/stop", json={})
         assert word in assert_error(r, 503, "unavailable", "")
 
 
@@ -448,7 +449,7 @@ def test_faults_active_and_recent(http: httpx.Client, rig: FakeRig) -> None:
         {"joint": "elbow", "kind": "overload", "message": "servo 3 overload"}
     ]
     assert [e["kind"] for e in faults["recent"]] == ["fault"]
-    http.post("/v1/reset")
+    http.post("/v1/reset", json={})
     faults = http.get("/v1/faults").json()
     assert faults["active"] == []
     assert [e["kind"] for e in faults["recent"]] == ["fault", "fault_cleared"]

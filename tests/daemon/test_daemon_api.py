@@ -149,7 +149,7 @@ def test_a_client_shutdown_parks_then_turns_torque_off_and_ends_the_run() -> Non
         try:
             transport = httpx.HTTPTransport(uds=str(socket))
             with httpx.Client(transport=transport, base_url="http://motiond", timeout=10) as c:
-                replies["shutdown"] = c.post("/v1/shutdown")
+                replies["shutdown"] = c.post("/v1/shutdown", json={})
         except BaseException as exc:
             errors.append(exc)
             stop.request("client failed")
