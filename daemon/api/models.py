@@ -186,7 +186,10 @@ def _quaternion(q: list[float]) -> tuple[float, float, float, float]:
 class ErrorResponse(BaseModel):
     """Every error: nothing was changed unless ``error`` is ``"timeout"`` (see its reason)."""
 
-    error: str = Field(description="invalid_request, bad_json, rejected, timeout, unauthorized, …")
+    error: str = Field(
+        description="invalid_request, bad_json, rejected, timeout, unauthorized, forbidden_origin, "
+        "wrong_host, unsupported_media_type, too_large, body_timeout, … (docs/api.md, Errors)"
+    )
     field: str = Field(default="", description="the request field at fault, e.g. positions.elbow")
     reason: str = Field(description="what is wrong and what to do")
     tick: int | None = Field(default=None, description="the loop tick that decided (rejected)")

@@ -242,7 +242,7 @@ def _config(app: ASGIApp, settings: ApiSettings) -> uvicorn.Config:
         app,
         lifespan="off",
         http=_protocol(settings),
-        limit_concurrency=settings.max_connections,
+        limit_concurrency=settings.max_connections + 1,  # the limit itself: _GuardedH11
         timeout_keep_alive=5,
         h11_max_incomplete_event_size=16 * 1024,
         ws=_WS,
