@@ -99,6 +99,8 @@ _BOUNDS = {
     "less_than_equal": ("le", "≤"),
 }
 
+_TOO_LONG = {"too_long": "items", "string_too_long": "characters"}
+
 
 def _field(loc: Sequence[int | str]) -> str:
     """``("body", "positions", "elbow")`` → ``"positions.elbow"``; list indices as ``[i]``."""
@@ -125,8 +127,8 @@ def _reason(err: dict[str, Any], allowed: Sequence[str]) -> str:
     if kind in _BOUNDS and _BOUNDS[kind][0] in ctx:
         key, word = _BOUNDS[kind]
         return f"must be {word} {ctx[key]:g} (got {given!r})"
-    if kind == "too_long" and "max_length" in ctx:
-        return f"must have at most {ctx['max_length']} items or characters"
+    if kind in _TOO_LONG and "max_length" in ctx:
+        return f"must have at most {ctx['max_length']} {_TOO_LONG[kind]}"
     msg = str(err.get("msg", "invalid value"))
     return f"{msg[:1].lower()}{msg[1:]} (got {given!r})" if "input" in err else msg
 
@@ -150,7 +152,11 @@ def validation_error(exc: RequestValidationError, allowed: Sequence[str]) -> Api
         e for e in errors if tuple(e.get("loc", ()))[:-1] == loc[:-1] and loc[-1:] != ("body",)
     ]
     if len(union) > 1 and all(tuple(e["loc"])[-1] in _TYPE_NAMES for e in union):
-        # One failure per member of a union (e.g. an event value): say what is accepted.
+        # One failure per member of a union (e.g. an event value): the member of the right type
+        # that is out of bounds, or else what is accepted.
+        bounded = [e for e in union if e.get("type") in _BOUNDS or e.get("type") in _TOO_LONG]
+        if bounded:
+            return ApiError(422, "invalid_request", _reason(bounded[0], allowed), _field(loc[:-1]))
         kinds = ", ".join(_TYPE_NAMES[tuple(e["loc"])[-1]] for e in union)
         reason = f"must be one of: {kinds}, or null (got {first.get('input')!r})"
         rest = len(errors) - len(union)

@@ -10,6 +10,7 @@ handshake (a refused upgrade gets an HTTP status, not a socket).
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import re
@@ -25,8 +26,9 @@ from websockets.sync.client import connect
 from websockets.typing import Origin
 
 from motiond.controllers.config_source import ConfigError
-from motiond.daemon.api import ApiServer, ApiSettings
+from motiond.daemon.api import ApiServer, ApiSettings, create_app
 from motiond.daemon.api.errors import ERRORS, ApiError
+from motiond.daemon.api.guard import BrowserGuardMiddleware
 from motiond.daemon.rig_loader import load_rig
 from tests.daemon.test_api_support import FakeRig, serving
 
@@ -314,8 +316,9 @@ BOUNDED = [
     ("/v1/play", {"clip": "hop", "speed": 1e300}, "speed", "[0.05, 4]"),
     ("/v1/play", {"clip": "hop", "speed": -1.0}, "speed", "[0.05, 4]"),
     ("/v1/event", {"label": "x" * 201}, "label", "at most 200"),
-    ("/v1/event", {"label": "look", "value": "y" * 1025}, "value", ""),
-    ("/v1/event", {"label": "look", "value": 10**30}, "value", ""),
+    ("/v1/event", {"label": "look", "value": "y" * 1025}, "value", "at most 1024"),
+    ("/v1/event", {"label": "look", "value": 10**30}, "value", "≤ 9.0072e+15"),
+    ("/v1/event", {"label": "look", "value": -1e300}, "value", "≥ -9.0072e+15"),
     ("/v1/torque", {"enable": False, "joints": ["elbow"] * 257}, "joints", "at most 256"),
 ]
 
@@ -372,6 +375,30 @@ def test_unsafe_timeouts_and_limits_are_refused() -> None:
         ApiSettings(socket=Path("/tmp/x.sock"), header_timeout=0.0).check()
     with pytest.raises(ValueError, match="max_connections"):
         ApiSettings(socket=Path("/tmp/x.sock"), max_connections=8, max_streams=32).check()
+
+
+# --- in process ------------------------------------------------------------------------------
+
+
+def test_the_guard_in_front_of_the_app_in_process(rig: FakeRig) -> None:
+    app = BrowserGuardMiddleware(create_app(rig), hosts=["robot.lan"], allow_origins=[TRUSTED])
+
+    async def scenario() -> None:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://robot.lan:8765") as c:
+            assert (await c.get("/v1/info")).status_code == 200
+            own = {"Origin": "http://robot.lan:8765"}
+            assert (await c.post("/v1/estop", json={}, headers=own)).status_code == 200
+            other = {"Origin": "http://robot.lan:9999"}
+            foreign = await c.post("/v1/reset", json={}, headers=other)
+            assert foreign.json()["error"] == "forbidden_origin"
+            assert (await c.post("/v1/reset", content=b"{}")).status_code == 415
+        # A name without a dot passes only on the Unix socket (single_label), not here.
+        async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as c:
+            assert (await c.get("/v1/info")).json()["error"] == "wrong_host"
+
+    asyncio.run(scenario())
+    assert [type(c).__name__ for c in rig.commands] == ["EStop"]
 
 
 # --- api.allow_origins in the rig config ------------------------------------------------------
