@@ -168,7 +168,8 @@ def quaternion_from_rotation(R: ArrayLike) -> Array:
         q[1 + k] = (M[k, i] + M[i, k]) / s
     if q[0] < 0.0:
         q = -q
-    return q / float(np.linalg.norm(q))
+    unit: Array = q / float(np.linalg.norm(q))
+    return unit
 
 
 def skew(v: ArrayLike) -> Array:

@@ -43,7 +43,8 @@ def quaternion_exp(rotation_vector: Vector) -> Vector:
     """The unit quaternion of a rotation vector [rad] (axis × angle)."""
     angle = math.sqrt(float(rotation_vector @ rotation_vector))
     if angle < 1e-12:
-        return np.array([1.0, *(0.5 * rotation_vector)]) / math.sqrt(1.0 + 0.25 * angle * angle)
+        small: Vector = np.array([1.0, *(0.5 * rotation_vector)]) / math.sqrt(1.0 + 0.25 * angle**2)
+        return small
     half = 0.5 * angle
     return np.array([math.cos(half), *(math.sin(half) / angle * rotation_vector)])
 

@@ -5,7 +5,8 @@ real daemon on a ``motiond sim RIG`` pty (``--mode pty``, two processes, as on h
 it, optionally leave it alone (``--idle-minutes``), then send each of the rig's client events
 (``behaviour.inputs.client`` except ``stop``: each time the least often sent of those the
 network takes in its present state, the next once the motion it started finished or its tracker
-reached its goal; ``stop`` only where nothing else leads on), for ``--minutes``.  Meanwhile once a second it reads the status and the event log; at the end it
+reached its goal; ``stop`` only where nothing else leads on), for ``--minutes``.  Meanwhile
+once a second it reads the status and the event log; at the end it
 stops the daemon with SIGTERM (its park sequence) and reports per rig:
 
 - faults (the log's ``fault`` entries by kind; 0 unless injected) and reboots (hardware-error

@@ -362,7 +362,7 @@ def test_hold_holds_and_stop_is_the_exit_path(http: httpx.Client, rig: FakeRig) 
     assert http.post("/v1/hold", json={}).json()["reason"] == "holding"
     assert rig.commands[-1] == Stop()
     assert http.post("/v1/stop", json={}).json()["reason"] == "parking, then torque off"
-    assert rig.commands[-1] == Shutdown()
+    assert rig.commands[-1:] == [Shutdown()]  # a slice: mypy narrowed [-1] to Stop above
     assert http.post("/v1/shutdown", json={}).json()["reason"] == "parking, then torque off"
     assert rig.commands[-2:] == [Shutdown(), Shutdown()]
 

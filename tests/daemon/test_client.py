@@ -81,7 +81,7 @@ def test_commands(client: Client, rig: FakeRig) -> None:
     assert client.hold().reason == "holding"
     assert rig.commands[-1] == Stop()  # the service's Stop is the hold command
     assert client.stop().reason == "parking, then torque off"
-    assert rig.commands[-1] == Shutdown()
+    assert rig.commands[-1:] == [Shutdown()]  # a slice: mypy narrowed [-1] to Stop above
     assert client.shutdown().reason == "parking, then torque off"  # an alias of stop
     assert client.estop().reason == "torque off"
     assert client.status()["estop"] is True

@@ -163,7 +163,8 @@ def _hand_built(bare: KinematicModel, m: float, com: np.ndarray, Ic: np.ndarray)
             c = (m1 * c1 + m * c2) / mt
 
             def steiner(mass: float, d: np.ndarray) -> np.ndarray:
-                return mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
+                shift: np.ndarray = mass * (float(d @ d) * np.eye(3) - np.outer(d, d))
+                return shift
 
             tensor = I1 + steiner(m1, c1 - c) + Ic + steiner(m, c2 - c)
             j = dataclasses.replace(j, inertia=Inertia(mt, c, tensor))

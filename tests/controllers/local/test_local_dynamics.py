@@ -229,7 +229,8 @@ def test_rk4_accepts_a_state_feedback_torque() -> None:
     q, qd = np.array([0.3, -0.8, 1.2, 0.5, 0.2]), np.zeros(5)
 
     def servo(qs: np.ndarray, vs: np.ndarray) -> np.ndarray:
-        return -0.05 * qs - 0.002 * vs
+        tau: np.ndarray = -0.05 * qs - 0.002 * vs
+        return tau
 
     def energy(qs: np.ndarray, vs: np.ndarray) -> float:
         return float(kinetic_energy(model, qs, vs)) + 0.025 * float(qs @ qs)  # ½·k·q²

@@ -89,7 +89,8 @@ def test_point_velocity_matches_finite_difference() -> None:
 
     def world(t: float) -> np.ndarray:
         R = fr.exp_so3(omega * t)
-        return vB * t + R @ (p0 + pd * t)
+        p: np.ndarray = vB * t + R @ (p0 + pd * t)
+        return p
 
     h = 1e-6
     fd = (world(h) - world(-h)) / (2 * h)
