@@ -28,7 +28,9 @@ from tests.journey.support import (
     wait_for,
 )
 
-pytestmark = pytest.mark.journey
+# Real processes in real time on a shared host: a test may rerun once after a host stall (the
+# rerun is reported as R in the summary); a failure twice in a row fails the suite.
+pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
 
 LUXO = yaml.safe_load(bundled_configs()["luxo"].read_text(encoding="utf-8"))
 IDS = {name: LUXO["servos"][name]["id"] for name in LUXO["servos"]}

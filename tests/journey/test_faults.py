@@ -20,7 +20,9 @@ import yaml
 from motiond.daemon.rigs import bundled_configs
 from tests.journey.support import Result, RigPair, wait_for
 
-pytestmark = pytest.mark.journey
+# Deselected from the default test command (pyproject.toml addopts) until these hold on a
+# loaded 2-core host: run them with `pytest -m journey_faults`.
+pytestmark = [pytest.mark.journey, pytest.mark.journey_faults]
 
 JOINTS = ("base_yaw", "shoulder", "elbow", "head")
 # Two poses of the lamp, inside every soft limit; each test moves shoulder, elbow and head

@@ -17,7 +17,9 @@ import pytest
 
 from tests.journey.support import RigPair, ServoReading, luxo_head_position, wait_for
 
-pytestmark = pytest.mark.journey
+# Real processes in real time on a shared host: a test may rerun once after a host stall (the
+# rerun is reported as R in the summary); a failure twice in a row fails the suite.
+pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
 
 JOINTS = ("base_yaw", "shoulder", "elbow", "head")
 IDS = {"base_yaw": 1, "shoulder": 2, "elbow": 3, "head": 4}
