@@ -132,7 +132,7 @@ class LoopCartesian(LoopMotions):
         return CommandOutcome(
             True,
             f"tracking: {c.frame} moves toward the target at up to {lim.max_speed:g} m/s and "
-            "holds it (new poses retarget it; stop ends it)",
+            "holds it (new poses retarget it; motionctl hold or ik.stop ends it)",
             k,
             {**data, "retarget": False, "motion_id": motion_id},
         )

@@ -16,6 +16,7 @@ from typing import TypeVar
 import numpy as np
 
 from .bus import BusConfig, BusStats
+from .control_table import Register
 from .errors import (
     BusTimeout,
     ConfigurationError,
@@ -330,12 +331,7 @@ class BusCore:
         Raises:
             ServoRejected: The servo refused (e.g. EEPROM with torque on: Access Error).
         """
-        m = self.model(servo_id)
-        reg = m.table[name]
-        try:
-            data = reg.encode(value, m.table.order)
-        except ValueError as exc:
-            raise ConfigurationError(str(exc), bus=self.name, servo_id=servo_id) from None
+        reg, data = self._encode(servo_id, name, value)
         try:
             err = self._retry(lambda: self._wire.write(servo_id, reg.address, data))
         except (BusTimeout, CorruptPacket) as exc:
@@ -396,6 +392,19 @@ class BusCore:
             self._torque_on[i] = True
             self._hw_faults[i] &= ~Fault.TORQUE_LOST
 
+    def _encode(self, servo_id: int, name: str, value: int) -> tuple[Register, bytes]:
+        """The register ``name`` of ``servo_id``'s model and ``value`` in its bytes.
+
+        Raises:
+            ConfigurationError: An ID not on this bus, or a value the register cannot hold.
+        """
+        m = self.model(servo_id)
+        reg = m.table[name]
+        try:
+            return reg, reg.encode(value, m.table.order)
+        except ValueError as exc:
+            raise ConfigurationError(str(exc), bus=self.name, servo_id=servo_id) from None
+
     def sync_write_register(self, name: str, values: Mapping[int, int]) -> None:
         """One Sync Write of a named register to several servos at once (no status replies:
         read the register back to know who took it); one packet per register layout when
@@ -406,12 +415,7 @@ class BusCore:
         """
         groups: dict[tuple[int, int], dict[int, bytes]] = {}
         for sid, value in values.items():
-            m = self.model(sid)
-            reg = m.table[name]
-            try:
-                data = reg.encode(value, m.table.order)
-            except ValueError as exc:
-                raise ConfigurationError(str(exc), bus=self.name, servo_id=sid) from None
+            reg, data = self._encode(sid, name, value)
             groups.setdefault((reg.address, reg.size), {})[sid] = data
         for (address, size), chunks in groups.items():
             self._wire.sync_write(address, size, chunks)
