@@ -4,6 +4,13 @@ With one bus the loop thread does the I/O itself (no hand-off cost).  With sever
 has a worker thread; a group read or write starts every bus at once and waits for all, so the
 tick costs the slowest bus, not the sum.  A bus whose port is lost is reported by name and
 skipped until :meth:`BusGroup.reopen` succeeds.
+
+Nothing non-finite reaches a servo: every group write passes :meth:`BusGroup._finite_goals`
+(the one guard of the write path, vectorised on preallocated masks; one ``isfinite`` per bus
+when all is well).  A servo whose goal angle or goal current is NaN or ±inf — whatever produced
+it: a motion, the feedforward, a conversion — is sent its last finite goal instead (its present
+angle if it never had one) with no goal current, and its joint is flagged in
+:attr:`BusGroup.nonfinite` for the loop to raise the fault and cancel the motion.
 """
 
 from __future__ import annotations
@@ -84,6 +91,10 @@ class _Bus:
         kt = np.array(bus.torque_constant, dtype=np.float64)
         self.inv_kt = np.divide(1.0, kt, out=np.zeros(n), where=kt > 0)
         self.tmp = np.zeros(n)
+        self.finite = np.zeros(n, dtype=np.bool_)
+        self.finite_current = np.zeros(n, dtype=np.bool_)
+        self.held = np.full(n, np.nan)
+        """The last finite goal written to each servo [rad at the shaft] (NaN: none yet)."""
         self.lost = False
         self.use_current = bool(np.any(self.has_current))
 
@@ -112,6 +123,11 @@ class BusGroup:
             for k, i in enumerate(b.idx):
                 self._owner[int(i)] = (b, k)
         self.names = tuple(self._buses)
+        self.nonfinite = np.zeros(len(joints), dtype=np.bool_)
+        """Per loop joint: its goal or goal current in the last write was not finite (it was
+        sent its last finite goal instead); see :meth:`_finite_goals`."""
+        self.nonfinite_any = False
+        """True when any entry of :attr:`nonfinite` is set."""
         self._workers = {n: _Worker(n) for n in self._buses} if len(self._buses) > 1 else {}
 
     def offset_effort_bounds(self, n: int, max_offset: float) -> npt.NDArray[np.float64]:
@@ -207,9 +223,44 @@ class BusGroup:
             np.divide(b.tmp, b.stiffness, out=b.tmp, where=~b.has_current)
             np.copyto(b.tmp, 0.0, where=b.has_current)
             b.goal += b.tmp
+            self._finite_goals(b)
             b.bus.write(b.goal, b.current if b.use_current else None, b.active)
 
+        if self.nonfinite_any:  # cleared once per tick only when the last one had any
+            self.nonfinite.fill(False)
+            self.nonfinite_any = False
         return self._each(job)
+
+    def _finite_goals(self, b: _Bus) -> None:
+        """The guard of the write path: a non-finite goal angle or current never reaches a
+        servo.  Such a servo gets its last finite goal (its present angle if it never had one,
+        not written at all when that is not finite either) and no goal current; its joint is
+        flagged in :attr:`nonfinite`.  Then the servos' finite goals are remembered.  Every
+        goal is checked, the inactive servos' too (the drivers send every goal of the bus)."""
+        np.isfinite(b.goal, out=b.finite)
+        if b.use_current:
+            np.isfinite(b.current, out=b.finite_current)
+            b.finite &= b.finite_current
+        if not b.finite.all():
+            bad = np.flatnonzero(~b.finite)  # allocates: only on the faulty path
+            fallback = np.where(np.isfinite(b.held[bad]), b.held[bad], b.reading.position[bad])
+            b.goal[bad] = fallback
+            b.current[bad] = 0.0
+            unknown = bad[~np.isfinite(fallback)]
+            b.active[unknown] = False  # no finite goal known: the servo keeps its own
+            b.goal[unknown] = 0.0  # never sent (inactive); keeps the packet finite
+            self.nonfinite[b.idx[bad]] = True
+            self.nonfinite_any = True
+            np.copyto(b.held, b.goal, where=b.active)
+            return
+        np.copyto(b.held, b.goal, where=b.active)
+
+    def held_position(self, index: int) -> float:
+        """Loop joint ``index``: the last finite goal its servo was sent, as a joint position
+        [rad or m] (its present position if it was never sent one; NaN if neither is known)."""
+        b, k = self._owner[index]
+        theta = b.held[k] if np.isfinite(b.held[k]) else b.reading.position[k]
+        return float(b.direction[k] * (theta - b.offset[k]) / b.gear[k])
 
     def torque(self, index: int | None, enable: bool, *, ignore_errors: bool = False) -> None:
         """Torque on/off for loop joint ``index`` (None: every servo of every live bus)."""
@@ -243,10 +294,17 @@ class BusGroup:
     def hold_at_present(self, index: int) -> None:
         """Write the goal of joint ``index``'s servo := its present angle (before torque on)."""
         b, k = self._owner[index]
-        b.goal[k] = b.reading.position[k]
+        present = float(b.reading.position[k])
+        if not np.isfinite(present):  # goal := present needs a present angle
+            raise RuntimeError(
+                f"servo {b.bus.ids[k]} on bus {b.bus.name}: its present position is not finite "
+                f"({present}); not armed — check the servo and its bus, then reset"
+            )
+        b.goal[k] = present
         b.current.fill(0.0)
         b.active.fill(False)
         b.active[k] = True
+        self._finite_goals(b)
         try:
             b.bus.write(b.goal, b.current if b.use_current else None, b.active)
         except BusLost:

@@ -138,6 +138,7 @@ class ControlLoop(
         t2 = self.stage_clock()
         for b in self.buses.write(self.command, self.command_effort, self.status):
             self._bus_lost(b, t)
+        self._nonfinite_guard(t)  # the write guard's reaction: hold, cancel, fault
         t3 = self.stage_clock()
         self._retry_lost(t)
         self._shutdown_progress(t)

@@ -144,6 +144,9 @@ class JointHealth:
     stale_open: bool = False
     """A ``stale`` fault was raised and not yet cleared (a stale joint may be rebooted —
     its silence tripped the Bus Watchdog — before its data is fresh again)."""
+    stale_kind: str = "stale"
+    """The kind of that fault: ``stale`` (no fresh data) or ``non_finite`` (a non-finite
+    measurement, treated as stale data)."""
 
     @property
     def waiting_for_supply(self) -> bool:
@@ -202,6 +205,19 @@ class LoopCore:
         self.hardware_error = np.zeros(n, dtype=np.int64)
         self.status_stamp = np.full(n, -np.inf)
         self._flag = np.zeros(n, dtype=np.bool_)
+        self._finite_flag = np.zeros(n, dtype=np.bool_)
+        self.measurement_bad = np.zeros(n, dtype=np.bool_)
+        """Per joint: its last reading had a non-finite position, velocity or effort (replaced
+        by its last finite reading, its data age set to inf: treated as stale)."""
+        self._measurement_bad_any = False
+        self._measurement_note: dict[int, str] = {}
+        """What was not finite in each bad joint's reading (``position nan``), for the fault."""
+        self._q_good = np.full(n, np.nan)  # the last finite readings (position unknown at first)
+        self._qd_good = np.zeros(n)
+        self._effort_good = np.zeros(n)
+        self._nonfinite_open = np.zeros(n, dtype=np.bool_)
+        """Per joint: a ``non_finite`` fault on its command (reference or feedforward) is open."""
+        self._nonfinite_open_any = False
         self._slow_now = True
         self._frozen = np.zeros(n, dtype=np.bool_)
         self.hold = np.zeros(n)
@@ -286,6 +302,47 @@ class LoopCore:
         self.qd /= lim.gear
         self.effort *= lim.direction
         self.effort *= lim.gear
+        self._check_measurement()
+
+    def _check_measurement(self) -> None:
+        """No non-finite measurement goes further than this: a joint whose position, velocity
+        or effort reads NaN/±inf keeps its last finite reading (position NaN if it never had
+        one: the write guard then leaves its servo's goal alone), is flagged in
+        :attr:`measurement_bad` and its data age is set to inf (stale data: its motion is
+        cancelled and it holds; :mod:`~motiond.daemon.loop_faults` raises ``non_finite``).
+        Cost when all is well: three ``isfinite`` and three copies into preallocated arrays."""
+        f, g = self._finite_flag, self._flag
+        np.isfinite(self.q, out=f)
+        np.isfinite(self.qd, out=g)
+        f &= g
+        np.isfinite(self.effort, out=g)
+        f &= g
+        if not f.all():
+            np.logical_not(f, out=self.measurement_bad)
+            self._measurement_bad_any = True
+            self._measurement_note = {
+                int(i): ", ".join(
+                    f"{what} {float(x[i])}"
+                    for what, x in (
+                        ("position", self.q),
+                        ("velocity", self.qd),
+                        ("effort", self.effort),
+                    )
+                    if not math.isfinite(float(x[i]))
+                )
+                for i in np.flatnonzero(self.measurement_bad)
+            }
+            bad = self.measurement_bad
+            np.copyto(self.q, self._q_good, where=bad)
+            np.copyto(self.qd, self._qd_good, where=bad)
+            np.copyto(self.effort, self._effort_good, where=bad)
+            np.copyto(self.age, np.inf, where=bad)
+        elif self._measurement_bad_any:
+            self.measurement_bad.fill(False)
+            self._measurement_bad_any = False
+        np.copyto(self._q_good, self.q)
+        np.copyto(self._qd_good, self.qd)
+        np.copyto(self._effort_good, self.effort)
 
     def _event(self, t: float, kind: str, data: Mapping[str, Any]) -> None:
         """Raise an event of this tick (:attr:`events`, the event log; faults and state
@@ -300,11 +357,19 @@ class LoopCore:
         self._last_motion_id += 1
         return self._last_motion_id
 
-    def _fault(self, t: float, joint: str, kind: str, message: str, bus: str = "") -> None:
+    def _fault(
+        self,
+        t: float,
+        joint: str,
+        kind: str,
+        message: str,
+        bus: str = "",
+        details: Mapping[str, Any] | None = None,
+    ) -> None:
         """Raise a ``fault`` event (``joint`` empty: the rig's, e.g. the supply, or a bus's
         when ``bus`` names it); a joint's fault names its servo and bus, and is a
-        ``DriverFault`` input of the network."""
-        data: dict[str, Any] = {"fault": kind, "message": message}
+        ``DriverFault`` input of the network.  ``details`` are added to the event's data."""
+        data: dict[str, Any] = {"fault": kind, "message": message, **(details or {})}
         if bus:
             data["bus"] = bus
         if joint:

@@ -106,10 +106,16 @@ class LoopFaults(LoopShutdown):
             stale = self.age[i] > safety.stale_after
             if s == JointStatus.OK and stale:
                 self.status[i] = JointStatus.STALE
+                invalid = bool(self.measurement_bad[i])
+                why = "non-finite measurement" if invalid else "stale data"
                 if self.state is not LoopState.PARKING:  # the park holds through a stale tick
-                    self._cancel_on(np.array([i]), t, f"stale data on {self.names[i]}")
+                    self._cancel_on(np.array([i]), t, f"{why} on {self.names[i]}")
                 self.hold[i] = self.command_prev[i]
-                self._fault(t, self.names[i], "stale", f"no fresh data for {self.age[i]:.3f} s")
+                if invalid:
+                    self._measurement_fault(i, t)
+                else:
+                    self._fault(t, self.names[i], "stale", f"no fresh data for {self.age[i]:.3f} s")
+                self._health[i].stale_kind = "non_finite" if invalid else "stale"
                 self._health[i].stale_open = True
             elif s == JointStatus.STALE and not stale:
                 self.status[i] = JointStatus.OK
@@ -246,10 +252,106 @@ class LoopFaults(LoopShutdown):
         self._hardware_error(i, t)  # another reboot within the budget, or disabled
 
     def _clear_stale(self, i: int, t: float) -> None:
-        """Joint ``i``'s data is fresh again: its open ``stale`` fault is cleared."""
-        if self._health[i].stale_open:
-            self._health[i].stale_open = False
-            self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "stale"})
+        """Joint ``i``'s data is fresh (and finite) again: its open ``stale`` or
+        ``non_finite`` measurement fault is cleared."""
+        h = self._health[i]
+        if h.stale_open:
+            h.stale_open = False
+            self._event(t, "fault_cleared", {"joint": self.names[i], "fault": h.stale_kind})
+
+    def _measurement_fault(self, i: int, t: float) -> None:
+        """Joint ``i``'s servo reported a non-finite position/velocity/effort: a
+        ``non_finite`` fault (``what: measurement``) naming the servo, its bus and the
+        values; the joint is ``stale`` meanwhile (it holds its last command)."""
+        servo = self.joints[i].servo
+        bus = self.rig.servos[servo].bus if servo is not None else "?"
+        note = self._measurement_note.get(i, "a non-finite value")
+        self._fault(
+            t,
+            self.names[i],
+            "non_finite",
+            f"non-finite measurement from {self._servo_label(i)} on bus {bus} ({note}): "
+            "its data is treated as stale — motion cancelled, holding its last command; it "
+            "rejoins when the servo reports finite values again. Check the servo's firmware "
+            "and its bus (a driver decoding bug would show on every servo of the model)",
+            details={"what": "measurement", "source": f"bus {bus}, {self._servo_label(i)}"},
+        )
+
+    def _nonfinite_guard(self, t: float) -> None:
+        """React to the write guard (:meth:`BusGroup._finite_goals`): each joint whose goal
+        or goal current was not finite at this tick's write — its servo was sent its last
+        finite goal instead — holds there from now on (no effort, faded in again later), the
+        motion driving it is cancelled with the reason, and a ``non_finite`` fault names the
+        joint, what was not finite (``reference``, ``feedforward`` or ``command``) and the
+        motion that produced it.  The fault is an edge: raised once, ``fault_cleared`` at the
+        first write with finite values; while it lasts, any motion on the joint is cancelled.
+        Nothing to do (one attribute test) when no joint is or was flagged."""
+        flagged = self.buses.nonfinite_any
+        if not flagged and not self._nonfinite_open_any:
+            return
+        bad = np.flatnonzero(self.buses.nonfinite) if flagged else np.zeros(0, np.intp)
+        ref_bad = [
+            self.names[i]
+            for i in bad
+            if not (
+                math.isfinite(self.ref[i])
+                and math.isfinite(self.ref_v[i])
+                and math.isfinite(self.ref_a[i])
+            )
+        ]
+        faults: list[tuple[int, str, str, dict[str, object]]] = []
+        for i in (int(k) for k in bad):
+            name = self.names[i]
+            motion = next((a for a in self._active if i in a.idx), None)
+            source: dict[str, object] = (
+                {"motion_id": motion.id, "motion": motion.label} if motion is not None else {}
+            )
+            came = f" from motion {motion.id} ({motion.label})" if motion is not None else ""
+            if name in ref_bad:
+                what = "reference"
+                detail = (
+                    f"reference {self.ref[i]} rad, velocity {self.ref_v[i]}, acceleration "
+                    f"{self.ref_a[i]}{came}"
+                )
+            elif not math.isfinite(self.feedforward[i]):
+                what = "feedforward"
+                cause = (
+                    f": the reference of {', '.join(ref_bad)} is not finite"
+                    if ref_bad
+                    else ": check the rig's kinematics/payload (masses, inertias, gravity)"
+                )
+                detail = f"feedforward {self.feedforward[i]} (inverse dynamics{cause})"
+            else:
+                what = "command"
+                detail = (
+                    f"goal {self.command[i]}, effort {self.command_effort[i]} (the safety "
+                    "shaping or the servo conversion: check the joint's limits, gear and offset)"
+                )
+            reason = f"non-finite {what} on {name}"
+            if motion is not None:
+                self._cancel_on(np.array([i]), t, f"{reason}: {detail}")
+            if not self._nonfinite_open[i]:
+                faults.append((i, what, detail, source))
+        for i in (int(k) for k in bad):  # after the cancels: they hold ref, which is not finite
+            held = self.buses.held_position(i)
+            self.hold[i] = self.ref[i] = self.command[i] = self.command_prev[i] = held
+            self.ref_v[i] = self.ref_a[i] = 0.0
+            self.feedforward_ramp[i] = 0.0
+        for i, what, detail, source in faults:
+            self._nonfinite_open[i] = True
+            self._fault(
+                t,
+                self.names[i],
+                "non_finite",
+                f"non-finite {what} ({detail}) never sent: {self._servo_label(i)} holds its last "
+                f"finite goal ({self.hold[i]:.4f}); send a new motion once the cause is fixed "
+                "(cleared at the first finite command)",
+                details={"what": what, **source},
+            )
+        for k in np.flatnonzero(self._nonfinite_open & ~self.buses.nonfinite):
+            self._nonfinite_open[k] = False
+            self._event(t, "fault_cleared", {"joint": self.names[k], "fault": "non_finite"})
+        self._nonfinite_open_any = bool(self._nonfinite_open.any())
 
     def _rejoin(self, i: int, t: float) -> None:
         """Joint ``i``'s servo is healthy again: re-armed at its present pose (``fault_cleared``)

@@ -18,6 +18,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from motiond.controllers.local.checks import require_finite, require_rotation
+
 __all__ = [
     "Array",
     "euler_xyz_from_rotation",
@@ -92,8 +94,9 @@ def rotation_from_euler_xyz(alpha: float, beta: float, gamma: float) -> Array:
 
 
 def euler_xyz_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
-    """Inverse of :func:`rotation_from_euler_xyz`; β in [−π/2, π/2] (γ = 0 at gimbal lock)."""
-    M = np.asarray(R, dtype=np.float64)
+    """Inverse of :func:`rotation_from_euler_xyz`; β in [−π/2, π/2] (γ = 0 at gimbal lock).
+    Raises ``InputError`` when ``R`` is not a finite 3×3 rotation (:mod:`.checks`)."""
+    M = require_rotation("R", R)
     beta = math.asin(max(-1.0, min(1.0, float(M[0, 2]))))
     if abs(M[0, 2]) < 1.0 - 1e-12:
         alpha = math.atan2(-float(M[1, 2]), float(M[2, 2]))
@@ -110,8 +113,9 @@ def rotation_from_rpy(roll: float, pitch: float, yaw: float) -> Array:
 
 
 def rpy_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
-    """Inverse of :func:`rotation_from_rpy`; pitch in [−π/2, π/2]."""
-    M = np.asarray(R, dtype=np.float64)
+    """Inverse of :func:`rotation_from_rpy`; pitch in [−π/2, π/2].
+    Raises ``InputError`` when ``R`` is not a finite 3×3 rotation (:mod:`.checks`)."""
+    M = require_rotation("R", R)
     pitch = math.asin(max(-1.0, min(1.0, -float(M[2, 0]))))
     if abs(M[2, 0]) < 1.0 - 1e-12:
         roll = math.atan2(float(M[2, 1]), float(M[2, 2]))
@@ -123,8 +127,10 @@ def rpy_from_rotation(R: ArrayLike) -> tuple[float, float, float]:
 
 
 def quaternion_from_axis_angle(axis: ArrayLike, angle: float) -> Array:
-    """Euler parameters of a rotation by ``angle`` [rad] about ``axis`` (3.10), ``(w,x,y,z)``."""
-    u = np.asarray(axis, dtype=np.float64)
+    """Euler parameters of a rotation by ``angle`` [rad] about ``axis`` (3.10), ``(w,x,y,z)``.
+    Raises ``NonFiniteInput`` for a NaN/inf axis entry or angle."""
+    u = require_finite("axis", axis)
+    require_finite("angle", angle)
     norm = float(np.linalg.norm(u))
     if norm == 0.0:
         raise ValueError("the rotation axis must be a non-zero vector (got zeros)")
@@ -133,8 +139,9 @@ def quaternion_from_axis_angle(axis: ArrayLike, angle: float) -> Array:
 
 
 def rotation_from_quaternion(quaternion: ArrayLike) -> Array:
-    """The rotation matrix of Euler parameters ``(w, x, y, z)`` (3.11); normalised first."""
-    qv = np.asarray(quaternion, dtype=np.float64)
+    """The rotation matrix of Euler parameters ``(w, x, y, z)`` (3.11); normalised first.
+    Raises ``NonFiniteInput`` for a NaN/inf entry."""
+    qv = require_finite("quaternion", quaternion)
     norm = float(np.linalg.norm(qv))
     if norm == 0.0:
         raise ValueError("a quaternion must be non-zero (got zeros)")
@@ -149,8 +156,9 @@ def rotation_from_quaternion(quaternion: ArrayLike) -> Array:
 
 
 def quaternion_from_rotation(R: ArrayLike) -> Array:
-    """Euler parameters ``(w, x, y, z)`` of a rotation matrix, with ``w ≥ 0``."""
-    M = np.asarray(R, dtype=np.float64)
+    """Euler parameters ``(w, x, y, z)`` of a rotation matrix, with ``w ≥ 0``.
+    Raises ``InputError`` when ``R`` is not a finite 3×3 rotation (:mod:`.checks`)."""
+    M = require_rotation("R", R)
     trace = float(M[0, 0] + M[1, 1] + M[2, 2])
     if trace > 0.0:
         s = 2.0 * math.sqrt(trace + 1.0)
@@ -205,8 +213,9 @@ def exp_so3(omega: ArrayLike) -> Array:
 
 
 def log_so3(R: ArrayLike) -> Array:
-    """The rotation vector [rad] of ``R`` (angle in [0, π]); inverse of :func:`exp_so3`."""
-    M = np.asarray(R, dtype=np.float64)
+    """The rotation vector [rad] of ``R`` (angle in [0, π]); inverse of :func:`exp_so3`.
+    Raises ``InputError`` when ``R`` is not a finite 3×3 rotation (:mod:`.checks`)."""
+    M = require_rotation("R", R)
     cos_theta = max(-1.0, min(1.0, 0.5 * (float(M[0, 0] + M[1, 1] + M[2, 2]) - 1.0)))
     theta = math.acos(cos_theta)
     v = vee(M)

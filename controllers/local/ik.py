@@ -30,6 +30,7 @@ from operator import mul
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from motiond.controllers.local.checks import InputError, require_finite
 from motiond.controllers.local.frames import Array
 from motiond.controllers.local.ik_scalar import rotation_vector, scalar_tasks
 from motiond.controllers.local.ik_seeds import seed_table, uniform_within_limits
@@ -280,6 +281,10 @@ def solve_ik(
             limits first when they are respected.
         options: solver settings (:class:`IKOptions`).
 
+    Raises:
+        InputError: ``q0`` of the wrong length or not finite (``NonFiniteInput``); the tasks
+            check their targets when built (:class:`FrameTask`).
+
     Returns:
         An :class:`IKResult`; ``success`` is False (with the best q found and the reason) when
         no attempt converged within the limits.
@@ -287,9 +292,9 @@ def solve_ik(
     opts = options if options is not None else IKOptions()
     task_list = [tasks] if isinstance(tasks, FrameTask) else list(tasks)
     problem = _Problem(model, task_list, opts.locked)
-    q = np.zeros(model.n) if q0 is None else np.asarray(q0, dtype=np.float64).copy()
+    q = np.zeros(model.n) if q0 is None else require_finite("q0", q0).copy()
     if q.shape != (model.n,):
-        raise ValueError(f"q0 must have {model.n} values (got shape {q.shape})")
+        raise InputError("q0", f"must have {model.n} values (got shape {q.shape})")
     q = _clamp(model, q, opts)
     start = q.copy()
     attempt = _attempt_lm if opts.method == "lm" else _attempt_newton

@@ -9,6 +9,12 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike
 
+from motiond.controllers.local.checks import (
+    InputError,
+    require_finite,
+    require_finite_scalar,
+    require_rotation,
+)
 from motiond.controllers.local.frames import Array
 
 __all__ = ["FrameTask", "IKOptions", "IKResult", "IKStatus", "thesis_residual"]
@@ -17,6 +23,11 @@ __all__ = ["FrameTask", "IKOptions", "IKResult", "IKStatus", "thesis_residual"]
 @dataclass(frozen=True, init=False, eq=False)
 class FrameTask:
     """Bring a named frame to a target pose, position or orientation.
+
+    Raises :class:`~motiond.controllers.local.checks.InputError` (a ``ValueError``) naming the
+    task and argument: a target with NaN/inf (``NonFiniteInput``), one whose rotation is not a
+    rotation within 1e-6 when the orientation counts (``NotARotation``: scaled, sheared,
+    reflected), a shape other than 4×4 (a point: 3, a rotation: 3×3).
 
     Attributes:
         frame: the frame's name.
@@ -38,9 +49,17 @@ class FrameTask:
         position_weight: float = 1.0,
         orientation_weight: float = 1.0,
     ) -> None:
+        what = f"IK task {frame!r} target"
         T = np.asarray(target, dtype=np.float64)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise ValueError(f"IK task {frame!r}: target must be a finite 4×4 transform")
+        if T.shape != (4, 4):
+            raise InputError(what, f"must be a 4×4 transform (got shape {T.shape})")
+        require_finite(what, T)
+        require_finite_scalar(f"IK task {frame!r} position_weight", position_weight)
+        require_finite_scalar(f"IK task {frame!r} orientation_weight", orientation_weight)
+        if orientation_weight > 0:  # position-only tasks ignore the rotation
+            require_rotation(f"{what} rotation", T[:3, :3])
+        if not np.array_equal(T[3], (0.0, 0.0, 0.0, 1.0)):
+            raise InputError(what, f"last row must be [0, 0, 0, 1] (got {T[3].tolist()})")
         if (
             position_weight < 0
             or orientation_weight < 0
@@ -60,15 +79,18 @@ class FrameTask:
     @classmethod
     def position(cls, frame: str, point: ArrayLike) -> FrameTask:
         """The frame's origin at ``point`` [m], any orientation."""
+        P = require_finite(f"IK task {frame!r} point", point)
+        if P.shape != (3,):
+            raise InputError(f"IK task {frame!r} point", f"must be 3 values [m] (got {P.shape})")
         T = np.eye(4)
-        T[:3, 3] = np.asarray(point, dtype=np.float64).reshape(3)
+        T[:3, 3] = P
         return cls(frame, T, 1.0, 0.0)
 
     @classmethod
     def orientation(cls, frame: str, rotation: ArrayLike) -> FrameTask:
         """The frame's orientation ``rotation`` (world ← frame), any position."""
         T = np.eye(4)
-        T[:3, :3] = np.asarray(rotation, dtype=np.float64).reshape(3, 3)
+        T[:3, :3] = require_rotation(f"IK task {frame!r} rotation", rotation)
         return cls(frame, T, 0.0, 1.0)
 
 

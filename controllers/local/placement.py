@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from motiond.controllers.local.checks import InputError, require_finite, require_rotation
 from motiond.controllers.local.frames import (
     Array,
     rotation_from_rpy,
@@ -61,14 +62,12 @@ def rotation_taking_z_to(axis: ArrayLike) -> Array:
 def _rigid(T: ArrayLike, what: str) -> Array:
     M = np.asarray(T, dtype=np.float64)
     if M.shape != (4, 4):
-        raise ValueError(f"{what} must be a 4×4 transform (got shape {M.shape})")
+        raise InputError(what, f"must be a 4×4 transform (got shape {M.shape})")
     R = M[:3, :3]
-    if not np.all(np.isfinite(M)):
-        raise ValueError(f"{what} must be finite")
-    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0.0:
-        raise ValueError(f"{what}'s rotation must be orthonormal with det +1")
+    require_finite(what, M)
+    require_rotation(f"{what} rotation", R)
     if not np.allclose(M[3], (0.0, 0.0, 0.0, 1.0)):
-        raise ValueError(f"{what}'s last row must be [0, 0, 0, 1]")
+        raise InputError(what, f"last row must be [0, 0, 0, 1] (got {M[3].tolist()})")
     out: Array = M.copy()
     # Re-orthonormalise so long chains do not accumulate the config's rounding.
     u, _, vt = np.linalg.svd(R)
@@ -128,7 +127,7 @@ class Placement:
             raise ValueError("give either rotation or rpy, not both")
         R = np.eye(3)
         if rotation is not None:
-            R = np.asarray(rotation, dtype=np.float64)
+            R = require_rotation("rotation", rotation)
         elif rpy is not None:
             r, p, y = (float(v) for v in np.asarray(rpy, dtype=np.float64).reshape(3))
             R = rotation_from_rpy(r, p, y)
