@@ -5,9 +5,12 @@ A servo that stops answering is taken out of the group read after its first sile
 costs at most one read budget) and pinged every ``probe_period`` until it answers again; the
 others' data is never lost with it.  "Silent" means individually silent: other servos of the
 group answered in the same read.  When none did — a whole-tick timeout, what a host stall
-looks like — nobody is taken out (every servo is stale for that tick only); only when the whole
-group stays silent for :attr:`Tick.GROUP_SILENT_TICKS` reads in a row is the first missing
-servo taken out (a dead servo whose followers wait for it, or a bus that lost power).
+looks like — nobody is taken out (every servo is stale for that tick only).  When the whole
+group stays silent for :attr:`Tick.GROUP_SILENT_TICKS` reads in a row, each servo is asked on
+its own (one READ of the state block each, within the tick budget): those that answer give
+this tick's data and stay in, those that do not are taken out (a dead servo whose followers
+wait for it, or a bus that lost power).  A healthy servo is never taken out for a silence it
+shares with the whole group.
 """
 
 from __future__ import annotations
@@ -92,23 +95,56 @@ class Tick(BusCore):
             res.corrupt += rest.corrupt
         if res.missing and not res.silent and self.config.tick_budget is not None:
             self._retry_corrupt(block, res, stamps, t_request + self.config.tick_budget)
+        whole_group = res.silent and bool(res.missing) and not res.replies
+        self._group_silent = self._group_silent + 1 if whole_group else 0
+        silent_alone: list[int] = []
+        if whole_group and self._group_silent >= self.GROUP_SILENT_TICKS:
+            # Nobody answered for several reads: more than a host stall.  Ask each servo on
+            # its own which of them is silent (the others may only be waiting for it).
+            silent_alone = self._ask_each(block, res, stamps, t_request)
+            self._group_silent = 0
+        elif res.silent and not whole_group:
+            # Servos answer a Sync Read in turn, so the ones after a silent servo may only
+            # be waiting for it: take out the first one; the rest stay in the group.
+            silent_alone = res.missing[:1]
+        # Only a servo that is silent on its own is taken out: when nobody answered, the host
+        # (or the adapter) stalled.
         t = self._clock()
         for sid, reply in res.replies.items():
             self._take_state(self._index[sid], reply, block, stamps[sid])
-        whole_group = res.silent and bool(res.missing) and not res.replies
-        self._group_silent = self._group_silent + 1 if whole_group else 0
-        # Only a servo that is silent on its own is taken out: when nobody answered, the host
-        # (or the adapter) stalled, unless it goes on for GROUP_SILENT_TICKS reads.
-        take_out = res.silent and (not whole_group or self._group_silent >= self.GROUP_SILENT_TICKS)
-        for k, sid in enumerate(res.missing):
+        for sid in res.missing:
             i = self._index[sid]
             self._comm[i] = Fault.NO_REPLY if res.silent else Fault.CORRUPT_REPLY
-            if take_out and k == 0:
-                # Servos answer a Sync Read in turn, so the ones after a silent servo may only
-                # be waiting for it: take out the first one; the rest stay in the group.
+            if sid in silent_alone:
                 self._active[i] = False  # probed every probe_period until it answers
                 self._next_probe[i] = t + self.config.probe_period
-                self._group_silent = 0
+
+    def _ask_each(
+        self, block: ReadBlock, res: GroupReadResult, stamps: dict[int, float], t_request: float
+    ) -> list[int]:
+        """One READ of the state block to each servo of ``res.missing``, in order, while the
+        tick budget (when set) still fits one more; the replies go into ``res``.  Returns the
+        servos that did not answer their own READ (a corrupt answer is not silence)."""
+        budget = self.config.tick_budget
+        deadline = math.inf if budget is None else t_request + budget
+        cost = self.port.budget.reply_timeout(14, block.length + 11)
+        silent: list[int] = []
+        for k, sid in enumerate(list(res.missing)):
+            now = self._clock()
+            if k and now + cost > deadline:
+                break  # the rest are asked after the next GROUP_SILENT_TICKS silent reads
+            try:
+                reply = self._wire.read(sid, block.address, block.length)  # drops late bytes
+            except BusTimeout:
+                silent.append(sid)
+                continue
+            except CorruptPacket:
+                continue
+            self._stats.retries += 1
+            res.replies[sid] = reply
+            stamps[sid] = now
+            res.missing.remove(sid)
+        return silent
 
     def _retry_corrupt(
         self, block: ReadBlock, res: GroupReadResult, stamps: dict[int, float], deadline: float

@@ -281,14 +281,50 @@ def test_an_individually_silent_servo_is_still_taken_out() -> None:
     assert asked(rig) == [1, 2, 4]  # servo 3 is out (and pinged every probe period)
 
 
-def test_a_group_silent_for_several_reads_takes_the_first_servo_out() -> None:
+def test_a_bus_silent_for_several_reads_takes_every_servo_out() -> None:
     rig = build_rig(XL, 3, fast_sync_read=False, health_period=10.0, probe_period=10.0)
     rig.sim.faults.add(SimFault(FaultKind.SILENT, at=rig.clock.now()))  # the whole bus
-    for _ in range(rig.bus.GROUP_SILENT_TICKS):
+    for _ in range(rig.bus.GROUP_SILENT_TICKS - 1):
         rig.bus.read_state()
         assert asked(rig) == [1, 2, 3]  # a silent tick (or two) is not a dead servo
+    state = rig.bus.read_state()  # the GROUP_SILENT_TICKS-th: each servo is asked on its own
+    assert not state.fresh.any()
+    assert all(f & Fault.NO_REPLY for f in state.faults)
+    last = list(rig.sim.port.written)[-3:]
+    assert [(p[4], p[7]) for p in last] == [(1, 0x02), (2, 0x02), (3, 0x02)]  # one READ each
+    before = len(rig.sim.port.written)
     rig.bus.read_state()
-    assert asked(rig) == [2, 3]  # after GROUP_SILENT_TICKS, servo 1 is taken out
+    assert len(rig.sim.port.written) == before  # nobody is left in the group read
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_group_timeout_of_several_ticks_takes_no_healthy_servo_out(fast: bool) -> None:
+    rig = build_rig(XL, 4, fast_sync_read=fast, health_period=10.0)
+    rig.bus.enable_torque()
+    rig.bus.read_state()
+    # No reply to GROUP_SILENT_TICKS group reads in a row (a host stall, an adapter hiccup),
+    # and the servos answer what the host asks after that.
+    reads = (2 if fast else 1) * rig.bus.GROUP_SILENT_TICKS
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, at_packet=rig.packets(), packets=reads))
+    for _ in range(rig.bus.GROUP_SILENT_TICKS - 1):
+        assert not rig.bus.read_state().fresh.any()
+        rig.sim.step(0.01)
+    last = rig.bus.read_state()  # asked one by one: each answers, each stays in
+    assert last.fresh.all()
+    assert rig.bus.stats.probes == 0
+    truth = [rig.truth(i) for i in (1, 2, 3, 4)]
+    assert last.position == pytest.approx(truth, abs=2 * np.pi / 4096)
+    rig.sim.step(0.01)
+    assert rig.bus.read_state().fresh.all()
+    assert asked(rig) == [1, 2, 3, 4]  # everyone is still in the group
+
+
+def test_a_dead_first_servo_whose_followers_wait_is_found_by_asking_each() -> None:
+    rig = build_rig(XL, 3, fast_sync_read=False, health_period=10.0, probe_period=10.0)
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=1, at=rig.clock.now()))
+    states = [rig.bus.read_state() for _ in range(rig.bus.GROUP_SILENT_TICKS + 1)]
+    assert list(states[-1].fresh) == [False, True, True]
+    assert asked(rig) == [2, 3]  # servo 1 is out, its followers stay in
 
 
 # -- a signal during a transmission ---------------------------------------------------------------
