@@ -17,7 +17,19 @@ __all__ = ["body_poses_single"]
 
 def body_poses_single(sm: ScalarModel, q: list[float]) -> list[float]:
     """World ← body transforms of every body then the base (identity), each 16 floats
-    row-major: ``(n + 1) · 16`` floats, the layout of ``Kinematics.body`` flattened."""
+    row-major: ``(n + 1) · 16`` floats, the layout of ``Kinematics.body`` flattened.
+
+    A non-finite ``q`` propagates: ``math.cos(±inf)`` raises, so an infinite entry gives
+    all-NaN poses, as NaN does (no check on this per-tick path: see ``checks``)."""
+    try:
+        return _body_poses(sm, q)
+    except ValueError:  # math domain error: cos/sin of ±inf
+        if all(math.isfinite(x) for x in q):
+            raise
+        return [math.nan] * (16 * (sm.n + 1))
+
+
+def _body_poses(sm: ScalarModel, q: list[float]) -> list[float]:
     n = sm.n
     out = [0.0] * (16 * (n + 1))
     for i in range(n):

@@ -103,7 +103,12 @@ def rnea_single(
     Written out in scalars (no list comprehensions, no helper calls in the loop): at this size
     Python's per-operation cost is the whole cost.
     """
-    out: list[float] = _rnea(sm, q, qd, qdd, gravity, math.cos, math.sin)
+    try:
+        out: list[float] = _rnea(sm, q, qd, qdd, gravity, math.cos, math.sin)
+    except ValueError:  # math domain error: cos/sin of ±inf — propagate it as NaN
+        if all(math.isfinite(x) for x in q):
+            raise
+        return [math.nan] * sm.n
     return out
 
 
@@ -252,7 +257,17 @@ def mass_matrix_single(sm: ScalarModel, q: list[float]) -> list[list[float]]:
     the parallel-axis theorem; a unit motion of joint i gives the composite's momentum
     ``f = m ẑ×c, n = I_o ẑ`` (revolute) or ``f = m ẑ, n = m c×ẑ`` (prismatic) at body i's
     origin, carried to each ancestor j: ``M_ij = ẑ·n`` (revolute j) or ``ẑ·f`` (prismatic j).
+    An infinite ``q`` gives an all-NaN ``M`` (``math.cos(±inf)`` raises; NaN propagates).
     """
+    try:
+        return _mass_matrix_single(sm, q)
+    except ValueError:  # math domain error: cos/sin of ±inf
+        if all(math.isfinite(x) for x in q):
+            raise
+        return [[math.nan] * sm.n for _ in range(sm.n)]
+
+
+def _mass_matrix_single(sm: ScalarModel, q: list[float]) -> list[list[float]]:
     n = sm.n
     rot: list[tuple[float, ...]] = [()] * n
     org: list[tuple[float, float, float]] = [(0.0, 0.0, 0.0)] * n
