@@ -9,8 +9,9 @@ faults (:meth:`LoopCore._event`, :meth:`LoopCore._fault`).
 Per-joint states (``JointStatus``) and their reactions (:mod:`motiond.daemon.loop_faults`):
 
 * ``ok`` — follows its reference.
-* ``stale`` — its data is older than ``safety.stale_after``: its motion is cancelled and it
-  holds its last command; it returns to ``ok`` by itself when fresh data arrives.
+* ``stale`` — its data is older than ``safety.stale_after``, or not finite (a NaN/±inf
+  reading, replaced by its last finite one: a ``non_finite`` fault): its motion is cancelled
+  and it holds its last command; it returns to ``ok`` by itself when fresh data arrives.
 * ``rebooting`` — its servo reported a hardware error: rebooted, then re-armed at its present
   pose after ``safety.reboot_settle``; more than ``safety.reboot_attempts`` reboots within
   ``safety.reboot_window`` → ``disabled``.  A servo whose only error is the latched
@@ -203,6 +204,7 @@ class LoopCore:
         self.temperature = np.full(n, np.nan)
         self.voltage = np.full(n, np.nan)
         self.hardware_error = np.zeros(n, dtype=np.int64)
+        self.torque_lost_at = np.full(n, -np.inf)  # [s] when each servo last reset unasked
         self.status_stamp = np.full(n, -np.inf)
         self._flag = np.zeros(n, dtype=np.bool_)
         self._finite_flag = np.zeros(n, dtype=np.bool_)

@@ -4,7 +4,7 @@ Entry points called once per model, plan or IK request (placements, IK tasks and
 rotation conversions) refuse a non-finite number or a 3×3 that is not a rotation with an
 :class:`InputError` naming the argument and what is wrong.  The per-tick computations
 (forward kinematics, Jacobians, RNEA, the mass matrix, forward dynamics, the integrators) do
-not check: a check costs them 5–15 % (docs/local-control.md, "Hostile numbers"); they
+not check: a check costs them 4–19 % (docs/local-control.md, "Hostile numbers"); they
 propagate NaN/inf to their output, and the daemon's write guard
 (:mod:`motiond.daemon.bus_io`) is what keeps a non-finite value from reaching a servo.
 """
@@ -96,17 +96,19 @@ def require_rotation(argument: str, value: ArrayLike) -> Array:
     R = np.asarray(value, dtype=np.float64)
     if R.shape != (3, 3):
         raise InputError(argument, f"must be a 3×3 rotation matrix (got shape {R.shape})")
-    require_finite(argument, R)
-    # Plain floats: a 3×3 in numpy costs more in call overhead than in arithmetic.
+    # Plain floats, written out: for a 3×3, numpy's call overhead is the whole cost.
     (a, b, c), (d, e, f), (g, h, i) = R.tolist()
-    cols = ((a, d, g), (b, e, h), (c, f, i))
-    err = 0.0
-    for j in range(3):
-        for k in range(j, 3):
-            dot = sum(x * y for x, y in zip(cols[j], cols[k], strict=True))
-            err = max(err, abs(dot - (1.0 if j == k else 0.0)))
+    err = max(
+        abs(a * a + d * d + g * g - 1.0),
+        abs(b * b + e * e + h * h - 1.0),
+        abs(c * c + f * f + i * i - 1.0),
+        abs(a * b + d * e + g * h),
+        abs(a * c + d * f + g * i),
+        abs(b * c + e * f + h * i),
+    )
     det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     if not (err <= ROTATION_TOLERANCE and abs(det - 1.0) <= ROTATION_TOLERANCE):
+        require_finite(argument, R)  # NaN/inf fail the test above too: say which it was
         raise NotARotation(argument, err, det)
     return R
 

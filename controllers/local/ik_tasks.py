@@ -58,7 +58,7 @@ class FrameTask:
         require_finite_scalar(f"IK task {frame!r} orientation_weight", orientation_weight)
         if orientation_weight > 0:  # position-only tasks ignore the rotation
             require_rotation(f"{what} rotation", T[:3, :3])
-        if not np.array_equal(T[3], (0.0, 0.0, 0.0, 1.0)):
+        if T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
             raise InputError(what, f"last row must be [0, 0, 0, 1] (got {T[3].tolist()})")
         if (
             position_weight < 0
