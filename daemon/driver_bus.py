@@ -20,7 +20,13 @@ import numpy.typing as npt
 
 from motiond import drivers
 from motiond.controllers.local import KinematicModel
-from motiond.daemon.hardware import WATCHDOG_TRIPPED, BusLost, BusReading, ServoIdentity
+from motiond.daemon.hardware import (
+    TORQUE_LOST,
+    WATCHDOG_TRIPPED,
+    BusLost,
+    BusReading,
+    ServoIdentity,
+)
 from motiond.daemon.rig_config import RigConfig
 from motiond.sim_backend.bus import SimulatedBus
 from motiond.sim_backend.clock import Clock
@@ -219,6 +225,8 @@ class DriverBus:
         for k, faults in enumerate(st.faults):
             if faults & drivers.Fault.WATCHDOG_TRIPPED:
                 reading.hardware_error[k] |= WATCHDOG_TRIPPED
+            if faults & drivers.Fault.TORQUE_LOST:
+                reading.hardware_error[k] |= TORQUE_LOST
         reading.status_stamp[:] = now - (st.time - st.health_stamp)
 
     def write(

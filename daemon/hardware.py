@@ -19,12 +19,25 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["WATCHDOG_TRIPPED", "BusLost", "BusReading", "ServoBus", "ServoIdentity"]
+__all__ = [
+    "TORQUE_LOST",
+    "WATCHDOG_TRIPPED",
+    "BusLost",
+    "BusReading",
+    "ServoBus",
+    "ServoIdentity",
+]
 
 WATCHDOG_TRIPPED = 0x100
 """Set in :attr:`BusReading.hardware_error` (above the servos' own 8 bits) when a servo's Bus
 Watchdog has tripped: it ignores goals until cleared, so the loop treats it as a hardware error
 (reboot and re-arm at the present pose)."""
+
+TORQUE_LOST = 0x200
+"""Set in :attr:`BusReading.hardware_error` when a servo that had torque on came back from a
+silence with torque off, unasked: it reset (its supply dipped below its logic's reset level,
+a loose cable) and its RAM is at its defaults.  The loop treats it as a hardware error (reboot
+to a known state, re-arm at the present pose); many at once are a brown-out (e-stop)."""
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -59,7 +72,7 @@ class BusReading:
         ok: whether the latest fast read of each servo succeeded.
         errors: consecutive failed reads per servo.
         hardware_error: the servo's hardware-error bits (0 = healthy), plus
-            :data:`WATCHDOG_TRIPPED`.
+            :data:`WATCHDOG_TRIPPED` and :data:`TORQUE_LOST`.
         temperature: [°C] (slow read).
         voltage: input voltage [V] (slow read).
         status_stamp: time of the last good slow read [s].

@@ -34,8 +34,9 @@ from collections.abc import Callable
 from functools import partial
 
 import numpy as np
+import numpy.typing as npt
 
-from motiond.daemon.hardware import WATCHDOG_TRIPPED, BusLost
+from motiond.daemon.hardware import TORQUE_LOST, WATCHDOG_TRIPPED, BusLost
 from motiond.daemon.loop_core import JointStatus, LoopState
 from motiond.daemon.loop_shutdown import LoopShutdown
 
@@ -48,6 +49,10 @@ INPUT_VOLTAGE_ERROR = 0x01
 """The input-voltage bit of the hardware-error status (Dynamixel and Feetech alike)."""
 REBOOT_TIMEOUT = 1.0
 """How long past ``safety.reboot_settle`` a rebooted servo may stay silent [s]."""
+BROWNOUT_WINDOW = 1.0
+"""[s] Servos that came back with torque off, unasked, within this time of each other reset
+together: their supply dipped below their logic's reset level (a brown-out too short for a
+health read to see, and they come back without a latched input-voltage bit)."""
 
 
 class LoopFaults(LoopShutdown):
@@ -87,6 +92,8 @@ class LoopFaults(LoopShutdown):
             self._supply_fault_at = t
             self._fault(t, "", "voltage", f"{n_volt} servos report an input-voltage error")
             self._estop(t, "supply voltage")
+        if self.hardware_error.any():
+            self._brownout(t, handled)
         for i in range(len(self.joints)):
             s = self.status[i]
             if s == JointStatus.LOST or s == JointStatus.DISABLED:
@@ -121,6 +128,29 @@ class LoopFaults(LoopShutdown):
                 self.status[i] = JointStatus.OK
                 self.hold[i] = self.command_prev[i]
                 self._clear_stale(i, t)
+
+    def _brownout(self, t: float, handled: npt.NDArray[np.bool_]) -> None:
+        """Half the servos (at least two) reset within :data:`BROWNOUT_WINDOW` — each came
+        back from a silence with torque off, unasked — is a brown-out: e-stop, as for a supply
+        out of range (each one is also rebooted to a known state, as a hardware error)."""
+        new = ((self.hardware_error & TORQUE_LOST) != 0) & ~handled
+        if not new.any():
+            return
+        self.torque_lost_at[new] = t
+        recent = np.flatnonzero(t - self.torque_lost_at <= BROWNOUT_WINDOW)
+        if len(recent) < max(2, len(self.joints) // 2) or self.state is not LoopState.RUNNING:
+            return
+        self._supply_fault_at = t
+        servos = ", ".join(self._servo_label(int(i)) for i in recent)
+        self._fault(
+            t,
+            "",
+            "voltage",
+            f"{len(recent)} servos reset within {BROWNOUT_WINDOW:g} s ({servos}: each came back "
+            "with torque off, unasked) — a brown-out: their supply dipped below their reset "
+            "level. Check the power supply's current rating and the cables, then reset",
+        )
+        self._estop(t, "supply voltage (brown-out)")
 
     def measured_supply(self, since: float = -math.inf) -> float:
         """The supply [V]: the median of the plausible voltage readings (implausible ones are
@@ -165,7 +195,7 @@ class LoopFaults(LoopShutdown):
         h = self._health[i]
         h.reboots = [r for r in h.reboots if t - r < safety.reboot_window]
         bits = int(self.hardware_error[i])
-        what = "Bus Watchdog tripped" if bits & WATCHDOG_TRIPPED else f"error bits 0x{bits:02x}"
+        what = _what_failed(bits)
         self._cancel_on(
             np.array([i]), t, f"hardware error on {self.names[i]} ({self._servo_label(i)}: {what})"
         )
@@ -449,3 +479,18 @@ class LoopFaults(LoopShutdown):
                     self.status[i] = JointStatus.OFF
                     self._servo_op(i, t, "torque off", partial(self.buses.torque, i, False))
         self._event(t, "state", {"state": "estop", "reason": reason})
+
+
+def _what_failed(bits: int) -> str:
+    """The words for a servo's hardware-error ``bits`` (its own 8, plus the drivers' findings
+    :data:`WATCHDOG_TRIPPED` and :data:`TORQUE_LOST`)."""
+    parts = []
+    if bits & 0xFF:
+        parts.append(f"error bits 0x{bits & 0xFF:02x}")
+    if bits & WATCHDOG_TRIPPED:
+        parts.append("Bus Watchdog tripped")
+    if bits & TORQUE_LOST:
+        parts.append(
+            "torque off, unasked: the servo reset (its supply dipped or its cable is loose)"
+        )
+    return ", ".join(parts) or f"error bits 0x{bits:02x}"

@@ -37,8 +37,11 @@ class Recovery(BringUp):
         return True
 
     def reboot(self, servo_id: int) -> None:
-        """Reboot one servo (Dynamixel 0x08; Feetech restart 0x08, no status packet)."""
-        self._i(servo_id)
+        """Reboot one servo (Dynamixel 0x08; Feetech restart 0x08, no status packet).  It comes
+        back with torque off, as asked: that is no :attr:`Fault.TORQUE_LOST`."""
+        i = self._i(servo_id)
+        self._torque_on[i] = False
+        self._hw_faults[i] &= ~Fault.TORQUE_LOST
         if self.config.protocol is Protocol.FEETECH:
             self._feetech_restart(servo_id)
         else:
