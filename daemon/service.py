@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
 __all__ = [
+    "MAX_SPEED",
+    "MIN_SPEED",
     "ClipPlay",
     "Command",
     "CommandOutcome",
@@ -135,6 +137,13 @@ class Pose:
     position: tuple[float, float, float]
     orientation: tuple[float, float, float, float] | None = None
     duration: float | None = None
+
+
+MIN_SPEED = 0.05
+"""Slowest time scale a clip may be played at (1 = as authored)."""
+
+MAX_SPEED = 4.0
+"""Fastest time scale a clip may be played at."""
 
 
 @dataclass(frozen=True)
@@ -324,8 +333,10 @@ def validate(command: Command, info: RigInfo) -> None:
                 field="clip",
             )
         speed = _finite(command.speed, "speed")
-        if not 0.05 <= speed <= 4.0:
-            raise RequestRejected(f"must be within [0.05, 4] (got {speed:g})", field="speed")
+        if not MIN_SPEED <= speed <= MAX_SPEED:
+            raise RequestRejected(
+                f"must be within [{MIN_SPEED:g}, {MAX_SPEED:g}] (got {speed:g})", field="speed"
+            )
     elif isinstance(command, Torque):
         for name in command.joints:
             info.joint(name)

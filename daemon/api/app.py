@@ -33,6 +33,7 @@ from motiond.daemon.api.models import (
     TorqueRequest,
     json_ready,
 )
+from motiond.daemon.api.openapi import describe_rig
 from motiond.daemon.api.streams import add_stream_routes
 from motiond.daemon.loop_service import MOTIONS_RETAINED
 from motiond.daemon.service import (
@@ -346,4 +347,5 @@ def create_app(
     }
     install_error_handlers(app, body_fields)
     add_stream_routes(app, service, max_streams=max_streams)
+    describe_rig(app, info)
     return app

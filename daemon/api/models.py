@@ -15,6 +15,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
 
 from motiond.daemon.service import (
+    MAX_SPEED,
+    MIN_SPEED,
     ClipPlay,
     CommandOutcome,
     EventLogEntry,
@@ -153,7 +155,12 @@ class PlayRequest(BaseModel):
     model_config = _REQUEST
 
     clip: Name = Field(description="a clip from `GET /v1/info` → `clips`")
-    speed: StrictFloat = Field(default=1.0, description="time scale, 0.05–4 (1 = as authored)")
+    speed: StrictFloat = Field(
+        default=1.0,
+        description="time scale, 0.05–4 (1 = as authored)",
+        # Checked by service.validate (its message names the range); stated here for clients.
+        json_schema_extra={"minimum": MIN_SPEED, "maximum": MAX_SPEED},
+    )
     loop: StrictBool = False
 
     def command(self) -> ClipPlay:

@@ -31,7 +31,14 @@ from motiond.daemon.api.guard import BrowserGuardMiddleware
 from motiond.daemon.api.paths import default_socket_path, is_loopback
 from motiond.daemon.service import RigService
 
-__all__ = ["ApiConfigError", "ApiServer", "ApiSettings", "default_socket_path", "is_loopback"]
+__all__ = [
+    "ApiConfigError",
+    "ApiServer",
+    "ApiSettings",
+    "default_socket_path",
+    "is_loopback",
+    "listener_apps",
+]
 
 _MAX_UDS_PATH = 107  # bytes: sun_path is 108 with the terminating NUL
 
@@ -253,6 +260,32 @@ def _config(app: ASGIApp, settings: ApiSettings) -> uvicorn.Config:
     )
 
 
+def listener_apps(service: RigService, settings: ApiSettings) -> tuple[ASGIApp, ASGIApp]:
+    """The application each listener serves: (Unix socket, TCP), over one app for ``service``.
+
+    Outermost first: on TCP the bearer token (when ``settings.token`` is set), then on both the
+    browser guard (``Host``, ``Origin``, JSON-only; the Unix socket also answers to names
+    without a dot, TCP to :data:`~motiond.daemon.api.guard.LOCAL_HOSTS` and ``settings.host``),
+    then the body limits, then the FastAPI app. Tests serve these very stacks in-process.
+    """
+    inner: ASGIApp = BodyLimitMiddleware(
+        create_app(
+            service,
+            command_timeout=settings.command_timeout,
+            max_streams=settings.max_streams,
+        ),
+        timeout=settings.body_timeout,
+    )
+    unix: ASGIApp = BrowserGuardMiddleware(
+        inner, allow_origins=settings.allow_origins, single_label=True
+    )
+    hosts = [settings.host] if settings.host is not None else []
+    tcp: ASGIApp = BrowserGuardMiddleware(inner, hosts=hosts, allow_origins=settings.allow_origins)
+    if settings.token is not None:
+        tcp = BearerTokenMiddleware(tcp, settings.token)
+    return unix, tcp
+
+
 class ApiServer:
     """The API served in a background thread.
 
@@ -295,17 +328,7 @@ class ApiServer:
             raise RuntimeError("the API server is already running")
         settings = self.settings
         settings.check()
-        inner: ASGIApp = BodyLimitMiddleware(
-            create_app(
-                self.service,
-                command_timeout=settings.command_timeout,
-                max_streams=settings.max_streams,
-            ),
-            timeout=settings.body_timeout,
-        )
-        app: ASGIApp = BrowserGuardMiddleware(
-            inner, allow_origins=settings.allow_origins, single_label=True
-        )
+        app, tcp_app = listener_apps(self.service, settings)
         sockets: list[tuple[ASGIApp, socket.socket]] = []
         try:
             if settings.socket is not None:
@@ -317,11 +340,6 @@ class ApiServer:
                 tcp = _bind_tcp(settings.host, settings.port)
                 host, port = tcp.getsockname()[:2]
                 self.tcp_address = (str(host), int(port))
-                tcp_app: ASGIApp = BrowserGuardMiddleware(
-                    inner, hosts=[settings.host], allow_origins=settings.allow_origins
-                )
-                if settings.token is not None:
-                    tcp_app = BearerTokenMiddleware(app, settings.token)
                 sockets.append((tcp_app, tcp))
         except BaseException:
             for _, s in sockets:
