@@ -148,6 +148,9 @@ class JointHealth:
     stale_kind: str = "stale"
     """The kind of that fault: ``stale`` (no fresh data) or ``non_finite`` (a non-finite
     measurement, treated as stale data)."""
+    op_failed: bool = False
+    """A ``servo_error`` fault (a failed torque or reboot operation) was raised and not yet
+    cleared: cleared when the joint is next armed (torque on at its present pose)."""
 
     @property
     def waiting_for_supply(self) -> bool:

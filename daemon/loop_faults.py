@@ -128,6 +128,10 @@ class LoopFaults(LoopShutdown):
                 self.status[i] = JointStatus.OK
                 self.hold[i] = self.command_prev[i]
                 self._clear_stale(i, t)
+            elif not stale and self._health[i].stale_open:
+                # fresh again while off (an e-stop turned it limp while it was stale): the
+                # stale fault is over, whatever re-arms the joint later
+                self._clear_stale(i, t)
 
     def _brownout(self, t: float, handled: npt.NDArray[np.bool_]) -> None:
         """Half the servos (at least two) reset within :data:`BROWNOUT_WINDOW` — each came
@@ -405,6 +409,7 @@ class LoopFaults(LoopShutdown):
             return False
         except RuntimeError as exc:
             self._fault(t, self.names[i], "servo_error", f"{what} failed: {exc}")
+            self._health[i].op_failed = True
             return False
         return True
 
@@ -419,6 +424,9 @@ class LoopFaults(LoopShutdown):
 
         if self._servo_op(i, t, "torque on", arm):
             self.status[i] = JointStatus.OK
+            if self._health[i].op_failed:  # what failed before is over: the servo is armed
+                self._health[i].op_failed = False
+                self._event(t, "fault_cleared", {"joint": self.names[i], "fault": "servo_error"})
             return True
         if self.status[i] != JointStatus.LOST:
             self.status[i] = JointStatus.DISABLED

@@ -243,7 +243,9 @@ class Tick(BusCore):
             self._temperature[i] = float(temp) if temp is not None else math.nan
             if hw is not None:
                 self._hw[i] = hw
-                self._hw_faults[i] = decode_dxl_hardware_error(hw)
+                # the servo's bits, read afresh; a reset found at its return stays until re-armed
+                lost = self._hw_faults[i] & Fault.TORQUE_LOST
+                self._hw_faults[i] = decode_dxl_hardware_error(hw) | lost
                 if hw or reply.error & 0x80:
                     self._hw_faults[i] |= Fault.HARDWARE_ALERT
             if wd is not None and wd == 0xFF:
@@ -263,14 +265,38 @@ class Tick(BusCore):
                 continue
             self._active[i] = True
             self._note_error_byte(i, reply.error)
-            if self._torque_on[i]:
-                # It answered again; if it lost power its torque is off: recover() re-arms it.
-                try:
-                    if self.read_register(sid, "Torque Enable") == 0:
-                        self._torque_on[i] = False
-                        self._hw_faults[i] |= Fault.TORQUE_LOST
-                except (BusTimeout, CorruptPacket):
-                    self._active[i] = False
+            try:
+                self._after_silence(i, sid)
+            except (BusTimeout, CorruptPacket, ServoRejected):
+                self._active[i] = False  # asked again at the next probe
+                self._next_probe[i] = self._clock() + self.config.probe_period
+
+    def _after_silence(self, i: int, sid: int) -> None:
+        """Servo ``i`` answers again after a silence: did it reset (its supply dipped below
+        its logic's reset level)?  It did when its torque came back off although it was on
+        (:attr:`Fault.TORQUE_LOST`: the loop re-arms it), or when the health read's Indirect
+        Address map is gone (RAM at its defaults — while torque was off, an e-stop, the map is
+        the only trace).  A servo that reset gets its RAM settings back now, torque left off,
+        before a health read could take the unmapped block's zeros for 0 V and 0 °C.
+
+        Raises:
+            BusTimeout, CorruptPacket, ServoRejected: it did not answer or take a setting.
+        """
+        reset = False
+        if self._torque_on[i] and self.read_register(sid, "Torque Enable") == 0:
+            self._torque_on[i] = False
+            self._hw_faults[i] |= Fault.TORQUE_LOST
+            reset = True
+        if self._health_indirect and not reset:
+            first = self._models[i].table["Indirect Address 1"].address
+            mapped = self._wire.read(sid, first, 2).data
+            reset = mapped != self._indirect_addresses[0].to_bytes(2, "little")
+        if reset:
+            self.restore(sid)
+
+    def restore(self, servo_id: int) -> None:
+        """Re-apply a rebooted servo's RAM settings (:class:`~.bus_recovery.Recovery`)."""
+        raise NotImplementedError
 
     def _snapshot(self, now: float) -> BusState:
         faults = []

@@ -20,6 +20,7 @@ import pytest
 
 from motiond.drivers import (
     BusConfig,
+    BusState,
     BusTimeout,
     ConfigurationError,
     Fault,
@@ -325,6 +326,43 @@ def test_a_dead_first_servo_whose_followers_wait_is_found_by_asking_each() -> No
     states = [rig.bus.read_state() for _ in range(rig.bus.GROUP_SILENT_TICKS + 1)]
     assert list(states[-1].fresh) == [False, True, True]
     assert asked(rig) == [2, 3]  # servo 1 is out, its followers stay in
+
+
+# -- a servo that reset during a silence ------------------------------------------------------
+
+
+def _through_a_reset(rig: Rig, servo_id: int) -> list[BusState]:
+    """Power-cycle ``servo_id`` (a 50 ms dip below its reset level), read until it has
+    answered again and a health read has followed; every state read on the way."""
+    t = rig.clock.now()
+    rig.sim.faults.add(
+        SimFault(FaultKind.BROWNOUT, servo_id=servo_id, at=t, until=t + 0.05, voltage=1.0)
+    )
+    states = []
+    while rig.clock.now() < t + 1.5:
+        states.append(rig.bus.read_state())
+        rig.sim.step(0.01)
+    return states
+
+
+@pytest.mark.parametrize("torque_on", [True, False])
+def test_a_servo_that_reset_gets_its_ram_settings_back_when_it_answers(torque_on: bool) -> None:
+    rig = build_rig(XL, 2, fast_sync_read=False, health_period=0.05, probe_period=0.05)
+    if torque_on:
+        rig.bus.enable_torque()
+    states = _through_a_reset(rig, 2)
+    assert any(not s.fresh[1] for s in states)  # it was silent while it booted
+    last = states[-1]
+    assert last.fresh.all()
+    # its torque came back off: reported only when it was on (then it is no command of ours)
+    assert bool(last.faults[1] & Fault.TORQUE_LOST) is torque_on
+    assert not rig.sim.servo(2).torque_on
+    # The health read goes through the Indirect Address map, which the reset cleared: it is
+    # back, so the voltage and temperature read are the servo's own (the oracle: its supply).
+    supply = rig.sim.servo(2).firmware.supply
+    assert last.voltage[1] == pytest.approx(supply, abs=0.1)
+    assert last.temperature[1] == pytest.approx(rig.sim.servo(2).firmware.temperature, abs=1.0)
+    assert last.hardware_error[1] == 0
 
 
 # -- a signal during a transmission ---------------------------------------------------------------

@@ -222,7 +222,14 @@ def test_error_bits_cancel_the_motion_reboot_and_rearm_the_servo(luxo: RigPair, 
     assert status["joints"]["head"]["status"] == "ok"
 
 
-@pytest.mark.parametrize("fault", ["voltage voltage=3.0 for=0.3", "brownout voltage=3.0 for=0.05"])
+@pytest.mark.parametrize(
+    "fault",
+    [
+        "voltage voltage=3.0 for=0.3",
+        "brownout voltage=3.0 for=0.05",  # above the reset level: the input-voltage bit latches
+        "brownout voltage=2.0 for=0.05",  # below it: the servos power-cycle and come back clean
+    ],
+)
 def test_a_supply_failure_estops_torque_off_until_reset(luxo: RigPair, fault: str) -> None:
     since = start_motion(luxo)
     luxo.sim.inject(fault)
