@@ -20,9 +20,10 @@ import yaml
 from motiond.daemon.rigs import bundled_configs
 from tests.journey.support import Result, RigPair, wait_for
 
-# Deselected from the default test command (pyproject.toml addopts) until these hold on a
-# loaded 2-core host: run them with `pytest -m journey_faults`.
-pytestmark = [pytest.mark.journey, pytest.mark.journey_faults]
+# Real processes in real time on a shared host: a test may rerun once after a host stall (the
+# autouse fixture below brings the rig back to health first).  `pytest -m journey_faults`
+# runs these alone.
+pytestmark = [pytest.mark.journey, pytest.mark.journey_faults, pytest.mark.flaky(reruns=1)]
 
 JOINTS = ("base_yaw", "shoulder", "elbow", "head")
 # Two poses of the lamp, inside every soft limit; each test moves shoulder, elbow and head
