@@ -195,12 +195,15 @@ class ControlLoop(
         out: list[dict[str, Any]] = []
         for i, name in enumerate(self.names):
             status = JointStatus(self.status[i])
-            if status in (JointStatus.OK, JointStatus.OFF):
+            nonfinite = bool(self._nonfinite_open[i])
+            if status in (JointStatus.OK, JointStatus.OFF) and not nonfinite:
                 continue
             servo = self.joints[i].servo
             assert servo is not None
             s = self.rig.servos[servo]
             entry: dict[str, Any] = {"joint": name, "status": status.name.lower()}
+            if nonfinite:
+                entry["fault"] = "non_finite"  # it holds: its last command was not finite
             entry.update(servo_id=s.id, bus=s.bus)
             if self.hardware_error[i]:
                 entry["hardware_error"] = int(self.hardware_error[i])

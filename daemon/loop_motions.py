@@ -35,8 +35,10 @@ class LoopMotions(LoopCore):
         disabled" ("" when all are ok)."""
         return ", ".join(
             f"{self.names[i]} is {JointStatus(self.status[i]).name.lower()}"
-            for i in idx
             if self.status[i] != JointStatus.OK
+            else f"{self.names[i]} holds after a non-finite command (see its non_finite fault)"
+            for i in idx
+            if self.status[i] != JointStatus.OK or self._nonfinite_open[i]
         )
 
     def _start(

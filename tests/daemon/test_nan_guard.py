@@ -254,7 +254,15 @@ def test_a_nan_feedforward_is_never_sent_and_the_joint_holds_until_it_is_finite(
     motion_id = out.data["motion_id"]
     rig.step(bad_ticks.start - loop.tick_count)
     writes_before = len(bus.goals)
-    rig.step(len(bad_ticks) + 10)
+    rig.step(3)
+    # while it lasts the joint is in the fault list, and a motion on it is refused up front
+    [entry] = [f for f in loop.snapshot()["faults"] if f.get("joint") == "shoulder"]
+    assert entry["fault"] == "non_finite"
+    refused = loop._goto({"shoulder": start}, 1.0, "minimum_jerk", loop.time, "goto", "client")
+    assert not refused.accepted
+    assert "shoulder holds after a non-finite command" in refused.reason, refused.reason
+    rig.step(len(bad_ticks) + 7)
+    assert not [f for f in loop.snapshot()["faults"] if f.get("joint") == "shoulder"]
     rig.assert_every_write_finite()
     held = bus.goals[writes_before][k]
     assert held == bus.goals[writes_before - 1][k]
