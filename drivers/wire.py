@@ -327,9 +327,15 @@ class Wire:
 
         Servos answer in the order of ``ids``; a packet from the k-th servo that is complete
         before k+1 packets could have crossed the wire is a late answer to an earlier request.
+        Two different packets from one ID in one read make that ID missing (corrupt): one is
+        another servo's answer under a corrupt ID byte, or a late one, and nothing tells which;
+        and the n-th packet of a read (corrupt ones counted) cannot come from a servo before
+        the n-th in ``ids``, so such a packet is corrupt too.
         """
         out = GroupReadResult()
         wanted = set(ids)
+        conflicted: set[int] = set()
+        received = 0  # answers so far from asked servos, valid or corrupt
         position = {sid: k for k, sid in enumerate(ids)}
         per_packet = length + self._overhead
         for _ in range(4 * len(ids) + 8):
@@ -350,13 +356,35 @@ class Wire:
                 break
             if result != SUCCESS:
                 out.corrupt += 1
+                received += 1
                 out.silent = False
                 if self.port.packet_timeout == 0:  # the window closed on a partial packet
                     break
                 continue
             sid, err, data = param_of(packet)
-            if sid not in position or len(data) != length:
+            if sid not in position or len(data) != length or sid in conflicted:
                 out.stray += 1
+                continue
+            if position[sid] < received:
+                # The n-th answer of a read comes from the n-th asked servo or a later one
+                # (the ones before it each sent one already, valid or not): this is another
+                # servo's answer under a corrupt ID byte that the checksum passed.
+                out.corrupt += 1
+                out.silent = False
+                received += 1
+                continue
+            received += 1
+            if sid in out.replies:
+                if out.replies[sid] == StatusReply(sid, err, bytes(data)):
+                    out.stray += 1  # the same answer twice: no doubt about its value
+                    continue
+                # Two different answers from one ID in one read: one of them is another
+                # servo's answer relabelled (a corrupt ID byte that an 8-bit checksum passes)
+                # or a late answer; nothing says which, so neither is taken.
+                del out.replies[sid]
+                conflicted.add(sid)
+                out.corrupt += 1
+                out.silent = False
                 continue
             now = self.port.getCurrentTime() / 1000.0
             p = position[sid]
@@ -373,7 +401,7 @@ class Wire:
             wanted.discard(sid)
             out.replies[sid] = StatusReply(sid, err, bytes(data))
         self.port.is_using = False
-        out.missing = [i for i in ids if i in wanted]
+        out.missing = [i for i in ids if i in wanted or i in conflicted]
         return out
 
 
