@@ -1,11 +1,22 @@
 """Servo buses through the official SDKs, in SI units, with every servo's health.
 
-This layer imports no other motiond layer; every unit conversion (ticks to radians, raw
-current to amperes, …) happens here and nowhere else.  The daemon uses :class:`Bus`
-(implemented by :class:`ServoBus`) and the value types below; see ``docs/drivers.md``.
+This layer imports no other motiond layer; every unit conversion (ticks to joint radians —
+each joint's offset, direction and gear ratio, :class:`JointCalibration` — raw current to
+amperes, …) happens here and nowhere else.  The daemon drives :class:`Bus` (implemented by
+:class:`ServoBus`) in joint units and reads into caller-owned :class:`BusState` buffers; see
+``docs/drivers.md``.
 """
 
-from .bus import Bus, BusConfig, BusState, BusStats, ServoConfig, ServoIdentity, StartupReport
+from .bus import (
+    Bus,
+    BusConfig,
+    BusState,
+    BusStats,
+    ServoConfig,
+    ServoIdentity,
+    ServoTools,
+    StartupReport,
+)
 from .errors import (
     BusTimeout,
     ChecksumError,
@@ -54,6 +65,7 @@ __all__ = [
     "ServoHardwareError",
     "ServoIdentity",
     "ServoRejected",
+    "ServoTools",
     "StartupReport",
     "UnitConverter",
     "UnknownRegister",

@@ -30,6 +30,7 @@ __all__ = [
     "BusStats",
     "ServoConfig",
     "ServoIdentity",
+    "ServoTools",
     "StartupReport",
 ]
 
@@ -46,17 +47,20 @@ class ServoConfig:
         servo_id: Bus ID.
         model: Model name (``"XL330-M288"``, ``"STS3215"``, ``"AX-12A"``).
         joint: The joint it drives (for messages).
-        calibration: Shaft ↔ joint mapping; ``None`` → the model's centre is 0 rad.
+        calibration: Shaft ↔ joint mapping (offset, direction, gear ratio:
+            :class:`~.units.JointCalibration`); every value the bus takes or returns is in
+            joint units.  ``None`` → identity (the model's centre is joint zero).
         mode: Command mode to configure.
-        min_position: Lower joint limit [rad] written to the servo's limits (EEPROM), or None.
+        min_position: Lower joint limit [rad] written to the servo's limits (EEPROM) and
+            clamping every goal, or None.
         max_position: Upper joint limit [rad], or None.
         profile_velocity: Dynamixel Profile Velocity [rad/s] (0 = unlimited), or None.
         profile_acceleration: Profile Acceleration [rad/s²], or None.
         current_limit: Current Limit [A] (current-capable models), or None.
         torque_constant: Override of the model's torque constant [N·m/A].
-        stiffness: Override of the position-loop stiffness at the shaft [N·m/rad] (a
+        stiffness: Override of the position-loop stiffness at the joint [N·m/rad] (a
             calibration); None → derived from the model and its P gain
-            (:func:`~motiond.drivers.stiffness.position_stiffness`).
+            (:func:`~motiond.drivers.stiffness.position_stiffness`) times ``gear_ratio²``.
         gains: Raw gain registers by name (``{"Position P Gain": 640}``).
         shutdown: Shutdown mask (which hardware errors cut torque), or None for the default.
         min_firmware: Refuse servos with older firmware, or None.
@@ -209,45 +213,66 @@ class StartupReport:
     warnings: tuple[str, ...]
 
 
-@dataclass(frozen=True)
 class BusState:
-    """One tick's reading of a bus.
+    """One bus's reading in joint units: caller-owned buffers, filled in place.
+
+    Allocate one per bus at start-up (:meth:`empty`) and hand it to every
+    :meth:`Bus.read_state`; a warm read allocates nothing.  Arrays are in ``BusConfig.servos``
+    order; a stale servo keeps its last good values.
 
     Attributes:
         ids: Servo IDs (the order of every array).
         time: When the read completed (bus clock) [s].
-        position: Joint angle [rad] (last good value if stale).
-        velocity: Joint velocity [rad/s].
-        current: Motor current [A] (NaN: no current sensor).
-        torque: Joint torque estimate [N·m] from current × torque constant (NaN if unknown).
-        load: Load as a fraction of maximum torque (NaN where not reported).
+        position: Joint position [rad or m] (the joint calibration applied; NaN before the
+            first good reading).
+        velocity: Joint velocity [rad/s or m/s].
+        current: Motor current [A], joint sign convention (NaN: no current sensor).
+        torque: Joint effort estimate [N·m or N] from current × torque constant × gear (NaN
+            if unknown).
+        load: Load as a fraction of maximum torque, joint sign convention (NaN where not
+            reported).
         stamp: Time of each servo's last good state reading [s] (−inf before any).
         age: ``time − stamp`` [s].
         fresh: This tick's read got a valid reply from the servo.
+        missed_reads: State reads each servo gave no valid answer to, since the bus was built.
         error_byte: Each servo's last status-packet error byte, as sent.
-        faults: Each servo's current faults.
+        faults: Each servo's current faults (one :class:`Fault` flag set per servo).
         temperature: [°C] from the last health read (NaN before any).
         voltage: Input voltage [V] from the last health read.
         hardware_error: Raw hardware-error bits from the last health read.
         health_stamp: Time of each servo's last good health read [s].
     """
 
-    ids: tuple[int, ...]
-    time: float
-    position: FloatArray
-    velocity: FloatArray
-    current: FloatArray
-    torque: FloatArray
-    load: FloatArray
-    stamp: FloatArray
-    age: FloatArray
-    fresh: BoolArray
-    error_byte: IntArray
-    faults: tuple[Fault, ...]
-    temperature: FloatArray
-    voltage: FloatArray
-    hardware_error: IntArray
-    health_stamp: FloatArray
+    __slots__ = (
+        "age", "current", "error_byte", "faults", "fresh", "hardware_error", "health_stamp",
+        "ids", "load", "missed_reads", "position", "stamp", "temperature", "time", "torque",
+        "velocity", "voltage",
+    )  # fmt: skip
+
+    def __init__(self, ids: Sequence[int]) -> None:
+        n = len(ids)
+        self.ids: tuple[int, ...] = tuple(ids)
+        self.time = -math.inf
+        self.position: FloatArray = np.full(n, np.nan)
+        self.velocity: FloatArray = np.full(n, np.nan)
+        self.current: FloatArray = np.full(n, np.nan)
+        self.torque: FloatArray = np.full(n, np.nan)
+        self.load: FloatArray = np.full(n, np.nan)
+        self.stamp: FloatArray = np.full(n, -np.inf)
+        self.age: FloatArray = np.full(n, np.inf)
+        self.fresh: BoolArray = np.zeros(n, dtype=np.bool_)
+        self.missed_reads: IntArray = np.zeros(n, dtype=np.int64)
+        self.error_byte: IntArray = np.zeros(n, dtype=np.int64)
+        self.faults: list[Fault] = [Fault.NONE] * n
+        self.temperature: FloatArray = np.full(n, np.nan)
+        self.voltage: FloatArray = np.full(n, np.nan)
+        self.hardware_error: IntArray = np.zeros(n, dtype=np.int64)
+        self.health_stamp: FloatArray = np.full(n, -np.inf)
+
+    @classmethod
+    def empty(cls, ids: Sequence[int]) -> BusState:
+        """Buffers for a bus with these servo IDs (nothing read yet)."""
+        return cls(ids)
 
 
 @dataclass
@@ -269,8 +294,12 @@ class BusStats:
 
 
 class Bus(Protocol):
-    """A servo bus as the daemon drives it.  One thread per bus; no method blocks longer than
-    its transaction budget (wire time + return delay + latency margin)."""
+    """A servo bus as the control loop drives it, in joint units (each servo's
+    :class:`~.units.JointCalibration` applied inside).  One thread per bus; no method blocks
+    longer than its transaction budgets (wire time + return delay + latency margin).
+
+    :class:`~.servo_bus.ServoBus` implements it (hardware, or the simulator's port) and adds
+    the tools' operations (:class:`ServoTools`: ping, scan, registers, recovery)."""
 
     @property
     def name(self) -> str:
@@ -282,17 +311,67 @@ class Bus(Protocol):
         """Configured IDs, in array order."""
         ...
 
-    @property
-    def stats(self) -> BusStats:
-        """Counters."""
-        ...
-
     def open(self) -> None:
         """Open the port at the configured baud. Raises ``PortLost``."""
         ...
 
-    def close(self) -> None:
-        """Disable torque where possible and close the port (never raises)."""
+    def close(self, *, torque_off: bool = True) -> None:
+        """Disable torque where possible (unless ``torque_off`` is False: a rig that exits
+        holding) and close the port (never raises)."""
+        ...
+
+    def configure(self) -> StartupReport:
+        """Ping and verify every servo, write the configuration (torque stays off).
+        Raises ``ModelMismatch``, ``BusTimeout``, ``ServoRejected``, ``ConfigurationError``."""
+        ...
+
+    def read_state(self, out: BusState | None = None, *, health: bool | None = None) -> BusState:
+        """One group read of position, velocity and current/load into ``out`` (a new
+        :class:`BusState` when None), plus the health read: when due (``health`` None, every
+        ``health_period``), now (True) or not in this call (False).  Never raises for one
+        servo's silence; raises ``PortLost`` if the port is gone."""
+        ...
+
+    def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
+        """One Sync Write of goal joint positions [rad or m] (and goal currents [A] where the
+        servos' mode takes them; NaN entries keep position-only).  Feeds the Bus Watchdog."""
+        ...
+
+    def enable_torque(self, ids: Sequence[int] | None = None) -> None:
+        """Goal := present position, then torque on (no joint moves)."""
+        ...
+
+    def disable_torque(self, ids: Sequence[int] | None = None) -> None:
+        """Torque off (servos go limp)."""
+        ...
+
+    def reboot(self, servo_id: int) -> None:
+        """Reboot one servo (clears a hardware-error shutdown; torque comes back off).  Its RAM
+        settings (gains, profiles, health map, Bus Watchdog) are put back by the first state
+        read it answers, torque left off."""
+        ...
+
+    def set_bus_watchdog(self, period: float | None) -> None:
+        """(Re-)arm every servo's Bus Watchdog at ``period`` [s] (clearing a trip), or disarm
+        it (None or 0: servos keep their last goal when packets stop).  Servos without one
+        are skipped."""
+        ...
+
+    def position_stiffness(self, servo_id: int) -> float:
+        """Position-loop stiffness at the joint [N·m/rad or N/m]: the configured override, else
+        derived from the model and the P gain read from the servo, times ``gear_ratio²``;
+        ``inf`` when unknown or the servo is not in a position mode (no offset can stand in for
+        torque then): a joint effort τ is held by a goal offset τ/K."""
+        ...
+
+
+class ServoTools(Bus, Protocol):
+    """What :class:`~.servo_bus.ServoBus` offers beyond the loop's :class:`Bus`: discovery,
+    named registers and recovery (``motiond scan``/``doctor``/``torque-off``, tests)."""
+
+    @property
+    def stats(self) -> BusStats:
+        """Counters."""
         ...
 
     def reopen(self) -> bool:
@@ -307,39 +386,12 @@ class Bus(Protocol):
         """Ping each ID once at the current baud; the ones that answered."""
         ...
 
-    def configure(self) -> StartupReport:
-        """Ping and verify every servo, write the configuration (torque stays off).
-        Raises ``ModelMismatch``, ``BusTimeout``, ``ServoRejected``, ``ConfigurationError``."""
-        ...
-
     def model(self, servo_id: int) -> ModelSpec:
         """The model found at an ID (after :meth:`configure`)."""
         ...
 
     def capabilities(self, servo_id: int) -> Capabilities:
         """What the servo at an ID can do."""
-        ...
-
-    def read_state(self) -> BusState:
-        """One group read of position, velocity and current/load (plus the health read when
-        due).  Never raises for one servo's silence; raises ``PortLost`` if the port is gone."""
-        ...
-
-    def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
-        """One Sync Write of goal positions [rad] (and goal currents [A] where the servos'
-        mode takes them; NaN entries keep position-only).  Feeds the Bus Watchdog."""
-        ...
-
-    def enable_torque(self, ids: Sequence[int] | None = None) -> None:
-        """Goal := present position, then torque on (no joint moves)."""
-        ...
-
-    def disable_torque(self, ids: Sequence[int] | None = None) -> None:
-        """Torque off (servos go limp)."""
-        ...
-
-    def reboot(self, servo_id: int) -> None:
-        """Reboot one servo (clears a hardware-error shutdown; torque comes back off)."""
         ...
 
     def restore(self, servo_id: int) -> None:
@@ -359,10 +411,4 @@ class Bus(Protocol):
 
     def write_register(self, servo_id: int, name: str, value: int) -> None:
         """Write a named register (EEPROM rules apply: torque off, Feetech Lock)."""
-        ...
-
-    def position_stiffness(self, servo_id: int) -> float:
-        """Position-loop stiffness at the shaft [N·m/rad]: the configured override, else derived
-        from the model and the P gain read from the servo; ``inf`` when unknown or the servo is
-        not in a position mode (no offset can stand in for torque then)."""
         ...

@@ -109,6 +109,7 @@ class BringUp(Tick):
         self._conv = [
             converter_for(s, m) for s, m in zip(self.config.servos, self._models, strict=True)
         ]
+        self._setup_conversion()
         warnings: list[str] = []
         modes = {s.mode for s in self.config.servos}
         if len(modes) > 1:

@@ -140,19 +140,27 @@ class BusCore:
         self._write_address = 0
         self._write_length = 0
         self._profile_raw: list[dict[str, int]] = [{} for _ in range(n)]
-        # per-servo state
+        # per-servo state: the last good raw readings (converted to joint units on the way out,
+        # vectorised, into the caller's BusState: the one copy of each reading in SI)
         self._raw_pos = np.zeros(n, dtype=np.int64)
-        self._position = np.full(n, np.nan)
-        self._velocity = np.full(n, np.nan)
-        self._current = np.full(n, np.nan)
-        self._torque = np.full(n, np.nan)
-        self._load = np.full(n, np.nan)
+        self._raw_vel = np.zeros(n, dtype=np.int64)
+        self._raw_cur = np.zeros(n, dtype=np.int64)
+        self._raw_load = np.zeros(n, dtype=np.int64)
+        self._has_reading = np.zeros(n, dtype=np.bool_)
+        self._has_current = np.zeros(n, dtype=np.bool_)
+        self._has_load = np.zeros(n, dtype=np.bool_)
+        self._scratch = np.zeros(n)
+        self._scratch2 = np.zeros(n)
+        self._setup_conversion()
         self._stamp = np.full(n, -np.inf)
         self._error_byte = np.zeros(n, dtype=np.int64)
         self._faults = [Fault.NONE] * n
         self._hw_faults = [Fault.NONE] * n
         self._comm = [Fault.NONE] * n  # NO_REPLY / CORRUPT_REPLY of the latest state read
         self._fresh = np.zeros(n, dtype=np.bool_)
+        self._missed = np.zeros(n, dtype=np.int64)
+        self._miss_mask = np.zeros(n, dtype=np.bool_)
+        self._rebooted: set[int] = set()  # indices rebooted, RAM settings not yet restored
         self._temperature = np.full(n, np.nan)
         self._voltage = np.full(n, np.nan)
         self._hw = np.zeros(n, dtype=np.int64)
@@ -163,6 +171,19 @@ class BusCore:
         self._next_health = 0.0
         self._attempts = _REGISTER_TRIES
         self._starting = True  # until the loop's first tick: retried with patience
+
+    def _setup_conversion(self) -> None:
+        """Per-servo factors of the vectorised raw → joint-unit conversion (from ``_conv``)."""
+        conv = self._conv
+        self._zero_ticks = np.array([c.zero_ticks for c in conv], dtype=np.float64)
+        self._rev = np.array([c.ticks_per_rev for c in conv], dtype=np.float64)
+        self._single_turn = np.array([not c.multi_turn for c in conv], dtype=np.bool_)
+        self._q_at_zero = np.array([c.joint_at_zero_ticks for c in conv], dtype=np.float64)
+        self._q_per_tick = np.array([c.joint_per_tick for c in conv], dtype=np.float64)
+        self._v_per_raw = np.array([c.velocity(1) for c in conv], dtype=np.float64)
+        self._a_per_raw = np.array([c.current(1) for c in conv], dtype=np.float64)
+        self._tau_per_raw = np.array([c.torque_per_raw_current for c in conv], dtype=np.float64)
+        self._load_per_raw = np.array([c.load(1) for c in conv], dtype=np.float64)
 
     # -- identity ------------------------------------------------------------------------------
     @property
@@ -220,11 +241,13 @@ class BusCore:
         if not ok:
             raise UnsupportedOperation(f"baud {self.config.baud} is not supported", bus=self.name)
 
-    def close(self) -> None:
-        """Torque off (best effort) and close the port. Never raises."""
+    def close(self, *, torque_off: bool = True) -> None:
+        """Torque off (best effort; not with ``torque_off`` False: a rig that exits holding
+        keeps its servos stiff) and close the port. Never raises."""
         if self.port.is_open:
-            with contextlib.suppress(DriverError):
-                self.disable_torque()
+            if torque_off:
+                with contextlib.suppress(DriverError):
+                    self.disable_torque()
             self.port.closePort()
 
     # -- discovery -----------------------------------------------------------------------------
@@ -286,10 +309,11 @@ class BusCore:
         return reg.decode(r.data, m.table.order)
 
     def position_stiffness(self, servo_id: int) -> float:
-        """Position-loop stiffness at the shaft [N·m/rad]: the configured override, else
-        derived from the model and the P gain read from the servo (one register read);
-        ``inf`` when unknown or not in a position mode."""
-        cfg = self.config.servos[self._i(servo_id)]
+        """Position-loop stiffness at the joint [N·m/rad]: the configured override, else
+        derived from the model and the P gain read from the servo (one register read) times
+        ``gear_ratio²``; ``inf`` when unknown or not in a position mode."""
+        i = self._i(servo_id)
+        cfg = self.config.servos[i]
         if cfg.mode not in (CommandMode.POSITION, CommandMode.EXTENDED_POSITION):
             return math.inf
         if cfg.stiffness is not None:
@@ -298,7 +322,7 @@ class BusCore:
         if "Position P Gain" not in m.table:
             return math.inf
         k = position_stiffness(m, self.read_register(servo_id, "Position P Gain"))
-        return math.inf if k is None or k <= 0.0 else k
+        return math.inf if k is None or k <= 0.0 else self._conv[i].calibration.joint_stiffness(k)
 
     def _retry(self, op: Callable[[], _T]) -> _T:
         """A one-off transaction outside the tick (ping, register read or write): retried on a
@@ -385,7 +409,7 @@ class BusCore:
             present = self.read_register(sid, "Present Position")
             if "Goal Position" in m.table:
                 goal = present
-                if not self._conv[i].calibration.multi_turn and m.protocol is not Protocol.FEETECH:
+                if not self._conv[i].multi_turn and m.protocol is not Protocol.FEETECH:
                     goal = min(max(present, m.position_min_ticks), m.position_max_ticks)
                 self.write_register(sid, "Goal Position", goal)
             self.write_register(sid, "Torque Enable", 1)

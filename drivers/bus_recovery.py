@@ -46,6 +46,22 @@ class Recovery(BringUp):
             self._feetech_restart(servo_id)
         else:
             self._wire.reboot(servo_id)
+        self._rebooted.add(i)  # its RAM settings are restored by the first read it answers
+
+    def set_bus_watchdog(self, period: float | None) -> None:
+        """(Re-)arm every servo's Bus Watchdog at ``period`` [s] (writing 0 first clears a
+        trip), or disarm it (None or ≤ 0).  Servos without one are skipped."""
+        raw = (
+            0
+            if period is None or period <= 0.0
+            else max(1, min(127, round(period / WATCHDOG_UNIT)))
+        )
+        for sid in self._ids:
+            if not self.capabilities(sid).bus_watchdog:
+                continue
+            self.write_register(sid, "Bus Watchdog", 0)
+            if raw:
+                self.write_register(sid, "Bus Watchdog", raw)
 
     def _feetech_restart(self, servo_id: int) -> None:
         tx = [0xFF, 0xFF, servo_id, 2, 0x08, 0]
@@ -80,6 +96,7 @@ class Recovery(BringUp):
                 self.enable_torque([servo_id])
             except (BusTimeout, CorruptPacket, ServoRejected):
                 continue
+            self._rebooted.discard(i)
             self._active[i] = True
             self._faults[i] = Fault.NONE
             self._comm[i] = Fault.NONE

@@ -53,8 +53,9 @@ class Tick(BusCore):
         self._read_state_group(now)
         self._read_health(self._clock())
 
-    def read_state(self) -> BusState:
-        """One group read of the state; the health read too when it is due."""
+    def read_state(self, out: BusState | None = None, *, health: bool | None = None) -> BusState:
+        """One group read of the state into ``out`` (new buffers when None), in joint units;
+        the health read too when it is due (``health`` None), now (True) or not (False)."""
         if not self._configured:
             raise ConfigurationError("call configure() before read_state()", bus=self.name)
         self._stats.ticks += 1
@@ -65,10 +66,30 @@ class Tick(BusCore):
         now = self._clock()
         self._probe_silent(now)
         self._read_state_group(now)
+        np.logical_not(self._fresh, out=self._miss_mask)
+        self._missed += self._miss_mask
+        if self._rebooted:
+            self._restore_rebooted()
         t = self._clock()
-        if t >= self._next_health:
+        if health or (health is None and t >= self._next_health):
             self._read_health(t)
-        return self._snapshot(self._clock())
+        if out is None:
+            out = BusState(self._ids)
+        self._fill(out, self._clock())
+        return out
+
+    def _restore_rebooted(self) -> None:
+        """A reboot resets a servo's RAM (gains, profiles, the health read's Indirect Address
+        map, the Bus Watchdog): put them back as soon as it answers, before it is re-armed.
+        A servo that does not take them yet is tried again on the next read."""
+        for i in sorted(self._rebooted):
+            if not self._fresh[i]:
+                continue
+            try:
+                self.restore(self._ids[i])
+            except (BusTimeout, CorruptPacket, ServoRejected):
+                continue
+            self._rebooted.discard(i)
 
     def _read_state_group(self, now: float) -> None:
         block = self._state_block
@@ -185,13 +206,14 @@ class Tick(BusCore):
         if pos is None or vel is None:
             return
         self._raw_pos[i] = pos
-        self._position[i] = conv.position(pos)
-        self._velocity[i] = conv.velocity(vel)
+        self._raw_vel[i] = vel
+        self._has_reading[i] = True
         if cur is not None and conv.current_unit is not None:
-            self._current[i] = conv.current(cur)
-            self._torque[i] = conv.torque(cur)
+            self._raw_cur[i] = cur
+            self._has_current[i] = True
         if load is not None:
-            self._load[i] = conv.load(load)
+            self._raw_load[i] = load
+            self._has_load[i] = True
         self._stamp[i] = t
         volt = block.get(data, "Present Input Voltage")
         if volt is not None:  # Feetech / 1.0: health rides in the state block
@@ -298,35 +320,59 @@ class Tick(BusCore):
         """Re-apply a rebooted servo's RAM settings (:class:`~.bus_recovery.Recovery`)."""
         raise NotImplementedError
 
-    def _snapshot(self, now: float) -> BusState:
-        faults = []
+    def _fill(self, out: BusState, now: float) -> None:
+        """The latest readings into ``out``, in joint units: the raw readings converted once,
+        vectorised, with preallocated scratch (a warm call allocates no array)."""
+        if out.ids != self._ids:
+            raise ValueError(
+                f"bus {self.name}: the state buffers are for servos {out.ids}, not "
+                f"{self._ids}; allocate them with BusState.empty(bus.ids)"
+            )
+        out.time = now
+        # q = q(zero_ticks) + dq/dtick · unwrap(ticks − zero_ticks)   (units.py)
+        d, w = self._scratch, self._scratch2
+        np.subtract(self._raw_pos, self._zero_ticks, out=d)
+        np.divide(d, self._rev, out=w)
+        w -= 0.5
+        np.ceil(w, out=w)
+        w *= self._rev
+        np.subtract(d, w, out=d, where=self._single_turn)
+        np.multiply(d, self._q_per_tick, out=out.position)
+        out.position += self._q_at_zero
+        np.multiply(self._raw_vel, self._v_per_raw, out=out.velocity)
+        np.multiply(self._raw_cur, self._a_per_raw, out=out.current)
+        np.multiply(self._raw_cur, self._tau_per_raw, out=out.torque)
+        np.multiply(self._raw_load, self._load_per_raw, out=out.load)
+        if not self._has_reading.all():  # before a servo's first good reading: unknown
+            np.logical_not(self._has_reading, out=out.fresh)
+            np.copyto(out.position, np.nan, where=out.fresh)
+            np.copyto(out.velocity, np.nan, where=out.fresh)
+        if not self._has_current.all():
+            np.logical_not(self._has_current, out=out.fresh)
+            np.copyto(out.current, np.nan, where=out.fresh)
+            np.copyto(out.torque, np.nan, where=out.fresh)
+        if not self._has_load.all():
+            np.logical_not(self._has_load, out=out.fresh)
+            np.copyto(out.load, np.nan, where=out.fresh)
+        np.copyto(out.stamp, self._stamp)
+        np.subtract(now, self._stamp, out=out.age)
+        np.copyto(out.fresh, self._fresh)
+        np.copyto(out.missed_reads, self._missed)
+        np.copyto(out.error_byte, self._error_byte)
+        faults = out.faults
         for i in range(len(self._ids)):
             f = self._faults[i] | self._hw_faults[i] | self._comm[i]
             if not self._active[i]:
                 f |= Fault.NO_REPLY
-            faults.append(f)
-        fresh = self._fresh.copy()
-        return BusState(
-            ids=self._ids,
-            time=now,
-            position=self._position.copy(),
-            velocity=self._velocity.copy(),
-            current=self._current.copy(),
-            torque=self._torque.copy(),
-            load=self._load.copy(),
-            stamp=self._stamp.copy(),
-            age=now - self._stamp,
-            fresh=fresh,
-            error_byte=self._error_byte.copy(),
-            faults=tuple(faults),
-            temperature=self._temperature.copy(),
-            voltage=self._voltage.copy(),
-            hardware_error=self._hw.copy(),
-            health_stamp=self._health_stamp.copy(),
-        )
+            faults[i] = f
+        np.copyto(out.temperature, self._temperature)
+        np.copyto(out.voltage, self._voltage)
+        np.copyto(out.hardware_error, self._hw)
+        np.copyto(out.health_stamp, self._health_stamp)
 
     def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
-        """One Sync Write of goal positions [rad] (and currents [A] in current-based modes).
+        """One Sync Write of goal joint positions [rad] (and currents [A] in current-based
+        modes); each servo's calibration maps them to its shaft.
 
         Raises:
             ValueError: Wrong length or a non-finite goal (naming the joint); nothing is sent.

@@ -45,13 +45,9 @@ def is_eeprom(model: ModelSpec, name: str) -> bool:
 
 def converter_for(cfg: ServoConfig, model: ModelSpec) -> UnitConverter:
     """The unit converter of a configured servo (model defaults where the config is silent)."""
-    cal = cfg.calibration or JointCalibration(
-        zero_ticks=model.zero_ticks,
-        multi_turn=cfg.mode in (CommandMode.EXTENDED_POSITION, CommandMode.CURRENT_BASED_POSITION),
-    )
     return UnitConverter(
         ticks_per_rev=model.ticks_per_rev,
-        calibration=cal,
+        calibration=cfg.calibration or JointCalibration(),
         velocity_unit=model.velocity_unit,
         current_unit=model.current_unit,
         load_unit=model.load_unit,
@@ -59,6 +55,8 @@ def converter_for(cfg: ServoConfig, model: ModelSpec) -> UnitConverter:
         torque_constant=cfg.torque_constant
         if cfg.torque_constant is not None
         else model.torque_constant,
+        zero_ticks=model.zero_ticks,
+        multi_turn=cfg.mode in (CommandMode.EXTENDED_POSITION, CommandMode.CURRENT_BASED_POSITION),
     )
 
 
@@ -84,7 +82,7 @@ def _limit_ticks(cfg: ServoConfig, model: ModelSpec, conv: UnitConverter) -> tup
             f"joint limits [{cfg.min_position}, {cfg.max_position}] rad map to raw "
             f"[{tmin}, {tmax}], outside the servo's range [{model.position_min_ticks}, "
             f"{model.position_max_ticks}] or across its 0/{model.position_max_ticks} seam; "
-            "move zero_ticks (recalibrate) or use extended-position mode",
+            "recalibrate the joint's offset or use extended-position mode",
             servo_id=cfg.servo_id,
         )
     return tmin, tmax

@@ -111,7 +111,7 @@ def test_plan_writes_return_delay_mode_and_limits_in_ticks() -> None:
 def test_plan_swaps_limits_for_a_reversed_joint() -> None:
     m = model_by_name("XL330-M288")
     cfg = ServoConfig(1, "XL330-M288", min_position=-0.5, max_position=1.0,
-                      calibration=JointCalibration(zero_ticks=2048, direction=-1))  # fmt: skip
+                      calibration=JointCalibration(direction=-1))  # fmt: skip
     plan = {w.name: w.value for w in plan_configuration(cfg, m, _bus(cfg))}
     assert plan["Min Position Limit"] == 2048 - round(1.0 / (2 * math.pi / 4096))
     assert plan["Max Position Limit"] == 2048 + round(0.5 / (2 * math.pi / 4096))

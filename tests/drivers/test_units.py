@@ -15,23 +15,27 @@ from motiond.drivers.control_table import ByteOrder, Encoding, Register
 TAU = 2 * math.pi
 
 
-def conv(cal: JointCalibration, rev: float = 4096.0) -> UnitConverter:
-    return UnitConverter(rev, cal, 0.229 * TAU / 60, 0.001, 0.001, 0.1, 0.5)
+def conv(
+    cal: JointCalibration, rev: float = 4096.0, zero_ticks: int = 2048, multi_turn: bool = False
+) -> UnitConverter:
+    return UnitConverter(rev, cal, 0.229 * TAU / 60, 0.001, 0.001, 0.1, 0.5, zero_ticks, multi_turn)
 
 
 cals = st.builds(
     JointCalibration,
-    zero_ticks=st.integers(0, 4095),
     direction=st.sampled_from([1, -1]),
     gear_ratio=st.sampled_from([1.0, 2.0, 0.5, 3.7]),
     offset=st.floats(-3.0, 3.0),
 )
+zeros = st.integers(0, 4095)
 
 
-@given(cals, st.floats(-0.49, 0.49))
-def test_position_round_trip_within_half_a_tick(cal: JointCalibration, frac: float) -> None:
-    c = conv(cal)
-    q = cal.offset + frac * TAU / cal.gear_ratio  # anywhere within ±half a shaft turn
+@given(cals, zeros, st.floats(-0.49, 0.49))
+def test_position_round_trip_within_half_a_tick(
+    cal: JointCalibration, zero: int, frac: float
+) -> None:
+    c = conv(cal, zero_ticks=zero)
+    q = cal.joint_from_servo(frac * TAU)  # any shaft angle within ±half a turn
     ticks = c.position_ticks(q)
     assert 0 <= ticks < 4096
     tick = TAU / 4096 / cal.gear_ratio
@@ -40,20 +44,20 @@ def test_position_round_trip_within_half_a_tick(cal: JointCalibration, frac: flo
 
 def test_a_goal_just_below_the_seam_wraps_to_zero_not_to_4096() -> None:
     # Found by the property test above: round(4095.97) is 4096, out of the register's range.
-    c = conv(JointCalibration(zero_ticks=0, direction=-1))
+    c = conv(JointCalibration(direction=-1), zero_ticks=0)
     tick = TAU / 4096
     assert c.position_ticks(0.01 * tick) == 0
     assert c.position_ticks(0.6 * tick) == 4095
 
 
-@given(cals, st.integers(0, 4095))
-def test_ticks_round_trip_exactly(cal: JointCalibration, ticks: int) -> None:
-    c = conv(cal)
+@given(cals, zeros, st.integers(0, 4095))
+def test_ticks_round_trip_exactly(cal: JointCalibration, zero: int, ticks: int) -> None:
+    c = conv(cal, zero_ticks=zero)
     assert c.position_ticks(c.position(ticks)) == ticks
 
 
 def test_wrap_around_reads_continuously_across_the_seam() -> None:
-    c = conv(JointCalibration(zero_ticks=4000))
+    c = conv(JointCalibration(), zero_ticks=4000)
     # 4090 → 10 crosses the encoder's 4095/0 seam: the joint angle keeps increasing.
     qs = [c.position(t) for t in (3990, 4090, 4095, 0, 10, 100)]
     assert qs == sorted(qs)
@@ -61,8 +65,11 @@ def test_wrap_around_reads_continuously_across_the_seam() -> None:
 
 
 def test_direction_and_gear_ratio_closed_form() -> None:
-    c = conv(JointCalibration(zero_ticks=2048, direction=-1, gear_ratio=2.0, offset=0.1))
-    assert c.position(2048 + 1024) == pytest.approx(0.1 - (TAU / 4) / 2)
+    # the rig config's convention: q = direction · (θ − offset) / gear, offset at the shaft
+    c = conv(JointCalibration(direction=-1, gear_ratio=2.0, offset=0.1))
+    assert c.position(2048 + 1024) == pytest.approx(-(TAU / 4 - 0.1) / 2)
+    assert c.position_ticks(-(TAU / 4 - 0.1) / 2) == 2048 + 1024
+    assert c.calibration.servo_from_joint(c.position(2048 + 1024)) == pytest.approx(TAU / 4)
     assert c.velocity(100) == pytest.approx(-100 * 0.229 * TAU / 60 / 2)
     assert c.velocity_raw(c.velocity(100)) == 100
     # torque = current · Kt · gear, in the joint's sign convention
@@ -70,7 +77,7 @@ def test_direction_and_gear_ratio_closed_form() -> None:
 
 
 def test_multi_turn_is_not_unwrapped() -> None:
-    c = conv(JointCalibration(zero_ticks=0, multi_turn=True))
+    c = conv(JointCalibration(), zero_ticks=0, multi_turn=True)
     assert c.position(3 * 4096) == pytest.approx(3 * TAU)
     assert c.position_ticks(3 * TAU) == 3 * 4096
 
@@ -81,6 +88,15 @@ def test_no_current_sensor_reads_nan() -> None:
     assert math.isnan(c.torque(5))
     with pytest.raises(ConfigurationError):
         c.current_raw(1.0)
+
+
+@given(cals, st.floats(-3.0, 3.0))
+def test_vectorised_positions_match_the_scalar_conversion(
+    cal: JointCalibration, theta: float
+) -> None:
+    c = conv(cal)
+    ticks = [c.position_ticks(cal.joint_from_servo(theta)), 0, 4095, 2048]
+    assert c.positions(ticks) == pytest.approx([c.position(t) for t in ticks], abs=1e-12)
 
 
 def test_bad_calibration_is_refused() -> None:
