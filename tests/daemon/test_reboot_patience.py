@@ -39,7 +39,7 @@ def test_one_hardware_error_costs_one_reboot_and_the_joint_comes_back(rig: str) 
                 seen["reboots"].append(at)
                 reboot(at)
 
-            head.reboot = counted  # type: ignore[method-assign]
+            head.reboot = counted  # type: ignore[method-assign,assignment]
         if loop.tick_count == FAULT_AT:
             line.faults.add(Fault(FaultKind.HARDWARE_ERROR, servo_id=HEAD, at=t, bits=0x20))
         if loop.tick_count > FAULT_AT:
