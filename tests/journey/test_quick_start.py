@@ -191,6 +191,9 @@ def test_watch_prints_tables_and_leaves_on_ctrl_c(luxo: RigPair) -> None:
         _, err = watch.communicate(timeout=20)
     finally:
         killer.cancel()
+        if watch.poll() is None:  # it did not leave: do not leak it (or its pipes)
+            watch.kill()
+            watch.communicate()
     assert watch.returncode == 0, err
     assert "Traceback" not in err, err
     assert lines[0].startswith("rig luxo-journey   tick "), lines
