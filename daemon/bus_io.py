@@ -1,32 +1,72 @@
-"""The rig's buses as one group: joint ↔ servo mapping, and one I/O thread per bus when several.
+"""The rig's buses as one group: scatter/gather between the loop's joint order and each bus, and
+one I/O thread per bus when several.
+
+Each bus is a :class:`motiond.drivers.Bus` in joint units: the drivers own the joint ↔ servo
+mapping (each joint's offset, direction and gear ratio, :class:`motiond.drivers.JointCalibration`)
+and fill this group's preallocated :class:`motiond.drivers.BusState` buffers in place; the group
+only scatters commands to the buses and gathers their readings into loop-order arrays.
 
 With one bus the loop thread does the I/O itself (no hand-off cost).  With several, each bus
 has a worker thread; a group read or write starts every bus at once and waits for all, so the
-tick costs the slowest bus, not the sum.  A bus whose port is lost is reported by name and
-skipped until :meth:`BusGroup.reopen` succeeds.
+tick costs the slowest bus, not the sum.  A bus whose port is lost (the drivers'
+:class:`~motiond.drivers.PortLost`, translated to :class:`BusLost` in one place,
+:func:`_port_lost_is_bus_lost`) is reported by name and skipped until :meth:`BusGroup.reopen`
+succeeds.  Every other :class:`~motiond.drivers.DriverError` keeps its type.
+
+The torque feedforward goes out as a stiffness-compensated goal offset τ/K, K being each
+joint's position-loop stiffness from the drivers (:meth:`motiond.drivers.Bus.position_stiffness`,
+``inf`` — no offset — where unknown).  There is no goal-current path: on the supported servos a
+goal current is no added torque (Dynamixel X's current-based position mode takes Goal Current as
+the *limit* of its position controller's current, so τ_ff/Kt there would cap the joint at its
+feedforward), and the loop runs every bus in position mode.
 
 Nothing non-finite reaches a servo: every group write passes :meth:`BusGroup._finite_goals`
 (the one guard of the write path, vectorised on preallocated masks; one ``isfinite`` per bus
-when all is well).  A servo whose goal angle or goal current is NaN or ±inf — whatever produced
-it: a motion, the feedforward, a conversion — is sent its last finite goal instead (its present
-angle if it never had one) with no goal current, and its joint is flagged in
-:attr:`BusGroup.nonfinite` for the loop to raise the fault and cancel the motion.
+when all is well).  A servo whose goal is NaN or ±inf — whatever produced it: a motion, the
+feedforward, a conversion — is sent its last finite goal instead (its present position if it
+never had one), and its joint is flagged in :attr:`BusGroup.nonfinite` for the loop to raise
+the fault and cancel the motion.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 
 import numpy as np
 import numpy.typing as npt
 
-from motiond.daemon.hardware import BusLost, BusReading, ServoBus
+from motiond import drivers
 from motiond.daemon.rig_config import JointConfig, RigConfig
 
-__all__ = ["BusGroup"]
+__all__ = ["TORQUE_LOST", "WATCHDOG_TRIPPED", "BusGroup", "BusLost"]
 
 FloatArray = npt.NDArray[np.float64]
+
+WATCHDOG_TRIPPED = 0x100
+"""Set in the loop's hardware-error bits (above the servos' own 8 bits) when a servo's Bus
+Watchdog has tripped (:attr:`motiond.drivers.Fault.WATCHDOG_TRIPPED`): it ignores goals until
+cleared, so the loop treats it as a hardware error (reboot and re-arm at the present pose)."""
+
+TORQUE_LOST = 0x200
+"""Set in the loop's hardware-error bits when a servo that had torque on came back from a
+silence with torque off, unasked (:attr:`motiond.drivers.Fault.TORQUE_LOST`): it reset (its
+supply dipped below its logic's reset level, a loose cable) and its RAM is at its defaults.
+The loop treats it as a hardware error; many at once are a brown-out (e-stop)."""
+
+
+class BusLost(RuntimeError):
+    """A bus's port is gone; every servo on it is unreachable until it is reopened."""
+
+
+@contextmanager
+def _port_lost_is_bus_lost(name: str, what: str) -> Iterator[None]:
+    """The one place a driver's :class:`~motiond.drivers.PortLost` becomes :class:`BusLost`."""
+    try:
+        yield
+    except drivers.PortLost as exc:
+        raise BusLost(f"bus {name}: {what}: {exc}") from exc
 
 
 class _Worker:
@@ -75,28 +115,23 @@ class _Worker:
 class _Bus:
     """One bus with its buffers and its joints' positions in the loop's joint order."""
 
-    def __init__(self, bus: ServoBus, joint_idx: Sequence[int], joints: Sequence[JointConfig]):
+    def __init__(
+        self, bus: drivers.Bus, joint_idx: Sequence[int], joints: Sequence[JointConfig]
+    ) -> None:
         self.bus = bus
         n = len(joint_idx)
         self.idx = np.array(joint_idx, dtype=np.intp)
-        self.reading = BusReading(n)
+        self.state = drivers.BusState.empty(bus.ids)
         self.goal = np.zeros(n)
-        self.current = np.zeros(n)
         self.active = np.zeros(n, dtype=np.bool_)
-        self.direction = np.array([float(j.direction) for j in joints])
         self.gear = np.array([j.gear_ratio for j in joints])
-        self.offset = np.array([j.offset for j in joints])
-        self.has_current = np.array(bus.current_control, dtype=np.bool_)
-        self.stiffness = np.array(bus.stiffness, dtype=np.float64)
-        kt = np.array(bus.torque_constant, dtype=np.float64)
-        self.inv_kt = np.divide(1.0, kt, out=np.zeros(n), where=kt > 0)
+        self.stiffness = np.array([bus.position_stiffness(sid) for sid in bus.ids])
+        """Per joint: its position-loop stiffness K [N·m/rad or N/m] (inf: no offset)."""
         self.tmp = np.zeros(n)
         self.finite = np.zeros(n, dtype=np.bool_)
-        self.finite_current = np.zeros(n, dtype=np.bool_)
         self.held = np.full(n, np.nan)
-        """The last finite goal written to each servo [rad at the shaft] (NaN: none yet)."""
+        """The last finite goal written to each servo [rad or m, joint units] (NaN: none yet)."""
         self.lost = False
-        self.use_current = bool(np.any(self.has_current))
 
 
 class BusGroup:
@@ -104,11 +139,11 @@ class BusGroup:
 
     Args:
         rig: the config (joint order = ``rig.actuated()``).
-        buses: one opened, armed :class:`ServoBus` per config bus, by name; each bus's
-            :attr:`ServoBus.ids` must follow the order of ``rig.joints_on(name)``.
+        buses: one opened, configured :class:`motiond.drivers.Bus` per config bus, by name;
+            each bus's ``ids`` must follow the order of ``rig.joints_on(name)``.
     """
 
-    def __init__(self, rig: RigConfig, buses: dict[str, ServoBus]) -> None:
+    def __init__(self, rig: RigConfig, buses: dict[str, drivers.Bus]) -> None:
         joints = rig.actuated()
         order = {j.name: i for i, j in enumerate(joints)}
         self._buses: dict[str, _Bus] = {}
@@ -118,26 +153,31 @@ class BusGroup:
             ids = tuple(rig.servos[j.servo].id for j in on if j.servo is not None)
             if tuple(bus.ids) != ids:
                 raise ValueError(f"bus {name}: servo IDs {bus.ids} must be {ids} (joint order)")
-            b = _Bus(bus, [order[j.name] for j in on], on)
+            with _port_lost_is_bus_lost(name, "position stiffness"):
+                b = _Bus(bus, [order[j.name] for j in on], on)
             self._buses[name] = b
             for k, i in enumerate(b.idx):
                 self._owner[int(i)] = (b, k)
         self.names = tuple(self._buses)
         self.nonfinite = np.zeros(len(joints), dtype=np.bool_)
-        """Per loop joint: its goal or goal current in the last write was not finite (it was
-        sent its last finite goal instead); see :meth:`_finite_goals`."""
+        """Per loop joint: its goal in the last write was not finite (it was sent its last
+        finite goal instead); see :meth:`_finite_goals`."""
         self.nonfinite_any = False
         """True when any entry of :attr:`nonfinite` is set."""
         self._workers = {n: _Worker(n) for n in self._buses} if len(self._buses) > 1 else {}
+        self._t_read = 0.0  # loop time of the last read [s]
+        self._read_jobs = {n: self._job(self._read_one, b) for n, b in self._buses.items()}
+        self._write_jobs = {n: self._job(self._write_one, b) for n, b in self._buses.items()}
 
     def offset_effort_bounds(self, n: int, max_offset: float) -> npt.NDArray[np.float64]:
         """Per loop joint (``n`` of them): the largest effort [N·m or N] whose goal offset
-        τ_servo/K stays within ``max_offset`` [rad at the shaft], i.e. ``K·gear·max_offset``
-        (τ_servo = τ/gear); inf where the servo takes a goal current or its K is unknown."""
+        stays within ``max_offset`` [rad at the shaft]: the joint offset τ/K is
+        ``max_offset/gear`` there, so the bound is ``K·max_offset/gear``; inf where K is
+        unknown."""
         out = np.full(n, np.inf)
         for b in self._buses.values():
-            bound = b.stiffness * b.gear * max_offset
-            bound[b.has_current | ~np.isfinite(b.stiffness)] = np.inf
+            bound = b.stiffness * max_offset / b.gear
+            bound[~np.isfinite(b.stiffness)] = np.inf
             out[b.idx] = bound
         return out
 
@@ -145,21 +185,27 @@ class BusGroup:
         """Loop indices of the joints on ``bus``."""
         return self._buses[bus].idx
 
-    def _each(self, job: Callable[[_Bus], None]) -> list[str]:
-        """Run ``job`` on every bus not lost (in parallel when several); names newly lost."""
+    def _each(
+        self, job: Callable[[_Bus], None], jobs: dict[str, Callable[[], None]] | None = None
+    ) -> list[str]:
+        """Run ``job`` on every bus not lost (in parallel when several; ``jobs``: the same,
+        prebuilt per bus); names the buses newly lost."""
         lost: list[str] = []
-        live = [(n, b) for n, b in self._buses.items() if not b.lost]
         if self._workers:
-            for n, b in live:
-                self._workers[n].start(lambda b=b: job(b))  # type: ignore[misc]
-            for n, b in live:
+            live = [n for n, b in self._buses.items() if not b.lost]
+            for n in live:
+                b = self._buses[n]
+                self._workers[n].start(jobs[n] if jobs else (lambda b=b: job(b)))  # type: ignore[misc]
+            for n in live:
                 try:
                     self._workers[n].wait()
                 except BusLost:
-                    b.lost = True
+                    self._buses[n].lost = True
                     lost.append(n)
         else:
-            for n, b in live:
+            for n, b in self._buses.items():
+                if b.lost:
+                    continue
                 try:
                     job(b)
                 except BusLost:
@@ -167,20 +213,41 @@ class BusGroup:
                     lost.append(n)
         return lost
 
+    @staticmethod
+    def _job(job: Callable[[_Bus], None], b: _Bus) -> Callable[[], None]:
+        """``job`` on ``b``, built once (a tick hands it to the bus's worker, allocating
+        nothing)."""
+        return lambda: job(b)
+
+    @staticmethod
+    def _read_one(b: _Bus) -> None:
+        with _port_lost_is_bus_lost(b.bus.name, "read"):
+            b.bus.read_state(b.state)
+
     def read(self, t: float, slow: bool) -> list[str]:
-        """Group-read every bus (stamped ``t`` [s]); returns the buses lost now."""
-        return self._each(lambda b: b.bus.read(b.reading, t, slow))
+        """Group-read every bus at loop time ``t`` [s] into its buffers, in joint units (the
+        health read when the drivers' ``health_period`` is due; ``slow`` is the loop's own
+        schedule, which they keep at its rate); returns the buses lost now."""
+        self._t_read = t
+        del slow  # the drivers read health every health_period (1/status_rate), on their clock
+        return self._each(self._read_one, self._read_jobs)
 
     def gather(
         self, q: FloatArray, qd: FloatArray, effort: FloatArray, age: FloatArray, t: float
     ) -> None:
-        """Servo-space position/velocity/effort and data age [s] into loop-order arrays."""
+        """Joint position/velocity/effort and data age at loop time ``t`` [s] into loop-order
+        arrays (an effort the servo does not measure reads 0).  Ages are the drivers' (time
+        since each servo's reading at the end of the read) plus the time since :meth:`read`."""
+        since = t - self._t_read
         for b in self._buses.values():
-            r = b.reading
-            q[b.idx] = r.position
-            qd[b.idx] = r.velocity
-            effort[b.idx] = r.effort
-            np.subtract(t, r.stamp, out=b.tmp)
+            st = b.state
+            q[b.idx] = st.position
+            qd[b.idx] = st.velocity
+            np.copyto(b.tmp, st.torque)
+            np.isnan(b.tmp, out=b.finite)
+            np.copyto(b.tmp, 0.0, where=b.finite)
+            effort[b.idx] = b.tmp
+            np.add(st.age, since, out=b.tmp)
             age[b.idx] = b.tmp
 
     def gather_status(
@@ -190,80 +257,85 @@ class BusGroup:
         hw: npt.NDArray[np.int64],
         stamp: FloatArray,
     ) -> None:
-        """Temperature [°C], voltage [V], hardware-error bits and the time of the health read
-        [s] into loop-order arrays."""
+        """Temperature [°C], voltage [V], hardware-error bits (with :data:`WATCHDOG_TRIPPED`
+        and :data:`TORQUE_LOST`) and the loop time of the health read [s] (the drivers' health
+        age before the end of the last :meth:`read`) into loop-order arrays."""
         for b in self._buses.values():
-            r = b.reading
-            temperature[b.idx] = r.temperature
-            voltage[b.idx] = r.voltage
-            hw[b.idx] = r.hardware_error
-            stamp[b.idx] = r.status_stamp
+            st = b.state
+            temperature[b.idx] = st.temperature
+            voltage[b.idx] = st.voltage
+            hw[b.idx] = st.hardware_error
+            np.subtract(st.time, st.health_stamp, out=b.tmp)
+            np.subtract(self._t_read, b.tmp, out=b.tmp)
+            stamp[b.idx] = b.tmp
+            for k, faults in enumerate(st.faults):
+                if faults & drivers.Fault.WATCHDOG_TRIPPED:
+                    hw[b.idx[k]] |= WATCHDOG_TRIPPED
+                if faults & drivers.Fault.TORQUE_LOST:
+                    hw[b.idx[k]] |= TORQUE_LOST
 
     def write(
         self, command: FloatArray, effort: FloatArray, status: npt.NDArray[np.int64]
     ) -> list[str]:
-        """Joint commands [rad or m] and feedforward [N·m or N] → servo goals; write every bus.
+        """Joint commands [rad or m] and feedforward [N·m or N] → goal positions q + τ/K
+        (a stiffness-compensated offset), one write per bus; returns the buses lost now.
 
-        Servos with current control get the feedforward as a goal current (τ/Kt); the others as a
-        stiffness-compensated position offset (τ/K).  Only joints with status 0 (ok) or 1
-        (stale: holding its last command) are written.
+        Every servo of a bus gets a goal (one Sync Write); ``status`` 0 (ok) and 1 (stale:
+        holding its last command) mark the joints being driven.
         """
-
-        def job(b: _Bus) -> None:
-            np.less_equal(status[b.idx], 1, out=b.active)
-            # θ = dir·q·gear + offset; τ_servo = dir·τ/gear
-            np.multiply(command[b.idx], b.direction, out=b.goal)
-            b.goal *= b.gear
-            b.goal += b.offset
-            np.multiply(effort[b.idx], b.direction, out=b.tmp)
-            b.tmp /= b.gear
-            if b.use_current:
-                np.multiply(b.tmp, b.inv_kt, out=b.current)
-            # Offset τ/K for servos without current control.
-            np.divide(b.tmp, b.stiffness, out=b.tmp, where=~b.has_current)
-            np.copyto(b.tmp, 0.0, where=b.has_current)
-            b.goal += b.tmp
-            self._finite_goals(b)
-            b.bus.write(b.goal, b.current if b.use_current else None, b.active)
-
         if self.nonfinite_any:  # cleared once per tick only when the last one had any
             self.nonfinite.fill(False)
             self.nonfinite_any = False
-        return self._each(job)
+        for b in self._buses.values():
+            np.less_equal(status[b.idx], 1, out=b.active)
+            b.goal[:] = command[b.idx]
+            b.tmp[:] = effort[b.idx]
+            b.tmp /= b.stiffness  # τ/K; 0 where K is inf
+            b.goal += b.tmp
+        return self._each(self._write_one, self._write_jobs)
+
+    def _write_one(self, b: _Bus) -> None:
+        self._finite_goals(b)
+        if not b.active.any():
+            return  # nothing driven on this bus (every joint rebooting, disabled, off or lost)
+        with _port_lost_is_bus_lost(b.bus.name, "write"):
+            b.bus.write_commands(b.goal)
 
     def _finite_goals(self, b: _Bus) -> None:
-        """The guard of the write path: a non-finite goal angle or current never reaches a
-        servo.  Such a servo gets its last finite goal (its present angle if it never had one,
-        not written at all when that is not finite either) and no goal current; its joint is
-        flagged in :attr:`nonfinite`.  Then the servos' finite goals are remembered.  Every
-        goal is checked, the inactive servos' too (the drivers send every goal of the bus)."""
+        """The guard of the write path: a non-finite goal never reaches a servo.  Such a servo
+        gets its last finite goal (its present position if it never had one, not driven at
+        all when that is not finite either); its joint is flagged in :attr:`nonfinite`.  Then
+        the servos' finite goals are remembered.  Every goal is checked, the inactive servos'
+        too (the drivers send every goal of the bus)."""
         np.isfinite(b.goal, out=b.finite)
-        if b.use_current:
-            np.isfinite(b.current, out=b.finite_current)
-            b.finite &= b.finite_current
         if not b.finite.all():
             bad = np.flatnonzero(~b.finite)  # allocates: only on the faulty path
-            fallback = np.where(np.isfinite(b.held[bad]), b.held[bad], b.reading.position[bad])
+            fallback = np.where(np.isfinite(b.held[bad]), b.held[bad], b.state.position[bad])
             b.goal[bad] = fallback
-            b.current[bad] = 0.0
             unknown = bad[~np.isfinite(fallback)]
             b.active[unknown] = False  # no finite goal known: the servo keeps its own
-            b.goal[unknown] = 0.0  # never sent (inactive); keeps the packet finite
+            # never driven; the packet must stay finite: its present goal is unknown, so the
+            # goal that cannot move it is the one it holds — none is known; 0 is never sent
+            # to a driven joint (the bus is skipped when none is driven)
+            b.goal[unknown] = 0.0
             self.nonfinite[b.idx[bad]] = True
             self.nonfinite_any = True
-            np.copyto(b.held, b.goal, where=b.active)
-            return
         np.copyto(b.held, b.goal, where=b.active)
 
     def held_position(self, index: int) -> float:
-        """Loop joint ``index``: the last finite goal its servo was sent, as a joint position
-        [rad or m] (its present position if it was never sent one; NaN if neither is known)."""
+        """Loop joint ``index``: the last finite goal its servo was sent [rad or m] (its
+        present position if it was never sent one; NaN if neither is known)."""
         b, k = self._owner[index]
-        theta = b.held[k] if np.isfinite(b.held[k]) else b.reading.position[k]
-        return float(b.direction[k] * (theta - b.offset[k]) / b.gear[k])
+        return float(b.held[k] if np.isfinite(b.held[k]) else b.state.position[k])
 
     def torque(self, index: int | None, enable: bool, *, ignore_errors: bool = False) -> None:
-        """Torque on/off for loop joint ``index`` (None: every servo of every live bus)."""
+        """Torque on (goal := present first, in the drivers) or off for loop joint ``index``
+        (None: every servo of every live bus).
+
+        Raises:
+            BusLost: its port is gone (the bus is marked lost).
+            motiond.drivers.DriverError: the servo did not answer or refused.
+        """
         targets = (
             [(b, None) for b in self._buses.values() if not b.lost]
             if index is None
@@ -272,41 +344,48 @@ class BusGroup:
         for b, k in targets:
             if b.lost:
                 continue
+            ids = None if k is None else [b.bus.ids[k]]
             try:
-                b.bus.torque(k, enable)
+                with _port_lost_is_bus_lost(b.bus.name, "torque on" if enable else "torque off"):
+                    if enable:
+                        b.bus.enable_torque(ids)
+                    else:
+                        b.bus.disable_torque(ids)
             except BusLost:
                 b.lost = True
                 if not ignore_errors:
                     raise
-            except RuntimeError:
+            except drivers.DriverError:
                 if not ignore_errors:
                     raise
 
     def reboot(self, index: int) -> None:
-        """Reboot the servo of loop joint ``index``."""
+        """Reboot the servo of loop joint ``index`` (the drivers restore its RAM settings once
+        it answers)."""
         b, k = self._owner[index]
         try:
-            b.bus.reboot(k)
+            with _port_lost_is_bus_lost(b.bus.name, "reboot"):
+                b.bus.reboot(b.bus.ids[k])
         except BusLost:
             b.lost = True
             raise
 
     def hold_at_present(self, index: int) -> None:
-        """Write the goal of joint ``index``'s servo := its present angle (before torque on)."""
+        """Write the goal of joint ``index``'s servo := its present position (before torque on)."""
         b, k = self._owner[index]
-        present = float(b.reading.position[k])
-        if not np.isfinite(present):  # goal := present needs a present angle
+        present = float(b.state.position[k])
+        if not np.isfinite(present):  # goal := present needs a present position
             raise RuntimeError(
                 f"servo {b.bus.ids[k]} on bus {b.bus.name}: its present position is not finite "
                 f"({present}); not armed — check the servo and its bus, then reset"
             )
         b.goal[k] = present
-        b.current.fill(0.0)
         b.active.fill(False)
         b.active[k] = True
         self._finite_goals(b)
         try:
-            b.bus.write(b.goal, b.current if b.use_current else None, b.active)
+            with _port_lost_is_bus_lost(b.bus.name, "write"):
+                b.bus.write_commands(b.goal)
         except BusLost:
             b.lost = True
             raise
@@ -315,16 +394,25 @@ class BusGroup:
         """Leave torque on after exit: disarm the Bus Watchdog so the servos keep their goal."""
         for b in self._buses.values():
             if not b.lost:
-                b.bus.configure(0.0)
+                with _port_lost_is_bus_lost(b.bus.name, "disarm the Bus Watchdog"):
+                    b.bus.set_bus_watchdog(None)
 
     def reopen(self, bus: str, t: float, bus_watchdog: float) -> None:
-        """Close, reopen, verify and configure ``bus``, and read it. Raises on failure."""
+        """Close, reopen and configure ``bus`` (its Bus Watchdog at ``bus_watchdog`` [s]), and
+        read it.
+
+        Raises:
+            BusLost: the port is still gone.
+            motiond.drivers.DriverError: a servo did not answer or refused its configuration.
+        """
         b = self._buses[bus]
-        b.bus.close()
-        b.bus.open()
-        b.bus.verify()
-        b.bus.configure(bus_watchdog)
-        b.bus.read(b.reading, t, True)
+        b.bus.close(torque_off=False)
+        with _port_lost_is_bus_lost(bus, "reopen"):
+            b.bus.open()
+            b.bus.configure()
+            b.bus.set_bus_watchdog(bus_watchdog)
+            b.bus.read_state(b.state, health=True)
+        self._t_read = t
         b.lost = False
 
     def counters(self) -> dict[str, dict[str, object]]:
@@ -333,15 +421,16 @@ class BusGroup:
             n: {
                 "lost": b.lost,
                 "bus_errors": {
-                    str(sid): int(e) for sid, e in zip(b.bus.ids, b.reading.bus_errors, strict=True)
+                    str(sid): int(e) for sid, e in zip(b.bus.ids, b.state.missed_reads, strict=True)
                 },
             }
             for n, b in self._buses.items()
         }
 
     def close(self) -> None:
-        """Stop the workers and close every port."""
+        """Stop the workers and close every port (torque as the loop left it: the shutdown
+        turned it off, or a rig that exits holding keeps it)."""
         for w in self._workers.values():
             w.close()
         for b in self._buses.values():
-            b.bus.close()
+            b.bus.close(torque_off=False)

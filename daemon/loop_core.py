@@ -288,8 +288,9 @@ class LoopCore:
         """Bounds of Cartesian tracking (the config's ``tracking:``)."""
 
     def _update_state(self, t: float) -> None:
-        """Gather the buses' latest readings at ``t`` [s] into joint space (``q``, ``qd``,
-        ``effort``, ``age``, and the health: temperature, voltage, error bits, their stamps)."""
+        """Gather the buses' latest readings at ``t`` [s] (joint units, from the drivers) into
+        the loop's arrays (``q``, ``qd``, ``effort``, ``age``, and the health: temperature,
+        voltage, error bits, their stamps)."""
         self.buses.gather(self.q, self.qd, self.effort, self.age, t)
         self.buses.gather_status(
             self.temperature, self.voltage, self.hardware_error, self.status_stamp
@@ -298,15 +299,7 @@ class LoopCore:
         # (seen right after reboots); it counts as unknown, for derating and the supply check.
         np.less(self.voltage, MIN_PLAUSIBLE_VOLTAGE, out=self._flag)
         np.copyto(self.voltage, np.nan, where=self._flag)
-        # servo → joint: q = dir·(θ − offset)/gear; velocity and effort likewise.
-        lim = self.limits
-        self.q -= lim.offset
-        self.q *= lim.direction
-        self.q /= lim.gear
-        self.qd *= lim.direction
-        self.qd /= lim.gear
-        self.effort *= lim.direction
-        self.effort *= lim.gear
+        # The readings are in joint units already: the drivers apply each joint's calibration.
         self._check_measurement()
 
     def _check_measurement(self) -> None:

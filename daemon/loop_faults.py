@@ -36,9 +36,10 @@ from functools import partial
 import numpy as np
 import numpy.typing as npt
 
-from motiond.daemon.hardware import TORQUE_LOST, WATCHDOG_TRIPPED, BusLost
+from motiond.daemon.bus_io import TORQUE_LOST, WATCHDOG_TRIPPED, BusLost
 from motiond.daemon.loop_core import JointStatus, LoopState
 from motiond.daemon.loop_shutdown import LoopShutdown
+from motiond.drivers import DriverError
 
 __all__ = ["INPUT_VOLTAGE_ERROR", "REBOOT_TIMEOUT", "LoopFaults"]
 
@@ -407,7 +408,7 @@ class LoopFaults(LoopShutdown):
             assert servo is not None
             self._bus_lost(self.rig.servos[servo].bus, t)
             return False
-        except RuntimeError as exc:
+        except (DriverError, RuntimeError) as exc:
             self._fault(t, self.names[i], "servo_error", f"{what} failed: {exc}")
             self._health[i].op_failed = True
             return False
@@ -461,7 +462,7 @@ class LoopFaults(LoopShutdown):
                 continue
             try:
                 self.buses.reopen(bus, t, self.rig.watchdog.bus_watchdog)
-            except (BusLost, RuntimeError) as exc:
+            except (BusLost, DriverError) as exc:
                 log.debug("bus %s still lost: %s", bus, exc)
                 self._retry_at = min(self._retry_at, t + self.rig.watchdog.port_retry)
                 continue

@@ -5,8 +5,10 @@ The loader in :mod:`motiond.daemon.rig_loader` builds these from YAML; the ``kin
 handed to their own loaders (local control, global control, motion), so their errors still name
 the file and line.
 
-Joint ↔ servo mapping (all SI): with ``θ`` the servo's shaft angle as the driver reports it,
-``q = direction · (θ − offset) / gear_ratio`` and, for effort, ``τ_servo = direction · τ_joint /
+Joint ↔ servo mapping (all SI): a joint's ``offset``, ``direction`` and ``gear_ratio`` are its
+:class:`motiond.drivers.JointCalibration` (:attr:`JointConfig.calibration`), the one convention
+the drivers apply: with ``θ`` the servo's shaft angle from its model's centre,
+``q = direction · (θ − offset) / gear_ratio``; for effort ``τ_joint = direction · τ_servo ·
 gear_ratio`` (power is conserved through the gear); a joint's position-loop stiffness is its
 servo's times ``gear_ratio²``.
 """
@@ -19,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from motiond.controllers.config_source import ConfigDocument
+from motiond.drivers import JointCalibration
 
 __all__ = [
     "ApiConfig",
@@ -138,7 +141,7 @@ class JointConfig:
     Attributes:
         name: the joint's key in ``joints:`` (and in ``kinematics:``).
         servo: the servo driving it, or None for a virtual joint (no actuator).
-        offset: servo angle at joint zero [rad].
+        offset: servo shaft angle at joint zero [rad], from the model's centre position.
         direction: +1 or −1.
         gear_ratio: servo turns per joint turn (> 0).
         limits: hard limits.
@@ -171,13 +174,18 @@ class JointConfig:
         """The highest commandable position [rad or m]."""
         return self.limits.upper - self.margin
 
+    @property
+    def calibration(self) -> JointCalibration:
+        """Its shaft ↔ joint mapping as the drivers apply it (offset, direction, gear ratio)."""
+        return JointCalibration(self.offset, self.direction, self.gear_ratio)
+
     def joint_from_servo(self, theta: float) -> float:
         """Joint position [rad or m] for servo angle ``theta`` [rad]."""
-        return self.direction * (theta - self.offset) / self.gear_ratio
+        return self.calibration.joint_from_servo(theta)
 
     def servo_from_joint(self, q: float) -> float:
         """Servo angle [rad] for joint position ``q`` [rad or m]."""
-        return self.direction * q * self.gear_ratio + self.offset
+        return self.calibration.servo_from_joint(q)
 
 
 @dataclass(frozen=True)

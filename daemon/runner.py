@@ -26,11 +26,11 @@ from dataclasses import dataclass
 from types import FrameType
 from typing import Literal
 
+from motiond import drivers
 from motiond.controllers.esm import to_dot, to_mermaid
 from motiond.daemon import sdnotify
 from motiond.daemon.behaviour import RigBehaviour, load_behaviour
 from motiond.daemon.control_loop import ControlLoop, LoopState
-from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import TickScheduler
@@ -146,7 +146,7 @@ def _no_diagram(fmt: Literal["mermaid", "dot"]) -> str:
 
 def run(
     rig: RigConfig,
-    make_bus: Callable[[str], ServoBus],
+    make_bus: Callable[[str], drivers.Bus],
     now: Callable[[], float],
     sleep_until: Callable[[float], None],
     stop: StopFlag,

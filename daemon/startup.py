@@ -1,7 +1,8 @@
 """Bringing a rig up without a jolt, and the readiness table.
 
-Order, per bus: open the port, ping and verify every servo (ID, model, firmware), configure it
-(Bus Watchdog included), read the present state, write goal := present, then enable torque.
+Order, per bus: open the port, ping and verify every servo (ID, model, firmware) and configure
+it (Bus Watchdog included) — the drivers' ``configure`` — torque off, read the present state,
+write goal := present, then enable torque.
 A servo whose goal register still holds an old value would otherwise leap to it at torque-on.
 Any failure closes what was opened and raises :class:`StartupError` naming the bus and servo;
 no servo is left with torque on.
@@ -9,17 +10,16 @@ no servo is left with torque on.
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from motiond.daemon.bus_io import BusGroup
+from motiond import drivers
+from motiond.daemon.bus_io import BusGroup, BusLost
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.hardware import BusLost, ServoBus, ServoIdentity
 from motiond.daemon.rig_config import RigConfig
-from motiond.drivers import DriverError
+from motiond.drivers import DriverError, ServoIdentity
 
-__all__ = ["ReadinessRow", "StartupError", "bring_up", "readiness_table"]
+__all__ = ["ReadinessRow", "StartupError", "bring_up", "config_hint", "readiness_table"]
 
 
 class StartupError(RuntimeError):
@@ -42,20 +42,20 @@ class ReadinessRow:
 
 def bring_up(
     rig: RigConfig,
-    make_bus: Callable[[str], ServoBus],
+    make_bus: Callable[[str], drivers.Bus],
     now: Callable[[], float],
 ) -> tuple[ControlLoop, dict[str, tuple[ServoIdentity, ...]]]:
     """Open, verify, configure and arm every bus; return the loop holding the present pose.
 
     Args:
         rig: the validated config.
-        make_bus: builds the (unopened) bus for a bus name.
+        make_bus: builds the (unopened) bus for a bus name, on the clock ``now``.
         now: the monotonic clock [s].
 
     Raises:
         StartupError: naming the bus (and servo) that failed; everything opened is closed.
     """
-    buses: dict[str, ServoBus] = {}
+    buses: dict[str, drivers.Bus] = {}
     found: dict[str, tuple[ServoIdentity, ...]] = {}
     try:
         for name in rig.buses:
@@ -63,15 +63,17 @@ def bring_up(
             buses[name] = bus
             try:
                 bus.open()
-            except BusLost as exc:
+            except drivers.PortLost as exc:
                 raise StartupError(
                     f"bus {name}: cannot open {rig.buses[name].port}: {_os_reason(exc)}; check "
                     "the cable, the device name and that you are in the dialout group (or use "
                     "--sim)"
                 ) from exc
-            found[name] = bus.verify()
-            bus.torque(None, False)
-            bus.configure(rig.watchdog.bus_watchdog)
+            try:
+                found[name] = bus.configure().servos
+                bus.disable_torque()
+            except DriverError as exc:
+                raise StartupError(config_hint(exc, name)) from exc
         group = BusGroup(rig, buses)
         loop = ControlLoop(rig, group, now)
         loop.arm_from_present(now())
@@ -85,6 +87,14 @@ def bring_up(
         _close(buses)
         raise StartupError(f"bring-up failed: {exc}") from exc
     return loop, found
+
+
+def config_hint(exc: DriverError, bus: str) -> str:
+    """The drivers' message, with the config key to raise when a reply came too late."""
+    text = str(exc)
+    if isinstance(exc, drivers.BusTimeout) and "`timeout`" in text:
+        text += f" (config key buses.{bus}.timeout)"
+    return text
 
 
 def _os_reason(exc: BaseException) -> str:
@@ -103,11 +113,9 @@ def _os_reason(exc: BaseException) -> str:
     return reason
 
 
-def _close(buses: Mapping[str, ServoBus]) -> None:
+def _close(buses: Mapping[str, drivers.Bus]) -> None:
     for bus in buses.values():
-        with contextlib.suppress(BusLost, RuntimeError):
-            bus.torque(None, False)
-        bus.close()
+        bus.close()  # torque off (best effort), port closed
 
 
 def readiness_table(
@@ -116,12 +124,12 @@ def readiness_table(
     """The readiness rows and their text rendering (joints, servos, temperatures, voltages,
     loop rate)."""
     rig = loop.rig
-    ident = {(bus, s.id): s for bus, ids in found.items() for s in ids}
+    ident = {(bus, s.servo_id): s for bus, ids in found.items() for s in ids}
     rows: list[ReadinessRow] = []
     for i, j in enumerate(loop.joints):
         assert j.servo is not None
         servo = rig.servos[j.servo]
-        s = ident.get((servo.bus, servo.id), ServoIdentity(servo.id, servo.model))
+        s = ident.get((servo.bus, servo.id), ServoIdentity(servo.id, servo.model, 0, 0))
         t = float(loop.temperature[i])
         v = float(loop.voltage[i])
         rows.append(

@@ -2,14 +2,16 @@
 
 Every Dynamixel model in the SDK's ``dynamixel.model`` index is available; its control table,
 position resolution and velocity unit come from its ``.model`` file.  Numbers those files do not
-carry (current unit, torque constant, maximum baud, Fast Sync Read firmware) are data here, for
-the models listed in ``_DXL_PHYSICAL``; for any other model the driver reports current as
-unavailable rather than guess.  Feetech STS3215, SCS0009 and Dynamixel AX-12A are data in full.
+carry (current unit, torque constant, maximum baud, Fast Sync Read firmware, factory Shutdown
+mask) are data in ``dynamixel_physical.json``, for the models listed there; for any other model
+the driver reports current as unavailable rather than guess.  Feetech STS3215, SCS0009 and
+Dynamixel AX-12A are data in full.
 """
 
 from __future__ import annotations
 
 import enum
+import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -148,27 +150,28 @@ class _DxlPhysical:
     shutdown: int = 52
 
 
-# Numbers the SDK's model files do not carry: ROBOTIS e-Manual control tables and spec tables
-# (PROTOCOL.md §1.4, §3.5).  Torque constants are stall torque / stall current (estimates).
-_X330 = 4_000_000
-_X430 = 4_500_000
-_DXL_PHYSICAL: dict[str, _DxlPhysical] = {
-    "XL330-M288": _DxlPhysical(0.001, 0.35, _X330, 46, shutdown=53),
-    "XL330-M077": _DxlPhysical(0.001, None, _X330, 46, shutdown=53),
-    "XC330-M288": _DxlPhysical(0.001, 0.52, _X330, 46),
-    "XC330-M181": _DxlPhysical(0.001, None, _X330, 46),
-    "XC330-T288": _DxlPhysical(0.001, None, _X330, 46),
-    "XC330-T181": _DxlPhysical(0.001, None, _X330, 46),
-    "XL430-W250": _DxlPhysical(None, 1.08, _X430, 45),
-    "XC430-W150": _DxlPhysical(None, None, _X430, 45),
-    "XC430-W240": _DxlPhysical(None, None, _X430, 45),
-    "2XL430-W250": _DxlPhysical(None, None, _X430, None),
-    "2XC430-W250": _DxlPhysical(None, None, _X430, None),
-    "XM430-W350": _DxlPhysical(0.00269, 1.78, _X430, 45),
-    "XM430-W210": _DxlPhysical(0.00269, None, _X430, 45),
-    "XM540-W270": _DxlPhysical(0.00269, None, _X430, 45),
-    "XM540-W150": _DxlPhysical(0.00269, None, _X430, 45),
-}
+@cache
+def _dxl_physical() -> dict[str, _DxlPhysical]:
+    """Numbers the SDK's model files do not carry, from ``dynamixel_physical.json`` (the one
+    data file a new Dynamixel model the SDK ships needs on the driver side)."""
+    text = (resources.files(__package__) / "dynamixel_physical.json").read_text("utf-8")
+    try:
+        rows = json.loads(text)["models"]
+        return {
+            name: _DxlPhysical(
+                row["current_unit"],
+                row["torque_constant"],
+                int(row["max_baud"]),
+                row["fast_sync_read_firmware"],
+                int(row["shutdown"]),
+            )
+            for name, row in rows.items()
+        }
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigurationError(
+            f"drivers/dynamixel_physical.json is malformed ({type(exc).__name__}: {exc}); "
+            "reinstall motiond"
+        ) from None
 
 
 def _canonical_dxl_name(file_name: str) -> str:
@@ -247,7 +250,7 @@ def _dynamixel2_model(number: int, firmware: int = 0) -> ModelSpec:
     hi = int(info.get("value_of_max_radian_position", 4095))
     span = info.get("max_radian", math.pi) - info.get("min_radian", -math.pi)
     ticks_per_rev = (hi - lo + 1) * 2.0 * math.pi / span if span > 0 else 4096.0
-    physical = _DXL_PHYSICAL.get(name)
+    physical = _dxl_physical().get(name)
     return ModelSpec(
         name=name,
         number=number,

@@ -11,18 +11,13 @@ import sys
 import time
 from pathlib import Path
 
+from motiond import drivers
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.driver_bus import (
-    DriverBus,
-    driver_bus_config,
-    simulated_lines,
-    simulated_port,
-)
+from motiond.daemon.driver_bus import driver_bus_config, simulated_lines, simulated_port
 from motiond.daemon.feasibility import validate_rig
-from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.realtime import RealtimeReport, precise_sleep_until, prepare, restore
 from motiond.daemon.rig_config import RigConfig
@@ -125,7 +120,6 @@ def run_daemon(args: argparse.Namespace) -> int:
         return 2
     if args.sim or any(b.backend == "sim" for b in rig.buses.values()):
         rig = rig.with_sim()
-    from motiond import drivers
 
     paced = PacedClock(rig.loop.spin)
     sim = all(b.backend == "sim" for b in rig.buses.values())
@@ -133,14 +127,14 @@ def run_daemon(args: argparse.Namespace) -> int:
     if sim:  # with kinematics: the simulated servos move the rig under gravity
         lines = simulated_lines(rig, paced.clock, load_behaviour(rig).model)
 
-    def make_bus(name: str) -> ServoBus:
+    def make_bus(name: str) -> drivers.Bus:
         cfg = driver_bus_config(rig, name)
         if rig.buses[name].backend == "sim":
             line = lines.get(name) or simulated_port(rig, name, paced.clock)
             bus = drivers.ServoBus(cfg, serial=line.port, clock=paced.clock.now)
         else:  # locked: a second motiond or motiond torque-off is refused, never fights it
             bus = drivers.ServoBus(cfg, serial_factory=open_locked)
-        return DriverBus(bus)
+        return bus
 
     api: list[ApiServer] = []
     realtime: list[RealtimeReport] = []

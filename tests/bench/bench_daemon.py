@@ -41,8 +41,7 @@ from motiond.daemon.behaviour import RigBehaviour, load_behaviour
 from motiond.daemon.client import Client, CommandRejected
 from motiond.daemon.commands.run import PacedClock
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_lines
-from motiond.daemon.hardware import BusReading, ServoBus
+from motiond.daemon.driver_bus import driver_bus_config, simulated_lines
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.realtime import prepare
 from motiond.daemon.rig_config import RigConfig
@@ -59,7 +58,7 @@ from motiond.sim_backend.clock import VirtualClock
 class _TimedBus:
     """Measures the virtual (wire) time of each read and write."""
 
-    def __init__(self, bus: DriverBus, clock: VirtualClock, out: list[float]) -> None:
+    def __init__(self, bus: drivers.Bus, clock: VirtualClock, out: list[float]) -> None:
         self._bus = bus
         self._clock = clock
         self._out = out
@@ -67,15 +66,19 @@ class _TimedBus:
     def __getattr__(self, name: str) -> Any:
         return getattr(self._bus, name)
 
-    def read(self, reading: BusReading, now: float, slow: bool) -> None:
+    def read_state(
+        self, out: drivers.BusState | None = None, *, health: bool | None = None
+    ) -> drivers.BusState:
         t = self._clock.now()
-        self._bus.read(reading, now, slow)
+        state = self._bus.read_state(out, health=health)
         self._out.append(self._clock.now() - t)
+        return state
 
-    def write(self, goal: Any, current: Any, active: Any) -> None:
+    def write_commands(self, position: Any, current: Any = None) -> None:
         t = self._clock.now()
-        self._bus.write(goal, current, active)
-        self._out[-1] += self._clock.now() - t
+        self._bus.write_commands(position, current)
+        if self._out:
+            self._out[-1] += self._clock.now() - t
 
 
 class _AlsoRecording(TimingStats):
@@ -111,10 +114,10 @@ def bench(
     # As `motiond --sim` runs it: the simulated servos drive the rig's tree under gravity.
     lines = simulated_lines(rig, clock, behaviour.model)
 
-    def make(bus: str) -> ServoBus:
+    def make(bus: str) -> drivers.Bus:
         line = lines[bus]
         driver = drivers.ServoBus(driver_bus_config(rig, bus), serial=line.port, clock=clock.now)
-        return _TimedBus(DriverBus(driver), clock, bus_time)
+        return _TimedBus(driver, clock, bus_time)
 
     ticks = round(seconds * rig.loop.rate)
     loop, _ = bring_up(rig, make, clock.now)
@@ -148,7 +151,7 @@ def bench(
                 pending.append((Goto(targets[(k // every) % 2], duration=1.5), Future()))
             loop.tick(sched.wait())
             if api is None and k % telemetry_every == 0:
-                encoded += len(json.dumps(loop.snapshot()))
+                encoded += len(loop.snapshot().model_dump_json())
         wall = time.perf_counter() - wall
     finally:
         if api is not None:

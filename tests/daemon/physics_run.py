@@ -17,8 +17,7 @@ from motiond import drivers
 from motiond.controllers.local import KinematicModel
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.driver_bus import DriverBus, driver_bus_config, simulated_lines
-from motiond.daemon.hardware import ServoBus
+from motiond.daemon.driver_bus import driver_bus_config, simulated_lines
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import CommandOutcome, Goto
@@ -58,9 +57,9 @@ class PhysicsRun:
         self.loop.attach_behaviour(behaviour)
         self.scheduler = TickScheduler(self.rig.loop.period, self.clock.now, self.clock.advance_to)
 
-    def _bus(self, name: str) -> ServoBus:
+    def _bus(self, name: str) -> drivers.Bus:
         cfg = driver_bus_config(self.rig, name)
-        return DriverBus(drivers.ServoBus(cfg, serial=self.lines[name].port, clock=self.clock.now))
+        return drivers.ServoBus(cfg, serial=self.lines[name].port, clock=self.clock.now)
 
     def shaft(self, joint: str) -> float:
         """The simulated shaft angle mapped to the joint [rad]."""

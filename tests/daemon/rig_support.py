@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from motiond import drivers
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.hardware import ServoBus
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.scheduler import TickScheduler
@@ -43,7 +44,12 @@ def ideal_buses(
             model,
             clock,
             initial=theta,
-            current_control=bus.family == "dynamixel",
+            calibration=[j.calibration for j in joints],
+            bus_watchdog=rig.watchdog.bus_watchdog,
+            health_period=1.0 / rig.loop.status_rate,
+            # Dynamixel: a stiff ideal position servo (no offset τ/K reaches it); Feetech: one
+            # that takes the feedforward as a goal offset at K = 5 N·m/rad.
+            stiffness=math.inf if bus.family == "dynamixel" else 5.0,
             **kwargs,  # type: ignore[arg-type]
         )
         out[name].voltage[:] = 5.0 if bus.family == "dynamixel" else 7.4  # nominal supply [V]
@@ -84,7 +90,7 @@ def start(name: str | RigConfig, seed: int = 7, **kwargs: object) -> Running:
     clock = VirtualClock()
     buses = ideal_buses(rig, clock, seed, **kwargs)
 
-    def make(bus: str) -> ServoBus:
+    def make(bus: str) -> drivers.Bus:
         return buses[bus]
 
     loop, _ = bring_up(rig, make, clock.now)

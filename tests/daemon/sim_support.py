@@ -9,12 +9,10 @@ from motiond import drivers
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import (
-    DriverBus,
     driver_bus_config,
     simulated_lines,
     simulated_port,
 )
-from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.runner import RunResult, StopFlag, run
@@ -47,11 +45,11 @@ class SimRig:
         self.service: LoopService | None = None
         self.loop: ControlLoop | None = None
 
-    def make_bus(self, name: str) -> ServoBus:
+    def make_bus(self, name: str) -> drivers.Bus:
         line = self.lines.get(name) or simulated_port(self.rig, name, self.clock, self.initial)
         self.lines[name] = line
         cfg = driver_bus_config(self.rig, name)
-        return DriverBus(drivers.ServoBus(cfg, serial=line.port, clock=self.clock.now))
+        return drivers.ServoBus(cfg, serial=line.port, clock=self.clock.now)
 
     def shaft(self, joint: str) -> float:
         """The simulated servo's shaft angle mapped to the joint [rad]."""

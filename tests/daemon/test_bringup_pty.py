@@ -25,12 +25,11 @@ import pytest
 import yaml
 
 from motiond import drivers
-from motiond.daemon.driver_bus import DriverBus, driver_bus_config
-from motiond.daemon.hardware import ServoBus
+from motiond.daemon.driver_bus import driver_bus_config
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig
 from motiond.daemon.rigs import bundled_configs
-from motiond.daemon.startup import StartupError, bring_up
+from motiond.daemon.startup import StartupError, bring_up, config_hint
 from motiond.drivers.timing import MAX_RETURN_DELAY
 from motiond.sim_backend import Fault, FaultKind, ServoSpec, SimulatedBus, VirtualClock
 
@@ -62,13 +61,15 @@ def test_the_config_timeout_is_the_wire_budget() -> None:
     clock = VirtualClock()
     sim = SimulatedBus([ServoSpec(s.servo_id, "xl330_m288") for s in cfg.servos], clock=clock)
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=3))
-    bus = DriverBus(drivers.ServoBus(cfg, serial=sim.port, clock=clock.now))
+    bus = drivers.ServoBus(cfg, serial=sim.port, clock=clock.now)
     bus.open()
     # 10 B ping out + 11 B expected back at 1 Mbps + the longest Return Delay Time + 7 ms
     window = 21e-5 + MAX_RETURN_DELAY + 0.007
-    with pytest.raises(RuntimeError, match=rf"servo ID 3.*within {window * 1e3:.2f} ms") as err:
-        bus.verify()
-    assert "(config key buses.main.timeout)" in str(err.value)
+    with pytest.raises(
+        drivers.BusTimeout, match=rf"servo ID 3.*within {window * 1e3:.2f} ms"
+    ) as err:
+        bus.configure()
+    assert config_hint(err.value, "main").endswith("(config key buses.main.timeout)")
 
 
 def _factory_buses(rig: RigConfig, adapter_latency: float, clock: VirtualClock) -> ServoBusMaker:
@@ -83,12 +84,12 @@ class ServoBusMaker:
         self.rig, self.latency, self.clock = rig, adapter_latency, clock
         self.lines: dict[str, SimulatedBus] = {}
 
-    def __call__(self, name: str) -> ServoBus:
+    def __call__(self, name: str) -> drivers.Bus:
         cfg = driver_bus_config(self.rig, name)
         specs = [ServoSpec(s.servo_id, "xl330_m288") for s in cfg.servos]  # factory RDT
         line = SimulatedBus(specs, clock=self.clock, adapter_latency=self.latency)
         self.lines[name] = line
-        return DriverBus(drivers.ServoBus(cfg, serial=line.port, clock=self.clock.now))
+        return drivers.ServoBus(cfg, serial=line.port, clock=self.clock.now)
 
 
 @pytest.mark.parametrize(
@@ -102,7 +103,7 @@ def test_factory_servos_behind_a_usb_adapter_come_up(
     clock = VirtualClock()
     make_bus = _factory_buses(rig, adapter, clock)
     _loop, found = bring_up(rig, make_bus, clock.now)
-    assert [s.id for s in found["main"]] == [1, 2, 3, 4]
+    assert [s.servo_id for s in found["main"]] == [1, 2, 3, 4]
     line = make_bus.lines["main"]
     assert all(s.torque_on for s in line.servos)  # armed at the present pose
     assert [s.table.get("Return Delay Time") for s in line.servos] == [0] * 4

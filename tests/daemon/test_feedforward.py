@@ -119,7 +119,10 @@ def test_a_calibrated_stiffness_reaches_the_drivers_through_the_gear() -> None:
     assert rig.joints["shoulder"].stiffness == 12.0
     cfg = driver_bus_config(rig, "main")
     by_joint = {s.joint: s for s in cfg.servos}
-    assert by_joint["shoulder"].stiffness == pytest.approx(12.0 / 4.0)  # K_servo = K/gear²
+    # the drivers take the joint's stiffness and its calibration (they work in joint units)
+    assert by_joint["shoulder"].stiffness == pytest.approx(12.0)
+    assert by_joint["shoulder"].calibration == rig.joints["shoulder"].calibration
+    assert by_joint["shoulder"].calibration.gear_ratio == 2.0
     assert by_joint["elbow"].stiffness is None  # derived by the drivers
     run = ArmRun(True, 0.0, rig)
     k = run.loop.names.index("shoulder")

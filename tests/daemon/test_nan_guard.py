@@ -2,7 +2,7 @@
 never reaches a servo; the joint holds, a ``non_finite`` fault names it, and the motion that
 produced it is cancelled at that tick with the reason.
 
-The oracle of "never reaches a servo" is the far side of the seam: every goal and current the
+The oracle of "never reaches a servo" is the far side of the seam: every goal the
 loop hands to a bus is recorded (the real drivers send every goal of the bus, active or not,
 so every entry must be finite), and on the simulator the servos' own Goal Position registers.
 The thing under test is the loop's guard; the NaN sources are a motion that returns NaN from a
@@ -20,10 +20,11 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from motiond import drivers
 from motiond.daemon.control_loop import ControlLoop, JointStatus
-from motiond.daemon.hardware import BusReading, ServoBus, ServoIdentity
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.startup import bring_up
+from motiond.drivers import BusState
 from motiond.sim_backend.clock import VirtualClock
 from tests.daemon.ideal_bus import IdealServoBus
 from tests.daemon.rig_support import ideal_buses, load
@@ -32,70 +33,34 @@ from tests.daemon.sim_support import SimRig, without_feedforward
 FloatArray = npt.NDArray[np.float64]
 
 
-class RecordingBus:
-    """An :class:`IdealServoBus` whose every write is recorded (goal and current arrays as
-    handed over), and whose readings can carry NaN for chosen servo IDs."""
+class RecordingBus(IdealServoBus):
+    """An :class:`IdealServoBus` whose every write is recorded (the goal arrays as handed
+    over), and whose readings can carry NaN for chosen servo IDs."""
 
-    def __init__(self, bus: IdealServoBus) -> None:
-        self.ideal = bus
-        self.goals: list[FloatArray] = []
-        self.currents: list[FloatArray] = []
-        self.nan_position: set[int] = set()
-        self.nan_velocity: set[int] = set()
+    goals: list[FloatArray]
+    nan_position: set[int]
+    nan_velocity: set[int]
 
-    @property
-    def name(self) -> str:
-        return self.ideal.name
+    @classmethod
+    def wrap(cls, bus: IdealServoBus) -> RecordingBus:
+        bus.__class__ = cls
+        rec = bus
+        assert isinstance(rec, RecordingBus)
+        rec.goals, rec.nan_position, rec.nan_velocity = [], set(), set()
+        return rec
 
-    @property
-    def ids(self) -> tuple[int, ...]:
-        return self.ideal.ids
-
-    @property
-    def current_control(self) -> tuple[bool, ...]:
-        return self.ideal.current_control
-
-    @property
-    def stiffness(self) -> tuple[float, ...]:
-        return self.ideal.stiffness
-
-    @property
-    def torque_constant(self) -> tuple[float, ...]:
-        return self.ideal.torque_constant
-
-    def open(self) -> None:
-        self.ideal.open()
-
-    def verify(self) -> tuple[ServoIdentity, ...]:
-        return self.ideal.verify()
-
-    def configure(self, bus_watchdog: float) -> None:
-        self.ideal.configure(bus_watchdog)
-
-    def read(self, reading: BusReading, now: float, slow: bool) -> None:
-        self.ideal.read(reading, now, slow)
+    def read_state(self, out: BusState | None = None, *, health: bool | None = None) -> BusState:
+        out = super().read_state(out, health=health)
         for k, sid in enumerate(self.ids):
             if sid in self.nan_position:
-                reading.position[k] = math.nan
+                out.position[k] = math.nan
             if sid in self.nan_velocity:
-                reading.velocity[k] = math.inf
+                out.velocity[k] = math.inf
+        return out
 
-    def write(
-        self, goal: FloatArray, current: FloatArray | None, active: npt.NDArray[np.bool_]
-    ) -> None:
-        self.goals.append(goal.copy())
-        if current is not None:
-            self.currents.append(current.copy())
-        self.ideal.write(goal, current, active)
-
-    def torque(self, index: int | None, enable: bool) -> None:
-        self.ideal.torque(index, enable)
-
-    def reboot(self, index: int) -> None:
-        self.ideal.reboot(index)
-
-    def close(self) -> None:
-        self.ideal.close()
+    def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
+        self.goals.append(np.array(position, dtype=np.float64))
+        super().write_commands(position, current)
 
 
 class Rig:
@@ -104,9 +69,9 @@ class Rig:
     def __init__(self, name: str) -> None:
         self.rig = load(name)
         self.clock = VirtualClock()
-        self.buses = {n: RecordingBus(b) for n, b in ideal_buses(self.rig, self.clock).items()}
+        self.buses = {n: RecordingBus.wrap(b) for n, b in ideal_buses(self.rig, self.clock).items()}
 
-        def make(bus: str) -> ServoBus:
+        def make(bus: str) -> drivers.Bus:
             return self.buses[bus]
 
         self.loop, _ = bring_up(self.rig, make, self.clock.now)
@@ -141,8 +106,6 @@ class Rig:
             assert bus.goals, f"bus {name} was never written"
             for k, goal in enumerate(bus.goals):
                 assert np.isfinite(goal).all(), f"bus {name} write {k}: goal {goal}"
-            for k, current in enumerate(bus.currents):
-                assert np.isfinite(current).all(), f"bus {name} write {k}: current {current}"
 
 
 class NaNFrom:
@@ -178,7 +141,7 @@ def _start_nan_motion(rig: Rig, joints: tuple[str, ...], at: float, what: str) -
     return loop._start(motion, idx, loop.time, "nan-double")
 
 
-@pytest.mark.parametrize("rig_name", ["luxo", "luxo-feetech"])  # goal current / goal offset
+@pytest.mark.parametrize("rig_name", ["luxo", "luxo-feetech"])  # XL330 / STS3215
 @pytest.mark.parametrize("what", ["position", "velocity"])
 def test_a_motion_that_yields_nan_is_cancelled_and_its_joint_holds(
     rig_name: str, what: str
@@ -235,7 +198,7 @@ def test_a_motion_that_yields_nan_is_cancelled_and_its_joint_holds(
 
 
 def test_a_nan_feedforward_is_never_sent_and_the_joint_holds_until_it_is_finite() -> None:
-    rig = Rig("luxo")  # goal currents: the feedforward is sent as τ/Kt
+    rig = Rig("luxo-feetech")  # the feedforward is sent as a goal offset τ/K
     rig.step(10)
     loop = rig.loop
     i = loop.names.index("shoulder")
@@ -256,18 +219,18 @@ def test_a_nan_feedforward_is_never_sent_and_the_joint_holds_until_it_is_finite(
     writes_before = len(bus.goals)
     rig.step(3)
     # while it lasts the joint is in the fault list, and a motion on it is refused up front
-    [entry] = [f for f in loop.snapshot()["faults"] if f.get("joint") == "shoulder"]
-    assert entry["fault"] == "non_finite"
+    [entry] = [f for f in loop.snapshot().faults if f.joint == "shoulder"]
+    assert entry.fault == "non_finite"
     refused = loop._goto({"shoulder": start}, 1.0, "minimum_jerk", loop.time, "goto", "client")
     assert not refused.accepted
     assert "shoulder holds after a non-finite command" in refused.reason, refused.reason
-    rig.step(len(bad_ticks) + 7)
-    assert not [f for f in loop.snapshot()["faults"] if f.get("joint") == "shoulder"]
+    commands: list[float] = []
+    rig.step(len(bad_ticks) + 7, lambda: commands.append(float(loop.command[i])))
+    assert not [f for f in loop.snapshot().faults if f.joint == "shoulder"]
     rig.assert_every_write_finite()
     held = bus.goals[writes_before][k]
     assert held == bus.goals[writes_before - 1][k]
     assert all(g[k] == held for g in bus.goals[writes_before : writes_before + len(bad_ticks)])
-    assert all(c[k] == 0.0 for c in bus.currents[writes_before : writes_before + len(bad_ticks)])
     [(tick, fault)] = [(t, d) for t, d in rig.entries("fault") if d["fault"] == "non_finite"]
     assert tick == bad_ticks.start  # one edge for ten bad ticks
     assert (fault["joint"], fault["what"]) == ("shoulder", "feedforward")
@@ -282,8 +245,9 @@ def test_a_nan_feedforward_is_never_sent_and_the_joint_holds_until_it_is_finite(
     assert rig.entries("fault_cleared") == [
         (bad_ticks.stop, {"joint": "shoulder", "fault": "non_finite"})
     ]
-    # after it: the feedforward fades in again from 0 (no jump of the goal current)
-    after = [abs(c[k]) for c in bus.currents[writes_before + len(bad_ticks) :]]
+    # after it: the feedforward fades in again from 0 (no jump of the goal offset τ/K)
+    offsets = [g[k] - c for g, c in zip(bus.goals[writes_before + 3 :], commands, strict=True)]
+    after = [abs(x) for x in offsets[len(bad_ticks) - 3 :]]
     assert 0.0 < after[0] < after[-1]
 
 

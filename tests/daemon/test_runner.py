@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
+from motiond import drivers
 from motiond.daemon.control_loop import ControlLoop
-from motiond.daemon.hardware import ServoBus
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.runner import RunResult, StopFlag, handle_signals, run
@@ -40,7 +41,7 @@ class Harness:
         self.stop_requested_at = float("nan")
         self.announced: list[str] = []
 
-    def make(self, name: str) -> ServoBus:
+    def make(self, name: str) -> drivers.Bus:
         return self.buses[name]
 
     def run(self, on_tick: object) -> RunResult:
@@ -202,10 +203,10 @@ def test_clients_are_answered_and_refused_after_exit() -> None:
     assert log[-1].data["state"] == "stopped"
     assert h.service.events_since(seq) == (seq, ())
     snap = h.service.snapshot()
-    assert snap["state"] == "stopped"
-    with pytest.raises(TypeError):
-        snap["state"] = "running"  # type: ignore[index]
-    assert np.isfinite(snap["joints"]["head"]["position"])
+    assert snap.state == "stopped"
+    with pytest.raises(ValidationError, match="frozen"):
+        snap.state = "running"
+    assert np.isfinite(snap.joints["head"].position)
 
 
 # --- what a user sees: the readiness table, the status line, log records ------------------------

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from motiond.daemon.control_loop import JointStatus
-from motiond.daemon.hardware import BusReading
 from motiond.daemon.rig_loader import load_rig
+from motiond.drivers import BusState
 from tests.daemon.ideal_bus import IdealServoBus
 from tests.daemon.rig_support import CONFIGS, start
 
@@ -34,9 +34,9 @@ def _two_bus_hand() -> str:
 class _ThreadRecordingBus(IdealServoBus):
     threads: set[str]
 
-    def read(self, reading: BusReading, now: float, slow: bool) -> None:
+    def read_state(self, out: BusState | None = None, *, health: bool | None = None) -> BusState:
         self.threads.add(threading.current_thread().name)
-        super().read(reading, now, slow)
+        return super().read_state(out, health=health)
 
 
 def test_each_bus_has_its_own_io_thread_and_a_lost_one_does_not_stop_the_other() -> None:
@@ -63,7 +63,7 @@ def test_each_bus_has_its_own_io_thread_and_a_lost_one_does_not_stop_the_other()
     run.buses["second"].unplugged = False
     run.run_for(1.0)
     assert np.all(run.loop.status == JointStatus.OK)
-    assert run.loop.snapshot()["buses"]["second"]["lost"] is False
+    assert run.loop.snapshot().buses["second"].lost is False
     run.loop.buses.close()
 
 

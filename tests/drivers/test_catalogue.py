@@ -96,3 +96,24 @@ def test_mx28_in_protocol_1() -> None:
     # the Protocol 2.0 MX-28 (model 30) still comes from the SDK's file
     assert model_by_name("MX-28").protocol is Protocol.DYNAMIXEL_2
     assert model_by_number(29, Protocol.DYNAMIXEL_1) is mx
+
+
+def test_every_row_of_the_physical_data_file_names_a_model_the_sdk_ships() -> None:
+    """``drivers/dynamixel_physical.json`` is the one driver-side file a new Dynamixel model
+    needs: each row must name a model of the SDK's index, and its figures reach the model."""
+    import json
+    from importlib import resources
+
+    from motiond.drivers.models import all_models, model_by_name
+
+    text = (resources.files("motiond.drivers") / "dynamixel_physical.json").read_text("utf-8")
+    rows = json.loads(text)["models"]
+    assert "XL330-M288" in rows
+    for name, row in rows.items():
+        assert name in all_models(), name
+        m = model_by_name(name)
+        assert m.current_unit == row["current_unit"]
+        assert m.torque_constant == row["torque_constant"]
+        assert m.capabilities.max_baud == row["max_baud"]
+        assert m.capabilities.fast_sync_read_firmware == row["fast_sync_read_firmware"]
+        assert m.default_shutdown == row["shutdown"]
