@@ -11,10 +11,12 @@ Example::
         except CommandRejected as exc:
             print("not now:", exc.reason)
         with rig.telemetry(rate=20) as stream:
-            for snapshot in stream:
-                print(snapshot["tick"], snapshot["joints"]["shoulder"]["position"])
+            for status in stream:               # typed: motiond.daemon.telemetry.Status
+                print(status.tick, status.joints["shoulder"].position)
 
-Every error the daemon answers becomes a typed exception carrying its ``reason`` (and the request
+Every read returns the typed replies of :mod:`motiond.daemon.telemetry` (the models the daemon
+serves, so the OpenAPI schema describes them too). Every error the daemon answers becomes a
+typed exception carrying its ``reason`` (and the request
 ``field`` at fault); a daemon that is not there raises :class:`DaemonNotRunning`, naming the
 socket or URL that was tried and how to start one.
 """
@@ -35,11 +37,24 @@ from urllib.parse import urlencode, urlsplit
 import httpcore
 import httpx
 from httpcore._backends.sync import SyncStream
+from pydantic import BaseModel, ValidationError
 from websockets.exceptions import ConnectionClosed, InvalidStatus, WebSocketException
 from websockets.sync.client import ClientConnection, connect, unix_connect
 
 from motiond.daemon.api.paths import runtime_dirs, socket_name
-from motiond.daemon.service import CommandOutcome, EventLogEntry
+from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
+from motiond.daemon.service import EventLogEntry
+from motiond.daemon.telemetry import (
+    EsmReply,
+    FaultsReply,
+    JointEntry,
+    JointsReply,
+    LogResponse,
+    MotionRecord,
+    OutcomeResponse,
+    RigInfoResponse,
+    Status,
+)
 
 __all__ = [
     "ApiError",
@@ -55,10 +70,12 @@ __all__ = [
     "StreamClosed",
     "Unauthorized",
     "Unavailable",
+    "UnexpectedReply",
     "find_socket",
 ]
 
 T = TypeVar("T")
+M = TypeVar("M", bound=BaseModel)
 
 START_HINT = (
     "start it with `motiond --config <rig>.yaml` (add --sim to run on the simulated bus), or "
@@ -306,9 +323,33 @@ class Stream(Generic[T]):
         self.close()
 
 
-def _snapshot(message: dict[str, Any]) -> dict[str, Any]:
-    data = message.get("data", {})
-    return data if isinstance(data, dict) else {}
+class UnexpectedReply(ClientError):
+    """The daemon answered something this client cannot read (a different motiond version?).
+
+    Attributes:
+        what: the endpoint or stream.
+    """
+
+    def __init__(self, what: str, cause: str) -> None:
+        self.what = what
+        super().__init__(
+            f"{what} answered in a form this client does not know ({cause}); is motiond the "
+            "same version as this client? (motionctl --version, motiond --version)"
+        )
+
+
+def _model(model: type[M], data: Any, what: str) -> M:
+    """``data`` (decoded JSON) read as ``model``."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "the body"
+        raise UnexpectedReply(what, f"{where}: {first['msg']}") from None
+
+
+def _snapshot(message: dict[str, Any]) -> Status:
+    return _model(Status, message.get("data"), "/v1/stream/telemetry")
 
 
 def _entry(message: dict[str, Any]) -> EventLogEntry:
@@ -411,20 +452,24 @@ class Client:
             )
         return DaemonNotRunning(self.target, cause)
 
-    def _get(self, path: str, **params: Any) -> Any:
+    def _get(self, path: str, model: type[M], **params: Any) -> M:
         clean = {k: v for k, v in params.items() if v is not None}
-        return self._request("GET", path, params=clean).json()
+        response = self._request("GET", path, params=clean)
+        try:
+            data = response.json()
+        except ValueError as exc:
+            raise UnexpectedReply(f"GET {path}", f"not JSON: {exc}") from None
+        return _model(model, data, f"GET {path}")
 
-    def _command(self, path: str, body: Mapping[str, Any] | None = None) -> CommandOutcome:
+    def _command(self, path: str, body: Mapping[str, Any] | None = None) -> OutcomeResponse:
         # Always a JSON body ({} without parameters): the daemon refuses a POST that is not
         # application/json (415), which keeps browsers' cross-site "simple" requests out.
-        answer = self._request("POST", path, body={} if body is None else body).json()
-        return CommandOutcome(
-            accepted=bool(answer["accepted"]),
-            reason=str(answer.get("reason", "")),
-            tick=int(answer.get("tick", 0)),
-            data=answer.get("data", {}),
-        )
+        response = self._request("POST", path, body={} if body is None else body)
+        try:
+            answer = response.json()
+        except ValueError as exc:
+            raise UnexpectedReply(f"POST {path}", f"not JSON: {exc}") from None
+        return _model(OutcomeResponse, answer, f"POST {path}")
 
     def _stream(
         self, path: str, params: Mapping[str, Any], parse: Callable[[dict[str, Any]], T]
@@ -459,35 +504,31 @@ class Client:
 
     # --- reading -------------------------------------------------------------------------------
 
-    def info(self) -> dict[str, Any]:
+    def info(self) -> RigInfoResponse:
         """The rig: name, rate [Hz], joints with limits, frames, clips, events."""
-        result: dict[str, Any] = self._get("/v1/info")
-        return result
+        return self._get("/v1/info", RigInfoResponse)
 
-    def status(self) -> dict[str, Any]:
-        """The loop's latest snapshot (tick, joints, ESM states, timing, torque, e-stop)."""
-        result: dict[str, Any] = self._get("/v1/status")
-        return result
+    def status(self) -> Status:
+        """The loop's latest snapshot (tick, joints, ESM states, motions, faults, timing,
+        torque, e-stop)."""
+        return self._get("/v1/status", Status)
 
-    def joints(self) -> dict[str, dict[str, Any]]:
+    def joints(self) -> dict[str, JointEntry]:
         """Each joint's limits and latest state, by name."""
-        result: dict[str, dict[str, Any]] = self._get("/v1/joints")["joints"]
-        return result
+        return self._get("/v1/joints", JointsReply).joints
 
-    def faults(self) -> dict[str, Any]:
-        """``{"active": [...], "recent": [...], "seq": n}``."""
-        result: dict[str, Any] = self._get("/v1/faults")
-        return result
+    def faults(self) -> FaultsReply:
+        """The faults in force (``active``), the recent fault log entries (``recent``) and the
+        newest log sequence number (``seq``)."""
+        return self._get("/v1/faults", FaultsReply)
 
-    def log(self, since: int | None = None, kinds: Sequence[str] = ()) -> dict[str, Any]:
-        """Event-log entries after ``since`` (``{"seq", "missed", "entries"}``)."""
-        result: dict[str, Any] = self._get("/v1/log", since=since, kind=list(kinds) or None)
-        return result
+    def log(self, since: int | None = None, kinds: Sequence[str] = ()) -> LogResponse:
+        """Event-log entries after ``since`` (``seq``, ``missed``, ``entries``)."""
+        return self._get("/v1/log", LogResponse, since=since, kind=list(kinds) or None)
 
-    def esm(self) -> dict[str, Any]:
+    def esm(self) -> EsmReply:
         """The behaviour network's states and variables, and the events it accepts."""
-        result: dict[str, Any] = self._get("/v1/esm")
-        return result
+        return self._get("/v1/esm", EsmReply)
 
     def diagram(self, fmt: Literal["mermaid", "dot"] = "mermaid") -> str:
         """The behaviour network drawn as Mermaid or Graphviz dot text."""
@@ -495,7 +536,7 @@ class Client:
 
     # --- commands ------------------------------------------------------------------------------
 
-    def event(self, label: str, value: float | bool | str | None = None) -> CommandOutcome:
+    def event(self, label: str, value: float | bool | str | None = None) -> OutcomeResponse:
         """Send a client event into the behaviour network.
 
         Raises:
@@ -507,8 +548,8 @@ class Client:
         self,
         positions: Mapping[str, float],
         duration: float | None = None,
-        profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk",
-    ) -> CommandOutcome:
+        profile: GotoProfile = DEFAULT_GOTO_PROFILE,
+    ) -> OutcomeResponse:
         """Move joints to ``positions`` [rad, or m for prismatic joints] in ``duration`` [s]."""
         body = {"positions": dict(positions), "duration": duration, "profile": profile}
         return self._command("/v1/goto", body)
@@ -519,7 +560,7 @@ class Client:
         position: Sequence[float],
         orientation: Sequence[float] | None = None,
         duration: float | None = None,
-    ) -> CommandOutcome:
+    ) -> OutcomeResponse:
         """Move ``frame`` to ``position`` [m] (and unit quaternion ``orientation`` w, x, y, z)."""
         body = {
             "frame": frame,
@@ -529,39 +570,39 @@ class Client:
         }
         return self._command("/v1/pose", body)
 
-    def play(self, clip: str, speed: float = 1.0, loop: bool = False) -> CommandOutcome:
+    def play(self, clip: str, speed: float = 1.0, loop: bool = False) -> OutcomeResponse:
         """Play a keyframe clip (``speed`` scales time)."""
         return self._command("/v1/play", {"clip": clip, "speed": speed, "loop": loop})
 
-    def torque(self, enable: bool, joints: Sequence[str] = ()) -> CommandOutcome:
+    def torque(self, enable: bool, joints: Sequence[str] = ()) -> OutcomeResponse:
         """Enable or disable torque on ``joints`` (all when empty)."""
         return self._command("/v1/torque", {"enable": enable, "joints": list(joints)})
 
-    def hold(self) -> CommandOutcome:
+    def hold(self) -> OutcomeResponse:
         """Stop every motion and hold the present pose; the daemon keeps running."""
         return self._command("/v1/hold")
 
-    def stop(self) -> CommandOutcome:
+    def stop(self) -> OutcomeResponse:
         """Stop the rig and the daemon, like Ctrl+C: the configured park motion, then torque
         off (or hold, per ``shutdown.then``); the daemon exits.  To stop motions only:
         :meth:`hold`."""
         return self._command("/v1/stop")
 
-    def shutdown(self) -> CommandOutcome:
+    def shutdown(self) -> OutcomeResponse:
         """An alias of :meth:`stop` (park, torque off or hold, the daemon exits)."""
         return self.stop()
 
-    def estop(self) -> CommandOutcome:
+    def estop(self) -> OutcomeResponse:
         """Emergency stop (torque off, or hold per config) until :meth:`reset`."""
         return self._command("/v1/estop")
 
-    def reset(self) -> CommandOutcome:
+    def reset(self) -> OutcomeResponse:
         """Clear an e-stop and latched faults."""
         return self._command("/v1/reset")
 
     # --- streams -------------------------------------------------------------------------------
 
-    def telemetry(self, rate: float = 10.0) -> Stream[dict[str, Any]]:
+    def telemetry(self, rate: float = 10.0) -> Stream[Status]:
         """Snapshots at up to ``rate`` [Hz] (1–200), each new tick once."""
         return self._stream("/v1/stream/telemetry", {"rate": rate}, _snapshot)
 
@@ -589,7 +630,7 @@ class Client:
 
     # --- motions -------------------------------------------------------------------------------
 
-    def motion(self, motion_id: int) -> dict[str, Any]:
+    def motion(self, motion_id: int) -> MotionRecord:
         """A motion's latest record (``GET /v1/motions/{id}``): ``status``, ``final``,
         ``reason``, ``motion``, ``origin``, ``joints``, ``duration`` [s], ``created``,
         ``updated``.
@@ -597,9 +638,9 @@ class Client:
         Raises:
             NotFound: no such motion (never given, or no longer retained).
         """
-        return dict(self._get(f"/v1/motions/{motion_id}"))
+        return self._get(f"/v1/motions/{motion_id}", MotionRecord)
 
-    def wait_motion(self, motion_id: int, timeout: float | None = None) -> dict[str, Any]:
+    def wait_motion(self, motion_id: int, timeout: float | None = None) -> MotionRecord:
         """Wait until motion ``motion_id`` has ended (finished, cancelled, failed) — or, for
         Cartesian tracking, which never ends by itself, reached its target — and return its
         record.
@@ -610,9 +651,9 @@ class Client:
             StreamClosed: the daemon stopped meanwhile.
         """
         record = self.motion(motion_id)
-        if record["final"] or record["status"] == "reached":
+        if record.final or record.status == "reached":
             return record
-        since = int(record["updated"]["seq"])
+        since = record.updated.seq
         deadline = None if timeout is None else time.monotonic() + timeout
         with self.motion_events([motion_id], since=since) as stream:
             while True:

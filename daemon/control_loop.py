@@ -21,7 +21,7 @@ before it:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -29,11 +29,12 @@ from motiond.controllers.esm import Engine
 from motiond.controllers.local import inverse_dynamics
 from motiond.controllers.motion.tracking import CartesianTracker, with_joint_bounds
 from motiond.daemon.behaviour import RigBehaviour
+from motiond.daemon.kinds import JointStatusName
 from motiond.daemon.loop_behaviour import LoopBehaviour
 from motiond.daemon.loop_cartesian import LoopCartesian
 from motiond.daemon.loop_commands import LoopCommands
+from motiond.daemon.loop_core import ActiveMotion as ActiveMotionState
 from motiond.daemon.loop_core import (
-    ActiveMotion,
     FloatArray,
     JointStatus,
     LoopCore,
@@ -46,6 +47,17 @@ from motiond.daemon.loop_motions import LoopMotions
 from motiond.daemon.loop_shutdown import LoopShutdown
 from motiond.daemon.safety import derating, shape_commands
 from motiond.daemon.scheduler import Release
+from motiond.daemon.telemetry import (
+    ActiveFault,
+    ActiveMotion,
+    BusCounters,
+    EsmState,
+    EsmValue,
+    JointState,
+    LoopTiming,
+    Status,
+    Tracking,
+)
 
 __all__ = ["ControlLoop", "JointStatus", "LoopEvent", "LoopState"]
 
@@ -190,9 +202,9 @@ class ControlLoop(
 
     # --- snapshot --------------------------------------------------------------------------------
 
-    def _active_faults(self) -> list[dict[str, Any]]:
+    def _active_faults(self) -> list[ActiveFault]:
         """The faults in force now: every joint not ok (or off on request), and an e-stop."""
-        out: list[dict[str, Any]] = []
+        out: list[ActiveFault] = []
         for i, name in enumerate(self.names):
             status = JointStatus(self.status[i])
             nonfinite = bool(self._nonfinite_open[i])
@@ -201,87 +213,121 @@ class ControlLoop(
             servo = self.joints[i].servo
             assert servo is not None
             s = self.rig.servos[servo]
-            entry: dict[str, Any] = {"joint": name, "status": status.name.lower()}
-            if nonfinite:
-                entry["fault"] = "non_finite"  # it holds: its last command was not finite
-            entry.update(servo_id=s.id, bus=s.bus)
-            if self.hardware_error[i]:
-                entry["hardware_error"] = int(self.hardware_error[i])
-            if status is JointStatus.REBOOTING and self._health[i].waiting_for_supply:
-                entry["waiting_for"] = "supply"  # its reboot waits for the supply to be back
-            out.append(entry)
+            out.append(
+                ActiveFault(
+                    joint=name,
+                    status=_STATUS_NAMES[status],
+                    # it holds: its last command was not finite
+                    fault="non_finite" if nonfinite else None,
+                    servo_id=s.id,
+                    bus=s.bus,
+                    hardware_error=int(self.hardware_error[i]) or None,
+                    # its reboot waits for the supply to be back
+                    waiting_for=(
+                        "supply"
+                        if status is JointStatus.REBOOTING and self._health[i].waiting_for_supply
+                        else None
+                    ),
+                )
+            )
         if self.state is LoopState.ESTOP:
-            out.append({"fault": "estop"})
+            out.append(ActiveFault(fault="estop"))
         return out
 
-    def snapshot(self) -> dict[str, Any]:
-        """The state as JSON-ready data (allocates: called at the telemetry rate)."""
-        joints = {}
-        for i, name in enumerate(self.names):
-            joints[name] = {
-                "position": float(self.q[i]),
-                "velocity": float(self.qd[i]),
-                "effort": float(self.effort[i]),
-                "goal": float(self.command[i]),
-                "reference": float(self.ref[i]),
-                "feedforward": float(self.command_effort[i]),
-                "temperature": finite_or_none(self.temperature[i]),
-                "voltage": finite_or_none(self.voltage[i]),
-                "age": finite_or_none(self.age[i]),
-                "status": JointStatus(self.status[i]).name.lower(),
-                "derate": float(self.derate[i]),
-            }
-        return {
-            "rig": self.rig.name,
-            "tick": self.tick_count,
-            "time": self.time,
-            "state": self.state.value,
-            "estop": self.state is LoopState.ESTOP,
-            "torque": bool(np.any(self.status == JointStatus.OK)),
-            "joints": joints,
-            "motions": [self._motion_entry(a) for a in self._active],
-            "timing": self._timing_dict,
-            "faults": self._active_faults(),
-            "esm": (
-                {
-                    "tick": self._esm_result.snapshot.tick,
-                    "states": dict(self._esm_result.snapshot.states),
-                    "variables": {
-                        k: _jsonable(v) for k, v in self._esm_result.snapshot.variables.items()
-                    },
-                }
-                if self._esm_result is not None
+    def snapshot(self) -> Status:
+        """The state as the typed snapshot clients read (allocates: called at the telemetry
+        rate)."""
+        q, qd, effort = self.q.tolist(), self.qd.tolist(), self.effort.tolist()
+        goal, ref, ff = self.command.tolist(), self.ref.tolist(), self.command_effort.tolist()
+        temperature, voltage, age = (
+            self.temperature.tolist(),
+            self.voltage.tolist(),
+            self.age.tolist(),
+        )
+        derate, status = self.derate.tolist(), self.status.tolist()
+        joints = {
+            name: JointState(
+                position=q[i],
+                velocity=qd[i],
+                effort=effort[i],
+                goal=goal[i],
+                reference=ref[i],
+                feedforward=ff[i],
+                temperature=finite_or_none(temperature[i]),
+                voltage=finite_or_none(voltage[i]),
+                age=finite_or_none(age[i]),
+                status=_STATUS_NAMES[status[i]],
+                derate=derate[i],
+            )
+            for i, name in enumerate(self.names)
+        }
+        esm = self._esm_result
+        return Status(
+            rig=self.rig.name,
+            tick=self.tick_count,
+            time=self.time,
+            state=self.state.value,
+            estop=self.state is LoopState.ESTOP,
+            torque=bool(np.any(self.status == JointStatus.OK)),
+            joints=joints,
+            motions=[self._motion_entry(a) for a in self._active],
+            timing=self._timing,
+            faults=self._active_faults(),
+            esm=(
+                EsmState(
+                    tick=esm.snapshot.tick,
+                    states=dict(esm.snapshot.states),
+                    variables={k: _jsonable(v) for k, v in esm.snapshot.variables.items()},
+                )
+                if esm is not None
                 else None
             ),
-            "buses": self.buses.counters(),
-        }
+            buses={
+                name: BusCounters.model_validate(counters)
+                for name, counters in self.buses.counters().items()
+            },
+        )
 
-    def _motion_entry(self, a: ActiveMotion) -> dict[str, Any]:
-        entry: dict[str, Any] = {
-            "id": a.id,
-            "motion": a.label,
-            "joints": [self.names[i] for i in a.idx],
-            "elapsed": self.time - a.start,
+    @property
+    def _timing(self) -> LoopTiming:
+        """The timing statistics as last summarised (every half second), typed once each."""
+        summary = self._timing_dict
+        typed = self._timing_typed
+        if typed is None or typed[0] is not summary:
+            typed = (summary, LoopTiming.model_validate(summary))
+            self._timing_typed = typed
+        return typed[1]
+
+    _timing_typed: tuple[dict[str, Any], LoopTiming] | None = None
+
+    def _motion_entry(self, a: ActiveMotionState) -> ActiveMotion:
+        return ActiveMotion(
+            id=a.id,
+            motion=a.label,
+            joints=[self.names[i] for i in a.idx],
+            elapsed=self.time - a.start,
             # None: no end of its own (tracking, loops)
-            "duration": finite_or_none(a.motion.duration),
-        }
-        if a.tracker is not None:
-            entry["tracking"] = _tracking_entry(a.tracker)
-        return entry
+            duration=finite_or_none(a.motion.duration),
+            tracking=None if a.tracker is None else _tracking_entry(a.tracker),
+        )
 
 
-def _tracking_entry(tracker: CartesianTracker) -> dict[str, Any]:
+def _tracking_entry(tracker: CartesianTracker) -> Tracking:
     report = tracker.report()
-    entry: dict[str, Any] = {
-        "frame": report.frame,
-        "status": report.status.value,
-        "error": report.position_error,
-        "target": [float(x) for x in tracker.goal],
-    }
-    if report.reason:
-        entry["reason"] = report.reason
-    return entry
+    return Tracking(
+        frame=report.frame,
+        status=report.status.value,
+        error=finite_or_none(report.position_error),
+        target=[float(x) for x in tracker.goal],
+        reason=report.reason or None,
+    )
 
 
-def _jsonable(v: object) -> object:
+_STATUS_NAMES: dict[int, JointStatusName] = {
+    int(s): cast("JointStatusName", s.name.lower()) for s in JointStatus
+}
+"""A joint status's name as published, by its value."""
+
+
+def _jsonable(v: object) -> EsmValue:
     return v if isinstance(v, (bool, int, float, str)) or v is None else str(v)

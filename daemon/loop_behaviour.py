@@ -25,6 +25,7 @@ from motiond.controllers.esm import (
     TickResult,
 )
 from motiond.controllers.motion.base import MotionError
+from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE
 from motiond.daemon.loop_commands import LoopCommands
 from motiond.daemon.service import CommandOutcome, Pose, Torque
 
@@ -118,7 +119,7 @@ class LoopBehaviour(LoopCommands):
                 if clip is not None:
                     outcome = self._play(clip, label, t, "behaviour")
                 elif pose is not None:
-                    outcome = self._goto(pose, None, "minimum_jerk", t, label, "behaviour")
+                    outcome = self._goto(pose, None, DEFAULT_GOTO_PROFILE, t, label, "behaviour")
                 else:
                     outcome = CommandOutcome(False, f"no clip or pose {label!r}")
             except MotionError as exc:

@@ -47,6 +47,7 @@ from motiond.daemon.bus_io import BusGroup
 from motiond.daemon.rig_config import JointConfig, RigConfig
 from motiond.daemon.safety import JointArrays
 from motiond.daemon.service import Command, CommandOutcome
+from motiond.daemon.telemetry import Status
 from motiond.daemon.timing import TimingStats
 
 __all__ = [
@@ -263,7 +264,7 @@ class LoopCore:
         """When the supply was last found out of range [s] (readings before it are stale)."""
         self._force_slow = True
         self.events: list[LoopEvent] = []
-        self.publish: Callable[[dict[str, Any]], None] = lambda snap: None
+        self.publish: Callable[[Status], None] = lambda snap: None
         self.take_commands: Callable[[], Sequence[tuple[Command, Future[CommandOutcome]]]] = tuple
         self.feedforward_model: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], None]
         self.feedforward_model = lambda q, qd, qdd, out: None

@@ -12,19 +12,51 @@ present reference, so a moving joint keeps its velocity.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Protocol, cast
 
 import numpy as np
 import numpy.typing as npt
 
 from motiond.controllers.esm import MotionFailed, MotionFinished
-from motiond.controllers.motion.base import Motion
+from motiond.controllers.motion import goto as goto_profiles
+from motiond.controllers.motion.base import JointLimits, Motion
 from motiond.controllers.motion.compose import BlendIn
-from motiond.controllers.motion.goto import minimum_jerk_goto, quintic_goto
+from motiond.controllers.motion.goto import quintic_goto
 from motiond.controllers.motion.tracking import TrackingStatus
+from motiond.daemon.kinds import GOTO_PROFILES, GotoProfile
 from motiond.daemon.loop_core import ActiveMotion, JointStatus, LoopCore, finite_or_none
 from motiond.daemon.service import CommandOutcome
 
-__all__ = ["LoopMotions"]
+__all__ = ["GOTO_BUILDERS", "GotoBuilder", "LoopMotions"]
+
+
+class GotoBuilder(Protocol):
+    """Builds a goto from rest: ``(start, goal, limits, duration) -> Motion`` (positions [rad
+    or m], duration [s] or None for the shortest the limits allow)."""
+
+    def __call__(
+        self,
+        start: npt.ArrayLike,
+        goal: npt.ArrayLike,
+        limits: JointLimits,
+        duration: float | None = None,
+    ) -> Motion: ...
+
+
+def _builders() -> dict[GotoProfile, GotoBuilder]:
+    """Each profile of :data:`~motiond.daemon.kinds.GotoProfile` → ``<profile>_goto`` of
+    :mod:`motiond.controllers.motion.goto` (a profile without one fails the import)."""
+    missing = [p for p in GOTO_PROFILES if not callable(getattr(goto_profiles, f"{p}_goto", None))]
+    if missing:
+        raise ImportError(
+            f"goto profiles {missing} (daemon/kinds.py GotoProfile) have no builder: add "
+            f"{', '.join(f'{p}_goto' for p in missing)} to motiond/controllers/motion/goto.py"
+        )
+    return {p: cast("GotoBuilder", getattr(goto_profiles, f"{p}_goto")) for p in GOTO_PROFILES}
+
+
+GOTO_BUILDERS: Mapping[GotoProfile, GotoBuilder] = _builders()
+"""The builder of each goto profile, resolved once when the loop is imported."""
 
 
 class LoopMotions(LoopCore):
@@ -192,7 +224,7 @@ class LoopMotions(LoopCore):
         self,
         positions: Mapping[str, float],
         duration: float | None,
-        profile: str,
+        profile: GotoProfile,
         t: float,
         label: str,
         origin: str,
@@ -211,10 +243,8 @@ class LoopMotions(LoopCore):
             motion: Motion = quintic_goto(
                 start, goal, limits, duration, start_velocity=self.ref_v[idx]
             )
-        elif profile == "quintic":
-            motion = quintic_goto(start, goal, limits, duration)
         else:
-            motion = minimum_jerk_goto(start, goal, limits, duration)
+            motion = GOTO_BUILDERS[profile](start, goal, limits, duration)
         motion_id = self._start(motion, idx, t, label, origin)
         return CommandOutcome(
             True,

@@ -29,6 +29,7 @@ from motiond.daemon.service import (
     RigInfo,
     validate,
 )
+from motiond.daemon.telemetry import MotionRecord, Status
 
 __all__ = ["MOTIONS_RETAINED", "LoopService", "PendingCommand"]
 
@@ -64,7 +65,7 @@ class LoopService:
         self._log: deque[EventLogEntry] = deque(maxlen=log_size)
         self._seq = itertools.count(1)
         self._last_seq = 0
-        self._snapshot: Mapping[str, Any] = MappingProxyType({"tick": -1, "state": "starting"})
+        self._snapshot = Status.starting(info.name)
         self._closed = ""
         self._listeners: tuple[Callable[[], None], ...] = ()
         self._motions: OrderedDict[int, dict[str, Any]] = OrderedDict()
@@ -75,8 +76,8 @@ class LoopService:
         """The rig's static description."""
         return self._info
 
-    def snapshot(self) -> Mapping[str, Any]:
-        """The latest published state (read-only; replaced whole after each publish)."""
+    def snapshot(self) -> Status:
+        """The latest published state (immutable; replaced whole after each publish)."""
         return self._snapshot
 
     def submit(self, command: Command) -> Future[CommandOutcome]:
@@ -106,14 +107,14 @@ class LoopService:
                 return newest, ()
             return newest, tuple(e for e in self._log if e.seq > seq)
 
-    def motion(self, motion_id: int) -> Mapping[str, Any] | None:
+    def motion(self, motion_id: int) -> MotionRecord | None:
         """The latest record of motion ``motion_id`` (None: no such motion, or no longer
-        retained): ``id``, ``motion``, ``status``, ``final``, ``reason``, ``origin``,
-        ``joints``, ``duration`` [s], ``created``/``updated`` (``tick``, ``time`` [s],
-        ``seq``)."""
+        retained): what it is, its status, whether that is final, the reason, who started it,
+        its joints and duration [s], when it was created and last updated."""
         with self._lock:
             record = self._motions.get(motion_id)
-            return None if record is None else MappingProxyType(dict(record))
+            record = None if record is None else dict(record)
+        return None if record is None else MotionRecord.model_validate(record)
 
     def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:
         """The behaviour network drawn as text."""
@@ -130,10 +131,9 @@ class LoopService:
             self._inbox.clear()
         return taken
 
-    def publish(self, snapshot: dict[str, Any]) -> None:
-        """Replace the snapshot (the loop must not touch ``snapshot`` afterwards) and tell the
-        publish listeners."""
-        self._snapshot = MappingProxyType(snapshot)
+    def publish(self, snapshot: Status) -> None:
+        """Replace the snapshot and tell the publish listeners."""
+        self._snapshot = snapshot
         for listener in self._listeners:
             listener()
 

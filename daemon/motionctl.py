@@ -35,7 +35,15 @@ from motiond.daemon.client import (
     DaemonNotRunning,
     StreamClosed,
 )
-from motiond.daemon.service import CommandOutcome
+from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GOTO_PROFILES, MOTION_ENDS, JointKind
+from motiond.daemon.telemetry import (
+    ActiveMotion,
+    LoopTiming,
+    OutcomeResponse,
+    Reply,
+    RigInfoResponse,
+    Status,
+)
 from motiond.daemon.text_table import format_table
 
 __all__ = ["build_parser", "main", "render_status", "render_timing"]
@@ -69,51 +77,44 @@ def _scalar(value: Any) -> str:
     return str(value)
 
 
-def render_timing(timing: Mapping[str, Any]) -> str:
-    """The loop's timing statistics on one line: rate, misses, jitter, tick duration.
-
-    The keys the control loop publishes (``achieved_rate_hz``, ``period_ms``,
-    ``deadline_misses``, ``jitter_ms``, ``stages_ms``) are summarised; any other scalar is shown
-    as ``key=value``.
-    """
+def render_timing(timing: LoopTiming) -> str:
+    """The loop's timing statistics on one line: rate, misses, jitter, tick duration."""
     parts: list[str] = []
-    rate, period = timing.get("achieved_rate_hz"), timing.get("period_ms")
-    if isinstance(rate, (int, float)):
-        target = f"/{1000.0 / period:.4g}" if isinstance(period, (int, float)) and period else ""
-        parts.append(f"rate {rate:.4g}{target} Hz")
-    if "deadline_misses" in timing:
-        parts.append(f"misses {timing['deadline_misses']}")
-    jitter = timing.get("jitter_ms")
-    if isinstance(jitter, Mapping):
-        parts.append("jitter " + " ".join(f"{k} {_scalar(v)}" for k, v in jitter.items()) + " ms")
-    stages = timing.get("stages_ms")
-    if isinstance(stages, Mapping) and isinstance(stages.get("tick"), Mapping):
-        tick = stages["tick"]
-        parts.append("tick " + " ".join(f"{k} {_scalar(v)}" for k, v in tick.items()) + " ms")
-    known = {"achieved_rate_hz", "period_ms", "deadline_misses", "jitter_ms", "stages_ms"}
-    for key, value in timing.items():
-        if key not in known and not isinstance(value, (Mapping, list)):
-            parts.append(f"{key}={_scalar(value)}")
+    target = f"/{1000.0 / timing.period_ms:.4g}" if timing.period_ms else ""
+    parts.append(f"rate {timing.achieved_rate_hz:.4g}{target} Hz")
+    parts.append(f"misses {timing.deadline_misses}")
+    parts.append("jitter " + _percentiles(timing.jitter_ms) + " ms")
+    tick = timing.stages_ms.get("tick")
+    if tick is not None:
+        parts.append("tick " + _percentiles(tick) + " ms")
+    parts.append(f"ticks={timing.ticks}   window={timing.window}")
     return "   ".join(parts)
 
 
-def _kinds(info: Mapping[str, Any]) -> dict[str, str]:
-    return {str(j["name"]): str(j.get("kind", "revolute")) for j in info.get("joints", [])}
+def _percentiles(p: Reply) -> str:
+    return " ".join(f"{k} {_scalar(v)}" for k, v in p.model_dump().items())
 
 
-def _motion(motion: Mapping[str, Any]) -> str:
+def _kinds(info: RigInfoResponse) -> dict[str, JointKind]:
+    return {j.name: j.kind for j in info.joints}
+
+
+def _motion(motion: ActiveMotion) -> str:
     """``goto [shoulder, elbow] 0.12/0.50 s`` from a snapshot's ``motions`` entry."""
-    joints = motion.get("joints")
-    names = f" [{', '.join(map(str, joints))}]" if isinstance(joints, Sequence) and joints else ""
-    elapsed, duration = motion.get("elapsed"), motion.get("duration")
-    progress = ""
-    if isinstance(elapsed, (int, float)):
-        progress = f" {_num(elapsed, 1, 2)}"
-        progress += f"/{_num(duration, 1, 2)} s" if isinstance(duration, (int, float)) else " s"
-    return f"{motion.get('motion', '?')}{names}{progress}"
+    names = f" [{', '.join(motion.joints)}]" if motion.joints else ""
+    progress = f" {_num(motion.elapsed, 1, 2)}"
+    progress += f"/{_num(motion.duration, 1, 2)} s" if motion.duration is not None else " s"
+    return f"{motion.motion}{names}{progress}"
 
 
-def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[str]:
+def _scale(kind: JointKind | None) -> tuple[float, str, str]:
+    """Display scale, position unit and velocity unit of a joint: degrees or millimetres."""
+    if kind == "prismatic":
+        return 1000.0, " mm", " mm/s"
+    return 180.0 / math.pi, "°", "°/s"
+
+
+def render_status(status: Status, info: RigInfoResponse) -> list[str]:
     """The status snapshot as lines of a plain-text table.
 
     Args:
@@ -121,60 +122,46 @@ def render_status(status: Mapping[str, Any], info: Mapping[str, Any]) -> list[st
         info: the rig description (``GET /v1/info``), for joint kinds and order.
     """
     kinds = _kinds(info)
-    rig = status.get("rig", info.get("name", "?"))
-    estop = "E-STOP" if status.get("estop") else "no"
-    torque = "on" if status.get("torque") else "off"
+    estop = "E-STOP" if status.estop else "no"
+    torque = "on" if status.torque else "off"
     head = (
-        f"rig {rig}   tick {status.get('tick', '-')} (t = {_num(status.get('time'), 1, 2)} s)"
-        f"   state {status.get('state', '-')}   torque {torque}   e-stop {estop}"
+        f"rig {status.rig}   tick {status.tick} (t = {_num(status.time, 1, 2)} s)"
+        f"   state {status.state}   torque {torque}   e-stop {estop}"
     )
     lines = [head]
-    esm = status.get("esm")
-    if isinstance(esm, Mapping):
-        states = esm.get("states", {})
-        if isinstance(states, Mapping) and states:
-            lines.append("ESM: " + "  ".join(f"{m}={s}" for m, s in states.items()))
-    timing = status.get("timing")
-    if isinstance(timing, Mapping) and timing:
-        lines.append("loop: " + render_timing(timing))
-    motions = status.get("motions")
-    if isinstance(motions, Sequence) and not isinstance(motions, str) and motions:
-        lines.append("motion: " + "   ".join(_motion(m) for m in motions if isinstance(m, Mapping)))
-    faults = status.get("faults")
-    if isinstance(faults, Sequence) and not isinstance(faults, str) and faults:
-        lines.append(f"faults: {len(faults)} active (motionctl faults)")
+    if status.esm is not None and status.esm.states:
+        lines.append("ESM: " + "  ".join(f"{m}={s}" for m, s in status.esm.states.items()))
+    if status.tick >= 0:
+        lines.append("loop: " + render_timing(status.timing))
+    if status.motions:
+        lines.append("motion: " + "   ".join(_motion(m) for m in status.motions))
+    if status.faults:
+        lines.append(f"faults: {len(status.faults)} active (motionctl faults)")
     columns = ("joint", "position", "velocity", "effort", "goal", "temp", "volt", "age", "status")
     rows = [columns]
-    joints = status.get("joints", {})
-    if not isinstance(joints, Mapping):
-        joints = {}
+    joints = status.joints
     order = [n for n in kinds if n in joints] + [n for n in joints if n not in kinds]
     for name in order:
         j = joints[name]
-        if not isinstance(j, Mapping):
-            continue
-        if kinds.get(name) == "prismatic":
-            scale, unit, vunit = 1000.0, " mm", " mm/s"
-        else:
-            scale, unit, vunit = 180.0 / math.pi, "°", "°/s"
+        scale, unit, vunit = _scale(kinds.get(name))
         rows.append(
             (
                 name,
-                _num(j.get("position"), scale, 1, unit),
-                _num(j.get("velocity"), scale, 1, vunit),
-                _num(j.get("effort"), 1, 3),
-                _num(j.get("goal"), scale, 1, unit),
-                _num(j.get("temperature"), 1, 1, " °C"),
-                _num(j.get("voltage"), 1, 2, " V"),
-                _num(j.get("age"), 1000, 0, " ms"),
-                str(j.get("status", "-")),
+                _num(j.position, scale, 1, unit),
+                _num(j.velocity, scale, 1, vunit),
+                _num(j.effort, 1, 3),
+                _num(j.goal, scale, 1, unit),
+                _num(j.temperature, 1, 1, " °C"),
+                _num(j.voltage, 1, 2, " V"),
+                _num(j.age, 1000, 0, " ms"),
+                j.status,
             )
         )
     lines += format_table(rows, (False,) + (True,) * (len(columns) - 1))
     return lines
 
 
-def _outcome_line(what: str, outcome: CommandOutcome) -> str:
+def _outcome_line(what: str, outcome: OutcomeResponse) -> str:
     """``event hop: accepted (tick 8932)``, ``goto: moving (tick 12, 1.00 s)``: the daemon's
     answer said once, with the tick that decided."""
     details = [f"tick {outcome.tick}"]
@@ -185,10 +172,13 @@ def _outcome_line(what: str, outcome: CommandOutcome) -> str:
 
 
 def _print_json(out: TextIO, value: Any) -> None:
+    """``value`` as indented JSON; a reply as the daemon sent it."""
+    if isinstance(value, Reply):
+        value = value.model_dump(mode="json")
     print(json.dumps(value, indent=2, sort_keys=False), file=out)
 
 
-def _outcome_json(outcome: CommandOutcome) -> dict[str, Any]:
+def _outcome_json(outcome: OutcomeResponse) -> dict[str, Any]:
     return {
         "accepted": outcome.accepted,
         "reason": outcome.reason,
@@ -212,7 +202,7 @@ def _event_value(text: str | None) -> float | bool | str | None:
     raise UsageError(f"event value must be a number, true/false or a string (got {text!r})")
 
 
-def _targets(pairs: Sequence[str], kinds: Mapping[str, str]) -> dict[str, float]:
+def _targets(pairs: Sequence[str], kinds: Mapping[str, JointKind]) -> dict[str, float]:
     targets: dict[str, float] = {}
     for pair in pairs:
         name, sep, text = pair.partition("=")
@@ -263,7 +253,7 @@ def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
         with rig.telemetry(rate=args.rate) as stream:
             for snapshot in stream:
                 if args.json:
-                    print(json.dumps(snapshot), file=out, flush=True)
+                    print(snapshot.model_dump_json(), file=out, flush=True)
                 else:
                     lines = render_status(snapshot, info)
                     if in_place:
@@ -289,7 +279,7 @@ def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     return EXIT_OK
 
 
-def _command(what: str, call: Callable[[Client, argparse.Namespace], CommandOutcome]) -> Handler:
+def _command(what: str, call: Callable[[Client, argparse.Namespace], OutcomeResponse]) -> Handler:
     def run(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
         outcome = call(rig, args)
         if args.json:
@@ -321,36 +311,37 @@ def _event(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     if not args.json:
         print(_outcome_line(f"event {args.label}", outcome), file=out, flush=True)
     records = []
-    for started in outcome.data.get("motions", ()):
+    for started in outcome.motions:
         try:
-            record = rig.wait_motion(int(started["id"]), wait)
+            record = rig.wait_motion(started.id, wait)
         except TimeoutError:
             print(
-                f"motionctl event: motion {started['id']} ({started['motion']}) had not ended "
+                f"motionctl event: motion {started.id} ({started.motion}) had not ended "
                 f"after --wait {args.wait}; it still runs (motionctl log follows it)",
                 file=sys.stderr,
             )
             return EXIT_REFUSED
         records.append(record)
         if not args.json:
-            reason = f" — {record['reason']}" if record.get("reason") else ""
+            reason = f" — {record.reason}" if record.reason else ""
             print(
-                f"motion {record['id']} {record['motion']}: {record['status']}{reason} "
-                f"(tick {record['updated']['tick']})",
+                f"motion {record.id} {record.motion}: {record.status}{reason} "
+                f"(tick {record.updated.tick})",
                 file=out,
             )
     if args.json:
-        _print_json(out, {**_outcome_json(outcome), "ended": records})
-    ok = all(r["status"] in ("finished", "reached") for r in records)
+        ended = [r.model_dump(mode="json") for r in records]
+        _print_json(out, {**_outcome_json(outcome), "ended": ended})
+    ok = all(r.status in MOTION_ENDS for r in records)
     return EXIT_OK if ok else EXIT_REFUSED
 
 
-def _goto(rig: Client, args: argparse.Namespace) -> CommandOutcome:
+def _goto(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
     targets = _targets(args.targets, _kinds(rig.info()))
     return rig.goto(targets, duration=_seconds(args.duration), profile=args.profile)
 
 
-def _pose(rig: Client, args: argparse.Namespace) -> CommandOutcome:
+def _pose(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
     position = _lengths(args.position, "position")
     orientation = None
     if args.quat is not None:
@@ -361,7 +352,7 @@ def _pose(rig: Client, args: argparse.Namespace) -> CommandOutcome:
     return rig.pose(args.frame, position, orientation, duration=_seconds(args.duration))
 
 
-def _torque(rig: Client, args: argparse.Namespace) -> CommandOutcome:
+def _torque(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
     return rig.torque(args.state == "on", args.joints)
 
 
@@ -370,33 +361,29 @@ def _faults(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     if args.json:
         _print_json(out, faults)
         return EXIT_OK
-    active = faults.get("active", [])
-    if not active:
+    if not faults.active:
         print("no active faults", file=out)
-    for fault in active:
-        print("ACTIVE  " + "  ".join(f"{k}={v}" for k, v in dict(fault).items()), file=out)
-    recent = faults.get("recent", [])
-    if recent:
-        print(f"recent ({len(recent)}):", file=out)
-    for entry in recent:
-        data = "  ".join(f"{k}={v}" for k, v in dict(entry.get("data", {})).items())
-        print(f"  #{entry['seq']} tick {entry['tick']}  {entry['kind']}  {data}", file=out)
+    for fault in faults.active:
+        fields = fault.model_dump(mode="json")
+        print("ACTIVE  " + "  ".join(f"{k}={v}" for k, v in fields.items()), file=out)
+    if faults.recent:
+        print(f"recent ({len(faults.recent)}):", file=out)
+    for entry in faults.recent:
+        data = "  ".join(f"{k}={v}" for k, v in entry.data.items())
+        print(f"  #{entry.seq} tick {entry.tick}  {entry.kind}  {data}", file=out)
     return EXIT_OK
 
 
 def _joints(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     joints = rig.joints()
     if args.json:
-        _print_json(out, joints)
+        _print_json(out, {name: j.model_dump(mode="json") for name, j in joints.items()})
         return EXIT_OK
     rows = [("joint", "position", "limits")]
     for name, j in joints.items():
-        if j.get("kind") == "prismatic":
-            scale, unit = 1000.0, " mm"
-        else:
-            scale, unit = 180.0 / math.pi, "°"
-        limits = f"[{_num(j.get('lower'), scale, 1)}, {_num(j.get('upper'), scale, 1)}]{unit}"
-        rows.append((name, _num(j.get("position"), scale, 1, unit), limits))
+        scale, unit, _ = _scale(j.kind)
+        limits = f"[{_num(j.lower, scale, 1)}, {_num(j.upper, scale, 1)}]{unit}"
+        rows.append((name, _num(j.position, scale, 1, unit), limits))
     for line in format_table(rows, (False, True, False)):
         print(line, file=out)
     return EXIT_OK
@@ -407,10 +394,10 @@ def _info(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     if args.json:
         _print_json(out, info)
         return EXIT_OK
-    print(f"rig {info['name']} at {info['rate_hz']:g} Hz", file=out)
-    print("joints: " + ", ".join(j["name"] for j in info["joints"]), file=out)
-    for key in ("frames", "clips", "events"):
-        print(f"{key}: {', '.join(info[key]) or '(none)'}", file=out)
+    print(f"rig {info.name} at {info.rate_hz:g} Hz", file=out)
+    print("joints: " + ", ".join(j.name for j in info.joints), file=out)
+    for key, names in (("frames", info.frames), ("clips", info.clips), ("events", info.events)):
+        print(f"{key}: {', '.join(names) or '(none)'}", file=out)
     return EXIT_OK
 
 
@@ -419,9 +406,9 @@ def _esm(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     if args.json:
         _print_json(out, esm)
         return EXIT_OK
-    states = dict(esm.get("esm", {}).get("states", {}))
+    states = esm.esm.states if esm.esm is not None else {}
     print("states: " + ("  ".join(f"{m}={s}" for m, s in states.items()) or "-"), file=out)
-    print("events: " + (", ".join(esm.get("events", [])) or "(none)"), file=out)
+    print("events: " + (", ".join(esm.events) or "(none)"), file=out)
     return EXIT_OK
 
 
@@ -435,11 +422,11 @@ def _log(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     if args.json:
         _print_json(out, log)
         return EXIT_OK
-    if log.get("missed"):
-        print(f"({log['missed']} older entries are no longer kept)", file=out)
-    for e in log.get("entries", []):
-        data = "  ".join(f"{k}={v}" for k, v in dict(e.get("data", {})).items())
-        print(f"#{e['seq']} tick {e['tick']} t={e['time']:.3f}  {e['kind']}  {data}", file=out)
+    if log.missed:
+        print(f"({log.missed} older entries are no longer kept)", file=out)
+    for e in log.entries:
+        data = "  ".join(f"{k}={v}" for k, v in e.data.items())
+        print(f"#{e.seq} tick {e.tick} t={e.time:.3f}  {e.kind}  {data}", file=out)
     return EXIT_OK
 
 
@@ -522,7 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
     goto = add("goto", _command("goto", _goto), "move joints: goto shoulder=0.4 elbow=20deg")
     goto.add_argument("targets", nargs="+", metavar="JOINT=VALUE", help="rad/m, or with a unit")
     goto.add_argument("--duration", help="time to get there (e.g. 1, 1.5s, 800ms)")
-    goto.add_argument("--profile", choices=("minimum_jerk", "quintic"), default="minimum_jerk")
+    goto.add_argument("--profile", choices=GOTO_PROFILES, default=DEFAULT_GOTO_PROFILE)
     pose = add("pose", _command("pose", _pose), "move a frame to a point: pose head 0.1 0 0.3")
     pose.add_argument("frame", help="frame name (see motionctl info)")
     pose.add_argument("position", nargs=3, metavar="XYZ", help="x y z [m], or with a unit")

@@ -17,7 +17,12 @@ import math
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
+
+from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile, JointKind
+
+if TYPE_CHECKING:
+    from motiond.daemon.telemetry import Status
 
 __all__ = [
     "MAX_SPEED",
@@ -61,7 +66,7 @@ class JointInfo:
     lower: float
     upper: float
     max_velocity: float
-    kind: Literal["revolute", "prismatic"] = "revolute"
+    kind: JointKind = "revolute"
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,7 @@ class Goto:
 
     positions: Mapping[str, float]
     duration: float | None = None
-    profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk"
+    profile: GotoProfile = DEFAULT_GOTO_PROFILE
 
 
 @dataclass(frozen=True)
@@ -252,10 +257,10 @@ class RigService(Protocol):
         """The rig's static description."""
         ...
 
-    def snapshot(self) -> Mapping[str, Any]:
-        """The latest state the loop published: JSON-ready (tick, time, joints with position,
-        velocity, effort, goal, temperature, voltage, age of the data and faults; ESM states and
-        variables; motion; loop timing statistics; torque/e-stop status)."""
+    def snapshot(self) -> Status:
+        """The latest state the loop published (tick, time, joints with position, velocity,
+        effort, goal, temperature, voltage, age of the data and status; active faults and
+        motions; ESM states and variables; loop timing statistics; torque/e-stop status)."""
         ...
 
     def submit(self, command: Command) -> Future[CommandOutcome]:

@@ -13,8 +13,10 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Mapping
-from typing import Any, TextIO
+from collections.abc import Callable
+from typing import TextIO
+
+from motiond.daemon.telemetry import Status
 
 __all__ = ["LOG_PERIOD", "TERMINAL_PERIOD", "StatusLine", "status_text"]
 
@@ -25,18 +27,15 @@ LOG_PERIOD = 10.0
 """How often a plain status line is written when standard output is not a terminal [s]."""
 
 
-def status_text(snap: Mapping[str, Any], socket: str = "") -> str:
+def status_text(snap: Status, socket: str = "") -> str:
     """One line of state: ESM states, achieved rate, jitter, misses, faults (and, given the
     API ``socket``, the command to send an event)."""
-    timing = snap.get("timing", {})
-    jitter = timing.get("jitter_ms", {}).get("p99", 0.0)
-    faults = len(snap.get("faults", []))
-    esm = snap.get("esm") or {}
-    states = " ".join(f"{m}={s}" for m, s in esm.get("states", {}).items())
+    timing = snap.timing
+    states = " ".join(f"{m}={s}" for m, s in (snap.esm.states if snap.esm else {}).items())
     return (
-        f"{snap.get('rig')}: {snap.get('state')} {states} | "
-        f"{timing.get('achieved_rate_hz', 0.0):.1f} Hz, jitter p99 {jitter:.2f} ms, "
-        f"{timing.get('deadline_misses', 0)} missed | {faults} fault(s)"
+        f"{snap.rig}: {snap.state} {states} | "
+        f"{timing.achieved_rate_hz:.1f} Hz, jitter p99 {timing.jitter_ms.p99:.2f} ms, "
+        f"{timing.deadline_misses} missed | {len(snap.faults)} fault(s)"
         + (f" | motionctl --socket {socket} event hop" if socket else "")
     )
 

@@ -9,11 +9,10 @@ the rig's description, so a malformed or unsafe request never reaches the loop.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Mapping, Sequence
 from typing import Annotated, Any, Literal
 
 from fastapi import FastAPI, Query
-from fastapi.responses import JSONResponse, PlainTextResponse
+from fastapi.responses import PlainTextResponse
 
 from motiond.daemon.api.docs_ui import add_docs_routes, bundled_assets
 from motiond.daemon.api.errors import ApiError, install_error_handlers
@@ -22,19 +21,14 @@ from motiond.daemon.api.models import (
     ErrorResponse,
     EventRequest,
     GotoRequest,
-    JointStateResponse,
-    LogEntryModel,
-    LogResponse,
-    MotionResponse,
     OutcomeResponse,
     PlayRequest,
     PoseRequest,
-    RigInfoResponse,
     TorqueRequest,
-    json_ready,
 )
 from motiond.daemon.api.openapi import describe_rig
 from motiond.daemon.api.streams import add_stream_routes
+from motiond.daemon.kinds import FAULT_LOG_KINDS
 from motiond.daemon.loop_service import MOTIONS_RETAINED
 from motiond.daemon.service import (
     Command,
@@ -48,11 +42,19 @@ from motiond.daemon.service import (
     Stop,
     validate,
 )
+from motiond.daemon.telemetry import (
+    EsmReply,
+    FaultsReply,
+    JointEntry,
+    JointsReply,
+    LogEntryModel,
+    LogResponse,
+    MotionRecord,
+    RigInfoResponse,
+    Status,
+)
 
-__all__ = ["FAULT_KINDS", "create_app", "joint_states", "read_log"]
-
-FAULT_KINDS = frozenset({"fault", "fault_cleared"})
-"""Event-log kinds that are faults."""
+__all__ = ["create_app", "read_log"]
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorResponse, "description": text}
@@ -63,20 +65,6 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
         504: "the loop did not decide in time; the command may still take effect",
     }.items()
 }
-
-
-def joint_states(snapshot: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
-    """The per-joint entries of a snapshot, by joint name.
-
-    The loop may publish ``joints`` as a mapping name → state or as a list of states with a
-    ``name``; both are accepted.
-    """
-    joints = snapshot.get("joints", {})
-    if isinstance(joints, Mapping):
-        return {str(k): v for k, v in joints.items() if isinstance(v, Mapping)}
-    if isinstance(joints, Sequence):
-        return {str(j["name"]): j for j in joints if isinstance(j, Mapping) and "name" in j}
-    return {}
 
 
 def read_log(
@@ -182,31 +170,23 @@ def create_app(
         """The rig: joints with limits, frames, clips and client events it accepts."""
         return RigInfoResponse.of(service.info())
 
-    @app.get("/v1/status", tags=["rig"])
-    async def get_status() -> JSONResponse:
-        """The loop's latest snapshot: tick, joints, ESM states, motion, timing, torque/e-stop."""
-        snapshot = json_ready(service.snapshot())
-        return JSONResponse({"rig": service.info().name, **snapshot})
+    @app.get("/v1/status", response_model=Status, tags=["rig"])
+    async def get_status() -> Status:
+        """The loop's latest snapshot: tick, joints, ESM states, motions, faults, timing,
+        torque/e-stop."""
+        return service.snapshot()
 
-    @app.get("/v1/joints", response_model=JointStateResponse, tags=["rig"])
-    async def get_joints() -> JointStateResponse:
+    @app.get("/v1/joints", response_model=JointsReply, tags=["rig"])
+    async def get_joints() -> JointsReply:
         """Every joint's limits with its latest state."""
         snapshot = service.snapshot()
-        states = joint_states(snapshot)
-        joints: dict[str, dict[str, Any]] = {}
-        for j in service.info().joints:
-            joints[j.name] = {
-                "kind": j.kind,
-                "lower": j.lower,
-                "upper": j.upper,
-                "max_velocity": j.max_velocity,
-                **json_ready(states.get(j.name, {})),
-            }
-        tick, time = snapshot.get("tick"), snapshot.get("time")
-        return JointStateResponse(
-            tick=tick if isinstance(tick, int) else None,
-            time=json_ready(time) if isinstance(time, float) else None,
-            joints=joints,
+        published = snapshot.tick >= 0
+        return JointsReply(
+            tick=snapshot.tick if published else None,
+            time=snapshot.time if published else None,
+            joints={
+                j.name: JointEntry.of(j, snapshot.joints.get(j.name)) for j in service.info().joints
+            },
         )
 
     @app.post("/v1/event", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
@@ -222,11 +202,11 @@ def create_app(
 
     @app.get(
         "/v1/motions/{motion_id}",
-        response_model=MotionResponse,
+        response_model=MotionRecord,
         responses={404: {"model": ErrorResponse, "description": "no such motion retained"}},
         tags=["commands"],
     )
-    async def get_motion(motion_id: int) -> MotionResponse:
+    async def get_motion(motion_id: int) -> MotionRecord:
         """One motion by the id a command's answer gave: its status (started, reached,
         finished, cancelled, failed), whether that is final, and the reason."""
         record = motion_record(motion_id) if callable(motion_record) else None
@@ -239,7 +219,7 @@ def create_app(
                 "restarts",
                 "motion_id",
             )
-        return MotionResponse.of(record)
+        return MotionRecord.model_validate(record)
 
     @app.post("/v1/goto", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
     async def post_goto(request: GotoRequest) -> OutcomeResponse:
@@ -293,17 +273,14 @@ def create_app(
         """Clear an e-stop and latched faults; the rig re-arms at its present pose."""
         return await decide(Reset())
 
-    @app.get("/v1/faults", tags=["faults"])
-    async def get_faults(limit: Annotated[int, Query(ge=1, le=10_000)] = 100) -> JSONResponse:
+    @app.get("/v1/faults", response_model=FaultsReply, tags=["faults"])
+    async def get_faults(limit: Annotated[int, Query(ge=1, le=10_000)] = 100) -> FaultsReply:
         """Active faults (from the snapshot) and the most recent fault log entries."""
-        newest, _, entries = read_log(service, None, FAULT_KINDS)
-        snapshot = service.snapshot()
-        return JSONResponse(
-            {
-                "active": json_ready(snapshot.get("faults", [])),
-                "recent": [LogEntryModel.of(e).model_dump() for e in entries[-limit:]],
-                "seq": newest,
-            }
+        newest, _, entries = read_log(service, None, FAULT_LOG_KINDS)
+        return FaultsReply(
+            active=service.snapshot().faults,
+            recent=[LogEntryModel.of(e) for e in entries[-limit:]],
+            seq=newest,
         )
 
     @app.get("/v1/log", response_model=LogResponse, tags=["faults"])
@@ -319,17 +296,11 @@ def create_app(
             seq=newest, missed=missed, entries=[LogEntryModel.of(e) for e in entries]
         )
 
-    @app.get("/v1/esm", tags=["esm"])
-    async def get_esm() -> JSONResponse:
+    @app.get("/v1/esm", response_model=EsmReply, tags=["esm"])
+    async def get_esm() -> EsmReply:
         """The behaviour network's present states and variables, and the events it accepts."""
         snapshot = service.snapshot()
-        return JSONResponse(
-            {
-                "tick": json_ready(snapshot.get("tick")),
-                "esm": json_ready(snapshot.get("esm", {})),
-                "events": list(service.info().events),
-            }
-        )
+        return EsmReply(tick=snapshot.tick, esm=snapshot.esm, events=list(service.info().events))
 
     @app.get("/v1/esm/diagram", response_class=PlainTextResponse, tags=["esm"])
     async def get_diagram(

@@ -1,5 +1,9 @@
 """The API's wire models (pydantic): requests are strict, closed and finite.
 
+The replies that clients read back (status, joints, faults, motions, log, rig info) are in
+:mod:`motiond.daemon.telemetry`, shared with the loop and the client; the ones only the API
+itself uses (errors, a command's answer) are here.
+
 Every request model forbids unknown fields, refuses NaN and ±inf, and does not coerce types
 (``"0.4"`` is not a number, ``1`` is not ``true``), so a typo or a confused client gets an error
 instead of a surprise. Positions and durations are SI: [rad] for revolute joints, [m] for
@@ -8,24 +12,31 @@ prismatic ones, [s] for time.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
-from typing import Annotated, Any, Literal
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
 
+from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import (
     MAX_SPEED,
     MIN_SPEED,
     ClipPlay,
-    CommandOutcome,
-    EventLogEntry,
     Goto,
-    JointInfo,
     Pose,
-    RigInfo,
     SendEvent,
     Torque,
+)
+from motiond.daemon.telemetry import (
+    JointModel,
+    JointsReply,
+    LogEntryModel,
+    LogResponse,
+    MotionRecord,
+    MotionStamp,
+    MotionStart,
+    OutcomeResponse,
+    RigInfoResponse,
+    json_ready,
 )
 
 __all__ = [
@@ -33,10 +44,12 @@ __all__ = [
     "ErrorResponse",
     "EventRequest",
     "GotoRequest",
+    "JointModel",
     "JointStateResponse",
     "LogEntryModel",
     "LogResponse",
     "MotionResponse",
+    "MotionStamp",
     "MotionStart",
     "OutcomeResponse",
     "PlayRequest",
@@ -115,7 +128,7 @@ class GotoRequest(BaseModel):
         default=None,
         description="time to reach the target [s], at most 600; omitted: fastest within limits",
     )
-    profile: Literal["minimum_jerk", "quintic"] = "minimum_jerk"
+    profile: GotoProfile = DEFAULT_GOTO_PROFILE
 
     def command(self) -> Goto:
         """The loop command."""
@@ -202,189 +215,8 @@ class ErrorResponse(BaseModel):
     tick: int | None = Field(default=None, description="the loop tick that decided (rejected)")
 
 
-class MotionStart(BaseModel):
-    """A motion a command started (or tried to): follow it with `GET /v1/motions/{id}` or
-    `/v1/stream/motions`."""
+MotionResponse = MotionRecord
+"""``GET /v1/motions/{id}``'s answer (:class:`~motiond.daemon.telemetry.MotionRecord`)."""
 
-    id: int = Field(description="the motion id, unique while the daemon runs")
-    motion: str = Field(description="clip, pose, `goto`, `pose:<frame>`, …")
-    status: Literal["started", "retargeted", "failed"]
-    reason: str = Field(default="", description="why it could not start (status failed)")
-
-
-class OutcomeResponse(BaseModel):
-    """A command the loop accepted."""
-
-    accepted: bool
-    reason: str = ""
-    tick: int
-    data: dict[str, Any] = Field(default_factory=dict)
-    motion_id: int | None = Field(
-        default=None,
-        description="the id of the motion the command started, when it started exactly one "
-        "(goto, play, pose; an event whose transition plays one)",
-    )
-    motions: list[MotionStart] = Field(
-        default_factory=list, description="every motion the command started"
-    )
-
-    @classmethod
-    def of(cls, outcome: CommandOutcome) -> OutcomeResponse:
-        """The response for ``outcome``."""
-        data = outcome.data
-        motions: list[MotionStart] = []
-        if isinstance(data.get("motions"), Sequence):  # a client event: what its tick started
-            motions = [MotionStart.model_validate(m) for m in data["motions"]]
-        elif isinstance(data.get("motion_id"), int):  # goto, play, pose
-            label = str(data.get("motion") or f"pose:{data.get('frame', '')}")
-            start = MotionStart(id=data["motion_id"], motion=label, status="started")
-            if data.get("retarget"):
-                start.status = "retargeted"
-            motions = [start]
-        return cls(
-            accepted=outcome.accepted,
-            reason=outcome.reason,
-            tick=outcome.tick,
-            data=json_ready(data),
-            motion_id=motions[0].id if len(motions) == 1 else None,
-            motions=motions,
-        )
-
-
-class MotionStamp(BaseModel):
-    """When something happened: the loop tick, its time [s] and the log entry's seq."""
-
-    tick: int
-    time: float
-    seq: int
-
-
-class MotionResponse(BaseModel):
-    """One motion as the loop last reported it (`GET /v1/motions/{id}`)."""
-
-    id: int
-    motion: str = Field(description="clip, pose, `goto`, `pose:<frame>`, `park`, …")
-    status: Literal["started", "reached", "finished", "cancelled", "failed"]
-    final: bool = Field(description="true once it ended (finished, cancelled, failed to start)")
-    reason: str = Field(default="", description="why it was cancelled or failed")
-    origin: str = Field(default="", description="client, behaviour, ik or shutdown")
-    joints: list[str] = Field(default_factory=list)
-    duration: float | None = Field(default=None, description="[s]; null: no end of its own")
-    created: MotionStamp
-    updated: MotionStamp
-
-    @classmethod
-    def of(cls, record: Mapping[str, Any]) -> MotionResponse:
-        """The model of a record from ``LoopService.motion``."""
-        return cls.model_validate(json_ready(record))
-
-
-class JointModel(BaseModel):
-    """A commandable joint and its limits."""
-
-    name: str
-    kind: Literal["revolute", "prismatic"]
-    lower: float = Field(description="lowest commandable position [rad or m]")
-    upper: float = Field(description="highest commandable position [rad or m]")
-    max_velocity: float = Field(description="[rad/s or m/s]")
-
-    @classmethod
-    def of(cls, joint: JointInfo) -> JointModel:
-        """The model of ``joint``."""
-        return cls(
-            name=joint.name,
-            kind=joint.kind,
-            lower=joint.lower,
-            upper=joint.upper,
-            max_velocity=joint.max_velocity,
-        )
-
-
-class RigInfoResponse(BaseModel):
-    """What this rig accepts."""
-
-    name: str
-    rate_hz: float
-    joints: list[JointModel]
-    frames: list[str]
-    clips: list[str]
-    events: list[str]
-
-    @classmethod
-    def of(cls, info: RigInfo) -> RigInfoResponse:
-        """The model of ``info``."""
-        return cls(
-            name=info.name,
-            rate_hz=info.rate_hz,
-            joints=[JointModel.of(j) for j in info.joints],
-            frames=list(info.frames),
-            clips=list(info.clips),
-            events=list(info.events),
-        )
-
-
-class JointStateResponse(BaseModel):
-    """Each joint's limits with its latest state from the loop (position, velocity, effort,
-    goal, temperature, voltage, data age, torque, faults — as the loop publishes them)."""
-
-    tick: int | None
-    time: float | None
-    joints: dict[str, dict[str, Any]]
-
-
-class LogEntryModel(BaseModel):
-    """One entry of the loop's event log."""
-
-    seq: int
-    tick: int
-    time: float
-    kind: str
-    data: dict[str, Any]
-
-    @classmethod
-    def of(cls, entry: EventLogEntry) -> LogEntryModel:
-        """The model of ``entry``."""
-        return cls(
-            seq=entry.seq,
-            tick=entry.tick,
-            time=entry.time,
-            kind=entry.kind,
-            data=json_ready(entry.data),
-        )
-
-
-class LogResponse(BaseModel):
-    """Log entries after ``since``; ``missed`` counts entries no longer retained."""
-
-    seq: int = Field(description="the newest sequence number; pass it as `since` next time")
-    missed: int = 0
-    entries: list[LogEntryModel]
-
-
-def json_ready(value: Any) -> Any:
-    """``value`` as plain JSON data: mappings → dicts, sequences → lists, NaN/±inf → None.
-
-    The loop's snapshots may carry non-finite numbers (a temperature not read yet); JSON has no
-    NaN, so they become ``null``. Objects with ``tolist`` (numpy) are converted; anything else
-    unknown becomes its ``str``. (Exact-type checks first: this runs on every telemetry
-    snapshot, and the abstract-class checks are slow.)
-    """
-    kind = type(value)
-    if kind is float:
-        return value if math.isfinite(value) else None
-    if kind is str or kind is int or kind is bool or value is None:
-        return value
-    if kind is dict or isinstance(value, Mapping):
-        return {k if type(k) is str else str(k): json_ready(v) for k, v in value.items()}
-    if kind is list or kind is tuple:
-        return [json_ready(v) for v in value]
-    if isinstance(value, float):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, (bool, int, str)):
-        return value
-    if isinstance(value, (Sequence, set, frozenset)) and not isinstance(value, (bytes, bytearray)):
-        return [json_ready(v) for v in value]
-    tolist = getattr(value, "tolist", None)
-    if callable(tolist):
-        return json_ready(tolist())
-    return str(value)
+JointStateResponse = JointsReply
+"""``GET /v1/joints``'s answer (:class:`~motiond.daemon.telemetry.JointsReply`)."""

@@ -4,7 +4,8 @@ faults, motions, or any kinds) as it grows.
 Every message is a JSON object with a ``type``:
 
 - ``{"type": "telemetry", "data": <snapshot>}`` — at most ``rate`` per second, and only when the
-  loop has published a new tick;
+  loop has published a new tick; ``data`` is a :class:`~motiond.daemon.telemetry.Status`, as
+  ``GET /v1/status`` answers;
 - ``{"type": "event", "seq", "tick", "time", "kind", "data"}`` — one log entry; on
   ``/v1/stream/motions`` only ``motion`` entries (``data``: ``id``, ``motion``, ``status`` —
   started, reached, finished, cancelled, failed —, ``final``, ``reason``), ``?id=`` repeatable
@@ -21,14 +22,15 @@ import asyncio
 import contextlib
 import json
 import math
-from collections.abc import Awaitable, Callable, Mapping
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import FastAPI, WebSocket
 from starlette.websockets import WebSocketDisconnect
 
-from motiond.daemon.api.models import LogEntryModel, json_ready
+from motiond.daemon.kinds import FAULT_LOG_KINDS
 from motiond.daemon.service import RigService
+from motiond.daemon.telemetry import LogEntryModel, Status
 
 __all__ = ["MAX_RATE_HZ", "MIN_RATE_HZ", "POLL_PERIOD", "add_stream_routes"]
 
@@ -41,7 +43,7 @@ POLL_PERIOD = 0.02
 
 _EVENT_STREAMS: dict[str, frozenset[str] | None] = {
     "transitions": frozenset({"transition"}),
-    "faults": frozenset({"fault", "fault_cleared"}),
+    "faults": FAULT_LOG_KINDS,
     "motions": frozenset({"motion"}),
 }
 
@@ -117,8 +119,8 @@ async def _send_on_publish(
     ws: WebSocket,
     listen: Callable[[Callable[[], None]], Callable[[], None]],
     period: float,
-    snapshot: Callable[[], Mapping[str, Any]],
-    encode: Callable[[Mapping[str, Any]], str],
+    snapshot: Callable[[], Status],
+    encode: Callable[[Status], str],
 ) -> None:
     """Send the snapshot right after the loop publishes one, at most once per ``period`` [s]
     (a publish up to a fifth of a period early still counts, so a client asking for the
@@ -141,8 +143,8 @@ async def _send_on_publish(
             if now < due - 0.2 * period:
                 continue
             snap = snapshot()
-            tick = snap.get("tick")
-            if tick is None or tick != last_tick:
+            tick = snap.tick
+            if tick != last_tick:
                 last_tick = tick
                 await ws.send_text(encode(snap))
                 due = max(due + period, now)
@@ -154,15 +156,14 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
     """Add ``/v1/stream/telemetry``, ``/v1/stream/events``, ``/v1/stream/transitions``,
     ``/v1/stream/motions`` and ``/v1/stream/faults`` to ``app``."""
     open_streams = 0
-    last: list[Any] = [None, None, ""]  # the last snapshot encoded, its tick, its text
+    last: list[Any] = [None, ""]  # the last snapshot encoded, its text
 
-    def encode(snapshot: Mapping[str, Any]) -> str:
+    def encode(snapshot: Status) -> str:
         """The telemetry message of ``snapshot``, encoded once however many streams send it
-        (the loop publishes a new snapshot object each tick it publishes)."""
-        tick = snapshot.get("tick")
-        if last[0] is not snapshot or last[1] != tick or tick is None:
-            last[:] = [snapshot, tick, _dumps({"type": "telemetry", "data": json_ready(snapshot)})]
-        return str(last[2])
+        (the loop publishes a new, immutable snapshot object each tick it publishes)."""
+        if last[0] is not snapshot:
+            last[:] = [snapshot, '{"type":"telemetry","data":' + snapshot.model_dump_json() + "}"]
+        return str(last[1])
 
     async def refuse(ws: WebSocket, field: str, reason: str, code: int) -> None:
         error = "too_many_streams" if code == 1013 else "invalid_request"
@@ -207,8 +208,8 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
                 last_tick: object = object()
                 while True:
                     snapshot = service.snapshot()
-                    tick = snapshot.get("tick")
-                    if tick is None or tick != last_tick:
+                    tick = snapshot.tick
+                    if tick != last_tick:
                         last_tick = tick
                         await ws.send_text(encode(snapshot))
                     deadline += period

@@ -2,8 +2,11 @@
 thread takes while clients stream telemetry (the control loop shares the interpreter with it).
 
 The service is the real loop-side mailbox (:class:`motiond.daemon.loop_service.LoopService`) fed
-by a stand-in loop thread that publishes a hand-sized snapshot (20 joints) at 100 Hz and answers
-each tick's commands. Run ``python tests/bench/bench_api.py``; prints JSON.
+by a stand-in loop thread that publishes a hand-sized snapshot (20 joints, the typed
+:class:`~motiond.daemon.telemetry.Status` the loop builds) at 100 Hz and answers each tick's
+commands. ``build_snapshot_us`` is what building it costs the loop per publish,
+``encode_snapshot_us`` what encoding it costs the API once per tick however many streams send
+it. Run ``python tests/bench/bench_api.py``; prints JSON.
 """
 
 from __future__ import annotations
@@ -18,10 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from motiond.daemon.api import ApiServer, ApiSettings
-from motiond.daemon.api.models import json_ready
 from motiond.daemon.client import Client
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.service import CommandOutcome, JointInfo, RigInfo
+from motiond.daemon.telemetry import JointState, LoopTiming, Percentiles, Status
 
 JOINTS = 20
 RATE_HZ = 100.0
@@ -31,31 +34,25 @@ STREAM_SECONDS = 3.0
 REQUESTS = 200
 
 
-def _snapshot(tick: int) -> dict[str, Any]:
+def _snapshot(tick: int) -> Status:
     joints = {
-        f"j{i}": {
-            "position": 0.001 * tick + i,
-            "velocity": 0.1,
-            "effort": 0.02,
-            "goal": 0.5,
-            "reference": 0.5,
-            "feedforward": 0.0,
-            "temperature": 31.0,
-            "voltage": 5.0,
-            "age": 0.004,
-            "status": "ok",
-            "derate": 1.0,
-        }
+        f"j{i}": JointState(
+            position=0.001 * tick + i,
+            velocity=0.1,
+            effort=0.02,
+            goal=0.5,
+            reference=0.5,
+            feedforward=0.0,
+            temperature=31.0,
+            voltage=5.0,
+            age=0.004,
+            status="ok",
+            derate=1.0,
+        )
         for i in range(JOINTS)
     }
-    timing = {"achieved_rate_hz": RATE_HZ, "deadline_misses": 0, "jitter_ms": {"p50": 0.1}}
-    return {
-        "rig": "bench",
-        "tick": tick,
-        "time": tick / RATE_HZ,
-        "joints": joints,
-        "timing": timing,
-    }
+    timing = LoopTiming(achieved_rate_hz=RATE_HZ, deadline_misses=0, jitter_ms=Percentiles(p50=0.1))
+    return Status(rig="bench", tick=tick, time=tick / RATE_HZ, joints=joints, timing=timing)
 
 
 class _Loop(threading.Thread):
@@ -102,8 +99,12 @@ def main() -> None:
     result: dict[str, Any] = {"joints": JOINTS, "loop_rate_hz": RATE_HZ}
     try:
         start = time.perf_counter()
+        for k in range(1000):
+            _snapshot(k)
+        result["build_snapshot_us"] = round(1e6 * (time.perf_counter() - start) / 1000, 1)
+        start = time.perf_counter()
         for _ in range(1000):
-            json.dumps(json_ready(service.snapshot()))
+            service.snapshot().model_dump_json()
         result["encode_snapshot_us"] = round(1e6 * (time.perf_counter() - start) / 1000, 1)
         with ApiServer(service, ApiSettings(socket=tmp / "bench.sock")) as server:
             api_thread = next(t for t in threading.enumerate() if t.name == "motiond-api")

@@ -163,7 +163,7 @@ class Soak:
             return None
         self.next_sample = now + SAMPLE_EVERY
         try:
-            status = self.client.status()
+            status = self.client.status().model_dump(mode="json")
             log = self.client.log(since=self.seq)
         except ClientError:
             return None

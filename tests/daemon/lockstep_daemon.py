@@ -11,9 +11,9 @@ and after a refused request can be compared value for value.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
-from typing import Any, Literal
+from typing import Literal
 
 from starlette.types import ASGIApp
 
@@ -24,6 +24,7 @@ from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import rig_info
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import Command, CommandOutcome, EventLogEntry, RigInfo
+from motiond.daemon.telemetry import MotionRecord, Status
 from tests.daemon.rig_support import load
 from tests.daemon.sim_support import SimRig, without_feedforward
 
@@ -92,7 +93,7 @@ class LockstepService:
     def info(self) -> RigInfo:
         return self._inner.info()
 
-    def snapshot(self) -> Mapping[str, Any]:
+    def snapshot(self) -> Status:
         return self._inner.snapshot()
 
     def submit(self, command: Command) -> Future[CommandOutcome]:
@@ -107,7 +108,7 @@ class LockstepService:
     def events_since(self, seq: int) -> tuple[int, Sequence[EventLogEntry]]:
         return self._inner.events_since(seq)
 
-    def motion(self, motion_id: int) -> Mapping[str, Any] | None:
+    def motion(self, motion_id: int) -> MotionRecord | None:
         return self._inner.motion(motion_id)
 
     def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:

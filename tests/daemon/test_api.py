@@ -445,10 +445,12 @@ def test_unknown_endpoint_and_method(http: httpx.Client) -> None:
 def test_faults_active_and_recent(http: httpx.Client, rig: FakeRig) -> None:
     rig.raise_fault("elbow", "overload", "servo 3 overload")
     faults = http.get("/v1/faults").json()
+    # the loop's shape: unset fields are left out, not null
     assert faults["active"] == [
-        {"joint": "elbow", "kind": "overload", "message": "servo 3 overload"}
+        {"joint": "elbow", "status": "disabled", "servo_id": 1, "bus": "main"}
     ]
     assert [e["kind"] for e in faults["recent"]] == ["fault"]
+    assert faults["recent"][0]["data"]["message"] == "servo 3 overload"
     http.post("/v1/reset", json={})
     faults = http.get("/v1/faults").json()
     assert faults["active"] == []

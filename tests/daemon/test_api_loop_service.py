@@ -16,9 +16,31 @@ from motiond.daemon.api import ApiServer, ApiSettings
 from motiond.daemon.client import Client, CommandRejected
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.service import CommandOutcome, Goto, JointInfo, RigInfo
+from motiond.daemon.telemetry import JointState, Status
 from tests.daemon.test_api_support import short_tmp
 
 INFO = RigInfo("mailbox", 1000.0, (JointInfo("a", -1.0, 1.0, 2.0), JointInfo("b", -1.0, 1.0, 2.0)))
+
+
+def status(tick: int, positions: dict[str, float]) -> Status:
+    """A snapshot as the loop publishes it: joints at ``positions`` [rad], at rest, ok."""
+    joints = {
+        name: JointState(
+            position=q,
+            velocity=0.0,
+            effort=0.0,
+            goal=q,
+            reference=q,
+            feedforward=0.0,
+            temperature=None,
+            voltage=None,
+            age=0.001,
+            status="ok",
+            derate=1.0,
+        )
+        for name, q in positions.items()
+    }
+    return Status(rig="mailbox", tick=tick, time=tick / 1000, state="running", joints=joints)
 
 
 class Ticker(threading.Thread):
@@ -41,8 +63,7 @@ class Ticker(threading.Thread):
                     future.set_result(CommandOutcome(True, "moving", self.tick))
                 else:
                     future.set_result(CommandOutcome(False, "only goto here", self.tick))
-            joints = {n: {"position": q, "temperature": None} for n, q in self.positions.items()}
-            self.service.publish({"rig": "mailbox", "tick": self.tick, "joints": joints})
+            self.service.publish(status(self.tick, self.positions))
 
 
 @pytest.fixture
@@ -62,9 +83,9 @@ def test_goto_through_the_mailbox(loop: tuple[LoopService, Ticker, ApiServer]) -
         outcome = rig.goto({"a": 0.5}, duration=0.2)
         assert outcome.reason == "moving"
         assert ticker.positions["a"] == 0.5
-        status = rig.status()  # a read-only MappingProxyType in the service, JSON here
-        assert status["tick"] >= outcome.tick
-        assert status["joints"]["a"]["position"] == 0.5
+        now = rig.status()  # the service's immutable Status, through JSON and back
+        assert now.tick >= outcome.tick
+        assert now.joints["a"].position == 0.5
         with pytest.raises(CommandRejected, match="only goto here"):
             rig.stop()
         assert rig.diagram("dot") == "dot diagram"
@@ -94,20 +115,21 @@ def test_log_stream_and_gap_from_the_mailbox(loop: tuple[LoopService, Ticker, Ap
     assert [m["seq"] for m in messages[1:]] == [3, 4, 5, 6]
     with Client(server.socket_path) as rig:
         log = rig.log(since=1)
-        assert log["missed"] == 1
-        assert [e["data"]["n"] for e in log["entries"]] == [2, 3, 4, 5]
+        assert log.missed == 1
+        assert [e.data["n"] for e in log.entries] == [2, 3, 4, 5]
         with rig.telemetry(rate=200) as stream:
-            assert stream.receive(timeout=10)["rig"] == "mailbox"
+            assert stream.receive(timeout=10).rig == "mailbox"
 
 
 def test_publish_listeners_are_called_per_publish_and_removable() -> None:
     service = LoopService(INFO, lambda fmt: "")
     calls: list[int] = []
-    remove = service.add_publish_listener(lambda: calls.append(service.snapshot()["tick"]))
-    service.publish({"tick": 1})
-    service.publish({"tick": 2})
+    assert service.snapshot() == Status.starting("mailbox")  # before the loop's first publish
+    remove = service.add_publish_listener(lambda: calls.append(service.snapshot().tick))
+    service.publish(status(1, {}))
+    service.publish(status(2, {}))
     remove()
-    service.publish({"tick": 3})
+    service.publish(status(3, {}))
     assert calls == [1, 2]  # after each snapshot was in place; none once removed
 
 
@@ -128,12 +150,12 @@ def test_telemetry_is_sent_after_a_publish_not_on_a_clock_of_its_own() -> None:
                     break
                 threading.Event().wait(0.001)
             assert listeners() == 1
-            service.publish({"rig": "mailbox", "tick": 7, "joints": {}})
+            published = status(7, {"a": 0.25})
+            service.publish(published)
             frame = json.loads(ws.recv(timeout=10))
-            assert frame == {
-                "type": "telemetry",
-                "data": {"rig": "mailbox", "tick": 7, "joints": {}},
-            }
+            assert frame["type"] == "telemetry"
+            assert Status.model_validate(frame["data"]) == published
+            assert frame["data"]["joints"]["a"]["position"] == 0.25
         for _ in range(10_000):  # the server notices the close and removes its listener
             if not listeners():
                 break

@@ -96,24 +96,22 @@ DOCUMENTED = documented_errors()
 def rig_state(daemon: LockstepDaemon) -> dict[str, Any]:
     """What a refused request must not change (read while the loop stands between ticks)."""
     snap = daemon.loop.snapshot()
-    joints: dict[str, dict[str, Any]] = snap["joints"]
-    moving = {name for m in snap["motions"] for name in m["joints"]}
+    joints = snap.joints
+    moving = {name for m in snap.motions for name in m.joints}
     servo_of = {
         name: daemon.sim.rig.servos[j.servo].id
         for name, j in daemon.sim.rig.joints.items()
         if j.servo is not None
     }
     registers = daemon.servo_registers()
-    esm = snap["esm"] or {}
+    esm = snap.esm
     return {
-        "state": snap["state"],
-        "estop": snap["estop"],
-        "status": {n: j["status"] for n, j in joints.items()},
-        "held": {n: (j["reference"], j["goal"]) for n, j in joints.items() if n not in moving},
-        "motions": [
-            (m["id"], m["motion"], tuple(m["joints"]), m["duration"]) for m in snap["motions"]
-        ],
-        "esm": (esm.get("states"), esm.get("variables")),
+        "state": snap.state,
+        "estop": snap.estop,
+        "status": {n: j.status for n, j in joints.items()},
+        "held": {n: (j.reference, j.goal) for n, j in joints.items() if n not in moving},
+        "motions": [(m.id, m.motion, tuple(m.joints), m.duration) for m in snap.motions],
+        "esm": (None, None) if esm is None else (esm.states, esm.variables),
         "torque_enable": {i: on for i, (on, _) in registers.items()},
         "goal_registers": {
             servo_of[n]: registers[servo_of[n]][1] for n in joints if n not in moving
@@ -125,8 +123,8 @@ def motions_due(daemon: LockstepDaemon, ticks: int) -> bool:
     """Some motion reaches its end within ``ticks`` ticks (its end may change the rig)."""
     loop = daemon.loop
     return any(
-        m["duration"] is not None and m["elapsed"] + ticks * loop.dt >= m["duration"]
-        for m in loop.snapshot()["motions"]
+        m.duration is not None and m.elapsed + ticks * loop.dt >= m.duration
+        for m in loop.snapshot().motions
     )
 
 

@@ -37,6 +37,7 @@ from motiond.daemon.service import (
     Stop,
     Torque,
 )
+from motiond.daemon.telemetry import ActiveFault, EsmState, JointState, LoopTiming, Status
 
 __all__ = ["TOKEN", "FakeRig", "serving", "short_tmp"]
 
@@ -70,7 +71,7 @@ class FakeRig:
         self.estop = False
         self.shutting_down = False
         self.state = "idle"
-        self.faults: list[dict[str, Any]] = []
+        self.faults: list[ActiveFault] = []
         self.tick_count = 0
         self.commands: list[Command] = []
         self.hold = False
@@ -84,34 +85,39 @@ class FakeRig:
     def info(self) -> RigInfo:
         return INFO
 
-    def snapshot(self) -> Mapping[str, Any]:
+    def snapshot(self) -> Status:
         with self._lock:
             joints = {
-                name: {
-                    "position": q,
-                    "velocity": 0.0,
-                    "effort": 0.01 * q,
-                    "goal": q,
+                name: JointState(
+                    position=q,
+                    velocity=0.0,
+                    effort=0.01 * q,
+                    goal=q,
+                    reference=q,
+                    feedforward=0.0,
                     # the slide's servo has no thermometer: not a number, published as null
-                    "temperature": math.nan if name == "slide" else 31.5,
-                    "voltage": 5.0,
-                    "age": 0.004,
-                    "status": "ok" if self.torque[name] else "off",
-                }
+                    temperature=math.nan if name == "slide" else 31.5,
+                    voltage=5.0,
+                    age=0.004,
+                    status="ok" if self.torque[name] else "off",
+                    derate=1.0,
+                )
                 for name, q in self.positions.items()
             }
-            return {
-                "rig": INFO.name,
-                "tick": self.tick_count,
-                "time": self.tick_count / INFO.rate_hz,
-                "state": "estop" if self.estop else "running",
-                "estop": self.estop,
-                "torque": any(self.torque.values()),
-                "joints": joints,
-                "esm": {"states": {"lamp": self.state}, "variables": {}},
-                "faults": list(self.faults),
-                "timing": {"rate": INFO.rate_hz, "jitter_p99": 0.0001, "misses": 0},
-            }
+            return Status(
+                rig=INFO.name,
+                tick=self.tick_count,
+                time=self.tick_count / INFO.rate_hz,
+                state="estop" if self.estop else "running",
+                estop=self.estop,
+                torque=any(self.torque.values()),
+                joints=joints,
+                esm=EsmState(tick=self.tick_count, states={"lamp": self.state}, variables={}),
+                faults=list(self.faults),
+                timing=LoopTiming(
+                    ticks=self.tick_count, period_ms=10.0, achieved_rate_hz=INFO.rate_hz
+                ),
+            )
 
     def submit(self, command: Command) -> Future[CommandOutcome]:
         future: Future[CommandOutcome] = Future()
@@ -145,9 +151,10 @@ class FakeRig:
             future.set_result(outcome)
 
     def raise_fault(self, joint: str, kind: str, message: str) -> int:
-        """A driver fault on ``joint`` (as the loop would log it); returns its seq."""
+        """A driver fault on ``joint`` (as the loop would log it; the joint is disabled until
+        a reset); returns its seq."""
         with self._lock:
-            self.faults.append({"joint": joint, "kind": kind, "message": message})
+            self.faults.append(ActiveFault(joint=joint, status="disabled", servo_id=1, bus="main"))
             return self._append("fault", {"joint": joint, "kind": kind, "message": message})
 
     def _append(self, kind: str, data: Mapping[str, Any]) -> int:
@@ -203,7 +210,7 @@ class FakeRig:
         # Reset
         self.estop = False
         for fault in self.faults:
-            self._append("fault_cleared", dict(fault))
+            self._append("fault_cleared", {"joint": fault.joint})
         self.faults.clear()
         return CommandOutcome(True, "", t)
 

@@ -50,9 +50,9 @@ def _send(
 
 
 def _states(loop: ControlLoop) -> dict[str, str]:
-    snap = loop.snapshot()["esm"]
+    snap = loop.snapshot().esm
     assert snap is not None
-    return dict(snap["states"])
+    return dict(snap.states)
 
 
 def test_luxo_hops_when_asked_and_returns_to_idle() -> None:
@@ -83,9 +83,9 @@ def test_a_fault_during_a_clip_is_fed_into_the_network() -> None:
     run.buses["main"].silent.add(run.rig.servos["head"].id)
     run.run_for(0.2)
     assert _states(run.loop) == {"lamp": "Idle"}
-    snap = run.loop.snapshot()["esm"]
+    snap = run.loop.snapshot().esm
     assert snap is not None
-    assert snap["variables"]["lamp.busy"] is False
+    assert snap.variables["lamp.busy"] is False
 
 
 def test_the_hand_closes_to_its_pose_and_opens_again() -> None:

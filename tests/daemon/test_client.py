@@ -21,9 +21,11 @@ from motiond.daemon.client import (
     StreamClosed,
     Unauthorized,
     Unavailable,
+    UnexpectedReply,
     find_socket,
 )
 from motiond.daemon.service import Command, CommandOutcome, Goto, Shutdown, Stop, Torque
+from motiond.daemon.telemetry import RigInfoResponse, Status
 from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
 
 
@@ -56,18 +58,42 @@ def test_goto_as_in_the_issue(server: ApiServer, rig: FakeRig) -> None:
 
 
 def test_reading(client: Client, rig: FakeRig) -> None:
-    assert client.info()["name"] == "testrig"
+    info = client.info()
+    assert isinstance(info, RigInfoResponse)
+    assert info.name == "testrig"
+    assert [(j.name, j.kind) for j in info.joints][2] == ("slide", "prismatic")
     rig.positions["elbow"] = 0.5
-    assert client.status()["joints"]["elbow"]["position"] == 0.5
-    assert client.joints()["elbow"]["upper"] == 2.0
-    assert client.esm()["esm"]["states"] == {"lamp": "idle"}
+    status = client.status()
+    assert isinstance(status, Status)
+    assert status == rig.snapshot().model_copy(update={"joints": status.joints})
+    assert status.joints["elbow"].position == 0.5
+    assert status.joints["slide"].temperature is None  # NaN at the service, null on the wire
+    assert client.joints()["elbow"].upper == 2.0
+    assert client.joints()["elbow"].position == 0.5
+    esm = client.esm()
+    assert esm.esm is not None
+    assert esm.esm.states == {"lamp": "idle"}
     assert client.diagram().startswith("stateDiagram-v2")
     assert client.diagram("dot").startswith("digraph")
     rig.raise_fault("elbow", "overheat", "72 °C")
-    assert client.faults()["active"][0]["kind"] == "overheat"
+    faults = client.faults()
+    assert [(f.joint, f.status) for f in faults.active] == [("elbow", "disabled")]
     log = client.log(kinds=["fault"])
-    assert [e["data"]["message"] for e in log["entries"]] == ["72 °C"]
-    assert client.log(since=log["seq"])["entries"] == []
+    assert [e.data["message"] for e in log.entries] == ["72 °C"]
+    assert faults.recent == log.entries
+    assert client.log(since=log.seq).entries == []
+
+
+def test_replies_still_read_by_key_for_older_scripts(client: Client, rig: FakeRig) -> None:
+    rig.positions["elbow"] = 0.25
+    status = client.status()
+    assert status["joints"]["elbow"]["position"] == 0.25 == status.joints["elbow"].position
+    assert status.get("esm", {})["states"] == {"lamp": "idle"}
+    assert status.get("nonsense", 7) == 7
+    assert "tick" in status
+    assert "nonsense" not in status
+    with pytest.raises(KeyError):
+        status["nonsense"]
 
 
 def test_commands(client: Client, rig: FakeRig) -> None:
@@ -84,9 +110,9 @@ def test_commands(client: Client, rig: FakeRig) -> None:
     assert rig.commands[-1:] == [Shutdown()]  # a slice: mypy narrowed [-1] to Stop above
     assert client.shutdown().reason == "parking, then torque off"  # an alias of stop
     assert client.estop().reason == "torque off"
-    assert client.status()["estop"] is True
+    assert client.status().estop is True
     assert client.reset().accepted
-    assert client.status()["estop"] is False
+    assert client.status().estop is False
     assert Stop() in rig.commands
     assert Torque(False, ("slide",)) in rig.commands
 
@@ -175,10 +201,13 @@ def test_find_socket(tmp_path: Path) -> None:
 
 def test_streams(client: Client, rig: FakeRig) -> None:
     with client.telemetry(rate=100) as telemetry, client.transitions(since=0) as transitions:
-        assert telemetry.receive(timeout=10)["tick"] == rig.tick_count
+        first = telemetry.receive(timeout=10)
+        assert isinstance(first, Status)
+        assert first.tick == rig.tick_count
         client.event("nod")
         snapshot = telemetry.receive(timeout=10)
-        assert snapshot["esm"]["states"] == {"lamp": "nodding"}
+        assert snapshot.esm is not None
+        assert snapshot.esm.states == {"lamp": "nodding"}
         transition = transitions.receive(timeout=10)
         assert transition.kind == "transition"
         assert transition.data["destination"] == "nodding"
@@ -213,10 +242,10 @@ def test_iteration_ends_when_the_daemon_stops(rig: FakeRig) -> None:
     with serving(rig) as srv, Client(srv.socket_path) as c:
         stream = c.telemetry(rate=50)
         first = next(stream)
-        assert first["rig"] == "testrig"
+        assert first.rig == "testrig"
         srv.stop()
         rest = list(stream)  # a few may still have been in flight; then the stream ends
-        assert all(s["rig"] == "testrig" for s in rest)
+        assert all(s.rig == "testrig" for s in rest)
         with pytest.raises(StreamClosed):
             stream.receive(timeout=10)
         stream.close()
@@ -229,7 +258,7 @@ def test_tcp_with_token(rig: FakeRig) -> None:
         with Client(url=url, token=TOKEN) as c:
             assert c.goto({"elbow": -0.5}).accepted
             with c.telemetry(rate=20) as stream:
-                assert stream.receive(timeout=10)["joints"]["elbow"]["position"] == -0.5
+                assert stream.receive(timeout=10).joints["elbow"].position == -0.5
         with Client(url=url, token="w" * 32) as wrong:
             with pytest.raises(Unauthorized, match="wrong bearer token"):
                 wrong.status()
@@ -243,11 +272,20 @@ def test_token_from_the_environment(rig: FakeRig, monkeypatch: pytest.MonkeyPatc
     with serving(rig, host="127.0.0.1", port=0, token=TOKEN) as srv:
         url = "http://{}:{}".format(*(srv.tcp_address or ("", 0)))
         with Client(url=url) as c:
-            assert c.info()["name"] == "testrig"
+            assert c.info().name == "testrig"
 
 
 def test_bad_url_and_unknown_endpoint(server: ApiServer) -> None:
     with pytest.raises(ClientError, match="url must look like"):
         Client(url="127.0.0.1:8765")
     with Client(server.socket_path) as c, pytest.raises(NotFound, match="/docs"):
-        c._get("/v2/status")
+        c._get("/v2/status", Status)
+
+
+def test_a_reply_of_another_shape_is_named(server: ApiServer) -> None:
+    # /v1/info is a valid answer, but not a status: the client says what it could not read.
+    with Client(server.socket_path) as c, pytest.raises(UnexpectedReply) as unexpected:
+        c._get("/v1/info", Status)
+    assert unexpected.value.what == "GET /v1/info"
+    assert "rig: Field required" in str(unexpected.value)
+    assert "same version" in str(unexpected.value)

@@ -216,7 +216,7 @@ def test_low_voltage_estops_and_reset_rearms_at_the_present_pose() -> None:
     run.run_for(0.5)
     assert inbox.send(run, Reset()).accepted
     assert bus.torque_on.all()
-    assert run.loop.snapshot()["state"] == "running"
+    assert run.loop.snapshot().state == "running"
 
 
 def test_estop_stops_a_motion_and_reset_clears_it() -> None:
@@ -227,7 +227,7 @@ def test_estop_stops_a_motion_and_reset_clears_it() -> None:
     assert inbox.send(run, EStop()).accepted
     bus = run.buses["main"]
     assert not bus.torque_on.any()
-    assert run.loop.snapshot()["estop"] is True
+    assert run.loop.snapshot().estop is True
     assert inbox.send(run, Reset()).accepted
     assert bus.torque_on.all()
     i = run.loop.names.index("shoulder")
@@ -240,7 +240,7 @@ def test_stop_holds_and_torque_off_relaxes_named_joints() -> None:
     inbox.send(run, Goto({"shoulder": 1.0}, duration=1.0))
     run.run_for(0.3)
     assert inbox.send(run, Stop()).accepted
-    assert not run.loop.snapshot()["motions"]
+    assert not run.loop.snapshot().motions
     assert inbox.send(run, Torque(False, ("head",))).accepted
     bus = run.buses["main"]
     k = bus.ids.index(run.rig.servos["head"].id)
@@ -262,10 +262,12 @@ def test_the_snapshot_reports_timing_and_every_joint() -> None:
     run = start("luxo")
     run.run_for(2.0)
     snap = run.loop.snapshot()
-    assert set(snap["joints"]) == {"base_yaw", "shoulder", "elbow", "head"}
-    assert snap["timing"]["deadline_misses"] == 0
-    assert snap["timing"]["achieved_rate_hz"] == pytest.approx(200.0, rel=1e-6)
-    assert snap["joints"]["head"]["age"] < run.rig.safety.stale_after
+    assert set(snap.joints) == {"base_yaw", "shoulder", "elbow", "head"}
+    assert snap.timing.deadline_misses == 0
+    assert snap.timing.achieved_rate_hz == pytest.approx(200.0, rel=1e-6)
+    age = snap.joints["head"].age
+    assert age is not None
+    assert age < run.rig.safety.stale_after
 
 
 def test_the_tick_does_not_grow_memory() -> None:

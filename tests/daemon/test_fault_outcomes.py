@@ -28,6 +28,7 @@ from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import rig_info
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import Command, CommandOutcome, EventLogEntry, SendEvent
+from motiond.daemon.telemetry import MotionRecord
 from motiond.sim_backend.faults import Fault, FaultKind
 from tests.daemon.rig_support import load
 from tests.daemon.sim_support import SimRig, without_feedforward
@@ -92,9 +93,9 @@ class Lamp:
         return JointStatus(int(self.loop.status[self.loop.names.index("shoulder")]))
 
     def states(self) -> Mapping[str, str]:
-        esm = self.loop.snapshot()["esm"]
+        esm = self.loop.snapshot().esm
         assert esm is not None
-        return dict(esm["states"])
+        return dict(esm.states)
 
     def rejoined(self) -> bool:
         """The shoulder rebooted and answered again (its fault handled)."""
@@ -289,7 +290,7 @@ def test_the_client_waits_for_a_motion_to_end_and_learns_why_it_was_cancelled() 
     follows the motion's stream until the fault cancels it, and returns the reason."""
     lamp = Lamp()
     hop = _started(lamp.send(SendEvent("hop")))
-    ended: list[dict[str, Any]] = []
+    ended: list[MotionRecord] = []
     errors: list[BaseException] = []
     with short_tmp() as tmp, ApiServer(lamp.service, ApiSettings(socket=tmp / "m.sock")) as api:
         assert api.socket_path is not None
@@ -310,6 +311,6 @@ def test_the_client_waits_for_a_motion_to_end_and_learns_why_it_was_cancelled() 
         waiter.join(60.0)
     assert not errors, errors
     [record] = ended
-    assert (record["status"], record["final"]) == ("cancelled", True)
-    assert record["reason"] == "hardware error on shoulder (servo 2: error bits 0x20)"
-    assert record["updated"]["tick"] == expected
+    assert (record.status, record.final) == ("cancelled", True)
+    assert record.reason == "hardware error on shoulder (servo 2: error bits 0x20)"
+    assert record.updated.tick == expected

@@ -22,6 +22,13 @@ from motiond.daemon.service import (
     Stop,
     Torque,
 )
+from motiond.daemon.telemetry import (
+    ActiveMotion,
+    LoopTiming,
+    OutcomeResponse,
+    RigInfoResponse,
+    Status,
+)
 from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
 
 
@@ -175,10 +182,10 @@ def test_stop_and_shutdown_are_the_exit_path(server: ApiServer, rig: FakeRig) ->
 def test_an_outcome_is_said_once(server: ApiServer, rig: FakeRig) -> None:
     """The daemon's answer once (the loop answers an event with "accepted"), not
     "accepted (tick N) — accepted"; the event's label is named."""
-    outcome = CommandOutcome(True, "accepted", 8932)
+    outcome = OutcomeResponse(accepted=True, reason="accepted", tick=8932)
     assert motionctl._outcome_line("event hop", outcome) == "event hop: accepted (tick 8932)"
     assert run(server, "event", "nod") == (0, f"event nod: accepted (tick {rig.tick_count})\n")
-    with_duration = CommandOutcome(True, "moving", 7, {"duration": 1.5})
+    with_duration = OutcomeResponse.of(CommandOutcome(True, "moving", 7, {"duration": 1.5}))
     assert motionctl._outcome_line("goto", with_duration) == "goto: moving (tick 7, 1.50 s)"
 
 
@@ -186,7 +193,7 @@ def test_faults_info_esm_diagram_log_joints(server: ApiServer, rig: FakeRig) -> 
     assert run(server, "faults")[1] == "no active faults\n"
     seq = rig.raise_fault("elbow", "overload", "servo 3")
     out = run(server, "faults")[1].splitlines()
-    assert out[0] == "ACTIVE  joint=elbow  kind=overload  message=servo 3"
+    assert out[0] == "ACTIVE  joint=elbow  status=disabled  servo_id=1  bus=main"
     assert out[2].startswith(f"  #{seq} tick ")
     info = run(server, "info")[1]
     assert "events: nod, done, look" in info
@@ -272,19 +279,25 @@ def test_usage() -> None:
 
 
 def test_timing_line_from_the_loops_statistics() -> None:
-    timing = {
-        "ticks": 600,
-        "deadline_misses": 3,
-        "period_ms": 5.0,
-        "achieved_rate_hz": 199.2,
-        "jitter_ms": {"p50": 0.0123, "p99": 0.25},
-        "stages_ms": {"read": {"p50": 0.8}, "tick": {"p50": 0.9, "p99": 1.5}},
-    }
-    assert motionctl.render_timing(timing) == (
-        "rate 199.2/200 Hz   misses 3   jitter p50 0.0123 p99 0.25 ms   tick p50 0.9 p99 1.5 ms"
-        "   ticks=600"
+    # What the loop's TimingSummary.as_dict() gives, read as the published model.
+    timing = LoopTiming.model_validate(
+        {
+            "ticks": 600,
+            "deadline_misses": 3,
+            "period_ms": 5.0,
+            "achieved_rate_hz": 199.2,
+            "jitter_ms": {"p50": 0.0123, "p99": 0.25, "max": 0.5},
+            "stages_ms": {"read": {"p50": 0.8}, "tick": {"p50": 0.9, "p99": 1.5, "max": 2.0}},
+            "window": 600,
+        }
     )
-    assert motionctl.render_timing({"rate": 100.0, "misses": 0}) == "rate=100   misses=0"
+    assert motionctl.render_timing(timing) == (
+        "rate 199.2/200 Hz   misses 3   jitter p50 0.0123 p99 0.25 max 0.5 ms   "
+        "tick p50 0.9 p99 1.5 max 2 ms   ticks=600   window=600"
+    )
+    assert motionctl.render_timing(LoopTiming()) == (
+        "rate 0 Hz   misses 0   jitter p50 0 p99 0 max 0 ms   ticks=0   window=0"
+    )
 
 
 class _ClosedPipe(io.StringIO):
@@ -298,14 +311,17 @@ def test_a_reader_that_goes_away_is_not_an_error(server: ApiServer) -> None:
 
 
 def test_status_shows_running_motions() -> None:
-    status = {
-        "rig": "luxo",
-        "tick": 7,
-        "motions": [
-            {"motion": "goto", "joints": ["shoulder", "elbow"], "elapsed": 0.125, "duration": 0.5},
-            {"motion": "clip:hop", "joints": [], "elapsed": 1.0, "duration": None},
+    status = Status(
+        rig="luxo",
+        tick=7,
+        motions=[
+            ActiveMotion(
+                id=1, motion="goto", joints=["shoulder", "elbow"], elapsed=0.125, duration=0.5
+            ),
+            ActiveMotion(id=2, motion="clip:hop", joints=[], elapsed=1.0, duration=None),
         ],
-        "joints": {},
-    }
-    lines = motionctl.render_status(status, {"joints": []})
-    assert lines[1] == "motion: goto [shoulder, elbow] 0.12/0.50 s   clip:hop 1.00 s"
+    )
+    info = RigInfoResponse(name="luxo", rate_hz=100.0, joints=[], frames=[], clips=[], events=[])
+    lines = motionctl.render_status(status, info)
+    assert lines[1].startswith("loop: rate 0 Hz")
+    assert lines[2] == "motion: goto [shoulder, elbow] 0.12/0.50 s   clip:hop 1.00 s"

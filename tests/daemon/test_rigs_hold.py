@@ -150,8 +150,8 @@ def _send(run: PhysicsRun, label: str) -> bool:
 
 
 def _states(run: PhysicsRun) -> dict[str, str]:
-    esm = run.loop.snapshot()["esm"]
-    return dict(esm["states"]) if esm else {}
+    esm = run.loop.snapshot().esm
+    return dict(esm.states) if esm else {}
 
 
 class _Probe:
@@ -193,12 +193,12 @@ class _Probe:
         if self.count % self.sample:
             return
         snap = self.run.loop.snapshot()
-        rec.faults.extend(snap["faults"])
+        rec.faults.extend(snap.faults)
         temps = {}
         for name, fw in self.firmware.items():
             temps[name] = fw.temperature
             rec.peak_temperature[name] = max(rec.peak_temperature.get(name, 0.0), fw.temperature)
-            status = snap["joints"][name]["status"]
+            status = snap.joints[name].status
             if status != "ok":
                 rec.faults.append((name, status))
         rec.temperatures.append(temps)

@@ -21,6 +21,7 @@ from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.rig_loader import load_rig
 from motiond.daemon.service import Command, CommandOutcome, Pose, SendEvent, Stop
+from motiond.daemon.telemetry import Status
 from tests.daemon.rig_support import CONFIGS, Running, start
 
 Pending = list[tuple[Command, "Future[CommandOutcome]"]]
@@ -73,9 +74,16 @@ class _Rig:
         return np.array([self.run.joint_position(n) for n in self.loop.names])
 
     def state(self) -> str:
-        snap = self.loop.snapshot()["esm"]
+        snap = self.loop.snapshot().esm
         assert snap is not None
-        return str(snap["states"]["lamp"])
+        return snap.states["lamp"]
+
+
+def _tracking(snap: Status) -> str:
+    """The status of the first motion's tracker."""
+    tracking = snap.motions[0].tracking
+    assert tracking is not None
+    return tracking.status
 
 
 def test_look_makes_the_head_track_the_desk_target_in_straight_bounded_steps() -> None:
@@ -97,17 +105,22 @@ def test_look_makes_the_head_track_the_desk_target_in_straight_bounded_steps() -
         prev = p
     np.testing.assert_allclose(rig.frame(rig.loop.ref), desk, atol=2e-5)
     np.testing.assert_allclose(rig.frame(rig.servos()), desk, atol=1e-3)  # the rig got there
-    motions = rig.loop.snapshot()["motions"]
-    assert [m["motion"] for m in motions] == ["pose:head"]
-    assert motions[0]["tracking"]["status"] == "reached"
-    assert motions[0]["duration"] is None
-    json.dumps(rig.loop.snapshot(), allow_nan=False)  # the API's encoder accepts it
+    motions = rig.loop.snapshot().motions
+    assert [m.motion for m in motions] == ["pose:head"]
+    tracking = motions[0].tracking
+    assert tracking is not None
+    assert tracking.status == "reached"
+    assert motions[0].duration is None
+    # what the API sends: strict JSON (no NaN), the motion's duration null
+    wire = json.loads(rig.loop.snapshot().model_dump_json())
+    json.dumps(wire, allow_nan=False)
+    assert wire["motions"][0]["duration"] is None
     reached = [d for k, d in rig.events if k == "motion" and d.get("status") == "reached"]
     assert len(reached) == 1
     assert reached[0]["error_mm"] < 1.0
     # rest: ik.stop(head) then pose.goto(rest) — the tracker ends without a failed() fact
     assert rig.send(SendEvent("rest")).accepted
-    assert [m["motion"] for m in rig.loop.snapshot()["motions"]] == ["rest"]
+    assert [m.motion for m in rig.loop.snapshot().motions] == ["rest"]
     rig.run.run_for(3.0)
     assert rig.state() == "Idle"
 
@@ -135,7 +148,7 @@ def test_a_pose_stream_at_50_hz_is_followed_by_one_tracker_with_bounded_lag() ->
     assert answers[0].reason.startswith("tracking")
     assert answers[0].data["retarget"] is False
     assert all(a.data["retarget"] is True for a in answers[1:])
-    assert len(rig.loop.snapshot()["motions"]) == 1  # retargeted, never restarted
+    assert len(rig.loop.snapshot().motions) == 1  # retargeted, never restarted
     # The goal is a staircase at most one stream period behind the target; behind the goal
     # the smoother lags v²/(2a) + v·dt/2 (test_tracking.py); the ideal servos add < 1 mm.
     period = every * rig.loop.dt
@@ -196,8 +209,9 @@ def test_a_path_through_the_unreachable_core_fails_and_holds() -> None:
     assert len(failed) == 1
     assert "frame head" in failed[0]["reason"]
     assert " mm" in failed[0]["reason"]
-    entry = rig.loop.snapshot()["motions"][0]["tracking"]
-    assert entry["status"] == "unreachable"
+    entry = rig.loop.snapshot().motions[0].tracking
+    assert entry is not None
+    assert entry.status == "unreachable"
     held = rig.loop.ref.copy()
     rig.run.run_for(0.5)
     np.testing.assert_array_equal(rig.loop.ref, held)
@@ -211,7 +225,7 @@ def test_a_path_through_the_unreachable_core_fails_and_holds() -> None:
     assert rig.send(Pose("head", a)).accepted  # back where it came from: reachable again
     rig.run.run_for(2.5)
     np.testing.assert_allclose(rig.frame(rig.loop.ref), a, atol=2e-5)
-    assert rig.loop.snapshot()["motions"][0]["tracking"]["status"] == "reached"
+    assert _tracking(rig.loop.snapshot()) == "reached"
 
 
 def test_the_network_hears_failed_when_its_target_cannot_be_tracked() -> None:
@@ -230,7 +244,7 @@ def test_the_network_hears_failed_when_its_target_cannot_be_tracked() -> None:
     queued = [i for i in rig.loop._esm_inputs if isinstance(i, MotionFailed)]
     assert [i.motion for i in queued] == ["head"]
     assert "no IK solution for head" in queued[0].reason
-    assert rig.loop.snapshot()["motions"] == []
+    assert rig.loop.snapshot().motions == []
     ik = [d for k, d in rig.events if k == "ik"]
     assert ik[0]["status"] == "failed"
 
@@ -241,7 +255,7 @@ def test_stop_ends_tracking_and_holds() -> None:
     assert rig.send(Pose("head", _off(here, -0.05, 0.0, 0.0))).accepted
     rig.run.run_for(0.2)
     assert rig.send(Stop()).accepted
-    assert rig.loop.snapshot()["motions"] == []
+    assert rig.loop.snapshot().motions == []
     held = rig.loop.ref.copy()
     rig.run.run_for(0.3)
     np.testing.assert_array_equal(rig.loop.ref, held)
@@ -366,4 +380,4 @@ def test_the_arm_tracks_a_full_pose_of_its_tool() -> None:
     at = frame_pose(model, forward_kinematics(model, model.q_from(q)), "tool")
     np.testing.assert_allclose(at[:3, 3], T[:3, 3], atol=1e-4)
     np.testing.assert_allclose(at[:3, :3], T[:3, :3], atol=2e-3)
-    assert run.loop.snapshot()["motions"][0]["tracking"]["status"] == "reached"
+    assert _tracking(run.loop.snapshot()) == "reached"

@@ -468,7 +468,7 @@ class RigPair:
     def status(self) -> dict[str, Any]:
         """``GET /v1/status`` (the same snapshot ``motionctl --json status`` prints)."""
         with self.daemon.client() as c:
-            return c.status()
+            return c.status().model_dump(mode="json")
 
     def log(self, since: int = 0) -> list[dict[str, Any]]:
         """The daemon's event log entries after sequence number ``since``."""
