@@ -7,6 +7,11 @@ pose), ``motion.stop``, ``ik.track``/``ik.stop`` (a Cartesian target), ``torque.
 ``client.notify``/``send``.  An output that cannot run becomes a ``failed(m)`` fact, never an
 exception.
 
+Each output is registered in :data:`motiond.controllers.esm.commands.OUTPUTS` with the name of
+its handler; the handler is the method ``_output_<handler>`` here, and
+:data:`OUTPUT_HANDLERS` (command → handler) is built once, when this module is imported, and
+refuses a command without a handler or a handler that no command names.
+
 A fact is an edge (the engine drops what no step took in its tick, logged as ``dropped``): a
 fault cancels what runs at the tick it happens and nothing started later.  A client event is
 answered after its tick's outputs ran, with the motion ids they started
@@ -17,6 +22,8 @@ for work that will not run.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+
 from motiond.controllers.esm import (
     DriverFault,
     Input,
@@ -24,12 +31,19 @@ from motiond.controllers.esm import (
     MotionFinished,
     TickResult,
 )
+from motiond.controllers.esm.commands import OUTPUTS, CommandSignature
 from motiond.controllers.motion.base import MotionError
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE
 from motiond.daemon.loop_commands import LoopCommands
 from motiond.daemon.service import CommandOutcome, Pose, Torque
 
-__all__ = ["LoopBehaviour"]
+__all__ = [
+    "OUTPUT_HANDLERS",
+    "HandlerMismatch",
+    "LoopBehaviour",
+    "OutputHandler",
+    "output_handlers",
+]
 
 
 class LoopBehaviour(LoopCommands):
@@ -110,95 +124,172 @@ class LoopBehaviour(LoopCommands):
         return why
 
     def _dispatch(self, name: str, args: tuple[object, ...], t: float) -> None:
-        """Execute one network output (never raises: a failure becomes ``failed(m)``)."""
-        label = str(args[0]) if args else ""
-        if name in ("motion.play", "pose.goto"):
-            clip = self.behaviour.clips.get(label)
-            pose = self.behaviour.poses.get(label)
-            try:
-                if clip is not None:
-                    outcome = self._play(clip, label, t, "behaviour")
-                elif pose is not None:
-                    outcome = self._goto(pose, None, DEFAULT_GOTO_PROFILE, t, label, "behaviour")
-                else:
-                    outcome = CommandOutcome(False, f"no clip or pose {label!r}")
-            except MotionError as exc:
-                outcome = CommandOutcome(False, str(exc))
-            if not outcome.accepted:
-                self._esm_inputs.append(MotionFailed(label, outcome.reason))
-                motion_id = self._refused(label, "behaviour", outcome.reason, t)
-                self._dispatched.append(
-                    {
-                        "id": motion_id,
-                        "motion": label,
-                        "status": "failed",
-                        "reason": outcome.reason,
-                        "fact": label,
-                    }
-                )
-            else:
-                self._dispatched.append(
-                    {"id": outcome.data["motion_id"], "motion": label, "status": "started"}
-                )
-        elif name == "motion.stop":
-            why = self._stopped_why("motion.stop")
-            for a in list(self._active):
-                if not label or a.label == label:
-                    a.origin = "stopped"  # the network stopped it: no failed() fact
-                    self._cancel_on(a.idx, t, why)
-        elif name in ("torque.on", "torque.off"):
-            self._torque(Torque(name == "torque.on"), t)
-        elif name in ("client.notify", "send"):
-            self._event(t, "notify", {"command": name, "args": [str(a) for a in args]})
-        elif name == "ik.track" and len(args) == 2:
-            frame, target = str(args[0]), str(args[1])
-            point = self.behaviour.targets.get(target)
-            if point is None:
-                outcome = CommandOutcome(False, f"no target {target!r} in targets:")
-            else:
-                outcome = self._pose(Pose(frame, point), t, origin="ik")
-            if outcome.accepted:
-                self._dispatched.append(
-                    {
-                        "id": outcome.data["motion_id"],
-                        "motion": f"pose:{frame}",
-                        "status": "retargeted" if outcome.data.get("retarget") else "started",
-                    }
-                )
-            else:
-                self._esm_inputs.append(MotionFailed(frame, outcome.reason))
-                motion_id = self._refused(f"pose:{frame}", "ik", outcome.reason, t)
-                self._dispatched.append(
-                    {
-                        "id": motion_id,
-                        "motion": f"pose:{frame}",
-                        "status": "failed",
-                        "reason": outcome.reason,
-                        "fact": frame,
-                    }
-                )
-                self._event(
-                    t,
-                    "ik",
-                    {
-                        "frame": frame,
-                        "target": target,
-                        "status": "failed",
-                        "reason": outcome.reason,
-                    },
-                )
-        elif name == "ik.stop":
-            frame = label
-            for a in list(self._active):
-                if a.label == f"pose:{frame}" or (not frame and a.label.startswith("pose:")):
-                    a.origin = "stopped"  # the network stopped it: no failed() fact
-                    self._cancel_on(a.idx, t, self._stopped_why("ik.stop"))
+        """Execute one network output through its handler (never raises: a failure becomes
+        ``failed(m)``)."""
+        handler = OUTPUT_HANDLERS.get(name)
+        if handler is None:  # not a registered output (a network built without the loader)
+            self._unsupported(name, args, t)
         else:
+            handler(self, name, args, t)
+
+    def _unsupported(self, name: str, args: tuple[object, ...], t: float) -> None:
+        self._event(t, "unsupported", {"command": name, "args": [str(a) for a in args]})
+
+    # --- the output handlers (named by controllers/esm/commands.py, ``handler=``) -------------
+
+    def _output_start_motion(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``motion.play(m)``, ``pose.goto(m)``: play clip ``m`` or go to pose ``m``."""
+        label = str(args[0]) if args else ""
+        clip = self.behaviour.clips.get(label)
+        pose = self.behaviour.poses.get(label)
+        try:
+            if clip is not None:
+                outcome = self._play(clip, label, t, "behaviour")
+            elif pose is not None:
+                outcome = self._goto(pose, None, DEFAULT_GOTO_PROFILE, t, label, "behaviour")
+            else:
+                outcome = CommandOutcome(False, f"no clip or pose {label!r}")
+        except MotionError as exc:
+            outcome = CommandOutcome(False, str(exc))
+        if not outcome.accepted:
+            self._esm_inputs.append(MotionFailed(label, outcome.reason))
+            motion_id = self._refused(label, "behaviour", outcome.reason, t)
+            self._dispatched.append(
+                {
+                    "id": motion_id,
+                    "motion": label,
+                    "status": "failed",
+                    "reason": outcome.reason,
+                    "fact": label,
+                }
+            )
+        else:
+            self._dispatched.append(
+                {"id": outcome.data["motion_id"], "motion": label, "status": "started"}
+            )
+
+    def _output_stop_motion(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``motion.stop([m])``: cancel motion ``m``, or every motion."""
+        label = str(args[0]) if args else ""
+        why = self._stopped_why("motion.stop")
+        for a in list(self._active):
+            if not label or a.label == label:
+                a.origin = "stopped"  # the network stopped it: no failed() fact
+                self._cancel_on(a.idx, t, why)
+
+    def _output_torque(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``torque.on``, ``torque.off``: every joint."""
+        self._torque(Torque(name == "torque.on"), t)
+
+    def _output_notify(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``client.notify(label[, value])`` and a send on an environment channel: a
+        ``notify`` log entry."""
+        self._event(t, "notify", {"command": name, "args": [str(a) for a in args]})
+
+    def _output_track(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``ik.track(frame, target)``: track the named target (``targets:``) with the frame."""
+        if len(args) != 2:
+            self._unsupported(name, args, t)
+            return
+        frame, target = str(args[0]), str(args[1])
+        point = self.behaviour.targets.get(target)
+        if point is None:
+            outcome = CommandOutcome(False, f"no target {target!r} in targets:")
+        else:
+            outcome = self._pose(Pose(frame, point), t, origin="ik")
+        if outcome.accepted:
+            self._dispatched.append(
+                {
+                    "id": outcome.data["motion_id"],
+                    "motion": f"pose:{frame}",
+                    "status": "retargeted" if outcome.data.get("retarget") else "started",
+                }
+            )
+        else:
+            self._esm_inputs.append(MotionFailed(frame, outcome.reason))
+            motion_id = self._refused(f"pose:{frame}", "ik", outcome.reason, t)
+            self._dispatched.append(
+                {
+                    "id": motion_id,
+                    "motion": f"pose:{frame}",
+                    "status": "failed",
+                    "reason": outcome.reason,
+                    "fact": frame,
+                }
+            )
             self._event(
                 t,
-                "unsupported",
-                {"command": name, "args": [str(a) for a in args]},
+                "ik",
+                {
+                    "frame": frame,
+                    "target": target,
+                    "status": "failed",
+                    "reason": outcome.reason,
+                },
             )
+
+    def _output_stop_tracking(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``ik.stop([frame])``: stop tracking with ``frame``, or every tracking."""
+        frame = str(args[0]) if args else ""
+        for a in list(self._active):
+            if a.label == f"pose:{frame}" or (not frame and a.label.startswith("pose:")):
+                a.origin = "stopped"  # the network stopped it: no failed() fact
+                self._cancel_on(a.idx, t, self._stopped_why("ik.stop"))
+
+
+OutputHandler = Callable[[LoopBehaviour, str, tuple[object, ...], float], None]
+"""Executes one output: ``(loop, command name, its arguments, t [s])``."""
+
+HANDLER_PREFIX = "_output_"
+"""A handler named ``h`` in :data:`~motiond.controllers.esm.commands.OUTPUTS` is the method
+``_output_h`` of :class:`LoopBehaviour`."""
+
+
+class HandlerMismatch(RuntimeError):
+    """The registered outputs and the daemon's handlers do not match (a programming error:
+    the daemon refuses to start)."""
+
+
+def output_handlers(
+    outputs: Mapping[str, CommandSignature], owner: type[object]
+) -> dict[str, OutputHandler]:
+    """Each output command → the handler method of ``owner`` its signature names.
+
+    Raises:
+        HandlerMismatch: an output whose handler ``owner`` lacks, or a handler method that no
+            output names (naming both, and where each is defined).
+    """
+    methods = {
+        name[len(HANDLER_PREFIX) :]: getattr(owner, name)
+        for name in dir(owner)
+        if name.startswith(HANDLER_PREFIX) and callable(getattr(owner, name))
+    }
+    missing = sorted(
+        f"{c} (handler {s.handler!r})" for c, s in outputs.items() if s.handler not in methods
+    )
+    named = {s.handler for s in outputs.values()}
+    unused = sorted(f"{HANDLER_PREFIX}{h}" for h in methods if h not in named)
+    problems = []
+    if missing:
+        problems.append(
+            f"outputs registered in controllers/esm/commands.py without a handler in "
+            f"{owner.__module__}.{owner.__qualname__}: {', '.join(missing)} — add a method "
+            f"{HANDLER_PREFIX}<handler>(self, name, args, t)"
+        )
+    if unused:
+        problems.append(
+            f"handlers of {owner.__module__}.{owner.__qualname__} that no output in "
+            f"controllers/esm/commands.py names: {', '.join(unused)} — register the command "
+            "(handler=...) or remove the method"
+        )
+    if problems:
+        raise HandlerMismatch("; ".join(problems))
+    return {c: methods[s.handler] for c, s in outputs.items()}
+
+
+OUTPUT_HANDLERS: Mapping[str, OutputHandler] = output_handlers(OUTPUTS, LoopBehaviour)
+"""Every output the network may issue → its handler, built and checked when the daemon's loop
+is imported (a mismatch stops the daemon before it touches a servo)."""
 
 
 def _describe(i: Input) -> str:
