@@ -244,30 +244,52 @@ class BusState:
     """
 
     __slots__ = (
-        "age", "current", "error_byte", "faults", "fresh", "hardware_error", "health_stamp",
-        "ids", "load", "missed_reads", "position", "stamp", "temperature", "time", "torque",
-        "velocity", "voltage",
+        "_floats", "_ints", "age", "current", "error_byte", "faults", "fresh", "hardware_error",
+        "health_stamp", "ids", "load", "missed_reads", "position", "stamp", "temperature",
+        "time", "torque", "velocity", "voltage",
     )  # fmt: skip
 
     def __init__(self, ids: Sequence[int]) -> None:
         n = len(ids)
         self.ids: tuple[int, ...] = tuple(ids)
         self.time = -math.inf
-        self.position: FloatArray = np.full(n, np.nan)
-        self.velocity: FloatArray = np.full(n, np.nan)
-        self.current: FloatArray = np.full(n, np.nan)
-        self.torque: FloatArray = np.full(n, np.nan)
-        self.load: FloatArray = np.full(n, np.nan)
-        self.stamp: FloatArray = np.full(n, -np.inf)
-        self.age: FloatArray = np.full(n, np.inf)
+        # The float arrays are rows of one block and the integer ones of another, so that a
+        # whole reading is copied with one call per block (:meth:`copy_from`): at a few
+        # servos numpy's per-call overhead, not the bytes, is the cost.  Fill them in place.
+        f = np.empty((10, n))
+        f[:5] = np.nan
+        f[5] = -np.inf
+        f[6] = np.inf
+        f[7:9] = np.nan
+        f[9] = -np.inf
+        self._floats: FloatArray = f
+        self.position: FloatArray = f[0]
+        self.velocity: FloatArray = f[1]
+        self.current: FloatArray = f[2]
+        self.torque: FloatArray = f[3]
+        self.load: FloatArray = f[4]
+        self.stamp: FloatArray = f[5]
+        self.age: FloatArray = f[6]
+        self.temperature: FloatArray = f[7]
+        self.voltage: FloatArray = f[8]
+        self.health_stamp: FloatArray = f[9]
+        k = np.zeros((3, n), dtype=np.int64)
+        self._ints: IntArray = k
+        self.missed_reads: IntArray = k[0]
+        self.error_byte: IntArray = k[1]
+        self.hardware_error: IntArray = k[2]
         self.fresh: BoolArray = np.zeros(n, dtype=np.bool_)
-        self.missed_reads: IntArray = np.zeros(n, dtype=np.int64)
-        self.error_byte: IntArray = np.zeros(n, dtype=np.int64)
         self.faults: list[Fault] = [Fault.NONE] * n
-        self.temperature: FloatArray = np.full(n, np.nan)
-        self.voltage: FloatArray = np.full(n, np.nan)
-        self.hardware_error: IntArray = np.zeros(n, dtype=np.int64)
-        self.health_stamp: FloatArray = np.full(n, -np.inf)
+
+    def copy_from(self, other: BusState, now: float) -> None:
+        """Every reading of ``other`` (same servos) into these buffers, ``age`` at ``now`` [s]
+        (allocates nothing; the fault list is copied element by element)."""
+        self.time = now
+        np.copyto(self._floats, other._floats)
+        np.subtract(now, self.stamp, out=self.age)
+        np.copyto(self._ints, other._ints)
+        np.copyto(self.fresh, other.fresh)
+        self.faults[:] = other.faults
 
     @classmethod
     def empty(cls, ids: Sequence[int]) -> BusState:

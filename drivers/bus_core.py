@@ -15,7 +15,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from .bus import BusConfig, BusStats
+from .bus import BusConfig, BusState, BusStats
 from .control_table import Register
 from .errors import (
     BusTimeout,
@@ -130,6 +130,12 @@ class BusCore:
             converter_for(s, m) for s, m in zip(config.servos, self._models, strict=True)
         ]
         self._stats = BusStats()
+        self._decode_error: Callable[[int], Fault] = (
+            decode_dxl2_error if config.protocol is Protocol.DYNAMIXEL_2
+            else decode_dxl1_error if config.protocol is Protocol.DYNAMIXEL_1
+            else decode_feetech_status
+        )  # fmt: skip
+        self._error_faults: dict[int, Fault] = {}
         self._state_block: ReadBlock | None = None
         self._health_block: ReadBlock | None = None
         self._health_indirect = False
@@ -140,31 +146,30 @@ class BusCore:
         self._write_address = 0
         self._write_length = 0
         self._profile_raw: list[dict[str, int]] = [{} for _ in range(n)]
-        # per-servo state: the last good raw readings (converted to joint units on the way out,
-        # vectorised, into the caller's BusState: the one copy of each reading in SI)
-        self._raw_pos = np.zeros(n, dtype=np.int64)
-        self._raw_vel = np.zeros(n, dtype=np.int64)
-        self._raw_cur = np.zeros(n, dtype=np.int64)
-        self._raw_load = np.zeros(n, dtype=np.int64)
-        self._has_reading = np.zeros(n, dtype=np.bool_)
-        self._has_current = np.zeros(n, dtype=np.bool_)
-        self._has_load = np.zeros(n, dtype=np.bool_)
-        self._scratch = np.zeros(n)
-        self._scratch2 = np.zeros(n)
+        # per-servo state: the latest readings in joint units, converted once as each reply is
+        # taken (plain float arithmetic: at a few servos numpy's per-call overhead costs more
+        # than the arithmetic), kept in a BusState copied block-wise into the caller's buffers
+        self._latest = BusState(self._ids)
+        latest = self._latest
+        self._position = latest.position
+        self._velocity = latest.velocity
+        self._current = latest.current
+        self._torque = latest.torque
+        self._load = latest.load
         self._setup_conversion()
-        self._stamp = np.full(n, -np.inf)
-        self._error_byte = np.zeros(n, dtype=np.int64)
+        self._stamp = latest.stamp
+        self._error_byte = latest.error_byte
         self._faults = [Fault.NONE] * n
         self._hw_faults = [Fault.NONE] * n
         self._comm = [Fault.NONE] * n  # NO_REPLY / CORRUPT_REPLY of the latest state read
-        self._fresh = np.zeros(n, dtype=np.bool_)
-        self._missed = np.zeros(n, dtype=np.int64)
+        self._fresh = latest.fresh
+        self._missed = latest.missed_reads
         self._miss_mask = np.zeros(n, dtype=np.bool_)
         self._rebooted: set[int] = set()  # indices rebooted, RAM settings not yet restored
-        self._temperature = np.full(n, np.nan)
-        self._voltage = np.full(n, np.nan)
-        self._hw = np.zeros(n, dtype=np.int64)
-        self._health_stamp = np.full(n, -np.inf)
+        self._temperature = latest.temperature
+        self._voltage = latest.voltage
+        self._hw = latest.hardware_error
+        self._health_stamp = latest.health_stamp
         self._active = [True] * n
         self._next_probe = [0.0] * n
         self._torque_on = [False] * n
@@ -173,17 +178,20 @@ class BusCore:
         self._starting = True  # until the loop's first tick: retried with patience
 
     def _setup_conversion(self) -> None:
-        """Per-servo factors of the vectorised raw → joint-unit conversion (from ``_conv``)."""
+        """Per-servo factors of the raw → joint-unit conversion (from ``_conv``), as Python
+        floats for :meth:`~.bus_tick.Tick._take_state`:
+        ``q = q(zero_ticks) + dq/dtick · unwrap(ticks − zero_ticks)`` (:mod:`.units`)."""
         conv = self._conv
-        self._zero_ticks = np.array([c.zero_ticks for c in conv], dtype=np.float64)
-        self._rev = np.array([c.ticks_per_rev for c in conv], dtype=np.float64)
-        self._single_turn = np.array([not c.multi_turn for c in conv], dtype=np.bool_)
-        self._q_at_zero = np.array([c.joint_at_zero_ticks for c in conv], dtype=np.float64)
-        self._q_per_tick = np.array([c.joint_per_tick for c in conv], dtype=np.float64)
-        self._v_per_raw = np.array([c.velocity(1) for c in conv], dtype=np.float64)
-        self._a_per_raw = np.array([c.current(1) for c in conv], dtype=np.float64)
-        self._tau_per_raw = np.array([c.torque_per_raw_current for c in conv], dtype=np.float64)
-        self._load_per_raw = np.array([c.load(1) for c in conv], dtype=np.float64)
+        self._position_factors = [
+            (float(c.zero_ticks), float(c.ticks_per_rev), not c.multi_turn,
+             c.joint_at_zero_ticks, c.joint_per_tick)
+            for c in conv
+        ]  # fmt: skip
+        self._v_per_raw = [c.velocity(1) for c in conv]
+        self._a_per_raw = [c.current(1) if c.current_unit is not None else None for c in conv]
+        self._tau_per_raw = [c.torque_per_raw_current for c in conv]
+        self._load_per_raw = [c.load(1) for c in conv]
+        self._volt_per_raw = [c.voltage_unit for c in conv]
 
     # -- identity ------------------------------------------------------------------------------
     @property
@@ -391,13 +399,9 @@ class BusCore:
 
     def _note_error_byte(self, i: int, err: int) -> None:
         self._error_byte[i] = err
-        proto = self.config.protocol
-        if proto is Protocol.DYNAMIXEL_2:
-            f = decode_dxl2_error(err)
-        elif proto is Protocol.DYNAMIXEL_1:
-            f = decode_dxl1_error(err)
-        else:
-            f = decode_feetech_status(err)
+        f = self._error_faults.get(err)
+        if f is None:  # decoded once per error byte value met (of 256)
+            f = self._error_faults[err] = self._decode_error(err)
         self._faults[i] = f
 
     # -- torque --------------------------------------------------------------------------------

@@ -38,6 +38,17 @@ from .wire import GroupReadResult, StatusReply
 
 __all__ = ["Tick"]
 
+_NO_REPLY = Fault.NO_REPLY.value
+_HARDWARE_ALERT = Fault.HARDWARE_ALERT.value
+_FAULT_OF: dict[int, Fault] = {}
+"""Fault flag sets by value, as they are met: combining ``IntFlag``s costs a microsecond each
+(Python-level ``__or__``), an ``int`` lookup a tenth of that."""
+
+
+def _fault_of(value: int) -> Fault:
+    f = _FAULT_OF[value] = Fault(value)
+    return f
+
 
 class Tick(BusCore):
     """Tick part of :class:`~.servo_bus.ServoBus`."""
@@ -196,7 +207,6 @@ class Tick(BusCore):
         return res
 
     def _take_state(self, i: int, reply: StatusReply, block: ReadBlock, t: float) -> None:
-        conv = self._conv[i]
         data = reply.data
         self._note_error_byte(i, reply.error)
         pos = block.get(data, "Present Position")
@@ -205,19 +215,22 @@ class Tick(BusCore):
         load = block.get(data, "Present Load")
         if pos is None or vel is None:
             return
-        self._raw_pos[i] = pos
-        self._raw_vel[i] = vel
-        self._has_reading[i] = True
-        if cur is not None and conv.current_unit is not None:
-            self._raw_cur[i] = cur
-            self._has_current[i] = True
+        zero, rev, single_turn, q_at_zero, q_per_tick = self._position_factors[i]
+        d = pos - zero
+        if single_turn:  # folded into (−rev/2, rev/2] around the centre (units.py)
+            d -= rev * math.ceil(d / rev - 0.5)
+        self._position[i] = q_at_zero + q_per_tick * d
+        self._velocity[i] = vel * self._v_per_raw[i]
+        a_per_raw = self._a_per_raw[i]
+        if cur is not None and a_per_raw is not None:
+            self._current[i] = cur * a_per_raw
+            self._torque[i] = cur * self._tau_per_raw[i]
         if load is not None:
-            self._raw_load[i] = load
-            self._has_load[i] = True
+            self._load[i] = load * self._load_per_raw[i]
         self._stamp[i] = t
         volt = block.get(data, "Present Input Voltage")
         if volt is not None:  # Feetech / 1.0: health rides in the state block
-            self._voltage[i] = conv.voltage(volt)
+            self._voltage[i] = volt * self._volt_per_raw[i]
             temp = block.get(data, "Present Temperature")
             self._temperature[i] = float(temp) if temp is not None else math.nan
             hw = block.get(data, "Hardware Error Status")
@@ -225,7 +238,7 @@ class Tick(BusCore):
             self._health_stamp[i] = t
         self._fresh[i] = True
         self._comm[i] = Fault.NONE
-        if self._faults[i] & Fault.HARDWARE_ALERT:
+        if self._faults[i]._value_ & _HARDWARE_ALERT:
             self._resolve_alert(i)
 
     def _resolve_alert(self, i: int) -> None:
@@ -321,54 +334,21 @@ class Tick(BusCore):
         raise NotImplementedError
 
     def _fill(self, out: BusState, now: float) -> None:
-        """The latest readings into ``out``, in joint units: the raw readings converted once,
-        vectorised, with preallocated scratch (a warm call allocates no array)."""
+        """The latest readings into ``out``, in joint units (converted once, as each reply was
+        taken): one copy per block of buffers, nothing allocated once warm."""
         if out.ids != self._ids:
             raise ValueError(
                 f"bus {self.name}: the state buffers are for servos {out.ids}, not "
                 f"{self._ids}; allocate them with BusState.empty(bus.ids)"
             )
-        out.time = now
-        # q = q(zero_ticks) + dq/dtick · unwrap(ticks − zero_ticks)   (units.py)
-        d, w = self._scratch, self._scratch2
-        np.subtract(self._raw_pos, self._zero_ticks, out=d)
-        np.divide(d, self._rev, out=w)
-        w -= 0.5
-        np.ceil(w, out=w)
-        w *= self._rev
-        np.subtract(d, w, out=d, where=self._single_turn)
-        np.multiply(d, self._q_per_tick, out=out.position)
-        out.position += self._q_at_zero
-        np.multiply(self._raw_vel, self._v_per_raw, out=out.velocity)
-        np.multiply(self._raw_cur, self._a_per_raw, out=out.current)
-        np.multiply(self._raw_cur, self._tau_per_raw, out=out.torque)
-        np.multiply(self._raw_load, self._load_per_raw, out=out.load)
-        if not self._has_reading.all():  # before a servo's first good reading: unknown
-            np.logical_not(self._has_reading, out=out.fresh)
-            np.copyto(out.position, np.nan, where=out.fresh)
-            np.copyto(out.velocity, np.nan, where=out.fresh)
-        if not self._has_current.all():
-            np.logical_not(self._has_current, out=out.fresh)
-            np.copyto(out.current, np.nan, where=out.fresh)
-            np.copyto(out.torque, np.nan, where=out.fresh)
-        if not self._has_load.all():
-            np.logical_not(self._has_load, out=out.fresh)
-            np.copyto(out.load, np.nan, where=out.fresh)
-        np.copyto(out.stamp, self._stamp)
-        np.subtract(now, self._stamp, out=out.age)
-        np.copyto(out.fresh, self._fresh)
-        np.copyto(out.missed_reads, self._missed)
-        np.copyto(out.error_byte, self._error_byte)
-        faults = out.faults
+        faults = self._latest.faults
         for i in range(len(self._ids)):
-            f = self._faults[i] | self._hw_faults[i] | self._comm[i]
+            v = self._faults[i]._value_ | self._hw_faults[i]._value_ | self._comm[i]._value_
             if not self._active[i]:
-                f |= Fault.NO_REPLY
-            faults[i] = f
-        np.copyto(out.temperature, self._temperature)
-        np.copyto(out.voltage, self._voltage)
-        np.copyto(out.hardware_error, self._hw)
-        np.copyto(out.health_stamp, self._health_stamp)
+                v |= _NO_REPLY
+            f = _FAULT_OF.get(v)
+            faults[i] = f if f is not None else _fault_of(v)
+        out.copy_from(self._latest, now)
 
     def write_commands(self, position: npt.ArrayLike, current: npt.ArrayLike | None = None) -> None:
         """One Sync Write of goal joint positions [rad] (and currents [A] in current-based

@@ -101,11 +101,12 @@ def make(
 
 
 def run_ticks(sim: Any, bus: Any, port: TimedPort, ticks: int) -> tuple[float, float, float, float]:
-    """(bus-clock s/tick, driver host CPU s/tick, simulator CPU s/tick, packets/tick)."""
+    """(bus-clock s/tick, driver host CPU s/tick, simulator CPU s/tick, packets/tick), the
+    daemon's way: one caller-owned BusState filled in place by every read."""
     state = bus.read_state()
     t0, c0, p0, s0 = sim.clock.now(), time.process_time(), sim.packets, port.cpu
     for _ in range(ticks):
-        state = bus.read_state()
+        bus.read_state(state)
         bus.write_commands(state.position)
     dt = (sim.clock.now() - t0) / ticks
     sim_cpu = (port.cpu - s0) / ticks
