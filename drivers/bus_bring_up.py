@@ -24,7 +24,7 @@ from .errors import (
     ModelMismatch,
     ServoRejected,
 )
-from .models import CommandMode, ModelSpec, Protocol
+from .models import CommandMode, ModelSpec
 from .startup import WATCHDOG_UNIT, converter_for, is_eeprom, plan_configuration
 from .wire import PingReply
 
@@ -141,7 +141,7 @@ class BringUp(Tick):
         reg = m.table.get("Status Return Level")
         if reg is None:
             return
-        want = 1 if m.protocol is Protocol.FEETECH else 2
+        want = self._family.status_return_all
         if self.read_register(sid, "Status Return Level") == want:
             return
         self._wire.write_no_reply(sid, reg.address, reg.encode(want, m.table.order))
@@ -165,7 +165,7 @@ class BringUp(Tick):
                 "support the joint, turn torque off (`motiond torque-off CONFIG`), and start again",
                 bus=self.name, servo_id=sid,
             )  # fmt: skip
-        unlock = m.protocol is Protocol.FEETECH and eeprom and "Lock" in m.table
+        unlock = self._family.eeprom_lock and eeprom and "Lock" in m.table
         if unlock:
             self.write_register(sid, "Lock", 0)
         try:
@@ -195,13 +195,15 @@ class BringUp(Tick):
                         "serve both: put them on separate buses", bus=self.name,
                     )  # fmt: skip
         names = list(_STATE_ITEMS)
-        if self.config.protocol is not Protocol.DYNAMIXEL_2:
+        if self._family.health_in_state_block:
             names += ["Present Input Voltage", "Present Temperature", "Hardware Error Status"]
         self._state_block = ReadBlock(m0, names)
         self._health_block = None
         self._health_indirect = False
-        if self.config.protocol is Protocol.DYNAMIXEL_2:
-            if all(m.capabilities.indirect_addressing for m in self._models):
+        if not self._family.health_in_state_block:
+            if self._family.indirect_health and all(
+                m.capabilities.indirect_addressing for m in self._models
+            ):
                 self._setup_indirect_health()
             else:
                 self._health_block = ReadBlock(m0, ["Present Input Voltage", "Present Temperature"])
@@ -275,7 +277,7 @@ class BringUp(Tick):
         return True
 
     def _fast_supported(self, replies: Sequence[PingReply | None]) -> bool:
-        if not self.config.fast_sync_read or self.config.protocol is not Protocol.DYNAMIXEL_2:
+        if not self.config.fast_sync_read or not self._family.fast_sync_read:
             return False
         return all(
             r is not None and m.capabilities.fast_sync_read(r.firmware)

@@ -27,26 +27,21 @@ from .errors import (
     ServoRejected,
     UnsupportedOperation,
 )
-from .faults import (
-    Fault,
-    decode_dxl1_error,
-    decode_dxl2_error,
-    decode_feetech_status,
-)
+from .family import family_of
+from .faults import Fault
 from .models import (
     Capabilities,
     CommandMode,
     ModelSpec,
-    Protocol,
     model_by_name,
     model_by_number,
 )
-from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
+from .ports import Clock, SerialFactory, SerialLike
 from .startup import converter_for
 from .stiffness import position_stiffness
 from .timing import TimeoutBudget
 from .units import UnitConverter
-from .wire import PingReply, StatusReply, make_wire
+from .wire import PingReply, StatusReply
 
 __all__ = ["BusCore", "ReadBlock"]
 
@@ -107,13 +102,13 @@ class BusCore:
         self.config = config
         self._clock = clock
         budget = TimeoutBudget(config.baud, config.return_delay, config.timeout)
-        cls = FeetechPort if config.protocol is Protocol.FEETECH else DynamixelPort
-        self.port = cls(
+        self._family = family = family_of(config.protocol)  # chosen once: no protocol branches
+        self.port = family.open_port(
             config.port, budget, serial=serial, serial_factory=serial_factory, clock=clock
         )
         if config.check_wire_timing is not None:
             self.port.check_wire_timing = config.check_wire_timing
-        self._wire = make_wire(config.protocol, self.port, config.label)
+        self._wire = family.make_wire(self.port, config.label)
         self._ids = tuple(s.servo_id for s in config.servos)
         self._index = {sid: i for i, sid in enumerate(self._ids)}
         n = len(self._ids)
@@ -130,11 +125,7 @@ class BusCore:
             converter_for(s, m) for s, m in zip(config.servos, self._models, strict=True)
         ]
         self._stats = BusStats()
-        self._decode_error: Callable[[int], Fault] = (
-            decode_dxl2_error if config.protocol is Protocol.DYNAMIXEL_2
-            else decode_dxl1_error if config.protocol is Protocol.DYNAMIXEL_1
-            else decode_feetech_status
-        )  # fmt: skip
+        self._decode_error = family.decode_error
         self._error_faults: dict[int, Fault] = {}
         self._state_block: ReadBlock | None = None
         self._health_block: ReadBlock | None = None
@@ -276,18 +267,13 @@ class BusCore:
     def _identify(self, i: int, reply: PingReply) -> ModelSpec:
         cfg = self.config.servos[i]
         expected = self._models[i]
-        number = reply.model_number
-        if self.config.protocol is Protocol.FEETECH and len(reply.model_bytes) == 2:
-            number = int.from_bytes(reply.model_bytes, expected.table.order.value)
+        family = self._family
+        number = family.model_number(reply, expected.table.order.value)
         found = model_by_number(number, self.config.protocol, reply.firmware)
         if number != expected.number:
             other = found
-            if other is None and self.config.protocol is Protocol.FEETECH:
-                for order in ("little", "big"):
-                    other = other or model_by_number(
-                        int.from_bytes(reply.model_bytes, "big" if order == "big" else "little"),
-                        Protocol.FEETECH,
-                    )
+            for alt in family.other_model_numbers(reply.model_bytes):
+                other = other or model_by_number(alt, self.config.protocol)
             shown = other.name if other is not None else f"model number {number}"
             raise ModelMismatch(
                 f"expected {expected.name} (model number {expected.number}) for "
@@ -376,24 +362,11 @@ class BusCore:
         return reply
 
     def _check_error(self, servo_id: int, err: int, what: str) -> None:
-        proto = self.config.protocol
-        if proto is Protocol.DYNAMIXEL_2:
-            code = err & 0x7F
-            if code:
-                names = {1: "result fail", 2: "instruction error", 3: "CRC error",
-                         4: "data range error", 5: "data length error", 6: "data limit error",
-                         7: "access error (EEPROM needs torque off, or read-only)"}  # fmt: skip
-                raise ServoRejected(
-                    f"{what}: servo answered {names.get(code, f'error {code}')}",
-                    bus=self.name, servo_id=servo_id, code=code,
-                )  # fmt: skip
-        elif proto is Protocol.DYNAMIXEL_1:
-            bad = err & 0x58  # instruction, checksum, range
-            if bad:
-                raise ServoRejected(
-                    f"{what}: servo answered {', '.join(decode_dxl1_error(bad).names())}",
-                    bus=self.name, servo_id=servo_id, code=bad,
-                )  # fmt: skip
+        refused = self._family.rejection(err) if err else None
+        if refused is not None:
+            code, said = refused
+            raise ServoRejected(f"{what}: servo answered {said}", bus=self.name,
+                                servo_id=servo_id, code=code)  # fmt: skip
         if servo_id in self._index:
             self._note_error_byte(self._index[servo_id], err)
 
@@ -413,7 +386,7 @@ class BusCore:
             present = self.read_register(sid, "Present Position")
             if "Goal Position" in m.table:
                 goal = present
-                if not self._conv[i].multi_turn and m.protocol is not Protocol.FEETECH:
+                if not self._conv[i].multi_turn and self._family.clamp_goal_to_limits:
                     goal = min(max(present, m.position_min_ticks), m.position_max_ticks)
                 self.write_register(sid, "Goal Position", goal)
             self.write_register(sid, "Torque Enable", 1)

@@ -10,14 +10,12 @@ from .errors import (
     BusTimeout,
     CorruptPacket,
     DriverError,
-    PortLost,
     ServoRejected,
 )
 from .faults import (
     Fault,
     decode_dxl_hardware_error,
 )
-from .models import Protocol
 from .startup import WATCHDOG_UNIT
 
 __all__ = ["Recovery"]
@@ -42,10 +40,7 @@ class Recovery(BringUp):
         i = self._i(servo_id)
         self._torque_on[i] = False
         self._hw_faults[i] &= ~Fault.TORQUE_LOST
-        if self.config.protocol is Protocol.FEETECH:
-            self._feetech_restart(servo_id)
-        else:
-            self._wire.reboot(servo_id)
+        self._wire.reboot(servo_id)
         self._rebooted.add(i)  # its RAM settings are restored by the first read it answers
 
     def set_bus_watchdog(self, period: float | None) -> None:
@@ -62,15 +57,6 @@ class Recovery(BringUp):
             self.write_register(sid, "Bus Watchdog", 0)
             if raw:
                 self.write_register(sid, "Bus Watchdog", raw)
-
-    def _feetech_restart(self, servo_id: int) -> None:
-        tx = [0xFF, 0xFF, servo_id, 2, 0x08, 0]
-        tx[5] = ~(servo_id + 2 + 0x08) & 0xFF
-        self.port.is_using = False
-        self.port.discard_input()
-        if self.port.writePort(tx) != len(tx):
-            raise PortLost("could not send restart", bus=self.name)
-        self.port.is_using = False
 
     def recover(self, servo_id: int) -> bool:
         """Reboot a servo in hardware-error shutdown (or that lost torque / tripped its
@@ -89,7 +75,7 @@ class Recovery(BringUp):
                 self.restore(servo_id)
                 if "Hardware Error Status" in self._models[i].table:
                     hw = self.read_register(servo_id, "Hardware Error Status")
-                    if hw and self.config.protocol is Protocol.DYNAMIXEL_2:
+                    if hw and self._family.alert_bit:
                         self._hw[i] = hw
                         self._hw_faults[i] = decode_dxl_hardware_error(hw) | Fault.HARDWARE_ALERT
                         continue

@@ -14,19 +14,17 @@ from dataclasses import dataclass
 
 from .adapter import read_latency_timer
 from .errors import BusTimeout, CorruptPacket, DriverError
+from .family import family_of
 from .models import ModelSpec, Protocol, model_by_number
-from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
+from .ports import Clock, SerialFactory, SerialLike
 from .startup import RETURN_DELAY_UNIT
 from .timing import TimeoutBudget
-from .wire import Wire, make_wire
+from .wire import Wire
 
 __all__ = ["DEFAULT_BAUDS", "Finding", "FoundServo", "doctor", "scan_port"]
 
-DEFAULT_BAUDS: dict[Protocol, tuple[int, ...]] = {
-    Protocol.DYNAMIXEL_2: (57_600, 1_000_000, 115_200, 2_000_000, 3_000_000, 4_000_000, 9_600),
-    Protocol.DYNAMIXEL_1: (1_000_000, 57_600, 115_200),
-    Protocol.FEETECH: (1_000_000, 500_000, 250_000, 128_000, 115_200, 57_600, 38_400),
-}
+DEFAULT_BAUDS: dict[Protocol, tuple[int, ...]] = {p: family_of(p).scan_bauds for p in Protocol}
+"""Bauds a scan tries per protocol, most likely first (each family's ``scan_bauds``)."""
 
 
 @dataclass(frozen=True)
@@ -74,17 +72,18 @@ def _open(
 ) -> Wire:
     # The servos' Return Delay Time is unknown (factory default 500 µs): wait for the longest.
     budget = TimeoutBudget(baud, 0.0, timeout).at_startup()
-    cls = FeetechPort if protocol is Protocol.FEETECH else DynamixelPort
-    handler = cls(port, budget, serial=serial, serial_factory=serial_factory, clock=clock)
+    family = family_of(protocol)
+    handler = family.open_port(port, budget, serial=serial, serial_factory=serial_factory,
+                               clock=clock)  # fmt: skip
     if not handler.openPort():
         raise DriverError(f"baud {baud} cannot be set", bus=port)
-    return make_wire(protocol, handler, port)
+    return family.make_wire(handler, port)
 
 
 def _model(protocol: Protocol, number: int, raw: bytes, firmware: int) -> ModelSpec | None:
     m = model_by_number(number, protocol, firmware)
-    if m is None and protocol is Protocol.FEETECH and len(raw) == 2:
-        m = model_by_number(int.from_bytes(raw, "big"), protocol)  # SCS: big-endian
+    for alt in family_of(protocol).other_model_numbers(raw):  # SCS: big-endian
+        m = m or model_by_number(alt, protocol)
     return m
 
 
@@ -160,7 +159,7 @@ def doctor(
             "(persist with the udev rule in docs/drivers.md)")))  # fmt: skip
     else:
         out.append(Finding("ok", f"{port}: FTDI latency timer 1 ms"))
-    if protocol is Protocol.DYNAMIXEL_2 and baud < 1_000_000:
+    if family_of(protocol).slow_baud(baud):
         out.append(Finding("warning", (
             f"{baud} bit/s is slow (factory default 57600); set the servos' Baud Rate to "
             "1 Mbps or more (EEPROM, torque off) for a fast loop")))  # fmt: skip

@@ -12,14 +12,13 @@ from dataclasses import dataclass
 
 from .bus import BusConfig, ServoConfig
 from .errors import ConfigurationError
-from .models import DXL_MODE_VALUE, FEETECH_MODE_VALUE, CommandMode, ModelSpec, Protocol
+from .family import family_of
+from .models import CommandMode, ModelSpec
 from .units import JointCalibration, UnitConverter
 
 __all__ = ["RegisterWrite", "converter_for", "is_eeprom", "plan_configuration"]
 
 RETURN_DELAY_UNIT = 2e-6  # [s] per raw unit (Dynamixel; Feetech uses the same)
-DXL_PROFILE_ACCELERATION_UNIT = 214.577 * 2.0 * math.pi / 3600.0  # 214.577 rev/min² [rad/s²]
-FEETECH_ACCELERATION_UNIT = 100.0 * 2.0 * math.pi / 4096.0  # 100 step/s² [rad/s²]
 WATCHDOG_UNIT = 0.020  # [s]
 
 
@@ -99,6 +98,7 @@ def plan_configuration(cfg: ServoConfig, model: ModelSpec, bus: BusConfig) -> li
     sid = cfg.servo_id
     caps = model.capabilities
     conv = converter_for(cfg, model)
+    family = family_of(model.protocol)
     plan: list[RegisterWrite] = []
     if cfg.mode not in caps.modes:
         valid = ", ".join(sorted(m.value for m in caps.modes))
@@ -111,8 +111,8 @@ def plan_configuration(cfg: ServoConfig, model: ModelSpec, bus: BusConfig) -> li
     if "Return Delay Time" in t:
         plan.append(RegisterWrite("Return Delay Time", rdt, "return delay"))
     if "Operating Mode" in t:
-        table = FEETECH_MODE_VALUE if model.protocol is Protocol.FEETECH else DXL_MODE_VALUE
-        plan.append(RegisterWrite("Operating Mode", table[cfg.mode], f"{cfg.mode.value} mode"))
+        value = family.mode_values[cfg.mode]
+        plan.append(RegisterWrite("Operating Mode", value, f"{cfg.mode.value} mode"))
     if cfg.mode in (CommandMode.POSITION,) and "Min Position Limit" in t:
         tmin, tmax = _limit_ticks(cfg, model, conv)
         plan.append(RegisterWrite("Min Position Limit", tmin, "lower position limit"))
@@ -137,22 +137,16 @@ def plan_configuration(cfg: ServoConfig, model: ModelSpec, bus: BusConfig) -> li
                 servo_id=sid,
             )
         plan.append(RegisterWrite(name, int(value), "gain"))
-    if cfg.profile_velocity is not None:
-        if model.protocol is Protocol.FEETECH:
-            raw = round(cfg.profile_velocity / model.velocity_unit)
-            plan.append(RegisterWrite("Goal Velocity", raw, "profile velocity"))
-        elif "Profile Velocity" in t:
-            raw = round(cfg.profile_velocity / model.velocity_unit)
-            plan.append(RegisterWrite("Profile Velocity", raw, "profile velocity"))
-    if cfg.profile_acceleration is not None:
-        if model.protocol is Protocol.FEETECH:
-            raw = round(cfg.profile_acceleration / FEETECH_ACCELERATION_UNIT)
-            plan.append(
-                RegisterWrite("Profile Acceleration", min(raw, 254), "profile acceleration")
-            )
-        elif "Profile Acceleration" in t:
-            raw = round(cfg.profile_acceleration / DXL_PROFILE_ACCELERATION_UNIT)
-            plan.append(RegisterWrite("Profile Acceleration", raw, "profile acceleration"))
+    velocity_register = family.profile_velocity_register
+    required = family.profile_registers_required
+    if cfg.profile_velocity is not None and (required or velocity_register in t):
+        raw = round(cfg.profile_velocity / model.velocity_unit)
+        plan.append(RegisterWrite(velocity_register, raw, "profile velocity"))
+    if cfg.profile_acceleration is not None and (required or "Profile Acceleration" in t):
+        raw = round(cfg.profile_acceleration / family.profile_acceleration_unit)
+        if family.profile_acceleration_max is not None:
+            raw = min(raw, family.profile_acceleration_max)
+        plan.append(RegisterWrite("Profile Acceleration", raw, "profile acceleration"))
     for w in plan:  # every value must fit its register before anything is sent
         try:
             t[w.name].encode(w.value, t.order)

@@ -23,14 +23,11 @@ from __future__ import annotations
 
 import math
 
-from .models import ModelSpec, Protocol
+from .family import family_of
+from .family_dxl2 import DXL_PWM_FULL
+from .models import ModelSpec
 
 __all__ = ["DXL_PWM_FULL", "STALL_TORQUE", "position_stiffness"]
-
-DXL_PWM_FULL = 885.0
-"""Dynamixel X PWM value of 100 % duty."""
-FEETECH_DUTY_FULL = 1000.0
-"""Feetech duty unit: 0.1 % (1000 = full duty)."""
 
 STALL_TORQUE: dict[str, float] = {
     "XL330-M288": 0.52,  # @5.0 V
@@ -57,10 +54,7 @@ def position_stiffness(model: ModelSpec, p_gain: int) -> float | None:
     if stall is None or p_gain < 0:
         return None
     ticks_per_rad = model.ticks_per_rev / (2.0 * math.pi)
-    if model.protocol is Protocol.DYNAMIXEL_2:
-        duty_per_tick = p_gain / 128.0 / DXL_PWM_FULL
-    elif model.protocol is Protocol.FEETECH:
-        duty_per_tick = p_gain / 8.0 / FEETECH_DUTY_FULL
-    else:
+    duty_per_tick = family_of(model.protocol).duty_per_p_tick(p_gain)
+    if duty_per_tick is None:
         return None
     return stall * duty_per_tick * ticks_per_rad

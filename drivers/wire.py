@@ -32,7 +32,15 @@ from .errors import BusTimeout, ChecksumError, CorruptPacket, PortLost, Unsuppor
 from .models import Protocol
 from .ports import DynamixelPort, FeetechPort
 
-__all__ = ["GroupReadResult", "PingReply", "StatusReply", "Wire", "make_wire"]
+__all__ = [
+    "Dxl1Wire",
+    "Dxl2Wire",
+    "FeetechWire",
+    "GroupReadResult",
+    "PingReply",
+    "StatusReply",
+    "Wire",
+]
 
 SUCCESS = 0
 LATE_REPLY_SETTLE = 0.005
@@ -610,6 +618,16 @@ class FeetechWire(_OneByteFamilyWire):
         super().__init__(port, name)
         self.ph = scservo_sdk.protocol_packet_handler()
 
+    def reboot(self, servo_id: int) -> None:
+        """Restart (instruction 0x08), which the servo does not answer: sent, not awaited."""
+        tx = [0xFF, 0xFF, servo_id, 2, 0x08, 0]
+        tx[5] = ~(servo_id + 2 + 0x08) & 0xFF
+        self.port.is_using = False
+        self.port.discard_input()
+        if self.port.writePort(tx) != len(tx):
+            raise PortLost("could not send restart", bus=self.name)
+        self.port.is_using = False
+
     def _identify(self, servo_id: int) -> tuple[int, int, bytes]:
         """Model number as little-endian (STS); SCS stores it big-endian, so the raw bytes go
         along and the bus decodes them with the configured model's byte order."""
@@ -629,15 +647,3 @@ class FeetechWire(_OneByteFamilyWire):
         if result != SUCCESS:
             self._fail(result, None, "sync read")
         return self._collect(ids, length, lambda: self.ph.rxPacket(self.port), self._param)
-
-
-def make_wire(protocol: Protocol, port: DynamixelPort | FeetechPort, name: str) -> Wire:
-    """The wire for a protocol on a port of the matching SDK."""
-    if protocol is Protocol.DYNAMIXEL_2 and isinstance(port, DynamixelPort):
-        return Dxl2Wire(port, name)
-    if protocol is Protocol.DYNAMIXEL_1 and isinstance(port, DynamixelPort):
-        return Dxl1Wire(port, name)
-    if protocol is Protocol.FEETECH and isinstance(port, FeetechPort):
-        return FeetechWire(port, name)
-    vendor = "Feetech" if protocol is Protocol.FEETECH else "Dynamixel"
-    raise UnsupportedOperation(f"{protocol.value} needs a {vendor} port", bus=name)
