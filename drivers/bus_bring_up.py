@@ -25,6 +25,22 @@ from .errors import (
     ServoRejected,
 )
 from .models import CommandMode, ModelSpec
+from .names import (
+    BUS_WATCHDOG,
+    GOAL_CURRENT,
+    GOAL_POSITION,
+    GOAL_VELOCITY,
+    HARDWARE_ERROR_STATUS,
+    INDIRECT_ADDRESS_1,
+    INDIRECT_DATA_1,
+    LOCK,
+    PRESENT_INPUT_VOLTAGE,
+    PRESENT_TEMPERATURE,
+    PROFILE_ACCELERATION,
+    PROFILE_VELOCITY,
+    STATUS_RETURN_LEVEL,
+    TORQUE_ENABLE,
+)
 from .startup import WATCHDOG_UNIT, converter_for, is_eeprom, plan_configuration
 from .wire import PingReply
 
@@ -138,14 +154,14 @@ class BringUp(Tick):
         2 (Dynamixel) / 1 (Feetech).  Written without waiting for a reply — at a lower level
         the servo would not send one — and read back (reads are answered at level ≥ 1)."""
         m, sid = self._models[i], self._ids[i]
-        reg = m.table.get("Status Return Level")
+        reg = m.table.get(STATUS_RETURN_LEVEL)
         if reg is None:
             return
         want = self._family.status_return_all
-        if self.read_register(sid, "Status Return Level") == want:
+        if self.read_register(sid, STATUS_RETURN_LEVEL) == want:
             return
         self._wire.write_no_reply(sid, reg.address, reg.encode(want, m.table.order))
-        if self.read_register(sid, "Status Return Level") != want:
+        if self.read_register(sid, STATUS_RETURN_LEVEL) != want:
             raise ServoRejected(
                 f"Status Return Level did not become {want}; the servo's writes cannot be "
                 "checked", bus=self.name, servo_id=sid,
@@ -158,16 +174,16 @@ class BringUp(Tick):
         plan = plan_configuration(cfg, m, self.config)
         pending = [w for w in plan if self.read_register(sid, w.name) != w.value]
         eeprom = [w for w in pending if is_eeprom(m, w.name)]
-        if eeprom and self.read_register(sid, "Torque Enable") != 0:
+        if eeprom and self.read_register(sid, TORQUE_ENABLE) != 0:
             items = ", ".join(f"{w.name} → {w.value}" for w in eeprom)
             raise ConfigurationError(
                 f"{self._label(i)} has torque on but its EEPROM must change ({items}); "
                 "support the joint, turn torque off (`motiond torque-off CONFIG`), and start again",
                 bus=self.name, servo_id=sid,
             )  # fmt: skip
-        unlock = self._family.eeprom_lock and eeprom and "Lock" in m.table
+        unlock = self._family.eeprom_lock and eeprom and LOCK in m.table
         if unlock:
-            self.write_register(sid, "Lock", 0)
+            self.write_register(sid, LOCK, 0)
         try:
             for w in pending:
                 self.write_register(sid, w.name, w.value)
@@ -179,15 +195,15 @@ class BringUp(Tick):
                     )  # fmt: skip
         finally:
             if unlock:
-                self.write_register(sid, "Lock", 1)
+                self.write_register(sid, LOCK, 1)
         for w in plan:
-            if w.name in ("Profile Velocity", "Profile Acceleration", "Goal Velocity"):
+            if w.name in (PROFILE_VELOCITY, PROFILE_ACCELERATION, GOAL_VELOCITY):
                 self._profile_raw[i][w.name] = w.value
 
     def _setup_layouts(self) -> None:
         m0 = self._models[0]
         for m in self._models[1:]:
-            for n in (*_STATE_ITEMS, "Goal Position"):
+            for n in (*_STATE_ITEMS, GOAL_POSITION):
                 a, b = m.table.get(n), m0.table.get(n)
                 if (a is None) != (b is None) or (a and b and a.address != b.address):
                     raise ConfigurationError(
@@ -196,7 +212,7 @@ class BringUp(Tick):
                     )  # fmt: skip
         names = list(_STATE_ITEMS)
         if self._family.health_in_state_block:
-            names += ["Present Input Voltage", "Present Temperature", "Hardware Error Status"]
+            names += [PRESENT_INPUT_VOLTAGE, PRESENT_TEMPERATURE, HARDWARE_ERROR_STATUS]
         self._state_block = ReadBlock(m0, names)
         self._health_block = None
         self._health_indirect = False
@@ -206,16 +222,16 @@ class BringUp(Tick):
             ):
                 self._setup_indirect_health()
             else:
-                self._health_block = ReadBlock(m0, ["Present Input Voltage", "Present Temperature"])
+                self._health_block = ReadBlock(m0, [PRESENT_INPUT_VOLTAGE, PRESENT_TEMPERATURE])
         mode = self.config.servos[0].mode
         t = m0.table
         if mode is CommandMode.CURRENT_BASED_POSITION:
-            names_w: tuple[str, ...] = ("Goal Current", "Goal Velocity", "Profile Acceleration",
-                                        "Profile Velocity", "Goal Position")  # fmt: skip
+            names_w: tuple[str, ...] = (GOAL_CURRENT, GOAL_VELOCITY, PROFILE_ACCELERATION,
+                                        PROFILE_VELOCITY, GOAL_POSITION)  # fmt: skip
         elif mode is CommandMode.CURRENT:
-            names_w = ("Goal Current",)
+            names_w = (GOAL_CURRENT,)
         elif mode in (CommandMode.POSITION, CommandMode.EXTENDED_POSITION):
-            names_w = ("Goal Position",)
+            names_w = (GOAL_POSITION,)
         else:
             names_w = ()
         self._write_names = names_w
@@ -239,7 +255,7 @@ class BringUp(Tick):
             self._map_indirect_health(i)
         from .control_table import ControlTable, Register
 
-        data0 = m0.table["Indirect Data 1"].address
+        data0 = m0.table[INDIRECT_DATA_1].address
         src = {r.name: r for r in m0.table.registers()}
         regs = [Register(n, data0 + off, size, src[n].encoding) for n, off, size in layout]
         self._health_block = ReadBlock(ModelSpec(
@@ -257,7 +273,7 @@ class BringUp(Tick):
         """Write servo ``i``'s Indirect Address items for the health block.  They live in RAM,
         so a reboot resets them: recovery calls this again before the next health read."""
         sid = self.config.servos[i].servo_id
-        base = self._models[i].table["Indirect Address 1"].address
+        base = self._models[i].table[INDIRECT_ADDRESS_1].address
         for k, a in enumerate(self._indirect_addresses):
             address = base + 2 * k
             cur = self._retry(partial(self._wire.read, sid, address, 2))
@@ -272,8 +288,8 @@ class BringUp(Tick):
             return False
         raw = max(1, min(127, round(period / WATCHDOG_UNIT)))
         for sid in self._ids:
-            self.write_register(sid, "Bus Watchdog", 0)  # clears a previous trip
-            self.write_register(sid, "Bus Watchdog", raw)
+            self.write_register(sid, BUS_WATCHDOG, 0)  # clears a previous trip
+            self.write_register(sid, BUS_WATCHDOG, raw)
         return True
 
     def _fast_supported(self, replies: Sequence[PingReply | None]) -> bool:
@@ -287,7 +303,7 @@ class BringUp(Tick):
     def _refresh_torque_flags(self) -> None:
         for i, sid in enumerate(self._ids):
             try:
-                self._torque_on[i] = self.read_register(sid, "Torque Enable") != 0
+                self._torque_on[i] = self.read_register(sid, TORQUE_ENABLE) != 0
             except (BusTimeout, CorruptPacket):
                 self._torque_on[i] = False
 

@@ -36,6 +36,20 @@ from .models import (
     model_by_name,
     model_by_number,
 )
+from .names import (
+    BUS_WATCHDOG,
+    GOAL_POSITION,
+    HARDWARE_ERROR_STATUS,
+    MOVING,
+    POSITION_P_GAIN,
+    PRESENT_CURRENT,
+    PRESENT_INPUT_VOLTAGE,
+    PRESENT_LOAD,
+    PRESENT_POSITION,
+    PRESENT_TEMPERATURE,
+    PRESENT_VELOCITY,
+    TORQUE_ENABLE,
+)
 from .ports import Clock, SerialFactory, SerialLike
 from .startup import converter_for
 from .stiffness import position_stiffness
@@ -45,9 +59,9 @@ from .wire import PingReply, StatusReply
 
 __all__ = ["BusCore", "ReadBlock"]
 
-_STATE_ITEMS = ("Present Position", "Present Velocity", "Present Current", "Present Load")
-_HEALTH_ITEMS = ("Hardware Error Status", "Bus Watchdog", "Present Input Voltage",
-                 "Present Temperature", "Moving")  # fmt: skip
+_STATE_ITEMS = (PRESENT_POSITION, PRESENT_VELOCITY, PRESENT_CURRENT, PRESENT_LOAD)
+_HEALTH_ITEMS = (HARDWARE_ERROR_STATUS, BUS_WATCHDOG, PRESENT_INPUT_VOLTAGE,
+                 PRESENT_TEMPERATURE, MOVING)  # fmt: skip
 _REGISTER_TRIES = 3
 STARTUP_PATIENCE = 0.25
 """[s] During bring-up — from :meth:`BusCore.open` to the control loop's first tick (the first
@@ -133,7 +147,7 @@ class BusCore:
         self._indirect_addresses: tuple[int, ...] = ()
         self._fast = False
         self._configured = False
-        self._write_names: tuple[str, ...] = ("Goal Position",)
+        self._write_names: tuple[str, ...] = (GOAL_POSITION,)
         self._write_address = 0
         self._write_length = 0
         self._profile_raw: list[dict[str, int]] = [{} for _ in range(n)]
@@ -313,9 +327,9 @@ class BusCore:
         if cfg.stiffness is not None:
             return cfg.stiffness
         m = self.model(servo_id)
-        if "Position P Gain" not in m.table:
+        if POSITION_P_GAIN not in m.table:
             return math.inf
-        k = position_stiffness(m, self.read_register(servo_id, "Position P Gain"))
+        k = position_stiffness(m, self.read_register(servo_id, POSITION_P_GAIN))
         return math.inf if k is None or k <= 0.0 else self._conv[i].calibration.joint_stiffness(k)
 
     def _retry(self, op: Callable[[], _T]) -> _T:
@@ -383,13 +397,13 @@ class BusCore:
         for sid in self._ids if ids is None else ids:
             i = self._i(sid)
             m = self._models[i]
-            present = self.read_register(sid, "Present Position")
-            if "Goal Position" in m.table:
+            present = self.read_register(sid, PRESENT_POSITION)
+            if GOAL_POSITION in m.table:
                 goal = present
                 if not self._conv[i].multi_turn and self._family.clamp_goal_to_limits:
                     goal = min(max(present, m.position_min_ticks), m.position_max_ticks)
-                self.write_register(sid, "Goal Position", goal)
-            self.write_register(sid, "Torque Enable", 1)
+                self.write_register(sid, GOAL_POSITION, goal)
+            self.write_register(sid, TORQUE_ENABLE, 1)
             self._torque_on[i] = True
             self._hw_faults[i] &= ~Fault.TORQUE_LOST
 
@@ -428,7 +442,7 @@ class BusCore:
         for sid in self._ids if ids is None else ids:
             i = self._i(sid)
             try:
-                self.write_register(sid, "Torque Enable", 0)
+                self.write_register(sid, TORQUE_ENABLE, 0)
                 self._torque_on[i] = False
             except DriverError as exc:
                 first = first or exc

@@ -16,6 +16,7 @@ from .faults import (
     Fault,
     decode_dxl_hardware_error,
 )
+from .names import BUS_WATCHDOG, HARDWARE_ERROR_STATUS
 from .startup import WATCHDOG_UNIT
 
 __all__ = ["Recovery"]
@@ -54,9 +55,9 @@ class Recovery(BringUp):
         for sid in self._ids:
             if not self.capabilities(sid).bus_watchdog:
                 continue
-            self.write_register(sid, "Bus Watchdog", 0)
+            self.write_register(sid, BUS_WATCHDOG, 0)
             if raw:
-                self.write_register(sid, "Bus Watchdog", raw)
+                self.write_register(sid, BUS_WATCHDOG, raw)
 
     def recover(self, servo_id: int) -> bool:
         """Reboot a servo in hardware-error shutdown (or that lost torque / tripped its
@@ -73,8 +74,8 @@ class Recovery(BringUp):
             try:
                 self._hw_faults[i] = Fault.NONE
                 self.restore(servo_id)
-                if "Hardware Error Status" in self._models[i].table:
-                    hw = self.read_register(servo_id, "Hardware Error Status")
+                if HARDWARE_ERROR_STATUS in self._models[i].table:
+                    hw = self.read_register(servo_id, HARDWARE_ERROR_STATUS)
                     if hw and self._family.alert_bit:
                         self._hw[i] = hw
                         self._hw_faults[i] = decode_dxl_hardware_error(hw) | Fault.HARDWARE_ALERT
@@ -104,8 +105,8 @@ class Recovery(BringUp):
             self._map_indirect_health(i)
         if self.config.watchdog_period is not None and self._models[i].capabilities.bus_watchdog:
             raw = max(1, min(127, round(self.config.watchdog_period / WATCHDOG_UNIT)))
-            self.write_register(servo_id, "Bus Watchdog", 0)
-            self.write_register(servo_id, "Bus Watchdog", raw)
+            self.write_register(servo_id, BUS_WATCHDOG, 0)
+            self.write_register(servo_id, BUS_WATCHDOG, raw)
 
     def _wait_alive(self, servo_id: int, budget: float) -> bool:
         deadline = self._clock() + budget

@@ -34,6 +34,24 @@ from .faults import (
     Fault,
     decode_dxl_hardware_error,
 )
+from .names import (
+    BUS_WATCHDOG,
+    CURRENT_LIMIT,
+    GOAL_CURRENT,
+    GOAL_POSITION,
+    GOAL_VELOCITY,
+    HARDWARE_ERROR_STATUS,
+    INDIRECT_ADDRESS_1,
+    PRESENT_CURRENT,
+    PRESENT_INPUT_VOLTAGE,
+    PRESENT_LOAD,
+    PRESENT_POSITION,
+    PRESENT_TEMPERATURE,
+    PRESENT_VELOCITY,
+    PROFILE_ACCELERATION,
+    PROFILE_VELOCITY,
+    TORQUE_ENABLE,
+)
 from .wire import GroupReadResult, StatusReply
 
 __all__ = ["Tick"]
@@ -209,10 +227,10 @@ class Tick(BusCore):
     def _take_state(self, i: int, reply: StatusReply, block: ReadBlock, t: float) -> None:
         data = reply.data
         self._note_error_byte(i, reply.error)
-        pos = block.get(data, "Present Position")
-        vel = block.get(data, "Present Velocity")
-        cur = block.get(data, "Present Current")
-        load = block.get(data, "Present Load")
+        pos = block.get(data, PRESENT_POSITION)
+        vel = block.get(data, PRESENT_VELOCITY)
+        cur = block.get(data, PRESENT_CURRENT)
+        load = block.get(data, PRESENT_LOAD)
         if pos is None or vel is None:
             return
         zero, rev, single_turn, q_at_zero, q_per_tick = self._position_factors[i]
@@ -228,12 +246,12 @@ class Tick(BusCore):
         if load is not None:
             self._load[i] = load * self._load_per_raw[i]
         self._stamp[i] = t
-        volt = block.get(data, "Present Input Voltage")
+        volt = block.get(data, PRESENT_INPUT_VOLTAGE)
         if volt is not None:  # Feetech / 1.0: health rides in the state block
             self._voltage[i] = volt * self._volt_per_raw[i]
-            temp = block.get(data, "Present Temperature")
+            temp = block.get(data, PRESENT_TEMPERATURE)
             self._temperature[i] = float(temp) if temp is not None else math.nan
-            hw = block.get(data, "Hardware Error Status")
+            hw = block.get(data, HARDWARE_ERROR_STATUS)
             self._hw[i] = hw if hw is not None else reply.error
             self._health_stamp[i] = t
         self._fresh[i] = True
@@ -246,7 +264,7 @@ class Tick(BusCore):
         within this tick."""
         sid = self._ids[i]
         try:
-            bits = self.read_register(sid, "Hardware Error Status")
+            bits = self.read_register(sid, HARDWARE_ERROR_STATUS)
         except (BusTimeout, CorruptPacket, ServoRejected):
             return
         self._hw[i] = bits
@@ -270,10 +288,10 @@ class Tick(BusCore):
             i = self._index[sid]
             conv = self._conv[i]
             self._note_error_byte(i, reply.error)
-            volt = block.get(reply.data, "Present Input Voltage")
-            temp = block.get(reply.data, "Present Temperature")
-            hw = block.get(reply.data, "Hardware Error Status")
-            wd = block.get(reply.data, "Bus Watchdog")
+            volt = block.get(reply.data, PRESENT_INPUT_VOLTAGE)
+            temp = block.get(reply.data, PRESENT_TEMPERATURE)
+            hw = block.get(reply.data, HARDWARE_ERROR_STATUS)
+            wd = block.get(reply.data, BUS_WATCHDOG)
             self._voltage[i] = conv.voltage(volt) if volt is not None else math.nan
             self._temperature[i] = float(temp) if temp is not None else math.nan
             if hw is not None:
@@ -318,12 +336,12 @@ class Tick(BusCore):
             BusTimeout, CorruptPacket, ServoRejected: it did not answer or take a setting.
         """
         reset = False
-        if self._torque_on[i] and self.read_register(sid, "Torque Enable") == 0:
+        if self._torque_on[i] and self.read_register(sid, TORQUE_ENABLE) == 0:
             self._torque_on[i] = False
             self._hw_faults[i] |= Fault.TORQUE_LOST
             reset = True
         if self._health_indirect and not reset:
-            first = self._models[i].table["Indirect Address 1"].address
+            first = self._models[i].table[INDIRECT_ADDRESS_1].address
             mapped = self._wire.read(sid, first, 2).data
             reset = mapped != self._indirect_addresses[0].to_bytes(2, "little")
         if reset:
@@ -370,7 +388,7 @@ class Tick(BusCore):
                 f"{self.config.servos[0].mode.value} mode takes no position/current goal",
                 bus=self.name,
             )
-        takes_current = "Goal Current" in self._write_names
+        takes_current = GOAL_CURRENT in self._write_names
         if cur is not None and not takes_current and not np.all(np.isnan(cur)):
             raise UnsupportedOperation(
                 f"{self.config.servos[0].mode.value} mode takes no goal current; apply "
@@ -380,7 +398,7 @@ class Tick(BusCore):
         data: dict[int, bytes] = {}
         for i, sid in enumerate(self._ids):
             cfg, m, conv = self.config.servos[i], self._models[i], self._conv[i]
-            if not math.isfinite(q[i]) and "Goal Position" in self._write_names:
+            if not math.isfinite(q[i]) and GOAL_POSITION in self._write_names:
                 raise ValueError(
                     f"bus {self.name}, servo ID {sid} ({cfg.joint or m.name}): goal position "
                     f"must be finite (got {q[i]})"
@@ -388,19 +406,19 @@ class Tick(BusCore):
             lo = cfg.min_position if cfg.min_position is not None else -math.inf
             hi = cfg.max_position if cfg.max_position is not None else math.inf
             values = {
-                "Goal Position": conv.position_ticks(float(min(max(q[i], lo), hi)))
+                GOAL_POSITION: conv.position_ticks(float(min(max(q[i], lo), hi)))
                 if math.isfinite(q[i]) else 0,
-                "Goal Velocity": self._profile_raw[i].get("Goal Velocity", 0),
-                "Profile Acceleration": self._profile_raw[i].get("Profile Acceleration", 0),
-                "Profile Velocity": self._profile_raw[i].get("Profile Velocity", 0),
+                GOAL_VELOCITY: self._profile_raw[i].get(GOAL_VELOCITY, 0),
+                PROFILE_ACCELERATION: self._profile_raw[i].get(PROFILE_ACCELERATION, 0),
+                PROFILE_VELOCITY: self._profile_raw[i].get(PROFILE_VELOCITY, 0),
             }  # fmt: skip
             if takes_current:
                 c = cur[i] if cur is not None else math.nan
                 if not math.isfinite(c):
                     limit = self._current_limit_raw(i)
-                    values["Goal Current"] = limit
+                    values[GOAL_CURRENT] = limit
                 else:
-                    values["Goal Current"] = conv.current_raw(float(c))
+                    values[GOAL_CURRENT] = conv.current_raw(float(c))
             chunk = bytearray(self._write_length)
             for name in self._write_names:
                 reg = m.table[name]
@@ -417,5 +435,5 @@ class Tick(BusCore):
         cfg, m = self.config.servos[i], self._models[i]
         if cfg.current_limit is not None and m.current_unit:
             return round(cfg.current_limit / m.current_unit)
-        reg = m.table.get("Current Limit")
-        return 0 if reg is None else self.read_register(self._ids[i], "Current Limit")
+        reg = m.table.get(CURRENT_LIMIT)
+        return 0 if reg is None else self.read_register(self._ids[i], CURRENT_LIMIT)

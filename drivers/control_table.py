@@ -14,6 +14,23 @@ from dataclasses import dataclass
 from importlib import resources
 
 from .errors import ConfigurationError, UnknownRegister
+from .names import (
+    BUS_WATCHDOG,
+    GOAL_CURRENT,
+    GOAL_POSITION,
+    GOAL_PWM,
+    GOAL_VELOCITY,
+    HOMING_OFFSET,
+    MAX_POSITION_LIMIT,
+    MIN_POSITION_LIMIT,
+    POSITION_TRAJECTORY,
+    PRESENT_CURRENT,
+    PRESENT_LOAD,
+    PRESENT_POSITION,
+    PRESENT_PWM,
+    PRESENT_VELOCITY,
+    VELOCITY_TRAJECTORY,
+)
 
 __all__ = [
     "ByteOrder",
@@ -143,24 +160,24 @@ class ControlTable:
 
 # Dynamixel items that hold signed (two's complement) values; the .model files mark only a few.
 _DXL_SIGNED = {
-    "Homing Offset",
-    "Goal PWM",
-    "Goal Current",
-    "Goal Velocity",
-    "Goal Position",
-    "Present PWM",
-    "Present Current",
-    "Present Load",
-    "Present Velocity",
-    "Present Position",
-    "Velocity Trajectory",
-    "Position Trajectory",
-    "Min Position Limit",
-    "Max Position Limit",
+    HOMING_OFFSET,
+    GOAL_PWM,
+    GOAL_CURRENT,
+    GOAL_VELOCITY,
+    GOAL_POSITION,
+    PRESENT_PWM,
+    PRESENT_CURRENT,
+    PRESENT_LOAD,
+    PRESENT_VELOCITY,
+    PRESENT_POSITION,
+    VELOCITY_TRAJECTORY,
+    POSITION_TRAJECTORY,
+    MIN_POSITION_LIMIT,
+    MAX_POSITION_LIMIT,
 }
 
 # Spelling differences between the SDK's files, normalised so callers use one name.
-_DXL_ALIASES = {"BUS Watchdog": "Bus Watchdog"}
+_DXL_ALIASES = {"BUS Watchdog": BUS_WATCHDOG}
 
 _MODEL_PACKAGE = "dynamixel_easy_sdk"
 _MODEL_DIR = "control_table"

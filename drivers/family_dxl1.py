@@ -8,6 +8,7 @@ from .family import ProtocolFamily
 from .family_dxl2 import DXL_PROFILE_ACCELERATION_UNIT
 from .faults import Fault, decode_dxl1_error
 from .models import DXL_MODE_VALUE, Protocol
+from .names import PROFILE_VELOCITY
 from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
 from .timing import TimeoutBudget
 from .wire import Dxl1Wire, Wire
@@ -32,7 +33,7 @@ class Dxl1Family(ProtocolFamily):
     alert_bit = False
     clamp_goal_to_limits = True
     mode_values = DXL_MODE_VALUE
-    profile_velocity_register = "Profile Velocity"
+    profile_velocity_register = PROFILE_VELOCITY
     profile_acceleration_unit = DXL_PROFILE_ACCELERATION_UNIT
     profile_acceleration_max = None
     profile_registers_required = False

@@ -7,6 +7,7 @@ from .errors import UnsupportedOperation
 from .family import ProtocolFamily
 from .faults import Fault, decode_dxl2_error
 from .models import DXL_MODE_VALUE, Protocol
+from .names import PROFILE_VELOCITY
 from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
 from .timing import TimeoutBudget
 from .wire import Dxl2Wire, Wire
@@ -37,7 +38,7 @@ class Dxl2Family(ProtocolFamily):
     alert_bit = True
     clamp_goal_to_limits = True
     mode_values = DXL_MODE_VALUE
-    profile_velocity_register = "Profile Velocity"
+    profile_velocity_register = PROFILE_VELOCITY
     profile_acceleration_unit = DXL_PROFILE_ACCELERATION_UNIT
     profile_acceleration_max = None
     profile_registers_required = False

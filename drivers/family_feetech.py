@@ -10,6 +10,7 @@ from .errors import UnsupportedOperation
 from .family import ProtocolFamily
 from .faults import Fault, decode_feetech_status
 from .models import FEETECH_MODE_VALUE, Protocol
+from .names import GOAL_VELOCITY
 from .ports import Clock, DynamixelPort, FeetechPort, SerialFactory, SerialLike
 from .timing import TimeoutBudget
 from .wire import FeetechWire, PingReply, Wire
@@ -36,7 +37,7 @@ class FeetechFamily(ProtocolFamily):
     alert_bit = False
     clamp_goal_to_limits = False
     mode_values = FEETECH_MODE_VALUE
-    profile_velocity_register = "Goal Velocity"
+    profile_velocity_register = GOAL_VELOCITY
     profile_acceleration_unit = FEETECH_ACCELERATION_UNIT
     profile_acceleration_max = 254
     profile_registers_required = True

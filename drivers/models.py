@@ -20,6 +20,15 @@ from importlib import resources
 
 from .control_table import ControlTable, dynamixel_model_files, load_dynamixel_model
 from .errors import ConfigurationError
+from .names import (
+    BUS_WATCHDOG,
+    GOAL_CURRENT,
+    GOAL_PWM,
+    INDIRECT_ADDRESS_1,
+    OPERATING_MODE,
+    PRESENT_CURRENT,
+    PRESENT_VELOCITY,
+)
 from .tables import ax12a_table, mx28_p1_table, scs_table, sts_table
 
 __all__ = [
@@ -197,31 +206,31 @@ def _type_info(file_name: str) -> dict[str, float]:
             continue
         if section == "[type info]":
             info[parts[0]] = value
-        elif section == "[unit info]" and parts[0] == "Present Velocity":
+        elif section == "[unit info]" and parts[0] == PRESENT_VELOCITY:
             info["velocity_unit"] = value
     return info
 
 
 def _dxl_capabilities(table: ControlTable, physical: _DxlPhysical | None) -> Capabilities:
     modes: set[CommandMode] = set()
-    if "Operating Mode" in table:
+    if OPERATING_MODE in table:
         modes |= {CommandMode.POSITION, CommandMode.VELOCITY, CommandMode.EXTENDED_POSITION}
-        if "Goal PWM" in table:
+        if GOAL_PWM in table:
             modes.add(CommandMode.PWM)
-        if "Goal Current" in table:
+        if GOAL_CURRENT in table:
             modes |= {CommandMode.CURRENT, CommandMode.CURRENT_BASED_POSITION}
     else:
         modes.add(CommandMode.POSITION)
-    wd = table.get("Bus Watchdog")
+    wd = table.get(BUS_WATCHDOG)
     return Capabilities(
         modes=frozenset(modes),
-        current_sensing="Present Current" in table,
-        current_command="Goal Current" in table,
+        current_sensing=PRESENT_CURRENT in table,
+        current_command=GOAL_CURRENT in table,
         fast_sync_read_firmware=physical.fast_fw if physical else None,
         sync_read=True,
         bulk_read=True,
         bus_watchdog=wd is not None and wd.address == 98 and wd.size == 1,
-        indirect_addressing="Indirect Address 1" in table,
+        indirect_addressing=INDIRECT_ADDRESS_1 in table,
         max_baud=physical.max_baud if physical else None,
     )
 

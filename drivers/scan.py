@@ -16,6 +16,7 @@ from .adapter import read_latency_timer
 from .errors import BusTimeout, CorruptPacket, DriverError
 from .family import family_of
 from .models import ModelSpec, Protocol, model_by_number
+from .names import MIN_VOLTAGE_LIMIT, PRESENT_INPUT_VOLTAGE, RETURN_DELAY_TIME
 from .ports import Clock, SerialFactory, SerialLike
 from .startup import RETURN_DELAY_UNIT
 from .timing import TimeoutBudget
@@ -190,18 +191,18 @@ def _check_servo(wire: Wire, sid: int, firmware: int, m: ModelSpec | None) -> li
     out = [Finding("ok", f"ID {sid}: {m.name}, firmware {firmware}")]
     t = m.table
     try:
-        rdt = t["Return Delay Time"]
+        rdt = t[RETURN_DELAY_TIME]
         raw = rdt.decode(wire.read(sid, rdt.address, rdt.size).data, t.order)
         if raw:
             out.append(Finding("warning", (
                 f"ID {sid}: return delay {raw * RETURN_DELAY_UNIT * 1e6:.0f} µs is paid per "
                 "status packet; motiond's configure() sets it to 0 "
                 "(BusConfig.return_delay)")))  # fmt: skip
-        v = t.get("Present Input Voltage")
+        v = t.get(PRESENT_INPUT_VOLTAGE)
         if v is not None:
             volts = v.decode(wire.read(sid, v.address, v.size).data, t.order) * m.voltage_unit
             out.append(Finding("ok", f"ID {sid}: supply {volts:.1f} V"))
-            lo = t.get("Min Voltage Limit")
+            lo = t.get(MIN_VOLTAGE_LIMIT)
             if lo is not None:
                 low = lo.decode(wire.read(sid, lo.address, lo.size).data, t.order) * m.voltage_unit
                 if volts < low:

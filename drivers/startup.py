@@ -14,6 +14,16 @@ from .bus import BusConfig, ServoConfig
 from .errors import ConfigurationError
 from .family import family_of
 from .models import CommandMode, ModelSpec
+from .names import (
+    CURRENT_LIMIT,
+    MAX_POSITION_LIMIT,
+    MIN_POSITION_LIMIT,
+    OPERATING_MODE,
+    PROFILE_ACCELERATION,
+    RETURN_DELAY_TIME,
+    SHUTDOWN,
+    TORQUE_ENABLE,
+)
 from .units import JointCalibration, UnitConverter
 
 __all__ = ["RegisterWrite", "converter_for", "is_eeprom", "plan_configuration"]
@@ -39,7 +49,7 @@ class RegisterWrite:
 
 def is_eeprom(model: ModelSpec, name: str) -> bool:
     """EEPROM items sit below Torque Enable on every supported family (writes need torque off)."""
-    return model.table[name].address < model.table["Torque Enable"].address
+    return model.table[name].address < model.table[TORQUE_ENABLE].address
 
 
 def converter_for(cfg: ServoConfig, model: ModelSpec) -> UnitConverter:
@@ -108,25 +118,25 @@ def plan_configuration(cfg: ServoConfig, model: ModelSpec, bus: BusConfig) -> li
     rdt = round(bus.return_delay / RETURN_DELAY_UNIT)
     if not 0 <= rdt <= 254:
         raise ConfigurationError(f"return_delay must be 0..508 µs (got {bus.return_delay} s)")
-    if "Return Delay Time" in t:
-        plan.append(RegisterWrite("Return Delay Time", rdt, "return delay"))
-    if "Operating Mode" in t:
+    if RETURN_DELAY_TIME in t:
+        plan.append(RegisterWrite(RETURN_DELAY_TIME, rdt, "return delay"))
+    if OPERATING_MODE in t:
         value = family.mode_values[cfg.mode]
-        plan.append(RegisterWrite("Operating Mode", value, f"{cfg.mode.value} mode"))
-    if cfg.mode in (CommandMode.POSITION,) and "Min Position Limit" in t:
+        plan.append(RegisterWrite(OPERATING_MODE, value, f"{cfg.mode.value} mode"))
+    if cfg.mode in (CommandMode.POSITION,) and MIN_POSITION_LIMIT in t:
         tmin, tmax = _limit_ticks(cfg, model, conv)
-        plan.append(RegisterWrite("Min Position Limit", tmin, "lower position limit"))
-        plan.append(RegisterWrite("Max Position Limit", tmax, "upper position limit"))
+        plan.append(RegisterWrite(MIN_POSITION_LIMIT, tmin, "lower position limit"))
+        plan.append(RegisterWrite(MAX_POSITION_LIMIT, tmax, "upper position limit"))
     if cfg.shutdown is not None:
-        if "Shutdown" not in t:
+        if SHUTDOWN not in t:
             raise ConfigurationError(f"{model.name} has no Shutdown register", servo_id=sid)
-        plan.append(RegisterWrite("Shutdown", cfg.shutdown, "shutdown mask"))
+        plan.append(RegisterWrite(SHUTDOWN, cfg.shutdown, "shutdown mask"))
     if cfg.current_limit is not None:
-        if "Current Limit" not in t or model.current_unit is None:
+        if CURRENT_LIMIT not in t or model.current_unit is None:
             raise ConfigurationError(f"{model.name} has no current limit", servo_id=sid)
         plan.append(
             RegisterWrite(
-                "Current Limit", round(cfg.current_limit / model.current_unit), "current limit"
+                CURRENT_LIMIT, round(cfg.current_limit / model.current_unit), "current limit"
             )
         )
     for name, value in cfg.gains.items():
@@ -142,11 +152,11 @@ def plan_configuration(cfg: ServoConfig, model: ModelSpec, bus: BusConfig) -> li
     if cfg.profile_velocity is not None and (required or velocity_register in t):
         raw = round(cfg.profile_velocity / model.velocity_unit)
         plan.append(RegisterWrite(velocity_register, raw, "profile velocity"))
-    if cfg.profile_acceleration is not None and (required or "Profile Acceleration" in t):
+    if cfg.profile_acceleration is not None and (required or PROFILE_ACCELERATION in t):
         raw = round(cfg.profile_acceleration / family.profile_acceleration_unit)
         if family.profile_acceleration_max is not None:
             raw = min(raw, family.profile_acceleration_max)
-        plan.append(RegisterWrite("Profile Acceleration", raw, "profile acceleration"))
+        plan.append(RegisterWrite(PROFILE_ACCELERATION, raw, "profile acceleration"))
     for w in plan:  # every value must fit its register before anything is sent
         try:
             t[w.name].encode(w.value, t.order)

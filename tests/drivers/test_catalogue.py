@@ -8,7 +8,7 @@ import math
 import pytest
 from dynamixel_easy_sdk.control_table import ControlTable as SdkControlTable
 
-from motiond.drivers import CommandMode, ConfigurationError, Protocol, model_by_name
+from motiond.drivers import CommandMode, ConfigurationError, Protocol, model_by_name, names
 from motiond.drivers.control_table import Encoding, dynamixel_model_files
 from motiond.drivers.models import all_models, model_by_number
 
@@ -117,3 +117,15 @@ def test_every_row_of_the_physical_data_file_names_a_model_the_sdk_ships() -> No
         assert m.capabilities.max_baud == row["max_baud"]
         assert m.capabilities.fast_sync_read_firmware == row["fast_sync_read_firmware"]
         assert m.default_shutdown == row["shutdown"]
+
+
+def test_every_register_name_the_code_uses_is_in_a_vendor_table() -> None:
+    """drivers/names.py against the tables: the SDK's .model files (Dynamixel 2.0) and the
+    Feetech / Protocol 1.0 tables — a misspelt constant would name no register anywhere."""
+    in_tables: set[str] = set()
+    for model in all_models():
+        in_tables |= set(model_by_name(model).table.names())
+    constants = {k: getattr(names, k) for k in names.__all__}
+    assert len(set(constants.values())) == len(constants)  # one constant per name
+    missing = {k: v for k, v in constants.items() if v not in in_tables}
+    assert not missing, f"names.py constants in no control table: {missing}"
