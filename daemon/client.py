@@ -41,6 +41,7 @@ from pydantic import BaseModel, ValidationError
 from websockets.exceptions import ConnectionClosed, InvalidStatus, WebSocketException
 from websockets.sync.client import ClientConnection, connect, unix_connect
 
+from motiond.daemon.api.models import COMMAND_ROUTES
 from motiond.daemon.api.paths import runtime_dirs, socket_name
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import EventLogEntry
@@ -535,6 +536,24 @@ class Client:
         return self._request("GET", "/v1/esm/diagram", params={"format": fmt}).text
 
     # --- commands ------------------------------------------------------------------------------
+
+    def send(
+        self, command: str, body: BaseModel | Mapping[str, Any] | None = None
+    ) -> OutcomeResponse:
+        """Any command by its name, ``POST /v1/<command>`` (``goto``, ``hold``, … and any the
+        daemon adds: :data:`~motiond.daemon.api.models.COMMAND_ROUTES`), with ``body`` (its
+        request model, or the same as a mapping; None: no parameters). The methods below are
+        this with typed parameters.
+
+        Raises:
+            ClientError: no such command in this client's table (naming those there are).
+        """
+        names = [r.name for r in COMMAND_ROUTES]
+        if command not in names:
+            raise ClientError(f"no command {command!r}; commands are: {', '.join(names)}")
+        if isinstance(body, BaseModel):
+            body = body.model_dump()
+        return self._command(f"/v1/{command}", body)
 
     def event(self, label: str, value: float | bool | str | None = None) -> OutcomeResponse:
         """Send a client event into the behaviour network.

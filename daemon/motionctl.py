@@ -28,6 +28,7 @@ from importlib import metadata
 from typing import Any, TextIO
 
 from motiond.controllers.config_source import parse_quantity
+from motiond.daemon.api.models import COMMAND_ROUTES
 from motiond.daemon.client import (
     ApiError,
     Client,
@@ -285,7 +286,11 @@ def _command(what: str, call: Callable[[Client, argparse.Namespace], OutcomeResp
         if args.json:
             _print_json(out, _outcome_json(outcome))
         else:
-            label = f"{what} {args.label}" if what == "event" else what
+            label = what
+            if what == "event":
+                label = f"event {args.label}"
+            elif what == "send":  # said as the command's own: "goto: moving (tick 12, 1.00 s)"
+                label = str(args.name)
             print(_outcome_line(label, outcome), file=out)
         return EXIT_OK
 
@@ -334,6 +339,25 @@ def _event(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
         _print_json(out, {**_outcome_json(outcome), "ended": ended})
     ok = all(r.status in MOTION_ENDS for r in records)
     return EXIT_OK if ok else EXIT_REFUSED
+
+
+def _fields(pairs: Sequence[str]) -> dict[str, Any]:
+    """``FIELD=VALUE`` pairs as a body: each VALUE read as JSON (``0.4``, ``true``,
+    ``{"elbow": 0.2}``), else as text."""
+    body: dict[str, Any] = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        if not sep or not name:
+            raise UsageError(f"fields look like name=value (got {pair!r})")
+        try:
+            body[name] = json.loads(text)
+        except ValueError:
+            body[name] = text
+    return body
+
+
+def _send(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
+    return rig.send(args.name, _fields(args.fields))
 
 
 def _goto(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
@@ -534,6 +558,16 @@ def build_parser() -> argparse.ArgumentParser:
     add("hold", _command("hold", lambda r, a: r.hold()), "stop every motion and hold the pose")
     add("estop", _command("estop", lambda r, a: r.estop()), "emergency stop until reset")
     add("reset", _command("reset", lambda r, a: r.reset()), "clear an e-stop and latched faults")
+    send = add(
+        "send",
+        _command("send", _send),
+        "any command by name, fields as JSON: send goto positions='{\"elbow\": 0.2}'",
+        "Send any command of the API by its name (POST /v1/NAME) with FIELD=VALUE body fields, "
+        "each VALUE read as JSON, else as text; values are SI, no units. For commands this "
+        "motionctl has no sub-command of its own.",
+    )
+    send.add_argument("name", choices=[r.name for r in COMMAND_ROUTES], help="the command")
+    send.add_argument("fields", nargs="*", metavar="FIELD=VALUE", help="its body's fields")
     add("faults", _faults, "active faults and the recent fault log")
     add("joints", _joints, "joint positions and limits")
     add("info", _info, "the rig: joints, frames, clips, events")

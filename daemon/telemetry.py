@@ -90,7 +90,8 @@ class Reply(BaseModel):
         return getattr(self, key)
 
     def get(self, key: str, default: Any = None) -> Any:
-        """``reply.get("esm", {})``, as the dictionaries of earlier clients answered."""
+        """``reply.get("esm", {})``, as the dictionaries of earlier clients answered (a field
+        that is None, or no field of that name, gives ``default``)."""
         value = getattr(self, key, None) if key in type(self).model_fields else None
         return default if value is None else value
 

@@ -9,6 +9,8 @@ the rig's description, so a malformed or unsafe request never reaches the loop.
 from __future__ import annotations
 
 import asyncio
+import inspect
+from collections.abc import Awaitable, Callable
 from typing import Annotated, Any, Literal
 
 from fastapi import FastAPI, Query
@@ -16,16 +18,7 @@ from fastapi.responses import PlainTextResponse
 
 from motiond.daemon.api.docs_ui import add_docs_routes, bundled_assets
 from motiond.daemon.api.errors import ApiError, install_error_handlers
-from motiond.daemon.api.models import (
-    EmptyRequest,
-    ErrorResponse,
-    EventRequest,
-    GotoRequest,
-    OutcomeResponse,
-    PlayRequest,
-    PoseRequest,
-    TorqueRequest,
-)
+from motiond.daemon.api.models import COMMAND_ROUTES, CommandRoute, ErrorResponse, OutcomeResponse
 from motiond.daemon.api.openapi import describe_rig
 from motiond.daemon.api.streams import add_stream_routes
 from motiond.daemon.kinds import FAULT_LOG_KINDS
@@ -33,13 +26,9 @@ from motiond.daemon.loop_service import MOTIONS_RETAINED
 from motiond.daemon.service import (
     Command,
     CommandOutcome,
-    EStop,
     EventLogEntry,
     RequestRejected,
-    Reset,
     RigService,
-    Shutdown,
-    Stop,
     validate,
 )
 from motiond.daemon.telemetry import (
@@ -82,6 +71,26 @@ def read_log(
         missed = max(0, first - since - 1)
     selected = [e for e in entries if kinds is None or e.kind in kinds]
     return newest, missed, selected
+
+
+def _endpoint(
+    route: CommandRoute, decide: Callable[[Command], Awaitable[OutcomeResponse]]
+) -> Callable[..., Awaitable[OutcomeResponse]]:
+    """The endpoint of ``route``: its body (typed by ``route.request``, FastAPI reads the
+    signature) as the loop command, decided by ``decide``."""
+
+    async def endpoint(request: Any = None) -> OutcomeResponse:
+        return await decide(route.to_command(request))
+
+    body = route.request | None if route.body_optional else route.request
+    default = None if route.body_optional else inspect.Parameter.empty
+    parameter = inspect.Parameter(
+        "request", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=default, annotation=body
+    )
+    endpoint.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+        [parameter], return_annotation=OutcomeResponse
+    )
+    return endpoint
 
 
 async def _decide(service: RigService, command: Command, timeout: float) -> OutcomeResponse:
@@ -189,15 +198,6 @@ def create_app(
             },
         )
 
-    @app.post("/v1/event", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_event(request: EventRequest) -> OutcomeResponse:
-        """Send a client event into the behaviour network. Answered after the tick's
-        transitions ran: `motions` lists what they started (follow each with
-        `GET /v1/motions/{id}` or `/v1/stream/motions`); 409 with the reason if the network
-        does not accept it in its present states, or took it but a motion it started cannot
-        run (a joint rebooting, stale or disabled; no IK solution)."""
-        return await decide(request.command())
-
     motion_record = getattr(service, "motion", None)
 
     @app.get(
@@ -221,57 +221,18 @@ def create_app(
             )
         return MotionRecord.model_validate(record)
 
-    @app.post("/v1/goto", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_goto(request: GotoRequest) -> OutcomeResponse:
-        """Move joints to positions [rad or m] within their limits."""
-        return await decide(request.command())
-
-    @app.post("/v1/pose", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_pose(request: PoseRequest) -> OutcomeResponse:
-        """Move a frame to a Cartesian target [m] (optional orientation quaternion) through IK."""
-        return await decide(request.command())
-
-    @app.post("/v1/play", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_play(request: PlayRequest) -> OutcomeResponse:
-        """Play a keyframe clip."""
-        return await decide(request.command())
-
-    @app.post("/v1/torque", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_torque(request: TorqueRequest) -> OutcomeResponse:
-        """Enable or disable torque on some joints (all if ``joints`` is empty)."""
-        return await decide(request.command())
-
-    @app.post("/v1/hold", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_hold(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """Hold: stop every motion and hold the present pose; the daemon keeps running."""
-        return await decide(Stop())
-
-    @app.post("/v1/stop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_stop(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """Stop the rig and the daemon, like Ctrl+C or SIGTERM: the configured park motion,
-        then torque off (or hold, per ``shutdown.then``); the daemon exits."""
-        return await decide(Shutdown())
-
-    @app.post(
-        "/v1/shutdown",
-        response_model=OutcomeResponse,
-        responses=_ERRORS,
-        tags=["commands"],
-        deprecated=True,
-    )
-    async def post_shutdown(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """An alias of ``POST /v1/stop`` (park, torque off or hold, the daemon exits)."""
-        return await decide(Shutdown())
-
-    @app.post("/v1/estop", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_estop(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """Emergency stop: torque off (or hold, per config) at once, until reset."""
-        return await decide(EStop())
-
-    @app.post("/v1/reset", response_model=OutcomeResponse, responses=_ERRORS, tags=["commands"])
-    async def post_reset(request: EmptyRequest | None = None) -> OutcomeResponse:
-        """Clear an e-stop and latched faults; the rig re-arms at its present pose."""
-        return await decide(Reset())
+    for route in COMMAND_ROUTES:
+        app.add_api_route(
+            route.path,
+            _endpoint(route, decide),
+            methods=["POST"],
+            response_model=OutcomeResponse,
+            responses=_ERRORS,
+            tags=["commands"],
+            deprecated=route.deprecated or None,
+            name=f"post_{route.name}",
+            description=route.doc,
+        )
 
     @app.get("/v1/faults", response_model=FaultsReply, tags=["faults"])
     async def get_faults(limit: Annotated[int, Query(ge=1, le=10_000)] = 100) -> FaultsReply:
@@ -310,11 +271,7 @@ def create_app(
         return PlainTextResponse(service.diagram(format))
 
     body_fields = {
-        "/v1/event": list(EventRequest.model_fields),
-        "/v1/goto": list(GotoRequest.model_fields),
-        "/v1/pose": list(PoseRequest.model_fields),
-        "/v1/play": list(PlayRequest.model_fields),
-        "/v1/torque": list(TorqueRequest.model_fields),
+        r.path: list(r.request.model_fields) for r in COMMAND_ROUTES if r.request.model_fields
     }
     install_error_handlers(app, body_fields)
     add_stream_routes(app, service, max_streams=max_streams)

@@ -12,7 +12,9 @@ prismatic ones, [s] for time.
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
 
@@ -21,9 +23,14 @@ from motiond.daemon.service import (
     MAX_SPEED,
     MIN_SPEED,
     ClipPlay,
+    Command,
+    EStop,
     Goto,
     Pose,
+    Reset,
     SendEvent,
+    Shutdown,
+    Stop,
     Torque,
 )
 from motiond.daemon.telemetry import (
@@ -40,6 +47,8 @@ from motiond.daemon.telemetry import (
 )
 
 __all__ = [
+    "COMMAND_ROUTES",
+    "CommandRoute",
     "EmptyRequest",
     "ErrorResponse",
     "EventRequest",
@@ -198,6 +207,112 @@ class TorqueRequest(BaseModel):
 
 def _quaternion(q: list[float]) -> tuple[float, float, float, float]:
     return (q[0], q[1], q[2], q[3])
+
+
+# --- the command endpoints --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CommandRoute:
+    """One command endpoint: ``POST /v1/<name>`` with a ``request`` body, handed to the loop as
+    ``to_command(body)`` and answered with an :class:`OutcomeResponse`.
+
+    The app adds one route per entry of :data:`COMMAND_ROUTES` (``daemon/api/app.py``), the
+    client sends any of them by name (``Client.send``) and so does ``motionctl send``: a new
+    command is its loop command (``service.py``), its request model and entry here, and its
+    handling in the loop (``loop_commands.py``).
+
+    Attributes:
+        name: the path's last part (``goto``); the operation is ``post_<name>``.
+        request: the body's model.
+        to_command: the loop command of a body (None for an optional body not sent).
+        doc: the operation's description in the OpenAPI schema.
+        body_optional: the body may be omitted (commands without parameters).
+        deprecated: an alias kept for older clients.
+    """
+
+    name: str
+    request: type[BaseModel]
+    to_command: Callable[[Any], Command]
+    doc: str
+    body_optional: bool = False
+    deprecated: bool = False
+
+    @property
+    def path(self) -> str:
+        """``/v1/<name>``."""
+        return f"/v1/{self.name}"
+
+
+COMMAND_ROUTES: tuple[CommandRoute, ...] = (
+    CommandRoute(
+        "event",
+        EventRequest,
+        EventRequest.command,
+        "Send a client event into the behaviour network. Answered after the tick's "
+        "transitions ran: `motions` lists what they started (follow each with "
+        "`GET /v1/motions/{id}` or `/v1/stream/motions`); 409 with the reason if the network "
+        "does not accept it in its present states, or took it but a motion it started cannot "
+        "run (a joint rebooting, stale or disabled; no IK solution).",
+    ),
+    CommandRoute(
+        "goto",
+        GotoRequest,
+        GotoRequest.command,
+        "Move joints to positions [rad or m] within their limits.",
+    ),
+    CommandRoute(
+        "pose",
+        PoseRequest,
+        PoseRequest.command,
+        "Move a frame to a Cartesian target [m] (optional orientation quaternion) through IK.",
+    ),
+    CommandRoute("play", PlayRequest, PlayRequest.command, "Play a keyframe clip."),
+    CommandRoute(
+        "torque",
+        TorqueRequest,
+        TorqueRequest.command,
+        "Enable or disable torque on some joints (all if ``joints`` is empty).",
+    ),
+    CommandRoute(
+        "hold",
+        EmptyRequest,
+        lambda _: Stop(),
+        "Hold: stop every motion and hold the present pose; the daemon keeps running.",
+        body_optional=True,
+    ),
+    CommandRoute(
+        "stop",
+        EmptyRequest,
+        lambda _: Shutdown(),
+        "Stop the rig and the daemon, like Ctrl+C or SIGTERM: the configured park motion, "
+        "then torque off (or hold, per ``shutdown.then``); the daemon exits.",
+        body_optional=True,
+    ),
+    CommandRoute(
+        "shutdown",
+        EmptyRequest,
+        lambda _: Shutdown(),
+        "An alias of ``POST /v1/stop`` (park, torque off or hold, the daemon exits).",
+        body_optional=True,
+        deprecated=True,
+    ),
+    CommandRoute(
+        "estop",
+        EmptyRequest,
+        lambda _: EStop(),
+        "Emergency stop: torque off (or hold, per config) at once, until reset.",
+        body_optional=True,
+    ),
+    CommandRoute(
+        "reset",
+        EmptyRequest,
+        lambda _: Reset(),
+        "Clear an e-stop and latched faults; the rig re-arms at its present pose.",
+        body_optional=True,
+    ),
+)
+"""Every command endpoint, in the order the schema lists them."""
 
 
 # --- responses --------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from motiond.daemon.api import ApiServer
+from motiond.daemon.api import ApiServer, create_app
+from motiond.daemon.api.models import COMMAND_ROUTES, GotoRequest
 from motiond.daemon.client import (
     Client,
     ClientError,
@@ -289,3 +290,27 @@ def test_a_reply_of_another_shape_is_named(server: ApiServer) -> None:
     assert unexpected.value.what == "GET /v1/info"
     assert "rig: Field required" in str(unexpected.value)
     assert "same version" in str(unexpected.value)
+
+
+def test_send_posts_any_command_of_the_table(client: Client, rig: FakeRig) -> None:
+    assert client.send("goto", GotoRequest(positions={"elbow": -0.3})).accepted
+    assert client.send("torque", {"enable": False, "joints": ["slide"]}).accepted
+    assert rig.commands[-2:] == [Goto({"elbow": -0.3}), Torque(False, ("slide",))]
+    assert client.send("estop").reason == "torque off"
+    with pytest.raises(ClientError, match=r"no command 'blink'; commands are: event, goto, "):
+        client.send("blink")
+
+
+def test_every_command_route_is_served_and_nothing_else() -> None:
+    # The route table is the oracle: one POST per entry with its request model as the body.
+    app = create_app(FakeRig())
+    schema = app.openapi()
+    posts = {p for p, ops in schema["paths"].items() if "post" in ops}
+    assert posts == {r.path for r in COMMAND_ROUTES}
+    for r in COMMAND_ROUTES:
+        operation = schema["paths"][r.path]["post"]
+        assert operation["operationId"] == f"post_{r.name}{r.path.replace('/', '_')}_post"
+        body = operation["requestBody"]["content"]["application/json"]["schema"]
+        refs = [body.get("$ref")] + [o.get("$ref") for o in body.get("anyOf", [])]
+        assert f"#/components/schemas/{r.request.__name__}" in refs
+        assert operation.get("deprecated", False) == r.deprecated

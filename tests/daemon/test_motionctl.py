@@ -325,3 +325,17 @@ def test_status_shows_running_motions() -> None:
     lines = motionctl.render_status(status, info)
     assert lines[1].startswith("loop: rate 0 Hz")
     assert lines[2] == "motion: goto [shoulder, elbow] 0.12/0.50 s   clip:hop 1.00 s"
+
+
+def test_send_reaches_any_command_by_name(server: ApiServer, rig: FakeRig) -> None:
+    code, out = run(server, "send", "goto", 'positions={"elbow": 0.2}', "duration=0.5")
+    assert (code, out) == (0, f"goto: accepted (tick {rig.tick_count}, 0.50 s)\n")
+    assert last(rig) == Goto({"elbow": 0.2}, duration=0.5)
+    assert run(server, "send", "hold")[0] == 0
+    assert last(rig) == Stop()
+    code, out = run(server, "send", "event", "label=look", "value=text")
+    assert code == 0
+    assert last(rig) == SendEvent("look", "text")  # not JSON: taken as text
+    code, _ = run(server, "send", "goto", 'positions={"elbow": 9}')
+    assert code == 1  # the daemon refused it (outside the limits), nothing sent to the loop
+    assert last(rig) == SendEvent("look", "text")
