@@ -3,6 +3,8 @@ the alert bit, health through the Indirect Address map, Bus Watchdog, reboot 0x0
 
 from __future__ import annotations
 
+import math
+
 from .errors import UnsupportedOperation
 from .family import ProtocolFamily
 from .faults import Fault, decode_dxl2_error
@@ -16,7 +18,7 @@ __all__ = ["DXL2", "DXL_PROFILE_ACCELERATION_UNIT", "DXL_PWM_FULL", "Dxl2Family"
 
 DXL_PWM_FULL = 885.0
 """X-series PWM at 100 % duty (Goal PWM range)."""
-DXL_PROFILE_ACCELERATION_UNIT = 214.577 * 2.0 * 3.141592653589793 / 3600.0
+DXL_PROFILE_ACCELERATION_UNIT = 214.577 * 2.0 * math.pi / 3600.0
 """One raw Profile Acceleration unit: 214.577 rev/min² [rad/s²]."""
 
 _REJECTED = {1: "result fail", 2: "instruction error", 3: "CRC error", 4: "data range error",
