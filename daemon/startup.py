@@ -73,7 +73,7 @@ def bring_up(
                 found[name] = bus.configure().servos
                 bus.disable_torque()
             except DriverError as exc:
-                raise StartupError(config_hint(exc, name)) from exc
+                raise StartupError(f"bring-up failed: {config_hint(exc, name)}") from exc
         group = BusGroup(rig, buses)
         loop = ControlLoop(rig, group, now)
         loop.arm_from_present(now())
