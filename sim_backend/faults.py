@@ -148,6 +148,10 @@ class FaultInjector:
         base = template if template is not None else Fault(kind)
         self._random.append((kind, probability, tuple(ids) if ids else None, base))
 
+    def clear_random(self) -> None:
+        """End every random fault added by :meth:`add_random`."""
+        self._random.clear()
+
     # -- lifetime --------------------------------------------------------------------------
     def _live(self, a: _Active, bus: SimulatedBus, t: float) -> bool:
         f = a.fault

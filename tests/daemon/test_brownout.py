@@ -10,6 +10,7 @@ while its servo is limp without being told to be.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,18 @@ def limp_but_ok(loop: ControlLoop, sim: SimRig) -> list[str]:
     ]
 
 
+def run(
+    sim: SimRig, on_tick: Callable[[ControlLoop, LoopService], None], stop: StopFlag
+) -> list[tuple[int, str, dict[str, Any]]]:
+    """Run the rig until ``on_tick`` stops it with "done"; the event log as (tick, kind, data)."""
+    result = sim.run(on_tick, stop)
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    events = [(e.tick, e.kind, dict(e.data)) for e in log]
+    assert result.reason == "done", events
+    return events
+
+
 def test_a_brownout_of_every_servo_estops_and_reset_rearms_them() -> None:
     sim = SimRig(without_feedforward(load("luxo")), START)
     stop = StopFlag()
@@ -66,11 +79,7 @@ def test_a_brownout_of_every_servo_estops_and_reset_rearms_them() -> None:
         if t > 15.0 and not stop.reason:
             stop.request("timed out")
 
-    result = sim.run(on_tick, stop)
-    assert sim.service is not None
-    _, log = sim.service.events_since(0)
-    events = [(e.tick, e.kind, dict(e.data)) for e in log]
-    assert result.reason == "done", events
+    events = run(sim, on_tick, stop)
     assert seen["limp_ok"] == []  # never "ok" while limp
     volt = [d for _, k, d in events if k == "fault" and d.get("fault") == "voltage"]
     assert volt, events
@@ -102,11 +111,7 @@ def test_one_servo_that_resets_alone_is_rebooted_and_rearmed() -> None:
         if t > 15.0 and not stop.reason:
             stop.request("timed out")
 
-    result = sim.run(on_tick, stop)
-    assert sim.service is not None
-    _, log = sim.service.events_since(0)
-    events = [(e.tick, e.kind, dict(e.data)) for e in log]
-    assert result.reason == "done", events
+    events = run(sim, on_tick, stop)
     assert seen["limp_ok"] == [], events
     assert "estop" not in seen  # one servo is not the supply: no e-stop
     lost = [d for _, k, d in events if k == "fault" and d.get("joint") == "head"]

@@ -63,7 +63,7 @@ def test_garbage_on_the_line_never_becomes_a_goal_or_a_reading(seed: int) -> Non
         if spraying and noise.random() < 0.2:  # bytes between packets, from nowhere
             line.inject(bytes(noise.randrange(256) for _ in range(noise.randrange(1, 12))))
         if "garbage_until" in seen and t >= seen["garbage_until"] and "ended" not in seen:
-            line.faults._random.clear()
+            line.faults.clear_random()
             seen["ended"] = t
         # what reached the servos: finite goals inside the soft limits
         for j, sid in zip(joints, servo_ids, strict=True):
