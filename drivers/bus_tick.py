@@ -329,9 +329,8 @@ class Tick(BusCore):
         its logic's reset level)?  It did when its torque came back off although it was on
         (:attr:`Fault.TORQUE_LOST`: the loop re-arms it), or when the health read's Indirect
         Address map is gone (RAM at its defaults — while torque was off, an e-stop, the map is
-        the only trace).  A servo that reset is handled as one the drivers rebooted: its RAM
-        settings are restored by this read (:meth:`_restore_rebooted`), torque left off, before
-        a health read could take the unmapped block's zeros for 0 V and 0 °C.
+        the only trace).  A servo that reset gets its RAM settings back now, torque left off,
+        before a health read could take the unmapped block's zeros for 0 V and 0 °C.
 
         Raises:
             BusTimeout, CorruptPacket, ServoRejected: it did not answer or take a setting.
@@ -346,7 +345,7 @@ class Tick(BusCore):
             mapped = self._wire.read(sid, first, 2).data
             reset = mapped != self._indirect_addresses[0].to_bytes(2, "little")
         if reset:
-            self._rebooted.add(i)
+            self.restore(sid)
 
     def restore(self, servo_id: int) -> None:
         """Re-apply a rebooted servo's RAM settings (:class:`~.bus_recovery.Recovery`)."""
