@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
 import urllib.parse
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -20,14 +19,13 @@ from typing import Any, cast
 
 from motiond import drivers
 from motiond.controllers.config_source import (
-    MAX_CONFIG_BYTES,
     ConfigDocument,
     ConfigError,
     KeyPath,
-    decode_config_bytes,
     load_yaml_text,
     parse_quantity,
 )
+from motiond.daemon.config_file import read_config_file
 from motiond.daemon.payload import load_payloads
 from motiond.daemon.rig_config import (
     ApiConfig,
@@ -683,26 +681,3 @@ def load_rig_file(
     """
     p = Path(path)
     return load_rig(read_config_file(p), str(p), check_sections=check_sections)
-
-
-def read_config_file(path: str | Path, name: str | None = None) -> str:
-    """The text of a config or behaviour file: at most ``MAX_CONFIG_BYTES`` bytes of UTF-8.
-
-    Never reads more than one byte past the limit (a 50 MB file costs 1 MiB to refuse).
-
-    Args:
-        path: the file.
-        name: the name errors are reported under (default: the path).
-
-    Raises:
-        ConfigError: when it cannot be read, is too large, or is not UTF-8 (with the byte
-            offset and line of the first bad byte).
-    """
-    file = str(path) if name is None else name
-    try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_CONFIG_BYTES + 1)
-            size = os.fstat(f.fileno()).st_size
-    except OSError as exc:
-        raise ConfigError(file, 0, "(file)", f"cannot read it: {exc.strerror or exc}") from None
-    return decode_config_bytes(raw, file, size)

@@ -34,8 +34,8 @@ from motiond.controllers.esm import (
     trace_to_mermaid,
 )
 from motiond.daemon import exit_codes
+from motiond.daemon.config_file import read_config_file
 from motiond.daemon.exit_codes import quiet_stdout
-from motiond.daemon.rig_loader import read_config_file
 
 __all__ = ["examples", "register"]
 
