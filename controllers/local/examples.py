@@ -1,4 +1,4 @@
-"""The worked models of thesis ch. 10 (and a 7-DOF arm), built from Python.
+"""The worked models of thesis ch. 10 (and two 7-DOF arms), built from Python.
 
 These are the same models as the YAML examples in ``docs/local-control.md``; tests and the
 benchmark use them, and rigs may start from them.  Dimensions are desk-rig scale [m, kg].
@@ -23,7 +23,15 @@ from motiond.controllers.local.joint import (
 from motiond.controllers.local.model import KinematicModel
 from motiond.controllers.local.placement import Placement
 
-__all__ = ["HAND_FINGERS", "hand", "luxo", "motoman_l3", "seven_dof_arm"]
+__all__ = [
+    "HAND_FINGERS",
+    "PANDA_LIMITS",
+    "hand",
+    "luxo",
+    "motoman_l3",
+    "panda_like_arm",
+    "seven_dof_arm",
+]
 
 DEG = math.pi / 180.0
 R = JointKind.REVOLUTE
@@ -211,3 +219,53 @@ def seven_dof_arm(scale: float = 0.5) -> KinematicModel:
     ]
     frames = [Frame("tool", "j7", transform(None, (0.0, 0.0, 0.05)))]
     return KinematicModel(joints, frames, name="seven_dof_arm")
+
+
+PANDA_LIMITS = (
+    (-2.8973, 2.8973),
+    (-1.7628, 1.7628),
+    (-2.8973, 2.8973),
+    (-3.0718, -0.0698),
+    (-2.8973, 2.8973),
+    (-0.0175, 3.7525),
+    (-2.8973, 2.8973),
+)
+"""Franka Emika Panda's published joint position limits [rad], joints 1..7 (the robot's
+datasheet / ``franka_ros`` ``joint_limits.yaml``): tight and asymmetric — joint 4 may not
+straighten (q4 < −4°) and joint 6 barely passes zero (q6 > −1°)."""
+
+
+def panda_like_arm(scale: float = 1.0) -> KinematicModel:
+    """A 7R arm with Franka Emika Panda's modified-DH geometry (Craig; lengths × ``scale``)
+    and its published tight, asymmetric limits (:data:`PANDA_LIMITS`) — the hard case for IK
+    under joint limits.  Link masses are the right order, not Franka's identified values.
+
+    Frames: ``j1..j7`` (the link frames) and ``flange`` 0.107 m along z7 (× ``scale``).
+    """
+    rows = [  # modified DH (a_{i-1}, α_{i-1}, d_i, θ_i), Franka's documentation
+        (0.0, 0.0, 0.333, 0.0),
+        (0.0, -90 * DEG, 0.0, 0.0),
+        (0.0, 90 * DEG, 0.316, 0.0),
+        (0.0825, 90 * DEG, 0.0, 0.0),
+        (-0.0825, -90 * DEG, 0.384, 0.0),
+        (0.0, 90 * DEG, 0.0, 0.0),
+        (0.088, 90 * DEG, 0.0, 0.0),
+    ]
+    masses = [4.0, 4.0, 3.0, 3.0, 2.5, 1.5, 0.5]
+    efforts = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+    velocities = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]
+    joints = [
+        Joint(
+            f"j{i + 1}",
+            R,
+            Placement.modified_dh(a * scale, alpha, d * scale, theta),
+            parent=f"j{i}" if i else None,
+            limits=JointLimits(lo, hi, velocity=velocities[i], effort=efforts[i]),
+            inertia=Inertia.box(
+                masses[i] * scale**3, (0.1 * scale, 0.1 * scale, 0.15 * scale), (0, 0, 0)
+            ),
+        )
+        for i, ((a, alpha, d, theta), (lo, hi)) in enumerate(zip(rows, PANDA_LIMITS, strict=True))
+    ]
+    frames = [Frame("flange", "j7", translation(0.0, 0.0, 0.107 * scale))]
+    return KinematicModel(joints, frames, name="panda_like_arm")
