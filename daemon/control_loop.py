@@ -51,6 +51,7 @@ from motiond.daemon.loop_safety import SafetyStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_shutdown import ShutdownStage
 from motiond.daemon.loop_state import JointStatus, LoopEvent, LoopPhase, LoopState
+from motiond.daemon.plan_jobs import PlanJobs
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import Release
 from motiond.daemon.telemetry import Status
@@ -124,6 +125,7 @@ class ControlLoop:
             model = RigModel(self.state, behaviour.model)
             self.cartesian.model = model
             self.feedforward.model = model.inverse_dynamics
+            self.motions.jobs = PlanJobs(self.state, model)
 
     @property
     def behaviour(self) -> RigBehaviour:

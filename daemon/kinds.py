@@ -26,6 +26,7 @@ __all__ = [
     "LOOP_PHASES",
     "MOTION_ENDS",
     "MOTION_STATUSES",
+    "PLANNED_GOTO_PROFILES",
     "TRACKING_STATUSES",
     "ActiveFaultKind",
     "GotoProfile",
@@ -37,11 +38,15 @@ __all__ = [
     "TrackingStatusName",
 ]
 
-GotoProfile = Literal["minimum_jerk", "quintic"]
+GotoProfile = Literal["minimum_jerk", "quintic", "min_effort"]
 """The time profile of a joint goto (from rest; a moving joint always blends in by a quintic
-that keeps its velocity)."""
+that keeps its velocity).  ``min_effort`` is planned off the tick (thesis ch. 7: the path that
+minimises ∫τᵀWτ dt through the rig's inverse dynamics); the others are built in the tick."""
 GOTO_PROFILES: tuple[GotoProfile, ...] = get_args(GotoProfile)
 DEFAULT_GOTO_PROFILE: GotoProfile = "minimum_jerk"
+PLANNED_GOTO_PROFILES: frozenset[GotoProfile] = frozenset({"min_effort"})
+"""The profiles the planner computes (:mod:`motiond.daemon.planner`): the goto answers
+``planning`` and starts when its plan arrives."""
 
 JointKind = Literal["revolute", "prismatic"]
 """A revolute joint's positions are in [rad], a prismatic one's in [m]."""
@@ -57,13 +62,16 @@ LoopPhase = Literal["starting", "running", "estop", "parking", "stopped"]
 :class:`motiond.daemon.loop_state.LoopPhase`."""
 LOOP_PHASES: tuple[LoopPhase, ...] = get_args(LoopPhase)
 
-MotionStatus = Literal["started", "retargeted", "reached", "finished", "cancelled", "failed"]
-"""Where a motion stands: ``started`` (``retargeted``: a tracking motion given a new target);
+MotionStatus = Literal[
+    "planning", "started", "retargeted", "reached", "finished", "cancelled", "failed"
+]
+"""Where a motion stands: ``planning`` (computed off the tick; it starts when its plan
+arrives); ``started`` (``retargeted``: a tracking motion given a new target);
 ``reached`` (a tracker at its target; it keeps tracking); ``finished``, ``cancelled`` (replaced,
 held, stopped, a fault) or ``failed`` (could not start, or a tracker's target is out of reach)."""
 MOTION_STATUSES: tuple[MotionStatus, ...] = get_args(MotionStatus)
 
-MotionStartStatus = Literal["started", "retargeted", "failed"]
+MotionStartStatus = Literal["planning", "started", "retargeted", "failed"]
 """What a command did to the motion it asked for (its answer's ``motions``)."""
 
 MOTION_ENDS: frozenset[MotionStatus] = frozenset({"finished", "reached"})

@@ -25,6 +25,7 @@ from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_shutdown import ShutdownStage
 from motiond.daemon.loop_state import JointStatus, LoopPhase, LoopState
+from motiond.daemon.planner import PlanDone
 from motiond.daemon.service import (
     ClipPlay,
     Command,
@@ -39,10 +40,13 @@ from motiond.daemon.service import (
     Torque,
 )
 
-__all__ = ["CommandSource", "CommandStage"]
+__all__ = ["CommandSource", "CommandStage", "PlanSource"]
 
 CommandSource = Callable[[], Sequence[tuple[Command, Future[CommandOutcome]]]]
 """Takes the commands queued since the last tick (the API's queue)."""
+
+PlanSource = Callable[[], Sequence[PlanDone]]
+"""Takes the plans that arrived since the last tick (the planner's outcomes)."""
 
 
 class CommandStage:
@@ -57,6 +61,8 @@ class CommandStage:
     Attributes:
         take_commands: where the commands come from (default: none; the runner sets the
             service's queue).
+        take_plans: where the planner's outcomes come from (default: none; the runner sets
+            the service's plan inbox).
     """
 
     reads: ClassVar[frozenset[str]] = frozenset(
@@ -95,11 +101,17 @@ class CommandStage:
         self.shutdown = shutdown
         self.network = network
         self.take_commands: CommandSource = tuple
+        self.take_plans: PlanSource = tuple
 
     def step(self, t: float) -> None:
         """The command stage: apply every queued command and resolve its future (a client
         event for the network waits for the network's step in this tick)."""
         s = self.state
+        for done in self.take_plans():  # plans asked for in earlier ticks start first
+            if s.phase is LoopPhase.RUNNING:
+                self.motions.planned(done, t)
+            else:
+                self.motions.plan_failed(done.plan_id, f"the daemon is {s.phase.value}", t)
         for command, future in self.take_commands():
             if (
                 isinstance(command, SendEvent) and s.network and s.phase is LoopPhase.RUNNING

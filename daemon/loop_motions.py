@@ -7,6 +7,13 @@ velocity, acceleration), steps the trackers, and raises ``finished``/``failed``/
 events — into the behaviour network too for the motions it (or ``ik.track``) started.
 Joint gotos (:meth:`MotionStage.goto`) and clips (:meth:`MotionStage.play`) start from the
 present reference, so a moving joint keeps its velocity.
+
+A planned motion (a ``min_effort`` goto, a path around obstacles: :mod:`motiond.daemon.planner`)
+is asked for by :meth:`MotionStage.plan` — it captures the start (the present reference), hands
+the job to the planner and is ``planning`` under its motion id — and started by
+:meth:`MotionStage.planned` when its plan arrives, if nothing changed meanwhile: a new motion on
+its joints, a stop or an e-stop cancel it while it is planned, and a rig that moved away from
+its start (more than :data:`PLAN_START_TOLERANCE`) fails it rather than lurch.
 """
 
 from __future__ import annotations
@@ -23,12 +30,24 @@ from motiond.controllers.motion.base import JointLimits, Motion
 from motiond.controllers.motion.compose import BlendIn
 from motiond.controllers.motion.goto import quintic_goto
 from motiond.controllers.motion.tracking import TrackingStatus
-from motiond.daemon.kinds import GOTO_PROFILES, GotoProfile
+from motiond.daemon.kinds import GOTO_PROFILES, PLANNED_GOTO_PROFILES, GotoProfile
 from motiond.daemon.loop_events import LoopEvents
-from motiond.daemon.loop_state import ActiveMotion, JointStatus, LoopState, finite_or_none
+from motiond.daemon.loop_state import (
+    ActiveMotion,
+    JointStatus,
+    LoopState,
+    PendingPlan,
+    finite_or_none,
+)
+from motiond.daemon.plan_jobs import PlanJobs
+from motiond.daemon.planner import PlanDone, PlanJob, Planner
 from motiond.daemon.service import CommandOutcome
 
-__all__ = ["GOTO_BUILDERS", "GotoBuilder", "MotionStage"]
+__all__ = ["GOTO_BUILDERS", "PLAN_START_TOLERANCE", "GotoBuilder", "MotionStage"]
+
+PLAN_START_TOLERANCE = 0.02
+"""How far [rad or m] a joint's reference may be from where its plan starts when the plan
+arrives; further and the plan fails ("the rig moved while it was planned")."""
 
 
 class GotoBuilder(Protocol):
@@ -47,17 +66,19 @@ class GotoBuilder(Protocol):
 def _builders() -> dict[GotoProfile, GotoBuilder]:
     """Each profile of :data:`~motiond.daemon.kinds.GotoProfile` → ``<profile>_goto`` of
     :mod:`motiond.controllers.motion.goto` (a profile without one fails the import)."""
-    missing = [p for p in GOTO_PROFILES if not callable(getattr(goto_profiles, f"{p}_goto", None))]
+    built = [p for p in GOTO_PROFILES if p not in PLANNED_GOTO_PROFILES]
+    missing = [p for p in built if not callable(getattr(goto_profiles, f"{p}_goto", None))]
     if missing:
         raise ImportError(
             f"goto profiles {missing} (daemon/kinds.py GotoProfile) have no builder: add "
             f"{', '.join(f'{p}_goto' for p in missing)} to motiond/controllers/motion/goto.py"
         )
-    return {p: cast("GotoBuilder", getattr(goto_profiles, f"{p}_goto")) for p in GOTO_PROFILES}
+    return {p: cast("GotoBuilder", getattr(goto_profiles, f"{p}_goto")) for p in built}
 
 
 GOTO_BUILDERS: Mapping[GotoProfile, GotoBuilder] = _builders()
-"""The builder of each goto profile, resolved once when the loop is imported."""
+"""The builder of each goto profile built in the tick, resolved once when the loop is imported
+(the planned ones, :data:`~motiond.daemon.kinds.PLANNED_GOTO_PROFILES`, go to the planner)."""
 
 
 class MotionStage:
@@ -66,6 +87,11 @@ class MotionStage:
     Args:
         state: the loop's state.
         events: where its ``motion`` events go.
+
+    Attributes:
+        planner: computes planned motions off the tick (None: none can be planned).
+        jobs: builds the planner's jobs from the rig's model (None: the rig has no
+            ``kinematics:``, so nothing can be planned).
     """
 
     reads: ClassVar[frozenset[str]] = frozenset(
@@ -81,13 +107,15 @@ class MotionStage:
         }
     )
     writes: ClassVar[frozenset[str]] = frozenset(
-        {"active", "hold", "ref", "ref_v", "ref_a", "esm_inputs"}
+        {"active", "hold", "ref", "ref_v", "ref_a", "esm_inputs", "plans"}
     )
 
     def __init__(self, state: LoopState, events: LoopEvents) -> None:
         self.state = state
         self.events = events
         self._finished: list[ActiveMotion] = []
+        self.planner: Planner | None = None
+        self.jobs: PlanJobs | None = None
 
     def not_ok(self, idx: npt.NDArray[np.intp]) -> str:
         """Of the joints ``idx``, those that cannot move, as "elbow is stale, head is
@@ -108,13 +136,16 @@ class MotionStage:
         t: float,
         label: str,
         origin: str = "client",
+        motion_id: int = 0,
+        fact: str = "",
     ) -> int:
         """Run ``motion`` on the joints ``idx`` from ``t`` [s], replacing what drove them;
-        returns its motion id."""
+        returns its motion id (``motion_id``, a planned motion's, or a new one)."""
         s = self.state
         self.cancel_on(idx, t, f"replaced by {label}")
-        motion_id = self.events.new_motion_id()
-        s.active.append(ActiveMotion(motion, idx, t, label, origin, motion_id))
+        if not motion_id:
+            motion_id = self.events.new_motion_id()
+        s.active.append(ActiveMotion(motion, idx, t, label, origin, motion_id, fact=fact))
         self.events.event(
             t,
             "motion",
@@ -174,6 +205,8 @@ class MotionStage:
             else:
                 keep.append(a)
         s.active = keep
+        if s.plans:
+            self.cancel_plans_on(idx, t, why)
 
     def stop_all(self, t: float) -> None:
         """Cancel every motion: all joints hold where they are."""
@@ -274,6 +307,16 @@ class MotionStage:
         goal = np.array([positions[n] for n in names])
         limits = s.motion_limits.subset(names)
         start = s.ref[idx]
+        if profile in PLANNED_GOTO_PROFILES:
+            if self.jobs is None:
+                return CommandOutcome(
+                    False,
+                    f"a {profile} goto needs the rig's kinematics: (its inverse dynamics); "
+                    "this rig has none — use minimum_jerk or quintic",
+                    k,
+                )
+            job = self.jobs.goto(profile, names, start, goal, duration)
+            return self.plan(job, idx, t, label, origin)
         if np.any(np.abs(s.ref_v[idx]) > 1e-9):
             motion: Motion = quintic_goto(
                 start, goal, limits, duration, start_velocity=s.ref_v[idx]
@@ -307,3 +350,114 @@ class MotionStage:
             s.tick_count,
             {"duration": blended.duration, "motion_id": motion_id, "motion": label},
         )
+
+    # --- planned motions -----------------------------------------------------------------
+
+    def plan(
+        self,
+        job: PlanJob,
+        idx: npt.NDArray[np.intp],
+        t: float,
+        label: str,
+        origin: str,
+        fact: str = "",
+    ) -> CommandOutcome:
+        """Ask the planner for a motion of the joints ``idx`` starting at their present
+        reference: ``planning`` under a new motion id (it starts when the plan arrives)."""
+        s = self.state
+        k = s.tick_count
+        states = self.not_ok(idx)
+        if states:
+            return CommandOutcome(False, f"cannot move: {states}", k)
+        if np.any(np.abs(s.ref_v[idx]) > 1e-9):
+            return CommandOutcome(
+                False, "cannot plan while these joints move: stop or wait for the motion", k
+            )
+        if self.planner is None:
+            return CommandOutcome(False, "this daemon has no planner", k)
+        self.cancel_plans_on(idx, t, f"replaced by {label}")
+        motion_id = self.events.new_motion_id()
+        s.plans[motion_id] = PendingPlan(idx, s.ref[idx].copy(), label, origin, fact, t)
+        self.events.event(
+            t,
+            "motion",
+            {
+                "id": motion_id,
+                "motion": label,
+                "status": "planning",
+                "final": False,
+                "origin": origin,
+                "joints": [s.names[i] for i in idx],
+            },
+        )
+        why = self.planner.dispatch(motion_id, job)
+        if why:
+            self.plan_failed(motion_id, why, t)
+            return CommandOutcome(False, why, k, {"motion_id": motion_id, "motion": label})
+        return CommandOutcome(True, "planning", k, {"motion_id": motion_id, "motion": label})
+
+    def plan_failed(self, plan_id: int, why: str, t: float, status: str = "failed") -> None:
+        """End the planned motion ``plan_id`` (``failed`` or ``cancelled``) with ``why``; the
+        network hears ``failed`` for the plans it asked for."""
+        s = self.state
+        plan = s.plans.pop(plan_id, None)
+        if plan is None:
+            return
+        self.events.event(
+            t,
+            "motion",
+            {"id": plan_id, "motion": plan.label, "status": status, "final": True, "reason": why},
+        )
+        if plan.origin == "behaviour":
+            s.esm_inputs.append(MotionFailed(plan.fact or plan.label, why))
+
+    def planned(self, done: PlanDone, t: float) -> None:
+        """A plan arrived: start it — or fail it when planning failed, its joints cannot move,
+        or the rig moved away from its start.  A plan cancelled meanwhile is dropped."""
+        s = self.state
+        plan = s.plans.get(done.plan_id)
+        if plan is None:
+            return  # cancelled while it was planned (its record says so)
+        if done.motion is None:
+            self.plan_failed(done.plan_id, done.reason, t)
+            return
+        motion = done.motion
+        names = tuple(s.names[i] for i in plan.idx)
+        if tuple(motion.joint_names) != names:
+            self.plan_failed(
+                done.plan_id,
+                f"the planner answered for {', '.join(motion.joint_names)}, not for "
+                f"{', '.join(names)} (a motiond bug: please report it)",
+                t,
+            )
+            return
+        states = self.not_ok(plan.idx)
+        if states:
+            self.plan_failed(done.plan_id, f"cannot move: {states}", t)
+            return
+        q0 = motion.sample(0.0)[0]
+        moved = np.abs(s.ref[plan.idx] - q0)
+        worst = int(np.argmax(moved))
+        if moved[worst] > PLAN_START_TOLERANCE:
+            self.plan_failed(
+                done.plan_id,
+                f"the rig moved while it was planned ({names[worst]} by {moved[worst]:.3g}, "
+                f"more than {PLAN_START_TOLERANCE:g}); ask again",
+                t,
+            )
+            return
+        del s.plans[done.plan_id]
+        blended = BlendIn(motion, s.ref[plan.idx], s.ref_v[plan.idx], limits=s.motion_limits)
+        self.start(blended, plan.idx, t, plan.label, plan.origin, done.plan_id, plan.fact)
+
+    def cancel_plans(self, t: float, why: str, label: str | None = None) -> None:
+        """Cancel the plans being computed (those named ``label``, or all)."""
+        s = self.state
+        for plan_id in [p for p, plan in s.plans.items() if label is None or plan.label == label]:
+            self.plan_failed(plan_id, why, t, status="cancelled")
+
+    def cancel_plans_on(self, idx: npt.NDArray[np.intp], t: float, why: str) -> None:
+        """Cancel the plans being computed for any of the joints ``idx``."""
+        s = self.state
+        for plan_id in [p for p, plan in s.plans.items() if np.intersect1d(plan.idx, idx).size]:
+            self.plan_failed(plan_id, why, t, status="cancelled")

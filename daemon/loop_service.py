@@ -22,6 +22,7 @@ from concurrent.futures import Future
 from types import MappingProxyType
 from typing import Any, Literal
 
+from motiond.daemon.planner import PlanDone
 from motiond.daemon.service import (
     Command,
     CommandOutcome,
@@ -61,6 +62,7 @@ class LoopService:
         self._diagram = diagram
         self._lock = threading.Lock()
         self._inbox: deque[PendingCommand] = deque()
+        self._plans: deque[PlanDone] = deque()
         self._inbox_size = inbox_size
         self._log: deque[EventLogEntry] = deque(maxlen=log_size)
         self._seq = itertools.count(1)
@@ -135,6 +137,21 @@ class LoopService:
                 return []
             taken = list(self._inbox)
             self._inbox.clear()
+        return taken
+
+    def deliver_plan(self, done: PlanDone) -> None:
+        """Hand a plan's outcome to the loop (the planner's thread; never refused: the loop
+        asked for it, and a lost outcome would leave its motion ``planning`` for ever)."""
+        with self._lock:
+            self._plans.append(done)
+
+    def take_plans(self) -> list[PlanDone]:
+        """The plans that arrived since the last call, oldest first (the loop's thread)."""
+        with self._lock:
+            if not self._plans:
+                return []
+            taken = list(self._plans)
+            self._plans.clear()
         return taken
 
     def publish(self, snapshot: Status) -> None:

@@ -55,6 +55,7 @@ __all__ = [
     "LoopEvent",
     "LoopPhase",
     "LoopState",
+    "PendingPlan",
     "finite_or_none",
 ]
 
@@ -125,6 +126,27 @@ class ActiveMotion:
     fact: str = ""
     reported: TrackingStatus = TrackingStatus.TRACKING
     goal_q: FloatArray | None = None
+
+
+@dataclass
+class PendingPlan:
+    """A motion being planned off the tick (:mod:`motiond.daemon.planner`).
+
+    Attributes:
+        idx: the joints it will drive.
+        start: their reference when it was asked for [rad or m] (the plan starts there).
+        label: its name in events (``goto``, a pose, a clip, ``path:<frame>``).
+        origin: who asked: ``client`` or ``behaviour`` (which hears finished/failed).
+        fact: the name of its finished/failed facts (``""`` → ``label``).
+        asked: when it was asked for [s] (loop time).
+    """
+
+    idx: npt.NDArray[np.intp]
+    start: FloatArray
+    label: str
+    origin: str
+    fact: str
+    asked: float
 
 
 @dataclass
@@ -252,6 +274,8 @@ class LoopState:
         # --- motions ---
         self.active: list[ActiveMotion] = []
         self.last_motion_id = 0
+        self.plans: dict[int, PendingPlan] = {}
+        """The motions being planned, by motion id (they start when their plan arrives)."""
         # --- the loop ---
         self.phase = LoopPhase.RUNNING
         self.stop_reason = ""

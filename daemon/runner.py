@@ -32,6 +32,7 @@ from motiond.daemon import sdnotify
 from motiond.daemon.behaviour import RigBehaviour, load_behaviour
 from motiond.daemon.control_loop import ControlLoop, LoopPhase
 from motiond.daemon.loop_service import LoopService
+from motiond.daemon.planner import Deliver, Planner, ProcessPlanner
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import JointInfo, RigInfo
@@ -164,6 +165,7 @@ def run(
     on_ready: Callable[[LoopService, ControlLoop], None] | None = None,
     on_tick: Callable[[ControlLoop], None] | None = None,
     announce: Callable[[str], None] = print,
+    make_planner: Callable[[Deliver], Planner] | None = None,
 ) -> RunResult:
     """Run the daemon on ``rig`` until it stops (see the module docstring).
 
@@ -179,6 +181,9 @@ def run(
             the servos' Bus Watchdog is running).
         on_tick: called after every tick on the loop thread (tests drive faults from it).
         announce: where the readiness table goes.
+        make_planner: builds the planner of planned motions from the service's plan inbox
+            (default: a :class:`~motiond.daemon.planner.ProcessPlanner`, its worker process
+            started at once); tests in virtual time pass ``InlinePlanner``.
 
     Raises:
         StartupError: the rig could not be brought up (nothing left with torque on).
@@ -189,16 +194,21 @@ def run(
         # Before torque-on: starting a server takes long enough to trip the Bus Watchdog if
         # it ran between arming the servos and the first tick.
         on_service(service)
+    # Its worker process starts (and imports) while the servos are brought up, off this thread.
+    planner = (make_planner or ProcessPlanner)(service.deliver_plan)
     try:
         loop, found = bring_up(rig, make_bus, now)
     except BaseException as exc:
         service.close(f"the rig could not be brought up: {exc}")
+        planner.close()
         raise
     if loop.rig is not rig:  # an adopted calibration narrowed some soft limits: say so
         service.replace_info(rig_info(loop.rig, behaviour))
     loop.attach_behaviour(behaviour)
     loop.publish = service.publish
     loop.take_commands = service.take_commands
+    loop.commands.take_plans = service.take_plans
+    loop.motions.planner = planner
     loop.log_event = service.log
     rows, _ = readiness_table(loop, found)
     announce(readiness_text(rig, rows))
@@ -240,4 +250,5 @@ def run(
         service.close(f"the daemon stopped: {loop.state.stop_reason}")
         loop.publish(loop.snapshot())
         loop.buses.close()
+        planner.close()
     return RunResult(code, loop.state.stop_reason, loop.state.tick_count)

@@ -44,7 +44,9 @@ def test_motion_start_statuses_are_motion_statuses() -> None:
 
 
 def test_every_goto_profile_has_a_builder_that_reaches_the_goal() -> None:
-    assert set(GOTO_BUILDERS) == set(kinds.GOTO_PROFILES)
+    """Each profile is built in the tick or planned (never both, never neither)."""
+    assert not set(GOTO_BUILDERS) & kinds.PLANNED_GOTO_PROFILES
+    assert set(GOTO_BUILDERS) | kinds.PLANNED_GOTO_PROFILES == set(kinds.GOTO_PROFILES)
     limits = JointLimits(
         names=("a", "b"),
         lower=np.array([-2.0, -2.0]),

@@ -1,0 +1,301 @@
+"""Planned motions through the loop: asked for in a tick, computed off it, started later.
+
+The rig is Luxo on ideal servo buses in virtual time (tests/daemon/rig_support.py), with an
+:class:`~motiond.daemon.planner.InlinePlanner` whose outcomes the test hands to the loop when it
+chooses (so "the plan arrives N ticks later" is exact).  The jobs are real planners of the motion
+layer (a minimum-jerk goto stands in for any planner: what is under test is the loop's seam),
+and one that fails.  Oracles: the motion records' status sequence, the reference against the
+planned motion's own samples, the servos' true positions, and the network's facts.
+
+The worker process (:class:`~motiond.daemon.planner.ProcessPlanner`) is tested at the end: a
+plan computed in another process, a plan over its time limit killed (and the next still
+planned), a failing plan's reason, and close() failing what waits.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Mapping
+from concurrent.futures import Future
+from typing import Any
+
+import numpy as np
+import pytest
+
+from motiond.controllers.motion.base import JointLimits, Motion, MotionError
+from motiond.controllers.motion.goto import minimum_jerk_goto
+from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.loop_motions import PLAN_START_TOLERANCE
+from motiond.daemon.planner import InlinePlanner, PlanDone, PlanJob, ProcessPlanner
+from motiond.daemon.service import Command, CommandOutcome, EStop, Goto, Reset, Stop
+from tests.daemon.rig_support import Running, start
+
+Pending = list[tuple[Command, "Future[CommandOutcome]"]]
+
+
+def mj_goto(names: tuple[str, ...], start: np.ndarray, goal: np.ndarray, T: float) -> Motion:
+    """A planner stand-in: a minimum-jerk goto of ``names`` over ``T`` [s]."""
+    limits = JointLimits.build(names, -3.0, 3.0, 10.0, 100.0)
+    return minimum_jerk_goto(start, goal, limits, T)
+
+
+def no_plan(reason: str) -> Motion:
+    """A planner stand-in that finds no plan."""
+    raise MotionError(reason)
+
+
+def slow_plan(seconds: float) -> Motion:
+    """A planner stand-in that computes for ``seconds`` [s] (the worker's time limit test)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pass
+    raise MotionError("unreachable")
+
+
+class _Rig:
+    """Luxo with its network, an inline planner whose outcomes wait for the test, and a record
+    of the loop's motion events."""
+
+    def __init__(self) -> None:
+        self.run: Running = start("luxo")
+        self.loop = self.run.loop
+        self.loop.attach_behaviour(load_behaviour(self.run.rig))
+        self.pending: Pending = []
+        self.arrived: list[PlanDone] = []
+        self.held: list[PlanDone] = []
+        self.events: list[tuple[str, dict[str, Any]]] = []
+
+        def take() -> Pending:
+            out = list(self.pending)
+            self.pending.clear()
+            return out
+
+        def take_plans() -> list[PlanDone]:
+            out = list(self.arrived)
+            self.arrived.clear()
+            return out
+
+        def record(tick: int, t: float, kind: str, data: Mapping[str, Any]) -> int:
+            self.events.append((kind, dict(data)))
+            return len(self.events)
+
+        self.loop.take_commands = take
+        self.loop.commands.take_plans = take_plans
+        self.loop.log_event = record
+        self.loop.motions.planner = InlinePlanner(self.held.append)
+
+    def send(self, c: Command) -> CommandOutcome:
+        f: Future[CommandOutcome] = Future()
+        self.pending.append((c, f))
+        self.run.step()
+        return f.result(timeout=0)
+
+    def ask(self, job: PlanJob, names: tuple[str, ...], label: str = "goto") -> CommandOutcome:
+        """Ask the loop for a planned motion of ``names`` (as a command stage would) in the
+        next tick."""
+        s = self.loop.state
+        idx = np.array([s.index[n] for n in names], dtype=np.intp)
+        return self.loop.motions.plan(job, idx, s.time, label, "client")
+
+    def deliver(self) -> None:
+        """The held plan outcomes arrive (the next tick takes them)."""
+        self.arrived.extend(self.held)
+        self.held.clear()
+
+    def statuses(self, motion_id: int) -> list[str]:
+        return [d["status"] for k, d in self.events if k == "motion" and d["id"] == motion_id]
+
+    def record(self, motion_id: int) -> dict[str, Any]:
+        return [d for k, d in self.events if k == "motion" and d["id"] == motion_id][-1]
+
+
+NAMES = ("shoulder", "elbow")
+
+
+def _goal(rig: _Rig, delta: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    s = rig.loop.state
+    idx = [s.index[n] for n in NAMES]
+    start_q = s.ref[idx].copy()
+    return start_q, start_q + delta
+
+
+def test_a_plan_starts_when_it_arrives_and_follows_the_planned_motion() -> None:
+    rig = _Rig()
+    rig.run.run_for(0.2)
+    q0, q1 = _goal(rig)
+    out = rig.ask(PlanJob(mj_goto, (NAMES, q0, q1, 1.0)), NAMES)
+    assert out.accepted
+    assert out.reason == "planning"
+    mid = out.data["motion_id"]
+    rig.run.run_for(0.5)  # the plan has not arrived: the joints hold where they were
+    s = rig.loop.state
+    idx = [s.index[n] for n in NAMES]
+    np.testing.assert_array_equal(s.ref[idx], q0)
+    assert rig.statuses(mid) == ["planning"]
+    rig.deliver()
+    rig.run.step()
+    assert rig.statuses(mid) == ["planning", "started"]
+    t0 = s.time
+    planned = mj_goto(NAMES, q0, q1, 1.0)
+    for _ in range(50):
+        rig.run.step()
+        q, _, _ = planned.sample(s.time - t0)
+        np.testing.assert_allclose(s.ref[idx], q, atol=1e-9)
+    rig.run.run_for(1.2)
+    assert rig.statuses(mid) == ["planning", "started", "finished"]
+    true = np.array([rig.run.joint_position(n) for n in NAMES])
+    np.testing.assert_allclose(true, q1, atol=5e-3)  # the servos got there
+
+
+def test_a_failed_plan_fails_its_motion_with_the_planners_reason() -> None:
+    rig = _Rig()
+    out = rig.ask(PlanJob(no_plan, ("the goal is out of reach by 12 mm",)), NAMES)
+    assert out.accepted
+    mid = out.data["motion_id"]
+    rig.deliver()
+    rig.run.step()
+    rec = rig.record(mid)
+    assert rec["status"] == "failed"
+    assert rec["final"]
+    assert "out of reach by 12 mm" in rec["reason"]
+    assert not rig.loop.state.plans
+
+
+@pytest.mark.parametrize("command", [Stop(), EStop()])
+def test_a_stop_while_planning_cancels_the_plan_and_its_late_arrival_is_dropped(
+    command: Command,
+) -> None:
+    rig = _Rig()
+    q0, q1 = _goal(rig)
+    mid = rig.ask(PlanJob(mj_goto, (NAMES, q0, q1, 1.0)), NAMES).data["motion_id"]
+    assert rig.send(command).accepted
+    assert rig.statuses(mid) == ["planning", "cancelled"]
+    if isinstance(command, EStop):
+        assert rig.send(Reset()).accepted
+    rig.deliver()
+    rig.run.run_for(0.5)
+    assert rig.statuses(mid) == ["planning", "cancelled"]  # nothing started after the stop
+    assert not rig.loop.state.active
+    assert not rig.loop.state.plans
+
+
+def test_a_new_motion_on_its_joints_replaces_the_plan() -> None:
+    rig = _Rig()
+    q0, q1 = _goal(rig)
+    mid = rig.ask(PlanJob(mj_goto, (NAMES, q0, q1, 1.0)), NAMES).data["motion_id"]
+    out = rig.send(Goto({"elbow": float(q0[1]) - 0.1}, duration=0.5))
+    assert out.accepted
+    rec = rig.record(mid)
+    assert rec["status"] == "cancelled"
+    assert "replaced by goto" in rec["reason"]
+    rig.deliver()
+    rig.run.run_for(0.7)
+    assert rig.statuses(mid) == ["planning", "cancelled"]
+
+
+def test_a_plan_whose_start_the_rig_left_fails_instead_of_lurching() -> None:
+    rig = _Rig()
+    q0, q1 = _goal(rig)
+    stale = q0 + np.array([0.0, 2 * PLAN_START_TOLERANCE])  # planned from elsewhere
+    mid = rig.ask(PlanJob(mj_goto, (NAMES, stale, q1, 1.0)), NAMES).data["motion_id"]
+    rig.deliver()
+    rig.run.step()
+    rec = rig.record(mid)
+    assert rec["status"] == "failed"
+    assert "the rig moved while it was planned (elbow" in rec["reason"]
+
+
+def test_a_plan_for_other_joints_than_asked_is_refused() -> None:
+    rig = _Rig()
+    q0, q1 = _goal(rig)
+    job = PlanJob(mj_goto, (("elbow", "shoulder"), q0, q1, 1.0))
+    mid = rig.ask(job, NAMES).data["motion_id"]
+    rig.deliver()
+    rig.run.step()
+    assert "not for shoulder, elbow" in rig.record(mid)["reason"]
+
+
+def test_a_plan_cannot_start_from_moving_joints() -> None:
+    rig = _Rig()
+    q0, _ = _goal(rig)
+    assert rig.send(Goto({"elbow": float(q0[1]) + 0.5}, duration=1.0)).accepted
+    rig.run.run_for(0.3)
+    out = rig.ask(PlanJob(mj_goto, (NAMES, q0, q0, 1.0)), NAMES)
+    assert not out.accepted
+    assert "while these joints move" in out.reason
+
+
+def test_min_effort_goto_without_kinematics_is_refused_with_what_to_use() -> None:
+    rig = _Rig()
+    rig.loop.motions.jobs = None
+    out = rig.send(Goto({"elbow": 0.2}, profile="min_effort"))
+    assert not out.accepted
+    assert "use minimum_jerk or quintic" in out.reason
+
+
+# --- the worker process -------------------------------------------------------------------
+
+
+class _Outcomes:
+    """Collects a planner's outcomes; waits for one (bounded)."""
+
+    def __init__(self) -> None:
+        self.done: list[PlanDone] = []
+        self.cond = threading.Condition()
+
+    def __call__(self, d: PlanDone) -> None:
+        with self.cond:
+            self.done.append(d)
+            self.cond.notify_all()
+
+    def wait(self, n: int, timeout: float = 120.0) -> list[PlanDone]:
+        with self.cond:
+            assert self.cond.wait_for(lambda: len(self.done) >= n, timeout), self.done
+            return list(self.done)
+
+
+def test_the_worker_process_plans_kills_a_plan_over_its_time_limit_and_plans_again() -> None:
+    out = _Outcomes()
+    planner = ProcessPlanner(out, time_limit=1.5)
+    try:
+        names = ("a", "b")
+        q0, q1 = np.zeros(2), np.array([0.5, -0.2])
+        assert planner.dispatch(1, PlanJob(mj_goto, (names, q0, q1, 2.0), what="goto")) == ""
+        assert planner.dispatch(2, PlanJob(slow_plan, (600.0,), what="slow plan")) == ""
+        assert planner.dispatch(3, PlanJob(no_plan, ("no way round the box",), what="path")) == ""
+        assert planner.dispatch(4, PlanJob(mj_goto, (names, q1, q0, 1.0), what="back")) == ""
+        done = {d.plan_id: d for d in out.wait(4)}
+        assert done[1].motion is not None
+        assert done[1].reason == ""
+        np.testing.assert_allclose(done[1].motion.sample(1.0)[0], (q0 + q1) / 2, atol=1e-12)
+        assert done[2].motion is None
+        assert "no plan within 1.5 s" in done[2].reason
+        assert done[3].motion is None
+        assert done[3].reason == "path: no way round the box"
+        assert done[4].motion is not None  # a new worker after the killed one
+        np.testing.assert_allclose(done[4].motion.sample(1.0)[0], q0, atol=1e-12)
+    finally:
+        planner.close()
+
+
+def test_a_full_queue_refuses_and_close_fails_what_waits() -> None:
+    out = _Outcomes()
+    planner = ProcessPlanner(out, time_limit=60.0, queue_size=1, prewarm=False)
+    accepted = 0
+    refused = ""
+    try:
+        # One plan computes (once the planner's thread took it), one waits; then no room.
+        for plan_id in range(1, 4):
+            refused = planner.dispatch(plan_id, PlanJob(slow_plan, (600.0,), what="slow"))
+            if refused:
+                break
+            accepted += 1
+        assert refused.startswith("busy: 1 plans already wait")
+        assert accepted in (1, 2)
+    finally:
+        planner.close()
+    done = out.wait(accepted, timeout=30.0)
+    assert all(d.motion is None for d in done)
+    assert all("the daemon stopped" in d.reason for d in done), done
+    assert planner.dispatch(9, PlanJob(no_plan, ("x",))) == "the planner is closed"
