@@ -154,6 +154,11 @@ def _no_diagram(fmt: Literal["mermaid", "dot"]) -> str:
     return "stateDiagram-v2\n" if fmt == "mermaid" else "digraph behaviour {}\n"
 
 
+def _planner_on_demand(deliver: Deliver) -> Planner:
+    """A worker-process planner whose process starts at the first plan."""
+    return ProcessPlanner(deliver, prewarm=False)
+
+
 def run(
     rig: RigConfig,
     make_bus: Callable[[str], drivers.Bus],
@@ -182,8 +187,9 @@ def run(
         on_tick: called after every tick on the loop thread (tests drive faults from it).
         announce: where the readiness table goes.
         make_planner: builds the planner of planned motions from the service's plan inbox
-            (default: a :class:`~motiond.daemon.planner.ProcessPlanner`, its worker process
-            started at once); tests in virtual time pass ``InlinePlanner``.
+            (default: a :class:`~motiond.daemon.planner.ProcessPlanner` whose worker process
+            starts at the first plan; the daemon passes ``ProcessPlanner``, started at once;
+            tests in virtual time pass ``InlinePlanner``).
 
     Raises:
         StartupError: the rig could not be brought up (nothing left with torque on).
@@ -195,7 +201,7 @@ def run(
         # it ran between arming the servos and the first tick.
         on_service(service)
     # Its worker process starts (and imports) while the servos are brought up, off this thread.
-    planner = (make_planner or ProcessPlanner)(service.deliver_plan)
+    planner = (make_planner or _planner_on_demand)(service.deliver_plan)
     try:
         loop, found = bring_up(rig, make_bus, now)
     except BaseException as exc:

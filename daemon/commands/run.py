@@ -21,6 +21,7 @@ from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import driver_bus_config, simulated_lines, simulated_port
 from motiond.daemon.feasibility import validate_rig
 from motiond.daemon.loop_service import LoopService
+from motiond.daemon.planner import ProcessPlanner
 from motiond.daemon.realtime import RealtimeReport, precise_sleep_until, prepare, restore
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig_file
@@ -202,6 +203,7 @@ def run_daemon(args: argparse.Namespace) -> int:
                 on_service=on_service,
                 on_ready=(lambda service, loop: paced.resync()) if sim else None,
                 on_tick=status_line,
+                make_planner=ProcessPlanner,  # its worker process starts (imports) at once
             )
     except StartupError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
