@@ -1,6 +1,7 @@
 """A rig's delegated sections, loaded by their own layers: the behaviour network, clips, poses.
 
-* ``behaviour:`` → :func:`motiond.controllers.esm.load_network`, then
+* ``behaviour:`` (inline, or ``{file: PATH, params: {...}}``: a behaviour file instantiated
+  with this rig's parameters) → :func:`motiond.controllers.esm.load_network`, then
   :func:`~motiond.controllers.esm.check` in mode ``both``; a network that fails (or could not be
   verified exhaustively) is a config error showing the checker's report.
 * ``clips:`` → keyframe clips by name: ``builtin`` (shipped with the motion layer), ``{file:
@@ -20,7 +21,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from motiond.controllers.config_source import ConfigError, parse_quantity
+from motiond.controllers.config_source import (
+    ConfigDocument,
+    ConfigError,
+    load_yaml_text,
+    parse_quantity,
+)
 from motiond.controllers.esm import Network, check, load_network
 from motiond.controllers.local import KinematicModel, load_kinematics
 from motiond.controllers.motion.base import JointLimits
@@ -147,6 +153,28 @@ def _targets(rig: RigConfig) -> dict[str, tuple[float, float, float]]:
     return out
 
 
+def _network(rig: RigConfig, section: ConfigDocument) -> Network:
+    """The rig's behaviour network: the ``behaviour:`` section itself, or ``behaviour: {file:
+    PATH, params: {...}}`` — a behaviour file (relative to the rig file) instantiated with this
+    rig's parameters (its ``assume:`` checked with them)."""
+    data = section.data
+    if not (isinstance(data, dict) and "file" in data and "machines" not in data):
+        return load_network(section, rate_hz=rig.loop.rate)
+    for key in data:
+        if key not in ("file", "params"):
+            raise section.error(
+                (key,),
+                f"unknown key {key!r}: a behaviour given by file: takes only params: beside it "
+                "(the rest is in the file)",
+            )
+    if not isinstance(data["file"], str) or not data["file"]:
+        raise section.error(("file",), "file: the behaviour file's path, relative to the rig")
+    path = Path(rig.file).parent / data["file"]
+    doc = load_yaml_text(read_config_file(path), str(path))
+    overrides = section.sub(("params",)) if "params" in data else None
+    return load_network(doc, rate_hz=rig.loop.rate, params=overrides)
+
+
 def load_behaviour(rig: RigConfig) -> RigBehaviour:
     """Load and check the behaviour network, clips and poses of ``rig``.
 
@@ -169,7 +197,7 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
     poses = _poses(rig)
     network = None
     if rig.behaviour is not None:
-        network = load_network(rig.behaviour, rate_hz=rig.loop.rate)
+        network = _network(rig, rig.behaviour)
         # within the behaviour's check: budget (states, seconds, memory) or the safe defaults
         report = check(network, "both", clock=time.monotonic)
         if not report.ok:

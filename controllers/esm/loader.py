@@ -16,6 +16,14 @@ from ..config_source import ConfigDocument, ConfigError, KeyPath, load_yaml_text
 from .compose import ParsedTransition, compose
 from .expr import ExprProblem, SlotUses, check_expression, did_you_mean, require_type
 from .model import Machine, Network, Property, Variable
+from .params import (
+    Param,
+    ParamValue,
+    check_assumptions,
+    read_params,
+    substitute,
+    substitute_type,
+)
 from .scopes import MachineScope, NetworkScope
 from .syntax import (
     KEYWORDS,
@@ -46,7 +54,7 @@ __all__ = [
 ]
 
 _TOP_KEYS = ("rate", "inputs", "outputs", "machines", "never", "always_can_reach", "check",
-             "description")  # fmt: skip
+             "description", "params", "assume")  # fmt: skip
 _MACHINE_KEYS = ("states", "initial", "final", "vars", "transitions", "like", "rename",
                  "description")  # fmt: skip
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -67,13 +75,20 @@ _RESERVED = KEYWORDS | {"state", "finished", "failed", "fault"}
 
 
 def load_network_text(
-    text: str, file: str = "<behaviour>", rate_hz: float | None = None
+    text: str,
+    file: str = "<behaviour>",
+    rate_hz: float | None = None,
+    params: ConfigDocument | Mapping[str, Any] | None = None,
 ) -> Network:
     """Parse YAML text and load its behaviour (see :func:`load_network`)."""
-    return load_network(load_yaml_text(text, file), rate_hz=rate_hz)
+    return load_network(load_yaml_text(text, file), rate_hz=rate_hz, params=params)
 
 
-def load_network(doc: ConfigDocument, rate_hz: float | None = None) -> Network:
+def load_network(
+    doc: ConfigDocument,
+    rate_hz: float | None = None,
+    params: ConfigDocument | Mapping[str, Any] | None = None,
+) -> Network:
     """Load, type-check and compose a behaviour.
 
     Args:
@@ -81,6 +96,9 @@ def load_network(doc: ConfigDocument, rate_hz: float | None = None) -> Network:
             (``doc.sub(("behaviour",))``), or a behaviour file (top-level ``machines:``).
         rate_hz: the control rate [Hz] that converts ``after:`` durations to ticks; when None,
             the behaviour's own ``rate:`` is used.
+        params: overrides of the behaviour's ``params:`` (name → value, e.g. ``{"green":
+            "25 s"}``); a ConfigDocument (the rig's ``params:`` mapping) names its file:line in
+            errors.  The ``assume:`` conditions are checked with the overridden values.
 
     Returns:
         The composed :class:`~.model.Network`.
@@ -92,13 +110,22 @@ def load_network(doc: ConfigDocument, rate_hz: float | None = None) -> Network:
     if isinstance(data, dict) and "behaviour" in data and "machines" not in data:
         doc = doc.sub(("behaviour",))
         data = doc.data
+    if isinstance(data, dict) and "file" in data and "machines" not in data:
+        raise doc.error(
+            ("file",),
+            "a behaviour given by file: is read where the rig is loaded (motiond check-config "
+            "RIG, or the daemon); check the behaviour file itself, with its params overridden "
+            "by params=",
+        )
     if not isinstance(data, dict) or "machines" not in data:
         raise doc.error(
             (),
             "no behaviour here: expected a 'machines:' mapping (in a "
             "'behaviour:' section of a rig, or at the top of a behaviour file)",
         )
-    return _Loader(doc, rate_hz).load()
+    if params is not None and not isinstance(params, ConfigDocument):
+        params = ConfigDocument("<params>", dict(params), {})
+    return _Loader(doc, rate_hz, params).load()
 
 
 def _name(doc: ConfigDocument, path: KeyPath, value: Any, what: str) -> str:
@@ -182,9 +209,14 @@ def _rename_data(data: Any, mapping: Mapping[str, str]) -> Any:
 
 
 class _Loader(TransitionReader):
-    def __init__(self, doc: ConfigDocument, rate_hz: float | None) -> None:
+    def __init__(
+        self, doc: ConfigDocument, rate_hz: float | None, overrides: ConfigDocument | None = None
+    ) -> None:
         self.doc = doc
         self.rate_hz = rate_hz
+        self.overrides = overrides
+        self.params: dict[str, Param] = {}
+        self.param_values: dict[str, ParamValue] = {}
         self.slot_names: list[str] = []
         self.symbols: set[str] = set()
         self.motions_played: set[str] = set()
@@ -205,6 +237,9 @@ class _Loader(TransitionReader):
                 "behaviour needs that much, and it could not be verified): split it",
             )
         self.rate = self._rate(top)
+        self.params = read_params(doc, top.get("params"), self.overrides)
+        self.param_values = {k: p.value for k, p in self.params.items()}
+        assumptions = check_assumptions(doc, top.get("assume"), self.params)
         self.client, self.sensor_specs, self.outputs = self._inputs(top)
         specs = self._machine_specs(top)
         machines = self._machines(specs)
@@ -228,6 +263,7 @@ class _Loader(TransitionReader):
         initial += [s.initial for s in sensors]
         variables = tuple(v for m in machines for v in m.variables) + tuple(sensors)
         started = self.motions_played | self.frames_tracked  # each raises finished/failed
+        self._param_clashes(machines, sensors)
         result = compose(doc, parsed, machines, self.client, self.outputs, started)
         return Network(
             file=doc.file,
@@ -252,7 +288,36 @@ class _Loader(TransitionReader):
             warnings=result.warnings,
             frames_tracked=frozenset(self.frames_tracked),
             slot_names=tuple(self.slot_names),
+            params=dict(self.params),
+            assumptions=tuple((a.text, a.span) for a in assumptions),
         )
+
+    def _param_clashes(self, machines: list[Machine], sensors: list[Variable]) -> None:
+        """A parameter may not share its name with anything an expression could also mean."""
+        for name, p in self.params.items():
+            path: KeyPath = ("params", name)
+            if name in _RESERVED:
+                raise self.err(path, f"{name!r} is a reserved word and cannot name a parameter")
+            clash = ""
+            if name in self.client:
+                clash = "a client event"
+            elif any(s.name == name for s in sensors):
+                clash = "a sensor"
+            for m in machines:
+                if clash:
+                    break
+                if m.name == name:
+                    clash = "a machine"
+                elif name in m.states:
+                    clash = f"a state of {m.name}"
+                elif any(v.name == name for v in m.variables):
+                    clash = f"a variable of {m.name}"
+            if not clash and name in self.symbols:
+                clash = "a symbol (an enumeration value or a command label)"
+            if clash:
+                raise self.err(
+                    path, f"param {name!r} ({p.span}) is also {clash}: rename one of them"
+                )
 
     def _rate(self, top: dict[str, Any]) -> float | None:
         if self.rate_hz is not None:
@@ -380,9 +445,13 @@ class _Loader(TransitionReader):
             init_path = (*path, "initial")
             value = value["type"]
         try:
+            if isinstance(value, str):
+                value = substitute_type(value, self.params, what)
             t = parse_type(value)
         except ValueError as exc:
             raise self.err(path, f"{what}: {exc}") from None
+        if isinstance(initial, str) and initial in self.params:
+            initial = self.params[initial].value
         if initial is None:
             initial = default_value(t)
         elif (
@@ -574,9 +643,8 @@ class _Loader(TransitionReader):
                     path, f'{key}: each condition is text, e.g. "leg_left == T and leg_right == T"'
                 )
             try:
-                typed = require_type(
-                    check_expression(parse_expression(text), scope), BOOL, "a condition", 1, scope
-                )
+                tree = substitute(parse_expression(text), self.param_values)
+                typed = require_type(check_expression(tree, scope), BOOL, "a condition", 1, scope)
                 if typed.reads_float:
                     raise ExprProblem("reads a float, which the checker cannot explore", 1)
             except (SyntaxProblem, ExprProblem) as exc:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 from ..config_source import SourceSpan
 from .expr import Compiled
+from .params import Param
 from .types import FloatType, IntType, Type, Value
 
 __all__ = [
@@ -232,6 +233,9 @@ class Network:
             constants, and the bounds); other slots are explored over their whole range.
         frames_tracked: frames that ``ik.track`` may track (each raises ``finished(frame)``
             once its target is reached, ``failed(frame)`` if it goes out of reach).
+        params: the parameters (``params:``) with the values the network was built with
+            (overrides applied).
+        assumptions: the ``assume:`` conditions (each held at load) and where they are.
     """
 
     file: str
@@ -256,6 +260,8 @@ class Network:
     abstract_values: Mapping[int, tuple[Value, ...]] = field(default_factory=dict)
     slot_names: tuple[str, ...] = ()
     frames_tracked: frozenset[str] = frozenset()
+    params: Mapping[str, Param] = field(default_factory=dict)
+    assumptions: tuple[tuple[str, SourceSpan], ...] = ()
 
     def machine(self, name: str) -> Machine:
         """The machine called ``name`` (KeyError if none)."""

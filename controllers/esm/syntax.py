@@ -347,13 +347,22 @@ class _Parser:
             out.append(self.op())
         return out
 
+    def state_name(self, what: str) -> str:
+        """A state's name: ``S``, or a state inside a composite state, ``On.Blink``."""
+        parts = [self.name(what).text]
+        while self.at("OP", ".") and self.tokens[self.pos + 1].kind == "NAME":
+            self.advance()
+            parts.append(self.name(f"a state inside {'.'.join(parts)}").text)
+        return ".".join(parts)
+
     def transition(self) -> TransitionSyntax:
-        source = self.name("the source state").text
+        source = self.state_name("the source state")
         self.expect("OP", "->", "'->' between the source and the target state")
-        target = self.name("the target state").text
+        target = self.state_name("the target state")
         trigger: Trigger | None = None
         guard: Expr | None = None
         after: str | None = None
+        after_expr: Expr | None = None
         priority = 0
         seen: set[str] = set()
         while self.tok.kind == "NAME" and self.tok.text in ("on", "when", "after", "priority"):
@@ -366,9 +375,20 @@ class _Parser:
             elif word.text == "when":
                 guard = self.expr()
             elif word.text == "after":
-                num = self.expect("NUM", None, "a duration after 'after', e.g. 0.5s")
-                unit = self.accept("NAME")
-                after = num.text + (unit.text if unit else "")
+                if self.at("NUM"):
+                    num = self.advance()
+                    unit = self.accept("NAME")
+                    after = num.text + (unit.text if unit else "")
+                elif self.at("OP", "(") or (
+                    self.tok.kind == "NAME" and self.tok.text not in KEYWORDS
+                ):
+                    after_expr = self.atom()  # a parameter, or (an expression over them)
+                else:
+                    raise SyntaxProblem(
+                        "expected a duration after 'after', e.g. 0.5s, a parameter (after "
+                        f"green) or after(green + yellow), found {self.found()}",
+                        self.tok.col,
+                    )
             else:
                 neg = self.accept("OP", "-")
                 num = self.expect("NUM", None, "an integer after 'priority'")
@@ -379,7 +399,9 @@ class _Parser:
         if self.accept("OP", ":"):
             ops = self.ops()
         self.end()
-        return TransitionSyntax(source, target, trigger, guard, after, priority, tuple(ops))
+        return TransitionSyntax(
+            source, target, trigger, guard, after, priority, tuple(ops), after_expr
+        )
 
 
 def excerpt(text: str, limit: int = 100) -> str:

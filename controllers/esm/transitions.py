@@ -16,6 +16,7 @@ from .commands import COMMANDS
 from .compose import ParsedTransition
 from .expr import ExprProblem, SymbolType, Typed, check_expression, did_you_mean, require_type
 from .model import CommandOp, Machine, Transition, Write
+from .params import Param, ParamValue, constant, substitute_transition, time_power
 from .scopes import MachineScope
 from .syntax import (
     Call,
@@ -91,6 +92,8 @@ class TransitionReader:
     symbols: set[str]
     motions_played: set[str]
     frames_tracked: set[str]
+    params: dict[str, Param]
+    param_values: dict[str, ParamValue]
 
     def err(self, path: KeyPath, problem: str) -> ConfigError:
         """A ConfigError at ``path``."""
@@ -152,6 +155,14 @@ class TransitionReader:
                 (*path, field_text), f"{where}: {exc.message} (column {exc.column})"
             ) from None
         after = body.get("after")
+        after_expr = None
+        if isinstance(after, str) and not _is_duration(after):
+            try:  # a parameter, or an expression over them: after: green + yellow
+                after_expr = parse_expression(after)
+            except SyntaxProblem as exc:
+                raise self.err(
+                    (*path, "after"), f"{where}: {exc.message} (column {exc.column})"
+                ) from None
         priority = body.get("priority", 0)
         if isinstance(priority, bool) or not isinstance(priority, int):
             raise self.err((*path, "priority"), f"{where}: priority must be an integer")
@@ -166,9 +177,10 @@ class TransitionReader:
             str(body["to"]),
             trigger,
             guard,
-            None if after is None else str(after),
+            None if after is None or after_expr is not None else str(after),
             priority,
             tuple(ops),
+            after_expr,
         )
         return syntax, text
 
@@ -186,6 +198,8 @@ class TransitionReader:
 
         def problem(msg: str) -> ConfigError:
             return self.err(path, f"{where}: {msg}")
+
+        syn = substitute_transition(syn, self.param_values)
 
         for state in (syn.source, syn.target):
             if state not in machine.states:
@@ -260,11 +274,14 @@ class TransitionReader:
             raise problem(f"{exc.message} (column {exc.column})") from None
         ticks = 0
         after_s: float | None = None
-        if syn.after is not None:
+        if syn.after_expr is not None:
+            after_s = self._after_params(syn.after_expr, problem)
+        elif syn.after is not None:
             try:
                 after_s = parse_quantity(syn.after, "time", where="after")
             except ValueError as exc:
                 raise problem(str(exc)) from None
+        if after_s is not None:
             if after_s <= 0:
                 raise problem("after: must be a positive duration")
             if self.rate is None:
@@ -293,6 +310,21 @@ class TransitionReader:
             commands=tuple(commands),
         )
         return ParsedTransition(transition, path, fact, tuple(motion_refs), where)
+
+    def _after_params(self, node: Any, problem: Any) -> float:
+        """A timer over parameters (``after(green + yellow)``, ``after(2 * yellow)``) in
+        seconds: a duration (checked by its units) and positive."""
+        try:
+            value = constant(node, self.params, "a timer (after)")
+            if time_power(node, self.params) != 1:
+                raise ExprProblem(
+                    "is not a duration: name a duration parameter (after(green)), add "
+                    "durations (after(green + yellow)) or scale one (after(laps * period))",
+                    1,
+                )
+        except ExprProblem as exc:
+            raise problem(f"after: {exc.message} (column {exc.column})") from None
+        return float(value)
 
     def _receive(
         self, op: Receive, scope: MachineScope, problem: Any
@@ -359,6 +391,15 @@ class TransitionReader:
                     )
             fns.append(typed.fn)
         return CommandOp(op.name, tuple(fns))
+
+
+def _is_duration(text: str) -> bool:
+    """Whether ``text`` is a duration as written (``0.5s``, ``500 ms``)."""
+    try:
+        parse_quantity(text, "time", where="after")
+    except ValueError:
+        return False
+    return True
 
 
 def _guard_text(text: str) -> str:

@@ -150,3 +150,6 @@ class TransitionSyntax:
     after: str | None
     priority: int
     ops: tuple[Op, ...]
+    after_expr: Expr | None = None
+    """A timer written as an expression over parameters (``after(green + yellow)``); then
+    ``after`` is None."""

@@ -6,17 +6,25 @@
 # and stops on yellow or red.  Light 1 starts yellow and light 2 red, so the controller's
 # first step (after dt_y) turns light 1 red and light 2 green.
 #
-# dt_y = 1 s, dt_g = 3 s.  Typo fixed: the controller's last action returns to L1.
+# The timing is two parameters, dt_y = yellow and dt_g = green, and the thesis' constraint
+# dt_y < dt_g is an assumption checked at load: a rig that overrides them (behaviour: {file:
+# crossing.yaml, params: {green: 20 s}}) and breaks it is refused.  Typo fixed: the
+# controller's last action returns to L1.
 behaviour:
   rate: 20 Hz
+  params:
+    yellow: 1 s                                 # dt_y
+    green: 3 s                                  # dt_g
+  assume:
+    - "yellow < green"                          # the thesis: dt_y < dt_g
   machines:
     controller:
       states: [L1, L2, L3, L4]
       transitions:
-        - "L1 -> L2 after 1s: n1!yr, n2!rg"     # dt_y
-        - "L2 -> L3 after 3s: n2!gy"            # dt_g
-        - "L3 -> L4 after 1s: n2!yr, n1!rg"     # dt_y
-        - "L4 -> L1 after 3s: n1!gy"            # dt_g
+        - "L1 -> L2 after(yellow): n1!yr, n2!rg"
+        - "L2 -> L3 after(green): n2!gy"
+        - "L3 -> L4 after(yellow): n2!yr, n1!rg"
+        - "L4 -> L1 after(green): n1!gy"
     light1:
       states: [G, Y, R]
       initial: Y
