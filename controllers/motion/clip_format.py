@@ -20,6 +20,45 @@ Numbers with units are accepted everywhere (``"30 deg"``, ``"0.5 rad"``, ``"400 
 Every error is a :class:`~motiond.controllers.config_source.ConfigError`
 ``file:line: key.path: what — what to do``; a clip that would exceed a joint's position,
 speed or acceleration limit fails to load, naming the key (and its line) and the joint.
+
+**Cartesian clips** (AUTO_GEN, thesis ch. 4): keys after the first may give ``frames:`` — the
+pose of named frames of the rig's kinematics — instead of, or as well as, joint angles::
+
+    clip: stretch
+    joints: [base_yaw, shoulder, elbow, head]   # what the clip moves (virtual DOFs allowed:
+    angle_unit: deg                             #   base_x, base_y, base_z on Luxo)
+    interpolation: min_jerk        # the default of a Cartesian clip: straight, rest to rest
+    step: 10 ms                    # sampling step of the path (default 10 ms; 0.1–100 ms)
+    keys:
+      - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}  # the start, in joints
+      - after: 0.8 s
+        frames:
+          head: {shift: [20 mm, 0, 40 mm]}       # from where it was at the previous key
+        pose: {head: -10}                        # a joint keyed here follows its own keys
+      - after: 0.9 s
+        frames:
+          head: {position: [0.192, 0, -0.162]}   # world [m]; orientation: [w, x, y, z],
+                                                 #   {rpy: [r, p, y]} or {axis:, angle:}
+
+* The first key is the start pose in joints (every joint of ``joints:``); each keyed frame
+  starts at its forward kinematics there.  A frame keyed at any key is followed for the whole
+  clip — its position if any key gives ``position``/``shift``, its orientation if any gives
+  ``orientation`` — and a key that does not name it keeps its previous pose.
+* Between keys a frame moves by the segment's interpolation in space (``linear``,
+  ``min_jerk``, ``cubic``, ``pchip`` as for joints, on each coordinate; slerp for orientation
+  — :mod:`.cartesian_path`).  A joint given in ``pose:`` of a later key follows its
+  joint-space interpolation and is held there by the IK; the other joints of ``joints:`` are
+  solved by IK at every ``step`` (seeded from the previous sample); the kinematics' DOFs not
+  in ``joints:`` stay at the rig's home (Luxo's virtual base at 0).
+* A joint of a prismatic DOF (``base_z``) takes lengths: bare numbers are metres.
+* The plan (:mod:`.cartesian`) is a dense joint trajectory, checked against the joints'
+  position, velocity and acceleration limits; a frame out of reach, a change of IK branch
+  or a limit exceeded is refused at the line of the key, with the frame, the time and the
+  figures.  Luxo's virtual base joints, when listed, are planned but not played (no servo
+  moves them); they stay in the trajectory for the exported poses
+  (:mod:`.trajectory_io`).
+
+A joint trajectory CSV (``t,<joint>,...``) plays as a clip too: :func:`plan_clip_text`.
 """
 
 from __future__ import annotations
@@ -29,15 +68,29 @@ from importlib import resources
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+
+from motiond.controllers.local import KinematicModel
 
 from ..config_source import ConfigDocument, ConfigError, KeyPath, load_yaml_text, parse_quantity
 from .base import JointLimits, MotionError
+from .cartesian import DEFAULT_STEP, CartesianError, CartesianSpec, FrameKey, plan_cartesian
+from .cartesian_format import parse_frames
 from .clip import Interpolation, KeyframeClip
+from .trajectory_io import parse_joint_csv, trajectory_clip
 
-__all__ = ["builtin_clip_names", "builtin_clip_text", "load_clip_text", "parse_clip"]
+__all__ = [
+    "builtin_clip_names",
+    "builtin_clip_text",
+    "load_clip_text",
+    "parse_clip",
+    "plan_clip_text",
+]
 
-_TOP_KEYS = ("clip", "description", "joints", "angle_unit", "interpolation", "loop", "keys")
-_KEY_KEYS = ("at", "after", "pose", "interpolation")
+_TOP_KEYS = (
+    "clip", "description", "joints", "angle_unit", "interpolation", "loop", "step", "keys",
+)  # fmt: skip
+_KEY_KEYS = ("at", "after", "pose", "frames", "interpolation")
 _KINDS = ", ".join(k.value for k in Interpolation)
 
 
@@ -70,13 +123,39 @@ def _quantity(doc: ConfigDocument, path: KeyPath, kind: str, unit: str | None) -
         raise doc.error(path, str(exc)) from None
 
 
-def parse_clip(doc: ConfigDocument, limits: JointLimits | None = None) -> KeyframeClip:
+def _joint_kinds(model: KinematicModel | None, joints: Sequence[str]) -> list[tuple[str, bool]]:
+    """Per joint: the quantity kind of its values and whether it is a virtual DOF."""
+    out = []
+    for j in joints:
+        if model is not None and j in model.dof_names:
+            k = model.dof_index(j)
+            out.append(("angle" if model.revolute[k] else "length", not bool(model.actuated[k])))
+        else:
+            out.append(("angle", False))
+    return out
+
+
+def parse_clip(
+    doc: ConfigDocument,
+    limits: JointLimits | None = None,
+    *,
+    model: KinematicModel | None = None,
+    base: npt.ArrayLike | None = None,
+) -> KeyframeClip:
     """Build a clip from a parsed document (see the module docs for the format).
+
+    A clip with ``frames:`` in its keys is Cartesian: it is planned into a joint trajectory
+    here (:func:`~.cartesian.plan_cartesian`), which needs the rig's kinematics.
 
     Args:
         doc: the clip's document (or a sub-document of a larger config).
-        limits: the rig's joints and limits; every clip joint must be one of them, and the
-            clip must stay within their limits.  None: no joint or limit check.
+        limits: the rig's joints and limits; every clip joint must be one of them (or, in a
+            Cartesian clip, a virtual DOF of ``model``), and the clip must stay within their
+            limits.  None: no joint or limit check.
+        model: the rig's kinematics (needed by a Cartesian clip; gives prismatic joints their
+            unit, metres).
+        base: the full DOF vector of ``model`` the DOFs a Cartesian clip does not move stay
+            at [rad | m] (default zeros; the daemon passes the joints' home).
 
     Raises:
         ConfigError: naming file:line and key.
@@ -88,39 +167,75 @@ def parse_clip(doc: ConfigDocument, limits: JointLimits | None = None) -> Keyfra
     name = top["clip"]
     if not isinstance(name, str) or not name:
         raise doc.error(("clip",), "must be the clip's name (a non-empty string)")
+    keys = top["keys"]
+    if not isinstance(keys, list) or len(keys) < 2:
+        raise doc.error(("keys",), "must be a list of at least two keys")
+    cartesian = any(isinstance(key, dict) and "frames" in key for key in keys)
+    if cartesian and model is None:
+        raise doc.error(
+            ("keys",),
+            "a clip with frames: keys is Cartesian and needs the rig's kinematics: section "
+            "(the IK plans it)",
+        )
     joints = top["joints"]
     if not (isinstance(joints, list) and joints and all(isinstance(j, str) for j in joints)):
         raise doc.error(("joints",), "must be a non-empty list of joint names")
+    kinds_of = _joint_kinds(model, joints)
     for i, j in enumerate(joints):
         if j in joints[:i]:
             raise doc.error(("joints", i), f"joint {j!r} is listed twice")
-        if limits is not None and j not in limits.names:
+        virtual_ok = cartesian and kinds_of[i][1]
+        if limits is not None and j not in limits.names and not virtual_ok:
+            extra = ""
+            if model is not None:
+                virtual = [d for d, a in zip(model.dof_names, model.actuated, strict=True) if not a]
+                if virtual:
+                    extra = f"; a Cartesian clip (frames: keys) may also move {', '.join(virtual)}"
             raise doc.error(
-                ("joints", i), f"unknown joint {j!r}; this rig's joints: {', '.join(limits.names)}"
+                ("joints", i),
+                f"unknown joint {j!r}; this rig's joints: {', '.join(limits.names)}{extra}",
+            )
+        if cartesian and model is not None and j not in model.dof_names:
+            raise doc.error(
+                ("joints", i),
+                f"{j!r} is not a degree of freedom of kinematics: ({', '.join(model.dof_names)})",
             )
     unit = top.get("angle_unit", "rad")
     if unit not in ("rad", "deg"):
         raise doc.error(("angle_unit",), f"must be rad or deg (got {unit!r})")
-    default_kind = _kind(doc, ("interpolation",), top.get("interpolation", "pchip"))
+    default_kind = _kind(
+        doc, ("interpolation",), top.get("interpolation", "min_jerk" if cartesian else "pchip")
+    )
     loop = top.get("loop", False)
     if not isinstance(loop, bool):
         raise doc.error(("loop",), f"must be true or false (got {loop!r})")
-    keys = top["keys"]
-    if not isinstance(keys, list) or len(keys) < 2:
-        raise doc.error(("keys",), "must be a list of at least two keys")
+    step = DEFAULT_STEP
+    if "step" in top:
+        if not cartesian:
+            raise doc.error(("step",), "only a Cartesian clip (frames: keys) is sampled; remove it")
+        step = _quantity(doc, ("step",), "time", "s")
+        if not 1e-4 <= step <= 0.1:
+            raise doc.error(("step",), f"must be within 0.1 ms and 100 ms (got {step:.6g} s)")
 
     times: list[float] = []
     poses: list[list[float]] = []
     kinds: list[Interpolation] = []
+    keyed: set[str] = set()
+    frame_keys: list[dict[str, FrameKey]] = []
     for k in range(len(keys)):
         path: KeyPath = ("keys", k)
         key = _mapping(doc, path, _KEY_KEYS)
         if "at" in key and "after" in key:
             raise doc.error(path, "give either 'at' (absolute time) or 'after', not both")
         if k == 0:
-            for bad in ("after", "interpolation"):
+            for bad in ("after", "interpolation", "frames"):
                 if bad in key:
-                    raise doc.error((*path, bad), "the first key is the start (at 0 s); remove it")
+                    what = (
+                        "the first key is the start pose, in joints; the frames start there"
+                        if bad == "frames"
+                        else "the first key is the start (at 0 s)"
+                    )
+                    raise doc.error((*path, bad), f"{what}; remove it")
             if "at" in key and _quantity(doc, (*path, "at"), "time", "s") != 0.0:
                 raise doc.error((*path, "at"), "the first key must be at 0 s")
             t = 0.0
@@ -136,9 +251,10 @@ def parse_clip(doc: ConfigDocument, limits: JointLimits | None = None) -> Keyfra
                 (*path, field),
                 f"key time {t:.6g} s is not after the previous key ({times[-1]:.6g} s)",
             )
-        if "pose" not in key:
-            raise doc.error(path, "needs a 'pose' (joint: angle)")
-        pose = _mapping(doc, (*path, "pose"), joints)
+        if "pose" not in key and not (k > 0 and "frames" in key):
+            need = "a 'pose' (joint: angle) or 'frames'" if cartesian else "a 'pose' (joint: angle)"
+            raise doc.error(path, f"needs {need}")
+        pose = _mapping(doc, (*path, "pose"), joints) if "pose" in key else {}
         if k == 0:
             missing = [j for j in joints if j not in pose]
             if missing:
@@ -146,20 +262,52 @@ def parse_clip(doc: ConfigDocument, limits: JointLimits | None = None) -> Keyfra
                     (*path, "pose"),
                     f"the first pose must give every joint; missing: {', '.join(missing)}",
                 )
+        else:
+            keyed.update(pose)
         row = []
         for i, j in enumerate(joints):
             if j in pose:
-                row.append(_quantity(doc, (*path, "pose", j), "angle", unit))
+                kind, _ = kinds_of[i]
+                bare = unit if kind == "angle" else "m"
+                row.append(_quantity(doc, (*path, "pose", j), kind, bare))
             else:
                 row.append(poses[-1][i])
         times.append(t)
         poses.append(row)
+        if model is not None and "frames" in key:
+            frame_keys.append(parse_frames(doc, (*path, "frames"), model, unit))
+        else:
+            frame_keys.append({})
         if k > 0:
             kinds.append(
                 _kind(doc, (*path, "interpolation"), key["interpolation"])
                 if "interpolation" in key
                 else default_kind
             )
+    if cartesian:
+        assert model is not None
+        spec = CartesianSpec(
+            name=name,
+            joints=tuple(joints),
+            times=np.array(times),
+            joint_keys=np.array(poses),
+            keyed_joints=frozenset(keyed),
+            frame_keys=tuple(frame_keys),
+            interpolations=tuple(kinds),
+            step=step,
+            loop=loop,
+            key_sources=tuple(_source(doc, ("keys", k)) for k in range(len(keys))),
+        )
+        try:
+            return plan_cartesian(spec, model, limits=limits, base=base)
+        except CartesianError as exc:
+            k = exc.key if exc.key is not None else 0
+            where: KeyPath = ("keys", k)
+            if exc.frame is not None and exc.frame in frame_keys[k]:
+                where = ("keys", k, "frames", exc.frame)
+            elif exc.joint is not None and exc.joint in (doc.get(where).get("pose") or {}):
+                where = ("keys", k, "pose", exc.joint)
+            raise doc.error(where, exc.problem) from None
     try:
         return KeyframeClip(
             joints, np.array(times), np.array(poses), kinds, limits=limits, name=name, loop=loop
@@ -172,8 +320,18 @@ def parse_clip(doc: ConfigDocument, limits: JointLimits | None = None) -> Keyfra
         raise doc.error(path, exc.problem) from None
 
 
+def _source(doc: ConfigDocument, path: KeyPath) -> str:
+    span = doc.where(path)
+    return f"{doc.file}:{span.line}" if span.line else doc.file
+
+
 def load_clip_text(
-    text: str, file: str = "<clip>", limits: JointLimits | None = None
+    text: str,
+    file: str = "<clip>",
+    limits: JointLimits | None = None,
+    *,
+    model: KinematicModel | None = None,
+    base: npt.ArrayLike | None = None,
 ) -> KeyframeClip:
     """Parse clip YAML ``text`` (the caller reads the file) into a checked clip.
 
@@ -181,6 +339,8 @@ def load_clip_text(
         text: the YAML source.
         file: the name errors are reported under.
         limits: the rig's joints and limits (see :func:`parse_clip`).
+        model: the rig's kinematics (a Cartesian clip needs it).
+        base: the full DOF vector the DOFs a Cartesian clip does not move stay at.
 
     Raises:
         ConfigError: ``file:line: key: problem``.
@@ -188,7 +348,38 @@ def load_clip_text(
     doc = load_yaml_text(text, file)
     if doc.data is None:
         raise ConfigError(file, 0, "(top level)", "the clip file is empty")
-    return parse_clip(doc, limits)
+    return parse_clip(doc, limits, model=model, base=base)
+
+
+def plan_clip_text(
+    text: str,
+    source_name: str,
+    model: KinematicModel | None,
+    limits: JointLimits | None,
+    base_pose: npt.ArrayLike | None = None,
+) -> KeyframeClip:
+    """A clip sent as text (a clip YAML, or a joint trajectory CSV when ``source_name`` ends
+    in ``.csv``), parsed, planned (a Cartesian clip: IK at every sample) and checked against
+    ``limits`` — the entry point for clips that arrive through the API.  Pure computation, but
+    a Cartesian clip takes ~10–50 ms per second of motion: call it off the control tick.
+
+    Args:
+        text: the file's text.
+        source_name: what errors name as the file (``"<api>/jump.yaml"``).
+        model: the rig's kinematics with its payloads (None: joint clips only).
+        limits: the servo joints' soft limits and rates.
+        base_pose: the full DOF vector of ``model`` the DOFs the clip does not move stay at
+            (the joints' home; zeros when None).
+
+    Raises:
+        ConfigError: ``source_name:line: key: problem`` (the key's line for a path that
+            cannot be followed, with the frame, the time and by how much).
+    """
+    if source_name.endswith(".csv"):
+        name = source_name.rsplit("/", 1)[-1][: -len(".csv")] or "clip"
+        trajectory = parse_joint_csv(text, source_name)
+        return trajectory_clip(trajectory, file=source_name, name=name, limits=limits, model=model)
+    return load_clip_text(text, source_name, limits, model=model, base=base_pose)
 
 
 def builtin_clip_names() -> tuple[str, ...]:

@@ -85,7 +85,7 @@ def _error(text: str, limits: JointLimits | None = None) -> ConfigError:
             "  - after: 500 ms\n    speed: 2",
             7,
             "keys[1].speed",
-            "unknown key; expected one of: at, after, pose, interpolation",
+            "unknown key; expected one of: at, after, pose, frames, interpolation",
         ),
         (
             '    pose: {shoulder: "30 deg"}',

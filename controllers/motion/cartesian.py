@@ -1,0 +1,514 @@
+"""AUTO_GEN: a Cartesian keyframe clip planned into a dense joint trajectory (thesis ch. 4).
+
+A Cartesian clip keys the poses of named frames (the lamp's ``head``/``shade`` and its virtual
+base ``base_z``, the arm's tool, the hand's tips) — and, where that is the natural authoring,
+joint angles — at given times (the format: :mod:`.clip_format`).  The plan:
+
+1. **the path** of each keyed frame (:class:`~.cartesian_path.FramePath`): its pose at the
+   first key is the forward kinematics of the first key's joint pose; at a later key it is
+   what the key gives (``position``, ``shift`` from the previous key, ``orientation``) or
+   else the previous key's; between keys the segment's interpolation in space (linear,
+   min_jerk, cubic, pchip; slerp for orientation).  A joint keyed in ``pose:`` of a later key
+   follows its own joint-space interpolation; the other joints of ``joints:`` are found by IK;
+   the model's degrees of freedom outside ``joints:`` stay at the base pose;
+2. **sampling** every ``step`` seconds (default 10 ms, 100 Hz; the key times are samples
+   too), each sample solved by IK (:func:`~motiond.controllers.local.solve_ik`, every task at
+   once, the keyed joints and the DOFs outside the clip locked, the servo joints within their
+   soft limits) **seeded from the previous sample** — the thesis' fig. 4.4;
+3. **continuity**: a sample whose solution moves a joint more than :data:`JUMP_FACTOR` times
+   what its velocity limit allows in one step is a change of IK branch: it is solved again
+   from the previous samples' extrapolation, and refused when that too jumps; a sample the
+   IK cannot reach is solved again with :data:`REACH_RESTARTS` restarts — refused with the
+   frame, the time and how far out of reach it is (or, when only another branch reaches it,
+   the jump that would take);
+4. **the clip** (:class:`PlannedClip`): a C² cubic spline through the samples of the servo
+   joints (at rest at both ends), checked exactly against their position, velocity and
+   acceleration limits (a failure names the time, the key and the figures); the virtual
+   joints (Luxo's base translations, which no servo moves) stay in :attr:`PlannedClip.
+   trajectory` with the rest, for the exported poses.
+
+The torque check (:func:`~.feasibility.check_clip`) runs on the result like on any clip.
+Pure computation: no I/O, no clock.  Errors are :class:`CartesianError`, naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from motiond.controllers.local import (
+    FrameTask,
+    IKOptions,
+    IKResult,
+    KinematicModel,
+    forward_kinematics,
+    frame_pose,
+    solve_ik,
+)
+from motiond.controllers.local.frames import quaternion_from_rotation, rotation_from_quaternion
+
+from .base import JointLimits, MotionError
+from .cartesian_path import FramePath
+from .clip import Interpolation, KeyframeClip
+from .quaternion import quaternion_conjugate, quaternion_log, quaternion_multiply
+from .tracking import with_joint_bounds
+from .trajectory_io import JointTrajectory, TrajectoryClip
+
+__all__ = [
+    "DEFAULT_STEP",
+    "JUMP_FACTOR",
+    "REACH_RESTARTS",
+    "CartesianError",
+    "CartesianSpec",
+    "FrameKey",
+    "PlannedClip",
+    "frame_paths",
+    "plan_cartesian",
+    "sample_times",
+]
+
+Array = npt.NDArray[np.float64]
+
+DEFAULT_STEP = 0.01
+"""[s] the path's sampling step (100 Hz); the key times are samples too."""
+JUMP_FACTOR = 3.0
+"""A joint moving more than this times ``velocity limit × step`` between samples has jumped."""
+REACH_RESTARTS = 20
+"""IK restarts telling a sample out of reach from one the seeded solve misses."""
+_LOOP_CLOSE = 1e-3  # [rad | m] a looping plan's end this near its start is its start (IK noise)
+
+
+class CartesianError(MotionError):
+    """A Cartesian clip that cannot be planned.
+
+    Attributes:
+        key: the index of the key concerned (the key the failing segment arrives at).
+        frame: the frame whose path cannot be followed, when one is.
+        time: [s] into the clip, when it is about one moment.
+    """
+
+    def __init__(
+        self,
+        problem: str,
+        *,
+        key: int,
+        frame: str | None = None,
+        joint: str | None = None,
+        time: float | None = None,
+    ) -> None:
+        super().__init__(problem, joint=joint, key=key)
+        self.frame = frame
+        self.time = time
+
+
+@dataclass(frozen=True)
+class FrameKey:
+    """What one key says about one frame (each None: kept from the previous key).
+
+    Attributes:
+        position: the frame's origin in the world [m].
+        shift: the frame's origin relative to where it was at the previous key [m].
+        orientation: world ← frame as a unit quaternion ``[w, x, y, z]``.
+    """
+
+    position: Array | None = None
+    shift: Array | None = None
+    orientation: Array | None = None
+
+
+@dataclass(frozen=True)
+class CartesianSpec:
+    """A parsed Cartesian clip (the format: :mod:`.clip_format`).
+
+    Attributes:
+        name: the clip's name.
+        joints: the degrees of freedom the clip moves (servo joints and virtual ones).
+        times: (K,) key times [s], strictly increasing, the first 0.
+        joint_keys: (K, len(joints)) each joint's value at each key [rad | m] (the first
+            key's pose, later keys' or the previous key's value).
+        keyed_joints: the joints given in ``pose:`` of a key after the first: they follow
+            their joint-space interpolation and the IK holds them there.
+        frame_keys: per key, the frames it gives (the first key: none).
+        interpolations: (K − 1,) the kind of each segment (given on the key it arrives at).
+        step: the sampling step [s].
+        loop: the clip is meant to be looped (it must end where it starts).
+        key_sources: per key, where it was written (``"clips/jump.yaml:25"``), for messages.
+    """
+
+    name: str
+    joints: tuple[str, ...]
+    times: Array
+    joint_keys: Array
+    keyed_joints: frozenset[str]
+    frame_keys: tuple[Mapping[str, FrameKey], ...]
+    interpolations: tuple[Interpolation, ...]
+    step: float = DEFAULT_STEP
+    loop: bool = False
+    key_sources: tuple[str, ...] = field(default=())
+
+    def key_at(self, t: float) -> int:
+        """The key the segment holding ``t`` [s] arrives at (0 at the start)."""
+        if t <= self.times[0]:
+            return 0
+        k = int(np.searchsorted(self.times, t, side="left"))
+        return min(k, int(self.times.size) - 1)
+
+    def where(self, key: int) -> str:
+        """``key 3 (clips/jump.yaml:25)`` — the key, and where it was written when known."""
+        src = self.key_sources[key] if key < len(self.key_sources) else ""
+        return f"key {key} ({src})" if src else f"key {key}"
+
+    def frames(self) -> tuple[str, ...]:
+        """The keyed frames, in order of first appearance."""
+        seen: dict[str, None] = {}
+        for keys in self.frame_keys:
+            for f in keys:
+                seen.setdefault(f, None)
+        return tuple(seen)
+
+
+class PlannedClip(TrajectoryClip):
+    """The joint trajectory of a Cartesian clip: a C² spline through the IK samples of its
+    servo joints (:class:`~.trajectory_io.TrajectoryClip`), with the plan it came from.
+
+    Attributes:
+        spec: the parsed clip.
+        trajectory: every joint of ``spec.joints`` at every sample, virtual ones included.
+        paths: the keyed frames' paths.
+        base: the full DOF vector the DOFs outside the clip stay at [rad | m].
+    """
+
+    def __init__(
+        self,
+        joint_names: Sequence[str],
+        trajectory: JointTrajectory,
+        *,
+        spec: CartesianSpec,
+        paths: Sequence[FramePath],
+        base: Array,
+        limits: JointLimits | None,
+    ) -> None:
+        idx = [trajectory.names.index(j) for j in joint_names]
+        super().__init__(
+            joint_names,
+            trajectory.times,
+            trajectory.positions[:, idx],
+            trajectory=trajectory,
+            limits=limits,
+            name=spec.name,
+            loop=spec.loop,
+        )
+        self.spec = spec
+        self.paths = tuple(paths)
+        self.base = base
+
+    def describe_time(self, t: float) -> str:
+        """``on the way to key 3 (clips/jump.yaml:25), the path of head`` for time ``t``."""
+        k = self.spec.key_at(t)
+        frames = list(self.spec.frames())
+        what = f", the path of {', '.join(frames)}" if frames else ""
+        return f"on the way to {self.spec.where(k)}{what}"
+
+
+def sample_times(key_times: Array, step: float) -> Array:
+    """Every ``step`` [s] from 0 to the last key (spacing at most ``step``), the key times
+    included (a grid point within a quarter step of a key gives way to it)."""
+    duration = float(key_times[-1])
+    grid = np.linspace(0.0, duration, max(2, math.ceil(duration / step - 1e-9) + 1))
+    near = np.min(np.abs(grid[:, None] - key_times[None, :]), axis=1) < 0.25 * step
+    out: Array = np.union1d(grid[~near], key_times)
+    return out
+
+
+def frame_paths(spec: CartesianSpec, model: KinematicModel, q_start: Array) -> list[FramePath]:
+    """The keyed frames' paths; their pose at the first key is the FK of ``q_start``."""
+    kin = forward_kinematics(model, q_start)
+    K = spec.times.size
+    out = []
+    for f in spec.frames():
+        keys = [spec.frame_keys[k].get(f) for k in range(K)]
+        T0 = frame_pose(model, kin, f)
+        has_pos = any(k is not None and (k.position is not None or k.shift is not None)
+                      for k in keys)  # fmt: skip
+        has_ori = any(k is not None and k.orientation is not None for k in keys)
+        P: Array | None = None
+        Q: Array | None = None
+        if has_pos:
+            P = np.empty((K, 3))
+            P[0] = T0[:3, 3]
+            for k in range(1, K):
+                key = keys[k]
+                if key is not None and key.position is not None:
+                    P[k] = key.position
+                elif key is not None and key.shift is not None:
+                    P[k] = P[k - 1] + key.shift
+                else:
+                    P[k] = P[k - 1]
+        if has_ori:
+            Q = np.empty((K, 4))
+            Q[0] = quaternion_from_rotation(T0[:3, :3])
+            for k in range(1, K):
+                key = keys[k]
+                q = key.orientation if key is not None and key.orientation is not None else None
+                if q is None:
+                    Q[k] = Q[k - 1]
+                else:
+                    Q[k] = q if float(q @ Q[k - 1]) >= 0.0 else -q
+        out.append(FramePath(f, spec.times, spec.interpolations, P, Q))
+    return out
+
+
+def _tasks(
+    paths: Sequence[FramePath], P: Sequence[Array | None], Q: Sequence[Array | None], i: int
+) -> list[FrameTask]:
+    tasks = []
+    for f, path in enumerate(paths):
+        p, q = P[f], Q[f]
+        T = np.eye(4)
+        if p is not None:
+            T[:3, 3] = p[i]
+        if q is not None:
+            T[:3, :3] = rotation_from_quaternion(q[i])
+        w_pos = 1.0 if p is not None else 0.0
+        w_ori = 1.0 if q is not None else 0.0
+        tasks.append(FrameTask(path.frame, T, w_pos, w_ori))
+    return tasks
+
+
+def _errors(
+    model: KinematicModel, tasks: Sequence[FrameTask], q: Array
+) -> list[tuple[float, float]]:
+    """Each task's position [m] and orientation [rad] error at ``q``."""
+    kin = forward_kinematics(model, q)
+    out = []
+    for task in tasks:
+        T = frame_pose(model, kin, task.frame)
+        pe = float(np.linalg.norm(T[:3, 3] - task.target[:3, 3])) if task.position_weight else 0.0
+        oe = 0.0
+        if task.orientation_weight:
+            qa = quaternion_from_rotation(T[:3, :3])
+            qb = quaternion_from_rotation(task.target[:3, :3])
+            turn = quaternion_multiply(quaternion_conjugate(qa), qb)
+            oe = float(np.linalg.norm(quaternion_log(turn)))
+        out.append((pe, oe))
+    return out
+
+
+def _jump(
+    q: Array, prev: Array, allowed: Array, names: Sequence[str]
+) -> tuple[str, float, float] | None:
+    d = np.abs(q - prev)
+    over = d - allowed
+    k = int(np.argmax(over))
+    return (names[k], float(d[k]), float(allowed[k])) if over[k] > 0.0 else None
+
+
+def _allowed_steps(
+    model: KinematicModel, limits: JointLimits | None, dt: Array
+) -> tuple[Array, Array]:
+    """Per DOF (n,) the speed [rad/s | m/s] a jump is measured against."""
+    speed = np.empty(model.n)
+    for k, name in enumerate(model.dof_names):
+        v = float(model.velocity_limit[k])
+        if limits is not None and name in limits.names:
+            v = float(limits.velocity[limits.index(name)])
+        if not (math.isfinite(v) and v > 0.0):
+            v = 2.0 * math.pi if model.revolute[k] else 1.0
+        speed[k] = v
+    return speed, dt
+
+
+def plan_cartesian(
+    spec: CartesianSpec,
+    model: KinematicModel,
+    *,
+    limits: JointLimits | None = None,
+    base: npt.ArrayLike | None = None,
+    options: IKOptions | None = None,
+) -> PlannedClip:
+    """Plan ``spec`` on ``model`` (see the module docs).
+
+    Args:
+        spec: the parsed clip; its joints are DOFs of ``model``.
+        model: the rig's kinematics.
+        limits: the servo joints' soft limits and rates (the IK stays within the position
+            limits, the clip is checked against all of them); None: the model's own bounds,
+            no rate check.
+        base: the full DOF vector the DOFs outside ``spec.joints`` stay at (default zeros).
+        options: IK settings (tolerances); ``locked`` is set by the plan.
+
+    Raises:
+        CartesianError: a frame out of reach, a change of IK branch, a limit exceeded, a
+            looping clip that does not end where it starts — with the key, frame, time and
+            figures.
+    """
+    q_base = np.zeros(model.n) if base is None else np.array(base, dtype=np.float64)
+    col = {j: model.dof_index(j) for j in spec.joints}
+    q_start = q_base.copy()
+    for i, j in enumerate(spec.joints):
+        q_start[col[j]] = spec.joint_keys[0, i]
+    ik_model = with_joint_bounds(model, limits) if limits is not None else model
+    free = [j for j in spec.joints if j not in spec.keyed_joints]
+    locked = tuple(n for n in model.dof_names if n not in free)
+    base_opts = options if options is not None else IKOptions()
+    opts = IKOptions(
+        method=base_opts.method,
+        max_iterations=base_opts.max_iterations,
+        position_tolerance=base_opts.position_tolerance,
+        orientation_tolerance=base_opts.orientation_tolerance,
+        damping=base_opts.damping,
+        max_step=base_opts.max_step,
+        locked=locked,
+    )
+    t = sample_times(spec.times, spec.step)
+    M = t.size
+    paths = frame_paths(spec, model, q_start)
+    P = [p.sample_positions(t) if p.positions is not None else None for p in paths]
+    Q = [p.sample_orientations(t) if p.orientations is not None else None for p in paths]
+    keyed = [j for j in spec.joints if j in spec.keyed_joints]
+    keyed_cols = np.array([col[j] for j in keyed], dtype=np.intp)
+    keyed_values: Array = np.zeros((M, 0))
+    if keyed:
+        jk = [spec.joints.index(j) for j in keyed]
+        joint_clip = KeyframeClip(keyed, spec.times, spec.joint_keys[:, jk], spec.interpolations)
+        keyed_values = joint_clip.sample_grid(t)[0]
+    speed, _ = _allowed_steps(model, limits, np.diff(t))
+    qs = np.empty((M, model.n))
+    qs[0] = q_start
+    for i in range(1, M):
+        dt = float(t[i] - t[i - 1])
+        allowed = JUMP_FACTOR * speed * dt + 1e-6
+        tasks = _tasks(paths, P, Q, i) if paths else []
+        seeds = [qs[i - 1]]
+        if i >= 2:
+            seeds.append(qs[i - 1] + (qs[i - 1] - qs[i - 2]) * dt / float(t[i - 1] - t[i - 2]))
+        found: Array | None = None
+        for seed in seeds:
+            q0 = seed.copy()
+            q0[keyed_cols] = keyed_values[i]
+            if not tasks:
+                found = q0
+                break
+            r = solve_ik(ik_model, tasks, q0=q0, options=opts)
+            if r.success and _jump(r.q, qs[i - 1], allowed, model.dof_names) is None:
+                found = r.q
+                break
+        if found is None:
+            q0 = qs[i - 1].copy()
+            q0[keyed_cols] = keyed_values[i]
+            raise _unfollowable(
+                spec, model, ik_model, tasks, q0, qs[i - 1], allowed, opts, float(t[i])
+            )
+        qs[i] = found
+    names = tuple(spec.joints)
+    traj_q = qs[:, [col[j] for j in names]]
+    if spec.loop:
+        gap = np.abs(traj_q[-1] - traj_q[0])
+        worst = int(np.argmax(gap))
+        if gap[worst] > _LOOP_CLOSE:
+            joint = names[worst]
+            unit = "rad" if model.revolute[col[joint]] else "m"
+            raise CartesianError(
+                f"clip {spec.name}: a looping clip must end where it starts; {joint} ends "
+                f"{gap[worst]:.4g} {unit} from its start — end the last key "
+                f"({spec.where(spec.times.size - 1)}) at the first key's pose",
+                key=spec.times.size - 1,
+                joint=joint,
+            )
+        traj_q[-1] = traj_q[0]
+    trajectory = JointTrajectory(names, t, traj_q)
+    servo = [j for j in names if model.actuated[col[j]] and (limits is None or j in limits.names)]
+    if not servo:
+        raise CartesianError(
+            f"clip {spec.name}: moves no servo joint ({', '.join(names)} are virtual) — list "
+            "the servo joints in joints:",
+            key=0,
+        )
+    try:
+        return PlannedClip(servo, trajectory, spec=spec, paths=paths, base=q_base, limits=limits)
+    except MotionError as exc:
+        raise _limit_error(spec, t, exc) from None
+
+
+def _unfollowable(
+    spec: CartesianSpec,
+    model: KinematicModel,
+    ik_model: KinematicModel,
+    tasks: Sequence[FrameTask],
+    q0: Array,
+    prev: Array,
+    allowed: Array,
+    opts: IKOptions,
+    t: float,
+) -> CartesianError:
+    """Why sample ``t`` cannot be followed: out of reach, or only on another IK branch."""
+    k = spec.key_at(t)
+    wide_opts = IKOptions(
+        method=opts.method,
+        max_iterations=opts.max_iterations,
+        position_tolerance=opts.position_tolerance,
+        orientation_tolerance=opts.orientation_tolerance,
+        damping=opts.damping,
+        max_step=opts.max_step,
+        locked=opts.locked,
+        restarts=REACH_RESTARTS,
+        seed=k,
+    )
+    wide: IKResult = solve_ik(ik_model, tasks, q0=q0, options=wide_opts)
+    where = f"at t = {t:.3f} s, on the way to {spec.where(k)}"
+    if wide.success:
+        jump = _jump(wide.q, prev, allowed, model.dof_names)
+        name, d, a = jump if jump is not None else (model.dof_names[0], 0.0, 0.0)
+        frames = ", ".join(task.frame for task in tasks)
+        return CartesianError(
+            f"clip {spec.name}: {where}, the IK follows {frames} only by jumping {name} "
+            f"{d:.3g} {'rad' if model.revolute[model.dof_index(name)] else 'm'} in one "
+            f"{spec.step * 1000:g} ms step ({a / JUMP_FACTOR:.3g} at its velocity limit) — a "
+            "change of IK branch: the path passes a singularity or the workspace's edge; move "
+            f"key {k} or give the path a way round",
+            key=k,
+            frame=tasks[0].frame if tasks else None,
+            joint=name,
+            time=t,
+        )
+    errors = _errors(model, tasks, wide.q)
+    worst = max(range(len(tasks)), key=lambda f: errors[f][0] * 1000.0 + math.degrees(errors[f][1]))
+    pe, oe = errors[worst]
+    frame = tasks[worst].frame
+    parts = []
+    if tasks[worst].position_weight:
+        parts.append(f"{pe * 1000:.1f} mm")
+    if tasks[worst].orientation_weight:
+        parts.append(f"{math.degrees(oe):.1f}°")
+    return CartesianError(
+        f"clip {spec.name}: {where}, {frame} cannot follow its path: out of reach by "
+        f"{' and '.join(parts)} (the nearest it gets with the joints within their limits, best "
+        f"of {wide.attempts} IK attempts) — move key {k} nearer, keep the path inside the "
+        "workspace or free more joints",
+        key=k,
+        frame=frame,
+        time=t,
+    )
+
+
+def _limit_error(spec: CartesianSpec, t: Array, exc: MotionError) -> CartesianError:
+    i = exc.key if exc.key is not None and 0 < exc.key < t.size else 1
+    t0, t1 = float(t[i - 1]), float(t[i])
+    k = spec.key_at(t1)
+    detail = exc.problem
+    cut = detail.find(": joint ")
+    if cut >= 0:
+        detail = detail[cut + 2 :]
+    detail = detail.replace("give the segment more time", f"give key {k} more time")
+    frames = spec.frames()
+    path = f" (the path of {', '.join(frames)})" if frames else ""
+    return CartesianError(
+        f"clip {spec.name}: at {t0:.3f}–{t1:.3f} s, on the way to {spec.where(k)}{path}: " + detail,
+        key=k,
+        joint=exc.joint,
+        time=t0,
+    )
