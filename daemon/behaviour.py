@@ -6,7 +6,9 @@
   verified exhaustively) is a config error showing the checker's report.
 * ``clips:`` → keyframe clips by name: ``builtin`` (shipped with the motion layer), ``{file:
   path}`` (relative to the rig file), or the clip document inline; each checked against the
-  joints' soft limits.
+  joints' soft limits.  A Cartesian clip (``frames:`` keys) is planned here by IK on the
+  kinematics, its unmoved DOFs at the joints' home; a ``PATH.csv`` (or ``{file: PATH.csv}``)
+  is a joint trajectory (``t,<joint>,...``, :mod:`motiond.controllers.motion.trajectory_io`).
 * ``poses:`` → named joint poses (``motion.play(name)`` of a pose is a goto there).
 * ``targets:`` → named world points [m] for ``ik.track(frame, target)``.
 * ``kinematics:`` → :func:`motiond.controllers.local.load_kinematics` (IK for Cartesian
@@ -20,6 +22,9 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
 
 from motiond.controllers.config_source import (
     ConfigDocument,
@@ -36,11 +41,18 @@ from motiond.controllers.motion.clip_format import (
     load_clip_text,
     parse_clip,
 )
+from motiond.controllers.motion.trajectory_io import parse_joint_csv, trajectory_clip
 from motiond.daemon.payload import with_payloads
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import read_config_file
 
-__all__ = ["RigBehaviour", "load_behaviour", "validate_sections"]
+__all__ = [
+    "RigBehaviour",
+    "home_pose",
+    "joint_limits",
+    "load_behaviour",
+    "validate_sections",
+]
 
 
 @dataclass(frozen=True)
@@ -63,6 +75,11 @@ class RigBehaviour:
     targets: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
 
 
+def joint_limits(rig: RigConfig) -> JointLimits:
+    """The servo joints' soft limits and rates, which every clip is checked against."""
+    return _limits(rig)
+
+
 def _limits(rig: RigConfig) -> JointLimits:
     joints = rig.actuated()
     return JointLimits.build(
@@ -74,28 +91,50 @@ def _limits(rig: RigConfig) -> JointLimits:
     )
 
 
-def _clips(rig: RigConfig, limits: JointLimits) -> dict[str, KeyframeClip]:
+def home_pose(rig: RigConfig, model: KinematicModel) -> npt.NDArray[np.float64]:
+    """The full DOF vector of ``model`` with every joint at its ``home:`` (virtual DOFs at 0)
+    [rad | m]: where a Cartesian clip's unmoved DOFs stay."""
+    q = np.zeros(model.n)
+    for name, joint in rig.joints.items():
+        if name in model.dof_names:
+            q[model.dof_index(name)] = joint.home
+    return q
+
+
+def _clips(
+    rig: RigConfig, limits: JointLimits, model: KinematicModel | None = None
+) -> dict[str, KeyframeClip]:
     doc = rig.clips
     if doc is None:
         return {}
     if not isinstance(doc.data, dict):
         raise doc.error((), "must be a mapping of clip names")
+    base = home_pose(rig, model) if model is not None else None
     out: dict[str, KeyframeClip] = {}
     for name, spec in doc.data.items():
+        file_spec = spec.get("file") if isinstance(spec, dict) and set(spec) == {"file"} else None
+        if isinstance(spec, str) and spec.endswith(".csv"):
+            file_spec = spec
         if spec == "builtin":
             try:
                 text, file = builtin_clip_text(str(name))
             except KeyError as exc:
                 raise doc.error((name,), str(exc.args[0])) from None
-            clip = load_clip_text(text, file, limits)
-        elif isinstance(spec, dict) and set(spec) == {"file"}:
-            path = Path(rig.file).parent / str(spec["file"])
+            clip = load_clip_text(text, file, limits, model=model, base=base)
+        elif file_spec is not None:
+            path = Path(rig.file).parent / str(file_spec)
             text = read_config_file(path)  # bounded, UTF-8; a ConfigError naming the file
-            clip = load_clip_text(text, str(path), limits)
+            if path.suffix == ".csv":  # a joint trajectory (JOINT.OUT, a recorded run)
+                trajectory = parse_joint_csv(text, str(path))
+                clip = trajectory_clip(
+                    trajectory, file=str(path), name=str(name), limits=limits, model=model
+                )
+            else:
+                clip = load_clip_text(text, str(path), limits, model=model, base=base)
         elif isinstance(spec, dict):
-            clip = parse_clip(doc.sub((name,)), limits)
+            clip = parse_clip(doc.sub((name,)), limits, model=model, base=base)
         else:
-            raise doc.error((name,), "must be 'builtin', {file: PATH} or a clip mapping")
+            raise doc.error((name,), "must be 'builtin', {file: PATH}, PATH.csv or a clip mapping")
         out[str(name)] = clip
     return out
 
@@ -193,7 +232,7 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                     ("joints", name),
                     f"is not a movable joint of kinematics: ({', '.join(model.dof_names)})",
                 )
-    clips = _clips(rig, limits)
+    clips = _clips(rig, limits, model)
     poses = _poses(rig)
     network = None
     if rig.behaviour is not None:

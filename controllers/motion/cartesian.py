@@ -61,6 +61,7 @@ from .trajectory_io import JointTrajectory, TrajectoryClip
 __all__ = [
     "DEFAULT_STEP",
     "JUMP_FACTOR",
+    "PLAN_IK",
     "REACH_RESTARTS",
     "CartesianError",
     "CartesianSpec",
@@ -79,6 +80,9 @@ JUMP_FACTOR = 3.0
 """A joint moving more than this times ``velocity limit × step`` between samples has jumped."""
 REACH_RESTARTS = 20
 """IK restarts telling a sample out of reach from one the seeded solve misses."""
+PLAN_IK = IKOptions(position_tolerance=1e-7, orientation_tolerance=1e-6)
+"""The plan's IK settings: tighter than the daemon's tracking (1e-5 m) so the samples carry no
+staircase of the tolerance into the spline's accelerations (a warm start costs ~1 more step)."""
 _LOOP_CLOSE = 1e-3  # [rad | m] a looping plan's end this near its start is its start (IK noise)
 
 
@@ -339,7 +343,7 @@ def plan_cartesian(
             limits, the clip is checked against all of them); None: the model's own bounds,
             no rate check.
         base: the full DOF vector the DOFs outside ``spec.joints`` stay at (default zeros).
-        options: IK settings (tolerances); ``locked`` is set by the plan.
+        options: IK settings (default :data:`PLAN_IK`); ``locked`` is set by the plan.
 
     Raises:
         CartesianError: a frame out of reach, a change of IK branch, a limit exceeded, a
@@ -354,7 +358,7 @@ def plan_cartesian(
     ik_model = with_joint_bounds(model, limits) if limits is not None else model
     free = [j for j in spec.joints if j not in spec.keyed_joints]
     locked = tuple(n for n in model.dof_names if n not in free)
-    base_opts = options if options is not None else IKOptions()
+    base_opts = options if options is not None else PLAN_IK
     opts = IKOptions(
         method=base_opts.method,
         max_iterations=base_opts.max_iterations,

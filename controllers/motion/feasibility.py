@@ -33,8 +33,9 @@ file and line.  Units: SI (N·m, rad/s, °C).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -50,12 +51,12 @@ from motiond.controllers.local import (
 )
 
 from .base import JointLimits
-from .clip import KeyframeClip
 from .tracking import with_joint_bounds
 
 __all__ = [
     "Finding",
     "JointDrive",
+    "SampledClip",
     "ServoRating",
     "TrackedTarget",
     "check_clip",
@@ -73,6 +74,27 @@ DEFAULT_STEP = 0.005  # [s] clip sampling (one 200 Hz tick)
 DEFAULT_MARGIN = 10.0  # [K] below the derate point for anything held
 GRAVITY_SAMPLES = 512  # poses sampled for the worst gravity pose of a goto
 REACH_RESTARTS = 60  # IK restarts telling an unreachable target from one the daemon misses
+
+
+class SampledClip(Protocol):
+    """What the check needs of a clip: a keyframe clip, a planned Cartesian clip, a joint
+    trajectory — anything sampled on a time grid.  A clip may also offer
+    ``describe_time(t) -> str`` (where ``t`` is in its source: the key, the frame's path),
+    which the findings then quote."""
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints it drives, in the order of the sampled columns."""
+        ...
+
+    @property
+    def duration(self) -> float:
+        """Length [s]."""
+        ...
+
+    def sample_grid(self, t: npt.ArrayLike) -> tuple[Array, Array, Array]:
+        """q [rad], q̇ [rad/s], q̈ [rad/s²] (M, joints) at times ``t`` (M,) [s]."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -235,7 +257,7 @@ def check_hold(
 
 
 def _clip_states(
-    model: KinematicModel, clip: KeyframeClip, base: Array, step: float
+    model: KinematicModel, clip: SampledClip, base: Array, step: float
 ) -> tuple[Array, Array, Array, Array]:
     n_samples = max(2, math.ceil(clip.duration / step) + 1)
     t = np.linspace(0.0, clip.duration, n_samples)
@@ -249,10 +271,75 @@ def _clip_states(
     return t, q, qd, qdd
 
 
+def _clip_rates(
+    clip: SampledClip,
+    drives: Sequence[JointDrive],
+    model: KinematicModel,
+    t: Array,
+    q: Array,
+    qd: Array,
+    qdd: Array,
+    path: KeyPath,
+    at: Callable[[float], str],
+) -> tuple[list[Finding], set[str]]:
+    """Each moved joint's sampled position, velocity and acceleration against its soft limits
+    and rates (a keyframe clip was checked exactly at load; a sampled clip is checked here)."""
+    found: list[Finding] = []
+    bad: set[str] = set()
+    moved = set(clip.joint_names)
+    tol = 1e-9
+    for d in drives:
+        if d.joint not in moved:
+            continue
+        k = model.dof_index(d.joint)
+        x_q, x_v, x_a = q[:, k], np.abs(qd[:, k]), np.abs(qdd[:, k])
+        problem = ""
+        i = 0
+        outside = (x_q < d.lower - tol) | (x_q > d.upper + tol)
+        if np.any(outside):
+            i = int(np.argmax(outside))
+            problem = (
+                f"reaches {x_q[i]:.4g} rad ({math.degrees(x_q[i]):.1f}°), outside its soft "
+                f"limits [{math.degrees(d.lower):.1f}°, {math.degrees(d.upper):.1f}°] — keep "
+                "the clip within them"
+            )
+        elif np.any(x_v > d.velocity_limit * (1 + tol)):
+            i = int(np.argmax(x_v))
+            problem = (
+                f"needs {x_v[i]:.4g} rad/s, above its velocity limit {d.velocity_limit:.4g} "
+                "rad/s — slow the clip down"
+            )
+        elif np.any(x_a > d.acceleration_limit * (1 + tol)):
+            i = int(np.argmax(x_a))
+            problem = (
+                f"needs {x_a[i]:.4g} rad/s², above its acceleration limit "
+                f"{d.acceleration_limit:.4g} rad/s² — soften its accelerations or slow it down"
+            )
+        if problem:
+            ti = float(t[i])
+            found.append(
+                Finding(path, d.joint, f"at t = {ti:.2f} s{at(ti)} {d.joint} {problem}", ti)
+            )
+            bad.add(d.joint)
+    return found, bad
+
+
+def _describer(clip: SampledClip) -> Callable[[float], str]:
+    describe = getattr(clip, "describe_time", None)
+    if not callable(describe):
+        return lambda t: ""
+
+    def at(t: float) -> str:
+        text = str(describe(t))
+        return f" ({text})" if text else ""
+
+    return at
+
+
 def check_clip(
     model: KinematicModel,
     drives: Sequence[JointDrive],
-    clip: KeyframeClip,
+    clip: SampledClip,
     base: Array,
     path: KeyPath,
     derate_temperature: float,
@@ -262,12 +349,18 @@ def check_clip(
     margin: float = DEFAULT_MARGIN,
 ) -> list[Finding]:
     """Playing ``clip`` (the DOFs it does not move at ``base`` [rad | m]) — and, back to back,
-    cycling it — then holding its last pose."""
+    cycling it — then holding its last pose.
+
+    Any sampled clip (:class:`SampledClip`): its joints' positions, velocities and
+    accelerations against their soft limits and rates, then the servos' speed and torque.
+    A clip with ``describe_time`` (a planned Cartesian clip) has each finding say where in
+    its source the time is (the key, the frame's path)."""
     t, q, qd, qdd = _clip_states(model, clip, base, step)
+    at = _describer(clip)
+    found, bad = _clip_rates(clip, drives, model, t, q, qd, qdd, path, at)
     tau = inverse_dynamics(model, q, qd, qdd)
     need = _servo_torques(drives, model, tau)
-    found: list[Finding] = []
-    moved = set(clip.joint_names)
+    moved = set(clip.joint_names) - bad
     for d in drives:
         if d.joint not in moved:
             continue
@@ -280,7 +373,7 @@ def check_clip(
                 Finding(
                     path,
                     d.joint,
-                    f"at t = {t[fast]:.2f} s {d.joint} turns its servo at "
+                    f"at t = {t[fast]:.2f} s{at(float(t[fast]))} {d.joint} turns its servo at "
                     f"{speed[fast]:.2f} rad/s, faster than {r.model}'s no-load speed "
                     f"{r.no_load_speed:.2f} rad/s — slow the clip down",
                     float(t[fast]),
@@ -295,7 +388,7 @@ def check_clip(
                 Finding(
                     path,
                     d.joint,
-                    f"at t = {t[worst]:.2f} s {d.joint} needs "
+                    f"at t = {t[worst]:.2f} s{at(float(t[worst]))} {d.joint} needs "
                     f"{_nm(float(need[d.joint][worst]))} at {speed[worst]:.2f} rad/s, "
                     f"{r.model} gives {_nm(float(avail[worst]))} there (peak "
                     f"{_nm(r.peak_torque)}, none at {r.no_load_speed:.2f} rad/s) — slow the "
@@ -514,7 +607,7 @@ def check_rig(
     *,
     start: Array,
     poses: Mapping[str, Mapping[str, float]],
-    clips: Mapping[str, KeyframeClip],
+    clips: Mapping[str, SampledClip],
     derate_temperature: float,
     park: Mapping[str, float] | None = None,
     park_held: bool = False,
