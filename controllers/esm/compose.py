@@ -49,7 +49,7 @@ class ComposeResult:
     steps: tuple[Step, ...]
     motions: frozenset[str]
     fact_keys: frozenset[str]
-    timed: tuple[tuple[int, int, str, Compiled | None, int], ...]
+    timed: tuple[tuple[int, int, frozenset[str], Compiled | None, int], ...]
     warnings: tuple[str, ...]
 
 
@@ -207,18 +207,26 @@ def compose(
     _check_constants(internal, senders, receivers, var_types, err)
     # -------------------------------------------------------------- timers and env ops
     transitions: list[Transition] = []
-    timed: list[tuple[int, int, str, Compiled | None, int]] = []
+    timed: list[tuple[int, int, frozenset[str], Compiled | None, int]] = []
+    groups: dict[int, int] = {}  # timer group (copies leaving one composite state) → index
     for p in parsed:
         t = p.transition
         extra = tuple(_env_send(c, fn) for c, fn, *_ in t.sends if c in outputs)
+        index = -1
+        if t.timer_ticks:
+            index = groups.get(t.timer_group, -1) if t.timer_group >= 0 else -1
+            if index < 0:
+                index = len(timed)
+                sources = t.timer_states or frozenset({t.source})
+                timed.append((t.id, t.machine, sources, t.guard, t.timer_ticks))
+                if t.timer_group >= 0:
+                    groups[t.timer_group] = index
         t = replace(
             t,
             sends=tuple(s for s in t.sends if s[0] not in outputs),
             commands=t.commands + extra,
-            timer_index=len(timed) if t.timer_ticks else -1,
+            timer_index=index,
         )
-        if t.timer_ticks:
-            timed.append((t.id, t.machine, t.source, t.guard, t.timer_ticks))
         transitions.append(t)
     # -------------------------------------------------------------- events
     alphabet: dict[str, set[int]] = {}
@@ -453,9 +461,10 @@ def _build(
                 guards.append(_const_guard(fn, rconst))
     timers = tuple((t.timer_index, t.timer_ticks) for t in members if t.timer_index >= 0)
     reset: list[int] = [t.timer_index for t in members if t.timer_index >= 0]
-    for t in members:
+    for t in members:  # a timer restarts when its machine leaves the states it counts in
         for u in by_machine[t.machine]:
-            if u.timer_index >= 0 and u.source != t.target and u.timer_index not in reset:
+            counted_in = u.timer_states or (u.source,)
+            if u.timer_index >= 0 and u.timer_index not in reset and t.target not in counted_in:
                 reset.append(u.timer_index)
     return {
         "members": members,

@@ -10,7 +10,7 @@ import re
 from collections.abc import Sequence
 
 from .engine import TickResult
-from .model import Network, Step, Transition
+from .model import Machine, Network, Step, Transition
 from .report import TraceLine
 
 __all__ = ["channels", "to_dot", "to_mermaid", "trace_to_mermaid"]
@@ -57,19 +57,7 @@ def to_dot(network: Network) -> str:
         '  edge [fontname="Helvetica"];',
     ]
     for m in network.machines:
-        lines.append(f"  subgraph cluster_{m.name} {{")
-        lines.append(f"    label={_q(m.name)};")
-        lines.append(f'    {m.name}__start [shape=point, label=""];')
-        for s in m.states:
-            shape = "doublecircle" if s in m.final else "circle"
-            lines.append(f"    {m.name}__{s} [label={_q(s)}, shape={shape}];")
-        lines.append(f"    {m.name}__start -> {m.name}__{m.initial};")
-        for t in network.transitions:
-            if t.machine == m.index:
-                lines.append(
-                    f"    {m.name}__{t.source} -> {m.name}__{t.target} [label={_q(_label(t))}];"
-                )
-        lines.append("  }")
+        lines += _dot_machine(network, m)
     first = {m.name: f"{m.name}__{m.initial}" for m in network.machines}
     for c, s, r in channels(network):
         if s in first and r in first:
@@ -79,6 +67,119 @@ def to_dot(network: Network) -> str:
             )
     lines.append("}")
     return "\n".join(lines) + "\n"
+
+
+def _node(machine: Machine, state: str) -> str:
+    """The diagram id of a state (``lamp__Lit__Dim``; composite states nest with ``__``)."""
+    return f"{machine.name}__{state.replace('.', '__')}"
+
+
+def _parent(state: str) -> str:
+    """The composite state ``state`` is written in (``""``: the machine itself)."""
+    return state.rpartition(".")[0]
+
+
+def _common(a: str, b: str) -> str:
+    """The innermost composite state (or ``""``) that contains both ``a`` and ``b``."""
+    pa, pb = (
+        _parent(a).split(".") if _parent(a) else [],
+        _parent(b).split(".") if _parent(b) else [],
+    )
+    out: list[str] = []
+    for x, y in zip(pa, pb, strict=False):
+        if x != y:
+            break
+        out.append(x)
+    return ".".join(out)
+
+
+def _structure(machine: Machine) -> dict[str, list[str]]:
+    """Composite state (``""`` for the machine) → the states written directly in it."""
+    inside: dict[str, list[str]] = {"": []}
+    for c in machine.composites:
+        inside[c.name] = list(c.children)
+    nested = {x for c in machine.composites for x in c.children}
+    for s in [*machine.states, *(c.name for c in machine.composites)]:
+        if s not in nested and s not in inside[""]:
+            inside[""].append(s)
+    order = {s: i for i, s in enumerate(machine.states)}
+
+    def first_leaf(s: str) -> int:
+        return min(order[x] for x in machine.states if x == s or x.startswith(s + "."))
+
+    for k in inside:
+        inside[k].sort(key=first_leaf)
+    return inside
+
+
+def _drawn(network: Network, machine: Machine) -> list[tuple[str, str, Transition]]:
+    """The machine's transitions as written (a transition leaving a composite state once, not
+    once per state inside it): ``(source, target, transition)``."""
+    out: list[tuple[str, str, Transition]] = []
+    seen: set[tuple[object, ...]] = set()
+    for t in network.transitions:
+        if t.machine != machine.index:
+            continue
+        src, dst = t.written or (t.source, t.target)
+        key = (t.span, t.text, src, dst)
+        if key not in seen:
+            seen.add(key)
+            out.append((src, dst, t))
+    return out
+
+
+def _dot_machine(network: Network, m: Machine) -> list[str]:
+    """One machine as a cluster; a composite state as a cluster inside it."""
+    inside = _structure(m)
+    composites = {c.name: c for c in m.composites}
+    lines: list[str] = []
+
+    def cluster(name: str) -> str:
+        return f"cluster_{m.name}" + (f"__{name.replace('.', '__')}" if name else "")
+
+    def anchor(state: str) -> str:  # a node standing for a composite state: its entry leaf
+        while state in composites:
+            state = composites[state].initial
+        return _node(m, state)
+
+    def block(scope: str, indent: str) -> None:
+        lines.append(f"{indent}subgraph {cluster(scope)} {{")
+        lines.append(f"{indent}  label={_q(scope.rpartition('.')[2] if scope else m.name)};")
+        start = f"{m.name}__start" + (f"__{scope.replace('.', '__')}" if scope else "")
+        lines.append(f'{indent}  {start} [shape=point, label=""];')
+        for s in inside[scope]:
+            if s in composites:
+                block(s, indent + "  ")
+            else:
+                shape = "doublecircle" if s in m.final else "circle"
+                lines.append(
+                    f"{indent}  {_node(m, s)} [label={_q(s.rpartition('.')[2])}, shape={shape}];"
+                )
+        initial = composites[scope].initial if scope else _top(m, m.initial)
+        head = f" [lhead={cluster(initial)}]" if initial in composites else ""
+        lines.append(f"{indent}  {start} -> {anchor(initial)}{head};")
+        for src, dst, t in _drawn(network, m):
+            if _common(src, dst) == scope:
+                attrs = [f"label={_q(_label(t))}"]
+                if src in composites:  # drawn from the composite's box (compound=true)
+                    attrs.append(f"ltail={cluster(src)}")
+                if dst in composites:
+                    attrs.append(f"lhead={cluster(dst)}")
+                lines.append(f"{indent}  {anchor(src)} -> {anchor(dst)} [{', '.join(attrs)}];")
+        lines.append(f"{indent}}}")
+
+    block("", "  ")
+    return lines
+
+
+def _top(machine: Machine, leaf: str) -> str:
+    """The state written in the machine itself that contains ``leaf`` (or ``leaf``)."""
+    names = {c.name for c in machine.composites}
+    parts = leaf.split(".")
+    for i in range(1, len(parts)):
+        if ".".join(parts[:i]) in names:
+            return ".".join(parts[:i])
+    return leaf
 
 
 def _mermaid_text(text: str) -> str:
@@ -103,21 +204,44 @@ def to_mermaid(network: Network, composition: bool = False) -> str:
         return "\n".join(lines) + "\n"
     lines = ["stateDiagram-v2"]
     for m in network.machines:
-        lines.append(f"  state {m.name} {{")
-        for s in m.states:
-            lines.append(f'    state "{s}" as {m.name}_{s}')
-        lines.append(f"    [*] --> {m.name}_{m.initial}")
-        for s in sorted(m.final):
-            lines.append(f"    {m.name}_{s} --> [*]")
-        for t in network.transitions:
-            if t.machine == m.index:
+        lines += _mermaid_machine(network, m)
+    return "\n".join(lines) + "\n"
+
+
+def _mermaid_machine(network: Network, m: Machine) -> list[str]:
+    """One machine as a composite state; its composite states nested inside it."""
+    inside = _structure(m)
+    composites = {c.name: c for c in m.composites}
+    drawn = _drawn(network, m)
+    lines: list[str] = []
+
+    def mid(state: str) -> str:
+        return f"{m.name}_{state.replace('.', '__')}"
+
+    def block(scope: str, indent: str) -> None:
+        if scope:
+            lines.append(f'{indent}state "{scope.rpartition(".")[2]}" as {mid(scope)}')
+        lines.append(f"{indent}state {mid(scope) if scope else m.name} {{")
+        for s in inside[scope]:
+            if s in composites:
+                block(s, indent + "  ")
+            else:
+                lines.append(f'{indent}  state "{s.rpartition(".")[2]}" as {mid(s)}')
+        initial = composites[scope].initial if scope else _top(m, m.initial)
+        lines.append(f"{indent}  [*] --> {mid(initial)}")
+        for s in inside[scope]:
+            if s in m.final:
+                lines.append(f"{indent}  {mid(s)} --> [*]")
+        for src, dst, t in drawn:
+            if _common(src, dst) == scope:
                 label = _mermaid_text(_label(t))
                 lines.append(
-                    f"    {m.name}_{t.source} --> {m.name}_{t.target}"
-                    + (f" : {label}" if label else "")
+                    f"{indent}  {mid(src)} --> {mid(dst)}" + (f" : {label}" if label else "")
                 )
-        lines.append("  }")
-    return "\n".join(lines) + "\n"
+        lines.append(f"{indent}}}")
+
+    block("", "  ")
+    return lines
 
 
 def _step_messages(network: Network, step: Step, outputs: Sequence[str] | None) -> list[str]:

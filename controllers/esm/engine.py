@@ -228,8 +228,8 @@ class Engine:
                 return 0
         best: int | None = None
         mem, counters = self._mem, self._counters
-        for idx, (_, slot, source, guard, n) in enumerate(self.network.timed):
-            if mem[slot] == source and (guard is None or guard(mem)) and counters[idx] < n:
+        for idx, (_, slot, sources, guard, n) in enumerate(self.network.timed):
+            if mem[slot] in sources and (guard is None or guard(mem)) and counters[idx] < n:
                 wait = n - counters[idx] - 1
                 best = wait if best is None else min(best, wait)
         return best
@@ -240,8 +240,8 @@ class Engine:
         if ticks < 0 or (idle is not None and ticks > idle):
             raise ValueError(f"cannot skip {ticks} ticks: only {idle} are idle")
         mem, counters = self._mem, self._counters
-        for idx, (_, slot, source, guard, n) in enumerate(self.network.timed):
-            if mem[slot] == source and (guard is None or guard(mem)):
+        for idx, (_, slot, sources, guard, n) in enumerate(self.network.timed):
+            if mem[slot] in sources and (guard is None or guard(mem)):
                 counters[idx] = min(n, counters[idx] + ticks)
             elif ticks:
                 counters[idx] = 0
@@ -385,8 +385,8 @@ class Engine:
         self._tick += 1
         self._latch(inputs, rejected)
         mem, counters = self._mem, self._counters
-        for idx, (_, slot, source, guard, n) in enumerate(self.network.timed):
-            if mem[slot] == source and (guard is None or guard(mem)):
+        for idx, (_, slot, sources, guard, n) in enumerate(self.network.timed):
+            if mem[slot] in sources and (guard is None or guard(mem)):
                 if counters[idx] < n:
                     counters[idx] += 1
             else:

@@ -316,8 +316,8 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
     if isinstance(node, Name):
         ref = scope.resolve(node)
         if ref is None:
-            if len(node.parts) > 1:
-                raise _unknown(node, scope)
+            if len(node.parts) > 1 and node.text not in scope.known_symbols():
+                raise _unknown(node, scope)  # (a state inside a composite state is On.Dim)
             return Typed(SymbolType(node.text), _const(node.text), const=node.text)
         is_float = isinstance(ref.type, FloatType)
         uses = _uses(scope)

@@ -14,14 +14,8 @@ from typing import Any
 
 from ..config_source import ConfigDocument, ConfigError, KeyPath, load_yaml_text, parse_quantity
 from .compose import ParsedTransition, compose
-from .expr import (
-    Compiled,
-    ExprProblem,
-    SlotUses,
-    check_expression,
-    did_you_mean,
-    require_type,
-)
+from .expr import ExprProblem, SlotUses, check_expression, did_you_mean, require_type
+from .hierarchy import read_hierarchy
 from .model import Machine, Network, Property, Variable
 from .params import (
     Param,
@@ -31,7 +25,6 @@ from .params import (
     substitute,
     substitute_type,
 )
-from .properties import read_responses
 from .scopes import MachineScope, NetworkScope
 from .syntax import (
     KEYWORDS,
@@ -62,9 +55,9 @@ __all__ = [
 ]
 
 _TOP_KEYS = ("rate", "inputs", "outputs", "machines", "never", "always_can_reach", "check",
-             "description", "params", "assume", "whenever", "possibly")  # fmt: skip
+             "description", "params", "assume")  # fmt: skip
 _MACHINE_KEYS = ("states", "initial", "final", "vars", "transitions", "like", "rename",
-                 "description")  # fmt: skip
+                 "description", "composite")  # fmt: skip
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 MAX_MACHINES = 256
@@ -264,14 +257,6 @@ class _Loader(TransitionReader):
         network_scope = NetworkScope(machines, sensor_map, sorted(self.symbols), self.uses)
         invariants = self._properties(top, "never", network_scope)
         reach = self._properties(top, "always_can_reach", network_scope)
-        possibly = self._properties(top, "possibly", network_scope)
-        responses = read_responses(
-            doc,
-            top.get("whenever"),
-            lambda path, key, text: self._condition(path, key, text, network_scope),
-            self.rate,
-            self.params,
-        )
         budget, seconds, memory = self._budget(top)
         initial: list[Value] = [m.initial for m in machines]
         for m in machines:
@@ -295,8 +280,6 @@ class _Loader(TransitionReader):
             outputs=frozenset(self.outputs),
             invariants=invariants,
             reach=reach,
-            possibly=possibly,
-            responses=responses,
             initial_memory=tuple(initial),
             timed=result.timed,
             budget_states=budget,
@@ -520,7 +503,7 @@ class _Loader(TransitionReader):
         source = raw[template]
         if not isinstance(source, dict) or "like" in source:
             raise self.err((*path, "like"), f"{template!r} is itself a copy; copy the original")
-        for key in ("states", "vars", "transitions"):
+        for key in ("states", "vars", "transitions", "composite"):
             if key in body:
                 raise self.err(
                     (*path, key),
@@ -564,6 +547,7 @@ class _Loader(TransitionReader):
                     tuple(variables),
                     self.doc.where(spec.path),
                     spec.template,
+                    tuple(spec.hierarchy.composites.values()) if spec.hierarchy else (),
                 )
             )
         return machines
@@ -576,6 +560,8 @@ class _Loader(TransitionReader):
                 f"machine {spec.name!r} has no states: list them, e.g. "
                 "states: [S, T] (the first is the initial state)",
             )
+        if data.get("composite"):
+            return self._composite_states(spec)
         raw = data["states"]
         path = (*spec.body_path, "states")
         if not isinstance(raw, list) or not raw:
@@ -612,6 +598,34 @@ class _Loader(TransitionReader):
                     f"{did_you_mean(str(f), states)}",
                 )
         return tuple(states), initial, frozenset(raw_final)
+
+    def _composite_states(self, spec: MachineSpec) -> tuple[tuple[str, ...], str, frozenset[str]]:
+        """A machine with composite states, flattened (:mod:`.hierarchy`): its leaves, the leaf
+        its initial state enters, and its final leaves."""
+        h = read_hierarchy(self.doc, spec.name, spec.data, spec.body_path, _name, MAX_STATES)
+        spec.hierarchy = h
+        first = spec.data["states"][0]
+        initial = spec.data.get("initial", first)
+        if not isinstance(initial, str) or not h.known(initial):
+            raise self.err(
+                (*spec.where("initial"), "initial"),
+                f"{spec.name}: initial state {initial!r} is not one of its states "
+                f"({h.describe()}){did_you_mean(str(initial), [*h.leaves, *h.composites])}",
+            )
+        raw_final = spec.data.get("final", []) or []
+        if isinstance(raw_final, str):
+            raw_final = [raw_final]
+        if not isinstance(raw_final, list):
+            raise self.err((*spec.where("final"), "final"), "final: a list of states")
+        final = set(h.final)
+        for f in raw_final:
+            if not isinstance(f, str) or not h.known(f):
+                raise self.err(
+                    (*spec.where("final"), "final"),
+                    f"{spec.name}: final state {f!r} is not one of its states ({h.describe()})",
+                )
+            final.update(h.leaves_of(f))
+        return tuple(h.leaves), h.entry(initial), frozenset(final)
 
     def _variables(self, spec: MachineSpec, states: tuple[str, ...]) -> list[Variable]:
         raw = spec.data.get("vars", {}) or {}
@@ -660,20 +674,14 @@ class _Loader(TransitionReader):
                 raise self.err(
                     path, f'{key}: each condition is text, e.g. "leg_left == T and leg_right == T"'
                 )
-            out.append(
-                Property(key, text, self.doc.where(path), self._condition(path, key, text, scope))
-            )
+            try:
+                tree = substitute(parse_expression(text), self.param_values)
+                typed = require_type(check_expression(tree, scope), BOOL, "a condition", 1, scope)
+                if typed.reads_float:
+                    raise ExprProblem("reads a float, which the checker cannot explore", 1)
+            except (SyntaxProblem, ExprProblem) as exc:
+                col = exc.column
+                msg = exc.message
+                raise self.err(path, f"{key}: in {excerpt(text)!r}: {msg} (column {col})") from None
+            out.append(Property(key, text, self.doc.where(path), typed.fn))
         return tuple(out)
-
-    def _condition(self, path: KeyPath, key: str, text: str, scope: NetworkScope) -> Compiled:
-        """A property's condition over the whole network, compiled (ConfigError at ``path``)."""
-        try:
-            tree = substitute(parse_expression(text), self.param_values)
-            typed = require_type(check_expression(tree, scope), BOOL, "a condition", 1, scope)
-            if typed.reads_float:
-                raise ExprProblem("reads a float, which the checker cannot explore", 1)
-        except (SyntaxProblem, ExprProblem) as exc:
-            col = exc.column
-            msg = exc.message
-            raise self.err(path, f"{key}: in {excerpt(text)!r}: {msg} (column {col})") from None
-        return typed.fn

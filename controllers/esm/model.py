@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 from ..config_source import SourceSpan
 from .expr import Compiled
+from .hierarchy import Composite
 from .params import Param
-from .properties import Response
 from .types import FloatType, IntType, Type, Value
 
 __all__ = [
@@ -58,7 +58,11 @@ class Variable:
 
 @dataclass(frozen=True)
 class Machine:
-    """One basic ESM: its states (the activity variable's type), initial and final states."""
+    """One basic ESM: its states (the activity variable's type), initial and final states.
+
+    A machine with composite states (:mod:`.hierarchy`) is flattened: ``states`` are the leaves
+    (``On.Dim``), and ``composites`` keeps the structure for the diagrams.
+    """
 
     name: str
     index: int
@@ -68,6 +72,7 @@ class Machine:
     variables: tuple[Variable, ...]
     span: SourceSpan
     template: str | None = None
+    composites: tuple[Composite, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -135,6 +140,12 @@ class Transition:
         sends: ``(channel, message, type, const)`` per send.
         receives: ``(channel, slot or None, const or None)`` per receive.
         commands: its commands to the environment.
+        timer_states: the states its timer counts in when it leaves a composite state (the
+            leaves inside it; empty: its source), shared by the copies of ``timer_group``.
+        timer_group: copies of one transition leaving a composite state share this number
+            (and one timer); -1 for a plain transition.
+        written: ``(source, target)`` as written when the flattening changed them (``On``,
+            ``Off``), for the diagrams; None otherwise.
     """
 
     id: int
@@ -155,6 +166,9 @@ class Transition:
     receives: tuple[tuple[str, int | None, Value | None], ...]
     commands: tuple[CommandOp, ...]
     timer_index: int = -1
+    timer_states: frozenset[str] = frozenset()
+    timer_group: int = -1
+    written: tuple[str, str] | None = None
 
     def describe(self) -> str:
         """``machine: text (file:line)``."""
@@ -225,7 +239,9 @@ class Network:
         outputs: channels bound to the environment (sent by the network).
         invariants, reach: declared properties.
         initial_memory: the memory at tick 0.
-        timed: ``(transition id, machine slot, source, guard, ticks)`` per timer index.
+        timed: ``(transition id, machine slot, source states, guard, ticks)`` per timer index:
+            the timer counts while the machine is in one of the source states (one, or the
+            leaves of the composite state its transition leaves) and the guard holds.
         budget_states: the config's checker budget (``check: {max_states: …}``), or None.
         budget_seconds: the config's time budget [s] (``check: {max_seconds: …}``), or None.
         budget_memory: the config's memory budget [bytes] (``check: {max_memory: …}``), or None.
@@ -237,9 +253,6 @@ class Network:
         params: the parameters (``params:``) with the values the network was built with
             (overrides applied).
         assumptions: the ``assume:`` conditions (each held at load) and where they are.
-        possibly: ``possibly:`` conditions (some reachable state satisfies each).
-        responses: ``whenever:`` properties (bounded response, leads-to), checked in engine
-            mode (:mod:`.timed`).
     """
 
     file: str
@@ -256,7 +269,7 @@ class Network:
     invariants: tuple[Property, ...]
     reach: tuple[Property, ...]
     initial_memory: tuple[Value, ...]
-    timed: tuple[tuple[int, int, str, Compiled | None, int], ...]
+    timed: tuple[tuple[int, int, frozenset[str], Compiled | None, int], ...]
     budget_states: int | None
     warnings: tuple[str, ...] = ()
     budget_seconds: float | None = None
@@ -266,8 +279,6 @@ class Network:
     frames_tracked: frozenset[str] = frozenset()
     params: Mapping[str, Param] = field(default_factory=dict)
     assumptions: tuple[tuple[str, SourceSpan], ...] = ()
-    possibly: tuple[Property, ...] = ()
-    responses: tuple[Response, ...] = ()
 
     def machine(self, name: str) -> Machine:
         """The machine called ``name`` (KeyError if none)."""

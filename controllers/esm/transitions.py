@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from ..config_source import ConfigDocument, ConfigError, KeyPath, parse_quantity
 from .commands import COMMANDS
 from .compose import ParsedTransition
 from .expr import ExprProblem, SymbolType, Typed, check_expression, did_you_mean, require_type
+from .hierarchy import Hierarchy, TransitionItem
 from .model import CommandOp, Machine, Transition, Write
 from .params import Param, ParamValue, constant, substitute_transition, time_power
 from .scopes import MachineScope
@@ -68,6 +69,7 @@ class MachineSpec:
     data: dict[str, Any]
     template: str | None
     rename: dict[str, str] = field(default_factory=dict)
+    hierarchy: Hierarchy | None = None  # set when it has composite states (flattened)
 
     def where(self, key: str) -> KeyPath:
         return (
@@ -114,6 +116,36 @@ class TransitionReader:
                 "it or generate fewer",
             )
         out: list[ParsedTransition] = []
+        if spec.hierarchy is not None:
+            for it in spec.hierarchy.items:
+                syntax, text = self._syntax(spec, it.path, it.item)
+                group = first_id + len(out)  # the copies' shared timer, named by the first
+                for flat, states in self._flatten(spec, spec.hierarchy, it, syntax, text):
+                    if first_id + len(out) >= MAX_TRANSITIONS:
+                        raise self.err(
+                            it.path,
+                            f"{spec.name}: more than {MAX_TRANSITIONS} transitions once its "
+                            "composite states are flattened",
+                        )
+                    written = (
+                        None
+                        if (flat.source, flat.target) == (syntax.source, syntax.target)
+                        else (
+                            spec.hierarchy.qualify(it.scope, syntax.source),
+                            spec.hierarchy.qualify(it.scope, syntax.target),
+                        )
+                    )
+                    parsed = self._transition(
+                        spec, machine, scope, it.path, flat, text, first_id + len(out)
+                    )
+                    t = replace(
+                        parsed.transition,
+                        timer_states=states,
+                        timer_group=group if states else -1,
+                        written=written,
+                    )
+                    out.append(replace(parsed, transition=t))
+            return out
         for i, item in enumerate(raw):
             tpath = (*path, i)
             syntax, text = self._syntax(spec, tpath, item)
@@ -121,6 +153,39 @@ class TransitionReader:
                 self._transition(spec, machine, scope, tpath, syntax, text, first_id + len(out))
             )
         return out
+
+    def _flatten(
+        self,
+        spec: MachineSpec,
+        h: Hierarchy,
+        it: TransitionItem,
+        syntax: TransitionSyntax,
+        text: str,
+    ) -> list[tuple[TransitionSyntax, frozenset[str]]]:
+        """One written transition of a machine with composite states → its flat copies, each
+        with the states its timer counts in (empty: its own source).
+
+        Entering a composite state enters its initial leaf; leaving one leaves from each leaf
+        inside it, the copies sharing one timer (:mod:`.hierarchy`)."""
+        where = f"{spec.name}{spec.note()}: in {excerpt(text)!r}"
+        names: dict[str, str] = {}
+        for role, name in (("source", syntax.source), ("target", syntax.target)):
+            q = h.qualify(it.scope, name)
+            if not h.known(q):
+                inside = f" inside {it.scope}" if it.scope else ""
+                local = [s[len(it.scope) + 1 :] if it.scope else s for s in h.leaves]
+                raise self.err(
+                    it.path,
+                    f"{where}: unknown {role} state {name!r}{inside}"
+                    f"{did_you_mean(name, local + list(h.composites))} ({spec.name}'s states: "
+                    f"{h.describe()})",
+                )
+            names[role] = q
+        target = h.entry(names["target"])
+        sources = h.leaves_of(names["source"])
+        leaves_composite = names["source"] in h.composites
+        states = frozenset(sources) if leaves_composite else frozenset()
+        return [(replace(syntax, source=leaf, target=target), states) for leaf in sources]
 
     def _syntax(self, spec: MachineSpec, path: KeyPath, item: Any) -> tuple[TransitionSyntax, str]:
         where = f"{spec.name}{spec.note()}"
