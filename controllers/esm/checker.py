@@ -41,6 +41,7 @@ from .explore import (
 )
 from .model import Network
 from .report import CheckReport, Finding, TraceLine
+from .timed import check_responses
 from .types import Value
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_MEMORY", "DEFAULT_SECONDS", "check"]
@@ -168,10 +169,45 @@ def _run(net: Network, mode: str, budget: SearchBudget) -> tuple[list[Finding], 
                 "(network)",
             )
         )
+    for p in net.possibly:
+        w = ex.witnesses.get(p.text)
+        if w is not None:
+            findings.append(
+                Finding(
+                    "note",
+                    "possibly",
+                    f"possibly {p.text!r}: reached",
+                    str(p.span),
+                    r.path(w.state, w.edge, w.mem),
+                    p.text,
+                )
+            )
+    if net.responses and mode == "any":
+        findings.append(
+            Finding(
+                "note",
+                "response",
+                "whenever: properties are checked in engine mode only (--mode engine or both)",
+                str(net.responses[0].span),
+            )
+        )
     if not g.exhaustive:
         return findings, g, ex
     try:
         findings += _passes(net, g, ex, r, budget)
+        for p in net.possibly:
+            if p.text not in ex.witnesses:
+                findings.append(
+                    Finding(
+                        "error",
+                        "possibly",
+                        f"possibly {p.text!r} fails: no reachable state satisfies it",
+                        str(p.span),
+                        subject=p.text,
+                    )
+                )
+        if mode == "engine":
+            findings += check_responses(net, g, ex.stays, r, lambda n: _tick(budget, n))
     except _OutOfBudget:
         g.exhaustive = False
     return findings, g, ex

@@ -156,6 +156,8 @@ class Explorer:
         self.deadlocks: list[int] = []
         self.seen: set[tuple[int, Value]] = set()
         self.mid_goal: list[set[int]] = [set() for _ in network.reach]
+        self.witnesses: dict[str, Trouble] = {}  # possibly: the first state satisfying it
+        self.stays: set[int] = set()  # engine mode: states where time may pass forever
         self.by_text: dict[str, Input] = {}
         self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
         self.incomplete = ""  # why some inputs' values could not all be explored
@@ -208,6 +210,11 @@ class Explorer:
         return c
 
     def invariants(self, mem: Sequence[Value], state: int, edge: Edge | None) -> None:
+        for p in self.net.possibly:
+            if p.text not in self.witnesses and p.fn(mem):
+                self.witnesses[p.text] = Trouble(
+                    "possibly", p.text, state, edge, tuple(mem), "", str(p.span)
+                )
         for p in self.net.invariants:
             if p.fn(mem) and ("invariant", p.text) not in self.troubles:
                 self.troubles[("invariant", p.text)] = Trouble(
@@ -493,6 +500,8 @@ class EngineExplorer(Explorer):
             new = (tuple(e._mem), tuple(e._counters), tuple(i for _, i in e._facts), r2)
             self.invariants(new[0], state, edge)
             if new == key and not fired:
+                if choice is None:  # nothing arrives, nothing changes: time may pass forever
+                    self.stays.add(state)
                 continue
             alive = True
             out.append((edge, new))

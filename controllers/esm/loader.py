@@ -14,7 +14,14 @@ from typing import Any
 
 from ..config_source import ConfigDocument, ConfigError, KeyPath, load_yaml_text, parse_quantity
 from .compose import ParsedTransition, compose
-from .expr import ExprProblem, SlotUses, check_expression, did_you_mean, require_type
+from .expr import (
+    Compiled,
+    ExprProblem,
+    SlotUses,
+    check_expression,
+    did_you_mean,
+    require_type,
+)
 from .hierarchy import read_hierarchy
 from .model import Machine, Network, Property, Variable
 from .params import (
@@ -25,6 +32,7 @@ from .params import (
     substitute,
     substitute_type,
 )
+from .properties import read_responses
 from .scopes import MachineScope, NetworkScope
 from .syntax import (
     KEYWORDS,
@@ -55,7 +63,7 @@ __all__ = [
 ]
 
 _TOP_KEYS = ("rate", "inputs", "outputs", "machines", "never", "always_can_reach", "check",
-             "description", "params", "assume")  # fmt: skip
+             "description", "params", "assume", "whenever", "possibly")  # fmt: skip
 _MACHINE_KEYS = ("states", "initial", "final", "vars", "transitions", "like", "rename",
                  "description", "composite")  # fmt: skip
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -257,6 +265,14 @@ class _Loader(TransitionReader):
         network_scope = NetworkScope(machines, sensor_map, sorted(self.symbols), self.uses)
         invariants = self._properties(top, "never", network_scope)
         reach = self._properties(top, "always_can_reach", network_scope)
+        possibly = self._properties(top, "possibly", network_scope)
+        responses = read_responses(
+            doc,
+            top.get("whenever"),
+            lambda path, key, text: self._condition(path, key, text, network_scope),
+            self.rate,
+            self.params,
+        )
         budget, seconds, memory = self._budget(top)
         initial: list[Value] = [m.initial for m in machines]
         for m in machines:
@@ -280,6 +296,8 @@ class _Loader(TransitionReader):
             outputs=frozenset(self.outputs),
             invariants=invariants,
             reach=reach,
+            possibly=possibly,
+            responses=responses,
             initial_memory=tuple(initial),
             timed=result.timed,
             budget_states=budget,
@@ -674,14 +692,20 @@ class _Loader(TransitionReader):
                 raise self.err(
                     path, f'{key}: each condition is text, e.g. "leg_left == T and leg_right == T"'
                 )
-            try:
-                tree = substitute(parse_expression(text), self.param_values)
-                typed = require_type(check_expression(tree, scope), BOOL, "a condition", 1, scope)
-                if typed.reads_float:
-                    raise ExprProblem("reads a float, which the checker cannot explore", 1)
-            except (SyntaxProblem, ExprProblem) as exc:
-                col = exc.column
-                msg = exc.message
-                raise self.err(path, f"{key}: in {excerpt(text)!r}: {msg} (column {col})") from None
-            out.append(Property(key, text, self.doc.where(path), typed.fn))
+            out.append(
+                Property(key, text, self.doc.where(path), self._condition(path, key, text, scope))
+            )
         return tuple(out)
+
+    def _condition(self, path: KeyPath, key: str, text: str, scope: NetworkScope) -> Compiled:
+        """A property's condition over the whole network, compiled (ConfigError at ``path``)."""
+        try:
+            tree = substitute(parse_expression(text), self.param_values)
+            typed = require_type(check_expression(tree, scope), BOOL, "a condition", 1, scope)
+            if typed.reads_float:
+                raise ExprProblem("reads a float, which the checker cannot explore", 1)
+        except (SyntaxProblem, ExprProblem) as exc:
+            col = exc.column
+            msg = exc.message
+            raise self.err(path, f"{key}: in {excerpt(text)!r}: {msg} (column {col})") from None
+        return typed.fn

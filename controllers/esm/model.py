@@ -15,6 +15,7 @@ from ..config_source import SourceSpan
 from .expr import Compiled
 from .hierarchy import Composite
 from .params import Param
+from .properties import Response
 from .types import FloatType, IntType, Type, Value
 
 __all__ = [
@@ -253,6 +254,9 @@ class Network:
         params: the parameters (``params:``) with the values the network was built with
             (overrides applied).
         assumptions: the ``assume:`` conditions (each held at load) and where they are.
+        possibly: ``possibly:`` conditions (some reachable state satisfies each).
+        responses: ``whenever:`` properties (bounded response, leads-to), checked in engine
+            mode (:mod:`.timed`).
     """
 
     file: str
@@ -279,6 +283,8 @@ class Network:
     frames_tracked: frozenset[str] = frozenset()
     params: Mapping[str, Param] = field(default_factory=dict)
     assumptions: tuple[tuple[str, SourceSpan], ...] = ()
+    possibly: tuple[Property, ...] = ()
+    responses: tuple[Response, ...] = ()
 
     def machine(self, name: str) -> Machine:
         """The machine called ``name`` (KeyError if none)."""

@@ -37,7 +37,9 @@ class Finding:
     Attributes:
         severity: ``"error"`` (the check fails), ``"warning"`` or ``"note"``.
         kind: ``invariant``, ``deadlock``, ``stuck``, ``always_can_reach``, ``step_error``,
-            ``unreachable_state``, ``never_fires``, ``order_choice``, ``timing_only``.
+            ``response`` (a ``whenever:`` property), ``possibly`` (an error when no state
+            satisfies it, else a note with the shortest example), ``unreachable_state``,
+            ``never_fires``, ``order_choice``, ``timing_only``.
         message: what is wrong, in words.
         where: ``file:line`` of the declaration concerned.
         counterexample: the shortest path from the start that shows it (may be empty).
@@ -117,7 +119,8 @@ class CheckReport:
         for f in self.findings:
             lines.append(f"{f.where}: {f.severity}: {f.message}")
             if f.counterexample:
-                lines.append(f"  shortest counterexample ({len(f.counterexample)} steps):")
+                what = "example" if f.severity == "note" else "counterexample"
+                lines.append(f"  shortest {what} ({len(f.counterexample)} steps):")
                 lines.extend(_render_trace(f.counterexample))
         return "\n".join(lines)
 

@@ -58,3 +58,8 @@ behaviour:
   always_can_reach:
     - "leg_left == S and leg_right == S"     # a stop never leaves a leg in the air forever
     - "leg_right == T"                       # ... and the gait can always resume
+  whenever:
+    # walking with both feet down, a leg lifts in the same tick (the controller never dawdles);
+    # "a lift is followed by a put-down within 2 s" cannot be proved: it depends on the step's
+    # motion ending, which the checker does not assume (docs/global-control.md §8)
+    - "trunk == M and leg_left == S and leg_right == S then leg_left == T or leg_right == T within 0 ticks"

@@ -52,3 +52,7 @@ behaviour:
     - "light1 == G and light2 == G"
     - "car1 == M and light1 == R"     # a car never moves on red
     - "car2 == M and light2 == R"
+  whenever:                           # timed properties, checked in engine mode
+    - "light1 == R then light1 == G exactly yellow + green"   # red lasts dt_y + dt_g
+    - "light2 == R then light2 == G exactly yellow + green"
+    - "light1 == G then car1 == M within 1 tick"              # a car starts on green
