@@ -28,7 +28,7 @@ import os
 import re
 import socket
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, Literal, TypeVar
@@ -589,6 +589,24 @@ class Client:
         }
         return self._command("/v1/pose", body)
 
+    def plan(
+        self,
+        frame: str,
+        position: Sequence[float],
+        duration: float | None = None,
+        start: bool = True,
+    ) -> OutcomeResponse:
+        """Plan a path of ``frame`` to ``position`` [m] around the rig's obstacles (off the
+        loop: the answer is ``planning``; follow ``motion_id``).  ``start=False``: plan it and
+        show it (its record becomes ``planned``, with the plan's figures) until
+        :meth:`start_plan`."""
+        body = {"frame": frame, "position": list(position), "duration": duration, "start": start}
+        return self._command("/v1/plan", body)
+
+    def start_plan(self, motion_id: int) -> OutcomeResponse:
+        """Start a plan that was shown first (its record says ``planned``)."""
+        return self._command("/v1/start", {"motion_id": motion_id})
+
     def play(self, clip: str, speed: float = 1.0, loop: bool = False) -> OutcomeResponse:
         """Play a keyframe clip (``speed`` scales time)."""
         return self._command("/v1/play", {"clip": clip, "speed": speed, "loop": loop})
@@ -659,9 +677,16 @@ class Client:
         """
         return self._get(f"/v1/motions/{motion_id}", MotionRecord)
 
-    def wait_motion(self, motion_id: int, timeout: float | None = None) -> MotionRecord:
+    def wait_motion(
+        self,
+        motion_id: int,
+        timeout: float | None = None,
+        *,
+        until: Collection[str] = ("reached",),
+    ) -> MotionRecord:
         """Wait until motion ``motion_id`` has ended (finished, cancelled, failed) — or, for
-        Cartesian tracking, which never ends by itself, reached its target — and return its
+        Cartesian tracking, which never ends by itself, reached its target; or reached one of
+        the statuses ``until`` (``("planned",)``: a plan shown before it runs) — and return its
         record.
 
         Raises:
@@ -670,7 +695,7 @@ class Client:
             StreamClosed: the daemon stopped meanwhile.
         """
         record = self.motion(motion_id)
-        if record.final or record.status == "reached":
+        if record.final or record.status in until:
             return record
         since = record.updated.seq
         deadline = None if timeout is None else time.monotonic() + timeout
@@ -678,7 +703,7 @@ class Client:
             while True:
                 left = None if deadline is None else max(0.0, deadline - time.monotonic())
                 entry = stream.receive(left)
-                if entry.data.get("final") or entry.data.get("status") == "reached":
+                if entry.data.get("final") or entry.data.get("status") in until:
                     return self.motion(motion_id)
 
     # --- lifetime ------------------------------------------------------------------------------

@@ -63,12 +63,13 @@ LoopPhase = Literal["starting", "running", "estop", "parking", "stopped"]
 LOOP_PHASES: tuple[LoopPhase, ...] = get_args(LoopPhase)
 
 MotionStatus = Literal[
-    "planning", "started", "retargeted", "reached", "finished", "cancelled", "failed"
+    "planning", "planned", "started", "retargeted", "reached", "finished", "cancelled", "failed"
 ]
 """Where a motion stands: ``planning`` (computed off the tick; it starts when its plan
-arrives); ``started`` (``retargeted``: a tracking motion given a new target);
-``reached`` (a tracker at its target; it keeps tracking); ``finished``, ``cancelled`` (replaced,
-held, stopped, a fault) or ``failed`` (could not start, or a tracker's target is out of reach)."""
+arrives), ``planned`` (a plan shown before it runs, waiting for its start); ``started``
+(``retargeted``: a tracking motion given a new target); ``reached`` (a tracker at its target;
+it keeps tracking); ``finished``, ``cancelled`` (replaced, held, stopped, a fault) or
+``failed`` (could not start, or a tracker's target is out of reach)."""
 MOTION_STATUSES: tuple[MotionStatus, ...] = get_args(MotionStatus)
 
 MotionStartStatus = Literal["planning", "started", "retargeted", "failed"]

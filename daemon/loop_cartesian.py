@@ -19,7 +19,7 @@ from motiond.controllers.motion.tracking import CartesianTracker, joints_moving_
 from motiond.daemon.loop_model import RigModel
 from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_state import LoopState
-from motiond.daemon.service import CommandOutcome, Pose
+from motiond.daemon.service import CommandOutcome, PlanPath, Pose
 
 __all__ = ["CartesianTargets"]
 
@@ -60,6 +60,23 @@ class CartesianTargets:
             return self._pose_goto(rig, c, t, origin)
         except (MotionError, ValueError) as exc:  # e.g. an unknown frame (ModelError)
             return CommandOutcome(False, str(exc), k)
+
+    def plan_path(self, c: PlanPath, t: float, origin: str = "client") -> CommandOutcome:
+        """A path of ``c.frame`` to ``c.position`` around the rig's obstacles, planned off the
+        tick (:meth:`MotionStage.plan`) on the joints that move the frame."""
+        s = self.state
+        k = s.tick_count
+        if self.model is None or self.motions.jobs is None:
+            return CommandOutcome(False, "this rig has no kinematics: section (no paths)", k)
+        try:
+            names = joints_moving_frame(self.model.ik_model, c.frame, s.names)
+            job = self.motions.jobs.path(c.frame, names, c.position, c.duration)
+        except (MotionError, ValueError) as exc:  # e.g. an unknown frame (ModelError)
+            return CommandOutcome(False, str(exc), k)
+        idx = np.array([s.index[n] for n in names], dtype=np.intp)
+        return self.motions.plan(
+            job, idx, t, f"path:{c.frame}", origin, fact=c.frame, show=not c.start
+        )
 
     def _pose_goto(self, rig: RigModel, c: Pose, t: float, origin: str) -> CommandOutcome:
         """One IK solve within the soft limits, then a minimum-jerk goto of ``c.duration``."""

@@ -32,10 +32,12 @@ from motiond.daemon.service import (
     CommandOutcome,
     EStop,
     Goto,
+    PlanPath,
     Pose,
     Reset,
     SendEvent,
     Shutdown,
+    StartPlan,
     Stop,
     Torque,
 )
@@ -78,7 +80,7 @@ class CommandStage:
         }
     )
     writes: ClassVar[frozenset[str]] = frozenset(
-        {"esm_inputs", "client_waiting", "phase", "health", "status"}
+        {"esm_inputs", "client_waiting", "phase", "health", "status", "plans"}
     )
 
     def __init__(
@@ -112,6 +114,8 @@ class CommandStage:
                 self.motions.planned(done, t)
             else:
                 self.motions.plan_failed(done.plan_id, f"the daemon is {s.phase.value}", t)
+        if s.plans:
+            self.motions.expire_plans(t)
         for command, future in self.take_commands():
             if (
                 isinstance(command, SendEvent) and s.network and s.phase is LoopPhase.RUNNING
@@ -165,6 +169,10 @@ class CommandStage:
             return self.motions.play(motion, c.clip, t, "client")
         if isinstance(c, Pose):
             return self.cartesian.pose(c, t)
+        if isinstance(c, PlanPath):
+            return self.cartesian.plan_path(c, t)
+        if isinstance(c, StartPlan):
+            return self.motions.start_planned(c.motion_id, t)
         assert isinstance(c, SendEvent)
         return CommandOutcome(False, "this rig has no behaviour network", k)
 

@@ -49,6 +49,9 @@ PLAN_START_TOLERANCE = 0.02
 """How far [rad or m] a joint's reference may be from where its plan starts when the plan
 arrives; further and the plan fails ("the rig moved while it was planned")."""
 
+PLAN_SHOWN_FOR = 120.0
+"""How long [s] a plan shown before it runs waits for its start command; then it expires."""
+
 
 class GotoBuilder(Protocol):
     """Builds a goto from rest: ``(start, goal, limits, duration) -> Motion`` (positions [rad
@@ -138,6 +141,7 @@ class MotionStage:
         origin: str = "client",
         motion_id: int = 0,
         fact: str = "",
+        extra: Mapping[str, object] | None = None,
     ) -> int:
         """Run ``motion`` on the joints ``idx`` from ``t`` [s], replacing what drove them;
         returns its motion id (``motion_id``, a planned motion's, or a new one)."""
@@ -157,6 +161,7 @@ class MotionStage:
                 "origin": origin,
                 "joints": [s.names[i] for i in idx],
                 "duration": finite_or_none(motion.duration),  # None: no end of its own
+                **(extra or {}),
             },
         )
         return motion_id
@@ -361,9 +366,12 @@ class MotionStage:
         label: str,
         origin: str,
         fact: str = "",
+        *,
+        show: bool = False,
     ) -> CommandOutcome:
         """Ask the planner for a motion of the joints ``idx`` starting at their present
-        reference: ``planning`` under a new motion id (it starts when the plan arrives)."""
+        reference: ``planning`` under a new motion id.  It starts when the plan arrives — or,
+        with ``show``, waits ``planned`` (its figures in its record) for :meth:`start_planned`."""
         s = self.state
         k = s.tick_count
         states = self.not_ok(idx)
@@ -377,7 +385,7 @@ class MotionStage:
             return CommandOutcome(False, "this daemon has no planner", k)
         self.cancel_plans_on(idx, t, f"replaced by {label}")
         motion_id = self.events.new_motion_id()
-        s.plans[motion_id] = PendingPlan(idx, s.ref[idx].copy(), label, origin, fact, t)
+        s.plans[motion_id] = PendingPlan(idx, s.ref[idx].copy(), label, origin, fact, t, show=show)
         self.events.event(
             t,
             "motion",
@@ -412,8 +420,9 @@ class MotionStage:
             s.esm_inputs.append(MotionFailed(plan.fact or plan.label, why))
 
     def planned(self, done: PlanDone, t: float) -> None:
-        """A plan arrived: start it — or fail it when planning failed, its joints cannot move,
-        or the rig moved away from its start.  A plan cancelled meanwhile is dropped."""
+        """A plan arrived: start it (or, shown first, keep it ``planned``) — or fail it when
+        planning failed, its joints cannot move, or the rig moved away from its start.  A plan
+        cancelled meanwhile is dropped."""
         s = self.state
         plan = s.plans.get(done.plan_id)
         if plan is None:
@@ -431,24 +440,83 @@ class MotionStage:
                 t,
             )
             return
+        why = self._unstartable(plan, motion)
+        if why:
+            self.plan_failed(done.plan_id, why, t)
+            return
+        plan.figures = {"plan": dict(done.figures), "planning_s": round(done.seconds, 4)}
+        if plan.show:
+            plan.motion = motion
+            plan.planned_at = t
+            self.events.event(
+                t,
+                "motion",
+                {
+                    "id": done.plan_id,
+                    "motion": plan.label,
+                    "status": "planned",
+                    "final": False,
+                    "duration": finite_or_none(motion.duration),
+                    **plan.figures,
+                },
+            )
+            return
+        self._start_plan(done.plan_id, plan, motion, t)
+
+    def start_planned(self, plan_id: int, t: float) -> CommandOutcome:
+        """Start the shown plan ``plan_id`` (``planned``), if it still can from here."""
+        s = self.state
+        k = s.tick_count
+        plan = s.plans.get(plan_id)
+        if plan is None or not plan.show:
+            return CommandOutcome(
+                False, f"no plan {plan_id} waits to start (GET /v1/motions/{plan_id} says why)", k
+            )
+        if plan.motion is None:
+            return CommandOutcome(False, f"plan {plan_id} is still being planned; wait", k)
+        why = self._unstartable(plan, plan.motion)
+        if why:
+            self.plan_failed(plan_id, why, t)
+            return CommandOutcome(False, why, k)
+        self._start_plan(plan_id, plan, plan.motion, t)
+        return CommandOutcome(
+            True,
+            "moving",
+            k,
+            {"duration": plan.motion.duration, "motion_id": plan_id, "motion": plan.label},
+        )
+
+    def expire_plans(self, t: float) -> None:
+        """Shown plans nobody started within :data:`PLAN_SHOWN_FOR` expire."""
+        s = self.state
+        old = [p for p, plan in s.plans.items() if t - plan.planned_at > PLAN_SHOWN_FOR]
+        for plan_id in old:  # NaN (not planned yet) never compares greater
+            self.plan_failed(plan_id, f"not started within {PLAN_SHOWN_FOR:g} s", t, "cancelled")
+
+    def _unstartable(self, plan: PendingPlan, motion: Motion) -> str:
+        """Why ``plan`` cannot start from the present reference ("" when it can)."""
+        s = self.state
         states = self.not_ok(plan.idx)
         if states:
-            self.plan_failed(done.plan_id, f"cannot move: {states}", t)
-            return
+            return f"cannot move: {states}"
+        if np.any(np.abs(s.ref_v[plan.idx]) > 1e-9):
+            return "its joints are moving: it was planned from rest; ask again"
         q0 = motion.sample(0.0)[0]
         moved = np.abs(s.ref[plan.idx] - q0)
         worst = int(np.argmax(moved))
         if moved[worst] > PLAN_START_TOLERANCE:
-            self.plan_failed(
-                done.plan_id,
-                f"the rig moved while it was planned ({names[worst]} by {moved[worst]:.3g}, "
-                f"more than {PLAN_START_TOLERANCE:g}); ask again",
-                t,
+            name = s.names[plan.idx[worst]]
+            return (
+                f"the rig moved while it was planned ({name} by {moved[worst]:.3g}, "
+                f"more than {PLAN_START_TOLERANCE:g}); ask again"
             )
-            return
-        del s.plans[done.plan_id]
+        return ""
+
+    def _start_plan(self, plan_id: int, plan: PendingPlan, motion: Motion, t: float) -> None:
+        s = self.state
+        del s.plans[plan_id]
         blended = BlendIn(motion, s.ref[plan.idx], s.ref_v[plan.idx], limits=s.motion_limits)
-        self.start(blended, plan.idx, t, plan.label, plan.origin, done.plan_id, plan.fact)
+        self.start(blended, plan.idx, t, plan.label, plan.origin, plan_id, plan.fact, plan.figures)
 
     def cancel_plans(self, t: float, why: str, label: str | None = None) -> None:
         """Cancel the plans being computed (those named ``label``, or all)."""

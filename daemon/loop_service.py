@@ -198,7 +198,7 @@ class LoopService:
             self._motions[motion_id] = record
             while len(self._motions) > MOTIONS_RETAINED:
                 self._motions.popitem(last=False)
-        for key in ("origin", "joints", "duration"):
+        for key in ("origin", "joints", "duration", "plan", "planning_s"):
             if key in data:
                 record[key] = data[key]
         record["status"] = str(data.get("status", ""))

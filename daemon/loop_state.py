@@ -139,6 +139,10 @@ class PendingPlan:
         origin: who asked: ``client`` or ``behaviour`` (which hears finished/failed).
         fact: the name of its finished/failed facts (``""`` → ``label``).
         asked: when it was asked for [s] (loop time).
+        show: plan it and show it: it waits, ``planned``, for a start command.
+        motion: the plan, once it arrived (a shown plan waiting for its start).
+        planned_at: when it arrived [s] (loop time; NaN before).
+        figures: the plan's figures and planning time, for its motion events.
     """
 
     idx: npt.NDArray[np.intp]
@@ -147,6 +151,10 @@ class PendingPlan:
     origin: str
     fact: str
     asked: float
+    show: bool = False
+    motion: Motion | None = None
+    planned_at: float = math.nan
+    figures: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

@@ -40,6 +40,7 @@ from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GOTO_PROFILES, MOTION_END
 from motiond.daemon.telemetry import (
     ActiveMotion,
     LoopTiming,
+    MotionRecord,
     OutcomeResponse,
     Reply,
     RigInfoResponse,
@@ -376,6 +377,132 @@ def _pose(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
     return rig.pose(args.frame, position, orientation, duration=_seconds(args.duration))
 
 
+def _plan_lines(record: MotionRecord) -> list[str]:
+    """A plan's figures as ``  key: value`` lines (numbers to 4 significant digits; per-joint
+    mappings on one line; lists by their length)."""
+
+    def text(value: Any) -> str:
+        if isinstance(value, bool) or value is None:
+            return str(value).lower()
+        if isinstance(value, float):
+            return f"{value:.4g}"
+        if isinstance(value, Mapping):
+            return ", ".join(f"{k} {text(v)}" for k, v in value.items())
+        if isinstance(value, (list, tuple)):
+            return f"{len(value)} points"
+        return str(value)
+
+    lines = [f"  {key}: {text(value)}" for key, value in (record.plan or {}).items()]
+    if record.planning_s is not None:
+        lines.append(f"  planned in: {record.planning_s:.3g} s")
+    return lines
+
+
+def _wait_seconds(text: str | None) -> float | None:
+    if text is None:
+        return None
+    try:
+        return parse_quantity(text, "time", where="--wait")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+PLAN_WAIT = 30.0
+"""How long ``motionctl plan`` waits for the daemon's plan [s] (the planner's limit is 10 s)."""
+
+
+def _follow(
+    rig: Client,
+    what: str,
+    outcome: OutcomeResponse,
+    wait: float | None,
+    args: argparse.Namespace,
+    out: TextIO,
+) -> int:
+    """After a command that started (or is planning) motion ``outcome.motion_id``: with
+    ``wait``, wait until it ends and say how (exit 1 unless it finished)."""
+    if not args.json:
+        print(_outcome_line(what, outcome), file=out, flush=True)
+    motion_id = outcome.motion_id
+    if wait is None or motion_id is None:
+        if args.json:
+            _print_json(out, _outcome_json(outcome))
+        return EXIT_OK
+    try:
+        record = rig.wait_motion(motion_id, wait)
+    except TimeoutError:
+        print(
+            f"motionctl {what}: motion {motion_id} had not ended after --wait {args.wait}; it "
+            "still runs (motionctl log follows it)",
+            file=sys.stderr,
+        )
+        return EXIT_REFUSED
+    if args.json:
+        _print_json(out, {**_outcome_json(outcome), "ended": record.model_dump(mode="json")})
+    else:
+        reason = f" — {record.reason}" if record.reason else ""
+        print(f"motion {record.id} {record.motion}: {record.status}{reason}", file=out)
+        for line in _plan_lines(record):
+            print(line, file=out)
+    return EXIT_OK if record.status in MOTION_ENDS else EXIT_REFUSED
+
+
+def _goto_run(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``goto JOINT=VALUE ... [--profile P] [--wait]``."""
+    wait = _wait_seconds(args.wait)
+    return _follow(rig, "goto", _goto(rig, args), wait, args, out)
+
+
+def _plan(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``plan FRAME X Y Z``: plan a path around the obstacles, show it, then start it on
+    ``--yes`` or a "y" at the prompt (a terminal), else leave it shown for ``motionctl start``."""
+    position = _lengths(args.position, "position")
+    wait = _wait_seconds(args.wait)
+    outcome = rig.plan(args.frame, position, _seconds(args.duration), start=False)
+    motion_id = outcome.motion_id
+    if motion_id is None:  # pragma: no cover - a daemon that does not say which motion
+        raise UsageError("the daemon's answer named no motion")
+    try:
+        record = rig.wait_motion(motion_id, PLAN_WAIT, until=("planned",))
+    except TimeoutError:
+        print(
+            f"motionctl plan: no plan after {PLAN_WAIT:g} s (motion {motion_id})", file=sys.stderr
+        )
+        return EXIT_REFUSED
+    if record.status != "planned":
+        if args.json:
+            _print_json(out, record.model_dump(mode="json"))
+        else:
+            print(f"plan {motion_id} {record.motion}: {record.status} — {record.reason}", file=out)
+        return EXIT_REFUSED
+    if args.json and not args.yes:
+        _print_json(out, record.model_dump(mode="json"))
+    elif not args.json:
+        duration = f", {record.duration:.2f} s" if record.duration is not None else ""
+        print(f"plan {motion_id} {record.motion}: planned{duration}", file=out)
+        for line in _plan_lines(record):
+            print(line, file=out)
+    go = args.yes
+    if not go and not args.json and sys.stdin.isatty():
+        go = input("start it? [y/N] ").strip().lower() in ("y", "yes")
+    if not go:
+        if not args.json:
+            print(
+                f"not started: motionctl start {motion_id} starts it (within 120 s, if the rig "
+                "has not moved)",
+                file=out,
+            )
+        return EXIT_OK
+    started = rig.start_plan(motion_id)
+    return _follow(rig, "start", started, wait, args, out)
+
+
+def _start(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``start MOTION_ID [--wait]``: start a plan shown first."""
+    wait = _wait_seconds(args.wait)
+    return _follow(rig, "start", rig.start_plan(args.motion_id), wait, args, out)
+
+
 def _torque(rig: Client, args: argparse.Namespace) -> OutcomeResponse:
     return rig.torque(args.state == "on", args.joints)
 
@@ -530,10 +657,37 @@ def build_parser() -> argparse.ArgumentParser:
         "60 min, e.g. "
         "--wait 30s); exit 1 if one was cancelled or failed",
     )
-    goto = add("goto", _command("goto", _goto), "move joints: goto shoulder=0.4 elbow=20deg")
+    wait_help = (
+        "then wait until the motion ends (at most DURATION, default 60 min); exit 1 if it was "
+        "cancelled or failed"
+    )
+    goto = add("goto", _goto_run, "move joints: goto shoulder=0.4 elbow=20deg")
     goto.add_argument("targets", nargs="+", metavar="JOINT=VALUE", help="rad/m, or with a unit")
     goto.add_argument("--duration", help="time to get there (e.g. 1, 1.5s, 800ms)")
-    goto.add_argument("--profile", choices=GOTO_PROFILES, default=DEFAULT_GOTO_PROFILE)
+    goto.add_argument(
+        "--profile",
+        choices=GOTO_PROFILES,
+        default=DEFAULT_GOTO_PROFILE,
+        help="minimum_jerk (default), quintic, or min_effort (planned off the loop: the "
+        "least ∫τ² through the rig's dynamics; with --wait its figures are shown)",
+    )
+    goto.add_argument("--wait", nargs="?", const="60 min", metavar="DURATION", help=wait_help)
+    plan = add(
+        "plan",
+        _plan,
+        "plan a path around the obstacles: plan tool 0.2 0 0.1 [--yes]",
+        "Plan a path of FRAME to the point X Y Z around the rig's obstacles: (thesis ch. 8), "
+        "show it (duration, length, clearance, …), then start it with --yes or on 'y' at the "
+        "prompt; otherwise it waits, shown, for motionctl start ID (120 s).",
+    )
+    plan.add_argument("frame", help="frame name (see motionctl info)")
+    plan.add_argument("position", nargs=3, metavar="XYZ", help="x y z [m], or with a unit")
+    plan.add_argument("--duration", help="time the motion takes (default: within limits)")
+    plan.add_argument("--yes", action="store_true", help="start it once planned, no prompt")
+    plan.add_argument("--wait", nargs="?", const="60 min", metavar="DURATION", help=wait_help)
+    start = add("start", _start, "start a plan shown first: start 12")
+    start.add_argument("motion_id", type=int, help="the plan's motion id (motionctl plan says)")
+    start.add_argument("--wait", nargs="?", const="60 min", metavar="DURATION", help=wait_help)
     pose = add("pose", _command("pose", _pose), "move a frame to a point: pose head 0.1 0 0.3")
     pose.add_argument("frame", help="frame name (see motionctl info)")
     pose.add_argument("position", nargs=3, metavar="XYZ", help="x y z [m], or with a unit")

@@ -9,15 +9,16 @@ while the loop runs.  :class:`PlanJobs` builds them from the rig.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from motiond.controllers.local import KinematicModel
-from motiond.controllers.motion.base import JointLimits, Motion, MotionError
+from motiond.controllers.motion.base import JointLimits, MotionError
 from motiond.daemon.kinds import GotoProfile
 from motiond.daemon.loop_model import RigModel
 from motiond.daemon.loop_state import FloatArray, LoopState
-from motiond.daemon.planner import PlanJob
+from motiond.daemon.planner import PlanJob, Planned
 
 __all__ = ["PlanJobs", "min_effort_goto"]
 
@@ -31,13 +32,25 @@ def min_effort_goto(
     torque: FloatArray,
     duration: float | None,
     base: FloatArray,
-) -> Motion:
+) -> Planned:
     """The minimum-effort goto of ``names`` from ``start`` to ``goal`` [rad or m] (thesis
-    ch. 7), the other DOFs of ``model`` held at ``base``; runs in the planner's worker."""
+    ch. 7), the other DOFs of ``model`` held at ``base``; runs in the planner's worker.  Its
+    figures: the method, its iterations, whether it converged, the effort and RMS / peak
+    torques, the same for the min-jerk goto of the same duration, and the saving."""
     from motiond.controllers.planning.effort import plan_min_effort
 
     plan = plan_min_effort(model, names, start, goal, limits, torque, duration=duration, base=base)
-    return plan.motion
+    figures: dict[str, Any] = {
+        "planner": "min_effort",
+        "method": plan.method,
+        "iterations": plan.iterations,
+        "converged": plan.converged,
+        "duration": plan.duration,
+        **plan.figures.as_dict(names),
+        "min_jerk": plan.min_jerk.as_dict(names),
+        "saving": plan.saving,
+    }
+    return Planned(plan, figures)
 
 
 class PlanJobs:
@@ -84,3 +97,14 @@ class PlanJobs:
             ),
             what=f"min-effort goto of {', '.join(names)}",
         )
+
+    def path(
+        self,
+        frame: str,
+        names: tuple[str, ...],
+        position: tuple[float, float, float],
+        duration: float | None,
+    ) -> PlanJob:
+        """A path of ``frame`` to ``position`` [m] around the rig's obstacles, moving the
+        joints ``names``, in ``duration`` [s] (None: as fast as the limits allow)."""
+        raise MotionError("path planning is not available in this build")

@@ -46,6 +46,7 @@ __all__ = [
     "InlinePlanner",
     "PlanDone",
     "PlanJob",
+    "Planned",
     "Planner",
     "ProcessPlanner",
 ]
@@ -68,16 +69,31 @@ class PlanJob:
 
     Attributes:
         fn: returns the planned :class:`~motiond.controllers.motion.base.Motion` (its joint
-            names are the joints it drives); raises ``MotionError`` (or ``ValueError``) with a
-            reason a user can act on when no plan exists.
+            names are the joints it drives), or a :class:`Planned` with its figures; raises
+            ``MotionError`` (or ``ValueError``) with a reason a user can act on when no plan
+            exists.
         args, kwargs: its arguments (sent to the worker process by pickle).
         what: a short description for errors ("min-effort goto of shoulder, elbow").
     """
 
-    fn: Callable[..., Motion]
+    fn: Callable[..., Motion | Planned]
     args: tuple[Any, ...] = ()
     kwargs: Mapping[str, Any] = field(default_factory=dict)
     what: str = "plan"
+
+
+@dataclass(frozen=True)
+class Planned:
+    """What a job may return instead of a bare motion: the motion and the plan's figures.
+
+    Attributes:
+        motion: the planned motion.
+        figures: what the plan is, for its motion record and the user (plain JSON data:
+            its cost, RMS torque against min-jerk's, its path and clearance, …).
+    """
+
+    motion: Motion
+    figures: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -89,12 +105,14 @@ class PlanDone:
         motion: the planned motion; None when planning failed.
         reason: why it failed ("" on success).
         seconds: how long it computed [s] (the worker's own clock; 0 when unknown).
+        figures: the plan's figures (:class:`Planned`), empty when there are none.
     """
 
     plan_id: int
     motion: Motion | None
     reason: str = ""
     seconds: float = 0.0
+    figures: Mapping[str, Any] = field(default_factory=dict)
 
 
 Deliver = Callable[[PlanDone], None]
@@ -113,17 +131,17 @@ class Planner(Protocol):
         ...
 
 
-def _run(job: PlanJob) -> tuple[Motion | None, str]:
-    """Compute ``job``: (motion, "") or (None, the reason)."""
+def _run(job: PlanJob) -> tuple[Planned | None, str]:
+    """Compute ``job``: (its plan, "") or (None, the reason)."""
     try:
-        motion = job.fn(*job.args, **dict(job.kwargs))
+        out = job.fn(*job.args, **dict(job.kwargs))
     except (MotionError, ValueError) as exc:
         return None, str(exc)
     except Exception as exc:  # a planner bug: say so, with where, and keep the daemon
         tb = traceback.extract_tb(exc.__traceback__)
         where = f" at {tb[-1].filename}:{tb[-1].lineno}" if tb else ""
         return None, f"the planner failed: {exc!r}{where} (a motiond bug: please report it)"
-    return motion, ""
+    return (out if isinstance(out, Planned) else Planned(out)), ""
 
 
 class InlinePlanner:
@@ -142,8 +160,11 @@ class InlinePlanner:
         """Compute ``job`` now and deliver its outcome; "" (it never refuses unless closed)."""
         if self._closed:
             return "the planner is closed"
-        motion, reason = _run(job)
-        self._deliver(PlanDone(plan_id, motion, reason))
+        plan, reason = _run(job)
+        if plan is None:
+            self._deliver(PlanDone(plan_id, None, f"{job.what}: {reason}"))
+        else:
+            self._deliver(PlanDone(plan_id, plan.motion, "", figures=plan.figures))
         return ""
 
     def close(self) -> None:
@@ -178,10 +199,10 @@ def _worker(conn: multiprocessing.connection.Connection) -> None:  # pragma: no 
         if job is None:
             return
         t0 = time.perf_counter()
-        motion, reason = _run(job)
+        plan, reason = _run(job)
         seconds = time.perf_counter() - t0
         try:
-            conn.send((motion, reason, seconds))
+            conn.send((plan, reason, seconds))
         except Exception as exc:  # the result would not pickle: a planner bug
             conn.send((None, f"the plan could not be sent back: {exc!r}", seconds))
 
@@ -297,7 +318,7 @@ class ProcessPlanner:
                     "stopped); ask for a shorter or simpler motion",
                     self._time_limit,
                 )
-            motion, reason, seconds = conn.recv()
+            plan, reason, seconds = conn.recv()
         except (EOFError, OSError) as exc:
             self._stop_worker(kill=True)
             if self._closed:
@@ -305,9 +326,9 @@ class ProcessPlanner:
             return PlanDone(plan_id, None, f"{job.what}: the planner's worker died ({exc!r})")
         except Exception as exc:  # the job would not pickle: a motiond bug
             return PlanDone(plan_id, None, f"{job.what}: could not be sent to the planner: {exc!r}")
-        if motion is None:
+        if plan is None:
             return PlanDone(plan_id, None, f"{job.what}: {reason}", seconds)
-        return PlanDone(plan_id, motion, "", seconds)
+        return PlanDone(plan_id, plan.motion, "", seconds, plan.figures)
 
     # --- the loop's side ----------------------------------------------------------------
 

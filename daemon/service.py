@@ -34,6 +34,7 @@ __all__ = [
     "EventLogEntry",
     "Goto",
     "JointInfo",
+    "PlanPath",
     "Pose",
     "RequestRejected",
     "Reset",
@@ -41,6 +42,7 @@ __all__ = [
     "RigService",
     "SendEvent",
     "Shutdown",
+    "StartPlan",
     "Stop",
     "Torque",
     "validate",
@@ -161,6 +163,32 @@ class ClipPlay:
 
 
 @dataclass(frozen=True)
+class PlanPath:
+    """Plan a path of a frame to a Cartesian target around the rig's obstacles (thesis ch. 8:
+    a harmonic potential, a shortest path on it, smoothed and timed), then run it.
+
+    Attributes:
+        frame: a frame name from :attr:`RigInfo.frames`.
+        position: the goal of its origin in the world frame [m].
+        duration: how long the motion takes [s]; None: as fast as the limits allow.
+        start: True: start it as soon as it is planned; False: plan it and show it (its
+            motion record is ``planned``, with the plan's figures) until :class:`StartPlan`.
+    """
+
+    frame: str
+    position: tuple[float, float, float]
+    duration: float | None = None
+    start: bool = True
+
+
+@dataclass(frozen=True)
+class StartPlan:
+    """Start a motion that was planned to be shown first (its record says ``planned``)."""
+
+    motion_id: int
+
+
+@dataclass(frozen=True)
 class Torque:
     """Enable or disable torque on some joints (all when ``joints`` is empty)."""
 
@@ -189,7 +217,19 @@ class Reset:
     """Clear an e-stop and latched faults; the rig re-arms at its present pose."""
 
 
-Command = SendEvent | Goto | Pose | ClipPlay | Torque | Stop | Shutdown | EStop | Reset
+Command = (
+    SendEvent
+    | Goto
+    | Pose
+    | ClipPlay
+    | PlanPath
+    | StartPlan
+    | Torque
+    | Stop
+    | Shutdown
+    | EStop
+    | Reset
+)
 
 
 @dataclass(frozen=True)
@@ -331,6 +371,21 @@ def validate(command: Command, info: RigInfo) -> None:
                 raise RequestRejected(f"must be a unit quaternion (norm {norm:.4g})", "orientation")
         if command.duration is not None and _finite(command.duration, "duration") <= 0:
             raise RequestRejected("must be > 0 s (or omitted)", field="duration")
+    elif isinstance(command, PlanPath):
+        if command.frame not in info.frames:
+            raise RequestRejected(
+                f"unknown frame {command.frame!r}; frames are: {_names(info.frames)}",
+                field="frame",
+            )
+        if len(command.position) != 3:
+            raise RequestRejected("must be [x, y, z] in metres", field="position")
+        for i, v in enumerate(command.position):
+            _finite(v, f"position[{i}]")
+        if command.duration is not None and _finite(command.duration, "duration") <= 0:
+            raise RequestRejected("must be > 0 s (or omitted)", field="duration")
+    elif isinstance(command, StartPlan):
+        if isinstance(command.motion_id, bool) or not isinstance(command.motion_id, int):
+            raise RequestRejected("must be a motion id (an integer)", field="motion_id")
     elif isinstance(command, ClipPlay):
         if command.clip not in info.clips:
             raise RequestRejected(

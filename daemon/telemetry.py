@@ -407,6 +407,12 @@ class MotionRecord(Reply):
     origin: str = Field(default="", description="client, behaviour, ik or shutdown")
     joints: list[str] = Field(default_factory=list)
     duration: float | None = Field(default=None, description="[s]; null: no end of its own")
+    plan: dict[str, Any] | None = Field(
+        default=None,
+        description="a planned motion's figures (cost, RMS torque, path, clearance, …), from "
+        "`planned` on; null: not planned",
+    )
+    planning_s: float | None = Field(default=None, description="how long it was planned [s]")
     created: MotionStamp
     updated: MotionStamp
 

@@ -16,7 +16,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    StrictFloat,
+    StrictInt,
+    StrictStr,
+)
 
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import (
@@ -26,10 +35,12 @@ from motiond.daemon.service import (
     Command,
     EStop,
     Goto,
+    PlanPath,
     Pose,
     Reset,
     SendEvent,
     Shutdown,
+    StartPlan,
     Stop,
     Torque,
 )
@@ -171,6 +182,57 @@ class PoseRequest(BaseModel):
         )
 
 
+class PlanRequest(BaseModel):
+    """Plan a path of a frame to a Cartesian target around the rig's obstacles, then run it."""
+
+    model_config = _REQUEST
+
+    frame: Name = Field(description="a frame from `GET /v1/info` → `frames`")
+    position: list[Coordinate] = Field(
+        min_length=3, max_length=3, description="goal of the frame's origin [x, y, z] [m]"
+    )
+    duration: Duration | None = Field(
+        default=None, description="time the motion takes [s], ≤ 600; omitted: within limits"
+    )
+    start: bool = Field(
+        default=True,
+        description="start it once planned; false: plan and show it (its motion record is "
+        "`planned`, with the plan's figures) until `POST /v1/start`",
+    )
+
+    def command(self) -> PlanPath:
+        """The loop command."""
+        return PlanPath(
+            frame=self.frame,
+            position=(self.position[0], self.position[1], self.position[2]),
+            duration=self.duration,
+            start=self.start,
+        )
+
+
+def _integral(value: object) -> object:
+    """A float with no fraction as the integer it is (JSON Schema's integer); else as given."""
+    if type(value) is float and value.is_integer():
+        return int(value)
+    return value
+
+
+class StartRequest(BaseModel):
+    """Start a plan that was shown first."""
+
+    model_config = _REQUEST
+
+    # JSON Schema counts 1.0 as an integer, so a client may send it: taken as 1 (1.5, "1" and
+    # true are still refused, as everywhere)
+    motion_id: Annotated[StrictInt, Field(ge=1, le=2**53), BeforeValidator(_integral)] = Field(
+        description="the `motion_id` of a `POST /v1/plan` answer with `start: false`"
+    )  # fmt: skip
+
+    def command(self) -> StartPlan:
+        """The loop command."""
+        return StartPlan(self.motion_id)
+
+
 class PlayRequest(BaseModel):
     """Play a keyframe clip."""
 
@@ -268,6 +330,22 @@ COMMAND_ROUTES: tuple[CommandRoute, ...] = (
         "Move a frame to a Cartesian target [m] (optional orientation quaternion) through IK.",
     ),
     CommandRoute("play", PlayRequest, PlayRequest.command, "Play a keyframe clip."),
+    CommandRoute(
+        "plan",
+        PlanRequest,
+        PlanRequest.command,
+        "Plan a path of a frame to a Cartesian target [m] around the rig's `obstacles:` "
+        "(thesis ch. 8), off the control loop; answered `planning` with a `motion_id` at once. "
+        "Follow it with `GET /v1/motions/{id}`: `planned` (with `start: false`, and the plan's "
+        "figures under `plan`), `started`, `finished` or `failed` with the reason.",
+    ),
+    CommandRoute(
+        "start",
+        StartRequest,
+        StartRequest.command,
+        "Start a plan shown first (`POST /v1/plan` with `start: false`, now `planned`); 409 "
+        "if the rig moved since it was planned, or the plan expired (120 s).",
+    ),
     CommandRoute(
         "torque",
         TorqueRequest,

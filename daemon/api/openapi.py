@@ -109,6 +109,7 @@ def _rig_names(schemas: dict[str, Any], info: RigInfo) -> None:
     _names(schemas["EventRequest"]["properties"]["label"], info.events, "client events")
     _names(schemas["PlayRequest"]["properties"]["clip"], info.clips, "clips")
     _names(schemas["PoseRequest"]["properties"]["frame"], info.frames, "frames")
+    _names(schemas["PlanRequest"]["properties"]["frame"], info.frames, "frames")
     joint_names = tuple(j.name for j in info.joints)
     _names(schemas["TorqueRequest"]["properties"]["joints"]["items"], joint_names, "joints")
     positions = schemas["GotoRequest"]["properties"]["positions"]

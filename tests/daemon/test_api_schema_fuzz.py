@@ -66,6 +66,8 @@ OPERATIONS = [
     ("POST", "/v1/goto"),
     ("POST", "/v1/pose"),
     ("POST", "/v1/play"),
+    ("POST", "/v1/plan"),
+    ("POST", "/v1/start"),
     ("POST", "/v1/torque"),
     ("POST", "/v1/hold"),
     ("POST", "/v1/estop"),

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from motiond.controllers.local import inverse_dynamics
 from motiond.controllers.motion.base import JointLimits, Motion, MotionError
 from motiond.controllers.motion.goto import minimum_jerk_goto
 from motiond.daemon.behaviour import load_behaviour
@@ -57,8 +58,8 @@ class _Rig:
     """Luxo with its network, an inline planner whose outcomes wait for the test, and a record
     of the loop's motion events."""
 
-    def __init__(self) -> None:
-        self.run: Running = start("luxo")
+    def __init__(self, name: str = "luxo") -> None:
+        self.run: Running = start(name)
         self.loop = self.run.loop
         self.loop.attach_behaviour(load_behaviour(self.run.rig))
         self.pending: Pending = []
@@ -232,6 +233,63 @@ def test_min_effort_goto_without_kinematics_is_refused_with_what_to_use() -> Non
     out = rig.send(Goto({"elbow": 0.2}, profile="min_effort"))
     assert not out.accepted
     assert "use minimum_jerk or quintic" in out.reason
+
+
+def _effort(model: Any, base: np.ndarray, dof: list[int], motion: Motion, T: float) -> float:
+    """∫τᵀτ dt of the moving DOFs along ``motion`` (inverse dynamics, trapezoid, 2 ms)."""
+    t = np.linspace(0.0, T, 1001)
+    q = np.tile(base, (t.size, 1))
+    qd = np.zeros_like(q)
+    qdd = np.zeros_like(q)
+    for k, tk in enumerate(t):
+        a, b, c = motion.sample(float(tk))
+        q[k, dof], qd[k, dof], qdd[k, dof] = a, b, c
+    tau = inverse_dynamics(model, q, qd, qdd)[:, dof]
+    return float(np.trapezoid(np.sum(tau**2, axis=1), t))
+
+
+def test_a_min_effort_goto_is_planned_then_played_with_less_effort_than_min_jerk() -> None:
+    """The arm's shoulder and elbow moved against gravity: the loop plays exactly the plan to
+    the goal, and the effort — recomputed here by inverse dynamics along the plan and
+    along the min-jerk goto of the same move — is lower, as the record's figures say."""
+    rig = _Rig("arm")
+    s = rig.loop.state
+    rig.run.run_for(0.2)
+    goal = {"shoulder": 0.3, "elbow": -0.2}
+    out = rig.send(Goto(goal, duration=2.0, profile="min_effort"))
+    assert out.accepted
+    assert out.reason == "planning"
+    mid = out.data["motion_id"]
+    idx = [s.index[n] for n in goal]
+    q0 = s.ref[idx].copy()
+    assert rig.statuses(mid) == ["planning"]
+    plan = rig.held[0].motion
+    assert plan is not None
+    rig.deliver()
+    rig.run.step()
+    t0 = s.time
+    started = rig.record(mid)
+    assert started["status"] == "started"
+    figures = started["plan"]
+    assert figures["planner"] == "min_effort"
+    for _ in range(100):
+        rig.run.step()
+        np.testing.assert_allclose(s.ref[idx], plan.sample(s.time - t0)[0], atol=1e-9)
+    rig.run.run_for(2.2)
+    assert rig.statuses(mid) == ["planning", "started", "finished"]
+    np.testing.assert_allclose(s.ref[idx], list(goal.values()), atol=1e-9)
+    model = rig.loop.behaviour.model
+    assert model is not None
+    base = np.array(
+        [float(x) for x in model.q_from({n: float(s.ref[s.index[n]]) for n in s.names})]
+    )
+    dof = [model.dof_index(n) for n in goal]
+    lim = JointLimits.build(tuple(goal), -3.0, 3.0, 10.0, 100.0)
+    mj = minimum_jerk_goto(q0, np.array(list(goal.values())), lim, 2.0)
+    e_plan, e_mj = _effort(model, base, dof, plan, 2.0), _effort(model, base, dof, mj, 2.0)
+    assert e_plan < e_mj
+    assert figures["cost"] == pytest.approx(e_plan, rel=0.02)
+    assert figures["min_jerk"]["cost"] == pytest.approx(e_mj, rel=0.02)
 
 
 # --- the worker process -------------------------------------------------------------------
