@@ -42,16 +42,19 @@ from .effort_transcription import solve_slsqp
 __all__ = [
     "DEFAULT_METHOD",
     "METHODS",
+    "EffortPlan",
     "min_effort_through_keys",
     "min_jerk_spline",
     "plan_min_effort",
 ]
 
+Indices = npt.NDArray[np.intp]
+
 METHODS = ("barrier", "gradient_projection", "steepest_projection", "slsqp")
 """The selectable solvers."""
 
 DEFAULT_METHOD = "barrier"
-"""The default: fastest and lowest-cost on the L-3 and the hand (``tests/bench/bench_effort.py``)."""
+"""The default: fastest and lowest-cost on the L-3 and the hand (``bench_effort.py``)."""
 
 DEFAULT_MAX_ITERATIONS = 600
 """Iterations one request may take (phase I, every solve of a duration search included)."""
@@ -275,7 +278,7 @@ class _Move:
     def __init__(
         self,
         model: KinematicModel,
-        cols: Vector,
+        cols: Indices,
         names: tuple[str, ...],
         base: Vector,
         boundary: tuple[Vector, Vector, Vector, Vector],
@@ -420,8 +423,20 @@ class _Move:
             hi = max(lim.upper[j], self.boundary[0][j])
             for what, values, low, high, unit in (
                 ("position", q[:, c], lo - tol * span, hi + tol * span, "rad"),
-                ("velocity", qd[:, c], -lim.velocity[j] * (1 + tol), lim.velocity[j] * (1 + tol), "rad/s"),
-                ("acceleration", qdd[:, c], -lim.acceleration[j] * (1 + tol), lim.acceleration[j] * (1 + tol), "rad/s²"),
+                (
+                    "velocity",
+                    qd[:, c],
+                    -lim.velocity[j] * (1 + tol),
+                    lim.velocity[j] * (1 + tol),
+                    "rad/s",
+                ),
+                (
+                    "acceleration",
+                    qdd[:, c],
+                    -lim.acceleration[j] * (1 + tol),
+                    lim.acceleration[j] * (1 + tol),
+                    "rad/s²",
+                ),
             ):
                 k = int(np.argmax(np.maximum(values - high, low - values)))
                 if values[k] > high or values[k] < low:
@@ -431,13 +446,13 @@ class _Move:
                         joint=name,
                     )
         tau = torques(self.model, q, qd, qdd)
-        for c in np.flatnonzero(np.isfinite(self.tau_lim) & self.model.actuated):
-            k = int(np.argmax(np.abs(tau[:, c])))
-            if abs(tau[k, c]) > self.tau_lim[c] * (1 + 1e-9):
-                name = self.model.dof_names[c]
+        for held in np.flatnonzero(np.isfinite(self.tau_lim) & self.model.actuated):
+            k = int(np.argmax(np.abs(tau[:, held])))
+            if abs(tau[k, held]) > self.tau_lim[held] * (1 + 1e-9):
+                name = self.model.dof_names[held]
                 return MotionError(
-                    f"joint {name}: the planned move needs {tau[k, c]:.4g} N·m at "
-                    f"t = {t[k]:.3f} s, over its torque limit {self.tau_lim[c]:.4g} N·m "
+                    f"joint {name}: the planned move needs {tau[k, held]:.4g} N·m at "
+                    f"t = {t[k]:.3f} s, over its torque limit {self.tau_lim[held]:.4g} N·m "
                     "between the checked points; lengthen the duration",
                     joint=name,
                 )
@@ -447,7 +462,7 @@ class _Move:
 # ---------------------------------------------------------------------- checks
 
 
-def _columns(model: KinematicModel, names: tuple[str, ...]) -> Vector:
+def _columns(model: KinematicModel, names: tuple[str, ...]) -> Indices:
     if not names:
         raise MotionError("a minimum-effort move needs at least one joint")
     if len(set(names)) != len(names):
@@ -457,8 +472,7 @@ def _columns(model: KinematicModel, names: tuple[str, ...]) -> Vector:
     for name in names:
         if name not in model.dof_names:
             raise MotionError(
-                f"unknown joint {name!r}; the model's movable joints: "
-                f"{', '.join(model.dof_names)}",
+                f"unknown joint {name!r}; the model's movable joints: {', '.join(model.dof_names)}",
                 joint=name,
             )
         cols.append(model.dof_index(name))
@@ -491,7 +505,7 @@ def _base(model: KinematicModel, base: npt.ArrayLike | Mapping[str, float] | Non
 
 
 def _torque_limits(
-    model: KinematicModel, cols: Vector, names: tuple[str, ...], given: npt.ArrayLike | None
+    model: KinematicModel, cols: Indices, names: tuple[str, ...], given: npt.ArrayLike | None
 ) -> Vector:
     full = np.array(model.effort_limit, dtype=np.float64)
     if given is None:
@@ -544,7 +558,7 @@ def _via(
 
 def _check_holding(
     model: KinematicModel,
-    cols: Vector,
+    cols: Indices,
     base: Vector,
     q0: Vector,
     v0: Vector,

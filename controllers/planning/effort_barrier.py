@@ -31,7 +31,9 @@ def problem_local(problem: EffortProblem) -> Local:
         ev = problem.evaluate(y, derivatives)
         if not derivatives:
             return ev.cost, np.zeros(0), np.zeros((0, 0)), ev.constraints, np.zeros((0, 0))
-        assert ev.grad is not None and ev.hess is not None and ev.jac is not None
+        assert ev.grad is not None
+        assert ev.hess is not None
+        assert ev.jac is not None
         return ev.cost, ev.grad, ev.hess, ev.constraints, ev.jac
 
     return local

@@ -40,7 +40,7 @@ from motiond.controllers.motion.base import Vector
 from .effort_dynamics import torque_derivatives, torques
 from .effort_spline import UniformSpline, gauss_points
 
-__all__ = ["EffortProblem", "Evaluation", "LIMIT_TOLERANCE"]
+__all__ = ["LIMIT_TOLERANCE", "EffortProblem", "Evaluation"]
 
 Matrix = npt.NDArray[np.float64]
 
@@ -130,7 +130,7 @@ class EffortProblem:
         _, sv, Vt = np.linalg.svd(E)
         rank = int(np.sum(sv > 1e-10 * sv[0]))
         self.null: Matrix = Vt[rank:].T  # (K, K')
-        self.particular: Matrix = np.linalg.lstsq(E, R, rcond=None)[0]  # (K, m)
+        self.particular: Matrix = np.asarray(np.linalg.lstsq(E, R, rcond=None)[0], np.float64)
         self.free = self.null.shape[1]
         nodes, w = gauss_points(spline, per_segment)
         knots = np.linspace(0.0, T, spline.segments + 1)
@@ -191,7 +191,9 @@ class EffortProblem:
                 rows[:, j::m] = -sign * self.bn[0][keep] / d
                 G.append(rows)
                 h.append(1.0 - sign * (self.bp[0][keep, j] - q_ref[keep, j]) / d)
-                self.linear_labels += [(j, f"the corridor of {d:.3g} around the min-jerk path")] * rows.shape[0]
+                self.linear_labels += [
+                    (j, f"the corridor of {d:.3g} around the min-jerk path")
+                ] * rows.shape[0]
         self.linear_jac = np.vstack(G)
         self.linear_offset = np.concatenate(h)
 
@@ -228,7 +230,11 @@ class EffortProblem:
     def evaluate(self, y: Vector, derivatives: bool = True) -> Evaluation:
         """Cost, constraints (and their derivatives) at ``y``; the last one is cached."""
         key = y.tobytes()
-        if self._cache is not None and self._cache[0] == key and (self._cache[1] or not derivatives):
+        if (
+            self._cache is not None
+            and self._cache[0] == key
+            and (self._cache[1] or not derivatives)
+        ):
             return self._cache[2]
         self.evaluations += 1
         q, qd, qdd = self.states(y)

@@ -30,6 +30,7 @@ active set; when none does the point satisfies the KKT conditions and the method
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 
 from motiond.controllers.motion.base import Vector
@@ -56,22 +57,27 @@ RESTORATION_STEPS = 3
 """Most minimum-norm corrections putting the active torque limits back at their bounds."""
 
 
-def null_space_basis(A: Matrix) -> tuple[Matrix, Vector]:
+Indices = npt.NDArray[np.intp]
+
+
+def null_space_basis(A: Matrix) -> tuple[Matrix, Indices, Indices]:
     """The thesis' ``Z = [−V⁻¹U; I]`` (7.14) for ``A`` (t × D, full row rank), un-permuted.
 
     Returns:
-        ``(Z (D, D − t), dependent column indices)``; ``A @ Z = 0``.
+        ``(Z (D, D − t), dependent column indices (V's), independent ones (U's))``;
+        ``A @ Z = 0`` and ``Z[independent] = I``.
     """
     t, D = A.shape
     if t == 0:
-        return np.eye(D), np.zeros(0, dtype=np.intp)
+        return np.eye(D), np.zeros(0, dtype=np.intp), np.arange(D, dtype=np.intp)
     _, _, piv = scipy.linalg.qr(A, mode="economic", pivoting=True)
-    dep, ind = piv[:t], piv[t:]
+    dep = np.asarray(piv[:t], dtype=np.intp)
+    ind = np.asarray(piv[t:], dtype=np.intp)
     V, U = A[:, dep], A[:, ind]
     Z = np.zeros((D, D - t))
     Z[dep] = -np.linalg.solve(V, U)
     Z[ind] = np.eye(D - t)
-    return Z, dep
+    return Z, dep, ind
 
 
 def _rank(A: Matrix) -> int:
@@ -105,10 +111,12 @@ def solve_projection(
     while True:
         if not budget.spend():
             return SolveResult(y, budget.used - start, False)
-        assert ev.grad is not None and ev.hess is not None and ev.jac is not None
+        assert ev.grad is not None
+        assert ev.hess is not None
+        assert ev.jac is not None
         grad, G = ev.grad, ev.jac
         A = G[active] if active else np.zeros((0, y.size))
-        Z, _ = null_space_basis(A)
+        Z, _, _ = null_space_basis(A)
         gz = Z.T @ grad  # Zᵀg: the thesis' τ block contributes Jᵀ∂f/∂τ = ∇_y f
         if scaled:
             pz = -solve_spd(Z.T @ ev.hess @ Z, gz)
@@ -162,18 +170,27 @@ def solve_projection(
                     break
             alpha *= 0.5
         if accepted is None:
-            if blocking >= 0 and alpha_max < 1e-12 and blocking not in active:
-                # a limit blocks at once: hold it and project again
-                if _rank(G[[*active, blocking]]) > len(active):
-                    active.append(blocking)
-                    continue
+            # a limit that blocks at once is held, and the step projected again
+            if (
+                blocking >= 0
+                and alpha_max < 1e-12
+                and blocking not in active
+                and _rank(G[[*active, blocking]]) > len(active)
+            ):
+                active.append(blocking)
+                continue
             return SolveResult(y, budget.used - start, True)
         alpha_prev = alpha
         y = accepted
         ev = problem.evaluate(y)
-        if blocking >= 0 and alpha >= alpha_max * (1.0 - 1e-9) and blocking not in active:
-            if _rank(ev.jac[[*active, blocking]]) > len(active):  # type: ignore[index]
-                active.append(blocking)
+        assert ev.jac is not None
+        if (
+            blocking >= 0
+            and alpha >= alpha_max * (1.0 - 1e-9)
+            and blocking not in active
+            and _rank(ev.jac[[*active, blocking]]) > len(active)
+        ):
+            active.append(blocking)
 
 
 def _restore(problem: EffortProblem, y: Vector, A: Matrix, active: list[int]) -> Vector | None:

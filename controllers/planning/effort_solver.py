@@ -25,9 +25,9 @@ import numpy.typing as npt
 from motiond.controllers.motion.base import Vector
 
 __all__ = [
+    "LINE_SEARCH_STEPS",
     "Budget",
     "Local",
-    "LINE_SEARCH_STEPS",
     "SolveResult",
     "barrier_minimise",
     "phase_one",
@@ -150,9 +150,7 @@ def barrier_minimise(
         B = _barrier_value(f, g, r)
 
 
-def phase_one(
-    local: Local, z: Vector, budget: Budget
-) -> tuple[Vector | None, Vector, int]:
+def phase_one(local: Local, z: Vector, budget: Budget) -> tuple[Vector | None, Vector, int]:
     """A strictly feasible point near ``z`` (thesis (7.12): the start must satisfy the
     constraints): minimise ``s`` subject to ``g(z) + s > 0`` and ``s > −½`` by the barrier,
     stopping as soon as ``s < 0``.

@@ -5,8 +5,9 @@ clamped knot vector of degree ``k`` (``K = S + k`` control points).  Position, v
 acceleration at any times are *linear* in the control points, so the planner precomputes
 the basis matrices once and the optimiser only ever multiplies by them.  The derivative of
 a degree-``k`` spline is the degree-``k − 1`` spline on the inner knots with control points
-``k·(c_{i+1} − c_i)/(t_{i+k+1} − t_{i+1})`` (de Boor), the matrix :meth:`UniformSpline.derivative_map`;
-by the convex-hull property a bound on those control points bounds the derivative everywhere.
+``k·(c_{i+1} − c_i)/(t_{i+k+1} − t_{i+1})`` (de Boor), the matrix
+:meth:`UniformSpline.derivative_map`; by the convex-hull property a bound on those control
+points bounds the derivative everywhere.
 
 Units: times [s]; the control points carry the joint's unit ([rad] or [m]).
 """

@@ -22,6 +22,9 @@ from .effort_solver import Budget, Matrix, SolveResult
 
 __all__ = ["solve_slsqp"]
 
+Point = np.ndarray[tuple[int], np.dtype[np.float64]]
+"""A 1-D float vector, as scipy's stubs type SLSQP's iterate."""
+
 
 def solve_slsqp(
     problem: EffortProblem, y0: Vector, budget: Budget, tolerance: float = 1e-10
@@ -38,25 +41,26 @@ def solve_slsqp(
     if left <= 0:
         return SolveResult(y0, 0, False)
 
-    def cost(y: Vector) -> float:
+    def cost(y: Point) -> float:
         return problem.evaluate(y).cost
 
-    def grad(y: Vector) -> Vector:
+    def grad(y: Point) -> Point:
         g = problem.evaluate(y).grad
         assert g is not None
-        return g
+        return np.asarray(g, dtype=np.float64).reshape(-1)
 
-    def rows(y: Vector) -> Vector:
-        return problem.evaluate(y, False).constraints
+    def rows(y: Point) -> Point:
+        return np.asarray(problem.evaluate(y, False).constraints, dtype=np.float64).reshape(-1)
 
-    def rows_jac(y: Vector) -> Matrix:
+    def rows_jac(y: Point) -> Matrix:
         j = problem.evaluate(y).jac
         assert j is not None
         return j
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # SLSQP's trial points may overflow
-        res = minimize(
+        # scipy-stubs' overloads do not cover a constraint dict carrying its own "jac"
+        res = minimize(  # type: ignore[call-overload]
             cost,
             y0,
             jac=grad,

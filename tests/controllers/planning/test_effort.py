@@ -108,7 +108,8 @@ def assert_limits_hold(
     t = np.linspace(0.0, plan.duration, 4001)[1:]
     q, qd, qdd = plan.sample_grid(t)
     span = limits.upper - limits.lower
-    assert np.all(q >= limits.lower - 1e-5 * span) and np.all(q <= limits.upper + 1e-5 * span)
+    assert np.all(q >= limits.lower - 1e-5 * span)
+    assert np.all(q <= limits.upper + 1e-5 * span)
     assert np.all(np.abs(qd) <= limits.velocity * (1 + 1e-5))
     assert np.all(np.abs(qdd) <= limits.acceleration * (1 + 1e-5))
     tau = full_torques(model, plan, names, t)
@@ -130,7 +131,9 @@ def test_single_joint_reaches_the_cubic(method: str) -> None:
     inertia = float(mass_matrix(model, np.zeros(1))[0, 0])
     d = q1 - q0
     closed_cost = 12.0 * inertia**2 * d**2 / T**3
-    assert plan.figures.cost == pytest.approx(closed_cost, rel=1e-3 if method != "steepest_projection" else 1e-2)
+    assert plan.figures.cost == pytest.approx(
+        closed_cost, rel=1e-3 if method != "steepest_projection" else 1e-2
+    )
     t = np.linspace(0.0, T, 301)
     s = t / T
     cubic = q0 + d * (3 * s**2 - 2 * s**3)
@@ -215,9 +218,7 @@ def test_an_active_torque_limit_holds(method: str) -> None:
     tl = L3.effort_limit.copy()
     tl[1] = hold + 0.5 * (free.min_jerk.peak[1] - hold)
     assert hold < tl[1] < free.min_jerk.peak[1]
-    plan = plan_min_effort(
-        L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, tl, duration=0.6, method=method
-    )
+    plan = plan_min_effort(L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, tl, duration=0.6, method=method)
     assert_limits_hold(L3, plan, L3_NAMES, L3_LIMITS, tl)
     assert plan.figures.peak[1] <= tl[1]
 
@@ -228,8 +229,10 @@ def test_an_active_torque_limit_holds(method: str) -> None:
 def test_plan_is_a_motion_and_samples_agree() -> None:
     plan = plan_min_effort(HAND, FINGER, FINGER_Q0, FINGER_Q1, FINGER_LIMITS, duration=0.5)
     assert isinstance(plan, Motion)
-    assert plan.joint_names == FINGER and plan.duration == 0.5
-    assert not plan.done(0.49) and plan.done(0.5)
+    assert plan.joint_names == FINGER
+    assert plan.duration == 0.5
+    assert not plan.done(0.49)
+    assert plan.done(0.5)
     t = np.linspace(-0.1, 0.6, 71)
     grid = plan.sample_grid(t)
     for k, tk in enumerate(t):
@@ -244,7 +247,8 @@ def test_plan_is_a_motion_and_samples_agree() -> None:
     _, _, acc = plan.sample_grid(tt)
     np.testing.assert_allclose((v_plus - v_minus) / (2 * h), acc, atol=1e-4 * np.abs(acc).max())
     summary = plan.summary()
-    assert summary["method"] == "barrier" and summary["saving"] == pytest.approx(plan.saving)
+    assert summary["method"] == "barrier"
+    assert summary["saving"] == pytest.approx(plan.saving)
 
 
 def test_keys_are_passed_and_cost_less_than_min_jerk_through_them() -> None:
