@@ -281,6 +281,56 @@ def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     return EXIT_OK
 
 
+def _record(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``record OUT.csv``: the run's joint trajectory, as it happens, in the joint-trajectory CSV
+    of ``motiond export`` (``t,<joint>,...`` in SI units, t from the first sample): it plays
+    back as a clip and exports to link poses.  Measured positions, or ``--reference``."""
+    duration = _wait_seconds(args.duration) if args.duration is not None else None
+    info = rig.info()
+    names = [j.name for j in info.joints]
+    if args.joints:
+        unknown = [n for n in args.joints if n not in names]
+        if unknown:
+            raise UsageError(f"unknown joints {', '.join(unknown)}; joints are {', '.join(names)}")
+        names = list(args.joints)
+    field = "reference" if args.reference else "position"
+    rows = skipped = 0
+    t0: float | None = None
+    last_tick = -1
+    t = 0.0
+    try:
+        with open(args.path, "w", encoding="utf-8", newline="") as f:
+            f.write(",".join(["t", *names]) + "\n")
+            with rig.telemetry(rate=args.rate) as stream:
+                for snapshot in stream:
+                    if snapshot.tick == last_tick or snapshot.tick < 0:
+                        continue
+                    last_tick = snapshot.tick
+                    values = [getattr(snapshot.joints[n], field) for n in names]
+                    if t0 is None:
+                        t0 = snapshot.time
+                    t = snapshot.time - t0
+                    if duration is not None and t > duration + 1e-9:
+                        break
+                    if not all(math.isfinite(v) for v in values):
+                        skipped += 1  # a joint without a measurement (stale, lost)
+                        continue
+                    f.write(",".join([repr(t), *(repr(float(v)) for v in values)]) + "\n")
+                    rows += 1
+                    if rows % 50 == 0:
+                        f.flush()
+    except KeyboardInterrupt:
+        pass
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.path}: {exc.strerror or exc}") from None
+    note = f" ({skipped} samples without a measurement left out)" if skipped else ""
+    print(
+        f"recorded {rows} samples of {', '.join(names)} over {t:.2f} s to {args.path}{note}",
+        file=out,
+    )
+    return EXIT_OK if rows >= 2 else EXIT_REFUSED
+
+
 def _command(what: str, call: Callable[[Client, argparse.Namespace], OutcomeResponse]) -> Handler:
     def run(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
         outcome = call(rig, args)
@@ -722,6 +772,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     send.add_argument("name", choices=[r.name for r in COMMAND_ROUTES], help="the command")
     send.add_argument("fields", nargs="*", metavar="FIELD=VALUE", help="its body's fields")
+    record = add(
+        "record",
+        _record,
+        "record the run's joints to a CSV: record run.csv --duration 10s",
+        "Record the joints' measured positions (or --reference) from the telemetry stream to a "
+        "joint-trajectory CSV (t,<joint>,... in SI units, t from the first sample) until "
+        "--duration or Ctrl+C. It plays back as a clip (clips: {name: run.csv}) and exports "
+        "to link poses with motiond export.",
+    )
+    record.add_argument("path", help="the CSV file to write")
+    record.add_argument("--rate", type=float, default=50.0, help="samples per second (≤ loop)")
+    record.add_argument("--duration", help="how long (e.g. 10s); default: until Ctrl+C")
+    record.add_argument("--reference", action="store_true", help="the reference, not measured")
+    record.add_argument("--joints", nargs="+", metavar="JOINT", help="only these joints")
     add("faults", _faults, "active faults and the recent fault log")
     add("joints", _joints, "joint positions and limits")
     add("info", _info, "the rig: joints, frames, clips, events")
