@@ -12,9 +12,10 @@ joint angles — at given times (the format: :mod:`.clip_format`).  The plan:
    follows its own joint-space interpolation; the other joints of ``joints:`` are found by IK;
    the model's degrees of freedom outside ``joints:`` stay at the base pose;
 2. **sampling** every ``step`` seconds (default 10 ms, 100 Hz; the key times are samples
-   too), each sample solved by IK (:func:`~motiond.controllers.local.solve_ik`, every task at
-   once, the keyed joints and the DOFs outside the clip locked, the servo joints within their
-   soft limits) **seeded from the previous sample** — the thesis' fig. 4.4;
+   too; at least :data:`MIN_SEGMENT_SAMPLES` per segment), each sample solved by IK
+   (:func:`~motiond.controllers.local.solve_ik`, every task at once, the keyed joints and
+   the DOFs outside the clip locked, the servo joints within their soft limits) **seeded
+   from the previous sample** — the thesis' fig. 4.4;
 3. **continuity**: a sample whose solution moves a joint more than :data:`JUMP_FACTOR` times
    what its velocity limit allows in one step is a change of IK branch: it is solved again
    from the previous samples' extrapolation, and refused when that too jumps; a sample the
@@ -35,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -61,6 +62,7 @@ from .trajectory_io import JointTrajectory, TrajectoryClip
 __all__ = [
     "DEFAULT_STEP",
     "JUMP_FACTOR",
+    "MIN_SEGMENT_SAMPLES",
     "PLAN_IK",
     "REACH_RESTARTS",
     "CartesianError",
@@ -76,6 +78,8 @@ Array = npt.NDArray[np.float64]
 
 DEFAULT_STEP = 0.01
 """[s] the path's sampling step (100 Hz); the key times are samples too."""
+MIN_SEGMENT_SAMPLES = 16
+"""Samples per segment at least, whatever the step (a 0.1 s segment: every 6.25 ms)."""
 JUMP_FACTOR = 3.0
 """A joint moving more than this times ``velocity limit × step`` between samples has jumped."""
 REACH_RESTARTS = 20
@@ -83,6 +87,7 @@ REACH_RESTARTS = 20
 PLAN_IK = IKOptions(position_tolerance=1e-7, orientation_tolerance=1e-6)
 """The plan's IK settings: tighter than the daemon's tracking (1e-5 m) so the samples carry no
 staircase of the tolerance into the spline's accelerations (a warm start costs ~1 more step)."""
+_OUT_OF_REACH = 0.05  # [mm + °] a sample this far off its path, at best, is out of reach
 _LOOP_CLOSE = 1e-3  # [rad | m] a looping plan's end this near its start is its start (IK noise)
 
 
@@ -219,12 +224,14 @@ class PlannedClip(TrajectoryClip):
 
 
 def sample_times(key_times: Array, step: float) -> Array:
-    """Every ``step`` [s] from 0 to the last key (spacing at most ``step``), the key times
-    included (a grid point within a quarter step of a key gives way to it)."""
-    duration = float(key_times[-1])
-    grid = np.linspace(0.0, duration, max(2, math.ceil(duration / step - 1e-9) + 1))
-    near = np.min(np.abs(grid[:, None] - key_times[None, :]), axis=1) < 0.25 * step
-    out: Array = np.union1d(grid[~near], key_times)
+    """The samples of a path: each segment between keys cut into equal steps of at most
+    ``step`` [s], and into at least :data:`MIN_SEGMENT_SAMPLES` (a short segment's
+    accelerations resolved); the key times are samples."""
+    pieces = [key_times[:1]]
+    for t0, t1 in zip(key_times[:-1].tolist(), key_times[1:].tolist(), strict=True):
+        n = max(MIN_SEGMENT_SAMPLES, math.ceil((t1 - t0) / step - 1e-9))
+        pieces.append(np.linspace(t0, t1, n + 1)[1:])
+    out: Array = np.concatenate(pieces)
     return out
 
 
@@ -402,11 +409,8 @@ def plan_cartesian(
                 found = r.q
                 break
         if found is None:
-            q0 = qs[i - 1].copy()
-            q0[keyed_cols] = keyed_values[i]
-            raise _unfollowable(
-                spec, model, ik_model, tasks, q0, qs[i - 1], allowed, opts, float(t[i])
-            )
+            sampled = _Sampled(t, paths, P, Q, keyed_cols, keyed_values)
+            raise _unfollowable(spec, model, ik_model, sampled, i, qs[i - 1], allowed, opts)
         qs[i] = found
     names = tuple(spec.joints)
     traj_q = qs[:, [col[j] for j in names]]
@@ -438,64 +442,99 @@ def plan_cartesian(
         raise _limit_error(spec, t, exc) from None
 
 
+@dataclass(frozen=True)
+class _Sampled:
+    """The sampled path: what each sample's IK is given."""
+
+    t: Array
+    paths: Sequence[FramePath]
+    P: Sequence[Array | None]
+    Q: Sequence[Array | None]
+    keyed_cols: npt.NDArray[np.intp]
+    keyed_values: Array
+
+    def tasks(self, i: int) -> list[FrameTask]:
+        return _tasks(self.paths, self.P, self.Q, i)
+
+    def seed(self, q: Array, i: int) -> Array:
+        out = q.copy()
+        out[self.keyed_cols] = self.keyed_values[i]
+        return out
+
+
+def _score(errors: Sequence[tuple[float, float]]) -> float:
+    """One figure for how far off a sample is: mm + degrees of its worst frame."""
+    return max(pe * 1000.0 + math.degrees(oe) for pe, oe in errors)
+
+
 def _unfollowable(
     spec: CartesianSpec,
     model: KinematicModel,
     ik_model: KinematicModel,
-    tasks: Sequence[FrameTask],
-    q0: Array,
+    sampled: _Sampled,
+    i: int,
     prev: Array,
     allowed: Array,
     opts: IKOptions,
-    t: float,
 ) -> CartesianError:
-    """Why sample ``t`` cannot be followed: out of reach, or only on another IK branch."""
-    k = spec.key_at(t)
-    wide_opts = IKOptions(
-        method=opts.method,
-        max_iterations=opts.max_iterations,
-        position_tolerance=opts.position_tolerance,
-        orientation_tolerance=opts.orientation_tolerance,
-        damping=opts.damping,
-        max_step=opts.max_step,
-        locked=opts.locked,
-        restarts=REACH_RESTARTS,
-        seed=k,
-    )
-    wide: IKResult = solve_ik(ik_model, tasks, q0=q0, options=wide_opts)
-    where = f"at t = {t:.3f} s, on the way to {spec.where(k)}"
-    if wide.success:
-        jump = _jump(wide.q, prev, allowed, model.dof_names)
-        name, d, a = jump if jump is not None else (model.dof_names[0], 0.0, 0.0)
-        frames = ", ".join(task.frame for task in tasks)
-        return CartesianError(
-            f"clip {spec.name}: {where}, the IK follows {frames} only by jumping {name} "
-            f"{d:.3g} {'rad' if model.revolute[model.dof_index(name)] else 'm'} in one "
-            f"{spec.step * 1000:g} ms step ({a / JUMP_FACTOR:.3g} at its velocity limit) — a "
-            "change of IK branch: the path passes a singularity or the workspace's edge; move "
-            f"key {k} or give the path a way round",
-            key=k,
-            frame=tasks[0].frame if tasks else None,
-            joint=name,
-            time=t,
-        )
+    """Why sample ``i`` cannot be followed: the path leaves the workspace (how far, at worst,
+    along the rest of its segment), or it is reachable only on another IK branch."""
+    t = sampled.t
+    k = spec.key_at(float(t[i]))
+    end = int(np.searchsorted(t, spec.times[k], side="left"))
+    wide_opts = replace(opts, restarts=REACH_RESTARTS, seed=k)
+    # Follow the nearest approach along the rest of the segment (seeded least squares), then
+    # ask the wide search at the worst sample how far out of reach the path really is.
+    q = prev
+    worst_i, worst_score, first_out = i, -1.0, None
+    for j in range(i, end + 1):
+        tasks = sampled.tasks(j)
+        r = solve_ik(ik_model, tasks, q0=sampled.seed(q, j), options=opts)
+        q = r.q
+        score = _score(_errors(model, tasks, r.q))
+        if not r.success and first_out is None and score > _OUT_OF_REACH:
+            first_out = j
+        if score > worst_score:
+            worst_i, worst_score = j, score
+    tasks = sampled.tasks(worst_i)
+    wide: IKResult = solve_ik(ik_model, tasks, q0=sampled.seed(q, worst_i), options=wide_opts)
     errors = _errors(model, tasks, wide.q)
-    worst = max(range(len(tasks)), key=lambda f: errors[f][0] * 1000.0 + math.degrees(errors[f][1]))
-    pe, oe = errors[worst]
-    frame = tasks[worst].frame
-    parts = []
-    if tasks[worst].position_weight:
-        parts.append(f"{pe * 1000:.1f} mm")
-    if tasks[worst].orientation_weight:
-        parts.append(f"{math.degrees(oe):.1f}°")
+    if not wide.success and _score(errors) > _OUT_OF_REACH:
+        f = max(range(len(tasks)), key=lambda n: _score([errors[n]]))
+        pe, oe = errors[f]
+        frame = tasks[f].frame
+        parts = []
+        if tasks[f].position_weight:
+            parts.append(f"{pe * 1000:.1f} mm")
+        if tasks[f].orientation_weight:
+            parts.append(f"{math.degrees(oe):.1f}°")
+        start = float(t[first_out if first_out is not None else i])
+        return CartesianError(
+            f"clip {spec.name}: on the way to {spec.where(k)}, {frame} cannot follow its path "
+            f"from t = {start:.3f} s: out of reach by up to {' and '.join(parts)} at t = "
+            f"{float(t[worst_i]):.3f} s (the nearest it gets with the joints within their "
+            f"limits, best of {wide.attempts} IK attempts) — move key {k} nearer, keep the path "
+            "inside the workspace or free more joints",
+            key=k,
+            frame=frame,
+            time=start,
+        )
+    tasks = sampled.tasks(i)
+    here = solve_ik(ik_model, tasks, q0=sampled.seed(prev, i), options=wide_opts)
+    jump = _jump(here.q, prev, allowed, model.dof_names)
+    name, d, a = jump if jump is not None else (model.dof_names[0], 0.0, 0.0)
+    frames = ", ".join(task.frame for task in tasks)
+    unit = "rad" if model.revolute[model.dof_index(name)] else "m"
     return CartesianError(
-        f"clip {spec.name}: {where}, {frame} cannot follow its path: out of reach by "
-        f"{' and '.join(parts)} (the nearest it gets with the joints within their limits, best "
-        f"of {wide.attempts} IK attempts) — move key {k} nearer, keep the path inside the "
-        "workspace or free more joints",
+        f"clip {spec.name}: at t = {float(t[i]):.3f} s, on the way to {spec.where(k)}, the IK "
+        f"follows {frames} only by jumping {name} {d:.3g} {unit} in one "
+        f"{float(t[i] - t[i - 1]) * 1000:.3g} ms step (its velocity limit allows "
+        f"{a / JUMP_FACTOR:.3g} {unit}) — a change of IK branch: the path passes a singularity "
+        f"or a joint limit stops the branch it is on; move key {k} or give the path a way round",
         key=k,
-        frame=frame,
-        time=t,
+        frame=tasks[0].frame if tasks else None,
+        joint=name,
+        time=float(t[i]),
     )
 
 
@@ -510,9 +549,26 @@ def _limit_error(spec: CartesianSpec, t: Array, exc: MotionError) -> CartesianEr
     detail = detail.replace("give the segment more time", f"give key {k} more time")
     frames = spec.frames()
     path = f" (the path of {', '.join(frames)})" if frames else ""
+    corner = _linear_corner(spec, t0, t1)
+    if corner is not None and "acceleration" in detail:
+        detail += (
+            f" — key {corner} is a corner of a linear segment (constant speed in space): its "
+            "speed steps there; make the segments meeting it min_jerk or cubic"
+        )
     return CartesianError(
         f"clip {spec.name}: at {t0:.3f}–{t1:.3f} s, on the way to {spec.where(k)}{path}: " + detail,
         key=k,
         joint=exc.joint,
         time=t0,
     )
+
+
+def _linear_corner(spec: CartesianSpec, t0: float, t1: float) -> int | None:
+    """The key within [t0, t1] (one sample step) that starts or ends a linear segment."""
+    for k, tk in enumerate(spec.times.tolist()):
+        if t0 - 1e-9 <= tk <= t1 + 1e-9:
+            before = spec.interpolations[k - 1] if k > 0 else None
+            after = spec.interpolations[k] if k < len(spec.interpolations) else None
+            if Interpolation.LINEAR in (before, after) and before is not after:
+                return k
+    return None

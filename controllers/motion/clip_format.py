@@ -28,7 +28,7 @@ pose of named frames of the rig's kinematics — instead of, or as well as, join
     joints: [base_yaw, shoulder, elbow, head]   # what the clip moves (virtual DOFs allowed:
     angle_unit: deg                             #   base_x, base_y, base_z on Luxo)
     interpolation: min_jerk        # the default of a Cartesian clip: straight, rest to rest
-    step: 10 ms                    # sampling step of the path (default 10 ms; 0.1–100 ms)
+    step: 10 ms                    # sampling step of the path (default 10 ms; 1–100 ms)
     keys:
       - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}  # the start, in joints
       - after: 0.8 s
@@ -214,8 +214,8 @@ def parse_clip(
         if not cartesian:
             raise doc.error(("step",), "only a Cartesian clip (frames: keys) is sampled; remove it")
         step = _quantity(doc, ("step",), "time", "s")
-        if not 1e-4 <= step <= 0.1:
-            raise doc.error(("step",), f"must be within 0.1 ms and 100 ms (got {step:.6g} s)")
+        if not 1e-3 <= step <= 0.1:  # below 1 ms the IK's tolerance shows in the accelerations
+            raise doc.error(("step",), f"must be within 1 ms and 100 ms (got {step:.6g} s)")
 
     times: list[float] = []
     poses: list[list[float]] = []

@@ -152,7 +152,9 @@ class TrajectoryClip(KeyframeClip):
     def _check_limits(self, lim: JointLimits) -> None:
         """Every cubic segment against the limits, exactly and at once (closed-form extrema:
         the roots of the quadratic velocity for position, the vertex of the velocity, the
-        ends of the linear acceleration).  Same messages as :class:`KeyframeClip`'s check."""
+        ends of the linear acceleration).  Same messages as :class:`KeyframeClip`'s check, for
+        the first kind of limit exceeded (position, speed, acceleration) where it is exceeded
+        most."""
         c = self._coef  # (S, 6, J) ascending in s = τ/h; cubic: c4 = c5 = 0
         c0, c1, c2, c3 = c[:, 0], c[:, 1], c[:, 2], c[:, 3]
         h = self._h[:, None]
@@ -176,22 +178,29 @@ class TrajectoryClip(KeyframeClip):
         v_peak = np.max(np.abs(np.stack([c1, vel(np.ones_like(c0)), vel(v_vertex)])), axis=0) / h
         a_peak = np.maximum(np.abs(2.0 * c2), np.abs(2.0 * c2 + 6.0 * c3)) / (h * h)
         tol = 1e-9
-        bad = (
-            (q_lo < lim.lower - tol)
-            | (q_hi > lim.upper + tol)
-            | (v_peak > lim.velocity * (1 + tol))
-            | (a_peak > lim.acceleration * (1 + tol))
-        )
-        if not np.any(bad):
+        over_q = np.maximum(lim.lower - q_lo, q_hi - lim.upper)  # [rad] beyond a limit
+        over_v = v_peak / lim.velocity
+        over_a = a_peak / lim.acceleration
+        # The first kind violated (position, then speed, then acceleration), at its worst.
+        if np.any(over_q > tol):
+            k, j = np.unravel_index(int(np.argmax(over_q)), over_q.shape)
+            kind = "position"
+        elif np.any(over_v > 1 + tol):
+            k, j = np.unravel_index(int(np.argmax(over_v)), over_v.shape)
+            kind = "velocity"
+        elif np.any(over_a > 1 + tol):
+            k, j = np.unravel_index(int(np.argmax(over_a)), over_a.shape)
+            kind = "acceleration"
+        else:
             return
-        k, j = (int(x) for x in np.argwhere(bad)[0])
+        k, j = int(k), int(j)
         joint = self.joint_names[j]
         where = (
             f"clip {self.name}: segment key {k} → key {k + 1} "
             f"(cubic, {self.times[k]:.6g}–{self.times[k + 1]:.6g} s)"
         )
-        lo, hi = float(q_lo[k, j]), float(q_hi[k, j])
-        if lo < lim.lower[j] - tol or hi > lim.upper[j] + tol:
+        if kind == "position":
+            lo, hi = float(q_lo[k, j]), float(q_hi[k, j])
             x = hi if hi > lim.upper[j] + tol else lo
             raise MotionError(
                 f"{where}: joint {joint} reaches {x:.6g} rad ({math.degrees(x):.1f}°), outside "
@@ -200,11 +209,10 @@ class TrajectoryClip(KeyframeClip):
                 joint=joint,
                 key=k + 1,
             )
-        v = float(v_peak[k, j])
-        if v > lim.velocity[j] * (1 + tol):
+        if kind == "velocity":
             raise MotionError(
-                f"{where}: joint {joint} reaches {v:.4g} rad/s, above its velocity limit "
-                f"{lim.velocity[j]:.4g} rad/s; give the segment more time",
+                f"{where}: joint {joint} reaches {float(v_peak[k, j]):.4g} rad/s, above its "
+                f"velocity limit {lim.velocity[j]:.4g} rad/s; give the segment more time",
                 joint=joint,
                 key=k + 1,
             )
