@@ -254,6 +254,7 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                 f"motion.play of {', '.join(missing)}: no clip or pose of that name "
                 f"(clips: {', '.join(clips) or '-'}; poses: {', '.join(poses) or '-'})",
             )
+        _check_plans(network, clips, _targets(rig))
         frames = [f for f in model.frame_names if f != "base"] if model is not None else []
         unknown = sorted(f for f in network.frames_tracked if f not in frames)
         if unknown:
@@ -263,6 +264,36 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                 f"(frames: {', '.join(frames) or '-, the rig has no kinematics: section'})",
             )
     return RigBehaviour(network, clips, poses, model, _targets(rig))
+
+
+def _check_plans(
+    network: Network,
+    clips: Mapping[str, object],
+    targets: Mapping[str, object],
+) -> None:
+    """``plan.goto(p)`` names a pose (not a clip: a clip is played, not planned) and
+    ``plan.path(frame, target)`` a target of ``targets:``; else a ConfigError at the line."""
+    for t in network.transitions:
+        for c in t.commands:
+            if c.name not in ("plan.goto", "plan.path") or not c.args:
+                continue
+            args = [str(a(network.initial_memory)) for a in c.args]
+            if c.name == "plan.goto" and args[0] in clips:
+                raise ConfigError(
+                    t.span.file,
+                    t.span.line,
+                    "behaviour",
+                    f"plan.goto({args[0]}): {args[0]} is a clip; plan.goto plans a move to a "
+                    f"pose of poses: — play a clip with motion.play({args[0]})",
+                )
+            if c.name == "plan.path" and len(args) == 2 and args[1] not in targets:
+                raise ConfigError(
+                    t.span.file,
+                    t.span.line,
+                    "behaviour",
+                    f"plan.path({args[0]}, {args[1]}): no target {args[1]!r} in targets: "
+                    f"({', '.join(targets) or 'none'})",
+                )
 
 
 def validate_sections(rig: RigConfig) -> None:

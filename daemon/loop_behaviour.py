@@ -42,7 +42,7 @@ from motiond.daemon.loop_events import LoopEvents
 from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_state import LoopState
-from motiond.daemon.service import CommandOutcome, Pose, Torque
+from motiond.daemon.service import CommandOutcome, PlanPath, Pose, Torque
 
 __all__ = [
     "OUTPUT_HANDLERS",
@@ -67,7 +67,7 @@ class BehaviourStage:
         engine: the network's engine (None: the rig has no network).
     """
 
-    reads: ClassVar[frozenset[str]] = frozenset({"tick_count", "active"})
+    reads: ClassVar[frozenset[str]] = frozenset({"tick_count", "active", "plans"})
     writes: ClassVar[frozenset[str]] = frozenset(
         {"esm_inputs", "esm_result", "client_waiting", "network"}
     )
@@ -219,15 +219,67 @@ class BehaviourStage:
                 {"id": outcome.data["motion_id"], "motion": label, "status": "started"}
             )
 
+    def _output_plan_goto(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``plan.goto(p)``: a minimum-effort goto to pose ``p``, planned off the tick."""
+        label = str(args[0]) if args else ""
+        pose = self.behaviour.poses.get(label)
+        if pose is None:
+            outcome = CommandOutcome(False, f"no pose {label!r} in poses:")
+        else:
+            try:
+                outcome = self.motions.goto(pose, None, "min_effort", t, label, "behaviour")
+            except MotionError as exc:
+                outcome = CommandOutcome(False, str(exc))
+        self._started_or_failed(label, label, outcome, t)
+
+    def _output_plan_path(self, name: str, args: tuple[object, ...], t: float) -> None:
+        """``plan.path(frame, target)``: a path of ``frame`` to the named target around the
+        obstacles, planned off the tick; its facts are the frame's."""
+        if len(args) != 2:
+            self._unsupported(name, args, t)
+            return
+        frame, target = str(args[0]), str(args[1])
+        point = self.behaviour.targets.get(target)
+        if point is None:
+            outcome = CommandOutcome(False, f"no target {target!r} in targets:")
+        else:
+            outcome = self.cartesian.plan_path(PlanPath(frame, point), t, origin="behaviour")
+        self._started_or_failed(f"path:{frame}", frame, outcome, t)
+
+    def _started_or_failed(self, label: str, fact: str, outcome: CommandOutcome, t: float) -> None:
+        """Record what an output started (or planned), or its failure as the ``failed`` fact."""
+        if outcome.accepted:
+            status = "planning" if outcome.reason == "planning" else "started"
+            self._dispatched.append(
+                {"id": outcome.data["motion_id"], "motion": label, "status": status}
+            )
+            return
+        self.state.esm_inputs.append(MotionFailed(fact, outcome.reason))
+        motion_id = self.motions.refused(label, "behaviour", outcome.reason, t)
+        self._dispatched.append(
+            {
+                "id": motion_id,
+                "motion": label,
+                "status": "failed",
+                "reason": outcome.reason,
+                "fact": fact,
+            }
+        )
+
     def _output_stop_motion(self, name: str, args: tuple[object, ...], t: float) -> None:
-        """``motion.stop([m])``: cancel motion ``m``, or every motion."""
+        """``motion.stop([m])``: cancel motion ``m`` (a clip, a pose, a planned path by its
+        frame), or every motion — also while it is being planned."""
         s = self.state
         label = str(args[0]) if args else ""
         why = self._stopped_why("motion.stop")
         for a in list(s.active):
-            if not label or a.label == label:
+            if not label or (a.fact or a.label) == label:
                 a.origin = "stopped"  # the network stopped it: no failed() fact
                 self.motions.cancel_on(a.idx, t, why)
+        for plan_id, plan in list(s.plans.items()):
+            if not label or (plan.fact or plan.label) == label:
+                plan.origin = "stopped"  # no failed() fact either
+                self.motions.plan_failed(plan_id, why, t, status="cancelled")
 
     def _output_torque(self, name: str, args: tuple[object, ...], t: float) -> None:
         """``torque.on``, ``torque.off``: every joint."""

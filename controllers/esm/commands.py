@@ -50,6 +50,20 @@ COMMANDS: dict[str, CommandSignature] = {
     ),
     "ik.stop": CommandSignature(0, 1, "stop IK tracking of one part, or of all", "stop_tracking"),
     "pose.goto": CommandSignature(1, 1, "move to a named pose", handler="start_motion"),
+    "plan.goto": CommandSignature(
+        1,
+        1,
+        "move to a named pose with the least effort (planned off the tick, thesis ch. 7); "
+        "raises finished/failed of the pose",
+        handler="plan_goto",
+    ),
+    "plan.path": CommandSignature(
+        2,
+        2,
+        "move a frame to a named target around the obstacles (planned off the tick, thesis "
+        "ch. 8: frame, target); raises finished/failed of the frame",
+        handler="plan_path",
+    ),
     "torque.on": CommandSignature(0, 1, "enable torque (all joints, or one part)", "torque"),
     "torque.off": CommandSignature(0, 1, "disable torque (all joints, or one part)", "torque"),
     "client.notify": CommandSignature(

@@ -258,10 +258,11 @@ _IK = "ik:"  # marks a running entry as IK tracking of that frame (not an identi
 
 
 def _running_after(running: frozenset[str], outs: Sequence[Command]) -> frozenset[str]:
-    """What runs after a step's outputs: motions and poses by name, IK tracking by frame
-    (each raises ``finished(m)`` / ``failed(m)`` later; stopping one raises nothing)."""
+    """What runs after a step's outputs: motions and poses by name, planned paths and IK
+    tracking by frame (each raises ``finished(m)`` / ``failed(m)`` later; stopping one raises
+    nothing)."""
     for c in outs:
-        if c.name in ("motion.play", "pose.goto"):
+        if c.name in ("motion.play", "pose.goto", "plan.goto", "plan.path"):
             running = running | {str(c.args[0])}
         elif c.name == "ik.track":
             running = running | {str(c.args[0]), _IK + str(c.args[0])}

@@ -440,16 +440,18 @@ class TransitionReader:
         for k, arg in enumerate(op.args):
             typed = check_expression(arg, scope)
             # Commands that start something the loop reports back as finished(m) / failed(m):
-            # a motion or pose by its name, IK tracking by its frame (the first argument).
-            if op.name in ("motion.play", "pose.goto") or (op.name == "ik.track" and k == 0):
-                started = self.frames_tracked if op.name == "ik.track" else self.motions_played
+            # a motion or pose by its name, IK tracking or a planned path by its frame (the
+            # first argument).
+            by_frame = op.name in ("ik.track", "plan.path")
+            if op.name in ("motion.play", "pose.goto", "plan.goto") or (by_frame and k == 0):
+                started = self.frames_tracked if by_frame else self.motions_played
                 if typed.const is not None:
                     started.add(str(typed.const))
                 elif isinstance(typed.type, EnumType):
                     started.update(typed.type.values)
                 else:
                     raise ExprProblem(
-                        f"{op.name} takes a {'frame' if op.name == 'ik.track' else 'motion'}'s "
+                        f"{op.name} takes a {'frame' if by_frame else 'motion'}'s "
                         "name (or an enumeration variable of names)",
                         op.col,
                         op.name,

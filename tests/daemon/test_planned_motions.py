@@ -15,7 +15,6 @@ planned), a failing plan's reason, and close() failing what waits.
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Mapping
 from concurrent.futures import Future
 from typing import Any
@@ -23,43 +22,35 @@ from typing import Any
 import numpy as np
 import pytest
 
+from motiond.controllers.config_source import ConfigError
 from motiond.controllers.local import inverse_dynamics
-from motiond.controllers.motion.base import JointLimits, Motion, MotionError
+from motiond.controllers.motion.base import JointLimits, Motion
 from motiond.controllers.motion.goto import minimum_jerk_goto
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.loop_motions import PLAN_START_TOLERANCE
 from motiond.daemon.planner import InlinePlanner, PlanDone, PlanJob, ProcessPlanner
-from motiond.daemon.service import Command, CommandOutcome, EStop, Goto, Reset, Stop
-from tests.daemon.rig_support import Running, start
+from motiond.daemon.rig_loader import load_rig
+from motiond.daemon.service import (
+    Command,
+    CommandOutcome,
+    EStop,
+    Goto,
+    Reset,
+    SendEvent,
+    Stop,
+)
+from tests.daemon.plan_standins import mj_goto, no_plan, slow_plan
+from tests.daemon.rig_support import CONFIGS, Running, start
 
 Pending = list[tuple[Command, "Future[CommandOutcome]"]]
-
-
-def mj_goto(names: tuple[str, ...], start: np.ndarray, goal: np.ndarray, T: float) -> Motion:
-    """A planner stand-in: a minimum-jerk goto of ``names`` over ``T`` [s]."""
-    limits = JointLimits.build(names, -3.0, 3.0, 10.0, 100.0)
-    return minimum_jerk_goto(start, goal, limits, T)
-
-
-def no_plan(reason: str) -> Motion:
-    """A planner stand-in that finds no plan."""
-    raise MotionError(reason)
-
-
-def slow_plan(seconds: float) -> Motion:
-    """A planner stand-in that computes for ``seconds`` [s] (the worker's time limit test)."""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        pass
-    raise MotionError("unreachable")
 
 
 class _Rig:
     """Luxo with its network, an inline planner whose outcomes wait for the test, and a record
     of the loop's motion events."""
 
-    def __init__(self, name: str = "luxo") -> None:
-        self.run: Running = start(name)
+    def __init__(self, name: str = "luxo", text: str | None = None) -> None:
+        self.run: Running = start(name if text is None else load_rig(text, f"{name}.yaml"))
         self.loop = self.run.loop
         self.loop.attach_behaviour(load_behaviour(self.run.rig))
         self.pending: Pending = []
@@ -292,6 +283,111 @@ def test_a_min_effort_goto_is_planned_then_played_with_less_effort_than_min_jerk
     assert figures["min_jerk"]["cost"] == pytest.approx(e_mj, rel=0.02)
 
 
+# --- from the behaviour ------------------------------------------------------------------
+
+GLIDE = """
+        - "Idle -> Gliding on glide: busy := true, plan.goto(rest)"
+        - "Gliding -> Idle on finished(rest): busy := false"
+        - "Gliding -> Idle on failed(rest): busy := false"
+        - "Gliding -> Idle on stop: busy := false, motion.stop(rest)"
+"""
+
+
+def _glide_rig(extra: str = GLIDE) -> _Rig:
+    """Luxo with a ``glide`` event: a minimum-effort goto to its rest pose, from the ESM."""
+    text = (CONFIGS / "luxo.yaml").read_text()
+    text = text.replace(
+        "states: [Idle, Nodding, Hopping, Looking]",
+        "states: [Idle, Nodding, Hopping, Looking, Gliding]",
+    )
+    text = text.replace(
+        "client: [nod, hop, look, rest, stop]", "client: [nod, hop, look, rest, stop, glide]"
+    )
+    marker = '        - "Looking -> Idle on stop: ik.stop(head)"\n'
+    assert marker in text
+    text = text.replace(marker, marker + extra.lstrip("\n"))
+    return _Rig("luxo", text)
+
+
+def _lamp(rig: _Rig) -> str:
+    snap = rig.loop.snapshot().esm
+    assert snap is not None
+    return snap.states["lamp"]
+
+
+def test_plan_goto_from_the_behaviour_plans_then_moves_and_raises_finished() -> None:
+    rig = _glide_rig()
+    s = rig.loop.state
+    assert rig.send(Goto({"shoulder": 0.6, "elbow": 0.3}, duration=0.5)).accepted
+    rig.run.run_for(0.7)
+    assert rig.send(SendEvent("glide")).accepted
+    assert _lamp(rig) == "Gliding"
+    planning = [d for k, d in rig.events if k == "motion" and d["status"] == "planning"]
+    assert [d["motion"] for d in planning] == ["rest"]
+    mid = planning[0]["id"]
+    rig.run.run_for(0.3)
+    assert _lamp(rig) == "Gliding"  # nothing happens until the plan arrives
+    rig.deliver()
+    rig.run.step()
+    assert rig.statuses(mid) == ["planning", "started"]
+    assert rig.record(mid)["plan"]["planner"] == "min_effort"
+    rig.run.run_for(float(rig.record(mid)["duration"]) + 0.1)
+    assert rig.statuses(mid) == ["planning", "started", "finished"]
+    assert _lamp(rig) == "Idle"  # finished(rest) took the network back
+    rest = rig.loop.behaviour.poses["rest"]
+    for n, q in rest.items():
+        assert s.ref[s.index[n]] == pytest.approx(q, abs=1e-9)
+
+
+def test_stop_while_the_behaviour_plans_cancels_it_without_a_failed_fact() -> None:
+    rig = _glide_rig()
+    assert rig.send(Goto({"shoulder": 0.6}, duration=0.3)).accepted
+    rig.run.run_for(0.5)
+    assert rig.send(SendEvent("glide")).accepted
+    mid = next(d["id"] for k, d in rig.events if k == "motion" and d["status"] == "planning")
+    assert rig.send(SendEvent("stop")).accepted
+    assert _lamp(rig) == "Idle"
+    assert rig.statuses(mid) == ["planning", "cancelled"]
+    rig.deliver()
+    rig.run.run_for(0.5)
+    assert rig.statuses(mid) == ["planning", "cancelled"]
+    assert not rig.loop.state.plans
+    assert not [e for k, e in rig.events if k == "dropped"]  # no failed(rest) to drop
+
+
+def test_a_failed_plan_raises_failed_in_the_behaviour() -> None:
+    rig = _glide_rig()
+    rig.loop.motions.jobs = _FailingJobs()  # type: ignore[assignment]
+    assert rig.send(Goto({"shoulder": 0.6}, duration=0.3)).accepted
+    rig.run.run_for(0.5)
+    assert rig.send(SendEvent("glide")).accepted
+    rig.deliver()
+    rig.run.step()
+    rig.run.step()
+    assert _lamp(rig) == "Idle"  # failed(rest)
+    failed = [d for k, d in rig.events if k == "motion" and d["status"] == "failed"]
+    assert "no trajectory within the torque limits" in failed[-1]["reason"]
+
+
+class _FailingJobs:
+    """Jobs whose plans all fail (the planner's own refusal, as a user would read it)."""
+
+    def goto(self, *args: object) -> PlanJob:
+        return PlanJob(no_plan, ("no trajectory within the torque limits (shoulder 0.41 N·m)",))
+
+
+def test_plan_goto_of_a_clip_and_plan_path_to_an_unknown_target_are_config_errors() -> None:
+    with pytest.raises(ConfigError, match=r"plan.goto\(hop\): hop is a clip"):
+        _glide_rig(GLIDE.replace("plan.goto(rest)", "plan.goto(hop)"))
+    with pytest.raises(ConfigError, match=r"luxo.yaml:\d+: .*no target 'nowhere' in targets:"):
+        _glide_rig(
+            GLIDE.replace("plan.goto(rest)", "plan.path(head, nowhere)")
+            .replace("finished(rest)", "finished(head)")
+            .replace("failed(rest)", "failed(head)")
+            .replace("motion.stop(rest)", "motion.stop(head)")
+        )
+
+
 # --- the worker process -------------------------------------------------------------------
 
 
@@ -315,7 +411,7 @@ class _Outcomes:
 
 def test_the_worker_process_plans_kills_a_plan_over_its_time_limit_and_plans_again() -> None:
     out = _Outcomes()
-    planner = ProcessPlanner(out, time_limit=1.5)
+    planner = ProcessPlanner(out, time_limit=6.0)
     try:
         names = ("a", "b")
         q0, q1 = np.zeros(2), np.array([0.5, -0.2])
@@ -328,7 +424,7 @@ def test_the_worker_process_plans_kills_a_plan_over_its_time_limit_and_plans_aga
         assert done[1].reason == ""
         np.testing.assert_allclose(done[1].motion.sample(1.0)[0], (q0 + q1) / 2, atol=1e-12)
         assert done[2].motion is None
-        assert "no plan within 1.5 s" in done[2].reason
+        assert "no plan within 6 s" in done[2].reason
         assert done[3].motion is None
         assert done[3].reason == "path: no way round the box"
         assert done[4].motion is not None  # a new worker after the killed one
