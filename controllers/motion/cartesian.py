@@ -457,7 +457,7 @@ class _Sampled:
         return _tasks(self.paths, self.P, self.Q, i)
 
     def seed(self, q: Array, i: int) -> Array:
-        out = q.copy()
+        out: Array = q.copy()
         out[self.keyed_cols] = self.keyed_values[i]
         return out
 

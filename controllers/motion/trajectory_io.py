@@ -182,18 +182,19 @@ class TrajectoryClip(KeyframeClip):
         over_v = v_peak / lim.velocity
         over_a = a_peak / lim.acceleration
         # The first kind violated (position, then speed, then acceleration), at its worst.
-        if np.any(over_q > tol):
-            k, j = np.unravel_index(int(np.argmax(over_q)), over_q.shape)
-            kind = "position"
-        elif np.any(over_v > 1 + tol):
-            k, j = np.unravel_index(int(np.argmax(over_v)), over_v.shape)
-            kind = "velocity"
-        elif np.any(over_a > 1 + tol):
-            k, j = np.unravel_index(int(np.argmax(over_a)), over_a.shape)
-            kind = "acceleration"
+        kind = ""
+        for name, over, bound in (
+            ("position", over_q, tol),
+            ("velocity", over_v, 1 + tol),
+            ("acceleration", over_a, 1 + tol),
+        ):
+            if np.any(over > bound):
+                flat = int(np.argmax(over))
+                k, j = flat // over.shape[1], flat % over.shape[1]
+                kind = name
+                break
         else:
             return
-        k, j = int(k), int(j)
         joint = self.joint_names[j]
         where = (
             f"clip {self.name}: segment key {k} → key {k + 1} "
