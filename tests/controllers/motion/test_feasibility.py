@@ -76,8 +76,9 @@ def rating(
 
 
 def drive(name: str, r: ServoRating, **kw: float) -> JointDrive:
-    args = {"torque_limit": 0.5 * r.peak_torque, "velocity_limit": 1.0,
-            "acceleration_limit": 1.0, "lower": -1.5, "upper": 1.5, "gear_ratio": 1.0}  # fmt: skip
+    # rate limits out of the way by default: the clip tests are about the servo's ratings
+    args = {"torque_limit": 0.5 * r.peak_torque, "velocity_limit": 50.0,
+            "acceleration_limit": 1e3, "lower": -1.5, "upper": 1.5, "gear_ratio": 1.0}  # fmt: skip
     args.update(kw)
     return JointDrive(
         name,

@@ -1,0 +1,149 @@
+"""The feasibility check on planned and sampled clips: torque, speed and the joints' rates.
+
+Oracles: the scalar inverse dynamics (RNEA of one state, a different code path from the
+check's batch RNEA) at the time the finding names, for the torque; a sine clip's closed-form
+peak speed ``A·ω`` and acceleration ``A·ω²`` for the sampled rate checks; the planned clip's
+own keys for where a finding is in its source.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from motiond.controllers.local import inverse_dynamics
+from motiond.controllers.motion.cartesian import PlannedClip
+from motiond.controllers.motion.clip_format import load_clip_text
+from motiond.controllers.motion.feasibility import (
+    JointDrive,
+    ServoRating,
+    check_clip,
+)
+from motiond.daemon.behaviour import home_pose, joint_limits, load_behaviour
+from motiond.daemon.feasibility import joint_drives
+from motiond.daemon.rig_loader import load_rig_file
+
+LUXO = Path(__file__).resolve().parents[3] / "configs" / "luxo.yaml"
+
+SWING = """
+clip: swing
+joints: [base_yaw, shoulder, elbow, head]
+angle_unit: deg
+keys:
+  - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}
+  - after: 0.6 s
+    frames: {head: {shift: [40 mm, 0, 30 mm]}}
+  - after: 0.6 s
+    frames: {head: {shift: [-40 mm, 0, -30 mm]}}
+"""
+
+
+def weaker(drive: JointDrive, peak: float) -> JointDrive:
+    r = drive.rating
+    rating = ServoRating(
+        r.model, peak * 1.2, peak, min(r.continuous_torque, peak), r.no_load_speed,
+        r.torque_constant, r.resistance, r.thermal_resistance, r.ambient, r.rotor_inertia,
+        r.source,
+    )  # fmt: skip
+    return JointDrive(
+        drive.joint, rating, drive.gear_ratio, drive.torque_limit, drive.velocity_limit,
+        drive.acceleration_limit, drive.lower, drive.upper,
+    )  # fmt: skip
+
+
+def test_a_planned_path_needing_more_torque_is_refused_with_time_key_and_figure() -> None:
+    """The lamp's elbow on a servo giving only 60 % of what the swing needs at its worst:
+    refused at that time, naming the key and the head's path, with the torque the scalar
+    inverse dynamics gives there."""
+    rig = load_rig_file(LUXO)
+    model = load_behaviour(rig).model
+    assert model is not None
+    base = home_pose(rig, model)
+    clip = load_clip_text(SWING, "swing.yaml", joint_limits(rig), model=model, base=base)
+    assert isinstance(clip, PlannedClip)
+    drives = joint_drives(rig)
+    assert not check_clip(model, drives, clip, base, ("clips", "swing"), 80.0)
+    t = np.arange(0.0, clip.duration + 1e-9, 0.005)
+    q, qd, qdd = clip.sample_grid(t)
+    k = model.dof_index("elbow")
+    elbow = next(d for d in drives if d.joint == "elbow")
+
+    def need(i: int) -> float:
+        full = base.copy()
+        full_v, full_a = np.zeros(model.n), np.zeros(model.n)
+        for c, name in enumerate(clip.joint_names):
+            full[model.dof_index(name)] = q[i, c]
+            full_v[model.dof_index(name)] = qd[i, c]
+            full_a[model.dof_index(name)] = qdd[i, c]
+        return abs(float(inverse_dynamics(model, full, full_v, full_a)[k])) / elbow.gear_ratio
+
+    peak = max(need(i) for i in range(t.size))
+    weak = [weaker(d, 0.6 * peak) if d.joint == "elbow" else d for d in drives]
+    found = [f for f in check_clip(model, weak, clip, base, ("clips", "swing"), 80.0) if f.time]
+    f = found[0]
+    assert f.joint == "elbow"
+    assert f.time is not None
+    m = re.search(r"at t = ([\d.]+) s \(on the way to key (\d) \(swing\.yaml:(\d+)\), the path "
+                  r"of head\) elbow needs ([\d.]+) N·m", f.problem)  # fmt: skip
+    assert m is not None, f.problem
+    i = round(f.time / 0.005)
+    assert float(m.group(4)) == pytest.approx(need(i), abs=0.006)
+    key = 1 if f.time <= 0.6 else 2
+    assert int(m.group(2)) == key
+    assert int(m.group(3)) == (7 if key == 1 else 9)
+
+
+class Sine:
+    """``A·sin(ω t)`` on one joint: a sampled clip that is not a keyframe clip."""
+
+    def __init__(self, joint: str, amplitude: float, omega: float, duration: float) -> None:
+        self.joint_names = (joint,)
+        self.duration = duration
+        self.a, self.w = amplitude, omega
+
+    def sample_grid(
+        self, t: npt.ArrayLike
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        tt = np.asarray(t, dtype=np.float64)[:, None]
+        s, c = np.sin(self.w * tt), np.cos(self.w * tt)
+        return self.a * s, self.a * self.w * c, -self.a * self.w**2 * s
+
+
+@pytest.mark.parametrize(
+    ("amplitude", "omega", "what"),
+    [(0.3, 30.0, "velocity"), (0.05, 40.0, "acceleration"), (2.0, 1.0, "position")],
+)
+def test_a_sampled_clip_is_held_to_the_joints_rates_and_soft_limits(
+    amplitude: float, omega: float, what: str
+) -> None:
+    rig = load_rig_file(LUXO)
+    model = load_behaviour(rig).model
+    assert model is not None
+    drives = joint_drives(rig)
+    d = next(x for x in drives if x.joint == "shoulder")
+    clip = Sine("shoulder", amplitude, omega, 2 * math.pi / omega)
+    found = check_clip(model, drives, clip, home_pose(rig, model), ("clips", "sine"), 80.0)
+    f = found[0]
+    assert f.joint == "shoulder"
+    assert f.time is not None
+    if what == "velocity":
+        assert amplitude * omega > d.velocity_limit
+        m = re.search(r"needs ([\d.]+) rad/s, above its velocity limit", f.problem)
+        assert m is not None, f.problem
+        assert float(m.group(1)) == pytest.approx(amplitude * omega, rel=1e-3)
+    elif what == "acceleration":
+        assert amplitude * omega < d.velocity_limit < amplitude * omega**2
+        m = re.search(r"needs ([\d.]+) rad/s², above its acceleration limit", f.problem)
+        assert m is not None, f.problem
+        assert float(m.group(1)) == pytest.approx(amplitude * omega**2, rel=1e-3)
+    else:
+        assert "outside its soft limits" in f.problem
+        x = amplitude * math.sin(omega * f.time)
+        assert x > d.upper
+        # the first sample past the limit (5 ms steps)
+        assert amplitude * math.sin(omega * (f.time - 0.005)) <= d.upper
