@@ -26,6 +26,7 @@ from .engine import (
 )
 from .model import Network, Step
 from .semantics import StepError, apply_step
+from .symmetry import Symmetry
 from .types import IntType, Type, Value, describe_type, domain, is_finite
 
 __all__ = [
@@ -44,6 +45,10 @@ __all__ = [
 MAX_ENUMERATED_VALUES = 4096
 """The most values of one sensor or client value the checker enumerates when it cannot
 abstract them (a slot read otherwise than by comparisons with constants)."""
+
+MAX_CANDIDATE_CACHE = 1 << 16
+"""The most combinations of machine states whose candidate steps are kept (beyond it they are
+found again from the index, which costs a few dictionary look-ups per machine)."""
 
 MAX_ORDER_CHOICES = 100
 """The most "choice resolved only by firing order" pairs recorded (each is one warning; a
@@ -160,6 +165,11 @@ class Explorer:
         self.stays: set[int] = set()  # engine mode: states where time may pass forever
         self.by_text: dict[str, Input] = {}
         self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
+        self._by_source: dict[tuple[int, Value], list[Step]] = {}
+        for step in network.steps:  # each step under its first member's (slot, source)
+            if step.sources:
+                self._by_source.setdefault(step.sources[0], []).append(step)
+        self._sourceless = tuple(s for s in network.steps if not s.sources)
         self.incomplete = ""  # why some inputs' values could not all be explored
         self._values: dict[int, Sequence[Value]] = {}
         self.budget: SearchBudget | None = None
@@ -203,10 +213,21 @@ class Explorer:
         return full
 
     def candidates(self, mem: Sequence[Value]) -> tuple[Step, ...]:
+        """The steps whose every member's source state is current, in firing order (from the
+        index by source state; cached for up to :data:`MAX_CANDIDATE_CACHE` combinations)."""
         key = tuple(mem[: self.n])
         c = self.cache.get(key)
         if c is None:
-            c = self.cache[key] = self.net.steps_from(key)
+            found = list(self._sourceless)
+            by_source = self._by_source
+            for i in range(self.n):
+                for step in by_source.get((i, key[i]), ()):
+                    if all(key[j] == src for j, src in step.sources):
+                        found.append(step)
+            found.sort(key=lambda st: st.id)
+            c = tuple(found)
+            if len(self.cache) < MAX_CANDIDATE_CACHE:
+                self.cache[key] = c
         return c
 
     def invariants(self, mem: Sequence[Value], state: int, edge: Edge | None) -> None:
@@ -291,10 +312,21 @@ def _motion_of(key: str) -> str | None:
 
 
 class AnyExplorer(Explorer):
-    """Untimed interleavings: one enabled step at a time, inputs whenever acceptable."""
+    """Untimed interleavings: one enabled step at a time, inputs whenever acceptable.
+
+    With ``symmetry`` (:mod:`.symmetry`) every state is stored in its canonical form, one per
+    orbit of interchangeable machines; :meth:`real_successor` turns a path back into a real
+    one.
+    """
+
+    def __init__(self, network: Network, symmetry: Symmetry | None = None) -> None:
+        super().__init__(network)
+        self.symmetry = symmetry
+        self._canon = symmetry.canon if symmetry is not None else None
 
     def initial(self) -> Hashable:
-        return (self.net.initial_memory, frozenset())
+        mem = self.net.initial_memory
+        return (mem if self._canon is None else self._canon(mem), frozenset())
 
     def memory(self, key: Hashable) -> tuple[Value, ...]:
         return cast(AnyState, key)[0]
@@ -311,31 +343,40 @@ class AnyExplorer(Explorer):
                 out.append(s)
         return out
 
+    def _inputs_of(
+        self, s: Step, running: frozenset[str]
+    ) -> tuple[Sequence[Value | None], str, frozenset[str]]:
+        """The values a step may consume, its event text, and what runs once it consumed."""
+        inp = s.input
+        values: Sequence[Value | None] = (None,)
+        event = ""
+        r0 = running
+        if inp is not None:
+            if inp.kind == "client_value":
+                assert inp.type is not None
+                values = (
+                    (inp.const,)
+                    if inp.const is not None
+                    else self.values(inp.slot, inp.type, f"client value {inp.key}")
+                )
+            elif inp.kind == "client":
+                event = f"client event {inp.key}"
+            else:
+                event = inp.key
+                motion = _motion_of(inp.key)
+                if motion is not None:
+                    r0 = _without(running, motion)
+        return values, event, r0
+
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
         mem, running = cast(AnyState, key)
         out: list[tuple[Edge, Hashable]] = []
+        canon = self._canon
         enabled = self._enabled(mem, running)
         self._record_choices(enabled, state)
         for s in enabled:
+            values, event, r0 = self._inputs_of(s, running)
             inp = s.input
-            values: Sequence[Value | None] = (None,)
-            event = ""
-            r0 = running
-            if inp is not None:
-                if inp.kind == "client_value":
-                    assert inp.type is not None
-                    values = (
-                        (inp.const,)
-                        if inp.const is not None
-                        else self.values(inp.slot, inp.type, f"client value {inp.key}")
-                    )
-                elif inp.kind == "client":
-                    event = f"client event {inp.key}"
-                else:
-                    event = inp.key
-                    motion = _motion_of(inp.key)
-                    if motion is not None:
-                        r0 = _without(running, motion)
             for v in values:
                 ev = f"client event {inp.key} = {v}" if v is not None and inp else event
                 edge: Edge = (0, ev, (s.id,))
@@ -346,7 +387,8 @@ class AnyExplorer(Explorer):
                     self.step_error(exc, state, edge)
                     continue
                 self.invariants(m2, state, edge)
-                out.append((edge, (tuple(m2), _running_after(r0, outs))))
+                t2 = tuple(m2)
+                out.append((edge, (t2 if canon is None else canon(t2), _running_after(r0, outs))))
                 self.produced(len(out))
         stepped = bool(out)
         for sensor in self.net.sensors:
@@ -360,11 +402,51 @@ class AnyExplorer(Explorer):
                 if not stepped and self._enabled(m2, running):
                     stepped = True
                 self.invariants(m2, state, (0, f"sensor {sensor.name} = {v}", ()))
-                out.append(((0, f"sensor {sensor.name} = {v}", ()), (tuple(m2), running)))
+                t2 = tuple(m2)
+                t2 = t2 if canon is None else canon(t2)
+                out.append(((0, f"sensor {sensor.name} = {v}", ()), (t2, running)))
                 self.produced(len(out))
         if not stepped and not self.final(mem):
             self.deadlocks.append(state)
         return out
+
+    def real_successor(
+        self, key: AnyState, edge: Edge, target: tuple[Value, ...], running: frozenset[str] | None
+    ) -> tuple[Edge, AnyState]:
+        """From the real state ``key``, a step whose result is ``target`` once canonical
+        (and runs ``running``, when given) with the event of ``edge``: the real step behind
+        an edge of the reduced graph.  No side effects."""
+        mem, run = key
+        canon = self._canon or (lambda m: m)
+        event = edge[1]
+        for s in self._enabled(mem, run):
+            values, ev0, r0 = self._inputs_of(s, run)
+            inp = s.input
+            for v in values:
+                ev = f"client event {inp.key} = {v}" if v is not None and inp else ev0
+                if ev != event:
+                    continue
+                m2 = list(mem)
+                try:
+                    outs = apply_step(s, m2, v)
+                except StepError:
+                    continue
+                r2 = _running_after(r0, outs)
+                t2 = tuple(m2)
+                if canon(t2) == target and (running is None or r2 == running):
+                    return (0, ev, (s.id,)), (t2, r2)
+        for sensor in self.net.sensors:
+            if not is_finite(sensor.type):
+                continue
+            for v in self.values(sensor.slot, sensor.type, f"sensor {sensor.name}"):
+                if f"sensor {sensor.name} = {v}" != event or v == mem[sensor.slot]:
+                    continue
+                m2 = list(mem)
+                m2[sensor.slot] = v
+                t2 = tuple(m2)
+                if canon(t2) == target:
+                    return (0, event, ()), (t2, run)
+        raise AssertionError(f"no real step behind {edge}")  # the reduction is unsound
 
     def _record_choices(self, enabled: list[Step], state: int) -> None:
         """Pairs of enabled input-free steps with different transitions of one machine

@@ -288,7 +288,13 @@ def test_the_daemon_refuses_a_network_it_cannot_verify_within_its_budget(
         }
         for i in range(10)
     }  # fmt: skip
-    rig["behaviour"] = {"machines": fingers, "check": {"max_seconds": 0.5}}
+    # a goal naming every finger makes them distinguishable: no symmetry reduction
+    home = " and ".join(f"f{i} == Open" for i in range(10))
+    rig["behaviour"] = {
+        "machines": fingers,
+        "always_can_reach": home,
+        "check": {"max_seconds": 0.5},
+    }
     path = tmp_path / "hand.yaml"
     path.write_text(yaml.safe_dump(rig), encoding="utf-8")
     code, _, err = run(["check-config", str(path)], capsys)

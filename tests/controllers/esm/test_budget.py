@@ -154,7 +154,8 @@ class CountingClock:
 
 def test_a_ten_finger_hand_is_refused_within_its_time_budget() -> None:
     clock = CountingClock(0.001)  # one millisecond per look at the clock
-    report = check(net(FINGERS), "both", clock=clock, max_seconds=2.0)
+    # ten interchangeable fingers are 286 orbits under symmetry; the full search is the hostile case
+    report = check(net(FINGERS), "both", clock=clock, max_seconds=2.0, symmetry=False)
     assert not report.exhaustive
     assert report.stopped == "its time budget of 2 s"
     # looked at before every expansion: about 2000 expansions, then it stopped
@@ -166,19 +167,19 @@ def test_a_ten_finger_hand_is_refused_within_its_time_budget() -> None:
 
 def test_the_time_budget_holds_in_the_passes_after_the_search() -> None:
     network = net("\n".join(FINGERS.splitlines()[: 1 + 5 * 7]))  # five fingers: 4^5 states
-    exhaustive = check(network, "any")
+    exhaustive = check(network, "any", symmetry=False)
     assert exhaustive.ok
     assert exhaustive.states == 4**5
     # the search looks at the clock 4^5 + 1 times; the time is up only in the passes
     clock = CountingClock(1000.0, after=4**5 + 1)
-    report = check(network, "any", clock=clock, max_seconds=10.0)
+    report = check(network, "any", clock=clock, max_seconds=10.0, symmetry=False)
     assert report.states == 4**5  # the whole graph was built ...
     assert not report.exhaustive  # ... but "can this machine move again" was not finished
     assert report.stopped == "its time budget of 10 s"
 
 
 def test_the_memory_budget_stops_the_search() -> None:
-    report = check(net(FINGERS), "any", max_memory=1.0)  # 1 MB (estimated)
+    report = check(net(FINGERS), "any", max_memory=1.0, symmetry=False)  # 1 MB (estimated)
     assert not report.exhaustive
     assert report.stopped == "its memory budget of 1 MB (estimated)"
     assert 100 < report.states < 10_000
@@ -189,10 +190,11 @@ def test_budgets_come_from_the_behaviour_and_are_checked() -> None:
     assert network.budget_states == 900_000
     assert network.budget_seconds == 3.0
     assert network.budget_memory == 50e6
-    report = check(network, "any", clock=CountingClock(0.001))
+    report = check(network, "any", clock=CountingClock(0.001), symmetry=False)
     assert report.stopped == "its time budget of 3 s"
-    assert check(network, "any").stopped == "its memory budget of 50 MB (estimated)"
-    assert check(network, "any", 5000).stopped == "its budget of 5000 states"
+    full = check(network, "any", symmetry=False)
+    assert full.stopped == "its memory budget of 50 MB (estimated)"
+    assert check(network, "any", 5000, symmetry=False).stopped == "its budget of 5000 states"
     for bad, where in (
         ("max_seconds: 0", "max_seconds"),
         ("max_seconds: 1 h", "max_seconds"),
@@ -208,7 +210,7 @@ def test_budgets_come_from_the_behaviour_and_are_checked() -> None:
 
 
 def test_the_default_time_budget_applies_when_a_clock_is_given() -> None:
-    report = check(net(FINGERS), "any", clock=CountingClock(1.0))
+    report = check(net(FINGERS), "any", clock=CountingClock(1.0), symmetry=False)
     assert report.stopped == f"its time budget of {DEFAULT_SECONDS:g} s"
 
 
@@ -219,7 +221,7 @@ def test_the_budget_holds_within_one_expansion_of_thousands_of_successors() -> N
         f"  m{i}:\n    states: [A, B]\n    transitions: [A -> B, B -> A]\n" for i in range(200)
     )
     clock = CountingClock(1.0)
-    report = check(net(text), "any", clock=clock, max_seconds=2.5)
+    report = check(net(text), "any", clock=clock, max_seconds=2.5, symmetry=False)
     assert report.stopped == "its time budget of 2.5 s"
     assert report.states <= 3 * 64 + 1
     assert clock.calls <= 5

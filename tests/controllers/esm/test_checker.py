@@ -121,7 +121,7 @@ machines:
 
 
 def test_five_independent_four_state_fingers_have_4_to_the_5_states() -> None:
-    report = check(net(FINGERS), "any")
+    report = check(net(FINGERS), "any", symmetry=False)  # reduced: C(8, 3) = 56 orbits
     assert report.ok
     assert report.states == 4**5
     assert report.edges == 5 * 4**5  # every finger can move in every state
@@ -131,7 +131,7 @@ def test_five_independent_four_state_fingers_have_4_to_the_5_states() -> None:
 
 
 def test_a_budget_too_small_says_not_exhaustively_verified() -> None:
-    report = check(net(FINGERS), "any", budget=100)
+    report = check(net(FINGERS), "any", budget=100, symmetry=False)
     assert not report.exhaustive
     assert not report.ok
     assert "NOT EXHAUSTIVELY VERIFIED" in report.render()
