@@ -1,0 +1,623 @@
+"""The potential-field path planner of a rig's frame (thesis ch. 8, TRILHA on a real body).
+
+:func:`plan_path` takes a rig model, a frame (the arm's ``tool``, Luxo's ``head``), the
+present joint positions, a goal point and the obstacles, and returns a :class:`PlannedPath`:
+a :class:`~motiond.controllers.motion.base.Motion` of the joints that move the frame, which
+carries the frame's timed Cartesian path for display.  The steps:
+
+1. a 3-D grid over the frame's workspace around start and goal (``margin``), within the
+   chain's reach; cells closer than clearance + the frame's capsule radius (+ half a cell
+   diagonal) to an obstacle, and cells out of reach, are held high; the goal low;
+2. the harmonic potential (:func:`~.potential.relax_potential`) and the cheapest path under
+   ``∫(αP + β) ds`` (:func:`~.graph_search.shortest_path`);
+3. shortcut, corners rounded, a C² spline in arc length, every point re-checked against the
+   clearances (:mod:`.path_shape`);
+4. IK along the path every ``ik_step`` (:func:`~motiond.controllers.local.solve_ik`, position
+   task, seeded from the previous sample, the other DOFs locked, within the soft limits when
+   ``limits`` are given); a failure or a jump of a joint (> ``max_joint_step``) is refused;
+5. timing: the minimum-jerk law along the arc, ``T`` stretched to the frame's speed and
+   acceleration limits and every joint's (exactly, on a dense grid); the joints sampled every
+   ``sample_period`` into a C² :class:`~motiond.controllers.motion.trajectory_io.
+   TrajectoryClip` checked against the joints' limits;
+6. the played trajectory checked: the frame within ``path_tolerance`` of the path, and every
+   link's capsule (:mod:`.body`) clear of every obstacle by its clearance, at samples close
+   enough that no body point moves more than ``check_step`` between two of them (the margin
+   required is half of that, a Lipschitz bound).
+
+Everything is bounded (``max_cells``, the solver's iterations, ``max_ik_samples``,
+``max_ik_iterations``): a request can never hang the daemon.  Anything that cannot be
+planned is a :class:`~motiond.controllers.motion.base.MotionError` saying what, where and
+what to do.  Pure computation: no I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy.interpolate import CubicSpline
+
+from motiond.controllers.local import (
+    FrameTask,
+    IKOptions,
+    KinematicModel,
+    ModelError,
+    forward_kinematics,
+    frame_poses,
+    solve_ik,
+)
+from motiond.controllers.motion.base import JointLimits, MotionError, Vector
+from motiond.controllers.motion.tracking import with_joint_bounds
+from motiond.controllers.motion.trajectory_io import TrajectoryClip
+
+from .body import Clash, body_capsules, worst_clash
+from .grid import Grid
+from .obstacles import Obstacle, point_margins
+from .path_shape import TAU, CartesianPath, TimedPath, min_jerk, stretch_duration
+from .point_path import mm, search_path, xyz
+from .potential import METHODS, PotentialField
+
+__all__ = ["PathOptions", "PathReport", "PlannedPath", "plan_path"]
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PathOptions:
+    """Planner settings (SI units).
+
+    Attributes:
+        resolution: grid spacing [m] (coarsened when the grid would exceed ``max_cells``).
+        margin: how far the grid reaches beyond the box of start and goal [m].
+        bounds: the grid's box ``(lower, upper)`` [m] instead (None: from ``margin``).
+        alpha: the potential's weight α in the cost ∫(αP + β) ds.
+        beta: the length's weight β.
+        link_radius: every link capsule's radius [m] (the frame's own capsule included).
+        link_radii: per-capsule radius [m] by capsule (``"elbow→wrist_pitch"``) or end frame.
+        max_speed: the frame's largest speed along the path [m/s].
+        max_acceleration: its largest acceleration (tangential and centripetal) [m/s²].
+        duration: the wished duration [s] (stretched when the limits need longer).
+        blend: the largest corner cut-back when rounding corners [m].
+        step: the dense path's spacing [m].
+        ik_step: the path spacing of the IK samples [m].
+        sample_period: the joint trajectory's sample period [s].
+        path_tolerance: how far the played frame may be from the path [m].
+        check_step: the most any body point may move between two collision checks [m].
+        max_joint_step: the most a joint may move between two IK samples [rad | m] (more is
+            a change of IK branch or a singularity: refused).
+        method: the potential's solver (:data:`~.potential.METHODS`).
+        max_cells: the grid's budget [cells].
+        max_ik_samples: the IK's sample budget.
+        max_ik_iterations: the IK's iteration budget (all samples).
+        max_check_samples: the collision check's budget [configurations].
+        repairs: how many times the search is repeated when the body clashes where the frame
+            was clear (each time the frame's cells around the clash are barred).
+    """
+
+    resolution: float = 0.008
+    margin: float = 0.08
+    bounds: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    alpha: float = 1.0
+    beta: float = 1.0
+    link_radius: float = 0.015
+    link_radii: Mapping[str, float] = field(default_factory=dict)
+    max_speed: float = 0.2
+    max_acceleration: float = 0.5
+    duration: float | None = None
+    blend: float = 0.05
+    step: float = 0.002
+    ik_step: float = 0.005
+    sample_period: float = 0.02
+    path_tolerance: float = 0.001
+    check_step: float = 0.002
+    max_joint_step: float = 0.15
+    method: str = "auto"
+    max_cells: int = 262_144
+    max_ik_samples: int = 2_000
+    max_ik_iterations: int = 100_000
+    max_check_samples: int = 50_000
+    repairs: int = 4
+
+    def __post_init__(self) -> None:
+        positive = (
+            "resolution", "margin", "beta", "max_speed", "max_acceleration", "blend", "step",
+            "ik_step", "sample_period", "path_tolerance", "check_step", "max_joint_step",
+        )  # fmt: skip
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise MotionError(f"path option {name} must be a finite number > 0 (got {value!r})")
+        for name in ("alpha", "link_radius"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise MotionError(f"path option {name} must be a finite number ≥ 0 (got {value!r})")
+        if self.method not in METHODS:
+            raise MotionError(f"path option method must be one of {', '.join(METHODS)}")
+        if self.duration is not None and not (
+            math.isfinite(self.duration) and self.duration >= 0.0
+        ):
+            raise MotionError(f"duration must be a finite number ≥ 0 s (got {self.duration!r})")
+        if not 0 <= self.repairs <= 20:
+            raise MotionError(f"path option repairs must be 0–20 (got {self.repairs})")
+        for name in ("max_cells", "max_ik_samples", "max_ik_iterations", "max_check_samples"):
+            if getattr(self, name) < 27:
+                raise MotionError(f"path option {name} must be ≥ 27 (got {getattr(self, name)})")
+
+
+@dataclass(frozen=True, eq=False)
+class PathReport:
+    """What the planner did, for display and the benchmark.
+
+    Attributes:
+        grid: the workspace grid.
+        free_cells: cells the frame may occupy.
+        potential: the relaxed field (method, iterations, residual).
+        grid_path: the search's cells' centres [m], (K, 3).
+        corners: the shortcut polyline's corners [m].
+        search_cost: the search's cost ∫(αP + β) ds [m].
+        length: the smoothed path's length [m].
+        ik_samples: IK solves along the path.
+        ik_iterations: their iterations in total.
+        path_error: the largest distance of the played frame from the path [m].
+        body: the worst capsule/obstacle pair over the played trajectory (None without
+            obstacles).
+        checks: configurations the body was checked at.
+        repairs: searches repeated because the body clashed where the frame was clear.
+    """
+
+    grid: Grid
+    free_cells: int
+    potential: PotentialField
+    grid_path: Array
+    corners: Array
+    search_cost: float
+    length: float
+    ik_samples: int
+    ik_iterations: int
+    path_error: float
+    body: Clash | None
+    checks: int
+    repairs: int
+
+
+class PlannedPath:
+    """A planned path of a frame: a :class:`~motiond.controllers.motion.base.Motion` of the
+    joints that move it (a C² trajectory clip), with the Cartesian path it follows.
+
+    Attributes:
+        frame: the frame's name.
+        goal: the goal point [m].
+        timed: the frame's timed Cartesian path (:meth:`TimedPath.sample`, :meth:`TimedPath.
+            pose`).
+        clip: the joint trajectory.
+        full_start: every DOF of the model at the start [rad | m] (the unplanned ones stay).
+        report: what the planner did.
+    """
+
+    def __init__(
+        self,
+        frame: str,
+        goal: Array,
+        timed: TimedPath,
+        clip: TrajectoryClip,
+        full_start: Array,
+        report: PathReport,
+    ) -> None:
+        self.frame = frame
+        self.goal = goal
+        self.timed = timed
+        self.clip = clip
+        self.full_start = full_start
+        self.report = report
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints the plan moves, in the order of sampled vectors."""
+        return self.clip.joint_names
+
+    @property
+    def duration(self) -> float:
+        """Duration [s]."""
+        return self.clip.duration
+
+    def sample(self, t: float) -> tuple[Vector, Vector, Vector]:
+        """q [rad], q̇ [rad/s], q̈ [rad/s²] at ``t`` [s] (clamped to the plan)."""
+        return self.clip.sample(t)
+
+    def sample_grid(self, t: npt.ArrayLike) -> tuple[Vector, Vector, Vector]:
+        """Vectorised :meth:`sample`: ``t`` of shape (M,) gives three (M, N) arrays."""
+        return self.clip.sample_grid(t)
+
+    def done(self, t: float) -> bool:
+        """True from ``t ≥ duration`` on."""
+        return self.clip.done(t)
+
+    def path_points(self, spacing: float = 0.005) -> Array:
+        """The frame's path for display: points every ``spacing`` [m] of arc, (N, 3) [m]."""
+        L = self.timed.path.length
+        return self.timed.path.position(np.linspace(0.0, L, max(2, math.ceil(L / spacing) + 1)))
+
+
+_mm, _xyz = mm, xyz
+
+
+def _reach(model: KinematicModel, q: Array, frames: Sequence[int]) -> float:
+    origins = frame_poses(model, forward_kinematics(model, q))[:, :3, 3]
+    pts = origins[list(frames)]
+    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+def _chain_frames(model: KinematicModel, frame_index: int, joints: Sequence[str]) -> list[int]:
+    body = int(model.frame_body[frame_index])
+    ancestors = []
+    while body >= 0:
+        ancestors.append(body)
+        body = int(model.parent[body])
+    ancestors.reverse()
+    planned = [b for b in ancestors if model.dof_names[b] in joints]
+    chain = ancestors[ancestors.index(planned[0]) :]
+    return [model.frame_index(model.dof_names[b]) for b in chain] + [frame_index]
+
+
+class _NoPath(MotionError):
+    """The search found no path (after a repair: none that avoids the clash either)."""
+
+
+class _BodyClash(MotionError):
+    """The body broke a clearance where the frame's path was clear (repaired by a new search)."""
+
+    def __init__(self, problem: str, clash: Clash, where: Array) -> None:
+        super().__init__(problem)
+        self.clash = clash
+        self.where = where
+
+
+def _clash_text(clash: Clash) -> str:
+    return (
+        f"link {clash.capsule} comes {_mm(clash.distance)} from {clash.obstacle} "
+        f"(its clearance is {_mm(clash.clearance)})"
+    )
+
+
+def plan_path(
+    model: KinematicModel,
+    frame: str,
+    q: npt.ArrayLike,
+    goal: npt.ArrayLike,
+    obstacles: Sequence[Obstacle],
+    *,
+    limits: JointLimits | None = None,
+    locked: Sequence[str] = (),
+    options: PathOptions | None = None,
+) -> PlannedPath:
+    """Plan a collision-free path of ``frame`` to ``goal`` and its joint trajectory.
+
+    Args:
+        model: the rig's kinematics.
+        frame: the frame to move (``tool``, ``head``).
+        q: every DOF of ``model`` now [rad | m] (the present reference).
+        goal: where the frame's origin goes, in the world frame [m].
+        obstacles: the obstacles (rig config and request).
+        limits: the servo joints' soft limits and rates; the plan moves only joints named
+            here (None: the model's own limits; every actuated DOF may move).
+        locked: DOFs that must not move (virtual ones — no servo — never move).
+        options: planner settings.
+
+    Raises:
+        MotionError: what cannot be planned, where, and what to do.
+    """
+    planner = _Planner(model, frame, q, goal, tuple(obstacles), limits, locked, options)
+    forbidden = np.zeros(planner.grid.shape, dtype=bool)
+    last: _BodyClash | None = None
+    for attempt in range(planner.opts.repairs + 1):
+        try:
+            return planner.attempt(forbidden, attempt)
+        except _NoPath as exc:
+            if last is None:
+                raise MotionError(exc.problem) from None
+            raise MotionError(
+                f"{last.problem} (and no other path once the frame keeps away from there)"
+            ) from None
+        except _BodyClash as clash:
+            last = clash
+            if attempt == planner.opts.repairs:
+                raise MotionError(
+                    f"{clash.problem} (after {attempt} new searches around the clashes)"
+                ) from None
+            # lazy repair: bar the frame from where the body clashed, and search again
+            g = planner.grid
+            ball = max(2.0 * g.spacing, g.spacing - clash.clash.margin)
+            near = np.linalg.norm(g.centres() - clash.where, axis=-1) <= ball
+            if planner.ends is not None:
+                near[planner.ends[0]] = near[planner.ends[1]] = False
+            forbidden |= near
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+class _Planner:
+    """One planning request: the checked inputs and the grid, then the steps of an attempt."""
+
+    def __init__(
+        self,
+        model: KinematicModel,
+        frame: str,
+        q: npt.ArrayLike,
+        goal: npt.ArrayLike,
+        obstacles: tuple[Obstacle, ...],
+        limits: JointLimits | None,
+        locked: Sequence[str],
+        options: PathOptions | None,
+    ) -> None:
+        self.opts = opts = options if options is not None else PathOptions()
+        self.model, self.frame, self.obstacles, self.limits = model, frame, obstacles, limits
+        try:
+            self.k_frame = model.frame_index(frame)
+        except ModelError as exc:
+            raise MotionError(str(exc)) from None
+        self.q0 = q0 = np.array(q, dtype=np.float64).reshape(-1)
+        if q0.shape != (model.n,) or not np.all(np.isfinite(q0)):
+            raise MotionError(
+                f"the start must give {model.n} finite values ({', '.join(model.dof_names)})"
+            )
+        self.target = target = np.array(goal, dtype=np.float64).reshape(-1)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            raise MotionError(f"the goal must be 3 finite numbers [m] (got {np.asarray(goal)!r})")
+        for name in locked:
+            if name not in model.dof_names:
+                raise MotionError(
+                    f"locked joint {name!r} is not a DOF ({', '.join(model.dof_names)})"
+                )
+        support = model.frame_support[self.k_frame]
+        self.joints = [
+            name
+            for i, name in enumerate(model.dof_names)
+            if support[i] > 0
+            and model.actuated[i]
+            and name not in locked
+            and (limits is None or name in limits.names)
+        ]
+        if not self.joints:
+            raise MotionError(f"no servo joint moves frame {frame!r}: nothing to plan with")
+        self.cols = np.array([model.dof_index(j) for j in self.joints], dtype=np.intp)
+        self.ik_model = with_joint_bounds(model, limits) if limits is not None else model
+        self.ik_locked = tuple(n for n in model.dof_names if n not in self.joints)
+        try:
+            self.capsules = body_capsules(model, self.joints, opts.link_radius, opts.link_radii)
+        except ValueError as exc:
+            raise MotionError(str(exc)) from None
+        ends = [i for i, e in enumerate(self.capsules.end) if int(e) == self.k_frame]
+        self.radius = float(self.capsules.radius[ends[0]]) if ends else opts.link_radius
+        origins = frame_poses(model, forward_kinematics(model, q0))[:, :3, 3]
+        self.start = origins[self.k_frame]
+        self._check_ends()
+        chain = _chain_frames(model, self.k_frame, self.joints)
+        self.root, self.reach = origins[chain[0]], _reach(model, q0, chain)
+        if float(np.linalg.norm(target - self.root)) > self.reach:
+            raise MotionError(
+                f"the goal {_xyz(target)} is out of reach of frame {frame!r}: "
+                f"{_mm(float(np.linalg.norm(target - self.root)))} from "
+                f"{model.frame_names[chain[0]]}, which reaches {_mm(self.reach)} at most"
+            )
+        if float(np.linalg.norm(target - self.start)) < 1e-6:
+            raise MotionError(f"frame {frame!r} is already at the goal {_xyz(target)}")
+        self._make_grid()
+
+    def _check_ends(self) -> None:
+        """The body clear at the start, the frame clear at the goal."""
+        clash = worst_clash(self.model, self.capsules, self.obstacles, self.q0[None])
+        if clash is not None and clash.margin < 0.0:
+            raise MotionError(
+                f"at the start, {_clash_text(clash)}: move it clear first (e.g. a goto away "
+                f"from {clash.obstacle}), then plan"
+            )
+        gm = point_margins(self.obstacles, self.target, self.radius)
+        if gm.size and float(gm.min()) < 0.0:
+            o = self.obstacles[int(np.argmin(gm))]
+            raise MotionError(
+                f"the goal {_xyz(self.target)} is within {o.name}'s clearance: frame "
+                f"{self.frame!r} (radius {_mm(self.radius)}) would be "
+                f"{_mm(float(gm.min()) + o.clearance)} from it, clearance {_mm(o.clearance)} — "
+                f"choose a goal further from {o.name}"
+            )
+
+    def _make_grid(self) -> None:
+        """Step 1: the grid, its held cells (obstacles, out of reach) and the end cells."""
+        opts, start, target = self.opts, self.start, self.target
+        if opts.bounds is not None:
+            lo = np.array(opts.bounds[0], dtype=np.float64)
+            hi = np.array(opts.bounds[1], dtype=np.float64)
+            if not np.all(lo < hi):
+                raise MotionError(f"bounds: lower {_xyz(lo)} must be below upper {_xyz(hi)}")
+            for what, p in (("start", start), ("goal", target)):
+                if np.any(p < lo) or np.any(p > hi):
+                    raise MotionError(
+                        f"the {what} {_xyz(p)} is outside bounds {_xyz(lo)}–{_xyz(hi)}"
+                    )
+        else:
+            lo = np.maximum(np.minimum(start, target) - opts.margin, self.root - self.reach)
+            hi = np.minimum(np.maximum(start, target) + opts.margin, self.root + self.reach)
+        spacing = max(opts.resolution, float(np.prod(hi - lo) / opts.max_cells) ** (1.0 / 3.0))
+        grid = Grid.covering(lo, hi, spacing)
+        while grid.size > opts.max_cells:
+            spacing *= 1.05 * (grid.size / opts.max_cells) ** (1.0 / 3.0)
+            grid = Grid.covering(lo, hi, spacing)
+        edge = 0.5 * grid.spacing * math.sqrt(3.0)
+        self.grid = grid
+        self.centres = grid.centres()
+        self.out_of_reach = np.linalg.norm(self.centres - self.root, axis=-1) > self.reach - edge
+        self.ends: tuple[tuple[int, ...], tuple[int, ...]] | None = None
+
+    def attempt(self, forbidden: npt.NDArray[np.bool_], repairs: int) -> PlannedPath:
+        """Steps 2–6 with the frame barred from ``forbidden`` cells too."""
+        opts = self.opts
+        try:
+            found = search_path(
+                self.grid, self.obstacles, self.start, self.target, radius=self.radius,
+                alpha=opts.alpha, beta=opts.beta, method=opts.method, blend=opts.blend,
+                step=opts.step, extra_held=self.out_of_reach | forbidden,
+                what=f"frame {self.frame!r}",
+            )  # fmt: skip
+        except MotionError as exc:
+            if exc.problem.startswith("no collision-free path"):
+                raise _NoPath(exc.problem) from None
+            raise
+        self.ends = (found.start_cell, found.goal_cell)
+        path = found.path
+        s_ik, Q, iterations = self._follow(path)
+        q_of_s = CubicSpline(s_ik, Q[:, self.cols])
+        timed, clip = self._time(path, q_of_s)
+        path_error, body, count = self._check(timed, clip)
+        report = PathReport(
+            self.grid, int(np.count_nonzero(found.free)), found.potential, found.grid_path,
+            found.corners, found.cost, path.length, s_ik.size - 1, iterations, path_error, body,
+            count, repairs,
+        )  # fmt: skip
+        return PlannedPath(self.frame, self.target, timed, clip, self.q0, report)
+
+    def _follow(self, path: CartesianPath) -> tuple[Array, Array, int]:
+        """Step 4: IK every ``ik_step`` along the path, seeded from the previous sample.
+
+        A sample that fails, or moves a joint more than ``max_joint_step`` (scaled with the
+        step), is approached in halves (up to 16 sub-samples, kept as knots): a continuous
+        change shrinks with the sub-step; a change of IK branch (more than ``max_joint_step``
+        however small the sub-step) is refused.
+        """
+        opts, L = self.opts, path.length
+        n_ik = math.ceil(L / opts.ik_step) + 1
+        if n_ik > opts.max_ik_samples:
+            raise MotionError(
+                f"the path is {L:.3f} m long: {n_ik} IK samples at ik_step "
+                f"{_mm(opts.ik_step)} exceed the budget of {opts.max_ik_samples} — raise "
+                "ik_step or the budget"
+            )
+        grid = np.linspace(0.0, L, max(n_ik, 2))
+        knots, Q = [0.0], [self.q0]
+        self._iterations = 0
+        for i in range(1, grid.size):
+            self._toward(path, knots, Q, float(grid[i]), 0)
+        return np.array(knots), np.array(Q), self._iterations
+
+    def _toward(
+        self, path: CartesianPath, knots: list[float], Q: list[Array], s: float, depth: int
+    ) -> None:
+        """Append the IK solution at arc ``s`` [m], halving the step when it jumps."""
+        opts, frame = self.opts, self.frame
+        s_prev, q_prev = knots[-1], Q[-1]
+        target = path.position(s)
+        options = IKOptions(max_iterations=60, position_tolerance=1e-6, locked=self.ik_locked)
+        r = solve_ik(self.ik_model, FrameTask.position(frame, target), q0=q_prev, options=options)
+        self._iterations += r.iterations
+        where = f"{_xyz(target)} ({s:.3f} of {path.length:.3f} m)"
+        if self._iterations > opts.max_ik_iterations:
+            raise MotionError(
+                f"IK along the path spent its budget ({opts.max_ik_iterations} iterations) at "
+                f"{where} — raise max_ik_iterations or ik_step"
+            )
+        jump = np.abs(r.q - q_prev)
+        # halving the step halves a continuous change; at the finest step a change up to
+        # max_joint_step is a move along the arm's self-motion (redundant joints), which the
+        # path-error check of the played trajectory (step 6) then bounds
+        scale = (s - s_prev) / opts.ik_step if depth < 4 else 1.0
+        if r.success and float(np.max(jump)) <= opts.max_joint_step * scale + 1e-9:
+            knots.append(s)
+            Q.append(r.q)
+            return
+        if depth < 4:
+            self._toward(path, knots, Q, 0.5 * (s_prev + s), depth + 1)
+            self._toward(path, knots, Q, s, depth + 1)
+            return
+        if not r.success:
+            raise MotionError(
+                f"frame {frame!r} cannot follow its path at {where}: IK stops "
+                f"{_mm(r.position_error)} short within the joint limits — choose another goal "
+                "or widen the limits"
+            )
+        j = self.model.dof_names[int(np.argmax(jump))]
+        raise MotionError(
+            f"frame {frame!r}'s path needs joint {j} to jump {float(np.max(jump)):.3f} rad at "
+            f"{where}, however fine the step: a change of IK branch (a singularity or a joint "
+            "limit on the way) — choose another goal or start",
+            joint=j,
+        )
+
+    def _time(self, path: CartesianPath, q_of_s: CubicSpline) -> tuple[TimedPath, TrajectoryClip]:
+        """Step 5: the shortest min-jerk duration within every limit, and the joint clip."""
+        opts, L = self.opts, path.length
+        s_tau = L * min_jerk(TAU)[0]
+        tv, ta = stretch_duration(
+            path.derivative(s_tau, 1), path.derivative(s_tau, 2), opts.max_speed,
+            opts.max_acceleration, L, vector=True,
+        )  # fmt: skip
+        if self.limits is not None:
+            sub = self.limits.subset(self.joints)
+            vel, acc = sub.velocity, sub.acceleration
+        else:
+            vel = self.model.velocity_limit[self.cols]
+            acc = self.model.acceleration_limit[self.cols]
+        jv, ja = stretch_duration(q_of_s(s_tau, 1), q_of_s(s_tau, 2), vel, acc, L)
+        # 2 %: the clip's spline in time through the samples is not exactly q(s(t))
+        T = 1.02 * max(tv, ta, jv, ja, opts.duration or 0.0, 0.1)
+        timed = TimedPath(path, T)
+        times = np.linspace(0.0, T, max(3, math.ceil(T / opts.sample_period) + 1))
+        try:
+            clip = TrajectoryClip(
+                self.joints, times, q_of_s(timed.arc(times)[0]),
+                limits=self.limits.subset(self.joints) if self.limits else None,
+                name=f"path of {self.frame}",
+            )  # fmt: skip
+        except MotionError as exc:
+            raise MotionError(
+                f"the planned path of {self.frame!r} over {T:.2f} s: {exc.problem} — lower "
+                "max_speed or max_acceleration, or give a longer duration",
+                joint=exc.joint,
+            ) from None
+        return timed, clip
+
+    def _check(self, timed: TimedPath, clip: TrajectoryClip) -> tuple[float, Clash | None, int]:
+        """Step 6: the played trajectory against the path and the body against obstacles."""
+        opts, model, caps, T = self.opts, self.model, self.capsules, timed.duration
+        times = clip.times
+        a0, b0 = caps.segments(model, self._full(clip.sample_grid(times)[0]))
+        ends = np.concatenate([a0, b0], axis=1)
+        travel = float(np.max(np.linalg.norm(np.diff(ends, axis=0), axis=-1)))
+        count = (times.size - 1) * max(1, math.ceil(travel / opts.check_step)) + 1
+        if count > opts.max_check_samples:
+            raise MotionError(
+                f"checking the body along the path needs {count} configurations, over the "
+                f"budget of {opts.max_check_samples} — raise check_step or the budget"
+            )
+        t_check = np.linspace(0.0, T, count)
+        Qc = self._full(clip.sample_grid(t_check)[0])
+        origins = frame_poses(model, forward_kinematics(model, Qc))[:, :, :3, 3]
+        played = origins[:, self.k_frame]
+        off = np.linalg.norm(played - timed.path.position(timed.arc(t_check)[0]), axis=1)
+        path_error = float(np.max(off))
+        if path_error > opts.path_tolerance:
+            raise MotionError(
+                f"the joint trajectory leaves the path of {self.frame!r} by {_mm(path_error)} "
+                f"at t = {t_check[int(np.argmax(off))]:.2f} s (tolerance "
+                f"{_mm(opts.path_tolerance)}) — lower ik_step"
+            )
+        ends = np.concatenate([origins[:, caps.start], origins[:, caps.end]], axis=1)
+        moved = float(np.max(np.linalg.norm(np.diff(ends, axis=0), axis=-1)))
+        body = worst_clash(model, caps, self.obstacles, Qc)
+        # a rigid link's points move no faster than its faster end: between two checks no
+        # point of it comes closer than half the largest end travel
+        if body is not None and body.margin < 0.5 * moved:
+            raise _BodyClash(
+                f"the path of {self.frame!r} is clear but the body is not: at t = "
+                f"{t_check[body.sample]:.2f} s (the frame at {_xyz(played[body.sample])}) "
+                f"{_clash_text(body)} — choose a goal with more room around it, or plan from "
+                "another start",
+                body,
+                played[body.sample],
+            )
+        return path_error, body, count
+
+    def _full(self, Q: Array) -> Array:
+        out = np.repeat(self.q0[None, :], Q.shape[0], axis=0)
+        out[:, self.cols] = Q
+        return out
