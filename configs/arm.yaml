@@ -114,6 +114,13 @@ poses:
   ready: {waist: 0 deg, shoulder: -20 deg, elbow: 60 deg, wrist_pitch: -30 deg, wrist_roll: 0 deg}
 targets:
   target: [0.203, 0.063, 0.076]  # [m] the Cartesian pose of 'reach' (ik.track(tool, target))
+# What the path planner keeps clear of (motionctl plan, docs/planning.md): the desk the arm
+# stands on (its base at z = 0) and a 5 x 5 x 6 cm block on it, off to the arm's right.
+# From home, `motionctl plan tool 0.1 -0.2 0.05` goes over the block to the desk beyond it.
+obstacles:
+  - {name: desk, type: plane, normal: [0, 0, 1], height: 0 m, clearance: 10 mm}
+  - {name: block, type: box, centre: [0.16, -0.11, 0.03], size: [0.05, 0.05, 0.06],
+     clearance: 10 mm}
 behaviour:
   description: home, ready, go to a Cartesian pose (IK of the tool), back home
   inputs:

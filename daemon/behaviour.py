@@ -11,6 +11,8 @@
   is a joint trajectory (``t,<joint>,...``, :mod:`motiond.controllers.motion.trajectory_io`).
 * ``poses:`` → named joint poses (``motion.play(name)`` of a pose is a goto there).
 * ``targets:`` → named world points [m] for ``ik.track(frame, target)``.
+* ``obstacles:`` → boxes, spheres and the desk plane the path planner keeps clear of
+  (:func:`motiond.controllers.planning.obstacles.parse_obstacles`, docs/planning.md).
 * ``kinematics:`` → :func:`motiond.controllers.local.load_kinematics` (IK for Cartesian
   targets, inverse dynamics for the feedforward), with the ``payload:`` bodies added to the
   links carrying their frames (:func:`motiond.daemon.payload.with_payloads`).
@@ -42,6 +44,7 @@ from motiond.controllers.motion.clip_format import (
     parse_clip,
 )
 from motiond.controllers.motion.trajectory_io import parse_joint_csv, trajectory_clip
+from motiond.controllers.planning.obstacles import Obstacle, parse_obstacles
 from motiond.daemon.payload import with_payloads
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import read_config_file
@@ -66,6 +69,7 @@ class RigBehaviour:
         model: the kinematic model with the config's payloads (None without
             ``kinematics:``); every joint of ``joints:`` is one of its degrees of freedom.
         targets: named points in the world frame [m] for ``ik.track(frame, target)``.
+        obstacles: what the path planner keeps its clearance from (``obstacles:``).
     """
 
     network: Network | None = None
@@ -73,6 +77,7 @@ class RigBehaviour:
     poses: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     model: KinematicModel | None = None
     targets: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+    obstacles: tuple[Obstacle, ...] = ()
 
 
 def joint_limits(rig: RigConfig) -> JointLimits:
@@ -263,7 +268,8 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                 f"ik.track of {', '.join(unknown)}: no frame of that name in kinematics: "
                 f"(frames: {', '.join(frames) or '-, the rig has no kinematics: section'})",
             )
-    return RigBehaviour(network, clips, poses, model, _targets(rig))
+    obstacles = parse_obstacles(rig.document) if "obstacles" in rig.document.data else ()
+    return RigBehaviour(network, clips, poses, model, _targets(rig), obstacles)
 
 
 def _check_plans(

@@ -66,6 +66,7 @@ TOP_LEVEL_KEYS = (
     "poses",
     "targets",
     "tracking",
+    "obstacles",
 )
 _BACKENDS: tuple[Backend, ...] = ("dynamixel", "feetech", "sim")
 _DXL_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
