@@ -173,6 +173,7 @@ class Explorer:
         self.incomplete = ""  # why some inputs' values could not all be explored
         self._values: dict[int, Sequence[Value]] = {}
         self.budget: SearchBudget | None = None
+        self._watched = bool(network.invariants or network.possibly)
         self.held = 0.0  # the graph's estimated bytes before this expansion
         self.state_bytes = 0
 
@@ -231,6 +232,8 @@ class Explorer:
         return c
 
     def invariants(self, mem: Sequence[Value], state: int, edge: Edge | None) -> None:
+        if not self._watched:
+            return
         for p in self.net.possibly:
             if p.text not in self.witnesses and p.fn(mem):
                 self.witnesses[p.text] = Trouble(
@@ -323,6 +326,13 @@ class AnyExplorer(Explorer):
         super().__init__(network)
         self.symmetry = symmetry
         self._canon = symmetry.canon if symmetry is not None else None
+        self._waits: list[str | None] = [  # per step: the motion whose fact it consumes
+            _motion_of(s.input.key) if s.input is not None and s.input.kind == "fact" else None
+            for s in network.steps
+        ]
+        self._plain: list[bool] = [  # per step: no input, no command, so one plain successor
+            s.input is None and not s.commands for s in network.steps
+        ]
 
     def initial(self) -> Hashable:
         mem = self.net.initial_memory
@@ -333,13 +343,15 @@ class AnyExplorer(Explorer):
 
     def _enabled(self, mem: Sequence[Value], running: frozenset[str]) -> list[Step]:
         out = []
+        waits = self._waits
         for s in self.candidates(mem):
-            if all(g(mem) for g in s.guards):
-                inp = s.input
-                if inp is not None and inp.kind == "fact":
-                    motion = _motion_of(inp.key)
-                    if motion is not None and motion not in running:
-                        continue
+            for g in s.guards:
+                if not g(mem):
+                    break
+            else:
+                motion = waits[s.id]  # a motion's finished/failed only while it runs
+                if motion is not None and motion not in running:
+                    continue
                 out.append(s)
         return out
 
@@ -374,7 +386,23 @@ class AnyExplorer(Explorer):
         canon = self._canon
         enabled = self._enabled(mem, running)
         self._record_choices(enabled, state)
+        plain = self._plain
+        budget = self.budget
         for s in enabled:
+            if plain[s.id]:  # the common case, without the input and command bookkeeping
+                bare: Edge = (0, "", (s.id,))
+                m2 = list(mem)
+                try:
+                    apply_step(s, m2)
+                except StepError as exc:
+                    self.step_error(exc, state, bare)
+                    continue
+                self.invariants(m2, state, bare)
+                t2 = tuple(m2)
+                out.append((bare, (t2 if canon is None else canon(t2), running)))
+                if not len(out) & 63 and budget is not None:
+                    self.produced(len(out))
+                continue
             values, event, r0 = self._inputs_of(s, running)
             inp = s.input
             for v in values:
