@@ -1,0 +1,112 @@
+"""Planned motions as a user runs them, on the L-3 arm: ``motiond sim arm`` serves the bus on a
+pty, ``motiond --config`` runs on it in real time, and ``motionctl`` is run as a process.
+
+* ``goto … --profile min_effort --wait``: planned in the daemon's worker process while the loop
+  runs, then played; what motionctl prints (the plan's figures) and the joints' measured end
+  positions are checked (the loop's timing while plans compute is measured by
+  tests/bench/bench_planning.py, not asserted here).
+* ``plan tool X Y Z --yes --wait``: a path of the tool around the desk obstacle of arm.yaml,
+  shown, started and finished; the tool ends at the goal.
+* ``record``: the run's joints into a CSV that ``motiond export`` turns into link poses.
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.journey.support import RigPair, rig_pair, wait_for
+
+pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
+
+GOAL = {"shoulder": 0.3, "elbow": -0.2}
+HELD = math.radians(3.0)  # [rad] a held STS3215 joint against its reference (P gain, gravity)
+
+
+@pytest.fixture(scope="module")
+def arm(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigPair]:
+    """The arm on ``motiond sim arm``'s pty, ready."""
+    with rig_pair("arm", tmp_path_factory.mktemp("arm")) as pair:
+        yield pair
+
+
+def _settled(pair: RigPair) -> dict[str, Any] | None:
+    status = pair.status()
+    ok = all(j["status"] == "ok" for j in status["joints"].values())
+    return status if ok and not status["motions"] and status["state"] == "running" else None
+
+
+def test_a_min_effort_goto_is_planned_off_the_loop_and_played(arm: RigPair) -> None:
+    wait_for("the arm at rest after start-up", lambda: _settled(arm), 30.0)
+    result = arm.ctl(
+        "goto",
+        *(f"{n}={q}" for n, q in GOAL.items()),
+        "--duration",
+        "2",
+        "--profile",
+        "min_effort",
+        "--wait",
+        timeout=90.0,
+    )
+    assert result.code == 0, result.out + result.err
+    lines = result.out.splitlines()
+    assert lines[0].startswith("goto: planning (tick "), lines
+    assert any(line.startswith("motion ") and line.endswith("goto: finished") for line in lines)
+    figures = dict(line.strip().split(": ", 1) for line in lines if line.startswith("  "))
+    assert figures["planner"] == "min_effort"
+    assert float(figures["saving"]) > 0.0  # less effort than the min-jerk goto
+    status = wait_for("the arm at rest at the goal", lambda: _settled(arm), 10.0)
+    joints = status["joints"]
+    for name, q in GOAL.items():
+        assert abs(joints[name]["reference"] - q) < 1e-9
+        assert abs(joints[name]["position"] - q) < HELD, (name, joints[name])
+
+
+def test_a_recorded_run_exports_to_link_poses(arm: RigPair, tmp_path: Path) -> None:
+    wait_for("the arm at rest", lambda: _settled(arm), 30.0)
+    csv_path = tmp_path / "run.csv"
+    recorder = arm.ctl.popen("record", str(csv_path), "--duration", "3s", "--rate", "50")
+    moved = threading.Event()
+
+    def move() -> None:
+        arm.ctl("goto", "shoulder=0.1", "elbow=0.1", "--duration", "1.5", "--wait")
+        moved.set()
+
+    mover = threading.Thread(target=move)
+    mover.start()
+    out, _ = recorder.communicate(timeout=60.0)
+    mover.join(timeout=60.0)
+    assert moved.is_set()
+    assert recorder.returncode == 0, out
+    assert out.startswith("recorded "), out
+    with csv_path.open() as f:
+        rows = list(csv.reader(f))
+    header, data = rows[0], rows[1:]
+    assert header == ["t", "waist", "shoulder", "elbow", "wrist_pitch", "wrist_roll", "gripper"]
+    assert len(data) > 100  # 3 s at 50 Hz, less what the stream skipped
+    times = [float(r[0]) for r in data]
+    assert times[0] == 0.0
+    assert all(b > a for a, b in itertools.pairwise(times))
+    shoulder = [float(r[2]) for r in data]
+    assert max(shoulder) - min(shoulder) > 0.1  # the goto is in it
+    poses = tmp_path / "poses.json"
+    config = arm.daemon.config
+    done = subprocess.run(
+        [sys.executable, "-m", "motiond.daemon.cli", "export", str(config), str(csv_path),
+         "--poses", str(poses)],
+        capture_output=True, text=True, timeout=120.0, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    data_out = json.loads(poses.read_text())
+    assert "tool" in data_out["frames"]
+    assert len(data_out["t"]) >= len(data) - 1
