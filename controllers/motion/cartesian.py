@@ -15,7 +15,8 @@ joint angles — at given times (the format: :mod:`.clip_format`).  The plan:
    too; at least :data:`MIN_SEGMENT_SAMPLES` per segment), each sample solved by IK
    (:func:`~motiond.controllers.local.solve_ik`, every task at once, the keyed joints and
    the DOFs outside the clip locked, the servo joints within their soft limits) **seeded
-   from the previous sample** — the thesis' fig. 4.4;
+   from the previous samples** (their linear extrapolation, else the previous sample — the
+   thesis' fig. 4.4);
 3. **continuity**: a sample whose solution moves a joint more than :data:`JUMP_FACTOR` times
    what its velocity limit allows in one step is a change of IK branch: it is solved again
    from the previous samples' extrapolation, and refused when that too jumps; a sample the
@@ -314,8 +315,10 @@ def _jump(
 ) -> tuple[str, float, float] | None:
     d = np.abs(q - prev)
     over = d - allowed
-    k = int(np.argmax(over))
-    return (names[k], float(d[k]), float(allowed[k])) if over[k] > 0.0 else None
+    if over.max() <= 0.0:  # the common case, cheaply
+        return None
+    k = int(over.argmax())
+    return names[k], float(d[k]), float(allowed[k])
 
 
 def _allowed_steps(
@@ -394,9 +397,12 @@ def plan_cartesian(
         dt = float(t[i] - t[i - 1])
         allowed = JUMP_FACTOR * speed * dt + 1e-6
         tasks = _tasks(paths, P, Q, i) if paths else []
+        # the previous samples' extrapolation first (nearer: fewer iterations), then the
+        # previous sample itself
         seeds = [qs[i - 1]]
         if i >= 2:
-            seeds.append(qs[i - 1] + (qs[i - 1] - qs[i - 2]) * dt / float(t[i - 1] - t[i - 2]))
+            ahead = qs[i - 1] + (qs[i - 1] - qs[i - 2]) * (dt / float(t[i - 1] - t[i - 2]))
+            seeds.insert(0, ahead)
         found: Array | None = None
         for seed in seeds:
             q0 = seed.copy()
