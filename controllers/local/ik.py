@@ -12,11 +12,16 @@ Two methods (``IKOptions.method``):
 - ``"lm"`` (default) — damped least squares (Levenberg–Marquardt) on the world-axes error
   ``[p* − p; log(R* Rᵀ)]``, robust at singularities (every chain here is singular at q = 0).
 
-Both clamp q into the joint limits after each step (a solution outside the limits is not a
-success), start from ``q0`` (warm start: the previous solution), and on failure restart from
-seeded random configurations within the limits — those of a per-model table whose task poses
-are nearest the target first (:mod:`~motiond.controllers.local.ik_seeds`) — until the budget
-is spent.  Several tasks are solved at once (five fingertips of a hand).  Non-convergence is
+Within joint limits (a solution outside them is not a success) the LM step is the exact
+minimiser of the damped least-squares problem within the box ``[lower − q, upper − q]`` and
+the ``max_step`` trust region (:mod:`~motiond.controllers.local.ik_box`) wherever the scaled
+unconstrained step would cross a limit — never a clamp that bends the step; the thesis'
+method clamps q after each step, as it describes.  Both start from ``q0`` (warm start: the
+previous solution) and on failure restart, alternately, from the entry of a per-model table
+whose task poses are nearest the target (seeds biased toward the limits' middle) and from a
+low-discrepancy sequence over the whole range (:mod:`~motiond.controllers.local.ik_seeds`),
+until the budget is spent; an LM attempt that stagnates while a restart is left hands over
+early.  Several tasks are solved at once (five fingertips of a hand).  Non-convergence is
 a returned :class:`IKResult`, never an exception.  The LM iteration runs in plain floats
 (:mod:`~motiond.controllers.local.ik_scalar`); the thesis' method in numpy.
 """
@@ -32,8 +37,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from motiond.controllers.local.checks import InputError, require_finite
 from motiond.controllers.local.frames import Array
-from motiond.controllers.local.ik_scalar import rotation_vector, scalar_tasks
-from motiond.controllers.local.ik_seeds import seed_table, uniform_within_limits
+from motiond.controllers.local.ik_box import box_damped_step_numpy
+from motiond.controllers.local.ik_scalar import ScalarTasks, rotation_vector, scalar_tasks
+from motiond.controllers.local.ik_seeds import (
+    seed_table,
+    spread_within_limits,
+    uniform_within_limits,
+)
 from motiond.controllers.local.ik_tasks import (
     FrameTask,
     IKOptions,
@@ -48,6 +58,16 @@ from motiond.controllers.local.kinematics import (
 from motiond.controllers.local.model import KinematicModel
 
 __all__ = ["solve_ik"]
+
+STAGNATION_WINDOW = 4
+"""Iterations over which an attempt that another start could replace must make progress."""
+STAGNATION_FACTOR = 0.9
+"""… by at least this factor on the weighted squared error.  Measured on the Panda-like arm
+(600 attempts from uniform and table seeds, ``tests/bench/bench_ik.py``): 0.5 % of the
+attempts that would converge are given up, and 45 % of the iterations are saved."""
+STAGNATION_FLOOR = 1e-8
+"""… unless the squared error is already below this (slow final convergence near a
+singularity is still convergence)."""
 
 
 class _Problem:
@@ -107,6 +127,14 @@ def _clamp(model: KinematicModel, q: Array, options: IKOptions) -> Array:
     return q
 
 
+def _within(q: Sequence[float], st: ScalarTasks, tolerance: float = 1e-9) -> bool:
+    """``KinematicModel.within_limits`` on plain floats (a tenth of its cost)."""
+    return all(
+        lo - tolerance <= v <= hi + tolerance
+        for v, lo, hi in zip(q, st.lower, st.upper, strict=True)
+    )
+
+
 def _done(pe: Array, oe: Array, options: IKOptions) -> bool:
     return bool(
         np.all(pe <= options.position_tolerance) and np.all(oe <= options.orientation_tolerance)
@@ -114,46 +142,53 @@ def _done(pe: Array, oe: Array, options: IKOptions) -> bool:
 
 
 def _lm_step(
-    model: KinematicModel, J: Array, e: Array, q: Array, mu: float, options: IKOptions
+    model: KinematicModel,
+    J: Array,
+    e: Array,
+    q: Array,
+    mu: float,
+    options: IKOptions,
+    groups: Sequence[tuple[Sequence[int], Sequence[int]]] | None = None,
 ) -> Array:
-    """A damped least-squares step; joints at a limit that the step would push further out
-    are frozen (their columns removed) and the step solved again — an active set."""
-    JtJ = J.T @ J
-    g = J.T @ e
+    """The step of :meth:`ScalarTasks.lm_step` with numpy's LU (the fallback when a Cholesky
+    pivot is not positive): per group of tasks sharing no joint (``(joints, rows)``; None:
+    one group of everything), the damped least-squares step scaled by one factor to
+    ``max_step``, or — where that crosses a limit — the exact minimiser within
+    ``[max(lower − q, −max_step), min(upper − q, max_step)]``."""
     n = model.n
-    blocked = (q <= model.lower) | (q >= model.upper) if options.respect_limits else None
-    if blocked is None or not blocked.any():
-        A = JtJ.copy()
-        A.flat[:: n + 1] += mu * (float(np.trace(JtJ)) / n + 1e-12)
-        step: Array = np.linalg.solve(A, g)
-    else:
-        free = np.ones(n, dtype=bool)
-        for _ in range(n):
-            idx = np.flatnonzero(free)
-            A = JtJ[np.ix_(idx, idx)]
-            A.flat[:: len(idx) + 1] += mu * (float(np.trace(A)) / len(idx) + 1e-12)
-            step = np.zeros(n)
-            step[idx] = np.linalg.solve(A, g[idx])
-            out = ((q <= model.lower) & (step < 0.0)) | ((q >= model.upper) & (step > 0.0))
-            out &= free
-            if not out.any():
-                break
-            free &= ~out
-            if not free.any():
-                return np.zeros(n)
-    biggest = float(np.max(np.abs(step)))
-    if biggest > options.max_step:
-        step *= options.max_step / biggest
+    d = mu * (float(np.sum(J * J)) / n + 1e-12)
+    parts = groups if groups is not None else [(range(n), range(J.shape[0]))]
+    raw = []
+    for joints, rows in parts:
+        js, rs = np.asarray(joints, dtype=np.intp), np.asarray(rows, dtype=np.intp)
+        C = J[np.ix_(rs, js)]
+        A = C.T @ C
+        A.flat[:: len(js) + 1] += d
+        raw.append((js, C, e[rs], np.linalg.solve(A, C.T @ e[rs])))
+    biggest = max((float(np.max(np.abs(x))) for *_, x in raw if x.size), default=0.0)
+    scale = options.max_step / biggest if biggest > options.max_step else 1.0
+    step = np.zeros(n)
+    for js, C, ev, x in raw:
+        x = x * scale
+        lo, hi = model.lower[js] - q[js], model.upper[js] - q[js]
+        if options.respect_limits and not bool(np.all((lo <= x) & (x <= hi))):
+            m = options.max_step
+            x = box_damped_step_numpy(C, ev, d, np.maximum(lo, -m), np.minimum(hi, m))
+        step[js] = x
     return step
 
 
 def _attempt_lm(
-    problem: _Problem, q: Array, options: IKOptions
+    problem: _Problem, q: Array, options: IKOptions, give_up: bool = False
 ) -> tuple[Array, IKStatus, int, Array, Array]:
     """One LM attempt from ``q``, in plain floats (:mod:`~motiond.controllers.local.ik_scalar`).
 
     μ is divided by 10 after an accepted step and multiplied by 10 after a rejected one (up to
-    10 tries per iteration); the Jacobian is re-evaluated only at accepted points.
+    10 tries per iteration); the Jacobian is re-evaluated only at accepted points.  With
+    ``give_up`` (another start remains to be tried) the attempt stops as STALLED once the
+    squared error has fallen by less than ``STAGNATION_FACTOR`` over the last
+    ``STAGNATION_WINDOW`` iterations while still above ``STAGNATION_FLOOR``: a local minimum
+    of the error within the limits, which further iterations only creep towards.
     """
     st, targets = problem.scalar, problem.scalar_targets
     lower, upper = st.lower, st.upper
@@ -162,9 +197,12 @@ def _attempt_lm(
     max_step = options.max_step
     qv: list[float] = q.tolist()
     e, pe, oe, pose = st.evaluate(qv, targets)
-    blocks = st.jacobian(pose)
+    blocks: list[list[list[float]]] | None = None  # the Jacobian at qv, when first needed
     cost = sum(map(mul, e, e))
     mu = options.damping
+    costs = [cost]  # after each accepted iteration, for the stagnation test
+    working = st.working_set()  # the box step's active bounds, carried from step to step
+    normal = st.no_normal_equations()  # the box step's CᵀC, Cᵀe at the present point
 
     def result(status: IKStatus, it: int) -> tuple[Array, IKStatus, int, Array, Array]:
         return np.array(qv), status, it, np.array(pe), np.array(oe)
@@ -176,11 +214,16 @@ def _attempt_lm(
         if done():
             return result(IKStatus.CONVERGED, it - 1)
         accepted = False
+        if blocks is None:
+            blocks = st.jacobian(pose)
+            normal = st.no_normal_equations()
         for _ in range(10):
-            step = st.lm_step(blocks, e, qv, mu, clamp, max_step)
+            step = st.lm_step(blocks, e, qv, mu, clamp, max_step, working, normal)
             if step is None:  # not numerically positive definite: numpy's LU decides
                 J = st.full_jacobian(blocks)
-                step = _lm_step(problem.model, J, np.array(e), np.array(qv), mu, options).tolist()
+                step = _lm_step(
+                    problem.model, J, np.array(e), np.array(qv), mu, options, st.groups
+                ).tolist()
             if clamp:
                 q_new = [
                     min(max(a + b, lo), hi)
@@ -188,17 +231,26 @@ def _attempt_lm(
                 ]
             else:
                 q_new = [a + b for a, b in zip(qv, step, strict=True)]
-            e_new, pe_new, oe_new, pose = st.evaluate(q_new, targets)
+            e_new, pe_new, oe_new, pose_new = st.evaluate(q_new, targets)
             cost_new = sum(map(mul, e_new, e_new))
             if cost_new < cost:
-                qv, e, pe, oe, cost = q_new, e_new, pe_new, oe_new, cost_new
-                blocks = st.jacobian(pose)  # only for accepted steps
+                qv, e, pe, oe, cost, pose = q_new, e_new, pe_new, oe_new, cost_new, pose_new
+                blocks = None  # re-evaluated only at accepted points, and only if needed
                 mu = max(mu * 0.1, 1e-9)
                 accepted = True
                 break
             mu = max(mu * 10.0, 1e-6)
         if not accepted:
             return result(IKStatus.CONVERGED if done() else IKStatus.STALLED, it)
+        if give_up:
+            costs.append(cost)
+            if (
+                len(costs) > STAGNATION_WINDOW
+                and cost > STAGNATION_FACTOR * costs[-1 - STAGNATION_WINDOW]
+                and cost > STAGNATION_FLOOR
+                and not done()
+            ):
+                return result(IKStatus.STALLED, it)
     status = IKStatus.CONVERGED if done() else IKStatus.MAX_ITERATIONS
     return result(status, options.max_iterations)
 
@@ -235,34 +287,68 @@ def _attempt_newton(
     return q, status, options.max_iterations, pe, oe
 
 
+TABLE_RUN = 1
+"""Restarts from the seed table between two from the spread sequence."""
+DIVERSE_SPREAD = 1.0
+"""The spread sequence's share of each joint's range (the whole: solutions near the limits,
+which the table's middle-biased seeds reach less often)."""
+
+
+def _spread_draws(model: KinematicModel, seed: int) -> Array:
+    """The model's 64 spread restart configurations for ``seed`` (cached in ``model.cache``)."""
+    draws = model.cache.get("ik_spread_draws")
+    if not isinstance(draws, dict):
+        draws = {}
+        model.cache["ik_spread_draws"] = draws
+    q = draws.get(seed)
+    if not isinstance(q, np.ndarray):
+        if len(draws) >= 16:
+            draws.clear()
+        q = spread_within_limits(model, seed + 1, 6, DIVERSE_SPREAD)  # apart from the table's
+        draws[seed] = q
+    return q
+
+
 class _Restarts:
-    """Restart configurations, alternately: the next entry of the model's seed table
+    """Restart configurations: ``TABLE_RUN`` entries of the model's seed table
     (:mod:`~motiond.controllers.local.ik_seeds`), nearest the targets in task space first,
-    and a uniform random draw within the limits (the table's neighbourhood of a target can
-    be one bad basin; uniform draws keep the restarts diverse); both seeded.  With locked
-    joints (held at their start value) the table's poses do not hold: uniform draws only."""
+    then one of a spread sequence of the same distribution (scrambled Sobol, toward the
+    limits' middle: a target's table neighbourhood can be one bad basin, the sequence keeps
+    the restarts diverse), and so on; both seeded.  With locked joints (held at their start
+    value) the table's poses do not hold: the sequence only, the locked joints at ``start``.
+    Beyond the sequence's 64 entries: uniform draws within the limits."""
 
     def __init__(self, problem: _Problem, start: Array, options: IKOptions) -> None:
         self.problem, self.start, self.options = problem, start, options
         self.rng: np.random.Generator | None = None
         self.order: NDArray[np.intp] | None = None
         self.table_used = 0
+        self.spread_used = 0
         self.count = 0
 
     def next(self) -> Array:
         """The next restart's configuration."""
         p = self.problem
         self.count += 1
-        if self.count % 2 == 1 and bool(np.all(p.active > 0)):
+        if self.count % (TABLE_RUN + 1) != 0 and bool(np.all(p.active > 0)):
             table = seed_table(p.model, p.frames, self.options.seed)
             if self.order is None:
-                self.order = table.nearest(p.targets, p.wp, p.wo)
+                self.order = table.nearest(
+                    p.targets, p.wp, p.wo, count=min(self.options.restarts, len(table.q))
+                )
             if self.table_used < len(self.order):
                 q: Array = table.q[self.order[self.table_used]].copy()
                 self.table_used += 1
                 return q
-        self.rng = self.rng if self.rng is not None else np.random.default_rng(self.options.seed)
-        out: Array = np.where(p.active > 0, uniform_within_limits(p.model, self.rng), self.start)
+        draws = _spread_draws(p.model, self.options.seed)
+        if self.spread_used < len(draws):
+            draw = draws[self.spread_used]
+            self.spread_used += 1
+        else:
+            if self.rng is None:
+                self.rng = np.random.default_rng(self.options.seed)
+            draw = uniform_within_limits(p.model, self.rng)
+        out: Array = np.where(p.active > 0, draw, self.start)
         return out
 
 
@@ -297,9 +383,8 @@ def solve_ik(
         raise InputError("q0", f"must have {model.n} values (got shape {q.shape})")
     q = _clamp(model, q, opts)
     start = q.copy()
-    attempt = _attempt_lm if opts.method == "lm" else _attempt_newton
     restarts = _Restarts(problem, start, opts)
-    best: tuple[float, Array, IKStatus, Array, Array] | None = None
+    best: tuple[float, Array, IKStatus, float, float] | None = None
     iterations = 0
     attempts = 0
     for k in range(opts.restarts + 1):
@@ -308,22 +393,23 @@ def solve_ik(
         attempts = k + 1
         if k > 0:
             q = restarts.next()
-        q_out, status, its, pe, oe = attempt(problem, q, opts)
-        iterations += its
-        ok = status is IKStatus.CONVERGED and (
-            not opts.respect_limits or model.within_limits(q_out)
+        more = k < opts.restarts and (
+            opts.iteration_budget is None or iterations < opts.iteration_budget
         )
-        score = float(
-            np.max(pe) / opts.position_tolerance + np.max(oe) / opts.orientation_tolerance
+        if opts.method == "lm":
+            q_out, status, its, pe, oe = _attempt_lm(problem, q, opts, give_up=more)
+        else:
+            q_out, status, its, pe, oe = _attempt_newton(problem, q, opts)
+        iterations += its
+        pe_max, oe_max = float(max(pe.tolist())), float(max(oe.tolist()))
+        ok = status is IKStatus.CONVERGED and (
+            not opts.respect_limits or _within(q_out.tolist(), problem.scalar)
         )
         if ok:
-            return IKResult(
-                q_out, True, status, iterations, k + 1, float(np.max(pe)), float(np.max(oe))
-            )
+            return IKResult(q_out, True, status, iterations, k + 1, pe_max, oe_max)
+        score = pe_max / opts.position_tolerance + oe_max / opts.orientation_tolerance
         if best is None or score < best[0]:
-            best = (score, q_out, status, pe, oe)
+            best = (score, q_out, status, pe_max, oe_max)
     assert best is not None
-    _, q_best, status, pe, oe = best
-    return IKResult(
-        q_best, False, status, iterations, attempts, float(np.max(pe)), float(np.max(oe))
-    )
+    _, q_best, status, pe_max, oe_max = best
+    return IKResult(q_best, False, status, iterations, attempts, pe_max, oe_max)

@@ -14,7 +14,8 @@ once into nested Python floats and evaluates, per iteration, in one fused pass:
 (:mod:`~motiond.controllers.local.damped_solve`) on the smaller of ``JᵀJ + μI`` (n×n) and
 ``JJᵀ + μI`` (m×m, then ``δ = Jᵀy``) — equal for μ > 0 —
 separately for each group of tasks that share no joint (the hand's five fingers are five 3×3
-systems), with the active set on the joint limits of the numpy form it replaces.
+systems), within the joint limits by the box-constrained solve of
+:mod:`~motiond.controllers.local.ik_box`.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 
 from motiond.controllers.local.damped_solve import damped_solver
 from motiond.controllers.local.frames import Array
+from motiond.controllers.local.ik_box import box_damped_step, normal_equations
 from motiond.controllers.local.model import KinematicModel
 from motiond.controllers.local.rnea_scalar import scalar_model
 
@@ -145,7 +147,8 @@ class ScalarTasks:
     @staticmethod
     def targets(targets: Array) -> list[tuple[float, ...]]:
         """World ← target transforms ``(k, 4, 4)`` as the 12 floats :meth:`evaluate` takes."""
-        return [tuple(float(v) for v in (*T[:3, :3].reshape(-1), *T[:3, 3])) for T in targets]
+        rows = np.asarray(targets, dtype=np.float64)[:, :3, :].tolist()  # [[R0|p0], …]
+        return [(*a[:3], *b[:3], *c[:3], a[3], b[3], c[3]) for a, b, c in rows]
 
     def evaluate(self, q: Sequence[float], targets: Sequence[tuple[float, ...]]) -> Evaluation:
         """Weighted errors (rows: per task [position (3)][orientation (3)] where weighted),
@@ -291,6 +294,14 @@ class ScalarTasks:
                     col[r], col[r + 1], col[r + 2] = zx * wp, zy * wp, zz * wp
         return blocks
 
+    def working_set(self) -> list[list[int]]:
+        """An empty working set for :meth:`lm_step` (every joint free)."""
+        return [[0] * len(js) for js, _ in self.groups]
+
+    def no_normal_equations(self) -> list[tuple[list[list[float]], list[float]] | None]:
+        """An empty cache of normal equations for :meth:`lm_step` (one slot per group)."""
+        return [None] * len(self.groups)
+
     def full_jacobian(self, blocks: list[list[list[float]]]) -> Array:
         """The whole weighted task Jacobian ``(m, n)`` from :meth:`jacobian`'s blocks."""
         J = np.zeros((self.m, self.n))
@@ -307,78 +318,71 @@ class ScalarTasks:
         mu: float,
         respect_limits: bool,
         max_step: float,
+        working: list[list[int]] | None = None,
+        normal: list[tuple[list[list[float]], list[float]] | None] | None = None,
     ) -> list[float] | None:
-        """The damped step ``(JᵀJ + μ'I)⁻¹Jᵀe`` with ``μ' = μ (tr(JᵀJ)/n_free + 1e-12)``.
-
-        Joints at a limit that the step would push further out are frozen (their columns
-        removed) and the step solved again — an active set.  None when a block is not
-        numerically positive definite (the caller falls back to numpy).
+        """The damped step ``argmin ‖Jδ − e‖² + μ'‖δ‖²`` with ``μ' = μ (tr(JᵀJ)/n + 1e-12)``,
+        no joint moving more than ``max_step``, within the joint limits when they are
+        respected.  Per group of tasks: the unconstrained step scaled down to ``max_step``
+        (by one factor for all groups: the LM direction); a group whose scaled step would
+        cross a limit takes instead the exact minimiser within the box
+        ``[max(lower − q, −max_step), min(upper − q, max_step)]`` — limits and trust region
+        (:mod:`~motiond.controllers.local.ik_box`).  None when a block is not numerically
+        positive definite (the caller falls back to numpy).  ``working`` (per group, per
+        joint: −1/+1 at a bound, 0 free) carries the active bounds from step to step;
+        ``normal`` (per group, None until needed) keeps each group's ``(CᵀC, Cᵀe)`` for
+        the retries of a rejected step at the same point (reset it when ``blocks`` change).
         """
         n = self.n
         lower, upper = self.lower, self.upper
-        norms = [0.0] * n
+        total = 0.0
         work: list[tuple[list[int], list[list[float]], list[float]]] = []
         for (js, _), block, pick in zip(self.groups, blocks, self.group_rows, strict=True):
             ev = e[pick] if isinstance(pick, slice) else [e[r] for r in pick]
-            for j, c in zip(js, block, strict=True):
-                norms[j] = sum(map(mul, c, c))
+            for c in block:
+                total += sum(map(mul, c, c))
             work.append((js, block, ev))
-        total = sum(norms)
-        blocked = (
-            [j for j in range(n) if q[j] <= lower[j] or q[j] >= upper[j]] if respect_limits else []
-        )
+        damping = mu * (total / n + 1e-12)
+        raw: list[list[float] | None] = []
+        biggest = 0.0
+        for (_, block, ev), solve in zip(work, self.group_solvers, strict=True):
+            if solve is None:
+                raw.append(None)
+                continue
+            x = solve(block, ev, damping)
+            if x is None:
+                return None
+            raw.append(x)
+            biggest = max(biggest, max(map(abs, x)))
+        scale = max_step / biggest if biggest > max_step else 1.0
         step = [0.0] * n
-        if not blocked:  # the common case: every group's full system once
-            damping = mu * (total / n + 1e-12)
-            for (js, block, ev), solve in zip(work, self.group_solvers, strict=True):
-                if solve is None:
-                    continue
-                x = solve(block, ev, damping)
-                if x is None:
+        for g, ((js, block, ev), unconstrained) in enumerate(zip(work, raw, strict=True)):
+            if unconstrained is None:
+                continue
+            x = [v * scale for v in unconstrained] if scale != 1.0 else unconstrained
+            if respect_limits and not all(
+                lower[j] <= q[j] + v <= upper[j] for j, v in zip(js, x, strict=True)
+            ):
+                lo = [max(lower[j] - q[j], -max_step) for j in js]
+                hi = [min(upper[j] - q[j], max_step) for j in js]
+                if normal is not None and normal[g] is None:
+                    normal[g] = normal_equations(block, ev)
+                boxed = box_damped_step(
+                    block,
+                    ev,
+                    damping,
+                    lo,
+                    hi,
+                    unconstrained,
+                    working[g] if working is not None else None,
+                    normal[g] if normal is not None else None,
+                )
+                if boxed is None:
                     return None
-                for j, v in zip(js, x, strict=True):
-                    step[j] = v
-            return _bounded(step, max_step)
-        frozen: set[int] = set()
-        for _ in range(n):
-            n_free = n - len(frozen)
-            trace = total - sum(norms[j] for j in frozen)
-            damping = mu * (trace / n_free + 1e-12)
-            step = [0.0] * n
-            for js, sub, ev in work:
-                if frozen:
-                    pairs = [(j, c) for j, c in zip(js, sub, strict=True) if j not in frozen]
-                    free, C = [j for j, _ in pairs], [c for _, c in pairs]
-                else:
-                    free, C = js, sub
-                if not free:
-                    continue
-                x = damped_solver(len(free), len(ev))(C, ev, damping)
-                if x is None:
-                    return None
-                for j, v in zip(free, x, strict=True):
-                    step[j] = v
-            out = [
-                j
-                for j in blocked
-                if j not in frozen
-                and ((q[j] <= lower[j] and step[j] < 0.0) or (q[j] >= upper[j] and step[j] > 0.0))
-            ]
-            if not out:
-                break
-            frozen.update(out)
-            if len(frozen) == n:
-                return [0.0] * n
-        return _bounded(step, max_step)
-
-
-def _bounded(step: list[float], max_step: float) -> list[float]:
-    """``step`` scaled down so that no joint moves more than ``max_step``."""
-    biggest = max(map(abs, step)) if step else 0.0
-    if biggest > max_step:
-        scale = max_step / biggest
-        return [v * scale for v in step]
-    return step
+                x = boxed
+            for j, v in zip(js, x, strict=True):
+                step[j] = v
+        return step
 
 
 def scalar_tasks(
@@ -392,9 +396,9 @@ def scalar_tasks(
     and kept in ``model.cache`` (a daemon solves the same task shape every tick)."""
     key = (
         tuple(frames),
-        tuple(float(w) for w in position_weights),
-        tuple(float(w) for w in orientation_weights),
-        tuple(bool(a > 0.0) for a in active),
+        tuple(map(float, position_weights)),
+        tuple(map(float, orientation_weights)),
+        tuple((np.asarray(active) > 0.0).tolist()),
     )
     table = model.cache.get("scalar_tasks")
     if not isinstance(table, dict):

@@ -160,7 +160,7 @@ def test_active_set_step_matches_the_numpy_step(make: object) -> None:
             got = st.lm_step(blocks, e, q.tolist(), mu, True, options.max_step)
             assert got is not None
             J = st.full_jacobian(blocks)
-            ref = _lm_step(model, J, np.array(e), q, mu, options)
+            ref = _lm_step(model, J, np.array(e), q, mu, options, st.groups)
             assert np.allclose(got, ref, rtol=1e-6, atol=1e-10)
 
 
