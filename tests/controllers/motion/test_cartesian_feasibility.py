@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from motiond.controllers.config_source import ConfigError
 from motiond.controllers.local import inverse_dynamics
 from motiond.controllers.motion.cartesian import PlannedClip
 from motiond.controllers.motion.clip_format import load_clip_text
@@ -147,3 +148,55 @@ def test_a_sampled_clip_is_held_to_the_joints_rates_and_soft_limits(
         assert x > d.upper
         # the first sample past the limit (5 ms steps)
         assert amplitude * math.sin(omega * (f.time - 0.005)) <= d.upper
+
+
+DOCS_JUMP = """
+clip: jump
+description: Luxo's JUMP — crouch, spring with the base leaving the desk, land, settle
+joints: [base_z, base_yaw, shoulder, elbow, head]
+angle_unit: deg
+keys:
+  - pose: {base_z: 0, base_yaw: 0, shoulder: 20, elbow: 50, head: -30}   # rest
+  - after: 0.6 s                                   # crouch
+    frames: {head: {shift: [0, 0, -30 mm]}}
+    pose: {head: -50}
+  - after: 0.4 s                                   # spring
+    frames: {head: {shift: [10 mm, 0, 110 mm]}}
+    pose: {base_z: 50 mm, head: 0}
+  - after: 0.5 s                                   # land
+    frames: {head: {shift: [-10 mm, 0, -100 mm]}}
+    pose: {base_z: 0, head: -45}
+  - after: 1.1 s                                   # settle
+    frames: {head: {position: [0.192257, 0, -0.162257]}}
+    pose: {head: -30}
+"""
+
+
+@pytest.mark.parametrize("config", ["luxo", "luxo-feetech"])
+def test_the_jump_of_the_docs_passes_the_check_on_both_lamps(config: str) -> None:
+    """docs/motion.md's step-by-step JUMP, as a clip of each Luxo config: planned at load,
+    within every limit, no finding; its variants in the docs are refused as they say."""
+    from motiond.daemon.feasibility import findings
+    from motiond.daemon.rig_loader import load_rig
+
+    path = LUXO.with_name(f"{config}.yaml")
+    inline = "\n".join("    " + line for line in DOCS_JUMP.strip().splitlines())
+    text = path.read_text(encoding="utf-8").replace(
+        "  nod: builtin\n", "  nod: builtin\n  jump:\n" + inline + "\n"
+    )
+    rig = load_rig(text, str(path))
+    behaviour = load_behaviour(rig)
+    clip = behaviour.clips["jump"]
+    assert isinstance(clip, PlannedClip)
+    assert clip.joint_names == ("base_yaw", "shoulder", "elbow", "head")
+    assert clip.trajectory.positions[:, 0].max() == pytest.approx(0.05)  # base_z, not played
+    assert findings(rig, behaviour) == []
+    model = behaviour.model
+    assert model is not None
+    limits, base = joint_limits(rig), home_pose(rig, model)
+    far = DOCS_JUMP.replace("shift: [-10 mm, 0, -100 mm]", "shift: [10 mm, 0, -110 mm]")
+    with pytest.raises(ConfigError, match=r"out of reach by up to 7\.\d mm"):
+        load_clip_text(far, "jump.yaml", limits, model=model, base=base)
+    fast = DOCS_JUMP.replace("after: 0.4 s", "after: 0.2 s")
+    with pytest.raises(ConfigError, match=r"joint \w+ reaches [\d.]+ rad/s, above its velocity"):
+        load_clip_text(fast, "jump.yaml", limits, model=model, base=base)
