@@ -48,7 +48,10 @@ class PotentialField:
     """A relaxed potential on a grid.
 
     Attributes:
-        values: the potential of every cell (held cells at their held value).
+        values: the potential P of every cell (held cells at their held value).
+        attraction: ``top − P`` with ``top`` the highest held value (the goal's pull: 0 on
+            the highest obstacles, largest at the goal), computed directly so that it keeps
+            its relative precision where P rounds to ``top``; descend P by ascending it.
         held: cells whose value was fixed (obstacles and the goal).
         goal: the goal cell's index.
         bound_potential: the value held outside the grid (the region's bounds).
@@ -60,6 +63,7 @@ class PotentialField:
     """
 
     values: Array
+    attraction: Array
     held: Mask
     goal: tuple[int, ...]
     bound_potential: float
@@ -258,15 +262,20 @@ def relax_potential(
     nf = int(np.count_nonzero(free))
     if method == "auto":
         method = "direct" if mask.ndim == 2 and nf <= _DIRECT_MAX else "multigrid"
+    # Solved as the goal's attraction w = top − P: far from the goal (down a corridor) P is
+    # within 1e-16 of the obstacles' value and rounds to it, while w keeps its relative
+    # precision there — the direct solve of this M-matrix system keeps w > 0 and ordered.
+    top = max(float(np.max(values[mask])), bound_potential)
+    w = np.where(mask, top - values, 0.0)
     iterations, converged = 0, True
     if nf == 0:
         pass
     elif method == "gauss_seidel":
-        values, iterations, converged = _gauss_seidel(
-            values, mask, bound_potential, tolerance, max_iterations, omega
+        w, iterations, converged = _gauss_seidel(
+            w, mask, top - bound_potential, tolerance, max_iterations, omega
         )
     else:
-        A, b = _system(mask, values, bound_potential)
+        A, b = _system(mask, w, top - bound_potential)
         if method == "direct":
             x: Array = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(b)
         elif method == "multigrid":
@@ -275,10 +284,12 @@ def relax_potential(
             )
         else:
             x, iterations, converged = _iterative(A, b, tolerance, max_iterations, None)
-        values[free] = x
+        w[free] = x
+    values = np.where(mask, values, top - w)
     residual = laplacian_residual(values, mask, bound_potential)
     return PotentialField(
         values,
+        w,
         mask,
         tuple(int(g) for g in goal),
         float(bound_potential),
