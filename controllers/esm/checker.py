@@ -284,6 +284,19 @@ def _run(
         Finding("warning", "load", w.split(": ", 1)[1], w.split(": ", 1)[0], subject=w)
         for w in net.warnings
     ]
+    if r.sym is not None:
+        for group in r.sym.groups:
+            names = ", ".join(net.machines[i].name for i in group.members)
+            findings.append(
+                Finding(
+                    "note",
+                    "symmetry",
+                    f"interchangeable machines, explored one state per orbit: {names} "
+                    "(symmetry reduction; --no-symmetry for the full search)",
+                    str(net.machines[group.members[0]].span),
+                    subject=names,
+                )
+            )
     for t in ex.troubles.values():
         findings.append(
             Finding("error", t.kind, t.message, t.where, r.path(t.state, t.edge, t.mem), t.name)
@@ -673,7 +686,7 @@ def check(
                     f.subject,
                 )
             )
-        elif f.kind == "order_choice":
+        elif f.kind in ("order_choice", "symmetry"):
             merged.append(f)
     exhaustive = g_any.exhaustive and g_eng.exhaustive
     return CheckReport(

@@ -96,6 +96,7 @@ def _check(args: argparse.Namespace) -> int:
         clock=time.monotonic,
         max_seconds=args.max_seconds,
         max_memory=args.max_memory,
+        symmetry=not args.no_symmetry,
     )
     lines = [report.render() + "\n"]
     if args.mermaid:
@@ -271,6 +272,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--mermaid",
         action="store_true",
         help="also print each counterexample as a Mermaid sequence diagram",
+    )
+    p.add_argument(
+        "--no-symmetry",
+        action="store_true",
+        help="explore every state: no symmetry reduction of interchangeable machines",
     )
     p.add_argument(
         "--strict",

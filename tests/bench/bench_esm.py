@@ -1,20 +1,31 @@
-"""Benchmark of the ESM engine and checker; prints JSON.
+"""Benchmark of the ESM engine, checker and command line; prints JSON.
 
 - engine step time (median and p99 [µs]) for biped case 2 (driven by a stand-in local
   controller whose motions finish a few ticks after they start), the street crossing, and a
   10-machine network (a token ring of 10 stations, each reporting to the next);
-- checker time [ms] and state counts for the thesis models and for five independent 4-state
-  fingers (4^5 = 1024 states in ``any`` mode).
+- checker time [ms], states and states/s per mode for every shipped example, and the search
+  alone (``explore``: states/s);
+- n free 4-state fingers, n = 5..10: with the symmetry reduction (the default; C(n+3, 3)
+  orbits) and without it (``symmetry=False``, 4^n states; up to ``--full-upto``, default 7:
+  8 took 16-18 s before issue 18);
+- start-up of ``motiond check``, ``diagram`` and ``trace`` (median wall time of 5 runs in a
+  fresh interpreter) and of the full command line (every sub-command's parser: the old path).
 
-Targets (issue 4): step <= 50 µs for <= 10 machines; each thesis model checked in < 100 ms;
-the 1024-state network in < 1 s.  Run: ``python tests/bench/bench_esm.py``.
+Targets: step <= 50 µs for <= 10 machines; each thesis model checked in < 100 ms; 8 fingers
+<= 1 s and 10 within the default budget; >= 50 000 states/s on the shipped examples (search);
+the offline tools start in <= 0.3 s.  Run: ``python tests/bench/bench_esm.py [--full-upto N]``.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import random
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from importlib import resources
 from pathlib import Path
@@ -28,6 +39,7 @@ from motiond.controllers.esm import (
     check,
     load_network_text,
 )
+from motiond.controllers.esm.explore import AnyExplorer, EngineExplorer, explore
 
 EXAMPLES = Path(str(resources.files("motiond.controllers.esm") / "examples"))
 
@@ -55,12 +67,16 @@ def ring(n: int) -> Network:
     return load_network_text("\n".join(lines) + "\n", "ring.yaml")
 
 
-FINGERS = "machines:\n" + "".join(
-    f"  finger{i}:\n    states: [Open, Closing, Closed, Opening]\n"
-    '    transitions: ["Open -> Closing", "Closing -> Closed", "Closed -> Opening",'
-    ' "Opening -> Open"]\n'
-    for i in range(5)
-)
+def fingers_text(n: int) -> str:
+    return "machines:\n" + "".join(
+        f"  finger{i}:\n    states: [Open, Closing, Closed, Opening]\n"
+        '    transitions: ["Open -> Closing", "Closing -> Closed", "Closed -> Opening",'
+        ' "Opening -> Open"]\n'
+        for i in range(n)
+    )
+
+
+FINGERS = fingers_text(5)
 
 
 def step_times(network: Network, ticks: int, seed: int) -> dict[str, float]:
@@ -99,23 +115,78 @@ def fired_per_tick(network: Network, ticks: int) -> float:
     return total / ticks
 
 
-def check_time(network: Network, mode: str, repeat: int = 3) -> dict[str, object]:
+def check_time(
+    network: Network, mode: str, repeat: int = 3, symmetry: bool = True
+) -> dict[str, object]:
     best = float("inf")
     report = None
     for _ in range(repeat):
         t0 = time.perf_counter()
-        report = check(network, mode)
+        report = check(network, mode, symmetry=symmetry, clock=time.monotonic)
         best = min(best, time.perf_counter() - t0)
     assert report is not None
     return {
         "ms": round(best * 1e3, 2),
         "states": report.states,
+        "states_per_s": round(report.states / best),
         "ok": report.ok,
         "exhaustive": report.exhaustive,
     }
 
 
+def search_rate(network: Network, mode: str, repeat: int = 20) -> float:
+    """States per second of the breadth-first search alone (best of ``repeat``)."""
+    best, states = float("inf"), 0
+    for _ in range(repeat):
+        ex = AnyExplorer(network) if mode == "any" else EngineExplorer(network)
+        t0 = time.perf_counter()
+        states = len(explore(ex, 10**6).keys)
+        best = min(best, time.perf_counter() - t0)
+    return round(states / best)
+
+
+def startup(argv: list[str], runs: int = 5) -> float:
+    """Median wall time [s] of ``python -m motiond.daemon.cli ARGV`` in a fresh interpreter."""
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "motiond.daemon.cli", *argv],
+            capture_output=True,
+            check=False,
+        )
+        times.append(time.perf_counter() - t0)
+    return round(statistics.median(times), 3)
+
+
+def cli_startup() -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        inputs = Path(tmp) / "in.yaml"
+        inputs.write_text("ticks: 20\nauto_finish: 3\ninputs:\n  - {tick: 2, client: walk}\n")
+        return {
+            "check biped_case1": startup(["check", "biped_case1"]),
+            "diagram crossing": startup(["diagram", "crossing"]),
+            "trace biped_case2": startup(["trace", "biped_case2", "--inputs", str(inputs)]),
+            "python -c pass": startup_code("pass"),
+            "full command line (every parser, the old path)": startup_code(
+                "from motiond.daemon.cli import build_parser; build_parser()"
+            ),
+        }
+
+
+def startup_code(code: str, runs: int = 5) -> float:
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", code], capture_output=True, check=False)
+        times.append(time.perf_counter() - t0)
+    return round(statistics.median(times), 3)
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--full-upto", type=int, default=7, help="fingers checked unreduced")
+    args = parser.parse_args()
     ticks = 20_000
     engine: dict[str, dict[str, float]] = {}
     for name, network in [
@@ -126,21 +197,40 @@ def main() -> None:
         engine[name] = step_times(network, ticks, seed=1)
         engine[name]["steps_fired_per_tick"] = round(fired_per_tick(network, 500), 2)
     checker: dict[str, dict[str, object]] = {}
-    for name in ("biped_case1", "biped_case2", "crossing"):
-        network = example(name)
+    for path in sorted(EXAMPLES.glob("*.yaml")):
+        network = example(path.stem)
         for mode in ("any", "engine"):
-            checker[f"{name}/{mode}"] = check_time(network, mode)
-    checker["fingers5/any"] = check_time(load_network_text(FINGERS, "fingers.yaml"), "any")
+            entry = check_time(network, mode)
+            entry["search_states_per_s"] = search_rate(network, mode)
+            checker[f"{path.stem}/{mode}"] = entry
+    fingers: dict[str, dict[str, object]] = {}
+    for n in range(5, 11):
+        network = load_network_text(fingers_text(n), "fingers.yaml")
+        entry = check_time(network, "both", repeat=1)
+        entry["orbits_closed_form"] = math.comb(n + 3, 3)
+        fingers[f"{n}/reduced"] = entry
+        if n <= args.full_upto:
+            fingers[f"{n}/full"] = check_time(network, "both", repeat=1, symmetry=False)
     print(
         json.dumps(
             {
                 "engine_step": engine,
                 "checker": checker,
-                "targets": {"step_us": 50, "thesis_check_ms": 100, "fingers_check_ms": 1000},
+                "fingers_both_modes": fingers,
+                "cli_startup_s": cli_startup(),
+                "targets": {
+                    "step_us": 50,
+                    "thesis_check_ms": 100,
+                    "fingers8_check_s": 1.0,
+                    "search_states_per_s": 50_000,
+                    "cli_startup_s": 0.3,
+                },
                 "notes": [
                     "crossing/any is not ok by design: 'a car never moves on red' holds only "
                     "with the engine's round, not under an arbitrary scheduler",
+                    "the mutants are not ok by design",
                     "p99 includes pre-emption by other processes on a shared machine",
+                    "start-up includes the interpreter (python -c pass)",
                 ],
             },
             indent=2,

@@ -39,7 +39,12 @@ def fingers(n: int, extra: str = "") -> Network:
 
 
 def verdicts(report: CheckReport) -> list[tuple[str, str, str, int]]:
-    return sorted((f.severity, f.kind, f.subject, len(f.counterexample)) for f in report.findings)
+    """Every finding but the note that says the search was reduced."""
+    return sorted(
+        (f.severity, f.kind, f.subject, len(f.counterexample))
+        for f in report.findings
+        if f.kind != "symmetry"
+    )
 
 
 def replays(network: Network, finding: Finding) -> bool:
@@ -81,10 +86,36 @@ def test_free_fingers_have_one_state_per_multiset(n: int) -> None:
     report = check(network, "both")
     assert report.ok
     assert report.detail["any"] == math.comb(n + 3, 3)  # multisets of n over 4 states
+    (note,) = [f for f in report.findings if f.kind == "symmetry"]
+    assert note.severity == "note"
+    assert note.subject == ", ".join(f"finger{i}" for i in range(n))
     if n <= 5:
         full = check(network, "both", symmetry=False)
         assert full.detail["any"] == 4**n
         assert verdicts(report) == verdicts(full)
+
+
+def test_the_command_line_can_switch_the_reduction_off(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from motiond.daemon import cli
+
+    path = tmp_path / "hand.yaml"
+    path.write_text(
+        "machines:\n"
+        + "".join(
+            f'  f{i}:\n    states: [A, B]\n    transitions: ["A -> B", "B -> A"]\n'
+            for i in range(6)
+        )
+    )
+    assert cli.main(["check", str(path), "--mode", "any"]) == 0
+    out = capsys.readouterr().out
+    assert "(mode any; any: 7 states" in out  # C(6 + 1, 1) orbits
+    assert "interchangeable machines, explored one state per orbit: f0, f1, f2" in out
+    assert cli.main(["check", str(path), "--mode", "any", "--no-symmetry"]) == 0
+    out = capsys.readouterr().out
+    assert "(mode any; any: 64 states" in out
+    assert "interchangeable" not in out
 
 
 def test_a_property_that_names_a_finger_turns_its_reduction_off() -> None:
