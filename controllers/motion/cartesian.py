@@ -216,6 +216,10 @@ class PlannedClip(TrajectoryClip):
         self.paths = tuple(paths)
         self.base = base
 
+    def key_at(self, t: float) -> int:
+        """The key the segment holding ``t`` [s] arrives at (0 at the start)."""
+        return self.spec.key_at(t)
+
     def describe_time(self, t: float) -> str:
         """``on the way to key 3 (clips/jump.yaml:25), the path of head`` for time ``t``."""
         k = self.spec.key_at(t)

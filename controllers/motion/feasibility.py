@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -354,7 +354,9 @@ def check_clip(
     Any sampled clip (:class:`SampledClip`): its joints' positions, velocities and
     accelerations against their soft limits and rates, then the servos' speed and torque.
     A clip with ``describe_time`` (a planned Cartesian clip) has each finding say where in
-    its source the time is (the key, the frame's path)."""
+    its source the time is (the key, the frame's path); one with ``key_at(t)`` has a finding at
+    a time name that key's path (``clips.jump.keys[3]``: the key's line when the clip is
+    inline, the clip's entry otherwise)."""
     t, q, qd, qdd = _clip_states(model, clip, base, step)
     at = _describer(clip)
     found, bad = _clip_rates(clip, drives, model, t, q, qd, qdd, path, at)
@@ -410,6 +412,12 @@ def check_clip(
                     "spring, lighten the load or give the clip a rest at a lighter pose",
                 )
             )
+    key_at = getattr(clip, "key_at", None)
+    if callable(key_at):  # a planned clip: a finding at a time is about the key it leads to
+        found = [
+            replace(f, path=(*path, "keys", int(key_at(f.time)))) if f.time is not None else f
+            for f in found
+        ]
     end = q[-1].copy()
     found += check_hold(model, drives, end, path, "at its last pose, ", derate_temperature, margin)
     return found

@@ -96,6 +96,7 @@ def test_a_planned_path_needing_more_torque_is_refused_with_time_key_and_figure(
     assert float(m.group(4)) == pytest.approx(need(i), abs=0.006)
     key = 1 if f.time <= 0.6 else 2
     assert int(m.group(2)) == key
+    assert f.path == ("clips", "swing", "keys", key)  # the daemon's error: that key's line
     assert int(m.group(3)) == (7 if key == 1 else 9)
 
 
