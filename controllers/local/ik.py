@@ -326,20 +326,34 @@ class _Restarts:
         self.spread_used = 0
         self.count = 0
 
+    def _table_entry(self) -> Array | None:
+        """The next table entry, nearest the targets first (None: the ranked ones are used)."""
+        p = self.problem
+        table = seed_table(p.model, p.frames, self.options.seed)
+        if self.order is None:
+            count = min(self.options.restarts + 1, len(table.q))
+            self.order = table.nearest(p.targets, p.wp, p.wo, count=count)
+        if self.table_used < len(self.order):
+            q: Array = table.q[self.order[self.table_used]].copy()
+            self.table_used += 1
+            return q
+        return None
+
+    def cold_start(self) -> Array | None:
+        """The start of a solve given no ``q0``: the table entry nearest the targets (None
+        with locked joints: they are held where ``q0`` would put them, zeros)."""
+        if not bool(np.all(self.problem.active > 0)):
+            return None
+        return self._table_entry()
+
     def next(self) -> Array:
         """The next restart's configuration."""
         p = self.problem
         self.count += 1
         if self.count % (TABLE_RUN + 1) != 0 and bool(np.all(p.active > 0)):
-            table = seed_table(p.model, p.frames, self.options.seed)
-            if self.order is None:
-                self.order = table.nearest(
-                    p.targets, p.wp, p.wo, count=min(self.options.restarts, len(table.q))
-                )
-            if self.table_used < len(self.order):
-                q: Array = table.q[self.order[self.table_used]].copy()
-                self.table_used += 1
-                return q
+            entry = self._table_entry()
+            if entry is not None:
+                return entry
         draws = _spread_draws(p.model, self.options.seed)
         if self.spread_used < len(draws):
             draw = draws[self.spread_used]
@@ -363,8 +377,10 @@ def solve_ik(
     Args:
         model: the tree.
         tasks: one task or several (solved together, e.g. five fingertips).
-        q0: the start (warm start: the previous solution); zeros when None. Clamped into the
-            limits first when they are respected.
+        q0: the start (warm start: the previous solution); clamped into the limits first
+            when they are respected.  None (no warm start): the entry of the model's seed
+            table whose task poses are nearest the targets (zeros, clamped, with locked
+            joints or limits not respected).
         options: solver settings (:class:`IKOptions`).
 
     Raises:
@@ -384,6 +400,10 @@ def solve_ik(
     q = _clamp(model, q, opts)
     start = q.copy()
     restarts = _Restarts(problem, start, opts)
+    if q0 is None and opts.respect_limits:
+        cold = restarts.cold_start()
+        if cold is not None:
+            q = cold
     best: tuple[float, Array, IKStatus, float, float] | None = None
     iterations = 0
     attempts = 0

@@ -3,9 +3,10 @@
 Run: ``python tests/bench/bench_ik.py [--targets N] [--quick]``; prints JSON.
 
 Per case: random reachable targets (forward kinematics of configurations drawn uniformly within
-the limits, seeded), solved from a fixed start and from random starts within the limits, with
-restarts; every claimed success is re-checked by forward kinematics (position, rotation angle,
-limits) and a wrong claim is counted (``wrong_claims``, must be 0).  Figures: success %,
+the limits, seeded), solved with no warm start (``q0=None``), from a fixed start and from
+random starts within the limits, with restarts; every claimed success is re-checked by
+forward kinematics (position, rotation angle, limits) and a wrong claim is counted
+(``wrong_claims``, must be 0).  Figures: success %,
 median / p95 wall-clock ms and median CPU ms per solve (restarts included), median / mean / p95
 iterations (the load-independent figure), mean attempts.  The machine is shared: compare CPU
 times and iterations, and look at ``calibration`` (per-call costs now) first.
@@ -136,7 +137,8 @@ def run_case(
     for _ in range(targets):
         q_true = rng.uniform(lo, hi)
         q0 = start(rng)
-        q_true[locked] = q0[locked]  # reachable with the locked joints where they start
+        if q0 is not None:
+            q_true[locked] = q0[locked]  # reachable with the locked joints where they start
         kin = forward_kinematics(model, q_true)
         goals = [frame_pose(model, kin, f) for f in frames]
         if pose:
@@ -194,6 +196,9 @@ def main() -> None:
     def zero(model: KinematicModel) -> Callable[[np.random.Generator], Any]:
         return lambda rng: np.zeros(model.n)
 
+    def cold(model: KinematicModel) -> Callable[[np.random.Generator], Any]:
+        return lambda rng: None  # no warm start: the solver picks (before: zeros, clamped)
+
     def random(model: KinematicModel) -> Callable[[np.random.Generator], Any]:
         lo, hi = _box(model)
         return lambda rng: rng.uniform(lo, hi)
@@ -208,11 +213,11 @@ def main() -> None:
         "hand_five_tips": (hd, tips, False, IKOptions(restarts=10), n_other),
     }
     starts = {
-        "panda_like_full_pose": {"from_middle": middle, "from_random": random},
-        "seven_dof_full_pose": {"from_zero": zero, "from_random": random},
-        "motoman_l3_full_pose": {"from_zero": zero, "from_random": random},
+        "panda_like_full_pose": {"cold": cold, "from_middle": middle, "from_random": random},
+        "seven_dof_full_pose": {"cold": cold, "from_zero": zero, "from_random": random},
+        "motoman_l3_full_pose": {"cold": cold, "from_zero": zero, "from_random": random},
         "luxo_head_position_base_locked": {"from_zero": zero},
-        "hand_five_tips": {"from_zero": zero, "from_random": random},
+        "hand_five_tips": {"cold": cold, "from_zero": zero, "from_random": random},
     }
     out: dict[str, Any] = {
         "machine": {"cpus": os.cpu_count(), "load_avg_1min": os.getloadavg()[0]},

@@ -300,3 +300,29 @@ def test_giving_up_on_a_stagnating_attempt_needs_a_restart_left() -> None:
             shorter += early[2] < full[2]
     assert shorter >= 10  # the failing attempts are cut short …
     assert kept >= converged - 1  # … the converging ones are (nearly) all kept
+
+
+def test_a_cold_solve_starts_from_the_nearest_seed() -> None:
+    """No ``q0``: the first attempt starts from the seed-table entry whose pose is nearest the
+    target (so it needs fewer iterations than from the limits' middle); with locked joints
+    the start is zeros, clamped, as before."""
+    model = panda_like_arm()
+    rng = np.random.default_rng(12)
+    mid = 0.5 * (_LOWER + _UPPER)
+    cold_its, mid_its = [], []
+    for _ in range(40):
+        target = _dh_flange(rng.uniform(_LOWER, _UPPER))
+        task = FrameTask.pose("flange", target)
+        cold = solve_ik(model, task, None, IKOptions(restarts=25))
+        problem = _Problem(model, [task], ())
+        table = seed_table(model, problem.frames, 0)
+        nearest = table.q[table.nearest(problem.targets, problem.wp, problem.wo, count=1)[0]]
+        first = solve_ik(model, task, None, IKOptions())  # the first attempt alone
+        assert np.array_equal(first.q, solve_ik(model, task, nearest, IKOptions()).q)
+        cold_its.append(cold.iterations)
+        mid_its.append(solve_ik(model, task, mid, IKOptions(restarts=25)).iterations)
+    assert np.median(cold_its) < np.median(mid_its)
+    locked = solve_ik(
+        model, FrameTask.pose("flange", _dh_flange(mid)), None, IKOptions(locked=("j1",))
+    )
+    assert locked.q[0] == 0.0
