@@ -43,6 +43,7 @@ from websockets.sync.client import ClientConnection, connect, unix_connect
 
 from motiond.daemon.api.models import COMMAND_ROUTES
 from motiond.daemon.api.paths import runtime_dirs, socket_name
+from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import EventLogEntry
 from motiond.daemon.telemetry import (
@@ -531,6 +532,15 @@ class Client:
         """The behaviour network's states and variables, and the events it accepts."""
         return self._get("/v1/esm", EsmReply)
 
+    def esm_live(self, last: int = 20) -> BehaviourLive:
+        """``GET /v1/esm/live``: the network's states, what each machine waits for, and the
+        ``last`` transitions and refused inputs (:class:`ApiError` 404 without a network)."""
+        return self._get("/v1/esm/live", BehaviourLive, last=last)
+
+    def behaviour_events(self, since: int | None = None) -> Stream[EventLogEntry]:
+        """``/v1/stream/behaviour``: transitions, rejected client events, dropped facts."""
+        return self._stream("/v1/stream/behaviour", {"since": since}, _entry)
+
     def diagram(self, fmt: Literal["mermaid", "dot"] = "mermaid") -> str:
         """The behaviour network drawn as Mermaid or Graphviz dot text."""
         return self._request("GET", "/v1/esm/diagram", params={"format": fmt}).text
@@ -602,6 +612,11 @@ class Client:
         :meth:`start_plan`."""
         body = {"frame": frame, "position": list(position), "duration": duration, "start": start}
         return self._command("/v1/plan", body)
+
+    def play_text(self, text: str, name: str = "clip.yaml", speed: float = 1.0) -> OutcomeResponse:
+        """Play a clip sent as text (``name``'s suffix says YAML or CSV): planned off the loop
+        (the answer is ``planning``; follow ``motion_id``), checked like the config's clips."""
+        return self._command("/v1/clip", {"text": text, "name": name, "speed": speed})
 
     def start_plan(self, motion_id: int) -> OutcomeResponse:
         """Start a plan that was shown first (its record says ``planned``)."""

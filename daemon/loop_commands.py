@@ -14,6 +14,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from typing import ClassVar
 
+import numpy as np
+
 from motiond.controllers.esm import ClientEvent
 from motiond.controllers.motion.base import Motion, MotionError
 from motiond.controllers.motion.compose import Looped
@@ -28,6 +30,7 @@ from motiond.daemon.loop_state import JointStatus, LoopPhase, LoopState
 from motiond.daemon.planner import PlanDone
 from motiond.daemon.service import (
     ClipPlay,
+    ClipText,
     Command,
     CommandOutcome,
     EStop,
@@ -171,6 +174,13 @@ class CommandStage:
             return self.cartesian.pose(c, t)
         if isinstance(c, PlanPath):
             return self.cartesian.plan_path(c, t)
+        if isinstance(c, ClipText):
+            if self.motions.jobs is None:
+                return CommandOutcome(False, "this rig has no kinematics: section to plan on", k)
+            job = self.motions.jobs.clip(c.text, c.name, c.speed)
+            every = np.arange(len(s.names), dtype=np.intp)
+            label = c.name.rsplit(".", 1)[0]
+            return self.motions.plan(job, every, t, label, "client", any_joints=True)
         if isinstance(c, StartPlan):
             return self.motions.start_planned(c.motion_id, t)
         assert isinstance(c, SendEvent)

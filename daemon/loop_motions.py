@@ -368,24 +368,30 @@ class MotionStage:
         fact: str = "",
         *,
         show: bool = False,
+        any_joints: bool = False,
     ) -> CommandOutcome:
         """Ask the planner for a motion of the joints ``idx`` starting at their present
         reference: ``planning`` under a new motion id.  It starts when the plan arrives — or,
-        with ``show``, waits ``planned`` (its figures in its record) for :meth:`start_planned`."""
+        with ``show``, waits ``planned`` (its figures in its record) for :meth:`start_planned`.
+        With ``any_joints`` (a clip) the plan chooses its joints among ``idx`` and is blended in
+        from wherever they are when it arrives; they are checked then."""
         s = self.state
         k = s.tick_count
-        states = self.not_ok(idx)
+        states = "" if any_joints else self.not_ok(idx)
         if states:
             return CommandOutcome(False, f"cannot move: {states}", k)
-        if np.any(np.abs(s.ref_v[idx]) > 1e-9):
+        if not any_joints and np.any(np.abs(s.ref_v[idx]) > 1e-9):
             return CommandOutcome(
                 False, "cannot plan while these joints move: stop or wait for the motion", k
             )
         if self.planner is None:
             return CommandOutcome(False, "this daemon has no planner", k)
-        self.cancel_plans_on(idx, t, f"replaced by {label}")
+        if not any_joints:
+            self.cancel_plans_on(idx, t, f"replaced by {label}")
         motion_id = self.events.new_motion_id()
-        s.plans[motion_id] = PendingPlan(idx, s.ref[idx].copy(), label, origin, fact, t, show=show)
+        s.plans[motion_id] = PendingPlan(
+            idx, s.ref[idx].copy(), label, origin, fact, t, show=show, any_joints=any_joints
+        )
         self.events.event(
             t,
             "motion",
@@ -395,7 +401,7 @@ class MotionStage:
                 "status": "planning",
                 "final": False,
                 "origin": origin,
-                "joints": [s.names[i] for i in idx],
+                **({} if any_joints else {"joints": [s.names[i] for i in idx]}),
             },
         )
         why = self.planner.dispatch(motion_id, job)
@@ -431,6 +437,12 @@ class MotionStage:
             self.plan_failed(done.plan_id, done.reason, t)
             return
         motion = done.motion
+        if plan.any_joints:  # a clip: the joints it drives, from where they are now
+            unknown = [n for n in motion.joint_names if n not in s.index]
+            if unknown:
+                self.plan_failed(done.plan_id, f"it drives unknown joints: {unknown}", t)
+                return
+            plan.idx = np.array([s.index[n] for n in motion.joint_names], dtype=np.intp)
         names = tuple(s.names[i] for i in plan.idx)
         if tuple(motion.joint_names) != names:
             self.plan_failed(
@@ -499,6 +511,8 @@ class MotionStage:
         states = self.not_ok(plan.idx)
         if states:
             return f"cannot move: {states}"
+        if plan.any_joints:
+            return ""  # blended in from the present reference, as a clip is
         if np.any(np.abs(s.ref_v[plan.idx]) > 1e-9):
             return "its joints are moving: it was planned from rest; ask again"
         q0 = motion.sample(0.0)[0]
@@ -525,7 +539,13 @@ class MotionStage:
             self.plan_failed(plan_id, why, t, status="cancelled")
 
     def cancel_plans_on(self, idx: npt.NDArray[np.intp], t: float, why: str) -> None:
-        """Cancel the plans being computed for any of the joints ``idx``."""
+        """Cancel the plans being computed for any of the joints ``idx`` (a clip's, whose joints
+        are not known yet, only when ``idx`` is every joint: a stop)."""
         s = self.state
-        for plan_id in [p for p, plan in s.plans.items() if np.intersect1d(plan.idx, idx).size]:
+        every = idx.size >= len(s.names)
+        for plan_id in [
+            p
+            for p, plan in s.plans.items()
+            if (every or not plan.any_joints) and np.intersect1d(plan.idx, idx).size
+        ]:
             self.plan_failed(plan_id, why, t, status="cancelled")

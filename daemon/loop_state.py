@@ -140,6 +140,8 @@ class PendingPlan:
         fact: the name of its finished/failed facts (``""`` → ``label``).
         asked: when it was asked for [s] (loop time).
         show: plan it and show it: it waits, ``planned``, for a start command.
+        any_joints: the plan chooses its joints (a clip): ``idx`` are all the joints, and it is
+            blended in from wherever they are when it arrives (no start check).
         motion: the plan, once it arrived (a shown plan waiting for its start).
         planned_at: when it arrived [s] (loop time; NaN before).
         figures: the plan's figures and planning time, for its motion events.
@@ -152,6 +154,7 @@ class PendingPlan:
     fact: str
     asked: float
     show: bool = False
+    any_joints: bool = False
     motion: Motion | None = None
     planned_at: float = math.nan
     figures: dict[str, Any] = field(default_factory=dict)

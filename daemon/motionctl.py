@@ -25,10 +25,12 @@ import shutil
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from importlib import metadata
+from pathlib import Path
 from typing import Any, TextIO
 
 from motiond.controllers.config_source import parse_quantity
 from motiond.daemon.api.models import COMMAND_ROUTES
+from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.client import (
     ApiError,
     Client,
@@ -547,6 +549,24 @@ def _plan(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     return _follow(rig, "start", started, wait, args, out)
 
 
+def _play(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``play CLIP|FILE [--speed] [--loop] [--wait]``: a clip of the rig by name, or a clip file
+    (``.yaml``/``.yml``/``.csv``) sent to the daemon, which plans and checks it first."""
+    wait = _wait_seconds(args.wait)
+    path = Path(args.clip)
+    if path.suffix in (".yaml", ".yml", ".csv") and path.is_file():
+        if args.loop:
+            raise UsageError("--loop plays a clip of the rig; a clip file plays once")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(f"cannot read {path}: {exc}") from None
+        outcome = rig.play_text(text, path.name, speed=args.speed)
+    else:
+        outcome = rig.play(args.clip, speed=args.speed, loop=args.loop)
+    return _follow(rig, "play", outcome, wait, args, out)
+
+
 def _start(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     """``start MOTION_ID [--wait]``: start a plan shown first."""
     wait = _wait_seconds(args.wait)
@@ -604,13 +624,56 @@ def _info(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
 
 def _esm(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     esm = rig.esm()
+    try:
+        live = rig.esm_live(args.last) if esm.esm is not None else None
+    except ApiError as exc:
+        if exc.status != 404:  # a daemon without the live view: the states and events only
+            raise
+        live = None
     if args.json:
-        _print_json(out, esm)
+        _print_json(out, live if live is not None else esm)
         return EXIT_OK
-    states = esm.esm.states if esm.esm is not None else {}
+    states = live.states if live is not None else esm.esm.states if esm.esm is not None else {}
     print("states: " + ("  ".join(f"{m}={s}" for m, s in states.items()) or "-"), file=out)
+    if live is not None:
+        for line in _esm_live_lines(live):
+            print(line, file=out)
     print("events: " + (", ".join(esm.events) or "(none)"), file=out)
     return EXIT_OK
+
+
+def _short_where(where: str) -> str:
+    """``/long/path/crossing.yaml:25`` → ``crossing.yaml:25``."""
+    return os.path.basename(where)
+
+
+def _esm_live_lines(live: BehaviourLive) -> list[str]:
+    """What each machine waits for, the last transitions and the refused inputs."""
+    lines = [f"tick {live.tick} ({live.time:.3f} s); waiting for:"]
+    rows = [["MACHINE", "STATE", "TRANSITION", "NEEDS", "WHERE"]]
+    rows += [[w.machine, w.state, w.label, w.needs, _short_where(w.where)] for w in live.waiting]
+    lines += ["  " + x for x in format_table(rows)] if live.waiting else ["  (nothing)"]
+    lines.append(f"last {len(live.transitions)} transitions (of the {live.kept} kept):")
+    if live.transitions:
+        rows = [["TICK", "TIME", "MACHINE", "FROM -> TO", "TRANSITION", "WHY"]]
+        rows += [
+            [
+                str(e.tick),
+                f"{e.time:.3f}",
+                e.machine,
+                f"{e.source} -> {e.target}",
+                e.label,
+                e.reason,
+            ]
+            for e in live.transitions
+        ]
+        lines += ["  " + x for x in format_table(rows, right=(True, True))]
+    if live.refused:
+        lines.append(f"last {len(live.refused)} refused inputs:")
+        rows = [["TICK", "TIME", "KIND", "INPUT", "REASON"]]
+        rows += [[str(r.tick), f"{r.time:.3f}", r.kind, r.input, r.reason] for r in live.refused]
+        lines += ["  " + x for x in format_table(rows, right=(True, True))]
+    return lines
 
 
 def _diagram(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
@@ -745,10 +808,11 @@ def build_parser() -> argparse.ArgumentParser:
     pose.add_argument("--duration", help="time to get there")
     play = add(
         "play",
-        _command("play", lambda r, a: r.play(a.clip, speed=a.speed, loop=a.loop)),
-        "play a keyframe clip",
+        _play,
+        "play a clip: play hop, or play jump.yaml (a clip file, planned by the daemon)",
     )
-    play.add_argument("clip", help="clip name (see motionctl info)")
+    play.add_argument("clip", help="clip name (see motionctl info), or a .yaml/.csv clip file")
+    play.add_argument("--wait", nargs="?", const="60 min", metavar="DURATION", help=wait_help)
     play.add_argument("--speed", type=float, default=1.0, help="time scale (1 = as authored)")
     play.add_argument("--loop", action="store_true", help="repeat until stopped")
     torque = add("torque", _command("torque", _torque), "torque on|off [JOINT ...] (all if none)")
@@ -789,7 +853,12 @@ def build_parser() -> argparse.ArgumentParser:
     add("faults", _faults, "active faults and the recent fault log")
     add("joints", _joints, "joint positions and limits")
     add("info", _info, "the rig: joints, frames, clips, events")
-    add("esm", _esm, "the behaviour network's present states and accepted events")
+    esm = add(
+        "esm",
+        _esm,
+        "the behaviour network: states, what it waits for, the last transitions and refusals",
+    )
+    esm.add_argument("--last", type=int, default=10, help="how many transitions (0-1000)")
     diagram = add("diagram", _diagram, "the behaviour network as Mermaid or Graphviz text")
     diagram.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
     log = add("log", _log, "the event log (transitions, faults, motions, rejections)")

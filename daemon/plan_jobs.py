@@ -15,12 +15,16 @@ import numpy as np
 
 from motiond.controllers.local import KinematicModel
 from motiond.controllers.motion.base import JointLimits, MotionError
+from motiond.controllers.motion.clip import KeyframeClip
+from motiond.controllers.motion.feasibility import JointDrive
+from motiond.controllers.planning.obstacles import Obstacle
+from motiond.daemon.feasibility import joint_drives
 from motiond.daemon.kinds import GotoProfile
 from motiond.daemon.loop_model import RigModel
 from motiond.daemon.loop_state import FloatArray, LoopState
 from motiond.daemon.planner import PlanJob, Planned
 
-__all__ = ["PlanJobs", "min_effort_goto"]
+__all__ = ["PlanJobs", "clip_text", "min_effort_goto", "potential_path"]
 
 
 def min_effort_goto(
@@ -53,6 +57,86 @@ def min_effort_goto(
     return Planned(plan, figures)
 
 
+def potential_path(
+    model: KinematicModel,
+    frame: str,
+    start: FloatArray,
+    goal: FloatArray,
+    obstacles: tuple[Obstacle, ...],
+    limits: JointLimits,
+    locked: tuple[str, ...],
+    duration: float | None,
+) -> Planned:
+    """A path of ``frame`` from the configuration ``start`` (every DOF [rad or m]) to ``goal``
+    [m] around ``obstacles`` (thesis ch. 8), moving the joints of ``limits``; runs in the
+    planner's worker.  Its figures: the path (corners, length), the body's worst clearance,
+    the potential's solve, the IK's work and the largest path error."""
+    from motiond.controllers.planning.path_plan import PathOptions, plan_path
+
+    options = PathOptions(duration=duration) if duration is not None else None
+    plan = plan_path(
+        model, frame, start, goal, obstacles, limits=limits, locked=locked, options=options
+    )
+    r = plan.report
+    figures: dict[str, Any] = {
+        "planner": "potential_field",
+        "frame": frame,
+        "goal": [float(x) for x in goal],
+        "duration": plan.duration,
+        "length": r.length,
+        "corners": np.round(r.corners, 4).tolist(),
+        "path_error": r.path_error,
+        "grid_cells": r.free_cells,
+        "potential": {
+            "method": r.potential.method,
+            "iterations": r.potential.iterations,
+            "residual": r.potential.residual,
+        },
+        "ik_samples": r.ik_samples,
+        "obstacles": len(obstacles),
+    }
+    if r.body is not None:
+        figures["clearance"] = {
+            "margin": r.body.margin,
+            "capsule": r.body.capsule,
+            "obstacle": r.body.obstacle,
+            "distance": r.body.distance,
+        }
+    return Planned(plan, figures)
+
+
+def clip_text(
+    text: str,
+    name: str,
+    model: KinematicModel,
+    limits: JointLimits,
+    base: FloatArray,
+    drives: tuple[JointDrive, ...],
+    derate_temperature: float,
+    speed: float,
+) -> Planned:
+    """A clip sent as text, planned (Cartesian keys: IK at every sample) and checked like the
+    config's clips — positions, speeds, accelerations, then the servos' speed, torque and
+    temperature — with the DOFs it does not move at ``base``; runs in the planner's worker."""
+    from motiond.controllers.motion.clip_format import plan_clip_text
+    from motiond.controllers.motion.feasibility import check_clip
+
+    clip = plan_clip_text(text, f"<api>/{name}", model, limits, base)
+    found = check_clip(model, list(drives), clip, base, ("clip",), derate_temperature, name=name)
+    if found:
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        raise MotionError(f"{name}: {found[0].joint}: {found[0].problem}{more}")
+    motion: KeyframeClip = clip.time_scaled(1.0 / speed) if speed != 1.0 else clip
+    figures: dict[str, Any] = {
+        "planner": "clip",
+        "clip": clip.name,
+        "duration": motion.duration,
+        "joints": list(motion.joint_names),
+        "speed": speed,
+    }
+    return Planned(motion, figures)
+
+
 class PlanJobs:
     """Builds the planner's jobs for one rig.
 
@@ -61,9 +145,13 @@ class PlanJobs:
         model: the rig's model as the loop maps it (virtual DOFs at home).
     """
 
-    def __init__(self, state: LoopState, model: RigModel) -> None:
+    def __init__(
+        self, state: LoopState, model: RigModel, obstacles: tuple[Obstacle, ...] = ()
+    ) -> None:
         self.state = state
         self.model = model
+        self.obstacles = obstacles
+        self.drives = tuple(joint_drives(state.rig))
 
     def _torque(self, names: Sequence[str]) -> FloatArray:
         joints = self.state.rig.joints
@@ -107,4 +195,38 @@ class PlanJobs:
     ) -> PlanJob:
         """A path of ``frame`` to ``position`` [m] around the rig's obstacles, moving the
         joints ``names``, in ``duration`` [s] (None: as fast as the limits allow)."""
-        raise MotionError("path planning is not available in this build")
+        s = self.state
+        full = self.model.at(s.ref).copy()
+        return PlanJob(
+            potential_path,
+            (
+                self.model.model,
+                frame,
+                full,
+                np.array(position, dtype=np.float64),
+                self.obstacles,
+                s.motion_limits.subset(names),
+                self.model.virtual,
+                duration,
+            ),
+            what=f"path of {frame} to [{', '.join(f'{x:.3f}' for x in position)}] m",
+        )
+
+    def clip(self, text: str, name: str, speed: float) -> PlanJob:
+        """A clip sent as text (``name``: its file name, ``.yaml`` or ``.csv``), planned with
+        the joints it does not move where they are now, played at ``speed``."""
+        s = self.state
+        return PlanJob(
+            clip_text,
+            (
+                text,
+                name,
+                self.model.model,
+                s.motion_limits,
+                self.model.at(s.ref).copy(),
+                self.drives,
+                s.rig.safety.temperature_derate,
+                speed,
+            ),
+            what=f"clip {name}",
+        )

@@ -14,6 +14,7 @@ unsafe request is rejected at once and changes nothing; then by the loop against
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -25,9 +26,12 @@ if TYPE_CHECKING:
     from motiond.daemon.telemetry import Status
 
 __all__ = [
+    "CLIP_FILE_NAME",
+    "MAX_CLIP_TEXT",
     "MAX_SPEED",
     "MIN_SPEED",
     "ClipPlay",
+    "ClipText",
     "Command",
     "CommandOutcome",
     "EStop",
@@ -181,6 +185,31 @@ class PlanPath:
     start: bool = True
 
 
+MAX_CLIP_TEXT = 60 * 1024
+"""Largest clip a client may send [characters]: within the API's 64 KiB body (a keyframe clip
+is a few kB; a joint CSV of 6 joints at 50 Hz holds ~10 s — resample longer ones)."""
+
+
+CLIP_FILE_NAME = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}\.(yaml|yml|csv)$"
+"""What a clip sent as text may be called: a plain file name whose suffix says its format."""
+
+
+@dataclass(frozen=True)
+class ClipText:
+    """Plan a clip sent as text (a clip YAML, Cartesian keys and all, or a joint-trajectory
+    CSV), off the tick, check it like the config's clips, then play it.
+
+    Attributes:
+        text: the file's text.
+        name: its file name (``jump.yaml``, ``taught.csv``): the format, and what errors name.
+        speed: time scale (1 = as authored).
+    """
+
+    text: str
+    name: str = "clip.yaml"
+    speed: float = 1.0
+
+
 @dataclass(frozen=True)
 class StartPlan:
     """Start a motion that was planned to be shown first (its record says ``planned``)."""
@@ -222,6 +251,7 @@ Command = (
     | Goto
     | Pose
     | ClipPlay
+    | ClipText
     | PlanPath
     | StartPlan
     | Torque
@@ -383,6 +413,25 @@ def validate(command: Command, info: RigInfo) -> None:
             _finite(v, f"position[{i}]")
         if command.duration is not None and _finite(command.duration, "duration") <= 0:
             raise RequestRejected("must be > 0 s (or omitted)", field="duration")
+    elif isinstance(command, ClipText):
+        if not isinstance(command.text, str) or not command.text:
+            raise RequestRejected("must be the clip file's text", field="text")
+        if len(command.text) > MAX_CLIP_TEXT:
+            raise RequestRejected(
+                f"{len(command.text)} characters; a clip may have at most {MAX_CLIP_TEXT}",
+                field="text",
+            )
+        name = command.name
+        if not isinstance(name, str) or not re.fullmatch(CLIP_FILE_NAME, name):
+            raise RequestRejected(
+                "must be a file name ending in .yaml, .yml or .csv (letters, digits, _ . -)",
+                field="name",
+            )
+        speed = _finite(command.speed, "speed")
+        if not MIN_SPEED <= speed <= MAX_SPEED:
+            raise RequestRejected(
+                f"must be within [{MIN_SPEED:g}, {MAX_SPEED:g}] (got {speed:g})", field="speed"
+            )
     elif isinstance(command, StartPlan):
         if isinstance(command.motion_id, bool) or not isinstance(command.motion_id, int):
             raise RequestRejected("must be a motion id (an integer)", field="motion_id")

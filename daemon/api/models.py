@@ -29,9 +29,12 @@ from pydantic import (
 
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import (
+    CLIP_FILE_NAME,
+    MAX_CLIP_TEXT,
     MAX_SPEED,
     MIN_SPEED,
     ClipPlay,
+    ClipText,
     Command,
     EStop,
     Goto,
@@ -217,6 +220,26 @@ def _integral(value: object) -> object:
     return value
 
 
+class ClipRequest(BaseModel):
+    """Play a clip sent as text: planned off the loop, checked, then played."""
+
+    model_config = _REQUEST
+
+    text: Annotated[StrictStr, Field(min_length=1, max_length=MAX_CLIP_TEXT)] = Field(
+        description="the clip file's text: a clip YAML (joint or Cartesian keys, docs/motion.md) "
+        "or a joint-trajectory CSV (t,<joint>,... in SI units)"
+    )
+    name: Annotated[StrictStr, Field(pattern=CLIP_FILE_NAME)] = Field(
+        default="clip.yaml",
+        description="its file name: .yaml/.yml or .csv says the format; errors name it",
+    )
+    speed: Annotated[StrictFloat, Field(ge=MIN_SPEED, le=MAX_SPEED)] = 1.0
+
+    def command(self) -> ClipText:
+        """The loop command."""
+        return ClipText(self.text, self.name, self.speed)
+
+
 class StartRequest(BaseModel):
     """Start a plan that was shown first."""
 
@@ -338,6 +361,17 @@ COMMAND_ROUTES: tuple[CommandRoute, ...] = (
         "(thesis ch. 8), off the control loop; answered `planning` with a `motion_id` at once. "
         "Follow it with `GET /v1/motions/{id}`: `planned` (with `start: false`, and the plan's "
         "figures under `plan`), `started`, `finished` or `failed` with the reason.",
+    ),
+    CommandRoute(
+        "clip",
+        ClipRequest,
+        ClipRequest.command,
+        "Play a clip sent as text (a clip YAML with joint or Cartesian keys, or a joint CSV): "
+        "planned off the control loop (IK along its paths), checked against the joints' limits "
+        "and the servos' speed and torque like the config's clips, then blended in from the "
+        "present pose. Answered `planning` with a `motion_id`; its record goes `started`, "
+        "`finished` — or `failed` with the file:line and why (the frame, the time, by how "
+        "much).",
     ),
     CommandRoute(
         "start",

@@ -66,6 +66,7 @@ OPERATIONS = [
     ("POST", "/v1/goto"),
     ("POST", "/v1/pose"),
     ("POST", "/v1/play"),
+    ("POST", "/v1/clip"),
     ("POST", "/v1/plan"),
     ("POST", "/v1/start"),
     ("POST", "/v1/torque"),
@@ -76,6 +77,7 @@ OPERATIONS = [
     ("GET", "/v1/log"),
     ("GET", "/v1/esm"),
     ("GET", "/v1/esm/diagram"),
+    ("GET", "/v1/esm/live"),
 ]
 """Every operation but the two that end the daemon (checked against the schema below)."""
 

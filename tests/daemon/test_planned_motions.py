@@ -14,9 +14,11 @@ planned), a failing plan's reason, and close() failing what waits.
 
 from __future__ import annotations
 
+import re
 import threading
 from collections.abc import Mapping
 from concurrent.futures import Future
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,20 +26,27 @@ import pytest
 
 from motiond.controllers.config_source import ConfigError
 from motiond.controllers.local import inverse_dynamics
+from motiond.controllers.motion import clips as motion_clips
 from motiond.controllers.motion.base import JointLimits, Motion
 from motiond.controllers.motion.goto import minimum_jerk_goto
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.loop_motions import PLAN_START_TOLERANCE
+from motiond.daemon.loop_service import LoopService
 from motiond.daemon.planner import InlinePlanner, PlanDone, PlanJob, ProcessPlanner
 from motiond.daemon.rig_loader import load_rig
+from motiond.daemon.runner import rig_info
 from motiond.daemon.service import (
+    MAX_CLIP_TEXT,
+    ClipText,
     Command,
     CommandOutcome,
     EStop,
     Goto,
+    RequestRejected,
     Reset,
     SendEvent,
     Stop,
+    validate,
 )
 from tests.daemon.plan_standins import mj_goto, no_plan, slow_plan
 from tests.daemon.rig_support import CONFIGS, Running, start
@@ -281,6 +290,72 @@ def test_a_min_effort_goto_is_planned_then_played_with_less_effort_than_min_jerk
     assert e_plan < e_mj
     assert figures["cost"] == pytest.approx(e_plan, rel=0.02)
     assert figures["min_jerk"]["cost"] == pytest.approx(e_mj, rel=0.02)
+
+
+# --- clips sent as text ---------------------------------------------------------------------
+
+STRETCH = (Path(motion_clips.__file__).parent / "stretch.yaml").read_text(encoding="utf-8")
+
+
+def test_a_cartesian_clip_sent_as_text_is_planned_checked_and_played() -> None:
+    """Luxo's stretch clip (Cartesian keys of the head) sent as text: planned in the worker
+    (here inline), then blended in and played; the head follows the clip's planned path, as
+    the same text planned here independently of the loop says."""
+    rig = _Rig()
+    s = rig.loop.state
+    out = rig.send(ClipText(STRETCH, "stretch.yaml"))
+    assert out.accepted
+    assert out.reason == "planning"
+    mid = out.data["motion_id"]
+    planned = rig.held[0].motion
+    assert planned is not None
+    assert planned.joint_names == ("base_yaw", "shoulder", "elbow", "head")
+    rig.deliver()
+    rig.run.step()
+    assert rig.statuses(mid) == ["planning", "started"]
+    assert rig.record(mid)["plan"]["clip"] == "stretch"
+    rig.run.run_for(planned.duration + 0.5)
+    assert rig.statuses(mid) == ["planning", "started", "finished"]
+    idx = [s.index[n] for n in planned.joint_names]
+    np.testing.assert_allclose(s.ref[idx], planned.sample(planned.duration)[0], atol=1e-9)
+
+
+def test_a_clip_text_that_cannot_be_followed_fails_with_its_line_and_figures() -> None:
+    rig = _Rig()
+    far = STRETCH.replace("shift: [20 mm, 0, 40 mm]", "shift: [400 mm, 0, 40 mm]")
+    mid = rig.send(ClipText(far, "stretch.yaml")).data["motion_id"]
+    rig.deliver()
+    rig.run.step()
+    rec = rig.record(mid)
+    assert rec["status"] == "failed"
+    line = far.splitlines().index(
+        next(x for x in far.splitlines() if "400 mm" in x)
+    )  # 0-based: the key's line is at or above it
+    assert re.search(r"<api>/stretch\.yaml:(\d+): ", rec["reason"]), rec["reason"]
+    reported = int(re.search(r"<api>/stretch\.yaml:(\d+): ", rec["reason"]).group(1))
+    assert reported <= line + 1
+    assert "head" in rec["reason"]
+    assert "mm" in rec["reason"]  # by how much
+
+
+def test_a_clip_text_is_refused_before_planning_when_malformed() -> None:
+    info = LoopService(
+        rig_info(
+            load_rig((CONFIGS / "luxo.yaml").read_text(), "luxo.yaml"),
+            load_behaviour(load_rig((CONFIGS / "luxo.yaml").read_text(), "luxo.yaml")),
+        ),
+        lambda fmt: "",
+    ).info()
+    for bad, field in (
+        (ClipText("", "x.yaml"), "text"),
+        (ClipText(STRETCH, "../../etc/passwd"), "name"),
+        (ClipText(STRETCH, "stretch.txt"), "name"),
+        (ClipText(STRETCH, "stretch.yaml", speed=9.0), "speed"),
+        (ClipText("x" * (MAX_CLIP_TEXT + 1), "big.csv"), "text"),
+    ):
+        with pytest.raises(RequestRejected) as err:
+            validate(bad, info)
+        assert err.value.field == field
 
 
 # --- from the behaviour ------------------------------------------------------------------
