@@ -31,7 +31,7 @@ from motiond.controllers.motion.base import JointLimits, MotionError, Vector, as
 from motiond.controllers.motion.goto import minimum_jerk_goto, quintic_goto
 
 from .effort_barrier import problem_local, solve_barrier
-from .effort_dynamics import torques
+from .effort_dynamics import planning_model, torques
 from .effort_plan import EffortPlan, TorqueFigures
 from .effort_problem import EffortProblem
 from .effort_projection import solve_projection
@@ -58,6 +58,11 @@ DEFAULT_METHOD = "barrier"
 
 DEFAULT_MAX_ITERATIONS = 600
 """Iterations one request may take (phase I, every solve of a duration search included)."""
+
+FIGURE_POINTS, FIGURE_SUBDIVISION = 8, 8
+"""The reported effort and RMS torques integrate by Gauss–Legendre with 8 points on each
+eighth of a segment: the model's sharp Coulomb term, where a joint's velocity changes sign,
+needs far more than a smooth τ."""
 
 DENSE_PER_SEGMENT = 24
 """Grid points per segment on which the result's limits are checked."""
@@ -338,11 +343,9 @@ class _Move:
         lim = self.lim
         corridor = None
         if self.corridor is not None:
-            nodes, _ = gauss_points(spline, 4)
-            times = np.concatenate([nodes, np.linspace(0.0, spline.duration, spline.segments + 1)])
-            corridor = (self.corridor, min_jerk[0].basis(times, 0) @ min_jerk[1])
+            corridor = (self.corridor, min_jerk[0], min_jerk[1])
         return EffortProblem(
-            self.model,
+            planning_model(self.model),
             self.cols.tolist(),
             self.base,
             spline,
@@ -400,7 +403,8 @@ class _Move:
         return out
 
     def _figures(self, spline: UniformSpline, control: Matrix) -> TorqueFigures:
-        nodes, w = gauss_points(spline, 8)
+        fine = UniformSpline(spline.duration, FIGURE_SUBDIVISION * spline.segments)
+        nodes, w = gauss_points(fine, FIGURE_POINTS)
         q, qd, qdd = self._states(spline, control, nodes)
         tau = torques(self.model, q, qd, qdd)[:, self.cols]
         cost = float(np.sum(w[:, None] * self.weights[None, :] * tau**2))

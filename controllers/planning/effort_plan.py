@@ -98,7 +98,7 @@ class TorqueFigures:
     """The effort of a move, over its moving joints.
 
     Attributes:
-        cost: ``∫τᵀWτ dt`` [N²·m²·s] (Gauss–Legendre, 8 points per segment).
+        cost: ``∫τᵀWτ dt`` [N²·m²·s] (Gauss–Legendre, 8 points on each eighth of a segment).
         rms: per joint ``√(∫τ² dt / T)`` [N·m | N].
         peak: per joint ``max |τ|`` on a dense grid [N·m | N].
     """

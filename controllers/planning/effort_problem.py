@@ -85,8 +85,9 @@ class EffortProblem:
         weights: ``W``, ``(m,)``.
         per_segment: Gauss points per segment.
         torque_margin: fraction of the torque limit kept in reserve.
-        corridor: ``(d, q_ref)``: keep ``|q(t_p) − q_ref[p]| ≤ d`` [rad | m] at the
-            evaluation points (``q_ref`` ``(P, m)``, the min-jerk move's positions there).
+        corridor: ``(d, spline, control)``: keep ``|q(t_p) − q_ref(t_p)| ≤ d`` [rad | m] at
+            the evaluation points, ``q_ref`` the trajectory of ``control`` on ``spline`` (the
+            min-jerk move).
     """
 
     def __init__(
@@ -104,9 +105,9 @@ class EffortProblem:
         torque_limit: Vector,
         weights: Vector,
         *,
-        per_segment: int = 4,
+        per_segment: int = 3,
         torque_margin: float = 0.01,
-        corridor: tuple[float, Matrix] | None = None,
+        corridor: tuple[float, UniformSpline, Matrix] | None = None,
     ) -> None:
         self.model = model
         self.columns = np.asarray(columns, dtype=np.intp)
@@ -141,7 +142,8 @@ class EffortProblem:
         self.bp = [b @ self.particular for b in B]  # (P, m) each
         self._linear_rows(lower, upper, velocity, acceleration)
         if corridor is not None:
-            self._corridor_rows(*corridor)
+            d, ref_spline, ref_control = corridor
+            self._corridor_rows(d, ref_spline.basis(self.times, 0) @ ref_control)
         lim = np.asarray(torque_limit, dtype=np.float64)
         self.limited = np.flatnonzero(np.isfinite(lim) & model.actuated)
         self.torque_bound: Vector = (1.0 - torque_margin) * lim[self.limited]

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+import scipy.integrate
 
 from motiond.controllers.local import (
     Friction,
@@ -249,6 +250,18 @@ def test_plan_is_a_motion_and_samples_agree() -> None:
     summary = plan.summary()
     assert summary["method"] == "barrier"
     assert summary["saving"] == pytest.approx(plan.saving)
+
+
+def test_figures_are_the_models_own_effort(solved: dict[tuple[str, str], EffortPlan]) -> None:
+    """The reported effort and RMS torque, recomputed here with the rig's model (its sharp
+    Coulomb term included — the optimiser works with it smoothed) by Simpson's rule."""
+    plan = solved["l3_friction", "barrier"]
+    t = np.linspace(1e-12, plan.duration, 20001)  # from just after 0: q̈ is the move's there
+    tau = full_torques(L3, plan, L3_NAMES, t)
+    integral = scipy.integrate.simpson(tau**2, x=t, axis=0)
+    assert plan.figures.cost == pytest.approx(float(np.sum(integral)), rel=1e-3)
+    np.testing.assert_allclose(plan.figures.rms, np.sqrt(integral / plan.duration), rtol=1e-3)
+    np.testing.assert_allclose(plan.figures.peak, np.abs(tau).max(axis=0), rtol=1e-3)
 
 
 def test_keys_are_passed_and_cost_less_than_min_jerk_through_them() -> None:

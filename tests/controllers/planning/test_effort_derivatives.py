@@ -6,6 +6,8 @@
   with a 100× larger step, written here, and ``∂τ/∂q̈`` against the model's mass matrix;
 * the transcription's cost gradient and constraint Jacobian against central differences of
   the cost and the constraints themselves;
+* the hand's fingers perturbed together (one state per finger group) against one joint at a
+  time;
 * the B-spline's derivative matrices against differences of its positions, and the thesis'
   ``Z = [−V⁻¹U; I]`` spanning A's null space.
 """
@@ -30,7 +32,7 @@ from motiond.controllers.local import (
 )
 from motiond.controllers.local import JointLimits as ModelLimits
 from motiond.controllers.planning.effort import min_jerk_spline
-from motiond.controllers.planning.effort_dynamics import torque_derivatives
+from motiond.controllers.planning.effort_dynamics import perturbation_groups, torque_derivatives
 from motiond.controllers.planning.effort_problem import EffortProblem
 from motiond.controllers.planning.effort_projection import null_space_basis
 from motiond.controllers.planning.effort_spline import UniformSpline
@@ -174,3 +176,26 @@ def test_null_space_basis_is_the_thesis_partition() -> None:
     np.testing.assert_allclose(A @ Z, 0.0, atol=1e-12)
     np.testing.assert_allclose(Z[ind], np.eye(5))  # the I block of (7.14)
     np.testing.assert_allclose(Z[dep], -np.linalg.solve(A[:, dep], A[:, ind]), atol=1e-12)
+
+
+def test_hand_branches_share_perturbed_states_and_keep_their_derivatives() -> None:
+    """The hand's five fingers are independent branches: 20 columns in 4 states each way,
+    and every column still matches an unshared central difference (written here)."""
+    model = examples.hand()
+    cols = list(range(model.n))
+    groups = perturbation_groups(model, cols)
+    assert len(groups) == 4
+    assert sorted(c for g in groups for c in g) == cols
+    rng = np.random.default_rng(8)
+    q = rng.uniform(0.0, 1.0, (3, model.n))
+    qd = rng.uniform(-2.0, 2.0, (3, model.n))
+    qdd = rng.uniform(-5.0, 5.0, (3, model.n))
+    d = torque_derivatives(model, q, qd, qdd, cols)
+    h = 1e-6
+    for c in (0, 5, 10, 19):
+        e = np.zeros(model.n)
+        e[c] = h
+        fd_q = inverse_dynamics(model, q + e, qd, qdd) - inverse_dynamics(model, q - e, qd, qdd)
+        fd_v = inverse_dynamics(model, q, qd + e, qdd) - inverse_dynamics(model, q, qd - e, qdd)
+        np.testing.assert_allclose(d.dq[:, :, c], fd_q / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(d.dqd[:, :, c], fd_v / (2 * h), atol=1e-6)
