@@ -127,7 +127,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "export",
         help="write a clip's joint trajectory and link poses (CSV / JSON) for other tools",
-        description=__doc__.split("\n\n")[0] if __doc__ else None,
+        description=(
+            "Write a clip's joint trajectory (t,<joint>,... in SI units) and every link's pose "
+            "along it (CSV t,link,x,y,z,qw,qx,qy,qz or JSON) for other tools. CLIP is a clip of "
+            "the config, or a .yaml clip or .csv joint trajectory file loaded against it."
+        ),
     )
     p.add_argument("config", help="path to a rig YAML, or the name of a bundled rig")
     p.add_argument("clip", help="a clip of the config, or a .yaml clip / .csv trajectory file")
