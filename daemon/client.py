@@ -43,6 +43,7 @@ from websockets.sync.client import ClientConnection, connect, unix_connect
 
 from motiond.daemon.api.models import COMMAND_ROUTES
 from motiond.daemon.api.paths import runtime_dirs, socket_name
+from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import EventLogEntry
 from motiond.daemon.telemetry import (
@@ -530,6 +531,15 @@ class Client:
     def esm(self) -> EsmReply:
         """The behaviour network's states and variables, and the events it accepts."""
         return self._get("/v1/esm", EsmReply)
+
+    def esm_live(self, last: int = 20) -> BehaviourLive:
+        """``GET /v1/esm/live``: the network's states, what each machine waits for, and the
+        ``last`` transitions and refused inputs (:class:`ApiError` 404 without a network)."""
+        return self._get("/v1/esm/live", BehaviourLive, last=last)
+
+    def behaviour_events(self, since: int | None = None) -> Stream[EventLogEntry]:
+        """``/v1/stream/behaviour``: transitions, rejected client events, dropped facts."""
+        return self._stream("/v1/stream/behaviour", {"since": since}, _entry)
 
     def diagram(self, fmt: Literal["mermaid", "dot"] = "mermaid") -> str:
         """The behaviour network drawn as Mermaid or Graphviz dot text."""

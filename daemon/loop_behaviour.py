@@ -36,6 +36,7 @@ from motiond.controllers.esm import (
 from motiond.controllers.esm.commands import OUTPUTS, CommandSignature
 from motiond.controllers.motion.base import MotionError
 from motiond.daemon.behaviour import RigBehaviour
+from motiond.daemon.behaviour_live import BehaviourHistory
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE
 from motiond.daemon.loop_cartesian import CartesianTargets
 from motiond.daemon.loop_events import LoopEvents
@@ -87,6 +88,8 @@ class BehaviourStage:
         self.servos = servos
         self.behaviour = RigBehaviour()
         self.engine: Engine | None = None
+        self.history: BehaviourHistory | None = None
+        """The network's last transitions and refused inputs (``GET /v1/esm/live``)."""
         self._tick_faults: tuple[DriverFault, ...] = ()
         """The driver faults fed into this tick's step (named in a ``motion.stop``'s reason)."""
         self._dispatched: list[dict[str, Any]] = []
@@ -97,6 +100,7 @@ class BehaviourStage:
         """Use ``behaviour``'s clips and poses, and run its network (if any) every tick."""
         self.behaviour = behaviour
         self.engine = Engine(behaviour.network) if behaviour.network is not None else None
+        self.history = BehaviourHistory(behaviour.network) if behaviour.network else None
         self.state.network = self.engine is not None
 
     def step(self, t: float) -> None:
@@ -111,8 +115,14 @@ class BehaviourStage:
         self._tick_faults = tuple(i for i in inputs if isinstance(i, DriverFault))
         result = engine.step(inputs)
         s.esm_result = result
-        if result.fired:
-            self.events.event(t, "transition", {"states": dict(result.snapshot.states)})
+        listed: list[dict[str, Any]] = []
+        if self.history is not None:  # the transition records and refused inputs, kept
+            records = engine.transitions(result) if result.fired else ()
+            listed = self.history.record(result, records, engine.timer_counts, t)
+        if result.fired:  # with each machine's move: from, to, the transition, why, file:line
+            self.events.event(
+                t, "transition", {"states": dict(result.snapshot.states), "transitions": listed}
+            )
         if result.dropped:  # one entry per tick, however many facts
             self.events.event(
                 t,
@@ -161,6 +171,8 @@ class BehaviourStage:
                 self.events.event(
                     t, "rejected", {"command": "SendEvent", "label": event.label, "reason": reason}
                 )
+                if self.history is not None and id(event) not in rejected:
+                    self.history.refuse(event, reason, result.tick, t)  # taken, but not started
         s.client_waiting.clear()
 
     def _stopped_why(self, what: str) -> str:

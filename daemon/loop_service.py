@@ -22,6 +22,7 @@ from concurrent.futures import Future
 from types import MappingProxyType
 from typing import Any, Literal
 
+from motiond.daemon.behaviour_live import BehaviourHistory, BehaviourLive
 from motiond.daemon.planner import PlanDone
 from motiond.daemon.service import (
     Command,
@@ -127,6 +128,16 @@ class LoopService:
     def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:
         """The behaviour network drawn as text."""
         return self._diagram(fmt)
+
+    def attach_behaviour_history(self, history: BehaviourHistory | None) -> None:
+        """Serve ``history`` (the loop's behaviour stage keeps it) as :meth:`behaviour_live`."""
+        self._behaviour_history = history
+
+    def behaviour_live(self, last: int = 20) -> BehaviourLive | None:
+        """The behaviour network now — states, what each machine waits for, the ``last``
+        transitions and refused inputs — or None when the rig runs no network."""
+        history = getattr(self, "_behaviour_history", None)
+        return None if history is None else history.view(last)
 
     # --- the loop ------------------------------------------------------------------------------
 

@@ -30,6 +30,7 @@ from typing import Any, TextIO
 
 from motiond.controllers.config_source import parse_quantity
 from motiond.daemon.api.models import COMMAND_ROUTES
+from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.client import (
     ApiError,
     Client,
@@ -623,13 +624,56 @@ def _info(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
 
 def _esm(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     esm = rig.esm()
+    try:
+        live = rig.esm_live(args.last) if esm.esm is not None else None
+    except ApiError as exc:
+        if exc.status != 404:  # a daemon without the live view: the states and events only
+            raise
+        live = None
     if args.json:
-        _print_json(out, esm)
+        _print_json(out, live if live is not None else esm)
         return EXIT_OK
-    states = esm.esm.states if esm.esm is not None else {}
+    states = live.states if live is not None else esm.esm.states if esm.esm is not None else {}
     print("states: " + ("  ".join(f"{m}={s}" for m, s in states.items()) or "-"), file=out)
+    if live is not None:
+        for line in _esm_live_lines(live):
+            print(line, file=out)
     print("events: " + (", ".join(esm.events) or "(none)"), file=out)
     return EXIT_OK
+
+
+def _short_where(where: str) -> str:
+    """``/long/path/crossing.yaml:25`` → ``crossing.yaml:25``."""
+    return os.path.basename(where)
+
+
+def _esm_live_lines(live: BehaviourLive) -> list[str]:
+    """What each machine waits for, the last transitions and the refused inputs."""
+    lines = [f"tick {live.tick} ({live.time:.3f} s); waiting for:"]
+    rows = [["MACHINE", "STATE", "TRANSITION", "NEEDS", "WHERE"]]
+    rows += [[w.machine, w.state, w.label, w.needs, _short_where(w.where)] for w in live.waiting]
+    lines += ["  " + x for x in format_table(rows)] if live.waiting else ["  (nothing)"]
+    lines.append(f"last {len(live.transitions)} transitions (of the {live.kept} kept):")
+    if live.transitions:
+        rows = [["TICK", "TIME", "MACHINE", "FROM -> TO", "TRANSITION", "WHY"]]
+        rows += [
+            [
+                str(e.tick),
+                f"{e.time:.3f}",
+                e.machine,
+                f"{e.source} -> {e.target}",
+                e.label,
+                e.reason,
+            ]
+            for e in live.transitions
+        ]
+        lines += ["  " + x for x in format_table(rows, right=(True, True))]
+    if live.refused:
+        lines.append(f"last {len(live.refused)} refused inputs:")
+        rows = [["TICK", "TIME", "KIND", "INPUT", "REASON"]]
+        rows += [[str(r.tick), f"{r.time:.3f}", r.kind, r.input, r.reason] for r in live.refused]
+        lines += ["  " + x for x in format_table(rows, right=(True, True))]
+    return lines
 
 
 def _diagram(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
@@ -809,7 +853,12 @@ def build_parser() -> argparse.ArgumentParser:
     add("faults", _faults, "active faults and the recent fault log")
     add("joints", _joints, "joint positions and limits")
     add("info", _info, "the rig: joints, frames, clips, events")
-    add("esm", _esm, "the behaviour network's present states and accepted events")
+    esm = add(
+        "esm",
+        _esm,
+        "the behaviour network: states, what it waits for, the last transitions and refusals",
+    )
+    esm.add_argument("--last", type=int, default=10, help="how many transitions (0-1000)")
     diagram = add("diagram", _diagram, "the behaviour network as Mermaid or Graphviz text")
     diagram.add_argument("--format", choices=("mermaid", "dot"), default="mermaid")
     log = add("log", _log, "the event log (transitions, faults, motions, rejections)")

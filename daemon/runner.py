@@ -211,6 +211,7 @@ def run(
     if loop.rig is not rig:  # an adopted calibration narrowed some soft limits: say so
         service.replace_info(rig_info(loop.rig, behaviour))
     loop.attach_behaviour(behaviour)
+    service.attach_behaviour_history(loop.network.history)  # GET /v1/esm/live
     loop.publish = service.publish
     loop.take_commands = service.take_commands
     loop.commands.take_plans = service.take_plans

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 from .commands import Command
 from .expr import did_you_mean
+from .live import Template, TransitionRecord, Waiting, step_records, tick_records, waiting_for
 from .model import Network, Step
 from .semantics import StepError, apply_step
 from .types import FloatType, Value, describe_type, fits
@@ -188,6 +189,7 @@ class Engine:
         self._cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
         self._sensors = {s.name: s for s in network.sensors}
         self._accepts = _acceptance(network)
+        self._records: tuple[tuple[Template, ...], ...] | None = None
 
     @property
     def tick(self) -> int:
@@ -197,6 +199,26 @@ class Engine:
     def snapshot(self, fired: tuple[int, ...] = ()) -> Snapshot:
         """The current state."""
         return Snapshot(self._tick, tuple(self._mem), fired, self.network)
+
+    @property
+    def timer_counts(self) -> tuple[int, ...]:
+        """Each timer's ticks counted so far (by timer index; a copy)."""
+        return tuple(self._counters)
+
+    def transitions(self, result: TickResult) -> tuple[TransitionRecord, ...]:
+        """The transition records of a tick this engine ran (:mod:`.live`): per machine that
+        moved, from, to, the transition as written and why it fired; ``time`` is the tick's
+        time at the network's rate [s] (None without one)."""
+        if self._records is None:
+            self._records = step_records(self.network)
+        rate = self.network.rate_hz
+        time = result.tick / rate if rate else None
+        return tick_records(self._records, result.tick, result.fired, time)
+
+    def waiting(self) -> tuple[Waiting, ...]:
+        """What each machine is waiting for now: the transitions leaving its present state,
+        with their triggers, guards (and whether they hold) and timers' progress."""
+        return waiting_for(self.network, tuple(self._mem), tuple(self._counters))
 
     # ------------------------------------------------------------------ public tick
     def step(self, inputs: Iterable[Input] = ()) -> TickResult:

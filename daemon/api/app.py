@@ -21,6 +21,7 @@ from motiond.daemon.api.errors import ApiError, install_error_handlers
 from motiond.daemon.api.models import COMMAND_ROUTES, CommandRoute, ErrorResponse, OutcomeResponse
 from motiond.daemon.api.openapi import describe_rig
 from motiond.daemon.api.streams import add_stream_routes
+from motiond.daemon.behaviour_live import HISTORY_SIZE, BehaviourLive
 from motiond.daemon.kinds import FAULT_LOG_KINDS
 from motiond.daemon.loop_service import MOTIONS_RETAINED
 from motiond.daemon.service import (
@@ -262,6 +263,27 @@ def create_app(
         """The behaviour network's present states and variables, and the events it accepts."""
         snapshot = service.snapshot()
         return EsmReply(tick=snapshot.tick, esm=snapshot.esm, events=list(service.info().events))
+
+    @app.get(
+        "/v1/esm/live",
+        response_model=BehaviourLive,
+        responses={404: {"model": ErrorResponse, "description": "the rig runs no network"}},
+        tags=["esm"],
+    )
+    async def get_esm_live(
+        last: Annotated[
+            int, Query(ge=0, le=HISTORY_SIZE, description="how many transitions and refusals")
+        ] = 20,
+    ) -> BehaviourLive:
+        """The behaviour network now: each machine's state, what it is waiting for (the
+        transitions leaving it: trigger, guard and whether it holds, timer progress), and the
+        last transitions (machine, from, to, the transition, why it fired, tick, time) and
+        refused inputs with their reasons, from the daemon's bounded history."""
+        live = getattr(service, "behaviour_live", None)
+        view: BehaviourLive | None = live(last) if callable(live) else None
+        if view is None:
+            raise ApiError(404, "not_found", "the rig runs no behaviour network (no behaviour:)")
+        return view
 
     @app.get("/v1/esm/diagram", response_class=PlainTextResponse, tags=["esm"])
     async def get_diagram(

@@ -43,6 +43,7 @@ POLL_PERIOD = 0.02
 
 _EVENT_STREAMS: dict[str, frozenset[str] | None] = {
     "transitions": frozenset({"transition"}),
+    "behaviour": frozenset({"transition", "rejected", "dropped"}),
     "faults": FAULT_LOG_KINDS,
     "motions": frozenset({"motion"}),
 }
@@ -154,7 +155,7 @@ async def _send_on_publish(
 
 def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) -> None:
     """Add ``/v1/stream/telemetry``, ``/v1/stream/events``, ``/v1/stream/transitions``,
-    ``/v1/stream/motions`` and ``/v1/stream/faults`` to ``app``."""
+    ``/v1/stream/behaviour``, ``/v1/stream/motions`` and ``/v1/stream/faults`` to ``app``."""
     open_streams = 0
     last: list[Any] = [None, ""]  # the last snapshot encoded, its text
 
@@ -265,6 +266,13 @@ def add_stream_routes(app: FastAPI, service: RigService, *, max_streams: int) ->
     async def transitions(ws: WebSocket) -> None:
         """ESM transitions as they happen (``?since=`` to resume)."""
         await events(ws, _EVENT_STREAMS["transitions"])
+
+    @app.websocket("/v1/stream/behaviour")
+    async def behaviour(ws: WebSocket) -> None:
+        """The behaviour network's transitions (``data.transitions``: machine, from, to, the
+        transition, why, file:line) and the inputs it refused (``rejected`` client events,
+        ``dropped`` facts, with their reasons) as they happen (``?since=`` to resume)."""
+        await events(ws, _EVENT_STREAMS["behaviour"])
 
     @app.websocket("/v1/stream/motions")
     async def motions(ws: WebSocket) -> None:

@@ -19,6 +19,7 @@ from starlette.types import ASGIApp
 
 from motiond.daemon.api.server import ApiSettings, listener_apps
 from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.control_loop import ControlLoop, LoopPhase
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import rig_info
@@ -48,6 +49,7 @@ class LockstepDaemon:
         behaviour = load_behaviour(self.sim.rig)
         self.mailbox = LoopService(rig_info(self.sim.rig, behaviour), lambda fmt: f"{fmt}\n")
         self.loop.attach_behaviour(behaviour)
+        self.mailbox.attach_behaviour_history(self.loop.network.history)  # as the daemon does
         self.loop.publish = self.mailbox.publish
         self.loop.take_commands = self.mailbox.take_commands
         self.loop.log_event = self.mailbox.log
@@ -119,6 +121,9 @@ class LockstepService:
 
     def diagram(self, fmt: Literal["mermaid", "dot"]) -> str:
         return self._inner.diagram(fmt)
+
+    def behaviour_live(self, last: int = 20) -> BehaviourLive | None:
+        return self._inner.behaviour_live(last)
 
     def add_publish_listener(self, listener: Callable[[], None]) -> Callable[[], None]:
         return self._inner.add_publish_listener(listener)
