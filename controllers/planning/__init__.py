@@ -7,3 +7,19 @@
 Like the rest of ``controllers`` this package does no I/O and reads no clock; the daemon runs
 planners off the control tick and plays their results as motions.
 """
+
+from motiond.controllers.planning.effort import (
+    DEFAULT_METHOD,
+    METHODS,
+    EffortPlan,
+    min_effort_through_keys,
+    plan_min_effort,
+)
+
+__all__ = [
+    "DEFAULT_METHOD",
+    "METHODS",
+    "EffortPlan",
+    "min_effort_through_keys",
+    "plan_min_effort",
+]

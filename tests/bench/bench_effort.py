@@ -1,6 +1,7 @@
 """Benchmark: minimum-effort trajectories (thesis ch. 7) on the rigs' own models.
 
-Prints JSON: for each case and method, the planning time (median of 3) [s], iterations,
+Prints JSON: for each case and method, the planning time (median of 3, wall and this
+process's CPU — they differ on a loaded host) [s], iterations,
 inverse-dynamics passes, whether it converged, the effort ∫τᵀτ dt [N²·m²·s] and the RMS and
 peak torques per joint [N·m] — and the same for the min-jerk move of the same keys (the goto's
 profile), with the saving.  Targets (issue 15): the L-3 rest to rest over 2 s planned in
@@ -52,21 +53,23 @@ def config_model(name: str) -> KinematicModel:
     return load_kinematics(load_yaml_text(path.read_text(), path.name), name=name)
 
 
-def timed(fn: Callable[[], EffortPlan]) -> tuple[float, EffortPlan]:
-    """Median wall time of 3 runs [s] and the last plan."""
-    times = []
+def timed(fn: Callable[[], EffortPlan]) -> tuple[tuple[float, float], EffortPlan]:
+    """Median wall and CPU (this process) time of 3 runs [s], and the last plan."""
+    wall, cpu = [], []
     plan = fn()
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), plan
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return (statistics.median(wall), statistics.median(cpu)), plan
 
 
-def row(seconds: float, plan: EffortPlan) -> dict[str, Any]:
+def row(seconds: tuple[float, float], plan: EffortPlan) -> dict[str, Any]:
     s = plan.summary()
     return {
-        "seconds": round(seconds, 4),
+        "seconds": round(seconds[0], 4),
+        "cpu_seconds": round(seconds[1], 4),
         "iterations": s["iterations"],
         "evaluations": s["evaluations"],
         "converged": s["converged"],

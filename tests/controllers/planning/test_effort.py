@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -20,7 +19,6 @@ import pytest
 import scipy.integrate
 
 from motiond.controllers.local import (
-    Friction,
     Inertia,
     Joint,
     JointKind,
@@ -62,13 +60,6 @@ def model_limits(model: KinematicModel, names: tuple[str, ...], acc: float) -> J
 
 
 L3 = examples.motoman_l3()
-L3_SMOOTH = KinematicModel(
-    [dataclasses.replace(j, friction=Friction(viscous=j.friction.viscous)) for j in L3.joints],
-    L3.extra_frames,
-    name="motoman_l3_viscous",
-)
-"""The L-3 without Coulomb friction: its ``F_c·tanh(q̇/v_s)`` makes ``∫τ²`` reward moving for
-less time, a non-convex trade with several basins where the methods may settle apart."""
 L3_NAMES = L3.dof_names
 L3_LIMITS = model_limits(L3, L3_NAMES, 200.0)
 L3_Q0 = np.array([0.0, -0.3, 0.5, 0.2, 0.0])
@@ -162,8 +153,7 @@ def test_min_jerk_spline_is_the_gotos_quintic() -> None:
 
 
 CASES = {
-    "l3": (L3_SMOOTH, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, 1.0),
-    "l3_friction": (L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, 1.0),
+    "l3": (L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, 1.0),
     "finger": (HAND, FINGER, FINGER_Q0, FINGER_Q1, FINGER_LIMITS, 0.5),
 }
 
@@ -179,7 +169,7 @@ def solved() -> dict[tuple[str, str], EffortPlan]:
     return out
 
 
-@pytest.mark.parametrize("case", ["l3", "finger"])
+@pytest.mark.parametrize("case", sorted(CASES))
 def test_methods_agree_within_one_percent(
     solved: dict[tuple[str, str], EffortPlan], case: str
 ) -> None:
@@ -255,7 +245,7 @@ def test_plan_is_a_motion_and_samples_agree() -> None:
 def test_figures_are_the_models_own_effort(solved: dict[tuple[str, str], EffortPlan]) -> None:
     """The reported effort and RMS torque, recomputed here with the rig's model (its sharp
     Coulomb term included — the optimiser works with it smoothed) by Simpson's rule."""
-    plan = solved["l3_friction", "barrier"]
+    plan = solved["l3", "barrier"]
     t = np.linspace(1e-12, plan.duration, 20001)  # from just after 0: q̈ is the move's there
     tau = full_torques(L3, plan, L3_NAMES, t)
     integral = scipy.integrate.simpson(tau**2, x=t, axis=0)
