@@ -126,7 +126,13 @@ def _size(obj: object) -> int:
 
 Edge = tuple[int, str, tuple[int, ...]]  # ticks elapsed (0 in any mode), event, fired steps
 AnyState = tuple[tuple[Value, ...], frozenset[str]]  # memory, running motions
-EngineState = tuple[tuple[Value, ...], tuple[int, ...], tuple[Input, ...], frozenset[str]]
+EngineState = tuple[
+    tuple[Value, ...],  # memory
+    tuple[int, ...],  # timer counters
+    tuple[Input, ...],  # queued facts
+    frozenset[str],  # running motions
+    tuple[tuple[str, int], ...],  # ticks since each ends_within-bounded motion started
+]
 
 
 @dataclass
@@ -511,6 +517,11 @@ class EngineExplorer(Explorer):
                 self.client_choices += [
                     ClientEvent(label, v) for v in self._client_values(label, ctype)
                 ]
+        self.bounded = {  # ends_within: motions whose end someone waits for
+            m: n
+            for m, n in network.ends_within.items()
+            if f"finished({m})" in network.fact_keys or f"failed({m})" in network.fact_keys
+        }
         self.fault_choices: list[DriverFault] = []
         for key in sorted(network.fact_keys):
             if key == "fault":
@@ -537,7 +548,15 @@ class EngineExplorer(Explorer):
 
     def initial(self) -> Hashable:
         e = self.engine
-        return (self.net.initial_memory, tuple(e._counters), (), frozenset())
+        return (self.net.initial_memory, tuple(e._counters), (), frozenset(), ())
+
+    def _due(self, ages: tuple[tuple[str, int], ...]) -> str | None:
+        """A running motion whose ``ends_within`` bound is reached at the next tick: its
+        end is then the only input the environment may deliver (the first by name)."""
+        for m, age in ages:
+            if age + 1 >= self.bounded[m]:
+                return m
+        return None
 
     def memory(self, key: Hashable) -> tuple[Value, ...]:
         return cast(AnyState, key)[0]
@@ -562,11 +581,21 @@ class EngineExplorer(Explorer):
         return out
 
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
-        mem, counters, facts, running = cast(EngineState, key)
+        mem, counters, facts, running, ages = cast(EngineState, key)
         e = self.engine
         out: list[tuple[Edge, Hashable]] = []
         alive = False
-        choices = self._inputs(mem, facts, running)
+        due = self._due(ages) if ages else None
+        choices: list[Input | None]
+        if due is None:
+            choices = self._inputs(mem, facts, running)
+        else:  # the local controller's assumed bound: the motion ends at this tick
+            choices = [
+                i
+                for i in (MotionFinished(due), MotionFailed(due))
+                if f"{'finished' if isinstance(i, MotionFinished) else 'failed'}({due})"
+                in self.net.fact_keys
+            ]
         for choice in choices:
             e._restore(mem, counters, facts)
             skipped = 0
@@ -608,7 +637,15 @@ class EngineExplorer(Explorer):
             if isinstance(choice, (MotionFinished, MotionFailed)):
                 r2 = _without(r2, choice.motion)
             r2 = _running_after(r2, outs)
-            new = (tuple(e._mem), tuple(e._counters), tuple(i for _, i in e._facts), r2)
+            ages2: tuple[tuple[str, int], ...] = ()
+            if self.bounded:
+                before = dict(ages)
+                ages2 = tuple(
+                    (m, before[m] + skipped + 1 if m in before and m in running else 0)
+                    for m in sorted(r2)
+                    if m in self.bounded
+                )
+            new = (tuple(e._mem), tuple(e._counters), tuple(i for _, i in e._facts), r2, ages2)
             self.invariants(new[0], state, edge)
             if new == key and not fired:
                 if choice is None:  # nothing arrives, nothing changes: time may pass forever

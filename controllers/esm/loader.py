@@ -32,7 +32,7 @@ from .params import (
     substitute,
     substitute_type,
 )
-from .properties import read_responses
+from .properties import read_ends_within, read_responses
 from .scopes import MachineScope, NetworkScope
 from .syntax import (
     KEYWORDS,
@@ -63,7 +63,7 @@ __all__ = [
 ]
 
 _TOP_KEYS = ("rate", "inputs", "outputs", "machines", "never", "always_can_reach", "check",
-             "description", "params", "assume", "whenever", "possibly")  # fmt: skip
+             "description", "params", "assume", "whenever", "possibly", "ends_within")  # fmt: skip
 _MACHINE_KEYS = ("states", "initial", "final", "vars", "transitions", "like", "rename",
                  "description", "composite")  # fmt: skip
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -280,6 +280,9 @@ class _Loader(TransitionReader):
         initial += [s.initial for s in sensors]
         variables = tuple(v for m in machines for v in m.variables) + tuple(sensors)
         started = self.motions_played | self.frames_tracked  # each raises finished/failed
+        ends_within = read_ends_within(
+            doc, top.get("ends_within"), self.rate, self.params, started
+        )
         self._param_clashes(machines, sensors)
         result = compose(doc, parsed, machines, self.client, self.outputs, started)
         return Network(
@@ -306,6 +309,7 @@ class _Loader(TransitionReader):
             abstract_values=_abstract_values(variables, self.uses),
             warnings=result.warnings,
             frames_tracked=frozenset(self.frames_tracked),
+            ends_within=ends_within,
             slot_names=tuple(self.slot_names),
             params=dict(self.params),
             assumptions=tuple((a.text, a.span) for a in assumptions),

@@ -257,6 +257,9 @@ class Network:
         possibly: ``possibly:`` conditions (some reachable state satisfies each).
         responses: ``whenever:`` properties (bounded response, leads-to), checked in engine
             mode (:mod:`.timed`).
+        ends_within: per motion, pose or tracked frame, the most ticks after its start by
+            which its ``finished``/``failed`` comes (``ends_within:``, an assumption the
+            engine-mode search makes; others may never end).
     """
 
     file: str
@@ -285,6 +288,7 @@ class Network:
     assumptions: tuple[tuple[str, SourceSpan], ...] = ()
     possibly: tuple[Property, ...] = ()
     responses: tuple[Response, ...] = ()
+    ends_within: Mapping[str, int] = field(default_factory=dict)
 
     def machine(self, name: str) -> Machine:
         """The machine called ``name`` (KeyError if none)."""

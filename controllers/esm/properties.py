@@ -28,7 +28,14 @@ from .expr import Compiled, ExprProblem
 from .params import Param, constant, time_power
 from .syntax import SyntaxProblem, excerpt, parse_expression
 
-__all__ = ["BOUNDS", "Response", "bound_ticks", "read_responses", "split_response"]
+__all__ = [
+    "BOUNDS",
+    "Response",
+    "bound_ticks",
+    "read_ends_within",
+    "read_responses",
+    "split_response",
+]
 
 BOUNDS = ("within", "exactly")
 """The bounded forms; a response with no bound is a leads-to."""
@@ -185,3 +192,43 @@ def read_responses(
                 raise doc.error(path, f"whenever: {bound} {excerpt(d)!r}: {exc.message}") from None
         out.append(Response(str(text), doc.where(path), trigger, response, a, b, bound, ticks, d))
     return tuple(out)
+
+
+def read_ends_within(
+    doc: ConfigDocument,
+    raw: Any,
+    rate: float | None,
+    params: Mapping[str, Param],
+    started: set[str],
+) -> dict[str, int]:
+    """``ends_within: {motion: D}`` — an assumption about the local controllers: a motion (or
+    pose, or tracked frame) the behaviour starts raises its ``finished``/``failed`` at most D
+    after it started (D as in ``within``; at least one tick).  Engine mode only.
+
+    Raises:
+        ConfigError: not a mapping, a name the behaviour never starts, or a bad duration.
+    """
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise doc.error(
+            ("ends_within",), "ends_within: a mapping motion -> duration, e.g. {step_left: 1 s}"
+        )
+    out: dict[str, int] = {}
+    for name, d in raw.items():
+        path: KeyPath = ("ends_within", str(name))
+        if str(name) not in started:
+            known = ", ".join(sorted(started)) or "none"
+            raise doc.error(
+                path,
+                f"ends_within: {name!r} is no motion, pose or frame the behaviour starts "
+                f"(it starts: {known})",
+            )
+        try:
+            ticks = bound_ticks("within", str(d), rate, params)
+        except ExprProblem as exc:
+            raise doc.error(path, f"ends_within: {excerpt(str(d))!r}: {exc.message}") from None
+        if ticks < 1:
+            raise doc.error(path, f"ends_within: {d!r} is less than one tick: a motion takes one")
+        out[str(name)] = ticks
+    return out

@@ -223,13 +223,13 @@ def _forever_witness(
 
 def _waiting(key: object) -> str:
     """What the environment may withhold in an engine-mode state: its running motions."""
-    running = key[3] if isinstance(key, tuple) and len(key) == 4 else ()
+    running = key[3] if isinstance(key, tuple) and len(key) >= 4 else ()
     names = sorted(str(m) for m in running if ":" not in str(m))
     if not names:
         return " (no step, no timer, and no input it must receive)"
     return (
         f" ({', '.join(names)} running: the checker does not assume a motion ever ends — "
-        "its finished/failed may never come)"
+        "its finished/failed may never come; bound it with ends_within:)"
     )
 
 

@@ -379,3 +379,72 @@ def test_each_property_kind_against_a_brute_force_on_random_networks(
             assert {f.severity for f in possible} == {"note"}, text
         else:  # reached only within a round, or never
             assert possible, text
+
+
+# ---------------------------------------------------------------- ends_within: bounded motions
+
+ARM = """
+inputs: {client: [go]}
+machines:
+  arm:
+    states: [Rest, Moving]
+    transitions: ["Rest -> Moving on go: motion.play(reach)", "Moving -> Rest on finished(reach)"]
+"""
+
+
+@pytest.mark.parametrize("n", [1, 3, 5])
+def test_a_bounded_motion_makes_its_landing_provable_closed_form(n: int) -> None:
+    """The motion ends at most n ticks after it starts, at any tick 1..n: "Moving then Rest
+    within D" holds iff D >= n, "exactly D" only when n == D == 1."""
+    for d in range(7):
+        for bound, holds in (("within", d >= n), ("exactly", n == d == 1)):
+            text = ARM + f"ends_within: {{reach: {n} ticks}}\n"
+            text += f'whenever: ["arm == Moving then arm == Rest {bound} {d} ticks"]\n'
+            report = check(load_network_text(text, "arm.yaml"), "engine")
+            assert report.ok == holds, (n, d, bound, report.render())
+            if not holds:
+                (finding,) = responses(report).values()
+                network = load_network_text(text, "arm.yaml")
+                engine = Engine(network)
+                for line in finding.counterexample:  # replayed: the same states
+                    assert line.tick is not None
+                    while engine.tick < line.tick - 1:
+                        engine.step()
+                    states = engine.step(line.inputs).snapshot.states
+                    assert f"arm={states['arm']}" == line.states
+
+
+def test_without_a_bound_the_landing_cannot_be_proved() -> None:
+    text = ARM + 'whenever: ["arm == Moving then arm == Rest within 100 ticks"]\n'
+    (finding,) = responses(check(load_network_text(text, "arm.yaml"), "engine")).values()
+    assert "reach running" in finding.message
+    assert "bound it with ends_within:" in finding.message
+    assert len(finding.counterexample) == 1  # go: it moves, and may never stop
+
+
+def test_biped_a_lift_is_followed_by_a_put_down_within_the_step_bound() -> None:
+    props = """
+    ends_within: {step_left: 1 s, step_right: 1 s}
+    whenever:
+      - "leg_right == T then leg_right == S within 1 s"
+      - "leg_right == T then leg_right == S within 0.99 s"
+    """
+    report = check(with_props(BIPED2, props, rate_hz=100.0), "both")
+    assert set(responses(report)) == {"leg_right == T then leg_right == S within 0.99 s"}
+    finding = responses(report)["leg_right == T then leg_right == S within 0.99 s"]
+    assert finding.counterexample[-1].event == "finished(step_right)"
+    assert finding.counterexample[-1].tick == 101  # lifted at tick 1, down 100 ticks later
+
+
+@pytest.mark.parametrize(
+    ("value", "problem"),
+    [
+        ("{rech: 3 ticks}", "'rech' is no motion, pose or frame the behaviour starts"),
+        ("{reach: 0 ticks}", "less than one tick"),
+        ("{reach: 1 s}", "has no rate"),
+        ("[reach]", "a mapping motion -> duration"),
+    ],
+)
+def test_a_bad_bound_on_a_motion_is_a_load_error(value: str, problem: str) -> None:
+    with pytest.raises(ConfigError, match=problem):
+        load_network_text(ARM + f"ends_within: {value}\n", "arm.yaml")
