@@ -22,14 +22,25 @@ import re
 import numpy as np
 
 from motiond.controllers.config_source import ConfigError, format_key_path
+from motiond.controllers.motion.base import JointLimits
+from motiond.controllers.motion.cartesian import PlannedClip
+from motiond.controllers.motion.clip import KeyframeClip
+from motiond.controllers.motion.clip_format import plan_clip_text
 from motiond.controllers.motion.feasibility import (
     Finding,
     JointDrive,
     ServoRating,
     TrackedTarget,
+    check_clip,
     check_rig,
 )
-from motiond.daemon.behaviour import RigBehaviour, load_behaviour, validate_sections
+from motiond.daemon.behaviour import (
+    RigBehaviour,
+    home_pose,
+    joint_limits,
+    load_behaviour,
+    validate_sections,
+)
 from motiond.daemon.rig_config import RigConfig
 from motiond.sim_backend.models import SUPPORTED_MODELS, UnknownModel, model_info
 from motiond.sim_backend.motor import motor_params
@@ -38,6 +49,7 @@ __all__ = [
     "check_feasibility",
     "findings",
     "joint_drives",
+    "plan_checked_clip",
     "servo_rating",
     "tracked_targets",
     "validate_rig",
@@ -208,3 +220,61 @@ def validate_rig(rig: RigConfig) -> None:
     delegated sections load and check, and the servos can do what they ask."""
     validate_sections(rig)
     check_feasibility(rig)
+
+
+def plan_checked_clip(
+    rig: RigConfig,
+    behaviour: RigBehaviour,
+    text: str,
+    source_name: str,
+    *,
+    limits: JointLimits | None = None,
+) -> KeyframeClip:
+    """A clip sent through the API, made ready to play exactly as the config's clips are: parsed
+    (a clip YAML, or a joint trajectory CSV when ``source_name`` ends in ``.csv``), planned (a
+    Cartesian clip by IK at every sample, on ``behaviour.model`` with its payloads, the DOFs it
+    does not move at the joints' home), checked against the joints' limits and then the
+    servos' torque, speed and temperature (:func:`check_clip`).  Pure computation, ~10–50 ms
+    per second of a Cartesian clip: call it off the control tick.
+
+    Args:
+        rig: the running rig's config.
+        behaviour: its loaded sections (the kinematics).
+        text: the clip's text.
+        source_name: the name errors give as the file (``"api:jump.yaml"``).
+        limits: the joints' limits in force (default the config's soft limits; pass the
+            narrowed ones after bring-up adopted the servos' own).
+
+    Raises:
+        ConfigError: ``source_name:line: key: problem`` — the first thing the servos cannot do,
+            at the line of the key for a planned clip, the others listed after it.
+    """
+    model = behaviour.model
+    base = home_pose(rig, model) if model is not None else None
+    lim = limits if limits is not None else joint_limits(rig)
+    clip = plan_clip_text(text, source_name, model, lim, base)
+    if model is None or base is None:
+        return clip  # no kinematics: no dynamics to check (the limits were)
+    found = check_clip(
+        model, joint_drives(rig), clip, base, (), rig.safety.temperature_derate, name=clip.name
+    )
+    if not found:
+        return clip
+    first, line = found[0], _clip_line(clip, found[0])
+    problem = first.problem
+    if len(found) > 1:
+        problem += f"\n  and {len(found) - 1} more:\n" + "\n".join(
+            f"  {format_key_path(f.path)}: {f.problem}" for f in found[1:]
+        )
+    raise ConfigError(source_name, line, format_key_path(first.path), problem)
+
+
+def _clip_line(clip: KeyframeClip, f: Finding) -> int:
+    """The line of the key a finding of a planned clip is about (0 when unknown)."""
+    if isinstance(clip, PlannedClip) and len(f.path) == 2 and f.path[0] == "keys":
+        k = f.path[1]
+        sources = clip.spec.key_sources
+        if isinstance(k, int) and k < len(sources) and ":" in sources[k]:
+            tail = sources[k].rsplit(":", 1)[1]
+            return int(tail) if tail.isdigit() else 0
+    return 0

@@ -17,6 +17,7 @@ import pytest
 from motiond.controllers.config_source import ConfigError
 from motiond.controllers.local import forward_kinematics, frame_poses
 from motiond.controllers.motion.cartesian import PlannedClip
+from motiond.controllers.motion.clip_format import builtin_clip_text
 from motiond.controllers.motion.trajectory_io import TrajectoryClip
 from motiond.daemon import cli
 from motiond.daemon.behaviour import home_pose, load_behaviour
@@ -38,8 +39,14 @@ RISE = """
 
 
 def rig_file(tmp_path: Path, extra: str = "") -> Path:
+    """luxo.yaml with the shipped stretch clip (from a file, as ``p4_stretch``), the rise clip
+    and ``extra`` added to its clips."""
+    stretch, _ = builtin_clip_text("stretch")
+    (tmp_path / "stretch.yaml").write_text(stretch, encoding="utf-8")
     text = LUXO.read_text(encoding="utf-8")
-    text = text.replace("  nod: builtin\n", "  nod: builtin\n  stretch: builtin\n" + RISE + extra)
+    assert "\nclips:\n" in text
+    ours = "  p4_stretch: {file: stretch.yaml}\n" + RISE.lstrip("\n") + extra
+    text = text.replace("\nclips:\n", "\nclips:\n" + ours, 1)
     path = tmp_path / "luxo.yaml"
     path.write_text(text, encoding="utf-8")
     return path
@@ -52,10 +59,10 @@ def export(*argv: str) -> int:
 def test_export_writes_the_joint_trajectory_and_every_link_pose(tmp_path: Path) -> None:
     config = rig_file(tmp_path)
     joints, poses = tmp_path / "stretch.csv", tmp_path / "stretch.json"
-    assert export(str(config), "stretch", "--joints", str(joints), "--poses", str(poses)) == 0
+    assert export(str(config), "p4_stretch", "--joints", str(joints), "--poses", str(poses)) == 0
     rig = load_rig_file(config)
     behaviour = load_behaviour(rig)
-    clip = behaviour.clips["stretch"]
+    clip = behaviour.clips["p4_stretch"]
     assert isinstance(clip, PlannedClip)
     data = np.loadtxt(joints, delimiter=",", skiprows=1)
     header = joints.read_text(encoding="utf-8").splitlines()[0].split(",")
@@ -150,3 +157,32 @@ def test_a_bad_csv_clip_in_the_config_is_a_config_error(tmp_path: Path) -> None:
     assert err.value.file == str(tmp_path / "rec.csv")
     assert err.value.line == 1
     assert "unknown joint 'elbw'" in err.value.problem
+
+
+def test_a_clip_sent_through_the_api_is_planned_and_checked_like_the_configs(
+    tmp_path: Path,
+) -> None:
+    """plan_checked_clip (the API's entry point, off the tick): the same plan as the config's
+    clip; a path out of reach refused at the line of its key in the sent text; a joint CSV."""
+    from motiond.daemon.feasibility import plan_checked_clip
+
+    config = rig_file(tmp_path)
+    rig = load_rig_file(config)
+    behaviour = load_behaviour(rig)
+    text, _ = builtin_clip_text("stretch")
+    sent = plan_checked_clip(rig, behaviour, text, "api:stretch.yaml")
+    loaded = behaviour.clips["p4_stretch"]
+    t = np.linspace(0.0, loaded.duration, 501)
+    assert np.array_equal(sent.sample_grid(t)[0], loaded.sample_grid(t)[0])
+    far = text.replace("head: {shift: [20 mm, 0, 40 mm]}", "head: {shift: [200 mm, 0, 40 mm]}")
+    with pytest.raises(ConfigError) as err:
+        plan_checked_clip(rig, behaviour, far, "api:far.yaml")
+    e = err.value
+    assert e.file == "api:far.yaml"
+    assert e.line == far.splitlines().index("      head: {shift: [200 mm, 0, 40 mm]}") + 1
+    assert "head cannot follow its path" in e.problem
+    assert "out of reach by up to" in e.problem
+    csv = "t,shoulder,elbow\n0,0.35,0.87\n0.5,0.4,0.9\n1,0.35,0.87\n"
+    replay = plan_checked_clip(rig, behaviour, csv, "api:wave.csv")
+    assert isinstance(replay, TrajectoryClip)
+    assert replay.joint_names == ("shoulder", "elbow")

@@ -182,12 +182,12 @@ def test_the_jump_of_the_docs_passes_the_check_on_both_lamps(config: str) -> Non
 
     path = LUXO.with_name(f"{config}.yaml")
     inline = "\n".join("    " + line for line in DOCS_JUMP.strip().splitlines())
-    text = path.read_text(encoding="utf-8").replace(
-        "  nod: builtin\n", "  nod: builtin\n  jump:\n" + inline + "\n"
-    )
+    text = path.read_text(encoding="utf-8")
+    assert "\nclips:\n" in text
+    text = text.replace("\nclips:\n", "\nclips:\n  docs_jump:\n" + inline + "\n", 1)
     rig = load_rig(text, str(path))
     behaviour = load_behaviour(rig)
-    clip = behaviour.clips["jump"]
+    clip = behaviour.clips["docs_jump"]
     assert isinstance(clip, PlannedClip)
     assert clip.joint_names == ("base_yaw", "shoulder", "elbow", "head")
     assert clip.trajectory.positions[:, 0].max() == pytest.approx(0.05)  # base_z, not played
