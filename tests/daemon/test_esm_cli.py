@@ -15,7 +15,7 @@ from motiond.daemon.commands.esm import examples
 
 SHIPPED = {
     "biped_case1", "biped_case1_mutant_skip_wait", "biped_case2", "biped_case2_mutant_deadlock",
-    "biped_case2_thesis", "crossing", "crossing_mutant_skip_wait",
+    "biped_case2_thesis", "crossing", "crossing_mutant_skip_wait", "pick_composite",
 }  # fmt: skip
 
 

@@ -8,6 +8,8 @@ import json
 import math
 import re
 import textwrap
+from importlib import resources
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -275,3 +277,23 @@ def test_the_diagrams_nest_composite_states() -> None:
     assert set(re.findall(r"l(?:head|tail)=(cluster_\w+)", dot)) <= clusters
     assert 'lamp__Lit__Dim -> lamp__Idle [label="on cut / n := 0", ltail=cluster_lamp__Lit];' in dot
     assert dot.count('label="on cut / n := 0"') == 1
+
+
+def test_the_shipped_pick_cycle_bounds_every_pick_by_its_budget() -> None:
+    # examples/pick_composite.yaml: a stop, a fault or the cycle budget leaves Working from any
+    # state inside it; the budget's one shared timer counts from entering Working, so every pick
+    # ends (Idle or Homing) within cycle = 10 s — and not within 9 s (the motions may take
+    # longer: the timer is what ends it, at exactly 500 ticks).
+    path = (
+        Path(str(resources.files("motiond.controllers.esm") / "examples")) / "pick_composite.yaml"
+    )
+    text = path.read_text(encoding="utf-8")
+    report = check(load_network_text(text, str(path)), "both")
+    assert report.ok, report.render()
+    mutant = load_network_text(text.replace("within cycle", "within 9 s"), str(path))
+    failed = check(mutant, "engine")
+    (finding,) = [f for f in failed.findings if f.severity == "error"]
+    assert "within 9 s (450 ticks) fails" in finding.message
+    assert len(finding.counterexample) == 452  # pick, then 451 ticks in Working (it leaves at 501)
+    with_longer_budget = load_network_text(text, str(path), params={"cycle": "12 s"})
+    assert check(with_longer_budget, "engine").ok
