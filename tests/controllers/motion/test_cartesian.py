@@ -436,3 +436,45 @@ def test_time_scaled_plays_the_same_path_slower(luxo: Rig) -> None:
     q2, qd2, _ = slow.sample_grid(2 * t)
     assert np.allclose(q, q2, atol=1e-12)
     assert np.allclose(qd, 2 * qd2, atol=1e-9)
+
+
+def test_five_fingertips_follow_their_paths_together_on_the_hand() -> None:
+    """The hand's five tips keyed at once (from the forward kinematics of curled poses) on a
+    cubic run, the distal joints keyed in joints (they take each finger's redundant DOF): the
+    batch FK of every tip equals scipy's clamped CubicSpline through its keys."""
+    hand = Rig("hand")
+    fingers = ("thumb", "index", "middle", "ring", "little")
+    parts = ("abduction", "proximal", "middle", "distal")
+    joints = [f"{f}_{p}" for f in fingers for p in parts]
+
+    def curl(flex: float) -> dict[str, float]:
+        return {j: (flex / 10 if j.endswith("abduction") else flex) for j in joints}
+
+    curls = (15.0, 25.0, 35.0, 25.0)
+    names = tuple(joints)
+    tips = {f: np.array([rest(hand, curl(c), f"{f}_tip")[:3, 3] for c in curls]) for f in fingers}
+    start = ", ".join(f"{j}: {v}" for j, v in curl(curls[0]).items())
+    keys = ""
+    for k, c in enumerate(curls[1:], start=1):
+        frames = ", ".join(
+            f"{f}_tip: {{position: [{', '.join(f'{x:.9f}' for x in tips[f][k])}]}}" for f in fingers
+        )
+        distal = ", ".join(f"{f}_distal: {c}" for f in fingers)
+        keys += f"  - after: 0.4 s\n    frames: {{{frames}}}\n    pose: {{{distal}}}\n"
+    text = f"""
+clip: curl
+joints: [{", ".join(joints)}]
+angle_unit: deg
+interpolation: cubic
+keys:
+  - pose: {{{start}}}
+{keys}"""
+    clip = hand.plan(text)
+    assert clip.joint_names == names
+    t = clip.times
+    q = clip.sample_grid(t)[0]
+    key_times = [0.0, 0.4, 0.8, 1.2]
+    for f in fingers:
+        oracle = CubicSpline(key_times, tips[f], axis=0, bc_type="clamped")
+        p = hand.fk(names, q, f"{f}_tip")[:, :3, 3]
+        assert np.max(np.linalg.norm(p - oracle(t), axis=1)) < AT_SAMPLES, f
