@@ -479,7 +479,13 @@ def _columns(model: KinematicModel, names: tuple[str, ...]) -> Indices:
                 f"unknown joint {name!r}; the model's movable joints: {', '.join(model.dof_names)}",
                 joint=name,
             )
-        cols.append(model.dof_index(name))
+        index = model.dof_index(name)
+        if not model.actuated[index]:
+            raise MotionError(
+                f"joint {name} is virtual (no servo drives it); plan the actuated joints only",
+                joint=name,
+            )
+        cols.append(index)
     return np.array(cols, dtype=np.intp)
 
 

@@ -19,6 +19,7 @@ import pytest
 import scipy.integrate
 
 from motiond.controllers.local import (
+    Friction,
     Inertia,
     Joint,
     JointKind,
@@ -40,14 +41,15 @@ from motiond.controllers.planning.effort import (
 )
 
 
-def single_joint() -> KinematicModel:
-    """One revolute joint, no gravity, no friction: τ = I·q̈."""
+def single_joint(viscous: float = 0.0) -> KinematicModel:
+    """One revolute joint, no gravity: τ = I·q̈ + b·q̇ (b = ``viscous``)."""
     joint = Joint(
         "j",
         JointKind.REVOLUTE,
         Placement.general(),
         limits=ModelLimits(-3.0, 3.0, velocity=10.0),
         inertia=Inertia.box(0.5, (0.2, 0.05, 0.05), (0.1, 0.0, 0.0)),
+        friction=Friction(viscous=viscous),
     )
     return KinematicModel([joint], gravity=(0.0, 0.0, 0.0), name="one")
 
@@ -135,6 +137,45 @@ def test_single_joint_reaches_the_cubic(method: str) -> None:
     assert np.max(np.abs(qd[:, 0] - d * (6 * s - 6 * s**2) / T)) <= 10 * tol * abs(d) / T
     # min-jerk (goto's quintic) costs 120/7·I²Δ²/T³ ≈ 1.43 × the cubic's
     assert plan.min_jerk.cost == pytest.approx(120.0 / 7.0 * inertia**2 * d**2 / T**3, rel=1e-6)
+
+
+def thesis_closed_form(m: float, b: float, T: float, x0: float, x1: float) -> np.ndarray:
+    """The thesis' own example (§7.2, fig. 7.1): min ∫F² with m·ẍ + b·ẋ = F, rest to rest.
+
+    Euler–Lagrange for (m ẍ + b ẋ)²: m² x⁗ − b² ẍ = 0, so x = A + B t + C e^{kt} + D e^{−kt}
+    with k = b/m; the four boundary conditions fix A..D.  Returns the coefficients."""
+    k = b / m
+    rows = [
+        [1.0, 0.0, 1.0, 1.0],
+        [0.0, 1.0, k, -k],
+        [1.0, T, math.exp(k * T), math.exp(-k * T)],
+        [0.0, 1.0, k * math.exp(k * T), -k * math.exp(-k * T)],
+    ]
+    return np.linalg.solve(np.array(rows), np.array([x0, 0.0, x1, 0.0]))
+
+
+@pytest.mark.parametrize("method", ["barrier", "gradient_projection", "slsqp"])
+@pytest.mark.parametrize("b", [0.01, 0.05])
+def test_the_thesis_mass_with_friction_reaches_its_closed_form(method: str, b: float) -> None:
+    """m ẍ + b ẋ = F (here I q̈ + b q̇ = τ, b·T/I = 1.8 and 8.8, where the cubic is off by
+    0.3 % and 3.7 % of the move): the plan's path and effort against the Euler–Lagrange
+    solution (the spline can only approach its exponentials)."""
+    model = single_joint(viscous=b)
+    inertia = float(mass_matrix(model, np.zeros(1))[0, 0])
+    limits = model_limits(model, ("j",), 100.0)
+    T, x0, x1 = 1.2, 0.2, 1.0
+    plan = plan_min_effort(model, ("j",), [x0], [x1], limits, duration=T, method=method)
+    A, B, C, D = thesis_closed_form(inertia, b, T, x0, x1)
+    k = b / inertia
+    t = np.linspace(0.0, T, 241)
+    x = A + B * t + C * np.exp(k * t) + D * np.exp(-k * t)
+    xd = B + k * C * np.exp(k * t) - k * D * np.exp(-k * t)
+    xdd = k * k * (C * np.exp(k * t) + D * np.exp(-k * t))
+    F = inertia * xdd + b * xd
+    cost = float(scipy.integrate.simpson(F**2, x=t))
+    q, _, _ = plan.sample_grid(t)
+    assert np.max(np.abs(q[:, 0] - x)) <= 2e-3 * (x1 - x0)
+    assert cost <= plan.figures.cost <= 1.005 * cost
 
 
 def test_min_jerk_spline_is_the_gotos_quintic() -> None:
@@ -291,6 +332,17 @@ def test_bad_input_is_refused_with_a_clear_error() -> None:
         plan_min_effort(L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, duration=math.inf)
     with pytest.raises(MotionError, match="unknown joint 'elbow'"):
         plan_min_effort(L3, ("j1", "elbow"), [0, 0], [0, 0], L3_LIMITS, duration=1.0)
+    luxo = examples.luxo()
+    with pytest.raises(MotionError, match="joint base_x is virtual") as info:
+        plan_min_effort(
+            luxo,
+            ("base_x",),
+            [0.0],
+            [0.1],
+            JointLimits.build(("base_x",), -1.0, 1.0, 1.0, 1.0),
+            duration=1.0,
+        )
+    assert info.value.joint == "base_x"
     with pytest.raises(MotionError, match="unknown method"):
         plan_min_effort(L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, duration=1.0, method="magic")
     with pytest.raises(MotionError, match="torque limit must be > 0"):
