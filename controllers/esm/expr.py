@@ -419,6 +419,15 @@ def _check_chain(node: Binary, scope: Scope) -> Typed:
     return Typed(result, fold, reads, rfloat)
 
 
+def _inner_states(item: Typed, of: Type | SymbolType) -> list[Value]:
+    """The states inside composite state ``item`` (``Working`` → ``Working.Approach``, …) when
+    ``of`` is a flattened machine's states and ``item`` names a composite of it; else []."""
+    if not isinstance(item.type, SymbolType) or not isinstance(of, EnumType):
+        return []
+    prefix = item.type.name + "."
+    return [v for v in of.values if v.startswith(prefix)]
+
+
 def _check_in(node: InSet, scope: Scope) -> Typed:
     operand = check_expression(node.operand, scope)
     if isinstance(operand.type, SymbolType):
@@ -429,6 +438,10 @@ def _check_in(node: InSet, scope: Scope) -> Typed:
         typed = check_expression(item, scope)
         if typed.const is None:
             raise ExprProblem("the items of a set must be constants", node.col)
+        inside = _inner_states(typed, operand.type)
+        if inside:  # a composite state stands for every state inside it: arm in {Working}
+            values += inside
+            continue
         typed = require_type(typed, operand.type, "the left side of 'in'", node.col, scope)
         assert typed.const is not None
         values.append(typed.const)

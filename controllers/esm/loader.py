@@ -258,6 +258,7 @@ class _Loader(TransitionReader):
         self.uses = SlotUses()
         for m in machines:
             self.symbols.update(m.states)
+            self.symbols.update(c.name for c in m.composites)  # in {Working}: its states
         parsed: list[ParsedTransition] = []
         for spec, machine in zip(specs, machines, strict=True):
             scope = MachineScope(machine, sensor_map, names, sorted(self.symbols), self.uses)

@@ -297,3 +297,31 @@ def test_the_shipped_pick_cycle_bounds_every_pick_by_its_budget() -> None:
     assert len(finding.counterexample) == 452  # pick, then 451 ticks in Working (it leaves at 501)
     with_longer_budget = load_network_text(text, str(path), params={"cycle": "12 s"})
     assert check(with_longer_budget, "engine").ok
+
+
+def test_a_composite_state_in_a_set_stands_for_the_states_inside_it() -> None:
+    text = LAMP.replace(
+        'never: ["lamp == Lit.Blink.B and lamp.n == 0"]',
+        'never: ["lamp in {Lit.Blink} and lamp.n == 0", "lamp not in {Idle, Lit} "]',
+    )
+    network = net(text)
+    assert check(network, "engine").ok
+    # the same set written out: Lit stands for its four leaves, Lit.Blink for two
+    spelled = net(
+        text.replace("lamp in {Lit.Blink}", "lamp in {Lit.Blink.A, Lit.Blink.B}").replace(
+            "lamp not in {Idle, Lit} ",
+            "lamp not in {Idle, Lit.Dim, Lit.Bright, Lit.Blink.A, Lit.Blink.B}",
+        )
+    )
+    engine, by_hand = Engine(network), Engine(spelled)
+    for e in ["power", "up", "up", None, None, None, "down", "cut"]:
+        inputs = [ClientEvent(e)] if e else []
+        a, b = engine.step(inputs), by_hand.step(inputs)
+        memory = a.snapshot.memory
+        assert [p.fn(memory) for p in network.invariants] == [
+            p.fn(memory) for p in spelled.invariants
+        ]
+        assert a.snapshot.memory == b.snapshot.memory
+    # a bad inner name is still refused
+    with pytest.raises(ConfigError, match="'Lot' is not a value"):
+        net(text.replace("lamp in {Lit.Blink}", "lamp in {Lot}"))
