@@ -599,7 +599,7 @@ class EngineExplorer(Explorer):
         for choice in choices:
             e._restore(mem, counters, facts)
             skipped = 0
-            if len(choices) == 1:
+            if len(choices) == 1 and due is None:  # nothing else can happen: skip idle ticks
                 idle = e.idle_ticks()
                 if idle:
                     e.skip(idle)

@@ -448,3 +448,17 @@ def test_biped_a_lift_is_followed_by_a_put_down_within_the_step_bound() -> None:
 def test_a_bad_bound_on_a_motion_is_a_load_error(value: str, problem: str) -> None:
     with pytest.raises(ConfigError, match=problem):
         load_network_text(ARM + f"ends_within: {value}\n", "arm.yaml")
+
+
+def test_a_due_motion_ends_on_time_while_timers_count_elsewhere() -> None:
+    """At a bounded motion's last tick its end is the one input: no idle ticks are skipped to
+    the next timer (a clock here counts 5 ticks each way)."""
+    clock = (
+        "  clock:\n    states: [A, B]\n"
+        '    transitions: ["A -> B after 0.5 s", "B -> A after 0.5 s"]\n'
+    )
+    text = ARM.replace("machines:\n", "machines:\n" + clock)
+    text += "ends_within: {reach: 2 ticks}\n"
+    text += 'whenever: ["arm == Moving then arm == Rest within 2 ticks"]\n'
+    report = check(load_network_text(text, "arm.yaml", rate_hz=10.0), "engine")
+    assert report.ok, report.render()
