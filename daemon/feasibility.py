@@ -39,7 +39,6 @@ from motiond.daemon.behaviour import (
     home_pose,
     joint_limits,
     load_behaviour,
-    validate_sections,
 )
 from motiond.daemon.rig_config import RigConfig
 from motiond.sim_backend.models import SUPPORTED_MODELS, UnknownModel, model_info
@@ -217,9 +216,9 @@ def _error(rig: RigConfig, f: Finding, problem: str) -> ConfigError:
 
 def validate_rig(rig: RigConfig) -> None:
     """``check_sections`` hook of the rig loader for the daemon and ``check-config``: the
-    delegated sections load and check, and the servos can do what they ask."""
-    validate_sections(rig)
-    check_feasibility(rig)
+    delegated sections load and check, and the servos can do what they ask.  The sections are
+    loaded once for both (the Cartesian clips are planned once)."""
+    check_feasibility(rig, load_behaviour(rig))
 
 
 def plan_checked_clip(
