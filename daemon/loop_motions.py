@@ -39,6 +39,7 @@ from motiond.daemon.loop_state import (
     PendingPlan,
     finite_or_none,
 )
+from motiond.daemon.path_error import PATH_CHECK_RATE, PathMonitor, planned_clip_of
 from motiond.daemon.plan_jobs import PlanJobs
 from motiond.daemon.planner import PlanDone, PlanJob, Planner
 from motiond.daemon.service import CommandOutcome
@@ -107,6 +108,7 @@ class MotionStage:
             "motion_limits",
             "dt",
             "tick_count",
+            "q",
         }
     )
     writes: ClassVar[frozenset[str]] = frozenset(
@@ -149,7 +151,9 @@ class MotionStage:
         self.cancel_on(idx, t, f"replaced by {label}")
         if not motion_id:
             motion_id = self.events.new_motion_id()
-        s.active.append(ActiveMotion(motion, idx, t, label, origin, motion_id, fact=fact))
+        active = ActiveMotion(motion, idx, t, label, origin, motion_id, fact=fact)
+        active.monitor = self._path_monitor(motion)
+        s.active.append(active)
         self.events.event(
             t,
             "motion",
@@ -165,6 +169,19 @@ class MotionStage:
             },
         )
         return motion_id
+
+    def _path_monitor(self, motion: Motion) -> PathMonitor | None:
+        """A path-error monitor for a Cartesian clip on this rig's model (else None)."""
+        clip = planned_clip_of(motion)
+        if clip is None or self.jobs is None:
+            return None
+        model = self.jobs.model.model
+        try:
+            dof = np.array([model.dof_index(n) for n in clip.joint_names], dtype=np.intp)
+        except ValueError:  # planned on another model: nothing to compare with
+            return None
+        every = max(1, round(1.0 / (self.state.dt * PATH_CHECK_RATE)))
+        return PathMonitor(clip, model, dof, every)
 
     def refused(self, label: str, origin: str, reason: str, t: float) -> int:
         """A motion that could not start (a joint not ok, no IK solution, …): a ``failed``
@@ -234,6 +251,8 @@ class MotionStage:
             s.ref[a.idx] = q
             s.ref_v[a.idx] = qd
             s.ref_a[a.idx] = qdd
+            if a.monitor is not None:
+                a.monitor.measure(s.q, a.idx, local)
             if a.tracker is not None:
                 self._tracking_news(a, t)
             elif a.motion.done(local):
@@ -241,9 +260,15 @@ class MotionStage:
         for a in finished:
             s.active.remove(a)
             s.hold[a.idx] = s.ref[a.idx]
-            self.events.event(
-                t, "motion", {"id": a.id, "motion": a.label, "status": "finished", "final": True}
-            )
+            done: dict[str, object] = {
+                "id": a.id,
+                "motion": a.label,
+                "status": "finished",
+                "final": True,
+            }
+            if a.monitor is not None:
+                done["path_error"] = a.monitor.report()
+            self.events.event(t, "motion", done)
             if a.origin == "behaviour":
                 s.esm_inputs.append(MotionFinished(a.label))
         finished.clear()

@@ -186,6 +186,9 @@ class PublishStage:
             # None: no end of its own (tracking, loops)
             duration=finite_or_none(a.motion.duration),
             tracking=None if a.tracker is None else _tracking_entry(a.tracker),
+            path_error_mm=None
+            if a.monitor is None or not a.monitor.latest
+            else {f: round(1000.0 * e, 3) for f, e in a.monitor.latest.items()},
         )
 
 

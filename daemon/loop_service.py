@@ -209,7 +209,7 @@ class LoopService:
             self._motions[motion_id] = record
             while len(self._motions) > MOTIONS_RETAINED:
                 self._motions.popitem(last=False)
-        for key in ("origin", "joints", "duration", "plan", "planning_s"):
+        for key in ("origin", "joints", "duration", "plan", "planning_s", "path_error"):
             if key in data:
                 record[key] = data[key]
         record["status"] = str(data.get("status", ""))

@@ -42,6 +42,7 @@ from motiond.controllers.esm import ClientEvent, Input, TickResult
 from motiond.controllers.motion.base import JointLimits as MotionLimits
 from motiond.controllers.motion.base import Motion
 from motiond.controllers.motion.tracking import CartesianTracker, TrackingLimits, TrackingStatus
+from motiond.daemon.path_error import PathMonitor
 from motiond.daemon.rig_config import JointConfig, RigConfig
 from motiond.daemon.safety import JointArrays
 from motiond.daemon.service import CommandOutcome
@@ -114,6 +115,7 @@ class ActiveMotion:
         fact: the name of its finished/failed facts (``""`` → ``label``).
         reported: the tracker status last reported as an event.
         goal_q: the tracker's goal IK solution (warm start of the next) [rad or m per DOF].
+        monitor: a Cartesian clip's path error (:mod:`motiond.daemon.path_error`), or None.
     """
 
     motion: Motion
@@ -126,6 +128,7 @@ class ActiveMotion:
     fact: str = ""
     reported: TrackingStatus = TrackingStatus.TRACKING
     goal_q: FloatArray | None = None
+    monitor: PathMonitor | None = None
 
 
 @dataclass

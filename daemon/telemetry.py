@@ -137,6 +137,9 @@ class ActiveMotion(Reply):
     elapsed: float = Field(description="time since it started [s]")
     duration: float | None = Field(description="[s]; null: no end of its own (tracking, loops)")
     tracking: Tracking | None = _omitted("a Cartesian tracker's progress")
+    path_error_mm: dict[str, float] | None = _omitted(
+        "a Cartesian clip's frames: their latest distance from the planned path [mm]"
+    )
 
 
 class ActiveFault(Reply):
@@ -413,6 +416,11 @@ class MotionRecord(Reply):
         "`planned` on; null: not planned",
     )
     planning_s: float | None = Field(default=None, description="how long it was planned [s]")
+    path_error: dict[str, dict[str, float]] | None = Field(
+        default=None,
+        description="a Cartesian clip that finished: per keyed frame, the RMS and largest "
+        "distance of the measured frame from its planned path (`rms_mm`, `max_mm`, `samples`)",
+    )
     created: MotionStamp
     updated: MotionStamp
 
