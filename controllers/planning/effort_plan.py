@@ -71,6 +71,13 @@ class SplineTrajectory:
             return q.copy(), v.copy(), np.zeros(q.shape)
         s = min(int(t / self._h), self.spline.segments - 1)
         u = t - (s + 0.5) * self._h
+        if self._taylor.shape[1] == 4:  # cubic: one (3, 4) × (4, m) product (the tick's path)
+            uu = u * u
+            rows = np.array(
+                [[1.0, u, uu, uu * u], [0.0, 1.0, 2.0 * u, 3.0 * uu], [0.0, 0.0, 2.0, 6.0 * u]]
+            )
+            out = rows @ self._taylor[s]
+            return out[0], out[1], out[2]
         a = self._taylor[s]
         k = a.shape[0] - 1
         q, qd, qdd = a[k].copy(), k * a[k], k * (k - 1) * a[k]

@@ -1,10 +1,10 @@
 """Benchmark: minimum-effort trajectories (thesis ch. 7) on the rigs' own models.
 
 Prints JSON: for each case and method, the planning time (median of 3, wall and this
-process's CPU — they differ on a loaded host) [s], iterations,
-inverse-dynamics passes, whether it converged, the effort ∫τᵀτ dt [N²·m²·s] and the RMS and
-peak torques per joint [N·m] — and the same for the min-jerk move of the same keys (the goto's
-profile), with the saving.  Targets (issue 15): the L-3 rest to rest over 2 s planned in
+process's CPU — they differ on a loaded host) [s], iterations, inverse-dynamics passes,
+whether it converged, the effort ∫τᵀτ dt [N²·m²·s] and the RMS and peak torques per joint
+[N·m], the microseconds of one ``sample(t)`` (a tick) — and the same figures for the min-jerk
+move of the same keys (the goto's profile), with the saving.  Targets (issue 15): the L-3 rest to rest over 2 s planned in
 ≤ 0.5 s, a hand gesture in ≤ 1 s.
 
 Cases: ``configs/arm.yaml``'s kinematics (the L-3 with its Coulomb friction), ``home`` →
@@ -79,6 +79,7 @@ def row(seconds: tuple[float, float], plan: EffortPlan) -> dict[str, Any]:
         "rms_torque": {k: round(v, 5) for k, v in s["min_effort"]["rms_torque"].items()},
         "min_jerk_rms_torque": {k: round(v, 5) for k, v in s["min_jerk"]["rms_torque"].items()},
         "peak_torque": {k: round(v, 5) for k, v in s["min_effort"]["peak_torque"].items()},
+        "sample_us": round(sample_us(plan), 2),
     }
 
 
@@ -145,6 +146,17 @@ def hand_case() -> dict[str, Any]:
         )
         out[method] = row(sec, plan)
     return {"hand_open_half_fist_1.2s": out}
+
+
+def sample_us(plan: EffortPlan) -> float:
+    """Median over 5 batches of one ``sample(t)`` [µs] (the control tick's cost)."""
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for i in range(2000):
+            plan.sample(plan.duration * i / 2000)
+        times.append((time.perf_counter() - t0) / 2000 * 1e6)
+    return statistics.median(times)
 
 
 def main() -> None:

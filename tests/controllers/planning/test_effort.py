@@ -17,6 +17,8 @@ import math
 import numpy as np
 import pytest
 import scipy.integrate
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from motiond.controllers.local import (
     Friction,
@@ -137,6 +139,23 @@ def test_single_joint_reaches_the_cubic(method: str) -> None:
     assert np.max(np.abs(qd[:, 0] - d * (6 * s - 6 * s**2) / T)) <= 10 * tol * abs(d) / T
     # min-jerk (goto's quintic) costs 120/7·I²Δ²/T³ ≈ 1.43 × the cubic's
     assert plan.min_jerk.cost == pytest.approx(120.0 / 7.0 * inertia**2 * d**2 / T**3, rel=1e-6)
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    d=st.floats(-2.0, 2.0).filter(lambda x: abs(x) > 0.05),
+    T=st.floats(0.3, 3.0),
+)
+def test_any_single_joint_move_is_the_cubic(d: float, T: float) -> None:
+    """Property: for any distance and duration, the default method's effort is the cubic's
+    ``12 I² Δ²/T³`` and never above the min-jerk move's."""
+    model = single_joint()
+    limits = model_limits(model, ("j",), 1e3)
+    inertia = float(mass_matrix(model, np.zeros(1))[0, 0])
+    q0 = -1.0 if d > 0 else 1.0
+    plan = plan_min_effort(model, ("j",), [q0], [q0 + d], limits, duration=T)
+    assert plan.figures.cost == pytest.approx(12.0 * inertia**2 * d**2 / T**3, rel=1e-3)
+    assert plan.figures.cost < plan.min_jerk.cost
 
 
 def thesis_closed_form(m: float, b: float, T: float, x0: float, x1: float) -> np.ndarray:
