@@ -4,8 +4,8 @@ Prints JSON: for each case and method, the planning time (median of 3, wall and 
 process's CPU — they differ on a loaded host) [s], iterations, inverse-dynamics passes,
 whether it converged, the effort ∫τᵀτ dt [N²·m²·s] and the RMS and peak torques per joint
 [N·m], the microseconds of one ``sample(t)`` (a tick) — and the same figures for the min-jerk
-move of the same keys (the goto's profile), with the saving.  Targets (issue 15): the L-3 rest to rest over 2 s planned in
-≤ 0.5 s, a hand gesture in ≤ 1 s.
+move of the same keys (the goto's profile), with the saving.  Targets (issue 15): the L-3
+rest to rest over 2 s planned in ≤ 0.5 s, a hand gesture in ≤ 1 s.
 
 Cases: ``configs/arm.yaml``'s kinematics (the L-3 with its Coulomb friction), ``home`` →
 ``ready`` over 2 s, the joints' velocity and acceleration limits of that file; the same
