@@ -1,7 +1,8 @@
 """Benchmark of what issue 18's points 1, 4 and 5 add to the ESM layer; prints JSON.
 
-- per tick [µs, median / p99, the heap frozen as the daemon freezes it]: the engine's step alone, and the daemon's behaviour path — the
-  step, its transition records (``Engine.transitions``) and the bounded history
+- per tick [µs, median / p99, the heap frozen as the daemon freezes it]: the engine's step
+  alone, and the daemon's behaviour path — the step, its transition records
+  (``Engine.transitions``) and the bounded history
   (``BehaviourHistory.record``) — for biped case 2 (motions finishing 5–30 ticks after they
   start), the crossing (timers over parameters), a 10-station token ring (10 steps a tick) and a
   lamp with composite states (a shared timer over 4 leaves);
