@@ -203,7 +203,7 @@ def test_shipped_clips_load_for_the_luxo_lamp(luxo_limits: JointLimits) -> None:
     start = nod.positions[0] + np.radians([5.0, -3.0, 4.0, 10.0])
     played = BlendIn(nod, start, limits=luxo_limits)
     np.testing.assert_allclose(played.sample(0.0)[0], start, atol=1e-12)
-    with pytest.raises(KeyError, match="built-in clips: hop, nod"):
+    with pytest.raises(KeyError, match=r"built-in clips: (\w+, )*hop, (\w+, )*nod\b"):
         builtin_clip_text("moonwalk")
 
 
