@@ -325,3 +325,34 @@ def test_a_composite_state_in_a_set_stands_for_the_states_inside_it() -> None:
     # a bad inner name is still refused
     with pytest.raises(ConfigError, match="'Lot' is not a value"):
         net(text.replace("lamp in {Lit.Blink}", "lamp in {Lot}"))
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    inputs=st.dictionaries(
+        st.integers(min_value=1, max_value=150), st.sampled_from(["power", "poke"]), max_size=8
+    )
+)
+def test_event_driven_skipping_keeps_the_shared_timer(inputs: dict[int, str]) -> None:
+    # idle_ticks()/skip() count a timer leaving a composite state like step() does: the same
+    # trace as the periodic engine, whichever inner states the machine passes through
+    network = net(TIMED)
+    periodic = Engine(network)
+    expected = []
+    for tick in range(1, 160):
+        r = periodic.step([ClientEvent(inputs[tick])] if tick in inputs else [])
+        if not r.quiet:
+            expected.append((r.tick, r.fired, r.rejected, r.snapshot.memory))
+    driven = Engine(network)
+    got = []
+    while driven.tick < 159:
+        idle = driven.idle_ticks()
+        limit = min((t for t in inputs if t > driven.tick), default=160) - driven.tick - 1
+        driven.skip(limit if idle is None else min(idle, limit))
+        if driven.tick >= 159:
+            break
+        tick = driven.tick + 1
+        r = driven.step([ClientEvent(inputs[tick])] if tick in inputs else [])
+        if not r.quiet:
+            got.append((r.tick, r.fired, r.rejected, r.snapshot.memory))
+    assert got == expected

@@ -4,6 +4,7 @@ assignments, overrides, and the thesis' crossing constraint checked at load."""
 from __future__ import annotations
 
 import math
+import re
 import textwrap
 from importlib import resources
 from pathlib import Path
@@ -13,7 +14,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from motiond.controllers.config_source import ConfigError, load_yaml_text
-from motiond.controllers.esm import Engine, Network, check, load_network_text
+from motiond.controllers.esm import (
+    ClientEvent,
+    Engine,
+    Network,
+    SensorSample,
+    check,
+    load_network_text,
+)
 from motiond.controllers.esm.params import time_power
 from motiond.controllers.esm.syntax import parse_expression
 
@@ -168,3 +176,57 @@ def test_an_assumption_reads_only_parameters_and_must_be_a_condition() -> None:
     with pytest.raises(ConfigError, match=r"assume\[1\]: assumption 'b < a' does not hold: "
                        r"b = 2 \(p.yaml:1\); a = 1 \(p.yaml:1\)"):  # fmt: skip
         net(base + "['a < b', 'b < a']\n")
+
+
+GUARDED = """
+rate: 10 Hz
+params: {near: NEAR, far: FAR, settle: SETTLE s, laps: LAPS}
+assume: ["near < far"]
+inputs: {sensors: {d: "int 0..100"}, client: [go]}
+machines:
+  m:
+    states: [Idle, Close, Away, Done]
+    vars: {k: {type: "int 0..laps", initial: 0}}
+    transitions:
+      - "Idle -> Close on go when d < near"
+      - "Idle -> Away on go when d >= far"
+      - "Close -> Idle after(settle) when k < laps: k := k + 1"
+      - "Away -> Idle after(2 * settle)"
+      - "Close -> Done when k == laps"
+    final: [Done]
+never: ["m == Close and d >= far"]
+"""
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    near=st.integers(min_value=1, max_value=50),
+    gap=st.integers(min_value=1, max_value=40),
+    settle=st.sampled_from(["0.1", "0.25", "1", "1.5"]),
+    laps=st.integers(min_value=1, max_value=4),
+    samples=st.lists(st.tuples(st.integers(0, 100), st.booleans()), max_size=40),
+)
+def test_a_parameter_is_its_value(
+    near: int, gap: int, settle: str, laps: int, samples: list[tuple[int, bool]]
+) -> None:
+    # oracle: the same behaviour with the values written in place of the names
+    far = near + gap
+    with_params = (
+        GUARDED.replace("NEAR", str(near)).replace("FAR", str(far))
+        .replace("SETTLE", settle).replace("LAPS", str(laps))
+    )  # fmt: skip
+    literal = with_params.split("params:")[0] + with_params.split("\n", 3)[3].replace(
+        'assume: ["near < far"]\n', ""
+    )
+    for name, value in (("near", near), ("far", far), ("laps", laps)):
+        literal = re.sub(rf"\b{name}\b", str(value), literal)
+    literal = literal.replace("after(settle)", f"after {settle}s").replace(
+        "after(2 * settle)", f"after {2 * float(settle)}s"
+    )
+    a, b = load_network_text(with_params, "p.yaml"), load_network_text(literal, "l.yaml")
+    assert check(a, "engine").states == check(b, "engine").states
+    ea, eb = Engine(a), Engine(b)
+    for d, go in samples + [(0, False)] * 40:
+        inputs = [SensorSample("d", d)] + ([ClientEvent("go")] if go else [])
+        ra, rb = ea.step(inputs), eb.step(inputs)
+        assert (ra.snapshot.memory, ra.fired) == (rb.snapshot.memory, rb.fired)
