@@ -317,6 +317,7 @@ def _errors(
 def _jump(
     q: Array, prev: Array, allowed: Array, names: Sequence[str]
 ) -> tuple[str, float, float] | None:
+    """The DOF that moved most beyond ``allowed`` from ``prev`` (name, move, allowed)."""
     d = np.abs(q - prev)
     over = d - allowed
     if over.max() <= 0.0:  # the common case, cheaply
@@ -325,10 +326,9 @@ def _jump(
     return names[k], float(d[k]), float(allowed[k])
 
 
-def _allowed_steps(
-    model: KinematicModel, limits: JointLimits | None, dt: Array
-) -> tuple[Array, Array]:
-    """Per DOF (n,) the speed [rad/s | m/s] a jump is measured against."""
+def _jump_speeds(model: KinematicModel, limits: JointLimits | None) -> Array:
+    """Per DOF (n,) the speed [rad/s | m/s] a jump is measured against: the servo joint's
+    velocity limit, else the model's, else 2π rad/s or 1 m/s."""
     speed = np.empty(model.n)
     for k, name in enumerate(model.dof_names):
         v = float(model.velocity_limit[k])
@@ -337,7 +337,7 @@ def _allowed_steps(
         if not (math.isfinite(v) and v > 0.0):
             v = 2.0 * math.pi if model.revolute[k] else 1.0
         speed[k] = v
-    return speed, dt
+    return speed
 
 
 def plan_cartesian(
@@ -394,7 +394,7 @@ def plan_cartesian(
         jk = [spec.joints.index(j) for j in keyed]
         joint_clip = KeyframeClip(keyed, spec.times, spec.joint_keys[:, jk], spec.interpolations)
         keyed_values = joint_clip.sample_grid(t)[0]
-    speed, _ = _allowed_steps(model, limits, np.diff(t))
+    speed = _jump_speeds(model, limits)
     qs = np.empty((M, model.n))
     qs[0] = q_start
     for i in range(1, M):
