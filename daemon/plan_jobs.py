@@ -8,6 +8,8 @@ while the loop runs.  :class:`PlanJobs` builds them from the rig.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -16,7 +18,7 @@ import numpy as np
 from motiond.controllers.local import KinematicModel
 from motiond.controllers.motion.base import JointLimits, MotionError
 from motiond.controllers.motion.clip import KeyframeClip
-from motiond.controllers.motion.feasibility import JointDrive
+from motiond.controllers.motion.feasibility import JointDrive, SampledClip, check_clip
 from motiond.controllers.planning.obstacles import Obstacle
 from motiond.daemon.feasibility import joint_drives
 from motiond.daemon.kinds import GotoProfile
@@ -25,6 +27,23 @@ from motiond.daemon.loop_state import FloatArray, LoopState
 from motiond.daemon.planner import PlanJob, Planned
 
 __all__ = ["PlanJobs", "clip_text", "min_effort_goto", "potential_path"]
+
+
+def _servo_check(
+    model: KinematicModel,
+    drives: tuple[JointDrive, ...],
+    motion: SampledClip,
+    base: FloatArray,
+    derate_temperature: float,
+    what: str,
+) -> None:
+    """The check every clip of the config passes — the joints' rates, then the servos' speed,
+    torque and temperature along it and holding its end — applied to a plan before any servo
+    moves; the first finding as a :class:`MotionError` (the others counted)."""
+    found = check_clip(model, list(drives), motion, base, (what,), derate_temperature, name=what)
+    if found:
+        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
+        raise MotionError(f"{found[0].joint}: {found[0].problem}{more}", joint=found[0].joint)
 
 
 def min_effort_goto(
@@ -36,14 +55,19 @@ def min_effort_goto(
     torque: FloatArray,
     duration: float | None,
     base: FloatArray,
+    drives: tuple[JointDrive, ...] = (),
+    derate_temperature: float = math.inf,
 ) -> Planned:
     """The minimum-effort goto of ``names`` from ``start`` to ``goal`` [rad or m] (thesis
-    ch. 7), the other DOFs of ``model`` held at ``base``; runs in the planner's worker.  Its
-    figures: the method, its iterations, whether it converged, the effort and RMS / peak
-    torques, the same for the min-jerk goto of the same duration, and the saving."""
+    ch. 7), the other DOFs of ``model`` held at ``base``, checked against the servos
+    (``drives``) like a clip; runs in the planner's worker.  Its figures: the method, its
+    iterations, whether it converged, the effort and RMS / peak torques, the same for the
+    min-jerk goto of the same duration, and the saving."""
     from motiond.controllers.planning.effort import plan_min_effort
 
     plan = plan_min_effort(model, names, start, goal, limits, torque, duration=duration, base=base)
+    if drives:
+        _servo_check(model, drives, plan, base, derate_temperature, "min_effort goto")
     figures: dict[str, Any] = {
         "planner": "min_effort",
         "method": plan.method,
@@ -66,6 +90,8 @@ def potential_path(
     limits: JointLimits,
     locked: tuple[str, ...],
     duration: float | None,
+    drives: tuple[JointDrive, ...] = (),
+    derate_temperature: float = math.inf,
 ) -> Planned:
     """A path of ``frame`` from the configuration ``start`` (every DOF [rad or m]) to ``goal``
     [m] around ``obstacles`` (thesis ch. 8), moving the joints of ``limits``; runs in the
@@ -77,6 +103,8 @@ def potential_path(
     plan = plan_path(
         model, frame, start, goal, obstacles, limits=limits, locked=locked, options=options
     )
+    if drives:
+        _servo_check(model, drives, plan, start, derate_temperature, f"path of {frame}")
     r = plan.report
     figures: dict[str, Any] = {
         "planner": "potential_field",
@@ -119,13 +147,9 @@ def clip_text(
     config's clips — positions, speeds, accelerations, then the servos' speed, torque and
     temperature — with the DOFs it does not move at ``base``; runs in the planner's worker."""
     from motiond.controllers.motion.clip_format import plan_clip_text
-    from motiond.controllers.motion.feasibility import check_clip
 
     clip = plan_clip_text(text, f"<api>/{name}", model, limits, base)
-    found = check_clip(model, list(drives), clip, base, ("clip",), derate_temperature, name=name)
-    if found:
-        more = f" (and {len(found) - 1} more)" if len(found) > 1 else ""
-        raise MotionError(f"{name}: {found[0].joint}: {found[0].problem}{more}")
+    _servo_check(model, drives, clip, base, derate_temperature, name)
     motion: KeyframeClip = clip.time_scaled(1.0 / speed) if speed != 1.0 else clip
     figures: dict[str, Any] = {
         "planner": "clip",
@@ -135,6 +159,21 @@ def clip_text(
         "speed": speed,
     }
     return Planned(motion, figures)
+
+
+PLAN_RATE_MARGIN = 0.99
+"""Plans are asked to keep within this fraction of the joints' velocity and acceleration limits:
+a planner meets its limits at its own collocation points, and the servo check samples densely
+in between (a spline may overshoot a limit it touches by a fraction of a percent)."""
+
+
+def _inside(limits: JointLimits) -> JointLimits:
+    """``limits`` with the velocity and acceleration limits times :data:`PLAN_RATE_MARGIN`."""
+    return dataclasses.replace(
+        limits,
+        velocity=limits.velocity * PLAN_RATE_MARGIN,
+        acceleration=limits.acceleration * PLAN_RATE_MARGIN,
+    )
 
 
 class PlanJobs:
@@ -178,10 +217,12 @@ class PlanJobs:
                 names,
                 np.array(start, dtype=np.float64),
                 np.array(goal, dtype=np.float64),
-                s.motion_limits.subset(names),
+                _inside(s.motion_limits.subset(names)),
                 self._torque(names),
                 duration,
                 base,
+                self.drives,
+                s.rig.safety.temperature_derate,
             ),
             what=f"min-effort goto of {', '.join(names)}",
         )
@@ -205,9 +246,11 @@ class PlanJobs:
                 full,
                 np.array(position, dtype=np.float64),
                 self.obstacles,
-                s.motion_limits.subset(names),
+                _inside(s.motion_limits.subset(names)),
                 self.model.virtual,
                 duration,
+                self.drives,
+                s.rig.safety.temperature_derate,
             ),
             what=f"path of {frame} to [{', '.join(f'{x:.3f}' for x in position)}] m",
         )

@@ -14,6 +14,7 @@ planned), a failing plan's reason, and close() failing what waits.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import threading
 from collections.abc import Mapping
@@ -290,6 +291,28 @@ def test_a_min_effort_goto_is_planned_then_played_with_less_effort_than_min_jerk
     assert e_plan < e_mj
     assert figures["cost"] == pytest.approx(e_plan, rel=0.02)
     assert figures["min_jerk"]["cost"] == pytest.approx(e_mj, rel=0.02)
+
+
+def test_a_plan_the_servos_cannot_follow_fails_before_any_servo_moves() -> None:
+    """The plan is checked like a config clip against the servos' ratings: with the arm's
+    STS3215s rated (here) at a tenth of a rad/s, the min-effort goto — within the configured
+    limits — is refused for its speed, and nothing moves."""
+    rig = _Rig("arm")
+    jobs = rig.loop.motions.jobs
+    assert jobs is not None
+    slow = dataclasses.replace(jobs.drives[0].rating, no_load_speed=0.1)
+    jobs.drives = tuple(dataclasses.replace(d, rating=slow) for d in jobs.drives)
+    s = rig.loop.state
+    before = s.ref.copy()
+    out = rig.send(Goto({"shoulder": 0.3, "elbow": -0.2}, duration=2.0, profile="min_effort"))
+    mid = out.data["motion_id"]
+    rig.deliver()
+    rig.run.run_for(0.5)
+    rec = rig.record(mid)
+    assert rec["status"] == "failed"
+    assert "min-effort goto of shoulder, elbow: " in rec["reason"]
+    assert "rad/s" in rec["reason"]
+    np.testing.assert_array_equal(s.ref, before)
 
 
 # --- clips sent as text ---------------------------------------------------------------------
