@@ -478,3 +478,65 @@ keys:
         oracle = CubicSpline(key_times, tips[f], axis=0, bc_type="clamped")
         p = hand.fk(names, q, f"{f}_tip")[:, :3, 3]
         assert np.max(np.linalg.norm(p - oracle(t), axis=1)) < AT_SAMPLES, f
+
+
+@pytest.mark.parametrize(
+    ("edit", "line", "key", "problem"),
+    [
+        (
+            ("  - pose: {base_yaw", "  - frames: {head: {shift: [0, 0, 0]}}\n    pose: {base_yaw"),
+            6,
+            "keys[0].frames",
+            "the first key is the start pose",
+        ),
+        (("keys:", "step: 0.5 ms\nkeys:"), 5, "step", "within 1 ms and 100 ms"),
+        (
+            ("{shift: [0, 0, 0.01]}", "{shift: [0, 0]}"),
+            8,
+            "keys[1].frames.head.shift",
+            "must be a list of 3 values",
+        ),
+        (
+            ("{shift: [0, 0, 0.01]}", "{shift: [0, 0, 0.01], speed: 1}"),
+            8,
+            "keys[1].frames.head.speed",
+            "unknown key; expected one of: position, shift",
+        ),
+        (
+            ("{shift: [0, 0, 0.01]}", "{orientation: {rpy: [0, 0]}}"),
+            8,
+            "keys[1].frames.head.orientation.rpy",
+            "must be a list of 3 values",
+        ),
+        (
+            ("{shift: [0, 0, 0.01]}", "{shift: [0, 0, 1 kg]}"),
+            8,
+            "keys[1].frames.head.shift[2]",
+            "m",
+        ),
+        (("joints: [base_yaw", "joints: [kneee, base_yaw"), 3, "joints[0]", "unknown joint"),
+    ],
+)
+def test_cartesian_format_errors_name_file_line_and_key(
+    luxo: Rig, edit: tuple[str, str], line: int, key: str, problem: str
+) -> None:
+    text = _reach_clip("1 s", shift="[0, 0, 0.01]").replace(*edit)
+    with pytest.raises(ConfigError) as err:
+        luxo.plan(text, "bad.yaml")
+    e = err.value
+    assert (e.file, e.line, e.key) == ("bad.yaml", line, key), e
+    assert problem in e.problem
+
+
+def test_step_belongs_to_cartesian_clips_only(luxo: Rig) -> None:
+    text = """
+clip: j
+joints: [head]
+step: 5 ms
+keys:
+  - pose: {head: 0}
+  - after: 1 s
+    pose: {head: 0.1}
+"""
+    with pytest.raises(ConfigError, match="only a Cartesian clip"):
+        luxo.plan(text)
