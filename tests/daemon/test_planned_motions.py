@@ -354,9 +354,9 @@ def test_a_clip_text_that_cannot_be_followed_fails_with_its_line_and_figures() -
     line = far.splitlines().index(
         next(x for x in far.splitlines() if "400 mm" in x)
     )  # 0-based: the key's line is at or above it
-    assert re.search(r"<api>/stretch\.yaml:(\d+): ", rec["reason"]), rec["reason"]
-    reported = int(re.search(r"<api>/stretch\.yaml:(\d+): ", rec["reason"]).group(1))
-    assert reported <= line + 1
+    found = re.search(r"<api>/stretch\.yaml:(\d+): ", rec["reason"])
+    assert found is not None, rec["reason"]
+    assert int(found.group(1)) <= line + 1
     assert "head" in rec["reason"]
     assert "mm" in rec["reason"]  # by how much
 
