@@ -78,11 +78,12 @@ def _box_qp(
     hi: Sequence[float],
     solve_for: Callable[[int], SubSolve],
     side: list[int],
+    guess: Sequence[float],
 ) -> list[float] | None:
     """``argmin ½xᵀ(H + dI)x − gᵀx`` on the box by block principal pivoting.
 
     ``first`` is the unconstrained minimiser; ``side`` (per joint −1: at its lower bound,
-    +1: at its upper, 0: free) is the guess to start from — all free: the bounds ``first``
+    +1: at its upper, 0: free) is the guess to start from — all free: the bounds ``guess``
     crosses — and is set in place to the answer's active bounds.  ``solve_for(size)`` gives
     an SPD solver."""
     k = len(g)
@@ -94,7 +95,7 @@ def _box_qp(
                 side[j] = 0
     else:
         for j in range(k):
-            side[j] = -1 if first[j] < lo[j] else 1 if first[j] > hi[j] else 0
+            side[j] = -1 if guess[j] < lo[j] else 1 if guess[j] > hi[j] else 0
     tolerance = _MULTIPLIER_TOLERANCE * (math.sqrt(sum(map(mul, g, g))) + 1e-300)
     best, backup = k + 1, _BACKUP
     Hd = [row[:] for row in H]
@@ -191,7 +192,7 @@ def box_damped_step(
         return first
     H, g = normal if normal is not None else normal_equations(C, e)
     side = working if working is not None else [0] * k
-    return _box_qp(H, d, g, first, lo, hi, spd_solver, side)
+    return _box_qp(H, d, g, first, lo, hi, spd_solver, side, first)
 
 
 def box_damped_step_numpy(J: Array, e: Array, d: float, lo: Array, hi: Array) -> Array:
@@ -214,6 +215,6 @@ def box_damped_step_numpy(J: Array, e: Array, d: float, lo: Array, hi: Array) ->
 
         return solve
 
-    x = _box_qp(H.tolist(), d, g.tolist(), first, lo_l, hi_l, lu, [0] * k)
+    x = _box_qp(H.tolist(), d, g.tolist(), first, lo_l, hi_l, lu, [0] * k, first)
     assert x is not None  # LU always answers
     return np.array(x)
