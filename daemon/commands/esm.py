@@ -65,10 +65,39 @@ def _read(name: str) -> tuple[str, str]:
     )
 
 
+def _cli_params(args: argparse.Namespace) -> dict[str, Any]:
+    """``--param NAME=VALUE`` (repeatable) → the overrides (VALUE read as YAML: ``20 s``,
+    ``3``, ``0.5``, ``true``)."""
+    out: dict[str, Any] = {}
+    for item in getattr(args, "param", None) or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ConfigError("--param", 0, item, "expected NAME=VALUE, e.g. green=20s")
+        out[name.strip()] = load_yaml_text(value.strip() or "''", "--param").data
+    return out
+
+
 def _load(args: argparse.Namespace) -> Network | None:
+    """The network of ``args.file`` with ``--param`` overrides; a rig whose ``behaviour:`` is
+    ``{file: PATH, params: {...}}`` loads PATH (relative to the rig) with the rig's parameters,
+    ``--param`` taking precedence."""
     try:
         text, file = _read(args.file)
-        return load_network(load_yaml_text(text, file), rate_hz=args.rate)
+        doc = load_yaml_text(text, file)
+        overrides: ConfigDocument | None = None
+        data = doc.data
+        section = data.get("behaviour") if isinstance(data, dict) else None
+        if isinstance(section, dict) and "file" in section and "machines" not in section:
+            rig = doc.sub(("behaviour",))
+            if "params" in section:
+                overrides = rig.sub(("params",))
+            path = Path(file).parent / str(section["file"])
+            doc = load_yaml_text(read_config_file(path), str(path))
+        cli = _cli_params(args)
+        if cli:
+            merged = dict(overrides.data or {}) if overrides is not None else {}
+            overrides = ConfigDocument("--param", merged | cli, {})
+        return load_network(doc, rate_hz=args.rate, params=overrides)
     except ConfigError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
         return None
@@ -283,6 +312,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="store_true",
         help="fail when a property holds only because of priorities/timing",
     )
+    p.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a parameter of the behaviour (params:), e.g. --param green=20s; repeatable",
+    )
     p.set_defaults(handler=_check)
     d = sub.add_parser("diagram", help="draw a behaviour as Mermaid or Graphviz DOT")
     d.add_argument("file", help=file_help)
@@ -293,6 +328,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="Mermaid: the machines and their channels instead of the states",
     )
     d.add_argument("--rate", type=float, default=None, help=argparse.SUPPRESS)
+    d.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a parameter of the behaviour (params:), e.g. --param green=20s; repeatable",
+    )
     d.set_defaults(handler=_diagram)
     t = sub.add_parser("trace", help="run a behaviour on timed inputs and print the trace")
     t.add_argument("file", help=file_help)
@@ -304,4 +345,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     t.add_argument("--ticks", type=int, default=None, help="how many ticks to run")
     t.add_argument("--rate", type=float, default=None, help="control rate [Hz] for after:")
     t.add_argument("--format", choices=("text", "json", "mermaid"), default="text")
+    t.add_argument(
+        "--param",
+        action="append",
+        metavar="NAME=VALUE",
+        help="override a parameter of the behaviour (params:), e.g. --param green=20s; repeatable",
+    )
     t.set_defaults(handler=_trace)
