@@ -12,9 +12,12 @@ carries the frame's timed Cartesian path for display.  The steps:
    ``∫(αP + β) ds`` (:func:`~.graph_search.shortest_path`);
 3. shortcut, corners rounded, a C² spline in arc length, every point re-checked against the
    clearances (:mod:`.path_shape`);
-4. IK along the path every ``ik_step`` (:func:`~motiond.controllers.local.solve_ik`, position
-   task, seeded from the previous sample, the other DOFs locked, within the soft limits when
-   ``limits`` are given); a failure or a jump of a joint (> ``max_joint_step``) is refused;
+4. IK along the path every ``ik_step``, seeded from the previous sample: Newton steps of
+   least joint motion within the joint bounds (the soft limits, 5 mrad inside, when
+   ``limits`` are given; bounded least squares by :func:`scipy.optimize.lsq_linear`), the
+   other DOFs held — a redundant arm's solution moves continuously along the path instead
+   of jumping along its self-motion as a global solve may; a sample out of reach, or a joint
+   moving more than ``max_joint_step`` per ``ik_step`` (a singularity), is refused;
 5. timing: the minimum-jerk law along the arc, ``T`` stretched to the frame's speed and
    acceleration limits and every joint's (exactly, on a dense grid); the joints sampled every
    ``sample_period`` into a C² :class:`~motiond.controllers.motion.trajectory_io.
@@ -38,16 +41,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import PchipInterpolator
+from scipy.optimize import lsq_linear
 
 from motiond.controllers.local import (
-    FrameTask,
-    IKOptions,
     KinematicModel,
     ModelError,
     forward_kinematics,
+    frame_jacobian,
+    frame_pose,
     frame_poses,
-    solve_ik,
 )
 from motiond.controllers.motion.base import JointLimits, MotionError, Vector
 from motiond.controllers.motion.tracking import with_joint_bounds
@@ -242,6 +245,17 @@ class PlannedPath:
 
 
 _mm, _xyz = mm, xyz
+_CENTRING = 0.02
+"""Per IK sample, a joint at its limit is moved this fraction of its half-range towards its
+middle within the null space of the frame's position (a cubic law: little near the middle)."""
+
+
+def _inside(limits: JointLimits, slack: float = 0.005) -> JointLimits:
+    """``limits`` with the position range narrowed by ``slack`` [rad | m] at both ends: the IK
+    keeps that far inside, so the played spline's overshoot between samples stays within."""
+    lower = limits.lower + np.minimum(slack, 0.25 * (limits.upper - limits.lower))
+    upper = limits.upper - np.minimum(slack, 0.25 * (limits.upper - limits.lower))
+    return JointLimits.build(limits.names, lower, upper, limits.velocity, limits.acceleration)
 
 
 def _reach(model: KinematicModel, q: Array, frames: Sequence[int]) -> float:
@@ -327,8 +341,10 @@ def plan_path(
                 raise MotionError(
                     f"{clash.problem} (after {attempt} new searches around the clashes)"
                 ) from None
-            # lazy repair: bar the frame from where the body clashed, and search again
+            # lazy repair: bar the frame from where the body clashed, keep it further from
+            # every obstacle by what the body lacked, and search again
             g = planner.grid
+            planner.extra_radius += max(g.spacing, 0.5 * g.spacing - clash.clash.margin)
             ball = max(2.0 * g.spacing, g.spacing - clash.clash.margin)
             near = np.linalg.norm(g.centres() - clash.where, axis=-1) <= ball
             if planner.ends is not None:
@@ -382,7 +398,7 @@ class _Planner:
         if not self.joints:
             raise MotionError(f"no servo joint moves frame {frame!r}: nothing to plan with")
         self.cols = np.array([model.dof_index(j) for j in self.joints], dtype=np.intp)
-        self.ik_model = with_joint_bounds(model, limits) if limits is not None else model
+        self.ik_model = with_joint_bounds(model, _inside(limits)) if limits is not None else model
         self.ik_locked = tuple(n for n in model.dof_names if n not in self.joints)
         try:
             self.capsules = body_capsules(model, self.joints, opts.link_radius, opts.link_radii)
@@ -449,6 +465,7 @@ class _Planner:
         self.centres = grid.centres()
         self.out_of_reach = np.linalg.norm(self.centres - self.root, axis=-1) > self.reach - edge
         self.ends: tuple[tuple[int, ...], tuple[int, ...]] | None = None
+        self.extra_radius = 0.0
 
     def attempt(self, forbidden: npt.NDArray[np.bool_], repairs: int) -> PlannedPath:
         """Steps 2–6 with the frame barred from ``forbidden`` cells too."""
@@ -458,7 +475,7 @@ class _Planner:
                 self.grid, self.obstacles, self.start, self.target, radius=self.radius,
                 alpha=opts.alpha, beta=opts.beta, method=opts.method, blend=opts.blend,
                 step=opts.step, extra_held=self.out_of_reach | forbidden,
-                what=f"frame {self.frame!r}",
+                extra_radius=self.extra_radius, what=f"frame {self.frame!r}",
             )  # fmt: skip
         except MotionError as exc:
             if exc.problem.startswith("no collision-free path"):
@@ -467,7 +484,7 @@ class _Planner:
         self.ends = (found.start_cell, found.goal_cell)
         path = found.path
         s_ik, Q, iterations = self._follow(path)
-        q_of_s = CubicSpline(s_ik, Q[:, self.cols])
+        q_of_s = PchipInterpolator(s_ik, Q[:, self.cols])
         timed, clip = self._time(path, q_of_s)
         path_error, body, count = self._check(timed, clip)
         report = PathReport(
@@ -480,10 +497,9 @@ class _Planner:
     def _follow(self, path: CartesianPath) -> tuple[Array, Array, int]:
         """Step 4: IK every ``ik_step`` along the path, seeded from the previous sample.
 
-        A sample that fails, or moves a joint more than ``max_joint_step`` (scaled with the
-        step), is approached in halves (up to 16 sub-samples, kept as knots): a continuous
-        change shrinks with the sub-step; a change of IK branch (more than ``max_joint_step``
-        however small the sub-step) is refused.
+        A sample that fails, or moves a joint more than ``max_joint_step`` (per ``ik_step``),
+        is approached in halves (up to 16 sub-samples, kept as knots); still failing, it is
+        refused (out of reach within the limits, or a singularity).
         """
         opts, L = self.opts, path.length
         n_ik = math.ceil(L / opts.ik_step) + 1
@@ -500,50 +516,90 @@ class _Planner:
             self._toward(path, knots, Q, float(grid[i]), 0)
         return np.array(knots), np.array(Q), self._iterations
 
+    def _solve_near(self, q_prev: Array, target: Array) -> tuple[Array, float, int]:
+        """Newton steps from ``q_prev`` towards putting the frame at ``target`` [m], each the
+        least joint motion that does it: ``min ‖J δ − e‖² + λ‖δ‖²`` within the joint bounds
+        (the damped normal equations; :func:`scipy.optimize.lsq_linear` when a bound is hit).
+        Being local and of least motion, the solution moves continuously with the target —
+        no jump to another point of a redundant arm's self-motion; the first step also drifts
+        the joints towards the middle of their ranges in the null space of the position
+        (:data:`_CENTRING`), so that a joint does not run into its limit and leave the others
+        a singular chain.
+
+        Returns:
+            ``(q, position error [m], iterations)``.
+        """
+        model, cols, k = self.model, self.cols, self.k_frame
+        lo, hi = self.ik_model.lower[cols], self.ik_model.upper[cols]
+        q = q_prev.copy()
+        damping = 1e-6  # [m²/rad²]: a step of 1 rad is worth 1 mm of error
+        err = math.inf
+        for it in range(1, 11):
+            kin = forward_kinematics(model, q)
+            e = target - frame_pose(model, kin, k)[:3, 3]
+            err = float(np.linalg.norm(e))
+            if err <= 1e-7:
+                return q, err, it - 1
+            J = frame_jacobian(model, kin, k)[:3, cols]
+            step = np.linalg.solve(J.T @ J + damping * np.eye(cols.size), J.T @ e)
+            x = q[cols]
+            if it == 1:  # a redundant chain drifts, in its null space, away from its limits
+                mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+                drift = _CENTRING * ((mid - x) / half) ** 3 * half
+                JJt = J @ J.T + damping * np.eye(3)
+                step += drift - J.T @ np.linalg.solve(JJt, J @ drift)
+            if np.any(x + step < lo) or np.any(x + step > hi):
+                A = np.vstack([J, math.sqrt(damping) * np.eye(cols.size)])
+                b = np.concatenate([e, np.zeros(cols.size)])
+                lb, ub = np.minimum(lo - x, 0.0), np.maximum(hi - x, 0.0)
+                step = lsq_linear(A, b, bounds=(lb, np.maximum(ub, lb + 1e-12))).x
+            q[cols] = np.clip(x + step, lo, hi)
+        kin = forward_kinematics(model, q)
+        err = float(np.linalg.norm(target - frame_pose(model, kin, k)[:3, 3]))
+        return q, err, 10
+
     def _toward(
         self, path: CartesianPath, knots: list[float], Q: list[Array], s: float, depth: int
     ) -> None:
-        """Append the IK solution at arc ``s`` [m], halving the step when it jumps."""
+        """Append the IK solution at arc ``s`` [m], halving the step when it fails or jumps."""
         opts, frame = self.opts, self.frame
         s_prev, q_prev = knots[-1], Q[-1]
         target = path.position(s)
-        options = IKOptions(max_iterations=60, position_tolerance=1e-6, locked=self.ik_locked)
-        r = solve_ik(self.ik_model, FrameTask.position(frame, target), q0=q_prev, options=options)
-        self._iterations += r.iterations
+        q, err, iterations = self._solve_near(q_prev, target)
+        self._iterations += iterations
         where = f"{_xyz(target)} ({s:.3f} of {path.length:.3f} m)"
         if self._iterations > opts.max_ik_iterations:
             raise MotionError(
                 f"IK along the path spent its budget ({opts.max_ik_iterations} iterations) at "
                 f"{where} — raise max_ik_iterations or ik_step"
             )
-        jump = np.abs(r.q - q_prev)
-        # halving the step halves a continuous change; at the finest step a change up to
-        # max_joint_step is a move along the arm's self-motion (redundant joints), which the
-        # path-error check of the played trajectory (step 6) then bounds
-        scale = (s - s_prev) / opts.ik_step if depth < 4 else 1.0
-        if r.success and float(np.max(jump)) <= opts.max_joint_step * scale + 1e-9:
+        jump = np.abs(q - q_prev)
+        ok = err <= 1e-5
+        # halving the step halves a continuous change (near a singularity it stays large)
+        if ok and float(np.max(jump)) <= opts.max_joint_step * (s - s_prev) / opts.ik_step + 1e-9:
             knots.append(s)
-            Q.append(r.q)
+            Q.append(q)
             return
         if depth < 4:
             self._toward(path, knots, Q, 0.5 * (s_prev + s), depth + 1)
             self._toward(path, knots, Q, s, depth + 1)
             return
-        if not r.success:
+        if not ok:
             raise MotionError(
-                f"frame {frame!r} cannot follow its path at {where}: IK stops "
-                f"{_mm(r.position_error)} short within the joint limits — choose another goal "
-                "or widen the limits"
+                f"frame {frame!r} cannot follow its path at {where}: the joints get "
+                f"{_mm(err)} short of it within their limits — choose another goal or start"
             )
         j = self.model.dof_names[int(np.argmax(jump))]
         raise MotionError(
-            f"frame {frame!r}'s path needs joint {j} to jump {float(np.max(jump)):.3f} rad at "
-            f"{where}, however fine the step: a change of IK branch (a singularity or a joint "
-            "limit on the way) — choose another goal or start",
+            f"frame {frame!r}'s path needs joint {j} to move {float(np.max(jump)):.3f} rad for "
+            f"{_mm(s - s_prev)} of path at {where}: a singularity on the way — choose another "
+            "goal or start",
             joint=j,
         )
 
-    def _time(self, path: CartesianPath, q_of_s: CubicSpline) -> tuple[TimedPath, TrajectoryClip]:
+    def _time(
+        self, path: CartesianPath, q_of_s: PchipInterpolator
+    ) -> tuple[TimedPath, TrajectoryClip]:
         """Step 5: the shortest min-jerk duration within every limit, and the joint clip."""
         opts, L = self.opts, path.length
         s_tau = L * min_jerk(TAU)[0]

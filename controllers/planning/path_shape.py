@@ -43,9 +43,10 @@ __all__ = [
 Array = npt.NDArray[np.float64]
 SegmentCheck = Callable[[Array, Array], npt.NDArray[np.bool_]]
 
-TAU = np.linspace(0.0, 1.0, 2001)
-"""The τ grid the duration is stretched on (the peaks of the min-jerk law are resolved to
-~1e-6 of their value)."""
+TAU = np.linspace(0.0, 1.0, 20001)
+"""The τ grid the duration is stretched on: 5e-5 of the law apart (a corner's curvature, a
+few mm of a path of metres, spans tens of points); the planners add 0.5–2 % to the duration
+for what falls between."""
 
 
 def min_jerk(tau: npt.ArrayLike) -> tuple[Array, Array, Array]:

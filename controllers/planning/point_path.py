@@ -116,6 +116,7 @@ def search_path(
     blend: float = 0.05,
     step: float = 0.002,
     extra_held: Mask | None = None,
+    extra_radius: float = 0.0,
     what: str = "the point",
 ) -> GridPath:
     """The smoothed cheapest path of a ball of ``radius`` [m] from ``start`` to ``goal`` [m].
@@ -134,6 +135,8 @@ def search_path(
         step: the dense path's spacing [m].
         extra_held: more cells the point may not use (held at potential 1: out of reach,
             barred after a clash).
+        extra_radius: more room [m] the path keeps from the obstacles than ``radius``
+            (except where it joins the start and goal).
         what: how messages name the point.
 
     Raises:
@@ -142,7 +145,7 @@ def search_path(
     # the search and the shaping keep a slack of a quarter step more than the clearance, so
     # that the spline through the dense points passes the final check (half a sample gap)
     slack = 0.25 * step
-    inflated = radius + slack
+    inflated = radius + slack + extra_radius
     blocked, _, nearest = blocked_cells(grid, obstacles, inflated)
     held = blocked if extra_held is None else blocked | extra_held
     potentials = np.array([o.potential for o in obstacles] or [1.0])
@@ -237,4 +240,4 @@ def plan_point_path(
         path.derivative(s_tau, 1), path.derivative(s_tau, 2), max_speed, max_acceleration,
         path.length, vector=True,
     )  # fmt: skip
-    return PointPlan(found, TimedPath(path, max(tv, ta, duration or 0.0, 1e-3)))
+    return PointPlan(found, TimedPath(path, max(1.005 * max(tv, ta), duration or 0.0, 1e-3)))

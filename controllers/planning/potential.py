@@ -40,7 +40,7 @@ Array = npt.NDArray[np.float64]
 Mask = npt.NDArray[np.bool_]
 METHODS = ("auto", "direct", "multigrid", "cg", "gauss_seidel")
 _DIRECT_MAX = 40_000
-_COARSEST = 2_000
+_COARSEST = 600
 
 
 @dataclass(frozen=True, eq=False)
