@@ -16,6 +16,7 @@ from motiond.daemon import motionctl
 from motiond.daemon.api import ApiServer
 from motiond.daemon.api.server import ApiSettings, listener_apps
 from motiond.daemon.behaviour_live import BehaviourHistory, BehaviourLive, describe_input
+from motiond.daemon.client import Client
 from motiond.daemon.service import SendEvent
 from tests.daemon.lockstep_daemon import LockstepDaemon, LockstepService
 from tests.daemon.test_api_support import short_tmp
@@ -179,3 +180,37 @@ def test_motionctl_esm_shows_states_waiting_and_the_last_transitions(luxo: Recor
     assert "rejected  rest" in text
     assert "'rest' is taken by lamp in Looking" in text
     assert lines[-1].startswith("events: ")
+
+
+def test_the_behaviour_stream_is_the_engines_trace(luxo: Recorded) -> None:
+    drive(luxo)
+    replay = Engine(luxo.engine.network)
+    for _ in range(luxo.steps[0][1].tick - 1):
+        replay.step()
+    expected = []
+    refused = []
+    for inputs, _ in luxo.steps:
+        again = replay.step(inputs)
+        expected += [
+            (x.tick, x.machine, x.source, x.target, x.reason) for x in replay.transitions(again)
+        ]
+        refused += [describe_input(x.input) for x in (*again.rejected, *again.dropped)]
+    _, entries = luxo.daemon.mailbox.events_since(0)
+    wanted = [e for e in entries if e.kind in ("transition", "rejected", "dropped")]
+    with short_tmp() as tmp:
+        server = ApiServer(luxo.service, ApiSettings(socket=tmp / "rig.sock"))
+        server.start()
+        try:
+            with Client(tmp / "rig.sock") as rig, rig.behaviour_events(since=0) as stream:
+                got = [stream.receive(timeout=10) for _ in wanted]
+        finally:
+            server.stop()
+    assert [e.seq for e in got] == [e.seq for e in wanted]
+    streamed = [
+        (d["tick"], d["machine"], d["source"], d["target"], d["reason"])
+        for e in got
+        if e.kind == "transition"
+        for d in e.data["transitions"]
+    ]
+    assert streamed == expected
+    assert [e.data["label"] for e in got if e.kind == "rejected"] == refused == ["rest"]
