@@ -127,7 +127,8 @@ def check_time(
     assert report is not None
     return {
         "ms": round(best * 1e3, 2),
-        "states": report.states,
+        "states": report.states,  # both modes together for mode "both"
+        "per_mode": report.detail,
         "states_per_s": round(report.states / best),
         "ok": report.ok,
         "exhaustive": report.exhaustive,
