@@ -43,6 +43,7 @@ from .explore import (
 )
 from .model import Machine, Network, Step
 from .report import CheckReport, Finding, TraceLine
+from .semantics import StepError, apply_step
 from .symmetry import Symmetry, find_groups
 from .timed import check_responses
 from .types import Value
@@ -298,9 +299,13 @@ def _run(
                 )
             )
     for t in ex.troubles.values():
+        if r.sym is not None and t.kind == "step_error":
+            continue  # below: one per member of a group
         findings.append(
             Finding("error", t.kind, t.message, t.where, r.path(t.state, t.edge, t.mem), t.name)
         )
+    if r.sym is not None:
+        findings += _step_errors(ex, r)
     if ex.deadlocks:
         d = min(ex.deadlocks)
         findings.append(
@@ -446,6 +451,61 @@ def _passes(
             )
         )
     return findings
+
+
+def _step_errors(ex: Explorer, r: _Render) -> list[Finding]:
+    """Steps that cannot fire, on a reduced graph: a step of one member of a group is a step
+    of every member (first met in the same state), each reported with its own trace and its
+    own message (the step tried on that member's mirrored memory)."""
+    sym = r.sym
+    assert sym is not None
+    steps = r.net.steps
+    out: list[Finding] = []
+    seen: set[frozenset[frozenset[int]]] = set()
+    troubles = sorted(
+        (t for t in ex.troubles.values() if t.kind == "step_error"), key=lambda t: t.state
+    )
+    for t in troubles:
+        assert t.edge is not None
+        (sid,) = t.edge[2]
+        real = r.mem(t.state)
+        real_sid = sym.map_step(sid, r.g.mems[t.state], real)
+        where = [
+            sym.group_of[m.machine] for m in steps[real_sid].members if m.machine in sym.group_of
+        ]
+        groups = {gi for gi, _ in where}
+        if len(where) != 1 or len(groups) != 1:  # no member, or several: not mirrored
+            out.append(
+                Finding("error", t.kind, t.message, t.where, r.path(t.state, t.edge), t.name)
+            )
+            continue
+        key = frozenset(frozenset(sym.twins(m.id)) for m in steps[sid].members)
+        if key in seen:
+            continue
+        seen.add(key)
+        gi, holder = where[0]
+        for q in range(len(sym.groups[gi].members)):
+            swap = None if q == holder else (gi, holder, q)
+            q_sid = real_sid if swap is None else sym.swap_step(real_sid, *swap)
+            mem = list(real if swap is None else sym.swap_memory(real, *swap))
+            message = t.message
+            try:
+                apply_step(steps[q_sid], mem, None)
+            except StepError as exc:
+                message = f"a step cannot fire: {exc.message}"
+            except (AssertionError, TypeError, ValueError):  # a client value: keep the text
+                pass
+            out.append(
+                Finding(
+                    "error",
+                    "step_error",
+                    message,
+                    str(steps[q_sid].members[0].span),
+                    r.path(t.state, t.edge, None, swap),
+                    steps[q_sid].label,
+                )
+            )
+    return out
 
 
 def _choices(ex: Explorer, r: _Render) -> list[tuple[int, Step, Step, Swap | None]]:

@@ -171,7 +171,14 @@ def symmetric_networks(draw: st.DrawFn) -> str:
         a, b = draw(st.sampled_from(STATES[:n])), draw(st.sampled_from(STATES[:n]))
         extra = draw(
             st.sampled_from(
-                ["", " when x < 2: x := x + 1", " when x > 0: x := x - 1", " on tick", " on go"]
+                [
+                    "",
+                    " when x < 2: x := x + 1",
+                    " when x > 0: x := x - 1",
+                    ": x := x + 1",  # may leave its range: a step error
+                    " on tick",
+                    " on go",
+                ]
             )
         )
         lines.append(f'"{a} -> {b}{extra}"')
@@ -227,3 +234,22 @@ def test_reduction_gives_the_full_searchs_verdicts_on_random_networks(text: str)
     for finding in check(network, "any").findings:
         if finding.counterexample and finding.kind != "load":
             assert replays(network, finding), (text, finding)
+
+
+def test_a_step_that_cannot_fire_is_reported_for_every_member() -> None:
+    text = "machines:\n" + "".join(
+        f'  c{i}:\n    states: [A, B]\n    vars: {{x: "int 0..1"}}\n'
+        '    transitions: ["A -> B: x := x + 1", "B -> A"]\n'
+        for i in range(3)
+    )
+    network = load_network_text(text, "s.yaml")
+    report = check(network, "any")
+    assert verdicts(report) == verdicts(check(network, "any", symmetry=False))
+    errors = {f.subject: f for f in report.errors if f.kind == "step_error"}
+    assert set(errors) == {"c0 A->B", "c1 A->B", "c2 A->B"}
+    for i in range(3):
+        finding = errors[f"c{i} A->B"]
+        assert finding.message == f"a step cannot fire: c{i}.x := 2 leaves its range 0..1"
+        assert finding.where == f"s.yaml:{5 + 4 * i}"
+        assert finding.counterexample[-1].steps[0][0][0] == f"c{i}"
+        assert replays(network, finding)
