@@ -109,6 +109,10 @@ kinematics:                   # Motoman L-3 geometry, modified DH (thesis §10.3
       inertia: {mass: 30 g, box: [0.02, 0.04, 0.02]}
   frames:
     tool: {parent: wrist_roll, xyz: [0, 0, 0.06]}   # between the gripper's fingers
+clips:                        # the L-3's programs: Cartesian paths of the tool
+  line: builtin               # a 120 mm straight line across its front
+  circle: builtin             # a 30 mm circle on a vertical plane in front of it
+  pick: builtin               # pick-and-place with approach and retreat, using the gripper
 poses:
   home: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}
   ready: {waist: 0 deg, shoulder: -20 deg, elbow: 60 deg, wrist_pitch: -30 deg, wrist_roll: 0 deg}
@@ -122,15 +126,16 @@ obstacles:
   - {name: block, type: box, centre: [0.16, -0.11, 0.03], size: [0.05, 0.05, 0.06],
      clearance: 10 mm}
 behaviour:
-  description: home, ready, go to a Cartesian pose (IK of the tool), back home
+  description: home, ready, go to a Cartesian pose (IK of the tool), draw a line or a circle, pick and place, back home
   inputs:
-    client: [home, ready, reach, stop]
+    client: [home, ready, reach, line, circle, pick, stop]
   machines:
     arm:
-      states: [Home, ToReady, Ready, Reaching, ToHome]
+      states: [Home, ToReady, Ready, Reaching, Drawing, Picking, ToHome]
       final: [Home, Ready]
       vars:
         tracking: bool                    # IK is steering the tool
+        program: bool                     # a program (line, circle, pick) is running
       transitions:
         - "Home -> ToReady on ready: motion.play(ready)"
         - "ToReady -> Ready on finished(ready)"
@@ -140,10 +145,25 @@ behaviour:
         - "Reaching -> Ready on stop: tracking := false, ik.stop(tool)"
         - "Reaching -> Ready on failed(tool): tracking := false, ik.stop(tool)"   # out of reach
         - "Reaching -> Ready on fault: tracking := false, ik.stop(tool)"
+        - "Ready -> Drawing on line: program := true, motion.play(line)"
+        - "Ready -> Drawing on circle: program := true, motion.play(circle)"
+        - "Drawing -> Ready on finished(line): program := false"
+        - "Drawing -> Ready on finished(circle): program := false"
+        - "Drawing -> Ready on failed(line): program := false"
+        - "Drawing -> Ready on failed(circle): program := false"
+        - "Ready -> Picking on pick: program := true, motion.play(pick)"
+        - "Picking -> Ready on finished(pick): program := false"
+        - "Picking -> Ready on failed(pick): program := false"
+        - "Drawing -> Ready on stop: program := false, motion.stop()"
+        - "Picking -> Ready on stop: program := false, motion.stop()"
+        - "Drawing -> Ready on fault: program := false, motion.stop()"
+        - "Picking -> Ready on fault: program := false, motion.stop()"
         - "Ready -> ToHome on home: motion.play(home)"
         - "ToHome -> Home on finished(home)"
         - "ToHome -> Ready on failed(home)"
         - "ToHome -> Ready on stop: motion.stop()"
   never:
     - "arm.tracking and arm != Reaching"   # IK never keeps steering once the arm left Reaching
+    - "arm.program and arm != Drawing and arm != Picking"   # a program ends before the arm moves on
+    - "arm.tracking and arm.program"       # never IK tracking while a program plays
   always_can_reach: "arm == Home"

@@ -292,20 +292,24 @@ kinematics:                   # the hand of §10.6 (docs/local-control.md); the 
     middle_tip: {parent: middle_distal, xyz: [0.022, 0, 0]}
     index_tip: {parent: index_distal, xyz: [0.022, 0, 0]}
     thumb_tip: {parent: thumb_distal, xyz: [0.0176, 0, 0]}
+clips:
+  okay: builtin               # thesis §10.6 OKAY: thumb and index close into a ring (joint keys)
+  h_loose: builtin            # H_LOOSE: open to a loose hand (the five fingertips' positions)
 poses:
   open: {thumb_abduction: 0 deg, thumb_proximal: 0 deg, thumb_middle: 0 deg, thumb_distal: 0 deg, index_abduction: 0 deg, index_proximal: 0 deg, index_middle: 0 deg, index_distal: 0 deg, middle_abduction: 0 deg, middle_proximal: 0 deg, middle_middle: 0 deg, middle_distal: 0 deg, ring_abduction: 0 deg, ring_proximal: 0 deg, ring_middle: 0 deg, ring_distal: 0 deg, little_abduction: 0 deg, little_proximal: 0 deg, little_middle: 0 deg, little_distal: 0 deg}
   close: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 80 deg, index_middle: 80 deg, index_distal: 80 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
   point: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 0 deg, index_middle: 0 deg, index_distal: 0 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
 behaviour:
-  description: open, close (a grasp), point with the index finger
+  description: open, close (a grasp), point with the index finger, the thesis' OKAY and H_LOOSE gestures
   inputs:
-    client: [open, close, point]
+    client: [open, close, point, okay, h_loose]
   machines:
     hand:
-      states: [Open, Closing, Closed, ToPoint, Pointing, Opening]
-      final: [Open, Closed, Pointing]
+      states: [Open, Closing, Closed, ToPoint, Pointing, ToOkay, Okay, Loosening, Loose, Opening]
+      final: [Open, Closed, Pointing, Okay, Loose]
       vars:
         grip: bool                        # the fingers hold a grasp
+        ring: bool                        # thumb and index hold the OKAY ring
       transitions:
         - "Open -> Closing on close: motion.play(close)"
         - "Closing -> Closed on finished(close): grip := true"
@@ -316,8 +320,19 @@ behaviour:
         - "ToPoint -> Pointing on finished(point)"
         - "ToPoint -> Opening on failed(point): motion.play(open)"
         - "Pointing -> Opening on open: motion.play(open)"
+        - "Open -> ToOkay on okay: motion.play(okay)"
+        - "ToOkay -> Okay on finished(okay): ring := true"
+        - "ToOkay -> Opening on failed(okay): motion.play(open)"
+        - "ToOkay -> Opening on fault: motion.play(open)"
+        - "Okay -> Opening on open: ring := false, motion.play(open)"
+        - "Open -> Loosening on h_loose: motion.play(h_loose)"
+        - "Loosening -> Loose on finished(h_loose)"
+        - "Loosening -> Opening on failed(h_loose): motion.play(open)"
+        - "Loosening -> Opening on fault: motion.play(open)"
+        - "Loose -> Opening on open: motion.play(open)"
         - "Opening -> Open on finished(open)"
         - "Opening -> Open on failed(open)"
   never:
     - "hand.grip and hand != Closed"      # a grasp is released before the hand moves on
+    - "hand.ring and hand != Okay"        # the OKAY ring is let go before the hand moves on
   always_can_reach: "hand == Open"

@@ -117,19 +117,22 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
   frames:
     shade: {parent: head, xyz: [0.06, 0, 0]}   # the lamp's shade (payloads attach here)
 clips:
-  hop: builtin                # Luxo's JUMP (thesis §10.4), controllers/motion/clips/hop.yaml
+  hop: builtin                # the JUMP's joint part, hand-keyed (controllers/motion/clips/)
   nod: builtin
+  jump: builtin               # thesis §10.4 JUMP: the head's path, the virtual base_z rising
+  walking: builtin            # WALKING: three hops forward (virtual base_x, base_z)
+  shy: builtin                # SHY: backs away (virtual base_x, base_y), hides, peeks, returns
 poses:
   rest: {base_yaw: 0 deg, shoulder: 20 deg, elbow: 50 deg, head: -30 deg}
 targets:
   desk: [0.154, 0.031, -0.190]   # [m] where the lamp looks (ik.track(head, desk))
 behaviour:
-  description: idle, nod, hop (the JUMP clip), look at the desk (IK of the head), rest
+  description: idle, nod, hop, the thesis' JUMP, WALKING and SHY clips, look at the desk (IK of the head), rest
   inputs:
-    client: [nod, hop, look, rest, stop]
+    client: [nod, hop, jump, walking, shy, look, rest, stop]
   machines:
     lamp:
-      states: [Idle, Nodding, Hopping, Looking]
+      states: [Idle, Nodding, Hopping, Jumping, Walking, Shy, Looking]
       final: [Idle]
       vars:
         busy: bool                        # a motion of the lamp's own is running
@@ -140,16 +143,32 @@ behaviour:
         - "Idle -> Hopping on hop: busy := true, motion.play(hop)"
         - "Hopping -> Idle on finished(hop): busy := false"
         - "Hopping -> Idle on failed(hop): busy := false"
+        - "Idle -> Jumping on jump: busy := true, motion.play(jump)"
+        - "Jumping -> Idle on finished(jump): busy := false"
+        - "Jumping -> Idle on failed(jump): busy := false"
+        - "Idle -> Walking on walking: busy := true, motion.play(walking)"
+        - "Walking -> Idle on finished(walking): busy := false"
+        - "Walking -> Idle on failed(walking): busy := false"
+        - "Idle -> Shy on shy: busy := true, motion.play(shy)"
+        - "Shy -> Idle on finished(shy): busy := false"
+        - "Shy -> Idle on failed(shy): busy := false"
         - "Idle -> Looking on look: ik.track(head, desk)"
         - "Looking -> Idle on rest: ik.stop(head), pose.goto(rest)"
         - "Looking -> Idle on failed(head): ik.stop(head)"   # the target went out of reach
         - "Nodding -> Idle on stop: busy := false, motion.stop()"
         - "Hopping -> Idle on stop: busy := false, motion.stop()"
+        - "Jumping -> Idle on stop: busy := false, motion.stop()"
+        - "Walking -> Idle on stop: busy := false, motion.stop()"
+        - "Shy -> Idle on stop: busy := false, motion.stop()"
         - "Looking -> Idle on stop: ik.stop(head)"
         - "Nodding -> Idle on fault: busy := false, motion.stop()"
         - "Hopping -> Idle on fault: busy := false, motion.stop()"
+        - "Jumping -> Idle on fault: busy := false, motion.stop()"
+        - "Walking -> Idle on fault: busy := false, motion.stop()"
+        - "Shy -> Idle on fault: busy := false, motion.stop()"
         - "Looking -> Idle on fault: ik.stop(head)"
   never:
     - "lamp == Idle and lamp.busy"        # back at rest, no motion of ours is left running
-    - "lamp == Looking and lamp.busy"     # never hop or nod while tracking with IK
+    - "lamp == Looking and lamp.busy"     # never play a clip while tracking with IK
+    - "lamp != Idle and lamp != Looking and not lamp.busy"   # a clip state always has its clip
   always_can_reach: "lamp == Idle"
