@@ -14,6 +14,11 @@ limits).  Two things raise it, both measured (``tests/bench/bench_ik.py``, 200 t
   leave every joint room to move both ways: 96 % from the nearest of 4096 such seeds
   (Beta(2, 2)-distributed ones: 90 %; the limits' middle alone: 84 %).
 
+Solutions near the limits, which such seeds reach less often, are left to the restarts
+that alternate with the table's (:mod:`~motiond.controllers.local.ik`: a full-range
+sequence).  A table half central, half full-range was tried: 85 % from its nearest entry,
+and the same success and iterations in whole solves.
+
 The draws are a scrambled Sobol sequence (:class:`scipy.stats.qmc.Sobol`, seeded): low
 discrepancy, so the table covers the box evenly rather than in random clumps, and
 deterministic.  The nearest entries are found with one matrix–vector product over
@@ -50,11 +55,6 @@ SEED_TABLE_SIZE = 4096
 SEED_SPREAD = 0.7
 """Seeds lie within this central fraction of each joint's range (0.6: 94 %, 0.7: 96 %, 0.8:
 91 %, 1.0: 79 % first-seed success on the Panda-like arm)."""
-
-
-TABLE_SPREADS: tuple[float, ...] = (SEED_SPREAD, 1.0)
-"""A table's parts (equal, a power of two): middle-biased seeds, and seeds over the whole
-range for solutions near the limits."""
 
 
 def _box(model: KinematicModel) -> tuple[Array, Array]:
@@ -98,15 +98,9 @@ class SeedTable:
         self, model: KinematicModel, frames: Sequence[int], seed: int, size: int = SEED_TABLE_SIZE
     ) -> None:
         log2 = max(0, round(math.log2(size)))
-        if 2**log2 != size or size < len(TABLE_SPREADS):
-            raise ValueError(f"a seed table's size must be a power of two ≥ 2 (got {size})")
-        part = log2 - round(math.log2(len(TABLE_SPREADS)))
-        self.q = np.concatenate(
-            [
-                spread_within_limits(model, seed + i, part, spread)
-                for i, spread in enumerate(TABLE_SPREADS)
-            ]
-        )
+        if 2**log2 != size:
+            raise ValueError(f"a seed table's size must be a power of two (got {size})")
+        self.q = spread_within_limits(model, seed, log2)
         ks = np.array(frames, dtype=np.intp)
         T = forward_kinematics(model, self.q).body[:, model.frame_body[ks]] @ model.frame_offset[ks]
         self.positions: Array = np.ascontiguousarray(T[..., :3, 3])

@@ -196,18 +196,17 @@ def test_restart_seeds_lie_within_the_limits_and_lean_toward_their_middle() -> N
     for q in (table.q, draws):
         assert np.all(q >= _LOWER)
         assert np.all(q <= _UPPER)
-    # half the table within the central 70 % of each range, half over the whole range
+    # the table within the central 70 % of each range, the sequence over the whole range
     mid, half = 0.5 * (_LOWER + _UPPER), 0.5 * (_UPPER - _LOWER)
-    central = np.all(np.abs(table.q - mid) <= 0.7 * half + 1e-12, axis=1)
-    assert central.mean() >= 0.5
-    # low discrepancy: every joint's range is covered evenly (each tenth holds 10 ± 2 %)
+    assert np.all(np.abs(table.q - mid) <= 0.7 * half + 1e-12)
     u = (draws - _LOWER) / (_UPPER - _LOWER)
     assert np.all(u.min(axis=0) < 0.05)
     assert np.all(u.max(axis=0) > 0.95)
-    counts = np.stack(
-        [np.histogram(table.q[:, j], 10, (_LOWER[j], _UPPER[j]))[0] for j in range(7)]
-    )
-    assert counts.min() > 0  # no empty tenth of any joint's range
+    # low discrepancy: each tenth of the table's box holds 10 ± 0.1 % of it on every joint
+    # (Sobol: ± 0.04 %; 4096 uniform random draws: ± 1.6 % at worst over 70 tenths)
+    v = (table.q - (mid - 0.7 * half)) / (1.4 * half)
+    counts = np.stack([np.histogram(v[:, j], 10, (0.0, 1.0))[0] for j in range(7)])
+    assert np.all(np.abs(counts / len(table.q) - 0.1) <= 0.001)
 
 
 def _solve_and_check(
