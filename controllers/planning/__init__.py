@@ -9,6 +9,7 @@ planners off the control tick and plays their results as motions.
 """
 
 from motiond.controllers.planning.effort import (
+    DEFAULT_CORRIDOR,
     DEFAULT_METHOD,
     METHODS,
     EffortPlan,
@@ -17,6 +18,7 @@ from motiond.controllers.planning.effort import (
 )
 
 __all__ = [
+    "DEFAULT_CORRIDOR",
     "DEFAULT_METHOD",
     "METHODS",
     "EffortPlan",

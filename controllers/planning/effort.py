@@ -40,6 +40,7 @@ from .effort_spline import Matrix, UniformSpline, gauss_points
 from .effort_transcription import solve_slsqp
 
 __all__ = [
+    "DEFAULT_CORRIDOR",
     "DEFAULT_METHOD",
     "METHODS",
     "EffortPlan",
@@ -58,6 +59,20 @@ DEFAULT_METHOD = "barrier"
 
 DEFAULT_MAX_ITERATIONS = 600
 """Iterations one request may take (phase I, every solve of a duration search included)."""
+
+EFFORT_FLOOR = 1e-12
+"""Effort per second [N²·m²] below which a move counts as effortless (1 µN·m RMS): the cost
+scale never falls under it, so a move that needs no torque converges instead of chasing
+rounding."""
+
+DEFAULT_CORRIDOR = 0.3
+"""How far [rad | m] a plan may stray from the min-jerk path by default.  With gravity the
+unconstrained optimum may swing far (the L-3 asked to stay where it is swings 2.1 rad up,
+where the arm holds for free, and back: 83 % less effort); near a desk that is a collision.
+``corridor=None`` gives the unconstrained optimum."""
+
+MIN_DURATION = 0.05
+"""Shortest duration [s] the limits may choose (a move of nothing still lasts a few ticks)."""
 
 FIGURE_POINTS, FIGURE_SUBDIVISION = 8, 8
 """The reported effort and RMS torques integrate by Gauss–Legendre with 8 points on each
@@ -88,7 +103,7 @@ def plan_min_effort(
     weights: npt.ArrayLike | None = None,
     method: str = DEFAULT_METHOD,
     segments: int | None = None,
-    corridor: float | None = None,
+    corridor: float | None = DEFAULT_CORRIDOR,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
 ) -> EffortPlan:
     """The minimum-effort move of joints ``names`` from ``q0`` to ``q1``.
@@ -114,9 +129,11 @@ def plan_min_effort(
         method: one of :data:`METHODS`.
         segments: spline segments (default 10, plus 4 per via point).
         corridor: keep every joint within this distance [rad | m] of the min-jerk move at
-            every quadrature point and knot (None: anywhere within the limits).  With gravity
-            the unconstrained optimum may swing far from the straight joint path (through
-            poses that hold cheaply); a corridor keeps it near the path a goto would take.
+            every quadrature point and knot — in between the cubic may bulge about 1 %
+            further — (:data:`DEFAULT_CORRIDOR`; None: anywhere within the limits).  With
+            gravity the unconstrained optimum may swing far from the straight joint path
+            (through poses that hold cheaply); the corridor keeps it near the path a goto
+            would take.
         max_iterations: the work budget.
 
     Raises:
@@ -191,7 +208,7 @@ def min_effort_through_keys(
     weights: npt.ArrayLike | None = None,
     method: str = DEFAULT_METHOD,
     segments: int | None = None,
-    corridor: float | None = None,
+    corridor: float | None = DEFAULT_CORRIDOR,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
 ) -> EffortPlan:
     """The minimum-effort interpolation through ``(time, pose)`` keys ("dynamically
@@ -297,6 +314,7 @@ class _Move:
         self.corridor = corridor
         self.boundary, self.lim, self.tau_lim = boundary, lim, tau_lim
         self.weights, self.method = weights, method
+        self.evaluations = 0
 
     def plan(
         self,
@@ -312,9 +330,11 @@ class _Move:
         for margin in _MARGINS:
             problem = self._problem(spline, via, margin, (mj_spline, mj_control))
             y0 = problem.fit(mj_spline.basis(problem.times, 0) @ mj_control)
-            problem.scale = max(problem.evaluate(y0, False).cost, 1e-300)
-            problem._cache = None  # the scale changed
-            result = self._solve(problem, y0, budget)
+            problem.rescale(max(problem.evaluate(y0, False).cost, EFFORT_FLOOR * T))
+            try:
+                result = self._solve(problem, y0, budget)
+            finally:
+                self.evaluations += problem.evaluations
             control = problem.control(result.y)
             failure = self._dense_check(spline, control)
             if failure is None:
@@ -324,7 +344,7 @@ class _Move:
                     control,
                     method=self.method,
                     iterations=budget.used,
-                    evaluations=problem.evaluations,
+                    evaluations=self.evaluations,
                     converged=result.converged,
                     figures=self._figures(spline, control),
                     min_jerk=self._figures(mj_spline, mj_control),
@@ -599,7 +619,7 @@ def _limit_duration(q0: Vector, q1: Vector, v0: Vector, v1: Vector, lim: JointLi
         T = quintic_goto(q0, q1, lim, start_velocity=v0, goal_velocity=v1).duration
     else:
         T = minimum_jerk_goto(q0, q1, lim).duration
-    return max(T, 1e-3)
+    return max(T, MIN_DURATION)
 
 
 def _choose_duration(

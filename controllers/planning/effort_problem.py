@@ -199,6 +199,11 @@ class EffortProblem:
         self.linear_jac = np.vstack(G)
         self.linear_offset = np.concatenate(h)
 
+    def rescale(self, cost: float) -> None:
+        """Divide the cost by ``cost`` from now on (the start's: 1 = its effort; at least 10⁻²⁴)."""
+        self.scale *= max(cost, 1e-24)
+        self._cache = None
+
     # ------------------------------------------------------------------ maps
     def control(self, y: Vector) -> Matrix:
         """Control points ``(K, m)`` of the moving joints for ``y``."""

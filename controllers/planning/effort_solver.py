@@ -3,8 +3,7 @@ Newton iteration and the phase-I search for a strictly feasible start.
 
 The inner iteration minimises the barrier function of thesis (7.5),
 ``B(y, r) = f(y) − r·Σ ln g_i(y)``, by damped Newton steps with the Gauss–Newton Hessian
-``H_f + r·Gᵀ diag(1/g²) G`` (G = ∂g/∂y; the constraints' own curvature dropped, and rows
-with more than half their range left — ``r/g² ≤ 4r`` — left out of it), a step cut
+``H_f + r·Gᵀ diag(1/g²) G`` (G = ∂g/∂y; the constraints' own curvature dropped), a step cut
 to 99 % of the way to the nearest constraint (linear prediction, then checked), and a
 backtracking search for the sufficient decrease of (7.19)'s left side,
 ``B(y + αp) ≤ B(y) + μ₁·α·∇Bᵀp``.  It stops when the Newton decrement ``−∇Bᵀp/2`` is below
@@ -42,9 +41,6 @@ LINE_SEARCH_STEPS = 40
 
 SUFFICIENT_DECREASE = 1e-4
 """μ₁ of (7.19): the fraction of the predicted decrease a step must achieve."""
-
-NEAR = 0.5
-"""Rows with g below this (half their range left) enter the barrier's Hessian."""
 
 
 @dataclass
@@ -115,12 +111,10 @@ def barrier_minimise(
     budget: Budget,
     tolerance: float,
     stop: Callable[[Vector], bool] | None = None,
-    near: float = NEAR,
 ) -> tuple[Vector, bool]:
     """Minimise ``B(z, r)`` from a strictly feasible ``z``; returns ``(z, converged)``.
 
-    ``stop(z)`` true ends the iteration early (reported as converged); rows with g below
-    ``near`` enter the Hessian (``inf``: all, when f has no curvature of its own).
+    ``stop(z)`` true ends the iteration early (reported as converged).
     """
     f, grad, H, g, G = local(z, True)
     B = _barrier_value(f, g, r)
@@ -131,8 +125,7 @@ def barrier_minimise(
             return z, False
         inv = 1.0 / g
         gradB = grad - r * (G.T @ inv)
-        close = g < near  # the others' r/g² ≤ 4r: too little curvature to pay a product for
-        Gs = G[close] * inv[close, None]
+        Gs = G * inv[:, None]
         HB = H + r * (Gs.T @ Gs)
         p = -solve_spd(HB, gradB)
         decrement = -float(gradB @ p)
@@ -187,9 +180,7 @@ def phase_one(local: Local, z: Vector, budget: Budget) -> tuple[Vector | None, V
     x = np.concatenate([z, [max(0.0, -float(np.min(g0))) + 0.1]])
     r = 1e-2
     while r >= 1e-8:
-        x, done = barrier_minimise(
-            augmented, x, r, budget, 1e-12, stop=lambda v: v[D] < 0.0, near=math.inf
-        )
+        x, done = barrier_minimise(augmented, x, r, budget, 1e-12, stop=lambda v: v[D] < 0.0)
         if x[D] < 0.0:
             return x[:D], x[:D], -1
         if not done:

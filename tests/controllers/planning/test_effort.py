@@ -35,6 +35,7 @@ from motiond.controllers.local import JointLimits as ModelLimits
 from motiond.controllers.motion.base import JointLimits, Motion, MotionError
 from motiond.controllers.motion.polynomial import evaluate_quintic, quintic_coefficients
 from motiond.controllers.planning.effort import (
+    DEFAULT_CORRIDOR,
     METHODS,
     EffortPlan,
     min_effort_through_keys,
@@ -224,9 +225,26 @@ def solved() -> dict[tuple[str, str], EffortPlan]:
     for key, (model, names, q0, q1, limits, T) in CASES.items():
         for method in ("barrier", "gradient_projection", "slsqp"):
             out[key, method] = plan_min_effort(
-                model, names, q0, q1, limits, duration=T, method=method
+                model, names, q0, q1, limits, duration=T, method=method, corridor=None
             )
     return out
+
+
+@pytest.mark.parametrize("method", ["barrier", "gradient_projection", "slsqp"])
+def test_the_corridor_holds(method: str) -> None:
+    """The default corridor: every joint within ~0.3 rad of the min-jerk move on a dense grid
+    (the unconstrained L-3 optimum of this move strays 1 rad), and still cheaper than it."""
+    free = plan_min_effort(L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, duration=1.0, corridor=None)
+    plan = plan_min_effort(L3, L3_NAMES, L3_Q0, L3_Q1, L3_LIMITS, duration=1.0, method=method)
+    t = np.linspace(0.0, 1.0, 2001)
+    zero = np.zeros(5)
+    mj = evaluate_quintic(
+        quintic_coefficients(L3_Q0, zero, zero, L3_Q1, zero, zero, 1.0), (t / 1.0)[:, None], 1.0
+    )[0]
+    assert np.max(np.abs(free.sample_grid(t)[0] - mj)) > 0.9
+    # held at the quadrature points and knots; in between a cubic may bulge ≤ 1 % further
+    assert np.max(np.abs(plan.sample_grid(t)[0] - mj)) <= DEFAULT_CORRIDOR * 1.01
+    assert free.figures.cost < plan.figures.cost < plan.min_jerk.cost
 
 
 @pytest.mark.parametrize("case", sorted(CASES))
