@@ -285,6 +285,8 @@ class Explorer:
 
 
 _IK = "ik:"  # marks a running entry as IK tracking of that frame (not an identifier)
+_STARTS = ("motion.play", "pose.goto", "plan.goto", "plan.path", "ik.track")
+"""Commands that start something whose ``finished``/``failed`` comes later."""
 
 
 def _running_after(running: frozenset[str], outs: Sequence[Command]) -> frozenset[str]:
@@ -638,10 +640,13 @@ class EngineExplorer(Explorer):
                 r2 = _without(r2, choice.motion)
             r2 = _running_after(r2, outs)
             ages2: tuple[tuple[str, int], ...] = ()
-            if self.bounded:
+            if self.bounded:  # a motion (re)started in this tick counts from 0
                 before = dict(ages)
+                if isinstance(choice, (MotionFinished, MotionFailed)):
+                    before.pop(choice.motion, None)
+                started = {str(c.args[0]) for c in outs if c.name in _STARTS and c.args}
                 ages2 = tuple(
-                    (m, before[m] + skipped + 1 if m in before and m in running else 0)
+                    (m, before[m] + skipped + 1 if m in before and m not in started else 0)
                     for m in sorted(r2)
                     if m in self.bounded
                 )

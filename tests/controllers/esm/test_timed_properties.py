@@ -22,7 +22,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from motiond.controllers.config_source import ConfigError
-from motiond.controllers.esm import ClientEvent, Engine, Network, load_network_text
+from motiond.controllers.esm import (
+    ClientEvent,
+    Engine,
+    Input,
+    MotionFinished,
+    Network,
+    load_network_text,
+)
 from motiond.controllers.esm.checker import check
 from motiond.controllers.esm.report import CheckReport, Finding
 from motiond.daemon import cli
@@ -271,6 +278,13 @@ def networks(draw: st.DrawFn) -> tuple[str, list[Prop]]:
             lines.append(f'      - "{draw(st.sampled_from(STATES[:k]))} -> S1: c!go"')
         if m == 1:
             lines.append(f'      - "{draw(st.sampled_from(STATES[:k]))} -> S0: c?go"')
+        if m == 0 and draw(st.booleans()):  # a motion: its end comes from the environment
+            a, b, c = (draw(st.sampled_from(STATES[:k])) for _ in range(3))
+            lines.append(f'      - "{a} -> {b}: motion.play(mv)"')
+            lines.append(f'      - "{b} -> {c} on finished(mv)"')
+            bound = draw(st.integers(0, 3))  # 0: no ends_within
+            if bound:
+                lines.insert(0, f"ends_within: {{mv: {bound} ticks}}")
     props: list[Prop] = []
     for _ in range(4):
         ia, ib = draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
@@ -287,39 +301,59 @@ def networks(draw: st.DrawFn) -> tuple[str, list[Prop]]:
 
 
 class TickGraph:
-    """The engine's states between ticks, found by running the engine on input sequences."""
+    """The engine's states between ticks, found by running the engine on input sequences.
+
+    The environment delivers at most one input per tick: nothing, a client event, or the end
+    of a running motion — which a motion bounded by ``ends_within`` must get by its last tick
+    (then nothing else may come), counted here from the engine's own outputs.
+    """
 
     def __init__(self, network: Network) -> None:
         self.network = network
-        choices: list[tuple[ClientEvent, ...]] = [()]
-        choices += [(ClientEvent(e),) for e in sorted(network.client_events)]
+        clients: list[tuple[Input, ...]] = [
+            (ClientEvent(e),) for e in sorted(network.client_events)
+        ]
+        bounds = dict(network.ends_within)
         self.states: list[dict[str, str]] = []
         self.succ: list[list[int]] = []
         index: dict[object, int] = {}
-        paths: list[list[tuple[ClientEvent, ...]]] = []
+        paths: list[list[tuple[Input, ...]]] = []
+        runs: list[dict[str, int]] = []  # per state: running motion -> ticks since its start
 
-        def run(path: list[tuple[ClientEvent, ...]]) -> Engine:
-            engine = Engine(network)
-            for inputs in path:
-                engine.step(inputs)
-            return engine
-
-        def add(engine: Engine, path: list[tuple[ClientEvent, ...]]) -> int:
-            key = engine._save()
+        def add(engine: Engine, path: list[tuple[Input, ...]], running: dict[str, int]) -> int:
+            key = (engine._save(), tuple(sorted(running.items())))
             if key not in index:
                 index[key] = len(self.states)
                 self.states.append(dict(engine.snapshot().states))
                 self.succ.append([])
                 paths.append(path)
+                runs.append(running)
             return index[key]
 
-        add(Engine(network), [])
+        add(Engine(network), [], {})
         i = 0
         while i < len(self.states):
+            running = runs[i]
+            due = [m for m, age in sorted(running.items()) if m in bounds and age + 1 >= bounds[m]]
+            choices: list[tuple[Input, ...]]
+            if due:
+                choices = [(MotionFinished(due[0]),)]
+            else:
+                choices = [(), *clients, *((MotionFinished(m),) for m in sorted(running))]
             for inputs in choices:
-                engine = run(paths[i])
-                engine.step(inputs)
-                self.succ[i].append(add(engine, [*paths[i], inputs]))
+                engine = Engine(network)
+                for earlier in paths[i]:
+                    engine.step(earlier)
+                result = engine.step(inputs)
+                after = {m: age + 1 for m, age in running.items()}
+                for x in inputs:
+                    if isinstance(x, MotionFinished):
+                        after.pop(x.motion, None)
+                for cmd in result.outputs:
+                    if cmd.name == "motion.play":
+                        after[str(cmd.args[0])] = 0
+                tracked = {m: a if m in bounds else 0 for m, a in after.items()}
+                self.succ[i].append(add(engine, [*paths[i], inputs], tracked))
             i += 1
 
     def holds(self, prop: Prop) -> bool:
