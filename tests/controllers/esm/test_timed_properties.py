@@ -282,9 +282,9 @@ def networks(draw: st.DrawFn) -> tuple[str, list[Prop]]:
             a, b, c = (draw(st.sampled_from(STATES[:k])) for _ in range(3))
             lines.append(f'      - "{a} -> {b}: motion.play(mv)"')
             lines.append(f'      - "{b} -> {c} on finished(mv)"')
-            bound = draw(st.integers(0, 3))  # 0: no ends_within
-            if bound:
-                lines.insert(0, f"ends_within: {{mv: {bound} ticks}}")
+            ticks = draw(st.integers(0, 3))  # 0: no ends_within
+            if ticks:
+                lines.insert(0, f"ends_within: {{mv: {ticks} ticks}}")
     props: list[Prop] = []
     for _ in range(4):
         ia, ib = draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
