@@ -62,9 +62,9 @@ __all__ = ["solve_ik"]
 STAGNATION_WINDOW = 4
 """Iterations over which an attempt that another start could replace must make progress."""
 STAGNATION_FACTOR = 0.9
-"""… by at least this factor on the weighted squared error.  Measured on the Panda-like arm
-(600 attempts from uniform and table seeds, ``tests/bench/bench_ik.py``): 0.5 % of the
-attempts that would converge are given up, and 45 % of the iterations are saved."""
+"""… by at least this factor on the weighted squared error.  Measured on 600 LM attempts on
+the Panda-like arm from uniform and seed-table starts: 0.5 % of the attempts that would have
+converged are given up, 45 % of all iterations saved (a window of 2: 3 %, 51 %)."""
 STAGNATION_FLOOR = 1e-8
 """… unless the squared error is already below this (slow final convergence near a
 singularity is still convergence)."""
@@ -288,7 +288,8 @@ def _attempt_newton(
 
 
 TABLE_RUN = 1
-"""Restarts from the seed table between two from the spread sequence."""
+"""Restarts from the seed table between two from the full-range sequence (3 left a few
+corner targets of the Panda-like arm unsolved after 25 restarts that 1 solves)."""
 DIVERSE_SPREAD = 1.0
 """The spread sequence's share of each joint's range (the whole: solutions near the limits,
 which the table's middle-biased seeds reach less often)."""
@@ -311,10 +312,10 @@ def _spread_draws(model: KinematicModel, seed: int) -> Array:
 
 class _Restarts:
     """Restart configurations: ``TABLE_RUN`` entries of the model's seed table
-    (:mod:`~motiond.controllers.local.ik_seeds`), nearest the targets in task space first,
-    then one of a spread sequence of the same distribution (scrambled Sobol, toward the
-    limits' middle: a target's table neighbourhood can be one bad basin, the sequence keeps
-    the restarts diverse), and so on; both seeded.  With locked joints (held at their start
+    (:mod:`~motiond.controllers.local.ik_seeds`: toward the limits' middle), nearest the
+    targets in task space first, then one of a scrambled Sobol sequence over the whole range
+    (a target's table neighbourhood can be one bad basin, and solutions near the limits are
+    reached from there), and so on; both seeded.  With locked joints (held at their start
     value) the table's poses do not hold: the sequence only, the locked joints at ``start``.
     Beyond the sequence's 64 entries: uniform draws within the limits."""
 
