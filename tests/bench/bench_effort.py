@@ -8,9 +8,9 @@ move of the same keys (the goto's profile), with the saving.  Targets (issue 15)
 rest to rest over 2 s planned in ≤ 0.5 s, a hand gesture in ≤ 1 s.
 
 Cases: ``configs/arm.yaml``'s kinematics (the L-3 with its Coulomb friction), ``home`` →
-``ready`` over 2 s, the joints' velocity and acceleration limits of that file; the same
-within a 0.3 rad corridor around the min-jerk path; ``configs/hand.yaml``'s 20 joints, open →
-half-closed → fist over 1.2 s through a via key.
+``ready`` over 2 s, the joints' velocity and acceleration limits of that file, within the
+default 0.3 rad corridor around the min-jerk path and without one; ``configs/hand.yaml``'s 20
+joints, open → half-closed → fist over 1.2 s through a via key, the same two ways.
 
 Run: ``python tests/bench/bench_effort.py`` (about a minute).  OpenBLAS is held to one thread:
 the planner's matrices are small, and on a loaded 2-core host its worker threads cost ~10×.
@@ -39,6 +39,7 @@ from motiond.controllers.config_source import load_yaml_text
 from motiond.controllers.local import KinematicModel, load_kinematics
 from motiond.controllers.motion.base import JointLimits
 from motiond.controllers.planning.effort import (
+    DEFAULT_CORRIDOR,
     METHODS,
     EffortPlan,
     min_effort_through_keys,
@@ -96,8 +97,8 @@ def arm_cases() -> dict[str, Any]:
     home = np.array([0, -80, 80, 40, 0]) * DEG
     ready = np.array([0, -20, 60, -30, 0]) * DEG
     out: dict[str, Any] = {}
-    for corridor in (None, 0.3):
-        key = "arm_home_to_ready_2s" + ("" if corridor is None else "_corridor_0.3rad")
+    for corridor in (DEFAULT_CORRIDOR, None):
+        key = "arm_home_to_ready_2s" + ("" if corridor is not None else "_no_corridor")
         out[key] = {}
         for method in METHODS:
             if method == "steepest_projection":
@@ -130,22 +131,26 @@ def hand_case() -> dict[str, Any]:
     fist = np.array([0.0 if n.endswith("abduction") else 80 * DEG for n in names], dtype=np.float64)
     half = 0.5 * (open_hand + fist)
     out: dict[str, Any] = {}
-    for method in METHODS:
-        if method == "steepest_projection":
-            continue
-        sec, plan = timed(
-            partial(
-                min_effort_through_keys,
-                model,
-                names,
-                [0.0, 0.5, 1.2],
-                [open_hand, half, fist],
-                limits,
-                method=method,
+    for corridor in (DEFAULT_CORRIDOR, None):
+        key = "hand_open_half_fist_1.2s" + ("" if corridor is not None else "_no_corridor")
+        out[key] = {}
+        for method in METHODS:
+            if method == "steepest_projection":
+                continue
+            sec, plan = timed(
+                partial(
+                    min_effort_through_keys,
+                    model,
+                    names,
+                    [0.0, 0.5, 1.2],
+                    [open_hand, half, fist],
+                    limits,
+                    method=method,
+                    corridor=corridor,
+                )
             )
-        )
-        out[method] = row(sec, plan)
-    return {"hand_open_half_fist_1.2s": out}
+            out[key][method] = row(sec, plan)
+    return out
 
 
 def sample_us(plan: EffortPlan) -> float:
