@@ -91,6 +91,9 @@ class _Render:
         self.net, self.g, self.timed, self.by_text = net, g, timed, by_text
         self.ex = ex if isinstance(ex, AnyExplorer) and ex.symmetry is not None else None
         self.sym = self.ex.symmetry if self.ex is not None else None
+        # reduced graphs: per state, the real step into it and the real state (each state is
+        # replayed once, however many findings pass through it)
+        self._replayed: dict[int, tuple[Edge, tuple[tuple[Value, ...], frozenset[str]]]] = {}
 
     def states(self, mem: Sequence[Value]) -> str:
         parts = [f"{m.name}={mem[m.index]}" for m in self.net.machines]
@@ -134,14 +137,23 @@ class _Render:
                 )
             return self.g.mems[0], steps
         assert ex.symmetry is not None
-        real: tuple[tuple[Value, ...], frozenset[str]] = (self.net.initial_memory, frozenset())
-        steps = []
-        for j in self._chain(state):
+        chain = self._chain(state)
+        cached = self._replayed
+        start = 0  # replay from the deepest state on the chain replayed before
+        for k in range(len(chain) - 1, -1, -1):
+            if chain[k] in cached:
+                start = k + 1
+                break
+        real: tuple[tuple[Value, ...], frozenset[str]] = (
+            cached[chain[start - 1]][1] if start else (self.net.initial_memory, frozenset())
+        )
+        for j in chain[start:]:
             edge = self.g.via[j]
             assert edge is not None
             mem, running = cast(tuple[tuple[Value, ...], frozenset[str]], self.g.keys[j])
             e2, real = ex.real_successor(real, edge, mem, running)
-            steps.append((e2, real[0]))
+            cached[j] = (e2, real)
+        steps = [(cached[j][0], cached[j][1][0]) for j in chain]
         if last is not None and last_mem is None:  # a step that could not fire: no successor
             canonical = self.g.mems[state]
             fired = tuple(ex.symmetry.map_step(s, canonical, real[0]) for s in last[2])
