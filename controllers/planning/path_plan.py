@@ -386,11 +386,17 @@ class _Planner:
                 raise MotionError(
                     f"locked joint {name!r} is not a DOF ({', '.join(model.dof_names)})"
                 )
-        support = model.frame_support[self.k_frame]
+        # the joints that move the frame's origin: a joint turning about an axis through it
+        # (the L-3's wrist roll under the tool, Luxo's head joint at the head) stays put
+        # (at the start and 0.1 rad away, lest a singular start hide a joint)
+        reach_of = np.zeros(model.n)
+        for qt in (q0, q0 + 0.1):
+            J = frame_jacobian(model, forward_kinematics(model, qt), self.k_frame)[:3]
+            reach_of = np.maximum(reach_of, np.linalg.norm(J, axis=0))
         self.joints = [
             name
             for i, name in enumerate(model.dof_names)
-            if support[i] > 0
+            if reach_of[i] > 1e-9
             and model.actuated[i]
             and name not in locked
             and (limits is None or name in limits.names)

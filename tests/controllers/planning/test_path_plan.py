@@ -13,10 +13,22 @@ import numpy as np
 import pytest
 
 from motiond.controllers.config_source import load_yaml_text, parse_quantity
-from motiond.controllers.local import KinematicModel, load_kinematics
+from motiond.controllers.local import (
+    KinematicModel,
+    forward_kinematics,
+    frame_poses,
+    load_kinematics,
+)
 from motiond.controllers.motion.base import JointLimits, Motion, MotionError
 from motiond.controllers.planning.graph_search import shortest_path
-from motiond.controllers.planning.obstacles import Box, Obstacle, parse_obstacles, point_margins
+from motiond.controllers.planning.obstacles import (
+    Box,
+    HalfSpace,
+    Obstacle,
+    Sphere,
+    parse_obstacles,
+    point_margins,
+)
 from motiond.controllers.planning.path_plan import PathOptions, PlannedPath, plan_path
 from motiond.controllers.planning.point_path import PointPlan
 from motiond.controllers.planning.scenes import Scene, plan_scene, trilha
@@ -24,6 +36,7 @@ from motiond.controllers.planning.scenes import Scene, plan_scene, trilha
 CONFIGS = Path(__file__).resolve().parents[3] / "configs"
 ARM = (CONFIGS / "arm.yaml").read_text()
 ARM_JOINTS = ("waist", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
+MOVED = ARM_JOINTS[:4]  # the wrist roll turns about the tool's own axis: it stays
 HOME = np.radians([0.0, -80.0, 80.0, 40.0, 0.0, 0.0])
 READY = np.radians([0.0, -20.0, 60.0, -30.0, 0.0, 0.0])
 RAISED = np.radians([0.0, -45.0, 70.0, 0.0, 0.0, 0.0])  # the tool at [0.201, 0, 0.147] m
@@ -212,14 +225,14 @@ def test_the_higher_potential_of_the_pillar_keeps_the_path_further_away(scene: S
 
 def test_the_arm_plan_is_a_motion_of_the_joints_that_move_the_tool(arm_plan: PlannedPath) -> None:
     assert isinstance(arm_plan, Motion)
-    assert arm_plan.joint_names == ARM_JOINTS
+    assert arm_plan.joint_names == MOVED
     t = np.linspace(-0.5, arm_plan.duration + 0.5, 77)
     grid = arm_plan.sample_grid(t)
     for k, tk in enumerate(t):
         one = arm_plan.sample(float(tk))
         for a, b in zip(one, grid, strict=True):
             assert a == pytest.approx(b[k], abs=1e-12)
-    assert arm_plan.sample(-1.0)[0] == pytest.approx(RAISED[:5], abs=1e-12)
+    assert arm_plan.sample(-1.0)[0] == pytest.approx(RAISED[:4], abs=1e-12)
     assert not arm_plan.done(0.5 * arm_plan.duration)
     assert arm_plan.done(arm_plan.duration)
 
@@ -227,7 +240,7 @@ def test_the_arm_plan_is_a_motion_of_the_joints_that_move_the_tool(arm_plan: Pla
 def test_the_arm_plans_fk_follows_its_path_to_the_goal(arm_plan: PlannedPath) -> None:
     t = np.linspace(0.0, arm_plan.duration, 3001)
     Q = arm_plan.sample_grid(t)[0]
-    tool = np.array([_arm_points(np.append(q, 0.0))["tool"] for q in Q])
+    tool = np.array([_arm_points(np.append(q, [0.0, 0.0]))["tool"] for q in Q])
     wanted = arm_plan.timed.sample(t)[0]
     assert float(np.max(np.linalg.norm(tool - wanted, axis=1))) <= 1e-3
     assert tool[0] == pytest.approx(_arm_points(RAISED)["tool"], abs=1e-9)
@@ -247,7 +260,7 @@ def test_every_link_of_the_arm_clears_every_obstacle_all_the_way(arm_plan: Plann
     _, obstacles = _arm_model_and_obstacles()
     t = np.linspace(0.0, arm_plan.duration, 4001)
     Q = arm_plan.sample_grid(t)[0]
-    pts = [_arm_points(np.append(q, 0.0)) for q in Q]
+    pts = [_arm_points(np.append(q, [0.0, 0.0])) for q in Q]
     links = [("waist", "elbow"), ("elbow", "wrist"), ("wrist", "gripper"), ("wrist", "tool")]
     u = np.linspace(0.0, 1.0, 41)[:, None]
     worst = math.inf
@@ -265,7 +278,7 @@ def test_every_link_of_the_arm_clears_every_obstacle_all_the_way(arm_plan: Plann
 
 
 def test_the_arm_plan_keeps_the_joint_limits(arm_plan: PlannedPath) -> None:
-    lim = _arm_limits()
+    lim = _arm_limits().subset(MOVED)
     t = np.linspace(0.0, arm_plan.duration, 20001)
     q, qd, qdd = arm_plan.sample_grid(t)
     assert np.all(q >= lim.lower - 1e-9)
@@ -286,6 +299,27 @@ def test_the_arm_plans_report(arm_plan: PlannedPath) -> None:
     assert r.path_error <= PathOptions().path_tolerance
     assert r.grid.size <= PathOptions().max_cells
     assert arm_plan.path_points().shape[1] == 3
+
+
+def test_luxos_head_goes_around_a_ball_with_its_virtual_base_held() -> None:
+    doc = load_yaml_text((CONFIGS / "luxo.yaml").read_text(), "luxo.yaml")
+    model = load_kinematics(doc, name="luxo")
+    ball = Sphere("ball", np.array([0.2, -0.05, 0.2]), 0.03, 0.01)
+    desk = HalfSpace("desk", np.array([0.0, 0.0, 1.0]), -0.05, 0.01)
+    q = model.q_from({"base_z": 0.02, "shoulder": -0.5, "elbow": 1.0, "head": -0.5})
+    virtual = ("base_x", "base_y", "base_z")
+    plan = plan_path(model, "head", q, (0.15, -0.12, 0.25), (desk, ball), locked=virtual)
+    assert plan.joint_names == ("base_yaw", "shoulder", "elbow")  # the head joint: at the head
+    t = np.linspace(0.0, plan.duration, 801)
+    Q = np.repeat(q[None, :], t.size, axis=0)
+    Q[:, [model.dof_index(j) for j in plan.joint_names]] = plan.sample_grid(t)[0]
+    origins = frame_poses(model, forward_kinematics(model, Q))[:, :, :3, 3]
+    head = origins[:, model.frame_index("head")]
+    assert float(np.max(np.linalg.norm(head - plan.timed.sample(t)[0], axis=1))) <= 1e-3
+    assert head[-1] == pytest.approx([0.15, -0.12, 0.25], abs=1e-5)
+    for a, b in (("elbow", "head"), ("head", "shade"), ("shoulder", "elbow")):
+        A, B = origins[:, model.frame_index(a)], origins[:, model.frame_index(b)]
+        assert float(np.min(ball.segment_distance(A, B))) >= 0.015 + 0.01 - 0.002
 
 
 # ------------------------------------------------------------------------------ refusals
