@@ -9,7 +9,8 @@ Then swapping two of them maps every reachable state to a reachable state, every
 step and every property's value to itself, so the search may keep one state per orbit: the
 *canonical* one, where the group's members hold their local states (state, variables) in
 sorted order.  Breadth-first over the orbits finds every verdict of the full search with the
-same shortest counterexample lengths; traces are turned back into real ones (:class:`Replay`).
+same shortest counterexample lengths; traces are turned back into real ones
+(:meth:`.explore.AnyExplorer.real_successor`).
 
 Only the ``any`` mode is reduced: the engine mode fires every enabled step of a tick in a fixed
 order and delivers one input per tick, so its state spaces stay small (eight free fingers:
