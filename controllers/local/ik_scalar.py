@@ -323,8 +323,9 @@ class ScalarTasks:
     ) -> list[float] | None:
         """The damped step ``argmin ‖Jδ − e‖² + μ'‖δ‖²`` with ``μ' = μ (tr(JᵀJ)/n + 1e-12)``,
         no joint moving more than ``max_step``, within the joint limits when they are
-        respected.  Per group of tasks: the unconstrained step scaled down to ``max_step``
-        (by one factor for all groups: the LM direction); a group whose scaled step would
+        respected (``q`` within them: the solver keeps it there).  Per group of tasks: the
+        unconstrained step scaled down to ``max_step`` (by one factor for all groups: the
+        LM direction); a group whose scaled step would
         cross a limit takes instead the exact minimiser within the box
         ``[max(lower − q, −max_step), min(upper − q, max_step)]`` — limits and trust region
         (:mod:`~motiond.controllers.local.ik_box`).  None when a block is not numerically
