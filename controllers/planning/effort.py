@@ -208,7 +208,7 @@ def min_effort_through_keys(
     weights: npt.ArrayLike | None = None,
     method: str = DEFAULT_METHOD,
     segments: int | None = None,
-    corridor: float | None = DEFAULT_CORRIDOR,
+    corridor: float | None = None,
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
 ) -> EffortPlan:
     """The minimum-effort interpolation through ``(time, pose)`` keys ("dynamically
@@ -217,6 +217,9 @@ def min_effort_through_keys(
     Args:
         times: key times [s], strictly increasing (≥ 2); the plan's t = 0 is ``times[0]``.
         poses: ``(keys, len(names))`` positions [rad | m].
+        corridor: as :func:`plan_min_effort`, but None by default: the keys already pin
+            the path (a corridor there presses on many rows and costs the hand's gesture
+            2.4 s of CPU instead of 0.7 s).
         the rest: as :func:`plan_min_effort`; ``segments`` defaults to 4 per key interval
             (at least 10).
 

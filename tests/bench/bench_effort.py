@@ -10,7 +10,8 @@ rest to rest over 2 s planned in ≤ 0.5 s, a hand gesture in ≤ 1 s.
 Cases: ``configs/arm.yaml``'s kinematics (the L-3 with its Coulomb friction), ``home`` →
 ``ready`` over 2 s, the joints' velocity and acceleration limits of that file, within the
 default 0.3 rad corridor around the min-jerk path and without one; ``configs/hand.yaml``'s 20
-joints, open → half-closed → fist over 1.2 s through a via key, the same two ways.
+joints, open → half-closed → fist over 1.2 s through a via key, without a corridor (the keys'
+default) and with one.
 
 Run: ``python tests/bench/bench_effort.py`` (about a minute).  OpenBLAS is held to one thread:
 the planner's matrices are small, and on a loaded 2-core host its worker threads cost ~10×.
@@ -131,8 +132,8 @@ def hand_case() -> dict[str, Any]:
     fist = np.array([0.0 if n.endswith("abduction") else 80 * DEG for n in names], dtype=np.float64)
     half = 0.5 * (open_hand + fist)
     out: dict[str, Any] = {}
-    for corridor in (DEFAULT_CORRIDOR, None):
-        key = "hand_open_half_fist_1.2s" + ("" if corridor is not None else "_no_corridor")
+    for corridor in (None, DEFAULT_CORRIDOR):  # None: the keys' default
+        key = "hand_open_half_fist_1.2s" + ("" if corridor is None else "_corridor_0.3rad")
         out[key] = {}
         for method in METHODS:
             if method == "steepest_projection":
