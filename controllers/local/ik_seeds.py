@@ -23,7 +23,9 @@ The draws are a scrambled Sobol sequence (:class:`scipy.stats.qmc.Sobol`, seeded
 discrepancy, so the table covers the box evenly rather than in random clumps, and
 deterministic.  The nearest entries are found with one matrix–vector product over
 precomputed features (``‖p − p*‖² = |p|² − 2p·p* + |p*|²``, ``‖R − R*‖²_F = 6 − 2 R:R*``) and
-a partial sort, ≈ 40 µs for 4096 entries instead of ≈ 1.3 ms for the full distance array.
+a partial sort: ≈ 50–170 µs for 4096 entries on this loaded machine, against ≈ 1.3 ms for
+the broadcast distance array and full sort it replaces (position-only tasks, the hand's five
+tips, skip the rotation features).
 """
 
 from __future__ import annotations
@@ -106,10 +108,9 @@ class SeedTable:
         self.positions: Array = np.ascontiguousarray(T[..., :3, 3])
         self.rotations: Array = np.ascontiguousarray(T[..., :3, :3])
         k = len(frames)
-        # per task: [p (3), R (9)] and |p|², so that one product gives every distance
-        self._features: Array = np.concatenate(
-            [self.positions, self.rotations.reshape(size, k, 9)], axis=-1
-        ).reshape(size, 12 * k)
+        # per task p (3) and R (9), and |p|²: one product per kind gives every distance
+        self._p_features: Array = np.ascontiguousarray(self.positions.reshape(size, 3 * k))
+        self._r_features: Array = np.ascontiguousarray(self.rotations.reshape(size, 9 * k))
         self._p2: Array = np.square(self.positions).sum(axis=-1)  # (size, k)
 
     def distances(
@@ -123,10 +124,12 @@ class SeedTable:
         wp2 = np.square(np.asarray(position_weights, dtype=np.float64))
         wo2 = np.square(np.asarray(orientation_weights, dtype=np.float64))
         p_star = targets[:, :3, 3]
-        R_star = targets[:, :3, :3].reshape(-1, 9)
-        v = np.concatenate([-2.0 * wp2[:, None] * p_star, -2.0 * wo2[:, None] * R_star], axis=1)
         const = float(wp2 @ np.square(p_star).sum(axis=1) + 6.0 * wo2.sum())
-        out: Array = self._features @ v.reshape(-1) + self._p2 @ wp2 + const
+        out: Array = self._p_features @ (-2.0 * wp2[:, None] * p_star).reshape(-1)
+        out += self._p2 @ wp2 + const
+        if wo2.any():  # position-only tasks (the hand's five tips) skip the rotations
+            R_star = targets[:, :3, :3].reshape(-1, 9)
+            out += self._r_features @ (-2.0 * wo2[:, None] * R_star).reshape(-1)
         return out
 
     def nearest(
