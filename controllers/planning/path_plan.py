@@ -13,11 +13,12 @@ carries the frame's timed Cartesian path for display.  The steps:
 3. shortcut, corners rounded, a C² spline in arc length, every point re-checked against the
    clearances (:mod:`.path_shape`);
 4. IK along the path every ``ik_step``, seeded from the previous sample: Newton steps of
-   least joint motion within the joint bounds (the soft limits, 5 mrad inside, when
-   ``limits`` are given; bounded least squares by :func:`scipy.optimize.lsq_linear`), the
-   other DOFs held — a redundant arm's solution moves continuously along the path instead
-   of jumping along its self-motion as a global solve may; a sample out of reach, or a joint
-   moving more than ``max_joint_step`` per ``ik_step`` (a singularity), is refused;
+   least weighted joint motion (the weights grow as a joint nears a limit) within the joint
+   bounds (the soft limits, 5 mrad inside, when ``limits`` are given; bounded least squares
+   by :func:`scipy.optimize.lsq_linear` when a bound is hit), the other DOFs held — a
+   redundant arm's solution moves continuously along the path instead of jumping along its
+   self-motion as a global solve may; a sample out of reach, or a joint moving more than
+   ``max_joint_step`` per ``ik_step`` (a singularity), is refused;
 5. timing: the minimum-jerk law along the arc, ``T`` stretched to the frame's speed and
    acceleration limits and every joint's (exactly, on a dense grid); the joints sampled every
    ``sample_period`` into a C² :class:`~motiond.controllers.motion.trajectory_io.
@@ -116,7 +117,7 @@ class PathOptions:
     sample_period: float = 0.02
     path_tolerance: float = 0.001
     check_step: float = 0.002
-    max_joint_step: float = 0.15
+    max_joint_step: float = 0.3
     method: str = "auto"
     max_cells: int = 262_144
     max_ik_samples: int = 2_000
@@ -524,21 +525,24 @@ class _Planner:
 
     def _solve_near(self, q_prev: Array, target: Array) -> tuple[Array, float, int]:
         """Newton steps from ``q_prev`` towards putting the frame at ``target`` [m], each the
-        least joint motion that does it: ``min ‖J δ − e‖² + λ‖δ‖²`` within the joint bounds
-        (the damped normal equations; :func:`scipy.optimize.lsq_linear` when a bound is hit).
-        Being local and of least motion, the solution moves continuously with the target —
-        no jump to another point of a redundant arm's self-motion; the first step also drifts
-        the joints towards the middle of their ranges in the null space of the position
-        (:data:`_CENTRING`), so that a joint does not run into its limit and leave the others
-        a singular chain.
+        least *weighted* joint motion that does it (weighted least norm, after Chan & Dubey
+        1995): ``δ = W⁻¹Jᵀ(J W⁻¹Jᵀ + λI)⁻¹ e`` with ``W_j = 1/(1 − u_j²)²``, ``u_j`` joint j's
+        place in its range (−1 … 1) — a joint slows as it nears a limit and the others take
+        over, instead of running into it and leaving them a near-singular chain.  A step that
+        would cross a bound is solved again within the bounds (bounded least squares,
+        :func:`scipy.optimize.lsq_linear`, in the weighted variables).  Being local, the
+        solution moves continuously with the target — no jump to another point of a redundant
+        arm's self-motion; the first step also drifts the joints, in the null space of the
+        position, towards the middle of their ranges (:data:`_CENTRING`).
 
         Returns:
             ``(q, position error [m], iterations)``.
         """
         model, cols, k = self.model, self.cols, self.k_frame
         lo, hi = self.ik_model.lower[cols], self.ik_model.upper[cols]
+        mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
         q = q_prev.copy()
-        damping = 1e-6  # [m²/rad²]: a step of 1 rad is worth 1 mm of error
+        damping = 1e-8  # [m²]: regularises J W⁻¹ Jᵀ at a singularity
         err = math.inf
         for it in range(1, 11):
             kin = forward_kinematics(model, q)
@@ -547,18 +551,21 @@ class _Planner:
             if err <= 1e-7:
                 return q, err, it - 1
             J = frame_jacobian(model, kin, k)[:3, cols]
-            step = np.linalg.solve(J.T @ J + damping * np.eye(cols.size), J.T @ e)
             x = q[cols]
+            u = np.clip((x - mid) / half, -0.999, 0.999)
+            winv = (1.0 - u * u) ** 2  # W⁻¹
+            JW = J * winv
+            M = JW @ J.T + damping * np.eye(3)
+            step = JW.T @ np.linalg.solve(M, e)
             if it == 1:  # a redundant chain drifts, in its null space, away from its limits
-                mid, half = 0.5 * (hi + lo), 0.5 * (hi - lo)
                 drift = _CENTRING * ((mid - x) / half) ** 3 * half
-                JJt = J @ J.T + damping * np.eye(3)
-                step += drift - J.T @ np.linalg.solve(JJt, J @ drift)
+                step += drift - JW.T @ np.linalg.solve(M, J @ drift)
             if np.any(x + step < lo) or np.any(x + step > hi):
-                A = np.vstack([J, math.sqrt(damping) * np.eye(cols.size)])
+                root = np.sqrt(winv)  # δ = W^(-1/2) y
+                A = np.vstack([J * root, math.sqrt(damping) * np.eye(cols.size)])
                 b = np.concatenate([e, np.zeros(cols.size)])
-                lb, ub = np.minimum(lo - x, 0.0), np.maximum(hi - x, 0.0)
-                step = lsq_linear(A, b, bounds=(lb, np.maximum(ub, lb + 1e-12))).x
+                lb, ub = np.minimum(lo - x, 0.0) / root, np.maximum(hi - x, 0.0) / root
+                step = root * lsq_linear(A, b, bounds=(lb, np.maximum(ub, lb + 1e-12))).x
             q[cols] = np.clip(x + step, lo, hi)
         kin = forward_kinematics(model, q)
         err = float(np.linalg.norm(target - frame_pose(model, kin, k)[:3, 3]))

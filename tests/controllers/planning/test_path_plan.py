@@ -301,6 +301,23 @@ def test_the_arm_plans_report(arm_plan: PlannedPath) -> None:
     assert arm_plan.path_points().shape[1] == 3
 
 
+def test_from_home_the_folded_arm_unfolds_smoothly_past_its_elbow_limit(arm: ArmFixture) -> None:
+    """From home (elbow 80°, its soft limit 95°) down to the desk's front: the least-motion
+    IK folds the elbow first; weighted by the joints' distance from their limits, it hands
+    over to shoulder and wrist before the limit instead of jumping (refused before)."""
+    model, obstacles = arm
+    lim = _arm_limits()
+    plan = plan_path(model, "tool", HOME, (0.2, 0.0, 0.1), obstacles, limits=lim)
+    t = np.linspace(0.0, plan.duration, 4001)
+    q, qd, _ = plan.sample_grid(t)
+    sub = lim.subset(plan.joint_names)
+    assert np.all(q <= sub.upper + 1e-9)
+    assert np.all(np.abs(qd) <= sub.velocity * (1 + 1e-6))
+    end = _arm_points(np.append(q[-1], [0.0, 0.0]))["tool"]
+    assert end == pytest.approx([0.2, 0.0, 0.1], abs=1e-5)
+    assert plan.duration < 3.0  # no crawl through a near-singular stretch
+
+
 def test_luxos_head_goes_around_a_ball_with_its_virtual_base_held() -> None:
     doc = load_yaml_text((CONFIGS / "luxo.yaml").read_text(), "luxo.yaml")
     model = load_kinematics(doc, name="luxo")
