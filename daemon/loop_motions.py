@@ -469,6 +469,12 @@ class MotionStage:
                 return
             plan.idx = np.array([s.index[n] for n in motion.joint_names], dtype=np.intp)
         names = tuple(s.names[i] for i in plan.idx)
+        if tuple(motion.joint_names) != names and set(motion.joint_names) <= set(names):
+            # the planner moves fewer joints than it was given (a joint that cannot move the
+            # frame): those it does not move hold; its own are checked and started
+            plan.start = plan.start[[names.index(n) for n in motion.joint_names]]
+            plan.idx = np.array([s.index[n] for n in motion.joint_names], dtype=np.intp)
+            names = tuple(motion.joint_names)
         if tuple(motion.joint_names) != names:
             self.plan_failed(
                 done.plan_id,

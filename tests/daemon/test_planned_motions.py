@@ -211,11 +211,25 @@ def test_a_plan_whose_start_the_rig_left_fails_instead_of_lurching() -> None:
 def test_a_plan_for_other_joints_than_asked_is_refused() -> None:
     rig = _Rig()
     q0, q1 = _goal(rig)
-    job = PlanJob(mj_goto, (("elbow", "shoulder"), q0, q1, 1.0))
+    job = PlanJob(mj_goto, (("elbow", "head"), q0, q1, 1.0))
     mid = rig.ask(job, NAMES).data["motion_id"]
     rig.deliver()
     rig.run.step()
-    assert "not for shoulder, elbow" in rig.record(mid)["reason"]
+    assert "answered for elbow, head, not for shoulder, elbow" in rig.record(mid)["reason"]
+
+
+def test_a_plan_of_fewer_joints_than_asked_moves_those_and_holds_the_others() -> None:
+    rig = _Rig()
+    s = rig.loop.state
+    q0, q1 = _goal(rig)
+    held = s.ref[s.index["shoulder"]]
+    job = PlanJob(mj_goto, (("elbow",), q0[1:], q1[1:], 1.0))
+    mid = rig.ask(job, NAMES).data["motion_id"]
+    rig.deliver()
+    rig.run.run_for(1.2)
+    assert rig.statuses(mid) == ["planning", "started", "finished"]
+    assert s.ref[s.index["elbow"]] == pytest.approx(q1[1], abs=1e-12)
+    assert s.ref[s.index["shoulder"]] == held
 
 
 def test_a_plan_cannot_start_from_moving_joints() -> None:
@@ -394,13 +408,10 @@ GLIDE = """
 def _glide_rig(extra: str = GLIDE) -> _Rig:
     """Luxo with a ``glide`` event: a minimum-effort goto to its rest pose, from the ESM."""
     text = (CONFIGS / "luxo.yaml").read_text()
-    text = text.replace(
-        "states: [Idle, Nodding, Hopping, Looking]",
-        "states: [Idle, Nodding, Hopping, Looking, Gliding]",
-    )
-    text = text.replace(
-        "client: [nod, hop, look, rest, stop]", "client: [nod, hop, look, rest, stop, glide]"
-    )
+    text, n = re.subn(r"states: \[Idle, ", "states: [Idle, Gliding, ", text, count=1)
+    assert n == 1
+    text, n = re.subn(r"client: \[", "client: [glide, ", text, count=1)
+    assert n == 1
     marker = '        - "Looking -> Idle on stop: ik.stop(head)"\n'
     assert marker in text
     text = text.replace(marker, marker + extra.lstrip("\n"))
