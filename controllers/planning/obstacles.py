@@ -231,11 +231,18 @@ _KEYS = {
 _TYPES = ", ".join(_KEYS)
 
 
+_LARGEST = 1000.0  # [m] (or rad): no rig's workspace is a kilometre; larger is a typo
+
+
 def _quantity(doc: ConfigDocument, path: KeyPath, kind: str) -> float:
     try:
-        return parse_quantity(doc.get(path), kind, where="value")
+        x = parse_quantity(doc.get(path), kind, where="value")
     except ValueError as exc:
         raise doc.error(path, str(exc)) from None
+    if abs(x) > _LARGEST:
+        unit = "rad" if kind == "angle" else "m"
+        raise doc.error(path, f"must be within ±{_LARGEST:g} {unit} (got {x:.6g})")
+    return x
 
 
 def _vector(doc: ConfigDocument, path: KeyPath, kind: str, what: str) -> Array:
@@ -275,7 +282,7 @@ def _one(doc: ConfigDocument, path: KeyPath, index: int) -> Obstacle:
             path, f"must be a mapping with a type ({_TYPES}) and a clearance (got {spec!r})"
         )
     kind = spec.get("type")
-    if kind not in _KEYS:
+    if not isinstance(kind, str) or kind not in _KEYS:
         where = (*path, "type") if "type" in spec else path
         raise doc.error(where, f"needs a type: one of {_TYPES} (got {kind!r})")
     for key in spec:

@@ -224,6 +224,57 @@ def test_plain_data_from_the_api_is_parsed_with_the_same_rules() -> None:
     assert obstacles_from_data(None) == ()
 
 
+_ATOMS = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-3, 3),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from(["", "x", "1 mm", "3 furlong", "box", "sphere", "plane", "30 deg"]),
+)
+_KEYS = st.sampled_from(
+    ["name", "type", "clearance", "potential", "centre", "center", "size", "yaw", "rpy",
+     "radius", "normal", "height", "colour"]
+)  # fmt: skip
+_JUNK = st.recursive(
+    _ATOMS,
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(_KEYS, inner, max_size=5),
+    max_leaves=12,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    data=st.lists(
+        st.dictionaries(_KEYS, _JUNK, max_size=7)
+        | st.fixed_dictionaries(
+            {"type": st.sampled_from(["box", "sphere", "plane"]), "clearance": _JUNK},
+            optional={"centre": _JUNK, "size": _JUNK, "radius": _JUNK, "yaw": _JUNK},
+        ),
+        max_size=3,
+    )
+    | _JUNK
+)
+def test_hostile_data_is_refused_with_a_config_error_or_parsed(data: object) -> None:
+    refused: ConfigError | None = None
+    try:
+        obstacles = obstacles_from_data(data)
+    except ConfigError as exc:  # the only way it may fail
+        refused = exc
+    if refused is not None:
+        assert str(refused).startswith("request")
+        return
+    for o in obstacles:  # what parses is finite and of sane size
+        assert math.isfinite(o.clearance)
+        assert o.clearance >= 0.0
+
+
+def test_absurd_sizes_are_typos() -> None:
+    with pytest.raises(ConfigError, match="within ±1000 m"):
+        obstacles_from_data(
+            [{"type": "sphere", "centre": [0, 0, 0], "radius": 1e308, "clearance": 0}]
+        )
+
+
 def test_the_arm_config_declares_its_desk_and_every_named_pose_is_clear_of_it() -> None:
     text = (CONFIGS / "arm.yaml").read_text()
     doc = load_yaml_text(text, "arm.yaml")
