@@ -59,6 +59,9 @@ PLAN_TIME_LIMIT = 10.0
 PLAN_QUEUE = 4
 """Plans that may wait for the worker; one more is refused ("busy planning")."""
 
+_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+"""The worker's environment: one thread per BLAS (set while it is spawned)."""
+
 WORKER_NICE = 10
 """How much lower the worker process's priority is than a normal process's (``nice``)."""
 
@@ -243,7 +246,18 @@ class ProcessPlanner:
         """Spawn the worker process (the planner's thread)."""
         parent, child = self._ctx.Pipe(duplex=True)
         proc = self._ctx.Process(target=_worker, args=(child,), name="motiond-planner", daemon=True)
-        proc.start()
+        # One BLAS thread in the worker: the plans are many small products, and OpenBLAS's
+        # threads spinning on a small machine made them ~13x slower (and took the loop's core).
+        saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+        os.environ.update(_ONE_THREAD)
+        try:
+            proc.start()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
         child.close()
         self._proc, self._conn = proc, parent
 
