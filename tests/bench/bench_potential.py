@@ -9,9 +9,10 @@ Prints JSON:
   time of ``relax_potential``, iterations and the Laplace residual (max |P − mean of
   neighbours| over the free cells);
 * the TRILHA scene planned (search, shaping, timing);
-* a whole L-3 plan around the desk and the block of ``configs/arm.yaml`` (from a raised pose
-  to behind the block, within the soft limits): time, grid, re-searches, length, duration,
-  the body's worst margin.
+* whole L-3 plans around the desk and the block of ``configs/arm.yaml`` within the soft
+  limits (from a raised pose and from home to behind the block; from home to the desk's
+  front, ``motionctl plan``'s example): time, grid, re-searches, length, duration, the body's
+  worst margin.
 
 OpenBLAS's threads are pinned to 1 before numpy loads (``OPENBLAS_NUM_THREADS``, unless
 set): on a shared 2-core host its worker threads spin against the other processes and made
@@ -149,19 +150,18 @@ def _soft_limits(doc: Any, names: tuple[str, ...]) -> JointLimits:
     return JointLimits.build(names, lo, hi, vel, acc)
 
 
-def arm_plan() -> dict[str, Any]:
+def arm_plan(start_deg: tuple[float, ...], goal: tuple[float, float, float]) -> dict[str, Any]:
     doc = load_yaml_text(ARM.read_text(), str(ARM))
     model = load_kinematics(doc, name="arm")
     obstacles = parse_obstacles(doc)
     limits = _soft_limits(doc, ("waist", "shoulder", "elbow", "wrist_pitch", "wrist_roll"))
-    start = np.radians([0.0, -45.0, 70.0, 0.0, 0.0, 0.0])
-    goal = (0.13, -0.18, 0.10)
+    start = np.radians([*start_deg, 0.0])
     plan, wall, cpu = _timed(
         lambda: plan_path(model, "tool", start, goal, obstacles, limits=limits), 3
     )
     r = plan.report
     return {
-        "from_q_deg": [0, -45, 70, 0, 0],
+        "from_q_deg": list(start_deg),
         "goal_m": list(goal),
         "obstacles": [o.name for o in obstacles],
         "ms": round(1e3 * wall, 1),
@@ -194,7 +194,9 @@ def main() -> dict[str, Any]:
         "grid_128x128": grid_2d(),
         "grid_64x64x64": grid_3d(),
         "trilha": trilha_plan(),
-        "arm_around_the_block": arm_plan(),
+        "arm_around_the_block": arm_plan((0, -45, 70, 0, 0), (0.13, -0.18, 0.10)),
+        "arm_from_home_around_the_block": arm_plan((0, -80, 80, 40, 0), (0.13, -0.18, 0.10)),
+        "arm_from_home_to_the_desk_front": arm_plan((0, -80, 80, 40, 0), (0.2, 0.0, 0.1)),
     }
 
 
