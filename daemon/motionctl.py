@@ -441,12 +441,19 @@ def _plan_lines(record: MotionRecord) -> list[str]:
         if isinstance(value, Mapping):
             return ", ".join(f"{k} {text(v)}" for k, v in value.items())
         if isinstance(value, (list, tuple)):
+            if all(isinstance(v, str) for v in value):
+                return ", ".join(value)
             return f"{len(value)} points"
         return str(value)
 
     lines = [f"  {key}: {text(value)}" for key, value in (record.plan or {}).items()]
     if record.planning_s is not None:
         lines.append(f"  planned in: {record.planning_s:.3g} s")
+    for frame, e in (record.path_error or {}).items():
+        lines.append(
+            f"  path error of {frame}: rms {e['rms_mm']:.3g} mm, max {e['max_mm']:.3g} mm "
+            f"({e['samples']:.0f} samples)"
+        )
     return lines
 
 
