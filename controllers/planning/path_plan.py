@@ -60,7 +60,14 @@ from motiond.controllers.motion.trajectory_io import TrajectoryClip
 from .body import Clash, body_capsules, worst_clash
 from .grid import Grid
 from .obstacles import Obstacle, point_margins
-from .path_shape import TAU, CartesianPath, TimedPath, min_jerk, stretch_duration
+from .path_shape import (
+    TAU,
+    CartesianPath,
+    TimedPath,
+    fastest_timing,
+    min_jerk,
+    stretch_duration,
+)
 from .point_path import mm, search_path, xyz
 from .potential import METHODS, PotentialField
 
@@ -81,6 +88,11 @@ class PathOptions:
         beta: the length's weight β.
         link_radius: every link capsule's radius [m] (the frame's own capsule included).
         link_radii: per-capsule radius [m] by capsule (``"elbow→wrist_pitch"``) or end frame.
+        timing: ``"fastest"`` (default) — the fastest speed profile along the path within the
+            frame's and the joints' speed and acceleration limits (two-pass integration,
+            :mod:`.speed_profile`; jerk unbounded, rounded by the clip's C² spline); or
+            ``"min_jerk"`` — the minimum-jerk law, one duration stretched to the tightest
+            point (smooth, slower).
         max_speed: the frame's largest speed along the path [m/s].
         max_acceleration: its largest acceleration (tangential and centripetal) [m/s²].
         duration: the wished duration [s] (stretched when the limits need longer).
@@ -108,6 +120,7 @@ class PathOptions:
     beta: float = 1.0
     link_radius: float = 0.015
     link_radii: Mapping[str, float] = field(default_factory=dict)
+    timing: str = "fastest"
     max_speed: float = 0.2
     max_acceleration: float = 0.5
     duration: float | None = None
@@ -144,6 +157,8 @@ class PathOptions:
             math.isfinite(self.duration) and self.duration >= 0.0
         ):
             raise MotionError(f"duration must be a finite number ≥ 0 s (got {self.duration!r})")
+        if self.timing not in ("fastest", "min_jerk"):
+            raise MotionError(f"timing must be fastest or min_jerk (got {self.timing!r})")
         if not 0 <= self.repairs <= 20:
             raise MotionError(f"path option repairs must be 0–20 (got {self.repairs})")
         for name in ("max_cells", "max_ik_samples", "max_ik_iterations", "max_check_samples"):
@@ -246,6 +261,10 @@ class PlannedPath:
 
 
 _mm, _xyz = mm, xyz
+_SPEED_SHARE = 0.95
+_ACCELERATION_SHARE = 0.9
+"""The fastest profile uses this share of each speed and acceleration limit: the C² clip
+through its samples rounds its acceleration steps, a little beyond them."""
 _CENTRING = 0.02
 """Per IK sample, a joint at its limit is moved this fraction of its half-range towards its
 middle within the null space of the frame's position (a cubic law: little near the middle)."""
@@ -613,37 +632,59 @@ class _Planner:
     def _time(
         self, path: CartesianPath, q_of_s: PchipInterpolator
     ) -> tuple[TimedPath, TrajectoryClip]:
-        """Step 5: the shortest min-jerk duration within every limit, and the joint clip."""
+        """Step 5: the timing within every limit (``timing``), and the joint clip."""
         opts, L = self.opts, path.length
-        s_tau = L * min_jerk(TAU)[0]
-        tv, ta = stretch_duration(
-            path.derivative(s_tau, 1), path.derivative(s_tau, 2), opts.max_speed,
-            opts.max_acceleration, L, vector=True,
-        )  # fmt: skip
         if self.limits is not None:
             sub = self.limits.subset(self.joints)
             vel, acc = sub.velocity, sub.acceleration
         else:
             vel = self.model.velocity_limit[self.cols]
             acc = self.model.acceleration_limit[self.cols]
-        jv, ja = stretch_duration(q_of_s(s_tau, 1), q_of_s(s_tau, 2), vel, acc, L)
-        # 2 %: the clip's spline in time through the samples is not exactly q(s(t))
-        T = 1.02 * max(tv, ta, jv, ja, opts.duration or 0.0, 0.1)
-        timed = TimedPath(path, T)
-        times = np.linspace(0.0, T, max(3, math.ceil(T / opts.sample_period) + 1))
-        try:
-            clip = TrajectoryClip(
-                self.joints, times, q_of_s(timed.arc(times)[0]),
-                limits=self.limits.subset(self.joints) if self.limits else None,
-                name=f"path of {self.frame}",
+        if opts.timing == "fastest":
+            grid = np.linspace(0.0, L, max(3, math.ceil(L / 0.001) + 1))
+            profile = fastest_timing(
+                path, _SPEED_SHARE * opts.max_speed, _ACCELERATION_SHARE * opts.max_acceleration,
+                d1=q_of_s(grid, 1), d2=q_of_s(grid, 2), speed=_SPEED_SHARE * vel,
+                acceleration=_ACCELERATION_SHARE * acc, grid=grid,
             )  # fmt: skip
-        except MotionError as exc:
-            raise MotionError(
-                f"the planned path of {self.frame!r} over {T:.2f} s: {exc.problem} — lower "
-                "max_speed or max_acceleration, or give a longer duration",
-                joint=exc.joint,
-            ) from None
-        return timed, clip
+            if opts.duration is not None and opts.duration > profile.duration:
+                profile = profile.slowed(opts.duration / profile.duration)
+        else:
+            s_tau = L * min_jerk(TAU)[0]
+            tv, ta = stretch_duration(
+                path.derivative(s_tau, 1), path.derivative(s_tau, 2), opts.max_speed,
+                opts.max_acceleration, L, vector=True,
+            )  # fmt: skip
+            jv, ja = stretch_duration(q_of_s(s_tau, 1), q_of_s(s_tau, 2), vel, acc, L)
+            # 2 %: the clip's spline in time through the samples is not exactly q(s(t))
+            T = 1.02 * max(tv, ta, jv, ja, opts.duration or 0.0, 0.1)
+        limits = self.limits.subset(self.joints) if self.limits else None
+        problem = ""
+        for _ in range(8):  # the clip's spline through the samples may overshoot a limit
+            timed = (
+                TimedPath(path, profile.duration, profile)
+                if opts.timing == "fastest"
+                else (TimedPath(path, T))
+            )
+            times = np.linspace(
+                0.0, timed.duration, max(3, math.ceil(timed.duration / opts.sample_period) + 1)
+            )
+            try:
+                clip = TrajectoryClip(
+                    self.joints, times, q_of_s(timed.arc(times)[0]), limits=limits,
+                    name=f"path of {self.frame}",
+                )  # fmt: skip
+                return timed, clip
+            except MotionError as exc:
+                problem = exc.problem
+                if opts.timing == "fastest":
+                    profile = profile.slowed(1.1)
+                else:
+                    T *= 1.1
+        raise MotionError(
+            f"the planned path of {self.frame!r} over {timed.duration:.2f} s: {problem} — lower "
+            "max_speed or max_acceleration, or give a longer duration"
+        )
 
     def _check(self, timed: TimedPath, clip: TrajectoryClip) -> tuple[float, Clash | None, int]:
         """Step 6: the played trajectory against the path and the body against obstacles."""

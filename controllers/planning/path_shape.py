@@ -30,10 +30,13 @@ import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 
 from .obstacles import Obstacle, point_margins, segment_margins
+from .speed_profile import SpeedProfile, fastest_profile
 
 __all__ = [
     "CartesianPath",
     "TimedPath",
+    "curvature",
+    "fastest_timing",
     "min_jerk",
     "round_corners",
     "shortcut",
@@ -223,18 +226,23 @@ def stretch_duration(
 
 @dataclass(frozen=True, eq=False)
 class TimedPath:
-    """A Cartesian path played with the minimum-jerk law, rest to rest.
+    """A Cartesian path played rest to rest: the minimum-jerk law over ``duration``, or a
+    speed profile (:mod:`.speed_profile`).
 
     Attributes:
         path: the geometric path.
         duration: ``T`` [s].
+        profile: ``s(t)`` when not the minimum-jerk law (its duration is ``T``).
     """
 
     path: CartesianPath
     duration: float
+    profile: SpeedProfile | None = None
 
     def arc(self, t: npt.ArrayLike) -> tuple[Array, Array, Array]:
         """``s`` [m], ``ṡ`` [m/s], ``s̈`` [m/s²] at times ``t`` [s] (clamped to [0, T])."""
+        if self.profile is not None:
+            return self.profile.arc(t)
         T = self.duration
         f, f1, f2 = min_jerk(np.asarray(t, dtype=np.float64) / T)
         L = self.path.length
@@ -265,3 +273,55 @@ class TimedPath:
         T = np.eye(4)
         T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, np.cross(x, y), self.path.position(s)
         return T
+
+
+def curvature(path: CartesianPath, s: Array) -> Array:
+    """κ = |p' × p''| / |p'|³ [1/m] at arcs ``s``."""
+    d1 = path.derivative(s, 1)
+    d2 = path.derivative(s, 2)
+    out: Array = np.linalg.norm(np.cross(d1, d2), axis=-1) / np.maximum(
+        np.linalg.norm(d1, axis=-1) ** 3, 1e-12
+    )
+    return out
+
+
+def fastest_timing(
+    path: CartesianPath,
+    max_speed: float,
+    max_acceleration: float,
+    *,
+    step: float = 0.001,
+    d1: Array | None = None,
+    d2: Array | None = None,
+    speed: Array | None = None,
+    acceleration: Array | None = None,
+    grid: Array | None = None,
+) -> SpeedProfile:
+    """The fastest rest-to-rest profile along ``path`` within the frame's ``max_speed``
+    [m/s] and ``max_acceleration`` [m/s²] (tangential and centripetal) and, given ``d1``,
+    ``d2`` (``X'``, ``X''`` on ``grid``, (N, K)) with ``speed`` and ``acceleration`` (K,), the
+    limits of the quantities ``X`` (joints).  ``grid``: the arcs [m] (default every ``step``).
+    """
+    L = path.length
+    s = grid if grid is not None else np.linspace(0.0, L, max(3, math.ceil(L / step) + 1))
+    tangent = np.linalg.norm(path.derivative(s, 1), axis=-1)
+    cap = max_speed / np.maximum(tangent, 1e-12)
+    if d1 is None or d2 is None or speed is None or acceleration is None:
+        d1 = np.zeros((s.size, 0))
+        d2 = np.zeros((s.size, 0))
+        acc = np.zeros(0)
+    else:
+        with np.errstate(divide="ignore"):
+            joint_caps = np.where(np.isfinite(speed), speed / np.abs(d1), np.inf)
+        cap = np.minimum(cap, np.min(joint_caps, axis=1, initial=np.inf))
+        finite = np.isfinite(acceleration)
+        d1, d2, acc = d1[:, finite], d2[:, finite], np.asarray(acceleration)[finite]
+    # the curvature varies between grid points while s̈ is constant there: each point takes
+    # the largest of its neighbourhood (two points each side), so the cell's far end holds too
+    k = curvature(path, np.concatenate([s, 0.5 * (s[1:] + s[:-1])]))
+    kappa = np.maximum(k[: s.size], np.concatenate([[0.0], k[s.size :]]))
+    kappa = np.maximum(kappa, np.concatenate([k[s.size :], [0.0]]))
+    for shift in (1, 2):
+        kappa = np.maximum(kappa, np.concatenate([kappa[shift:], kappa[-shift:]]))
+        kappa = np.maximum(kappa, np.concatenate([kappa[:shift], kappa[:-shift]]))
+    return fastest_profile(s, cap, kappa, max_acceleration, d1, d2, acc)

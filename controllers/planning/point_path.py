@@ -26,6 +26,7 @@ from .path_shape import (
     CartesianPath,
     TimedPath,
     clearance_check,
+    fastest_timing,
     min_jerk,
     round_corners,
     shortcut,
@@ -213,10 +214,12 @@ def plan_point_path(
     duration: float | None = None,
     blend: float = 0.05,
     step: float = 0.002,
+    timing: str = "fastest",
 ) -> PointPlan:
-    """:func:`search_path`, then timed: the shortest min-jerk duration within ``max_speed``
-    [m/s] and ``max_acceleration`` [m/s²] (tangential and centripetal), or ``duration`` [s]
-    when that is longer.
+    """:func:`search_path`, then timed within ``max_speed`` [m/s] and ``max_acceleration``
+    [m/s²] (tangential and centripetal), or over ``duration`` [s] when that is longer:
+    ``timing="fastest"`` — the fastest speed profile (:mod:`.speed_profile`), or
+    ``"min_jerk"`` — the minimum-jerk law, one duration for the whole path.
 
     Raises:
         MotionError: as :func:`search_path`; a start or goal off the grid's plane.
@@ -230,11 +233,20 @@ def plan_point_path(
             raise MotionError(f"the {what} {xyz(p)} is off the grid's plane z = {grid.origin[2]}")
         if not grid.contains(p):
             raise MotionError(f"the {what} {xyz(p)} is off the grid")
+    if timing not in ("fastest", "min_jerk"):
+        raise MotionError(f"timing must be fastest or min_jerk (got {timing!r})")
     found = search_path(
         grid, obstacles, p0, p1, radius=radius, alpha=alpha, beta=beta, method=method,
         blend=blend, step=step,
     )  # fmt: skip
     path = found.path
+    if timing == "fastest":
+        # under the limits: the spline's parameter is chord length, not quite arc length
+        # (|p'| ≈ 1, p'·p'' ≈ 0, the profile assumes both), and s̈ is constant over 1 mm cells
+        profile = fastest_timing(path, 0.995 * max_speed, 0.98 * max_acceleration)
+        if duration is not None and duration > profile.duration:
+            profile = profile.slowed(duration / profile.duration)
+        return PointPlan(found, TimedPath(path, profile.duration, profile))
     s_tau = path.length * min_jerk(TAU)[0]
     tv, ta = stretch_duration(
         path.derivative(s_tau, 1), path.derivative(s_tau, 2), max_speed, max_acceleration,
