@@ -13,7 +13,8 @@ run to its end (``finished(jump)`` takes the machine back), and while it plays
   servos' own lag under load, deterministic in virtual time;
 * for the arm's line and circle, the tool's path error — the forward kinematics of the
   measured joints against the planned path (the forward kinematics of the plan at that time),
-  an independent product of the L-3's modified DH transforms (thesis §10.3) — within a bound.
+  an independent product of the L-3's modified DH transforms (thesis §10.3,
+  :mod:`tests.controllers.motion.thesis_chains`) — within a bound.
 
 The figures are printed (``pytest -s``); docs/motion.md quotes them.  The bounds sit above the
 measured figures with margin; they are what the servos do, not what the planner promises.
@@ -32,6 +33,7 @@ from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.controllers.motion.cartesian import PlannedClip
 from motiond.controllers.motion.clip import KeyframeClip
 from motiond.daemon.service import CommandOutcome, SendEvent
+from tests.controllers.motion.thesis_chains import ARM_JOINTS, l3_tool
 from tests.daemon.physics_run import FloatArray, PhysicsRun, with_feedforward
 from tests.daemon.rig_support import load
 
@@ -78,35 +80,11 @@ CASES = [
     Case("luxo-feetech", "shy", "lamp", "Shy", "Idle", D(12.0), D(3.5)),  # 8.05° / 1.39°
     Case("hand", "okay", "hand", "ToOkay", "Open", D(8.0), D(4.5), after="Okay"),  # 6.01°/3.21°
     Case("hand", "h_loose", "hand", "Loosening", "Open", D(8), D(4.5), after="Loose"),  # 5.21/1.37
-    Case("arm", "line", "arm", "Drawing", "Ready", D(5.0), D(2.0), ("ready",)),  # 3.35° / 1.33°
-    Case("arm", "circle", "arm", "Drawing", "Ready", D(6.0), D(2.0), ("ready",)),  # 4.12° / 0.93°
-    Case("arm", "pick", "arm", "Picking", "Ready", D(8.0), D(2.0), ("ready",)),  # 6.09° / 1.39°
+    Case("arm", "line", "arm", "Drawing", "Ready", D(4.5), D(1.5), ("ready",)),  # 2.56° / 0.94°
+    Case("arm", "circle", "arm", "Drawing", "Ready", D(5.0), D(1.5), ("ready",)),  # 3.17° / 0.78°
+    Case("arm", "pick", "arm", "Picking", "Ready", D(8.0), D(2.0), ("ready",)),  # 6.09° / 1.36°
 ]
 """Measured (max / RMS over the clip's joints and ticks) in the comments: deterministic."""
-
-
-def l3_tool(q: FloatArray) -> FloatArray:
-    """The L-3's tool point [m] for joints (..., 5) = waist, shoulder, elbow, wrist pitch, wrist
-    roll [rad]: Craig's modified DH ``Rx(α)·Tx(a)·Rz(θ)·Tz(d)`` with configs/arm.yaml's
-    parameters (d1 = 50 mm, α1 = −90°, a2 = 120 mm, a3 = 100 mm, α4 = +90°) and the tool 60 mm
-    along the roll axis — written here, apart from the model's own kinematics."""
-    q = np.atleast_2d(q)
-    out = np.empty((q.shape[0], 3))
-    dh = ((0.0, 0.0, 0.05), (-math.pi / 2, 0.0, 0.0), (0.0, 0.12, 0.0), (0.0, 0.10, 0.0),
-          (math.pi / 2, 0.0, 0.0))  # fmt: skip
-    for i, row in enumerate(q):
-        T = np.eye(4)
-        for (alpha, a, d), theta in zip(dh, row, strict=True):
-            ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
-            T = T @ np.array(
-                [[ct, -st, 0.0, a], [st * ca, ct * ca, -sa, -sa * d],
-                 [st * sa, ct * sa, ca, ca * d], [0.0, 0.0, 0.0, 1.0]]
-            )  # fmt: skip
-        out[i] = (T @ np.array([0.0, 0.0, 0.06, 1.0]))[:3]
-    return out
-
-
-ARM_JOINTS = ("waist", "shoulder", "elbow", "wrist_pitch", "wrist_roll")
 
 
 class Played:
@@ -204,7 +182,9 @@ def tool_path_error(p: Played, clip: KeyframeClip, rec: Record) -> FloatArray:
     for c, name in enumerate(clip.joint_names):
         if name in ARM_JOINTS:
             plan[:, ARM_JOINTS.index(name)] = rec.planned[:, c]
-    error: FloatArray = np.linalg.norm(l3_tool(measured) - l3_tool(plan), axis=1)
+    tool_measured = np.array([l3_tool(row) for row in measured])
+    tool_plan = np.array([l3_tool(row) for row in plan])
+    error: FloatArray = np.linalg.norm(tool_measured - tool_plan, axis=1)
     return error
 
 
@@ -247,9 +227,9 @@ def test_the_event_plays_the_clip_to_its_end_within_the_tracking_bound(case: Cas
     assert rms < case.rms_bound
 
 
-PATH_BOUNDS = {"line": (6e-3, 10e-3), "circle": (5e-3, 9e-3)}
-"""[m] RMS and max of the arm's tool path error, feedforward on (measured: line 4.14 / 7.18 mm,
-circle 3.15 / 5.85 mm — the STS3215s' lag behind a moving reference, which the gravity and
+PATH_BOUNDS = {"line": (5e-3, 9e-3), "circle": (4e-3, 9e-3)}
+"""[m] RMS and max of the arm's tool path error, feedforward on (measured: line 3.46 / 5.87 mm,
+circle 2.63 / 5.75 mm — the STS3215s' lag behind a moving reference, which the gravity and
 inertia feedforward does not remove: tests/bench/bench_thesis_clips.py has it without)."""
 
 
@@ -277,4 +257,4 @@ def test_the_independent_l3_product_is_the_models_tool_point() -> None:
         for name, x in zip(ARM_JOINTS, q5, strict=True):
             q[model.dof_index(name)] = x
         want = frame_pose(model, forward_kinematics(model, q), "tool")[:3, 3]
-        np.testing.assert_allclose(l3_tool(q5)[0], want, atol=1e-12)
+        np.testing.assert_allclose(l3_tool(q5), want, atol=1e-12)
