@@ -25,7 +25,7 @@ event-driven caller jump over ticks in which nothing can happen, with the identi
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from .commands import Command
@@ -187,6 +187,12 @@ class Engine:
         self._fired = bytearray(len(network.steps))
         self._tick = 0
         self._cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
+        self._by_source: dict[tuple[int, Value], list[Step]] = {}
+        for step in network.steps:  # each step under its first member's (slot, source)
+            if step.sources:
+                self._by_source.setdefault(step.sources[0], []).append(step)
+        self._sourceless = [s for s in network.steps if not s.sources]
+        self._plain = [s.input is None and not s.timers for s in network.steps]
         self._sensors = {s.name: s for s in network.sensors}
         self._accepts = _acceptance(network)
         self._records: tuple[tuple[Template, ...], ...] | None = None
@@ -285,7 +291,14 @@ class Engine:
         key = tuple(self._mem[: self._n])
         cands = self._cache.get(key)
         if cands is None:
-            cands = self._cache[key] = self.network.steps_from(key)
+            found = list(self._sourceless)
+            by_source = self._by_source
+            for i in range(self._n):
+                for step in by_source.get((i, key[i]), ()):
+                    if all(key[j] == src for j, src in step.sources):
+                        found.append(step)
+            found.sort(key=_step_id)
+            cands = self._cache[key] = tuple(found)
         return cands
 
     def _fact_keys(self, event: Input) -> frozenset[str]:
@@ -381,7 +394,10 @@ class Engine:
         value: Value | None = None
         if inp is not None and inp.kind != "fact":
             value = self._inbox[0].value
-        outputs += apply_step(s, self._mem, value)
+        if s.commands:
+            outputs += apply_step(s, self._mem, value)
+        else:
+            apply_step(s, self._mem, value)
         if inp is not None:
             if inp.kind == "fact":
                 key = inp.key
@@ -406,22 +422,64 @@ class Engine:
     ) -> list[int]:
         self._tick += 1
         self._latch(inputs, rejected)
-        mem, counters = self._mem, self._counters
-        for idx, (_, slot, sources, guard, n) in enumerate(self.network.timed):
+        self._count()
+        return self._round(outputs, rejected, errors, on_fire, dropped)
+
+    def _count(self) -> None:
+        """Step 2 of a tick: the timers count it (:meth:`counted`)."""
+        if self.network.timed:
+            self._counters[:] = self.counted(self._mem, self._counters)
+
+    def counted(self, mem: Sequence[Value], counters: Sequence[int]) -> tuple[int, ...]:
+        """The timer counters after a tick's count, from the memory after its latch: each
+        timer counts the tick [ticks] if its source state and guard hold (saturating at its
+        bound), else starts again from 0.  No side effects."""
+        out: list[int] = []
+        for (_, slot, sources, guard, n), c in zip(self.network.timed, counters, strict=True):
             if mem[slot] in sources and (guard is None or guard(mem)):
-                if counters[idx] < n:
-                    counters[idx] += 1
+                out.append(c + 1 if c < n else c)
             else:
-                counters[idx] = 0
+                out.append(0)
+        return tuple(out)
+
+    def _round(
+        self,
+        outputs: list[Command],
+        rejected: list[Rejection],
+        errors: list[str],
+        on_fire: OnFire | None,
+        dropped: list[Rejection] | None = None,
+    ) -> list[int]:
+        """Steps 3 and 4 of a tick, after the latch and the timers: fire the first enabled
+        step until none is, then reject the client events and drop the facts left.  It reads
+        the timers only through :meth:`_enabled` (``counter < bound``) and writes them only
+        by resetting fired steps' timers to 0, so two counters that agree on every
+        ``counter >= bound`` give the same round (the checker's memo relies on it)."""
+        mem = self._mem
         flags = self._fired
         fired: list[int] = []
         tried: list[int] = []
+        cache, n, plain = self._cache, self._n, self._plain
         while True:
-            for s in self._candidates():
-                if flags[s.id] or not self._enabled(s):
+            cands = cache.get(tuple(mem[:n]))
+            if cands is None:
+                cands = self._candidates()
+            for s in cands:
+                sid = s.id
+                if flags[sid]:
                     continue
-                flags[s.id] = 1
-                tried.append(s.id)
+                if plain[sid]:  # no input, no timer: its guards decide (as in _enabled)
+                    ok = True
+                    for g in s.guards:
+                        if not g(mem):
+                            ok = False
+                            break
+                    if not ok:
+                        continue
+                elif not self._enabled(s):
+                    continue
+                flags[sid] = 1
+                tried.append(sid)
                 try:
                     self._fire(s, outputs)
                 except StepError as exc:
@@ -465,6 +523,10 @@ class Engine:
             return f"no transition takes {event.label!r}"
         accepted = "; ".join(f"{m} in {', '.join(sorted(s))}" for m, s in where.items())
         return f"not accepted now ({now}); {event.label!r} is taken by {accepted}"
+
+
+def _step_id(step: Step) -> int:
+    return step.id
 
 
 def _acceptance(network: Network) -> Mapping[str, dict[str, set[str]]]:

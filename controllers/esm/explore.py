@@ -505,12 +505,49 @@ class AnyExplorer(Explorer):
                                 return
 
 
+Arrival = tuple[str, str, type, Value | None] | frozenset[str] | None
+"""What a tick's round sees of an input: None for nothing or a sensor sample (latched into
+the memory), ``("client", label, type of the value, value)``, or a fact's keys."""
+
+Choice = tuple[Input | None, str, Arrival]
+"""An input the environment may deliver in a tick, as :class:`EngineExplorer` tries it: the
+input (None: nothing arrives), its event text, and what the round sees of it — None for
+nothing or a sensor sample (latched into the memory), the label and value of a client event,
+the keys of a fact."""
+
+Round = tuple[
+    tuple[Value, ...],  # the memory after it
+    tuple[int, ...],  # the steps fired
+    tuple[Command, ...],  # their commands
+    tuple[int, ...],  # the timers reset
+    tuple[int, ...],  # the always_can_reach goals met within it (by index)
+    frozenset[str] | None,  # when nothing arrived: the inputs any state it passed could take
+]
+"""What a tick's round did (:meth:`EngineExplorer._round`)."""
+
+MAX_ROUND_MEMO = 1 << 16
+"""The most rounds :class:`EngineExplorer` keeps (beyond it a round is run again each time)."""
+
+_SENSOR = "sensor"  # an event text's prefix for a sensor sample
+
+
 class EngineExplorer(Explorer):
-    """Exact ticks: the engine's own step, one environment input (or none) per tick."""
+    """Exact ticks: the engine's own step, one environment input (or none) per tick.
+
+    A tick is the engine's latch, count and round (:meth:`Engine._advance`).  The round —
+    fire the first enabled step until none is — reads the memory after the latch, what
+    arrived (a client event, a fact) and, of the timers, only whether each has run out
+    (``counter >= bound``), and writes them only by resetting fired steps' timers to 0.  So
+    its result (the memory after it, the steps fired, the commands, the timers reset) is kept
+    under that key (:data:`MAX_ROUND_MEMO` rounds): states that differ in timers still
+    counting, in what runs and for how long, or in a sensor latched to the same memory, share
+    one round.  Only the first run of a round reports to the search (invariants, goals met
+    mid-round, step errors): each report keeps its first occurrence, which that run is.
+    """
 
     def __init__(self, network: Network) -> None:
         super().__init__(network)
-        self.engine = Engine(network)
+        self.engine = e = Engine(network)
         self.client_choices: list[Input] = []
         for label, ctype in network.client_events.items():
             if ctype is None:
@@ -531,6 +568,24 @@ class EngineExplorer(Explorer):
             elif key.startswith("fault("):
                 args = key[6:-1].split(",")
                 self.fault_choices.append(DriverFault(args[0], args[1] if len(args) > 1 else ""))
+        self._always: list[Choice] = [(None, "", None)]  # nothing arrives, then each client event
+        for c in self.client_choices:
+            assert isinstance(c, ClientEvent)
+            self._always.append(
+                (c, _describe_input(c), ("client", c.label, type(c.value), c.value))
+            )
+        self._faults: list[Choice] = [
+            (f, _describe_input(f), e._fact_keys(f)) for f in self.fault_choices
+        ]
+        self._always_faults = self._always + self._faults
+        self._ends: dict[str, list[Choice]] = {}  # motion -> its finished/failed choices
+        self._samples: dict[tuple[int, Value], Choice] = {}  # (sensor index, value) -> choice
+        self._finite = [s for s in network.sensors if is_finite(s.type)]
+        self._checks = sorted({pair for s in network.steps for pair in s.timers})
+        self._watch = (*network.invariants, *network.possibly)
+        self._seen_steps = bytearray(len(network.steps))  # steps whose targets are in seen
+        self._takes_at: dict[tuple[Value, ...], frozenset[str]] = {}
+        self._memo: dict[Hashable, Round] = {}
 
     def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
         """A client value's values: the union of what each variable it is received into
@@ -563,23 +618,38 @@ class EngineExplorer(Explorer):
     def memory(self, key: Hashable) -> tuple[Value, ...]:
         return cast(AnyState, key)[0]
 
-    def _inputs(
+    def _ends_of(self, motion: str) -> list[Choice]:
+        """``finished(motion)`` then ``failed(motion)``, those some transition waits for."""
+        found = self._ends.get(motion)
+        if found is None:
+            found = []
+            for i in (MotionFinished(motion), MotionFailed(motion)):
+                keys = self.engine._fact_keys(i)
+                if keys:
+                    found.append((i, _describe_input(i), keys))
+            self._ends[motion] = found
+        return found
+
+    def _choices(
         self, mem: Sequence[Value], facts: tuple[Input, ...], running: frozenset[str]
-    ) -> list[Input | None]:
-        out: list[Input | None] = [None, *self.client_choices]
+    ) -> list[Choice]:
+        """What the environment may deliver in the next tick, in the order tried: nothing,
+        each client event, the end of each running motion, each fault not already queued,
+        each other value of each finite sensor."""
+        if not running and not facts and not self._finite:
+            return self._always_faults
+        out = list(self._always)
         for m in sorted(running):
-            if f"finished({m})" in self.net.fact_keys:
-                out.append(MotionFinished(m))
-            if f"failed({m})" in self.net.fact_keys:
-                out.append(MotionFailed(m))
-        out += [f for f in self.fault_choices if f not in facts]
-        for sensor in self.net.sensors:
-            if is_finite(sensor.type):
-                out += [
-                    SensorSample(sensor.name, v)
-                    for v in self.values(sensor.slot, sensor.type, f"sensor {sensor.name}")
-                    if v != mem[sensor.slot]
-                ]
+            out += self._ends_of(m)
+        out += [c for c in self._faults if c[0] not in facts]
+        for k, sensor in enumerate(self._finite):
+            for v in self.values(sensor.slot, sensor.type, f"sensor {sensor.name}"):
+                if v != mem[sensor.slot]:
+                    c = self._samples.get((k, v))
+                    if c is None:
+                        i = SensorSample(sensor.name, v)
+                        c = self._samples[(k, v)] = (i, _describe_input(i), None)
+                    out.append(c)
         return out
 
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
@@ -588,59 +658,65 @@ class EngineExplorer(Explorer):
         out: list[tuple[Edge, Hashable]] = []
         alive = False
         due = self._due(ages) if ages else None
-        choices: list[Input | None]
-        if due is None:
-            choices = self._inputs(mem, facts, running)
-        else:  # the local controller's assumed bound: the motion ends at this tick
-            choices = [
-                i
-                for i in (MotionFinished(due), MotionFailed(due))
-                if f"{'finished' if isinstance(i, MotionFinished) else 'failed'}({due})"
-                in self.net.fact_keys
-            ]
-        for choice in choices:
-            e._restore(mem, counters, facts)
+        # the local controller's assumed bound: the motion ends at this tick, nothing else
+        choices = self._choices(mem, facts, running) if due is None else self._ends_of(due)
+        single = len(choices) == 1 and due is None  # nothing else can happen: skip idle ticks
+        memo, checks, bounded = self._memo, self._checks, self.bounded
+        base: tuple[int, ...] | None = None  # the counters after this tick's count
+        none: Round | None = None  # the round when nothing arrives
+        quiet: frozenset[str] | None = None  # what any state of that round could take
+        for choice, event, seen in choices:
             skipped = 0
-            if len(choices) == 1 and due is None:  # nothing else can happen: skip idle ticks
+            m1 = mem
+            if single:
+                e._restore(mem, counters, facts)
                 idle = e.idle_ticks()
                 if idle:
                     e.skip(idle)
                     skipped = idle
-            event = "" if choice is None else _describe_input(choice)
+                counted = e.counted(mem, e._counters)
+            elif seen is None and choice is not None:  # a sensor sample: latched first
+                e._restore(mem, counters, facts)
+                e._latch((choice,), [])
+                m1 = tuple(e._mem)
+                counted = e.counted(m1, counters)
+            else:
+                if base is None:
+                    base = e.counted(mem, counters) if counters else counters
+                counted = base
             if choice is not None:
                 self.by_text[event] = choice
-            fired_so_far: list[int] = []
-
-            def on_fire(
-                s: Step,
-                m: list[Value],
-                _f: list[int] = fired_so_far,
-                _ev: str = event,
-                _sk: int = skipped,
-            ) -> None:
-                _f.append(s.id)
-                self.seen.update(s.targets)
-                self.invariants(m, state, (_sk + 1, _ev, tuple(_f)))
-                for k, p in enumerate(self.net.reach):
-                    if p.fn(m):
-                        self.mid_goal[k].add(state)
-
-            outs: list[Command] = []
-            rejected: list[Rejection] = []
-            errors: list[str] = []
-            fired = e._advance(() if choice is None else (choice,), outs, rejected, errors, on_fire)
-            edge: Edge = (skipped + 1, event, tuple(fired))
-            if errors:
-                self.troubles.setdefault(
-                    ("step_error", errors[0]),
-                    Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
-                )
+            rkey = (m1, tuple([counted[i] >= n for i, n in checks]) if checks else (), seen, facts)
+            known = memo.get(rkey)
+            if known is None:
+                if (
+                    none is not None
+                    and quiet is not None
+                    and seen is not None
+                    and (
+                        seen[1] not in quiet if isinstance(seen, tuple) else quiet.isdisjoint(seen)
+                    )
+                ):  # no state the quiet round passed through takes it: that round, ignoring it
+                    known = none
+                else:
+                    known = self._round(rkey, m1, counted, choice, facts, state, event, skipped)
+            if choice is None:
+                none, quiet = known, known[5]
+            m2, fired, outs, resets, goals, _ = known
+            for k in goals:
+                self.mid_goal[k].add(state)
+            if resets:
+                c2 = list(counted)
+                for i in resets:
+                    c2[i] = 0
+                counted = tuple(c2)
             r2 = running
             if isinstance(choice, (MotionFinished, MotionFailed)):
                 r2 = _without(r2, choice.motion)
-            r2 = _running_after(r2, outs)
+            if outs:
+                r2 = _running_after(r2, outs)
             ages2: tuple[tuple[str, int], ...] = ()
-            if self.bounded:  # a motion (re)started in this tick counts from 0
+            if bounded:  # a motion (re)started in this tick counts from 0
                 before = dict(ages)
                 if isinstance(choice, (MotionFinished, MotionFailed)):
                     before.pop(choice.motion, None)
@@ -648,20 +724,91 @@ class EngineExplorer(Explorer):
                 ages2 = tuple(
                     (m, before[m] + skipped + 1 if m in before and m not in started else 0)
                     for m in sorted(r2)
-                    if m in self.bounded
+                    if m in bounded
                 )
-            new = (tuple(e._mem), tuple(e._counters), tuple(i for _, i in e._facts), r2, ages2)
-            self.invariants(new[0], state, edge)
-            if new == key and not fired:
+            new = (m2, counted, (), r2, ages2)
+            if not fired and new == key:
                 if choice is None:  # nothing arrives, nothing changes: time may pass forever
                     self.stays.add(state)
                 continue
             alive = True
-            out.append((edge, new))
+            out.append(((skipped + 1, event, fired), new))
             self.produced(len(out))
         if not alive and not self.final(mem):
             self.deadlocks.append(state)
         return out
+
+    def _round(
+        self,
+        rkey: Hashable,
+        mem: tuple[Value, ...],
+        counted: tuple[int, ...],
+        choice: Input | None,
+        facts: tuple[Input, ...],
+        state: int,
+        event: str,
+        skipped: int,
+    ) -> Round:
+        """Run a tick's round on the engine from ``mem`` (latched) and ``counted`` (counted),
+        reporting to the search as it goes, and keep its result under ``rkey``."""
+        e = self.engine
+        e._restore(mem, counted, facts)
+        rejected: list[Rejection] = []
+        if choice is not None and not isinstance(choice, SensorSample):
+            e._latch((choice,), rejected)
+        fired_so_far: list[int] = []
+        goals: set[int] = set()
+        reach = self.net.reach
+        watch, seen_steps, n = self._watch, self._seen_steps, self.n
+        combos: list[tuple[Value, ...]] | None = [mem[:n]] if choice is None else None
+
+        def on_fire(s: Step, m: list[Value]) -> None:
+            sid = s.id
+            fired_so_far.append(sid)
+            if not seen_steps[sid]:
+                seen_steps[sid] = 1
+                self.seen.update(s.targets)
+            for p in watch:
+                if p.fn(m):
+                    self.invariants(m, state, (skipped + 1, event, tuple(fired_so_far)))
+                    break
+            for k, p in enumerate(reach):
+                if k not in goals and p.fn(m):
+                    goals.add(k)
+            if combos is not None:
+                combos.append(tuple(m[:n]))
+
+        outs: list[Command] = []
+        errors: list[str] = []
+        fired = tuple(e._round(outs, rejected, errors, on_fire))
+        edge: Edge = (skipped + 1, event, fired)
+        if errors:
+            self.troubles.setdefault(
+                ("step_error", errors[0]),
+                Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
+            )
+        m2 = tuple(e._mem)
+        self.invariants(m2, state, edge)
+        steps = self.net.steps
+        resets = tuple(sorted({i for sid in fired for i in steps[sid].reset_timers}))
+        takes: frozenset[str] | None = None
+        if combos is not None:
+            takes = frozenset().union(*(self._takes(c) for c in combos))
+        known = (m2, fired, tuple(outs), resets, tuple(sorted(goals)), takes)
+        if len(self._memo) < MAX_ROUND_MEMO:
+            self._memo[rkey] = known
+        return known
+
+    def _takes(self, combo: tuple[Value, ...]) -> frozenset[str]:
+        """The inputs (client labels, fact keys) some step could take in the combination of
+        machine states ``combo`` (the engine's candidates there)."""
+        found = self._takes_at.get(combo)
+        if found is None:
+            cands = self.engine._cache.get(combo)
+            steps = cands if cands is not None else self.net.steps
+            found = frozenset(s.input.key for s in steps if s.input is not None)
+            self._takes_at[combo] = found
+        return found
 
 
 def _describe_input(i: Input) -> str:

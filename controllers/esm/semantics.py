@@ -41,20 +41,23 @@ def apply_step(
         StepError: nothing was written.
     """
     writes = step.writes
-    try:
-        new = [w.fn(mem) for w in writes]
-    except ZeroDivisionError:
-        raise StepError(step, "division by zero") from None
-    for w, v in zip(writes, new, strict=True):
-        lo = w.lo
-        if lo is not None and not (lo <= v <= w.hi):  # type: ignore[operator]
-            raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}")
+    new: list[Value] = []
+    if writes:  # a step that only changes states (the common case) skips this
+        try:
+            new = [w.fn(mem) for w in writes]
+        except ZeroDivisionError:
+            raise StepError(step, "division by zero") from None
+        for w, v in zip(writes, new, strict=True):
+            lo = w.lo
+            if lo is not None and not (lo <= v <= w.hi):  # type: ignore[operator]
+                raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}")
     inp = step.input
     if inp is not None and inp.kind == "client_value" and inp.slot is not None:
         assert value is not None
         mem[inp.slot] = float(value) if isinstance(inp.type, FloatType) else value
-    for w, v in zip(writes, new, strict=True):
-        mem[w.slot] = float(v) if w.to_float else v
+    if writes:
+        for w, v in zip(writes, new, strict=True):
+            mem[w.slot] = float(v) if w.to_float else v
     for slot, target in step.targets:
         mem[slot] = target
     if not step.commands:
