@@ -125,7 +125,7 @@ class ControlLoop:
             model = RigModel(self.state, behaviour.model)
             self.cartesian.model = model
             self.feedforward.model = model.inverse_dynamics
-            self.motions.jobs = PlanJobs(self.state, model)
+            self.motions.jobs = PlanJobs(self.state, model, behaviour.obstacles)
 
     @property
     def behaviour(self) -> RigBehaviour:
