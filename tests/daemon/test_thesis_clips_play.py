@@ -258,3 +258,48 @@ def test_the_independent_l3_product_is_the_models_tool_point() -> None:
             q[model.dof_index(name)] = x
         want = frame_pose(model, forward_kinematics(model, q), "tool")[:3, 3]
         np.testing.assert_allclose(l3_tool(q5), want, atol=1e-12)
+
+
+def test_stop_ends_a_clip_and_the_lamp_is_idle_with_no_motion_of_its_own() -> None:
+    """``stop`` while walking: back to Idle at once, ``busy`` cleared (the network's invariant
+    ``lamp != Idle and lamp != Looking and not lamp.busy`` never broken on the way), the lamp
+    held where it was stopped — and the next event starts the next clip."""
+    p = Played("luxo")
+    assert p.send("walking").accepted
+    assert p.state("lamp") == "Walking"
+    p.run.ticks(p.run.seconds(1.0))
+    assert p.send("stop").accepted
+    assert p.state("lamp") == "Idle"
+    snap = p.loop.snapshot().esm
+    assert snap is not None
+    assert snap.variables["lamp.busy"] is False
+    held = p.loop.state.ref.copy()
+    p.run.ticks(p.run.seconds(0.5))
+    np.testing.assert_allclose(p.loop.state.ref, held, atol=1e-9)  # nothing plays on
+    assert p.send("shy").accepted
+    assert p.state("lamp") == "Shy"
+
+
+def test_the_new_events_are_taken_only_where_the_networks_offer_them() -> None:
+    """The arm draws only from Ready; the hand makes a gesture only from Open; a second clip
+    event while one plays is refused with the reason, and the first plays on."""
+    arm = Played("arm")
+    out = arm.send("line")
+    assert not out.accepted
+    assert "not accepted" in out.reason
+    assert arm.state("arm") == "Home"
+    hand = Played("hand")
+    assert hand.send("okay").accepted
+    out = hand.send("h_loose")
+    assert not out.accepted
+    assert hand.state("hand") == "ToOkay"
+    hand.run.ticks(hand.run.seconds(2.5))
+    assert hand.state("hand") == "Okay"
+    snap = hand.loop.snapshot().esm
+    assert snap is not None
+    assert snap.variables["hand.ring"] is True
+    assert not hand.send("h_loose").accepted  # the ring is let go (open) first
+    assert hand.send("open").accepted
+    hand.run.ticks(hand.run.seconds(3.0))
+    assert hand.state("hand") == "Open"
+    assert hand.send("h_loose").accepted
