@@ -45,7 +45,6 @@ from .model import Machine, Network, Step
 from .report import CheckReport, Finding, TraceLine
 from .semantics import StepError, apply_step
 from .symmetry import Symmetry, find_groups
-from .timed import check_responses
 from .types import Value
 
 __all__ = ["DEFAULT_BUDGET", "DEFAULT_MEMORY", "DEFAULT_SECONDS", "check"]
@@ -368,7 +367,9 @@ def _run(
                         subject=p.text,
                     )
                 )
-        if mode == "engine":
+        if mode == "engine" and net.responses:
+            from .timed import check_responses  # only a network with whenever: needs it
+
             findings += check_responses(net, g, ex.stays, r, lambda n: _tick(budget, n))
     except _OutOfBudget:
         g.exhaustive = False

@@ -27,13 +27,16 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from .commands import Command
 from .expr import did_you_mean
-from .live import Template, TransitionRecord, Waiting, step_records, tick_records, waiting_for
 from .model import Network, Step
 from .semantics import StepError, apply_step
 from .types import FloatType, Value, describe_type, fits
+
+if TYPE_CHECKING:  # .live is imported by the methods that use it: the CLI's check needs none
+    from .live import Template, TransitionRecord, Waiting
 
 __all__ = [
     "ClientEvent",
@@ -215,6 +218,8 @@ class Engine:
         """The transition records of a tick this engine ran (:mod:`.live`): per machine that
         moved, from, to, the transition as written and why it fired; ``time`` is the tick's
         time at the network's rate [s] (None without one)."""
+        from .live import step_records, tick_records
+
         if self._records is None:
             self._records = step_records(self.network)
         rate = self.network.rate_hz
@@ -224,6 +229,8 @@ class Engine:
     def waiting(self) -> tuple[Waiting, ...]:
         """What each machine is waiting for now: the transitions leaving its present state,
         with their triggers, guards (and whether they hold) and timers' progress."""
+        from .live import waiting_for
+
         return waiting_for(self.network, tuple(self._mem), tuple(self._counters))
 
     # ------------------------------------------------------------------ public tick

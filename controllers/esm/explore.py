@@ -341,6 +341,12 @@ class AnyExplorer(Explorer):
         self._plain: list[bool] = [  # per step: no input, no command, so one plain successor
             s.input is None and not s.commands for s in network.steps
         ]
+        self._consumes: dict[int, tuple[str, str | None]] = {}  # step -> event, motion ended
+        for s in network.steps:
+            if s.input is not None and s.input.kind == "client":
+                self._consumes[s.id] = (f"client event {s.input.key}", None)
+            elif s.input is not None and s.input.kind == "fact":
+                self._consumes[s.id] = (s.input.key, _motion_of(s.input.key))
 
     def initial(self) -> Hashable:
         mem = self.net.initial_memory
@@ -367,6 +373,10 @@ class AnyExplorer(Explorer):
         self, s: Step, running: frozenset[str]
     ) -> tuple[Sequence[Value | None], str, frozenset[str]]:
         """The values a step may consume, its event text, and what runs once it consumed."""
+        known = self._consumes.get(s.id)
+        if known is not None:  # the step's input is a client event or a fact: fixed text
+            event, motion = known
+            return (None,), event, running if motion is None else _without(running, motion)
         inp = s.input
         values: Sequence[Value | None] = (None,)
         event = ""
@@ -846,14 +856,17 @@ def explore(
     ex.invariants(g.mems[0], 0, None)
     state_bytes = _size(root) + STATE_BYTES
     ex.budget, ex.state_bytes = budget, state_bytes
+    keys, mems, parent, via, succ = g.keys, g.mems, g.parent, g.via, g.succ
+    memory, successors_of, most = ex.memory, ex.successors, budget.states
+    clocked, bounded = budget.deadline is not None, budget.memory is not None
     i = 0
-    while i < len(g.keys):
-        ex.held = len(g.keys) * state_bytes + g.edges * EDGE_BYTES
-        if budget.out_of_time() or budget.out_of_memory(ex.held):
+    while i < len(keys):
+        ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES
+        if (clocked and budget.out_of_time()) or (bounded and budget.out_of_memory(ex.held)):
             g.exhaustive = False
             break
         try:
-            successors = ex.successors(g.keys[i], i)
+            successors = successors_of(keys[i], i)
         except OutOfBudget:
             g.exhaustive = False
             break
@@ -861,19 +874,19 @@ def explore(
         for edge, key in successors:
             j = index.get(key)
             if j is None:
-                if len(g.keys) >= budget.states:
+                if len(keys) >= most:
                     g.exhaustive = False
-                    budget.stop(f"its budget of {budget.states} states")
+                    budget.stop(f"its budget of {most} states")
                     continue
-                j = len(g.keys)
+                j = len(keys)
                 index[key] = j
-                g.keys.append(key)
-                g.mems.append(ex.memory(key))
-                g.parent.append(i)
-                g.via.append(edge)
+                keys.append(key)
+                mems.append(memory(key))
+                parent.append(i)
+                via.append(edge)
             lst.append((j, edge))
         g.edges += len(lst)
-        g.succ.append(lst)
+        succ.append(lst)
         i += 1
         if ex.incomplete:  # some input's values cannot all be tried: no proof is possible
             g.exhaustive = False
