@@ -22,9 +22,11 @@ measured figures with margin; they are what the servos do, not what the planner 
 
 from __future__ import annotations
 
+import json
 import math
 from concurrent.futures import Future
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,10 +34,12 @@ import pytest
 from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.controllers.motion.cartesian import PlannedClip
 from motiond.controllers.motion.clip import KeyframeClip
+from motiond.daemon import cli
+from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.service import CommandOutcome, SendEvent
 from tests.controllers.motion.thesis_chains import ARM_JOINTS, l3_tool
 from tests.daemon.physics_run import FloatArray, PhysicsRun, with_feedforward
-from tests.daemon.rig_support import load
+from tests.daemon.rig_support import CONFIGS, load
 
 D = math.radians
 
@@ -303,3 +307,33 @@ def test_the_new_events_are_taken_only_where_the_networks_offer_them() -> None:
     hand.run.ticks(hand.run.seconds(3.0))
     assert hand.state("hand") == "Open"
     assert hand.send("h_loose").accepted
+
+
+@pytest.mark.parametrize(
+    ("name", "moves"),
+    [("jump", {"base_z": (0.0, 0.05)}), ("walking", {"base_x": (0.0, 0.12)}),
+     ("shy", {"base_x": (-0.03, 0.0), "base_y": (-0.02, 0.0)})],
+)  # fmt: skip
+def test_the_exported_poses_show_luxo_moving_its_virtual_base(
+    name: str, moves: dict[str, tuple[float, float]], tmp_path: Path
+) -> None:
+    """``motiond export luxo CLIP --joints --poses``: the joint CSV (numpy reads it) has the
+    base's columns moving as the clip says, and in the poses JSON the base_yaw frame — the top
+    of the base — travels with them while no servo plays them."""
+    joints, poses = tmp_path / f"{name}.csv", tmp_path / f"{name}.json"
+    config = str(CONFIGS / "luxo.yaml")
+    assert cli.main(["export", config, name, "--joints", str(joints), "--poses", str(poses)]) == 0
+    table = np.genfromtxt(joints, delimiter=",", names=True)
+    doc = json.loads(poses.read_text(encoding="utf-8"))
+    top = np.array(doc["position"]["base_yaw"])  # [m] the base_yaw joint's origin
+    axis = {"base_x": 0, "base_y": 1, "base_z": 2}
+    for joint, (lo, hi) in moves.items():
+        assert float(table[joint].min()) == pytest.approx(lo, abs=1e-9)
+        assert float(table[joint].max()) == pytest.approx(hi, abs=1e-9)
+        rest = 0.03 if joint == "base_z" else 0.0  # base_yaw sits 30 mm up the base
+        column = top[:, axis[joint]] - rest
+        np.testing.assert_allclose(column, table[joint], atol=1e-12)
+    played = load_behaviour(load("luxo")).clips[name]  # the servo joints: the clip it plays
+    q = played.sample_grid(table["t"])[0]
+    for c, joint in enumerate(played.joint_names):
+        np.testing.assert_allclose(table[joint], q[:, c], atol=1e-9)
