@@ -1,4 +1,7 @@
-# Luxo's JUMP (thesis §10.4, program LUXO, clip JUMP.OUT), for a desk lamp on four servos.
+# Luxo's hop: the joint part of the thesis' JUMP (§10.4), hand-keyed, for a desk lamp on four
+# servos.  jump.yaml is the JUMP itself, authored as the thesis did (the head's path and the
+# virtual base rising); this clip stays in joint keys, the natural statement of a hop that
+# never leaves the desk (docs/motion.md, the thesis clips).
 #
 # Joint conventions (angles from the lamp's rest pose, degrees):
 #   base_yaw  turn of the base about the vertical, + to the left
@@ -11,7 +14,7 @@
 # a small turn, and a settle back to rest.  Peaks stay under ~4.5 rad/s and ~60 rad/s² so a
 # Dynamixel XL330 (≈ 6 rad/s) keeps up with the lamp's own weight.
 clip: hop
-description: Luxo's JUMP — crouch, spring up with a head whip, land, settle
+description: Luxo hops (the JUMP's joint part) — crouch, spring up with a head whip, land, settle
 joints: [base_yaw, shoulder, elbow, head]
 angle_unit: deg
 interpolation: pchip
