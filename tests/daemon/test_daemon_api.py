@@ -83,7 +83,7 @@ def test_luxo_through_the_http_api() -> None:
     assert result.code == 0
     info = replies["info"]
     assert info["name"] == "luxo"
-    assert set(info["events"]) == {"nod", "hop", "look", "rest", "stop"}
+    assert set(info["events"]) == {"nod", "hop", "jump", "walking", "shy", "look", "rest", "stop"}
     assert "shade" in info["frames"]
     assert "hop" in info["clips"]
     assert replies["hop"].status_code == 200, replies["hop"].text
