@@ -306,7 +306,15 @@ def test_the_new_events_are_taken_only_where_the_networks_offer_them() -> None:
     assert hand.send("open").accepted
     hand.run.ticks(hand.run.seconds(3.0))
     assert hand.state("hand") == "Open"
+    # played from the open hand (0°) though it starts at a 10° curl: blended in, it ends where
+    # it was planned to
     assert hand.send("h_loose").accepted
+    loose = hand.loop.behaviour.clips["h_loose"]
+    hand.run.ticks(hand.run.seconds(loose.duration + 1.0))
+    assert hand.state("hand") == "Loose"
+    idx = [hand.names.index(j) for j in loose.joint_names]
+    np.testing.assert_allclose(hand.loop.state.ref[idx], loose.sample(loose.duration)[0], atol=1e-9)
+    np.testing.assert_allclose(hand.measured()[idx], loose.sample(loose.duration)[0], atol=D(1.5))
 
 
 @pytest.mark.parametrize(
