@@ -190,10 +190,12 @@ class Engine:
         self._fired = bytearray(len(network.steps))
         self._tick = 0
         self._cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
-        self._by_source: dict[tuple[int, Value], list[Step]] = {}
-        for step in network.steps:  # each step under its first member's (slot, source)
+        self._by_source: dict[tuple[int, Value], list[tuple[Step, tuple[tuple[int, Value], ...]]]]
+        self._by_source = {}  # each step under its first member's (slot, source), with the rest
+        for step in network.steps:
             if step.sources:
-                self._by_source.setdefault(step.sources[0], []).append(step)
+                entry = (step, tuple(step.sources[1:]))
+                self._by_source.setdefault(step.sources[0], []).append(entry)
         self._sourceless = [s for s in network.steps if not s.sources]
         self._plain = [s.input is None and not s.timers for s in network.steps]
         self._sensors = {s.name: s for s in network.sensors}
@@ -301,8 +303,8 @@ class Engine:
             found = list(self._sourceless)
             by_source = self._by_source
             for i in range(self._n):
-                for step in by_source.get((i, key[i]), ()):
-                    if all(key[j] == src for j, src in step.sources):
+                for step, rest in by_source.get((i, key[i]), ()):
+                    if not rest or all(key[j] == src for j, src in rest):
                         found.append(step)
             found.sort(key=_step_id)
             cands = self._cache[key] = tuple(found)

@@ -171,10 +171,12 @@ class Explorer:
         self.stays: set[int] = set()  # engine mode: states where time may pass forever
         self.by_text: dict[str, Input] = {}
         self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
-        self._by_source: dict[tuple[int, Value], list[Step]] = {}
-        for step in network.steps:  # each step under its first member's (slot, source)
+        self._by_source: dict[tuple[int, Value], list[tuple[Step, tuple[tuple[int, Value], ...]]]]
+        self._by_source = {}  # each step under its first member's (slot, source), with the rest
+        for step in network.steps:
             if step.sources:
-                self._by_source.setdefault(step.sources[0], []).append(step)
+                entry = (step, tuple(step.sources[1:]))
+                self._by_source.setdefault(step.sources[0], []).append(entry)
         self._sourceless = tuple(s for s in network.steps if not s.sources)
         self.incomplete = ""  # why some inputs' values could not all be explored
         self._values: dict[int, Sequence[Value]] = {}
@@ -228,8 +230,8 @@ class Explorer:
             found = list(self._sourceless)
             by_source = self._by_source
             for i in range(self.n):
-                for step in by_source.get((i, key[i]), ()):
-                    if all(key[j] == src for j, src in step.sources):
+                for step, rest in by_source.get((i, key[i]), ()):
+                    if not rest or all(key[j] == src for j, src in rest):
                         found.append(step)
             found.sort(key=lambda st: st.id)
             c = tuple(found)
@@ -515,15 +517,12 @@ class AnyExplorer(Explorer):
                                 return
 
 
-Arrival = tuple[str, str, type, Value | None] | frozenset[str] | None
-"""What a tick's round sees of an input: None for nothing or a sensor sample (latched into
-the memory), ``("client", label, type of the value, value)``, or a fact's keys."""
-
-Choice = tuple[Input | None, str, Arrival]
+Choice = tuple[Input | None, str, int, frozenset[str], str | None]
 """An input the environment may deliver in a tick, as :class:`EngineExplorer` tries it: the
-input (None: nothing arrives), its event text, and what the round sees of it — None for
-nothing or a sensor sample (latched into the memory), the label and value of a client event,
-the keys of a fact."""
+input (None: nothing arrives), its event text, what the round sees of it (0: nothing, -1: a
+sensor sample, latched into the memory before the round; otherwise a number per client
+event and value, and per fact), the keys of the steps that could take it (a client event's
+label, a fact's keys), and the motion it ends (``finished(m)``/``failed(m)``), or None."""
 
 Round = tuple[
     tuple[Value, ...],  # the memory after it
@@ -532,11 +531,13 @@ Round = tuple[
     tuple[int, ...],  # the timers reset
     tuple[int, ...],  # the always_can_reach goals met within it (by index)
     frozenset[str] | None,  # when nothing arrived: the inputs any state it passed could take
+    dict[frozenset[str], frozenset[str]],  # what ran before it -> what runs after its commands
 ]
 """What a tick's round did (:meth:`EngineExplorer._round`)."""
 
 MAX_ROUND_MEMO = 1 << 16
-"""The most rounds :class:`EngineExplorer` keeps (beyond it a round is run again each time)."""
+"""The most memories (with their timers run out) whose rounds :class:`EngineExplorer` keeps
+(beyond it a round from a new memory is run again each time it is needed)."""
 
 _SENSOR = "sensor"  # an event text's prefix for a sensor sample
 
@@ -578,14 +579,15 @@ class EngineExplorer(Explorer):
             elif key.startswith("fault("):
                 args = key[6:-1].split(",")
                 self.fault_choices.append(DriverFault(args[0], args[1] if len(args) > 1 else ""))
-        self._always: list[Choice] = [(None, "", None)]  # nothing arrives, then each client event
+        self._always: list[Choice] = [(None, "", 0, frozenset(), None)]  # then each client event
         for c in self.client_choices:
             assert isinstance(c, ClientEvent)
             self._always.append(
-                (c, _describe_input(c), ("client", c.label, type(c.value), c.value))
+                (c, _describe_input(c), len(self._always), frozenset({c.label}), None)
             )
         self._faults: list[Choice] = [
-            (f, _describe_input(f), e._fact_keys(f)) for f in self.fault_choices
+            (f, _describe_input(f), len(self._always) + k, e._fact_keys(f), None)
+            for k, f in enumerate(self.fault_choices)
         ]
         self._always_faults = self._always + self._faults
         self._ends: dict[str, list[Choice]] = {}  # motion -> its finished/failed choices
@@ -595,7 +597,9 @@ class EngineExplorer(Explorer):
         self._watch = (*network.invariants, *network.possibly)
         self._seen_steps = bytearray(len(network.steps))  # steps whose targets are in seen
         self._takes_at: dict[tuple[Value, ...], frozenset[str]] = {}
-        self._memo: dict[Hashable, Round] = {}
+        self._arrivals = len(self._always_faults)  # the numbers given to arrivals so far
+        self._memo: dict[Hashable, dict[int, Round]] = {}  # (memory, ready, facts) -> arrival ->
+        self.rounds_run = 0  # rounds run on the engine (the others were known)
 
     def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
         """A client value's values: the union of what each variable it is received into
@@ -636,7 +640,8 @@ class EngineExplorer(Explorer):
             for i in (MotionFinished(motion), MotionFailed(motion)):
                 keys = self.engine._fact_keys(i)
                 if keys:
-                    found.append((i, _describe_input(i), keys))
+                    self._arrivals += 1
+                    found.append((i, _describe_input(i), self._arrivals, keys, motion))
             self._ends[motion] = found
         return found
 
@@ -658,7 +663,8 @@ class EngineExplorer(Explorer):
                     c = self._samples.get((k, v))
                     if c is None:
                         i = SensorSample(sensor.name, v)
-                        c = self._samples[(k, v)] = (i, _describe_input(i), None)
+                        c = (i, _describe_input(i), -1, frozenset(), None)
+                        self._samples[(k, v)] = c
                     out.append(c)
         return out
 
@@ -671,11 +677,12 @@ class EngineExplorer(Explorer):
         # the local controller's assumed bound: the motion ends at this tick, nothing else
         choices = self._choices(mem, facts, running) if due is None else self._ends_of(due)
         single = len(choices) == 1 and due is None  # nothing else can happen: skip idle ticks
-        memo, checks, bounded = self._memo, self._checks, self.bounded
-        base: tuple[int, ...] | None = None  # the counters after this tick's count
+        bounded = self.bounded
+        base: dict[int, Round] | None = None  # the rounds from this state's memory and timers
+        counted0: tuple[int, ...] = counters  # the counters after this tick's count
         none: Round | None = None  # the round when nothing arrives
-        quiet: frozenset[str] | None = None  # what any state of that round could take
-        for choice, event, seen in choices:
+        quiet: frozenset[str] = frozenset()  # what any state of that round could take
+        for choice, event, arrival, keys, ended in choices:
             skipped = 0
             m1 = mem
             if single:
@@ -685,34 +692,32 @@ class EngineExplorer(Explorer):
                     e.skip(idle)
                     skipped = idle
                 counted = e.counted(mem, e._counters)
-            elif seen is None and choice is not None:  # a sensor sample: latched first
+                rounds = self._rounds(mem, counted, facts)
+            elif arrival < 0:  # a sensor sample: latched first
+                assert choice is not None
                 e._restore(mem, counters, facts)
                 e._latch((choice,), [])
                 m1 = tuple(e._mem)
                 counted = e.counted(m1, counters)
+                rounds = self._rounds(m1, counted, facts)
             else:
                 if base is None:
-                    base = e.counted(mem, counters) if counters else counters
-                counted = base
+                    counted0 = e.counted(mem, counters) if counters else counters
+                    base = self._rounds(mem, counted0, facts)
+                counted, rounds = counted0, base
             if choice is not None:
                 self.by_text[event] = choice
-            rkey = (m1, tuple([counted[i] >= n for i, n in checks]) if checks else (), seen, facts)
-            known = memo.get(rkey)
+            known = rounds.get(arrival)
             if known is None:
-                if (
-                    none is not None
-                    and quiet is not None
-                    and seen is not None
-                    and (
-                        seen[1] not in quiet if isinstance(seen, tuple) else quiet.isdisjoint(seen)
-                    )
-                ):  # no state the quiet round passed through takes it: that round, ignoring it
-                    known = none
+                if none is not None and arrival > 0 and quiet.isdisjoint(keys):
+                    known = none  # no state the quiet round passed through takes it
                 else:
-                    known = self._round(rkey, m1, counted, choice, facts, state, event, skipped)
-            if choice is None:
-                none, quiet = known, known[5]
-            m2, fired, outs, resets, goals, _ = known
+                    known = self._round(
+                        rounds, arrival, m1, counted, choice, facts, state, event, skipped
+                    )
+            if arrival == 0:
+                none, quiet = known, known[5] or frozenset()
+            m2, fired, outs, resets, goals, _, after = known
             for k in goals:
                 self.mid_goal[k].add(state)
             if resets:
@@ -720,16 +725,17 @@ class EngineExplorer(Explorer):
                 for i in resets:
                     c2[i] = 0
                 counted = tuple(c2)
-            r2 = running
-            if isinstance(choice, (MotionFinished, MotionFailed)):
-                r2 = _without(r2, choice.motion)
-            if outs:
-                r2 = _running_after(r2, outs)
+            r2 = running if ended is None else _without(running, ended)
+            if outs:  # what runs after the round's commands, kept with the round
+                r3 = after.get(r2)
+                if r3 is None:
+                    r3 = after[r2] = _running_after(r2, outs)
+                r2 = r3
             ages2: tuple[tuple[str, int], ...] = ()
             if bounded:  # a motion (re)started in this tick counts from 0
                 before = dict(ages)
-                if isinstance(choice, (MotionFinished, MotionFailed)):
-                    before.pop(choice.motion, None)
+                if ended is not None:
+                    before.pop(ended, None)
                 started = {str(c.args[0]) for c in outs if c.name in _STARTS and c.args}
                 ages2 = tuple(
                     (m, before[m] + skipped + 1 if m in before and m not in started else 0)
@@ -743,14 +749,29 @@ class EngineExplorer(Explorer):
                 continue
             alive = True
             out.append(((skipped + 1, event, fired), new))
-            self.produced(len(out))
+            if not len(out) & 63:
+                self.produced(len(out))
         if not alive and not self.final(mem):
             self.deadlocks.append(state)
         return out
 
+    def _rounds(
+        self, mem: tuple[Value, ...], counted: tuple[int, ...], facts: tuple[Input, ...]
+    ) -> dict[int, Round]:
+        """The rounds known from ``mem`` (latched) with ``counted`` (counted), by arrival."""
+        checks = self._checks
+        key = (mem, tuple([counted[i] >= n for i, n in checks]) if checks else (), facts)
+        rounds = self._memo.get(key)
+        if rounds is None:
+            rounds = {}
+            if len(self._memo) < MAX_ROUND_MEMO:
+                self._memo[key] = rounds
+        return rounds
+
     def _round(
         self,
-        rkey: Hashable,
+        rounds: dict[int, Round],
+        arrival: int,
         mem: tuple[Value, ...],
         counted: tuple[int, ...],
         choice: Input | None,
@@ -760,7 +781,8 @@ class EngineExplorer(Explorer):
         skipped: int,
     ) -> Round:
         """Run a tick's round on the engine from ``mem`` (latched) and ``counted`` (counted),
-        reporting to the search as it goes, and keep its result under ``rkey``."""
+        reporting to the search as it goes, and keep its result in ``rounds``."""
+        self.rounds_run += 1
         e = self.engine
         e._restore(mem, counted, facts)
         rejected: list[Rejection] = []
@@ -804,9 +826,8 @@ class EngineExplorer(Explorer):
         takes: frozenset[str] | None = None
         if combos is not None:
             takes = frozenset().union(*(self._takes(c) for c in combos))
-        known = (m2, fired, tuple(outs), resets, tuple(sorted(goals)), takes)
-        if len(self._memo) < MAX_ROUND_MEMO:
-            self._memo[rkey] = known
+        known: Round = (m2, fired, tuple(outs), resets, tuple(sorted(goals)), takes, {})
+        rounds[arrival] = known
         return known
 
     def _takes(self, combo: tuple[Value, ...]) -> frozenset[str]:

@@ -234,7 +234,7 @@ def test_the_pick_cycle_shares_rounds_between_states_whose_timer_still_counts() 
     ex = assert_same_graph(example(EXAMPLES / "pick_composite.yaml"))
     g = explore(EngineExplorer(ex.net), 10**6)
     assert len(g.keys) == 1499  # the cycle's 500 ticks in three states, and Idle/Homing
-    assert len(ex._memo) < len(g.keys) / 10  # so the memo was used, and the graph is the same
+    assert ex.rounds_run < len(g.keys) / 10  # so the memo was used, and the graph is the same
 
 
 # ---------------------------------------------------------------- random networks
@@ -332,7 +332,7 @@ def test_an_input_no_state_of_the_round_takes_costs_no_round() -> None:
     assert g.succ[1] == [(2, (1, "", ())), (2, (1, "client event e0", ()))]
     assert g.succ[2] == [(3, (1, "", (1,))), (0, (1, "client event e0", (1, 0, 2)))]
     # rounds run: S0 counting, S0 ready (quiet, with e0), S1 (quiet, with e0) -- 5 of 8 ticks
-    assert len(ex._memo) == 5
+    assert ex.rounds_run == 5
     assert check(network, "engine").ok
 
 
