@@ -443,6 +443,8 @@ def _plan_lines(record: MotionRecord) -> list[str]:
         if isinstance(value, (list, tuple)):
             if all(isinstance(v, str) for v in value):
                 return ", ".join(value)
+            if len(value) <= 4 and all(isinstance(v, (int, float)) for v in value):
+                return "[" + ", ".join(f"{v:.4g}" for v in value) + "]"
             return f"{len(value)} points"
         return str(value)
 

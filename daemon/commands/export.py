@@ -75,7 +75,10 @@ def _export(args: argparse.Namespace) -> int:
         elif Path(args.clip).suffix in (".csv", ".yaml", ".yml"):
             base = home_pose(rig, model) if model is not None else None
             text = read_config_file(args.clip)
-            clip = plan_clip_text(text, args.clip, model, joint_limits(rig), base)
+            # A joint CSV (a recorded run) is exported as it is — what happened needs no limit
+            # check; it is checked when it is played as a clip.  A YAML clip is planned.
+            limits = None if Path(args.clip).suffix == ".csv" else joint_limits(rig)
+            clip = plan_clip_text(text, args.clip, model, limits, base)
         else:
             names = ", ".join(behaviour.clips) or "none"
             return refuse(

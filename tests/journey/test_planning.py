@@ -5,8 +5,9 @@ pty, ``motiond --config`` runs on it in real time, and ``motionctl`` is run as a
   runs, then played; what motionctl prints (the plan's figures) and the joints' measured end
   positions are checked (the loop's timing while plans compute is measured by
   tests/bench/bench_planning.py, not asserted here).
-* ``plan tool X Y Z --yes --wait``: a path of the tool around the desk obstacle of arm.yaml,
-  shown, started and finished; the tool ends at the goal.
+* ``plan tool X Y Z --yes --wait``: a path of the tool around the obstacles of arm.yaml (the
+  desk, a block), shown, started and finished; the tool ends at the goal (FK of the measured
+  joints).
 * ``record``: the run's joints into a CSV that ``motiond export`` turns into link poses.
 """
 
@@ -25,11 +26,15 @@ from typing import Any
 
 import pytest
 
+from motiond.controllers.local import forward_kinematics, frame_pose
+from motiond.daemon.behaviour import load_behaviour
+from motiond.daemon.rig_loader import load_rig_file
 from tests.journey.support import RigPair, rig_pair, wait_for
 
 pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
 
-GOAL = {"shoulder": 0.3, "elbow": -0.2}
+READY = ("shoulder=-20deg", "elbow=60deg", "wrist_pitch=-30deg")  # arm.yaml's ready pose
+GOAL = {"shoulder": math.radians(-35), "elbow": math.radians(75)}  # clear of the desk and block
 HELD = math.radians(3.0)  # [rad] a held STS3215 joint against its reference (P gain, gravity)
 
 
@@ -46,8 +51,16 @@ def _settled(pair: RigPair) -> dict[str, Any] | None:
     return status if ok and not status["motions"] and status["state"] == "running" else None
 
 
+def _ready(arm: RigPair) -> None:
+    """The arm at rest in its ready pose (clear of the desk and the block)."""
+    wait_for("the arm at rest", lambda: _settled(arm), 30.0)
+    result = arm.ctl("goto", *READY, "--duration", "1.5", "--wait", timeout=30.0)
+    assert result.code == 0, result.out + result.err
+    wait_for("the arm at rest in its ready pose", lambda: _settled(arm), 10.0)
+
+
 def test_a_min_effort_goto_is_planned_off_the_loop_and_played(arm: RigPair) -> None:
-    wait_for("the arm at rest after start-up", lambda: _settled(arm), 30.0)
+    _ready(arm)
     result = arm.ctl(
         "goto",
         *(f"{n}={q}" for n, q in GOAL.items()),
@@ -72,14 +85,36 @@ def test_a_min_effort_goto_is_planned_off_the_loop_and_played(arm: RigPair) -> N
         assert abs(joints[name]["position"] - q) < HELD, (name, joints[name])
 
 
+def test_a_path_around_the_obstacles_is_shown_then_run_to_its_goal(arm: RigPair) -> None:
+    _ready(arm)
+    goal = (0.2, 0.0, 0.1)
+    result = arm.ctl("plan", "tool", "0.2", "0", "10cm", "--yes", "--wait", timeout=90.0)
+    assert result.code == 0, result.out + result.err
+    lines = result.out.splitlines()
+    assert lines[0].startswith("plan "), lines
+    assert "path:tool: planned" in lines[0], lines
+    assert "  planner: potential_field" in lines
+    assert any(line.startswith("start: moving") for line in lines), lines
+    assert any(line.endswith("path:tool: finished") for line in lines), lines
+    status = wait_for("the arm at rest at the goal", lambda: _settled(arm), 10.0)
+    # Where the tool is, by FK of the measured joints on the rig's own model.
+    rig = load_rig_file(arm.daemon.config)
+    model = load_behaviour(rig).model
+    assert model is not None
+    q = model.q_from({n: j["position"] for n, j in status["joints"].items()})
+    tool = frame_pose(model, forward_kinematics(model, q), "tool")[:3, 3]
+    assert math.dist(tool, goal) < 0.01, tool  # within the STS3215s' hold under gravity
+
+
 def test_a_recorded_run_exports_to_link_poses(arm: RigPair, tmp_path: Path) -> None:
-    wait_for("the arm at rest", lambda: _settled(arm), 30.0)
+    _ready(arm)
     csv_path = tmp_path / "run.csv"
     recorder = arm.ctl.popen("record", str(csv_path), "--duration", "3s", "--rate", "50")
     moved = threading.Event()
 
     def move() -> None:
-        arm.ctl("goto", "shoulder=0.1", "elbow=0.1", "--duration", "1.5", "--wait")
+        result = arm.ctl("goto", "shoulder=-40deg", "elbow=80deg", "--duration", "1.5", "--wait")
+        assert result.code == 0, result.out + result.err
         moved.set()
 
     mover = threading.Thread(target=move)
