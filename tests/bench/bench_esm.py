@@ -4,7 +4,8 @@
   controller whose motions finish a few ticks after they start), the street crossing, and a
   10-machine network (a token ring of 10 stations, each reporting to the next);
 - checker time [ms], states and states/s per mode for every shipped example, and the search
-  alone (``explore``: states/s);
+  alone (``explore``: states/s, ms, the ticks or edges explored, in engine mode the rounds
+  run on the engine, and the load average beside each figure);
 - n free 4-state fingers, n = 5..10: with the symmetry reduction (the default; C(n+3, 3)
   orbits) and without it (``symmetry=False``, 4^n states; up to ``--full-upto``, default 7:
   8 took 16-18 s before issue 18);
@@ -13,7 +14,8 @@
 
 Targets: step <= 50 µs for <= 10 machines; each thesis model checked in < 100 ms; 8 fingers
 <= 1 s and 10 within the default budget; >= 50 000 states/s on the shipped examples (search);
-the offline tools start in <= 0.3 s.  Run: ``python tests/bench/bench_esm.py [--full-upto N]``.
+the offline tools start in <= 0.3 s.
+Run: ``python tests/bench/bench_esm.py [--full-upto N] [--repeat N]``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import random
 import statistics
 import subprocess
@@ -135,15 +138,29 @@ def check_time(
     }
 
 
-def search_rate(network: Network, mode: str, repeat: int = 20) -> float:
-    """States per second of the breadth-first search alone (best of ``repeat``)."""
-    best, states = float("inf"), 0
+def search_rate(network: Network, mode: str, repeat: int = 20) -> dict[str, object]:
+    """The breadth-first search alone, best of ``repeat`` (a fresh explorer each time, its
+    construction not timed): states/s, ms, the ticks (edges) it explored and, in engine mode,
+    how many of their rounds it ran on the engine (the others it knew); the 1-minute load
+    average of the machine while it ran."""
+    best, states, edges, rounds = float("inf"), 0, 0, None
+    load0 = os.getloadavg()[0]
     for _ in range(repeat):
         ex = AnyExplorer(network) if mode == "any" else EngineExplorer(network)
         t0 = time.perf_counter()
-        states = len(explore(ex, 10**6).keys)
+        g = explore(ex, 10**6)
         best = min(best, time.perf_counter() - t0)
-    return round(states / best)
+        states, edges = len(g.keys), g.edges
+        rounds = ex.rounds_run if isinstance(ex, EngineExplorer) else None
+    out: dict[str, object] = {
+        "states_per_s": round(states / best),
+        "ms": round(best * 1e3, 3),
+        "ticks" if mode == "engine" else "edges": edges,
+    }
+    if rounds is not None:
+        out["rounds_run"] = rounds
+    out["load_avg_1min"] = round(max(load0, os.getloadavg()[0]), 2)
+    return out
 
 
 def startup(argv: list[str], runs: int = 5) -> float:
@@ -187,6 +204,7 @@ def startup_code(code: str, runs: int = 5) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--full-upto", type=int, default=7, help="fingers checked unreduced")
+    parser.add_argument("--repeat", type=int, default=20, help="searches per figure (best of)")
     args = parser.parse_args()
     ticks = 20_000
     engine: dict[str, dict[str, float]] = {}
@@ -202,7 +220,9 @@ def main() -> None:
         network = example(path.stem)
         for mode in ("any", "engine"):
             entry = check_time(network, mode)
-            entry["search_states_per_s"] = search_rate(network, mode)
+            search = search_rate(network, mode, repeat=args.repeat)
+            entry["search_states_per_s"] = search.pop("states_per_s")
+            entry["search"] = search
             checker[f"{path.stem}/{mode}"] = entry
     fingers: dict[str, dict[str, object]] = {}
     for n in range(5, 11):
@@ -232,6 +252,12 @@ def main() -> None:
                     "the mutants are not ok by design",
                     "p99 includes pre-emption by other processes on a shared machine",
                     "start-up includes the interpreter (python -c pass)",
+                    "engine-mode search: a tick's round is run once per (memory, timers run "
+                    "out, input) and reused; graphs of 3-22 states run nearly every round "
+                    "once, so their states/s is the cost of a first round (13-30 us), not "
+                    "of the store",
+                    "PYTHONDONTWRITEBYTECODE (set on the dev machine) makes every start-up "
+                    "compile motiond from source",
                 ],
             },
             indent=2,
