@@ -468,7 +468,7 @@ class Engine:
         flags = self._fired
         fired: list[int] = []
         tried: list[int] = []
-        cache, n, plain = self._cache, self._n, self._plain
+        cache, n, plain, counters = self._cache, self._n, self._plain, self._counters
         while True:
             cands = cache.get(tuple(mem[:n]))
             if cands is None:
@@ -490,11 +490,19 @@ class Engine:
                 flags[sid] = 1
                 tried.append(sid)
                 try:
-                    self._fire(s, outputs)
+                    if plain[sid]:  # no input to consume: _fire without it
+                        if s.commands:
+                            outputs += apply_step(s, mem)
+                        else:
+                            apply_step(s, mem)
+                        for idx in s.reset_timers:
+                            counters[idx] = 0
+                    else:
+                        self._fire(s, outputs)
                 except StepError as exc:
                     errors.append(str(exc))
                     break
-                fired.append(s.id)
+                fired.append(sid)
                 if on_fire is not None:
                     on_fire(s, mem)
                 break

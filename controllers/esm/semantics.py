@@ -9,10 +9,10 @@ expression fails (division by zero): the step does not happen and :class:`StepEr
 
 from __future__ import annotations
 
-from collections.abc import MutableSequence
+from collections.abc import MutableSequence, Sequence
 
 from .commands import Command
-from .model import Step
+from .model import Step, Write
 from .types import FloatType, Value
 
 __all__ = ["StepError", "apply_step"]
@@ -41,28 +41,48 @@ def apply_step(
         StepError: nothing was written.
     """
     writes = step.writes
-    new: list[Value] = []
-    if writes:  # a step that only changes states (the common case) skips this
-        try:
-            new = [w.fn(mem) for w in writes]
-        except ZeroDivisionError:
-            raise StepError(step, "division by zero") from None
-        for w, v in zip(writes, new, strict=True):
-            lo = w.lo
-            if lo is not None and not (lo <= v <= w.hi):  # type: ignore[operator]
-                raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}")
     inp = step.input
-    if inp is not None and inp.kind == "client_value" and inp.slot is not None:
-        assert value is not None
-        mem[inp.slot] = float(value) if isinstance(inp.type, FloatType) else value
-    if writes:
+    receives = inp is not None and inp.kind == "client_value" and inp.slot is not None
+    if len(writes) == 1:  # the common case of a step with writes, without the lists
+        w = writes[0]
+        v = _value(step, w, mem)
+        if receives:
+            _receive(step, mem, value)
+        mem[w.slot] = float(v) if w.to_float else v
+    elif writes:
+        new = [_value(step, w, mem) for w in writes]  # all read in the pre-state
+        if receives:
+            _receive(step, mem, value)
         for w, v in zip(writes, new, strict=True):
             mem[w.slot] = float(v) if w.to_float else v
+    elif receives:
+        _receive(step, mem, value)
     for slot, target in step.targets:
         mem[slot] = target
     if not step.commands:
         return []
     return [
-        Command(op.name, tuple(f(mem) for f in op.args), machine, step.id)
+        Command(op.name, tuple([f(mem) for f in op.args]), machine, step.id)
         for machine, op in step.commands
     ]
+
+
+def _value(step: Step, w: Write, mem: Sequence[Value]) -> Value:
+    """The value ``w`` assigns, read in the pre-state and checked against its range."""
+    try:
+        v = w.fn(mem)
+    except ZeroDivisionError:
+        raise StepError(step, "division by zero") from None
+    lo = w.lo
+    if lo is not None and not (lo <= v <= w.hi):  # type: ignore[operator]
+        raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}")
+    return v
+
+
+def _receive(step: Step, mem: MutableSequence[Value], value: Value | None) -> None:
+    """Write the consumed client value into its variable (a float variable takes a float)."""
+    inp = step.input
+    assert inp is not None
+    assert inp.slot is not None
+    assert value is not None
+    mem[inp.slot] = float(value) if isinstance(inp.type, FloatType) else value
