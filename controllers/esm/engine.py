@@ -304,7 +304,10 @@ class Engine:
             by_source = self._by_source
             for i in range(self._n):
                 for step, rest in by_source.get((i, key[i]), ()):
-                    if not rest or all(key[j] == src for j, src in rest):
+                    for j, src in rest:  # the other members' sources
+                        if key[j] != src:
+                            break
+                    else:
                         found.append(step)
             found.sort(key=_step_id)
             cands = self._cache[key] = tuple(found)

@@ -60,6 +60,10 @@ STATE_BYTES = 400
 EDGE_BYTES = 150
 """Estimated bytes per explored edge (the successor entry and its edge tuple)."""
 
+ROUND_BYTES = 600
+"""Estimated bytes per round an engine-mode search keeps (its tuples and dictionary entry;
+the memory after it is shared with the state it leads to)."""
+
 
 class SearchBudget:
     """States, time and memory a check may spend, shared by its passes and modes.
@@ -183,6 +187,7 @@ class Explorer:
         self.budget: SearchBudget | None = None
         self._watched = bool(network.invariants or network.possibly)
         self.held = 0.0  # the graph's estimated bytes before this expansion
+        self.kept_bytes = 0.0  # what the explorer keeps besides the graph (estimated)
         self.state_bytes = 0
 
     def produced(self, n: int) -> None:
@@ -231,7 +236,10 @@ class Explorer:
             by_source = self._by_source
             for i in range(self.n):
                 for step, rest in by_source.get((i, key[i]), ()):
-                    if not rest or all(key[j] == src for j, src in rest):
+                    for j, src in rest:  # the other members' sources
+                        if key[j] != src:
+                            break
+                    else:
                         found.append(step)
             found.sort(key=lambda st: st.id)
             c = tuple(found)
@@ -783,6 +791,7 @@ class EngineExplorer(Explorer):
         """Run a tick's round on the engine from ``mem`` (latched) and ``counted`` (counted),
         reporting to the search as it goes, and keep its result in ``rounds``."""
         self.rounds_run += 1
+        self.kept_bytes += ROUND_BYTES
         e = self.engine
         e._restore(mem, counted, facts)
         rejected: list[Rejection] = []
@@ -882,7 +891,7 @@ def explore(
     clocked, bounded = budget.deadline is not None, budget.memory is not None
     i = 0
     while i < len(keys):
-        ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES
+        ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes
         if (clocked and budget.out_of_time()) or (bounded and budget.out_of_memory(ex.held)):
             g.exhaustive = False
             break
@@ -915,5 +924,5 @@ def explore(
             break
     while len(g.succ) < len(g.keys):
         g.succ.append([])
-    g.bytes = len(g.keys) * state_bytes + g.edges * EDGE_BYTES
+    g.bytes = len(g.keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes
     return g

@@ -42,10 +42,15 @@ from motiond.controllers.esm import (
 from motiond.controllers.esm.checker import check
 from motiond.controllers.esm.explore import (
     _STARTS,
+    EDGE_BYTES,
+    ROUND_BYTES,
+    STATE_BYTES,
     Edge,
     EngineExplorer,
+    SearchBudget,
     _describe_input,
     _running_after,
+    _size,
     _without,
     explore,
 )
@@ -347,3 +352,14 @@ def test_a_step_error_is_reported_once_at_its_first_tick() -> None:
     errors = [t for k, t in ex.troubles.items() if k[0] == "step_error"]
     assert len(errors) == 1
     assert "leaves its range 0..1" in errors[0].message
+
+
+def test_the_kept_rounds_count_against_the_memory_budget() -> None:
+    network = example(EXAMPLES / "pick_composite.yaml")
+    ex = EngineExplorer(network)
+    g = explore(ex, 10**6)
+    graph_only = len(g.keys) * (_size(g.keys[0]) + STATE_BYTES) + g.edges * EDGE_BYTES
+    assert g.bytes == graph_only + ex.rounds_run * ROUND_BYTES
+    tight = SearchBudget(10**6, memory=graph_only)  # enough for the graph, not its rounds too
+    assert not explore(EngineExplorer(network), tight).exhaustive
+    assert tight.stopped.startswith("its memory budget")
