@@ -605,12 +605,19 @@ class Client:
         position: Sequence[float],
         duration: float | None = None,
         start: bool = True,
+        obstacles: Sequence[Mapping[str, Any]] = (),
     ) -> OutcomeResponse:
-        """Plan a path of ``frame`` to ``position`` [m] around the rig's obstacles (off the
-        loop: the answer is ``planning``; follow ``motion_id``).  ``start=False``: plan it and
-        show it (its record becomes ``planned``, with the plan's figures) until
-        :meth:`start_plan`."""
-        body = {"frame": frame, "position": list(position), "duration": duration, "start": start}
+        """Plan a path of ``frame`` to ``position`` [m] around the rig's obstacles and
+        ``obstacles`` (the keys of the config's ``obstacles:``, SI units) — off the loop: the
+        answer is ``planning``; follow ``motion_id``.  ``start=False``: plan it and show it
+        (its record becomes ``planned``, with the plan's figures) until :meth:`start_plan`."""
+        body = {
+            "frame": frame,
+            "position": list(position),
+            "duration": duration,
+            "start": start,
+            "obstacles": [dict(o) for o in obstacles],
+        }
         return self._command("/v1/plan", body)
 
     def play_text(self, text: str, name: str = "clip.yaml", speed: float = 1.0) -> OutcomeResponse:

@@ -70,7 +70,7 @@ class CartesianTargets:
             return CommandOutcome(False, "this rig has no kinematics: section (no paths)", k)
         try:
             names = joints_moving_frame(self.model.ik_model, c.frame, s.names)
-            job = self.motions.jobs.path(c.frame, names, c.position, c.duration)
+            job = self.motions.jobs.path(c.frame, names, c.position, c.duration, c.obstacles)
         except (MotionError, ValueError) as exc:  # e.g. an unknown frame (ModelError)
             return CommandOutcome(False, str(exc), k)
         idx = np.array([s.index[n] for n in names], dtype=np.intp)

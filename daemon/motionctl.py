@@ -519,7 +519,16 @@ def _plan(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     ``--yes`` or a "y" at the prompt (a terminal), else leave it shown for ``motionctl start``."""
     position = _lengths(args.position, "position")
     wait = _wait_seconds(args.wait)
-    outcome = rig.plan(args.frame, position, _seconds(args.duration), start=False)
+    extra = []
+    for text in args.obstacle or ():
+        try:
+            extra.append(json.loads(text))
+        except ValueError:
+            raise UsageError(
+                f'--obstacle takes a JSON object, e.g. \'{{"type": "sphere", "centre": '
+                f'[0.2, 0, 0.1], "radius": 0.03, "clearance": 0.01}}\' (got {text!r})'
+            ) from None
+    outcome = rig.plan(args.frame, position, _seconds(args.duration), False, extra)
     motion_id = outcome.motion_id
     if motion_id is None:  # pragma: no cover - a daemon that does not say which motion
         raise UsageError("the daemon's answer named no motion")
@@ -806,6 +815,13 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_argument("position", nargs=3, metavar="XYZ", help="x y z [m], or with a unit")
     plan.add_argument("--duration", help="time the motion takes (default: within limits)")
     plan.add_argument("--yes", action="store_true", help="start it once planned, no prompt")
+    plan.add_argument(
+        "--obstacle",
+        action="append",
+        metavar="JSON",
+        help="one more obstacle for this plan, as JSON in SI units (repeatable): "
+        '\'{"type": "sphere", "centre": [0.2, 0, 0.1], "radius": 0.03, "clearance": 0.01}\'',
+    )
     plan.add_argument("--wait", nargs="?", const="60 min", metavar="DURATION", help=wait_help)
     start = add("start", _start, "start a plan shown first: start 12")
     start.add_argument("motion_id", type=int, help="the plan's motion id (motionctl plan says)")

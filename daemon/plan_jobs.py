@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -92,13 +92,17 @@ def potential_path(
     duration: float | None,
     drives: tuple[JointDrive, ...] = (),
     derate_temperature: float = math.inf,
+    extra: tuple[Mapping[str, Any], ...] = (),
 ) -> Planned:
     """A path of ``frame`` from the configuration ``start`` (every DOF [rad or m]) to ``goal``
     [m] around ``obstacles`` (thesis ch. 8), moving the joints of ``limits``; runs in the
     planner's worker.  Its figures: the path (corners, length), the body's worst clearance,
     the potential's solve, the IK's work and the largest path error."""
+    from motiond.controllers.planning.obstacles import obstacles_from_data
     from motiond.controllers.planning.path_plan import PathOptions, plan_path
 
+    if extra:  # the request's (checked when it was accepted): parsed here, off the tick
+        obstacles = (*obstacles, *obstacles_from_data(list(extra), where="POST /v1/plan"))
     options = PathOptions(duration=duration) if duration is not None else None
     plan = plan_path(
         model, frame, start, goal, obstacles, limits=limits, locked=locked, options=options
@@ -233,9 +237,11 @@ class PlanJobs:
         names: tuple[str, ...],
         position: tuple[float, float, float],
         duration: float | None,
+        extra: tuple[Mapping[str, Any], ...] = (),
     ) -> PlanJob:
-        """A path of ``frame`` to ``position`` [m] around the rig's obstacles, moving the
-        joints ``names``, in ``duration`` [s] (None: as fast as the limits allow)."""
+        """A path of ``frame`` to ``position`` [m] around the rig's obstacles (and ``extra``
+        ones, as plain data), moving the joints ``names``, in ``duration`` [s] (None: as fast
+        as the limits allow)."""
         s = self.state
         full = self.model.at(s.ref).copy()
         return PlanJob(
@@ -251,6 +257,7 @@ class PlanJobs:
                 duration,
                 self.drives,
                 s.rig.safety.temperature_derate,
+                tuple(dict(o) for o in extra),
             ),
             what=f"path of {frame} to [{', '.join(f'{x:.3f}' for x in position)}] m",
         )

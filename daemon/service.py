@@ -177,12 +177,15 @@ class PlanPath:
         duration: how long the motion takes [s]; None: as fast as the limits allow.
         start: True: start it as soon as it is planned; False: plan it and show it (its
             motion record is ``planned``, with the plan's figures) until :class:`StartPlan`.
+        obstacles: more obstacles for this plan, as plain data (the keys of the rig's
+            ``obstacles:``, SI units), besides the rig's own.
     """
 
     frame: str
     position: tuple[float, float, float]
     duration: float | None = None
     start: bool = True
+    obstacles: tuple[Mapping[str, Any], ...] = ()
 
 
 MAX_CLIP_TEXT = 60 * 1024
@@ -413,6 +416,13 @@ def validate(command: Command, info: RigInfo) -> None:
             _finite(v, f"position[{i}]")
         if command.duration is not None and _finite(command.duration, "duration") <= 0:
             raise RequestRejected("must be > 0 s (or omitted)", field="duration")
+        if command.obstacles:
+            from motiond.controllers.planning.obstacles import obstacles_from_data
+
+            try:
+                obstacles_from_data(list(command.obstacles), where="POST /v1/plan")
+            except ValueError as exc:
+                raise RequestRejected(str(exc), field="obstacles") from None
     elif isinstance(command, ClipText):
         if not isinstance(command.text, str) or not command.text:
             raise RequestRejected("must be the clip file's text", field="text")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -185,6 +185,59 @@ class PoseRequest(BaseModel):
         )
 
 
+Length = Annotated[StrictFloat, Field(ge=-100.0, le=100.0)]
+"""A coordinate or offset in the world frame [m]."""
+Extent = Annotated[StrictFloat, Field(gt=0.0, le=100.0)]
+"""A size or radius [m], > 0."""
+Clearance = Annotated[StrictFloat, Field(ge=0.0, le=10.0)]
+"""How far the rig keeps from an obstacle's surface [m], ≥ 0."""
+Weight = Annotated[StrictFloat, Field(gt=0.0, le=1e6)]
+"""An obstacle's potential (> 0; default 1)."""
+
+
+class _ObstacleBase(BaseModel):
+    model_config = _REQUEST
+
+    name: Name | None = Field(default=None, description="how messages name it; unique")
+    clearance: Clearance = Field(description="[m] every link keeps from its surface")
+    potential: Weight | None = Field(default=None, description="its cells' potential (1)")
+
+
+class BoxObstacle(_ObstacleBase):
+    """A box: ``centre``, full edge lengths ``size``, an optional ``yaw`` about z [rad]."""
+
+    type: Literal["box"]
+    centre: list[Length] = Field(min_length=3, max_length=3, description="[x, y, z] [m]")
+    size: list[Extent] = Field(min_length=3, max_length=3, description="edge lengths [m]")
+    yaw: Annotated[StrictFloat, Field(ge=-7.0, le=7.0)] | None = Field(
+        default=None, description="rotation about z [rad]"
+    )
+
+
+class SphereObstacle(_ObstacleBase):
+    """A sphere: ``centre`` and ``radius``."""
+
+    type: Literal["sphere"]
+    centre: list[Length] = Field(min_length=3, max_length=3, description="[x, y, z] [m]")
+    radius: Extent = Field(description="[m]")
+
+
+class PlaneObstacle(_ObstacleBase):
+    """A plane (the desk): the rig keeps ``normal · p ≥ height + clearance``."""
+
+    type: Literal["plane"]
+    normal: list[Annotated[StrictFloat, Field(ge=-1.0, le=1.0)]] | None = Field(
+        default=None,
+        min_length=3,
+        max_length=3,
+        description="the side the rig is on (default [0, 0, 1]); normalised, not zero",
+    )
+    height: Length | None = Field(default=None, description="offset along the normal [m]")
+
+
+Obstacle = Annotated[BoxObstacle | SphereObstacle | PlaneObstacle, Field(discriminator="type")]
+
+
 class PlanRequest(BaseModel):
     """Plan a path of a frame to a Cartesian target around the rig's obstacles, then run it."""
 
@@ -202,6 +255,12 @@ class PlanRequest(BaseModel):
         description="start it once planned; false: plan and show it (its motion record is "
         "`planned`, with the plan's figures) until `POST /v1/start`",
     )
+    obstacles: list[Obstacle] = Field(
+        default_factory=list,
+        max_length=32,
+        description="more obstacles for this plan, besides the rig's `obstacles:` (the same "
+        "keys, SI units: docs/configuration.md)",
+    )
 
     def command(self) -> PlanPath:
         """The loop command."""
@@ -210,6 +269,7 @@ class PlanRequest(BaseModel):
             position=(self.position[0], self.position[1], self.position[2]),
             duration=self.duration,
             start=self.start,
+            obstacles=tuple(o.model_dump(exclude_none=True) for o in self.obstacles),
         )
 
 

@@ -156,6 +156,25 @@ def unit_quaternion_violated(case: Case[Any]) -> bool:
     return abs(norm - 1.0) > 1e-3
 
 
+def obstacle_rule_violated(case: Case[Any]) -> bool:
+    """The rules of a plan's obstacles the schema cannot state: a plane's normal is not zero,
+    names are unique (both checked by the planner's own parser, field ``obstacles``)."""
+    body = case.body
+    if case.path != "/v1/plan" or not isinstance(body, dict):
+        return False
+    items: Any = body.get("obstacles")
+    if not isinstance(items, list):
+        return False
+    names = [o.get("name") for o in items if isinstance(o, dict) and o.get("name") is not None]
+    if len(names) != len(set(names)):
+        return True
+    for o in items:
+        n = o.get("normal") if isinstance(o, dict) else None
+        if isinstance(n, list) and len(n) == 3 and math.sqrt(sum(float(v) ** 2 for v in n)) < 1e-9:
+            return True
+    return False
+
+
 def _read_query_value(values: list[str], schema: dict[str, Any]) -> object:
     """A query parameter's values as the app reads them (every value is a string on the wire):
     a list for an array, else the last value; an integer only if it is written as one."""
@@ -205,6 +224,10 @@ def check_positive(case: Case[Any], response: Response) -> None:
     if unit_quaternion_violated(case):
         assert status == 422, response.text
         assert response.json()["field"] == "orientation"
+        return
+    if obstacle_rule_violated(case):
+        assert status == 422, response.text
+        assert response.json()["field"] == "obstacles"
         return
     allowed = {200, 409}
     if case.path == "/v1/motions/{motion_id}":

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from motiond.controllers.config_source import ConfigError
-from motiond.controllers.local import inverse_dynamics
+from motiond.controllers.local import forward_kinematics, frame_pose, inverse_dynamics
 from motiond.controllers.motion import clips as motion_clips
 from motiond.controllers.motion.base import JointLimits, Motion
 from motiond.controllers.motion.goto import minimum_jerk_goto
@@ -43,6 +43,7 @@ from motiond.daemon.service import (
     CommandOutcome,
     EStop,
     Goto,
+    PlanPath,
     RequestRejected,
     Reset,
     SendEvent,
@@ -327,6 +328,56 @@ def test_a_plan_the_servos_cannot_follow_fails_before_any_servo_moves() -> None:
     assert "min-effort goto of shoulder, elbow: " in rec["reason"]
     assert "rad/s" in rec["reason"]
     np.testing.assert_array_equal(s.ref, before)
+
+
+def _tool(rig: _Rig) -> np.ndarray:
+    s = rig.loop.state
+    model = rig.loop.behaviour.model
+    assert model is not None
+    q = model.q_from({n: float(s.ref[s.index[n]]) for n in s.names})
+    out: np.ndarray = frame_pose(model, forward_kinematics(model, q), "tool")[:3, 3]
+    return out
+
+
+def test_a_path_plan_keeps_clear_of_an_obstacle_sent_with_the_request() -> None:
+    """The arm's tool from its ready pose to a point 10 cm along y: straight with the rig's own
+    obstacles; with a sphere sent in the request across the straight line, the played path
+    (FK of the loop's reference, sampled every tick) keeps the sphere's radius plus clearance."""
+    rig = _Rig("arm")
+    s = rig.loop.state
+    ready = rig.loop.behaviour.poses["ready"]
+    assert rig.send(Goto(dict(ready), duration=1.5)).accepted
+    rig.run.run_for(1.8)
+    start_p = _tool(rig)
+    goal = (float(start_p[0]), float(start_p[1] + 0.10), float(start_p[2]))
+    mid_p = (start_p + np.array(goal)) / 2
+    sphere = {"type": "sphere", "centre": [float(x) for x in mid_p], "radius": 0.015,
+              "clearance": 0.01, "name": "ball"}  # fmt: skip
+    out = rig.send(PlanPath("tool", goal, obstacles=(sphere,)))
+    assert out.accepted
+    mid = out.data["motion_id"]
+    rig.deliver()
+    rig.run.step()
+    rec = rig.record(mid)
+    assert rec["status"] == "started", rec
+    assert rec["plan"]["obstacles"] == 3  # the desk, the block and the ball
+    nearest = np.inf
+    for _ in range(round(float(rec["duration"]) / s.dt) + 10):
+        rig.run.step()
+        nearest = min(nearest, float(np.linalg.norm(_tool(rig) - mid_p)))
+    assert rig.statuses(mid)[-1] == "finished"
+    assert nearest >= 0.015 + 0.01 - 1e-3  # the tool kept out of the ball and its clearance
+    np.testing.assert_allclose(_tool(rig), goal, atol=1e-3)
+
+
+def test_a_malformed_obstacle_in_a_plan_request_is_refused_by_field() -> None:
+    rig = _Rig("arm")
+    info = rig_info(rig.run.rig, rig.loop.behaviour)
+    bad = {"type": "plane", "normal": [0.0, 0.0, 0.0], "clearance": 0.01}
+    with pytest.raises(RequestRejected) as err:
+        validate(PlanPath("tool", (0.2, 0.0, 0.1), obstacles=(bad,)), info)
+    assert err.value.field == "obstacles"
+    assert "POST /v1/plan: obstacles[0]" in err.value.reason
 
 
 # --- clips sent as text ---------------------------------------------------------------------
