@@ -110,8 +110,8 @@ kinematics:                   # Motoman L-3 geometry, modified DH (thesis §10.3
   frames:
     tool: {parent: wrist_roll, xyz: [0, 0, 0.06]}   # between the gripper's fingers
 clips:                        # the L-3's programs: Cartesian paths of the tool
-  line: builtin               # a 120 mm straight line across its front
-  circle: builtin             # a 30 mm circle on a vertical plane in front of it
+  line: builtin               # a 100 mm straight line across its front
+  circle: builtin             # a 20 mm circle on a board leaning back in front of it
   pick: builtin               # pick-and-place with approach and retreat, using the gripper
 poses:
   home: {waist: 0 deg, shoulder: -80 deg, elbow: 80 deg, wrist_pitch: 40 deg, wrist_roll: 0 deg}

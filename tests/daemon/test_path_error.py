@@ -43,8 +43,8 @@ def _arm(feedforward: bool) -> Any:
             "feedforward: {enabled: true, max_offset: 10 deg, ramp: 500 ms}",
             "feedforward: {enabled: false}",
         )
-    assert "\nclips:" not in text
-    text += "clips:" + LINE
+    assert "\n  line: builtin" in text  # the arm's own line program, swapped for this one
+    text = text.replace("\n  line: builtin", LINE.rstrip("\n"), 1)
     run = start(load_rig(text, "arm.yaml"))
     run.loop.attach_behaviour(load_behaviour(run.rig))
     events: list[tuple[str, dict[str, Any]]] = []
