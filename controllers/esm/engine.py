@@ -438,9 +438,16 @@ class Engine:
         return self._round(outputs, rejected, errors, on_fire, dropped)
 
     def _count(self) -> None:
-        """Step 2 of a tick: the timers count it (:meth:`counted`)."""
-        if self.network.timed:
-            self._counters[:] = self.counted(self._mem, self._counters)
+        """Step 2 of a tick, in place: each timer counts the tick if its source state and
+        guard hold (saturating at its bound), else starts again from 0 (:meth:`counted` is
+        the same rule without side effects; the checker's tests hold them to one graph)."""
+        mem, counters = self._mem, self._counters
+        for idx, (_, slot, sources, guard, n) in enumerate(self.network.timed):
+            if mem[slot] in sources and (guard is None or guard(mem)):
+                if counters[idx] < n:
+                    counters[idx] += 1
+            else:
+                counters[idx] = 0
 
     def counted(self, mem: Sequence[Value], counters: Sequence[int]) -> tuple[int, ...]:
         """The timer counters after a tick's count, from the memory after its latch: each
