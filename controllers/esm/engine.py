@@ -190,12 +190,12 @@ class Engine:
         self._fired = bytearray(len(network.steps))
         self._tick = 0
         self._cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
-        self._by_source: dict[tuple[int, Value], list[tuple[Step, tuple[tuple[int, Value], ...]]]]
-        self._by_source = {}  # each step under its first member's (slot, source), with the rest
-        for step in network.steps:
+        self._by_source: list[dict[Value, list[tuple[Step, tuple[tuple[int, Value], ...]]]]]
+        self._by_source = [{} for _ in network.machines]  # per machine: source state -> steps
+        for step in network.steps:  # each under its first member's source, with the others'
             if step.sources:
-                entry = (step, tuple(step.sources[1:]))
-                self._by_source.setdefault(step.sources[0], []).append(entry)
+                (slot, source), *rest = step.sources
+                self._by_source[slot].setdefault(source, []).append((step, tuple(rest)))
         self._sourceless = [s for s in network.steps if not s.sources]
         self._plain = [s.input is None and not s.timers for s in network.steps]
         self._sensors = {s.name: s for s in network.sensors}
@@ -302,8 +302,8 @@ class Engine:
         if cands is None:
             found = list(self._sourceless)
             by_source = self._by_source
-            for i in range(self._n):
-                for step, rest in by_source.get((i, key[i]), ()):
+            for table, state in zip(by_source, key, strict=True):
+                for step, rest in table.get(state, ()):
                     for j, src in rest:  # the other members' sources
                         if key[j] != src:
                             break
