@@ -293,8 +293,9 @@ class Engine:
     ) -> None:
         self._mem[:] = mem
         self._counters[:] = counters
-        self._facts = [(k, i) for i in facts if (k := self._fact_keys(i))]
-        self._inbox.clear()
+        self._facts = [(k, i) for i in facts if (k := self._fact_keys(i))] if facts else []
+        if self._inbox:
+            self._inbox.clear()
 
     def _candidates(self) -> tuple[Step, ...]:
         key = tuple(self._mem[: self._n])
