@@ -538,7 +538,7 @@ Round = tuple[
     tuple[Command, ...],  # their commands
     tuple[int, ...],  # the timers reset
     tuple[int, ...],  # the always_can_reach goals met within it (by index)
-    frozenset[str] | None,  # when nothing arrived: the inputs any state it passed could take
+    frozenset[str] | None,  # nothing arrived: the inputs its states could take (None: not asked)
     dict[frozenset[str], frozenset[str]],  # what ran before it -> what runs after its commands
 ]
 """What a tick's round did (:meth:`EngineExplorer._round`)."""
@@ -689,7 +689,7 @@ class EngineExplorer(Explorer):
         base: dict[int, Round] | None = None  # the rounds from this state's memory and timers
         counted0: tuple[int, ...] = counters  # the counters after this tick's count
         none: Round | None = None  # the round when nothing arrives
-        quiet: frozenset[str] = frozenset()  # what any state of that round could take
+        quiet: frozenset[str] | None = None  # what any state of that round could take
         for choice, event, arrival, keys, ended in choices:
             skipped = 0
             m1 = mem
@@ -717,14 +717,19 @@ class EngineExplorer(Explorer):
                 self.by_text[event] = choice
             known = rounds.get(arrival)
             if known is None:
-                if none is not None and arrival > 0 and quiet.isdisjoint(keys):
+                if (
+                    none is not None
+                    and arrival > 0
+                    and quiet is not None
+                    and quiet.isdisjoint(keys)
+                ):
                     known = none  # no state the quiet round passed through takes it
                 else:
                     known = self._round(
-                        rounds, arrival, m1, counted, choice, facts, state, event, skipped
+                        rounds, arrival, m1, counted, choice, facts, state, event, skipped, single
                     )
             if arrival == 0:
-                none, quiet = known, known[5] or frozenset()
+                none, quiet = known, known[5]
             m2, fired, outs, resets, goals, _, after = known
             for k in goals:
                 self.mid_goal[k].add(state)
@@ -787,9 +792,12 @@ class EngineExplorer(Explorer):
         state: int,
         event: str,
         skipped: int,
+        alone: bool = False,
     ) -> Round:
         """Run a tick's round on the engine from ``mem`` (latched) and ``counted`` (counted),
-        reporting to the search as it goes, and keep its result in ``rounds``."""
+        reporting to the search as it goes, and keep its result in ``rounds``.  The inputs
+        the quiet round's states could take are collected unless ``alone`` (no other input
+        may arrive in this state; a state that meets the round later runs its inputs')."""
         self.rounds_run += 1
         self.kept_bytes += ROUND_BYTES
         e = self.engine
@@ -801,7 +809,7 @@ class EngineExplorer(Explorer):
         goals: set[int] = set()
         reach = self.net.reach
         watch, seen_steps, n = self._watch, self._seen_steps, self.n
-        combos: list[tuple[Value, ...]] | None = [mem[:n]] if choice is None else None
+        combos: list[tuple[Value, ...]] | None = [mem[:n]] if choice is None and not alone else None
 
         def on_fire(s: Step, m: list[Value]) -> None:
             sid = s.id

@@ -260,6 +260,7 @@ TRIGGERS = (
     " on fault(knee)",
     " on fault",
 )
+OPEN_WORDS = ("e0", "e1", "bump", "fault")
 ACTIONS = ("", ": x := x + 1", ": x := 0", ": motion.play(mv)", ": motion.stop()", ": e1?x")
 
 
@@ -267,17 +268,19 @@ ACTIONS = ("", ": x := x + 1", ": x := 0", ": motion.play(mv)", ": motion.stop()
 def networks(draw: st.DrawFn) -> str:
     """2-3 machines of 2-3 states; m0 has an int x 0..2 (x := x + 1 may overflow), m0 and m1
     a rendezvous; triggers from client events (one with a value), timers (some guarded),
-    a bool sensor, a motion's end, faults; properties of every kind over the states."""
+    a bool sensor, a motion's end, faults — or, closed, only timers, guards and the motion;
+    properties of every kind over the states."""
     n = draw(st.integers(2, 3))
+    closed = draw(st.booleans())  # no client, sensor or fault: where nothing runs, the only
+    # input is none (idle ticks skipped), and a state with a motion running has its end too
+    triggers = [t for t in TRIGGERS if not closed or not any(w in t for w in OPEN_WORDS)]
+    actions = [a for a in ACTIONS if not closed or "e1" not in a]
     lines = []
     if draw(st.booleans()):
         lines.append(f"ends_within: {{mv: {draw(st.integers(1, 3))} ticks}}")
-    lines += [
-        "inputs:",
-        '  client: [e0, {e1: "int 0..2"}]',
-        "  sensors: {bump: bool}",
-        "machines:",
-    ]
+    if not closed:
+        lines += ["inputs:", '  client: [e0, {e1: "int 0..2"}]', "  sensors: {bump: bool}"]
+    lines.append("machines:")
     for m in range(n):
         k = draw(st.integers(2, 3))
         lines += [f"  m{m}:", f"    states: [{', '.join(STATES[:k])}]"]
@@ -286,10 +289,11 @@ def networks(draw: st.DrawFn) -> str:
         lines.append("    transitions:")
         for _ in range(draw(st.integers(2, 5))):
             a, b = draw(st.sampled_from(STATES[:k])), draw(st.sampled_from(STATES[:k]))
-            trigger = draw(st.sampled_from(TRIGGERS))
-            action = draw(st.sampled_from(ACTIONS))
+            trigger = draw(st.sampled_from(triggers))
+            action = draw(st.sampled_from(actions))
             if m != 0:
-                trigger = trigger.replace("x < 2", "bump").replace("x == 0", "bump")
+                if "x" in trigger:  # guards read their own machine's variables only
+                    trigger = trigger.split(" when")[0] + ("" if closed else " when bump")
                 action = "" if "x" in action else action
             if "e1?x" in action and trigger:
                 action = ""
