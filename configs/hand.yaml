@@ -300,7 +300,7 @@ poses:
   close: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 80 deg, index_middle: 80 deg, index_distal: 80 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
   point: {thumb_abduction: 30 deg, thumb_proximal: 80 deg, thumb_middle: 80 deg, thumb_distal: 80 deg, index_abduction: 0 deg, index_proximal: 0 deg, index_middle: 0 deg, index_distal: 0 deg, middle_abduction: 0 deg, middle_proximal: 80 deg, middle_middle: 80 deg, middle_distal: 80 deg, ring_abduction: 0 deg, ring_proximal: 80 deg, ring_middle: 80 deg, ring_distal: 80 deg, little_abduction: 0 deg, little_proximal: 80 deg, little_middle: 80 deg, little_distal: 80 deg}
 behaviour:
-  description: open, close (a grasp), point with the index finger, the thesis' OKAY and H_LOOSE gestures
+  description: open, close (a grasp) and point with the index finger — both minimum-effort moves (thesis ch. 7, planned off the tick, §10.6 "dynamically consistent") — and the thesis' OKAY and H_LOOSE gestures
   inputs:
     client: [open, close, point, okay, h_loose]
   machines:
@@ -311,12 +311,12 @@ behaviour:
         grip: bool                        # the fingers hold a grasp
         ring: bool                        # thumb and index hold the OKAY ring
       transitions:
-        - "Open -> Closing on close: motion.play(close)"
+        - "Open -> Closing on close: plan.goto(close)"
         - "Closing -> Closed on finished(close): grip := true"
         - "Closing -> Opening on failed(close): motion.play(open)"
         - "Closing -> Opening on fault: motion.play(open)"
         - "Closed -> Opening on open: grip := false, motion.play(open)"
-        - "Open -> ToPoint on point: motion.play(point)"
+        - "Open -> ToPoint on point: plan.goto(point)"
         - "ToPoint -> Pointing on finished(point)"
         - "ToPoint -> Opening on failed(point): motion.play(open)"
         - "Pointing -> Opening on open: motion.play(open)"

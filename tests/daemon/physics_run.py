@@ -22,6 +22,7 @@ from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import CommandOutcome, Goto
 from motiond.daemon.startup import bring_up
+from tests.daemon.rig_support import inline_planner
 from motiond.sim_backend.bus import SimulatedBus
 from motiond.sim_backend.clock import VirtualClock
 
@@ -55,6 +56,7 @@ class PhysicsRun:
         self.loop: ControlLoop
         self.loop, _ = bring_up(self.rig, self._bus, self.clock.now)
         self.loop.attach_behaviour(behaviour)
+        inline_planner(self.loop)
         self.scheduler = TickScheduler(self.rig.loop.period, self.clock.now, self.clock.advance_to)
 
     def _bus(self, name: str) -> drivers.Bus:

@@ -11,6 +11,7 @@ import numpy as np
 
 from motiond import drivers
 from motiond.daemon.control_loop import ControlLoop
+from motiond.daemon.planner import InlinePlanner, PlanDone
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.scheduler import TickScheduler
@@ -100,6 +101,20 @@ class Running:
         return j.joint_from_servo(float(bus.position[bus.ids.index(servo.id)]))
 
 
+def inline_planner(loop: ControlLoop) -> None:
+    """Plans in the loop's own thread, each played from the next tick (deterministic in virtual
+    time), as the daemon's worker process would hand them back."""
+    done: list[PlanDone] = []
+
+    def take() -> list[PlanDone]:
+        out = list(done)
+        done.clear()
+        return out
+
+    loop.motions.planner = InlinePlanner(done.append)
+    loop.commands.take_plans = take
+
+
 def start(name: str | RigConfig, seed: int = 7, **kwargs: object) -> Running:
     """Bring a rig up on ideal buses at virtual time 0 (see :func:`bring_up`)."""
     rig = load(name) if isinstance(name, str) else name
@@ -110,5 +125,6 @@ def start(name: str | RigConfig, seed: int = 7, **kwargs: object) -> Running:
         return buses[bus]
 
     loop, _ = bring_up(rig, make, clock.now)
+    inline_planner(loop)
     sched = TickScheduler(rig.loop.period, clock.now, clock.advance_to)
     return Running(rig, clock, buses, loop, sched)
