@@ -838,11 +838,17 @@ class EngineExplorer(Explorer):
             )
         m2 = tuple(e._mem)
         self.invariants(m2, state, edge)
-        steps = self.net.steps
-        resets = tuple(sorted({i for sid in fired for i in steps[sid].reset_timers}))
+        resets: tuple[int, ...] = ()
+        if self.net.timed:
+            steps = self.net.steps
+            resets = tuple(sorted({i for sid in fired for i in steps[sid].reset_timers}))
         takes: frozenset[str] | None = None
         if combos is not None:
-            takes = frozenset().union(*(self._takes(c) for c in combos))
+            takes = self._takes(combos[0])
+            for c in combos[1:]:
+                more = self._takes(c)
+                if more is not takes and not more <= takes:
+                    takes = takes | more
         known: Round = (m2, fired, tuple(outs), resets, tuple(sorted(goals)), takes, {})
         rounds[arrival] = known
         return known
