@@ -2,8 +2,10 @@
 
 Two explorers share one search: :class:`AnyExplorer` fires one enabled step at a time with
 :func:`~.semantics.apply_step` (untimed, inputs whenever acceptable) and :class:`EngineExplorer`
-runs the engine's own tick with at most one environment input per tick.  The search records,
-for every state, its parent and the edge that reached it first, so paths are shortest.
+runs the engine's own tick with at most one environment input per tick, each tick's round run
+once per (memory after the latch, what arrived, which timers have run out) and reused.  The
+search records, for every state, its parent and the edge that reached it first, so paths are
+shortest.
 """
 
 from __future__ import annotations
