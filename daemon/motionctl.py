@@ -387,6 +387,8 @@ def _event(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
                 f"(tick {record.updated.tick})",
                 file=out,
             )
+            for line in _plan_lines(record):  # a planned motion's figures, a path's error
+                print(line, file=out)
     if args.json:
         ended = [r.model_dump(mode="json") for r in records]
         _print_json(out, {**_outcome_json(outcome), "ended": ended})
