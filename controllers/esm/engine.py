@@ -197,7 +197,16 @@ class Engine:
                 (slot, source), *rest = step.sources
                 self._by_source[slot].setdefault(source, []).append((step, tuple(rest)))
         self._sourceless = [s for s in network.steps if not s.sources]
-        self._plain = [s.input is None and not s.timers for s in network.steps]
+        self._kinds = [  # per step: 0 no input and no timer, 1 a client input, 2 a fact, 3 else
+            0
+            if s.input is None and not s.timers
+            else 3
+            if s.input is None
+            else 2
+            if s.input.kind == "fact"
+            else 1
+            for s in network.steps
+        ]
         self._sensors = {s.name: s for s in network.sensors}
         self._accepts = _acceptance(network)
         self._records: tuple[tuple[Template, ...], ...] | None = None
@@ -479,7 +488,8 @@ class Engine:
         flags = self._fired
         fired: list[int] = []
         tried: list[int] = []
-        cache, n, plain, counters = self._cache, self._n, self._plain, self._counters
+        cache, n, kinds, counters = self._cache, self._n, self._kinds, self._counters
+        inbox, facts = self._inbox, self._facts
         while True:
             cands = cache.get(tuple(mem[:n]))
             if cands is None:
@@ -488,7 +498,8 @@ class Engine:
                 sid = s.id
                 if flags[sid]:
                     continue
-                if plain[sid]:  # no input, no timer: its guards decide (as in _enabled)
+                kind = kinds[sid]
+                if kind == 0:  # no input, no timer: its guards decide (as in _enabled)
                     ok = True
                     for g in s.guards:
                         if not g(mem):
@@ -496,12 +507,14 @@ class Engine:
                             break
                     if not ok:
                         continue
+                elif (kind == 1 and not inbox) or (kind == 2 and not facts):
+                    continue  # it takes a client event or a fact, and none is there
                 elif not self._enabled(s):
                     continue
                 flags[sid] = 1
                 tried.append(sid)
                 try:
-                    if plain[sid]:  # no input to consume: _fire without it
+                    if kind == 0:  # no input to consume: _fire without it
                         if s.commands:
                             outputs += apply_step(s, mem)
                         else:
