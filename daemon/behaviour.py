@@ -36,7 +36,7 @@ from motiond.controllers.config_source import (
 )
 from motiond.controllers.esm import Network, check, load_network
 from motiond.controllers.local import KinematicModel, load_kinematics
-from motiond.controllers.motion.base import JointLimits
+from motiond.controllers.motion.base import JointLimits, MotionError
 from motiond.controllers.motion.clip import KeyframeClip
 from motiond.controllers.motion.clip_format import (
     builtin_clip_text,
@@ -45,6 +45,7 @@ from motiond.controllers.motion.clip_format import (
 )
 from motiond.controllers.motion.trajectory_io import parse_joint_csv, trajectory_clip
 from motiond.controllers.planning.obstacles import Obstacle, parse_obstacles
+from motiond.daemon.effort_clips import with_min_effort
 from motiond.daemon.payload import with_payloads
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import read_config_file
@@ -140,8 +141,22 @@ def _clips(
             clip = parse_clip(doc.sub((name,)), limits, model=model, base=base)
         else:
             raise doc.error((name,), "must be 'builtin', {file: PATH}, PATH.csv or a clip mapping")
+        if clip.effort == "min":
+            if model is None or base is None:
+                raise doc.error(
+                    (name,), "effort: min plans on the rig's dynamics: it needs kinematics:"
+                )
+            try:
+                clip = with_min_effort(clip, model, limits, base, _torques(rig, clip))
+            except MotionError as exc:
+                raise doc.error((name,), exc.problem) from None
         out[str(name)] = clip
     return out
+
+
+def _torques(rig: RigConfig, clip: KeyframeClip) -> npt.NDArray[np.float64]:
+    """The configured torque limits of ``clip``'s joints [N·m | N]."""
+    return np.array([rig.joints[n].limits.torque for n in clip.joint_names])
 
 
 def _poses(rig: RigConfig) -> dict[str, dict[str, float]]:

@@ -20,6 +20,7 @@ from motiond.controllers.motion.base import JointLimits, MotionError
 from motiond.controllers.motion.clip import KeyframeClip
 from motiond.controllers.motion.feasibility import JointDrive, SampledClip, check_clip
 from motiond.controllers.planning.obstacles import Obstacle
+from motiond.daemon.effort_clips import with_min_effort
 from motiond.daemon.feasibility import joint_drives
 from motiond.daemon.kinds import GotoProfile
 from motiond.daemon.loop_model import RigModel
@@ -153,6 +154,10 @@ def clip_text(
     from motiond.controllers.motion.clip_format import plan_clip_text
 
     clip = plan_clip_text(text, f"<api>/{name}", model, limits, base)
+    if clip.effort == "min":
+        by_joint = {d.joint: d.torque_limit for d in drives}
+        torque = np.array([by_joint.get(n, np.inf) for n in clip.joint_names])
+        clip = with_min_effort(clip, model, limits, base, torque)
     _servo_check(model, drives, clip, base, derate_temperature, name)
     motion: KeyframeClip = clip.time_scaled(1.0 / speed) if speed != 1.0 else clip
     figures: dict[str, Any] = {

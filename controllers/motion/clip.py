@@ -86,6 +86,10 @@ class KeyframeClip:
     ) -> None:
         self.name = name
         self.loop = loop
+        self.effort = ""
+        """``"min"``: the clip asks for minimum-effort in-betweens (``effort: min``): the keys
+        are kept, the motion between them is planned on the rig's dynamics by whoever holds
+        the model (the daemon); as given, it interpolates as its ``interpolations`` say."""
         self._names = tuple(joint_names)
         n = len(self._names)
         t = np.asarray(times, dtype=np.float64)

@@ -8,6 +8,8 @@
     angle_unit: deg                # unit of bare numbers in poses: rad (default) or deg
     interpolation: pchip           # default for every segment (default pchip)
     loop: false                    # true: the last pose must equal the first
+    effort: min                    # optional: minimum-effort in-betweens through the keys
+                                   #   (planned by the daemon on the rig's dynamics, ch. 7)
     keys:
       - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}   # first key, at 0 s
       - after: 0.5 s               # time since the previous key ...
@@ -88,7 +90,8 @@ __all__ = [
 ]
 
 _TOP_KEYS = (
-    "clip", "description", "joints", "angle_unit", "interpolation", "loop", "step", "keys",
+    "clip", "description", "joints", "angle_unit", "interpolation", "loop", "step", "effort",
+    "keys",
 )  # fmt: skip
 _KEY_KEYS = ("at", "after", "pose", "frames", "interpolation")
 _KINDS = ", ".join(k.value for k in Interpolation)
@@ -209,6 +212,12 @@ def parse_clip(
     loop = top.get("loop", False)
     if not isinstance(loop, bool):
         raise doc.error(("loop",), f"must be true or false (got {loop!r})")
+    if "effort" in top and cartesian:
+        raise doc.error(
+            ("effort",),
+            "effort: min plans the in-betweens of joint keys; a Cartesian clip's path is "
+            "its frames' — remove one or the other",
+        )
     step = DEFAULT_STEP
     if "step" in top:
         if not cartesian:
@@ -308,10 +317,15 @@ def parse_clip(
             elif exc.joint is not None and exc.joint in (doc.get(where).get("pose") or {}):
                 where = ("keys", k, "pose", exc.joint)
             raise doc.error(where, exc.problem) from None
+    effort = top.get("effort", "")
+    if effort not in ("", "min"):
+        raise doc.error(("effort",), f"must be min (minimum-effort in-betweens); got {effort!r}")
     try:
-        return KeyframeClip(
+        clip = KeyframeClip(
             joints, np.array(times), np.array(poses), kinds, limits=limits, name=name, loop=loop
         )
+        clip.effort = effort
+        return clip
     except MotionError as exc:
         k = exc.key if exc.key is not None else 0
         path = ("keys", k)
