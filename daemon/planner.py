@@ -31,6 +31,7 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import queue
+import signal
 import threading
 import traceback
 from collections.abc import Callable, Mapping
@@ -176,7 +177,10 @@ class InlinePlanner:
 
 
 def _lower_priority() -> None:
-    """In the worker: the normal scheduling class, ``nice`` +10 (whatever the parent had)."""
+    """In the worker: the normal scheduling class, ``nice`` +10 (whatever the parent had), and
+    deaf to Ctrl+C — the terminal sends SIGINT to the whole process group, and the daemon, which
+    parks the rig first, ends the worker itself (a traceback from it would only confuse)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         if hasattr(os, "sched_setscheduler"):
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
