@@ -431,6 +431,7 @@ class MotionStage:
         )
         why = self.planner.dispatch(motion_id, job)
         if why:
+            s.plans[motion_id].origin = "refused"  # its asker hears the refusal (no fact here)
             self.plan_failed(motion_id, why, t)
             return CommandOutcome(False, why, k, {"motion_id": motion_id, "motion": label})
         return CommandOutcome(True, "planning", k, {"motion_id": motion_id, "motion": label})

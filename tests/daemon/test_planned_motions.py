@@ -446,6 +446,35 @@ def test_a_clip_text_is_refused_before_planning_when_malformed() -> None:
         assert err.value.field == field
 
 
+class _Busy:
+    """A planner with no room left."""
+
+    def dispatch(self, plan_id: int, job: PlanJob) -> str:
+        return "busy: 4 plans already wait; retry when one has started"
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_plan_the_planner_has_no_room_for_is_refused_once() -> None:
+    rig = _glide_rig()
+    rig.loop.motions.planner = _Busy()
+    assert rig.send(Goto({"shoulder": 0.6}, duration=0.3)).accepted
+    rig.run.run_for(0.5)
+    busy = "busy: 4 plans already wait; retry when one has started"
+    out = rig.send(SendEvent("glide"))  # taken, but what it started could not run
+    assert not out.accepted
+    assert busy in out.reason
+    rig.run.step()
+    assert _lamp(rig) == "Idle"  # failed(rest), once: the network took it and went back
+    failed = [d for k, d in rig.events if k == "motion" and d["status"] == "failed"]
+    assert {d["reason"] for d in failed} == {busy}
+    assert not [d for k, d in rig.events if k == "dropped"]  # no second failed(rest) to drop
+    out = rig.send(Goto({"elbow": 0.3}, duration=1.0, profile="min_effort"))
+    assert not out.accepted
+    assert out.reason.startswith("busy: ")
+
+
 # --- from the behaviour ------------------------------------------------------------------
 
 GLIDE = """
