@@ -12,7 +12,9 @@ the latch.  Both must give the same states in the same order, the same edges (ti
 fired steps) to the same states, the same deadlocks, the same states where time may pass
 forever, and the same first report of each finding — on every shipped example and on random
 networks (hypothesis) with timers, guards, client values, sensors, motions, faults, an
-``ends_within`` bound, int overflows and every kind of property.
+``ends_within`` bound, int overflows and every kind of property.  The ``any``-mode search
+(an index of steps by source state, a short path for plain steps, each step's event kept) is
+held the same way to a plain search that tries every step of the network from every state.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from motiond.controllers.esm import (
     MotionFinished,
     Network,
     SensorSample,
+    Step,
     load_network_text,
 )
 from motiond.controllers.esm.checker import check
@@ -45,6 +48,7 @@ from motiond.controllers.esm.explore import (
     EDGE_BYTES,
     ROUND_BYTES,
     STATE_BYTES,
+    AnyExplorer,
     Edge,
     EngineExplorer,
     SearchBudget,
@@ -54,7 +58,7 @@ from motiond.controllers.esm.explore import (
     _without,
     explore,
 )
-from motiond.controllers.esm.semantics import apply_step
+from motiond.controllers.esm.semantics import StepError, apply_step
 from motiond.controllers.esm.types import FloatType, Value, is_finite
 
 EXAMPLES = Path(str(resources.files("motiond.controllers.esm") / "examples"))
@@ -209,6 +213,90 @@ class PlainSearch:
         return out
 
 
+def plain_any_graph(
+    network: Network,
+) -> tuple[list[tuple[tuple[Value, ...], frozenset[str]]], list[list[tuple[int, Edge]]], list[int]]:
+    """The ``any``-mode graph by a plain search: every step of the network tried in firing
+    order from every state (no index, no cache, no short path), then every other value of
+    every finite sensor.  The value lists are the checker's (its abstraction)."""
+    values = AnyExplorer(network).values
+    root = (network.initial_memory, frozenset[str]())
+    keys, succ, deadlocks = [root], [], []
+    index = {root: 0}
+    i = 0
+    while i < len(keys):
+        mem, running = keys[i]
+        out: list[tuple[Edge, tuple[tuple[Value, ...], frozenset[str]]]] = []
+
+        def enabled(m: Sequence[Value], running: frozenset[str] = running) -> list[Step]:
+            return [
+                s
+                for s in network.steps
+                if all(m[j] == src for j, src in s.sources)
+                and all(g(m) for g in s.guards)
+                and not (
+                    s.input is not None
+                    and s.input.kind == "fact"
+                    and s.input.key.startswith(("finished(", "failed("))
+                    and s.input.key[s.input.key.index("(") + 1 : -1] not in running
+                )
+            ]
+
+        steps = enabled(mem)
+        for s in steps:
+            inp = s.input
+            vals: Sequence[Value | None] = (None,)
+            event, r0 = "", running
+            if inp is not None and inp.kind == "client_value":
+                assert inp.type is not None
+                vals = (inp.const,) if inp.const is not None else values(inp.slot, inp.type, "")
+            elif inp is not None and inp.kind == "client":
+                event = f"client event {inp.key}"
+            elif inp is not None:
+                event = inp.key
+                if inp.key.startswith(("finished(", "failed(")):
+                    r0 = _without(running, inp.key[inp.key.index("(") + 1 : -1])
+            for v in vals:
+                m2 = list(mem)
+                try:
+                    outs = apply_step(s, m2, v)
+                except StepError:
+                    continue
+                ev = f"client event {inp.key} = {v}" if v is not None and inp else event
+                out.append(((0, ev, (s.id,)), (tuple(m2), _running_after(r0, outs))))
+        stepped = bool(out)
+        for sensor in network.sensors:
+            if is_finite(sensor.type):
+                for v in values(sensor.slot, sensor.type, ""):
+                    if v != mem[sensor.slot]:
+                        m2 = list(mem)
+                        m2[sensor.slot] = v
+                        stepped = stepped or bool(enabled(m2))
+                        out.append(((0, f"sensor {sensor.name} = {v}", ()), (tuple(m2), running)))
+        if not stepped and not any(mem[m.index] in m.final for m in network.machines):
+            deadlocks.append(i)
+        lst = []
+        for edge, key in out:
+            j = index.get(key)
+            if j is None:
+                j = index[key] = len(keys)
+                keys.append(key)
+            lst.append((j, edge))
+        succ.append(lst)
+        i += 1
+    return keys, succ, deadlocks
+
+
+def assert_same_any_graph(network: Network) -> None:
+    ex = AnyExplorer(network)
+    g = explore(ex, 10**6)
+    keys, succ, deadlocks = plain_any_graph(network)
+    assert g.exhaustive
+    assert g.keys == keys
+    assert g.succ == succ
+    assert ex.deadlocks == deadlocks
+
+
 def assert_same_graph(network: Network) -> EngineExplorer:
     ex = EngineExplorer(network)
     g = explore(ex, 10**6)
@@ -233,6 +321,7 @@ def example(path: Path) -> Network:
 @pytest.mark.parametrize("path", sorted(EXAMPLES.glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_shipped_example_explores_the_plain_searchs_graph(path: Path) -> None:
     assert_same_graph(example(path))
+    assert_same_any_graph(example(path))
 
 
 def test_the_pick_cycle_shares_rounds_between_states_whose_timer_still_counts() -> None:
@@ -321,6 +410,7 @@ def test_random_networks_explore_the_plain_searchs_graph(text: str) -> None:
     except ConfigError:
         return  # e.g. a rendezvous the composition refuses
     assert_same_graph(network)
+    assert_same_any_graph(network)
 
 
 def test_an_input_no_state_of_the_round_takes_costs_no_round() -> None:
