@@ -12,8 +12,8 @@ planners are Python and numpy, and in a thread they would hold the interpreter l
 loop needs every few milliseconds.  The worker runs at the normal scheduling class with a lower
 priority (``nice`` +10), never at the loop's real-time priority; a job that runs longer than its
 time limit has the worker killed and restarted, and fails with a reason saying so.  The worker is
-started (and its imports done) when the planner is made (``prewarm``), so the first plan does not
-pay for it.
+started (and its imports done) a few seconds after the planner is made (``prewarm``,
+``prewarm_after``: once the daemon's servos are up), so the first plan does not pay for it.
 
 :class:`InlinePlanner` runs each job at dispatch, in the caller's thread, and hands the result
 back for the next tick: deterministic, for the virtual-time tests.
@@ -221,6 +221,10 @@ class ProcessPlanner:
         deliver: where outcomes go (called from the planner's own thread).
         time_limit: longest a job may compute [s]; the worker is then killed and restarted.
         queue_size: jobs that may wait; more are refused.
+        prewarm: start the worker before the first job (else at it).
+        prewarm_after: wait this long [s] before starting it (the daemon: until its servos
+            are up and its loop runs — the worker's imports take a second of CPU); a job that
+            comes sooner starts it at once.
     """
 
     def __init__(
@@ -230,6 +234,7 @@ class ProcessPlanner:
         time_limit: float = PLAN_TIME_LIMIT,
         queue_size: int = PLAN_QUEUE,
         prewarm: bool = True,
+        prewarm_after: float = 0.0,
     ) -> None:
         if not time_limit > 0:
             raise ValueError(f"time_limit must be > 0 s (got {time_limit!r})")
@@ -241,6 +246,7 @@ class ProcessPlanner:
         self._conn: multiprocessing.connection.Connection | None = None
         self._closed = False
         self._prewarm = prewarm
+        self._prewarm_after = prewarm_after
         self._thread = threading.Thread(target=self._serve, name="motiond-planner", daemon=True)
         self._thread.start()
 
@@ -296,10 +302,18 @@ class ProcessPlanner:
     # --- the planner's thread -----------------------------------------------------------
 
     def _serve(self) -> None:
+        first: tuple[int, PlanJob] | None = None
         if self._prewarm:
-            self._ensure_worker()
+            # the first job, if it comes before the prewarm time, starts the worker
+            with contextlib.suppress(queue.Empty):
+                first = self._jobs.get(timeout=self._prewarm_after)
+            if first is not None or not self._closed:
+                self._ensure_worker()
+            if first is None and self._closed:
+                return
         while True:
-            item = self._jobs.get()
+            item = first if first is not None else self._jobs.get()
+            first = None
             if item is None:
                 break
             plan_id, job = item

@@ -203,7 +203,9 @@ def run_daemon(args: argparse.Namespace) -> int:
                 on_service=on_service,
                 on_ready=(lambda service, loop: paced.resync()) if sim else None,
                 on_tick=status_line,
-                make_planner=ProcessPlanner,  # its worker process starts (imports) at once
+                # its worker process starts (and imports) once the servos are up and the loop
+                # runs — or at the first plan, if one comes sooner
+                make_planner=lambda deliver: ProcessPlanner(deliver, prewarm_after=3.0),
             )
     except StartupError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
