@@ -281,9 +281,7 @@ class _Loader(TransitionReader):
         initial += [s.initial for s in sensors]
         variables = tuple(v for m in machines for v in m.variables) + tuple(sensors)
         started = self.motions_played | self.frames_tracked  # each raises finished/failed
-        ends_within = read_ends_within(
-            doc, top.get("ends_within"), self.rate, self.params, started
-        )
+        ends_within = read_ends_within(doc, top.get("ends_within"), self.rate, self.params, started)
         self._param_clashes(machines, sensors)
         result = compose(doc, parsed, machines, self.client, self.outputs, started)
         return Network(
