@@ -22,9 +22,9 @@ from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import CommandOutcome, Goto
 from motiond.daemon.startup import bring_up
-from tests.daemon.rig_support import inline_planner
 from motiond.sim_backend.bus import SimulatedBus
 from motiond.sim_backend.clock import VirtualClock
+from tests.daemon.rig_support import inline_planner
 
 FloatArray = npt.NDArray[np.float64]
 
