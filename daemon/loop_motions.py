@@ -39,7 +39,12 @@ from motiond.daemon.loop_state import (
     PendingPlan,
     finite_or_none,
 )
-from motiond.daemon.path_error import PATH_CHECK_RATE, PathMonitor, planned_clip_of
+from motiond.daemon.path_error import (
+    PATH_CHECK_RATE,
+    PathMonitor,
+    blend_time_of,
+    planned_clip_of,
+)
 from motiond.daemon.plan_jobs import PlanJobs
 from motiond.daemon.planner import PlanDone, PlanJob, Planner
 from motiond.daemon.service import CommandOutcome
@@ -181,7 +186,7 @@ class MotionStage:
         except ValueError:  # planned on another model: nothing to compare with
             return None
         every = max(1, round(1.0 / (self.state.dt * PATH_CHECK_RATE)))
-        return PathMonitor(clip, model, dof, every)
+        return PathMonitor(clip, model, dof, every, after=blend_time_of(motion))
 
     def refused(self, label: str, origin: str, reason: str, t: float) -> int:
         """A motion that could not start (a joint not ok, no IK solution, …): a ``failed``

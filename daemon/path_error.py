@@ -5,8 +5,9 @@ named frames — the arm's tool, the lamp's head.  While it plays, :class:`PathM
 each keyed frame's position by forward kinematics of the **measured** joint positions (the
 DOFs the servos do not drive — a virtual base — at their planned values, so the error is the
 servos' part) against the frame's planned path at the same clip time, at a fraction of the
-loop rate (:data:`PATH_CHECK_RATE`); the published motion shows the latest error, and the
-motion's ``finished`` event the RMS and the largest over the clip.
+loop rate (:data:`PATH_CHECK_RATE`), from the end of the clip's blend-in on (before it, the
+joints go from where they were to the clip); the published motion shows the latest error, and
+the motion's ``finished`` event the RMS and the largest over the clip.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from motiond.controllers.motion.base import Motion
 from motiond.controllers.motion.cartesian import PlannedClip
 from motiond.controllers.motion.compose import BlendIn
 
-__all__ = ["PATH_CHECK_RATE", "PathMonitor", "planned_clip_of"]
+__all__ = ["PATH_CHECK_RATE", "PathMonitor", "blend_time_of", "planned_clip_of"]
 
 PATH_CHECK_RATE = 50.0
 """How often a playing Cartesian clip's frames are measured [Hz] (each is one FK)."""
@@ -36,6 +37,11 @@ def planned_clip_of(motion: Motion) -> PlannedClip | None:
     return inner if isinstance(inner, PlannedClip) else None
 
 
+def blend_time_of(motion: Motion) -> float:
+    """How long ``motion`` blends in from where the joints were [s] (0: not blended)."""
+    return motion.blend_time if isinstance(motion, BlendIn) else 0.0
+
+
 class PathMonitor:
     """The path error of one playing Cartesian clip.
 
@@ -45,6 +51,8 @@ class PathMonitor:
         dof: per joint of the clip (``clip.joint_names``), its DOF index in ``model``.
         every: measure every ``every``-th call of :meth:`measure` (the loop calls it every
             tick).
+        after: measure from this clip time on [s]: the end of the blend-in (before it the
+            joints go from where they were to the clip, not along its path).
 
     Attributes:
         latest: per frame, the last measured error [m].
@@ -52,9 +60,15 @@ class PathMonitor:
     """
 
     def __init__(
-        self, clip: PlannedClip, model: KinematicModel, dof: npt.NDArray[np.intp], every: int
+        self,
+        clip: PlannedClip,
+        model: KinematicModel,
+        dof: npt.NDArray[np.intp],
+        every: int,
+        after: float = 0.0,
     ) -> None:
         self.clip = clip
+        self.after = after
         self.model = model
         self.dof = dof
         self.every = max(1, every)
@@ -75,7 +89,7 @@ class PathMonitor:
         joints measured at ``q[idx]`` [rad | m] (``q``: the loop's joints; ``idx``: the clip's,
         in ``clip.joint_names`` order).  The other calls only count (no work, no allocation)."""
         self._count += 1
-        if (self._count - 1) % self.every or not self.paths:
+        if (self._count - 1) % self.every or not self.paths or t < self.after:
             return
         q_measured = q[idx]
         if not np.all(np.isfinite(q_measured)):

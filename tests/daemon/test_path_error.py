@@ -64,7 +64,7 @@ def _play_line(feedforward: bool) -> tuple[Any, list[tuple[str, dict[str, Any]]]
              "wrist_pitch": np.radians(-30)}  # fmt: skip
     assert run.send(Goto(ready, duration=1.5)).accepted
     run.run_for(2.5)
-    assert run.send(ClipPlay("line")).accepted  # its first tick measures once
+    assert run.send(ClipPlay("line")).accepted
     active = s.active[0]
     clip = planned_clip_of(active.motion)
     assert clip is not None
@@ -102,10 +102,10 @@ def test_the_tool_stays_on_its_line_when_the_servos_go_where_they_are_sent() -> 
     # One STS3215 step (2π/4096 rad) at the arm's ~0.3 m reach is 0.46 mm, and the measured
     # joints are one tick behind the reference (the line peaks at 37.5 mm/s: 0.19 mm a tick).
     assert report["max_mm"] < 1.0
-    assert report["samples"] == len(mine) + 1  # and that first one, at t = 0
+    assert report["samples"] == len(mine)  # (t = 0 is the blend-in's, not counted)
     assert abs(report["samples"] - 2.0 * PATH_CHECK_RATE) <= 2
     assert report["max_mm"] == round(1000 * max(mine), 3)
-    rms = 1000 * float(np.sqrt(np.sum(np.square(mine)) / (len(mine) + 1)))  # the first ≈ 0
+    rms = 1000 * float(np.sqrt(np.mean(np.square(mine))))
     assert abs(report["rms_mm"] - rms) < 1e-3
 
 
@@ -120,9 +120,28 @@ def test_an_offset_from_the_plan_shows_as_path_error_while_it_plays() -> None:
 def test_the_published_motion_carries_the_latest_path_error() -> None:
     run, _ = _arm(feedforward=True)
     assert run.send(ClipPlay("line")).accepted
-    run.run_for(0.5)
+    run.run_for(float(run.loop.state.active[0].motion.blend_time) + 0.3)  # past the blend-in
     snap = run.loop.snapshot()
     entry = next(m for m in snap.motions if m.motion == "line")
     assert entry.path_error_mm is not None
     assert set(entry.path_error_mm) == {"tool"}
     assert entry.path_error_mm["tool"] >= 0.0
+
+
+def test_the_blend_in_from_elsewhere_is_not_counted_as_path_error() -> None:
+    """Started from the arm's start pose, far from the line's first key, the clip blends in
+    first: the joints go from where they were to the clip, not along its path.  The error is
+    measured from the end of the blend on, and there the tool is on its line."""
+    run, events = _arm(feedforward=False)
+    run.run_for(0.5)
+    assert run.send(ClipPlay("line")).accepted
+    active = run.loop.state.active[0]
+    blend = float(active.motion.blend_time)
+    assert blend > 0.2  # far from the clip's start: a real blend
+    duration = float(active.motion.duration)
+    run.run_for(duration + 0.5)
+    done = [d for k, d in events if k == "motion" and d.get("status") == "finished"]
+    report = done[-1]["path_error"]["tool"]
+    assert report["max_mm"] < 1.0
+    expected = (duration - blend) * PATH_CHECK_RATE
+    assert abs(report["samples"] - expected) <= 2
