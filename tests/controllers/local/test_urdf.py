@@ -119,3 +119,130 @@ def test_standard_dh_with_a_translated_after_and_offsets() -> None:
     assert 'type="continuous"' in text
     assert "j1__after" in text
     _check_fk(model, text, seed=3)
+
+
+@pytest.mark.parametrize("rig", RIGS)
+def test_export_then_import_is_the_same_model(rig: str) -> None:
+    from dataclasses import replace
+
+    from motiond.controllers.local.dynamics import inverse_dynamics
+    from motiond.controllers.local.joint import Friction, JointCharacteristics
+    from motiond.controllers.local.urdf_in import model_from_urdf
+
+    model = _model(rig)
+    virtual = [j.name for j in model.joints if j.virtual]
+    back = model_from_urdf(urdf_text(model), name=rig, virtual=virtual)
+    assert back.dof_names == model.dof_names
+    np.testing.assert_array_equal(back.actuated, model.actuated)
+    for a in ("T_before", "frame_offset", "mass", "com", "inertia_com"):
+        np.testing.assert_allclose(getattr(back, a), getattr(model, a), rtol=0, atol=1e-12)
+    for a in ("lower", "upper", "velocity_limit", "effort_limit", "coulomb", "revolute"):
+        np.testing.assert_array_equal(getattr(back, a), getattr(model, a))
+    assert back.frame_names == model.frame_names
+    # URDF carries one viscous coefficient and no springs: the oracle is the model without them
+    plain = KinematicModel(
+        [replace(j, characteristics=JointCharacteristics(damping=j.characteristics.damping
+                                                         + j.friction.viscous),
+                 friction=Friction(coulomb=j.friction.coulomb)) for j in model.joints],
+        model.extra_frames, name=rig,
+    )  # fmt: skip
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q = _random_q(model, rng)
+        qd, qdd = rng.normal(size=model.n), rng.normal(size=model.n)
+        tau = inverse_dynamics(back, q, qd, qdd)
+        np.testing.assert_allclose(tau, inverse_dynamics(plain, q, qd, qdd), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ("<robot name='r'><link name='a'>", ":1: not XML"),
+        ("<robot name='r'><link name='a'/><link name='b'/>\n"
+         "<joint name='f' type='floating'><parent link='a'/><child link='b'/></joint></robot>",
+         ":2: joint 'f': type 'floating' is not supported"),
+        ("<robot name='r'><link name='a'/><link name='b'/><link name='c'/>\n\n"
+         "<joint name='j' type='fixed'><parent link='a'/><child link='b'/></joint>\n"
+         "<joint name='k' type='fixed'><parent link='c'/><child link='b'/></joint></robot>",
+         ":4: link 'b' is the child of joints 'j' and 'k'"),
+        ("<robot name='r'><link name='a'/><link name='b'/></robot>",
+         r"one root link .* \['a', 'b'\]"),
+        ("<robot name='r'><link name='a'/><link name='b'/>\n"
+         "<joint name='v' type='revolute'><parent link='a'/><child link='b'/>"
+         "<limit lower='1' upper='0' effort='1' velocity='1'/></joint></robot>",
+         ":2: joint 'v': limits: lower 1.0 must be ≤ upper 0.0"),
+    ],
+)  # fmt: skip
+def test_a_malformed_urdf_is_refused_with_its_line(text: str, says: str) -> None:
+    from motiond.controllers.local.joint import ModelError
+    from motiond.controllers.local.urdf_in import model_from_urdf
+
+    with pytest.raises(ModelError, match=says):
+        model_from_urdf(text, file="bad.urdf")
+
+
+FOREIGN = """<?xml version="1.0"?>
+<robot name="two">
+  <link name="world"/>
+  <link name="upper"><inertial><origin xyz="0.1 0 0" rpy="0.3 -0.2 0.5"/><mass value="0.4"/>
+    <inertia ixx="0.002" ixy="0.0001" ixz="0" iyy="0.003" iyz="0.0002" izz="0.004"/></inertial>
+  </link>
+  <link name="lower"/>
+  <link name="tool0"/>
+  <joint name="hip" type="continuous"><origin xyz="0 0.02 0.1" rpy="0.1 0.2 0.3"/>
+    <parent link="world"/><child link="upper"/><axis xyz="0 0.6 0.8"/>
+    <dynamics damping="0.01" friction="0.02"/></joint>
+  <joint name="knee" type="prismatic"><origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
+    <parent link="upper"/><child link="lower"/><axis xyz="1 0 0"/>
+    <limit lower="-0.1" upper="0.2" effort="5" velocity="0.5"/></joint>
+  <joint name="tool_joint" type="fixed"><origin xyz="0 0 0.05"/>
+    <parent link="lower"/><child link="tool0"/></joint>
+</robot>
+"""
+
+
+def test_a_foreign_urdf_has_yourdfpys_fk_and_its_inertia() -> None:
+    from motiond.controllers.local.urdf_in import model_from_urdf
+
+    model = model_from_urdf(FOREIGN, file="two.urdf", name="two")
+    assert model.dof_names == ("hip", "knee")
+    assert np.isinf(model.lower[0])
+    assert (model.lower[1], model.upper[1], model.effort_limit[1]) == (-0.1, 0.2, 5.0)
+    assert (model.damping[0], model.coulomb[0]) == (0.01, 0.02)
+    robot = _load(FOREIGN)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = rng.uniform(-1.0, 1.0, 2) * (1.0, 0.1)
+        robot.update_cfg({"hip": q[0], "knee": q[1]})  # type: ignore[attr-defined]
+        poses = frame_poses(model, forward_kinematics(model, q))
+        for ours, theirs in (("hip", "upper"), ("knee", "lower"), ("tool0", "tool0"),
+                             ("upper", "upper"), ("world", "world")):  # fmt: skip
+            expected = robot.get_transform(theirs, "world")  # type: ignore[attr-defined]
+            np.testing.assert_allclose(poses[model.frame_index(ours)], expected, atol=1e-12)
+    # the inertial's rotated frame: the tensor in the link's axes is R I Rᵀ (closed form)
+    from motiond.controllers.local.frames import rotation_from_rpy
+
+    R = rotation_from_rpy(0.3, -0.2, 0.5)
+    I_rot = np.array([[0.002, 0.0001, 0], [0.0001, 0.003, 0.0002], [0, 0.0002, 0.004]])
+    hip = model.joints[0].inertia  # in the link frame (the model's body frame turns z to the axis)
+    np.testing.assert_allclose(hip.tensor, R @ I_rot @ R.T, atol=1e-15)
+    np.testing.assert_allclose(hip.com, (0.1, 0, 0), atol=1e-15)
+    assert hip.mass == 0.4
+
+
+def test_a_standard_dh_model_round_trips() -> None:
+    from motiond.controllers.local.urdf_in import model_from_urdf
+
+    joints = [
+        Joint("j1", placement=Placement.dh(0.1, 0.3, 0.05, 0.2), offset=0.4),
+        Joint("j2", parent="j1", placement=Placement.dh(0.07, -1.2, 0.0, 0.0)),
+    ]
+    model = KinematicModel(joints, name="dh")
+    back = model_from_urdf(urdf_text(model), name="dh")
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        q = rng.uniform(-3, 3, 2)
+        ours = frame_poses(model, forward_kinematics(model, q))
+        theirs = frame_poses(back, forward_kinematics(back, q))
+        for k, name in enumerate(model.frame_names):
+            np.testing.assert_allclose(theirs[back.frame_index(name)], ours[k], atol=1e-12)
