@@ -244,7 +244,10 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
     limits = _limits(rig)
     model = None
     if rig.kinematics is not None:
-        model = load_kinematics(rig.kinematics, name=rig.name)
+        from motiond.daemon.urdf_file import urdf_text_of
+
+        urdf = urdf_text_of(rig.kinematics, rig.file)
+        model = load_kinematics(rig.kinematics, name=rig.name, urdf_text=urdf)
         model = with_payloads(model, rig.payloads, rig.document)
         for name in rig.joints:
             if name not in model.dof_names:

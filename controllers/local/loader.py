@@ -309,13 +309,50 @@ def _frame(r: _Reader, name: str, value: Any) -> Frame:
     return Frame(name, parent, transform(R, xyz))
 
 
-def load_kinematics(doc: ConfigDocument, *, name: str = "model") -> KinematicModel:
+def _from_urdf(r: _Reader, top: dict[str, Any], name: str, urdf_text: str | None) -> KinematicModel:
+    """The ``kinematics: {urdf: FILE, virtual: [...], gravity: [...]}`` form."""
+    from motiond.controllers.local.urdf_in import model_from_urdf
+
+    top = r.mapping((), top, {"urdf", "virtual", "gravity"})
+    if not isinstance(top["urdf"], str) or not top["urdf"]:
+        raise r.fail(("urdf",), f"must be the path of a URDF file (got {top['urdf']!r})")
+    if urdf_text is None:
+        raise r.fail(
+            ("urdf",),
+            "the URDF file was not read (the daemon reads it, relative to the rig file, "
+            "and hands its text in: load_kinematics(..., urdf_text=...))",
+        )
+    virtual = top.get("virtual", [])
+    if not isinstance(virtual, list) or not all(isinstance(v, str) for v in virtual):
+        raise r.fail(("virtual",), f"must be a list of joint names (got {virtual!r})")
+    gravity = (
+        r.vector(("gravity",), top["gravity"], None)
+        if "gravity" in top
+        else np.array([0.0, 0.0, -9.81])
+    )
+    try:
+        return model_from_urdf(
+            urdf_text, file=top["urdf"], name=name, virtual=virtual, gravity=gravity
+        )
+    except ModelError as exc:
+        raise r.fail(("urdf",), str(exc)) from None
+    except ImportError:
+        raise r.fail(
+            ("urdf",), "reading a URDF needs yourdfpy: pip install 'motiond[urdf]'"
+        ) from None
+
+
+def load_kinematics(
+    doc: ConfigDocument, *, name: str = "model", urdf_text: str | None = None
+) -> KinematicModel:
     """Build the model of a ``kinematics:`` section.
 
     Args:
         doc: the whole rig document (its ``kinematics`` key is used) or the section itself
             (a sub-document, e.g. ``doc.sub(("kinematics",))``).
         name: the model's name.
+        urdf_text: the text of the file a ``urdf:`` section names (read by the caller, e.g.
+            :func:`motiond.daemon.urdf_file.urdf_text_of`); unused without ``urdf:``.
 
     Raises:
         ConfigError: naming file:line and key path for any invalid or inconsistent entry.
@@ -323,6 +360,8 @@ def load_kinematics(doc: ConfigDocument, *, name: str = "model") -> KinematicMod
     if isinstance(doc.data, dict) and "kinematics" in doc.data:
         doc = doc.sub(("kinematics",))  # the whole rig document (the section has no such key)
     r = _Reader(doc)
+    if isinstance(doc.data, dict) and "urdf" in doc.data:
+        return _from_urdf(r, doc.data, name, urdf_text)
     top = r.mapping((), doc.data, {"angle_unit", "gravity", "joints", "frames"})
     unit = top.get("angle_unit", "rad")
     if unit not in ("rad", "deg"):

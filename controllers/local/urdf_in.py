@@ -18,6 +18,7 @@ from collections.abc import Collection
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from motiond.controllers.local.inertia import Inertia
 from motiond.controllers.local.joint import (
@@ -53,9 +54,15 @@ def _rate(x: Any) -> float:
 
 
 def model_from_urdf(
-    text: str, *, file: str = "<urdf>", name: str = "model", virtual: Collection[str] = ()
+    text: str,
+    *,
+    file: str = "<urdf>",
+    name: str = "model",
+    virtual: Collection[str] = (),
+    gravity: ArrayLike = (0.0, 0.0, -9.81),
 ) -> KinematicModel:
-    """The model of a URDF; ``virtual`` names the movable joints no servo drives.
+    """The model of a URDF; ``virtual`` names the movable joints no servo drives; ``gravity``
+    in the root link's frame [m/s²] (URDF has none).
 
     Raises:
         ModelError: naming ``file:line`` for a malformed URDF or an unsupported joint.
@@ -184,6 +191,6 @@ def model_from_urdf(
             frames.append(Frame(child, j.name))
             taken.add(child)
     try:
-        return KinematicModel(joints, frames, name=name)
+        return KinematicModel(joints, frames, gravity=gravity, name=name)
     except ModelError as exc:
         raise ModelError(f"{file}: {exc}") from None

@@ -117,7 +117,11 @@ def read_sim_config(path: Path, scenario: Path | None = None) -> SimConfig:
     physics = None
     if isinstance(doc.data, dict) and "kinematics" in doc.data:
         # The config's payload: bodies ride on the simulated rig too (as in ``motiond --sim``).
-        tree = with_payloads(load_kinematics(doc, name=rig.name), rig.payloads, rig.document)
+        from motiond.daemon.urdf_file import urdf_text_of
+
+        urdf = urdf_text_of(doc.sub(("kinematics",)), rig.file)
+        loaded = load_kinematics(doc, name=rig.name, urdf_text=urdf)
+        tree = with_payloads(loaded, rig.payloads, rig.document)
         couplings = []
         for joint in rig.joints.values():
             if joint.servo is None:

@@ -24,6 +24,7 @@ def _urdf(args: argparse.Namespace) -> int:
     from motiond.daemon import exit_codes
     from motiond.daemon.rig_loader import load_rig_file
     from motiond.daemon.rigs import ConfigNotFound, resolve_config
+    from motiond.daemon.urdf_file import urdf_text_of
 
     def refuse(message: str) -> int:
         print(f"motiond urdf: {message}", file=sys.stderr)
@@ -36,7 +37,8 @@ def _urdf(args: argparse.Namespace) -> int:
                 f"{rig.file}: the rig has no kinematics: section (docs/local-control.md); "
                 "a URDF is built from it"
             )
-        model = load_kinematics(rig.kinematics, name=rig.name)
+        urdf = urdf_text_of(rig.kinematics, rig.file)
+        model = load_kinematics(rig.kinematics, name=rig.name, urdf_text=urdf)
     except (ConfigNotFound, ConfigError, ValueError) as exc:
         return refuse(str(exc))
     text = urdf_text(model)

@@ -32,3 +32,64 @@ def test_refuses_a_rig_without_kinematics(
     err = capsys.readouterr().err
     assert code == exit_codes.REFUSED, err
     assert str(rig) in err
+
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def _urdf_rig(tmp_path: Path, rig: str, urdf: str, virtual: list[str]) -> Path:
+    """The bundled ``rig`` with ``kinematics: {urdf: ...}`` in place of its YAML kinematics."""
+    import yaml
+
+    data = yaml.safe_load((CONFIGS / f"{rig}.yaml").read_text(encoding="utf-8"))
+    data["kinematics"] = {"urdf": urdf, "virtual": virtual}
+    path = tmp_path / f"{rig}-urdf.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("rig", ["arm", "luxo"])
+def test_a_rig_from_its_urdf_is_the_yaml_rigs_model(rig: str, tmp_path: Path) -> None:
+    import numpy as np
+
+    from motiond.controllers.local.dynamics import inverse_dynamics
+    from motiond.daemon.behaviour import load_behaviour
+    from motiond.daemon.rig_loader import load_rig_file
+
+    assert main(["urdf", rig, "-o", str(tmp_path / "robot.urdf")]) == exit_codes.OK
+    yaml_model = load_behaviour(load_rig_file(CONFIGS / f"{rig}.yaml")).model
+    assert yaml_model is not None
+    virtual = [j.name for j in yaml_model.joints if j.virtual]
+    urdf_model = load_behaviour(load_rig_file(_urdf_rig(tmp_path, rig, "robot.urdf", virtual)))
+    model = urdf_model.model
+    assert model is not None
+    assert model.dof_names == yaml_model.dof_names
+    assert model.frame_names == yaml_model.frame_names
+    np.testing.assert_array_equal(model.actuated, yaml_model.actuated)
+    for a in ("T_before", "frame_offset", "mass", "com", "inertia_com"):
+        np.testing.assert_allclose(getattr(model, a), getattr(yaml_model, a), rtol=0, atol=1e-12)
+    for a in ("lower", "upper", "velocity_limit", "effort_limit", "coulomb"):
+        np.testing.assert_array_equal(getattr(model, a), getattr(yaml_model, a))
+    rng = np.random.default_rng(11)
+    for _ in range(5):  # rigid-body torques (URDF has no springs: the passive terms differ)
+        q = rng.uniform(np.maximum(model.lower, -2), np.minimum(model.upper, 2))
+        qd, qdd = rng.normal(size=model.n), rng.normal(size=model.n)
+        ours = inverse_dynamics(model, q, qd, qdd, passive=False)
+        theirs = inverse_dynamics(yaml_model, q, qd, qdd, passive=False)
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+
+
+def test_a_missing_or_malformed_urdf_is_refused_at_its_lines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rig = _urdf_rig(tmp_path, "arm", "gone.urdf", [])
+    assert main(["urdf", str(rig)]) == exit_codes.REFUSED
+    err = capsys.readouterr().err
+    assert f"{rig}:" in err, err
+    assert "kinematics.urdf" in err, err
+    assert "gone.urdf" in err, err
+    (tmp_path / "bad.urdf").write_text("<robot name='r'>\n<link name='a'>\n</robot>\n")
+    rig = _urdf_rig(tmp_path, "arm", "bad.urdf", [])
+    assert main(["urdf", str(rig)]) == exit_codes.REFUSED
+    err = capsys.readouterr().err
+    assert "bad.urdf:3: not XML" in err, err
