@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -309,11 +310,46 @@ def _frame(r: _Reader, name: str, value: Any) -> Frame:
     return Frame(name, parent, transform(R, xyz))
 
 
+def _urdf_extras(r: _Reader, model: KinematicModel, spec: Any) -> KinematicModel:
+    """``joints: {NAME: {spring:, limit_torque:}}`` of the URDF form: what URDF cannot say."""
+    spec = r.mapping(("joints",), spec, set(model.dof_names))
+    joints = []
+    for joint in model.joints:
+        if joint.name not in spec:
+            joints.append(joint)
+            continue
+        path: KeyPath = ("joints", joint.name)
+        extra = r.mapping(path, spec[joint.name], {"spring", "limit_torque"})
+        pos_kind = "length" if joint.kind is JointKind.PRISMATIC else "angle"
+        c = joint.characteristics
+
+        def nonneg(p: KeyPath, raw: Any) -> float:
+            v = r.quantity(p, raw, None)
+            if v < 0:
+                raise r.fail(p, f"must be ≥ 0 (got {raw!r})")
+            return v
+
+        stiffness, rest, limit_k, limit_c = c.stiffness, c.rest, c.limit_stiffness, c.limit_damping
+        if "spring" in extra:
+            sp = (*path, "spring")
+            ss = r.mapping(sp, extra["spring"], {"stiffness", "rest"})
+            stiffness = nonneg((*sp, "stiffness"), ss.get("stiffness", 0.0))
+            rest = r.quantity((*sp, "rest"), ss.get("rest", 0.0), pos_kind)
+        if "limit_torque" in extra:
+            lp = (*path, "limit_torque")
+            lt = r.mapping(lp, extra["limit_torque"], {"stiffness", "damping"})
+            limit_k = nonneg((*lp, "stiffness"), lt.get("stiffness", 0.0))
+            limit_c = nonneg((*lp, "damping"), lt.get("damping", 0.0))
+        chars = JointCharacteristics(stiffness, rest, c.damping, limit_k, limit_c)
+        joints.append(replace(joint, characteristics=chars))
+    return KinematicModel(joints, model.extra_frames, gravity=model.gravity, name=model.name)
+
+
 def _from_urdf(r: _Reader, top: dict[str, Any], name: str, urdf_text: str | None) -> KinematicModel:
-    """The ``kinematics: {urdf: FILE, virtual: [...], gravity: [...]}`` form."""
+    """The ``kinematics: {urdf: FILE, virtual:, gravity:, angle_unit:, joints:}`` form."""
     from motiond.controllers.local.urdf_in import model_from_urdf
 
-    top = r.mapping((), top, {"urdf", "virtual", "gravity"})
+    top = r.mapping((), top, {"urdf", "virtual", "gravity", "angle_unit", "joints"})
     if not isinstance(top["urdf"], str) or not top["urdf"]:
         raise r.fail(("urdf",), f"must be the path of a URDF file (got {top['urdf']!r})")
     if urdf_text is None:
@@ -322,6 +358,10 @@ def _from_urdf(r: _Reader, top: dict[str, Any], name: str, urdf_text: str | None
             "the URDF file was not read (the daemon reads it, relative to the rig file, "
             "and hands its text in: load_kinematics(..., urdf_text=...))",
         )
+    unit = top.get("angle_unit", "rad")
+    if unit not in ("rad", "deg"):
+        raise r.fail(("angle_unit",), f"must be rad or deg (got {unit!r})")
+    r.angle_unit = unit
     virtual = top.get("virtual", [])
     if not isinstance(virtual, list) or not all(isinstance(v, str) for v in virtual):
         raise r.fail(("virtual",), f"must be a list of joint names (got {virtual!r})")
@@ -331,7 +371,7 @@ def _from_urdf(r: _Reader, top: dict[str, Any], name: str, urdf_text: str | None
         else np.array([0.0, 0.0, -9.81])
     )
     try:
-        return model_from_urdf(
+        model = model_from_urdf(
             urdf_text, file=top["urdf"], name=name, virtual=virtual, gravity=gravity
         )
     except ModelError as exc:
@@ -340,6 +380,12 @@ def _from_urdf(r: _Reader, top: dict[str, Any], name: str, urdf_text: str | None
         raise r.fail(
             ("urdf",), "reading a URDF needs yourdfpy: pip install 'motiond[urdf]'"
         ) from None
+    if "joints" not in top:
+        return model
+    try:
+        return _urdf_extras(r, model, top["joints"])
+    except ModelError as exc:
+        raise r.fail(("joints",), str(exc)) from None
 
 
 def load_kinematics(

@@ -42,7 +42,15 @@ def _urdf_rig(tmp_path: Path, rig: str, urdf: str, virtual: list[str]) -> Path:
     import yaml
 
     data = yaml.safe_load((CONFIGS / f"{rig}.yaml").read_text(encoding="utf-8"))
+    source = data["kinematics"]
+    extras = {  # what URDF cannot say, kept in the YAML
+        name: {k: v for k, v in spec.items() if k in ("spring", "limit_torque")}
+        for name, spec in source["joints"].items()
+        if "spring" in spec or "limit_torque" in spec
+    }
     data["kinematics"] = {"urdf": urdf, "virtual": virtual}
+    if extras:
+        data["kinematics"] |= {"angle_unit": source.get("angle_unit", "rad"), "joints": extras}
     path = tmp_path / f"{rig}-urdf.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
     return path
@@ -60,8 +68,8 @@ def test_a_rig_from_its_urdf_is_the_yaml_rigs_model(rig: str, tmp_path: Path) ->
     yaml_model = load_behaviour(load_rig_file(CONFIGS / f"{rig}.yaml")).model
     assert yaml_model is not None
     virtual = [j.name for j in yaml_model.joints if j.virtual]
-    urdf_model = load_behaviour(load_rig_file(_urdf_rig(tmp_path, rig, "robot.urdf", virtual)))
-    model = urdf_model.model
+    path = _urdf_rig(tmp_path, rig, "robot.urdf", virtual)
+    model = load_behaviour(load_rig_file(path)).model
     assert model is not None
     assert model.dof_names == yaml_model.dof_names
     assert model.frame_names == yaml_model.frame_names
@@ -70,13 +78,18 @@ def test_a_rig_from_its_urdf_is_the_yaml_rigs_model(rig: str, tmp_path: Path) ->
         np.testing.assert_allclose(getattr(model, a), getattr(yaml_model, a), rtol=0, atol=1e-12)
     for a in ("lower", "upper", "velocity_limit", "effort_limit", "coulomb"):
         np.testing.assert_array_equal(getattr(model, a), getattr(yaml_model, a))
+    for a in ("stiffness", "rest", "limit_stiffness", "limit_damping"):
+        np.testing.assert_array_equal(getattr(model, a), getattr(yaml_model, a))
     rng = np.random.default_rng(11)
-    for _ in range(5):  # rigid-body torques (URDF has no springs: the passive terms differ)
-        q = rng.uniform(np.maximum(model.lower, -2), np.minimum(model.upper, 2))
+    for _ in range(5):  # beyond the limits too (the limit torques act there)
+        q = rng.uniform(np.maximum(model.lower, -2) - 0.2, np.minimum(model.upper, 2) + 0.2)
         qd, qdd = rng.normal(size=model.n), rng.normal(size=model.n)
-        ours = inverse_dynamics(model, q, qd, qdd, passive=False)
-        theirs = inverse_dynamics(yaml_model, q, qd, qdd, passive=False)
-        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+        for passive in (False, True):
+            ours = inverse_dynamics(model, q, qd, qdd, passive=passive)
+            theirs = inverse_dynamics(yaml_model, q, qd, qdd, passive=passive)
+            np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+    # the load-time feasibility check sees the same rig (Luxo holds up only with its spring)
+    assert main(["check-config", str(path)]) == exit_codes.OK
 
 
 def test_a_missing_or_malformed_urdf_is_refused_at_its_lines(
@@ -93,3 +106,19 @@ def test_a_missing_or_malformed_urdf_is_refused_at_its_lines(
     assert main(["urdf", str(rig)]) == exit_codes.REFUSED
     err = capsys.readouterr().err
     assert "bad.urdf:3: not XML" in err, err
+
+
+def test_a_spring_for_a_joint_the_urdf_lacks_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import yaml
+
+    assert main(["urdf", "arm", "-o", str(tmp_path / "robot.urdf")]) == exit_codes.OK
+    rig = _urdf_rig(tmp_path, "arm", "robot.urdf", [])
+    data = yaml.safe_load(rig.read_text(encoding="utf-8"))
+    data["kinematics"]["joints"] = {"wrist": {"spring": {"stiffness": 0.1}}}
+    rig.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    assert main(["urdf", str(rig)]) == exit_codes.REFUSED
+    err = capsys.readouterr().err
+    assert "kinematics.joints.wrist: unknown key 'wrist'; allowed: " in err, err
+    assert "shoulder" in err, err
