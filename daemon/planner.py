@@ -9,11 +9,12 @@ a later tick turns into a started motion (or a failed one, with the planner's re
 
 :class:`ProcessPlanner` (the daemon's) runs the jobs one at a time in a worker **process**: the
 planners are Python and numpy, and in a thread they would hold the interpreter lock the control
-loop needs every few milliseconds.  The worker runs at the normal scheduling class with a lower
-priority (``nice`` +10), never at the loop's real-time priority; a job that runs longer than its
-time limit has the worker killed and restarted, and fails with a reason saying so.  The worker is
-started (and its imports done) a few seconds after the planner is made (``prewarm``,
-``prewarm_after``: once the daemon's servos are up), so the first plan does not pay for it.
+loop needs every few milliseconds.  The worker runs in the idle scheduling class
+(``SCHED_IDLE``: only on CPU time nothing else wants), never at the loop's real-time priority;
+a job that runs longer than its time limit has the worker killed and restarted, and fails
+with a reason saying so.  The worker is started (and its imports done) a few seconds after the
+planner is made (``prewarm``, ``prewarm_after``: once the daemon's servos are up), so the first
+plan does not pay for it.
 
 :class:`InlinePlanner` runs each job at dispatch, in the caller's thread, and hands the result
 back for the next tick: deterministic, for the virtual-time tests.
@@ -63,8 +64,8 @@ PLAN_QUEUE = 4
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 """The worker's environment: one thread per BLAS (set while it is spawned)."""
 
-WORKER_NICE = 10
-"""How much lower the worker process's priority is than a normal process's (``nice``)."""
+WORKER_NICE = 19
+"""The worker's ``nice`` where the idle scheduling class is not available."""
 
 
 @dataclass(frozen=True)
@@ -177,16 +178,17 @@ class InlinePlanner:
 
 
 def _lower_priority() -> None:
-    """In the worker: the normal scheduling class, ``nice`` +10 (whatever the parent had), and
-    deaf to Ctrl+C — the terminal sends SIGINT to the whole process group, and the daemon, which
-    parks the rig first, ends the worker itself (a traceback from it would only confuse)."""
+    """In the worker: the idle scheduling class (it runs only on CPU time nothing else wants —
+    the loop, the API, a simulator answering for the servos always come first), else ``nice``
+    +19; and deaf to Ctrl+C — the terminal sends SIGINT to the whole process group, and the
+    daemon, which parks the rig first, ends the worker itself (a traceback from it would only
+    confuse)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        if hasattr(os, "sched_setscheduler"):
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        os.nice(WORKER_NICE)
-    except OSError:  # pragma: no cover - not permitted: still correct, only less polite
-        pass
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):  # not Linux, or not permitted: the lowest nice instead
+        with contextlib.suppress(OSError):
+            os.nice(WORKER_NICE)
 
 
 def _worker(conn: multiprocessing.connection.Connection) -> None:  # pragma: no cover - child

@@ -260,10 +260,11 @@ class Simulator:
 
 
 class Daemon:
-    """A ``motiond --config FILE`` process started as systemd starts it: our own
-    ``$NOTIFY_SOCKET``, stdout and stderr to a pipe (not a terminal)."""
+    """A ``motiond --config FILE [EXTRA…]`` process started as systemd starts it: our own
+    ``$NOTIFY_SOCKET``, stdout and stderr to a pipe (not a terminal).  ``extra``: more of the
+    command line (``--sim``: the simulated bus in the daemon's own process)."""
 
-    def __init__(self, config: Path, tmp: Path) -> None:
+    def __init__(self, config: Path, tmp: Path, extra: Sequence[str] = ()) -> None:
         self.config = config
         self.socket = tmp / "api.sock"
         notify_path = tmp / "notify"
@@ -274,7 +275,7 @@ class Daemon:
         self.output: list[str] = []  # every line it printed, in order
         self._printed = threading.Condition()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "motiond.daemon.cli", "--config", str(config)],
+            [sys.executable, "-m", "motiond.daemon.cli", "--config", str(config), *extra],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,

@@ -1,5 +1,6 @@
-"""Planned motions as a user runs them, on the L-3 arm: ``motiond sim arm`` serves the bus on a
-pty, ``motiond --config`` runs on it in real time, and ``motionctl`` is run as a process.
+"""Planned motions as a user runs them, on the L-3 arm: ``motiond --config arm --sim`` as the
+README's quick start runs it (a real process in real time, the simulated bus in the daemon's own
+process), and ``motionctl`` run as a process.
 
 * ``goto … --profile min_effort --wait``: planned in the daemon's worker process while the loop
   runs, then played; what motionctl prints (the plan's figures) and the joints' measured end
@@ -9,6 +10,10 @@ pty, ``motiond --config`` runs on it in real time, and ``motionctl`` is run as a
   desk, a block), shown, started and finished; the tool ends at the goal (FK of the measured
   joints).
 * ``record``: the run's joints into a CSV that ``motiond export`` turns into link poses.
+
+Not over a ``motiond sim`` pty (the other journeys' pair): there the six STS3215s' replies on a
+loaded 2-core host come late now and then, the daemon — rightly — reports stale joints and
+cancels the motion, and the journey would measure the host instead of the planning.
 """
 
 from __future__ import annotations
@@ -21,15 +26,18 @@ import subprocess
 import sys
 import threading
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.rig_loader import load_rig_file
-from tests.journey.support import RigPair, rig_pair, wait_for
+from motiond.daemon.rigs import bundled_configs
+from tests.journey.support import Daemon, Motionctl, wait_for
 
 pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
 
@@ -38,20 +46,43 @@ GOAL = {"shoulder": math.radians(-35), "elbow": math.radians(75)}  # clear of th
 HELD = math.radians(3.0)  # [rad] a held STS3215 joint against its reference (P gain, gravity)
 
 
+@dataclass
+class ArmSim:
+    """``motiond --config arm --sim`` and motionctl pointed at it."""
+
+    daemon: Daemon
+    ctl: Motionctl
+
+    def status(self) -> dict[str, Any]:
+        """``GET /v1/status``."""
+        with self.daemon.client() as c:
+            return c.status().model_dump(mode="json")
+
+
 @pytest.fixture(scope="module")
-def arm(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RigPair]:
-    """The arm on ``motiond sim arm``'s pty, ready."""
-    with rig_pair("arm", tmp_path_factory.mktemp("arm")) as pair:
-        yield pair
+def arm(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ArmSim]:
+    """The bundled arm config, its API socket in a temporary folder, run with ``--sim``."""
+    tmp = tmp_path_factory.mktemp("arm")
+    data = yaml.safe_load(bundled_configs()["arm"].read_text(encoding="utf-8"))
+    data["name"] = "arm-journey"
+    data["api"] = {"socket": str(tmp / "api.sock")}
+    config = tmp / "arm-journey.yaml"
+    config.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    daemon = Daemon(config, tmp, extra=("--sim",))
+    try:
+        daemon.wait_ready()
+        yield ArmSim(daemon, Motionctl(daemon.socket))
+    finally:
+        daemon.close()
 
 
-def _settled(pair: RigPair) -> dict[str, Any] | None:
+def _settled(pair: ArmSim) -> dict[str, Any] | None:
     status = pair.status()
     ok = all(j["status"] == "ok" for j in status["joints"].values())
     return status if ok and not status["motions"] and status["state"] == "running" else None
 
 
-def _ready(arm: RigPair) -> None:
+def _ready(arm: ArmSim) -> None:
     """The arm at rest in its ready pose (clear of the desk and the block)."""
     wait_for("the arm at rest", lambda: _settled(arm), 30.0)
     result = arm.ctl("goto", *READY, "--duration", "1.5", "--wait", timeout=30.0)
@@ -59,7 +90,7 @@ def _ready(arm: RigPair) -> None:
     wait_for("the arm at rest in its ready pose", lambda: _settled(arm), 10.0)
 
 
-def test_a_min_effort_goto_is_planned_off_the_loop_and_played(arm: RigPair) -> None:
+def test_a_min_effort_goto_is_planned_off_the_loop_and_played(arm: ArmSim) -> None:
     _ready(arm)
     result = arm.ctl(
         "goto",
@@ -85,7 +116,7 @@ def test_a_min_effort_goto_is_planned_off_the_loop_and_played(arm: RigPair) -> N
         assert abs(joints[name]["position"] - q) < HELD, (name, joints[name])
 
 
-def test_a_path_around_the_obstacles_is_shown_then_run_to_its_goal(arm: RigPair) -> None:
+def test_a_path_around_the_obstacles_is_shown_then_run_to_its_goal(arm: ArmSim) -> None:
     _ready(arm)
     goal = (0.2, 0.0, 0.1)
     result = arm.ctl("plan", "tool", "0.2", "0", "10cm", "--yes", "--wait", timeout=90.0)
@@ -106,7 +137,7 @@ def test_a_path_around_the_obstacles_is_shown_then_run_to_its_goal(arm: RigPair)
     assert math.dist(tool, goal) < 0.01, tool  # within the STS3215s' hold under gravity
 
 
-def test_a_recorded_run_exports_to_link_poses(arm: RigPair, tmp_path: Path) -> None:
+def test_a_recorded_run_exports_to_link_poses(arm: ArmSim, tmp_path: Path) -> None:
     _ready(arm)
     csv_path = tmp_path / "run.csv"
     recorder = arm.ctl.popen("record", str(csv_path), "--duration", "3s", "--rate", "50")
