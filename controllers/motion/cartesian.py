@@ -532,8 +532,18 @@ def _unfollowable(
     tasks = sampled.tasks(i)
     here = solve_ik(ik_model, tasks, q0=sampled.seed(prev, i), options=wide_opts)
     jump = _jump(here.q, prev, allowed, model.dof_names)
-    name, d, a = jump if jump is not None else (model.dof_names[0], 0.0, 0.0)
     frames = ", ".join(task.frame for task in tasks)
+    if jump is None:  # reachable, and without a jump from the previous sample: the step itself
+        return CartesianError(
+            f"clip {spec.name}: at t = {float(t[i]):.3f} s, on the way to {spec.where(k)}, the "
+            f"IK does not converge on {frames} from the previous sample within its step "
+            f"(a wider search does) — the path turns too fast there or passes near a "
+            f"singularity; slow the clip down (a later time for key {k}) or add a key before it",
+            key=k,
+            frame=tasks[0].frame if tasks else None,
+            time=float(t[i]),
+        )
+    name, d, a = jump
     unit = "rad" if model.revolute[model.dof_index(name)] else "m"
     return CartesianError(
         f"clip {spec.name}: at t = {float(t[i]):.3f} s, on the way to {spec.where(k)}, the IK "
