@@ -25,7 +25,6 @@ import json
 import platform
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -33,13 +32,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from motiond.controllers.local import IKResult
 from motiond.controllers.motion import cartesian
 from motiond.controllers.motion.clip import KeyframeClip
 from motiond.controllers.motion.clip_format import builtin_clip_text, load_clip_text
 from motiond.controllers.planning.effort import plan_min_effort
 from motiond.daemon.behaviour import home_pose, joint_limits, load_behaviour
 from motiond.daemon.rig_loader import load_rig_file
+from tests.bench.bench_cartesian import timed
 from tests.daemon.test_thesis_clips_play import CASES, run_case, tool_path_error
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -52,32 +51,6 @@ CLIPS = {
 }
 TARGETS = {"jump": 0.050, "okay": 0.200, "h_loose": 0.200}
 """[s of planning per s of motion] the issue's targets."""
-
-
-def timed(fn: Callable[[], object], repeats: int = 5) -> tuple[float, float, int, int]:
-    """Median and best wall time [s] of ``fn()`` after a warm-up, and the IK solves and
-    iterations of one run."""
-    count = [0, 0]
-    space = vars(cartesian)
-    solve: Callable[..., IKResult] = space["solve_ik"]
-
-    def counted(*args: Any, **kwargs: Any) -> IKResult:
-        r = solve(*args, **kwargs)
-        count[0] += 1
-        count[1] += r.iterations
-        return r
-
-    space["solve_ik"] = counted
-    try:
-        fn()
-    finally:
-        space["solve_ik"] = solve
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), float(np.min(times)), count[0], count[1]
 
 
 def bench_planning() -> dict[str, Any]:
