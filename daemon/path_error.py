@@ -74,10 +74,11 @@ class PathMonitor:
         self.every = max(1, every)
         self.paths = [p for p in clip.paths if p.positions is not None]
         self.frames = tuple(p.frame for p in self.paths)
-        traj = clip.trajectory
-        self._spline = traj.spline()  # every DOF of the plan, virtual ones too
+        self._spline = clip.full  # every DOF of the plan, virtual ones too (built with it)
         self._full = clip.base.copy()
-        self._full_dof = np.array([model.dof_index(n) for n in traj.names], dtype=np.intp)
+        self._full_dof = np.array(
+            [model.dof_index(n) for n in clip.full.joint_names], dtype=np.intp
+        )
         self._count = 0
         self.samples = 0
         self._sum_sq = np.zeros(len(self.paths))
@@ -100,9 +101,8 @@ class PathMonitor:
         full[self.dof] = q_measured  # the servos' joints as measured
         q = full
         poses = forward_kinematics(self.model, q)
-        at = np.array([tc])
         for k, path in enumerate(self.paths):
-            want = path.sample_positions(at)[0]
+            want = path.position_at(tc)
             got = frame_pose(self.model, poses, path.frame)[:3, 3]
             err = float(np.linalg.norm(got - want))
             self._sum_sq[k] += err * err

@@ -190,6 +190,8 @@ class PlannedClip(TrajectoryClip):
         trajectory: every joint of ``spec.joints`` at every sample, virtual ones included.
         paths: the keyed frames' paths.
         base: the full DOF vector the DOFs outside the clip stay at [rad | m].
+        full: the spline through every DOF of ``trajectory`` (the clip itself when it has no
+            virtual joints), built with the plan so that nothing playing it builds one.
     """
 
     def __init__(
@@ -215,6 +217,9 @@ class PlannedClip(TrajectoryClip):
         self.spec = spec
         self.paths = tuple(paths)
         self.base = base
+        self.full: KeyframeClip = (
+            self if tuple(trajectory.names) == tuple(joint_names) else trajectory.spline()
+        )
 
     def key_at(self, t: float) -> int:
         """The key the segment holding ``t`` [s] arrives at (0 at the start)."""

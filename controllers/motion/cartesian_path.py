@@ -21,6 +21,7 @@ Pure computation; SI units.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,13 +95,22 @@ class FramePath:
     positions: Array | None
     orientations: Array | None
 
-    def sample_positions(self, t: Array) -> Array:
-        """The frame's origin (M, 3) [m] at times ``t`` (M,) [s]."""
+    @functools.cached_property
+    def _position_clip(self) -> KeyframeClip:
+        """The origin's path as a clip of x, y, z (built once: planning samples it first, so
+        a monitor sampling it while the clip plays builds nothing in the control tick)."""
         assert self.positions is not None
-        clip = KeyframeClip(
+        return KeyframeClip(
             ("x", "y", "z"), self.times, self.positions, self.interpolations, name=self.frame
         )
-        return clip.sample_grid(t)[0]
+
+    def sample_positions(self, t: Array) -> Array:
+        """The frame's origin (M, 3) [m] at times ``t`` (M,) [s]."""
+        return self._position_clip.sample_grid(t)[0]
+
+    def position_at(self, t: float) -> Vector:
+        """The frame's origin (3,) [m] at time ``t`` [s] (one sample, a few µs)."""
+        return self._position_clip.sample(t)[0]
 
     def sample_orientations(self, t: Array) -> Array:
         """The frame's orientation (M, 4) as unit quaternions ``[w, x, y, z]`` at ``t`` [s]."""
