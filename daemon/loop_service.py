@@ -20,7 +20,7 @@ from collections import OrderedDict, deque
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from motiond.daemon.behaviour_live import BehaviourHistory, BehaviourLive
 from motiond.daemon.planner import PlanDone
@@ -32,6 +32,9 @@ from motiond.daemon.service import (
     validate,
 )
 from motiond.daemon.telemetry import MotionRecord, Status
+
+if TYPE_CHECKING:
+    from motiond.daemon.rig_views import RigViews
 
 __all__ = ["MOTIONS_RETAINED", "LoopService", "PendingCommand"]
 
@@ -132,6 +135,15 @@ class LoopService:
     def attach_behaviour_history(self, history: BehaviourHistory | None) -> None:
         """Serve ``history`` (the loop's behaviour stage keeps it) as :meth:`behaviour_live`."""
         self._behaviour_history = history
+
+    def attach_rig_views(self, views: RigViews | None) -> None:
+        """Serve ``views`` (the rig's URDF, machines and clip samples) as :meth:`rig_views`."""
+        self._rig_views = views
+
+    def rig_views(self) -> RigViews | None:
+        """What the dashboard draws from the rig's files (``GET /v1/urdf``,
+        ``/v1/esm/machines``, ``/v1/clips/{name}/trajectory``), or None before it is attached."""
+        return getattr(self, "_rig_views", None)
 
     def behaviour_live(self, last: int = 20) -> BehaviourLive | None:
         """The behaviour network now — states, what each machine waits for, the ``last``

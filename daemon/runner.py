@@ -34,6 +34,7 @@ from motiond.daemon.control_loop import ControlLoop, LoopPhase
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.planner import Deliver, Planner, ProcessPlanner
 from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.rig_views import RigViews
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import JointInfo, RigInfo
 from motiond.daemon.startup import ReadinessRow, bring_up, readiness_table
@@ -196,6 +197,7 @@ def run(
     """
     behaviour = load_behaviour(rig)  # config errors before any servo is touched
     service = LoopService(rig_info(rig, behaviour), _diagram(behaviour))
+    service.attach_rig_views(RigViews(rig, behaviour))  # the dashboard's URDF, machines, clips
     if on_service is not None:
         # Before torque-on: starting a server takes long enough to trip the Bus Watchdog if
         # it ran between arming the servos and the first tick.

@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 from fastapi import FastAPI, Query
 from fastapi.responses import PlainTextResponse
 
+from motiond.daemon.api.dashboard import add_dashboard_routes
 from motiond.daemon.api.docs_ui import add_docs_routes, bundled_assets
 from motiond.daemon.api.errors import ApiError, install_error_handlers
 from motiond.daemon.api.models import COMMAND_ROUTES, CommandRoute, ErrorResponse, OutcomeResponse
@@ -297,5 +298,6 @@ def create_app(
     }
     install_error_handlers(app, body_fields)
     add_stream_routes(app, service, max_streams=max_streams)
+    add_dashboard_routes(app, service)  # /dashboard/, /v1/urdf, /v1/esm/machines, clip samples
     describe_rig(app, info)
     return app
