@@ -26,6 +26,7 @@ from fastapi.routing import APIRoute, APIWebSocketRoute
 from starlette.routing import Mount, Route
 
 from motiond.daemon.api import ApiServer, create_app
+from motiond.daemon.api.dashboard import DASHBOARD_URL
 from motiond.daemon.api.docs_ui import (
     ASSET_FILES,
     DOCS_URL,
@@ -302,6 +303,7 @@ def test_openapi_lists_every_api_route() -> None:
         ("GET", DOCS_URL),
         ("GET", REDOC_URL),
         ("GET", STATIC_URL + "/{file}"),
+        ("GET", DASHBOARD_URL + "/{file}"),  # the dashboard's page and assets
     }
     assert all(p.startswith("/v1/stream/") for p in websockets)
     assert all(p.startswith("/v1/") and not p.startswith("/v1/stream/") for _, p in in_schema)
