@@ -8,6 +8,10 @@ Per step (``dt`` = the firmware's control period): each coupled servo sees its s
 ``J_rotor·gear²`` is added to the mass matrix diagonal. Joints outside their position limits
 meet a hard stop (perfectly inelastic: the position is clamped and the outward velocity
 dropped). Virtual joints (Luxo's base translations) and joints listed in ``locked`` stay still.
+
+A hand (:meth:`SimulatedRig.hand`, :mod:`.hand`) moves a joint as a person would: held at a
+position by a stiff, strength-capped spring, or pushed with a torque, in the joint frame; the
+servos resist it as their loops and torque limits say.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from motiond.controllers.local.rnea_scalar import (
 )
 
 from .firmware import CONTROL_PERIOD
+from .hand import DEFAULT_HAND_SPEED, DEFAULT_HAND_STRENGTH, Hand, HandError
 from .reduced_tree import reduce_locked_root
 from .servo import SimServo
 from .tree_codegen import ForwardDynamics, forward_dynamics_function
@@ -43,6 +48,7 @@ __all__ = ["RigJoint", "SimulatedRig"]
 
 FloatArray = npt.NDArray[np.float64]
 STICTION_SPEED = 0.05  # [rad/s] smoothing of the gearbox's Coulomb friction in the coupled model
+HAND_INERTIA_STEPS = 10  # steps between updates of a held joint's effective inertia
 
 
 @dataclass(frozen=True)
@@ -139,9 +145,98 @@ class SimulatedRig:
              servo.motor.coulomb, servo.motor.viscous)
             for index, j, servo in self._servos
         ]  # fmt: skip
+        self._hands: dict[int, Hand] = {}
+        self._hand_inertia: dict[int, float] = {}
+        self._hand_age = 0  # steps since the effective inertias were computed
         self._sync_servos()
         for bus in self.buses:
             bus.rig = self
+
+    # -- the hand ------------------------------------------------------------------------
+    def hand(
+        self,
+        joint: str | int,
+        position: float | None = None,
+        torque: float = 0.0,
+        *,
+        strength: float = DEFAULT_HAND_STRENGTH,
+        speed: float = DEFAULT_HAND_SPEED,
+        bus: int | None = None,
+    ) -> Hand:
+        """Put a hand on a joint (replacing the one there): take it to ``position`` [rad, or m
+        for a prismatic joint — the joint frame, the model's ``q``, not the servo's shaft] at
+        ``speed`` [rad/s or m/s] with at most ``strength`` [N·m or N], and/or push it with
+        ``torque`` [N·m or N]. ``joint`` is the joint's name or the ID (slot) of the servo that
+        drives it (``bus``: its bus index, when IDs repeat across buses). The hand stays until
+        :meth:`release`; see :mod:`motiond.sim_backend.hand`.
+
+        Raises:
+            HandError: an unknown, virtual or locked joint, or a bad value.
+        """
+        index = self._hand_index(joint, bus)
+        name = self.model.dof_names[index]
+        previous = self._hands.get(index)
+        start = previous.set_point if previous is not None else float(self.q[index])
+        h = Hand(name, index, position, float(torque), float(strength), float(speed), start)
+        self._hands[index] = h
+        self._hand_age = HAND_INERTIA_STEPS  # compute the new joint's inertia at the next step
+        return h
+
+    def release(self, joint: str | int, *, bus: int | None = None) -> bool:
+        """Take the hand off a joint (name or servo ID, as :meth:`hand`); False if none was on."""
+        index = self._hand_index(joint, bus)
+        self._hand_inertia.pop(index, None)
+        return self._hands.pop(index, None) is not None
+
+    @property
+    def hands(self) -> dict[str, Hand]:
+        """The hands on the rig now, by joint name."""
+        return {h.joint: h for h in self._hands.values()}
+
+    def _hand_index(self, joint: str | int, bus: int | None) -> int:
+        if isinstance(joint, str):
+            if joint not in self.model.dof_names:
+                raise HandError(
+                    f"no joint {joint!r} on the rig; its joints are "
+                    + ", ".join(self.model.dof_names)
+                )
+            index = self.model.dof_index(joint)
+        else:
+            found = [
+                self.model.dof_index(j.joint)
+                for j in self.joints
+                if j.servo_id == joint and (bus is None or j.bus == bus)
+            ]
+            if not found:
+                ids = ", ".join(str(j.servo_id) for j in self.joints)
+                raise HandError(f"no servo with ID {joint} drives a joint of the rig (IDs: {ids})")
+            if len(found) > 1:
+                raise HandError(f"servo ID {joint} is on several buses: say which (bus=)")
+            index = found[0]
+        name = self.model.dof_names[index]
+        if name in self.locked:
+            raise HandError(f"joint {name!r} is held still in the simulation (virtual or locked)")
+        return index
+
+    def _add_hands(self, taul: list[float], q: list[float], qd: list[float], dt: float) -> None:
+        """Add the hands' torques at state ``q``, ``qd`` to ``taul`` (in place), moving their
+        set points by ``dt`` [s]."""
+        if self._hand_age >= HAND_INERTIA_STEPS:
+            self._hand_inertia = self._effective_inertias(q)
+            self._hand_age = 0
+        self._hand_age += 1
+        for index, h in self._hands.items():
+            h.advance(dt)
+            taul[index] += h.force(q[index], qd[index], self._hand_inertia[index])
+
+    def _effective_inertias(self, q: list[float]) -> dict[int, float]:
+        """``1/(M⁻¹)ᵢᵢ`` of each held joint over the free block (rotors included) [kg·m² or
+        kg]: the inertia a hand feels there with the other joints free."""
+        M = np.array(mass_matrix_single(scalar_model(self.model), q))
+        Mf = M[self._free_block] + self._armature_free
+        inverse = np.linalg.inv(Mf)
+        where = {int(i): k for k, i in enumerate(self._free)}
+        return {i: 1.0 / float(inverse[where[i], where[i]]) for i in self._hands}
 
     def _sync_servos(self) -> None:
         q, qd = self.q.tolist(), self.qd.tolist()  # plain floats: the firmware's math is scalar
@@ -182,6 +277,8 @@ class SimulatedRig:
                 fw.step(dt)
                 fw.dirty = True
             taul = self._servo_torques()
+            if self._hands:
+                self._add_hands(taul, self.q.tolist(), self.qd.tolist(), dt)
         else:
             taul = self._step_floats(dt)
             if not taul:
@@ -218,6 +315,8 @@ class SimulatedRig:
             fw.dirty = True
             friction = -coulomb * tanh(velocity / STICTION_SPEED) - viscous * velocity
             taul[index] += k * (kt * fw.current + friction)
+        if self._hands:
+            self._add_hands(taul, q, qd, dt)
         qdd = self._free_accelerations(taul, q, qd)
         if qdd is None:
             return taul

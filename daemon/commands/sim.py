@@ -42,6 +42,8 @@ from motiond.sim_backend import (
     model_info,
 )
 from motiond.sim_backend.fault_spec import FaultSpecError, parse_fault
+from motiond.sim_backend.hand import HandError
+from motiond.sim_backend.hand_spec import HAND_HELP, describe_hand, parse_hand_command
 from motiond.sim_backend.pty_server import PtyServer
 
 __all__ = ["SimBus", "SimConfig", "SimPhysics", "main", "read_sim_config", "register"]
@@ -219,7 +221,7 @@ HELP = (
     "commands: KIND [ID] [key=value ...] to inject a fault (kinds: silent, late, corrupt, "
     "truncate, stray_status, hardware_error, watchdog_trip, duplicate_id, wrong_model, unplug, "
     "voltage, brownout; keys: at, for, delay, count, bits, source, model_number, firmware, "
-    "voltage, at_packet, packets); 'status'; 'quit'"
+    "voltage, at_packet, packets); " + HAND_HELP + "; 'status'; 'quit'"
 )
 
 
@@ -270,8 +272,9 @@ def _run(args: argparse.Namespace) -> int:
         server = PtyServer(bus, link=link, lock=lock, on_replug=_announce(b.name, "replugged"))
         servers.append((b.name, bus, server))
 
+    rig = None
     if config.physics is not None:
-        SimulatedRig(
+        rig = SimulatedRig(
             config.physics.model,
             [bus for _, bus, _ in servers],
             [coupling for _, coupling in config.physics.joints],
@@ -295,15 +298,46 @@ def _run(args: argparse.Namespace) -> int:
         timer.daemon = True
         timer.start()
     try:
-        _command_loop(servers, clock, done)
+        _command_loop(servers, clock, done, rig)
     finally:
         for _, _, server in servers:
             server.stop()
     return 0
 
 
+def _hand_line(text: str, rig: SimulatedRig | None, lock: threading.Lock) -> str | None:
+    """What a hand command on ``text`` did (``None``: the line is not a hand command)."""
+    names = list(rig.model.dof_names) if rig is not None else []
+    try:
+        command = parse_hand_command(text, names)
+        if command is None:
+            return None
+        if rig is None:
+            return "error: the hand moves a rig's joints: this config has no kinematics: section"
+        with lock:
+            if command.verb == "hands":
+                return "\n".join(describe_hand(h) for h in rig.hands.values()) or "no hands"
+            assert command.joint is not None
+            if command.verb == "release":
+                had = rig.release(command.joint)
+                return f"released {command.joint}" if had else f"no hand on {command.joint}"
+            hand = rig.hand(
+                command.joint,
+                command.position,
+                command.torque,
+                strength=command.strength,
+                speed=command.speed,
+            )
+        return describe_hand(hand)
+    except HandError as exc:
+        return f"error: {exc}"
+
+
 def _command_loop(
-    servers: list[tuple[str, SimulatedBus, PtyServer]], clock: RealTimeClock, done: threading.Event
+    servers: list[tuple[str, SimulatedBus, PtyServer]],
+    clock: RealTimeClock,
+    done: threading.Event,
+    rig: SimulatedRig | None = None,
 ) -> None:
     def read_commands() -> None:
         for line in sys.stdin:
@@ -318,6 +352,8 @@ def _command_loop(
                 for name, bus, server in servers:
                     with server.lock:
                         print(_status(name, bus), flush=True)
+            elif (said := _hand_line(text, rig, servers[0][2].lock)) is not None:
+                print(said, flush=True)
             else:
                 try:
                     for _, bus, server in servers:
