@@ -330,6 +330,9 @@ class ApiConfig:
         token_env: environment variable holding the bearer token for non-loopback binds.
         allow_origins: web origins (``http://dash.local:3000``) whose pages may command the rig
             and open streams, beyond the daemon's own pages.
+        dashboard: serve the browser dashboard on TCP and print its URL (as ``--dashboard``):
+            ``host``/``port`` if given, else 127.0.0.1 on a free port; a token of this run
+            unless ``token_env`` holds one.
     """
 
     socket: str | None = None
@@ -337,6 +340,7 @@ class ApiConfig:
     port: int | None = None
     token_env: str = "MOTIOND_TOKEN"
     allow_origins: tuple[str, ...] = ()
+    dashboard: bool = False
 
 
 @dataclass(frozen=True)

@@ -557,14 +557,16 @@ def _watchdog(doc: ConfigDocument) -> WatchdogConfig:
 def _api(doc: ConfigDocument) -> ApiConfig:
     if "api" not in doc.data:
         return ApiConfig()
-    r = _Reader(doc, ("api",), ("socket", "host", "port", "token_env", "allow_origins"))
+    keys = ("socket", "host", "port", "token_env", "allow_origins", "dashboard")
+    r = _Reader(doc, ("api",), keys)
     host = r.text("host") if r.has("host") else None
     port = r.integer("port", lo=0, hi=65535) if r.has("port") else None
     if (host is None) != (port is None):
         raise r.err(None, "give both 'host' and 'port' for TCP, or neither")
     socket = r.text("socket") if r.has("socket") else None
     origins = _origins(r) if r.has("allow_origins") else ()
-    return ApiConfig(socket, host, port, r.text("token_env", "MOTIOND_TOKEN"), origins)
+    token_env = r.text("token_env", "MOTIOND_TOKEN")
+    return ApiConfig(socket, host, port, token_env, origins, r.boolean("dashboard", False))
 
 
 def _origins(r: _Reader) -> tuple[str, ...]:

@@ -4,7 +4,8 @@ The server thread runs its own asyncio event loop, so nothing a client does (a s
 burst of requests) can delay the control loop beyond sharing the interpreter. The Unix socket is
 created with mode 0660 before it listens (no window with a wider mode), a stale socket left by a
 crashed daemon is replaced, and a live one is never stolen. TCP on a loopback address may carry a
-token; any other address must (refused otherwise).
+token; any other address must (refused otherwise). :func:`dashboard_url` is the address a
+browser opens the dashboard at (``motiond --dashboard`` prints it).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 import socket
 import stat
 import threading
+import urllib.parse
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -35,12 +37,40 @@ __all__ = [
     "ApiConfigError",
     "ApiServer",
     "ApiSettings",
+    "dashboard_url",
     "default_socket_path",
     "is_loopback",
     "listener_apps",
 ]
 
 _MAX_UDS_PATH = 107  # bytes: sun_path is 108 with the terminating NUL
+
+DASHBOARD_PATH = "/dashboard/"
+"""Where the daemon serves its browser dashboard."""
+
+_WILDCARDS = frozenset({"", "0.0.0.0", "::", "[::]"})
+
+
+def dashboard_url(host: str, port: int, token: str | None) -> str:
+    """The URL a browser on this machine opens the dashboard at, the token in its query.
+
+    ``dashboard_url("127.0.0.1", 8765, "abc")`` → ``http://127.0.0.1:8765/dashboard/?token=abc``.
+    A wildcard listen address (``0.0.0.0``, ``::``) gives the loopback address: from another
+    machine, put the robot's name in its place. The page's first load trades the token for a
+    session cookie and drops it from the address bar (:mod:`motiond.daemon.api.auth`).
+
+    Args:
+        host: the listen address (``api.host``, or what was bound).
+        port: the bound TCP port.
+        token: the listener's token, or None (a loopback listener without one).
+    """
+    name = host.strip()
+    if name in _WILDCARDS:
+        name = "[::1]" if ":" in name else "127.0.0.1"
+    elif ":" in name and not name.startswith("["):
+        name = f"[{name}]"
+    query = "" if token is None else "?" + urllib.parse.urlencode({"token": token})
+    return f"http://{name}:{port}{DASHBOARD_PATH}{query}"
 
 
 class ApiConfigError(ValueError):

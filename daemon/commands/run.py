@@ -1,5 +1,6 @@
-"""``motiond run --config FILE [--sim]`` (also the default without a sub-command; ``--adopt``
-or ``--reset`` for servos another tool left calibrated) and ``motiond check-config FILE``."""
+"""``motiond run --config FILE [--sim] [--dashboard]`` (also the default without a sub-command;
+``--adopt`` or ``--reset`` for servos another tool left calibrated) and ``motiond check-config
+FILE``."""
 
 from __future__ import annotations
 
@@ -8,14 +9,17 @@ import dataclasses
 import io
 import logging
 import os
+import secrets
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Literal
 
 from motiond import drivers
 from motiond.controllers.config_source import ConfigError
 from motiond.daemon.api import ApiConfigError, ApiServer, ApiSettings, default_socket_path
+from motiond.daemon.api.server import dashboard_url
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import driver_bus_config, simulated_lines, simulated_port
@@ -23,7 +27,7 @@ from motiond.daemon.feasibility import validate_rig
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.planner import ProcessPlanner
 from motiond.daemon.realtime import RealtimeReport, precise_sleep_until, prepare, restore
-from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.rig_config import ApiConfig, RigConfig
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.daemon.runner import StopFlag, handle_signals, run
@@ -34,6 +38,7 @@ from motiond.daemon.status_line import LOG_PERIOD, TERMINAL_PERIOD, StatusLine, 
 __all__ = [
     "PacedClock",
     "add_run_arguments",
+    "api_settings",
     "check_config",
     "foreign_calibration",
     "live_status",
@@ -108,6 +113,34 @@ def foreign_calibration(args: argparse.Namespace) -> Literal["refuse", "adopt", 
     return "refuse"
 
 
+def api_settings(
+    rig_name: str, api: ApiConfig, *, dashboard: bool, environ: Mapping[str, str]
+) -> ApiSettings:
+    """Where the API listens for this run: the rig's ``api:`` section, and for the dashboard
+    (``--dashboard`` or ``api.dashboard: true``) a TCP listener with a token.
+
+    The dashboard's listener is ``api.host``/``api.port`` when given, else 127.0.0.1 on a free
+    port (the URL printed says which); its token is ``$<api.token_env>`` when set, else a new
+    random one for this run (``secrets.token_urlsafe(32)``: 256 bits). Without the dashboard a
+    loopback listener takes the token only if the variable is set, as before.
+
+    Args:
+        rig_name: the rig's name (the default socket path).
+        api: the rig config's ``api:`` section.
+        dashboard: whether this run serves the dashboard.
+        environ: the environment (the token variable).
+    """
+    socket = Path(api.socket) if api.socket else default_socket_path(rig_name)
+    token = environ.get(api.token_env) or None
+    host, port = api.host, api.port
+    if dashboard:
+        if host is None:
+            host, port = "127.0.0.1", 0
+        if token is None:
+            token = secrets.token_urlsafe(32)
+    return ApiSettings(socket, host, port, token, allow_origins=api.allow_origins)
+
+
 def run_daemon(args: argparse.Namespace) -> int:
     """Run the daemon on ``args.config`` until SIGINT/SIGTERM; the exit code says how it ended."""
     live = sys.stdout.isatty()
@@ -154,16 +187,21 @@ def run_daemon(args: argparse.Namespace) -> int:
 
     api: list[ApiServer] = []
     realtime: list[RealtimeReport] = []
+    dashboard = bool(getattr(args, "dashboard", False)) or rig.api.dashboard
+    settings = api_settings(rig.name, rig.api, dashboard=dashboard, environ=os.environ)
+    urls: list[str] = []
 
     def on_service(service: LoopService) -> None:
-        a = rig.api
-        socket = Path(a.socket) if a.socket else default_socket_path(rig.name)
-        token = os.environ.get(a.token_env) or None
-        settings = ApiSettings(socket, a.host, a.port, token, allow_origins=a.allow_origins)
         server = ApiServer(service, settings)
         server.start()
         api.append(server)
-        print(f"motiond: API on {socket}" + (f" and {a.host}:{a.port}" if a.host else ""))
+        tcp = server.tcp_address
+        print(
+            f"motiond: API on {settings.socket}"
+            + (f" and {settings.host}:{tcp[1]}" if tcp is not None else "")
+        )
+        if dashboard and tcp is not None and settings.host is not None:
+            urls.append(dashboard_url(settings.host, tcp[1], settings.token))
         # Last thing before the servos are touched: later threads (none) would inherit the
         # priority; the API server's thread keeps normal scheduling below the loop.
         report = prepare(rig.loop.priority, rig.loop.lock_memory)
@@ -185,6 +223,12 @@ def run_daemon(args: argparse.Namespace) -> int:
         where = str(api[0].socket_path) if live and api and api[0].socket_path else ""
         status.show(status_text(loop.snapshot(), where))
 
+    def announce(readiness: str) -> None:
+        """The readiness table, then the dashboard's URL (Jupyter's way: one line to open)."""
+        print(readiness)
+        for url in urls:
+            print(f"Dashboard: {url}")
+
     now = paced.clock.now if sim else time.monotonic
 
     def hardware_sleep(t: float) -> None:
@@ -203,6 +247,7 @@ def run_daemon(args: argparse.Namespace) -> int:
                 on_service=on_service,
                 on_ready=(lambda service, loop: paced.resync()) if sim else None,
                 on_tick=status_line,
+                announce=announce,
                 # its worker process starts (and imports) once the servos are up and the loop
                 # runs — or at the first plan, if one comes sooner
                 make_planner=lambda deliver: ProcessPlanner(deliver, prewarm_after=3.0),
@@ -227,6 +272,13 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """``--config`` and ``--sim`` (on the ``run`` sub-command and, via cli.py, the top level)."""
     parser.add_argument("--config", help="rig YAML path or bundled rig name (luxo, arm, hand)")
     parser.add_argument("--sim", action="store_true", help="run on the simulated bus")
+    parser.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="serve the browser dashboard and print its URL (with a token of this run); "
+        "listens on api.host/api.port if set, else 127.0.0.1 on a free port (api.dashboard: "
+        "true in the config does the same)",
+    )
     parser.add_argument(
         "--status-every",
         type=float,
