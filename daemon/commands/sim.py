@@ -24,12 +24,13 @@ import contextlib
 import sys
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from motiond.controllers.config_source import ConfigError, load_yaml_text
 from motiond.controllers.local import KinematicModel, load_kinematics
 from motiond.daemon.rigs import ConfigNotFound, resolve_config
+from motiond.daemon.sim_plugs import PLUG_HELP, PluggedServo, Plugs
 from motiond.daemon.sim_scenario import Scenario, check_bare_servo_keys, read_scenario, servo_spec
 from motiond.sim_backend import (
     SUPPORTED_MODELS,
@@ -60,6 +61,7 @@ class SimBus:
     latency: float
     servos: tuple[ServoSpec, ...]
     echo: bool = False  # the adapter returns the host's TX on RX (docs/simulator.md)
+    names: tuple[str, ...] = ()  # a rig config's servo names, one per servo (plug commands)
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,7 @@ class SimConfig:
 
     buses: tuple[SimBus, ...]
     physics: SimPhysics | None = None
+    joint_servos: tuple[tuple[str, str], ...] = ()  # (joint, servo name) (plug commands)
 
 
 def read_sim_config(path: Path, scenario: Path | None = None) -> SimConfig:
@@ -101,9 +104,11 @@ def read_sim_config(path: Path, scenario: Path | None = None) -> SimConfig:
     out = []
     for name, bus in rig.buses.items():
         specs = []
+        names = []
         for servo in rig.servos.values():
             if servo.bus != name:
                 continue
+            names.append(servo.name)
             try:
                 model = model_info(servo.model).name
             except UnknownModel:
@@ -113,7 +118,8 @@ def read_sim_config(path: Path, scenario: Path | None = None) -> SimConfig:
                     + ", ".join(SUPPORTED_MODELS),
                 ) from None
             specs.append(_rig_servo(world, servo.name, servo.id, model))
-        out.append(SimBus(name, None, bus.baud, bus.protocol, bus.latency, tuple(specs), bus.echo))
+        out.append(SimBus(name, None, bus.baud, bus.protocol, bus.latency, tuple(specs), bus.echo,
+                          tuple(names)))  # fmt: skip
     if world is not None:
         world.check_names(list(rig.servos))
     physics = None
@@ -144,7 +150,8 @@ def read_sim_config(path: Path, scenario: Path | None = None) -> SimConfig:
                 )
             )
         physics = SimPhysics(tree, tuple(couplings))
-    return SimConfig(tuple(out), physics)
+    joint_servos = tuple((j.name, j.servo) for j in rig.joints.values() if j.servo is not None)
+    return SimConfig(tuple(out), physics, joint_servos)
 
 
 def _rig_servo(world: Scenario | None, name: str, servo_id: int, model: str) -> ServoSpec:
@@ -221,7 +228,7 @@ HELP = (
     "commands: KIND [ID] [key=value ...] to inject a fault (kinds: silent, late, corrupt, "
     "truncate, stray_status, hardware_error, watchdog_trip, duplicate_id, wrong_model, unplug, "
     "voltage, brownout; keys: at, for, delay, count, bits, source, model_number, firmware, "
-    "voltage, at_packet, packets); " + HAND_HELP + "; 'status'; 'quit'"
+    "voltage, at_packet, packets); " + HAND_HELP + "; " + PLUG_HELP + "; 'status'; 'quit'"
 )
 
 
@@ -263,14 +270,25 @@ def _run(args: argparse.Namespace) -> int:
     clock = RealTimeClock()
     lock = threading.Lock()  # one for all buses: they may share one rig
     servers: list[tuple[str, SimulatedBus, PtyServer]] = []
+    named: list[PluggedServo] = []
+    joint_of = {servo: joint for joint, servo in config.joint_servos}
     for b in config.buses:
-        bus = SimulatedBus(b.servos, baudrate=b.baud, clock=clock, adapter_latency=b.latency)
+        specs = b.servos
+        if args.factory:  # every servo as it comes out of the box (ID 1, factory baud)
+            specs = tuple(replace(s, factory=True, return_delay_us=None) for s in specs)
+        bus = SimulatedBus(specs, baudrate=b.baud, clock=clock, adapter_latency=b.latency)
+        for servo_name, sim_servo in zip(b.names, bus.servos, strict=False):
+            named.append(PluggedServo(b.name, servo_name, joint_of.get(servo_name), sim_servo))
         bus.port.echo = b.echo
         link = b.link
         if args.link_dir is not None:
             link = str(Path(args.link_dir) / b.name)
         server = PtyServer(bus, link=link, lock=lock, on_replug=_announce(b.name, "replugged"))
         servers.append((b.name, bus, server))
+    if not named:  # a bare bus list: 'plug all' / 'unplug all' still work
+        named = [PluggedServo(name, f"{name}:{s.id}", None, s) for name, bus, _ in servers
+                 for s in bus.servos]  # fmt: skip
+    plugs = Plugs(named, {name: bus for name, bus, _ in servers}, lock)
 
     rig = None
     if config.physics is not None:
@@ -290,6 +308,9 @@ def _run(args: argparse.Namespace) -> int:
         pty = server.start()
         extra = f" (link {server.link})" if server.link is not None else ""
         print(f"bus {name}: {pty}{extra}", flush=True)
+    if args.unplugged:
+        plugs.unplug_all()
+        print("servos: all unplugged; 'plug JOINT' (or 'plug all') on stdin", flush=True)
     if config.physics is not None:
         print(f"physics: {config.physics.model.n} joints under gravity", flush=True)
     done = threading.Event()
@@ -298,7 +319,7 @@ def _run(args: argparse.Namespace) -> int:
         timer.daemon = True
         timer.start()
     try:
-        _command_loop(servers, clock, done, rig)
+        _command_loop(servers, clock, done, rig, plugs)
     finally:
         for _, _, server in servers:
             server.stop()
@@ -338,6 +359,7 @@ def _command_loop(
     clock: RealTimeClock,
     done: threading.Event,
     rig: SimulatedRig | None = None,
+    plugs: Plugs | None = None,
 ) -> None:
     def read_commands() -> None:
         for line in sys.stdin:
@@ -353,6 +375,8 @@ def _command_loop(
                     with server.lock:
                         print(_status(name, bus), flush=True)
             elif (said := _hand_line(text, rig, servers[0][2].lock)) is not None:
+                print(said, flush=True)
+            elif plugs is not None and (said := plugs.line(text)) is not None:
                 print(said, flush=True)
             else:
                 try:
@@ -388,6 +412,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--scenario",
         help="rig config only: a YAML file 'servos: {NAME: {factory: true, firmware: N, "
         "left_by_other_tool: {...}}}' (docs/simulator.md)",
+    )
+    p.add_argument(
+        "--factory",
+        action="store_true",
+        help="every servo as it comes out of the box: ID 1, the model's factory baud rate "
+        "(to try motiond setup-motors)",
+    )
+    p.add_argument(
+        "--unplugged",
+        action="store_true",
+        help="start with every servo unplugged; 'plug JOINT' / 'plug all' on stdin plugs them in",
     )
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.set_defaults(handler=_run)
