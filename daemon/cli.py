@@ -19,7 +19,7 @@ __all__ = ["build_parser", "main"]
 
 Handler = Callable[[argparse.Namespace], int]
 
-OFFLINE_TOOLS = frozenset({"check", "check-config", "diagram", "export", "trace", "urdf"})
+OFFLINE_TOOLS = frozenset({"check", "check-config", "diagram", "export", "render", "trace", "urdf"})
 """Commands whose exit codes are those of :mod:`motiond.daemon.exit_codes`: an exception in
 them is an internal error (exit 70, one line, the traceback in a file), never a traceback."""
 

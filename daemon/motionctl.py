@@ -283,10 +283,51 @@ def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     return EXIT_OK
 
 
+def _record_telemetry(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``record OUT.jsonl``: every telemetry snapshot and event-log entry of the run, in the
+    recording format of :mod:`motiond.daemon.recording` (``motiond render --recording``)."""
+    from motiond.daemon.recording import DEFAULT_MAX_BYTES, parse_size, record_telemetry
+
+    duration = _wait_seconds(args.duration) if args.duration is not None else None
+    try:
+        limit = DEFAULT_MAX_BYTES if args.max_size is None else parse_size(args.max_size)
+    except ValueError as exc:
+        raise UsageError(f"--max-size: {exc}") from None
+    if not 1 <= args.rate <= 200:
+        raise UsageError(f"--rate {args.rate:g}: give 1 to 200 snapshots per second")
+    try:
+        end = record_telemetry(
+            rig, args.path, rate=args.rate, duration=duration, max_bytes=limit,
+            motiond=metadata.version("motiond"),
+        )  # fmt: skip
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    missed = f", {end.missed} log entries the daemon no longer had" if end.missed else ""
+    print(
+        f"recorded {end.frames} snapshots and {end.events} events to {args.path} "
+        f"({end.reason.replace('_', ' ')}{missed})",
+        file=out,
+    )
+    if end.reason == "size_limit":
+        print(
+            f"motionctl record: stopped at the size limit ({limit} bytes) before the end; "
+            "give a larger --max-size (e.g. 200MB) or a lower --rate",
+            file=sys.stderr,
+        )
+        return EXIT_REFUSED
+    return EXIT_OK if end.frames >= 1 else EXIT_REFUSED
+
+
 def _record(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     """``record OUT.csv``: the run's joint trajectory, as it happens, in the joint-trajectory CSV
     of ``motiond export`` (``t,<joint>,...`` in SI units, t from the first sample): it plays
-    back as a clip and exports to link poses.  Measured positions, or ``--reference``."""
+    back as a clip and exports to link poses.  Measured positions, or ``--reference``.
+    ``record OUT.jsonl`` (or ``--format telemetry``): the run's telemetry recording."""
+    telemetry = args.format == "telemetry" or (args.format is None and args.path.endswith(".jsonl"))
+    if telemetry:
+        return _record_telemetry(rig, args, out)
     duration = _wait_seconds(args.duration) if args.duration is not None else None
     info = rig.info()
     names = [j.name for j in info.joints]
@@ -877,6 +918,13 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--duration", help="how long (e.g. 10s); default: until Ctrl+C")
     record.add_argument("--reference", action="store_true", help="the reference, not measured")
     record.add_argument("--joints", nargs="+", metavar="JOINT", help="only these joints")
+    record.add_argument(
+        "--format",
+        choices=("csv", "telemetry"),
+        help="csv: the joints (default); telemetry: every snapshot and event, JSON lines "
+        "(default for OUT.jsonl; motiond render --recording draws it)",
+    )
+    record.add_argument("--max-size", help="telemetry: stop at this size (default 64MB)")
     add("faults", _faults, "active faults and the recent fault log")
     add("joints", _joints, "joint positions and limits")
     add("info", _info, "the rig: joints, frames, clips, events")

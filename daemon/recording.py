@@ -59,6 +59,7 @@ __all__ = [
     "RecordingError",
     "RecordingHeader",
     "RecordingWriter",
+    "parse_size",
     "read_recording",
     "record_telemetry",
 ]
@@ -70,7 +71,7 @@ VERSION = 1
 """The format version this motiond writes and the newest it reads."""
 
 DEFAULT_MAX_BYTES = 64 * 1024 * 1024
-"""The writer's default size limit [bytes] (about 20 min of Luxo at 50 Hz)."""
+"""The writer's default size limit [bytes] (64 MB)."""
 
 MAX_READ_BYTES = 1024 * 1024 * 1024
 """The largest recording the reader accepts [bytes]."""
@@ -79,6 +80,27 @@ _END_RESERVE = 256
 """Bytes kept free under the size limit for the ``end`` line."""
 
 EndReason = Literal["duration", "interrupted", "size_limit", "stream_closed"]
+
+
+_UNITS = {"": 1, "b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "kib": 2**10, "mib": 2**20}
+
+
+def parse_size(text: str) -> int:
+    """A size limit as written on a command line (``64MB``, ``500 kB``, ``1000000``) [bytes].
+
+    Raises:
+        ValueError: not a size.
+    """
+    s = text.strip().lower().replace(" ", "")
+    number = s.rstrip("kmgib")
+    unit = s[len(number) :]
+    try:
+        value = float(number) * _UNITS[unit]
+    except (ValueError, KeyError):
+        raise ValueError(f"{text!r} is not a size: give bytes, or kB, MB, GB (e.g. 64MB)") from None
+    if not (math.isfinite(value) and value >= 1):
+        raise ValueError(f"{text!r}: a size must be at least 1 byte")
+    return int(value)
 
 
 class RecordingError(ValueError):

@@ -267,6 +267,7 @@ def plan_motion(
         ValueError: an unknown frame.
     """
     from motiond.controllers.motion.tracking import joints_moving_frame, with_joint_bounds
+    from motiond.controllers.planning.path_plan import PlannedPath
     from motiond.daemon.behaviour import joint_limits
     from motiond.daemon.feasibility import joint_drives
     from motiond.daemon.plan_jobs import PLAN_RATE_MARGIN, potential_path
@@ -292,8 +293,10 @@ def plan_motion(
         tuple(joint_drives(rig)),
         rig.safety.temperature_derate,
     )
-    clip = planned.motion
-    assert isinstance(clip, KeyframeClip)
+    path = planned.motion
+    if not isinstance(path, PlannedPath):  # pragma: no cover - potential_path returns one
+        raise TypeError(f"the path planner returned a {type(path).__name__}, not a path")
+    clip = path.clip
     where = ", ".join(f"{x:.3f}" for x in goal)
     return clip_motion(
         rig, model, clip, base, step, title=f"{rig.name} — plan of {frame} to [{where}] m"

@@ -265,7 +265,7 @@ def render_png(
         views.append(view)
     _plots(fig.add_subplot(grid[1, :]), motion, times)
     fig.suptitle(motion.title, fontsize=10)
-    canvas.draw()
+    canvas.draw()  # type: ignore[no-untyped-call]  # matplotlib's Agg canvas is untyped
     projections = tuple(v.projection(t, h) for v, t in zip(views, times, strict=True))
     fig.savefig(os.fspath(path), dpi=DPI, format="png")
     return Picture(os.fspath(path), (w, h), projections)
@@ -310,10 +310,11 @@ def render_gif(
         t = min(k / fps, motion.duration)
         view.show(t)
         clock.set_text(f"t = {t:5.2f} s")
-        canvas.draw()
+        canvas.draw()  # type: ignore[no-untyped-call]
         if projection is None:
             projection = view.projection(t, h)
-        rgb = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3].copy())
+        rgba = np.asarray(canvas.buffer_rgba())  # type: ignore[no-untyped-call]
+        rgb = Image.fromarray(rgba[..., :3].copy())
         if palette is None:  # one palette for every frame: the first frame's colours
             palette = rgb.quantize(colors=64)
             images.append(palette)
