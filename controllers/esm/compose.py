@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from ..config_source import ConfigDocument, KeyPath
-from .expr import Compiled, did_you_mean
+from .expr import Compiled, described, did_you_mean
 from .model import CommandOp, InputSpec, Machine, Step, Transition, Write
 from .types import BoolType, EnumType, FloatType, IntType, Type, Value, describe_type
 
@@ -76,7 +76,8 @@ def _may_equal(sent: Type, sconst: Value | None, rconst: Value) -> bool:
 
 
 def _const_guard(fn: Compiled, const: Value) -> Compiled:
-    return lambda mem: fn(mem) == const
+    value = described(lambda mem: const, ("const", const))
+    return described(lambda mem: fn(mem) == const, ("op", "==", fn, value))
 
 
 def _env_send(channel: str, fn: Compiled) -> CommandOp:

@@ -29,6 +29,7 @@ from .engine import (
 from .model import Network, Step
 from .semantics import StepError, apply_step
 from .symmetry import Symmetry
+from .tick_codegen import compiled_tick
 from .types import IntType, Type, Value, describe_type, domain, is_finite
 
 __all__ = [
@@ -121,12 +122,13 @@ class OutOfBudget(Exception):
 
 def _size(obj: object) -> int:
     """Bytes of a state key: its tuples and frozensets, two levels down (shared atoms once)."""
-    total = sys.getsizeof(obj)
+    size = sys.getsizeof
+    total = size(obj)
     if isinstance(obj, (tuple, frozenset)):
         for item in obj:
-            total += sys.getsizeof(item)
-            if isinstance(item, (tuple, frozenset)):
-                total += sum(sys.getsizeof(x) for x in item) // 4
+            total += size(item)
+            if item and isinstance(item, (tuple, frozenset)):
+                total += sum(map(size, item)) // 4
     return total
 
 
@@ -564,11 +566,17 @@ class EngineExplorer(Explorer):
     counting, in what runs and for how long, or in a sensor latched to the same memory, share
     one round.  Only the first run of a round reports to the search (invariants, goals met
     mid-round, step errors): each report keeps its first occurrence, which that run is.
+
+    With ``compiled`` (the default) a round, the idle ticks and the timers' count run as the
+    network's tick compiled once to Python (:mod:`.tick_codegen`), with the engine's rules;
+    ``compiled=False`` runs them on the engine itself (the reference the compiled tick is
+    tested against, and the path for a network too large to compile).
     """
 
-    def __init__(self, network: Network) -> None:
+    def __init__(self, network: Network, compiled: bool = True) -> None:
         super().__init__(network)
         self.engine = e = Engine(network)
+        self.tick = compiled_tick(network) if compiled else None
         self.client_choices: list[Input] = []
         for label, ctype in network.client_events.items():
             if ctype is None:
@@ -610,6 +618,10 @@ class EngineExplorer(Explorer):
         self._arrivals = len(self._always_faults)  # the numbers given to arrivals so far
         self._memo: dict[Hashable, dict[int, Round]] = {}  # (memory, ready, facts) -> arrival ->
         self.rounds_run = 0  # rounds run on the engine (the others were known)
+        self._latched: dict[int, tuple[str | None, Value | None, frozenset[str]]] = {}
+        self._goals: dict[int, tuple[int, ...]] = {}  # goals met as bits -> their indices
+        self._key_sets: dict[int, frozenset[str]] = {}  # input keys as bits -> the keys
+        self._at: tuple[int, int, str] = (0, 0, "")  # the compiled round's state, ticks, event
 
     def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
         """A client value's values: the union of what each variable it is received into
@@ -680,7 +692,7 @@ class EngineExplorer(Explorer):
 
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
         mem, counters, facts, running, ages = cast(EngineState, key)
-        e = self.engine
+        e, tick = self.engine, self.tick
         out: list[tuple[Edge, Hashable]] = []
         alive = False
         due = self._due(ages) if ages else None
@@ -696,23 +708,31 @@ class EngineExplorer(Explorer):
             skipped = 0
             m1 = mem
             if single:
-                e._restore(mem, counters, facts)
-                idle = e.idle_ticks()
-                if idle:
-                    e.skip(idle)
-                    skipped = idle
-                counted = e.counted(mem, e._counters)
+                if tick is not None and not facts:
+                    skipped, counted = tick.advance(mem, counters)
+                else:
+                    e._restore(mem, counters, facts)
+                    idle = e.idle_ticks()
+                    if idle:
+                        e.skip(idle)
+                        skipped = idle
+                    counted = e.counted(mem, e._counters)
                 rounds = self._rounds(mem, counted, facts)
             elif arrival < 0:  # a sensor sample: latched first
                 assert choice is not None
                 e._restore(mem, counters, facts)
                 e._latch((choice,), [])
                 m1 = tuple(e._mem)
-                counted = e.counted(m1, counters)
+                counted = tick.count(m1, counters) if tick is not None else e.counted(m1, counters)
                 rounds = self._rounds(m1, counted, facts)
             else:
                 if base is None:
-                    counted0 = e.counted(mem, counters) if counters else counters
+                    if counters:
+                        counted0 = (
+                            tick.count(mem, counters)
+                            if tick is not None
+                            else e.counted(mem, counters)
+                        )
                     base = self._rounds(mem, counted0, facts)
                 counted, rounds = counted0, base
             if choice is not None:
@@ -800,6 +820,10 @@ class EngineExplorer(Explorer):
         reporting to the search as it goes, and keep its result in ``rounds``.  The inputs
         the quiet round's states could take are collected unless ``alone`` (no other input
         may arrive in this state; a state that meets the round later runs its inputs')."""
+        if self.tick is not None and not facts:
+            return self._compiled_round(
+                rounds, arrival, mem, counted, choice, state, event, skipped, alone
+            )
         self.rounds_run += 1
         self.kept_bytes += ROUND_BYTES
         e = self.engine
@@ -855,14 +879,102 @@ class EngineExplorer(Explorer):
         rounds[arrival] = known
         return known
 
+    def _compiled_round(
+        self,
+        rounds: dict[int, Round],
+        arrival: int,
+        mem: tuple[Value, ...],
+        counted: tuple[int, ...],
+        choice: Input | None,
+        state: int,
+        event: str,
+        skipped: int,
+        alone: bool,
+    ) -> Round:
+        """:meth:`_round` with the network's compiled tick (no facts queued before the
+        tick, as in every state of the search): the same round, the same reports."""
+        tick = self.tick
+        assert tick is not None
+        self.rounds_run += 1
+        self.kept_bytes += ROUND_BYTES
+        latched = self._latched.get(arrival)
+        if latched is None:
+            latched = self._latch_of(arrival, choice)
+        m = list(mem)
+        fired: list[int] = []
+        outs: list[Command] = []
+        errors: list[str] = []
+        collect = choice is None and not alone
+        self._at = (state, skipped + 1, event)
+        met, tk, hit = tick.tick_round(
+            m, list(counted), latched[0], latched[1], latched[2], fired, outs, errors,
+            collect, self._report, self._seen_steps, self.seen,
+        )  # fmt: skip
+        done = tuple(fired)
+        m2 = tuple(m)
+        if errors or hit:
+            edge: Edge = (skipped + 1, event, done)
+            if errors:
+                self.troubles.setdefault(
+                    ("step_error", errors[0]),
+                    Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
+                )
+            self.invariants(m2, state, edge)
+        resets: tuple[int, ...] = ()
+        if done and self.net.timed:
+            steps = self.net.steps
+            resets = tuple(sorted({i for sid in done for i in steps[sid].reset_timers}))
+        takes: frozenset[str] | None = None
+        if collect:
+            takes = self._key_sets.get(tk)
+            if takes is None:
+                takes = self._key_sets[tk] = tick.keys_of(tk)
+        goals = self._goals.get(met) if met else ()
+        if goals is None:
+            goals = self._goals[met] = tuple(k for k in range(met.bit_length()) if met >> k & 1)
+        known: Round = (m2, done, tuple(outs) if outs else (), resets, goals, takes, {})
+        rounds[arrival] = known
+        return known
+
+    def _report(self, m: list[Value], fired: list[int]) -> None:
+        """A ``never:`` or ``possibly:`` condition holds within a compiled round."""
+        state, ticks, event = self._at
+        self.invariants(m, state, (ticks, event, tuple(fired)))
+
+    def _latch_of(
+        self, arrival: int, choice: Input | None
+    ) -> tuple[str | None, Value | None, frozenset[str]]:
+        """What the round sees of an arrival: a client event's label and value as the
+        engine's latch takes it into the inbox, or a fact's keys (or nothing)."""
+        found = self._latched.get(arrival)
+        if found is None:
+            found = (None, None, frozenset())
+            if choice is not None and not isinstance(choice, SensorSample):
+                e = self.engine
+                e._restore(self.net.initial_memory, e._counters)
+                e._latch((choice,), [])
+                if e._inbox:
+                    head = e._inbox[0]
+                    found = (head.label, head.value, frozenset())
+                elif e._facts:
+                    found = (None, None, e._facts[0][0])
+                e._restore(self.net.initial_memory, e._counters)
+            if arrival > 0:  # sensor samples (-1) latch into the memory: nothing to keep
+                self._latched[arrival] = found
+        return found
+
     def _takes(self, combo: tuple[Value, ...]) -> frozenset[str]:
         """The inputs (client labels, fact keys) some step could take in the combination of
         machine states ``combo`` (the engine's candidates there)."""
         found = self._takes_at.get(combo)
         if found is None:
             cands = self.engine._cache.get(combo)
-            steps = cands if cands is not None else self.net.steps
-            found = frozenset(s.input.key for s in steps if s.input is not None)
+            if cands is not None:
+                found = frozenset(s.input.key for s in cands if s.input is not None)
+            elif self.tick is not None:  # the compiled tick leaves the engine's cache empty
+                found = self.tick.takes(combo)
+            else:
+                found = frozenset(s.input.key for s in self.net.steps if s.input is not None)
             self._takes_at[combo] = found
         return found
 

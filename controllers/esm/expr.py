@@ -17,7 +17,7 @@ import difflib
 import operator
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 from .syntax import Binary, Expr, InSet, Lit, Name, Unary
 from .types import BOOL, FLOAT, INT, BoolType, EnumType, FloatType, IntType, Type, Value
@@ -38,6 +38,26 @@ __all__ = [
 
 Compiled = Callable[[Sequence[Value]], Value]
 """A compiled expression: the network's memory → the value."""
+
+Code = tuple[Any, ...]
+"""What a compiled expression computes, for code generation (:func:`code_of`):
+``("const", value)``, ``("slot", i)``, ``("not", f)``, ``("neg", f)``,
+``("op", symbol, f, g)`` (``==``, ``!=``, ``<``, ``<=``, ``>``, ``>=``, ``+``, ``-``, ``*``,
+``/``), ``("and", fs)``, ``("or", fs)``, ``("fold", f, ((symbol, g), ...))`` (a left-to-right
+arithmetic chain) and ``("in", f, members, negated)``; each ``f``/``g`` a compiled expression."""
+
+
+def described(fn: Compiled, code: Code) -> Compiled:
+    """``fn``, recording what it computes (:data:`Code`) for :func:`code_of`."""
+    cast(Any, fn).esm_code = code
+    return fn
+
+
+def code_of(fn: Compiled) -> Code | None:
+    """What a compiled expression computes (:data:`Code`), or None if it was not described
+    (the code generator then calls it)."""
+    code: Code | None = getattr(fn, "esm_code", None)
+    return code
 
 
 class ExprProblem(ValueError):
@@ -174,11 +194,11 @@ def _is_number(t: Type | SymbolType) -> bool:
 
 
 def _const(value: Value) -> Compiled:
-    return lambda mem: value
+    return described(lambda mem: value, ("const", value))
 
 
 def _slot(i: int) -> Compiled:
-    return lambda mem: mem[i]
+    return described(lambda mem: mem[i], ("slot", i))
 
 
 def _unknown(name: Name, scope: Scope) -> ExprProblem:
@@ -276,13 +296,28 @@ def _binop(op: Callable[[Any, Any], Any], left: Typed, right: Typed) -> Compiled
     lf, rf = left.fn, right.fn
     i, j = left.slot, right.slot
     a, b = left.const, right.const
+    code = ("op", _SYMBOLS[op], lf, rf)
     if i is not None and b is not None:
-        return lambda m: op(m[i], b)
+        return described(lambda m: op(m[i], b), code)
     if i is not None and j is not None:
-        return lambda m: op(m[i], m[j])
+        return described(lambda m: op(m[i], m[j]), code)
     if a is not None and j is not None:
-        return lambda m: op(a, m[j])
-    return lambda m: op(lf(m), rf(m))
+        return described(lambda m: op(a, m[j]), code)
+    return described(lambda m: op(lf(m), rf(m)), code)
+
+
+_SYMBOLS: dict[Callable[[Any, Any], Any], str] = {
+    operator.eq: "==",
+    operator.ne: "!=",
+    operator.lt: "<",
+    operator.le: "<=",
+    operator.gt: ">",
+    operator.ge: ">=",
+    operator.add: "+",
+    operator.sub: "-",
+    operator.mul: "*",
+    operator.truediv: "/",
+}
 
 
 def _side_name(node: Expr) -> str:
@@ -329,12 +364,14 @@ def check_expression(node: Expr, scope: Scope) -> Typed:
         f = inner.fn
         if node.op == "not":
             inner = require_type(inner, BOOL, "the operand of 'not'", node.col, scope)
-            return Typed(BOOL, lambda m: not f(m), inner.reads, inner.reads_float)
+            fn = described(lambda m: not f(m), ("not", f))
+            return Typed(BOOL, fn, inner.reads, inner.reads_float)
         if isinstance(inner.type, SymbolType):
             raise _unknown(Name((inner.type.name,), node.col), scope)
         if not _is_number(inner.type):
             raise ExprProblem(f"'-' needs a number, not {_describe_t(inner.type)}", node.col)
-        return Typed(inner.type, lambda m: -f(m), inner.reads, inner.reads_float)  # type: ignore[operator]
+        neg = described(lambda m: -f(m), ("neg", f))  # type: ignore[operator]
+        return Typed(inner.type, neg, inner.reads, inner.reads_float)
     if isinstance(node, InSet):
         return _check_in(node, scope)
     if node.op in _CHAIN:
@@ -398,7 +435,7 @@ def _check_chain(node: Binary, scope: Scope) -> Typed:
             fn = lambda m: all(f(m) for f in fns)  # noqa: E731
         else:
             fn = lambda m: any(f(m) for f in fns)  # noqa: E731
-        return Typed(BOOL, fn, reads, rfloat)
+        return Typed(BOOL, described(fn, (op, fns)), reads, rfloat)
     _require_number(head, spine[0], scope)
     result: Type = head.type  # type: ignore[assignment]
     for b, r in zip(spine, rights, strict=True):
@@ -416,7 +453,8 @@ def _check_chain(node: Binary, scope: Scope) -> Typed:
             value = apply(value, f(m))
         return value
 
-    return Typed(result, fold, reads, rfloat)
+    code = ("fold", start, tuple((_SYMBOLS[apply], f) for apply, f in steps))
+    return Typed(result, described(fold, code), reads, rfloat)
 
 
 def _inner_states(item: Typed, of: Type | SymbolType) -> list[Value]:
@@ -451,4 +489,4 @@ def _check_in(node: InSet, scope: Scope) -> Typed:
         uses.compare(operand.slot, values)
     f = operand.fn
     fn: Compiled = (lambda m: f(m) not in members) if node.negated else (lambda m: f(m) in members)
-    return Typed(BOOL, fn, reads, operand.reads_float)
+    return Typed(BOOL, described(fn, ("in", f, members, node.negated)), reads, operand.reads_float)

@@ -1,0 +1,518 @@
+"""A network's tick as generated Python, compiled once per network, for the engine-mode search.
+
+The engine (:mod:`.engine`) interprets a tick: it looks up the candidate steps of the present
+combination of machine states, dispatches on each step's kind, calls :meth:`Engine._enabled`
+and :func:`~.semantics.apply_step`, and reports every firing through a callback.  In the
+engine-mode search (:class:`~.explore.EngineExplorer`) most graphs are small — the thesis'
+models have 3–22 states — so nearly every tick is the first run of its round and that
+interpretation is most of the search's time.  This module writes the same rules for one
+:class:`~.model.Network` as three functions of straight-line code and compiles them once:
+
+- ``tick_round(m, c, ev, val, fk, fired, outs, errors, combos, report) -> goals``: step 3 of
+  a tick (:meth:`Engine._round`) for at most one input — a client event ``ev`` (its label;
+  None: none) with its value ``val``, or a fact whose keys are ``fk`` (empty: none).  It fires
+  the first enabled step in the network's order until none is, each at most once, on the
+  memory ``m`` and the timer counters ``c`` in place; appends the fired step ids to ``fired``,
+  their commands to ``outs`` and the text of each step that could not fire to ``errors``;
+  after each firing calls ``report(m)`` if a ``never:`` or ``possibly:`` condition holds,
+  appends the machine states to ``combos`` (unless None), and returns the bit mask of the
+  ``always_can_reach`` goals met within the round.
+- ``advance(m, c) -> (skipped, counted)``: the ticks in which nothing can happen with no
+  input (:meth:`Engine.idle_ticks`), skipped (:meth:`Engine.skip`), then the next tick's
+  count (:meth:`Engine.counted`).
+- ``count(m, c) -> counted``: :meth:`Engine.counted`.
+
+Each step is one ``if`` in firing order: its source states (the machine states are read once
+per firing into locals), whether its input is there, its timers (``counter >= ticks``), its
+guards (the closures compiled at load, :mod:`.expr`), then its input's label or key — the
+engine's order of tests.  Firing assigns the values read in the pre-state with their range
+checks, the received value, the targets and the commands as :func:`~.semantics.apply_step`
+does; a step that cannot fire is reported with the very :class:`~.semantics.StepError` text
+of :func:`~.semantics.apply_step` (run again on a copy of the memory).  The generated source
+holds only slot numbers, tick counts, and ``repr`` of the network's strings, ints and bools;
+every other object (closures, types, floats) is a name bound in the function's namespace.
+
+``tests/controllers/esm/test_tick_codegen.py`` holds the compiled search to the interpreted
+one (``EngineExplorer(network, compiled=False)``) and both to a plain search of real engine
+ticks.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import cast
+
+from .commands import Command
+from .expr import code_of
+from .model import Network, Step
+from .semantics import StepError, apply_step
+from .types import FloatType, Value
+
+__all__ = [
+    "MAX_COMPILED_STEPS",
+    "CompiledTick",
+    "compiled_tick",
+    "tick_source",
+]
+
+MAX_COMPILED_STEPS = 4096
+"""The most steps a network may have for its tick to be compiled (beyond it the search
+interprets the tick with the engine: the generated function would be too large)."""
+
+Report = Callable[[list[Value], list[int]], None]
+TickRound = Callable[
+    [
+        list[Value],  # m: the memory after the latch, updated in place
+        list[int],  # c: the timer counters after the count, updated in place (resets)
+        str | None,  # ev: the client event's label, or None
+        Value | None,  # val: its value (None without one)
+        frozenset[str],  # fk: the fact's keys (empty: no fact)
+        list[int],  # fired: the ids of the steps fired, appended
+        list[Command],  # outs: their commands, appended
+        list[str],  # errors: the steps that could not fire, appended
+        bool,  # collect: whether to collect the inputs the round's states could take
+        Report,  # report: called with the memory and the fired steps when a watched
+        # condition holds within the round
+        bytearray,  # sn: per step, whether it has fired in the search (set here)
+        set[tuple[int, Value]],  # seen: the (slot, state) entered by the steps fired
+    ],
+    tuple[int, int, bool],  # the always_can_reach goals met within the round (bit k: goal
+    # k), the inputs the states of the round could take (bits, as takes_bits), whether a
+    # watched condition holds at its end
+]
+Advance = Callable[[Sequence[Value], Sequence[int]], tuple[int, tuple[int, ...]]]
+Count = Callable[[Sequence[Value], Sequence[int]], tuple[int, ...]]
+
+
+@dataclass(frozen=True)
+class CompiledTick:
+    """A network's tick compiled (:func:`compiled_tick`); ``source`` is the generated code."""
+
+    tick_round: TickRound
+    advance: Advance
+    count: Count
+    takes_bits: Callable[..., int]
+    watched: Callable[[Sequence[Value]], bool]
+    input_keys: tuple[str, ...]
+    source: str
+
+    def takes(self, combo: Sequence[Value]) -> frozenset[str]:
+        """The inputs some step could take in the combination of machine states ``combo``."""
+        bits = self.takes_bits(*(combo[i] for i in self.taking))
+        return self.keys_of(bits)
+
+    def keys_of(self, bits: int) -> frozenset[str]:
+        """The input keys of ``bits`` (as ``takes_bits`` sets them)."""
+        return frozenset(key for i, key in enumerate(self.input_keys) if bits >> i & 1)
+
+    taking: tuple[int, ...] = ()
+
+
+class _Bad(Exception):
+    """A value left its range in generated code (the message is rebuilt by apply_step)."""
+
+
+def _error_text(step: Step, mem: Sequence[Value], value: Value | None) -> str:
+    """The :class:`StepError` text of ``step`` on a copy of ``mem`` (generated code found that
+    it cannot fire; :func:`apply_step` says why in its own words)."""
+    try:
+        apply_step(step, list(mem), value)
+    except StepError as exc:
+        return str(exc)
+    raise AssertionError(f"{step.label}: the compiled tick refused a step apply_step fires")
+
+
+class _Names:
+    """The generated code's constants: literals for strings, ints and bools, names else."""
+
+    def __init__(self) -> None:
+        self.namespace: dict[str, object] = {
+            "_Bad": _Bad,
+            "_Command": Command,
+            "_error_text": _error_text,
+            "_E": frozenset(),
+        }
+        self._names: dict[int, str] = {}
+
+    def lit(self, value: object) -> str:
+        if type(value) in (str, int, bool):
+            return repr(value)
+        return self.obj(value)
+
+    def obj(self, value: object) -> str:
+        name = self._names.get(id(value))
+        if name is None:
+            name = self._names[id(value)] = f"_k{len(self._names)}"
+            self.namespace[name] = value
+        return name
+
+
+MAX_INLINE_NODES = 64
+"""The most nodes of one expression written inline; a larger one is called (its closure)."""
+
+
+def _expr(fn: Callable[[Sequence[Value]], Value], k: _Names, budget: list[int]) -> str:
+    """``fn(m)`` as Python source: the expression itself when it was described at load
+    (:func:`~.expr.code_of`), within ``budget[0]`` nodes; else a call of the closure."""
+    code = code_of(fn)
+    if code is None or budget[0] <= 0:
+        return f"{k.obj(fn)}(m)"
+    budget[0] -= 1
+    kind = code[0]
+    if kind == "const":
+        return f"({k.lit(code[1])})"
+    if kind == "slot":
+        return f"m[{int(code[1])}]"
+    if kind == "not":
+        return f"(not {_expr(code[1], k, budget)})"
+    if kind == "neg":
+        return f"(-{_expr(code[1], k, budget)})"
+    if kind == "op":
+        return f"({_expr(code[2], k, budget)} {_symbol(code[1])} {_expr(code[3], k, budget)})"
+    if kind in ("and", "or"):
+        return "(" + f" {kind} ".join(_expr(f, k, budget) for f in code[1]) + ")"
+    if kind == "fold":
+        out = _expr(code[1], k, budget)
+        for symbol, f in code[2]:
+            out = f"({out} {_symbol(symbol)} {_expr(f, k, budget)})"
+        return out
+    if kind == "in":
+        return f"({_expr(code[1], k, budget)} {'not in' if code[3] else 'in'} {k.obj(code[2])})"
+    return f"{k.obj(fn)}(m)"
+
+
+_OPS = frozenset(("==", "!=", "<", "<=", ">", ">=", "+", "-", "*", "/"))
+
+
+def _symbol(symbol: object) -> str:
+    if symbol not in _OPS:
+        raise ValueError(f"not an operator of ESM expressions: {symbol!r}")
+    return str(symbol)
+
+
+def _call(fn: Callable[[Sequence[Value]], Value], k: _Names) -> str:
+    """``fn(m)`` inline (its first :data:`MAX_INLINE_NODES` nodes; calls beyond them)."""
+    return _expr(fn, k, [MAX_INLINE_NODES])
+
+
+def _enabled_test(s: Step, k: _Names, *, with_input: bool) -> list[str]:
+    """The tests of :meth:`Engine._round` for step ``s``, in the engine's order (source
+    states, the input's presence, timers, guards, the input itself)."""
+    tests = [f"s{slot} == {k.lit(state)}" for slot, state in s.sources]
+    inp = s.input
+    if inp is not None and with_input:
+        tests.append("fk" if inp.kind == "fact" else "ev is not None")
+    tests += [f"c[{idx}] >= {n}" for idx, n in s.timers]
+    tests += [_call(g, k) for g in s.guards]
+    if inp is not None and with_input:
+        if inp.kind == "fact":
+            tests.append(f"{k.lit(inp.key)} in fk")
+        else:
+            tests.append(f"ev == {k.lit(inp.key)}")
+            if inp.kind == "client_value" and inp.const is not None:
+                tests.append(f"val == {k.lit(inp.const)}")
+                tests.append(f"type(val) is {k.obj(type(inp.const))}")
+    return tests
+
+
+def _slots_read(fn: Callable[[Sequence[Value]], Value]) -> frozenset[int] | None:
+    """The memory slots a compiled expression reads (None: not known, it was not described)."""
+    code = code_of(fn)
+    if code is None:
+        return None
+    kind = code[0]
+    if kind == "const":
+        return frozenset()
+    if kind == "slot":
+        return frozenset({int(code[1])})
+    parts: list[Callable[[Sequence[Value]], Value]]
+    if kind in ("not", "neg", "in"):
+        parts = [code[1]]
+    elif kind == "op":
+        parts = [code[2], code[3]]
+    elif kind in ("and", "or"):
+        parts = list(code[1])
+    elif kind == "fold":
+        parts = [code[1], *(f for _, f in code[2])]
+    else:
+        return None
+    out: set[int] = set()
+    for f in parts:
+        found = _slots_read(f)
+        if found is None:
+            return None
+        out |= found
+    return frozenset(out)
+
+
+def _reads(s: Step) -> frozenset[int] | None:
+    """What decides whether ``s`` is enabled, of the memory: its source states' slots and the
+    slots its guards read (None: not known).  Its timers, its input and whether it fired
+    already can only turn it off within a round (reset, consumed, set)."""
+    out = {slot for slot, _ in s.sources}
+    for g in s.guards:
+        found = _slots_read(g)
+        if found is None:
+            return None
+        out |= found
+    return frozenset(out)
+
+
+def _writes(s: Step) -> frozenset[int]:
+    """The memory slots firing ``s`` writes."""
+    out = {slot for slot, _ in s.targets} | {w.slot for w in s.writes}
+    if s.input is not None and s.input.kind == "client_value" and s.input.slot is not None:
+        out.add(s.input.slot)
+    return frozenset(out)
+
+
+def _rescan(s: Step, net: Network, reads: Sequence[frozenset[int] | None]) -> bool:
+    """Whether firing ``s`` may enable a step before it in the firing order (then the round
+    looks again from the first step; else it goes on with the step after ``s``: every step
+    before it was off, and stays off)."""
+    written = _writes(s)
+    return any(r is None or not r.isdisjoint(written) for r in reads[: s.id])
+
+
+def _fire(
+    s: Step, net: Network, k: _Names, pad: str, rescan: bool, locals_: frozenset[int]
+) -> list[str]:
+    """Firing ``s`` (:func:`apply_step` and :meth:`Engine._fire`) and reporting it."""
+    inp = s.input
+    value = "val" if inp is not None and inp.kind != "fact" else "None"
+    out = [f"f{s.id} = True"]
+    if s.writes:  # every value read in the pre-state, each checked against its range
+        out.append("try:")
+        for j, w in enumerate(s.writes):
+            out.append(f"    v{j} = {_call(w.fn, k)}")
+            if w.lo is not None:
+                out.append(f"    if not ({w.lo!r} <= v{j} <= {w.hi!r}):")
+                out.append("        raise _Bad")
+        out.append("except (ZeroDivisionError, _Bad):")
+        out.append(f"    errors.append(_error_text({k.obj(s)}, m, {value}))")
+        out.append("    continue")
+    if inp is not None and inp.kind == "client_value" and inp.slot is not None:
+        out.append(
+            f"m[{inp.slot}] = float(val)"
+            if isinstance(inp.type, FloatType)
+            else f"m[{inp.slot}] = val"
+        )
+    for j, w in enumerate(s.writes):
+        out.append(f"m[{w.slot}] = float(v{j})" if w.to_float else f"m[{w.slot}] = v{j}")
+    for slot, target in s.targets:
+        out.append(f"m[{slot}] = {k.lit(target)}")
+        if slot in locals_:
+            out.append(f"s{slot} = {k.lit(target)}")
+    for machine, op in s.commands:
+        args = "".join(f"{_call(f, k)}, " for f in op.args)
+        out.append(f"outs.append(_Command({k.lit(op.name)}, ({args}), {k.lit(machine)}, {s.id}))")
+    if inp is not None:
+        out.append("fk = _E" if inp.kind == "fact" else "ev = None")
+    out += [f"c[{idx}] = 0" for idx in s.reset_timers]
+    out.append(f"fired.append({s.id})")
+    out.append(f"if not sn[{s.id}]:")
+    out.append(f"    sn[{s.id}] = 1")
+    out.append(f"    seen.update({k.obj(s.targets)})")
+    watch = (*net.invariants, *net.possibly)
+    if watch:
+        out.append(f"if {' or '.join(_call(p.fn, k) for p in watch)}:")
+        out.append("    report(m, fired)")
+    for j, p in enumerate(net.reach):
+        out.append(f"if not gm & {1 << j} and {_call(p.fn, k)}:")
+        out.append(f"    gm |= {1 << j}")
+    taking = _taking(net)
+    if taking:
+        out.append("if collect:")
+        out.append(f"    tk |= takes_bits({', '.join(f's{i}' for i in taking)})")
+    if rescan:
+        out.append("continue")
+    return [pad + line for line in out]
+
+
+MIN_RUN = 3
+"""The fewest consecutive steps leaving states of one machine that are dispatched on its
+state (``if``/``elif``) rather than each tested in turn."""
+
+
+def _runs(steps: Sequence[Step]) -> list[tuple[int | None, list[Step]]]:
+    """``steps`` (in firing order) cut into runs of at least :data:`MIN_RUN` consecutive
+    steps with a source state of one machine (its slot), and single steps (slot None)."""
+    out: list[tuple[int | None, list[Step]]] = []
+    i = 0
+    while i < len(steps):
+        best, best_len = None, 1
+        for slot, _ in steps[i].sources:
+            j = i
+            while j < len(steps) and any(x == slot for x, _ in steps[j].sources):
+                j += 1
+            if j - i > best_len:
+                best, best_len = slot, j - i
+        if best is not None and best_len >= MIN_RUN:
+            out.append((best, list(steps[i : i + best_len])))
+            i += best_len
+        else:
+            out.append((None, [steps[i]]))
+            i += 1
+    return out
+
+
+def _input_bits(net: Network) -> dict[str, int]:
+    """Each input key a step takes (client label, fact key) → its bit in ``takes_bits``."""
+    keys = sorted({s.input.key for s in net.steps if s.input is not None})
+    return {key: i for i, key in enumerate(keys)}
+
+
+def _taking(net: Network) -> list[int]:
+    """The machine slots whose states decide which inputs the steps could take."""
+    return sorted({slot for s in net.steps if s.input is not None for slot, _ in s.sources})
+
+
+def _state_locals(net: Network) -> frozenset[int]:
+    """The machine slots the steps' tests read (as locals ``s<slot>``)."""
+    return frozenset(slot for s in net.steps for slot, _ in s.sources)
+
+
+def _read_states(net: Network, pad: str) -> list[str]:
+    used = sorted(_state_locals(net))
+    return [pad + "".join(f"s{i} = m[{i}]; " for i in used).rstrip("; ")] if used else []
+
+
+def tick_source(net: Network, names: _Names | None = None) -> str:
+    """The generated source of ``net``'s ``tick_round``, ``advance`` and ``count``."""
+    k = names or _Names()
+    lines = ["def tick_round(m, c, ev, val, fk, fired, outs, errors, collect, report, sn, seen):"]
+    if net.steps:
+        lines.append("    " + " = ".join(f"f{s.id}" for s in net.steps) + " = False")
+    lines += ["    gm = 0"]
+    taking = _taking(net)
+    args = ", ".join(f"s{i}" for i in taking)
+    if taking:
+        lines += _read_states(net, "    ")
+        lines.append(f"    tk = takes_bits({args}) if collect else 0")
+    else:
+        lines.append("    tk = 0")
+    lines.append("    while True:")
+    lines += _read_states(net, " " * 8)
+    reads = [_reads(s) for s in net.steps]
+    held = _state_locals(net)
+    for slot, run in _runs(net.steps):
+        if slot is None:  # one step
+            s = run[0]
+            tests = " and ".join(_enabled_test(s, k, with_input=True)) or "True"
+            lines.append(f"        if not f{s.id} and {tests}:")
+            lines += _fire(s, net, k, " " * 12, _rescan(s, net, reads), held)
+            continue
+        # a run of steps that all leave a state of machine ``slot``: only those leaving its
+        # present state can fire, in the firing order; one that changes it looks again
+        by_state: dict[str, list[Step]] = {}
+        for s in run:
+            by_state.setdefault(dict(s.sources)[slot], []).append(s)
+        for j, (state, group) in enumerate(by_state.items()):
+            lines.append(f"        {'if' if j == 0 else 'elif'} s{slot} == {k.lit(state)}:")
+            for s in group:
+                rest = _enabled_test(s, k, with_input=True)
+                rest.remove(f"s{slot} == {k.lit(state)}")
+                lines.append(f"            if not f{s.id}{''.join(' and ' + t for t in rest)}:")
+                again = _rescan(s, net, reads) or slot in _writes(s)
+                lines += _fire(s, net, k, " " * 16, again, held)
+    watch = (*net.invariants, *net.possibly)
+    hit = " or ".join(_call(p.fn, k) for p in watch) or "False"
+    lines += ["        break", f"    return gm, tk, bool({hit})", ""]
+
+    holds = []  # per timer: its source state and guard hold (the count's condition)
+    for idx, (_, slot, sources, guard, _n) in enumerate(net.timed):
+        test = f"m[{slot}] in {k.obj(sources)}"
+        if guard is not None:
+            test += f" and {_call(guard, k)}"
+        holds.append(f"    h{idx} = {test}")
+    count = ", ".join(
+        f"(c{i} + 1 if c{i} < {n} else c{i}) if h{i} else 0" for i, (*_, n) in enumerate(net.timed)
+    )
+    unpack = "".join(f"c{i}, " for i in range(len(net.timed)))
+    trail = "," if len(net.timed) == 1 else ""
+
+    lines.append("def advance(m, c):")
+    lines += _read_states(net, "    ")
+    lines.append("    busy = False")
+    lines.append("    while True:  # Engine.idle_ticks with nothing in the inbox or the facts")
+    for s in net.steps:
+        tests = " and ".join(_enabled_test(s, k, with_input=False)) or "True"
+        if s.input is None:
+            lines += [f"        if {tests}:", "            busy = True", "            break"]
+        elif s.guards:  # waits for an input: its tests run as in the engine, never enabled
+            lines.append(f"        {tests}")
+    lines.append("        break")
+    lines += holds
+    lines.append("    idle = 0 if busy else None")
+    if net.timed:
+        lines.append("    if not busy:")
+        for i, (*_, n) in enumerate(net.timed):
+            lines += [
+                f"        if h{i} and c[{i}] < {n}:",
+                f"            w = {n} - c[{i}] - 1",
+                "            if idle is None or w < idle:",
+                "                idle = w",
+            ]
+        lines.append(f"    {unpack}= c")
+        lines.append("    if idle:  # Engine.skip")
+        for i, (*_, n) in enumerate(net.timed):
+            lines.append(
+                f"        c{i} = (c{i} + idle if c{i} + idle < {n} else {n}) if h{i} else 0"
+            )
+    lines.append(f"    return (idle or 0), ({count}{trail})")
+    lines.append("")
+
+    lines.append("def count(m, c):")
+    lines += holds
+    if net.timed:
+        lines.append(f"    {unpack}= c")
+    lines.append(f"    return ({count}{trail})")
+    lines.append("")
+
+    taking = _taking(net)
+    bits = _input_bits(net)
+    lines.append(f"def takes_bits({', '.join(f's{i}' for i in taking)}):")
+    lines.append("    tk = 0  # the inputs steps leaving these states take, as bits")
+    for s in net.steps:
+        if s.input is not None:
+            tests = " and ".join(f"s{slot} == {k.lit(state)}" for slot, state in s.sources)
+            lines.append(f"    if {tests or 'True'}:")
+            lines.append(f"        tk |= {1 << bits[s.input.key]}")
+    lines.append("    return tk")
+    lines.append("")
+
+    watch = (*net.invariants, *net.possibly)
+    lines.append("def watched(m):  # some never: or possibly: condition holds")
+    lines.append(f"    return {' or '.join(_call(p.fn, k) for p in watch) or 'False'}")
+    return "\n".join(lines) + "\n"
+
+
+_COMPILED: weakref.WeakKeyDictionary[Network, CompiledTick | None]
+_COMPILED = weakref.WeakKeyDictionary()
+
+
+def compiled_tick(net: Network) -> CompiledTick | None:
+    """``net``'s tick compiled (once per network, kept while the network lives), or None when
+    it has more than :data:`MAX_COMPILED_STEPS` steps."""
+    if net in _COMPILED:
+        return _COMPILED[net]
+    found: CompiledTick | None = None
+    if len(net.steps) <= MAX_COMPILED_STEPS:
+        names = _Names()
+        source = tick_source(net, names)
+        namespace = names.namespace
+        exec(compile(source, f"<tick of {net.file}>", "exec"), namespace)
+        found = CompiledTick(
+            cast(TickRound, namespace["tick_round"]),
+            cast(Advance, namespace["advance"]),
+            cast(Count, namespace["count"]),
+            cast(Callable[..., int], namespace["takes_bits"]),
+            cast(Callable[[Sequence[Value]], bool], namespace["watched"]),
+            tuple(_input_bits(net)),
+            source,
+            tuple(_taking(net)),
+        )
+    _COMPILED[net] = found
+    return found
