@@ -29,6 +29,7 @@ import re
 import socket
 import time
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, Literal, TypeVar
@@ -45,7 +46,7 @@ from motiond.daemon.api.models import COMMAND_ROUTES
 from motiond.daemon.api.paths import runtime_dirs, socket_name
 from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
-from motiond.daemon.service import EventLogEntry
+from motiond.daemon.service import DEFAULT_TEACH_TOLERANCE, EventLogEntry
 from motiond.daemon.telemetry import (
     EsmReply,
     FaultsReply,
@@ -62,6 +63,7 @@ __all__ = [
     "ApiError",
     "Client",
     "ClientError",
+    "ClipNotTaught",
     "CommandRejected",
     "DaemonNotRunning",
     "InvalidRequest",
@@ -70,6 +72,7 @@ __all__ = [
     "NotFound",
     "Stream",
     "StreamClosed",
+    "TaughtClip",
     "Unauthorized",
     "Unavailable",
     "UnexpectedReply",
@@ -625,6 +628,54 @@ class Client:
         (the answer is ``planning``; follow ``motion_id``), checked like the config's clips."""
         return self._command("/v1/clip", {"text": text, "name": name, "speed": speed})
 
+    def teach(
+        self,
+        joints: Sequence[str] = (),
+        mode: Literal["limp", "compliant"] = "limp",
+        rate: float = 50.0,
+        limit: float = 120.0,
+    ) -> OutcomeResponse:
+        """Teach by demonstration: ``joints`` (all when empty) go ``limp`` (torque off) or
+        ``compliant`` (floating on the gravity feedforward) and their measured positions are
+        recorded at ``rate`` [Hz] for at most ``limit`` [s]; :meth:`teach_stop` ends it.
+
+        Raises:
+            CommandRejected: a motion runs on them, a joint is not ok, already teaching, or
+                compliant on a rig without kinematics or feedforward.
+        """
+        body = {"joints": list(joints), "mode": mode, "rate": rate, "limit": limit}
+        return self._command("/v1/teach", body)
+
+    def teach_stop(
+        self,
+        tolerance: float | Mapping[str, float] = DEFAULT_TEACH_TOLERANCE,
+        name: str = "taught",
+        timeout: float | None = 60.0,
+    ) -> TaughtClip:
+        """End teaching and wait for the taught clip: its keys within ``tolerance`` [rad or m;
+        one, or per joint] of every sample, named ``name``.  The joints re-arm where they are;
+        the clip is shown, not played: ``start_plan(clip.motion_id)`` replays it (within
+        120 s), or save ``clip.text`` and play the file.
+
+        Raises:
+            CommandRejected: not teaching, too few samples, a tolerance for a joint not taught.
+            ClipNotTaught: the simplification failed (its reason: a motion too fast to replay,
+                one that starts or ends moving).
+            TimeoutError: it took longer than ``timeout`` [s].
+        """
+        body = {
+            "tolerance": dict(tolerance) if isinstance(tolerance, Mapping) else tolerance,
+            "name": name,
+        }
+        outcome = self._command("/v1/teach/stop", body)
+        motion_id = outcome.motion_id
+        if motion_id is None:
+            raise UnexpectedReply("/v1/teach/stop", "no motion_id in the answer")
+        record = self.wait_motion(motion_id, timeout, until=("planned",))
+        if record.status != "planned" or record.plan is None:
+            raise ClipNotTaught(motion_id, record.reason or record.status)
+        return TaughtClip.of(motion_id, record.plan)
+
     def start_plan(self, motion_id: int) -> OutcomeResponse:
         """Start a plan that was shown first (its record says ``planned``)."""
         return self._command("/v1/start", {"motion_id": motion_id})
@@ -744,6 +795,71 @@ class Client:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+class ClipNotTaught(ClientError):
+    """A taught motion could not be made into a clip (``reason`` says why).
+
+    Attributes:
+        motion_id: the clip's motion id.
+        reason: the planner's reason.
+    """
+
+    def __init__(self, motion_id: int, reason: str) -> None:
+        self.motion_id = motion_id
+        self.reason = reason
+        super().__init__(f"the taught clip (motion {motion_id}) failed: {reason}")
+
+
+@dataclass(frozen=True)
+class TaughtClip:
+    """A clip taught by demonstration, as ``POST /v1/teach/stop``'s record shows it.
+
+    Attributes:
+        motion_id: its motion id (``Client.start_plan`` replays it).
+        text: the clip file (YAML; ``motionctl play FILE`` takes it).
+        name: the clip's name.
+        joints: the taught joints.
+        samples: how many samples were recorded.
+        keys: how many keys the clip has.
+        rate: the recording rate [Hz].
+        duration: the clip's duration [s].
+        tolerance: per joint, the tolerance asked for [rad or m].
+        max_deviation: per joint, the largest deviation of the clip from the samples [rad or m].
+        figures: the record's ``plan`` as the daemon sent it.
+    """
+
+    motion_id: int
+    text: str
+    name: str
+    joints: tuple[str, ...]
+    samples: int
+    keys: int
+    rate: float
+    duration: float
+    tolerance: Mapping[str, float]
+    max_deviation: Mapping[str, float]
+    figures: Mapping[str, Any]
+
+    @classmethod
+    def of(cls, motion_id: int, plan: Mapping[str, Any]) -> TaughtClip:
+        """Read from a ``planned`` record's ``plan``."""
+        try:
+            return cls(
+                motion_id=motion_id,
+                text=str(plan["text"]),
+                name=str(plan["clip"]),
+                joints=tuple(str(j) for j in plan["joints"]),
+                samples=int(plan["samples"]),
+                keys=int(plan["keys"]),
+                rate=float(plan["rate"]),
+                duration=float(plan["duration"]),
+                tolerance={str(k): float(v) for k, v in plan["tolerance"].items()},
+                max_deviation={str(k): float(v) for k, v in plan["max_deviation"].items()},
+                figures=dict(plan),
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise UnexpectedReply(f"/v1/motions/{motion_id}", f"plan: {exc!r}") from None
 
 
 def _many(value: Any) -> list[Any]:

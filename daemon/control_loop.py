@@ -16,6 +16,8 @@ which fields of the state it reads and writes:
 * :class:`~motiond.daemon.loop_commands.CommandStage` — the API's commands;
 * :class:`~motiond.daemon.loop_behaviour.BehaviourStage` — the behaviour network's step and
   the dispatch of its outputs;
+* :class:`~motiond.daemon.loop_teach.TeachStage` — teaching by demonstration: the taught
+  joints limp or compliant under the hand, their positions recorded;
 * :class:`~motiond.daemon.loop_motions.MotionStage` — the active motions: start, sample,
   finish, cancel; :class:`~motiond.daemon.loop_cartesian.CartesianTargets` — Cartesian
   targets through IK;
@@ -51,6 +53,7 @@ from motiond.daemon.loop_safety import SafetyStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_shutdown import ShutdownStage
 from motiond.daemon.loop_state import JointStatus, LoopEvent, LoopPhase, LoopState
+from motiond.daemon.loop_teach import TeachStage
 from motiond.daemon.plan_jobs import PlanJobs
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.scheduler import Release
@@ -100,6 +103,7 @@ class ControlLoop:
             state, buses, self.events, self.motions, self.servos, self.shutdown, self.read, now
         )
         self.network = BehaviourStage(state, self.events, self.motions, self.cartesian, self.servos)
+        self.teach = TeachStage(state, self.events, self.motions, self.servos, self.cartesian)
         self.commands = CommandStage(
             state,
             self.events,
@@ -109,6 +113,7 @@ class ControlLoop:
             self.faults,
             self.shutdown,
             self.network,
+            self.teach,
         )
         self.feedforward = FeedforwardStage(state)
         self.safety = SafetyStage(state)
@@ -218,6 +223,7 @@ class ControlLoop:
         self.faults.step(t)
         self.commands.step(t)
         self.network.step(t)
+        self.teach.step(t)
         self.motions.step(t)
         self.feedforward.step()
         self.safety.step()

@@ -27,6 +27,7 @@ from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_shutdown import ShutdownStage
 from motiond.daemon.loop_state import JointStatus, LoopPhase, LoopState
+from motiond.daemon.loop_teach import TeachStage
 from motiond.daemon.planner import PlanDone
 from motiond.daemon.service import (
     ClipPlay,
@@ -42,6 +43,8 @@ from motiond.daemon.service import (
     Shutdown,
     StartPlan,
     Stop,
+    Teach,
+    TeachStop,
     Torque,
 )
 
@@ -60,8 +63,8 @@ class CommandStage:
     Args:
         state: the loop's state.
         events: where rejections go.
-        motions, cartesian, servos, faults, shutdown, network: the stages the commands act
-            through.
+        motions, cartesian, servos, faults, shutdown, network, teach: the stages the commands
+            act through.
 
     Attributes:
         take_commands: where the commands come from (default: none; the runner sets the
@@ -80,6 +83,7 @@ class CommandStage:
             "age",
             "supply_fault_at",
             "hardware_error",
+            "teach",
         }
     )
     writes: ClassVar[frozenset[str]] = frozenset(
@@ -96,6 +100,7 @@ class CommandStage:
         faults: FaultStage,
         shutdown: ShutdownStage,
         network: BehaviourStage,
+        teach: TeachStage,
     ) -> None:
         self.state = state
         self.events = events
@@ -105,6 +110,7 @@ class CommandStage:
         self.faults = faults
         self.shutdown = shutdown
         self.network = network
+        self.teach = teach
         self.take_commands: CommandSource = tuple
         self.take_plans: PlanSource = tuple
 
@@ -121,7 +127,10 @@ class CommandStage:
             self.motions.expire_plans(t)
         for command, future in self.take_commands():
             if (
-                isinstance(command, SendEvent) and s.network and s.phase is LoopPhase.RUNNING
+                isinstance(command, SendEvent)
+                and s.network
+                and s.phase is LoopPhase.RUNNING
+                and s.teach is None
             ):  # decided by the network's step in this tick
                 event = ClientEvent(command.label, command.value)
                 s.esm_inputs.append(event)
@@ -143,19 +152,34 @@ class CommandStage:
         s = self.state
         k = s.tick_count
         if isinstance(c, Reset):
+            self.teach.abort(t, "reset", rearm=True)
             return self._reset(t)
         if isinstance(c, Shutdown):  # the exit path of SIGTERM, asked for by a client
+            self.teach.abort(t, "the daemon stops", rearm=True)  # the taught joints park too
             self.shutdown.request("shutdown command")
             then = s.rig.shutdown.then.replace("_", " ")
             return CommandOutcome(True, f"parking, then {then}; the daemon stops", k)
         if isinstance(c, EStop):
             self.servos.estop(t, "estop command")
+            self.teach.abort(t, "e-stopped", rearm=False)
             return CommandOutcome(True, "e-stopped", k)
         if s.phase is LoopPhase.ESTOP:
             return CommandOutcome(False, "e-stopped: send reset first", k)
         if s.phase is not LoopPhase.RUNNING:
             return CommandOutcome(False, f"the daemon is {s.phase.value}", k)
+        if isinstance(c, Teach):
+            return self.teach.start(c, t)
+        if isinstance(c, TeachStop):
+            return self.teach.stop(c, t)
+        if s.teach is not None and not isinstance(c, Stop):
+            return CommandOutcome(
+                False,
+                f"teaching {', '.join(s.teach.names)} ({s.teach.mode}): the rig follows the "
+                "hand; stop teaching first (POST /v1/teach/stop, or hold to drop the recording)",
+                k,
+            )
         if isinstance(c, Stop):
+            self.teach.abort(t, "hold", rearm=True)
             self.motions.stop_all(t)
             return CommandOutcome(True, "holding", k)
         if isinstance(c, Torque):

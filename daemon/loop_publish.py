@@ -27,6 +27,7 @@ from motiond.daemon.telemetry import (
     JointState,
     LoopTiming,
     Status,
+    TeachState,
     Tracking,
 )
 from motiond.daemon.timing import TimingStats
@@ -53,7 +54,7 @@ class PublishStage:
     reads: ClassVar[frozenset[str]] = frozenset(
         {"names", "joints", "rig", "status", "health", "nonfinite_open", "hardware_error",
          "phase", "q", "qd", "effort", "command", "ref", "command_effort", "temperature",
-         "voltage", "age", "derate", "tick_count", "time", "active", "esm_result"}
+         "voltage", "age", "derate", "tick_count", "time", "active", "esm_result", "teach"}
     )  # fmt: skip
     writes: ClassVar[frozenset[str]] = frozenset({"events"})
 
@@ -164,6 +165,17 @@ class PublishStage:
                 name: BusCounters.model_validate(counters)
                 for name, counters in self.buses.counters().items()
             },
+            teach=None
+            if s.teach is None
+            else TeachState(
+                joints=list(s.teach.names),
+                mode=s.teach.mode,
+                rate=s.teach.rate,
+                samples=s.teach.count,
+                seconds=s.teach.seconds,
+                limit=s.teach.limit,
+                recording=not s.teach.full,
+            ),
         )
 
     @property

@@ -33,7 +33,7 @@ import math
 from collections.abc import Mapping
 from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -46,6 +46,9 @@ from motiond.daemon.path_error import PathMonitor
 from motiond.daemon.rig_config import JointConfig, RigConfig
 from motiond.daemon.safety import JointArrays
 from motiond.daemon.service import CommandOutcome
+
+if TYPE_CHECKING:
+    from motiond.daemon.loop_teach import TeachSession
 
 __all__ = [
     "MIN_PLAUSIBLE_VOLTAGE",
@@ -317,6 +320,9 @@ class LoopState:
         """Client events taken this tick, answered after the network's step."""
         self.esm_result: TickResult | None = None
         """The network's latest step."""
+        # --- teaching by demonstration ---
+        self.teach: TeachSession | None = None
+        """The teach session in progress (:mod:`motiond.daemon.loop_teach`), or None."""
 
 
 def finite_or_none(x: float) -> float | None:

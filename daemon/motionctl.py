@@ -21,6 +21,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import shutil
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -35,10 +36,13 @@ from motiond.daemon.client import (
     ApiError,
     Client,
     ClientError,
+    ClipNotTaught,
     DaemonNotRunning,
     StreamClosed,
+    TaughtClip,
 )
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GOTO_PROFILES, MOTION_ENDS, JointKind
+from motiond.daemon.service import CLIP_NAME, TEACH_MODES
 from motiond.daemon.telemetry import (
     ActiveMotion,
     LoopTiming,
@@ -372,6 +376,124 @@ def _record(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
         file=out,
     )
     return EXIT_OK if rows >= 2 else EXIT_REFUSED
+
+
+TEACH_WAIT = 60.0
+"""How long ``motionctl teach`` waits for the daemon's clip [s] (the planner's limit is 10 s)."""
+
+
+def _tolerance(text: str) -> float:
+    """``--tolerance``: an angle (``1deg``, ``0.02``) or a length (``2mm``) [rad or m]."""
+    for kind in ("angle", "length"):
+        try:
+            value = parse_quantity(text, kind, where="--tolerance")
+        except ValueError:
+            continue
+        if not (math.isfinite(value) and value > 0.0):
+            break
+        return value
+    raise UsageError(
+        f"--tolerance takes an angle or a length > 0, e.g. 1deg, 0.5deg, 2mm (got {text!r})"
+    )
+
+
+def _teach(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
+    """``teach OUT.yaml``: the joints limp or compliant, moved by hand until Enter (or for
+    ``--duration``), then the recording simplified by the daemon into a clip file."""
+    path = Path(args.path)
+    if path.suffix not in (".yaml", ".yml"):
+        raise UsageError(f"the clip file must end in .yaml or .yml (got {args.path!r})")
+    name = path.stem
+    if not re.fullmatch(CLIP_NAME, name):
+        raise UsageError(
+            f"the file's name {name!r} is the clip's name: letters, digits, _ . - (at most 64)"
+        )
+    if not path.parent.is_dir() or not os.access(path.parent, os.W_OK):
+        raise UsageError(f"cannot write {path}: {path.parent} is not a writable folder")
+    tolerance = _tolerance(args.tolerance)
+    duration = _seconds(args.duration)
+    if duration is not None and not duration > 0.0:
+        raise UsageError(f"--duration must be > 0 s (got {args.duration!r})")
+    limit = _seconds(args.limit) or 120.0
+    if duration is not None:
+        limit = max(limit, duration + 1.0)
+    outcome = rig.teach(args.joints or (), args.mode, args.rate, limit)
+    joints = ", ".join(outcome.data.get("joints", args.joints or ()))
+    rate = outcome.data.get("rate", args.rate)
+    until = f"for {duration:g} s" if duration is not None else "Enter to stop"
+    print(
+        f"teaching {joints} ({args.mode}, {rate:g} Hz): move the rig by hand; {until}",
+        file=sys.stderr if args.json else out,
+        flush=True,
+    )
+    try:
+        if duration is None:
+            sys.stdin.readline()
+        else:
+            _wait_teaching(rig, duration)
+    except KeyboardInterrupt:
+        rig.hold()
+        print(
+            "motionctl teach: cancelled; the recording is dropped, the rig holds", file=sys.stderr
+        )
+        return EXIT_REFUSED
+    try:
+        clip = rig.teach_stop(tolerance, name, TEACH_WAIT)
+    except ClipNotTaught as exc:
+        print(f"motionctl teach: no clip: {exc.reason}", file=sys.stderr)
+        return EXIT_REFUSED
+    except TimeoutError:
+        print(f"motionctl teach: no clip after {TEACH_WAIT:g} s", file=sys.stderr)
+        return EXIT_REFUSED
+    _write_atomically(path, clip.text)
+    if args.json:
+        _print_json(out, {"file": str(path), "motion_id": clip.motion_id, **clip.figures})
+    else:
+        for line in _taught_lines(clip, path):
+            print(line, file=out)
+    if not args.play:
+        return EXIT_OK
+    started = rig.start_plan(clip.motion_id)
+    return _follow(rig, "start", started, _wait_seconds(args.wait), args, out)
+
+
+def _wait_teaching(rig: Client, duration: float) -> None:
+    """Until the session has recorded ``duration`` [s] (the daemon's clock), or ended."""
+    with rig.telemetry(rate=20) as stream:
+        for snapshot in stream:
+            teach = snapshot.teach
+            if snapshot.tick >= 0 and (teach is None or teach.seconds >= duration):
+                return
+            if teach is not None and not teach.recording:
+                return  # the limit was reached
+
+
+def _taught_lines(clip: TaughtClip, path: Path) -> list[str]:
+    worst = ", ".join(
+        f"{j} {math.degrees(d):.2f}° (≤ {math.degrees(clip.tolerance[j]):.2f}°)"
+        for j, d in clip.max_deviation.items()
+    )
+    return [
+        f"wrote {path}: {clip.keys} keys from {clip.samples} samples over {clip.duration:.2f} s "
+        f"({clip.rate:g} Hz)",
+        f"  the clip deviates from the taught motion by at most: {worst}",
+        f"  motionctl play {path} replays it (or motionctl start {clip.motion_id} within 120 s)",
+    ]
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``text`` to ``path``: a temporary file beside it, flushed, then renamed over it."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise UsageError(f"cannot write {path}: {exc.strerror or exc}") from None
 
 
 def _command(what: str, call: Callable[[Client, argparse.Namespace], OutcomeResponse]) -> Handler:
@@ -925,6 +1047,26 @@ def build_parser() -> argparse.ArgumentParser:
         "(default for OUT.jsonl; motiond render --recording draws it)",
     )
     record.add_argument("--max-size", help="telemetry: stop at this size (default 64MB)")
+    teach = add(
+        "teach",
+        _teach,
+        "teach by demonstration: teach wave.yaml --mode compliant --tolerance 1deg",
+        "Teach a motion by hand: the joints (--joints, default all) go limp (torque off) or "
+        "compliant (they float on the gravity feedforward and stay where you let go); move the "
+        "rig by hand, then press Enter (or give --duration). The daemon simplifies the "
+        "recording into the keys of a clip within --tolerance of every sample, which is "
+        "written to OUT.yaml (the clip's name is the file's); motionctl play OUT.yaml replays "
+        "it, --play at once.",
+    )
+    teach.add_argument("path", metavar="OUT.yaml", help="the clip file to write")
+    teach.add_argument("--joints", nargs="+", metavar="JOINT", help="only these joints")
+    teach.add_argument("--mode", choices=TEACH_MODES, default="limp", help="default limp")
+    teach.add_argument("--rate", type=float, default=50.0, help="samples per second (≤ loop)")
+    teach.add_argument("--tolerance", default="1deg", help="largest deviation (default 1deg)")
+    teach.add_argument("--duration", help="record this long, then stop (no Enter needed)")
+    teach.add_argument("--limit", help="the longest recording (default 120s, at most 600s)")
+    teach.add_argument("--play", action="store_true", help="replay the clip once written")
+    teach.add_argument("--wait", nargs="?", const="60 min", metavar="DURATION", help=wait_help)
     add("faults", _faults, "active faults and the recent fault log")
     add("joints", _joints, "joint positions and limits")
     add("info", _info, "the rig: joints, frames, clips, events")

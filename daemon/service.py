@@ -27,9 +27,13 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CLIP_FILE_NAME",
+    "CLIP_NAME",
+    "DEFAULT_TEACH_TOLERANCE",
     "MAX_CLIP_TEXT",
     "MAX_SPEED",
+    "MAX_TEACH_SECONDS",
     "MIN_SPEED",
+    "TEACH_MODES",
     "ClipPlay",
     "ClipText",
     "Command",
@@ -48,6 +52,9 @@ __all__ = [
     "Shutdown",
     "StartPlan",
     "Stop",
+    "Teach",
+    "TeachMode",
+    "TeachStop",
     "Torque",
     "validate",
 ]
@@ -220,6 +227,62 @@ class StartPlan:
     motion_id: int
 
 
+TeachMode = Literal["limp", "compliant"]
+"""How the taught joints give way to the hand: ``limp`` — torque off; ``compliant`` — torque
+on, the goal following the measured position with the gravity feedforward, so the rig floats
+under the hand and stays where it is let go."""
+
+TEACH_MODES: tuple[TeachMode, ...] = ("limp", "compliant")
+
+MAX_TEACH_SECONDS = 600.0
+"""Longest recording a teach session may ask for [s] (its buffer is allocated when it starts)."""
+
+DEFAULT_TEACH_TOLERANCE = math.radians(1.0)
+"""The tolerance of a taught clip unless one is given: 1° [rad]."""
+
+CLIP_NAME = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
+"""What a taught clip may be called (its file is NAME.yaml)."""
+
+
+@dataclass(frozen=True)
+class Teach:
+    """Teach by demonstration: the taught joints give way to the hand (``mode``) and their
+    measured positions are recorded at ``rate`` [Hz] for at most ``limit`` [s]; the rest of the
+    rig holds.  :class:`TeachStop` ends it.
+
+    Attributes:
+        joints: the joints to teach (empty: every joint).
+        mode: ``limp`` or ``compliant`` (:data:`TeachMode`).
+        rate: recording rate [Hz], at most the loop's (every k-th tick: the rate recorded is
+            the loop rate / k, the nearest to it).
+        limit: the longest recording [s], at most :data:`MAX_TEACH_SECONDS`; recording stops
+            there (the joints stay in teach mode until :class:`TeachStop`).
+    """
+
+    joints: tuple[str, ...] = ()
+    mode: TeachMode = "limp"
+    rate: float = 50.0
+    limit: float = 120.0
+
+
+@dataclass(frozen=True)
+class TeachStop:
+    """End teaching: the taught joints re-arm at their present pose (no jolt), and the recording
+    is simplified into the keys of a clip off the tick (the planner) within ``tolerance`` —
+    shown, not played: its motion record goes ``planned`` with the clip's text and figures,
+    and :class:`StartPlan` replays it.
+
+    Attributes:
+        tolerance: the largest deviation of the clip from the recorded samples [rad, or m for
+            prismatic joints]: one for every taught joint, or per joint (joints not named get
+            the smallest given).
+        name: the clip's name (its file: NAME.yaml).
+    """
+
+    tolerance: float | Mapping[str, float] = DEFAULT_TEACH_TOLERANCE
+    name: str = "taught"
+
+
 @dataclass(frozen=True)
 class Torque:
     """Enable or disable torque on some joints (all when ``joints`` is empty)."""
@@ -262,6 +325,8 @@ Command = (
     | Shutdown
     | EStop
     | Reset
+    | Teach
+    | TeachStop
 )
 
 
@@ -459,6 +524,10 @@ def validate(command: Command, info: RigInfo) -> None:
     elif isinstance(command, Torque):
         for name in command.joints:
             info.joint(name)
+    elif isinstance(command, Teach):
+        _validate_teach(command, info)
+    elif isinstance(command, TeachStop):
+        _validate_teach_stop(command, info)
     elif isinstance(command, SendEvent):
         if command.label not in info.events:
             raise RequestRejected(
@@ -467,3 +536,53 @@ def validate(command: Command, info: RigInfo) -> None:
             )
         if isinstance(command.value, float) and not math.isfinite(command.value):
             raise RequestRejected("must be finite", field="value")
+
+
+def _validate_teach(command: Teach, info: RigInfo) -> None:
+    for i, name in enumerate(command.joints):
+        info.joint(name)
+        if name in command.joints[:i]:
+            raise RequestRejected(f"joint {name!r} is listed twice", field="joints")
+    if command.mode not in TEACH_MODES:
+        raise RequestRejected(
+            f"must be one of {', '.join(TEACH_MODES)} (got {command.mode!r})", field="mode"
+        )
+    rate = _finite(command.rate, "rate")
+    if not 0.0 < rate <= info.rate_hz:
+        raise RequestRejected(
+            f"{rate:g} Hz: the recording rate must be > 0 and at most the loop's rate "
+            f"({info.rate_hz:g} Hz, loop.rate)",
+            field="rate",
+        )
+    limit = _finite(command.limit, "limit")
+    if not 0.0 < limit <= MAX_TEACH_SECONDS:
+        raise RequestRejected(
+            f"{limit:g} s: a recording may last at most {MAX_TEACH_SECONDS:g} s (and more "
+            "than 0 s); teach a longer motion in parts",
+            field="limit",
+        )
+
+
+def _validate_teach_stop(command: TeachStop, info: RigInfo) -> None:
+    tolerance = command.tolerance
+    if isinstance(tolerance, Mapping):
+        if not tolerance:
+            raise RequestRejected("give a tolerance, or one per joint", field="tolerance")
+        items = list(tolerance.items())
+    else:
+        items = [("", tolerance)]
+    for name, value in items:
+        where = f"tolerance.{name}" if name else "tolerance"
+        if name:
+            info.joint(name)
+        if _finite(value, where) <= 0.0:
+            raise RequestRejected(
+                f"must be > 0 [rad, or m for a prismatic joint] (got {value!r}): the largest "
+                "deviation of the clip from the taught samples",
+                field=where,
+            )
+    if not isinstance(command.name, str) or not re.fullmatch(CLIP_NAME, command.name):
+        raise RequestRejected(
+            "must be a clip name: letters, digits, _ . - (at most 64), not starting with . or -",
+            field="name",
+        )

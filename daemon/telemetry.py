@@ -142,6 +142,18 @@ class ActiveMotion(Reply):
     )
 
 
+class TeachState(Reply):
+    """A teach session in progress (``POST /v1/teach``): the taught joints follow the hand."""
+
+    joints: list[str] = Field(description="the taught joints")
+    mode: str = Field(description="limp (torque off) or compliant (floating on the feedforward)")
+    rate: float = Field(description="recording rate [Hz]")
+    samples: int = Field(description="samples recorded so far")
+    seconds: float = Field(description="how long has been recorded [s]")
+    limit: float = Field(description="the longest recording [s]")
+    recording: bool = Field(description="false once the limit was reached (still teaching)")
+
+
 class ActiveFault(Reply):
     """A fault in force now: a joint that is not ok (``status``; ``fault: non_finite`` when it
     holds after a non-finite command), or the e-stop (``fault: estop`` alone)."""
@@ -207,6 +219,7 @@ class Status(Reply):
     faults: list[ActiveFault] = Field(default_factory=list)
     esm: EsmState | None = Field(default=None, description="null: the rig has no network")
     buses: dict[str, BusCounters] = Field(default_factory=dict)
+    teach: TeachState | None = _omitted("teaching by demonstration, while it runs")
 
     @classmethod
     def starting(cls, rig: str) -> Status:

@@ -30,8 +30,11 @@ from pydantic import (
 from motiond.daemon.kinds import DEFAULT_GOTO_PROFILE, GotoProfile
 from motiond.daemon.service import (
     CLIP_FILE_NAME,
+    CLIP_NAME,
+    DEFAULT_TEACH_TOLERANCE,
     MAX_CLIP_TEXT,
     MAX_SPEED,
+    MAX_TEACH_SECONDS,
     MIN_SPEED,
     ClipPlay,
     ClipText,
@@ -45,6 +48,9 @@ from motiond.daemon.service import (
     Shutdown,
     StartPlan,
     Stop,
+    Teach,
+    TeachMode,
+    TeachStop,
     Torque,
 )
 from motiond.daemon.telemetry import (
@@ -78,6 +84,8 @@ __all__ = [
     "PlayRequest",
     "PoseRequest",
     "RigInfoResponse",
+    "TeachRequest",
+    "TeachStopRequest",
     "TorqueRequest",
     "json_ready",
 ]
@@ -350,6 +358,56 @@ class TorqueRequest(BaseModel):
         return Torque(enable=self.enable, joints=tuple(self.joints))
 
 
+Rate = Annotated[StrictFloat, Field(gt=0.0, le=10_000.0)]
+"""A recording rate [Hz] (at most the loop's, checked against the rig)."""
+Tolerance = Annotated[StrictFloat, Field(gt=0.0, le=10.0)]
+"""A deviation allowed [rad, or m for a prismatic joint], > 0."""
+
+
+class TeachRequest(BaseModel):
+    """Teach by demonstration: the joints give way to the hand, their positions are recorded."""
+
+    model_config = _REQUEST
+
+    joints: list[Name] = Field(
+        default_factory=list, max_length=MAX_ITEMS, description="the joints to teach; empty: all"
+    )
+    mode: TeachMode = Field(
+        default="limp",
+        description="limp: torque off; compliant: torque on, floating on the gravity "
+        "feedforward (needs kinematics: and feedforward.enabled)",
+    )
+    rate: Rate = Field(default=50.0, description="recording rate [Hz], at most the loop's")
+    limit: Annotated[StrictFloat, Field(gt=0.0, le=MAX_TEACH_SECONDS)] = Field(
+        default=120.0, description=f"the longest recording [s], at most {MAX_TEACH_SECONDS:g}"
+    )
+
+    def command(self) -> Teach:
+        """The loop command."""
+        return Teach(tuple(self.joints), self.mode, self.rate, self.limit)
+
+
+class TeachStopRequest(BaseModel):
+    """End teaching: the joints re-arm where they are, the recording becomes a clip's keys."""
+
+    model_config = _REQUEST
+
+    tolerance: Tolerance | dict[Name, Tolerance] = Field(
+        default=DEFAULT_TEACH_TOLERANCE,
+        description="the largest deviation of the clip from the taught samples [rad, or m; "
+        "default 1°]: "
+        "one number for every joint, or per joint (those not named get the smallest)",
+    )
+    name: Annotated[StrictStr, Field(pattern=CLIP_NAME)] = Field(
+        default="taught", description="the clip's name (its file: NAME.yaml)"
+    )
+
+    def command(self) -> TeachStop:
+        """The loop command."""
+        tolerance = self.tolerance
+        return TeachStop(dict(tolerance) if isinstance(tolerance, dict) else tolerance, self.name)
+
+
 def _quaternion(q: list[float]) -> tuple[float, float, float, float]:
     return (q[0], q[1], q[2], q[3])
 
@@ -439,6 +497,28 @@ COMMAND_ROUTES: tuple[CommandRoute, ...] = (
         StartRequest.command,
         "Start a plan shown first (`POST /v1/plan` with `start: false`, now `planned`); 409 "
         "if the rig moved since it was planned, or the plan expired (120 s).",
+    ),
+    CommandRoute(
+        "teach",
+        TeachRequest,
+        TeachRequest.command,
+        "Teach by demonstration: the taught joints go limp (torque off) or compliant (torque "
+        "on, the goal following the hand with the gravity feedforward, so the rig floats); the "
+        "rest holds; their measured positions are recorded at `rate` for at most `limit` s. "
+        "409 while a motion runs on them, a joint is faulted, or compliant without a model or "
+        "feedforward. Commands that move the rig are refused until `POST /v1/teach/stop`; an "
+        "e-stop, a shutdown or a fault ends it (the recording dropped).",
+    ),
+    CommandRoute(
+        "teach/stop",
+        TeachStopRequest,
+        TeachStopRequest.command,
+        "End teaching: the taught joints re-arm at their present pose, and the recording is "
+        "simplified into the keys of a clip within `tolerance` off the control loop (the "
+        "clip as it replays, checked like `POST /v1/clip`). Answered `planning` with a "
+        "`motion_id`; its record goes `planned` with the clip under `plan` (`text`: the clip "
+        "file, `samples`, `keys`, `max_deviation` and `tolerance` per joint) — "
+        "`POST /v1/start` replays it — or `failed` with why (a motion too fast to replay).",
     ),
     CommandRoute(
         "torque",

@@ -31,6 +31,7 @@ from motiond.daemon.loop_read import ReadStage
 from motiond.daemon.loop_safety import SafetyStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_shutdown import ShutdownStage
+from motiond.daemon.loop_teach import TeachStage
 
 STAGES: tuple[type, ...] = (
     LoopEvents,
@@ -45,6 +46,7 @@ STAGES: tuple[type, ...] = (
     FeedforwardStage,
     SafetyStage,
     PublishStage,
+    TeachStage,
 )
 MUTATORS = {"append", "clear", "fill", "remove", "extend", "pop", "insert", "sort", "update"}
 
