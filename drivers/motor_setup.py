@@ -53,6 +53,7 @@ __all__ = [
 PING_TIMEOUT = 0.002  # [s] beyond a ping's wire time and the longest return delay (as scan)
 PATIENT_TIMEOUT = 0.05  # [s] the same for the IDs a servo most likely has (1, the rig's)
 BAUD_SWITCH_SETTLE = 0.01  # [s] for the status packet of a Baud Rate write, at the old rate
+SETTLE_READS = 3  # reads of a servo at its new ID or rate before it counts as not answering
 COLLISION_TRIES = 3  # corrupt answers in a row to one ping that mean two servos share an ID
 ID_RANGE = {Protocol.DYNAMIXEL_2: range(253), Protocol.DYNAMIXEL_1: range(254),
             Protocol.FEETECH: range(254)}  # fmt: skip
@@ -393,6 +394,18 @@ def _write(wire: Wire, model: ModelSpec, sid: int, item: str, value: int) -> Non
                            bus=wire.name, servo_id=sid)  # fmt: skip
 
 
+def _read_settled(wire: Wire, model: ModelSpec, sid: int) -> None:
+    """The first read at a new ID or rate: a servo applying its new Baud Rate (and a host
+    adapter re-clocking) may miss the first request or two, so up to :data:`SETTLE_READS`."""
+    for attempt in range(SETTLE_READS):
+        try:
+            _read(wire, model, sid, SERVO_ID)
+            return
+        except (BusTimeout, CorruptPacket):
+            if attempt == SETTLE_READS - 1:
+                raise
+
+
 def _read(wire: Wire, model: ModelSpec, sid: int, item: str) -> int:
     reg = model.table[item]
     return reg.decode(wire.read(sid, reg.address, reg.size).data, model.table.order)
@@ -422,7 +435,7 @@ def set_up_motor(
         return SetupResult(target, found, ())
     model = target.model
     line = _Line(port, serial, clock)
-    wire = line.wire(found.protocol, found.baud)
+    wire = line.wire(found.protocol, found.baud, PATIENT_TIMEOUT)
     sid = found.servo_id
     changed: list[str] = []
     try:
@@ -440,15 +453,15 @@ def set_up_motor(
             wire.write_no_reply(sid, reg.address, reg.encode(target.servo_id, model.table.order))
             changed.append(SERVO_ID)
             sid = target.servo_id
-            _read(wire, model, sid, SERVO_ID)  # (a read first lets that status packet pass)
+            _read_settled(wire, model, sid)  # (a read first lets that status packet pass)
         if found.baud != target.baud:
             reg = model.table[BAUD_RATE]
             wire.write_no_reply(sid, reg.address, reg.encode(value, model.table.order))
             changed.append(BAUD_RATE)
             # Its status packet comes at the old rate (if at all): let it pass before switching.
             wire.port.drain_until(wire.port.now() + BAUD_SWITCH_SETTLE)
-            wire = line.wire(found.protocol, target.baud)
-        _read(wire, model, sid, SERVO_ID)
+            wire = line.wire(found.protocol, target.baud, PATIENT_TIMEOUT)
+        _read_settled(wire, model, sid)
         wire.ping(sid)
         if model.protocol is Protocol.FEETECH:
             _write(wire, model, sid, LOCK, 1)
