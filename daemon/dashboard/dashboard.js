@@ -9,6 +9,7 @@ import { JointPlots, TimingPlot } from './plots.js';
 import { RigView, sampleAt } from './view3d.js';
 
 const TELEMETRY_RATE_HZ = 30;
+const PLOT_PERIOD_MS = 100; // plots redraw at most this often
 const QUIET_AFTER_MS = 2000; // no snapshot for this long on an open stream: "disconnected"
 
 /** Figures for the benchmark and the browser tests (docs/dashboard.md). */
@@ -17,6 +18,8 @@ const stats = {
   telemetryFrames: 0, // telemetry messages received
   lastTick: -1, // the newest loop tick shown
   firstPaintMs: null, // performance.now() when the rig was first drawn [ms since navigation]
+  pose: {}, // joint → position [rad | m] the 3-D view shows now (virtual joints included)
+  previewing: false, // the 3-D view shows a clip's preview, not the rig
 };
 window.motiondDashboard = stats;
 
@@ -44,6 +47,7 @@ class ClipPlayer {
     this.view = view;
     this.joints = joints; // the URDF's joints
     this.trajectories = {}; // clip → GET /v1/clips/{clip}/trajectory
+    this.pending = {}; // clip → its fetch
     this.previewing = false;
     this.speeds = {}; // motion id → speed it was played at from here
     const select = $('clip');
@@ -62,9 +66,18 @@ class ClipPlayer {
     $('clip-play').addEventListener('click', () => this.play());
   }
 
-  async trajectory(name) {
-    if (!this.trajectories[name]) this.trajectories[name] = await get(`/v1/clips/${encodeURIComponent(name)}/trajectory?rate=50`);
-    return this.trajectories[name];
+  /** The clip's trajectory, fetched once (the promise is kept, so concurrent asks share it). */
+  trajectory(name) {
+    if (!this.pending[name]) {
+      this.pending[name] = get(`/v1/clips/${encodeURIComponent(name)}/trajectory?rate=50`).then(
+        (tr) => (this.trajectories[name] = tr),
+        (err) => {
+          delete this.pending[name];
+          throw err;
+        },
+      );
+    }
+    return this.pending[name];
   }
 
   /** Show the selected clip at `fraction` (0–1) of its duration in the 3-D view. */
@@ -78,6 +91,8 @@ class ClipPlayer {
       document.body.classList.add('previewing');
       $('clip-time').textContent = `${t.toFixed(2)} / ${tr.duration.toFixed(2)} s`;
       this.view.pose(sampleAt(tr, t));
+      stats.pose = { ...stats.pose, ...sampleAt(tr, t) };
+      stats.previewing = true;
       $('view-note').textContent = `preview of ${name} at ${t.toFixed(2)} s (not the rig) — Live or Play to leave it`;
     } catch (err) {
       say(`preview of ${name}: ${err.reason || err.message}`, 'error');
@@ -86,11 +101,13 @@ class ClipPlayer {
 
   live() {
     this.previewing = false;
+    stats.previewing = false;
     document.body.classList.remove('previewing');
     $('view-note').textContent = 'live: the rig as measured';
     const zero = {};
     for (const name of this.joints) zero[name] = 0;
     this.view.pose(zero); // virtual joints back to the model's base; servo joints follow telemetry
+    stats.pose = { ...stats.pose, ...zero };
   }
 
   async play() {
@@ -175,26 +192,37 @@ async function main() {
   let lastMessageAt = 0;
   let telemetryOpen = false;
 
-  function show(status) {
+  let latest = null; // the newest snapshot, drawn at the next animation frame
+  let drawn = null;
+
+  /** Every snapshot is recorded (plots keep them all); the page is redrawn once per frame. */
+  function record(status) {
     stats.telemetryFrames += 1;
-    stats.lastTick = status.tick;
     lastMessageAt = performance.now();
+    latest = status;
+    plots.add(status);
+    timing.add(status);
+  }
+
+  function draw(status) {
+    stats.lastTick = status.tick;
     const state = $('rig-state');
     state.textContent = status.state;
     state.className = `state ${status.state}`;
     $('tick').textContent = String(status.tick);
     $('torque-state').textContent = status.torque ? 'on' : 'off';
     document.body.classList.toggle('estopped', !!status.estop);
-    plots.add(status);
-    timing.add(status);
     health.update(status);
     controls.update(status);
     if (status.esm) diagrams.show(status.esm.states);
     if (!player.previewing) {
       const pose = {};
       for (const [name, j] of Object.entries(status.joints)) pose[name] = j.position;
-      Object.assign(pose, player.virtualPose(status));
+      const virtual = player.virtualPose(status);
+      for (const name of urdfJoints) if (!(name in pose) && !(name in virtual)) virtual[name] = 0;
+      Object.assign(pose, virtual);
       view.pose(pose);
+      stats.pose = pose;
     }
     const t = status.timing;
     if (t) {
@@ -217,7 +245,7 @@ async function main() {
   stream(
     `/v1/stream/telemetry?rate=${TELEMETRY_RATE_HZ}`,
     (m) => {
-      if (m.type === 'telemetry') show(m.data);
+      if (m.type === 'telemetry') record(m.data);
       else if (m.type === 'error') say(`telemetry stream: ${m.reason}`, 'error');
     },
     (open, why) => {
@@ -243,9 +271,18 @@ async function main() {
     if (telemetryOpen) setConnection(!quiet, quiet ? `no telemetry for ${QUIET_AFTER_MS / 1000} s` : '');
   }, 500);
 
-  const frame = () => {
-    plots.draw();
-    timing.draw();
+  let plotted = 0;
+  const frame = (now) => {
+    if (latest !== drawn) {
+      drawn = latest;
+      draw(latest);
+    }
+    if (now - plotted >= PLOT_PERIOD_MS) {
+      // The plots redraw at 10 Hz: their canvases cost more than the 3-D view on a small CPU.
+      plotted = now;
+      plots.draw();
+      timing.draw();
+    }
     requestAnimationFrame(frame);
   };
   requestAnimationFrame(frame);

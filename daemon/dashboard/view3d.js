@@ -113,9 +113,12 @@ export class RigView {
     if (!this.robot) return;
     for (const [name, value] of Object.entries(values)) {
       const joint = this.robot.joints[name];
-      if (joint && Number.isFinite(value)) joint.setJointValue(value);
+      // Redraw only for a visible change (1e-4 rad or m): a still rig costs no frames.
+      if (joint && Number.isFinite(value) && Math.abs((joint.angle ?? 0) - value) > 1e-4) {
+        joint.setJointValue(value);
+        this.dirty = true;
+      }
     }
-    this.dirty = true;
   }
 }
 
