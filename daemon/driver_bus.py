@@ -50,7 +50,12 @@ def driver_bus_config(rig: RigConfig, bus: str) -> drivers.BusConfig:
         s = rig.servos[j.servo]
         servos.append(
             drivers.ServoConfig(
-                s.id, s.model, joint=j.name, calibration=j.calibration, stiffness=j.stiffness
+                s.id,
+                s.model,
+                joint=j.name,
+                calibration=j.calibration,
+                stiffness=j.stiffness,
+                homing_offset=j.homing_offset,
             )
         )
     wd = rig.watchdog.bus_watchdog

@@ -154,6 +154,9 @@ class JointConfig:
         stiffness: calibrated position-loop stiffness at the joint [N·m/rad or N/m] (the
             torque that deflects the joint by one radian under the servo's position loop), or
             None → derived by the drivers from the servo model and its P gain.
+        homing_offset: the raw Homing Offset the rig's calibration file records motiond wrote
+            to the servo (``motiond calibrate --write-servo``), or None (see
+            :mod:`motiond.daemon.rig_calibration`).
     """
 
     name: str
@@ -166,6 +169,7 @@ class JointConfig:
     kind: Literal["revolute", "prismatic"] = "revolute"
     home: float = 0.0
     stiffness: float | None = None
+    homing_offset: int | None = None
 
     @property
     def soft_lower(self) -> float:
@@ -366,6 +370,9 @@ class RigConfig:
         payloads: bodies held at frames of the kinematic model (``payload:``); the daemon's
             model (feedforward, IK, the ``--sim`` physics) includes them.
         tracking: bounds of Cartesian tracking.
+        calibration: the calibration file the config names (``calibration: FILE``, resolved
+            against the config's folder), or None: the rig's default path
+            (:func:`motiond.daemon.calibration_file.default_calibration_path`).
     """
 
     file: str
@@ -385,6 +392,7 @@ class RigConfig:
     feedforward: FeedforwardConfig = field(default_factory=FeedforwardConfig)
     payloads: tuple[PayloadConfig, ...] = ()
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    calibration: str | None = None
 
     def actuated(self) -> tuple[JointConfig, ...]:
         """The joints driven by a servo, in file order."""
@@ -430,4 +438,5 @@ class RigConfig:
             self.feedforward,
             self.payloads,
             self.tracking,
+            self.calibration,
         )

@@ -67,6 +67,7 @@ TOP_LEVEL_KEYS = (
     "targets",
     "tracking",
     "obstacles",
+    "calibration",
 )
 _BACKENDS: tuple[Backend, ...] = ("dynamixel", "feetech", "sim")
 _DXL_BAUDS = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000, 4_500_000)
@@ -668,10 +669,28 @@ def load_rig(
         feedforward=_feedforward(doc),
         payloads=_payloads(doc),
         tracking=_tracking(doc),
+        calibration=_calibration(doc, file),
     )
     if check_sections is not None:
         check_sections(rig)
     return rig
+
+
+def _calibration(doc: ConfigDocument, file: str) -> str | None:
+    """``calibration: FILE`` (relative to the config's folder), or None (the default path)."""
+    if "calibration" not in doc.data:
+        return None
+    value = doc.data["calibration"]
+    if not isinstance(value, str) or not value.strip():
+        raise doc.error(
+            ("calibration",),
+            f"must be the path of the rig's calibration file (got {value!r}); leave it out "
+            "for the default, $XDG_STATE_HOME/motiond/<rig>.calibration.yaml",
+        )
+    path = Path(value).expanduser()
+    if not path.is_absolute() and not file.startswith("<"):
+        path = Path(file).resolve().parent / path
+    return str(path)
 
 
 def load_rig_file(

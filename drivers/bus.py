@@ -65,6 +65,11 @@ class ServoConfig:
         gains: Raw gain registers by name (``{"Position P Gain": 640}``).
         shutdown: Shutdown mask (which hardware errors cut torque), or None for the default.
         min_firmware: Refuse servos with older firmware, or None.
+        homing_offset: The raw Homing Offset (Feetech: Ofs) the rig's calibration file
+            records motiond wrote to this servo (``motiond calibrate --write-servo``), or None:
+            none recorded. A recorded one is motiond's own: the servo's frame counts in it and
+            start-up refuses a servo that carries another value
+            (:func:`~.startup.decide_found_state`).
     """
 
     servo_id: int
@@ -82,6 +87,7 @@ class ServoConfig:
     gains: Mapping[str, int] = field(default_factory=dict)
     shutdown: int | None = None
     min_firmware: int | None = None
+    homing_offset: int | None = None
 
     def __post_init__(self) -> None:
         if not 0 <= self.servo_id <= 252:

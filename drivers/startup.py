@@ -78,8 +78,9 @@ def is_eeprom(model: ModelSpec, name: str) -> bool:
 
 
 def converter_for(cfg: ServoConfig, model: ModelSpec) -> UnitConverter:
-    """The unit converter of a configured servo (model defaults where the config is silent)."""
-    return UnitConverter(
+    """The unit converter of a configured servo (model defaults where the config is silent;
+    a Homing Offset the calibration recorded moves the servo's frame, :func:`register_frame`)."""
+    conv = UnitConverter(
         ticks_per_rev=model.ticks_per_rev,
         calibration=cfg.calibration or JointCalibration(),
         velocity_unit=model.velocity_unit,
@@ -92,6 +93,39 @@ def converter_for(cfg: ServoConfig, model: ModelSpec) -> UnitConverter:
         zero_ticks=model.zero_ticks,
         multi_turn=cfg.mode in (CommandMode.EXTENDED_POSITION, CommandMode.CURRENT_BASED_POSITION),
     )
+    if not cfg.homing_offset:
+        return conv
+    frame = register_frame(FoundState(cfg.servo_id, model.name, homing_offset=cfg.homing_offset),
+                           model)  # fmt: skip
+    return replace(conv, zero_ticks=frame.zero_ticks, goal_range_start=frame.goal_range_start)
+
+
+def _recorded_homing_offset(
+    cfg: ServoConfig, model: ModelSpec, bus: BusConfig, found: FoundState
+) -> list[Finding]:
+    """Check the servo's Homing Offset against the one the calibration recorded (none: 0 is
+    motiond's own). Returns the findings that remain another tool's.
+
+    Raises:
+        ConfigurationError: the servo carries another Homing Offset than the recorded one.
+    """
+    own = _own_limits(cfg, model)
+    findings = foreign_findings(found, model, own)
+    recorded = cfg.homing_offset
+    if recorded is None or found.homing_offset is None:
+        return findings
+    if found.homing_offset != recorded:
+        joint = f"joint {cfg.joint}, " if cfg.joint else ""
+        raise ConfigurationError(
+            f"{joint}servo ID {cfg.servo_id} ({model.name}): {HOMING_OFFSET} on the servo is "
+            f"{found.homing_offset}, the rig's calibration file says {recorded} (motiond "
+            "calibrate --write-servo wrote it): the servo was recalibrated or replaced since. "
+            f"Calibrate the joint again (`motiond calibrate CONFIG --joint {cfg.joint or 'JOINT'}"
+            f"`), or put the recorded value back (`motiond servo CONFIG write "
+            f"{cfg.joint or cfg.servo_id} homing_offset {recorded}`)",
+            bus=bus.label, servo_id=cfg.servo_id,
+        )  # fmt: skip
+    return [f for f in findings if f.register != HOMING_OFFSET]
 
 
 def _limit_ticks(cfg: ServoConfig, model: ModelSpec, conv: UnitConverter) -> tuple[int, int]:
@@ -186,7 +220,7 @@ def decide_found_state(
     if own is not None:
         base = replace(base, goal_min_ticks=own[0], goal_max_ticks=own[1])
     policy = ForeignCalibration(bus.foreign_calibration)
-    findings = tuple(foreign_findings(found, model, own))
+    findings = tuple(_recorded_homing_offset(cfg, model, bus, found))
     if not findings:
         return FoundDecision(policy, (), base)
     label = f"{model.name}{f' ({cfg.joint})' if cfg.joint else ''}"
