@@ -49,6 +49,9 @@ export class RigView {
     this.controls.addEventListener('change', () => {
       this.dirty = true;
     });
+    this.controls.addEventListener('start', () => {
+      this.aimed = true; // the user's view from now on
+    });
     new ResizeObserver(() => this.resize()).observe(container);
     this.resize();
     const loop = () => {
@@ -68,6 +71,7 @@ export class RigView {
     this.renderer.setSize(w, h);
     this.camera.aspect = w / h;
     this.camera.updateProjectionMatrix();
+    if (!this.aimed) this.aim(); // until the user turns the view, follow the page's width
     this.dirty = true;
   }
 
@@ -94,18 +98,33 @@ export class RigView {
     return Object.keys(robot.joints);
   }
 
-  /** Aim the camera at the whole rig. */
+  /**
+   * Aim the camera at the whole reach of the rig: a sphere about its base as wide as the rig
+   * stretched out (its size at the zero pose, when it is loaded), so every pose stays in view.
+   */
   frame() {
     const box = new THREE.Box3().setFromObject(this.robot);
     if (box.isEmpty()) return;
-    const centre = box.getCenter(new THREE.Vector3());
-    const size = Math.max(0.05, box.getSize(new THREE.Vector3()).length());
+    const reach = Math.max(0.05, box.getSize(new THREE.Vector3()).length());
+    this.reach = reach;
+    this.aim();
+  }
+
+  aim() {
+    if (!this.reach) return;
+    const radius = this.reach * 0.9;
+    const vfov = (this.camera.fov * Math.PI) / 180;
+    const hfov = 2 * Math.atan(Math.tan(vfov / 2) * this.camera.aspect);
+    const distance = radius / Math.sin(Math.min(vfov, hfov) / 2);
+    const centre = new THREE.Vector3(0, 0, this.reach * 0.1);
     this.controls.target.copy(centre);
-    this.camera.position.copy(centre).add(new THREE.Vector3(0.55, -0.75, 0.45).multiplyScalar(size));
-    this.camera.near = size / 100;
-    this.camera.far = size * 100;
+    const direction = new THREE.Vector3(0.6, -0.75, 0.45).normalize();
+    this.camera.position.copy(centre).addScaledVector(direction, distance);
+    this.camera.near = distance / 100;
+    this.camera.far = distance * 100;
     this.camera.updateProjectionMatrix();
     this.controls.update();
+    this.dirty = true;
   }
 
   /** Pose the rig: `values` joint → position [rad | m]; joints it lacks are left alone. */
