@@ -27,6 +27,7 @@ from motiond.daemon.feasibility import validate_rig
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.planner import ProcessPlanner
 from motiond.daemon.realtime import RealtimeReport, precise_sleep_until, prepare, restore
+from motiond.daemon.rig_calibration import with_calibration
 from motiond.daemon.rig_config import ApiConfig, RigConfig
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.rigs import ConfigNotFound, resolve_config
@@ -51,7 +52,8 @@ LOG_FORMAT = "%(asctime)s %(name)s %(levelname)s %(message)s"
 
 
 def _load(name: str) -> RigConfig:
-    return load_rig_file(resolve_config(name), check_sections=validate_rig)
+    # with the rig's calibration file applied (motiond calibrate; docs/operations.md)
+    return with_calibration(load_rig_file(resolve_config(name), check_sections=validate_rig))
 
 
 def check_config(args: argparse.Namespace) -> int:

@@ -4,7 +4,9 @@ oracle: what is on disk, byte for byte, and what the previous version was)."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import io
 import json
 import os
 from pathlib import Path
@@ -12,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from motiond.controllers.config_source import ConfigError
+from motiond.daemon.calibrate_flow import CalibrationAborted
 from motiond.daemon.calibration_file import (
     CalibratedJoint,
     CalibratedServo,
@@ -25,6 +28,7 @@ from motiond.daemon.calibration_file import (
     write_atomically,
 )
 from motiond.daemon.commands import calibration as calibration_cli
+from motiond.daemon.commands.calibrate import StreamOperator
 from motiond.daemon.rig_calibration import calibration_path, with_calibration
 from motiond.daemon.rig_loader import load_rig
 from tests.daemon.rig_support import CONFIGS, load
@@ -189,3 +193,43 @@ def test_show_export_import(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     err = capsys.readouterr().err
     assert "joint base_yaw's home 0.0000 lies outside the soft limits" in err
     assert target.read_bytes() == before
+
+
+def test_the_daemon_runs_with_its_calibration(capsys: pytest.CaptureFixture[str]) -> None:
+    from motiond.daemon.commands import run as run_cli
+
+    path = default_calibration_path("luxo")
+    write_atomically(path, dump_calibration(_luxo_calibration()))
+    rig = run_cli._load("luxo")  # what motiond --config luxo and check-config load
+    assert rig.joints["shoulder"].homing_offset == -41
+    assert rig.joints["elbow"].direction == _luxo_calibration().joints["elbow"].direction
+    path.write_text(path.read_text().replace("direction: -1", "direction: 5", 1))
+    assert run_cli.check_config(argparse.Namespace(file="luxo")) == 2
+    line = path.read_text().splitlines().index("    direction: 5") + 1
+    assert f"{path}:{line}: joints.shoulder.direction: must be 1 or -1" in capsys.readouterr().err
+
+
+def test_the_stream_operator_samples_until_the_line_comes() -> None:
+    read_fd, write_fd = os.pipe()
+    with os.fdopen(read_fd) as inp, os.fdopen(write_fd, "w") as feed:
+        out = io.StringIO()
+        operator = StreamOperator(inp, out)
+        samples: list[int] = []
+
+        def sample() -> None:
+            samples.append(len(samples))
+            if len(samples) == 3:  # the person presses Enter after the third sample
+                feed.write("\n")
+                feed.flush()
+
+        operator.wait("Move shoulder to its zero pose, then press Enter", sample)
+        assert len(samples) >= 4  # sampled while waiting, and once more after the answer
+        assert out.getvalue().startswith("Move shoulder to its zero pose, then press Enter")
+        feed.write("y\nno\n")
+        feed.flush()
+        assert operator.confirm("Replace it?")
+        assert not operator.confirm("Replace it?")
+        assert StreamOperator(inp, out, yes=True).confirm("Replace it?")
+        feed.close()
+        with pytest.raises(CalibrationAborted, match="no answer on standard input"):
+            operator.wait("Move shoulder through its whole range", lambda: None)
