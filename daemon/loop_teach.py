@@ -273,7 +273,6 @@ class TeachStage:
             return CommandOutcome(False, "this daemon has no planner to simplify the motion", k)
         times = session.times[: session.count].copy()
         samples = session.samples[: session.count].copy()
-        self._end(t, rearm=True)
         jobs = self.motions.jobs
         job = PlanJob(
             taught_clip,
@@ -294,6 +293,9 @@ class TeachStage:
         )
         every = np.arange(len(s.names), dtype=np.intp)
         outcome = self.motions.plan(job, every, t, c.name, "client", show=True, any_joints=True)
+        if not outcome.accepted:  # the planner refused it (busy): still teaching, nothing lost
+            return CommandOutcome(False, f"{outcome.reason}; still teaching: stop again", k)
+        self._end(t, rearm=True)
         data = {
             **outcome.data,
             "joints": list(session.names),
@@ -302,12 +304,8 @@ class TeachStage:
             "rate": session.rate,
         }
         self.events.event(t, "teach", {"status": "stopped", **data})
-        reason = (
-            "simplifying the taught motion: its record goes planned with the clip"
-            if outcome.accepted
-            else outcome.reason
-        )
-        return CommandOutcome(outcome.accepted, reason, k, data)
+        reason = "simplifying the taught motion: its record goes planned with the clip"
+        return CommandOutcome(True, reason, k, data)
 
     def _tolerances(
         self, tolerance: float | Mapping[str, float], session: TeachSession

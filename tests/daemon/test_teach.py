@@ -23,6 +23,7 @@ import pytest
 from motiond.controllers.motion import BlendIn, load_clip_text
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.loop_state import JointStatus, LoopPhase
+from motiond.daemon.planner import PlanJob
 from motiond.daemon.runner import rig_info
 from motiond.daemon.service import (
     ClipPlay,
@@ -357,5 +358,36 @@ def test_recording_ticks_allocate_no_array() -> None:
         tracemalloc.stop()
     ours = [tracemalloc.Filter(True, "*loop_teach.py")]
     grown = after.filter_traces(ours).compare_to(before.filter_traces(ours), "lineno")
-    assert sum(max(0, g.size_diff) for g in grown) == 0, [str(g) for g in grown[:5]]
+    # 400 recorded ticks hold nothing more than the latest counters (two Python ints, 32 B
+    # each, above the small-int cache): no row, array or list per sample
+    held = sum(max(0, g.size_diff) for g in grown)
+    assert held <= 64, [str(g) for g in grown[:5]]
     assert rig.run.loop.snapshot().teach is not None
+
+
+class _BusyPlanner:
+    """A planner whose queue is full (as ProcessPlanner answers with PLAN_QUEUE plans waiting)."""
+
+    def dispatch(self, plan_id: int, job: PlanJob) -> str:
+        return "busy planning: 4 plans wait; ask again"
+
+    def close(self) -> None:
+        """Nothing to stop."""
+
+
+def test_a_stop_the_planner_cannot_take_leaves_the_session_running() -> None:
+    rig = Teaching()
+    assert rig.send(Teach(TAUGHT, "limp")).accepted
+    rig.run.ticks(20)
+    planner = rig.run.loop.motions.planner
+    rig.run.loop.motions.planner = _BusyPlanner()
+    busy = rig.send(TeachStop(DEG, "x"))
+    assert not busy.accepted
+    assert "busy planning" in busy.reason
+    assert "still teaching" in busy.reason
+    snap = rig.run.loop.snapshot()
+    assert snap.teach is not None  # nothing lost: the samples are still there
+    assert snap.teach.samples >= 5
+    assert all(rig.s.status[rig.s.index[j]] == JointStatus.OFF for j in TAUGHT)
+    rig.run.loop.motions.planner = planner
+    assert rig.send(TeachStop(DEG, "x")).accepted
