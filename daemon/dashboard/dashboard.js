@@ -232,6 +232,11 @@ async function main() {
         ['jitter p50 / p99 / max', `${t.jitter_ms.p50.toFixed(3)} / ${t.jitter_ms.p99.toFixed(3)} / ${t.jitter_ms.max.toFixed(2)} ms`],
       ];
       for (const [stage, p] of Object.entries(t.stages_ms || {})) rows.push([`${stage} p99`, `${p.p99.toFixed(3)} ms`]);
+      for (const [bus, b] of Object.entries(status.buses || {})) {
+        const errors = Object.entries(b.bus_errors || {}).filter(([, n]) => n > 0);
+        const text = errors.length ? errors.map(([id, n]) => `ID ${id}: ${n}`).join(', ') : 'none';
+        rows.push([`bus ${bus}`, b.lost ? `LOST — errors ${text}` : `errors ${text}`]);
+      }
       const body = $('timing').tBodies[0];
       body.textContent = '';
       for (const [k, v] of rows) {

@@ -72,7 +72,9 @@ export class ServoHealth {
         alarms.push('no data');
       } else {
         row.status.textContent = j.status;
-        if (j.status !== 'ok') alarms.push(`status ${j.status}`);
+        // 'off' is torque off, asked for: shown muted, not an alarm; every other non-ok status is.
+        row.tr.classList.toggle('off', j.status === 'off');
+        if (j.status !== 'ok' && j.status !== 'off') alarms.push(`status ${j.status}`);
         const t = j.temperature;
         row.temperature.textContent = s ? `${fixed(t, 0, '°C')} / ${s.temperature_derate.toFixed(0)}` : fixed(t, 0, '°C');
         row.temperature.classList.remove('warm', 'hot');
