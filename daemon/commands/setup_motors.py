@@ -49,6 +49,7 @@ __all__ = [
     "EXIT_DONE",
     "EXIT_REFUSED",
     "Step",
+    "ask",
     "progress_path",
     "register",
     "run_setup",
@@ -158,6 +159,15 @@ def _describe(r: SetupResult) -> str:
             f"{t.servo_id} at {t.baud} bit/s, read back")  # fmt: skip
 
 
+def ask(text: str) -> str:
+    """``input(text)``; when stdin is not a terminal (a script, a pipe) the Enter typed is not
+    echoed, so a newline is printed for it: what follows starts on its own line."""
+    answer = input(text)
+    if not sys.stdin.isatty():
+        print(flush=True)
+    return answer
+
+
 def run_setup(
     rig: RigConfig,
     steps: Sequence[Step],
@@ -168,7 +178,7 @@ def run_setup(
     as_json: bool = False,
     full: bool = False,
     clock: drivers.Clock = time.monotonic,
-    prompt: Callable[[str], str] = input,
+    prompt: Callable[[str], str] = ask,
     out: Callable[[str], None] = print,
 ) -> int:
     """Set up ``steps`` one servo at a time (module docstring); the exit code."""
