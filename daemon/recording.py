@@ -71,7 +71,7 @@ VERSION = 1
 """The format version this motiond writes and the newest it reads."""
 
 DEFAULT_MAX_BYTES = 64 * 1024 * 1024
-"""The writer's default size limit [bytes] (64 MB)."""
+"""The writer's default size limit [bytes] (64 MB: about 12 min of Luxo at 50 Hz)."""
 
 MAX_READ_BYTES = 1024 * 1024 * 1024
 """The largest recording the reader accepts [bytes]."""

@@ -61,11 +61,12 @@ def _render(args: argparse.Namespace) -> int:
     from motiond.controllers.config_source import ConfigError, parse_quantity
     from motiond.controllers.motion.base import MotionError
     from motiond.daemon import exit_codes
-    from motiond.daemon.behaviour import home_pose, joint_limits, load_behaviour
+    from motiond.daemon.behaviour import joint_limits
     from motiond.daemon.recording import RecordingError, read_recording
     from motiond.daemon.render.motion import (
         RenderMotion,
         clip_motion,
+        load_scene,
         plan_motion,
         recording_motion,
     )
@@ -104,14 +105,8 @@ def _render(args: argparse.Namespace) -> int:
         at = _seconds(args.at, "--at") if args.at is not None else None
         size = _size(args.size) if args.size is not None else None
         rig = load_rig_file(resolve_config(args.config))
-        behaviour = load_behaviour(rig)
-        model = behaviour.model
-        if model is None:
-            return refuse(
-                f"{rig.file}: the rig has no kinematics: section (docs/local-control.md); "
-                "a picture is drawn from it"
-            )
-        home = home_pose(rig, model)
+        scene = load_scene(rig)
+        model, home = scene.model, scene.home
         motion: RenderMotion
         if args.recording is not None:
             motion = recording_motion(rig, model, read_recording(args.recording), home)
@@ -122,9 +117,9 @@ def _render(args: argparse.Namespace) -> int:
                 for v, axis in zip(xyz, "xyz", strict=True)
             ]
             duration = _seconds(args.duration, "--duration") if args.duration else None
-            motion = plan_motion(rig, model, home, frame, goal, behaviour.obstacles, duration, step)
-        elif args.clip in behaviour.clips:
-            motion = clip_motion(rig, model, behaviour.clips[args.clip], home, step)
+            motion = plan_motion(rig, model, home, frame, goal, scene.obstacles, duration, step)
+        elif args.clip in scene.clips:
+            motion = clip_motion(rig, model, scene.clips[args.clip], home, step)
         elif Path(args.clip).suffix in (".csv", ".yaml", ".yml"):
             from motiond.controllers.motion.clip_format import plan_clip_text
 
@@ -132,7 +127,7 @@ def _render(args: argparse.Namespace) -> int:
             clip = plan_clip_text(read_config_file(args.clip), args.clip, model, limits, home)
             motion = clip_motion(rig, model, clip, home, step)
         else:
-            names = ", ".join(behaviour.clips) or "none"
+            names = ", ".join(scene.clips) or "none"
             return refuse(
                 f"{rig.file}: no clip {args.clip!r} (clips: {names}); or give a .yaml clip or "
                 "a .csv joint trajectory file"

@@ -33,6 +33,7 @@ from motiond.controllers.local import KinematicModel, forward_kinematics, frame_
 from motiond.controllers.local.joint import BASE
 from motiond.controllers.motion.clip import KeyframeClip
 from motiond.controllers.motion.trajectory_io import TrajectoryClip
+from motiond.controllers.planning.obstacles import Obstacle
 from motiond.daemon.recording import Recording
 from motiond.daemon.rig_config import RigConfig
 
@@ -41,10 +42,12 @@ __all__ = [
     "MAX_SAMPLES",
     "Mark",
     "RenderMotion",
+    "RigScene",
     "Skeleton",
     "clip_motion",
     "frame_origins",
     "frame_parents",
+    "load_scene",
     "plan_motion",
     "recording_motion",
     "skeleton",
@@ -137,6 +140,53 @@ class RenderMotion:
         if t in (float(self.times[0]), float(self.times[-1])) or self.times.size == 1:
             return np.asarray(self.origins[self.index_at(t)], dtype=np.float64)
         return np.asarray(frame_origins(self.model, self.q_at(t)[None, :])[0], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class RigScene:
+    """What a render needs of a rig: its kinematics, clips and obstacles.
+
+    Attributes:
+        rig: the config.
+        model: the kinematic model with the config's payloads.
+        home: every DOF at its ``home:`` [rad | m] (virtual DOFs at 0).
+        clips: the config's clips, planned and checked as the daemon loads them.
+        obstacles: what a path plan keeps clear of.
+    """
+
+    rig: RigConfig
+    model: KinematicModel
+    home: Array
+    clips: Mapping[str, KeyframeClip]
+    obstacles: tuple[Obstacle, ...]
+
+
+def load_scene(rig: RigConfig) -> RigScene:
+    """The model, clips and obstacles of ``rig``, loaded as :func:`~motiond.daemon.behaviour.
+    load_behaviour` loads them — without checking its behaviour network (seconds of the
+    checker's time a drawing does not need: ``motiond check-config`` does that).
+
+    Raises:
+        ConfigError: naming file, line and key.
+        ValueError: the rig has no ``kinematics:`` section.
+    """
+    from motiond.controllers.local import load_kinematics
+    from motiond.controllers.planning.obstacles import parse_obstacles
+    from motiond.daemon import behaviour
+    from motiond.daemon.payload import with_payloads
+    from motiond.daemon.urdf_file import urdf_text_of
+
+    if rig.kinematics is None:
+        raise ValueError(
+            f"{rig.file}: the rig has no kinematics: section (docs/local-control.md); "
+            "a picture is drawn from it"
+        )
+    urdf = urdf_text_of(rig.kinematics, rig.file)
+    model = load_kinematics(rig.kinematics, name=rig.name, urdf_text=urdf)
+    model = with_payloads(model, rig.payloads, rig.document)
+    clips = behaviour._clips(rig, behaviour.joint_limits(rig), model)  # as load_behaviour does
+    obstacles = parse_obstacles(rig.document) if "obstacles" in rig.document.data else ()
+    return RigScene(rig, model, behaviour.home_pose(rig, model), clips, tuple(obstacles))
 
 
 def frame_parents(model: KinematicModel) -> tuple[int, ...]:
@@ -255,7 +305,7 @@ def plan_motion(
     base: Array,
     frame: str,
     goal: Sequence[float],
-    obstacles: Sequence[object] = (),
+    obstacles: Sequence[Obstacle] = (),
     duration: float | None = None,
     step: float | None = None,
 ) -> RenderMotion:
@@ -286,7 +336,7 @@ def plan_motion(
         frame,
         np.array(base, dtype=np.float64),
         np.array(goal, dtype=np.float64),
-        tuple(obstacles),  # type: ignore[arg-type]
+        tuple(obstacles),
         inside,
         virtual,
         duration,

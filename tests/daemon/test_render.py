@@ -21,10 +21,10 @@ from PIL import Image
 from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.controllers.motion.trajectory_io import TrajectoryClip
 from motiond.daemon import cli
-from motiond.daemon.behaviour import RigBehaviour, home_pose, load_behaviour
+from motiond.daemon.behaviour import home_pose
 from motiond.daemon.recording import RecordingHeader, RecordingWriter
 from motiond.daemon.render import picture
-from motiond.daemon.render.motion import RenderMotion, clip_motion
+from motiond.daemon.render.motion import RenderMotion, clip_motion, load_scene
 from motiond.daemon.render.page import VENDOR, vendor_modules
 from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig_file
@@ -37,15 +37,17 @@ Array = npt.NDArray[np.float64]
 
 
 class Rig:
+    """A bundled rig's model and clips, loaded as the daemon loads them."""
+
     def __init__(self, name: str) -> None:
         self.rig: RigConfig = load_rig_file(resolve_config(name))
-        self.behaviour: RigBehaviour = load_behaviour(self.rig)
-        assert self.behaviour.model is not None
-        self.model = self.behaviour.model
+        scene = load_scene(self.rig)
+        self.clips = scene.clips
+        self.model = scene.model
         self.home = home_pose(self.rig, self.model)
 
     def motion(self, clip: str) -> RenderMotion:
-        return clip_motion(self.rig, self.model, self.behaviour.clips[clip], self.home)
+        return clip_motion(self.rig, self.model, self.clips[clip], self.home)
 
     def fk(self, q: Array, frame: str) -> Array:
         """``frame``'s world origin at the full DOF vector ``q`` [m] (the project's FK)."""
@@ -97,7 +99,7 @@ def test_the_gif_of_a_clip_moves(capsys: pytest.CaptureFixture[str], tmp_path: P
 
 
 def test_the_gif_draws_the_tool_where_fk_puts_it(luxo: Rig, tmp_path: Path) -> None:
-    clip = luxo.behaviour.clips["hop"]
+    clip = luxo.clips["hop"]
     motion = luxo.motion("hop")
     pic = picture.render_gif(motion, tmp_path / "hop.gif", fps=4, size=(300, 300))
     assert pic.frames == 15
@@ -116,7 +118,7 @@ def test_the_gif_draws_the_tool_where_fk_puts_it(luxo: Rig, tmp_path: Path) -> N
 
 @pytest.mark.parametrize("clip_name", ["hop", "jump"])
 def test_the_png_draws_the_tool_where_fk_puts_it(luxo: Rig, tmp_path: Path, clip_name: str) -> None:
-    clip = luxo.behaviour.clips[clip_name]
+    clip = luxo.clips[clip_name]
     motion = luxo.motion(clip_name)
     if isinstance(clip, TrajectoryClip):  # jump: planned, its virtual base lifts the lamp
         traj = clip.trajectory
@@ -213,7 +215,7 @@ def test_the_page_embeds_the_clip_planners_samples(
         code, err = render(capsys, "luxo", name, "-o", str(out))
         assert code == 0, err
         _, data = page_parts(out.read_text(encoding="utf-8"))
-        clip = luxo.behaviour.clips[name]
+        clip = luxo.clips[name]
         t = np.array(data["t"])
         q = np.array(data["q"])
         assert data["dof_names"] == list(luxo.model.dof_names)
