@@ -187,7 +187,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m motiond.daemon.commands.calibration``: ``motiond calibration ...``."""
+    """``python -m motiond.daemon.commands.calibration ACTION CONFIG``: ``motiond calibration``."""
     parser = argparse.ArgumentParser(prog="motiond")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["calibration", *(sys.argv[1:] if argv is None else argv)])

@@ -215,8 +215,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             "Exit 0 done, 1 refused, 2 bad config, 3 bus failed."
         ),
     )
-    p.add_argument("action", choices=("read", "write", "table", "reboot"))
     p.add_argument("config", help="rig YAML path or bundled rig name")
+    p.add_argument("action", choices=("read", "write", "table", "reboot"))
     p.add_argument("target", metavar="JOINT|ID", help="a joint's name or a servo ID")
     p.add_argument("item", nargs="?", help="control-table item (any spelling: goal_position)")
     p.add_argument("value", nargs="?", help="write: the value, raw or with a unit")
@@ -226,7 +226,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m motiond.daemon.commands.servo``: ``motiond servo ...``."""
+    """``python -m motiond.daemon.commands.servo CONFIG ACTION JOINT``: ``motiond servo``."""
     parser = argparse.ArgumentParser(prog="motiond")
     register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["servo", *(sys.argv[1:] if argv is None else argv)])
