@@ -29,6 +29,7 @@ __all__ = [
     "MAX_RATE_HZ",
     "MAX_TRAJECTORY_SAMPLES",
     "MIN_RATE_HZ",
+    "TRAJECTORIES_KEPT",
     "MachineView",
     "RigViews",
     "TrajectoryTooLong",
@@ -45,6 +46,10 @@ MAX_RATE_HZ = 1000.0
 MAX_TRAJECTORY_SAMPLES = 20_000
 """Most samples one trajectory answer holds (a 200 s clip at 100 Hz): the answer stays a few
 MB at most, however long the clip."""
+
+
+TRAJECTORIES_KEPT = 32
+"""Sampled trajectories a :class:`RigViews` keeps (the oldest is dropped first)."""
 
 
 class TrajectoryTooLong(ValueError):
@@ -142,6 +147,7 @@ class RigViews:
         self._lock = threading.Lock()
         self._urdf: str | None = None
         self._machines = _machines(behaviour)
+        self._trajectories: dict[tuple[str, float | None], tuple[JointTrajectory, float]] = {}
 
     @property
     def clips(self) -> tuple[str, ...]:
@@ -209,7 +215,18 @@ class RigViews:
             samples = max(2, math.ceil(duration / step - 1e-9) + 1)
         if samples > MAX_TRAJECTORY_SAMPLES:
             raise TrajectoryTooLong(name, duration, samples)
-        return clip_joint_trajectory(clip, step)
+        key = (name, rate_hz)
+        with self._lock:
+            kept = self._trajectories.get(key)
+        if kept is None:
+            # Sampled once per (clip, rate): every dashboard open asks the same, and the work
+            # shares the interpreter with the control loop.
+            kept = clip_joint_trajectory(clip, step)
+            with self._lock:
+                self._trajectories[key] = kept
+                while len(self._trajectories) > TRAJECTORIES_KEPT:
+                    self._trajectories.pop(next(iter(self._trajectories)))
+        return kept
 
 
 def _machines(behaviour: RigBehaviour) -> tuple[MachineView, ...]:

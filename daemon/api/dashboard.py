@@ -293,7 +293,7 @@ def add_dashboard_routes(app: FastAPI, service: RigService) -> DashboardFiles:
         },
         tags=["rig"],
     )
-    async def get_urdf() -> Response:
+    def get_urdf() -> Response:  # not async: the first call builds the URDF off the event loop
         """The rig's URDF, exactly as ``motiond urdf CONFIG`` writes it: links named by their
         joints with inertias and simple shapes, joints with limits, virtual joints as joints."""
         try:
@@ -365,7 +365,7 @@ def add_dashboard_routes(app: FastAPI, service: RigService) -> DashboardFiles:
         },
         tags=["rig"],
     )
-    async def get_clip_trajectory(
+    def get_clip_trajectory(  # not async: FastAPI runs it off the event loop (streams go on)
         name: str,
         rate: Annotated[
             float | None,

@@ -2,7 +2,7 @@
 // on/off, hold, reset and E-stop — each one POST of the public API. What the API answers (a 409
 // with the loop's reason, a 422, the daemon gone) is shown to the user, never swallowed.
 
-import { post } from './api.js';
+import { ApiError, post } from './api.js';
 
 const DEG = 180 / Math.PI;
 
@@ -23,7 +23,9 @@ export async function act(what, path, body) {
     say(`${what}: ${answer.reason || 'accepted'}`, 'ok');
     return answer;
   } catch (err) {
-    say(`${what} refused — ${err.reason || err.message}`, 'error');
+    if (err instanceof ApiError && (err.status === 409 || err.status === 422)) say(`${what} refused — ${err.reason}`, 'error');
+    else if (err instanceof ApiError) say(`${what}: ${err.error || `HTTP ${err.status}`} — ${err.reason}`, 'error');
+    else say(`${what}: no answer from the daemon (${err.message}) — is it running?`, 'error');
     return null;
   }
 }
