@@ -367,7 +367,7 @@ class AnyExplorer(Explorer):
         return (mem if self._canon is None else self._canon(mem), frozenset())
 
     def memory(self, key: Hashable) -> tuple[Value, ...]:
-        return cast(AnyState, key)[0]
+        return key[0]  # type: ignore[index,no-any-return]
 
     def _enabled(self, mem: Sequence[Value], running: frozenset[str]) -> list[Step]:
         out = []
@@ -620,7 +620,6 @@ class EngineExplorer(Explorer):
         self.rounds_run = 0  # rounds run on the engine (the others were known)
         self._latched: dict[int, tuple[str | None, Value | None, frozenset[str]]] = {}
         self._goals: dict[int, tuple[int, ...]] = {}  # goals met as bits -> their indices
-        self._key_sets: dict[int, frozenset[str]] = {}  # input keys as bits -> the keys
         self._at: tuple[int, int, str] = (0, 0, "")  # the compiled round's state, ticks, event
 
     def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
@@ -652,7 +651,7 @@ class EngineExplorer(Explorer):
         return None
 
     def memory(self, key: Hashable) -> tuple[Value, ...]:
-        return cast(AnyState, key)[0]
+        return key[0]  # type: ignore[index,no-any-return]
 
     def _ends_of(self, motion: str) -> list[Choice]:
         """``finished(motion)`` then ``failed(motion)``, those some transition waits for."""
@@ -691,7 +690,8 @@ class EngineExplorer(Explorer):
         return out
 
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
-        mem, counters, facts, running, ages = cast(EngineState, key)
+        here: EngineState = key  # type: ignore[assignment]
+        mem, counters, facts, running, ages = here
         e, tick = self.engine, self.tick
         out: list[tuple[Edge, Hashable]] = []
         alive = False
@@ -905,7 +905,8 @@ class EngineExplorer(Explorer):
         outs: list[Command] = []
         errors: list[str] = []
         collect = choice is None and not alone
-        self._at = (state, skipped + 1, event)
+        if self._watch:
+            self._at = (state, skipped + 1, event)
         met, tk, hit = tick.tick_round(
             m, list(counted), latched[0], latched[1], latched[2], fired, outs, errors,
             collect, self._report, self._seen_steps, self.seen,
@@ -926,9 +927,9 @@ class EngineExplorer(Explorer):
             resets = tuple(sorted({i for sid in done for i in steps[sid].reset_timers}))
         takes: frozenset[str] | None = None
         if collect:
-            takes = self._key_sets.get(tk)
+            takes = tick.key_sets.get(tk)
             if takes is None:
-                takes = self._key_sets[tk] = tick.keys_of(tk)
+                takes = tick.keys_of(tk)
         goals = self._goals.get(met) if met else ()
         if goals is None:
             goals = self._goals[met] = tuple(k for k in range(met.bit_length()) if met >> k & 1)
@@ -945,22 +946,29 @@ class EngineExplorer(Explorer):
         self, arrival: int, choice: Input | None
     ) -> tuple[str | None, Value | None, frozenset[str]]:
         """What the round sees of an arrival: a client event's label and value as the
-        engine's latch takes it into the inbox, or a fact's keys (or nothing)."""
-        found = self._latched.get(arrival)
-        if found is None:
-            found = (None, None, frozenset())
-            if choice is not None and not isinstance(choice, SensorSample):
+        engine's latch takes it into the inbox, or a fact's keys (or nothing); kept by arrival
+        here and by input with the compiled tick."""
+        found: tuple[str | None, Value | None, frozenset[str]] = (None, None, frozenset())
+        if choice is not None and not isinstance(choice, SensorSample):
+            assert self.tick is not None
+            which = (choice, type(getattr(choice, "value", None)))  # 1 == 1.0 == True
+            known = self.tick.latched.get(which)
+            if known is None:
                 e = self.engine
                 e._restore(self.net.initial_memory, e._counters)
                 e._latch((choice,), [])
                 if e._inbox:
                     head = e._inbox[0]
-                    found = (head.label, head.value, frozenset())
+                    known = (head.label, head.value, frozenset())
                 elif e._facts:
-                    found = (None, None, e._facts[0][0])
+                    known = (None, None, e._facts[0][0])
+                else:
+                    known = found
                 e._restore(self.net.initial_memory, e._counters)
-            if arrival > 0:  # sensor samples (-1) latch into the memory: nothing to keep
-                self._latched[arrival] = found
+                self.tick.latched[which] = known
+            found = known
+        if arrival >= 0:  # sensor samples (-1) latch into the memory: nothing to keep
+            self._latched[arrival] = found
         return found
 
     def _takes(self, combo: tuple[Value, ...]) -> frozenset[str]:

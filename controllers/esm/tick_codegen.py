@@ -41,10 +41,11 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import cast
 
 from .commands import Command
+from .engine import Input
 from .expr import code_of
 from .model import Network, Step
 from .semantics import StepError, apply_step
@@ -100,14 +101,21 @@ class CompiledTick:
 
     def takes(self, combo: Sequence[Value]) -> frozenset[str]:
         """The inputs some step could take in the combination of machine states ``combo``."""
-        bits = self.takes_bits(*(combo[i] for i in self.taking))
-        return self.keys_of(bits)
+        return self.keys_of(self.takes_bits(*(combo[i] for i in self.taking)))
 
     def keys_of(self, bits: int) -> frozenset[str]:
-        """The input keys of ``bits`` (as ``takes_bits`` sets them)."""
-        return frozenset(key for i, key in enumerate(self.input_keys) if bits >> i & 1)
+        """The input keys of ``bits`` (as ``takes_bits`` sets them; kept per network)."""
+        found = self.key_sets.get(bits)
+        if found is None:
+            found = frozenset(key for i, key in enumerate(self.input_keys) if bits >> i & 1)
+            self.key_sets[bits] = found
+        return found
 
     taking: tuple[int, ...] = ()
+    key_sets: dict[int, frozenset[str]] = field(default_factory=dict)
+    latched: dict[tuple[Input, type], tuple[str | None, Value | None, frozenset[str]]] = field(
+        default_factory=dict
+    )  # what the round sees of an input (explore.EngineExplorer._latch_of), kept per network
 
 
 class _Bad(Exception):
@@ -162,7 +170,8 @@ def _expr(fn: Callable[[Sequence[Value]], Value], k: _Names, budget: list[int]) 
     budget[0] -= 1
     kind = code[0]
     if kind == "const":
-        return f"({k.lit(code[1])})"
+        text = k.lit(code[1])
+        return text if text[0] != "-" else f"({text})"
     if kind == "slot":
         return f"m[{int(code[1])}]"
     if kind == "not":
@@ -323,7 +332,8 @@ def _fire(
         out.append(f"if not gm & {1 << j} and {_call(p.fn, k)}:")
         out.append(f"    gm |= {1 << j}")
     taking = _taking(net)
-    if taking:
+    moved = {slot for slot, target in s.targets if dict(s.sources).get(slot) != target}
+    if moved & set(taking):  # else the states that decide what could be taken are as before
         out.append("if collect:")
         out.append(f"    tk |= takes_bits({', '.join(f's{i}' for i in taking)})")
     if rescan:

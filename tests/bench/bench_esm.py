@@ -5,7 +5,10 @@
   10-machine network (a token ring of 10 stations, each reporting to the next);
 - checker time [ms], states and states/s per mode for every shipped example, and the search
   alone (``explore``: states/s, ms, the ticks or edges explored, in engine mode the rounds
-  run on the engine, and the load average beside each figure);
+  run, and the load average beside each figure); in engine mode the search on the network's
+  compiled tick (the default) and on the engine itself (``compiled=False``, the path before
+  issue 18's tick compiler) interleaved, with µs per state, the compile time per network, and
+  the whole ``check`` of a freshly loaded network (the compile included) both ways;
 - n free 4-state fingers, n = 5..10: with the symmetry reduction (the default; C(n+3, 3)
   orbits) and without it (``symmetry=False``, 4^n states; up to ``--full-upto``, default 7:
   8 took 16-18 s before issue 18);
@@ -41,7 +44,9 @@ from motiond.controllers.esm import (
     Network,
     check,
     load_network_text,
+    tick_codegen,
 )
+from motiond.controllers.esm import explore as explore_module
 from motiond.controllers.esm.explore import AnyExplorer, EngineExplorer, explore
 
 EXAMPLES = Path(str(resources.files("motiond.controllers.esm") / "examples"))
@@ -138,15 +143,17 @@ def check_time(
     }
 
 
-def search_rate(network: Network, mode: str, repeat: int = 20) -> dict[str, object]:
+def search_rate(
+    network: Network, mode: str, repeat: int = 20, compiled: bool = True
+) -> dict[str, object]:
     """The breadth-first search alone, best of ``repeat`` (a fresh explorer each time, its
-    construction not timed): states/s, ms, the ticks (edges) it explored and, in engine mode,
-    how many of their rounds it ran on the engine (the others it knew); the 1-minute load
-    average of the machine while it ran."""
+    construction not timed): states/s, µs per state, ms, the ticks (edges) it explored and,
+    in engine mode, how many rounds it ran (the others it knew); the 1-minute load average
+    of the machine while it ran.  ``compiled=False``: engine mode on the engine's own tick."""
     best, states, edges, rounds = float("inf"), 0, 0, None
     load0 = os.getloadavg()[0]
     for _ in range(repeat):
-        ex = AnyExplorer(network) if mode == "any" else EngineExplorer(network)
+        ex = AnyExplorer(network) if mode == "any" else EngineExplorer(network, compiled)
         t0 = time.perf_counter()
         g = explore(ex, 10**6)
         best = min(best, time.perf_counter() - t0)
@@ -154,6 +161,7 @@ def search_rate(network: Network, mode: str, repeat: int = 20) -> dict[str, obje
         rounds = ex.rounds_run if isinstance(ex, EngineExplorer) else None
     out: dict[str, object] = {
         "states_per_s": round(states / best),
+        "us_per_state": round(best * 1e6 / states, 2),
         "ms": round(best * 1e3, 3),
         "ticks" if mode == "engine" else "edges": edges,
     }
@@ -161,6 +169,59 @@ def search_rate(network: Network, mode: str, repeat: int = 20) -> dict[str, obje
         out["rounds_run"] = rounds
     out["load_avg_1min"] = round(max(load0, os.getloadavg()[0]), 2)
     return out
+
+
+def engine_search_ab(network: Network, repeat: int, runs: int = 5) -> dict[str, object]:
+    """Engine-mode search, compiled tick vs the engine's own, ``runs`` interleaved runs of
+    best-of-``repeat`` each: the median states/s and µs per state of each, every run's
+    states/s, and the compile time [ms] of the network's tick (median of ``runs``)."""
+    fast: list[dict[str, object]] = []
+    slow: list[dict[str, object]] = []
+    compile_ms: list[float] = []
+    for _ in range(runs):
+        tick_codegen._COMPILED.pop(network, None)
+        t0 = time.perf_counter()
+        tick_codegen.compiled_tick(network)
+        compile_ms.append((time.perf_counter() - t0) * 1e3)
+        fast.append(search_rate(network, "engine", repeat, compiled=True))
+        slow.append(search_rate(network, "engine", repeat, compiled=False))
+
+    def summary(results: list[dict[str, object]]) -> dict[str, object]:
+        rates = [int(str(r["states_per_s"])) for r in results]
+        per = [float(str(r["us_per_state"])) for r in results]
+        return {
+            "states_per_s_median": round(statistics.median(rates)),
+            "us_per_state_median": round(statistics.median(per), 2),
+            "states_per_s_runs": rates,
+            "ms_best": min(float(str(r["ms"])) for r in results),
+            "rounds_run": results[0].get("rounds_run"),
+            "load_avg_1min": max(float(str(r["load_avg_1min"])) for r in results),
+        }
+
+    return {
+        "compiled": summary(fast),
+        "engine_tick (before)": summary(slow),
+        "compile_ms_median": round(statistics.median(compile_ms), 2),
+    }
+
+
+def cold_check(path: Path, mode: str, compiled: bool, runs: int = 7) -> float:
+    """Median wall time [ms] of ``check`` on a freshly loaded network (loading not timed;
+    with ``compiled`` its tick is compiled within the call, as a one-off check does)."""
+    text = path.read_text(encoding="utf-8")
+    times = []
+    saved = explore_module.compiled_tick
+    try:
+        if not compiled:
+            explore_module.compiled_tick = lambda net: None  # type: ignore[assignment]
+        for _ in range(runs):
+            network = load_network_text(text, str(path))
+            t0 = time.perf_counter()
+            check(network, mode, clock=time.monotonic)
+            times.append(time.perf_counter() - t0)
+    finally:
+        explore_module.compiled_tick = saved
+    return round(statistics.median(times) * 1e3, 3)
 
 
 def startup(argv: list[str], runs: int = 5) -> float:
@@ -223,6 +284,12 @@ def main() -> None:
             search = search_rate(network, mode, repeat=args.repeat)
             entry["search_states_per_s"] = search.pop("states_per_s")
             entry["search"] = search
+            if mode == "engine":
+                entry["search_ab"] = engine_search_ab(network, args.repeat)
+                entry["check_cold_ms"] = {
+                    "compiled (compile included)": cold_check(path, mode, True),
+                    "engine_tick (before)": cold_check(path, mode, False),
+                }
             checker[f"{path.stem}/{mode}"] = entry
     fingers: dict[str, dict[str, object]] = {}
     for n in range(5, 11):
@@ -254,8 +321,11 @@ def main() -> None:
                     "start-up includes the interpreter (python -c pass)",
                     "engine-mode search: a tick's round is run once per (memory, timers run "
                     "out, input) and reused; graphs of 3-22 states run nearly every round "
-                    "once, so their states/s is the cost of a first round (13-30 us), not "
-                    "of the store",
+                    "once, so their states/s is the cost of a first round, not of the store",
+                    "search_ab: the compiled tick (tick_codegen, the default) against the "
+                    "engine's own tick (compiled=False, the path before), interleaved runs of "
+                    "best-of-repeat; the compile (compile_ms_median, once per network) is not "
+                    "in the search's time: check_cold_ms has it, on a freshly loaded network",
                     "PYTHONDONTWRITEBYTECODE (set on the dev machine) makes every start-up "
                     "compile motiond from source",
                 ],

@@ -81,6 +81,7 @@ def reference_check(
     """``check`` with the engine-mode search on the engine (the tick not compiled)."""
     with monkeypatch.context() as patch:
         patch.setattr(explore_module, "compiled_tick", lambda net: None)
+        assert EngineExplorer(network).tick is None
         return check(network, mode)
 
 
@@ -207,7 +208,7 @@ def rich_networks(draw: st.DrawFn) -> str:
     a, b = draw(st.sampled_from(states)), draw(st.sampled_from(states[:2]))
     lines += [
         f'never: "m0 == {a} and m1 == {b} and m0.x == {draw(st.integers(-2, 2))}"',
-        f'possibly: ["m1 == {b} and m0 == S1"]',
+        f'possibly: ["m1 == {b} and m0 == S1", "d > 3 and m0 == {a}"]',  # d: a sensor
         f'always_can_reach: ["m0 == {a}", "m1 == S1 or m0.x > 0"]',
         "whenever:",
         f'  - "m0 == {a} then m1 == {b} within {draw(st.integers(0, 3))} ticks"',
@@ -265,6 +266,7 @@ machines:
     states: [A, B]
     transitions: ["A -> B: c?go", "B -> A after 2s"]
 never: "m0 == S2 and m1 == B and m0.x == 2"
+possibly: "d > 3 and m0 == S1"
 always_can_reach: "m0 == S0"
 """
 
