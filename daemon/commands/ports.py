@@ -28,6 +28,16 @@ from motiond.drivers.port_discovery import (
 
 __all__ = ["register", "run_ports"]
 
+DESCRIPTION = (
+    "Lists every USB serial port with its VID:PID, serial number, manufacturer and product, the "
+    "stable /dev/serial/by-id/ path to put in a config and a guess of the adapter (U2D2, "
+    "Waveshare bus-servo board, CH340, ...), then checks what bites on Linux - the dialout "
+    "group, brltty, ModemManager, the FTDI latency timer - and says how to fix each. --replug "
+    "names the port an adapter gets: unplug it, press Enter, plug it in, press Enter (or "
+    "--wait-seconds N without prompts). --json prints one JSON object."
+)
+"""The ``--help`` description (the module docstring as plain text)."""
+
 REPLUG_SETTLE = 5.0  # [s] after Enter, how long udev may take to make the new device node
 
 
@@ -149,7 +159,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "ports",
         help="list serial ports (adapter, VID:PID, stable path) and check dialout, brltty, "
         "ModemManager, FTDI latency",
-        description=__doc__.split("\n\n")[1].replace("\n", " ") if __doc__ else None,
+        description=DESCRIPTION,
     )
     p.add_argument(
         "--replug",

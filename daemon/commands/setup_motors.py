@@ -57,6 +57,17 @@ __all__ = [
 
 EXIT_DONE, EXIT_REFUSED, EXIT_BAD_CONFIG, EXIT_CANNOT_RUN = 0, 1, 2, 3
 
+DESCRIPTION = (
+    "For each servo of the config, in its order: connect only that servo, press Enter; it is "
+    "found at whatever baud rate, protocol and ID it has (factory defaults first), its model "
+    "checked against the config, its ID and baud rate written (EEPROM, torque off) and read "
+    "back at the new rate. More than one motor answering is refused before anything is written. "
+    "Servos set up are recorded in $XDG_STATE_HOME/motiond/setup-motors-RIG.json and skipped "
+    "by the next run (--restart forgets them). Exit 0: done; 1: a servo refused; 2: bad "
+    "config; 3: the port cannot be opened or a motiond runs on the rig."
+)
+"""The ``--help`` description (the module docstring as plain text)."""
+
 OpenLine = Callable[[str, int], drivers.SerialLike]
 """Opens a port at a baud rate [bit/s] for this process alone (the daemon's locked open)."""
 
@@ -294,7 +305,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "setup-motors",
         help="give each new servo its ID and baud rate from the config, one at a time",
-        description=" ".join(__doc__.split("\n\n")[1].split()) if __doc__ else None,
+        description=DESCRIPTION,
     )
     p.add_argument("config", help="rig YAML path or bundled rig name")
     p.add_argument("--joint", action="append", metavar="NAME",
