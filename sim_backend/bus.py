@@ -109,6 +109,8 @@ class SimulatedBus:
                 )
             s.table.set(s.names.baud, index)
             s.persist_eeprom()  # a configured rig: the rate survives reboots
+        if s.firmware.power_on is None:  # powered on now: its cycles run from the clock's time
+            s.firmware.power_on_at(self.clock.now())
         self.servos.append(s)
         return s
 

@@ -3,7 +3,11 @@
 the motor's physics, and the present values it publishes.
 
 Time advances in fixed control cycles of :data:`CONTROL_PERIOD` (1 ms, i.e. 1 kHz); the state
-reported on the bus is the state at the last whole cycle. Gains are the control table's, in
+reported on the bus is the state at the last whole cycle. The cycles count from the servo's
+power-on (:meth:`Firmware.power_on_at`: the clock's time when it is put on a bus, else the
+first time it is given), not from 0, so a bus on a clock that reads 10⁶ s — ``time.monotonic()``
+eleven days after boot — runs as one that starts at 0; the Realtime Tick counts from power-on.
+Gains are the control table's, in
 the firmware's raw units (e-Manual controller diagrams: KPP = P/128, KPI = I/65536, KPD = D/16,
 KVP = P/128, KVI = I/65536; output in PWM units of 885 = 100 % duty).
 """
@@ -58,7 +62,9 @@ class Firmware:
 
     def __init__(self, servo: SimServo, position: float) -> None:
         self.servo = servo
-        self.t = 0.0
+        self.t = 0.0  # [s] the time of the last whole control cycle
+        self.power_on: float | None = None  # [s] when the cycles started (power_on_at)
+        self.cycles = 0  # whole control cycles run by update() since power-on
         self.supply = servo.motor.voltage  # [V]
         self.external_torque = 0.0  # [N·m] applied by a load or the rig
         self.load_inertia = 0.0  # [kg·m²] added at the output shaft
@@ -182,6 +188,8 @@ class Firmware:
     # -- the host's writes -----------------------------------------------------------------
     def note_packet(self, t: float) -> None:
         """An instruction packet arrived at ``t`` [s] (feeds the Bus Watchdog)."""
+        if self.power_on is None:
+            self.power_on_at(t)
         self.last_packet = t
 
     def check_item(self, item: ItemSpec, value: int) -> WriteRefusal | None:
@@ -278,15 +286,40 @@ class Firmware:
         return bool(self.hardware_error & self.servo.table.get("Alarm LED"))
 
     # -- time ------------------------------------------------------------------------------
+    def power_on_at(self, t: float) -> None:
+        """Power on at ``t`` [s]: the control cycles run from ``t`` (the simulated bus calls it
+        with its clock's time when the servo is put on it; :meth:`update` and
+        :meth:`note_packet` with the first time they are given, for a servo on no bus). The
+        state is kept; the last cycle's and the last packet's time become ``t``."""
+        if not math.isfinite(t):
+            raise ValueError(f"servo {self.servo.slot}: power-on time must be finite (got {t!r} s)")
+        self.power_on = t
+        self.cycles = 0
+        self.t = t
+        self.last_packet = t
+
     def update(self, t: float) -> None:
-        """Run whole control cycles up to time ``t`` [s] (a rig runs its servos itself)."""
+        """Run whole control cycles up to time ``t`` [s] (a rig runs its servos itself).
+
+        Cycle ``n`` runs at ``power_on + n * CONTROL_PERIOD``, computed from the count rather
+        than summed: at 10⁶ s a float's step is 1.2e-10 s and a running sum of 1 ms would drift
+        by 5e-11 s a cycle; the slack of the comparison grows with the clock for the same
+        reason."""
+        start = self.power_on
+        if start is None:
+            self.power_on_at(t)
+            start = t
         if self.driven_by_rig:
             return
+        n = self.cycles
+        slack = 1e-12 + 1e-15 * abs(t)  # [s] a float's rounding at the clock's magnitude
         stepped = False
-        while self.t + CONTROL_PERIOD <= t + 1e-12:
-            self.t += CONTROL_PERIOD
+        while start + (n + 1) * CONTROL_PERIOD <= t + slack:
+            n += 1
+            self.t = start + n * CONTROL_PERIOD
             self.step(CONTROL_PERIOD)
             stepped = True
+        self.cycles = n
         if stepped:
             self.dirty = True
 
@@ -499,7 +532,8 @@ class Firmware:
                 int(moving),
                 round(sense * self.traj_velocity / RPM_0229),
                 round(self._ticks(sense * self.traj_position) + offset),
-                round(self.t * 1000.0) % 32768,
+                round((self.t - (self.power_on if self.power_on is not None else 0.0)) * 1e3)
+                % 32768,
             ]
         elif s.family == "feetech":
             step_rate = sense * self.velocity * self.ticks_per_rad

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -114,7 +115,10 @@ class SimSerial:
             # Wait, at most one poll quantum, for as many of the wanted bytes as will arrive.
             now = bus.clock.now()
             nxt = bus.next_arrival(size)
-            step = bus.poll_quantum if nxt is None else min(bus.poll_quantum, max(1e-9, nxt - now))
+            # At least a few of the float's steps at ``now``: past ~10⁷ s 1 ns is below one
+            # (3.7e-9 s at 3.2e7 s) and adding it would leave the clock where it is, for ever.
+            least = max(1e-9, 4.0 * math.ulp(now))
+            step = bus.poll_quantum if nxt is None else min(bus.poll_quantum, max(least, nxt - now))
             bus.clock.advance(step)
             data = bus.host_read(size)
         self.rx_bytes += len(data)
