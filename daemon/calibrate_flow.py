@@ -145,7 +145,15 @@ def calibrate_by_hand(
     model = bus.model(sid)
     label = f"joint {joint} (servo ID {sid}, {model.name}, bus {servo.bus})"
     reply = bus.ping(sid)
-    del reply  # it answers: the bus has it
+    number = reply.model_number  # a Feetech ping reads Model's two bytes in its table's order
+    if model.protocol is drivers.Protocol.FEETECH and len(reply.model_bytes) == 2:
+        number = int.from_bytes(reply.model_bytes, model.table.order.value)
+    if number != model.number:
+        raise CalibrationAborted(
+            f"{label}: the servo answering as ID {sid} is model number {number}, not the "
+            f"config's {model.name} ({model.number}): fix the config's model, or the servo's ID "
+            "(motiond setup-motors)"
+        )
     found = read_found_state(partial(bus.read_register, sid), model, sid)
     resets = frame_resets(found, model)
     ours = (
