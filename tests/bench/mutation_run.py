@@ -104,6 +104,7 @@ TESTS: dict[str, list[str]] = {
         "tests/drivers/test_read_state.py",
     ],
     "drivers/wire.py": [
+        "tests/drivers/test_late_clock.py",
         "tests/drivers/test_families.py",
         "tests/drivers/test_conformance.py",
         "tests/drivers/test_adapter_echo.py",
@@ -119,6 +120,7 @@ TESTS: dict[str, list[str]] = {
         "tests/drivers/test_faults_conformance.py",
     ],
     "drivers/bus_recovery.py": [
+        "tests/drivers/test_mutants_recovery.py",
         "tests/drivers/test_ax_recovery.py",
         "tests/drivers/test_faults_conformance.py",
         "tests/daemon/test_reboot_patience.py",
@@ -210,8 +212,8 @@ _HELPER = "--_cosmic-ray-db"  # the hidden mode run by the tool interpreter (imp
 
 def _db_helper(argv: list[str]) -> None:
     """Read or mark a cosmic-ray session with its own API (run by the tool interpreter)."""
-    from cosmic_ray.work_db import WorkDB, use_db  # type: ignore[import-not-found]
-    from cosmic_ray.work_item import WorkerOutcome, WorkResult  # type: ignore[import-not-found]
+    from cosmic_ray.work_db import WorkDB, use_db  # type: ignore[import-not-found, import-untyped, unused-ignore]
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult  # type: ignore[import-not-found, import-untyped, unused-ignore]
 
     action, db_path = argv[0], argv[1]
     with use_db(db_path, WorkDB.Mode.open) as db:
@@ -267,7 +269,7 @@ def _run(cmd: list[str], **kw: Any) -> subprocess.CompletedProcess[str]:
 def _tool_python(work: Path) -> str:
     """The interpreter that runs cosmic-ray: this one if it has it, else a venv of its own."""
     try:
-        import cosmic_ray  # type: ignore[import-not-found]  # noqa: F401
+        import cosmic_ray  # type: ignore[import-not-found, import-untyped, unused-ignore]  # noqa: F401
 
         return sys.executable
     except ImportError:

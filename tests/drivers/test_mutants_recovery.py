@@ -1,0 +1,100 @@
+"""Recovery behaviours no test checked (mutation run of 21 Dec 2026, drivers/bus_recovery.py;
+docs/testing.md): the AX-12A's alarm is released with torque off, the not-armed error names
+each read-back that failed, a servo that still reports a hardware error with torque on is not
+called recovered, and ``stats.recoveries`` counts recoveries.
+
+Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
+AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
+and Torque Limit is changed to the value other than 0, the motor can be operated again" — with
+Torque Enable still 1 it drives at once, toward whatever goal it last had).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from motiond.drivers import Fault, ServoHardwareError
+from motiond.sim_backend import Fault as SimFault
+from motiond.sim_backend import FaultKind
+
+from .conftest import Rig, build_rig
+from .test_ax_recovery import _loaded_ax
+
+WRITE, TORQUE_ENABLE, TORQUE_LIMIT = 0x03, 24, 34
+
+
+def _overloaded_ax() -> Rig:
+    rig = _loaded_ax()
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=1, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    rig.sim.step(0.002)
+    assert rig.bus.read_state().faults[0] & Fault.OVERLOAD
+    return rig
+
+
+def test_the_ax_alarm_is_released_with_torque_off() -> None:
+    """Torque Limit is rewritten only while Torque Enable reads 0 on the servo: the release
+    must not drive the joint before it is re-armed at its present position."""
+    rig = _overloaded_ax()
+    sim = rig.sim.servo(1)
+    assert sim.table.get("Torque Enable") == 1  # the alarm leaves it as it was
+    at_release: list[int] = []
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        if packet[4] == WRITE and packet[5] == TORQUE_LIMIT and packet[6] != 0:
+            at_release.append(sim.table.get("Torque Enable"))
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    assert rig.bus.recover(1), rig.bus.recovery_error
+    assert at_release  # Torque Limit restored (the release, then the RAM settings) ...
+    assert set(at_release) == {0}  # ... each time with torque off
+    assert sim.table.get("Torque Enable") == 1  # re-armed afterwards
+
+
+def test_recoveries_are_counted() -> None:
+    rig = _overloaded_ax()
+    assert rig.bus.stats.recoveries == 0
+    assert rig.bus.recover(1), rig.bus.recovery_error
+    assert rig.bus.stats.recoveries == 1
+    sim = rig.sim.servo(1)
+    sim.firmware.temperature = 85.0  # a second alarm, whose cause persists: counted too
+    rig.sim.step(0.002)
+    rig.bus.read_state()
+    assert not rig.bus.recover(1)
+    assert rig.bus.stats.recoveries == 2
+
+
+def test_a_recovery_that_does_not_take_names_torque_enable_read_back() -> None:
+    """A hot STS3215 (no Hardware Error Status to read after its restart) latches overheating
+    again and keeps torque off: the error says that Torque Enable reads 0, not only that an
+    error bit is set."""
+    rig = build_rig("STS3215", 2, health_period=0.05)
+    rig.bus.enable_torque()
+    sim = rig.sim.servo(2)
+    sim.firmware.temperature = 95.0  # above its Temperature Limit (70 °C)
+    rig.sim.step(0.002)
+    assert rig.bus.read_state(health=True).faults[1] & Fault.OVERHEATING
+    assert not rig.bus.recover(2)
+    err = rig.bus.recovery_error
+    assert isinstance(err, ServoHardwareError)
+    assert "Torque Enable reads 0 after writing 1" in str(err)
+    assert sim.table.get(sim.names.torque_enable) == 0
+
+
+def test_an_ax_reporting_a_hardware_error_is_not_armed_though_it_holds_torque() -> None:
+    """Alarm Shutdown 0x20 (overload only): a hot AX-12A keeps Torque Limit and reports
+    overheating in every status packet.  Torque Enable and Torque Limit read back fine, so
+    only the error bit tells: torque-on refused."""
+    rig = build_rig("AX-12A", 1, positions=[0.0], servo_kwargs={"shutdown": 0x20})
+    sim = rig.sim.servo(1)
+    assert sim.table.get("Shutdown") == 0x20  # AX-12A Alarm Shutdown (18)
+    sim.firmware.temperature = 85.0  # above its Temperature Limit (70 °C)
+    rig.sim.step(0.002)
+    with pytest.raises(ServoHardwareError, match=r"servo ID 1: .*not armed") as err:
+        rig.bus.enable_torque()
+    assert "the servo reports a hardware error" in str(err.value)
+    assert "Torque Enable reads" not in str(err.value)
+    assert "Torque Limit reads" not in str(err.value)
+    assert sim.table.get("Torque Limit") != 0  # held: the error is the only sign
