@@ -36,7 +36,7 @@ from motiond.drivers.calibration import (
     write_eeprom,
 )
 from motiond.drivers.found_state import read_found_state
-from motiond.drivers.names import HOMING_OFFSET, PRESENT_POSITION, TORQUE_ENABLE
+from motiond.drivers.names import GOAL_POSITION, HOMING_OFFSET, PRESENT_POSITION, TORQUE_ENABLE
 from motiond.drivers.startup import RegisterWrite
 
 __all__ = [
@@ -46,11 +46,18 @@ __all__ = [
     "Operator",
     "by_id_path",
     "calibrate_by_hand",
+    "guided_range",
 ]
 
 MIN_DIRECTION_MOVE = math.radians(5.0)  # [rad at the shaft] less is not a direction
 MIN_RANGE = math.radians(10.0)  # [rad at the joint] less is not a range
 ZERO_READS = 5  # reads averaged at the zero pose and after the positive move
+
+
+GUIDED_STEP = math.radians(2.0)  # [rad at the shaft] per goal step of the guided range
+GUIDED_PERIOD = 0.1  # [s] between goal steps
+GUIDED_STALL = math.radians(6.0)  # [rad] the shaft this far behind its goal: a stop
+GUIDED_TORQUE = 0.3  # fraction of the servo's output the guided range may use
 
 
 class CalibrationAborted(RuntimeError):
@@ -112,6 +119,80 @@ class _Track:
         return sum(self.read() for _ in range(ZERO_READS)) / ZERO_READS
 
 
+def _torque_cap(bus: drivers.ServoBus, sid: int, fraction: float) -> tuple[str, int, int]:
+    """(register, value to restore, capped value): Dynamixel X's Goal PWM (it caps the output
+    in every mode), Feetech's and the AX's Torque Limit (RAM)."""
+    model = bus.model(sid)
+    for name, limit in (("Goal PWM", "PWM Limit"), ("Torque Limit", "Max Torque Limit"),
+                        ("Torque Limit", "Max Torque")):  # fmt: skip
+        if name in model.table:
+            top = bus.read_register(sid, limit) if limit in model.table else 1000
+            return name, bus.read_register(sid, name), max(1, round(fraction * top))
+    raise CalibrationAborted(f"{model.name} has no torque cap for a guided range; move it by hand")
+
+
+def guided_range(
+    bus: drivers.ServoBus,
+    sid: int,
+    zero: float,
+    sleep: Callable[[float], None],
+    *,
+    torque: float = GUIDED_TORQUE,
+) -> tuple[float, float]:
+    """The shaft angles [rad] of the joint's two stops, found with torque on under a low cap:
+    the goal stepped away from ``zero`` by :data:`GUIDED_STEP` every :data:`GUIDED_PERIOD`
+    until the shaft stays :data:`GUIDED_STALL` behind it (or the servo's single-turn range
+    ends), each way, then back to ``zero`` and torque off, the cap restored.
+
+    Raises:
+        CalibrationAborted: the servo is not in position mode, or has no torque cap.
+    """
+    model = bus.model(sid)
+    if "Operating Mode" in model.table and bus.read_register(sid, "Operating Mode") not in (
+        3 if model.protocol is not drivers.Protocol.FEETECH else 0,
+    ):
+        raise CalibrationAborted(f"servo ID {sid} is not in position mode: move it by hand")
+    name, restore, cap = _torque_cap(bus, sid, torque)
+    per_rad = model.ticks_per_rev / (2.0 * math.pi)
+
+    def goal(theta: float) -> None:
+        ticks = round(model.zero_ticks + theta * per_rad)
+        bus.write_register(sid, GOAL_POSITION, ticks)
+
+    track = _Track(bus, sid)
+    ends: list[float] = []
+    try:
+        bus.write_register(sid, name, cap)
+        here = track.read()
+        goal(here)
+        bus.write_register(sid, TORQUE_ENABLE, 1)
+        for sense in (1, -1):
+            target = track.read()
+            while True:
+                step = target + sense * GUIDED_STEP
+                ticks = model.zero_ticks + step * per_rad
+                if not model.position_min_ticks <= ticks <= model.position_max_ticks:
+                    ends.append(track.read())  # the end of the servo's single turn
+                    break
+                target = step
+                goal(target)
+                sleep(GUIDED_PERIOD)
+                if abs(target - track.read()) > GUIDED_STALL:
+                    ends.append(track.read())
+                    break
+            goal(zero)
+            for _ in range(100):  # back to the zero before the other side (at most 10 s)
+                sleep(GUIDED_PERIOD)
+                if abs(track.read() - zero) < GUIDED_STALL / 2:
+                    break
+    finally:
+        with contextlib.suppress(drivers.DriverError):
+            bus.write_register(sid, TORQUE_ENABLE, 0)
+        with contextlib.suppress(drivers.DriverError):
+            bus.write_register(sid, name, restore)
+    return ends[0], ends[1]
+
+
 def calibrate_by_hand(
     rig: RigConfig,
     joint: str,
@@ -121,6 +202,7 @@ def calibrate_by_hand(
     write_servo: bool = False,
     recorded_homing_offset: int | None = None,
     yes: bool = False,
+    guided: Callable[[float], None] | None = None,
 ) -> CalibratedJoint:
     """Calibrate one joint by hand (see the module docstring).
 
@@ -133,6 +215,8 @@ def calibrate_by_hand(
         recorded_homing_offset: The Homing Offset the rig's present calibration file records
             for the joint (motiond's own: reset without asking).
         yes: Agree to putting another tool's frame back to the factory's without asking.
+        guided: Find the range with torque on (:func:`guided_range`) instead of by hand,
+            sleeping with this function [s] between steps; None: by hand.
 
     Raises:
         CalibrationAborted: declined, or a move too small to tell a direction or a range.
@@ -187,10 +271,19 @@ def calibrate_by_hand(
             f"direction (at least {math.degrees(MIN_DIRECTION_MOVE):.0f}°); calibrate it again"
         )
     direction = 1 if moved > 0 else -1
-    operator.wait(
-        f"Move {joint} through its whole range, to both ends, then press Enter", track.sample
-    )
-    ends = sorted(direction * (t - zero) / j.gear_ratio for t in (track.low, track.high))
+    if guided is None:
+        operator.wait(
+            f"Move {joint} through its whole range, to both ends, then press Enter", track.sample
+        )
+        extremes = (track.low, track.high)
+    else:
+        operator.wait(
+            f"Let go of {joint} and keep clear: it moves by itself to both ends under "
+            f"{GUIDED_TORQUE:.0%} torque; press Enter",
+            track.sample,
+        )
+        extremes = guided_range(bus, sid, zero, guided)
+    ends = sorted(direction * (t - zero) / j.gear_ratio for t in extremes)
     lower, upper = min(ends[0], 0.0), max(ends[1], 0.0)
     if upper - lower < MIN_RANGE:
         raise CalibrationAborted(

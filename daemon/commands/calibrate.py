@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
@@ -116,8 +117,12 @@ def calibrate_rig(
     yes: bool = False,
     path: Path | None = None,
     now: Callable[[], datetime] = lambda: datetime.now(timezone.utc),
+    guided: Callable[[float], None] | None = None,
 ) -> tuple[Calibration, Path, Path | None]:
     """Calibrate ``joints`` (default: every driven joint) and write the rig's file.
+
+    ``guided``: find the ranges with torque on under a low cap, sleeping with it [s] between
+    steps (:func:`~motiond.daemon.calibrate_flow.guided_range`); None: by hand.
 
     Returns:
         The calibration written, where, and where the previous version was kept (or None).
@@ -150,6 +155,7 @@ def calibrate_rig(
             measured[name] = calibrate_by_hand(
                 rig, name, buses[servo.bus], operator,
                 write_servo=write_servo, recorded_homing_offset=recorded, yes=yes,
+                guided=guided,
             )  # fmt: skip
     finally:
         for bus in buses.values():
@@ -158,7 +164,8 @@ def calibrate_rig(
     kept.update(measured)
     order = [j.name for j in rig.actuated() if j.name in kept]
     stamp = now().astimezone(timezone.utc).isoformat(timespec="seconds")
-    cal = Calibration(rig.name, stamp, "hand", {n: kept[n] for n in order}, str(where))
+    method = "hand" if guided is None else "guided"
+    cal = Calibration(rig.name, stamp, method, {n: kept[n] for n in order}, str(where))
     previous = write_atomically(where, dump_calibration(cal))
     return cal, where, previous
 
@@ -212,7 +219,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         cal, where, previous = calibrate_rig(
             rig, make_bus, operator, joints=args.joint or (), write_servo=args.write_servo,
-            yes=args.yes,
+            yes=args.yes, guided=time.sleep if args.guided else None,
         )  # fmt: skip
     except CalibrationAborted as exc:
         print(f"motiond calibrate: {exc}; nothing written", file=sys.stderr)
@@ -270,6 +277,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         action="store_true",
         help="also set each servo's Homing Offset so it reads its centre at the joint's zero "
         "(Dynamixel X, Feetech STS; recorded in the file)",
+    )
+    p.add_argument(
+        "--guided",
+        action="store_true",
+        help="find each range with torque on: small steps under 30%% torque until the servo "
+        "stalls at each end (zero and direction still by hand)",
     )
     p.add_argument(
         "--yes",

@@ -68,6 +68,11 @@ class Lamp:
         for j in self.rig.actuated():
             self.physics.release(j.name)
 
+    def sleep(self, seconds: float) -> None:
+        """Virtual time passes for the lamp (a guided range's pause between steps)."""
+        self.clock.advance(seconds)
+        self.line.run_until(self.clock.now())
+
     def shaft(self, joint: str) -> float:
         """The simulated servo's shaft angle [rad] from its centre (the oracle)."""
         j = self.rig.joints[joint]
@@ -111,6 +116,9 @@ class HandOperator:
 
     def wait(self, prompt: str, sample: Callable[[], None]) -> None:
         self.prompts.append(prompt)
+        if prompt.startswith("Let go of "):  # a guided range: the servo moves it now
+            self.lamp.physics.release(prompt.split()[3])
+            return
         joint = prompt.split()[1]
         lower, upper = self.lamp.limits[joint]
         if "zero pose" in prompt:

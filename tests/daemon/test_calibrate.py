@@ -170,3 +170,23 @@ def test_a_move_too_small_for_a_direction_is_refused(tmp_path: Path) -> None:
     with pytest.raises(CalibrationAborted, match="too little to tell a direction"):
         calibrate_rig(lamp.rig, lamp.make_bus(lamp.rig), operator, joints=["shoulder"])
     assert not (tmp_path / "state" / "motiond").exists()
+
+
+def test_a_guided_range_finds_the_hard_stops_under_a_low_torque(tmp_path: Path) -> None:
+    """Zero and direction by hand, the range with torque on under 30 % PWM: the head's goal
+    stepped each way until the servo stalls against the simulator's hard stops."""
+    lamp = Lamp()
+    lamp.hold_all()
+    operator = HandOperator(lamp)
+    cal, _, _ = calibrate_rig(
+        lamp.rig, lamp.make_bus(lamp.rig), operator, joints=["head"], guided=lamp.sleep
+    )
+    head = cal.joints["head"]
+    lower, upper = lamp.limits["head"]
+    assert cal.method == "guided"
+    assert head.direction == MOUNTED["head"][1]
+    assert head.lower == pytest.approx(lower, abs=HAND_ERROR)
+    assert head.upper == pytest.approx(upper, abs=HAND_ERROR)
+    assert any(p.startswith("Let go of head") for p in operator.prompts)
+    assert not lamp.line.servo(4).torque_on  # torque off again
+    assert lamp.line.servo(4).table.get("Goal PWM") == lamp.line.servo(4).table.get("PWM Limit")
