@@ -11,7 +11,8 @@ tool's Homing Offset or reversed direction, after the person agrees — ``--yes`
    all the while (unwrapped across the encoder's seam), the extremes in joint units are the
    **range**;
 
-and with ``write_servo`` the servo's Homing Offset set so it reads its centre at the joint's
+(or, guided, the range found with torque on under a low cap: :func:`guided_range`), and with
+``write_servo`` the servo's Homing Offset set so it reads its centre at the joint's
 zero (Dynamixel X, Feetech STS), recorded in the file. The person is an :class:`Operator`: a
 terminal, a script answering on stdin, or a test moving the simulator's hand.
 """

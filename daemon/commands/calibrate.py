@@ -6,8 +6,10 @@ Each step is a prompt ("move the shoulder to its zero pose, then press Enter"); 
 is sampled while the person moves the joint (:mod:`motiond.daemon.calibrate_flow`). The answers
 are lines on standard input, so a script (or a test) runs it without a terminal: one line per
 step, ``y`` to a question (or ``--yes``), ``--json`` for the result. ``--joint NAME`` calibrates
-some joints and keeps the file's others. Exit 0: written; 1: aborted (nothing written); 2: a
-config or file it cannot use; 3: a bus or servo it could not work with.
+some joints and keeps the file's others. ``--guided`` finds the ranges with torque on under a
+low cap instead (:func:`~motiond.daemon.calibrate_flow.guided_range`). Exit 0: written; 1:
+aborted (nothing written); 2: a config or file it cannot use; 3: a bus or servo it could not
+work with.
 """
 
 from __future__ import annotations
