@@ -325,7 +325,8 @@ def test_every_command_route_is_served_and_nothing_else() -> None:
     assert posts == {r.path for r in COMMAND_ROUTES}
     for r in COMMAND_ROUTES:
         operation = schema["paths"][r.path]["post"]
-        assert operation["operationId"] == f"post_{r.name}{r.path.replace('/', '_')}_post"
+        name = r.name.replace("/", "_")  # teach/stop: FastAPI's ids keep word characters only
+        assert operation["operationId"] == f"post_{name}{r.path.replace('/', '_')}_post"
         body = operation["requestBody"]["content"]["application/json"]["schema"]
         refs = [body.get("$ref")] + [o.get("$ref") for o in body.get("anyOf", [])]
         assert f"#/components/schemas/{r.request.__name__}" in refs
