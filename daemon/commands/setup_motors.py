@@ -137,9 +137,12 @@ def plan(rig: RigConfig, joints: Sequence[str] = (), port: str | None = None) ->
         bus = rig.buses[s.bus]
         try:
             model = drivers.model_by_name(s.model)
+        except drivers.ConfigurationError as exc:
+            raise rig.document.error(("servos", s.name, "model"), str(exc)) from None
+        try:
             baud_register_value(model, bus.baud)
         except drivers.ConfigurationError as exc:
-            raise ConfigError(str(rig.file), 1, f"servos.{s.name}", str(exc)) from None
+            raise rig.document.error(("buses", s.bus, "baud"), f"servo {s.name}: {exc}") from None
         name = joint_of.get(s.name, s.name)
         target = MotorTarget(name, model, s.id, bus.baud)
         steps.append(Step(s.name, name, s.bus, port or bus.port, target))
@@ -147,7 +150,7 @@ def plan(rig: RigConfig, joints: Sequence[str] = (), port: str | None = None) ->
         known = {n for st in steps for n in (st.servo, st.joint)}
         unknown = [j for j in joints if j not in known]
         if unknown:
-            raise ConfigError(str(rig.file), 1, "servos",
+            raise ConfigError(str(rig.file), 1, "--joint",
                               f"no joint or servo {', '.join(unknown)}; the rig has "
                               + ", ".join(st.joint for st in steps))  # fmt: skip
         steps = [st for st in steps if st.servo in joints or st.joint in joints]

@@ -243,8 +243,12 @@ def test_unknown_joint_and_bad_baud_are_config_errors(luxo: RigConfig, tmp_path:
     text = bundled_configs()["luxo-feetech"].read_text().replace("baud: 1000000", "baud: 57600")
     path = tmp_path / "slow.yaml"
     path.write_text(text)
-    with pytest.raises(ConfigError, match=r"servos\.base_yaw.*documents agree on"):
+    with pytest.raises(
+        ConfigError, match=r"buses\.main\.baud.*servo base_yaw: .*documents agree on"
+    ) as err:
         plan(load_rig_file(path))
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if "baud: 57600" in t)
+    assert err.value.line == line
 
 
 def test_progress_file_lives_in_xdg_state_home(luxo: RigConfig) -> None:
