@@ -9,7 +9,7 @@ rates so that a second motor on the bus is seen — then, only if nothing answer
 baud rate of each protocol the vendor's servos speak.  Dynamixel 2.0 has a Broadcast Ping (one
 packet, every servo answers in ID order); Protocol 1.0 and Feetech have none, so each of their
 254 IDs is pinged at each rate (:func:`full_search_seconds` says how long the full search takes:
-about 7 s for Feetech, 13 s for Dynamixel).  IDs 1 and the rig's are pinged patiently
+about 7 s for Feetech, 14 s for Dynamixel).  IDs 1 and the rig's are pinged patiently
 (:data:`PATIENT_TIMEOUT`), the others quickly.  Two servos with one ID — two
 boxes fresh from the factory, both ID 1 — answer the same request at once: a reply corrupt three
 times over is read as that, never as noise (two of one model answer a ping with the same bytes,
@@ -186,12 +186,16 @@ def _ping_seconds(protocol: Protocol, baud: int) -> float:
 
 
 def full_search_seconds(model: ModelSpec) -> float:
-    """How long the full search for a servo of ``model``'s vendor takes at most [s]: every ID
-    at every rate of each protocol without a Broadcast Ping, one Broadcast Ping per rate on
-    Protocol 2.0 (its wait: 3 ms per ID and 14 bytes per ID at the rate, as the SDK waits)."""
+    """How long the full search for a servo of ``model``'s vendor takes at most [s]: at every
+    rate of each protocol, IDs 1 and the rig's pinged patiently, then every ID where there is
+    no Broadcast Ping, one Broadcast Ping on Protocol 2.0 (its wait: 3 ms per ID and 14 bytes
+    per ID at the rate, as the SDK waits)."""
     total = 0.0
     for protocol in _search_protocols(model):
         for baud in DEFAULT_BAUDS[protocol]:
+            total += 2 * (
+                _ping_seconds(protocol, baud) - PING_TIMEOUT + PATIENT_TIMEOUT
+            )  # 1, rig's
             if protocol is Protocol.DYNAMIXEL_2:
                 total += 14 * 253 * 10 / baud + 3e-3 * 253 + 0.016
             else:

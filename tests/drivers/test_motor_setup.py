@@ -163,7 +163,7 @@ def test_a_servo_at_an_unusual_rate_and_id_is_found_by_the_full_search() -> None
     result = set_up_motor("sim", target("XL330-M288", 2, 1_000_000), bus.port,
                           clock=bus.clock.now, say=said.append)  # fmt: skip
     assert (result.found.servo_id, result.found.baud) == (9, 115_200)
-    assert said == ["searching every baud rate and ID (at most 13 s) …"]
+    assert said == ["searching every baud rate and ID (at most 14 s) …"]
     port, ph = sdk_port(bus, "XL330-M288", 1_000_000)
     assert ph.ping(port, 2) == (1200, 0, 0)
 
@@ -190,7 +190,7 @@ def test_the_full_search_costs_what_its_estimate_says() -> None:
             find_motor("sim", target(model, 1, 1_000_000), bus.port, clock=bus.clock.now)
         spent = bus.clock.now() - t0
         estimate = full_search_seconds(model_by_name(model))
-        assert 0.3 * estimate < spent <= estimate * 1.3, (model, spent, estimate)
+        assert 0.7 * estimate < spent <= estimate, (model, spent, estimate)
 
 
 def test_baud_values_are_the_servos_own() -> None:
