@@ -143,6 +143,13 @@ def render_status(status: Status, info: RigInfoResponse) -> list[str]:
         lines.append("loop: " + render_timing(status.timing))
     if status.motions:
         lines.append("motion: " + "   ".join(_motion(m) for m in status.motions))
+    if status.teach is not None:
+        t = status.teach
+        full = "" if t.recording else " — the limit reached, recording stopped"
+        lines.append(
+            f"teaching: {', '.join(t.joints)} ({t.mode}, {t.rate:g} Hz): {t.samples} samples, "
+            f"{t.seconds:.1f} s of {t.limit:g} s{full} (motionctl teach stops with Enter)"
+        )
     if status.faults:
         lines.append(f"faults: {len(status.faults)} active (motionctl faults)")
     columns = ("joint", "position", "velocity", "effort", "goal", "temp", "volt", "age", "status")

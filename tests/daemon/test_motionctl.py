@@ -6,6 +6,7 @@ import io
 import json
 import math
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -28,6 +29,7 @@ from motiond.daemon.telemetry import (
     OutcomeResponse,
     RigInfoResponse,
     Status,
+    TeachState,
 )
 from tests.daemon.test_api_support import TOKEN, FakeRig, serving, short_tmp
 
@@ -341,3 +343,48 @@ def test_send_reaches_any_command_by_name(server: ApiServer, rig: FakeRig) -> No
     code, _ = run(server, "send", "goto", 'positions={"elbow": 9}')
     assert code == 1  # the daemon refused it (outside the limits), nothing sent to the loop
     assert last(rig) == SendEvent("look", "text")
+
+
+def test_status_says_teaching() -> None:
+    status = Status(
+        rig="luxo",
+        tick=7,
+        teach=TeachState(
+            joints=["shoulder", "elbow"], mode="compliant", rate=50.0, samples=226, seconds=4.5,
+            limit=120.0, recording=True,
+        ),
+    )  # fmt: skip
+    info = RigInfoResponse(name="luxo", rate_hz=200.0, joints=[], frames=[], clips=[], events=[])
+    lines = motionctl.render_status(status, info)
+    assert lines[2] == (
+        "teaching: shoulder, elbow (compliant, 50 Hz): 226 samples, 4.5 s of 120 s "
+        "(motionctl teach stops with Enter)"
+    )
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["teach", "wave.txt"], "must end in .yaml or .yml"),
+        (["teach", ".wave.yaml"], "is the clip's name"),
+        (["teach", "/no/such/folder/wave.yaml"], "is not a writable folder"),
+        (["teach", "wave.yaml", "--tolerance", "0deg"], "an angle or a length > 0"),
+        (["teach", "wave.yaml", "--tolerance", "1 s"], "an angle or a length > 0"),
+        (["teach", "wave.yaml", "--duration", "0s"], "--duration must be > 0 s"),
+    ],
+)
+def test_teach_refuses_a_bad_command_line_before_teaching(
+    server: ApiServer,
+    rig: FakeRig,
+    argv: list[str],
+    message: str,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    tmp_path: Path,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    before = len(rig.commands)
+    code, _ = run(server, *argv)
+    assert code == 2
+    assert message in capsys.readouterr().err
+    assert len(rig.commands) == before  # nothing reached the loop
