@@ -210,17 +210,18 @@ def cold_check(path: Path, mode: str, compiled: bool, runs: int = 7) -> float:
     with ``compiled`` its tick is compiled within the call, as a one-off check does)."""
     text = path.read_text(encoding="utf-8")
     times = []
-    saved = explore_module.compiled_tick
+    names = vars(explore_module)  # the explorer's binding of compiled_tick
+    saved = names["compiled_tick"]
     try:
         if not compiled:
-            explore_module.compiled_tick = lambda net: None  # type: ignore[assignment]
+            names["compiled_tick"] = lambda net: None
         for _ in range(runs):
             network = load_network_text(text, str(path))
             t0 = time.perf_counter()
             check(network, mode, clock=time.monotonic)
             times.append(time.perf_counter() - t0)
     finally:
-        explore_module.compiled_tick = saved
+        names["compiled_tick"] = saved
     return round(statistics.median(times) * 1e3, 3)
 
 
