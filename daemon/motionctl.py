@@ -296,7 +296,7 @@ def _watch(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
 
 def _record_telemetry(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
     """``record OUT.jsonl``: every telemetry snapshot and event-log entry of the run, in the
-    recording format of :mod:`motiond.daemon.recording` (``motiond render --recording``)."""
+    recording format of :mod:`motiond.daemon.recording`, which motiond render draws."""
     from motiond.daemon.recording import DEFAULT_MAX_BYTES, parse_size, record_telemetry
 
     duration = _wait_seconds(args.duration) if args.duration is not None else None

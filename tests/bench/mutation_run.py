@@ -104,6 +104,7 @@ TESTS: dict[str, list[str]] = {
         "tests/drivers/test_read_state.py",
     ],
     "drivers/wire.py": [
+        "tests/drivers/test_mutants_wire.py",
         "tests/drivers/test_late_clock.py",
         "tests/drivers/test_families.py",
         "tests/drivers/test_conformance.py",
@@ -200,6 +201,14 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ),
     ("controllers/esm/compose.py", 228, "len(ms) > 0"): (
         "an event of one machine marked shared adds no need (needs() skips its own machine)"
+    ),
+    ("drivers/bus_tick.py", 624, ""): (
+        "_put's 4-byte big-endian branch: no big-endian table (SCS0009's, drivers/tables.py) "
+        "has a 4-byte register, so no goal is ever packed here; live again with such a model"
+    ),
+    ("drivers/bus_tick.py", 625, ""): (
+        "_put's 4-byte big-endian branch, its low half: unreachable as line 624 (no 4-byte "
+        "register in a big-endian table)"
     ),
     ("controllers/esm/compose.py", 288, "if len(combos) >= MAX_STEPS:"): (
         "every combination costs a search call and MAX_COMPOSE_SEARCH == MAX_STEPS, so the "
