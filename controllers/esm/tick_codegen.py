@@ -58,9 +58,11 @@ __all__ = [
     "tick_source",
 ]
 
-MAX_COMPILED_STEPS = 4096
-"""The most steps a network may have for its tick to be compiled (beyond it the search
-interprets the tick with the engine: the generated function would be too large)."""
+MAX_COMPILED_STEPS = 512
+"""The most steps a network may have for its tick to be compiled: beyond it the search
+interprets the tick with the engine.  Compiling is not counted against the checker's time
+budget and costs about 50 µs per step (0.08 s for 400 steps at load 15 on the 2-core dev
+machine): the cap keeps it to about 0.1 s."""
 
 Report = Callable[[list[Value], list[int]], None]
 TickRound = Callable[
