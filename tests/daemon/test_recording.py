@@ -208,9 +208,11 @@ def test_the_size_limit_stops_the_recorder_with_a_valid_file(run: Run, tmp_path:
 def test_ctrl_c_leaves_a_valid_file(run: Run, tmp_path: Path) -> None:
     out = tmp_path / "run.jsonl"
 
+    first = run.frames  # the module's run has recorded before
+
     def interrupt_at_the_tenth(snapshot: Status) -> None:
         run.on_frame(snapshot)
-        if run.frames == 10:
+        if run.frames - first == 10:
             raise KeyboardInterrupt
 
     def recorder() -> RecordingEnd:
