@@ -127,6 +127,7 @@ TESTS: dict[str, list[str]] = {
         "tests/daemon/test_reboot_patience.py",
     ],
     "drivers/bus_bring_up.py": [
+        "tests/drivers/test_mutants_bring_up.py",
         "tests/drivers/test_indirect_layout.py",
         "tests/drivers/test_modes.py",
         "tests/drivers/test_found_state.py",
@@ -201,6 +202,10 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ),
     ("controllers/esm/compose.py", 228, "len(ms) > 0"): (
         "an event of one machine marked shared adds no need (needs() skips its own machine)"
+    ),
+    ("drivers/bus_bring_up.py", 506, "max( 0, min(127"): (
+        "watchdog_period is refused outside 0.02..2.54 s (BusConfig), so round(period / 0.02) "
+        "is at least 1 and the lower clamp never acts"
     ),
     ("drivers/bus_tick.py", 624, ""): (
         "_put's 4-byte big-endian branch: no big-endian table (SCS0009's, drivers/tables.py) "
