@@ -620,7 +620,7 @@ def main() -> None:
     report: dict[str, Any] = {
         "tool": COSMIC_RAY,
         "commit": commit,
-        "seed": args.seed,
+        "seed": None if args.report_only else args.seed,  # a report does not know the run's
         "sample": sum(sizes.values()),
         "modules": {},
     }
