@@ -20,12 +20,15 @@ of it and allocates no array.  :meth:`TeachStage.stop` re-arms the joints at the
 pose (limp: goal := present, then torque on — as ``reset`` does; compliant: the hold is already
 the present pose) and hands the samples to the planner, which simplifies them into the keys of
 a clip (:mod:`motiond.daemon.teach_clip`) and shows it (``planned``) until it is started.
+A sample is skipped (counted, ``skipped``) while a taught joint's data is stale: no sample holds
+a reading older than ``safety.stale_after``.
 
 Safety: a session starts only while the daemon runs, with no motion or plan on the taught
 joints and every one of them ok; while it runs, commands that would move the rig are refused
 (the behaviour network's motions on the taught joints are cancelled); an e-stop, a shutdown
-or a fault on a taught joint ends it (``teach`` event ``aborted``, the recording dropped) and
-the e-stop and fault handling work as always.
+or a fault on a taught joint (rebooting, disabled, lost, re-armed or torqued off by something
+else; a compliant joint's passing ``stale`` excepted) ends it (``teach`` event ``aborted``, the
+recording dropped) and the e-stop and fault handling work as always.
 """
 
 from __future__ import annotations
@@ -69,6 +72,7 @@ class TeachSession:
         count: samples recorded so far.
         next_tick: the tick of the next sample.
         full: the buffer is full (recording stopped at ``limit``).
+        skipped: samples not taken because a taught joint's data was stale.
     """
 
     idx: npt.NDArray[np.intp]
@@ -85,6 +89,7 @@ class TeachSession:
     count: int = 0
     next_tick: int = 0
     full: bool = False
+    skipped: int = 0
 
     @property
     def seconds(self) -> float:
@@ -105,7 +110,7 @@ class TeachStage:
     """
 
     reads: ClassVar[frozenset[str]] = frozenset(
-        {"rig", "names", "index", "status", "phase", "q", "active", "plans", "tick_count",
+        {"rig", "names", "index", "status", "phase", "q", "age", "active", "plans", "tick_count",
          "feedforward_enabled", "motion_limits", "ref"}
     )  # fmt: skip
     writes: ClassVar[frozenset[str]] = frozenset({"teach", "hold"})
@@ -218,7 +223,11 @@ class TeachStage:
             return
         expected = JointStatus.OFF if session.mode == "limp" else JointStatus.OK
         for i in session.joints:
-            if s.status[i] != expected:
+            # a compliant joint's stale data (a late reply) passes: it holds meanwhile and
+            # rejoins by itself; its samples are skipped (_record)
+            if s.status[i] != expected and not (
+                s.status[i] == JointStatus.STALE and session.mode == "compliant"
+            ):
                 status = JointStatus(s.status[i]).name.lower()
                 self.abort(t, f"{s.names[i]} is {status}", rearm=True)
                 return
@@ -244,10 +253,15 @@ class TeachStage:
                  "reason": f"the recording reached its limit of {session.limit:g} s"},
             )  # fmt: skip
             return
+        session.next_tick += session.every
+        stale_after = s.rig.safety.stale_after
+        for i in session.joints:
+            if s.age[i] > stale_after:  # no fresh reading of this joint: no sample now
+                session.skipped += 1
+                return
         session.times[n] = t
         np.take(s.q, session.idx, out=session.samples[n])
         session.count = n + 1
-        session.next_tick += session.every
 
     # --- stop and abort --------------------------------------------------------------------------
 
@@ -302,6 +316,7 @@ class TeachStage:
             "samples": session.count,
             "seconds": session.seconds,
             "rate": session.rate,
+            "skipped": session.skipped,
         }
         self.events.event(t, "teach", {"status": "stopped", **data})
         reason = "simplifying the taught motion: its record goes planned with the clip"

@@ -128,6 +128,8 @@ def test_motionctl_teach_compliant_for_a_duration_then_play(luxo: RigPair, tmp_p
 def test_motionctl_teach_limp_until_enter(luxo: RigPair, tmp_path: Path) -> None:
     wait_for("the rig settled, every joint ok", lambda: _settled(luxo), timeout=30.0)
     start = _joints(luxo)
+    for joint, x in start.items():  # hold the lamp before it goes limp, as a person does
+        _hand(luxo, f"hand {joint} {math.degrees(x):.3f}deg speed=30")
     out = tmp_path / "lift.yaml"
     teach = subprocess.Popen(
         luxo.ctl.command("teach", str(out), "--joints", "shoulder", "elbow", "--json"),
