@@ -23,6 +23,11 @@ recorded sample, per joint:
    naming the joint and the time.
 4. **Prune**: each key of the result is dropped again if the clip without it still passes.
 
+A joint whose samples reach a little past its position limit (a limp joint taken there by hand,
+or resting on its stop: at most a quarter of its tolerance) is fitted a quarter of its tolerance
+inside the limit, within the tolerance less that shift; one farther out is refused, naming the
+joint, the value and the time.
+
 The maximum deviation reported is measured, not promised: the final clip sampled at every
 recorded time against the record.  :func:`clip_yaml` writes the clip in the clip file format
 (``docs/motion.md``) with every number in full precision, so the file loads into the very clip
@@ -32,6 +37,7 @@ that was measured.  Pure computation: no clock, no I/O.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -253,13 +259,52 @@ def simplify(
     t = t - t[0]
     tol = _tolerances(tolerance, n)
     kind = Interpolation(interpolation)
+    recorded = q
+    if limits is not None:  # a hand may take a limp joint a little past its soft limit
+        q, tol = _inside(joint_names, t, q, tol, limits, name)
     fit = _Fitter(joint_names, t, q, tol, kind, limits, name)
     keys = fit.settle(_rdp(t, q / tol))
     keys = fit.settle(fit.prune(keys))
     clip = fit.clip(keys, checked=True)
     replayed = clip.sample_grid(t)[0]
-    deviation = np.max(np.abs(replayed - q), axis=0)
-    return Keyframes(clip, tuple(keys), deviation, tol, int(t.size))
+    deviation = np.max(np.abs(replayed - recorded), axis=0)
+    return Keyframes(clip, tuple(keys), deviation, _tolerances(tolerance, n), int(t.size))
+
+
+def _inside(
+    names: tuple[str, ...],
+    t: FloatArray,
+    q: FloatArray,
+    tol: FloatArray,
+    limits: JointLimits,
+    name: str,
+) -> tuple[FloatArray, FloatArray]:
+    """The samples within the joints' position limits, and the tolerance left to fit them.
+
+    A joint whose samples reach past a limit (a limp joint taken there by hand, or resting on
+    its stop) by at most a quarter of its tolerance is fitted within ``[lower + m, upper − m]``,
+    ``m`` a quarter of its tolerance (a spline may overshoot its keys a little), with the
+    tolerance less the excess and ``m``; one farther out is refused."""
+    lim = limits.subset(names)
+    excess = np.max(np.maximum(lim.lower - q, q - lim.upper), axis=0)
+    bad = np.flatnonzero(excess > tol / 4.0)
+    if bad.size:
+        j = int(bad[0])
+        k = int(np.argmax(np.maximum(lim.lower[j] - q[:, j], q[:, j] - lim.upper[j])))
+        raise MotionError(
+            f"clip {name}: the taught motion takes {names[j]} to {q[k, j]:.4g} "
+            f"({math.degrees(q[k, j]):.1f}°) at {t[k]:.3f} s, outside its limits "
+            f"[{math.degrees(lim.lower[j]):.1f}°, {math.degrees(lim.upper[j]):.1f}°]; a clip "
+            "stays within them: teach it again inside the limits",
+            joint=names[j],
+        )
+    touching = excess > -tol / 4.0  # at, past or within a quarter tolerance of a limit
+    if not touching.any():
+        return q, tol
+    margin = np.where(touching, tol / 4.0, 0.0)
+    inside = np.clip(q, lim.lower + margin, lim.upper - margin)
+    moved = np.max(np.abs(inside - q), axis=0)
+    return inside, tol - moved
 
 
 def _too_fast(

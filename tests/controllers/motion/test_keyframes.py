@@ -154,7 +154,7 @@ def test_a_motion_faster_than_the_limits_is_refused_with_the_joint_and_time() ->
 def test_a_motion_that_starts_moving_is_refused_saying_so() -> None:
     t = np.arange(101) / 100.0
     q = np.zeros((t.size, 3))
-    q[:, 2] = 0.5 + 2.0 * t  # 2 rad/s from the first sample: a clip starts at rest
+    q[:, 2] = 0.5 + 1.5 * t  # 1.5 rad/s from the first sample: a clip starts at rest
     with pytest.raises(MotionError) as err:
         simplify(NAMES, t, q, 1e-4, limits=LIMITS)
     assert "at the start of the record" in str(err.value)
@@ -193,3 +193,20 @@ def test_the_file_names_the_clip_and_loads_without_the_limits_too() -> None:
     assert clip.name == "wave"
     assert clip.joint_names == NAMES
     np.testing.assert_array_equal(clip.positions, keys.clip.positions)
+
+
+def test_samples_a_little_past_a_limit_are_fitted_at_it_and_far_past_refused() -> None:
+    t = np.arange(101) / 50.0
+    q = _path(t, t[-1], [[0.0], [0.1], [0.1]], [-2.5 - 0.002, 0.0, 0.5])
+    # base_yaw rests on its stop, just past its lower limit (-2.5 rad); the others move
+    tol = 0.01
+    keys = simplify(NAMES, t, q, tol, limits=LIMITS)
+    clip = _replayed(keys)  # loads against the limits: within them
+    assert np.min(clip.sample_grid(np.linspace(0.0, clip.duration, 2001))[0][:, 0]) >= -2.5
+    assert np.all(_deviation(clip, t, q) <= tol)  # against the samples as recorded
+    q[:, 0] = -2.5 - 0.02  # past it by more than a quarter of the tolerance
+    with pytest.raises(MotionError) as err:
+        simplify(NAMES, t, q, tol, limits=LIMITS)
+    assert err.value.joint == "base_yaw"
+    assert "outside its limits" in str(err.value)
+    assert "teach it again inside the limits" in str(err.value)
