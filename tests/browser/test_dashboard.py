@@ -104,7 +104,11 @@ def shot(page: Page, selector: str) -> bytes:
     the element to be still over animation frames: minutes on a loaded host at a few fps)."""
     box = page.locator(selector).bounding_box()
     assert box is not None, f"{selector} is not shown"
-    return page.screenshot(clip=box)
+    # Whole-page coordinates: a part below the viewport is taken too (a message bar that
+    # appears pushes the plots down; a viewport clip would cut them short).
+    scroll = page.evaluate("() => [window.scrollX, window.scrollY]")
+    box = {**box, "x": box["x"] + scroll[0], "y": box["y"] + scroll[1]}
+    return page.screenshot(clip=box, full_page=True)
 
 
 def canvas(page: Page) -> bytes:
@@ -156,9 +160,10 @@ def test_a_goto_moves_the_joint_plot_and_the_3d_view(dashboard: DashboardDaemon,
     before = status(dashboard)
     assert before["state"] == "running", before["state"]
     present = before["joints"]["shoulder"]["position"]
-    goal = -0.6 if present > 0 else 0.6
-    # Still: two pictures a second of loop time apart (the control: what changes by itself).
-    later_tick(tab.page, 20)
+    goal = -0.9 if present > 0 else 0.9
+    # Still: two pictures a second of loop time apart (the control: what changes by itself),
+    # once the layout has settled (the view re-aims when its panel is resized).
+    later_tick(tab.page, 600)
     view_still, plot_still = canvas(tab.page), plot(tab.page)
     later_tick(tab.page, 200)
     view_before, plot_before = canvas(tab.page), plot(tab.page)
