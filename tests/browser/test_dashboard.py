@@ -235,17 +235,22 @@ def test_an_event_button_highlights_its_transition(dashboard: DashboardDaemon, t
     machine = entry.get_attribute("data-machine")
     assert entry.get_attribute("data-source") == "Idle"
     assert "look" in (entry.get_attribute("data-label") or ""), entry.get_attribute("data-label")
-    wait_css(page, f'svg[data-machine="{machine}"] [data-state="Looking"].active')
-    assert count_css(page, f'svg[data-machine="{machine}"] [data-state].active') == 1
-    seen: list[list[str]] = page.evaluate("() => window.__active")
-    assert [machine, "Looking"] in seen
-    # The daemon took the same transition (its own log and status, not the page).
-    assert status(dashboard)["esm"]["states"][machine] == "Looking"
+    # Highlighted (the observer's record: the lamp may leave Looking at once — the look's
+    # target out of reach is a failed(head), back to Idle).
+    page.wait_for_function(
+        "(m) => window.__active.some(([a, s]) => a === m && s === 'Looking')",
+        arg=machine,
+        timeout=PAGE_TIMEOUT,
+        polling=POLL_MS,
+    )
+    # The daemon took the same transition (its own log, not the page).
     moves = [e for e in log_since(dashboard, seq) if e["kind"] == "transition"]
     assert any(e["data"]["states"].get(machine) == "Looking" for e in moves), moves
 
-    page.locator('button[data-event="rest"]').click()
+    if status(dashboard)["esm"]["states"][machine] == "Looking":
+        page.locator('button[data-event="rest"]').click()
     wait_css(page, f'svg[data-machine="{machine}"] [data-state="Idle"].active')
+    assert count_css(page, f'svg[data-machine="{machine}"] [data-state].active') == 1
     wait_for("the lamp back in Idle", lambda: status(dashboard)["esm"]["states"][machine] == "Idle")
 
 
