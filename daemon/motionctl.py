@@ -484,7 +484,7 @@ def _taught_lines(clip: TaughtClip, path: Path) -> list[str]:
         f"wrote {path}: {clip.keys} keys from {clip.samples} samples over {clip.duration:.2f} s "
         f"({clip.rate:g} Hz)",
         f"  the clip deviates from the taught motion by at most: {worst}",
-        f"  motionctl play {path} replays it (or motionctl start {clip.motion_id} within 120 s)",
+        f"  replay it: motionctl play {path}  (or: motionctl start {clip.motion_id}, within 120 s)",
     ]
 
 
