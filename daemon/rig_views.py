@@ -22,7 +22,8 @@ from motiond.controllers.motion.clip import KeyframeClip
 from motiond.controllers.motion.trajectory_io import JointTrajectory, TrajectoryClip
 from motiond.daemon.behaviour import RigBehaviour
 from motiond.daemon.rig_config import RigConfig, SafetyConfig
-from motiond.daemon.urdf_file import urdf_text_of
+from motiond.daemon.urdf_file import urdf_path_of, urdf_text_of
+from motiond.daemon.urdf_meshes import MeshFile, serve_meshes
 
 __all__ = [
     "DEFAULT_CLIP_STEP",
@@ -146,6 +147,8 @@ class RigViews:
         self._behaviour = behaviour
         self._lock = threading.Lock()
         self._urdf: str | None = None
+        self._meshes: dict[str, MeshFile] = {}
+        self.skipped_meshes: tuple[tuple[str, str], ...] = ()
         self._machines = _machines(behaviour)
         self._trajectories: dict[tuple[str, float | None], tuple[JointTrajectory, float]] = {}
 
@@ -155,8 +158,10 @@ class RigViews:
         return tuple(self._behaviour.clips)
 
     def urdf(self) -> str | None:
-        """The rig's URDF, exactly as ``motiond urdf CONFIG`` writes it; None without a
-        ``kinematics:`` section.
+        """The rig's URDF, exactly as ``motiond urdf CONFIG`` writes it — or, for a rig whose
+        kinematics come from a URDF file that draws its links with meshes, that file with its
+        meshes renamed to where :meth:`mesh` serves them (:mod:`motiond.daemon.urdf_meshes`);
+        None without a ``kinematics:`` section.
 
         Raises:
             ValueError: the kinematics (or its URDF file) no longer loads — it did when the
@@ -169,8 +174,19 @@ class RigViews:
             if self._urdf is None:
                 text = urdf_text_of(kinematics, self._rig.file)
                 model = load_kinematics(kinematics, name=self._rig.name, urdf_text=text)
-                self._urdf = urdf_text(model)
+                path = urdf_path_of(kinematics, self._rig.file)
+                served = serve_meshes(text, path) if text is not None and path else None
+                if served is not None and served.meshes:
+                    self._urdf, self._meshes = served.text, served.meshes
+                    self.skipped_meshes = served.skipped
+                else:
+                    self._urdf = urdf_text(model)
             return self._urdf
+
+    def mesh(self, name: str) -> MeshFile | None:
+        """The mesh served as ``name`` (``<n>/<file name>``), or None (after :meth:`urdf`)."""
+        self.urdf()
+        return self._meshes.get(name)
 
     def machines(self) -> tuple[MachineView, ...]:
         """The behaviour network's machines (empty without ``behaviour:``)."""

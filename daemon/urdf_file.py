@@ -11,7 +11,16 @@ from pathlib import Path
 from motiond.controllers.config_source import ConfigDocument, ConfigError
 from motiond.daemon.config_file import read_config_file
 
-__all__ = ["urdf_text_of"]
+__all__ = ["urdf_path_of", "urdf_text_of"]
+
+
+def urdf_path_of(kinematics: ConfigDocument, rig_file: str | Path) -> Path | None:
+    """The URDF file the ``kinematics:`` section names (relative to the rig file), or None."""
+    data = kinematics.data
+    if not isinstance(data, dict) or not isinstance(data.get("urdf"), str):
+        return None
+    path = Path(data["urdf"])
+    return path if path.is_absolute() else Path(rig_file).parent / path
 
 
 def urdf_text_of(kinematics: ConfigDocument, rig_file: str | Path) -> str | None:

@@ -307,6 +307,31 @@ def add_dashboard_routes(app: FastAPI, service: RigService) -> DashboardFiles:
             )
         return Response(text, media_type="application/xml")
 
+    @app.get(
+        "/v1/urdf/meshes/{index}/{name}",
+        response_class=Response,
+        responses={
+            200: {"description": "a mesh file the rig's URDF draws a link with (STL, COLLADA)"},
+            404: {"description": "no mesh served under that name"},
+        },
+        tags=["rig"],
+    )
+    def get_mesh(index: int, name: str) -> Response:  # not async: reads a file
+        """A mesh of the rig's own URDF file, by the name ``GET /v1/urdf`` gives it (only the
+        files that URDF names are served: an index, never a path from the request)."""
+        try:
+            mesh = _views(service).mesh(f"{index}/{name}")
+        except ValueError as exc:
+            reason = f"the rig's kinematics no longer load: {exc}"
+            raise ApiError(503, "unavailable", reason) from exc
+        if mesh is None:
+            raise ApiError(404, "not_found", f"no mesh {index}/{name} (GET /v1/urdf names them)")
+        try:
+            body = mesh.path.read_bytes()
+        except OSError as exc:
+            raise ApiError(404, "not_found", f"mesh {index}/{name}: {exc.strerror}") from exc
+        return Response(body, media_type=mesh.media_type, headers={"cache-control": "no-cache"})
+
     @app.get("/v1/safety", response_model=SafetyReply, tags=["rig"])
     async def get_safety() -> SafetyReply:
         """The rig's derating and shutdown thresholds: temperature and voltage against which

@@ -78,9 +78,17 @@ export class RigView {
   /** Build the rig from URDF text; returns the URDF's joint names. */
   load(urdfText) {
     if (!this.available) return [];
-    const loader = new URDFLoader();
+    // Meshes only from the daemon (GET /v1/urdf names them /v1/urdf/meshes/…, for a rig whose
+    // own URDF file has them); any other name stays undrawn. Each mesh that arrives redraws.
+    const manager = new THREE.LoadingManager();
+    manager.onLoad = () => { this.frame(); this.dirty = true; };
+    const loader = new URDFLoader(manager);
     loader.parseCollision = false;
-    loader.loadMeshCb = (path, manager, done) => done(null, new Error(`no meshes: ${path}`));
+    const fallback = loader.defaultMeshLoader.bind(loader);
+    loader.loadMeshCb = (path, mgr, material, done) => {
+      if (path.startsWith('/v1/urdf/meshes/')) fallback(path, mgr, material, done);
+      else done(null, new Error(`mesh not served by motiond: ${path}`));
+    };
     const robot = loader.parse(urdfText);
     // One colour per link, in the order of the chain, so that the links read apart.
     let k = 0;
