@@ -99,9 +99,13 @@ class DashboardDaemon:
 
 
 @contextmanager
-def dashboard_daemon(tmp: Path, extra: tuple[str, ...] = ()) -> Iterator[DashboardDaemon]:
-    """Start the daemon, wait for ``READY=1`` and its ``Dashboard:`` line; stop it after."""
-    daemon = Daemon(luxo_config(tmp), tmp, extra=("--sim", "--dashboard", *extra))
+def dashboard_daemon(
+    tmp: Path, extra: tuple[str, ...] = (), config: Path | None = None
+) -> Iterator[DashboardDaemon]:
+    """Start the daemon (on ``config``, default the bundled luxo with its socket in ``tmp``),
+    wait for ``READY=1`` and its ``Dashboard:`` line; stop it after."""
+    config = luxo_config(tmp) if config is None else config
+    daemon = Daemon(config, tmp, extra=("--sim", "--dashboard", *extra))
     try:
         daemon.wait_ready(READY_TIMEOUT)
         line = daemon.output[daemon.wait_printed("Dashboard: ", READY_TIMEOUT)]

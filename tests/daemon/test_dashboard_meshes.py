@@ -46,6 +46,10 @@ def _with_meshes(urdf: str, names: list[str]) -> str:
 
 @pytest.fixture
 def mesh_rig(tmp_path: Path) -> Path:
+    return write_mesh_rig(tmp_path)
+
+
+def write_mesh_rig(tmp_path: Path) -> Path:
     """The arm from a URDF in the ROS layout ``myrig/urdf/robot.urdf`` + ``myrig/meshes/``, its
     visuals: a relative STL, a package:// STL, the same STL again, a missing one, an OBJ."""
     pkg = tmp_path / "myrig"
