@@ -392,7 +392,7 @@ class TeachStopRequest(BaseModel):
 
     model_config = _REQUEST
 
-    tolerance: Tolerance | dict[Name, Tolerance] = Field(
+    tolerance: Tolerance | Annotated[dict[Name, Tolerance], Field(min_length=1)] = Field(
         default=DEFAULT_TEACH_TOLERANCE,
         description="the largest deviation of the clip from the taught samples [rad, or m; "
         "default 1°]: "

@@ -1,4 +1,4 @@
-"""Fixtures of the browser tests: one Chromium per session, one ``motiond --config luxo --sim
+"""Fixtures of the browser tests: one Chromium per module, one ``motiond --config luxo --sim
 --dashboard`` per module (start-up costs seconds of real time; each test leaves the rig healthy
 or says what it changed), a fresh browser context (no cookie, no cache) per test.
 
@@ -28,9 +28,13 @@ POLL_MS = 100  # [ms] between two checks of a page condition: playwright's defau
 # animation frames, which a busy host's software-WebGL page may produce a few times a minute
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def chromium() -> Iterator[Browser]:
-    """Debian's Chromium, headless, on a fresh temporary profile (playwright's launch)."""
+    """Debian's Chromium, headless, on a fresh temporary profile (playwright's launch).
+
+    Per module, not per session: playwright's sync API runs an asyncio event loop in the main
+    thread for as long as it is open, and every later test calling ``asyncio.run`` would fail
+    ("cannot be called from a running event loop")."""
     missing = chromium_missing()
     if missing is not None:
         if os.environ.get("CI"):

@@ -22,6 +22,7 @@ from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.behaviour_live import BehaviourLive
 from motiond.daemon.control_loop import ControlLoop, LoopPhase
 from motiond.daemon.loop_service import LoopService
+from motiond.daemon.rig_views import RigViews
 from motiond.daemon.runner import rig_info
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import Command, CommandOutcome, EventLogEntry, RigInfo
@@ -50,6 +51,7 @@ class LockstepDaemon:
         self.mailbox = LoopService(rig_info(self.sim.rig, behaviour), lambda fmt: f"{fmt}\n")
         self.loop.attach_behaviour(behaviour)
         self.mailbox.attach_behaviour_history(self.loop.network.history)  # as the daemon does
+        self.mailbox.attach_rig_views(RigViews(self.sim.rig, behaviour))  # as runner.run does
         self.loop.publish = self.mailbox.publish
         self.loop.take_commands = self.mailbox.take_commands
         self.loop.log_event = self.mailbox.log
@@ -124,6 +126,9 @@ class LockstepService:
 
     def behaviour_live(self, last: int = 20) -> BehaviourLive | None:
         return self._inner.behaviour_live(last)
+
+    def rig_views(self) -> RigViews | None:
+        return self._inner.rig_views()
 
     def add_publish_listener(self, listener: Callable[[], None]) -> Callable[[], None]:
         return self._inner.add_publish_listener(listener)

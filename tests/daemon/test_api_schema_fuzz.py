@@ -78,6 +78,13 @@ OPERATIONS = [
     ("GET", "/v1/esm"),
     ("GET", "/v1/esm/diagram"),
     ("GET", "/v1/esm/live"),
+    ("POST", "/v1/teach"),
+    ("POST", "/v1/teach/stop"),
+    ("GET", "/v1/urdf"),
+    ("GET", "/v1/urdf/meshes/{index}/{name}"),
+    ("GET", "/v1/safety"),
+    ("GET", "/v1/esm/machines"),
+    ("GET", "/v1/clips/{name}/trajectory"),
 ]
 """Every operation but the two that end the daemon (checked against the schema below)."""
 
@@ -218,6 +225,27 @@ def negative_only_in_query(case: Case[Any]) -> bool:
     return negative == {ParameterLocation.QUERY}
 
 
+TEACH_RATE_LIMIT = 200.0
+"""[Hz] the fuzzed rig's loop rate: a teach recording rate above it is refused at ``rate``."""
+LUXO_JOINTS = frozenset({"base_yaw", "shoulder", "elbow", "head"})
+"""The fuzzed rig's joints (teaching names them in a list or as tolerance keys)."""
+
+
+def teach_rule_violated(case: Case[Any]) -> str | None:
+    """The field a teaching request is refused at by the rules the schema cannot state (the
+    schema is the same for every rig): a rate above the rig's loop rate, a joint the rig lacks."""
+    body = case.body
+    if case.path not in ("/v1/teach", "/v1/teach/stop") or not isinstance(body, dict):
+        return None
+    names: Any = body.get("joints") if case.path == "/v1/teach" else body.get("tolerance")
+    if isinstance(names, (list, dict)) and any(n not in LUXO_JOINTS for n in names):
+        return "joints"
+    rate: Any = body.get("rate")
+    if case.path == "/v1/teach" and isinstance(rate, (int, float)) and rate > TEACH_RATE_LIMIT:
+        return "rate"
+    return None
+
+
 def check_positive(case: Case[Any], response: Response) -> None:
     """Valid data by the schema is taken or refused in the present state, never as invalid."""
     status = response.status_code
@@ -229,9 +257,18 @@ def check_positive(case: Case[Any], response: Response) -> None:
         assert status == 422, response.text
         assert response.json()["field"] == "obstacles"
         return
+    field = teach_rule_violated(case)
+    if field is not None:
+        assert status == 422, response.text
+        assert response.json()["field"] == field
+        return
     allowed = {200, 409}
-    if case.path == "/v1/motions/{motion_id}":
-        allowed.add(404)  # an id never given
+    if case.path in (
+        "/v1/motions/{motion_id}",
+        "/v1/urdf/meshes/{index}/{name}",
+        "/v1/clips/{name}/trajectory",
+    ):
+        allowed.add(404)  # an id never given, a mesh or clip the rig does not have
     assert status in allowed, f"{case.method} {case.path}: {status} {response.text}"
 
 
