@@ -55,8 +55,8 @@ safety:
   stale_after: 25 ms
   reboot: {attempts: 2, window: 10 s, settle: 100 ms}
 # Inverse-dynamics feedforward (gravity, springs, inertia, payload from kinematics:) as goal
-# offsets τ/K on the position-mode STS3215s (K ≈ 10 N·m/rad at P 32: at most 3° of sag to undo);
-# 10° covers 1.74 N·m with margin for a payload.
+# offsets τ/K on the position-mode STS3215s (K ≈ 10 N·m/rad at P 32: with the springs at most
+# 0.11 N·m over the clips' poses, 0.6° of sag to undo); 10° covers 1.74 N·m, room for a payload.
 feedforward: {enabled: true, max_offset: 10 deg, ramp: 500 ms}
 shutdown:
   park: {base_yaw: 0 deg, shoulder: -30 deg, elbow: 60 deg, head: -30 deg}
@@ -89,16 +89,16 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
     # 3D-printed shade, an LED board and a horn bracket (35 g).
     shoulder:
       parent: base_yaw
-      modified_dh: {alpha: -90}
+      modified_dh: {alpha: -90, theta: -90}
       limits: {lower: -90, upper: 90, velocity: 260 deg/s, effort: 1.4 Nm}
       inertia: {mass: 77 g, com: [0.129, 0, 0], box: [0.15, 0.02, 0.02]}
-      # The lamp's counterbalance spring: an extension spring of 75 N/m on a 20 mm crank at the
-      # shoulder, stretched 160 mm (12 N) with the arm horizontal: 0.24 N·m of lift there,
-      # k·r² = 0.03 N·m/rad more per radian the arm drops.  As a joint spring τ = −k·(q − rest)
-      # that is k = 0.03 N·m/rad, rest = −0.24/0.03 rad = −458° (where it would go slack; the
-      # crank's sine is within 13 % of linear over ±30°).  It leaves the shoulder 0.18 N·m at
-      # q = 0 and 0.05 N·m at rest, instead of 0.42 and 0.30 N·m.
-      spring: {stiffness: 0.03, rest: -458}
+      # θ −90°: q = 0 is the lower arm upright, + leans it forward (hop.yaml).  The lamp's
+      # counterbalance spring pulls it back up: the least-squares fit −k·(q − rest) of gravity's
+      # holding torque over hop's and nod's poses (shoulder −5…42°, elbow 22…88°) is k = 0.318
+      # N·m/rad, rest = −19.7° (a 200 N/m spring on a 40 mm crank, k = k_s·r², 0.11 N·m upright).
+      # Gravity's 0.24 N·m at rest (0.29 at the crouch) drops to at most 0.06 N·m over those
+      # poses, 0.01 at rest.
+      spring: {stiffness: 0.32, rest: -20}
       damping: 0.01
     elbow:
       parent: shoulder
@@ -106,12 +106,12 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
       limits: {lower: -120, upper: 120, velocity: 260 deg/s, effort: 1.4 Nm}
       inertia: {mass: 75 g, com: [0.13, 0, 0], box: [0.15, 0.02, 0.02]}
       # A torsion spring at the elbow, relaxed with the arm straight (0.05 N·m/rad, ~0.9 mN·m
-      # per degree): it carries the forearm and head when they fold down.
+      # per degree): it carries the forearm and head as they fold on (0.04 of 0.15 N·m at rest).
       spring: {stiffness: 0.05, rest: 0}
       damping: 0.01
     head:
       parent: elbow
-      modified_dh: {a: 0.15}
+      modified_dh: {a: 0.15, alpha: 180}   # α 180°: + tilts the shade up (hop.yaml)
       limits: {lower: -100, upper: 100, velocity: 260 deg/s, effort: 0.9 Nm}
       inertia: {mass: 35 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
   frames:
@@ -125,7 +125,7 @@ clips:
 poses:
   rest: {base_yaw: 0 deg, shoulder: 20 deg, elbow: 50 deg, head: -30 deg}
 targets:
-  desk: [0.154, 0.031, -0.190]   # [m] where the lamp looks (ik.track(head, desk))
+  desk: [0.216, 0.043, 0.187]   # [m] where the lamp looks (ik.track(head, desk))
 behaviour:
   description: idle, nod, hop, the thesis' JUMP, WALKING and SHY clips, look at the desk (IK of the head), rest
   inputs:

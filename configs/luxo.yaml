@@ -56,8 +56,8 @@ safety:
   stale_after: 25 ms
   reboot: {attempts: 2, window: 10 s, settle: 100 ms}
 # Inverse-dynamics feedforward (gravity, springs, inertia, payload from kinematics:) as goal
-# offsets τ/K on the position-mode XL330s (K ≈ 1.2 N·m/rad at the default P gain: with its
-# springs the shoulder carries at most ~0.2 N·m in its range, 10° of sag uncorrected).  20°
+# offsets τ/K on the position-mode XL330s (K ≈ 1.2 N·m/rad at the default P gain: with the
+# springs a joint holds at most 0.05 N·m over the clips' poses, 2.5° of sag uncorrected).  20°
 # covers 0.42 N·m, the whole 0.4 N·m torque limit; 1 s fades it in without a lurch at torque-on.
 feedforward: {enabled: true, max_offset: 20 deg, ramp: 1 s}
 shutdown:
@@ -91,16 +91,16 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
     # 3D-printed shade, an LED board and a horn bracket (35 g).
     shoulder:
       parent: base_yaw
-      modified_dh: {alpha: -90}
+      modified_dh: {alpha: -90, theta: -90}
       limits: {lower: -90, upper: 90, velocity: 300 deg/s, effort: 0.4 Nm}
       inertia: {mass: 40 g, com: [0.105, 0, 0], box: [0.15, 0.02, 0.02]}
-      # The counterbalance spring every Luxo lamp has: an extension spring of 50 N/m on a
-      # 20 mm crank at the shoulder, stretched 160 mm (8 N) with the arm horizontal: 0.16 N·m
-      # of lift there, k·r² = 0.02 N·m/rad more per radian the arm drops.  As a joint spring
-      # τ = −k·(q − rest) that is k = 0.02 N·m/rad and rest = −0.16/0.02 rad = −458° (where
-      # the spring would go slack; the crank's sine is within 13 % of linear over ±30°).
-      # It leaves the shoulder 0.09 N·m at q = 0 and 0.01 N·m at rest, instead of 0.25.
-      spring: {stiffness: 0.02, rest: -458}
+      # θ −90°: q = 0 is the lower arm upright, + leans it forward (hop.yaml).  The Luxo's
+      # counterbalance spring pulls it back up: the least-squares fit −k·(q − rest) of gravity's
+      # holding torque over hop's and nod's poses (shoulder −5…42°, elbow 22…88°) is k = 0.184
+      # N·m/rad, rest = −22.0° (a 115 N/m spring on a 40 mm crank, k = k_s·r², 0.07 N·m upright).
+      # Gravity's 0.15 N·m at rest (0.17 at the crouch) drops to at most 0.04 N·m over those
+      # poses, 0.01 at rest.
+      spring: {stiffness: 0.18, rest: -22}
       damping: 0.01
     elbow:
       parent: shoulder
@@ -108,12 +108,12 @@ kinematics:                   # the lamp's geometry (docs/local-control.md, thes
       limits: {lower: -120, upper: 120, velocity: 300 deg/s, effort: 0.4 Nm}
       inertia: {mass: 38 g, com: [0.105, 0, 0], box: [0.15, 0.02, 0.02]}
       # A torsion spring at the elbow, relaxed with the arm straight (0.05 N·m/rad, ~0.9 mN·m
-      # per degree): it carries the forearm and head when they fold down (0.04 N·m at rest).
+      # per degree): it carries the forearm and head as they fold on (0.04 of 0.10 N·m at rest).
       spring: {stiffness: 0.05, rest: 0}
       damping: 0.01
     head:
       parent: elbow
-      modified_dh: {a: 0.15}
+      modified_dh: {a: 0.15, alpha: 180}   # α 180°: + tilts the shade up (hop.yaml)
       limits: {lower: -100, upper: 100, velocity: 400 deg/s, effort: 0.3 Nm}
       inertia: {mass: 35 g, com: [0.03, 0, 0], box: [0.06, 0.05, 0.05]}
   frames:
@@ -127,7 +127,7 @@ clips:
 poses:
   rest: {base_yaw: 0 deg, shoulder: 20 deg, elbow: 50 deg, head: -30 deg}
 targets:
-  desk: [0.154, 0.031, -0.190]   # [m] where the lamp looks (ik.track(head, desk))
+  desk: [0.216, 0.043, 0.187]   # [m] where the lamp looks (ik.track(head, desk))
 behaviour:
   description: idle, nod, hop, the thesis' JUMP, WALKING and SHY clips, look at the desk (IK of the head), rest
   inputs:

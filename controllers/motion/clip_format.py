@@ -35,11 +35,11 @@ pose of named frames of the rig's kinematics — instead of, or as well as, join
       - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}  # the start, in joints
       - after: 0.8 s
         frames:
-          head: {shift: [20 mm, 0, 40 mm]}       # from where it was at the previous key
+          head: {shift: [-20 mm, 0, 40 mm]}      # from where it was at the previous key
         pose: {head: -10}                        # a joint keyed here follows its own keys
       - after: 0.9 s
         frames:
-          head: {position: [0.192, 0, -0.162]}   # world [m]; orientation: [w, x, y, z],
+          head: {position: [0.192, 0, 0.222]}   # world [m]; orientation: [w, x, y, z],
                                                  #   {rpy: [r, p, y]} or {axis:, angle:}
 
 * The first key is the start pose in joints (every joint of ``joints:``); each keyed frame

@@ -4,7 +4,7 @@ exact limit check), in milliseconds of planning per second of motion.
 Two clips on the bundled rigs' kinematics and limits:
 
 * **luxo_jump_like** — Luxo crouches, springs up with its virtual base rising 50 mm and the
-  head rising 80 mm, lands and settles (the head's path keyed in space, the head joint and
+  head rising 60 mm, lands and settles (the head's path keyed in space, the head joint and
   base_z in joints; 2.6 s).  Target ≤ 50 ms per second of motion;
 * **hand_gesture** — the hand's five fingertips from a relaxed curl to a grip and back, on a
   cubic spline in space through keys every 0.25 s from the forward kinematics of the
@@ -46,13 +46,13 @@ keys:
     frames: {head: {shift: [0, 0, -30 mm]}}
     pose: {head: -50}
   - after: 0.4 s                                   # spring: the base leaves the desk
-    frames: {head: {shift: [10 mm, 0, 110 mm]}}
+    frames: {head: {shift: [10 mm, 0, 90 mm]}}
     pose: {base_z: 50 mm, head: 0}
   - after: 0.5 s                                   # land
-    frames: {head: {shift: [-10 mm, 0, -100 mm]}}
+    frames: {head: {shift: [-10 mm, 0, -80 mm]}}
     pose: {base_z: 0, head: -45}
   - after: 1.1 s                                   # settle
-    frames: {head: {position: [0.192257, 0, -0.162257]}}
+    frames: {head: {position: [0.192257, 0, 0.222257]}}
     pose: {head: -30}
 """
 

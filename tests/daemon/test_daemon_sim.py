@@ -184,13 +184,14 @@ def test_luxo_under_gravity_arms_at_its_present_pose_and_falls_when_torque_goes_
     # few ms between that write and the read here: a handful of encoder ticks, not a leap)
     for goal, present in at_torque_on:
         assert abs(goal - present) < 40, (goal, present)  # 40 ticks = 3.5°
-    # after the exit path the servos are limp: the simulated lamp falls under gravity
+    # after the exit path the servos are limp: the simulated lamp falls under gravity (the
+    # shade, which no spring carries: at the park pose the shoulder's spring balances the arm)
     line = sim.lines["main"]
-    before = sim.shaft("shoulder")
+    before = sim.shaft("head")
     sim.clock.advance(1.0)
     line.run_until(sim.clock.now())
-    assert not line.servo(2).torque_on
-    assert abs(sim.shaft("shoulder") - before) > 0.05
+    assert not any(line.servo(sid).torque_on for sid in (1, 2, 3, 4))
+    assert abs(sim.shaft("head") - before) > 0.05
 
 
 @pytest.mark.parametrize(

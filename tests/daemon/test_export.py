@@ -174,7 +174,7 @@ def test_a_clip_sent_through_the_api_is_planned_and_checked_like_the_configs(
     loaded = behaviour.clips["p4_stretch"]
     t = np.linspace(0.0, loaded.duration, 501)
     assert np.array_equal(sent.sample_grid(t)[0], loaded.sample_grid(t)[0])
-    far = text.replace("head: {shift: [20 mm, 0, 40 mm]}", "head: {shift: [200 mm, 0, 40 mm]}")
+    far = text.replace("head: {shift: [-20 mm, 0, 40 mm]}", "head: {shift: [200 mm, 0, 40 mm]}")
     with pytest.raises(ConfigError) as err:
         plan_checked_clip(rig, behaviour, far, "api:far.yaml")
     e = err.value

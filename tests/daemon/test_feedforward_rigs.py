@@ -37,12 +37,13 @@ def _with(rig: str, extra: str) -> RigConfig:
 
 # A lamp move inside what the XL330 shoulder can lift (≤ 0.35 N·m of gravity on the way; at
 # its home pose the bare lamp needs 0.52 N·m, the servo's stall torque).
-LUXO_START = {"shoulder": D(-75), "elbow": D(-80), "head": 0.0}
-LUXO_GOAL = {"shoulder": D(-30), "elbow": D(-90), "head": D(30)}
+# (The lower arm 15° → 60° from upright, the forearm folded back over it.)
+LUXO_START = {"shoulder": D(15), "elbow": D(-80), "head": 0.0}
+LUXO_GOAL = {"shoulder": D(60), "elbow": D(-90), "head": D(-30)}
 # On the STS3215s (about 8× the XL330s' stiffness since the STS P/4 scale) a heavier move:
 # up to 0.5 N·m at the shoulder.
-FEETECH_START = {"shoulder": D(-70), "elbow": D(-60), "head": 0.0}
-FEETECH_GOAL = {"shoulder": 0.0, "elbow": D(30), "head": D(30)}
+FEETECH_START = {"shoulder": D(20), "elbow": D(-60), "head": 0.0}
+FEETECH_GOAL = {"shoulder": D(80), "elbow": D(30), "head": D(-30)}
 
 
 def test_feedforward_lowers_luxo_tracking_error() -> None:
@@ -51,7 +52,7 @@ def test_feedforward_lowers_luxo_tracking_error() -> None:
     off = round_trip_errors(with_feedforward(rig, False), LUXO_START, LUXO_GOAL, 1.5)
     on = round_trip_errors(rig, LUXO_START, LUXO_GOAL, 1.5)
     _figures("luxo (XL330) round trip", off, on)
-    assert rms(on) < 0.4 * rms(off)  # measured 9.8° → 2.8°
+    assert rms(on) < 0.4 * rms(off)  # measured 8.6° → 2.2°
     assert np.max(np.abs(on)) < 0.4 * np.max(np.abs(off))
 
 
@@ -64,12 +65,12 @@ def test_feedforward_lowers_luxo_feetech_tracking_and_hold_error() -> None:
     # The stiffer servos lag by their motor's back-EMF while moving (no feedforward term for
     # that): the gain is smaller in motion, large at rest — and smaller still since the
     # counterbalance springs carry most of the arm's weight.
-    assert rms(on) < 0.95 * rms(off)  # measured 8.5° → 7.9° (9.4° → 8.1° without springs)
-    assert np.max(np.abs(on)) < 0.9 * np.max(np.abs(off))  # 11.5° → 9.9°
+    assert rms(on) < 0.95 * rms(off)  # measured 4.05° → 3.77°
+    assert np.max(np.abs(on)) < 0.9 * np.max(np.abs(off))  # 5.8° → 5.0°
     rest = round(0.3 * rig.loop.rate)  # the last 0.3 s, settled at the start pose
     hold_off, hold_on = (float(np.mean(np.abs(e[-rest:]))) for e in (off, on))
     print(f"  at rest: mean |error| {math.degrees(hold_off):.2f}° → {math.degrees(hold_on):.2f}°")
-    assert hold_on < 0.4 * hold_off  # measured 0.46° → 0.11°
+    assert hold_on < 0.4 * hold_off  # measured 0.56° → 0.03°
 
 
 def _hand_poses(rig: RigConfig) -> dict[str, dict[str, float]]:

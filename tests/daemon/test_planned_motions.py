@@ -410,7 +410,7 @@ def test_a_cartesian_clip_sent_as_text_is_planned_checked_and_played() -> None:
 
 def test_a_clip_text_that_cannot_be_followed_fails_with_its_line_and_figures() -> None:
     rig = _Rig()
-    far = STRETCH.replace("shift: [20 mm, 0, 40 mm]", "shift: [400 mm, 0, 40 mm]")
+    far = STRETCH.replace("shift: [-20 mm, 0, 40 mm]", "shift: [400 mm, 0, 40 mm]")
     mid = rig.send(ClipText(far, "stretch.yaml")).data["motion_id"]
     rig.deliver()
     rig.run.step()

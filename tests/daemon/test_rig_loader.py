@@ -261,15 +261,17 @@ def test_a_pose_the_servos_cannot_hold_is_refused_with_the_torques() -> None:
     found = {(f.path, f.joint): f for f in findings(rig)}
     f = found[(("poses", "rest"), "shoulder")]
     # The independent figure: RNEA of the same model is what the check uses, so compare with
-    # the hand sum of m·g·x over the links (x: horizontal distance from the shoulder axis)
-    # plus the spring, at rest (shoulder 20°, elbow 50°, head −30°).
+    # the hand sum of m·g·x over the links (x: horizontal distance from the shoulder axis;
+    # the lower arm upright at 0, leaning forward by s, the forearm by s + e from upright, the
+    # shade by s + e − h: + head tilts it up) plus the spring, at rest (shoulder 20°, elbow
+    # 50°, head −30°).  Gravity leans the arm on forward, the spring pulls it back.
     s, e, h = math.radians(20), math.radians(50), math.radians(-30)
     g = 9.81
-    x_upper = 0.105 * math.cos(s)
-    x_fore = 0.15 * math.cos(s) + 0.105 * math.cos(s + e)
-    x_head = 0.15 * math.cos(s) + 0.15 * math.cos(s + e) + 0.03 * math.cos(s + e + h)
+    x_upper = 0.105 * math.sin(s)
+    x_fore = 0.15 * math.sin(s) + 0.105 * math.sin(s + e)
+    x_head = 0.15 * math.sin(s) + 0.15 * math.sin(s + e) + 0.03 * math.sin(s + e - h)
     gravity = g * (0.040 * x_upper + 0.038 * x_fore + 0.150 * x_head)
-    spring = 0.02 * (s - math.radians(-458))
+    spring = 0.18 * (s - math.radians(-22))
     need = abs(-gravity + spring)
     assert f"shoulder needs {need:.2f} N·m to hold, XL330-M288 gives 0.17 N·m continuous" in (
         f.problem
@@ -331,26 +333,28 @@ def test_check_config_refuses_an_infeasible_rig(
 
 
 def test_a_payload_the_xl330_lamp_cannot_carry_is_refused() -> None:
+    # Standing upright at home (every joint 0) the lamp carries 40 g at the shade; leaning
+    # into the hop's landing squash (shoulder 32°, elbow 72°) its shoulder cannot.
     text = LUXO + "payload: {frame: shade, mass: 40 g, com: [10 mm, 0, 0]}\n"
-    with pytest.raises(
-        ConfigError, match=r"the start-up pose \(every joint at its home:\): shoulder needs"
-    ) as err:
+    with pytest.raises(ConfigError, match=r"clips\.hop: at t = [\d.]+ s shoulder needs") as err:
         load_rig(text, "luxo.yaml", check_sections=validate_rig)
-    assert "the start-up pose (every joint at its home:): shoulder needs" in str(err.value)
+    assert f"luxo.yaml:{_line_of(text, '  hop: builtin')}: clips.hop: at t = " in str(err.value)
+    assert "XL330-M288 gives" in str(err.value)
 
 
-DESK = "desk: [0.154, 0.031, -0.190]"
+DESK = "desk: [0.216, 0.043, 0.187]"
 SHOULDER = (0.0, 0.0, 0.03)  # [m] Luxo's shoulder axis above the base (base_yaw's d)
 LINK = 0.15  # [m] upper arm and forearm: the head frame is at the forearm's end
 
 
 def _head(yaw: float, s: float, e: float) -> tuple[float, float, float]:
-    """Luxo's head frame by hand: the arm turns in the vertical plane at ``yaw``, +q lowers."""
-    r = LINK * math.cos(s) + LINK * math.cos(s + e)
+    """Luxo's head frame by hand: the arm turns in the vertical plane at ``yaw``; the lower
+    arm is upright at shoulder 0, + leans it forward, + elbow folds the forearm on forward."""
+    r = LINK * math.sin(s) + LINK * math.sin(s + e)
     return (
         r * math.cos(yaw),
         r * math.sin(yaw),
-        SHOULDER[2] - LINK * (math.sin(s) + math.sin(s + e)),
+        SHOULDER[2] + LINK * (math.cos(s) + math.cos(s + e)),
     )
 
 
@@ -372,7 +376,7 @@ def test_luxo_tracks_the_desk_to_a_pose_whose_forward_kinematics_is_the_desk() -
     for n in ("base_yaw", "shoulder", "elbow", "head"):
         assert rig.joints[n].soft_lower <= q[n] <= rig.joints[n].soft_upper
     assert _head(q["base_yaw"], q["shoulder"], q["elbow"]) == pytest.approx(
-        (0.154, 0.031, -0.190), abs=2e-5
+        (0.216, 0.043, 0.187), abs=2e-5
     )
 
 
@@ -393,8 +397,9 @@ def _out_of_reach(text: str) -> float:
 def test_a_target_beyond_luxos_arm_is_refused_by_its_closed_form_distance(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # Level with the shoulder, 0.5 m out: the stretched arm's head is 0.3 m from the shoulder.
-    text = LUXO.replace(DESK, "desk: [0.5, 0, 0.03]")
+    # 0.5 m from the shoulder (0.3 m out, 0.4 m up: 37° from upright, inside the shoulder's
+    # range): the stretched arm's head is 0.3 m from the shoulder.
+    text = LUXO.replace(DESK, "desk: [0.3, 0, 0.43]")
     assert _out_of_reach(text) == pytest.approx(0.5 - 2 * LINK, abs=1e-4)
     bad = tmp_path / "far.yaml"
     bad.write_text(text)

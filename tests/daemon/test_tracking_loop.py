@@ -165,7 +165,7 @@ def test_a_retarget_while_moving_keeps_the_joint_velocity_continuous() -> None:
     rig.run.run_for(0.25)
     moving = rig.loop.state.ref_v.copy()
     assert np.linalg.norm(moving) > 0.1
-    assert rig.send(Pose("head", _off(here, -0.02, 0.03, 0.06))).accepted
+    assert rig.send(Pose("head", _off(here, -0.02, 0.03, -0.06))).accepted
     prev = moving
     for _ in range(200):
         step = np.abs(rig.loop.state.ref_v - prev)
@@ -235,7 +235,7 @@ def test_the_network_hears_failed_when_its_target_cannot_be_tracked() -> None:
     from motiond.controllers.esm import MotionFailed
 
     text = (CONFIGS / "luxo.yaml").read_text()
-    text = text.replace("desk: [0.154, 0.031, -0.190]", "desk: [0.9, 0.0, 0.0]")
+    text = text.replace("desk: [0.216, 0.043, 0.187]", "desk: [0.9, 0.0, 0.0]")
     rig = _Rig(text)
     out = rig.send(SendEvent("look"))
     assert not out.accepted
@@ -328,8 +328,8 @@ def test_a_pose_stream_through_the_service_moves_the_simulated_lamp_along() -> N
     def on_tick(loop: ControlLoop, service: LoopService) -> None:
         k = loop.state.tick_count
         ref = {n: float(loop.state.ref[i]) for i, n in enumerate(loop.state.names)}
-        if k == 50:  # from the present pose: 8 cm in, 4 cm up, then around
-            state["centre"] = head(ref) + np.array([-0.08, 0.0, 0.04])
+        if k == 50:  # from the present pose (the arm upright): 12 cm out, 8 cm down, around
+            state["centre"] = head(ref) + np.array([0.12, 0.0, -0.08])
             state["t0"] = loop.state.time
         if 50 <= k < 1050 and k % 4 == 2:
             t = loop.state.time - state["t0"]

@@ -16,20 +16,20 @@ angle_unit: deg
 keys:
   - pose: {base_x: 0, base_y: 0, base_yaw: 0, shoulder: 20, elbow: 50, head: -30}   # rest
   - after: 0.6 s                                   # startle: back away, turn, hide the shade
-    frames: {head: {position: [0.099904, 0.055, -0.182257]}}
+    frames: {head: {position: [0.099904, 0.055, 0.202257]}}
     pose: {base_x: -30 mm, base_y: -20 mm, head: -70}
   - after: 0.7 s                                   # hold, hidden
     frames: {head: {shift: [0, 0, 0]}}
   - after: 0.9 s                                   # peek back round
-    frames: {head: {position: [0.137417, 0.009520, -0.170257]}}
+    frames: {head: {position: [0.137417, 0.009520, 0.214257]}}
     pose: {head: -35}
   - after: 0.4 s                                   # hold, looking
     frames: {head: {shift: [0, 0, 0]}}
   - after: 0.35 s                                  # hide again, quickly
-    frames: {head: {position: [0.099904, 0.055, -0.182257]}}
+    frames: {head: {position: [0.099904, 0.055, 0.202257]}}
     pose: {head: -70}
   - after: 0.6 s                                   # hold
     frames: {head: {shift: [0, 0, 0]}}
   - after: 1.4 s                                   # come back, slowly, to where it stood
-    frames: {head: {position: [0.192257, 0, -0.162257]}}
+    frames: {head: {position: [0.192257, 0, 0.222257]}}
     pose: {base_x: 0, base_y: 0, head: -30}

@@ -37,5 +37,5 @@ keys:
     frames: {head: {shift: [20 mm, 0, -65 mm]}}
     pose: {base_x: 120 mm, base_z: 0, head: -45}
   - after: 0.8 s                                   # stand up: the rest pose, 120 mm along
-    frames: {head: {position: [0.312257, 0, -0.162257]}}
+    frames: {head: {position: [0.312257, 0, 0.222257]}}
     pose: {head: -30}

@@ -94,10 +94,10 @@ angle_unit: deg
 keys:
   - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}
   - after: 0.8 s
-    frames: {head: {shift: [20 mm, 30 mm, 40 mm]}}
+    frames: {head: {shift: [20 mm, 30 mm, -40 mm]}}
     pose: {head: -10}
   - after: 0.6 s
-    frames: {head: {position: [0.15, -0.02, -0.13]}}
+    frames: {head: {position: [0.15, -0.02, 0.20]}}
   - after: 0.9 s
     frames: {head: {shift: [0.02, 0, -0.02]}}
     pose: {head: -30}
@@ -106,8 +106,8 @@ keys:
 
 def head_path_oracle(rig: Rig, t: np.ndarray) -> np.ndarray:
     p0 = rest(rig, LUXO_REST, "head")[:3, 3]
-    p1 = p0 + np.array([0.02, 0.03, 0.04])
-    p2 = np.array([0.15, -0.02, -0.13])
+    p1 = p0 + np.array([0.02, 0.03, -0.04])
+    p2 = np.array([0.15, -0.02, 0.20])
     p3 = p2 + np.array([0.02, 0.0, -0.02])
     keys = [(0.0, p0), (0.8, p1), (1.4, p2), (2.3, p3)]
     out = np.empty((t.size, 3))
@@ -277,7 +277,7 @@ def test_a_path_faster_than_a_joint_is_refused_with_joint_time_and_figure(
     with the joint, the time and the figure — the peak of central differences (first for the
     speed, second for the acceleration) of the same path planned every 1 ms without limits.
     The other rate limit is relaxed 100× so the one under test is the one exceeded."""
-    text = _reach_clip("0.12 s", shift="[0.06, 0, 0.04]")
+    text = _reach_clip("0.12 s", shift="[0.06, 0, -0.04]")
     rig = luxo.limits
     v, a = (1.0, 100.0) if what == "velocity" else (100.0, 1.0)
     lim = JointLimits.build(rig.names, rig.lower, rig.upper, rig.velocity * v, rig.acceleration * a)
@@ -319,11 +319,11 @@ def test_a_path_faster_than_a_joint_is_refused_with_joint_time_and_figure(
 def test_a_change_of_ik_branch_is_refused(luxo: Rig) -> None:
     """The head, 40 mm from the base's axis, swings from azimuth 130° to 175°: the lamp's
     yaw stops at its soft limit 145°, and past it only the other branch reaches the head —
-    yaw 180° round, the arm folded back (shoulder 60°, elbow 80° instead of 40°, 80°).
+    yaw 180° round, the arm leaning back (shoulder −40°, elbow −80° instead of 40°, 80°).
     Refused as a jump of base_yaw by ~π, at the sample after the path passes 145°."""
     s, e = math.radians(40), math.radians(80)
-    z = 0.03 - 0.15 * (math.sin(s) + math.sin(s + e))  # the shoulder is 30 mm up
-    radius = 0.15 * (math.cos(s) + math.cos(s + e))
+    z = 0.03 + 0.15 * (math.cos(s) + math.cos(s + e))  # the shoulder is 30 mm up, 0 upright
+    radius = 0.15 * (math.sin(s) + math.sin(s + e))
     end = radius * np.array([math.cos(math.radians(175)), math.sin(math.radians(175))])
     text = f"""
 clip: flip
@@ -424,7 +424,7 @@ def test_the_shipped_example_plans_on_luxo(luxo: Rig) -> None:
     assert clip.duration == pytest.approx(2.0)
     head = luxo.fk(clip.joint_names, clip.sample_grid(np.array([0.8]))[0], "head")[0, :3, 3]
     start = rest(luxo, LUXO_REST, "head")[:3, 3]
-    assert np.allclose(head - start, [0.02, 0.0, 0.04], atol=AT_SAMPLES)
+    assert np.allclose(head - start, [-0.02, 0.0, 0.04], atol=AT_SAMPLES)
 
 
 def test_time_scaled_plays_the_same_path_slower(luxo: Rig) -> None:

@@ -38,9 +38,9 @@ angle_unit: deg
 keys:
   - pose: {base_yaw: 0, shoulder: 20, elbow: 50, head: -30}
   - after: 0.6 s
-    frames: {head: {shift: [40 mm, 0, 30 mm]}}
+    frames: {head: {shift: [40 mm, 0, -30 mm]}}
   - after: 0.6 s
-    frames: {head: {shift: [-40 mm, 0, -30 mm]}}
+    frames: {head: {shift: [-40 mm, 0, 30 mm]}}
 """
 
 
@@ -162,13 +162,13 @@ keys:
     frames: {head: {shift: [0, 0, -30 mm]}}
     pose: {head: -50}
   - after: 0.4 s                                   # spring
-    frames: {head: {shift: [10 mm, 0, 110 mm]}}
+    frames: {head: {shift: [10 mm, 0, 90 mm]}}
     pose: {base_z: 50 mm, head: 0}
   - after: 0.5 s                                   # land
-    frames: {head: {shift: [-10 mm, 0, -100 mm]}}
+    frames: {head: {shift: [-10 mm, 0, -80 mm]}}
     pose: {base_z: 0, head: -45}
   - after: 1.1 s                                   # settle
-    frames: {head: {position: [0.192257, 0, -0.162257]}}
+    frames: {head: {position: [0.192257, 0, 0.222257]}}
     pose: {head: -30}
 """
 
@@ -195,9 +195,17 @@ def test_the_jump_of_the_docs_passes_the_check_on_both_lamps(config: str) -> Non
     model = behaviour.model
     assert model is not None
     limits, base = joint_limits(rig), home_pose(rig, model)
-    far = DOCS_JUMP.replace("shift: [-10 mm, 0, -100 mm]", "shift: [10 mm, 0, -110 mm]")
-    with pytest.raises(ConfigError, match=r"out of reach by up to 7\.\d mm"):
+    far = DOCS_JUMP.replace("shift: [10 mm, 0, 90 mm]", "shift: [10 mm, 0, 120 mm]")
+    # the standing lamp's head at rest: 0.15·(sin 20° + sin 70°) out, as much above the
+    # shoulder; at the spring 10 mm further out and 40 mm higher relative to the risen base
+    # (−30 + 120 − 50 mm), past the arm's 300 mm by the difference
+    rest = 0.15 * (math.sin(math.radians(20)) + math.sin(math.radians(70)))
+    out_by = (math.hypot(rest + 0.010, rest + 0.040) - 0.30) * 1000.0
+    with pytest.raises(ConfigError, match=r"out of reach by up to ([\d.]+) mm") as err:
         load_clip_text(far, "jump.yaml", limits, model=model, base=base)
+    m = re.search(r"out of reach by up to ([\d.]+) mm at t = 1\.000 s", err.value.problem)
+    assert m is not None, err.value.problem
+    assert float(m.group(1)) == pytest.approx(out_by, abs=0.05)
     fast = DOCS_JUMP.replace("after: 0.4 s", "after: 0.2 s")
     with pytest.raises(ConfigError, match=r"joint \w+ reaches [\d.]+ rad/s, above its velocity"):
         load_clip_text(fast, "jump.yaml", limits, model=model, base=base)

@@ -5,8 +5,9 @@ kinematics use.  The parameters are the bundled configs' (``configs/luxo.yaml``,
 the two agree before either is trusted.
 
 * Luxo (§10.4): the virtual base translations p1x, p1y, p1z, then Craig's modified DH
-  ``Rx(α)·Tx(a)·Rz(θ)·Tz(d)`` — base_yaw (d = 30 mm), shoulder (α = −90°), elbow (a = 150 mm),
-  head (a = 150 mm); the ``head`` frame is the head joint's, the ``shade`` 60 mm along its x.
+  ``Rx(α)·Tx(a)·Rz(θ)·Tz(d)`` — base_yaw (d = 30 mm), shoulder (α = −90°, θ offset −90°: the
+  lower arm upright at 0, + leaning forward), elbow (a = 150 mm), head (a = 150 mm, α = 180°:
+  + tilts the shade up); the ``head`` frame is the head joint's, the ``shade`` 60 mm along its x.
 * The hand (§10.6): per finger ``Tr(x0, y0, 0)·Rz(θ1)·R12·Rz(θ2)·Tx(l1)·Rz(θ3)·Tx(l2)·Rz(θ4)·
   Tx(l3)`` after the palm's 20 mm, with ``R12 = [[0,0,1],[1,0,0],[0,1,0]]``; the thumb's first
   placement rotated by ``[[0,0,−1],[0,1,0],[1,0,0]]``.
@@ -68,9 +69,9 @@ def luxo_frames(q: Mapping[str, float]) -> dict[str, Array]:
     translations base_x/base_y/base_z at 0 when absent)."""
     T = _at(q.get("base_x", 0.0), q.get("base_y", 0.0), q.get("base_z", 0.0))
     T = T @ _mdh(0.0, 0.0, q["base_yaw"], 0.03)
-    T = T @ _mdh(-math.pi / 2, 0.0, q["shoulder"], 0.0)
+    T = T @ _mdh(-math.pi / 2, 0.0, q["shoulder"] - math.pi / 2, 0.0)
     T = T @ _mdh(0.0, 0.15, q["elbow"], 0.0)
-    T = T @ _mdh(0.0, 0.15, q["head"], 0.0)
+    T = T @ _mdh(math.pi, 0.15, q["head"], 0.0)
     return {"head": T[:3, 3].copy(), "shade": (T @ [0.06, 0.0, 0.0, 1.0])[:3]}
 
 

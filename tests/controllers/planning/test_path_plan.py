@@ -323,7 +323,9 @@ def test_luxos_head_goes_around_a_ball_with_its_virtual_base_held() -> None:
     model = load_kinematics(doc, name="luxo")
     ball = Sphere("ball", np.array([0.2, -0.05, 0.2]), 0.03, 0.01)
     desk = HalfSpace("desk", np.array([0.0, 0.0, 1.0]), -0.05, 0.01)
-    q = model.q_from({"base_z": 0.02, "shoulder": -0.5, "elbow": 1.0, "head": -0.5})
+    # the lower arm 0.5 rad above horizontal (shoulder π/2 − 0.5 from upright), the forearm
+    # 0.5 rad below, the shade tilted 0.5 rad up from the forearm (+ is up)
+    q = model.q_from({"base_z": 0.02, "shoulder": math.pi / 2 - 0.5, "elbow": 1.0, "head": 0.5})
     virtual = ("base_x", "base_y", "base_z")
     plan = plan_path(model, "head", q, (0.15, -0.12, 0.25), (desk, ball), locked=virtual)
     assert plan.joint_names == ("base_yaw", "shoulder", "elbow")  # the head joint: at the head
