@@ -58,6 +58,7 @@ LAYERS = ("daemon", "controllers", "drivers", "sim_backend", "configs")
 # failure, so a killed mutant costs little).  Measured on the 2-core host: each set runs in
 # under ~40 s on the unmutated code.
 _DAEMON_SAFETY = [
+    "tests/daemon/test_mutants_safety_stage.py",
     "tests/daemon/test_safety_derating.py",
     "tests/daemon/test_nan_guard.py",
     "tests/daemon/test_shutdown_after_estop.py",
@@ -66,6 +67,9 @@ _DAEMON_SAFETY = [
     "tests/daemon/test_torque_off.py",
 ]
 _DAEMON_FAULTS = [
+    "tests/daemon/test_mutants_fault_stage.py",
+    "tests/daemon/test_mutants_brownout_threshold.py",
+    "tests/daemon/test_mutants_servo_actions.py",
     "tests/daemon/test_loop_stages.py",
     "tests/daemon/test_ax_alarm_recovery.py",
     "tests/daemon/test_reboot_patience.py",
@@ -73,6 +77,7 @@ _DAEMON_FAULTS = [
     "tests/daemon/test_fault_outcomes.py",
 ]
 _ESM = [
+    "tests/controllers/esm/test_mutants_explore.py",
     "tests/controllers/esm/test_checker.py",
     "tests/controllers/esm/test_loader.py",
     "tests/controllers/esm/test_engine.py",
@@ -83,6 +88,7 @@ TESTS: dict[str, list[str]] = {
     "daemon/safety.py": _DAEMON_SAFETY,
     "daemon/loop_safety.py": _DAEMON_SAFETY,
     "daemon/loop_shutdown.py": [
+        "tests/daemon/test_mutants_safety_stage.py",
         "tests/daemon/test_shutdown_after_estop.py",
         "tests/daemon/test_loop_stages.py",
         "tests/daemon/test_nan_guard.py",
@@ -93,12 +99,14 @@ TESTS: dict[str, list[str]] = {
     "controllers/esm/explore.py": _ESM,
     "controllers/esm/compose.py": _ESM,
     "drivers/units.py": [
+        "tests/drivers/test_mutants_units.py",
         "tests/drivers/test_units.py",
         "tests/drivers/test_conformance.py",
         "tests/drivers/test_read_state.py",
         "tests/drivers/test_found_state.py",
     ],
     "drivers/stiffness.py": [
+        "tests/drivers/test_mutants_stiffness.py",
         "tests/drivers/test_stiffness.py",
         "tests/drivers/test_sts_effort.py",
         "tests/drivers/test_read_state.py",
