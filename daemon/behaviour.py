@@ -107,9 +107,12 @@ def home_pose(rig: RigConfig, model: KinematicModel) -> npt.NDArray[np.float64]:
     return q
 
 
-def _clips(
+def rig_clips(
     rig: RigConfig, limits: JointLimits, model: KinematicModel | None = None
 ) -> dict[str, KeyframeClip]:
+    """Every clip the rig's ``clips:`` key names (builtin, a clip or CSV file beside the rig, or
+    inline), loaded and checked against ``limits`` [rad, rad/s] — Cartesian clips solved on
+    ``model`` from the rig's home pose; a :class:`ConfigError` at the clip's line otherwise."""
     doc = rig.clips
     if doc is None:
         return {}
@@ -255,7 +258,7 @@ def load_behaviour(rig: RigConfig) -> RigBehaviour:
                     ("joints", name),
                     f"is not a movable joint of kinematics: ({', '.join(model.dof_names)})",
                 )
-    clips = _clips(rig, limits, model)
+    clips = rig_clips(rig, limits, model)
     poses = _poses(rig)
     network = None
     if rig.behaviour is not None:

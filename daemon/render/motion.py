@@ -184,7 +184,7 @@ def load_scene(rig: RigConfig) -> RigScene:
     urdf = urdf_text_of(rig.kinematics, rig.file)
     model = load_kinematics(rig.kinematics, name=rig.name, urdf_text=urdf)
     model = with_payloads(model, rig.payloads, rig.document)
-    clips = behaviour._clips(rig, behaviour.joint_limits(rig), model)  # as load_behaviour does
+    clips = behaviour.rig_clips(rig, behaviour.joint_limits(rig), model)
     obstacles = parse_obstacles(rig.document) if "obstacles" in rig.document.data else ()
     return RigScene(rig, model, behaviour.home_pose(rig, model), clips, tuple(obstacles))
 
