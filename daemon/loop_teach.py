@@ -23,12 +23,14 @@ a clip (:mod:`motiond.daemon.teach_clip`) and shows it (``planned``) until it is
 A sample is skipped (counted, ``skipped``) while a taught joint's data is stale: no sample holds
 a reading older than ``safety.stale_after``.
 
-Safety: a session starts only while the daemon runs, with no motion or plan on the taught
-joints and every one of them ok; while it runs, commands that would move the rig are refused
-(the behaviour network's motions on the taught joints are cancelled); an e-stop, a shutdown
-or a fault on a taught joint (rebooting, disabled, lost, re-armed or torqued off by something
-else; a compliant joint's passing ``stale`` excepted) ends it (``teach`` event ``aborted``, the
-recording dropped) and the e-stop and fault handling work as always.
+Safety: a session starts only while the daemon runs, with no motion on the taught joints (nor
+a plan that will start one when it arrives) and every one of them ok — a shown plan waiting for
+its start (``planned``: the last taught clip, say) does not move them and stays shown; while it
+runs, commands that would move the rig are refused (the behaviour network's motions on the
+taught joints are cancelled); an e-stop, a shutdown or a fault on a taught joint (rebooting,
+disabled, lost, re-armed or torqued off by something else; a compliant joint's passing
+``stale`` excepted) ends it (``teach`` event ``aborted``, the recording dropped) and the e-stop
+and fault handling work as always.
 """
 
 from __future__ import annotations
@@ -147,9 +149,16 @@ class TeachStage:
         names = c.joints or s.names
         idx = np.array([s.index[n] for n in names], dtype=np.intp)
         taught = set(idx.tolist())
+        # a plan that starts by itself when it arrives would move a taught joint; a shown one
+        # (``planned``, e.g. the last taught clip) moves nothing until it is started, and no
+        # start is taken while teaching: it stays shown
         moving = sorted(
             {a.label for a in s.active if taught & set(a.idx.tolist())}
-            | {p.label for p in s.plans.values() if taught & set(p.idx.tolist())}
+            | {
+                p.label
+                for p in s.plans.values()
+                if not p.show and taught & set(p.idx.tolist())
+            }
         )
         if moving:
             return CommandOutcome(

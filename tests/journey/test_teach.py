@@ -3,6 +3,12 @@
 process — and the hand on the simulator's command line (``hand JOINT ANGLE``, ``release``), as a
 person moves the lamp.  The clip file it writes is loaded by the clip loader (the oracle of what
 ``motionctl play`` sends); the replay is read from the simulator's side (its ``status``).
+
+Each test first takes the lamp to a pose well inside its limits (it stands wherever it slumped
+before its torque came on: the shoulder a little past its soft limit, where no clip may start).
+The limp session follows the compliant one on the same daemon, whose clip still waits
+``planned`` for ``motionctl start``: a teach must start nonetheless (it was refused, "a motion
+runs on these joints", until loop_teach counted only plans that start by themselves).
 """
 
 from __future__ import annotations
@@ -45,6 +51,34 @@ def _settled(pair: RigPair) -> bool:
 def _teaching(pair: RigPair) -> dict[str, object] | None:
     teach = pair.status().get("teach")
     return teach if isinstance(teach, dict) else None
+
+
+def _session(pair: RigPair, teach: subprocess.Popen[str]) -> dict[str, object]:
+    """The daemon's teach status once ``motionctl teach`` started the session; fails at once,
+    with what it printed, if it exited instead (a refusal: the session never starts).  Its
+    start-up (Python, the client's imports) takes seconds on a loaded 2-core host."""
+
+    def started() -> dict[str, object] | None:
+        if teach.poll() is not None:
+            out, err = teach.communicate()
+            raise AssertionError(f"motionctl teach exited with {teach.returncode}: {err}{out}")
+        return _teaching(pair)
+
+    return wait_for("the teach session started", started, timeout=60.0)
+
+
+def _from(pair: RigPair, pose: dict[str, float]) -> dict[str, float]:
+    """``motionctl goto`` the taught joints to ``pose`` [rad] (well inside their limits: the
+    lamp stands wherever it slumped before its torque came on), settled; the joints' angles
+    from the simulator's shafts."""
+    goto = [f"{j}={x!r}" for j, x in pose.items()]
+    moved = pair.ctl("goto", *goto, "--duration", "1.5", "--wait", "20s", timeout=60.0)
+    assert moved.code == 0, moved.err
+    wait_for("the rig settled, every joint ok", lambda: _settled(pair), timeout=30.0)
+    here = _joints(pair)
+    for joint, x in pose.items():
+        assert abs(here[joint] - x) < HELD, (joint, math.degrees(here[joint]), math.degrees(x))
+    return here
 
 
 def _move_by_hand(pair: RigPair, start: dict[str, float], shift: dict[str, float]) -> None:
@@ -94,14 +128,14 @@ def _replayed_to_its_end(pair: RigPair, path: Path) -> None:
 
 def test_motionctl_teach_compliant_for_a_duration_then_play(luxo: RigPair, tmp_path: Path) -> None:
     wait_for("the rig settled, every joint ok", lambda: _settled(luxo), timeout=30.0)
-    start = _joints(luxo)
+    start = _from(luxo, {"shoulder": 0.0, "elbow": math.radians(40.0)})
     out = tmp_path / "wave.yaml"
     teach = luxo.ctl.popen(
         "teach", str(out), "--joints", "shoulder", "elbow", "--mode", "compliant",
         "--rate", "50", "--tolerance", "1deg", "--duration", "6s",
     )  # fmt: skip
     try:
-        wait_for("teaching", lambda: _teaching(luxo), timeout=20.0)
+        _session(luxo, teach)
         shift = {"shoulder": math.radians(20.0), "elbow": math.radians(-25.0)}
         _move_by_hand(luxo, start, shift)
         _released(luxo)  # compliant: it stays where the hand left it
@@ -125,14 +159,9 @@ def test_motionctl_teach_compliant_for_a_duration_then_play(luxo: RigPair, tmp_p
     _replayed_to_its_end(luxo, out)
 
 
-@pytest.mark.skip(
-    reason="open (issue 17): over a motiond sim pty the limp session is not seen teaching "
-    "within 20 s on a loaded host; the limp mode is covered in virtual time by "
-    "tests/daemon/test_teach.py"
-)
 def test_motionctl_teach_limp_until_enter(luxo: RigPair, tmp_path: Path) -> None:
     wait_for("the rig settled, every joint ok", lambda: _settled(luxo), timeout=30.0)
-    start = _joints(luxo)
+    start = _from(luxo, {"shoulder": math.radians(-10.0), "elbow": math.radians(30.0)})
     for joint, x in start.items():  # hold the lamp before it goes limp, as a person does
         _hand(luxo, f"hand {joint} {math.degrees(x):.3f}deg speed=30")
     out = tmp_path / "lift.yaml"
@@ -144,7 +173,7 @@ def test_motionctl_teach_limp_until_enter(luxo: RigPair, tmp_path: Path) -> None
         text=True,
     )
     try:
-        teaching = wait_for("teaching", lambda: _teaching(luxo), timeout=20.0)
+        teaching = _session(luxo, teach)
         assert teaching["mode"] == "limp"
         joints = luxo.status()["joints"]
         assert (joints["shoulder"]["status"], joints["elbow"]["status"]) == ("off", "off")
