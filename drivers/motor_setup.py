@@ -36,7 +36,7 @@ from .family import family_of
 from .models import ModelSpec, Protocol
 from .names import BAUD_RATE, LOCK, PRESENT_POSITION, SERVO_ID, TORQUE_ENABLE
 from .ports import Clock, SerialLike
-from .scan import DEFAULT_BAUDS, FoundServo, _model, _open
+from .scan import DEFAULT_BAUDS, FoundServo, model_of_reply, open_scan_wire
 from .wire import Wire
 
 __all__ = [
@@ -215,8 +215,9 @@ class _Line:
 
     def wire(self, protocol: Protocol, baud: int, timeout: float = PING_TIMEOUT) -> Wire:
         if self._wire is None or self._at != (protocol, baud, timeout):
-            self._wire = _open(self.port, protocol, baud, self.serial, None, self.clock,
-                               timeout)  # fmt: skip
+            self._wire = open_scan_wire(
+                self.port, protocol, baud, self.serial, None, self.clock, timeout
+            )
             self._at = (protocol, baud, timeout)
         return self._wire
 
@@ -233,7 +234,7 @@ def _ping(
             return None
         except CorruptPacket:
             continue
-        m = _model(protocol, r.model_number, r.model_bytes, r.firmware)
+        m = model_of_reply(protocol, r.model_number, r.model_bytes, r.firmware)
         if m is not None and _twins(wire, m, sid):
             return "collision"
         number = m.number if m is not None else r.model_number

@@ -30,6 +30,8 @@ __all__ = [
     "adapter_echoes",
     "doctor",
     "echo_finding",
+    "model_of_reply",
+    "open_scan_wire",
     "scan_port",
 ]
 
@@ -71,7 +73,7 @@ class Finding:
     message: str
 
 
-def _open(
+def open_scan_wire(
     port: str,
     protocol: Protocol,
     baud: int,
@@ -80,17 +82,43 @@ def _open(
     clock: Clock,
     timeout: float,
 ) -> Wire:
-    # The servos' Return Delay Time is unknown (factory default 500 µs): wait for the longest.
+    """A wire on ``port`` at ``baud`` for servos whose settings are not known yet (a scan, a
+    motor being set up): each reply is awaited for the longest Return Delay Time (the factory
+    default is 500 µs) plus ``timeout``.
+
+    Args:
+        port: Device path (or a name, with ``serial`` injected).
+        protocol: The protocol to speak.
+        baud: The baud rate [bit/s].
+        serial: An injected pyserial-compatible object (tests, the simulator), or None.
+        serial_factory: How to open ``port`` when ``serial`` is None (None: pyserial).
+        clock: Monotonic clock [s].
+        timeout: Wait per reply beyond its wire time and the longest return delay [s].
+
+    Raises:
+        PortLost: The port cannot be opened.
+        DriverError: The adapter refuses ``baud``.
+    """
     budget = TimeoutBudget(baud, 0.0, timeout).at_startup()
     family = family_of(protocol)
     handler = family.open_port(port, budget, serial=serial, serial_factory=serial_factory,
                                clock=clock)  # fmt: skip
     if not handler.openPort():
-        raise DriverError(f"baud {baud} cannot be set", bus=port)
+        raise DriverError(
+            f"baud {baud} cannot be set on the adapter: use a baud rate it supports", bus=port
+        )
     return family.make_wire(handler, port)
 
 
-def _model(protocol: Protocol, number: int, raw: bytes, firmware: int) -> ModelSpec | None:
+def model_of_reply(protocol: Protocol, number: int, raw: bytes, firmware: int) -> ModelSpec | None:
+    """The catalogue's model for a ping reply, or None when the catalogue does not know it.
+
+    Args:
+        protocol: The protocol the servo answered.
+        number: The model number as the protocol reads it (little-endian).
+        raw: The model number's two bytes as they came (an SCS servo sends them big-endian).
+        firmware: The firmware version (some model numbers depend on it).
+    """
     m = model_by_number(number, protocol, firmware)
     for alt in family_of(protocol).other_model_numbers(raw):  # SCS: big-endian
         m = m or model_by_number(alt, protocol)
@@ -128,14 +156,14 @@ def scan_port(
     found: list[FoundServo] = []
     for protocol in protocols:
         for baud in bauds or DEFAULT_BAUDS[protocol]:
-            wire = _open(port, protocol, baud, serial, serial_factory, clock, timeout)
+            wire = open_scan_wire(port, protocol, baud, serial, serial_factory, clock, timeout)
             try:
                 for sid in ids:
                     try:
                         r = wire.ping(sid)
                     except (BusTimeout, CorruptPacket):
                         continue
-                    m = _model(protocol, r.model_number, r.model_bytes, r.firmware)
+                    m = model_of_reply(protocol, r.model_number, r.model_bytes, r.firmware)
                     number = m.number if m is not None else r.model_number
                     found.append(
                         FoundServo(sid, protocol, baud, number, m.name if m else "", r.firmware)
@@ -207,7 +235,7 @@ def doctor(
         out.append(Finding("warning", (
             f"{baud} bit/s is slow (factory default 57600); set the servos' Baud Rate to "
             "1 Mbps or more (EEPROM, torque off) for a fast loop")))  # fmt: skip
-    wire = _open(port, protocol, baud, serial, serial_factory, clock, 0.002)
+    wire = open_scan_wire(port, protocol, baud, serial, serial_factory, clock, 0.002)
     try:
         seen = adapter_echoes(wire)
         out.append(echo_finding(port, protocol, seen, echo))
@@ -218,7 +246,9 @@ def doctor(
                 r = wire.ping(sid)
             except (BusTimeout, CorruptPacket):
                 continue
-            servos.append((sid, r, _model(protocol, r.model_number, r.model_bytes, r.firmware)))
+            servos.append(
+                (sid, r, model_of_reply(protocol, r.model_number, r.model_bytes, r.firmware))
+            )
         if not servos:
             out.append(Finding("error", (
                 f"no servo answered on {port} at {baud} bit/s ({protocol.value}); check power, "
