@@ -29,7 +29,7 @@ from .engine import (
 from .model import Network, Step
 from .semantics import StepError, apply_step
 from .symmetry import Symmetry
-from .tick_codegen import compiled_tick
+from .tick_codegen import CompiledTick, compiled_tick, is_compiled
 from .types import IntType, Type, Value, describe_type, domain, is_finite
 
 __all__ = [
@@ -259,6 +259,7 @@ class Explorer:
                 self.witnesses[p.text] = Trouble(
                     "possibly", p.text, state, edge, tuple(mem), "", str(p.span)
                 )
+                self._watched = not self._all_reported()
         for p in self.net.invariants:
             if p.fn(mem) and ("invariant", p.text) not in self.troubles:
                 self.troubles[("invariant", p.text)] = Trouble(
@@ -270,6 +271,16 @@ class Explorer:
                     f"invariant violated: never {p.text!r}",
                     str(p.span),
                 )
+                self._watched = not self._all_reported()
+
+    def _all_reported(self) -> bool:
+        """Whether every ``never:`` condition is violated and every ``possibly:`` witnessed
+        already: then nothing more can be reported (each report keeps its first occurrence)
+        and the search stops looking."""
+        net = self.net
+        return all(p.text in self.witnesses for p in net.possibly) and all(
+            ("invariant", p.text) in self.troubles for p in net.invariants
+        )
 
     def step_error(self, exc: StepError, state: int, edge: Edge) -> None:
         key = ("step_error", exc.step.label)
@@ -547,6 +558,13 @@ Round = tuple[
 ]
 """What a tick's round did (:meth:`EngineExplorer._round`)."""
 
+COMPILE_AFTER_ROUNDS = 256
+"""The rounds an engine-mode search runs on the engine before it compiles the network's tick
+(:mod:`.tick_codegen`) and runs the rest on it, when the tick is not compiled yet.  Compiling
+costs 3–6 ms on the 2-core dev machine (Python's ``compile`` of the generated source, quiet)
+and saves about 15–20 µs per round: a search of fewer rounds — every thesis model: 4–65 —
+is over before the compile would have paid for itself."""
+
 MAX_ROUND_MEMO = 1 << 16
 """The most memories (with their timers run out) whose rounds :class:`EngineExplorer` keeps
 (beyond it a round from a new memory is run again each time it is needed)."""
@@ -567,16 +585,30 @@ class EngineExplorer(Explorer):
     one round.  Only the first run of a round reports to the search (invariants, goals met
     mid-round, step errors): each report keeps its first occurrence, which that run is.
 
-    With ``compiled`` (the default) a round, the idle ticks and the timers' count run as the
-    network's tick compiled once to Python (:mod:`.tick_codegen`), with the engine's rules;
-    ``compiled=False`` runs them on the engine itself (the reference the compiled tick is
-    tested against, and the path for a network too large to compile).
+    A round, the idle ticks and the timers' count run either on the engine itself or as the
+    network's tick compiled once to Python (:mod:`.tick_codegen`), with the engine's rules:
+    ``compiled=True`` compiles it first; ``compiled=False`` never (the reference the compiled
+    tick is tested against); ``compiled=None`` (the default) uses it when the network's tick
+    is compiled already, else runs on the engine and compiles it once ``compile_after``
+    rounds have run (:data:`COMPILE_AFTER_ROUNDS`), between two states.  A network too large
+    to compile is searched on the engine whatever the choice.
     """
 
-    def __init__(self, network: Network, compiled: bool = True) -> None:
+    def __init__(
+        self,
+        network: Network,
+        compiled: bool | None = None,
+        compile_after: int = COMPILE_AFTER_ROUNDS,
+    ) -> None:
         super().__init__(network)
         self.engine = e = Engine(network)
-        self.tick = compiled_tick(network) if compiled else None
+        self.tick: CompiledTick | None = None
+        self.compile_at = -1  # the rounds run after which the tick is compiled (-1: never)
+        self.switched_at: int | None = None  # the rounds run when it was compiled mid-search
+        if compiled or (compiled is None and is_compiled(network)):
+            self.tick = compiled_tick(network)
+        elif compiled is None:
+            self.compile_at = compile_after
         self.client_choices: list[Input] = []
         for label, ctype in network.client_events.items():
             if ctype is None:
@@ -608,6 +640,10 @@ class EngineExplorer(Explorer):
             for k, f in enumerate(self.fault_choices)
         ]
         self._always_faults = self._always + self._faults
+        for given, text, *_ in self._always_faults[1:]:  # event text -> input (replays)
+            assert given is not None
+            self.by_text[text] = given
+        self._choice_sets: dict[tuple[frozenset[str], tuple[Input, ...]], list[Choice]] = {}
         self._ends: dict[str, list[Choice]] = {}  # motion -> its finished/failed choices
         self._samples: dict[tuple[int, Value], Choice] = {}  # (sensor index, value) -> choice
         self._finite = [s for s in network.sensors if is_finite(s.type)]
@@ -621,6 +657,19 @@ class EngineExplorer(Explorer):
         self._latched: dict[int, tuple[str | None, Value | None, frozenset[str]]] = {}
         self._goals: dict[int, tuple[int, ...]] = {}  # goals met as bits -> their indices
         self._at: tuple[int, int, str] = (0, 0, "")  # the compiled round's state, ticks, event
+        self._ended: dict[tuple[frozenset[str], str], frozenset[str]] = {}  # running, ended ->
+        for key in sorted(network.fact_keys):  # the motions whose end some transition awaits
+            motion = _motion_of(key)
+            if motion is not None:
+                self._ends_of(motion)
+        for choice, _, arrival, keys, _ in (*self._always_faults[1:], *self._end_choices()):
+            if not isinstance(choice, ClientEvent):  # a fact: the round sees its keys
+                self._latched[arrival] = (None, None, keys)
+            elif choice.value is None:  # the engine's latch takes it as it is
+                self._latched[arrival] = (choice.label, None, frozenset())
+
+    def _end_choices(self) -> list[Choice]:
+        return [c for found in self._ends.values() for c in found]
 
     def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
         """A client value's values: the union of what each variable it is received into
@@ -662,7 +711,9 @@ class EngineExplorer(Explorer):
                 keys = self.engine._fact_keys(i)
                 if keys:
                     self._arrivals += 1
-                    found.append((i, _describe_input(i), self._arrivals, keys, motion))
+                    text = _describe_input(i)
+                    found.append((i, text, self._arrivals, keys, motion))
+                    self.by_text[text] = i
             self._ends[motion] = found
         return found
 
@@ -672,12 +723,18 @@ class EngineExplorer(Explorer):
         """What the environment may deliver in the next tick, in the order tried: nothing,
         each client event, the end of each running motion, each fault not already queued,
         each other value of each finite sensor."""
-        if not running and not facts and not self._finite:
-            return self._always_faults
+        if not self._finite:
+            if not running and not facts:
+                return self._always_faults
+            known = self._choice_sets.get((running, facts))
+            if known is not None:
+                return known
         out = list(self._always)
         for m in sorted(running):
             out += self._ends_of(m)
         out += [c for c in self._faults if c[0] not in facts]
+        if not self._finite:
+            self._choice_sets[(running, facts)] = out
         for k, sensor in enumerate(self._finite):
             for v in self.values(sensor.slot, sensor.type, f"sensor {sensor.name}"):
                 if v != mem[sensor.slot]:
@@ -686,12 +743,18 @@ class EngineExplorer(Explorer):
                         i = SensorSample(sensor.name, v)
                         c = (i, _describe_input(i), -1, frozenset(), None)
                         self._samples[(k, v)] = c
+                        self.by_text[c[1]] = i
                     out.append(c)
         return out
 
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
         here: EngineState = key  # type: ignore[assignment]
         mem, counters, facts, running, ages = here
+        if self.rounds_run >= self.compile_at >= 0:  # long enough to pay for the compile
+            self.compile_at = -1
+            self.tick = compiled_tick(self.net)
+            if self.tick is not None:
+                self.switched_at = self.rounds_run
         e, tick = self.engine, self.tick
         out: list[tuple[Edge, Hashable]] = []
         alive = False
@@ -735,8 +798,6 @@ class EngineExplorer(Explorer):
                         )
                     base = self._rounds(mem, counted0, facts)
                 counted, rounds = counted0, base
-            if choice is not None:
-                self.by_text[event] = choice
             known = rounds.get(arrival)
             if known is None:
                 if (
@@ -753,14 +814,20 @@ class EngineExplorer(Explorer):
             if arrival == 0:
                 none, quiet = known, known[5]
             m2, fired, outs, resets, goals, _, after = known
-            for k in goals:
-                self.mid_goal[k].add(state)
+            if goals:
+                for k in goals:
+                    self.mid_goal[k].add(state)
             if resets:
                 c2 = list(counted)
                 for i in resets:
                     c2[i] = 0
                 counted = tuple(c2)
-            r2 = running if ended is None else _without(running, ended)
+            r2 = running
+            if ended is not None:
+                r1 = self._ended.get((running, ended))
+                if r1 is None:
+                    r1 = self._ended[(running, ended)] = _without(running, ended)
+                r2 = r1
             if outs:  # what runs after the round's commands, kept with the round
                 r3 = after.get(r2)
                 if r3 is None:
@@ -834,7 +901,7 @@ class EngineExplorer(Explorer):
         fired_so_far: list[int] = []
         goals: set[int] = set()
         reach = self.net.reach
-        watch, seen_steps, n = self._watch, self._seen_steps, self.n
+        watch, seen_steps, n = self._watch if self._watched else (), self._seen_steps, self.n
         combos: list[tuple[Value, ...]] | None = [mem[:n]] if choice is None and not alone else None
 
         def on_fire(s: Step, m: list[Value]) -> None:
@@ -900,19 +967,14 @@ class EngineExplorer(Explorer):
         latched = self._latched.get(arrival)
         if latched is None:
             latched = self._latch_of(arrival, choice)
-        m = list(mem)
-        fired: list[int] = []
-        outs: list[Command] = []
-        errors: list[str] = []
         collect = choice is None and not alone
-        if self._watch:
+        watch = self._watched
+        if watch:
             self._at = (state, skipped + 1, event)
-        met, tk, hit = tick.tick_round(
-            m, list(counted), latched[0], latched[1], latched[2], fired, outs, errors,
-            collect, self._report, self._seen_steps, self.seen,
-        )  # fmt: skip
-        done = tuple(fired)
-        m2 = tuple(m)
+        ev, val, fk = latched
+        met, tk, hit, m2, done, outs, errors = tick.tick_round(
+            mem, counted, ev, val, fk, collect, watch, self._report, self._seen_steps, self.seen
+        )
         if errors or hit:
             edge: Edge = (skipped + 1, event, done)
             if errors:
@@ -1027,10 +1089,14 @@ def explore(
     clocked, bounded = budget.deadline is not None, budget.memory is not None
     i = 0
     while i < len(keys):
-        ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes
-        if (clocked and budget.out_of_time()) or (bounded and budget.out_of_memory(ex.held)):
+        if clocked and budget.out_of_time():
             g.exhaustive = False
             break
+        if bounded:  # (held is looked at only against a memory budget)
+            ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes
+            if budget.out_of_memory(ex.held):
+                g.exhaustive = False
+                break
         try:
             successors = successors_of(keys[i], i)
         except OutOfBudget:

@@ -8,27 +8,31 @@ models have 3–22 states — so nearly every tick is the first run of its round
 interpretation is most of the search's time.  This module writes the same rules for one
 :class:`~.model.Network` as three functions of straight-line code and compiles them once:
 
-- ``tick_round(m, c, ev, val, fk, fired, outs, errors, combos, report) -> goals``: step 3 of
-  a tick (:meth:`Engine._round`) for at most one input — a client event ``ev`` (its label;
-  None: none) with its value ``val``, or a fact whose keys are ``fk`` (empty: none).  It fires
-  the first enabled step in the network's order until none is, each at most once, on the
-  memory ``m`` and the timer counters ``c`` in place; appends the fired step ids to ``fired``,
-  their commands to ``outs`` and the text of each step that could not fire to ``errors``;
-  after each firing calls ``report(m)`` if a ``never:`` or ``possibly:`` condition holds,
-  appends the machine states to ``combos`` (unless None), and returns the bit mask of the
-  ``always_can_reach`` goals met within the round.
+- ``tick_round(mem, cnt, ev, val, fk, collect, watch, report, sn, seen)``: step 3 of a tick
+  (:meth:`Engine._round`) for at most one input — a client event ``ev`` (its label; None:
+  none) with its value ``val``, or a fact whose keys are ``fk`` (empty: none).  It fires the
+  first enabled step in the network's order until none is, each at most once, on a copy of
+  the memory ``mem`` and of the timer counters ``cnt``; after each firing, while ``watch``,
+  calls ``report(m, fired)`` if a ``never:`` or ``possibly:`` condition holds, and with
+  ``collect`` gathers the inputs the machine states passed through could take.  It returns
+  the bit mask of the ``always_can_reach`` goals met within the round, those inputs (bits),
+  whether a watched condition holds at the end, the memory after the round, the fired step
+  ids, their commands and the text of each step that could not fire.
 - ``advance(m, c) -> (skipped, counted)``: the ticks in which nothing can happen with no
   input (:meth:`Engine.idle_ticks`), skipped (:meth:`Engine.skip`), then the next tick's
   count (:meth:`Engine.counted`).
 - ``count(m, c) -> counted``: :meth:`Engine.counted`.
 
 Each step is one ``if`` in firing order: its source states (the machine states are read once
-per firing into locals), whether its input is there, its timers (``counter >= ticks``), its
-guards (the closures compiled at load, :mod:`.expr`), then its input's label or key — the
-engine's order of tests.  Firing assigns the values read in the pre-state with their range
-checks, the received value, the targets and the commands as :func:`~.semantics.apply_step`
-does; a step that cannot fire is reported with the very :class:`~.semantics.StepError` text
-of :func:`~.semantics.apply_step` (run again on a copy of the memory).  The generated source
+per round into locals ``s<slot>``, which every firing keeps equal to the memory, and every
+expression reads them from there), whether its input is there, its timers (``counter >=
+ticks``), its guards (the closures compiled at load, :mod:`.expr`), then its input's label
+or key — the engine's order of tests.  Firing assigns the values read in the pre-state with
+their range checks, the received value, the targets and the commands as
+:func:`~.semantics.apply_step` does (a command whose arguments are all constants is built once,
+at compile time: commands are immutable); a step that cannot fire is reported with the very
+:class:`~.semantics.StepError` text of :func:`~.semantics.apply_step` (run again on a copy of
+the memory).  The generated source
 holds only slot numbers, tick counts, and ``repr`` of the network's strings, ints and bools;
 every other object (closures, types, floats) is a name bound in the function's namespace.
 
@@ -55,6 +59,7 @@ __all__ = [
     "MAX_COMPILED_STEPS",
     "CompiledTick",
     "compiled_tick",
+    "is_compiled",
     "tick_source",
 ]
 
@@ -67,23 +72,27 @@ machine): the cap keeps it to about 0.1 s."""
 Report = Callable[[list[Value], list[int]], None]
 TickRound = Callable[
     [
-        list[Value],  # m: the memory after the latch, updated in place
-        list[int],  # c: the timer counters after the count, updated in place (resets)
+        tuple[Value, ...],  # mem: the memory after the latch
+        tuple[int, ...],  # cnt: the timer counters after the count
         str | None,  # ev: the client event's label, or None
         Value | None,  # val: its value (None without one)
         frozenset[str],  # fk: the fact's keys (empty: no fact)
-        list[int],  # fired: the ids of the steps fired, appended
-        list[Command],  # outs: their commands, appended
-        list[str],  # errors: the steps that could not fire, appended
         bool,  # collect: whether to collect the inputs the round's states could take
+        bool,  # watch: whether some never:/possibly: condition is still unreported
         Report,  # report: called with the memory and the fired steps when a watched
-        # condition holds within the round
+        # condition holds within the round (only while ``watch``)
         bytearray,  # sn: per step, whether it has fired in the search (set here)
         set[tuple[int, Value]],  # seen: the (slot, state) entered by the steps fired
     ],
-    tuple[int, int, bool],  # the always_can_reach goals met within the round (bit k: goal
-    # k), the inputs the states of the round could take (bits, as takes_bits), whether a
-    # watched condition holds at its end
+    tuple[
+        int,  # the always_can_reach goals met within the round (bit k: goal k)
+        int,  # the inputs the states of the round could take (bits, as takes_bits)
+        bool,  # whether a watched condition holds at its end (False unless ``watch``)
+        tuple[Value, ...],  # the memory after the round
+        tuple[int, ...],  # the ids of the steps fired, in order
+        list[Command],  # their commands
+        list[str],  # the text of each step that could not fire
+    ],
 ]
 Advance = Callable[[Sequence[Value], Sequence[int]], tuple[int, tuple[int, ...]]]
 Count = Callable[[Sequence[Value], Sequence[int]], tuple[int, ...]]
@@ -163,9 +172,16 @@ MAX_INLINE_NODES = 64
 """The most nodes of one expression written inline; a larger one is called (its closure)."""
 
 
-def _expr(fn: Callable[[Sequence[Value]], Value], k: _Names, budget: list[int]) -> str:
+def _expr(
+    fn: Callable[[Sequence[Value]], Value],
+    k: _Names,
+    budget: list[int],
+    held: frozenset[int] = frozenset(),
+) -> str:
     """``fn(m)`` as Python source: the expression itself when it was described at load
-    (:func:`~.expr.code_of`), within ``budget[0]`` nodes; else a call of the closure."""
+    (:func:`~.expr.code_of`), within ``budget[0]`` nodes; else a call of the closure.  A slot
+    in ``held`` is read from its local ``s<slot>`` (a machine state the round keeps equal to
+    ``m[slot]``)."""
     code = code_of(fn)
     if code is None or budget[0] <= 0:
         return f"{k.obj(fn)}(m)"
@@ -175,22 +191,25 @@ def _expr(fn: Callable[[Sequence[Value]], Value], k: _Names, budget: list[int]) 
         text = k.lit(code[1])
         return text if text[0] != "-" else f"({text})"
     if kind == "slot":
-        return f"m[{int(code[1])}]"
+        slot = int(code[1])
+        return f"s{slot}" if slot in held else f"m[{slot}]"
     if kind == "not":
-        return f"(not {_expr(code[1], k, budget)})"
+        return f"(not {_expr(code[1], k, budget, held)})"
     if kind == "neg":
-        return f"(-{_expr(code[1], k, budget)})"
+        return f"(-{_expr(code[1], k, budget, held)})"
     if kind == "op":
-        return f"({_expr(code[2], k, budget)} {_symbol(code[1])} {_expr(code[3], k, budget)})"
+        left, right = _expr(code[2], k, budget, held), _expr(code[3], k, budget, held)
+        return f"({left} {_symbol(code[1])} {right})"
     if kind in ("and", "or"):
-        return "(" + f" {kind} ".join(_expr(f, k, budget) for f in code[1]) + ")"
+        return "(" + f" {kind} ".join(_expr(f, k, budget, held) for f in code[1]) + ")"
     if kind == "fold":
-        out = _expr(code[1], k, budget)
+        out = _expr(code[1], k, budget, held)
         for symbol, f in code[2]:
-            out = f"({out} {_symbol(symbol)} {_expr(f, k, budget)})"
+            out = f"({out} {_symbol(symbol)} {_expr(f, k, budget, held)})"
         return out
     if kind == "in":
-        return f"({_expr(code[1], k, budget)} {'not in' if code[3] else 'in'} {k.obj(code[2])})"
+        inner = _expr(code[1], k, budget, held)
+        return f"({inner} {'not in' if code[3] else 'in'} {k.obj(code[2])})"
     return f"{k.obj(fn)}(m)"
 
 
@@ -203,20 +222,26 @@ def _symbol(symbol: object) -> str:
     return str(symbol)
 
 
-def _call(fn: Callable[[Sequence[Value]], Value], k: _Names) -> str:
-    """``fn(m)`` inline (its first :data:`MAX_INLINE_NODES` nodes; calls beyond them)."""
-    return _expr(fn, k, [MAX_INLINE_NODES])
+def _call(
+    fn: Callable[[Sequence[Value]], Value], k: _Names, held: frozenset[int] = frozenset()
+) -> str:
+    """``fn(m)`` inline (its first :data:`MAX_INLINE_NODES` nodes; calls beyond them), the
+    slots in ``held`` read from their locals."""
+    return _expr(fn, k, [MAX_INLINE_NODES], held)
 
 
-def _enabled_test(s: Step, k: _Names, *, with_input: bool) -> list[str]:
+def _enabled_test(
+    s: Step, k: _Names, *, with_input: bool, held: frozenset[int] = frozenset()
+) -> list[str]:
     """The tests of :meth:`Engine._round` for step ``s``, in the engine's order (source
-    states, the input's presence, timers, guards, the input itself)."""
+    states, the input's presence, timers, guards, the input itself); the slots in ``held``
+    read from their locals."""
     tests = [f"s{slot} == {k.lit(state)}" for slot, state in s.sources]
     inp = s.input
     if inp is not None and with_input:
         tests.append("fk" if inp.kind == "fact" else "ev is not None")
     tests += [f"c[{idx}] >= {n}" for idx, n in s.timers]
-    tests += [_call(g, k) for g in s.guards]
+    tests += [_call(g, k, held) for g in s.guards]
     if inp is not None and with_input:
         if inp.kind == "fact":
             tests.append(f"{k.lit(inp.key)} in fk")
@@ -297,7 +322,7 @@ def _fire(
     if s.writes:  # every value read in the pre-state, each checked against its range
         out.append("try:")
         for j, w in enumerate(s.writes):
-            out.append(f"    v{j} = {_call(w.fn, k)}")
+            out.append(f"    v{j} = {_call(w.fn, k, locals_)}")
             if w.lo is not None:
                 out.append(f"    if not ({w.lo!r} <= v{j} <= {w.hi!r}):")
                 out.append("        raise _Bad")
@@ -317,7 +342,12 @@ def _fire(
         if slot in locals_:
             out.append(f"s{slot} = {k.lit(target)}")
     for machine, op in s.commands:
-        args = "".join(f"{_call(f, k)}, " for f in op.args)
+        codes = [code_of(f) for f in op.args]
+        if all(c is not None and c[0] == "const" for c in codes):  # built once (immutable)
+            made = Command(op.name, tuple(c[1] for c in codes if c is not None), machine, s.id)
+            out.append(f"outs.append({k.obj(made)})")
+            continue
+        args = "".join(f"{_call(f, k, locals_)}, " for f in op.args)
         out.append(f"outs.append(_Command({k.lit(op.name)}, ({args}), {k.lit(machine)}, {s.id}))")
     if inp is not None:
         out.append("fk = _E" if inp.kind == "fact" else "ev = None")
@@ -327,11 +357,11 @@ def _fire(
     out.append(f"    sn[{s.id}] = 1")
     out.append(f"    seen.update({k.obj(s.targets)})")
     watch = (*net.invariants, *net.possibly)
-    if watch:
-        out.append(f"if {' or '.join(_call(p.fn, k) for p in watch)}:")
+    if watch:  # ``watch``: some condition is still unreported (the search says)
+        out.append(f"if watch and ({' or '.join(_call(p.fn, k, locals_) for p in watch)}):")
         out.append("    report(m, fired)")
     for j, p in enumerate(net.reach):
-        out.append(f"if not gm & {1 << j} and {_call(p.fn, k)}:")
+        out.append(f"if not gm & {1 << j} and {_call(p.fn, k, locals_)}:")
         out.append(f"    gm |= {1 << j}")
     taking = _taking(net)
     moved = {slot for slot, target in s.targets if dict(s.sources).get(slot) != target}
@@ -394,25 +424,28 @@ def _read_states(net: Network, pad: str) -> list[str]:
 def tick_source(net: Network, names: _Names | None = None) -> str:
     """The generated source of ``net``'s ``tick_round``, ``advance`` and ``count``."""
     k = names or _Names()
-    lines = ["def tick_round(m, c, ev, val, fk, fired, outs, errors, collect, report, sn, seen):"]
+    lines = ["def tick_round(mem, cnt, ev, val, fk, collect, watch, report, sn, seen):"]
+    lines.append("    m = list(mem)")
+    if any(s.timers or s.reset_timers for s in net.steps):
+        lines.append("    c = list(cnt)")
+    lines.append("    fired = []; outs = []; errors = []")
     if net.steps:
         lines.append("    " + " = ".join(f"f{s.id}" for s in net.steps) + " = False")
     lines += ["    gm = 0"]
     taking = _taking(net)
     args = ", ".join(f"s{i}" for i in taking)
+    lines += _read_states(net, "    ")  # kept equal to m[slot] as the steps fire
     if taking:
-        lines += _read_states(net, "    ")
         lines.append(f"    tk = takes_bits({args}) if collect else 0")
     else:
         lines.append("    tk = 0")
     lines.append("    while True:")
-    lines += _read_states(net, " " * 8)
     reads = [_reads(s) for s in net.steps]
     held = _state_locals(net)
     for slot, run in _runs(net.steps):
         if slot is None:  # one step
             s = run[0]
-            tests = " and ".join(_enabled_test(s, k, with_input=True)) or "True"
+            tests = " and ".join(_enabled_test(s, k, with_input=True, held=held)) or "True"
             lines.append(f"        if not f{s.id} and {tests}:")
             lines += _fire(s, net, k, " " * 12, _rescan(s, net, reads), held)
             continue
@@ -424,14 +457,19 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
         for j, (state, group) in enumerate(by_state.items()):
             lines.append(f"        {'if' if j == 0 else 'elif'} s{slot} == {k.lit(state)}:")
             for s in group:
-                rest = _enabled_test(s, k, with_input=True)
+                rest = _enabled_test(s, k, with_input=True, held=held)
                 rest.remove(f"s{slot} == {k.lit(state)}")
                 lines.append(f"            if not f{s.id}{''.join(' and ' + t for t in rest)}:")
                 again = _rescan(s, net, reads) or slot in _writes(s)
                 lines += _fire(s, net, k, " " * 16, again, held)
     watch = (*net.invariants, *net.possibly)
-    hit = " or ".join(_call(p.fn, k) for p in watch) or "False"
-    lines += ["        break", f"    return gm, tk, bool({hit})", ""]
+    ends = " or ".join(_call(p.fn, k, held) for p in watch)
+    hit = f"watch and bool({ends})" if watch else "False"
+    lines += [
+        "        break",
+        f"    return gm, tk, {hit}, tuple(m), tuple(fired), outs, errors",
+        "",
+    ]
 
     holds = []  # per timer: its source state and guard hold (the count's condition)
     for idx, (_, slot, sources, guard, _n) in enumerate(net.timed):
@@ -450,7 +488,7 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     lines.append("    busy = False")
     lines.append("    while True:  # Engine.idle_ticks with nothing in the inbox or the facts")
     for s in net.steps:
-        tests = " and ".join(_enabled_test(s, k, with_input=False)) or "True"
+        tests = " and ".join(_enabled_test(s, k, with_input=False, held=held)) or "True"
         if s.input is None:
             lines += [f"        if {tests}:", "            busy = True", "            break"]
         elif s.guards:  # waits for an input: its tests run as in the engine, never enabled
@@ -503,6 +541,12 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
 
 _COMPILED: weakref.WeakKeyDictionary[Network, CompiledTick | None]
 _COMPILED = weakref.WeakKeyDictionary()
+
+
+def is_compiled(net: Network) -> bool:
+    """Whether :func:`compiled_tick` has been asked for ``net`` already (it then costs a
+    look-up)."""
+    return net in _COMPILED
 
 
 def compiled_tick(net: Network) -> CompiledTick | None:

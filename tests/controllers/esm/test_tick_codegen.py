@@ -44,15 +44,28 @@ def example(path: Path) -> Network:
     return load_network_text(path.read_text(encoding="utf-8"), str(path))
 
 
-def search(network: Network, compiled: bool) -> tuple[EngineExplorer, Graph]:
-    ex = EngineExplorer(network, compiled=compiled)
+def search(
+    network: Network, compiled: bool | None, compile_after: int = 0
+) -> tuple[EngineExplorer, Graph]:
+    ex = EngineExplorer(network, compiled=compiled, compile_after=compile_after)
     return ex, explore(ex, 20_000)
 
 
-def assert_same_search(network: Network) -> EngineExplorer:
-    fast, g = search(network, True)
+def assert_same_search(network: Network, compile_after: int | None = None) -> EngineExplorer:
+    """The search on the compiled tick (from the start; or, with ``compile_after``, on the
+    engine until that many rounds have run and on the tick compiled then) is the search on
+    the engine."""
+    if compile_after is None:
+        fast, g = search(network, True)
+        assert fast.tick is not None
+    else:
+        tick_codegen._COMPILED.pop(network, None)
+        fast, g = search(network, None, compile_after)
+        # switched between two states once compile_after rounds had run
+        assert (fast.tick is not None) == (fast.switched_at is not None)
+        if fast.switched_at is not None:
+            assert compile_after <= fast.switched_at <= fast.rounds_run
     ref, h = search(network, False)
-    assert fast.tick is not None
     assert ref.tick is None
     assert g.keys == h.keys
     assert g.succ == h.succ
@@ -120,6 +133,8 @@ def test_every_shipped_example_searches_as_on_the_engine(
     path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     network = example(path)
+    for after in (0, 3, 20):  # switched over to the compiled tick mid-search
+        assert_same_search(network, after)
     assert_same_search(network)
     report = check(network, "engine")
     assert findings(report) == findings(reference_check(network, monkeypatch))
@@ -224,12 +239,45 @@ def load(text: str) -> Network | None:
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(rich_networks())
-def test_random_networks_search_as_on_the_engine(text: str) -> None:
+@given(rich_networks(), st.integers(0, 12))
+def test_random_networks_search_as_on_the_engine(text: str, after: int) -> None:
     network = load(text)
     assume(network is not None)
     assert network is not None
+    assert_same_search(network, after)  # the switch-over after a drawn number of rounds
     assert_same_search(network)
+
+
+def test_a_search_switches_to_the_compiled_tick_mid_search() -> None:
+    """biped case 2 as the thesis wrote it runs 65 rounds over 22 states: compiled after 20,
+    the rest of the search runs on the tick, and the graph, reports and rounds are the
+    engine's."""
+    network = example(EXAMPLES / "biped_case2_thesis.yaml")
+    ex = assert_same_search(network, 20)
+    assert ex.switched_at is not None
+    assert 20 <= ex.switched_at < ex.rounds_run - 20
+
+
+def test_a_one_off_check_of_a_small_model_does_not_compile() -> None:
+    """A check that runs fewer rounds than COMPILE_AFTER_ROUNDS never compiles the tick
+    (compiling costs more than the whole search); one that runs more compiles it once."""
+    small = example(EXAMPLES / "biped_case2_thesis.yaml")
+    report = check(small, "engine")
+    assert not report.ok
+    assert not tick_codegen.is_compiled(small)
+    counter = load_network_text(  # 301 states, two rounds each (nothing, up)
+        "inputs: {client: [up]}\nmachines:\n  m:\n    states: [A]\n"
+        '    vars: {n: "int 0..300"}\n'
+        '    transitions: ["A -> A on up when n < 300: n := n + 1"]\n',
+        "counter.yaml",
+    )
+    ex = EngineExplorer(counter)
+    g = explore(ex, 20_000)
+    assert g.exhaustive
+    assert ex.rounds_run > explore_module.COMPILE_AFTER_ROUNDS
+    assert ex.switched_at is not None
+    assert tick_codegen.is_compiled(counter)
+    assert_same_search(counter, explore_module.COMPILE_AFTER_ROUNDS)
 
 
 @settings(
@@ -242,6 +290,8 @@ def test_random_networks_check_as_on_the_engine(text: str, monkeypatch: pytest.M
     network = load(text)
     assume(network is not None)
     assert network is not None
+    compiled_tick(network)  # the check's search then runs on it from the start
+    assert EngineExplorer(network).tick is not None
     for mode in ("engine", "both"):
         report = check(network, mode)
         assert findings(report) == findings(reference_check(network, monkeypatch, mode))
