@@ -2,9 +2,22 @@
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
 import signal
+import tempfile
 
 from hypothesis import HealthCheck, settings
+
+# No test, nor any process it starts (they inherit the environment), writes or reads the
+# developer's own state folder (~/.local/state/motiond: calibration files, setup-motors
+# progress, crash tracebacks): the state folder is a fresh temporary one for the whole run.
+# A test that needs its own sets XDG_STATE_HOME again (monkeypatch, a child's env).
+_STATE_HOME = tempfile.mkdtemp(prefix="motiond-tests-state-")
+os.environ["XDG_STATE_HOME"] = _STATE_HOME
+os.environ.pop("STATE_DIRECTORY", None)
+atexit.register(shutil.rmtree, _STATE_HOME, ignore_errors=True)
 
 # A test run started in the background by a non-interactive shell (`cmd &`, nohup, some CI
 # runners) inherits SIGINT ignored, and so would every process it starts: the tests of Ctrl-C
