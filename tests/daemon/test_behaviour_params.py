@@ -50,7 +50,8 @@ def test_a_rig_override_breaking_the_assumption_is_refused(tmp_path: Path) -> No
     path = rig_with(tmp_path, "behaviour:\n  file: crossing.yaml\n  params:\n    yellow: 6 s\n")
     rig_text = path.read_text(encoding="utf-8")
     override_line = rig_text.splitlines().index("    yellow: 6 s") + 1
-    with pytest.raises(ConfigError) as info:
+    overriding = f"yellow = 6 s ({path}:{override_line}, overriding"
+    with pytest.raises(ConfigError, match=re.escape(overriding)) as info:
         load_behaviour(load_rig(rig_text, str(path)))
     assert info.value.file.endswith("crossing.yaml")
     assert f"yellow = 6 s ({path}:{override_line}, overriding" in info.value.problem

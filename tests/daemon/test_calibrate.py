@@ -142,7 +142,7 @@ def test_a_servo_whose_homing_offset_disagrees_with_the_file_is_refused_at_start
     # Another tool changes it: refused, naming the joint, the servo, both values, the fixes
     servo.table.set("Homing Offset", 100)
     servo.persist_eeprom()
-    with pytest.raises(StartupError) as refused:
+    with pytest.raises(StartupError, match="Homing Offset on the servo is 100") as refused:
         bring_up(rig, lamp.make_bus(rig), lamp.clock.now)
     text = str(refused.value)
     for part in ("joint elbow", "servo ID 3", "Homing Offset on the servo is 100",

@@ -9,6 +9,7 @@ import dataclasses
 import io
 import json
 import os
+import re
 from pathlib import Path
 
 import pytest
@@ -94,7 +95,7 @@ def test_a_bad_file_is_refused_at_its_line(old: str, new: str, line: str, messag
     assert old in text, old
     bad = text.replace(old, new, 1)
     at = bad.splitlines().index(new.splitlines()[-1]) + 1
-    with pytest.raises(ConfigError) as refused:
+    with pytest.raises(ConfigError, match=re.escape(message)) as refused:
         parse_calibration(bad, "cal.yaml")
     assert refused.value.line == at
     assert refused.value.key.endswith(line)
@@ -127,7 +128,7 @@ def test_a_file_for_another_wiring_is_refused_at_its_joint() -> None:
     path = Path(os.environ["XDG_STATE_HOME"]) / "x.yaml"
     path.parent.mkdir(parents=True)
     path.write_text(text)
-    with pytest.raises(ConfigError) as refused:
+    with pytest.raises(ConfigError, match=r"servo ID 7 \(XL330-M288\) on bus main") as refused:
         with_calibration(load("luxo"), read_calibration(path))
     assert refused.value.key == "joints.elbow"
     assert refused.value.line == text.splitlines().index('  "elbow":') + 1
@@ -140,7 +141,7 @@ def test_a_config_names_its_calibration_and_a_missing_one_is_an_error(tmp_path: 
     config.write_text(text)
     rig = load_rig(text, str(config))
     assert rig.calibration == str(tmp_path / "lamp.calibration.yaml")
-    with pytest.raises(ConfigError) as missing:
+    with pytest.raises(ConfigError, match="run `motiond calibrate") as missing:
         with_calibration(rig)
     assert missing.value.line == len(text.splitlines())
     assert "run `motiond calibrate" in str(missing.value)

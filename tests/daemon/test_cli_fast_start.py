@@ -83,12 +83,12 @@ def test_trace_imports_neither_the_api_nor_the_drivers(tmp_path: Path) -> None:
 def test_the_full_command_line_still_has_every_command(capsys: pytest.CaptureFixture[str]) -> None:
     from motiond.daemon import cli
 
-    with pytest.raises(SystemExit) as stop:
+    with pytest.raises(SystemExit, match=r"^0$") as stop:  # the exit status
         cli.main(["--help"])
     assert stop.value.code == 0
     listing = capsys.readouterr().out
     for command in ("check", "check-config", "diagram", "trace", "run", "sim", "scan", "rigs"):
         assert command in listing
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match=r"^0$"):  # the exit status
         cli.main(["--version"])
     assert capsys.readouterr().out.startswith("motiond ")

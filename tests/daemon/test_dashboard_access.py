@@ -208,7 +208,7 @@ def test_the_cookie_does_not_let_another_origin_act(server: ApiServer, rig: Fake
             assert answer.status_code == 403
             assert answer.json()["error"] == "forbidden_origin"
     host, port = server.tcp_address or ("", 0)
-    with pytest.raises(InvalidStatus) as refused:
+    with pytest.raises(InvalidStatus, match="HTTP 403") as refused:
         connect(
             f"ws://{host}:{port}/v1/stream/telemetry",
             additional_headers=jar,

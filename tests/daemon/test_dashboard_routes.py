@@ -324,7 +324,7 @@ def test_a_trajectory_is_bounded_in_size() -> None:
         name="long",
     )
     views = RigViews(rig, RigBehaviour(clips={"long": long_clip}))
-    with pytest.raises(TrajectoryTooLong) as refused:
+    with pytest.raises(TrajectoryTooLong, match=f"{MAX_TRAJECTORY_SAMPLES}") as refused:
         views.clip_trajectory("long", 1000.0)  # 30 001 samples
     fits = refused.value.max_rate_hz
     trajectory, _ = views.clip_trajectory("long", fits)

@@ -152,7 +152,7 @@ def test_export_refuses_bad_input_with_file_and_line(
 def test_a_bad_csv_clip_in_the_config_is_a_config_error(tmp_path: Path) -> None:
     (tmp_path / "rec.csv").write_text("t,shoulder,elbw\n0,0.3,0\n1,0.3,0\n", encoding="utf-8")
     config = rig_file(tmp_path, "  rec: rec.csv\n")
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="unknown joint 'elbw'") as err:
         load_behaviour(load_rig_file(config))
     assert err.value.file == str(tmp_path / "rec.csv")
     assert err.value.line == 1
@@ -175,7 +175,7 @@ def test_a_clip_sent_through_the_api_is_planned_and_checked_like_the_configs(
     t = np.linspace(0.0, loaded.duration, 501)
     assert np.array_equal(sent.sample_grid(t)[0], loaded.sample_grid(t)[0])
     far = text.replace("head: {shift: [-20 mm, 0, 40 mm]}", "head: {shift: [200 mm, 0, 40 mm]}")
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="head cannot follow its path") as err:
         plan_checked_clip(rig, behaviour, far, "api:far.yaml")
     e = err.value
     assert e.file == "api:far.yaml"

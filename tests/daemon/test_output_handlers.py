@@ -36,7 +36,7 @@ def test_every_registered_output_has_its_handler_and_every_handler_an_output() -
 
 def test_a_registered_command_without_a_handler_stops_the_daemon() -> None:
     blink = CommandSignature(0, 1, "blink the lamp", handler="blink")
-    with pytest.raises(HandlerMismatch) as mismatch:
+    with pytest.raises(HandlerMismatch, match=r"lamp\.blink \(handler 'blink'\)") as mismatch:
         output_handlers({**OUTPUTS, "lamp.blink": blink}, BehaviourStage)
     message = str(mismatch.value)
     assert "lamp.blink (handler 'blink')" in message

@@ -374,7 +374,7 @@ def test_a_malformed_obstacle_in_a_plan_request_is_refused_by_field() -> None:
     rig = _Rig("arm")
     info = rig_info(rig.run.rig, rig.loop.behaviour)
     bad = {"type": "plane", "normal": [0.0, 0.0, 0.0], "clearance": 0.01}
-    with pytest.raises(RequestRejected) as err:
+    with pytest.raises(RequestRejected, match=r"POST /v1/plan: obstacles\[0\]") as err:
         validate(PlanPath("tool", (0.2, 0.0, 0.1), obstacles=(bad,)), info)
     assert err.value.field == "obstacles"
     assert "POST /v1/plan: obstacles[0]" in err.value.reason
@@ -441,7 +441,7 @@ def test_a_clip_text_is_refused_before_planning_when_malformed() -> None:
         (ClipText(STRETCH, "stretch.yaml", speed=9.0), "speed"),
         (ClipText("x" * (MAX_CLIP_TEXT + 1), "big.csv"), "text"),
     ):
-        with pytest.raises(RequestRejected) as err:
+        with pytest.raises(RequestRejected, match=f"^{field}: ") as err:
             validate(bad, info)
         assert err.value.field == field
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 import functools
 import io
 import json
+import re
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -254,7 +255,7 @@ def _lines(path: Path) -> list[str]:
 def _refused(tmp_path: Path, lines: list[str]) -> RecordingError:
     bad = tmp_path / "bad.jsonl"
     bad.write_text("".join(lines), encoding="utf-8")
-    with pytest.raises(RecordingError) as info:
+    with pytest.raises(RecordingError, match=f"^{re.escape(str(bad))}:\\d+: ") as info:
         read_recording(bad)
     assert str(info.value).startswith(f"{bad}:{info.value.line}: ")
     return info.value

@@ -148,10 +148,10 @@ def test_an_interruption_then_a_rerun_resumes_where_it_stopped(
 
     def until_third(text: str) -> str:
         if len(bench.prompts) == 2:
-            raise KeyboardInterrupt  # Ctrl+C at the elbow's prompt
+            raise KeyboardInterrupt("Ctrl+C at the elbow's prompt")
         return bench.alone(text)
 
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt, match="Ctrl\\+C at the elbow's prompt"):
         bench.run(progress, prompt=until_third)
     assert set(json.loads(progress.read_text())["done"]) == {"base_yaw", "shoulder"}
     bench.prompts.clear()

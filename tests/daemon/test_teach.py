@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import gc
 import math
+import re
 import tracemalloc
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -258,7 +259,7 @@ def test_bad_requests_are_refused_before_anything_changes() -> None:
         (TeachStop(0.01, "../x"), "name", "clip name"),
     ]
     for command, field, text in cases:
-        with pytest.raises(RequestRejected) as err:
+        with pytest.raises(RequestRejected, match=re.escape(text)) as err:
             validate(command, info)
         assert err.value.field == field, command
         assert text in err.value.reason, (command, err.value.reason)

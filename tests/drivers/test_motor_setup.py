@@ -146,7 +146,9 @@ def test_a_wrong_model_is_refused_naming_joint_expected_and_found() -> None:
     bus = factory_bus((2, "XL430-W250"))
     servo = bus.servo_in_slot(2)
     before = eeprom(servo)
-    with pytest.raises(SetupRefused) as err:
+    with pytest.raises(
+        SetupRefused, match="the config says XL330-M288 but the servo connected"
+    ) as err:
         set_up_motor("sim", target("XL330-M288", 2, 1_000_000, joint="elbow"), bus.port,
                      clock=bus.clock.now)  # fmt: skip
     assert str(err.value).startswith(

@@ -81,7 +81,11 @@ def test_the_temperature_is_one_degree_per_unit() -> None:
 def test_calibrations_and_converters_cannot_be_changed_once_made() -> None:
     # The bus and the daemon share them across threads and cache values derived from them.
     c = conv()
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(
+        dataclasses.FrozenInstanceError, match="cannot assign to field 'gear_ratio'"
+    ):
         c.calibration.gear_ratio = 2.0  # type: ignore[misc]
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    with pytest.raises(
+        dataclasses.FrozenInstanceError, match="cannot assign to field 'current_unit'"
+    ):
         c.current_unit = 0.5  # type: ignore[misc]

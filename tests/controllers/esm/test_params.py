@@ -85,7 +85,7 @@ def test_a_mutant_override_breaking_the_thesis_constraint_is_refused() -> None:
     rig = load_yaml_text(
         "behaviour:\n  file: crossing.yaml\n  params:\n    yellow: 4 s\n", "rig.yaml"
     )
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises(ConfigError, match="assumption 'yellow < green' does not hold") as info:
         load_network_text(CROSSING, "crossing.yaml", params=rig.sub(("behaviour", "params")))
     err = info.value
     lines = CROSSING.splitlines()

@@ -11,6 +11,7 @@ of the number of states (leads-to: a path that long avoiding B repeats a state).
 from __future__ import annotations
 
 import json
+import re
 import textwrap
 from collections.abc import Callable
 from functools import cache
@@ -210,7 +211,7 @@ def test_possibly_fails_exactly_when_never_holds() -> None:
     ],
 )
 def test_a_bad_property_is_a_load_error_at_its_line(prop: str, problem: str) -> None:
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match=re.escape(problem)) as err:
         with_props(CROSSING, f"whenever: [{prop}]\n")
     assert str(err.value).startswith(f"t.yaml:{LINE}:")
     assert problem in str(err.value)

@@ -247,7 +247,7 @@ def test_a_key_out_of_reach_is_refused_with_frame_time_and_distance(luxo: Rig) -
     a key 308 mm away is out of reach by the difference — the figure the refusal gives —
     and the path leaves the workspace when its distance passes 300 mm."""
     target = np.array([0.30, 0.0, 0.10])
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="out of reach by up to") as err:
         luxo.plan(_reach_clip("2 s", position="[0.30, 0, 0.10]"), "reach.yaml")
     e = err.value
     assert (e.file, e.line, e.key) == ("reach.yaml", 8, "keys[1].frames.head")
@@ -281,7 +281,7 @@ def test_a_path_faster_than_a_joint_is_refused_with_joint_time_and_figure(
     rig = luxo.limits
     v, a = (1.0, 100.0) if what == "velocity" else (100.0, 1.0)
     lim = JointLimits.build(rig.names, rig.lower, rig.upper, rig.velocity * v, rig.acceleration * a)
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match=f"above its {what} limit") as err:
         load_clip_text(text, "fast.yaml", lim, model=luxo.model, base=luxo.base)
     e = err.value
     assert (e.file, e.line) == ("fast.yaml", 7)
@@ -334,7 +334,7 @@ keys:
   - after: 2 s
     frames: {{head: {{position: [{end[0]:.9f}, {end[1]:.9f}, {z:.9f}]}}}}
 """
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="jumping base_yaw") as err:
         luxo.plan(text, "flip.yaml")
     e_ = err.value
     assert (e_.line, e_.key) == (8, "keys[1].frames.head")
@@ -380,7 +380,7 @@ keys:
 def test_a_cartesian_clip_needs_kinematics_and_known_frames(luxo: Rig) -> None:
     with pytest.raises(ConfigError, match="needs the rig's kinematics"):
         load_clip_text(_reach_clip("1 s", shift="[0, 0, 0.01]"), "c.yaml", luxo.limits)
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="unknown frame 'hed'") as err:
         luxo.plan(
             _reach_clip("1 s", shift="[0, 0, 0.01]").replace("head: {shift", "hed: {shift"),
             "c.yaml",
@@ -521,7 +521,7 @@ def test_cartesian_format_errors_name_file_line_and_key(
     luxo: Rig, edit: tuple[str, str], line: int, key: str, problem: str
 ) -> None:
     text = _reach_clip("1 s", shift="[0, 0, 0.01]").replace(*edit)
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match=re.escape(problem)) as err:
         luxo.plan(text, "bad.yaml")
     e = err.value
     assert (e.file, e.line, e.key) == ("bad.yaml", line, key), e

@@ -142,7 +142,7 @@ def test_a_motion_faster_than_the_limits_is_refused_with_the_joint_and_time() ->
     q = _path(t, 3.0, [[0.0], [0.0], [0.0]], [0.0, 0.0, 0.5])
     bump = (t >= 1.0) & (t <= 1.5)  # at rest, then 0.8 (1 − cos 4πt): 126 rad/s², above 60
     q[bump, 1] += 0.8 * (1.0 - np.cos(4.0 * math.pi * (t[bump] - 1.0)))
-    with pytest.raises(MotionError) as err:
+    with pytest.raises(MotionError, match="too fast between") as err:
         simplify(NAMES, t, q, 0.01, limits=LIMITS)
     assert err.value.joint == "shoulder"
     message = str(err.value)
@@ -155,7 +155,7 @@ def test_a_motion_that_starts_moving_is_refused_saying_so() -> None:
     t = np.arange(101) / 100.0
     q = np.zeros((t.size, 3))
     q[:, 2] = 0.5 + 1.5 * t  # 1.5 rad/s from the first sample: a clip starts at rest
-    with pytest.raises(MotionError) as err:
+    with pytest.raises(MotionError, match="at the start of the record") as err:
         simplify(NAMES, t, q, 1e-4, limits=LIMITS)
     assert "at the start of the record" in str(err.value)
     assert "hold the rig still" in str(err.value)
@@ -205,7 +205,7 @@ def test_samples_a_little_past_a_limit_are_fitted_at_it_and_far_past_refused() -
     assert np.min(clip.sample_grid(np.linspace(0.0, clip.duration, 2001))[0][:, 0]) >= -2.5
     assert np.all(_deviation(clip, t, q) <= tol)  # against the samples as recorded
     q[:, 0] = -2.5 - 0.02  # past it by more than a quarter of the tolerance
-    with pytest.raises(MotionError) as err:
+    with pytest.raises(MotionError, match="outside its limits") as err:
         simplify(NAMES, t, q, tol, limits=LIMITS)
     assert err.value.joint == "base_yaw"
     assert "outside its limits" in str(err.value)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -97,7 +98,7 @@ def test_times_are_taken_from_the_first_row() -> None:
 def test_bad_joint_csv_is_refused_with_file_and_line(
     text: str, line: int, key: str, problem: str
 ) -> None:
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match=re.escape(problem)) as err:
         parse_joint_csv(text, "bad.csv")
     e = err.value
     assert (e.file, e.line, e.key) == ("bad.csv", line, key)
@@ -117,7 +118,7 @@ def test_an_unknown_joint_column_is_refused_at_the_header(
 ) -> None:
     model, limits, _ = luxo
     traj = parse_joint_csv("t,shoulder,elbw\n0,0,0\n1,0,0\n", "rec.csv")
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="unknown joint 'elbw'") as err:
         trajectory_clip(traj, file="rec.csv", limits=limits, model=model)
     e = err.value
     assert (e.file, e.line, e.key) == ("rec.csv", 1, "elbw")
@@ -141,7 +142,7 @@ def test_a_csv_beyond_a_joint_limit_is_refused_at_the_row(
 ) -> None:
     model, limits, _ = luxo
     rows = "\n".join(f"{0.01 * i},{0.3 + (1.2 if i == 5 else 0.0)}" for i in range(10))
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="joint shoulder reaches .* outside its limits") as err:
         trajectory_clip(
             parse_joint_csv("t,shoulder\n" + rows, "r.csv"),
             file="r.csv",

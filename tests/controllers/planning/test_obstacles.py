@@ -4,6 +4,7 @@ the rig config's obstacles: section and its errors at file:line."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -188,7 +189,7 @@ BAD = [
 @pytest.mark.parametrize(("line", "words", "needle"), BAD)
 def test_bad_specs_are_refused_at_their_file_and_line(line: str, words: str, needle: str) -> None:
     text = "name: rig\nobstacles:\n  - {name: ok, type: plane, clearance: 0}\n" + line + "\n"
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match=re.escape(words)) as err:
         parse_obstacles(load_yaml_text(text, "rig.yaml"))
     assert words in err.value.problem
     assert err.value.file == "rig.yaml"
@@ -214,7 +215,7 @@ def test_plain_data_from_the_api_is_parsed_with_the_same_rules() -> None:
     )
     assert isinstance(box, Box)
     assert box.size == pytest.approx([0.1, 0.1, 0.2])
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ConfigError, match="needs a clearance") as err:
         obstacles_from_data(
             [{"type": "plane", "clearance": 0}, {"type": "box", "centre": [0, 0, 0]}],
             where="POST /v1/plan",
