@@ -807,10 +807,6 @@ class EngineExplorer(Explorer):
                     and quiet.isdisjoint(keys)
                 ):
                     known = none  # no state the quiet round passed through takes it
-                elif tick is not None:  # (no facts queued in a state of the search)
-                    known = self._compiled_round(
-                        rounds, arrival, m1, counted, choice, state, event, skipped, single
-                    )
                 else:
                     known = self._round(
                         rounds, arrival, m1, counted, choice, facts, state, event, skipped, single
@@ -866,9 +862,7 @@ class EngineExplorer(Explorer):
     ) -> dict[int, Round]:
         """The rounds known from ``mem`` (latched) with ``counted`` (counted), by arrival."""
         checks = self._checks
-        key: Hashable = mem  # without timers or facts (one shape per search): the memory
-        if checks or facts:
-            key = (mem, tuple([counted[i] >= n for i, n in checks]), facts)
+        key = (mem, tuple([counted[i] >= n for i, n in checks]) if checks else (), facts)
         rounds = self._memo.get(key)
         if rounds is None:
             rounds = {}
@@ -1110,14 +1104,14 @@ def explore(
             break
         lst: list[tuple[int, Edge]] = []
         for edge, key in successors:
-            n = len(keys)
-            j = index.setdefault(key, n)  # one hash of the key, new or known
-            if j == n:
-                if n >= most:
-                    del index[key]
+            j = index.get(key)
+            if j is None:
+                if len(keys) >= most:
                     g.exhaustive = False
                     budget.stop(f"its budget of {most} states")
                     continue
+                j = len(keys)
+                index[key] = j
                 keys.append(key)
                 mems.append(memory(key))
                 parent.append(i)
