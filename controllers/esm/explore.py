@@ -191,8 +191,11 @@ class Explorer:
         self.budget: SearchBudget | None = None
         self._watched = bool(network.invariants or network.possibly)
         self.held = 0.0  # the graph's estimated bytes before this expansion
-        self.kept_bytes = 0.0  # what the explorer keeps besides the graph (estimated)
         self.state_bytes = 0
+
+    def kept_bytes(self) -> float:
+        """What the explorer keeps besides the graph [bytes] (estimated)."""
+        return 0.0
 
     def produced(self, n: int) -> None:
         """Called as an expansion produces its ``n``-th successor: one state can have
@@ -655,7 +658,6 @@ class EngineExplorer(Explorer):
         self._memo: dict[Hashable, dict[int, Round]] = {}  # (memory, ready, facts) -> arrival ->
         self.rounds_run = 0  # rounds run on the engine (the others were known)
         self._latched: dict[int, tuple[str | None, Value | None, frozenset[str]]] = {}
-        self._goals: dict[int, tuple[int, ...]] = {}  # goals met as bits -> their indices
         self._at: tuple[int, int, str] = (0, 0, "")  # the compiled round's state, ticks, event
         self._ended: dict[tuple[frozenset[str], str], frozenset[str]] = {}  # running, ended ->
         for key in sorted(network.fact_keys):  # the motions whose end some transition awaits
@@ -807,6 +809,10 @@ class EngineExplorer(Explorer):
                     and quiet.isdisjoint(keys)
                 ):
                     known = none  # no state the quiet round passed through takes it
+                elif tick is not None:  # (no facts queued in a state of the search)
+                    known = self._compiled_round(
+                        rounds, arrival, m1, counted, choice, state, event, skipped, single
+                    )
                 else:
                     known = self._round(
                         rounds, arrival, m1, counted, choice, facts, state, event, skipped, single
@@ -861,14 +867,32 @@ class EngineExplorer(Explorer):
         self, mem: tuple[Value, ...], counted: tuple[int, ...], facts: tuple[Input, ...]
     ) -> dict[int, Round]:
         """The rounds known from ``mem`` (latched) with ``counted`` (counted), by arrival."""
-        checks = self._checks
-        key = (mem, tuple([counted[i] >= n for i, n in checks]) if checks else (), facts)
+        key: Hashable = mem  # without timers or facts (one shape per search): the memory
+        if facts:
+            key = (mem, self._ready(counted), facts)
+        elif self._checks:
+            key = (mem, self._ready(counted))
         rounds = self._memo.get(key)
         if rounds is None:
             rounds = {}
             if len(self._memo) < MAX_ROUND_MEMO:
                 self._memo[key] = rounds
         return rounds
+
+    def kept_bytes(self) -> float:
+        """The rounds kept [bytes] (estimated: :data:`ROUND_BYTES` each)."""
+        return self.rounds_run * ROUND_BYTES
+
+    def _ready(self, counted: tuple[int, ...]) -> int:
+        """Which of the timers the steps test have run out (bit k: ``self._checks[k]``)."""
+        tick = self.tick
+        if tick is not None:
+            return tick.ready(counted)
+        bits = 0
+        for k, (i, n) in enumerate(self._checks):
+            if counted[i] >= n:
+                bits |= 1 << k
+        return bits
 
     def _round(
         self,
@@ -892,7 +916,6 @@ class EngineExplorer(Explorer):
                 rounds, arrival, mem, counted, choice, state, event, skipped, alone
             )
         self.rounds_run += 1
-        self.kept_bytes += ROUND_BYTES
         e = self.engine
         e._restore(mem, counted, facts)
         rejected: list[Rejection] = []
@@ -963,39 +986,23 @@ class EngineExplorer(Explorer):
         tick = self.tick
         assert tick is not None
         self.rounds_run += 1
-        self.kept_bytes += ROUND_BYTES
-        latched = self._latched.get(arrival)
-        if latched is None:
-            latched = self._latch_of(arrival, choice)
-        collect = choice is None and not alone
+        latched = self._latched.get(arrival) or self._latch_of(arrival, choice)
         watch = self._watched
         if watch:
             self._at = (state, skipped + 1, event)
         ev, val, fk = latched
-        met, tk, hit, m2, done, outs, errors = tick.tick_round(
-            mem, counted, ev, val, fk, collect, watch, self._report, self._seen_steps, self.seen
-        )
+        known, hit, errors = tick.tick_round(
+            mem, counted, ev, val, fk, choice is None and not alone, watch, self._report,
+            self._seen_steps, self.seen,
+        )  # fmt: skip
         if errors or hit:
-            edge: Edge = (skipped + 1, event, done)
+            edge: Edge = (skipped + 1, event, known[1])
             if errors:
                 self.troubles.setdefault(
                     ("step_error", errors[0]),
                     Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
                 )
-            self.invariants(m2, state, edge)
-        resets: tuple[int, ...] = ()
-        if done and self.net.timed:
-            steps = self.net.steps
-            resets = tuple(sorted({i for sid in done for i in steps[sid].reset_timers}))
-        takes: frozenset[str] | None = None
-        if collect:
-            takes = tick.key_sets.get(tk)
-            if takes is None:
-                takes = tick.keys_of(tk)
-        goals = self._goals.get(met) if met else ()
-        if goals is None:
-            goals = self._goals[met] = tuple(k for k in range(met.bit_length()) if met >> k & 1)
-        known: Round = (m2, done, tuple(outs) if outs else (), resets, goals, takes, {})
+            self.invariants(known[0], state, edge)
         rounds[arrival] = known
         return known
 
@@ -1093,7 +1100,7 @@ def explore(
             g.exhaustive = False
             break
         if bounded:  # (held is looked at only against a memory budget)
-            ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes
+            ex.held = len(keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes()
             if budget.out_of_memory(ex.held):
                 g.exhaustive = False
                 break
@@ -1104,14 +1111,14 @@ def explore(
             break
         lst: list[tuple[int, Edge]] = []
         for edge, key in successors:
-            j = index.get(key)
-            if j is None:
-                if len(keys) >= most:
+            n = len(keys)
+            j = index.setdefault(key, n)  # one hash of the key, new or known
+            if j == n:
+                if n >= most:
+                    del index[key]
                     g.exhaustive = False
                     budget.stop(f"its budget of {most} states")
                     continue
-                j = len(keys)
-                index[key] = j
                 keys.append(key)
                 mems.append(memory(key))
                 parent.append(i)
@@ -1126,5 +1133,5 @@ def explore(
             break
     while len(g.succ) < len(g.keys):
         g.succ.append([])
-    g.bytes = len(g.keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes
+    g.bytes = len(g.keys) * state_bytes + g.edges * EDGE_BYTES + ex.kept_bytes()
     return g

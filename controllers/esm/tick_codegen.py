@@ -15,13 +15,16 @@ interpretation is most of the search's time.  This module writes the same rules 
   the memory ``mem`` and of the timer counters ``cnt``; after each firing, while ``watch``,
   calls ``report(m, fired)`` if a ``never:`` or ``possibly:`` condition holds, and with
   ``collect`` gathers the inputs the machine states passed through could take.  It returns
-  the bit mask of the ``always_can_reach`` goals met within the round, those inputs (bits),
-  whether a watched condition holds at the end, the memory after the round, the fired step
-  ids, their commands and the text of each step that could not fire.
+  the round as :class:`~.explore.EngineExplorer` keeps it (the memory after it, the fired
+  step ids, their commands, the timers reset, the ``always_can_reach`` goals met within it,
+  those inputs), whether a watched condition holds at the end, and the text of each step
+  that could not fire.
 - ``advance(m, c) -> (skipped, counted)``: the ticks in which nothing can happen with no
   input (:meth:`Engine.idle_ticks`), skipped (:meth:`Engine.skip`), then the next tick's
   count (:meth:`Engine.counted`).
 - ``count(m, c) -> counted``: :meth:`Engine.counted`.
+- ``ready(c) -> bits``: which of the timers the steps test have run out (the round's memo
+  key, :class:`~.explore.EngineExplorer`).
 
 Each step is one ``if`` in firing order: its source states (the machine states are read once
 per round into locals ``s<slot>``, which every firing keeps equal to the memory, and every
@@ -46,7 +49,7 @@ from __future__ import annotations
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import cast
+from typing import TypeVar, cast
 
 from .commands import Command
 from .engine import Input
@@ -85,17 +88,45 @@ TickRound = Callable[
         set[tuple[int, Value]],  # seen: the (slot, state) entered by the steps fired
     ],
     tuple[
-        int,  # the always_can_reach goals met within the round (bit k: goal k)
-        int,  # the inputs the states of the round could take (bits, as takes_bits)
+        tuple[  # the round (explore.Round): the memory after it, the ids of the steps fired
+            # in order, their commands, the timers they reset, the always_can_reach goals met
+            # within it (indices), the inputs its states could take (None without collect),
+            # and an empty table (what runs after its commands, filled by the search)
+            tuple[Value, ...],
+            tuple[int, ...],
+            tuple[Command, ...],
+            tuple[int, ...],
+            tuple[int, ...],
+            frozenset[str] | None,
+            dict[frozenset[str], frozenset[str]],
+        ],
         bool,  # whether a watched condition holds at its end (False unless ``watch``)
-        tuple[Value, ...],  # the memory after the round
-        tuple[int, ...],  # the ids of the steps fired, in order
-        list[Command],  # their commands
         list[str],  # the text of each step that could not fire
     ],
 ]
 Advance = Callable[[Sequence[Value], Sequence[int]], tuple[int, tuple[int, ...]]]
 Count = Callable[[Sequence[Value], Sequence[int]], tuple[int, ...]]
+
+
+_T = TypeVar("_T")
+
+
+class _Table(dict[int, _T]):
+    """A table by bit mask that fills itself on a miss (``of(bits)``): the generated code
+    looks its results up in C (``_GM[gm]``), and pays for a Python call once per mask."""
+
+    def __init__(self, of: Callable[[int], _T]) -> None:
+        super().__init__()
+        self.of = of
+
+    def __missing__(self, bits: int) -> _T:
+        found = self[bits] = self.of(bits)
+        return found
+
+
+def _indices(bits: int) -> tuple[int, ...]:
+    """The indices of the bits set in ``bits``, in order."""
+    return tuple(i for i in range(bits.bit_length()) if bits >> i & 1)
 
 
 @dataclass(frozen=True)
@@ -105,6 +136,7 @@ class CompiledTick:
     tick_round: TickRound
     advance: Advance
     count: Count
+    ready: Callable[[Sequence[int]], int]
     takes_bits: Callable[..., int]
     watched: Callable[[Sequence[Value]], bool]
     input_keys: tuple[str, ...]
@@ -116,11 +148,7 @@ class CompiledTick:
 
     def keys_of(self, bits: int) -> frozenset[str]:
         """The input keys of ``bits`` (as ``takes_bits`` sets them; kept per network)."""
-        found = self.key_sets.get(bits)
-        if found is None:
-            found = frozenset(key for i, key in enumerate(self.input_keys) if bits >> i & 1)
-            self.key_sets[bits] = found
-        return found
+        return self.key_sets[bits]
 
     taking: tuple[int, ...] = ()
     key_sets: dict[int, frozenset[str]] = field(default_factory=dict)
@@ -352,6 +380,8 @@ def _fire(
     if inp is not None:
         out.append("fk = _E" if inp.kind == "fact" else "ev = None")
     out += [f"c[{idx}] = 0" for idx in s.reset_timers]
+    if s.reset_timers:
+        out.append(f"rs |= {sum(1 << idx for idx in set(s.reset_timers))}")
     out.append(f"fired.append({s.id})")
     out.append(f"if not sn[{s.id}]:")
     out.append(f"    sn[{s.id}] = 1")
@@ -431,7 +461,7 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     lines.append("    fired = []; outs = []; errors = []")
     if net.steps:
         lines.append("    " + " = ".join(f"f{s.id}" for s in net.steps) + " = False")
-    lines += ["    gm = 0"]
+    lines += ["    gm = rs = 0"]
     taking = _taking(net)
     args = ", ".join(f"s{i}" for i in taking)
     lines += _read_states(net, "    ")  # kept equal to m[slot] as the steps fire
@@ -467,7 +497,12 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     hit = f"watch and bool({ends})" if watch else "False"
     lines += [
         "        break",
-        f"    return gm, tk, {hit}, tuple(m), tuple(fired), outs, errors",
+        "    return (",
+        "        (tuple(m), tuple(fired), tuple(outs) if outs else (), _RS[rs] if rs else (),",
+        "         _GM[gm] if gm else (), _TK[tk] if collect else None, {}),",
+        f"        {hit},",
+        "        errors,",
+        "    )",
         "",
     ]
 
@@ -533,6 +568,12 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     lines.append("    return tk")
     lines.append("")
 
+    checks = sorted({pair for s in net.steps for pair in s.timers})  # as the search's
+    lines.append("def ready(c):  # which timers the steps test have run out, as bits")
+    ready = " | ".join(f"((c[{i}] >= {n}) << {k})" for k, (i, n) in enumerate(checks))
+    lines.append(f"    return {ready or '0'}")
+    lines.append("")
+
     watch = (*net.invariants, *net.possibly)
     lines.append("def watched(m):  # some never: or possibly: condition holds")
     lines.append(f"    return {' or '.join(_call(p.fn, k) for p in watch) or 'False'}")
@@ -559,16 +600,23 @@ def compiled_tick(net: Network) -> CompiledTick | None:
         names = _Names()
         source = tick_source(net, names)
         namespace = names.namespace
+        keys = tuple(_input_bits(net))
+        key_sets: _Table[frozenset[str]] = _Table(
+            lambda bits: frozenset(key for i, key in enumerate(keys) if bits >> i & 1)
+        )
+        namespace.update(_GM=_Table(_indices), _RS=_Table(_indices), _TK=key_sets)
         exec(compile(source, f"<tick of {net.file}>", "exec"), namespace)
         found = CompiledTick(
             cast(TickRound, namespace["tick_round"]),
             cast(Advance, namespace["advance"]),
             cast(Count, namespace["count"]),
+            cast(Callable[[Sequence[int]], int], namespace["ready"]),
             cast(Callable[..., int], namespace["takes_bits"]),
             cast(Callable[[Sequence[Value]], bool], namespace["watched"]),
-            tuple(_input_bits(net)),
+            keys,
             source,
             tuple(_taking(net)),
+            key_sets,
         )
     _COMPILED[net] = found
     return found
