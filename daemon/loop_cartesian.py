@@ -3,7 +3,9 @@
 A :class:`~motiond.daemon.service.Pose` without ``duration`` starts (or retargets) a
 :class:`~motiond.controllers.motion.tracking.CartesianTracker` on the joints that move the
 frame; with a ``duration`` it is one IK solve within the soft limits reached by a minimum-jerk
-goto.  An unreachable goal is refused and changes nothing.
+goto.  The goal's IK starts at the present pose and, if that attempt stalls (a limit in the way,
+the other elbow branch), searches from :data:`GOAL_RESTARTS` more starts: a goal is refused
+(and nothing changes) only when none of them reaches it — out of reach within the soft limits.
 """
 
 from __future__ import annotations
@@ -12,10 +14,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from motiond.controllers.local import FrameTask, IKOptions, solve_ik
+from motiond.controllers.local import FrameTask, IKOptions, IKResult, solve_ik
 from motiond.controllers.local.frames import rotation_from_quaternion
 from motiond.controllers.motion.base import MotionError
-from motiond.controllers.motion.tracking import CartesianTracker, joints_moving_frame
+from motiond.controllers.motion.tracking import (
+    GOAL_RESTARTS,
+    CartesianTracker,
+    joints_moving_frame,
+)
 from motiond.daemon.loop_model import RigModel
 from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_state import LoopState
@@ -85,14 +91,10 @@ class CartesianTargets:
         assert c.duration is not None
         task = _task(c)
         model = rig.ik_model  # solutions within the soft limits
-        res = solve_ik(model, task, q0=rig.at(s.ref), options=IKOptions(locked=rig.virtual))
+        options = IKOptions(locked=rig.virtual, restarts=GOAL_RESTARTS)
+        res = solve_ik(model, task, q0=rig.at(s.ref), options=options)
         if not res.success:
-            return CommandOutcome(
-                False,
-                f"no IK solution for {c.frame} at {list(c.position)}: {res.status} "
-                f"(error {res.position_error * 1000:.1f} mm)",
-                k,
-            )
+            return CommandOutcome(False, _out_of_reach(c, res), k)
         goal = {n: float(res.q[rig.dof[i]]) for i, n in enumerate(s.names)}
         for i, n in enumerate(s.names):
             if not s.limits.lower[i] <= goal[n] <= s.limits.upper[i]:
@@ -123,21 +125,16 @@ class CartesianTargets:
         states = self.motions.not_ok(idx)
         if states:
             return CommandOutcome(False, f"cannot track {c.frame}: {states}", k)
-        present = rig.at(s.ref)
-        q0 = active.goal_q if active is not None and active.goal_q is not None else present
+        present = rig.at(s.ref).copy()
         task = _task(c)
-        options = IKOptions(locked=rig.virtual)
-        res = solve_ik(model, task, q0=q0, options=options)
-        if not res.success and q0 is not present:  # a retarget: try from the present pose too
+        res = None
+        if active is not None and active.goal_q is not None:  # a stream: near the last goal
+            res = solve_ik(model, task, q0=active.goal_q, options=IKOptions(locked=rig.virtual))
+        if res is None or not res.success:  # the present pose first, then restarts
+            options = IKOptions(locked=rig.virtual, restarts=GOAL_RESTARTS)
             res = solve_ik(model, task, q0=present, options=options)
         if not res.success:
-            return CommandOutcome(
-                False,
-                f"no IK solution for {c.frame} at [{', '.join(f'{x:.4f}' for x in c.position)}] m "
-                "within the soft limits, from the present pose: "
-                f"{res.status.value} (error {res.position_error * 1000:.1f} mm); nothing changed",
-                k,
-            )
+            return CommandOutcome(False, f"{_out_of_reach(c, res)}; nothing changed", k)
         joint_goal = {n: float(res.q[model.dof_index(n)]) for n in names}
         lim = s.tracking_limits
         data: dict[str, Any] = {
@@ -147,14 +144,15 @@ class CartesianTargets:
             "duration": None,
         }
         if active is not None and active.tracker is not None:
-            active.tracker.retarget(c.position, c.orientation)
+            active.tracker.retarget(c.position, c.orientation, solution=res.q)
             active.goal_q = res.q
             active.origin, active.fact = origin, c.frame
+            way = _THROUGH_JOINTS if active.tracker.in_transfer else ""
             return CommandOutcome(
                 True,
-                f"tracking: {c.frame} retargeted (no restart)",
+                f"tracking: {c.frame} retargeted (no restart){way}",
                 k,
-                {**data, "retarget": True, "motion_id": active.id},
+                {**data, "retarget": True, "motion_id": active.id, "transfer": bool(way)},
             )
         limits = s.motion_limits.subset(names)
         tracker = CartesianTracker(
@@ -166,17 +164,42 @@ class CartesianTargets:
             c.orientation,
             lim,
             velocity=s.ref_v[idx],
+            solution=res.q,
         )
         motion_id = self.motions.start(tracker, idx, t, f"pose:{c.frame}", origin)
         a = s.active[-1]
         a.tracker, a.fact, a.goal_q = tracker, c.frame, res.q
+        way = _THROUGH_JOINTS if tracker.in_transfer else ""
         return CommandOutcome(
             True,
-            f"tracking: {c.frame} moves toward the target at up to {lim.max_speed:g} m/s and "
-            "holds it (new poses retarget it; motionctl hold or ik.stop ends it)",
+            f"tracking: {c.frame} moves toward the target at up to {lim.max_speed:g} m/s{way} "
+            "and holds it (new poses retarget it; motionctl hold or ik.stop ends it)",
             k,
-            {**data, "retarget": False, "motion_id": motion_id},
+            {**data, "retarget": False, "motion_id": motion_id, "transfer": bool(way)},
         )
+
+
+_THROUGH_JOINTS = (
+    ", through joint space (the straight line leaves the reach from this pose), then in a line"
+)
+"""What an answer adds when the tracker approaches the goal through a joint-space transfer."""
+
+
+def _out_of_reach(c: Pose, res: IKResult) -> str:
+    """The refusal of a goal no IK start reaches: where, how near it got, and what to do."""
+    where = ", ".join(f"{x:.4f}" for x in c.position)
+    return (
+        f"no IK solution for {c.frame} at [{where}] m within the soft limits: out of reach "
+        f"(from the present pose and {GOAL_RESTARTS} other starts the nearest the frame got is "
+        f"{res.position_error * 1000:.1f} mm away{_turned(res)}); send a point nearer the rig"
+    )
+
+
+def _turned(res: IKResult) -> str:
+    """The orientation part of a refusal (when one was asked for and missed)."""
+    if res.orientation_error <= 1e-4:
+        return ""
+    return f", its orientation {np.degrees(res.orientation_error):.1f}° off"
 
 
 def _task(c: Pose) -> FrameTask:

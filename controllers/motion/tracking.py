@@ -14,10 +14,21 @@ A :class:`CartesianTracker` follows a goal that may change at any tick (:meth:`r
    limits, and never leaving ``[lower, upper]``.  When no bound binds (the normal case) the
    output *is* the IK solution: the frame's FK at the output equals the smoothed point.
 
+A goal the straight line cannot get to — the line leaves the reach from the present joint
+configuration (Luxo's unreachable core inside the elbow's limit, a base yaw on its stop, the
+other elbow branch) — is reached through joint space instead (a **transfer**): given a joint
+solution of the goal (the loop's goal check finds one; without one the tracker searches with
+restarts), the reference moves along the straight joint-space line from the present
+configuration to it, timed so that the frame's speed stays within ``max_speed`` and each
+joint's speed and acceleration within its limits; there the Cartesian tracking resumes.  Each
+new goal is checked first (:data:`PREVIEW_STEP`: warm-started IK at points along the line); a
+tick whose IK fails on the way starts a transfer from where the joints are.
+
 Status (:class:`TrackingStatus`): ``tracking``; ``reached`` once the frame is within the
 tolerances of the goal and settled (smoother and joints at rest within one tick's velocity
-change); ``unreachable`` when IK fails for the commanded point — the joints then brake to and
-hold the last good solution and the report says why (frame, IK error in mm).  A retarget
+change); ``unreachable`` when IK fails for the commanded point and no joint solution of the
+goal is known or found — the joints then brake to and hold the last good solution and the
+report says why (frame, IK error in mm).  A retarget
 leaves ``unreachable`` and ``reached``.
 
 Pure computation: no clock; ``dt`` [s] is an argument of :meth:`CartesianTracker.step`.
@@ -53,7 +64,25 @@ PATH_ORIENTATION_WEIGHT = 0.05
 5 cm of position, so where the commanded pose cannot be met exactly the position is kept and
 the orientation gives way."""
 
+PREVIEW_STEP = 0.02
+"""Spacing [m] of the points along a new goal's straight line whose IK (warm-started from one
+to the next, as the ticks do at ``v_max·dt``) decides between the line and a transfer."""
+
+PREVIEW_POINTS = 40
+"""At most this many points per check (a longer line is checked at wider spacing)."""
+
+GOAL_RESTARTS = 8
+"""Restarts of the goal's IK when the tracker must find a joint solution itself (the present
+pose first; Luxo: every reachable goal from every start pose of a 2,592-pose grid with 4)."""
+
+TRANSFER_SAMPLES = 32
+"""Points of the joint-space line at which the frame's path speed ``|dp/ds|`` is measured."""
+
+TRANSFER_MARGIN = 1.25
+"""Factor on the measured ``max |dp/ds|`` (its maximum between two samples is a little more)."""
+
 __all__ = [
+    "GOAL_RESTARTS",
     "CartesianTracker",
     "TrackingLimits",
     "TrackingReport",
@@ -135,6 +164,23 @@ class TrackingReport:
     reason: str = ""
 
 
+@dataclass
+class _Transfer:
+    """A move through joint space to a joint solution of the goal.
+
+    Attributes:
+        start: the tracked joints' configuration where it began [rad or m].
+        delta: ``solution - start`` of the tracked joints [rad or m].
+        solution: the goal's full model configuration.
+        path: the path parameter ``s`` ∈ [0, 1] as the first coordinate of a bounded point.
+    """
+
+    start: Vector
+    delta: Vector
+    solution: Vector
+    path: PointSmoother
+
+
 def joints_moving_frame(
     model: KinematicModel, frame: str, candidates: Sequence[str]
 ) -> tuple[str, ...]:
@@ -184,6 +230,8 @@ class CartesianTracker:
         orientation: the goal orientation, a unit quaternion ``(w, x, y, z)``; None: any.
         limits: Cartesian bounds and tolerances.
         velocity: the tracked joints' present velocities [rad/s] (default at rest).
+        solution: a full model configuration that puts the frame at the goal (the loop's
+            goal check); None: searched for when the straight line cannot get there.
 
     Raises:
         MotionError: on an unknown frame/joint, a non-finite goal, a non-unit quaternion, or
@@ -200,6 +248,7 @@ class CartesianTracker:
         orientation: npt.ArrayLike | None = None,
         limits: TrackingLimits | None = None,
         velocity: npt.ArrayLike = 0.0,
+        solution: npt.ArrayLike | None = None,
     ) -> None:
         self.model = model
         self.frame = frame
@@ -250,7 +299,11 @@ class CartesianTracker:
         self._reason = ""
         self._p_err = 0.0
         self._o_err = 0.0
-        self.retarget(position, orientation)
+        self._transfer: _Transfer | None = None
+        self._solution: Vector | None = None  # a joint solution of the goal, when known
+        self._transferred = False  # a transfer to this goal ended (no second one)
+        self._commanded = np.zeros(3)  # the frame at the transfer's reference
+        self.retarget(position, orientation, solution)
         self._p_err, self._o_err = self._errors(T)
 
     # --- the Motion-like surface the loop reads -------------------------------------------------
@@ -280,8 +333,15 @@ class CartesianTracker:
 
     @property
     def commanded_position(self) -> Vector:
-        """The smoothed point the IK solves for this tick [m]."""
-        return self._point.position
+        """The smoothed point the IK solves for this tick [m] (in a transfer: the frame at
+        the reference)."""
+        return self._commanded if self._transfer is not None else self._point.position
+
+    @property
+    def in_transfer(self) -> bool:
+        """True while the goal is approached through joint space (the straight line cannot
+        get there from here)."""
+        return self._transfer is not None
 
     @property
     def commanded_orientation(self) -> Vector | None:
@@ -304,12 +364,19 @@ class CartesianTracker:
 
     # --- goal ------------------------------------------------------------------------------------
 
-    def retarget(self, position: npt.ArrayLike, orientation: npt.ArrayLike | None = None) -> None:
+    def retarget(
+        self,
+        position: npt.ArrayLike,
+        orientation: npt.ArrayLike | None = None,
+        solution: npt.ArrayLike | None = None,
+    ) -> None:
         """Change the goal [m] (and orientation, a unit quaternion ``(w, x, y, z)``; None: any).
 
         The commanded point keeps its position and velocity (no restart, no jump); after
         ``unreachable`` a different goal restarts it at the last good pose, at rest (the same
-        goal again changes nothing).
+        goal again changes nothing).  If the straight line from the commanded point cannot get
+        to the goal, the goal is approached through joint space (a transfer) to ``solution``
+        (a full model configuration at the goal; None: searched for).
 
         Raises:
             MotionError: on a non-finite point or a non-unit quaternion (nothing changes).
@@ -325,6 +392,9 @@ class CartesianTracker:
                     f"(w, x, y, z); its norm is {norm:.6g}"
                 )
             R = quat / norm
+        sol: Vector | None = None
+        if solution is not None:
+            sol = as_vector(solution, self.model.n, f"tracking {self.frame}: goal solution").copy()
         if self._status is TrackingStatus.UNREACHABLE:
             same_rotation = (R is None and self._goal_R is None) or (
                 R is not None and self._goal_R is not None and np.array_equal(R, self._goal_R)
@@ -332,8 +402,13 @@ class CartesianTracker:
             if same_rotation and np.array_equal(p, self._goal_p):
                 return  # the same goal again (a stream that stands still): still unreachable
             self._restart_at_last_good()
+        if self._transfer is not None:  # resume from where the joints are, as they move
+            self._transfer = None
+            self._restart_at_output()
         self._goal_p[:] = p
         self._goal_R = R
+        self._solution = sol
+        self._transferred = False
         if R is not None and self._pose is None:
             lim = self.limits
             T, twist = self._present_frame()
@@ -352,6 +427,8 @@ class CartesianTracker:
             self._pose = None
         self._status = TrackingStatus.TRACKING
         self._reason = ""
+        if not self._line_reaches_goal():
+            self._start_transfer()
 
     def _present_frame(self) -> tuple[Vector, Vector]:
         """The frame's pose (4×4) at the output q and its twist ``J·q̇`` [m/s; rad/s]."""
@@ -368,6 +445,128 @@ class CartesianTracker:
         self._pose = None
         self._ik_q[:] = self._last_good
 
+    def _restart_at_output(self) -> None:
+        """The commanded pose restarts at the frame's pose and velocity at the output q (after
+        a transfer, or a retarget during one: no jump), the IK warm start there."""
+        T, twist = self._present_frame()
+        lim = self.limits
+        self._point = PointSmoother(T[:3, 3], lim.max_speed, lim.max_acceleration)
+        self._point.velocity[:] = twist[:3]
+        self._pose = None
+        if self._goal_R is not None:
+            pose = PoseSmoother(
+                T[:3, 3],
+                quaternion_from_matrix(T[:3, :3]),
+                lim.max_speed,
+                lim.max_acceleration,
+                lim.max_angular_speed,
+                lim.max_angular_acceleration,
+            )
+            pose.point = self._point
+            pose.angular_velocity[:] = twist[3:]
+            self._pose = pose
+        self._ik_q[:] = self._q_model
+        self._last_good[:] = self._q_model
+
+    # --- the way to a goal: the straight line, or joint space ----------------------------------
+
+    def _line_reaches_goal(self) -> bool:
+        """Whether warm-started IK follows the straight line from the commanded point to the
+        goal (points :data:`PREVIEW_STEP` apart, each from the last one's solution)."""
+        start = self._point.position.copy()
+        span = self._goal_p - start
+        n = min(PREVIEW_POINTS, max(1, math.ceil(float(np.linalg.norm(span)) / PREVIEW_STEP)))
+        q = self._ik_q
+        for k in range(1, n + 1):
+            task = FrameTask.position(self.frame, start + span * (k / n))
+            res = solve_ik(self.model, task, q0=q, options=self._retry)
+            if not self._good(res):
+                return False
+            q = res.q
+        return True
+
+    def _goal_solution(self) -> Vector | None:
+        """A joint solution of the goal: the one given, else IK from the output q with
+        :data:`GOAL_RESTARTS` restarts (None when there is none within the bounds)."""
+        if self._solution is None:
+            if self._goal_R is not None:
+                target = np.eye(4)
+                target[:3, :3] = quaternion_to_matrix(self._goal_R)
+                target[:3, 3] = self._goal_p
+                task = FrameTask.pose(self.frame, target)
+            else:
+                task = FrameTask.position(self.frame, self._goal_p)
+            options = replace(self._options, max_iterations=60, restarts=GOAL_RESTARTS)
+            res = solve_ik(self.model, task, q0=self._q_model, options=options)
+            if not res.success:
+                return None
+            self._solution = res.q.copy()
+        return self._solution
+
+    def _start_transfer(self) -> bool:
+        """Begin the move through joint space from the output (q, q̇) to the goal's solution;
+        False (nothing changes) when there is none."""
+        solution = None if self._transferred else self._goal_solution()
+        if solution is None:
+            return False
+        target = np.clip(solution[self._dof], self.joint_limits.lower, self.joint_limits.upper)
+        delta = target - self.q
+        lim = self.joint_limits
+        moving = np.abs(delta) > 1e-12
+        if not bool(np.any(moving)):
+            speed, accel = 1.0, 1.0  # already there: the path ends at once
+        else:
+            path = self._path_speed(target)  # max |dp/ds| [m]
+            speed = float(np.min(lim.velocity[moving] / np.abs(delta[moving])))
+            accel = float(np.min(lim.acceleration[moving] / np.abs(delta[moving])))
+            if path > 0.0:
+                speed = min(speed, self.limits.max_speed / path)
+                accel = min(accel, self.limits.max_acceleration / path)
+        smoother = PointSmoother(np.zeros(3), speed, accel)
+        if bool(np.any(moving)):  # the joints' present velocity along the path: no jolt
+            ds = float(self.qd @ delta) / float(delta @ delta)
+            smoother.velocity[0] = min(max(ds, 0.0), speed)
+        full = self._q_model.copy()
+        full[self._dof] = target
+        self._transfer = _Transfer(self.q.copy(), delta, full, smoother)
+        self._commanded[:] = frame_pose(
+            self.model, forward_kinematics(self.model, self._q_model), self._frame
+        )[:3, 3]
+        return True
+
+    def _path_speed(self, target: Vector) -> float:
+        """``max |dp/ds|`` [m] of the frame along the joint line from the output q to
+        ``target`` (sampled at :data:`TRANSFER_SAMPLES` points, times :data:`TRANSFER_MARGIN`)."""
+        q = self._q_model.copy()
+        start = self.q.copy()
+        prev: Vector | None = None
+        most = 0.0
+        for k in range(TRANSFER_SAMPLES + 1):
+            q[self._dof] = start + (target - start) * (k / TRANSFER_SAMPLES)
+            p = frame_pose(self.model, forward_kinematics(self.model, q), self._frame)[:3, 3]
+            if prev is not None:
+                most = max(most, float(np.linalg.norm(p - prev)) * TRANSFER_SAMPLES)
+            prev = p
+        return most * TRANSFER_MARGIN
+
+    def _step_transfer(self, dt: float) -> None:
+        """Advance the transfer's path one tick (→ ``_ref``); at its end the Cartesian tracking
+        resumes at the goal's solution."""
+        tr = self._transfer
+        assert tr is not None
+        done = np.array([1.0, 0.0, 0.0])
+        s = min(max(float(tr.path.step(done, dt)[0]), 0.0), 1.0)
+        np.copyto(self._ref, tr.start + tr.delta * s)
+        step = float(np.max(np.abs(tr.delta)))
+        at_rest = (
+            abs(float(tr.path.velocity[0])) * step
+            <= 1e-9 + float(np.min(self.joint_limits.acceleration)) * dt
+        )
+        if (1.0 - s) * step <= 1e-9 and at_rest:
+            np.copyto(self._ref, tr.solution[self._dof])
+            self._transfer = None
+            self._transferred = True
+
     # --- one tick --------------------------------------------------------------------------------
 
     def step(self, dt: float) -> tuple[Vector, Vector, Vector]:
@@ -380,13 +579,25 @@ class CartesianTracker:
         if not (math.isfinite(dt) and dt > 0.0):
             raise MotionError(f"tracking step must be > 0 s (got {dt!r})")
         np.copyto(self._ref_prev, self._ref)
-        if self._status is not TrackingStatus.UNREACHABLE:
+        transfer = self._transfer is not None
+        if transfer:
+            self._step_transfer(dt)
+        elif self._status is not TrackingStatus.UNREACHABLE:
             self._solve(dt)
         self._follow(dt)
         self._q_model[self._dof] = self.q
         T = frame_pose(self.model, forward_kinematics(self.model, self._q_model), self._frame)
         self._p_err, self._o_err = self._errors(T)
-        if self._status is not TrackingStatus.UNREACHABLE:
+        if transfer:
+            qr = self._q_model.copy()
+            qr[self._dof] = self._ref
+            self._commanded[:] = frame_pose(
+                self.model, forward_kinematics(self.model, qr), self._frame
+            )[:3, 3]
+            if self._transfer is None:  # it ended: the Cartesian tracking resumes here
+                self._restart_at_output()
+            self._status = TrackingStatus.TRACKING
+        elif self._status is not TrackingStatus.UNREACHABLE:
             self._status = TrackingStatus.REACHED if self._settled(dt) else TrackingStatus.TRACKING
         return self.q, self.qd, self.qdd
 
@@ -408,6 +619,9 @@ class CartesianTracker:
             # the orientation cannot be met here without losing the point: it gives way
             point_only = FrameTask.position(self.frame, p)
             res = solve_ik(self.model, point_only, q0=self._ik_q, options=self._retry)
+        if not self._good(res) and self._start_transfer():
+            self._step_transfer(dt)  # the line cannot go on from here: through joint space
+            return
         if not self._good(res):
             self._status = TrackingStatus.UNREACHABLE
             where = ", ".join(f"{x:.4f}" for x in p)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from concurrent.futures import Future
 from typing import Any
@@ -20,7 +21,7 @@ from motiond.controllers.config_source import ConfigError
 from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.rig_loader import load_rig
-from motiond.daemon.service import Command, CommandOutcome, Pose, SendEvent, Stop
+from motiond.daemon.service import Command, CommandOutcome, Goto, Pose, SendEvent, Stop
 from motiond.daemon.telemetry import Status
 from tests.daemon.rig_support import CONFIGS, Running, start
 
@@ -195,37 +196,131 @@ def test_an_unreachable_goal_is_refused_and_a_tracker_keeps_its_goal() -> None:
     np.testing.assert_allclose(rig.frame(rig.loop.state.ref), goal, atol=2e-5)
 
 
-def test_a_path_through_the_unreachable_core_fails_and_holds() -> None:
-    """From one side of the shoulder to the other through the core the elbow's soft limit
-    (±115°) cannot reach: the tracker reports failed with the reason and holds."""
+def _head_closed_form(q: Mapping[str, float]) -> np.ndarray:
+    """Luxo's ``head`` frame origin [m] from its joint angles [rad], in closed form from
+    luxo.yaml's modified DH parameters (base_yaw d = 0.03; shoulder α = −90°, θ = −90°: q = 0
+    upright, + leaning forward; elbow and head a = 0.15; the virtual base at 0): the planar
+    shoulder–elbow chain r = 0.15 (sin q2 + sin(q2 + q3)), z = 0.03 + 0.15 (cos q2 +
+    cos(q2 + q3)), turned by the base yaw.  Independent of motiond's kinematics."""
+    yaw, q2, q3 = q["base_yaw"], q["shoulder"], q["elbow"]
+    r = 0.15 * (math.sin(q2) + math.sin(q2 + q3))
+    z = 0.03 + 0.15 * (math.cos(q2) + math.cos(q2 + q3))
+    return np.array([r * math.cos(yaw), r * math.sin(yaw), z])
+
+
+def test_the_closed_form_is_luxo_yaml_s_head() -> None:
+    rig = _Rig()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(rig.loop.state.limits.lower, rig.loop.state.limits.upper)
+        named = {n: float(q[i]) for i, n in enumerate(rig.loop.state.names)}
+        np.testing.assert_allclose(rig.frame(q), _head_closed_form(named), atol=1e-12)
+
+
+_STARTS = {
+    # motiond sim's lamp before any command: fallen back onto the shoulder's stop (the
+    # quick-start journey's pose when its pose test runs first or alone)
+    "fallen back": {"base_yaw": 0.0, "shoulder": -85.0, "elbow": -60.6, "head": 18.0},
+    "after the README's goto": {"base_yaw": 0.0, "shoulder": 30.0, "elbow": 50.0, "head": -30.0},
+    "turned away, elbow back": {"base_yaw": 120.0, "shoulder": 40.0, "elbow": -70.0, "head": 0.0},
+    "leaning back, yaw on its stop": {
+        "base_yaw": -145.0, "shoulder": -60.0, "elbow": -100.0, "head": 45.0,
+    },
+}  # fmt: skip
+_POINTS = ((0.20, 0.05, 0.20), (0.16, -0.04, 0.24), (-0.12, -0.15, 0.10), (0.20, 0.05, 0.20))
+
+
+@pytest.mark.parametrize("start", sorted(_STARTS))
+def test_the_head_reaches_each_point_sent_from_any_start_pose(start: str) -> None:
+    """``motionctl pose head X Y Z`` from wherever the lamp is: every point in reach is
+    reached — the head at the point within the tracking tolerance by the closed form of the
+    servos' true angles — with the reference inside the soft limits and its joint speed
+    limits, and the commanded point within the tracking speed bound every tick, whether the
+    straight line gets there or the joints must go around (the unreachable core, the other
+    elbow branch, the yaw stop).  Before the goal check searched beyond the present pose, the
+    fallen lamp's first point was refused 'stalled (error 73.8 mm)'."""
+    rig = _Rig()
+    pose = {n: math.radians(v) for n, v in _STARTS[start].items()}
+    assert rig.send(Goto(pose, duration=2.0)).accepted
+    rig.run.run_for(2.5)
+    lim = rig.loop.state
+    bound = lim.tracking_limits.max_speed * lim.dt
+    for point in _POINTS:
+        out = rig.send(Pose("head", point))
+        assert out.accepted, (start, point, out.reason)
+        assert out.reason.startswith("tracking: head"), out.reason
+        tracker = lim.active[0].tracker
+        assert tracker is not None
+        prev = tracker.commanded_position.copy()
+        for _ in range(round(8.0 / lim.dt)):
+            rig.run.step()
+            p = tracker.commanded_position  # the smoothed point, or the transfer's frame
+            assert float(np.linalg.norm(p - prev)) <= bound * (1 + 1e-6), (start, point)
+            prev = p.copy()
+            assert np.all(np.abs(lim.ref_v) <= lim.limits.velocity * (1 + 1e-9))
+            assert np.all(lim.ref >= lim.limits.lower - 1e-12)
+            assert np.all(lim.ref <= lim.limits.upper + 1e-12)
+            if _tracking(rig.loop.snapshot()) == "reached":
+                break
+        assert _tracking(rig.loop.snapshot()) == "reached", (start, point, out.reason)
+        servos = {n: rig.run.joint_position(n) for n in lim.names}
+        error = float(np.linalg.norm(_head_closed_form(servos) - np.array(point)))
+        assert error < lim.tracking_limits.position_tolerance, (start, point, error)
+    failed = [d for k, d in rig.events if k == "motion" and d.get("status") == "failed"]
+    assert failed == []
+
+
+def test_a_path_through_the_unreachable_core_goes_around_through_joint_space() -> None:
+    """From one side of the shoulder to the other the straight line crosses the core the
+    elbow's soft limit (±115°) cannot reach: the answer says the joints go around, the head
+    gets there, and the Cartesian tracking resumes (a small step after it is a straight line
+    again)."""
     rig = _Rig()
     a, b = (0.12, 0.15, 0.03), (0.12, -0.15, 0.03)  # both 0.19 m from the shoulder
     assert rig.send(Pose("head", a)).accepted
     rig.run.run_for(2.5)
     np.testing.assert_allclose(rig.frame(rig.loop.state.ref), a, atol=1e-3)
-    assert rig.send(Pose("head", b)).accepted  # the goal itself is reachable
-    rig.run.run_for(2.5)
-    failed = [d for k, d in rig.events if k == "motion" and d.get("status") == "failed"]
-    assert len(failed) == 1
-    assert "frame head" in failed[0]["reason"]
-    assert " mm" in failed[0]["reason"]
-    entry = rig.loop.snapshot().motions[0].tracking
-    assert entry is not None
-    assert entry.status == "unreachable"
-    held = rig.loop.state.ref.copy()
-    rig.run.run_for(0.5)
-    np.testing.assert_array_equal(rig.loop.state.ref, held)
-    np.testing.assert_allclose(rig.loop.state.ref_v, 0.0, atol=1e-12)
-    assert np.all(held >= rig.loop.state.limits.lower)
-    assert np.all(held <= rig.loop.state.limits.upper)
-    for k in range(5):  # a stream that keeps asking across the core: one failure reported
-        assert rig.send(Pose("head", (0.12, -0.15 - 0.002 * k, 0.03))).accepted
-        rig.run.run_for(0.1)
-    assert len([d for k, d in rig.events if k == "motion" and d.get("status") == "failed"]) == 1
-    assert rig.send(Pose("head", a)).accepted  # back where it came from: reachable again
-    rig.run.run_for(2.5)
-    np.testing.assert_allclose(rig.frame(rig.loop.state.ref), a, atol=2e-5)
+    out = rig.send(Pose("head", b))  # the goal itself is reachable
+    assert out.accepted
+    assert "through joint space" in out.reason, out.reason
+    assert out.data["transfer"] is True
+    rig.run.run_for(4.0)
     assert _tracking(rig.loop.snapshot()) == "reached"
+    np.testing.assert_allclose(rig.frame(rig.loop.state.ref), b, atol=1e-3)
+    assert [d for k, d in rig.events if k == "motion" and d.get("status") == "failed"] == []
+    near = (0.12, -0.15, 0.05)
+    out = rig.send(Pose("head", near))
+    assert out.accepted
+    assert "through joint space" not in out.reason
+    assert out.data["transfer"] is False
+    start_point = rig.frame(rig.loop.state.ref)
+    u = (np.array(near) - start_point) / np.linalg.norm(np.array(near) - start_point)
+    for _ in range(200):
+        rig.run.step()
+        p = rig.frame(rig.loop.state.ref) - start_point
+        assert np.linalg.norm(p - float(p @ u) * u) < 1e-4  # on the straight line
+    np.testing.assert_allclose(rig.frame(rig.loop.state.ref), near, atol=2e-5)
+
+
+@pytest.mark.parametrize(
+    ("point", "why"),
+    [((0.30, 0.10, 0.20), "beyond the arm's 0.30 m"), ((0.03, 0.0, 0.08), "inside the core")],
+)
+def test_a_point_out_of_reach_is_refused_saying_so(
+    point: tuple[float, float, float], why: str
+) -> None:
+    rig = _Rig()
+    assert math.dist(point, (0.0, 0.0, 0.03)) > 0.30 or math.dist(point, (0.0, 0.0, 0.03)) < 0.16
+    held = rig.loop.state.ref.copy()
+    out = rig.send(Pose("head", point))
+    assert not out.accepted, why
+    assert out.reason.startswith("no IK solution for head at ["), out.reason
+    assert "within the soft limits: out of reach" in out.reason
+    assert "nothing changed" in out.reason
+    assert re.search(r"nearest the frame got is \d+\.\d mm away", out.reason), out.reason
+    assert rig.loop.snapshot().motions == []
+    rig.run.run_for(0.2)
+    np.testing.assert_array_equal(rig.loop.state.ref, held)
 
 
 def test_the_network_hears_failed_when_its_target_cannot_be_tracked() -> None:
