@@ -564,9 +564,14 @@ Round = tuple[
 COMPILE_AFTER_ROUNDS = 256
 """The rounds an engine-mode search runs on the engine before it compiles the network's tick
 (:mod:`.tick_codegen`) and runs the rest on it, when the tick is not compiled yet.  Compiling
-costs 3–6 ms on the 2-core dev machine (Python's ``compile`` of the generated source, quiet)
-and saves about 15–20 µs per round: a search of fewer rounds — every thesis model: 4–65 —
-is over before the compile would have paid for itself."""
+costs 3–6 ms on the 2-core dev machine (Python's ``compile`` of the generated source, quiet;
+5–10 ms at load 4) and saves about 20 µs per round: a search of fewer rounds — every thesis
+model: 4–65 — is over before the compile would have paid for itself."""
+
+COMPILE_AFTER_STATES = 1024
+"""The states an engine-mode search expands on the engine before it compiles the tick even
+if it has run few rounds: the compiled tick also counts the timers and skips idle ticks,
+about 5 µs less per state (the pick cycle: 1499 states, 35 rounds, 7.6 ms less)."""
 
 MAX_ROUND_MEMO = 1 << 16
 """The most memories (with their timers run out) whose rounds :class:`EngineExplorer` keeps
@@ -593,7 +598,8 @@ class EngineExplorer(Explorer):
     ``compiled=True`` compiles it first; ``compiled=False`` never (the reference the compiled
     tick is tested against); ``compiled=None`` (the default) uses it when the network's tick
     is compiled already, else runs on the engine and compiles it once ``compile_after``
-    rounds have run (:data:`COMPILE_AFTER_ROUNDS`), between two states.  A network too large
+    rounds have run (:data:`COMPILE_AFTER_ROUNDS`) or ``compile_after_states`` states have
+    been expanded (:data:`COMPILE_AFTER_STATES`), between two states.  A network too large
     to compile is searched on the engine whatever the choice.
     """
 
@@ -602,11 +608,13 @@ class EngineExplorer(Explorer):
         network: Network,
         compiled: bool | None = None,
         compile_after: int = COMPILE_AFTER_ROUNDS,
+        compile_after_states: int = COMPILE_AFTER_STATES,
     ) -> None:
         super().__init__(network)
         self.engine = e = Engine(network)
         self.tick: CompiledTick | None = None
         self.compile_at = -1  # the rounds run after which the tick is compiled (-1: never)
+        self.compile_states = compile_after_states  # ... or the states expanded
         self.switched_at: int | None = None  # the rounds run when it was compiled mid-search
         if compiled or (compiled is None and is_compiled(network)):
             self.tick = compiled_tick(network)
@@ -752,8 +760,9 @@ class EngineExplorer(Explorer):
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
         here: EngineState = key  # type: ignore[assignment]
         mem, counters, facts, running, ages = here
-        if self.rounds_run >= self.compile_at >= 0:  # long enough to pay for the compile
-            self.compile_at = -1
+        at = self.compile_at
+        if at >= 0 and (self.rounds_run >= at or state >= self.compile_states):
+            self.compile_at = -1  # the search is long enough to pay for the compile
             self.tick = compiled_tick(self.net)
             if self.tick is not None:
                 self.switched_at = self.rounds_run
@@ -762,13 +771,19 @@ class EngineExplorer(Explorer):
         alive = False
         due = self._due(ages) if ages else None
         # the local controller's assumed bound: the motion ends at this tick, nothing else
-        choices = self._choices(mem, facts, running) if due is None else self._ends_of(due)
+        if due is not None:
+            choices = self._ends_of(due)
+        elif not running and not facts and not self._finite:
+            choices = self._always_faults
+        else:
+            choices = self._choices(mem, facts, running)
         single = len(choices) == 1 and due is None  # nothing else can happen: skip idle ticks
         bounded = self.bounded
         base: dict[int, Round] | None = None  # the rounds from this state's memory and timers
         counted0: tuple[int, ...] = counters  # the counters after this tick's count
         none: Round | None = None  # the round when nothing arrives
         quiet: frozenset[str] | None = None  # what any state of that round could take
+        met: tuple[int, ...] = ()  # the goals last recorded as met from this state
         for choice, event, arrival, keys, ended in choices:
             skipped = 0
             m1 = mem
@@ -820,7 +835,8 @@ class EngineExplorer(Explorer):
             if arrival == 0:
                 none, quiet = known, known[5]
             m2, fired, outs, resets, goals, _, after = known
-            if goals:
+            if goals and goals is not met:  # (the tables share one tuple per set of goals)
+                met = goals
                 for k in goals:
                     self.mid_goal[k].add(state)
             if resets:

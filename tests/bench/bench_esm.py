@@ -6,9 +6,15 @@
 - checker time [ms], states and states/s per mode for every shipped example, and the search
   alone (``explore``: states/s, ms, the ticks or edges explored, in engine mode the rounds
   run, and the load average beside each figure); in engine mode the search on the network's
-  compiled tick (the default) and on the engine itself (``compiled=False``, the path before
-  issue 18's tick compiler) interleaved, with µs per state, the compile time per network, and
-  the whole ``check`` of a freshly loaded network (the compile included) both ways;
+  compiled tick (compiled before the search) and on the engine itself (``compiled=False``)
+  interleaved, with µs per state, the explorer's construction and the search together, the
+  compile time per network, and the whole ``check`` of a freshly loaded network three ways:
+  as ``check`` runs it (the tick compiled only once the search has run
+  ``COMPILE_AFTER_ROUNDS`` rounds or expanded ``COMPILE_AFTER_STATES`` states: never for
+  the thesis models), compiled first (the compile included), and on the engine's tick;
+- with ``--against REV``: the same engine-mode search and cold check interleaved with the
+  search of git revision REV (its ``explore.py`` and ``tick_codegen.py`` loaded beside the
+  working tree's; the rest of the package shared): the before/after of a change;
 - n free 4-state fingers, n = 5..10: with the symmetry reduction (the default; C(n+3, 3)
   orbits) and without it (``symmetry=False``, 4^n states; up to ``--full-upto``, default 7:
   8 took 16-18 s before issue 18);
@@ -18,12 +24,14 @@
 Targets: step <= 50 µs for <= 10 machines; each thesis model checked in < 100 ms; 8 fingers
 <= 1 s and 10 within the default budget; >= 50 000 states/s on the shipped examples (search);
 the offline tools start in <= 0.3 s.
-Run: ``python tests/bench/bench_esm.py [--full-upto N] [--repeat N]``.
+Run: ``python tests/bench/bench_esm.py [--full-upto N] [--repeat N] [--against REV]
+[--only search]`` (``--only search``: the engine-mode search figures alone, quickly).
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import math
 import os
@@ -35,6 +43,7 @@ import tempfile
 import time
 from importlib import resources
 from pathlib import Path
+from types import ModuleType
 
 from motiond.controllers.esm import (
     ClientEvent,
@@ -46,8 +55,8 @@ from motiond.controllers.esm import (
     load_network_text,
     tick_codegen,
 )
+from motiond.controllers.esm import checker as checker_module
 from motiond.controllers.esm import explore as explore_module
-from motiond.controllers.esm.explore import AnyExplorer, EngineExplorer, explore
 
 EXAMPLES = Path(str(resources.files("motiond.controllers.esm") / "examples"))
 
@@ -144,25 +153,39 @@ def check_time(
 
 
 def search_rate(
-    network: Network, mode: str, repeat: int = 20, compiled: bool = True
+    network: Network,
+    mode: str,
+    repeat: int = 20,
+    compiled: bool | None = True,
+    module: ModuleType = explore_module,
 ) -> dict[str, object]:
     """The breadth-first search alone, best of ``repeat`` (a fresh explorer each time, its
-    construction not timed): states/s, µs per state, ms, the ticks (edges) it explored and,
-    in engine mode, how many rounds it ran (the others it knew); the 1-minute load average
-    of the machine while it ran.  ``compiled=False``: engine mode on the engine's own tick."""
-    best, states, edges, rounds = float("inf"), 0, 0, None
+    construction not timed; ``setup_and_search_us``: the best of construction and search
+    together): states/s, µs per state, ms, the ticks (edges) it explored and, in engine
+    mode, how many rounds it ran (the others it knew); the 1-minute load average of the
+    machine while it ran.  ``compiled``: engine mode on the network's compiled tick (True,
+    compiled before the search), on the engine's own (False), or as ``check`` runs it
+    (None); ``module``: the explorer's module (another revision's, for ``--against``)."""
+    best, whole, states, edges, rounds = float("inf"), float("inf"), 0, 0, None
     load0 = os.getloadavg()[0]
     for _ in range(repeat):
-        ex = AnyExplorer(network) if mode == "any" else EngineExplorer(network, compiled)
         t0 = time.perf_counter()
-        g = explore(ex, 10**6)
-        best = min(best, time.perf_counter() - t0)
+        ex = (
+            module.AnyExplorer(network)
+            if mode == "any"
+            else module.EngineExplorer(network, compiled)
+        )
+        t1 = time.perf_counter()
+        g = module.explore(ex, 10**6)
+        t2 = time.perf_counter()
+        best, whole = min(best, t2 - t1), min(whole, t2 - t0)
         states, edges = len(g.keys), g.edges
-        rounds = ex.rounds_run if isinstance(ex, EngineExplorer) else None
+        rounds = getattr(ex, "rounds_run", None)
     out: dict[str, object] = {
         "states_per_s": round(states / best),
         "us_per_state": round(best * 1e6 / states, 2),
         "ms": round(best * 1e3, 3),
+        "setup_and_search_us": round(whole * 1e6, 1),
         "ticks" if mode == "engine" else "edges": edges,
     }
     if rounds is not None:
@@ -171,12 +194,32 @@ def search_rate(
     return out
 
 
-def engine_search_ab(network: Network, repeat: int, runs: int = 5) -> dict[str, object]:
-    """Engine-mode search, compiled tick vs the engine's own, ``runs`` interleaved runs of
-    best-of-``repeat`` each: the median states/s and µs per state of each, every run's
-    states/s, and the compile time [ms] of the network's tick (median of ``runs``)."""
+def _summary(results: list[dict[str, object]]) -> dict[str, object]:
+    rates = [int(str(r["states_per_s"])) for r in results]
+    per = [float(str(r["us_per_state"])) for r in results]
+    return {
+        "states_per_s_median": round(statistics.median(rates)),
+        "us_per_state_median": round(statistics.median(per), 2),
+        "states_per_s_runs": rates,
+        "ms_best": min(float(str(r["ms"])) for r in results),
+        "setup_and_search_us_median": round(
+            statistics.median(float(str(r["setup_and_search_us"])) for r in results), 1
+        ),
+        "rounds_run": results[0].get("rounds_run"),
+        "load_avg_1min": max(float(str(r["load_avg_1min"])) for r in results),
+    }
+
+
+def engine_search_ab(
+    network: Network, repeat: int, runs: int = 5, before: ModuleType | None = None
+) -> dict[str, object]:
+    """Engine-mode search, compiled tick vs the engine's own (and, with ``before``, that
+    revision's compiled search), ``runs`` interleaved runs of best-of-``repeat`` each: the
+    median states/s and µs per state of each, every run's states/s, and the compile time
+    [ms] of the network's tick (median of ``runs``)."""
     fast: list[dict[str, object]] = []
     slow: list[dict[str, object]] = []
+    old: list[dict[str, object]] = []
     compile_ms: list[float] = []
     for _ in range(runs):
         tick_codegen._COMPILED.pop(network, None)
@@ -185,44 +228,78 @@ def engine_search_ab(network: Network, repeat: int, runs: int = 5) -> dict[str, 
         compile_ms.append((time.perf_counter() - t0) * 1e3)
         fast.append(search_rate(network, "engine", repeat, compiled=True))
         slow.append(search_rate(network, "engine", repeat, compiled=False))
-
-    def summary(results: list[dict[str, object]]) -> dict[str, object]:
-        rates = [int(str(r["states_per_s"])) for r in results]
-        per = [float(str(r["us_per_state"])) for r in results]
-        return {
-            "states_per_s_median": round(statistics.median(rates)),
-            "us_per_state_median": round(statistics.median(per), 2),
-            "states_per_s_runs": rates,
-            "ms_best": min(float(str(r["ms"])) for r in results),
-            "rounds_run": results[0].get("rounds_run"),
-            "load_avg_1min": max(float(str(r["load_avg_1min"])) for r in results),
-        }
-
-    return {
-        "compiled": summary(fast),
-        "engine_tick (before)": summary(slow),
+        if before is not None:
+            old.append(search_rate(network, "engine", repeat, compiled=True, module=before))
+    out = {
+        "compiled": _summary(fast),
+        "engine_tick": _summary(slow),
         "compile_ms_median": round(statistics.median(compile_ms), 2),
     }
+    if before is not None:
+        out["compiled, before (--against)"] = _summary(old)
+    return out
 
 
-def cold_check(path: Path, mode: str, compiled: bool, runs: int = 7) -> float:
-    """Median wall time [ms] of ``check`` on a freshly loaded network (loading not timed;
-    with ``compiled`` its tick is compiled within the call, as a one-off check does)."""
+def cold_check(
+    path: Path, mode: str, compiled: bool | None, runs: int = 7, module: ModuleType | None = None
+) -> float:
+    """Median wall time [ms] of ``check`` on a freshly loaded network (loading not timed):
+    ``compiled=None`` as ``check`` runs it, True with the tick compiled first within the
+    call, False on the engine's tick; ``module``: another revision's explorer (its check as
+    it ran it)."""
     text = path.read_text(encoding="utf-8")
     times = []
-    names = vars(explore_module)  # the explorer's binding of compiled_tick
+    mod = module or explore_module
+    names = vars(mod)  # the explorer's binding of compiled_tick
     saved = names["compiled_tick"]
+    saved_cls = names["EngineExplorer"]
+    checker = vars(checker_module)
+    saved_checker = checker["EngineExplorer"], checker["explore"]
     try:
-        if not compiled:
+        if compiled is False:
             names["compiled_tick"] = lambda net: None
+        elif compiled is True and module is None:
+            names["EngineExplorer"] = lambda net: saved_cls(net, True)
+        checker["EngineExplorer"], checker["explore"] = names["EngineExplorer"], mod.explore
         for _ in range(runs):
             network = load_network_text(text, str(path))
             t0 = time.perf_counter()
             check(network, mode, clock=time.monotonic)
             times.append(time.perf_counter() - t0)
     finally:
-        names["compiled_tick"] = saved
+        names["compiled_tick"], names["EngineExplorer"] = saved, saved_cls
+        checker["EngineExplorer"], checker["explore"] = saved_checker
     return round(statistics.median(times) * 1e3, 3)
+
+
+def revision(rev: str) -> ModuleType:
+    """``explore`` of git revision ``rev`` with its ``tick_codegen``, loaded beside the
+    working tree's (as ``motiond.controllers.esm._explore_<rev>``; the rest shared)."""
+    root = Path(__file__).resolve().parents[2]
+    pkg = "motiond.controllers.esm"
+    tag = "".join(c for c in rev if c.isalnum())
+    modules: dict[str, ModuleType] = {}
+    for name in ("tick_codegen", "explore"):
+        text = subprocess.run(
+            ["git", "show", f"{rev}:controllers/esm/{name}.py"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        if name == "explore":  # its own revision's tick compiler
+            text = text.replace("from .tick_codegen import", f"from ._tick_codegen_{tag} import")
+        full = f"{pkg}._{name}_{tag}"
+        path = Path(tempfile.mkdtemp()) / f"_{name}_{tag}.py"
+        path.write_text(text, encoding="utf-8")
+        spec = importlib.util.spec_from_file_location(full, path)
+        assert spec is not None
+        assert spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[full] = module
+        spec.loader.exec_module(module)
+        modules[name] = module
+    return modules["explore"]
 
 
 def startup(argv: list[str], runs: int = 5) -> float:
@@ -263,11 +340,37 @@ def startup_code(code: str, runs: int = 5) -> float:
     return round(statistics.median(times), 3)
 
 
+def search_only(repeat: int, before: ModuleType | None) -> dict[str, object]:
+    """The engine-mode search and cold check of every shipped example (``--only search``)."""
+    out: dict[str, object] = {}
+    for path in sorted(EXAMPLES.glob("*.yaml")):
+        network = example(path.stem)
+        entry: dict[str, object] = {"search_ab": engine_search_ab(network, repeat, before=before)}
+        cold = {
+            "as check runs it": cold_check(path, "engine", None),
+            "compiled first (compile included)": cold_check(path, "engine", True),
+            "engine_tick": cold_check(path, "engine", False),
+        }
+        if before is not None:
+            cold["before (--against), as its check ran it"] = cold_check(
+                path, "engine", None, module=before
+            )
+        entry["check_cold_ms"] = cold
+        out[path.stem] = entry
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--full-upto", type=int, default=7, help="fingers checked unreduced")
     parser.add_argument("--repeat", type=int, default=20, help="searches per figure (best of)")
+    parser.add_argument("--against", help="a git revision to compare the engine search with")
+    parser.add_argument("--only", choices=["search"], help="only the engine-mode search")
     args = parser.parse_args()
+    before = revision(args.against) if args.against else None
+    if args.only == "search":
+        print(json.dumps({"engine_search": search_only(args.repeat, before)}, indent=2))
+        return
     ticks = 20_000
     engine: dict[str, dict[str, float]] = {}
     for name, network in [
@@ -286,11 +389,17 @@ def main() -> None:
             entry["search_states_per_s"] = search.pop("states_per_s")
             entry["search"] = search
             if mode == "engine":
-                entry["search_ab"] = engine_search_ab(network, args.repeat)
-                entry["check_cold_ms"] = {
-                    "compiled (compile included)": cold_check(path, mode, True),
-                    "engine_tick (before)": cold_check(path, mode, False),
+                entry["search_ab"] = engine_search_ab(network, args.repeat, before=before)
+                cold = {
+                    "as check runs it": cold_check(path, mode, None),
+                    "compiled first (compile included)": cold_check(path, mode, True),
+                    "engine_tick": cold_check(path, mode, False),
                 }
+                if before is not None:
+                    cold["before (--against), as its check ran it"] = cold_check(
+                        path, mode, None, module=before
+                    )
+                entry["check_cold_ms"] = cold
             checker[f"{path.stem}/{mode}"] = entry
     fingers: dict[str, dict[str, object]] = {}
     for n in range(5, 11):
@@ -323,10 +432,17 @@ def main() -> None:
                     "engine-mode search: a tick's round is run once per (memory, timers run "
                     "out, input) and reused; graphs of 3-22 states run nearly every round "
                     "once, so their states/s is the cost of a first round, not of the store",
-                    "search_ab: the compiled tick (tick_codegen, the default) against the "
-                    "engine's own tick (compiled=False, the path before), interleaved runs of "
+                    "search_ab: the compiled tick (tick_codegen, compiled before the search) "
+                    "against the engine's own tick (compiled=False), interleaved runs of "
                     "best-of-repeat; the compile (compile_ms_median, once per network) is not "
-                    "in the search's time: check_cold_ms has it, on a freshly loaded network",
+                    "in the search's time; setup_and_search_us adds the explorer's "
+                    "construction; check_cold_ms is the whole check of a freshly loaded "
+                    "network: as check runs it (the tick compiled only after "
+                    "COMPILE_AFTER_ROUNDS rounds or COMPILE_AFTER_STATES states, so never for "
+                    "the thesis models: their one-off check runs on the engine's tick), "
+                    "compiled first, and on the engine's tick",
+                    "--against REV: that revision's explorer and tick compiler interleaved "
+                    "with the working tree's (its compiled search and its check as it ran it)",
                     "PYTHONDONTWRITEBYTECODE (set on the dev machine) makes every start-up "
                     "compile motiond from source",
                 ],

@@ -45,25 +45,27 @@ def example(path: Path) -> Network:
 
 
 def search(
-    network: Network, compiled: bool | None, compile_after: int = 0
+    network: Network, compiled: bool | None, compile_after: int = 0, states: int = 10**9
 ) -> tuple[EngineExplorer, Graph]:
-    ex = EngineExplorer(network, compiled=compiled, compile_after=compile_after)
+    ex = EngineExplorer(network, compiled, compile_after, states)
     return ex, explore(ex, 20_000)
 
 
-def assert_same_search(network: Network, compile_after: int | None = None) -> EngineExplorer:
+def assert_same_search(
+    network: Network, compile_after: int | None = None, states: int = 10**9
+) -> EngineExplorer:
     """The search on the compiled tick (from the start; or, with ``compile_after``, on the
-    engine until that many rounds have run and on the tick compiled then) is the search on
-    the engine."""
+    engine until that many rounds have run or ``states`` states have been expanded, and on
+    the tick compiled then) is the search on the engine."""
     if compile_after is None:
         fast, g = search(network, True)
         assert fast.tick is not None
     else:
         tick_codegen._COMPILED.pop(network, None)
-        fast, g = search(network, None, compile_after)
-        # switched between two states once compile_after rounds had run
+        fast, g = search(network, None, compile_after, states)
+        # switched between two states once compile_after rounds had run (or states)
         assert (fast.tick is not None) == (fast.switched_at is not None)
-        if fast.switched_at is not None:
+        if fast.switched_at is not None and states >= len(g.keys):
             assert compile_after <= fast.switched_at <= fast.rounds_run
     ref, h = search(network, False)
     assert ref.tick is None
@@ -135,6 +137,7 @@ def test_every_shipped_example_searches_as_on_the_engine(
     network = example(path)
     for after in (0, 3, 20):  # switched over to the compiled tick mid-search
         assert_same_search(network, after)
+    assert_same_search(network, 10**9, 2)  # after two states
     assert_same_search(network)
     report = check(network, "engine")
     assert findings(report) == findings(reference_check(network, monkeypatch))
@@ -256,6 +259,10 @@ def test_a_search_switches_to_the_compiled_tick_mid_search() -> None:
     ex = assert_same_search(network, 20)
     assert ex.switched_at is not None
     assert 20 <= ex.switched_at < ex.rounds_run - 20
+    pick = example(EXAMPLES / "pick_composite.yaml")  # 1499 states, 35 rounds
+    ex = assert_same_search(pick, 10**9, 100)
+    assert ex.switched_at is not None
+    assert ex.switched_at < ex.rounds_run
 
 
 def test_a_one_off_check_of_a_small_model_does_not_compile() -> None:
