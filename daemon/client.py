@@ -32,7 +32,7 @@ from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, S
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Generic, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, Literal, Protocol, TypeVar
 from urllib.parse import urlencode, urlsplit
 
 import httpcore
@@ -40,7 +40,7 @@ import httpx
 from httpcore._backends.sync import SyncStream
 from pydantic import BaseModel, ValidationError
 from websockets.exceptions import ConnectionClosed, InvalidStatus, WebSocketException
-from websockets.sync.client import ClientConnection, connect, unix_connect
+from websockets.sync.client import connect, unix_connect
 
 from motiond.daemon.api.models import COMMAND_ROUTES
 from motiond.daemon.api.paths import runtime_dirs, socket_name
@@ -58,6 +58,9 @@ from motiond.daemon.telemetry import (
     RigInfoResponse,
     Status,
 )
+
+if TYPE_CHECKING:
+    from motiond.daemon.zenoh_client import ZenohLink
 
 __all__ = [
     "ApiError",
@@ -259,6 +262,15 @@ def find_socket(rig: str | None = None, env: Mapping[str, str] | None = None) ->
 # --- streams ----------------------------------------------------------------------------------
 
 
+class _Messages(Protocol):
+    """Where a stream's messages come from: a WebSocket connection, or Zenoh subscriptions
+    (:class:`motiond.daemon.zenoh_client.ZenohStream`)."""
+
+    def recv(self, timeout: float | None = None) -> str | bytes: ...
+
+    def close(self) -> None: ...
+
+
 class Stream(Generic[T]):
     """Messages of one WebSocket stream; iterate, or :meth:`receive` with a timeout.
 
@@ -269,7 +281,7 @@ class Stream(Generic[T]):
         missed: event-log entries the daemon no longer had when this stream asked for them.
     """
 
-    def __init__(self, conn: ClientConnection, parse: Callable[[dict[str, Any]], T]) -> None:
+    def __init__(self, conn: _Messages, parse: Callable[[dict[str, Any]], T]) -> None:
         self._conn = conn
         self._parse = parse
         self.missed = 0
@@ -417,6 +429,54 @@ class Client:
                 transport=transport, base_url="http://motiond", headers=headers, timeout=timeout
             )
 
+    _zenoh: ZenohLink | None = None
+
+    @classmethod
+    def over_zenoh(
+        cls,
+        rig: str,
+        endpoint: str = "tcp/127.0.0.1:7447",
+        *,
+        token: str | None = None,
+        timeout: float = 10.0,
+    ) -> Client:
+        """The same client over Zenoh: requests are queries on ``motiond/<rig>/v1/…``, streams
+        subscribe to the daemon's publications (docs/zenoh.md; ``pip install 'motiond[zenoh]'``).
+
+        Args:
+            rig: the rig's name.
+            endpoint: the daemon's Zenoh endpoint (``api.zenoh.listen``), or a router's.
+            token: the rig's API token, which every command needs (default:
+                ``$MOTIOND_TOKEN``); reading needs none.
+            timeout: longest wait for an answer [s].
+
+        Raises:
+            DaemonNotRunning: the endpoint cannot be reached (or Zenoh is not installed).
+        """
+        from motiond.daemon.zenoh_client import ZenohLink, ZenohTransport
+        from motiond.daemon.zenoh_server import ZenohStartError
+
+        if not token:
+            token = os.environ.get("MOTIOND_TOKEN") or None
+        self = cls.__new__(cls)
+        self._headers = {} if token is None else {"Authorization": f"Bearer {token}"}
+        self._timeout = timeout
+        self.socket = None
+        self.url = None
+        self.target = f"Zenoh {endpoint} (motiond/{rig})"
+        try:
+            link = ZenohLink(rig, endpoint, timeout)
+        except ZenohStartError as exc:
+            raise DaemonNotRunning(self.target, str(exc)) from None
+        self._zenoh = link
+        self._http = httpx.Client(
+            transport=ZenohTransport(link),
+            base_url="http://motiond",
+            headers=self._headers,
+            timeout=timeout,
+        )
+        return self
+
     # --- plumbing ------------------------------------------------------------------------------
 
     def _request(
@@ -479,6 +539,8 @@ class Client:
     def _stream(
         self, path: str, params: Mapping[str, Any], parse: Callable[[dict[str, Any]], T]
     ) -> Stream[T]:
+        if self._zenoh is not None:
+            return Stream(self._zenoh.stream(path, params), parse)
         query = urlencode([(k, x) for k, v in params.items() if v is not None for x in _many(v)])
         suffix = f"{path}?{query}" if query else path
         headers = self._headers or None
@@ -782,8 +844,11 @@ class Client:
     # --- lifetime ------------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Close the HTTP connection (open streams stay open until closed)."""
+        """Close the HTTP connection (open streams stay open until closed; over Zenoh the
+        session closes, and its streams with it)."""
         self._http.close()
+        if self._zenoh is not None:
+            self._zenoh.close()
 
     def __enter__(self) -> Client:
         return self

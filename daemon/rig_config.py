@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from motiond.controllers.config_source import ConfigDocument
+from motiond.daemon.zenoh_config import ZenohConfig
 from motiond.drivers import JointCalibration
 
 __all__ = [
@@ -337,6 +338,8 @@ class ApiConfig:
         dashboard: serve the browser dashboard on TCP and print its URL (as ``--dashboard``):
             ``host``/``port`` if given, else 127.0.0.1 on a free port; a token of this run
             unless ``token_env`` holds one.
+        zenoh: the Zenoh session (``api.zenoh``: :mod:`motiond.daemon.zenoh_config`), or None
+            (off, the default).
     """
 
     socket: str | None = None
@@ -345,6 +348,7 @@ class ApiConfig:
     token_env: str = "MOTIOND_TOKEN"
     allow_origins: tuple[str, ...] = ()
     dashboard: bool = False
+    zenoh: ZenohConfig | None = None
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,13 @@ from motiond.daemon.rig_config import (
     TrackingConfig,
     WatchdogConfig,
 )
+from motiond.daemon.zenoh_config import (
+    DEFAULT_PORT,
+    ZenohConfig,
+    endpoint_problem,
+    key_chunk_problem,
+    zenoh_missing,
+)
 from motiond.drivers.models import all_models
 
 __all__ = ["TOP_LEVEL_KEYS", "load_rig", "load_rig_file", "read_config_file"]
@@ -558,7 +565,7 @@ def _watchdog(doc: ConfigDocument) -> WatchdogConfig:
 def _api(doc: ConfigDocument) -> ApiConfig:
     if "api" not in doc.data:
         return ApiConfig()
-    keys = ("socket", "host", "port", "token_env", "allow_origins", "dashboard")
+    keys = ("socket", "host", "port", "token_env", "allow_origins", "dashboard", "zenoh")
     r = _Reader(doc, ("api",), keys)
     host = r.text("host") if r.has("host") else None
     port = r.integer("port", lo=0, hi=65535) if r.has("port") else None
@@ -567,7 +574,48 @@ def _api(doc: ConfigDocument) -> ApiConfig:
     socket = r.text("socket") if r.has("socket") else None
     origins = _origins(r) if r.has("allow_origins") else ()
     token_env = r.text("token_env", "MOTIOND_TOKEN")
-    return ApiConfig(socket, host, port, token_env, origins, r.boolean("dashboard", False))
+    zenoh = _zenoh(doc) if r.has("zenoh") else None
+    return ApiConfig(socket, host, port, token_env, origins, r.boolean("dashboard", False), zenoh)
+
+
+def _zenoh(doc: ConfigDocument) -> ZenohConfig | None:
+    """``api.zenoh``: the Zenoh session (docs/zenoh.md); refused where the extra is missing."""
+    keys = ("enabled", "listen", "connect", "command_timeout", "max_queries")
+    r = _Reader(doc, ("api", "zenoh"), keys)
+    if not r.boolean("enabled", True):
+        return None
+    missing = zenoh_missing()
+    if missing is not None:
+        raise r.err(None, missing)
+    name = doc.data.get("name")
+    problem = key_chunk_problem(name) if isinstance(name, str) else None
+    if problem is not None:
+        raise doc.error(("name",), problem)
+    default = ZenohConfig()
+    listen = _endpoints(r, "listen") if r.has("listen") else default.listen
+    connect = _endpoints(r, "connect") if r.has("connect") else ()
+    if not listen and not connect:
+        raise r.err(
+            "listen",
+            f"the session has nowhere to listen or connect: give listen: [tcp/127.0.0.1:"
+            f"{DEFAULT_PORT}] or a connect: endpoint",
+        )
+    timeout = r.quantity("command_timeout", "time", default.command_timeout, positive=True)
+    queries = r.integer("max_queries", default.max_queries, lo=1, hi=1024)
+    return ZenohConfig(listen, connect, timeout, queries)
+
+
+def _endpoints(r: _Reader, key: str) -> tuple[str, ...]:
+    items = r.raw(key)
+    if not isinstance(items, list):
+        raise r.err(key, f"must be a list of endpoints like tcp/127.0.0.1:{DEFAULT_PORT}")
+    for i, item in enumerate(items):
+        problem = endpoint_problem(item)
+        if problem is not None:
+            raise r.doc.error((*r.path, key, i), problem)
+    if len(set(items)) != len(items):
+        raise r.err(key, "lists an endpoint twice")
+    return tuple(items)
 
 
 def _origins(r: _Reader) -> tuple[str, ...]:

@@ -35,6 +35,7 @@ from motiond.daemon.runner import StopFlag, handle_signals, run
 from motiond.daemon.serial_lock import open_locked
 from motiond.daemon.startup import StartupError
 from motiond.daemon.status_line import LOG_PERIOD, TERMINAL_PERIOD, StatusLine, status_text
+from motiond.daemon.zenoh_server import ZenohServer, ZenohStartError
 
 __all__ = [
     "PacedClock",
@@ -143,6 +144,36 @@ def api_settings(
     return ApiSettings(socket, host, port, token, allow_origins=api.allow_origins)
 
 
+def start_zenoh(
+    service: LoopService, rig: RigConfig, settings: ApiSettings, environ: Mapping[str, str]
+) -> ZenohServer:
+    """Start the rig's Zenoh session (``api.zenoh``; docs/zenoh.md) and say where it is.
+
+    Commands over Zenoh need ``$<api.token_env>``; without it they are refused (said here).
+    """
+    config = rig.api.zenoh
+    assert config is not None
+    token = environ.get(rig.api.token_env) or None
+    server = ZenohServer(
+        service,
+        rig.name,
+        config,
+        settings,
+        token=token,
+        token_env=rig.api.token_env,
+        status_rate=rig.loop.status_rate,
+    )
+    server.start()
+    where = ", ".join((*config.listen, *(f"connect {e}" for e in config.connect)))
+    commands = (
+        "commands need the token"
+        if token is not None
+        else f"commands refused: ${rig.api.token_env} is not set"
+    )
+    print(f"motiond: Zenoh on {where} (keys motiond/{rig.name}/…; {commands})")
+    return server
+
+
 def run_daemon(args: argparse.Namespace) -> int:
     """Run the daemon on ``args.config`` until SIGINT/SIGTERM; the exit code says how it ended."""
     live = sys.stdout.isatty()
@@ -188,6 +219,7 @@ def run_daemon(args: argparse.Namespace) -> int:
         return bus
 
     api: list[ApiServer] = []
+    zenoh: list[ZenohServer] = []
     realtime: list[RealtimeReport] = []
     dashboard = bool(getattr(args, "dashboard", False)) or rig.api.dashboard
     settings = api_settings(rig.name, rig.api, dashboard=dashboard, environ=os.environ)
@@ -204,6 +236,8 @@ def run_daemon(args: argparse.Namespace) -> int:
         )
         if dashboard and tcp is not None and settings.host is not None:
             urls.append(dashboard_url(settings.host, tcp[1], settings.token))
+        if rig.api.zenoh is not None:  # before prepare(): Zenoh's threads keep normal scheduling
+            zenoh.append(start_zenoh(service, rig, settings, os.environ))
         # Last thing before the servos are touched: later threads (none) would inherit the
         # priority; the API server's thread keeps normal scheduling below the loop.
         report = prepare(rig.loop.priority, rig.loop.lock_memory)
@@ -260,7 +294,12 @@ def run_daemon(args: argparse.Namespace) -> int:
     except ApiConfigError as exc:
         print(f"motiond: api: {exc}", file=sys.stderr)
         return 2
+    except ZenohStartError as exc:
+        print(f"motiond: api.zenoh: {exc}", file=sys.stderr)
+        return 2
     finally:
+        for zenoh_server in zenoh:
+            zenoh_server.stop()
         for server in api:
             server.stop()
         for report in realtime:  # this process may go on (tests run the daemon in-process)
