@@ -53,6 +53,7 @@ __all__ = [
 MIN_DIRECTION_MOVE = math.radians(5.0)  # [rad at the shaft] less is not a direction
 MIN_RANGE = math.radians(10.0)  # [rad at the joint] less is not a range
 ZERO_READS = 5  # reads averaged at the zero pose and after the positive move
+PING_TRIES = 3  # a joint's servo is pinged this many times before it counts as not answering
 
 
 GUIDED_STEP = math.radians(2.0)  # [rad at the shaft] per goal step of the guided range
@@ -194,6 +195,19 @@ def guided_range(
     return ends[0], ends[1]
 
 
+def _ping(bus: drivers.ServoBus, sid: int) -> drivers.PingReply:
+    """A ping tried :data:`PING_TRIES` times: one late reply (a busy host, the adapter's
+    latency timer) must not end a calibration the person is in the middle of (the register
+    reads and writes are retried by the bus itself)."""
+    for k in range(PING_TRIES):
+        try:
+            return bus.ping(sid)
+        except (drivers.BusTimeout, drivers.CorruptPacket):
+            if k == PING_TRIES - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
 def calibrate_by_hand(
     rig: RigConfig,
     joint: str,
@@ -229,7 +243,7 @@ def calibrate_by_hand(
     sid = servo.id
     model = bus.model(sid)
     label = f"joint {joint} (servo ID {sid}, {model.name}, bus {servo.bus})"
-    reply = bus.ping(sid)
+    reply = _ping(bus, sid)
     number = reply.model_number  # a Feetech ping reads Model's two bytes in its table's order
     if model.protocol is drivers.Protocol.FEETECH and len(reply.model_bytes) == 2:
         number = int.from_bytes(reply.model_bytes, model.table.order.value)
