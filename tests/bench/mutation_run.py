@@ -143,6 +143,7 @@ TESTS: dict[str, list[str]] = {
         "tests/drivers/test_adapter_echo.py",
     ],
     "drivers/bus_core.py": [
+        "tests/drivers/test_tick_wire.py",
         "tests/drivers/test_read_state.py",
         "tests/drivers/test_modes.py",
         "tests/drivers/test_found_state.py",
@@ -168,8 +169,11 @@ SECOND_LINE: dict[str, list[str]] = {
     **{m: _DAEMON_WIDE for m in TESTS if m.startswith("daemon/")},
     **{m: ["tests/controllers/esm", "tests/controllers/test_hostile_files.py"] for m in TESTS
        if m.startswith("controllers/esm/")},
-    **{m: ["tests/drivers"] for m in TESTS if m.startswith("drivers/")},
+    **{m: ["tests/drivers/test_mutants_*.py", "tests/drivers/test_tick_wire.py", "tests/drivers"]
+       for m in TESTS if m.startswith("drivers/")},
 }  # fmt: skip
+# (A folder stands for its test_*.py files; a file named twice runs once, where first named:
+# the files aimed at survivors come first, so that pytest -x stops early on a killed one.)
 
 # Survivors triaged by hand as equivalent — no behaviour can tell them from the code:
 # (module, line, a fragment of the mutated line) -> why.
@@ -222,6 +226,18 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("drivers/bus_tick.py", 625, ""): (
         "_put's 4-byte big-endian branch, its low half: unreachable as line 624 (no 4-byte "
         "register in a big-endian table)"
+    ),
+    ("drivers/bus_core.py", 115, ""): (
+        "ReadBlock.value's 4-byte big-endian branch: no big-endian table (SCS0009's, "
+        "drivers/tables.py) has a 4-byte register, as bus_tick.py:624; live again with such a model"
+    ),
+    ("drivers/bus_core.py", 78, "max_span: int = 31"): (
+        "the default span limit of a read block: the widest block a catalogued model asks for "
+        "is 15 bytes (STS3215's state and health; the indirect health block is smaller), so a "
+        "limit of 31 or 32 never refuses one"
+    ),
+    ("drivers/bus_core.py", 78, "max_span: int = 33"): (
+        "as the limit 31: no catalogued model's block comes near 32 bytes (15 at most)"
     ),
     ("controllers/esm/compose.py", 288, "if len(combos) >= MAX_STEPS:"): (
         "every combination costs a search call and MAX_COMPOSE_SEARCH == MAX_STEPS, so the "
@@ -463,6 +479,21 @@ def _summarise(
     return real, equivalent
 
 
+_SECOND_LINE_BASELINE: dict[tuple[str, ...], float] = {}  # [s] unmutated run of a test list
+
+
+def _second_line_files(module: str, src: Path) -> list[str]:
+    """:data:`SECOND_LINE`'s test files for ``module`` in ``src``, in order, each once."""
+    files: list[str] = []
+    for pattern in SECOND_LINE[module]:
+        for p in sorted(src.glob(pattern)):
+            for f in sorted(p.glob("test_*.py")) if p.is_dir() else [p]:
+                name = str(f.relative_to(src))
+                if name not in files:
+                    files.append(name)
+    return files
+
+
 def _recheck(
     module: str,
     survivors: list[dict[str, Any]],
@@ -473,13 +504,16 @@ def _recheck(
 ) -> None:
     """Run each survivor of ``module`` again against :data:`SECOND_LINE`; mark it with
     ``second_line``: ``killed`` or ``survived`` (the source is restored after each)."""
-    tests = [str(p.relative_to(src)) for g in SECOND_LINE[module] for p in sorted(src.glob(g))]
+    tests = _second_line_files(module, src)
     cmd = ["nice", "-n", "19", python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
-    start = time.monotonic()
-    base = subprocess.run(cmd, cwd=src, env=env, capture_output=True, check=False)
-    if base.returncode != 0:
-        raise SystemExit(f"mutation_run: the second line of {module} fails unmutated: {tests}")
-    timeout = 3 * (time.monotonic() - start) + 10
+    key = tuple(tests)
+    if key not in _SECOND_LINE_BASELINE:  # one baseline per test list, not per module
+        start = time.monotonic()
+        base = subprocess.run(cmd, cwd=src, env=env, capture_output=True, check=False)
+        if base.returncode != 0:
+            raise SystemExit(f"mutation_run: the second line of {module} fails unmutated: {tests}")
+        _SECOND_LINE_BASELINE[key] = time.monotonic() - start
+    timeout = 3 * _SECOND_LINE_BASELINE[key] + 10
     for r in survivors:
         _run([*cosmic, "apply", module, r["operator_full"], str(r["occurrence"])], cwd=src)
         try:
