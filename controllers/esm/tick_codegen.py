@@ -396,12 +396,35 @@ def _fire(
     taking = _taking(net)
     moved = {slot for slot, target in s.targets if dict(s.sources).get(slot) != target}
     if moved & set(taking):  # else the states that decide what could be taken are as before
+        # only the steps leaving a state of a machine that moved can change what could be
+        # taken (the others' bits are in tk since the state they test was reached)
+        bits = _input_bits(net)
+        near = [t for t in net.steps if t.input is not None and moved & dict(t.sources).keys()]
         out.append("if collect:")
-        out.append(f"    tk |= takes_bits({', '.join(f's{i}' for i in taking)})")
+        if len(near) <= MAX_INLINE_TAKES:
+            now = dict(s.targets)  # the states just entered: their tests are known here
+            sure = 0
+            for t in near:
+                assert t.input is not None
+                if any(slot in now and now[slot] != st for slot, st in t.sources):
+                    continue  # leaves a state the firing just left
+                tests = [f"s{slot} == {k.lit(st)}" for slot, st in t.sources if slot not in now]
+                if not tests:
+                    sure |= 1 << bits[t.input.key]
+                    continue
+                out.append(f"    if {' and '.join(tests)}:")
+                out.append(f"        tk |= {1 << bits[t.input.key]}")
+            out.append(f"    tk |= {sure}" if sure else "    pass")
+        else:
+            out.append(f"    tk |= takes_bits({', '.join(f's{i}' for i in taking)})")
     if rescan:
         out.append("continue")
     return [pad + line for line in out]
 
+
+MAX_INLINE_TAKES = 8
+"""The most input-taking steps whose sources are tested inline after a firing (beyond it,
+``takes_bits`` is called)."""
 
 MIN_RUN = 3
 """The fewest consecutive steps leaving states of one machine that are dispatched on its
