@@ -254,13 +254,14 @@ def cold_check(
     saved = names["compiled_tick"]
     saved_cls = names["EngineExplorer"]
     checker = vars(checker_module)
-    saved_checker = checker["EngineExplorer"], checker["explore"]
+    bound = ("EngineExplorer", "explore", "SearchBudget", "Graph")  # the checker's names
+    saved_checker = {n: checker[n] for n in bound}
     try:
         if compiled is False:
             names["compiled_tick"] = lambda net: None
         elif compiled is True and module is None:
             names["EngineExplorer"] = lambda net: saved_cls(net, True)
-        checker["EngineExplorer"], checker["explore"] = names["EngineExplorer"], mod.explore
+        checker.update({n: names[n] for n in bound})
         for _ in range(runs):
             network = load_network_text(text, str(path))
             t0 = time.perf_counter()
@@ -268,7 +269,7 @@ def cold_check(
             times.append(time.perf_counter() - t0)
     finally:
         names["compiled_tick"], names["EngineExplorer"] = saved, saved_cls
-        checker["EngineExplorer"], checker["explore"] = saved_checker
+        checker.update(saved_checker)
     return round(statistics.median(times) * 1e3, 3)
 
 
