@@ -668,18 +668,11 @@ class EngineExplorer(Explorer):
         self._latched: dict[int, tuple[str | None, Value | None, frozenset[str]]] = {}
         self._at: tuple[int, int, str] = (0, 0, "")  # the compiled round's state, ticks, event
         self._ended: dict[tuple[frozenset[str], str], frozenset[str]] = {}  # running, ended ->
-        for key in sorted(network.fact_keys):  # the motions whose end some transition awaits
-            motion = _motion_of(key)
-            if motion is not None:
-                self._ends_of(motion)
-        for choice, _, arrival, keys, _ in (*self._always_faults[1:], *self._end_choices()):
-            if not isinstance(choice, ClientEvent):  # a fact: the round sees its keys
+        for choice, _, arrival, keys, _ in self._always_faults[1:]:  # what the round sees
+            if not isinstance(choice, ClientEvent):  # a fault: its keys
                 self._latched[arrival] = (None, None, keys)
-            elif choice.value is None:  # the engine's latch takes it as it is
+            elif choice.value is None:  # as the engine's latch takes it into the inbox
                 self._latched[arrival] = (choice.label, None, frozenset())
-
-    def _end_choices(self) -> list[Choice]:
-        return [c for found in self._ends.values() for c in found]
 
     def _client_values(self, label: str, ctype: Type) -> Sequence[Value]:
         """A client value's values: the union of what each variable it is received into
@@ -717,13 +710,19 @@ class EngineExplorer(Explorer):
         found = self._ends.get(motion)
         if found is None:
             found = []
-            for i in (MotionFinished(motion), MotionFailed(motion)):
-                keys = self.engine._fact_keys(i)
-                if keys:
+            waited = self.net.fact_keys
+            ends: tuple[tuple[str, Callable[[str], Input]], ...] = (
+                (f"finished({motion})", MotionFinished),
+                (f"failed({motion})", MotionFailed),
+            )
+            for key, end in ends:
+                if key in waited:  # its fact's one key (Engine._fact_keys), its text
+                    i = end(motion)
                     self._arrivals += 1
-                    text = _describe_input(i)
-                    found.append((i, text, self._arrivals, keys, motion))
-                    self.by_text[text] = i
+                    keys = frozenset((key,))
+                    found.append((i, key, self._arrivals, keys, motion))
+                    self.by_text[key] = i
+                    self._latched[self._arrivals] = (None, None, keys)  # what the round sees
             self._ends[motion] = found
         return found
 
