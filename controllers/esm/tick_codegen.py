@@ -488,7 +488,16 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     taking = _taking(net)
     args = ", ".join(f"s{i}" for i in taking)
     lines += _read_states(net, "    ")  # kept equal to m[slot] as the steps fire
-    if taking:
+    takers = [s for s in net.steps if s.input is not None]
+    if taking and len(takers) <= MAX_INLINE_TAKES:  # takes_bits inline
+        bits = _input_bits(net)
+        lines += ["    tk = 0", "    if collect:"]
+        for t in takers:
+            assert t.input is not None
+            tests = " and ".join(f"s{slot} == {k.lit(st)}" for slot, st in t.sources)
+            lines.append(f"        if {tests or 'True'}:")
+            lines.append(f"            tk |= {1 << bits[t.input.key]}")
+    elif taking:
         lines.append(f"    tk = takes_bits({args}) if collect else 0")
     else:
         lines.append("    tk = 0")
