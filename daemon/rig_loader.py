@@ -47,7 +47,6 @@ from motiond.daemon.zenoh_config import (
     DEFAULT_PORT,
     ZenohConfig,
     endpoint_problem,
-    key_chunk_problem,
     zenoh_missing,
 )
 from motiond.drivers.models import all_models
@@ -587,10 +586,6 @@ def _zenoh(doc: ConfigDocument) -> ZenohConfig | None:
     missing = zenoh_missing()
     if missing is not None:
         raise r.err(None, missing)
-    name = doc.data.get("name")
-    problem = key_chunk_problem(name) if isinstance(name, str) else None
-    if problem is not None:
-        raise doc.error(("name",), problem)
     default = ZenohConfig()
     listen = _endpoints(r, "listen") if r.has("listen") else default.listen
     connect = _endpoints(r, "connect") if r.has("connect") else ()

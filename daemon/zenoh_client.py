@@ -227,7 +227,8 @@ class ZenohStream:
             stamp = float(message.get("data", {}).get("time", 0.0))  # the sender's stamp
             if stamp < self._due - 0.2 * self._period:
                 return False
-            self._due = max(self._due + self._period, stamp)
+            first = self._due == -math.inf
+            self._due = stamp + self._period if first else max(self._due + self._period, stamp)
             return True
         if kind != "event":
             return True  # gap, error

@@ -150,7 +150,7 @@ def request_of(
     if not key.startswith(prefix + "/") or any(c in key for c in "*$"):
         raise BadQuery(
             Answer.error(
-                400,
+                422,
                 "invalid_request",
                 f"query one concrete key under {prefix}/v1/ (got {key!r}): wildcards would "
                 "mean several verbs at once",
@@ -167,7 +167,7 @@ def request_of(
         if not isinstance(meta, dict):
             raise BadQuery(
                 Answer.error(
-                    400,
+                    422,
                     "invalid_request",
                     'the attachment must be a JSON object like {"authorization": "Bearer <token>"}',
                     "attachment",
@@ -355,7 +355,7 @@ class ZenohApi:
                 query,
                 Answer.error(
                     503,
-                    "too_many_queries",
+                    "unavailable",
                     f"{self._max} queries are being answered already; retry shortly",
                 ),
             )
