@@ -161,12 +161,13 @@ def search_rate(
 ) -> dict[str, object]:
     """The breadth-first search alone, best of ``repeat`` (a fresh explorer each time, its
     construction not timed; ``setup_and_search_us``: the best of construction and search
-    together): states/s, µs per state, ms, the ticks (edges) it explored and, in engine
-    mode, how many rounds it ran (the others it knew); the 1-minute load average of the
-    machine while it ran.  ``compiled``: engine mode on the network's compiled tick (True,
-    compiled before the search), on the engine's own (False), or as ``check`` runs it
-    (None); ``module``: the explorer's module (another revision's, for ``--against``)."""
-    best, whole, states, edges, rounds = float("inf"), float("inf"), 0, 0, None
+    together; ``cpu_states_per_s``: by the thread's CPU time, which pre-emption by other
+    processes does not inflate): states/s, µs per state, ms, the ticks (edges) it explored
+    and, in engine mode, how many rounds it ran (the others it knew); the 1-minute load
+    average of the machine while it ran.  ``compiled``: engine mode on the network's compiled
+    tick (True, compiled before the search), on the engine's own (False), or as ``check``
+    runs it (None); ``module``: the explorer's module (another revision's, ``--against``)."""
+    best, whole, cpu, states, edges, rounds = float("inf"), float("inf"), float("inf"), 0, 0, None
     load0 = os.getloadavg()[0]
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -175,10 +176,10 @@ def search_rate(
             if mode == "any"
             else module.EngineExplorer(network, compiled)
         )
-        t1 = time.perf_counter()
+        c1, t1 = time.thread_time(), time.perf_counter()
         g = module.explore(ex, 10**6)
-        t2 = time.perf_counter()
-        best, whole = min(best, t2 - t1), min(whole, t2 - t0)
+        t2, c2 = time.perf_counter(), time.thread_time()
+        best, whole, cpu = min(best, t2 - t1), min(whole, t2 - t0), min(cpu, c2 - c1)
         states, edges = len(g.keys), g.edges
         rounds = getattr(ex, "rounds_run", None)
     out: dict[str, object] = {
@@ -186,6 +187,7 @@ def search_rate(
         "us_per_state": round(best * 1e6 / states, 2),
         "ms": round(best * 1e3, 3),
         "setup_and_search_us": round(whole * 1e6, 1),
+        "cpu_states_per_s": round(states / cpu),  # the thread's CPU time: no pre-emption
         "ticks" if mode == "engine" else "edges": edges,
     }
     if rounds is not None:
@@ -201,6 +203,9 @@ def _summary(results: list[dict[str, object]]) -> dict[str, object]:
         "states_per_s_median": round(statistics.median(rates)),
         "us_per_state_median": round(statistics.median(per), 2),
         "states_per_s_runs": rates,
+        "cpu_states_per_s_median": round(
+            statistics.median(int(str(r["cpu_states_per_s"])) for r in results)
+        ),
         "ms_best": min(float(str(r["ms"])) for r in results),
         "setup_and_search_us_median": round(
             statistics.median(float(str(r["setup_and_search_us"])) for r in results), 1
