@@ -247,13 +247,14 @@ def engine_search_ab(
 
 def cold_check(
     path: Path, mode: str, compiled: bool | None, runs: int = 7, module: ModuleType | None = None
-) -> float:
-    """Median wall time [ms] of ``check`` on a freshly loaded network (loading not timed):
+) -> dict[str, float]:
+    """Median wall and CPU (the thread's) time [ms] of ``check`` on a freshly loaded network
+    (loading not timed):
     ``compiled=None`` as ``check`` runs it, True with the tick compiled first within the
     call, False on the engine's tick; ``module``: another revision's explorer (its check as
     it ran it)."""
     text = path.read_text(encoding="utf-8")
-    times = []
+    times, cpu = [], []
     mod = module or explore_module
     names = vars(mod)  # the explorer's binding of compiled_tick
     saved = names["compiled_tick"]
@@ -269,13 +270,17 @@ def cold_check(
         checker.update({n: names[n] for n in bound})
         for _ in range(runs):
             network = load_network_text(text, str(path))
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             check(network, mode, clock=time.monotonic)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
     finally:
         names["compiled_tick"], names["EngineExplorer"] = saved, saved_cls
         checker.update(saved_checker)
-    return round(statistics.median(times) * 1e3, 3)
+    return {
+        "wall_ms": round(statistics.median(times) * 1e3, 3),
+        "cpu_ms": round(statistics.median(cpu) * 1e3, 3),
+    }
 
 
 def revision(rev: str) -> ModuleType:
