@@ -178,14 +178,6 @@ class Explorer:
         self.witnesses: dict[str, Trouble] = {}  # possibly: the first state satisfying it
         self.stays: set[int] = set()  # engine mode: states where time may pass forever
         self.by_text: dict[str, Input] = {}
-        self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
-        self._by_source: list[dict[Value, list[tuple[Step, tuple[tuple[int, Value], ...]]]]]
-        self._by_source = [{} for _ in network.machines]  # per machine: source state -> steps
-        for step in network.steps:  # each under its first member's source, with the others'
-            if step.sources:
-                (slot, source), *rest = step.sources
-                self._by_source[slot].setdefault(source, []).append((step, tuple(rest)))
-        self._sourceless = tuple(s for s in network.steps if not s.sources)
         self.incomplete = ""  # why some inputs' values could not all be explored
         self._values: dict[int, Sequence[Value]] = {}
         self.budget: SearchBudget | None = None
@@ -233,9 +225,22 @@ class Explorer:
             self._values[key] = full
         return full
 
+    def index_steps(self) -> None:
+        """The index of :meth:`candidates` (built by the explorers that use it)."""
+        network = self.net
+        self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
+        self._by_source: list[dict[Value, list[tuple[Step, tuple[tuple[int, Value], ...]]]]]
+        self._by_source = [{} for _ in network.machines]  # per machine: source state -> steps
+        for step in network.steps:  # each under its first member's source, with the others'
+            if step.sources:
+                (slot, source), *rest = step.sources
+                self._by_source[slot].setdefault(source, []).append((step, tuple(rest)))
+        self._sourceless = tuple(s for s in network.steps if not s.sources)
+
     def candidates(self, mem: Sequence[Value]) -> tuple[Step, ...]:
         """The steps whose every member's source state is current, in firing order (from the
-        index by source state; cached for up to :data:`MAX_CANDIDATE_CACHE` combinations)."""
+        index by source state, :meth:`index_steps`; cached for up to
+        :data:`MAX_CANDIDATE_CACHE` combinations)."""
         key = tuple(mem[: self.n])
         c = self.cache.get(key)
         if c is None:
@@ -360,6 +365,7 @@ class AnyExplorer(Explorer):
 
     def __init__(self, network: Network, symmetry: Symmetry | None = None) -> None:
         super().__init__(network)
+        self.index_steps()
         self.symmetry = symmetry
         self._canon = symmetry.canon if symmetry is not None else None
         self._waits: list[str | None] = [  # per step: the motion whose fact it consumes
