@@ -10,16 +10,9 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import signal
-import socket
-import subprocess
-import sys
-import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import httpx
@@ -36,114 +29,18 @@ from motiond.daemon.client import (
 )
 from motiond.daemon.service import EventLogEntry
 from motiond.daemon.telemetry import Status
-from tests.daemon.test_zenoh_config import _with_api
+from tests.daemon.zenoh_support import ANSWER, TOKEN, Daemon, raw_session, zenoh_daemon
 
 zenoh = pytest.importorskip("zenoh", reason="the zenoh extra is not installed (motiond[zenoh])")
-
-TOKEN = "zenoh-test-token-0123456789"
-READY_TIMEOUT = 90.0
-"""Longest wait for the daemon's READY=1 [s] (a loaded CI host starts it slowly)."""
-ANSWER = 15.0
-"""Longest wait for anything the daemon is to answer or publish [s]."""
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
-@dataclass
-class Daemon:
-    proc: subprocess.Popen[str]
-    socket: Path
-    endpoint: str
-    output: list[str]
-
-    def unix(self) -> Client:
-        return Client(self.socket, timeout=ANSWER)
-
-    def zenoh(self, token: str | None = TOKEN) -> Client:
-        return Client.over_zenoh("luxo", self.endpoint, token=token, timeout=ANSWER)
 
 
 @pytest.fixture(scope="module")
 def daemon() -> Iterator[Daemon]:
-    tmp = Path(tempfile.mkdtemp(prefix="mdz", dir="/tmp"))
-    port = _free_port()
-    sock = tmp / "luxo.sock"
-    config = tmp / "luxo.yaml"
-    config.write_text(
-        _with_api(f"api:\n  socket: {sock}\n  zenoh:\n    listen: [tcp/127.0.0.1:{port}]\n")
-    )
-    notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    notify.bind(str(tmp / "notify"))
-    notify.settimeout(0.5)
-    env = {
-        **os.environ,
-        "MOTIOND_TOKEN": TOKEN,
-        "NOTIFY_SOCKET": str(tmp / "notify"),
-        "PYTHONUNBUFFERED": "1",
-    }
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "motiond.daemon.cli",
-            "--config",
-            str(config),
-            "--sim",
-            "--status-every",
-            "0",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
-    output: list[str] = []
-
-    def read() -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            output.append(line)
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
-    deadline = time.monotonic() + READY_TIMEOUT
-    try:
-        while True:
-            try:
-                if "READY=1" in notify.recv(4096).decode().split("\n"):
-                    break
-            except TimeoutError:
-                if proc.poll() is None and time.monotonic() < deadline:
-                    continue
-                proc.kill()
-                proc.wait()
-                pytest.fail(f"motiond did not send READY=1 ({proc.returncode}):\n{''.join(output)}")
-    finally:
-        notify.close()
-    try:
-        yield Daemon(proc, sock, f"tcp/127.0.0.1:{port}", output)
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-        reader.join(5)
+    with zenoh_daemon() as running:
+        yield running
 
 
-def _raw_session(endpoint: str) -> Any:
-    config = zenoh.Config()
-    config.insert_json5("mode", '"client"')
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    config.insert_json5("scouting/multicast/enabled", "false")
-    return zenoh.open(config)
+_raw_session = raw_session
 
 
 def _raw_get(

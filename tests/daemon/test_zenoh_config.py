@@ -4,9 +4,7 @@ request mapping of the bridge."""
 
 from __future__ import annotations
 
-import re
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -20,15 +18,9 @@ from motiond.daemon.zenoh_config import (
     endpoint_problem,
     is_loopback_endpoint,
 )
+from tests.daemon.zenoh_support import LUXO, luxo_with_api
 
-LUXO = (Path(__file__).parents[2] / "configs" / "luxo.yaml").read_text()
-
-
-def _with_api(api: str) -> str:
-    """Luxo's config with its ``api:`` section replaced by ``api`` (YAML lines)."""
-    text, n = re.subn(r"^api:\n(?:[ #].*\n)*", api, LUXO, flags=re.M)
-    assert n == 1
-    return text
+_with_api = luxo_with_api
 
 
 def _line_of(text: str, needle: str) -> int:

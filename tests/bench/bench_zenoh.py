@@ -1,0 +1,153 @@
+"""What the Zenoh transport costs and gives, on the real ``motiond --sim`` (Luxo, 200 Hz loop,
+telemetry at 50 Hz) with ``api.zenoh`` on 127.0.0.1:
+
+- ``event_rtt_ms``: a client event's round trip over Zenoh (``Client.over_zenoh(...).event``:
+  query → the API's validation → the loop's next tick decides → reply), p50/p99/max, beside the
+  same over the Unix socket (``event_rtt_unix_ms``); the events alternate ``look`` and ``rest``
+  (Idle ⇄ Looking), each accepted;
+- ``transition_published_ms``: from sending the event to its transition's publication arriving
+  on ``motiond/luxo/events/transition`` at a plain Zenoh subscriber;
+- ``telemetry_hz``: messages a plain subscriber of ``motiond/luxo/telemetry`` receives per
+  second (the config's ``telemetry_rate`` is the target), and the ticks between two;
+- ``loop_idle`` / ``loop_subscribed``: the loop's own timing (``GET /v1/status``'s
+  ``timing``: release jitter p50/p99/max [ms] over its window, deadline misses during the phase)
+  with nobody subscribed, then with three subscribers (telemetry, status, events) and a client
+  querying status at 20 Hz.
+
+Run ``python tests/bench/bench_zenoh.py``; prints JSON. Needs ``pip install 'motiond[zenoh]'``.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+import itertools
+
+from motiond.daemon.client import Client
+from motiond.daemon.telemetry import Status
+from tests.daemon.zenoh_support import raw_session, zenoh_daemon
+
+EVENTS = 200
+PHASE_SECONDS = 5.0
+
+
+def _ms(samples: list[float]) -> dict[str, float]:
+    ordered = sorted(samples)
+    return {
+        "p50": round(1000 * statistics.median(ordered), 3),
+        "p99": round(1000 * ordered[min(len(ordered) - 1, int(0.99 * len(ordered)))], 3),
+        "max": round(1000 * ordered[-1], 3),
+        "n": len(ordered),
+    }
+
+
+def _events(client: Client, published: list[float] | None = None, wait: Any = None) -> list[float]:
+    """Round trips of EVENTS accepted events (look, rest, look, …) [s]."""
+    rtts: list[float] = []
+    for i in range(EVENTS):
+        label = "look" if i % 2 == 0 else "rest"
+        start = time.perf_counter()
+        outcome = client.event(label)
+        rtts.append(time.perf_counter() - start)
+        if not outcome.accepted:
+            raise RuntimeError(f"{label} refused: {outcome.reason}")
+        if wait is not None and published is not None:
+            at = wait(outcome.tick)
+            published.append(at - start)
+    return rtts
+
+
+def _timing(status: Status, misses_before: int) -> dict[str, Any]:
+    t = status.timing
+    return {
+        "jitter_ms": t.jitter_ms.model_dump(),
+        "deadline_misses": t.deadline_misses - misses_before,
+        "achieved_rate_hz": round(t.achieved_rate_hz, 2),
+        "window_ticks": t.window,
+    }
+
+
+def main() -> None:
+    result: dict[str, Any] = {}
+    with zenoh_daemon() as daemon, daemon.unix() as unix, daemon.zenoh() as z:
+        info = unix.info()
+        result["loop_rate_hz"] = info.rate_hz
+        # --- the loop with nobody on Zenoh
+        misses = unix.status().timing.deadline_misses
+        time.sleep(PHASE_SECONDS)
+        result["loop_idle"] = _timing(unix.status(), misses)
+
+        # --- event round trips, and the transition's publication
+        raw = raw_session(daemon.endpoint)
+        arrivals: dict[int, float] = {}
+        cond = threading.Condition()
+
+        def on_transition(sample: Any) -> None:
+            body = json.loads(sample.payload.to_bytes())
+            with cond:
+                arrivals[int(body["tick"])] = time.perf_counter()
+                cond.notify_all()
+
+        def wait(tick: int) -> float:
+            with cond:
+                if not cond.wait_for(lambda: tick in arrivals, timeout=10.0):
+                    raise RuntimeError(f"no transition published for tick {tick}")
+                return arrivals[tick]
+
+        sub = raw.declare_subscriber("motiond/luxo/events/transition", on_transition)
+        published: list[float] = []
+        result["event_rtt_ms"] = _ms(_events(z, published, wait))
+        result["transition_published_ms"] = _ms(published)
+        sub.undeclare()
+        result["event_rtt_unix_ms"] = _ms(_events(unix))
+
+        # --- telemetry rate and the loop while subscribed
+        received: list[int] = []
+        counts = {"status": 0, "events": 0}
+
+        def on_telemetry(sample: Any) -> None:
+            received.append(int(json.loads(sample.payload.to_bytes())["data"]["tick"]))
+
+        def count(kind: str) -> Any:
+            def on(sample: Any) -> None:
+                counts[kind] += 1
+
+            return on
+
+        subs = [
+            raw.declare_subscriber("motiond/luxo/telemetry", on_telemetry),
+            raw.declare_subscriber("motiond/luxo/status", count("status")),
+            raw.declare_subscriber("motiond/luxo/events/**", count("events")),
+        ]
+        misses = unix.status().timing.deadline_misses
+        start = time.perf_counter()
+        end = start + PHASE_SECONDS
+        while time.perf_counter() < end:
+            z.status()
+            time.sleep(0.05)
+        elapsed = time.perf_counter() - start
+        result["loop_subscribed"] = _timing(unix.status(), misses)
+        for s in subs:
+            s.undeclare()
+        raw.close()
+        steps = [b - a for a, b in itertools.pairwise(received)]
+        result["telemetry_hz"] = round(len(received) / elapsed, 2)
+        result["telemetry_target_hz"] = 50.0
+        result["telemetry_ticks_between"] = {
+            "median": statistics.median(steps) if steps else None,
+            "max": max(steps) if steps else None,
+        }
+        result["status_hz"] = round(counts["status"] / elapsed, 2)
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
