@@ -561,7 +561,7 @@ Round = tuple[
     tuple[int, ...],  # the steps fired
     tuple[Command, ...],  # their commands
     tuple[int, ...],  # the timers reset
-    tuple[int, ...],  # the always_can_reach goals met within it (by index)
+    int,  # the always_can_reach goals met within it (bit k: goal k)
     frozenset[str] | None,  # nothing arrived: the inputs its states could take (None: not asked)
     dict[frozenset[str], frozenset[str]],  # what ran before it -> what runs after its commands
 ]
@@ -788,7 +788,7 @@ class EngineExplorer(Explorer):
         counted0: tuple[int, ...] = counters  # the counters after this tick's count
         none: Round | None = None  # the round when nothing arrives
         quiet: frozenset[str] | None = None  # what any state of that round could take
-        met: tuple[int, ...] = ()  # the goals last recorded as met from this state
+        met = 0  # the always_can_reach goals met within this state's rounds (bits)
         for choice, event, arrival, keys, ended in choices:
             skipped = 0
             m1 = mem
@@ -840,10 +840,7 @@ class EngineExplorer(Explorer):
             if arrival == 0:
                 none, quiet = known, known[5]
             m2, fired, outs, resets, goals, _, after = known
-            if goals and goals is not met:  # (the tables share one tuple per set of goals)
-                met = goals
-                for k in goals:
-                    self.mid_goal[k].add(state)
+            met |= goals
             if resets:
                 c2 = list(counted)
                 for i in resets:
@@ -880,6 +877,11 @@ class EngineExplorer(Explorer):
             out.append(((skipped + 1, event, fired), new))
             if not len(out) & 63:
                 self.produced(len(out))
+        if met:
+            mid_goal = self.mid_goal
+            for k in range(met.bit_length()):
+                if met >> k & 1:
+                    mid_goal[k].add(state)
         if not alive and not self.final(mem):
             self.deadlocks.append(state)
         return out
@@ -986,7 +988,8 @@ class EngineExplorer(Explorer):
                 more = self._takes(c)
                 if more is not takes and not more <= takes:
                     takes = takes | more
-        known: Round = (m2, fired, tuple(outs), resets, tuple(sorted(goals)), takes, {})
+        met = sum(1 << k for k in goals)
+        known: Round = (m2, fired, tuple(outs), resets, met, takes, {})
         rounds[arrival] = known
         return known
 

@@ -90,13 +90,13 @@ TickRound = Callable[
     tuple[
         tuple[  # the round (explore.Round): the memory after it, the ids of the steps fired
             # in order, their commands, the timers they reset, the always_can_reach goals met
-            # within it (indices), the inputs its states could take (None without collect),
+            # within it (bit k: goal k), the inputs its states could take (None without collect),
             # and an empty table (what runs after its commands, filled by the search)
             tuple[Value, ...],
             tuple[int, ...],
             tuple[Command, ...],
             tuple[int, ...],
-            tuple[int, ...],
+            int,
             frozenset[str] | None,
             dict[frozenset[str], frozenset[str]],
         ],
@@ -113,7 +113,7 @@ _T = TypeVar("_T")
 
 class _Table(dict[int, _T]):
     """A table by bit mask that fills itself on a miss (``of(bits)``): the generated code
-    looks its results up in C (``_GM[gm]``), and pays for a Python call once per mask."""
+    looks its results up in C (``_RS[rs]``), and pays for a Python call once per mask."""
 
     def __init__(self, of: Callable[[int], _T]) -> None:
         super().__init__()
@@ -531,7 +531,7 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
         "        break",
         "    return (",
         "        (tuple(m), tuple(fired), tuple(outs) if outs else (), _RS[rs] if rs else (),",
-        "         _GM[gm] if gm else (), _TK[tk] if collect else None, {}),",
+        "         gm, _TK[tk] if collect else None, {}),",
         f"        {hit},",
         "        errors,",
         "    )",
@@ -636,7 +636,7 @@ def compiled_tick(net: Network) -> CompiledTick | None:
         key_sets: _Table[frozenset[str]] = _Table(
             lambda bits: frozenset(key for i, key in enumerate(keys) if bits >> i & 1)
         )
-        namespace.update(_GM=_Table(_indices), _RS=_Table(_indices), _TK=key_sets)
+        namespace.update(_RS=_Table(_indices), _TK=key_sets)
         exec(compile(source, f"<tick of {net.file}>", "exec"), namespace)
         found = CompiledTick(
             cast(TickRound, namespace["tick_round"]),
