@@ -182,6 +182,8 @@ class _Names:
             "_E": frozenset(),
         }
         self._names: dict[int, str] = {}
+        self.mem = "m"  # what the generated code passes a closure as the memory
+        self.mem_list = "m"  # ... and as a list of it (reports, step errors)
 
     def lit(self, value: object) -> str:
         if type(value) in (str, int, bool):
@@ -212,7 +214,7 @@ def _expr(
     ``m[slot]``)."""
     code = code_of(fn)
     if code is None or budget[0] <= 0:
-        return f"{k.obj(fn)}(m)"
+        return f"{k.obj(fn)}({k.mem})"
     budget[0] -= 1
     kind = code[0]
     if kind == "const":
@@ -238,7 +240,7 @@ def _expr(
     if kind == "in":
         inner = _expr(code[1], k, budget, held)
         return f"({inner} {'not in' if code[3] else 'in'} {k.obj(code[2])})"
-    return f"{k.obj(fn)}(m)"
+    return f"{k.obj(fn)}({k.mem})"
 
 
 _OPS = frozenset(("==", "!=", "<", "<=", ">", ">=", "+", "-", "*", "/"))
@@ -355,18 +357,24 @@ def _fire(
                 out.append(f"    if not ({w.lo!r} <= v{j} <= {w.hi!r}):")
                 out.append("        raise _Bad")
         out.append("except (ZeroDivisionError, _Bad):")
-        out.append(f"    errors.append(_error_text({k.obj(s)}, m, {value}))")
+        out.append(f"    errors.append(_error_text({k.obj(s)}, {k.mem_list}, {value}))")
         out.append("    continue")
+    listed = k.mem == "m"  # the memory is the list m (else every slot is its local)
+
+    def put(slot: int) -> str:
+        return f"m[{slot}]" if listed else f"s{slot}"
+
     if inp is not None and inp.kind == "client_value" and inp.slot is not None:
         out.append(
-            f"m[{inp.slot}] = float(val)"
+            f"{put(inp.slot)} = float(val)"
             if isinstance(inp.type, FloatType)
-            else f"m[{inp.slot}] = val"
+            else f"{put(inp.slot)} = val"
         )
     for j, w in enumerate(s.writes):
-        out.append(f"m[{w.slot}] = float(v{j})" if w.to_float else f"m[{w.slot}] = v{j}")
+        out.append(f"{put(w.slot)} = float(v{j})" if w.to_float else f"{put(w.slot)} = v{j}")
     for slot, target in s.targets:
-        out.append(f"m[{slot}] = {k.lit(target)}")
+        if listed:
+            out.append(f"m[{slot}] = {k.lit(target)}")
         if slot in locals_:
             out.append(f"s{slot} = {k.lit(target)}")
     for machine, op in s.commands:
@@ -389,7 +397,7 @@ def _fire(
     watch = (*net.invariants, *net.possibly)
     if watch:  # ``watch``: some condition is still unreported (the search says)
         out.append(f"if watch and ({' or '.join(_call(p.fn, k, locals_) for p in watch)}):")
-        out.append("    report(m, fired)")
+        out.append(f"    report({k.mem_list}, fired)")
     for j, p in enumerate(net.reach):
         out.append(f"if not gm & {1 << j} and {_call(p.fn, k, locals_)}:")
         out.append(f"    gm |= {1 << j}")
@@ -400,10 +408,9 @@ def _fire(
         # taken (the others' bits are in tk since the state they test was reached)
         bits = _input_bits(net)
         near = [t for t in net.steps if t.input is not None and moved & dict(t.sources).keys()]
-        out.append("if collect:")
         if len(near) <= MAX_INLINE_TAKES:
             now = dict(s.targets)  # the states just entered: their tests are known here
-            sure = 0
+            sure, tested = 0, []
             for t in near:
                 assert t.input is not None
                 if any(slot in now and now[slot] != st for slot, st in t.sources):
@@ -412,15 +419,24 @@ def _fire(
                 if not tests:
                     sure |= 1 << bits[t.input.key]
                     continue
-                out.append(f"    if {' and '.join(tests)}:")
-                out.append(f"        tk |= {1 << bits[t.input.key]}")
-            out.append(f"    tk |= {sure}" if sure else "    pass")
+                tested.append(f"    if {' and '.join(tests)}:")
+                tested.append(f"        tk |= {1 << bits[t.input.key]}")
+            if sure:
+                tested.append(f"    tk |= {sure}")
+            if tested:
+                out += ["if collect:", *tested]
         else:
+            out.append("if collect:")
             out.append(f"    tk |= takes_bits({', '.join(f's{i}' for i in taking)})")
     if rescan:
         out.append("continue")
     return [pad + line for line in out]
 
+
+MAX_LOCAL_SLOTS = 64
+"""The most memory slots ``tick_round`` keeps as locals ``s<slot>`` (unpacked from the memory
+once, packed once at the end); beyond it the memory is a list ``m`` and only the machine
+states are locals."""
 
 MAX_INLINE_TAKES = 8
 """The most input-taking steps whose sources are tested inline after a firing (beyond it,
@@ -478,7 +494,13 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     """The generated source of ``net``'s ``tick_round``, ``advance`` and ``count``."""
     k = names or _Names()
     lines = ["def tick_round(mem, cnt, ev, val, fk, collect, watch, report, sn, seen):"]
-    lines.append("    m = list(mem)")
+    slots = [f"s{i}" for i in range(len(net.initial_memory))]
+    local = 0 < len(slots) <= MAX_LOCAL_SLOTS  # every slot a local (else the list m)
+    if local:
+        lines.append(f"    {', '.join(slots)}, = mem")
+        k.mem, k.mem_list = f"({', '.join(slots)},)", f"[{', '.join(slots)}]"
+    else:
+        lines.append("    m = list(mem)")
     if any(s.timers or s.reset_timers for s in net.steps):
         lines.append("    c = list(cnt)")
     lines.append("    fired = []; outs = []; errors = []")
@@ -487,7 +509,8 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     lines += ["    gm = rs = 0"]
     taking = _taking(net)
     args = ", ".join(f"s{i}" for i in taking)
-    lines += _read_states(net, "    ")  # kept equal to m[slot] as the steps fire
+    if not local:
+        lines += _read_states(net, "    ")  # kept equal to m[slot] as the steps fire
     takers = [s for s in net.steps if s.input is not None]
     if taking and len(takers) <= MAX_INLINE_TAKES:  # takes_bits inline
         bits = _input_bits(net)
@@ -503,7 +526,7 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
         lines.append("    tk = 0")
     lines.append("    while True:")
     reads = [_reads(s) for s in net.steps]
-    held = _state_locals(net)
+    held = frozenset(range(len(slots))) if local else _state_locals(net)
     for slot, run in _runs(net.steps):
         if slot is None:  # one step
             s = run[0]
@@ -530,14 +553,16 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     lines += [
         "        break",
         "    return (",
-        "        (tuple(m), tuple(fired), tuple(outs) if outs else (), _RS[rs] if rs else (),",
-        "         gm, _TK[tk] if collect else None, {}),",
+        f"        ({k.mem if local else 'tuple(m)'}, tuple(fired), tuple(outs) if outs else (),",
+        "         _RS[rs] if rs else (), gm, _TK[tk] if collect else None, {}),",
         f"        {hit},",
         "        errors,",
         "    )",
         "",
     ]
 
+    k.mem = k.mem_list = "m"  # the other functions read the memory m
+    states = _state_locals(net)  # ... and the machine states as locals
     holds = []  # per timer: its source state and guard hold (the count's condition)
     for idx, (_, slot, sources, guard, _n) in enumerate(net.timed):
         test = f"m[{slot}] in {k.obj(sources)}"
@@ -555,7 +580,7 @@ def tick_source(net: Network, names: _Names | None = None) -> str:
     lines.append("    busy = False")
     lines.append("    while True:  # Engine.idle_ticks with nothing in the inbox or the facts")
     for s in net.steps:
-        tests = " and ".join(_enabled_test(s, k, with_input=False, held=held)) or "True"
+        tests = " and ".join(_enabled_test(s, k, with_input=False, held=states)) or "True"
         if s.input is None:
             lines += [f"        if {tests}:", "            busy = True", "            break"]
         elif s.guards:  # waits for an input: its tests run as in the engine, never enabled

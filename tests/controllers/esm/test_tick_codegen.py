@@ -334,13 +334,37 @@ def test_a_network_of_every_construct_searches_as_on_the_engine(
     network = load_network_text(FEATURES, "features.yaml", rate_hz=1.0)
     tick = compiled_tick(network)
     assert tick is not None
-    for piece in (" / ", " * ", " in _k", "not in", "raise _Bad", "val == 2", "(-m[", "c[0] >="):
-        assert piece in tick.source, piece  # inline, with its range check and timer
+    for piece in (" / ", " * ", " in _k", "not in", "raise _Bad", "val == 2", "(-s", "c[0] >="):
+        assert piece in tick.source.split("def advance")[0], piece  # inline, checked, timed
     ex = assert_same_search(network)
     assert any(k[0] == "step_error" for k in ex.troubles)  # 1 / 0 and x leaving -2..2
     report = check(network, "engine")
     assert findings(report) == findings(reference_check(network, monkeypatch))
     assert_replays(network, report)
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rich_networks())
+def test_the_memory_kept_as_a_list_searches_as_on_the_engine(text: str) -> None:
+    """Beyond MAX_LOCAL_SLOTS slots the round keeps the memory as a list (only the machine
+    states as locals): the same search, on random networks, every construct and every
+    shipped example."""
+    saved = tick_codegen.MAX_LOCAL_SLOTS
+    tick_codegen.MAX_LOCAL_SLOTS = 0
+    try:
+        for network in (
+            load(text),
+            load_network_text(FEATURES, "features.yaml", rate_hz=1.0),
+            *(example(p) for p in sorted(EXAMPLES.glob("*.yaml"))),
+        ):
+            if network is None:
+                continue
+            tick = compiled_tick(network)
+            assert tick is not None
+            assert "m = list(mem)" in tick.source
+            assert_same_search(network)
+    finally:
+        tick_codegen.MAX_LOCAL_SLOTS = saved
 
 
 # ---------------------------------------------------------------- expressions inline
