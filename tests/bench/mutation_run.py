@@ -122,6 +122,7 @@ TESTS: dict[str, list[str]] = {
         "tests/drivers/test_bus_fuzz.py",
     ],
     "drivers/bus_tick.py": [
+        "tests/drivers/test_mutants_tick.py",
         "tests/drivers/test_read_state.py",
         "tests/drivers/test_feetech_sync_read.py",
         "tests/drivers/test_sts_effort.py",
@@ -669,6 +670,7 @@ def main() -> None:
     survivors: list[dict[str, Any]] = []
     equivalents: list[dict[str, Any]] = []
     started = time.monotonic()
+    baselines: dict[tuple[str, ...], float] = {}  # [s] each test set's unmutated run
     for module in items:
         cfg, db = paths[module]
         entry: dict[str, Any] = {
@@ -687,7 +689,10 @@ def main() -> None:
             if left is not None and left.total_seconds() <= 0:
                 entry["not_run"] = "time box reached before this module"
                 continue
-            base = _baseline(module, python, src, env)
+            key = tuple(TESTS[module])
+            if key not in baselines:  # modules that share a test set share its baseline
+                baselines[key] = _baseline(module, python, src, env)
+            base = baselines[key]
             entry["baseline_s"] = round(base, 1)
             text = cfg.read_text().replace("timeout = 600.0", f"timeout = {3 * base + 10:.1f}")
             cfg.write_text(text)

@@ -1,0 +1,59 @@
+"""Tick behaviours the mutation run found unchecked by bus_tick.py's fast tests (docs/testing.md):
+an SCS0009's goal packed big-endian into the Sync Write, and the retry count of a bus that was
+silent as a whole until each servo was asked on its own.
+
+Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
+over 300° about 512 — through the simulator's own packet parser and control table (written
+independently of the drivers); for the retries, the READ
+instructions on the simulated line (Protocol 2.0: Sync Read 0x82, READ 0x02) and the servos that
+answered them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from motiond.sim_backend import Fault as SimFault
+from motiond.sim_backend import FaultKind
+
+from .conftest import build_rig
+
+SCS_STEP = math.radians(300.0) / 1024  # [rad] one SCS0009 count (PROTOCOL.md §4.4)
+SCS_CENTRE = 512  # [counts] the joint's zero (the pot's mid-travel)
+
+
+@pytest.mark.parametrize("goal", [[-0.5, 0.3], [0.0, 0.7], [0.002, -0.9]])
+def test_an_scs0009_goal_reaches_its_servo_big_endian(goal: list[float]) -> None:
+    # Every goal here is above 255 counts: both bytes of the register matter.
+    rig = build_rig("SCS0009", 2)
+    rig.bus.enable_torque()
+    for _ in range(3):
+        rig.bus.read_state()
+        rig.bus.write_commands(np.array(goal))
+        rig.sim.step(0.01)
+    for i, sid in enumerate(rig.bus.ids):
+        counts = SCS_CENTRE + round(goal[i] / SCS_STEP)
+        assert counts > 255
+        assert int(rig.sim.servo(sid).table.get("Goal_Position")) == counts, sid
+
+
+def test_each_answer_after_a_group_silence_counts_as_one_retry() -> None:
+    # Servo 1 is dead and its followers wait for it: for GROUP_SILENT_TICKS Sync Reads nobody
+    # answers; then each servo is asked alone — servos 2 and 3 answer their own READ.
+    rig = build_rig("XL330-M288", 3, fast_sync_read=False, health_period=10.0,
+                    probe_period=10.0)  # fmt: skip
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=1, at=rig.clock.now()))
+    assert rig.bus.stats.retries == 0
+    for _ in range(rig.bus.GROUP_SILENT_TICKS - 1):
+        assert not rig.bus.read_state().fresh.any()
+        assert rig.bus.stats.retries == 0  # a silent group read is not retried
+    state = rig.bus.read_state()
+    last = list(rig.sim.port.written)[-4:]  # the Sync Read nobody answered, then the READs
+    assert [(p[4], p[7]) for p in last] == [(0xFE, 0x82), (1, 0x02), (2, 0x02), (3, 0x02)]
+    assert list(state.fresh) == [False, True, True]
+    assert rig.bus.stats.retries == 2  # the two that answered
+    rig.bus.read_state()  # servo 1 is out; 2 and 3 answer the group read again
+    assert rig.bus.stats.retries == 2
