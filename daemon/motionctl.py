@@ -902,7 +902,14 @@ def _connection_options(parser: argparse.ArgumentParser, suppress: bool) -> None
     group.add_argument(
         "--token",
         default=default(None),
-        help="bearer token for --url (default: $MOTIOND_TOKEN)",
+        help="bearer token for --url or --zenoh (default: $MOTIOND_TOKEN)",
+    )
+    group.add_argument(
+        "--zenoh",
+        metavar="ENDPOINT",
+        default=default(None),
+        help="reach the daemon over Zenoh at ENDPOINT (tcp/127.0.0.1:7447) instead; needs --rig "
+        "and pip install 'motiond[zenoh]' (docs/zenoh.md)",
     )
     group.add_argument("--rig", default=default(None), help="rig name, to find its default socket")
     group.add_argument(
@@ -1107,11 +1114,19 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
         return EXIT_USAGE
     if args.socket is not None and args.url is not None:
         parser.error("give --socket or --url, not both")
+    if args.zenoh is not None and (args.socket is not None or args.url is not None):
+        parser.error("give --zenoh, --socket or --url, not two of them")
+    if args.zenoh is not None and args.rig is None:
+        parser.error("--zenoh needs --rig NAME (its keys are motiond/<rig>/…)")
     token = args.token if args.token is not None else os.environ.get("MOTIOND_TOKEN") or None
     try:
-        with Client(
-            args.socket, url=args.url, token=token, rig=args.rig, timeout=args.timeout
-        ) as rig:
+        if args.zenoh is not None:
+            client = Client.over_zenoh(args.rig, args.zenoh, token=token, timeout=args.timeout)
+        else:
+            client = Client(
+                args.socket, url=args.url, token=token, rig=args.rig, timeout=args.timeout
+            )
+        with client as rig:
             return handler(rig, args, out)
     except BrokenPipeError:
         # The reader went away (motionctl watch --json | head): not an error of ours. Point

@@ -7,6 +7,8 @@ telemetry at 50 Hz) with ``api.zenoh`` on 127.0.0.1:
   (Idle ⇄ Looking), each accepted;
 - ``transition_published_ms``: from sending the event to its transition's publication arriving
   on ``motiond/luxo/events/transition`` at a plain Zenoh subscriber;
+- ``status_rtt_ms`` / ``status_rtt_unix_ms``: a ``status()`` read's round trip (no loop
+  decision: the transport and the API's work alone) over Zenoh and over the socket;
 - ``telemetry_hz``: messages a plain subscriber of ``motiond/luxo/telemetry`` receives per
   second (the config's ``telemetry_rate`` is the target), and the ticks between two;
 - ``loop_idle`` / ``loop_subscribed``: the loop's own timing (``GET /v1/status``'s
@@ -36,7 +38,10 @@ from motiond.daemon.telemetry import Status
 from tests.daemon.zenoh_support import raw_session, zenoh_daemon
 
 EVENTS = 200
-PHASE_SECONDS = 5.0
+STATUS_QUERIES = 200
+PHASE_SECONDS = 21.0
+"""Each timing phase outlasts the loop's timing window (4096 ticks at 200 Hz: 20.5 s), so its
+figures cover that phase alone."""
 
 
 def _ms(samples: list[float]) -> dict[str, float]:
@@ -62,6 +67,16 @@ def _events(client: Client, published: list[float] | None = None, wait: Any = No
         if wait is not None and published is not None:
             at = wait(outcome.tick)
             published.append(at - start)
+    return rtts
+
+
+def _queries(client: Client) -> list[float]:
+    """Round trips of STATUS_QUERIES ``status()`` reads (no loop decision in them) [s]."""
+    rtts: list[float] = []
+    for _ in range(STATUS_QUERIES):
+        start = time.perf_counter()
+        client.status()
+        rtts.append(time.perf_counter() - start)
     return rtts
 
 
@@ -108,6 +123,8 @@ def main() -> None:
         result["transition_published_ms"] = _ms(published)
         sub.undeclare()
         result["event_rtt_unix_ms"] = _ms(_events(unix))
+        result["status_rtt_ms"] = _ms(_queries(z))
+        result["status_rtt_unix_ms"] = _ms(_queries(unix))
 
         # --- telemetry rate and the loop while subscribed
         received: list[int] = []

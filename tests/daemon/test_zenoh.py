@@ -7,9 +7,11 @@ One daemon for the module (its start-up costs seconds); the tests leave the lamp
 
 from __future__ import annotations
 
+import io
 import itertools
 import json
 import os
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -18,6 +20,7 @@ from typing import Any
 import httpx
 import pytest
 
+from motiond.daemon import motionctl
 from motiond.daemon.api.zenoh_bridge import parse_answer_attachment
 from motiond.daemon.client import (
     ApiError,
@@ -65,9 +68,11 @@ def _idle(status: Status) -> bool:
     return status.esm is not None and status.esm.states == {"lamp": "Idle"} and not status.motions
 
 
-def _wait_idle(client: Client) -> None:
+def _wait_idle(client: Client, after: int = -1) -> None:
+    """Until a snapshot published after tick ``after`` shows the lamp idle (the snapshot the
+    API serves is the last published one: it may predate a command just answered)."""
     deadline = time.monotonic() + ANSWER
-    while not _idle(client.status()):
+    while not ((status := client.status()).tick > after and _idle(status)):
         assert time.monotonic() < deadline, "the lamp did not come back to Idle"
         time.sleep(0.05)
 
@@ -146,7 +151,7 @@ def test_an_event_is_answered_and_its_transition_published(daemon: Daemon) -> No
         assert meta["rig"] == "luxo"
         assert len(meta["run"]) == 16
         assert sample.timestamp is not None  # the sender's Zenoh timestamp
-        _wait_idle(unix)
+        _wait_idle(unix, after=outcome.tick + 1)
         back = unix.log(since=published.seq, kinds=["transition"]).entries
         assert back[0].data["states"] == {"lamp": "Idle"}
 
@@ -155,8 +160,8 @@ def test_a_stream_resumes_from_since_without_a_gap_or_a_repeat(daemon: Daemon) -
     with daemon.unix() as unix, daemon.zenoh() as z:
         _wait_idle(unix)
         newest = unix.log().seq
-        z.event("nod")
-        _wait_idle(unix)
+        nod = z.event("nod")
+        _wait_idle(unix, after=nod.tick + 1)
         expected = unix.log(since=newest, kinds=["transition"]).entries
         assert len(expected) == 2
         with z.transitions(since=newest) as stream:
@@ -259,3 +264,27 @@ def test_the_daemon_survives_peers_that_vanish_mid_query(daemon: Daemon) -> None
         assert z.hold().accepted
         assert unix.status().tick >= 0
     assert "Traceback" not in "".join(daemon.output)
+
+
+def test_motionctl_over_zenoh_prints_what_it_prints_over_the_socket(
+    daemon: Daemon, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("MOTIOND_TOKEN", raising=False)
+    over = ["--zenoh", daemon.endpoint, "--rig", "luxo"]
+    for command in (["info", "--json"], ["diagram"]):
+        by_socket, by_zenoh = io.StringIO(), io.StringIO()
+        assert motionctl.main(["--socket", str(daemon.socket), *command], by_socket) == 0
+        assert motionctl.main([*over, *command], by_zenoh) == 0
+        assert by_zenoh.getvalue() == by_socket.getvalue()
+        assert by_zenoh.getvalue()
+    assert motionctl.main([*over, "hold"], io.StringIO()) == motionctl.EXIT_REFUSED  # no token
+    assert motionctl.main([*over, "--token", TOKEN, "hold"], io.StringIO()) == motionctl.EXIT_OK
+    nobody = ["--zenoh", f"tcp/127.0.0.1:{_closed_port()}", "--rig", "luxo", "info"]
+    assert motionctl.main(nobody, io.StringIO()) == motionctl.EXIT_NO_DAEMON
+
+
+def _closed_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+    return port

@@ -149,3 +149,19 @@ def test_queries_map_to_the_http_requests() -> None:
         with pytest.raises(BadQuery) as info:
             request_of("motiond/luxo", key, "", None, None, attachment)
         assert info.value.answer.status == 422
+
+
+def test_a_taken_port_is_refused_naming_it() -> None:
+    pytest.importorskip("zenoh", reason="the zenoh extra is not installed")
+    import socket
+
+    from motiond.daemon.zenoh_server import ZenohStartError, open_session
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        with pytest.raises(ZenohStartError) as info:
+            open_session("peer", (endpoint,))
+    assert endpoint in str(info.value)
+    assert "api.zenoh.listen" in str(info.value)
