@@ -37,7 +37,13 @@ from motiond.drivers.calibration import (
     write_eeprom,
 )
 from motiond.drivers.found_state import read_found_state
-from motiond.drivers.names import GOAL_POSITION, HOMING_OFFSET, PRESENT_POSITION, TORQUE_ENABLE
+from motiond.drivers.names import (
+    BUS_WATCHDOG,
+    GOAL_POSITION,
+    HOMING_OFFSET,
+    PRESENT_POSITION,
+    TORQUE_ENABLE,
+)
 from motiond.drivers.startup import RegisterWrite
 
 __all__ = [
@@ -144,7 +150,9 @@ def guided_range(
     """The shaft angles [rad] of the joint's two stops, found with torque on under a low cap:
     the goal stepped away from ``zero`` by :data:`GUIDED_STEP` every :data:`GUIDED_PERIOD`
     until the shaft stays :data:`GUIDED_STALL` behind it (or the servo's single-turn range
-    ends), each way, then back to ``zero`` and torque off, the cap restored.
+    ends), each way, then back to ``zero`` and torque off, the cap restored.  A Bus Watchdog
+    (Dynamixel X) is cleared and disarmed first: one a daemon left armed would trip between
+    two steps.
 
     Raises:
         CalibrationAborted: the servo is not in position mode, or has no torque cap.
@@ -161,6 +169,12 @@ def guided_range(
         ticks = round(model.zero_ticks + theta * per_rad)
         bus.write_register(sid, GOAL_POSITION, ticks)
 
+    if BUS_WATCHDOG in model.table:
+        # A daemon that ran before left it armed (luxo: 100 ms), and the steps below are 0.1 s
+        # apart: it would trip between two, and a tripped Bus Watchdog refuses every goal
+        # (Range Error, e-Manual).  0 clears a trip and disarms it while a person watches; the
+        # daemon arms it again at its start.
+        bus.write_register(sid, BUS_WATCHDOG, 0)
     track = _Track(bus, sid)
     ends: list[float] = []
     try:

@@ -68,3 +68,24 @@ def test_a_servo_that_stays_silent_still_ends_it_naming_the_servo(tmp_path: Path
     with pytest.raises(drivers.BusTimeout, match="servo ID 3"):
         calibrate_rig(lamp.rig, lamp.make_bus(lamp.rig), _LateAtElbow(lamp, 1000))
     assert not (tmp_path / "state" / "motiond" / "luxo.calibration.yaml").exists()
+
+
+def test_a_guided_range_after_the_daemon_ran_disarms_its_bus_watchdog(tmp_path: Path) -> None:
+    """The daemon arms each servo's Bus Watchdog (luxo: 100 ms) and leaves it armed when it
+    stops.  The guided range steps the goal every 0.1 s, a read between: with torque on, the
+    watchdog trips between two steps and then refuses every goal with a Range Error (the
+    simulator as the e-Manual says).  Walking the README, ``calibrate --guided`` right after a
+    daemon run failed so on the base's first steps."""
+    lamp = Lamp()
+    lamp.hold_all()
+    head = lamp.line.servo(lamp.rig.servos["head"].id)
+    head.table.set("Bus Watchdog", 5)  # 5 × 20 ms, as the daemon leaves it
+    cal, _, _ = calibrate_rig(
+        lamp.rig, lamp.make_bus(lamp.rig), HandOperator(lamp), joints=["head"], guided=lamp.sleep
+    )
+    lower, upper = lamp.limits["head"]
+    assert cal.joints["head"].lower == pytest.approx(lower, abs=HAND_ERROR)
+    assert cal.joints["head"].upper == pytest.approx(upper, abs=HAND_ERROR)
+    assert not head.firmware.watchdog_tripped
+    assert head.table.get("Bus Watchdog") == 0  # disarmed (the daemon arms it at its start)
+    assert not head.torque_on
