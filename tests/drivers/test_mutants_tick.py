@@ -1,6 +1,6 @@
 """Tick behaviours the mutation run found unchecked by bus_tick.py's fast tests (docs/testing.md):
-an SCS0009's goal packed big-endian into the Sync Write, and the retry count of a bus that was
-silent as a whole until each servo was asked on its own.
+an SCS0009's goal packed big-endian into the Sync Write, and a bus silent as a whole until each
+servo is asked on its own: the retries it counts and the tick budget it keeps to.
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -57,3 +57,22 @@ def test_each_answer_after_a_group_silence_counts_as_one_retry() -> None:
     assert rig.bus.stats.retries == 2  # the two that answered
     rig.bus.read_state()  # servo 1 is out; 2 and 3 answer the group read again
     assert rig.bus.stats.retries == 2
+
+
+@pytest.mark.parametrize(("budget", "asked"), [(1.0, [1, 2, 3, 4]), (1e-4, [1])])
+def test_asking_each_servo_after_a_group_silence_keeps_to_the_tick_budget(
+    budget: float, asked: list[int]
+) -> None:
+    # The whole bus is silent (a lost supply): at the GROUP_SILENT_TICKS-th read each servo
+    # is asked alone, the first always, the next only while its READ (a full reply timeout
+    # when nobody answers) still ends before t_request + tick_budget (drivers.md, "within the
+    # tick budget"); those not asked wait for the next GROUP_SILENT_TICKS silent reads.
+    rig = build_rig("XL330-M288", 4, fast_sync_read=False, health_period=10.0,
+                    probe_period=10.0, tick_budget=budget)  # fmt: skip
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, at=rig.clock.now()))
+    for _ in range(rig.bus.GROUP_SILENT_TICKS - 1):
+        rig.bus.read_state()
+    rig.bus.read_state()
+    n = len(asked)
+    last = list(rig.sim.port.written)[-(n + 1) :]
+    assert [(p[4], p[7]) for p in last] == [(0xFE, 0x82)] + [(sid, 0x02) for sid in asked]
