@@ -829,10 +829,19 @@ class EngineExplorer(Explorer):
                     and quiet.isdisjoint(keys)
                 ):
                     known = none  # no state the quiet round passed through takes it
-                elif tick is not None:  # (no facts queued in a state of the search)
-                    known = self._compiled_round(
-                        rounds, arrival, m1, counted, choice, state, event, skipped, single
-                    )
+                elif tick is not None:  # _compiled_round inline (no facts queued in the search)
+                    self.rounds_run += 1
+                    ev, val, fk = self._latched.get(arrival) or self._latch_of(arrival, choice)
+                    watch = self._watched
+                    if watch:
+                        self._at = (state, skipped + 1, event)
+                    known, hit, errors = tick.tick_round(
+                        m1, counted, ev, val, fk, choice is None and not single, watch,
+                        self._report, self._seen_steps, self.seen,
+                    )  # fmt: skip
+                    if errors or hit:
+                        self._round_reports(known, errors, state, (skipped + 1, event, known[1]))
+                    rounds[arrival] = known
                 else:
                     known = self._round(
                         rounds, arrival, m1, counted, choice, facts, state, event, skipped, single
@@ -1020,15 +1029,19 @@ class EngineExplorer(Explorer):
             self._seen_steps, self.seen,
         )  # fmt: skip
         if errors or hit:
-            edge: Edge = (skipped + 1, event, known[1])
-            if errors:
-                self.troubles.setdefault(
-                    ("step_error", errors[0]),
-                    Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
-                )
-            self.invariants(known[0], state, edge)
+            self._round_reports(known, errors, state, (skipped + 1, event, known[1]))
         rounds[arrival] = known
         return known
+
+    def _round_reports(self, known: Round, errors: list[str], state: int, edge: Edge) -> None:
+        """A compiled round's reports at its end: its first step error, the conditions that
+        hold after it."""
+        if errors:
+            self.troubles.setdefault(
+                ("step_error", errors[0]),
+                Trouble("step_error", errors[0], state, edge, None, errors[0], self.net.file),
+            )
+        self.invariants(known[0], state, edge)
 
     def _report(self, m: list[Value], fired: list[int]) -> None:
         """A ``never:`` or ``possibly:`` condition holds within a compiled round."""
