@@ -26,8 +26,10 @@ from motiond.daemon.client import (
     ApiError,
     Client,
     CommandRejected,
+    DaemonNotRunning,
     InvalidRequest,
     NotFound,
+    StreamClosed,
     Unauthorized,
 )
 from motiond.daemon.service import EventLogEntry
@@ -113,6 +115,11 @@ def test_errors_are_those_of_the_unix_socket(daemon: Daemon) -> None:
             over_socket = _error_of(lambda c=unix, f=call: f(c))
             over_zenoh = _error_of(lambda c=z, f=call: f(c))
             assert over_zenoh == over_socket, name
+        for rate in (500.0, 0.5):  # a stream's bad parameter: the WebSocket stream's refusal
+            over_socket = _error_of(lambda c=unix, r=rate: c.telemetry(rate=r).receive(ANSWER))
+            over_zenoh = _error_of(lambda c=z, r=rate: c.telemetry(rate=r).receive(ANSWER))
+            assert over_zenoh == over_socket
+            assert over_zenoh[3] == "rate"
         assert _error_of(lambda: z.event("rest"))[0] is CommandRejected
         assert _error_of(lambda: z.goto({"elbow": 9.0}))[0] is InvalidRequest
         assert _error_of(lambda: z.motion(987654))[0] is NotFound
@@ -288,3 +295,23 @@ def _closed_port() -> int:
         s.bind(("127.0.0.1", 0))
         port: int = s.getsockname()[1]
     return port
+
+
+def test_stop_over_zenoh_ends_the_daemon_and_its_streams(daemon: Daemon) -> None:
+    """Last in the module: the daemon exits."""
+    with daemon.zenoh() as z:
+        _wait_idle(z)
+        with z.telemetry(rate=50) as stream:
+            assert stream.receive(ANSWER).tick >= 0
+            assert z.stop().accepted  # park, torque off, exit (as over HTTP)
+            with pytest.raises(StreamClosed):
+                _drain(stream)
+    assert daemon.proc.wait(timeout=60) == 0
+    with pytest.raises(DaemonNotRunning):
+        Client.over_zenoh("luxo", daemon.endpoint, timeout=2.0).status()
+
+
+def _drain(stream: Any) -> None:
+    """Receive until the stream ends (raises StreamClosed) or stalls (TimeoutError)."""
+    while True:
+        stream.receive(ANSWER)
