@@ -778,8 +778,12 @@ class EngineExplorer(Explorer):
         # the local controller's assumed bound: the motion ends at this tick, nothing else
         if due is not None:
             choices = self._ends_of(due)
-        elif not running and not facts and not self._finite:
-            choices = self._always_faults
+        elif not facts and not self._finite:
+            if not running:
+                choices = self._always_faults
+            else:
+                known_choices = self._choice_sets.get((running, facts))
+                choices = known_choices or self._choices(mem, facts, running)
         else:
             choices = self._choices(mem, facts, running)
         single = len(choices) == 1 and due is None  # nothing else can happen: skip idle ticks
