@@ -152,7 +152,8 @@ def start_zenoh(
     Commands over Zenoh need ``$<api.token_env>``; without it they are refused (said here).
     """
     config = rig.api.zenoh
-    assert config is not None
+    if config is None:
+        raise ValueError(f"{rig.file}: api.zenoh is off; there is no Zenoh session to start")
     token = environ.get(rig.api.token_env) or None
     server = ZenohServer(
         service,

@@ -13,7 +13,6 @@ import json
 import os
 import socket
 import threading
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -72,11 +71,14 @@ def _idle(status: Status) -> bool:
 
 def _wait_idle(client: Client, after: int = -1) -> None:
     """Until a snapshot published after tick ``after`` shows the lamp idle (the snapshot the
-    API serves is the last published one: it may predate a command just answered)."""
-    deadline = time.monotonic() + ANSWER
-    while not ((status := client.status()).tick > after and _idle(status)):
-        assert time.monotonic() < deadline, "the lamp did not come back to Idle"
-        time.sleep(0.05)
+    API serves is the last published one: it may predate a command just answered); waits on
+    the telemetry stream, each snapshot as it is published."""
+    status = client.status()
+    if status.tick > after and _idle(status):
+        return
+    with client.telemetry(rate=50) as stream:
+        while not ((status := stream.receive(ANSWER)).tick > after and _idle(status)):
+            pass
 
 
 def test_reads_are_those_of_the_unix_socket(daemon: Daemon) -> None:
