@@ -402,9 +402,10 @@ class CartesianTracker:
             if same_rotation and np.array_equal(p, self._goal_p):
                 return  # the same goal again (a stream that stands still): still unreachable
             self._restart_at_last_good()
-        if self._transfer is not None:  # resume from where the joints are, as they move
+        if self._transfer is not None:  # resume from the reference, as it moves
+            tr = self._transfer
             self._transfer = None
-            self._restart_at_output()
+            self._restart_at_reference(tr.delta * float(tr.path.velocity[0]))
         self._goal_p[:] = p
         self._goal_R = R
         self._solution = sol
@@ -445,10 +446,15 @@ class CartesianTracker:
         self._pose = None
         self._ik_q[:] = self._last_good
 
-    def _restart_at_output(self) -> None:
-        """The commanded pose restarts at the frame's pose and velocity at the output q (after
-        a transfer, or a retarget during one: no jump), the IK warm start there."""
-        T, twist = self._present_frame()
+    def _restart_at_reference(self, velocity: Vector) -> None:
+        """The commanded pose restarts at the frame's pose at the reference (the configuration
+        the joints follow) moving with ``J·velocity`` (``velocity``: the reference's [rad/s]),
+        the IK warm start there — after a transfer, or a retarget during one: no jump."""
+        q = self._q_model.copy()
+        q[self._dof] = self._ref
+        kin = forward_kinematics(self.model, q)
+        T = frame_pose(self.model, kin, self._frame)
+        twist: Vector = frame_jacobian(self.model, kin, self._frame)[:, self._dof] @ velocity
         lim = self.limits
         self._point = PointSmoother(T[:3, 3], lim.max_speed, lim.max_acceleration)
         self._point.velocity[:] = twist[:3]
@@ -465,8 +471,8 @@ class CartesianTracker:
             pose.point = self._point
             pose.angular_velocity[:] = twist[3:]
             self._pose = pose
-        self._ik_q[:] = self._q_model
-        self._last_good[:] = self._q_model
+        self._ik_q[:] = q
+        self._last_good[:] = q
 
     # --- the way to a goal: the straight line, or joint space ----------------------------------
 
@@ -504,19 +510,20 @@ class CartesianTracker:
         return self._solution
 
     def _start_transfer(self) -> bool:
-        """Begin the move through joint space from the output (q, q̇) to the goal's solution;
-        False (nothing changes) when there is none."""
+        """Begin the move through joint space from the reference (the last good solution the
+        joints follow) to the goal's solution; False (nothing changes) when there is none."""
         solution = None if self._transferred else self._goal_solution()
         if solution is None:
             return False
         target = np.clip(solution[self._dof], self.joint_limits.lower, self.joint_limits.upper)
-        delta = target - self.q
+        start = self._ref.copy()
+        delta = target - start
         lim = self.joint_limits
         moving = np.abs(delta) > 1e-12
         if not bool(np.any(moving)):
             speed, accel = 1.0, 1.0  # already there: the path ends at once
         else:
-            path = self._path_speed(target)  # max |dp/ds| [m]
+            path = self._path_speed(start, target)  # max |dp/ds| [m]
             speed = float(np.min(lim.velocity[moving] / np.abs(delta[moving])))
             accel = float(np.min(lim.acceleration[moving] / np.abs(delta[moving])))
             if path > 0.0:
@@ -528,17 +535,18 @@ class CartesianTracker:
             smoother.velocity[0] = min(max(ds, 0.0), speed)
         full = self._q_model.copy()
         full[self._dof] = target
-        self._transfer = _Transfer(self.q.copy(), delta, full, smoother)
+        self._transfer = _Transfer(start, delta, full, smoother)
+        here = self._q_model.copy()
+        here[self._dof] = start
         self._commanded[:] = frame_pose(
-            self.model, forward_kinematics(self.model, self._q_model), self._frame
+            self.model, forward_kinematics(self.model, here), self._frame
         )[:3, 3]
         return True
 
-    def _path_speed(self, target: Vector) -> float:
-        """``max |dp/ds|`` [m] of the frame along the joint line from the output q to
-        ``target`` (sampled at :data:`TRANSFER_SAMPLES` points, times :data:`TRANSFER_MARGIN`)."""
+    def _path_speed(self, start: Vector, target: Vector) -> float:
+        """``max |dp/ds|`` [m] of the frame along the joint line from ``start`` to ``target``
+        (sampled at :data:`TRANSFER_SAMPLES` points, times :data:`TRANSFER_MARGIN`)."""
         q = self._q_model.copy()
-        start = self.q.copy()
         prev: Vector | None = None
         most = 0.0
         for k in range(TRANSFER_SAMPLES + 1):
@@ -595,7 +603,7 @@ class CartesianTracker:
                 self.model, forward_kinematics(self.model, qr), self._frame
             )[:3, 3]
             if self._transfer is None:  # it ended: the Cartesian tracking resumes here
-                self._restart_at_output()
+                self._restart_at_reference(np.zeros(len(self._dof)))
             self._status = TrackingStatus.TRACKING
         elif self._status is not TrackingStatus.UNREACHABLE:
             self._status = TrackingStatus.REACHED if self._settled(dt) else TrackingStatus.TRACKING

@@ -191,6 +191,46 @@ def test_an_unreachable_goal_fails_with_the_reason_and_holds_the_last_good_pose(
     assert tr.report().status is TrackingStatus.REACHED
 
 
+def test_a_goal_the_straight_line_cannot_reach_is_reached_through_joint_space() -> None:
+    """The lamp's head to the other side of its base: the straight line crosses the core the
+    elbow's limit cannot fold into, so IK along it fails; the tracker, given no solution,
+    finds one (IK with restarts) and moves there in joint space — joints within their bounds,
+    velocity and acceleration limits, the frame (FK of the output, an oracle independent of
+    the transfer's timing) within the speed bound give or take the IK tolerance — then holds
+    the goal in Cartesian tracking: reached, FK at the goal."""
+    model = examples.luxo()
+    names = joints_moving_frame(model, "head", ("base_yaw", "shoulder", "elbow", "head_tilt"))
+    # the elbow folds at most 2 rad (115°): a core about the shoulder the head cannot reach
+    limits = JointLimits.build(names, [-2.5, -2.0, -0.1, -1.0], [2.5, 0.4, 2.0, 1.0], 5.0, 40.0)
+    model = with_joint_bounds(model, limits)
+    here = model.q_from({"base_yaw": 0.0, "shoulder": -0.6, "elbow": 1.2, "head_tilt": -0.3})
+    there = model.q_from({"base_yaw": 2.4, "shoulder": -0.7, "elbow": 1.1, "head_tilt": -0.3})
+    start = _fk(model, here, "head")[:3, 3]
+    goal = _fk(model, there, "head")[:3, 3]  # reachable: FK of a pose inside the bounds
+    bounds = TrackingLimits(max_speed=0.2, max_acceleration=1.0)
+    tr = CartesianTracker(model, "head", limits, here, goal, limits=bounds)
+    went_around = tr.in_transfer
+    assert went_around  # the line was checked first and cannot get there
+    prev_fk, prev_qd = start, np.zeros(len(tr.joint_names))
+    for _ in range(round(8.0 / DT)):
+        q, qd, _ = tr.step(DT)
+        assert np.all(q >= limits.lower)
+        assert np.all(q <= limits.upper)
+        assert np.all(np.abs(qd) <= limits.velocity * (1 + 1e-9))
+        assert np.all(np.abs(qd - prev_qd) <= limits.acceleration * DT * (1 + 1e-9))
+        fk = _fk(model, _q_model(model, here, tr), "head")[:3, 3]
+        assert np.linalg.norm(fk - prev_fk) <= bounds.max_speed * DT + 2e-5
+        prev_fk, prev_qd = fk, qd.copy()
+        if tr.report().status is TrackingStatus.REACHED:
+            break
+    assert not tr.in_transfer
+    assert tr.report().status is TrackingStatus.REACHED
+    assert float(np.linalg.norm(prev_fk - goal)) < bounds.position_tolerance
+    near = goal + np.array([0.0, 0.0, 0.01])  # from there a short line: Cartesian again
+    tr.retarget(near)
+    assert not tr.in_transfer
+
+
 def test_the_joint_bounds_are_never_left_even_when_ik_may_go_further() -> None:
     model = examples.motoman_l3()  # IK free in ±170°; the tracker's joints much narrower
     q0 = model.q_from({"j2": -0.5, "j3": 1.0, "j4": -0.5})
