@@ -11,10 +11,11 @@ telemetry at 50 Hz) with ``api.zenoh`` on 127.0.0.1:
   decision: the transport and the API's work alone) over Zenoh and over the socket;
 - ``telemetry_hz``: messages a plain subscriber of ``motiond/luxo/telemetry`` receives per
   second (the config's ``telemetry_rate`` is the target), and the ticks between two;
-- ``loop_idle`` / ``loop_subscribed``: the loop's own timing (``GET /v1/status``'s
-  ``timing``: release jitter p50/p99/max [ms] over its window, deadline misses during the phase)
-  with nobody subscribed, then with three subscribers (telemetry, status, events) and a client
-  querying status at 20 Hz.
+- ``loop_idle`` / ``loop_subscribed`` / ``loop_subscribed_polled``: the loop's own timing
+  (``GET /v1/status``'s ``timing``: release jitter p50/p99/max [ms] over its window, deadline
+  misses during the phase) with nobody on Zenoh, with three subscribers (telemetry, status,
+  events), and with those and a client reading status over Zenoh at 20 Hz; each phase
+  outlasts the timing window.
 
 Run ``python tests/bench/bench_zenoh.py``; prints JSON. Needs ``pip install 'motiond[zenoh]'``.
 """
@@ -146,12 +147,15 @@ def main() -> None:
         ]
         misses = unix.status().timing.deadline_misses
         start = time.perf_counter()
-        end = start + PHASE_SECONDS
-        while time.perf_counter() < end:
+        time.sleep(PHASE_SECONDS)  # subscribers only: what publishing costs the loop
+        result["loop_subscribed"] = _timing(unix.status(), misses)
+        misses = unix.status().timing.deadline_misses
+        end = time.perf_counter() + PHASE_SECONDS
+        while time.perf_counter() < end:  # and a client reading status over Zenoh at 20 Hz
             z.status()
             time.sleep(0.05)
-        elapsed = time.perf_counter() - start
-        result["loop_subscribed"] = _timing(unix.status(), misses)
+        result["loop_subscribed_polled"] = _timing(unix.status(), misses)
+        elapsed = time.perf_counter() - start  # the subscribers' whole time
         for s in subs:
             s.undeclare()
         raw.close()
