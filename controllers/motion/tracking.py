@@ -235,7 +235,8 @@ class CartesianTracker:
 
     Raises:
         MotionError: on an unknown frame/joint, a non-finite goal, a non-unit quaternion, or
-            a present pose outside the joints' bounds.
+            a present pose outside the joints' bounds that no joint solution of the goal
+            brings inside (a present pose outside them starts with a transfer).
     """
 
     def __init__(
@@ -262,15 +263,13 @@ class CartesianTracker:
         n = len(joints.names)
         self._q_model = as_vector(q, model.n, "model configuration").copy()
         self.q = self._q_model[self._dof].copy()
-        for i, name in enumerate(joints.names):
-            if not joints.lower[i] - 1e-9 <= self.q[i] <= joints.upper[i] + 1e-9:
-                raise MotionError(
-                    f"tracking {frame}: joint {name} is at {self.q[i]:.6g}, outside its bounds "
-                    f"[{joints.lower[i]:.6g}, {joints.upper[i]:.6g}]; move it inside first "
-                    "(a goto)",
-                    joint=name,
-                )
-        np.clip(self.q, joints.lower, joints.upper, out=self.q)
+        # a joint outside its bounds (a lamp fallen onto its hard stop, past the soft limit) is
+        # brought inside by a transfer; only a goal with no joint solution refuses it
+        outside = [
+            name
+            for i, name in enumerate(joints.names)
+            if not joints.lower[i] - 1e-9 <= self.q[i] <= joints.upper[i] + 1e-9
+        ]
         self.qd = as_vector(velocity, n, "joint velocities").copy()
         self.qdd = np.zeros(n)
         self._locked = tuple(name for name in model.dof_names if name not in joints.names)
@@ -304,6 +303,14 @@ class CartesianTracker:
         self._transferred = False  # a transfer to this goal ended (no second one)
         self._commanded = np.zeros(3)  # the frame at the transfer's reference
         self.retarget(position, orientation, solution)
+        if outside and self._transfer is None:
+            i = joints.index(outside[0])
+            raise MotionError(
+                f"tracking {frame}: joint {outside[0]} is at {self.q[i]:.6g}, outside its "
+                f"bounds [{joints.lower[i]:.6g}, {joints.upper[i]:.6g}], and no joint solution "
+                "of the goal brings it inside; move it inside first (a goto)",
+                joint=outside[0],
+            )
         self._p_err, self._o_err = self._errors(T)
 
     # --- the Motion-like surface the loop reads -------------------------------------------------
@@ -428,7 +435,7 @@ class CartesianTracker:
             self._pose = None
         self._status = TrackingStatus.TRACKING
         self._reason = ""
-        if not self._line_reaches_goal():
+        if self._ref_outside() or not self._line_reaches_goal():
             self._start_transfer()
 
     def _present_frame(self) -> tuple[Vector, Vector]:
@@ -475,6 +482,12 @@ class CartesianTracker:
         self._last_good[:] = q
 
     # --- the way to a goal: the straight line, or joint space ----------------------------------
+
+    def _ref_outside(self) -> bool:
+        """Whether a joint of the reference is outside its bounds (the start of a lamp that
+        fell past its soft limit: IK would clamp it, so only a transfer brings it in)."""
+        lim = self.joint_limits
+        return bool(np.any((self._ref < lim.lower - 1e-9) | (self._ref > lim.upper + 1e-9)))
 
     def _line_reaches_goal(self) -> bool:
         """Whether warm-started IK follows the straight line from the commanded point to the
@@ -672,7 +685,10 @@ class CartesianTracker:
         down = np.sqrt(2.0 * a * np.maximum(self.q - lim.lower, 0.0))
         np.minimum(v, np.maximum(up, v_prev - a * dt), out=v)
         np.maximum(v, np.minimum(-down, v_prev + a * dt), out=v)
-        q_new = np.clip(self.q + v * dt, lim.lower, lim.upper)  # never outside the bounds
+        # never outside the bounds (a joint that starts outside them only moves inward)
+        q_new = np.clip(
+            self.q + v * dt, np.minimum(lim.lower, self.q), np.maximum(lim.upper, self.q)
+        )
         v = (q_new - self.q) / dt
         self.qdd[:] = (v - v_prev) / dt
         self.qd[:] = v

@@ -21,7 +21,7 @@ from motiond.controllers.config_source import ConfigError
 from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.rig_loader import load_rig
-from motiond.daemon.service import Command, CommandOutcome, Goto, Pose, SendEvent, Stop
+from motiond.daemon.service import Command, CommandOutcome, Pose, SendEvent, Stop, Torque
 from motiond.daemon.telemetry import Status
 from tests.daemon.rig_support import CONFIGS, Running, start
 
@@ -218,9 +218,12 @@ def test_the_closed_form_is_luxo_yaml_s_head() -> None:
 
 
 _STARTS = {
-    # motiond sim's lamp before any command: fallen back onto the shoulder's stop (the
-    # quick-start journey's pose when its pose test runs first or alone)
-    "fallen back": {"base_yaw": 0.0, "shoulder": -85.0, "elbow": -60.6, "head": 18.0},
+    # motiond sim's lamp before any command: fallen back onto the shoulder's stop, past its
+    # soft limit (−85°) — the quick-start journey's pose when its pose test runs alone
+    "fallen back": {"base_yaw": 0.0, "shoulder": -86.1, "elbow": -61.35, "head": 7.65},
+    "leaning back on the soft limit": {
+        "base_yaw": 0.0, "shoulder": -85.0, "elbow": -60.6, "head": 18.0,
+    },
     "after the README's goto": {"base_yaw": 0.0, "shoulder": 30.0, "elbow": 50.0, "head": -30.0},
     "turned away, elbow back": {"base_yaw": 120.0, "shoulder": 40.0, "elbow": -70.0, "head": 0.0},
     "leaning back, yaw on its stop": {
@@ -237,13 +240,26 @@ def test_the_head_reaches_each_point_sent_from_any_start_pose(start: str) -> Non
     servos' true angles — with the reference inside the soft limits and its joint speed
     limits, and the commanded point within the tracking speed bound every tick, whether the
     straight line gets there or the joints must go around (the unreachable core, the other
-    elbow branch, the yaw stop).  Before the goal check searched beyond the present pose, the
-    fallen lamp's first point was refused 'stalled (error 73.8 mm)'."""
+    elbow branch, the yaw stop, a shoulder past its soft limit).  Before the goal check
+    searched beyond the present pose, the lamp on its soft limit had its first point refused
+    'stalled (error 73.8 mm)'; past it, 'outside its bounds … move it inside first'."""
     rig = _Rig()
-    pose = {n: math.radians(v) for n, v in _STARTS[start].items()}
-    assert rig.send(Goto(pose, duration=2.0)).accepted
-    rig.run.run_for(2.5)
+    # the lamp put there by hand, limp (as motiond sim's gravity leaves it), then torque on:
+    # the reference starts at the present pose
+    assert rig.send(Torque(False)).accepted
+    for name, degrees in _STARTS[start].items():
+        joint = rig.run.rig.joints[name]
+        assert joint.servo is not None
+        servo = rig.run.rig.servos[joint.servo]
+        bus = rig.run.buses[servo.bus]
+        bus.position[bus.ids.index(servo.id)] = joint.servo_from_joint(math.radians(degrees))
+    rig.run.run_for(0.1)
+    assert rig.send(Torque(True)).accepted
+    rig.run.run_for(0.2)
     lim = rig.loop.state
+    np.testing.assert_allclose(
+        np.degrees(lim.ref), [_STARTS[start][n] for n in lim.names], atol=1e-6
+    )
     bound = lim.tracking_limits.max_speed * lim.dt
     for point in _POINTS:
         out = rig.send(Pose("head", point))
@@ -252,20 +268,25 @@ def test_the_head_reaches_each_point_sent_from_any_start_pose(start: str) -> Non
         tracker = lim.active[0].tracker
         assert tracker is not None
         prev = tracker.commanded_position.copy()
+        prev_ref = lim.ref.copy()
         for _ in range(round(8.0 / lim.dt)):
             rig.run.step()
             p = tracker.commanded_position  # the smoothed point, or the transfer's frame
             assert float(np.linalg.norm(p - prev)) <= bound * (1 + 1e-6), (start, point)
             prev = p.copy()
             assert np.all(np.abs(lim.ref_v) <= lim.limits.velocity * (1 + 1e-9))
-            assert np.all(lim.ref >= lim.limits.lower - 1e-12)
-            assert np.all(lim.ref <= lim.limits.upper + 1e-12)
+            # inside the soft limits, or (started past one) on the way in
+            assert np.all(lim.ref >= np.minimum(lim.limits.lower, prev_ref) - 1e-12)
+            assert np.all(lim.ref <= np.maximum(lim.limits.upper, prev_ref) + 1e-12)
+            prev_ref = lim.ref.copy()
             if _tracking(rig.loop.snapshot()) == "reached":
                 break
         assert _tracking(rig.loop.snapshot()) == "reached", (start, point, out.reason)
         servos = {n: rig.run.joint_position(n) for n in lim.names}
         error = float(np.linalg.norm(_head_closed_form(servos) - np.array(point)))
         assert error < lim.tracking_limits.position_tolerance, (start, point, error)
+        assert np.all(lim.ref >= lim.limits.lower)
+        assert np.all(lim.ref <= lim.limits.upper)
     failed = [d for k, d in rig.events if k == "motion" and d.get("status") == "failed"]
     assert failed == []
 

@@ -319,14 +319,31 @@ def test_bad_goals_are_refused_and_change_nothing() -> None:
         joints_moving_frame(model, "j1", ("j2", "j3"))
 
 
-def test_a_start_outside_the_bounds_is_refused_with_the_joint() -> None:
+def test_a_start_outside_the_bounds_is_brought_inside_or_refused_with_the_joint() -> None:
+    """A joint past its bound at the start (a lamp fallen onto its hard stop, beyond the soft
+    limit): with a reachable goal a transfer brings it inside — it only ever moves inward,
+    within its acceleration limit — and the goal is reached; with an unreachable one the
+    tracker is refused naming the joint."""
     model, limits, q0 = _l3()
     q = q0.copy()
     q[0] = float(limits.lower[0]) - 0.01  # j1 below its bound
+    goal = _fk(model, q0, "tool")[:3, 3]
+    tr = CartesianTracker(model, "tool", limits, q, goal)
+    went_around = tr.in_transfer
+    assert went_around
+    prev_q, prev_qd = q[[model.dof_index(n) for n in tr.joint_names]], np.zeros(5)
+    for _ in range(round(4.0 / DT)):
+        out, qd, _ = tr.step(DT)
+        assert out[0] >= prev_q[0] - 1e-15  # j1 moves inward only
+        assert np.all(np.abs(qd - prev_qd) <= limits.acceleration * DT * (1 + 1e-9))
+        prev_q, prev_qd = out.copy(), qd.copy()
+    assert prev_q[0] >= float(limits.lower[0])
+    assert tr.report().status is TrackingStatus.REACHED
+    far = goal + np.array([0.5, 0.0, 0.0])  # the L-3 reaches 0.26 m
     with pytest.raises(
         MotionError, match=r"joint j1 is at .* outside its bounds .* move it inside"
     ):
-        CartesianTracker(model, "tool", limits, q, _fk(model, q0, "tool")[:3, 3])
+        CartesianTracker(model, "tool", limits, q, far)
 
 
 _GOALS = st.lists(
