@@ -445,13 +445,14 @@ def wait_for(
 
 def luxo_head_position(shaft: Mapping[int, float]) -> tuple[float, float, float]:
     """The origin of Luxo's ``head`` frame [m] from the servos' shaft angles [rad] by ID, in
-    closed form from luxo.yaml's modified DH parameters (base_yaw d = 0.03, shoulder α = −90°,
-    elbow and head a = 0.15; elbow direction −1, no offsets; the virtual base at 0): the
-    shoulder–elbow chain is planar, r = 0.15 (cos q2 + cos(q2 + q3)), z = 0.03 − 0.15 (sin q2 +
-    sin(q2 + q3)), turned by the base yaw.  An oracle independent of motiond's kinematics."""
+    closed form from luxo.yaml's modified DH parameters (base_yaw d = 0.03; shoulder α = −90°,
+    θ = −90°: q = 0 upright, + leaning forward; elbow and head a = 0.15; elbow direction −1,
+    no offsets; the virtual base at 0): the shoulder–elbow chain is planar, r = 0.15 (sin q2 +
+    sin(q2 + q3)), z = 0.03 + 0.15 (cos q2 + cos(q2 + q3)), turned by the base yaw.  An oracle
+    independent of motiond's kinematics."""
     yaw, q2, q3 = shaft[1], shaft[2], -shaft[3]
-    r = 0.15 * (math.cos(q2) + math.cos(q2 + q3))
-    z = 0.03 - 0.15 * (math.sin(q2) + math.sin(q2 + q3))
+    r = 0.15 * (math.sin(q2) + math.sin(q2 + q3))
+    z = 0.03 + 0.15 * (math.cos(q2) + math.cos(q2 + q3))
     return (r * math.cos(yaw), r * math.sin(yaw), z)
 
 

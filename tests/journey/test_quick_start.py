@@ -142,7 +142,7 @@ def test_goto_reaches_its_target_on_the_servo(luxo: RigPair) -> None:
 
 def test_pose_tracks_the_head_to_each_point_sent(luxo: RigPair) -> None:
     wait_for("the lamp at rest", lambda: settled(luxo))
-    first = (0.15, 0.05, -0.18)  # the README's point [m]
+    first = (0.20, 0.05, 0.20)  # the README's point [m], in front of the standing lamp
     done = luxo.ctl("pose", "head", *map(str, first))
     assert done.code == 0, done.err
     assert re.fullmatch(r"pose: tracking: head moves toward .*\(tick \d+\)\n", done.out), done.out
@@ -163,7 +163,7 @@ def test_pose_tracks_the_head_to_each_point_sent(luxo: RigPair) -> None:
         "head at the first point", lambda: reached_on_servos(first), describe=lambda: seen
     )
     assert error < 0.005, error
-    second = (0.12, -0.04, -0.15)  # "send more to move it"
+    second = (0.16, -0.04, 0.24)  # "send more to move it"
     done = luxo.ctl("pose", "head", *map(str, second))
     assert done.code == 0, done.err
     assert "retargeted" in done.out, done.out
