@@ -132,3 +132,23 @@ def test_after_a_holding_exit_every_joint_is_still_ok() -> None:
     run = shut_down("hold")
     assert run.buses["main"].torque_on.all()
     assert np.all(run.loop.state.status == JointStatus.OK)
+
+
+def test_an_emergency_stop_turns_ok_joints_off_and_keeps_the_faulted_ones_named() -> None:
+    # The runner's last resort (a second stop request, an exception during the shutdown):
+    # torque off at once.  The joint statuses (daemon/loop_state.py): ``off`` is torque off on
+    # request, so an ok joint reads off; ``disabled`` and ``lost`` keep saying why the joint was
+    # out (only Reset, or the port coming back, re-arms them) — as after a torque-off exit.
+    run = start(load("luxo"))
+    run.run_for(0.1)
+    s = run.loop.state
+    assert np.all(s.status == JointStatus.OK)
+    s.status[1] = JointStatus.DISABLED
+    s.status[2] = JointStatus.LOST
+    run.loop.emergency_stop_now("SIGINT (repeated: park skipped)")
+    assert not run.buses["main"].torque_on.any()
+    assert s.phase is LoopPhase.STOPPED
+    assert s.stop_reason == "SIGINT (repeated: park skipped)"
+    want = [JointStatus.OFF] * len(s.names)
+    want[1], want[2] = JointStatus.DISABLED, JointStatus.LOST
+    assert [JointStatus(int(v)) for v in s.status] == want
