@@ -16,7 +16,7 @@ from typing import ClassVar
 import numpy as np
 import numpy.typing as npt
 
-from motiond.controllers.local import KinematicModel, inverse_dynamics
+from motiond.controllers.local import KinematicModel, inverse_dynamics, prepare_restarts
 from motiond.controllers.motion.tracking import with_joint_bounds
 from motiond.daemon.loop_state import FloatArray, LoopState
 
@@ -54,6 +54,7 @@ class RigModel:
             j = state.rig.joints.get(name)
             self.qm[model.dof_index(name)] = j.home if j is not None else 0.0
         self.ik_model: KinematicModel = with_joint_bounds(model, state.motion_limits)
+        prepare_restarts(self.ik_model)  # the goal checks' restarts: built here, not in a tick
 
     def at(self, q: FloatArray) -> FloatArray:
         """The scratch model configuration with the actuated joints at ``q`` (the virtual ones

@@ -17,7 +17,7 @@ from motiond.controllers.local.dynamics import (
 )
 from motiond.controllers.local.energy import kinetic_energy, potential_energy, total_energy
 from motiond.controllers.local.finite_differences import sampled_acceleration, sampled_velocity
-from motiond.controllers.local.ik import solve_ik
+from motiond.controllers.local.ik import prepare_restarts, solve_ik
 from motiond.controllers.local.ik_tasks import (
     FrameTask,
     IKOptions,
@@ -87,6 +87,7 @@ __all__ = [
     "parallel_axis",
     "passive_torques",
     "potential_energy",
+    "prepare_restarts",
     "rk4_step",
     "sampled_acceleration",
     "sampled_velocity",

@@ -57,7 +57,7 @@ from motiond.controllers.local.kinematics import (
 )
 from motiond.controllers.local.model import KinematicModel
 
-__all__ = ["solve_ik"]
+__all__ = ["prepare_restarts", "solve_ik"]
 
 STAGNATION_WINDOW = 4
 """Iterations over which an attempt that another start could replace must make progress."""
@@ -308,6 +308,15 @@ def _spread_draws(model: KinematicModel, seed: int) -> Array:
         q = spread_within_limits(model, seed + 1, 6, DIVERSE_SPREAD)  # apart from the table's
         draws[seed] = q
     return q
+
+
+def prepare_restarts(model: KinematicModel, seed: int = 0) -> None:
+    """Build ``model``'s restart configurations for ``seed`` now.
+
+    They are cached in ``model.cache``; the first solve with restarts would otherwise build
+    them (a scrambled Sobol sequence: about 70 ms), so a control loop calls this when its model
+    is attached, not inside a tick."""
+    _spread_draws(model, seed)
 
 
 class _Restarts:

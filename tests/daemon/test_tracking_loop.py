@@ -291,6 +291,29 @@ def test_the_head_reaches_each_point_sent_from_any_start_pose(start: str) -> Non
     assert failed == []
 
 
+def test_the_goal_checks_restarts_are_built_when_the_model_is_attached() -> None:
+    """The IK's restart table (a Sobol sequence, ~70 ms to build) exists before the first
+    pose, so a goal check that needs restarts does not build it inside a control tick; a
+    solve with restarts from a start that stalls uses exactly that table."""
+    from motiond.controllers.local import FrameTask, IKOptions, solve_ik
+
+    rig = _Rig()
+    cartesian = rig.loop.cartesian.model
+    assert cartesian is not None
+    draws = cartesian.ik_model.cache["ik_spread_draws"]
+    assert isinstance(draws, dict)
+    table = draws[0]
+    fallen = rig.model.q_from({"shoulder": math.radians(-85.0), "elbow": math.radians(-60.6)})
+    options = IKOptions(locked=("base_x", "base_y", "base_z"), restarts=8)
+    res = solve_ik(
+        cartesian.ik_model, FrameTask.position("head", (0.2, 0.05, 0.2)), fallen, options
+    )
+    assert res.success
+    assert res.attempts > 1  # the present pose stalled: a restart from the table reached it
+    assert draws[0] is table  # not rebuilt
+    assert cartesian.ik_model.cache["ik_spread_draws"] is draws
+
+
 def test_a_path_through_the_unreachable_core_goes_around_through_joint_space() -> None:
     """From one side of the shoulder to the other the straight line crosses the core the
     elbow's soft limit (±115°) cannot reach: the answer says the joints go around, the head
