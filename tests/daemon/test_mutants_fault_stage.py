@@ -65,6 +65,21 @@ def test_a_servo_error_with_a_drivers_finding_names_both() -> None:
     assert message.startswith("error bits 0x24, torque off, unasked: the servo reset"), message
 
 
+def test_a_drivers_finding_alone_names_no_servo_error_bits() -> None:
+    # A servo that came back from a silence with torque off reports no error of its own
+    # (its Hardware Error Status reads 0): the message names the finding, not "error bits 0x00".
+    run = start("luxo")
+    run.run_for(0.1)
+    log = fault_events(run)
+    bus = run.buses["main"]
+    bus.raise_error(bus.ids[1], TORQUE_LOST)
+    run.run_for(0.5)
+    (first, *_) = [f for f in log if f["fault"] == "hardware_error"]
+    message = str(first["message"])
+    assert message.startswith("torque off, unasked: the servo reset"), message
+    assert "error bits" not in message, message
+
+
 @pytest.mark.parametrize(("resets", "brownout"), [(2, False), (3, True)])
 def test_resets_of_half_the_servos_of_six_are_a_brownout(resets: int, brownout: bool) -> None:
     # docs/operations.md: half the servos (>= 2) coming back with torque off unasked within
