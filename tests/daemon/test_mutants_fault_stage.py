@@ -80,6 +80,25 @@ def test_a_drivers_finding_alone_names_no_servo_error_bits() -> None:
     assert "error bits" not in message, message
 
 
+WATCHDOG_TRIPPED = 0x100  # the drivers' finding: the servo's Bus Watchdog expired
+
+
+def test_watchdog_trips_with_another_error_are_not_a_host_stall() -> None:
+    # docs/operations.md: every servo of a bus tripped its Bus Watchdog, "none with another
+    # error bit", is a host stall (trips cleared, no reboot); here one servo also reports
+    # overheating (0x04): that is its hardware error, and nothing is called a host stall.
+    run = start("luxo")
+    run.run_for(0.1)
+    log = fault_events(run)
+    bus = run.buses["main"]
+    for sid in bus.ids:
+        bus.raise_error(sid, WATCHDOG_TRIPPED | (0x04 if sid == bus.ids[1] else 0))
+    run.run_for(0.5)
+    assert not [f for f in log if f["fault"] == "host_stall"], log
+    hot = [f for f in log if f["fault"] == "hardware_error" and "0x04" in str(f["message"])]
+    assert len(hot) == 1, log
+
+
 @pytest.mark.parametrize(("resets", "brownout"), [(2, False), (3, True)])
 def test_resets_of_half_the_servos_of_six_are_a_brownout(resets: int, brownout: bool) -> None:
     # docs/operations.md: half the servos (>= 2) coming back with torque off unasked within
