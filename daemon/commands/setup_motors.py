@@ -42,6 +42,7 @@ from motiond.drivers.motor_setup import (
     baud_register_value,
     set_up_motor,
 )
+from motiond.drivers.scan import FoundServo
 
 __all__ = [
     "EXIT_BAD_CONFIG",
@@ -182,6 +183,28 @@ def ask(text: str) -> str:
     return answer
 
 
+def _left_connected(
+    found: Sequence[FoundServo], step: Step, steps: Sequence[Step], done: dict[str, Any]
+) -> str:
+    """For a refusal: which of the servos that answered is one set up earlier, answering where
+    its joint's servo now does — the last one of a daisy chain left connected ("" if none)."""
+    named = [
+        f"{_where_found(f)} is the {other.joint} servo, set up earlier: disconnect it"
+        for f in found
+        for other in steps
+        if other.servo != step.servo
+        and other.port == step.port
+        and done.get(other.servo) == other.record()
+        and (f.servo_id, f.baud, f.protocol)
+        == (other.target.servo_id, other.target.baud, other.target.protocol)
+    ]
+    return f" ({'; '.join(named)})" if named else ""
+
+
+def _where_found(f: FoundServo) -> str:
+    return f"ID {f.servo_id} at {f.baud} bit/s"
+
+
 def run_setup(
     rig: RigConfig,
     steps: Sequence[Step],
@@ -238,7 +261,8 @@ def run_setup(
                 found = getattr(exc, "found", ())
                 entry["found"] = [{"id": f.servo_id, "baud": f.baud, "model": f.model or None,
                                    "protocol": f.protocol.value} for f in found]  # fmt: skip
-                say(f"{step.joint}: refused: {exc}")
+                entry["error"] += _left_connected(found, step, plan(rig), done)
+                say(f"{step.joint}: refused: {entry['error']}")
                 code = EXIT_REFUSED
                 break
             entry["status"] = "set up" if result.changed else "already set up"
