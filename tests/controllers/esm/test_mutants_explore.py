@@ -80,3 +80,32 @@ def test_an_engine_tick_that_only_drops_a_sensor_is_a_state_of_its_own() -> None
     )
     events = [line.event for line in finding.counterexample]
     assert events == ["sensor a = True", "sensor a = False", "client event go"], events
+
+
+def test_a_sensor_step_in_a_counterexample_under_symmetry_is_replayed() -> None:
+    # Three interchangeable fingers make the search reduced (one state per multiset of their
+    # states); the one way to obs == B is the sensor alarm rising.  The counterexample is
+    # rebuilt from the reduced graph step by step, the sensor's step included, and is the
+    # one the full search finds.
+    text = textwrap.dedent(
+        """
+        inputs: {sensors: {alarm: bool}}
+        machines:
+          obs:
+            states: [A, B]
+            transitions: ["A -> B when alarm", "B -> B"]
+        """
+    )
+    fingers = "".join(
+        f'  f{i}:\n    states: [Open, Shut]\n    transitions: ["Open -> Shut", "Shut -> Open"]\n'
+        for i in range(3)
+    )
+    text += fingers + 'never: ["obs == B"]\n'
+    reduced, full = check(net(text), "any"), check(net(text), "any", symmetry=False)
+    assert reduced.states < full.states
+    (finding,) = [f for f in reduced.errors if f.kind == "invariant"]
+    (expected,) = [f for f in full.errors if f.kind == "invariant"]
+    events = [line.event for line in finding.counterexample]
+    assert "sensor alarm = True" in events, events
+    assert finding.counterexample[-1].states.startswith("obs=B"), finding.counterexample
+    assert len(finding.counterexample) == len(expected.counterexample)
