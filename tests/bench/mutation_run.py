@@ -228,6 +228,9 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "_put's 4-byte big-endian branch, its low half: unreachable as line 624 (no 4-byte "
         "register in a big-endian table)"
     ),
+    ("drivers/bus_bring_up.py", 447, "if mode == CommandMode.CURRENT_BASED_POSITION:"): (
+        "enum members are singletons: == and is agree (CommandMode has no __eq__ of its own)"
+    ),
     ("drivers/bus_core.py", 115, ""): (
         "ReadBlock.value's 4-byte big-endian branch: no big-endian table (SCS0009's, "
         "drivers/tables.py) has a 4-byte register, as bus_tick.py:624; live again with such a model"
