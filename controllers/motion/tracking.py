@@ -491,10 +491,15 @@ class CartesianTracker:
 
     def _line_reaches_goal(self) -> bool:
         """Whether warm-started IK follows the straight line from the commanded point to the
-        goal (points :data:`PREVIEW_STEP` apart, each from the last one's solution)."""
-        start = self._point.position.copy()
+        goal (points :data:`PREVIEW_STEP` apart, each from the last one's solution); a goal
+        within :data:`PREVIEW_STEP` is left to the ticks."""
+        start = self._point.position
         span = self._goal_p - start
-        n = min(PREVIEW_POINTS, max(1, math.ceil(float(np.linalg.norm(span)) / PREVIEW_STEP)))
+        length = float(np.linalg.norm(span))
+        if length <= PREVIEW_STEP:  # a stream's next goal: the ticks' own IK checks it (a
+            return True  # failing tick starts a transfer), no solve here on every retarget
+        start = start.copy()
+        n = min(PREVIEW_POINTS, math.ceil(length / PREVIEW_STEP))
         q = self._ik_q
         for k in range(1, n + 1):
             task = FrameTask.position(self.frame, start + span * (k / n))
