@@ -161,7 +161,6 @@ _DAEMON_WIDE = [
     "tests/daemon/test_supply_recovery.py",
     "tests/daemon/test_two_buses.py",
     "tests/daemon/test_runner.py",
-    "tests/daemon/test_tracking_loop.py",
     "tests/daemon/test_behaviour_loop.py",
     "tests/daemon/test_exit_signals.py",
     *sorted(set(_DAEMON_SAFETY + _DAEMON_FAULTS)),
