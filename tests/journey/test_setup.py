@@ -2,18 +2,36 @@
 
 ``motiond sim luxo --factory --unplugged`` stands for four XL330-M288s fresh from the box (all
 ID 1 at 57 600 bit/s) with their cables out; its stdin ``plug``/``unplug`` lines are the user's
-hands.  ``motiond setup-motors`` runs interactively, as typed: at each "connect only the X servo
-… then press Enter" the servo is plugged in alone and Enter pressed.  The run is killed after the
-second servo, and a rerun resumes; a servo plugged in with another is refused; then the real
-daemon starts on the pty with every servo plugged in and arms them all at the config's IDs.
-Oracles: what the processes print and their exit codes, and the simulator's own ``status`` (the
-servos' registers, not the daemon's belief).  ``motiond ports`` on this host, which has no
-adapter, says so and what to do.
+hands, and ``hand JOINT ANGLE`` / ``release JOINT`` the hand that moves a torque-off joint.
+The README's commands, in its order, each as typed:
+
+1. ``motiond setup-motors`` interactively: at each "connect only the X servo … then press
+   Enter" the previous servo is unplugged, this one plugged in alone, Enter pressed.  The run is
+   killed after the second servo and a rerun resumes; a servo plugged in with another is
+   refused.
+2. ``motiond calibrate`` by hand, every joint: at each prompt the hand takes the joint to the
+   person's zero pose (a few degrees off the simulator's own zero, as a horn mounted one spline
+   tooth off is), then 20° in its positive direction, then to both hard stops and back.
+3. ``motiond calibrate --guided --joint head``: zero and direction by hand, the range found by
+   the servo itself under 30 % torque; the first file kept as ``.prev``.
+4. ``motiond --config`` with that calibration: every servo armed at the config's ID; the joints'
+   positions the daemon reports are the shafts' in the calibrated frame.
+5. ``motionctl goto`` every joint to 0: each shaft at its calibrated zero (the offset the file
+   holds, the angle the hand held it at).
+6. ``motionctl event hop --wait``: the hop plays to its end, no fault.
+
+Oracles: what the processes print and their exit codes, the calibration file's YAML (read as
+YAML, not by motiond's reader), and the simulator's own ``status`` (the servos' shafts and
+registers, not the daemon's belief).  A crash between writing and renaming the calibration is
+tests/daemon/test_calibrate.py::test_a_crash_between_write_and_rename_leaves_the_previous_file_intact
+(the rename made to fail: the previous file whole and readable, no temporary file left).
+``motiond ports`` on this host, which has no adapter, says so and what to do.
 """
 
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import re
 import signal
@@ -24,21 +42,32 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import yaml
 
 from tests.journey.support import (
     ANSWER_TIMEOUT,
     PYTHON_ENV,
     READY_TIMEOUT,
     Daemon,
+    Motionctl,
     ServoReading,
     _as_hardware,
     journey_config,
+    wait_for,
 )
 
 pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
 
 JOINTS = ("base_yaw", "shoulder", "elbow", "head")
 SETUP_TIMEOUT = 120.0  # [s] one servo's search and set-up over a pty on a loaded 2-core host
+IDS = dict(zip(JOINTS, (1, 2, 3, 4), strict=True))
+DIRECTION = {"base_yaw": 1, "shoulder": 1, "elbow": -1, "head": 1}  # luxo.yaml: shaft = d·q
+STOPS = {"base_yaw": 150.0, "shoulder": 90.0, "elbow": 120.0, "head": 100.0}  # [°] ±, sim q
+ZERO = {"base_yaw": 10.0, "shoulder": -8.0, "elbow": 12.0, "head": -6.0}  # [°] the person's
+AT = math.radians(1.0)  # [rad] a hand's set point reached (its spring against gravity)
+READ = math.radians(0.3)  # [rad] two readings of a shaft at rest (a few encoder ticks)
+STILL = math.radians(0.1)  # [rad] a shaft at rest between two readings (one encoder tick)
+HELD = math.radians(2.0)  # [rad] an XL330 holding against gravity, against its reference
 
 
 class Typed:
@@ -131,6 +160,29 @@ class BagOfServos(Typed):
             out[reading.id] = reading
         return out
 
+    def hand(self, joint: str, degrees: float, stop: float | None = None) -> float:
+        """``hand JOINT ANGLE``: the hand takes ``joint`` to ``degrees`` (the simulator's joint
+        angle) — or pushes it past its hard stop at ``stop`` [°] — and this returns once the
+        simulator's shaft is there and still (two readings in a row within :data:`STILL`):
+        its angle [rad]."""
+        self.type(f"hand {joint} {degrees:.3f}deg")
+        self.wait(rf"^hand on {joint}: ")
+        shaft = DIRECTION[joint] * math.radians(degrees if stop is None else stop)
+        last = [math.inf]
+
+        def there() -> float | None:
+            position = self.readings()[IDS[joint]].position
+            still = abs(position - last[0]) < STILL
+            last[0] = position
+            return position if still and abs(position - shaft) < AT else None
+
+        return wait_for(f"the hand takes {joint} to {degrees:g}°", there, timeout=30.0)
+
+    def release(self, joint: str) -> None:
+        """``release JOINT``: the hand off."""
+        self.type(f"release {joint}")
+        self.wait(rf"^released {joint}$")
+
     def close(self) -> None:
         if self.proc.poll() is None:
             self.type("quit")
@@ -153,6 +205,35 @@ def setup_motors(config: Path, tmp: Path) -> Typed:
                  env={"XDG_STATE_HOME": str(tmp / "state")})  # fmt: skip
 
 
+def calibrate(config: Path, tmp: Path, *args: str) -> Typed:
+    return Typed([sys.executable, "-m", "motiond.daemon.cli", "calibrate", str(config), *args],
+                 env={"XDG_STATE_HOME": str(tmp / "state")})  # fmt: skip
+
+
+def zero_and_direction(bag: BagOfServos, run: Typed, joint: str) -> float:
+    """The person at calibrate's first two prompts for ``joint``: its zero pose (``ZERO``),
+    then 20° in its positive direction; the shaft angle [rad] the zero was held at."""
+    run.wait(rf"Move {joint} to its zero pose, then press Enter $", SETUP_TIMEOUT)
+    zero = bag.hand(joint, ZERO[joint])
+    run.type("")
+    run.wait(rf"Move {joint} a little in its positive direction \(at least 5°\), then press "
+             "Enter $", SETUP_TIMEOUT)  # fmt: skip
+    bag.hand(joint, ZERO[joint] + 20.0)
+    run.type("")
+    return zero
+
+
+def whole_range(bag: BagOfServos, run: Typed, joint: str) -> None:
+    """The person at calibrate's third prompt: ``joint`` to both hard stops, back to zero."""
+    run.wait(rf"Move {joint} through its whole range, to both ends, then press Enter $",
+             SETUP_TIMEOUT)  # fmt: skip
+    end = STOPS[joint]
+    bag.hand(joint, -end - 10.0, stop=-end)  # the hand pushes on the stop
+    bag.hand(joint, end + 10.0, stop=end)
+    bag.hand(joint, ZERO[joint])
+    run.type("")
+
+
 def connect_alone(bag: BagOfServos, run: Typed, joint: str, before: str | None) -> None:
     """At the prompt for ``joint``: the previous servo out, this one in, Enter."""
     run.wait(rf"connect only the {joint} servo \(XL330-M288, will become ID \d at 1000000 "
@@ -163,9 +244,10 @@ def connect_alone(bag: BagOfServos, run: Typed, joint: str, before: str | None) 
     run.type("")
 
 
-def test_from_a_bag_of_factory_servos_to_the_daemon_running_the_lamp(
-    bag: BagOfServos, tmp_path: Path
+def test_from_a_bag_of_factory_servos_to_a_calibrated_lamp_that_hops(
+    bag: BagOfServos, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))  # the daemon's too
     config = journey_config("luxo", {"main": bag.port}, tmp_path)
     name = "luxo-journey"
     # First run: two servos, then the user's terminal dies (SIGKILL, no clean-up).
@@ -214,8 +296,60 @@ def test_from_a_bag_of_factory_servos_to_the_daemon_running_the_lamp(
         assert run.exit_code() == 0, run.text
     finally:
         run.close()
-    # All four daisy-chained: the real daemon on the pty arms them at the config's IDs.
+    # All four daisy-chained, torque off: calibrate by hand, every joint (README: lines on
+    # stdin, the hand on the simulator's).
     bag.hands("plug all")
+    run = calibrate(config, tmp_path)
+    zeros: dict[str, float] = {}
+    try:
+        for joint in JOINTS:
+            run.wait(rf"^— {joint} —$", SETUP_TIMEOUT)
+            zeros[joint] = zero_and_direction(bag, run, joint)
+            whole_range(bag, run, joint)
+        path = Path(run.wait(r"^calibration written to (\S+); `motiond --config .+` uses it$",
+                             SETUP_TIMEOUT).group(1))  # fmt: skip
+        assert run.exit_code() == 0, run.text
+    finally:
+        run.close()
+    assert path == tmp_path / "state" / "motiond" / f"{name}.calibration.yaml"
+    first = path.read_text(encoding="utf-8")
+    written = yaml.safe_load(first)
+    assert (written["rig"], written["method"], list(written["joints"])) == (
+        name,
+        "hand",
+        list(JOINTS),
+    )
+    for joint in JOINTS:
+        got = written["joints"][joint]
+        z, end = math.radians(ZERO[joint]), math.radians(STOPS[joint])
+        assert got["offset"] == pytest.approx(zeros[joint], abs=READ), joint  # where it was held
+        assert got["offset"] == pytest.approx(DIRECTION[joint] * z, abs=AT), joint
+        assert got["direction"] == DIRECTION[joint], joint
+        assert got["range"] == pytest.approx([-end - z, end - z], abs=2 * AT), joint  # stops
+        assert (got["servo"]["id"], got["servo"]["model"]) == (IDS[joint], "XL330-M288"), joint
+    # The guided way, for the head: zero and direction by hand, the range by the servo itself.
+    run = calibrate(config, tmp_path, "--guided", "--joint", "head")
+    try:
+        zeros["head"] = zero_and_direction(bag, run, "head")
+        run.wait(r"Let go of head and keep clear: it moves by itself to both ends under 30% "
+                 r"torque; press Enter $", SETUP_TIMEOUT)  # fmt: skip
+        bag.release("head")
+        run.type("")
+        run.wait(r"^calibration written to ", SETUP_TIMEOUT)
+        assert run.exit_code() == 0, run.text
+    finally:
+        run.close()
+    assert path.with_name(path.name + ".prev").read_text(encoding="utf-8") == first
+    written = yaml.safe_load(path.read_text(encoding="utf-8"))
+    assert written["method"] == "guided"
+    assert list(written["joints"]) == list(JOINTS)  # the other joints kept
+    head, z, end = written["joints"]["head"], math.radians(ZERO["head"]), math.radians(100.0)
+    assert head["offset"] == pytest.approx(zeros["head"], abs=READ)
+    assert head["range"] == pytest.approx([-end - z, end - z], abs=2 * AT)
+    offsets = {j: float(written["joints"][j]["offset"]) for j in JOINTS}
+    bag.hand("head", ZERO["head"])  # the person holds the lamp until the servos do
+    # The real daemon on the pty with that calibration: every servo armed at the config's ID,
+    # the joints' positions in the calibrated frame.
     daemon = Daemon(config, tmp_path)
     try:
         daemon.wait_ready(SETUP_TIMEOUT)
@@ -224,9 +358,53 @@ def test_from_a_bag_of_factory_servos_to_the_daemon_running_the_lamp(
         assert {j: rows[j][1:4] for j in JOINTS} == {
             j: ["main", str(i), "XL330-M288"] for i, j in enumerate(JOINTS, start=1)
         }, daemon.text
+        for joint in JOINTS:
+            bag.release(joint)
         readings = bag.readings()
-        assert sorted(readings) == [1, 2, 3, 4]
         assert all(r.torque and r.model == "xl330_m288" for r in readings.values()), readings
+
+        seen: dict[str, object] = {}
+
+        def calibrated_frame() -> dict[str, float] | None:
+            """The joints the daemon reports, once the lamp is at rest in the servos' hold
+            (the feedforward fades in over 1 s) and they are the shafts' in the file's frame:
+            direction · (shaft − offset)."""
+            before = bag.readings()
+            with daemon.client() as client:
+                joints = client.status().model_dump(mode="json")["joints"]
+            after = bag.readings()
+            seen.update(daemon=joints, shafts={j: after[IDS[j]].position for j in JOINTS})
+            for joint in JOINTS:
+                shaft = after[IDS[joint]].position
+                if abs(shaft - before[IDS[joint]].position) > STILL:
+                    return None  # still moving
+                expected = DIRECTION[joint] * (shaft - offsets[joint])
+                if (
+                    joints[joint]["status"] != "ok"
+                    or abs(joints[joint]["position"] - expected) > READ
+                ):
+                    return None
+            return {j: joints[j]["position"] for j in JOINTS}
+
+        wait_for("the daemon's joints in the calibrated frame", calibrated_frame, timeout=30.0,
+                 describe=lambda: seen)  # fmt: skip
+        ctl = Motionctl(daemon.socket)
+        goto = ctl("goto", *(f"{j}=0" for j in JOINTS), "--duration", "2", "--wait", "30s",
+                   timeout=60.0)  # fmt: skip
+        assert goto.code == 0, goto.err
+        readings = bag.readings()
+        for joint in JOINTS:  # every shaft at its calibrated zero
+            shaft = readings[IDS[joint]].position
+            assert shaft == pytest.approx(offsets[joint], abs=HELD), (joint, math.degrees(shaft))
+        hop = ctl("event", "hop", "--wait", timeout=90.0)
+        assert hop.code == 0, hop.err
+        assert re.search(r"^motion \d+ hop: finished", hop.out, re.MULTILINE), hop.out
+        faults = ctl("faults")
+        assert faults.out.startswith("no active faults"), faults.out
+        with daemon.client() as client:
+            status = client.status().model_dump(mode="json")
+        assert all(j["status"] == "ok" for j in status["joints"].values()), status["joints"]
+        assert status["state"] == "running"
     finally:
         daemon.close()
 
