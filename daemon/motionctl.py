@@ -454,7 +454,8 @@ def _teach(rig: Client, args: argparse.Namespace, out: TextIO) -> int:
         return EXIT_REFUSED
     _write_atomically(path, clip.text)
     if args.json:
-        _print_json(out, {"file": str(path), "motion_id": clip.motion_id, **clip.figures})
+        # "file" is where it was written (the plan's figures name the clip's file, no folder)
+        _print_json(out, {**clip.figures, "file": str(path), "motion_id": clip.motion_id})
     else:
         for line in _taught_lines(clip, path):
             print(line, file=out)
