@@ -483,6 +483,7 @@ def _summarise(
 
 
 _SECOND_LINE_BASELINE: dict[tuple[str, ...], float] = {}  # [s] unmutated run of a test list
+_SECOND_LINE_FAILS: dict[tuple[str, ...], str] = {}  # test lists that fail unmutated: why
 
 
 def _second_line_files(module: str, src: Path) -> list[str]:
@@ -504,9 +505,11 @@ def _recheck(
     python: str,
     src: Path,
     env: dict[str, str],
-) -> None:
+) -> str | None:
     """Run each survivor of ``module`` again against :data:`SECOND_LINE`; mark it with
-    ``second_line``: ``killed`` or ``survived`` (the source is restored after each)."""
+    ``second_line``: ``killed`` or ``survived`` (the source is restored after each).  Returns
+    why nothing was rechecked — the second line fails on the unmutated code (with
+    ``--tests-ref``, tests newer than the code they test) — or None."""
     tests = _second_line_files(module, src)
     cmd = ["nice", "-n", "19", python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
     key = tuple(tests)
@@ -514,8 +517,13 @@ def _recheck(
         start = time.monotonic()
         base = subprocess.run(cmd, cwd=src, env=env, capture_output=True, check=False)
         if base.returncode != 0:
-            raise SystemExit(f"mutation_run: the second line of {module} fails unmutated: {tests}")
-        _SECOND_LINE_BASELINE[key] = time.monotonic() - start
+            tail = base.stdout.decode(errors="replace").strip().splitlines()[-1:]
+            _SECOND_LINE_BASELINE[key] = -1.0
+            _SECOND_LINE_FAILS[key] = f"the second line fails unmutated: {' '.join(tail)}"
+        else:
+            _SECOND_LINE_BASELINE[key] = time.monotonic() - start
+    if key in _SECOND_LINE_FAILS:
+        return _SECOND_LINE_FAILS[key]
     timeout = 3 * _SECOND_LINE_BASELINE[key] + 10
     for r in survivors:
         _run([*cosmic, "apply", module, r["operator_full"], str(r["occurrence"])], cwd=src)
@@ -528,6 +536,7 @@ def _recheck(
             r["second_line"] = "killed"  # a hang is noticed
         finally:
             _run(["git", "-C", str(src), "checkout", "--quiet", "--", module])
+    return None
 
 
 def _rates(report: dict[str, Any], counts: dict[str, int]) -> dict[str, Any]:
@@ -721,9 +730,12 @@ def main() -> None:
             continue
         real, equivalent = _summarise(module, entry, results, src)
         if args.recheck and real:
-            _recheck(module, real, cosmic, python, src, env)
-            entry["second_line_killed"] = sum(r["second_line"] == "killed" for r in real)
-            real = [r for r in real if r["second_line"] == "survived"]
+            failed = _recheck(module, real, cosmic, python, src, env)
+            if failed is None:
+                entry["second_line_killed"] = sum(r["second_line"] == "killed" for r in real)
+                real = [r for r in real if r["second_line"] == "survived"]
+            else:
+                entry["second_line_not_run"] = failed
         survivors += real
         equivalents += equivalent
 
