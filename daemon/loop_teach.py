@@ -154,11 +154,7 @@ class TeachStage:
         # start is taken while teaching: it stays shown
         moving = sorted(
             {a.label for a in s.active if taught & set(a.idx.tolist())}
-            | {
-                p.label
-                for p in s.plans.values()
-                if not p.show and taught & set(p.idx.tolist())
-            }
+            | {p.label for p in s.plans.values() if not p.show and taught & set(p.idx.tolist())}
         )
         if moving:
             return CommandOutcome(
