@@ -198,6 +198,12 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("controllers/esm/explore.py", 182, "key = - 2"): (
         "the cache key of slot None is never read: the cache is consulted for a slot only"
     ),
+    ("controllers/esm/explore.py", 513, "break"): (
+        "real_successor, a step whose value raised StepError: each value of a step names itself "
+        "in its event (a step without a value has the one value None), so no later value of "
+        "the same step can match the edge's event — break and continue try the same steps "
+        "(line of commit ccf0be7)"
+    ),
     ("controllers/esm/explore.py", 535, "g.parent.append(- 0)"): (
         "the root's parent is never read: Paths.path walks parents while j > 0"
     ),
