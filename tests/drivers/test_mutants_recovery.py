@@ -1,7 +1,8 @@
 """Recovery behaviours no test checked (mutation run of 21 Dec 2026, drivers/bus_recovery.py;
 docs/testing.md): the AX-12A's alarm is released with torque off, the not-armed error names
 each read-back that failed, a servo that still reports a hardware error with torque on is not
-called recovered, and ``stats.recoveries`` counts recoveries.
+called recovered, ``stats.recoveries`` counts recoveries, and the Bus Watchdog is armed at its
+period (a survivor of the second run: a positive period disarmed it).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -98,3 +99,15 @@ def test_an_ax_reporting_a_hardware_error_is_not_armed_though_it_holds_torque() 
     assert "Torque Enable reads" not in str(err.value)
     assert "Torque Limit reads" not in str(err.value)
     assert sim.table.get("Torque Limit") != 0  # held: the error is the only sign
+
+
+@pytest.mark.parametrize(("period", "raw"), [(0.1, 5), (0.02, 1), (2.54, 127), (None, 0), (0.0, 0)])
+def test_the_bus_watchdog_is_armed_at_its_period_and_disarmed_by_none(
+    period: float | None, raw: int
+) -> None:
+    """e-Manual (XL330, Bus Watchdog 98): the unit is 20 ms, 1..127 arms it, 0 disarms it."""
+    rig = build_rig("XL330-M288", 2)
+    rig.bus.set_bus_watchdog(period)
+    for sid in (1, 2):
+        sim = rig.sim.servo(sid)
+        assert sim.table.get("Bus Watchdog") == raw, sid
