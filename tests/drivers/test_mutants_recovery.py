@@ -2,7 +2,7 @@
 docs/testing.md): the AX-12A's alarm is released with torque off, the not-armed error names
 each read-back that failed, a servo that still reports a hardware error with torque on is not
 called recovered, ``stats.recoveries`` counts recoveries, and the Bus Watchdog is armed at its
-period (a survivor of the second run: a positive period disarmed it).
+period (a survivor of the run of 21 Dec 2026, 13:28: a positive period disarmed it).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
