@@ -142,7 +142,7 @@ def test_a_csv_beyond_a_joint_limit_is_refused_at_the_row(
 ) -> None:
     model, limits, _ = luxo
     rows = "\n".join(f"{0.01 * i},{0.3 + (1.2 if i == 5 else 0.0)}" for i in range(10))
-    with pytest.raises(ConfigError, match="joint shoulder reaches .* outside its limits") as err:
+    with pytest.raises(ConfigError, match=r"joint shoulder reaches .* outside its limits") as err:
         trajectory_clip(
             parse_joint_csv("t,shoulder\n" + rows, "r.csv"),
             file="r.csv",
