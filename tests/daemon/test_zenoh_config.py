@@ -4,6 +4,7 @@ request mapping of the bridge."""
 
 from __future__ import annotations
 
+import re
 import sys
 
 import pytest
@@ -73,7 +74,7 @@ def test_lan_only_by_explicit_endpoints() -> None:
 def test_mistakes_are_refused_at_their_line(api: str, needle: str, words: str) -> None:
     pytest.importorskip("zenoh", reason="the zenoh extra is not installed")
     text = _with_api(api)
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises(ConfigError, match=re.escape(words)) as info:
         load_rig(text, "luxo.yaml")
     assert words in info.value.problem
     assert info.value.file == "luxo.yaml"
@@ -85,7 +86,7 @@ def test_without_the_extra_the_config_is_refused_with_the_install_command(
 ) -> None:
     monkeypatch.setitem(sys.modules, "zenoh", None)  # as where eclipse-zenoh is not installed
     text = _with_api("api:\n  zenoh: {}\n")
-    with pytest.raises(ConfigError) as info:
+    with pytest.raises(ConfigError, match=re.escape(INSTALL_HINT)) as info:
         load_rig(text, "luxo.yaml")
     assert INSTALL_HINT in info.value.problem
     assert info.value.line == _line_of(text, "zenoh")
@@ -161,7 +162,7 @@ def test_a_taken_port_is_refused_naming_it() -> None:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
-        with pytest.raises(ZenohStartError) as info:
+        with pytest.raises(ZenohStartError, match=re.escape(endpoint)) as info:
             open_session("peer", (endpoint,))
     assert endpoint in str(info.value)
     assert "api.zenoh.listen" in str(info.value)
