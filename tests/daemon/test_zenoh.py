@@ -59,7 +59,7 @@ def _raw_get(
 
 
 def _error_of(call: Any) -> tuple[type[ApiError], int, str, str, str]:
-    with pytest.raises(ApiError) as info:
+    with pytest.raises(ApiError, match=r"\S") as info:  # any error: the caller compares every field
         call()
     e = info.value
     return type(e), e.status, e.error, e.field, e.reason
@@ -175,7 +175,7 @@ def test_a_stream_resumes_from_since_without_a_gap_or_a_repeat(daemon: Daemon) -
         assert len(expected) == 2
         with z.transitions(since=newest) as stream:
             got = [stream.receive(ANSWER) for _ in expected]
-            with pytest.raises(TimeoutError):
+            with pytest.raises(TimeoutError, match="no message within"):
                 stream.receive(0.3)
         assert got == [EventLogEntry(e.seq, e.tick, e.time, e.kind, e.data) for e in expected]
 
@@ -240,6 +240,9 @@ def test_a_malformed_payload_gets_the_http_apis_error(daemon: Daemon) -> None:
         raw.close()
 
 
+# Counts published snapshots of a real daemon in real time: a host stall of a few ticks on the
+# shared 2-core machine can cost more than a tenth of them, so it may rerun once (as the journeys).
+@pytest.mark.flaky(reruns=1)
 def test_telemetry_arrives_at_its_rate(daemon: Daemon) -> None:
     with daemon.unix() as unix, daemon.zenoh(token=None) as z:
         info = unix.info()
@@ -306,10 +309,10 @@ def test_stop_over_zenoh_ends_the_daemon_and_its_streams(daemon: Daemon) -> None
         with z.telemetry(rate=50) as stream:
             assert stream.receive(ANSWER).tick >= 0
             assert z.stop().accepted  # park, torque off, exit (as over HTTP)
-            with pytest.raises(StreamClosed):
+            with pytest.raises(StreamClosed, match="closed the stream"):
                 _drain(stream)
     assert daemon.proc.wait(timeout=60) == 0
-    with pytest.raises(DaemonNotRunning):
+    with pytest.raises(DaemonNotRunning, match="no motiond is answering on"):
         Client.over_zenoh("luxo", daemon.endpoint, timeout=2.0).status()
 
 

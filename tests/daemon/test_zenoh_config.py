@@ -147,7 +147,7 @@ def test_queries_map_to_the_http_requests() -> None:
         ("motiond/lamp/v1/status", None),
         ("motiond/luxo/v1/status", b"Bearer abc"),  # not a JSON object
     ]:
-        with pytest.raises(BadQuery) as info:
+        with pytest.raises(BadQuery, match='"error"') as info:
             request_of("motiond/luxo", key, "", None, None, attachment)
         assert info.value.answer.status == 422
 
