@@ -119,6 +119,32 @@ def plot(page: Page) -> bytes:
     return shot(page, "#plot-joints")
 
 
+def series_colour(page: Page, label: str) -> tuple[int, int, int]:
+    """The colour of the joint plot's series whose legend starts with ``label`` (its marker)."""
+    css: str | None = page.evaluate(
+        """(label) => {
+             for (const row of document.querySelectorAll('#plot-joints .u-series')) {
+               if (row.textContent.trim().startsWith(label))
+                 return getComputedStyle(row.querySelector('.u-marker')).borderColor;
+             }
+             return null;
+           }""",
+        label,
+    )
+    assert css is not None, f"no series {label!r} in the joint plot's legend"
+    r, g, b = (int(x) for x in css[css.index("(") + 1 : css.index(")")].split(",")[:3])
+    return r, g, b
+
+
+def rows_of(png: bytes, colour: tuple[int, int, int], tol: int = 40) -> int:
+    """How many pixel rows of a screenshot hold ``colour`` (within ``tol`` per channel): a flat
+    line of that colour covers a couple of rows wherever the time axis has scrolled to; a line
+    that moved from one value to another covers every row between them."""
+    rgb = pixels(png)
+    near = (np.abs(rgb - np.array(colour, dtype=float)) <= tol).all(axis=2)
+    return int(near.any(axis=1).sum())
+
+
 def test_the_page_loads_with_no_request_leaving_the_machine(
     dashboard: DashboardDaemon, tab: Tab
 ) -> None:
@@ -199,7 +225,16 @@ def test_a_goto_moves_the_joint_plot_and_the_3d_view(dashboard: DashboardDaemon,
     view_change = difference(view_before, view_after)
     plot_change = difference(plot_before, plot_after)
     assert view_change > max(0.002, 3 * view_noise), (view_change, view_noise)
-    assert plot_change > max(0.002, 3 * plot_noise), (plot_change, plot_noise)
+    # The plot's pixels change by themselves as the time axis scrolls (its labels and grid), so
+    # the shoulder's own line is looked at: still it covers the same rows, moved it spans the
+    # rows between its old and new value (about a third of the plot's height for 1.8 rad).
+    red = series_colour(tab.page, "shoulder present")
+    still_rows, before_rows, after_rows = (
+        rows_of(p, red) for p in (plot_still, plot_before, plot_after)
+    )
+    assert after_rows >= before_rows + 10 + 3 * abs(before_rows - still_rows), (
+        still_rows, before_rows, after_rows, plot_change, plot_noise
+    )  # fmt: skip
     # Leave the rig where it was.
     with Client(dashboard.daemon.socket, timeout=10.0) as c:
         c.goto({"shoulder": present}, duration=0.5)
