@@ -33,6 +33,7 @@ from .commands import Command
 from .expr import did_you_mean
 from .model import Network, Step
 from .semantics import StepError, apply_step
+from .step_index import StepIndex
 from .types import FloatType, Value, describe_type, fits
 
 if TYPE_CHECKING:  # .live is imported by the methods that use it: the CLI's check needs none
@@ -189,14 +190,7 @@ class Engine:
         self._facts: list[tuple[frozenset[str], Input]] = []
         self._fired = bytearray(len(network.steps))
         self._tick = 0
-        self._cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
-        self._by_source: list[dict[Value, list[tuple[Step, tuple[tuple[int, Value], ...]]]]]
-        self._by_source = [{} for _ in network.machines]  # per machine: source state -> steps
-        for step in network.steps:  # each under its first member's source, with the others'
-            if step.sources:
-                (slot, source), *rest = step.sources
-                self._by_source[slot].setdefault(source, []).append((step, tuple(rest)))
-        self._sourceless = [s for s in network.steps if not s.sources]
+        self._index = StepIndex(network)
         self._kinds = [  # per step: 0 no input and no timer, 1 a client input, 2 a fact, 3 else
             0
             if s.input is None and not s.timers
@@ -307,21 +301,7 @@ class Engine:
             self._inbox.clear()
 
     def _candidates(self) -> tuple[Step, ...]:
-        key = tuple(self._mem[: self._n])
-        cands = self._cache.get(key)
-        if cands is None:
-            found = list(self._sourceless)
-            by_source = self._by_source
-            for table, state in zip(by_source, key, strict=True):
-                for step, rest in table.get(state, ()):
-                    for j, src in rest:  # the other members' sources
-                        if key[j] != src:
-                            break
-                    else:
-                        found.append(step)
-            found.sort(key=_step_id)
-            cands = self._cache[key] = tuple(found)
-        return cands
+        return self._index.candidates(tuple(self._mem[: self._n]))
 
     def _fact_keys(self, event: Input) -> frozenset[str]:
         if isinstance(event, MotionFinished):
@@ -488,7 +468,7 @@ class Engine:
         flags = self._fired
         fired: list[int] = []
         tried: list[int] = []
-        cache, n, kinds, counters = self._cache, self._n, self._kinds, self._counters
+        cache, n, kinds, counters = self._index.cache, self._n, self._kinds, self._counters
         inbox, facts = self._inbox, self._facts
         while True:
             cands = cache.get(tuple(mem[:n]))
@@ -564,10 +544,6 @@ class Engine:
             return f"no transition takes {event.label!r}"
         accepted = "; ".join(f"{m} in {', '.join(sorted(s))}" for m, s in where.items())
         return f"not accepted now ({now}); {event.label!r} is taken by {accepted}"
-
-
-def _step_id(step: Step) -> int:
-    return step.id
 
 
 def _acceptance(network: Network) -> Mapping[str, dict[str, set[str]]]:

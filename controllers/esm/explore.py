@@ -28,6 +28,7 @@ from .engine import (
 )
 from .model import Network, Step
 from .semantics import StepError, apply_step
+from .step_index import StepIndex
 from .symmetry import Symmetry
 from .tick_codegen import CompiledTick, compiled_tick, is_compiled
 from .types import IntType, Type, Value, describe_type, domain, is_finite
@@ -227,37 +228,13 @@ class Explorer:
 
     def index_steps(self) -> None:
         """The index of :meth:`candidates` (built by the explorers that use it)."""
-        network = self.net
-        self.cache: dict[tuple[Value, ...], tuple[Step, ...]] = {}
-        self._by_source: list[dict[Value, list[tuple[Step, tuple[tuple[int, Value], ...]]]]]
-        self._by_source = [{} for _ in network.machines]  # per machine: source state -> steps
-        for step in network.steps:  # each under its first member's source, with the others'
-            if step.sources:
-                (slot, source), *rest = step.sources
-                self._by_source[slot].setdefault(source, []).append((step, tuple(rest)))
-        self._sourceless = tuple(s for s in network.steps if not s.sources)
+        self._index = StepIndex(self.net, MAX_CANDIDATE_CACHE)
 
     def candidates(self, mem: Sequence[Value]) -> tuple[Step, ...]:
         """The steps whose every member's source state is current, in firing order (from the
         index by source state, :meth:`index_steps`; cached for up to
         :data:`MAX_CANDIDATE_CACHE` combinations)."""
-        key = tuple(mem[: self.n])
-        c = self.cache.get(key)
-        if c is None:
-            found = list(self._sourceless)
-            by_source = self._by_source
-            for table, state in zip(by_source, key, strict=True):
-                for step, rest in table.get(state, ()):
-                    for j, src in rest:  # the other members' sources
-                        if key[j] != src:
-                            break
-                    else:
-                        found.append(step)
-            found.sort(key=lambda st: st.id)
-            c = tuple(found)
-            if len(self.cache) < MAX_CANDIDATE_CACHE:
-                self.cache[key] = c
-        return c
+        return self._index.candidates(tuple(mem[: self.n]))
 
     def invariants(self, mem: Sequence[Value], state: int, edge: Edge | None) -> None:
         if not self._watched:
@@ -1086,7 +1063,7 @@ class EngineExplorer(Explorer):
         machine states ``combo`` (the engine's candidates there)."""
         found = self._takes_at.get(combo)
         if found is None:
-            cands = self.engine._cache.get(combo)
+            cands = self.engine._index.cache.get(combo)
             if cands is not None:
                 found = frozenset(s.input.key for s in cands if s.input is not None)
             elif self.tick is not None:  # the compiled tick leaves the engine's cache empty

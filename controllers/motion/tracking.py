@@ -81,6 +81,9 @@ TRANSFER_SAMPLES = 32
 TRANSFER_MARGIN = 1.25
 """Factor on the measured ``max |dp/ds|`` (its maximum between two samples is a little more)."""
 
+_PATH_END = np.array([1.0, 0.0, 0.0])
+"""The transfer path's end ``s = 1`` as the point its smoother moves toward (read only)."""
+
 __all__ = [
     "GOAL_RESTARTS",
     "CartesianTracker",
@@ -302,6 +305,7 @@ class CartesianTracker:
         self._solution: Vector | None = None  # a joint solution of the goal, when known
         self._transferred = False  # a transfer to this goal ended (no second one)
         self._commanded = np.zeros(3)  # the frame at the transfer's reference
+        self._q_ref = np.zeros(model.n)  # the full configuration at the reference (a buffer)
         self.retarget(position, orientation, solution)
         if outside and self._transfer is None:
             i = joints.index(outside[0])
@@ -580,8 +584,7 @@ class CartesianTracker:
         resumes at the goal's solution."""
         tr = self._transfer
         assert tr is not None
-        done = np.array([1.0, 0.0, 0.0])
-        s = min(max(float(tr.path.step(done, dt)[0]), 0.0), 1.0)
+        s = min(max(float(tr.path.step(_PATH_END, dt)[0]), 0.0), 1.0)
         np.copyto(self._ref, tr.start + tr.delta * s)
         step = float(np.max(np.abs(tr.delta)))
         at_rest = (
@@ -615,7 +618,8 @@ class CartesianTracker:
         T = frame_pose(self.model, forward_kinematics(self.model, self._q_model), self._frame)
         self._p_err, self._o_err = self._errors(T)
         if transfer:
-            qr = self._q_model.copy()
+            qr = self._q_ref
+            np.copyto(qr, self._q_model)
             qr[self._dof] = self._ref
             self._commanded[:] = frame_pose(
                 self.model, forward_kinematics(self.model, qr), self._frame
