@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from motiond.controllers.motion import (
@@ -87,6 +87,7 @@ def test_blend_in_needs_a_time_or_limits() -> None:
         max_size=6,
     )
 )
+@example([(0.0, 2.98e-12, 1.0), (0.5, -1.0, 10.0)])  # a velocity so small the hold takes it as rest
 def test_hold_stops_within_the_acceleration_limit(rows: list[tuple[float, float, float]]) -> None:
     q0, v0, a = (np.array(c) for c in zip(*rows, strict=True))
     names = tuple(f"j{i}" for i in range(len(rows)))
@@ -94,7 +95,10 @@ def test_hold_stops_within_the_acceleration_limit(rows: list[tuple[float, float,
     assert isinstance(m, Motion)
     q, qd, qdd = m.sample(0.0)
     np.testing.assert_array_equal(q, q0)
-    np.testing.assert_allclose(qd, v0, atol=1e-12)
+    # A joint that would stop within a nanosecond (|v₀| < 1e-9·a/1.5) is taken as at rest.
+    at_rest = 1.5 * np.abs(v0) / a < 1e-9
+    np.testing.assert_array_equal(qd[at_rest], 0.0)
+    np.testing.assert_allclose(qd[~at_rest], v0[~at_rest], atol=1e-12)
     np.testing.assert_allclose(qdd, 0.0, atol=1e-12)
     T = m.duration
     t = np.linspace(0.0, max(T, 1e-3), 301)
