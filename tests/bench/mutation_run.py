@@ -19,7 +19,11 @@ of three times the module's baseline run plus 10 s (a timed-out mutant counts as
 hang is noticed).  With ``--sample N`` a seeded random sample of N mutants, stratified per module
 (proportional to the module's mutant count, at least ``--min-per-module``), is run instead of
 all of them, and the kill rate is given with its 95 % confidence interval (Wilson, pooled; and
-the stratified estimate weighted by each module's mutant count).  Survivors triaged by hand as
+the stratified estimate weighted by each module's mutant count).  ``--rounds R`` runs the
+sample in R rounds over the modules (each round the next share of every module's seeded
+sample), so that a time box cuts every module short by about the same share instead of leaving
+the last modules out; a module whose tests fail on the unmutated code is reported not run, and
+the others still run.  Survivors triaged by hand as
 equivalent (no behaviour can tell them from the code) are listed in ``EQUIVALENT`` with why, and
 left out of the rate.  So are, without being run, the mutants of annotations in modules with
 ``from __future__ import annotations`` (strings never evaluated: ``float | None`` to
@@ -42,6 +46,7 @@ import json
 import math
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -594,6 +599,113 @@ def _items(tool: str, me: str, db: Path, src: Path, module: str) -> tuple[list[A
     return [i for i in every if i["job"] not in gone], notes
 
 
+def _unskip(db: Path, jobs: list[str]) -> None:
+    """Make ``jobs`` of session ``db`` pending again (their "not sampled" result removed)."""
+    import sqlite3
+
+    with sqlite3.connect(db) as con:
+        con.executemany("DELETE FROM work_results WHERE job_id = ?", [(j,) for j in jobs])
+
+
+def _pending(db: Path) -> list[str]:
+    """The jobs of session ``db`` that have no result (started and stopped by a time box)."""
+    import sqlite3
+
+    with sqlite3.connect(db) as con:
+        rows = con.execute(
+            "SELECT job_id FROM work_items WHERE job_id NOT IN (SELECT job_id FROM work_results)"
+        ).fetchall()
+    return [r[0] for r in rows]
+
+
+def _run_rounds(
+    args: argparse.Namespace,
+    items: dict[str, list[dict[str, Any]]],
+    notes: dict[str, list[str]],
+    sizes: dict[str, int],
+    paths: dict[str, tuple[Path, Path]],
+    report: dict[str, Any],
+    rng: random.Random,
+    deadline: dt.datetime | None,
+    cosmic: list[str],
+    tool: str,
+    me: str,
+    python: str,
+    src: Path,
+    env: dict[str, str],
+) -> None:
+    """Run the sampled mutants in ``args.rounds`` rounds over the modules: each round runs the
+    next share of every module's sample (in the seeded sample's order), so a time box cuts
+    every module's sample short by about the same share, not the last modules whole."""
+    chosen: dict[str, list[str]] = {}
+    sessions = paths[next(iter(paths))][1].parent
+    for module in items:
+        cfg, db = paths[module]
+        report["modules"][module] = {
+            "mutants": len(items[module]),
+            "annotation_mutants": len(notes[module]),
+            "sampled": sizes[module],
+        }
+        chosen[module] = rng.sample([i["job"] for i in items[module]], sizes[module])
+        skip_file = sessions / "skip.json"  # everything first: each round un-skips its share
+        skip_file.write_text(json.dumps([i["job"] for i in items[module]] + notes[module]))
+        _run([tool, me, _HELPER, "skip", str(db), str(skip_file)])
+    baselines: dict[tuple[str, ...], float] = {}  # [s] each test set's unmutated run
+    rounds = max(1, args.rounds)
+    boxed = False
+    for r in range(rounds):
+        for module in items:
+            share = math.ceil(sizes[module] / rounds)
+            jobs = chosen[module][r * share : (r + 1) * share]
+            if not jobs or boxed:
+                continue
+            entry = report["modules"][module]
+            cfg, db = paths[module]
+            left = None if deadline is None else (deadline - dt.datetime.now(dt.timezone.utc))
+            if left is not None and left.total_seconds() <= 0:
+                boxed = True
+                break
+            key = tuple(TESTS[module])
+            if key not in baselines:  # modules that share a test set share its baseline
+                try:
+                    baselines[key] = _baseline(module, python, src, env)
+                except SystemExit as failed:  # this module is not run; the others are
+                    baselines[key] = -1.0
+                    entry["not_run"] = str(failed)[-600:]
+            base = baselines[key]
+            if base < 0:
+                entry.setdefault("not_run", "its tests fail on the unmutated code")
+                continue
+            entry["baseline_s"] = round(base, 1)
+            text = re.sub(r"(?m)^timeout = .*$", f"timeout = {3 * base + 10:.1f}", cfg.read_text())
+            cfg.write_text(text)
+            _unskip(db, jobs)
+            execute = subprocess.Popen(
+                ["nice", "-n", "19", *cosmic, "exec", str(cfg), str(db)],
+                cwd=src,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                start_new_session=True,  # its tests too: a time box ends the whole group
+            )
+            try:
+                execute.wait(None if left is None else max(1.0, left.total_seconds() - base))
+            except subprocess.TimeoutExpired:
+                os.killpg(execute.pid, signal.SIGKILL)
+                execute.wait()
+                entry["time_boxed"] = True
+                boxed = True
+            _run(["git", "-C", str(src), "checkout", "--quiet", "--", module])  # a killed exec
+            stopped = _pending(db)  # un-skipped but not run before the time box: not sampled
+            if stopped:
+                skip_file = sessions / "skip.json"
+                skip_file.write_text(json.dumps(stopped))
+                _run([tool, me, _HELPER, "skip", str(db), str(skip_file)])
+        if boxed:
+            break
+    report["rounds"] = rounds
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == _HELPER:
         _db_helper(sys.argv[2:])
@@ -606,6 +718,13 @@ def main() -> None:
     parser.add_argument("--sample", type=int, default=0, help="mutants to run (0: all of them)")
     parser.add_argument("--min-per-module", type=int, default=8)
     parser.add_argument("--seed", type=int, default=20)
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="run the sample in this many rounds over the modules (a time box then cuts "
+        "every module short, not the last ones whole)",
+    )
     parser.add_argument("--until", help="UTC HH:MM: start no mutant after it (time box)")
     parser.add_argument(
         "--report-only",
@@ -687,52 +806,41 @@ def main() -> None:
     survivors: list[dict[str, Any]] = []
     equivalents: list[dict[str, Any]] = []
     started = time.monotonic()
-    baselines: dict[tuple[str, ...], float] = {}  # [s] each test set's unmutated run
+    if not args.report_only:
+        _run_rounds(
+            args,
+            items,
+            notes,
+            sizes,
+            paths,
+            report,
+            rng,
+            deadline,
+            cosmic,
+            tool,
+            me,
+            python,
+            src,
+            env,
+        )
     for module in items:
         cfg, db = paths[module]
-        entry: dict[str, Any] = {
-            "mutants": counts[module],
-            "annotation_mutants": len(notes[module]),
-            "sampled": sizes[module],
-        }
-        report["modules"][module] = entry
-        if not args.report_only:
-            chosen = set(rng.sample([i["job"] for i in items[module]], sizes[module]))
-            skip = [i["job"] for i in items[module] if i["job"] not in chosen] + notes[module]
-            skip_file = sessions / "skip.json"
-            skip_file.write_text(json.dumps(skip))
-            _run([tool, me, _HELPER, "skip", str(db), str(skip_file)])
-            left = None if deadline is None else (deadline - dt.datetime.now(dt.timezone.utc))
-            if left is not None and left.total_seconds() <= 0:
-                entry["not_run"] = "time box reached before this module"
-                continue
-            key = tuple(TESTS[module])
-            if key not in baselines:  # modules that share a test set share its baseline
-                baselines[key] = _baseline(module, python, src, env)
-            base = baselines[key]
-            entry["baseline_s"] = round(base, 1)
-            text = cfg.read_text().replace("timeout = 600.0", f"timeout = {3 * base + 10:.1f}")
-            cfg.write_text(text)
-            execute = subprocess.Popen(
-                ["nice", "-n", "19", *cosmic, "exec", str(cfg), str(db)],
-                cwd=src,
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-                start_new_session=True,  # its tests too: a time box ends the whole group
-            )
-            try:
-                execute.wait(None if left is None else max(1.0, left.total_seconds() - base))
-            except subprocess.TimeoutExpired:
-                os.killpg(execute.pid, signal.SIGKILL)
-                execute.wait()
-                entry["time_boxed"] = True
-            _run(["git", "-C", str(src), "checkout", "--quiet", "--", module])  # a killed exec
+        entry = report["modules"].setdefault(
+            module,
+            {
+                "mutants": counts[module],
+                "annotation_mutants": len(notes[module]),
+                "sampled": sizes[module],
+            },
+        )
         results = json.loads(
             _run([tool, me, _HELPER, "results", str(db)], capture_output=True).stdout
         )
         if args.report_only and not any(i["skipped"] for i in items[module]):
             entry.update(sampled=0, not_run="not started")  # the run was stopped before it
+            continue
+        if not results:
+            entry.setdefault("not_run", "time box reached before this module")
             continue
         real, equivalent = _summarise(module, entry, results, src)
         if args.recheck and real:
@@ -746,6 +854,7 @@ def main() -> None:
         equivalents += equivalent
 
     report["sample"] = sum(e["sampled"] for e in report["modules"].values())
+    report["scored_run"] = sum(e.get("run", 0) for e in report["modules"].values())
     report.update(_rates(report, counts))
     report.update(
         minutes=round((time.monotonic() - started) / 60, 1),
