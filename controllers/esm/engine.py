@@ -3,7 +3,8 @@
 ``Engine(network).step(inputs)``:
 
 1. **latch** the inputs that arrived since the last tick: client events into a bounded FIFO
-   inbox, motion finished/failed events and driver faults into a bounded list of facts,
+   inbox, motion finished/failed events, driver faults and a network's peer lost/joined
+   into a bounded list of facts,
    sensor samples into their variables;
 2. **timers**: each timed transition counts the ticks its source state and guard have held
    (saturating at its bound; reset when it fires or is disabled);
@@ -46,6 +47,8 @@ __all__ = [
     "Input",
     "MotionFailed",
     "MotionFinished",
+    "PeerJoined",
+    "PeerLost",
     "Rejection",
     "SensorSample",
     "Snapshot",
@@ -85,6 +88,25 @@ class DriverFault:
 
 
 @dataclass(frozen=True)
+class PeerLost:
+    """The peer rig ``peer`` of a network went silent (raises ``lost(peer)``).
+
+    The daemon raises it when no valid heartbeat came from the peer for the network's
+    ``peer_lost`` on its own clock, or the peer's liveliness token went (docs/networks.md).
+    """
+
+    peer: str
+
+
+@dataclass(frozen=True)
+class PeerJoined:
+    """The peer rig ``peer`` of a network is heard again, or for the first time (raises
+    ``joined(peer)``)."""
+
+    peer: str
+
+
+@dataclass(frozen=True)
 class SensorSample:
     """A new value of a sensor declared under ``inputs.sensors``."""
 
@@ -92,7 +114,9 @@ class SensorSample:
     value: Value
 
 
-Input = ClientEvent | MotionFinished | MotionFailed | DriverFault | SensorSample
+Input = (
+    ClientEvent | MotionFinished | MotionFailed | DriverFault | PeerLost | PeerJoined | SensorSample
+)
 
 
 @dataclass(frozen=True)
@@ -310,6 +334,10 @@ class Engine:
             keys = {f"failed({event.motion})"}
         elif isinstance(event, DriverFault):
             keys = {"fault", f"fault({event.joint})", f"fault({event.joint},{event.kind})"}
+        elif isinstance(event, PeerLost):
+            keys = {f"lost({event.peer})"}
+        elif isinstance(event, PeerJoined):
+            keys = {f"joined({event.peer})"}
         else:
             return frozenset()
         return frozenset(keys & self.network.fact_keys)

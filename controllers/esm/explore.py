@@ -23,6 +23,8 @@ from .engine import (
     Input,
     MotionFailed,
     MotionFinished,
+    PeerJoined,
+    PeerLost,
     Rejection,
     SensorSample,
 )
@@ -616,13 +618,17 @@ class EngineExplorer(Explorer):
             for m, n in network.ends_within.items()
             if f"finished({m})" in network.fact_keys or f"failed({m})" in network.fact_keys
         }
-        self.fault_choices: list[DriverFault] = []
+        self.fault_choices: list[Input] = []  # facts that may come at any time: faults, peers
         for key in sorted(network.fact_keys):
             if key == "fault":
                 self.fault_choices.append(DriverFault("<any joint>", ""))
             elif key.startswith("fault("):
                 args = key[6:-1].split(",")
                 self.fault_choices.append(DriverFault(args[0], args[1] if len(args) > 1 else ""))
+            elif key.startswith("lost("):
+                self.fault_choices.append(PeerLost(key[5:-1]))
+            elif key.startswith("joined("):
+                self.fault_choices.append(PeerJoined(key[7:-1]))
         self._always: list[Choice] = [(None, "", 0, frozenset(), None)]  # then each client event
         for c in self.client_choices:
             assert isinstance(c, ClientEvent)
@@ -1083,6 +1089,10 @@ def _describe_input(i: Input) -> str:
         return f"failed({i.motion})"
     if isinstance(i, DriverFault):
         return f"fault({i.joint}{',' + i.kind if i.kind else ''})"
+    if isinstance(i, PeerLost):
+        return f"lost({i.peer})"
+    if isinstance(i, PeerJoined):
+        return f"joined({i.peer})"
     return f"sensor {i.name} = {i.value}"
 
 

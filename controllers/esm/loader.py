@@ -80,7 +80,7 @@ MAX_SLOTS = 2000
 MAX_TEXT = 200_000
 """The most characters of text (transitions, guards, properties, names) in one behaviour:
 parsing and type-checking cost about 6 µs a character, so this bounds a load to about 1 s."""
-_RESERVED = KEYWORDS | {"state", "finished", "failed", "fault"}
+_RESERVED = KEYWORDS | {"state", "finished", "failed", "fault", "lost", "joined"}
 
 
 def load_network_text(
@@ -230,6 +230,7 @@ class _Loader(TransitionReader):
         self.symbols: set[str] = set()
         self.motions_played: set[str] = set()
         self.frames_tracked: set[str] = set()
+        self.peers: tuple[str, ...] = ()
 
     def err(self, path: KeyPath, problem: str) -> ConfigError:
         return self.doc.error(path, problem)
@@ -308,6 +309,7 @@ class _Loader(TransitionReader):
             abstract_values=_abstract_values(variables, self.uses),
             warnings=result.warnings,
             frames_tracked=frozenset(self.frames_tracked),
+            peers=self.peers,
             ends_within=ends_within,
             slot_names=tuple(self.slot_names),
             params=dict(self.params),
@@ -415,8 +417,13 @@ class _Loader(TransitionReader):
         client: dict[str, Type | None] = {}
         sensors: dict[str, tuple[Type, Any, KeyPath]] = {}
         inputs = check_keys(
-            self.doc, ("inputs",), top.get("inputs", {}) or {}, ("client", "sensors"), "inputs"
+            self.doc,
+            ("inputs",),
+            top.get("inputs", {}) or {},
+            ("client", "sensors", "peers"),
+            "inputs",
         )
+        self.peers = self._peers(inputs.get("peers"))
         raw_client = inputs.get("client", []) or []
         items: list[tuple[KeyPath, str, Any]] = []
         if isinstance(raw_client, list):
@@ -457,6 +464,22 @@ class _Loader(TransitionReader):
             _name(self.doc, ("outputs", i), c, "an output channel") for i, c in enumerate(raw_out)
         ]
         return client, sensors, outputs
+
+    def _peers(self, raw: Any) -> tuple[str, ...]:
+        """``inputs: {peers: [arm, hand]}``: the rigs whose ``lost(peer)`` / ``joined(peer)``
+        facts the behaviour may wait for (a network file binds them, docs/networks.md)."""
+        if raw is None:
+            return ()
+        path: KeyPath = ("inputs", "peers")
+        if not isinstance(raw, list):
+            raise self.err(path, "must be a list of peer rig names, e.g. peers: [arm]")
+        out: list[str] = []
+        for i, item in enumerate(raw):
+            name = _name(self.doc, (*path, i), item, "a peer rig's name")
+            if name in out:
+                raise self.err((*path, i), f"peer {name!r} is listed twice")
+            out.append(name)
+        return tuple(out)
 
     def _typed_initial(self, path: KeyPath, value: Any, what: str) -> tuple[Type, Any, KeyPath]:
         initial: Any = None

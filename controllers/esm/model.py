@@ -251,6 +251,8 @@ class Network:
             constants, and the bounds); other slots are explored over their whole range.
         frames_tracked: frames that ``ik.track`` may track (each raises ``finished(frame)``
             once its target is reached, ``failed(frame)`` if it goes out of reach).
+        peers: the peer rigs declared under ``inputs: {peers: […]}``, whose ``lost(peer)`` /
+            ``joined(peer)`` facts transitions may wait for (a network file binds them).
         params: the parameters (``params:``) with the values the network was built with
             (overrides applied).
         assumptions: the ``assume:`` conditions (each held at load) and where they are.
@@ -284,6 +286,7 @@ class Network:
     abstract_values: Mapping[int, tuple[Value, ...]] = field(default_factory=dict)
     slot_names: tuple[str, ...] = ()
     frames_tracked: frozenset[str] = frozenset()
+    peers: tuple[str, ...] = ()
     params: Mapping[str, Param] = field(default_factory=dict)
     assumptions: tuple[tuple[str, SourceSpan], ...] = ()
     possibly: tuple[Property, ...] = ()

@@ -47,6 +47,7 @@ from .tree import (
 __all__ = [
     "MAX_EXPR_NESTING",
     "MAX_NUMBER_DIGITS",
+    "PEER_FACTS",
     "Assign",
     "Binary",
     "Call",
@@ -80,7 +81,9 @@ MAX_NUMBER_DIGITS = 40
 """The most characters in a number literal (an int below 10^40, or a float's digits)."""
 
 KEYWORDS = frozenset({"and", "or", "not", "in", "true", "false", "on", "when", "after", "priority"})
-FACT_KINDS = ("finished", "failed", "fault")
+FACT_KINDS = ("finished", "failed", "fault", "lost", "joined")
+PEER_FACTS = ("lost", "joined")
+"""Facts about a peer rig of a network (docs/networks.md): ``lost(arm)``, ``joined(arm)``."""
 
 
 class SyntaxProblem(ValueError):
@@ -307,6 +310,10 @@ class _Parser:
                 while self.accept("OP", ","):
                     args.append(self.name(f"a name inside {tok.text}(...)").text)
                 self.expect("OP", ")", "')'")
+            if tok.text in PEER_FACTS and len(args) != 1:
+                raise SyntaxProblem(
+                    f"{tok.text}(...) takes the peer rig's name, e.g. {tok.text}(arm)", tok.col
+                )
             if tok.text != "fault" and len(args) != 1:
                 raise SyntaxProblem(
                     f"{tok.text}(...) takes the motion's name, e.g. {tok.text}(hop)", tok.col

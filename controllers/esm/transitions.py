@@ -20,6 +20,7 @@ from .model import CommandOp, Machine, Transition, Write
 from .params import Param, ParamValue, constant, substitute_transition, time_power
 from .scopes import MachineScope
 from .syntax import (
+    PEER_FACTS,
     Call,
     FactTrigger,
     LabelTrigger,
@@ -91,6 +92,7 @@ class TransitionReader:
     doc: ConfigDocument
     rate: float | None
     client: dict[str, Type | None]
+    peers: tuple[str, ...]
     symbols: set[str]
     motions_played: set[str]
     frames_tracked: set[str]
@@ -288,6 +290,17 @@ class TransitionReader:
             event = fact = f"{kind}({','.join(args)})" if args else kind
             if kind in ("finished", "failed"):
                 motion_refs.append(args[0])
+            elif kind in PEER_FACTS and args[0] not in self.peers:
+                known = (
+                    f"the peers declared: {', '.join(self.peers)}"
+                    if self.peers
+                    else "no peer is declared"
+                )
+                raise problem(
+                    f"{kind}({args[0]}) names a peer rig the behaviour does not declare"
+                    f"{did_you_mean(args[0], self.peers)} ({known}); declare it under "
+                    f"inputs: {{peers: [{args[0]}]}}"
+                )
         guard: Typed | None = None
         try:
             if syn.guard is not None:

@@ -129,7 +129,8 @@ class LabelTrigger:
 
 @dataclass(frozen=True, slots=True)
 class FactTrigger:
-    """``on finished(m)``, ``on failed(m)``, ``on fault``, ``on fault(joint[, kind])``."""
+    """``on finished(m)``, ``on failed(m)``, ``on fault``, ``on fault(joint[, kind])``,
+    ``on lost(peer)``, ``on joined(peer)``."""
 
     kind: str
     args: tuple[str, ...]
