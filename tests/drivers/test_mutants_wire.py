@@ -11,9 +11,13 @@ Length byte = parameters + 2; a WRITE's parameters are the address and the data:
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 import dynamixel_sdk
 import pytest
 import scservo_sdk
+import serial
 
 from motiond.drivers import (
     BusConfig,
@@ -113,3 +117,101 @@ def test_a_protocol_1_write_longer_than_its_length_byte_is_refused_before_sendin
         with pytest.raises(UnsupportedOperation, match=rf"\(got {address}, {n} B\)"):
             wire.read(1, address, n)
     assert sim.packets == sent  # nothing reached the line
+
+
+PRESENT_POSITION_X = 132  # XL330 control table: Present Position, 4 bytes
+
+
+def test_a_late_fast_sync_read_reply_complete_too_soon_is_not_the_answer() -> None:
+    """A Fast Sync Read reply delayed past its request's timeout lands in the next request's
+    window — complete sooner after that request than its whole reply can cross the wire: it
+    is a late answer to the earlier request and is dropped (one stray); the answer taken is
+    the servos' position now, as a plain READ of each servo gives it."""
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids],
+                       faults=FaultInjector())  # fmt: skip
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    first = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert first.missing == []
+    stale = {i: first.replies[i].data for i in ids}
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=0.00205))  # fmt: skip
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == ids  # timed out
+    reply_bytes = 8 + len(ids) * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC
+    request_bytes = 14 + len(ids)
+    byte_time = 10 / 1_000_000  # [s] 8N1 at 1 Mbit/s
+    landed = sim.next_arrival(reply_bytes)  # the late reply's last byte reaches the host
+    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
+    assert landed is not None
+    # The scenario: complete after a packet of one servo's size could be, before all three.
+    assert sent + (request_bytes + 8 + 8) * byte_time < landed
+    assert landed < sent + (request_bytes + reply_bytes) * byte_time
+    for i in ids:
+        sim.servo(i).firmware.position += 0.5  # [rad] the servos moved since
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert res.missing == []
+    assert res.stray == 1
+    now = {i: res.replies[i].data for i in ids}
+    assert all(now[i] != stale[i] for i in ids)
+    assert now == {i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids}
+
+
+def test_pyserial_raises_type_error_when_its_descriptor_is_closed_under_a_read() -> None:
+    main, follower = os.openpty()
+    try:
+        ser = serial.Serial(os.ttyname(follower), timeout=0.01)
+        fd, ser.fd = ser.fd, None  # what Serial.close() leaves while another thread reads
+        with pytest.raises(TypeError, match=r"argument must be an int"):
+            ser.read(1)
+        os.close(fd)
+    finally:
+        os.close(main)
+        os.close(follower)
+
+
+class _ReadBreaksOnce:
+    """The simulator's line, whose read raises as pyserial's does when the device goes away
+    under it — once, when ``after`` bytes have been read since :meth:`arm`."""
+
+    def __init__(self, line: Any) -> None:
+        self._line = line
+        self._left: int | None = None
+
+    def arm(self, after: int) -> None:
+        self._left = after
+
+    def read(self, size: int = 1) -> bytes:
+        if self._left is not None and self._left <= 0:
+            self._left = None
+            raise TypeError("argument must be an int, or have a fileno() method.")
+        data: bytes = self._line.read(size)
+        if self._left is not None:
+            self._left -= len(data)
+        return data
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+def test_a_read_that_breaks_inside_a_sync_read_is_a_corrupt_reply_not_a_silence() -> None:
+    """The line breaks while servo 2's status packet arrives: its answer is lost, servos 1 and
+    3 are taken, and the read says it saw trouble on the line (not silent): a silent read
+    would take servo 2 out of the group as a servo that does not answer."""
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids])
+    line = _ReadBreaksOnce(sim.port)
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=line,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids).missing == []
+    status = 11 + 4  # e-Manual: a status packet is 11 bytes and its parameters
+    line.arm(after=status + 3)  # inside servo 2's packet
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert res.missing == [2]
+    assert sorted(res.replies) == [1, 3]
+    assert res.corrupt == 1
+    assert res.silent is False
