@@ -2,7 +2,8 @@
 docs/testing.md): the AX-12A's alarm is released with torque off, the not-armed error names
 each read-back that failed, a servo that still reports a hardware error with torque on is not
 called recovered, ``stats.recoveries`` counts recoveries, and the Bus Watchdog is armed at its
-period (a survivor of the run of 21 Dec 2026, 13:28: a positive period disarmed it).
+period (a survivor of the run of 21 Dec 2026, 13:28: a positive period disarmed it), and a
+servo whose alarm release failed is not later taken for one that reset (bus_recovery.py:136).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -111,3 +112,30 @@ def test_the_bus_watchdog_is_armed_at_its_period_and_disarmed_by_none(
     for sid in (1, 2):
         sim = rig.sim.servo(sid)
         assert sim.table.get("Bus Watchdog") == raw, sid
+
+
+def test_an_ax_whose_alarm_release_failed_is_not_taken_for_a_reset_after_a_silence() -> None:
+    """A hot AX-12A: the release writes Torque Enable 0 and fails (Torque Limit stays 0 while
+    the cause persists).  Its torque is off since then, as the bus knows: when it goes silent
+    and answers again, Torque Enable reading 0 is no sign that it reset (TORQUE_LOST means
+    torque came back off although it was on — the loop would re-arm it as a reset servo)."""
+    rig = build_rig("AX-12A", 2, positions=[0.0, 0.0], health_period=0.05)
+    rig.bus.enable_torque()
+    sim = rig.sim.servo(1)
+    sim.firmware.temperature = 85.0  # above its Temperature Limit (70 °C)
+    rig.sim.step(0.002)
+    assert rig.bus.read_state(health=True).faults[0] & Fault.OVERHEATING
+    assert not rig.bus.recover(1)
+    assert "Torque Limit reads 0" in str(rig.bus.recovery_error)
+    assert sim.table.get("Torque Enable") == 0  # the release left it off
+    t = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=1, at=t, until=t + 0.05))
+    for _ in range(100):
+        rig.sim.step(0.005)
+        state = rig.bus.read_state()
+    assert rig.bus.stats.timeouts >= 1  # silent ...
+    assert rig.bus.stats.probes >= 1  # ... then back
+    assert state.fresh.all()
+    assert not state.faults[0] & Fault.TORQUE_LOST
+    assert state.faults[0] & Fault.OVERHEATING
+    assert sim.table.get("Torque Enable") == 0
