@@ -23,7 +23,7 @@ for work that will not run.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from motiond.controllers.esm import (
     DriverFault,
@@ -44,6 +44,9 @@ from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_servos import ServoActions
 from motiond.daemon.loop_state import LoopState
 from motiond.daemon.service import CommandOutcome, PlanPath, Pose, Torque
+
+if TYPE_CHECKING:
+    from motiond.daemon.frame_stream import StreamedTargets
 
 __all__ = [
     "OUTPUT_HANDLERS",
@@ -95,6 +98,9 @@ class BehaviourStage:
         self._dispatched: list[dict[str, Any]] = []
         """What this tick's outputs started or failed to start (motion id, name, status,
         reason): the answer of the client events taken in this tick."""
+        self.streams: StreamedTargets | None = None
+        """The targets another rig streams to this one (a network's ``streams:``; None:
+        every target is its ``targets:`` value)."""
 
     def attach(self, behaviour: RigBehaviour) -> None:
         """Use ``behaviour``'s clips and poses, and run its network (if any) every tick."""
@@ -111,6 +117,8 @@ class BehaviourStage:
         if engine is None:
             s.esm_inputs.clear()  # nothing listens (nothing appends either, without a network)
             return
+        if self.streams is not None:  # streamed targets retarget their trackers first
+            self.streams.step(t)
         inputs, s.esm_inputs = s.esm_inputs, []
         self._tick_faults = tuple(i for i in inputs if isinstance(i, DriverFault))
         result = engine.step(inputs)
@@ -251,9 +259,9 @@ class BehaviourStage:
             self._unsupported(name, args, t)
             return
         frame, target = str(args[0]), str(args[1])
-        point = self.behaviour.targets.get(target)
-        if point is None:
-            outcome = CommandOutcome(False, f"no target {target!r} in targets:")
+        point = self._target(target)
+        if isinstance(point, str):
+            outcome = CommandOutcome(False, point)
         else:
             outcome = self.cartesian.plan_path(PlanPath(frame, point), t, origin="behaviour")
         self._started_or_failed(f"path:{frame}", frame, outcome, t)
@@ -309,11 +317,13 @@ class BehaviourStage:
             self._unsupported(name, args, t)
             return
         frame, target = str(args[0]), str(args[1])
-        point = self.behaviour.targets.get(target)
-        if point is None:
-            outcome = CommandOutcome(False, f"no target {target!r} in targets:")
+        point = self._target(target)
+        if isinstance(point, str):
+            outcome = CommandOutcome(False, point)
         else:
             outcome = self.cartesian.pose(Pose(frame, point), t, origin="ik")
+        if outcome.accepted and self.streams is not None:  # follow a streamed target
+            self.streams.tracking(frame, target, int(outcome.data["motion_id"]))
         if outcome.accepted:
             self._dispatched.append(
                 {
@@ -344,6 +354,16 @@ class BehaviourStage:
                     "reason": outcome.reason,
                 },
             )
+
+    def _target(self, target: str) -> tuple[float, float, float] | str:
+        """The named target [m]: a stream's fresh sample, else its ``targets:`` value; a
+        refusal (str) when it has neither (or its stream's sample is stale)."""
+        if self.streams is not None:
+            streamed = self.streams.point(target)
+            if streamed is not None:
+                return streamed
+        point = self.behaviour.targets.get(target)
+        return f"no target {target!r} in targets:" if point is None else point
 
     def _output_stop_tracking(self, name: str, args: tuple[object, ...], t: float) -> None:
         """``ik.stop([frame])``: stop tracking with ``frame``, or every tracking."""

@@ -27,7 +27,13 @@ from motiond.daemon.loop_motions import MotionStage
 from motiond.daemon.loop_state import LoopState
 from motiond.daemon.service import CommandOutcome, PlanPath, Pose
 
-__all__ = ["CartesianTargets"]
+__all__ = ["STREAM_IK_ITERATIONS", "CartesianTargets"]
+
+STREAM_IK_ITERATIONS = 20
+"""LM iterations of a streamed target's retarget (:meth:`CartesianTargets.retarget_tracker`),
+warm-started at the last goal's solution: a sample moves at most a few cm from it (measured
+0.1–0.2 ms when it converges, ≤ 0.7 ms when it does not, against 10–14 ms for the goal search
+with restarts, more than a 200 Hz tick)."""
 
 
 class CartesianTargets:
@@ -83,6 +89,38 @@ class CartesianTargets:
         return self.motions.plan(
             job, idx, t, f"path:{c.frame}", origin, fact=c.frame, show=not c.start
         )
+
+    def retarget_tracker(self, frame: str, position: tuple[float, float, float]) -> CommandOutcome:
+        """Retarget the tracker of ``frame`` to ``position`` [m] for a streamed target
+        (:mod:`motiond.daemon.frame_stream`): IK warm-started at its last goal's solution with
+        ``STREAM_IK_ITERATIONS`` iterations, never the search with restarts (too long for a
+        tick); a point it cannot reach is refused and the tracker keeps its goal."""
+        s = self.state
+        k = s.tick_count
+        rig = self.model
+        active = next(
+            (a for a in s.active if a.tracker is not None and a.tracker.frame == frame), None
+        )
+        if rig is None or active is None or active.tracker is None or active.goal_q is None:
+            return CommandOutcome(False, f"no tracker of {frame} to retarget", k)
+        c = Pose(frame, position)
+        options = IKOptions(locked=rig.virtual, max_iterations=STREAM_IK_ITERATIONS)
+        res = solve_ik(rig.ik_model, _task(c), q0=active.goal_q, options=options)
+        if not res.success:
+            where = ", ".join(f"{x:.4f}" for x in position)
+            return CommandOutcome(
+                False,
+                f"no IK solution for {frame} at [{where}] m within the soft limits near its "
+                f"last target (the nearest it got is {res.position_error * 1000:.1f} mm away): "
+                "out of reach",
+                k,
+            )
+        try:
+            active.tracker.retarget(position, None, solution=res.q)
+        except MotionError as exc:
+            return CommandOutcome(False, str(exc), k)
+        active.goal_q = res.q
+        return CommandOutcome(True, f"tracking: {frame} retargeted (stream)", k)
 
     def _pose_goto(self, rig: RigModel, c: Pose, t: float, origin: str) -> CommandOutcome:
         """One IK solve within the soft limits, then a minimum-jerk goto of ``c.duration``."""
