@@ -29,9 +29,10 @@ from motiond.daemon.service import (
     CommandOutcome,
     EventLogEntry,
     RigInfo,
+    SendEvent,
     validate,
 )
-from motiond.daemon.telemetry import MotionRecord, Status
+from motiond.daemon.telemetry import MotionRecord, NetworkStatus, Status
 
 if TYPE_CHECKING:
     from motiond.daemon.rig_views import RigViews
@@ -64,6 +65,8 @@ class LoopService:
     ) -> None:
         self._info = info
         self._diagram = diagram
+        self._refused_events: Mapping[str, str] = {}
+        self._network_view: Callable[[], NetworkStatus] | None = None
         self._lock = threading.Lock()
         self._inbox: deque[PendingCommand] = deque()
         self._plans: deque[PlanDone] = deque()
@@ -74,6 +77,7 @@ class LoopService:
         self._snapshot = Status.starting(info.name)
         self._closed = ""
         self._listeners: tuple[Callable[[], None], ...] = ()
+        self._log_listeners: tuple[Callable[[], None], ...] = ()
         self._motions: OrderedDict[int, dict[str, Any]] = OrderedDict()
 
     # --- clients -------------------------------------------------------------------------------
@@ -89,8 +93,21 @@ class LoopService:
         self._info = info
 
     def snapshot(self) -> Status:
-        """The latest published state (immutable; replaced whole after each publish)."""
-        return self._snapshot
+        """The latest published state (immutable; replaced whole after each publish), with the
+        network part's peers as they are now when the daemon runs one."""
+        view = self._network_view
+        if view is None:
+            return self._snapshot
+        return self._snapshot.model_copy(update={"network": view()})
+
+    def refuse_events(self, reasons: Mapping[str, str]) -> None:
+        """Refuse the client events ``reasons`` names from now on, each with its reason (a
+        network's link delivers them: ``motiond --network``)."""
+        self._refused_events = dict(reasons)
+
+    def attach_network_view(self, view: Callable[[], NetworkStatus] | None) -> None:
+        """Show ``view()`` as the ``network`` of every snapshot (None: no network)."""
+        self._network_view = view
 
     def submit(self, command: Command) -> Future[CommandOutcome]:
         """Queue ``command`` for the next tick.
@@ -100,6 +117,14 @@ class LoopService:
         """
         validate(command, self._info)
         future: Future[CommandOutcome] = Future()
+        refused = (
+            self._refused_events.get(command.label) if isinstance(command, SendEvent) else None
+        )
+        if refused is not None:  # a network's link delivers it: the model has no client there
+            snap = self._snapshot
+            self.log(snap.tick, snap.time, "rejected", {"command": "SendEvent", "reason": refused})
+            future.set_result(CommandOutcome(False, refused, snap.tick))
+            return future
         with self._lock:
             if self._closed:
                 reason = self._closed
@@ -201,14 +226,34 @@ class LoopService:
 
         return remove
 
+    def add_log_listener(self, listener: Callable[[], None]) -> Callable[[], None]:
+        """Call ``listener()`` after every event-log entry (on the loop's thread, mid-tick);
+        returns its remover.
+
+        As for :meth:`add_publish_listener`, the listener only hands over (``threading.Event
+        .set``): the Zenoh publisher uses it to send a transition the moment it is logged
+        rather than at the next telemetry publish.
+        """
+        with self._lock:
+            self._log_listeners = (*self._log_listeners, listener)
+
+        def remove() -> None:
+            with self._lock:
+                self._log_listeners = tuple(f for f in self._log_listeners if f is not listener)
+
+        return remove
+
     def log(self, tick: int, time: float, kind: str, data: Mapping[str, Any]) -> int:
-        """Append an event log entry; returns its sequence number."""
+        """Append an event log entry (and tell the log listeners); returns its sequence
+        number."""
         with self._lock:
             seq = next(self._seq)
             self._log.append(EventLogEntry(seq, tick, time, kind, MappingProxyType(dict(data))))
             self._last_seq = seq
             if kind == "motion" and isinstance(data.get("id"), int):
                 self._record_motion(seq, tick, time, data)
+        for listener in self._log_listeners:
+            listener()
         return seq
 
     def _record_motion(self, seq: int, tick: int, time: float, data: Mapping[str, Any]) -> None:

@@ -19,8 +19,11 @@ tells a restarted daemon (its ``seq`` starts again) from a repeated message by `
 ``(run, seq)`` names an event once. Event samples also carry the session's Zenoh timestamp
 (hybrid logical clock of the sender).
 
-The work happens on a thread of its own, woken by the loop's publish hand-off
-(:meth:`LoopService.add_publish_listener`: the loop only sets an event) — never on the tick.
+The work happens on a thread of its own — never on the tick — woken by the loop's publish
+hand-off (:meth:`LoopService.add_publish_listener`) for telemetry and status, and by each new
+event-log entry (:meth:`LoopService.add_log_listener`) for events, which so go out the moment
+they are logged rather than at the next telemetry publish; either way the loop only sets a
+``threading.Event``.
 Telemetry and status are sent with congestion control *drop* (a slow subscriber loses
 snapshots, it never delays the publisher); events with *block*, so that none is lost while a
 subscriber keeps up.
@@ -45,7 +48,11 @@ __all__ = ["EVENT_POLL", "ZenohPublisher"]
 _log = logging.getLogger(__name__)
 
 EVENT_POLL = 0.02
-"""Longest wait between two looks at the event log when the loop publishes nothing [s]."""
+"""Longest wait between two looks at the event log when the service has no log listener [s]."""
+
+SAFETY_POLL = 1.0
+"""Longest wait between two looks at the event log when the log listener wakes the publisher
+at each entry [s] (a safety net only: no entry waits for it)."""
 
 
 def _chunk(kind: str) -> str:
@@ -63,10 +70,19 @@ class ZenohPublisher:
         rig: the rig's name.
         run: this daemon run's id (the samples' attachment).
         status_rate: how often ``status`` is published [Hz].
+        poll: longest wait between two looks at the event log [s] (default: ``SAFETY_POLL``
+            when the service tells each publish and each new entry, else ``EVENT_POLL``).
     """
 
     def __init__(
-        self, session: Any, service: RigService, rig: str, run: str, status_rate: float
+        self,
+        session: Any,
+        service: RigService,
+        rig: str,
+        run: str,
+        status_rate: float,
+        *,
+        poll: float | None = None,
     ) -> None:
         import zenoh
 
@@ -79,7 +95,12 @@ class ZenohPublisher:
         self._wake = threading.Event()
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
-        self._remove: Callable[[], None] | None = None
+        self._removers: list[Callable[[], None]] = []
+        told = all(
+            callable(getattr(service, name, None))
+            for name in ("add_publish_listener", "add_log_listener")
+        )
+        self.poll = poll if poll is not None else SAFETY_POLL if told else EVENT_POLL
         self._token: Any = None
         self._publishers: dict[str, Any] = {}
         self.published = {"telemetry": 0, "status": 0, "events": 0}
@@ -98,17 +119,18 @@ class ZenohPublisher:
             ),
         }
         self._token = self.session.liveliness().declare_token(rig_key(self.rig, "alive"))
-        listen = getattr(self.service, "add_publish_listener", None)
-        if callable(listen):
-            self._remove = listen(self._wake.set)
+        for name in ("add_publish_listener", "add_log_listener"):
+            listen = getattr(self.service, name, None)
+            if callable(listen):
+                self._removers.append(listen(self._wake.set))
         self._thread = threading.Thread(target=self._run, name="motiond-zenoh-pub", daemon=True)
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stop publishing; the liveliness token goes (peers see ``alive`` deleted)."""
-        if self._remove is not None:
-            self._remove()
-            self._remove = None
+        for remove in self._removers:
+            remove()
+        self._removers = []
         self._stopping.set()
         self._wake.set()
         if self._thread is not None:
@@ -134,7 +156,7 @@ class ZenohPublisher:
         status_due = 0.0
         polled = not callable(getattr(self.service, "add_publish_listener", None))
         while not self._stopping.is_set():
-            woke = self._wake.wait(EVENT_POLL)
+            woke = self._wake.wait(self.poll)
             if self._stopping.is_set():
                 return
             if woke or polled:
