@@ -1,17 +1,23 @@
 """Bring-up behaviours the mutation run found unchecked (docs/testing.md, drivers/bus_bring_up.py):
 a servo that refuses an item of the health block's Indirect Address map is named with the item
-it refused, as the e-Manual names it.
+it refused, as the e-Manual names it; and the Indirect Data layout check takes only the
+candidate that reads back exactly the probe's bytes (bus_bring_up.py:405).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
-register mapped there).
+register mapped there); its own control tables for where Indirect Data 1 is
+(``sim_backend/tables/dynamixel_x.json``, one layout per firmware, from the e-Manual) and its
+Present Position, which an Indirect Address left pointing at it reads through Indirect Data.
 """
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
-from motiond.drivers import ServoRejected
+from motiond.drivers import BusConfig, Protocol, ServoBus, ServoConfig, ServoRejected
+from motiond.sim_backend import ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.control_table import ItemSpec, WriteRefusal
 
 from .conftest import build_rig
@@ -38,3 +44,34 @@ def test_a_refused_health_map_write_names_the_item_the_servo_refused() -> None:
     name, value = refused[0]
     assert name == "Indirect Address 1"  # the e-Manual's first slot (168)
     assert f"{name} = {value}: servo answered data range error" in str(err.value)
+
+
+def test_a_wrong_indirect_candidate_reading_high_bytes_is_not_taken() -> None:
+    """An XL330 on firmware 53 that kept the older layout (Indirect Data 1 at 208: the sources
+    disagree on which firmware has which), whose Indirect Address 17 and 18 another tool left
+    pointing at Present Position.  The check reads 224 first (the documented table for 53):
+    there, in this layout, are Indirect Data 17 and 18 — Present Position's low bytes, C0 08,
+    which compare greater than the probe's A8 AA but are not it.  Only 208 answers with the
+    probe's bytes, and the health read through it is the servo's own."""
+    clock = VirtualClock()
+    raw = 0x08C0  # Present Position: low byte 0xC0 > 0xA8
+    q = (raw - 2048) * 2 * math.pi / 4096  # [rad] XL330: 4096 counts a turn, 2048 at 0
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=q, firmware=53, indirect_data=208)],
+                       clock=clock)  # fmt: skip
+    servo = sim.servo(1)
+    assert servo.info.table.items["Indirect Data 1"].address == 208
+    servo.table.set("Indirect Address 17", 132)  # Present Position, bytes 0 and 1
+    servo.table.set("Indirect Address 18", 133)
+    assert servo.read(224, 2) == bytes([0xC0, 0x08])  # what the wrong candidate reads
+    servo.firmware.supply, servo.firmware.temperature = 5.3, 44.0
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=(ServoConfig(1, "XL330-M288", joint="j1"),),
+                    health_period=0.01)  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    report = bus.configure()
+    assert report.servos[0].indirect_data == 208
+    assert bus.model(1).table["Indirect Data 1"].address == 208
+    state = bus.read_state(health=True)
+    assert state.voltage[0] == pytest.approx(5.3, abs=0.05)
+    assert state.temperature[0] == pytest.approx(44.0, abs=1.0)
