@@ -31,6 +31,7 @@ a loaded host, more than a 200 Hz tick.
 from __future__ import annotations
 
 import contextlib
+import hmac
 import json
 import logging
 import math
@@ -49,6 +50,7 @@ from motiond.daemon.loop_events import LoopEvents
 from motiond.daemon.loop_state import LoopState
 from motiond.daemon.service import RigService
 from motiond.daemon.zenoh_config import rig_key
+from motiond.daemon.zenoh_links import mac_of
 
 __all__ = [
     "DEFAULT_RATE",
@@ -56,6 +58,7 @@ __all__ = [
     "STREAM_IK_ITERATIONS",
     "FrameStreamReceiver",
     "FrameStreamSender",
+    "FrameStreams",
     "StreamBinding",
     "StreamInbox",
     "StreamSample",
@@ -346,6 +349,8 @@ class FrameStreamSender:
         model: the rig's kinematic model.
         home: the model's joints that no servo drives → their position [rad or m].
         world_from_base: the rig's base placement (4×4, world ← base).
+        key: the network key: each sample's attachment carries its HMAC-SHA256
+            (:func:`~motiond.daemon.zenoh_links.mac_of`; None: no MAC, loopback only).
     """
 
     def __init__(
@@ -358,6 +363,7 @@ class FrameStreamSender:
         model: KinematicModel,
         home: Mapping[str, float],
         world_from_base: Array,
+        key: bytes | None = None,
     ) -> None:
         for frame, rate in rates.items():
             model.frame_index(frame)  # an unknown frame: ModelError naming the frames
@@ -370,7 +376,8 @@ class FrameStreamSender:
         self.model = model
         self.world_from_base = np.asarray(world_from_base, dtype=np.float64)
         self._q = model.q_from(home)
-        self.attachment = json.dumps({"rig": rig, "run": run}, separators=(",", ":")).encode()
+        self.run = run
+        self.key = key
         self._wake = threading.Event()
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
@@ -458,7 +465,12 @@ class FrameStreamSender:
             "seq": self.published[frame],
         }
         payload = json.dumps(body, allow_nan=False, separators=(",", ":")).encode()
-        self._publishers[frame].put(payload, attachment=self.attachment)
+        meta: dict[str, str] = {"rig": self.rig, "run": self.run}
+        if self.key is not None:
+            key_expr = frame_key(self.rig, frame)
+            meta["mac"] = mac_of(self.key, key_expr, payload, self.run, self.published[frame])
+        attachment = json.dumps(meta, separators=(",", ":")).encode()
+        self._publishers[frame].put(payload, attachment=attachment)
 
 
 class FrameStreamReceiver:
@@ -469,6 +481,8 @@ class FrameStreamReceiver:
         streams: the network's streams to this rig.
         inbox: where the samples go.
         world_from_base: this rig's base placement (4×4, world ← base).
+        key: the network key: a sample without its valid HMAC is dropped (None: no MAC is
+            checked, loopback only).
     """
 
     def __init__(
@@ -477,8 +491,10 @@ class FrameStreamReceiver:
         streams: Sequence[StreamBinding],
         inbox: StreamInbox,
         world_from_base: Array,
+        key: bytes | None = None,
     ) -> None:
         self.session = session
+        self.key = key
         self.streams = tuple(streams)
         self.inbox = inbox
         self.world_from_base = np.asarray(world_from_base, dtype=np.float64)
@@ -536,6 +552,15 @@ class FrameStreamReceiver:
                 or not all(isinstance(x, int | float) and math.isfinite(x) for x in position)
             ):
                 raise ValueError("it is not {frame, position: [x, y, z], sent, seq} with a run")
+            if self.key is not None:
+                mac = meta.get("mac")
+                good = mac_of(self.key, frame_key(stream.sender, stream.frame), payload, run, seq)
+                if not isinstance(mac, str) or not hmac.compare_digest(mac, good):
+                    what = "no MAC" if mac is None else "a bad MAC"
+                    raise ValueError(
+                        f"it carries {what}: give every part the same network key (the "
+                        "network's key_env variable)"
+                    )
         except (ValueError, KeyError, TypeError) as exc:
             if source not in self._complained:
                 self._complained.add(source)
@@ -551,3 +576,105 @@ class FrameStreamReceiver:
         if taken:
             self.received[source] += 1
         return taken
+
+
+class FrameStreams:
+    """One rig's part of a network's ``streams:``: the sender of its frames, the receiver of
+    its streamed targets, on the daemon's Zenoh session.
+
+    Built and started before the loop takes its real-time priority (the sender's thread keeps
+    normal scheduling); :meth:`attach` hands the received targets to the loop just before its
+    first tick.
+
+    Args:
+        streams: every stream of the network.
+        rig: this rig's name.
+        base: this rig's base placement (4×4, world ← base).
+        model: this rig's kinematic model (None: it has none; it can send no frame).
+        home: the model's joints that no servo drives → their position [rad or m].
+        session: the daemon's open Zenoh session.
+        run: the daemon run's id.
+        service: the loop's seam (snapshots, the publish hand-off).
+        max_age: the network's ``peer_lost`` [s]: an older sample is not used.
+        key: the network key (None: no MAC; loopback only).
+        clock: the receiver's monotonic clock [s].
+
+    Raises:
+        ValueError: this rig sends a frame but has no kinematic model (or not that frame).
+    """
+
+    def __init__(
+        self,
+        streams: Sequence[StreamBinding],
+        rig: str,
+        base: Array,
+        model: KinematicModel | None,
+        home: Mapping[str, float],
+        session: Any,
+        run: str,
+        service: RigService,
+        max_age: float,
+        key: bytes | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.rig = rig
+        outgoing = [s for s in streams if s.sender == rig]
+        incoming = [s for s in streams if s.receiver == rig]
+        rates: dict[str, float] = {}
+        for s in outgoing:
+            rates[s.frame] = max(rates.get(s.frame, 0.0), s.rate_hz)
+        self.sender: FrameStreamSender | None = None
+        if rates:
+            if model is None:
+                raise ValueError(
+                    f"rig {rig} streams {', '.join(sorted(rates))} but has no kinematics: "
+                    "section to compute a frame from"
+                )
+            self.sender = FrameStreamSender(
+                session, service, rig, run, rates, model, home, base, key
+            )
+        self.inbox = StreamInbox(max_age, clock)
+        self.receiver: FrameStreamReceiver | None = None
+        if incoming:
+            self.receiver = FrameStreamReceiver(session, incoming, self.inbox, base, key)
+        self.sources = {s.target: f"{s.sender}.{s.frame}" for s in incoming}
+        self.outgoing = tuple(outgoing)
+        self.targets: StreamedTargets | None = None
+        """The loop's side, once :meth:`attach` ran."""
+
+    def start(self) -> None:
+        """Subscribe to the streams to this rig and start sending its frames."""
+        if self.receiver is not None:
+            self.receiver.start()
+        if self.sender is not None:
+            self.sender.start()
+
+    def attach(self, loop: Any) -> None:
+        """Hand the streamed targets to ``loop`` (a ``ControlLoop``; its thread, before the
+        first tick)."""
+        if not self.sources:
+            return
+        self.targets = StreamedTargets(
+            self.inbox, self.sources, loop.state, loop.events, loop.cartesian
+        )
+        loop.network.streams = self.targets
+
+    def stop(self) -> None:
+        """Stop sending and receiving."""
+        if self.sender is not None:
+            self.sender.stop()
+        if self.receiver is not None:
+            self.receiver.stop()
+
+    def startup_line(self) -> str | None:
+        """What start-up prints about the streams (None: this rig has none)."""
+        out = [f"{s.frame}→{s.receiver}.{s.target} at {s.rate_hz:g} Hz" for s in self.outgoing]
+        into = [f"{src}→{target}" for target, src in self.sources.items()]
+        if not out and not into:
+            return None
+        parts = ([f"sends {', '.join(out)}"] if out else []) + (
+            [f"follows {', '.join(into)} (samples older than {self.inbox.max_age:g} s unused)"]
+            if into
+            else []
+        )
+        return f"motiond: frame streams: {'; '.join(parts)}"

@@ -10,8 +10,11 @@ the stream inbox has a stepped clock of its own (the receiver's monotonic clock)
 from __future__ import annotations
 
 import math
+import socket
+import time
 from collections.abc import Mapping
 from concurrent.futures import Future
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,6 +32,7 @@ from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.frame_stream import (
     RETARGET_MOVE,
     FrameStreamReceiver,
+    FrameStreams,
     StreamedTargets,
     StreamInbox,
     frame_key,
@@ -36,7 +40,9 @@ from motiond.daemon.frame_stream import (
     world_position,
 )
 from motiond.daemon.loop_model import RigModel
+from motiond.daemon.loop_service import LoopService
 from motiond.daemon.loop_state import LoopState
+from motiond.daemon.runner import rig_info
 from motiond.daemon.service import Command, CommandOutcome, SendEvent
 from tests.daemon.rig_support import Running, load, start
 
@@ -431,3 +437,78 @@ def test_a_stopped_tracker_is_no_longer_retargeted() -> None:
     lamp.run.step()
     assert lamp.streams.retargets == 0
     assert [m.motion for m in lamp.loop.snapshot().motions] == []
+
+
+# --- over Zenoh -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Binding:
+    """A ``streams:`` entry (as the network file gives it)."""
+
+    sender: str = "arm"
+    frame: str = "tool"
+    receiver: str = "lamp"
+    target: str = "arm_tool"
+    offset: tuple[float, float, float] = OFFSET
+    rate_hz: float = 20.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def test_a_frame_crosses_two_zenoh_sessions_into_the_receivers_base_with_its_mac() -> None:
+    """The arm's loop (ideal buses, virtual time) publishes snapshots into a real LoopService;
+    its tool streams over a real Zenoh session to a second one on 127.0.0.1, where the sample
+    lands in the lamp's base: the arm's FK at the servos' true positions, turned by 180° and
+    shifted (written out by hand). A receiver with another key drops every sample."""
+    pytest.importorskip("zenoh", reason="the Zenoh extra is not installed")
+    from motiond.daemon.zenoh_server import open_session
+
+    run = start("arm")
+    loop = run.loop
+    behaviour = load_behaviour(run.rig)
+    loop.attach_behaviour(behaviour)
+    model = behaviour.model
+    assert model is not None
+    service = LoopService(rig_info(run.rig, behaviour), lambda fmt: "")
+    loop.publish = service.publish
+    port = _free_port()
+    a = open_session("peer", (f"tcp/127.0.0.1:{port}",))
+    b = open_session("peer", (f"tcp/127.0.0.1:{_free_port()}",), (f"tcp/127.0.0.1:{port}",))
+    binding = _Binding()
+    lamp_base = placement(*LAMP_BASE)
+    arm = FrameStreams([binding], "arm", np.eye(4), model, {}, a, "run-arm", service, 0.5, b"k")
+    lamp = FrameStreams([binding], "lamp", lamp_base, None, {}, b, "run-lamp", service, 0.5, b"k")
+    wrong = FrameStreamReceiver(b, [binding], StreamInbox(0.5), lamp_base, key=b"another key")
+    try:
+        lamp.start()
+        wrong.start()
+        arm.start()
+        assert lamp.receiver is not None
+        deadline = time.monotonic() + 30.0
+        while lamp.receiver.received["arm.tool"] < 5:  # the loop runs; samples come at 20 Hz
+            assert time.monotonic() < deadline, f"no samples: {arm.sender and arm.sender.published}"
+            run.step()
+            time.sleep(0.001)  # the loop's tick, in wall time for the sender's thread
+        got = lamp.inbox.latest("arm_tool")
+        assert got is not None
+        sample = got[0]
+        assert (sample.source, sample.run) == ("arm.tool", "run-arm")
+        assert sample.seq >= 5
+        q = model.q_from({n: run.joint_position(n) for n in loop.state.names})
+        x, y, z = frame_pose(model, forward_kinematics(model, q), "tool")[:3, 3]
+        # Rz(180°)ᵀ · ((x, y, z) + (0, 0, 0.10) − (0.30, 0, 0)): the servos hold still
+        np.testing.assert_allclose(sample.position, (0.30 - x, -y, z + 0.10), atol=1e-3)
+        assert wrong.received == {"arm.tool": 0}
+        assert wrong.inbox.latest("arm_tool") is None
+    finally:
+        arm.stop()
+        lamp.stop()
+        wrong.stop()
+        a.close()
+        b.close()
