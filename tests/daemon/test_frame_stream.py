@@ -42,15 +42,15 @@ from motiond.daemon.frame_stream import (
 from motiond.daemon.loop_model import RigModel
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.loop_state import LoopState
+from motiond.daemon.network_file import read_rig_network, resolve_network
 from motiond.daemon.runner import rig_info
 from motiond.daemon.service import Command, CommandOutcome, SendEvent
 from tests.daemon.rig_support import Running, load, start
 
-# The shipped example's geometry (configs/networks/lamp_follows_arm.yaml): the arm's base at
-# the world's origin, the lamp's 0.30 m in front of it turned to face it, its head 0.10 m above
-# the arm's tool.
-ARM_BASE = (0.0, 0.0, 0.0), 0.0
-LAMP_BASE = (0.30, 0.0, 0.0), math.pi
+# A placement like the shipped example's (configs/networks/lamp_follows_arm.yaml, read by
+# the geometry test itself): the lamp 0.35 m in front of the arm, turned to face it, its head
+# 0.10 m above the arm's tool.
+LAMP_BASE = (0.35, 0.0, 0.0), math.pi
 OFFSET = (0.0, 0.0, 0.10)
 
 
@@ -184,11 +184,28 @@ def _lamp_reaches(
     return bool(res.success) and inside, residual
 
 
+def test_the_example_places_the_rigs_as_written_out_by_hand() -> None:
+    net = read_rig_network(resolve_network("lamp_follows_arm"))
+    np.testing.assert_allclose(net.parts["arm"].base.matrix(), np.eye(4), atol=1e-15)
+    np.testing.assert_allclose(net.parts["luxo"].base.matrix(), placement(*LAMP_BASE), atol=1e-15)
+    (stream,) = net.streams
+    assert (stream.sender, stream.frame, stream.receiver, stream.target) == (
+        "arm",
+        "tool",
+        "luxo",
+        "arm_tool",
+    )
+    assert stream.offset == OFFSET
+
+
 def test_every_tool_position_of_the_arms_reach_is_within_the_lamps_reach() -> None:
     """The example's placements and offset put the lamp's head above the arm's tool over the
     whole reach (every tick of it) and over the arm's programs; the arm's home (its tool high
     and near its own base) is the one pose out of the lamp's reach, and is refused."""
-    arm_base, lamp_base = placement(*ARM_BASE), placement(*LAMP_BASE)
+    net = read_rig_network(resolve_network("lamp_follows_arm"))
+    (stream,) = net.streams
+    arm_base = net.parts[stream.sender].base.matrix()
+    lamp_base = net.parts[stream.receiver].base.matrix()
     model, rest, state = _lamp_ik()
     reach = _arm_reach_tool_positions()
     assert len(reach) > 50  # a motion of a few hundred ms, sampled every 5 ms
@@ -196,7 +213,7 @@ def test_every_tool_position_of_the_arms_reach_is_within_the_lamps_reach() -> No
     for what, points in {"reach": reach, **others}.items():
         for p in points:
             world = arm_base[:3, :3] @ p + arm_base[:3, 3]
-            target = target_in_base(world, OFFSET, lamp_base)
+            target = target_in_base(world, stream.offset, lamp_base)
             ok, residual = _lamp_reaches(model, rest, state, target)
             if what == "home":
                 assert not ok, f"the arm's home tool {p} is expected out of the lamp's reach"
@@ -254,8 +271,8 @@ def test_the_receiver_moves_a_sample_into_its_base_and_drops_malformed_ones() ->
     assert receiver.take(Binding(), body, meta)
     got = inbox.latest("arm_tool")
     assert got is not None
-    # Rz(180°)ᵀ · (p + offset − (0.30, 0, 0)) = (0.30 − x, −y, z + 0.10)
-    np.testing.assert_allclose(got[0].position, (0.1, -0.063, 0.176), atol=1e-15)
+    # Rz(180°)ᵀ · (p + offset − (0.35, 0, 0)) = (0.35 − x, −y, z + 0.10)
+    np.testing.assert_allclose(got[0].position, (0.15, -0.063, 0.176), atol=1e-15)
     assert (got[0].source, got[0].run, got[0].seq, got[0].sent) == (
         "arm.tool",
         "0123456789abcdef",
@@ -502,8 +519,8 @@ def test_a_frame_crosses_two_zenoh_sessions_into_the_receivers_base_with_its_mac
         assert sample.seq >= 5
         q = model.q_from({n: run.joint_position(n) for n in loop.state.names})
         x, y, z = frame_pose(model, forward_kinematics(model, q), "tool")[:3, 3]
-        # Rz(180°)ᵀ · ((x, y, z) + (0, 0, 0.10) − (0.30, 0, 0)): the servos hold still
-        np.testing.assert_allclose(sample.position, (0.30 - x, -y, z + 0.10), atol=1e-3)
+        # Rz(180°)ᵀ · ((x, y, z) + (0, 0, 0.10) − (0.35, 0, 0)): the servos hold still
+        np.testing.assert_allclose(sample.position, (0.35 - x, -y, z + 0.10), atol=1e-3)
         assert wrong.received == {"arm.tool": 0}
         assert wrong.inbox.latest("arm_tool") is None
     finally:
