@@ -58,6 +58,7 @@ from motiond.daemon.telemetry import (
     RigInfoResponse,
     Status,
 )
+from motiond.daemon.zenoh_tls import ClientTLS
 
 if TYPE_CHECKING:
     from motiond.daemon.zenoh_client import ZenohLink
@@ -66,6 +67,7 @@ __all__ = [
     "ApiError",
     "Client",
     "ClientError",
+    "ClientTLS",
     "ClipNotTaught",
     "CommandRejected",
     "DaemonNotRunning",
@@ -439,6 +441,7 @@ class Client:
         *,
         token: str | None = None,
         timeout: float = 10.0,
+        tls: ClientTLS | None = None,
     ) -> Client:
         """The same client over Zenoh: requests are queries on ``motiond/<rig>/v1/…``, streams
         subscribe to the daemon's publications (docs/zenoh.md; ``pip install 'motiond[zenoh]'``).
@@ -449,9 +452,14 @@ class Client:
             token: the rig's API token, which every command needs (default:
                 ``$MOTIOND_TOKEN``); reading needs none.
             timeout: longest wait for an answer [s].
+            tls: for a ``tls/`` endpoint: ``ClientTLS(ca, cert, key)``, the CA that signed the
+                daemon's certificate and (mTLS) this client's certificate and key.
 
         Raises:
-            DaemonNotRunning: the endpoint cannot be reached (or Zenoh is not installed).
+            DaemonNotRunning: the endpoint cannot be reached (or Zenoh is not installed; over
+                TLS also: the handshake was refused — Zenoh does not say why).
+            ValueError: ``tls`` missing for a TLS endpoint, or given for a plain one.
+            TLSFileError: a TLS file is missing or not PEM, or the key is not the certificate's.
         """
         from motiond.daemon.zenoh_client import ZenohLink, ZenohTransport
         from motiond.daemon.zenoh_server import ZenohStartError
@@ -465,7 +473,7 @@ class Client:
         self.url = None
         self.target = f"Zenoh {endpoint} (motiond/{rig})"
         try:
-            link = ZenohLink(rig, endpoint, timeout)
+            link = ZenohLink(rig, endpoint, timeout, tls)
         except ZenohStartError as exc:
             raise DaemonNotRunning(self.target, str(exc)) from None
         self._zenoh = link

@@ -53,6 +53,7 @@ from motiond.daemon.telemetry import (
     Status,
 )
 from motiond.daemon.text_table import format_table
+from motiond.daemon.zenoh_tls import ClientTLS
 
 __all__ = ["build_parser", "main", "render_status", "render_timing"]
 
@@ -912,6 +913,24 @@ def _connection_options(parser: argparse.ArgumentParser, suppress: bool) -> None
         help="reach the daemon over Zenoh at ENDPOINT (tcp/127.0.0.1:7447) instead; needs --rig "
         "and pip install 'motiond[zenoh]' (docs/zenoh.md)",
     )
+    group.add_argument(
+        "--zenoh-ca",
+        metavar="PEM",
+        default=default(None),
+        help="for a tls/ ENDPOINT: the CA certificate that signed the daemon's",
+    )
+    group.add_argument(
+        "--zenoh-cert",
+        metavar="PEM",
+        default=default(None),
+        help="for a daemon with mTLS: this client's certificate (signed by the daemon's CA)",
+    )
+    group.add_argument(
+        "--zenoh-key",
+        metavar="PEM",
+        default=default(None),
+        help="the private key of --zenoh-cert",
+    )
     group.add_argument("--rig", default=default(None), help="rig name, to find its default socket")
     group.add_argument(
         "--timeout", type=float, default=default(10.0), help="longest wait for an answer [s]"
@@ -1119,10 +1138,24 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
         parser.error("give --zenoh, --socket or --url, not two of them")
     if args.zenoh is not None and args.rig is None:
         parser.error("--zenoh needs --rig NAME (its keys are motiond/<rig>/…)")
+    tls_files = (args.zenoh_ca, args.zenoh_cert, args.zenoh_key)
+    if any(f is not None for f in tls_files) and (args.zenoh is None or args.zenoh_ca is None):
+        parser.error(
+            "--zenoh-ca, --zenoh-cert and --zenoh-key go with --zenoh tls/…, the "
+            "certificate and key with --zenoh-ca"
+        )
+    if (args.zenoh_cert is None) != (args.zenoh_key is None):
+        parser.error("give --zenoh-cert and --zenoh-key together (the client certificate)")
     token = args.token if args.token is not None else os.environ.get("MOTIOND_TOKEN") or None
     try:
         if args.zenoh is not None:
-            client = Client.over_zenoh(args.rig, args.zenoh, token=token, timeout=args.timeout)
+            tls = None if args.zenoh_ca is None else ClientTLS(*tls_files)
+            try:
+                client = Client.over_zenoh(
+                    args.rig, args.zenoh, token=token, timeout=args.timeout, tls=tls
+                )
+            except ValueError as exc:  # TLS settings that do not fit the endpoint, a bad file
+                parser.error(str(exc))
         else:
             client = Client(
                 args.socket, url=args.url, token=token, rig=args.rig, timeout=args.timeout

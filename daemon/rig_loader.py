@@ -47,8 +47,10 @@ from motiond.daemon.zenoh_config import (
     DEFAULT_PORT,
     ZenohConfig,
     endpoint_problem,
+    security_problem,
     zenoh_missing,
 )
+from motiond.daemon.zenoh_tls import TLSFileError, ZenohTLS, check_server_tls
 from motiond.drivers.models import all_models
 
 __all__ = ["TOP_LEVEL_KEYS", "load_rig", "load_rig_file", "read_config_file"]
@@ -578,8 +580,12 @@ def _api(doc: ConfigDocument) -> ApiConfig:
 
 
 def _zenoh(doc: ConfigDocument) -> ZenohConfig | None:
-    """``api.zenoh``: the Zenoh session (docs/zenoh.md); refused where the extra is missing."""
-    keys = ("enabled", "listen", "connect", "command_timeout", "max_queries")
+    """``api.zenoh``: the Zenoh session (docs/zenoh.md); refused where the extra is missing, and
+    at an endpoint that would carry the rig in plain text beyond loopback (unless
+    ``plaintext_lan: true``)."""
+    keys = (
+        "enabled", "listen", "connect", "command_timeout", "max_queries", "tls", "plaintext_lan"
+    )  # fmt: skip
     r = _Reader(doc, ("api", "zenoh"), keys)
     if not r.boolean("enabled", True):
         return None
@@ -597,7 +603,30 @@ def _zenoh(doc: ConfigDocument) -> ZenohConfig | None:
         )
     timeout = r.quantity("command_timeout", "time", default.command_timeout, positive=True)
     queries = r.integer("max_queries", default.max_queries, lo=1, hi=1024)
-    return ZenohConfig(listen, connect, timeout, queries)
+    tls = _zenoh_tls(doc) if r.has("tls") else None
+    plaintext_lan = r.boolean("plaintext_lan", False)
+    breach = security_problem(listen, connect, tls is not None, plaintext_lan)
+    if breach is not None:
+        key, index, problem = breach
+        raise doc.error((*r.path, key) if index is None else (*r.path, key, index), problem)
+    if tls is not None:
+        try:
+            check_server_tls(tls, client_role=tls.mtls or bool(connect))
+        except TLSFileError as exc:
+            raise doc.error((*r.path, "tls", exc.field), f"{exc.path} {exc.problem}") from None
+    return ZenohConfig(listen, connect, timeout, queries, tls, plaintext_lan)
+
+
+def _zenoh_tls(doc: ConfigDocument) -> ZenohTLS:
+    """``api.zenoh.tls``: the CA, the rig's certificate and key (paths relative to the config's
+    folder) and ``mtls`` (default true: a peer must present a certificate the CA signed)."""
+    t = _Reader(doc, ("api", "zenoh", "tls"), ("ca", "cert", "key", "mtls"))
+    folder = Path.cwd() if doc.file.startswith("<") else Path(doc.file).resolve().parent
+    paths = {}
+    for field in ("ca", "cert", "key"):
+        path = Path(t.text(field)).expanduser()
+        paths[field] = str(path if path.is_absolute() else folder / path)
+    return ZenohTLS(paths["ca"], paths["cert"], paths["key"], t.boolean("mtls", True))
 
 
 def _endpoints(r: _Reader, key: str) -> tuple[str, ...]:

@@ -29,8 +29,9 @@ import httpx
 from motiond.daemon.api.streams import MAX_RATE_HZ, MIN_RATE_HZ
 from motiond.daemon.api.zenoh_bridge import parse_answer_attachment
 from motiond.daemon.kinds import FAULT_LOG_KINDS
-from motiond.daemon.zenoh_config import endpoint_problem, rig_key
+from motiond.daemon.zenoh_config import endpoint_problem, is_secure_endpoint, rig_key
 from motiond.daemon.zenoh_server import ZenohStartError, open_session
+from motiond.daemon.zenoh_tls import ClientTLS, check_client_tls
 
 __all__ = ["ZenohLink", "ZenohStream", "ZenohTransport"]
 
@@ -51,20 +52,39 @@ class ZenohLink:
         rig: the rig's name (``motiond/<rig>/…``).
         endpoint: the daemon's (or a router's) endpoint, ``tcp/127.0.0.1:7447``.
         timeout: longest wait for an answer [s].
+        tls: for a ``tls/`` (or ``quic/``) endpoint: the CA that signed the daemon's certificate
+            and, for a daemon with mTLS, the client's certificate and key.
 
     Raises:
-        ZenohStartError: Zenoh is not installed, the endpoint is malformed or unreachable.
+        ZenohStartError: Zenoh is not installed, the endpoint is malformed or unreachable (over
+            TLS also: the daemon refused the handshake, or its certificate is not trusted).
+        ValueError: ``tls`` given for a plain endpoint or missing for a TLS one.
+        TLSFileError: a TLS file is missing, not PEM, or the key is not the certificate's.
     """
 
-    def __init__(self, rig: str, endpoint: str, timeout: float) -> None:
+    def __init__(
+        self, rig: str, endpoint: str, timeout: float, tls: ClientTLS | None = None
+    ) -> None:
         problem = endpoint_problem(endpoint)
         if problem is not None:
             raise ZenohStartError(problem)
+        if is_secure_endpoint(endpoint) and tls is None:
+            raise ValueError(
+                f"{endpoint} is a TLS endpoint: give tls=ClientTLS(ca, cert, key) (motionctl: "
+                "--zenoh-ca, --zenoh-cert, --zenoh-key), the CA that signed the daemon's "
+                "certificate and, for mTLS, a client certificate it signed"
+            )
+        if tls is not None and not is_secure_endpoint(endpoint):
+            raise ValueError(
+                f"tls= is given but {endpoint} is not a TLS endpoint; dial tls/<host>:<port>"
+            )
+        if tls is not None:
+            check_client_tls(tls)
         self.rig = rig
         self.endpoint = endpoint
         self.prefix = rig_key(rig)
         self.timeout = timeout
-        self.session = open_session("client", connect=(endpoint,))
+        self.session = open_session("client", connect=(endpoint,), tls=tls)
 
     def close(self) -> None:
         """Close the session (and every stream on it)."""

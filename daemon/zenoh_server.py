@@ -1,7 +1,8 @@
 """The daemon's Zenoh session: the API's verbs as queryables and its publications.
 
 :class:`ZenohServer` opens a Zenoh *peer* session as ``api.zenoh`` says (loopback only by
-default, multicast scouting and gossip always off), answers ``motiond/<rig>/v1/**`` with the Unix
+default, multicast scouting and gossip always off; ``tls/`` links with ``api.zenoh.tls``'s
+certificates, mTLS unless ``mtls: false``), answers ``motiond/<rig>/v1/**`` with the Unix
 socket's application (:mod:`motiond.daemon.api.zenoh_bridge`) and publishes telemetry, status,
 the event log and a liveliness token (:mod:`motiond.daemon.zenoh_publisher`). Zenoh's own threads,
 the bridge's event loop and the publisher's thread all run beside the control loop: the tick only
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import logging
 import secrets
 from types import TracebackType
 from typing import Any
@@ -22,31 +24,49 @@ from motiond.daemon.service import RigService
 from motiond.daemon.zenoh_config import (
     INSTALL_HINT,
     ZenohConfig,
+    is_secure_endpoint,
     key_chunk_problem,
     rig_key,
     session_config_json,
 )
 from motiond.daemon.zenoh_publisher import ZenohPublisher
+from motiond.daemon.zenoh_tls import ClientTLS, ZenohTLS
 
 __all__ = ["ZenohServer", "ZenohStartError", "open_session"]
+
+_log = logging.getLogger(__name__)
+
+_TLS_HINT = (
+    "over TLS this is also what a refused handshake looks like: check that the CA you trust "
+    "signed the daemon's certificate, that its subjectAltName names the host you dial, and "
+    "(mTLS) that you present a certificate the daemon's CA signed"
+)
 
 
 class ZenohStartError(RuntimeError):
     """The Zenoh session could not start (the message says why and what to do)."""
 
 
-def open_session(mode: str, listen: tuple[str, ...] = (), connect: tuple[str, ...] = ()) -> Any:
-    """A Zenoh session in ``mode`` (``peer``, ``client``) on these endpoints, scouting off.
+def open_session(
+    mode: str,
+    listen: tuple[str, ...] = (),
+    connect: tuple[str, ...] = (),
+    tls: ZenohTLS | ClientTLS | None = None,
+) -> Any:
+    """A Zenoh session in ``mode`` (``peer``, ``client``) on these endpoints, scouting off, with
+    ``tls``'s certificates for its ``tls/``/``quic/`` links.
 
     Raises:
-        ZenohStartError: Zenoh is not installed, or refused the endpoints (e.g. a port in use).
+        ZenohStartError: Zenoh is not installed, or refused the endpoints (e.g. a port in use,
+            or — a client's — a TLS handshake the daemon refused: Zenoh says no more than
+            "Unable to connect").
     """
     try:
         import zenoh
     except ImportError as exc:
         raise ZenohStartError(f"Zenoh is not installed ({exc}); {INSTALL_HINT}") from None
     config = zenoh.Config()
-    for key, value in session_config_json(mode, listen, connect).items():
+    for key, value in session_config_json(mode, listen, connect, tls).items():
         config.insert_json5(key, value)
     try:
         return zenoh.open(config)
@@ -58,6 +78,8 @@ def open_session(mode: str, listen: tuple[str, ...] = (), connect: tuple[str, ..
             if listen
             else "is motiond running with api.zenoh, listening on that endpoint?"
         )
+        if not listen and any(is_secure_endpoint(e) for e in connect):
+            hint = f"{hint} ({_TLS_HINT})"
         raise ZenohStartError(f"cannot open the Zenoh session on {where}: {exc}; {hint}") from None
 
 
@@ -123,7 +145,12 @@ class ZenohServer:
             raise RuntimeError("the Zenoh server is already running")
         settings = dataclasses.replace(self.settings, command_timeout=self.config.command_timeout)
         app, _ = listener_apps(self.service, settings)
-        self.session = open_session("peer", self.config.listen, self.config.connect)
+        warning = self.config.start_warning()
+        if warning is not None:
+            _log.warning("%s", warning)
+        self.session = open_session(
+            "peer", self.config.listen, self.config.connect, self.config.tls
+        )
         try:
             bridge = ZenohApi(
                 app,

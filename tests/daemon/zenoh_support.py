@@ -92,13 +92,19 @@ class DaemonFailed(RuntimeError):
 
 
 @contextlib.contextmanager
-def zenoh_daemon() -> Iterator[Daemon]:
-    """``motiond --config <luxo with api.zenoh> --sim``, ready; stopped on leaving."""
+def zenoh_daemon(listen: str = "tcp/127.0.0.1:{port}", zenoh: str = "") -> Iterator[Daemon]:
+    """``motiond --config <luxo with api.zenoh> --sim``, ready; stopped on leaving.
+
+    Args:
+        listen: the endpoint, ``{port}`` a free port (``tls/127.0.0.1:{port}``).
+        zenoh: more lines of ``api.zenoh`` (indented four spaces: ``    tls: {...}\\n``).
+    """
     tmp = Path(tempfile.mkdtemp(prefix="mdz", dir="/tmp"))
     port = _free_port()
     sock = tmp / "luxo.sock"
     config = tmp / "luxo.yaml"
-    api = f"api:\n  socket: {sock}\n  zenoh:\n    listen: [tcp/127.0.0.1:{port}]\n"
+    endpoint = listen.format(port=port)
+    api = f"api:\n  socket: {sock}\n  zenoh:\n    listen: [{endpoint}]\n{zenoh}"
     config.write_text(luxo_with_api(api))
     notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     notify.bind(str(tmp / "notify"))
@@ -141,7 +147,7 @@ def zenoh_daemon() -> Iterator[Daemon]:
                     ) from None
         finally:
             notify.close()
-        yield Daemon(proc, sock, f"tcp/127.0.0.1:{port}", output)
+        yield Daemon(proc, sock, endpoint, output)
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
