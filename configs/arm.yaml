@@ -129,6 +129,7 @@ behaviour:
   description: home, ready, go to a Cartesian pose (IK of the tool), draw a line or a circle, pick and place, back home
   inputs:
     client: [home, ready, reach, line, circle, pick, stop]
+  outputs: [reaching]                     # to other rigs of a network (configs/networks/)
   machines:
     arm:
       states: [Home, ToReady, Ready, Reaching, Drawing, Picking, ToHome]
@@ -141,10 +142,11 @@ behaviour:
         - "ToReady -> Ready on finished(ready)"
         - "ToReady -> Home on failed(ready)"
         - "ToReady -> Ready on stop: motion.stop()"
-        - "Ready -> Reaching on reach: tracking := true, ik.track(tool, target)"
-        - "Reaching -> Ready on stop: tracking := false, ik.stop(tool)"
-        - "Reaching -> Ready on failed(tool): tracking := false, ik.stop(tool)"   # out of reach
-        - "Reaching -> Ready on fault: tracking := false, ik.stop(tool)"
+        - "Ready -> Reaching on reach: tracking := true, ik.track(tool, target), reaching!start"
+        - "Reaching -> Ready on stop: tracking := false, ik.stop(tool), reaching!stop"
+        - "Reaching -> Ready on failed(tool): tracking := false, ik.stop(tool), reaching!stop"   # out of reach
+        - "Reaching -> Ready on fault: tracking := false, ik.stop(tool), reaching!stop"
+        - "Reaching -> Reaching after 0.5 s: reaching!start"   # again: a network may lose a message
         - "Ready -> Drawing on line: program := true, motion.play(line)"
         - "Ready -> Drawing on circle: program := true, motion.play(circle)"
         - "Drawing -> Ready on finished(line): program := false"

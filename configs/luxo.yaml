@@ -128,13 +128,15 @@ poses:
   rest: {base_yaw: 0 deg, shoulder: 20 deg, elbow: 50 deg, head: -30 deg}
 targets:
   desk: [0.216, 0.043, 0.187]   # [m] where the lamp looks (ik.track(head, desk))
+  arm_tool: [0.216, 0.043, 0.187]   # [m] the arm's tool, streamed by the network lamp_follows_arm; alone: the desk
 behaviour:
   description: idle, nod, hop, the thesis' JUMP, WALKING and SHY clips, look at the desk (IK of the head), rest
   inputs:
-    client: [nod, hop, jump, walking, shy, look, rest, stop]
+    client: [nod, hop, jump, walking, shy, look, rest, stop, {arm_reaching: [start, stop]}]
+    peers: [arm]                          # a network's other rig (configs/networks/lamp_follows_arm.yaml)
   machines:
     lamp:
-      states: [Idle, Nodding, Hopping, Jumping, Walking, Shy, Looking]
+      states: [Idle, Nodding, Hopping, Jumping, Walking, Shy, Looking, Following, Renewing]
       final: [Idle]
       vars:
         busy: bool                        # a motion of the lamp's own is running
@@ -169,6 +171,18 @@ behaviour:
         - "Walking -> Idle on fault: busy := false, motion.stop()"
         - "Shy -> Idle on fault: busy := false, motion.stop()"
         - "Looking -> Idle on fault: ik.stop(head)"
+        # following the arm's tool while the arm reaches (the network lamp_follows_arm): the arm
+        # says start every 0.5 s while it reaches, so 1.5 s without a word ends the following
+        - "Idle -> Following: arm_reaching?start, busy := true, ik.track(head, arm_tool)"
+        - "Idle -> Idle: arm_reaching?stop"   # a stop for a start the lamp never took
+        - "Following -> Renewing: arm_reaching?start"   # the arm still reaches: the 1.5 s start again
+        - "Renewing -> Following"
+        - "Following -> Idle: arm_reaching?stop, busy := false, ik.stop(head)"
+        - "Following -> Idle after 1.5 s: busy := false, ik.stop(head)"
+        - "Following -> Idle on lost(arm): busy := false, ik.stop(head)"   # the arm went silent: hold
+        - "Following -> Idle on failed(head): busy := false, ik.stop(head)"
+        - "Following -> Idle on stop: busy := false, ik.stop(head)"
+        - "Following -> Idle on fault: busy := false, ik.stop(head)"
   never:
     - "lamp == Idle and lamp.busy"        # back at rest, no motion of ours is left running
     - "lamp == Looking and lamp.busy"     # never play a clip while tracking with IK

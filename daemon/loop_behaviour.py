@@ -26,14 +26,17 @@ from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from motiond.controllers.esm import (
+    ClientEvent,
     DriverFault,
     Engine,
     Input,
     MotionFailed,
     MotionFinished,
+    PeerJoined,
+    PeerLost,
     TickResult,
 )
-from motiond.controllers.esm.commands import OUTPUTS, CommandSignature
+from motiond.controllers.esm.commands import OUTPUTS, SEND, CommandSignature
 from motiond.controllers.motion.base import MotionError
 from motiond.daemon.behaviour import RigBehaviour
 from motiond.daemon.behaviour_live import BehaviourHistory
@@ -55,6 +58,9 @@ __all__ = [
     "OutputHandler",
     "output_handlers",
 ]
+
+if TYPE_CHECKING:  # the network part's port (motiond --network)
+    from motiond.daemon.network_part import NetworkPart
 
 
 class BehaviourStage:
@@ -90,6 +96,11 @@ class BehaviourStage:
         self.cartesian = cartesian
         self.servos = servos
         self.behaviour = RigBehaviour()
+        self.peers: NetworkPart | None = None
+        """This rig's part of a network of rigs (``motiond --network``): peer facts and link
+        messages come in at the start of each step, sends on linked channels go out."""
+        self._peer_origins: dict[int, str] = {}
+        """The inputs of this tick that came from peers (by id) → their origin."""
         self.engine: Engine | None = None
         self.history: BehaviourHistory | None = None
         """The network's last transitions and refused inputs (``GET /v1/esm/live``)."""
@@ -112,6 +123,8 @@ class BehaviourStage:
     def step(self, t: float) -> None:
         """Step the network with this tick's client events, motion and fault facts, run its
         outputs, then answer the client events taken in this tick."""
+        if self.peers is not None:  # a network part: what the peers sent, and their facts
+            self._take_peers(t)
         s = self.state
         engine = self.engine
         if engine is None:
@@ -150,6 +163,8 @@ class BehaviourStage:
         """Resolve the futures of this tick's client events: not accepted with the network's
         reason; not accepted because a motion it started could not start; or accepted with the
         ids of the motions it started (``data.motions``) and the states after the tick."""
+        if self._peer_origins:  # a peer's message or fact not taken: rejected, as a client's
+            self._peers_rejected(result, t)
         s = self.state
         rejected = {id(r.input): r.reason for r in result.rejected}
         work = [dict(d) for d in self._dispatched]
@@ -204,6 +219,31 @@ class BehaviourStage:
 
     def _unsupported(self, name: str, args: tuple[object, ...], t: float) -> None:
         self.events.event(t, "unsupported", {"command": name, "args": [str(a) for a in args]})
+
+    def _take_peers(self, t: float) -> None:
+        """The network part's inputs into this tick (origin ``peer:<rig>``) and its notes into
+        the event log (``peer``, ``link``, ``dropped``)."""
+        assert self.peers is not None
+        inputs, notes = self.peers.take()
+        for kind, data in notes:
+            self.events.event(t, kind, data)
+        self._peer_origins.clear()
+        for item, origin in inputs:
+            self.state.esm_inputs.append(item)
+            self._peer_origins[id(item)] = origin
+
+    def _peers_rejected(self, result: TickResult, t: float) -> None:
+        """Log each input from a peer that the network did not take in this tick (never
+        retried: the link is lossy, docs/networks.md)."""
+        for r in result.rejected:
+            origin = self._peer_origins.get(id(r.input))
+            if origin is not None:
+                self.events.event(
+                    t,
+                    "rejected",
+                    {"input": _describe(r.input), "origin": origin, "reason": r.reason},
+                )
+        self._peer_origins.clear()
 
     # --- the output handlers (named by controllers/esm/commands.py, ``handler=``) -------------
 
@@ -307,7 +347,13 @@ class BehaviourStage:
 
     def _output_notify(self, name: str, args: tuple[object, ...], t: float) -> None:
         """``client.notify(label[, value])`` and a send on an environment channel: a
-        ``notify`` log entry."""
+        ``notify`` log entry — or, for a channel a network's link carries, its publication
+        to the peer (a ``link`` entry; ``dropped`` when the hand-over queue is full)."""
+        if name == SEND and self.peers is not None and len(args) == 2:
+            note = self.peers.send(str(args[0]), args[1])
+            if note is not None:
+                self.events.event(t, note[0], note[1])
+                return
         self.events.event(t, "notify", {"command": name, "args": [str(a) for a in args]})
 
     def _output_track(self, name: str, args: tuple[object, ...], t: float) -> None:
@@ -438,4 +484,10 @@ def _describe(i: Input) -> str:
         return f"finished({i.motion})"
     if isinstance(i, MotionFailed):
         return f"failed({i.motion})"
+    if isinstance(i, PeerLost):
+        return f"lost({i.peer})"
+    if isinstance(i, PeerJoined):
+        return f"joined({i.peer})"
+    if isinstance(i, ClientEvent):
+        return i.label if i.value is None else f"{i.label}({i.value!r})"
     return repr(i)

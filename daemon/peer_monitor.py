@@ -16,9 +16,9 @@ heartbeat *arrived*.
   stale and ignored.
 - Within one run a heartbeat whose ``seq`` is not above the last one is a duplicate or came out
   of order: ignored (it never refreshes the peer's age).
-- A heartbeat naming another network or hash is not valid: the peer is never Up on it (an Up peer
-  whose new run runs another network is Lost) and ``mismatch`` is reported once per peer and
-  hash, with what to do.
+- A heartbeat naming another network or hash is not valid: the peer is never Up on it (nor does
+  it change an Up peer's state), and ``mismatch`` is reported once per peer and hash, with what
+  to do.
 
 The bound (design: ``lost(peer)`` reaches the engine at most ``peer_lost + heartbeat period +
 one tick`` after the last heartbeat arrived) is :meth:`PeerMonitor.bound`.
@@ -243,6 +243,7 @@ class PeerMonitor:
         if beat.run in p.retired or beat.run in p.mismatched_runs:
             return []  # a run already replaced (late), or one that ran another network
         reports: list[PeerReport] = []
+        new_run = p.run is not None and p.run != beat.run
         if p.run != beat.run:  # the first heartbeat, or a restarted peer
             if p.run is not None:
                 p.retired.append(p.run)
@@ -257,7 +258,13 @@ class PeerMonitor:
         p.arrival = now
         p.heartbeats += 1
         if p.state is not PeerState.UP:
-            why = "first heartbeat" if p.state is PeerState.UNKNOWN else "heard again"
+            why = (
+                "first heartbeat"
+                if p.state is PeerState.UNKNOWN
+                else f"restarted (new run {beat.run})"
+                if new_run
+                else "heard again"
+            )
             reports.append(self._enter(peer, p, PeerState.UP, now, why))
         return reports
 
@@ -312,12 +319,10 @@ class PeerMonitor:
         return PeerReport(peer, event, now, p.run, p.arrival, reason)
 
     def _mismatch(self, peer: str, p: _Peer, beat: Heartbeat, now: float) -> list[PeerReport]:
+        # Not valid: it never makes the peer Up, and it does not unmake an Up one either (a
+        # peer restarted on another network stops its valid heartbeats and its old session's
+        # liveliness token goes: it is lost by those).
         reports: list[PeerReport] = []
-        if p.state is PeerState.UP and beat.run != p.run:  # it restarted on another network
-            p.retired.append(p.run or "")
-            reports.append(
-                self._enter(peer, p, PeerState.LOST, now, "restarted on another network")
-            )
         p.mismatched_runs.add(beat.run)
         if beat.hash in p.reported_hashes:
             return reports

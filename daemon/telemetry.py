@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -55,7 +55,9 @@ __all__ = [
     "MotionRecord",
     "MotionStamp",
     "MotionStart",
+    "NetworkStatus",
     "OutcomeResponse",
+    "PeerStatus",
     "Percentiles",
     "Reply",
     "RigInfoResponse",
@@ -204,6 +206,35 @@ class BusCounters(Reply):
     bus_errors: dict[str, int] = Field(description="servo ID → failed reads since start")
 
 
+class PeerStatus(Reply):
+    """A peer rig of the network, as this part sees it now (docs/networks.md)."""
+
+    state: Literal["unknown", "up", "lost"] = Field(
+        description="unknown (not heard yet), up (heartbeats arrive), lost (silent too long, "
+        "or its daemon went)"
+    )
+    run: str | None = Field(description="the peer daemon's run id (null: never heard)")
+    heartbeat_age: float | None = Field(
+        description="since its last valid heartbeat arrived, on this machine's clock [s]"
+    )
+    heartbeats: int = Field(description="valid heartbeats heard so far")
+    reason: str = Field(description="why it is in that state")
+
+
+class NetworkStatus(Reply):
+    """The network this daemon runs its part of (``motiond --network``)."""
+
+    name: str = Field(description="the network's name")
+    hash: str = Field(description="the network's hash, first 12 hex digits")
+    rig: str = Field(description="this part's rig")
+    peer_lost: float = Field(description="a peer silent this long is lost [s]")
+    bound: float = Field(
+        description="lost(peer) reaches the behaviour at most this long after the peer's "
+        "last heartbeat arrived [s]"
+    )
+    peers: dict[str, PeerStatus] = Field(description="each peer rig")
+
+
 class Status(Reply):
     """The loop's latest snapshot (``GET /v1/status``, each telemetry message's ``data``)."""
 
@@ -220,6 +251,7 @@ class Status(Reply):
     esm: EsmState | None = Field(default=None, description="null: the rig has no network")
     buses: dict[str, BusCounters] = Field(default_factory=dict)
     teach: TeachState | None = _omitted("teaching by demonstration, while it runs")
+    network: NetworkStatus | None = _omitted("the network of rigs this daemon runs its part of")
 
     @classmethod
     def starting(cls, rig: str) -> Status:

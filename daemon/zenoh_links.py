@@ -92,12 +92,17 @@ def mac_of(key: bytes, key_expr: str, payload: bytes, run: str, seq: int) -> str
 
 @dataclass(frozen=True)
 class Inbound:
-    """A link into this part: ``sender.channel -> <this rig>.event``, ``capacity`` messages."""
+    """A link into this part: ``sender.channel -> <this rig>.event``, ``capacity`` messages.
+
+    ``carries_value`` False: the event is a label (declared without a type), handed to the
+    engine without the message's value (the sender sent the label itself).
+    """
 
     sender: str
     channel: str
     event: str
     capacity: int
+    carries_value: bool = True
 
     @property
     def name(self) -> str:
@@ -165,6 +170,7 @@ class NetworkLinks:
         loop_time: the sender's loop time for the heartbeat's ``sent`` [s].
         clock: the watcher's monotonic clock [s].
         send_queue: sends the loop may hand over at once.
+        tick_period: the loop's period [s] (in the bound of a ``lost`` note).
     """
 
     def __init__(
@@ -177,6 +183,7 @@ class NetworkLinks:
         loop_time: Callable[[], float] = lambda: 0.0,
         clock: Callable[[], float] = time.monotonic,
         send_queue: int = SEND_QUEUE,
+        tick_period: float = 0.0,
     ) -> None:
         import zenoh
 
@@ -187,6 +194,7 @@ class NetworkLinks:
         self.key = key
         self.loop_time = loop_time
         self.clock = clock
+        self.tick_period = tick_period
         self.monitor = PeerMonitor(
             wiring.network, wiring.hash, wiring.peers, wiring.peer_lost, clock
         )
@@ -343,7 +351,8 @@ class NetworkLinks:
             inputs.append((fact, f"peer:{peer}"))
         messages.sort(key=lambda m: m.arrival)
         for m in messages:
-            inputs.append((ClientEvent(m.link.event, m.value), f"peer:{m.link.sender}"))
+            value = m.value if m.link.carries_value else None
+            inputs.append((ClientEvent(m.link.event, value), f"peer:{m.link.sender}"))
             notes.append(
                 (
                     "link",
@@ -363,13 +372,9 @@ class NetworkLinks:
                 arrival = data.pop("last_arrival")
                 # the age the design bounds: handed to the engine now, on this machine's clock
                 data["age"] = None if arrival is None else round(now - arrival, 6)
-                data["bound"] = round(self.bound_now(), 6)
+                data["bound"] = round(self.monitor.bound(self.tick_period), 6)
             notes[i] = (kind, data)
         return inputs, notes
-
-    def bound_now(self, tick_period: float = 0.0) -> float:
-        """The design's bound on ``lost``'s age: ``peer_lost + peer_lost / 5 + tick`` [s]."""
-        return self.monitor.bound(tick_period)
 
     def view(self) -> dict[str, PeerView]:
         """Each peer now (any thread)."""

@@ -226,6 +226,7 @@ def compose(
             t,
             sends=tuple(s for s in t.sends if s[0] not in outputs),
             commands=t.commands + extra,
+            outputs_sent=tuple((c, ty, k) for c, _, ty, k in t.sends if c in outputs),
             timer_index=index,
         )
         transitions.append(t)

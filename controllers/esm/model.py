@@ -147,6 +147,8 @@ class Transition:
             (and one timer); -1 for a plain transition.
         written: ``(source, target)`` as written when the flattening changed them (``On``,
             ``Off``), for the diagrams; None otherwise.
+        outputs_sent: ``(channel, type, const)`` per send on a channel bound to the environment
+            (``outputs:``; such a send is a ``send`` command), for a network file's type check.
     """
 
     id: int
@@ -170,6 +172,7 @@ class Transition:
     timer_states: frozenset[str] = frozenset()
     timer_group: int = -1
     written: tuple[str, str] | None = None
+    outputs_sent: tuple[tuple[str, Type, Value | None], ...] = ()
 
     def describe(self) -> str:
         """``machine: text (file:line)``."""

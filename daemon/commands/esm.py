@@ -16,7 +16,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from motiond.controllers.config_source import ConfigDocument, ConfigError, load_yaml_text
+from motiond.controllers.config_source import (
+    ConfigDocument,
+    ConfigError,
+    load_yaml_text,
+    parse_quantity,
+)
 from motiond.controllers.esm import (
     ClientEvent,
     DriverFault,
@@ -97,10 +102,24 @@ def _load(args: argparse.Namespace) -> Network | None:
         if cli:
             merged = dict(overrides.data or {}) if overrides is not None else {}
             overrides = ConfigDocument("--param", merged | cli, {})
-        return load_network(doc, rate_hz=args.rate, params=overrides)
+        return load_network(doc, rate_hz=_rate(args, data), params=overrides)
     except ConfigError as exc:
         print(f"motiond: {exc}", file=sys.stderr)
         return None
+
+
+def _rate(args: argparse.Namespace, data: Any) -> float | None:
+    """``--rate``, else a rig config's ``loop: {rate: …}`` (the rate the daemon runs its
+    behaviour at), else None (the behaviour's own ``rate:``)."""
+    if args.rate is not None:
+        return float(args.rate)
+    loop = data.get("loop") if isinstance(data, dict) else None
+    if isinstance(loop, dict) and "rate" in loop:
+        try:
+            return parse_quantity(loop["rate"], "frequency", where="loop.rate")
+        except ValueError:
+            return None  # the behaviour's own rate: (check-config reports the rig's error)
+    return None
 
 
 def _emit(lines: Iterable[str], code: int) -> int:

@@ -1,6 +1,6 @@
-"""``motiond run --config FILE [--sim] [--dashboard]`` (also the default without a sub-command;
-``--adopt`` or ``--reset`` for servos another tool left calibrated) and ``motiond check-config
-FILE``."""
+"""``motiond run --config FILE [--sim] [--dashboard] [--network NETWORK]`` (also the default
+without a sub-command; ``--adopt`` or ``--reset`` for servos another tool left calibrated) and
+``motiond check-config FILE``."""
 
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import driver_bus_config, simulated_lines, simulated_port
 from motiond.daemon.feasibility import validate_rig
 from motiond.daemon.loop_service import LoopService
+from motiond.daemon.network_part import NetworkPart, NetworkRefused, PartPlan, plan_part
 from motiond.daemon.planner import ProcessPlanner
 from motiond.daemon.realtime import RealtimeReport, precise_sleep_until, prepare, restore
 from motiond.daemon.rig_calibration import with_calibration
@@ -201,6 +202,15 @@ def run_daemon(args: argparse.Namespace) -> int:
         return 2
     if args.sim or any(b.backend == "sim" for b in rig.buses.values()):
         rig = rig.with_sim()
+    plan: PartPlan | None = None
+    if getattr(args, "network", None):  # before any servo: read, check, compare the part
+        try:
+            plan = plan_part(rig, args.network, os.environ)
+        except NetworkRefused as exc:
+            print(f"motiond: {exc}", file=sys.stderr)
+            return 2
+        for warning in plan.warnings:
+            print(f"motiond: warning: {warning}", file=sys.stderr)
 
     paced = PacedClock(rig.loop.spin)
     sim = all(b.backend == "sim" for b in rig.buses.values())
@@ -221,6 +231,7 @@ def run_daemon(args: argparse.Namespace) -> int:
 
     api: list[ApiServer] = []
     zenoh: list[ZenohServer] = []
+    parts: list[NetworkPart] = []
     realtime: list[RealtimeReport] = []
     dashboard = bool(getattr(args, "dashboard", False)) or rig.api.dashboard
     settings = api_settings(rig.name, rig.api, dashboard=dashboard, environ=os.environ)
@@ -239,6 +250,12 @@ def run_daemon(args: argparse.Namespace) -> int:
             urls.append(dashboard_url(settings.host, tcp[1], settings.token))
         if rig.api.zenoh is not None:  # before prepare(): Zenoh's threads keep normal scheduling
             zenoh.append(start_zenoh(service, rig, settings, os.environ))
+        if plan is not None:  # its thread too; refused here if a peer runs another network
+            part = NetworkPart(plan, zenoh[0].session, zenoh[0].run_id, service, rig.loop.period)
+            parts.append(part)
+            part.start()
+            part.join()
+            print(part.startup_line())
         # Last thing before the servos are touched: later threads (none) would inherit the
         # priority; the API server's thread keeps normal scheduling below the loop.
         report = prepare(rig.loop.priority, rig.loop.lock_memory)
@@ -272,6 +289,14 @@ def run_daemon(args: argparse.Namespace) -> int:
         precise_sleep_until(t, rig.loop.spin)
 
     sleep_until = paced.sleep_until if sim else hardware_sleep
+
+    def ready(loop: ControlLoop) -> None:
+        """Just before the first tick: the network part joins the loop; the sim's clock."""
+        for part in parts:
+            loop.network.peers = part
+        if sim:
+            paced.resync()
+
     stop = StopFlag()
     try:
         with handle_signals(stop):
@@ -282,7 +307,7 @@ def run_daemon(args: argparse.Namespace) -> int:
                 sleep_until,
                 stop,
                 on_service=on_service,
-                on_ready=(lambda service, loop: paced.resync()) if sim else None,
+                on_ready=lambda service, loop: ready(loop),
                 on_tick=status_line,
                 announce=announce,
                 # its worker process starts (and imports) once the servos are up and the loop
@@ -298,7 +323,12 @@ def run_daemon(args: argparse.Namespace) -> int:
     except ZenohStartError as exc:
         print(f"motiond: api.zenoh: {exc}", file=sys.stderr)
         return 2
+    except NetworkRefused as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return 2
     finally:
+        for part in parts:
+            part.stop()
         for zenoh_server in zenoh:
             zenoh_server.stop()
         for server in api:
@@ -327,6 +357,13 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="SECONDS",
         help=f"seconds between two status lines (default: {TERMINAL_PERIOD:g} on a terminal, "
         f"redrawn in place; {LOG_PERIOD:g} otherwise, one plain line each; 0: none)",
+    )
+    parser.add_argument(
+        "--network",
+        metavar="FILE",
+        help="run this rig's part of a network of rigs (a network YAML or a bundled network's "
+        "name, docs/networks.md): checked before any servo moves, refused (exit 2) when it "
+        "does not verify or this rig's behaviour is not the one verified",
     )
     found = parser.add_mutually_exclusive_group()
     found.add_argument(

@@ -135,6 +135,7 @@ def test_a_peer_restarted_after_lost_joins_on_the_new_run() -> None:
     assert [r.event for r in m.poll()] == ["lost"]
     (joined,) = m.heard("arm", beat("r2", 1))
     assert (joined.event, joined.run) == ("joined", "r2")
+    assert joined.reason == "restarted (new run r2)"
 
 
 def test_a_mismatched_hash_is_never_up_and_reported_once() -> None:
@@ -158,14 +159,17 @@ def test_a_mismatched_hash_is_never_up_and_reported_once() -> None:
     assert "'elsewhere'" in other_network.reason
 
 
-def test_an_up_peer_restarted_on_another_network_is_lost() -> None:
+def test_a_mismatched_heartbeat_does_not_change_an_up_peer() -> None:
     clock = Clock(0.0)
     m = monitor(clock)
     m.heard("arm", beat("r1", 1))
-    lost, mismatch = m.heard("arm", beat("r2", 1, OTHER))
-    assert (lost.event, mismatch.event) == ("lost", "mismatch")
-    assert m.state("arm") is PeerState.LOST
-    assert m.heard("arm", beat("r2", 2, OTHER)) == []
+    (mismatch,) = m.heard("arm", beat("r2", 1, OTHER))  # another daemon, another network
+    assert mismatch.event == "mismatch"
+    assert m.state("arm") is PeerState.UP
+    assert m.run("arm") == "r1"
+    clock.t = 0.4
+    assert m.heard("arm", beat("r1", 2)) == []
+    assert m.view()["arm"].heartbeat_age == 0.0
 
 
 def test_the_liveliness_token_going_loses_an_up_peer_at_once() -> None:
