@@ -7,6 +7,7 @@ command)."""
 
 from __future__ import annotations
 
+import datetime
 import json
 import re
 import shutil
@@ -308,8 +309,21 @@ def test_tls_file_problems_say_which_file(pki: Pki, tmp_path: Path) -> None:
     )
     der = tmp_path / "der.pem"
     der.write_bytes(b"\x30\x82\x01\x0a\xff\xfe")
+    import trustme
+
     ca, cert, key = str(pki.ca), str(pki.daemon_cert), str(pki.daemon_key)
+    old = trustme.CA()
+    old.cert_pem.write_to_path(str(tmp_path / "old-ca.pem"))
+    lapsed = old.issue_cert(
+        "127.0.0.1", not_after=datetime.datetime(2020, 1, 1, tzinfo=datetime.timezone.utc)
+    )
+    lapsed.private_key_pem.write_to_path(str(tmp_path / "lapsed.key"))
+    lapsed.cert_chain_pems[0].write_to_path(str(tmp_path / "lapsed.pem"))
+    expired = ZenohTLS(
+        str(tmp_path / "old-ca.pem"), str(tmp_path / "lapsed.pem"), str(tmp_path / "lapsed.key")
+    )
     for tls, field, words in [
+        (expired, "cert", "certificate has expired"),
         (ZenohTLS(ca, cert, str(encrypted)), "key", "is encrypted"),
         (ZenohTLS(str(der), cert, key), "ca", "is not PEM text"),
         (ZenohTLS(str(tmp_path), cert, key), "ca", "is not a file"),
