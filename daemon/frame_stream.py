@@ -39,7 +39,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -51,6 +51,10 @@ from motiond.daemon.loop_state import LoopState
 from motiond.daemon.service import RigService
 from motiond.daemon.zenoh_config import rig_key
 from motiond.daemon.zenoh_links import mac_of
+
+if TYPE_CHECKING:
+    from motiond.daemon.network_model import RigNetwork
+    from motiond.daemon.rig_config import RigConfig
 
 __all__ = [
     "DEFAULT_RATE",
@@ -64,6 +68,7 @@ __all__ = [
     "StreamSample",
     "StreamedTargets",
     "frame_key",
+    "open_frame_streams",
     "target_in_base",
     "world_position",
 ]
@@ -678,3 +683,40 @@ class FrameStreams:
             else []
         )
         return f"motiond: frame streams: {'; '.join(parts)}"
+
+
+def open_frame_streams(
+    net: RigNetwork,
+    rig: RigConfig,
+    session: Any,
+    run: str,
+    service: RigService,
+    key: bytes | None,
+) -> FrameStreams | None:
+    """This rig's streams of ``net`` started on the daemon's Zenoh session (None: it sends and
+    receives none). Call it before the loop takes its real-time priority.
+
+    Raises:
+        ValueError: the rig streams a frame but has no kinematic model.
+    """
+    mine = [s for s in net.streams if rig.name in (s.sender, s.receiver)]
+    if not mine:
+        return None
+    part = net.parts[rig.name]
+    behaviour = part.behaviour
+    model = behaviour.model if behaviour is not None else None
+    home = {j.name: j.home for j in rig.joints.values() if j.servo is None}
+    frames = FrameStreams(
+        mine,
+        rig.name,
+        part.base.matrix(),
+        model,
+        home,
+        session,
+        run,
+        service,
+        net.peer_lost,
+        key,
+    )
+    frames.start()
+    return frames

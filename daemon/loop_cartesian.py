@@ -29,11 +29,13 @@ from motiond.daemon.service import CommandOutcome, PlanPath, Pose
 
 __all__ = ["STREAM_IK_ITERATIONS", "CartesianTargets"]
 
-STREAM_IK_ITERATIONS = 20
+STREAM_IK_ITERATIONS = 10
 """LM iterations of a streamed target's retarget (:meth:`CartesianTargets.retarget_tracker`),
-warm-started at the last goal's solution: a sample moves at most a few cm from it (measured
-0.1–0.2 ms when it converges, ≤ 0.7 ms when it does not, against 10–14 ms for the goal search
-with restarts, more than a 200 Hz tick)."""
+warm-started at the last goal's solution.  On Luxo a sample 0.5 to 4 cm from the last goal
+converges in at most 4, one 15 cm away in at most 7 (200 random steps of each size inside the
+reach: none refused that the goal search with restarts reaches); 10 bounds what a sample out of
+reach costs the tick, where the goal search with its 8 restarts takes 10-14 ms (more than a
+200 Hz tick)."""
 
 
 class CartesianTargets:
