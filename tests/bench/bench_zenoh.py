@@ -17,16 +17,24 @@ telemetry at 50 Hz) with ``api.zenoh`` on 127.0.0.1:
   events), and with those and a client reading status over Zenoh at 20 Hz; each phase
   outlasts the timing window.
 
-Run ``python tests/bench/bench_zenoh.py``; prints JSON. Needs ``pip install 'motiond[zenoh]'``.
+``--tls``: the same over ``tls/127.0.0.1`` with mTLS (certificates made by ``trustme``; the
+client and the subscribers present one of the daemon's CA), to see what TLS costs.
+
+Run ``python tests/bench/bench_zenoh.py [--tls]``; prints JSON. Needs
+``pip install 'motiond[zenoh]'`` (and trustme for ``--tls``: the test extra).
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import json
 import statistics
 import sys
+import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,9 +42,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import itertools
 
-from motiond.daemon.client import Client
+from motiond.daemon.client import Client, ClientTLS
 from motiond.daemon.telemetry import Status
-from tests.daemon.zenoh_support import raw_session, zenoh_daemon
+from motiond.daemon.zenoh_server import open_session
+from tests.daemon.zenoh_support import ANSWER, TOKEN, raw_session, zenoh_daemon
+from tests.daemon.zenoh_tls_support import make_pki
 
 EVENTS = 200
 STATUS_QUERIES = 200
@@ -91,9 +101,38 @@ def _timing(status: Status, misses_before: int) -> dict[str, Any]:
     }
 
 
+@contextlib.contextmanager
+def _rig(tls: bool) -> Iterator[tuple[Client, Client, Any]]:
+    """The daemon's Unix-socket client, a Zenoh client and a plain subscriber session (over
+    ``tls/`` with mTLS when ``tls``)."""
+    if not tls:
+        with zenoh_daemon() as daemon, daemon.unix() as unix, daemon.zenoh() as z:
+            raw = raw_session(daemon.endpoint)
+            try:
+                yield unix, z, raw
+            finally:
+                raw.close()
+        return
+    with tempfile.TemporaryDirectory(prefix="mdzb") as folder:
+        pki = make_pki(Path(folder) / "certs")
+        lines = f"    tls: {{ca: {pki.ca}, cert: {pki.daemon_cert}, key: {pki.daemon_key}}}\n"
+        client = ClientTLS(str(pki.ca), str(pki.client_cert), str(pki.client_key))
+        with zenoh_daemon("tls/127.0.0.1:{port}", lines) as daemon, daemon.unix() as unix:
+            z = Client.over_zenoh("luxo", daemon.endpoint, token=TOKEN, timeout=ANSWER, tls=client)
+            raw = open_session("client", connect=(daemon.endpoint,), tls=client)
+            try:
+                with z:
+                    yield unix, z, raw
+            finally:
+                raw.close()
+
+
 def main() -> None:
-    result: dict[str, Any] = {}
-    with zenoh_daemon() as daemon, daemon.unix() as unix, daemon.zenoh() as z:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tls", action="store_true", help="over tls/ with mTLS")
+    args = parser.parse_args()
+    result: dict[str, Any] = {"transport": "tls/ (mTLS)" if args.tls else "tcp/"}
+    with _rig(args.tls) as (unix, z, raw):
         info = unix.info()
         result["loop_rate_hz"] = info.rate_hz
         # --- the loop with nobody on Zenoh
@@ -102,7 +141,6 @@ def main() -> None:
         result["loop_idle"] = _timing(unix.status(), misses)
 
         # --- event round trips, and the transition's publication
-        raw = raw_session(daemon.endpoint)
         arrivals: dict[int, float] = {}
         cond = threading.Condition()
 
@@ -158,7 +196,6 @@ def main() -> None:
         elapsed = time.perf_counter() - start  # the subscribers' whole time
         for s in subs:
             s.undeclare()
-        raw.close()
         steps = [b - a for a, b in itertools.pairwise(received)]
         result["telemetry_hz"] = round(len(received) / elapsed, 2)
         result["telemetry_target_hz"] = 50.0
