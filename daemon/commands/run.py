@@ -24,6 +24,7 @@ from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.control_loop import ControlLoop
 from motiond.daemon.driver_bus import driver_bus_config, simulated_lines, simulated_port
 from motiond.daemon.feasibility import validate_rig
+from motiond.daemon.frame_stream import FrameStreams, open_frame_streams
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.network_part import NetworkPart, NetworkRefused, PartPlan, plan_part
 from motiond.daemon.planner import ProcessPlanner
@@ -232,6 +233,7 @@ def run_daemon(args: argparse.Namespace) -> int:
     api: list[ApiServer] = []
     zenoh: list[ZenohServer] = []
     parts: list[NetworkPart] = []
+    streams: list[FrameStreams] = []
     realtime: list[RealtimeReport] = []
     dashboard = bool(getattr(args, "dashboard", False)) or rig.api.dashboard
     settings = api_settings(rig.name, rig.api, dashboard=dashboard, environ=os.environ)
@@ -256,6 +258,12 @@ def run_daemon(args: argparse.Namespace) -> int:
             part.start()
             part.join()
             print(part.startup_line())
+            frames = open_frame_streams(  # the sender's thread too
+                plan.network, rig, zenoh[0].session, zenoh[0].run_id, service, plan.key
+            )
+            if frames is not None:
+                streams.append(frames)
+                print(frames.startup_line())
         # Last thing before the servos are touched: later threads (none) would inherit the
         # priority; the API server's thread keeps normal scheduling below the loop.
         report = prepare(rig.loop.priority, rig.loop.lock_memory)
@@ -294,6 +302,8 @@ def run_daemon(args: argparse.Namespace) -> int:
         """Just before the first tick: the network part joins the loop; the sim's clock."""
         for part in parts:
             loop.network.peers = part
+        for frames in streams:  # streamed targets (a network's streams:)
+            frames.attach(loop)
         if sim:
             paced.resync()
 
@@ -329,6 +339,8 @@ def run_daemon(args: argparse.Namespace) -> int:
     finally:
         for part in parts:
             part.stop()
+        for frames in streams:
+            frames.stop()
         for zenoh_server in zenoh:
             zenoh_server.stop()
         for server in api:
