@@ -134,6 +134,22 @@ def test_without_mtls_any_client_trusting_the_ca_is_answered(pki: Pki) -> None:
         served.close()
 
 
+def test_a_client_refuses_a_daemon_certificate_that_does_not_name_the_host_it_dialled(
+    pki: Pki,
+) -> None:
+    """Zenoh's verify_name_on_connect (left at its default): the certificate is the CA's, but
+    for pi.local, and the client dialled 127.0.0.1."""
+    from motiond.daemon.zenoh_server import ZenohStartError
+
+    misnamed = ZenohTLS(str(pki.ca), str(pki.misnamed_cert), str(pki.misnamed_key), mtls=False)
+    served = _Served(f"tls/127.0.0.1:{_free_port()}", misnamed)
+    try:
+        with pytest.raises(ZenohStartError, match=REFUSED):
+            _ask(served.endpoint, ClientTLS(str(pki.ca)))
+    finally:
+        served.close()
+
+
 def test_a_plain_tcp_client_gets_nothing_from_a_tls_listener(pki: Pki) -> None:
     from motiond.daemon.zenoh_server import ZenohStartError
 

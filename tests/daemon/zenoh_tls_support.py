@@ -1,6 +1,6 @@
 """Certificates for the Zenoh TLS tests, made in a folder by ``trustme`` (a test CA library):
-the rigs' CA, the daemon's certificate (for 127.0.0.1 and localhost), a client's, and a
-stranger's from another CA.
+the rigs' CA, the daemon's certificate (for 127.0.0.1 and localhost), a client's, a stranger's
+from another CA, and one of the rigs' CA for another host.
 
 trustme's leaf certificates carry both serverAuth and clientAuth and a subjectAltName, as the
 openssl recipe in docs/zenoh.md makes them.
@@ -25,6 +25,7 @@ class Pki:
         client_cert, client_key: a client's, signed by ``ca``.
         other_ca: another CA's certificate.
         stranger_cert, stranger_key: a certificate ``other_ca`` signed (for 127.0.0.1).
+        misnamed_cert, misnamed_key: one ``ca`` signed for another host (``pi.local`` only).
     """
 
     folder: Path
@@ -36,6 +37,8 @@ class Pki:
     other_ca: Path
     stranger_cert: Path
     stranger_key: Path
+    misnamed_cert: Path
+    misnamed_key: Path
 
 
 def make_pki(folder: Path) -> Pki:
@@ -50,6 +53,7 @@ def make_pki(folder: Path) -> Pki:
         ("daemon", ca, ("127.0.0.1", "localhost")),
         ("client", ca, ("motionctl.local",)),
         ("stranger", other, ("127.0.0.1", "localhost")),
+        ("misnamed", ca, ("pi.local",)),
     ]:
         leaf = issuer.issue_cert(*hosts)
         leaf.private_key_pem.write_to_path(str(folder / f"{name}.key"))
@@ -65,4 +69,6 @@ def make_pki(folder: Path) -> Pki:
         folder / "other-ca.pem",
         folder / "stranger.pem",
         folder / "stranger.key",
+        folder / "misnamed.pem",
+        folder / "misnamed.key",
     )
