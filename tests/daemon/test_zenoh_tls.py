@@ -21,6 +21,7 @@ import socket
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -287,3 +288,39 @@ def test_motionctl_reaches_the_daemon_over_mtls(
     )
     assert code == motionctl.EXIT_NO_DAEMON  # no client certificate: mTLS refuses the link
     assert REFUSED in capsys.readouterr().err
+
+
+def test_plain_text_on_the_lan_is_warned_at_every_start(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """``plaintext_lan: true`` accepted: the start warns before the session opens (here the
+    session is refused at once, so that nothing listens beyond loopback in a test)."""
+    from motiond.daemon import zenoh_server
+    from motiond.daemon.api.server import ApiSettings
+    from motiond.daemon.loop_service import LoopService
+    from motiond.daemon.service import JointInfo, RigInfo
+    from motiond.daemon.zenoh_config import ZenohConfig
+
+    def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise zenoh_server.ZenohStartError("not opened in this test")
+
+    monkeypatch.setattr(zenoh_server, "open_session", refuse)
+    service = LoopService(RigInfo("luxo", 200.0, (JointInfo("a", -1.0, 1.0, 2.0),)), lambda f: "")
+    for config, warned in [
+        (ZenohConfig(listen=("tcp/0.0.0.0:7447",), plaintext_lan=True), True),
+        (ZenohConfig(), False),
+    ]:
+        caplog.clear()
+        server = zenoh_server.ZenohServer(service, "luxo", config, ApiSettings(None), token=None)
+        with (
+            caplog.at_level("WARNING", logger="motiond.daemon.zenoh_server"),
+            pytest.raises(zenoh_server.ZenohStartError, match="not opened"),
+        ):
+            server.start()
+        messages = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+        if warned:
+            assert len(messages) == 1
+            assert "plain text on the LAN at tcp/0.0.0.0:7447" in messages[0]
+            assert "in clear" in messages[0]
+        else:
+            assert messages == []
