@@ -1,7 +1,8 @@
 """The fault stage's supply band, the case the mutation run (tests/bench/mutation_run.py)
 found unchecked: an over-voltage supply is out of range as much as a low one; a servo error
 that comes with a drivers' finding names both; the brown-out threshold of servo resets on a rig
-of six.
+of six; joints held after a host stall re-arm only after ``reboot.settle``, late in a run too
+(loop_faults.py:262, run of seed 23).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -10,12 +11,17 @@ is rebooted only once its reading is back inside, and NaN (no reading) is never 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 
-from motiond.daemon.control_loop import LoopPhase
-from tests.daemon.rig_support import Running, start
+from motiond.daemon.control_loop import ControlLoop, LoopPhase
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.runner import StopFlag
+from tests.daemon.rig_support import Running, load, start
+from tests.daemon.sim_support import SimRig, without_feedforward
+from tests.daemon.test_supply_recovery import START
 
 
 @pytest.mark.parametrize("rig", ["luxo", "arm"])
@@ -115,3 +121,44 @@ def test_resets_of_half_the_servos_of_six_are_a_brownout(resets: int, brownout: 
     assert len(voltage) == (1 if brownout else 0), voltage
     if brownout:
         assert str(voltage[0]["message"]).startswith("3 servos reset within 1 s")
+
+
+def _host_stall_cleared(settle: float, at: int) -> tuple[int, list[int], float, list[str]]:
+    """luxo on simulated servos (whose trips the clear really clears), its reboot settle
+    ``settle`` [s]; the host freezes 150 ms after tick ``at``.  The tick of the host_stall
+    fault, the ticks of its fault_cleared events, the loop rate [Hz], and the other faults."""
+    rig = without_feedforward(load("luxo"))
+    rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, reboot_settle=settle))
+    sim = SimRig(rig, START)
+    stop = StopFlag()
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        if loop.state.tick_count == at:
+            sim.clock.advance(0.15)  # longer than luxo's watchdog.bus_watchdog (0.1 s)
+        if loop.state.tick_count == at + round(3 * settle * rig.loop.rate) + 100:
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    [stall] = [e.tick for e in log if e.kind == "fault" and e.data["fault"] == "host_stall"]
+    cleared = [e.tick for e in log if e.kind == "fault_cleared" and e.data["fault"] == "host_stall"]
+    other = [
+        str(e.data["fault"]) for e in log if e.kind == "fault" and e.data["fault"] != "host_stall"
+    ]
+    return stall, cleared, rig.loop.rate, other
+
+
+def test_joints_held_after_a_host_stall_re_arm_only_after_the_reboot_settle() -> None:
+    # docs/operations.md: after a host stall "the joints hold, rebooting, and re-arm at their
+    # present pose once a health reading after reboot.settle shows the trip gone".  With a
+    # settle of 0.5 s the health readings (every 0.2 s on luxo) come sooner: they must wait.
+    # The stall comes 3 s into the run (the loop's clock is the host's monotonic clock: a
+    # re-arm time computed from it must not depend on how long the host has been up).
+    settle = 0.5
+    stall, cleared, rate, other = _host_stall_cleared(settle, at=600)
+    assert not other  # no reboot, no servo's own hardware error
+    assert len(cleared) == 4, cleared
+    for tick in cleared:  # after the stall, ticks are regular
+        assert stall + settle * rate <= tick <= stall + (settle + 0.25) * rate, cleared
