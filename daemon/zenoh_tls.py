@@ -132,7 +132,11 @@ def _read(field: str, path: str) -> str:
     """The text of ``path``; TLSFileError when it is missing, unreadable or not text."""
     p = Path(path)
     if not p.exists():
-        raise TLSFileError(field, path, "no such file (paths are relative to the config's folder)")
+        raise TLSFileError(
+            field,
+            path,
+            "no such file (api.zenoh.tls takes a relative path from the config's folder)",
+        )
     if not p.is_file():
         raise TLSFileError(field, path, "is not a file")
     try:

@@ -11,11 +11,12 @@ telemetry at 50 Hz) with ``api.zenoh`` on 127.0.0.1:
   decision: the transport and the API's work alone) over Zenoh and over the socket;
 - ``telemetry_hz``: messages a plain subscriber of ``motiond/luxo/telemetry`` receives per
   second (the config's ``telemetry_rate`` is the target), and the ticks between two;
-- ``loop_idle`` / ``loop_subscribed`` / ``loop_subscribed_polled``: the loop's own timing
-  (``GET /v1/status``'s ``timing``: release jitter p50/p99/max [ms] over its window, deadline
-  misses during the phase) with nobody on Zenoh, with three subscribers (telemetry, status,
-  events), and with those and a client reading status over Zenoh at 20 Hz; each phase
-  outlasts the timing window.
+- ``loop_idle`` / ``loop_subscribed`` / ``loop_subscribed_polled`` / ``loop_subscribed_events``:
+  the loop's own timing (``GET /v1/status``'s ``timing``: release jitter p50/p99/max [ms] over
+  its window, deadline misses during the phase) with nobody on Zenoh, with three subscribers
+  (telemetry, status, events), with those and a client reading status over Zenoh at 20 Hz, and
+  with the subscribers and events (``look``/``rest`` over the socket at 10 Hz: each transition
+  wakes the publisher from the middle of a tick); each phase outlasts the timing window.
 
 ``--tls``: the same over ``tls/127.0.0.1`` with mTLS (certificates made by ``trustme``; the
 client and the subscribers present one of the daemon's CA), to see what TLS costs.
@@ -193,6 +194,15 @@ def main() -> None:
             z.status()
             time.sleep(0.05)
         result["loop_subscribed_polled"] = _timing(unix.status(), misses)
+        misses = unix.status().timing.deadline_misses
+        end = time.perf_counter() + PHASE_SECONDS
+        i = 0
+        while time.perf_counter() < end:  # and transitions at 10 Hz: a wake-up per log entry
+            unix.event("look" if i % 2 == 0 else "rest")
+            i += 1
+            time.sleep(0.1)
+        result["loop_subscribed_events"] = _timing(unix.status(), misses)
+        result["loop_subscribed_events"]["events_sent"] = i
         elapsed = time.perf_counter() - start  # the subscribers' whole time
         for s in subs:
             s.undeclare()
