@@ -50,7 +50,7 @@ from motiond.daemon.zenoh_config import (
     security_problem,
     zenoh_missing,
 )
-from motiond.daemon.zenoh_tls import TLSFileError, ZenohTLS, check_server_tls
+from motiond.daemon.zenoh_tls import NO_SUCH_FILE, TLSFileError, ZenohTLS, check_server_tls
 from motiond.drivers.models import all_models
 
 __all__ = ["TOP_LEVEL_KEYS", "load_rig", "load_rig_file", "read_config_file"]
@@ -613,7 +613,12 @@ def _zenoh(doc: ConfigDocument) -> ZenohConfig | None:
         try:
             check_server_tls(tls, client_role=tls.mtls or bool(connect))
         except TLSFileError as exc:
-            raise doc.error((*r.path, "tls", exc.field), f"{exc.path} {exc.problem}") from None
+            where = (
+                " (a relative path is the config folder's)" if exc.problem == NO_SUCH_FILE else ""
+            )
+            raise doc.error(
+                (*r.path, "tls", exc.field), f"{exc.path} {exc.problem}{where}"
+            ) from None
     return ZenohConfig(listen, connect, timeout, queries, tls, plaintext_lan)
 
 

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = [
+    "NO_SUCH_FILE",
     "SECURE_PROTOCOLS",
     "ClientTLS",
     "TLSFileError",
@@ -50,6 +51,9 @@ _PRIVATE_KEY = re.compile(r"-----BEGIN (?:RSA |EC )?PRIVATE KEY-----")
 _ENCRYPTED = re.compile(r"-----BEGIN ENCRYPTED PRIVATE KEY-----|Proc-Type: 4,ENCRYPTED")
 _HANDSHAKE_ROUNDS = 8
 
+NO_SUCH_FILE = "does not exist"
+"""The problem of a TLS file that is not there."""
+
 
 class TLSFileError(ValueError):
     """A TLS file (or the pair it forms with the others) will not do.
@@ -64,7 +68,7 @@ class TLSFileError(ValueError):
         self.field = field
         self.path = path
         self.problem = problem
-        super().__init__(f"{field} {path}: {problem}")
+        super().__init__(f"{field} {path} {problem}")
 
 
 @dataclass(frozen=True)
@@ -132,11 +136,7 @@ def _read(field: str, path: str) -> str:
     """The text of ``path``; TLSFileError when it is missing, unreadable or not text."""
     p = Path(path)
     if not p.exists():
-        raise TLSFileError(
-            field,
-            path,
-            "no such file (api.zenoh.tls takes a relative path from the config's folder)",
-        )
+        raise TLSFileError(field, path, NO_SUCH_FILE)
     if not p.is_file():
         raise TLSFileError(field, path, "is not a file")
     try:

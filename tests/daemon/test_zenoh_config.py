@@ -263,7 +263,7 @@ _PLAIN = "is plain text beyond this machine"
         (
             "    listen: [tls/127.0.0.1:7447]\n" + _TLS.replace("certs/ca.pem", "certs/nope.pem"),
             "tls:",
-            "no such file",
+            "does not exist",
         ),
         (
             "    listen: [tls/127.0.0.1:7447]\n"

@@ -204,7 +204,7 @@ def test_client_tls_is_checked_before_zenoh(pki: Pki, tmp_path: Path) -> None:
         Client.over_zenoh("luxo", "tcp/127.0.0.1:7447", tls=ClientTLS(str(pki.ca)))
     with pytest.raises(ValueError, match="give both cert and key"):
         ClientTLS(str(pki.ca), str(pki.client_cert))
-    with pytest.raises(TLSFileError, match="no such file") as info:
+    with pytest.raises(TLSFileError, match="does not exist") as info:
         Client.over_zenoh("luxo", endpoint, tls=ClientTLS(str(tmp_path / "ca.pem")))
     assert info.value.field == "ca"
     mismatched = ClientTLS(str(pki.ca), str(pki.client_cert), str(pki.stranger_key))
