@@ -172,7 +172,8 @@ _DAEMON_WIDE = [
 ]
 SECOND_LINE: dict[str, list[str]] = {
     **{m: _DAEMON_WIDE for m in TESTS if m.startswith("daemon/")},
-    **{m: ["tests/controllers/esm", "tests/controllers/test_hostile_files.py"] for m in TESTS
+    **{m: ["tests/controllers/esm/test_mutants_*.py", "tests/controllers/esm",
+           "tests/controllers/test_hostile_files.py"] for m in TESTS
        if m.startswith("controllers/esm/")},
     **{m: ["tests/drivers/test_mutants_*.py", "tests/drivers/test_tick_wire.py", "tests/drivers"]
        for m in TESTS if m.startswith("drivers/")},
@@ -497,10 +498,17 @@ _SECOND_LINE_BASELINE: dict[tuple[str, ...], float] = {}  # [s] unmutated run of
 _SECOND_LINE_FAILS: dict[tuple[str, ...], str] = {}  # test lists that fail unmutated: why
 
 
+SECOND_LINE_ONLY_MUTANTS = False  # --second-line mutants: only the test_mutants_*.py files
+
+
 def _second_line_files(module: str, src: Path) -> list[str]:
-    """:data:`SECOND_LINE`'s test files for ``module`` in ``src``, in order, each once."""
+    """:data:`SECOND_LINE`'s test files for ``module`` in ``src``, in order, each once (only
+    its ``test_mutants_*.py`` files with ``--second-line mutants``)."""
     files: list[str] = []
-    for pattern in SECOND_LINE[module]:
+    patterns = SECOND_LINE[module]
+    if SECOND_LINE_ONLY_MUTANTS:
+        patterns = [p for p in patterns if Path(p).name == "test_mutants_*.py"]
+    for pattern in patterns:
         for p in sorted(src.glob(pattern)):
             for f in sorted(p.glob("test_*.py")) if p.is_dir() else [p]:
                 name = str(f.relative_to(src))
@@ -522,6 +530,8 @@ def _recheck(
     why nothing was rechecked — the second line fails on the unmutated code (with
     ``--tests-ref``, tests newer than the code they test) — or None."""
     tests = _second_line_files(module, src)
+    if not tests:
+        return "no second line: no test_mutants_*.py file for this layer"
     cmd = ["nice", "-n", "19", python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
     key = tuple(tests)
     if key not in _SECOND_LINE_BASELINE:  # one baseline per test list, not per module
@@ -740,7 +750,17 @@ def main() -> None:
         "--tests-ref",
         help="with --recheck: the commit whose tests/ the second line runs (default: the run's)",
     )
+    parser.add_argument(
+        "--second-line",
+        choices=("wide", "mutants"),
+        default="wide",
+        help="with --recheck: the layer's wider tests (SECOND_LINE), or only its "
+        "test_mutants_*.py files (minutes instead of hours when many survive: a survivor of "
+        "those may still be killed by the wider tests, and is counted a survivor)",
+    )
     args = parser.parse_args()
+    global SECOND_LINE_ONLY_MUTANTS
+    SECOND_LINE_ONLY_MUTANTS = args.second_line == "mutants"
     unknown = [m for m in args.modules if m not in TESTS]
     if unknown:
         raise SystemExit(f"mutation_run: no tests mapped for {unknown}; known: {list(TESTS)}")
