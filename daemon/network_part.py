@@ -107,7 +107,7 @@ def plan_part(rig: RigConfig, network: str, environ: Mapping[str, str]) -> PartP
     mine = part_hash(rig)
     if mine != part.part_hash:
         raise NetworkRefused(
-            f"{rig.file}: rig {rig.name!r}'s behaviour is not the one network {net.name} "
+            f"{rig.file}: the behaviour of rig {rig.name!r} is not the one network {net.name} "
             f"verified from {part.config} (part hash {mine[:12]} here, {part.part_hash[:12]} "
             f"verified): one of the two files changed; start {rig.name} with --config "
             f"{part.config}, or make the network name this file and run motiond check "

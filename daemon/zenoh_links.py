@@ -35,6 +35,7 @@ import hashlib
 import hmac
 import json
 import logging
+import os
 import threading
 import time
 from collections import deque
@@ -230,6 +231,8 @@ class NetworkLinks:
         self._declared: list[Any] = []
         self._publishers: dict[str, Any] = {}
         self._beat_seq = 0
+        self._priority = 0
+        self._priority_set = 0
 
     # --- life ----------------------------------------------------------------------------------
 
@@ -283,6 +286,14 @@ class NetworkLinks:
                 thing.undeclare()
         self._declared = []
         self._publishers = {}
+
+    def realtime(self, priority: int) -> None:
+        """Run the links' thread at SCHED_FIFO ``priority`` from its next wake-up (the daemon
+        gives it one below the loop's): a heartbeat late, or a loss noticed late, because a
+        loaded host starves a normal thread would break the bound. A refusal is logged once
+        and the thread keeps its scheduling."""
+        self._priority = priority
+        self._wake.set()
 
     def wait_mismatch(self, timeout: float) -> PeerReport | None:
         """Wait up to ``timeout`` [s] for a peer heartbeat of another network (the join
@@ -555,6 +566,8 @@ class NetworkLinks:
         period = self.monitor.heartbeat_period
         due = self.clock()
         while not self._stopping.is_set():
+            if self._priority != self._priority_set:
+                self._raise_priority(self._priority)
             now = self.clock()
             if now >= due:
                 self._beat()
@@ -566,6 +579,20 @@ class NetworkLinks:
             wake = due if deadline is None else min(due, deadline + 1e-4)
             self._wake.wait(max(0.0, wake - self.clock()))
             self._wake.clear()
+
+    def _raise_priority(self, priority: int) -> None:
+        """This thread to SCHED_FIFO ``priority`` (Linux: pid 0 is the calling thread)."""
+        self._priority_set = priority
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as exc:
+            _log.warning(
+                "network %s: the links' thread keeps normal scheduling (SCHED_FIFO %d "
+                "refused: %s); on a loaded host heartbeats and losses may come late",
+                self.wiring.network,
+                priority,
+                exc,
+            )
 
     def _put(self, publisher: Any, key_expr: str, body: dict[str, Any]) -> None:
         payload = json.dumps(body, allow_nan=False, separators=(",", ":")).encode()

@@ -274,6 +274,8 @@ def run_daemon(args: argparse.Namespace) -> int:
             print(f"motiond: loop: {note}")
         if report.priority:
             print(f"motiond: loop: SCHED_FIFO priority {report.priority}")
+            for part in parts:  # heartbeats and losses on time on a loaded host
+                part.links.realtime(max(1, report.priority - 1))
 
     every = status.every(rig.loop.rate)
 

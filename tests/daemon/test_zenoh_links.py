@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
+import os
 import socket
 import time
 from collections.abc import Callable, Iterator
@@ -280,3 +281,26 @@ def test_a_peer_of_another_hash_is_never_up_and_reported_once(
     assert "is not up on run run-arm-1 (unknown)" in lamp.kinds("dropped")[0]["reason"]
     assert [d["event"] for d in lamp.kinds("peer")] == ["mismatch"]
     assert not any(isinstance(i, PeerJoined) for i, _ in lamp.inputs)
+
+
+def test_the_links_thread_takes_the_priority_it_is_given(
+    sessions: tuple[Any, Any], stack: list[NetworkLinks]
+) -> None:
+    a, _ = sessions
+    arm = started(NetworkLinks(a, arm_wiring(), "run-arm-1", None), stack)
+    thread = arm._thread
+    assert thread is not None
+    assert thread.native_id is not None
+    assert os.sched_getscheduler(thread.native_id) == os.SCHED_OTHER
+    try:  # may this process use SCHED_FIFO at all? (a container may refuse it)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError as exc:
+        pytest.skip(f"SCHED_FIFO refused here ({exc})")
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    arm.realtime(1)
+    deadline = time.monotonic() + WAIT
+    while os.sched_getscheduler(thread.native_id) != os.SCHED_FIFO:
+        assert time.monotonic() < deadline, "the links' thread did not take SCHED_FIFO"
+        time.sleep(0.01)
+    assert os.sched_getparam(thread.native_id).sched_priority == 1
