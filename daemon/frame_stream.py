@@ -48,7 +48,7 @@ from motiond.controllers.local import KinematicModel, forward_kinematics, frame_
 from motiond.daemon.loop_cartesian import STREAM_IK_ITERATIONS, CartesianTargets
 from motiond.daemon.loop_events import LoopEvents
 from motiond.daemon.loop_state import LoopState
-from motiond.daemon.service import RigService
+from motiond.daemon.service import CommandOutcome, Pose, RigService
 from motiond.daemon.zenoh_config import rig_key
 from motiond.daemon.zenoh_links import mac_of
 
@@ -220,9 +220,8 @@ class StreamedTargets:
     """The loop's side of the streams: a streamed target's value, and the trackers on it.
 
     :class:`~motiond.daemon.loop_behaviour.BehaviourStage` asks :meth:`point` for a target
-    before ``targets:`` (``ik.track``, ``plan.path``), tells :meth:`tracking` which tracker an
-    ``ik.track`` started on a streamed target, and calls :meth:`step` once per tick before the
-    network's step.
+    before ``targets:`` (``ik.track``, ``plan.path``), runs ``ik.track`` through :meth:`track`,
+    and calls :meth:`step` once per tick before the network's step.
 
     Args:
         inbox: the received samples.
@@ -249,6 +248,9 @@ class StreamedTargets:
         """frame → the point its tracker was last retargeted to (receiver base frame) [m]."""
         self._refused: set[str] = set()
         """Frames whose latest sample was refused (logged once until one is taken again)."""
+        self._unreachable: dict[str, tuple[Array, str, float]] = {}
+        """Streamed target → the last point ``ik.track``'s goal search refused, its reason and
+        when [s]."""
         self.retargets = 0
         """Trackers retargeted by a sample so far."""
 
@@ -273,17 +275,37 @@ class StreamedTargets:
             )
         return sample.position
 
-    def tracking(self, frame: str, target: str, motion_id: int) -> None:
-        """An ``ik.track(frame, target)`` started (or retargeted) tracker ``motion_id``: follow
-        ``target``'s samples with it if it is streamed, else stop following."""
+    def track(
+        self, frame: str, target: str, point: tuple[float, float, float], t: float
+    ) -> CommandOutcome:
+        """``ik.track(frame, target)`` at ``point`` [m] (the target's value now): start or
+        retarget the tracker (:meth:`CartesianTargets.pose`) and, when ``target`` is streamed,
+        follow its samples with it.  A streamed point the goal search found out of reach is
+        not searched again while the samples stay within :data:`RETARGET_MOVE` of it (a
+        behaviour that retries ``ik.track`` would run the 10-14 ms search in every retry's
+        tick)."""
+        p = np.array(point)
+        known = self._unreachable.get(target) if target in self.sources else None
+        if known is not None and float(np.linalg.norm(p - known[0])) <= RETARGET_MOVE:
+            return CommandOutcome(
+                False,
+                f"{known[1]} (the same point, within {RETARGET_MOVE * 1000:g} mm, was searched "
+                f"at t = {known[2]:.2f} s: not searched again)",
+                self.state.tick_count,
+            )
+        outcome = self.cartesian.pose(Pose(frame, point), t, origin="ik")
+        if not outcome.accepted:
+            if target in self.sources and outcome.data.get("unreachable"):
+                self._unreachable[target] = (p, outcome.reason, t)
+            return outcome
         if target in self.sources:
-            self._tracked[frame] = (target, motion_id)
-            point = self.point(target)
-            if isinstance(point, tuple):
-                self._aimed[frame] = np.array(point)
+            self._unreachable.pop(target, None)
+            self._tracked[frame] = (target, int(outcome.data["motion_id"]))
+            self._aimed[frame] = p
             self._refused.discard(frame)
-        else:
+        else:  # a target of targets: — the stream no longer steers this tracker
             self._forget(frame)
+        return outcome
 
     def _forget(self, frame: str) -> None:
         self._tracked.pop(frame, None)

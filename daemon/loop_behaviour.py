@@ -366,10 +366,10 @@ class BehaviourStage:
         point = self._target(target)
         if isinstance(point, str):
             outcome = CommandOutcome(False, point)
+        elif self.streams is not None:  # a streamed target: its tracker follows the samples
+            outcome = self.streams.track(frame, target, point, t)
         else:
             outcome = self.cartesian.pose(Pose(frame, point), t, origin="ik")
-        if outcome.accepted and self.streams is not None:  # follow a streamed target
-            self.streams.tracking(frame, target, int(outcome.data["motion_id"]))
         if outcome.accepted:
             self._dispatched.append(
                 {

@@ -174,7 +174,9 @@ class CartesianTargets:
             options = IKOptions(locked=rig.virtual, restarts=GOAL_RESTARTS)
             res = solve_ik(model, task, q0=present, options=options)
         if not res.success:
-            return CommandOutcome(False, f"{_out_of_reach(c, res)}; nothing changed", k)
+            return CommandOutcome(
+                False, f"{_out_of_reach(c, res)}; nothing changed", k, {"unreachable": True}
+            )
         joint_goal = {n: float(res.q[model.dof_index(n)]) for n in names}
         lim = s.tracking_limits
         data: dict[str, Any] = {

@@ -529,3 +529,34 @@ def test_a_frame_crosses_two_zenoh_sessions_into_the_receivers_base_with_its_mac
         wrong.stop()
         a.close()
         b.close()
+
+
+def test_ik_track_of_a_streamed_point_found_out_of_reach_is_not_searched_again() -> None:
+    """A behaviour that retries ik.track on an out-of-reach stream (the lamp on each renewed
+    start) does not run the goal search with restarts in every retry's tick while the point
+    stays the same; a point that moved is searched again."""
+    lamp = _Lamp()
+    far = np.array([0.5, 0.0, 0.2])
+    lamp.sample(far)
+    first = lamp.send(SendEvent("look"))
+    assert not first.accepted
+    assert "no IK solution for head at [0.5000, 0.0000, 0.2000] m" in first.reason
+    assert "not searched again" not in first.reason
+    lamp.run.step()
+    assert lamp.state() == "Idle"
+    lamp.sample(far + np.array([0.0, 0.0003, 0.0]))  # 0.3 mm: the same point
+    again = lamp.send(SendEvent("look"))
+    assert not again.accepted
+    assert "(the same point, within 0.5 mm, was searched at t = " in again.reason
+    assert "not searched again)" in again.reason
+    lamp.run.step()
+    lamp.sample(far + np.array([0.0, 0.002, 0.0]))  # 2 mm away: searched
+    moved = lamp.send(SendEvent("look"))
+    assert not moved.accepted
+    assert "no IK solution for head at [0.5000, 0.0020, 0.2000] m" in moved.reason
+    assert "not searched again" not in moved.reason
+    lamp.run.step()
+    reachable = (0.2, 0.02, 0.2)
+    lamp.sample(reachable)
+    assert lamp.send(SendEvent("look")).accepted
+    np.testing.assert_allclose(lamp.target(), reachable, atol=1e-12)
