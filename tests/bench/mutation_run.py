@@ -254,6 +254,15 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("drivers/bus_core.py", 78, "max_span: int = 33"): (
         "as the limit 31: no catalogued model's block comes near 32 bytes (15 at most)"
     ),
+    ("drivers/wire.py", 840, "end = 6 + total"): (
+        "_fast_chunks: chunks start at 8 + k·step (step = length + 4 >= 5) and 7 + total is "
+        "8 + n·step, so no chunk starts at 6 + total: the loop `while at < end` takes the "
+        "same n chunks with either end"
+    ),
+    ("drivers/wire.py", 540, "req.length is not length"): (
+        "block lengths are at most 32 bytes (bus_core max_span) and CPython interns the ints "
+        "-5..256: `is not` and `!=` agree on them"
+    ),
     ("controllers/esm/compose.py", 288, "if len(combos) >= MAX_STEPS:"): (
         "every combination costs a search call and MAX_COMPOSE_SEARCH == MAX_STEPS, so the "
         "call limit trips first; equivalent while MAX_STEPS >= MAX_COMPOSE_SEARCH"

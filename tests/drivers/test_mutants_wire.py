@@ -33,6 +33,7 @@ from motiond.drivers.ports import DynamixelPort, FeetechPort
 from motiond.drivers.timing import TimeoutBudget
 from motiond.drivers.wire import Dxl1Wire, Dxl2Wire, FeetechWire
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
 
 PRESENT_POSITION = 56  # STS3215 memory table
@@ -122,11 +123,14 @@ def test_a_protocol_1_write_longer_than_its_length_byte_is_refused_before_sendin
 PRESENT_POSITION_X = 132  # XL330 control table: Present Position, 4 bytes
 
 
-def test_a_late_fast_sync_read_reply_complete_too_soon_is_not_the_answer() -> None:
+@pytest.mark.parametrize("lands", [39.0, 47.5])
+def test_a_late_fast_sync_read_reply_complete_too_soon_is_not_the_answer(lands: float) -> None:
     """A Fast Sync Read reply delayed past its request's timeout lands in the next request's
     window — complete sooner after that request than its whole reply can cross the wire: it
     is a late answer to the earlier request and is dropped (one stray); the answer taken is
-    the servos' position now, as a plain READ of each servo gives it."""
+    the servos' position now, as a plain READ of each servo gives it.  ``lands``: byte-times
+    after the next request when it is complete (39: mid-window; 47.5: 1.5 bytes before the
+    whole request and reply, 49 byte-times, could have crossed)."""
     ids = [1, 2, 3]
     sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids],
                        faults=FaultInjector())  # fmt: skip
@@ -138,7 +142,7 @@ def test_a_late_fast_sync_read_reply_complete_too_soon_is_not_the_answer() -> No
     assert first.missing == []
     stale = {i: first.replies[i].data for i in ids}
     sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
-                         delay=0.00205))  # fmt: skip
+                         delay=0.00205 + (lands - 39.0) * 10e-6))  # fmt: skip
     assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == ids  # timed out
     reply_bytes = 8 + len(ids) * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC
     request_bytes = 14 + len(ids)
@@ -149,6 +153,7 @@ def test_a_late_fast_sync_read_reply_complete_too_soon_is_not_the_answer() -> No
     # The scenario: complete after a packet of one servo's size could be, before all three.
     assert sent + (request_bytes + 8 + 8) * byte_time < landed
     assert landed < sent + (request_bytes + reply_bytes) * byte_time
+    assert landed == pytest.approx(sent + lands * byte_time, abs=0.1 * byte_time)
     for i in ids:
         sim.servo(i).firmware.position += 0.5  # [rad] the servos moved since
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
@@ -215,3 +220,43 @@ def test_a_read_that_breaks_inside_a_sync_read_is_a_corrupt_reply_not_a_silence(
     assert sorted(res.replies) == [1, 3]
     assert res.corrupt == 1
     assert res.silent is False
+
+
+def test_a_feetech_firmware_version_is_its_major_and_minor_bytes() -> None:
+    """STS memory table: Firmware Major Version at 0, Minor at 1 — reported as major·100 +
+    minor (3.10 → 310), whatever the two bytes are."""
+    wire, sim = _feetech_wire()
+    for major, minor in ((3, 10), (2, 99), (0, 7)):
+        sim.servo(1).table.set("Firmware_Major_Version", major)
+        sim.servo(1).table.set("Firmware_Minor_Version", minor)
+        assert wire.ping(1).firmware == 100 * major + minor
+
+
+def _feetech_wire() -> tuple[FeetechWire, SimulatedBus]:
+    sim = SimulatedBus([ServoSpec(1, "sts3215")])
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                       clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return FeetechWire(port, "sim"), sim
+
+
+def test_a_servo_asked_in_an_earlier_fast_read_is_not_taken_when_not_asked_now() -> None:
+    """After a Fast Sync Read of servos 1..3, a Sync Read of servo 1 alone: a status packet
+    from servo 2 arriving before servo 1's answer (a late or unsolicited one) is not an
+    answer of this read — it is stray, and servo 1's own answer is the one taken."""
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids])
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == []
+    # Servo 1 waits its Return Delay Time (factory 250 × 2 µs) before answering: servo 2's
+    # packet is complete 60 byte-times after the request, before servo 1's (~80).
+    assert sim.servo(1).return_delay == pytest.approx(500e-6)
+    sim.inject(status_packet(2, 0, bytes([0x34, 0x12, 0, 0])), sim.clock.now() + 45 * 10e-6)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, [1])
+    assert res.missing == []
+    assert sorted(res.replies) == [1]
+    assert res.stray == 1
+    assert res.replies[1].data == wire.read(1, PRESENT_POSITION_X, 4).data
