@@ -248,11 +248,16 @@ class StreamedTargets:
         """frame → the point its tracker was last retargeted to (receiver base frame) [m]."""
         self._refused: set[str] = set()
         """Frames whose latest sample was refused (logged once until one is taken again)."""
+        self._refused_at: dict[str, Array] = {}
+        """frame → the sample last refused for its tracker [m] (one within
+        :data:`RETARGET_MOVE` of it is not solved again)."""
         self._unreachable: dict[str, tuple[Array, str, float]] = {}
         """Streamed target → the last point ``ik.track``'s goal search refused, its reason and
         when [s]."""
         self.retargets = 0
         """Trackers retargeted by a sample so far."""
+        self.solves = 0
+        """Retarget IK solves run so far (taken or refused)."""
 
     def point(self, target: str) -> tuple[float, float, float] | str | None:
         """The streamed target's fresh value [m, base frame]; a refusal (str) when it has no
@@ -310,6 +315,7 @@ class StreamedTargets:
     def _forget(self, frame: str) -> None:
         self._tracked.pop(frame, None)
         self._aimed.pop(frame, None)
+        self._refused_at.pop(frame, None)
         self._refused.discard(frame)
 
     def step(self, t: float) -> None:
@@ -331,7 +337,12 @@ class StreamedTargets:
             aimed = self._aimed.get(frame)
             if aimed is not None and float(np.linalg.norm(point - aimed)) <= RETARGET_MOVE:
                 continue
+            refused = self._refused_at.get(frame)
+            if refused is not None and float(np.linalg.norm(point - refused)) <= RETARGET_MOVE:
+                continue  # the point just refused, again (a still sender): not solved again
             outcome = self.cartesian.retarget_tracker(frame, sample.position)
+            self.solves += 1
+            self._refused_at.pop(frame, None)
             if outcome.accepted:
                 self._aimed[frame] = point
                 self.retargets += 1
@@ -348,7 +359,9 @@ class StreamedTargets:
                             "position": list(sample.position),
                         },
                     )
-            elif frame not in self._refused:  # once, not per sample
+                continue
+            self._refused_at[frame] = point
+            if frame not in self._refused:  # once, not per sample
                 self._refused.add(frame)
                 self.events.event(
                     t,

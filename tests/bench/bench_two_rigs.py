@@ -20,7 +20,11 @@ lamp connecting to the arm).
   ``network_quiet`` (``--network``: heartbeats and the 20 Hz frame stream, the arm not
   reaching) and ``network_talking`` (the arm reaches, its tool is moved by ``motionctl pose``
   every second, the lamp follows it; reach/stop cycles for the latency). Each phase outlasts
-  the timing window (4096 ticks at 200 Hz: 20.5 s).
+  the timing window (4096 ticks at 200 Hz: 20.5 s); ``stages_ms`` are the loop's own stage
+  durations (a streamed retarget runs in ``compute``);
+- ``retarget_ms``: what one streamed sample costs the lamp's tick, measured in process
+  (``CartesianTargets.retarget_tracker``: IK warm-started at the last goal, at most 10
+  iterations) for samples 1 cm apart and for samples out of reach.
 
 Run ``python tests/bench/bench_two_rigs.py``; prints JSON. Needs ``pip install 'motiond[zenoh]'``.
 Outside CI, like the other benchmarks.
@@ -145,6 +149,7 @@ def _timing(d: Daemon, misses_before: int) -> dict[str, Any]:
         "jitter_ms": t.jitter_ms.model_dump(),
         "deadline_misses": t.deadline_misses - misses_before,
         "window_ticks": t.window,
+        "stages_ms": {k: v.model_dump() for k, v in t.stages_ms.items()},
     }
 
 
@@ -276,6 +281,43 @@ def _talking_phase(
     return latency, loops, rates
 
 
+def _retarget_cost() -> dict[str, Any]:
+    """What a streamed sample costs the lamp's tick, in process (Luxo on ideal buses, virtual
+    time; this host's CPU clock): ``CartesianTargets.retarget_tracker`` for samples 1 cm apart
+    inside the reach, and for samples out of reach (refused after at most
+    ``STREAM_IK_ITERATIONS``)."""
+    import numpy as np
+
+    from motiond.daemon.behaviour import load_behaviour
+    from motiond.daemon.service import Pose
+    from tests.daemon.rig_support import start
+
+    run = start("luxo")
+    loop = run.loop
+    loop.attach_behaviour(load_behaviour(run.rig))
+    run.run_for(0.5)
+    cartesian = loop.cartesian
+    p0 = np.array([0.2, 0.02, 0.2])
+    if not cartesian.pose(Pose("head", (0.2, 0.02, 0.2)), loop.state.time, origin="ik").accepted:
+        raise RuntimeError("the lamp refused its first target")
+    run.run_for(1.0)
+
+    def cost(points: list[Any], accepted: bool) -> dict[str, float]:
+        samples = []
+        for p in points:
+            start_t = time.perf_counter()
+            out = cartesian.retarget_tracker("head", (float(p[0]), float(p[1]), float(p[2])))
+            samples.append(time.perf_counter() - start_t)
+            if out.accepted != accepted:
+                raise RuntimeError(out.reason)
+            run.step()
+        return _ms(samples)
+
+    steps = [p0 + 0.01 * np.array([0.0, np.sin(i / 5), np.cos(i / 7)]) for i in range(400)]
+    far = [np.array([0.5, 0.0, 0.2 + 0.001 * i]) for i in range(200)]
+    return {"reachable_1cm_steps": cost(steps, True), "out_of_reach": cost(far, False)}
+
+
 def main() -> None:
     os.environ.pop("MOTIOND_NETWORK_KEY", None)  # loopback: no key needed
     out: dict[str, Any] = {"host_cpus": os.cpu_count(), "phase_seconds": PHASE_SECONDS}
@@ -286,6 +328,7 @@ def main() -> None:
         loop["network_quiet"] = _quiet_phase(arm, lamp)
         latency, talking, rates = _talking_phase(arm, lamp, arm_at, lamp_at)
         loop["network_talking"] = talking
+    out["retarget_ms"] = _retarget_cost()
     out["link_latency_ms"] = latency
     out["rates_hz"] = rates
     out["loop"] = loop

@@ -433,6 +433,12 @@ def test_a_streamed_target_out_of_reach_is_refused_once_and_the_tracker_holds() 
     assert "the tracker keeps its last reachable target" in refused[0]["reason"]
     np.testing.assert_allclose(lamp.target(), p1, atol=1e-12)
     assert lamp.state() == "Looking"  # no failed(head): the network keeps tracking
+    solves = lamp.streams.solves
+    for _ in range(3):  # the sender holds still out of reach: its samples are not solved again
+        lamp.sample(far + np.array([0.0, 0.004, 0.0003]))
+        lamp.run.step()
+    assert lamp.streams.solves == solves
+    assert len(lamp.stream_events()) == 1
     np.testing.assert_allclose(lamp.head(), p1, atol=1.5e-3)
     # back within reach: followed again, and said once
     p3 = p1 + np.array([-0.01, 0.01, -0.01])
