@@ -35,6 +35,7 @@ import hmac
 import json
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -425,6 +426,16 @@ class FrameStreamSender:
         self._publishers: dict[str, Any] = {}
         self.published: dict[str, int] = dict.fromkeys(rates, 0)
         """Samples sent so far, by frame (the last one's seq)."""
+        self._priority = 0
+        self._priority_set = 0
+
+    def realtime(self, priority: int) -> None:
+        """Run the sender's thread at SCHED_FIFO ``priority`` from its next wake-up (the daemon
+        gives it one below the loop's: on a loaded host a normal thread wakes up to 0.5 s late,
+        and a sample older than ``peer_lost`` is of no use to the receiver). A refusal is logged
+        and the thread keeps its scheduling."""
+        self._priority = priority
+        self._wake.set()
 
     def start(self) -> None:
         """Declare a publisher per frame and start the thread."""
@@ -471,6 +482,8 @@ class FrameStreamSender:
             self._wake.clear()
             if self._stopping.is_set():
                 return
+            if self._priority != self._priority_set:
+                self._raise_priority(self._priority)
             snapshot = self.service.snapshot()
             if snapshot.tick < 0 or snapshot.tick == last_tick:
                 continue
@@ -483,6 +496,19 @@ class FrameStreamSender:
                 # the next due time keeps the mean rate, a late snapshot does not drift it
                 due[frame] = max(due[frame] + period, snapshot.time + 0.5 * period)
                 self.publish(frame, snapshot.time)
+
+    def _raise_priority(self, priority: int) -> None:
+        """This thread to SCHED_FIFO ``priority`` (Linux: pid 0 is the calling thread)."""
+        self._priority_set = priority
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as exc:
+            _log.warning(
+                "frame streams: the sender's thread keeps normal scheduling (SCHED_FIFO %d "
+                "refused: %s); on a loaded host samples may go out late",
+                priority,
+                exc,
+            )
 
     def _measured(self, joints: Mapping[str, Any]) -> bool:
         """Take the snapshot's measured joint positions into the configuration; False when a
@@ -688,6 +714,11 @@ class FrameStreams:
             self.receiver.start()
         if self.sender is not None:
             self.sender.start()
+
+    def realtime(self, priority: int) -> None:
+        """Run the sender's thread at SCHED_FIFO ``priority`` (one below the loop's)."""
+        if self.sender is not None:
+            self.sender.realtime(priority)
 
     def attach(self, loop: Any) -> None:
         """Hand the streamed targets to ``loop`` (a ``ControlLoop``; its thread, before the

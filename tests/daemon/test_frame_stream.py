@@ -10,6 +10,7 @@ the stream inbox has a stepped clock of its own (the receiver's monotonic clock)
 from __future__ import annotations
 
 import math
+import os
 import socket
 import time
 from collections.abc import Mapping
@@ -477,6 +478,17 @@ class _Binding:
     rate_hz: float = 20.0
 
 
+def _fifo_allowed() -> bool:
+    """Whether this process may use SCHED_FIFO at all (a container may refuse it)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+    except OSError:
+        return False
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    return True
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -529,6 +541,20 @@ def test_a_frame_crosses_two_zenoh_sessions_into_the_receivers_base_with_its_mac
         np.testing.assert_allclose(sample.position, (0.35 - x, -y, z + 0.10), atol=1e-3)
         assert wrong.received == {"arm.tool": 0}
         assert wrong.inbox.latest("arm_tool") is None
+        # the daemon gives the sender's thread SCHED_FIFO one below the loop's
+        assert arm.sender is not None
+        thread = arm.sender._thread
+        assert thread is not None
+        assert thread.native_id is not None
+        assert os.sched_getscheduler(thread.native_id) == os.SCHED_OTHER
+        if _fifo_allowed():
+            arm.realtime(1)
+            deadline = time.monotonic() + 30.0
+            while os.sched_getscheduler(thread.native_id) != os.SCHED_FIFO:
+                assert time.monotonic() < deadline, "the sender's thread did not take SCHED_FIFO"
+                run.step()  # its wake-up: the loop's publish hand-off
+                time.sleep(0.001)
+            assert os.sched_getparam(thread.native_id).sched_priority == 1
     finally:
         arm.stop()
         lamp.stop()
