@@ -276,6 +276,8 @@ def run_daemon(args: argparse.Namespace) -> int:
             print(f"motiond: loop: SCHED_FIFO priority {report.priority}")
             for part in parts:  # heartbeats and losses on time on a loaded host
                 part.links.realtime(max(1, report.priority - 1))
+            for frames in streams:  # samples younger than peer_lost on a loaded host
+                frames.realtime(max(1, report.priority - 1))
 
     every = status.every(rig.loop.rate)
 
