@@ -97,6 +97,30 @@ def test_a_joint_that_is_not_ok_holds_its_command_with_no_effort(status: JointSt
     assert np.all(s.command[others] > held[others])  # the others follow their reference
 
 
+def test_a_joint_ok_again_after_a_fault_fades_its_feedforward_in_from_zero() -> None:
+    """A joint that was not ok (its feedforward faded out) and is re-armed fades in again as
+    a joint just armed does: τ·min(k·dt/ramp, 1) from its re-arm, never against τ."""
+    ramp = 0.1
+    run = with_feedforward(ramp)
+    s = armed(run)
+    tau = inside_every_clamp(s)
+    for _ in range(int(np.ceil(ramp / s.dt)) + 2):  # fully in
+        s.feedforward[:] = tau
+        run.loop.safety.step()
+    s.status[1] = JointStatus.REBOOTING
+    for _ in range(3):
+        s.feedforward[:] = tau
+        run.loop.safety.step()
+        assert s.command_effort[1] == 0.0
+    s.status[1] = JointStatus.OK  # re-armed
+    for k in range(1, int(np.ceil(ramp / s.dt)) + 3):
+        s.feedforward[:] = tau
+        run.loop.safety.step()
+        fade = min(k * s.dt / ramp, 1.0)
+        assert s.command_effort[1] == pytest.approx(tau[1] * fade, rel=1e-9)
+        assert s.command_effort[1] * tau[1] > 0.0
+
+
 Then = Literal["torque_off", "hold"]
 
 

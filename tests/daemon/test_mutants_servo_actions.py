@@ -5,7 +5,8 @@ Oracles: docs/configuration.md's ``watchdog.port_retry`` — a lost port is reop
 ``port_retry`` seconds; docs/operations.md — "torque on (goal := present, off joints only;
 faulted ones refuse)" and a faulted joint is re-armed by ``Reset`` only, so a torque-off must
 not turn a disabled joint into an ``off`` one that the next torque-on would arm; a port that
-goes while the rig is torqued off is as lost as one that goes while it runs.  Ideal servos in
+goes while the rig is torqued off is as lost as one that goes while it runs, and an arm
+that meets a lost port leaves its joint lost (loop_servos.py:61, run of seed 23).  Ideal servos in
 virtual time (tests/daemon/ideal_bus.py).
 """
 
@@ -95,3 +96,19 @@ def test_a_port_lost_while_every_joint_is_off_is_lost_and_retried() -> None:
     bus.unplugged = False
     run.run_for(run.rig.watchdog.port_retry + 0.2)
     assert not np.any(s.status == JointStatus.LOST)  # reopened
+
+
+def test_arming_a_joint_whose_port_is_gone_leaves_it_lost_not_ok() -> None:
+    # docs/operations.md: a lost port's joints are "lost" until it is reopened, re-verified
+    # and re-armed; an arm that meets the lost port (torque on, between two reads) fails.
+    run = start("luxo")
+    s = run.loop.state
+    assert run.send(Torque(False)).accepted
+    log = faults(run)
+    bus = run.buses["main"]
+    bus.unplugged = True
+    k = s.names.index("elbow")
+    assert run.loop.servos.arm(k) is False
+    assert np.all(s.status == JointStatus.LOST)
+    assert [f["fault"] for f in log] == ["port_lost"]
+    assert not bus.torque_on.any()
