@@ -11,12 +11,15 @@ telemetry at 50 Hz) with ``api.zenoh`` on 127.0.0.1:
   decision: the transport and the API's work alone) over Zenoh and over the socket;
 - ``telemetry_hz``: messages a plain subscriber of ``motiond/luxo/telemetry`` receives per
   second (the config's ``telemetry_rate`` is the target), and the ticks between two;
-- ``loop_idle`` / ``loop_subscribed`` / ``loop_subscribed_polled`` / ``loop_subscribed_events``:
+- ``loop_idle`` / ``loop_subscribed`` / ``loop_subscribed_polled`` / ``loop_subscribed_events`` /
+  ``loop_subscribed_looking``:
   the loop's own timing (``GET /v1/status``'s ``timing``: release jitter p50/p99/max [ms] over
   its window, deadline misses during the phase) with nobody on Zenoh, with three subscribers
   (telemetry, status, events), with those and a client reading status over Zenoh at 20 Hz, and
   with the subscribers and events (``look``/``rest`` over the socket at 10 Hz: each transition
-  wakes the publisher from the middle of a tick); each phase outlasts the timing window.
+  wakes the publisher from the middle of a tick), and — its control — with the subscribers and
+  the lamp in Looking for the whole phase (``ik.track`` every tick, no events: what the
+  tracking costs by itself); each phase outlasts the timing window.
 
 ``--tls``: the same over ``tls/127.0.0.1`` with mTLS (certificates made by ``trustme``; the
 client and the subscribers present one of the daemon's CA), to see what TLS costs.
@@ -203,6 +206,15 @@ def main() -> None:
             time.sleep(0.1)
         result["loop_subscribed_events"] = _timing(unix.status(), misses)
         result["loop_subscribed_events"]["events_sent"] = i
+        if i % 2 == 1:  # back to Idle
+            time.sleep(0.5)
+            unix.event("rest")
+        time.sleep(1.0)
+        misses = unix.status().timing.deadline_misses
+        unix.event("look")  # the control: Looking's tracking (and rest's goto) without events
+        time.sleep(PHASE_SECONDS)
+        result["loop_subscribed_looking"] = _timing(unix.status(), misses)
+        unix.event("rest")
         elapsed = time.perf_counter() - start  # the subscribers' whole time
         for s in subs:
             s.undeclare()
