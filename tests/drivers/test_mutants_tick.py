@@ -1,6 +1,8 @@
 """Tick behaviours the mutation run found unchecked by bus_tick.py's fast tests (docs/testing.md):
 an SCS0009's goal packed big-endian into the Sync Write, and a bus silent as a whole until each
-servo is asked on its own: the retries it counts and the tick budget it keeps to.
+servo is asked on its own: the retries it counts and the tick budget it keeps to; goal
+currents taken from a 1-D array of one per servo, and one the register cannot hold refused
+naming the servo, before anything is sent (bus_tick.py:521, :566, run of seed 23).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -16,6 +18,7 @@ import math
 import numpy as np
 import pytest
 
+from motiond.drivers import CommandMode
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultKind
 
@@ -76,3 +79,22 @@ def test_asking_each_servo_after_a_group_silence_keeps_to_the_tick_budget(
     n = len(asked)
     last = list(rig.sim.port.written)[-(n + 1) :]
     assert [(p[4], p[7]) for p in last] == [(0xFE, 0x82)] + [(sid, 0x02) for sid in asked]
+
+
+XM430_CURRENT_UNIT = 2.69e-3  # [A] Goal Current unit (PROTOCOL.md §3.5)
+
+
+def test_goal_currents_are_taken_and_one_out_of_the_register_is_refused_naming_its_servo() -> None:
+    rig = build_rig("XM430-W350", 2, servo_kwargs={"mode": CommandMode.CURRENT_BASED_POSITION})
+    rig.bus.enable_torque()
+    rig.bus.write_commands([0.0, 0.0], current=np.array([0.5, -0.25]))  # one per servo: taken
+    goal = [rig.sim.servo(k).table.get("Goal Current") for k in (1, 2)]
+    assert goal == [round(0.5 / XM430_CURRENT_UNIT), round(-0.25 / XM430_CURRENT_UNIT)]
+    with pytest.raises(ValueError, match=r"current must have 2 entries"):
+        rig.bus.write_commands([0.0, 0.0], current=[[0.5, 0.5]])
+    sent = rig.sim.packets
+    # 100 A is 37 175 units: Goal Current is a signed 16-bit register (-32768..32767)
+    with pytest.raises(ValueError, match=r"^bus sim, servo ID 2: Goal Current: -?\d+ out of range"):
+        rig.bus.write_commands([0.0, 0.0], current=[0.5, 100.0])
+    assert rig.sim.packets == sent  # nothing sent
+    assert [rig.sim.servo(k).table.get("Goal Current") for k in (1, 2)] == goal

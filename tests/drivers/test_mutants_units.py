@@ -1,6 +1,7 @@
 """Unit conversions the mutation run (tests/bench/mutation_run.py) found unchecked: the goal
 current, the present load, the joint stiffness through a gear, a negative gear ratio, the
-temperature reading, and that calibrations and converters cannot be changed once made.
+temperature reading, the input voltage (0.1 V a unit, e-Manual Present Input Voltage), and
+that calibrations and converters cannot be changed once made.
 
 Oracles: the control tables' units (PROTOCOL.md §3.5: XL330 current 1 mA per unit, XM430
 2.69 mA; Present Load 0.1 % of maximum torque per unit) written out as closed forms; the rig
@@ -89,3 +90,8 @@ def test_calibrations_and_converters_cannot_be_changed_once_made() -> None:
         dataclasses.FrozenInstanceError, match="cannot assign to field 'current_unit'"
     ):
         c.current_unit = 0.5  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(("raw", "volts"), [(0, 0.0), (50, 5.0), (74, 7.4), (120, 12.0)])
+def test_the_input_voltage_is_raw_times_its_unit(raw: int, volts: float) -> None:
+    assert conv().voltage(raw) == pytest.approx(volts, abs=1e-12)  # 0.1 V a unit
