@@ -20,8 +20,9 @@ lamp connecting to the arm).
   ``network_quiet`` (``--network``: heartbeats and the 20 Hz frame stream, the arm not
   reaching) and ``network_talking`` (the arm reaches, its tool is moved by ``motionctl pose``
   every second, the lamp follows it; reach/stop cycles for the latency). Each phase outlasts
-  the timing window (4096 ticks at 200 Hz: 20.5 s); ``stages_ms`` are the loop's own stage
-  durations (a streamed retarget runs in ``compute``);
+  the timing window (4096 ticks at 200 Hz: 20.5 s). (The loop's stage durations are not
+  reported: under ``--sim`` they are measured on the simulator's virtual clock, which the
+  computation does not advance.)
 - ``retarget_ms``: what one streamed sample costs the lamp's tick, measured in process
   (``CartesianTargets.retarget_tracker``: IK warm-started at the last goal, at most 10
   iterations) for samples 1 cm apart and for samples out of reach.
@@ -149,7 +150,6 @@ def _timing(d: Daemon, misses_before: int) -> dict[str, Any]:
         "jitter_ms": t.jitter_ms.model_dump(),
         "deadline_misses": t.deadline_misses - misses_before,
         "window_ticks": t.window,
-        "stages_ms": {k: v.model_dump() for k, v in t.stages_ms.items()},
     }
 
 
