@@ -49,9 +49,10 @@ from motiond.controllers.local import KinematicModel, forward_kinematics, frame_
 from motiond.daemon.loop_cartesian import STREAM_IK_ITERATIONS, CartesianTargets
 from motiond.daemon.loop_events import LoopEvents
 from motiond.daemon.loop_state import LoopState
+from motiond.daemon.peer_monitor import PeerState
 from motiond.daemon.service import CommandOutcome, Pose, RigService
 from motiond.daemon.zenoh_config import rig_key
-from motiond.daemon.zenoh_links import mac_of
+from motiond.daemon.zenoh_links import NetworkLinks, mac_of
 
 if TYPE_CHECKING:
     from motiond.daemon.network_model import RigNetwork
@@ -70,6 +71,7 @@ __all__ = [
     "StreamedTargets",
     "frame_key",
     "open_frame_streams",
+    "peer_gate",
     "target_in_base",
     "world_position",
 ]
@@ -549,6 +551,9 @@ class FrameStreamReceiver:
         world_from_base: this rig's base placement (4×4, world ← base).
         key: the network key: a sample without its valid HMAC is dropped (None: no MAC is
             checked, loopback only).
+        peer_up: ``(sender, run)`` → whether that peer is Up on that run for this part (its
+            heartbeats): a sample from a peer not Up is dropped, as link messages are (None:
+            every sender counts as Up).
     """
 
     def __init__(
@@ -558,9 +563,13 @@ class FrameStreamReceiver:
         inbox: StreamInbox,
         world_from_base: Array,
         key: bytes | None = None,
+        peer_up: Callable[[str, str], bool] | None = None,
     ) -> None:
         self.session = session
         self.key = key
+        self.peer_up = peer_up
+        self.not_up = 0
+        """Samples dropped because their sender was not Up on their run."""
         self.streams = tuple(streams)
         self.inbox = inbox
         self.world_from_base = np.asarray(world_from_base, dtype=np.float64)
@@ -637,6 +646,9 @@ class FrameStreamReceiver:
                     exc,
                 )
             return False
+        if self.peer_up is not None and not self.peer_up(stream.sender, run):
+            self.not_up += 1  # not logged: the peer's state is (joined, lost, mismatch)
+            return False
         point = target_in_base(position, stream.offset, self.world_from_base)
         taken = self.inbox.offer(stream.target, point, source, run, seq, float(sent))
         if taken:
@@ -664,6 +676,7 @@ class FrameStreams:
         max_age: the network's ``peer_lost`` [s]: an older sample is not used.
         key: the network key (None: no MAC; loopback only).
         clock: the receiver's monotonic clock [s].
+        peer_up: ``(sender, run)`` → whether that peer is Up on that run (None: always).
 
     Raises:
         ValueError: this rig sends a frame but has no kinematic model (or not that frame).
@@ -682,6 +695,7 @@ class FrameStreams:
         max_age: float,
         key: bytes | None = None,
         clock: Callable[[], float] = time.monotonic,
+        peer_up: Callable[[str, str], bool] | None = None,
     ) -> None:
         self.rig = rig
         outgoing = [s for s in streams if s.sender == rig]
@@ -702,7 +716,7 @@ class FrameStreams:
         self.inbox = StreamInbox(max_age, clock)
         self.receiver: FrameStreamReceiver | None = None
         if incoming:
-            self.receiver = FrameStreamReceiver(session, incoming, self.inbox, base, key)
+            self.receiver = FrameStreamReceiver(session, incoming, self.inbox, base, key, peer_up)
         self.sources = {s.target: f"{s.sender}.{s.frame}" for s in incoming}
         self.outgoing = tuple(outgoing)
         self.targets: StreamedTargets | None = None
@@ -758,9 +772,11 @@ def open_frame_streams(
     run: str,
     service: RigService,
     key: bytes | None,
+    links: NetworkLinks | None = None,
 ) -> FrameStreams | None:
     """This rig's streams of ``net`` started on the daemon's Zenoh session (None: it sends and
-    receives none). Call it before the loop takes its real-time priority.
+    receives none); with the part's ``links``, a sample is taken only from a sender Up on that
+    run. Call it before the loop takes its real-time priority.
 
     Raises:
         ValueError: the rig streams a frame but has no kinematic model.
@@ -783,6 +799,17 @@ def open_frame_streams(
         service,
         net.peer_lost,
         key,
+        peer_up=None if links is None else peer_gate(links),
     )
     frames.start()
     return frames
+
+
+def peer_gate(links: NetworkLinks) -> Callable[[str, str], bool]:
+    """``(peer, run)`` → whether ``links``' peer monitor has that peer Up on that run."""
+
+    def up(peer: str, run: str) -> bool:
+        view = links.view().get(peer)
+        return view is not None and view.state is PeerState.UP and view.run == run
+
+    return up

@@ -291,6 +291,21 @@ def test_the_receiver_moves_a_sample_into_its_base_and_drops_malformed_ones() ->
     for payload, attachment in bad:
         assert not receiver.take(Binding(), payload, attachment), payload
     assert receiver.received == {"arm.tool": 1}
+    # with the part's peer monitor: a sample from a sender not Up on its run is dropped
+    up = {("arm", "0123456789abcdef")}
+    gated = FrameStreamReceiver(
+        _Session(), [Binding()], inbox, base, peer_up=lambda peer, run: (peer, run) in up
+    )
+    later = b'{"frame":"tool","position":[0.2,0.063,0.076],"sent":12.6,"seq":8}'
+    assert gated.take(Binding(), later, meta)
+    other_run = b'{"rig":"arm","run":"fedcba9876543210"}'
+    assert not gated.take(Binding(), later, other_run)  # a run the monitor has not seen Up
+    up.clear()  # the arm lost
+    assert not gated.take(
+        Binding(), b'{"frame":"tool","position":[0.2,0,0],"sent":13,"seq":9}', meta
+    )
+    assert gated.not_up == 2
+    assert gated.received == {"arm.tool": 1}
 
 
 # --- in the loop ----------------------------------------------------------------------------
