@@ -259,7 +259,7 @@ def run_daemon(args: argparse.Namespace) -> int:
             part.join()
             print(part.startup_line())
             frames = open_frame_streams(  # the sender's thread too
-                plan.network, rig, zenoh[0].session, zenoh[0].run_id, service, plan.key
+                plan.network, rig, zenoh[0].session, zenoh[0].run_id, service, plan.key, part.links
             )
             if frames is not None:
                 streams.append(frames)
