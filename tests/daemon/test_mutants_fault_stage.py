@@ -162,3 +162,32 @@ def test_joints_held_after_a_host_stall_re_arm_only_after_the_reboot_settle() ->
     assert len(cleared) == 4, cleared
     for tick in cleared:  # after the stall, ticks are regular
         assert stall + settle * rate <= tick <= stall + (settle + 0.25) * rate, cleared
+
+
+def test_a_failed_watchdog_clear_on_one_bus_leaves_the_next_bus_stall_handled() -> None:
+    # docs/operations.md: a host stall is per bus ("one host_stall fault naming the bus");
+    # when clearing one bus's trips fails, "each servo's trip is then handled on its own" —
+    # the other bus's stall, in the same tick, is still a host stall.
+    from motiond.daemon.rig_loader import load_rig
+    from motiond.drivers import ServoRejected
+    from tests.daemon.test_two_buses import _two_bus_hand
+
+    run = start(load_rig(_two_bus_hand(), "hand2.yaml"))
+    run.run_for(0.1)
+    log = fault_events(run)
+    main, second = run.buses["main"], run.buses["second"]
+
+    def refuses(period: float | None) -> None:
+        raise ServoRejected("Bus Watchdog: servo answered access error", bus="main", servo_id=1)
+
+    main.set_bus_watchdog = refuses  # type: ignore[method-assign]
+    for bus in (main, second):
+        for sid in bus.ids:
+            bus.raise_error(sid, WATCHDOG_TRIPPED)
+    run.run_for(1.0 / run.rig.loop.status_rate + 0.1)  # a health read of each bus
+    stalls = [f for f in log if f["fault"] == "host_stall"]
+    assert [f["bus"] for f in stalls] == ["second"], log
+    second_joints = {run.loop.state.names[i] for i in run.loop.buses.joint_indices("second")}
+    own = {f["joint"] for f in log if f["fault"] == "hardware_error"}
+    assert own  # main's trips handled each on its own ...
+    assert not own & second_joints  # ... and second's as its host stall
