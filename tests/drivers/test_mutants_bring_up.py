@@ -1,7 +1,10 @@
 """Bring-up behaviours the mutation run found unchecked (docs/testing.md, drivers/bus_bring_up.py):
 a servo that refuses an item of the health block's Indirect Address map is named with the item
 it refused, as the e-Manual names it; and the Indirect Data layout check takes only the
-candidate that reads back exactly the probe's bytes (bus_bring_up.py:405).
+candidate that reads back exactly the probe's bytes (bus_bring_up.py:405); the start-up report
+names each servo's model number and firmware as read; a refused layout-check write and an
+adapter latency timer above the bus's timeout are named with the values concerned (run of
+seed 23: bus_bring_up.py:321, :393, :253).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -13,10 +16,18 @@ Present Position, which an Indirect Address left pointing at it reads through In
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
-from motiond.drivers import BusConfig, Protocol, ServoBus, ServoConfig, ServoRejected
+from motiond.drivers import (
+    BusConfig,
+    ConfigurationError,
+    Protocol,
+    ServoBus,
+    ServoConfig,
+    ServoRejected,
+)
 from motiond.sim_backend import ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.control_table import ItemSpec, WriteRefusal
 
@@ -75,3 +86,46 @@ def test_a_wrong_indirect_candidate_reading_high_bytes_is_not_taken() -> None:
     state = bus.read_state(health=True)
     assert state.voltage[0] == pytest.approx(5.3, abs=0.05)
     assert state.temperature[0] == pytest.approx(44.0, abs=1.0)
+
+
+def test_the_start_up_report_names_each_servos_model_number_and_firmware() -> None:
+    rig = build_rig(["XL330-M288", "XM430-W350"], 2, configure=False)
+    report = rig.bus.configure()
+    # e-Manual model numbers: XL330-M288 1200, XM430-W350 1020; firmware as the servo reads
+    assert [s.model_number for s in report.servos] == [1200, 1020]
+    firmware = [rig.sim.servo(k).table.get("Firmware Version") for k in (1, 2)]
+    assert all(f > 0 for f in firmware)
+    assert [s.firmware for s in report.servos] == firmware
+
+
+def test_a_refused_layout_check_write_names_the_addresses_it_asked() -> None:
+    """The layout check points Indirect Address 1 and 2 (168, 170 on an XL330) at themselves;
+    a firmware that refuses that write is named with both values as sent."""
+    rig = build_rig("XL330-M288", 1, configure=False, sim_firmware=53)
+    firmware = rig.sim.servo(1).firmware
+    own_rules = firmware.check_item
+
+    def refuse_self_map(item: ItemSpec, value: int) -> WriteRefusal | None:
+        if item.name.startswith("Indirect Address") and value >= 160:
+            return WriteRefusal.RANGE
+        return own_rules(item, value)
+
+    firmware.check_item = refuse_self_map  # type: ignore[method-assign]
+    with pytest.raises(ServoRejected, match=r"^bus sim, servo ID 1: Indirect Address 1, 2 = "
+                       r"168, 170 \(the check of the servo's Indirect Data address\)"):  # fmt: skip
+        rig.bus.configure()
+
+
+def test_a_latency_timer_above_the_timeout_names_both_in_milliseconds(tmp_path: Path) -> None:
+    timer = tmp_path / "bus" / "usb-serial" / "devices" / "ttyUSB0" / "latency_timer"
+    timer.parent.mkdir(parents=True)
+    timer.write_text("16\n")  # [ms] the FTDI default
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], clock=VirtualClock())
+    cfg = BusConfig("ttyUSB0", Protocol.DYNAMIXEL_2, (ServoConfig(1, "XL330-M288"),),
+                    name="main", timeout=0.012, latency=0.001, sysfs_root=str(tmp_path),
+                    request_low_latency=False)  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=sim.clock.now)
+    bus.open()
+    with pytest.raises(ConfigurationError, match=r"latency timer is 16 ms, not less than the "
+                       r"bus's `timeout` 12 ms: .* raise `timeout` above 18 ms"):  # fmt: skip
+        bus.configure()
