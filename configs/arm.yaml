@@ -128,11 +128,12 @@ obstacles:
 behaviour:
   description: home, ready, go to a Cartesian pose (IK of the tool), draw a line or a circle, pick and place, back home
   inputs:
-    client: [home, ready, reach, line, circle, pick, stop]
-  outputs: [reaching]                     # to other rigs of a network (configs/networks/)
+    client: [home, ready, reach, line, circle, pick, stop, hand_over, {hand_grasped: [grasped]}]
+    peers: [hand]                         # the hand of configs/networks/arm_hands_to_hand.yaml
+  outputs: [reaching, offer]              # to other rigs of a network (configs/networks/)
   machines:
     arm:
-      states: [Home, ToReady, Ready, Reaching, Drawing, Picking, ToHome]
+      states: [Home, ToReady, Ready, Reaching, Drawing, Picking, ToHome, Offering, Releasing]
       final: [Home, Ready]
       vars:
         tracking: bool                    # IK is steering the tool
@@ -164,6 +165,18 @@ behaviour:
         - "ToHome -> Home on finished(home)"
         - "ToHome -> Ready on failed(home)"
         - "ToHome -> Ready on stop: motion.stop()"
+        # handing the part over to the hand (configs/networks/arm_hands_to_hand.yaml): offer it
+        # until the hand says it holds it, then let go by going home; a network may lose any
+        # message, so the offer is repeated every 0.5 s and a repeated grasped is taken again
+        - "Ready -> Offering on hand_over: offer!offer"
+        - "Offering -> Offering after 0.5 s: offer!offer"
+        - "Offering -> Releasing: hand_grasped?grasped, motion.play(home)"
+        - "Offering -> Ready on stop"
+        - "Offering -> Ready on lost(hand)"   # the hand went silent: keep the part
+        - "Releasing -> Releasing: hand_grasped?grasped"
+        - "Releasing -> Home on finished(home)"
+        - "Releasing -> Ready on failed(home)"
+        - "Releasing -> Ready on stop: motion.stop()"
   never:
     - "arm.tracking and arm != Reaching"   # IK never keeps steering once the arm left Reaching
     - "arm.program and arm != Drawing and arm != Picking"   # a program ends before the arm moves on

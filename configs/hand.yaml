@@ -302,14 +302,17 @@ poses:
 behaviour:
   description: open, close (a grasp) and point with the index finger — both minimum-effort moves (thesis ch. 7, planned off the tick, §10.6 "dynamically consistent") — and the thesis' OKAY and H_LOOSE gestures
   inputs:
-    client: [open, close, point, okay, h_loose]
+    client: [open, close, point, okay, h_loose, {arm_offer: [offer]}]
+    peers: [arm]                          # the arm of configs/networks/arm_hands_to_hand.yaml
+  outputs: [grasped]                      # to the arm, over the network
   machines:
     hand:
-      states: [Open, Closing, Closed, ToPoint, Pointing, ToOkay, Okay, Loosening, Loose, Opening]
-      final: [Open, Closed, Pointing, Okay, Loose]
+      states: [Open, Closing, Closed, ToPoint, Pointing, ToOkay, Okay, Loosening, Loose, Opening, Taking, Holding]
+      final: [Open, Closed, Pointing, Okay, Loose, Holding]
       vars:
         grip: bool                        # the fingers hold a grasp
         ring: bool                        # thumb and index hold the OKAY ring
+        part: bool                        # the hand holds the part the arm handed over
       transitions:
         - "Open -> Closing on close: plan.goto(close)"
         - "Closing -> Closed on finished(close): grip := true"
@@ -332,7 +335,19 @@ behaviour:
         - "Loose -> Opening on open: motion.play(open)"
         - "Opening -> Open on finished(open)"
         - "Opening -> Open on failed(open)"
+        # taking a part from the arm (configs/networks/arm_hands_to_hand.yaml): close on it when
+        # the arm offers, say grasped once it is held, and say it again to a repeated offer
+        # (the network may have lost the first); let go if the arm goes silent meanwhile
+        - "Open -> Taking: arm_offer?offer, plan.goto(close)"
+        - "Taking -> Taking: arm_offer?offer"
+        - "Taking -> Holding on finished(close): part := true, grasped!grasped"
+        - "Taking -> Opening on failed(close): motion.play(open)"
+        - "Taking -> Opening on fault: motion.play(open)"
+        - "Taking -> Opening on lost(arm): motion.play(open)"
+        - "Holding -> Holding: arm_offer?offer, grasped!grasped"
+        - "Holding -> Opening on open: part := false, motion.play(open)"
   never:
     - "hand.grip and hand != Closed"      # a grasp is released before the hand moves on
     - "hand.ring and hand != Okay"        # the OKAY ring is let go before the hand moves on
+    - "hand.part and hand != Holding"     # a part taken from the arm is held until opened
   always_can_reach: "hand == Open"

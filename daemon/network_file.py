@@ -18,8 +18,8 @@ rig's frame as a ``targets:`` entry of another), and says when a silent peer is 
 :func:`read_rig_network` reads and validates it (every problem a ConfigError at the network
 file's line, saying what to do); :func:`part_hash` fingerprints a rig's behaviour as the daemon
 runs it, and :attr:`RigNetwork.hash` the whole network, so that each daemon can refuse a part
-that is not the one verified.  Composing and checking the network as one ESM network:
-:mod:`motiond.daemon.network_check`.
+that is not the one verified.  :func:`check_rig_network` composes the rigs into one ESM
+network (:mod:`motiond.controllers.esm.rig_network`) and checks it.
 """
 
 from __future__ import annotations
@@ -29,8 +29,20 @@ from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
-from motiond.controllers.config_source import ConfigDocument, ConfigError, load_yaml_text
-from motiond.controllers.esm import ClientEvent
+from motiond.controllers.config_source import (
+    ConfigDocument,
+    ConfigError,
+    SourceSpan,
+    load_yaml_text,
+)
+from motiond.controllers.esm import CheckReport, ClientEvent, Network
+from motiond.controllers.esm.rig_network import (
+    ComposedNetwork,
+    RigLink,
+    RigPart,
+    check_composed,
+    compose_parts,
+)
 from motiond.controllers.esm.types import Value
 from motiond.daemon.config_file import read_config_file
 from motiond.daemon.network_hash import network_hash, part_hash
@@ -60,6 +72,9 @@ __all__ = [
     "RigNetwork",
     "Stream",
     "bundled_networks",
+    "check_rig_network",
+    "compose_rig_network",
+    "composed_rig_network",
     "is_network_document",
     "link_event",
     "network_hash",
@@ -68,6 +83,7 @@ __all__ = [
     "read_rig_network",
     "resolve_network",
     "rig_network_from_document",
+    "shown_file",
 ]
 
 
@@ -107,6 +123,16 @@ def resolve_network(name_or_path: str | Path) -> Path:
         f"(bundled: {', '.join(bundled) or 'none'}); pass the path of a network YAML or one of "
         "those names",
     )
+
+
+def shown_file(path: str | Path) -> str:
+    """How reports name a file: a bundled one as ``configs/networks/x.yaml`` (its installed
+    path is long and says nothing), another as given."""
+    root = os.path.abspath(str(resources.files("motiond.configs")))
+    full = os.path.abspath(path)
+    if full.startswith(root + os.sep):
+        return "configs/" + Path(full[len(root) + 1 :]).as_posix()
+    return str(path)
 
 
 def is_network_document(doc: ConfigDocument) -> bool:
@@ -151,3 +177,89 @@ def network_key(net: RigNetwork, environ: Mapping[str, str] | None = None) -> by
     """The network key from ``$<key_env>`` (None when unset or empty)."""
     value = (os.environ if environ is None else environ).get(net.key_env, "")
     return value.encode("utf-8") if value else None
+
+
+# ---------------------------------------------------------------------------- checking
+
+
+def _behaviour_document(part: Part) -> tuple[ConfigDocument, ConfigDocument | None]:
+    """A part's behaviour as its rig loads it: the ``behaviour:`` section, or the file a
+    ``behaviour: {file: PATH, params: {...}}`` names (relative to the rig file) with the
+    rig's overrides."""
+    rig = part.rig_config
+    if rig is None or rig.behaviour is None:
+        raise ConfigError(
+            str(part.config), 0, "behaviour", f"{part.rig} has no behaviour: to compose"
+        )
+    section = rig.behaviour
+    data = section.data
+    overrides = None
+    if isinstance(data, dict) and "file" in data and "machines" not in data:
+        path = Path(rig.file).parent / str(data["file"])
+        doc = load_yaml_text(read_config_file(path), str(path))
+        overrides = section.sub(("params",)) if "params" in data else None
+    else:
+        doc = section
+    shown = {  # reports name a bundled rig configs/arm.yaml, not its installed path
+        path: SourceSpan(shown_file(span.file), span.line, span.column)
+        for path, span in doc.positions.items()
+    }
+    return ConfigDocument(shown_file(doc.file), doc.data, shown, doc.root), overrides
+
+
+def composed_rig_network(net: RigNetwork) -> ComposedNetwork:
+    """The one network with how reports show its parts (:mod:`motiond.controllers.esm.
+    rig_network`): every part with a behaviour, a buffer per link, a peer machine per rig that
+    hears another (it receives its messages or waits for its ``lost``/``joined``)."""
+    parts: list[RigPart] = []
+    for p in net.parts.values():
+        if p.network is None:
+            continue
+        doc, overrides = _behaviour_document(p)
+        parts.append(RigPart(p.rig, doc, overrides, p.network, p.span))
+    links = [
+        RigLink(x.sender, x.channel, x.receiver, x.event, x.capacity, x.span) for x in net.links
+    ]
+    pairs: list[tuple[str, str, SourceSpan]] = []  # (watcher, peer, the watcher's line)
+    for p in net.parts.values():
+        heard = {x.sender for x in net.links_to(p.rig)}
+        if p.network is not None:
+            heard |= set(p.network.peers)
+        pairs += [(p.rig, peer, p.span) for peer in net.parts if peer in heard]
+    rate = max((p.rig_config.loop.rate for p in net.parts.values() if p.rig_config), default=1000.0)
+    return compose_parts(
+        shown_file(net.file),
+        parts,
+        links,
+        pairs,
+        never=net.never,
+        always_can_reach=net.always_can_reach,
+        budget=net.budget,
+        rate_hz=rate,
+    )
+
+
+def compose_rig_network(net: RigNetwork) -> Network:
+    """The one ESM network of every part, the links' buffers and the peers' states."""
+    return composed_rig_network(net).network
+
+
+def check_rig_network(net: RigNetwork, mode: str = "any", **options: object) -> CheckReport:
+    """Check the composed network: every interleaving, any delay, any loss (``any`` mode;
+    timed properties are checked per rig only, the rigs' clocks being unsynchronised).
+
+    Args:
+        net: the network file, read.
+        mode: ``"any"`` (the only mode a network is checked in).
+        options: ``budget``, ``clock``, ``max_seconds``, ``max_memory`` of
+            :func:`~motiond.controllers.esm.check`.
+
+    Raises:
+        ValueError: for another mode.
+    """
+    if mode != "any":
+        raise ValueError(
+            f"a network is checked in mode 'any' (got {mode!r}): its rigs run on clocks that "
+            "are not synchronised, so timed properties are checked per rig"
+        )
+    return check_composed(composed_rig_network(net), **options)

@@ -4,6 +4,7 @@ read_rig_network`."""
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -241,8 +242,10 @@ class NetworkReader:
                 "file's folder (or a bundled rig's name, e.g. arm)",
             )
         candidate = Path(value).expanduser()
-        if not candidate.is_absolute():
-            candidate = self.folder / candidate
+        if (
+            not candidate.is_absolute()
+        ):  # ../arm.yaml as the folder's sibling (no symlinks followed)
+            candidate = Path(os.path.normpath(self.folder / candidate))
         if candidate.is_file():
             return candidate
         from motiond.daemon.rigs import bundled_configs
@@ -493,7 +496,10 @@ class NetworkReader:
         return tuple(out)
 
     def _peers(self, net: RigNetwork) -> None:
-        """Every peer a behaviour waits for (``lost(p)``/``joined(p)``) is a rig it connects."""
+        """Every peer a behaviour waits for (``lost(p)``/``joined(p)``) that is a rig of this
+        network is one it links or streams with.  A peer that is no rig here is allowed — one
+        rig config may take part in several networks — and its facts never come (the check
+        says which transitions never fire), unless its name is close to a rig's: a typo."""
         for rig, part in net.parts.items():
             network = part.network
             if network is None:
@@ -502,11 +508,14 @@ class NetworkReader:
             for peer in network.peers:
                 if peer in connected:
                     continue
+                hint = did_you_mean(peer, [r for r in net.parts if r != rig])
+                if peer not in net.parts and not hint:
+                    continue
                 waits = sorted(
                     k for k in network.fact_keys if k in (f"lost({peer})", f"joined({peer})")
                 )
                 why = (
-                    f"no rig {peer!r} is in this network{did_you_mean(peer, list(net.parts))}"
+                    f"no rig {peer!r} is in this network{hint}"
                     if peer not in net.parts
                     else f"the network has no link or stream between {rig} and {peer}"
                 )
@@ -514,7 +523,8 @@ class NetworkReader:
                     ("network", "rigs", rig),
                     f"{rig}'s behaviour declares the peer {peer!r} ({part.config}"
                     + (f"; it waits for {', '.join(waits)}" if waits else "")
-                    + f") but {why}: connect them with a link or a stream, or remove the peer",
+                    + f") but {why}: connect them with a link or a stream, or fix the peer's "
+                    "name",
                 )
 
 

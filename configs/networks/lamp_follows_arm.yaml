@@ -15,6 +15,6 @@ network:
     # spare around the reach (tests/daemon/test_frame_stream.py); the arm's home is out of reach
     luxo: {config: ../luxo.yaml, base: {xyz: [0.35, 0.0, 0.0], rpy: [0, 0, 180 deg]}}
   links:
-    - {from: arm.reaching, to: luxo.arm_reaching, capacity: 4}   # start (every 0.5 s) / stop
+    - {from: arm.reaching, to: luxo.arm_reaching, capacity: 2}   # start (every 0.5 s) / stop
   streams:
     - {from: arm.tool, to: luxo.arm_tool, offset: [0, 0, 0.10], rate: 20 Hz}

@@ -584,8 +584,12 @@ def _stuck(
         return 1 << class_ids.setdefault(("g", gi, local), len(class_ids))
 
     movers = [tuple(t.machine for t in step.members) for step in net.steps]
+    succ = g.succ
+    if net.failures:  # progress is judged while nothing fails: edges of a failure left out
+        failing = {s.id for s in net.steps if any(t.id in net.failures for t in s.members)}
+        succ = [[(w, e) for w, e in lst if failing.isdisjoint(e[2])] for lst in g.succ]
     moves = [0] * len(g.mems)
-    for i, lst in enumerate(g.succ):
+    for i, lst in enumerate(succ):
         _tick(budget, i)
         mem = g.mems[i]
         mask = 0
@@ -594,14 +598,14 @@ def _stuck(
                 for machine in movers[s]:
                     mask |= bit(machine, mem)
         moves[i] = mask
-    comp, comps = _sccs(g.succ, budget)
+    comp, comps = _sccs(succ, budget)
     cmask: list[int] = []
     for c, members in enumerate(comps):
         _tick(budget, c)
         mask = 0
         for v in members:
             mask |= moves[v]
-            for w, _ in g.succ[v]:
+            for w, _ in succ[v]:
                 if comp[w] != c:
                     mask |= cmask[comp[w]]
         cmask.append(mask)
@@ -667,10 +671,11 @@ def _group_stuck(
 def _stuck_finding(
     m: Machine, r: _Render, bad: int, mem: Sequence[Value], swap: Swap | None
 ) -> Finding:
+    unless = f" while {r.net.failure_text}" if r.net.failures else ""
     return Finding(
         "error",
         "deadlock",
-        f"deadlock of {m.name}: it can never move again once in "
+        f"deadlock of {m.name}: it can never move again{unless} once in "
         f"{r.states(mem)} (waiting forever in {mem[m.index]}; declare "
         "that state final if it may stop there)",
         str(m.span),

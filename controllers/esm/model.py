@@ -262,6 +262,10 @@ class Network:
         possibly: ``possibly:`` conditions (some reachable state satisfies each).
         responses: ``whenever:`` properties (bounded response, leads-to), checked in engine
             mode (:mod:`.timed`).
+        failures: ids of transitions that model a failure of the environment (a network's
+            peer going silent, :mod:`.rig_network`): whether a machine can ever move again is
+            judged on the edges without them (a wait only a failure ends is a deadlock);
+            ``failure_text`` says what is assumed then ("no peer is lost").
         ends_within: per motion, pose or tracked frame, the most ticks after its start by
             which its ``finished``/``failed`` comes (``ends_within:``, an assumption the
             engine-mode search makes; others may never end).
@@ -295,6 +299,8 @@ class Network:
     possibly: tuple[Property, ...] = ()
     responses: tuple[Response, ...] = ()
     ends_within: Mapping[str, int] = field(default_factory=dict)
+    failures: frozenset[int] = frozenset()
+    failure_text: str = ""
 
     def machine(self, name: str) -> Machine:
         """The machine called ``name`` (KeyError if none)."""

@@ -2,13 +2,16 @@
 
 FILE is a behaviour file, a rig config with a ``behaviour:`` section, or the name of a shipped
 example (``biped_case2``, ``crossing``, …).  These handlers do the file I/O and the clock; the
-work is done by :mod:`motiond.controllers.esm`.
+work is done by :mod:`motiond.controllers.esm`.  ``check`` and ``diagram`` also take a network
+file (top-level ``network:``, or a bundled network's name such as ``lamp_follows_arm``): the
+rigs it names composed into one network (:mod:`motiond.daemon.network_file`, docs/networks.md).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from collections.abc import Iterable, Iterator
@@ -30,6 +33,8 @@ from motiond.controllers.esm import (
     MotionFailed,
     MotionFinished,
     Network,
+    PeerJoined,
+    PeerLost,
     SensorSample,
     TickResult,
     check,
@@ -133,7 +138,54 @@ def _emit(lines: Iterable[str], code: int) -> int:
     return code
 
 
+def _network_path(name: str) -> Path | None:
+    """The network file ``name`` means, if it is one: a file whose top key is ``network:``,
+    or a network bundled in ``configs/networks/`` (not a shipped example of that name)."""
+    path = Path(name)
+    if path.is_file():
+        try:
+            head = read_config_file(path)
+        except ConfigError:
+            return None  # reported by the behaviour path, as before
+        return path if re.search(r"^network\s*:", head, re.M) else None
+    if name in examples():
+        return None
+    bundled = resources.files("motiond.configs.networks") / f"{name.removesuffix('.yaml')}.yaml"
+    return Path(str(bundled)) if bundled.is_file() else None
+
+
+def _check_network(args: argparse.Namespace, path: Path) -> int:
+    """``motiond check NETWORK``: the rigs, links and peers as one network, mode any."""
+    from motiond.daemon.network_file import check_rig_network, read_rig_network
+
+    try:
+        net = read_rig_network(path)
+        report = check_rig_network(
+            net,
+            "any",
+            budget=args.max_states,
+            clock=time.monotonic,
+            max_seconds=args.max_seconds,
+            max_memory=args.max_memory,
+        )
+    except ConfigError as exc:
+        print(f"motiond: {exc}", file=sys.stderr)
+        return exit_codes.REFUSED
+    rigs = ", ".join(f"{p.rig} ({p.config.name})" for p in net.parts.values())
+    lines = [
+        f"network {net.name} (hash {net.hash[:12]}): rigs {rigs}; {len(net.links)} links, "
+        f"{len(net.streams)} streams; checked in mode any (every interleaving, any delay, any "
+        "loss); timed properties (whenever:) are checked per rig, the rigs' clocks not being "
+        "synchronised\n",
+        report.render() + "\n",
+    ]
+    return _emit(lines, exit_codes.OK if report.ok else exit_codes.FAILED)
+
+
 def _check(args: argparse.Namespace) -> int:
+    path = _network_path(args.file)
+    if path is not None:
+        return _check_network(args, path)
     network = _load(args)
     if network is None:
         return exit_codes.REFUSED
@@ -165,7 +217,18 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _diagram(args: argparse.Namespace) -> int:
-    network = _load(args)
+    path = _network_path(args.file)
+    network: Network | None
+    if path is not None:
+        from motiond.daemon.network_file import compose_rig_network, read_rig_network
+
+        try:
+            network = compose_rig_network(read_rig_network(path))
+        except ConfigError as exc:
+            print(f"motiond: {exc}", file=sys.stderr)
+            return exit_codes.REFUSED
+    else:
+        network = _load(args)
     if network is None:
         return exit_codes.REFUSED
     if args.format == "dot":
@@ -181,7 +244,7 @@ def _input(doc: ConfigDocument, i: int, item: Any) -> tuple[int, Input]:
         raise doc.error(
             path,
             "each input is a mapping with tick: and one of client:, "
-            "finished:, failed:, fault:, sensor:",
+            "finished:, failed:, fault:, lost:, joined:, sensor:",
         )
     tick = item["tick"]
     if isinstance(tick, bool) or not isinstance(tick, int) or not 1 <= tick <= MAX_TRACE_TICKS:
@@ -196,11 +259,17 @@ def _input(doc: ConfigDocument, i: int, item: Any) -> tuple[int, Input]:
         return tick, MotionFailed(str(item["failed"]), str(item.get("reason", "")))
     if "fault" in item:
         return tick, DriverFault(str(item["fault"]), str(item.get("kind", "")))
+    if "lost" in item:
+        return tick, PeerLost(str(item["lost"]))
+    if "joined" in item:
+        return tick, PeerJoined(str(item["joined"]))
     if "sensor" in item:
         if "value" not in item:
             raise doc.error(path, "a sensor sample needs value:")
         return tick, SensorSample(str(item["sensor"]), item["value"])
-    raise doc.error(path, "an input needs one of client:, finished:, failed:, fault:, sensor:")
+    raise doc.error(
+        path, "an input needs one of client:, finished:, failed:, fault:, lost:, joined:, sensor:"
+    )
 
 
 def _ticks(doc: ConfigDocument, value: Any, key: str) -> int:
@@ -289,7 +358,10 @@ def _trace_lines(results: list[TickResult], fmt: str) -> Iterator[str]:
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``check``, ``diagram`` and ``trace`` to the ``motiond`` command line."""
-    file_help = "a behaviour YAML, a rig YAML with a behaviour: section, or a shipped example"
+    file_help = (
+        "a behaviour YAML, a rig YAML with a behaviour: section, a shipped example, or a "
+        "network file (network:, or a bundled network's name)"
+    )
     p = sub.add_parser(
         "check",
         help="validate and verify a behaviour (exit 0 verified, 1 failed, 2 refused input, "

@@ -19,11 +19,14 @@ import pytest
 
 from motiond.controllers.config_source import ConfigError
 from motiond.controllers.esm import ClientEvent
+from motiond.daemon import cli
+from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.network_file import (
     DEFAULT_CAPACITY,
     Placement,
     RigNetwork,
     bundled_networks,
+    check_rig_network,
     link_event,
     part_hash,
     read_rig_network,
@@ -360,17 +363,30 @@ def test_every_bad_binding_is_refused_at_its_line_saying_what_to_do(
     assert error.line == line_of(text, line_needle), str(error)
 
 
-def test_a_peer_the_network_does_not_connect_is_refused(tmp_path: Path) -> None:
-    arm = ARM_BEHAVIOUR.replace("peers: [luxo]", "peers: [hand]").replace(
-        "lost(luxo)", "lost(hand)"
-    )
+def test_a_peer_whose_name_is_close_to_a_rig_is_refused_as_a_typo(tmp_path: Path) -> None:
+    arm = ARM_BEHAVIOUR.replace("peers: [luxo]", "peers: [lux]").replace("lost(luxo)", "lost(lux)")
     error = refused(tmp_path, arm=arm)
     assert str(error).endswith(
-        "arm's behaviour declares the peer 'hand' ("
-        f"{tmp_path / 'arm.yaml'}; it waits for lost(hand)) but no rig 'hand' is in this "
-        "network: connect them with a link or a stream, or remove the peer"
+        "arm's behaviour declares the peer 'lux' ("
+        f"{tmp_path / 'arm.yaml'}; it waits for lost(lux)) but no rig 'lux' is in this "
+        "network; did you mean 'luxo'?: connect them with a link or a stream, or fix the "
+        "peer's name"
     )
     assert error.line == line_of(NETWORK, "arm: {config")
+
+
+def test_a_peer_that_is_no_rig_of_this_network_is_allowed(tmp_path: Path) -> None:
+    """One rig config takes part in several networks: the arm waits for the hand in another."""
+    arm = ARM_BEHAVIOUR.replace("peers: [luxo]", "peers: [luxo, hand]").replace(
+        '        - "Reaching -> Ready on lost(luxo): ik.stop(tool)"\n',
+        '        - "Reaching -> Ready on lost(luxo): ik.stop(tool)"\n'
+        '        - "Reaching -> Ready on lost(hand): ik.stop(tool)"\n',
+    )
+    assert "lost(hand)" in arm
+    net = read_rig_network(write(tmp_path, arm=arm))
+    network = net.parts["arm"].network
+    assert network is not None
+    assert network.peers == ("luxo", "hand")
 
 
 def test_a_peer_that_is_a_rig_but_not_connected_is_refused(tmp_path: Path) -> None:
@@ -516,3 +532,86 @@ def test_the_part_hash_follows_the_rate_and_the_targets(tmp_path: Path) -> None:
     assert part_hash(load_rig_file(path)) != base
     path.write_text(text + "\n# a comment at the end\n", encoding="utf-8")
     assert part_hash(load_rig_file(path)) == base
+
+
+# ---------------------------------------------------------------------------- the shipped networks
+
+
+@pytest.mark.parametrize("name", ["lamp_follows_arm", "arm_hands_to_hand"])
+def test_the_shipped_networks_verify_as_one_network(name: str) -> None:
+    net = read_rig_network(name)
+    report = check_rig_network(net)
+    assert report.ok, report.render()
+    assert report.exhaustive
+    assert report.mode == "any"
+    assert report.file == f"configs/networks/{name}.yaml"
+    assert not [f for f in report.findings if f.kind == "deadlock"]
+
+
+def test_each_shipped_rig_checks_clean_alone() -> None:
+    for name in ("arm", "luxo", "hand"):
+        part = load_behaviour(load_rig_file(CONFIGS / f"{name}.yaml"))
+        assert part.network is not None
+    arm = read_rig_network("arm_hands_to_hand").parts["arm"].network
+    assert arm is not None
+    assert arm.peers == ("hand",)
+    assert {"offer", "reaching"} <= set(arm.outputs)
+
+
+def test_the_mutant_hand_off_deadlocks_with_its_shortest_counterexamples() -> None:
+    net = read_rig_network("arm_hands_to_hand_mutant_deadlock")
+    report = check_rig_network(net)
+    assert not report.ok
+    dead = {f.subject: f for f in report.errors if f.kind == "deadlock"}
+    assert set(dead) == {"arm.arm", "hand.hand"}, report.render()
+    arm, hand = dead["arm.arm"], dead["hand.hand"]
+    assert "deadlock of arm.arm: it can never move again while no peer is lost" in arm.message
+    (step,) = arm.counterexample
+    assert step.event == "client event arm.hand_over"
+    ((machine, text, where),) = step.steps[0]
+    assert (machine, text) == ("arm.arm", "Ready -> Waiting on hand_over")
+    arm_file = CONFIGS / "networks" / "mutant_rigs" / "arm.yaml"
+    line = line_of(arm_file.read_text(encoding="utf-8"), '"Ready -> Waiting on hand_over"')
+    assert where == f"configs/networks/mutant_rigs/arm.yaml:{line}"
+    assert "arm.arm=Waiting hand.hand=Open" in step.states
+    (step,) = hand.counterexample
+    assert step.event == "client event hand.take"
+    assert "hand.hand=Waiting" in step.states
+
+
+def test_motiond_check_takes_a_network_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = cli.main(["check", "arm_hands_to_hand_mutant_deadlock"])
+    out = capsys.readouterr().out
+    assert code == 1
+    net = read_rig_network("arm_hands_to_hand_mutant_deadlock")
+    assert out.startswith(f"network arm-hands-to-hand-mutant-deadlock (hash {net.hash[:12]}):")
+    assert "checked in mode any" in out
+    assert "configs/networks/arm_hands_to_hand_mutant_deadlock.yaml: FAILED (mode any;" in out
+    assert "deadlock of arm.arm" in out
+    bad = write(tmp_path, edit("capacity: 2", "capacity: 0"))
+    code = cli.main(["check", str(bad)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert f"{bad}:{line_of(NETWORK, 'capacity: 2')}: network.links[0].capacity:" in err
+    assert cli.main(["diagram", str(write(tmp_path)), "--composition"]) == 0
+    drawn = capsys.readouterr().out
+    assert "link__arm__reaching" in drawn
+    assert "luxo__sees__arm" in drawn
+
+
+def test_motiond_trace_takes_peer_facts(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    inputs = tmp_path / "inputs.yaml"
+    inputs.write_text(
+        "ticks: 4\ninputs:\n"
+        "  - {tick: 1, client: arm_reaching, value: start}\n"
+        "  - {tick: 3, lost: arm}\n",
+        encoding="utf-8",
+    )
+    code = cli.main(["trace", str(CONFIGS / "luxo.yaml"), "--inputs", str(inputs)])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "tick 1: lamp=Following" in out
+    assert "tick 3: lamp=Idle" in out
+    assert "Following -> Idle on lost(arm)" in out

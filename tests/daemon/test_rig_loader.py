@@ -436,6 +436,9 @@ def test_a_frame_held_in_a_variable_is_checked_with_every_frame_it_may_take() ->
         "        part: [head, shade]\n",
     ).replace("ik.track(head, desk)", "ik.track(part, desk)")
     rig = load_rig(text, "luxo.yaml")
-    pairs = {(t.frame, t.name) for t in tracked_targets(rig, load_behaviour(rig))}
-    assert pairs == {("head", "desk"), ("shade", "desk")}
+    behaviour = load_behaviour(rig)
+    pairs = {(t.frame, t.name) for t in tracked_targets(rig, behaviour)}
+    # the variable may hold either frame: each is paired with every target (desk, arm_tool)
+    assert set(behaviour.targets) == {"desk", "arm_tool"}
+    assert pairs == {(f, n) for f in ("head", "shade") for n in ("desk", "arm_tool")}
     assert findings(rig) == []
