@@ -488,6 +488,14 @@ def _shown_finding(f: Finding, composed: ComposedNetwork) -> Finding:
     for (machine, text), (_, written) in composed.steps.items():
         if machine not in composed.generated and text in message:
             message = message.replace(text, written)
+    if composed.generated:  # "link__arm__offer=Holds1" in a message: as the traces show it
+        states = re.compile(
+            r"(?<!\S)(" + "|".join(map(re.escape, sorted(composed.generated))) + r")=(\S+)"
+        )
+        message = states.sub(
+            lambda m: _shown_states(m.group(0), composed.shown),
+            message,
+        )
     return replace(
         f,
         message=_shown_text(message, composed.shown),
