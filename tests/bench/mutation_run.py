@@ -83,6 +83,7 @@ _DAEMON_FAULTS = [
 ]
 _ESM = [
     "tests/controllers/esm/test_mutants_explore.py",
+    "tests/controllers/esm/test_mutants_compose.py",
     "tests/controllers/esm/test_checker.py",
     "tests/controllers/esm/test_loader.py",
     "tests/controllers/esm/test_engine.py",
@@ -262,6 +263,11 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("drivers/wire.py", 540, "req.length is not length"): (
         "block lengths are at most 32 bytes (bus_core max_span) and CPython interns the ints "
         "-5..256: `is not` and `!=` agree on them"
+    ),
+    ("controllers/esm/compose.py", 227, "if s[ 1] not in outputs"): (
+        "the sends on output channels stay in the step's sends as well as in its commands: "
+        "needs() asks a partner only on internal channels and the loader refuses a receive "
+        "on an output channel, so no partner is sought or found; the command is the same"
     ),
     ("controllers/esm/compose.py", 288, "if len(combos) >= MAX_STEPS:"): (
         "every combination costs a search call and MAX_COMPOSE_SEARCH == MAX_STEPS, so the "

@@ -1,0 +1,126 @@
+"""Composition cases the mutation run (tests/bench/mutation_run.py, seed 23) found unchecked:
+a value received into a variable of each type, a bool constant received, a send on an output
+channel, and a label that several machines share.
+
+Oracle: docs/global-control.md — ``c?y`` receives into ``y`` the value sent (a float variable
+takes an int or a float, a bool one a bool); ``c?true`` only that value; ``c!m`` on a channel
+listed under ``outputs:`` is a command to the environment, which needs no receiver; a label
+several machines use fires in all of them together (shared event) and is no local event; a
+send on a mistyped channel is refused with the output channel it was meant for as the hint.
+Networks small enough to follow by hand: each reaches the state a ``never:`` forbids by one
+path, so the checker must report it.
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+from motiond.controllers.config_source import ConfigError
+from motiond.controllers.esm import Network, load_network_text
+from motiond.controllers.esm.checker import check
+
+
+def net(text: str) -> Network:
+    return load_network_text(textwrap.dedent(text), "t.yaml")
+
+
+def reached(network: Network, mode: str = "any") -> bool:
+    """The ``never:`` state is reached (the check is exhaustive)."""
+    report = check(network, mode)
+    assert report.exhaustive
+    return any(f.kind == "invariant" for f in report.errors)
+
+
+@pytest.mark.parametrize(
+    ("sent", "sent_init", "into"),
+    [("float", "0.5", "float"), ("int 0..3", "2", "float"), ("bool", "true", "bool"),
+     ("int 0..3", "2", "int 0..3")],
+)  # fmt: skip
+def test_a_value_is_received_into_a_variable_of_a_type_that_takes_it(
+    sent: str, sent_init: str, into: str
+) -> None:
+    init = {"float": "0.0", "bool": "false", "int 0..3": "0"}[into]
+    network = net(
+        f"""
+        machines:
+          a:
+            states: [A, B]
+            vars: {{x: {{type: "{sent}", initial: {sent_init}}}}}
+            transitions: ["A -> B: c!x", "B -> B"]
+          b:
+            states: [P, Q]
+            vars: {{y: {{type: "{into}", initial: {init}}}}}
+            transitions: ["P -> Q: c?y", "Q -> Q"]
+        never:
+          - "b == Q"
+        """
+    )
+    assert reached(network)
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_bool_constant_is_received_from_a_bool_sender(mode: str) -> None:
+    network = net(
+        """
+        machines:
+          a:
+            states: [A, B]
+            vars: {x: {type: bool, initial: true}}
+            transitions: ["A -> B: c!x", "B -> B"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q: c?true", "Q -> Q"]
+        never:
+          - "b == Q"
+        """
+    )
+    assert reached(network, mode)
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_send_on_an_output_channel_needs_no_receiver(mode: str) -> None:
+    network = net(
+        """
+        outputs: [lamp]
+        machines:
+          a:
+            states: [A, B]
+            transitions: ["A -> B: lamp!lit", "B -> B"]
+        never:
+          - "a == B"
+        """
+    )
+    assert reached(network, mode)
+
+
+def test_a_label_two_machines_share_is_no_local_event() -> None:
+    network = net(
+        """
+        machines:
+          a:
+            states: [A, B]
+            transitions: ["A -> B on step", "B -> B"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q on step", "Q -> Q"]
+        never:
+          - "a == B and b == P"
+        """
+    )
+    assert not any("local event" in w for w in network.warnings), network.warnings
+    assert not reached(network)  # they move together: never one without the other
+
+
+def test_a_send_on_a_mistyped_channel_is_refused_naming_the_output_it_was_meant_for() -> None:
+    with pytest.raises(ConfigError, match=r"dangling open channel 'lmap'.*did you mean 'lamp'"):
+        net(
+            """
+            outputs: [lamp]
+            machines:
+              a:
+                states: [A, B]
+                transitions: ["A -> B: lmap!lit", "B -> B"]
+            """
+        )
