@@ -546,6 +546,10 @@ def test_the_shipped_networks_verify_as_one_network(name: str) -> None:
     assert report.mode == "any"
     assert report.file == f"configs/networks/{name}.yaml"
     assert not [f for f in report.findings if f.kind == "deadlock"]
+    if name == "lamp_follows_arm":  # the arm waits for lost(hand) for the other network only
+        (never,) = [f for f in report.findings if f.kind == "never_fires"]
+        assert never.message == ("transition never fires: arm.arm: Offering -> Ready on lost(hand)")
+        assert never.where.startswith("configs/arm.yaml:")
 
 
 def test_each_shipped_rig_checks_clean_alone() -> None:

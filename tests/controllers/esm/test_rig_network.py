@@ -368,3 +368,28 @@ never: ["lamp == Following and lamp.k == start"]
         2,
     )
     assert path_of(("inputs", "client", 1)) is None  # the bound event is no client input
+
+
+def test_a_rigs_parameter_overrides_are_applied_under_its_network_wide_names() -> None:
+    text = """\
+params: {period: 0.5 s, laps: 2}
+outputs: [c]
+machines:
+  a:
+    states: [S]
+    final: [S]
+    vars: {n: {type: "int 0..laps", initial: laps}}
+    transitions:
+      - "S -> S after period: c!x"
+"""
+    doc = load_yaml_text(text, "s.yaml")
+    overrides = load_yaml_text("period: 0.2 s\nlaps: 3\n", "rig.yaml")
+    sender = RigPart("s", doc, overrides, load_network(doc, rate_hz=100.0), SourceSpan(NET, 3, 5))
+    net = composed([sender, part("t", RECEIVER)], [link("s", "c", "t", "e")], [("t", "s")])
+    params = net.network.params
+    assert params["s__period"].value == pytest.approx(0.2)
+    assert params["s__laps"].value == 3
+    (n,) = net.network.machine("s__a").variables
+    assert n.initial == 3
+    timed = next(t for t in net.network.transitions if t.machine_name == "s__a")
+    assert timed.after == pytest.approx(0.2)
