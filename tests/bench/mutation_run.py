@@ -264,6 +264,16 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "block lengths are at most 32 bytes (bus_core max_span) and CPython interns the ints "
         "-5..256: `is not` and `!=` agree on them"
     ),
+    ("controllers/esm/explore.py", 403, 'elif inp.kind != "client":'): (
+        "AnyExplorer._inputs_of: client and fact inputs are answered from _consumes above, so "
+        "below it an input is a client_value (the first branch): neither arm of this test is "
+        "reached (kinds: client, client_value, fact; model.InputSpec; line of commit b5c18eb)"
+    ),
+    ("controllers/esm/explore.py", 666, 'kind >= "client_value"'): (
+        "the only input kind sorting after client_value is fact, whose keys are `fault` (a "
+        "reserved word no client value may be named) or carry parentheses (finished(m), "
+        "fault(j), lost(p)): never a client value's label (line of commit b5c18eb)"
+    ),
     ("controllers/esm/compose.py", 227, "if s[ 1] not in outputs"): (
         "the sends on output channels stay in the step's sends as well as in its commands: "
         "needs() asks a partner only on internal channels and the loader refuses a receive "

@@ -1,6 +1,7 @@
 """The checker's search: the cases the mutation run (tests/bench/mutation_run.py) found
 unchecked — a driver fault with a kind in a counterexample, a sensor the checker cannot
-enumerate declared before one it can, and an engine tick that changes only a sensor.
+enumerate declared before one it can, an engine tick that changes only a sensor, and an
+``ik.stop`` that stops IK tracking only (run of seed 23: explore.py:311).
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
 one path to the state a ``never:`` forbids, so the checker must report it, with that path.
@@ -109,3 +110,24 @@ def test_a_sensor_step_in_a_counterexample_under_symmetry_is_replayed() -> None:
     assert "sensor alarm = True" in events, events
     assert finding.counterexample[-1].states.startswith("obs=B"), finding.counterexample
     assert len(finding.counterexample) == len(expected.counterexample)
+
+
+@pytest.mark.parametrize("stop", ["ik.stop()", "ik.stop(wave)"])
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_an_ik_stop_leaves_a_playing_motion_running_to_its_finish(stop: str, mode: str) -> None:
+    # docs/global-control.md: ik.stop ends IK tracking (of that frame, or every frame); a
+    # motion started by motion.play is no tracking and still raises finished(wave).
+    finding = violation(
+        f"""
+        machines:
+          m:
+            states: [A, B, C, D]
+            transitions: ["A -> B: motion.play(wave)", "B -> C: {stop}",
+                          "C -> D on finished(wave)", "D -> D"]
+        never:
+          - "m == D"
+        """,
+        mode,
+    )
+    assert finding.counterexample[-1].event == "finished(wave)"
+    assert finding.counterexample[-1].states == "m=D"
