@@ -150,6 +150,7 @@ TESTS: dict[str, list[str]] = {
         "tests/drivers/test_adapter_echo.py",
     ],
     "drivers/bus_core.py": [
+        "tests/drivers/test_mutants_bus_core.py",
         "tests/drivers/test_tick_wire.py",
         "tests/drivers/test_read_state.py",
         "tests/drivers/test_modes.py",
