@@ -81,8 +81,12 @@ def plan_part(rig: RigConfig, network: str, environ: Mapping[str, str]) -> PartP
             its parts; its behaviour is not the one verified; the config has no ``api.zenoh``;
             no network key while an endpoint is not loopback.
     """
-    from motiond.daemon.network_check import check_rig_network
-    from motiond.daemon.network_file import network_key, part_hash, read_rig_network
+    from motiond.daemon.network_file import (
+        check_rig_network,
+        network_key,
+        part_hash,
+        read_rig_network,
+    )
 
     try:
         net = read_rig_network(network)
