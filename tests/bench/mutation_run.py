@@ -265,6 +265,11 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "block lengths are at most 32 bytes (bus_core max_span) and CPython interns the ints "
         "-5..256: `is not` and `!=` agree on them"
     ),
+    ("drivers/bus_core.py", 335, "range( 254)"): (
+        "Registers.scan's default ids are never used: its one caller, ServoBus.scan "
+        "(servo_bus.py), always passes its own (default range(253); "
+        "tests/drivers/test_mutants_bus_core.py checks that one)"
+    ),
     ("controllers/esm/explore.py", 403, 'elif inp.kind != "client":'): (
         "AnyExplorer._inputs_of: client and fact inputs are answered from _consumes above, so "
         "below it an input is a client_value (the first branch): neither arm of this test is "

@@ -1,5 +1,6 @@
-"""Bus core behaviours the mutation run (tests/bench/mutation_run.py, seed 23) found unchecked:
-a scan pings every ID a servo may have, and only those.
+"""A scan pings every ID a servo may have, and only those (ServoBus.scan; the mutation run of
+seed 23 changed bus_core.py's own default, which ServoBus never uses: tests/bench/
+mutation_run.py EQUIVALENT).
 
 Oracle: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
