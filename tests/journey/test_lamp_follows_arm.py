@@ -27,6 +27,7 @@ import math
 import os
 import signal
 import socket
+import threading
 from collections.abc import Iterator
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -195,11 +196,19 @@ def head_on_tool(arm: Rig, lamp: Rig) -> float | None:
 # --- the journey ----------------------------------------------------------------------------
 
 
+def ready(arm: Rig, lamp: Rig) -> None:
+    """The arm Ready (from Home, or from Reaching after a rerun) and the lamp Idle."""
+    if arm.state("arm") == "Home":
+        assert arm.ctl("event", "ready", "--wait").code == 0
+    elif arm.state("arm") == "Reaching":
+        assert arm.ctl("event", "stop").code == 0
+    wait_for("the arm Ready", lambda: arm.state("arm") == "Ready", timeout=WAIT)
+    wait_for("the lamp Idle", lambda: lamp.state("lamp") == "Idle", timeout=WAIT)
+
+
 def test_reach_makes_the_lamps_head_follow_the_arms_tool(rigs: tuple[Rig, Rig]) -> None:
     arm, lamp = rigs
-    assert arm.ctl("event", "ready", "--wait").code == 0
-    wait_for("the arm Ready", lambda: arm.state("arm") == "Ready", timeout=WAIT)
-    assert lamp.state("lamp") == "Idle"
+    ready(arm, lamp)
     since = lamp.last_seq()
     out = arm.ctl("event", "reach")
     assert out.code == 0, out.err
@@ -220,19 +229,51 @@ def test_reach_makes_the_lamps_head_follow_the_arms_tool(rigs: tuple[Rig, Rig]) 
     q = _ARM_MODEL.q_from({n: j["position"] for n, j in status["joints"].items()})
     p = frame_pose(_ARM_MODEL, forward_kinematics(_ARM_MODEL, q), "tool")[:3, 3]
     goal = p + np.array([-0.03, -0.02, 0.02])
-    out = arm.ctl("pose", "tool", *(f"{x:.4f}" for x in goal))
-    assert out.code == 0, out.err
-    moved = wait_for(
-        "the arm's tool at its new point",
-        lambda: (
-            (s := still(arm)) is not None
-            and float(np.linalg.norm(arm_tool_in_lamp(s) - arm_tool_in_lamp(status))) > 0.03
-        ),
-        timeout=WAIT,
-    )
-    assert moved
+    before = arm_tool_in_lamp(status)
+    after = before + np.array([0.03, 0.02, 0.02])  # the move seen from the lamp: Rz(180°)
+    targets: list[np.ndarray] = []
+    # every snapshot the lamp publishes (50 Hz) while the tool moves: its tracker's target
+    watching = threading.Event()
+    watching.set()
+
+    def watch() -> None:
+        with lamp.daemon.client() as c, c.telemetry(rate=50) as stream:
+            while watching.is_set():
+                snap = stream.receive(timeout=WAIT)
+                for m in snap.motions:
+                    if m.motion == "pose:head" and m.tracking is not None:
+                        targets.append(np.array(m.tracking.target))
+
+    watcher = threading.Thread(target=watch, daemon=True)
+    watcher.start()
+    wait_for("the lamp's telemetry", lambda: len(targets) > 0, timeout=WAIT)
+    try:
+        out = arm.ctl("pose", "tool", *(f"{x:.4f}" for x in goal))
+        assert out.code == 0, out.err
+        wait_for(
+            "the arm's tool at its new point",
+            lambda: (
+                (s := still(arm)) is not None
+                and float(np.linalg.norm(arm_tool_in_lamp(s) - before)) > 0.03
+            ),
+            timeout=WAIT,
+        )
+    finally:
+        watching.clear()
+        watcher.join(WAIT)
+    # the lamp's target went along the way, sample after sample (the stream at 20 Hz, the tool
+    # at most 0.2 m/s over 4.1 cm: at least 4 samples), not in one jump at the end
+    between = [
+        x
+        for x in targets
+        if np.linalg.norm(x - before) > 0.005 and np.linalg.norm(x - after) > 0.005
+    ]
+    assert between, f"no target between {before} and {after}: {targets}"
     distance = wait_for("the head on the moved tool", lambda: head_on_tool(arm, lamp), timeout=WAIT)
     assert distance < SETTLED
+    s = still(arm)
+    assert s is not None
+    np.testing.assert_allclose(arm_tool_in_lamp(s), after, atol=SETTLED)
     assert lamp.state("lamp") == "Following"  # the arm's start, again every 0.5 s, renews it
 
 
