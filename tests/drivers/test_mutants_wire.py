@@ -260,3 +260,25 @@ def test_a_servo_asked_in_an_earlier_fast_read_is_not_taken_when_not_asked_now()
     assert sorted(res.replies) == [1]
     assert res.stray == 1
     assert res.replies[1].data == wire.read(1, PRESENT_POSITION_X, 4).data
+
+
+LED_X = 65  # XL330 control table: LED, 1 byte
+
+
+@pytest.mark.parametrize("delay", [0.0025, 0.003, 0.004])
+def test_a_write_after_a_timed_out_read_drops_the_reads_late_reply_first(delay: float) -> None:
+    """A READ's reply comes after its timeout (lost to it): the next one-off transaction, a
+    WRITE, first waits for that late reply and drops it, then takes its own status packet —
+    the late one (4 parameter bytes) is no answer to the WRITE."""
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.read(1, PRESENT_POSITION_X, 4).data
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=delay))  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
+        wire.read(1, PRESENT_POSITION_X, 4)
+    assert wire.write(1, LED_X, bytes([1])) == 0  # no error bits
+    assert sim.servo(1).table.get("LED") == 1
