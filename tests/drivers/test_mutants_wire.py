@@ -23,6 +23,7 @@ from motiond.drivers import (
     BusConfig,
     BusTimeout,
     ChecksumError,
+    CorruptPacket,
     ModelMismatch,
     Protocol,
     ServoBus,
@@ -282,3 +283,30 @@ def test_a_write_after_a_timed_out_read_drops_the_reads_late_reply_first(delay: 
         wire.read(1, PRESENT_POSITION_X, 4)
     assert wire.write(1, LED_X, bytes([1])) == 0  # no error bits
     assert sim.servo(1).table.get("LED") == 1
+
+
+PRESENT_INPUT_VOLTAGE_X = 144  # XL330 control table: 2 bytes
+
+
+def test_a_late_read_reply_complete_sooner_than_a_reply_can_be_is_refused() -> None:
+    """A READ of 2 bytes times out; its reply lands in the next READ's window (the tick's,
+    which does not drain first) 26 byte-times after that request — one less than the request
+    (14 bytes) and a reply (11 + 2) take to cross the wire: it cannot be this request's
+    answer and is refused as a late reply to an earlier one."""
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2).data
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=0.00179))  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
+        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
+    byte_time = 10 / 1_000_000  # [s] 8N1 at 1 Mbit/s
+    landed = sim.next_arrival(11 + 2)
+    assert landed is not None
+    assert landed - sim.clock.now() == pytest.approx(26 * byte_time, abs=0.1 * byte_time)
+    with pytest.raises(CorruptPacket, match=r"servo ID 1: read 2 B @ 144: a status packet "
+                       r"arrived before the request could be answered"):  # fmt: skip
+        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
