@@ -2,7 +2,8 @@
 an SCS0009's goal packed big-endian into the Sync Write, and a bus silent as a whole until each
 servo is asked on its own: the retries it counts and the tick budget it keeps to; goal
 currents taken from a 1-D array of one per servo, and one the register cannot hold refused
-naming the servo, before anything is sent (bus_tick.py:521, :566, run of seed 23).
+naming the servo, before anything is sent; a rebooted servo's restore done within one read
+when ``restore_budget`` allows (bus_tick.py:521, :566, :193, run of seed 23).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -98,3 +99,28 @@ def test_goal_currents_are_taken_and_one_out_of_the_register_is_refused_naming_i
         rig.bus.write_commands([0.0, 0.0], current=[0.5, 100.0])
     assert rig.sim.packets == sent  # nothing sent
     assert [rig.sim.servo(k).table.get("Goal Current") for k in (1, 2)] == goal
+
+
+@pytest.mark.parametrize("budget", [1.0, 0.0])
+def test_a_rebooted_servos_restore_takes_one_read_when_its_budget_allows(budget: float) -> None:
+    """``restore_budget`` is the time a state read may spend restoring a rebooted servo's RAM
+    settings (at least one transaction): a second of it restores everything in the first read
+    after the servo answers, and its health is read again at once; none (0) spreads the
+    restore over one transaction a read, and its health waits for the last one."""
+    rig = build_rig("XL330-M288", 2, health_period=0.001, restore_budget=budget)
+    rig.bus.reboot(2)
+    rig.sim.step(1.0)  # it boots: RAM at its defaults
+    booted = rig.clock.now()
+    reads = 0
+    while True:
+        reads += 1
+        state = rig.bus.read_state()
+        rig.sim.step(0.002)
+        if state.health_stamp[1] > booted:  # a health reading taken since it booted
+            break
+        assert reads < 50
+    if budget > 0.0:
+        assert reads == 1
+    else:
+        assert reads > 3  # one transaction a read: the settings, the map, the watchdog ...
+    assert state.voltage[1] == pytest.approx(float(rig.sim.servo(2).firmware.supply), abs=0.05)
