@@ -310,3 +310,24 @@ def test_a_late_read_reply_complete_sooner_than_a_reply_can_be_is_refused() -> N
     with pytest.raises(CorruptPacket, match=r"servo ID 1: read 2 B @ 144: a status packet "
                        r"arrived before the request could be answered"):  # fmt: skip
         wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
+
+
+def test_the_answers_after_a_silent_servo_in_a_sync_read_are_taken() -> None:
+    """Servo 1 of a Sync Read of three XL330s is silent: servos 2 and 3 answer in their turn
+    (each waits its Return Delay Time after the request) and are taken — later servos'
+    answers are not another servo's relabelled; only servo 1 is missing, and it is silent."""
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids],
+                       faults=FaultInjector())  # fmt: skip
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert res.missing == [1]
+    assert sorted(res.replies) == [2, 3]
+    assert (res.corrupt, res.stray, res.silent) == (0, 0, True)
+    assert {i: res.replies[i].data for i in (2, 3)} == {
+        i: wire.read(i, PRESENT_POSITION_X, 4).data for i in (2, 3)
+    }
