@@ -95,3 +95,17 @@ def test_calibrations_and_converters_cannot_be_changed_once_made() -> None:
 @pytest.mark.parametrize(("raw", "volts"), [(0, 0.0), (50, 5.0), (74, 7.4), (120, 12.0)])
 def test_the_input_voltage_is_raw_times_its_unit(raw: int, volts: float) -> None:
     assert conv().voltage(raw) == pytest.approx(volts, abs=1e-12)  # 0.1 V a unit
+
+
+@pytest.mark.parametrize(("direction", "gear"), [(1, 1.0), (1, 3.5), (-1, 2.0), (1, 0.5)])
+@pytest.mark.parametrize("servo_torque", [0.4, -1.3])
+def test_a_joint_torque_is_the_servo_torque_through_the_gear(
+    direction: int, gear: float, servo_torque: float
+) -> None:
+    # configuration.md: joint = direction · shaft / gear, so by virtual work τ_joint · dq =
+    # τ_servo · dθ gives τ_joint = direction · τ_servo · gear
+    cal = JointCalibration(direction=direction, gear_ratio=gear)
+    assert cal.joint_torque(servo_torque) == pytest.approx(direction * servo_torque * gear)
+    dtheta = 1e-3  # [rad] a small shaft motion: the same work at both ends
+    dq = cal.joint_from_servo(dtheta) - cal.joint_from_servo(0.0)
+    assert cal.joint_torque(servo_torque) * dq == pytest.approx(servo_torque * dtheta)
