@@ -97,7 +97,7 @@ class BehaviourStage:
         self.servos = servos
         self.behaviour = RigBehaviour()
         self.peers: NetworkPart | None = None
-        """This rig's part of a network of rigs (``motiond --network``): peer facts and link
+        """This rig's part of a network of rigs (``motiond --network FILE``): peer facts and link
         messages come in at the start of each step, sends on linked channels go out."""
         self._peer_origins: dict[int, str] = {}
         """The inputs of this tick that came from peers (by id) → their origin."""

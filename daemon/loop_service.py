@@ -102,7 +102,7 @@ class LoopService:
 
     def refuse_events(self, reasons: Mapping[str, str]) -> None:
         """Refuse the client events ``reasons`` names from now on, each with its reason (a
-        network's link delivers them: ``motiond --network``)."""
+        network's link delivers them: ``motiond --network FILE``)."""
         self._refused_events = dict(reasons)
 
     def attach_network_view(self, view: Callable[[], NetworkStatus] | None) -> None:

@@ -222,7 +222,7 @@ class PeerStatus(Reply):
 
 
 class NetworkStatus(Reply):
-    """The network this daemon runs its part of (``motiond --network``)."""
+    """The network this daemon runs its part of (``motiond --network FILE``)."""
 
     name: str = Field(description="the network's name")
     hash: str = Field(description="the network's hash, first 12 hex digits")
