@@ -6,7 +6,9 @@ Oracle: docs/global-control.md — ``c?y`` receives into ``y`` the value sent (a
 takes an int or a float, a bool one a bool); ``c?true`` only that value; ``c!m`` on a channel
 listed under ``outputs:`` is a command to the environment, which needs no receiver; a label
 several machines use fires in all of them together (shared event) and is no local event; a
-send on a mistyped channel is refused with the output channel it was meant for as the hint.
+send on a mistyped channel is refused with the output channel it was meant for as the hint; a
+send and its receive that each need their own input are named with both (one step consumes
+at most one).
 Networks small enough to follow by hand: each reaches the state a ``never:`` forbids by one
 path, so the checker must report it.
 """
@@ -124,3 +126,23 @@ def test_a_send_on_a_mistyped_channel_is_refused_naming_the_output_it_was_meant_
                 transitions: ["A -> B: lmap!lit", "B -> B"]
             """
         )
+
+
+def test_a_rendezvous_whose_sides_need_two_inputs_is_named_with_both() -> None:
+    # docs/global-control.md: one step consumes at most one input; a send and its receive
+    # that each wait for their own client event never fire: the loader says which inputs.
+    network = net(
+        """
+        inputs: {client: [go, stop]}
+        machines:
+          a:
+            states: [A, B]
+            transitions: ["A -> B on go: c!lift", "B -> B"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q on stop: c?lift", "Q -> Q"]
+        """
+    )
+    (warning,) = network.warnings
+    assert "would fire together but each needs its own input (go, stop)" in warning
+    assert "a: A -> B on go: c!lift (t.yaml:6) + b: P -> Q on stop: c?lift (t.yaml:9)" in warning
