@@ -239,7 +239,10 @@ def test_the_daemon_answers_over_mtls_as_over_its_socket(daemon: Daemon, pki: Pk
         with pytest.raises(CommandRejected, match=r"\S") as over_socket:
             unix.event("rest")
         assert over_tls.value.reason == over_socket.value.reason
-    with _over_tls(daemon, _client(pki), token="wrong") as z, pytest.raises(Unauthorized):
+    with (
+        _over_tls(daemon, _client(pki), token="wrong") as z,
+        pytest.raises(Unauthorized, match=r"bearer token"),
+    ):
         z.event("rest")  # TLS authenticates the link; the token still guards every command
     assert any(f"Zenoh on {daemon.endpoint}" in line for line in daemon.output)
 
@@ -279,7 +282,7 @@ def test_motionctl_reaches_the_daemon_over_mtls(
     assert code == 0, capsys.readouterr().err
     with daemon.unix() as unix:
         assert f'"{unix.info().name}"' in out
-    with pytest.raises(SystemExit) as exit_info:  # a tls/ endpoint without the CA: usage
+    with pytest.raises(SystemExit, match=r"^2$") as exit_info:  # a tls/ endpoint, no CA: usage
         _motionctl("--zenoh", daemon.endpoint, "--rig", "luxo", "info")
     assert exit_info.value.code == 2
     assert "give tls=ClientTLS" in capsys.readouterr().err
