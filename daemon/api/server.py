@@ -132,17 +132,18 @@ class ApiSettings:
                 f"socket path {self.socket} is longer than {_MAX_UDS_PATH} bytes, "
                 "the limit of a Unix socket address; choose a shorter path"
             )
+        if self.token is not None and len(self.token) < MIN_TOKEN_LENGTH:
+            raise ApiConfigError(
+                f"the API token (the variable api.token_env names, $MOTIOND_TOKEN by default) "
+                f"must have at least {MIN_TOKEN_LENGTH} characters; make one with "
+                "python -c 'import secrets; print(secrets.token_urlsafe(32))'"
+            )
         if self.host is None:
             if self.port is not None:
                 raise ApiConfigError("a port was given without a host; set host: 127.0.0.1")
             return
         if self.port is None or not 0 <= self.port <= 65535:
             raise ApiConfigError(f"port must be within 0–65535 (got {self.port!r})")
-        if self.token is not None and len(self.token) < MIN_TOKEN_LENGTH:
-            raise ApiConfigError(
-                f"the API token must have at least {MIN_TOKEN_LENGTH} characters; make one with "
-                "python -c 'import secrets; print(secrets.token_urlsafe(32))'"
-            )
         if self.token is None and not is_loopback(self.host):
             raise ApiConfigError(
                 f"refusing to listen on {self.host}:{self.port} without a token: anyone who can "

@@ -237,6 +237,11 @@ def run_daemon(args: argparse.Namespace) -> int:
     realtime: list[RealtimeReport] = []
     dashboard = bool(getattr(args, "dashboard", False)) or rig.api.dashboard
     settings = api_settings(rig.name, rig.api, dashboard=dashboard, environ=os.environ)
+    try:  # before any servo moves: a token too short, a port out of range
+        settings.check()
+    except ApiConfigError as exc:
+        print(f"motiond: api: {exc}", file=sys.stderr)
+        return 2
     urls: list[str] = []
 
     def on_service(service: LoopService) -> None:

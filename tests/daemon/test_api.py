@@ -112,6 +112,7 @@ def test_default_socket_path() -> None:
         (ApiSettings(socket=None, host="192.0.2.7", port=8080), "without a token"),
         (ApiSettings(socket=None, host="rig.example", port=8080), "without a token"),
         (ApiSettings(socket=None, host="127.0.0.1", port=8080, token="short"), "at least 16"),
+        (ApiSettings(socket=Path("/tmp/x.sock"), token="short"), "at least 16"),  # Zenoh's too
         (ApiSettings(socket=None, host="127.0.0.1", port=None), "port must be"),
         (ApiSettings(socket=None, host="127.0.0.1", port=70000), "port must be"),
         (ApiSettings(socket=Path("/tmp/x.sock"), port=8080), "without a host"),
@@ -123,6 +124,21 @@ def test_unsafe_or_impossible_settings_are_refused(settings: ApiSettings, messag
         settings.check()
     with pytest.raises(ApiConfigError, match=message):
         ApiServer(FakeRig(), settings).start()
+
+
+def test_a_short_token_is_refused_by_motiond_before_any_servo(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Not a traceback from the TCP listener after bring-up: exit 2 at start, saying what to do."""
+    from motiond.daemon import cli
+
+    monkeypatch.setenv("MOTIOND_TOKEN", "short")
+    assert cli.main(["--config", "luxo", "--sim"]) == 2
+    err = capsys.readouterr().err
+    assert "motiond: api: the API token" in err
+    assert "at least 16 characters" in err
+    assert "token_urlsafe" in err
+    assert "Traceback" not in err
 
 
 def test_any_address_with_a_token_and_loopback_without_one_are_allowed() -> None:
