@@ -73,7 +73,7 @@ def test_a_changed_behaviour_is_refused_naming_both_files(pair: Pair, tmp_path: 
     rig = load_rig_file(changed)
     verified = read_rig_network(pair.network).parts["left"].part_hash
     assert part_hash(rig) != verified
-    with pytest.raises(NetworkRefused) as refused:
+    with pytest.raises(NetworkRefused, match=r"the behaviour of rig 'left' is not") as refused:
         plan_part(rig, str(pair.network), {})
     text = str(refused.value)
     assert text.startswith(f"{changed}: the behaviour of rig 'left' is not the one network pair")
@@ -101,7 +101,7 @@ def test_a_lan_endpoint_needs_the_network_key(pair: Pair, tmp_path: Path) -> Non
     network = lan.parent / "pair.yaml"
     network.write_text(pair.network.read_text().replace("right.yaml", str(pair.right)))
     rig = load_rig_file(lan)
-    with pytest.raises(NetworkRefused) as refused:
+    with pytest.raises(NetworkRefused, match=r"MOTIOND_NETWORK_KEY is not set") as refused:
         plan_part(rig, str(network), {})
     assert str(refused.value) == (
         f"{lan}: network pair: $MOTIOND_NETWORK_KEY is not set and api.zenoh reaches beyond "
