@@ -331,3 +331,22 @@ def test_the_answers_after_a_silent_servo_in_a_sync_read_are_taken() -> None:
     assert {i: res.replies[i].data for i in (2, 3)} == {
         i: wire.read(i, PRESENT_POSITION_X, 4).data for i in (2, 3)
     }
+
+
+@pytest.mark.parametrize(("address", "length"), [(PRESENT_INPUT_VOLTAGE_X, 2), (LED_X, 1),
+                                                 (PRESENT_POSITION_X, 4)])  # fmt: skip
+def test_a_fast_sync_read_of_any_block_length_is_taken_whole(address: int, length: int) -> None:
+    """The one status packet of a Fast Sync Read: Length = 1 (instruction) + n·(ERR, ID,
+    data, CRC) — its low and high bytes — split into one chunk per servo, each equal to what
+    a plain READ of that servo gives."""
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids])
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    res = wire.sync_read(address, length, ids, fast=True)
+    assert (res.missing, res.corrupt, res.stray) == ([], 0, 0)
+    assert {i: res.replies[i].data for i in ids} == {
+        i: wire.read(i, address, length).data for i in ids
+    }
