@@ -180,6 +180,7 @@ class NetworkPart:
             run,
             plan.key,
             loop_time=lambda: service.snapshot().time,
+            running=lambda: service.snapshot().tick >= 0,  # Up for peers once the loop ticks
             tick_period=tick_period,
         )
 

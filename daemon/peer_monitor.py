@@ -16,6 +16,10 @@ heartbeat *arrived*.
   stale and ignored.
 - Within one run a heartbeat whose ``seq`` is not above the last one is a duplicate or came out
   of order: ignored (it never refreshes the peer's age).
+- A heartbeat saying its sender is still **starting** (``running: false``: the daemon is bringing
+  its servos up) makes nothing Up and refreshes nothing: a peer is Up once its loop runs, so the
+  gaps of a busy start-up are never taken for a loss. (A new run's first heartbeat still ends
+  the old run: lost.)
 - A heartbeat naming another network or hash is not valid: the peer is never Up on it (nor does
   it change an Up peer's state), and ``mismatch`` is reported once per peer and hash, with what
   to do.
@@ -67,6 +71,10 @@ class Heartbeat:
         run: the sender's run id (new each time its daemon starts).
         seq: the heartbeat's number in that run (1, 2, …).
         sent: the sender's loop time when it sent it [s] — the sender's clock, carried only.
+        running: whether the sender's loop runs its behaviour (False while the daemon is still
+            starting: its servos coming up, heartbeats already out so that a part of another
+            network is refused at once — such a peer is not Up yet, and gaps while it starts
+            are not losses).
     """
 
     network: str
@@ -74,6 +82,7 @@ class Heartbeat:
     run: str
     seq: int
     sent: float
+    running: bool = True
 
     def body(self) -> dict[str, Any]:
         """The JSON payload."""
@@ -83,6 +92,7 @@ class Heartbeat:
             "run": self.run,
             "seq": self.seq,
             "sent": self.sent,
+            "running": self.running,
         }
 
     @classmethod
@@ -102,7 +112,10 @@ class Heartbeat:
             raise ValueError(f"a heartbeat's seq is a non-negative integer (got {seq!r})")
         if not isinstance(sent, (int, float)) or isinstance(sent, bool) or not math.isfinite(sent):
             raise ValueError(f"a heartbeat's sent is a finite number of seconds (got {sent!r})")
-        return cls(network, digest, run, seq, float(sent))
+        running = body.get("running", True)
+        if not isinstance(running, bool):
+            raise ValueError(f"a heartbeat's running is true or false (got {running!r})")
+        return cls(network, digest, run, seq, float(sent), running)
 
 
 @dataclass(frozen=True)
@@ -255,6 +268,10 @@ class PeerMonitor:
         elif beat.seq <= p.seq:
             return []  # a duplicate, or out of order: never refreshes the age
         p.seq = beat.seq
+        if not beat.running:  # starting: known (its run), not Up, its silences not losses
+            if p.state is not PeerState.UP:
+                p.reason = "starting (its servos are coming up; not running its behaviour yet)"
+            return reports
         p.arrival = now
         p.heartbeats += 1
         if p.state is not PeerState.UP:

@@ -169,6 +169,8 @@ class NetworkLinks:
         run: this daemon run's id.
         key: the network key (None: no MAC; loopback only).
         loop_time: the sender's loop time for the heartbeat's ``sent`` [s].
+        running: whether this part's loop runs its behaviour yet (each heartbeat says so; a
+            peer is Up only on heartbeats of a running part).
         clock: the watcher's monotonic clock [s].
         send_queue: sends the loop may hand over at once.
         tick_period: the loop's period [s] (in the bound of a ``lost`` note).
@@ -182,6 +184,7 @@ class NetworkLinks:
         key: bytes | None,
         *,
         loop_time: Callable[[], float] = lambda: 0.0,
+        running: Callable[[], bool] = lambda: True,
         clock: Callable[[], float] = time.monotonic,
         send_queue: int = SEND_QUEUE,
         tick_period: float = 0.0,
@@ -194,6 +197,7 @@ class NetworkLinks:
         self.run = run
         self.key = key
         self.loop_time = loop_time
+        self.running = running
         self.clock = clock
         self.tick_period = tick_period
         self.monitor = PeerMonitor(
@@ -604,7 +608,9 @@ class NetworkLinks:
     def _beat(self) -> None:
         self._beat_seq += 1
         w = self.wiring
-        beat = Heartbeat(w.network, w.hash, self.run, self._beat_seq, float(self.loop_time()))
+        beat = Heartbeat(
+            w.network, w.hash, self.run, self._beat_seq, float(self.loop_time()), self.running()
+        )
         self._put(self._publishers["heartbeat"], heartbeat_key(w.rig, w.network), beat.body())
         self.counts["heartbeats_sent"] += 1
 

@@ -200,3 +200,49 @@ def test_heartbeats_of_rigs_not_watched_are_ignored_and_parse_refuses_junk() -> 
             Heartbeat.parse(junk)
     with pytest.raises(ValueError, match="peer_lost"):
         PeerMonitor(NET, HASH, ["arm"], 0.0, Clock())
+
+
+def starting(run: str = "r1", seq: int = 1) -> Heartbeat:
+    """A heartbeat of a part still bringing its servos up (its loop does not tick yet)."""
+    return Heartbeat(NET, HASH, run, seq, sent=seq * 0.1, running=False)
+
+
+def test_a_starting_peer_is_not_up_and_its_start_up_gaps_are_not_losses() -> None:
+    clock = Clock(0.0)
+    m = monitor(clock)
+    assert m.heard("arm", starting(seq=1)) == []
+    assert m.state("arm") is PeerState.UNKNOWN
+    assert m.view()["arm"].reason.startswith("starting")
+    clock.t = 2.0  # a busy bring-up: 2 s between two heartbeats
+    assert m.heard("arm", starting(seq=2)) == []
+    assert m.poll() == []
+    assert m.next_deadline() is None
+    clock.t = 2.1  # its first tick: running
+    (joined,) = m.heard("arm", beat(seq=3))
+    assert (joined.event, joined.last_arrival) == ("joined", 2.1)
+    clock.t = 2.1 + 0.5000001  # from now on silences are losses
+    (lost,) = m.poll()
+    assert lost.event == "lost"
+
+
+def test_a_restart_seen_in_its_starting_heartbeats_loses_the_old_run_at_once() -> None:
+    clock = Clock(0.0)
+    m = monitor(clock)
+    m.heard("arm", beat("r1", 1))
+    clock.t = 0.1
+    (lost,) = m.heard("arm", starting("r2", 1))  # r1 is gone: lost now, not after peer_lost
+    assert (lost.event, m.state("arm"), m.run("arm")) == ("lost", PeerState.LOST, "r2")
+    clock.t = 3.0
+    assert m.poll() == []  # still starting: nothing more
+    (joined,) = m.heard("arm", beat("r2", 2))
+    assert joined.event == "joined"
+    assert m.is_up("arm", "r2")
+
+
+def test_a_heartbeat_body_says_whether_its_part_runs() -> None:
+    body = starting().body()
+    assert body["running"] is False
+    assert Heartbeat.parse(body) == starting()
+    assert Heartbeat.parse({k: v for k, v in beat().body().items() if k != "running"}).running
+    with pytest.raises(ValueError, match="running is true or false"):
+        Heartbeat.parse({**body, "running": "yes"})
