@@ -47,6 +47,7 @@ from motiond.daemon.telemetry import (
     ActiveMotion,
     LoopTiming,
     MotionRecord,
+    NetworkStatus,
     OutcomeResponse,
     Reply,
     RigInfoResponse,
@@ -142,6 +143,8 @@ def render_status(status: Status, info: RigInfoResponse) -> list[str]:
         lines.append("ESM: " + "  ".join(f"{m}={s}" for m, s in status.esm.states.items()))
     if status.tick >= 0:
         lines.append("loop: " + render_timing(status.timing))
+    if status.network is not None:
+        lines.append(_network_line(status.network))
     if status.motions:
         lines.append("motion: " + "   ".join(_motion(m) for m in status.motions))
     if status.teach is not None:
@@ -175,6 +178,17 @@ def render_status(status: Status, info: RigInfoResponse) -> list[str]:
         )
     lines += format_table(rows, (False,) + (True,) * (len(columns) - 1))
     return lines
+
+
+def _network_line(net: NetworkStatus) -> str:
+    """``network lamp-follows-arm (3322eae9e70f): arm up (heartbeat 0.04 s ago)``."""
+    peers = []
+    for name, p in net.peers.items():
+        age = "" if p.heartbeat_age is None else f", heartbeat {p.heartbeat_age:.2f} s ago"
+        why = "" if p.state == "up" else f": {p.reason}"
+        peers.append(f"{name} {p.state}{age}{why}")
+    lost = f"lost after {net.peer_lost:g} s of silence"
+    return f"network {net.name} ({net.hash}): " + "; ".join(peers) + f" ({lost})"
 
 
 def _outcome_line(what: str, outcome: OutcomeResponse) -> str:

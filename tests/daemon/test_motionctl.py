@@ -26,7 +26,9 @@ from motiond.daemon.service import (
 from motiond.daemon.telemetry import (
     ActiveMotion,
     LoopTiming,
+    NetworkStatus,
     OutcomeResponse,
+    PeerStatus,
     RigInfoResponse,
     Status,
     TeachState,
@@ -359,6 +361,29 @@ def test_status_says_teaching() -> None:
     assert lines[2] == (
         "teaching: shoulder, elbow (compliant, 50 Hz): 226 samples, 4.5 s of 120 s "
         "(motionctl teach stops with Enter)"
+    )
+
+
+def test_status_names_the_network_and_each_peer() -> None:
+    status = Status(
+        rig="luxo",
+        tick=7,
+        network=NetworkStatus(
+            name="lamp-follows-arm", hash="3322eae9e70f", rig="luxo", peer_lost=0.5, bound=0.605,
+            peers={
+                "arm": PeerStatus(state="up", run="a1", heartbeat_age=0.043, heartbeats=12,
+                                  reason="first heartbeat"),
+                "hand": PeerStatus(state="lost", run="h1", heartbeat_age=3.25, heartbeats=4,
+                                   reason="no heartbeat for 0.512 s (peer_lost 0.5 s)"),
+            },
+        ),
+    )  # fmt: skip
+    info = RigInfoResponse(name="luxo", rate_hz=200.0, joints=[], frames=[], clips=[], events=[])
+    lines = motionctl.render_status(status, info)
+    assert lines[2] == (
+        "network lamp-follows-arm (3322eae9e70f): arm up, heartbeat 0.04 s ago; hand lost, "
+        "heartbeat 3.25 s ago: no heartbeat for 0.512 s (peer_lost 0.5 s) "
+        "(lost after 0.5 s of silence)"
     )
 
 
