@@ -19,7 +19,9 @@ lamp connecting to the arm).
   ``PHASE_SECONDS``: ``alone`` (each daemon without ``--network``, Zenoh on, nobody talking),
   ``network_quiet`` (``--network``: heartbeats and the 20 Hz frame stream, the arm not
   reaching) and ``network_talking`` (the arm reaches, its tool is moved by ``motionctl pose``
-  every second, the lamp follows it; reach/stop cycles for the latency). Each phase outlasts
+  every second, the lamp follows it; reach/stop cycles for the latency), each begun
+  ``SETTLE_SECONDS`` after start-up (the planner's worker process starts 3 s after the loop,
+  and is not the network's cost). Each phase outlasts
   the timing window (4096 ticks at 200 Hz: 20.5 s). (The loop's stage durations are not
   reported: under ``--sim`` they are measured on the simulator's virtual clock, which the
   computation does not advance.)
@@ -61,6 +63,9 @@ PHASE_SECONDS = 21.0
 """Each timing phase outlasts the loop's timing window (4096 ticks at 200 Hz: 20.5 s)."""
 WAIT = 30.0
 """Longest wait for one thing to happen [s]."""
+SETTLE_SECONDS = 10.0
+"""Wait this long after both daemons are READY before a phase: each starts its planner's worker
+process 3 s after its loop (``prewarm_after``), a start-up cost that is not the network's."""
 POINTS = ((0.203, 0.063, 0.076), (0.17, 0.03, 0.10))
 """Where ``motionctl pose`` moves the arm's tool in turn while it reaches [m, arm base]."""
 
@@ -116,6 +121,7 @@ def _pair(network: bool) -> Iterator[tuple[Daemon, Daemon, str, str]]:
         if network:
             for d, peer in ((arm, "luxo"), (lamp, "arm")):
                 _until(lambda d=d, peer=peer: _peer_up(d, peer), f"{peer} Up")
+        time.sleep(SETTLE_SECONDS)
         yield arm, lamp, arm_at, lamp_at
 
 
