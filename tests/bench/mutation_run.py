@@ -265,6 +265,14 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "block lengths are at most 32 bytes (bus_core max_span) and CPython interns the ints "
         "-5..256: `is not` and `!=` agree on them"
     ),
+    ("drivers/bus_tick.py", 389, "decode_dxl_hardware_error(bits) ^ Fault.HARDWARE_ALERT"): (
+        "decode_dxl_hardware_error yields only the five error-bit faults (drivers/faults.py "
+        "_DXL_HW), never HARDWARE_ALERT: x ^ ALERT == x | ALERT"
+    ),
+    ("drivers/bus_tick.py", 429, "decode_dxl_hardware_error(hw) ^ lost"): (
+        "lost is TORQUE_LOST or nothing, a flag decode_dxl_hardware_error never yields "
+        "(_DXL_HW): x ^ lost == x | lost"
+    ),
     ("drivers/bus_core.py", 335, "range( 254)"): (
         "Registers.scan's default ids are never used: its one caller, ServoBus.scan "
         "(servo_bus.py), always passes its own (default range(253); "

@@ -124,3 +124,15 @@ def test_a_rebooted_servos_restore_takes_one_read_when_its_budget_allows(budget:
     else:
         assert reads > 3  # one transaction a read: the settings, the map, the watchdog ...
     assert state.voltage[1] == pytest.approx(float(rig.sim.servo(2).firmware.supply), abs=0.05)
+
+
+def test_an_sts_reads_its_supply_in_the_state_block_at_a_tenth_of_a_volt() -> None:
+    """STS memory table: Present Voltage (62) in 0.1 V — read with every state read (Feetech
+    keeps health in the state block)."""
+    rig = build_rig("STS3215", 2)
+    for k, volts in ((1, 7.4), (2, 11.9)):
+        rig.sim.servo(k).firmware.supply = volts
+    rig.sim.step(0.002)
+    state = rig.bus.read_state()
+    assert state.voltage[0] == pytest.approx(7.4, abs=0.051)
+    assert state.voltage[1] == pytest.approx(11.9, abs=0.051)
