@@ -96,6 +96,9 @@ class Part:
         rig_config: the loaded rig config (not compared).
         behaviour: its loaded delegated sections: the behaviour network checked alone, the
             kinematic model, the targets (not compared).
+        zenoh: the endpoint its daemon listens on when its rig config has no ``api.zenoh``
+            (``rigs: {arm: {zenoh: tcp/127.0.0.1:7447}}``; the others connect to it), or None.
+            Where a daemon listens is not what the network means: not in the hash.
     """
 
     rig: str
@@ -105,6 +108,7 @@ class Part:
     span: SourceSpan
     rig_config: RigConfig | None = field(default=None, repr=False, compare=False)
     behaviour: RigBehaviour | None = field(default=None, repr=False, compare=False)
+    zenoh: str | None = field(default=None, compare=False)
 
     @property
     def network(self) -> Network | None:

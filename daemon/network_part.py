@@ -23,7 +23,7 @@ from motiond.controllers.config_source import ConfigError
 from motiond.controllers.esm import Input
 from motiond.daemon.peer_monitor import PeerView
 from motiond.daemon.telemetry import NetworkStatus, PeerStatus
-from motiond.daemon.zenoh_config import is_loopback_endpoint
+from motiond.daemon.zenoh_config import ZenohConfig, is_loopback_endpoint
 from motiond.daemon.zenoh_links import Inbound, NetworkLinks, Note, Wiring
 
 if TYPE_CHECKING:  # the network file's modules are imported when a network is asked for
@@ -51,6 +51,8 @@ class PartPlan:
         refused_events: client events a link delivers → why the API refuses them.
         warnings: what start-up says but does not refuse (no key on loopback, a check that was
             not exhaustive).
+        zenoh: the Zenoh session the network file gives this rig (its ``zenoh:`` endpoint and
+            its peers'), used because the rig config has no ``api.zenoh``; None: the config's.
     """
 
     network: RigNetwork
@@ -59,6 +61,7 @@ class PartPlan:
     key: bytes | None
     refused_events: Mapping[str, str]
     warnings: tuple[str, ...]
+    zenoh: ZenohConfig | None = None
 
 
 def wiring_of(net: RigNetwork, rig: str) -> Wiring:
@@ -117,12 +120,14 @@ def plan_part(rig: RigConfig, network: str, environ: Mapping[str, str]) -> PartP
             f"{part.config}, or make the network name this file and run motiond check "
             f"{net.file} again"
         )
-    zenoh = rig.api.zenoh
+    zenoh = rig.api.zenoh if rig.api.zenoh is not None else network_zenoh(net, rig.name)
     if zenoh is None:
         raise NetworkRefused(
-            f"{rig.file}: network {net.name} runs over Zenoh and this rig config has no "
-            "api.zenoh: add `api: {zenoh: {listen: [tcp/127.0.0.1:<port>], connect: "
-            "[<each peer's endpoint>]}}` (docs/networks.md)"
+            f"{rig.file}: network {net.name} runs over Zenoh and neither this rig config has "
+            f"an api.zenoh nor the network file gives {rig.name} an endpoint: add `zenoh: "
+            f"tcp/127.0.0.1:<port>` to every rig of {net.file} (rigs on one machine), or "
+            "`api: {zenoh: {listen: [<endpoint>], connect: [<each peer's endpoint>]}}` to "
+            "this config (docs/networks.md)"
         )
     key = network_key(net, environ)
     warnings: list[str] = []
@@ -146,7 +151,20 @@ def plan_part(rig: RigConfig, network: str, environ: Mapping[str, str]) -> PartP
         f" ({x.sender}.{x.channel}); it is not taken from clients while the network runs"
         for x in net.links_to(rig.name)
     }
-    return PartPlan(net, part, wiring_of(net, rig.name), key, refused, tuple(warnings))
+    from_network = zenoh if rig.api.zenoh is None else None
+    return PartPlan(
+        net, part, wiring_of(net, rig.name), key, refused, tuple(warnings), from_network
+    )
+
+
+def network_zenoh(net: RigNetwork, rig: str) -> ZenohConfig | None:
+    """The Zenoh session the network file gives ``rig``: listen on its ``zenoh:`` endpoint,
+    connect to every peer's (None: the file gives ``rig`` none)."""
+    own = net.parts[rig].zenoh
+    if own is None:
+        return None
+    peers = tuple(e for p in net.peers_of(rig) if (e := net.parts[p].zenoh) is not None)
+    return ZenohConfig(listen=(own,), connect=peers)
 
 
 class NetworkPart:

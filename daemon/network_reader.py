@@ -55,7 +55,7 @@ _NETWORK_KEYS = (
     "never",
     "always_can_reach",
 )
-_RIG_KEYS = ("config", "base")
+_RIG_KEYS = ("config", "base", "zenoh")
 _BASE_KEYS = ("xyz", "rpy")
 _LINK_KEYS = ("from", "to", "capacity")
 _STREAM_KEYS = ("from", "to", "offset", "rate")
@@ -232,6 +232,13 @@ class NetworkReader:
                 body = {"config": body}
             body = _check_keys(self.doc, rpath, body, _RIG_KEYS, f"rig {rig!r}")
             parts[rig] = self._part(rig, rpath, body)
+            same = [o for o, p in parts.items() if o != rig and p.zenoh == parts[rig].zenoh]
+            if parts[rig].zenoh is not None and same:
+                raise self.err(
+                    (*rpath, "zenoh"),
+                    f"zenoh: {parts[rig].zenoh} is also {same[0]}'s: each rig's daemon "
+                    "listens on an endpoint of its own (another port)",
+                )
         return parts
 
     def _config_path(self, rig: str, path: KeyPath, value: Any) -> Path:
@@ -285,7 +292,28 @@ class NetworkReader:
             self.doc.where(path),
             rig_config,
             behaviour,
+            self._zenoh_endpoint(rig, (*path, "zenoh"), body.get("zenoh")),
         )
+
+    def _zenoh_endpoint(self, rig: str, path: KeyPath, value: Any) -> str | None:
+        """``zenoh: tcp/127.0.0.1:7447``: where ``rig``'s daemon listens unless its config
+        has ``api.zenoh`` (loopback only: beyond this machine a rig config's ``api.zenoh``
+        with TLS certificates says how)."""
+        if value is None:
+            return None
+        from motiond.daemon.zenoh_config import endpoint_problem, is_loopback_endpoint
+
+        problem = endpoint_problem(value)
+        if problem is not None:
+            raise self.err(path, f"zenoh: where {rig}'s daemon listens: {problem}")
+        if not is_loopback_endpoint(value) or not str(value).startswith("tcp/"):
+            raise self.err(
+                path,
+                f"zenoh: {value} — a network file gives only loopback tcp/ endpoints (rigs "
+                f"on one machine); for rigs on several machines give {rig}'s rig config an "
+                "api.zenoh with tls/ endpoints and certificates (docs/zenoh.md, Security)",
+            )
+        return str(value)
 
     def _vector(self, path: KeyPath, value: Any, kind: str, what: str) -> tuple[float, ...]:
         unit = "m" if kind == "length" else "rad (or '180 deg')"

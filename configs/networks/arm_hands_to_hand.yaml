@@ -10,8 +10,9 @@ network:
   description: a hand-off handshake between the arm and the hand, robust to lost messages
   peer_lost: 0.5 s
   rigs:
-    arm: {config: ../arm.yaml}
-    hand: {config: ../hand.yaml, base: {xyz: [0.25, 0.0, 0.10], rpy: [0, 0, 180 deg]}}
+    arm: {config: ../arm.yaml, zenoh: tcp/127.0.0.1:7447}     # where each daemon listens
+    hand: {config: ../hand.yaml, base: {xyz: [0.25, 0.0, 0.10], rpy: [0, 0, 180 deg]},
+           zenoh: tcp/127.0.0.1:7449}
   links:
     - {from: arm.offer, to: hand.arm_offer, capacity: 1}        # "take it" (repeated)
     - {from: hand.grasped, to: arm.hand_grasped, capacity: 1}   # "I hold it" (repeated)

@@ -212,6 +212,8 @@ def run_daemon(args: argparse.Namespace) -> int:
             return 2
         for warning in plan.warnings:
             print(f"motiond: warning: {warning}", file=sys.stderr)
+        if plan.zenoh is not None:  # the network file's endpoints: the config has no api.zenoh
+            rig = dataclasses.replace(rig, api=dataclasses.replace(rig.api, zenoh=plan.zenoh))
 
     paced = PacedClock(rig.loop.spin)
     sim = all(b.backend == "sim" for b in rig.buses.values())

@@ -352,6 +352,19 @@ def edit(old: str, new: str, text: str = NETWORK) -> str:
             "robot: {config: arm.yaml}",
             "whose name: is 'arm': a rig is known by its config's name:, so call it 'arm' here",
         ),
+        (
+            "arm: {config: arm.yaml}",
+            "arm: {config: arm.yaml, zenoh: tcp/127.0.0.1}",
+            "zenoh: tcp/127.0.0.1}",
+            "zenoh: where arm's daemon listens:",
+        ),
+        (
+            "arm: {config: arm.yaml}",
+            "arm: {config: arm.yaml, zenoh: tcp/192.168.1.10:7447}",
+            "zenoh: tcp/192.168.1.10:7447}",
+            "a network file gives only loopback tcp/ endpoints (rigs on one machine); for rigs "
+            "on several machines give arm's rig config an api.zenoh with tls/ endpoints",
+        ),
     ],
 )
 def test_every_bad_binding_is_refused_at_its_line_saying_what_to_do(
@@ -361,6 +374,23 @@ def test_every_bad_binding_is_refused_at_its_line_saying_what_to_do(
     error = refused(tmp_path, text)
     assert message in str(error)
     assert error.line == line_of(text, line_needle), str(error)
+
+
+def test_each_rig_may_get_a_loopback_endpoint_of_its_own(tmp_path: Path) -> None:
+    text = edit("arm: {config: arm.yaml}", "arm: {config: arm.yaml, zenoh: tcp/127.0.0.1:7447}")
+    both = edit("luxo: {config: luxo.yaml,", "luxo: {config: luxo.yaml, zenoh: tcp/127.0.0.1:7448,",
+                text)  # fmt: skip
+    net = read_rig_network(write(tmp_path, both))
+    assert (net.parts["arm"].zenoh, net.parts["luxo"].zenoh) == (
+        "tcp/127.0.0.1:7447",
+        "tcp/127.0.0.1:7448",
+    )
+    assert net.hash == read_rig_network(write(tmp_path)).hash  # where it listens: not the meaning
+    same = edit("zenoh: tcp/127.0.0.1:7448", "zenoh: tcp/127.0.0.1:7447", both)
+    error = refused(tmp_path, same)
+    assert "zenoh: tcp/127.0.0.1:7447 is also arm's: each rig's daemon listens on an endpoint of " \
+        "its own" in str(error)  # fmt: skip
+    assert error.line == line_of(same, "luxo: {config: luxo.yaml")
 
 
 def test_a_peer_whose_name_is_close_to_a_rig_is_refused_as_a_typo(tmp_path: Path) -> None:

@@ -27,6 +27,7 @@ from motiond.daemon.network_part import NetworkPart, NetworkRefused, plan_part, 
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.runner import rig_info
 from motiond.daemon.service import SendEvent
+from motiond.daemon.zenoh_config import ZenohConfig
 from motiond.daemon.zenoh_links import Inbound
 from motiond.daemon.zenoh_server import open_session
 from tests.daemon.rig_support import Running, start
@@ -87,8 +88,36 @@ def test_a_rig_without_zenoh_is_told_what_to_add(pair: Pair, tmp_path: Path) -> 
     bare.write_text(re.sub(r"^  zenoh:\n(?:    .*\n)*", "", pair.left.read_text(), flags=re.M))
     network = bare.parent / "pair.yaml"
     network.write_text(pair.network.read_text().replace("right.yaml", str(pair.right)))
-    with pytest.raises(NetworkRefused, match=r"this rig config has no api\.zenoh: add `api: "):
+    with pytest.raises(
+        NetworkRefused,
+        match=r"neither this rig config has an api\.zenoh nor the network file gives left an "
+        r"endpoint: add `zenoh: tcp/127\.0\.0\.1:<port>` to every rig of .*pair\.yaml \(rigs on "
+        r"one machine\), or `api: \{zenoh: ",
+    ):
         plan_part(load_rig_file(bare), str(network), {})
+
+
+def test_the_network_files_endpoints_serve_a_config_without_zenoh(
+    pair: Pair, tmp_path: Path
+) -> None:
+    """``rigs: {left: {zenoh: tcp/127.0.0.1:P}}``: listen there, connect to each peer's; a
+    config's own api.zenoh wins."""
+    bare = tmp_path / "bare" / "left.yaml"
+    bare.parent.mkdir()
+    bare.write_text(re.sub(r"^  zenoh:\n(?:    .*\n)*", "", pair.left.read_text(), flags=re.M))
+    network = bare.parent / "pair.yaml"
+    text = pair.network.read_text().replace("right.yaml", str(pair.right))
+    text = text.replace(
+        "left: {config: left.yaml}", "left: {config: left.yaml, zenoh: tcp/127.0.0.1:7461}"
+    )
+    text = text.replace("}\n  links", ", zenoh: tcp/127.0.0.1:7462}\n  links")
+    network.write_text(text)
+    plan = plan_part(load_rig_file(bare), str(network), {})
+    assert plan.zenoh == ZenohConfig(
+        listen=("tcp/127.0.0.1:7461",), connect=("tcp/127.0.0.1:7462",)
+    )
+    own = plan_part(load_rig_file(pair.right), str(network), {})
+    assert own.zenoh is None  # right.yaml has api.zenoh: it is used as written
 
 
 def test_a_lan_endpoint_needs_the_network_key(pair: Pair, tmp_path: Path) -> None:
