@@ -83,7 +83,10 @@ def test_luxo_through_the_http_api() -> None:
     assert result.code == 0
     info = replies["info"]
     assert info["name"] == "luxo"
-    assert set(info["events"]) == {"nod", "hop", "jump", "walking", "shy", "look", "rest", "stop"}
+    assert set(info["events"]) == {
+        "nod", "hop", "jump", "walking", "shy", "look", "rest", "stop",
+        "arm_reaching",  # the arm's word in configs/networks/lamp_follows_arm (a client's alone)
+    }  # fmt: skip
     assert "shade" in info["frames"]
     assert "hop" in info["clips"]
     assert replies["hop"].status_code == 200, replies["hop"].text
