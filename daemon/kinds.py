@@ -57,6 +57,18 @@ JointStatusName = Literal["ok", "stale", "rebooting", "disabled", "lost", "off"]
 :class:`motiond.daemon.loop_state.JointStatus` (a test keeps the two equal)."""
 JOINT_STATUSES: tuple[JointStatusName, ...] = get_args(JointStatusName)
 
+PeerStateName = Literal["unknown", "up", "lost"]
+"""A peer rig of a network as this part sees it (docs/networks.md): not heard yet, its
+heartbeats arrive, silent too long (or its daemon went) — the values of
+:class:`motiond.daemon.peer_monitor.PeerState`."""
+PEER_STATES: tuple[PeerStateName, ...] = get_args(PeerStateName)
+
+PeerChange = Literal["joined", "lost"]
+"""What happened to a peer, as the behaviour hears it (the facts ``joined(p)``, ``lost(p)``)."""
+PeerEvent = Literal["joined", "lost", "mismatch"]
+"""A ``peer`` entry of the event log: a change, or a heartbeat of another network."""
+PEER_EVENTS: tuple[PeerEvent, ...] = get_args(PeerEvent)
+
 LoopPhase = Literal["starting", "running", "estop", "parking", "stopped"]
 """The loop's phase: ``starting`` until its first snapshot, then the values of
 :class:`motiond.daemon.loop_state.LoopPhase`."""

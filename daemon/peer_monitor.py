@@ -35,7 +35,9 @@ import math
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
+
+from motiond.daemon.kinds import PeerChange, PeerEvent
 
 __all__ = [
     "HEARTBEATS_PER_LOST",
@@ -135,7 +137,7 @@ class PeerReport:
     """
 
     peer: str
-    event: Literal["joined", "lost", "mismatch"]
+    event: PeerEvent
     at: float
     run: str | None
     last_arrival: float | None
@@ -332,7 +334,7 @@ class PeerMonitor:
 
     def _enter(self, peer: str, p: _Peer, state: PeerState, now: float, reason: str) -> PeerReport:
         p.state, p.since, p.reason = state, now, reason
-        event: Literal["joined", "lost"] = "joined" if state is PeerState.UP else "lost"
+        event: PeerChange = "joined" if state is PeerState.UP else "lost"
         return PeerReport(peer, event, now, p.run, p.arrival, reason)
 
     def _mismatch(self, peer: str, p: _Peer, beat: Heartbeat, now: float) -> list[PeerReport]:

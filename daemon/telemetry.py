@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -34,6 +34,7 @@ from motiond.daemon.kinds import (
     LoopPhase,
     MotionStartStatus,
     MotionStatus,
+    PeerStateName,
     TrackingStatusName,
 )
 from motiond.daemon.service import CommandOutcome, EventLogEntry, JointInfo, RigInfo
@@ -209,7 +210,7 @@ class BusCounters(Reply):
 class PeerStatus(Reply):
     """A peer rig of the network, as this part sees it now (docs/networks.md)."""
 
-    state: Literal["unknown", "up", "lost"] = Field(
+    state: PeerStateName = Field(
         description="unknown (not heard yet), up (heartbeats arrive), lost (silent too long, "
         "or its daemon went)"
     )

@@ -21,6 +21,7 @@ from motiond.daemon import kinds, motionctl
 from motiond.daemon.api import create_app
 from motiond.daemon.loop_motions import GOTO_BUILDERS
 from motiond.daemon.loop_state import JointStatus, LoopPhase
+from motiond.daemon.peer_monitor import PeerState
 from tests.daemon.test_api_support import FakeRig
 
 DAEMON = Path(__file__).resolve().parents[2] / "daemon"
@@ -28,6 +29,13 @@ DAEMON = Path(__file__).resolve().parents[2] / "daemon"
 
 def test_joint_statuses_are_the_loops_names() -> None:
     assert tuple(s.name.lower() for s in JointStatus) == kinds.JOINT_STATUSES
+
+
+def test_peer_states_are_the_monitors() -> None:
+    assert tuple(s.value for s in PeerState) == kinds.PEER_STATES
+    assert _enum_at(create_app(FakeRig()).openapi(), "PeerStatus", "properties", "state") == list(
+        kinds.PEER_STATES
+    )
 
 
 def test_loop_phases_are_starting_then_the_loops_states() -> None:

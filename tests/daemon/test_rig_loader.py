@@ -361,7 +361,9 @@ def _head(yaw: float, s: float, e: float) -> tuple[float, float, float]:
 def test_luxo_tracks_the_desk_to_a_pose_whose_forward_kinematics_is_the_desk() -> None:
     rig = load("luxo")
     behaviour = load_behaviour(rig)
-    (desk,) = tracked_targets(rig, behaviour)
+    tracked = {t.name: t for t in tracked_targets(rig, behaviour)}
+    assert set(tracked) == {"desk", "arm_tool"}  # arm_tool: the arm's tool in lamp_follows_arm
+    desk = tracked["desk"]
     assert (desk.frame, desk.name, desk.path) == ("head", "desk", ("targets", "desk"))
     assert desk.use.startswith("ik.track(head, desk) (")
     assert desk.use.endswith(f":{_line_of(LUXO, 'Idle -> Looking on look')})")
@@ -424,7 +426,8 @@ def test_an_ik_track_of_a_target_that_targets_lacks_is_refused_at_its_transition
         load_rig(text, "luxo.yaml", check_sections=validate_rig)
     assert str(err.value) == (
         f"luxo.yaml:{_line_of(text, 'Idle -> Looking on look')}: behaviour: Idle -> Looking on "
-        "look: ik.track(head, dsk): no target 'dsk' in targets: (desk) — did you mean desk? add "
+        "look: ik.track(head, dsk): no target 'dsk' in targets: (desk, arm_tool) — did you mean "
+        "desk? add "
         "it to targets: as [x, y, z] in the world frame"
     )
 
