@@ -18,6 +18,7 @@ from motiond.controllers.config_source import (
     parse_quantity,
 )
 from motiond.controllers.esm.expr import did_you_mean
+from motiond.controllers.esm.transitions import check_keys
 from motiond.controllers.esm.types import (
     BOOL,
     EnumType,
@@ -65,24 +66,6 @@ _END = re.compile(r"^([A-Za-z_][A-Za-z0-9_-]*)\.([A-Za-z_][A-Za-z0-9_]*)$")
 _PEER_LOST_RANGE = (0.05, 60.0)  # [s]: shorter than a few loop periods, or longer than a minute
 
 
-def _check_keys(
-    doc: ConfigDocument, path: KeyPath, data: Any, allowed: tuple[str, ...], what: str
-) -> dict[str, Any]:
-    if not isinstance(data, dict):
-        raise doc.error(path, f"{what} must be a mapping (got {_kind(data)})")
-    for key in data:
-        if key not in allowed:
-            hint = did_you_mean(str(key), allowed)
-            raise doc.error(
-                (*path, key), f"unknown key {key!r} in {what}{hint} (allowed: {', '.join(allowed)})"
-            )
-    return data
-
-
-def _kind(value: Any) -> str:
-    return "nothing" if value is None else type(value).__name__
-
-
 class NetworkReader:
     """Reads one parsed network file; :meth:`read` validates it whole."""
 
@@ -97,8 +80,8 @@ class NetworkReader:
         doc = self.doc
         if not isinstance(doc.data, dict) or "network" not in doc.data:
             raise self.err((), "not a network file: expected a top-level 'network:' mapping")
-        _check_keys(doc, (), doc.data, ("network",), "a network file")
-        top = _check_keys(doc, ("network",), doc.data["network"], _NETWORK_KEYS, "network")
+        check_keys(doc, (), doc.data, ("network",), "a network file")
+        top = check_keys(doc, ("network",), doc.data["network"], _NETWORK_KEYS, "network")
         n: KeyPath = ("network",)
         name = top.get("name")
         if not isinstance(name, str) or not _NAME.match(name):
@@ -179,7 +162,7 @@ class NetworkReader:
         if "check" not in top:
             return {}
         keys = ("max_states", "max_seconds", "max_memory")
-        return dict(_check_keys(self.doc, ("network", "check"), top["check"], keys, "check"))
+        return dict(check_keys(self.doc, ("network", "check"), top["check"], keys, "check"))
 
     def _conditions(self, top: dict[str, Any], key: str) -> tuple[tuple[str, SourceSpan], ...]:
         raw = top.get(key)
@@ -230,7 +213,7 @@ class NetworkReader:
             prefixes[prefix] = rig
             if isinstance(body, str):
                 body = {"config": body}
-            body = _check_keys(self.doc, rpath, body, _RIG_KEYS, f"rig {rig!r}")
+            body = check_keys(self.doc, rpath, body, _RIG_KEYS, f"rig {rig!r}")
             parts[rig] = self._part(rig, rpath, body)
             same = [o for o, p in parts.items() if o != rig and p.zenoh == parts[rig].zenoh]
             if parts[rig].zenoh is not None and same:
@@ -330,7 +313,7 @@ class NetworkReader:
         return tuple(out)
 
     def _placement(self, path: KeyPath, value: Any) -> Placement:
-        body = _check_keys(self.doc, path, value, _BASE_KEYS, "base")
+        body = check_keys(self.doc, path, value, _BASE_KEYS, "base")
         xyz = self._vector((*path, "xyz"), body.get("xyz", [0, 0, 0]), "length", "xyz")
         rpy = self._vector((*path, "rpy"), body.get("rpy", [0, 0, 0]), "angle", "rpy")
         return Placement((xyz[0], xyz[1], xyz[2]), (rpy[0], rpy[1], rpy[2]))
@@ -365,7 +348,7 @@ class NetworkReader:
         senders: dict[tuple[str, str], KeyPath] = {}
         receivers: dict[tuple[str, str], KeyPath] = {}
         for path, item in self._items(top, "links"):
-            body = _check_keys(self.doc, path, item, _LINK_KEYS, "a link")
+            body = check_keys(self.doc, path, item, _LINK_KEYS, "a link")
             for key in ("from", "to"):
                 if key not in body:
                     raise self.err(
@@ -452,7 +435,7 @@ class NetworkReader:
         out: list[Stream] = []
         targets_bound: dict[tuple[str, str], KeyPath] = {}
         for path, item in self._items(top, "streams"):
-            body = _check_keys(self.doc, path, item, _STREAM_KEYS, "a stream")
+            body = check_keys(self.doc, path, item, _STREAM_KEYS, "a stream")
             for key in ("from", "to"):
                 if key not in body:
                     raise self.err(

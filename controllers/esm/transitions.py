@@ -50,7 +50,8 @@ def check_keys(
     doc: ConfigDocument, path: KeyPath, data: Any, allowed: tuple[str, ...], what: str
 ) -> dict[str, Any]:
     if not isinstance(data, dict):
-        raise doc.error(path, f"{what} must be a mapping (got {type(data).__name__})")
+        got = "nothing" if data is None else type(data).__name__
+        raise doc.error(path, f"{what} must be a mapping (got {got})")
     for key in data:
         if key not in allowed:
             hint = did_you_mean(str(key), allowed)

@@ -460,10 +460,9 @@ def luxo_head_position(shaft: Mapping[int, float]) -> tuple[float, float, float]
 
 
 @dataclass
-class RigPair:
-    """A simulator, the daemon on its ptys, and motionctl pointed at the daemon."""
+class DaemonRig:
+    """A running daemon and motionctl pointed at it."""
 
-    sim: Simulator
     daemon: Daemon
     ctl: Motionctl
 
@@ -484,6 +483,13 @@ class RigPair:
         return int(entries[-1]["seq"]) if entries else 0
 
 
+@dataclass
+class RigPair(DaemonRig):
+    """A simulator, the daemon on its ptys, and motionctl pointed at the daemon."""
+
+    sim: Simulator
+
+
 @contextmanager
 def rig_pair(rig: str, tmp: Path, sim_faults: Sequence[str] = ()) -> Iterator[RigPair]:
     """``motiond sim RIG`` and ``motiond --config`` on its ptys, up to READY=1; both ended
@@ -493,7 +499,7 @@ def rig_pair(rig: str, tmp: Path, sim_faults: Sequence[str] = ()) -> Iterator[Ri
     try:
         daemon = Daemon(journey_config(rig, sim.ports, tmp), tmp)
         daemon.wait_ready()
-        yield RigPair(sim, daemon, Motionctl(daemon.socket))
+        yield RigPair(daemon, Motionctl(daemon.socket), sim)
     finally:
         if daemon is not None:
             daemon.close()

@@ -30,7 +30,6 @@ import socket
 import threading
 from collections.abc import Iterator
 from contextlib import ExitStack
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +43,7 @@ from motiond.controllers.local import forward_kinematics, frame_pose
 from motiond.daemon.behaviour import load_behaviour
 from motiond.daemon.rig_loader import load_rig_file
 from motiond.daemon.rigs import bundled_configs
-from tests.journey.support import Daemon, Motionctl, wait_for
+from tests.journey.support import Daemon, DaemonRig, Motionctl, wait_for
 
 pytestmark = [pytest.mark.journey, pytest.mark.flaky(reruns=1)]
 
@@ -75,25 +74,8 @@ def _config(rig: str, tmp: Path, listen: str, connect: list[str]) -> Path:
     return path
 
 
-@dataclass
-class Rig:
+class Rig(DaemonRig):
     """A daemon of the network and motionctl on its socket."""
-
-    daemon: Daemon
-    ctl: Motionctl
-
-    def status(self) -> dict[str, Any]:
-        with self.daemon.client() as c:
-            return c.status().model_dump(mode="json")
-
-    def log(self, since: int = 0) -> list[dict[str, Any]]:
-        with self.daemon.client() as c:
-            entries: list[dict[str, Any]] = c.log(since=since)["entries"]
-            return entries
-
-    def last_seq(self) -> int:
-        entries = self.log()
-        return int(entries[-1]["seq"]) if entries else 0
 
     def state(self, machine: str) -> str:
         esm = self.status()["esm"]
