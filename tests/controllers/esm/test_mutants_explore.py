@@ -1,10 +1,15 @@
 """The checker's search: the cases the mutation run (tests/bench/mutation_run.py) found
 unchecked — a driver fault with a kind in a counterexample, a sensor the checker cannot
 enumerate declared before one it can, an engine tick that changes only a sensor, and an
-``ik.stop`` that stops IK tracking only (run of seed 23: explore.py:311).
+``ik.stop`` that stops IK tracking only (run of seed 23: explore.py:311); then the seed-23
+survivors of the triage: a compiled round's tick count, when the tick is compiled, the quiet
+round standing for an input nobody takes, states where time may pass forever, goals met
+mid-round, a replay under symmetry past a step that cannot fire, and the memory budget.
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
-one path to the state a ``never:`` forbids, so the checker must report it, with that path.
+one path to the state a ``never:`` forbids, so the checker must report it, with that path;
+for the others the engine ticked by hand, the full search without symmetry with the trace
+replayed by ``apply_step``, counts by hand, and the documented memory estimate.
 """
 
 from __future__ import annotations
@@ -15,7 +20,11 @@ import pytest
 
 from motiond.controllers.esm import Network, load_network_text
 from motiond.controllers.esm.checker import check
+from motiond.controllers.esm.engine import Engine
+from motiond.controllers.esm.explore import STATE_BYTES, EngineExplorer, explore
 from motiond.controllers.esm.report import Finding
+from motiond.controllers.esm.semantics import apply_step
+from motiond.controllers.esm.tick_codegen import compiled_tick, is_compiled
 
 
 def net(text: str) -> Network:
@@ -131,3 +140,211 @@ def test_an_ik_stop_leaves_a_playing_motion_running_to_its_finish(stop: str, mod
     )
     assert finding.counterexample[-1].event == "finished(wave)"
     assert finding.counterexample[-1].states == "m=D"
+
+
+# --- the seed-23 survivors of explore.py (issue 20 point 7) --------------------------------
+
+
+def timed_net(text: str) -> Network:
+    """A network read at 1 Hz: a timer of ``n s`` is ``n`` ticks."""
+    return load_network_text(textwrap.dedent(text), "t.yaml", rate_hz=1.0)
+
+
+OVERFLOW = """
+    machines:
+      m:
+        states: [A, B, C]
+        vars: {n: "int 0..1"}
+        transitions: ["A -> B after 3 s", "B -> C: n := n + 2", "C -> C"]
+    """
+"""B -> C can never fire (n := 2 leaves 0..1); it is first tried in the round of the tick at
+which A's timer runs out, after the idle ticks before it (nothing arrives: they are skipped)."""
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_step_error_is_reported_at_the_tick_the_engine_meets_it(compiled: bool) -> None:
+    # Oracle: the engine itself, ticked with no input until the step error shows.  With the
+    # compiled tick (the network compiled before the check, as by a caller that checks it
+    # again) the round's report must carry the same tick count: the skipped idle ticks + 1.
+    network = timed_net(OVERFLOW)
+    engine = Engine(timed_net(OVERFLOW))
+    first_error = next(t for t in (engine.step() for _ in range(10)) if t.errors).tick
+    assert first_error == 3  # the timer counts ticks 1, 2, 3 and runs out at the third
+    if compiled:
+        compiled_tick(network)
+    report = check(network, "engine")
+    (finding,) = [f for f in report.errors if f.kind == "step_error"]
+    assert "leaves its range 0..1" in finding.message
+    assert [line.tick for line in finding.counterexample] == [first_error]
+
+
+def test_a_one_off_check_of_a_small_network_runs_on_the_engines_tick() -> None:
+    # docs/global-control.md §8: the compile costs more than a thesis model's whole search,
+    # so check() compiles the tick only after COMPILE_AFTER_ROUNDS rounds or
+    # COMPILE_AFTER_STATES states; a 3-state check leaves the network uncompiled.
+    network = timed_net(OVERFLOW)
+    assert not check(network, "engine").ok
+    assert not is_compiled(network)
+    ex = EngineExplorer(network)
+    explore(ex, 1000)
+    assert ex.tick is None
+    assert ex.switched_at is None
+    assert not is_compiled(network)
+
+
+def test_the_engine_reference_never_runs_the_compiled_tick() -> None:
+    # compiled=False is the reference the compiled tick is tested against: it must run on the
+    # engine even when the network's tick is compiled already (compiled=None then uses it).
+    network = timed_net(OVERFLOW)
+    assert compiled_tick(network) is not None
+    reference = EngineExplorer(network, compiled=False)
+    explore(reference, 1000)
+    assert reference.tick is None
+    assert EngineExplorer(network).tick is compiled_tick(network)
+
+
+PING_PONG = """
+    inputs: {client: [go, back]}
+    machines:
+      m:
+        states: [A, B]
+        transitions: ["A -> B on go", "B -> A on back"]
+    """
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_an_input_nobody_takes_is_the_quiet_round_not_a_round_of_its_own(compiled: bool) -> None:
+    # docs/global-control.md §8: an input no state of the quiet round could take is the quiet
+    # round, not run again.  By hand: in A only go is taken, in B only back, so the rounds run
+    # are A quiet, A with go, B quiet, B with back — 4, not the 6 (memory, input) pairs.
+    network = timed_net(PING_PONG)
+    ex = EngineExplorer(network, compiled=compiled)
+    g = explore(ex, 1000)
+    assert [k[0] for k in g.keys] == [("A",), ("B",)]  # type: ignore[index]
+    assert g.succ == [[(1, (1, "client event go", (0,)))], [(0, (1, "client event back", (1,)))]]
+    assert ex.rounds_run == 4
+
+
+def test_a_lazily_compiled_search_switches_after_the_rounds_it_was_given() -> None:
+    # compiled=None on a network not compiled yet: the engine runs the first compile_after
+    # rounds (A's two), the compiled tick the rest (B's two), with the same graph.
+    network = timed_net(PING_PONG)
+    ex = EngineExplorer(network, compile_after=2)
+    assert not is_compiled(network)  # not compiled at the start
+    g = explore(ex, 1000)
+    assert ex.switched_at == 2
+    assert ex.rounds_run == 4
+    assert ex.tick is not None
+    assert is_compiled(network)
+    assert g.succ == explore(EngineExplorer(timed_net(PING_PONG), compiled=False), 1000).succ
+
+
+def test_a_state_the_client_may_leave_forever_fails_a_leads_to() -> None:
+    # docs/global-control.md "the environment owes nothing": in Asked nothing need arrive, and
+    # with nothing arriving nothing changes, so Done may never come — although every input
+    # that does arrive (go) leads to Done.
+    network = timed_net(
+        """
+        inputs: {client: [go]}
+        machines:
+          m:
+            states: [Idle, Asked, Done]
+            final: [Done]
+            transitions: ["Idle -> Asked", "Asked -> Done on go"]
+        whenever:
+          - "m == Asked then m == Done"
+        """
+    )
+    report = check(network, "engine")
+    (finding,) = [f for f in report.errors if f.kind == "response"]
+    assert "can then wait forever without m == Done" in finding.message
+    assert finding.counterexample[0].tick == 1
+    assert finding.counterexample[0].states == "m=Asked"
+
+
+def test_a_goal_met_mid_round_does_not_count_for_another_goal() -> None:
+    # Two goals; from End every tick with go passes through Mid within its round (End -> Mid
+    # -> End), which meets goal 1 (m == Mid) but not goal 0 (m == G0).  By hand: G0 is entered
+    # only from Start (on home) and End never leaves {End, Mid}, so goal 0 fails from End and
+    # goal 1 holds everywhere (every state reaches End, whose rounds pass through Mid).
+    network = timed_net(
+        """
+        inputs: {client: [go, home, leave]}
+        machines:
+          m:
+            states: [Start, G0, End, Mid]
+            transitions: ["Start -> G0 on home", "G0 -> Start on home", "Start -> End on leave",
+                          "End -> Mid on go", "Mid -> End"]
+        always_can_reach: ["m == G0", "m == Mid"]
+        """
+    )
+    report = check(network, "engine")
+    assert report.exhaustive
+    (finding,) = [f for f in report.errors if f.kind == "always_can_reach"]
+    assert finding.subject == "m == G0"
+    assert "from m=End it can never be reached again" in finding.message
+    assert [line.event for line in finding.counterexample] == ["client event leave"]
+
+
+def test_a_counterexample_under_symmetry_replays_past_a_step_that_cannot_fire() -> None:
+    # Three interchangeable fingers may each grip once: a second close leaves grips' range.
+    # The reduced search's deadlock trace closes all three, then opens them; replaying it into
+    # real steps passes states where an earlier finger's close cannot fire (a step error) and
+    # must go on to the real step behind the reduced one.  Oracle: the full search's findings,
+    # and the trace replayed step by step with apply_step.
+    text = "machines:\n" + "".join(
+        f'  f{i}:\n    states: [Open, Shut]\n    vars: {{grips: "int 0..1"}}\n'
+        '    transitions: ["Open -> Shut: grips := grips + 1", "Shut -> Open"]\n'
+        for i in range(3)
+    )
+    network = net(text)
+    reduced, full = check(network, "any"), check(net(text), "any", symmetry=False)
+    assert reduced.states < full.states
+    (dead,) = [f for f in reduced.errors if f.kind == "deadlock" and f.subject == "(network)"]
+    (expected,) = [f for f in full.errors if f.kind == "deadlock" and f.subject == "(network)"]
+    assert len(dead.counterexample) == len(expected.counterexample) == 6
+    mem = list(network.initial_memory)
+    for line in dead.counterexample:
+        for sid in line.fired:
+            apply_step(network.steps[sid], mem)
+        assert line.states == " ".join(f"{m.name}={mem[m.index]}" for m in network.machines)
+    assert dead.counterexample[-1].states == "f0=Open f1=Open f2=Open"
+    assert sorted((f.kind, f.subject) for f in reduced.errors) == sorted(
+        (f.kind, f.subject) for f in full.errors
+    )
+
+
+def _chain(n: int) -> str:
+    """One machine stepping S0 -> S1 -> ... -> S(n-1): n states, n - 1 edges."""
+    states = ", ".join(f"S{i}" for i in range(n))
+    steps = ", ".join(f'"S{i} -> S{i + 1}"' for i in range(n - 1))
+    return (
+        f"machines:\n  m:\n    states: [{states}]\n    final: [S{n - 1}]\n"
+        f"    transitions: [{steps}]\n"
+    )
+
+
+def _fan(n: int) -> str:
+    """One machine whose S0 leads to each of S1..S(n-1) and back: S0 has n - 1 successors."""
+    states = ", ".join(f"S{i}" for i in range(n))
+    steps = ", ".join(f'"S0 -> S{i}", "S{i} -> S0"' for i in range(1, n))
+    return f"machines:\n  m:\n    states: [{states}]\n    transitions: [{steps}]\n"
+
+
+@pytest.mark.parametrize("shape", [_chain(900), _fan(1000)], ids=["chain", "fan"])
+def test_a_memory_budget_stops_the_search_at_its_estimate(shape: str) -> None:
+    # docs/global-control.md §8: the memory estimate is each state's key plus STATE_BYTES,
+    # each edge EDGE_BYTES, looked at before every expansion and every 64 successors within
+    # one.  So at 0.1 MB the search holds at most 1e5 / STATE_BYTES states, plus the 64 found
+    # between two looks (the chain: 900 states in a row; the fan: S0 alone has 999
+    # successors, and 5 MB hold either whole).
+    budget_bytes = 0.1e6
+    report = check(net(shape), "any", max_memory=budget_bytes / 1e6)
+    assert not report.exhaustive
+    assert not report.ok
+    assert report.stopped == "its memory budget of 0.1 MB (estimated)"
+    assert "NOT EXHAUSTIVELY VERIFIED" in report.render()
+    assert report.states * STATE_BYTES <= budget_bytes + 64 * STATE_BYTES, report.states
+    generous = check(net(shape), "any", max_memory=5.0)
+    assert generous.exhaustive
+    assert generous.ok
