@@ -1,17 +1,22 @@
 """Wire behaviours the mutation runs found unchecked by wire.py's fast tests (docs/testing.md):
-the SDKs' result codes read as what they mean, a Protocol 1.0 model number's high byte, and
-the one-byte Length field of a Protocol 1.0 packet.
+the SDKs' result codes read as what they mean (port busy among them), a Protocol 1.0 model
+number's high byte, the one-byte Length field of a Protocol 1.0 packet, and a group read's
+answers on a line carrying more than was asked for (a duplicate answer, a babbling servo, a
+late Fast Sync Read reply naming another servo, a frame too short for its error byte).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
 byte), the e-Manual's model number of the XL330-M288 (1200 = 0x04B0), which an X servo set to
 Protocol 1.0 reports at address 0, and the e-Manual's Protocol 1.0 instruction packet (one
-Length byte = parameters + 2; a WRITE's parameters are the address and the data: n + 3 <= 255).
+Length byte = parameters + 2; a WRITE's parameters are the address and the data: n + 3 <= 255),
+the unmodified SDKs' own GroupSyncRead on the same port (another user holding it busy), and
+the simulator's line schedule (status packets injected at known byte-times, late replies).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 import dynamixel_sdk
@@ -25,6 +30,7 @@ from motiond.drivers import (
     ChecksumError,
     CorruptPacket,
     ModelMismatch,
+    PortLost,
     Protocol,
     ServoBus,
     ServoConfig,
@@ -32,7 +38,7 @@ from motiond.drivers import (
 )
 from motiond.drivers.ports import DynamixelPort, FeetechPort
 from motiond.drivers.timing import TimeoutBudget
-from motiond.drivers.wire import Dxl1Wire, Dxl2Wire, FeetechWire
+from motiond.drivers.wire import Dxl1Wire, Dxl2Wire, FeetechWire, StatusReply
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
@@ -350,3 +356,201 @@ def test_a_fast_sync_read_of_any_block_length_is_taken_whole(address: int, lengt
     assert {i: res.replies[i].data for i in ids} == {
         i: wire.read(i, address, length).data for i in ids
     }
+
+
+class _AnotherUserOfThePort:
+    """The simulator's line, on which — once, when the wire discards RX just before its next
+    transmission (:meth:`arm`) — another user of the same port handler starts a transaction of
+    its own: a script or a second thread sharing ``bus.port`` with an SDK ``GroupSyncRead``,
+    whose ``txPacket`` leaves the port busy while it waits for its replies (PROTOCOL.md §7.4)."""
+
+    def __init__(self, line: Any) -> None:
+        self._line = line
+        self._cut_in: Callable[[], object] | None = None
+
+    def arm(self, cut_in: Callable[[], object]) -> None:
+        self._cut_in = cut_in
+
+    @property
+    def armed(self) -> bool:
+        return self._cut_in is not None
+
+    def reset_input_buffer(self) -> None:
+        cut_in, self._cut_in = self._cut_in, None
+        if cut_in is not None:
+            cut_in()
+        self._line.reset_input_buffer()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+@pytest.mark.parametrize("family", ["feetech", "dynamixel 2.0"])
+def test_a_port_another_user_holds_busy_is_a_lost_port_not_a_corrupt_reply(family: str) -> None:
+    """Another user's SDK Sync Read cuts in on the port just before the wire's READ: the SDK
+    refuses to send the READ with its port-busy code (scservo_sdk COMM_PORT_BUSY = -1,
+    dynamixel_sdk -1000) — the wire says the port is in use (``PortLost``: the bus cannot use
+    it), not that a servo's reply was corrupt (which the bus retries: ``retry`` in bus_core), and
+    the READ never reaches the line."""
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    wire: FeetechWire | Dxl2Wire
+    if family == "feetech":
+        sim = SimulatedBus([ServoSpec(1, "sts3215")])
+        line = _AnotherUserOfThePort(sim.port)
+        ft_port = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert ft_port.openPort()
+        wire, address = FeetechWire(ft_port, "sim"), PRESENT_POSITION
+        group: Any = scservo_sdk.GroupSyncRead(ft_port, scservo_sdk.protocol_packet_handler(),
+                                               address, 2)  # fmt: skip
+    else:
+        sim = SimulatedBus([ServoSpec(1, "xl330_m288")])
+        line = _AnotherUserOfThePort(sim.port)
+        dxl_port = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert dxl_port.openPort()
+        wire, address = Dxl2Wire(dxl_port, "sim"), PRESENT_POSITION_X
+        group = dynamixel_sdk.GroupSyncRead(dxl_port, dynamixel_sdk.PacketHandler(2.0),
+                                            address, 4)  # fmt: skip
+    assert wire.read(1, address, 2).data  # the line works
+    assert group.addParam(1)
+    line.arm(group.txPacket)
+    sent = sim.packets
+    with pytest.raises(PortLost, match=rf"^bus sim: port busy during read 2 B @ {address}$"):
+        wire.read(1, address, 2)
+    assert not line.armed  # the other user did cut in
+    assert sim.packets == sent + 1  # its Sync Read went out; the wire's READ did not
+
+
+def _xl330_wire(
+    ids: list[int], faults: FaultInjector | None = None
+) -> tuple[Dxl2Wire, SimulatedBus]:
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids],
+                       faults=faults)  # fmt: skip
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return Dxl2Wire(port, "sim"), sim
+
+
+BYTE_TIME = 10 / 1_000_000  # [s] 8N1 at 1 Mbit/s
+
+
+@pytest.mark.parametrize("strays", [3, 40])
+def test_a_fast_sync_read_on_a_babbling_line_ends_within_its_reply_window(strays: int) -> None:
+    """Status packets of a servo not asked (ID 7: one stuck answering, or a second master)
+    arrive back to back right after a Fast Sync Read of two XL330s, ahead of the servos' reply.
+    A few (3) are skipped as stray and the reply behind them is taken.  A flood (40) does not
+    hold the read until its reply window closes: it gives up after a few packets, the servos
+    missing, long before — the tick then asks them again with a plain Sync Read in the same
+    tick, which needs that time (docs/drivers.md) — and it reports stray packets only, not a
+    packet cut off by the window's close (corrupt)."""
+    ids = [1, 2]
+    wire, sim = _xl330_wire(ids)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == []
+    babble = status_packet(7, 0, bytes([0x21, 0x08, 0, 0]))  # 15 bytes
+    request_bytes = 14 + len(ids)  # e-Manual Fast Sync Read: header .. IDs, CRC
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    for k in range(strays):
+        sim.inject(babble, sent + (request_bytes + len(babble) * k) * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    window = wire.port.last_timeout / 1e3  # [s] the read's reply window
+    if strays == 3:
+        assert (res.missing, res.stray, res.corrupt) == ([], 3, 0)
+        assert {i: res.replies[i].data for i in ids} == {
+            i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
+        }
+        return
+    assert sent + window < sent + (request_bytes + strays * len(babble)) * BYTE_TIME
+    assert res.missing == ids
+    assert res.replies == {}
+    assert (res.corrupt, 0 < res.stray < strays) == (0, True)
+    # It ended before one more babbled packet would have reached the window's close.
+    assert sim.clock.now() < sent + window - len(babble) * BYTE_TIME
+
+
+@pytest.mark.parametrize("moved", [False, True])
+def test_a_servo_that_answers_a_sync_read_twice_is_taken_only_when_both_agree(
+    moved: bool,
+) -> None:
+    """Servo 1 of a Sync Read of three XL330s is silent.  A copy of servo 2's answer to an
+    earlier Sync Read of the same block (a late reply) arrives in this read's window after the
+    moment servo 2 could answer it, then servo 2 answers, then servo 3.  The same bytes twice
+    (servo 2 has not moved): no doubt about the value — taken, the copy counted stray.
+    Different bytes (it moved since): one of the two is not this read's answer and nothing
+    says which — servo 2 is missing (corrupt) as well as servo 1; servo 3 is taken."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    before = wire.read(2, PRESENT_POSITION_X, 4).data
+    if moved:
+        sim.servo(2).firmware.position += 0.5  # [rad]
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    copy = status_packet(2, 0, before)  # e-Manual status packet: 11 bytes + 4 parameters
+    request_bytes = 14 + len(ids)
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    sim.inject(copy, sent + 40 * BYTE_TIME)
+    landed = sim.next_arrival(len(copy))
+    assert landed is not None
+    # Complete after the request and servo 2's turn (two answers) could have crossed the wire,
+    # before servo 2's own answer (its Return Delay Time, factory 500 µs, after the request).
+    assert sent + (request_bytes + 2 * len(copy)) * BYTE_TIME < landed
+    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    now = {i: wire.read(i, PRESENT_POSITION_X, 4).data for i in (2, 3)}
+    assert (now[2] != before) is moved
+    if not moved:
+        assert (res.missing, res.stray, res.corrupt) == ([1], 1, 0)
+        assert res.replies == {i: StatusReply(i, 0, now[i]) for i in (2, 3)}
+        return
+    assert (res.missing, res.stray, res.corrupt) == ([1, 2], 0, 1)
+    assert res.replies == {3: StatusReply(3, 0, now[3])}
+
+
+def test_a_fast_sync_read_reply_naming_a_servo_not_asked_gives_no_servo() -> None:
+    """A Fast Sync Read of servos 1, 2 and 7 times out; its reply, late, lands in the window of
+    the next Fast Sync Read, of servos 1 and 2 only, after their whole reply could have
+    crossed the wire.  Its chunks for 1 and 2 come first, then one for 7: not this read's
+    reply (a packet of the servos asked carries nothing else), so none of it is taken — both
+    servos are missing for this read, as they are absent from its replies."""
+    wire, sim = _xl330_wire([1, 2, 7], faults=FaultInjector())
+    assert wire.sync_read(PRESENT_POSITION_X, 4, [1, 2, 7], fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=0.00210))  # fmt: skip
+    assert wire.sync_read(PRESENT_POSITION_X, 4, [1, 2, 7], fast=True).missing == [1, 2, 7]
+    ids = [1, 2]
+    late_bytes = 8 + 3 * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC ×3
+    landed = sim.next_arrival(late_bytes)
+    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
+    assert landed is not None
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    window = wire.port.last_timeout / 1e3  # [s]
+    reply_bytes = 8 + len(ids) * (4 + 4)
+    assert sent + (14 + len(ids) + reply_bytes) * BYTE_TIME < landed < sent + window
+    assert res.missing == ids
+    assert res.replies == {}
+    assert (res.stray, res.corrupt) == (1, 0)
+    again = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)  # the line is clear again
+    assert {i: again.replies[i].data for i in ids} == {
+        i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
+    }
+
+
+def test_a_packet_too_short_for_its_error_byte_is_no_answer_to_a_sync_read_of_nothing() -> None:
+    """A Sync Read of no bytes (a group presence check) of STS3215 ID 200.  Before its answer,
+    6 bytes that the SDK frames as a status packet of Length 1 — too short to hold an error
+    byte: a status packet's Length is its parameters + 2 (error byte and checksum), so here
+    the byte in the error byte's place is the checksum (0x36 = ~(200 + 1)), which the SDK
+    verifies.  It is not an answer (stray); the servo's own answer is, with error byte 0 — not
+    that checksum taken for an error byte (overload, overheat and angle-sensor bits)."""
+    sim = SimulatedBus([ServoSpec(200, "sts3215")])
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                       clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = FeetechWire(port, "sim")
+    assert wire.read(200, PRESENT_POSITION, 2).data  # it answers
+    frame = bytes([0xFF, 0xFF, 200, 1, 0x36])
+    assert frame[4] == (~(200 + 1)) & 0xFF
+    sent = sim.clock.now()
+    sim.inject(frame + b"\x00", sent + 20 * BYTE_TIME)  # after the 8-byte request
+    res = wire.sync_read(PRESENT_POSITION, 0, [200])
+    assert res.missing == []
+    assert res.replies == {200: StatusReply(200, 0, b"")}
+    assert (res.stray, res.corrupt) == (1, 0)
