@@ -3,30 +3,46 @@ an SCS0009's goal packed big-endian into the Sync Write, and a bus silent as a w
 servo is asked on its own: the retries it counts and the tick budget it keeps to; goal
 currents taken from a 1-D array of one per servo, and one the register cannot hold refused
 naming the servo, before anything is sent; a rebooted servo's restore done within one read
-when ``restore_budget`` allows (bus_tick.py:521, :566, :193, run of seed 23).
+when ``restore_budget`` allows (bus_tick.py:521, :566, :193, run of seed 23).  Also: an
+error number in a health reply is no hardware alert (:430); a servo that fails the check after
+its probe's ping is probed again one ``probe_period`` later (:458); a servo back from a silence
+without a reset is not restored (:480); state buffers for other servos are refused (:490); a
+goal below the joint limit is sent as the limit (:552); a warm Sync Write keeps nothing it
+allocated (:580).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
 independently of the drivers); for the retries, the READ
 instructions on the simulated line (Protocol 2.0: Sync Read 0x82, READ 0x02) and the servos that
-answered them.
+answered them; the e-Manual's status error byte (bit 7 the alert, bits 0-6 an error number);
+the stepped clock; the simulated servo's RAM and the writes it executes; Python's allocator
+trace (tracemalloc).
 """
 
 from __future__ import annotations
 
+import gc
 import math
+import sys
+import tracemalloc
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from motiond.drivers import CommandMode
+from motiond.drivers import BusState, CommandMode, Fault
 from motiond.sim_backend import Fault as SimFault
-from motiond.sim_backend import FaultKind
+from motiond.sim_backend import FaultInjector, FaultKind
+from motiond.sim_backend.bus import SimulatedBus
+from motiond.sim_backend.control_table import WriteRefusal
+from motiond.sim_backend.dxl2_packet import status_packet, unstuff
+from motiond.sim_backend.reply import Reply
 
-from .conftest import build_rig
+from .conftest import Rig, build_rig
 
 SCS_STEP = math.radians(300.0) / 1024  # [rad] one SCS0009 count (PROTOCOL.md §4.4)
 SCS_CENTRE = 512  # [counts] the joint's zero (the pot's mid-travel)
+FOUR_K = 2 * math.pi / 4096  # [rad] one count of a 4096-count encoder (PROTOCOL.md §3)
 
 
 @pytest.mark.parametrize("goal", [[-0.5, 0.3], [0.0, 0.7], [0.002, -0.9]])
@@ -136,3 +152,215 @@ def test_an_sts_reads_its_supply_in_the_state_block_at_a_tenth_of_a_volt() -> No
     state = rig.bus.read_state()
     assert state.voltage[0] == pytest.approx(7.4, abs=0.051)
     assert state.voltage[1] == pytest.approx(11.9, abs=0.051)
+
+
+class _ErrorNumber(FaultInjector):
+    """The simulator's line, where every status packet servo ``servo_id`` sends carries the
+    Protocol 2.0 error number ``number`` in its error byte (bits 0–6; the alert bit, 7, as the
+    servo set it) — a status the e-Manual allows with any instruction; the packet is framed
+    again by the simulator's own packet code (CRC-16 included)."""
+
+    def __init__(self, servo_id: int, number: int) -> None:
+        super().__init__()
+        self.servo_id, self.number = servo_id, number
+
+    def transform(self, bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
+        out: list[Reply] = []
+        for r in super().transform(bus, replies, t):
+            if r.servo_id == self.servo_id and r.data[:4] == b"\xff\xff\xfd\x00":
+                error, params = r.data[8], unstuff(r.data[9:-2])
+                r = replace(r, data=status_packet(r.servo_id, error | self.number, params))
+            out.append(r)
+        return out
+
+
+@pytest.mark.parametrize("number", range(1, 8))  # Result Fail … Access Error (e-Manual)
+def test_an_error_number_in_a_health_reply_is_no_hardware_alert(number: int) -> None:
+    # e-Manual, Status Packet: the error byte's bit 7 is the Alert (a hardware error: look at
+    # Hardware Error Status); bits 0-6 are an error number about the instruction.  A health
+    # reply with an error number and Hardware Error Status 0 is no hardware alert.
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0)
+    rig.bus.read_state(health=True)
+    rig.sim.faults = _ErrorNumber(2, number)
+    state = rig.bus.read_state(health=True)
+    assert state.fresh.all()
+    assert state.error_byte[1] == number
+    assert state.hardware_error[1] == 0
+    assert not state.faults[1] & Fault.HARDWARE_ALERT, repr(state.faults[1])
+    assert state.faults[1] != Fault.NONE  # the refusal is reported, as what it is
+    assert state.faults[0] == Fault.NONE
+
+
+def test_a_health_reply_with_the_alert_bit_is_a_hardware_alert() -> None:
+    # The contrast: an overload the simulated servo latches itself sets the alert bit of its
+    # every status packet, and the health read names both the alert and the overload.
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0)
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    rig.sim.step(0.01)
+    state = rig.bus.read_state(health=True)
+    assert state.error_byte[1] & 0x80
+    assert state.faults[1] & Fault.HARDWARE_ALERT
+    assert state.faults[1] & Fault.OVERLOAD
+    assert not state.faults[0] & Fault.HARDWARE_ALERT
+
+
+PROBE_PERIOD = 0.05  # [s]
+
+
+def test_a_servo_that_fails_after_answering_its_probe_is_probed_again_one_period_later() -> None:
+    """A silent servo's probe: its ping answers, then the check after the silence (its Torque
+    Enable read) goes unanswered — it stays out and is pinged again ``probe_period`` after that
+    failure: not before, and at the first read from then on (the stepped clock is the oracle)."""
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0,
+                    probe_period=PROBE_PERIOD)  # fmt: skip
+    rig.bus.enable_torque()
+    hold = np.zeros(2)
+
+    def tick() -> tuple[BusState, float, float, int]:
+        """One control tick: (state, read start [s], read end [s], probes sent)."""
+        t0, probes = rig.clock.now(), rig.bus.stats.probes
+        state = rig.bus.read_state()
+        t1 = rig.clock.now()
+        rig.bus.write_commands(hold)
+        rig.sim.step(0.002)
+        return state, t0, t1, rig.bus.stats.probes - probes
+
+    state, *_ = tick()
+    hold[:] = state.position
+    t = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=t, until=t + 0.005))
+    state, out0, out1, probed = tick()
+    assert not state.fresh[1]  # taken out of the group read in this read
+    assert not probed
+    while rig.clock.now() < out0 + PROBE_PERIOD - 0.006:
+        state, *_, probed = tick()
+        assert not probed
+    # the first probe is due: its ping (the next packet) answers, the three tries of the
+    # Torque Enable read after it do not
+    rig.sim.step(max(0.0, out1 + PROBE_PERIOD - rig.clock.now()))
+    retries = rig.bus.stats.register_retries
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at_packet=rig.sim.packets + 2,
+                                packets=3))  # fmt: skip
+    state, fail0, fail1, probed = tick()
+    assert probed == 1
+    assert not state.fresh[1]
+    assert rig.bus.stats.register_retries == retries + 2  # the ping answered: the read failed
+    while True:
+        state, t0, _, probed = tick()
+        if t0 < fail0 + PROBE_PERIOD:
+            assert not probed, (t0, fail0)
+        elif t0 >= fail1 + PROBE_PERIOD:
+            break
+        if probed:
+            break
+        assert rig.clock.now() < fail1 + PROBE_PERIOD + 0.1
+    assert probed == 1, (t0, fail1)
+    state, *_ = tick()
+    assert state.fresh.all()  # it answered everything this time: back in the group read
+
+
+def _writes_to(rig: Rig, servo_id: int) -> list[tuple[int, bytes]]:
+    """Every write the simulated servo ``servo_id`` executes from now on (address, data)."""
+    servo = rig.sim.servo(servo_id)
+    original = servo.write
+    log: list[tuple[int, bytes]] = []
+
+    def spy(address: int, data: bytes, t: float) -> WriteRefusal | None:
+        log.append((address, bytes(data)))
+        return original(address, data, t)
+
+    servo.write = spy  # type: ignore[method-assign]
+    return log
+
+
+@pytest.mark.parametrize("torque_on", [False, True])
+def test_a_servo_back_from_a_silence_without_a_reset_is_not_restored(torque_on: bool) -> None:
+    """A servo silent for a while that did not reset (its torque as it was, its Indirect
+    Address map still pointing at the health items — the simulator's RAM) is back in the
+    group without a restore: nothing is written to it (a restore rewrites its RAM settings and
+    Bus Watchdog, which also clears a watchdog trip), and its health is read as before."""
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=0.05,
+                    probe_period=0.05)  # fmt: skip
+    if torque_on:
+        rig.bus.enable_torque()
+    rig.bus.read_state()
+    rig.sim.step(0.01)
+    mapped = rig.sim.servo(2).table.get("Indirect Address 1")
+    writes = _writes_to(rig, 2)
+    t = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=t, until=t + 0.03))
+    silent = False
+    while rig.clock.now() < t + 0.5:
+        state = rig.bus.read_state()
+        silent |= not state.fresh[1]
+        rig.sim.step(0.01)
+    assert silent
+    assert state.fresh.all()
+    assert rig.bus.stats.probes >= 1
+    assert rig.sim.servo(2).table.get("Indirect Address 1") == mapped  # never lost
+    assert writes == []
+    assert state.health_stamp[1] > t + 0.4  # its health read again
+    assert state.voltage[1] == pytest.approx(float(rig.sim.servo(2).firmware.supply), abs=0.05)
+    assert not state.faults[1] & Fault.TORQUE_LOST
+
+
+@pytest.mark.parametrize("ids", [(1, 2), (0, 1, 2), (1, 2, 2), (1, 2, 3, 4), (1, 3, 2)])
+def test_state_buffers_for_other_servos_are_refused_naming_both(ids: tuple[int, ...]) -> None:
+    # Buffers made for another bus (fewer, more, other or reordered servos) would label one
+    # servo's reading with another's ID: refused, nothing read into them.
+    rig = build_rig("XL330-M288", 3)
+    out = BusState(ids)
+    with pytest.raises(ValueError, match=r"state buffers are for servos .* not \(1, 2, 3\)"):
+        rig.bus.read_state(out)
+    assert np.isnan(out.position).all()
+
+
+def test_a_goal_below_the_joint_limit_is_sent_as_the_limit() -> None:
+    # Goals are clamped to min_position..max_position [rad] (drivers.md): below the lower
+    # limit means at it — also a goal more than half a turn below the zero, which as a shaft
+    # angle would wrap round to the far side of the turn (and into the *upper* limit).  The
+    # servo itself refuses a goal outside its Position Limits.  XL330: 4096 counts a turn
+    # about 2048 (PROTOCOL.md §3).
+    rig = build_rig("XL330-M288", 1, servo_kwargs={"min_position": -0.5, "max_position": 0.5})
+    rig.bus.enable_torque()
+    for goal, sent in ((0.2, 0.2), (-2.0, -0.5), (0.3, 0.3), (-4.0, -0.5), (0.1, 0.1),
+                       (-3.5, -0.5), (-0.7, -0.5), (-0.4, -0.4), (-0.5, -0.5), (2.0, 0.5),
+                       (4.0, 0.5)):  # fmt: skip
+        rig.bus.write_commands([goal])
+        assert rig.sim.servo(1).table.get("Goal Position") == 2048 + round(sent / FOUR_K), goal
+
+
+FLOAT_BLOCK = sys.getsizeof(1.5)  # [B] a Python float object
+
+
+@pytest.mark.parametrize("mode", [CommandMode.POSITION, CommandMode.CURRENT_BASED_POSITION])
+def test_a_warm_sync_write_keeps_nothing_it_allocated(mode: CommandMode) -> None:
+    """drivers.md / write_commands: the goals go into one kept parameter list, rewritten in
+    place — nothing is allocated once warm.  Oracle: Python's allocator trace; after the warm
+    writes, the traces are cleared, and what the drivers allocate during 20 more writes and
+    still hold is none — the port's copy of the last packet sent apart (ports.py, known), and
+    Python's float objects (a freed float's block stays with the allocator)."""
+    rig = build_rig("XM430-W350", 4, servo_kwargs={"mode": mode})
+    rig.bus.enable_torque()
+    q = np.zeros(4)
+    current = np.full(4, 0.1) if mode is CommandMode.CURRENT_BASED_POSITION else None  # [A]
+    for _ in range(5):
+        rig.bus.write_commands(q, current)
+    gc.collect()
+    tracemalloc.start(1)
+    try:
+        tracemalloc.clear_traces()
+        for _ in range(20):
+            rig.bus.write_commands(q, current)
+        snapshot = tracemalloc.take_snapshot()
+    finally:
+        tracemalloc.stop()
+    held = [
+        s
+        for s in snapshot.statistics("lineno")
+        if "/drivers/" in s.traceback[0].filename
+        and not s.traceback[0].filename.endswith("/ports.py")
+        and s.size != FLOAT_BLOCK * s.count
+    ]
+    assert not held, [str(s) for s in held]
