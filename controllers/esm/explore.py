@@ -816,7 +816,7 @@ class EngineExplorer(Explorer):
                     and quiet.isdisjoint(keys)
                 ):
                     known = none  # no state the quiet round passed through takes it
-                elif tick is not None:  # _compiled_round inline (no facts queued in the search)
+                elif tick is not None:  # the round on the compiled tick (no facts in a state)
                     self.rounds_run += 1
                     ev, val, fk = self._latched.get(arrival) or self._latch_of(arrival, choice)
                     watch = self._watched
@@ -930,10 +930,6 @@ class EngineExplorer(Explorer):
         reporting to the search as it goes, and keep its result in ``rounds``.  The inputs
         the quiet round's states could take are collected unless ``alone`` (no other input
         may arrive in this state; a state that meets the round later runs its inputs')."""
-        if self.tick is not None and not facts:
-            return self._compiled_round(
-                rounds, arrival, mem, counted, choice, state, event, skipped, alone
-            )
         self.rounds_run += 1
         e = self.engine
         e._restore(mem, counted, facts)
@@ -986,37 +982,6 @@ class EngineExplorer(Explorer):
                     takes = takes | more
         met = sum(1 << k for k in goals)
         known: Round = (m2, fired, tuple(outs), resets, met, takes, {})
-        rounds[arrival] = known
-        return known
-
-    def _compiled_round(
-        self,
-        rounds: dict[int, Round],
-        arrival: int,
-        mem: tuple[Value, ...],
-        counted: tuple[int, ...],
-        choice: Input | None,
-        state: int,
-        event: str,
-        skipped: int,
-        alone: bool,
-    ) -> Round:
-        """:meth:`_round` with the network's compiled tick (no facts queued before the
-        tick, as in every state of the search): the same round, the same reports."""
-        tick = self.tick
-        assert tick is not None
-        self.rounds_run += 1
-        latched = self._latched.get(arrival) or self._latch_of(arrival, choice)
-        watch = self._watched
-        if watch:
-            self._at = (state, skipped + 1, event)
-        ev, val, fk = latched
-        known, hit, errors = tick.tick_round(
-            mem, counted, ev, val, fk, choice is None and not alone, watch, self._report,
-            self._seen_steps, self.seen,
-        )  # fmt: skip
-        if errors or hit:
-            self._round_reports(known, errors, state, (skipped + 1, event, known[1]))
         rounds[arrival] = known
         return known
 
