@@ -2,7 +2,8 @@
 found unchecked: an over-voltage supply is out of range as much as a low one; a servo error
 that comes with a drivers' finding names both; the brown-out threshold of servo resets on a rig
 of six; joints held after a host stall re-arm only after ``reboot.settle``, late in a run too
-(loop_faults.py:262, run of seed 23).
+(loop_faults.py:262, run of seed 23); a servo waiting for its supply is not rebooted on a health
+reading from before the wait, also when a lost port's reopening re-arms its joint (:361).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -13,12 +14,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import pytest
 
-from motiond.daemon.control_loop import ControlLoop, LoopPhase
+from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
+from motiond.drivers import BusState
+from tests.daemon import rig_support
+from tests.daemon.ideal_bus import IdealServoBus
 from tests.daemon.rig_support import Running, load, start
 from tests.daemon.sim_support import SimRig, without_feedforward
 from tests.daemon.test_supply_recovery import START
@@ -191,3 +196,74 @@ def test_a_failed_watchdog_clear_on_one_bus_leaves_the_next_bus_stall_handled() 
     own = {f["joint"] for f in log if f["fault"] == "hardware_error"}
     assert own  # main's trips handled each on its own ...
     assert not own & second_joints  # ... and second's as its host stall
+
+
+INPUT_VOLTAGE = 0x01  # Hardware Error Status bit 0: input voltage (latched until a reboot)
+
+
+class _AlertingBus(IdealServoBus):
+    """The ideal bus with the drivers' Dynamixel 2.0 alert path — a servo's error bits come
+    with every state read (the alert bit makes the drivers read Hardware Error Status at
+    once), its voltage, temperature and health stamp only with a health read — and
+    ``health_lost``: servos whose health replies are lost while their state replies arrive."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.health_lost: set[int] = set()
+
+    def _read(self, out: BusState | None, health: bool | None) -> None:
+        lost = [k for k, sid in enumerate(self.ids) if sid in self.health_lost]
+        stamp = self._health_stamp.copy()
+        before = None if out is None else (out.voltage.copy(), out.temperature.copy())
+        super()._read(out, health)
+        for k in lost:
+            self._health_stamp[k] = stamp[k]
+        if out is None or before is None:
+            return
+        for k in lost:
+            out.voltage[k], out.temperature[k] = before[0][k], before[1][k]
+            out.health_stamp[k] = stamp[k]
+        for k, sid in enumerate(self.ids):
+            if sid not in self.silent:
+                out.hardware_error[k] = self.hardware_error.get(sid, 0)
+
+
+def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # docs/operations.md: a servo that latched an input-voltage error waits, rebooting, "until
+    # a health reading taken since shows its supply back in range".  Here its health replies
+    # are lost from the moment it latches the error (its last voltage reading, 5 V, is from
+    # before); the port is lost and found again meanwhile — the reopened bus re-arms the
+    # joint, which meets the error again: still no reading since, so still no reboot.  Once
+    # a health reading arrives (5 V: inside 3.5-6.2 V) it is rebooted, once.
+    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
+    run = start("luxo")
+    bus = run.buses["main"]
+    assert isinstance(bus, _AlertingBus)
+    sid = bus.ids[1]
+    i = int(run.loop.buses.joint_indices("main")[1])
+    state = run.loop.state
+    run.run_for(0.3)
+    bus.health_lost.add(sid)
+    bus.raise_error(sid, INPUT_VOLTAGE)  # a dip shorter than a health period: 5 V read again
+    run.step(2)
+    assert state.status[i] == JointStatus.REBOOTING
+    assert state.health[i].waiting_for_supply
+    assert state.status_stamp[i] < state.health[i].supply_wait  # its reading is from before
+    run.run_for(0.5)
+    assert bus.reboots == []
+    bus.unplugged = True
+    run.run_for(0.1)
+    assert state.status[i] == JointStatus.LOST
+    bus.unplugged = False
+    run.run_for(run.rig.watchdog.port_retry + 0.2)  # reopened, joints re-armed
+    assert not bus.unplugged
+    assert state.status[i] != JointStatus.LOST
+    assert state.age[i] <= run.rig.safety.stale_after  # it answers its state reads
+    assert bus.reboots == []  # no health reading since the error: no reboot on the old one
+    assert state.health[i].waiting_for_supply
+    assert state.status_stamp[i] < state.health[i].supply_wait
+    bus.health_lost.clear()
+    run.run_for(0.5)
+    assert bus.reboots == [sid]
