@@ -155,21 +155,24 @@ def test_an_sts_reads_its_supply_in_the_state_block_at_a_tenth_of_a_volt() -> No
 
 
 class _ErrorNumber(FaultInjector):
-    """The simulator's line, where every status packet servo ``servo_id`` sends carries the
-    Protocol 2.0 error number ``number`` in its error byte (bits 0–6; the alert bit, 7, as the
-    servo set it) — a status the e-Manual allows with any instruction; the packet is framed
-    again by the simulator's own packet code (CRC-16 included)."""
+    """The simulator's line, where the status packets servo ``servo_id`` sends after its next
+    ``skip`` carry the Protocol 2.0 error number ``number`` in their error byte (bits 0-6; the
+    alert bit, 7, as the servo set it) — a status the e-Manual allows with any instruction;
+    each packet is framed again by the simulator's own packet code (CRC-16 included)."""
 
-    def __init__(self, servo_id: int, number: int) -> None:
+    def __init__(self, servo_id: int, number: int, skip: int = 0) -> None:
         super().__init__()
-        self.servo_id, self.number = servo_id, number
+        self.servo_id, self.number, self.skip = servo_id, number, skip
 
     def transform(self, bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
         out: list[Reply] = []
         for r in super().transform(bus, replies, t):
             if r.servo_id == self.servo_id and r.data[:4] == b"\xff\xff\xfd\x00":
-                error, params = r.data[8], unstuff(r.data[9:-2])
-                r = replace(r, data=status_packet(r.servo_id, error | self.number, params))
+                if self.skip:
+                    self.skip -= 1
+                else:
+                    error, params = r.data[8], unstuff(r.data[9:-2])
+                    r = replace(r, data=status_packet(r.servo_id, error | self.number, params))
             out.append(r)
         return out
 
@@ -178,13 +181,15 @@ class _ErrorNumber(FaultInjector):
 def test_an_error_number_in_a_health_reply_is_no_hardware_alert(number: int) -> None:
     # e-Manual, Status Packet: the error byte's bit 7 is the Alert (a hardware error: look at
     # Hardware Error Status); bits 0-6 are an error number about the instruction.  A health
-    # reply with an error number and Hardware Error Status 0 is no hardware alert.
+    # reply with an error number and Hardware Error Status 0 is no hardware alert.  (A read
+    # with health=True is the state Sync Read, then the health one: servo 2's first answer
+    # is left as it is, its second carries the number.)
     rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0)
     rig.bus.read_state(health=True)
-    rig.sim.faults = _ErrorNumber(2, number)
+    rig.sim.faults = _ErrorNumber(2, number, skip=1)
     state = rig.bus.read_state(health=True)
     assert state.fresh.all()
-    assert state.error_byte[1] == number
+    assert state.error_byte[1] == number  # the health reply's, the latest
     assert state.hardware_error[1] == 0
     assert not state.faults[1] & Fault.HARDWARE_ALERT, repr(state.faults[1])
     assert state.faults[1] != Fault.NONE  # the refusal is reported, as what it is
