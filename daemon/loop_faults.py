@@ -535,7 +535,9 @@ class FaultStage:
 
     def retry_lost(self, t: float) -> None:
         """When a retry is due, reopen each lost bus and re-arm its joints at the present pose
-        (limp instead, while e-stopped with ``then: torque_off``)."""
+        (limp instead, while e-stopped with ``then: torque_off``); a joint waiting for its
+        supply waits on, ``rebooting`` (its servo keeps its latched input-voltage error: a
+        torque-on would not take)."""
         s = self.state
         if t < s.retry_at:
             return
@@ -552,7 +554,9 @@ class FaultStage:
                 continue
             self.read.gather(t)
             for i in idx:
-                if s.phase is LoopPhase.ESTOP and s.rig.shutdown.then == "torque_off":
+                if s.health[i].waiting_for_supply:
+                    s.status[i] = JointStatus.REBOOTING
+                elif s.phase is LoopPhase.ESTOP and s.rig.shutdown.then == "torque_off":
                     s.status[i] = JointStatus.OFF
                 else:
                     self.servos.arm(int(i))

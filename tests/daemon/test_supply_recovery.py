@@ -159,3 +159,55 @@ def test_a_supply_dip_estops_and_reset_brings_the_rig_back_once_the_supply_is(
     assert goto.result(timeout=0).accepted
     assert end["shoulder"] == pytest.approx(0.3, abs=0.03)
     assert end["elbow"] == pytest.approx(0.5, abs=0.03)
+
+
+def test_a_servo_waiting_for_its_supply_is_not_re_armed_by_a_reopened_port() -> None:
+    # docs/operations.md: a servo whose input-voltage bit alone is latched waits, rebooting,
+    # for a health reading taken since; a lost port is reopened and its joints re-armed at
+    # the present pose — but not this one: its servo keeps the error (a Torque Enable write
+    # would not take, PROTOCOL.md 3.3) and it is rebooted first.  The oracle is the servo:
+    # the Torque Enable writes and the reboots it receives.
+    sim = SimRig(without_feedforward(load("luxo")), START)
+    loop, scheduler = sim.bring_up()
+    s = loop.state
+
+    def run(ticks: int) -> list[int]:
+        seen = []
+        for _ in range(ticks):
+            loop.tick(scheduler.wait())
+            seen.append(int(s.status[i]))
+        return seen
+
+    i = int(loop.buses.joint_indices("main")[1])
+    run(40)
+    line = sim.lines["main"]
+    servo = line.servo(2)
+    reboots: list[float] = []
+    count_reboots(servo, reboots)
+    torque_on: list[float] = []  # when Torque Enable = 1 reached the servo
+    write = servo.write
+
+    def spy(address: int, data: bytes, t: float) -> Any:
+        if address == servo.table.spec.item("Torque Enable").address and data[:1] == b"\x01":
+            torque_on.append(t)
+        return write(address, data, t)
+
+    servo.write = spy  # type: ignore[method-assign]
+    t = sim.clock.now()
+    line.faults.add(Fault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=0x01, at=t))
+    run(3)
+    assert s.status[i] == JointStatus.REBOOTING
+    assert s.health[i].waiting_for_supply
+    t = sim.clock.now()
+    line.faults.add(Fault(FaultKind.UNPLUG, at=t, until=t + 0.3))
+    lost = run(round((0.3 + loop.state.rig.watchdog.port_retry) * loop.state.rig.loop.rate))
+    assert JointStatus.LOST in lost
+    after = run(200)
+    assert reboots, "the waiting servo was never rebooted"
+    assert len(reboots) == 1
+    seen = lost + after
+    back = [st for st in seen[seen.index(JointStatus.LOST) :] if st != JointStatus.LOST]
+    assert back[0] == JointStatus.REBOOTING, back[:5]  # reopened: still waiting, not ok
+    assert [x for x in torque_on if x < reboots[0]] == []  # no torque-on into its shutdown
+    assert s.status[i] == JointStatus.OK  # re-armed after its reboot
+    assert servo.table.get("Torque Enable") == 1
