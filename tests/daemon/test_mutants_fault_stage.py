@@ -231,12 +231,13 @@ class _AlertingBus(IdealServoBus):
 def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # docs/operations.md: a servo that latched an input-voltage error waits, rebooting, "until
-    # a health reading taken since shows its supply back in range".  Here its health replies
+    # docs/operations.md: a servo whose input-voltage bit alone is latched waits, rebooting,
+    # "until the servo answers with a health reading taken since".  Here its health replies
     # are lost from the moment it latches the error (its last voltage reading, 5 V, is from
-    # before); the port is lost and found again meanwhile — the reopened bus re-arms the
-    # joint, which meets the error again: still no reading since, so still no reboot.  Once
-    # a health reading arrives (5 V: inside 3.5-6.2 V) it is rebooted, once.
+    # before); the port is lost and found again meanwhile (before 6f41a23 the reopening
+    # re-armed the joint, which then met the error again outside the wait): still no reading
+    # since, so still no reboot.  Once a health reading arrives (5 V: inside 3.5-6.2 V) it is
+    # rebooted, once.
     monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
     run = start("luxo")
     bus = run.buses["main"]
