@@ -130,6 +130,9 @@ class Tick:
         self._param_names: tuple[str, ...] | None = None  # ctx.write_names the layout is for
         self._param_at = (0, 0)  # ctx.write_address, write_length it is for
         self._write_layout: list[tuple[tuple[str, Register, int, bool], ...]] = []
+        # each servo's Current Limit register [raw], read once (EEPROM: it cannot change while
+        # the servo's torque is on) for a goal current not given; forgotten with the layout
+        self._current_limit: list[int | None] = [None] * n
         self._limits: list[tuple[float, float]] = [
             (
                 -math.inf if s.min_position is None else s.min_position,
@@ -602,13 +605,22 @@ class Tick:
             )  # fmt: skip
         self._param_names = ctx.write_names
         self._param_at = (ctx.write_address, ctx.write_length)
+        self._current_limit = [None] * len(ctx.ids)
 
     def _current_limit_raw(self, i: int) -> int:
+        """Servo ``i``'s current limit [raw]: the configured one, else its Current Limit
+        register, read from the servo the first time only (not one read per servo per tick)."""
         cfg, m = self.ctx.config.servos[i], self.ctx.models[i]
         if cfg.current_limit is not None and m.current_unit:
             return round(cfg.current_limit / m.current_unit)
-        reg = m.table.get(CURRENT_LIMIT)
-        return 0 if reg is None else self.registers.read_register(self.ctx.ids[i], CURRENT_LIMIT)
+        known = self._current_limit[i]
+        if known is None:
+            reg = m.table.get(CURRENT_LIMIT)
+            known = (
+                0 if reg is None else self.registers.read_register(self.ctx.ids[i], CURRENT_LIMIT)
+            )
+            self._current_limit[i] = known
+        return known
 
 
 def _put(param: list[int], at: int, raw: int, size: int, big: bool) -> None:

@@ -32,6 +32,28 @@ def test_current_based_position_writes_goal_current_and_position() -> None:
     assert rig.sim.servo(2).table.get("Goal Current") == round(2.0 / 2.69e-3)
 
 
+def test_a_goal_current_not_given_costs_one_current_limit_read_per_servo_not_one_a_tick() -> None:
+    """Current-based position with no ``current_limit`` configured and no goal current: the
+    Goal Current sent is each servo's own Current Limit register, read from the servo once —
+    after that a write is one Sync Write, one instruction packet on the bus (the simulator
+    counts the packets it receives)."""
+    rig = build_rig("XM430-W350", 4, servo_kwargs={"mode": CommandMode.CURRENT_BASED_POSITION})
+    for k in (1, 2, 3, 4):
+        assert rig.sim.servo(k).table.get("Current Limit") > 0
+    rig.bus.enable_torque()
+    rig.bus.read_state()
+    before = rig.sim.packets
+    rig.bus.write_commands(np.zeros(4))
+    assert rig.sim.packets - before == 1 + 4  # the first write reads each servo's limit
+    for k in (1, 2, 3, 4):
+        servo = rig.sim.servo(k).table
+        assert servo.get("Goal Current") == servo.get("Current Limit")
+    before = rig.sim.packets
+    for _ in range(10):
+        rig.bus.write_commands(np.zeros(4))
+    assert rig.sim.packets - before == 10  # one Sync Write each
+
+
 def test_current_mode_takes_only_current() -> None:
     rig = build_rig("XL330-M288", 1, servo_kwargs={"mode": CommandMode.CURRENT})
     rig.bus.enable_torque()
