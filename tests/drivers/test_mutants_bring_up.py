@@ -4,11 +4,13 @@ it refused, as the e-Manual names it; and the Indirect Data layout check takes o
 candidate that reads back exactly the probe's bytes (bus_bring_up.py:405); the start-up report
 names each servo's model number and firmware as read; a refused layout-check write and an
 adapter latency timer above the bus's timeout are named with the values concerned (run of
-seed 23: bus_bring_up.py:321, :393, :253).
+seed 23: bus_bring_up.py:321, :393, :253); one servo failing start-up is raised as its own
+error, with what it found, not as a count of one (seed 24: bus_bring_up.py:285).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
-register mapped there); its own control tables for where Indirect Data 1 is
+register mapped there); the model number an XM430-W350 sends in its ping reply (e-Manual: 1020)
+and a servo the simulator keeps silent; its own control tables for where Indirect Data 1 is
 (``sim_backend/tables/dynamixel_x.json``, one layout per firmware, from the e-Manual) and its
 Present Position, which an Indirect Address left pointing at it reads through Indirect Data.
 """
@@ -16,20 +18,24 @@ Present Position, which an Indirect Address left pointing at it reads through In
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
 
 from motiond.drivers import (
     BusConfig,
+    BusTimeout,
     ConfigurationError,
+    ModelMismatch,
     Protocol,
     ServoBus,
     ServoConfig,
     ServoRejected,
 )
-from motiond.sim_backend import ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.control_table import ItemSpec, WriteRefusal
+from motiond.sim_backend.faults import Fault, FaultKind
 
 from .conftest import build_rig
 
@@ -129,3 +135,56 @@ def test_a_latency_timer_above_the_timeout_names_both_in_milliseconds(tmp_path: 
     with pytest.raises(ConfigurationError, match=r"latency timer is 16 ms, not less than the "
                        r"bus's `timeout` 12 ms: .* raise `timeout` above 18 ms"):  # fmt: skip
         bus.configure()
+
+
+def _two_xl330s(second: str) -> tuple[SimulatedBus, ServoBus]:
+    """A bus configured for two XL330-M288 (IDs 1, 2) where the simulator has an XL330 at 1
+    and ``second`` at 2."""
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288"), ServoSpec(2, second)], clock=clock,
+                       faults=FaultInjector())  # fmt: skip
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=(ServoConfig(1, "XL330-M288", joint="j1"),
+                            ServoConfig(2, "XL330-M288", joint="j2")))  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    return sim, bus
+
+
+def test_one_servo_of_another_model_fails_start_up_with_what_was_found() -> None:
+    """The one failure is raised as it is (docs/drivers.md: the bus, the servo ID, what was
+    expected and found, what to do), keeping its ``expected`` and ``found``."""
+    _, bus = _two_xl330s("xm430_w350")
+    with pytest.raises(ModelMismatch) as err:
+        bus.configure()
+    assert str(err.value) == (
+        "bus sim, servo ID 2: expected XL330-M288 (model number 1200) for j2, found "
+        "XM430-W350; fix the config or the servo's ID"
+    )
+    assert (err.value.bus, err.value.servo_id) == ("sim", 2)
+    assert (err.value.expected, err.value.found) == ("XL330-M288", "XM430-W350")
+
+
+def test_one_silent_servo_fails_start_up_with_its_own_message() -> None:
+    sim, bus = _two_xl330s("xl330_m288")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=2))
+    with pytest.raises(BusTimeout) as err:
+        bus.configure()
+    # docs/drivers.md: `bus main, servo ID 1: XL330-M288 (base_yaw) did not answer ping at
+    # 1000000 bit/s in 40 tries (...); check power, cable, ID and baud (`motiond scan`)`
+    assert re.fullmatch(r"bus sim, servo ID 2: XL330-M288 \(j2\) did not answer ping at "
+                        r"1000000 bit/s in \d+ tries \(.+\); check power, cable, ID and baud "
+                        r"\(`motiond scan`\)", str(err.value), re.DOTALL)  # fmt: skip
+    assert (err.value.bus, err.value.servo_id) == ("sim", 2)
+
+
+def test_two_failed_servos_are_named_both_under_a_count() -> None:
+    sim, bus = _two_xl330s("xm430_w350")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    with pytest.raises(BusTimeout) as err:  # the first failure's kind, the first servo's ID
+        bus.configure()
+    head, *lines = str(err.value).split("\n  ")
+    assert head == "bus sim, servo ID 1: 2 servos failed start-up:"
+    assert lines[0].startswith("bus sim, servo ID 1: XL330-M288 (j1) did not answer ping at ")
+    assert lines[1].startswith("bus sim, servo ID 2: expected XL330-M288 (model number 1200)")
+    assert len(lines) == 2
