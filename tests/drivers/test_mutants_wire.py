@@ -2,7 +2,9 @@
 the SDKs' result codes read as what they mean (port busy among them), a Protocol 1.0 model
 number's high byte, the one-byte Length field of a Protocol 1.0 packet, and a group read's
 answers on a line carrying more than was asked for (a duplicate answer, a babbling servo, a
-late Fast Sync Read reply naming another servo, a frame too short for its error byte).
+late Fast Sync Read reply naming another servo, a frame too short for its error byte); every
+family's group read called as :class:`Wire` declares it (arguments by name, the options keyword
+only), and a group read result before any read (seed 24: wire.py:762, :145).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -10,7 +12,8 @@ byte), the e-Manual's model number of the XL330-M288 (1200 = 0x04B0), which an X
 Protocol 1.0 reports at address 0, and the e-Manual's Protocol 1.0 instruction packet (one
 Length byte = parameters + 2; a WRITE's parameters are the address and the data: n + 3 <= 255),
 the unmodified SDKs' own GroupSyncRead on the same port (another user holding it busy), and
-the simulator's line schedule (status packets injected at known byte-times, late replies).
+the simulator's line schedule (status packets injected at known byte-times, late replies), the
+simulated servos' own control-table bytes.
 """
 
 from __future__ import annotations
@@ -38,7 +41,14 @@ from motiond.drivers import (
 )
 from motiond.drivers.ports import DynamixelPort, FeetechPort
 from motiond.drivers.timing import TimeoutBudget
-from motiond.drivers.wire import Dxl1Wire, Dxl2Wire, FeetechWire, StatusReply
+from motiond.drivers.wire import (
+    Dxl1Wire,
+    Dxl2Wire,
+    FeetechWire,
+    GroupReadResult,
+    StatusReply,
+    Wire,
+)
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
@@ -554,3 +564,53 @@ def test_a_packet_too_short_for_its_error_byte_is_no_answer_to_a_sync_read_of_no
     assert res.missing == []
     assert res.replies == {200: StatusReply(200, 0, b"")}
     assert (res.stray, res.corrupt) == (1, 0)
+
+
+# A block of each family's control table (e-Manuals): Present Position.
+_POSITION_BLOCK = {"dxl2": ("xl330_m288", 132, 4), "dxl1": ("ax12a", 36, 2),
+                   "feetech": ("sts3215", 56, 2)}  # fmt: skip
+
+
+def _family_wire(family: str, ids: list[int]) -> tuple[Wire, SimulatedBus]:
+    model = _POSITION_BLOCK[family][0]
+    sim = SimulatedBus([ServoSpec(i, model, position=0.1 * i) for i in ids])
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    if family == "feetech":
+        port: DynamixelPort | FeetechPort = FeetechPort("sim", budget, serial=sim.port,
+                                                        clock=sim.clock.now)  # fmt: skip
+    else:
+        port = DynamixelPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+    assert port.openPort()
+    if isinstance(port, FeetechPort):
+        return FeetechWire(port, "sim"), sim
+    return (Dxl2Wire if family == "dxl2" else Dxl1Wire)(port, "sim"), sim
+
+
+@pytest.mark.parametrize("family", ["dxl2", "dxl1", "feetech"])
+def test_every_familys_group_read_takes_its_arguments_as_wire_declares_them(family: str) -> None:
+    """Code written against :class:`Wire` (a tool, the tick) reads a group the same way on
+    every family: ``address``, ``length`` and ``ids`` by name too, ``fast`` and ``out`` by
+    name only (a flag given by position is refused, not taken for the other option)."""
+    _, address, length = _POSITION_BLOCK[family]
+    ids = [1, 2, 3]
+    wire, sim = _family_wire(family, ids)
+    res = wire.sync_read(address=address, length=length, ids=ids)
+    assert res.missing == []
+    assert {i: res.data(i) for i in ids} == {i: sim.servo(i).read(address, length) for i in ids}
+    assert len({res.data(i) for i in ids}) == 3  # three positions: each servo's own bytes
+    again = wire.sync_read(address=address, length=length, ids=ids[:2], fast=False, out=res)
+    assert again is res
+    assert again.answered() == [1, 2]
+    with pytest.raises(TypeError):
+        wire.sync_read(address, length, ids, False)  # type: ignore[call-arg]
+
+
+def test_a_group_read_result_before_any_read_holds_no_answer_and_no_rejected_packet() -> None:
+    """A result made for a bus's servos (as the tick keeps one per block) says, before its
+    first read, what its attributes mean for a read of nothing: no answer, none missing, no
+    packet rejected as corrupt or stray, a clean silence."""
+    res = GroupReadResult([1, 2, 3])
+    assert (res.count, res.missing, res.corrupt, res.stray, res.silent) == (0, [], 0, 0, True)
+    assert res.answered() == []
+    assert res.replies == {}
+    assert not any(res.has(i) for i in (1, 2, 3))
