@@ -4,7 +4,9 @@ number's high byte, the one-byte Length field of a Protocol 1.0 packet, and a gr
 answers on a line carrying more than was asked for (a duplicate answer, a babbling servo, a
 late Fast Sync Read reply naming another servo, a frame too short for its error byte); every
 family's group read called as :class:`Wire` declares it (arguments by name, the options keyword
-only), and a group read result before any read (seed 24: wire.py:762, :145).
+only), and a group read result before any read; a port clock reading below zero; a READ's late
+reply of another length landing in the next READ's window; a Sync Read's answers behind three
+stray packets per servo asked (seed 24: wire.py:762, :145, :313, :437, :636).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -614,3 +616,78 @@ def test_a_group_read_result_before_any_read_holds_no_answer_and_no_rejected_pac
     assert res.answered() == []
     assert res.replies == {}
     assert not any(res.has(i) for i in (1, 2, 3))
+
+
+def test_a_wire_on_a_clock_reading_below_zero_waits_for_nothing_before_a_read() -> None:
+    """A port's clock may read below zero (``time.monotonic``'s reference point is undefined;
+    a stepped clock may start anywhere): with no failed transaction before it, a READ takes
+    its wire time only (request 14 bytes, Return Delay Time, reply 15 bytes: under 1 ms); after
+    a timed-out one it first waits out that failure's reply window (at least 5 ms,
+    ``LATE_REPLY_SETTLE``) counted from the failure, not from the clock's zero."""
+    clock = VirtualClock(-5.0)  # [s]
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)], clock=clock,
+                       faults=FaultInjector())  # fmt: skip
+    sim.wire_free = clock.now()  # the simulator's line: idle since the clock's start
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    t0 = clock.now()
+    assert wire.read(1, PRESENT_POSITION_X, 4).data == sim.servo(1).read(PRESENT_POSITION_X, 4)
+    assert clock.now() - t0 < 1e-3
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    with pytest.raises(BusTimeout):
+        wire.read(1, PRESENT_POSITION_X, 4)
+    failed = clock.now()
+    assert failed < -4.9
+    assert wire.read(1, PRESENT_POSITION_X, 4).data == sim.servo(1).read(PRESENT_POSITION_X, 4)
+    assert 5e-3 <= clock.now() - failed < 7e-3
+
+
+@pytest.mark.parametrize("delay", [0.00189, 0.002])
+def test_a_late_reply_of_fewer_bytes_in_a_reads_window_is_not_its_answer(delay: float) -> None:
+    """A READ of Present Input Voltage (2 bytes) times out; its reply lands in the next READ's
+    window — one of Present Position (4 bytes; the tick's, which does not drain first) — late
+    enough that a reply could have crossed the wire, before the servo's own answer (its Return
+    Delay Time, 500 µs).  It carries 2 parameter bytes, and a READ's status packet carries the
+    requested Data Length (e-Manual): it is refused as the answer to another request, not taken
+    as Present Position; the next READ gives the servo's own Present Position."""
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2).data
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=delay))  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
+        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
+    landed = sim.next_arrival(11 + 2)
+    assert landed is not None
+    after = (landed - sim.clock.now()) / BYTE_TIME  # [byte-times] from the next request
+    assert 14 + 11 + 4 < after < 14 + sim.servo(1).return_delay / BYTE_TIME
+    refused = r"servo ID 1: read 4 B @ 132: the status packet carries 2 parameter bytes, not 4 "
+    with pytest.raises(CorruptPacket, match=refused + r"\(the answer to another request\)"):
+        wire.read(1, PRESENT_POSITION_X, 4, drain=False)
+    own = sim.servo(1).read(PRESENT_POSITION_X, 4)
+    assert wire.read(1, PRESENT_POSITION_X, 4).data == own
+
+
+def test_a_sync_read_takes_the_answers_behind_three_stray_packets_per_servo_asked() -> None:
+    """Nine status packets of a servo not asked (ID 7: one stuck answering, or a second
+    master) — three per servo asked — arrive back to back right after a Sync Read of three
+    XL330s, ahead of their answers: all nine are skipped as stray and the three answers behind
+    them taken, each what a READ of that servo gives."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids).missing == []
+    babble = status_packet(7, 0, bytes([0x21, 0x08, 0, 0]))  # 15 bytes
+    request_bytes = 14 + len(ids)  # e-Manual Sync Read: header .. IDs, CRC
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    for k in range(3 * len(ids)):
+        sim.inject(babble, sent + (request_bytes + len(babble) * k) * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.stray, res.corrupt) == ([], 9, 0)
+    assert {i: res.replies[i].data for i in ids} == {
+        i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
+    }
