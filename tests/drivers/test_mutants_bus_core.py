@@ -1,13 +1,19 @@
 """A scan pings every ID a servo may have, and only those (ServoBus.scan; the mutation run of
 seed 23 changed bus_core.py's own default, which ServoBus never uses: tests/bench/
-mutation_run.py EQUIVALENT).
+mutation_run.py EQUIVALENT).  A servo that reset during a silence and is armed again no longer
+reports ``TORQUE_LOST`` (bus_core.py:490, seed 24: the flag stayed, the other bits went).
 
-Oracle: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
+Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
-line, whose parser sees each instruction packet.
+line, whose parser sees each instruction packet; the simulated servo's power (a supply dip
+below its reset level: it boots with torque off) and its Torque Enable.
 """
 
 from __future__ import annotations
+
+from motiond.drivers import Fault
+from motiond.sim_backend import Fault as SimFault
+from motiond.sim_backend import FaultKind
 
 from .conftest import build_rig
 
@@ -28,3 +34,33 @@ def test_a_scan_pings_ids_0_to_252_once_each() -> None:
     found = rig.bus.scan()
     assert sorted(r.servo_id for r in found) == [1, 2]
     assert seen == list(range(253))
+
+
+def test_a_servo_that_reset_and_is_armed_again_no_longer_reports_torque_lost() -> None:
+    """drivers.md (silent servo): ``TORQUE_LOST`` stays set until torque is enabled again — and
+    only until then: once the servo that reset holds torque again, a lost torque reported
+    still would make the loop re-arm (or reboot) a servo that is fine."""
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=0.05,
+                    probe_period=0.05)  # fmt: skip
+    rig.bus.enable_torque()
+    t = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.BROWNOUT, servo_id=2, at=t, until=t + 0.05,
+                                voltage=1.0))  # fmt: skip
+    while rig.clock.now() < t + 1.5:  # the simulated servo boots in 0.5 s
+        state = rig.bus.read_state()
+        rig.sim.step(0.01)
+    assert state.fresh.all()
+    assert state.faults[1] & Fault.TORQUE_LOST  # it came back with torque off
+    assert not rig.sim.servo(2).torque_on
+    for _ in range(3):  # health reads in between do not clear it
+        state = rig.bus.read_state(health=True)
+        rig.sim.step(0.01)
+    assert state.faults[1] & Fault.TORQUE_LOST
+    rig.bus.enable_torque([2])
+    assert rig.sim.servo(2).torque_on
+    for _ in range(3):
+        state = rig.bus.read_state(health=True)
+        rig.sim.step(0.01)
+    assert state.fresh.all()
+    assert state.faults[1] == Fault.NONE, repr(state.faults[1])
+    assert state.faults[0] == Fault.NONE

@@ -3,7 +3,9 @@ docs/testing.md): the AX-12A's alarm is released with torque off, the not-armed 
 each read-back that failed, a servo that still reports a hardware error with torque on is not
 called recovered, ``stats.recoveries`` counts recoveries, and the Bus Watchdog is armed at its
 period (a survivor of the run of 21 Dec 2026, 13:28: a positive period disarmed it), and a
-servo whose alarm release failed is not later taken for one that reset (bus_recovery.py:136).
+servo whose alarm release failed is not later taken for one that reset (bus_recovery.py:136);
+and a servo whose Torque Enable reads back anything but the 1 written is not called armed
+(bus_recovery.py:310, seed 24: a value above 1 passed).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -139,3 +141,53 @@ def test_an_ax_whose_alarm_release_failed_is_not_taken_for_a_reset_after_a_silen
     assert not state.faults[0] & Fault.TORQUE_LOST
     assert state.faults[0] & Fault.OVERHEATING
     assert sim.table.get("Torque Enable") == 0
+
+
+def _torque_enable_reads(rig: Rig, servo_id: int, value: int) -> None:
+    """From now on every read of the simulated servo ``servo_id`` that covers its Torque
+    Enable byte returns ``value`` there (the rest as the servo has it)."""
+    servo = rig.sim.servo(servo_id)
+    at = servo.info.table.item(servo.names.torque_enable).address
+    original = servo.read
+
+    def spy(address: int, length: int) -> bytes | None:
+        data = original(address, length)
+        if data is not None and address <= at < address + length:
+            data = data[: at - address] + bytes([value]) + data[at - address + 1 :]
+        return data
+
+    servo.read = spy  # type: ignore[method-assign]
+
+
+@pytest.mark.parametrize("value", [2, 0x80, 0xFF])
+def test_an_ax_whose_torque_enable_reads_back_another_value_than_1_is_not_armed(
+    value: int,
+) -> None:
+    """Torque-on is verified by reading back Torque Enable = 1 (e-Manual AX-12A: 0 off,
+    1 on — the only two values): a byte that reads otherwise is a servo not working as its
+    table says (another model or firmware behind the ID, a register that does not hold what
+    it was written) — what the read-back is there to catch; refused, torque marked off."""
+    rig = build_rig("AX-12A", 1, positions=[0.0])
+    _torque_enable_reads(rig, 1, value)
+    with pytest.raises(ServoHardwareError, match=rf"servo ID 1: .*not armed: Torque Enable "
+                                                 rf"reads {value} after writing 1"):  # fmt: skip
+        rig.bus.enable_torque()
+    assert rig.sim.servo(1).table.get("Torque Enable") == 1  # the write itself went through
+
+
+@pytest.mark.parametrize("value", [2, 0xFF])
+def test_a_reboot_recovery_whose_torque_enable_reads_back_another_value_is_no_recovery(
+    value: int,
+) -> None:
+    """The same read-back after an XL330's reboot (e-Manual XL330, Torque Enable 64: 0 or 1)."""
+    rig = build_rig("XL330-M288", 2)
+    rig.bus.enable_torque()
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    rig.sim.step(0.002)
+    assert rig.bus.read_state(health=True).faults[1] & Fault.OVERLOAD
+    _torque_enable_reads(rig, 2, value)
+    assert not rig.bus.recover(2)
+    err = rig.bus.recovery_error
+    assert isinstance(err, ServoHardwareError)
+    assert f"Torque Enable reads {value} after writing 1" in str(err)

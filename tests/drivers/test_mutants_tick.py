@@ -8,7 +8,8 @@ error number in a health reply is no hardware alert (:430); a servo that fails t
 its probe's ping is probed again one ``probe_period`` later (:458); a servo back from a silence
 without a reset is not restored (:480); state buffers for other servos are refused (:490); a
 goal below the joint limit is sent as the limit (:552); a warm Sync Write keeps nothing it
-allocated (:580).
+allocated (:580).  Seed 24: a goal current not given is the configured current limit in the
+model's unit (:609).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -369,3 +370,25 @@ def test_a_warm_sync_write_keeps_nothing_it_allocated(mode: CommandMode) -> None
         and s.size != FLOAT_BLOCK * s.count
     ]
     assert not held, [str(s) for s in held]
+
+
+@pytest.mark.parametrize(("model", "unit"), [("XL330-M288", 1.0e-3), ("XM430-W350", 2.69e-3)])
+@pytest.mark.parametrize("limit", [0.3, 1.2])
+def test_a_goal_current_not_given_is_the_configured_current_limit(
+    model: str, unit: float, limit: float
+) -> None:
+    """Current-based position: a servo given no goal current (none, or NaN) is sent its
+    ``current_limit`` [A] as Goal Current, in its model's unit (e-Manual: XL330 1 mA, XM430
+    2.69 mA a unit; PROTOCOL.md §3.5) — the same value start-up wrote to Current Limit."""
+    rig = build_rig(model, 2, servo_kwargs={"mode": CommandMode.CURRENT_BASED_POSITION,
+                                            "current_limit": limit})  # fmt: skip
+    rig.bus.enable_torque()
+    rig.bus.read_state()
+    rig.bus.write_commands(np.zeros(2))
+    for k in (1, 2):
+        table = rig.sim.servo(k).table
+        assert table.get("Goal Current") == round(limit / unit), k
+        assert table.get("Current Limit") == round(limit / unit), k
+    rig.bus.write_commands(np.zeros(2), current=[math.nan, 0.1])
+    assert rig.sim.servo(1).table.get("Goal Current") == round(limit / unit)
+    assert rig.sim.servo(2).table.get("Goal Current") == round(0.1 / unit)
