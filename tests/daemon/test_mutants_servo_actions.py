@@ -6,18 +6,23 @@ Oracles: docs/configuration.md's ``watchdog.port_retry`` — a lost port is reop
 faulted ones refuse)" and a faulted joint is re-armed by ``Reset`` only, so a torque-off must
 not turn a disabled joint into an ``off`` one that the next torque-on would arm; a port that
 goes while the rig is torqued off is as lost as one that goes while it runs, and an arm
-that meets a lost port leaves its joint lost (loop_servos.py:61, run of seed 23).  Ideal servos in
-virtual time (tests/daemon/ideal_bus.py).
+that meets a lost port leaves its joint lost (loop_servos.py:61, run of seed 23); a torque-on
+re-arms the off joints only, so joints already on mid-motion get the very goals they would
+without it (loop_servos.py:108, run of seed 24).  Ideal servos in virtual time
+(tests/daemon/ideal_bus.py).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from motiond.daemon.control_loop import JointStatus
 from motiond.daemon.service import Torque
 from tests.daemon.rig_support import Running, start
+
+FloatArray = npt.NDArray[np.float64]
 
 
 def faults(run: Running) -> list[dict[str, object]]:
@@ -112,3 +117,39 @@ def test_arming_a_joint_whose_port_is_gone_leaves_it_lost_not_ok() -> None:
     assert np.all(s.status == JointStatus.LOST)
     assert [f["fault"] for f in log] == ["port_lost"]
     assert not bus.torque_on.any()
+
+
+def _goals_with_torque_on_mid_motion(torque_on: bool) -> tuple[list[FloatArray], str]:
+    """luxo moving its elbow by 0.3 rad over 1 s; 0.3 s in, a ``Torque(True)`` to every joint
+    (all ``ok``) — or an ordinary tick; the goals the bus received, and the command's outcome."""
+    run = start("luxo")
+    run.run_for(0.2)
+    s = run.loop.state
+    k = s.names.index("elbow")
+    out = run.loop.motions.goto(
+        {"elbow": float(s.ref[k]) + 0.3}, 1.0, "minimum_jerk", s.time, "goto", "client"
+    )
+    assert out.accepted, out.reason
+    run.run_for(0.3)
+    assert np.all(s.status == JointStatus.OK)
+    reason = ""
+    if torque_on:
+        outcome = run.send(Torque(True))
+        assert outcome.accepted
+        reason = outcome.reason
+    else:
+        run.step()
+    run.run_for(0.3)
+    return run.buses["main"].goal_log, reason
+
+
+def test_torque_on_leaves_joints_already_on_as_they_are_mid_motion() -> None:
+    # docs/operations.md: torque on sets "goal := present" for the off joints only; joints
+    # already on — here every one, the elbow 0.3 s into a 1 s move — are not re-armed: the
+    # goals the servos receive are those of the same run without the command, write for write.
+    with_command, reason = _goals_with_torque_on_mid_motion(True)
+    without, _ = _goals_with_torque_on_mid_motion(False)
+    assert reason == "torque on"
+    assert len(with_command) == len(without)
+    for n, (a, b) in enumerate(zip(with_command, without, strict=True)):
+        assert np.array_equal(a, b), (n, a, b)

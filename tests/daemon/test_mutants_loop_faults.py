@@ -1,0 +1,269 @@
+"""The fault stage's edges the seed-24 mutation run (tests/bench/mutation_run.py) found
+unchecked: a stale fault stays open while its servo stays silent (loop_faults.py:193); a host
+stall again before the re-arm is a host stall again, and the re-arm waits ``reboot.settle``
+from the latest clear (:241–243); the host-stall message gives the configured Bus Watchdog in
+ms (:271); ``Reset`` after an input-voltage e-stop waits for a supply reading taken since
+(:287); a servo waiting for its supply rejoins only on a health reading taken since (:394);
+a non-finite reference is held at the last finite goal and cleared at the next tick
+(:458, :501).  (Line numbers of commit f07573f.)
+
+Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
+data arrives"; a host stall's joints "re-arm at their present pose once a health reading
+after ``reboot.settle`` shows the trip gone", a stall again before that re-arm being handled
+the same way, never as the servos' hardware error; "Reset after a supply dip" — refused
+"until a servo has reported its supply since"; a servo waiting for its supply acts on "a
+health reading taken since" only; a non-finite command "never sent … ``fault_cleared`` at the
+first tick whose command is finite".  The servos are the ideal bus (tests/daemon/ideal_bus.py;
+with the drivers' alert path where error bits come with state reads) or, for the host stall,
+the real drivers on the simulated servos (their own reboot counts and Bus Watchdog).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pytest
+
+from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
+from motiond.daemon.loop_service import LoopService
+from motiond.daemon.runner import StopFlag
+from motiond.daemon.service import Reset
+from tests.daemon import rig_support
+from tests.daemon.rig_support import Running, load, start
+from tests.daemon.sim_support import SimRig, without_feedforward
+from tests.daemon.test_mutants_fault_stage import _AlertingBus
+from tests.daemon.test_nan_guard import Rig, _start_nan_motion
+from tests.daemon.test_supply_recovery import IDS, START, count_reboots
+
+INPUT_VOLTAGE = 0x01  # Hardware Error Status bit 0: input voltage (latched until a reboot)
+WATCHDOG_TRIPPED = 0x100  # the drivers' finding: the servo's Bus Watchdog expired
+
+
+def logged(run: Running) -> list[tuple[int, str, dict[str, Any]]]:
+    """The loop's events from now on: (tick, kind, data)."""
+    out: list[tuple[int, str, dict[str, Any]]] = []
+
+    def keep(tick: int, t: float, kind: str, data: Any) -> int:
+        out.append((tick, kind, dict(data)))
+        return 0
+
+    run.loop.log_event = keep
+    return out
+
+
+def servo_of(run: Running, joint: str) -> tuple[int, int, int]:
+    """Joint ``joint``'s loop index, its servo's index on bus ``main`` and its servo ID."""
+    j = run.rig.joints[joint]
+    assert j.servo is not None
+    sid = run.rig.servos[j.servo].id
+    return run.loop.state.names.index(joint), run.buses["main"].ids.index(sid), sid
+
+
+def test_a_stale_fault_stays_open_while_its_servo_stays_silent() -> None:
+    run = start("luxo")
+    run.run_for(0.2)
+    log = logged(run)
+    s = run.loop.state
+    i, _, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    bus.silent.add(sid)
+    for _ in range(round(0.4 * run.rig.loop.rate)):  # silent for 0.4 s: stale, and stays so
+        run.step()
+        assert not [d for _, kind, d in log if kind == "fault_cleared"], log
+    assert s.status[i] == JointStatus.STALE
+    [(stale_tick, fault)] = [(k, d) for k, kind, d in log if kind == "fault"]
+    assert (fault["joint"], fault["fault"]) == ("elbow", "stale")
+    bus.silent.discard(sid)
+    back = s.tick_count
+    run.run_for(0.1)
+    assert s.status[i] == JointStatus.OK
+    cleared = [(k, d) for k, kind, d in log if kind == "fault_cleared"]
+    assert cleared == [(back, {"joint": "elbow", "fault": "stale"})], log
+    assert stale_tick < back
+
+
+def test_a_stall_again_before_the_re_arm_clears_the_trips_again_and_re_arms_after_it() -> None:
+    # docs/operations.md: after a host stall "the joints hold, rebooting, and re-arm at their
+    # present pose once a health reading after reboot.settle shows the trip gone"; the host
+    # stalling again before that re-arm is a host stall again (trips cleared, no reboot).
+    # With a settle of 0.5 s, the second stall 0.2 s after the first: the re-arm comes a
+    # settle after the second clear.  The servos' own reboots are counted at the servo.
+    settle, gap, freeze = 0.5, 0.2, 0.15  # [s]; freeze > luxo's watchdog.bus_watchdog 0.1 s
+    rig = without_feedforward(load("luxo"))
+    rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, reboot_settle=settle))
+    assert rig.watchdog.bus_watchdog < freeze
+    rate = rig.loop.rate
+    first = 300
+    second = first + round(gap * rate)
+    sim = SimRig(rig, START)
+    stop = StopFlag()
+    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    rebooting_at_second: list[bool] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        s = loop.state
+        if s.tick_count == 1:
+            for i in IDS:
+                count_reboots(sim.lines["main"].servo(i), reboots[i])
+        if s.tick_count in (first, second):
+            if s.tick_count == second:  # still held from the first stall, not re-armed yet
+                rebooting_at_second.extend(s.status == JointStatus.REBOOTING)
+            sim.clock.advance(freeze)  # the host froze: nothing goes out
+        if s.tick_count == second + round(3 * settle * rate):
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    assert rebooting_at_second == [True] * 4
+    stalls = [e.tick for e in log if e.kind == "fault" and e.data["fault"] == "host_stall"]
+    assert len(stalls) == 2, [(e.tick, e.kind, dict(e.data)) for e in log]
+    assert first <= stalls[0] <= first + 2, stalls
+    assert second <= stalls[1] <= second + 2, stalls
+    others = [dict(e.data) for e in log if e.kind == "fault" and e.data["fault"] != "host_stall"]
+    assert not others  # no hardware error, no reboot, nothing disabled
+    assert all(not r for r in reboots.values()), reboots
+    cleared = [e.tick for e in log if e.kind == "fault_cleared" and e.data["fault"] == "host_stall"]
+    assert len(cleared) == 4, cleared
+    for tick in cleared:  # a settle after the second stall (not the first), then the next read
+        assert stalls[1] + settle * rate <= tick <= stalls[1] + (settle + 0.25) * rate, cleared
+
+
+@pytest.mark.parametrize(("period", "ms"), [(0.1, "100"), (1.0, "1000"), (2.54, "2540")])
+def test_the_host_stall_fault_names_the_bus_watchdog_in_ms(period: float, ms: str) -> None:
+    # docs/operations.md: "Frequent stalls: … lengthen watchdog.bus_watchdog" — the fault says
+    # how long the servos went without a packet: the configured Bus Watchdog (Dynamixel X:
+    # 20 ms units up to 2.54 s), in ms.
+    rig = load("luxo")
+    rig = dataclasses.replace(rig, watchdog=dataclasses.replace(rig.watchdog, bus_watchdog=period))
+    run = start(rig)
+    run.run_for(0.1)
+    log = logged(run)
+    bus = run.buses["main"]
+    for sid in bus.ids:
+        bus.raise_error(sid, WATCHDOG_TRIPPED)
+    run.run_for(1.0 / run.rig.loop.status_rate + 0.05)  # a health read
+    [stall] = [d for _, kind, d in log if kind == "fault" and d["fault"] == "host_stall"]
+    assert f"tripped its Bus Watchdog ({ms} ms without a packet)" in str(stall["message"])
+
+
+def alerting(monkeypatch: pytest.MonkeyPatch) -> tuple[Running, _AlertingBus]:
+    """luxo on ideal buses with the drivers' alert path (error bits with every state read,
+    voltage only with a health read), run 0.3 s: every servo's supply read at 5 V."""
+    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
+    run = start("luxo")
+    bus = run.buses["main"]
+    assert isinstance(bus, _AlertingBus)
+    run.run_for(0.3)
+    return run, bus
+
+
+def test_reset_after_an_input_voltage_estop_waits_for_a_supply_reading_taken_since(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # docs/operations.md "Reset after a supply dip": refused "after a supply e-stop, until a
+    # servo has reported its supply since".  Two of luxo's four servos latch their
+    # input-voltage bit (seen at once, with the state reads); no health reply arrives since:
+    # the last voltages (5 V, inside 3.5–6.2 V) are from before the dip and say nothing now.
+    run, bus = alerting(monkeypatch)
+    s = run.loop.state
+    bus.health_lost = set(bus.ids)
+    bus.voltage[:] = 3.0  # the dip, not read yet
+    for sid in bus.ids[:2]:
+        bus.raise_error(sid, INPUT_VOLTAGE)
+    run.step(2)
+    assert s.phase is LoopPhase.ESTOP
+    since = s.supply_fault_at
+    assert np.all(s.status_stamp < since)  # every supply reading is from before the dip
+    refused = run.send(Reset())
+    assert not refused.accepted
+    assert refused.reason.startswith(
+        f"no servo has reported its supply since it left 3.5–6.2 V at t = {since:.3f} s"
+    ), refused.reason
+    assert s.phase is LoopPhase.ESTOP  # nothing changed
+    bus.health_lost.clear()  # read again: still low
+    run.run_for(0.25)
+    low = run.send(Reset())
+    assert not low.accepted
+    assert low.reason.startswith("the supply reads 3.00 V, outside 3.5–6.2 V"), low.reason
+    bus.voltage[:] = 5.0  # the supply is back, and read
+    run.run_for(0.25)
+    assert run.send(Reset()).accepted
+    assert run.loop.state.phase is LoopPhase.RUNNING
+
+
+def test_a_servo_waiting_for_its_supply_rejoins_only_on_a_health_reading_taken_since(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # docs/operations.md / loop_faults.py: a servo whose input-voltage bit alone is latched
+    # waits, rebooting, until it "answers with a health reading taken since" — then it rejoins
+    # if the error is gone (power-cycled by the dip: no reboot).  Here the bit goes (the state
+    # reads say so) while its health replies are lost: no supply or temperature reading since,
+    # so it stays limp and waiting; once one arrives it rejoins, without a reboot.
+    run, bus = alerting(monkeypatch)
+    s = run.loop.state
+    i, k, sid = servo_of(run, "elbow")
+    bus.health_lost.add(sid)
+    bus.raise_error(sid, INPUT_VOLTAGE)
+    run.step(2)
+    assert s.status[i] == JointStatus.REBOOTING
+    assert s.health[i].waiting_for_supply
+    log = logged(run)
+    del bus.hardware_error[sid]  # power-cycled by the dip: back without the bit
+    run.run_for(0.6)
+    assert s.hardware_error[i] == 0  # the state reads show the bit gone ...
+    assert s.age[i] <= run.rig.safety.stale_after  # ... from a servo that answers
+    assert s.status[i] == JointStatus.REBOOTING
+    assert s.health[i].waiting_for_supply
+    assert not bus.torque_on[k]  # no health reading since: not re-armed
+    assert not [d for _, kind, d in log if kind == "fault_cleared"], log
+    bus.health_lost.clear()
+    run.run_for(0.3)
+    assert s.status[i] == JointStatus.OK
+    assert bus.torque_on[k]
+    assert bus.reboots == []
+    assert [d for _, kind, d in log if kind == "fault_cleared"] == [
+        {"joint": "elbow", "fault": "hardware_error"}
+    ]
+
+
+def test_a_joint_held_after_a_non_finite_reference_is_cleared_next_tick_and_moves_again() -> None:
+    # docs/operations.md: a non-finite reference is "never sent: … gives that servo its last
+    # finite goal …  At that tick the joint holds there", with "fault_cleared at the first
+    # tick whose command is finite" — the next one, since the joint holds finitely — and a
+    # new motion from the held pose is then accepted and starts without a jump.
+    rig = Rig("luxo")
+    rig.step(10)
+    loop, s = rig.loop, rig.loop.state
+    i = s.names.index("elbow")
+    bus, k, _ = rig.servo("elbow")
+    at_tick = s.tick_count + 4
+    _start_nan_motion(rig, ("elbow",), 5 * s.dt - 1e-9, "position")  # NaN from its 5th tick
+    rig.step(at_tick - s.tick_count)
+    last_finite = float(bus.goals[-1][k])  # the motion's last goal (joint units at the seam)
+    rig.step(1)  # the NaN tick: the guard holds the servo at its last finite goal
+    [(tick, fault)] = [(t, d) for t, d in rig.entries("fault") if d["fault"] == "non_finite"]
+    assert (tick, fault["what"]) == (at_tick, "reference")
+    assert bus.goals[-1][k] == last_finite
+    assert s.hold[i] == last_finite  # the loop holds where the servo does
+    assert s.command[i] == last_finite
+    rig.step(1)
+    assert rig.entries("fault_cleared") == [
+        (at_tick + 1, {"joint": "elbow", "fault": "non_finite"})
+    ]
+    assert s.ref[i] == last_finite
+    assert bus.goals[-1][k] == last_finite
+    out = loop.motions.goto(
+        {"elbow": last_finite + 0.2}, 1.0, "minimum_jerk", s.time, "goto", "client"
+    )
+    assert out.accepted, out.reason
+    before = len(bus.goals)
+    rig.step(50)
+    rig.assert_every_write_finite()
+    steps = np.diff([last_finite] + [g[k] for g in bus.goals[before:]])
+    bound = rig.rig.joints["elbow"].limits.velocity * s.dt
+    assert np.all(np.abs(steps) <= bound + 1e-12), steps  # from the held pose, within limits
+    assert bus.goals[-1][k] > last_finite + 0.01  # and it moves
