@@ -9,7 +9,8 @@ its probe's ping is probed again one ``probe_period`` later (:458); a servo back
 without a reset is not restored (:480); state buffers for other servos are refused (:490); a
 goal below the joint limit is sent as the limit (:552); a warm Sync Write keeps nothing it
 allocated (:580).  Seed 24: a goal current not given is the configured current limit in the
-model's unit (:609).
+model's unit (:609); after a group silence a servo is asked alone only while a full reply
+timeout of its READ still fits in the tick budget (:285).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -392,3 +393,59 @@ def test_a_goal_current_not_given_is_the_configured_current_limit(
     rig.bus.write_commands(np.zeros(2), current=[math.nan, 0.1])
     assert rig.sim.servo(1).table.get("Goal Current") == round(limit / unit)
     assert rig.sim.servo(2).table.get("Goal Current") == round(0.1 / unit)
+
+
+BAUD = 1_000_000  # [bit/s]
+BYTE = 10 / BAUD  # [s] one byte on the wire: 8N1, 10 bit-times (PROTOCOL.md conventions)
+TIMEOUT = 0.004  # [s] BusConfig.timeout: the wait beyond the wire time
+
+
+def _ask_each_after_a_dead_first_servo(budget: float) -> tuple[list[tuple[int, int, float]], float]:
+    """Three XL330s, the first dead: its followers wait for it, so nobody answers the Sync
+    Read; at the GROUP_SILENT_TICKS-th read each is asked alone.  That read's instruction
+    packets (ID, instruction, time after the read began [s] — when the packet's last byte was
+    on the line) and the length of the state block they ask [bytes], from the packets."""
+    rig = build_rig("XL330-M288", 3, fast_sync_read=False, health_period=10.0, probe_period=10.0,
+                    tick_budget=budget, baud=BAUD, timeout=TIMEOUT,
+                    return_delay=0.0)  # fmt: skip
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=1, at=rig.clock.now()))
+    for _ in range(rig.bus.GROUP_SILENT_TICKS - 1):
+        assert not rig.bus.read_state().fresh.any()
+    seen: list[tuple[int, int, float]] = []
+    lengths: set[int] = set()
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        # FF FF FD 00 ID LEN_L LEN_H INST P...: READ's and Sync Read's P are address, length
+        seen.append((packet[4], packet[7], t - t0))
+        lengths.add(packet[10] | packet[11] << 8)
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    t0 = rig.clock.now()
+    rig.bus.read_state()
+    (length,) = lengths
+    return seen, length
+
+
+@pytest.mark.parametrize("margin", [20e-6, -20e-6])
+def test_a_servo_is_asked_alone_only_while_its_whole_reply_timeout_fits_in_the_tick_budget(
+    margin: float,
+) -> None:
+    """drivers.md (silent servo): after GROUP_SILENT_TICKS silent reads each servo is asked
+    alone, "within tick_budget when set" — the next READ only while it would still end, if
+    nobody answered it, before the read's request time + tick_budget.  A READ nobody answers
+    costs the wire time of the request and of the status it waits for plus the bus's timeout
+    (e-Manual Protocol 2.0: READ is 14 bytes, its status 11 + N).  With the budget ending 20 µs
+    after the end of servo 3's READ window (counted from when servo 2's READ ended) servo 3 is
+    asked; 20 µs before it, it is not (it waits for the next GROUP_SILENT_TICKS reads)."""
+    reference, n = _ask_each_after_a_dead_first_servo(1.0)
+    assert [(sid, inst) for sid, inst, _ in reference] == [(0xFE, 0x82), (1, 0x02), (2, 0x02),
+                                                           (3, 0x02)]  # fmt: skip
+    asked_3 = reference[-1][2]
+    read_2_ended = asked_3 - 14 * BYTE  # servo 3's READ was being sent since then
+    window = (14 + 11 + n) * BYTE + TIMEOUT  # [s] servo 3's READ, were it silent
+    budget = read_2_ended + window + margin
+    seen, _ = _ask_each_after_a_dead_first_servo(budget)
+    assert seen[:3] == reference[:3]  # the same read up to servo 3's turn
+    assert ((3, 0x02) in [(sid, inst) for sid, inst, _ in seen]) is (margin > 0), (budget, seen)
