@@ -4,24 +4,38 @@ enumerate declared before one it can, an engine tick that changes only a sensor,
 ``ik.stop`` that stops IK tracking only (run of seed 23: explore.py:311); then the seed-23
 survivors of the triage: a compiled round's tick count, when the tick is compiled, the quiet
 round standing for an input nobody takes, states where time may pass forever, goals met
-mid-round, a replay under symmetry past a step that cannot fire, and the memory budget.
+mid-round, a replay under symmetry past a step that cannot fire, and the memory budget; and
+the seed-24 survivors: the budget's boundary and the estimate's parts (key values, rounds),
+a rendezvous's step error located, a frame tracked twice, fault(joint) and joined(peer) in
+engine mode, the rounds memo of a mid-sized search, and two timers of one state (also across
+the switch to the compiled tick).
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
 one path to the state a ``never:`` forbids, so the checker must report it, with that path;
 for the others the engine ticked by hand, the full search without symmetry with the trace
-replayed by ``apply_step``, counts by hand, and the documented memory estimate.
+replayed by ``apply_step``, counts by hand, the engine ticked by hand, the search on the
+engine alone for a search that switches to the compiled tick, and the documented memory
+estimate.
 """
 
 from __future__ import annotations
 
+import sys
 import textwrap
 
 import pytest
 
 from motiond.controllers.esm import Network, load_network_text
 from motiond.controllers.esm.checker import check
-from motiond.controllers.esm.engine import Engine
-from motiond.controllers.esm.explore import STATE_BYTES, EngineExplorer, explore
+from motiond.controllers.esm.engine import ClientEvent, Engine
+from motiond.controllers.esm.explore import (
+    EDGE_BYTES,
+    STATE_BYTES,
+    AnyExplorer,
+    EngineExplorer,
+    SearchBudget,
+    explore,
+)
 from motiond.controllers.esm.report import Finding
 from motiond.controllers.esm.semantics import apply_step
 from motiond.controllers.esm.tick_codegen import compiled_tick, is_compiled
@@ -348,3 +362,214 @@ def test_a_memory_budget_stops_the_search_at_its_estimate(shape: str) -> None:
     generous = check(net(shape), "any", max_memory=5.0)
     assert generous.exhaustive
     assert generous.ok
+
+
+# --- the seed-24 survivors of explore.py (issue 20 point 7) --------------------------------
+
+
+def test_a_memory_budget_of_exactly_what_the_search_holds_is_enough() -> None:
+    # SearchBudget.out_of_memory: the search stops when its estimate EXCEEDS the budget.  The
+    # estimate looked at before expanding S1 of S0 -> S1 is the whole graph's: two states and
+    # one edge (S1 is final: no successor).  A budget of exactly that is enough, one byte
+    # less is not (the estimate is that sum to the byte).
+    text = _chain(2)
+    ex = AnyExplorer(net(text))
+    whole = explore(ex, 1000)
+    assert whole.exhaustive
+    assert (len(whole.keys), whole.edges) == (2, 1)
+    assert whole.bytes == 2 * ex.state_bytes + 1 * EDGE_BYTES
+    exact = SearchBudget(1000, memory=whole.bytes)
+    assert explore(AnyExplorer(net(text)), exact).exhaustive
+    assert exact.stopped == ""
+    short = SearchBudget(1000, memory=whole.bytes - 1)
+    g = explore(AnyExplorer(net(text)), short)
+    assert not g.exhaustive
+    assert [len(lst) for lst in g.succ] == [1, 0]  # S0 expanded, S1 not
+    assert short.stopped == f"its memory budget of {(whole.bytes - 1) / 1e6:g} MB (estimated)"
+
+
+def test_a_state_of_long_values_is_estimated_larger() -> None:
+    # The estimate of a state is its key's bytes (explore._size: its tuples and frozensets two
+    # levels down, the memory tuple's values among them) plus STATE_BYTES.  The same chain
+    # with 2000-letter state names (str values in the memory) holds 2000 bytes more per
+    # name: the estimate must grow with them — by at least a quarter of them (values shared
+    # between states are counted in part) and by no more than their whole size.
+    short = AnyExplorer(net(_chain(3)))
+    long_names = _chain(3).replace("S", "S" + "x" * 2000)
+    long = AnyExplorer(net(long_names))
+    explore(short, 100)
+    explore(long, 100)
+    grown = long.state_bytes - short.state_bytes
+    extra = sys.getsizeof("S" + "x" * 2000 + "0") - sys.getsizeof("S0")  # 2000 bytes a name
+    assert extra // 4 <= grown <= extra, (grown, extra)
+
+
+def test_a_step_error_in_a_rendezvous_is_located_at_the_failing_transition() -> None:
+    # The sender's assignment leaves its range: the finding points to the sender's
+    # transition (line 6), not to the receiver's (line 9), whatever the firing order.
+    report = check(
+        net(
+            """
+            machines:
+              a:
+                states: [A, B]
+                vars: {n: "int 0..1"}
+                transitions: ["A -> B: n := n + 2; c!go", "B -> B"]
+              b:
+                states: [P, Q]
+                transitions: ["P -> Q: c?go", "Q -> Q"]
+            """
+        ),
+        "any",
+    )
+    (finding,) = [f for f in report.errors if f.kind == "step_error"]
+    assert "leaves its range 0..1" in finding.message
+    assert finding.where == "t.yaml:6", finding.where
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_frame_tracked_twice_is_still_tracked(mode: str) -> None:
+    # docs/global-control.md: the frame counts as running from ik.track until its fact or
+    # ik.stop; a second ik.track of the same frame (a new target) keeps it running, so
+    # finished(hand) may still come.
+    finding = violation(
+        """
+        machines:
+          m:
+            states: [A, B, C, D]
+            transitions: ["A -> B: ik.track(hand, cup)", "B -> C: ik.track(hand, cup)",
+                          "C -> D on finished(hand)", "D -> D"]
+        never:
+          - "m == D"
+        """,
+        mode,
+    )
+    assert [line.event for line in finding.counterexample][-1] == "finished(hand)"
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_fault_of_one_joint_without_a_kind_is_explored(mode: str) -> None:
+    # docs/global-control.md: fault(joint) waits for a driver fault of that joint, any kind.
+    finding = violation(
+        """
+        machines:
+          m:
+            states: [A, B]
+            transitions: ["A -> B on fault(shoulder)", "B -> B"]
+        never:
+          - "m == B"
+        """,
+        mode,
+    )
+    assert [line.event for line in finding.counterexample] == ["fault(shoulder)"]
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_peer_heard_again_is_explored(mode: str) -> None:
+    # docs/global-control.md §5: joined(arm) waits for the peer arm to be heard (again).
+    finding = violation(
+        """
+        inputs: {peers: [arm]}
+        machines:
+          m:
+            states: [A, B]
+            transitions: ["A -> B on joined(arm)", "B -> B"]
+        never:
+          - "m == B"
+        """,
+        mode,
+    )
+    assert [line.event for line in finding.counterexample] == ["joined(arm)"]
+
+
+def _ring(n: int, seconds: int) -> str:
+    """S0 -> S1 -> ... -> S(n-1) -> S0, each after ``seconds`` s; a client event nobody takes."""
+    steps = ", ".join(f'"S{i} -> S{(i + 1) % n} after {seconds} s"' for i in range(n))
+    states = ", ".join(f"S{i}" for i in range(n))
+    return (
+        f"inputs: {{client: [go]}}\nmachines:\n  m:\n    states: [{states}]\n"
+        f"    transitions: [{steps}]\n"
+    )
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_rounds_are_kept_for_every_memory_of_a_mid_sized_search(compiled: bool) -> None:
+    # docs/global-control.md §8: a tick's round is kept under (memory, which timers have run
+    # out) and run once; MAX_ROUND_MEMO (2^16) such keys are kept.  By hand, at 1 Hz with
+    # 3 s timers: each Si is held 3 ticks — states (Si, counted 0, 1, 2) — whose rounds are
+    # keyed (Si, not run out) twice and (Si, run out) once: 2 rounds per memory, go (taken
+    # by nobody) being the quiet round.  40 memories: 120 states, 80 rounds, well within the
+    # memo; a search that ran a round again per state would run 120.
+    network = timed_net(_ring(40, 3))
+    ex = EngineExplorer(network, compiled=compiled)
+    g = explore(ex, 10_000)
+    assert g.exhaustive
+    assert len(g.keys) == 120
+    assert ex.rounds_run == 80
+
+
+def test_the_engine_search_estimates_600_bytes_for_each_round_it_keeps() -> None:
+    # docs/global-control.md (max_memory): the graphs, estimated from the size of a state
+    # and of an edge, and the rounds an engine-mode search keeps (600 bytes each).
+    network = timed_net(_ring(40, 3))
+    ex = EngineExplorer(network, compiled=False)
+    g = explore(ex, 10_000)
+    assert ex.rounds_run == 80
+    assert g.bytes == len(g.keys) * ex.state_bytes + g.edges * EDGE_BYTES + 80 * 600
+
+
+TWO_TIMERS = """
+    inputs: {client: [go]}
+    machines:
+      m:
+        states: [A, B, C]
+        vars: {armed: bool}
+        transitions: ["A -> A on go: armed := true", "A -> B after 2 s when armed",
+                      "A -> C after 4 s", "B -> B", "C -> C"]
+    never: ["m == C", "m == B"]
+    """
+"""Two timers in A: 2 s while armed (go arms m without leaving A), 4 s in any case."""
+
+
+def _by_hand(go_at: int | None, ticks: int) -> tuple[str, tuple[int, ...]]:
+    """The engine ticked at 1 Hz with go at tick ``go_at``: m's state and the timers."""
+    engine = Engine(timed_net(TWO_TIMERS))
+    for k in range(1, ticks + 1):
+        result = engine.step([ClientEvent("go")] if k == go_at else [])
+    return result.snapshot.states["m"], engine.timer_counts
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_two_timers_of_one_state_are_both_looked_at(compiled: bool) -> None:
+    # Oracle: the engine ticked by hand.  With nothing arriving the 4 s timer runs out at
+    # tick 4 (the 2 s one never counts): A -> C.  The rounds of (A, not armed) at ticks 1-3
+    # and at tick 4 differ only in that second timer, so the search must keep them apart
+    # to find C, at tick 4 (each tick one line: go may come at any of them); B comes first
+    # with go at tick 1, at tick 3.
+    assert _by_hand(None, 3) == ("A", (0, 3))
+    assert _by_hand(None, 4)[0] == "C"
+    assert _by_hand(1, 2) == ("A", (1, 2))
+    assert _by_hand(1, 3)[0] == "B"
+    network = timed_net(TWO_TIMERS)
+    if compiled:
+        compiled_tick(network)
+    report = check(network, "engine")
+    assert report.exhaustive
+    found = {f.subject: f for f in report.errors if f.kind == "invariant"}
+    to_c = [(line.tick, line.event, line.states) for line in found["m == C"].counterexample]
+    assert to_c == [(1, "", "m=A"), (2, "", "m=A"), (3, "", "m=A"), (4, "", "m=C")]
+    to_b = [(line.tick, line.event, line.states) for line in found["m == B"].counterexample]
+    assert to_b == [(1, "client event go", "m=A"), (2, "", "m=A"), (3, "", "m=B")]
+
+
+@pytest.mark.parametrize("after", [1, 2, 3, 4, 5, 6, 8])
+def test_a_search_that_compiles_its_tick_midway_finds_the_same_graph(after: int) -> None:
+    # docs/global-control.md §8: the compiled tick runs the engine's rules, so a search that
+    # switches to it after ``after`` rounds (a round kept before the switch reused after
+    # it) finds the graph of the search on the engine alone, state for state.
+    reference = explore(EngineExplorer(timed_net(TWO_TIMERS), compiled=False), 1000)
+    ex = EngineExplorer(timed_net(TWO_TIMERS), compile_after=after)
+    g = explore(ex, 1000)
+    assert ex.switched_at is not None
+    assert g.keys == reference.keys
+    assert g.succ == reference.succ
