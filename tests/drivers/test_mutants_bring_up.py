@@ -5,14 +5,20 @@ candidate that reads back exactly the probe's bytes (bus_bring_up.py:405); the s
 names each servo's model number and firmware as read; a refused layout-check write and an
 adapter latency timer above the bus's timeout are named with the values concerned (run of
 seed 23: bus_bring_up.py:321, :393, :253); one servo failing start-up is raised as its own
-error, with what it found, not as a count of one (seed 24: bus_bring_up.py:285).
+error, with what it found, not as a count of one; the Bus Watchdog is armed at its period at
+start-up and put back at it after a reboot; a second bring-up of servos that kept their RAM
+writes no Indirect Address item that already holds its value (seed 24: bus_bring_up.py:285,
+:504, :185, :164).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
 register mapped there); the model number an XM430-W350 sends in its ping reply (e-Manual: 1020)
-and a servo the simulator keeps silent; its own control tables for where Indirect Data 1 is
-(``sim_backend/tables/dynamixel_x.json``, one layout per firmware, from the e-Manual) and its
-Present Position, which an Indirect Address left pointing at it reads through Indirect Data.
+and a servo the simulator keeps silent; the e-Manual's Bus Watchdog (X series, address 98: unit
+20 ms, 1..127 arms it, 0 — its RAM default — leaves it off); the items of each host WRITE the
+simulated firmware checks (its ``check_item`` sees every item written); its own control tables
+for where Indirect Data 1 is (``sim_backend/tables/dynamixel_x.json``, one layout per firmware,
+from the e-Manual) and its Present Position, which an Indirect Address left pointing at it
+reads through Indirect Data.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -188,3 +195,66 @@ def test_two_failed_servos_are_named_both_under_a_count() -> None:
     assert lines[0].startswith("bus sim, servo ID 1: XL330-M288 (j1) did not answer ping at ")
     assert lines[1].startswith("bus sim, servo ID 2: expected XL330-M288 (model number 1200)")
     assert len(lines) == 2
+
+
+@pytest.mark.parametrize(("period", "raw"), [(0.1, 5), (0.02, 1), (1.0, 50), (2.54, 127),
+                                             (None, 0)])  # fmt: skip
+def test_start_up_arms_the_bus_watchdog_at_its_period_in_20_ms_units(
+    period: float | None, raw: int
+) -> None:
+    rig = build_rig("XL330-M288", 2, configure=False, watchdog_period=period)
+    report = rig.bus.configure()
+    assert report.watchdog_armed is (period is not None)
+    for sid in (1, 2):
+        assert rig.sim.servo(sid).table.get("Bus Watchdog") == raw, sid
+
+
+@pytest.mark.parametrize(("period", "raw"), [(0.1, 5), (1.0, 50), (2.54, 127)])
+def test_a_rebooted_servo_gets_its_bus_watchdog_back_at_its_period(period: float, raw: int) -> None:
+    """A reboot resets the Bus Watchdog (RAM) to 0: the servo would run unguarded until
+    ``restore`` puts it back at the configured period."""
+    rig = build_rig("XL330-M288", 2, watchdog_period=period)
+    rig.bus.reboot(1)
+    rig.sim.step(1.0)  # the simulated servo boots
+    assert rig.sim.servo(1).table.get("Bus Watchdog") == 0
+    rig.bus.restore(1)
+    assert [rig.sim.servo(sid).table.get("Bus Watchdog") for sid in (1, 2)] == [raw, raw]
+
+
+def _record_writes(sim: SimulatedBus, ids: tuple[int, ...]) -> list[tuple[int, str, int]]:
+    """Each item the servos ``ids`` are asked to write from now on: (ID, item, value)."""
+    written: list[tuple[int, str, int]] = []
+    for sid in ids:
+        firmware = sim.servo(sid).firmware
+        own_rules = firmware.check_item
+
+        def record(
+            item: ItemSpec, value: int, sid: int = sid, own: Any = own_rules
+        ) -> WriteRefusal | None:
+            written.append((sid, item.name, value))
+            refusal: WriteRefusal | None = own(item, value)
+            return refusal
+
+        firmware.check_item = record  # type: ignore[method-assign]
+    return written
+
+
+def test_a_second_bring_up_leaves_an_indirect_address_map_that_is_already_right() -> None:
+    """motiond restarted while two XM430-W350 stayed powered: their Indirect Address items
+    (RAM) still map the health block.  The new bring-up reads each and writes none of them
+    (one READ each, a WRITE only for one that differs), and the health it reads through them
+    is the servos' own."""
+    rig = build_rig("XM430-W350", 2, health_period=0.01)
+    mapped = [rig.sim.servo(sid).table.get("Indirect Address 1") for sid in (1, 2)]
+    written = _record_writes(rig.sim, (1, 2))
+    again = ServoBus(rig.bus.config, serial=rig.sim.port, clock=rig.clock.now)
+    again.open()
+    again.configure()
+    assert [w for w in written if w[1].startswith("Indirect Address")] == []
+    assert [rig.sim.servo(sid).table.get("Indirect Address 1") for sid in (1, 2)] == mapped
+    supply = [5.3, 12.1]  # [V]
+    for sid, volts in zip((1, 2), supply, strict=True):
+        rig.sim.servo(sid).firmware.supply = volts
+    rig.clock.advance(0.02)
+    state = again.read_state(health=True)
+    assert state.voltage == pytest.approx(supply, abs=0.05)
