@@ -146,3 +146,113 @@ def test_a_rendezvous_whose_sides_need_two_inputs_is_named_with_both() -> None:
     (warning,) = network.warnings
     assert "would fire together but each needs its own input (go, stop)" in warning
     assert "a: A -> B on go: c!lift (t.yaml:6) + b: P -> Q on stop: c?lift (t.yaml:9)" in warning
+
+
+# --- the seed-24 survivors of compose.py (issue 20 point 7) --------------------------------
+
+
+def test_a_local_event_is_warned_at_its_own_transition() -> None:
+    # docs/global-control.md: a label only one machine uses (and no client sends) is a local
+    # event, which fires by itself; the warning names that transition's line and machine.
+    network = net(
+        """
+        machines:
+          a:
+            states: [A, B]
+            transitions: ["A -> B", "B -> A"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q on poke", "Q -> P"]
+        """
+    )
+    (warning,) = network.warnings
+    assert warning.startswith("t.yaml:8: 'on poke' is a local event of b"), warning
+
+
+def test_a_misspelt_client_event_is_refused_at_its_own_transition() -> None:
+    # A local event whose label is close to a client event's is taken for a typo: refused at
+    # the transition that uses it, with the client event meant.
+    with pytest.raises(
+        ConfigError,
+        match=r"^t\.yaml:9: .*'on stopp': 'stopp' is no client event; did you mean 'stop'",
+    ):
+        net(
+            """
+            inputs: {client: [stop]}
+            machines:
+              a:
+                states: [A, B]
+                transitions: ["A -> B", "B -> A"]
+              b:
+                states: [P, Q]
+                transitions: ["P -> Q on stopp", "Q -> P"]
+            """
+        )
+
+
+def test_a_constant_sent_that_no_receiver_takes_is_refused() -> None:
+    # docs/global-control.md: c!x and c?x rendezvous only on equal values; b takes only lift
+    # on c, so a's c!drop could never fire: refused at the line, naming what b receives.
+    with pytest.raises(
+        ConfigError, match=r"c!drop: b never receives 'drop' on 'c'.*\(it receives: lift\)"
+    ):
+        net(
+            """
+            machines:
+              a:
+                states: [A, B]
+                transitions: ["A -> B: c!lift", "B -> A: c!drop"]
+              b:
+                states: [P, Q]
+                transitions: ["P -> Q: c?lift", "Q -> P"]
+            """
+        )
+
+
+RECEIVE_AND_ASSIGN = """
+    machines:
+      a:
+        states: [A, B]
+        vars: {x: {type: "int 0..3", initial: 2}}
+        transitions: ["A -> B: c!x", "B -> B"]
+      b:
+        states: [P, Q]
+        vars: {y: "int 0..3", z: "int 0..3"}
+        transitions: ["P -> Q: c?y; {assign} := 1", "Q -> Q"]
+    never:
+      - "b == Q and b.y == 2 and b.z == 1"
+    """
+
+
+def test_a_step_may_receive_into_one_variable_and_assign_another() -> None:
+    network = net(RECEIVE_AND_ASSIGN.replace("{assign}", "z"))
+    assert reached(network)
+
+
+def test_a_variable_both_received_and_assigned_in_one_step_is_refused() -> None:
+    with pytest.raises(ConfigError, match=r"b\.y is both assigned and received in one step"):
+        net(RECEIVE_AND_ASSIGN.replace("{assign}", "y"))
+
+
+@pytest.mark.parametrize(("wanted", "meets"), [(1, True), (2, False)])
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_constant_received_from_a_computed_send_meets_only_that_value(
+    wanted: int, meets: bool, mode: str
+) -> None:
+    # docs/global-control.md: c?2 takes only the value 2.  a counts n from 0 to 1 and then
+    # sends it (c!n, computed when the step fires): c?1 meets it, c?2 never can.
+    network = net(
+        f"""
+        machines:
+          a:
+            states: [A, B]
+            vars: {{n: "int 0..3"}}
+            transitions: ["A -> A when n < 1: n := n + 1", "A -> B when n == 1: c!n", "B -> B"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q: c?{wanted}", "Q -> Q"]
+        never:
+          - "b == Q"
+        """
+    )
+    assert reached(network, mode) is meets
