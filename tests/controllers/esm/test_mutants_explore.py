@@ -377,7 +377,9 @@ def test_a_memory_budget_of_exactly_what_the_search_holds_is_enough() -> None:
     whole = explore(ex, 1000)
     assert whole.exhaustive
     assert (len(whole.keys), whole.edges) == (2, 1)
-    assert whole.bytes == 2 * ex.state_bytes + 1 * EDGE_BYTES
+    # 150 bytes an edge: explore.EDGE_BYTES's documented figure ("estimated bytes per
+    # explored edge"), the estimate being states x (key + STATE_BYTES) + edges x 150
+    assert whole.bytes == 2 * ex.state_bytes + 1 * 150
     exact = SearchBudget(1000, memory=whole.bytes)
     assert explore(AnyExplorer(net(text)), exact).exhaustive
     assert exact.stopped == ""
