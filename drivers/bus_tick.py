@@ -281,15 +281,16 @@ class Tick:
 
     def _ask_each(self, block: ReadBlock, res: GroupReadResult, t_request: float) -> list[int]:
         """One READ of the state block to each servo of ``res.missing``, in order, while the
-        tick budget (when set) still fits one more; the replies go into ``res``.  Returns the
-        servos that did not answer their own READ (a corrupt answer is not silence)."""
+        tick budget (when set) still fits one more — its wait for the late reply of the READ
+        before it that failed included; the replies go into ``res``.  Returns the servos that
+        did not answer their own READ (a corrupt answer is not silence)."""
         budget = self.ctx.config.tick_budget
         deadline = math.inf if budget is None else t_request + budget
         cost = self.ctx.port.budget.reply_timeout(14, block.length + 11)
         silent: list[int] = []
         for k, sid in enumerate(list(res.missing)):
             now = self.ctx.clock()
-            if k and now + cost > deadline:
+            if k and now + self.ctx.wire.settle_wait() + cost > deadline:
                 break  # the rest are asked after the next GROUP_SILENT_TICKS silent reads
             try:
                 reply = self.ctx.wire.read(sid, block.address, block.length)  # drops late bytes

@@ -324,6 +324,11 @@ class Wire:
         window = max(p.last_timeout / 1000.0, LATE_REPLY_SETTLE)
         self._suspect_until = max(self._suspect_until, p.now() + window)
 
+    def settle_wait(self) -> float:
+        """How long a read or write begun now first waits for a failed transaction's late
+        reply [s] (:meth:`suspect`; 0 when the wire is not suspect) — part of its cost."""
+        return max(0.0, self._suspect_until - self.port.now())
+
     def _begin(self, replies: int = 1, *, drain: bool = False) -> None:
         p = self.port
         if not p.is_open:
