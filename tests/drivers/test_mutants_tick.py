@@ -10,7 +10,8 @@ without a reset is not restored (:480); state buffers for other servos are refus
 goal below the joint limit is sent as the limit (:552); a warm Sync Write keeps nothing it
 allocated (:580).  Seed 24: a goal current not given is the configured current limit in the
 model's unit (:609); after a group silence a servo is asked alone only while a full reply
-timeout of its READ still fits in the tick budget (:285).
+timeout of its READ still fits in the tick budget (:285); an extended-position goal more than
+16 turns out or below zero reaches its servo in all four bytes (:628).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -449,3 +450,17 @@ def test_a_servo_is_asked_alone_only_while_its_whole_reply_timeout_fits_in_the_t
     seen, _ = _ask_each_after_a_dead_first_servo(budget)
     assert seen[:3] == reference[:3]  # the same read up to servo 3's turn
     assert ((3, 0x02) in [(sid, inst) for sid, inst, _ in seen]) is (margin > 0), (budget, seen)
+
+
+@pytest.mark.parametrize("goal", [-10.0, 125.0, -125.0, 300.0, 0.5])
+def test_an_extended_position_goal_reaches_its_servo_in_all_four_bytes(goal: float) -> None:
+    """e-Manual XM430-W350, Operating Mode 4 (extended position): Goal Position (116, 4 bytes,
+    little-endian) spans -1 048 575..1 048 575 — 256 turns each way, negative in two's
+    complement.  Goals below zero and beyond 16 turns (65 536 counts) need the upper two
+    bytes; the simulator's own packet parser and control table read the value back."""
+    rig = build_rig("XM430-W350", 2, servo_kwargs={"mode": CommandMode.EXTENDED_POSITION})
+    assert rig.sim.servo(1).table.get("Operating Mode") == 4
+    rig.bus.enable_torque()
+    rig.bus.write_commands(np.array([goal, -goal]))
+    for sid, q in ((1, goal), (2, -goal)):
+        assert rig.sim.servo(sid).table.get("Goal Position") == 2048 + round(q / FOUR_K), sid
