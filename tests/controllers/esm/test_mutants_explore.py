@@ -575,3 +575,54 @@ def test_a_search_that_compiles_its_tick_midway_finds_the_same_graph(after: int)
     assert ex.switched_at is not None
     assert g.keys == reference.keys
     assert g.succ == reference.succ
+
+
+@pytest.mark.parametrize("bound", [2, 3, 4])
+def test_a_bounded_motion_ends_within_its_bound(bound: int) -> None:
+    # docs/global-control.md §4 ends_within: a bounded motion raises finished or failed at
+    # most its bound after it starts (any tick up to then); at its last tick its end is the
+    # only input.  wave starts at tick 1 (A -> B), B's 5 s timer would run out at tick 6:
+    # ending within 2-4 s, wave always ends first, so C is never reached and the latest
+    # finished(wave) comes at tick 1 + bound.
+    network = timed_net(
+        f"""
+        machines:
+          m:
+            states: [A, B, C, D]
+            transitions: ["A -> B: motion.play(wave)", "B -> C after 5 s",
+                          "B -> D on finished(wave)", "C -> C", "D -> D"]
+        ends_within: {{wave: {bound} s}}
+        never: ["m == C"]
+        whenever: ["m == B then m == D within {bound} s"]
+        """
+    )
+    report = check(network, "engine")
+    assert report.exhaustive
+    assert [f.kind for f in report.errors] == []
+    late = timed_net(
+        f"""
+        machines:
+          m:
+            states: [A, B, D]
+            transitions: ["A -> B: motion.play(wave)", "B -> D on finished(wave)", "D -> D"]
+        ends_within: {{wave: {bound} s}}
+        whenever: ["m == B then m == D within {bound - 1} s"]
+        """
+    )
+    (finding,) = [f for f in check(late, "engine").errors if f.kind == "response"]
+    assert finding.counterexample[-1].event == "finished(wave)"
+    assert finding.counterexample[-1].tick == 1 + bound
+
+
+def test_the_rounds_memo_stops_growing_at_its_bound(monkeypatch: pytest.MonkeyPatch) -> None:
+    # MAX_ROUND_MEMO bounds the keys whose rounds are kept; beyond it a round from a new key
+    # is run again each time it is needed.  The bound at 300 keys (patched; 2^16 in use),
+    # on the 3 s ring of 200 memories: the first 150 memories' keys (2 each, in the order
+    # the search meets them) are kept — 2 rounds each; each of the other 50 is run once per
+    # state — 3 each.  By hand: 150 x 2 + 50 x 3 = 450 rounds, 600 states.
+    monkeypatch.setattr("motiond.controllers.esm.explore.MAX_ROUND_MEMO", 300)
+    ex = EngineExplorer(timed_net(_ring(200, 3)), compiled=False)
+    g = explore(ex, 10_000)
+    assert g.exhaustive
+    assert len(g.keys) == 600
+    assert ex.rounds_run == 450
