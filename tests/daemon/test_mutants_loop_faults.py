@@ -3,9 +3,12 @@ unchecked: a stale fault stays open while its servo stays silent (loop_faults.py
 stall again before the re-arm is a host stall again, and the re-arm waits ``reboot.settle``
 from the latest clear (:241–243); the host-stall message gives the configured Bus Watchdog in
 ms (:271); ``Reset`` after an input-voltage e-stop waits for a supply reading taken since
-(:287); a servo waiting for its supply rejoins only on a health reading taken since (:394);
-a non-finite reference is held at the last finite goal and cleared at the next tick
-(:458, :501).  (Line numbers of commit f07573f.)
+(:287); a servo waiting for its supply rejoins only on a health reading taken since (:394),
+waits on while that reading is still low (:397), and is rebooted at once when another error
+bit comes up (:400); a non-finite reference is held at the last finite goal and cleared at the
+next tick (:458, :501); a port found again during an e-stop with ``then: torque_off`` leaves
+its joints limp (:555); a servo's own Bus Watchdog trip is named in its fault (:568).  (Line
+numbers of commit f07573f.)
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -29,7 +32,7 @@ import pytest
 from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
-from motiond.daemon.service import Reset
+from motiond.daemon.service import EStop, Reset
 from tests.daemon import rig_support
 from tests.daemon.rig_support import Running, load, start
 from tests.daemon.sim_support import SimRig, without_feedforward
@@ -267,3 +270,96 @@ def test_a_joint_held_after_a_non_finite_reference_is_cleared_next_tick_and_move
     bound = rig.rig.joints["elbow"].limits.velocity * s.dt
     assert np.all(np.abs(steps) <= bound + 1e-12), steps  # from the held pose, within limits
     assert bus.goals[-1][k] > last_finite + 0.01  # and it moves
+
+
+def test_a_servo_waiting_for_a_supply_still_low_waits_on_and_is_rebooted_once_it_is_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # docs/operations.md: the input-voltage bit alone "stays latched in the servo until a
+    # reboot … its reboot waits — no reboot spent — until the servo answers with a health
+    # reading taken since, its own supply reading inside the shutdown band".  Health readings
+    # since the wait at 3.0 V (below luxo's 3.5 V) with the bit still latched: it waits on —
+    # limp, not re-armed, nothing cleared; at 5.0 V it is rebooted once and re-armed.
+    run, bus = alerting(monkeypatch)
+    s = run.loop.state
+    i, k, sid = servo_of(run, "elbow")
+    bus.voltage[k] = 3.0  # its own supply dipped (its bus-mates' did not: no e-stop)
+    bus.raise_error(sid, INPUT_VOLTAGE)
+    run.step(2)
+    assert s.health[i].waiting_for_supply
+    log = logged(run)
+    for _ in range(round(1.0 * run.rig.loop.rate)):  # five health reads at 3.0 V
+        run.step()
+        assert s.status[i] == JointStatus.REBOOTING
+    assert s.status_stamp[i] > s.health[i].supply_wait  # read since it began waiting
+    assert s.voltage[i] == 3.0
+    assert s.health[i].waiting_for_supply
+    assert not bus.torque_on[k]
+    assert bus.reboots == []
+    assert not [d for _, kind, d in log if kind in ("fault", "fault_cleared")], log
+    bus.voltage[k] = 5.0
+    run.run_for(0.6)
+    assert bus.reboots == [sid]
+    assert s.status[i] == JointStatus.OK
+    assert bus.torque_on[k]
+    assert s.phase is LoopPhase.RUNNING
+
+
+def test_a_servo_waiting_for_its_supply_is_rebooted_at_once_when_another_error_comes_up(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # loop_faults.py's wait: reboot "if the supply is back in range (or other error bits came
+    # up)" — waiting is for the input-voltage bit alone; an overload (0x20) on top of it is
+    # a hardware error now, supply low or not (docs/operations.md: rebooted within the budget).
+    run, bus = alerting(monkeypatch)
+    s = run.loop.state
+    i, k, sid = servo_of(run, "elbow")
+    bus.voltage[k] = 3.0
+    bus.raise_error(sid, INPUT_VOLTAGE)
+    run.run_for(0.5)
+    assert s.health[i].waiting_for_supply
+    assert bus.reboots == []
+    log = logged(run)
+    bus.raise_error(sid, INPUT_VOLTAGE | 0x20)
+    run.step(2)
+    assert bus.reboots == [sid]
+    [fault] = [d for _, kind, d in log if kind == "fault"]
+    assert (fault["joint"], fault["fault"]) == ("elbow", "hardware_error")
+    assert str(fault["message"]).startswith("error bits 0x21; rebooting"), fault
+
+
+def test_a_servo_tripping_its_bus_watchdog_alone_is_named_in_its_fault() -> None:
+    # docs/operations.md: one servo's Bus Watchdog trip, its bus-mates fine, is that servo's
+    # hardware error (rebooted); the fault says what the drivers found.
+    run = start("luxo")
+    run.run_for(0.1)
+    log = logged(run)
+    bus = run.buses["main"]
+    _, _, sid = servo_of(run, "shoulder")
+    bus.raise_error(sid, WATCHDOG_TRIPPED)
+    run.run_for(0.3)
+    [fault] = [d for _, kind, d in log if kind == "fault"]
+    assert (fault["joint"], fault["fault"]) == ("shoulder", "hardware_error")
+    assert fault["message"] == "Bus Watchdog tripped; rebooting", fault
+    assert bus.reboots == [sid]
+
+
+def test_a_port_reopened_during_an_estop_with_then_torque_off_leaves_the_joints_limp() -> None:
+    # docs/operations.md: after an e-stop with shutdown.then: torque_off the joints stay limp
+    # until Reset; a lost port found again meanwhile is re-verified, but its joints are not
+    # re-armed (limp, "off") — a torque-on now would stiffen an e-stopped rig.
+    run = start("luxo")
+    assert run.rig.shutdown.then == "torque_off"
+    run.run_for(0.2)
+    s = run.loop.state
+    bus = run.buses["main"]
+    assert run.send(EStop()).accepted
+    assert not bus.torque_on.any()
+    bus.unplugged = True
+    run.run_for(0.1)
+    assert np.all(s.status == JointStatus.LOST)
+    bus.unplugged = False
+    run.run_for(run.rig.watchdog.port_retry + 0.2)
+    assert np.all(s.status == JointStatus.OFF)
+    assert not bus.torque_on.any()
+    assert s.phase is LoopPhase.ESTOP

@@ -8,19 +8,22 @@ not turn a disabled joint into an ``off`` one that the next torque-on would arm;
 goes while the rig is torqued off is as lost as one that goes while it runs, and an arm
 that meets a lost port leaves its joint lost (loop_servos.py:61, run of seed 23); a torque-on
 re-arms the off joints only, so joints already on mid-motion get the very goals they would
-without it (loop_servos.py:108, run of seed 24).  Ideal servos in virtual time
+without it (loop_servos.py:108, run of seed 24); an e-stop holds stiff with ``shutdown.then:
+hold`` and goes limp with ``torque_off`` (:143).  Ideal servos in virtual time
 (tests/daemon/ideal_bus.py).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import numpy.typing as npt
 import pytest
 
-from motiond.daemon.control_loop import JointStatus
-from motiond.daemon.service import Torque
-from tests.daemon.rig_support import Running, start
+from motiond.daemon.control_loop import JointStatus, LoopPhase
+from motiond.daemon.service import EStop, Torque
+from tests.daemon.rig_support import Running, load, start
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -153,3 +156,32 @@ def test_torque_on_leaves_joints_already_on_as_they_are_mid_motion() -> None:
     assert len(with_command) == len(without)
     for n, (a, b) in enumerate(zip(with_command, without, strict=True)):
         assert np.array_equal(a, b), (n, a, b)
+
+
+def test_an_estop_with_then_hold_keeps_every_joint_stiff_at_its_present_pose() -> None:
+    # docs: EStop is "torque off (or hold, per config) at once"; with shutdown.then: hold the
+    # servos keep their torque and hold where they are, the joints stay ok; with torque_off
+    # every servo goes limp.
+    for then in ("hold", "torque_off"):
+        rig = load("luxo")
+        run = start(dataclasses.replace(rig, shutdown=dataclasses.replace(rig.shutdown, then=then)))
+        run.run_for(0.2)
+        s = run.loop.state
+        bus = run.buses["main"]
+        k = s.names.index("elbow")
+        out = run.loop.motions.goto(
+            {"elbow": float(s.ref[k]) + 0.3}, 1.0, "minimum_jerk", s.time, "goto", "client"
+        )
+        assert out.accepted, out.reason
+        run.run_for(0.3)
+        assert run.send(EStop()).accepted
+        at = bus.position.copy()
+        run.run_for(0.5)
+        assert s.phase is LoopPhase.ESTOP
+        if then == "hold":
+            assert bus.torque_on.all()
+            assert np.all(s.status == JointStatus.OK)
+            np.testing.assert_allclose(bus.position, at, atol=0.01)  # held where it was
+        else:
+            assert not bus.torque_on.any()
+            assert np.all(s.status == JointStatus.OFF)
