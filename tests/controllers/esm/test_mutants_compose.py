@@ -22,6 +22,7 @@ import pytest
 from motiond.controllers.config_source import ConfigError
 from motiond.controllers.esm import Network, load_network_text
 from motiond.controllers.esm.checker import check
+from motiond.controllers.esm.engine import ClientEvent, Engine
 
 
 def net(text: str) -> Network:
@@ -256,3 +257,37 @@ def test_a_constant_received_from_a_computed_send_meets_only_that_value(
         """
     )
     assert reached(network, mode) is meets
+
+
+def test_the_copies_of_a_composite_states_timer_share_one_counter() -> None:
+    # docs/global-control.md "Composite states": a timer on a transition leaving a composite
+    # state counts from entering it, the copies (one per leaf) sharing one counter.  Lit ->
+    # Lit after 2 s re-enters Lit at Lit.Dim at ticks 2, 4, ... (1 Hz); with up at tick 3 the
+    # lamp is in Lit.Bright for one tick, re-entered 2 s after tick 2, at tick 4 — not at
+    # once, as a counter of its own in Lit.Bright (counting since tick 1) would have it.
+    network = load_network_text(
+        textwrap.dedent(
+            """
+            inputs: {client: [up]}
+            machines:
+              lamp:
+                states: [Idle, Lit]
+                initial: Lit
+                composite:
+                  Lit:
+                    states: [Dim, Bright]
+                    transitions: ["Dim -> Bright on up", "Bright -> Bright"]
+                transitions:
+                  - "Lit -> Lit after 2s"
+            """
+        ),
+        "t.yaml",
+        rate_hz=1.0,
+    )
+    engine = Engine(network)
+    states = [
+        engine.step([ClientEvent("up")] if tick == 3 else []).snapshot.states["lamp"]
+        for tick in range(1, 7)
+    ]
+    assert states == ["Lit.Dim", "Lit.Dim", "Lit.Bright", "Lit.Dim", "Lit.Dim", "Lit.Dim"]
+    assert len(engine.timer_counts) == 1  # one counter for both copies
