@@ -515,8 +515,11 @@ class Tick:
         Raises:
             ValueError: Wrong length or a non-finite goal (naming the joint); nothing is sent.
             UnsupportedOperation: Currents for servos whose mode takes none.
+            ConfigurationError: Start-up has not run (the goal registers are not laid out).
         """
         ctx = self.ctx
+        if not ctx.configured:
+            raise ConfigurationError("call configure() before write_commands()", bus=ctx.name)
         q = np.asarray(position, dtype=np.float64)
         n = len(ctx.ids)
         if q.ndim != 1 or q.shape[0] != n:
