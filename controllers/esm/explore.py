@@ -28,7 +28,7 @@ from .engine import (
     Rejection,
     SensorSample,
 )
-from .model import Network, Step
+from .model import Network, Step, Transition
 from .semantics import StepError, apply_step
 from .step_index import StepIndex
 from .symmetry import Symmetry
@@ -272,7 +272,7 @@ class Explorer:
     def step_error(self, exc: StepError, state: int, edge: Edge) -> None:
         key = ("step_error", exc.step.label)
         if key not in self.troubles:
-            t = exc.step.members[0]
+            t = _failing_member(exc)
             self.troubles[key] = Trouble(
                 "step_error",
                 exc.step.label,
@@ -294,6 +294,19 @@ class Explorer:
 
     def successors(self, key: Hashable, state: int) -> list[tuple[Edge, Hashable]]:
         raise NotImplementedError
+
+
+def _failing_member(exc: StepError) -> Transition:
+    """The transition of a step whose assignment failed — its own, or the receive of a
+    rendezvous into its variable — else the step's first (a step of a rendezvous or of a
+    shared event has one per machine)."""
+    w = exc.write
+    for t in exc.step.members:
+        if w is not None and (
+            any(x is w for x in t.writes) or any(slot == w.slot for _, slot, _ in t.receives)
+        ):
+            return t
+    return exc.step.members[0]
 
 
 _IK = "ik:"  # marks a running entry as IK tracking of that frame (not an identifier)

@@ -21,10 +21,11 @@ __all__ = ["StepError", "apply_step"]
 class StepError(ValueError):
     """A step could not fire: an assigned value left its range, or an expression failed."""
 
-    def __init__(self, step: Step, message: str) -> None:
+    def __init__(self, step: Step, message: str, write: Write | None = None) -> None:
         super().__init__(f"{message} in {step.describe()}")
         self.step = step
         self.message = message
+        self.write = write  # the assignment that failed (None: not an assignment)
 
 
 def apply_step(
@@ -72,10 +73,10 @@ def _value(step: Step, w: Write, mem: Sequence[Value]) -> Value:
     try:
         v = w.fn(mem)
     except ZeroDivisionError:
-        raise StepError(step, "division by zero") from None
+        raise StepError(step, "division by zero", w) from None
     lo = w.lo
     if lo is not None and not (lo <= v <= w.hi):  # type: ignore[operator]
-        raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}")
+        raise StepError(step, f"{w.target} := {v} leaves its range {lo}..{w.hi}", w)
     return v
 
 

@@ -223,6 +223,31 @@ def test_an_int_leaving_its_range_is_an_error_with_its_path() -> None:
     assert len(err.counterexample) == 3  # two ups succeed, the third one overflows
 
 
+RENDEZVOUS_OVERFLOW = """
+    machines:
+      a:
+        states: [A, B]
+        vars: {x: {type: "int 0..3", initial: 3}}
+        transitions: ["A -> B: c!x", "B -> B"]
+      b:
+        states: [P, Q]
+        vars: {y: "int 0..1", n: "int 0..1"}
+        transitions: ["P -> Q: c?y", "Q -> Q"]
+    """
+
+
+@pytest.mark.parametrize("receive", ["c?y", "n := n + 2; c?y"])
+def test_a_step_error_in_a_rendezvous_is_located_at_the_failing_side(receive: str) -> None:
+    # A rendezvous is one step of two transitions (a's on line 6, b's on line 10): its error
+    # points to the one whose assignment leaves its range — here the receiver's, by its own
+    # assignment or by the value it receives — not to the step's first member (a's line,
+    # as before: the mutation run's explore.py:275 survivor showed the location unchecked).
+    report = check(net(RENDEZVOUS_OVERFLOW.replace('"P -> Q: c?y"', f'"P -> Q: {receive}"')))
+    (err,) = errors(report, "step_error")
+    assert "leaves its range 0..1" in err.message
+    assert err.where == "t.yaml:10"
+
+
 def test_load_warnings_and_the_configs_budget_reach_the_report() -> None:
     network = net("""
         machines:

@@ -408,7 +408,7 @@ def test_a_state_of_long_values_is_estimated_larger() -> None:
 
 def test_a_step_error_in_a_rendezvous_is_located_at_the_failing_transition() -> None:
     # The sender's assignment leaves its range: the finding points to the sender's
-    # transition (line 6), not to the receiver's (line 9), whatever the firing order.
+    # transition (line 6), not to the receiver's (line 9).
     report = check(
         net(
             """
