@@ -6,7 +6,9 @@ late Fast Sync Read reply naming another servo, a frame too short for its error 
 family's group read called as :class:`Wire` declares it (arguments by name, the options keyword
 only), and a group read result before any read; a port clock reading below zero; a READ's late
 reply of another length landing in the next READ's window; a Sync Read's answers behind three
-stray packets per servo asked (seed 24: wire.py:762, :145, :313, :437, :636).
+stray packets per servo asked; a timeout's message naming its reply window; a write without a
+reply taken at either Status Return Level; a Feetech ping's model number (seed 24: wire.py:762,
+:145, :313, :437, :636, :353, :493, :988).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -15,7 +17,9 @@ Protocol 1.0 reports at address 0, and the e-Manual's Protocol 1.0 instruction p
 Length byte = parameters + 2; a WRITE's parameters are the address and the data: n + 3 <= 255),
 the unmodified SDKs' own GroupSyncRead on the same port (another user holding it busy), and
 the simulator's line schedule (status packets injected at known byte-times, late replies), the
-simulated servos' own control-table bytes.
+simulated servos' own control-table bytes, the reply window's closed form (wire time of request
+and reply + return delays + the bus's timeout, drivers/timing.py), the e-Manual's Status Return
+Level (1: only READ and PING are answered; 2: all), and the unmodified scservo_sdk's own ping.
 """
 
 from __future__ import annotations
@@ -691,3 +695,62 @@ def test_a_sync_read_takes_the_answers_behind_three_stray_packets_per_servo_aske
     assert {i: res.replies[i].data for i in ids} == {
         i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
     }
+
+
+def test_a_timeout_names_its_reply_window_in_milliseconds() -> None:
+    """A bus with a 20 ms ``timeout`` (a slow adapter): a READ of 4 bytes from a silent XL330
+    waited the request (14 bytes) and the reply (11 + 4) on the wire at 1 Mbit/s, 10 µs a
+    byte, plus the timeout — 20.29 ms — and says so."""
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.020), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    window = (14 + 11 + 4) * BYTE_TIME + 0.020  # [s]
+    with pytest.raises(BusTimeout, match=r"^bus sim, servo ID 1: no status packet for read 4 B "
+                       r"@ 132 within 20\.29 ms; ") as err:  # fmt: skip
+        wire.read(1, PRESENT_POSITION_X, 4)
+    assert err.value.timeout == pytest.approx(window, abs=1e-9)
+
+
+def test_a_write_without_reply_is_taken_at_either_status_return_level() -> None:
+    """Status Return Level (e-Manual, XL330 address 68) is written without waiting for a
+    reply: at level 2 the servo does answer that write (its packet is dropped before the next
+    READ, which gets its own answer); at level 1 it answers nothing.  Each write is taken."""
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)])
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    servo = sim.servo(1)
+    level = servo.info.table.items["Status Return Level"].address
+    assert level == 68
+    sent = sim.packets
+    wire.write_no_reply(1, level, bytes([1]))
+    assert servo.table.get("Status Return Level") == 1
+    assert wire.read(1, PRESENT_POSITION_X, 4).data == servo.read(PRESENT_POSITION_X, 4)
+    with pytest.raises(BusTimeout):  # level 1: a WRITE is not answered
+        wire.write(1, LED_X, bytes([1]))
+    wire.write_no_reply(1, level, bytes([2]))
+    assert servo.table.get("Status Return Level") == 2
+    assert wire.write(1, LED_X, bytes([1])) == 0  # level 2 again: answered, no error bits
+    assert servo.table.get("LED") == 1
+    assert sim.packets == sent + 5
+
+
+def test_a_feetech_ping_names_the_model_number_the_sdk_reads() -> None:
+    """An STS3215 (Model Number at 3, two bytes little-endian: 777, PROTOCOL.md): the wire's
+    ping reply and the start-up report name what the unmodified scservo_sdk's ping reads."""
+    wire, _ = _feetech_wire()
+    assert scservo_sdk.SCS_GETEND() == 0  # the SDK's byte order: little-endian (STS)
+    number, result, _ = scservo_sdk.protocol_packet_handler().ping(wire.port, 1)
+    assert (number, result) == (777, scservo_sdk.COMM_SUCCESS)
+    assert wire.ping(1).model_number == number
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "sts3215")], clock=clock)
+    cfg = BusConfig(port="sim", protocol=Protocol.FEETECH,
+                    servos=(ServoConfig(1, "STS3215", joint="j1"),))  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    assert bus.configure().servos[0].model_number == 777
