@@ -11,7 +11,8 @@ goal below the joint limit is sent as the limit (:552); a warm Sync Write keeps 
 allocated (:580).  Seed 24: a goal current not given is the configured current limit in the
 model's unit (:609); after a group silence a servo is asked alone only while a full reply
 timeout of its READ still fits in the tick budget (:285); an extended-position goal more than
-16 turns out or below zero reaches its servo in all four bytes (:628).
+16 turns out or below zero reaches its servo in all four bytes (:628); a servo that refuses the
+read of its Hardware Error Status after an alert does not make the state read raise (:386).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -464,3 +465,25 @@ def test_an_extended_position_goal_reaches_its_servo_in_all_four_bytes(goal: flo
     rig.bus.write_commands(np.array([goal, -goal]))
     for sid, q in ((1, goal), (2, -goal)):
         assert rig.sim.servo(sid).table.get("Goal Position") == 2048 + round(q / FOUR_K), sid
+
+
+@pytest.mark.parametrize("number", [1, 4, 7])  # Result Fail, Data Range, Access Error
+def test_an_alert_whose_hardware_error_read_is_refused_leaves_the_state_read_standing(
+    number: int,
+) -> None:
+    """The alert bit in a state reply makes the tick read Hardware Error Status at once
+    (drivers.md).  A servo that answers that READ with an error number refuses it (e-Manual
+    status packet: bits 0-6): the read raises nothing (read_state raises PortLost only,
+    drivers.md API table) — the state is taken, the alert reported, and the servo stays in."""
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0)
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    rig.sim.step(0.01)
+    rig.sim.faults = _ErrorNumber(2, number, skip=1)  # the state reply as sent, then refusals
+    state = rig.bus.read_state(health=False)
+    assert state.fresh.all()
+    assert state.error_byte[1] & 0x80  # the alert, with the refusal's number
+    assert state.faults[1] & Fault.HARDWARE_ALERT
+    assert state.position[1] == pytest.approx(rig.truth(2), abs=2 * FOUR_K)
+    state = rig.bus.read_state(health=False)  # still in the group read
+    assert state.fresh.all()
