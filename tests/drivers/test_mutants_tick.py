@@ -12,7 +12,8 @@ allocated (:580).  Seed 24: a goal current not given is the configured current l
 model's unit (:609); after a group silence a servo is asked alone only while a full reply
 timeout of its READ still fits in the tick budget (:285); an extended-position goal more than
 16 turns out or below zero reaches its servo in all four bytes (:628); a servo that refuses the
-read of its Hardware Error Status after an alert does not make the state read raise (:386).
+read of its Hardware Error Status after an alert does not make the state read raise (:386); a
+read whose restore of one rebooted servo used up ``restore_budget`` starts no other's (:200).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -487,3 +488,65 @@ def test_an_alert_whose_hardware_error_read_is_refused_leaves_the_state_read_sta
     assert state.position[1] == pytest.approx(rig.truth(2), abs=2 * FOUR_K)
     state = rig.bus.read_state(health=False)  # still in the group read
     assert state.fresh.all()
+
+
+class _LostWriteReplies(FaultInjector):
+    """Servo ``servo_id``'s status packets without parameters (its answers to writes, 11
+    bytes in Protocol 2.0) are lost ``lose`` in a row, then one gets through: each write to it
+    is answered at its ``lose + 1``-th try (a line that drops that servo's short packets)."""
+
+    def __init__(self, servo_id: int, lose: int) -> None:
+        super().__init__()
+        self.servo_id, self.lose, self.seen = servo_id, lose, 0
+
+    def transform(self, bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
+        out: list[Reply] = []
+        for r in super().transform(bus, replies, t):
+            if r.servo_id == self.servo_id and len(r.data) == 11:
+                self.seen += 1
+                if self.seen % (self.lose + 1):
+                    continue
+            out.append(r)
+        return out
+
+
+def _first_read_after_two_reboots(budget: float) -> tuple[float, list[tuple[float, int, bytes]]]:
+    """Servos 2 and 3 of three XL330s rebooted and booted, before the loop's first tick (so a
+    write is retried for STARTUP_PATIENCE); servo 2 answers each write at its 21st try (~0.19 s
+    each).  The first state read: when it began [s] and its packets (time, ID, bytes)."""
+    rig = build_rig("XL330-M288", 3, fast_sync_read=False, health_period=10.0,
+                    restore_budget=budget, watchdog_period=0.1)  # fmt: skip
+    rig.bus.reboot(2)
+    rig.bus.reboot(3)
+    rig.sim.step(1.0)  # booted: RAM at its defaults
+    rig.sim.faults = _LostWriteReplies(2, lose=20)
+    log: list[tuple[float, int, bytes]] = []
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        log.append((rig.clock.now(), packet[4], bytes(packet)))
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    t0 = rig.clock.now()
+    rig.bus.read_state()
+    return t0, log
+
+
+def test_a_read_that_used_up_its_restore_budget_on_one_servo_starts_no_other() -> None:
+    """``restore_budget`` is the time a state read may spend restoring rebooted servos' RAM
+    settings (BusConfig; at least one transaction): a read that spent it on one servo's
+    restore leaves the next rebooted servo's for the next read.  Servo 2's slow restore
+    (its writes retried) takes ~1.5 s; with a budget of 5 s servo 3's restore follows in the
+    same read; with a budget that runs out during servo 2's last write, it does not."""
+    t0, log = _first_read_after_two_reboots(5.0)
+    to_3 = [t for t, sid, _ in log if sid == 3]
+    assert to_3  # the contrast: within the budget, servo 3's restore comes next
+    turned_to_3 = to_3[0] - t0  # [s] spent before it, on servo 2's restore
+    last_write = [p for _, sid, p in log if sid == 2][-1]
+    last_write_began = next(t for t, sid, p in log if sid == 2 and p == last_write) - t0
+    budget = turned_to_3 - 0.1  # inside servo 2's last write (~0.19 s of tries)
+    assert last_write_began < budget
+    t0, log = _first_read_after_two_reboots(budget)
+    assert [p for _, sid, p in log if sid == 2][-1] == last_write  # servo 2's restore done
+    assert [sid for _, sid, _ in log if sid == 3] == []  # servo 3's waits
