@@ -5,7 +5,9 @@ called recovered, ``stats.recoveries`` counts recoveries, and the Bus Watchdog i
 period (a survivor of the run of 21 Dec 2026, 13:28: a positive period disarmed it), and a
 servo whose alarm release failed is not later taken for one that reset (bus_recovery.py:136);
 and a servo whose Torque Enable reads back anything but the 1 written is not called armed
-(bus_recovery.py:310, seed 24: a value above 1 passed).
+(bus_recovery.py:310, seed 24: a value above 1 passed); an AX-12A reporting only Angle Limit
+Error is armed — the bit is no hardware error — unless its Alarm Shutdown takes it
+(bus_recovery.py:316, seed 24: any status bit was taken for one).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -191,3 +193,34 @@ def test_a_reboot_recovery_whose_torque_enable_reads_back_another_value_is_no_re
     err = rig.bus.recovery_error
     assert isinstance(err, ServoHardwareError)
     assert f"Torque Enable reads {value} after writing 1" in str(err)
+
+
+ANGLE_LIMIT_ERROR = 0x02  # AX-12A status error bit 1 (e-Manual)
+
+
+@pytest.mark.parametrize("shutdown", [0x24, 0x24 | ANGLE_LIMIT_ERROR])
+def test_an_ax_reporting_angle_limit_error_is_armed_unless_its_alarm_shutdown_takes_it(
+    shutdown: int,
+) -> None:
+    """e-Manual AX-12A: error bit 1, Angle Limit Error, is set while Goal Position lies outside
+    CW..CCW Angle Limit — here its CW limit raised to 600 after start-up (another tool) while
+    the shaft rests at 512, so torque-on's goal := present is outside.  It is no hardware
+    error: with the factory Alarm Shutdown (0x24: overheating, overload) the servo holds
+    torque, reads back armed and is armed, the angle limit reported; with bit 1 in its Alarm
+    Shutdown it shuts down (Torque Limit 0) and is not."""
+    rig = build_rig("AX-12A", 1, positions=[0.0], servo_kwargs={"shutdown": shutdown})
+    sim = rig.sim.servo(1)
+    assert sim.table.get("Shutdown") == shutdown
+    assert sim.table.get("Present Position") == 512
+    sim.table.set("CW Angle Limit", 600)
+    if shutdown & ANGLE_LIMIT_ERROR:
+        with pytest.raises(ServoHardwareError, match=r"servo ID 1: .*not armed: Torque Limit "
+                                                     r"reads 0"):  # fmt: skip
+            rig.bus.enable_torque()
+        return
+    rig.bus.enable_torque()  # not refused
+    assert sim.table.get("Torque Enable") == 1
+    assert sim.table.get("Torque Limit") != 0
+    state = rig.bus.read_state()
+    assert state.error_byte[0] == ANGLE_LIMIT_ERROR
+    assert state.faults[0] == Fault.ANGLE_LIMIT
