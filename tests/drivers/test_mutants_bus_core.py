@@ -3,7 +3,8 @@ seed 23 changed bus_core.py's own default, which ServoBus never uses: tests/benc
 mutation_run.py EQUIVALENT).  A servo that reset during a silence and is armed again no longer
 reports ``TORQUE_LOST`` (bus_core.py:490, seed 24: the flag stayed, the other bits went).
 During bring-up a lost reply is retried for at least ``STARTUP_PATIENCE``, not only
-``STARTUP_ATTEMPTS`` times (bus_core.py:422, seed 24).
+``STARTUP_ATTEMPTS`` times (bus_core.py:422, seed 24).  A servo's Present Current is read in
+amperes at its model's unit (bus_core.py:253, seed 24: every current read 0).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
@@ -13,6 +14,7 @@ power (a supply dip below its reset level: it boots with torque off) and its Tor
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from motiond.drivers import BusTimeout, Fault
@@ -120,3 +122,27 @@ def test_a_servo_silent_for_good_fails_start_up_after_the_startup_patience() -> 
     retried = [t for t, p in log[:-1] if p == log[-2][1]]  # the request it gave up on
     assert len(retried) == err.attempts > STARTUP_ATTEMPTS
     assert gave_up - retried[0] >= STARTUP_PATIENCE - 0.001  # (its first try's own wire time)
+
+
+XM430_CURRENT_UNIT = 2.69e-3  # [A] Present Current unit (e-Manual XM430-W350, PROTOCOL.md §3.5)
+
+
+def test_present_current_is_read_in_amperes_at_the_models_unit() -> None:
+    """Two XM430s holding against outside torques of opposite sign: each one's current is
+    its Present Current register (signed, two's complement) × 2.69 mA, non-zero, and the
+    two have opposite signs (the simulated motor pushes back)."""
+    rig = build_rig("XM430-W350", 2, positions=[0.0, 0.0])
+    rig.bus.enable_torque()
+    rig.sim.servo(1).firmware.external_torque = 1.0  # [N·m]
+    rig.sim.servo(2).firmware.external_torque = -0.5
+    for _ in range(100):
+        rig.bus.read_state()
+        rig.bus.write_commands(np.zeros(2))
+        rig.sim.step(0.005)
+    state = rig.bus.read_state()
+    raw = [rig.sim.servo(k).table.get("Present Current") for k in (1, 2)]
+    assert raw[0] != 0
+    assert raw[1] != 0
+    assert (raw[0] > 0) != (raw[1] > 0)
+    for k in (0, 1):
+        assert state.current[k] == pytest.approx(raw[k] * XM430_CURRENT_UNIT, rel=1e-6), k
