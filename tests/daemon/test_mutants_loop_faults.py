@@ -7,7 +7,8 @@ ms (:271); ``Reset`` after an input-voltage e-stop waits for a supply reading ta
 waits on while that reading is still low (:397), and is rebooted at once when another error
 bit comes up (:400); a non-finite reference is held at the last finite goal and cleared at the
 next tick (:458, :501); a port found again during an e-stop with ``then: torque_off`` leaves
-its joints limp (:555); a servo's own Bus Watchdog trip is named in its fault (:568).  (Line
+its joints limp (:555); a servo's own Bus Watchdog trip is named in its fault (:568); the
+reboot budget counts the reboots within ``reboot.window`` of now, late in a run too (:326).  (Line
 numbers of commit f07573f.)
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
@@ -363,3 +364,43 @@ def test_a_port_reopened_during_an_estop_with_then_torque_off_leaves_the_joints_
     assert np.all(s.status == JointStatus.OFF)
     assert not bus.torque_on.any()
     assert s.phase is LoopPhase.ESTOP
+
+
+def test_a_servo_failing_again_and_again_is_disabled_after_its_reboot_budget_late_in_a_run() -> (
+    None
+):
+    # docs/configuration.md safety.reboot: more than ``attempts`` reboots within ``window``
+    # disable the joint (torque off, reset to re-arm).  luxo: 2 within 10 s; the servo's
+    # overload will not clear, 5 s into the run (the budget is about the reboots' ages, not
+    # about the run's clock).
+    run = start("luxo")
+    assert (run.rig.safety.reboot_attempts, run.rig.safety.reboot_window) == (2, 10.0)
+    run.run_for(5.0)
+    log = logged(run)
+    i, _, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    bus.raise_error(sid, 0x20, persistent=True)
+    run.run_for(3.0)
+    assert bus.reboots == [sid, sid]
+    assert run.loop.state.status[i] == JointStatus.DISABLED
+    faults = [str(d["message"]) for _, kind, d in log if kind == "fault"]
+    assert faults[-1].startswith("error bits 0x20 after 2 reboot(s); joint disabled"), faults
+
+
+def test_reboots_older_than_the_window_are_forgotten() -> None:
+    # The same budget: two reboots early in the run, a third error 12 s later (past the 10 s
+    # window of both): rebooted again, not disabled.
+    run = start("luxo")
+    i, _, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    run.run_for(0.3)
+    for _ in range(2):
+        bus.raise_error(sid, 0x20)
+        run.run_for(0.4)  # rebooted (the error clears) and re-armed
+        assert run.loop.state.status[i] == JointStatus.OK
+    assert bus.reboots == [sid, sid]
+    run.run_for(12.0)
+    bus.raise_error(sid, 0x20)
+    run.run_for(0.4)
+    assert bus.reboots == [sid, sid, sid]
+    assert run.loop.state.status[i] == JointStatus.OK
