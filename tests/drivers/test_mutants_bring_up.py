@@ -7,8 +7,9 @@ adapter latency timer above the bus's timeout are named with the values concerne
 seed 23: bus_bring_up.py:321, :393, :253); one servo failing start-up is raised as its own
 error, with what it found, not as a count of one; the Bus Watchdog is armed at its period at
 start-up and put back at it after a reboot; a second bring-up of servos that kept their RAM
-writes no Indirect Address item that already holds its value (seed 24: bus_bring_up.py:285,
-:504, :185, :164).
+writes no Indirect Address item that already holds its value; a servo found holding knows its
+torque is on, so a reset in a silence is a lost torque (seed 24: bus_bring_up.py:285, :504,
+:185, :164, :541).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -40,6 +41,7 @@ from motiond.drivers import (
     ServoConfig,
     ServoRejected,
 )
+from motiond.drivers import Fault as DriverFault
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.control_table import ItemSpec, WriteRefusal
 from motiond.sim_backend.faults import Fault, FaultKind
@@ -258,3 +260,31 @@ def test_a_second_bring_up_leaves_an_indirect_address_map_that_is_already_right(
     rig.clock.advance(0.02)
     state = again.read_state(health=True)
     assert state.voltage == pytest.approx(supply, abs=0.05)
+
+
+def test_a_servo_found_holding_that_resets_in_a_silence_reports_torque_lost() -> None:
+    """motiond exited holding (``close(torque_off=False)``) and starts again: start-up leaves
+    the servos' torque as found — on — and knows it is on.  A supply dip then resets servo 2
+    (it boots with torque off, 0.5 s): when it answers again it reports ``TORQUE_LOST`` (its
+    torque came back off although it was on: the loop re-arms it), as a servo armed by this
+    bus does (drivers.md, silent servo)."""
+    first = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=0.05,
+                      probe_period=0.05)  # fmt: skip
+    first.bus.enable_torque()
+    first.bus.close(torque_off=False)
+    assert [first.sim.servo(sid).torque_on for sid in (1, 2)] == [True, True]
+    sim, clock = first.sim, first.clock
+    bus = ServoBus(first.bus.config, serial=sim.port, clock=clock.now)
+    bus.open()
+    bus.configure()
+    assert [sim.servo(sid).torque_on for sid in (1, 2)] == [True, True]  # still holding
+    t = clock.now()
+    sim.faults.add(Fault(FaultKind.BROWNOUT, servo_id=2, at=t, until=t + 0.05, voltage=1.0))
+    while clock.now() < t + 1.5:  # the simulated servo boots in 0.5 s
+        state = bus.read_state()
+        sim.step(0.01)
+    assert state.fresh.all()
+    assert not sim.servo(2).torque_on
+    assert state.faults[1] & DriverFault.TORQUE_LOST
+    assert not state.faults[0] & DriverFault.TORQUE_LOST  # servo 1 held on throughout
+    assert sim.servo(1).torque_on
