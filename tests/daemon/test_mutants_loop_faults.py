@@ -1,7 +1,8 @@
 """The fault stage's edges the seed-24 mutation run (tests/bench/mutation_run.py) found
 unchecked: a stale fault stays open while its servo stays silent (loop_faults.py:193); a host
 stall again before the re-arm is a host stall again, and the re-arm waits ``reboot.settle``
-from the latest clear (:241–243); the host-stall message gives the configured Bus Watchdog in
+from the latest clear (:241–243), and a cable pulled as its trips are cleared is a lost port
+(:241 ``is not``); the host-stall message gives the configured Bus Watchdog in
 ms (:271); ``Reset`` after an input-voltage e-stop waits for a supply reading taken since
 (:287); a servo waiting for its supply rejoins only on a health reading taken since (:394),
 waits on while that reading is still low (:397), and is rebooted at once when another error
@@ -404,3 +405,72 @@ def test_reboots_older_than_the_window_are_forgotten() -> None:
     run.run_for(0.4)
     assert bus.reboots == [sid, sid, sid]
     assert run.loop.state.status[i] == JointStatus.OK
+
+
+def test_a_cable_pulled_while_a_second_host_stall_is_cleared_is_a_lost_port_reopened_once() -> None:
+    # docs/operations.md: a host stall's trips are cleared on the bus; a port lost meanwhile
+    # is "a port_lost fault naming the bus; its joints lost …; reopened every
+    # watchdog.port_retry, re-verified and re-armed at the present pose (fault_cleared)".
+    # The host stalls twice, 0.2 s apart (the joints still held from the first); the cable
+    # comes out (for 0.3 s) just as the second stall's trips are being cleared: the joints are
+    # lost — not a host stall of a bus the loop cannot reach — and once the cable is back the
+    # port is reopened, the trips cleared by its re-verification, the joints re-armed.
+    from motiond import drivers
+    from motiond.sim_backend.faults import Fault, FaultKind
+
+    rig = without_feedforward(load("luxo"))
+    rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, reboot_settle=0.5))
+    rate = rig.loop.rate
+    first, second, pulled_for = 300, 340, 0.3
+    sim = SimRig(rig, START)
+    made: dict[str, drivers.Bus] = {}
+    make = sim.make_bus
+
+    def keep(name: str) -> drivers.Bus:
+        made[name] = make(name)
+        return made[name]
+
+    sim.make_bus = keep  # type: ignore[method-assign]
+    stop = StopFlag()
+    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        s = loop.state
+        line = sim.lines["main"]
+        if s.tick_count == 1:
+            for i in IDS:
+                count_reboots(line.servo(i), reboots[i])
+        if s.tick_count == second:
+            bus = made["main"]
+            real = bus.set_bus_watchdog
+
+            def pulled(period: float | None) -> None:
+                now = sim.clock.now()  # the cable comes out as the clear goes out
+                line.faults.add(Fault(FaultKind.UNPLUG, at=now, until=now + pulled_for))
+                bus.set_bus_watchdog = real  # type: ignore[method-assign]
+                real(period)
+
+            bus.set_bus_watchdog = pulled  # type: ignore[method-assign]
+        if s.tick_count in (first, second):
+            sim.clock.advance(0.15)  # the host froze (> luxo's watchdog.bus_watchdog 0.1 s)
+        if s.tick_count == second + round(2.0 * rate):
+            end.extend(int(x) for x in s.status)  # before the exit sequence turns them off
+            stop.request("done")
+
+    end: list[int] = []
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    faults = [(e.tick, str(e.data["fault"])) for e in log if e.kind == "fault"]
+    assert [f for _, f in faults] == ["host_stall", "port_lost"], faults
+    lost_at = faults[1][0]
+    assert second <= lost_at <= second + 2
+    reopened = [e.tick for e in log if e.kind == "fault_cleared" and e.data.get("bus") == "main"]
+    retry = rig.watchdog.port_retry
+    assert len(reopened) == 1, reopened
+    assert lost_at + pulled_for * rate < reopened[0] <= lost_at + 2 * retry * rate + 2, reopened
+    assert all(not r for r in reboots.values()), reboots
+    assert end == [JointStatus.OK] * 4
+    line = sim.lines["main"]
+    assert [line.servo(i).firmware.watchdog_tripped for i in IDS] == [False] * 4
