@@ -291,3 +291,90 @@ def test_the_copies_of_a_composite_states_timer_share_one_counter() -> None:
     ]
     assert states == ["Lit.Dim", "Lit.Dim", "Lit.Bright", "Lit.Dim", "Lit.Dim", "Lit.Dim"]
     assert len(engine.timer_counts) == 1  # one counter for both copies
+
+
+def test_a_dangling_channel_is_refused_with_the_connected_channel_it_was_meant_for() -> None:
+    # a sends and b receives lift; c receives lfit, which nobody sends: the hint names lift
+    # (every channel of the network is a candidate, connected ones too).
+    with pytest.raises(ConfigError, match=r"dangling open channel 'lfit'.*did you mean 'lift'"):
+        net(
+            """
+            machines:
+              a:
+                states: [A, B]
+                transitions: ["A -> B: lift!up", "B -> B"]
+              b:
+                states: [P, Q]
+                transitions: ["P -> Q: lift?up", "Q -> Q"]
+              c:
+                states: [X, Y]
+                transitions: ["X -> Y: lfit?up", "Y -> Y"]
+            """
+        )
+
+
+def test_a_channel_with_two_receivers_is_refused_at_the_second_naming_the_first() -> None:
+    # docs/global-control.md: a channel connects one sender to one receiver.  b (line 8) and
+    # c (line 11) both receive lift: refused at c's line, naming b and its line first.
+    with pytest.raises(ConfigError) as info:
+        net(
+            """
+            machines:
+              a:
+                states: [A, B]
+                transitions: ["A -> B: lift!up", "B -> B"]
+              b:
+                states: [P, Q]
+                transitions: ["P -> Q: lift?up", "Q -> Q"]
+              c:
+                states: [X, Y]
+                transitions: ["X -> Y: lift?up", "Y -> Y"]
+            """
+        )
+    assert info.value.line == 11
+    assert "channel 'lift' has two receivers, b (line 8) and c;" in info.value.problem
+
+
+def test_a_value_received_on_a_plain_client_event_is_refused_at_the_first_receive() -> None:
+    # go is a client event without a value: 'go?x' is refused, at the first transition that
+    # writes it (line 8, not the second's line 9), with the form to use.
+    with pytest.raises(ConfigError) as info:
+        net(
+            """
+            inputs: {client: [go]}
+            machines:
+              m:
+                states: [A, B, C]
+                vars: {x: bool}
+                transitions:
+                  - "A -> B: go?x"
+                  - "B -> C: go?x"
+                  - "C -> C"
+            """
+        )
+    assert "client event 'go' carries no value: write 'on go' instead of 'go?…'" in str(info.value)
+    assert info.value.line == 8
+
+
+def _synchronised(machines: int, plain: int) -> str:
+    """``machines`` machines with two transitions each on the shared event go, and a machine
+    of ``plain`` transitions on no event."""
+    text = "machines:\n"
+    for i in range(machines):
+        text += f'  m{i}:\n    states: [A, B]\n    transitions: ["A -> B on go", "B -> A on go"]\n'
+    states = ", ".join(f"P{i}" for i in range(plain))
+    steps = ", ".join(f'"P{i} -> P{(i + 1) % plain}"' for i in range(plain))
+    return text + f"  p:\n    states: [{states}]\n    transitions: [{steps}]\n"
+
+
+def test_composing_gives_up_past_10000_combinations() -> None:
+    # docs/global-control.md §8 limits: composing synchronised steps gives up past 10 000
+    # combinations.  By hand: each of the 18 transitions on go (9 machines x 2) starts a
+    # search that picks one of 2 transitions in each of the 8 other machines in turn,
+    # 1 + 2 + ... + 2^8 = 511 partial combinations, 9198 in all; each of p's transitions
+    # tries 1.  With 802 of them the composition tries 10 000 and loads; with 803 it is
+    # refused.
+    network = load_network_text(_synchronised(9, 802), "sync.yaml")
+    assert len(network.steps) == 512 + 802  # every choice of 9 transitions on go, and p's
+    with pytest.raises(ConfigError, match=r"takes more than 10000 combinations"):
+        load_network_text(_synchronised(9, 803), "sync.yaml")

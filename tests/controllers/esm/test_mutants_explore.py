@@ -626,3 +626,69 @@ def test_the_rounds_memo_stops_growing_at_its_bound(monkeypatch: pytest.MonkeyPa
     assert g.exhaustive
     assert len(g.keys) == 600
     assert ex.rounds_run == 450
+
+
+@pytest.mark.parametrize("seconds", [2, 3, 4])
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_step_error_after_idle_ticks_is_reported_at_the_engines_tick(
+    seconds: int, compiled: bool
+) -> None:
+    # OVERFLOW with A's timer at 2, 3 and 4 s: the idle ticks before it (1, 2, 3) are skipped
+    # in one edge, and the error's tick is the engine's own, that of the timer running out.
+    text = OVERFLOW.replace("after 3 s", f"after {seconds} s")
+    engine = Engine(timed_net(text))
+    first_error = next(t for t in (engine.step() for _ in range(10)) if t.errors).tick
+    assert first_error == seconds
+    network = timed_net(text)
+    if compiled:  # else the one-off check runs on the engine's tick
+        compiled_tick(network)
+    report = check(network, "engine")
+    (finding,) = [f for f in report.errors if f.kind == "step_error"]
+    assert [line.tick for line in finding.counterexample] == [seconds]
+
+
+def test_a_state_a_sensor_change_can_move_on_from_is_no_deadlock() -> None:
+    # docs/global-control.md: a deadlock is no step, no timer, no acceptable input and no
+    # final state.  In A nothing is enabled until bumper rises, which enables A -> B: the
+    # sensor is an input the environment may deliver, so A is no deadlock; in C nothing
+    # any input could change enables a step, and C is one.
+    report = check(
+        net(
+            """
+            inputs: {sensors: {bumper: bool}}
+            machines:
+              m:
+                states: [A, B, C]
+                transitions: ["A -> B when bumper", "B -> C"]
+            """
+        ),
+        "any",
+    )
+    assert report.exhaustive
+    dead = [f for f in report.errors if f.kind == "deadlock"]
+    assert [f.counterexample[-1].states for f in dead] == ["m=C"], [
+        (f.subject, f.message) for f in dead
+    ]
+
+
+def test_an_expansion_of_few_successors_is_looked_at_only_before_it() -> None:
+    # docs/global-control.md §8: the memory budget is looked at before every expansion and
+    # every 64 successors within one.  With a budget of exactly what S0 alone holds, S0 (two
+    # successors, each consuming a client event) is expanded whole; the look before S1 then
+    # stops the search: 3 states, S0's two edges.
+    text = """
+        inputs: {client: [a, b]}
+        machines:
+          m:
+            states: [S0, S1, S2]
+            final: [S1, S2]
+            transitions: ["S0 -> S1 on a", "S0 -> S2 on b"]
+        """
+    ex = AnyExplorer(net(text))
+    whole = explore(ex, 100)
+    assert (len(whole.keys), whole.edges) == (3, 2)
+    budget = SearchBudget(100, memory=ex.state_bytes)  # S0 alone, before its expansion
+    g = explore(AnyExplorer(net(text)), budget)
+    assert not g.exhaustive
+    assert len(g.keys) == 3
+    assert [len(lst) for lst in g.succ] == [2, 0, 0]
