@@ -7,15 +7,16 @@ round standing for an input nobody takes, states where time may pass forever, go
 mid-round, a replay under symmetry past a step that cannot fire, and the memory budget; and
 the seed-24 survivors: the budget's boundary and the estimate's parts (key values, rounds),
 a rendezvous's step error located, a frame tracked twice, fault(joint) and joined(peer) in
-engine mode, the rounds memo of a mid-sized search, and two timers of one state (also across
-the switch to the compiled tick).
+engine mode, the rounds memo of a mid-sized search and its bound, two timers of one state
+(also across the switch to the compiled tick), a motion bounded by ends_within, a step
+error's tick after an odd count of idle ticks, a sensor change that ends a wait (no
+deadlock), and the budget looked at only before an expansion of few successors.
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
 one path to the state a ``never:`` forbids, so the checker must report it, with that path;
 for the others the engine ticked by hand, the full search without symmetry with the trace
-replayed by ``apply_step``, counts by hand, the engine ticked by hand, the search on the
-engine alone for a search that switches to the compiled tick, and the documented memory
-estimate.
+replayed by ``apply_step``, counts by hand, the search on the engine alone for a search that
+switches to the compiled tick, and the documented memory estimate.
 """
 
 from __future__ import annotations
