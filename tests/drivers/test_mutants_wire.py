@@ -7,8 +7,10 @@ family's group read called as :class:`Wire` declares it (arguments by name, the 
 only), and a group read result before any read; a port clock reading below zero; a READ's late
 reply of another length landing in the next READ's window; a Sync Read's answers behind three
 stray packets per servo asked; a timeout's message naming its reply window; a write without a
-reply taken at either Status Return Level; a Feetech ping's model number (seed 24: wire.py:762,
-:145, :313, :437, :636, :353, :493, :988).
+reply taken at either Status Return Level; a Feetech ping's model number; a reused result
+after a read whose answers were dropped; a port that takes no bytes; a late packet from a servo
+asked only in an earlier Sync Read; a Sync Read answer carrying stuffed bytes (seed 24:
+wire.py:762, :145, :313, :437, :636, :353, :493, :988, :210, :371, :610, :717).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -19,7 +21,9 @@ the unmodified SDKs' own GroupSyncRead on the same port (another user holding it
 the simulator's line schedule (status packets injected at known byte-times, late replies), the
 simulated servos' own control-table bytes, the reply window's closed form (wire time of request
 and reply + return delays + the bus's timeout, drivers/timing.py), the e-Manual's Status Return
-Level (1: only READ and PING are answered; 2: all), and the unmodified scservo_sdk's own ping.
+Level (1: only READ and PING are answered; 2: all), the unmodified scservo_sdk's own ping and
+its transmit-failure code (COMM_TX_FAIL = -2; dynamixel_sdk -1001), and the e-Manual's byte
+stuffing (Protocol 2.0: an FD after every FF FF FD of a packet's body, removed by the receiver).
 """
 
 from __future__ import annotations
@@ -754,3 +758,108 @@ def test_a_feetech_ping_names_the_model_number_the_sdk_reads() -> None:
     bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
     bus.open()
     assert bus.configure().servos[0].model_number == 777
+
+
+def test_a_reused_result_does_not_keep_an_answer_from_the_read_before() -> None:
+    """The tick refills one result read after read.  A read of three XL330s: servo 1 silent,
+    servo 2's answer twice and different (a late copy of an earlier one, then its own: neither
+    taken), servo 3's taken — one valid answer.  The next read into the same result, servo 3
+    silent then: servo 3 is missing, not answered with the read before's bytes."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    before = wire.read(2, PRESENT_POSITION_X, 4).data
+    sim.servo(2).firmware.position += 0.5  # [rad] it moved since
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    sim.inject(status_packet(2, 0, before), sim.clock.now() + 40 * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.answered(), res.count) == ([1, 2], [3], 1)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=3, at_packet=sim.packets, packets=1))
+    again = wire.sync_read(PRESENT_POSITION_X, 4, ids, out=res)
+    assert again is res
+    assert (again.missing, again.answered(), again.count) == ([3], [1, 2], 2)
+    assert {i: again.data(i) for i in (1, 2)} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (1, 2)
+    }
+
+
+class _StalledLine:
+    """The simulator's line, whose writes — once :attr:`stalled` — take no byte (a USB serial
+    write that timed out with nothing sent: pyserial returns the count written, 0)."""
+
+    def __init__(self, line: Any) -> None:
+        self._line = line
+        self.stalled = False
+
+    def write(self, data: bytes) -> int | None:
+        if self.stalled:
+            return 0
+        n: int | None = self._line.write(data)
+        return n
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+@pytest.mark.parametrize("family", ["feetech", "dynamixel 2.0"])
+def test_a_port_that_takes_no_bytes_is_a_lost_port_not_a_corrupt_reply(family: str) -> None:
+    """The adapter takes none of the READ's bytes: the SDK's txPacket returns its transmit
+    failure (scservo_sdk COMM_TX_FAIL = -2, dynamixel_sdk -1001) — the wire says it could not
+    transmit (``PortLost``: the bus cannot use the port), not that a reply was corrupt."""
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    wire: FeetechWire | Dxl2Wire
+    if family == "feetech":
+        sim = SimulatedBus([ServoSpec(1, "sts3215")])
+        line = _StalledLine(sim.port)
+        ft_port = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert ft_port.openPort()
+        wire, address, length, code = FeetechWire(ft_port, "sim"), PRESENT_POSITION, 2, -2
+        assert code == scservo_sdk.COMM_TX_FAIL
+    else:
+        sim = SimulatedBus([ServoSpec(1, "xl330_m288")])
+        line = _StalledLine(sim.port)
+        dxl_port = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert dxl_port.openPort()
+        wire, address, length, code = Dxl2Wire(dxl_port, "sim"), PRESENT_POSITION_X, 4, -1001
+        assert code == dynamixel_sdk.COMM_TX_FAIL
+    assert wire.read(1, address, length).data  # it answers while the line takes bytes
+    line.stalled = True
+    sent = sim.packets
+    with pytest.raises(PortLost, match=rf"^bus sim: could not transmit read {length} B @ "
+                       rf"{address} \(result {code}\)$"):  # fmt: skip
+        wire.read(1, address, length)
+    assert sim.packets == sent  # nothing reached the line
+
+
+def test_a_servo_asked_only_in_an_earlier_sync_read_is_not_taken_now() -> None:
+    """After a Sync Read of servos 1..3, a Sync Read of servo 1 alone: a status packet from
+    servo 2 arriving before servo 1's answer (a late or unsolicited one) is not an answer of
+    this read — stray — and servo 1's own answer is the one taken."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids).missing == []
+    # Servo 1 answers after its Return Delay Time (500 µs): servo 2's packet is complete
+    # 65 byte-times after the request, when two answers could have crossed the wire.
+    assert sim.servo(1).return_delay == pytest.approx(500e-6)
+    sim.inject(status_packet(2, 0, bytes([0x34, 0x12, 0, 0])), sim.clock.now() + 50 * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, [1])
+    assert (res.missing, res.answered(), res.stray) == ([], [1], 1)
+    assert res.data(1) == sim.servo(1).read(PRESENT_POSITION_X, 4)
+
+
+GOAL_CURRENT_X = 102  # XL330 control table: Goal Current (2 bytes), then Goal Velocity (4)
+
+
+def test_a_sync_read_answer_with_stuffed_bytes_is_taken_unstuffed() -> None:
+    """Servo 1's Goal Current -1 (FF FF) and Goal Velocity 253 (FD 00 00 00): its answer to a
+    Sync Read of the six bytes carries FF FF FD, so the servo sends an extra FD after it
+    (e-Manual byte stuffing) and the status packet's Length counts it.  The answer is taken,
+    as the six bytes the servo holds; servo 2's, unstuffed, too."""
+    ids = [1, 2]
+    wire, sim = _xl330_wire(ids)
+    assert wire.write(1, GOAL_CURRENT_X, (-1).to_bytes(2, "little", signed=True)) == 0
+    assert wire.write(1, GOAL_CURRENT_X + 2, (253).to_bytes(4, "little")) == 0
+    held = sim.servo(1).read(GOAL_CURRENT_X, 6)
+    assert held == bytes([0xFF, 0xFF, 0xFD, 0, 0, 0])
+    res = wire.sync_read(GOAL_CURRENT_X, 6, ids)
+    assert (res.missing, res.stray, res.corrupt) == ([], 0, 0)
+    assert {i: res.data(i) for i in ids} == {1: held, 2: sim.servo(2).read(GOAL_CURRENT_X, 6)}
