@@ -9,8 +9,9 @@ reply of another length landing in the next READ's window; a Sync Read's answers
 stray packets per servo asked; a timeout's message naming its reply window; a write without a
 reply taken at either Status Return Level; a Feetech ping's model number; a reused result
 after a read whose answers were dropped; a port that takes no bytes; a late packet from a servo
-asked only in an earlier Sync Read; a Sync Read answer carrying stuffed bytes (seed 24:
-wire.py:762, :145, :313, :437, :636, :353, :493, :988, :210, :371, :610, :717).
+asked only in an earlier Sync Read; a Sync Read answer carrying stuffed bytes; a Protocol 1.0
+group read past a silent servo (seed 24: wire.py:762, :145, :313, :437, :636, :353, :493,
+:988, :210, :371, :610, :717, :904).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -52,6 +53,7 @@ from motiond.drivers import (
 from motiond.drivers.ports import DynamixelPort, FeetechPort
 from motiond.drivers.timing import TimeoutBudget
 from motiond.drivers.wire import (
+    LATE_REPLY_SETTLE,
     Dxl1Wire,
     Dxl2Wire,
     FeetechWire,
@@ -863,3 +865,32 @@ def test_a_sync_read_answer_with_stuffed_bytes_is_taken_unstuffed() -> None:
     res = wire.sync_read(GOAL_CURRENT_X, 6, ids)
     assert (res.missing, res.stray, res.corrupt) == ([], 0, 0)
     assert {i: res.data(i) for i in ids} == {1: held, 2: sim.servo(2).read(GOAL_CURRENT_X, 6)}
+
+
+def test_a_protocol_1_group_read_goes_on_at_once_past_a_silent_servo() -> None:
+    """Protocol 1.0 has no Sync Read: a group read of three AX-12A is one READ each.  Servo 1
+    is silent: the read waits its reply window, then asks servos 2 and 3 at once — each takes
+    its wire time (READ 8 bytes, reply 6 + 2) and Return Delay Time (factory 500 µs) — not
+    first the late-reply wait of a one-off read after a failure (``LATE_REPLY_SETTLE``, 5 ms:
+    the control tick has no time for it, ``Wire.read``'s ``drain``)."""
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "ax12a", position=0.1 * i) for i in ids],
+                       faults=FaultInjector())  # fmt: skip
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    port = DynamixelPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+    assert port.openPort()
+    wire = Dxl1Wire(port, "sim")
+    position = 36  # AX-12A control table: Present Position, 2 bytes
+    assert wire.sync_read(position, 2, ids).missing == []
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    t0 = sim.clock.now()
+    res = wire.sync_read(position, 2, ids)
+    took = sim.clock.now() - t0
+    assert (res.missing, res.answered(), res.silent) == ([1], [2, 3], True)
+    assert {i: res.data(i) for i in (2, 3)} == {i: sim.servo(i).read(position, 2) for i in (2, 3)}
+    delay = sim.servo(2).return_delay
+    assert delay == pytest.approx(500e-6)
+    each = (8 + 8) * BYTE_TIME + delay  # [s] one READ and its answer
+    window = budget.reply_timeout(8, 8)  # [s] servo 1's
+    assert took < window + 2 * each + 0.25e-3  # (the simulator's 50 µs polls)
+    assert took < window + LATE_REPLY_SETTLE
