@@ -693,3 +693,42 @@ def test_an_expansion_of_few_successors_is_looked_at_only_before_it() -> None:
     assert not g.exhaustive
     assert len(g.keys) == 3
     assert [len(lst) for lst in g.succ] == [2, 0, 0]
+
+
+def test_a_motion_bounded_by_hundreds_of_ticks_ends_within_them() -> None:
+    # The ends_within case at 100 Hz: wave bounded by 3 s is 300 ticks (beyond the small
+    # integers CPython shares), B's timer 5 s.  wave always ends first, so C is never reached,
+    # and the latest finished(wave) is at tick 1 + 300.
+    network = load_network_text(
+        textwrap.dedent(
+            """
+            machines:
+              m:
+                states: [A, B, C, D]
+                transitions: ["A -> B: motion.play(wave)", "B -> C after 5 s",
+                              "B -> D on finished(wave)", "C -> C", "D -> D"]
+            ends_within: {wave: 3 s}
+            never: ["m == C"]
+            whenever: ["m == B then m == D within 2.99 s"]
+            """
+        ),
+        "t.yaml",
+        rate_hz=100.0,
+    )
+    report = check(network, "engine")
+    assert report.exhaustive
+    assert [f.kind for f in report.errors] == ["response"]
+    (finding,) = report.errors
+    assert finding.counterexample[-1].event == "finished(wave)"
+    assert finding.counterexample[-1].tick == 1 + 300
+
+
+def test_a_search_given_no_states_keeps_only_its_root() -> None:
+    # explore's state budget: a new state beyond it is not kept and the search is not
+    # exhaustive.  With a budget of 0 (explore called directly: check() and the loader take
+    # at least 1) the root is all there is.
+    budget = SearchBudget(0)
+    g = explore(AnyExplorer(net(_chain(3))), budget)
+    assert not g.exhaustive
+    assert len(g.keys) == 1
+    assert budget.stopped == "its budget of 0 states"
