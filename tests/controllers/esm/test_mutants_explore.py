@@ -715,7 +715,7 @@ def test_a_motion_bounded_by_hundreds_of_ticks_ends_within_them() -> None:
         "t.yaml",
         rate_hz=100.0,
     )
-    report = check(network, "engine")
+    report = check(network, "engine", 2000)  # 302 states (a motion running on: unbounded)
     assert report.exhaustive
     assert [f.kind for f in report.errors] == ["response"]
     (finding,) = report.errors
@@ -732,3 +732,36 @@ def test_a_search_given_no_states_keeps_only_its_root() -> None:
     assert not g.exhaustive
     assert len(g.keys) == 1
     assert budget.stopped == "its budget of 0 states"
+
+
+def test_two_bounded_motions_due_in_one_tick_end_in_consecutive_ticks() -> None:
+    # docs/global-control.md §4 ends_within: two bounded motions due in the same tick end in
+    # consecutive ticks (one input per tick).  x and y start together at tick 1, each bounded
+    # by 2 s (1 Hz): both are due at tick 3, x ends then, y at tick 4 at the latest — so wy's
+    # 5 s timer never runs out, and y's latest end is at tick 4.
+    network = timed_net(
+        """
+        machines:
+          starter:
+            states: [S0, S1]
+            transitions: ["S0 -> S1: motion.play(x); motion.play(y)", "S1 -> S1"]
+          wx:
+            states: [X0, X1]
+            transitions: ["X0 -> X1 on finished(x)", "X1 -> X1"]
+          wy:
+            states: [Y0, Y1, Late]
+            transitions: ["Y0 -> Y1 on finished(y)", "Y0 -> Late after 5 s", "Y1 -> Y1",
+                          "Late -> Late"]
+        ends_within: {x: 2 s, y: 2 s}
+        never: ["wy == Late"]
+        whenever: ["starter == S1 then wy == Y1 within 2 s"]
+        """
+    )
+    report = check(network, "engine", 100)  # 7 states (a motion running on: unbounded)
+    assert report.exhaustive
+    assert [f.kind for f in report.errors] == ["response"]
+    (finding,) = report.errors
+    assert [(line.tick, line.event) for line in finding.counterexample][-2:] == [
+        (3, "finished(x)"),
+        (4, "finished(y)"),
+    ]
