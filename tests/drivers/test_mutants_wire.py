@@ -10,8 +10,9 @@ stray packets per servo asked; a timeout's message naming its reply window; a wr
 reply taken at either Status Return Level; a Feetech ping's model number; a reused result
 after a read whose answers were dropped; a port that takes no bytes; a late packet from a servo
 asked only in an earlier Sync Read; a Sync Read answer carrying stuffed bytes; a Protocol 1.0
-group read past a silent servo (seed 24: wire.py:762, :145, :313, :437, :636, :353, :493,
-:988, :210, :371, :610, :717, :904).
+group read past a silent servo; a Fast Sync Read reply that fails its CRC, and one framed for
+another block length, each counted corrupt (seed 24: wire.py:762, :145, :313, :437, :636, :353,
+:493, :988, :210, :371, :610, :717, :904, :806, :833).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -894,3 +895,46 @@ def test_a_protocol_1_group_read_goes_on_at_once_past_a_silent_servo() -> None:
     window = budget.reply_timeout(8, 8)  # [s] servo 1's
     assert took < window + 2 * each + 0.25e-3  # (the simulator's 50 µs polls)
     assert took < window + LATE_REPLY_SETTLE
+
+
+@pytest.mark.parametrize("servo", [1, 3])
+def test_a_fast_sync_read_reply_failing_its_crc_is_counted_corrupt(servo: int) -> None:
+    """The simulator flips a byte of servo ``servo``'s part of the one Fast Sync Read status
+    packet (its chunk's CRC; the last servo's is the packet's): the SDK's CRC check fails, the
+    whole reply is dropped — every servo missing, one corrupt packet, no clean silence — and
+    the next read is whole again."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.CORRUPT, servo_id=servo, at_packet=sim.packets, packets=1))
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert (res.missing, res.corrupt, res.stray, res.silent) == (ids, 1, 0, False)
+    again = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert (again.missing, again.corrupt) == ([], 0)
+
+
+def test_a_fast_sync_read_reply_framed_for_another_block_is_counted_corrupt() -> None:
+    """A Fast Sync Read of Present Input Voltage (2 bytes) times out; its reply — Length 1 +
+    3·(2 + 4) = 19 — lands in the next Fast Sync Read's window, that of Present Position
+    (4 bytes: chunks of 8), after a reply of that size could have crossed the wire and before
+    the servos' own (their Return Delay Time, 500 µs).  Its chunks do not fit the block read:
+    no servo's answer is taken from it, and it is counted as a corrupt packet."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    assert wire.sync_read(PRESENT_INPUT_VOLTAGE_X, 2, ids, fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=0.0022))  # fmt: skip
+    assert wire.sync_read(PRESENT_INPUT_VOLTAGE_X, 2, ids, fast=True).missing == ids
+    late_bytes = 8 + len(ids) * (2 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC
+    landed = sim.next_arrival(late_bytes)
+    assert landed is not None
+    after = (landed - sim.clock.now()) / BYTE_TIME  # [byte-times] from the next request
+    request_bytes = 14 + len(ids)
+    assert request_bytes + 8 + len(ids) * (4 + 4) < after
+    assert after < request_bytes + sim.servo(1).return_delay / BYTE_TIME
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert (res.missing, res.answered(), res.corrupt, res.stray) == (ids, [], 1, 0)
+    again = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert {i: again.data(i) for i in ids} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in ids
+    }
