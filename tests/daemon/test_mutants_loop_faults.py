@@ -9,7 +9,10 @@ waits on while that reading is still low (:397), and is rebooted at once when an
 bit comes up (:400); a non-finite reference is held at the last finite goal and cleared at the
 next tick (:458, :501); a port found again during an e-stop with ``then: torque_off`` leaves
 its joints limp (:555); a servo's own Bus Watchdog trip is named in its fault (:568); the
-reboot budget counts the reboots within ``reboot.window`` of now, late in a run too (:326).  (Line
+reboot budget counts the reboots within ``reboot.window`` of now, late in a run too (:326); a
+servo missing a few reads within ``stale_after`` is not stale (:173); one low supply reading
+does not stop the rig, most do (:286); a servo rebooted during an e-stop with ``then:
+torque_off`` comes back limp (:530).  (Line
 numbers of commit f07573f.)
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
@@ -34,7 +37,7 @@ import pytest
 from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
-from motiond.daemon.service import EStop, Reset
+from motiond.daemon.service import EStop, Reset, Torque
 from tests.daemon import rig_support
 from tests.daemon.rig_support import Running, load, start
 from tests.daemon.sim_support import SimRig, without_feedforward
@@ -474,3 +477,84 @@ def test_a_cable_pulled_while_a_second_host_stall_is_cleared_is_a_lost_port_reop
     assert end == [JointStatus.OK] * 4
     line = sim.lines["main"]
     assert [line.servo(i).firmware.watchdog_tripped for i in IDS] == [False] * 4
+
+
+def test_a_servo_missing_a_few_reads_within_stale_after_is_not_stale() -> None:
+    # docs/operations.md: a servo is stale when its "data [is] older than safety.stale_after,
+    # and missing from two state reads in a row" — both.  luxo reads every 5 ms and allows
+    # 25 ms: a servo silent for three reads (15 ms) is no fault, its motion carries on —
+    # also while another joint is off (the fault stage then looks at every joint each tick).
+    run = start("luxo")
+    run.run_for(0.2)
+    s = run.loop.state
+    assert run.send(Torque(False, ("head",))).accepted
+    assert s.status[s.names.index("head")] == JointStatus.OFF
+    i, _, sid = servo_of(run, "elbow")
+    out = run.loop.motions.goto(
+        {"elbow": float(s.ref[i]) + 0.3}, 1.0, "minimum_jerk", s.time, "goto", "client"
+    )
+    assert out.accepted, out.reason
+    run.run_for(0.1)
+    log = logged(run)
+    bus = run.buses["main"]
+    assert 3 * run.rig.loop.period < run.rig.safety.stale_after
+    bus.silent.add(sid)
+    run.step(3)
+    assert run.loop.buses.misses[i] == 3  # three reads in a row without it
+    bus.silent.discard(sid)
+    run.run_for(0.2)
+    assert s.status[i] == JointStatus.OK
+    assert not [(k, kind, d) for k, kind, d in log if kind in ("fault", "motion")], log
+    assert s.active  # the goto still runs
+
+
+def test_one_servo_reading_a_low_supply_does_not_stop_the_rig_most_do() -> None:
+    # docs/operations.md: the supply is "the median of the readings of the servos that
+    # answer" — one odd reading does not stop the rig; three of luxo's four do.
+    run = start("luxo")
+    run.run_for(0.3)
+    log = logged(run)
+    s = run.loop.state
+    bus = run.buses["main"]
+    for joint in s.names:  # each servo alone reading 3.0 V (below 3.5 V)
+        _, k, _ = servo_of(run, joint)
+        bus.voltage[:] = 5.0
+        bus.voltage[k] = 3.0
+        run.run_for(0.5)  # health reads
+        assert sorted(s.voltage) == [3.0, 5.0, 5.0, 5.0]
+        assert s.voltage[s.names.index(joint)] == 3.0
+        assert s.phase is LoopPhase.RUNNING, joint
+    assert not [d for _, kind, d in log if kind == "fault"], log
+    bus.voltage[:] = 3.0
+    bus.voltage[0] = 5.0
+    run.run_for(0.5)
+    assert run.loop.state.phase is LoopPhase.ESTOP
+    [fault] = [d for _, kind, d in log if kind == "fault"]
+    assert str(fault["message"]) == "supply voltage 3.00 V out of range", fault
+
+
+def test_a_servo_rebooted_during_an_estop_with_then_torque_off_comes_back_limp() -> None:
+    # docs/operations.md: e-stop — "the servos, once rebooted, stay limp until Reset" (luxo:
+    # shutdown.then torque_off): an overloaded servo rebooted as the rig is e-stopped answers
+    # healthy again, its fault cleared, and stays off.
+    run = start("luxo")
+    assert run.rig.shutdown.then == "torque_off"
+    run.run_for(0.2)
+    s = run.loop.state
+    i, _, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    bus.raise_error(sid, 0x20)
+    for _ in range(round(0.3 * run.rig.loop.rate)):  # seen on the next health read
+        if s.status[i] == JointStatus.REBOOTING:
+            break
+        run.step()
+    log = logged(run)
+    assert run.send(EStop()).accepted  # at the next tick, before its re-arm
+    assert s.status[i] == JointStatus.REBOOTING
+    run.run_for(0.6)  # the settle, then a health reading after it: healthy
+    assert bus.reboots == [sid]
+    assert s.status[i] == JointStatus.OFF
+    assert not bus.torque_on.any()
+    assert [d for _, kind, d in log if kind == "fault_cleared"] == [
+        {"joint": "elbow", "fault": "hardware_error"}
+    ]
