@@ -8,15 +8,17 @@ seed 23: bus_bring_up.py:321, :393, :253); one servo failing start-up is raised 
 error, with what it found, not as a count of one; the Bus Watchdog is armed at its period at
 start-up and put back at it after a reboot; a second bring-up of servos that kept their RAM
 writes no Indirect Address item that already holds its value; a servo found holding knows its
-torque is on, so a reset in a silence is a lost torque (seed 24: bus_bring_up.py:285, :504,
-:185, :164, :541).
+torque is on, so a reset in a silence is a lost torque; an STS3215's position limits written
+at start-up survive a power cycle (seed 24: bus_bring_up.py:285, :504, :185, :164, :541, :130).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
 register mapped there); the model number an XM430-W350 sends in its ping reply (e-Manual: 1020)
 and a servo the simulator keeps silent; the e-Manual's Bus Watchdog (X series, address 98: unit
 20 ms, 1..127 arms it, 0 — its RAM default — leaves it off); the items of each host WRITE the
-simulated firmware checks (its ``check_item`` sees every item written); its own control tables
+simulated firmware checks (its ``check_item`` sees every item written); the Feetech memory
+table's Lock (55: EEPROM writes are kept over a power cycle only while it is 0), as the
+simulated STS keeps its EEPROM; its own control tables
 for where Indirect Data 1 is (``sim_backend/tables/dynamixel_x.json``, one layout per firmware,
 from the e-Manual) and its Present Position, which an Indirect Address left pointing at it
 reads through Indirect Data.
@@ -288,3 +290,31 @@ def test_a_servo_found_holding_that_resets_in_a_silence_reports_torque_lost() ->
     assert state.faults[1] & DriverFault.TORQUE_LOST
     assert not state.faults[0] & DriverFault.TORQUE_LOST  # servo 1 held on throughout
     assert sim.servo(1).torque_on
+
+
+def _sts_limits(servo: Any) -> tuple[int, int]:
+    """A simulated STS's Min and Max Position Limit, as its table holds them [ticks]."""
+    return servo.table.get("Min_Position_Limit"), servo.table.get("Max_Position_Limit")
+
+
+def test_an_sts_position_limit_written_at_start_up_survives_a_power_cycle() -> None:
+    """Configured joint limits are EEPROM items on an STS3215 (Min/Max Position Limit, 9 and
+    11): start-up opens the Lock for them and closes it again, so they are kept — after the
+    servos' power is cut and restored they still read as written (and the Lock as closed)."""
+    rig = build_rig("STS3215", 2, configure=False,
+                    servo_kwargs={"min_position": -1.0, "max_position": 1.5})  # fmt: skip
+    rig.bus.configure()
+    ticks = 4096 / (2 * math.pi)  # STS3215: 4096 a turn, 2048 at the centre
+    limits = (2048 - round(1.0 * ticks), 2048 + round(1.5 * ticks))
+    for sid in (1, 2):
+        servo = rig.sim.servo(sid)
+        assert _sts_limits(servo) == limits
+        servo.power(False, rig.clock.now())
+        servo.power(True, rig.clock.now())
+    rig.clock.advance(rig.sim.servo(1).motor.boot_time + 0.1)  # [s] booted again
+    for sid in (1, 2):
+        servo = rig.sim.servo(sid)
+        assert _sts_limits(servo) == limits
+        assert servo.table.get("Lock") == 1
+        assert (rig.bus.read_register(sid, "Min Position Limit"),
+                rig.bus.read_register(sid, "Max Position Limit")) == limits  # fmt: skip
