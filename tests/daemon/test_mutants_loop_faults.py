@@ -12,7 +12,8 @@ its joints limp (:555); a servo's own Bus Watchdog trip is named in its fault (:
 reboot budget counts the reboots within ``reboot.window`` of now, late in a run too (:326); a
 servo missing a few reads within ``stale_after`` is not stale (:173); one low supply reading
 does not stop the rig, most do (:286); a servo rebooted during an e-stop with ``then:
-torque_off`` comes back limp (:530).  (Line
+torque_off`` comes back limp (:530); a host stall during one servo's reboot is not reported
+as one for servos that were rebooted (:242 ``<=``).  (Line
 numbers of commit f07573f.)
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
@@ -558,3 +559,56 @@ def test_a_servo_rebooted_during_an_estop_with_then_torque_off_comes_back_limp()
     assert [d for _, kind, d in log if kind == "fault_cleared"] == [
         {"joint": "elbow", "fault": "hardware_error"}
     ]
+
+
+def test_a_host_stall_during_one_servos_reboot_reports_what_was_done() -> None:
+    # One servo's Bus Watchdog trips alone (its own hardware error: rebooted); the host then
+    # freezes during its reboot settle and its bus-mates trip too.  The rebooting servo
+    # cannot take the clear, so each trip is handled on its own (loop_faults.py's rule) —
+    # and the log must say what was done: no ``host_stall`` fault ("watchdog cleared …, no
+    # reboot") for servos that were rebooted, and each joint's ``fault_cleared`` names the
+    # fault it raised.  The servos' own reboot counts are the oracle of what reached them.
+    rig = without_feedforward(load("luxo"))
+    rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, reboot_settle=0.5))
+    sim = SimRig(rig, START)
+    stop = StopFlag()
+    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    froze: list[int] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        s = loop.state
+        line = sim.lines["main"]
+        if s.tick_count == 1:
+            for i in IDS:
+                count_reboots(line.servo(i), reboots[i])
+        if s.tick_count == 300:
+            line.servo(3).firmware.force_watchdog_trip()  # the elbow's servo, alone
+        if not froze and np.any(s.status == JointStatus.REBOOTING):
+            froze.append(s.tick_count)
+            sim.clock.advance(0.15)  # the host froze (> luxo's watchdog.bus_watchdog 0.1 s)
+        if s.tick_count == 900:
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    assert froze
+    rebooted = {sid for sid, r in reboots.items() if r}
+    assert 3 in rebooted
+    assert all(len(r) <= 1 for r in reboots.values()), reboots
+    stalls = [dict(e.data) for e in log if e.kind == "fault" and e.data["fault"] == "host_stall"]
+    sid_of = {n: rig.servos[j.servo].id for n, j in rig.joints.items() if j.servo is not None}
+    named = {sid_of[joint] for d in stalls for joint in d["joints"]}
+    assert not named & rebooted, (stalls, reboots)  # "no reboot" said of a rebooted servo
+    raised: dict[str, set[str]] = {}
+    for e in log:
+        if e.kind == "fault" and e.data.get("joint"):
+            raised.setdefault(str(e.data["joint"]), set()).add(str(e.data["fault"]))
+    for d in stalls:
+        for joint in d["joints"]:
+            raised.setdefault(str(joint), set()).add("host_stall")
+    cleared = [dict(e.data) for e in log if e.kind == "fault_cleared" and "joint" in e.data]
+    assert cleared, log
+    for d in cleared:
+        assert d["fault"] in raised[str(d["joint"])], (d, raised)
