@@ -25,10 +25,9 @@ from .errors import (
     ServoRejected,
 )
 from .found_state import FoundState, read_found_state
-from .models import CommandMode, ModelSpec, table_variants
+from .models import ModelSpec, table_variants
 from .names import (
     BUS_WATCHDOG,
-    GOAL_CURRENT,
     GOAL_POSITION,
     GOAL_VELOCITY,
     HARDWARE_ERROR_STATUS,
@@ -47,6 +46,7 @@ from .startup import (
     FoundDecision,
     converter_for,
     decide_found_state,
+    goal_block,
     is_eeprom,
     plan_configuration,
 )
@@ -442,20 +442,10 @@ class BringUp:
                 if self.ctx.family.indirect_health and len(layouts) > 1:
                     warnings.append(_mixed_layout_warning(self.ctx.name, layouts))
                 self.ctx.health_block = ReadBlock(m0, [PRESENT_INPUT_VOLTAGE, PRESENT_TEMPERATURE])
-        mode = self.ctx.config.servos[0].mode
-        t = m0.table
-        if mode is CommandMode.CURRENT_BASED_POSITION:
-            names_w: tuple[str, ...] = (GOAL_CURRENT, GOAL_VELOCITY, PROFILE_ACCELERATION,
-                                        PROFILE_VELOCITY, GOAL_POSITION)  # fmt: skip
-        elif mode is CommandMode.CURRENT:
-            names_w = (GOAL_CURRENT,)
-        elif mode in (CommandMode.POSITION, CommandMode.EXTENDED_POSITION):
-            names_w = (GOAL_POSITION,)
-        else:
-            names_w = ()
+        names_w, address, length = goal_block(m0, self.ctx.config.servos[0].mode)
         self.ctx.write_names = names_w
         if names_w:
-            self.ctx.write_address, self.ctx.write_length = t.span(names_w[0], names_w[-1])
+            self.ctx.write_address, self.ctx.write_length = address, length
 
     def _indirect_layouts(self) -> dict[int, list[int]]:
         """Servo IDs by the address of their Indirect Data 1 (as verified); empty when some

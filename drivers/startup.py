@@ -33,11 +33,15 @@ from .models import CommandMode, ModelSpec
 from .models import Protocol as WireProtocol
 from .names import (
     CURRENT_LIMIT,
+    GOAL_CURRENT,
+    GOAL_POSITION,
+    GOAL_VELOCITY,
     HOMING_OFFSET,
     MAX_POSITION_LIMIT,
     MIN_POSITION_LIMIT,
     OPERATING_MODE,
     PROFILE_ACCELERATION,
+    PROFILE_VELOCITY,
     RETURN_DELAY_TIME,
     SHUTDOWN,
     TORQUE_ENABLE,
@@ -49,6 +53,7 @@ __all__ = [
     "RegisterWrite",
     "converter_for",
     "decide_found_state",
+    "goal_block",
     "is_eeprom",
     "plan_configuration",
 ]
@@ -70,6 +75,62 @@ class RegisterWrite:
     name: str
     value: int
     why: str
+
+
+_CURRENT_BASED_GOALS = (
+    GOAL_CURRENT,
+    GOAL_VELOCITY,
+    PROFILE_ACCELERATION,
+    PROFILE_VELOCITY,
+    GOAL_POSITION,
+)
+"""The registers a current-based position goal may carry, in the X series' address order."""
+
+
+def goal_block(model: ModelSpec, mode: CommandMode) -> tuple[tuple[str, ...], int, int]:
+    """The goal registers ``mode`` takes on ``model`` and the block of the Sync Write that
+    carries them: ``(names, address, length [bytes])``; no names (and ``(0, 0)``) for a mode
+    that takes no position or current goal.
+
+    In current-based position mode the block runs from Goal Current to Goal Position and holds
+    the profile registers where the model has them inside it (Dynamixel X: 102..131, so they
+    are resent with every goal, as configured); where they lie elsewhere (Dynamixel Y: 240 and
+    244, outside 526..535) they are left out: written once at start-up, never overwritten.
+
+    Raises:
+        ConfigurationError: The registers do not fill the block (a byte of it would be written
+            as 0 into a register nobody asked for).
+    """
+    t = model.table
+    if mode is CommandMode.CURRENT_BASED_POSITION:
+        first, last = t[GOAL_CURRENT], t[GOAL_POSITION]
+        end = last.address + last.size
+        names = tuple(
+            n for n in _CURRENT_BASED_GOALS if n in t and first.address <= t[n].address < end
+        )
+    elif mode is CommandMode.CURRENT:
+        names = (GOAL_CURRENT,)
+    elif mode in (CommandMode.POSITION, CommandMode.EXTENDED_POSITION):
+        names = (GOAL_POSITION,)
+    else:
+        return (), 0, 0
+    names = tuple(sorted(names, key=lambda n: t[n].address))
+    address, length = t.span(names[0], names[-1])
+    covered = sum(t[n].size for n in names)
+    at = address
+    for n in names:
+        if t[n].address != at:
+            covered = -1
+            break
+        at += t[n].size
+    if covered != length:
+        raise ConfigurationError(
+            f"{model.name}: the goal registers of {mode.value} mode "
+            f"({', '.join(f'{n} at {t[n].address}' for n in names)}) do not fill the "
+            f"{length} bytes from {address}: motiond cannot send them in one Sync Write "
+            "— use another mode for this model"
+        )
+    return names, address, length
 
 
 def is_eeprom(model: ModelSpec, name: str) -> bool:
