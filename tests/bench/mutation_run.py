@@ -200,9 +200,6 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "shutdown.then is 'hold' or 'torque_off' (the loader refuses others): 'hold' sorts "
         "before 'torque_off', so >= is =="
     ),
-    ("daemon/loop_faults.py", 187, "elif not stale or s.health[i].stale_open:"): (
-        "the branch only calls _clear_stale, which does nothing unless stale_open"
-    ),
     ("controllers/esm/explore.py", 182, "key = - 2"): (
         "the cache key of slot None is never read: the cache is consulted for a slot only"
     ),
@@ -296,6 +293,103 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("controllers/esm/compose.py", 288, "if len(combos) >= MAX_STEPS:"): (
         "every combination costs a search call and MAX_COMPOSE_SEARCH == MAX_STEPS, so the "
         "call limit trips first; equivalent while MAX_STEPS >= MAX_COMPOSE_SEARCH"
+    ),
+    # seed 23 (b5c18eb) and seed 24 (f07573f), triaged 21 Dec 2026 evening
+    ("controllers/esm/explore.py", 1013, "skipped | 1"): (
+        "EngineExplorer._compiled_round, dead code: _round, its one caller, is called only when "
+        "no compiled tick is there (the compiled round runs inline in successors); deleted at "
+        "b110f92 (line of commit b5c18eb)"
+    ),
+    ("controllers/esm/explore.py", 1019, "skipped / 1"): (
+        "the same dead _compiled_round as line 1013 of b5c18eb (line of commit f07573f)"
+    ),
+    ("controllers/esm/compose.py", 449, "if send_t is None and recv_t is None:"): (
+        "search() keeps only combinations whose every need is met: a member sending on an "
+        "internal channel always has its receiver and the reverse, so exactly one side missing "
+        "never happens; both missing is the continue just before"
+    ),
+    ("controllers/esm/explore.py", 317, "[str(c.args[ -1])]"): (
+        "ik.stop takes 0 or 1 arguments (transitions.py _command, at load) and the branch runs "
+        "only with one: args[-1] is args[0]"
+    ),
+    ("controllers/esm/explore.py", 351, 'kind <= "fact"'): (
+        "client and client-value keys are plain names (the loader's _name): never finished(...) "
+        "or failed(...), so _motion_of gives None as for any non-fact"
+    ),
+    ("controllers/esm/explore.py", 513, "len(self.choices) == MAX_ORDER_CHOICES"): (
+        "only _record_choices adds to choices and it returns once the count reaches the limit: "
+        "the count never passes it, so == and >= agree"
+    ),
+    ("controllers/esm/explore.py", 658, '( 1, 0, "")'): (
+        "_at is read only by _report, which the compiled tick calls only under watch, and every "
+        "caller sets _at before passing watch"
+    ),
+    ("controllers/esm/explore.py", 742, "~1"): (
+        "a sensor sample's arrival number is only tested by sign and used as one dict key all "
+        "samples share; no other arrival is negative: -2 acts as -1"
+    ),
+    ("controllers/esm/explore.py", 814, "and arrival >= 0"): (
+        "arrival 0 is always the first choice and `none` is set only after it: at arrival 0 "
+        "the condition is false either way"
+    ),
+    ("controllers/esm/explore.py", 836, "if arrival <= 0:"): (
+        "adds sensor samples (-1), which always come last among the choices; none/quiet are "
+        "read only for arrival > 0, so nothing reads them after"
+    ),
+    ("daemon/loop_safety.py", 42, "if ramp != 0.0 else"): (
+        "feedforward.ramp comes only from the loader, which requires >= 0 s and refuses "
+        "non-finite values: != 0 is > 0"
+    ),
+    ("daemon/safety.py", 63, "np.clip(out, -1.0, 1.0, out=out)"): (
+        "the lower clip acts only below the derating temperature, where the temperature factor "
+        "is >= 1 and the final minimum with the voltage factor (<= 1) discards it (brute force: "
+        "20 000 random configs and inputs, NaN and inf among them, identical)"
+    ),
+    ("drivers/bus_core.py", 224, "self.write_address = 1"): (
+        "write_address is read only in write_commands, which before configure() fails either "
+        "way (refused at HEAD) and after it uses the address configure() set"
+    ),
+    ("drivers/bus_tick.py", 580, "write_length is not self._param_at[1]"): (
+        "the goal span is at most 18 bytes and CPython interns the ints -5..256: `is not` and "
+        "`!=` agree (as wire.py:540)"
+    ),
+    ("drivers/bus_tick.py", 616, "if size < 1:"): (
+        "_put's 1-byte branch: no goal register is 1 byte in any catalogued model (the only "
+        "one, Feetech Profile Acceleration, has no current-based position mode)"
+    ),
+    ("drivers/bus_tick.py", 590, "self._param = [ -1] *"): (
+        "every entry of the parameter list is written before it is sent (IDs at layout; the "
+        "goal registers fill the span, startup.goal_block checks it)"
+    ),
+    ("drivers/bus_recovery.py", 161, "if limit <= 0:"): (
+        "Max Torque is an unsigned register: read_register never returns a negative value"
+    ),
+    ("drivers/bus_bring_up.py", 387, "first | 2"): (
+        "the layout check runs only for models with two firmware tables, the X330s, whose "
+        "Indirect Address 1 is at 168: 168 | 2 == 168 + 2"
+    ),
+    ("drivers/wire.py", 612, "out.count is not len(ids)"): (
+        "count <= len(ids) (only asked IDs are taken, once each) and both are small interned "
+        "ints: `is not` is `!=`, which is `<` here"
+    ),
+    ("drivers/wire.py", 661, "is not length"): (
+        "the one caller passes a block length <= 32 (bus_core max_span): interned ints, as line 540"
+    ),
+    ("drivers/wire.py", 722, "len(packet) + 11"): (
+        "the SDK's rxPacket succeeds only once it holds Length + 7 bytes and removeStuffing "
+        "lowers Length without shortening the list: len - 11 >= Length - 4 always, so the "
+        "second term of min never decides"
+    ),
+    ("drivers/wire.py", 729, "tx[ 7], tx[7]"): (
+        "tx starts all zeros, so tx[6] is 0 either way, and the later assignment to tx[7] wins"
+    ),
+    ("drivers/wire.py", 743, "tx = [ -1] * 14"): (
+        "the SDK's txPacket overwrites header bytes 0..3 and CRC bytes 12..13 of the same list "
+        "before sending: the packet sent and its echo check are the same"
+    ),
+    ("drivers/wire.py", 389, "@staticmethod"): (
+        "the base class's _param without @staticmethod: every concrete wire overrides it, and a "
+        "bare Wire fails in _read_packet/ping before _param is reached"
     ),
 }
 
@@ -492,7 +586,10 @@ def _source_line(src: Path, module: str, line: int) -> str:
 
 def _equivalent(module: str, r: dict[str, Any]) -> str | None:
     """Why the survivor ``r`` of ``module`` is equivalent, if it was triaged so."""
-    added = [d[1:] for d in r["diff"].splitlines() if d[:1] == "+" and d[:3] != "+++"]
+    lines = r["diff"].splitlines()
+    added = [d[1:] for d in lines if d[:1] == "+" and d[:3] != "+++"]
+    if not added:  # a deletion (a decorator removed): its removed lines stand for it
+        added = [d[1:] for d in lines if d[:1] == "-" and d[:3] != "---"]
     for (m, line, fragment), why in EQUIVALENT.items():
         if m == module and line == r["line"] and any(fragment in a for a in added):
             return why
