@@ -635,6 +635,7 @@ _SECOND_LINE_FAILS: dict[tuple[str, ...], str] = {}  # test lists that fail unmu
 
 
 SECOND_LINE_ONLY_MUTANTS = False  # --second-line mutants: only the test_mutants_*.py files
+SECOND_LINE_DESELECT: list[str] = []  # --deselect: tests of features newer than the run's code
 
 
 def _second_line_files(module: str, src: Path) -> list[str]:
@@ -669,6 +670,7 @@ def _recheck(
     if not tests:
         return "no second line: no test_mutants_*.py file for this layer"
     cmd = ["nice", "-n", "19", python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    cmd += [f"--deselect={d}" for d in SECOND_LINE_DESELECT]
     key = tuple(tests)
     if key not in _SECOND_LINE_BASELINE:  # one baseline per test list, not per module
         start = time.monotonic()
@@ -894,9 +896,19 @@ def main() -> None:
         "test_mutants_*.py files (minutes instead of hours when many survive: a survivor of "
         "those may still be killed by the wider tests, and is counted a survivor)",
     )
+    parser.add_argument(
+        "--deselect",
+        action="append",
+        default=[],
+        metavar="NODEID",
+        help="with --recheck: leave this test out of the second line (pytest --deselect; for "
+        "--tests-ref tests of a feature the run's older code does not have; say so with the "
+        "figure)",
+    )
     args = parser.parse_args()
     global SECOND_LINE_ONLY_MUTANTS
     SECOND_LINE_ONLY_MUTANTS = args.second_line == "mutants"
+    SECOND_LINE_DESELECT[:] = args.deselect
     unknown = [m for m in args.modules if m not in TESTS]
     if unknown:
         raise SystemExit(f"mutation_run: no tests mapped for {unknown}; known: {list(TESTS)}")
