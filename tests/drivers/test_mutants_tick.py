@@ -431,7 +431,7 @@ def _ask_each_after_a_dead_first_servo(budget: float) -> tuple[list[tuple[int, i
     return seen, length
 
 
-@pytest.mark.parametrize("margin", [20e-6, -20e-6])
+@pytest.mark.parametrize("margin", [5e-6, -5e-6])  # [s] half a byte at 1 Mbaud
 def test_a_servo_is_asked_alone_only_while_its_whole_reply_timeout_fits_in_the_tick_budget(
     margin: float,
 ) -> None:
@@ -439,9 +439,10 @@ def test_a_servo_is_asked_alone_only_while_its_whole_reply_timeout_fits_in_the_t
     alone, "within tick_budget when set" — the next READ only while it would still end, if
     nobody answered it, before the read's request time + tick_budget.  A READ nobody answers
     costs the wire time of the request and of the status it waits for plus the bus's timeout
-    (e-Manual Protocol 2.0: READ is 14 bytes, its status 11 + N).  With the budget ending 20 µs
-    after the end of servo 3's READ window (counted from when servo 2's READ ended) servo 3 is
-    asked; 20 µs before it, it is not (it waits for the next GROUP_SILENT_TICKS reads)."""
+    (e-Manual Protocol 2.0: READ is 14 bytes, its status 11 + N).  With the budget ending 5 µs
+    (half a byte) after the end of servo 3's READ window (counted from when servo 2's READ
+    ended) servo 3 is asked; 5 µs before it, it is not (it waits for the next
+    GROUP_SILENT_TICKS reads): a window one byte short or long is told apart."""
     reference, n = _ask_each_after_a_dead_first_servo(1.0)
     assert [(sid, inst) for sid, inst, _ in reference] == [(0xFE, 0x82), (1, 0x02), (2, 0x02),
                                                            (3, 0x02)]  # fmt: skip
