@@ -391,6 +391,14 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "the base class's _param without @staticmethod: every concrete wire overrides it, and a "
         "bare Wire fails in _read_packet/ping before _param is reached"
     ),
+    ("drivers/bus_tick.py", 640, ""): (
+        "_put's 4-byte big-endian branch, as line 624 of b5c18eb/f07573f (no big-endian table has "
+        "a 4-byte register; line of commit 861aa57)"
+    ),
+    ("drivers/bus_tick.py", 641, ""): (
+        "_put's 4-byte big-endian branch, its low half, as line 625 of f07573f (line of commit "
+        "861aa57)"
+    ),
 }
 
 _HELPER = "--_cosmic-ray-db"  # the hidden mode run by the tool interpreter (imports cosmic_ray)
