@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import atexit
 import datetime as dt
 import json
 import math
@@ -75,6 +76,7 @@ _DAEMON_FAULTS = [
     "tests/daemon/test_mutants_fault_stage.py",
     "tests/daemon/test_mutants_brownout_threshold.py",
     "tests/daemon/test_mutants_servo_actions.py",
+    "tests/daemon/test_mutants_loop_faults.py",
     "tests/daemon/test_loop_stages.py",
     "tests/daemon/test_ax_alarm_recovery.py",
     "tests/daemon/test_reboot_patience.py",
@@ -512,7 +514,7 @@ def _prepare(repo: Path, ref: str, work: Path) -> tuple[Path, str, dict[str, str
 
 def _session(name: str, module: str, python: str, src: Path, sessions: Path) -> tuple[Path, Path]:
     tests = " ".join(TESTS[module])
-    command = f"nice -n 19 {python} -m pytest -x -q -p no:cacheprovider {tests}"
+    command = " ".join(["nice", "-n", "19", *PYTEST, "-x", "-q", "-p", "no:cacheprovider", tests])
     cfg = sessions / f"{name}.toml"
     cfg.write_text(
         "[cosmic-ray]\n"
@@ -529,7 +531,7 @@ def _session(name: str, module: str, python: str, src: Path, sessions: Path) -> 
 def _baseline(module: str, python: str, src: Path, env: dict[str, str]) -> float:
     """Seconds the module's tests take on the unmutated code; exits if they fail."""
     start = time.monotonic()
-    cmd = ["nice", "-n", "19", python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider"]
+    cmd = ["nice", "-n", "19", *PYTEST, "-x", "-q", "-p", "no:cacheprovider"]
     done = subprocess.run(
         [*cmd, *TESTS[module]], cwd=src, env=env, text=True, capture_output=True, check=False
     )
@@ -539,6 +541,43 @@ def _baseline(module: str, python: str, src: Path, env: dict[str, str]) -> float
             f"(fix them first):\n{done.stdout[-3000:]}"
         )
     return time.monotonic() - start
+
+
+def _start_warm(work: Path, python: str, src: Path, env: dict[str, str]) -> list[str]:
+    """Start ``warm_pytest.py serve`` for this run (stopped at exit); its ``run`` command.
+
+    The server preloads the third-party modules a collection of every test set imports (never
+    motiond, a test module or a conftest: it refuses to), so each mutant's tests start in
+    about a second.  A test run that cannot reach it runs pytest cold."""
+    warm = Path(__file__).with_name("warm_pytest.py")
+    sock = work / "warm.sock"
+    preload = work / "warm-preload.txt"
+    every = sorted({t for ts in TESTS.values() for t in ts})
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import warm_pytest as w; "
+        "from pathlib import Path; "
+        "w.preload_list(sys.executable, sys.argv[2], None, sys.argv[4:], Path(sys.argv[3]))"
+    )
+    _run([python, "-c", code, str(warm.parent), str(src), str(preload), *every], cwd=src, env=env)
+    server = subprocess.Popen(
+        ["nice", "-n", "19", python, str(warm), "serve", str(sock), str(preload)],
+        cwd=src,
+        env=env,
+        stdout=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    assert server.stdout is not None
+    line = server.stdout.readline()  # "serving on ..." once the preload is done
+    if "serving on" not in line:
+        raise SystemExit(f"mutation_run: the warm pytest server did not start: {line!r}")
+
+    def stop() -> None:
+        server.terminate()
+        server.wait()
+
+    atexit.register(stop)
+    return [python, str(warm), "run", str(sock), "--"]
 
 
 def _allocate(counts: dict[str, int], total: int, least: int) -> dict[str, int]:
@@ -644,6 +683,10 @@ _SECOND_LINE_FAILS: dict[tuple[str, ...], str] = {}  # test lists that fail unmu
 
 SECOND_LINE_ONLY_MUTANTS = False  # --second-line mutants: only the test_mutants_*.py files
 SECOND_LINE_DESELECT: list[str] = []  # --deselect: tests of features newer than the run's code
+# How a test run starts pytest: ``python -m pytest`` (``--cold``), or through the warm server of
+# ``warm_pytest.py`` (the default), which forks a process with pytest's and the tests' third-party
+# imports done (never motiond's): ~1.3 s a killed mutant instead of ~7 s.
+PYTEST: list[str] = []  # [python, ...] up to the pytest arguments; set by main()
 
 
 def _second_line_files(module: str, src: Path) -> list[str]:
@@ -677,7 +720,7 @@ def _recheck(
     tests = _second_line_files(module, src)
     if not tests:
         return "no second line: no test_mutants_*.py file for this layer"
-    cmd = ["nice", "-n", "19", python, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    cmd = ["nice", "-n", "19", *PYTEST, "-x", "-q", "-p", "no:cacheprovider", *tests]
     cmd += [f"--deselect={d}" for d in SECOND_LINE_DESELECT]
     key = tuple(tests)
     if key not in _SECOND_LINE_BASELINE:  # one baseline per test list, not per module
@@ -905,6 +948,12 @@ def main() -> None:
         "those may still be killed by the wider tests, and is counted a survivor)",
     )
     parser.add_argument(
+        "--cold",
+        action="store_true",
+        help="start every test run as a fresh `python -m pytest` (no warm server: ~7 s a "
+        "mutant instead of ~1.3 s; the same outcomes)",
+    )
+    parser.add_argument(
         "--deselect",
         action="append",
         default=[],
@@ -945,6 +994,9 @@ def main() -> None:
             shutil.rmtree(sessions)
         sessions.mkdir()
     commit = _run(["git", "-C", str(src), "rev-parse", "HEAD"], capture_output=True).stdout.strip()
+    PYTEST[:] = [python, "-m", "pytest"]
+    if not args.cold:
+        PYTEST[:] = _start_warm(work, python, src, env)
     cosmic = [tool, "-m", "cosmic_ray.cli"]
     if args.recheck and args.tests_ref:
         _run(["git", "-C", str(src), "fetch", "--quiet", str(args.repo), args.tests_ref])
