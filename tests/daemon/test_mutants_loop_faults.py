@@ -14,7 +14,9 @@ servo missing a few reads within ``stale_after`` is not stale (:173); one low su
 does not stop the rig, most do (:286); a servo rebooted during an e-stop with ``then:
 torque_off`` comes back limp (:530); a host stall during one servo's reboot is not reported
 as one for servos that were rebooted (:242 ``<=``).  (Line
-numbers of commit f07573f.)
+numbers of commit f07573f.)  Seed 26 (commit 26a655b): two of luxo's four servos resetting
+(torque off, unasked) within 1 s are half of them — a brown-out, e-stop; 1.5 s apart they are
+each their own reset (:208).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -24,7 +26,8 @@ the same way, never as the servos' hardware error; "Reset after a supply dip" �
 health reading taken since" only; a non-finite command "never sent … ``fault_cleared`` at the
 first tick whose command is finite".  The servos are the ideal bus (tests/daemon/ideal_bus.py;
 with the drivers' alert path where error bits come with state reads) or, for the host stall,
-the real drivers on the simulated servos (their own reboot counts and Bus Watchdog).
+the real drivers on the simulated servos (their own reboot counts and Bus Watchdog; for the
+resets, the simulator's brown-out below the servo's logic reset level).
 """
 
 from __future__ import annotations
@@ -39,9 +42,12 @@ from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
 from motiond.daemon.service import EStop, Reset, Torque
+from motiond.sim_backend.faults import Fault, FaultKind
 from tests.daemon import rig_support
 from tests.daemon.rig_support import Running, load, start
 from tests.daemon.sim_support import SimRig, without_feedforward
+from tests.daemon.test_brownout import RESET_LEVEL
+from tests.daemon.test_brownout import run as run_sim
 from tests.daemon.test_mutants_fault_stage import _AlertingBus
 from tests.daemon.test_nan_guard import Rig, _start_nan_motion
 from tests.daemon.test_supply_recovery import IDS, START, count_reboots
@@ -612,3 +618,57 @@ def test_a_host_stall_during_one_servos_reboot_reports_what_was_done() -> None:
     assert cleared, log
     for d in cleared:
         assert d["fault"] in raised[str(d["joint"])], (d, raised)
+
+
+def _two_servos_reset(apart: float) -> list[tuple[int, str, dict[str, Any]]]:
+    """luxo on the real drivers and the simulated servos: the elbow's (3) and the head's (4)
+    servos each brown out below their logic's reset level for 50 ms, ``apart`` seconds apart
+    (each comes back clean, torque off — the drivers see it as torque lost, unasked); run
+    until 2 s after the second.  The event log as (tick, kind, data)."""
+    rig = without_feedforward(load("luxo"))
+    sim = SimRig(rig, START)
+    stop = StopFlag()
+    first = 40
+    second = first + round(apart * rig.loop.rate)
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        line = sim.lines["main"]
+        t = loop.state.time
+        for tick, sid in ((first, 3), (second, 4)):
+            if loop.state.tick_count == tick:
+                line.faults.add(
+                    Fault(
+                        FaultKind.BROWNOUT, servo_id=sid, at=t, until=t + 0.05, voltage=RESET_LEVEL
+                    )
+                )
+        if loop.state.tick_count == second + round(2.0 * rig.loop.rate):
+            stop.request("done")
+
+    return run_sim(sim, on_tick, stop)
+
+
+def test_two_of_four_servos_resetting_together_is_a_brownout() -> None:
+    """Two of luxo's four servos that come back with torque off, unasked, within
+    ``BROWNOUT_WINDOW`` (1 s) of each other are half the servos: a brown-out — one ``voltage``
+    fault naming both, and an e-stop (docs/operations.md: "Half the servos (≥ 2) doing so
+    within 1 s is a brown-out …: a ``voltage`` fault naming them and e-stop")."""
+    # seed 26: loop_faults.py:208 'max(2, len(s.joints) // 2)' -> 'max(3, ...)'
+    events = _two_servos_reset(0.1)
+    volt = [d for _, k, d in events if k == "fault" and d.get("fault") == "voltage"]
+    assert len(volt) == 1, events
+    message = str(volt[0]["message"])
+    assert message.startswith("2 servos reset within 1 s ("), message
+    assert "brown-out" in message
+    assert [d["reason"] for _, k, d in events if k == "state" and d["state"] == "estop"] == [
+        "supply voltage (brown-out)"
+    ], events
+
+
+def test_two_servos_resetting_further_apart_than_the_window_are_each_their_own_fault() -> None:
+    """The same two resets 1.5 s apart (past ``BROWNOUT_WINDOW``): each is one servo's reset —
+    rebooted and re-armed, no ``voltage`` fault, no e-stop."""
+    events = _two_servos_reset(1.5)
+    assert not [d for _, k, d in events if k == "fault" and d.get("fault") == "voltage"], events
+    assert not [d for _, k, d in events if k == "state" and d["state"] == "estop"], events
+    lost = {str(d["joint"]) for _, k, d in events if k == "fault" and "torque" in str(d["message"])}
+    assert lost == {"elbow", "head"}, events
