@@ -12,7 +12,10 @@ after a read whose answers were dropped; a port that takes no bytes; a late pack
 asked only in an earlier Sync Read; a Sync Read answer carrying stuffed bytes; a Protocol 1.0
 group read past a silent servo; a Fast Sync Read reply that fails its CRC, and one framed for
 another block length, each counted corrupt (seed 24: wire.py:762, :145, :313, :437, :636, :353,
-:493, :988, :210, :371, :610, :717, :904, :806, :833).
+:493, :988, :210, :371, :610, :717, :904, :806, :833); a timeout's hint naming the bus's
+``timeout`` setting; a Protocol 2.0 READ above address 255 and one of more than 254 bytes, a
+Sync Read whose status packets' Length passes 255; a serial error inside a group read's reply
+(seed 26: wire.py:348, :750, :727, :802).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -25,7 +28,10 @@ simulated servos' own control-table bytes, the reply window's closed form (wire 
 and reply + return delays + the bus's timeout, drivers/timing.py), the e-Manual's Status Return
 Level (1: only READ and PING are answered; 2: all), the unmodified scservo_sdk's own ping and
 its transmit-failure code (COMM_TX_FAIL = -2; dynamixel_sdk -1001), and the e-Manual's byte
-stuffing (Protocol 2.0: an FD after every FF FF FD of a packet's body, removed by the receiver).
+stuffing (Protocol 2.0: an FD after every FF FF FD of a packet's body, removed by the receiver);
+the XM430-W350's control table (e-Manual: model number 1020, ID at 7, Indirect Addresses 29 ..
+56 at 578 .., the table to 661) and Protocol 2.0's two-byte address, Data Length and Length
+fields, low byte first; pyserial's ``SerialException`` (an ``OSError``) for an unplugged adapter.
 """
 
 from __future__ import annotations
@@ -938,3 +944,137 @@ def test_a_fast_sync_read_reply_framed_for_another_block_is_counted_corrupt() ->
     assert {i: again.data(i) for i in ids} == {
         i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in ids
     }
+
+
+@pytest.mark.parametrize(("timeout", "shown"), [(0.002, "2"), (0.0165, "16.5")])
+def test_a_timeouts_hint_names_the_buss_timeout_setting_in_milliseconds(
+    timeout: float, shown: str
+) -> None:
+    """A READ of a silent XL330 times out: besides its reply window, the message tells the
+    user which setting to raise and its value now — the bus's ``timeout`` (2 ms; 16.5 ms, an
+    FTDI latency timer's 16 ms and a margin), in milliseconds as the config gives it x 1000."""
+    # seed 26: wire.py:348 'timeout * 1e3' -> 'timeout * 1001.0'
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, timeout), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    hint = (r"; if it answers late \(the USB adapter's latency timer, the servo's Return Delay "
+            rf"Time\), raise the bus's `timeout` \(now {shown} ms\)$")  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"^bus sim, servo ID 1: no status packet for read 4 B "
+                       r"@ 132 within [0-9.]+ ms" + hint):  # fmt: skip
+        wire.read(1, PRESENT_POSITION_X, 4)
+
+
+INDIRECT_ADDRESS_29_XM = 578  # XM430 control table: Indirect Address 29 .. 56, 2 bytes each
+
+
+def test_a_protocol_2_read_above_address_255_reads_the_address_asked() -> None:
+    """An XM430's control table runs to 661 (e-Manual): a READ's address is two bytes, low
+    then high.  Indirect Addresses 29 .. 32 (578 .. 585) are set to four values, then read
+    back with one READ of their 8 bytes at 578: the values come back, each little-endian in
+    its own place — the bytes at 578, not at an address two bytes off."""
+    # seed 26: wire.py:750 'address & 0xFF' -> 'address % 0xFF'
+    sim = SimulatedBus([ServoSpec(1, "xm430_w350")])
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    values = (100, 301, 502, 661)  # within the items' range, 64 .. 661 (e-Manual)
+    for k, value in enumerate(values):
+        assert wire.write(1, INDIRECT_ADDRESS_29_XM + 2 * k, value.to_bytes(2, "little")) == 0
+    servo = sim.servo(1)
+    assert [servo.table.get(f"Indirect Address {29 + k}") for k in range(4)] == list(values)
+    data = wire.read(1, INDIRECT_ADDRESS_29_XM, 8).data
+    assert data == b"".join(v.to_bytes(2, "little") for v in values)
+
+
+def _xm430_wire(ids: list[int]) -> tuple[Dxl2Wire, SimulatedBus]:
+    sim = SimulatedBus([ServoSpec(i, "xm430_w350", position=0.1 * i) for i in ids])
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return Dxl2Wire(port, "sim"), sim
+
+
+@pytest.mark.parametrize("length", [255, 256, 300])
+def test_a_protocol_2_read_of_more_than_254_bytes_gives_them_all(length: int) -> None:
+    """A READ's Data Length is two bytes, low then high (e-Manual): a READ of 255 (low byte
+    0xFF), 256 (0x00 0x01) or 300 bytes from address 0 of an XM430 (its table runs to 661)
+    is answered with that many bytes — its status packet's Length, Data Length + 4, needs
+    its high byte too — each the byte the servo holds."""
+    # seed 26: wire.py:750 'length & 0xFF' -> 'length % 0xFF'
+    wire, sim = _xm430_wire([1])
+    data = wire.read(1, 0, length).data
+    assert len(data) == length
+    assert data == sim.servo(1).read(0, length)
+    assert data[:2] == (1020).to_bytes(2, "little")  # e-Manual: XM430-W350's model number
+
+
+@pytest.mark.parametrize("length", [252, 256])
+def test_a_sync_read_of_a_block_whose_status_length_passes_255_is_taken(length: int) -> None:
+    """A Sync Read of 252 bytes (each status packet's Length = 252 + 4 = 256 = 0x0100: the
+    first block length whose Length has a high byte) or 256 from two XM430s: both answers are
+    taken, each the servo's own bytes (their model number first, then their own ID at 7)."""
+    # seed 26: wire.py:727 'packet[6] << 8' -> 'packet[6] >> 8'
+    ids = [1, 2]
+    wire, sim = _xm430_wire(ids)
+    res = wire.sync_read(0, length, ids)
+    assert (res.missing, res.stray, res.corrupt) == ([], 0, 0)
+    assert {i: res.data(i) for i in ids} == {i: sim.servo(i).read(0, length) for i in ids}
+    assert [res.data(i)[7] for i in ids] == ids  # e-Manual: ID at address 7
+
+
+class _ReadFailsOnce:
+    """The simulator's line, whose read raises ``serial.SerialException`` (an ``OSError``) as
+    pyserial's does when the USB adapter is unplugged under it — once, when ``after`` bytes
+    have been read since :meth:`arm`."""
+
+    def __init__(self, line: Any) -> None:
+        self._line = line
+        self._left: int | None = None
+
+    def arm(self, after: int) -> None:
+        self._left = after
+
+    def read(self, size: int = 1) -> bytes:
+        if self._left is not None and self._left <= 0:
+            self._left = None
+            raise serial.SerialException(
+                "device reports readiness to read but returned no data "
+                "(device disconnected or multiple access on port?)"
+            )
+        data: bytes = self._line.read(size)
+        if self._left is not None:
+            self._left -= len(data)
+        return data
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_serial_error_inside_a_group_reads_reply_is_a_lost_port(fast: bool) -> None:
+    """The adapter goes away while the reply to a (Fast) Sync Read arrives: pyserial's
+    ``SerialException`` (an ``OSError``) comes out as ``PortLost`` naming the read and the
+    serial error — what the bus acts on (reopen the port), not an exception of pyserial's —
+    the port is not left busy, and the wire is suspect (a reply may still be on its way)."""
+    # seed 26: wire.py:802 'except OSError' -> 'except CosmicRayTestingException' (fast)
+    ids = [1, 2, 3]
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids])
+    line = _ReadFailsOnce(sim.port)
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=line,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=fast).missing == []
+    assert wire.settle_wait() == 0.0
+    line.arm(after=10)  # inside the (first) status packet
+    what = "fast sync read" if fast else "sync read"
+    with pytest.raises(PortLost, match=rf"^bus sim: serial error during {what}: device "
+                       r"reports readiness to read but returned no data") as err:  # fmt: skip
+        wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=fast)
+    assert isinstance(err.value.__cause__, serial.SerialException)
+    assert port.is_using is False
+    assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
