@@ -10,7 +10,12 @@ a rendezvous's step error located, a frame tracked twice, fault(joint) and joine
 engine mode, the rounds memo of a mid-sized search and its bound, two timers of one state
 (also across the switch to the compiled tick), a motion bounded by ends_within, a step
 error's tick after an odd count of idle ticks, a sensor change that ends a wait (no
-deadlock), and the budget looked at only before an expansion of few successors.
+deadlock), and the budget looked at only before an expansion of few successors; then, in the
+seed-26 session, what the fast set did not reach at all: ``possibly:`` witnessed by its
+shortest example (also within a round) or failing, ``motion.stop(name)`` stopping one motion,
+``on fault`` and ``lost(peer)`` in engine mode (replayed through the engine), a reduced
+counterexample's sensor step past a float sensor, and a transition two steps share being no
+choice of its machine.
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
 one path to the state a ``never:`` forbids, so the checker must report it, with that path;
@@ -765,3 +770,184 @@ def test_two_bounded_motions_due_in_one_tick_end_in_consecutive_ticks() -> None:
         (3, "finished(x)"),
         (4, "finished(y)"),
     ]
+
+
+# --- seed-26 session: behaviour the fast set did not reach (coverage of explore.py) ---------
+
+
+POSSIBLY = """
+    machines:
+      m:
+        states: [A, B, C, D]
+        transitions: ["A -> B", "B -> C", "C -> D", "D -> D", "A -> C"]
+    possibly: ["m == C", "m == D"]
+    never: ["m == D"]
+    """
+"""C is one step from A (A -> C) and two by B; D is one step past C.  In engine mode the one
+tick's round runs A -> B -> C -> D (each step once, the first enabled in order)."""
+
+
+def test_a_possibly_condition_is_witnessed_by_its_shortest_example() -> None:
+    """docs/global-control.md §4: a ``possibly:`` that holds is a note with the shortest
+    example that reaches it: C by A -> C (one step, not the two by B), D one step further.
+    Watching goes on after the first witness until every condition is reported, so the
+    ``never: m == D`` met only after both witnesses' first is still found."""
+    # seed 26 (coverage): explore.py:245-249, the possibly witnesses and their gating
+    report = check(net(POSSIBLY), "any")
+    assert report.exhaustive
+    notes = {f.subject: f for f in report.findings if f.kind == "possibly"}
+    assert set(notes) == {"m == C", "m == D"}
+    assert all(f.severity == "note" and f.where == "t.yaml:6" for f in notes.values())
+    assert notes["m == C"].message == "possibly 'm == C': reached"
+    assert [line.states for line in notes["m == C"].counterexample] == ["m=C"]
+    assert [line.states for line in notes["m == D"].counterexample] == ["m=C", "m=D"]
+    (never,) = [f for f in report.errors if f.kind == "invariant"]
+    assert [line.states for line in never.counterexample] == ["m=C", "m=D"]
+
+
+def test_a_possibly_condition_passed_through_within_a_round_is_witnessed() -> None:
+    """docs/global-control.md §4: ``possibly:``, like ``never:``, sees the states a tick's
+    round passes through.  Oracle: the engine ticked once goes A -> B -> C -> D in one round
+    (each step at most once a tick, the first enabled in order), so C — never a state
+    between ticks — is witnessed at tick 1, as is D and the ``never:``."""
+    # seed 26 (coverage): explore.py:245-249 in engine mode (the round's on_fire watch)
+    engine = Engine(net(POSSIBLY))
+    assert engine.step().snapshot.states["m"] == "D"
+    report = check(net(POSSIBLY), "engine")
+    assert report.exhaustive
+    notes = {f.subject: f for f in report.findings if f.kind == "possibly"}
+    assert set(notes) == {"m == C", "m == D"}
+    assert [line.tick for line in notes["m == C"].counterexample] == [1]
+    assert [f.subject for f in report.errors] == ["m == D"]
+
+
+def test_a_possibly_condition_no_state_satisfies_fails() -> None:
+    """docs/global-control.md: a ``possibly:`` that fails is an error (no counterexample:
+    nothing reaches it); its state is never reached, and the one that is reached is a note."""
+    # seed 26 (coverage): the witness must be of a state that satisfies the condition
+    report = check(
+        net(
+            """
+            machines:
+              m:
+                states: [A, B, C]
+                transitions: ["A -> B", "B -> A"]
+            possibly: ["m == C", "m == B"]
+            """
+        ),
+        "any",
+    )
+    (failed,) = [f for f in report.errors if f.kind == "possibly"]
+    assert failed.subject == "m == C"
+    assert failed.message == "possibly 'm == C' fails: no reachable state satisfies it"
+    assert failed.counterexample == ()
+    (note,) = [f for f in report.findings if f.kind == "possibly" and f.severity == "note"]
+    assert note.subject == "m == B"
+    assert [line.states for line in note.counterexample] == ["m=B"]
+
+
+STOP_ONE = """
+    machines:
+      m:
+        states: [A, B, C, D, E]
+        transitions: ["A -> B: motion.play(wave); motion.play(hop)", "B -> C: motion.stop(wave)",
+                      "C -> D on finished(wave)", "C -> E on finished(hop)", "D -> D", "E -> E"]
+    never: ["m == D", "m == E"]
+    """
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_stopping_one_motion_leaves_the_others_running(mode: str) -> None:
+    """docs/global-control.md §6: ``motion.stop(name)`` stops that motion only, and stopping
+    raises nothing: hop still raises finished(hop) (E is reached), wave never raises
+    finished(wave) (D is not, and C -> D never fires)."""
+    # seed 26 (coverage): explore.py:327, motion.stop with a name
+    report = check(net(STOP_ONE), mode)
+    assert report.exhaustive
+    assert [f.subject for f in report.errors] == ["m == E"]
+    (to_e,) = report.errors
+    assert to_e.counterexample[-1].event == "finished(hop)"
+    never_fires = [f.message for f in report.findings if f.kind == "never_fires"]
+    assert "transition never fires: m: C -> D on finished(wave)" in never_fires
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_any_fault_and_a_lost_peer_are_explored(mode: str) -> None:
+    """docs/global-control.md §5: ``on fault`` waits for a driver fault of any joint and
+    ``lost(arm)`` for the peer to go silent, both facts that may come at any time.  In
+    engine mode the counterexample's inputs replay through the engine to the same state."""
+    # seed 26 (coverage): explore.py:637 (fault of any joint), :642 and :1071 (lost(peer))
+    text = """
+        inputs: {peers: [arm]}
+        machines:
+          m:
+            states: [A, B, C]
+            transitions: ["A -> B on fault", "B -> C on lost(arm)", "C -> C"]
+        never: ["m == C"]
+        """
+    finding = violation(text, mode)
+    events = [line.event for line in finding.counterexample]
+    if mode == "any":
+        assert events == ["fault", "lost(arm)"]
+        return
+    assert events == ["fault(<any joint>)", "lost(arm)"]
+    engine = Engine(net(text))
+    for tick, line in enumerate(finding.counterexample, 1):
+        assert line.tick == tick
+        assert engine.step(list(line.inputs)).snapshot.states["m"] == line.states[2:]
+    assert line.states == "m=C"
+
+
+def test_a_sensor_step_under_symmetry_past_an_unenumerable_sensor_is_replayed() -> None:
+    """A float sensor (never enumerated) declared before the bool one: the replay of the
+    reduced counterexample into real steps skips the float and finds the bool's step, and
+    the trace is the full search's."""
+    # seed 26 (coverage): explore.py:512, real_successor's non-finite sensor skipped
+    text = textwrap.dedent(
+        """
+        inputs: {sensors: {d: float, alarm: bool}}
+        machines:
+          obs:
+            states: [A, B]
+            transitions: ["A -> B when alarm", "B -> B"]
+        """
+    )
+    text += "".join(
+        f'  f{i}:\n    states: [Open, Shut]\n    transitions: ["Open -> Shut", "Shut -> Open"]\n'
+        for i in range(3)
+    )
+    text += 'never: ["obs == B"]\n'
+    reduced, full = check(net(text), "any"), check(net(text), "any", symmetry=False)
+    assert reduced.states < full.states
+    (finding,) = [f for f in reduced.errors if f.kind == "invariant"]
+    (expected,) = [f for f in full.errors if f.kind == "invariant"]
+    assert [(x.event, x.states) for x in finding.counterexample] == [
+        ("sensor alarm = True", "obs=A f0=Open f1=Open f2=Open"),
+        ("", "obs=B f0=Open f1=Open f2=Open"),
+    ]
+    assert len(expected.counterexample) == 2
+
+
+def test_a_transition_two_steps_share_is_no_choice_of_its_machine() -> None:
+    """docs/global-control.md: a choice resolved only by firing order is two alternatives
+    of one machine enabled together.  a's A -> B (and later B -> C) rendezvous with either of
+    b's receives: the choice is b's (P -> Q or P -> R), reported once, at its first state;
+    a's one transition in both steps is no alternative of a's, in either state."""
+    # seed 26 (coverage): explore.py:536, the pair of a transition with itself
+    report = check(
+        net(
+            """
+            machines:
+              a:
+                states: [A, B, C]
+                transitions: ["A -> B: c!x", "B -> C: c!x", "C -> C"]
+              b:
+                states: [P, Q, R]
+                transitions: ["P -> Q: c?x", "P -> R: c?x", "Q -> P", "R -> P"]
+            """
+        ),
+        "any",
+    )
+    (choice,) = [f for f in report.findings if f.kind == "order_choice"]
+    assert choice.subject == "a A->B + b P->Q | a A->B + b P->R"
+    assert [line.states for line in choice.counterexample] == ["(the initial state) a=A b=P"]
