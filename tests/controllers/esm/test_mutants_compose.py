@@ -8,7 +8,12 @@ listed under ``outputs:`` is a command to the environment, which needs no receiv
 several machines use fires in all of them together (shared event) and is no local event; a
 send on a mistyped channel is refused with the output channel it was meant for as the hint; a
 send and its receive that each need their own input are named with both (one step consumes
-at most one).
+at most one).  Then (seed-26 session) what the fast set did not reach: each channel refusal at
+the first transition that breaks the rule (ESM.md "Objects": one sender machine, one receiver
+machine, an open channel bound to the environment — client inputs in, outputs out), a
+constant received from an enum or a float sender (equal values meet, others never; one the
+sender's type cannot hold is refused), a client value received as a constant (``speed?2``),
+and a client value received only into a range that holds the client's.
 Networks small enough to follow by hand: each reaches the state a ``never:`` forbids by one
 path, so the checker must report it.
 """
@@ -378,3 +383,223 @@ def test_composing_gives_up_past_10000_combinations() -> None:
     assert len(network.steps) == 512 + 802  # every choice of 9 transitions on go, and p's
     with pytest.raises(ConfigError, match=r"takes more than 10000 combinations"):
         load_network_text(_synchronised(9, 803), "sync.yaml")
+
+
+# --- seed-26 session: what the fast set did not reach, and where each refusal points -------
+
+
+def refused(text: str) -> ConfigError:
+    """The loader's refusal of ``text`` (a ConfigError naming t.yaml and a line)."""
+    with pytest.raises(ConfigError, match=r"^t\.yaml:\d+: ") as info:
+        net(text)
+    return info.value
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "problem"),
+    [
+        (  # sender = receiver, two receives: at the first (line 7), not the second
+            """
+            machines:
+              a:
+                states: [A, B, C]
+                transitions:
+                  - "A -> B: c!go"
+                  - "B -> C: c?go"
+                  - "C -> A: c?go"
+            """,
+            7,
+            "a: in 'B -> C: c?go': channel 'c' is sent and received by the same machine a; "
+            "there is no communication inside one machine (use a variable)",
+        ),
+        (  # a machine sending on a client input, twice: at the first send
+            """
+            inputs: {client: [{speed: "int 0..3"}]}
+            machines:
+              a:
+                states: [A, B, C]
+                transitions:
+                  - "A -> B: speed!1"
+                  - "B -> C: speed!2"
+                  - "C -> C"
+            """,
+            7,
+            "a: in 'A -> B: speed!1': 'speed' is a client input: only the environment sends "
+            "on it",
+        ),
+        (  # a machine receiving on an output channel, twice: at the first receive
+            """
+            outputs: [lamp]
+            machines:
+              a:
+                states: [A, B, C]
+                vars: {v: bool}
+                transitions:
+                  - "A -> B: lamp?v"
+                  - "B -> C: lamp?v"
+                  - "C -> C"
+            """,
+            8,
+            "a: in 'A -> B: lamp?v': 'lamp' is an output to the environment: no machine "
+            "receives on it",
+        ),
+        (  # a dangling send, twice: at the first
+            """
+            machines:
+              a:
+                states: [A, B, C]
+                transitions:
+                  - "A -> B: c!go"
+                  - "B -> C: c!go"
+                  - "C -> C"
+            """,
+            6,
+            "a: in 'A -> B: c!go': dangling open channel 'c': a sends on it but no machine "
+            "receives it and it is not listed under outputs:",
+        ),
+        (  # a dangling receive, twice: at the first
+            """
+            machines:
+              a:
+                states: [A, B, C]
+                vars: {v: bool}
+                transitions:
+                  - "A -> B: c?v"
+                  - "B -> C: c?v"
+                  - "C -> C"
+            """,
+            7,
+            "a: in 'A -> B: c?v': dangling open channel 'c': a receives on it but no machine "
+            "sends on it and it is not a client input (inputs: client:)",
+        ),
+    ],
+    ids=["same-machine", "send-on-client", "receive-on-output", "dangling-send",
+         "dangling-receive"],
+)  # fmt: skip
+def test_a_channel_refusal_points_to_the_first_transition_that_uses_it(
+    text: str, line: int, problem: str
+) -> None:
+    """docs/global-control.md / ESM.md "Objects": a channel is one-way, between two
+    machines, and an open one is bound to the environment (client inputs in, outputs out).
+    Each refusal is at the first transition (in file order) that breaks the rule."""
+    # seed 26 (coverage): compose.py:168-170 ([0] of the receivers), :175-176 (a send on a
+    # client input), :186-187 (a receive on an output), :192, :200 (the first of two)
+    error = refused(text)
+    assert error.line == line
+    assert error.problem.endswith(problem), error.problem
+
+
+ENUM_SENT = """
+    machines:
+      a:
+        states: [A, B]
+        vars: {d: {type: [Down, Up], initial: Up}}
+        transitions: ["A -> B: c!d", "B -> B"]
+      b:
+        states: [P, Q]
+        transitions: ["P -> Q: c?{const}", "Q -> Q"]
+    never: ["b == Q"]
+    """
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_constant_received_from_an_enum_variable_meets_its_value(mode: str) -> None:
+    """docs/global-control.md: ``c?Up`` takes only Up; a sends its enum d, which is Up:
+    the rendezvous fires.  ``c?Down`` loads (Down is one of d's values) but never meets."""
+    # seed 26 (coverage): compose.py:70, _may_equal of an enum sent and a constant received
+    assert reached(net(ENUM_SENT.replace("{const}", "Up")), mode)
+    assert not reached(net(ENUM_SENT.replace("{const}", "Down")), mode)
+
+
+def test_a_constant_an_enum_variable_cannot_hold_is_refused() -> None:
+    """``c?Left`` where a sends an enum of Down and Up: Left can never come, refused at b's
+    receive (line 9), naming the sender."""
+    # seed 26 (coverage): compose.py:70, the constant not among the enum's values
+    error = refused(ENUM_SENT.replace("{const}", "Left"))
+    assert error.line == 9
+    assert error.problem.endswith("c?Left: a never sends 'Left' on 'c'"), error.problem
+
+
+FLOAT_SENT = """
+    machines:
+      a:
+        states: [A, B]
+        vars: {x: {type: float, initial: 1.0}}
+        transitions: ["A -> B: c!x", "B -> B"]
+      b:
+        states: [P, Q]
+        transitions: ["P -> Q: c?{const}", "Q -> Q"]
+    never: ["b == Q"]
+    """
+
+
+@pytest.mark.parametrize(("const", "meets"), [("1", True), ("1.0", True), ("2", False)])
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_number_received_from_a_float_variable_meets_an_equal_value(
+    const: str, meets: bool, mode: str
+) -> None:
+    """A float sent (x = 1.0) meets ``c?1`` and ``c?1.0`` (equal numbers), never ``c?2``;
+    a number may be received from a float sender (it loads either way)."""
+    # seed 26 (coverage): compose.py:75, _may_equal of a float sent and a number received
+    assert reached(net(FLOAT_SENT.replace("{const}", const)), mode) is meets
+
+
+def test_a_bool_constant_received_from_a_float_variable_is_refused() -> None:
+    """A float never equals a bool: ``c?true`` from a float sender is refused at line 9."""
+    # seed 26 (coverage): compose.py:75, not isinstance(rconst, bool)
+    error = refused(FLOAT_SENT.replace("{const}", "true"))
+    assert error.line == 9
+    assert "a never sends True on 'c'" in error.problem, error.problem
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_client_value_received_as_a_constant_takes_only_that_value(mode: str) -> None:
+    """docs/global-control.md §5: ``speed?2`` takes only the value 2.  The one way to B is
+    speed = 2; in engine mode the counterexample's input is that client event."""
+    # seed 26 (coverage): compose.py:409 -> 430, a client value received into no variable
+    report = check(
+        net(
+            """
+            inputs: {client: [{speed: "int 0..3"}]}
+            machines:
+              m:
+                states: [A, B]
+                transitions: ["A -> B: speed?2", "B -> B"]
+            never: ["m == B"]
+            """
+        ),
+        mode,
+    )
+    assert report.exhaustive
+    (finding,) = [f for f in report.errors if f.kind == "invariant"]
+    assert [line.event for line in finding.counterexample] == ["client event speed = 2"]
+    if mode == "engine":
+        assert finding.counterexample[0].inputs == (ClientEvent("speed", 2),)
+
+
+@pytest.mark.parametrize(
+    ("sent", "into", "loads"),
+    [("int 0..3", "int 0..3", True), ("int 1..2", "int 0..3", True),
+     ("int 0..3", "int 1..3", False), ("int 0..4", "int 0..3", False)],
+)  # fmt: skip
+def test_a_client_value_is_received_only_into_a_range_that_holds_it(
+    sent: str, into: str, loads: bool
+) -> None:
+    """docs/global-control.md §5: a client value received into a variable must fit its range
+    (the client may send any value of its type): the same or a narrower range loads; one
+    reaching below or above the variable's is refused, naming both types."""
+    # seed 26: compose.py:412-423, the narrower test's bounds (< and > at equal bounds)
+    text = f"""
+        inputs: {{client: [{{speed: "{sent}"}}]}}
+        machines:
+          m:
+            states: [A, B]
+            vars: {{v: "{into}"}}
+            transitions: ["A -> B: speed?v", "B -> B"]
+        """
+    if loads:
+        assert len(net(text).steps) == 2
+        return
+    error = refused(text)
+    assert error.line == 7
+    assert error.problem.endswith(f"client input 'speed' carries {sent} but m.v is {into}")
