@@ -512,8 +512,25 @@ def _prepare(repo: Path, ref: str, work: Path) -> tuple[Path, str, dict[str, str
     return src, str(python), env
 
 
+def fast_set(module: str, src: Path) -> list[str]:
+    """The fast test set of ``module`` in the clone ``src``: its :data:`TESTS` files, with every
+    other ``test_mutants_*.py`` file of its layer's tests after its own ``test_mutants_*.py``
+    files (they are fast, and a behaviour of one module is often pinned by a file written for
+    another: a wire mutant by a tick test)."""
+    listed = TESTS[module]
+    folder = Path(listed[0]).parent
+    others = [
+        str(p.relative_to(src))
+        for p in sorted((src / folder).glob("test_mutants_*.py"))
+        if str(p.relative_to(src)) not in listed
+    ]
+    own = [t for t in listed if Path(t).name.startswith("test_mutants_")]
+    rest = [t for t in listed if t not in own]
+    return [*own, *others, *rest]
+
+
 def _session(name: str, module: str, python: str, src: Path, sessions: Path) -> tuple[Path, Path]:
-    tests = " ".join(TESTS[module])
+    tests = " ".join(fast_set(module, src))
     command = " ".join(["nice", "-n", "19", *PYTEST, "-x", "-q", "-p", "no:cacheprovider", tests])
     cfg = sessions / f"{name}.toml"
     cfg.write_text(
@@ -533,7 +550,12 @@ def _baseline(module: str, python: str, src: Path, env: dict[str, str]) -> float
     start = time.monotonic()
     cmd = ["nice", "-n", "19", *PYTEST, "-x", "-q", "-p", "no:cacheprovider"]
     done = subprocess.run(
-        [*cmd, *TESTS[module]], cwd=src, env=env, text=True, capture_output=True, check=False
+        [*cmd, *fast_set(module, src)],
+        cwd=src,
+        env=env,
+        text=True,
+        capture_output=True,
+        check=False,
     )
     if done.returncode != 0:
         raise SystemExit(
@@ -864,7 +886,7 @@ def _run_rounds(
             if left is not None and left.total_seconds() <= 0:
                 boxed = True
                 break
-            key = tuple(TESTS[module])
+            key = tuple(fast_set(module, src))
             if key not in baselines:  # modules that share a test set share its baseline
                 try:
                     baselines[key] = _baseline(module, python, src, env)
