@@ -16,7 +16,8 @@ torque_off`` comes back limp (:530); a host stall during one servo's reboot is n
 as one for servos that were rebooted (:242 ``<=``).  (Line
 numbers of commit f07573f.)  Seed 26 (commit 26a655b): two of luxo's four servos resetting
 (torque off, unasked) within 1 s are half of them — a brown-out, e-stop; 1.5 s apart they are
-each their own reset (:208).
+each their own reset (:208); a host stall on buses of two servos each is a host stall, no
+reboot (:236); a lost port is retried at the very tick ``port_retry`` after it was lost (:542).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -40,7 +41,10 @@ import pytest
 
 from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
 from motiond.daemon.loop_service import LoopService
+from motiond.daemon.rig_config import RigConfig
+from motiond.daemon.rig_loader import load_rig
 from motiond.daemon.runner import StopFlag
+from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import EStop, Reset, Torque
 from motiond.sim_backend.faults import Fault, FaultKind
 from tests.daemon import rig_support
@@ -672,3 +676,95 @@ def test_two_servos_resetting_further_apart_than_the_window_are_each_their_own_f
     assert not [d for _, k, d in events if k == "state" and d["state"] == "estop"], events
     lost = {str(d["joint"]) for _, k, d in events if k == "fault" and "torque" in str(d["message"])}
     assert lost == {"elbow", "head"}, events
+
+
+def _luxo_on_two_buses() -> RigConfig:
+    """luxo with its elbow and head servos (IDs 3, 4) on an adapter of their own, ``second``:
+    two buses of two servos each."""
+    text = (rig_support.CONFIGS / "luxo.yaml").read_text()
+    text = text.replace(
+        "servos:\n",
+        "  second:\n    backend: dynamixel\n    port: /dev/ttyUSB1\n    baud: 1000000\n"
+        "    protocol: 2.0\n    latency: 1 ms\n    timeout: 4 ms\nservos:\n",
+        1,
+    )
+    for servo, bus in (("base_yaw", "main"), ("shoulder", "main"), ("elbow", "second"),
+                       ("head", "second")):  # fmt: skip
+        text = text.replace(f"  {servo}: {{id: ", f"  {servo}: {{bus: {bus}, id: ", 1)
+    rig = load_rig(text, "luxo2.yaml")
+    assert [rig.servos[j.servo].id for j in rig.joints_on("second") if j.servo] == [3, 4]
+    return rig
+
+
+def test_a_host_stall_on_buses_of_two_servos_clears_their_trips_without_a_reboot() -> None:
+    """The host freezing past the Bus Watchdog trips every servo of each bus; a bus of two
+    servos, both tripped, is a host stall too (docs/operations.md: "every servo of a bus (at
+    least two) tripped its Bus Watchdog … the host stalled"): one ``host_stall`` fault per bus
+    naming its two joints, the trips cleared with no reboot (the simulated servos count
+    none), each joint re-armed (``fault_cleared``) — not four hardware errors."""
+    # seed 26: loop_faults.py:236 'len(idx) < 2' -> 'len(idx) < 3'
+    rig = without_feedforward(_luxo_on_two_buses())
+    rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, reboot_settle=0.5))
+    assert rig.watchdog.bus_watchdog < 0.15
+    sim = SimRig(rig, START)
+    stop = StopFlag()
+    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    end: list[int] = []
+
+    def on_tick(loop: ControlLoop, service: LoopService) -> None:
+        s = loop.state
+        if s.tick_count == 1:
+            for bus, ids in (("main", (1, 2)), ("second", (3, 4))):
+                for i in ids:
+                    count_reboots(sim.lines[bus].servo(i), reboots[i])
+        if s.tick_count == 300:
+            sim.clock.advance(0.15)  # the host froze (> luxo's watchdog.bus_watchdog 0.1 s)
+        if s.tick_count == 300 + round(1.5 * rig.loop.rate):
+            end.extend(int(x) for x in s.status)
+            stop.request("done")
+
+    result = sim.run(on_tick, stop)
+    assert result.code == 0, result.reason
+    assert sim.service is not None
+    _, log = sim.service.events_since(0)
+    faults = [dict(e.data) for e in log if e.kind == "fault"]
+    stalls = sorted((str(d["bus"]), list(d["joints"])) for d in faults)
+    assert stalls == [("main", ["base_yaw", "shoulder"]), ("second", ["elbow", "head"])], faults
+    assert all(d["fault"] == "host_stall" for d in faults), faults
+    assert all(not r for r in reboots.values()), reboots
+    cleared = sorted(
+        str(e.data["joint"])
+        for e in log
+        if e.kind == "fault_cleared" and e.data["fault"] == "host_stall"
+    )
+    assert cleared == ["base_yaw", "elbow", "head", "shoulder"], cleared
+    assert end == [JointStatus.OK] * 4
+
+
+def test_a_lost_port_is_retried_at_the_first_tick_port_retry_after_it_was_lost() -> None:
+    """``watchdog.port_retry`` after the tick that lost the port, the loop reopens it (a
+    retry is due when its time has come, docs/operations.md: "reopened every
+    watchdog.port_retry").  At 256 Hz (a period of 1/256 s, exact in binary) from t = 1 s, a
+    retry of 0.5 s falls exactly on a tick — 128 ticks on — and that is the tick of the
+    reopen, not the one after."""
+    # seed 26: loop_faults.py:542 't < s.retry_at' -> 't <= s.retry_at'
+    rig = load("luxo")
+    rig = dataclasses.replace(rig, loop=dataclasses.replace(rig.loop, rate=256.0))
+    assert rig.watchdog.port_retry == 0.5
+    run = start(rig)
+    assert run.clock.now() < 1.0
+    run.scheduler = TickScheduler(rig.loop.period, run.clock.now, run.clock.advance_to, 1.0)
+    run.run_for(0.2)
+    log = logged(run)
+    bus = run.buses["main"]
+    s = run.loop.state
+    bus.unplugged = True
+    run.step()
+    assert np.all(s.status == JointStatus.LOST)
+    [(lost_tick, fault)] = [(k, d) for k, kind, d in log if kind == "fault"]
+    assert fault["fault"] == "port_lost"
+    bus.unplugged = False  # back at once: the first retry finds it
+    run.run_for(1.0)
+    reopened = [k for k, kind, d in log if kind == "fault_cleared" and d.get("bus") == "main"]
+    assert reopened == [lost_tick + 128], (lost_tick, reopened)
+    assert np.all(s.status == JointStatus.OK)
