@@ -17,7 +17,9 @@ as one for servos that were rebooted (:242 ``<=``).  (Line
 numbers of commit f07573f.)  Seed 26 (commit 26a655b): two of luxo's four servos resetting
 (torque off, unasked) within 1 s are half of them — a brown-out, e-stop; 1.5 s apart they are
 each their own reset (:208); a host stall on buses of two servos each is a host stall, no
-reboot (:236); a lost port is retried at the very tick ``port_retry`` after it was lost (:542).
+reboot (:236); a lost port is retried at the very tick ``port_retry`` after it was lost (:542);
+a servo already waiting for its supply is not counted again in the brown-out count (:149); a
+failed reboot is a ``servo_error`` cleared when the joint is next armed (loop_servos.py:64).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -46,6 +48,7 @@ from motiond.daemon.rig_loader import load_rig
 from motiond.daemon.runner import StopFlag
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import EStop, Reset, Torque
+from motiond.drivers import DriverError
 from motiond.sim_backend.faults import Fault, FaultKind
 from tests.daemon import rig_support
 from tests.daemon.rig_support import Running, load, start
@@ -768,3 +771,75 @@ def test_a_lost_port_is_retried_at_the_first_tick_port_retry_after_it_was_lost()
     reopened = [k for k, kind, d in log if kind == "fault_cleared" and d.get("bus") == "main"]
     assert reopened == [lost_tick + 128], (lost_tick, reopened)
     assert np.all(s.status == JointStatus.OK)
+
+
+def test_a_servo_already_waiting_for_its_supply_is_not_counted_again_as_a_brownout(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The brown-out count is of *new* input-voltage errors: a servo whose bit is latched and
+    handled already (``rebooting``, waiting for its supply) is not counted again
+    (docs/operations.md: "half the servos (≥ 2) in input-voltage shutdown at once …; servos
+    already rebooting, waiting, disabled or lost are not counted again").  luxo: the elbow's
+    own supply dipped (3.0 V) and it waits; 0.5 s later the head latches its bit alone — one
+    new error of four, not two: it waits too, is rebooted on its 5 V reading, and the rig runs
+    on (no ``voltage`` fault, no e-stop)."""
+    # seed 26: loop_faults.py:149 '(... & INPUT_VOLTAGE_ERROR) & ~handled' -> '... << ~handled'
+    run, bus = alerting(monkeypatch)
+    s = run.loop.state
+    i, k, sid = servo_of(run, "elbow")
+    bus.voltage[k] = 3.0
+    bus.raise_error(sid, INPUT_VOLTAGE)
+    run.run_for(0.5)
+    assert s.health[i].waiting_for_supply
+    log = logged(run)
+    h, _, head = servo_of(run, "head")
+    bus.raise_error(head, INPUT_VOLTAGE)
+    run.step(2)  # the bit comes with the state reads
+    assert s.hardware_error[h] == INPUT_VOLTAGE
+    assert s.health[h].waiting_for_supply
+    run.run_for(0.6)  # its health reading (5 V): rebooted and re-armed
+    assert s.phase is LoopPhase.RUNNING
+    assert not [d for _, kind, d in log if kind == "fault" and d["fault"] == "voltage"], log
+    assert not [d for _, kind, d in log if kind == "state"], log
+    assert bus.reboots == [head]
+    assert s.status[h] == JointStatus.OK
+    assert s.status[i] == JointStatus.REBOOTING  # the elbow waits on at 3.0 V
+
+
+def test_a_failed_reboot_is_a_servo_error_cleared_when_the_joint_is_next_armed() -> None:
+    """docs/operations.md: "a servo operation fails (torque, reboot) | a ``servo_error`` fault
+    on that joint …  (a failed reboot counts as a failed attempt and is tried again);
+    ``fault_cleared`` when the joint is next armed".  luxo's elbow overloads; its first
+    reboot is refused on the bus, the second (after the silent-servo timeout) goes through:
+    the joint is re-armed, and both its faults — the ``servo_error`` and the
+    ``hardware_error`` — are cleared."""
+    # seed 26: loop_servos.py:64 's.health[i].op_failed = True' -> '= False'
+    run = start("luxo")
+    run.run_for(0.2)
+    i, k, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    real_reboot = bus.reboot
+    refused: list[int] = []
+
+    def reboot_once_refused(servo_id: int) -> None:
+        if not refused:
+            refused.append(servo_id)
+            raise DriverError("the reboot got no status packet", bus="main", servo_id=servo_id)
+        real_reboot(servo_id)
+
+    bus.reboot = reboot_once_refused  # type: ignore[method-assign]
+    log = logged(run)
+    bus.raise_error(sid, 0x20)
+    run.run_for(2.0)
+    assert refused == [sid]
+    assert bus.reboots == [sid]  # the second try reached the servo
+    faults = [(str(d["fault"]), str(d["message"])) for _, kind, d in log if kind == "fault"]
+    assert [f for f, _ in faults] == ["hardware_error", "servo_error", "hardware_error"], faults
+    assert faults[1][1].startswith("reboot failed: bus main, servo ID 3: the reboot got no"), faults
+    assert run.loop.state.status[i] == JointStatus.OK
+    assert bus.torque_on[k]
+    cleared = [d for _, kind, d in log if kind == "fault_cleared"]
+    assert cleared == [
+        {"joint": "elbow", "fault": "servo_error"},
+        {"joint": "elbow", "fault": "hardware_error"},
+    ], cleared
