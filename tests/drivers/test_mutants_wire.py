@@ -15,7 +15,12 @@ another block length, each counted corrupt (seed 24: wire.py:762, :145, :313, :4
 :493, :988, :210, :371, :610, :717, :904, :806, :833); a timeout's hint naming the bus's
 ``timeout`` setting; a Protocol 2.0 READ above address 255 and one of more than 254 bytes, a
 Sync Read whose status packets' Length passes 255; a serial error inside a group read's reply
-(seed 26: wire.py:348, :750, :727, :802).
+(seed 26: wire.py:348, :750, :727, :802); then lines no fast test reached: a Feetech Sync Read
+too long for the SDK, every transaction on an unplugged adapter, on one whose RX flush fails
+and on one that takes no byte (PortLost each), a late answer of a later servo dropped when an
+earlier servo answers after it, a read breaking inside a Fast Sync Read or a one-off reply, a
+Sync Write chunk of another length, a result made for no servo.  Strict xfails at the end:
+behaviours the code gets wrong (reported, not fixed here).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -31,12 +36,16 @@ its transmit-failure code (COMM_TX_FAIL = -2; dynamixel_sdk -1001), and the e-Ma
 stuffing (Protocol 2.0: an FD after every FF FF FD of a packet's body, removed by the receiver);
 the XM430-W350's control table (e-Manual: model number 1020, ID at 7, Indirect Addresses 29 ..
 56 at 578 .., the table to 661) and Protocol 2.0's two-byte address, Data Length and Length
-fields, low byte first; pyserial's ``SerialException`` (an ``OSError``) for an unplugged adapter.
+fields, low byte first; pyserial's ``SerialException`` (an ``OSError``) for an unplugged adapter;
+the SDKs' ``TXPACKET_MAX_LEN`` (scservo_sdk and dynamixel_sdk 1.0: 250 bytes) and result codes
+(COMM_TX_ERROR: -4, -2000); the e-Manual's Sync Write (one Data Length for every servo).
 """
 
 from __future__ import annotations
 
+import importlib
 import os
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -1078,3 +1087,346 @@ def test_a_serial_error_inside_a_group_reads_reply_is_a_lost_port(fast: bool) ->
     assert isinstance(err.value.__cause__, serial.SerialException)
     assert port.is_using is False
     assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
+
+
+def test_a_feetech_sync_read_too_long_for_the_sdk_is_refused_before_sending() -> None:
+    """scservo_sdk sends at most ``TXPACKET_MAX_LEN`` = 250 bytes a packet; a Sync Read
+    instruction is 8 bytes and one per servo (FF FF FE LEN 0x82 ADDR DATA_LEN IDs... CHK): of
+    242 servos it is sent (none answers: all missing), of 243 the SDK cannot build it — the
+    wire refuses the read (``UnsupportedOperation``, with the SDK's COMM_TX_ERROR -4) and
+    nothing reaches the line."""
+    # _Request: 'result != SUCCESS' (the SDK's refusal)
+    wire, sim = _feetech_wire()
+    sdk = importlib.import_module("scservo_sdk.protocol_packet_handler")
+    assert sdk.TXPACKET_MAX_LEN == 250
+    sent = sim.packets
+    res = wire.sync_read(PRESENT_POSITION, 2, list(range(2, 244)))  # 242 servos, none there
+    assert (len(res.missing), sim.packets) == (242, sent + 1)
+    with pytest.raises(UnsupportedOperation, match=r"^bus sim: sync read of 2 B from 243 servos: "
+                       r"the SDK cannot build it \(result -4\)$"):  # fmt: skip
+        wire.sync_read(PRESENT_POSITION, 2, list(range(2, 245)))
+    assert sim.packets == sent + 1
+    assert scservo_sdk.COMM_TX_ERROR == -4
+
+
+UNPLUGGED = "write failed: [Errno 5] Input/output error"  # pyserial's, on a vanished device
+
+
+class _UnpluggedLine:
+    """The simulator's line, which — once :attr:`unplugged` — fails as pyserial's does when the
+    USB adapter goes away: ``write`` raises ``SerialException`` (an ``OSError``); with
+    :attr:`input_fails`, so does ``reset_input_buffer`` (termios' ``tcflush``: EIO)."""
+
+    def __init__(self, line: Any) -> None:
+        self._line = line
+        self.unplugged = False
+        self.input_fails = False
+
+    def write(self, data: bytes) -> int | None:
+        if self.unplugged:
+            raise serial.SerialException(UNPLUGGED)
+        n: int | None = self._line.write(data)
+        return n
+
+    def reset_input_buffer(self) -> None:
+        if self.unplugged and self.input_fails:
+            raise OSError(5, "Input/output error")
+        self._line.reset_input_buffer()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+def _xl330_on(ids: list[int], wrap: Callable[[Any], Any]) -> tuple[Dxl2Wire, SimulatedBus, Any]:
+    """XL330s on the simulator's line seen through ``wrap`` (a line that fails on demand)."""
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids])
+    line = wrap(sim.port)
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=line,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return Dxl2Wire(port, "sim"), sim, line
+
+
+# Each transaction of a wire, and the name its errors give it.
+_TRANSACTIONS: dict[str, tuple[str, Callable[[Wire], object]]] = {
+    "read": ("read 4 B @ 132", lambda w: w.read(1, PRESENT_POSITION_X, 4)),
+    "write": ("write 1 B @ 65", lambda w: w.write(1, LED_X, bytes([1]))),
+    "write_no_reply": ("write", lambda w: w.write_no_reply(1, LED_X, bytes([1]))),
+    "sync_write": ("sync write", lambda w: w.sync_write(LED_X, 1, {1: b"\x01", 2: b"\x00"})),
+    "sync_read": ("sync read", lambda w: w.sync_read(PRESENT_POSITION_X, 4, [1, 2])),
+    "fast_sync_read": ("sync read",
+                       lambda w: w.sync_read(PRESENT_POSITION_X, 4, [1, 2], fast=True)),
+    "ping": ("ping", lambda w: w.ping(1)),
+    "reboot": ("reboot", lambda w: w.reboot(1)),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("op", list(_TRANSACTIONS))
+def test_a_transaction_on_an_unplugged_adapter_is_a_lost_port(op: str) -> None:
+    """The USB adapter is unplugged: the transaction's write raises pyserial's
+    ``SerialException`` (an ``OSError``).  Every transaction of the wire says so as
+    ``PortLost`` naming the transaction and the serial error (the bus reopens the port on it;
+    it retries a corrupt reply instead), caused by the serial error, the port not left busy
+    and the wire suspect (a reply may be on its way) — nothing reached the servos."""
+    # wire.py: 'except OSError' of _exchange (425), write_no_reply (491), sync_write_param
+    # (518), _sdk_reboot (579), the Sync Read's send (782)
+    what, transaction = _TRANSACTIONS[op]
+    wire, sim, line = _xl330_on([1, 2], _UnpluggedLine)
+    assert wire.ping(1).model_number == 1200  # e-Manual: XL330-M288
+    sim.step(0.01)  # any late reply settled
+    assert wire.settle_wait() == 0.0
+    line.unplugged = True
+    sent = sim.packets
+    with pytest.raises(PortLost, match=rf"^bus sim: serial error during {what}: "
+                       rf"{re.escape(UNPLUGGED)}$") as err:  # fmt: skip
+        transaction(wire)
+    assert isinstance(err.value.__cause__, serial.SerialException)
+    assert wire.port.is_using is False
+    assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
+    assert sim.packets == sent
+
+
+@pytest.mark.parametrize("op", list(_TRANSACTIONS))
+def test_a_transaction_whose_rx_flush_fails_is_a_lost_port(op: str) -> None:
+    """The adapter vanishes and the RX flush before the transaction (termios ``tcflush``)
+    fails with EIO: every transaction says ``PortLost`` ("serial error: ...", caused by the
+    ``OSError``), before sending anything."""
+    # wire.py:342 'except OSError' (_begin)
+    _, transaction = _TRANSACTIONS[op]
+    wire, sim, line = _xl330_on([1, 2], _UnpluggedLine)
+    assert wire.read(1, PRESENT_POSITION_X, 4).data
+    line.unplugged = line.input_fails = True
+    sent = sim.packets
+    with pytest.raises(PortLost, match=r"^bus sim: serial error: \[Errno 5\] Input/output "
+                       r"error$") as err:  # fmt: skip
+        transaction(wire)
+    assert isinstance(err.value.__cause__, OSError)
+    assert sim.packets == sent
+
+
+@pytest.mark.parametrize("op", list(_TRANSACTIONS))
+def test_a_transaction_the_adapter_takes_no_byte_of_is_a_lost_port(op: str) -> None:
+    """The adapter takes none of the transaction's bytes (a USB write timing out: pyserial
+    returns 0 written): the SDK's or the wire's send reports dynamixel_sdk's COMM_TX_FAIL
+    (-1001), and every transaction says it could not transmit (``PortLost``), the port not
+    left busy, nothing on the line."""
+    # wire.py: 'result != SUCCESS' of write_no_reply (498), sync_write_param (522),
+    # _send_request (556), sync_read (785), _sdk_reboot (582)
+    what, transaction = _TRANSACTIONS[op]
+    if op == "write_no_reply":
+        what = "write 1 B @ 65"
+    wire, sim, line = _xl330_on([1, 2], _StalledLine)
+    assert wire.ping(1).model_number == 1200
+    line.stalled = True
+    sent = sim.packets
+    with pytest.raises(PortLost, match=rf"^bus sim: could not transmit {what} \(result -1001\)$"):
+        transaction(wire)
+    assert dynamixel_sdk.COMM_TX_FAIL == -1001
+    assert wire.port.is_using is False
+    assert sim.packets == sent
+
+
+def test_a_late_answer_of_a_later_servo_is_dropped_when_an_earlier_one_answers_after_it() -> None:
+    """Servo 1 of a Sync Read of three XL330s is silent.  A copy of servo 3's answer to an
+    earlier read (a late reply) is complete after three answers could have crossed the wire,
+    before servo 2 answers (its Return Delay Time, 500 µs): taken for now — then servo 2
+    answers, and servos answer in the order asked, so servo 3's packet came out of turn: it
+    is dropped (stray) and servo 3's own answer, behind servo 2's, is taken — its position
+    now, not the copy's."""
+    # wire.py:697-705 'if p < latest:' .. the drop of the later servos' answers
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    before = wire.read(3, PRESENT_POSITION_X, 4).data
+    sim.servo(3).firmware.position += 0.5  # [rad] it moved since
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    copy = status_packet(3, 0, before)  # 15 bytes
+    request_bytes = 14 + len(ids)
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    sim.inject(copy, sent + 50 * BYTE_TIME)
+    landed = sim.next_arrival(len(copy))
+    assert landed is not None
+    assert sent + (request_bytes + 3 * len(copy)) * BYTE_TIME < landed
+    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.answered(), res.stray, res.corrupt) == ([1], [2, 3], 1, 0)
+    now = {i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (2, 3)}
+    assert now[3] != before
+    assert {i: res.data(i) for i in (2, 3)} == now
+
+
+@pytest.mark.parametrize("after", [0, 10])
+def test_a_read_that_breaks_inside_a_fast_sync_read_is_counted_corrupt(after: int) -> None:
+    """The line's read raises as pyserial's does when its descriptor is closed under it
+    (``TypeError``), once, in a Fast Sync Read of three XL330s: before the reply's first byte
+    (0) the reply is still read whole — every servo taken — and the read says it saw trouble
+    (a corrupt packet, not a clean silence); 10 bytes into the reply (after its header, ID,
+    Length and instruction) the reply is lost — every servo missing, corrupt.  Either way a
+    read, not a ``TypeError``, and the next read is whole."""
+    # wire.py:798 'except (IndexError, ValueError, TypeError)' (_fast_rx)
+    ids = [1, 2, 3]
+    wire, sim, line = _xl330_on(ids, _ReadBreaksOnce)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == []
+    line.arm(after=after)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert (res.corrupt >= 1, res.silent) == (True, False)
+    if after == 0:
+        assert (res.missing, res.answered(), res.corrupt) == ([], ids, 1)
+        assert {i: res.data(i) for i in ids} == {
+            i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in ids
+        }
+    else:
+        assert (res.missing, res.answered()) == (ids, [])
+    again = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    assert (again.missing, again.corrupt, again.silent) == ([], 0, True)
+
+
+@pytest.mark.parametrize("wrong", [3, 5])
+def test_a_sync_write_of_a_chunk_of_another_length_is_refused_before_sending(wrong: int) -> None:
+    """A Sync Write's data block has one length for every servo (e-Manual: Data Length, then
+    each ID and that many bytes): a servo's chunk of 3 or 5 bytes in a Sync Write of 4 is
+    refused (``ValueError`` naming the servo and both lengths) and nothing is sent; the
+    servos' Goal Position keeps its value."""
+    # wire.py:505 'len(chunk) != length'
+    wire, sim = _xl330_wire([1, 2])
+    goal = 116  # XL330 control table: Goal Position, 4 bytes
+    held = {i: sim.servo(i).read(goal, 4) for i in (1, 2)}
+    sent = sim.packets
+    with pytest.raises(ValueError, match=rf"^sync write: servo 2 data is {wrong} B, not 4$"):
+        wire.sync_write(goal, 4, {1: bytes(4), 2: bytes(wrong)})
+    assert sim.packets == sent
+    assert {i: sim.servo(i).read(goal, 4) for i in (1, 2)} == held
+    wire.sync_write(goal, 4, {1: (2048).to_bytes(4, "little"), 2: (1024).to_bytes(4, "little")})
+    sim.step(0.001)
+    assert [sim.servo(i).table.get("Goal Position") for i in (1, 2)] == [2048, 1024]
+
+
+def test_a_result_made_for_no_servo_takes_the_servos_that_answer() -> None:
+    """A result made for no IDs (a tool's, reused for any group): a Sync Read of three XL330s
+    into it takes each one's answer; the next read into it, servo 2 silent, has servo 2
+    missing and not answered — its slot, made at its first answer, emptied like the others."""
+    # wire.py:191 'if k < 0:' (take: a slot for an ID not made at construction)
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    res = GroupReadResult()
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, out=res) is res
+    assert (res.missing, res.answered(), res.count) == ([], ids, 3)
+    assert {i: res.data(i) for i in ids} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in ids
+    }
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=2, at_packet=sim.packets, packets=1))
+    wire.sync_read(PRESENT_POSITION_X, 4, ids, out=res)
+    assert (res.missing, res.answered(), res.count, res.has(2)) == ([2], [1, 3], 2, False)
+
+
+@pytest.mark.parametrize("failure", ["unplugged", "no byte taken"])
+def test_a_feetech_sync_read_that_cannot_be_sent_is_a_lost_port(failure: str) -> None:
+    """A Feetech Sync Read (instruction 0x82) of two STS3215 whose request cannot go out —
+    the adapter unplugged (pyserial's ``SerialException``) or taking no byte (0 written) —
+    says ``PortLost``, the port not left busy, nothing on the line."""
+    # wire.py:1071 'except OSError' and :1074 'result != SUCCESS' (FeetechWire._sync_read)
+    sim = SimulatedBus([ServoSpec(i, "sts3215") for i in (1, 2)])
+    line: _UnpluggedLine | _StalledLine
+    line = _UnpluggedLine(sim.port) if failure == "unplugged" else _StalledLine(sim.port)
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=line,
+                       clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = FeetechWire(port, "sim")
+    assert wire.sync_read(PRESENT_POSITION, 2, [1, 2]).missing == []
+    if isinstance(line, _UnpluggedLine):
+        line.unplugged = True
+        error = rf"serial error during sync read: {re.escape(UNPLUGGED)}"
+    else:
+        line.stalled = True
+        error = r"could not transmit sync read \(result -1001\)"
+    sent = sim.packets
+    with pytest.raises(PortLost, match=rf"^bus sim: {error}$"):
+        wire.sync_read(PRESENT_POSITION, 2, [1, 2])
+    assert port.is_using is False
+    assert sim.packets == sent
+
+
+def test_a_read_that_breaks_inside_a_one_off_reply_is_a_malformed_reply() -> None:
+    """The line's read raises as pyserial's does when its descriptor is closed under it
+    (``TypeError``) while a READ's status packet arrives: the READ fails as a malformed
+    status packet (``CorruptPacket`` naming the READ and the error: the bus retries it), not
+    with a ``TypeError``; the port is not left busy and the wire is suspect (the rest of the
+    reply is on its way), so the next READ first lets it pass and takes its own answer."""
+    # wire.py:425 'except (IndexError, ValueError, TypeError, OSError)' (_exchange)
+    wire, sim, line = _xl330_on([1], _ReadBreaksOnce)
+    assert wire.read(1, PRESENT_POSITION_X, 4).data
+    line.arm(after=5)
+    malformed = r"^bus sim, servo ID 1: malformed status packet during read 4 B @ 132 "
+    with pytest.raises(CorruptPacket, match=malformed + r"\(TypeError: argument must be an int"
+                       ) as err:  # fmt: skip
+        wire.read(1, PRESENT_POSITION_X, 4)
+    assert isinstance(err.value.__cause__, TypeError)
+    assert wire.port.is_using is False
+    assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
+    assert wire.read(1, PRESENT_POSITION_X, 4).data == sim.servo(1).read(PRESENT_POSITION_X, 4)
+
+
+# -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="wire.py:437/744 + :442: a 2.0 status packet of Length 3 (no error byte) passes as "
+    "a WRITE's answer: _param gives 0 parameters, and its CRC's low byte is returned as the "
+    "error byte",
+)
+def test_a_status_packet_too_short_for_its_error_byte_is_no_answer_to_a_write() -> None:
+    """A Protocol 2.0 status packet is at least 11 bytes: header, ID, Length, 0x55, the error
+    byte, CRC (e-Manual; Length = parameters + 4).  One of Length 3 — instruction and CRC, no
+    error byte, a valid CRC — complete after a WRITE and its answer could have crossed the
+    wire, before the servo's own answer: it is not the WRITE's answer — refused (or skipped
+    for the servo's own, no error bits) — never its CRC byte (here 0xE2) read as the error byte
+    (0x80: the hardware alert bit)."""
+    wire, sim = _xl330_wire([1])
+    assert wire.write(1, LED_X, bytes([1])) == 0
+    short = bytes([0xFF, 0xFF, 0xFD, 0x00, 1, 3, 0, 0x55, 0xE2, 0xCF])  # CRC-16 of the 8 before
+    sim.inject(short, sim.clock.now() + 30 * BYTE_TIME)  # the WRITE is 13 bytes
+    try:
+        error = wire.write(1, LED_X, bytes([0]))
+    except CorruptPacket:
+        return
+    assert error == 0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="wire.py:979-987: FeetechWire.reboot calls port.discard_input and writePort "
+    "unguarded: an OSError of pyserial's escapes raw, not as PortLost",
+)
+def test_a_feetech_restart_on_an_unplugged_adapter_is_a_lost_port() -> None:
+    """The USB adapter is unplugged: a Feetech restart (instruction 0x08, not answered) says
+    ``PortLost`` like every other transaction (errors.py: serial exceptions are translated at
+    the bus boundary; nothing above the drivers sees pyserial's)."""
+    sim = SimulatedBus([ServoSpec(1, "sts3215")])
+    line = _UnpluggedLine(sim.port)
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=line,
+                       clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = FeetechWire(port, "sim")
+    assert wire.ping(1).model_number == 777
+    line.unplugged = True
+    with pytest.raises(PortLost, match=r"^bus sim: .*Input/output error"):
+        wire.reboot(1)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="wire.py:879: the 1.0/Feetech bound n <= 252 (the Length byte) is above the SDKs' "
+    "250-byte TX packet: a WRITE of 244..252 B fails in the SDK, PortLost (Feetech, "
+    "COMM_TX_ERROR -4) or CorruptPacket (Dynamixel 1.0, -2000)",
+)
+@pytest.mark.parametrize("family", ["feetech", "dxl1"])
+def test_a_write_too_long_for_the_sdks_packet_is_refused_as_unsupported(family: str) -> None:
+    """A WRITE of 244 bytes is a 251-byte packet (7 + n), over scservo_sdk's and dynamixel_sdk
+    Protocol 1.0's ``TXPACKET_MAX_LEN`` (250): like a WRITE past the Length byte, it is refused
+    as ``UnsupportedOperation`` before sending — not a lost port (the bus would reopen it) nor
+    a corrupt reply (the bus would retry it)."""
+    wire, sim = _family_wire(family, [1])
+    sent = sim.packets
+    with pytest.raises(UnsupportedOperation, match=r"\(got 0, 244 B\)"):
+        wire.write(1, 0, bytes(244))
+    assert sim.packets == sent
