@@ -9,20 +9,24 @@ goes while the rig is torqued off is as lost as one that goes while it runs, and
 that meets a lost port leaves its joint lost (loop_servos.py:61, run of seed 23); a torque-on
 re-arms the off joints only, so joints already on mid-motion get the very goals they would
 without it (loop_servos.py:108, run of seed 24); an e-stop holds stiff with ``shutdown.then:
-hold`` and goes limp with ``torque_off`` (:143).  Ideal servos in virtual time
-(tests/daemon/ideal_bus.py).
+hold`` and goes limp with ``torque_off`` (:143).  Two paths the loop's fast set never ran
+(seed 26, commit 26a655b): a torque-on arms an off joint at the pose it was moved to by hand
+(:108-109); a torque-on the servo refuses is a ``servo_error`` that disables the joint until
+``Reset`` arms it (:84-85).  Ideal servos in virtual time (tests/daemon/ideal_bus.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 import pytest
 
 from motiond.daemon.control_loop import JointStatus, LoopPhase
-from motiond.daemon.service import EStop, Torque
+from motiond.daemon.service import EStop, Reset, Torque
+from motiond.drivers import DriverError
 from tests.daemon.rig_support import Running, load, start
 
 FloatArray = npt.NDArray[np.float64]
@@ -122,6 +126,18 @@ def test_arming_a_joint_whose_port_is_gone_leaves_it_lost_not_ok() -> None:
     assert not bus.torque_on.any()
 
 
+def events(run: Running) -> list[tuple[str, dict[str, object]]]:
+    """The loop's events from now on: (kind, data)."""
+    out: list[tuple[str, dict[str, object]]] = []
+
+    def keep(tick: int, t: float, kind: str, data: object) -> int:
+        out.append((kind, dict(data)))  # type: ignore[call-overload]
+        return 0
+
+    run.loop.log_event = keep
+    return out
+
+
 def _goals_with_torque_on_mid_motion(torque_on: bool) -> tuple[list[FloatArray], str]:
     """luxo moving its elbow by 0.3 rad over 1 s; 0.3 s in, a ``Torque(True)`` to every joint
     (all ``ok``) — or an ordinary tick; the goals the bus received, and the command's outcome."""
@@ -185,3 +201,78 @@ def test_an_estop_with_then_hold_keeps_every_joint_stiff_at_its_present_pose() -
         else:
             assert not bus.torque_on.any()
             assert np.all(s.status == JointStatus.OFF)
+
+
+def test_torque_on_re_arms_an_off_joint_at_the_pose_it_was_moved_to() -> None:
+    """docs/operations.md: torque on sets "goal := present" for the off joints: a joint turned
+    off and moved by hand is armed where it now is, without a jolt back.  The head, limp,
+    is pushed 0.4 rad; after ``Torque(True)`` its servo is on, the goals it is sent are that
+    new pose, and it stays there; the loop holds it there, ``ok``."""
+    # seed 26 (fast-set gap): loop_servos.py:108-109, the arm of an off joint at torque-on
+    run = start("luxo")
+    run.run_for(0.2)
+    s = run.loop.state
+    bus = run.buses["main"]
+    i = s.names.index("head")
+    k = bus.ids.index(run.rig.servos["head"].id)
+    assert run.send(Torque(False, ("head",))).accepted
+    assert s.status[i] == JointStatus.OFF
+    assert not bus.torque_on[k]
+    bus.position[k] += 0.4  # moved by hand while limp
+    run.run_for(0.1)
+    moved = float(bus.position[k])
+    writes = len(bus.goal_log)
+    outcome = run.send(Torque(True))
+    assert (outcome.accepted, outcome.reason) == (True, "torque on")
+    assert s.status[i] == JointStatus.OK
+    assert bus.torque_on.all()
+    run.run_for(0.3)
+    assert [g[k] for g in bus.goal_log[writes:]] == [moved] * (len(bus.goal_log) - writes)
+    assert float(bus.position[k]) == pytest.approx(moved, abs=1e-9)
+    assert s.hold[i] == pytest.approx(run.joint_position("head"), abs=1e-9)
+
+
+def test_a_torque_on_the_servo_refuses_disables_its_joint_until_reset_arms_it() -> None:
+    """docs/operations.md: "a servo operation fails (torque, reboot) | a ``servo_error`` fault
+    on that joint, never an exception of the loop …; ``fault_cleared`` when the joint is next
+    armed".  The elbow's torque-on fails on the bus: the elbow is disabled (its servo stays
+    limp), the other joints are armed; ``Reset`` arms it once the servo takes it."""
+    # seed 26 (fast-set gap): loop_servos.py:84-85, a failed arm disables the joint
+    run = start("luxo")
+    run.run_for(0.2)
+    s = run.loop.state
+    bus = run.buses["main"]
+    i = s.names.index("elbow")
+    sid = run.rig.servos["elbow"].id
+    k = bus.ids.index(sid)
+    assert run.send(Torque(False)).accepted
+    real_enable = bus.enable_torque
+    refusing = [True]
+
+    def enable_torque(ids: Sequence[int] | None = None) -> None:
+        if refusing[0] and ids is not None and sid in ids:
+            raise DriverError("Torque Enable did not read back 1", bus="main", servo_id=sid)
+        real_enable(ids)
+
+    bus.enable_torque = enable_torque  # type: ignore[method-assign]
+    log = events(run)
+    assert run.send(Torque(True)).accepted
+    assert s.status[i] == JointStatus.DISABLED
+    assert not bus.torque_on[k]
+    others = [n for n in range(len(s.names)) if n != i]
+    assert np.all(s.status[others] == JointStatus.OK)
+    assert [(d["joint"], d["fault"]) for kind, d in log if kind == "fault"] == [
+        ("elbow", "servo_error")
+    ]
+    [fault] = [d for kind, d in log if kind == "fault"]
+    assert str(fault["message"]).startswith("torque on failed: bus main, servo ID 3: Torque")
+    run.run_for(0.2)
+    assert s.status[i] == JointStatus.DISABLED  # a fault: no re-arm by itself
+    refusing[0] = False
+    assert run.send(Reset()).accepted
+    run.run_for(0.1)
+    assert s.status[i] == JointStatus.OK
+    assert bus.torque_on[k]
+    assert {"joint": "elbow", "fault": "servo_error"} in [
+        d for kind, d in log if kind == "fault_cleared"
+    ]
