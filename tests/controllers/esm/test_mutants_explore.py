@@ -951,3 +951,40 @@ def test_a_transition_two_steps_share_is_no_choice_of_its_machine() -> None:
     (choice,) = [f for f in report.findings if f.kind == "order_choice"]
     assert choice.subject == "a A->B + b P->Q | a A->B + b P->R"
     assert [line.states for line in choice.counterexample] == ["(the initial state) a=A b=P"]
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_step_errors_counterexample_names_the_steps_its_tick_fired(compiled: bool) -> None:
+    """Oracle: the engine ticked by hand.  At tick 3 A's timer runs out: the round fires
+    A -> B, then B -> C cannot fire (n := 2 leaves 0..1).  The finding's one line is that
+    tick, with the steps the engine fired in it (A -> B), on the engine's tick and on the
+    compiled one alike."""
+    # seed 26: explore.py:843 known[1] -> known[2] (the compiled round's commands, not its steps)
+    engine = Engine(timed_net(OVERFLOW))
+    ticks = [engine.step() for _ in range(3)]
+    assert [(t.fired, bool(t.errors)) for t in ticks] == [((), False), ((), False), ((0,), True)]
+    network = timed_net(OVERFLOW)
+    if compiled:
+        compiled_tick(network)
+    (finding,) = [f for f in check(network, "engine").errors if f.kind == "step_error"]
+    (line,) = finding.counterexample
+    assert (line.tick, line.fired) == (3, ticks[2].fired)
+    assert line.steps == ((("m", "A -> B after 3 s", "t.yaml:6"),),)
+
+
+def _alternatives(n: int) -> str:
+    """One machine with ``n`` guard-free transitions out of A: n(n - 1)/2 order choices."""
+    steps = "".join(f'      - "A -> S{i}"\n      - "S{i} -> A"\n' for i in range(n))
+    states = ", ".join(["A"] + [f"S{i}" for i in range(n)])
+    return f"machines:\n  m:\n    states: [{states}]\n    transitions:\n{steps}"
+
+
+@pytest.mark.parametrize(("n", "warned"), [(14, 91), (15, 100)])
+def test_at_most_100_order_choices_are_warned(n: int, warned: int) -> None:
+    """docs/global-control.md §8 limits: at most 100 "choice resolved only by firing order"
+    pairs are recorded.  14 alternatives from A are 14 x 13 / 2 = 91 pairs, each warned;
+    15 are 105, of which 100 are."""
+    # seed 26: explore.py:59 MAX_ORDER_CHOICES = 100 -> 99
+    report = check(net(_alternatives(n)), "any")
+    assert report.exhaustive
+    assert len([f for f in report.findings if f.kind == "order_choice"]) == warned
