@@ -20,6 +20,9 @@ each their own reset (:208); a host stall on buses of two servos each is a host 
 reboot (:236); a lost port is retried at the very tick ``port_retry`` after it was lost (:542);
 a servo already waiting for its supply is not counted again in the brown-out count (:149); a
 failed reboot is a ``servo_error`` cleared when the joint is next armed (loop_servos.py:64).
+Paths the fault stage's fast set never ran (seed 26): a supply out of range while parking
+turns torque off at once (:306-310); a stale tick during the park does not cancel it (:180);
+a lost second bus is reopened while the first runs on (:547-548).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -36,6 +39,7 @@ resets, the simulator's brown-out below the servo's logic reset level).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -47,7 +51,7 @@ from motiond.daemon.rig_config import RigConfig
 from motiond.daemon.rig_loader import load_rig
 from motiond.daemon.runner import StopFlag
 from motiond.daemon.scheduler import TickScheduler
-from motiond.daemon.service import EStop, Reset, Torque
+from motiond.daemon.service import EStop, Reset, Shutdown, Torque
 from motiond.drivers import DriverError
 from motiond.sim_backend.faults import Fault, FaultKind
 from tests.daemon import rig_support
@@ -843,3 +847,97 @@ def test_a_failed_reboot_is_a_servo_error_cleared_when_the_joint_is_next_armed()
         {"joint": "elbow", "fault": "servo_error"},
         {"joint": "elbow", "fault": "hardware_error"},
     ], cleared
+
+
+def test_a_supply_out_of_range_while_parking_turns_torque_off_at_once() -> None:
+    """docs/operations.md's fault table: the supply out of the shutdown band → e-stop;
+    "during the exit sequence: torque off at once".  luxo parks (1.5 s); 0.3 s in, every
+    servo reads 3.0 V (below 3.5 V): at that health read the servos go limp, the sequence
+    ends ``stopped`` (``torque off``), the park is not finished."""
+    # seed 26 (fast-set gap): loop_faults.py:306-310, a supply fault while parking
+    run = start("luxo")
+    run.run_for(0.3)
+    s = run.loop.state
+    bus = run.buses["main"]
+    log = logged(run)
+    assert run.send(Shutdown()).accepted
+    phases = [s.phase]
+    run.run_for(0.3)
+    assert bus.torque_on.all()
+    bus.voltage[:] = 3.0
+    for _ in range(round(0.3 * run.rig.loop.rate)):  # until the next health read
+        run.step()
+        phases.append(s.phase)
+        if phases[-1] is not LoopPhase.PARKING:
+            break
+    assert (phases[0], phases[-1]) == (LoopPhase.PARKING, LoopPhase.STOPPED)
+    assert not bus.torque_on.any()
+    assert np.all(s.status == JointStatus.OFF)
+    [fault] = [d for _, kind, d in log if kind == "fault"]
+    assert (fault["fault"], fault["message"]) == ("voltage", "supply voltage 3.00 V out of range")
+    assert [d for _, kind, d in log if kind == "state"][-1] == {
+        "state": "stopped",
+        "reason": "supply voltage out of range during shutdown",
+        "outcome": "torque off",
+    }
+    stopped_at = s.tick_count
+    assert stopped_at < run.rig.shutdown.park_duration * run.rig.loop.rate  # park unfinished
+
+
+def test_a_stale_tick_during_the_park_does_not_cancel_it() -> None:
+    """docs/operations.md: the park "moves the joints the loop still drives — ``ok``, or
+    ``stale`` for a few ticks …; a stale tick during the park does not cancel it, the joint
+    holds and catches up".  The elbow's servo is silent for 50 ms (twice luxo's
+    ``stale_after``) 0.3 s into the park: it is ``stale`` (a ``stale`` fault), yet the park
+    runs on, every joint reaches its park pose, and the sequence ends ``torque off``."""
+    # seed 26 (fast-set gap): loop_faults.py:180 'is not LoopPhase.PARKING'
+    run = start("luxo")
+    run.run_for(0.3)
+    s = run.loop.state
+    log = logged(run)
+    assert run.send(Shutdown()).accepted
+    run.run_for(0.3)
+    i, _, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    bus.silent.add(sid)
+    run.run_for(0.05)
+    assert s.status[i] == JointStatus.STALE
+    bus.silent.discard(sid)
+    run.run_for(run.rig.shutdown.park_duration)
+    assert s.phase is LoopPhase.STOPPED
+    motions = [(d["motion"], d["status"]) for _, kind, d in log if kind == "motion"]
+    assert motions == [("park", "started"), ("park", "finished")], motions
+    assert [d["fault"] for _, kind, d in log if kind == "fault"] == ["stale"]
+    assert [d for _, kind, d in log if kind == "state"][-1]["outcome"] == "torque off"
+    for name, goal in run.rig.shutdown.park.items():
+        assert run.joint_position(name) == pytest.approx(goal, abs=1e-3), name
+
+
+def test_a_lost_second_bus_is_reopened_while_the_first_runs_on() -> None:
+    """docs/operations.md: a lost port's joints are ``lost``; the port is "reopened every
+    watchdog.port_retry, re-verified and re-armed" — that bus's, not the others'.  luxo on two
+    buses: the second's cable is out for 0.2 s; the first bus is never reopened, the second
+    is, once, and its joints are re-armed."""
+    # seed 26 (fast-set gap): loop_faults.py:547-548, a bus not lost is skipped by the retry
+    run = start(_luxo_on_two_buses())
+    run.run_for(0.2)
+    s = run.loop.state
+    opened: dict[str, int] = {"main": 0, "second": 0}
+    for name, bus in run.buses.items():
+
+        def counted(name: str = name, real: Callable[[], None] = bus.open) -> None:
+            opened[name] += 1
+            real()
+
+        bus.open = counted  # type: ignore[method-assign]
+    log = logged(run)
+    run.buses["second"].unplugged = True
+    run.run_for(0.2)
+    second = run.loop.buses.joint_indices("second")
+    assert np.all(s.status[second] == JointStatus.LOST)
+    run.buses["second"].unplugged = False
+    run.run_for(run.rig.watchdog.port_retry + 0.1)
+    assert opened == {"main": 0, "second": 1}
+    assert np.all(s.status == JointStatus.OK)
+    reopened = [d for _, kind, d in log if kind == "fault_cleared" and "bus" in d]
+    assert reopened == [{"bus": "second", "fault": "port_lost"}], reopened
