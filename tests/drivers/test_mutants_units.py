@@ -1,7 +1,9 @@
 """Unit conversions the mutation run (tests/bench/mutation_run.py) found unchecked: the goal
 current, the present load, the joint stiffness through a gear, a negative gear ratio, the
 temperature reading, the input voltage (0.1 V a unit, e-Manual Present Input Voltage), and
-that calibrations and converters cannot be changed once made.
+that calibrations and converters cannot be changed once made.  Seed 26: the motor current for
+a joint torque is the inverse of the torque read from a current, and refused without a torque
+constant (units.py:250).
 
 Oracles: the control tables' units (PROTOCOL.md §3.5: XL330 current 1 mA per unit, XM430
 2.69 mA; Present Load 0.1 % of maximum torque per unit) written out as closed forms; the rig
@@ -109,3 +111,29 @@ def test_a_joint_torque_is_the_servo_torque_through_the_gear(
     dtheta = 1e-3  # [rad] a small shaft motion: the same work at both ends
     dq = cal.joint_from_servo(dtheta) - cal.joint_from_servo(0.0)
     assert cal.joint_torque(servo_torque) * dq == pytest.approx(servo_torque * dtheta)
+
+
+@pytest.mark.parametrize(("direction", "gear", "reverse"), [(1, 1.0, False), (-1, 2.5, False),
+                                                            (1, 0.5, True)])  # fmt: skip
+@pytest.mark.parametrize("raw", [400, -123])
+def test_the_current_for_a_joint_torque_inverts_the_torque_of_a_current(
+    direction: int, gear: float, reverse: bool, raw: int
+) -> None:
+    """τ_joint = I · k_t · gear (I in the joint's sign convention, k_t at the shaft: the
+    module docstring's power balance through the gear), so the current for a torque is
+    τ / (k_t · gear) — closed form, and the inverse of :meth:`torque` of a raw current."""
+    # seed 26: units.py:250 'if self.torque_constant is None' -> 'if not ... is None'
+    c = conv(direction, gear, reverse=reverse)  # k_t = 0.5 N·m/A
+    tau = c.torque(raw)
+    assert c.current_for_torque(tau) == pytest.approx(c.current(raw), rel=1e-12)
+    assert c.current_for_torque(1.0) == pytest.approx(1.0 / (0.5 * gear), rel=1e-12)
+    assert c.current_for_torque(0.0) == 0.0
+
+
+def test_the_current_for_a_torque_is_refused_without_a_torque_constant() -> None:
+    """A converter without a torque constant cannot turn a torque into a current: refused
+    with a message saying what to configure (not a TypeError from the arithmetic)."""
+    c = dataclasses.replace(conv(), torque_constant=None)
+    with pytest.raises(ConfigurationError, match=r"no torque constant for this servo"):
+        c.current_for_torque(1.0)
+    assert math.isnan(c.torque(100))
