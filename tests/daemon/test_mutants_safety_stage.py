@@ -5,7 +5,9 @@ Oracles: docs/configuration.md's ``feedforward.ramp`` — "a joint's feedforward
 this long after it is armed", linear, so after k ticks of dt the effort is
 τ·min(k·dt/ramp, 1), and ``ramp: 0`` (allowed: minimum 0 s) applies it at once; the loop's rule
 that a joint that is not ok holds its last command with no effort (docs/operations.md); and
-the exit path "torque off" after which every joint that was driven reads ``off``.
+the exit path "torque off" after which every joint that was driven reads ``off``.  A second
+``Shutdown`` during the park changes nothing: the park goes on and ends the sequence at its
+``park_duration`` (loop_shutdown.py:54-55, a path the shutdown's fast set never ran at seed 26).
 
 The stage tests drive the real :class:`SafetyStage` of a luxo loop brought up on ideal buses,
 with a feedforward set by hand well inside every clamp, so the fade is all that shapes it.
@@ -176,3 +178,42 @@ def test_an_emergency_stop_turns_ok_joints_off_and_keeps_the_faulted_ones_named(
     want = [JointStatus.OFF] * len(s.names)
     want[1], want[2] = JointStatus.DISABLED, JointStatus.LOST
     assert [JointStatus(int(v)) for v in s.status] == want
+
+
+def test_a_second_shutdown_during_the_park_changes_nothing() -> None:
+    """A ``Shutdown`` while the rig parks (a client asking again) is accepted but changes
+    nothing: the park started by the first goes on — not cancelled and started afresh from
+    wherever the joints are, which would move the end of the sequence (and its
+    ``shutdown.timeout``) later — and the rig stops when that park is done, at its
+    ``park_duration`` (docs/operations.md: park, then torque off, within ``shutdown.timeout``)."""
+    # seed 26 (fast-set gap): loop_shutdown.py:54-55, a request while parking returns
+    run = start(load("luxo"))
+    run.run_for(0.1)
+    log: list[tuple[int, str, dict[str, object]]] = []
+
+    def keep(tick: int, t: float, kind: str, data: object) -> int:
+        log.append((tick, kind, dict(data)))  # type: ignore[call-overload]
+        return 0
+
+    run.loop.log_event = keep
+    s = run.loop.state
+    first = run.send(Shutdown())
+    assert first.accepted
+    started = s.tick_count
+    deadline = s.shutdown_deadline
+    run.run_for(0.5)
+    again = run.send(Shutdown())
+    assert again.accepted, again.reason
+    assert s.shutdown_deadline == deadline
+    rate = run.rig.loop.rate
+    run.run_for(run.rig.shutdown.park_duration)
+    assert s.phase is LoopPhase.STOPPED
+    states = [str(d["state"]) for _, kind, d in log if kind == "state"]
+    assert states == ["parking", "stopped"], log
+    motions = [(d["motion"], d["status"]) for _, kind, d in log if kind == "motion"]
+    assert motions == [("park", "started"), ("park", "finished")], motions
+    [stopped_at] = [k for k, kind, d in log if kind == "state" and d["state"] == "stopped"]
+    park_ticks = run.rig.shutdown.park_duration * rate
+    assert started + park_ticks - 1 <= stopped_at <= started + park_ticks + 2, (started, stopped_at)
+    for name, goal in run.rig.shutdown.park.items():
+        assert run.joint_position(name) == pytest.approx(goal, abs=1e-3), name
