@@ -9,7 +9,9 @@ error, with what it found, not as a count of one; the Bus Watchdog is armed at i
 start-up and put back at it after a reboot; a second bring-up of servos that kept their RAM
 writes no Indirect Address item that already holds its value; a servo found holding knows its
 torque is on, so a reset in a silence is a lost torque; an STS3215's position limits written
-at start-up survive a power cycle (seed 24: bus_bring_up.py:285, :504, :185, :164, :541, :130).
+at start-up survive a power cycle (seed 24: bus_bring_up.py:285, :504, :185, :164, :541, :130);
+a configured profile (velocity, acceleration) is written at start-up and resent as configured
+with every goal of current-based position mode (seed 26, a path the fast set never ran: :147).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -21,7 +23,8 @@ table's Lock (55: EEPROM writes are kept over a power cycle only while it is 0),
 simulated STS keeps its EEPROM; its own control tables
 for where Indirect Data 1 is (``sim_backend/tables/dynamixel_x.json``, one layout per firmware,
 from the e-Manual) and its Present Position, which an Indirect Address left pointing at it
-reads through Indirect Data.
+reads through Indirect Data; the e-Manual's X-series profile units (Profile Velocity 0.229
+rev/min, Profile Acceleration 214.577 rev/min²).
 """
 
 from __future__ import annotations
@@ -31,11 +34,13 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from motiond.drivers import (
     BusConfig,
     BusTimeout,
+    CommandMode,
     ConfigurationError,
     ModelMismatch,
     Protocol,
@@ -318,3 +323,38 @@ def test_an_sts_position_limit_written_at_start_up_survives_a_power_cycle() -> N
         assert servo.table.get("Lock") == 1
         assert (rig.bus.read_register(sid, "Min Position Limit"),
                 rig.bus.read_register(sid, "Max Position Limit")) == limits  # fmt: skip
+
+
+def test_a_configured_profile_is_written_at_start_up_and_resent_with_every_goal() -> None:
+    """In current-based position mode the X series' Sync Write block runs from Goal Current
+    (102) to Goal Position (116) and holds Profile Acceleration (108) and Profile Velocity
+    (112): each goal write sends them too, so they must be sent as configured — a 0 there
+    would switch the servo's profile off (e-Manual: Profile Velocity 0 is infinite).  The
+    e-Manual's units: Profile Velocity 0.229 rev/min, so 2 rad/s is 19.10 rev/min → 83;
+    Profile Acceleration 214.577 rev/min², so 10 rad/s² is 5729.6 rev/min² → 27.  The
+    simulated servos' registers hold them after start-up and after goal writes."""
+    # seed 26 (fast-set gap): bus_bring_up.py:147-149, the profile registers resent with goals
+    rpm = 2 * math.pi / 60  # [rad/s] per rev/min
+    velocity, acceleration = 2.0, 10.0  # [rad/s], [rad/s²]
+    want = (round(velocity / (0.229 * rpm)), round(acceleration / (214.577 * rpm / 60)))
+    assert want == (83, 27)
+    rig = build_rig(
+        "XM430-W350",
+        2,
+        servo_kwargs={
+            "mode": CommandMode.CURRENT_BASED_POSITION,
+            "profile_velocity": velocity,
+            "profile_acceleration": acceleration,
+        },
+    )
+
+    def profiles() -> list[tuple[int, int]]:
+        tables = [rig.sim.servo(k).table for k in (1, 2)]
+        return [(t.get("Profile Velocity"), t.get("Profile Acceleration")) for t in tables]
+
+    assert profiles() == [want, want]
+    goals = rig.sim.servo(1).table.get("Goal Position")
+    for _ in range(3):
+        rig.bus.write_commands(np.array([0.1, 0.2]), np.array([0.1, 0.1]))
+    assert rig.sim.servo(1).table.get("Goal Position") != goals  # the goals went out
+    assert profiles() == [want, want]
