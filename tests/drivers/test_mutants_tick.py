@@ -14,6 +14,8 @@ timeout of its READ still fits in the tick budget (:285); an extended-position g
 16 turns out or below zero reaches its servo in all four bytes (:628); a servo that refuses the
 read of its Hardware Error Status after an alert does not make the state read raise (:386); a
 read whose restore of one rebooted servo used up ``restore_budget`` starts no other's (:200).
+Seed 26: a restore whose write is lost, corrupt or refused leaves the read standing and starts
+again from its first transaction (:201).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -551,3 +553,78 @@ def test_a_read_that_used_up_its_restore_budget_on_one_servo_starts_no_other() -
     t0, log = _first_read_after_two_reboots(budget)
     assert [p for _, sid, p in log if sid == 2][-1] == last_write  # servo 2's restore done
     assert [sid for _, sid, _ in log if sid == 3] == []  # servo 3's waits
+
+
+class _SpoiledWriteReplies(FaultInjector):
+    """Servo ``servo_id``'s status packets without parameters (its answers to WRITE, 11 bytes
+    in Protocol 2.0): after the first ``skip``, the next ``count`` are lost, have their CRC
+    broken, or carry the error number Data Range Error (e-Manual status packet: 0x04) — a
+    write the servo did not confirm, or refused; the rest get through as sent."""
+
+    def __init__(self, servo_id: int, how: str, skip: int, count: int) -> None:
+        super().__init__()
+        self.servo_id, self.how, self.skip, self.count = servo_id, how, skip, count
+
+    def transform(self, bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
+        out: list[Reply] = []
+        for r in super().transform(bus, replies, t):
+            if r.servo_id == self.servo_id and len(r.data) == 11:
+                if self.skip:
+                    self.skip -= 1
+                elif self.count:
+                    self.count -= 1
+                    if self.how == "lost":
+                        continue
+                    if self.how == "corrupt":
+                        r = replace(r, data=r.data[:-1] + bytes([r.data[-1] ^ 0xFF]))
+                    else:
+                        r = replace(r, data=status_packet(r.servo_id, r.data[8] | 0x04, b""))
+            out.append(r)
+        return out
+
+
+@pytest.mark.parametrize(("how", "count"), [("lost", 3), ("corrupt", 3), ("refused", 1)])
+def test_a_restore_that_fails_midway_starts_again_from_the_top_and_the_read_stands(
+    how: str, count: int
+) -> None:
+    """drivers.md / _advance_restores: a rebooted servo's RAM settings are put back over the
+    loop's reads, one transaction a read here (``restore_budget`` 0).  When one of its writes
+    fails — its answer lost or corrupt at each of its three tries, or refused (Data Range
+    Error) — the read raises nothing (read_state raises PortLost only), and the restore
+    starts again from its first transaction at the servo's next answer, then completes: the
+    Indirect Address map of the health read and the Bus Watchdog (0.1 s: 5 units of 20 ms,
+    e-Manual XL330) are back, and its health is read again."""
+    # seed 26 (read ahead): bus_tick.py:201 each exception of the restore's except clause
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=0.001,
+                    restore_budget=0.0, watchdog_period=0.1)  # fmt: skip
+    rig.bus.enable_torque()
+    rig.bus.write_commands(rig.bus.read_state().position)  # the loop runs: three tries a write
+    rig.bus.reboot(2)
+    rig.sim.step(1.0)  # it boots: RAM at its defaults
+    booted = rig.clock.now()
+    to_2: list[bytes] = []  # instruction packets to servo 2 alone (the state reads broadcast)
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        if packet[4] == 2:
+            to_2.append(bytes(packet))
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    rig.sim.faults = _SpoiledWriteReplies(2, how, skip=1, count=count)  # its second write
+    for _ in range(60):
+        state = rig.bus.read_state()
+        rig.bus.write_commands(state.position)
+        rig.sim.step(0.002)
+        if state.health_stamp[1] > booted:
+            break
+    assert state.health_stamp[1] > booted  # restored: its health read again
+    assert rig.sim.faults.count == 0  # the failure happened
+    assert to_2.count(to_2[0]) == 2  # its first transaction: at the start, and after the failure
+    mine, reference = rig.sim.servo(2).table, rig.sim.servo(1).table
+    for k in range(1, 8):
+        name = f"Indirect Address {k}"
+        assert mine.get(name) == reference.get(name), name
+    assert mine.get("Bus Watchdog") == 5
+    assert state.voltage[1] == pytest.approx(float(rig.sim.servo(2).firmware.supply), abs=0.05)
+    assert state.fresh.all()
