@@ -3,7 +3,8 @@ current, the present load, the joint stiffness through a gear, a negative gear r
 temperature reading, the input voltage (0.1 V a unit, e-Manual Present Input Voltage), and
 that calibrations and converters cannot be changed once made.  Seed 26: the motor current for
 a joint torque is the inverse of the torque read from a current, and refused without a torque
-constant (units.py:250).
+constant (units.py:250); the joint torque per raw current unit the tick multiplies each
+Present Current by is unit · k_t · gear with the joint's sign (units.py:239).
 
 Oracles: the control tables' units (PROTOCOL.md §3.5: XL330 current 1 mA per unit, XM430
 2.69 mA; Present Load 0.1 % of maximum torque per unit) written out as closed forms; the rig
@@ -137,3 +138,22 @@ def test_the_current_for_a_torque_is_refused_without_a_torque_constant() -> None
     with pytest.raises(ConfigurationError, match=r"no torque constant for this servo"):
         c.current_for_torque(1.0)
     assert math.isnan(c.torque(100))
+
+
+@pytest.mark.parametrize(("direction", "gear", "reverse", "sign"),
+                         [(1, 1.0, False, 1), (-1, 2.5, False, -1), (1, 0.5, True, -1),
+                          (-1, 3.0, True, 1)])  # fmt: skip
+@pytest.mark.parametrize("unit", [0.001, 0.00269])
+def test_the_joint_torque_per_raw_current_unit_is_unit_times_kt_times_gear(
+    direction: int, gear: float, reverse: bool, sign: int, unit: float
+) -> None:
+    """The factor the tick turns each Present Current into a joint torque with
+    (bus_core.set_converters): one raw unit is ``unit`` amperes (1 mA XL330, 2.69 mA XM430,
+    PROTOCOL.md §3.5) times k_t [N·m/A] at the shaft times the gear, with the joint's sign —
+    the same as :meth:`torque` of one unit; NaN without a sensor or a torque constant."""
+    # seed 26: units.py:239 'current_unit * self.torque_constant' -> 'current_unit - ...'
+    c = conv(direction, gear, current_unit=unit, reverse=reverse)  # k_t = 0.5 N·m/A
+    assert c.torque_per_raw_current == pytest.approx(sign * unit * 0.5 * gear, rel=1e-12)
+    assert c.torque_per_raw_current * 250 == pytest.approx(c.torque(250), rel=1e-12)
+    assert math.isnan(dataclasses.replace(c, torque_constant=None).torque_per_raw_current)
+    assert math.isnan(dataclasses.replace(c, current_unit=None).torque_per_raw_current)
