@@ -19,8 +19,12 @@ Sync Read whose status packets' Length passes 255; a serial error inside a group
 too long for the SDK, every transaction on an unplugged adapter, on one whose RX flush fails
 and on one that takes no byte (PortLost each), a late answer of a later servo dropped when an
 earlier servo answers after it, a read breaking inside a Fast Sync Read or a one-off reply, a
-Sync Write chunk of another length, a result made for no servo.  Strict xfails at the end:
-behaviours the code gets wrong (reported, not fixed here).
+Sync Write chunk of another length, a result made for no servo; the late-reply wait after a
+failure (its reply window, at least 5 ms), a group read's window (one Return Delay Time per
+status packet), a reply cut off by its window, Sync Reads of one address with other lengths
+and kinds, a servo of ID 0, and the moment an answer can first be taken (to half a byte, for
+a READ of each family and each turn of a Sync Read).  Strict xfails at the end: behaviours
+the code gets wrong (reported, not fixed here).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -78,6 +82,7 @@ from motiond.drivers.wire import (
     Wire,
 )
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend.dxl1_packet import status_packet1
 from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
 
@@ -1363,6 +1368,186 @@ def test_a_read_that_breaks_inside_a_one_off_reply_is_a_malformed_reply() -> Non
     assert wire.port.is_using is False
     assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
     assert wire.read(1, PRESENT_POSITION_X, 4).data == sim.servo(1).read(PRESENT_POSITION_X, 4)
+
+
+RETURN_DELAY = 500e-6  # [s] e-Manual: Dynamixel X factory Return Delay Time, 250 × 2 µs
+
+
+def _xl330_budgeted(ids: list[int], timeout: float) -> tuple[Dxl2Wire, SimulatedBus]:
+    """XL330s on a bus whose budget counts their Return Delay Time (as configured)."""
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids],
+                       faults=FaultInjector())  # fmt: skip
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, RETURN_DELAY, timeout),
+                         serial=sim.port, clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return Dxl2Wire(port, "sim"), sim
+
+
+@pytest.mark.parametrize("timeout", [0.002, 0.020])
+def test_a_failed_reads_late_reply_is_awaited_for_its_reply_window_at_least_5_ms(
+    timeout: float,
+) -> None:
+    """A READ of 4 bytes from a silent XL330 times out after its reply window — request (14
+    bytes) and reply (11 + 4) on the wire at 10 µs a byte, one Return Delay Time (500 µs), the
+    bus's ``timeout`` — and the next read or write first waits that long again for its late
+    reply (``settle_wait``), at least ``LATE_REPLY_SETTLE`` (5 ms): 5 ms after a 2.79 ms
+    window, 20.79 ms after a 20.79 ms one; counted down as time passes; 0 once over."""
+    # wire.py:324 'max(p.last_timeout / 1000.0, LATE_REPLY_SETTLE)', :325 'p.now() + window'
+    wire, sim = _xl330_budgeted([1], timeout)
+    assert wire.settle_wait() == 0.0
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    with pytest.raises(BusTimeout) as err:
+        wire.read(1, PRESENT_POSITION_X, 4)
+    window = (14 + 11 + 4) * BYTE_TIME + RETURN_DELAY + timeout  # [s]
+    assert err.value.timeout == pytest.approx(window, abs=1e-9)
+    wait = max(window, LATE_REPLY_SETTLE)
+    assert wire.settle_wait() == pytest.approx(wait, abs=1e-9)
+    sim.step(0.001)
+    assert wire.settle_wait() == pytest.approx(wait - 0.001, abs=1e-9)
+    sim.step(wait)
+    assert wire.settle_wait() == 0.0
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_group_read_of_silent_servos_waits_one_return_delay_per_status_packet(
+    fast: bool,
+) -> None:
+    """A Sync Read of three silent XL330s waits its reply window: the request (14 + 3 bytes)
+    and three status packets' bytes (11 + 4 each: what dynamixel_sdk's ``syncReadTx`` sets for
+    either kind, a little more than a Fast Sync Read's one packet, 8 + 3·(4 + 4)) on the wire,
+    one Return Delay Time (500 µs) per status packet — three for a Sync Read, one for a Fast
+    Sync Read (one packet, e-Manual) — and the bus's ``timeout`` (2 ms), then reports all three
+    missing."""
+    # wire.py:552 'replies=1 if req.fast else len(ids)'
+    ids = [1, 2, 3]
+    wire, sim = _xl330_budgeted(ids, 0.002)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    t0 = sim.clock.now()
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=fast)
+    took = sim.clock.now() - t0
+    assert (res.missing, res.silent) == (ids, True)
+    packets = 1 if fast else len(ids)
+    window = (14 + 3 + 3 * (11 + 4)) * BYTE_TIME + packets * RETURN_DELAY + 0.002
+    assert wire.port.last_timeout / 1e3 == pytest.approx(window, abs=1e-9)
+    assert window <= took < window + 60e-6  # (the simulator polls every 50 µs)
+
+
+def test_a_reply_cut_off_by_its_window_is_an_incomplete_timeout_naming_the_window() -> None:
+    """An XL330's answer to a READ of 4 bytes loses its last 3 bytes on the line: when its
+    reply window closes (request 14 and reply 15 bytes at 10 µs, one Return Delay Time, the
+    20 ms ``timeout`` of a slow adapter: 20.79 ms) part of a packet has arrived — a
+    ``BusTimeout`` marked incomplete (a late or cut-off reply, not a silent servo) that names
+    the window in ms."""
+    # wire.py:362 'p.packet_timeout == 0', :365 'timeout_s * 1e3'
+    wire, sim = _xl330_budgeted([1], 0.020)
+    sim.faults.add(Fault(FaultKind.TRUNCATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         count=3))  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"^bus sim, servo ID 1: the status packet for read 4 B "
+                       r"@ 132 was incomplete when its 20\.79 ms window closed \(a late or cut-off "
+                       r"reply\); if it answers late ") as err:  # fmt: skip
+        wire.read(1, PRESENT_POSITION_X, 4)
+    assert err.value.incomplete is True
+    assert err.value.timeout == pytest.approx((14 + 15) * BYTE_TIME + RETURN_DELAY + 0.020)
+    assert wire.read(1, PRESENT_POSITION_X, 4).data == sim.servo(1).read(PRESENT_POSITION_X, 4)
+
+
+def test_a_sync_read_of_a_block_after_another_at_its_address_sends_its_own_request() -> None:
+    """Sync Reads kept by block address: one of Present Position (4 bytes at 132), then one of
+    its first 2 bytes, then Fast Sync Reads of each, then a plain one again — each read is
+    answered with its own block (the servos' bytes of that length), never with the kept
+    request of another length or of the other kind."""
+    # wire.py:543 'self._fast_requests if fast else self._requests', :545 the kept request's test
+    ids = [1, 2]
+    wire, sim = _xl330_wire(ids)
+    for length, fast in ((4, False), (2, False), (2, True), (4, True), (4, False), (2, True)):
+        res = wire.sync_read(PRESENT_POSITION_X, length, ids, fast=fast)
+        assert (res.missing, res.stray, res.corrupt) == ([], 0, 0), (length, fast)
+        assert {i: res.data(i) for i in ids} == {
+            i: sim.servo(i).read(PRESENT_POSITION_X, length) for i in ids
+        }
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_servo_with_id_0_answers_a_group_read(fast: bool) -> None:
+    """ID 0 is a servo's ID like any other (e-Manual: 0 .. 252): in a (Fast) Sync Read of
+    XL330s 0 and 1 both answers are taken."""
+    # wire.py:665 '0 <= sid < 256'
+    wire, sim = _xl330_wire([0, 1])
+    res = wire.sync_read(PRESENT_POSITION_X, 4, [0, 1], fast=fast)
+    assert (res.missing, res.answered()) == ([], [0, 1])
+    assert {i: res.data(i) for i in (0, 1)} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (0, 1)
+    }
+
+
+# A READ of Present Position per family: (model, address, length, request bytes, reply bytes).
+_ONE_OFF = {"dxl2": ("xl330_m288", 132, 4, 14, 11 + 4), "dxl1": ("ax12a", 36, 2, 8, 6 + 2),
+            "feetech": ("sts3215", 56, 2, 8, 6 + 2)}  # fmt: skip
+
+
+def _status(family: str, servo_id: int, data: bytes) -> bytes:
+    """A status packet as the family frames it (e-Manual / Feetech: the same 1.0 framing)."""
+    if family == "dxl2":
+        return status_packet(servo_id, 0, data)
+    return status_packet1(servo_id, 0, data)
+
+
+@pytest.mark.parametrize("family", ["dxl2", "dxl1", "feetech"])
+@pytest.mark.parametrize("early", [0.0, 0.5])
+def test_a_reads_answer_is_taken_from_the_moment_the_wire_could_carry_it(
+    family: str, early: float
+) -> None:
+    """The servo is silent; a status packet of its ID and the READ's length is complete
+    exactly when the request and a reply could have crossed the wire (request + reply bytes
+    at 10 µs: 29 byte-times for a 2.0 READ of 4 bytes, 16 for a 1.0 / Feetech READ of 2) —
+    taken as the answer; half a byte earlier it was on its way before the request: a late
+    reply, refused."""
+    # wire.py:449 'n_params + self._overhead', :307 '_overhead = 6', :715 '_overhead = 11'
+    _, address, length, request, reply = _ONE_OFF[family]
+    wire, sim = _family_wire(family, [1])
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    data = bytes([0x21, 0x03, 0, 0][:length])
+    packet = _status(family, 1, data)
+    assert len(packet) == reply
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    sim.inject(packet, sent + (request + reply - early - len(packet)) * BYTE_TIME)
+    landed = sim.next_arrival(len(packet))
+    assert landed == pytest.approx(sent + (request + reply - early) * BYTE_TIME, abs=1e-9)
+    if early:
+        with pytest.raises(CorruptPacket, match=r"a status packet arrived before the request "
+                           r"could be answered"):  # fmt: skip
+            wire.read(1, address, length, drain=False)
+        return
+    assert wire.read(1, address, length, drain=False).data == data
+
+
+@pytest.mark.parametrize("family", ["dxl2", "feetech"])
+@pytest.mark.parametrize("turn", [0, 1])
+@pytest.mark.parametrize("early", [0.0, 0.5])
+def test_a_sync_read_answer_is_taken_from_the_moment_the_wire_could_carry_it(
+    family: str, turn: int, early: float
+) -> None:
+    """A Sync Read of Present Position from two silent servos; a status packet of the servo
+    in ``turn`` (0: the first asked, 1: the second) is complete exactly when the request and
+    ``turn + 1`` answers could have crossed the wire (the servos answer one after another,
+    e-Manual) — taken as its answer; half a byte earlier it was on its way before: stray."""
+    # wire.py:637 'per_packet = length + self._overhead', :693-694 the earliest moment of turn p
+    _, address, length, _, reply = _ONE_OFF[family]
+    ids = [1, 2]
+    request = (14 if family == "dxl2" else 8) + len(ids)  # e-Manual / Feetech Sync Read
+    wire, sim = _family_wire(family, ids)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    data = bytes([0x21, 0x03, 0, 0][:length])
+    packet = _status(family, ids[turn], data)
+    sent = sim.clock.now()
+    complete = request + (turn + 1) * reply - early  # [byte-times]
+    sim.inject(packet, sent + (complete - len(packet)) * BYTE_TIME)
+    res = wire.sync_read(address, length, ids)
+    if early:
+        assert (res.missing, res.answered(), res.stray) == (ids, [], 1)
+        return
+    assert (res.answered(), res.stray) == ([ids[turn]], 0)
+    assert res.data(ids[turn]) == data
 
 
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
