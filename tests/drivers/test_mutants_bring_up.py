@@ -11,7 +11,10 @@ writes no Indirect Address item that already holds its value; a servo found hold
 torque is on, so a reset in a silence is a lost torque; an STS3215's position limits written
 at start-up survive a power cycle (seed 24: bus_bring_up.py:285, :504, :185, :164, :541, :130);
 a configured profile (velocity, acceleration) is written at start-up and resent as configured
-with every goal of current-based position mode (seed 26, a path the fast set never ran: :147).
+with every goal of current-based position mode; two servos carrying another tool's
+calibration are refused in one message, before anything is written; a servo that does not keep
+a setting is refused naming the value written and the one read; servos of one bus in two
+command modes are refused (seed 26, paths the fast set never ran: :147, :345, :136, :298).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -358,3 +361,92 @@ def test_a_configured_profile_is_written_at_start_up_and_resent_with_every_goal(
         rig.bus.write_commands(np.array([0.1, 0.2]), np.array([0.1, 0.1]))
     assert rig.sim.servo(1).table.get("Goal Position") != goals  # the goals went out
     assert profiles() == [want, want]
+
+
+def test_two_servos_carrying_another_tools_calibration_are_refused_in_one_message() -> None:
+    """Start-up reads what every servo carries and decides for all of them before it writes
+    anything (bus_bring_up.py: "for all of them before any is written, so a refusal leaves
+    every servo as it was"): two XL330s each left with a Homing Offset by another tool are
+    named in one refusal under their count — each with its register and value — and neither
+    servo's settings were touched (a Return Delay Time the configuration would change, 100,
+    still reads 100)."""
+    # seed 26 (fast-set gap): bus_bring_up.py:345-349, several refusals in one message
+    clock = VirtualClock()
+    left = {1: (("homing_offset", 700),), 2: (("homing_offset", -900),)}
+    rdt = ("return_delay_time", 100)
+    specs = [
+        ServoSpec(i, "xl330_m288", position=0.1, left_by_other_tool=(*ls, rdt))
+        for i, ls in left.items()
+    ]
+    sim = SimulatedBus(specs, clock=clock, faults=FaultInjector())
+    cfg = BusConfig(
+        port="sim",
+        protocol=Protocol.DYNAMIXEL_2,
+        servos=tuple(ServoConfig(i, "XL330-M288", joint=f"j{i}") for i in (1, 2)),
+    )
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    refusal = r"^bus sim, servo ID 1: 2 servos carry another tool's calibration:\n  "
+    with pytest.raises(ConfigurationError, match=refusal) as err:
+        bus.configure()
+    text = str(err.value)
+    lines = text.split("\n  ")
+    assert len(lines) == 3, text
+    for line, sid, value in ((lines[1], 1, 700), (lines[2], 2, -900)):
+        assert f"servo ID {sid}" in line, line
+        assert f"Homing Offset = {value} " in line, line
+    for i, value in ((1, 700), (2, -900)):
+        t = sim.servo(i).table
+        assert (t.get("Homing Offset"), t.get("Return Delay Time")) == (value, 100)
+
+
+def test_a_servo_that_does_not_keep_a_setting_is_refused_naming_what_was_written_and_read() -> None:
+    """Every configuration write is read back (docs/drivers.md: start-up writes each register
+    that differs, "read back"): an XL330 whose firmware answers the write of its Return
+    Delay Time but keeps the factory 250 (500 µs; the configuration asks 0) is refused at
+    start-up with what was written and what it reads — replies 500 µs late would overrun
+    every tick's budget."""
+    # seed 26 (fast-set gap): bus_bring_up.py:136-141, the read-back of each write
+    rig = build_rig("XL330-M288", 2, configure=False)
+    servo = rig.sim.servo(2)
+    assert servo.table.get("Return Delay Time") == 250  # the e-Manual's factory value
+    real_on_write = servo.firmware.on_write
+
+    def keeps_its_delay(item: ItemSpec, old: int, new: int, t: float) -> None:
+        real_on_write(item, old, new, t)
+        if item.name == "Return Delay Time":
+            servo.table.set("Return Delay Time", old)
+
+    servo.firmware.on_write = keeps_its_delay  # type: ignore[method-assign]
+    with pytest.raises(
+        ServoRejected,
+        match=r"^bus sim, servo ID 2: return delay: wrote Return Delay Time = 0 but it reads 250$",
+    ):
+        rig.bus.configure()
+
+
+def test_servos_of_one_bus_in_different_command_modes_are_refused() -> None:
+    """One Sync Write carries every servo's goal, so every servo of a bus takes the same
+    command mode: a position servo and a current-based position one on one bus are refused
+    at start-up, naming the modes and the fix (two buses)."""
+    # seed 26 (fast-set gap): bus_bring_up.py:297-302
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(i, "xm430_w350") for i in (1, 2)], clock=clock)
+    modes = (CommandMode.POSITION, CommandMode.CURRENT_BASED_POSITION)
+    cfg = BusConfig(
+        port="sim",
+        protocol=Protocol.DYNAMIXEL_2,
+        servos=tuple(ServoConfig(i + 1, "XM430-W350", mode=m) for i, m in enumerate(modes)),
+    )
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    want = sorted(m.value for m in modes)
+    with pytest.raises(
+        ConfigurationError,
+        match=re.escape(
+            f"bus sim: all servos on one bus must share a command mode for one Sync Write (found "
+            f"{want}); split them over two buses"
+        ),
+    ):
+        bus.configure()
+    assert [sim.servo(i).table.get("Operating Mode") for i in (1, 2)] == [3, 3]  # untouched
