@@ -988,3 +988,37 @@ def test_at_most_100_order_choices_are_warned(n: int, warned: int) -> None:
     report = check(net(_alternatives(n)), "any")
     assert report.exhaustive
     assert len([f for f in report.findings if f.kind == "order_choice"]) == warned
+
+
+TWO_CLIENT_VALUES = """
+    inputs: {client: [{a: "int 0..100"}, {b: "int 0..100"}]}
+    machines:
+      p:
+        states: [P, Q]
+        vars: {x: {type: "int 0..100", initial: 50}}
+        transitions: ["P -> P: a?x", "P -> Q when x < 10"]
+      r:
+        states: [R, S]
+        vars: {y: "int 0..100"}
+        transitions: ["R -> R: b?y", "R -> S when y == 42"]
+    never: ["r == S"]
+    """
+
+
+def test_each_client_value_is_explored_with_the_values_its_own_receivers_tell_apart() -> None:
+    """docs/global-control.md §8: a client value received into a variable that every
+    expression only compares with constants is tried at one value per interval — the
+    bounds, the initial value and c - 1, c, c + 1 of each constant c.  a goes into x (x < 10,
+    initial 50): {0, 9, 10, 11, 50, 100}; b into y (y == 42, initial 0): {0, 41, 42, 43, 100}.
+    The engine-mode search tries each label with its own receiver's values, not the other's
+    (b = 42 reaches S) nor the whole range (101 values)."""
+    # seed 26: explore.py:685 (key == label -> <, kind == "client_value" -> <) and :688
+    # (x is None -> is not None), EngineExplorer._client_values
+    network = net(TWO_CLIENT_VALUES)
+    slot = {v.qualified: v.slot for m in network.machines for v in m.variables}
+    g = explore(EngineExplorer(network), 100)  # 30 states; the whole ranges would be thousands
+    assert g.exhaustive
+    assert sorted({mem[slot["p.x"]] for mem in g.mems}) == [0, 9, 10, 11, 50, 100]
+    assert sorted({mem[slot["r.y"]] for mem in g.mems}) == [0, 41, 42, 43, 100]
+    finding = violation(TWO_CLIENT_VALUES, "engine")
+    assert [line.event for line in finding.counterexample] == ["client event b = 42"]
