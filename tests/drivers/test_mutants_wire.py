@@ -1307,20 +1307,27 @@ def test_a_sync_write_of_a_chunk_of_another_length_is_refused_before_sending(wro
 
 def test_a_result_made_for_no_servo_takes_the_servos_that_answer() -> None:
     """A result made for no IDs (a tool's, reused for any group): a Sync Read of three XL330s
-    into it takes each one's answer; the next read into it, servo 2 silent, has servo 2
-    missing and not answered — its slot, made at its first answer, emptied like the others."""
-    # wire.py:191 'if k < 0:' (take: a slot for an ID not made at construction)
+    into it, servo 3 silent, takes servos 1 and 2 and has servo 3 missing — an ID that never
+    answered has no answer, nor has an ID never asked (7); the next read, servo 2 silent,
+    has servo 2 missing and not answered — its slot, made at its first answer, emptied like
+    the others — and servo 3 taken."""
+    # wire.py:191 'if k < 0:' (take: a slot for a new ID), :215 'k >= 0' (has: an ID without one)
     ids = [1, 2, 3]
     wire, sim = _xl330_wire(ids, faults=FaultInjector())
     res = GroupReadResult()
+    assert not res.has(3)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=3, at_packet=sim.packets, packets=1))
     assert wire.sync_read(PRESENT_POSITION_X, 4, ids, out=res) is res
-    assert (res.missing, res.answered(), res.count) == ([], ids, 3)
-    assert {i: res.data(i) for i in ids} == {
-        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in ids
+    assert (res.missing, res.answered(), res.count) == ([3], [1, 2], 2)
+    assert (res.has(3), res.has(7)) == (False, False)
+    assert {i: res.data(i) for i in (1, 2)} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (1, 2)
     }
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=2, at_packet=sim.packets, packets=1))
     wire.sync_read(PRESENT_POSITION_X, 4, ids, out=res)
     assert (res.missing, res.answered(), res.count, res.has(2)) == ([2], [1, 3], 2, False)
+    assert res.has(7) is False
+    assert res.data(3) == sim.servo(3).read(PRESENT_POSITION_X, 4)
 
 
 @pytest.mark.parametrize("failure", ["unplugged", "no byte taken"])
