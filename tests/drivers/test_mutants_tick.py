@@ -15,7 +15,9 @@ timeout of its READ still fits in the tick budget (:285); an extended-position g
 read of its Hardware Error Status after an alert does not make the state read raise (:386); a
 read whose restore of one rebooted servo used up ``restore_budget`` starts no other's (:200).
 Seed 26: a restore whose write is lost, corrupt or refused leaves the read standing and starts
-again from its first transaction (:201).
+again from its first transaction (:201).  Goals that cannot be sent (non-finite, the wrong
+shape, currents in position mode, any in velocity or PWM mode) are refused before anything is
+sent; current mode sends currents whatever the positions say (:525, :538, :549).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -37,7 +39,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from motiond.drivers import BusState, CommandMode, Fault
+from motiond.drivers import BusState, CommandMode, Fault, UnsupportedOperation
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultInjector, FaultKind
 from motiond.sim_backend.bus import SimulatedBus
@@ -628,3 +630,61 @@ def test_a_restore_that_fails_midway_starts_again_from_the_top_and_the_read_stan
     assert mine.get("Bus Watchdog") == 5
     assert state.voltage[1] == pytest.approx(float(rig.sim.servo(2).firmware.supply), abs=0.05)
     assert state.fresh.all()
+
+
+def test_goals_that_cannot_be_sent_are_refused_saying_why_and_nothing_is_sent() -> None:
+    """write_commands (drivers.md API table): a non-finite goal position is refused naming
+    the servo and its joint, goals of the wrong shape are refused, and goal currents in a
+    mode that takes none (position) are refused unless all NaN ("none given") — each before
+    anything is sent: no instruction packet reaches the line and every servo keeps the goal
+    it had.  The next good write is taken whole."""
+    # seed 26 (read ahead): bus_tick.py:525, :538, :549 (a goal refused, or a NaN sent)
+    rig = build_rig("XL330-M288", 2)
+    rig.bus.enable_torque()
+    rig.bus.write_commands([0.1, -0.1])
+    goal = [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)]
+    assert goal == [2048 + round(0.1 / FOUR_K), 2048 - round(0.1 / FOUR_K)]
+    sent = rig.sim.packets
+    for q, why in (([0.3, math.nan], r"^bus sim, servo ID 2 \(j2\): goal position must be "
+                                     r"finite \(got nan\)"),
+                   ([math.inf, 0.3], r"^bus sim, servo ID 1 \(j1\): .* \(got inf\)"),
+                   ([-math.inf, 0.3], r"servo ID 1 \(j1\): .* \(got -inf\)"),
+                   ([0.3], r"^bus sim: position must have 2 entries \(got \(1,\)\)"),
+                   ([0.3, 0.3, 0.3], r"position must have 2 entries \(got \(3,\)\)"),
+                   ([[0.3, 0.3]], r"position must have 2 entries \(got \(1, 2\)\)")):  # fmt: skip
+        with pytest.raises(ValueError, match=why):
+            rig.bus.write_commands(q)
+    with pytest.raises(UnsupportedOperation, match=r"position mode takes no goal current"):
+        rig.bus.write_commands([0.3, 0.3], current=[math.nan, 0.2])
+    assert rig.sim.packets == sent  # nothing sent
+    assert [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)] == goal
+    rig.bus.write_commands([0.3, -0.2], current=[math.nan, math.nan])  # no current given
+    assert rig.sim.packets == sent + 1  # one Sync Write
+    assert [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)] == [
+        2048 + round(0.3 / FOUR_K),
+        2048 - round(0.2 / FOUR_K),
+    ]
+
+
+@pytest.mark.parametrize("mode", [CommandMode.VELOCITY, CommandMode.PWM])
+def test_a_mode_without_position_or_current_goals_refuses_goals(mode: CommandMode) -> None:
+    """Velocity and PWM modes take neither Goal Position nor Goal Current (drivers.md modes):
+    a write of goals is refused naming the mode, nothing sent."""
+    rig = build_rig("XL330-M288", 2, servo_kwargs={"mode": mode})
+    rig.bus.enable_torque()
+    sent = rig.sim.packets
+    with pytest.raises(UnsupportedOperation, match=rf"^bus sim: {mode.value} mode takes no "
+                                                   r"position/current goal"):  # fmt: skip
+        rig.bus.write_commands(np.zeros(2))
+    assert rig.sim.packets == sent
+
+
+def test_current_mode_takes_currents_whatever_the_positions_say() -> None:
+    """Current mode (Operating Mode 0, e-Manual XL330) takes Goal Current only: the position
+    argument is not sent, so a NaN or infinite one is no error; the currents reach the
+    servos at 1 mA a unit (PROTOCOL.md §3.5) with their signs."""
+    rig = build_rig("XL330-M288", 2, servo_kwargs={"mode": CommandMode.CURRENT})
+    assert rig.sim.servo(1).table.get("Operating Mode") == 0
+    rig.bus.enable_torque()
+    rig.bus.write_commands([math.nan, math.inf], current=[0.1, -0.05])
+    assert [rig.sim.servo(k).table.get("Goal Current") for k in (1, 2)] == [100, -50]
