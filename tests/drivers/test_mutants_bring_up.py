@@ -14,7 +14,9 @@ a configured profile (velocity, acceleration) is written at start-up and resent 
 with every goal of current-based position mode; two servos carrying another tool's
 calibration are refused in one message, before anything is written; a servo that does not keep
 a setting is refused naming the value written and the one read; servos of one bus in two
-command modes are refused (seed 26, paths the fast set never ran: :147, :345, :136, :298).
+command modes are refused; a servo left at Status Return Level 1 is set to 2, one that keeps 1
+is refused; models whose state registers differ are refused on one bus (seed 26, paths the fast
+set never ran: :147, :345, :136, :298, :89-98, :426).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -450,3 +452,69 @@ def test_servos_of_one_bus_in_different_command_modes_are_refused() -> None:
     ):
         bus.configure()
     assert [sim.servo(i).table.get("Operating Mode") for i in (1, 2)] == [3, 3]  # untouched
+
+
+def _xl330_at_status_return_level_1(keeps_it: bool) -> tuple[SimulatedBus, ServoBus]:
+    """One XL330 that another tool left at Status Return Level 1 (e-Manual: a status packet
+    for PING and READ only, none for WRITE); with ``keeps_it`` its firmware answers nothing
+    wrong but keeps 1 whatever is written."""
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], clock=clock)
+    servo = sim.servo(1)
+    servo.table.set("Status Return Level", 1)
+    real_on_write = servo.firmware.on_write
+
+    def keeps_level(item: ItemSpec, old: int, new: int, t: float) -> None:
+        real_on_write(item, old, new, t)
+        if item.name == "Status Return Level":
+            servo.table.set("Status Return Level", old)
+
+    if keeps_it:
+        servo.firmware.on_write = keeps_level  # type: ignore[method-assign]
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=(ServoConfig(1, "XL330-M288"),))  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    return sim, bus
+
+
+def test_a_servo_left_at_status_return_level_1_is_set_to_answer_every_instruction() -> None:
+    """Start-up's writes are checked, so every instruction must be answered: Status Return
+    Level 2 (e-Manual, Dynamixel 2.0).  A servo found at 1 is set to 2 (written without
+    waiting for a reply it would not send, then read back) and configured."""
+    # seed 26 (fast-set gap): bus_bring_up.py:89-94, Status Return Level set to 2
+    sim, bus = _xl330_at_status_return_level_1(keeps_it=False)
+    bus.configure()
+    assert sim.servo(1).table.get("Status Return Level") == 2
+    assert sim.servo(1).table.get("Return Delay Time") == 0  # the configuration's writes went in
+
+
+def test_a_servo_that_keeps_status_return_level_1_is_refused() -> None:
+    """The same servo whose firmware keeps Status Return Level 1: its writes could not be
+    checked, so start-up refuses it, saying so."""
+    # seed 26 (fast-set gap): bus_bring_up.py:94-98
+    sim, bus = _xl330_at_status_return_level_1(keeps_it=True)
+    with pytest.raises(
+        ServoRejected,
+        match=r"^bus sim, servo ID 1: Status Return Level did not become 2; the servo's writes "
+        "cannot be checked$",
+    ):
+        bus.configure()
+    assert sim.servo(1).table.get("Return Delay Time") == 250  # nothing else was written
+
+
+@pytest.mark.parametrize("models", [["STS3215", "SCS0009"], ["SCS0009", "STS3215"]])
+def test_models_whose_state_registers_differ_are_refused_on_one_bus(models: list[str]) -> None:
+    """One Sync Read serves every servo of a bus only if each keeps its state registers at
+    the same addresses: an STS3215 (Present Current at 69, Feetech's memory table) and an
+    SCS0009 (no Present Current) are refused together, either way round, naming the item."""
+    # seed 26 (fast-set gap): bus_bring_up.py:424-430
+    rig = build_rig(models, 2, configure=False)
+    with pytest.raises(
+        ConfigurationError,
+        match=re.escape(
+            f"bus sim: {models[1]} and {models[0]} place 'Present Current' differently; one Sync "
+            "Read cannot serve both: put them on separate buses"
+        ),
+    ):
+        rig.bus.configure()
