@@ -16,7 +16,9 @@ calibration are refused in one message, before anything is written; a servo that
 a setting is refused naming the value written and the one read; servos of one bus in two
 command modes are refused; a servo left at Status Return Level 1 is set to 2, one that keeps 1
 is refused; models whose state registers differ are refused on one bus (seed 26, paths the fast
-set never ran: :147, :345, :136, :298, :89-98, :426).
+set never ran: :147, :345, :136, :298, :89-98, :426); servos keeping Indirect Data at two
+addresses get a warning and a health read without the map that still reads each one's supply
+and temperature (:439-444).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -518,3 +520,35 @@ def test_models_whose_state_registers_differ_are_refused_on_one_bus(models: list
         ),
     ):
         rig.bus.configure()
+
+
+def test_servos_keeping_indirect_data_at_two_addresses_are_read_without_the_map() -> None:
+    """Two XL330s on firmware 53, one keeping the older layout (Indirect Data 1 at 208, the
+    other at 224: docs/drivers.md "Indirect Data on the X330"): one health Sync Read through
+    the Indirect Address map cannot serve both, so start-up warns — naming each address and
+    its servos, and the fix — and the health read takes voltage and temperature from their
+    own registers; each servo's supply and temperature (set in the simulated firmware) are
+    read right."""
+    # seed 26 (fast-set gap): bus_bring_up.py:439-444, the mixed-layout fallback
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", firmware=53, indirect_data=208),
+                        ServoSpec(2, "xl330_m288", firmware=53)], clock=clock)  # fmt: skip
+    assert [sim.servo(i).info.table.items["Indirect Data 1"].address for i in (1, 2)] == [208, 224]
+    for i, (volts, celsius) in ((1, (5.1, 41.0)), (2, (4.7, 47.0))):
+        sim.servo(i).firmware.supply, sim.servo(i).firmware.temperature = volts, celsius
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=tuple(ServoConfig(i, "XL330-M288") for i in (1, 2)),
+                    health_period=0.01)  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    report = bus.configure()
+    [warning] = [w for w in report.warnings if "Indirect Data 1" in w]
+    assert warning.startswith(
+        "bus sim: the servos keep Indirect Data 1 at different addresses (at 208: servo IDs "
+        "[1]; at 224: servo IDs [2]: different firmware"
+    ), warning
+    assert "the health read takes voltage and temperature only" in warning
+    assert [s.indirect_data for s in report.servos] == [None, None]  # no map was laid out
+    state = bus.read_state(health=True)
+    assert state.voltage == pytest.approx([5.1, 4.7], abs=0.05)  # 0.1 V units
+    assert state.temperature == pytest.approx([41.0, 47.0], abs=0.5)
