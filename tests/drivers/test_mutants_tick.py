@@ -17,7 +17,9 @@ read whose restore of one rebooted servo used up ``restore_budget`` starts no ot
 Seed 26: a restore whose write is lost, corrupt or refused leaves the read standing and starts
 again from its first transaction (:201).  Goals that cannot be sent (non-finite, the wrong
 shape, currents in position mode, any in velocity or PWM mode) are refused before anything is
-sent; current mode sends currents whatever the positions say (:525, :538, :549).
+sent; current mode sends currents whatever the positions say (:525, :538, :549).  A corrupt
+answer to a lone READ after a group silence is no silence, and the servos after it are asked
+(:300); a corrupt answer whose retry fails too leaves the next servo's retry standing (:319).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -688,3 +690,62 @@ def test_current_mode_takes_currents_whatever_the_positions_say() -> None:
     rig.bus.enable_torque()
     rig.bus.write_commands([math.nan, math.inf], current=[0.1, -0.05])
     assert [rig.sim.servo(k).table.get("Goal Current") for k in (1, 2)] == [100, -50]
+
+
+def test_a_corrupt_answer_to_a_lone_read_after_a_group_silence_is_not_silence() -> None:
+    """After GROUP_SILENT_TICKS reads nobody answered (servo 1 dead, its followers waiting
+    for it), each servo is asked alone: one that answers its READ with a broken CRC is there
+    — it stays in the group read (a corrupt answer is not silence) — and the servos after it
+    are still asked (servo 3 answers: this read's data); only the silent one is taken out.
+    At the next read the Sync Read asks 2 and 3, and both answer."""
+    # seed 26 (read ahead): bus_tick.py:300-301 (CorruptPacket caught; continue, not break)
+    rig = build_rig("XL330-M288", 3, fast_sync_read=False, health_period=10.0,
+                    probe_period=10.0)  # fmt: skip
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=1, at=rig.clock.now()))
+    for _ in range(rig.bus.GROUP_SILENT_TICKS - 1):
+        assert not rig.bus.read_state().fresh.any()
+    n = rig.sim.packets  # next: the Sync Read (n + 1), then READ 1, READ 2 (n + 3), READ 3
+    rig.sim.faults.add(SimFault(FaultKind.CORRUPT, servo_id=2, at_packet=n + 3, packets=1))
+    state = rig.bus.read_state()
+    last = list(rig.sim.port.written)[-4:]
+    assert [(p[4], p[7]) for p in last] == [(0xFE, 0x82), (1, 0x02), (2, 0x02), (3, 0x02)]
+    assert list(state.fresh) == [False, False, True]
+    assert rig.bus.stats.retries == 1  # servo 3's answer
+    state = rig.bus.read_state()
+    (sync_read,) = list(rig.sim.port.written)[-1:]
+    assert (sync_read[4], sync_read[7]) == (0xFE, 0x82)
+    assert list(sync_read[12:-2]) == [2, 3]  # Sync Read parameters: address, length, IDs
+    assert list(state.fresh) == [False, True, True]
+    assert state.faults[0] & Fault.NO_REPLY
+    assert state.faults[1] == Fault.NONE
+    assert state.faults[2] == Fault.NONE
+
+
+@pytest.mark.parametrize("second", [FaultKind.CORRUPT, FaultKind.SILENT])
+def test_a_corrupt_answer_whose_retry_fails_too_leaves_the_next_retry_standing(
+    second: FaultKind,
+) -> None:
+    """drivers.md (tick budget): the servos whose answer to the Sync Read was corrupt are
+    asked again, one READ each, while the tick budget allows.  Servo 2's retry fails too
+    (corrupt again, or unanswered): that servo is stale this tick, reported CORRUPT_REPLY and
+    kept in the group; servo 3's retry is still made and its data taken.  The next read has
+    both again."""
+    # seed 26 (read ahead): bus_tick.py:319-320 (the retry's failure caught; continue)
+    rig = build_rig("XL330-M288", 3, fast_sync_read=False, health_period=10.0,
+                    probe_period=10.0, tick_budget=0.05)  # fmt: skip
+    rig.bus.read_state()
+    n = rig.sim.packets  # next: the Sync Read (n + 1), READ 2 (n + 2), READ 3 (n + 3)
+    rig.sim.faults.add(SimFault(FaultKind.CORRUPT, servo_id=2, at_packet=n + 1, packets=1))
+    rig.sim.faults.add(SimFault(second, servo_id=2, at_packet=n + 2, packets=1))
+    rig.sim.faults.add(SimFault(FaultKind.CORRUPT, servo_id=3, at_packet=n + 1, packets=1))
+    state = rig.bus.read_state()
+    last = list(rig.sim.port.written)[-3:]
+    assert [(p[4], p[7]) for p in last] == [(0xFE, 0x82), (2, 0x02), (3, 0x02)]
+    assert list(state.fresh) == [True, False, True]
+    assert rig.bus.stats.retries == 1
+    assert state.faults[1] & Fault.CORRUPT_REPLY
+    assert not state.faults[1] & Fault.NO_REPLY
+    assert state.faults[2] == Fault.NONE
+    assert state.position[2] == pytest.approx(rig.truth(3), abs=2 * FOUR_K)
+    state = rig.bus.read_state()
+    assert state.fresh.all()
