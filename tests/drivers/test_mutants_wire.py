@@ -81,7 +81,7 @@ from motiond.drivers.wire import (
     StatusReply,
     Wire,
 )
-from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock, dxl2_protocol
 from motiond.sim_backend.dxl1_packet import status_packet1
 from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
@@ -1026,15 +1026,19 @@ def test_a_protocol_2_read_of_more_than_254_bytes_gives_them_all(length: int) ->
     assert data[:2] == (1020).to_bytes(2, "little")  # e-Manual: XM430-W350's model number
 
 
+@pytest.mark.parametrize("fast", [False, True])
 @pytest.mark.parametrize("length", [252, 256])
-def test_a_sync_read_of_a_block_whose_status_length_passes_255_is_taken(length: int) -> None:
+def test_a_sync_read_of_a_block_whose_status_length_passes_255_is_taken(
+    length: int, fast: bool
+) -> None:
     """A Sync Read of 252 bytes (each status packet's Length = 252 + 4 = 256 = 0x0100: the
-    first block length whose Length has a high byte) or 256 from two XM430s: both answers are
-    taken, each the servo's own bytes (their model number first, then their own ID at 7)."""
-    # seed 26: wire.py:727 'packet[6] << 8' -> 'packet[6] >> 8'
+    first block length whose Length has a high byte) or 256 from two XM430s — or a Fast Sync
+    Read (its one packet's Length: 1 + 2·(length + 4), past 255 too): both answers are taken,
+    each the servo's own bytes (their model number first, then their own ID at 7)."""
+    # seed 26: wire.py:727 'packet[6] << 8' -> 'packet[6] >> 8'; :835 the same in _fast_chunks
     ids = [1, 2]
     wire, sim = _xm430_wire(ids)
-    res = wire.sync_read(0, length, ids)
+    res = wire.sync_read(0, length, ids, fast=fast)
     assert (res.missing, res.stray, res.corrupt) == ([], 0, 0)
     assert {i: res.data(i) for i in ids} == {i: sim.servo(i).read(0, length) for i in ids}
     assert [res.data(i)[7] for i in ids] == ids  # e-Manual: ID at address 7
@@ -1555,6 +1559,34 @@ def test_a_sync_read_answer_is_taken_from_the_moment_the_wire_could_carry_it(
         return
     assert (res.answered(), res.stray) == ([ids[turn]], 0)
     assert res.data(ids[turn]) == data
+
+
+@pytest.mark.parametrize("early", [0.0, 0.5])
+def test_a_fast_sync_read_reply_is_taken_from_the_moment_the_wire_could_carry_it(
+    early: float,
+) -> None:
+    """A Fast Sync Read of two silent XL330s; the one status packet the two would send
+    (e-Manual: header, ID 0xFE, Length, 0x55, then ERR ID data CRC per servo: 8 + 2·(4 + 4)
+    bytes, as the simulator's servos build it) is complete exactly when the request (14 + 2
+    bytes) and it could have crossed the wire — taken, each servo's bytes; half a byte
+    earlier it was on its way before the request: stray, both servos missing."""
+    # wire.py:817 'whole = 8 + n * (length + 4)', :818 the earliest moment of the reply
+    ids = [1, 2]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    servos = {i: sim.servo(i) for i in ids}
+    parts = dxl2_protocol._fast_read([(i, PRESENT_POSITION_X, 4) for i in ids], servos)
+    packet = b"".join(part.data for part in parts)
+    assert len(packet) == 8 + len(ids) * (4 + 4)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    sent = sim.clock.now()
+    request = 14 + len(ids)
+    sim.inject(packet, sent + (request - early) * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    if early:
+        assert (res.missing, res.answered(), res.stray) == (ids, [], 1)
+        return
+    assert (res.missing, res.stray) == ([], 0)
+    assert {i: res.data(i) for i in ids} == {i: servos[i].read(PRESENT_POSITION_X, 4) for i in ids}
 
 
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
