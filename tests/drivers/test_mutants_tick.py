@@ -19,7 +19,9 @@ again from its first transaction (:201).  Goals that cannot be sent (non-finite,
 shape, currents in position mode, any in velocity or PWM mode) are refused before anything is
 sent; current mode sends currents whatever the positions say (:525, :538, :549).  A corrupt
 answer to a lone READ after a group silence is no silence, and the servos after it are asked
-(:300); a corrupt answer whose retry fails too leaves the next servo's retry standing (:319).
+(:300); a corrupt answer whose retry fails too leaves the next servo's retry standing (:319);
+without a configured current limit, a goal current not given is each servo's Current Limit
+register, read once (:618-626).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -749,3 +751,28 @@ def test_a_corrupt_answer_whose_retry_fails_too_leaves_the_next_retry_standing(
     assert state.position[2] == pytest.approx(rig.truth(3), abs=2 * FOUR_K)
     state = rig.bus.read_state()
     assert state.fresh.all()
+
+
+def test_a_goal_current_not_given_without_a_configured_limit_is_the_servos_current_limit() -> None:
+    """Current-based position, no ``current_limit`` configured: a servo given no goal current
+    is sent its own Current Limit register (e-Manual XM430, Current Limit 38, EEPROM: it
+    cannot change while torque is on) — each servo's value, read from it once (one READ per
+    servo at the first write; later writes are one Sync Write, one packet on the line)."""
+    # seed 26 (read ahead): bus_tick.py:618-626 (the configured limit, else the register once)
+    rig = build_rig("XM430-W350", 2, configure=False,
+                    servo_kwargs={"mode": CommandMode.CURRENT_BASED_POSITION})  # fmt: skip
+    rig.sim.servo(2).table.set("Current Limit", 700)  # another tool's limit, left as it is
+    rig.bus.configure()
+    limits = [rig.sim.servo(k).table.get("Current Limit") for k in (1, 2)]
+    assert limits[1] == 700
+    assert limits[0] != 700
+    rig.bus.enable_torque()
+    rig.bus.read_state()
+    before = rig.sim.packets
+    rig.bus.write_commands(np.zeros(2))
+    assert rig.sim.packets - before == 2 + 1  # a READ of each limit, then the Sync Write
+    assert [rig.sim.servo(k).table.get("Goal Current") for k in (1, 2)] == limits
+    rig.bus.write_commands(np.zeros(2), current=[0.2, math.nan])
+    assert rig.sim.packets - before == 3 + 1
+    assert rig.sim.servo(1).table.get("Goal Current") == round(0.2 / XM430_CURRENT_UNIT)
+    assert rig.sim.servo(2).table.get("Goal Current") == 700
