@@ -22,7 +22,10 @@ a servo already waiting for its supply is not counted again in the brown-out cou
 failed reboot is a ``servo_error`` cleared when the joint is next armed (loop_servos.py:64).
 Paths the fault stage's fast set never ran (seed 26): a supply out of range while parking
 turns torque off at once (:306-310); a stale tick during the park does not cancel it (:180);
-a lost second bus is reopened while the first runs on (:547-548).
+a lost second bus is reopened while the first runs on (:547-548); a non-finite measurement
+is a stale ``non_finite`` fault naming its servo and bus (:178-187, :432-445); a non-finite
+feedforward names its cause, raised once while it lasts (:482-492, :499) — the last two are
+also in tests/daemon/test_nan_guard.py, which is outside this stage's fast set.
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -39,10 +42,12 @@ resets, the simulator's brown-out below the servo's logic reset level).
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
@@ -63,6 +68,7 @@ from tests.daemon.test_mutants_fault_stage import _AlertingBus
 from tests.daemon.test_nan_guard import Rig, _start_nan_motion
 from tests.daemon.test_supply_recovery import IDS, START, count_reboots
 
+FloatArray = npt.NDArray[np.float64]
 INPUT_VOLTAGE = 0x01  # Hardware Error Status bit 0: input voltage (latched until a reboot)
 WATCHDOG_TRIPPED = 0x100  # the drivers' finding: the servo's Bus Watchdog expired
 
@@ -941,3 +947,83 @@ def test_a_lost_second_bus_is_reopened_while_the_first_runs_on() -> None:
     assert np.all(s.status == JointStatus.OK)
     reopened = [d for _, kind, d in log if kind == "fault_cleared" and "bus" in d]
     assert reopened == [{"bus": "second", "fault": "port_lost"}], reopened
+
+
+def test_a_non_finite_measurement_is_a_stale_fault_naming_its_servo_and_bus() -> None:
+    """docs/operations.md: a non-finite measurement "goes no further: … joint ``stale``,
+    motion cancelled (``non-finite measurement on head``), holds its last command — with a
+    ``non_finite`` fault (``what: measurement``, the values: ``position nan``);
+    ``fault_cleared`` and back to ``ok`` when the servo reports finite values".  The fault
+    names where it came from (servo 4 on bus main), and the head's servo is sent the goal
+    it had."""
+    # seed 26 (fast-set gap): loop_faults.py:178-187, :432-445, the measurement fault
+    rig = Rig("luxo")
+    rig.step(10)
+    s = rig.loop.state
+    i = s.names.index("head")
+    bus, k, sid = rig.servo("head")
+    motion_id = _start_nan_motion(rig, ("head",), math.inf, "position")  # a finite motion
+    rig.step(5)
+    goal = bus.goals[-1][k]
+    bus.nan_position.add(sid)
+    at = s.tick_count
+    rig.step(10)
+    assert s.status[i] == JointStatus.STALE
+    assert all(g[k] == goal for g in bus.goals[-9:])  # held at its last command
+    [(tick, fault)] = [(t, d) for t, d in rig.entries("fault")]
+    assert tick == at
+    assert (fault["joint"], fault["fault"]) == ("head", "non_finite")
+    assert (fault["what"], fault["source"]) == ("measurement", f"bus main, servo {sid}")
+    assert str(fault["message"]).startswith(
+        f"non-finite measurement from servo {sid} on bus main (position nan): its data is "
+        "treated as stale"
+    ), fault["message"]
+    ended = [d for _, d in rig.entries("motion") if d["id"] == motion_id and d["final"]]
+    assert [(d["status"], d["reason"]) for d in ended] == [
+        ("cancelled", "non-finite measurement on head")
+    ]
+    bus.nan_position.discard(sid)
+    back = s.tick_count
+    rig.step(3)
+    assert s.status[i] == JointStatus.OK
+    assert rig.entries("fault_cleared") == [(back, {"joint": "head", "fault": "non_finite"})]
+
+
+def test_a_non_finite_feedforward_names_its_cause_and_is_raised_once_while_it_lasts() -> None:
+    """docs/operations.md: a non-finite command is "never sent": the servo gets its last
+    finite goal, the motion driving the joint is cancelled, and one ``non_finite`` fault
+    says what was not finite — here the feedforward of the shoulder (luxo-feetech: sent as
+    a goal offset τ/K) while every reference is finite, so the cause named is the rig's
+    kinematics/payload — raised once for the five bad ticks, ``fault_cleared`` at the first
+    finite one."""
+    # seed 26 (fast-set gap): loop_faults.py:482-492 (what: feedforward), :499 (an edge)
+    rig = Rig("luxo-feetech")
+    rig.step(10)
+    loop = rig.loop
+    s = loop.state
+    i = s.names.index("shoulder")
+    bad = range(s.tick_count + 20, s.tick_count + 25)
+
+    def model(q: FloatArray, qd: FloatArray, qdd: FloatArray, out: FloatArray) -> None:
+        out[:] = 0.01
+        if s.tick_count in bad:
+            out[i] = math.nan
+
+    loop.feedforward_model = model
+    out = loop.motions.goto({"shoulder": float(s.ref[i]) + 0.3}, 1.0, "minimum_jerk", s.time,
+                            "goto", "client")  # fmt: skip
+    assert out.accepted, out.reason
+    rig.step(bad.stop + 3 - s.tick_count)
+    rig.assert_every_write_finite()
+    faults = rig.entries("fault")
+    assert [(t, d["what"]) for t, d in faults] == [(bad.start, "feedforward")], faults
+    message = str(faults[0][1]["message"])
+    assert message.startswith(
+        "non-finite feedforward (feedforward nan (inverse dynamics: check the rig's "
+        "kinematics/payload (masses, inertias, gravity))) never sent: servo 2 holds its last "
+        "finite goal"
+    ), message
+    assert faults[0][1]["motion_id"] == out.data["motion_id"]
+    assert rig.entries("fault_cleared") == [
+        (bad.stop, {"joint": "shoulder", "fault": "non_finite"})
+    ]
