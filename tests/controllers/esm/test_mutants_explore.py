@@ -31,6 +31,7 @@ import textwrap
 
 import pytest
 
+from motiond.controllers.config_source import ConfigError
 from motiond.controllers.esm import Network, load_network_text
 from motiond.controllers.esm.checker import check
 from motiond.controllers.esm.engine import ClientEvent, Engine
@@ -1022,3 +1023,42 @@ def test_each_client_value_is_explored_with_the_values_its_own_receivers_tell_ap
     assert sorted({mem[slot["r.y"]] for mem in g.mems}) == [0, 41, 42, 43, 100]
     finding = violation(TWO_CLIENT_VALUES, "engine")
     assert [line.event for line in finding.counterexample] == ["client event b = 42"]
+
+
+TORQUE_ON_BUG = (
+    "syntax.py:337 reads each part of a command name with Parser.name, which refuses the "
+    "keywords (syntax.py:83, 'on' among them): torque.on() — registered (commands.py:67) and "
+    "documented (docs/global-control.md §6) — cannot be written"
+)
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        "torque.off()",
+        pytest.param(
+            "torque.on()",
+            marks=pytest.mark.xfail(strict=True, raises=ConfigError, reason=TORQUE_ON_BUG),
+        ),
+    ],
+)
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_torque_commands_leave_a_playing_motion_running(command: str, mode: str) -> None:
+    """docs/global-control.md §6: only ``motion.stop`` stops a motion (and ``ik.stop`` a
+    tracking); ``torque.off()`` / ``torque.on()`` switch the joints' torque (the daemon's
+    ``_output_torque`` cancels nothing), so wave still raises finished(wave) afterwards."""
+    # seed 26: explore.py:326 c.name == "motion.stop" -> >= (torque.* sorts after it)
+    finding = violation(
+        f"""
+        machines:
+          m:
+            states: [A, B, C, D]
+            transitions: ["A -> B: motion.play(wave)", "B -> C: {command}",
+                          "C -> D on finished(wave)", "D -> D"]
+        never:
+          - "m == D"
+        """,
+        mode,
+    )
+    assert finding.counterexample[-1].event == "finished(wave)"
+    assert finding.counterexample[-1].states == "m=D"
