@@ -21,7 +21,8 @@ sent; current mode sends currents whatever the positions say (:525, :538, :549).
 answer to a lone READ after a group silence is no silence, and the servos after it are asked
 (:300); a corrupt answer whose retry fails too leaves the next servo's retry standing (:319);
 without a configured current limit, a goal current not given is each servo's Current Limit
-register, read once (:618-626).
+register, read once (:618-626); a tripped Bus Watchdog (0xFF) is reported by the next health
+read, and only for the servo that tripped (:436).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -776,3 +777,25 @@ def test_a_goal_current_not_given_without_a_configured_limit_is_the_servos_curre
     assert rig.sim.packets - before == 3 + 1
     assert rig.sim.servo(1).table.get("Goal Current") == round(0.2 / XM430_CURRENT_UNIT)
     assert rig.sim.servo(2).table.get("Goal Current") == 700
+
+
+@pytest.mark.parametrize("watchdog", [None, 0.1])
+def test_a_tripped_bus_watchdog_is_reported_by_the_next_health_read(watchdog: float | None) -> None:
+    """e-Manual XL330, Bus Watchdog (98): when it trips, the servo stops and the register
+    reads 0xFF (-1) until it is written 0.  The health read carries it: the tripped servo
+    reports WATCHDOG_TRIPPED at the next health read, the other not — whether the watchdog
+    is armed (5 units of 20 ms, reading 5) or not (0) on the servo that did not trip."""
+    # seed 26 (read ahead): bus_tick.py:436 (wd == 0xFF)
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0,
+                    watchdog_period=watchdog)  # fmt: skip
+    state = rig.bus.read_state(health=True)
+    assert not any(f & Fault.WATCHDOG_TRIPPED for f in state.faults)
+    rig.sim.faults.add(SimFault(FaultKind.WATCHDOG_TRIP, servo_id=2, at=rig.clock.now()))
+    rig.sim.step(0.002)
+    assert rig.sim.servo(2).table.get("Bus Watchdog") == -1  # the byte 0xFF, read signed
+    assert rig.sim.servo(1).table.get("Bus Watchdog") == (0 if watchdog is None else 5)
+    state = rig.bus.read_state(health=False)
+    assert not state.faults[1] & Fault.WATCHDOG_TRIPPED  # not read yet
+    state = rig.bus.read_state(health=True)
+    assert state.faults[1] & Fault.WATCHDOG_TRIPPED
+    assert not state.faults[0] & Fault.WATCHDOG_TRIPPED
