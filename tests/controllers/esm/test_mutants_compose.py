@@ -603,3 +603,46 @@ def test_a_client_value_is_received_only_into_a_range_that_holds_it(
     error = refused(text)
     assert error.line == 7
     assert error.problem.endswith(f"client input 'speed' carries {sent} but m.v is {into}")
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_channel_from_a_later_machine_to_an_earlier_one_connects_them(mode: str) -> None:
+    """ESM.md "Objects": a channel connects one sender machine to one receiver machine,
+    never the same one — in either declaration order.  b (declared first) receives what a
+    (declared second) sends: the rendezvous fires, b reaches Q."""
+    # seed 26: compose.py:166 s_machines == r_machines -> >= ([1] >= [0]: taken for one machine)
+    network = net(
+        """
+        machines:
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q: c?lift", "Q -> Q"]
+          a:
+            states: [A, B]
+            transitions: ["A -> B: c!lift", "B -> B"]
+        never:
+          - "b == Q"
+        """
+    )
+    assert reached(network, mode)
+
+
+def test_the_step_of_higher_priority_fires_first() -> None:
+    """ESM.md "One tick": the round fires the first enabled step in a fixed order, higher
+    explicit priority first.  A -> B and A -> C (priority 1) are both enabled in A: the
+    engine's first tick takes A -> C, though A -> B is declared first."""
+    # seed 26: compose.py:321 -step["priority"] -> step["priority"] (lower priority first)
+    network = net(
+        """
+        machines:
+          m:
+            states: [A, B, C]
+            transitions:
+              - "A -> B"
+              - {from: A, to: C, priority: 1}
+              - "B -> B"
+              - "C -> C"
+        """
+    )
+    assert [s.label for s in network.steps][:2] == ["m A->C", "m A->B"]
+    assert Engine(network).step().snapshot.states["m"] == "C"
