@@ -47,6 +47,7 @@ the SDKs' ``TXPACKET_MAX_LEN`` (scservo_sdk and dynamixel_sdk 1.0: 250 bytes) an
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import os
 import re
@@ -1587,6 +1588,56 @@ def test_a_fast_sync_read_reply_is_taken_from_the_moment_the_wire_could_carry_it
         return
     assert (res.missing, res.stray) == ([], 0)
     assert {i: res.data(i) for i in ids} == {i: servos[i].read(PRESENT_POSITION_X, 4) for i in ids}
+
+
+# Each family's ping: (simulated model, Model Number's address, firmware item, model number).
+# And the bytes it puts on the line and gets back (e-Manual packets: a 2.0 PING of 10 bytes
+# answered with 14 — model number and firmware; a 1.0 / Feetech PING of 6 answered with 6, then
+# a READ of 8 answered with 6 + 3 bytes (AX: Model Number, Firmware Version) or 6 + 5 (FW
+# major, minor, one byte, Model Number)).
+_PINGED = {"dxl2": ("xl330_m288", 0, "Firmware Version", 1200, (10, 14)),
+           "dxl1": ("ax12a", 0, "Firmware Version", 12, (6 + 8, 6 + 9)),
+           "sts": ("sts3215", 3, "Firmware_Major_Version", 777, (6 + 8, 6 + 11)),
+           "scs": ("scs0009", 3, "Firmware_Major_Version", None, (6 + 8, 6 + 11))}  # fmt: skip
+
+
+@pytest.mark.parametrize("family", list(_PINGED))
+def test_a_ping_names_the_model_number_the_firmware_and_the_raw_model_bytes(family: str) -> None:
+    """A ping's reply names the servo's model number (little-endian, as the protocol reads
+    it: e-Manual XL330-M288 1200, AX-12A 12; STS3215 777), its firmware version (Dynamixel:
+    the Firmware Version byte, set here to 41; Feetech: major·100 + minor, 4.02 → 402) and —
+    on the 1.0 framing — the Model Number's two bytes as they came (an SCS stores it
+    big-endian: the bus decodes them in the configured model's byte order); on the wire it
+    costs the PING and, on the 1.0 framing, one READ of the identification bytes."""
+    # wire.py:933 Dxl1Wire._identify, :993 FeetechWire._identify, :736 Dxl2Wire.ping
+    model, at, firmware_item, number, (tx_bytes, rx_bytes) = _PINGED[family]
+    sim = SimulatedBus([ServoSpec(1, model)])
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    wire: Wire
+    if family in ("sts", "scs"):
+        ft_port = FeetechPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+        assert ft_port.openPort()
+        wire = FeetechWire(ft_port, "sim")
+    else:
+        dxl_port = DynamixelPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+        assert dxl_port.openPort()
+        wire = (Dxl2Wire if family == "dxl2" else Dxl1Wire)(dxl_port, "sim")
+    servo = sim.servo(1)
+    servo.table.set(firmware_item, 41 if family.startswith("dxl") else 4)
+    if not family.startswith("dxl"):
+        servo.table.set("Firmware_Minor_Version", 2)
+    raw = servo.read(at, 2)
+    assert raw is not None
+    stats = dataclasses.replace(wire.port.stats)
+    reply = wire.ping(1)
+    assert (wire.port.stats.tx_bytes - stats.tx_bytes, wire.port.stats.rx_bytes - stats.rx_bytes) \
+        == (tx_bytes, rx_bytes)  # fmt: skip
+    assert (reply.servo_id, reply.error) == (1, 0)
+    assert reply.model_number == int.from_bytes(raw, "little")
+    if number is not None:
+        assert reply.model_number == number
+    assert reply.firmware == (41 if family.startswith("dxl") else 402)
+    assert reply.model_bytes == (b"" if family == "dxl2" else raw)
 
 
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
