@@ -7,7 +7,9 @@ this long after it is armed", linear, so after k ticks of dt the effort is
 that a joint that is not ok holds its last command with no effort (docs/operations.md); and
 the exit path "torque off" after which every joint that was driven reads ``off``.  A second
 ``Shutdown`` during the park changes nothing: the park goes on and ends the sequence at its
-``park_duration`` (loop_shutdown.py:54-55, a path the shutdown's fast set never ran at seed 26).
+``park_duration`` (loop_shutdown.py:54-55, a path the shutdown's fast set never ran at seed 26);
+a park longer than ``shutdown.timeout`` ends at the timeout's very tick in torque off, even with
+``then: hold`` (:83, :87, :92; no test had reached the timeout).
 
 The stage tests drive the real :class:`SafetyStage` of a luxo loop brought up on ideal buses,
 with a feedforward set by hand well inside every clamp, so the fade is all that shapes it.
@@ -25,6 +27,7 @@ import pytest
 
 from motiond.daemon.control_loop import JointStatus, LoopPhase
 from motiond.daemon.loop_state import LoopState
+from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import Command, CommandOutcome, Shutdown
 from tests.daemon.rig_support import Running, load, start
 
@@ -217,3 +220,47 @@ def test_a_second_shutdown_during_the_park_changes_nothing() -> None:
     assert started + park_ticks - 1 <= stopped_at <= started + park_ticks + 2, (started, stopped_at)
     for name, goal in run.rig.shutdown.park.items():
         assert run.joint_position(name) == pytest.approx(goal, abs=1e-3), name
+
+
+@pytest.mark.parametrize("then", ["hold", "torque_off"])
+def test_a_park_longer_than_the_shutdown_timeout_ends_in_torque_off_at_the_timeout(
+    then: Then,
+) -> None:
+    """docs/operations.md: the exit sequence parks, then turns torque off or holds, within
+    ``shutdown.timeout``: "on expiry torque off regardless" — even with ``then: hold``.  A
+    park of 1.5 s with a timeout of 0.5 s: the sequence ends at the timeout — at 256 Hz from
+    t = 1 s (a period of 1/256 s, exact in binary) the very tick 128 after the request —
+    with every servo limp and the outcome ``torque off (shutdown timed out)``."""
+    # seed 26 (fast-set gap): loop_shutdown.py:83 't >= s.shutdown_deadline', :87, :92
+    rig = load("luxo")
+    rig = dataclasses.replace(
+        rig,
+        loop=dataclasses.replace(rig.loop, rate=256.0),
+        shutdown=dataclasses.replace(rig.shutdown, then=then, timeout=0.5),
+    )
+    assert rig.shutdown.park_duration > rig.shutdown.timeout
+    run = start(rig)
+    assert run.clock.now() < 1.0
+    run.scheduler = TickScheduler(rig.loop.period, run.clock.now, run.clock.advance_to, 1.0)
+    run.run_for(0.2)
+    log: list[tuple[int, str, dict[str, object]]] = []
+
+    def keep(tick: int, t: float, kind: str, data: object) -> int:
+        log.append((tick, kind, dict(data)))  # type: ignore[call-overload]
+        return 0
+
+    run.loop.log_event = keep
+    asked = run.loop.state.tick_count
+    assert run.send(Shutdown()).accepted
+    run.run_for(1.0)
+    [(tick, stopped)] = [
+        (k, d) for k, kind, d in log if kind == "state" and d["state"] == "stopped"
+    ]
+    assert tick == asked + 128, (asked, tick)
+    assert stopped == {
+        "state": "stopped",
+        "reason": "shutdown command",
+        "outcome": "torque off (shutdown timed out)",
+    }
+    assert not run.buses["main"].torque_on.any()
+    assert np.all(run.loop.state.status == JointStatus.OFF)
