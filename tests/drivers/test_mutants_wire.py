@@ -1640,6 +1640,37 @@ def test_a_ping_names_the_model_number_the_firmware_and_the_raw_model_bytes(fami
     assert reply.model_bytes == (b"" if family == "dxl2" else raw)
 
 
+@pytest.mark.parametrize("delay", [0.0019, 0.002])
+def test_a_late_reply_of_more_bytes_in_a_reads_window_is_not_its_answer(delay: float) -> None:
+    """A READ of Present Position (4 bytes) times out; its reply lands in the next READ's
+    window — one of Present Input Voltage (2 bytes; the tick's, which does not drain first) —
+    late enough that a reply could have crossed the wire, before the servo's own answer (its
+    Return Delay Time, 500 µs).  It carries 4 parameter bytes, and a READ's status packet
+    carries the requested Data Length (e-Manual): refused as the answer to another request —
+    not cut to its first 2 bytes, which would be Present Position's low half; the next READ
+    gives the servo's own Present Input Voltage."""
+    # seed 26: wire.py:442 'len(params) != n_params' -> 'len(params) < n_params'
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.read(1, PRESENT_POSITION_X, 4).data
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=delay))  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
+        wire.read(1, PRESENT_POSITION_X, 4, drain=False)
+    landed = sim.next_arrival(11 + 4)
+    assert landed is not None
+    after = (landed - sim.clock.now()) / BYTE_TIME  # [byte-times] from the next request
+    assert 14 + 11 + 2 < after < 14 + sim.servo(1).return_delay / BYTE_TIME
+    refused = r"servo ID 1: read 2 B @ 144: the status packet carries 4 parameter bytes, not 2 "
+    with pytest.raises(CorruptPacket, match=refused + r"\(the answer to another request\)"):
+        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
+    own = sim.servo(1).read(PRESENT_INPUT_VOLTAGE_X, 2)
+    assert wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2).data == own
+
+
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
 
 
