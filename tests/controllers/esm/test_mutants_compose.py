@@ -13,7 +13,9 @@ the first transition that breaks the rule (ESM.md "Objects": one sender machine,
 machine, an open channel bound to the environment — client inputs in, outputs out), a
 constant received from an enum or a float sender (equal values meet, others never; one the
 sender's type cannot hold is refused), a client value received as a constant (``speed?2``),
-and a client value received only into a range that holds the client's.
+and a client value received only into a range that holds the client's; and the seed-26
+survivors: a channel from a later-declared machine to an earlier one, and priority first in
+the firing order.
 Networks small enough to follow by hand: each reaches the state a ``never:`` forbids by one
 path, so the checker must report it.
 """

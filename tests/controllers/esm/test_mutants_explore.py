@@ -15,7 +15,9 @@ seed-26 session, what the fast set did not reach at all: ``possibly:`` witnessed
 shortest example (also within a round) or failing, ``motion.stop(name)`` stopping one motion,
 ``on fault`` and ``lost(peer)`` in engine mode (replayed through the engine), a reduced
 counterexample's sensor step past a float sensor, and a transition two steps share being no
-choice of its machine.
+choice of its machine; and the seed-26 survivors: a step error's counterexample naming the
+steps its tick fired, the cap of 100 order choices, each client value explored with its own
+receivers' values in engine mode, and torque commands leaving a motion running.
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
 one path to the state a ``never:`` forbids, so the checker must report it, with that path;
