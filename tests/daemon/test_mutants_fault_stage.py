@@ -3,7 +3,9 @@ found unchecked: an over-voltage supply is out of range as much as a low one; a 
 that comes with a drivers' finding names both; the brown-out threshold of servo resets on a rig
 of six; joints held after a host stall re-arm only after ``reboot.settle``, late in a run too
 (loop_faults.py:262, run of seed 23); a servo waiting for its supply is not rebooted on a health
-reading from before the wait, also when a lost port's reopening re-arms its joint (:361).
+reading from before the wait, also when a lost port's reopening re-arms its joint (:361); a
+servo at exactly the shutdown temperature is disabled, just below it is not (seed 26: :124,
+:170; configuration.md "at ``shutdown`` the joint is disabled").
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -268,3 +270,30 @@ def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before
     bus.health_lost.clear()
     run.run_for(0.5)
     assert bus.reboots == [sid]
+
+
+def test_a_servo_at_exactly_the_shutdown_temperature_is_disabled_just_below_it_is_not() -> None:
+    """docs/configuration.md ``safety.temperature``: "at ``shutdown`` the joint is disabled"
+    (luxo: 70 °C).  A servo reading exactly 70 °C, every other joint fine, is disabled with an
+    ``overheating`` fault naming the temperature; one at 69.5 °C is derated, not disabled."""
+    # seed 26 (fast-set gap): loop_faults.py:124 and :170 '>=' at the threshold itself
+    for celsius, disabled in ((69.5, False), (70.0, True)):
+        run = start("luxo")
+        run.run_for(0.2)
+        log = fault_events(run)
+        s = run.loop.state
+        bus = run.buses["main"]
+        k = s.names.index("elbow")
+        assert run.rig.safety.temperature_shutdown == 70.0
+        bus.temperature[k] = celsius
+        run.run_for(0.5)  # health reads
+        assert s.temperature[k] == celsius
+        assert bool(s.status[k] == JointStatus.DISABLED) is disabled, celsius
+        if disabled:
+            assert [(f["joint"], f["fault"], f["message"]) for f in log] == [
+                ("elbow", "overheating", "70 °C; joint disabled (reset to re-arm)")
+            ]
+            assert not bus.torque_on[k]
+        else:
+            assert log == []
+            assert bus.torque_on[k]
