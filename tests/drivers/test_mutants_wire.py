@@ -1671,6 +1671,22 @@ def test_a_late_reply_of_more_bytes_in_a_reads_window_is_not_its_answer(delay: f
     assert wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2).data == own
 
 
+def test_a_protocol_2_write_of_more_than_250_bytes_reaches_the_servo_whole() -> None:
+    """A WRITE's Length is two bytes (e-Manual: data + 5): a WRITE of 251 bytes at 64 of an
+    XM430 — Length 256, low byte 0x00 — reaches the servo as one well-formed packet, which it
+    answers: with Access Error (7: the block holds read-only items, Present Position among
+    them), nothing of it taken (Torque Enable stays 0) — not a packet it cannot parse (no
+    answer: a timeout)."""
+    # wire.py:756 '(n + 5) & 0xFF, (n + 5) >> 8' (Dxl2Wire._write_packet)
+    wire, sim = _xm430_wire([1])
+    held = sim.servo(1).read(64, 251)
+    assert held is not None
+    assert sim.servo(1).table.get("Torque Enable") == 0
+    data = bytes([1]) + held[1:]  # Torque Enable 1, the rest as it is
+    assert wire.write(1, 64, data) == 7
+    assert sim.servo(1).table.get("Torque Enable") == 0
+
+
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
 
 
