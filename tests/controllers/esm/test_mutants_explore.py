@@ -1064,3 +1064,21 @@ def test_torque_commands_leave_a_playing_motion_running(command: str, mode: str)
     )
     assert finding.counterexample[-1].event == "finished(wave)"
     assert finding.counterexample[-1].states == "m=D"
+
+
+def test_a_search_of_few_rounds_compiles_its_tick_at_its_1024th_state() -> None:
+    """docs/global-control.md §8: the tick is compiled once the search has run 256 rounds or
+    expanded 1024 states, then the search goes on on it from the next state.  The 32 s ring
+    of 40 memories at 1 Hz: each Si held 32 ticks, states 32i .. 32i + 31, and 2 rounds a
+    memory (go, taken by nobody, is the quiet round) — 1280 states, 80 rounds, never 256.
+    State 1024 is S32's first: the switch comes before its expansion, after S0..S31's 64
+    rounds; the graph is the engine's alone."""
+    # seed 26: explore.py:569 COMPILE_AFTER_STATES = 1024 -> 1025 (the switch one state late)
+    ex = EngineExplorer(timed_net(_ring(40, 32)))
+    g = explore(ex, 10_000)
+    assert (len(g.keys), ex.rounds_run) == (1280, 80)
+    assert g.keys[1024][0] == ("S32",)  # type: ignore[index]
+    assert ex.switched_at == 2 * 32
+    reference = explore(EngineExplorer(timed_net(_ring(40, 32)), compiled=False), 10_000)
+    assert g.keys == reference.keys
+    assert g.succ == reference.succ
