@@ -4,20 +4,43 @@ mutation_run.py EQUIVALENT).  A servo that reset during a silence and is armed a
 reports ``TORQUE_LOST`` (bus_core.py:490, seed 24: the flag stayed, the other bits went).
 During bring-up a lost reply is retried for at least ``STARTUP_PATIENCE``, not only
 ``STARTUP_ATTEMPTS`` times (bus_core.py:422, seed 24).  A servo's Present Current is read in
-amperes at its model's unit (bus_core.py:253, seed 24: every current read 0).
+amperes at its model's unit (bus_core.py:253, seed 24: every current read 0).  Read ahead of
+seed 26's survivors (lines bus_core's fast set never ran): an ID not on the bus is refused
+naming those that are; a value a register cannot hold is refused before it is sent, and a
+Sync Write carries each servo's value in one packet; a write the servo refuses raises naming
+its answer; firmware older than required fails start-up; a port the OS refuses is PortLost;
+the position stiffness at the joint (the P gain read, gear², the override, inf outside
+position modes).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
 line, whose parser sees each instruction packet; the stepped clock; the simulated servo's
-power (a supply dip below its reset level: it boots with torque off) and its Torque Enable.
+power (a supply dip below its reset level: it boots with torque off) and its Torque Enable;
+the e-Manual's register sizes, error numbers and position controller (stiffness closed form).
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 import pytest
 
-from motiond.drivers import BusTimeout, Fault
+from motiond.drivers import (
+    BusConfig,
+    BusTimeout,
+    CommandMode,
+    ConfigurationError,
+    Fault,
+    JointCalibration,
+    ModelMismatch,
+    PortLost,
+    Protocol,
+    ServoBus,
+    ServoConfig,
+    ServoRejected,
+)
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultKind
 
@@ -146,3 +169,137 @@ def test_present_current_is_read_in_amperes_at_the_models_unit() -> None:
     assert (raw[0] > 0) != (raw[1] > 0)
     for k in (0, 1):
         assert state.current[k] == pytest.approx(raw[k] * XM430_CURRENT_UNIT, rel=1e-6), k
+
+
+def test_an_id_not_on_the_bus_is_refused_naming_the_ids_that_are() -> None:
+    """A register access to an ID the bus was not configured with is refused before anything
+    is sent, naming the IDs it has (a typo in a tool's argument, not a silent servo)."""
+    # seed 26 (read ahead): bus_core.py:269-274 (BusContext.i)
+    rig = build_rig("XL330-M288", 2)
+    sent = rig.sim.packets
+    for access in (lambda: rig.bus.read_register(9, "Present Position"),
+                   lambda: rig.bus.write_register(0, "LED", 1),
+                   lambda: rig.bus.model(3), lambda: rig.bus.converter(9)):  # fmt: skip
+        with pytest.raises(ConfigurationError, match=r"^bus sim: servo ID \d is not on this bus "
+                                                     r"\(it has \[1, 2\]\)"):  # fmt: skip
+            access()
+    assert rig.sim.packets == sent
+
+
+def test_a_value_a_register_cannot_hold_is_refused_before_it_is_sent() -> None:
+    """Goal Position is a signed 4-byte register (e-Manual XL330, 116): 2**40 does not fit in
+    it.  A single write and a Sync Write of it are refused naming the servo and the range —
+    no packet on the line, every servo's goal as it was."""
+    # seed 26 (read ahead): bus_core.py:500-503 (_encode), :513-518 (sync_write_register)
+    rig = build_rig("XL330-M288", 2)
+    goals = [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)]
+    sent = rig.sim.packets
+    too_big = r"Goal Position: 1099511627776 out of range \[-2147483648, 2147483647\]"
+    with pytest.raises(ConfigurationError, match=rf"^bus sim, servo ID 1: {too_big}"):
+        rig.bus.write_register(1, "Goal Position", 2**40)
+    with pytest.raises(ConfigurationError, match=rf"^bus sim, servo ID 2: {too_big}") as err:
+        rig.bus.sync_write_register("Goal Position", {1: 1000, 2: 2**40})
+    assert err.value.servo_id == 2
+    assert rig.sim.packets == sent
+    assert [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)] == goals
+
+
+SYNC_WRITE = 0x83  # Protocol 2.0 instruction
+
+
+def test_a_sync_write_of_a_register_reaches_each_servo_in_one_packet() -> None:
+    """sync_write_register: one Sync Write (e-Manual Protocol 2.0: instruction 0x83, ID 0xFE,
+    no status packets) carries each servo's value of the register."""
+    rig = build_rig("XL330-M288", 3)
+    rig.bus.enable_torque()
+    sent = rig.sim.packets
+    rig.bus.sync_write_register("Goal Position", {1: 1000, 3: 3000, 2: 2500})
+    assert rig.sim.packets == sent + 1
+    (packet,) = list(rig.sim.port.written)[-1:]
+    assert (packet[4], packet[7]) == (0xFE, SYNC_WRITE)
+    assert [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2, 3)] == [1000, 2500, 3000]
+
+
+ACCESS_ERROR = 7  # Protocol 2.0 status error number (e-Manual)
+
+
+def test_a_write_the_servo_refuses_raises_naming_what_it_answered() -> None:
+    """e-Manual XL330: an EEPROM item (Operating Mode, 11) written with torque on is refused
+    with Access Error (7) — raised as ServoRejected naming the write, the servo and its
+    answer, the register left as it was."""
+    # seed 26 (read ahead): bus_core.py:456-460 (check_error)
+    rig = build_rig("XL330-M288", 2)
+    rig.bus.enable_torque()
+    with pytest.raises(ServoRejected, match=r"^bus sim, servo ID 1: write Operating Mode = 1: "
+                                            r"servo answered access error") as err:  # fmt: skip
+        rig.bus.write_register(1, "Operating Mode", 1)
+    assert err.value.code == ACCESS_ERROR
+    assert rig.sim.servo(1).table.get("Operating Mode") == 3  # position mode, as configured
+
+
+def test_firmware_older_than_required_fails_start_up_naming_both_versions() -> None:
+    """``min_firmware``: a servo whose firmware (Firmware Version, e-Manual XL330 6; the
+    simulated servo reports 53) is older than required is refused at start-up."""
+    # seed 26 (read ahead): bus_core.py:367-373 (identify)
+    rig = build_rig("XL330-M288", 2, configure=False)
+    rig.bus.configure()  # no requirement: taken
+    assert rig.sim.servo(1).table.get("Firmware Version") == 53
+    for required, refused in ((53, False), (54, True)):
+        rig = build_rig("XL330-M288", 1, configure=False, servo_kwargs={"min_firmware": required})
+        if not refused:
+            rig.bus.configure()
+            continue
+        with pytest.raises(ModelMismatch, match=r"XL330-M288 firmware 53 is older than the "
+                                                r"required 54"):  # fmt: skip
+            rig.bus.configure()
+
+
+def test_a_port_that_cannot_be_opened_is_port_lost_naming_the_cause() -> None:
+    """open(): the OS refusing the device (no such file) is PortLost with its reason."""
+    # seed 26 (read ahead): bus_core.py:312-315 (Registers.open)
+
+    def missing(path: str, baud: int) -> Any:
+        raise OSError(2, f"No such file or directory: {path!r}")
+
+    cfg = BusConfig("/dev/ttyNONE", Protocol.DYNAMIXEL_2, (ServoConfig(1, "XL330-M288"),))
+    bus = ServoBus(cfg, serial_factory=missing)
+    with pytest.raises(PortLost, match=r"^bus /dev/ttyNONE: cannot open port: .*No such file"):
+        bus.open()
+
+
+XL330_STALL = 0.52  # [N·m] at 5 V (PROTOCOL.md §3.5)
+
+
+@pytest.mark.parametrize(
+    ("mode", "kwargs", "expected"),
+    [
+        (CommandMode.POSITION, {}, 1.0),
+        (CommandMode.EXTENDED_POSITION, {}, 1.0),
+        (CommandMode.POSITION, {"calibration": JointCalibration(gear_ratio=3.0)}, 9.0),
+        (CommandMode.POSITION, {"stiffness": 2.5}, None),
+        (CommandMode.POSITION, {"gains": {"Position P Gain": 0}}, math.inf),
+        (CommandMode.CURRENT_BASED_POSITION, {}, math.inf),
+        (CommandMode.CURRENT_BASED_POSITION, {"stiffness": 2.5}, math.inf),
+        (CommandMode.CURRENT, {}, math.inf),
+    ],
+)
+def test_the_position_stiffness_at_the_joint(
+    mode: CommandMode, kwargs: dict[str, Any], expected: float | None
+) -> None:
+    """The position loop's stiffness at the joint (drivers.md; e-Manual position controller:
+    PWM = (P/128)·e_ticks, 885 full duty): stall · (P/128)/885 · 4096/2π for the P gain read
+    from the servo (the XL330's default 400), times gear² at the joint (factor ``expected``);
+    the configured override as it is; inf with a P gain of 0 (no stiffness to divide by) or
+    outside position and extended position modes (no static τ/K)."""
+    # seed 26 (read ahead): bus_core.py:393-405 (Registers.position_stiffness)
+    rig = build_rig("XL330-M288", 1, servo_kwargs={"mode": mode, **kwargs})
+    p = rig.sim.servo(1).table.get("Position P Gain")
+    assert p == kwargs.get("gains", {}).get("Position P Gain", 400)
+    k = rig.bus.position_stiffness(1)
+    if expected is None:
+        assert k == kwargs["stiffness"]
+    elif math.isinf(expected):
+        assert k == math.inf
+    else:
+        shaft = XL330_STALL * (p / 128) / 885 * 4096 / (2 * math.pi)
+        assert k == pytest.approx(expected * shaft, rel=1e-12)
