@@ -18,7 +18,8 @@ command modes are refused; a servo left at Status Return Level 1 is set to 2, on
 is refused; models whose state registers differ are refused on one bus (seed 26, paths the fast
 set never ran: :147, :345, :136, :298, :89-98, :426); servos keeping Indirect Data at two
 addresses get a warning and a health read without the map that still reads each one's supply
-and temperature (:439-444).
+and temperature (:439-444); a layout candidate giving no usable answer (its READ corrupt) is
+passed over for the next, and none answering is refused naming each (:397-401, :410).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -36,6 +37,7 @@ rev/min, Profile Acceleration 214.577 rev/min²).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -59,6 +61,7 @@ from motiond.drivers import Fault as DriverFault
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.control_table import ItemSpec, WriteRefusal
 from motiond.sim_backend.faults import Fault, FaultKind
+from motiond.sim_backend.reply import Reply
 
 from .conftest import build_rig
 
@@ -552,3 +555,72 @@ def test_servos_keeping_indirect_data_at_two_addresses_are_read_without_the_map(
     state = bus.read_state(health=True)
     assert state.voltage == pytest.approx([5.1, 4.7], abs=0.05)  # 0.1 V units
     assert state.temperature == pytest.approx([41.0, 47.0], abs=0.5)
+
+
+def _corrupting_reads_at(sim: SimulatedBus, addresses: set[int]) -> list[int]:
+    """Every reply to a Dynamixel 2.0 READ of one of ``addresses`` arrives with its CRC
+    flipped (the simulator's ``corrupt`` fault, on those reads only); the addresses read so."""
+    seen: list[int] = []
+    real_dispatch = sim._dispatch
+    real_transform = sim.faults.transform
+
+    def corrupted(bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
+        return [
+            dataclasses.replace(r, data=r.data[:-1] + bytes([r.data[-1] ^ 0x5A]))
+            for r in real_transform(bus, replies, t)
+        ]
+
+    def dispatch(packet: bytes, protocol: int, t: float) -> None:
+        address = int.from_bytes(packet[8:10], "little") if len(packet) > 10 else -1
+        if protocol == 2 and packet[7] == 0x02 and address in addresses:  # READ
+            seen.append(address)
+            sim.faults.transform = corrupted  # type: ignore[method-assign]
+            try:
+                real_dispatch(packet, protocol, t)
+            finally:
+                sim.faults.transform = real_transform  # type: ignore[method-assign]
+        else:
+            real_dispatch(packet, protocol, t)
+
+    sim._dispatch = dispatch  # type: ignore[method-assign]
+    return seen
+
+
+def test_a_layout_candidate_that_gives_no_usable_answer_is_passed_over() -> None:
+    """The Indirect Data layout check reads each candidate address in turn (XL330 firmware
+    53: 224 first, then 208).  An XL330 keeping the older layout (208) whose replies to the
+    READ at 224 are all corrupt: that candidate gave no usable answer, the next one is read,
+    answers with the probe's bytes, and is taken — the health read through it is the
+    servo's own."""
+    # seed 26 (fast-set gap): bus_bring_up.py:397-401, a corrupt candidate is passed over
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", firmware=53, indirect_data=208)], clock=clock)
+    sim.servo(1).firmware.supply, sim.servo(1).firmware.temperature = 5.2, 43.0
+    seen = _corrupting_reads_at(sim, {224})
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=(ServoConfig(1, "XL330-M288"),), health_period=0.01)  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    report = bus.configure()
+    assert set(seen) == {224}  # read, and corrupt, at 224 only
+    assert report.servos[0].indirect_data == 208
+    state = bus.read_state(health=True)
+    assert state.voltage[0] == pytest.approx(5.2, abs=0.05)
+    assert state.temperature[0] == pytest.approx(43.0, abs=0.5)
+
+
+def test_no_layout_candidate_answering_is_refused_saying_what_each_gave() -> None:
+    """The same servo with every candidate's READ corrupt: its health cannot be read, so
+    start-up refuses it, naming each address tried and that it gave no usable answer."""
+    # seed 26 (fast-set gap): bus_bring_up.py:399-400, :410-419
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", firmware=53, indirect_data=208)], clock=clock)
+    _corrupting_reads_at(sim, {208, 224})
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=(ServoConfig(1, "XL330-M288"),))  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    with pytest.raises(ConfigurationError, match=r"its Indirect Data block is at none of") as err:
+        bus.configure()
+    text = str(err.value)
+    assert re.search(r"read @224: no usable answer \(.+\); @208: no usable answer \(.+\)\.", text)
