@@ -1082,3 +1082,28 @@ def test_a_search_of_few_rounds_compiles_its_tick_at_its_1024th_state() -> None:
     reference = explore(EngineExplorer(timed_net(_ring(40, 32)), compiled=False), 10_000)
     assert g.keys == reference.keys
     assert g.succ == reference.succ
+
+
+def test_a_third_goal_met_mid_round_counts_for_itself_alone() -> None:
+    """As the two-goal case above, with three goals: from End every tick with go passes
+    through Mid within its round (End -> Mid -> End), which meets goal 2 (m == Mid) and no
+    other.  By hand: G0 and G1 are entered only from Start (home, home) and End never leaves
+    {End, Mid}, so goals 0 and 1 fail from End, and goal 2 holds everywhere."""
+    # seed 26: explore.py:996 sum(1 << k) -> sum(1 + k) (goal 2 alone would read as 0 and 1)
+    network = timed_net(
+        """
+        inputs: {client: [go, home, leave]}
+        machines:
+          m:
+            states: [Start, G0, G1, End, Mid]
+            transitions: ["Start -> G0 on home", "G0 -> G1 on home", "G1 -> Start on home",
+                          "Start -> End on leave", "End -> Mid on go", "Mid -> End"]
+        always_can_reach: ["m == G0", "m == G1", "m == Mid"]
+        """
+    )
+    report = check(network, "engine")
+    assert report.exhaustive
+    failed = [f for f in report.errors if f.kind == "always_can_reach"]
+    assert [f.subject for f in failed] == ["m == G0", "m == G1"]
+    for f in failed:
+        assert "from m=End it can never be reached again" in f.message
