@@ -7,7 +7,9 @@ servo whose alarm release failed is not later taken for one that reset (bus_reco
 and a servo whose Torque Enable reads back anything but the 1 written is not called armed
 (bus_recovery.py:310, seed 24: a value above 1 passed); an AX-12A reporting only Angle Limit
 Error is armed — the bit is no hardware error — unless its Alarm Shutdown takes it
-(bus_recovery.py:316, seed 24: any status bit was taken for one).
+(bus_recovery.py:316, seed 24: any status bit was taken for one).  Read ahead of seed 26: a
+servo silent after its reboot is pinged for 2 s, rebooted again up to ``reboot_attempts``
+times, then given up with a BusTimeout saying so (bus_recovery.py:230-235).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -17,9 +19,11 @@ Torque Enable still 1 it drives at once, toward whatever goal it last had).
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
-from motiond.drivers import Fault, ServoHardwareError
+from motiond.drivers import BusTimeout, Fault, ServoHardwareError
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultKind
 
@@ -224,3 +228,44 @@ def test_an_ax_reporting_angle_limit_error_is_armed_unless_its_alarm_shutdown_ta
     state = rig.bus.read_state()
     assert state.error_byte[0] == ANGLE_LIMIT_ERROR
     assert state.faults[0] == Fault.ANGLE_LIMIT
+
+
+REBOOT = 0x08  # Protocol 2.0 instruction
+REBOOT_WAIT = 2.0  # [s] drivers.md: a servo gets 2 s to come back after a reboot
+
+
+@pytest.mark.parametrize("attempts", [1, 2])
+def test_a_servo_silent_after_its_reboot_is_rebooted_again_after_two_seconds_then_given_up(
+    attempts: int,
+) -> None:
+    """recover(): a servo that does not answer after its REBOOT is pinged for 2 s (the time a
+    servo gets to come back), then rebooted again — ``reboot_attempts`` times in all — and
+    the recovery fails with a BusTimeout saying so; nothing else is sent to it (no restore,
+    no torque-on).  Oracle: the instruction packets on the simulated line and the stepped
+    clock."""
+    # seed 26 (read ahead): bus_recovery.py:230-235 and :322-330 (_wait_alive)
+    rig = build_rig("XL330-M288", 2, reboot_attempts=attempts)
+    rig.bus.enable_torque()
+    rig.bus.write_commands(rig.bus.read_state().position)  # the loop runs
+    log: list[tuple[float, int, int]] = []  # (time [s], ID, instruction)
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        log.append((rig.clock.now(), packet[4], packet[7]))  # FF FF FD 00 ID LEN LEN INST
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    t0 = rig.clock.now()
+    assert not rig.bus.recover(2)
+    took = rig.clock.now() - t0
+    err = rig.bus.recovery_error
+    assert isinstance(err, BusTimeout)
+    assert err.servo_id == 2
+    assert "silent for 2 s after its reboot" in str(err)
+    reboots = [t for t, sid, inst in log if inst == REBOOT]
+    assert len(reboots) == attempts
+    for a, b in itertools.pairwise(reboots):
+        assert REBOOT_WAIT <= b - a < REBOOT_WAIT + 0.05
+    assert attempts * REBOOT_WAIT <= took < attempts * (REBOOT_WAIT + 0.05)
+    assert {(sid, inst) for _, sid, inst in log} == {(2, REBOOT), (2, 0x01)}  # and PINGs
