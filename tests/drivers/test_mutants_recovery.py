@@ -9,7 +9,9 @@ and a servo whose Torque Enable reads back anything but the 1 written is not cal
 Error is armed — the bit is no hardware error — unless its Alarm Shutdown takes it
 (bus_recovery.py:316, seed 24: any status bit was taken for one).  Read ahead of seed 26: a
 servo silent after its reboot is pinged for 2 s, rebooted again up to ``reboot_attempts``
-times, then given up with a BusTimeout saying so (bus_recovery.py:230-235).
+times, then given up with a BusTimeout saying so (bus_recovery.py:230-235); an AX-12A set to
+free run (Max Torque 0) is recovered only to a Torque Limit configured in its gains
+(:156-167).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -23,7 +25,7 @@ import itertools
 
 import pytest
 
-from motiond.drivers import BusTimeout, Fault, ServoHardwareError
+from motiond.drivers import BusTimeout, ConfigurationError, Fault, ServoHardwareError
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultKind
 
@@ -269,3 +271,31 @@ def test_a_servo_silent_after_its_reboot_is_rebooted_again_after_two_seconds_the
         assert REBOOT_WAIT <= b - a < REBOOT_WAIT + 0.05
     assert attempts * REBOOT_WAIT <= took < attempts * (REBOOT_WAIT + 0.05)
     assert {(sid, inst) for _, sid, inst in log} == {(2, REBOOT), (2, 0x01)}  # and PINGs
+
+
+@pytest.mark.parametrize("configured", [None, 600])
+def test_an_ax_set_to_free_run_is_recovered_only_to_a_configured_torque_limit(
+    configured: int | None,
+) -> None:
+    """e-Manual AX-12A: Torque Limit (34, RAM) takes Max Torque (14, EEPROM) at power-on; the
+    alarm release writes it back.  Max Torque 0 (the servo set to free run) leaves nothing to
+    restore it to: the recovery fails with a ConfigurationError saying what to set, torque
+    left off — unless a Torque Limit is configured in the servo's gains, which is written
+    and the servo armed."""
+    # seed 26 (read ahead): bus_recovery.py:156-167 (_torque_limit)
+    gains = {} if configured is None else {"gains": {"Torque Limit": configured}}
+    rig = build_rig("AX-12A", 2, positions=[0.0, 0.0], servo_kwargs=gains)
+    sim = rig.sim.servo(1)
+    sim.table.set("Max Torque", 0)
+    recovered = rig.bus.recover(1)
+    if configured is None:
+        assert not recovered
+        err = rig.bus.recovery_error
+        assert isinstance(err, ConfigurationError)
+        assert err.servo_id == 1
+        assert "Max Torque (EEPROM) reads 0" in str(err)
+        assert sim.table.get("Torque Enable") == 0
+        return
+    assert recovered, rig.bus.recovery_error
+    assert sim.table.get("Torque Limit") == configured
+    assert sim.table.get("Torque Enable") == 1
