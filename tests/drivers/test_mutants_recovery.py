@@ -11,7 +11,8 @@ Error is armed — the bit is no hardware error — unless its Alarm Shutdown ta
 servo silent after its reboot is pinged for 2 s, rebooted again up to ``reboot_attempts``
 times, then given up with a BusTimeout saying so (bus_recovery.py:230-235); an AX-12A set to
 free run (Max Torque 0) is recovered only to a Torque Limit configured in its gains
-(:156-167).
+(:156-167).  Seed 26: a reboot clears a servo's hardware fault only at a health reading taken
+after it (bus_recovery.py:108).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -299,3 +300,37 @@ def test_an_ax_set_to_free_run_is_recovered_only_to_a_configured_torque_limit(
     assert recovered, rig.bus.recovery_error
     assert sim.table.get("Torque Limit") == configured
     assert sim.table.get("Torque Enable") == 1
+
+
+def test_a_reboot_clears_a_hardware_fault_only_at_a_health_reading_taken_after_it() -> None:
+    """An overloaded XL330 (Hardware Error Status 0x20, the alert bit in its status) rebooted
+    by the loop: the reboot is a request, not evidence — while the servo boots (silent) its
+    faults still report the overload it had, and they clear at the first health reading
+    taken after its reboot (its register reads 0 then, e-Manual: a reboot clears Hardware
+    Error Status), as the daemon re-arms a rebooted servo only on such a reading."""
+    # seed 26: bus_recovery.py:108 '&= ~Fault.TORQUE_LOST' -> '&= not Fault.TORQUE_LOST'
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=0.001,
+                    restore_budget=1.0)  # fmt: skip
+    rig.bus.enable_torque()
+    rig.bus.write_commands(rig.bus.read_state().position)
+    rig.sim.faults.add(SimFault(FaultKind.HARDWARE_ERROR, servo_id=2, bits=0x20,
+                                at=rig.clock.now()))  # fmt: skip
+    rig.sim.step(0.002)
+    overload = Fault.OVERLOAD | Fault.HARDWARE_ALERT
+    assert rig.bus.read_state(health=True).faults[1] & overload == overload
+    rig.bus.reboot(2)
+    rebooted = rig.clock.now()
+    booting = 0
+    for _ in range(200):
+        state = rig.bus.read_state()
+        rig.bus.write_commands(state.position)
+        rig.sim.step(0.01)
+        if state.health_stamp[1] > rebooted:
+            break
+        booting += 1
+        assert state.faults[1] & overload == overload, repr(state.faults[1])
+        assert state.faults[0] == Fault.NONE
+    assert booting > 10  # ~0.5 s of boot (the simulated servo's) at 10 ms a tick
+    assert state.health_stamp[1] > rebooted
+    assert state.hardware_error[1] == 0
+    assert state.faults[1] == Fault.NONE, repr(state.faults[1])
