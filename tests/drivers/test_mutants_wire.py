@@ -1687,6 +1687,31 @@ def test_a_protocol_2_write_of_more_than_250_bytes_reaches_the_servo_whole() -> 
     assert sim.servo(1).table.get("Torque Enable") == 0
 
 
+@pytest.mark.parametrize("family", ["dxl1", "feetech"])
+def test_a_one_byte_address_read_is_sent_for_addresses_0_to_255_and_lengths_from_0(
+    family: str,
+) -> None:
+    """A 1.0 / Feetech READ carries a one-byte address and length (e-Manual): a negative
+    address or length is refused before sending (``UnsupportedOperation`` naming both); a
+    READ of 0 bytes (a presence check) is sent and answered with no data, one at address 255
+    is sent (the servo's table ends before it: it answers with an error and no data, which
+    is no READ's answer — refused as such, not as out of range)."""
+    # wire.py:879 '0 <= address <= 0xFF and 0 <= n <= 0xFF - 3'
+    wire, sim = _family_wire(family, [1])
+    name = "dynamixel1" if family == "dxl1" else "feetech"
+    sent = sim.packets
+    for address, n in ((-1, 2), (0, -1)):
+        with pytest.raises(UnsupportedOperation, match=rf"^bus sim, servo ID 1: {name} addresses "
+                           rf"0\.\.255 \(got {address}, {n} B\)$"):  # fmt: skip
+            wire.read(1, address, n)
+    assert sim.packets == sent
+    assert wire.read(1, 0, 0) == StatusReply(1, 0, b"")
+    assert sim.packets == sent + 1
+    with pytest.raises(CorruptPacket, match=r"read 1 B @ 255: the status packet carries 0 "):
+        wire.read(1, 255, 1)
+    assert sim.packets == sent + 2
+
+
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
 
 
