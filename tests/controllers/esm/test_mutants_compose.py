@@ -648,3 +648,28 @@ def test_the_step_of_higher_priority_fires_first() -> None:
     )
     assert [s.label for s in network.steps][:2] == ["m A->C", "m A->B"]
     assert Engine(network).step().snapshot.states["m"] == "C"
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_every_transition_on_a_channel_takes_part_in_its_rendezvous(mode: str) -> None:
+    """docs/global-control.md: each matching send and receive on a channel fire together.
+    a sends up on lift twice (A -> B, B -> C), b takes it twice (P -> Q, Q -> P): two
+    rendezvous in a row bring a to C.  The channel's name is written in four places (four
+    strings, equal but not one object): each is the same channel."""
+    # seed 26: compose.py:451 s[0] == c -> is, :452 r[0] == c -> is (a one-letter channel
+    # name is one cached string object, so c!/c? tests cannot tell them apart)
+    network = net(
+        """
+        machines:
+          a:
+            states: [A, B, C]
+            transitions: ["A -> B: lift!up", "B -> C: lift!up", "C -> C"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q: lift?up", "Q -> P: lift?up"]
+        never:
+          - "a == C"
+        """
+    )
+    assert len(network.steps) == 2 * 2 + 1  # each send with each receive, and C -> C
+    assert reached(network, mode)
