@@ -19,7 +19,10 @@ is refused; models whose state registers differ are refused on one bus (seed 26,
 set never ran: :147, :345, :136, :298, :89-98, :426); servos keeping Indirect Data at two
 addresses get a warning and a health read without the map that still reads each one's supply
 and temperature (:439-444); a layout candidate giving no usable answer (its READ corrupt) is
-passed over for the next, and none answering is refused naming each (:397-401, :410).
+passed over for the next, and none answering is refused naming each (:397-401, :410).  Seed 26's
+survivors: a ping failure names the bus and servo once (:565); a reboot's restore of RAM
+settings sends one transaction per read at ``restore_budget`` 0 — a write's read-back is the
+next read's (:134).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -624,3 +627,77 @@ def test_no_layout_candidate_answering_is_refused_saying_what_each_gave() -> Non
         bus.configure()
     text = str(err.value)
     assert re.search(r"read @224: no usable answer \(.+\); @208: no usable answer \(.+\)\.", text)
+
+
+def test_a_ping_failure_names_the_bus_and_servo_once() -> None:
+    """docs/drivers.md's start-up failure: "bus main, servo ID 1: XL330-M288 (base_yaw) did
+    not answer ping at 1000000 bit/s in 40 tries (...)" — the bus and servo named once, at
+    the front; the reason in brackets is the last try's, without them again."""
+    # seed 26: bus_bring_up.py:565 'if where and text.startswith' -> 'if not where and …'
+    sim, bus = _two_xl330s("xl330_m288")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=2))
+    with pytest.raises(BusTimeout, match=r"^bus sim, servo ID 2: XL330-M288 \(j2\) did not") as err:
+        bus.configure()
+    text = str(err.value)
+    assert text.count("servo ID 2") == 1, text
+    assert " tries (no status packet for ping within " in text, text
+
+
+def test_a_reboot_restore_of_ram_settings_takes_one_transaction_per_read() -> None:
+    """After a reboot the servo's RAM settings (here a configured profile and a gain) are put
+    back spread over the reads: with ``restore_budget`` 0 each read carries at most one
+    restore transaction (a READ, or a WRITE: its read-back is the next one), so a read costs
+    at most one transaction more than a healthy one (docs/drivers.md: "spread over the
+    reads, ``config.restore_budget`` of each (at least one transaction)") — one instruction
+    packet more than a healthy read; the settings are back at the end, on the simulated
+    servo."""
+    # seed 26: bus_bring_up.py:134 'if not unlock: yield' -> 'if not not unlock: yield'
+    rig = build_rig(
+        "XL330-M288",
+        2,
+        servo_kwargs={
+            "profile_velocity": 2.0,
+            "profile_acceleration": 10.0,
+            "gains": {"Position P Gain": 600},
+        },
+        health_period=0.005,
+        restore_budget=0.0,
+    )
+    servo = rig.sim.servo(2)
+
+    def settings() -> tuple[int, int, int]:
+        t = servo.table
+        return t.get("Profile Velocity"), t.get("Profile Acceleration"), t.get("Position P Gain")
+
+    configured = settings()
+    assert configured == (83, 27, 600)
+    rig.bus.enable_torque()
+
+    def read() -> tuple[int, bool]:
+        """One loop read and write: the instruction packets it sent, and whether servo 2
+        answered."""
+        before = rig.sim.packets
+        state = rig.bus.read_state()
+        rig.bus.write_commands(np.where(np.isfinite(state.position), state.position, 0.0))
+        return rig.sim.packets - before, bool(state.fresh[1])
+
+    healthy = max(read()[0] for _ in range(20))
+    rig.bus.reboot(2)
+    assert settings() != configured  # the reboot reset them to the RAM defaults
+    packets, answered, done = [], None, None
+    for k in range(400):
+        rig.sim.step(0.005)
+        n, fresh = read()
+        packets.append(n)
+        if answered is None and fresh:
+            answered = k
+        if done is None and settings() == configured:
+            done = k
+    assert answered is not None
+    assert done is not None
+    assert done > answered + 3  # spread over several reads
+    # the read it answers in also carries the probe that found it; from then on, one more
+    assert max(packets[answered + 1 : done + 1]) <= healthy + 1, (
+        healthy,
+        packets[answered : done + 1],
+    )
