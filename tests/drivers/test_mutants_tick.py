@@ -22,7 +22,8 @@ answer to a lone READ after a group silence is no silence, and the servos after 
 (:300); a corrupt answer whose retry fails too leaves the next servo's retry standing (:319);
 without a configured current limit, a goal current not given is each servo's Current Limit
 register, read once (:618-626); a tripped Bus Watchdog (0xFF) is reported by the next health
-read, and only for the servo that tripped (:436).
+read, and only for the servo that tripped (:436).  Seed 26: an STS's current takes the
+direction of Present Load down to one unit (0.1 %) either way (:364).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -799,3 +800,59 @@ def test_a_tripped_bus_watchdog_is_reported_by_the_next_health_read(watchdog: fl
     state = rig.bus.read_state(health=True)
     assert state.faults[1] & Fault.WATCHDOG_TRIPPED
     assert not state.faults[0] & Fault.WATCHDOG_TRIPPED
+
+
+STS_CURRENT_UNIT = 6.5e-3  # [A] STS Present Current (Feetech memory table)
+STS_LOAD_SIGN = 1 << 10  # Present Load: 0.1 % units, direction in bit 10 (sign-magnitude)
+STS_CURRENT_SIGN = 1 << 15  # the bit Feetech's SDK decodes as Present Current's direction
+
+
+def _sts_reads(rig: Rig, values: dict[str, int]) -> None:
+    """From now on every read of simulated servo 1 (an STS3215) that covers one of the 2-byte
+    registers in ``values`` (the simulator's names) returns that raw value there,
+    little-endian (the STS byte order, PROTOCOL.md §4); the rest as the servo has it."""
+    servo = rig.sim.servo(1)
+    table = servo.info.table
+    original = servo.read
+
+    def spy(address: int, length: int) -> bytes | None:
+        data = original(address, length)
+        if data is None:
+            return None
+        out = bytearray(data)
+        for name, raw in values.items():
+            at = table.item(name).address - address
+            if at >= 0 and at + 2 <= length:
+                out[at : at + 2] = raw.to_bytes(2, "little")
+        return bytes(out)
+
+    servo.read = spy  # type: ignore[method-assign]
+
+
+@pytest.mark.parametrize(
+    ("load", "current", "sign"),
+    [
+        (1, 100, 1),  # the smallest load each way: its direction
+        (STS_LOAD_SIGN | 1, 100, -1),
+        (STS_LOAD_SIGN | 1, STS_CURRENT_SIGN | 100, -1),
+        (1, STS_CURRENT_SIGN | 100, 1),  # the load's direction wins over bit 15
+        (STS_LOAD_SIGN | 500, 100, -1),
+        (0, 100, 1),  # no load: the current keeps its own sign, + when it gives none
+        (0, STS_CURRENT_SIGN | 100, -1),
+    ],
+)
+def test_an_sts_current_takes_the_direction_of_the_smallest_load(
+    load: int, current: int, sign: int
+) -> None:
+    """STS: Present Current (69) is a magnitude in 6.5 mA; the direction of the drive is
+    Present Load's (60, 0.1 % of full duty, direction in bit 10) — even at one unit, 0.1 %,
+    either way.  At zero load the current keeps its own sign (bit 15, as Feetech's SDK
+    decodes it), + when it has none.  The joint torque follows the current's sign."""
+    # seed 26: bus_tick.py:364 'if load < 0' -> 'if load < -1'
+    rig = build_rig("STS3215", 1, positions=[0.0])
+    _sts_reads(rig, {"Present_Load": load, "Present_Current": current})
+    state = rig.bus.read_state()
+    assert state.current[0] == pytest.approx(sign * 100 * STS_CURRENT_UNIT, rel=1e-12)
+    assert math.copysign(1.0, state.torque[0]) == sign
+    magnitude = (load & (STS_LOAD_SIGN - 1)) * 1e-3
+    assert state.load[0] == pytest.approx(-magnitude if load & STS_LOAD_SIGN else magnitude)
