@@ -43,6 +43,7 @@ from motiond.controllers.esm.explore import (
     AnyExplorer,
     EngineExplorer,
     SearchBudget,
+    _size,
     explore,
 )
 from motiond.controllers.esm.report import Finding
@@ -1107,3 +1108,15 @@ def test_a_third_goal_met_mid_round_counts_for_itself_alone() -> None:
     assert [f.subject for f in failed] == ["m == G0", "m == G1"]
     for f in failed:
         assert "from m=End it can never be reached again" in f.message
+
+
+def test_a_state_is_estimated_at_its_key_plus_400_bytes() -> None:
+    """The memory estimate of a state is its key's bytes (explore._size: its tuples and
+    frozensets two levels down) plus 400 (explore.STATE_BYTES's documented figure: "bytes
+    per explored state besides its key" — index entry, parent, edge lists); with a memory
+    budget the search's graph is estimated from it: two states and one edge of 150."""
+    # seed 26: explore.py:63 STATE_BYTES = 400 -> 399
+    ex = AnyExplorer(net(_chain(2)))
+    g = explore(ex, SearchBudget(1000, memory=1e9))
+    assert ex.state_bytes == _size(ex.initial()) + 400
+    assert g.bytes == 2 * (_size(ex.initial()) + 400) + 1 * 150
