@@ -927,6 +927,29 @@ def _run_rounds(
     report["rounds"] = rounds
 
 
+def merge_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
+    """One report of runs over disjoint modules: their modules, survivors and rates together."""
+    modules: dict[str, Any] = {}
+    for r in reports:
+        overlap = set(modules) & set(r["modules"])
+        if overlap:
+            raise SystemExit(f"mutation_run --merge: modules in two reports: {sorted(overlap)}")
+        modules.update(r["modules"])
+    merged: dict[str, Any] = {
+        "tool": COSMIC_RAY,
+        "commits": sorted({r["commit"] for r in reports}),
+        "seeds": sorted({r["seed"] for r in reports if r["seed"] is not None}),
+        "modules": modules,
+        "sample": sum(e["sampled"] for e in modules.values()),
+        "scored_run": sum(e.get("run", 0) for e in modules.values()),
+        "minutes": max(r["minutes"] for r in reports),
+    }
+    merged.update(_rates(merged, {m: e["mutants"] for m, e in modules.items()}))
+    merged["survivors"] = [s for r in reports for s in r["survivors"]]
+    merged["equivalent"] = [s for r in reports for s in r["equivalent"]]
+    return merged
+
+
 def main() -> None:
     if len(sys.argv) > 1 and sys.argv[1] == _HELPER:
         _db_helper(sys.argv[2:])
@@ -984,7 +1007,18 @@ def main() -> None:
         "--tests-ref tests of a feature the run's older code does not have; say so with the "
         "figure)",
     )
+    parser.add_argument(
+        "--merge",
+        nargs="+",
+        type=Path,
+        metavar="REPORT",
+        help="run nothing: print the rates of these reports (JSON of runs over disjoint "
+        "modules, e.g. two runs side by side on a 2-core host) taken together",
+    )
     args = parser.parse_args()
+    if args.merge:
+        print(json.dumps(merge_reports([json.loads(p.read_text()) for p in args.merge]), indent=2))
+        return
     global SECOND_LINE_ONLY_MUTANTS
     SECOND_LINE_ONLY_MUTANTS = args.second_line == "mutants"
     SECOND_LINE_DESELECT[:] = args.deselect
