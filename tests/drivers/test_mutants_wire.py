@@ -1712,6 +1712,34 @@ def test_a_one_byte_address_read_is_sent_for_addresses_0_to_255_and_lengths_from
     assert sim.packets == sent + 2
 
 
+# Goal Position and the speed after it (AX-12A: Moving Speed; STS3215: Goal_Time), 2 bytes each.
+_GOAL = {"dxl1": (30, "Goal Position", "Moving Speed"),
+         "feetech": (42, "Goal_Position", "Goal_Time")}  # fmt: skip
+
+
+@pytest.mark.parametrize("n", [2, 4])
+@pytest.mark.parametrize("family", ["dxl1", "feetech"])
+def test_a_one_byte_family_write_puts_its_bytes_in_place(family: str, n: int) -> None:
+    """A 1.0 / Feetech WRITE of ``n`` bytes at Goal Position (2: it alone; 4: it and the
+    speed item after it) is one packet of n + 7 bytes (e-Manual: FF FF ID LEN=n+3 0x03 ADDR
+    data CHK), answered with no error: the servo holds the bytes written, little-endian, from
+    the address on."""
+    # wire.py:895 'n + 3', :896 'tx[6 : 6 + n] = data' (_OneByteFamilyWire._write_packet)
+    address, goal, after = _GOAL[family]
+    wire, sim = _family_wire(family, [1])
+    servo = sim.servo(1)
+    before = servo.read(address, 4)
+    assert before is not None
+    data = bytes([0x34, 0x02, 0x10, 0x01][:n])
+    tx = wire.port.stats.tx_bytes
+    assert wire.write(1, address, data) == 0
+    assert wire.port.stats.tx_bytes - tx == n + 7
+    assert servo.read(address, 4) == data + before[n:]
+    assert servo.table.get(goal) == int.from_bytes((data + before[n:])[:2], "little")
+    if n == 4:
+        assert servo.table.get(after) == 0x0110
+
+
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
 
 
