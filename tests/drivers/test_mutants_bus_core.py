@@ -10,7 +10,7 @@ naming those that are; a value a register cannot hold is refused before it is se
 Sync Write carries each servo's value in one packet; a write the servo refuses raises naming
 its answer; firmware older than required fails start-up; a port the OS refuses is PortLost;
 the position stiffness at the joint (the P gain read, gear², the override, inf outside
-position modes).
+position modes).  Seed 26: a servo gets 2 s to answer after its reboot (bus_core.py:72).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
@@ -303,3 +303,19 @@ def test_the_position_stiffness_at_the_joint(
     else:
         shaft = XL330_STALL * (p / 128) / 885 * 4096 / (2 * math.pi)
         assert k == pytest.approx(expected * shaft, rel=1e-12)
+
+
+def test_a_servo_gets_two_seconds_to_answer_after_its_reboot() -> None:
+    """drivers.md (recovery): after a REBOOT a servo gets 2 s to come back (Feetech's take
+    about 1.8 s) — it is pinged until then.  A servo that stays silent costs one recovery
+    attempt those 2 s of the stepped clock, no less and not much more (the last ping's
+    reply window), and the failure says so."""
+    # seed 26: bus_core.py:72 '_REBOOT_WAIT = 2.0' -> '3.0'
+    rig = build_rig("XL330-M288", 2, reboot_attempts=1)
+    rig.bus.enable_torque()
+    rig.bus.write_commands(rig.bus.read_state().position)  # the loop runs
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    t0 = rig.clock.now()
+    assert not rig.bus.recover(2)
+    assert 2.0 <= rig.clock.now() - t0 < 2.05
+    assert "silent for 2 s after its reboot" in str(rig.bus.recovery_error)
