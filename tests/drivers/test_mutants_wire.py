@@ -23,8 +23,12 @@ Sync Write chunk of another length, a result made for no servo; the late-reply w
 failure (its reply window, at least 5 ms), a group read's window (one Return Delay Time per
 status packet), a reply cut off by its window, Sync Reads of one address with other lengths
 and kinds, a servo of ID 0, and the moment an answer can first be taken (to half a byte, for
-a READ of each family and each turn of a Sync Read).  Strict xfails at the end: behaviours
-the code gets wrong (reported, not fixed here).
+a READ of each family and each turn of a Sync Read); a Fast Sync Read's Length past 255 and
+its reply's first moment; each family's ping (model number, firmware, raw model bytes, its
+bytes on the wire); a late reply of more bytes in a READ's window; a 2.0 WRITE of more than
+250 bytes; a 1.0 / Feetech READ's address and length range, a WRITE's bytes in place; a
+Feetech restart the adapter takes no byte of.  Strict xfails at the end: behaviours the code
+gets wrong (reported, not fixed here).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -1738,6 +1742,26 @@ def test_a_one_byte_family_write_puts_its_bytes_in_place(family: str, n: int) ->
     assert servo.table.get(goal) == int.from_bytes((data + before[n:])[:2], "little")
     if n == 4:
         assert servo.table.get(after) == 0x0110
+
+
+def test_a_feetech_restart_the_adapter_takes_no_byte_of_is_a_lost_port() -> None:
+    """A Feetech restart (instruction 0x08, not answered) whose bytes the adapter does not
+    take (0 written): ``PortLost`` saying the restart could not be sent, the port not left
+    busy, nothing on the line."""
+    # wire.py:985 'self.port.writePort(tx) != len(tx)' (FeetechWire.reboot)
+    sim = SimulatedBus([ServoSpec(1, "sts3215")])
+    line = _StalledLine(sim.port)
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=line,
+                       clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = FeetechWire(port, "sim")
+    assert wire.ping(1).model_number == 777
+    line.stalled = True
+    sent = sim.packets
+    with pytest.raises(PortLost, match=r"^bus sim: could not send restart$"):
+        wire.reboot(1)
+    assert port.is_using is False
+    assert sim.packets == sent
 
 
 # -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
