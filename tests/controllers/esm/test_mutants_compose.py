@@ -673,3 +673,29 @@ def test_every_transition_on_a_channel_takes_part_in_its_rendezvous(mode: str) -
     )
     assert len(network.steps) == 2 * 2 + 1  # each send with each receive, and C -> C
     assert reached(network, mode)
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_machine_receiving_on_two_channels_takes_each_from_its_own_sender(mode: str) -> None:
+    """ESM.md "Steps": a send and its matching receive fire as one step.  r receives on a
+    (from x) and then on b (from y): the a-rendezvous involves neither y nor a receive on
+    b, and fires; then the b one, and r reaches R2."""
+    # seed 26: compose.py:445 r[0] == c -> <= (r's receive on a taken for one on b: the
+    # a-rendezvous dropped for want of b's sender)
+    network = net(
+        """
+        machines:
+          x:
+            states: [X0, X1]
+            transitions: ["X0 -> X1: a!go", "X1 -> X1"]
+          y:
+            states: [Y0, Y1]
+            transitions: ["Y0 -> Y1: b!go", "Y1 -> Y1"]
+          r:
+            states: [R0, R1, R2]
+            transitions: ["R0 -> R1: a?go", "R1 -> R2: b?go", "R2 -> R2"]
+        never:
+          - "r == R2"
+        """
+    )
+    assert reached(network, mode)

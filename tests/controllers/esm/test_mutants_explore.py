@@ -1120,3 +1120,59 @@ def test_a_state_is_estimated_at_its_key_plus_400_bytes() -> None:
     g = explore(ex, SearchBudget(1000, memory=1e9))
     assert ex.state_bytes == _size(ex.initial()) + 400
     assert g.bytes == 2 * (_size(ex.initial()) + 400) + 1 * 150
+
+
+def _client_fan(n: int) -> str:
+    """S leads to each of T0..T(n-1) on its own client event: S has n successors in engine
+    mode (one input a tick), each a state of its own."""
+    labels = ", ".join(f"e{i}" for i in range(n))
+    steps = ", ".join(f'"S -> T{i} on e{i}"' for i in range(n))
+    states = ", ".join(["S"] + [f"T{i}" for i in range(n)])
+    return (
+        f"inputs: {{client: [{labels}]}}\nmachines:\n  m:\n    states: [{states}]\n"
+        f"    transitions: [{steps}]\n"
+    )
+
+
+def test_an_engine_mode_expansion_looks_at_the_memory_budget_every_64_successors() -> None:
+    """docs/global-control.md §8: time and memory are looked at before every expansion and
+    every 64 successors within one.  In engine mode S has 100 successors (one per client
+    event); with a budget of 10 states' estimate the look at the 64th stops the expansion,
+    so the search never holds more than 10 + 64 states (the whole fan would be 101)."""
+    # seed 26: explore.py:887 `not len(out) & 63` -> `not len(out) // 63` (never looked at)
+    whole = explore(EngineExplorer(net(_client_fan(100))), 1000)
+    assert whole.exhaustive
+    assert len(whole.keys) == 101
+    ex = EngineExplorer(net(_client_fan(100)))
+    budget = SearchBudget(1000, memory=10 * (_size(ex.initial()) + STATE_BYTES))
+    g = explore(ex, budget)
+    assert not g.exhaustive
+    assert budget.stopped.startswith("its memory budget of")
+    assert len(g.keys) <= 10 + 64, len(g.keys)
+
+
+QUIET_PASSES_B = """
+    inputs: {client: [a, b]}
+    machines:
+      m:
+        states: [A, B, C, D, X]
+        final: [C, D, X]
+        transitions: ["A -> X on a", "A -> B", "B -> D on b", "B -> C"]
+    never: ["m == D"]
+    """
+"""With nothing arriving the round from A runs A -> B -> C; A takes only a, B only b."""
+
+
+def test_an_input_a_state_within_the_quiet_round_takes_is_a_round_of_its_own() -> None:
+    """docs/global-control.md §8: an input that no state the quiet round passes through
+    could take is the quiet round; one that some state of it takes is not.  From A the
+    quiet round passes through B, which takes b (steps that consume an input come first):
+    b arriving at tick 1 leads A -> B -> D.  By hand: 4 states (A; C; X by a; D by b)."""
+    # seed 26: explore.py:994 `more is not takes` -> `more >= takes` (A's {a} and B's {b},
+    # neither within the other, no longer merged)
+    finding = violation(QUIET_PASSES_B, "engine")
+    assert [(x.tick, x.event, x.states) for x in finding.counterexample] == [
+        (1, "client event b", "m=D")
+    ]
+    g = explore(EngineExplorer(net(QUIET_PASSES_B), compiled=False), 100)
+    assert sorted(k[0] for k in g.keys) == [("A",), ("C",), ("D",), ("X",)]  # type: ignore[index]
