@@ -25,7 +25,9 @@ turns torque off at once (:306-310); a stale tick during the park does not cance
 a lost second bus is reopened while the first runs on (:547-548); a non-finite measurement
 is a stale ``non_finite`` fault naming its servo and bus (:178-187, :432-445); a non-finite
 feedforward names its cause, raised once while it lasts (:482-492, :499) — the last two are
-also in tests/daemon/test_nan_guard.py, which is outside this stage's fast set.
+also in tests/daemon/test_nan_guard.py, which is outside this stage's fast set.  And: a lost
+bus's retry leaves another bus's limp (``off``) joints alone (:547, ``off`` > ``lost``); two
+resets exactly 1 s apart are within the brown-out window (:207 ``<=``).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -71,6 +73,7 @@ from tests.daemon.test_supply_recovery import IDS, START, count_reboots
 FloatArray = npt.NDArray[np.float64]
 INPUT_VOLTAGE = 0x01  # Hardware Error Status bit 0: input voltage (latched until a reboot)
 WATCHDOG_TRIPPED = 0x100  # the drivers' finding: the servo's Bus Watchdog expired
+TORQUE_LOST = 0x200  # the drivers' finding: back from a silence with torque off, unasked
 
 
 def logged(run: Running) -> list[tuple[int, str, dict[str, Any]]]:
@@ -1027,3 +1030,68 @@ def test_a_non_finite_feedforward_names_its_cause_and_is_raised_once_while_it_la
     assert rig.entries("fault_cleared") == [
         (bad.stop, {"joint": "shoulder", "fault": "non_finite"})
     ]
+
+
+def test_a_lost_bus_retry_leaves_the_other_buses_limp_joints_alone() -> None:
+    """A lost port's retry reopens the buses whose joints are all ``lost``, nothing else: the
+    first bus's joints, turned off by a client (``off``: limp on request), stay limp while
+    the second bus is lost and reopened — a torque-off is lifted only by a torque-on or
+    ``Reset`` (docs/operations.md: torque on sets "goal := present, off joints only")."""
+    # seed 26: loop_faults.py:547 'np.all(s.status[idx] == JointStatus.LOST)' -> '>=' (off > lost)
+    run = start(_luxo_on_two_buses())
+    run.run_for(0.2)
+    s = run.loop.state
+    main = run.loop.buses.joint_indices("main")
+    second = run.loop.buses.joint_indices("second")
+    assert run.send(Torque(False, tuple(s.names[i] for i in main))).accepted
+    assert np.all(s.status[main] == JointStatus.OFF)
+    opened: list[str] = []
+    for name, bus in run.buses.items():
+
+        def counted(name: str = name, real: Callable[[], None] = bus.open) -> None:
+            opened.append(name)
+            real()
+
+        bus.open = counted  # type: ignore[method-assign]
+    run.buses["second"].unplugged = True
+    run.run_for(0.2)
+    assert np.all(s.status[second] == JointStatus.LOST)
+    run.buses["second"].unplugged = False
+    run.run_for(run.rig.watchdog.port_retry + 0.1)
+    assert opened == ["second"]
+    assert np.all(s.status[second] == JointStatus.OK)
+    assert np.all(s.status[main] == JointStatus.OFF)
+    assert not run.buses["main"].torque_on.any()
+
+
+@pytest.mark.parametrize(("apart", "brownout"), [(256, True), (257, False)])
+def test_two_resets_exactly_the_brownout_window_apart_are_a_brownout(
+    monkeypatch: pytest.MonkeyPatch, apart: int, brownout: bool
+) -> None:
+    """docs/operations.md: "Half the servos (≥ 2) [coming back with torque off, unasked]
+    within 1 s is a brown-out".  At 256 Hz from t = 1 s (a period of 1/256 s, exact in
+    binary), the elbow's and the head's servos report their reset exactly 256 ticks (1 s)
+    apart: within 1 s, a brown-out (e-stop); one tick more is not (each is rebooted)."""
+    # seed 26: loop_faults.py:207 't - s.torque_lost_at <= BROWNOUT_WINDOW' -> '<'
+    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)  # the bits with each read
+    rig = load("luxo")
+    rig = dataclasses.replace(rig, loop=dataclasses.replace(rig.loop, rate=256.0))
+    run = start(rig)
+    assert run.clock.now() < 1.0
+    run.scheduler = TickScheduler(rig.loop.period, run.clock.now, run.clock.advance_to, 1.0)
+    run.run_for(0.3)
+    bus = run.buses["main"]
+    s = run.loop.state
+    log = logged(run)
+    *_, elbow = servo_of(run, "elbow")
+    *_, head = servo_of(run, "head")
+    bus.raise_error(elbow, TORQUE_LOST)
+    run.step(apart)
+    bus.raise_error(head, TORQUE_LOST)
+    run.step(2)
+    seen = [k for k, kind, d in log if kind == "fault" and d.get("fault") == "hardware_error"]
+    assert len(seen) == 2, log
+    assert seen[1] - seen[0] == apart  # the loop saw them this far apart
+    volt = [d for _, kind, d in log if kind == "fault" and d["fault"] == "voltage"]
+    assert bool(volt) is brownout, log
+    assert (s.phase is LoopPhase.ESTOP) is brownout
