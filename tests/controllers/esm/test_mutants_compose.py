@@ -699,3 +699,67 @@ def test_a_machine_receiving_on_two_channels_takes_each_from_its_own_sender(mode
         """
     )
     assert reached(network, mode)
+
+
+def test_a_step_that_consumes_an_input_fires_before_one_declared_earlier() -> None:
+    """ESM.md "One tick": at equal priority, steps that consume an input come first (so a
+    stop pre-empts a command decided in the same tick), then declaration order.  In A both
+    A -> B (declared first, no input) and A -> C on stop are enabled when stop arrives: the
+    engine takes A -> C; with nothing arriving, A -> B."""
+    # seed 26: compose.py:322 `0 if step["input"] is not None else 1` -> `... else 0`
+    text = """
+        inputs: {client: [stop]}
+        machines:
+          m:
+            states: [A, B, C]
+            transitions: ["A -> B", "A -> C on stop", "B -> B", "C -> C"]
+        """
+    assert Engine(net(text)).step([ClientEvent("stop")]).snapshot.states["m"] == "C"
+    assert Engine(net(text)).step().snapshot.states["m"] == "B"
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        """
+        inputs: {client: [go, stop]}
+        machines:
+          s:
+            states: [S0, S1, S2]
+            transitions: ["S0 -> S1: a!m", "S0 -> S2 on go: b!m", "S1 -> S1", "S2 -> S2"]
+          r:
+            states: [R0, R1]
+            transitions: ["R0 -> R1 on stop: a?m", "R1 -> R1"]
+          q:
+            states: [Q0, Q1]
+            transitions: ["Q0 -> Q1: b?m", "Q1 -> Q1"]
+        """,
+        """
+        inputs: {client: [go, stop]}
+        machines:
+          x:
+            states: [X0, X1]
+            transitions: ["X0 -> X1: a!m", "X1 -> X1"]
+          s:
+            states: [S0, S1]
+            transitions: ["S0 -> S1 on go: b!m", "S1 -> S1"]
+          r:
+            states: [R0, R1, R2]
+            transitions: ["R0 -> R1 on stop: a?m", "R0 -> R2: b?m", "R1 -> R1", "R2 -> R2"]
+        """,
+    ],
+    ids=["sender-of-two-channels", "receiver-of-two-channels"],
+)
+def test_a_receive_pairs_only_with_a_send_on_its_own_channel(text: str) -> None:
+    """ESM.md "Steps": a send ``c!m`` and a receive ``c?r`` on one channel fire together.
+    A machine on two channels (a and b): each of its transitions pairs only with the partner
+    on the same channel.  Here the a-pair waits for stop and the b-pair for go; a pairing
+    across channels would join both inputs in one step, which the loader warns about ("each
+    needs its own input") — each rendezvous has one input, so there is no warning, and
+    two steps pair a send with its receive."""
+    # seed 26: compose.py:277 s[0] == key -> >= (a receive on a pairs with a send on b),
+    # :275 r[0] == key -> < (a send on b pairs with a receive on a)
+    network = net(text)
+    assert network.warnings == ()
+    paired = [s for s in network.steps if len(s.members) == 2]
+    assert len(paired) == 2
