@@ -1176,3 +1176,54 @@ def test_an_input_a_state_within_the_quiet_round_takes_is_a_round_of_its_own() -
     ]
     g = explore(EngineExplorer(net(QUIET_PASSES_B), compiled=False), 100)
     assert sorted(k[0] for k in g.keys) == [("A",), ("C",), ("D",), ("X",)]  # type: ignore[index]
+
+
+class _Ticking:
+    """A clock that advances 1 s each time it is read (the budget's only view of time)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        self.now += 1.0
+        return self.now
+
+
+def test_a_time_budget_stops_a_search_its_clock_says_is_late() -> None:
+    """docs/global-control.md §8: a check's time budget (max_seconds with an injected clock)
+    is looked at before every expansion; when spent the search stops short and says so.  A
+    300-state chain on a clock that gains 1 s per reading, with 2.5 s: stopped within a few
+    expansions, "its time budget of 2.5 s"."""
+    # seed 26: explore.py:109 `self.clock is not None` -> `is None`, `clock() > deadline` ->
+    # `is` (the budget never spent)
+    report = check(net(_chain(300)), "any", clock=_Ticking(), max_seconds=2.5)
+    assert not report.exhaustive
+    assert report.stopped == "its time budget of 2.5 s"
+    assert report.states < 10
+
+
+SENSED = """
+    inputs: {{sensors: {{d: "int 0..{hi}"}}}}
+    machines:
+      m:
+        states: [A, B]
+        transitions: ["A -> B when d + 1 < 20", "B -> A"]
+    """
+"""d is read otherwise than by comparisons with constants (d + 1): each value is tried."""
+
+
+def test_a_sensor_of_more_than_4096_values_makes_the_check_incomplete() -> None:
+    """docs/global-control.md §8: a slot read otherwise than by comparisons with constants
+    is enumerated, at most 4096 values; a larger one stops the check at once, naming its
+    count.  d: int 0..4096 has 4097 values: the explorer tries the first 4096 and says the
+    search is incomplete; the check stops after its first expansion with that reason."""
+    # seed 26: explore.py:216 `t.hi - t.lo + 1` -> `t.hi - t.lo & 1` (the count never large)
+    network = net(SENSED.format(hi=4096))
+    (d,) = network.sensors
+    ex = AnyExplorer(network)
+    assert list(ex.values(d.slot, d.type, "sensor d")) == list(range(4096))
+    assert ex.incomplete.startswith("sensor d (int 0..4096) has 4097 values")
+    report = check(net(SENSED.format(hi=4096)), "any", 100_000)
+    assert not report.exhaustive
+    assert report.stopped.startswith("sensor d (int 0..4096) has 4097 values")
+    assert report.stopped.endswith("only the first 4096 were: narrow its range")
