@@ -763,3 +763,27 @@ def test_a_receive_pairs_only_with_a_send_on_its_own_channel(text: str) -> None:
     assert network.warnings == ()
     paired = [s for s in network.steps if len(s.members) == 2]
     assert len(paired) == 2
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_an_enum_is_received_into_an_enum_with_more_values(mode: str) -> None:
+    """docs/global-control.md: ``c?y`` receives into y the value sent, when y's type takes
+    every value the sender's may hold: Down/Up sent into a Down/Up/Left variable loads, and
+    the value arrives (b.y == Up)."""
+    # seed 26: compose.py:58 set(sent.values) <= set(var_type.values) -> == (refused)
+    network = net(
+        """
+        machines:
+          a:
+            states: [A, B]
+            vars: {x: {type: [Down, Up], initial: Up}}
+            transitions: ["A -> B: c!x", "B -> B"]
+          b:
+            states: [P, Q]
+            vars: {y: {type: [Down, Up, Left], initial: Left}}
+            transitions: ["P -> Q: c?y", "Q -> Q"]
+        never:
+          - "b == Q and b.y == Up"
+        """
+    )
+    assert reached(network, mode)
