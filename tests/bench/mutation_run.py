@@ -77,6 +77,7 @@ _DAEMON_FAULTS = [
     "tests/daemon/test_mutants_brownout_threshold.py",
     "tests/daemon/test_mutants_servo_actions.py",
     "tests/daemon/test_mutants_loop_faults.py",
+    "tests/daemon/test_nan_guard.py",
     "tests/daemon/test_loop_stages.py",
     "tests/daemon/test_ax_alarm_recovery.py",
     "tests/daemon/test_reboot_patience.py",
@@ -197,6 +198,12 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ),
     ("daemon/loop_faults.py", 332, "if bits <= 0:"): (
         "bits is an unsigned register value: <= 0 is == 0"
+    ),
+    ("daemon/loop_faults.py", 400, "bits >= INPUT_VOLTAGE_ERROR"): (
+        "bits is > 0 here (0 returned the line above): >= differs from != only at bits == 1 "
+        "with the supply not back, where on_hardware_error takes the :332 path to "
+        "_wait_for_supply, which returns at once for a servo already waiting (seed 26, "
+        "26a655b; helper D's triage)"
     ),
     ("daemon/loop_faults.py", 488, 'then >= "torque_off"'): (
         "shutdown.then is 'hold' or 'torque_off' (the loader refuses others): 'hold' sorts "
