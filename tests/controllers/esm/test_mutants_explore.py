@@ -1227,3 +1227,32 @@ def test_a_sensor_of_more_than_4096_values_makes_the_check_incomplete() -> None:
     assert not report.exhaustive
     assert report.stopped.startswith("sensor d (int 0..4096) has 4097 values")
     assert report.stopped.endswith("only the first 4096 were: narrow its range")
+
+
+def test_a_reduced_trace_is_replayed_through_the_step_whose_result_is_the_edges() -> None:
+    """docs/global-control.md (symmetry): every counterexample of the reduced search is
+    replayed into a real trace, each reduced step matched with the real step whose result
+    is that step's canonical state.  Three fingers: Bb -> Aa spends a finger's one grip
+    (g := g + 1 in 0..1), and Aa -> Cc needs another, so a finger in Aa never moves again;
+    the network deadlocks once all three are in Aa — by hand, three steps.  From a real
+    state several steps (event-less, all) are candidates: Bb -> Cc comes before Bb -> Aa
+    but leads elsewhere; only the latter is the edge's.  The findings are the full search's."""
+    # seed 26: explore.py:508 canon(t2) == target -> >= (an earlier step of a greater
+    # canonical result taken for the edge's: the replay goes astray)
+    text = "machines:\n" + "".join(
+        f'  f{i}:\n    states: [Aa, Bb, Cc]\n    initial: Bb\n    vars: {{g: "int 0..1"}}\n'
+        '    transitions: ["Aa -> Cc: g := g + 1", "Bb -> Cc", "Cc -> Aa", '
+        '"Bb -> Aa: g := g + 1"]\n'
+        for i in range(3)
+    )
+    reduced, full = check(net(text), "any"), check(net(text), "any", symmetry=False)
+    assert reduced.states < full.states
+    (dead,) = [f for f in reduced.errors if f.kind == "deadlock" and f.subject == "(network)"]
+    assert [line.states for line in dead.counterexample] == [
+        "f0=Aa f1=Bb f2=Bb",
+        "f0=Aa f1=Aa f2=Bb",
+        "f0=Aa f1=Aa f2=Aa",
+    ]
+    assert sorted((f.kind, f.subject) for f in reduced.errors) == sorted(
+        (f.kind, f.subject) for f in full.errors
+    )
