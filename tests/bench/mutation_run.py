@@ -199,6 +199,11 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("daemon/loop_faults.py", 332, "if bits <= 0:"): (
         "bits is an unsigned register value: <= 0 is == 0"
     ),
+    ("drivers/bus_tick.py", 128, "self._when = [ 1.0] * n"): (
+        "the initial request time is never read: _when[i] is read only while _late[i], which "
+        "_answered_late sets in the same call that writes _when[i] (seed 26, 26a655b; helper "
+        "T's triage)"
+    ),
     ("daemon/loop_faults.py", 400, "bits >= INPUT_VOLTAGE_ERROR"): (
         "bits is > 0 here (0 returned the line above): >= differs from != only at bits == 1 "
         "with the supply not back, where on_hardware_error takes the :332 path to "
