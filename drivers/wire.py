@@ -741,10 +741,28 @@ class Dxl2Wire(Wire):
 
     @staticmethod
     def _param(packet: list[int]) -> tuple[int, int, list[int]]:
-        n = (packet[5] | packet[6] << 8) - 4
+        n = (packet[5] | packet[6] << 8) - 4  # Length = instruction + error + params + CRC
+        if n < 0:  # no error byte: what sits at [8] is the CRC
+            raise IndexError(f"status Length {n + 4} < 4 has no error byte")
         return packet[4], packet[8], packet[9 : 9 + n]
 
+    # dynamixel_sdk's Protocol 2.0 packet buffers: TXPACKET_MAX_LEN = RXPACKET_MAX_LEN = 1024 B
+    # (before byte stuffing); a READ's reply is 11 + n bytes, a WRITE's packet 12 + n.
+    _PACKET_MAX = 1024
+
+    def _check_span(self, servo_id: int, address: int, n: int, overhead: int) -> None:
+        """Refuse what Protocol 2.0 cannot address (two address bytes) or the SDK cannot
+        frame (``overhead``: the packet's bytes besides the ``n`` data bytes)."""
+        most = self._PACKET_MAX - overhead
+        if not (0 <= address <= 0xFFFF and 0 <= n <= most):
+            raise UnsupportedOperation(
+                f"{self.protocol.value} addresses 0..65535 and carries at most {most} B in one "
+                f"packet (got {address}, {n} B)",
+                bus=self.name, servo_id=servo_id,
+            )  # fmt: skip
+
     def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
+        self._check_span(servo_id, address, length, 11)  # the reply: header … ERR … CRC
         tx = [0] * 14
         tx[4], tx[5], tx[6], tx[7] = servo_id, 7, 0, dynamixel_sdk.INST_READ
         tx[8], tx[9], tx[10], tx[11] = address & 0xFF, address >> 8, length & 0xFF, length >> 8
@@ -752,6 +770,7 @@ class Dxl2Wire(Wire):
 
     def _write_packet(self, servo_id: int, address: int, data: bytes) -> list[int]:
         n = len(data)
+        self._check_span(servo_id, address, n, 12)  # header, ID, LEN, INST, ADDR, …, CRC
         tx = [0] * (n + 12)
         tx[4], tx[5], tx[6] = servo_id, (n + 5) & 0xFF, (n + 5) >> 8
         tx[7] = dynamixel_sdk.INST_WRITE
@@ -863,7 +882,9 @@ class _OneByteFamilyWire(Wire):
 
     @staticmethod
     def _param(packet: list[int]) -> tuple[int, int, list[int]]:
-        n = packet[3] - 2
+        n = packet[3] - 2  # Length = error + params + checksum
+        if n < 0:  # no error byte: what sits at [4] is the checksum
+            raise IndexError(f"status Length {n + 2} < 2 has no error byte")
         return packet[2], packet[4], packet[5 : 5 + n]
 
     def ping(self, servo_id: int) -> PingReply:
@@ -875,22 +896,31 @@ class _OneByteFamilyWire(Wire):
         model, firmware, raw = self._identify(servo_id)
         return PingReply(servo_id, model, firmware, error, raw)
 
-    def _check_address(self, servo_id: int, address: int, n: int) -> None:
-        if not (0 <= address <= 0xFF and 0 <= n <= 0xFF - 3):
+    # The SDKs' packet buffers (dynamixel_sdk Protocol 1.0 and scservo_sdk: TXPACKET_MAX_LEN =
+    # RXPACKET_MAX_LEN = 250 B), tighter than the one-byte Length field: a READ's reply is
+    # 6 + n bytes, a WRITE's packet 7 + n.
+    _PACKET_MAX = 250
+
+    def _check_address(self, servo_id: int, address: int, n: int, overhead: int) -> None:
+        """Refuse what the protocol cannot address or the SDK cannot frame (``overhead``: the
+        packet's bytes besides the ``n`` data bytes)."""
+        most = self._PACKET_MAX - overhead
+        if not (0 <= address <= 0xFF and 0 <= n <= most):
             raise UnsupportedOperation(
-                f"{self.protocol.value} addresses 0..255 (got {address}, {n} B)",
+                f"{self.protocol.value} addresses 0..255 and carries at most {most} B in one "
+                f"packet (got {address}, {n} B)",
                 bus=self.name, servo_id=servo_id,
             )  # fmt: skip
 
     def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
-        self._check_address(servo_id, address, length)
+        self._check_address(servo_id, address, length, 6)  # the reply: FF FF ID LEN ERR … CHK
         tx = [0] * 8
         tx[2], tx[3], tx[4], tx[5], tx[6] = servo_id, 4, 2, address, length  # INST_READ
         return tx
 
     def _write_packet(self, servo_id: int, address: int, data: bytes) -> list[int]:
         n = len(data)
-        self._check_address(servo_id, address, n)
+        self._check_address(servo_id, address, n, 7)  # FF FF ID LEN INST ADDR … CHK
         tx = [0] * (n + 7)
         tx[2], tx[3], tx[4], tx[5] = servo_id, n + 3, 3, address  # INST_WRITE
         tx[6 : 6 + n] = data
@@ -981,8 +1011,13 @@ class FeetechWire(_OneByteFamilyWire):
         tx = [0xFF, 0xFF, servo_id, 2, 0x08, 0]
         tx[5] = ~(servo_id + 2 + 0x08) & 0xFF
         self.port.is_using = False
-        self.port.discard_input()
-        if self.port.writePort(tx) != len(tx):
+        try:
+            self.port.discard_input()
+            sent = self.port.writePort(tx)
+        except OSError as exc:  # pyserial's, from an unplugged adapter: a lost port
+            self._guard(exc, "restart", servo_id)
+            raise
+        if sent != len(tx):
             raise PortLost("could not send restart", bus=self.name)
         self.port.is_using = False
 

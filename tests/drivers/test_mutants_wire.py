@@ -27,8 +27,10 @@ a READ of each family and each turn of a Sync Read); a Fast Sync Read's Length p
 its reply's first moment; each family's ping (model number, firmware, raw model bytes, its
 bytes on the wire); a late reply of more bytes in a READ's window; a 2.0 WRITE of more than
 250 bytes; a 1.0 / Feetech READ's address and length range, a WRITE's bytes in place; a
-Feetech restart the adapter takes no byte of.  Strict xfails at the end: behaviours the code
-gets wrong (reported, not fixed here).
+Feetech restart the adapter takes no byte of.  At the end, behaviours the code got wrong until
+this file's tests found them (fixed in drivers/wire.py): a status packet too short for its
+error byte, a Feetech restart on an unplugged adapter, a request too long for the SDK's packet
+buffer (1.0 / Feetech: 250 B; 2.0: 1024 B, and two address bytes).
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -1706,7 +1708,8 @@ def test_a_one_byte_address_read_is_sent_for_addresses_0_to_255_and_lengths_from
     sent = sim.packets
     for address, n in ((-1, 2), (0, -1)):
         with pytest.raises(UnsupportedOperation, match=rf"^bus sim, servo ID 1: {name} addresses "
-                           rf"0\.\.255 \(got {address}, {n} B\)$"):  # fmt: skip
+                           rf"0\.\.255 and carries at most 244 B in one packet \(got {address}, "
+                           rf"{n} B\)$"):  # fmt: skip
             wire.read(1, address, n)
     assert sim.packets == sent
     assert wire.read(1, 0, 0) == StatusReply(1, 0, b"")
@@ -1764,15 +1767,9 @@ def test_a_feetech_restart_the_adapter_takes_no_byte_of_is_a_lost_port() -> None
     assert sim.packets == sent
 
 
-# -- behaviours the code gets wrong today (reported; the coordinator decides) -----------------
+# -- behaviours the code got wrong until these tests (fixed in drivers/wire.py) ---------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wire.py:437/744 + :442: a 2.0 status packet of Length 3 (no error byte) passes as "
-    "a WRITE's answer: _param gives 0 parameters, and its CRC's low byte is returned as the "
-    "error byte",
-)
 def test_a_status_packet_too_short_for_its_error_byte_is_no_answer_to_a_write() -> None:
     """A Protocol 2.0 status packet is at least 11 bytes: header, ID, Length, 0x55, the error
     byte, CRC (e-Manual; Length = parameters + 4).  One of Length 3 — instruction and CRC, no
@@ -1791,11 +1788,6 @@ def test_a_status_packet_too_short_for_its_error_byte_is_no_answer_to_a_write() 
     assert error == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wire.py:979-987: FeetechWire.reboot calls port.discard_input and writePort "
-    "unguarded: an OSError of pyserial's escapes raw, not as PortLost",
-)
 def test_a_feetech_restart_on_an_unplugged_adapter_is_a_lost_port() -> None:
     """The USB adapter is unplugged: a Feetech restart (instruction 0x08, not answered) says
     ``PortLost`` like every other transaction (errors.py: serial exceptions are translated at
@@ -1812,12 +1804,6 @@ def test_a_feetech_restart_on_an_unplugged_adapter_is_a_lost_port() -> None:
         wire.reboot(1)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wire.py:879: the 1.0/Feetech bound n <= 252 (the Length byte) is above the SDKs' "
-    "250-byte TX packet: a WRITE of 244..252 B fails in the SDK, PortLost (Feetech, "
-    "COMM_TX_ERROR -4) or CorruptPacket (Dynamixel 1.0, -2000)",
-)
 @pytest.mark.parametrize("family", ["feetech", "dxl1"])
 def test_a_write_too_long_for_the_sdks_packet_is_refused_as_unsupported(family: str) -> None:
     """A WRITE of 244 bytes is a 251-byte packet (7 + n), over scservo_sdk's and dynamixel_sdk
@@ -1828,4 +1814,50 @@ def test_a_write_too_long_for_the_sdks_packet_is_refused_as_unsupported(family: 
     sent = sim.packets
     with pytest.raises(UnsupportedOperation, match=r"\(got 0, 244 B\)"):
         wire.write(1, 0, bytes(244))
+    assert sim.packets == sent
+
+
+@pytest.mark.parametrize("family", ["feetech", "dxl1"])
+def test_the_longest_read_and_write_the_sdks_packet_holds_are_taken(family: str) -> None:
+    """The bound is the SDK's 250-byte buffer, not less: a WRITE of 243 bytes (a 250-byte
+    packet) goes on the wire; a READ of 245 bytes (a 251-byte reply, 6 + n) is refused before
+    sending, as ``UnsupportedOperation`` naming the most one packet carries (244)."""
+    wire, sim = _family_wire(family, [1])
+    sent = sim.packets
+    with pytest.raises(UnsupportedOperation, match=r"at most 244 B in one packet \(got 0, 245 B\)"):
+        wire.read(1, 0, 245)
+    assert sim.packets == sent
+    wire.write(1, 0, bytes(243))
+    assert sim.packets > sent
+
+
+@pytest.mark.parametrize(
+    ("address", "n", "most"),
+    [(0x10000, 4, 1013), (-1, 4, 1013), (0, 1014, 1013)],
+)
+def test_a_protocol_2_read_it_cannot_address_or_frame_is_refused_before_sending(
+    address: int, n: int, most: int
+) -> None:
+    """Protocol 2.0 has two address bytes (0..65535), and dynamixel_sdk's packet buffer holds
+    1024 bytes: a READ's reply is 11 + n, so at most 1013 bytes.  A READ past either is
+    ``UnsupportedOperation`` before anything is sent — not a "malformed status packet" (the
+    bus would retry it as a corrupt reply)."""
+    wire, sim = _xl330_wire([1])
+    sent = sim.packets
+    with pytest.raises(
+        UnsupportedOperation, match=rf"at most {most} B in one packet \(got {address}, {n} B\)"
+    ):
+        wire.read(1, address, n)
+    assert sim.packets == sent
+
+
+def test_a_protocol_2_write_too_long_for_the_sdks_packet_is_refused_before_sending() -> None:
+    """A Protocol 2.0 WRITE is 12 + n bytes before stuffing: 1013 data bytes pass
+    dynamixel_sdk's 1024-byte buffer, so they are refused (at most 1012) before sending."""
+    wire, sim = _xl330_wire([1])
+    sent = sim.packets
+    with pytest.raises(
+        UnsupportedOperation, match=r"at most 1012 B in one packet \(got 0, 1013 B\)"
+    ):
+        wire.write(1, 0, bytes(1013))
     assert sim.packets == sent
