@@ -334,7 +334,12 @@ class _Parser:
         if self.at("OP", "."):
             parts = [first.text]
             while self.accept("OP", "."):
-                parts.append(self.name("a command name after '.'").text)
+                tok = self.tok  # a keyword is a verb here, between '.' and '(': torque.on()
+                if tok.kind != "NAME":
+                    raise SyntaxProblem(
+                        f"expected a command name after '.', found {self.found()}", tok.col
+                    )
+                parts.append(self.advance().text)
             self.expect("OP", "(", "'(' after the command name")
             args: list[Expr] = []
             if not self.at("OP", ")"):

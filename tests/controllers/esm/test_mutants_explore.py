@@ -33,7 +33,6 @@ import textwrap
 
 import pytest
 
-from motiond.controllers.config_source import ConfigError
 from motiond.controllers.esm import Network, load_network_text
 from motiond.controllers.esm.checker import check
 from motiond.controllers.esm.engine import ClientEvent, Engine
@@ -1028,23 +1027,10 @@ def test_each_client_value_is_explored_with_the_values_its_own_receivers_tell_ap
     assert [line.event for line in finding.counterexample] == ["client event b = 42"]
 
 
-TORQUE_ON_BUG = (
-    "syntax.py:337 reads each part of a command name with Parser.name, which refuses the "
-    "keywords (syntax.py:83, 'on' among them): torque.on() — registered (commands.py:67) and "
-    "documented (docs/global-control.md §6) — cannot be written"
-)
-
-
-@pytest.mark.parametrize(
-    "command",
-    [
-        "torque.off()",
-        pytest.param(
-            "torque.on()",
-            marks=pytest.mark.xfail(strict=True, raises=ConfigError, reason=TORQUE_ON_BUG),
-        ),
-    ],
-)
+# torque.on() — registered (commands.py) and documented (docs/global-control.md §6) — could not
+# be written until this test: the parser read each part of a command name as a name, which
+# refuses the keywords ('on' among them); a keyword is a verb between '.' and '(' now.
+@pytest.mark.parametrize("command", ["torque.off()", "torque.on()"])
 @pytest.mark.parametrize("mode", ["any", "engine"])
 def test_torque_commands_leave_a_playing_motion_running(command: str, mode: str) -> None:
     """docs/global-control.md §6: only ``motion.stop`` stops a motion (and ``ik.stop`` a

@@ -18,7 +18,13 @@ from hypothesis import strategies as st
 from motiond.controllers.esm.expr import check_expression
 from motiond.controllers.esm.model import Machine
 from motiond.controllers.esm.scopes import MachineScope
-from motiond.controllers.esm.syntax import SyntaxProblem, parse_expression, tokenize
+from motiond.controllers.esm.syntax import (
+    Call,
+    SyntaxProblem,
+    parse_expression,
+    parse_ops,
+    tokenize,
+)
 from motiond.controllers.esm.types import IntType, Value
 
 PACKAGE = resources.files("motiond.controllers.esm")
@@ -163,3 +169,19 @@ def test_unicode_operators_are_the_ascii_ones() -> None:
         "f",
         "",
     ]
+
+
+@pytest.mark.parametrize("verb", ["on", "off", "when", "not"])
+def test_a_keyword_is_a_command_verb_between_the_dot_and_the_parenthesis(verb: str) -> None:
+    """``torque.on()`` (docs/global-control.md §6): between ``.`` and ``(`` a name is a verb,
+    keywords included — whether the command exists is the loader's question, not the
+    parser's."""
+    (call,) = parse_ops(f"torque.{verb}()")
+    assert call == Call(f"torque.{verb}", (), 1)
+
+
+@pytest.mark.parametrize(("text", "column"), [("torque.()", 8), ("torque.+()", 8)])
+def test_a_command_name_after_the_dot_must_be_a_name(text: str, column: int) -> None:
+    with pytest.raises(SyntaxProblem, match=r"^expected a command name after '\.', found ") as err:
+        parse_ops(text)
+    assert err.value.column == column
