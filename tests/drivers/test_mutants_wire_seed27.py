@@ -1,0 +1,142 @@
+"""Wire behaviours the seed-27 mutation run (tests/bench/mutation_run.py) and a coverage read of
+drivers/wire.py under the fast set found unchecked: a Protocol 1.0 / Feetech status packet too
+short for its error byte answering a WRITE (the checksum byte is not an error byte); a servo
+whose two answers to one Sync Read carry the same parameters but different error bytes (the
+status is in doubt: neither is taken); a late Fast Sync Read reply whose first chunk names a
+servo not asked (no servo is taken, and none is counted as answered).
+
+Oracles: the e-Manual's Protocol 1.0 status packet (``FF FF ID LEN ERR P… CHK``, Length =
+parameters + 2, checksum ``~(ID + LEN + …)``) which scservo_sdk and dynamixel_sdk frame the
+same way; the e-Manual's Protocol 2.0 status error byte (bit 7: Alert, a latched hardware
+error) as the simulator sends it; the e-Manual's Fast Sync Read reply (one packet, one
+``ERR ID DATA CRC`` part per servo in the order asked); the simulator's line schedule
+(status packets injected at known byte-times, late replies).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from motiond.drivers import CorruptPacket
+from motiond.drivers.ports import DynamixelPort, FeetechPort
+from motiond.drivers.timing import TimeoutBudget
+from motiond.drivers.wire import Dxl1Wire, Dxl2Wire, FeetechWire, StatusReply, Wire
+from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus
+from motiond.sim_backend.dxl2_packet import status_packet
+from motiond.sim_backend.faults import Fault, FaultKind
+
+BYTE_TIME = 10 / 1_000_000  # [s] 8N1 at 1 Mbit/s
+PRESENT_POSITION_X = 132  # XL330 control table: Present Position, 4 bytes
+TORQUE_ENABLE = {"dxl1": ("ax12a", 24), "feetech": ("sts3215", 40)}  # e-Manual / STS table
+
+
+def _one_byte_wire(family: str, servo_id: int) -> tuple[Wire, SimulatedBus]:
+    model, _ = TORQUE_ENABLE[family]
+    sim = SimulatedBus([ServoSpec(servo_id, model)], faults=FaultInjector())
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    if family == "feetech":
+        fport = FeetechPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+        assert fport.openPort()
+        return FeetechWire(fport, "sim"), sim
+    dport = DynamixelPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+    assert dport.openPort()
+    return Dxl1Wire(dport, "sim"), sim
+
+
+def _xl330_wire(ids: list[int]) -> tuple[Dxl2Wire, SimulatedBus]:
+    sim = SimulatedBus([ServoSpec(i, "xl330_m288", position=0.1 * i) for i in ids],
+                       faults=FaultInjector())  # fmt: skip
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return Dxl2Wire(port, "sim"), sim
+
+
+@pytest.mark.parametrize("family", ["feetech", "dxl1"])
+def test_a_one_byte_family_status_packet_without_an_error_byte_is_no_answer_to_a_write(
+    family: str,
+) -> None:
+    """A WRITE to servo 200 (Torque Enable = 0) is answered, before the servo's own status
+    packet and after a real one could have crossed the wire, by a 5-byte frame of Length 1:
+    ``FF FF C8 01 36`` — a status packet's Length is its parameters + 2 (error byte and
+    checksum), so this one has no error byte and 0x36 = ~(200 + 1) is its checksum, which the
+    SDK verifies (a valid frame).  It is not the WRITE's answer: refused as malformed (the bus
+    retries), never its checksum read as the error byte (0x36: overload, overheat, angle
+    limit … bits of a servo that has none)."""
+    # wire.py:886 'if n < 0' (Length − 2 < 0: no error byte) -> 'if n < -1'
+    _, address = TORQUE_ENABLE[family]
+    wire, sim = _one_byte_wire(family, 200)
+    assert wire.write(200, address, bytes([0])) == 0  # it answers, no error
+    frame = bytes([0xFF, 0xFF, 200, 1, 0x36])
+    assert frame[4] == (~(200 + 1)) & 0xFF
+    # The WRITE is 8 bytes and a reply 6: the frame is complete 26 byte-times after the
+    # request leaves (nothing runs in between), later than request + reply, before the
+    # servo's own answer (its Return Delay Time).
+    sim.inject(frame + b"\x00", sim.clock.now() + 20 * BYTE_TIME)
+    with pytest.raises(CorruptPacket, match=r"servo ID 200: .*malformed status packet"):
+        wire.write(200, address, bytes([0]))
+
+
+@pytest.mark.parametrize(("copy_error", "alert"), [(0x80, False), (0x00, True)])
+def test_two_answers_of_one_servo_differing_only_in_their_error_byte_are_neither_taken(
+    copy_error: int, alert: bool
+) -> None:
+    """Servo 1 of a Sync Read of three XL330s is silent.  A copy of servo 2's answer — the
+    same Present Position bytes, another status error byte — arrives in this read's window
+    after servo 2's turn could have been answered, then servo 2's own answer.  The error byte
+    is part of the answer (bit 7, Alert: a latched hardware error the daemon acts on), so the
+    two disagree and nothing says which is this read's: servo 2 is missing (corrupt), as when
+    the positions differ; servo 3 is taken.  Both orders: an alert in the copy and not in the
+    answer, and in the answer (servo 2's hardware error latched) and not in the copy."""
+    # seed 27: wire.py:232 'self._error[k] != error' (GroupReadResult.same) -> '==' / '<' / '>'
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids)
+    before = wire.read(2, PRESENT_POSITION_X, 4).data
+    if alert:
+        sim.servo(2).firmware.raise_error(0x04)  # Overheating: the Alert bit from now on
+        assert wire.read(2, PRESENT_POSITION_X, 4).error & 0x80
+    assert wire.read(2, PRESENT_POSITION_X, 4).data == before  # it has not moved
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    copy = status_packet(2, copy_error, before)  # e-Manual status packet: 11 bytes + 4
+    request_bytes = 14 + len(ids)
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    sim.inject(copy, sent + 40 * BYTE_TIME)
+    landed = sim.next_arrival(len(copy))
+    assert landed is not None
+    assert sent + (request_bytes + 2 * len(copy)) * BYTE_TIME < landed
+    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.stray, res.corrupt) == ([1, 2], 0, 1)
+    assert res.replies == {3: StatusReply(3, 0, wire.read(3, PRESENT_POSITION_X, 4).data)}
+    assert res.count == 1
+
+
+def test_a_late_fast_reply_opening_with_a_servo_not_asked_counts_no_servo_answered() -> None:
+    """A Fast Sync Read of servos 7, 1 and 2 times out; its reply, late, lands in the window of
+    the next Fast Sync Read, of servos 1 and 2 only, after their whole reply could have crossed
+    the wire.  Its first chunk is servo 7's: not this read's reply, so nothing of it is taken —
+    both servos missing, the packet stray, and the count of valid answers 0 (the tick trusts
+    it: a negative count would say fewer than none answered)."""
+    # seed 27: wire.py:208 'k >= 0 and self._ok[k]' (GroupReadResult.drop) -> 'or'
+    wire, sim = _xl330_wire([1, 2, 7])
+    assert wire.sync_read(PRESENT_POSITION_X, 4, [7, 1, 2], fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=7, at_packet=sim.packets, packets=1,
+                         delay=0.00210))  # fmt: skip
+    assert wire.sync_read(PRESENT_POSITION_X, 4, [7, 1, 2], fast=True).missing == [7, 1, 2]
+    ids = [1, 2]
+    late_bytes = 8 + 3 * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC ×3
+    landed = sim.next_arrival(late_bytes)
+    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
+    assert landed is not None
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    window = wire.port.last_timeout / 1e3  # [s]
+    reply_bytes = 8 + len(ids) * (4 + 4)
+    assert sent + (14 + len(ids) + reply_bytes) * BYTE_TIME < landed < sent + window
+    assert res.missing == ids
+    assert res.replies == {}
+    assert (res.count, res.stray, res.corrupt) == (0, 1, 0)
+    again = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True, out=res)  # the line is clear
+    assert again.count == 2
+    assert {i: again.replies[i].data for i in ids} == {
+        i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
+    }
