@@ -3,7 +3,9 @@ drivers/wire.py under the fast set found unchecked: a Protocol 1.0 / Feetech sta
 short for its error byte answering a WRITE (the checksum byte is not an error byte); a servo
 whose two answers to one Sync Read carry the same parameters but different error bytes (the
 status is in doubt: neither is taken); a late Fast Sync Read reply whose first chunk names a
-servo not asked (no servo is taken, and none is counted as answered).
+servo not asked (no servo is taken, and none is counted as answered).  At the end, a
+behaviour the code gets wrong (xfail, strict): a late Fast Sync Read reply of fewer servos
+than asked is taken as this read's answer.
 
 Oracles: the e-Manual's Protocol 1.0 status packet (``FF FF ID LEN ERR P… CHK``, Length =
 parameters + 2, checksum ``~(ID + LEN + …)``) which scservo_sdk and dynamixel_sdk frame the
@@ -63,7 +65,8 @@ def test_a_one_byte_family_status_packet_without_an_error_byte_is_no_answer_to_a
     SDK verifies (a valid frame).  It is not the WRITE's answer: refused as malformed (the bus
     retries), never its checksum read as the error byte (0x36: overload, overheat, angle
     limit … bits of a servo that has none)."""
-    # wire.py:886 'if n < 0' (Length − 2 < 0: no error byte) -> 'if n < -1'
+    # coverage read (wave 2): wire.py:886 'if n < 0' (Length − 2 < 0: no error byte), never
+    # true under the fast set -> 'if n < -1'
     _, address = TORQUE_ENABLE[family]
     wire, sim = _one_byte_wire(family, 200)
     assert wire.write(200, address, bytes([0])) == 0  # it answers, no error
@@ -88,7 +91,8 @@ def test_two_answers_of_one_servo_differing_only_in_their_error_byte_are_neither
     two disagree and nothing says which is this read's: servo 2 is missing (corrupt), as when
     the positions differ; servo 3 is taken.  Both orders: an alert in the copy and not in the
     answer, and in the answer (servo 2's hardware error latched) and not in the copy."""
-    # seed 27: wire.py:232 'self._error[k] != error' (GroupReadResult.same) -> '==' / '<' / '>'
+    # coverage read (wave 2): wire.py:232 'self._error[k] != error' (GroupReadResult.same),
+    # never false under the fast set -> '==' / '<' / '>' / '<=' / '>=' all survived it
     ids = [1, 2, 3]
     wire, sim = _xl330_wire(ids)
     before = wire.read(2, PRESENT_POSITION_X, 4).data
@@ -117,7 +121,7 @@ def test_a_late_fast_reply_opening_with_a_servo_not_asked_counts_no_servo_answer
     the wire.  Its first chunk is servo 7's: not this read's reply, so nothing of it is taken —
     both servos missing, the packet stray, and the count of valid answers 0 (the tick trusts
     it: a negative count would say fewer than none answered)."""
-    # seed 27: wire.py:208 'k >= 0 and self._ok[k]' (GroupReadResult.drop) -> 'or'
+    # coverage read (wave 2): wire.py:208 'k >= 0 and self._ok[k]' (GroupReadResult.drop) -> 'or'
     wire, sim = _xl330_wire([1, 2, 7])
     assert wire.sync_read(PRESENT_POSITION_X, 4, [7, 1, 2], fast=True).missing == []
     sim.faults.add(Fault(FaultKind.LATE, servo_id=7, at_packet=sim.packets, packets=1,
@@ -140,3 +144,37 @@ def test_a_late_fast_reply_opening_with_a_servo_not_asked_counts_no_servo_answer
     assert {i: again.replies[i].data for i in ids} == {
         i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
     }
+
+
+# -- behaviours the code gets wrong (xfail until drivers/wire.py is fixed) ---------------------
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="wire.py _fast_chunks checks only that the reply's Length is 1 + k·(length + 4) for "
+    "some k, not for the k = len(ids) servos asked: a late reply of a Fast Sync Read of fewer "
+    "servos is taken as this read's answer (a stale position)",
+)
+def test_a_late_fast_reply_for_fewer_servos_than_asked_is_not_this_reads_answer() -> None:
+    """A Fast Sync Read of servo 1 alone times out; its reply, late, lands in the window of the
+    next Fast Sync Read, of servos 1 and 2, after their whole reply could have crossed the wire
+    (61 byte-times after the request; request and reply take 16 + 24).  The e-Manual's Fast
+    Sync Read reply is one packet whose Length the first servo sets for every servo asked
+    (1 + n·(4 + data)), as the simulator sends it: a packet for one servo is not the answer to
+    a request for two.  Servo 1 has moved since: its position must not be read from the
+    earlier request's reply."""
+    wire, sim = _xl330_wire([1, 2])
+    assert wire.sync_read(PRESENT_POSITION_X, 4, [1], fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=0.00210))  # fmt: skip
+    assert wire.sync_read(PRESENT_POSITION_X, 4, [1], fast=True).missing == [1]
+    sim.servo(1).firmware.position += 0.5  # [rad]
+    ids = [1, 2]
+    landed = sim.next_arrival(8 + 1 * (4 + 4))  # the late reply for one servo
+    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
+    assert landed is not None
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    window = wire.port.last_timeout / 1e3  # [s]
+    assert sent + (14 + len(ids) + 8 + len(ids) * (4 + 4)) * BYTE_TIME < landed < sent + window
+    now = {i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids}
+    assert {i: r.data for i, r in res.replies.items()} == {i: now[i] for i in res.replies}
