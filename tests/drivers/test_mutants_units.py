@@ -157,3 +157,30 @@ def test_the_joint_torque_per_raw_current_unit_is_unit_times_kt_times_gear(
     assert c.torque_per_raw_current * 250 == pytest.approx(c.torque(250), rel=1e-12)
     assert math.isnan(dataclasses.replace(c, torque_constant=None).torque_per_raw_current)
     assert math.isnan(dataclasses.replace(c, current_unit=None).torque_per_raw_current)
+
+
+@pytest.mark.parametrize("offset", [math.inf, -math.inf, math.nan])
+def test_an_offset_that_is_not_finite_is_refused(offset: float) -> None:
+    """A joint's ``offset`` is a shaft angle the calibration read [rad]: an infinite or NaN
+    one (a broken calibration file) would make every position NaN — refused when the
+    calibration is made, naming the field, not carried into the tick."""
+    # coverage read (wave 2): units.py:71 never reached under the fast set
+    with pytest.raises(ConfigurationError, match=r"offset must be finite"):
+        JointCalibration(offset=offset)
+    assert JointCalibration(offset=-3.0).offset == -3.0  # any finite angle is taken
+
+
+@pytest.mark.parametrize("zero", [0, 2048])
+def test_vectorised_multi_turn_positions_are_not_folded(zero: int) -> None:
+    """An extended-position servo reads several turns (multi-turn raw counts, e-Manual
+    Extended Position Control Mode): the vectorised conversion the tick uses gives the same
+    joint positions as the scalar one — ``(ticks − zero) · 2π / rev`` through the joint's
+    calibration, three turns reading three turns, not folded into half a turn."""
+    # coverage read (wave 2): units.py:271 'if not self.multi_turn' — its multi-turn branch
+    # (271->274) never taken under the fast set
+    cal = JointCalibration(offset=0.25, direction=-1, gear_ratio=2.0)
+    c = dataclasses.replace(conv(-1, 2.0), calibration=cal, zero_ticks=zero, multi_turn=True)
+    ticks = [zero + 3 * 4096, zero - 5000, zero + 1, zero + 2049, zero]
+    expect = [-((t - zero) * TAU / 4096 - 0.25) / 2.0 for t in ticks]
+    assert list(c.positions(ticks)) == pytest.approx(expect, abs=1e-12)
+    assert list(c.positions(ticks)) == pytest.approx([c.position(t) for t in ticks], abs=1e-12)
