@@ -17,12 +17,22 @@ error) as the simulator sends it; the e-Manual's Fast Sync Read reply (one packe
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import pytest
 
-from motiond.drivers import CorruptPacket
+from motiond.drivers import BusTimeout, CorruptPacket
 from motiond.drivers.ports import DynamixelPort, FeetechPort
 from motiond.drivers.timing import TimeoutBudget
-from motiond.drivers.wire import Dxl1Wire, Dxl2Wire, FeetechWire, StatusReply, Wire
+from motiond.drivers.wire import (
+    LATE_REPLY_SETTLE,
+    Dxl1Wire,
+    Dxl2Wire,
+    FeetechWire,
+    StatusReply,
+    Wire,
+)
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus
 from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
@@ -144,6 +154,74 @@ def test_a_late_fast_reply_opening_with_a_servo_not_asked_counts_no_servo_answer
     assert {i: again.replies[i].data for i in ids} == {
         i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
     }
+
+
+class _TimedLine:
+    """The simulator's line, noting when each instruction packet goes out (its clock)."""
+
+    def __init__(self, line: Any, clock: Callable[[], float]) -> None:
+        self._line = line
+        self._clock = clock
+        self.sent: list[tuple[float, bytes]] = []
+
+    def write(self, data: bytes) -> int | None:
+        self.sent.append((self._clock(), bytes(data)))
+        n: int | None = self._line.write(data)
+        return n
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+_MODELS = {
+    "dxl2": ("xl330_m288", 132, 4, 7),
+    "dxl1": ("ax12a", 36, 2, 4),
+    "feetech": ("sts3215", 56, 2, 4),
+}  # fmt: skip  (model, position block, INST byte)
+
+
+@pytest.mark.parametrize("family", ["dxl2", "dxl1", "feetech"])
+def test_a_ping_after_a_failed_read_goes_out_at_once(family: str) -> None:
+    """A READ of a silent servo times out and leaves the line suspect: the next read or write
+    first waits (``settle_wait``, at least 5 ms) for its late reply.  A ping does not — a late
+    reply of the servo would only prove it is there (Wire.ping): its PING goes out the moment
+    it is called, and a 2.0 ping's answer (model and firmware in the status packet) ends it
+    well inside the wait.  On 1.0 / Feetech a ping's model number is a READ, and that READ
+    does wait the line out first."""
+    # wire.py:735 / :895 ping's '_exchange(..., drain=False)' -> 'drain=True'
+    model, address, length, inst_at = _MODELS[family]
+    sim = SimulatedBus([ServoSpec(1, model)], faults=FaultInjector())
+    line = _TimedLine(sim.port, sim.clock.now)
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    wire: Wire
+    if family == "feetech":
+        fport = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert fport.openPort()
+        wire = FeetechWire(fport, "sim")
+    else:
+        dport = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert dport.openPort()
+        wire = (Dxl2Wire if family == "dxl2" else Dxl1Wire)(dport, "sim")
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    with pytest.raises(BusTimeout, match=r"no status packet for read"):
+        wire.read(1, address, length)
+    wait = wire.settle_wait()
+    assert wait == pytest.approx(LATE_REPLY_SETTLE, abs=1e-9)  # each window < 5 ms
+    called = sim.clock.now()
+    line.sent.clear()
+    reply = wire.ping(1)
+    assert reply.servo_id == 1
+    assert reply.model_number == {"dxl2": 1200, "dxl1": 12, "feetech": 777}[family]
+    (t_ping, ping), *rest = line.sent
+    assert ping[inst_at] == 0x01  # PING (e-Manual / Feetech instruction table)
+    assert t_ping == pytest.approx(called, abs=1e-9)
+    if family == "dxl2":
+        assert rest == []
+        assert sim.clock.now() < called + wait / 2
+        return
+    ((t_read, read_tx),) = rest
+    assert read_tx[inst_at] == 0x02  # READ of the model number
+    assert t_read >= called + wait - 1e-9
 
 
 # -- behaviours the code gets wrong (xfail until drivers/wire.py is fixed) ---------------------
