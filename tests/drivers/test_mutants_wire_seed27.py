@@ -30,6 +30,7 @@ from motiond.drivers.wire import (
     Dxl1Wire,
     Dxl2Wire,
     FeetechWire,
+    GroupReadResult,
     StatusReply,
     Wire,
 )
@@ -222,6 +223,53 @@ def test_a_ping_after_a_failed_read_goes_out_at_once(family: str) -> None:
     ((t_read, read_tx),) = rest
     assert read_tx[inst_at] == 0x02  # READ of the model number
     assert t_read >= called + wait - 1e-9
+
+
+@pytest.mark.parametrize(("family", "fast"), [("dxl2", False), ("dxl2", True), ("feetech", False)])
+def test_a_group_reads_instruction_is_built_by_the_sdk_once_per_block_and_servo_list(
+    family: str, fast: bool
+) -> None:
+    """The tick reads the same block from the same servos every cycle: the SDK builds the
+    Sync Read instruction once (its ``syncReadTx``, on a stand-in port) and every read sends
+    those bytes as they are — no packet built, checksummed and (2.0) stuffed per tick.  The
+    same servos in another list object are the same list; another servo list is another
+    instruction, built once too.  The bytes on the line are the SDK's instruction each time,
+    and every servo's answer is taken."""
+    # seed 27: wire.py:545 'req.ids != ids' -> 'req.ids is not ids' (the request rebuilt)
+    ids = [1, 2, 3]
+    model, address, length, _ = _MODELS[family]
+    sim = SimulatedBus([ServoSpec(i, model, position=0.1 * i) for i in ids])
+    line = _TimedLine(sim.port, sim.clock.now)
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    wire: Wire
+    if family == "feetech":
+        fport = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert fport.openPort()
+        wire = FeetechWire(fport, "sim")
+    else:
+        dport = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert dport.openPort()
+        wire = Dxl2Wire(dport, "sim")
+    built: list[list[int]] = []
+    sdk_build = wire.ph.syncReadTx
+
+    def counted(port: Any, *args: Any) -> Any:
+        built.append(list(args[2]))  # the servo list it was asked to build for
+        return sdk_build(port, *args)
+
+    wire.ph.syncReadTx = counted
+    out = GroupReadResult(ids)
+    for _ in range(5):
+        res = wire.sync_read(address, length, list(ids), fast=fast, out=out)
+        assert res.missing == []
+    assert built == [ids]
+    assert len({tx for _, tx in line.sent}) == 1  # the same instruction five times
+    for _ in range(3):
+        assert wire.sync_read(address, length, [1, 2], fast=fast, out=out).missing == []
+    assert built == [ids, [1, 2]]
+    assert {i: out.data(i) for i in (1, 2)} == {
+        i: sim.servo(i).read(address, length) for i in (1, 2)
+    }
 
 
 # -- behaviours the code gets wrong (xfail until drivers/wire.py is fixed) ---------------------
