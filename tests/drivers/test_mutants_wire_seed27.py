@@ -272,6 +272,30 @@ def test_a_group_reads_instruction_is_built_by_the_sdk_once_per_block_and_servo_
     }
 
 
+@pytest.mark.parametrize("family", ["dxl2", "dxl1", "feetech"])
+def test_every_familys_read_takes_its_arguments_as_wire_declares_them(family: str) -> None:
+    """Code written against :class:`Wire` (a tool, the bus) reads one register the same way
+    on every family: ``servo_id``, ``address`` and ``length`` by name too, and ``drain`` by
+    name only — a flag given by position is refused, not taken for the drain option."""
+    # seed 27: wire.py:470 'def read(self, servo_id, address, length, *, drain=True)' -> '/'
+    model, address, length, _ = _MODELS[family]
+    sim = SimulatedBus([ServoSpec(1, model, position=0.3)])
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    wire: Wire
+    if family == "feetech":
+        fport = FeetechPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+        assert fport.openPort()
+        wire = FeetechWire(fport, "sim")
+    else:
+        dport = DynamixelPort("sim", budget, serial=sim.port, clock=sim.clock.now)
+        assert dport.openPort()
+        wire = (Dxl2Wire if family == "dxl2" else Dxl1Wire)(dport, "sim")
+    reply = wire.read(servo_id=1, address=address, length=length, drain=False)
+    assert (reply.servo_id, reply.error, reply.data) == (1, 0, sim.servo(1).read(address, length))
+    with pytest.raises(TypeError, match=r"positional argument"):
+        wire.read(1, address, length, False)  # type: ignore[call-arg]
+
+
 # -- behaviours the code gets wrong (xfail until drivers/wire.py is fixed) ---------------------
 
 
