@@ -5,7 +5,8 @@ of six; joints held after a host stall re-arm only after ``reboot.settle``, late
 (loop_faults.py:262, run of seed 23); a servo waiting for its supply is not rebooted on a health
 reading from before the wait, also when a lost port's reopening re-arms its joint (:361); a
 servo at exactly the shutdown temperature is disabled, just below it is not (seed 26: :124,
-:170; configuration.md "at ``shutdown`` the joint is disabled").
+:170; configuration.md "at ``shutdown`` the joint is disabled"); a supply read at exactly
+``shutdown_above`` e-stops the rig as one over it does (seed 27: :305).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -297,3 +298,28 @@ def test_a_servo_at_exactly_the_shutdown_temperature_is_disabled_just_below_it_i
         else:
             assert log == []
             assert bus.torque_on[k]
+
+
+@pytest.mark.parametrize(("above", "estop"), [(0.0, True), (0.3, True), (-0.05, False)])
+def test_a_supply_at_or_over_the_high_shutdown_estops_with_a_voltage_fault(
+    above: float, estop: bool
+) -> None:
+    """A supply read at exactly ``shutdown_above`` or over it e-stops the rig with a
+    ``voltage`` fault; just below it the rig runs on.
+
+    Oracle: configuration.md's ``safety.voltage`` — the supply must lie strictly inside
+    ``shutdown_below``..``shutdown_above`` (docs/operations.md's fault table: out of range is a
+    ``voltage`` fault and an e-stop), so the boundary itself is out of range.
+    """
+    # seed 27: loop_faults.py:305 'supply >= safety.voltage_high_shutdown' -> 'is'
+    run = start("luxo")
+    run.run_for(0.1)
+    log = fault_events(run)
+    bus = run.buses["main"]
+    bus.voltage[:] = run.rig.safety.voltage_high_shutdown + above
+    run.run_for(0.5)
+    voltage = [f for f in log if f["fault"] == "voltage"]
+    assert (run.loop.state.phase is LoopPhase.ESTOP) is estop
+    assert len(voltage) == (1 if estop else 0), voltage
+    if estop:
+        assert "out of range" in str(voltage[0]["message"]), voltage
