@@ -296,14 +296,19 @@ def test_every_familys_read_takes_its_arguments_as_wire_declares_them(family: st
         wire.read(1, address, length, False)  # type: ignore[call-arg]
 
 
+@pytest.mark.parametrize("kind", [FaultKind.TRUNCATE, FaultKind.CORRUPT])
 @pytest.mark.parametrize("cut", [1, 2])
-def test_a_protocol_1_group_read_past_a_cut_off_reply_is_not_a_clean_silence(cut: int) -> None:
+def test_a_protocol_1_group_read_past_a_cut_off_reply_is_not_a_clean_silence(
+    cut: int, kind: FaultKind
+) -> None:
     """Protocol 1.0 has no Sync Read: a group read of three AX-12A is one READ each.  Servo
-    ``cut``'s answer loses its last 3 bytes on the line: when its window closes part of a
-    packet has arrived — that servo is missing and the read counts one corrupt reply, and it
-    did not end in a clean silence (``silent`` False: something answered, too late or cut
-    off, unlike a silent servo); the others are taken."""
-    # seed 27: wire.py:944 'out.silent = False' (_read_each, an incomplete timeout) -> True
+    ``cut``'s answer loses its last 3 bytes on the line (TRUNCATE: when its window closes
+    part of a packet has arrived) or fails its checksum (CORRUPT) — that servo is missing and
+    the read counts one corrupt reply, and it did not end in a clean silence (``silent``
+    False: something answered, too late, cut off or garbled, unlike a silent servo); the
+    others are taken."""
+    # seed 27: wire.py:944 'out.silent = False' (_read_each, an incomplete timeout) -> True;
+    # and :948, its twin for a corrupt reply
     ids = [1, 2, 3]
     sim = SimulatedBus([ServoSpec(i, "ax12a", position=0.1 * i) for i in ids],
                        faults=FaultInjector())  # fmt: skip
@@ -313,8 +318,7 @@ def test_a_protocol_1_group_read_past_a_cut_off_reply_is_not_a_clean_silence(cut
     wire = Dxl1Wire(port, "sim")
     position = 36  # AX-12A control table: Present Position, 2 bytes
     assert wire.sync_read(position, 2, ids).silent
-    sim.faults.add(Fault(FaultKind.TRUNCATE, servo_id=cut, at_packet=sim.packets, packets=3,
-                         count=3))  # fmt: skip
+    sim.faults.add(Fault(kind, servo_id=cut, at_packet=sim.packets, packets=3, count=3))
     res = wire.sync_read(position, 2, ids)
     others = [i for i in ids if i != cut]
     assert (res.missing, res.answered(), res.corrupt, res.silent) == ([cut], others, 1, False)
