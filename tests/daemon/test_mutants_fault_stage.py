@@ -6,7 +6,8 @@ of six; joints held after a host stall re-arm only after ``reboot.settle``, late
 reading from before the wait, also when a lost port's reopening re-arms its joint (:361); a
 servo at exactly the shutdown temperature is disabled, just below it is not (seed 26: :124,
 :170; configuration.md "at ``shutdown`` the joint is disabled"); a supply read at exactly
-``shutdown_above`` e-stops the rig as one over it does (seed 27: :305).
+``shutdown_above`` e-stops the rig as one over it does (seed 27: :305); a host stall on a
+second bus is one when the first bus is healthy (:237).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -199,6 +200,33 @@ def test_a_failed_watchdog_clear_on_one_bus_leaves_the_next_bus_stall_handled() 
     own = {f["joint"] for f in log if f["fault"] == "hardware_error"}
     assert own  # main's trips handled each on its own ...
     assert not own & second_joints  # ... and second's as its host stall
+
+
+def test_a_host_stall_on_the_second_bus_alone_is_a_host_stall() -> None:
+    """On a rig of two buses, every servo of the second bus tripping its Bus Watchdog while
+    the first bus's servos report nothing is one ``host_stall`` fault naming the second bus,
+    and none of its servos is handled as a hardware error.
+
+    Oracle: docs/operations.md — a host stall is judged per bus ("one host_stall fault names
+    the bus and its joints"), so a healthy bus looked at first changes nothing for the next.
+    """
+    # seed 27: loop_faults.py:237 'continue' -> 'break' (a bus not tripped ends the look)
+    from motiond.daemon.rig_loader import load_rig
+    from tests.daemon.test_two_buses import _two_bus_hand
+
+    run = start(load_rig(_two_bus_hand(), "hand2.yaml"))
+    run.run_for(0.1)
+    assert next(iter(run.loop.buses.names)) == "main"  # the healthy bus is looked at first
+    log = fault_events(run)
+    second = run.buses["second"]
+    for sid in second.ids:
+        second.raise_error(sid, WATCHDOG_TRIPPED)
+    run.run_for(1.0 / run.rig.loop.status_rate + 0.1)  # a health read of each bus
+    stalls = [f for f in log if f["fault"] == "host_stall"]
+    assert [f["bus"] for f in stalls] == ["second"], log
+    second_joints = {run.loop.state.names[i] for i in run.loop.buses.joint_indices("second")}
+    assert set(stalls[0]["joints"]) == second_joints  # type: ignore[call-overload]
+    assert not [f for f in log if f["fault"] == "hardware_error"], log
 
 
 INPUT_VOLTAGE = 0x01  # Hardware Error Status bit 0: input voltage (latched until a reboot)
