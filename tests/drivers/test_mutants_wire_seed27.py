@@ -102,6 +102,7 @@ def test_two_answers_of_one_servo_differing_only_in_their_error_byte_are_neither
     two disagree and nothing says which is this read's: servo 2 is missing (corrupt), as when
     the positions differ; servo 3 is taken.  Both orders: an alert in the copy and not in the
     answer, and in the answer (servo 2's hardware error latched) and not in the copy."""
+    # wire.py:691 'out.silent = False' (two answers of one ID) -> True;
     # coverage read (wave 2): wire.py:232 'self._error[k] != error' (GroupReadResult.same),
     # never false under the fast set -> '==' / '<' / '>' / '<=' / '>=' all survived it
     ids = [1, 2, 3]
@@ -121,7 +122,7 @@ def test_two_answers_of_one_servo_differing_only_in_their_error_byte_are_neither
     assert sent + (request_bytes + 2 * len(copy)) * BYTE_TIME < landed
     assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
-    assert (res.missing, res.stray, res.corrupt) == ([1, 2], 0, 1)
+    assert (res.missing, res.stray, res.corrupt, res.silent) == ([1, 2], 0, 1, False)
     assert res.replies == {3: StatusReply(3, 0, wire.read(3, PRESENT_POSITION_X, 4).data)}
     assert res.count == 1
 
@@ -323,6 +324,22 @@ def test_a_protocol_1_group_read_past_a_cut_off_reply_is_not_a_clean_silence(
     others = [i for i in ids if i != cut]
     assert (res.missing, res.answered(), res.corrupt, res.silent) == ([cut], others, 1, False)
     assert {i: res.data(i) for i in others} == {i: sim.servo(i).read(position, 2) for i in others}
+
+
+def test_a_sync_read_past_a_reply_failing_its_crc_is_not_a_clean_silence() -> None:
+    """A Sync Read of three XL330s; servo 2's status packet fails its CRC on the line: servo
+    2 is missing, one corrupt packet counted, and the read did not end in a clean silence
+    (something answered, garbled) — servos 1 and 3 are taken."""
+    # wire.py:660 'out.silent = False' (_receive, a packet the SDK rejects) -> True
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids).silent
+    sim.faults.add(Fault(FaultKind.CORRUPT, servo_id=2, at_packet=sim.packets, packets=1))
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.answered(), res.corrupt, res.silent) == ([2], [1, 3], 1, False)
+    assert {i: res.data(i) for i in (1, 3)} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (1, 3)
+    }
 
 
 # -- behaviours the code gets wrong (xfail until drivers/wire.py is fixed) ---------------------
