@@ -3,7 +3,11 @@ drivers/wire.py under the fast set found unchecked: a Protocol 1.0 / Feetech sta
 short for its error byte answering a WRITE (the checksum byte is not an error byte); a servo
 whose two answers to one Sync Read carry the same parameters but different error bytes (the
 status is in doubt: neither is taken); a late Fast Sync Read reply whose first chunk names a
-servo not asked (no servo is taken, and none is counted as answered).  At the end, a
+servo not asked (no servo is taken, and none is counted as answered); a ping after a failed
+read sent at once (its 1.0 / Feetech model READ waits the line out); a group read's
+instruction built by the SDK once per block and servo list; every family's read called as
+:class:`Wire` declares it; a group read past a cut-off, garbled or doubled answer is not a
+clean silence (seed 27: wire.py:545, :470, :944).  At the end, a
 behaviour the code gets wrong (xfail, strict): a late Fast Sync Read reply of fewer servos
 than asked is taken as this read's answer.
 
