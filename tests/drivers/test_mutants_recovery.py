@@ -12,7 +12,10 @@ servo silent after its reboot is pinged for 2 s, rebooted again up to ``reboot_a
 times, then given up with a BusTimeout saying so (bus_recovery.py:230-235); an AX-12A set to
 free run (Max Torque 0) is recovered only to a Torque Limit configured in its gains
 (:156-167).  Seed 26: a reboot clears a servo's hardware fault only at a health reading taken
-after it (bus_recovery.py:108).
+after it (bus_recovery.py:108).  Read ahead of seed 27 (lines the fast set never ran): a
+rebooted servo armed before any read restored it gets its RAM gains back first (:290); one
+whose Hardware Error Status still reads a bit after its reboot is not recovered, every one of
+``reboot_attempts`` is tried, and the bus reports the fault with the alert (:240-247).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -34,6 +37,7 @@ from .conftest import Rig, build_rig
 from .test_ax_recovery import _loaded_ax
 
 WRITE, TORQUE_ENABLE, TORQUE_LIMIT = 0x03, 24, 34
+REBOOT = 0x08  # Protocol 2.0 instruction (e-Manual)
 
 
 def _overloaded_ax() -> Rig:
@@ -334,3 +338,56 @@ def test_a_reboot_clears_a_hardware_fault_only_at_a_health_reading_taken_after_i
     assert state.health_stamp[1] > rebooted
     assert state.hardware_error[1] == 0
     assert state.faults[1] == Fault.NONE, repr(state.faults[1])
+
+
+def test_a_rebooted_servo_gets_its_gains_back_before_its_torque_is_turned_on() -> None:
+    """A reboot resets RAM to its defaults (e-Manual X series: Position P Gain, RAM, 400 at
+    power-on); arming the servo before any state read restored it must first put the
+    configured gain back — else it would hold its joint at the factory stiffness."""
+    # read ahead (bus_recovery.py:290, not run by the fast set): the restore in enable_torque
+    rig = build_rig("XL330-M288", 2, servo_kwargs={"gains": {"Position P Gain": 500}})
+    sim = rig.sim.servo(1)
+    assert sim.table.get("Position P Gain") == 500
+    rig.bus.reboot(1)
+    for _ in range(100):  # 1 s: the simulated servo has booted
+        rig.sim.step(0.01)
+    assert sim.table.get("Position P Gain") == 400  # RAM at its defaults
+    assert sim.table.get("Torque Enable") == 0
+    rig.bus.enable_torque([1])
+    assert sim.table.get("Torque Enable") == 1
+    assert sim.table.get("Position P Gain") == 500
+
+
+def test_a_servo_whose_hardware_error_persists_after_its_reboot_is_not_recovered() -> None:
+    """An XL330 still too hot after its reboot: its Hardware Error Status reads bit 2
+    (e-Manual: 0x04, Overheating Error) again, so it is not armed — recovery fails naming the
+    register's value, its torque stays off, and the bus reports the overheating with the
+    alert (the loop must not take it for a recovered servo)."""
+    # read ahead (bus_recovery.py:240-247, not run by the fast set): hw after the reboot
+    rig = build_rig("XL330-M288", 2, reboot_attempts=3)
+    rig.bus.enable_torque()
+    sim = rig.sim.servo(1)
+    sim.firmware.temperature = 95.0  # above its Temperature Limit (EEPROM)
+    rig.sim.step(0.05)  # the servo shuts down
+    assert int(sim.table.get("Hardware Error Status")) == 0x04
+    reboots: list[int] = []
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        if packet[7] == REBOOT:  # FF FF FD 00 ID LEN_L LEN_H INST
+            reboots.append(packet[4])
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    assert rig.bus.recover(1) is False
+    assert reboots == [1, 1, 1]  # every one of reboot_attempts tried: the cause may clear
+    err = rig.bus.recovery_error
+    assert isinstance(err, ServoHardwareError)
+    assert "not armed: Hardware Error Status reads 0x04 after its reboot" in str(err)
+    assert err.servo_id == 1
+    assert sim.table.get("Torque Enable") == 0
+    state = rig.bus.read_state(health=False)
+    assert state.hardware_error[0] == 0x04
+    hot = Fault.OVERHEATING | Fault.HARDWARE_ALERT
+    assert state.faults[0] & hot == hot, repr(state.faults[0])
+    assert state.faults[1] & hot == Fault.NONE
