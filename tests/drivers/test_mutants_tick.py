@@ -23,7 +23,9 @@ answer to a lone READ after a group silence is no silence, and the servos after 
 without a configured current limit, a goal current not given is each servo's Current Limit
 register, read once (:618-626); a tripped Bus Watchdog (0xFF) is reported by the next health
 read, and only for the servo that tripped (:436).  Seed 26: an STS's current takes the
-direction of Present Load down to one unit (0.1 %) either way (:364).
+direction of Present Load down to one unit (0.1 %) either way (:364).  Read ahead of seed 27
+(lines the fast set never ran): a state read or goal write before start-up is refused and
+sends nothing (:154, :522).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -45,7 +47,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from motiond.drivers import BusState, CommandMode, Fault, UnsupportedOperation
+from motiond.drivers import BusState, CommandMode, ConfigurationError, Fault, UnsupportedOperation
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultInjector, FaultKind
 from motiond.sim_backend.bus import SimulatedBus
@@ -856,3 +858,19 @@ def test_an_sts_current_takes_the_direction_of_the_smallest_load(
     assert math.copysign(1.0, state.torque[0]) == sign
     magnitude = (load & (STS_LOAD_SIGN - 1)) * 1e-3
     assert state.load[0] == pytest.approx(-magnitude if load & STS_LOAD_SIGN else magnitude)
+
+
+def test_a_tick_before_start_up_is_refused_and_sends_nothing() -> None:
+    """Before configure() the blocks are not laid out and the servos' settings unknown: a
+    state read or a goal write is refused, saying to configure first, and no packet reaches
+    the line (a goal sent now would move a servo whose limits were never written)."""
+    # read ahead (bus_tick.py:153-154, :521-522, not run by the fast set)
+    rig = build_rig("XL330-M288", 2, configure=False)
+    sent = rig.packets()
+    with pytest.raises(ConfigurationError, match=r"call configure\(\) before read_state\(\)"):
+        rig.bus.read_state()
+    with pytest.raises(ConfigurationError, match=r"call configure\(\) before write_commands"):
+        rig.bus.write_commands(np.zeros(2))
+    assert rig.packets() == sent
+    assert rig.bus.stats.ticks == 0
+    assert rig.bus.stats.writes == 0
