@@ -11,6 +11,8 @@ Sync Write carries each servo's value in one packet; a write the servo refuses r
 its answer; firmware older than required fails start-up; a port the OS refuses is PortLost;
 the position stiffness at the joint (the P gain read, gear², the override, inf outside
 position modes).  Seed 26: a servo gets 2 s to answer after its reboot (bus_core.py:72).
+Read ahead of seed 27 (lines the fast set never ran): a ping returns the asked servo's answer
+(:333); an AX-12A, without a P gain, has an unknown (inf) stiffness and nothing is read (:401).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
@@ -319,3 +321,27 @@ def test_a_servo_gets_two_seconds_to_answer_after_its_reboot() -> None:
     assert not rig.bus.recover(2)
     assert 2.0 <= rig.clock.now() - t0 < 2.05
     assert "silent for 2 s after its reboot" in str(rig.bus.recovery_error)
+
+
+def test_a_ping_returns_the_servo_s_own_answer() -> None:
+    """ServoBus.ping asks the one ID and returns its answer: the e-Manual's Model Number of
+    the XL330-M288 (1200) and the ID that answered, one PING on the line."""
+    # read ahead (bus_core.py:333, not run by the fast set)
+    rig = build_rig("XL330-M288", 2)
+    sent = rig.packets()
+    reply = rig.bus.ping(2)
+    assert reply.servo_id == 2
+    assert reply.model_number == 1200
+    assert reply.firmware == rig.sim.servo(2).table.get("Firmware Version")
+    assert rig.packets() == sent + 1
+
+
+def test_an_ax12a_has_no_p_gain_so_its_position_stiffness_is_unknown() -> None:
+    """The AX-12A's position loop is set by its Compliance Margin and Slope (e-Manual
+    AX-12A), not a P gain: its stiffness is unknown — inf, as documented — and nothing is
+    read for it."""
+    # read ahead (bus_core.py:400-401, not run by the fast set)
+    rig = build_rig("AX-12A", 1)
+    sent = rig.packets()
+    assert rig.bus.position_stiffness(1) == math.inf
+    assert rig.packets() == sent
