@@ -7,7 +7,8 @@ reading from before the wait, also when a lost port's reopening re-arms its join
 servo at exactly the shutdown temperature is disabled, just below it is not (seed 26: :124,
 :170; configuration.md "at ``shutdown`` the joint is disabled"); a supply read at exactly
 ``shutdown_above`` e-stops the rig as one over it does (seed 27: :305); a host stall on a
-second bus is one when the first bus is healthy (:237).
+second bus is one when the first bus is healthy (:237); the health reading that showed an
+input-voltage error is not one taken since the wait began (:361; xfail: a re-based stamp moves).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -299,6 +300,56 @@ def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before
     bus.health_lost.clear()
     run.run_for(0.5)
     assert bus.reboots == [sid]
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="bus_io.gather_status re-bases a health stamp onto the loop clock at each read "
+    "(t_read - (st.time - health_stamp)); the same old reading's loop stamp moves by the "
+    "difference of the reads' durations (+1.2 ms here), so the reading that showed the error "
+    "counts as one taken since the wait began (loop_faults.py:361) and the servo is rebooted",
+)
+def test_the_health_reading_that_showed_the_input_voltage_error_is_not_one_since(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A servo whose input-voltage error arrives with a health reading, and whose later
+    health replies are lost, is not rebooted on that reading: it waits for one taken since.
+
+    Oracle: docs/operations.md — it waits "until the servo answers with a health reading
+    taken since"; the reading that showed the error is not taken since.
+    """
+    # written for seed 27: loop_faults.py:361 '>' -> '>=' (not killed: see the xfail reason)
+    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
+    run = start("luxo")
+    bus = run.buses["main"]
+    assert isinstance(bus, _AlertingBus)
+    sid = bus.ids[1]
+    i = int(run.loop.buses.joint_indices("main")[1])
+    state = run.loop.state
+    run.run_for(0.3)
+    health_ticks = []  # the ticks whose reading is a health reading (stamped at the tick)
+    for k in range(200):
+        run.step(1)
+        if state.status_stamp[i] == state.time:
+            health_ticks.append(k)
+        if len(health_ticks) == 2:
+            break
+    run.step(health_ticks[1] - health_ticks[0] - 1)
+    read = bus._read
+
+    def health_lost_after_the_error(out: BusState | None, health: bool | None) -> None:
+        read(out, health)
+        if bus.hardware_error.get(sid):
+            bus.health_lost.add(sid)  # this reading arrived; none after it does
+
+    bus._read = health_lost_after_the_error  # type: ignore[method-assign]
+    bus.raise_error(sid, INPUT_VOLTAGE)  # seen first with the next tick's health reading
+    run.step(1)
+    assert state.health[i].waiting_for_supply
+    assert state.status_stamp[i] == state.health[i].supply_wait  # the very reading
+    run.run_for(0.5)
+    assert state.age[i] <= run.rig.safety.stale_after  # its state reads answer
+    assert bus.reboots == []
 
 
 def test_a_servo_at_exactly_the_shutdown_temperature_is_disabled_just_below_it_is_not() -> None:
