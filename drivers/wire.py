@@ -856,6 +856,11 @@ class Dxl2Wire(Wire):
         if (total - 1) % step:
             out.corrupt += 1
             return
+        # The first servo sets the Length for all n servos asked (e-Manual, Fast Sync Read): a
+        # whole reply for another count is not this read's (a late one of an earlier read).
+        if total != 1 + len(ids) * step:
+            out.stray += 1
+            return
         where = self._where
         for turn, sid in enumerate(ids):
             where[sid] = turn

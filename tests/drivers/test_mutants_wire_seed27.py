@@ -8,8 +8,8 @@ read sent at once (its 1.0 / Feetech model READ waits the line out); a group rea
 instruction built by the SDK once per block and servo list; every family's read called as
 :class:`Wire` declares it; a group read past a cut-off, garbled or doubled answer is not a
 clean silence (seed 27: wire.py:545, :470, :944).  At the end, a
-behaviour the code gets wrong (xfail, strict): a late Fast Sync Read reply of fewer servos
-than asked is taken as this read's answer.
+behaviour the code got wrong until this file's test (fixed in drivers/wire.py): a late Fast
+Sync Read reply of fewer servos than asked was taken as this read's answer.
 
 Oracles: the e-Manual's Protocol 1.0 status packet (``FF FF ID LEN ERR P… CHK``, Length =
 parameters + 2, checksum ``~(ID + LEN + …)``) which scservo_sdk and dynamixel_sdk frame the
@@ -346,15 +346,9 @@ def test_a_sync_read_past_a_reply_failing_its_crc_is_not_a_clean_silence() -> No
     }
 
 
-# -- behaviours the code gets wrong (xfail until drivers/wire.py is fixed) ---------------------
+# -- a behaviour the code got wrong until this test (fixed in drivers/wire.py) ----------------
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wire.py _fast_chunks checks only that the reply's Length is 1 + k·(length + 4) for "
-    "some k, not for the k = len(ids) servos asked: a late reply of a Fast Sync Read of fewer "
-    "servos is taken as this read's answer (a stale position)",
-)
 def test_a_late_fast_reply_for_fewer_servos_than_asked_is_not_this_reads_answer() -> None:
     """A Fast Sync Read of servo 1 alone times out; its reply, late, lands in the window of the
     next Fast Sync Read, of servos 1 and 2, after their whole reply could have crossed the wire
