@@ -942,11 +942,26 @@ def _run_rounds(
 def merge_reports(reports: list[dict[str, Any]]) -> dict[str, Any]:
     """One report of runs over disjoint modules: their modules, survivors and rates together."""
     modules: dict[str, Any] = {}
+
+    def ran(e: dict[str, Any]) -> bool:
+        return bool(e.get("killed", 0) + e.get("survived", 0))
+
+    commits = {r["commit"] for r in reports}
     for r in reports:
-        overlap = set(modules) & set(r["modules"])
-        if overlap:
-            raise SystemExit(f"mutation_run --merge: modules in two reports: {sorted(overlap)}")
-        modules.update(r["modules"])
+        for m, e in r["modules"].items():
+            if m in modules and ran(modules[m]) and ran(e):
+                if len(commits) > 1:
+                    raise SystemExit(f"mutation_run --merge: {m} ran on two commits")
+                # Two seeded samples of one module on one commit: their union is a sample too
+                # (a mutant drawn by both counts twice — rare, and as likely killed as any).
+                both = dict(modules[m])
+                for k in ("run", "killed", "survived", "equivalent", "timeouts", "incompetent"):
+                    both[k] = both.get(k, 0) + e.get(k, 0)
+                both["sampled"] = both.get("sampled", 0) + e.get("sampled", 0)
+                both["merged_runs"] = both.get("merged_runs", 1) + 1
+                modules[m] = both
+            elif m not in modules or ran(e):  # a module the time box left out yields to a run
+                modules[m] = e
     merged: dict[str, Any] = {
         "tool": COSMIC_RAY,
         "commits": sorted({r["commit"] for r in reports}),
