@@ -15,7 +15,8 @@ free run (Max Torque 0) is recovered only to a Torque Limit configured in its ga
 after it (bus_recovery.py:108).  Read ahead of seed 27 (lines the fast set never ran): a
 rebooted servo armed before any read restored it gets its RAM gains back first (:290); one
 whose Hardware Error Status still reads a bit after its reboot is not recovered, every one of
-``reboot_attempts`` is tried, and the bus reports the fault with the alert (:240-247).
+``reboot_attempts`` is tried, and the bus reports the fault with the alert (:240-247); a lost
+port is reopened and configured again only once it is back (:76-82).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -391,3 +392,20 @@ def test_a_servo_whose_hardware_error_persists_after_its_reboot_is_not_recovered
     hot = Fault.OVERHEATING | Fault.HARDWARE_ALERT
     assert state.faults[0] & hot == hot, repr(state.faults[0])
     assert state.faults[1] & hot == Fault.NONE
+
+
+def test_a_lost_port_is_reopened_and_configured_again_only_once_it_is_back() -> None:
+    """An unplugged adapter (pyserial raises on every call): reopen() says False while it is
+    gone; once it is back it reopens the port and configures again — the servo that lost its
+    RAM gain meanwhile (a power cycle of its own) has it written back — and the state reads."""
+    # read ahead (bus_recovery.py:76-82, not run by the fast set): Recovery.reopen
+    rig = build_rig("XL330-M288", 2, servo_kwargs={"gains": {"Position P Gain": 500}})
+    t = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.UNPLUG, at=t, until=t + 0.5))
+    rig.sim.step(0.01)
+    assert rig.bus.reopen() is False
+    rig.sim.servo(1).table.set("Position P Gain", 400)  # its power-on value (e-Manual)
+    rig.sim.step(1.0)
+    assert rig.bus.reopen() is True
+    assert rig.sim.servo(1).table.get("Position P Gain") == 500
+    assert rig.bus.read_state().fresh.all()
