@@ -171,6 +171,11 @@ class _Bus:
         self.misses = np.zeros(n, dtype=np.int64)
         """Per servo: state reads in a row it was missing from (0: fresh in the last one)."""
         self.finite = np.zeros(n, dtype=np.bool_)
+        self.health_seen = np.full(n, np.nan)
+        """Per servo: the drivers' stamp of the health reading last converted [s, bus clock]."""
+        self.health_at = np.full(n, np.nan)
+        """Per servo: that reading's loop time [s], given once (the same reading keeps it)."""
+        self.fresh = np.zeros(n, dtype=np.bool_)
         self.held = np.full(n, np.nan)
         """The last finite goal written to each servo [rad or m, joint units] (NaN: none yet)."""
         self.lost = False
@@ -343,7 +348,13 @@ class BusGroup:
             np.subtract(scalar, st.health_stamp, out=b.tmp)
             scalar.fill(self._t_read)
             np.subtract(scalar, b.tmp, out=b.tmp)
-            stamp[b.idx] = b.tmp
+            # A reading is given its loop time once: converted again at a later read (whose
+            # bus-to-loop offset differs by the reads' own timing) the same old reading would
+            # move forward and pass for one taken since (the supply wait's test, loop_faults).
+            np.not_equal(st.health_stamp, b.health_seen, out=b.fresh)
+            np.copyto(b.health_at, b.tmp, where=b.fresh)
+            np.copyto(b.health_seen, st.health_stamp, where=b.fresh)
+            stamp[b.idx] = b.health_at
             faults = st.faults
             for k in b.slots:
                 bits = faults[k]._value_

@@ -8,7 +8,8 @@ servo at exactly the shutdown temperature is disabled, just below it is not (see
 :170; configuration.md "at ``shutdown`` the joint is disabled"); a supply read at exactly
 ``shutdown_above`` e-stops the rig as one over it does (seed 27: :305); a host stall on a
 second bus is one when the first bus is healthy (:237); the health reading that showed an
-input-voltage error is not one taken since the wait began (:361; xfail: a re-based stamp moves).
+input-voltage error is not one taken since the wait began (:361; until this test, a re-based
+stamp moved forward: fixed in daemon/bus_io.py).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -302,13 +303,6 @@ def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before
     assert bus.reboots == [sid]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bus_io.gather_status re-bases a health stamp onto the loop clock at each read "
-    "(t_read - (st.time - health_stamp)); the same old reading's loop stamp moves by the "
-    "difference of the reads' durations (+1.2 ms here), so the reading that showed the error "
-    "counts as one taken since the wait began (loop_faults.py:361) and the servo is rebooted",
-)
 def test_the_health_reading_that_showed_the_input_voltage_error_is_not_one_since(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -318,7 +312,8 @@ def test_the_health_reading_that_showed_the_input_voltage_error_is_not_one_since
     Oracle: docs/operations.md — it waits "until the servo answers with a health reading
     taken since"; the reading that showed the error is not taken since.
     """
-    # written for seed 27: loop_faults.py:361 '>' -> '>=' (not killed: see the xfail reason)
+    # written for seed 27: loop_faults.py:361 '>' -> '>=' (killed once bus_io gave a reading
+    # its loop time once)
     monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
     run = start("luxo")
     bus = run.buses["main"]
