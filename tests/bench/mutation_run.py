@@ -199,6 +199,23 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("daemon/loop_faults.py", 332, "if bits <= 0:"): (
         "bits is an unsigned register value: <= 0 is == 0"
     ),
+    # Seed 27 (6a95a47), wave-2 helpers' triage:
+    ("drivers/wire.py", 304, "len(packet) << 6"): (
+        "a successful rxPacket returns exactly Length + 4 bytes: min's second term never "
+        "decides (as wire.py:722)"
+    ),
+    ("drivers/wire.py", 733, "tx = [ 1] * 10"): (
+        "the 2.0 ping buffer: the SDK's txPacket writes the header (0-3) and the CRC (8-9), the "
+        "wire bytes 4-7; addStuffing reads only the Length and the body"
+    ),
+    ("daemon/loop_faults.py", 504, "= -1.0"): (
+        "a dead store: nothing reads ref_v/ref_a later in the tick, the next tick's motion "
+        "stage fills both with 0 first, and every start path refuses the joint meanwhile "
+        "(nonfinite_open stays set until the next write guard)"
+    ),
+    ("daemon/loop_shutdown.py", 106, "s.status <= JointStatus.OK"): (
+        "status holds only JointStatus members, 0..5, and OK is 0: <= 0 selects what == 0 does"
+    ),
     ("drivers/bus_tick.py", 128, "self._when = [ 1.0] * n"): (
         "the initial request time is never read: _when[i] is read only while _late[i], which "
         "_answered_late sets in the same call that writes _when[i] (seed 26, 26a655b; helper "
