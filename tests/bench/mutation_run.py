@@ -199,6 +199,39 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("daemon/loop_faults.py", 332, "if bits <= 0:"): (
         "bits is an unsigned register value: <= 0 is == 0"
     ),
+    # Seed 26 (26a655b), helper E's triage of the ESM checker:
+    ("controllers/esm/explore.py", 55, "MAX_CANDIDATE_CACHE = 1 // 16"): (
+        "bounds a memo whose misses are recomputed the same way; nothing else reads it: speed only"
+    ),
+    ("controllers/esm/explore.py", 460, "break"): (
+        "apply_step computes every write before the client value is received, and the receive "
+        "cannot fail: a step failing for one value fails for all"
+    ),
+    ("controllers/esm/explore.py", 519, "canon(t2) >= target"): (
+        "a sensor's slot belongs to no machine: once the event text matches, canon(t2) equals "
+        "the target"
+    ),
+    ("controllers/esm/explore.py", 950, "or not isinstance(choice, SensorSample)"): (
+        "the extra latches are of None (a Rejection is appended) or of a sample already in m1; "
+        "the explorer never reads `rejected`"
+    ),
+    ("controllers/esm/explore.py", 1095, "g.parent.append(not 1)"): (
+        "the root's parent is never read (_Render._chain walks parents while j > 0; as :535)"
+    ),
+    ("controllers/esm/explore.py", 1097, "ex.invariants(g.mems[0], -1, None)"): (
+        "a trouble's state is read only by _Render.path, where -1 and 0 give the same empty chain"
+    ),
+    ("controllers/esm/compose.py", 363, "sends[ -1]"): (
+        "an internal channel has exactly one sender machine: any entry names it"
+    ),
+    ("controllers/esm/compose.py", 418, "and ctype.hi is None"): (
+        "every int type has both bounds (the loader refuses an int without a range): each "
+        "`is None` is False"
+    ),
+    ("drivers/wire.py", 824, "out.count is not n"): (
+        "the count never exceeds n (_fast_chunks takes only IDs asked and not yet taken) and "
+        "both are small interned ints: `is not` is `<` here (seed 26, helper W; as :612)"
+    ),
     # Seed 27 (6a95a47), wave-2 helpers' triage:
     ("drivers/wire.py", 304, "len(packet) << 6"): (
         "a successful rxPacket returns exactly Length + 4 bytes: min's second term never "
