@@ -261,6 +261,20 @@ class _AlertingBus(IdealServoBus):
                 out.hardware_error[k] = self.hardware_error.get(sid, 0)
 
 
+def alerting_luxo(monkeypatch: pytest.MonkeyPatch) -> tuple[Running, _AlertingBus, int, int]:
+    """luxo on ideal buses with the drivers' alert path (:class:`_AlertingBus`), run 0.3 s
+    (every servo's supply read at 5 V); with the bus, its second servo's ID and that servo's
+    joint index in the loop."""
+    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
+    run = start("luxo")
+    bus = run.buses["main"]
+    assert isinstance(bus, _AlertingBus)
+    sid = bus.ids[1]
+    i = int(run.loop.buses.joint_indices("main")[1])
+    run.run_for(0.3)
+    return run, bus, sid, i
+
+
 def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -271,14 +285,8 @@ def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before
     # re-armed the joint, which then met the error again outside the wait): still no reading
     # since, so still no reboot.  Once a health reading arrives (5 V: inside 3.5-6.2 V) it is
     # rebooted, once.
-    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
-    run = start("luxo")
-    bus = run.buses["main"]
-    assert isinstance(bus, _AlertingBus)
-    sid = bus.ids[1]
-    i = int(run.loop.buses.joint_indices("main")[1])
+    run, bus, sid, i = alerting_luxo(monkeypatch)
     state = run.loop.state
-    run.run_for(0.3)
     bus.health_lost.add(sid)
     bus.raise_error(sid, INPUT_VOLTAGE)  # a dip shorter than a health period: 5 V read again
     run.step(2)
@@ -314,14 +322,8 @@ def test_the_health_reading_that_showed_the_input_voltage_error_is_not_one_since
     """
     # written for seed 27: loop_faults.py:361 '>' -> '>=' (killed once bus_io gave a reading
     # its loop time once)
-    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)
-    run = start("luxo")
-    bus = run.buses["main"]
-    assert isinstance(bus, _AlertingBus)
-    sid = bus.ids[1]
-    i = int(run.loop.buses.joint_indices("main")[1])
+    run, bus, sid, i = alerting_luxo(monkeypatch)
     state = run.loop.state
-    run.run_for(0.3)
     health_ticks = []  # the ticks whose reading is a health reading (stamped at the tick)
     for k in range(200):
         run.step(1)

@@ -96,6 +96,25 @@ def servo_of(run: Running, joint: str) -> tuple[int, int, int]:
     return run.loop.state.names.index(joint), run.buses["main"].ids.index(sid), sid
 
 
+def counting_reboots(
+    sim: SimRig, buses: dict[str, tuple[int, ...]] | None = None
+) -> tuple[dict[int, list[float]], Callable[[ControlLoop], None]]:
+    """The simulated servos' own reboot times per servo ID (``buses``: the IDs on each bus,
+    luxo's four on ``main`` by default) — the servos are the oracle of what reached them — and
+    the hook an ``on_tick`` calls first: it starts the count at tick 1 (the lines exist once
+    the runner has opened the buses)."""
+    on = buses or {"main": IDS}
+    reboots: dict[int, list[float]] = {i: [] for ids in on.values() for i in ids}
+
+    def count(loop: ControlLoop) -> None:
+        if loop.state.tick_count == 1:
+            for bus, ids in on.items():
+                for i in ids:
+                    count_reboots(sim.lines[bus].servo(i), reboots[i])
+
+    return reboots, count
+
+
 def test_a_stale_fault_stays_open_while_its_servo_stays_silent() -> None:
     run = start("luxo")
     run.run_for(0.2)
@@ -134,14 +153,12 @@ def test_a_stall_again_before_the_re_arm_clears_the_trips_again_and_re_arms_afte
     second = first + round(gap * rate)
     sim = SimRig(rig, START)
     stop = StopFlag()
-    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    reboots, count = counting_reboots(sim)
     rebooting_at_second: list[bool] = []
 
     def on_tick(loop: ControlLoop, service: LoopService) -> None:
         s = loop.state
-        if s.tick_count == 1:
-            for i in IDS:
-                count_reboots(sim.lines["main"].servo(i), reboots[i])
+        count(loop)
         if s.tick_count in (first, second):
             if s.tick_count == second:  # still held from the first stall, not re-armed yet
                 rebooting_at_second.extend(s.status == JointStatus.REBOOTING)
@@ -462,14 +479,12 @@ def test_a_cable_pulled_while_a_second_host_stall_is_cleared_is_a_lost_port_reop
 
     sim.make_bus = keep  # type: ignore[method-assign]
     stop = StopFlag()
-    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    reboots, count = counting_reboots(sim)
 
     def on_tick(loop: ControlLoop, service: LoopService) -> None:
         s = loop.state
         line = sim.lines["main"]
-        if s.tick_count == 1:
-            for i in IDS:
-                count_reboots(line.servo(i), reboots[i])
+        count(loop)
         if s.tick_count == second:
             bus = made["main"]
             real = bus.set_bus_watchdog
@@ -598,15 +613,13 @@ def test_a_host_stall_during_one_servos_reboot_reports_what_was_done() -> None:
     rig = dataclasses.replace(rig, safety=dataclasses.replace(rig.safety, reboot_settle=0.5))
     sim = SimRig(rig, START)
     stop = StopFlag()
-    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    reboots, count = counting_reboots(sim)
     froze: list[int] = []
 
     def on_tick(loop: ControlLoop, service: LoopService) -> None:
         s = loop.state
         line = sim.lines["main"]
-        if s.tick_count == 1:
-            for i in IDS:
-                count_reboots(line.servo(i), reboots[i])
+        count(loop)
         if s.tick_count == 300:
             line.servo(3).firmware.force_watchdog_trip()  # the elbow's servo, alone
         if not froze and np.any(s.status == JointStatus.REBOOTING):
@@ -724,15 +737,12 @@ def test_a_host_stall_on_buses_of_two_servos_clears_their_trips_without_a_reboot
     assert rig.watchdog.bus_watchdog < 0.15
     sim = SimRig(rig, START)
     stop = StopFlag()
-    reboots: dict[int, list[float]] = {i: [] for i in IDS}
+    reboots, count = counting_reboots(sim, {"main": (1, 2), "second": (3, 4)})
     end: list[int] = []
 
     def on_tick(loop: ControlLoop, service: LoopService) -> None:
         s = loop.state
-        if s.tick_count == 1:
-            for bus, ids in (("main", (1, 2)), ("second", (3, 4))):
-                for i in ids:
-                    count_reboots(sim.lines[bus].servo(i), reboots[i])
+        count(loop)
         if s.tick_count == 300:
             sim.clock.advance(0.15)  # the host froze (> luxo's watchdog.bus_watchdog 0.1 s)
         if s.tick_count == 300 + round(1.5 * rig.loop.rate):

@@ -59,6 +59,18 @@ def armed(run: Running) -> LoopState:
     return s
 
 
+def logged(run: Running) -> list[tuple[int, str, dict[str, object]]]:
+    """The loop's events from now on, as (tick, kind, data)."""
+    log: list[tuple[int, str, dict[str, object]]] = []
+
+    def keep(tick: int, t: float, kind: str, data: object) -> int:
+        log.append((tick, kind, dict(data)))  # type: ignore[call-overload]
+        return 0
+
+    run.loop.log_event = keep
+    return log
+
+
 @pytest.mark.parametrize("ramp", [0.5, 0.1, 0.0123])
 def test_the_feedforward_fades_in_linearly_over_the_ramp(ramp: float) -> None:
     run = with_feedforward(ramp)
@@ -192,13 +204,7 @@ def test_a_second_shutdown_during_the_park_changes_nothing() -> None:
     # seed 26 (fast-set gap): loop_shutdown.py:54-55, a request while parking returns
     run = start(load("luxo"))
     run.run_for(0.1)
-    log: list[tuple[int, str, dict[str, object]]] = []
-
-    def keep(tick: int, t: float, kind: str, data: object) -> int:
-        log.append((tick, kind, dict(data)))  # type: ignore[call-overload]
-        return 0
-
-    run.loop.log_event = keep
+    log = logged(run)
     s = run.loop.state
     first = run.send(Shutdown())
     assert first.accepted
@@ -243,13 +249,7 @@ def test_a_park_longer_than_the_shutdown_timeout_ends_in_torque_off_at_the_timeo
     assert run.clock.now() < 1.0
     run.scheduler = TickScheduler(rig.loop.period, run.clock.now, run.clock.advance_to, 1.0)
     run.run_for(0.2)
-    log: list[tuple[int, str, dict[str, object]]] = []
-
-    def keep(tick: int, t: float, kind: str, data: object) -> int:
-        log.append((tick, kind, dict(data)))  # type: ignore[call-overload]
-        return 0
-
-    run.loop.log_event = keep
+    log = logged(run)
     asked = run.loop.state.tick_count
     assert run.send(Shutdown()).accepted
     run.run_for(1.0)
