@@ -316,6 +316,20 @@ class Wire:
         self._where: list[int] = [-1] * 256  # ID → its turn in the group read under way
 
     # -- helpers -----------------------------------------------------------------------------
+    _PACKET_MAX: int  # the SDK's packet buffer [B] (TXPACKET_MAX_LEN = RXPACKET_MAX_LEN)
+    _ADDRESS_MAX: int  # the highest control-table address the protocol's address field holds
+
+    def _check_span(self, servo_id: int, address: int, n: int, overhead: int) -> None:
+        """Refuse what the protocol cannot address or the SDK cannot frame (``overhead``: the
+        packet's bytes besides the ``n`` data bytes)."""
+        most = self._PACKET_MAX - overhead
+        if not (0 <= address <= self._ADDRESS_MAX and 0 <= n <= most):
+            raise UnsupportedOperation(
+                f"{self.protocol.value} addresses 0..{self._ADDRESS_MAX} and carries at most "
+                f"{most} B in one packet (got {address}, {n} B)",
+                bus=self.name, servo_id=servo_id,
+            )  # fmt: skip
+
     def suspect(self) -> None:
         """A reply to the transaction that just ended may still be on its way (it failed, or
         it was retried and the failed attempt's answer has not been seen): the next read or
@@ -749,17 +763,7 @@ class Dxl2Wire(Wire):
     # dynamixel_sdk's Protocol 2.0 packet buffers: TXPACKET_MAX_LEN = RXPACKET_MAX_LEN = 1024 B
     # (before byte stuffing); a READ's reply is 11 + n bytes, a WRITE's packet 12 + n.
     _PACKET_MAX = 1024
-
-    def _check_span(self, servo_id: int, address: int, n: int, overhead: int) -> None:
-        """Refuse what Protocol 2.0 cannot address (two address bytes) or the SDK cannot
-        frame (``overhead``: the packet's bytes besides the ``n`` data bytes)."""
-        most = self._PACKET_MAX - overhead
-        if not (0 <= address <= 0xFFFF and 0 <= n <= most):
-            raise UnsupportedOperation(
-                f"{self.protocol.value} addresses 0..65535 and carries at most {most} B in one "
-                f"packet (got {address}, {n} B)",
-                bus=self.name, servo_id=servo_id,
-            )  # fmt: skip
+    _ADDRESS_MAX = 0xFFFF  # two address bytes
 
     def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
         self._check_span(servo_id, address, length, 11)  # the reply: header … ERR … CRC
@@ -905,27 +909,17 @@ class _OneByteFamilyWire(Wire):
     # RXPACKET_MAX_LEN = 250 B), tighter than the one-byte Length field: a READ's reply is
     # 6 + n bytes, a WRITE's packet 7 + n.
     _PACKET_MAX = 250
-
-    def _check_address(self, servo_id: int, address: int, n: int, overhead: int) -> None:
-        """Refuse what the protocol cannot address or the SDK cannot frame (``overhead``: the
-        packet's bytes besides the ``n`` data bytes)."""
-        most = self._PACKET_MAX - overhead
-        if not (0 <= address <= 0xFF and 0 <= n <= most):
-            raise UnsupportedOperation(
-                f"{self.protocol.value} addresses 0..255 and carries at most {most} B in one "
-                f"packet (got {address}, {n} B)",
-                bus=self.name, servo_id=servo_id,
-            )  # fmt: skip
+    _ADDRESS_MAX = 0xFF  # one address byte
 
     def _read_packet(self, servo_id: int, address: int, length: int) -> list[int]:
-        self._check_address(servo_id, address, length, 6)  # the reply: FF FF ID LEN ERR … CHK
+        self._check_span(servo_id, address, length, 6)  # the reply: FF FF ID LEN ERR … CHK
         tx = [0] * 8
         tx[2], tx[3], tx[4], tx[5], tx[6] = servo_id, 4, 2, address, length  # INST_READ
         return tx
 
     def _write_packet(self, servo_id: int, address: int, data: bytes) -> list[int]:
         n = len(data)
-        self._check_address(servo_id, address, n, 7)  # FF FF ID LEN INST ADDR … CHK
+        self._check_span(servo_id, address, n, 7)  # FF FF ID LEN INST ADDR … CHK
         tx = [0] * (n + 7)
         tx[2], tx[3], tx[4], tx[5] = servo_id, n + 3, 3, address  # INST_WRITE
         tx[6 : 6 + n] = data
