@@ -25,7 +25,9 @@ register, read once (:618-626); a tripped Bus Watchdog (0xFF) is reported by the
 read, and only for the servo that tripped (:436).  Seed 26: an STS's current takes the
 direction of Present Load down to one unit (0.1 %) either way (:364).  Read ahead of seed 27
 (lines the fast set never ran): a state read or goal write before start-up is refused and
-sends nothing (:154, :522).
+sends nothing (:154, :522).  Seed 27: a servo's velocity is its Present Velocity at its
+model's unit — an X servo's 0.229 rev/min, an STS's steps per second with the direction in bit
+15 (:358); goal currents of the wrong shape are refused, fewer as well as more (:528).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -40,6 +42,7 @@ from __future__ import annotations
 
 import gc
 import math
+import re
 import sys
 import tracemalloc
 from dataclasses import replace
@@ -874,3 +877,66 @@ def test_a_tick_before_start_up_is_refused_and_sends_nothing() -> None:
     assert rig.packets() == sent
     assert rig.bus.stats.ticks == 0
     assert rig.bus.stats.writes == 0
+
+
+X_VELOCITY_UNIT = 0.0239691227  # [rad/s] a Present Velocity unit: 0.229 rev/min (PROTOCOL.md §3.5)
+STS_VELOCITY_SIGN = 1 << 15  # STS Present Velocity: steps/s, direction in bit 15 (sign-magnitude)
+
+
+def test_present_velocity_is_read_in_radians_per_second_at_the_models_unit() -> None:
+    """Two XL330s driven towards goals on either side: each one's velocity is its Present
+    Velocity register (signed, two's complement, e-Manual 128) × 0.229 rev/min; the two
+    are non-zero and of opposite signs."""
+    # seed 27: bus_tick.py:358 'vel * ctx.v_per_raw[i]' -> 'vel / ctx.v_per_raw[i]'
+    rig = build_rig("XL330-M288", 2, positions=[0.0, 0.0])
+    rig.bus.enable_torque()
+    for _ in range(30):
+        rig.bus.read_state()
+        rig.bus.write_commands(np.array([1.0, -1.0]))
+        rig.sim.step(0.005)
+    state = rig.bus.read_state()
+    raw = [rig.sim.servo(k).table.get("Present Velocity") for k in (1, 2)]
+    assert raw[0] != 0
+    assert (raw[0] > 0) != (raw[1] > 0)
+    for k in (0, 1):
+        assert state.velocity[k] == pytest.approx(raw[k] * X_VELOCITY_UNIT, rel=1e-9), k
+
+
+@pytest.mark.parametrize(("raw", "steps"), [(300, 300), (STS_VELOCITY_SIGN | 300, -300),
+                                            (1, 1), (STS_VELOCITY_SIGN | 1, -1)])  # fmt: skip
+def test_an_sts_velocity_is_its_steps_per_second_with_the_direction_of_bit_15(
+    raw: int, steps: int
+) -> None:
+    """STS Present Velocity (58): steps per second — 4096 steps a turn — with the direction
+    in bit 15 (Feetech memory table; sign-magnitude, as Feetech's SDK decodes it)."""
+    # seed 27: bus_tick.py:358 (the velocity's unit), bus_core.py:121-124 (sign-magnitude)
+    rig = build_rig("STS3215", 1, positions=[0.0])
+    _sts_reads(rig, {"Present_Velocity": raw})
+    state = rig.bus.read_state()
+    assert state.velocity[0] == pytest.approx(steps * FOUR_K, rel=1e-12)
+
+
+@pytest.mark.parametrize("mode", [CommandMode.POSITION, CommandMode.CURRENT_BASED_POSITION])
+@pytest.mark.parametrize("current", [[math.nan], [0.1], [], [0.1, 0.1, 0.1], [[0.1, 0.1]]])
+def test_goal_currents_of_the_wrong_shape_are_refused_and_nothing_is_sent(
+    mode: CommandMode, current: list[float] | list[list[float]]
+) -> None:
+    """write_commands takes one goal current per servo (a 1-D array of the bus's length):
+    fewer, more or a 2-D array is refused naming the length wanted and the shape given —
+    even all NaN ("none given") in position mode — before anything is sent."""
+    # seed 27: bus_tick.py:528 'cur.shape[0] != n' -> 'cur.shape[0] > n'
+    rig = build_rig("XL330-M288", 2, servo_kwargs={"mode": mode})
+    rig.bus.enable_torque()
+    goals = [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)]
+    sent = rig.packets()
+    shape = np.asarray(current, dtype=np.float64).shape
+    with pytest.raises(ValueError, match=rf"^bus sim: current must have 2 entries "
+                                         rf"\(got {re.escape(str(shape))}\)$"):  # fmt: skip
+        rig.bus.write_commands([0.1, 0.2], current=current)
+    assert rig.packets() == sent
+    assert [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)] == goals
+    rig.bus.write_commands([0.1, 0.2], current=[math.nan, math.nan])  # the right shape: taken
+    assert [rig.sim.servo(k).table.get("Goal Position") for k in (1, 2)] == [
+        2048 + round(0.1 / FOUR_K),
+        2048 + round(0.2 / FOUR_K),
+    ]
