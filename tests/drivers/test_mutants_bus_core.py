@@ -13,6 +13,8 @@ the position stiffness at the joint (the P gain read, gear², the override, inf 
 position modes).  Seed 26: a servo gets 2 s to answer after its reboot (bus_core.py:72).
 Read ahead of seed 27 (lines the fast set never ran): a ping returns the asked servo's answer
 (:333); an AX-12A, without a P gain, has an unknown (inf) stiffness and nothing is read (:401).
+Seed 27: a Feetech servo of the other series (its Model Number in the other byte order) is
+named by its model at start-up, not as a number (:359).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
@@ -44,7 +46,7 @@ from motiond.drivers import (
     ServoRejected,
 )
 from motiond.sim_backend import Fault as SimFault
-from motiond.sim_backend import FaultKind
+from motiond.sim_backend import FaultInjector, FaultKind, ServoSpec, SimulatedBus, VirtualClock
 
 from .conftest import build_rig
 
@@ -345,3 +347,30 @@ def test_an_ax12a_has_no_p_gain_so_its_position_stiffness_is_unknown() -> None:
     sent = rig.packets()
     assert rig.bus.position_stiffness(1) == math.inf
     assert rig.packets() == sent
+
+
+@pytest.mark.parametrize(("configured", "number", "simulated", "found"),
+                         [("STS3215", 777, "sts3215", None), ("STS3215", 777, "scs0009", "SCS0009"),
+                          ("SCS0009", 1284, "sts3215", "STS3215")])  # fmt: skip
+def test_a_feetech_servo_of_the_other_byte_order_is_named_by_its_model(
+    configured: str, number: int, simulated: str, found: str | None
+) -> None:
+    """Feetech's Model Number (3) is little-endian on an STS and big-endian on an SCS
+    (PROTOCOL.md §4): read in the configured model's byte order, the other series' number is
+    no model at all — start-up still names the servo found by its model (its number read the
+    other way), not as a bare number, so the message says which config line to fix."""
+    # seed 27: bus_core.py:359 'for alt in family.other_model_numbers(...)' -> 'for alt in []'
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, simulated)], clock=clock, faults=FaultInjector())
+    cfg = BusConfig(port="sim", protocol=Protocol.FEETECH,
+                    servos=(ServoConfig(1, configured, joint="j1"),))  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    if found is None:
+        bus.configure()  # the configured model: taken
+        return
+    said = (rf"^bus sim, servo ID 1: expected {configured} \(model number {number}\) for j1, "
+            rf"found {found}; fix the config or the servo's ID$")  # fmt: skip
+    with pytest.raises(ModelMismatch, match=said) as err:
+        bus.configure()
+    assert (err.value.expected, err.value.found) == (configured, found)
