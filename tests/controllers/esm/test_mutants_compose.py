@@ -787,3 +787,57 @@ def test_an_enum_is_received_into_an_enum_with_more_values(mode: str) -> None:
         """
     )
     assert reached(network, mode)
+
+
+# --- the seed-27 survivors of compose.py (wave 3) -------------------------------------------
+
+
+@pytest.mark.parametrize(("low", "high"), [(1, 2), (-1, 0), (-3, -2)])
+def test_of_two_explicit_priorities_the_higher_fires_first(low: int, high: int) -> None:
+    """ESM.md "One tick": the round fires the first enabled step in a fixed order, higher
+    explicit priority first — any two integers, not only 0 against the rest.  A -> B
+    (priority ``low``, declared first) and A -> C (``high``) are both enabled in A: the
+    engine's first tick takes A -> C."""
+    # seed 27: compose.py:321 -step["priority"] -> not step["priority"] (1 and 2 both
+    # "not" to False: declaration order decides; -1 sorts after 0)
+    network = net(
+        f"""
+        machines:
+          m:
+            states: [A, B, C]
+            transitions:
+              - {{from: A, to: B, priority: {low}}}
+              - {{from: A, to: C, priority: {high}}}
+              - "B -> B"
+              - "C -> C"
+        """
+    )
+    from_a = [s.label for s in network.steps if s.label.startswith("m A->")]
+    assert from_a == ["m A->C", "m A->B"]
+    assert Engine(network).step().snapshot.states["m"] == "C"
+
+
+def test_a_rendezvous_fires_with_the_higher_priority_of_its_two_sides() -> None:
+    """ESM.md "One tick": a step's priority is the highest of its members' (a rendezvous
+    is one step of two transitions).  In a's A both A -> B (priority 1, alone) and the
+    rendezvous A -> C with b's P -> Q (b's side has priority 2) are enabled: the engine's
+    first tick fires the rendezvous, a reaches C and b Q."""
+    network = net(
+        """
+        machines:
+          a:
+            states: [A, B, C]
+            transitions:
+              - {from: A, to: B, priority: 1}
+              - "A -> C: c!go"
+              - "B -> B"
+              - "C -> C"
+          b:
+            states: [P, Q]
+            transitions:
+              - {from: P, to: Q, do: "c?go", priority: 2}
+              - "Q -> Q"
+        """
+    )
+    states = Engine(network).step().snapshot.states
+    assert (states["a"], states["b"]) == ("C", "Q")

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import sys
 import textwrap
+from typing import cast
 
 import pytest
 
@@ -40,6 +41,7 @@ from motiond.controllers.esm.explore import (
     EDGE_BYTES,
     STATE_BYTES,
     AnyExplorer,
+    AnyState,
     EngineExplorer,
     SearchBudget,
     _size,
@@ -1242,3 +1244,83 @@ def test_a_reduced_trace_is_replayed_through_the_step_whose_result_is_the_edges(
     assert sorted((f.kind, f.subject) for f in reduced.errors) == sorted(
         (f.kind, f.subject) for f in full.errors
     )
+
+
+# --- the seed-27 survivors of explore.py (wave 3) -------------------------------------------
+
+
+QUIET_TAKES_MORE = """
+    inputs: {client: [a, b]}
+    machines:
+      m:
+        states: [A, B, C, D, X]
+        final: [C, D, X]
+        transitions: ["A -> X on a", "A -> B", "B -> D on b", "B -> X on a", "B -> C"]
+    never: ["m == D"]
+    """
+"""With nothing arriving the round from A runs A -> B -> C; A takes a, B both a and b."""
+
+
+def test_an_input_only_a_later_state_of_the_quiet_round_takes_is_a_round_of_its_own() -> None:
+    """docs/global-control.md §8: an input that some state the quiet round passes through
+    could take is a round of its own — also when that state takes everything an earlier
+    one does and more.  From A (takes a) the quiet round passes through B (takes a and b):
+    b arriving at tick 1 leads A -> B -> D.  By hand: 4 states (A; C; X by a; D by b)."""
+    # seed 27: explore.py:994 `not more <= takes` -> `not more >= takes` (B's {a, b}, a
+    # superset of A's {a}, no longer merged: b taken for an input nobody takes)
+    finding = violation(QUIET_TAKES_MORE, "engine")
+    assert [(x.tick, x.event, x.states) for x in finding.counterexample] == [
+        (1, "client event b", "m=D")
+    ]
+    g = explore(EngineExplorer(net(QUIET_TAKES_MORE), compiled=False), 100)
+    assert sorted(k[0] for k in g.keys) == [("A",), ("C",), ("D",), ("X",)]  # type: ignore[index]
+
+
+REPLAYED = """
+    inputs: {client: [go, {speed: "int 0..3"}], sensors: {bump: bool}}
+    machines:
+      m:
+        states: [A, B, C, D]
+        vars: {x: "int 0..3"}
+        transitions:
+          - {from: A, to: B, priority: 1}
+          - "A -> B on go"
+          - "A -> C: speed?x"
+          - "C -> D when x + 1 > 2: motion.play(wave)"
+          - "D -> A on finished(wave)"
+          - "B -> A when bump"
+    """
+"""From A two steps reach B — A -> B first (priority 1, no event), then on go; A -> C takes
+each speed (x is read in a sum, so all four values are tried); bump is a sensor."""
+
+
+def test_the_real_step_behind_each_edge_of_an_unreduced_graph_is_the_edge_itself() -> None:
+    """docs/global-control.md (symmetry): a reduced trace is replayed by finding, from the
+    real state, the step with the edge's event whose result is the edge's target.  Without
+    symmetry the canonical state is the real one, so for every edge of the full graph the
+    step found is the edge's own: its event, its fired step, 0 ticks (the untimed search
+    counts none) and the same target and running motions.  A -> B with no event comes before
+    A -> B on go, whose edge must still be found as the go step; each speed value is its own
+    edge, and a sensor change one with no step."""
+    # seed 27: explore.py:499 `ev != event` -> `ev > event` (the earlier A -> B, event "",
+    # taken for the go edge), :500 continue -> break (speed = 1..3 never tried after 0),
+    # :509 `(0, ev, ...)` -> `(-1, ev, ...)`
+    ex = AnyExplorer(net(REPLAYED))
+    g = explore(ex, 1000)
+    assert g.exhaustive
+    events: set[str] = set()
+    keys = cast(list[AnyState], g.keys)
+    for i, key in enumerate(keys):
+        for j, edge in g.succ[i]:
+            target, running = keys[j]
+            assert ex.real_successor(key, edge, target, running) == (edge, keys[j])
+            assert ex.real_successor(key, edge, target, None) == (edge, keys[j])
+            events.add(edge[1])
+    assert events == {
+        "",
+        "client event go",
+        *(f"client event speed = {v}" for v in range(4)),
+        "finished(wave)",
+        "sensor bump = True",
+        "sensor bump = False",
+    }
