@@ -397,6 +397,18 @@ def refused(text: str) -> ConfigError:
     return info.value
 
 
+def _one_machine_using_twice(action: str, head: str = "", vars_: str = "") -> str:
+    """One machine a whose A -> B and B -> C both do ``action`` (then C -> C), after the
+    top-level ``head`` line and with a ``vars:`` line when given: the refusal must be at the
+    first of the two (line 6 with neither line; one more with each)."""
+    top = f"\n{head}\n" if head else "\n"  # a blank first line, as a triple-quoted text
+    declared = f"    vars: {vars_}\n" if vars_ else ""
+    return (
+        f"{top}machines:\n  a:\n    states: [A, B, C]\n{declared}    transitions:\n"
+        f'      - "A -> B: {action}"\n      - "B -> C: {action}"\n      - "C -> C"\n'
+    )
+
+
 @pytest.mark.parametrize(
     ("text", "line", "problem"),
     [
@@ -430,46 +442,19 @@ def refused(text: str) -> ConfigError:
             "on it",
         ),
         (  # a machine receiving on an output channel, twice: at the first receive
-            """
-            outputs: [lamp]
-            machines:
-              a:
-                states: [A, B, C]
-                vars: {v: bool}
-                transitions:
-                  - "A -> B: lamp?v"
-                  - "B -> C: lamp?v"
-                  - "C -> C"
-            """,
+            _one_machine_using_twice("lamp?v", "outputs: [lamp]", "{v: bool}"),
             8,
             "a: in 'A -> B: lamp?v': 'lamp' is an output to the environment: no machine "
             "receives on it",
         ),
         (  # a dangling send, twice: at the first
-            """
-            machines:
-              a:
-                states: [A, B, C]
-                transitions:
-                  - "A -> B: c!go"
-                  - "B -> C: c!go"
-                  - "C -> C"
-            """,
+            _one_machine_using_twice("c!go"),
             6,
             "a: in 'A -> B: c!go': dangling open channel 'c': a sends on it but no machine "
             "receives it and it is not listed under outputs:",
         ),
         (  # a dangling receive, twice: at the first
-            """
-            machines:
-              a:
-                states: [A, B, C]
-                vars: {v: bool}
-                transitions:
-                  - "A -> B: c?v"
-                  - "B -> C: c?v"
-                  - "C -> C"
-            """,
+            _one_machine_using_twice("c?v", vars_="{v: bool}"),
             7,
             "a: in 'A -> B: c?v': dangling open channel 'c': a receives on it but no machine "
             "sends on it and it is not a client input (inputs: client:)",

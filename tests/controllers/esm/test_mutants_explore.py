@@ -146,17 +146,15 @@ def test_a_sensor_step_in_a_counterexample_under_symmetry_is_replayed() -> None:
     assert len(finding.counterexample) == len(expected.counterexample)
 
 
-@pytest.mark.parametrize("stop", ["ik.stop()", "ik.stop(wave)"])
-@pytest.mark.parametrize("mode", ["any", "engine"])
-def test_an_ik_stop_leaves_a_playing_motion_running_to_its_finish(stop: str, mode: str) -> None:
-    # docs/global-control.md: ik.stop ends IK tracking (of that frame, or every frame); a
-    # motion started by motion.play is no tracking and still raises finished(wave).
+def assert_wave_finishes_after(command: str, mode: str) -> None:
+    """m plays wave, then runs ``command``, then waits for finished(wave): the check must
+    reach D (the ``never:`` state) by that finish, so ``command`` left wave running."""
     finding = violation(
         f"""
         machines:
           m:
             states: [A, B, C, D]
-            transitions: ["A -> B: motion.play(wave)", "B -> C: {stop}",
+            transitions: ["A -> B: motion.play(wave)", "B -> C: {command}",
                           "C -> D on finished(wave)", "D -> D"]
         never:
           - "m == D"
@@ -165,6 +163,14 @@ def test_an_ik_stop_leaves_a_playing_motion_running_to_its_finish(stop: str, mod
     )
     assert finding.counterexample[-1].event == "finished(wave)"
     assert finding.counterexample[-1].states == "m=D"
+
+
+@pytest.mark.parametrize("stop", ["ik.stop()", "ik.stop(wave)"])
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_an_ik_stop_leaves_a_playing_motion_running_to_its_finish(stop: str, mode: str) -> None:
+    # docs/global-control.md: ik.stop ends IK tracking (of that frame, or every frame); a
+    # motion started by motion.play is no tracking and still raises finished(wave).
+    assert_wave_finishes_after(stop, mode)
 
 
 # --- the seed-23 survivors of explore.py (issue 20 point 7) --------------------------------
@@ -1039,20 +1045,7 @@ def test_torque_commands_leave_a_playing_motion_running(command: str, mode: str)
     tracking); ``torque.off()`` / ``torque.on()`` switch the joints' torque (the daemon's
     ``_output_torque`` cancels nothing), so wave still raises finished(wave) afterwards."""
     # seed 26: explore.py:326 c.name == "motion.stop" -> >= (torque.* sorts after it)
-    finding = violation(
-        f"""
-        machines:
-          m:
-            states: [A, B, C, D]
-            transitions: ["A -> B: motion.play(wave)", "B -> C: {command}",
-                          "C -> D on finished(wave)", "D -> D"]
-        never:
-          - "m == D"
-        """,
-        mode,
-    )
-    assert finding.counterexample[-1].event == "finished(wave)"
-    assert finding.counterexample[-1].states == "m=D"
+    assert_wave_finishes_after(command, mode)
 
 
 def test_a_search_of_few_rounds_compiles_its_tick_at_its_1024th_state() -> None:
