@@ -48,22 +48,30 @@ from motiond.drivers import (
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultInjector, FaultKind, ServoSpec, SimulatedBus, VirtualClock
 
-from .conftest import build_rig
+from .conftest import Rig, build_rig
 
 PING = 0x01  # Protocol 2.0 instruction
 
 
-def test_a_scan_pings_ids_0_to_252_once_each() -> None:
-    rig = build_rig("XL330-M288", 2)
+def instruction_ids(rig: Rig, instruction: int) -> list[int]:
+    """A list that gets, from now on, the ID of each Protocol 2.0 instruction packet of
+    ``instruction`` on ``rig``'s simulated line, in order (seen by the simulator's parser;
+    shared by the tests of test_mutants_recovery)."""
     seen: list[int] = []
     dispatch = rig.sim._dispatch
 
     def spy(packet: bytes, protocol: int, t: float) -> None:
-        if packet[7] == PING:  # FF FF FD 00 ID LEN_L LEN_H INST
+        if packet[7] == instruction:  # FF FF FD 00 ID LEN_L LEN_H INST
             seen.append(packet[4])
         dispatch(packet, protocol, t)
 
     rig.sim._dispatch = spy  # type: ignore[method-assign]
+    return seen
+
+
+def test_a_scan_pings_ids_0_to_252_once_each() -> None:
+    rig = build_rig("XL330-M288", 2)
+    seen = instruction_ids(rig, PING)
     found = rig.bus.scan()
     assert sorted(r.servo_id for r in found) == [1, 2]
     assert seen == list(range(253))

@@ -36,6 +36,8 @@ from motiond.sim_backend import FaultKind
 
 from .conftest import Rig, build_rig
 from .test_ax_recovery import _loaded_ax
+from .test_mutants_bus_core import instruction_ids
+from .test_mutants_tick import loop_ticks
 
 WRITE, TORQUE_ENABLE, TORQUE_LIMIT = 0x03, 24, 34
 REBOOT = 0x08  # Protocol 2.0 instruction (e-Manual)
@@ -326,10 +328,7 @@ def test_a_reboot_clears_a_hardware_fault_only_at_a_health_reading_taken_after_i
     rig.bus.reboot(2)
     rebooted = rig.clock.now()
     booting = 0
-    for _ in range(200):
-        state = rig.bus.read_state()
-        rig.bus.write_commands(state.position)
-        rig.sim.step(0.01)
+    for state in loop_ticks(rig, 200, 0.01):
         if state.health_stamp[1] > rebooted:
             break
         booting += 1
@@ -371,15 +370,7 @@ def test_a_servo_whose_hardware_error_persists_after_its_reboot_is_not_recovered
     sim.firmware.temperature = 95.0  # above its Temperature Limit (EEPROM)
     rig.sim.step(0.05)  # the servo shuts down
     assert int(sim.table.get("Hardware Error Status")) == 0x04
-    reboots: list[int] = []
-    dispatch = rig.sim._dispatch
-
-    def spy(packet: bytes, protocol: int, t: float) -> None:
-        if packet[7] == REBOOT:  # FF FF FD 00 ID LEN_L LEN_H INST
-            reboots.append(packet[4])
-        dispatch(packet, protocol, t)
-
-    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    reboots = instruction_ids(rig, REBOOT)
     assert rig.bus.recover(1) is False
     assert reboots == [1, 1, 1]  # every one of reboot_attempts tried: the cause may clear
     err = rig.bus.recovery_error

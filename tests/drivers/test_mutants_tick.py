@@ -45,6 +45,7 @@ import math
 import re
 import sys
 import tracemalloc
+from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
@@ -63,6 +64,17 @@ from .conftest import Rig, build_rig
 SCS_STEP = math.radians(300.0) / 1024  # [rad] one SCS0009 count (PROTOCOL.md §4.4)
 SCS_CENTRE = 512  # [counts] the joint's zero (the pot's mid-travel)
 FOUR_K = 2 * math.pi / 4096  # [rad] one count of a 4096-count encoder (PROTOCOL.md §3)
+
+
+def loop_ticks(rig: Rig, ticks: int, dt: float) -> Iterator[BusState]:
+    """Up to ``ticks`` ticks of a control loop holding where the servos are: read the state,
+    write its positions back as goals, step the simulator ``dt`` [s]; yields each tick's
+    state (shared by the tests of test_mutants_recovery)."""
+    for _ in range(ticks):
+        state = rig.bus.read_state()
+        rig.bus.write_commands(state.position)
+        rig.sim.step(dt)
+        yield state
 
 
 @pytest.mark.parametrize("goal", [[-0.5, 0.3], [0.0, 0.7], [0.002, -0.9]])
@@ -625,10 +637,7 @@ def test_a_restore_that_fails_midway_starts_again_from_the_top_and_the_read_stan
 
     rig.sim._dispatch = spy  # type: ignore[method-assign]
     rig.sim.faults = _SpoiledWriteReplies(2, how, skip=1, count=count)  # its second write
-    for _ in range(60):
-        state = rig.bus.read_state()
-        rig.bus.write_commands(state.position)
-        rig.sim.step(0.002)
+    for state in loop_ticks(rig, 60, 0.002):
         if state.health_stamp[1] > booted:
             break
     assert state.health_stamp[1] > booted  # restored: its health read again
