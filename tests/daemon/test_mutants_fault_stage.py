@@ -275,6 +275,31 @@ def alerting_luxo(monkeypatch: pytest.MonkeyPatch) -> tuple[Running, _AlertingBu
     return run, bus, sid, i
 
 
+def latched_on_a_health_reading(run: Running, bus: _AlertingBus, sid: int, i: int) -> None:
+    """Servo ``sid`` (joint ``i``) latches its input-voltage error just before a health read:
+    the loop sees it first with that health reading (stamped at its tick), and every health
+    reply of the servo after it is lost (its state replies still arrive)."""
+    state = run.loop.state
+    health_ticks = []  # the ticks whose reading is a health reading (stamped at the tick)
+    for k in range(200):
+        run.step(1)
+        if state.status_stamp[i] == state.time:
+            health_ticks.append(k)
+        if len(health_ticks) == 2:
+            break
+    run.step(health_ticks[1] - health_ticks[0] - 1)
+    read = bus._read
+
+    def health_lost_after_the_error(out: BusState | None, health: bool | None) -> None:
+        read(out, health)
+        if bus.hardware_error.get(sid):
+            bus.health_lost.add(sid)  # this reading arrived; none after it does
+
+    bus._read = health_lost_after_the_error  # type: ignore[method-assign]
+    bus.raise_error(sid, INPUT_VOLTAGE)  # seen first with the next tick's health reading
+    run.step(1)
+
+
 def test_a_servo_waiting_for_its_supply_is_not_rebooted_on_a_reading_from_before(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -324,24 +349,7 @@ def test_the_health_reading_that_showed_the_input_voltage_error_is_not_one_since
     # its loop time once)
     run, bus, sid, i = alerting_luxo(monkeypatch)
     state = run.loop.state
-    health_ticks = []  # the ticks whose reading is a health reading (stamped at the tick)
-    for k in range(200):
-        run.step(1)
-        if state.status_stamp[i] == state.time:
-            health_ticks.append(k)
-        if len(health_ticks) == 2:
-            break
-    run.step(health_ticks[1] - health_ticks[0] - 1)
-    read = bus._read
-
-    def health_lost_after_the_error(out: BusState | None, health: bool | None) -> None:
-        read(out, health)
-        if bus.hardware_error.get(sid):
-            bus.health_lost.add(sid)  # this reading arrived; none after it does
-
-    bus._read = health_lost_after_the_error  # type: ignore[method-assign]
-    bus.raise_error(sid, INPUT_VOLTAGE)  # seen first with the next tick's health reading
-    run.step(1)
+    latched_on_a_health_reading(run, bus, sid, i)
     assert state.health[i].waiting_for_supply
     assert state.status_stamp[i] == state.health[i].supply_wait  # the very reading
     run.run_for(0.5)
