@@ -63,8 +63,35 @@ class PtyServer:
         self.lock = lock if lock is not None else threading.Lock()
         self.on_replug = on_replug
 
+    def check_link(self) -> None:
+        """Refuse a link path that holds something else than an earlier run's pty link.
+
+        ``link`` is replaced by a symlink to the pty and removed at :meth:`stop`: a device
+        node, a file or a symlink to a real adapter (a udev ``/dev/serial/by-id/`` name) there
+        would be lost.
+
+        Raises:
+            FileExistsError: the path holds something that is not a link to a pty.
+        """
+        link = self.link
+        if link is None or not os.path.lexists(link):
+            return
+        if link.is_symlink():
+            target = os.readlink(link)
+            if target.startswith("/dev/pts/") or not os.path.exists(link):
+                return  # an earlier run's link (or a dangling one): safe to point anew
+            what = f"a symlink to {target}"
+        else:
+            what = "a device node" if link.is_char_device() else "a file or folder"
+        raise FileExistsError(
+            f"{link} is {what}, not a link this simulator made: it would be replaced by a link "
+            "to the pty and removed at exit. Give the bus another port: path (e.g. "
+            "/tmp/sim/main) or use --link-dir DIR"
+        )
+
     def open(self) -> str:
         """Create the pty; return the slave's path."""
+        self.check_link()
         self.master, self.slave = os.openpty()
         tty.setraw(self.slave)
         os.set_blocking(self.master, False)
@@ -96,8 +123,9 @@ class PtyServer:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
         self.close()
-        if self.link is not None and self.link.is_symlink():
-            self.link.unlink()
+        link = self.link
+        if link is not None and link.is_symlink() and os.readlink(link) == self.path:
+            link.unlink()  # ours still: another run may have taken the path meanwhile
 
     def _unplugged(self) -> bool:
         return self.bus.faults.unplugged(self.bus, self.bus.clock.now())

@@ -304,6 +304,12 @@ def _run(args: argparse.Namespace) -> int:
     except FaultSpecError as exc:
         print(f"motiond sim: --fault: {exc}", file=sys.stderr)
         return 2
+    for name, _, server in servers:  # every bus's link checked before any pty is made
+        try:
+            server.check_link()
+        except FileExistsError as exc:
+            print(f"motiond sim: bus {name}: {exc}", file=sys.stderr)
+            return 2
     for name, _, server in servers:
         pty = server.start()
         extra = f" (link {server.link})" if server.link is not None else ""
@@ -319,7 +325,7 @@ def _run(args: argparse.Namespace) -> int:
         timer.daemon = True
         timer.start()
     try:
-        _command_loop(servers, clock, done, rig, plugs)
+        _command_loop(servers, clock, done, rig, plugs, until_eof=args.duration is None)
     finally:
         for _, _, server in servers:
             server.stop()
@@ -360,7 +366,12 @@ def _command_loop(
     done: threading.Event,
     rig: SimulatedRig | None = None,
     plugs: Plugs | None = None,
+    *,
+    until_eof: bool = True,
 ) -> None:
+    """Serve the stdin commands until ``done`` (``quit``, Ctrl-C, ``--duration``'s timer) —
+    or, with ``until_eof``, the end of standard input."""
+
     def read_commands() -> None:
         for line in sys.stdin:
             text = line.strip()
@@ -386,6 +397,15 @@ def _command_loop(
                     print(f"fault: {text}", flush=True)
                 except FaultSpecError as exc:
                     print(f"error: {exc}", flush=True)
+        else:  # end of input, not `quit` (a script's `&` gives it /dev/null)
+            if not until_eof:
+                return  # --duration's timer ends it
+            print(
+                "motiond sim: end of standard input, stopping. To serve in the background, "
+                "keep its input open (`sleep infinity | motiond sim ...`) or give --duration "
+                "SECONDS.",
+                file=sys.stderr, flush=True,
+            )  # fmt: skip
         done.set()
 
     threading.Thread(target=read_commands, name="motiond-sim-stdin", daemon=True).start()
