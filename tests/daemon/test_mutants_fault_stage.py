@@ -38,6 +38,7 @@ from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
 from motiond.daemon.loop_faults import _what_failed
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
+from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import Reset
 from motiond.drivers import BusState
 from tests.daemon import rig_support
@@ -110,6 +111,7 @@ def test_a_drivers_finding_alone_names_no_servo_error_bits() -> None:
 
 
 WATCHDOG_TRIPPED = 0x100  # the drivers' finding: the servo's Bus Watchdog expired
+OVERLOAD = 0x20  # Hardware Error Status bit 5: overload
 
 
 def test_watchdog_trips_with_another_error_are_not_a_host_stall() -> None:
@@ -421,9 +423,6 @@ def test_a_supply_at_or_over_the_high_shutdown_estops_with_a_voltage_fault(
         assert "out of range" in str(voltage[0]["message"]), voltage
 
 
-OVERLOAD = 0x20  # Hardware Error Status bit 5: overload
-
-
 def in_loop_order(run: Running) -> list[tuple[int, int, int]]:
     """luxo's ``main`` bus servos as (loop index, bus slot, servo ID), in the loop's order."""
     bus = run.buses["main"]
@@ -581,3 +580,81 @@ def test_a_faults_words_name_the_servos_eight_bits_in_hex_and_the_drivers_findin
     register reads, in hex), then each of the drivers' findings above them."""
     # wave 3 read-through: loop_faults.py:570-578 (the 0xFF masks, the findings' bits)
     assert _what_failed(bits) == words
+
+
+def _rebooted_for_an_overload(settle: float) -> tuple[Running, int, int]:
+    """luxo on ideal buses with ``reboot.settle`` = ``settle`` [s], at 256 Hz from t = 1 s
+    (every tick time exact in binary): its second servo reports an overload and is rebooted;
+    at the tick of that reboot, the run with that servo's ID and its joint's loop index."""
+    rig = load("luxo")
+    rig = dataclasses.replace(
+        rig,
+        loop=dataclasses.replace(rig.loop, rate=256.0),
+        safety=dataclasses.replace(rig.safety, reboot_settle=settle),
+    )
+    run = start(rig)
+    assert run.clock.now() < 1.0
+    run.scheduler = TickScheduler(rig.loop.period, run.clock.now, run.clock.advance_to, 1.0)
+    run.run_for(0.3)
+    s = run.loop.state
+    bus = run.buses["main"]
+    sid, i = bus.ids[1], int(run.loop.buses.joint_indices("main")[1])
+    bus.raise_error(sid, OVERLOAD)
+    for _ in range(round(0.5 * rig.loop.rate)):
+        run.step()
+        if bus.reboots:
+            break
+    assert bus.reboots == [sid]
+    assert s.status[i] == JointStatus.REBOOTING
+    return run, sid, i
+
+
+def test_a_servo_silent_after_its_reboot_is_given_up_on_one_second_past_the_settle() -> None:
+    """A rebooted servo that stays silent is waited for until 1 s (``REBOOT_TIMEOUT``) past
+    ``reboot.settle`` — still ``rebooting``, no second reboot, not disabled — and acted on
+    (rebooted again within the budget, or disabled) at that tick.
+
+    Oracle: docs/operations.md's fault table — "still silent 1 s after the settle time"."""
+    # wave 3 read-through: loop_faults.py:411 't < rearm_at + REBOOT_TIMEOUT' (-> '<='),
+    # :55 'REBOOT_TIMEOUT = 1.0'
+    settle = 0.25  # 1.25 s after the reboot is tick 320 at 256 Hz, exactly
+    run, sid, i = _rebooted_for_an_overload(settle)
+    s = run.loop.state
+    bus = run.buses["main"]
+    bus.silent.add(sid)  # from the reboot on: no reply
+    for _ in range(319):
+        run.step()
+        assert s.status[i] == JointStatus.REBOOTING, s.time
+        assert bus.reboots == [sid], s.time
+    run.step()  # the very tick 1 s past the settle
+    assert len(bus.reboots) == 2 or s.status[i] == JointStatus.DISABLED, (s.time, bus.reboots)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="loop_faults.py:416 marks a servo still silent after its reboot with error bit 1, "
+    "the input-voltage bit: when its last reading showed no error, it is reported as 'error "
+    "bits 0x01 (input voltage …)' and waits for its supply (no reboot, never disabled) "
+    "instead of counting as a failed try (docs/operations.md: 'still silent 1 s after the "
+    "settle time → joint disabled')",
+)
+def test_a_servo_that_answered_once_after_its_reboot_then_fell_silent_is_a_failed_try() -> None:
+    """A servo rebooted for an overload answers once during its settle (its error gone), then
+    falls silent: 1 s past the settle that is a failed try, as for any servo still silent —
+    not an input-voltage error it never reported, not a wait for its supply."""
+    # wave 3 read-through: loop_faults.py:416 'max(int(s.hardware_error[i]), 1)' (-> 0, 2)
+    settle = 0.5  # longer than a health period (0.2 s): a health reading comes within it
+    run, sid, i = _rebooted_for_an_overload(settle)
+    s = run.loop.state
+    bus = run.buses["main"]
+    stamp = s.status_stamp[i]
+    while s.status_stamp[i] == stamp:  # the first health reading after the reboot
+        run.step()
+    assert s.hardware_error[i] == 0
+    assert s.status[i] == JointStatus.REBOOTING  # still settling
+    log = fault_events(run)
+    bus.silent.add(sid)
+    run.run_for(settle + 1.5)
+    assert not [f for f in log if "0x01" in str(f["message"])], log
+    assert not s.health[i].waiting_for_supply
+    assert len(bus.reboots) == 2 or s.status[i] == JointStatus.DISABLED
