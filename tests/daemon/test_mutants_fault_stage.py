@@ -658,3 +658,45 @@ def test_a_servo_that_answered_once_after_its_reboot_then_fell_silent_is_a_faile
     assert not [f for f in log if "0x01" in str(f["message"])], log
     assert not s.health[i].waiting_for_supply
     assert len(bus.reboots) == 2 or s.status[i] == JointStatus.DISABLED
+
+
+@pytest.mark.parametrize(("after", "rebooted"), [(256, True), (255, False)])
+def test_a_reboot_exactly_reboot_window_ago_is_out_of_the_budget(
+    monkeypatch: pytest.MonkeyPatch, after: int, rebooted: bool
+) -> None:
+    """The reboot budget counts the reboots of the last ``reboot.window``: with one attempt
+    in a window of 1 s, an error exactly 1 s after the first reboot is rebooted (the first is
+    out of the window), one a tick (1/256 s) sooner disables the joint.
+
+    Oracle: docs/operations.md's fault table — "More than ``reboot.attempts`` within
+    ``reboot.window`` … → joint ``disabled``"; a reboot a whole window ago is not within it.
+    At 256 Hz from t = 1 s every tick time is exact in binary, so the boundary is hit exactly.
+    """
+    # wave 3 read-through: loop_faults.py:326 't - r < safety.reboot_window' (-> '<=')
+    monkeypatch.setattr(rig_support, "IdealServoBus", _AlertingBus)  # bits with every read
+    rig = load("luxo")
+    rig = dataclasses.replace(
+        rig,
+        loop=dataclasses.replace(rig.loop, rate=256.0),
+        safety=dataclasses.replace(rig.safety, reboot_attempts=1, reboot_window=1.0),
+    )
+    run = start(rig)
+    assert run.clock.now() < 1.0
+    run.scheduler = TickScheduler(rig.loop.period, run.clock.now, run.clock.advance_to, 1.0)
+    run.run_for(0.3)
+    s = run.loop.state
+    bus = run.buses["main"]
+    sid, i = bus.ids[1], int(run.loop.buses.joint_indices("main")[1])
+    bus.raise_error(sid, OVERLOAD)
+    run.step()  # seen with this tick's state read: rebooted at this tick
+    assert bus.reboots == [sid]
+    run.step(after - 1)
+    assert s.status[i] == JointStatus.OK  # re-armed after the settle
+    bus.raise_error(sid, OVERLOAD)
+    run.step()  # seen `after` ticks after the first reboot
+    if rebooted:
+        assert bus.reboots == [sid, sid]
+        assert s.status[i] == JointStatus.REBOOTING
+    else:
+        assert bus.reboots == [sid]
+        assert s.status[i] == JointStatus.DISABLED
