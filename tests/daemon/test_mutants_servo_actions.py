@@ -12,7 +12,10 @@ without it (loop_servos.py:108, run of seed 24); an e-stop holds stiff with ``sh
 hold`` and goes limp with ``torque_off`` (:143).  Two paths the loop's fast set never ran
 (seed 26, commit 26a655b): a torque-on arms an off joint at the pose it was moved to by hand
 (:108-109); a torque-on the servo refuses is a ``servo_error`` that disables the joint until
-``Reset`` arms it (:84-85).  Ideal servos in virtual time (tests/daemon/ideal_bus.py).
+``Reset`` arms it (:84-85).  Wave 3: an arm that cannot set goal := present (a non-finite
+present position) is that joint's ``servo_error`` too, the others armed and the loop running
+on (:62, the RuntimeError of goal := present).  Ideal servos in virtual time
+(tests/daemon/ideal_bus.py).
 """
 
 from __future__ import annotations
@@ -276,3 +279,40 @@ def test_a_torque_on_the_servo_refuses_disables_its_joint_until_reset_arms_it() 
     assert {"joint": "elbow", "fault": "servo_error"} in [
         d for kind, d in log if kind == "fault_cleared"
     ]
+
+
+def test_arming_a_joint_whose_present_position_is_not_finite_is_its_fault_not_the_loops() -> None:
+    """A torque-on of an off joint whose servo reports a non-finite present position cannot
+    set goal := present: the arm fails as that joint's ``servo_error`` (naming the servo and
+    the value), the joint is disabled and its servo never gets torque — while the other joints
+    are armed and the loop runs on.
+
+    Oracle: docs/operations.md — arming is "goal := present, then torque on" (no jolt), and a
+    failed servo operation is that joint's fault, never the loop's."""
+    # wave 3 read-through: loop_servos.py:62 'except (DriverError, RuntimeError)' (the
+    # RuntimeError of BusGroup.hold_at_present), :84-85
+    run = start("luxo")
+    run.run_for(0.1)
+    s = run.loop.state
+    assert run.send(Torque(False)).accepted
+    bus = run.buses["main"]
+    k = s.names.index("elbow")
+    slot = int(list(run.loop.buses.joint_indices("main")).index(k))
+    bus.position[slot] = np.nan  # the servo reports a non-finite present position
+    run.run_for(0.05)
+    assert s.status[k] == JointStatus.OFF
+    log = faults(run)
+    outcome = run.send(Torque(True))
+    assert outcome.accepted, outcome.reason
+    [fault] = log
+    assert (fault["joint"], fault["fault"]) == ("elbow", "servo_error")
+    message = str(fault["message"])
+    assert message.startswith(f"torque on failed: servo {bus.ids[slot]} on bus main"), message
+    assert "present position is not finite (nan)" in message, message
+    assert s.status[k] == JointStatus.DISABLED
+    assert not bus.torque_on[slot]
+    others = [i for i in range(len(s.names)) if i != k]
+    assert [JointStatus(int(s.status[i])) for i in others] == [JointStatus.OK] * len(others)
+    assert all(bus.torque_on[j] for j in range(len(bus.ids)) if j != slot)
+    run.run_for(0.1)  # the loop runs on
+    assert s.phase is LoopPhase.RUNNING
