@@ -18,7 +18,14 @@ one that "comes back without the bit … rejoins without a reboot", after "a hea
 since"); ``Reset`` after an out-of-range supply does not count the out-of-range reading itself
 as one taken since (:287; "Reset after a supply dip" is refused "until a servo has reported its
 supply since"); a fault's words name the servo's own eight error bits in hex (as the register
-reads) and each of the drivers' findings (:570-578).
+reads) and each of the drivers' findings (:570-578); a rebooted servo still silent is given
+up on at the very tick 1 s past ``reboot.settle`` (:411, :55 — "still silent 1 s after the
+settle time"); a reboot exactly ``reboot.window`` ago is out of the budget (:326); with
+``shutdown.then: hold`` a servo rebooted, or a port reopened, during the e-stop is re-armed
+holding (:530, :559; ``EStop``: "torque off, or hold with ``shutdown.then: hold``"); half the
+servos failing while e-stopped is no second supply e-stop (:150, :208); a servo that answered
+once, clean, after its reboot and then fell silent is a failed try, not an input-voltage error
+it never reported and a wait for its supply (:416; the bug this found is fixed).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -39,7 +46,7 @@ from motiond.daemon.loop_faults import _what_failed
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
 from motiond.daemon.scheduler import TickScheduler
-from motiond.daemon.service import Reset
+from motiond.daemon.service import EStop, Reset
 from motiond.drivers import BusState
 from tests.daemon import rig_support
 from tests.daemon.ideal_bus import IdealServoBus
@@ -630,14 +637,6 @@ def test_a_servo_silent_after_its_reboot_is_given_up_on_one_second_past_the_sett
     assert len(bus.reboots) == 2 or s.status[i] == JointStatus.DISABLED, (s.time, bus.reboots)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="loop_faults.py:416 marks a servo still silent after its reboot with error bit 1, "
-    "the input-voltage bit: when its last reading showed no error, it is reported as 'error "
-    "bits 0x01 (input voltage …)' and waits for its supply (no reboot, never disabled) "
-    "instead of counting as a failed try (docs/operations.md: 'still silent 1 s after the "
-    "settle time → joint disabled')",
-)
 def test_a_servo_that_answered_once_after_its_reboot_then_fell_silent_is_a_failed_try() -> None:
     """A servo rebooted for an overload answers once during its settle (its error gone), then
     falls silent: 1 s past the settle that is a failed try, as for any servo still silent —
@@ -700,3 +699,84 @@ def test_a_reboot_exactly_reboot_window_ago_is_out_of_the_budget(
     else:
         assert bus.reboots == [sid]
         assert s.status[i] == JointStatus.DISABLED
+
+
+def _holding_estop() -> Running:
+    """luxo with ``shutdown.then: hold`` on ideal buses, run 0.2 s, then e-stopped: every
+    joint held stiff at its present pose."""
+    rig = load("luxo")
+    run = start(dataclasses.replace(rig, shutdown=dataclasses.replace(rig.shutdown, then="hold")))
+    run.run_for(0.2)
+    assert run.send(EStop()).accepted
+    assert run.loop.state.phase is LoopPhase.ESTOP
+    assert run.buses["main"].torque_on.all()
+    return run
+
+
+def test_a_servo_rebooted_during_a_holding_estop_comes_back_holding() -> None:
+    """With ``shutdown.then: hold`` an e-stop holds the present pose: a servo rebooted
+    meanwhile (an overload) answers healthy again, its fault cleared, and is re-armed at its
+    present pose — holding like the rest, not limp (that is ``then: torque_off``'s e-stop).
+
+    Oracle: docs/operations.md — ``EStop``: "torque off, or hold with ``shutdown.then: hold``";
+    a rebooted servo is "re-armed at its present pose (``fault_cleared``)"."""
+    # wave 3 read-through: loop_faults.py:530 'ESTOP and then == "torque_off"' (-> 'or')
+    run = _holding_estop()
+    s = run.loop.state
+    bus = run.buses["main"]
+    sid, i = bus.ids[1], int(run.loop.buses.joint_indices("main")[1])
+    log = fault_events(run)
+    bus.raise_error(sid, OVERLOAD)
+    run.run_for(0.8)  # seen on a health read, rebooted, the settle, a health reading after
+    assert bus.reboots == [sid]
+    assert [f["fault"] for f in log] == ["hardware_error"]
+    assert s.status[i] == JointStatus.OK
+    assert bus.torque_on.all()
+    assert s.phase is LoopPhase.ESTOP
+
+
+def test_a_port_reopened_during_a_holding_estop_re_arms_its_joints_holding() -> None:
+    """With ``shutdown.then: hold``, a lost port found again during the e-stop is re-armed at
+    the present pose: its joints hold, as they did before the port went."""
+    # wave 3 read-through: loop_faults.py:559 'ESTOP and then == "torque_off"' (-> 'or')
+    run = _holding_estop()
+    s = run.loop.state
+    bus = run.buses["main"]
+    bus.unplugged = True
+    run.run_for(0.1)
+    assert np.all(s.status == JointStatus.LOST)
+    bus.unplugged = False
+    run.run_for(run.rig.watchdog.port_retry + 0.2)
+    assert np.all(s.status == JointStatus.OK)
+    assert bus.torque_on.all()
+    assert s.phase is LoopPhase.ESTOP
+
+
+@pytest.mark.parametrize("bits", [INPUT_VOLTAGE, TORQUE_LOST], ids=["input-voltage", "reset"])
+def test_half_the_servos_failing_while_estopped_is_no_second_supply_estop(bits: int) -> None:
+    """Half of luxo's servos latching an input-voltage error, or coming back from a reset,
+    while the rig is already e-stopped: no ``voltage`` fault and no second e-stop — the rig is
+    stopped already; each servo is handled as its own fault."""
+    # wave 3 read-through: loop_faults.py:208 '... or s.phase is not LoopPhase.RUNNING'
+    # (-> 'and'), :150 'and s.phase is LoopPhase.RUNNING'
+    run = start("luxo")
+    run.run_for(0.2)
+    assert run.send(EStop()).accepted
+    states: list[dict[str, object]] = []
+    faults: list[dict[str, object]] = []
+
+    def keep(tick: int, t: float, kind: str, data: object) -> int:
+        {"state": states, "fault": faults}.get(kind, []).append(dict(data))  # type: ignore[call-overload]
+        return 0
+
+    run.loop.log_event = keep
+    bus = run.buses["main"]
+    for sid in bus.ids[:2]:
+        bus.raise_error(sid, bits)
+    run.run_for(0.5)
+    assert run.loop.state.hardware_error.any() or bus.reboots  # seen
+    assert not [f for f in faults if f["fault"] == "voltage"], faults
+    assert states == [], states
+    assert {f["joint"] for f in faults} == {
+        run.loop.state.names[int(i)] for i in run.loop.buses.joint_indices("main")[:2]
+    }, faults
