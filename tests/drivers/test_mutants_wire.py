@@ -27,10 +27,15 @@ a READ of each family and each turn of a Sync Read); a Fast Sync Read's Length p
 its reply's first moment; each family's ping (model number, firmware, raw model bytes, its
 bytes on the wire); a late reply of more bytes in a READ's window; a 2.0 WRITE of more than
 250 bytes; a 1.0 / Feetech READ's address and length range, a WRITE's bytes in place; a
-Feetech restart the adapter takes no byte of.  At the end, behaviours the code got wrong until
-this file's tests found them (fixed in drivers/wire.py): a status packet too short for its
-error byte, a Feetech restart on an unplugged adapter, a request too long for the SDK's packet
-buffer (1.0 / Feetech: 250 B; 2.0: 1024 B, and two address bytes).
+Feetech restart the adapter takes no byte of; a Sync Read's turns (a packet named for a servo
+whose turn has passed, after a relabelled or garbled one), a Sync Read ending with its last
+answer, a late answer of a later servo dropped while the earlier answers stay, a packet too
+early for its turn passed over (seed 26: wire.py:676, wave 3).  At the end, behaviours the
+code got wrong until this file's tests found them (fixed in drivers/wire.py): a status packet
+too short for its error byte, a Feetech restart on an unplugged adapter, a request too long for
+the SDK's packet buffer (1.0 / Feetech: 250 B; 2.0: 1024 B, and two address bytes); and two
+it still gets wrong (xfail, strict): a packet too early for any answer counted as a turn of
+the read, and a late copy of a later servo's answer between answers in turn kept as its answer.
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -1767,6 +1772,126 @@ def test_a_feetech_restart_the_adapter_takes_no_byte_of_is_a_lost_port() -> None
     assert sim.packets == sent
 
 
+@pytest.mark.parametrize("family", ["dxl2", "feetech"])
+@pytest.mark.parametrize("second", ["relabelled", "garbled"])
+@pytest.mark.parametrize("third", [2, 3])
+def test_a_sync_read_answer_named_for_a_servo_whose_turn_has_passed_is_corrupt(
+    family: str, second: str, third: int
+) -> None:
+    """A Sync Read of three servos, silent to it; the line carries three status packets, one
+    a turn, each complete just after the request and that many answers could have crossed the
+    wire.  The first is servo 1's: taken.  The second, in servo 2's turn, is named for servo 1
+    again with other bytes (a corrupt ID byte that the checksum passed: Feetech's is 8 bits)
+    or fails its checksum — corrupt either way.  The third packet of a read is the third
+    servo's answer or a later one (servos answer in turn, once each, e-Manual): named for
+    servo 3 it is taken; named for servo 2 it is servo 3's answer under a corrupt ID byte —
+    corrupt too, servo 2 not taken from it.  Servo 1's bytes as it sent them."""
+    # seed 26: wire.py:676 'received += 1' -> 'received += 0' (a relabelled answer not counted
+    # as a turn), and '+= 2'; :659, the same for a packet the SDK rejects; :663 and :677
+    # 'continue' -> 'break'; :635 'received = 0' -> '-1'; :678 'received += 1' -> '+= 0'
+    _, address, length, _, reply = _ONE_OFF[family]
+    ids = [1, 2, 3]
+    wire, sim = _family_wire(family, ids)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    first = bytes([0x21, 0x03, 0, 0][:length])
+    packets = [_status(family, 1, first)]
+    if second == "relabelled":
+        packets.append(_status(family, 1, bytes([0x22, 0x03, 0, 0][:length])))
+    else:
+        garbled = bytearray(_status(family, 2, first))
+        garbled[-1] ^= 0xFF  # its CRC / checksum byte
+        packets.append(bytes(garbled))
+    last = bytes([0x23, 0x03, 0, 0][:length])
+    packets.append(_status(family, third, last))
+    request = (14 if family == "dxl2" else 8) + len(ids)  # e-Manual / Feetech Sync Read
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    for turn, packet in enumerate(packets):  # complete 1 byte-time after turn + 1 answers
+        sim.inject(packet, sent + (request + turn * reply + 1) * BYTE_TIME)
+    res = wire.sync_read(address, length, ids)
+    if third == 2:
+        assert (res.missing, res.answered(), res.corrupt, res.stray) == ([2, 3], [1], 2, 0)
+    else:
+        assert (res.missing, res.answered(), res.corrupt, res.stray) == ([2], [1, 3], 1, 0)
+        assert res.data(3) == last
+    assert (res.data(1), res.silent) == (first, False)
+
+
+def _sync_read_timed(
+    wire: Wire, sim: SimulatedBus, ids: list[int]
+) -> tuple[GroupReadResult, float]:
+    """A Sync Read of Present Position (XL330) and how long it took [s] on the stepped clock."""
+    t0 = sim.clock.now()
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    return res, sim.clock.now() - t0
+
+
+def test_a_sync_read_every_servo_answers_ends_with_the_last_answer() -> None:
+    """A Sync Read of three XL330s that all answer ends when the third answer is in — each
+    servo waits its Return Delay Time (500 µs) after the packet before it, so the request (14
+    + 3 bytes) and three answers (15 bytes each) take 17 + 3·(50 + 15) byte-times — not when
+    its reply window (the request, three answers and the 2 ms ``timeout``) closes."""
+    # wire.py:632 'n = len(ids)' -> 'len(ids) + 1', :633 'wanted = n' -> 'n + 1' (the read
+    # waits for one more answer than it asked for, to the window's close)
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids).missing == []
+    res, took = _sync_read_timed(wire, sim, ids)
+    assert (res.missing, res.stray, res.corrupt) == ([], 0, 0)
+    last = (17 + 3 * (50 + 15)) * BYTE_TIME  # [s]
+    assert last - 1e-9 <= took < last + 60e-6  # (the simulator polls every 50 µs)
+    assert took < wire.port.last_timeout / 1e3  # (2.62 ms)
+
+
+def _positions_held(sim: SimulatedBus, ids: list[int]) -> dict[int, bytes]:
+    """Each simulated XL330's Present Position bytes, as its answer would carry them."""
+    held = {i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in ids}
+    return {i: data for i, data in held.items() if data is not None}
+
+
+def test_a_late_answer_of_a_later_servo_dropped_keeps_the_earlier_answers() -> None:
+    """A Sync Read of four XL330s, servo 2 silent; on the line, in time order: servo 1's
+    answer, a copy of servo 4's answer to an earlier read (a late reply, complete after four
+    answers could have crossed the wire: taken for now), servo 3's answer, servo 4's own.
+    Servos answer in the order asked, so servo 4's first packet came out of turn: dropped
+    (stray) when servo 3's comes — servo 1's, which came in turn, kept — and servo 4's own
+    answer taken.  Servo 2 never answers: the read waits for it to its window's close."""
+    # wire.py:702 'where[other] > p and out.has(other)' -> 'or' (servo 1's answer dropped),
+    # :704 'wanted += 1' -> '+= 0' (the read ends before servo 2's window closes)
+    ids = [1, 2, 3, 4]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    held = _positions_held(sim, ids)
+    stale = bytes([0x34, 0x12, 0, 0])
+    assert stale != held[4]
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    sent = sim.clock.now()  # the request (14 + 4 bytes, e-Manual Sync Read) leaves now
+    # (ID, bytes, start [byte-times]): turn p's answer can be complete from 18 + (p+1)·15.
+    line = [(1, held[1], 19), (4, stale, 64), (3, held[3], 80), (4, held[4], 96)]
+    for sid, data, start in line:
+        sim.inject(status_packet(sid, 0, data), sent + start * BYTE_TIME)
+    res, took = _sync_read_timed(wire, sim, ids)
+    assert (res.missing, res.answered(), res.stray, res.corrupt) == ([2], [1, 3, 4], 1, 0)
+    assert {i: res.data(i) for i in (1, 3, 4)} == {i: held[i] for i in (1, 3, 4)}
+    assert took >= wire.port.last_timeout / 1e3 - 1e-9
+
+
+def test_a_sync_read_packet_too_early_for_its_turn_is_passed_over_for_the_answers() -> None:
+    """A Sync Read of three XL330s, servo 1 silent; ahead of the answers, a copy of servo 3's
+    answer complete 40 byte-times after the request — before the request (17 bytes) and three
+    answers (15 each) could have crossed the wire, so it was on its way before (a late
+    reply): passed over (stray), and servos 2 and 3's own answers behind it are taken."""
+    # wire.py:696 'continue' -> 'break' (the read ends at the early packet)
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    copy = status_packet(3, 0, bytes([0x34, 0x12, 0, 0]))
+    sim.inject(copy, sim.clock.now() + 25 * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.answered(), res.stray, res.corrupt) == ([1], [2, 3], 1, 0)
+    assert {i: res.data(i) for i in (2, 3)} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (2, 3)
+    }
+
+
 # -- behaviours the code got wrong until these tests (fixed in drivers/wire.py) ---------------
 
 
@@ -1861,3 +1986,45 @@ def test_a_protocol_2_write_too_long_for_the_sdks_packet_is_refused_before_sendi
     ):
         wire.write(1, 0, bytes(1013))
     assert sim.packets == sent
+
+
+@pytest.mark.xfail(strict=True, reason="wire.py:678: a packet refused as too early for its turn "
+                   "(stray) is still counted in `received`, so every answer after it is taken "
+                   "for a relabelled one (corrupt)")  # fmt: skip
+def test_a_packet_before_any_answer_could_cross_the_wire_costs_no_servo_its_answer() -> None:
+    """A Sync Read of three XL330s that all answer; ahead of their answers, a copy of servo 3's
+    answer complete 25 byte-times after the request — before even one answer could have
+    crossed the wire (17 + 15 byte-times), so it is none of this read's answers (a late
+    reply): passed over (stray).  It is not a turn of this read: every servo's own answer
+    behind it is taken, not refused as another servo's relabelled."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids)
+    sim.inject(status_packet(3, 0, bytes([0x34, 0x12, 0, 0])), sim.clock.now() + 10 * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.answered(), res.stray, res.corrupt) == ([], ids, 1, 0)
+
+
+@pytest.mark.xfail(strict=True, reason="wire.py:670-678: a late copy of a later servo's answer "
+                   "between two answers in turn is taken, and the answers after it are refused "
+                   "as relabelled (`p < received`) before the out-of-turn drop (`p < latest`) "
+                   "is reached: the stale copy stays the servo's answer")  # fmt: skip
+def test_a_late_copy_of_a_later_servos_answer_between_answers_is_never_its_answer() -> None:
+    """A Sync Read of three XL330s that all answer; on the line, in time order: servo 1's
+    answer, a copy of servo 3's answer to an earlier read (a late reply, complete after three
+    answers could have crossed the wire), servo 2's answer, servo 3's own.  Whichever way the
+    packets are read — the copy out of turn, or servo 2's answer relabelled as 3 — the copy's
+    bytes are not servo 3's position now: servo 3 is taken with its own bytes or missing."""
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    held = _positions_held(sim, ids)
+    stale = bytes([0x34, 0x12, 0, 0])
+    assert stale != held[3]
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    sent = sim.clock.now()  # the request (17 bytes) leaves now
+    line = [(1, held[1], 18), (3, stale, 50), (2, held[2], 66), (3, held[3], 82)]
+    for sid, data, start in line:
+        sim.inject(status_packet(sid, 0, data), sent + start * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert res.has(1)
+    assert res.data(1) == held[1]
+    assert not res.has(3) or res.data(3) == held[3]
