@@ -45,7 +45,7 @@ from motiond.daemon.loop_shutdown import ShutdownStage
 from motiond.daemon.loop_state import JointStatus, LoopPhase, LoopState
 from motiond.drivers import DriverError
 
-__all__ = ["INPUT_VOLTAGE_ERROR", "REBOOT_TIMEOUT", "FaultStage"]
+__all__ = ["INPUT_VOLTAGE_ERROR", "REBOOT_TIMEOUT", "SILENT_AFTER_REBOOT", "FaultStage"]
 
 log = logging.getLogger("motiond.loop")
 _HANDLED = np.array([JointStatus.REBOOTING, JointStatus.DISABLED, JointStatus.LOST])
@@ -54,6 +54,11 @@ INPUT_VOLTAGE_ERROR = 0x01
 """The input-voltage bit of the hardware-error status (Dynamixel and Feetech alike)."""
 REBOOT_TIMEOUT = 1.0
 """How long past ``safety.reboot_settle`` a rebooted servo may stay silent [s]."""
+
+SILENT_AFTER_REBOOT = 0x400
+"""Set in the loop's hardware-error bits (above the servos' own 8 and the drivers' findings)
+when a rebooted servo is still silent :data:`REBOOT_TIMEOUT` past the settle time: a failed
+try whatever its last reading showed (with none, a clean one or an input-voltage error)."""
 STALE_READS = 2
 """A joint is ``stale`` when its data is older than ``safety.stale_after`` *and* its servo was
 missing from this many state reads in a row: a host stall spoils one read (the drivers'
@@ -410,10 +415,12 @@ class FaultStage:
         if not (data_after and health_after):
             if t < s.health[i].rearm_at + REBOOT_TIMEOUT:
                 return
+            # still silent: a failed try, whatever its last reading showed (a clean one is no
+            # reason to re-arm; an input-voltage error is no reason to wait on for the supply)
+            s.hardware_error[i] = int(s.hardware_error[i]) | SILENT_AFTER_REBOOT
         elif s.hardware_error[i] == 0:
             self._rejoin(i, t)
             return
-        s.hardware_error[i] = max(int(s.hardware_error[i]), 1)
         self.on_hardware_error(i, t)  # another reboot within the budget, or disabled
 
     def _clear_stale(self, i: int, t: float) -> None:
@@ -565,7 +572,7 @@ class FaultStage:
 
 def _what_failed(bits: int) -> str:
     """The words for a servo's hardware-error ``bits`` (its own 8, plus the drivers' findings
-    :data:`WATCHDOG_TRIPPED` and :data:`TORQUE_LOST`)."""
+    :data:`WATCHDOG_TRIPPED` and :data:`TORQUE_LOST`, and :data:`SILENT_AFTER_REBOOT`)."""
     parts = []
     if bits & 0xFF:
         parts.append(f"error bits 0x{bits & 0xFF:02x}")
@@ -575,4 +582,6 @@ def _what_failed(bits: int) -> str:
         parts.append(
             "torque off, unasked: the servo reset (its supply dipped or its cable is loose)"
         )
+    if bits & SILENT_AFTER_REBOOT:
+        parts.append(f"still silent {REBOOT_TIMEOUT:g} s after its reboot's settle time")
     return ", ".join(parts) or f"error bits 0x{bits:02x}"

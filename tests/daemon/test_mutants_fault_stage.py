@@ -655,6 +655,8 @@ def test_a_servo_that_answered_once_after_its_reboot_then_fell_silent_is_a_faile
     bus.silent.add(sid)
     run.run_for(settle + 1.5)
     assert not [f for f in log if "0x01" in str(f["message"])], log
+    said = [str(f["message"]) for f in log]  # the fault says what happened, in its words
+    assert any("still silent 1 s after its reboot's settle time" in m for m in said), said
     assert not s.health[i].waiting_for_supply
     assert len(bus.reboots) == 2 or s.status[i] == JointStatus.DISABLED
 
