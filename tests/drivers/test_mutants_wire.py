@@ -349,25 +349,34 @@ def test_a_write_after_a_timed_out_read_drops_the_reads_late_reply_first(delay: 
 PRESENT_INPUT_VOLTAGE_X = 144  # XL330 control table: 2 bytes
 
 
+def _late_read_reply(
+    address: int, length: int, delay: float
+) -> tuple[Dxl2Wire, SimulatedBus, float]:
+    """An XL330 whose READ of ``length`` bytes at ``address`` (the tick's, which does not drain
+    first) times out, its reply ``delay`` [s] late: the wire, the simulator, and how many
+    byte-times after the next request (sent now) the late reply is complete."""
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)], faults=FaultInjector())
+    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                         clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    wire = Dxl2Wire(port, "sim")
+    assert wire.read(1, address, length).data
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
+                         delay=delay))  # fmt: skip
+    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
+        wire.read(1, address, length, drain=False)
+    landed = sim.next_arrival(11 + length)
+    assert landed is not None
+    return wire, sim, (landed - sim.clock.now()) / BYTE_TIME
+
+
 def test_a_late_read_reply_complete_sooner_than_a_reply_can_be_is_refused() -> None:
     """A READ of 2 bytes times out; its reply lands in the next READ's window (the tick's,
     which does not drain first) 26 byte-times after that request — one less than the request
     (14 bytes) and a reply (11 + 2) take to cross the wire: it cannot be this request's
     answer and is refused as a late reply to an earlier one."""
-    sim = SimulatedBus([ServoSpec(1, "xl330_m288")], faults=FaultInjector())
-    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
-                         clock=sim.clock.now)  # fmt: skip
-    assert port.openPort()
-    wire = Dxl2Wire(port, "sim")
-    assert wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2).data
-    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
-                         delay=0.00179))  # fmt: skip
-    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
-        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
-    byte_time = 10 / 1_000_000  # [s] 8N1 at 1 Mbit/s
-    landed = sim.next_arrival(11 + 2)
-    assert landed is not None
-    assert landed - sim.clock.now() == pytest.approx(26 * byte_time, abs=0.1 * byte_time)
+    wire, _, after = _late_read_reply(PRESENT_INPUT_VOLTAGE_X, 2, 0.00179)  # [byte-times]
+    assert after == pytest.approx(26, abs=0.1)
     with pytest.raises(CorruptPacket, match=r"servo ID 1: read 2 B @ 144: a status packet "
                        r"arrived before the request could be answered"):  # fmt: skip
         wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
@@ -522,6 +531,21 @@ def test_a_fast_sync_read_on_a_babbling_line_ends_within_its_reply_window(strays
     assert sim.clock.now() < sent + window - len(babble) * BYTE_TIME
 
 
+def _inject_late_copy(
+    sim: SimulatedBus, copy: bytes, ids: list[int], start: float, turns: int, before: int
+) -> None:
+    """Put ``copy`` (a late answer to an earlier Sync Read of ``ids``) on the line ``start``
+    byte-times after the request sent now: complete after the request and ``turns`` answers
+    could have crossed the wire, before servo ``before`` answers (its Return Delay Time)."""
+    request_bytes = 14 + len(ids)  # e-Manual Sync Read
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    sim.inject(copy, sent + start * BYTE_TIME)
+    landed = sim.next_arrival(len(copy))
+    assert landed is not None
+    assert sent + (request_bytes + turns * len(copy)) * BYTE_TIME < landed
+    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(before).return_delay
+
+
 @pytest.mark.parametrize("moved", [False, True])
 def test_a_servo_that_answers_a_sync_read_twice_is_taken_only_when_both_agree(
     moved: bool,
@@ -539,15 +563,9 @@ def test_a_servo_that_answers_a_sync_read_twice_is_taken_only_when_both_agree(
         sim.servo(2).firmware.position += 0.5  # [rad]
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
     copy = status_packet(2, 0, before)  # e-Manual status packet: 11 bytes + 4 parameters
-    request_bytes = 14 + len(ids)
-    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
-    sim.inject(copy, sent + 40 * BYTE_TIME)
-    landed = sim.next_arrival(len(copy))
-    assert landed is not None
     # Complete after the request and servo 2's turn (two answers) could have crossed the wire,
     # before servo 2's own answer (its Return Delay Time, factory 500 µs, after the request).
-    assert sent + (request_bytes + 2 * len(copy)) * BYTE_TIME < landed
-    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
+    _inject_late_copy(sim, copy, ids, start=40, turns=2, before=2)
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
     now = {i: wire.read(i, PRESENT_POSITION_X, 4).data for i in (2, 3)}
     assert (now[2] != before) is moved
@@ -559,26 +577,41 @@ def test_a_servo_that_answers_a_sync_read_twice_is_taken_only_when_both_agree(
     assert res.replies == {3: StatusReply(3, 0, now[3])}
 
 
+def _late_fast_reply(
+    servos: list[int], asked: list[int]
+) -> tuple[Dxl2Wire, SimulatedBus, float, float]:
+    """XL330s ``servos``; a Fast Sync Read of ``asked`` times out, its reply 2.1 ms late (its
+    first servo's): the wire, the simulator, when that reply is complete and when the next
+    request leaves (now) [s]."""
+    wire, sim = _xl330_wire(servos, faults=FaultInjector())
+    assert wire.sync_read(PRESENT_POSITION_X, 4, asked, fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.LATE, servo_id=asked[0], at_packet=sim.packets, packets=1,
+                         delay=0.00210))  # fmt: skip
+    assert wire.sync_read(PRESENT_POSITION_X, 4, asked, fast=True).missing == asked
+    late_bytes = 8 + len(asked) * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC
+    landed = sim.next_arrival(late_bytes)
+    assert landed is not None
+    return wire, sim, landed, sim.clock.now()
+
+
+def _assert_after_a_whole_reply(wire: Wire, ids: list[int], sent: float, landed: float) -> None:
+    """The late reply was complete after the Fast Sync Read of ``ids`` sent at ``sent`` and
+    its whole reply could have crossed the wire, within that read's window."""
+    window = wire.port.last_timeout / 1e3  # [s]
+    reply_bytes = 8 + len(ids) * (4 + 4)
+    assert sent + (14 + len(ids) + reply_bytes) * BYTE_TIME < landed < sent + window
+
+
 def test_a_fast_sync_read_reply_naming_a_servo_not_asked_gives_no_servo() -> None:
     """A Fast Sync Read of servos 1, 2 and 7 times out; its reply, late, lands in the window of
     the next Fast Sync Read, of servos 1 and 2 only, after their whole reply could have
     crossed the wire.  Its chunks for 1 and 2 come first, then one for 7: not this read's
     reply (a packet of the servos asked carries nothing else), so none of it is taken — both
     servos are missing for this read, as they are absent from its replies."""
-    wire, sim = _xl330_wire([1, 2, 7], faults=FaultInjector())
-    assert wire.sync_read(PRESENT_POSITION_X, 4, [1, 2, 7], fast=True).missing == []
-    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
-                         delay=0.00210))  # fmt: skip
-    assert wire.sync_read(PRESENT_POSITION_X, 4, [1, 2, 7], fast=True).missing == [1, 2, 7]
+    wire, _, landed, sent = _late_fast_reply([1, 2, 7], [1, 2, 7])
     ids = [1, 2]
-    late_bytes = 8 + 3 * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC ×3
-    landed = sim.next_arrival(late_bytes)
-    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
-    assert landed is not None
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
-    window = wire.port.last_timeout / 1e3  # [s]
-    reply_bytes = 8 + len(ids) * (4 + 4)
-    assert sent + (14 + len(ids) + reply_bytes) * BYTE_TIME < landed < sent + window
+    _assert_after_a_whole_reply(wire, ids, sent, landed)
     assert res.missing == ids
     assert res.replies == {}
     assert (res.stray, res.corrupt) == (1, 0)
@@ -695,19 +728,7 @@ def test_a_late_reply_of_fewer_bytes_in_a_reads_window_is_not_its_answer(delay: 
     Delay Time, 500 µs).  It carries 2 parameter bytes, and a READ's status packet carries the
     requested Data Length (e-Manual): it is refused as the answer to another request, not taken
     as Present Position; the next READ gives the servo's own Present Position."""
-    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)], faults=FaultInjector())
-    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
-                         clock=sim.clock.now)  # fmt: skip
-    assert port.openPort()
-    wire = Dxl2Wire(port, "sim")
-    assert wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2).data
-    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
-                         delay=delay))  # fmt: skip
-    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
-        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
-    landed = sim.next_arrival(11 + 2)
-    assert landed is not None
-    after = (landed - sim.clock.now()) / BYTE_TIME  # [byte-times] from the next request
+    wire, sim, after = _late_read_reply(PRESENT_INPUT_VOLTAGE_X, 2, delay)  # [byte-times]
     assert 14 + 11 + 4 < after < 14 + sim.servo(1).return_delay / BYTE_TIME
     refused = r"servo ID 1: read 4 B @ 132: the status packet carries 2 parameter bytes, not 4 "
     with pytest.raises(CorruptPacket, match=refused + r"\(the answer to another request\)"):
@@ -1261,13 +1282,7 @@ def test_a_late_answer_of_a_later_servo_is_dropped_when_an_earlier_one_answers_a
     sim.servo(3).firmware.position += 0.5  # [rad] it moved since
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
     copy = status_packet(3, 0, before)  # 15 bytes
-    request_bytes = 14 + len(ids)
-    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
-    sim.inject(copy, sent + 50 * BYTE_TIME)
-    landed = sim.next_arrival(len(copy))
-    assert landed is not None
-    assert sent + (request_bytes + 3 * len(copy)) * BYTE_TIME < landed
-    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
+    _inject_late_copy(sim, copy, ids, start=50, turns=3, before=2)
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
     assert (res.missing, res.answered(), res.stray, res.corrupt) == ([1], [2, 3], 1, 0)
     now = {i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in (2, 3)}
@@ -1661,19 +1676,7 @@ def test_a_late_reply_of_more_bytes_in_a_reads_window_is_not_its_answer(delay: f
     not cut to its first 2 bytes, which would be Present Position's low half; the next READ
     gives the servo's own Present Input Voltage."""
     # seed 26: wire.py:442 'len(params) != n_params' -> 'len(params) < n_params'
-    sim = SimulatedBus([ServoSpec(1, "xl330_m288", position=0.3)], faults=FaultInjector())
-    port = DynamixelPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
-                         clock=sim.clock.now)  # fmt: skip
-    assert port.openPort()
-    wire = Dxl2Wire(port, "sim")
-    assert wire.read(1, PRESENT_POSITION_X, 4).data
-    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
-                         delay=delay))  # fmt: skip
-    with pytest.raises(BusTimeout, match=r"servo ID 1: no status packet for "):
-        wire.read(1, PRESENT_POSITION_X, 4, drain=False)
-    landed = sim.next_arrival(11 + 4)
-    assert landed is not None
-    after = (landed - sim.clock.now()) / BYTE_TIME  # [byte-times] from the next request
+    wire, sim, after = _late_read_reply(PRESENT_POSITION_X, 4, delay)  # [byte-times]
     assert 14 + 11 + 2 < after < 14 + sim.servo(1).return_delay / BYTE_TIME
     refused = r"servo ID 1: read 2 B @ 144: the status packet carries 4 parameter bytes, not 2 "
     with pytest.raises(CorruptPacket, match=refused + r"\(the answer to another request\)"):

@@ -42,6 +42,8 @@ from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus
 from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
 
+from .test_mutants_wire import _assert_after_a_whole_reply, _inject_late_copy, _late_fast_reply
+
 BYTE_TIME = 10 / 1_000_000  # [s] 8N1 at 1 Mbit/s
 PRESENT_POSITION_X = 132  # XL330 control table: Present Position, 4 bytes
 TORQUE_ENABLE = {"dxl1": ("ax12a", 24), "feetech": ("sts3215", 40)}  # e-Manual / STS table
@@ -118,13 +120,7 @@ def test_two_answers_of_one_servo_differing_only_in_their_error_byte_are_neither
     assert wire.read(2, PRESENT_POSITION_X, 4).data == before  # it has not moved
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
     copy = status_packet(2, copy_error, before)  # e-Manual status packet: 11 bytes + 4
-    request_bytes = 14 + len(ids)
-    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
-    sim.inject(copy, sent + 40 * BYTE_TIME)
-    landed = sim.next_arrival(len(copy))
-    assert landed is not None
-    assert sent + (request_bytes + 2 * len(copy)) * BYTE_TIME < landed
-    assert landed < sent + request_bytes * BYTE_TIME + sim.servo(2).return_delay
+    _inject_late_copy(sim, copy, ids, start=40, turns=2, before=2)
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
     assert (res.missing, res.stray, res.corrupt, res.silent) == ([1, 2], 0, 1, False)
     assert res.replies == {3: StatusReply(3, 0, wire.read(3, PRESENT_POSITION_X, 4).data)}
@@ -138,20 +134,10 @@ def test_a_late_fast_reply_opening_with_a_servo_not_asked_counts_no_servo_answer
     both servos missing, the packet stray, and the count of valid answers 0 (the tick trusts
     it: a negative count would say fewer than none answered)."""
     # coverage read (wave 2): wire.py:208 'k >= 0 and self._ok[k]' (GroupReadResult.drop) -> 'or'
-    wire, sim = _xl330_wire([1, 2, 7])
-    assert wire.sync_read(PRESENT_POSITION_X, 4, [7, 1, 2], fast=True).missing == []
-    sim.faults.add(Fault(FaultKind.LATE, servo_id=7, at_packet=sim.packets, packets=1,
-                         delay=0.00210))  # fmt: skip
-    assert wire.sync_read(PRESENT_POSITION_X, 4, [7, 1, 2], fast=True).missing == [7, 1, 2]
+    wire, _, landed, sent = _late_fast_reply([1, 2, 7], [7, 1, 2])
     ids = [1, 2]
-    late_bytes = 8 + 3 * (4 + 4)  # e-Manual: header, ID, Length, 0x55; ERR ID data CRC ×3
-    landed = sim.next_arrival(late_bytes)
-    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
-    assert landed is not None
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
-    window = wire.port.last_timeout / 1e3  # [s]
-    reply_bytes = 8 + len(ids) * (4 + 4)
-    assert sent + (14 + len(ids) + reply_bytes) * BYTE_TIME < landed < sent + window
+    _assert_after_a_whole_reply(wire, ids, sent, landed)
     assert res.missing == ids
     assert res.replies == {}
     assert (res.count, res.stray, res.corrupt) == (0, 1, 0)
@@ -186,6 +172,18 @@ _MODELS = {
 }  # fmt: skip  (model, position block, INST byte)
 
 
+def _wire_on(family: str, sim: SimulatedBus, line: Any) -> Wire:
+    """The family's wire on ``line`` (the simulator's, or one seen through a wrapper)."""
+    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
+    if family == "feetech":
+        fport = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
+        assert fport.openPort()
+        return FeetechWire(fport, "sim")
+    dport = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
+    assert dport.openPort()
+    return (Dxl2Wire if family == "dxl2" else Dxl1Wire)(dport, "sim")
+
+
 @pytest.mark.parametrize("family", ["dxl2", "dxl1", "feetech"])
 def test_a_ping_after_a_failed_read_goes_out_at_once(family: str) -> None:
     """A READ of a silent servo times out and leaves the line suspect: the next read or write
@@ -198,16 +196,7 @@ def test_a_ping_after_a_failed_read_goes_out_at_once(family: str) -> None:
     model, address, length, inst_at = _MODELS[family]
     sim = SimulatedBus([ServoSpec(1, model)], faults=FaultInjector())
     line = _TimedLine(sim.port, sim.clock.now)
-    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
-    wire: Wire
-    if family == "feetech":
-        fport = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
-        assert fport.openPort()
-        wire = FeetechWire(fport, "sim")
-    else:
-        dport = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
-        assert dport.openPort()
-        wire = (Dxl2Wire if family == "dxl2" else Dxl1Wire)(dport, "sim")
+    wire = _wire_on(family, sim, line)
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
     with pytest.raises(BusTimeout, match=r"no status packet for read"):
         wire.read(1, address, length)
@@ -245,16 +234,7 @@ def test_a_group_reads_instruction_is_built_by_the_sdk_once_per_block_and_servo_
     model, address, length, _ = _MODELS[family]
     sim = SimulatedBus([ServoSpec(i, model, position=0.1 * i) for i in ids])
     line = _TimedLine(sim.port, sim.clock.now)
-    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
-    wire: Wire
-    if family == "feetech":
-        fport = FeetechPort("sim", budget, serial=line, clock=sim.clock.now)
-        assert fport.openPort()
-        wire = FeetechWire(fport, "sim")
-    else:
-        dport = DynamixelPort("sim", budget, serial=line, clock=sim.clock.now)
-        assert dport.openPort()
-        wire = Dxl2Wire(dport, "sim")
+    wire = _wire_on(family, sim, line)
     built: list[list[int]] = []
     sdk_build = wire.ph.syncReadTx
 
@@ -285,16 +265,7 @@ def test_every_familys_read_takes_its_arguments_as_wire_declares_them(family: st
     # seed 27: wire.py:470 'def read(self, servo_id, address, length, *, drain=True)' -> '/'
     model, address, length, _ = _MODELS[family]
     sim = SimulatedBus([ServoSpec(1, model, position=0.3)])
-    budget = TimeoutBudget(1_000_000, 0.0, 0.002)
-    wire: Wire
-    if family == "feetech":
-        fport = FeetechPort("sim", budget, serial=sim.port, clock=sim.clock.now)
-        assert fport.openPort()
-        wire = FeetechWire(fport, "sim")
-    else:
-        dport = DynamixelPort("sim", budget, serial=sim.port, clock=sim.clock.now)
-        assert dport.openPort()
-        wire = (Dxl2Wire if family == "dxl2" else Dxl1Wire)(dport, "sim")
+    wire = _wire_on(family, sim, sim.port)
     reply = wire.read(servo_id=1, address=address, length=length, drain=False)
     assert (reply.servo_id, reply.error, reply.data) == (1, 0, sim.servo(1).read(address, length))
     with pytest.raises(TypeError, match=r"positional argument"):
@@ -357,18 +328,10 @@ def test_a_late_fast_reply_for_fewer_servos_than_asked_is_not_this_reads_answer(
     (1 + n·(4 + data)), as the simulator sends it: a packet for one servo is not the answer to
     a request for two.  Servo 1 has moved since: its position must not be read from the
     earlier request's reply."""
-    wire, sim = _xl330_wire([1, 2])
-    assert wire.sync_read(PRESENT_POSITION_X, 4, [1], fast=True).missing == []
-    sim.faults.add(Fault(FaultKind.LATE, servo_id=1, at_packet=sim.packets, packets=1,
-                         delay=0.00210))  # fmt: skip
-    assert wire.sync_read(PRESENT_POSITION_X, 4, [1], fast=True).missing == [1]
+    wire, sim, landed, sent = _late_fast_reply([1, 2], [1])  # the late reply for one servo
     sim.servo(1).firmware.position += 0.5  # [rad]
     ids = [1, 2]
-    landed = sim.next_arrival(8 + 1 * (4 + 4))  # the late reply for one servo
-    sent = sim.clock.now()  # the next request leaves now (nothing else runs in between)
-    assert landed is not None
     res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
-    window = wire.port.last_timeout / 1e3  # [s]
-    assert sent + (14 + len(ids) + 8 + len(ids) * (4 + 4)) * BYTE_TIME < landed < sent + window
+    _assert_after_a_whole_reply(wire, ids, sent, landed)
     now = {i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids}
     assert {i: r.data for i, r in res.replies.items()} == {i: now[i] for i in res.replies}
