@@ -9,7 +9,11 @@ the exit path "torque off" after which every joint that was driven reads ``off``
 ``Shutdown`` during the park changes nothing: the park goes on and ends the sequence at its
 ``park_duration`` (loop_shutdown.py:54-55, a path the shutdown's fast set never ran at seed 26);
 a park longer than ``shutdown.timeout`` ends at the timeout's very tick in torque off, even with
-``then: hold`` (:83, :87, :92; no test had reached the timeout).
+``then: hold`` (:83, :87, :92; no test had reached the timeout).  The derating factor is the
+closed form of docs/configuration.md's ``safety`` table — linear from 1 at ``derate`` to
+``derate_floor`` at ``shutdown``, for temperature and low voltage, the smaller of the two, NaN
+not derating — also on threshold pairs whose span is not the defaults' (safety.py:57-58, seed
+28).
 
 The stage tests drive the real :class:`SafetyStage` of a luxo loop brought up on ideal buses,
 with a feedforward set by hand well inside every clamp, so the fade is all that shapes it.
@@ -18,6 +22,7 @@ with a feedforward set by hand well inside every clamp, so the fade is all that 
 from __future__ import annotations
 
 import dataclasses
+import math
 from concurrent.futures import Future
 from typing import Literal
 
@@ -27,6 +32,7 @@ import pytest
 
 from motiond.daemon.control_loop import JointStatus, LoopPhase
 from motiond.daemon.loop_state import LoopState
+from motiond.daemon.safety import JointArrays, derating
 from motiond.daemon.scheduler import TickScheduler
 from motiond.daemon.service import Command, CommandOutcome, Shutdown
 from tests.daemon.rig_support import Running, load, start
@@ -264,3 +270,57 @@ def test_a_park_longer_than_the_shutdown_timeout_ends_in_torque_off_at_the_timeo
     }
     assert not run.buses["main"].torque_on.any()
     assert np.all(run.loop.state.status == JointStatus.OFF)
+
+
+def _linear_derate(x: float, full: float, floor_at: float, floor: float) -> float:
+    """docs/configuration.md's derating, in closed form: 1 up to ``full``, shrinking linearly
+    to ``floor`` at ``floor_at`` and staying there past it (``full`` < ``floor_at`` for
+    temperature; for low voltage pass both negated)."""
+    frac = min(max((x - full) / (floor_at - full), 0.0), 1.0)
+    return 1.0 + (floor - 1.0) * frac
+
+
+@pytest.mark.parametrize(
+    ("t_derate", "t_shutdown", "v_derate", "v_shutdown"),
+    [
+        (60.0, 70.0, 4.5, 4.0),  # the defaults
+        (30.0, 70.0, 11.0, 5.0),  # spans (40 K, 6 V) larger than the lower thresholds
+        (45.0, 80.0, 7.0, 3.2),
+    ],
+)
+def test_the_derating_is_linear_between_each_threshold_pair(
+    t_derate: float, t_shutdown: float, v_derate: float, v_shutdown: float
+) -> None:
+    """The derating factor is 1 below ``temperature.derate`` (above ``voltage.derate_below``),
+    ``derate_floor`` at and past ``shutdown`` (``shutdown_below``), linear between, the smaller
+    of the temperature's and the voltage's; an unread value (NaN) does not derate.
+
+    Oracle: docs/configuration.md's ``safety`` table — "above ``derate`` the joint's velocity
+    and torque limits shrink linearly to ``derate_floor`` at ``shutdown`` … the same for low
+    supply" — as the closed form :func:`_linear_derate`, on threshold pairs whose span is
+    not the difference of anything else (40 K from 30 °C to 70 °C, 6 V from 11 V to 5 V)."""
+    # seed 28: safety.py:57 't_span = shutdown - derate' -> 'shutdown % derate' (the same
+    # 10 K on the defaults, 70 % 60); its voltage twin at :58
+    rig = load("luxo")
+    floor = 0.3
+    safety = dataclasses.replace(
+        rig.safety,
+        temperature_derate=t_derate,
+        temperature_shutdown=t_shutdown,
+        voltage_low_derate=v_derate,
+        voltage_low_shutdown=v_shutdown,
+        derate_floor=floor,
+    )
+    temps = [t_derate - 5.0, t_derate, 0.75 * t_derate + 0.25 * t_shutdown]
+    temps += [(t_derate + t_shutdown) / 2, t_shutdown, t_shutdown + 3.0, math.nan]
+    volts = [v_derate + 0.5, v_derate, 0.7 * v_derate + 0.3 * v_shutdown]
+    volts += [(v_derate + v_shutdown) / 2, v_shutdown, v_shutdown - 0.2, math.nan]
+    pairs = [(t, v) for t in temps for v in volts]
+    joints = tuple(rig.joints[n] for n in rig.joints if rig.joints[n].servo is not None)
+    limits = JointArrays((joints[0],) * len(pairs))
+    out = np.zeros(len(pairs))
+    derating(np.array([t for t, _ in pairs]), np.array([v for _, v in pairs]), safety, limits, out)
+    for k, (t, v) in enumerate(pairs):
+        by_t = 1.0 if math.isnan(t) else _linear_derate(t, t_derate, t_shutdown, floor)
+        by_v = 1.0 if math.isnan(v) else _linear_derate(-v, -v_derate, -v_shutdown, floor)
+        assert out[k] == pytest.approx(min(by_t, by_v), abs=1e-12), (t, v)
