@@ -234,21 +234,24 @@ def test_a_second_shutdown_during_the_park_changes_nothing() -> None:
         assert run.joint_position(name) == pytest.approx(goal, abs=1e-3), name
 
 
+@pytest.mark.parametrize(("timeout", "ticks"), [(0.5, 128), (0.5 + 1 / 512, 129)])
 @pytest.mark.parametrize("then", ["hold", "torque_off"])
 def test_a_park_longer_than_the_shutdown_timeout_ends_in_torque_off_at_the_timeout(
-    then: Then,
+    then: Then, timeout: float, ticks: int
 ) -> None:
     """docs/operations.md: the exit sequence parks, then turns torque off or holds, within
     ``shutdown.timeout``: "on expiry torque off regardless" — even with ``then: hold``.  A
     park of 1.5 s with a timeout of 0.5 s: the sequence ends at the timeout — at 256 Hz from
     t = 1 s (a period of 1/256 s, exact in binary) the very tick 128 after the request —
-    with every servo limp and the outcome ``torque off (shutdown timed out)``."""
-    # seed 26 (fast-set gap): loop_shutdown.py:83 't >= s.shutdown_deadline', :87, :92
+    with every servo limp and the outcome ``torque off (shutdown timed out)``; a timeout half
+    a tick longer (0.5 s + 1/512 s, between two ticks) ends it at the first tick past it, 129."""
+    # seed 26 (fast-set gap): loop_shutdown.py:83 't >= s.shutdown_deadline', :87, :92;
+    # seed 28: :83 '>=' -> '==' (a deadline between two ticks is never met exactly)
     rig = load("luxo")
     rig = dataclasses.replace(
         rig,
         loop=dataclasses.replace(rig.loop, rate=256.0),
-        shutdown=dataclasses.replace(rig.shutdown, then=then, timeout=0.5),
+        shutdown=dataclasses.replace(rig.shutdown, then=then, timeout=timeout),
     )
     assert rig.shutdown.park_duration > rig.shutdown.timeout
     run = start(rig)
@@ -262,7 +265,7 @@ def test_a_park_longer_than_the_shutdown_timeout_ends_in_torque_off_at_the_timeo
     [(tick, stopped)] = [
         (k, d) for k, kind, d in log if kind == "state" and d["state"] == "stopped"
     ]
-    assert tick == asked + 128, (asked, tick)
+    assert tick == asked + ticks, (asked, tick)
     assert stopped == {
         "state": "stopped",
         "reason": "shutdown command",
