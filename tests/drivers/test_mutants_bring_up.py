@@ -22,7 +22,9 @@ and temperature (:439-444); a layout candidate giving no usable answer (its READ
 passed over for the next, and none answering is refused naming each (:397-401, :410).  Seed 26's
 survivors: a ping failure names the bus and servo once (:565); a reboot's restore of RAM
 settings sends one transaction per read at ``restore_budget`` 0 — a write's read-back is the
-next read's (:134).
+next read's (:134).  Wave 3 (read ahead): a layout candidate whose READ the servo answers with
+an error number is passed over, and named with that answer when none fits (:402-404); a Bus
+Watchdog a previous run left tripped is cleared with 0 before it is armed (:498).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -63,6 +65,7 @@ from motiond.drivers import (
 from motiond.drivers import Fault as DriverFault
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 from motiond.sim_backend.control_table import ItemSpec, WriteRefusal
+from motiond.sim_backend.dxl2_packet import status_packet
 from motiond.sim_backend.faults import Fault, FaultKind
 from motiond.sim_backend.reply import Reply
 
@@ -229,6 +232,23 @@ def test_start_up_arms_the_bus_watchdog_at_its_period_in_20_ms_units(
     assert report.watchdog_armed is (period is not None)
     for sid in (1, 2):
         assert rig.sim.servo(sid).table.get("Bus Watchdog") == raw, sid
+
+
+def test_start_up_clears_a_bus_watchdog_a_previous_run_left_tripped() -> None:
+    """e-Manual X series, Bus Watchdog (98): once tripped it reads 0xFF and refuses goals;
+    only a write of 0 clears it (a non-zero value is refused until then).  A servo whose
+    watchdog a previous run left tripped (its host went silent) is cleared and armed at
+    start-up — 0.1 s, 5 units of 20 ms — and takes goals again."""
+    # mini-run of T3 (seed-27 wave): bus_bring_up.py:498 'BUS_WATCHDOG, 0' -> 'BUS_WATCHDOG, 1'
+    rig = build_rig("XL330-M288", 2, configure=False, watchdog_period=0.1)
+    rig.sim.servo(2).firmware.force_watchdog_trip()
+    assert rig.sim.servo(2).table.get("Bus Watchdog") == -1  # 0xFF, as the servo reads it
+    report = rig.bus.configure()
+    assert report.watchdog_armed
+    assert [rig.sim.servo(sid).table.get("Bus Watchdog") for sid in (1, 2)] == [5, 5]
+    rig.bus.enable_torque()
+    rig.bus.write_commands([0.2, -0.2])
+    assert rig.sim.servo(2).table.get("Goal Position") == 2048 - round(0.2 / (2 * math.pi / 4096))
 
 
 @pytest.mark.parametrize(("period", "raw"), [(0.1, 5), (1.0, 50), (2.54, 127)])
@@ -560,18 +580,21 @@ def test_servos_keeping_indirect_data_at_two_addresses_are_read_without_the_map(
     assert state.temperature == pytest.approx([41.0, 47.0], abs=0.5)
 
 
-def _corrupting_reads_at(sim: SimulatedBus, addresses: set[int]) -> list[int]:
+def _corrupting_reads_at(sim: SimulatedBus, addresses: set[int], refuse: bool = False) -> list[int]:
     """Every reply to a Dynamixel 2.0 READ of one of ``addresses`` arrives with its CRC
-    flipped (the simulator's ``corrupt`` fault, on those reads only); the addresses read so."""
+    flipped (the simulator's ``corrupt`` fault, on those reads only) — or, with ``refuse``,
+    carries the error number Data Range Error (e-Manual status packet: 0x04) with the bytes
+    read; the addresses read so."""
     seen: list[int] = []
     real_dispatch = sim._dispatch
     real_transform = sim.faults.transform
 
     def corrupted(bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
         return [
-            dataclasses.replace(r, data=r.data[:-1] + bytes([r.data[-1] ^ 0x5A]))
+            dataclasses.replace(r, data=status_packet(r.servo_id, DATA_RANGE_ERROR, r.data[9:-2])
+                                if refuse else r.data[:-1] + bytes([r.data[-1] ^ 0x5A]))
             for r in real_transform(bus, replies, t)
-        ]
+        ]  # fmt: skip
 
     def dispatch(packet: bytes, protocol: int, t: float) -> None:
         address = int.from_bytes(packet[8:10], "little") if len(packet) > 10 else -1
@@ -627,6 +650,44 @@ def test_no_layout_candidate_answering_is_refused_saying_what_each_gave() -> Non
         bus.configure()
     text = str(err.value)
     assert re.search(r"read @224: no usable answer \(.+\); @208: no usable answer \(.+\)\.", text)
+
+
+DATA_RANGE_ERROR = 0x04  # Protocol 2.0 status error number (e-Manual)
+
+
+@pytest.mark.parametrize(("refused", "taken"), [({224}, 208), ({208, 224}, None)])
+def test_a_layout_candidate_whose_read_is_refused_is_passed_over_and_named(
+    refused: set[int], taken: int | None
+) -> None:
+    """The layout check's READ of a candidate answered with an error number (Data Range
+    Error) is no answer with the probe's bytes, whatever bytes it carries: the next
+    candidate is read and taken when it has them (the health read through it is the
+    servo's own); when every candidate refuses, start-up refuses the servo, naming each
+    address and what the servo answered."""
+    # read ahead (bus_bring_up.py:402-404, not run by the driver tests)
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, "xl330_m288", firmware=53, indirect_data=208)], clock=clock)
+    sim.servo(1).firmware.supply, sim.servo(1).firmware.temperature = 5.1, 42.0
+    seen = _corrupting_reads_at(sim, refused, refuse=True)
+    cfg = BusConfig(port="sim", protocol=Protocol.DYNAMIXEL_2,
+                    servos=(ServoConfig(1, "XL330-M288"),), health_period=0.01)  # fmt: skip
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    if taken is None:
+        with pytest.raises(ConfigurationError, match=r"its Indirect Data block is at none of "
+                                                     r"the addresses") as err:  # fmt: skip
+            bus.configure()
+        assert "; read @224: refused (data range error); @208: refused (data range error)." in (
+            str(err.value)
+        )
+        assert seen == [224, 208]  # each once: a refusal is an answer, not retried
+        return
+    report = bus.configure()
+    assert seen == [224]
+    assert report.servos[0].indirect_data == taken
+    state = bus.read_state(health=True)
+    assert state.voltage[0] == pytest.approx(5.1, abs=0.05)
+    assert state.temperature[0] == pytest.approx(42.0, abs=0.5)
 
 
 def test_a_ping_failure_names_the_bus_and_servo_once() -> None:
