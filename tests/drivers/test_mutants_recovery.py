@@ -16,7 +16,8 @@ after it (bus_recovery.py:108).  Read ahead of seed 27 (lines the fast set never
 rebooted servo armed before any read restored it gets its RAM gains back first (:290); one
 whose Hardware Error Status still reads a bit after its reboot is not recovered, every one of
 ``reboot_attempts`` is tried, and the bus reports the fault with the alert (:240-247); a lost
-port is reopened and configured again only once it is back (:76-82).
+port is reopened and configured again only once it is back (:76-82).  Wave 3 (read ahead): a
+tripped Bus Watchdog is cleared with 0 before it is armed again, and takes goals again (:211).
 
 Oracles: the simulator's control tables and the Protocol 1.0 packets on its line (e-Manual
 AX-12A: WRITE = 0x03, Torque Enable 24, Torque Limit 34; "once error conditions are resolved
@@ -27,6 +28,7 @@ Torque Enable still 1 it drives at once, toward whatever goal it last had).
 from __future__ import annotations
 
 import itertools
+import math
 
 import pytest
 
@@ -41,6 +43,7 @@ from .test_mutants_tick import loop_ticks
 
 WRITE, TORQUE_ENABLE, TORQUE_LIMIT = 0x03, 24, 34
 REBOOT = 0x08  # Protocol 2.0 instruction (e-Manual)
+FOUR_K = 2 * math.pi / 4096  # [rad] one count of a 4096-count encoder (PROTOCOL.md §3)
 
 
 def _overloaded_ax() -> Rig:
@@ -130,6 +133,25 @@ def test_the_bus_watchdog_is_armed_at_its_period_and_disarmed_by_none(
     for sid in (1, 2):
         sim = rig.sim.servo(sid)
         assert sim.table.get("Bus Watchdog") == raw, sid
+
+
+@pytest.mark.parametrize(("period", "raw"), [(0.1, 5), (None, 0)])
+def test_a_tripped_bus_watchdog_is_cleared_before_it_is_armed_again(
+    period: float | None, raw: int
+) -> None:
+    """e-Manual X series, Bus Watchdog (98): a tripped watchdog reads 0xFF and refuses goals
+    and any non-zero value until 0 is written.  Re-arming a bus whose servo 2 tripped (the
+    loop stalled) clears it first: it is armed again at the period (or left off), with no
+    error, and takes goals again."""
+    # wave 3 (read ahead): bus_recovery.py:211 'write_register(sid, BUS_WATCHDOG, 0)' -> ', 1)'
+    rig = build_rig("XL330-M288", 2)
+    rig.bus.enable_torque()
+    rig.sim.servo(2).firmware.force_watchdog_trip()
+    assert rig.sim.servo(2).table.get("Bus Watchdog") == -1  # 0xFF, as the servo reads it
+    rig.bus.set_bus_watchdog(period)
+    assert [rig.sim.servo(sid).table.get("Bus Watchdog") for sid in (1, 2)] == [raw, raw]
+    rig.bus.write_commands([0.2, -0.2])
+    assert rig.sim.servo(2).table.get("Goal Position") == 2048 - round(0.2 / FOUR_K)
 
 
 def test_an_ax_whose_alarm_release_failed_is_not_taken_for_a_reset_after_a_silence() -> None:
