@@ -27,7 +27,9 @@ is a stale ``non_finite`` fault naming its servo and bus (:178-187, :432-445); a
 feedforward names its cause, raised once while it lasts (:482-492, :499) — the last two are
 also in tests/daemon/test_nan_guard.py, which is outside this stage's fast set.  And: a lost
 bus's retry leaves another bus's limp (``off``) joints alone (:547, ``off`` > ``lost``); two
-resets exactly 1 s apart are within the brown-out window (:207 ``<=``).
+resets exactly 1 s apart are within the brown-out window (:207 ``<=``).  Wave 3: a host
+stall past ``stale_after`` makes a silent servo's joint stale only once two reads in a row
+missed it (:179 ``>= STALE_READS``, :62).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -1105,3 +1107,32 @@ def test_two_resets_exactly_the_brownout_window_apart_are_a_brownout(
     volt = [d for _, kind, d in log if kind == "fault" and d["fault"] == "voltage"]
     assert bool(volt) is brownout, log
     assert (s.phase is LoopPhase.ESTOP) is brownout
+
+
+@pytest.mark.parametrize(("missed_before", "stale"), [(0, False), (1, True)])
+def test_a_host_stall_makes_a_joint_stale_only_with_two_reads_missed(
+    missed_before: int, stale: bool
+) -> None:
+    """The host freezes for 30 ms (past luxo's 25 ms ``stale_after``) while the elbow's servo
+    is silent: its data is too old either way, but it is ``stale`` only when the read after
+    the freeze is the second in a row without it — one spoiled read is the host's stall, not a
+    silent servo.
+
+    Oracle: docs/operations.md — stale is "data older than safety.stale_after, and missing from
+    two state reads in a row": both."""
+    # wave 3 read-through: loop_faults.py:179 'misses[i] >= STALE_READS' (-> '>'), :62 '2'
+    run = start("luxo")
+    run.run_for(0.2)
+    s = run.loop.state
+    i, _, sid = servo_of(run, "elbow")
+    bus = run.buses["main"]
+    bus.silent.add(sid)
+    run.step(missed_before)
+    run.clock.advance(0.03)  # the host froze
+    run.step()
+    assert run.loop.buses.misses[i] == missed_before + 1
+    assert s.age[i] > run.rig.safety.stale_after
+    assert bool(s.status[i] == JointStatus.STALE) is stale
+    bus.silent.discard(sid)
+    run.step(2)
+    assert s.status[i] == JointStatus.OK
