@@ -25,7 +25,8 @@ settle time"); a reboot exactly ``reboot.window`` ago is out of the budget (:326
 holding (:530, :559; ``EStop``: "torque off, or hold with ``shutdown.then: hold``"); half the
 servos failing while e-stopped is no second supply e-stop (:150, :208); a servo that answered
 once, clean, after its reboot and then fell silent is a failed try, not an input-voltage error
-it never reported and a wait for its supply (:416; the bug this found is fixed).
+it never reported and a wait for its supply (:416; the bug this found is fixed); ``Reset``
+reads the supply of the servos that answer, not a silent one's last reading (seed 28: :286).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -782,3 +783,33 @@ def test_half_the_servos_failing_while_estopped_is_no_second_supply_estop(bits: 
     assert {f["joint"] for f in faults} == {
         run.loop.state.names[int(i)] for i in run.loop.buses.joint_indices("main")[:2]
     }, faults
+
+
+def test_reset_reads_the_supply_of_the_servos_that_answer_not_a_silent_ones_last(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """After a low-supply e-stop three of luxo's servos read 3 V again and then fall silent;
+    the fourth answers with its supply back at 5 V.  ``Reset`` judges the supply by the
+    servos that answer now — the silent ones' last readings are no reading of now — so it is
+    accepted (the silent joints are named, not re-armed).
+
+    Oracle: docs/operations.md's fault table — the supply is the "median of the readings of
+    the servos that answer"; a servo that stopped answering does not."""
+    # seed 28: loop_faults.py:286 '(s.age <= s.rig.safety.stale_after)' -> '!='
+    run, bus, _, _ = alerting_luxo(monkeypatch)
+    s = run.loop.state
+    bus.voltage[:] = 3.0  # below luxo's 3.5 V
+    run.run_for(0.5)
+    assert s.phase is LoopPhase.ESTOP
+    run.run_for(0.3)  # read again since the fault: still 3 V
+    silent = bus.ids[:3]
+    assert np.all(s.status_stamp > s.supply_fault_at)
+    bus.silent.update(silent)
+    bus.voltage[3] = 5.0
+    run.run_for(0.3)
+    quiet = {int(run.loop.buses.joint_indices("main")[k]) for k in range(3)}
+    answering = s.age <= run.rig.safety.stale_after
+    assert answering.tolist() == [i not in quiet for i in range(len(s.names))]
+    outcome = run.send(Reset())
+    assert outcome.accepted, outcome.reason
+    assert "not re-armed, no fresh data" in outcome.reason, outcome.reason
