@@ -646,6 +646,7 @@ class Wire:
         n = len(ids)
         wanted = n  # asked servos without a valid answer yet
         conflicted: set[int] | None = None  # IDs with two different answers (never taken)
+        ahead: set[int] | None = None  # IDs taken before as many answers as their turn came
         received = 0  # answers so far from asked servos, valid or corrupt
         latest = -1  # the latest turn taken
         per_packet = length + self._overhead
@@ -680,11 +681,29 @@ class Wire:
             if p < 0 or self._n_params(packet) != length or (conflicted and sid in conflicted):
                 out.stray += 1
                 continue
+            now = self.port.getCurrentTime() / 1000.0
+            if now < self.port.earliest_reply(per_packet * (p + 1)):
+                # Complete before its servo's turn could have crossed the wire: a late reply to
+                # an earlier transaction, not a turn of this read (it counts as none).
+                out.stray += 1
+                continue
             err = packet[error_at]
             if p < received:
                 # The n-th answer of a read comes from the n-th asked servo or a later one
                 # (the ones before it each sent one already, valid or not): this is another
-                # servo's answer under a corrupt ID byte that the checksum passed.
+                # servo's answer under a corrupt ID byte that the checksum passed — unless
+                # its ID's answer was taken ahead of its place (the servos before it taken
+                # for silent): then that one may be a late copy, and neither is taken.
+                if (
+                    ahead
+                    and sid in ahead
+                    and out.has(sid)
+                    and not out.same(sid, err, packet, data_at)
+                ):
+                    out.drop(sid)
+                    if conflicted is None:
+                        conflicted = set()
+                    conflicted.add(sid)
                 out.corrupt += 1
                 out.silent = False
                 received += 1
@@ -704,10 +723,6 @@ class Wire:
                 out.corrupt += 1
                 out.silent = False
                 continue
-            now = self.port.getCurrentTime() / 1000.0
-            if now < self.port.earliest_reply(per_packet * (p + 1)):
-                out.stray += 1
-                continue
             if p < latest:
                 # A servo answers only after the ones before it in the list: packets taken so
                 # far from servos *after* this one came out of turn, so they were late answers
@@ -719,6 +734,10 @@ class Wire:
                         out.stray += 1
             latest = p
             wanted -= 1
+            if p >= received:  # taken ahead of its place: the servos before it silent so far
+                if ahead is None:
+                    ahead = set()
+                ahead.add(sid)
             out.take(sid, err, packet, data_at)
 
 

@@ -1991,9 +1991,6 @@ def test_a_protocol_2_write_too_long_for_the_sdks_packet_is_refused_before_sendi
     assert sim.packets == sent
 
 
-@pytest.mark.xfail(strict=True, reason="wire.py:678: a packet refused as too early for its turn "
-                   "(stray) is still counted in `received`, so every answer after it is taken "
-                   "for a relabelled one (corrupt)")  # fmt: skip
 def test_a_packet_before_any_answer_could_cross_the_wire_costs_no_servo_its_answer() -> None:
     """A Sync Read of three XL330s that all answer; ahead of their answers, a copy of servo 3's
     answer complete 25 byte-times after the request — before even one answer could have
@@ -2007,10 +2004,6 @@ def test_a_packet_before_any_answer_could_cross_the_wire_costs_no_servo_its_answ
     assert (res.missing, res.answered(), res.stray, res.corrupt) == ([], ids, 1, 0)
 
 
-@pytest.mark.xfail(strict=True, reason="wire.py:670-678: a late copy of a later servo's answer "
-                   "between two answers in turn is taken, and the answers after it are refused "
-                   "as relabelled (`p < received`) before the out-of-turn drop (`p < latest`) "
-                   "is reached: the stale copy stays the servo's answer")  # fmt: skip
 def test_a_late_copy_of_a_later_servos_answer_between_answers_is_never_its_answer() -> None:
     """A Sync Read of three XL330s that all answer; on the line, in time order: servo 1's
     answer, a copy of servo 3's answer to an earlier read (a late reply, complete after three
