@@ -29,7 +29,8 @@ also in tests/daemon/test_nan_guard.py, which is outside this stage's fast set. 
 bus's retry leaves another bus's limp (``off``) joints alone (:547, ``off`` > ``lost``); two
 resets exactly 1 s apart are within the brown-out window (:207 ``<=``).  Wave 3: a host
 stall past ``stale_after`` makes a silent servo's joint stale only once two reads in a row
-missed it (:179 ``>= STALE_READS``, :62).
+missed it (:179 ``>= STALE_READS``, :62); a servo rebooted once its supply is back says so,
+with the reading, in its fault (:342 at seed 28).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -354,6 +355,11 @@ def test_a_servo_waiting_for_a_supply_still_low_waits_on_and_is_rebooted_once_it
     assert s.status[i] == JointStatus.OK
     assert bus.torque_on[k]
     assert s.phase is LoopPhase.RUNNING
+    # the reboot's fault says why it came now: the servo's own supply reading, back inside
+    # seed 28: loop_faults.py:342 'if bits == INPUT_VOLTAGE_ERROR:' -> '<'
+    [reboot] = [d for _, kind, d in log if kind == "fault"]
+    assert (reboot["joint"], reboot["fault"]) == ("elbow", "hardware_error")
+    assert str(reboot["message"]).endswith("(its supply back at 5.00 V); rebooting"), reboot
 
 
 def test_a_servo_waiting_for_its_supply_is_rebooted_at_once_when_another_error_comes_up(
