@@ -33,9 +33,13 @@ answer, a late answer of a later servo dropped while the earlier answers stay, a
 early for its turn passed over (seed 26: wire.py:676, wave 3).  At the end, behaviours the
 code got wrong until this file's tests found them (fixed in drivers/wire.py): a status packet
 too short for its error byte, a Feetech restart on an unplugged adapter, a request too long for
-the SDK's packet buffer (1.0 / Feetech: 250 B; 2.0: 1024 B, and two address bytes); and two
-it still gets wrong (xfail, strict): a packet too early for any answer counted as a turn of
-the read, and a late copy of a later servo's answer between answers in turn kept as its answer.
+the SDK's packet buffer (1.0 / Feetech: 250 B; 2.0: 1024 B, and two address bytes), a Sync
+Read packet too early for any answer counted as a turn of the read, a late copy of a later
+servo's answer between answers in turn kept as its answer.  Wave 3 also: a group read's
+defaults as Wire declares them, its packet budget on a babbling line, two answers differing in
+their last byte, a late Fast Sync Read reply of as many other servos, a group read one by one
+giving each servo its block only, a later suspect transaction never shortening the wait, a
+Fast Sync Read reply failing its CRC ending the read, the port busy during a group read.
 
 Oracles: the unmodified scservo_sdk's and dynamixel_sdk's own result codes (COMM_RX_TIMEOUT,
 COMM_RX_CORRUPT, COMM_TX_FAIL), the simulator's faults (a silent servo, a flipped checksum
@@ -60,6 +64,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 import os
 import re
 from collections.abc import Callable
@@ -683,6 +688,21 @@ def test_every_familys_group_read_takes_its_arguments_as_wire_declares_them(fami
         wire.sync_read(address, length, ids, False)  # type: ignore[call-arg]
 
 
+def test_every_familys_group_read_has_the_defaults_wire_declares() -> None:
+    """Code written against :class:`Wire` (a tool, the tick) relies on its declared defaults:
+    a group read is a plain Sync Read — the one every family has (the Fast Sync Read is
+    Dynamixel 2.0's) — into a new result, unless asked otherwise; each family's ``sync_read``
+    takes the same parameters, of the same kinds, with the same defaults."""
+    # seed 28: wire.py:531 'fast: bool = False' -> 'True' (Wire.sync_read)
+    declared = inspect.signature(Wire.sync_read).parameters
+    assert (declared["fast"].default, declared["out"].default) == (False, None)
+    for family in (Dxl1Wire, Dxl2Wire, FeetechWire):
+        params = inspect.signature(family.sync_read).parameters
+        assert [(k, v.kind, v.default) for k, v in params.items()] == [
+            (k, v.kind, v.default) for k, v in declared.items()
+        ], family.__name__
+
+
 def test_a_group_read_result_before_any_read_holds_no_answer_and_no_rejected_packet() -> None:
     """A result made for a bus's servos (as the tick keeps one per block) says, before its
     first read, what its attributes mean for a read of nothing: no answer, none missing, no
@@ -755,6 +775,89 @@ def test_a_sync_read_takes_the_answers_behind_three_stray_packets_per_servo_aske
     assert {i: res.replies[i].data for i in ids} == {
         i: wire.read(i, PRESENT_POSITION_X, 4).data for i in ids
     }
+
+
+@pytest.mark.parametrize(("fast", "strays"), [(False, 14), (False, 15), (True, 5), (True, 6)])
+def test_a_group_read_on_a_babbling_line_reads_a_bounded_number_of_packets(
+    fast: bool, strays: int
+) -> None:
+    """Status packets of a servo not asked (ID 7: one stuck answering, or a second master)
+    arrive back to back right after a group read of two XL330s, ahead of their answers.  The
+    read takes a bounded number of packets, so that a babbling line cannot hold the tick to
+    its reply window's close (wire.py's budget): a Sync Read four per servo asked and eight
+    more (16: the answers behind 14 strays are taken; behind 15, the second answer is the
+    17th packet and is not read), a Fast Sync Read one per servo and four more (6: its one
+    reply behind 5 strays is taken, behind 6 it is not)."""
+    # wire.py:639 'tries = 4 * n + 8' (_receive) and :816 'tries = n + 4' (_fast_rx): each
+    # constant and operator changed
+    ids = [1, 2]
+    wire, sim = _xl330_wire(ids)
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=fast).missing == []
+    babble = status_packet(7, 0, bytes([0x21, 0x08, 0, 0]))  # 15 bytes
+    request_bytes = 14 + len(ids)  # e-Manual (Fast) Sync Read: header .. IDs, CRC
+    sent = sim.clock.now()  # the request leaves now (nothing runs in between)
+    for k in range(strays):
+        sim.inject(babble, sent + (request_bytes + len(babble) * k) * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=fast)
+    if fast:  # the one reply is packet strays + 1 of at most n + 4
+        taken = ids if strays + 1 <= len(ids) + 4 else []
+    else:  # servo k's answer is packet strays + k + 1 of at most 4·n + 8
+        taken = [i for k, i in enumerate(ids) if strays + k + 1 <= 4 * len(ids) + 8]
+    assert (res.answered(), res.stray, res.corrupt) == (taken, strays, 0)
+    assert {i: res.data(i) for i in taken} == {
+        i: sim.servo(i).read(PRESENT_POSITION_X, 4) for i in taken
+    }
+
+
+def test_two_answers_of_one_servo_differing_in_their_last_byte_are_neither_taken() -> None:
+    """Servo 1 of a Sync Read of three XL330s is silent.  A copy of servo 2's answer — its
+    Present Position bytes but the last (the high byte: 16.7 M steps off) — arrives after
+    servo 2's turn could have been answered, then servo 2's own answer: they disagree, and
+    nothing says which is this read's — servo 2 is missing (corrupt); servo 3 is taken."""
+    # seed 28 sample (wave 3): wire.py:235 'range(self.length)' -> 'range(self.length - 1)'
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    held = _positions_held(sim, ids)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    copy = status_packet(2, 0, held[2][:3] + bytes([held[2][3] ^ 0x01]))
+    _inject_late_copy(sim, copy, ids, start=40, turns=2, before=2)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    assert (res.missing, res.answered(), res.stray, res.corrupt) == ([1, 2], [3], 0, 1)
+    assert res.data(3) == held[3]
+
+
+def test_a_late_fast_reply_of_as_many_other_servos_gives_no_servo() -> None:
+    """A Fast Sync Read of servos 1 and 7 times out; its reply, late, lands in the window of
+    the next Fast Sync Read, of servos 1 and 2, after their whole reply could have crossed the
+    wire — framed for two servos like this read's, its chunks for 1, then 7: not this read's
+    reply (a packet of the servos asked carries nothing else), so none of it is taken, not
+    even servo 1's first chunk — both missing, the packet stray, no valid answer counted."""
+    # seed 28 sample (wave 3): wire.py:208 'k >= 0 and self._ok[k]' -> 'k > 0' (drop: the
+    # first slot's answer kept), :877 'where[sid] < 0' (a chunk of a servo not asked)
+    wire, _, landed, sent = _late_fast_reply([1, 2, 7], [1, 7])
+    ids = [1, 2]
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    _assert_after_a_whole_reply(wire, ids, sent, landed)
+    assert (res.missing, res.answered(), res.count) == (ids, [], 0)
+    assert (res.stray, res.corrupt) == (1, 0)
+
+
+@pytest.mark.parametrize("family", ["dxl1", "feetech"])
+def test_a_group_read_of_reads_one_by_one_gives_each_servo_its_block_only(family: str) -> None:
+    """A group read asked one READ at a time (Protocol 1.0; a Feetech group with one servo
+    read one by one — an SCS-like servo — and one by Sync Read): each servo's answer is the
+    block read, its bytes and no more, and the result says it carries that many bytes."""
+    # seed 28 sample (wave 3): wire.py:202 'self.length = len(reply.data)' -> '+ 1'
+    _, address, length = _POSITION_BLOCK[family]
+    ids = [1, 2]
+    wire, sim = _family_wire(family, ids)
+    if isinstance(wire, FeetechWire):
+        assert wire.plan_group_read(address, length, ids, one_by_one=[2]) == []
+        assert wire.read_one_by_one == {2}
+    res = wire.sync_read(address, length, ids)
+    assert (res.missing, res.answered(), res.length) == ([], ids, length)
+    assert {i: res.data(i) for i in ids} == {i: sim.servo(i).read(address, length) for i in ids}
+    assert {i: r.data for i, r in res.replies.items()} == {i: res.data(i) for i in ids}
 
 
 def test_a_timeout_names_its_reply_window_in_milliseconds() -> None:
@@ -964,6 +1067,59 @@ def test_a_fast_sync_read_reply_failing_its_crc_is_counted_corrupt(servo: int) -
     assert (res.missing, res.corrupt, res.stray, res.silent) == (ids, 1, 0, False)
     again = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
     assert (again.missing, again.corrupt) == ([], 0)
+
+
+def test_a_fast_sync_read_reply_failing_its_crc_ends_the_read_at_once() -> None:
+    """The one status packet of a Fast Sync Read of three XL330s fails its CRC (a flipped
+    byte of servo 3's part): the reply of every servo asked is in and is dropped whole, so the
+    read ends with it — the request (17 bytes), the servos' Return Delay Time (500 µs) and
+    their reply (8 + 3·8 bytes) — not at its window's close (2 ms later)."""
+    # wire.py:836 'break' -> 'continue' (_fast_rx: the read waits on to its window's close)
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    assert wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True).missing == []
+    sim.faults.add(Fault(FaultKind.CORRUPT, servo_id=3, at_packet=sim.packets, packets=1))
+    t0 = sim.clock.now()
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=True)
+    took = sim.clock.now() - t0
+    assert (res.missing, res.corrupt, res.silent) == (ids, 1, False)
+    whole = (17 + 8 + 3 * 8) * BYTE_TIME + 500e-6  # [s]
+    assert whole - 1e-9 <= took < whole + 60e-6  # (the simulator polls every 50 µs)
+
+
+class _BusyWatch:
+    """The simulator's line, noting whether the port says it is in use at each read of it
+    (what another user of the port handler — an SDK ``GroupSyncRead`` — would be told)."""
+
+    def __init__(self, line: Any) -> None:
+        self._line = line
+        self.port: DynamixelPort | None = None
+        self.busy: list[bool] = []
+
+    def read(self, size: int = 1) -> bytes:
+        data: bytes = self._line.read(size)
+        if data and self.port is not None:
+            self.busy.append(self.port.is_using)
+        return data
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._line, name)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_a_group_read_holds_the_port_busy_while_its_replies_arrive(fast: bool) -> None:
+    """A (Fast) Sync Read sent as the SDK's ``syncReadTx`` sends it: the port is in use from
+    the request until the first status packet is in, as the SDK's own ``rxPacket`` leaves it
+    (another user's SDK transaction meanwhile gets the port-busy code instead of cutting in
+    on the reply, PROTOCOL.md §7.4), and free after the read."""
+    # wire.py:568 'p.is_using = True' -> 'False' (_send_request)
+    ids = [1, 2]
+    wire, _, line = _xl330_on(ids, _BusyWatch)
+    line.port = wire.port
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids, fast=fast)
+    assert res.missing == []
+    assert line.busy[0] is True  # the first status packet's first bytes
+    assert wire.port.is_using is False
 
 
 def test_a_fast_sync_read_reply_framed_for_another_block_is_counted_corrupt() -> None:
@@ -1444,6 +1600,28 @@ def test_a_failed_reads_late_reply_is_awaited_for_its_reply_window_at_least_5_ms
     assert wire.settle_wait() == pytest.approx(wait - 0.001, abs=1e-9)
     sim.step(wait)
     assert wire.settle_wait() == 0.0
+
+
+def test_a_later_suspect_transaction_never_shortens_the_wait_for_an_earlier_reply() -> None:
+    """A READ of 100 bytes from a silent XL330 times out: the next read or write first waits
+    its reply window (request 14 and reply 111 bytes, one Return Delay Time, the 20 ms
+    ``timeout``: 21.75 ms) for its late reply.  A ping goes out at once (it does not wait)
+    and is answered; then a write without reply, which leaves the line suspect for the ping's
+    shorter window (about 20.7 ms) from now — the READ's late reply may still come after
+    that: the wait stays the READ's, counted from its failure."""
+    # wire.py:339 'max(self._suspect_until, p.now() + window)' -> 'p.now() + window'
+    wire, sim = _xl330_budgeted([1], 0.020)
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    with pytest.raises(BusTimeout):
+        wire.read(1, 0, 100)
+    failed = sim.clock.now()
+    window = (14 + 111) * BYTE_TIME + RETURN_DELAY + 0.020  # [s]
+    assert wire.settle_wait() == pytest.approx(window, abs=1e-9)
+    assert wire.ping(1).model_number == 1200  # e-Manual: XL330-M288
+    assert wire.port.last_timeout / 1e3 < window  # the ping's: a shorter request and reply
+    wire.write_no_reply(1, LED_X, bytes([1]))
+    assert sim.clock.now() + wire.port.last_timeout / 1e3 < failed + window
+    assert wire.settle_wait() == pytest.approx(failed + window - sim.clock.now(), abs=1e-9)
 
 
 @pytest.mark.parametrize("fast", [False, True])
