@@ -14,7 +14,9 @@ position modes).  Seed 26: a servo gets 2 s to answer after its reboot (bus_core
 Read ahead of seed 27 (lines the fast set never ran): a ping returns the asked servo's answer
 (:333); an AX-12A, without a P gain, has an unknown (inf) stiffness and nothing is read (:401).
 Seed 27: a Feetech servo of the other series (its Model Number in the other byte order) is
-named by its model at start-up, not as a number (:359).
+named by its model at start-up, not as a number (:359).  Wave 3 (a mini-run of our own): once
+the loop runs a lost reply is tried 3 times only, no patience (:422); the patience is bounded at
+40 tries when the reply windows are short (:423).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
@@ -112,12 +114,13 @@ STARTUP_ATTEMPTS = 3  # BringUp.STARTUP_ATTEMPTS
 
 
 def _configure_with_servo_2_silent_from_packet_35(
-    lost: int,
+    lost: int, **bus_kwargs: Any
 ) -> tuple[BusTimeout | None, list[tuple[float, bytes]]]:
-    """Configure two XL330s; servo 2 is silent for ``lost`` packets from the bus's 35th (its
-    check of the Indirect Data address, as in test_conformance).  Returns the error (or None)
-    and every instruction packet (time it was on the line [s], bytes)."""
-    rig = build_rig("XL330-M288", 2, configure=False)
+    """Configure two XL330s (bus settings ``bus_kwargs``); servo 2 is silent for ``lost``
+    packets from the bus's 35th (its check of the Indirect Data address, as in
+    test_conformance).  Returns the error (or None) and every instruction packet (time it was
+    on the line [s], bytes), then (the time it gave up, b"")."""
+    rig = build_rig("XL330-M288", 2, configure=False, **bus_kwargs)
     rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at_packet=35, packets=lost))
     log: list[tuple[float, bytes]] = []
     dispatch = rig.sim._dispatch
@@ -382,3 +385,40 @@ def test_a_feetech_servo_of_the_other_byte_order_is_named_by_its_model(
     with pytest.raises(ModelMismatch, match=said) as err:
         bus.configure()
     assert (err.value.expected, err.value.found) == (configured, found)
+
+
+def test_once_the_loop_runs_a_lost_reply_is_tried_three_times_only() -> None:
+    """drivers.md: the patience of bring-up (STARTUP_PATIENCE) ends at the loop's first tick
+    — a read after a Sync Write of goals; a tick cannot wait 0.25 s.  From then on a one-off
+    transaction to a silent servo (a register read) gives up after its 3 tries, each a reply
+    window and the wait for a late reply: well under the patience."""
+    # mini-run of T3 (wave 3): bus_core.py:422 'self.ctx.starting and …' -> 'starting or …'
+    rig = build_rig("XL330-M288", 2)
+    rig.bus.enable_torque()
+    rig.bus.write_commands(rig.bus.read_state().position)
+    rig.bus.read_state()  # the loop's first tick: bring-up is over
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    t0, sent = rig.clock.now(), rig.packets()
+    with pytest.raises(BusTimeout, match=r"reading Present Position") as err:
+        rig.bus.read_register(2, "Present Position")
+    assert err.value.attempts == 3
+    assert rig.packets() - sent == 3  # three READs on the line
+    assert rig.clock.now() - t0 < STARTUP_PATIENCE / 2
+
+
+STARTUP_MAX_TRIES = 40  # drivers.md: "… did not answer ping at 1000000 bit/s in 40 tries …"
+
+
+def test_bring_up_patience_is_bounded_at_40_tries_when_the_reply_windows_are_short() -> None:
+    """The start-up patience is bounded in tries too (a clock that barely moves must not
+    make it endless): with 0.3 ms reply windows (``timeout``, ``latency`` 0) 40 tries of the
+    request a silent servo does not answer end before STARTUP_PATIENCE, and start-up fails
+    there, after 40 and no more."""
+    # mini-run of T3 (wave 3): bus_core.py:423 'attempt >= _STARTUP_MAX_TRIES' -> '>'
+    err, log = _configure_with_servo_2_silent_from_packet_35(10_000, timeout=0.0003, latency=0.0)
+    assert isinstance(err, BusTimeout)
+    assert err.servo_id == 2
+    gave_up = log[-1][0]
+    tried = [t for t, p in log[:-1] if p == log[-2][1]]  # the request it gave up on
+    assert len(tried) == err.attempts == STARTUP_MAX_TRIES
+    assert gave_up - tried[0] < STARTUP_PATIENCE  # the bound, not the patience, ended it
