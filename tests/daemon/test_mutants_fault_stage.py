@@ -26,7 +26,8 @@ holding (:530, :559; ``EStop``: "torque off, or hold with ``shutdown.then: hold`
 servos failing while e-stopped is no second supply e-stop (:150, :208); a servo that answered
 once, clean, after its reboot and then fell silent is a failed try, not an input-voltage error
 it never reported and a wait for its supply (:416; the bug this found is fixed); ``Reset``
-reads the supply of the servos that answer, not a silent one's last reading (seed 28: :286).
+reads the supply of the servos that answer, not a silent one's last reading (seed 28: :286);
+a supply read at exactly ``shutdown_below`` e-stops as one under it does (:304).
 
 Oracle: docs/operations.md's fault table and configuration.md's ``safety.voltage`` — the supply
 must lie strictly inside ``shutdown_below``..``shutdown_above``; a servo waiting for its supply
@@ -813,3 +814,28 @@ def test_reset_reads_the_supply_of_the_servos_that_answer_not_a_silent_ones_last
     outcome = run.send(Reset())
     assert outcome.accepted, outcome.reason
     assert "not re-armed, no fresh data" in outcome.reason, outcome.reason
+
+
+@pytest.mark.parametrize(("below", "estop"), [(0.0, True), (0.3, True), (-0.05, False)])
+def test_a_supply_at_or_under_the_low_shutdown_estops_with_a_voltage_fault(
+    below: float, estop: bool
+) -> None:
+    """A supply read at exactly ``shutdown_below`` or under it e-stops the rig with a
+    ``voltage`` fault; just above it the rig runs on (derated, not stopped).
+
+    Oracle: configuration.md's ``safety.voltage`` — the supply must lie strictly inside
+    ``shutdown_below``..``shutdown_above`` (rig_config: "at or below this the rig stops")."""
+    # wave 3 read-through: loop_faults.py:304 'supply <= safety.voltage_low_shutdown' (-> '<')
+    run = start("luxo")
+    run.run_for(0.1)
+    log = fault_events(run)
+    bus = run.buses["main"]
+    bus.voltage[:] = run.rig.safety.voltage_low_shutdown - below
+    run.run_for(0.5)
+    voltage = [f for f in log if f["fault"] == "voltage"]
+    assert (run.loop.state.phase is LoopPhase.ESTOP) is estop
+    assert len(voltage) == (1 if estop else 0), voltage
+    if estop:
+        assert str(voltage[0]["message"]).startswith(
+            f"supply voltage {run.rig.safety.voltage_low_shutdown - below:.2f} V out of range"
+        ), voltage
