@@ -28,6 +28,7 @@ direction of Present Load down to one unit (0.1 %) either way (:364).  Read ahea
 sends nothing (:154, :522).  Seed 27: a servo's velocity is its Present Velocity at its
 model's unit — an X servo's 0.229 rev/min, an STS's steps per second with the direction in bit
 15 (:358); goal currents of the wrong shape are refused, fewer as well as more (:528).
+Seed 28: an alert bit in a health reply is reported until the next health reading (:434).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -240,6 +241,29 @@ def test_a_health_reply_with_the_alert_bit_is_a_hardware_alert() -> None:
     assert state.faults[1] & Fault.HARDWARE_ALERT
     assert state.faults[1] & Fault.OVERLOAD
     assert not state.faults[0] & Fault.HARDWARE_ALERT
+
+
+def test_an_alert_bit_in_a_health_reply_is_reported_until_the_next_health_reading() -> None:
+    """drivers.md (faults): the Alert bit in any status packet is a hardware alert.  A health
+    reply carrying it (bit 7 of its error byte) with Hardware Error Status 0 — the servo
+    says it is in trouble before the register shows why — is reported as HARDWARE_ALERT by
+    the state reads after it, whose own replies are clean, until the next health reading
+    without the bit clears it."""
+    # seed 28: bus_tick.py:434 'if hw or error & 0x80' -> 'if hw or error >> 0x80'
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0)
+    rig.bus.read_state(health=True)
+    rig.sim.faults = _ErrorNumber(2, 0x80, skip=1)  # servo 2's health reply only (below)
+    state = rig.bus.read_state(health=True)
+    assert state.error_byte[1] == 0x80
+    assert state.hardware_error[1] == 0
+    rig.sim.faults = FaultInjector()
+    for _ in range(3):
+        state = rig.bus.read_state(health=False)
+        assert state.error_byte[1] == 0  # its state replies are clean
+        assert state.faults[1] & Fault.HARDWARE_ALERT, repr(state.faults[1])
+        assert state.faults[0] == Fault.NONE
+    state = rig.bus.read_state(health=True)
+    assert state.faults[1] == Fault.NONE, repr(state.faults[1])
 
 
 PROBE_PERIOD = 0.05  # [s]
