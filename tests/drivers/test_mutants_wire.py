@@ -2202,3 +2202,26 @@ def test_a_late_copy_of_a_later_servos_answer_between_answers_is_never_its_answe
     assert res.has(1)
     assert res.data(1) == held[1]
     assert not res.has(3) or res.data(3) == held[3]
+
+
+def test_a_servo_in_doubt_after_a_late_copy_gets_no_answer_from_a_later_packet() -> None:
+    """As above: servo 1's answer, a late copy of servo 3's, servo 2's answer, servo 3's own
+    — the copy and servo 3's own answer disagree, so servo 3's answer is in doubt for the
+    rest of the read: a further packet of its ID (its answer once more) is passed over as
+    stray, not taken nor counted as another corrupt answer; servo 1's answer is kept."""
+    # wire.py:706 'conflicted.add(sid)' (an answer taken ahead of its place, then another)
+    ids = [1, 2, 3]
+    wire, sim = _xl330_wire(ids, faults=FaultInjector())
+    held = _positions_held(sim, ids)
+    stale = bytes([0x34, 0x12, 0, 0])
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=1))
+    sent = sim.clock.now()  # the request (17 bytes) leaves now
+    line = [(1, held[1], 18), (3, stale, 50), (2, held[2], 66), (3, held[3], 82),
+            (3, held[3], 98)]  # fmt: skip
+    for sid, data, start in line:
+        sim.inject(status_packet(sid, 0, data), sent + start * BYTE_TIME)
+    res = wire.sync_read(PRESENT_POSITION_X, 4, ids)
+    # Servo 2's and servo 3's own answers came after a turn each: corrupt (two); the last
+    # packet is stray.
+    assert (res.missing, res.answered(), res.stray, res.corrupt) == ([2, 3], [1], 1, 2)
+    assert res.data(1) == held[1]
