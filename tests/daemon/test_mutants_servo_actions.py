@@ -15,7 +15,8 @@ hold`` and goes limp with ``torque_off`` (:143).  Two paths the loop's fast set 
 ``Reset`` arms it (:84-85).  Wave 3: an arm that cannot set goal := present (a non-finite
 present position) is that joint's ``servo_error`` too, the others armed and the loop running
 on (:62, the RuntimeError of goal := present).  Ideal servos in virtual time
-(tests/daemon/ideal_bus.py).
+(tests/daemon/ideal_bus.py).  One xfail(strict): a torque-off leaves a joint that is stale at
+that moment torqued, and it rejoins driven (:113) — a bug reported, not fixed here.
 """
 
 from __future__ import annotations
@@ -316,3 +317,36 @@ def test_arming_a_joint_whose_present_position_is_not_finite_is_its_fault_not_th
     assert all(bus.torque_on[j] for j in range(len(bus.ids)) if j != slot)
     run.run_for(0.1)  # the loop runs on
     assert s.phase is LoopPhase.RUNNING
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="loop_servos.py:113 turns off only the ok joints: a joint stale at a Torque(False) "
+    "(its servo's replies lost for a moment) is sent no torque off, keeps its torque, and "
+    "rejoins ok — driven, stiff — when its data returns, while the rest of the rig is limp "
+    "(the e-stop's torque off, :148, takes ok and stale joints alike)",
+)
+def test_a_torque_off_turns_off_a_joint_that_is_stale_at_that_moment_too() -> None:
+    """A ``Torque(False)`` to the whole rig while the elbow's servo is briefly silent (its
+    joint ``stale``): the elbow goes limp with the rest — its servo is sent the torque off (a
+    servo whose replies are lost may still listen) — and stays ``off`` when its data returns,
+    until a torque-on.
+
+    Oracle: docs/operations.md — ``Torque`` turns torque off; its ``motiond torque-off``
+    section sends it to silent servos too ("a servo whose replies are lost may still listen"),
+    and the loop's own e-stop turns ok and stale joints off alike."""
+    # wave 3 read-through: loop_servos.py:113 'if s.status[i] == JointStatus.OK'
+    run = start("luxo")
+    run.run_for(0.2)
+    s = run.loop.state
+    bus = run.buses["main"]
+    i = s.names.index("elbow")
+    slot = int(list(run.loop.buses.joint_indices("main")).index(i))
+    bus.silent.add(bus.ids[slot])
+    run.run_for(0.1)
+    assert s.status[i] == JointStatus.STALE
+    assert run.send(Torque(False)).accepted
+    bus.silent.clear()
+    run.run_for(0.2)
+    assert not bus.torque_on.any(), bus.torque_on
+    assert np.all(s.status == JointStatus.OFF), s.status
