@@ -29,6 +29,9 @@ sends nothing (:154, :522).  Seed 27: a servo's velocity is its Present Velocity
 model's unit — an X servo's 0.229 rev/min, an STS's steps per second with the direction in bit
 15 (:358); goal currents of the wrong shape are refused, fewer as well as more (:528).
 Seed 28: an alert bit in a health reply is reported until the next health reading (:434).
+Wave 3 (a mini-run of our own): each servo is asked alone at the third group-silent read (:93);
+only the first silent servo leaves the group read (:257); a reading the Fast Sync Read's
+fallback takes is stamped with its own request (:279).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -973,3 +976,64 @@ def test_goal_currents_of_the_wrong_shape_are_refused_and_nothing_is_sent(
         2048 + round(0.1 / FOUR_K),
         2048 + round(0.2 / FOUR_K),
     ]
+
+
+SYNC_READ, FAST_SYNC_READ, READ = 0x82, 0x8A, 0x02  # Protocol 2.0 instructions (e-Manual)
+
+
+def test_each_servo_is_asked_alone_at_the_third_group_silent_read() -> None:
+    """drivers.md (silent servo): only after ``Tick.GROUP_SILENT_TICKS`` (3) reads in a row
+    that no servo of the group answered is each servo asked on its own.  A dead servo 1 whose
+    followers wait for it: the first two reads are one Sync Read each, nothing else; the
+    third is followed by one READ to each servo."""
+    # mini-run of T3 (wave 3): bus_tick.py:93 'GROUP_SILENT_TICKS = 3' -> '= 4'
+    rig = build_rig("XL330-M288", 3, fast_sync_read=False, health_period=10.0,
+                    probe_period=10.0)  # fmt: skip
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=1, at=rig.clock.now()))
+    for _ in range(2):
+        before = rig.packets()
+        assert not rig.bus.read_state().fresh.any()
+        assert rig.packets() == before + 1
+        assert [(p[4], p[7]) for p in list(rig.sim.port.written)[-1:]] == [(0xFE, SYNC_READ)]
+    before = rig.packets()
+    assert list(rig.bus.read_state().fresh) == [False, True, True]
+    assert rig.packets() == before + 4
+    sent = list(rig.sim.port.written)[-4:]
+    assert [(p[4], p[7]) for p in sent] == [(0xFE, SYNC_READ), (1, READ), (2, READ), (3, READ)]
+
+
+def test_only_the_first_silent_servo_leaves_the_group_read() -> None:
+    """drivers.md (silent servo): a servo silent on its own leaves the group read after that
+    one tick — the first silent one in list order: the servos behind it may only have been
+    waiting for it.  Servo 2 of 4 is dead and 3 and 4 wait for it: after the tick that met
+    the silence only servo 2 is out, and 3 and 4 answer the next read."""
+    # mini-run of T3 (wave 3): bus_tick.py:257 'silent_alone = res.missing[:1]' -> '[:2]'
+    rig = build_rig("XL330-M288", 4, fast_sync_read=False, health_period=10.0,
+                    probe_period=10.0)  # fmt: skip
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    assert list(rig.bus.read_state().fresh) == [True, False, False, False]
+    for _ in range(2):
+        assert list(rig.bus.read_state().fresh) == [True, False, True, True]
+
+
+def test_a_reading_taken_by_the_fast_sync_read_fallback_is_stamped_with_its_own_request() -> None:
+    """drivers.md: a reading is stamped with the time of its request.  A Fast Sync Read that
+    a silent servo spoils is followed by a plain Sync Read of the servos it lost: the reading
+    servo 1 gives there is stamped with that second request — after the first went out, not
+    before it."""
+    # mini-run of T3 (wave 3): bus_tick.py:279 'self._late[i] = True' -> '= False'
+    rig = build_rig("XL330-M288", 3, health_period=10.0, probe_period=10.0)
+    assert rig.bus.fast_sync_read
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    sent: list[tuple[float, int]] = []
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        sent.append((t, packet[7]))
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    state = rig.bus.read_state()
+    assert [inst for _, inst in sent] == [FAST_SYNC_READ, SYNC_READ]
+    assert state.fresh[0]
+    assert sent[0][0] < state.stamp[0] <= sent[1][0]
