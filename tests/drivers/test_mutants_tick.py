@@ -31,7 +31,8 @@ model's unit — an X servo's 0.229 rev/min, an STS's steps per second with the 
 Seed 28: an alert bit in a health reply is reported until the next health reading (:434).
 Wave 3 (a mini-run of our own): each servo is asked alone at the third group-silent read (:93);
 only the first silent servo leaves the group read (:257); a reading the Fast Sync Read's
-fallback takes is stamped with its own request (:279).
+fallback takes is stamped with its own request (:279); an STS's temperature rides in its state
+block (:374).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -188,6 +189,22 @@ def test_an_sts_reads_its_supply_in_the_state_block_at_a_tenth_of_a_volt() -> No
     state = rig.bus.read_state()
     assert state.voltage[0] == pytest.approx(7.4, abs=0.051)
     assert state.voltage[1] == pytest.approx(11.9, abs=0.051)
+
+
+def test_an_sts_reads_its_temperature_in_the_state_block_in_degrees() -> None:
+    """STS memory table: Present Temperature (63) in °C — read with every state read, as the
+    supply is, and stamped as a health reading."""
+    # mini-run of T3 (wave 3): bus_tick.py:374 'if temp is not None' -> 'if temp is None'
+    rig = build_rig("STS3215", 2)
+    for k, celsius in ((1, 41.0), (2, 56.0)):
+        rig.sim.servo(k).firmware.temperature = celsius
+    rig.sim.step(0.002)
+    t = rig.clock.now()
+    state = rig.bus.read_state(health=False)
+    raw = [rig.sim.servo(k).table.get("Present_Temperature") for k in (1, 2)]
+    assert raw == [41, 56]
+    assert list(state.temperature) == [41.0, 56.0]
+    assert (state.health_stamp >= t).all()  # stamped with this read's request
 
 
 class _ErrorNumber(FaultInjector):
