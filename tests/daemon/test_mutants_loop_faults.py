@@ -30,7 +30,8 @@ bus's retry leaves another bus's limp (``off``) joints alone (:547, ``off`` > ``
 resets exactly 1 s apart are within the brown-out window (:207 ``<=``).  Wave 3: a host
 stall past ``stale_after`` makes a silent servo's joint stale only once two reads in a row
 missed it (:179 ``>= STALE_READS``, :62); a servo rebooted once its supply is back says so,
-with the reading, in its fault (:342 at seed 28).
+with the reading, in its fault (:342 at seed 28); the one servo of a bus tripping its Bus
+Watchdog is its own hardware error, not a host stall (:236).
 
 Oracles: docs/operations.md's fault table — "``fault_cleared`` and back to ``ok`` when fresh
 data arrives"; a host stall's joints "re-arm at their present pose once a health reading
@@ -1142,3 +1143,34 @@ def test_a_host_stall_makes_a_joint_stale_only_with_two_reads_missed(
     bus.silent.discard(sid)
     run.step(2)
     assert s.status[i] == JointStatus.OK
+
+
+def test_the_one_servo_of_a_bus_tripping_its_bus_watchdog_is_its_own_fault() -> None:
+    """luxo's head servo alone on a second adapter trips its Bus Watchdog: one servo is no
+    host stall (that takes every servo of a bus, at least two) — it is that servo's hardware
+    error, named so, and rebooted.
+
+    Oracle: docs/operations.md's fault table — "every servo of a bus (≥ 2) tripped its Bus
+    Watchdog at once … the host stalled"; otherwise "hardware error bits … servo rebooted"."""
+    # wave 3 read-through: loop_faults.py:236 'len(idx) < 2' (-> '< 1')
+    text = (rig_support.CONFIGS / "luxo.yaml").read_text()
+    text = text.replace(
+        "servos:\n",
+        "  second:\n    backend: dynamixel\n    port: /dev/ttyUSB1\n    baud: 1000000\n"
+        "    protocol: 2.0\n    latency: 1 ms\n    timeout: 4 ms\nservos:\n",
+        1,
+    )
+    for servo, bus in (("base_yaw", "main"), ("shoulder", "main"), ("elbow", "main"),
+                       ("head", "second")):  # fmt: skip
+        text = text.replace(f"  {servo}: {{id: ", f"  {servo}: {{bus: {bus}, id: ", 1)
+    run = start(load_rig(text, "luxo-head-apart.yaml"))
+    run.run_for(0.1)
+    log = logged(run)
+    second = run.buses["second"]
+    assert second.ids == (4,)
+    second.raise_error(4, WATCHDOG_TRIPPED)
+    run.run_for(1.0 / run.rig.loop.status_rate + 0.1)  # a health read
+    faults = [d for _, kind, d in log if kind == "fault"]
+    assert [(d["joint"], d["fault"]) for d in faults] == [("head", "hardware_error")], faults
+    assert str(faults[0]["message"]).startswith("Bus Watchdog tripped; rebooting"), faults
+    assert second.reboots == [4]
