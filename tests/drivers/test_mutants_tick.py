@@ -32,7 +32,7 @@ Seed 28: an alert bit in a health reply is reported until the next health readin
 Wave 3 (a mini-run of our own): each servo is asked alone at the third group-silent read (:93);
 only the first silent servo leaves the group read (:257); a reading the Fast Sync Read's
 fallback takes is stamped with its own request (:279); an STS's temperature rides in its state
-block (:374).
+block (:374).  Seed 28: an unanswered probe schedules the next one a probe period later (:454).
 
 Oracles: PROTOCOL.md §4 — an SCS servo stores its 16-bit fields big-endian and counts 1024 steps
 over 300° about 512 — through the simulator's own packet parser and control table (written
@@ -46,6 +46,7 @@ trace (tracemalloc).
 from __future__ import annotations
 
 import gc
+import itertools
 import math
 import re
 import sys
@@ -1054,3 +1055,30 @@ def test_a_reading_taken_by_the_fast_sync_read_fallback_is_stamped_with_its_own_
     assert [inst for _, inst in sent] == [FAST_SYNC_READ, SYNC_READ]
     assert state.fresh[0]
     assert sent[0][0] < state.stamp[0] <= sent[1][0]
+
+
+def test_a_servo_whose_probe_goes_unanswered_is_pinged_once_a_probe_period() -> None:
+    """drivers.md (silent servo): a servo out of the group read is pinged every
+    ``probe_period`` until it answers — a ping that goes unanswered schedules the next one a
+    period later, not at the next read.  Servo 2 silent for 0.3 s, read every 10 ms with a
+    probe period of 50 ms: about 6 pings (one per period), each at least a period after
+    the one before, not one per read; the data of servo 1 stays fresh throughout."""
+    # seed 28: bus_tick.py:454 '_next_probe[i] = self.ctx.clock() + …' -> '- …'
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0,
+                    probe_period=PROBE_PERIOD)  # fmt: skip
+    t0 = rig.clock.now()
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=t0, until=t0 + 0.3))
+    pings: list[float] = []
+    dispatch = rig.sim._dispatch
+
+    def spy(packet: bytes, protocol: int, t: float) -> None:
+        if packet[4] == 2 and packet[7] == 0x01:  # PING of servo 2
+            pings.append(t)
+        dispatch(packet, protocol, t)
+
+    rig.sim._dispatch = spy  # type: ignore[method-assign]
+    while rig.clock.now() < t0 + 0.29:
+        assert rig.bus.read_state().fresh[0]
+        rig.sim.step(0.01)
+    assert 4 <= len(pings) <= 6, pings
+    assert all(b - a >= PROBE_PERIOD for a, b in itertools.pairwise(pings)), pings
