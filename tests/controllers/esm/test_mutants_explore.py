@@ -1317,3 +1317,48 @@ def test_the_real_step_behind_each_edge_of_an_unreduced_graph_is_the_edge_itself
         "sensor bump = True",
         "sensor bump = False",
     }
+
+
+def _timed_chain(n: int) -> str:
+    """One machine stepping S0 -> ... -> S(n-1), each step 1 s after the last (at 1 Hz)."""
+    states = ", ".join(f"S{i}" for i in range(n))
+    steps = ", ".join(f'"S{i} -> S{i + 1} after 1 s"' for i in range(n - 1))
+    return (
+        f"machines:\n  m:\n    states: [{states}]\n    final: [S{n - 1}]\n"
+        f"    transitions: [{steps}]\n"
+    )
+
+
+def test_a_search_compiles_its_tick_once_it_has_run_256_rounds() -> None:
+    """docs/global-control.md §8: an engine-mode search compiles the network's tick once it
+    has run COMPILE_AFTER_ROUNDS = 256 rounds on the engine (between two states).  A chain
+    of 1 s steps at 1 Hz runs one round per state (nothing can arrive; each tick's round
+    fires one step, the next one's timer has only just started), so 256 rounds have run
+    when state 256 is to be expanded: the switch is there, not a state earlier or later,
+    and the graph is the engine's own."""
+    # the constant 256 -> 255 / 257 and the `rounds_run >= at` boundary
+    ex = EngineExplorer(timed_net(_timed_chain(260)))
+    g = explore(ex, 1000)
+    assert ex.switched_at == 256
+    assert ex.tick is not None
+    reference = explore(EngineExplorer(timed_net(_timed_chain(260)), compiled=False), 1000)
+    assert len(g.keys) == 260
+    assert g.keys == reference.keys
+    assert g.succ == reference.succ
+
+
+def test_a_sensor_of_exactly_4096_values_is_explored_in_full() -> None:
+    """docs/global-control.md §8: a slot read otherwise than by comparisons with constants
+    is enumerated, at most 4096 values: int 0..4095 has exactly 4096, all tried, and the
+    search is not made incomplete (one more value would: the test above); a search of 2
+    states stops at that budget only."""
+    # the bound's boundary: `count > MAX_ENUMERATED_VALUES` -> `>=`, the count `+ 1` -> `+ 2`
+    network = net(SENSED.format(hi=4095))
+    (d,) = network.sensors
+    ex = AnyExplorer(network)
+    assert list(ex.values(d.slot, d.type, "sensor d")) == list(range(4096))
+    assert ex.incomplete == ""
+    budget = SearchBudget(2)
+    g = explore(AnyExplorer(net(SENSED.format(hi=4095))), budget)
+    assert budget.stopped == "its budget of 2 states"  # not the enumeration's bound
+    assert len(g.keys) == 2
