@@ -1362,3 +1362,26 @@ def test_a_sensor_of_exactly_4096_values_is_explored_in_full() -> None:
     g = explore(AnyExplorer(net(SENSED.format(hi=4095))), budget)
     assert budget.stopped == "its budget of 2 states"  # not the enumeration's bound
     assert len(g.keys) == 2
+
+
+@pytest.mark.parametrize("mode", ["any", "engine"])
+def test_a_client_notify_naming_a_tracked_frame_leaves_it_tracked(mode: str) -> None:
+    """docs/global-control.md §6: only ``ik.stop`` ends IK tracking; ``client.notify(hand)``
+    tells the clients something (its label happens to be the frame's name) and stops
+    nothing, so finished(hand) may still come after it."""
+    # seed 28: explore.py:328 c.name == "ik.stop" -> <= ("client.notify" sorts before it
+    # and was taken for an ik.stop of its first argument)
+    finding = violation(
+        """
+        machines:
+          m:
+            states: [A, B, C, D]
+            transitions: ["A -> B: ik.track(hand, cup)", "B -> C: client.notify(hand)",
+                          "C -> D on finished(hand)", "D -> D"]
+        never:
+          - "m == D"
+        """,
+        mode,
+    )
+    assert finding.counterexample[-1].event == "finished(hand)"
+    assert finding.counterexample[-1].states == "m=D"
