@@ -13,7 +13,7 @@ a park longer than ``shutdown.timeout`` ends at the timeout's very tick in torqu
 closed form of docs/configuration.md's ``safety`` table — linear from 1 at ``derate`` to
 ``derate_floor`` at ``shutdown``, for temperature and low voltage, the smaller of the two, NaN
 not derating — also on threshold pairs whose span is not the defaults' (safety.py:57-58, seed
-28).
+28); and the shaped goal and effort match their closed form per joint (safety.py:99-111).
 
 The stage tests drive the real :class:`SafetyStage` of a luxo loop brought up on ideal buses,
 with a feedforward set by hand well inside every clamp, so the fade is all that shapes it.
@@ -327,3 +327,43 @@ def test_the_derating_is_linear_between_each_threshold_pair(
         by_t = 1.0 if math.isnan(t) else _linear_derate(t, t_derate, t_shutdown, floor)
         by_v = 1.0 if math.isnan(v) else _linear_derate(-v, -v_derate, -v_shutdown, floor)
         assert out[k] == pytest.approx(min(by_t, by_v), abs=1e-12), (t, v)
+
+
+def test_the_shaped_command_is_the_clamped_rate_limited_reference_in_closed_form() -> None:
+    """Each tick's goal is the reference clipped to the soft limits, moved from the previous
+    command by at most ``velocity · derate · dt``, and clipped to the soft limits again; the
+    effort is the feedforward clipped to ``± torque · derate`` — element by element, on
+    random references, previous commands, feedforwards and derating factors (fixed seed),
+    many of them past a limit (a previous command past a soft limit: the pose a joint was
+    armed at).
+
+    Oracle: docs/configuration.md's joint ``limits`` and ``safety`` derating (velocity and
+    torque limits scaled by the factor), as the closed form written out here per joint."""
+    # wave 3 read-through: safety.py:99-111 (each clip's bounds, the step's factors)
+    from motiond.daemon.safety import shape_commands
+
+    rig = load("luxo")
+    joints = tuple(j for j in rig.joints.values() if j.servo is not None)
+    rng = np.random.default_rng(28)
+    n = 400
+    chosen = tuple(joints[k] for k in rng.integers(0, len(joints), n))
+    limits = JointArrays(chosen)
+    lo, hi = limits.lower, limits.upper
+    span = hi - lo
+    reference = lo - 0.2 * span + 1.4 * span * rng.random(n)
+    previous = lo - 0.1 * span + 1.2 * span * rng.random(n)  # some past a limit (a start pose)
+    derate = rng.choice([0.3, 0.55, 1.0], n)
+    dt = 0.005
+    torque = limits.torque
+    feedforward = (rng.random(n) - 0.5) * 3.0 * torque
+    command, effort = np.zeros(n), np.zeros(n)
+    shape_commands(reference, previous, feedforward, limits, derate, dt, command, effort)
+    for k in range(n):
+        step = chosen[k].limits.velocity * derate[k] * dt
+        wanted = min(max(reference[k], lo[k]), hi[k])
+        moved = previous[k] + min(max(wanted - previous[k], -step), step)
+        assert command[k] == pytest.approx(min(max(moved, lo[k]), hi[k]), abs=1e-12), k
+        bound = chosen[k].limits.torque * derate[k]
+        assert effort[k] == pytest.approx(min(max(feedforward[k], -bound), bound), abs=1e-12), k
+    assert np.any(np.abs(command - previous) >= 0.99 * limits.velocity * derate * dt)  # limited
+    assert np.any(np.abs(effort) < np.abs(feedforward))  # clipped
