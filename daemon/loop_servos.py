@@ -110,7 +110,9 @@ class ServoActions:
             return CommandOutcome(True, "torque on", s.tick_count)
         self.motions.cancel_on(np.array(idx, dtype=np.intp), t, "torque off")
         for i in idx:
-            if s.status[i] == JointStatus.OK:
+            # a stale joint too (its servo's replies lost for a moment, it may still listen),
+            # as the e-stop does: else it would rejoin driven when its data returns
+            if s.status[i] in (JointStatus.OK, JointStatus.STALE):
                 s.status[i] = JointStatus.OFF
                 self.torque_off(i, t)
         return CommandOutcome(True, "torque off", s.tick_count)

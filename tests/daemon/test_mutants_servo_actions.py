@@ -15,8 +15,8 @@ hold`` and goes limp with ``torque_off`` (:143).  Two paths the loop's fast set 
 ``Reset`` arms it (:84-85).  Wave 3: an arm that cannot set goal := present (a non-finite
 present position) is that joint's ``servo_error`` too, the others armed and the loop running
 on (:62, the RuntimeError of goal := present).  Ideal servos in virtual time
-(tests/daemon/ideal_bus.py).  One xfail(strict): a torque-off leaves a joint that is stale at
-that moment torqued, and it rejoins driven (:113) — a bug reported, not fixed here.
+(tests/daemon/ideal_bus.py).  A torque-off turns off a joint that is stale at that moment too,
+and it stays off when its data returns (:113; the bug this found is fixed).
 """
 
 from __future__ import annotations
@@ -319,13 +319,6 @@ def test_arming_a_joint_whose_present_position_is_not_finite_is_its_fault_not_th
     assert s.phase is LoopPhase.RUNNING
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="loop_servos.py:113 turns off only the ok joints: a joint stale at a Torque(False) "
-    "(its servo's replies lost for a moment) is sent no torque off, keeps its torque, and "
-    "rejoins ok — driven, stiff — when its data returns, while the rest of the rig is limp "
-    "(the e-stop's torque off, :148, takes ok and stale joints alike)",
-)
 def test_a_torque_off_turns_off_a_joint_that_is_stale_at_that_moment_too() -> None:
     """A ``Torque(False)`` to the whole rig while the elbow's servo is briefly silent (its
     joint ``stale``): the elbow goes limp with the rest — its servo is sent the torque off (a
