@@ -15,7 +15,8 @@ constant received from an enum or a float sender (equal values meet, others neve
 sender's type cannot hold is refused), a client value received as a constant (``speed?2``),
 and a client value received only into a range that holds the client's; and the seed-26
 survivors: a channel from a later-declared machine to an earlier one, and priority first in
-the firing order.
+the firing order; and the seed-27 survivors: any two explicit priorities (negative ones too)
+and a rendezvous's priority being its higher side's.
 Networks small enough to follow by hand: each reaches the state a ``never:`` forbids by one
 path, so the checker must report it.
 """

@@ -17,7 +17,11 @@ shortest example (also within a round) or failing, ``motion.stop(name)`` stoppin
 counterexample's sensor step past a float sensor, and a transition two steps share being no
 choice of its machine; and the seed-26 survivors: a step error's counterexample naming the
 steps its tick fired, the cap of 100 order choices, each client value explored with its own
-receivers' values in engine mode, and torque commands leaving a motion running.
+receivers' values in engine mode, and torque commands leaving a motion running; then the
+seed-27 and seed-28 survivors (wave 3): a quiet round's later state taking more than an
+earlier one, the real step behind every edge of an unreduced graph (replay), the compile after
+exactly 256 rounds, a sensor of exactly 4096 values, ``client.notify`` stopping no tracking,
+and a motion bounded by ends_within whose failure alone is awaited.
 
 Oracle: networks small enough to explore by hand (docs/global-control.md): each has exactly
 one path to the state a ``never:`` forbids, so the checker must report it, with that path;
@@ -1385,3 +1389,40 @@ def test_a_client_notify_naming_a_tracked_frame_leaves_it_tracked(mode: str) -> 
     )
     assert finding.counterexample[-1].event == "finished(hand)"
     assert finding.counterexample[-1].states == "m=D"
+
+
+def test_a_motion_bounded_by_ends_within_whose_failure_alone_is_awaited_ends_in_time() -> None:
+    """docs/global-control.md §4 ends_within: a bounded motion raises finished or failed at
+    most its bound after it starts — also when only its failed(wave) is waited for (the
+    bound applies to a motion whose end anyone awaits).  wave starts at tick 1, B's 5 s timer
+    would run out at tick 6; ending within 3 s, wave always fails first, so C is never
+    reached, and the latest failed(wave) comes at tick 1 + 3."""
+    # the bounded motions: `finished(m) in fact_keys or failed(m) in fact_keys` (the second
+    # half dropped or negated: a motion only failed(m) awaits unbounded, C reached)
+    network = timed_net(
+        """
+        machines:
+          m:
+            states: [A, B, C, D]
+            transitions: ["A -> B: motion.play(wave)", "B -> C after 5 s",
+                          "B -> D on failed(wave)", "C -> C", "D -> D"]
+        ends_within: {wave: 3 s}
+        never: ["m == C"]
+        """
+    )
+    report = check(network, "engine")
+    assert report.exhaustive
+    assert [f.kind for f in report.errors] == []
+    late = timed_net(
+        """
+        machines:
+          m:
+            states: [A, B, D]
+            transitions: ["A -> B: motion.play(wave)", "B -> D on failed(wave)", "D -> D"]
+        ends_within: {wave: 3 s}
+        whenever: ["m == B then m == D within 2 s"]
+        """
+    )
+    (finding,) = [f for f in check(late, "engine").errors if f.kind == "response"]
+    assert finding.counterexample[-1].event == "failed(wave)"
+    assert finding.counterexample[-1].tick == 1 + 3
