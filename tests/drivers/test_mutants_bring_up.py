@@ -24,7 +24,8 @@ survivors: a ping failure names the bus and servo once (:565); a reboot's restor
 settings sends one transaction per read at ``restore_budget`` 0 — a write's read-back is the
 next read's (:134).  Wave 3 (read ahead): a layout candidate whose READ the servo answers with
 an error number is passed over, and named with that answer when none fits (:402-404); a Bus
-Watchdog a previous run left tripped is cleared with 0 before it is armed (:498).
+Watchdog a previous run left tripped is cleared with 0 before it is armed (:498); Fast Sync
+Read is used only on the firmware that has it (:524).
 
 Oracle: the simulator's firmware — the item whose write it refused (its control table's name,
 "Indirect Address 1" at 168 on an XL330) and the value that was asked (the address of the
@@ -762,3 +763,24 @@ def test_a_reboot_restore_of_ram_settings_takes_one_transaction_per_read() -> No
         healthy,
         packets[answered : done + 1],
     )
+
+
+@pytest.mark.parametrize(("firmware", "wanted", "fast"),
+                         [(45, True, False), (46, True, True), (46, False, False)])  # fmt: skip
+def test_fast_sync_read_is_used_only_on_the_firmware_that_has_it(
+    firmware: int, wanted: bool, fast: bool
+) -> None:
+    """PROTOCOL.md §2 (e-Manual): Fast Sync Read needs X330 firmware 46 or later.  XL330s on
+    firmware 45 are read with a plain Sync Read (0x82) — the report says so — and on 46 with
+    Fast Sync Read (0x8A), unless the bus's ``fast_sync_read`` is off."""
+    # mini-run of T3 (wave 3): bus_bring_up.py:524 'r is not None and …' -> 'r is not None or …',
+    # :521 'not …config.fast_sync_read or not …' -> '… and …'
+    rig = build_rig("XL330-M288", 2, configure=False, sim_firmware=firmware,
+                    fast_sync_read=wanted)  # fmt: skip
+    report = rig.bus.configure()
+    assert [s.firmware for s in report.servos] == [firmware, firmware]
+    assert report.fast_sync_read is fast
+    state = rig.bus.read_state(health=False)
+    assert state.fresh.all()
+    (packet,) = list(rig.sim.port.written)[-1:]
+    assert (packet[4], packet[7]) == (0xFE, 0x8A if fast else 0x82)
