@@ -2225,3 +2225,51 @@ def test_a_servo_in_doubt_after_a_late_copy_gets_no_answer_from_a_later_packet()
     # packet is stray.
     assert (res.missing, res.answered(), res.stray, res.corrupt) == ([2, 3], [1], 1, 2)
     assert res.data(1) == held[1]
+
+
+def test_a_refused_reply_leaves_the_line_suspect_from_the_refusal() -> None:
+    """A READ's reply is refused (complete sooner than a reply to it could be: a late one to
+    the READ before it, which timed out): the real answer may still be on its way, so the
+    next read or write first waits a reply window — at least ``LATE_REPLY_SETTLE`` (5 ms) —
+    counted from the refusal, not from the timeout before it."""
+    # wire.py:420 '_reject: self.suspect()' -> dropped
+    wire, sim, _ = _late_read_reply(PRESENT_INPUT_VOLTAGE_X, 2, 0.00179)
+    timed_out = sim.clock.now()
+    with pytest.raises(CorruptPacket, match=r"arrived before the request could be answered"):
+        wire.read(1, PRESENT_INPUT_VOLTAGE_X, 2, drain=False)
+    assert sim.clock.now() > timed_out
+    wait = max(wire.port.last_timeout / 1e3, LATE_REPLY_SETTLE)
+    assert wire.settle_wait() == pytest.approx(wait, abs=1e-9)
+
+
+def _feetech_pair(models: tuple[str, str]) -> tuple[FeetechWire, SimulatedBus]:
+    sim = SimulatedBus([ServoSpec(i, m) for i, m in enumerate(models, 1)], faults=FaultInjector())
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                       clock=sim.clock.now)  # fmt: skip
+    assert port.openPort()
+    return FeetechWire(port, "sim"), sim
+
+
+def test_a_servo_silent_to_a_read_too_does_not_end_the_group_read_plan() -> None:
+    """At start-up, a Feetech group of an STS3215 (ID 1) gone silent altogether and an SCS0009
+    (ID 2: the SCS series has no Sync Read, Feetech): both missing from the group's Sync
+    Read.  Servo 1 answers neither a Sync Read alone nor a READ — not a Sync Read matter, the
+    tick will say it is silent — and the plan goes on to servo 2, which answers a READ only:
+    read one by one from now on."""
+    # wire.py:1069 'continue' -> 'break' (FeetechWire.plan_group_read)
+    wire, sim = _feetech_pair(("sts3215", "scs0009"))
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1))
+    assert wire.plan_group_read(PRESENT_POSITION, 2, [1, 2], ()) == [2]
+    assert wire.read_one_by_one == frozenset({2})
+
+
+def test_a_mixed_group_read_names_its_missing_servos_in_the_order_asked() -> None:
+    """A Feetech group read of an SCS0009 (ID 1, read one by one: no Sync Read) and an STS3215
+    (ID 2, by Sync Read), both silent: ``missing`` lists them in the order asked, [1, 2] (the
+    tick walks it in the group's order), not in the order the two reads found them."""
+    # wire.py:1103 'out.missing[:] = [i for i in ids if not out.has(i)]' (_mixed_read)
+    wire, sim = _feetech_pair(("scs0009", "sts3215"))
+    assert wire.plan_group_read(PRESENT_POSITION, 2, [1, 2], one_by_one=[1]) == []
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=2))
+    res = wire.sync_read(PRESENT_POSITION, 2, [1, 2])
+    assert (res.missing, res.answered(), res.silent) == ([1, 2], [], True)
