@@ -2273,3 +2273,24 @@ def test_a_mixed_group_read_names_its_missing_servos_in_the_order_asked() -> Non
     sim.faults.add(Fault(FaultKind.SILENT, servo_id=None, at_packet=sim.packets, packets=2))
     res = wire.sync_read(PRESENT_POSITION, 2, [1, 2])
     assert (res.missing, res.answered(), res.silent) == ([1, 2], [], True)
+
+
+def test_a_group_read_whose_echo_differs_leaves_the_line_suspect() -> None:
+    """On an adapter that echoes its TX, a Feetech Sync Read's echo differs from the request
+    (a byte flipped on the line: the address): the servos heard something else — both missing,
+    one corrupt packet — and they may answer what they heard, so the next read or write first
+    waits a reply window (at least ``LATE_REPLY_SETTLE``, 5 ms) for that and drops it."""
+    # wire.py:602 '_echo_failed: self.suspect()' -> dropped
+    sim = SimulatedBus([ServoSpec(1, "sts3215"), ServoSpec(2, "sts3215")])
+    sim.port.echo = True
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                       clock=sim.clock.now)  # fmt: skip
+    port.echo = True
+    assert port.openPort()
+    wire = FeetechWire(port, "sim")
+    assert wire.sync_read(PRESENT_POSITION, 2, [1, 2]).missing == []
+    assert wire.settle_wait() == 0.0
+    sim.port.corrupt_next_tx(5, 0x10)  # FF FF FE LEN 0x82 ADDR …: the address byte
+    res = wire.sync_read(PRESENT_POSITION, 2, [1, 2])
+    assert (res.missing, res.answered(), res.corrupt, res.silent) == ([1, 2], [], 1, False)
+    assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
