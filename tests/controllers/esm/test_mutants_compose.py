@@ -827,3 +827,38 @@ def test_a_rendezvous_fires_with_the_higher_priority_of_its_two_sides() -> None:
     )
     states = Engine(network).step().snapshot.states
     assert (states["a"], states["b"]) == ("C", "Q")
+
+
+@pytest.mark.parametrize(
+    ("sent", "sent_init", "into", "into_init"),
+    [("float", "0.5", "int 0..3", "0"), ("bool", "true", "int 0..3", "0"),
+     ("int 0..3", "2", "bool", "false"), ("float", "0.5", "bool", "false"),
+     ("bool", "true", "float", "0.0"), ("int 0..3", "2", "[Down, Up]", "Up"),
+     ("[Down, Up]", "Up", "int 0..3", "0"), ("[Down, Up]", "Up", "float", "0.0"),
+     ("[Down, Up]", "Up", "bool", "false")],
+)  # fmt: skip
+def test_a_value_received_into_a_variable_of_a_type_that_cannot_take_it_is_refused(
+    sent: str, sent_init: str, into: str, into_init: str
+) -> None:
+    """docs/global-control.md: ``c?y`` receives into y the value sent, so y's type must take
+    every value the sender's may hold: an int takes ints only, a float ints and floats, a
+    bool bools, an enum the values of an enum within it.  Each other pair is refused at the
+    receive, naming the sender's type and line and the variable's type."""
+    # compose.py:_accepts, each isinstance of the variable's type and of the sent one
+    error = refused(
+        f"""
+        machines:
+          a:
+            states: [A, B]
+            vars: {{x: {{type: "{sent}", initial: {sent_init}}}}}
+            transitions: ["A -> B: c!x", "B -> B"]
+          b:
+            states: [P, Q]
+            vars: {{y: {{type: "{into}", initial: {into_init}}}}}
+            transitions: ["P -> Q: c?y", "Q -> Q"]
+        """
+    )
+    assert error.line == 10  # b's receive; a's send is on line 6
+    assert error.problem.endswith(f"channel 'c': a sends {sent} (line 6) but b.y is {into}"), (
+        error.problem
+    )
