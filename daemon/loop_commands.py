@@ -251,6 +251,7 @@ class CommandStage:
         lost: list[str] = []
         for i in range(len(s.joints)):
             s.health[i].reboots.clear()
+            s.health[i].limp = False  # a reset re-arms, whatever torque-off came before
             js = s.status[i]
             name = s.names[i]
             if js == JointStatus.LOST:

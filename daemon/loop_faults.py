@@ -537,6 +537,11 @@ class FaultStage:
         if s.phase is LoopPhase.ESTOP and s.rig.shutdown.then == "torque_off":
             s.status[i] = JointStatus.OFF  # healthy again, but e-stopped: stays limp
             self.events.event(t, "fault_cleared", {"joint": s.names[i], "fault": kind})
+        elif h.limp:  # a torque-off was asked meanwhile: healthy again, it stays limp
+            h.limp = False
+            s.status[i] = JointStatus.OFF
+            self.servos.torque_off(i, t)  # whatever the servo kept (a host stall: torque on)
+            self.events.event(t, "fault_cleared", {"joint": s.names[i], "fault": kind})
         elif self.servos.arm(i, t):
             self.events.event(t, "fault_cleared", {"joint": s.names[i], "fault": kind})
 
@@ -565,6 +570,10 @@ class FaultStage:
                     s.status[i] = JointStatus.REBOOTING
                 elif s.phase is LoopPhase.ESTOP and s.rig.shutdown.then == "torque_off":
                     s.status[i] = JointStatus.OFF
+                elif s.health[i].limp:  # a torque-off was asked while it was lost
+                    s.health[i].limp = False
+                    s.status[i] = JointStatus.OFF
+                    self.servos.torque_off(int(i), t)
                 else:
                     self.servos.arm(int(i))
             self.events.event(t, "fault_cleared", {"bus": bus, "fault": "port_lost"})

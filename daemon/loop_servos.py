@@ -109,13 +109,20 @@ class ServoActions:
                     self.arm(i)
             return CommandOutcome(True, "torque on", s.tick_count)
         self.motions.cancel_on(np.array(idx, dtype=np.intp), t, "torque off")
+        later: list[str] = []
         for i in idx:
             # a stale joint too (its servo's replies lost for a moment, it may still listen),
             # as the e-stop does: else it would rejoin driven when its data returns
             if s.status[i] in (JointStatus.OK, JointStatus.STALE):
                 s.status[i] = JointStatus.OFF
                 self.torque_off(i, t)
-        return CommandOutcome(True, "torque off", s.tick_count)
+            elif s.status[i] in (JointStatus.REBOOTING, JointStatus.LOST):
+                s.health[i].limp = True  # back healthy, it stays off: not re-armed driven
+                later.append(f"{s.names[i]} ({JointStatus(s.status[i]).name.lower()})")
+        said = "torque off"
+        if later:
+            said += f"; {', '.join(later)}: off once back, not re-armed"
+        return CommandOutcome(True, said, s.tick_count)
 
     def disable(self, i: int, t: float, kind: str, message: str) -> None:
         """Disable joint ``i``: its motion cancelled, torque off, a fault (``Reset`` re-arms)."""

@@ -192,6 +192,9 @@ class JointHealth:
     op_failed: bool = False
     """A ``servo_error`` fault (a failed torque or reboot operation) was raised and not yet
     cleared: cleared when the joint is next armed (torque on at its present pose)."""
+    limp: bool = False
+    """A torque-off was asked while the joint was ``rebooting`` or ``lost``: once its servo
+    is healthy again (or its bus back) it stays ``off``, not re-armed; ``Reset`` clears it."""
 
     @property
     def waiting_for_supply(self) -> bool:
