@@ -16,7 +16,9 @@ Read ahead of seed 27 (lines the fast set never ran): a ping returns the asked s
 Seed 27: a Feetech servo of the other series (its Model Number in the other byte order) is
 named by its model at start-up, not as a number (:359).  Wave 3 (a mini-run of our own): once
 the loop runs a lost reply is tried 3 times only, no patience (:422); the patience is bounded at
-40 tries when the reply windows are short (:423).
+40 tries when the reply windows are short (:423); by default (``check_wire_timing`` None) a
+packet sent twice is not taken for the next read's answer on a port that is no pseudo-terminal
+(:188).
 
 Oracles: the e-Manual's ID range — 0..252 are servo IDs; 253 (0xFD) is reserved (it is the
 third header byte of Protocol 2.0) and 254 is the broadcast ID — counted on the simulated
@@ -27,6 +29,7 @@ the e-Manual's register sizes, error numbers and position controller (stiffness 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -49,6 +52,7 @@ from motiond.drivers import (
 )
 from motiond.sim_backend import Fault as SimFault
 from motiond.sim_backend import FaultInjector, FaultKind, ServoSpec, SimulatedBus, VirtualClock
+from motiond.sim_backend.reply import Reply
 
 from .conftest import Rig, build_rig
 
@@ -422,3 +426,38 @@ def test_bring_up_patience_is_bounded_at_40_tries_when_the_reply_windows_are_sho
     tried = [t for t, p in log[:-1] if p == log[-2][1]]  # the request it gave up on
     assert len(tried) == err.attempts == STARTUP_MAX_TRIES
     assert gave_up - tried[0] < STARTUP_PATIENCE  # the bound, not the patience, ended it
+
+
+class _FirstReplyTwice(FaultInjector):
+    """The simulator's line, where the first status packet after this is sent twice, the copy
+    right behind it (an adapter or servo that repeats a packet)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.left = 1
+
+    def transform(self, bus: SimulatedBus, replies: list[Reply], t: float) -> list[Reply]:
+        out = list(super().transform(bus, replies, t))
+        if self.left and out:
+            self.left -= 1
+            out.append(dataclasses.replace(out[-1], gap=0.0))
+        return out
+
+
+@pytest.mark.parametrize("check_wire_timing", [None, True])
+def test_a_packet_sent_twice_is_not_taken_for_the_next_reads_answer(
+    check_wire_timing: bool | None,
+) -> None:
+    """BusConfig.check_wire_timing: a status packet that completes sooner than the wire could
+    carry it after the request is an earlier request's — rejected; ``None`` (the default) is
+    on except for pseudo-terminals.  On this port (not /dev/pts/*) a servo's answer sent twice
+    leaves its copy in RX: the next reads still get their own answers (Status Return Level
+    2, Operating Mode 3, e-Manual XL330 as configured), not the copy's value, one register
+    late."""
+    # wave 3 (read ahead): bus_core.py:188 'if config.check_wire_timing is not None' -> 'is None'
+    rig = build_rig("XL330-M288", 1, check_wire_timing=check_wire_timing)
+    rig.sim.faults = _FirstReplyTwice()
+    assert rig.bus.read_register(1, "Return Delay Time") == 0
+    assert rig.sim.faults.left == 0  # its answer was sent twice
+    assert rig.bus.read_register(1, "Status Return Level") == 2
+    assert rig.bus.read_register(1, "Operating Mode") == 3
