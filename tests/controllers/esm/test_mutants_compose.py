@@ -862,3 +862,37 @@ def test_a_value_received_into_a_variable_of_a_type_that_cannot_take_it_is_refus
     assert error.problem.endswith(f"channel 'c': a sends {sent} (line 6) but b.y is {into}"), (
         error.problem
     )
+
+
+@pytest.mark.parametrize(
+    ("sent", "init", "const", "outcome"),
+    [("int 0..3", "1", "1", "meets"), ("int 0..3", "1", "2", "never"),
+     ("int 0..3", "1", "true", "refused"), ("int 0..3", "1", "1.5", "refused"),
+     ("bool", "true", "true", "meets"), ("bool", "true", "false", "never"),
+     ("bool", "true", "1", "refused")],
+)  # fmt: skip
+def test_a_constant_received_from_an_int_or_bool_variable_meets_only_its_kind(
+    sent: str, init: str, const: str, outcome: str
+) -> None:
+    """ESM.md "Steps": ``c?k`` fires with the send only when the value sent equals k, so k
+    must be a value the sender's type can hold: an int variable (x = 1) meets ``c?1``, not
+    ``c?2`` (loads, never fires); ``c?true`` and ``c?1.5`` are no int and are refused; a
+    bool variable (x = true) meets ``c?true``, not ``c?false``; ``c?1`` is no bool."""
+    # compose.py:_may_equal, the bool and int branches (a bool is no int here)
+    text = f"""
+        machines:
+          a:
+            states: [A, B]
+            vars: {{x: {{type: "{sent}", initial: {init}}}}}
+            transitions: ["A -> B: c!x", "B -> B"]
+          b:
+            states: [P, Q]
+            transitions: ["P -> Q: c?{const}", "Q -> Q"]
+        never: ["b == Q"]
+        """
+    if outcome == "refused":
+        error = refused(text)
+        assert error.line == 9  # b's receive
+        assert "a never sends" in error.problem, error.problem
+    else:
+        assert reached(net(text)) is (outcome == "meets")
