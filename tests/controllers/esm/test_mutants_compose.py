@@ -896,3 +896,28 @@ def test_a_constant_received_from_an_int_or_bool_variable_meets_only_its_kind(
         assert "a never sends" in error.problem, error.problem
     else:
         assert reached(net(text)) is (outcome == "meets")
+
+
+def test_a_channel_with_two_senders_is_refused_at_the_second_naming_the_first() -> None:
+    """ESM.md "Objects": a channel connects one sender machine to one receiver machine.  a
+    and b both send on lift: refused at b's send (line 8), naming a and a's line (5)."""
+    # compose.py:146-155, the first two of the sorted sender machines
+    error = refused(
+        """
+        machines:
+          a:
+            states: [A, B]
+            transitions: ["A -> B: lift!up", "B -> B"]
+          b:
+            states: [A, B]
+            transitions: ["B -> B", "A -> B: lift!up"]
+          r:
+            states: [P, Q]
+            transitions: ["P -> Q: lift?up", "Q -> Q"]
+        """
+    )
+    assert error.line == 8
+    assert error.problem.endswith(
+        "channel 'lift' has two senders, a (line 5) and b; a channel connects one sender to "
+        "one receiver"
+    ), error.problem
