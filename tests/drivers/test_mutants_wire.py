@@ -2294,3 +2294,30 @@ def test_a_group_read_whose_echo_differs_leaves_the_line_suspect() -> None:
     res = wire.sync_read(PRESENT_POSITION, 2, [1, 2])
     assert (res.missing, res.answered(), res.corrupt, res.silent) == ([1, 2], [], 1, False)
     assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
+
+
+_NO_REPLY = {
+    "write_no_reply": lambda w: w.write_no_reply(1, LED_X, bytes([1])),
+    "sync_write": lambda w: w.sync_write(LED_X, 1, {1: b"\x01"}),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("op", [*_NO_REPLY, "feetech restart"])
+def test_a_transaction_without_reply_leaves_the_port_free_for_another_user(op: str) -> None:
+    """A transaction nothing answers (a write without reply, a Sync Write, a Feetech restart)
+    does not leave the port "busy" once it is sent: another user of the port — the unmodified
+    SDK's own ping on it (a tool sharing ``bus.port``) — gets the servo's answer, not the SDK's
+    port-busy code (PROTOCOL.md §7.4)."""
+    # wire.py:508, :535, :1040 'self.port.is_using = False' -> 'True'
+    if op == "feetech restart":
+        wire, sim = _feetech_pair(("sts3215", "sts3215"))
+        wire.reboot(1)
+        sim.step(2.0)  # it restarts
+        number, result, _ = scservo_sdk.protocol_packet_handler().ping(wire.port, 1)
+        assert (wire.port.is_using, result, number) == (False, scservo_sdk.COMM_SUCCESS, 777)
+        return
+    dxl, sim = _xl330_wire([1])
+    _NO_REPLY[op](dxl)
+    sim.step(0.01)  # an answer to the write (Status Return Level 2) is in: the SDK drops it
+    number, result, _ = dynamixel_sdk.PacketHandler(2.0).ping(dxl.port, 1)
+    assert (dxl.port.is_using, result, number) == (False, dynamixel_sdk.COMM_SUCCESS, 1200)
