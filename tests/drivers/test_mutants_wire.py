@@ -2321,3 +2321,24 @@ def test_a_transaction_without_reply_leaves_the_port_free_for_another_user(op: s
     sim.step(0.01)  # an answer to the write (Status Return Level 2) is in: the SDK drops it
     number, result, _ = dynamixel_sdk.PacketHandler(2.0).ping(dxl.port, 1)
     assert (dxl.port.is_using, result, number) == (False, dynamixel_sdk.COMM_SUCCESS, 1200)
+
+
+def test_a_read_whose_echo_differs_leaves_the_line_suspect() -> None:
+    """On an adapter that echoes its TX, a Feetech READ's echo differs from the request (its
+    address byte flipped on the line): the READ fails (``EchoMismatch``, a corrupt packet the
+    bus retries), and since the servo may answer what it heard, the next read or write first
+    waits a reply window (at least ``LATE_REPLY_SETTLE``, 5 ms) for that answer and drops it."""
+    # wire.py:436 'except EchoMismatch: self.suspect()' (_exchange)
+    sim = SimulatedBus([ServoSpec(1, "sts3215")])
+    sim.port.echo = True
+    port = FeetechPort("sim", TimeoutBudget(1_000_000, 0.0, 0.002), serial=sim.port,
+                       clock=sim.clock.now)  # fmt: skip
+    port.echo = True
+    assert port.openPort()
+    wire = FeetechWire(port, "sim")
+    assert wire.read(1, PRESENT_POSITION, 2).data
+    assert wire.settle_wait() == 0.0
+    sim.port.corrupt_next_tx(5, 0x10)  # FF FF ID 04 02 ADDR …: the address byte
+    with pytest.raises(CorruptPacket, match=r"the echo of a transmission differs"):
+        wire.read(1, PRESENT_POSITION, 2)
+    assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
