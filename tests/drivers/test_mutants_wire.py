@@ -2342,3 +2342,15 @@ def test_a_read_whose_echo_differs_leaves_the_line_suspect() -> None:
     with pytest.raises(CorruptPacket, match=r"the echo of a transmission differs"):
         wire.read(1, PRESENT_POSITION, 2)
     assert wire.settle_wait() >= LATE_REPLY_SETTLE - 1e-9
+
+
+def test_the_late_reply_wait_after_a_short_window_is_5_ms() -> None:
+    """docs/drivers.md: after a failed one-off transaction the next read or write waits one
+    reply window, at least 5 ms.  A READ of a silent XL330 on a 2 ms bus (its window: 2.29 ms)
+    leaves a wait of 5 ms — the floor as documented, not the window."""
+    # wire.py:60 'LATE_REPLY_SETTLE = 0.005' (tests elsewhere compare with the constant)
+    wire, sim = _xl330_wire([1], faults=FaultInjector())
+    sim.faults.add(Fault(FaultKind.SILENT, servo_id=1, at_packet=sim.packets, packets=1))
+    with pytest.raises(BusTimeout, match=r"within 2\.29 ms"):
+        wire.read(1, PRESENT_POSITION_X, 4)
+    assert wire.settle_wait() == pytest.approx(0.005, abs=1e-9)
