@@ -42,6 +42,8 @@ class PtyServer:
             at the current slave across simulated unplugs.
         lock: The lock serialising access to the bus (default: a new one).
         on_replug: Called with the new slave path when an unplugged port comes back.
+        on_serve: Called first in the serving thread (e.g. to raise that thread's priority:
+            the simulated servos stand in for hardware that a busy host never delays).
     """
 
     def __init__(
@@ -50,8 +52,10 @@ class PtyServer:
         link: str | Path | None = None,
         lock: threading.Lock | None = None,
         on_replug: Callable[[str], None] | None = None,
+        on_serve: Callable[[], None] | None = None,
     ) -> None:
         self.bus = bus
+        self.on_serve = on_serve
         self.link = Path(link) if link is not None else None
         self.master = -1
         self.slave = -1
@@ -113,8 +117,12 @@ class PtyServer:
     def start(self) -> str:
         """Open the pty and serve it from a background thread; return the slave's path."""
         path = self.open()
-        self._thread = threading.Thread(target=self.serve, name="motiond-sim-pty", daemon=True)
+        ready = threading.Event()
+        self._thread = threading.Thread(
+            target=self.serve, args=(ready,), name="motiond-sim-pty", daemon=True
+        )
         self._thread.start()
+        ready.wait()  # its set-up (``on_serve``) done before the pty is announced
         return path
 
     def stop(self) -> None:
@@ -139,8 +147,13 @@ class PtyServer:
         if rate is not None and rate != self.bus.baudrate:
             self.bus.baudrate = float(rate)
 
-    def serve(self) -> None:
-        """Serve until :meth:`stop` (runs in the caller's thread)."""
+    def serve(self, ready: threading.Event | None = None) -> None:
+        """Serve until :meth:`stop` (runs in the caller's thread; ``ready`` is set once
+        ``on_serve`` has run)."""
+        if self.on_serve is not None:
+            self.on_serve()
+        if ready is not None:
+            ready.set()
         bus = self.bus
         while not self._stop.is_set():
             with self.lock:

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from motiond.controllers.config_source import ConfigError, load_yaml_text
 from motiond.controllers.local import KinematicModel, load_kinematics
+from motiond.daemon.realtime import raise_priority
 from motiond.daemon.rigs import ConfigNotFound, resolve_config
 from motiond.daemon.sim_plugs import PLUG_HELP, PluggedServo, Plugs
 from motiond.daemon.sim_scenario import Scenario, check_bare_servo_keys, read_scenario, servo_spec
@@ -245,6 +246,34 @@ def _status(name: str, bus: SimulatedBus) -> str:
     return "\n".join(lines)
 
 
+SIM_PRIORITY = 60
+"""SCHED_FIFO priority of each pty's serving thread by default: above the daemon's loop (50,
+docs/operations.md "Real time") — the servos it stands in for answer whatever the host does,
+so a busy host must delay the daemon, not the servos (else their Bus Watchdogs trip on a
+daemon that sent in time).  The thread sleeps between packets: it takes no core whole."""
+
+
+def _prioritise(priority: str) -> Callable[[], None]:
+    """The serving thread's set-up for ``--priority`` (``auto``: :data:`SIM_PRIORITY` where the
+    system allows it, silently normal otherwise; a number: that one, or say why not)."""
+
+    def setup() -> None:
+        if priority == "0":
+            return
+        why = raise_priority(SIM_PRIORITY if priority == "auto" else int(priority))
+        if why and priority != "auto":
+            print(f"motiond sim: normal scheduling: {why}", file=sys.stderr, flush=True)
+
+    return setup
+
+
+def _priority(text: str) -> str:
+    """``--priority``'s value: ``auto`` or a SCHED_FIFO priority 0..99 (0: normal)."""
+    if text == "auto" or (text.isdigit() and 0 <= int(text) <= 99):
+        return text
+    raise argparse.ArgumentTypeError(f"must be auto or 0..99 (got {text!r})")
+
+
 def _announce(name: str, what: str) -> Callable[[str], None]:
     def say(path: str) -> None:
         print(f"bus {name}: {what} {path}", flush=True)
@@ -283,7 +312,13 @@ def _run(args: argparse.Namespace) -> int:
         link = b.link
         if args.link_dir is not None:
             link = str(Path(args.link_dir) / b.name)
-        server = PtyServer(bus, link=link, lock=lock, on_replug=_announce(b.name, "replugged"))
+        server = PtyServer(
+            bus,
+            link=link,
+            lock=lock,
+            on_replug=_announce(b.name, "replugged"),
+            on_serve=_prioritise(args.priority),
+        )
         servers.append((b.name, bus, server))
     if not named:  # a bare bus list: 'plug all' / 'unplug all' still work
         named = [PluggedServo(name, f"{name}:{s.id}", None, s) for name, bus, _ in servers
@@ -445,6 +480,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="start with every servo unplugged; 'plug JOINT' / 'plug all' on stdin plugs them in",
     )
     p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument(
+        "--priority",
+        type=_priority,
+        default="auto",
+        help=f"SCHED_FIFO priority of the serving threads (default auto: {SIM_PRIORITY} where "
+        "allowed — root or CAP_SYS_NICE — so that a busy host delays the daemon, not the "
+        "simulated servos; 0: normal scheduling)",
+    )
     p.set_defaults(handler=_run)
 
 
