@@ -44,7 +44,7 @@ import numpy as np
 import pytest
 
 from motiond.daemon.control_loop import ControlLoop, JointStatus, LoopPhase
-from motiond.daemon.loop_faults import _what_failed
+from motiond.daemon.loop_faults import SILENT_AFTER_REBOOT, _what_failed
 from motiond.daemon.loop_service import LoopService
 from motiond.daemon.runner import StopFlag
 from motiond.daemon.scheduler import TickScheduler
@@ -580,6 +580,13 @@ def test_reset_after_an_out_of_range_supply_ignores_the_reading_that_was_out_of_
             "supply dipped or its cable is loose)",
         ),
         (0, "error bits 0x00"),
+        # the fault stage's own finding (a rebooted servo still silent), alone and with the
+        # servo's last error bits: no other finding's words (seed 29: loop_faults.py:590 '//')
+        (SILENT_AFTER_REBOOT, "still silent 1 s after its reboot's settle time"),
+        (
+            OVERLOAD | SILENT_AFTER_REBOOT,
+            "error bits 0x20, still silent 1 s after its reboot's settle time",
+        ),
     ],
 )
 def test_a_faults_words_name_the_servos_eight_bits_in_hex_and_the_drivers_findings(

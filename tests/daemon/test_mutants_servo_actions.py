@@ -343,3 +343,35 @@ def test_a_torque_off_turns_off_a_joint_that_is_stale_at_that_moment_too() -> No
     run.run_for(0.2)
     assert not bus.torque_on.any(), bus.torque_on
     assert np.all(s.status == JointStatus.OFF), s.status
+
+
+def test_a_rebooted_servo_that_refuses_its_torque_on_is_disabled_not_left_rebooting() -> None:
+    """The elbow's servo is rebooted for an overload; once it answers again the loop re-arms
+    it, and the torque-on fails on the bus: a ``servo_error``, the joint ``disabled`` (limp,
+    waiting for ``Reset``) — not left ``rebooting`` with nothing more to wait for."""
+    # seed 29: loop_servos.py:84 'status != LOST' -> '> LOST' (a failed arm from rebooting)
+    run = start("luxo")
+    run.run_for(0.3)
+    s = run.loop.state
+    bus = run.buses["main"]
+    i = s.names.index("elbow")
+    sid = run.rig.servos["elbow"].id
+    real_enable = bus.enable_torque
+
+    def enable_torque(ids: Sequence[int] | None = None) -> None:
+        if ids is not None and sid in ids:
+            raise DriverError("Torque Enable did not read back 1", bus="main", servo_id=sid)
+        real_enable(ids)
+
+    bus.enable_torque = enable_torque  # type: ignore[method-assign]
+    log = events(run)
+    bus.raise_error(sid, 0x20)  # overload, seen at the next health read
+    for _ in range(round(0.5 * run.rig.loop.rate)):
+        run.step()
+        if bus.reboots:
+            break
+    assert bus.reboots == [sid]
+    assert s.status[i] == JointStatus.REBOOTING
+    run.run_for(run.rig.safety.reboot_settle + 0.5)  # answering again: the re-arm fails
+    assert s.status[i] == JointStatus.DISABLED, s.status
+    assert ("elbow", "servo_error") in [(d["joint"], d["fault"]) for k, d in log if k == "fault"]
