@@ -1082,3 +1082,18 @@ def test_a_servo_whose_probe_goes_unanswered_is_pinged_once_a_probe_period() -> 
         rig.sim.step(0.01)
     assert 4 <= len(pings) <= 6, pings
     assert all(b - a >= PROBE_PERIOD for a, b in itertools.pairwise(pings)), pings
+
+
+def test_the_bus_counts_each_health_read_it_makes_and_only_those() -> None:
+    """``Bus.stats`` (docs/drivers.md: counters since open): a read with ``health=True`` is a
+    state read and a health read; one with ``health=False`` a state read only.  The daemon's
+    allocation benchmark and the hardware suite read these counters to see the health
+    schedule."""
+    # seed 29: bus_tick.py:408 'health_reads += 1' -> '+= 0'
+    rig = build_rig("XL330-M288", 2, fast_sync_read=False, health_period=10.0)
+    stats = rig.bus.stats
+    health0, state0 = stats.health_reads, stats.state_reads
+    for health in (True, False, True, False, True):
+        assert rig.bus.read_state(health=health).fresh.all()
+    assert stats.health_reads - health0 == 3
+    assert stats.state_reads - state0 == 5
