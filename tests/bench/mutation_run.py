@@ -463,6 +463,76 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "_put's 4-byte big-endian branch, its low half, as line 625 of f07573f (line of commit "
         "861aa57)"
     ),
+    # Seed 29 (f345dbb), held out: its survivors triaged after the run (lines of f345dbb).
+    ("drivers/wire.py", 680, "else - 0"): (
+        "sid is a status packet's ID byte, 0..255: `0 <= sid < 256` always holds, the else never "
+        "runs (as :665 of e4ada72, helper W3)"
+    ),
+    ("drivers/wire.py", 148, "[- 2] * 256"): (
+        "a slot is only compared with 0 (take, has, drop) and read for IDs that answered: -1 and "
+        "-2 both say 'no slot' (as :148 '~1' of 26a655b, helper W3)"
+    ),
+    ("drivers/wire.py", 148, "[-1] * 255"): (
+        "slots are looked up only for the IDs asked (every stray test, `where[sid] < 0`, comes "
+        "first) and BusConfig refuses an ID past 252: index 255 is never used"
+    ),
+    ("drivers/wire.py", 915, "{n % 2} < 2"): (
+        "n = Length - 2 < 0 here, i.e. -1 or -2 (Length is a byte): n % 2 equals n + 2 for both, "
+        "the same message"
+    ),
+    ("daemon/loop_faults.py", 342, "len(h.reboots) == safety.reboot_attempts"): (
+        "a reboot is appended only after this check fails, one at a time, and Reset clears the "
+        "list: len(reboots) never exceeds reboot_attempts, so >= is =="
+    ),
+    ("daemon/loop_faults.py", 571, "s.phase == LoopPhase.ESTOP"): (
+        "enum members are singletons: == and is agree (as loop_shutdown.py:59)"
+    ),
+    ("daemon/loop_faults.py", 169, "elif t > s.health[i].rearm_at"): (
+        "at t == rearm_at (the settle's end) _after_reboot does nothing: data read by then is "
+        "not after the settle (`t - age > settled` fails) and t < rearm_at + REBOOT_TIMEOUT, so "
+        "it returns; the next tick calls it either way"
+    ),
+    ("daemon/loop_faults.py", 347, "if bits <= INPUT_VOLTAGE_ERROR:"): (
+        "on_hardware_error is never called with bits 0 (its callers check bits != 0, "
+        "_await_supply returns on 0, _after_reboot passes non-zero bits or SILENT_AFTER_REBOOT): "
+        "<= 1 is == 1 (helper D3, as :332)"
+    ),
+    ("daemon/loop_safety.py", 42, "if ramp != 0.0 else 1.0"): (
+        "feedforward.ramp is refused below 0 (rig_loader: minimum=0.0): != 0 is > 0"
+    ),
+    ("daemon/loop_safety.py", 42, "if ramp > 0.0 else 2.0"): (
+        "the step is added to a fade clipped to 1.0 at once (np.minimum(fade, 1.0)): a step of 1 "
+        "or 2 gives the same fade, 1"
+    ),
+    ("daemon/loop_shutdown.py", 87, 'if sd.then <= "hold"'): (
+        "shutdown.then is 'hold' or 'torque_off' (rig_loader's choice): only 'hold' sorts <= 'hold'"
+    ),
+    ("controllers/esm/explore.py", 1035, "e._facts[0][ -1]"): (
+        "dead code: every fact's arrival is latched beforehand (_latched), so _latch_of never "
+        "latches a fact (helper E3, explore.py:1034-1037 of e4ada72)"
+    ),
+    ("controllers/esm/explore.py", 418, 'elif inp.kind < "client":'): (
+        "dead code: _consumes holds every client and fact step, so the client and fact branches "
+        "of _inputs_of never run (helper E3, :418-424 of e4ada72)"
+    ),
+    ("controllers/esm/explore.py", 526, "len(self.choices) is MAX_ORDER_CHOICES"): (
+        "choices grow one at a time and the loop below returns once they reach "
+        "MAX_ORDER_CHOICES (100, an interned int): len never exceeds it, so >= is == is `is`"
+    ),
+    ("controllers/esm/explore.py", 540, "if len(self.choices) == MAX_ORDER_CHOICES:"): (
+        "checked after each single insertion (and on entry): len never exceeds the cap, >= is =="
+    ),
+    ("controllers/esm/compose.py", 445, "t.machine is r_m"): (
+        "every transition of a machine holds the same int object (machine=machine.index, "
+        "transitions.py:374) and r_m is one of them (helper E3, as :445 of e4ada72)"
+    ),
+    ("drivers/bus_bring_up.py", 380, "if len(variants) != 2:"): (
+        "table_variants gives 1 or 2 tables: at most 2 over all 64 models and firmware 0..255 "
+        "(checked), so < 2 is != 2"
+    ),
+    ("drivers/bus_bring_up.py", 298, "if len(modes) != 1:"): (
+        "BusConfig refuses a bus with no servos, so len(modes) >= 1 and > 1 is != 1 (helper T3)"
+    ),
 }
 
 _HELPER = "--_cosmic-ray-db"  # the hidden mode run by the tool interpreter (imports cosmic_ray)
