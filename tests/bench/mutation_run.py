@@ -530,6 +530,10 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "table_variants gives 1 or 2 tables: at most 2 over all 64 models and firmware 0..255 "
         "(checked), so < 2 is != 2"
     ),
+    ("daemon/safety.py", 70, "np.clip(vf, -1.0, 1.0"): (
+        "a healthy supply's voltage factor above 1 never wins np.minimum with the temperature's, "
+        "clipped to [0, 1] so in [floor, 1] (floor <= 1): the same factor"
+    ),
     ("drivers/bus_bring_up.py", 298, "if len(modes) != 1:"): (
         "BusConfig refuses a bus with no servos, so len(modes) >= 1 and > 1 is != 1 (helper T3)"
     ),

@@ -461,3 +461,18 @@ def test_a_packet_sent_twice_is_not_taken_for_the_next_reads_answer(
     assert rig.sim.faults.left == 0  # its answer was sent twice
     assert rig.bus.read_register(1, "Status Return Level") == 2
     assert rig.bus.read_register(1, "Operating Mode") == 3
+
+
+def test_a_torque_off_one_servo_does_not_answer_turns_the_others_off_then_raises() -> None:
+    """drivers.md / ``Bus.disable_torque``: Torque Enable = 0 for each servo that answers, the
+    first failure raised after trying them all — a silent servo neither keeps the others
+    driven nor passes for one that is off."""
+    # seed 29: bus_core.py:530 'first = first or exc' -> 'first and exc' (no failure raised)
+    rig = build_rig("XL330-M288", 3)
+    rig.bus.enable_torque()
+    assert all(rig.sim.servos[k].torque_on for k in range(3))
+    rig.sim.faults.add(SimFault(FaultKind.SILENT, servo_id=2, at=rig.clock.now()))
+    with pytest.raises(BusTimeout, match=r"servo ID 2") as err:
+        rig.bus.disable_torque()
+    assert err.value.servo_id == 2
+    assert [rig.sim.servos[k].torque_on for k in range(3)] == [False, True, False]
