@@ -1426,3 +1426,19 @@ def test_a_motion_bounded_by_ends_within_whose_failure_alone_is_awaited_ends_in_
     (finding,) = [f for f in check(late, "engine").errors if f.kind == "response"]
     assert finding.counterexample[-1].event == "failed(wave)"
     assert finding.counterexample[-1].tick == 1 + 3
+
+
+def test_a_time_budget_runs_out_its_seconds_after_the_check_began() -> None:
+    """``SearchBudget(seconds=s, clock=c)``: the budget is spent once ``c()`` passes the
+    start plus ``s`` — not before (at the start, or at any time up to it), not never — and
+    the report names it.  A stepped clock: the instants are exact."""
+    # seed 29: explore.py:98 'deadline = clock() + seconds' -> 'clock() // seconds'
+    now = [1000.0]
+    budget = SearchBudget(10**6, 2.5, None, lambda: now[0])
+    for t in (1000.0, 1001.0, 1002.5):
+        now[0] = t
+        assert not budget.out_of_time(), t
+    assert budget.stopped == ""
+    now[0] = 1002.5 + 1e-9
+    assert budget.out_of_time()
+    assert budget.stopped == "its time budget of 2.5 s"
