@@ -2,14 +2,23 @@
 (docs/operations.md, "Respect what other tools left"): one servo — its own message, which
 names it, what it carries and the fix; several — one message that counts them and lists each
 servo's line, so the user sees every servo concerned at once.  The simulator's servos carry
-what "another tool" left (``left_by_other_tool``); decided before anything is written.
+what "another tool" left (``left_by_other_tool``); decided before anything is written.  And
+a refusal of a reply: an echoing adapter the config does not declare, its echo taken by the
+SDK for a 1.0 / Feetech status packet, is named as such.
 """
 
 from __future__ import annotations
 
 import pytest
 
-from motiond.drivers import BusConfig, ConfigurationError, Protocol, ServoBus, ServoConfig
+from motiond.drivers import (
+    BusConfig,
+    ConfigurationError,
+    CorruptPacket,
+    Protocol,
+    ServoBus,
+    ServoConfig,
+)
 from motiond.sim_backend import FaultInjector, ServoSpec, SimulatedBus, VirtualClock
 
 
@@ -51,3 +60,28 @@ def test_several_servos_carrying_one_are_refused_in_one_message_naming_each() ->
     assert "Homing Offset = 700" in lines[0]
     assert lines[1].startswith("bus sim, servo ID 3: XL330-M288 (j3)")
     assert "Drive Mode = 1" in lines[1]
+
+
+@pytest.mark.parametrize(
+    ("model", "sim_name", "protocol", "address"),
+    [("STS3215", "sts3215", Protocol.FEETECH, 56), ("AX-12A", "ax12a", Protocol.DYNAMIXEL_1, 36)],
+)
+def test_an_echoing_adapter_not_declared_is_named_when_its_echo_is_taken_for_the_reply(
+    model: str, sim_name: str, protocol: Protocol, address: int
+) -> None:
+    """docs/drivers.md, adapter quirks: a half-duplex board that echoes its TX, on a bus not
+    declared ``echo: true``.  The 1.0 / Feetech framing has no instruction byte in a status
+    packet, so the SDK takes the echo of a READ for the servo's answer: the drivers see that
+    the "reply" is the request itself and say so — not a servo's wrong value, not a plain
+    checksum error — so the user knows to set ``echo: true``."""
+    # seed 29: wire.py:444 'rx == tx' -> 'rx is tx' (the echo never recognised)
+    clock = VirtualClock()
+    sim = SimulatedBus([ServoSpec(1, sim_name)], clock=clock, faults=FaultInjector())
+    sim.port.echo = True  # the board echoes; the config does not say so
+    cfg = BusConfig(port="sim", protocol=protocol, servos=(ServoConfig(1, model, joint="j1"),))
+    bus = ServoBus(cfg, serial=sim.port, clock=clock.now)
+    bus.open()
+    with pytest.raises(CorruptPacket, match=rf"^bus sim, servo ID 1: read 2 B @ {address}: the "
+                       r"adapter echoed the request back \(a half-duplex board without echo "
+                       r"suppression\)"):  # fmt: skip
+        bus.read_register(1, "Present Position")
