@@ -522,6 +522,10 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
     ("controllers/esm/explore.py", 540, "if len(self.choices) == MAX_ORDER_CHOICES:"): (
         "checked after each single insertion (and on entry): len never exceeds the cap, >= is =="
     ),
+    ("controllers/esm/explore.py", 1122, "if j >= n:"): (
+        "j = index.setdefault(key, n): a known key's index is below n, a new one gets n, so "
+        "j <= n always and >= is =="
+    ),
     ("controllers/esm/compose.py", 445, "t.machine is r_m"): (
         "every transition of a machine holds the same int object (machine=machine.index, "
         "transitions.py:374) and r_m is one of them (helper E3, as :445 of e4ada72)"
