@@ -50,13 +50,17 @@ def _serve(tmp_path: Path, *extra: str) -> tuple[list[int], str, int]:
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
-    assert proc.stdout is not None
-    assert proc.stdin is not None
-    line = proc.stdout.readline()
-    assert line.startswith("bus main: /dev/pts/"), line
-    # the pty is announced once its serving thread has run its set-up
-    fifo = _fifo_threads(proc.pid)
-    _, err = proc.communicate("quit\n", timeout=60)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("bus main: /dev/pts/"), line
+        # the pty is announced once its serving thread has run its set-up
+        fifo = _fifo_threads(proc.pid)
+        _, err = proc.communicate("quit\n", timeout=60)
+    finally:  # a failed assertion must not leave the simulator serving
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     return fifo, err, proc.returncode
 
 
