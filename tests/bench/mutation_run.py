@@ -526,6 +526,14 @@ EQUIVALENT: dict[tuple[str, int, str], str] = {
         "j = index.setdefault(key, n): a known key's index is below n, a new one gets n, so "
         "j <= n always and >= is =="
     ),
+    ("drivers/wire.py", 408, ""): (
+        "the base class's _param without @staticmethod, as line 389 of an older commit: every "
+        "concrete wire overrides it, and a bare Wire fails before _param is reached"
+    ),
+    ("drivers/bus_tick.py", 528, "cur.shape[0] is not n"): (
+        "a shape's entries and n are Python ints below 257 (a bus holds at most 253 servos): "
+        "interned, so `is not` is !="
+    ),
     ("controllers/esm/compose.py", 445, "t.machine is r_m"): (
         "every transition of a machine holds the same int object (machine=machine.index, "
         "transitions.py:374) and r_m is one of them (helper E3, as :445 of e4ada72)"
