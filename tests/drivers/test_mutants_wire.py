@@ -2089,9 +2089,13 @@ def test_a_status_packet_too_short_for_its_error_byte_is_no_answer_to_a_write() 
     sim.inject(short, sim.clock.now() + 30 * BYTE_TIME)  # the WRITE is 13 bytes
     try:
         error = wire.write(1, LED_X, bytes([0]))
-    except CorruptPacket:
+    except CorruptPacket as exc:
+        said = str(exc)
+    else:
+        assert error == 0
         return
-    assert error == 0
+    # refused, naming the Length it read (seed 29: wire.py:779)
+    assert "(status Length 3 < 4 has no error byte)" in said, said
 
 
 def test_a_feetech_restart_on_an_unplugged_adapter_is_a_lost_port() -> None:

@@ -93,8 +93,9 @@ def test_a_one_byte_family_status_packet_without_an_error_byte_is_no_answer_to_a
     # request leaves (nothing runs in between), later than request + reply, before the
     # servo's own answer (its Return Delay Time).
     sim.inject(frame + b"\x00", sim.clock.now() + 20 * BYTE_TIME)
-    with pytest.raises(CorruptPacket, match=r"servo ID 200: .*malformed status packet"):
-        wire.write(200, address, bytes([0]))
+    with pytest.raises(CorruptPacket, match=r"servo ID 200: .*malformed status packet "
+                       r"\(status Length 1 < 2 has no error byte\)"):  # fmt: skip
+        wire.write(200, address, bytes([0]))  # seed 29: wire.py:915, the Length it names
 
 
 @pytest.mark.parametrize(("copy_error", "alert"), [(0x80, False), (0x00, True)])
